@@ -1,0 +1,1 @@
+"""Learning agents used in the case study (tabular Q-learning)."""

@@ -1,0 +1,1 @@
+"""Deterministic safety automata: translation from LTL, minimization, HOA, DOT, JSON."""

@@ -1,0 +1,1 @@
+"""Environments: the Grid-world case study."""

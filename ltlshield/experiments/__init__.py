@@ -1,0 +1,1 @@
+"""Experiments: the Grid-world comparison of shield configurations."""

@@ -1,0 +1,1 @@
+"""LTL: formula AST, Spot-syntax parser and printer, NNF, simplification, classification."""

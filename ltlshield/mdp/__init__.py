@@ -1,0 +1,1 @@
+"""Abstract MDPs learned from counts: counts files, estimation, confidence intervals, export."""

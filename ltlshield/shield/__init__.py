@@ -1,0 +1,1 @@
+"""Shields: synthesis, the Mealy-machine runtime, shield.json and DOT."""

@@ -1,0 +1,1 @@
+"""Safety solvers on the product: almost-sure region, finite-horizon and unbounded values."""
