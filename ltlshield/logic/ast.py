@@ -52,6 +52,7 @@ class Formula:
     lo: int | None
     hi: int | None
     id: int
+    _hash: int
     size: int  # number of distinct nodes in the DAG is expensive; this is the tree size, capped
 
     def __init__(self) -> None:  # pragma: no cover - guarded by _make
@@ -305,7 +306,9 @@ def rebuild(node: Formula, children: tuple[Formula, ...]) -> Formula:
     raise ValueError(f"unknown operator {op!r}")
 
 
-def map_bottom_up(root: Formula, rewrite: Callable[[Formula, tuple[Formula, ...]], Formula]) -> Formula:
+def map_bottom_up(
+    root: Formula, rewrite: Callable[[Formula, tuple[Formula, ...]], Formula]
+) -> Formula:
     """Apply ``rewrite(node, new_children) -> Formula`` to every node, children first.
 
     Iterative (no recursion limit) and memoized over the DAG, so shared subformulas are

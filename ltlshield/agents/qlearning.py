@@ -1,0 +1,100 @@
+"""Tabular Q-learning that proposes its three best actions (report §2.2.2).
+
+With probability ε the candidates are random distinct actions (exploration), otherwise the
+actions with the highest Q values, ties broken randomly. A shield then executes the first
+allowed candidate; the learner is updated with the action actually executed.
+Randomness comes from one seeded ``numpy.random.Generator``, drawn in batches for speed.
+"""
+
+from __future__ import annotations
+
+import io
+import itertools
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ltlshield.atomic import write_bytes_atomic
+
+_BATCH = 4096
+
+
+@dataclass(frozen=True)
+class QParams:
+    """Learning parameters: step size α, discount γ, exploration ε, initial Q value."""
+
+    alpha: float = 0.1
+    gamma: float = 0.99
+    epsilon: float = 0.1
+    initial_q: float = 0.0
+    n_candidates: int = 3
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.alpha <= 1.0 and 0.0 <= self.gamma <= 1.0):
+            raise ValueError("expected 0 < alpha <= 1 and 0 <= gamma <= 1")
+        if not 0.0 <= self.epsilon <= 1.0:
+            raise ValueError("expected 0 <= epsilon <= 1")
+        if self.n_candidates < 1:
+            raise ValueError("expected at least one candidate")
+
+
+class QLearner:
+    """A Q table over ``n_states`` x ``n_actions`` (kept as Python lists: per-step access is
+    faster than numpy scalar indexing); ``q`` returns it as an array."""
+
+    def __init__(
+        self, n_states: int, n_actions: int, params: QParams | None = None, *, seed: int = 0
+    ) -> None:
+        self.params = params or QParams()
+        self.n_states = n_states
+        self.n_actions = n_actions
+        self._k = min(self.params.n_candidates, n_actions)
+        self._table = [[self.params.initial_q] * n_actions for _ in range(n_states)]
+        self._perms = list(itertools.permutations(range(n_actions)))
+        self._rng = np.random.default_rng(seed)
+        self._uniform: list[float] = []
+        self._perm_idx: list[int] = []
+
+    @property
+    def q(self) -> np.ndarray:
+        return np.array(self._table, dtype=np.float64)
+
+    def _draw(self) -> tuple[float, tuple[int, ...]]:
+        if not self._uniform:
+            self._uniform = self._rng.random(_BATCH).tolist()
+            self._perm_idx = self._rng.integers(0, len(self._perms), _BATCH).tolist()
+        return self._uniform.pop(), self._perms[self._perm_idx.pop()]
+
+    def candidates(self, s: int) -> list[int]:
+        """The actions to propose in state ``s``, best first (ε-greedy, random tie-breaking)."""
+        u, perm = self._draw()
+        if u < self.params.epsilon:
+            return list(perm[: self._k])
+        row = self._table[s]
+        # a random permutation, then a stable sort by value: ties end up in random order
+        return sorted(perm, key=row.__getitem__, reverse=True)[: self._k]
+
+    def greedy(self, s: int) -> int:
+        """The best action in ``s`` (first of the candidates without exploration)."""
+        row = self._table[s]
+        return max(range(self.n_actions), key=row.__getitem__)
+
+    def update(self, s: int, a: int, reward: float, s2: int, terminal: bool) -> None:
+        """One Q-learning backup; ``terminal`` (a violation) does not bootstrap from ``s2``."""
+        row = self._table[s]
+        target = reward if terminal else reward + self.params.gamma * max(self._table[s2])
+        row[a] += self.params.alpha * (target - row[a])
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """The Q table and parameters as ``.npz`` (``q``, ``alpha``, ``gamma``, ``epsilon``)."""
+        buf = io.BytesIO()
+        p = self.params
+        np.savez(buf, q=self.q, alpha=p.alpha, gamma=p.gamma, epsilon=p.epsilon)
+        write_bytes_atomic(path, buf.getvalue())
+
+
+def load_q(path: str | os.PathLike[str]) -> np.ndarray:
+    """The Q table saved by ``QLearner.save`` (no pickle)."""
+    with np.load(path, allow_pickle=False) as data:
+        return np.asarray(data["q"], dtype=np.float64)

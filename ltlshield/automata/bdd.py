@@ -1,0 +1,111 @@
+"""BDD helpers for the translation: a manager with a fixed variable order, cofactors, and ISOP.
+
+Uses ``dd.cudd`` (fast, C) and falls back to the pure-Python ``dd.autoref``. Reordering is
+off: the translation relies on the propositions sitting on the top levels. ``isop`` is the
+Minato–Morreale irredundant sum of products, which turns a guard BDD into short cubes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+try:  # pragma: no cover - depends on how dd was built
+    import dd.cudd as _backend
+
+    BACKEND = "cudd"
+except ImportError:  # pragma: no cover
+    import dd.autoref as _backend  # type: ignore[no-redef]
+
+    BACKEND = "autoref"
+
+Function = Any  # dd.cudd.Function or dd.autoref.Function (no shared static type)
+LevelCube = tuple[tuple[int, bool], ...]  # literals (variable level, polarity), sorted by level
+
+
+def new_manager(variables: Sequence[str]) -> Any:
+    """A BDD manager with ``variables`` declared in this order (level i = variables[i])."""
+    if BACKEND == "cudd":
+        bdd = _backend.BDD(memory_estimate=1 << 27)
+    else:  # pragma: no cover
+        bdd = _backend.BDD()
+    bdd.configure(reordering=False)
+    if variables:
+        bdd.declare(*variables)
+    return bdd
+
+
+def cofactors(u: Function) -> tuple[Function, Function]:
+    """(low, high) cofactors of ``u`` with respect to its top variable (complement edges handled)."""
+    lo, hi = u.low, u.high
+    if u.negated:
+        return ~lo, ~hi
+    return lo, hi
+
+
+class Isop:
+    """Irredundant sums of products, memoized across calls on one manager."""
+
+    def __init__(self, bdd: Any) -> None:
+        self.bdd = bdd
+        self.true, self.false = bdd.true, bdd.false
+        self.memo: dict[tuple[Function, Function], tuple[Function, list[LevelCube]]] = {}
+
+    def _cof(self, u: Function, level: int) -> tuple[Function, Function]:
+        if u == self.true or u == self.false or u.level != level:
+            return u, u
+        return cofactors(u)
+
+    def cover(self, lower: Function, upper: Function) -> tuple[Function, list[LevelCube]]:
+        """A cover f with lower <= f <= upper, as its BDD and its irredundant cube list."""
+        bdd = self.bdd
+        if lower == self.false:
+            return self.false, []
+        if upper == self.true:
+            return self.true, [()]
+        key = (lower, upper)
+        hit = self.memo.get(key)
+        if hit is not None:
+            return hit
+        level = min(lower.level, upper.level)
+        l0, l1 = self._cof(lower, level)
+        u0, u1 = self._cof(upper, level)
+        c0, cubes0 = self.cover(l0 & ~u1, u0)
+        c1, cubes1 = self.cover(l1 & ~u0, u1)
+        rest = (l0 & ~c0) | (l1 & ~c1)
+        cd, cubes_d = self.cover(rest, u0 & u1)
+        var = bdd.var(bdd.var_at_level(level))
+        cover = (~var & c0) | (var & c1) | cd
+        cubes = [((level, True), *c) for c in cubes1]
+        cubes += [((level, False), *c) for c in cubes0]
+        cubes += cubes_d
+        result = (cover, cubes)
+        self.memo[key] = result
+        return result
+
+    def cube(self, u: Function) -> LevelCube | None:
+        """The literals of ``u`` if it is a single cube (one path to ``true``), else None."""
+        true, false = self.true, self.false
+        lits: list[tuple[int, bool]] = []
+        while u != true:
+            if u == false:
+                return None
+            lo, hi = u.low, u.high
+            if u.negated:
+                lo, hi = ~lo, ~hi
+            if lo == false:
+                lits.append((u.level, True))
+                u = hi
+            elif hi == false:
+                lits.append((u.level, False))
+                u = lo
+            else:
+                return None
+        return tuple(lits)
+
+    def cubes(self, u: Function) -> list[LevelCube]:
+        """The ISOP of a completely specified function ``u`` (a cube is returned as is)."""
+        single = self.cube(u)
+        if single is not None:
+            return [single]
+        return self.cover(u, u)[1]

@@ -1,0 +1,314 @@
+"""A tiny reader of Boolean guards (``a & !b | "c d"``) into the DNF cubes of ``Guard``.
+
+Stdlib only, because the deployed runtime loads shield.json with it. The reader is iterative
+(shunting-yard), so nesting depth is limited only by memory, and every syntax error is a
+one-line ``FormatError`` naming the position and what was expected. The same reader parses HOA
+labels (``0 & !1``, ``t``, ``@alias``) when called with ``indices=True``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+from ltlshield.automata.safety import Cube, Guard, Literal
+from ltlshield.errors import FormatError
+
+MAX_CUBES = 1 << 14  # a guard whose DNF grows beyond this is refused rather than exhausting memory
+
+TRUE_GUARD: Guard = ((),)
+FALSE_GUARD: Guard = ()
+
+_OPS = {"!": 3, "&": 2, "|": 1}
+_SPELLINGS = {"&&": "&", "/\\": "&", "||": "|", "\\/": "|", "~": "!", "&": "&", "|": "|", "!": "!"}
+_NAME_START = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ_.")
+_NAME_CHARS = _NAME_START | set("0123456789.")
+_DIGITS = set("0123456789")
+
+
+def _cube_and(a: Cube, b: Cube) -> Cube | None:
+    """Conjunction of two cubes, or None when they contradict."""
+    lits: dict[int, bool] = dict(a)
+    for i, pol in b:
+        if lits.get(i, pol) != pol:
+            return None
+        lits[i] = pol
+    return tuple(sorted(lits.items()))
+
+
+def _normalize(cubes: list[Cube]) -> Guard:
+    """Drop duplicate and subsumed cubes (keeping first-seen order); ``true`` absorbs all."""
+    unique: list[Cube] = []
+    seen: set[Cube] = set()
+    for c in cubes:
+        if c == ():
+            return TRUE_GUARD
+        if c not in seen:
+            seen.add(c)
+            unique.append(c)
+    sets = [frozenset(c) for c in unique]
+    kept = [
+        c
+        for k, c in enumerate(unique)
+        if not any(j != k and sets[j] < sets[k] for j in range(len(unique)))
+    ]
+    return tuple(kept)
+
+
+def guard_and(a: Guard, b: Guard) -> Guard:
+    out: list[Cube] = []
+    for ca in a:
+        for cb in b:
+            c = _cube_and(ca, cb)
+            if c is not None:
+                out.append(c)
+                if len(out) > MAX_CUBES:
+                    raise FormatError(f"guard too complex (more than {MAX_CUBES} cubes)")
+    return _normalize(out)
+
+
+def guard_or(a: Guard, b: Guard) -> Guard:
+    return _normalize(list(a) + list(b))
+
+
+def guard_not(a: Guard) -> Guard:
+    """Complement by De Morgan: the conjunction over cubes of their negated literals."""
+    result: Guard = TRUE_GUARD
+    for cube in a:
+        negated: Guard = tuple(((i, not pol),) for i, pol in cube)
+        result = guard_and(result, negated)
+        if not result:
+            break
+    return result
+
+
+def merge_cubes(guard: Guard) -> Guard:
+    """Merge cubes that differ in one literal's polarity (``a&x | a&!x`` -> ``a``) to a fixpoint.
+
+    Keeps the function; used to tidy guards read from files with implicit or verbose labels.
+    """
+    cubes = list(_normalize(list(guard)))
+    changed = True
+    while changed:
+        changed = False
+        for i in range(len(cubes)):
+            for j in range(i + 1, len(cubes)):
+                a, b = dict(cubes[i]), dict(cubes[j])
+                if a.keys() != b.keys():
+                    continue
+                diff = [k for k in a if a[k] != b[k]]
+                if len(diff) == 1:
+                    del a[diff[0]]
+                    merged: Cube = tuple(sorted(a.items()))
+                    cubes = [c for k, c in enumerate(cubes) if k not in (i, j)] + [merged]
+                    cubes = list(_normalize(cubes))
+                    changed = True
+                    break
+            if changed:
+                break
+    return tuple(cubes)
+
+
+def _literal(i: int, pol: bool = True) -> Guard:
+    lit: Literal = (i, pol)
+    return ((lit,),)
+
+
+class _Reader:
+    def __init__(
+        self,
+        text: str,
+        ap: Sequence[str],
+        indices: bool,
+        aliases: Mapping[str, Guard] | None,
+        source: str,
+    ) -> None:
+        self.text = text
+        self.ap = ap
+        self.index = {p: i for i, p in enumerate(ap)}
+        self.indices = indices
+        self.aliases = aliases or {}
+        self.source = source
+        self.pos = 0
+
+    def fail(self, expected: str, at: int | None = None) -> FormatError:
+        where = self.pos if at is None else at
+        found = self.text[where : where + 12] or "end of guard"
+        prefix = f"{self.source}: " if self.source else ""
+        return FormatError(
+            f"{prefix}guard {self.text!r}, column {where + 1}: expected {expected}, found {found!r}"
+        )
+
+    def tokens(self) -> list[tuple[str, Guard | None, int]]:
+        """('atom', guard) or (operator/paren, None) with the start column of each token."""
+        out: list[tuple[str, Guard | None, int]] = []
+        text, n = self.text, len(self.text)
+        while self.pos < n:
+            ch = text[self.pos]
+            start = self.pos
+            if ch.isspace():
+                self.pos += 1
+                continue
+            two = text[self.pos : self.pos + 2]
+            if two in _SPELLINGS:
+                out.append((_SPELLINGS[two], None, start))
+                self.pos += 2
+            elif ch in _SPELLINGS:
+                out.append((_SPELLINGS[ch], None, start))
+                self.pos += 1
+            elif ch in "()":
+                out.append((ch, None, start))
+                self.pos += 1
+            elif ch == '"':
+                out.append(("atom", self.name(self.quoted(), start), start))
+            elif ch == "@" and self.indices:
+                self.pos += 1
+                word = self.word()
+                if word not in self.aliases:
+                    raise self.fail("a defined alias", start)
+                out.append(("atom", self.aliases[word], start))
+            elif ch in _DIGITS:
+                word = self.number()
+                out.append(("atom", self.number_atom(word, start), start))
+            elif ch in _NAME_START:
+                word = self.word()
+                out.append(("atom", self.word_atom(word, start), start))
+            else:
+                raise self.fail("a proposition, constant, '!', '&', '|' or parenthesis")
+        return out
+
+    def quoted(self) -> str:
+        text, n = self.text, len(self.text)
+        self.pos += 1
+        chars: list[str] = []
+        while self.pos < n and text[self.pos] != '"':
+            if text[self.pos] == "\\" and self.pos + 1 < n:
+                self.pos += 1
+            chars.append(text[self.pos])
+            self.pos += 1
+        if self.pos >= n:
+            raise self.fail('a closing \'"\'')
+        self.pos += 1
+        return "".join(chars)
+
+    def word(self) -> str:
+        start = self.pos
+        while self.pos < len(self.text) and self.text[self.pos] in _NAME_CHARS:
+            self.pos += 1
+        return self.text[start : self.pos]
+
+    def number(self) -> str:
+        start = self.pos
+        while self.pos < len(self.text) and self.text[self.pos] in _DIGITS:
+            self.pos += 1
+        if self.pos < len(self.text) and self.text[self.pos] in _NAME_START and not self.indices:
+            self.pos = start  # Spot-style names such as "0x" are words, not numbers
+            while self.pos < len(self.text) and self.text[self.pos] in _NAME_CHARS:
+                self.pos += 1
+        return self.text[start : self.pos]
+
+    def name(self, name: str, at: int) -> Guard:
+        i = self.index.get(name)
+        if i is None:
+            known = f"one of the propositions {list(self.ap)}" if len(self.ap) <= 8 else "a proposition"
+            raise self.fail(known, at)
+        return _literal(i)
+
+    def number_atom(self, word: str, at: int) -> Guard:
+        if not word.isdigit():
+            return self.name(word, at)
+        if self.indices:
+            i = int(word)
+            if i >= len(self.ap):
+                raise self.fail(f"a proposition number below {len(self.ap)}", at)
+            return _literal(i)
+        if word == "1":
+            return TRUE_GUARD
+        if word == "0":
+            return FALSE_GUARD
+        return self.name(word, at)
+
+    def word_atom(self, word: str, at: int) -> Guard:
+        if self.indices:
+            if word == "t":
+                return TRUE_GUARD
+            if word == "f":
+                return FALSE_GUARD
+            raise self.fail("a proposition number, 't', 'f' or an alias", at)
+        if word == "true":
+            return TRUE_GUARD
+        if word == "false":
+            return FALSE_GUARD
+        if word in self.index:
+            return _literal(self.index[word])
+        if word == "t":
+            return TRUE_GUARD
+        if word == "f":
+            return FALSE_GUARD
+        return self.name(word, at)
+
+    def parse(self) -> Guard:
+        """Shunting-yard over the tokens; operands are DNF guards."""
+        toks = self.tokens()
+        values: list[Guard] = []
+        ops: list[tuple[str, int]] = []
+        expect_operand = True
+
+        def apply(op: str, at: int) -> None:
+            if op == "!":
+                values.append(guard_not(values.pop()))
+                return
+            right, left = values.pop(), values.pop()
+            values.append(guard_and(left, right) if op == "&" else guard_or(left, right))
+
+        for kind, guard, at in toks:
+            if expect_operand:
+                if kind == "atom":
+                    assert guard is not None
+                    values.append(guard)
+                    expect_operand = False
+                elif kind in ("!", "("):
+                    ops.append((kind, at))
+                else:
+                    raise self.fail("a proposition, constant, '!' or '('", at)
+            elif kind in ("&", "|"):
+                while ops and ops[-1][0] != "(" and _OPS[ops[-1][0]] >= _OPS[kind]:
+                    apply(*ops.pop())
+                ops.append((kind, at))
+                expect_operand = True
+            elif kind == ")":
+                while ops and ops[-1][0] != "(":
+                    apply(*ops.pop())
+                if not ops:
+                    raise self.fail("'&', '|' or end of guard (unbalanced ')')", at)
+                ops.pop()
+            else:
+                raise self.fail("'&', '|' or ')'", at)
+        if expect_operand:
+            raise self.fail("a proposition, constant, '!' or '('", len(self.text))
+        while ops:
+            op, at = ops.pop()
+            if op == "(":
+                raise self.fail("a closing ')'", len(self.text))
+            apply(op, at)
+        assert len(values) == 1
+        return values[0]
+
+
+def parse_guard(
+    text: str,
+    ap: Sequence[str],
+    *,
+    indices: bool = False,
+    aliases: Mapping[str, Guard] | None = None,
+    source: str = "",
+) -> Guard:
+    """Read a Boolean formula over ``ap`` into a DNF ``Guard`` (duplicate/subsumed cubes dropped).
+
+    Names are propositions of ``ap`` (bare or double-quoted); ``true``/``false``/``1``/``0`` and
+    ``t``/``f`` (unless they name a proposition) are constants. With ``indices=True`` the HOA
+    label syntax applies instead: integers index ``ap``, ``t``/``f`` are constants and
+    ``@name`` refers to ``aliases``. Raises ``FormatError`` (prefixed with ``source``) on junk.
+    """
+    if not isinstance(text, str):
+        raise FormatError(f"{source + ': ' if source else ''}guard must be a string, got {text!r}")
+    return _Reader(text, ap, indices, aliases, source).parse()

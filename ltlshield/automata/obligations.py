@@ -1,0 +1,188 @@
+"""Obligations of a safety formula in NNF: what may still be pending after each step.
+
+A formula built from literals, ``&``, ``|``, ``X``, ``G``, ``R``, ``W`` unfolds by one step into
+a Boolean function of the current letter and of *obligations* ``ψ`` that must hold from the
+next position on: the argument of each ``X`` and each ``G``/``R``/``W`` node itself
+(``G a = a & X G a``, ``a R b = b & (a | X(a R b))``, ``a W b = b | (a & X(a W b))``).
+This module finds that finite set (the closure) and a sound syntactic implication test between
+obligations, used to canonicalize states (e.g. pending deadlines of ``F[1..k]``).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Container, Iterator
+
+from ltlshield.errors import NotSafetyError
+from ltlshield.logic import ast
+from ltlshield.logic.ast import Formula
+
+RECURSIVE = frozenset({ast.G, ast.R, ast.W})  # nodes that are their own next obligation
+FRAGMENT = frozenset({ast.TRUE, ast.FALSE, ast.AP, ast.NOT, ast.AND, ast.OR, ast.X}) | RECURSIVE
+_MAX_DEPTH = 2500  # implication search deeper than this answers "unknown" (False): sound
+
+
+def _check_node(node: Formula) -> None:
+    if node.op == ast.NOT and node.children[0].op != ast.AP:
+        raise NotSafetyError(f"internal: translation needs NNF, got negation of {node.children[0]}")
+    if node.op not in FRAGMENT:
+        raise NotSafetyError(
+            f"operator {node.op} is outside the safety fragment the translation accepts "
+            "(literals, &, |, X, G, R, W)"
+        )
+
+
+def step_nodes(root: Formula, done: Container[int] = ()) -> Iterator[Formula]:
+    """The nodes of ``root`` that its one-step unfolding visits (children first, not under X).
+
+    Nodes whose id is in ``done`` are skipped together with everything below them.
+    """
+    seen: set[int] = set()
+    stack: list[tuple[Formula, bool]] = [(root, False)]
+    while stack:
+        node, expanded = stack.pop()
+        if node.id in seen or node.id in done:
+            continue
+        if expanded or node.op in (ast.X, ast.TRUE, ast.FALSE, ast.AP, ast.NOT):
+            seen.add(node.id)
+            _check_node(node)
+            yield node
+            continue
+        _check_node(node)
+        stack.append((node, True))
+        for child in reversed(node.children):
+            if child.id not in seen:
+                stack.append((child, False))
+
+
+def closure(root: Formula) -> list[Formula]:
+    """All obligations reachable from ``root`` (itself first), in discovery order."""
+    order: list[Formula] = [root]
+    known: set[int] = {root.id}
+    i = 0
+    while i < len(order):
+        for node in step_nodes(order[i]):
+            nxt = node.children[0] if node.op == ast.X else node if node.op in RECURSIVE else None
+            if nxt is not None and nxt.id not in known:
+                known.add(nxt.id)
+                order.append(nxt)
+        i += 1
+    return order
+
+
+class Implication:
+    """Sound, incomplete syntactic test ``a ⊨ b`` for NNF safety formulas (memoized).
+
+    Plain recursion over both formulas (no generators, so no C-stack frames); searches deeper
+    than ``_MAX_DEPTH`` answer False ("not shown"), which is always sound.
+    """
+
+    def __init__(self) -> None:
+        self.memo: dict[tuple[int, int], bool] = {}
+        self.depth = 0
+
+    def imp(self, a: Formula, b: Formula) -> bool:
+        if a is b or b.op == ast.TRUE or a.op == ast.FALSE:
+            return True
+        if b.op == ast.FALSE or a.op == ast.TRUE:
+            return False
+        key = (a.id, b.id)
+        hit = self.memo.get(key)
+        if hit is not None:
+            return hit
+        if self.depth > _MAX_DEPTH:
+            return False
+        self.memo[key] = False  # cycles (through G/R/W) are not proofs
+        self.depth += 1
+        try:
+            result = self._rules(a, b)
+        finally:
+            self.depth -= 1
+        self.memo[key] = result
+        return result
+
+    def _all_b(self, a: Formula, bs: tuple[Formula, ...]) -> bool:
+        for c in bs:
+            if not self.imp(a, c):
+                return False
+        return True
+
+    def _all_a(self, as_: tuple[Formula, ...], b: Formula) -> bool:
+        for c in as_:
+            if not self.imp(c, b):
+                return False
+        return True
+
+    def _rules(self, a: Formula, b: Formula) -> bool:
+        imp = self.imp
+        # Exact decompositions first.
+        if b.op == ast.AND:
+            return self._all_b(a, b.children)
+        if a.op == ast.OR:
+            return self._all_a(a.children, b)
+        # Sufficient conditions.
+        if b.op == ast.OR:
+            for c in b.children:
+                if imp(a, c):
+                    return True
+        if a.op == ast.AND:
+            for c in a.children:
+                if imp(c, b):
+                    return True
+        if a.op == ast.X and b.op == ast.X:
+            return imp(a.children[0], b.children[0])
+        if a.op == ast.G:
+            c = a.children[0]
+            if imp(c, b):  # G c ⊨ c
+                return True
+            if b.op == ast.X and imp(a, b.children[0]):  # G c ⊨ X G c
+                return True
+            if b.op == ast.G and imp(c, b.children[0]):
+                return True
+            if b.op == ast.W and imp(c, b.children[0]):  # G c ⊨ G e ⊨ e W f
+                return True
+            if b.op == ast.R and imp(c, b.children[1]):  # G c ⊨ G f ⊨ e R f
+                return True
+        if (
+            b.op in (ast.W, ast.R)
+            and a.op == b.op
+            and imp(a.children[0], b.children[0])
+            and imp(a.children[1], b.children[1])
+        ):
+            return True
+        if b.op == ast.W and imp(a, b.children[1]):  # f ⊨ e W f
+            return True
+        if b.op == ast.R and imp(a, b.children[0]) and imp(a, b.children[1]):  # e & f ⊨ e R f
+            return True
+        if a.op == ast.W and imp(a.children[0], b) and imp(a.children[1], b):  # c W d ⊨ c | d
+            return True
+        return a.op == ast.R and imp(a.children[1], b)  # c R d ⊨ d
+
+
+def implied_pairs(obligations: list[Formula], budget: int = 400_000) -> list[tuple[int, int]]:
+    """Index pairs (i, j), i != j, with obligations[i] ⊨ obligations[j] syntactically.
+
+    Pairs are only tried when ``b``'s propositions occur in ``a`` (a cheap filter; skipping a
+    pair is always sound), and the search stops after ``budget`` memo entries.
+    """
+    imp = Implication()
+    old_limit = sys.getrecursionlimit()
+    sys.setrecursionlimit(max(old_limit, 8 * _MAX_DEPTH + 1000))
+    try:
+        return _pairs(imp, obligations, budget)
+    finally:
+        sys.setrecursionlimit(old_limit)
+
+
+def _pairs(imp: Implication, obligations: list[Formula], budget: int) -> list[tuple[int, int]]:
+    aps = [o.atomic_propositions() for o in obligations]
+    pairs: list[tuple[int, int]] = []
+    for i, a in enumerate(obligations):
+        for j, b in enumerate(obligations):
+            if i == j or not aps[j] <= aps[i]:
+                continue
+            if imp.imp(a, b):
+                pairs.append((i, j))
+            if len(imp.memo) > budget:
+                return pairs
+    return pairs

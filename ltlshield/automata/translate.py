@@ -1,0 +1,230 @@
+"""LTL safety formula -> minimal deterministic safety automaton (formula progression on BDDs).
+
+One BDD variable per atomic proposition (sorted by name, on the top levels) and one per
+obligation (``obligations.closure``). A state is a BDD over obligation variables; its
+successors come from substituting every obligation by its one-step unfolding and reading off
+the distinct sub-BDDs below the proposition levels, the guard of each being the set of
+proposition paths that lead to it, so letters are never enumerated. States are keyed modulo the
+care set of syntactic implications between obligations, then doomed states are merged into the
+sink and Moore refinement makes the result minimal. See docs/automata.md.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ltlshield.automata.bdd import Function, Isop, cofactors, new_manager
+from ltlshield.automata.minimize import SymbolicAutomaton, minimize, prune_doomed
+from ltlshield.automata.obligations import closure, implied_pairs, step_nodes
+from ltlshield.automata.safety import SINK, Edge, Guard, SafetyAutomaton
+from ltlshield.logic import ast
+from ltlshield.logic.ast import Formula
+from ltlshield.logic.spec import Spec
+
+
+def _level(item: tuple[int, Function, Function, Function]) -> int:
+    return item[0]
+
+
+class _Progression:
+    """The BDD manager, obligation variables and one-step unfoldings for one formula."""
+
+    def __init__(self, root: Formula, ap: tuple[str, ...]) -> None:
+        self.root = root
+        self.ap = ap
+        self.m = len(ap)
+        self.obligations = closure(root)
+        self.index = {o.id: j for j, o in enumerate(self.obligations)}
+        self.ap_vars = [f"p{i}" for i in range(self.m)]
+        self.ob_vars = [f"o{j}" for j in range(len(self.obligations))]
+        self.bdd: Any = new_manager(self.ap_vars + self.ob_vars)
+        self.ap_index = {p: i for i, p in enumerate(ap)}
+        self.true, self.false = self.bdd.true, self.bdd.false
+        self.ap_bdd = [self.bdd.var(v) for v in self.ap_vars]
+        self.unfold_memo: dict[int, Function] = {}
+        self.unfolding = {self.ob_vars[j]: self._unfold(o) for j, o in enumerate(self.obligations)}
+        self.care = self._care_set()
+
+    def obligation_var(self, f: Formula) -> Function:
+        return self.bdd.var(self.ob_vars[self.index[f.id]])
+
+    def _unfold(self, root: Formula) -> Function:
+        """BDD of ``root`` unfolded one step: propositions now, obligation variables next."""
+        bdd, memo = self.bdd, self.unfold_memo
+        for node in step_nodes(root, memo):
+            op = node.op
+            if op == ast.TRUE:
+                u = bdd.true
+            elif op == ast.FALSE:
+                u = bdd.false
+            elif op == ast.AP:
+                assert node.name is not None
+                u = bdd.var(self.ap_vars[self.ap_index[node.name]])
+            elif op == ast.NOT:
+                name = node.children[0].name
+                assert name is not None
+                u = ~bdd.var(self.ap_vars[self.ap_index[name]])
+            elif op == ast.X:
+                u = self.obligation_var(node.children[0])
+            elif op in (ast.AND, ast.OR):
+                parts = [memo[c.id] for c in node.children]
+                u = parts[0]
+                for p in parts[1:]:
+                    u = (u & p) if op == ast.AND else (u | p)
+            elif op == ast.G:
+                u = memo[node.children[0].id] & self.obligation_var(node)
+            elif op == ast.R:
+                a, b = (memo[c.id] for c in node.children)
+                u = b & (a | self.obligation_var(node))
+            else:  # ast.W, checked by step_nodes
+                a, b = (memo[c.id] for c in node.children)
+                u = b | (a & self.obligation_var(node))
+            memo[node.id] = u
+        return memo[root.id]
+
+    def _care_set(self) -> Function | None:
+        """Conjunction of o_i -> o_j over syntactically implied obligation pairs (None if none)."""
+        pairs = implied_pairs(self.obligations)
+        if not pairs:
+            return None
+        bdd = self.bdd
+        care = bdd.true
+        for i, j in pairs:
+            care &= ~bdd.var(self.ob_vars[i]) | bdd.var(self.ob_vars[j])
+        return care
+
+    def key(self, state: Function) -> Function:
+        return state if self.care is None else state & self.care
+
+    def step(self, state: Function) -> list[tuple[Function, Function]]:
+        """Successor obligation BDDs of ``state`` with their guards (BDDs over propositions)."""
+        bdd = self.bdd
+        sub = {v: self.unfolding[v] for v in bdd.support(state)}
+        after = bdd.let(sub, state) if sub else state
+        return self._frontier(after)
+
+    def _frontier(self, u: Function) -> list[tuple[Function, Function]]:
+        """The sub-BDDs of ``u`` just below the proposition levels, with the paths to each."""
+        m, true, false = self.m, self.true, self.false
+        if u == false:
+            return []
+        if u == true or u.level >= m:
+            return [(u, true)]
+        inner: list[tuple[int, Function, Function, Function]] = []  # (level, node, low, high)
+        seen = {u}
+        stack = [u]
+        frontier: list[Function] = []
+        while stack:
+            v = stack.pop()
+            level = v.level
+            if level >= m or v == true or v == false:
+                frontier.append(v)
+                continue
+            lo, hi = cofactors(v)
+            inner.append((level, v, lo, hi))
+            for c in (hi, lo):
+                if c not in seen:
+                    seen.add(c)
+                    stack.append(c)
+        inner.sort(key=_level)
+        mass: dict[Function, Function] = {u: true}
+        for level, v, lo, hi in inner:
+            here = mass[v]
+            var = self.ap_bdd[level]
+            mass[lo] = mass[lo] | (here & ~var) if lo in mass else here & ~var
+            mass[hi] = mass[hi] | (here & var) if hi in mass else here & var
+        return [(f, mass[f]) for f in frontier if f != false]
+
+    def explore(self) -> SymbolicAutomaton:
+        """Breadth-first exploration of the reachable states from the root obligation."""
+        start = self.obligation_var(self.root)
+        ids: dict[Function, int] = {self.key(start): 0}
+        reps: list[Function] = [start]
+        edges: list[list[tuple[int, Function]]] = []
+        q = 0
+        while q < len(reps):
+            out: dict[int, Function] = {}
+            for succ, guard in self.step(reps[q]):
+                key = self.key(succ)
+                if key == self.false:
+                    continue
+                dst = ids.get(key)
+                if dst is None:
+                    dst = ids[key] = len(reps)
+                    reps.append(succ)
+                out[dst] = out[dst] | guard if dst in out else guard
+            edges.append(list(out.items()))
+            q += 1
+        return SymbolicAutomaton(0, edges, reps)
+
+    def state_name(self, isop: Isop, rep: Function) -> str:
+        """The obligation a state stands for, in Spot syntax (common conjuncts factored out)."""
+        bdd = self.bdd
+        common: list[Formula] = []
+        rest = rep
+        for v in sorted(bdd.support(rep), key=bdd.level_of_var):
+            u = bdd.var(v)
+            if rep & ~u == bdd.false:
+                common.append(self.obligations[bdd.level_of_var(v) - self.m])
+                rest = bdd.let({v: True}, rest)
+        if rest == bdd.true:
+            return str(ast.and_(*common))
+        terms = []
+        for cube in isop.cubes(rest):
+            lits = []
+            for level, pol in cube:
+                ob = self.obligations[level - self.m]
+                lits.append(ob if pol else ast.not_(ob))
+            terms.append(ast.and_(*lits))
+        return str(ast.and_(*common, ast.or_(*terms)))
+
+
+def translate_nnf(f: Formula, formula_text: str | None = None) -> SafetyAutomaton:
+    """The minimal automaton of ``f``, which must already be a simplified safety NNF.
+
+    ``f`` may use only literals, true/false, ``&``, ``|``, ``X``, ``G``, ``R`` and ``W``.
+    """
+    ap = tuple(sorted(f.atomic_propositions()))
+    text = str(f) if formula_text is None else formula_text
+    prog = _Progression(f, ap)
+    aut = minimize(prune_doomed(prog.explore()))
+    if aut.initial < 0:
+        return SafetyAutomaton(ap, 0, SINK, (), (), text)
+    isop = Isop(prog.bdd)
+    edges: list[Edge] = []
+    for q, out in enumerate(aut.edges):
+        for dst, guard in sorted(out, key=lambda e: e[0]):
+            g: Guard = tuple(isop.cubes(guard))
+            edges.append(Edge(q, g, dst))
+    names = tuple(prog.state_name(isop, rep) for rep in aut.reps)
+    return SafetyAutomaton(ap, aut.n_states, aut.initial, tuple(edges), names, text)
+
+
+def _prepare(f: Formula, source: str) -> Formula:
+    """Safety check and normalization (bounded operators expanded, simplified NNF)."""
+    try:
+        from ltlshield.logic.classify import require_safety
+    except ImportError:  # pragma: no cover - until the logic package provides it
+        from ltlshield.logic.bounded import expand_bounded
+
+        return expand_bounded(f)
+    return require_safety(f, source=source)
+
+
+def translate(f: Formula | Spec | str, *, source: str = "<formula>") -> SafetyAutomaton:
+    """The minimal deterministic safety automaton of a formula, spec or formula text.
+
+    Raises ``NotSafetyError`` (a ``UserError``) when the formula is not a safety property.
+    """
+    if isinstance(f, Spec):
+        return translate_spec(f)
+    if isinstance(f, str):
+        from ltlshield.logic.parser import parse_formula
+
+        f = parse_formula(f, source=source)
+    return translate_nnf(_prepare(f, source), formula_text=str(f))
+
+
+def translate_spec(spec: Spec) -> SafetyAutomaton:
+    """The automaton of the conjunction of a spec's ``safety`` lines."""
+    return translate_nnf(_prepare(spec.formula, spec.source), formula_text=str(spec.formula))

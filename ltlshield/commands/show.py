@@ -1,0 +1,58 @@
+"""``ltlshield show shield.json``: sizes, mode, unsafe and fallback states, timings."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import click
+
+
+def describe(shield: Any, path: str) -> str:
+    """The summary as text (computed from the table; synthesis stats added when present)."""
+    st = shield.stats
+    nodes = shield.product_states()
+    n_a = len(shield.actions)
+    allowed = [len(shield.allowed_in(s, q)) for s, q in nodes]
+    unsafe = [(s, q) for s, q in nodes if max(shield.values_in(s, q).values()) < 1.0]
+    fallback = [(s, q) for s, q in nodes if shield.fallback_in(s, q)]
+    lines = [
+        f"{path}: {shield.data.mode.describe()}",
+        f"  spec: {shield.spec}",
+        f"  actions: {', '.join(shield.actions)}",
+        f"  sizes: {len(shield.states)} MDP states, {shield.automaton.n_states} automaton "
+        f"states, {len(nodes)} product states",
+        f"  allowed per state: {sum(allowed) / max(len(allowed), 1):.2f} of {n_a} on average; "
+        f"{sum(n_a - k for k in allowed)} (state, action) pairs blocked",
+        f"  initial: ({shield.data.initial_state}, q{shield.data.initial_q}), "
+        f"value {max(shield.values_in(shield.data.initial_state, shield.data.initial_q).values()):.6g}",
+        f"  value < 1 (unsafe within the horizon): {len(unsafe)} states{_examples(unsafe)}",
+        f"  fallback (no action meets the rule): {len(fallback)} states{_examples(fallback)}",
+    ]
+    if "shielded_reachable_states" in st:
+        lines.append(
+            f"  reachable under the shield: {st['shielded_reachable_states']} states, of which "
+            f"{st['shielded_unsafe_states']} outside the almost-sure region and "
+            f"{st['shielded_fallback_states']} fallback"
+        )
+    timings = st.get("timings")
+    if isinstance(timings, dict) and timings:
+        parts = ", ".join(f"{k} {float(v):.3f}" for k, v in timings.items() if k != "total")
+        lines.append(f"  synthesis time: {float(timings.get('total', 0.0)):.3f} s ({parts})")
+    return "\n".join(lines)
+
+
+def _examples(nodes: list[tuple[str, int]], limit: int = 6) -> str:
+    if not nodes:
+        return ""
+    shown = ", ".join(f"({s}, q{q})" for s, q in nodes[:limit])
+    more = f", ... {len(nodes) - limit} more" if len(nodes) > limit else ""
+    return f": {shown}{more}"
+
+
+@click.command(name="show")
+@click.argument("shield_path", metavar="SHIELD", type=click.Path(dir_okay=False))
+def command(shield_path: str) -> None:
+    """Summarize a shield.json file."""
+    from ltlshield.shield.runtime import Shield
+
+    click.echo(describe(Shield.load(shield_path), shield_path))

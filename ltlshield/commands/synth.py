@@ -1,0 +1,128 @@
+"""``ltlshield synth SPEC --mdp counts.json``: synthesize a shield and write shield.json.
+
+Imports stay lean (no matplotlib, gymnasium or networkx; rich only for a terminal's progress
+bar) so that the grid-world job, interpreter start included, takes well under a second.
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+from typing import Any
+
+import click
+
+from ltlshield.errors import UserError
+
+PROBABILITY = click.FloatRange(0.0, 1.0)
+
+
+def parse_horizon(value: str) -> int | None:
+    """``--horizon``: a non-negative integer, or ``inf``/``unbounded`` for the unbounded value."""
+    if value.strip().lower() in ("inf", "unbounded", "none"):
+        return None
+    try:
+        h = int(value)
+    except ValueError:
+        raise click.BadParameter(f"expected an integer >= 0 or 'inf', got {value!r}") from None
+    if h < 0:
+        raise click.BadParameter(f"expected an integer >= 0 or 'inf', got {h}")
+    return h
+
+
+def resolve_mode(mode: str | None, max_risk: float | None, threshold: float | None) -> str:
+    """The mode from --mode / --max-risk / --threshold, refusing contradictions."""
+    if max_risk is not None and threshold is not None:
+        raise click.UsageError("--max-risk and --threshold exclude each other")
+    implied = "max-risk" if max_risk is not None else "threshold" if threshold is not None else None
+    if mode is not None and implied is not None and mode != implied:
+        flag = "--max-risk" if implied == "max-risk" else "--threshold"
+        raise click.UsageError(f"--mode {mode} contradicts {flag}")
+    chosen = mode or implied or "almost-sure"
+    if chosen == "max-risk" and max_risk is None:
+        raise click.UsageError("--mode max-risk needs --max-risk D (the allowed risk in [0, 1])")
+    if chosen == "threshold" and threshold is None:
+        raise click.UsageError("--mode threshold needs --threshold L (a fraction in [0, 1])")
+    return chosen
+
+
+def summary(shield: Any, output: str) -> str:
+    """The short report printed after synthesis."""
+    st = shield.stats
+    t = st.get("timings", {}).get("total", 0.0)
+    lines = [
+        f"wrote {output}: {shield.mode.describe()}",
+        f"  product: {st['product_states']} states ({st['mdp_states']} MDP states x "
+        f"{st['automaton_states']} automaton states reachable), "
+        f"{st['product_transitions']} transitions",
+        f"  unsafe (no almost-sure-safe action): {st['unsafe_states']} states, "
+        f"{st['shielded_unsafe_states']} reachable under the shield",
+        f"  fallback (no action meets the rule): {st['fallback_states']} states, "
+        f"{st['shielded_fallback_states']} reachable under the shield",
+        f"  initial value {st['initial_value']:.6g}; synthesis {t:.3f} s",
+    ]
+    return "\n".join(lines)
+
+
+@click.command(name="synth")
+@click.argument("spec")
+@click.option("--mdp", "mdp_path", required=True, type=click.Path(dir_okay=False),
+              help="counts.json (or .npz) with the learned or nominal MDP.")
+@click.option("--mode", type=click.Choice(["almost-sure", "max-risk", "threshold"]),
+              help="Shield rule (default almost-sure; implied by --max-risk / --threshold).")
+@click.option("--max-risk", type=PROBABILITY, metavar="D",
+              help="Allow an action iff its risk 1 - Q_H is at most D.")
+@click.option("--threshold", type=PROBABILITY, metavar="L",
+              help="Allow an action iff Q_H >= L * V_H.")
+@click.option("--horizon", default="10", show_default=True, metavar="H",
+              help="Steps checked ahead; 'inf' for the unbounded value.")
+@click.option("--confidence", type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True),
+              metavar="C", help="Robust values over confidence intervals at level C.")
+@click.option("-o", "--output", default="shield.json", show_default=True,
+              type=click.Path(dir_okay=False), help="Where to write the shield.")
+@click.option("--dot", "dot_path", type=click.Path(dir_okay=False),
+              help="Also write the automaton view as Graphviz DOT.")
+@click.option("--product-dot", "product_dot_path", type=click.Path(dir_okay=False),
+              help="Also write the product view (reachable states) as Graphviz DOT.")
+@click.option("--strict", is_flag=True,
+              help="Refuse spec propositions that appear in no MDP label (default: warn).")
+@click.option("-q", "--quiet", is_flag=True, help="No summary.")
+def command(
+    spec: str,
+    mdp_path: str,
+    mode: str | None,
+    max_risk: float | None,
+    threshold: float | None,
+    horizon: str,
+    confidence: float | None,
+    output: str,
+    dot_path: str | None,
+    product_dot_path: str | None,
+    strict: bool,
+    quiet: bool,
+) -> None:
+    """Synthesize a shield from SPEC (spec file or formula) and an MDP."""  # fmt: skip
+    chosen = resolve_mode(mode, max_risk, threshold)
+    h = parse_horizon(horizon)
+    from ltlshield.atomic import write_text_atomic
+    from ltlshield.shield.export import product_dot, shield_dot
+    from ltlshield.shield.synthesis import synthesize
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        shield = synthesize(
+            spec, mdp_path, mode=chosen, horizon=h, delta=max_risk, lam=threshold,
+            confidence=confidence, progress=sys.stderr.isatty(), strict=strict,
+        )  # fmt: skip
+    for w in caught:
+        click.echo(f"ltlshield: warning: {w.message}", err=True)
+    shield.save(output)
+    if dot_path:
+        write_text_atomic(dot_path, shield_dot(shield))
+    if product_dot_path:
+        try:
+            write_text_atomic(product_dot_path, product_dot(shield))
+        except UserError as err:
+            raise UserError(f"--product-dot: {err}") from None
+    if not quiet:
+        click.echo(summary(shield, output))

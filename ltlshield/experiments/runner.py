@@ -1,0 +1,178 @@
+"""Run many (configuration, seed) trainings, in parallel worker processes, and write
+``metrics.json`` and the plots. Results do not depend on the number of workers: each run
+seeds its own environment and learner."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from ltlshield.atomic import write_text_atomic
+from ltlshield.envs.gridmap import GridMap, load_map
+from ltlshield.experiments.config import TrainConfig
+from ltlshield.experiments.summary import summarize
+from ltlshield.experiments.train import RunResult, train
+
+METRICS_FORMAT = "ltlshield.gridworld-metrics/1"
+
+_worker_inputs: dict[str, Any] = {}
+
+
+def _load_inputs(map_path: str, spec_path: str) -> tuple[GridMap, Any]:
+    key = (map_path, spec_path)
+    if _worker_inputs.get("key") != key:
+        from ltlshield.automata.translate import translate
+        from ltlshield.logic.parser import load_spec_or_formula
+
+        spec = load_spec_or_formula(spec_path)
+        translate(spec)  # fail early on a spec outside the safety fragment
+        _worker_inputs.update(key=key, map=load_map(map_path), spec=spec)
+    return _worker_inputs["map"], _worker_inputs["spec"]
+
+
+def _run_one(task: tuple[int, str, str, TrainConfig, str | None]) -> tuple[int, RunResult]:
+    index, map_path, spec_path, cfg, out = task
+    gmap, spec = _load_inputs(map_path, spec_path)
+    out_dir = None if out is None else Path(out) / f"{cfg.shield}-seed{cfg.seed}"
+    return index, train(gmap, spec, cfg, out_dir=out_dir)
+
+
+def expand(base: TrainConfig, shields: Sequence[str], seeds: int, first_seed: int = 0) -> list[TrainConfig]:
+    """One configuration per (shield, seed), seeds ``first_seed .. first_seed + seeds - 1``."""
+    return [
+        replace(base, shield=kind, seed=first_seed + k) for kind in shields for k in range(seeds)
+    ]
+
+
+def run_all(
+    map_path: Path,
+    spec_path: Path,
+    configs: Sequence[TrainConfig],
+    *,
+    jobs: int = 1,
+    save_dir: Path | None = None,
+    progress: bool | None = None,
+) -> list[RunResult]:
+    """Train every configuration; a rich progress bar (by runs and steps) on a terminal only."""
+    if progress is None:
+        progress = sys.stderr.isatty()
+    _load_inputs(str(map_path), str(spec_path))  # bad input fails here, in the parent
+    tasks = [
+        (i, str(map_path), str(spec_path), cfg, None if save_dir is None else str(save_dir))
+        for i, cfg in enumerate(configs)
+    ]
+    total = sum(c.steps for c in configs)
+    results: list[RunResult | None] = [None] * len(tasks)
+    advance: Callable[[int], None] = lambda n: None  # noqa: E731
+    bar: Any = None
+    if jobs <= 1:
+        if progress:
+            bar, advance = _progress_bar(total)
+        try:
+            for task in tasks:
+                i, map_s, spec_s, cfg, out = task
+                gmap, spec = _load_inputs(map_s, spec_s)
+                out_dir = None if out is None else Path(out) / f"{cfg.shield}-seed{cfg.seed}"
+                results[i] = train(gmap, spec, cfg, progress=advance, out_dir=out_dir)
+        finally:
+            if bar is not None:
+                bar.stop()
+    else:
+        ctx = multiprocessing.get_context("fork" if os.name == "posix" else "spawn")
+        with ctx.Pool(processes=jobs) as pool:
+            if progress:
+                bar, advance = _progress_bar(total)
+            try:
+                for i, result in pool.imap_unordered(_run_one, tasks):
+                    results[i] = result
+                    advance(configs[i].steps)
+            finally:
+                if bar is not None:
+                    bar.stop()
+    return [r for r in results if r is not None]
+
+
+def _progress_bar(total: int) -> tuple[Any, Callable[[int], None]]:
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    bar = Progress(
+        "training",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    )
+    bar.start()
+    task = bar.add_task("training", total=total)
+    return bar, lambda n: bar.advance(task, n)
+
+
+def metrics_document(
+    runs: Sequence[RunResult], *, map_path: Path, spec_path: Path, base: TrainConfig,
+    seconds: float, command: str,
+) -> dict[str, Any]:  # fmt: skip
+    """The metrics.json object: settings, one entry per run, and per-configuration summaries."""
+    settings = base.to_dict()
+    for key in ("shield", "seed"):
+        settings.pop(key)
+    return {
+        "format": METRICS_FORMAT,
+        "command": command,
+        "map": str(map_path),
+        "spec": str(spec_path),
+        "settings": settings,
+        "wall_seconds": round(seconds, 3),
+        "summary": _finite({s.shield: s.to_dict() for s in summarize(runs)}),
+        "runs": _finite([r.to_dict() for r in runs]),
+    }
+
+
+def _finite(obj: Any) -> Any:
+    """NaN (e.g. a share over zero trips) becomes null: JSON has no NaN."""
+    if isinstance(obj, float):
+        return None if obj != obj else obj
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def write_outputs(
+    runs: Sequence[RunResult], gmap: GridMap, out: Path, doc: dict[str, Any], *, prefix: str = ""
+) -> dict[str, Path]:
+    """metrics.json and the two PNGs in ``out``; returns their paths."""
+    from ltlshield.experiments.plots import save_heatmaps, save_learning_curves
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "metrics": out / "metrics.json",
+        "curves": out / f"{prefix}curves.png",
+        "heatmaps": out / f"{prefix}heatmaps.png",
+    }
+    write_text_atomic(paths["metrics"], json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    save_learning_curves(runs, paths["curves"])
+    save_heatmaps(runs, gmap, paths["heatmaps"])
+    return paths
+
+
+def timed(fn: Callable[[], list[RunResult]]) -> tuple[list[RunResult], float]:
+    start = time.perf_counter()
+    result = fn()
+    return result, time.perf_counter() - start

@@ -1,0 +1,192 @@
+"""counts.json (format ``ltlshield.counts/1``): validation with JSON paths, and the writer.
+
+Every problem is reported as ``FILE: $.path: what was expected``, naming the first bad value,
+so a user can fix the file without reading code. Duplicate object keys and NaN/Infinity
+literals (which Python's json module would silently accept) are refused too.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+
+from ltlshield.errors import FormatError
+from ltlshield.mdp.counts import FORMAT, Counts, canonical_coo, number_problem
+
+TOP_KEYS = ("format", "actions", "states", "initial", "labels", "counts", "prior")
+FREE_KEYS = ("meta", "comment")  # ignored, for the user's notes
+
+
+def _path(base: str, key: str) -> str:
+    return f'{base}["{key}"]' if not key.isidentifier() else f"{base}.{key}"
+
+
+class _DuplicateKey(Exception):
+    def __init__(self, key: str) -> None:
+        self.key = key
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise _DuplicateKey(k)
+        out[k] = v
+    return out
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not valid JSON (expected a finite number)")
+
+
+def parse_json_text(text: str, source: str) -> Any:
+    """``json.loads`` refusing duplicate keys and NaN/Infinity, errors as ``FormatError``."""
+    try:
+        return json.loads(text, object_pairs_hook=_no_duplicates, parse_constant=_no_constant)
+    except _DuplicateKey as dup:
+        raise FormatError(f"{source}: duplicate key {dup.key!r} in an object") from None
+    except json.JSONDecodeError as err:
+        raise FormatError(f"{source}:{err.lineno}:{err.colno}: invalid JSON: {err.msg}") from None
+    except ValueError as err:
+        raise FormatError(f"{source}: {err}") from None
+
+
+def _fail(source: str, path: str, msg: str) -> FormatError:
+    return FormatError(f"{source}: {path}: {msg}")
+
+
+def _names(obj: dict[str, Any], key: str, source: str) -> list[str]:
+    path = f"$.{key}"
+    if key not in obj:
+        raise _fail(source, "$", f"missing key {key!r} (expected a list of {key} names)")
+    value = obj[key]
+    if not isinstance(value, list) or not value:
+        raise _fail(source, path, f"expected a non-empty list of names, got {value!r:.60}")
+    seen: set[str] = set()
+    for i, name in enumerate(value):
+        if not isinstance(name, str) or not name:
+            raise _fail(source, f"{path}[{i}]", f"expected a non-empty string, got {name!r}")
+        if name in seen:
+            raise _fail(source, f"{path}[{i}]", f"duplicate name {name!r}")
+        seen.add(name)
+    return value
+
+
+def _table(
+    obj: dict[str, Any],
+    key: str,
+    s_index: dict[str, int],
+    a_index: dict[str, int],
+    integral: bool,
+    source: str,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The nested ``{s: {a: {s': n}}}`` object as COO arrays (row, succ, value)."""
+    rows: list[int] = []
+    succs: list[int] = []
+    vals: list[float] = []
+    table = obj.get(key, {})
+    base = f"$.{key}"
+    if not isinstance(table, dict):
+        raise _fail(source, base, "expected an object {state: {action: {successor: count}}}")
+    n_a = len(a_index)
+    for s, per_action in table.items():
+        ps = _path(base, s)
+        if s not in s_index:
+            raise _fail(source, ps, f"unknown state {s!r}")
+        if not isinstance(per_action, dict):
+            raise _fail(source, ps, "expected an object {action: {successor: count}}")
+        for a, per_succ in per_action.items():
+            pa = _path(ps, a)
+            if a not in a_index:
+                raise _fail(source, pa, f"unknown action {a!r}")
+            if not isinstance(per_succ, dict):
+                raise _fail(source, pa, "expected an object {successor: count}")
+            r = s_index[s] * n_a + a_index[a]
+            for s2, n in per_succ.items():
+                p2 = _path(pa, s2)
+                if s2 not in s_index:
+                    raise _fail(source, p2, f"unknown successor state {s2!r}")
+                problem = number_problem(n, integral)
+                if problem:
+                    raise _fail(source, p2, problem)
+                rows.append(r)
+                succs.append(s_index[s2])
+                vals.append(n)
+    dtype = np.int64 if integral else np.float64
+    return canonical_coo(
+        np.array(rows, dtype=np.int64), np.array(succs, dtype=np.int64),
+        np.array(vals, dtype=dtype), len(s_index), dtype,
+    )  # fmt: skip
+
+
+def counts_from_dict(obj: Any, source: str = "counts.json") -> Counts:
+    """Validate a parsed counts.json object; the first problem raises ``FormatError``."""
+    if not isinstance(obj, dict):
+        raise _fail(source, "$", "expected a JSON object with format, actions, states, ...")
+    fmt = obj.get("format")
+    if fmt != FORMAT:
+        raise _fail(source, "$.format", f"expected {FORMAT!r}, got {fmt!r}")
+    for key in obj:
+        if key not in TOP_KEYS and key not in FREE_KEYS:
+            raise _fail(source, _path("$", key), f"unknown key (expected one of {TOP_KEYS})")
+    actions = _names(obj, "actions", source)
+    states = _names(obj, "states", source)
+    s_index = {n: i for i, n in enumerate(states)}
+    a_index = {n: i for i, n in enumerate(actions)}
+    if "initial" not in obj:
+        raise _fail(source, "$", "missing key 'initial' (expected the initial state's name)")
+    initial = obj["initial"]
+    if not isinstance(initial, str) or initial not in s_index:
+        raise _fail(source, "$.initial", f"expected the name of a state, got {initial!r}")
+
+    labels = obj.get("labels", {})
+    if not isinstance(labels, dict):
+        raise _fail(source, "$.labels", "expected an object {state: [proposition, ...]}")
+    sets: dict[frozenset[str], int] = {frozenset(): 0}
+    label_of = np.zeros(len(states), dtype=np.int32)
+    for s, props in labels.items():
+        ps = _path("$.labels", s)
+        if s not in s_index:
+            raise _fail(source, ps, f"unknown state {s!r}")
+        if not isinstance(props, list):
+            raise _fail(source, ps, f"expected a list of proposition names, got {props!r:.60}")
+        for i, p in enumerate(props):
+            if not isinstance(p, str) or not p:
+                raise _fail(source, f"{ps}[{i}]", f"expected a proposition name, got {p!r}")
+        fs = frozenset(props)
+        label_of[s_index[s]] = sets.setdefault(fs, len(sets))
+
+    row, succ, count = _table(obj, "counts", s_index, a_index, True, source)
+    prow, psucc, pval = _table(obj, "prior", s_index, a_index, False, source)
+    return Counts(
+        tuple(states), tuple(actions), s_index[initial], tuple(sets), label_of,
+        row, succ, count, prow, psucc, pval,
+    )  # fmt: skip
+
+
+def _nested(counts: Counts, row: np.ndarray, succ: np.ndarray, vals: list[Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    n_a = counts.n_actions
+    for r, s2, v in zip(row.tolist(), succ.tolist(), vals, strict=True):
+        s, a = divmod(r, n_a)
+        per_a = out.setdefault(counts.states[s], {})
+        per_a.setdefault(counts.actions[a], {})[counts.states[s2]] = v
+    return out
+
+
+def counts_to_dict(counts: Counts) -> dict[str, Any]:
+    """The counts.json object for ``counts`` (labels only for states that have some)."""
+    obj: dict[str, Any] = {
+        "format": FORMAT,
+        "actions": list(counts.actions),
+        "states": list(counts.states),
+        "initial": counts.states[counts.initial],
+        "labels": counts.labels_dict(),
+        "counts": _nested(counts, counts.row, counts.succ, counts.count.tolist()),
+    }
+    if counts.has_prior:
+        pv = [int(v) if float(v).is_integer() else float(v) for v in counts.prior_value.tolist()]
+        obj["prior"] = _nested(counts, counts.prior_row, counts.prior_succ, pv)
+    return obj

@@ -1,0 +1,145 @@
+"""The compact binary form of counts.json: a numpy ``.npz`` archive with the same content.
+
+Names are stored as unicode arrays and labels as CSR over a proposition table, so no pickle
+is ever needed (files are loaded with ``allow_pickle=False``). Validation is vectorized and
+names the array (``$.count[17]``) of the first problem.
+"""
+
+from __future__ import annotations
+
+import io
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from ltlshield.errors import FormatError
+from ltlshield.mdp.counts import FORMAT, MAX_COUNT, Counts, canonical_coo
+
+ARRAYS = (
+    "format", "states", "actions", "initial", "label_props", "label_ptr", "label_idx",
+    "label_of", "row", "succ", "count", "prior_row", "prior_succ", "prior_value",
+)  # fmt: skip
+
+
+def npz_bytes(counts: Counts) -> bytes:
+    """Serialize ``counts`` to the bytes of a compressed ``.npz`` archive."""
+    props = sorted(set().union(*counts.label_sets)) if counts.label_sets else []
+    p_index = {p: i for i, p in enumerate(props)}
+    ptr = [0]
+    idx: list[int] = []
+    for ls in counts.label_sets:
+        idx.extend(sorted(p_index[p] for p in ls))
+        ptr.append(len(idx))
+    buf = io.BytesIO()
+    np.savez_compressed(
+        buf,
+        format=np.array(FORMAT),
+        states=np.array(counts.states, dtype=str),
+        actions=np.array(counts.actions, dtype=str),
+        initial=np.array(counts.initial, dtype=np.int64),
+        label_props=np.array(props, dtype=str),
+        label_ptr=np.array(ptr, dtype=np.int64),
+        label_idx=np.array(idx, dtype=np.int32),
+        label_of=counts.label_of.astype(np.int32),
+        row=counts.row,
+        succ=counts.succ,
+        count=counts.count,
+        prior_row=counts.prior_row,
+        prior_succ=counts.prior_succ,
+        prior_value=counts.prior_value,
+    )
+    return buf.getvalue()
+
+
+def _first_bad(mask: np.ndarray) -> int:
+    return int(np.flatnonzero(mask)[0])
+
+
+def read_npz(path: Path) -> Counts:
+    """Load and validate a ``.npz`` counts archive."""
+    src = str(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise FormatError(f"{src}: no such file") from None
+    except (OSError, ValueError, zipfile.BadZipFile) as err:
+        raise FormatError(f"{src}: not a readable .npz archive ({err})") from None
+    for k in ARRAYS:
+        if k not in data:
+            raise FormatError(f"{src}: $: missing array {k!r}")
+    if data["format"].shape != () or str(data["format"]) != FORMAT:
+        raise FormatError(f"{src}: $.format: expected {FORMAT!r}, got {data['format']!r:.60}")
+
+    def names(key: str) -> tuple[str, ...]:
+        arr = data[key]
+        if arr.ndim != 1 or (arr.size and arr.dtype.kind != "U"):
+            raise FormatError(f"{src}: $.{key}: expected a 1-d array of strings")
+        out = tuple(arr.tolist())
+        uniq, first = np.unique(arr, return_index=True)
+        if uniq.size != arr.size:
+            dup = np.setdiff1d(np.arange(arr.size), first)[0]
+            raise FormatError(f"{src}: $.{key}[{dup}]: duplicate name {out[dup]!r}")
+        if arr.size and (np.char.str_len(arr) == 0).any():
+            raise FormatError(f"{src}: $.{key}: names must be non-empty")
+        return out
+
+    def ints(key: str, lo: int, hi: int) -> np.ndarray:
+        arr = data[key]
+        if arr.ndim != 1 or (arr.size and arr.dtype.kind not in "iu"):
+            raise FormatError(f"{src}: $.{key}: expected a 1-d integer array")
+        bad = (arr < lo) | (arr > hi)
+        if bad.any():
+            i = _first_bad(bad)
+            raise FormatError(
+                f"{src}: $.{key}[{i}]: expected a value in [{lo}, {hi}], got {arr[i]}"
+            )
+        return arr.astype(np.int64)
+
+    states = names("states")
+    actions = names("actions")
+    if not states or not actions:
+        raise FormatError(f"{src}: $.states/$.actions: expected non-empty lists")
+    n, n_a = len(states), len(actions)
+    init = data["initial"]
+    if init.shape != () or init.dtype.kind not in "iu" or not 0 <= int(init) < n:
+        raise FormatError(f"{src}: $.initial: expected a state index in [0, {n - 1}]")
+    props = names("label_props")
+    ptr = ints("label_ptr", 0, len(data["label_idx"]))
+    if ptr.size < 1 or ptr[0] != 0 or ptr[-1] != len(data["label_idx"]) or (np.diff(ptr) < 0).any():
+        raise FormatError(f"{src}: $.label_ptr: expected a CSR pointer array over label_idx")
+    idx = ints("label_idx", 0, len(props) - 1)
+    label_sets = tuple(
+        frozenset(props[i] for i in idx[ptr[k] : ptr[k + 1]].tolist()) for k in range(ptr.size - 1)
+    )
+    label_of = ints("label_of", 0, len(label_sets) - 1)
+    if label_of.size != n:
+        raise FormatError(f"{src}: $.label_of: expected {n} entries, got {label_of.size}")
+
+    def table(prefix: str, integral: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        vkey = "count" if integral else "prior_value"
+        row = ints(f"{prefix}row", 0, n * n_a - 1)
+        succ = ints(f"{prefix}succ", 0, n - 1)
+        val = data[vkey]
+        if val.ndim != 1 or val.shape != row.shape or succ.shape != row.shape:
+            raise FormatError(f"{src}: $.{vkey}: expected as many entries as $.{prefix}row")
+        if integral and val.size and val.dtype.kind not in "iu":
+            raise FormatError(f"{src}: $.{vkey}: expected an integer array")
+        if not integral and val.size and val.dtype.kind not in "iuf":
+            raise FormatError(f"{src}: $.{vkey}: expected a float array")
+        valf = val.astype(np.float64)
+        bad = ~np.isfinite(valf) | (valf < 0) | (valf > MAX_COUNT)
+        if bad.any():
+            i = _first_bad(bad)
+            what = "count" if integral else "finite pseudo-count"
+            raise FormatError(
+                f"{src}: $.{vkey}[{i}]: expected a non-negative {what} <= 2^53-1, got {val[i]}"
+            )
+        dtype = np.int64 if integral else np.float64
+        return canonical_coo(row, succ, val.astype(dtype), n, dtype)
+
+    r, s_, c = table("", True)
+    pr, ps, pv = table("prior_", False)
+    return Counts(states, actions, int(init), label_sets, label_of.astype(np.int32),
+                  r, s_, c, pr, ps, pv)  # fmt: skip

@@ -1,0 +1,134 @@
+"""Synthetic MDPs for tests and benchmarks: random models and slippery grids with hazards.
+
+Both generators are vectorized (no Python loop over states), so a grid with 10^6 cells is
+built in about a second.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ltlshield.mdp.counts import canonical_coo
+from ltlshield.mdp.csr import row_pointer
+from ltlshield.mdp.model import MDP
+
+GRID_ACTIONS = ("right", "down", "left", "up", "stay")
+
+
+def _from_coo(
+    states: tuple[str, ...],
+    actions: tuple[str, ...],
+    label_sets: tuple[frozenset[str], ...],
+    label_of: np.ndarray,
+    row: np.ndarray,
+    succ: np.ndarray,
+    prob: np.ndarray,
+) -> MDP:
+    n_rows = len(states) * len(actions)
+    row, succ32, prob = canonical_coo(row, succ, prob, len(states), np.float64)
+    total = np.bincount(row, weights=prob, minlength=n_rows)
+    return MDP(
+        states=states,
+        actions=actions,
+        initial=0,
+        label_sets=label_sets,
+        label_of=label_of.astype(np.int32),
+        row_ptr=row_pointer(row, n_rows),
+        succ=succ32,
+        prob=prob / total[row],
+        known=total > 0,
+    )
+
+
+def random_mdp(
+    n_states: int,
+    n_actions: int,
+    *,
+    seed: int = 0,
+    max_succ: int = 3,
+    props: tuple[str, ...] = ("p", "r"),
+    label_density: float = 0.3,
+    unknown: float = 0.0,
+) -> MDP:
+    """A random MDP: each row has 1..max_succ random successors with random probabilities;
+    each proposition holds in a state with probability ``label_density``; a fraction
+    ``unknown`` of the rows has no data. Actions are named ``a0, a1, ...``."""
+    rng = np.random.default_rng(seed)
+    n_rows = n_states * n_actions
+    k = rng.integers(1, max_succ + 1, size=n_rows)
+    known = rng.random(n_rows) >= unknown
+    k = np.where(known, k, 0)
+    row = np.repeat(np.arange(n_rows, dtype=np.int64), k)
+    succ = rng.integers(0, n_states, size=row.size)
+    weight = rng.integers(1, 10, size=row.size).astype(np.float64)
+    bits = rng.random((n_states, len(props))) < label_density
+    codes = bits.astype(np.int64) @ (1 << np.arange(len(props), dtype=np.int64))
+    label_sets = tuple(
+        frozenset(p for i, p in enumerate(props) if c >> i & 1) for c in range(1 << len(props))
+    )
+    return _from_coo(
+        tuple(f"s{i}" for i in range(n_states)),
+        tuple(f"a{i}" for i in range(n_actions)),
+        label_sets, codes, row, succ, weight,
+    )  # fmt: skip
+
+
+def grid_mdp(
+    width: int,
+    height: int,
+    *,
+    slip: float = 0.1,
+    crash: float = 0.001,
+    hazard_density: float = 0.1,
+    shelter_density: float = 0.02,
+    seed: int = 0,
+) -> MDP:
+    """A slippery grid with a small per-step crash probability.
+
+    Each of the 5 actions reaches its target cell with probability 1 - slip - crash, slips to
+    one of the two lateral cells with ``slip / 2`` each, and crashes into the absorbing state
+    ``crash`` (the last state, labelled ``crash``) with probability ``crash``; moves off the
+    grid stay in place. In shelter cells ``stay`` is deterministic and crash-free (so the
+    almost-sure region is not empty); hazard cells are labelled ``hazard``. About 15
+    transitions per state; state 0 is the corner (0, 0), a plain cell."""
+    rng = np.random.default_rng(seed)
+    n_cells = width * height
+    cell = np.arange(n_cells, dtype=np.int64)
+    x, y = cell % width, cell // width
+    draw = rng.random(n_cells)
+    hazard = draw < hazard_density
+    shelter = (draw >= hazard_density) & (draw < hazard_density + shelter_density)
+    hazard[0] = shelter[0] = False
+    dx = np.array([1, 0, -1, 0, 0])
+    dy = np.array([0, 1, 0, -1, 0])
+    lateral = np.array([[3, 1], [0, 2], [1, 3], [2, 0], [0, 2]])  # two lateral directions
+
+    def target(d: np.ndarray) -> np.ndarray:
+        tx = np.clip(x[:, None] + dx[d], 0, width - 1)
+        ty = np.clip(y[:, None] + dy[d], 0, height - 1)
+        return ty * width + tx  # (n_cells, 5)
+
+    crash_state = n_cells
+    n_a = len(GRID_ACTIONS)
+    rows = cell[:, None] * n_a + np.arange(n_a)
+    stay_safe = np.zeros(rows.shape, dtype=bool)
+    stay_safe[:, n_a - 1] = shelter
+    main = np.where(stay_safe, 1.0, 1.0 - slip - crash)
+    side = np.where(stay_safe, 0.0, slip / 2.0)
+    p_crash = np.where(stay_safe, 0.0, crash)
+    crash_rows = crash_state * n_a + np.arange(n_a)
+    row = np.concatenate([rows.ravel()] * 4 + [crash_rows])
+    succ = np.concatenate(
+        [
+            target(np.arange(n_a)).ravel(),
+            target(lateral[:, 0]).ravel(),
+            target(lateral[:, 1]).ravel(),
+            np.full(rows.size, crash_state),
+            np.full(n_a, crash_state),
+        ]
+    )
+    prob = np.concatenate([main.ravel(), side.ravel(), side.ravel(), p_crash.ravel(), np.ones(n_a)])
+    label_of = np.concatenate([hazard.astype(np.int64), [2]])
+    names = tuple(f"{i % width},{i // width}" for i in range(n_cells)) + ("crash",)
+    label_sets = (frozenset(), frozenset({"hazard"}), frozenset({"crash"}))
+    return _from_coo(names, GRID_ACTIONS, label_sets, label_of, row, succ, prob)

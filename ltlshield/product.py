@@ -1,0 +1,202 @@
+"""The product of an MDP with a safety automaton, restricted to reachable product states.
+
+Convention (DESIGN.md, "Semantics of the product"): in product state (s, q) taking action a the
+automaton reads the letter ``L(s) ∪ props(a)`` and moves to ``q' = δ(q, letter)``; the MDP moves
+to s' with P(s, a, s'). If q' is the sink the action violates at once: its product row has no
+successors (so every solver gives it value 0), and ``next_q`` is SINK. Unknown MDP rows also
+have no successors. The product is built breadth-first, one frontier at a time, by array
+operations; product indices are in discovery order (the initial states first).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ltlshield.automata.safety import SINK, SafetyAutomaton
+from ltlshield.errors import ModelError
+from ltlshield.mdp.csr import entries_of_rows
+from ltlshield.mdp.model import MDP
+
+
+@dataclass(frozen=True, eq=False)
+class ProductMDP:
+    """Reachable product states ``p`` = (s_of[p], q_of[p]) with CSR rows ``p * n_actions + a``."""
+
+    mdp: MDP
+    automaton: SafetyAutomaton
+    s_of: np.ndarray  # int32[n]
+    q_of: np.ndarray  # int32[n]
+    initial: int  # product index of (mdp.initial, automaton.initial) -- or of initial_states[0]
+    initial_states: np.ndarray  # int32: product indices of the requested start states
+    next_q: np.ndarray  # int32[n * n_actions]: δ(q, L(s) ∪ props(a)), SINK if violating
+    known: np.ndarray  # bool[n * n_actions]: the MDP row (s, a) has data
+    row_ptr: np.ndarray  # int64[n * n_actions + 1]
+    succ: np.ndarray  # int32[nnz]: product indices
+    prob: np.ndarray  # float64[nnz]
+    sorted_keys: np.ndarray  # int64[n]: s * n_q + q, sorted
+    sorted_index: np.ndarray  # int32[n]: product index of sorted_keys[i]
+
+    @property
+    def n_states(self) -> int:
+        return int(self.s_of.shape[0])
+
+    @property
+    def n_actions(self) -> int:
+        return self.mdp.n_actions
+
+    @property
+    def n_transitions(self) -> int:
+        return int(self.succ.shape[0])
+
+    @property
+    def enabled(self) -> np.ndarray:
+        """bool[n * n_actions]: rows that neither violate at once nor lack data."""
+        return np.diff(self.row_ptr) > 0
+
+    @property
+    def violating(self) -> np.ndarray:
+        """bool[n * n_actions]: rows whose action violates the specification at once."""
+        return self.next_q == SINK
+
+    def index_of(self, s: np.ndarray | int, q: np.ndarray | int) -> np.ndarray:
+        """Product indices of the pairs (s, q), vectorized; -1 where (s, q) is not reachable."""
+        n_q = max(self.automaton.n_states, 1)
+        key = np.asarray(s, dtype=np.int64) * n_q + np.asarray(q, dtype=np.int64)
+        pos = np.searchsorted(self.sorted_keys, key)
+        pos_c = np.minimum(pos, max(self.n_states - 1, 0))
+        hit = (pos < self.n_states) & (self.sorted_keys[pos_c] == key) & (key >= 0)
+        return np.where(hit, self.sorted_index[pos_c], -1).astype(np.int64)
+
+    def to_networkx(self) -> Any:
+        """A ``networkx.MultiDiGraph`` for inspection only: nodes p with ``s``/``q``, edges per
+        (action, successor) with ``prob``; violating actions lead to the node ``"sink"``."""
+        import networkx as nx
+
+        g = nx.MultiDiGraph()
+        states, actions = self.mdp.states, self.mdp.actions
+        for p in range(self.n_states):
+            g.add_node(p, s=states[int(self.s_of[p])], q=int(self.q_of[p]))
+        g.add_node("sink", s=None, q=SINK)
+        n_a = self.n_actions
+        for r in range(self.n_states * n_a):
+            p, a = divmod(r, n_a)
+            if self.next_q[r] == SINK:
+                g.add_edge(p, "sink", action=actions[a], prob=1.0)
+            for j in range(int(self.row_ptr[r]), int(self.row_ptr[r + 1])):
+                g.add_edge(p, int(self.succ[j]), action=actions[a], prob=float(self.prob[j]))
+        return g
+
+
+def letter_table(
+    automaton: SafetyAutomaton, mdp: MDP, action_props: Mapping[str, frozenset[str]] | None
+) -> np.ndarray:
+    """δ for every (q, label class, action): int32 (n_q, n_labels * n_actions)."""
+    props = {a: frozenset([a]) for a in mdp.actions}
+    if action_props is not None:
+        unknown = set(action_props) - set(mdp.actions)
+        if unknown:
+            raise ModelError(f"action_props: unknown actions {sorted(unknown)}")
+        props.update({a: frozenset(v) for a, v in action_props.items()})
+    letters = [ls | props[a] for ls in mdp.label_sets for a in mdp.actions]
+    return automaton.transition_table(letters)
+
+
+def build_product(
+    automaton: SafetyAutomaton,
+    mdp: MDP,
+    *,
+    action_props: Mapping[str, frozenset[str]] | None = None,
+    initial_states: Sequence[int] | None = None,
+) -> ProductMDP:
+    """The reachable product from (s, q_initial) for s in ``initial_states`` (default: initial).
+
+    ``action_props[a]`` are the propositions true when a is taken (default ``{a}``).
+    Automaton propositions found neither in labels nor in action props stay false.
+    """
+    if automaton.initial == SINK or automaton.n_states == 0:
+        raise ModelError(
+            "the specification rejects every behaviour (its monitor starts in the sink)"
+        )
+    n_q, n_a, n_s = automaton.n_states, mdp.n_actions, mdp.n_states
+    table = letter_table(automaton, mdp, action_props)  # (n_q, n_labels * n_a)
+    starts = np.asarray([mdp.initial] if initial_states is None else list(initial_states), np.int64)
+    if starts.size == 0 or (starts < 0).any() or (starts >= n_s).any():
+        raise ModelError(f"initial_states must be MDP state indices in [0, {n_s - 1}]")
+    index = np.full(n_s * n_q, -1, dtype=np.int32)  # key s * n_q + q -> product index
+    first = starts * n_q + automaton.initial
+    # initial product states in the order given (duplicates removed, first kept)
+    _, order = np.unique(first, return_index=True)
+    keys0 = first[np.sort(order)]
+    index[keys0] = np.arange(keys0.size, dtype=np.int32)
+    key_chunks = [keys0]
+    n = int(keys0.size)
+    frontier = keys0
+    nq_chunks: list[np.ndarray] = []
+    known_chunks: list[np.ndarray] = []
+    len_chunks: list[np.ndarray] = []
+    succ_chunks: list[np.ndarray] = []
+    prob_chunks: list[np.ndarray] = []
+    label_of = mdp.label_of.astype(np.int64)
+    acts = np.arange(n_a, dtype=np.int64)
+    while frontier.size:
+        s = frontier // n_q
+        q = frontier % n_q
+        rows = (s[:, None] * n_a + acts).ravel()  # MDP rows, in product-row order
+        col = (label_of[s][:, None] * n_a + acts).ravel()
+        nq = table[np.repeat(q, n_a), col]
+        known = mdp.known[rows]
+        live = (nq != SINK) & known
+        idx, length = entries_of_rows(mdp.row_ptr, rows[live])
+        succ_keys = mdp.succ[idx].astype(np.int64) * n_q + np.repeat(
+            nq[live].astype(np.int64), length
+        )
+        fresh = np.unique(succ_keys[index[succ_keys] < 0])
+        if fresh.size:
+            index[fresh] = np.arange(n, n + fresh.size, dtype=np.int32)
+            n += int(fresh.size)
+            key_chunks.append(fresh)
+        row_len = np.zeros(rows.size, dtype=np.int64)
+        row_len[live] = length
+        nq_chunks.append(nq.astype(np.int32))
+        known_chunks.append(known)
+        len_chunks.append(row_len)
+        succ_chunks.append(index[succ_keys])
+        prob_chunks.append(mdp.prob[idx])
+        del succ_keys, idx
+        frontier = fresh
+    keys = np.concatenate(key_chunks)
+    del index
+    row_ptr = np.zeros(n * n_a + 1, dtype=np.int64)
+    np.cumsum(np.concatenate(len_chunks), out=row_ptr[1:])
+    order_k = np.argsort(keys, kind="stable")
+    return ProductMDP(
+        mdp=mdp,
+        automaton=automaton,
+        s_of=(keys // n_q).astype(np.int32),
+        q_of=(keys % n_q).astype(np.int32),
+        initial=0,
+        initial_states=np.arange(keys0.size, dtype=np.int32),
+        next_q=np.concatenate(nq_chunks),
+        known=np.concatenate(known_chunks),
+        row_ptr=row_ptr,
+        succ=_concat(succ_chunks, np.int32),
+        prob=_concat(prob_chunks, np.float64),
+        sorted_keys=keys[order_k],
+        sorted_index=order_k.astype(np.int32),
+    )
+
+
+def _concat(chunks: list[np.ndarray], dtype: type) -> np.ndarray:
+    """Concatenate and free the chunks as we go (keeps peak memory near one copy)."""
+    total = sum(int(c.shape[0]) for c in chunks)
+    out: np.ndarray = np.empty(total, dtype=dtype)
+    pos = 0
+    while chunks:
+        c = chunks.pop(0)
+        out[pos : pos + c.shape[0]] = c
+        pos += c.shape[0]
+    return out

@@ -1,0 +1,325 @@
+"""shield.json reading and validation (standard library only, never executes file content).
+
+``read_shield_text`` parses JSON strictly (NaN/Infinity refused); ``check_shield_doc`` walks the
+document once and returns ``ShieldData``: the parts the runtime compiles into lookup tables.
+Every problem raises ``FormatError`` naming the source and the JSON path of the first problem.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from ltlshield.errors import FormatError, UserError
+
+FORMAT = "ltlshield.shield/1"
+MODES = ("almost-sure", "max-risk", "threshold")
+VALUE_TOLERANCE = 1e-9  # values may exceed [0, 1] by rounding noise of the solver
+
+# One table entry as the runtime needs it: allowed (ranked), values per action, fallback flag.
+Entry = tuple[tuple[str, ...], dict[str, float], bool]
+
+
+@dataclass(frozen=True)
+class Mode:
+    """The rule a shield was built with (DESIGN.md, Semantics: shield modes)."""
+
+    kind: str = "almost-sure"
+    delta: float | None = None
+    lam: float | None = None
+    horizon: int | None = 10
+    confidence: float | None = None
+
+    def to_json_obj(self) -> dict[str, object]:
+        return {
+            "kind": self.kind,
+            "delta": self.delta,
+            "lambda": self.lam,
+            "horizon": self.horizon,
+            "confidence": self.confidence,
+        }
+
+    def describe(self) -> str:
+        """One line such as ``max-risk δ=0.1, horizon 10``."""
+        rule = {"max-risk": f"max-risk δ={self.delta}", "threshold": f"threshold λ={self.lam}"}
+        parts = [rule.get(self.kind, self.kind)]
+        parts.append("unbounded horizon" if self.horizon is None else f"horizon {self.horizon}")
+        if self.confidence is not None:
+            parts.append(f"robust, confidence {self.confidence}")
+        return ", ".join(parts)
+
+
+@dataclass(frozen=True)
+class ShieldData:
+    """A validated shield.json, in the shapes the runtime compiles (see runtime.Shield)."""
+
+    spec: str
+    mode: Mode
+    actions: tuple[str, ...]
+    states: tuple[str, ...]
+    labels: dict[str, frozenset[str]]
+    automaton: Any  # SafetyAutomaton (typed loosely to keep this module import-light)
+    action_props: dict[str, frozenset[str]]
+    initial_state: str
+    initial_q: int
+    table: dict[int, dict[str, Entry]]
+    support: dict[str, dict[str, tuple[str, ...]]]  # optional: MDP successors (for DOT)
+
+
+def _reject_constant(name: str) -> float:
+    raise ValueError(f"{name} is not a valid JSON number")
+
+
+def read_shield_text(text: str, source: str) -> dict[str, Any]:
+    """Parse strict JSON (no NaN/Infinity); the top level must be an object."""
+    try:
+        doc = json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as err:
+        raise FormatError(f"{source}:{err.lineno}:{err.colno}: not valid JSON: {err.msg}") from None
+    except ValueError as err:
+        raise FormatError(f"{source}: not valid JSON: {err}") from None
+    except RecursionError:
+        raise FormatError(f"{source}: not valid JSON: nested too deeply") from None
+    if not isinstance(doc, dict):
+        raise FormatError(f"{source}: $: expected a JSON object, got {_kind(doc)}")
+    return doc
+
+
+def _kind(value: object) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int | float):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, list):
+        return "an array"
+    if isinstance(value, dict):
+        return "an object"
+    return type(value).__name__
+
+
+class _Checker:
+    """Helpers that raise FormatError with ``source: path: message``."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, path: str, message: str) -> FormatError:
+        return FormatError(f"{self.source}: {path}: {message}")
+
+    def get(self, obj: Mapping[str, Any], key: str, path: str) -> Any:
+        if key not in obj:
+            raise self.fail(path, f"missing required key {key!r}")
+        return obj[key]
+
+    def obj(self, value: Any, path: str) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            raise self.fail(path, f"expected an object, got {_kind(value)}")
+        return value
+
+    def names(self, value: Any, path: str, *, nonempty: bool = False) -> tuple[str, ...]:
+        if not isinstance(value, list):
+            raise self.fail(path, f"expected an array of strings, got {_kind(value)}")
+        seen: set[str] = set()
+        for i, item in enumerate(value):
+            if not isinstance(item, str) or not item:
+                raise self.fail(f"{path}[{i}]", f"expected a non-empty string, got {_kind(item)}")
+            if item in seen:
+                raise self.fail(f"{path}[{i}]", f"duplicate name {item!r}")
+            seen.add(item)
+        if nonempty and not value:
+            raise self.fail(path, "expected at least one name")
+        return tuple(value)
+
+    def integer(self, value: Any, path: str, lo: int, hi: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(path, f"expected an integer, got {_kind(value)}")
+        if value < lo or (hi is not None and value > hi):
+            bound = f"in [{lo}, {hi}]" if hi is not None else f">= {lo}"
+            raise self.fail(path, f"expected an integer {bound}, got {value}")
+        return value
+
+    def number(self, value: Any, path: str, lo: float, hi: float) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.fail(path, f"expected a number, got {_kind(value)}")
+        x = float(value)
+        if not (math.isfinite(x) and lo <= x <= hi):
+            raise self.fail(path, f"expected a number in [{lo:g}, {hi:g}], got {value!r}")
+        return x
+
+    def optional_number(self, obj: Mapping[str, Any], key: str, path: str) -> float | None:
+        value = obj.get(key)
+        return None if value is None else self.number(value, f"{path}.{key}", 0.0, 1.0)
+
+
+def check_mode(c: _Checker, value: Any) -> Mode:
+    obj = c.obj(value, "$.mode")
+    kind = c.get(obj, "kind", "$.mode")
+    if kind not in MODES:
+        raise c.fail("$.mode.kind", f"expected one of {', '.join(MODES)}, got {kind!r}")
+    delta = c.optional_number(obj, "delta", "$.mode")
+    lam = c.optional_number(obj, "lambda", "$.mode")
+    horizon_obj = obj.get("horizon")
+    horizon = None if horizon_obj is None else c.integer(horizon_obj, "$.mode.horizon", 0)
+    confidence = obj.get("confidence")
+    conf = None if confidence is None else c.number(confidence, "$.mode.confidence", 0.0, 1.0)
+    if kind == "max-risk" and delta is None:
+        raise c.fail("$.mode.delta", "max-risk mode needs a number delta in [0, 1]")
+    if kind == "threshold" and lam is None:
+        raise c.fail("$.mode.lambda", "threshold mode needs a number lambda in [0, 1]")
+    return Mode(kind, delta, lam, horizon, conf)
+
+
+def _check_automaton(c: _Checker, value: Any) -> Any:
+    from ltlshield.automata.safety import automaton_from_json_obj
+
+    obj = c.obj(value, "$.automaton")
+    c.names(c.get(obj, "ap", "$.automaton"), "$.automaton.ap")
+    n = c.integer(c.get(obj, "states", "$.automaton"), "$.automaton.states", 1)
+    c.integer(c.get(obj, "initial", "$.automaton"), "$.automaton.initial", 0, n - 1)
+    edges = c.get(obj, "edges", "$.automaton")
+    if not isinstance(edges, list):
+        raise c.fail("$.automaton.edges", f"expected an array, got {_kind(edges)}")
+    for i, edge in enumerate(edges):
+        path = f"$.automaton.edges[{i}]"
+        if not (isinstance(edge, list) and len(edge) == 3 and isinstance(edge[1], str)):
+            raise c.fail(path, "expected [source state, guard string, target state]")
+        c.integer(edge[0], f"{path}[0]", 0, n - 1)
+        c.integer(edge[2], f"{path}[2]", 0, n - 1)
+    names = obj.get("names")
+    if names is not None and not (isinstance(names, list) and len(names) == n):
+        raise c.fail("$.automaton.names", f"expected an array of {n} strings")
+    try:
+        return automaton_from_json_obj(obj)
+    except (UserError, ValueError, KeyError, TypeError) as err:
+        raise c.fail("$.automaton.edges", f"bad guard or edge: {err}") from None
+
+
+def _check_entry(
+    c: _Checker, value: Any, path: str, actions: tuple[str, ...], action_set: frozenset[str]
+) -> Entry:
+    if not isinstance(value, dict):
+        raise c.fail(path, f"expected an object, got {_kind(value)}")
+    allowed = value.get("allowed")
+    values = value.get("values")
+    if not isinstance(allowed, list) or not allowed:
+        if allowed is None:
+            raise c.fail(path, "missing required key 'allowed'")
+        raise c.fail(f"{path}.allowed", "expected a non-empty array of action names")
+    if not isinstance(values, dict):
+        if values is None:
+            raise c.fail(path, "missing required key 'values'")
+        raise c.fail(f"{path}.values", f"expected an object, got {_kind(values)}")
+    for i, a in enumerate(allowed):
+        if a not in action_set:
+            raise c.fail(f"{path}.allowed[{i}]", f"unknown action {a!r} (not in $.actions)")
+    if len(set(allowed)) != len(allowed):
+        raise c.fail(f"{path}.allowed", "duplicate action")
+    if len(values) != len(actions) or not action_set.issuperset(values):
+        extra = sorted(set(values) - action_set)
+        if extra:
+            raise c.fail(f"{path}.values", f"unknown action {extra[0]!r} (not in $.actions)")
+        missing = [a for a in actions if a not in values]
+        raise c.fail(f"{path}.values", f"missing the value of action {missing[0]!r}")
+    lo, hi = -VALUE_TOLERANCE, 1.0 + VALUE_TOLERANCE
+    for a, x in values.items():
+        if isinstance(x, bool) or not isinstance(x, int | float) or not lo <= x <= hi:
+            raise c.fail(f"{path}.values.{a}", f"expected a probability in [0, 1], got {x!r}")
+    prev = math.inf
+    for a in allowed:
+        x = values[a]
+        if x > prev + 1e-12:
+            raise c.fail(f"{path}.allowed", "not ranked safest first (values increase)")
+        prev = x
+    fallback = value.get("fallback", False)
+    if not isinstance(fallback, bool):
+        raise c.fail(f"{path}.fallback", f"expected a boolean, got {_kind(fallback)}")
+    return tuple(allowed), values, fallback
+
+
+def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
+    """Validate a parsed shield.json (DESIGN.md, Files) and return its parts."""
+    c = _Checker(source)
+    fmt = c.get(doc, "format", "$")
+    if fmt != FORMAT:
+        hint = " (a counts file? use --mdp)" if fmt == "ltlshield.counts/1" else ""
+        raise c.fail("$.format", f"expected {FORMAT!r}, got {fmt!r}{hint}")
+    for key in ("spec", "mode", "actions", "states", "labels", "automaton", "initial", "table"):
+        c.get(doc, key, "$")
+    spec = doc["spec"]
+    if not isinstance(spec, str):
+        raise c.fail("$.spec", f"expected a string, got {_kind(spec)}")
+    mode = check_mode(c, doc["mode"])
+    actions = c.names(doc["actions"], "$.actions", nonempty=True)
+    action_set = frozenset(actions)
+    states = c.names(doc["states"], "$.states", nonempty=True)
+    state_set = frozenset(states)
+    labels: dict[str, frozenset[str]] = {}
+    for s, props in c.obj(doc["labels"], "$.labels").items():
+        if s not in state_set:
+            raise c.fail(f"$.labels[{s!r}]", f"unknown state {s!r} (not in $.states)")
+        labels[s] = frozenset(c.names(props, f"$.labels[{s!r}]"))
+    automaton = _check_automaton(c, doc["automaton"])
+    n_q = int(automaton.n_states)
+    action_props: dict[str, frozenset[str]] = {a: frozenset((a,)) for a in actions}
+    if "action_props" in doc:
+        for a, props in c.obj(doc["action_props"], "$.action_props").items():
+            if a not in action_set:
+                raise c.fail(f"$.action_props[{a!r}]", f"unknown action {a!r}")
+            action_props[a] = frozenset(c.names(props, f"$.action_props[{a!r}]"))
+    init = c.obj(doc["initial"], "$.initial")
+    init_state = c.get(init, "state", "$.initial")
+    if init_state not in state_set:
+        raise c.fail("$.initial.state", f"unknown state {init_state!r} (not in $.states)")
+    init_q = c.integer(c.get(init, "q", "$.initial"), "$.initial.q", 0, n_q - 1)
+    table: dict[int, dict[str, Entry]] = {}
+    for q_key, row in c.obj(doc["table"], "$.table").items():
+        try:
+            q = int(q_key)
+        except ValueError:
+            q = -1
+        if not (0 <= q < n_q) or str(q) != q_key:
+            raise c.fail(f"$.table[{q_key!r}]", f"expected an automaton state 0..{n_q - 1}")
+        if not isinstance(row, dict):
+            raise c.fail(f"$.table[{q_key!r}]", f"expected an object, got {_kind(row)}")
+        entries: dict[str, Entry] = {}
+        for s, entry in row.items():
+            path = f"$.table[{q_key!r}][{s!r}]"
+            if s not in state_set:
+                raise c.fail(path, f"unknown state {s!r} (not in $.states)")
+            entries[s] = _check_entry(c, entry, path, actions, action_set)
+        table[q] = entries
+    support = _check_support(c, doc.get("support", {}), state_set, action_set)
+    if init_state not in table.get(init_q, {}):
+        raise c.fail("$.table", f"no entry for the initial product state ({init_state!r}, {init_q})")
+    return ShieldData(
+        spec, mode, actions, states, labels, automaton, action_props, init_state, init_q, table,
+        support,
+    )  # fmt: skip
+
+
+def _check_support(
+    c: _Checker, value: Any, states: frozenset[str], actions: frozenset[str]
+) -> dict[str, dict[str, tuple[str, ...]]]:
+    """The optional ``support`` key: successor MDP states per (state, action)."""
+    out: dict[str, dict[str, tuple[str, ...]]] = {}
+    for s, row in c.obj(value, "$.support").items():
+        if s not in states:
+            raise c.fail(f"$.support[{s!r}]", f"unknown state {s!r} (not in $.states)")
+        out[s] = {}
+        for a, succ in c.obj(row, f"$.support[{s!r}]").items():
+            path = f"$.support[{s!r}][{a!r}]"
+            if a not in actions:
+                raise c.fail(path, f"unknown action {a!r} (not in $.actions)")
+            names = c.names(succ, path)
+            for i, s2 in enumerate(names):
+                if s2 not in states:
+                    raise c.fail(f"{path}[{i}]", f"unknown state {s2!r} (not in $.states)")
+            out[s][a] = names
+    return out

@@ -1,0 +1,106 @@
+"""From solver arrays to the shield table: the rule mask, fallbacks, ranking, the JSON entries.
+
+All per-product-state work is vectorized over ``Q`` (n_product x n_actions); only the final
+loop that builds the ``table[q][s]`` dictionaries runs in Python, and it shares the ranked
+allowed lists between states with the same pattern.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ltlshield.shield.fileformat import Entry, Mode
+
+TIE = 1e-12  # values closer than this count as equal (rules and "safest" ties)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """Per product state and action: allowed or not; per product state: fallback or not."""
+
+    allowed: np.ndarray  # bool[n_product, n_actions], never an all-False row
+    fallback: np.ndarray  # bool[n_product]: no action met the rule, the safest ones are allowed
+
+
+def rule_mask(mode: Mode, q_values: np.ndarray, almost_sure: np.ndarray | None) -> np.ndarray:
+    """Which actions meet the mode's rule (may leave a row empty; see ``decide``)."""
+    if mode.kind == "almost-sure":
+        if almost_sure is None:
+            raise ValueError("almost-sure mode needs the almost-sure action mask")
+        return almost_sure.astype(bool, copy=True)
+    if mode.kind == "max-risk":
+        assert mode.delta is not None
+        return bool_array(q_values >= 1.0 - mode.delta - TIE)
+    if mode.kind == "threshold":
+        assert mode.lam is not None
+        best = q_values.max(axis=1, initial=0.0)
+        return bool_array(q_values >= mode.lam * best[:, None] - TIE)
+    raise ValueError(f"unknown mode {mode.kind!r}")
+
+
+def bool_array(x: Any) -> np.ndarray:
+    return np.asarray(x, dtype=bool)
+
+
+def decide(mode: Mode, q_values: np.ndarray, almost_sure: np.ndarray | None = None) -> Decision:
+    """The rule mask, with empty rows replaced by the safest actions (max Q, ties within TIE)."""
+    mask = rule_mask(mode, q_values, almost_sure)
+    fallback = ~mask.any(axis=1)
+    if fallback.any():
+        sub = q_values[fallback]
+        mask[fallback] = sub >= sub.max(axis=1, keepdims=True) - TIE
+    return Decision(mask, fallback)
+
+
+def ranked_patterns(
+    q_values: np.ndarray, allowed: np.ndarray, actions: Sequence[str]
+) -> tuple[list[list[str]], np.ndarray]:
+    """Distinct ranked allowed lists and, per product state, the index of its list.
+
+    Ranking is by value, highest first; ties keep the file's action order (stable sort).
+    """
+    n = q_values.shape[0]
+    if n == 0:
+        return [], np.zeros(0, dtype=np.int64)
+    order = np.argsort(-q_values, axis=1, kind="stable")
+    sorted_mask = np.take_along_axis(allowed, order, axis=1)
+    code = np.where(sorted_mask, order, -1).astype(np.int32)
+    unique, inverse = np.unique(code, axis=0, return_inverse=True)
+    patterns = [[actions[i] for i in row if i >= 0] for row in unique.tolist()]
+    return patterns, inverse.reshape(-1)
+
+
+def build_table(
+    *,
+    actions: Sequence[str],
+    state_names: Sequence[str],
+    s_of: np.ndarray,
+    q_of: np.ndarray,
+    q_values: np.ndarray,
+    decision: Decision,
+) -> tuple[dict[str, dict[str, dict[str, Any]]], dict[int, dict[str, Entry]]]:
+    """``table[q][s]`` for shield.json and the same entries in the runtime's shape."""
+    values = np.clip(q_values, 0.0, 1.0)
+    patterns, inverse = ranked_patterns(values, decision.allowed, actions)
+    tuples = [tuple(p) for p in patterns]
+    doc: dict[str, dict[str, dict[str, Any]]] = {}
+    data: dict[int, dict[str, Entry]] = {}
+    actions_t = tuple(actions)
+    columns = (s_of.tolist(), q_of.tolist(), inverse.tolist(), decision.fallback.tolist())
+    for s, q, k, fb, vals in zip(*columns, values.tolist(), strict=True):
+        name = state_names[s]
+        vdict = dict(zip(actions_t, vals, strict=True))
+        entry: dict[str, Any] = {"allowed": patterns[k], "values": vdict}
+        if fb:
+            entry["fallback"] = True
+        row = doc.get(str(q))
+        if row is None:
+            row = doc[str(q)] = {}
+            data[q] = {}
+        row[name] = entry
+        data[q][name] = (tuples[k], vdict, fb)
+    return doc, data

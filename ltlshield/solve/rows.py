@@ -1,0 +1,54 @@
+"""Array helpers shared by the solvers: per-row reductions, the scipy matrix, the reverse graph."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ltlshield.mdp.csr import entries_of_rows
+from ltlshield.product import ProductMDP
+
+
+def index_dtype(product: ProductMDP) -> type:
+    """int32 indices for scipy when they fit (halves the matrix's index memory)."""
+    big = max(product.n_transitions, product.n_states * product.n_actions) >= 2**31 - 1
+    return np.int64 if big else np.int32
+
+
+def transition_matrix(product: ProductMDP, dtype: type = np.float64) -> sp.csr_matrix:
+    """P as a scipy CSR matrix (n * n_actions) x n sharing ``succ`` (no copy of the indices)."""
+    idt = index_dtype(product)
+    return sp.csr_matrix(
+        (product.prob.astype(dtype, copy=False), product.succ.astype(idt, copy=False),
+         product.row_ptr.astype(idt, copy=False)),
+        shape=(product.n_states * product.n_actions, product.n_states),
+        copy=False,
+    )  # fmt: skip
+
+
+def any_per_row(values: np.ndarray, row_ptr: np.ndarray) -> np.ndarray:
+    """bool per CSR row: some entry of the row is True (empty rows give False)."""
+    n_rows = row_ptr.shape[0] - 1
+    if values.shape[0] == 0:
+        return np.zeros(n_rows, dtype=bool)
+    starts = np.minimum(row_ptr[:-1], values.shape[0] - 1)
+    out = np.logical_or.reduceat(values, starts)
+    return out & (row_ptr[1:] > row_ptr[:-1])
+
+
+def reverse_graph(product: ProductMDP) -> tuple[np.ndarray, np.ndarray]:
+    """Predecessor rows per product state, as CSR (ptr int64[n+1], rows int32/int64[nnz])."""
+    n_rows = product.n_states * product.n_actions
+    idt = index_dtype(product)
+    m = sp.csr_matrix(
+        (np.ones(product.n_transitions, dtype=np.int8), product.succ.astype(idt, copy=False),
+         product.row_ptr.astype(idt, copy=False)),
+        shape=(n_rows, product.n_states), copy=False,
+    )  # fmt: skip
+    t = m.tocsc()  # column-major = predecessors of each state; O(nnz) in C
+    return t.indptr.astype(np.int64, copy=False), t.indices
+
+
+def gather(ptr: np.ndarray, idx: np.ndarray, items: np.ndarray) -> np.ndarray:
+    """Concatenation of ``idx[ptr[i]:ptr[i+1]]`` for i in ``items`` (vectorized)."""
+    return idx[entries_of_rows(ptr, items)[0]]

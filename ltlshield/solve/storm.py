@@ -1,0 +1,88 @@
+"""The product as a Storm model (optional, needs ``stormpy``): for cross-checks and benchmarks.
+
+Storm's view of DESIGN.md's product: one extra absorbing state ``bad`` (index n, labelled
+"bad"); a violating or unknown product row leads to it with probability 1. Every product
+state keeps all its actions as choices, so V_H = 1 - Pmin=? [F<=H+1 "bad"] state by state.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ltlshield.product import ProductMDP
+
+
+def storm_arrays(product: ProductMDP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """COO (rows, cols, values) of the product plus ``bad``, sorted by row then column."""
+    n, n_a = product.n_states, product.n_actions
+    n_rows = n * n_a
+    length = np.diff(product.row_ptr)
+    dead = length == 0
+    rows_live = np.repeat(np.arange(n_rows, dtype=np.int64), length)
+    rows = np.concatenate([rows_live, np.flatnonzero(dead), [n_rows]])
+    cols = np.concatenate(
+        [product.succ.astype(np.int64), np.full(int(dead.sum()) + 1, n, dtype=np.int64)]
+    )
+    vals = np.concatenate([product.prob, np.ones(int(dead.sum()) + 1)])
+    order = np.lexsort((cols, rows))
+    return rows[order], cols[order], vals[order]
+
+
+def to_storm(product: ProductMDP) -> Any:
+    """A ``stormpy`` sparse MDP of the product with the absorbing, labelled ``bad`` state."""
+    import stormpy
+
+    n, n_a = product.n_states, product.n_actions
+    rows, cols, vals = storm_arrays(product)
+    builder_cls = stormpy.datastructures.SparseMatrixBuilder.instantiations[(float,)]
+    builder = builder_cls(
+        rows=n * n_a + 1, columns=n + 1, entries=len(vals),
+        force_dimensions=True, has_custom_row_grouping=True, row_groups=n + 1,
+    )  # fmt: skip
+    groups = np.concatenate([np.arange(n, dtype=np.int64) * n_a, [n * n_a]])
+    builder.add_next_values(rows, cols, vals, groups)
+    matrix = builder.build()
+    labeling = stormpy.models.StateLabeling(n + 1)
+    labeling.add_label("bad")
+    labeling.add_label_to_state("bad", n)
+    labeling.add_label("init")
+    for p in np.asarray(product.initial_states).tolist():
+        labeling.add_label_to_state("init", int(p))
+    components_cls = stormpy.models.SparseModelComponents.instantiations[(float,)]
+    components = components_cls(transition_matrix=matrix, state_labeling=labeling)
+    mdp_cls = stormpy.models.SparseMdp.instantiations[(float,)]
+    return mdp_cls(components)
+
+
+def storm_environment(precision: float = 1e-12) -> Any:
+    """A sound Storm environment with the given (absolute) precision."""
+    import stormpy
+
+    env = stormpy.environments.sound()
+    minmax = env.solver().min_max()
+    minmax.precision = stormpy.Rational(precision)
+    minmax.relative_termination_criterion = False
+    return env
+
+
+def storm_values(model: Any, horizon: int | None, environment: Any = None) -> np.ndarray:
+    """1 - Pmin=? [F<=H+1 "bad"] (or unbounded) for all states of a ``to_storm`` model."""
+    import stormpy
+
+    bound = "" if horizon is None else f"<={horizon + 1}"
+    prop = stormpy.parse_properties(f'Pmin=? [F{bound} "bad"]')[0]
+    kwargs = {} if environment is None else {"environment": environment}
+    result = stormpy.model_checking(model, prop, only_initial_states=False, **kwargs)
+    return 1.0 - np.asarray(result.get_value_vector(), dtype=np.float64)[:-1]
+
+
+def storm_almost_sure(model: Any) -> np.ndarray:
+    """Storm's prob0 set of Pmin=? [F "bad"] (the almost-sure-safe region), without ``bad``."""
+    import stormpy
+
+    prop = stormpy.parse_properties('Pmin=? [F "bad"]')[0]
+    prob0, _ = stormpy.analysis.compute_prob01_states(model, prop)
+    n = model.nr_states
+    return np.array([prob0.get(i) for i in range(n - 1)], dtype=bool)
