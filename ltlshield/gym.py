@@ -59,7 +59,9 @@ class ShieldWrapper(gym.Wrapper[Any, Any, Any, Any]):
 
     def _mask(self) -> np.ndarray:
         allowed = set(self.shield.allowed())
-        return np.fromiter((a in allowed for a in self.action_names), dtype=bool, count=len(self.action_names))
+        return np.fromiter(
+            (a in allowed for a in self.action_names), dtype=bool, count=len(self.action_names)
+        )
 
     def action_masks(self) -> np.ndarray:
         """Allowed env actions in the current state (bool array, env action order)."""

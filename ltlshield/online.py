@@ -226,6 +226,13 @@ class OnlineShield:
         self.shield.reset(next_state, sh.q)
         return True
 
+    def resynthesize(self, reason: str = "manual") -> None:
+        """Re-synthesize now from prior + counts (also logged), staying in the current state."""
+        sh = self.shield
+        s, q = sh.state, sh.q
+        self._resynthesize(reason, s, q, "")
+        self.shield.reset(s, q)
+
     # ------------------------------------------------------------------ internals
 
     def _doomed(self, state: str, q: int) -> bool:

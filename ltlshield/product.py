@@ -65,10 +65,12 @@ class ProductMDP:
     def index_of(self, s: np.ndarray | int, q: np.ndarray | int) -> np.ndarray:
         """Product indices of the pairs (s, q), vectorized; -1 where (s, q) is not reachable."""
         n_q = max(self.automaton.n_states, 1)
-        key = np.asarray(s, dtype=np.int64) * n_q + np.asarray(q, dtype=np.int64)
+        s_arr, q_arr = np.asarray(s, dtype=np.int64), np.asarray(q, dtype=np.int64)
+        key = s_arr * n_q + q_arr
         pos = np.searchsorted(self.sorted_keys, key)
         pos_c = np.minimum(pos, max(self.n_states - 1, 0))
-        hit = (pos < self.n_states) & (self.sorted_keys[pos_c] == key) & (key >= 0)
+        valid = (q_arr >= 0) & (q_arr < n_q) & (s_arr >= 0)
+        hit = valid & (pos < self.n_states) & (self.sorted_keys[pos_c] == key)
         return np.where(hit, self.sorted_index[pos_c], -1).astype(np.int64)
 
     def to_networkx(self) -> Any:

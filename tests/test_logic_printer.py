@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import pickle
 import random
 
 import pytest
@@ -15,7 +17,22 @@ from ltlshield.logic.printer import quote_ap, to_spot
 
 a, b, c = (ast.ap(n) for n in "abc")
 
-WEIRD_NAMES = ("a", "X0", "F1x", "Ua", "U", "V", "xor", "true", "False", "a b", 'q"x', "1x", "é", "a\\b")
+WEIRD_NAMES = (
+    "a",
+    "X0",
+    "F1x",
+    "Ua",
+    "U",
+    "V",
+    "xor",
+    "true",
+    "False",
+    "a b",
+    'q"x',
+    "1x",
+    "é",
+    "a\\b",
+)
 
 
 @pytest.mark.parametrize(
@@ -96,6 +113,12 @@ def test_round_trip_seeded_deep() -> None:
     for _ in range(200):
         f = random_formula(rng, ("a", "b"), 8)
         assert parse_formula(to_spot(f)) is f
+
+
+def test_pickle_and_copy_keep_identity() -> None:
+    f = parse_formula('G("a b" -> X[2] F[1..] c) & (d W e)')
+    assert pickle.loads(pickle.dumps(f)) is f
+    assert copy.deepcopy(f) is f
 
 
 def test_deep_formula_prints_iteratively() -> None:

@@ -16,8 +16,11 @@ from ltlshield.logic.nnf import is_nnf, nnf
 from ltlshield.logic.parser import parse_formula
 from ltlshield.logic.simplify import simplify
 
+Letter = frozenset[str]
+Word = tuple[list[Letter], list[Letter]]
+
 A, B = frozenset({"a"}), frozenset({"b"})
-AB, E = frozenset({"a", "b"}), frozenset()
+AB, E = frozenset({"a", "b"}), frozenset[str]()
 
 
 def ev(text: str, prefix: list[frozenset[str]], loop: list[frozenset[str]]) -> bool:
@@ -61,13 +64,15 @@ def ev(text: str, prefix: list[frozenset[str]], loop: list[frozenset[str]]) -> b
         ("a -> b", [E], [E], True),
     ],
 )
-def test_oracle_on_hand_computed_words(text: str, prefix, loop, expected: bool) -> None:  # type: ignore[no-untyped-def]
+def test_oracle_on_hand_computed_words(
+    text: str, prefix: list[Letter], loop: list[Letter], expected: bool
+) -> None:
     assert ev(text, prefix, loop) is expected
 
 
 @settings(max_examples=200, deadline=None)
 @given(formulas(max_depth=3), lassos())
-def test_oracle_is_invariant_under_unrolling(f: ast.Formula, word) -> None:  # type: ignore[no-untyped-def]
+def test_oracle_is_invariant_under_unrolling(f: ast.Formula, word: Word) -> None:
     prefix, loop = word
     expected = values(f, prefix, loop)
     assert holds(f, prefix + loop, loop) == expected[0]
@@ -136,7 +141,7 @@ def test_nnf_rules(text: str, expected: str) -> None:
 
 @settings(max_examples=300, deadline=None)
 @given(formulas(max_depth=4), lassos())
-def test_nnf_preserves_meaning(f: ast.Formula, word) -> None:  # type: ignore[no-untyped-def]
+def test_nnf_preserves_meaning(f: ast.Formula, word: Word) -> None:
     g = nnf(f)
     assert is_nnf(g)
     assert holds(g, *word) == holds(f, *word)
@@ -147,7 +152,7 @@ def test_nnf_preserves_meaning(f: ast.Formula, word) -> None:  # type: ignore[no
 
 @settings(max_examples=300, deadline=None)
 @given(formulas(max_depth=4), lassos())
-def test_expand_bounded_preserves_meaning(f: ast.Formula, word) -> None:  # type: ignore[no-untyped-def]
+def test_expand_bounded_preserves_meaning(f: ast.Formula, word: Word) -> None:
     g = expand_bounded(f)
     assert not any(n.op in (ast.XN, ast.FB, ast.GB) for n in g.subformulas())
     assert holds(g, *word) == holds(f, *word)
@@ -216,7 +221,7 @@ def test_simplify_rules(text: str, expected: str) -> None:
 
 @settings(max_examples=400, deadline=None)
 @given(formulas(max_depth=4), lassos())
-def test_simplify_preserves_meaning(f: ast.Formula, word) -> None:  # type: ignore[no-untyped-def]
+def test_simplify_preserves_meaning(f: ast.Formula, word: Word) -> None:
     assert holds(simplify(f), *word) == holds(f, *word)
     g = simplify(nnf(f))
     assert is_nnf(g)

@@ -94,7 +94,6 @@ CASES = [
     (("table", "7"), {}, r"\$\.table\['7'\]: expected an automaton state"),
     (("table", "0", "nowhere"), {"allowed": ["a"], "values": {"a": 1, "b": 1}},
      r"\$\.table\['0'\]\['nowhere'\]: unknown state"),
-    (("support",), {"s0": {"zap": ["s1"]}}, r"\$\.support\['s0'\]\['zap'\]: unknown action"),
 ]  # fmt: skip
 
 
@@ -107,7 +106,8 @@ def test_bad_values_name_the_json_path(good, tmp_path, path, value, message):
 
 
 @pytest.mark.parametrize(
-    "key", ["format", "spec", "mode", "actions", "states", "labels", "automaton", "initial", "table"]
+    "key",
+    ["format", "spec", "mode", "actions", "states", "labels", "automaton", "initial", "table"],
 )
 def test_missing_required_keys(good, key):
     with pytest.raises(FormatError, match=rf"\$: missing required key '{key}'"):
@@ -152,6 +152,19 @@ def test_unranked_allowed_list_is_refused(good):
         Shield.from_dict(doc)
 
 
+def test_support_is_checked_when_a_product_view_needs_it(good, tmp_path, capsys):
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(mutate(good, ("support",), {"s0": {"zap": ["s1"]}})))
+    sh = Shield.load(path)  # the runtime never reads 'support': loading stays fast
+    with pytest.raises(FormatError, match=r"\$\.support\['s0'\]\['zap'\]: unknown action"):
+        sh.support  # noqa: B018
+    assert main(["dot", str(path), "--product"]) == 2
+    assert "unknown action 'zap'" in capsys.readouterr().err
+    path.write_text(json.dumps(mutate(good, ("support", "s0", "a"), ["nowhere"])))
+    with pytest.raises(FormatError, match=r"\$\.support\['s0'\]\['a'\]\[0\]: unknown state"):
+        Shield.load(path).support  # noqa: B018
+
+
 def test_missing_initial_entry_and_non_objects(good):
     doc = copy.deepcopy(good)
     del doc["table"]["0"][doc["initial"]["state"]]
@@ -169,3 +182,16 @@ def test_cli_reports_a_corrupt_file_in_one_line(good, tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "Traceback" not in err
         assert "unknown action 'jump'" in err and str(path) in err
+
+
+def test_files_written_by_synthesis_match_the_json_schema(good):
+    jsonschema = pytest.importorskip("jsonschema")
+    from pathlib import Path
+
+    schema_path = Path(__file__).resolve().parent.parent / "docs/schemas/shield.schema.json"
+    schema = json.loads(schema_path.read_text())
+    jsonschema.Draft202012Validator.check_schema(schema)
+    jsonschema.validate(good, schema)
+    bad = mutate(good, ("table", "0", "s0", "values", "a"), 1.5)
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)

@@ -186,3 +186,51 @@ def _pairs(imp: Implication, obligations: list[Formula], budget: int) -> list[tu
             if len(imp.memo) > budget:
                 return pairs
     return pairs
+
+
+def reduce_implications(n: int, pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Fewer pairs with the same transitive closure (so the care set stays small to build).
+
+    Closes the relation (Warshall on bitsets), links each class of mutually implying
+    obligations in a cycle, and keeps between classes only the covering edges of the order.
+    """
+    reach = [0] * n
+    for i, j in pairs:
+        reach[i] |= 1 << j
+    for k in range(n):
+        bit = 1 << k
+        rk = reach[k]
+        for i in range(n):
+            if reach[i] & bit:
+                reach[i] |= rk
+    cls = list(range(n))  # class representative: the smallest mutually-implying index
+    for i in range(n):
+        for j in range(i):
+            if reach[i] >> j & 1 and reach[j] >> i & 1 and cls[j] == j:
+                cls[i] = j
+                break
+    out: list[tuple[int, int]] = []
+    members: dict[int, list[int]] = {}
+    for i in range(n):
+        members.setdefault(cls[i], []).append(i)
+    for group in members.values():
+        if len(group) > 1:
+            out.extend(zip(group, group[1:] + group[:1], strict=True))
+    reps = [r for r in members]
+    strict = {r: sum(1 << cls_j for cls_j in {cls[j] for j in _bits(reach[r])} if cls_j != r) for r in reps}
+    for r in reps:
+        below = strict[r]
+        covered = 0
+        for c in _bits(below):
+            covered |= strict[c]
+        out.extend((r, c) for c in _bits(below & ~covered))
+    return out
+
+
+def _bits(mask: int) -> list[int]:
+    out = []
+    while mask:
+        low = mask & -mask
+        out.append(low.bit_length() - 1)
+        mask ^= low
+    return out

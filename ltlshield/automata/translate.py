@@ -15,7 +15,12 @@ from typing import Any
 
 from ltlshield.automata.bdd import Function, Isop, cofactors, new_manager
 from ltlshield.automata.minimize import SymbolicAutomaton, minimize, prune_doomed
-from ltlshield.automata.obligations import closure, implied_pairs, step_nodes
+from ltlshield.automata.obligations import (
+    closure,
+    implied_pairs,
+    reduce_implications,
+    step_nodes,
+)
 from ltlshield.automata.safety import SINK, Edge, Guard, SafetyAutomaton
 from ltlshield.logic import ast
 from ltlshield.logic.ast import Formula
@@ -84,7 +89,7 @@ class _Progression:
 
     def _care_set(self) -> Function | None:
         """Conjunction of o_i -> o_j over syntactically implied obligation pairs (None if none)."""
-        pairs = implied_pairs(self.obligations)
+        pairs = reduce_implications(len(self.obligations), implied_pairs(self.obligations))
         if not pairs:
             return None
         bdd = self.bdd

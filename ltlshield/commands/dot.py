@@ -13,10 +13,20 @@ from ltlshield.shield.export import MAX_NODES, REGIONS
 @click.option("--region", default="reachable", show_default=True,
               help=f"Product states to draw: {', '.join(REGIONS)} or state:NAME "
                    "(with their neighbourhood, see --radius).")  # fmt: skip
-@click.option("--radius", default=1, show_default=True, type=click.IntRange(0),
-              help="Steps of neighbourhood drawn around the region.")
-@click.option("--max-nodes", default=MAX_NODES, show_default=True, type=click.IntRange(1),
-              help="Refuse larger product views.")
+@click.option(
+    "--radius",
+    default=1,
+    show_default=True,
+    type=click.IntRange(0),
+    help="Steps of neighbourhood drawn around the region.",
+)
+@click.option(
+    "--max-nodes",
+    default=MAX_NODES,
+    show_default=True,
+    type=click.IntRange(1),
+    help="Refuse larger product views.",
+)
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write to a file.")
 def command(
     shield_path: str, product: bool, region: str, radius: int, max_nodes: int, output: str | None

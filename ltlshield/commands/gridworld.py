@@ -5,11 +5,20 @@ Heavy modules (gymnasium, matplotlib, the synthesis stack) are imported inside t
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
 from ltlshield.errors import UserError
+
+if TYPE_CHECKING:
+    from ltlshield.envs.gridmap import GridMap
+    from ltlshield.experiments.config import TrainConfig
+    from ltlshield.experiments.train import RunResult
+
+F = TypeVar("F", bound=Callable[..., Any])
 
 SPECS = Path(__file__).resolve().parents[2] / "specs"
 DEFAULT_MAP = SPECS / "gridworld.map"
@@ -28,7 +37,7 @@ def _order_option(value: str | None) -> tuple[str, ...] | None:
     return tuple(part.strip() for part in value.split(",") if part.strip())
 
 
-def _load(map_path: Path, order: str | None):  # type: ignore[no-untyped-def]
+def _load(map_path: Path, order: str | None) -> GridMap:
     from ltlshield.envs.gridmap import load_map, with_order
 
     gmap = load_map(map_path)
@@ -113,5 +122,217 @@ def draw(map_path: Path, output: Path) -> None:
     click.echo(f"wrote {output}", err=True)
 
 
-def _fail(message: str) -> UserError:
-    return UserError(message)
+# ------------------------------------------------------------------------------ training
+
+
+def _shields(value: str) -> tuple[str, ...]:
+    kinds = tuple(k.strip() for k in value.split(",") if k.strip())
+    bad = [k for k in kinds if k not in CONFIGS]
+    if bad or not kinds:
+        raise UserError(
+            f"--shield: unknown configuration {', '.join(bad) or repr(value)}; "
+            f"expected one or more of {', '.join(CONFIGS)} (comma-separated)"
+        )
+    return kinds
+
+
+def training_options(steps: int, seeds: int) -> Callable[[F], F]:
+    """The options ``run`` and ``compare`` share (defaults differ in steps and seeds)."""
+    from ltlshield.experiments.config import DEFAULT_DELTA, DEFAULT_HORIZON
+
+    opts = [
+        click.option("--spec", "spec_path", type=click.Path(dir_okay=False, path_type=Path),
+                     default=DEFAULT_SPEC, show_default=True, help="Safety spec (.ltl)."),
+        click.option("--steps", type=click.IntRange(1), default=steps, show_default=True,
+                     help="Training steps per run."),
+        click.option("--seeds", type=click.IntRange(1), default=seeds, show_default=True,
+                     help="Runs per configuration (seeds first-seed, first-seed+1, ...)."),
+        click.option("--first-seed", type=click.IntRange(0), default=0, show_default=True),
+        click.option("--max-risk", "delta", type=click.FloatRange(0, 1), default=DEFAULT_DELTA,
+                     show_default=True, help="Risk bound δ of the max-risk shields."),
+        click.option("--horizon", type=click.IntRange(1), default=DEFAULT_HORIZON,
+                     show_default=True, help="Horizon H of the safety values (>= 3)."),
+        click.option("--episode-steps", type=click.IntRange(1), default=500, show_default=True,
+                     help="Step limit of an episode (truncation)."),
+        click.option("--alpha", type=click.FloatRange(0, 1, min_open=True), default=0.1,
+                     show_default=True),
+        click.option("--gamma", type=click.FloatRange(0, 1), default=0.99, show_default=True),
+        click.option("--epsilon", type=click.FloatRange(0, 1), default=0.1, show_default=True),
+        click.option("--initial-q", type=float, default=1.0, show_default=True,
+                     help="Initial Q value (optimistic by default)."),
+        click.option("--prior-weight", type=click.FloatRange(0, min_open=True), default=5.0,
+                     show_default=True, help="Online shield: pseudo-counts of the nominal prior."),
+        click.option("--agent-sees-q", is_flag=True,
+                     help="Give the learner the automaton state too (report §2.2.4)."),
+        click.option("--jobs", "-j", type=click.IntRange(1), default=2, show_default=True,
+                     help="Worker processes."),
+        order_option,
+    ]  # fmt: skip
+
+    def decorate(fn: F) -> F:
+        for opt in reversed(opts):
+            fn = opt(fn)
+        return fn
+
+    return decorate
+
+
+def _base_config(**kw: Any) -> TrainConfig:
+    from ltlshield.experiments.config import TrainConfig
+
+    return TrainConfig(
+        steps=kw["steps"],
+        delta=kw["delta"],
+        horizon=kw["horizon"],
+        max_episode_steps=kw["episode_steps"],
+        alpha=kw["alpha"],
+        gamma=kw["gamma"],
+        epsilon=kw["epsilon"],
+        initial_q=kw["initial_q"],
+        prior_weight=kw["prior_weight"],
+        observe_q=kw["agent_sees_q"],
+    )
+
+
+def _map_for_run(map_path: Path, order: str | None, out: Path) -> Path:
+    """The map file the workers load: the given one, or a copy with another goal order."""
+    if order is None:
+        return map_path
+    gmap = _load(map_path, order)  # validates the order
+    from ltlshield.atomic import write_text_atomic
+
+    text = map_path.read_text(encoding="utf-8")
+    lines = [ln for ln in text.splitlines() if not ln.strip().startswith("order:")]
+    out.mkdir(parents=True, exist_ok=True)
+    copy = out / f"{map_path.stem}-order.map"
+    write_text_atomic(copy, "order: " + ", ".join(gmap.order) + "\n" + "\n".join(lines) + "\n")
+    return copy
+
+
+def _train_all(
+    map_path: Path, spec_path: Path, kinds: tuple[str, ...], out: Path, kw: dict[str, Any]
+) -> tuple[list[RunResult], TrainConfig, dict[str, Any], float, str]:
+    import shlex
+    import sys
+
+    from ltlshield.experiments.runner import expand, metrics_document, run_all, timed
+
+    if kw["horizon"] < 3:
+        click.echo("warning: a horizon below 3 cannot see the three-step bomb violation", err=True)
+    base = _base_config(**kw)
+    configs = expand(base, kinds, kw["seeds"], kw["first_seed"])
+    run_map = _map_for_run(map_path, kw.get("order"), out)
+    runs, seconds = timed(
+        lambda: run_all(run_map, spec_path, configs, jobs=kw["jobs"], save_dir=kw.get("save_dir"))
+    )
+    command = "ltlshield " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    doc = metrics_document(
+        runs, map_path=map_path, spec_path=spec_path, base=base, seconds=seconds, command=command
+    )
+    return runs, base, doc, seconds, command
+
+
+@group.command("run")
+@map_option
+@click.option(
+    "--shield",
+    "shield",
+    default="none,offline,online,oracle",
+    show_default=True,
+    help="Configurations, comma-separated: none, offline, online, oracle.",
+)
+@training_options(steps=100_000, seeds=5)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("runs/gridworld"),
+    show_default=True,
+    help="Folder for metrics.json, the plots and per-run Q tables and shields.",
+)
+def run(map_path: Path, shield: str, out: Path, spec_path: Path, **kw: Any) -> None:
+    """Train Q-learning with the chosen shields; write metrics.json and PNG plots."""
+    from ltlshield.experiments.report import console_table
+    from ltlshield.experiments.runner import write_outputs
+    from ltlshield.experiments.summary import summarize
+
+    kinds = _shields(shield)
+    gmap = _load(map_path, kw.get("order"))
+    kw["save_dir"] = out / "runs"
+    runs, _base, doc, seconds, _ = _train_all(map_path, spec_path, kinds, out, kw)
+    paths = write_outputs(runs, gmap, out, doc)
+    click.echo(console_table(summarize(runs)))
+    written = ", ".join(str(p) for p in paths.values())
+    click.echo(f"{len(runs)} runs in {seconds:.1f} s; wrote {written}", err=True)
+
+
+@group.command("compare")
+@click.option(  # the Fig. 2 map by default
+    "--map",
+    "map_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=FIG2_MAP,
+    show_default=True,
+    help="Map file (default: the Fig. 2 scenario).",
+)
+@training_options(steps=300_000, seeds=8)
+@click.option(
+    "--results",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("docs/results.md"),
+    show_default=True,
+    help="Markdown page to write.",
+)
+@click.option(
+    "--img-prefix",
+    default="results",
+    show_default=True,
+    help="Plots go to <results folder>/img/<prefix>-curves.png and -heatmaps.png.",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("runs/compare"),
+    show_default=True,
+    help="Folder for metrics.json.",
+)
+def compare(
+    map_path: Path, results: Path, img_prefix: str, out: Path, spec_path: Path, **kw
+) -> None:
+    """Run all four configurations on the Fig. 2 map; write docs/results.md with the plots."""
+    from ltlshield.atomic import write_text_atomic
+    from ltlshield.experiments.plots import save_heatmaps, save_learning_curves
+    from ltlshield.experiments.report import console_table, results_markdown
+    from ltlshield.experiments.risks import bomb_risks
+    from ltlshield.experiments.runner import write_outputs
+    from ltlshield.experiments.summary import summarize
+
+    gmap = _load(map_path, kw.get("order"))
+    runs, base, doc, seconds, command = _train_all(map_path, spec_path, CONFIGS, out, kw)
+    write_outputs(runs, gmap, out, doc)
+    img_dir = results.parent / "img"
+    img_dir.mkdir(parents=True, exist_ok=True)
+    curves = img_dir / f"{img_prefix}-curves.png"
+    heatmaps = img_dir / f"{img_prefix}-heatmaps.png"
+    save_learning_curves(runs, curves)
+    save_heatmaps(runs, gmap, heatmaps)
+    summaries = summarize(runs)
+    risks = bomb_risks(gmap, spec_path, base)
+    text = results_markdown(
+        summaries, base, command=command, map_path=_rel(map_path), spec_path=_rel(spec_path),
+        seeds=kw["seeds"], wall_seconds=seconds, jobs=kw["jobs"], risks=risks,
+        images={"curves": f"img/{curves.name}", "heatmaps": f"img/{heatmaps.name}"},
+    )  # fmt: skip
+    write_text_atomic(results, text + "\n")
+    click.echo(console_table(summaries))
+    for r in risks:
+        click.echo(f"risk of {r.action} from {r.cell} onto the {r.region} bomb {r.bomb}: "
+                   f"{r.risk_true:.3f} (true model), {r.risk_nominal:.3f} (nominal)")  # fmt: skip
+    click.echo(f"{len(runs)} runs in {seconds:.1f} s; wrote {results}, {curves}, {heatmaps}, "
+               f"{out / 'metrics.json'}", err=True)  # fmt: skip
+
+
+def _rel(path: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)

@@ -15,6 +15,7 @@ def describe(shield: Any, path: str) -> str:
     allowed = [len(shield.allowed_in(s, q)) for s, q in nodes]
     unsafe = [(s, q) for s, q in nodes if max(shield.values_in(s, q).values()) < 1.0]
     fallback = [(s, q) for s, q in nodes if shield.fallback_in(s, q)]
+    init = (shield.data.initial_state, shield.data.initial_q)
     lines = [
         f"{path}: {shield.data.mode.describe()}",
         f"  spec: {shield.spec}",
@@ -23,8 +24,7 @@ def describe(shield: Any, path: str) -> str:
         f"states, {len(nodes)} product states",
         f"  allowed per state: {sum(allowed) / max(len(allowed), 1):.2f} of {n_a} on average; "
         f"{sum(n_a - k for k in allowed)} (state, action) pairs blocked",
-        f"  initial: ({shield.data.initial_state}, q{shield.data.initial_q}), "
-        f"value {max(shield.values_in(shield.data.initial_state, shield.data.initial_q).values()):.6g}",
+        f"  initial: ({init[0]}, q{init[1]}), value {max(shield.values_in(*init).values()):.6g}",
         f"  value < 1 (unsafe within the horizon): {len(unsafe)} states{_examples(unsafe)}",
         f"  fallback (no action meets the rule): {len(fallback)} states{_examples(fallback)}",
     ]

@@ -52,8 +52,8 @@ def summary(shield: Any, output: str) -> str:
     t = st.get("timings", {}).get("total", 0.0)
     lines = [
         f"wrote {output}: {shield.mode.describe()}",
-        f"  product: {st['product_states']} states ({st['mdp_states']} MDP states x "
-        f"{st['automaton_states']} automaton states reachable), "
+        f"  product: {st['product_states']} states (of {st['mdp_states']} MDP states x "
+        f"{st['automaton_states']} automaton states), "
         f"{st['product_transitions']} transitions",
         f"  unsafe (no almost-sure-safe action): {st['unsafe_states']} states, "
         f"{st['shielded_unsafe_states']} reachable under the shield",
@@ -66,26 +66,65 @@ def summary(shield: Any, output: str) -> str:
 
 @click.command(name="synth")
 @click.argument("spec")
-@click.option("--mdp", "mdp_path", required=True, type=click.Path(dir_okay=False),
-              help="counts.json (or .npz) with the learned or nominal MDP.")
-@click.option("--mode", type=click.Choice(["almost-sure", "max-risk", "threshold"]),
-              help="Shield rule (default almost-sure; implied by --max-risk / --threshold).")
-@click.option("--max-risk", type=PROBABILITY, metavar="D",
-              help="Allow an action iff its risk 1 - Q_H is at most D.")
-@click.option("--threshold", type=PROBABILITY, metavar="L",
-              help="Allow an action iff Q_H >= L * V_H.")
-@click.option("--horizon", default="10", show_default=True, metavar="H",
-              help="Steps checked ahead; 'inf' for the unbounded value.")
-@click.option("--confidence", type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True),
-              metavar="C", help="Robust values over confidence intervals at level C.")
-@click.option("-o", "--output", default="shield.json", show_default=True,
-              type=click.Path(dir_okay=False), help="Where to write the shield.")
-@click.option("--dot", "dot_path", type=click.Path(dir_okay=False),
-              help="Also write the automaton view as Graphviz DOT.")
-@click.option("--product-dot", "product_dot_path", type=click.Path(dir_okay=False),
-              help="Also write the product view (reachable states) as Graphviz DOT.")
-@click.option("--strict", is_flag=True,
-              help="Refuse spec propositions that appear in no MDP label (default: warn).")
+@click.option(
+    "--mdp",
+    "mdp_path",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="counts.json (or .npz) with the learned or nominal MDP.",
+)
+@click.option(
+    "--mode",
+    type=click.Choice(["almost-sure", "max-risk", "threshold"]),
+    help="Shield rule (default almost-sure; implied by --max-risk / --threshold).",
+)
+@click.option(
+    "--max-risk",
+    type=PROBABILITY,
+    metavar="D",
+    help="Allow an action iff its risk 1 - Q_H is at most D.",
+)
+@click.option(
+    "--threshold", type=PROBABILITY, metavar="L", help="Allow an action iff Q_H >= L * V_H."
+)
+@click.option(
+    "--horizon",
+    default="10",
+    show_default=True,
+    metavar="H",
+    help="Steps checked ahead; 'inf' for the unbounded value.",
+)
+@click.option(
+    "--confidence",
+    type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True),
+    metavar="C",
+    help="Robust values over confidence intervals at level C.",
+)
+@click.option(
+    "-o",
+    "--output",
+    default="shield.json",
+    show_default=True,
+    type=click.Path(dir_okay=False),
+    help="Where to write the shield.",
+)
+@click.option(
+    "--dot",
+    "dot_path",
+    type=click.Path(dir_okay=False),
+    help="Also write the automaton view as Graphviz DOT.",
+)
+@click.option(
+    "--product-dot",
+    "product_dot_path",
+    type=click.Path(dir_okay=False),
+    help="Also write the product view (reachable states) as Graphviz DOT.",
+)
+@click.option(
+    "--strict",
+    is_flag=True,
+    help="Refuse spec propositions that appear in no MDP label (default: warn).",
+)
 @click.option("-q", "--quiet", is_flag=True, help="No summary.")
 def command(
     spec: str,

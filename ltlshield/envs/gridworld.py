@@ -111,7 +111,7 @@ class GridWorld(gym.Env[np.ndarray, np.int64]):
         _, reward, terminated, truncated = self.advance(a)
         return self._obs(), reward, terminated, truncated, self._info()
 
-    def render(self) -> np.ndarray | None:  # type: ignore[override]
+    def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
         from ltlshield.envs.render import render_rgb

@@ -48,18 +48,36 @@ def draw_map(
     ax.set_xticks(np.arange(w) + 0.5, [str(x) for x in range(w)], fontsize=7)
     ax.set_yticks(np.arange(h) + 0.5, [str(y) for y in range(h)], fontsize=7)
     ax.tick_params(length=0)
-    for region in gmap.regions:
-        for x, y in region.cells:
-            ax.add_patch(Rectangle((x, y), 1, 1, color=_colour(region.name), alpha=0.45, lw=0))
-    for colour, cells in gmap.goals:
-        for x, y in cells:
-            ax.add_patch(Rectangle((x + 0.08, y + 0.08), 0.84, 0.84, color=_colour(colour), lw=0))
-    if heat is not None and heat.max() > 0:
+    heat_on = heat is not None and heat.max() > 0
+    if heat_on:
+        assert heat is not None
         masked = np.ma.masked_less_equal(heat.astype(float), 0)
         ax.imshow(
-            masked, extent=(0, w, h, 0), cmap="magma_r", alpha=0.55,
-            norm=LogNorm(vmin=1, vmax=max(float(heat.max()), 2.0)), interpolation="nearest",
+            masked, extent=(0, w, h, 0), cmap="Blues", alpha=0.95,
+            norm=LogNorm(vmin=max(1.0, float(heat.max()) / 3000), vmax=max(float(heat.max()), 2.0)),
+            interpolation="nearest",
         )  # fmt: skip
+    # with a heat map, regions and goals are outlined so the visit colours stay readable
+    for region in gmap.regions:
+        for x, y in region.cells:
+            if heat_on:
+                ax.add_patch(
+                    Rectangle((x + 0.04, y + 0.04), 0.92, 0.92, fill=False,
+                              ec=_colour(region.name), lw=2.2)
+                )  # fmt: skip
+            else:
+                ax.add_patch(Rectangle((x, y), 1, 1, color=_colour(region.name), alpha=0.45, lw=0))
+    for colour, cells in gmap.goals:
+        for x, y in cells:
+            if heat_on:
+                ax.add_patch(
+                    Rectangle((x + 0.12, y + 0.12), 0.76, 0.76, fill=False,
+                              ec=_colour(colour), lw=2.5, hatch="//")
+                )  # fmt: skip
+            else:
+                ax.add_patch(
+                    Rectangle((x + 0.08, y + 0.08), 0.84, 0.84, color=_colour(colour), lw=0)
+                )
     for x, y in gmap.walls:
         ax.add_patch(Rectangle((x, y), 1, 1, color="#222222", lw=0))
     for x, y in gmap.bombs:

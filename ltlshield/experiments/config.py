@@ -29,9 +29,11 @@ class TrainConfig:
     gamma: float = 0.99
     epsilon: float = 0.1
     initial_q: float = 1.0  # optimistic: systematic exploration of a sparse-reward task
-    prior_weight: float = 1.0
+    prior_weight: float = 5.0  # nominal pseudo-counts per row (docs/gridworld.md: why 5)
     min_new_samples: int = 5
-    shield_penalty: float = 0.0  # learned by the proposals a shield rejects
+    # what a proposal the shield rejected learns: None = the transition that actually happened
+    # (the learner lives in the shielded world); a number = that reward as a terminal target
+    shield_penalty: float | None = None
     observe_q: bool = False  # the agent also sees the automaton state (report §2.2.4)
     curve_points: int = 100
     trip_from: str = "blue"

@@ -40,9 +40,7 @@ def save_learning_curves(runs: Sequence[RunResult], path: str | os.PathLike[str]
     write_bytes_atomic(path, figure_png(fig))
 
 
-def save_heatmaps(
-    runs: Sequence[RunResult], gmap: GridMap, path: str | os.PathLike[str]
-) -> None:
+def save_heatmaps(runs: Sequence[RunResult], gmap: GridMap, path: str | os.PathLike[str]) -> None:
     """The map once per configuration with the visits of all its seeds (log colour scale)."""
     heats = []
     for kind in dict.fromkeys(r.shield for r in runs):

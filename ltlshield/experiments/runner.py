@@ -44,7 +44,9 @@ def _run_one(task: tuple[int, str, str, TrainConfig, str | None]) -> tuple[int, 
     return index, train(gmap, spec, cfg, out_dir=out_dir)
 
 
-def expand(base: TrainConfig, shields: Sequence[str], seeds: int, first_seed: int = 0) -> list[TrainConfig]:
+def expand(
+    base: TrainConfig, shields: Sequence[str], seeds: int, first_seed: int = 0
+) -> list[TrainConfig]:
     """One configuration per (shield, seed), seeds ``first_seed .. first_seed + seeds - 1``."""
     return [
         replace(base, shield=kind, seed=first_seed + k) for kind in shields for k in range(seeds)

@@ -74,10 +74,8 @@ def build_shield(kind: str, gmap: GridMap, spec: Any, cfg: TrainConfig) -> Any:
         )  # fmt: skip
     from ltlshield.shield.synthesis import synthesize
 
-    model = "nominal" if kind == "offline" else "true"
-    return synthesize(
-        spec, map_mdp(gmap, model), initial_states=free, on_unknown="monitor", **options
-    )
+    mdp = map_mdp(gmap, "nominal") if kind == "offline" else map_mdp(gmap, "true")
+    return synthesize(spec, mdp, initial_states=free, on_unknown="monitor", **options)
 
 
 def _route_of_bombs(gmap: GridMap) -> list[str | None]:
@@ -136,21 +134,20 @@ def train(
     pos = env.pos
     q = monitor.q if (monitor is not None and n_q > 1) else 0
     s = (pos * n_goals + env.goal) * n_q + q
+    penalty = cfg.shield_penalty
     began = time.perf_counter()
     for t in range(1, cfg.steps + 1):
         cands = agent.candidates(s)
+        rejected: list[int] = []
         if shield is None:
             a = cands[0]
         else:
             a = action_index[shield.choose([ACTIONS[c] for c in cands])]
             if a != cands[0]:
                 interventions += 1
-                # the proposals the shield rejected learn the penalty (Alshiekh et al. 2018):
-                # otherwise their optimistic initial values would be proposed forever
-                for c in cands:
-                    if c == a:
-                        break
-                    agent.update(s, c, cfg.shield_penalty, s, True)
+                # proposals the shield replaced must learn too, or their (optimistic) values
+                # would be proposed forever (Alshiekh et al. 2018, section 6)
+                rejected = cands[: cands.index(a)] if a in cands else cands
         goal_before = env.goal
         pos2, reward, terminated, truncated = env.advance(a)
         visits[pos2] += 1
@@ -173,6 +170,11 @@ def train(
         q2 = monitor.q if (monitor is not None and n_q > 1) else 0
         s2 = (pos2 * n_goals + env.goal) * n_q + q2
         agent.update(s, a, reward, s2, terminated)
+        for c in rejected:
+            if penalty is None:  # in the shielded world, proposing c led to this transition
+                agent.update(s, c, reward, s2, terminated)
+            else:
+                agent.update(s, c, penalty, s, True)
         if terminated:
             violations += 1
             key = bomb_route[pos2] or "other"

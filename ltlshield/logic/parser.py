@@ -90,6 +90,47 @@ def grammar_text() -> str:
     return (importlib.resources.files("ltlshield") / "grammars" / "ltl.lark").read_text("utf-8")
 
 
+class _Junction:
+    """A pending n-ary & or | built during the parse: kept as a tree of parts and flattened
+    once when something consumes it, so ``a & (b & (c & ...))`` 10^5 deep stays linear."""
+
+    __slots__ = ("op", "parts")
+
+    def __init__(self, op: str, parts: list[Node]) -> None:
+        self.op, self.parts = op, parts
+
+    @staticmethod
+    def of(op: str, children: list[Node]) -> _Junction:
+        # Children of the other junction kind are finished now (each is finished once).
+        parts: list[Node] = [
+            c if isinstance(c, Formula) or c.op == op else c.finish() for c in children
+        ]
+        return _Junction(op, parts)
+
+    def finish(self) -> Formula:
+        """The flattened Formula (iterative; order of operands kept)."""
+        flat: list[Formula] = []
+        stack: list[Node] = [self]
+        while stack:
+            node = stack.pop()
+            if isinstance(node, Formula):
+                flat.append(node)
+            else:
+                stack.extend(reversed(node.parts))
+        return ast.and_(*flat) if self.op == ast.AND else ast.or_(*flat)
+
+
+Node = Formula | _Junction
+
+
+def _f(node: object) -> Formula:
+    """The Formula of a parse value (finishing a pending junction)."""
+    if isinstance(node, _Junction):
+        return node.finish()
+    assert isinstance(node, Formula)
+    return node
+
+
 class _Builder(Transformer[Token, object]):
     """Inline transformer: builds Formula nodes (and spec statements) as rules are reduced."""
 
@@ -106,6 +147,18 @@ class _Builder(Transformer[Token, object]):
         line, col = tok.line or 1, tok.column or 1
         return cls(located(self.source, self.text, line, col, message))
 
+    def check_word(self, tok: Token) -> Token:
+        """Lexer callback on plain names: an operator word where a formula is expected
+        (the contextual lexer read it as a name) is an error, reported at once."""
+        name = str(tok)
+        if name in OPERATOR_WORDS:
+            raise self._error(
+                tok,
+                f"{name!r} is an operator, not a proposition or name "
+                f'(quote it, "{name}", to use it as one)',
+            )
+        return tok
+
     # ------------------------------------------------------------------ atoms
     def ap(self, children: list[Token]) -> Formula:
         (tok,) = children
@@ -115,12 +168,6 @@ class _Builder(Transformer[Token, object]):
             return ast.true()
         if low == "false":
             return ast.false()
-        if name in OPERATOR_WORDS:
-            raise self._error(
-                tok,
-                f"expected a formula, found the operator {name!r} "
-                f'(quote it, "{name}", to use it as a proposition)',
-            )
         self.occurrences.append(Name(name, tok.line or 1, tok.column or 1, False))
         return ast.ap(name)
 
@@ -139,44 +186,44 @@ class _Builder(Transformer[Token, object]):
         return ast.false()
 
     # ------------------------------------------------------------------ operators
-    def not_(self, c: list[Formula]) -> Formula:
-        return ast.not_(c[0])
+    def not_(self, c: list[Node]) -> Formula:
+        return ast.not_(_f(c[0]))
 
-    def next_(self, c: list[Formula]) -> Formula:
-        return ast.next_(c[0])
+    def next_(self, c: list[Node]) -> Formula:
+        return ast.next_(_f(c[0]))
 
-    def eventually(self, c: list[Formula]) -> Formula:
-        return ast.eventually(c[0])
+    def eventually(self, c: list[Node]) -> Formula:
+        return ast.eventually(_f(c[0]))
 
-    def always(self, c: list[Formula]) -> Formula:
-        return ast.always(c[0])
+    def always(self, c: list[Node]) -> Formula:
+        return ast.always(_f(c[0]))
 
-    def and_(self, c: list[Formula]) -> Formula:
-        return c[0] if len(c) == 1 else ast.and_(*c)
+    def and_(self, c: list[Node]) -> Node:
+        return c[0] if len(c) == 1 else _Junction.of(ast.AND, c)
 
-    def or_(self, c: list[Formula]) -> Formula:
-        return c[0] if len(c) == 1 else ast.or_(*c)
+    def or_(self, c: list[Node]) -> Node:
+        return c[0] if len(c) == 1 else _Junction.of(ast.OR, c)
 
-    def xor(self, c: list[Formula]) -> Formula:
-        return ast.xor(c[0], c[1])
+    def xor(self, c: list[Node]) -> Formula:
+        return ast.xor(_f(c[0]), _f(c[1]))
 
-    def implies(self, c: list[Formula]) -> Formula:
-        return ast.implies(c[0], c[1])
+    def implies(self, c: list[Node]) -> Formula:
+        return ast.implies(_f(c[0]), _f(c[1]))
 
-    def equiv(self, c: list[Formula]) -> Formula:
-        return ast.equiv(c[0], c[1])
+    def equiv(self, c: list[Node]) -> Formula:
+        return ast.equiv(_f(c[0]), _f(c[1]))
 
-    def until(self, c: list[Formula]) -> Formula:
-        return ast.until(c[0], c[1])
+    def until(self, c: list[Node]) -> Formula:
+        return ast.until(_f(c[0]), _f(c[1]))
 
-    def release(self, c: list[Formula]) -> Formula:
-        return ast.release(c[0], c[1])
+    def release(self, c: list[Node]) -> Formula:
+        return ast.release(_f(c[0]), _f(c[1]))
 
-    def weak_until(self, c: list[Formula]) -> Formula:
-        return ast.weak_until(c[0], c[1])
+    def weak_until(self, c: list[Node]) -> Formula:
+        return ast.weak_until(_f(c[0]), _f(c[1]))
 
-    def strong_release(self, c: list[Formula]) -> Formula:
-        return ast.strong_release(c[0], c[1])
+    def strong_release(self, c: list[Node]) -> Formula:
+        return ast.strong_release(_f(c[0]), _f(c[1]))
 
     # ------------------------------------------------------------------ bounded operators
     def _bound(
@@ -196,18 +243,17 @@ class _Builder(Transformer[Token, object]):
 
     def next_n(self, c: list[object]) -> Formula:
         opener, num, f = c
-        assert isinstance(opener, Token) and isinstance(num, Token) and isinstance(f, Formula)
+        assert isinstance(opener, Token) and isinstance(num, Token)
         lo, _ = self._bound(opener, "X", num, None)
-        return ast.next_n(lo, f)
+        return ast.next_n(lo, _f(f))
 
     def _ranged(self, c: list[object], kind: str, bounded: bool) -> tuple[int, int | None, Formula]:
         opener, lo_tok = c[0], c[1]
         hi_tok = c[2] if bounded else None
-        f = c[-1]
-        assert isinstance(opener, Token) and isinstance(lo_tok, Token) and isinstance(f, Formula)
+        assert isinstance(opener, Token) and isinstance(lo_tok, Token)
         assert hi_tok is None or isinstance(hi_tok, Token)
         lo, hi = self._bound(opener, kind, lo_tok, hi_tok)
-        return lo, hi, f
+        return lo, hi, _f(c[-1])
 
     def f_bounded(self, c: list[object]) -> Formula:
         return ast.eventually_bounded(*self._ranged(c, "F", True))
@@ -221,8 +267,8 @@ class _Builder(Transformer[Token, object]):
     def g_from(self, c: list[object]) -> Formula:
         return ast.always_bounded(*self._ranged(c, "G", False))
 
-    def start(self, c: list[Formula]) -> Formula:
-        return c[0]
+    def start(self, c: list[Node]) -> Formula:
+        return _f(c[0])
 
     # ------------------------------------------------------------------ spec files
     def name(self, children: list[Token]) -> Name:
@@ -255,13 +301,13 @@ class _Builder(Transformer[Token, object]):
         return self._statement("action", c[0], c[1:], None)  # type: ignore[arg-type]
 
     def define(self, c: list[object]) -> Statement:
-        return self._statement("define", c[0], [c[1]], c[2])  # type: ignore[arg-type, list-item]
+        return self._statement("define", c[0], [c[1]], _f(c[2]))  # type: ignore[arg-type, list-item]
 
     def safety_named(self, c: list[object]) -> Statement:
-        return self._statement("safety", c[0], [c[1]], c[2])  # type: ignore[arg-type, list-item]
+        return self._statement("safety", c[0], [c[1]], _f(c[2]))  # type: ignore[arg-type, list-item]
 
     def safety(self, c: list[object]) -> Statement:
-        return self._statement("safety", c[0], [], c[1])  # type: ignore[arg-type]
+        return self._statement("safety", c[0], [], _f(c[1]))  # type: ignore[arg-type]
 
     def spec(self, c: list[Statement]) -> tuple[Statement, ...]:
         return tuple(c)
@@ -280,6 +326,7 @@ def _parser(start: str) -> tuple[Lark, _Builder]:
         lexer="contextual",
         start=start,
         transformer=builder,
+        lexer_callbacks={"AP": builder.check_word},
         maybe_placeholders=False,
     )
     return lark, builder
@@ -312,7 +359,8 @@ def _describe_token(tok: Token) -> str:
 def _syntax_error(err: UnexpectedInput, source: str, text: str, what: str) -> SpecSyntaxError:
     if isinstance(err, UnexpectedToken):
         tok = err.token
-        expected = _describe_expected(err.expected)
+        expected_names = _accepted(err) or set(err.expected)
+        expected = _describe_expected(expected_names)
         if tok.type == "$END":
             if not text.strip() or all(
                 line.lstrip().startswith("#") or not line.strip() for line in text.splitlines()
@@ -320,7 +368,7 @@ def _syntax_error(err: UnexpectedInput, source: str, text: str, what: str) -> Sp
                 message = f"empty {what}: expected {expected}"
                 return SpecSyntaxError(located(source, text, 1, 1, message))
             message = f"unexpected end of input; expected {expected}"
-        elif set(err.expected) <= {"AP", "QAP"}:
+        elif expected_names <= {"AP", "QAP"}:
             message = f"unexpected {_describe_token(tok)}; expected a name"
             word = re.match(r"[A-Za-z0-9_.]+", text[tok.start_pos or 0 :])
             if tok.type in ("_F", "_G", "_X") and word is not None:
@@ -344,14 +392,28 @@ def _syntax_error(err: UnexpectedInput, source: str, text: str, what: str) -> Sp
         message = f"unexpected character {char!r}"
         if char == '"':
             message = "unterminated quoted proposition (missing closing '\"')"
-        elif err.allowed:
-            message += f"; expected {_describe_expected(err.allowed)}"
+        else:
+            allowed = _accepted(err)
+            if allowed:
+                message += f"; expected {_describe_expected(allowed)}"
         return SpecSyntaxError(located(source, text, err.line, err.column, message))
     if isinstance(err, UnexpectedEOF):
         line, col = _end_position(text)
         message = f"unexpected end of input; expected {_describe_expected(err.expected)}"
         return SpecSyntaxError(located(source, text, line, col, message))
     return SpecSyntaxError(f"{source}: {err}")  # pragma: no cover - lark has no other kinds
+
+
+def _accepted(err: UnexpectedInput) -> set[str]:
+    """The terminals the parser would accept where the lexer failed (exact, via lark's
+    interactive parser; falls back to what the contextual lexer tried)."""
+    interactive = getattr(err, "interactive_parser", None)
+    if interactive is not None:
+        try:
+            return set(interactive.accepts())
+        except Exception:  # pragma: no cover - defensive: keep the lexer's guess
+            pass
+    return set(getattr(err, "allowed", None) or ())
 
 
 def _end_position(text: str) -> tuple[int, int]:

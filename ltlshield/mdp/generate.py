@@ -79,14 +79,15 @@ def grid_mdp(
     *,
     slip: float = 0.1,
     crash: float = 0.001,
-    hazard_density: float = 0.1,
+    hazard_density: float = 0.03,
     shelter_density: float = 0.02,
     seed: int = 0,
 ) -> MDP:
     """A slippery grid with a small per-step crash probability.
 
     Each of the 5 actions reaches its target cell with probability 1 - slip - crash, slips to
-    one of the two lateral cells with ``slip / 2`` each, and crashes into the absorbing state
+    a lateral cell (clockwise of the direction; for ``stay`` a random neighbour) with
+    probability ``slip``, and crashes into the absorbing state
     ``crash`` (the last state, labelled ``crash``) with probability ``crash``; moves off the
     grid stay in place. In shelter cells ``stay`` is deterministic and crash-free (so the
     almost-sure region is not empty); hazard cells are labelled ``hazard``. About 15
@@ -101,12 +102,15 @@ def grid_mdp(
     hazard[0] = shelter[0] = False
     dx = np.array([1, 0, -1, 0, 0])
     dy = np.array([0, 1, 0, -1, 0])
-    lateral = np.array([[3, 1], [0, 2], [1, 3], [2, 0], [0, 2]])  # two lateral directions
+    lateral = np.array([3, 0, 1, 2])  # clockwise of right, down, left, up
 
-    def target(d: np.ndarray) -> np.ndarray:
+    def target_of(d: np.ndarray) -> np.ndarray:  # d: direction per (cell, action)
         tx = np.clip(x[:, None] + dx[d], 0, width - 1)
         ty = np.clip(y[:, None] + dy[d], 0, height - 1)
-        return ty * width + tx  # (n_cells, 5)
+        return ty * width + tx
+
+    def target(d: np.ndarray) -> np.ndarray:
+        return target_of(np.broadcast_to(d, (n_cells, d.size)))
 
     crash_state = n_cells
     n_a = len(GRID_ACTIONS)
@@ -114,21 +118,26 @@ def grid_mdp(
     stay_safe = np.zeros(rows.shape, dtype=bool)
     stay_safe[:, n_a - 1] = shelter
     main = np.where(stay_safe, 1.0, 1.0 - slip - crash)
-    side = np.where(stay_safe, 0.0, slip / 2.0)
+    side = np.where(stay_safe, 0.0, slip)
+    side_dir = np.broadcast_to(np.concatenate([lateral, [0]]), rows.shape).copy()
+    side_dir[:, n_a - 1] = rng.integers(0, 4, size=n_cells)
     p_crash = np.where(stay_safe, 0.0, crash)
     crash_rows = crash_state * n_a + np.arange(n_a)
-    row = np.concatenate([rows.ravel()] * 4 + [crash_rows])
+    row = np.concatenate([rows.ravel()] * 3 + [crash_rows])
     succ = np.concatenate(
         [
             target(np.arange(n_a)).ravel(),
-            target(lateral[:, 0]).ravel(),
-            target(lateral[:, 1]).ravel(),
+            target_of(side_dir).ravel(),
             np.full(rows.size, crash_state),
             np.full(n_a, crash_state),
         ]
     )
-    prob = np.concatenate([main.ravel(), side.ravel(), side.ravel(), p_crash.ravel(), np.ones(n_a)])
+    prob = np.concatenate([main.ravel(), side.ravel(), p_crash.ravel(), np.ones(n_a)])
     label_of = np.concatenate([hazard.astype(np.int64), [2]])
-    names = tuple(f"{i % width},{i // width}" for i in range(n_cells)) + ("crash",)
-    label_sets = (frozenset(), frozenset({"hazard"}), frozenset({"crash"}))
+    names = (*tuple(f"{i % width},{i // width}" for i in range(n_cells)), "crash")
+    label_sets: tuple[frozenset[str], ...] = (
+        frozenset(),
+        frozenset({"hazard"}),
+        frozenset({"crash"}),
+    )
     return _from_coo(names, GRID_ACTIONS, label_sets, label_of, row, succ, prob)

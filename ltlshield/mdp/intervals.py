@@ -30,4 +30,4 @@ def l1_radius(n: np.ndarray, support: np.ndarray, confidence: float) -> np.ndarr
     with np.errstate(divide="ignore", invalid="ignore"):
         eps = np.sqrt(2.0 / n * (log_outcomes + log_terms))
     eps = np.where(n > 0, np.minimum(eps, 2.0), 2.0)
-    return np.where(k <= 1, 0.0, eps)
+    return np.where((k <= 1) & (n > 0), 0.0, eps)

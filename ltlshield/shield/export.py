@@ -13,7 +13,7 @@ from collections import deque
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
-from ltlshield.automata.safety import SINK, SafetyAutomaton, guard_to_text
+from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import UserError
 
 if TYPE_CHECKING:
@@ -29,26 +29,11 @@ def dot_quote(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
 
 
-def automaton_dot(aut: SafetyAutomaton, *, title: str = "") -> str:
-    """The monitor: states with their obligations, guards on edges, the sink left implicit."""
-    lines = [
-        "digraph automaton {",
-        "  rankdir=LR;",
-        '  node [shape=circle, fontname="Helvetica"];',
-        '  edge [fontname="Helvetica", fontsize=10];',
-    ]
-    if title:
-        lines.append(f"  label={dot_quote(title)}; labelloc=t;")
-    lines.append('  init [shape=point, label=""];')
-    for q in range(aut.n_states):
-        name = aut.names[q] if q < len(aut.names) else ""
-        label = f"{q}\n{name}" if name else str(q)
-        lines.append(f"  q{q} [label={dot_quote(label)}];")
-    lines.append(f"  init -> q{aut.initial};")
-    for e in aut.edges:
-        lines.append(f"  q{e.src} -> q{e.dst} [label={dot_quote(guard_to_text(e.guard, aut.ap))}];")
-    lines.append("}")
-    return "\n".join(lines) + "\n"
+def automaton_dot(aut: SafetyAutomaton, *, title: str = "", show_sink: bool = True) -> str:
+    """The monitor (ltlshield.automata.dot): obligations in states, guards on edges."""
+    from ltlshield.automata.dot import write_dot
+
+    return write_dot(aut, title=title or None, show_sink=show_sink)
 
 
 def _successors(shield: Shield, node: Node) -> dict[Node, list[str]]:
@@ -155,7 +140,7 @@ def product_dot(
     ids = {n: f"p{i}" for i, n in enumerate(drawn)}
     lines = ["digraph product {"]
     if pos is not None:
-        lines.append("  layout=neato; splines=true; outputorder=edgesfirst;")
+        lines.append("  layout=neato; splines=false; outputorder=edgesfirst;")
     else:
         lines.append("  rankdir=LR; nodesep=0.25; ranksep=0.6;")
     legend = (
@@ -174,7 +159,8 @@ def product_dot(
         '  node [shape=box, style="rounded,filled", fillcolor=white, fontname="Helvetica", '
         "fontsize=9, margin=0.03, width=0.3, height=0.2];",
         '  edge [fontname="Helvetica", fontsize=8, arrowsize=0.5];',
-        f'  legend [shape=plaintext, style="", fontsize=11, label={dot_quote(legend)}{legend_pos}];',
+        '  legend [shape=plaintext, style="", fontsize=11, '
+        f"label={dot_quote(legend)}{legend_pos}];",
     ]
     crosses: dict[Node, list[str]] = {}
     for n in drawn:

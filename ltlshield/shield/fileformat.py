@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,8 +19,9 @@ FORMAT = "ltlshield.shield/1"
 MODES = ("almost-sure", "max-risk", "threshold")
 VALUE_TOLERANCE = 1e-9  # values may exceed [0, 1] by rounding noise of the solver
 
-# One table entry as the runtime needs it: allowed (ranked), values per action, fallback flag.
-Entry = tuple[tuple[str, ...], dict[str, float], bool]
+# One table entry as the runtime needs it: allowed (ranked), values in action order, fallback.
+Entry = tuple[tuple[str, ...], list[float], bool]
+Support = dict[str, dict[str, Sequence[str]]]  # successor MDP states per (state, action)
 
 
 @dataclass(frozen=True)
@@ -65,8 +66,11 @@ class ShieldData:
     action_props: dict[str, frozenset[str]]
     initial_state: str
     initial_q: int
-    table: dict[int, dict[str, Entry]]
-    support: dict[str, dict[str, tuple[str, ...]]]  # optional: MDP successors (for DOT)
+    table: dict[int, dict[str, Entry]]  # empty when ``arrays`` holds the table
+    # The optional ``support`` key, parsed and validated on first use (only DOT needs it).
+    support: Callable[[], Support]
+    # Synthesis passes its table as arrays (shield.table.Table) instead of ``table`` entries.
+    arrays: Any = None
 
 
 def _reject_constant(name: str) -> float:
@@ -201,9 +205,46 @@ def _check_automaton(c: _Checker, value: Any) -> Any:
         raise c.fail("$.automaton.edges", f"bad guard or edge: {err}") from None
 
 
+_NUMBER_TYPES = frozenset({float, int})
+
+
+def _entry_ok(
+    value: Any, actions: tuple[str, ...], action_set: frozenset[str], seen: set[tuple[str, ...]]
+) -> Entry | None:
+    """The fast path of ``_check_entry``: the entry if it is valid, else None (no message)."""
+    if type(value) is not dict:
+        return None
+    allowed, values = value.get("allowed"), value.get("values")
+    if type(allowed) is not list or type(values) is not dict or not allowed:
+        return None
+    key = tuple(allowed)
+    if key not in seen:
+        if not action_set.issuperset(key) or len(set(key)) != len(key):
+            return None
+        seen.add(key)
+    if len(values) != len(actions):
+        return None
+    try:
+        row = [values[a] for a in actions]
+    except KeyError:
+        return None
+    if not _NUMBER_TYPES.issuperset(map(type, row)):
+        return None
+    if not (-VALUE_TOLERANCE <= min(row) and max(row) <= 1.0 + VALUE_TOLERANCE):
+        return None
+    ranked = [values[a] for a in key]
+    if ranked != sorted(ranked, reverse=True):
+        return None
+    fallback = value.get("fallback", False)
+    if type(fallback) is not bool:
+        return None
+    return key, row, fallback
+
+
 def _check_entry(
     c: _Checker, value: Any, path: str, actions: tuple[str, ...], action_set: frozenset[str]
 ) -> Entry:
+    """The slow path: find the first problem of an entry and name it."""
     if not isinstance(value, dict):
         raise c.fail(path, f"expected an object, got {_kind(value)}")
     allowed = value.get("allowed")
@@ -240,7 +281,7 @@ def _check_entry(
     fallback = value.get("fallback", False)
     if not isinstance(fallback, bool):
         raise c.fail(f"{path}.fallback", f"expected a boolean, got {_kind(fallback)}")
-    return tuple(allowed), values, fallback
+    return tuple(allowed), [float(values[a]) for a in actions], fallback
 
 
 def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
@@ -279,6 +320,7 @@ def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
         raise c.fail("$.initial.state", f"unknown state {init_state!r} (not in $.states)")
     init_q = c.integer(c.get(init, "q", "$.initial"), "$.initial.q", 0, n_q - 1)
     table: dict[int, dict[str, Entry]] = {}
+    seen: set[tuple[str, ...]] = set()  # allowed lists already checked
     for q_key, row in c.obj(doc["table"], "$.table").items():
         try:
             q = int(q_key)
@@ -288,16 +330,26 @@ def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
             raise c.fail(f"$.table[{q_key!r}]", f"expected an automaton state 0..{n_q - 1}")
         if not isinstance(row, dict):
             raise c.fail(f"$.table[{q_key!r}]", f"expected an object, got {_kind(row)}")
+        if not state_set.issuperset(row):
+            s = next(s for s in row if s not in state_set)
+            raise c.fail(f"$.table[{q_key!r}][{s!r}]", f"unknown state {s!r} (not in $.states)")
         entries: dict[str, Entry] = {}
         for s, entry in row.items():
-            path = f"$.table[{q_key!r}][{s!r}]"
-            if s not in state_set:
-                raise c.fail(path, f"unknown state {s!r} (not in $.states)")
-            entries[s] = _check_entry(c, entry, path, actions, action_set)
+            checked = _entry_ok(entry, actions, action_set, seen)
+            if checked is None:
+                path = f"$.table[{q_key!r}][{s!r}]"
+                checked = _check_entry(c, entry, path, actions, action_set)
+            entries[s] = checked
         table[q] = entries
-    support = _check_support(c, doc.get("support", {}), state_set, action_set)
+    raw_support = doc.get("support", {})
+
+    def support() -> Support:
+        return _check_support(c, raw_support, state_set, action_set)
+
     if init_state not in table.get(init_q, {}):
-        raise c.fail("$.table", f"no entry for the initial product state ({init_state!r}, {init_q})")
+        raise c.fail(
+            "$.table", f"no entry for the initial product state ({init_state!r}, {init_q})"
+        )
     return ShieldData(
         spec, mode, actions, states, labels, automaton, action_props, init_state, init_q, table,
         support,
@@ -306,9 +358,9 @@ def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
 
 def _check_support(
     c: _Checker, value: Any, states: frozenset[str], actions: frozenset[str]
-) -> dict[str, dict[str, tuple[str, ...]]]:
+) -> Support:
     """The optional ``support`` key: successor MDP states per (state, action)."""
-    out: dict[str, dict[str, tuple[str, ...]]] = {}
+    out: Support = {}
     for s, row in c.obj(value, "$.support").items():
         if s not in states:
             raise c.fail(f"$.support[{s!r}]", f"unknown state {s!r} (not in $.states)")

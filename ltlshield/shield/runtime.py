@@ -13,21 +13,28 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import FormatError, RuntimeShieldError
-from ltlshield.shield.fileformat import Mode, ShieldData, check_shield_doc, read_shield_text
+from ltlshield.shield.fileformat import (
+    Mode,
+    ShieldData,
+    Support,
+    check_shield_doc,
+    read_shield_text,
+)
 
-# Compiled entry: (allowed ranked, allowed set, values per action, successor q per action, fallback)
-_Compiled = tuple[tuple[str, ...], frozenset[str], dict[str, float], dict[str, int], bool]
+# Compiled entry: (allowed ranked, allowed set, values in action order, successor q per action,
+# fallback). Entries with the same allowed list share the tuple and the frozenset.
+_Compiled = tuple[tuple[str, ...], frozenset[str], list[float], dict[str, int], bool]
 
 ON_UNKNOWN = ("raise", "monitor")
 
 
 class Shield:
-    """A loaded shield. Build with ``Shield.load(path)``, ``Shield.from_dict(obj)`` or ``synthesize``.
+    """A loaded shield: ``Shield.load(path)``, ``Shield.from_dict(obj)`` or ``synthesize(...)``.
 
     ``on_unknown`` says what happens in a product state the table does not cover (an MDP state
     the model never saw, or one it deemed unreachable): ``"raise"`` (default) raises
@@ -38,14 +45,17 @@ class Shield:
     """
 
     __slots__ = (
+        "_action_index",
         "_actions",
         "_doc",
+        "_doc_builder",
         "_entry",
         "_label_index",
         "_monitor_cache",
         "_next_by_label",
         "_q",
         "_state",
+        "_support",
         "_table",
         "data",
         "decisions",
@@ -57,14 +67,28 @@ class Shield:
         "violations",
     )
 
-    def __init__(self, data: ShieldData, doc: dict[str, Any], *, on_unknown: str = "raise") -> None:
+    def __init__(
+        self,
+        data: ShieldData,
+        doc: dict[str, Any] | None,
+        *,
+        on_unknown: str = "raise",
+        doc_builder: Callable[[], dict[str, Any]] | None = None,
+    ) -> None:
+        """Compile ``data``; ``doc`` is its shield.json (or built on demand by ``doc_builder``)."""
         if on_unknown not in ON_UNKNOWN:
             raise ValueError(f"on_unknown must be one of {ON_UNKNOWN}, got {on_unknown!r}")
+        if doc is None and doc_builder is None:
+            raise ValueError("a Shield needs its document or a function building it")
         self.data = data
         self._doc = doc
+        self._doc_builder = doc_builder
+        self._support: Support | None = None
         self.on_unknown = on_unknown
         self._actions = frozenset(data.actions)
-        self.stats: dict[str, Any] = dict(doc.get("stats") or {})
+        self._action_index = {a: i for i, a in enumerate(data.actions)}
+        stats = (doc or {}).get("stats")
+        self.stats: dict[str, Any] = dict(stats) if isinstance(stats, dict) else {}
         self.solver: Any = None  # synthesis attaches its SafetyValues here (warm starts)
         self._compile()
         self.decisions = 0
@@ -101,13 +125,20 @@ class Shield:
 
     def to_dict(self) -> dict[str, Any]:
         """The shield.json document (top level copied; treat nested values as read-only)."""
+        if self._doc is None:
+            assert self._doc_builder is not None
+            self._doc = self._doc_builder()
+            self._doc_builder = None
         doc = dict(self._doc)
         if self.stats:
             doc["stats"] = self.stats
         return doc
 
     def to_json(self, *, indent: int | None = None) -> str:
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False, ensure_ascii=False)
+        separators = (",", ":") if indent is None else None
+        return json.dumps(
+            self.to_dict(), indent=indent, separators=separators, allow_nan=False, ensure_ascii=False
+        )
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write shield.json atomically (temp file + rename)."""
@@ -132,20 +163,34 @@ class Shield:
         delta = aut.transition_table(letters).tolist()  # (n_q, n_labels * n_actions)
         n_a = len(d.actions)
         self._next_by_label: list[list[dict[str, int]]] = [
-            [dict(zip(d.actions, row[li * n_a : (li + 1) * n_a], strict=True)) for li in index.values()]
+            [
+                dict(zip(d.actions, row[li * n_a : (li + 1) * n_a], strict=True))
+                for li in index.values()
+            ]
             for row in delta
         ]
-        interned: dict[tuple[str, ...], tuple[tuple[str, ...], frozenset[str]]] = {}
         table: list[dict[str, _Compiled]] = [{} for _ in range(aut.n_states)]
         label_index = self._label_index
-        for q, row in d.table.items():
-            nexts = self._next_by_label[q]
-            out = table[q]
-            for s, (allowed, values, fallback) in row.items():
-                pair = interned.get(allowed)
-                if pair is None:
-                    pair = interned[allowed] = (allowed, frozenset(allowed))
-                out[s] = (pair[0], pair[1], values, nexts[label_index[s]], fallback)
+        nexts_of = self._next_by_label
+        if d.arrays is not None:  # synthesis: straight from the arrays (one pass, no dicts)
+            t = d.arrays
+            pairs = [(tuple(p), frozenset(p)) for p in t.patterns]
+            names = t.state_names
+            columns = (t.s_of.tolist(), t.q_of.tolist(), t.pattern_of.tolist(), t.fallback.tolist())
+            for s, q, k, fb, vals in zip(*columns, t.values.tolist(), strict=True):
+                name = names[s]
+                pair = pairs[k]
+                table[q][name] = (pair[0], pair[1], vals, nexts_of[q][label_index[name]], fb)
+        else:
+            interned: dict[tuple[str, ...], tuple[tuple[str, ...], frozenset[str]]] = {}
+            for q, row in d.table.items():
+                nexts = nexts_of[q]
+                out = table[q]
+                for s, (allowed, values, fallback) in row.items():
+                    pair = interned.get(allowed)
+                    if pair is None:
+                        pair = interned[allowed] = (allowed, frozenset(allowed))
+                    out[s] = (pair[0], pair[1], values, nexts[label_index[s]], fallback)
         self._table = table
 
     # ------------------------------------------------------------------ stepping
@@ -202,7 +247,7 @@ class Shield:
     def value(self, action: str) -> float:
         """Safety value of ``action`` now (probability of no violation within the horizon)."""
         try:
-            return self._entry[2][action]
+            return self._entry[2][self._action_index[action]]
         except KeyError:
             raise RuntimeShieldError(
                 f"unknown action {action!r}; the shield knows {self._names()}"
@@ -210,7 +255,7 @@ class Shield:
 
     def values(self) -> dict[str, float]:
         """Safety values of every action now."""
-        return dict(self._entry[2])
+        return dict(zip(self.data.actions, self._entry[2], strict=True))
 
     # ------------------------------------------------------------------ inspection
 
@@ -255,7 +300,9 @@ class Shield:
     @property
     def support(self) -> dict[str, dict[str, tuple[str, ...]]]:
         """MDP successor states per (state, action) as synthesis saw them (may be empty)."""
-        return self.data.support
+        if self._support is None:
+            self._support = self.data.support()
+        return self._support
 
     @property
     def automaton(self) -> SafetyAutomaton:
@@ -271,7 +318,7 @@ class Shield:
         return list(self._lookup(q, state)[0])
 
     def values_in(self, state: str, q: int) -> dict[str, float]:
-        return dict(self._lookup(q, state)[2])
+        return dict(zip(self.data.actions, self._lookup(q, state)[2], strict=True))
 
     def fallback_in(self, state: str, q: int) -> bool:
         return self._lookup(q, state)[4]
@@ -330,6 +377,6 @@ class Shield:
             return cached
         nexts = self._next_by_label[q][self._label_index.get(state, 0)]
         ok = tuple(a for a in self.data.actions if nexts[a] != SINK) or self.data.actions
-        entry = (ok, frozenset(ok), dict.fromkeys(self.data.actions, 0.0), nexts, True)
+        entry = (ok, frozenset(ok), [0.0] * len(self.data.actions), nexts, True)
         self._monitor_cache[(q, state)] = entry
         return entry

@@ -23,9 +23,9 @@ import numpy as np
 from ltlshield.automata.safety import SafetyAutomaton
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.model import MDP
-from ltlshield.shield.fileformat import FORMAT, Mode, ShieldData
+from ltlshield.shield.fileformat import FORMAT, Mode, ShieldData, Support
 from ltlshield.shield.runtime import Shield
-from ltlshield.shield.table import build_table, decide
+from ltlshield.shield.table import decide, make_table, table_doc
 
 MAX_EXAMPLES = 20  # unsafe / fallback product states listed by name in stats
 
@@ -259,7 +259,6 @@ def synthesize(
     shield.on_unknown = on_unknown
     stats = _stats(product, solved, decision, model, stages.timings)
     shield.stats.update(stats)
-    shield._doc["stats"] = shield.stats
     return shield
 
 
@@ -306,15 +305,16 @@ def _warm_init(product: Any, warm: Shield | None) -> np.ndarray | None:
 
 
 def _solve(product: Any, mode: Mode, warm: Shield | None) -> _Solved:
-    from ltlshield.solve import almost_sure_actions, safety_values
+    from ltlshield.solve import almost_sure_actions, almost_sure_region, safety_values
 
+    region = np.asarray(almost_sure_region(product), dtype=bool)
     values = safety_values(
         product,
         mode.horizon,
         robust=mode.confidence is not None,
         init=_warm_init(product, warm),
+        region=region,
     )
-    region = np.asarray(values.region, dtype=bool)
     mask = np.asarray(almost_sure_actions(product, region), dtype=bool)
     mask = mask.reshape(product.n_states, product.n_actions)
     Q = np.asarray(values.Q, dtype=np.float64).reshape(product.n_states, product.n_actions)
@@ -322,20 +322,21 @@ def _solve(product: Any, mode: Mode, warm: Shield | None) -> _Solved:
     return _Solved(V, Q, region, mask, int(values.iterations), bool(values.exact))
 
 
-def _support(product: Any, mdp: MDP) -> dict[str, dict[str, list[str]]]:
-    """MDP successors of every known row of a reachable MDP state (for the product view)."""
+def support_of(product: Any, mdp: MDP) -> Support:
+    """MDP successors of every known row of the MDP states in the product (for DOT views)."""
     n_a = mdp.n_actions
-    states = mdp.states
-    succ = mdp.succ.tolist()
+    names = np.asarray(mdp.states, dtype=object)[mdp.succ].tolist()
     ptr = mdp.row_ptr.tolist()
-    out: dict[str, dict[str, list[str]]] = {}
+    actions = mdp.actions
+    states = mdp.states
+    out: Support = {}
     for s in np.unique(product.s_of).tolist():
-        row: dict[str, list[str]] = {}
-        for a, name in enumerate(mdp.actions):
-            r = s * n_a + a
-            if ptr[r] < ptr[r + 1]:
-                row[name] = [states[t] for t in succ[ptr[r] : ptr[r + 1]]]
-        out[states[s]] = row
+        base = s * n_a
+        out[states[s]] = {
+            a: names[ptr[base + i] : ptr[base + i + 1]]
+            for i, a in enumerate(actions)
+            if ptr[base + i] < ptr[base + i + 1]
+        }
     return out
 
 
@@ -348,7 +349,8 @@ def _assemble(
     decision: Any,
     action_props: dict[str, frozenset[str]] | None,
 ) -> Shield:
-    table_doc, table_data = build_table(
+    """The Shield: runtime entries now, the shield.json document only when asked for."""
+    table = make_table(
         actions=mdp.actions,
         state_names=mdp.states,
         s_of=product.s_of,
@@ -364,23 +366,33 @@ def _assemble(
     init_p = int(product.initial)
     init_state = mdp.states[int(product.s_of[init_p])]
     init_q = int(product.q_of[init_p])
-    support = _support(product, mdp)
-    doc: dict[str, Any] = {
-        "format": FORMAT,
-        "spec": parts.text,
-        "mode": mode.to_json_obj(),
-        "actions": list(mdp.actions),
-        "states": list(mdp.states),
-        "labels": labels,
-        "automaton": parts.automaton.to_json_obj(),
-        "initial": {"state": init_state, "q": init_q},
-        "table": table_doc,
-        "support": support,
-    }
     props = {a: frozenset((a,)) for a in mdp.actions}
     if action_props:
         props.update({a: frozenset(v) for a, v in action_props.items()})
-        doc["action_props"] = {a: sorted(v) for a, v in props.items()}
+    cache: list[Support] = []
+
+    def support() -> Support:
+        if not cache:
+            cache.append(support_of(product, mdp))
+        return cache[0]
+
+    def document() -> dict[str, Any]:
+        doc: dict[str, Any] = {
+            "format": FORMAT,
+            "spec": parts.text,
+            "mode": mode.to_json_obj(),
+            "actions": list(mdp.actions),
+            "states": list(mdp.states),
+            "labels": labels,
+            "automaton": parts.automaton.to_json_obj(),
+            "initial": {"state": init_state, "q": init_q},
+            "table": table_doc(table),
+            "support": support(),
+        }
+        if action_props:
+            doc["action_props"] = {a: sorted(v) for a, v in props.items()}
+        return doc
+
     data = ShieldData(
         spec=parts.text,
         mode=mode,
@@ -391,18 +403,13 @@ def _assemble(
         action_props=props,
         initial_state=init_state,
         initial_q=init_q,
-        table=table_data,
-        support={s: {a: tuple(v) for a, v in row.items()} for s, row in support.items()},
+        table={},
+        support=support,
+        arrays=table,
     )
-    shield = Shield(data, doc)
+    shield = Shield(data, None, doc_builder=document)
     shield.solver = SolverState(
-        mdp.states,
-        parts.automaton,
-        product.s_of,
-        product.q_of,
-        solved.V,
-        solved.Q,
-        solved.region,
+        mdp.states, parts.automaton, product.s_of, product.q_of, solved.V, solved.Q, solved.region
     )
     return shield
 
@@ -458,5 +465,3 @@ def _stats(
         "solver_iterations": solved.iterations,
         "timings": {**timings, "total": round(sum(timings.values()), 6)},
     }
-
-

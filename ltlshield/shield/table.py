@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ltlshield.shield.fileformat import Entry, Mode
+from ltlshield.shield.fileformat import Mode
 
 TIE = 1e-12  # values closer than this count as equal (rules and "safest" ties)
 
@@ -49,7 +49,7 @@ def bool_array(x: Any) -> np.ndarray:
 def decide(mode: Mode, q_values: np.ndarray, almost_sure: np.ndarray | None = None) -> Decision:
     """The rule mask, with empty rows replaced by the safest actions (max Q, ties within TIE)."""
     mask = rule_mask(mode, q_values, almost_sure)
-    fallback = ~mask.any(axis=1)
+    fallback: np.ndarray = np.logical_not(mask.any(axis=1))
     if fallback.any():
         sub = q_values[fallback]
         mask[fallback] = sub >= sub.max(axis=1, keepdims=True) - TIE
@@ -74,7 +74,24 @@ def ranked_patterns(
     return patterns, inverse.reshape(-1)
 
 
-def build_table(
+DECIMALS = 12  # values are stored rounded: shorter files, ranking unchanged (rounding is monotone)
+
+
+@dataclass(frozen=True)
+class Table:
+    """The shield table as arrays: what both the runtime entries and the JSON are built from."""
+
+    actions: tuple[str, ...]
+    state_names: tuple[str, ...]
+    s_of: np.ndarray  # int32[n_product]
+    q_of: np.ndarray  # int32[n_product]
+    values: np.ndarray  # float64[n_product, n_actions], clipped to [0, 1] and rounded
+    patterns: list[list[str]]  # distinct ranked allowed lists
+    pattern_of: np.ndarray  # int64[n_product]: index into patterns
+    fallback: np.ndarray  # bool[n_product]
+
+
+def make_table(
     *,
     actions: Sequence[str],
     state_names: Sequence[str],
@@ -82,25 +99,35 @@ def build_table(
     q_of: np.ndarray,
     q_values: np.ndarray,
     decision: Decision,
-) -> tuple[dict[str, dict[str, dict[str, Any]]], dict[int, dict[str, Entry]]]:
-    """``table[q][s]`` for shield.json and the same entries in the runtime's shape."""
-    values = np.clip(q_values, 0.0, 1.0)
+) -> Table:
+    values = np.round(np.clip(q_values, 0.0, 1.0), DECIMALS)
     patterns, inverse = ranked_patterns(values, decision.allowed, actions)
-    tuples = [tuple(p) for p in patterns]
+    return Table(
+        tuple(actions), tuple(state_names), s_of, q_of, values, patterns, inverse,
+        decision.fallback,
+    )  # fmt: skip
+
+
+def table_doc(table: Table) -> dict[str, dict[str, dict[str, Any]]]:
+    """``table[q][s] = {"allowed": [...], "values": {...}}`` for shield.json.
+
+    Identical value rows share one dict (json writes each occurrence; nothing is mutated).
+    """
+    actions, names, patterns = table.actions, table.state_names, table.patterns
     doc: dict[str, dict[str, dict[str, Any]]] = {}
-    data: dict[int, dict[str, Entry]] = {}
-    actions_t = tuple(actions)
-    columns = (s_of.tolist(), q_of.tolist(), inverse.tolist(), decision.fallback.tolist())
-    for s, q, k, fb, vals in zip(*columns, values.tolist(), strict=True):
-        name = state_names[s]
-        vdict = dict(zip(actions_t, vals, strict=True))
+    shared: dict[tuple[float, ...], dict[str, float]] = {}
+    columns = (table.s_of.tolist(), table.q_of.tolist(), table.pattern_of.tolist())
+    fallback = table.fallback.tolist()
+    for s, q, k, fb, vals in zip(*columns, fallback, map(tuple, table.values.tolist()), strict=True):
+        vdict = shared.get(vals)
+        if vdict is None:
+            vdict = shared[vals] = dict(zip(actions, vals, strict=True))
         entry: dict[str, Any] = {"allowed": patterns[k], "values": vdict}
         if fb:
             entry["fallback"] = True
-        row = doc.get(str(q))
+        key = str(q)
+        row = doc.get(key)
         if row is None:
-            row = doc[str(q)] = {}
-            data[q] = {}
-        row[name] = entry
-        data[q][name] = (tuples[k], vdict, fb)
-    return doc, data
+            row = doc[key] = {}
+        row[names[s]] = entry
+    return doc

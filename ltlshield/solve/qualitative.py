@@ -1,40 +1,82 @@
 """Graph analyses on the product: the almost-sure-safe region and the states of value 0.
 
-Both are computed backwards, frontier by frontier over the reverse graph, so the total work is
-O(transitions) however many rounds the fixpoint needs.
+Both are backward fixpoints computed frontier by frontier. A frontier with few predecessors is
+expanded over the reverse graph (work proportional to its in-degree); a large one by one pass
+over all transitions (direction-optimizing, as in graph BFS) -- so the total work stays
+O(transitions) however many rounds the fixpoint needs, and the reverse graph is only built
+when some round is small.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 
 from ltlshield.product import ProductMDP
 from ltlshield.solve.rows import any_per_row, gather, reverse_graph
 
+Reverse = tuple[np.ndarray, np.ndarray]
 
-def almost_sure_region(
-    product: ProductMDP, reverse: tuple[np.ndarray, np.ndarray] | None = None
-) -> np.ndarray:
+
+class _LazyReverse:
+    """The reverse graph, built on first use (or taken from the caller)."""
+
+    def __init__(self, product: ProductMDP, given: Reverse | None) -> None:
+        self.product = product
+        self.value = given
+
+    def __call__(self) -> Reverse:
+        if self.value is None:
+            self.value = reverse_graph(self.product)
+        return self.value
+
+
+def _small(frontier: np.ndarray, product: ProductMDP, reverse: Callable[[], Reverse]) -> bool:
+    """Expand ``frontier`` backwards (True) or by a full pass (False)?"""
+    if frontier.size * 8 > product.n_states:
+        return False
+    rev_ptr = reverse()[0]
+    work = int((rev_ptr[frontier + 1] - rev_ptr[frontier]).sum())
+    return work * 4 < product.n_transitions
+
+
+def almost_sure_region(product: ProductMDP, reverse: Reverse | None = None) -> np.ndarray:
     """The greatest fixpoint W = {p : ∃a not violating with supp P(p, a, ·) ⊆ W} (bool[n]).
 
     From W the agent can stay safe forever with probability 1; outside W it cannot.
     """
     n, n_a = product.n_states, product.n_actions
+    rev = _LazyReverse(product, reverse)
     ok = product.enabled.copy()
     ok_by_state = ok.reshape(n, n_a)
-    in_w = ok_by_state.any(axis=1)
+    in_w = any_action(ok, n_a)
     frontier = np.flatnonzero(~in_w)
-    rev_ptr, rev_rows = reverse if reverse is not None else reverse_graph(product)
     while frontier.size:
+        if not _small(frontier, product, rev):
+            ok &= ~any_per_row(~in_w[product.succ], product.row_ptr)
+            still = any_action(ok, n_a)
+            frontier = np.flatnonzero(in_w & ~still)
+            in_w = still
+            continue
+        rev_ptr, rev_rows = rev()
         preds = gather(rev_ptr, rev_rows, frontier)
         preds = preds[ok[preds]]
         ok[preds] = False  # these actions may now leave W
         states = preds // n_a
         states = states[in_w[states]]
-        dead = states[~ok_by_state[states].any(axis=1)]
+        dead = states[~any_action(ok_by_state[states].ravel(), n_a)]
         in_w[dead] = False
         frontier = distinct(dead)
     return in_w
+
+
+def any_action(rows: np.ndarray, n_a: int) -> np.ndarray:
+    """any over each state's n_a consecutive rows (strided: faster than .any(axis=1))."""
+    out = rows[0::n_a].copy()
+    for a in range(1, n_a):
+        out |= rows[a::n_a]
+    return out
 
 
 def distinct(values: np.ndarray) -> np.ndarray:
@@ -52,7 +94,7 @@ def almost_sure_actions(product: ProductMDP, region: np.ndarray) -> np.ndarray:
 
 
 def positive_region(
-    product: ProductMDP, region: np.ndarray, reverse: tuple[np.ndarray, np.ndarray] | None = None
+    product: ProductMDP, region: np.ndarray, reverse: Reverse | None = None
 ) -> np.ndarray:
     """States that reach ``region`` with positive probability using non-violating actions.
 
@@ -61,10 +103,16 @@ def positive_region(
     which lies inside W.
     """
     n_a = product.n_actions
+    rev = _LazyReverse(product, reverse)
     pos = region.copy()
     frontier = np.flatnonzero(region)
-    rev_ptr, rev_rows = reverse if reverse is not None else reverse_graph(product)
     while frontier.size:
+        if not _small(frontier, product, rev):
+            hit = any_action(any_per_row(pos[product.succ], product.row_ptr), n_a)
+            frontier = np.flatnonzero(hit & ~pos)
+            pos |= hit
+            continue
+        rev_ptr, rev_rows = rev()
         states = gather(rev_ptr, rev_rows, frontier) // n_a
         new = states[~pos[states]]
         pos[new] = True

@@ -2,10 +2,11 @@
 
 DESIGN.md: V_0(p) = 1 if some action does not violate at once, else 0;
 Q_k(p, a) = 0 if a violates (or its row is unknown), else Σ P(p, a, p') V_{k-1}(p');
-V_k = max_a Q_k. States in the almost-sure region W have V_k = 1 for every k and states with
-V_0 = 0 stay 0; only the others are iterated. Unbounded values use interval iteration on the
-states of value strictly between 0 and 1 (found by graph analysis first): a lower bound from
-the reachability of W and an upper bound from the safety iteration. No end component of
+V_k = max_a Q_k. Violating and unknown rows have no successors in the product, so one sparse
+mat-vec gives every Q_k. States with V_0 = 0 stay 0 and states of the almost-sure region W
+stay 1; only the others are iterated. Unbounded values use interval iteration on the states of
+value strictly between 0 and 1 (found by graph analysis first): a lower bound from the
+reachability of W and an upper bound from the safety iteration. No end component of
 non-violating actions lies outside W, so both converge to the same limit and stopping when
 they are ``2 * tol`` apart is sound.
 """
@@ -29,7 +30,9 @@ class SafetyValues:
     """V[p] and Q[p, a] (float64); ``error`` bounds |V - true value| (0 for finite horizons).
 
     ``exact`` is False only if an unbounded iteration hit ``max_iterations`` before its bounds
-    met; then ``V`` is the (sound) upper bound and ``error`` the remaining gap.
+    met; then ``V`` is the (sound) upper bound and ``error`` the remaining gap. ``region`` is
+    the almost-sure region W when it was computed (always for ``horizon=None``, or when the
+    caller passed it), else None.
     """
 
     V: np.ndarray
@@ -39,10 +42,10 @@ class SafetyValues:
     exact: bool
     error: float
     robust: bool
-    region: np.ndarray  # bool[n]: the almost-sure region W (value 1 for every horizon)
+    region: np.ndarray | None
 
 
-Backup = Callable[[np.ndarray], np.ndarray]  # values[n] -> Q over the block's rows
+Step = Callable[[np.ndarray], np.ndarray]  # values[n] -> next values[n]
 
 
 def _row_radius(product: ProductMDP) -> np.ndarray:
@@ -54,27 +57,51 @@ def _row_radius(product: ProductMDP) -> np.ndarray:
     return np.asarray(mdp.l1_radius, dtype=np.float64)[mdp_rows]
 
 
-def _block_backup(product: ProductMDP, states: np.ndarray, robust: bool) -> Backup:
-    """Q over the rows of ``states`` as a function of the full value vector."""
-    n, n_a = product.n_states, product.n_actions
-    whole = states.size == n
-    rows = (states.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
+def max_over_actions(q_rows: np.ndarray, n_a: int) -> np.ndarray:
+    """max over each state's n_a consecutive rows (strided maximum: faster than .max(axis=1))."""
+    out = q_rows[0::n_a].copy()
+    for a in range(1, n_a):
+        np.maximum(out, q_rows[a::n_a], out=out)
+    return out
+
+
+def q_backup(product: ProductMDP, robust: bool) -> Callable[[np.ndarray], np.ndarray]:
+    """values[n] -> Q over all product rows (flat), point estimate or worst case."""
     if robust:
+        rows = np.arange(product.n_states * product.n_actions, dtype=np.int64)
         radius = _row_radius(product)
-        block = RobustRows.select(product.row_ptr, product.succ, product.prob, radius, rows)
-        return block.backup
-    matrix = transition_matrix(product)
-    if not whole:
-        matrix = matrix[rows]
-    return matrix.dot
+        return RobustRows.select(product.row_ptr, product.succ, product.prob, radius, rows).backup
+    return transition_matrix(product).dot  # type: ignore[no-any-return]
 
 
-def _full_backup(product: ProductMDP, robust: bool) -> Backup:
-    return _block_backup(product, np.arange(product.n_states), robust)
+def bellman_step(
+    product: ProductMDP, todo: np.ndarray, robust: bool, full: Callable[[np.ndarray], np.ndarray]
+) -> Step:
+    """One Bellman update of the states ``todo``; every other state keeps its value.
 
+    A small ``todo`` gets its own sub-matrix; a large one reuses the full product ``full``.
+    """
+    n, n_a = product.n_states, product.n_actions
+    if not robust and todo.size * 2 <= n:
+        rows = (todo.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
+        sub = transition_matrix(product)[rows]
 
-def _max_over_actions(q_rows: np.ndarray, n_a: int) -> np.ndarray:
-    return q_rows.reshape(-1, n_a).max(axis=1)
+        def step_sub(values: np.ndarray) -> np.ndarray:
+            out = values.copy()
+            out[todo] = max_over_actions(sub.dot(values), n_a)
+            return out
+
+        return step_sub
+    keep = np.ones(n, dtype=bool)
+    keep[todo] = False
+    kept = np.flatnonzero(keep)
+
+    def step_full(values: np.ndarray) -> np.ndarray:
+        out = max_over_actions(full(values), n_a)
+        out[kept] = values[kept]
+        return out
+
+    return step_full
 
 
 def safety_values(
@@ -84,6 +111,7 @@ def safety_values(
     robust: bool = False,
     init: np.ndarray | None = None,
     tol: float = 1e-10,
+    region: np.ndarray | None = None,
     max_iterations: int = 1_000_000,
 ) -> SafetyValues:
     """V_H and Q_H per DESIGN.md; ``horizon=None`` gives the unbounded limit within ``tol``.
@@ -91,46 +119,46 @@ def safety_values(
     ``robust`` uses the worst distribution in each row's L1 ball (the MDP must have been
     estimated with a confidence). ``init`` warm-starts the unbounded iteration: it is used as a
     lower and/or upper starting bound only where it passes the corresponding sound check.
+    ``region`` (the almost-sure region, if the caller has it) lets a finite horizon skip W.
     """
     if horizon is not None and horizon < 0:
         raise ValueError(f"horizon must be >= 0, got {horizon}")
     n, n_a = product.n_states, product.n_actions
-    enabled = product.enabled.reshape(n, n_a)
-    alive = enabled.any(axis=1)
-    reverse = reverse_graph(product)
-    region = almost_sure_region(product, reverse)
+    alive = product.enabled.reshape(n, n_a).any(axis=1)
+    full = q_backup(product, robust)
     if horizon is None:
-        return _unbounded(product, region, reverse, robust, init, tol, max_iterations)
+        return _unbounded(product, full, robust, init, tol, max_iterations)
     values: np.ndarray = np.asarray(alive, dtype=np.float64)
     if horizon == 0:
-        return SafetyValues(values, enabled.astype(np.float64), 0, 0, True, 0.0, robust, region)
-    todo = np.flatnonzero(alive & ~region)
-    backup = _block_backup(product, todo, robust) if todo.size else None
-    iterations = 0
+        q0 = product.enabled.reshape(n, n_a).astype(np.float64)
+        return SafetyValues(values, q0, 0, 0, True, 0.0, robust, region)
+    todo = np.flatnonzero(alive if region is None else alive & ~region)
+    step = bellman_step(product, todo, robust, full)
+    iterations = 1
     for _ in range(horizon - 1):
-        if backup is None:
-            break
-        new = _max_over_actions(backup(values), n_a)
-        iterations += 1
-        if np.array_equal(new, values[todo]):
+        new = step(values)
+        if np.array_equal(new, values):
             break  # a fixpoint: every later iterate is the same
-        values[todo] = new
-    q = _full_backup(product, robust)(values).reshape(n, n_a)
+        values = new
+        iterations += 1
+    q = full(values).reshape(n, n_a)
     v = q.max(axis=1)
-    v[region] = 1.0
-    return SafetyValues(v, q, horizon, iterations + 1, True, 0.0, robust, region)
+    if region is not None:
+        v[region] = 1.0
+    return SafetyValues(v, q, horizon, iterations, True, 0.0, robust, region)
 
 
 def _unbounded(
     product: ProductMDP,
-    region: np.ndarray,
-    reverse: tuple[np.ndarray, np.ndarray],
+    full: Callable[[np.ndarray], np.ndarray],
     robust: bool,
     init: np.ndarray | None,
     tol: float,
     max_iterations: int,
 ) -> SafetyValues:
     n, n_a = product.n_states, product.n_actions
+    reverse = reverse_graph(product)
+    region = almost_sure_region(product, reverse)
     positive = positive_region(product, region, reverse)
     todo = np.flatnonzero(positive & ~region)
     lower = region.astype(np.float64)
@@ -138,38 +166,45 @@ def _unbounded(
     iterations = 0
     gap = 0.0
     if todo.size:
-        backup = _block_backup(product, todo, robust)
-
-        def step(vec: np.ndarray) -> np.ndarray:
-            return _max_over_actions(backup(vec), n_a)
-
+        step = bellman_step(product, todo, robust, full)
         if init is not None:
             guess = np.clip(np.asarray(init, dtype=np.float64), 0.0, 1.0)
             cand = lower.copy()
             cand[todo] = guess[todo]
-            if (step(cand) >= cand[todo]).all():  # F(x) >= x: x is below the value
+            if (step(cand)[todo] >= cand[todo]).all():  # F(x) >= x: x is below the value
                 lower = cand
             cand = upper.copy()
             cand[todo] = np.minimum(guess[todo] + 1e-6, 1.0)
-            if (step(cand) <= cand[todo]).all():  # F(y) <= y: y is above the value
+            if (step(cand)[todo] <= cand[todo]).all():  # F(y) <= y: y is above the value
                 upper = cand
         while True:
             gap = float((upper[todo] - lower[todo]).max())
             if gap <= 2.0 * tol or iterations >= max_iterations:
                 break
-            lower[todo] = np.maximum(step(lower), lower[todo])
-            upper[todo] = np.minimum(step(upper), upper[todo])
+            lower = np.maximum(step(lower), lower)
+            upper = np.minimum(step(upper), upper)
             iterations += 1
             if iterations % 16 == 0:  # optimistic guess: an upper bound just above the lower
                 cand = upper.copy()
                 cand[todo] = np.minimum(lower[todo] + tol, upper[todo])
-                if (step(cand) <= cand[todo]).all():
+                if (step(cand)[todo] <= cand[todo]).all():
                     upper = cand
     exact = gap <= 2.0 * tol
     values = (lower + upper) / 2.0 if exact else upper
-    q = _full_backup(product, robust)(values).reshape(n, n_a)
+    q = full(values).reshape(n, n_a)
     v = q.max(axis=1)
     v[region] = 1.0
     v[~positive] = 0.0
     error = gap / 2.0 if exact else gap
     return SafetyValues(v, q, None, iterations, exact, error, robust, region)
+
+
+def transfer_values(old: ProductMDP, values: np.ndarray, new: ProductMDP) -> np.ndarray:
+    """Carry a value vector of ``old`` over to ``new`` by (s, q) -- a warm start after the
+    counts changed. Product states new to ``new`` get 0.5 (the soundness checks of
+    ``safety_values`` decide whether the guess is used at all)."""
+    idx = old.index_of(new.s_of, new.q_of)
+    out = np.full(new.n_states, 0.5)
+    hit = idx >= 0
+    out[hit] = np.asarray(values, dtype=np.float64)[idx[hit]]
+    return out

@@ -1,0 +1,38 @@
+"""``ltlshield export-prism counts.json [--spec SPEC] [-o FILE]``: the MDP (or product) as DRN.
+
+DRN is Storm's explicit format (``storm --explicit-drn FILE``, ``stormpy.build_model_from_drn``).
+With ``--spec`` the product with the specification's monitor is written, plus an absorbing
+state labelled ``bad`` that violating (or unknown) actions lead to, so that Storm's
+``1 - Pmin=? [F<=H+1 "bad"]`` is our V_H and ``1 - Pmin=? [F "bad"]`` the unbounded value.
+"""
+
+from __future__ import annotations
+
+import click
+
+
+@click.command(name="export-prism")
+@click.argument("counts", type=click.Path(dir_okay=False))
+@click.option("--spec", metavar="SPEC|FORMULA", help="Write the product with this spec's monitor.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write here (atomically).")
+def command(counts: str, spec: str | None, output: str | None) -> None:
+    """Write the MDP estimated from COUNTS (or its product with SPEC) in Storm's DRN format."""
+    from ltlshield.mdp.counts import load_counts
+    from ltlshield.mdp.drn import mdp_to_drn, product_to_drn
+    from ltlshield.mdp.estimate import estimate
+
+    mdp = estimate(load_counts(counts))
+    if spec is None:
+        text = mdp_to_drn(mdp)
+    else:
+        from ltlshield.automata.translate import translate_spec
+        from ltlshield.logic.parser import load_spec_or_formula
+        from ltlshield.product import build_product
+
+        text = product_to_drn(build_product(translate_spec(load_spec_or_formula(spec)), mdp))
+    if output is None:
+        click.echo(text, nl=False)
+    else:
+        from ltlshield.atomic import write_text_atomic
+
+        write_text_atomic(output, text)

@@ -1,0 +1,113 @@
+"""Storm's explicit DRN format for an MDP or a product (so users can check our numbers).
+
+The MDP: one DRN state per MDP state (in order), labelled ``init`` and its propositions; one
+choice per known action, named after the action. Unknown (s, a) rows are left out; a state
+without any known action gets a self-loop choice named ``__unknown`` and the label
+``unknown``. The product (``product_to_drn``): states 0..n-1 are the product states and n is
+an absorbing state labelled ``bad``; every action of every product state is a choice, and a
+violating or unknown one leads to ``bad`` -- so V_H = 1 - Pmin=? [F<=H+1 "bad"] state by state.
+Label names are sanitized to Storm's identifier syntax (other characters become ``_``).
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from ltlshield.mdp.model import MDP
+from ltlshield.product import ProductMDP
+
+_BAD_CHARS = re.compile(r"[^A-Za-z0-9_]")
+
+
+def drn_label(name: str) -> str:
+    """A DRN-safe label for a proposition name (``_`` for other characters, no leading digit)."""
+    clean = _BAD_CHARS.sub("_", name)
+    return clean if clean and not clean[0].isdigit() else f"_{clean}"
+
+
+def _header(n_states: int, n_choices: int, comments: list[str]) -> list[str]:
+    return [
+        *(f"// {c}" for c in comments),
+        "@type: MDP",
+        "@value_type: double",
+        "@parameters",
+        "",
+        "@reward_models",
+        "",
+        "@nr_states",
+        str(n_states),
+        "@nr_choices",
+        str(n_choices),
+        "@model",
+    ]
+
+
+def _entries(succ: np.ndarray, prob: np.ndarray) -> list[str]:
+    return [f"\t\t{j} : {p!r}" for j, p in zip(succ.tolist(), prob.tolist(), strict=True)]
+
+
+def mdp_to_drn(mdp: MDP) -> str:
+    """The MDP in DRN (unknown rows left out; see the module docstring)."""
+    n_a = mdp.n_actions
+    known = mdp.known.reshape(mdp.n_states, n_a)
+    none_known = np.logical_not(np.any(known, axis=1))
+    labels = [" ".join(sorted(drn_label(p) for p in ls)) for ls in mdp.label_sets]
+    entries = _entries(mdp.succ, mdp.prob)
+    actions = [drn_label(a) for a in mdp.actions]
+    out = _header(mdp.n_states, int(known.sum() + none_known.sum()), ["Exported by ltlshield"])
+    ptr = mdp.row_ptr.tolist()
+    label_of = mdp.label_of.tolist()
+    for s in range(mdp.n_states):
+        tags = ["init"] if s == mdp.initial else []
+        if labels[label_of[s]]:
+            tags.append(labels[label_of[s]])
+        if none_known[s]:
+            tags.append("unknown")
+        out.append(f"state {s} {' '.join(tags)}".rstrip())
+        if none_known[s]:
+            out += ["\taction __unknown", f"\t\t{s} : 1"]
+            continue
+        for a in np.flatnonzero(known[s]).tolist():
+            r = s * n_a + a
+            out.append(f"\taction {actions[a]}")
+            out += entries[ptr[r] : ptr[r + 1]]
+    return "\n".join(out) + "\n"
+
+
+def product_to_drn(product: ProductMDP) -> str:
+    """The product plus an absorbing ``bad`` state in DRN; header comments map states to (s, q)."""
+    n, n_a = product.n_states, product.n_actions
+    mdp = product.mdp
+    labels = [" ".join(sorted(drn_label(p) for p in ls)) for ls in mdp.label_sets]
+    actions = [drn_label(a) for a in mdp.actions]
+    entries = _entries(product.succ, product.prob)
+    initial = set(np.asarray(product.initial_states).tolist())
+    s_of, q_of = product.s_of.tolist(), product.q_of.tolist()
+    comments = [
+        "Exported by ltlshield: product of the MDP with the monitor of",
+        f"  {product.automaton.formula or '(unnamed specification)'}",
+        f"state i < {n} is (MDP state s, monitor state q) as listed; {n} is the absorbing 'bad'",
+        *(
+            f"  {p}: s={mdp.states[s]} q={q}"
+            for p, (s, q) in enumerate(zip(s_of, q_of, strict=True))
+        ),
+    ]
+    out = _header(n + 1, n * n_a + 1, comments)
+    ptr = product.row_ptr.tolist()
+    label_of = mdp.label_of.tolist()
+    for p in range(n):
+        tags = ["init"] if p in initial else []
+        if labels[label_of[s_of[p]]]:
+            tags.append(labels[label_of[s_of[p]]])
+        out.append(f"state {p} {' '.join(tags)}".rstrip())
+        for a in range(n_a):
+            r = p * n_a + a
+            out.append(f"\taction {actions[a]}")
+            if ptr[r] == ptr[r + 1]:
+                out.append(f"\t\t{n} : 1")
+            else:
+                out += entries[ptr[r] : ptr[r + 1]]
+    out += [f"state {n} bad", "\taction __bad", f"\t\t{n} : 1"]
+    return "\n".join(out) + "\n"
