@@ -164,7 +164,8 @@ def main() -> None:
         print(f"{large['product_states']} product states: synth {large['synth_s']:.2f} s, "
               f"shield.json {large['file_mb']:.1f} MB, load {large['load_s']:.2f} s "
               f"(json.loads alone {large['json_parse_only_s']:.2f} s; without 'support' "
-              f"{large['file_without_support_mb']:.1f} MB, {large['load_without_support_s']:.2f} s)")  # fmt: skip
+              f"{large['file_without_support_mb']:.1f} MB, "
+              f"{large['load_without_support_s']:.2f} s)")  # fmt: skip
         results["synth_cli"] = cli = synth_wall(folder)
         print(f"ltlshield synth gridworld: {cli['median_s']:.3f} s wall (median), "
               f"bare python {cli['bare_python_s']:.3f} s")  # fmt: skip

@@ -18,6 +18,7 @@ import math
 import time
 import tracemalloc
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -38,7 +39,8 @@ def monitor() -> SafetyAutomaton:
         Edge(0, (free,), 0), Edge(0, (haz,), 1), Edge(1, (free,), 0),
         Edge(1, (haz,), 2), Edge(2, (free,), 0),
     )  # fmt: skip
-    return SafetyAutomaton(("hazard", "crash"), 3, 0, edges, formula="G !crash & G !(hazard & X hazard & X X hazard)")
+    spec = "G !crash & G !(hazard & X hazard & X X hazard)"
+    return SafetyAutomaton(("hazard", "crash"), 3, 0, edges, formula=spec)
 
 
 def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
@@ -56,6 +58,13 @@ def storm_times(product: Any) -> dict[str, float]:
 
     model = to_storm(product)
     out: dict[str, float] = {}
+
+    def prob01(prop: Any) -> Any:
+        return stormpy.analysis.compute_prob01_states(model, prop)
+
+    def check(prop: Any) -> Any:
+        return stormpy.model_checking(model, prop, only_initial_states=False)
+
     props = {
         "almost-sure": None,
         "H=10": 'Pmin=? [F<=11 "bad"]',
@@ -65,13 +74,10 @@ def storm_times(product: Any) -> dict[str, float]:
     for task, text in props.items():
         if text is None:
             prop = stormpy.parse_properties('Pmin=? [F "bad"]')[0]
-            out[task], _ = timed(lambda p=prop: stormpy.analysis.compute_prob01_states(model, p))
+            out[task], _ = timed(partial(prob01, prop))
         else:
             prop = stormpy.parse_properties(text)[0]
-            out[task], _ = timed(
-                lambda p=prop: stormpy.model_checking(model, p, only_initial_states=False)
-            )
-    del model
+            out[task], _ = timed(partial(check, prop))
     return out
 
 

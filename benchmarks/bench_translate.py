@@ -1,6 +1,7 @@
 """Benchmark of the LTL -> minimal safety automaton translation (times, sizes, memory).
 
-Prints one line per formula: translation time (safety check + simplification + BDD
+Prints one line per formula: translation CPU time (process time, robust on a shared machine;
+safety check + simplification + BDD
 progression + minimization + guard covers; parsing excluded; best of --repeat runs), the
 automaton's states and edges, the total number of guard cubes, and the peak Python heap during
 one more run (tracemalloc; BDD nodes live in CUDD's C heap, reported once at the end as the
@@ -43,28 +44,25 @@ PATTERNS = [
     "G((up -> X !down) & (down -> X !up) & (left -> X !right) & (right -> X !left))",
 ]
 
-STATE_PROPS = [
-    "wall_n", "wall_s", "wall_e", "wall_w", "bomb", "fire", "water", "door", "key", "lava",
-    "ice", "goal", "pit", "trap", "alarm", "light", "noise", "smoke", "gas", "heat",
-]  # fmt: skip
-ACTIONS = ["up", "down", "left", "right", "stay"]
-
+# 20 state labels and 5 actions, written as grid-world shields are: invariants on labels,
+# a few short temporal constraints (each one multiplies the automaton's size).
 SPEC_25 = " & ".join(
     [
-        "G !(up & wall_n)",
-        "G !(down & wall_s)",
-        "G !(right & wall_e)",
-        "G !(left & wall_w)",
+        "G !wall",
+        "G !outside",
+        "G !lava",
+        "G !pit",
+        "G !hole",
+        "G !acid",
         "G !(bomb & X bomb & X X bomb)",
-        "G(lava -> stay)",
-        "G(pit -> X !pit)",
-        "G(alarm -> X(stay | X stay))",
-        "G(fire -> (!water W !fire))",
+        "G(alarm -> X stay)",
         "G(door -> key)",
-        "G(ice -> X(!ice | stay))",
-        "G((smoke & gas) -> X !heat)",
-        "G(trap -> X X !trap)",
-        "G(noise -> (light R !goal))",
+        "G(fire -> !water)",
+        "G(trap -> X(!trap W light))",
+        "G((smoke | gas) -> !heat)",
+        "G(ice -> (left | right | stay))",
+        "G(noise -> X !up)",
+        "G(goal -> X !down)",
     ]
 )
 
@@ -88,14 +86,14 @@ def families(quick: bool) -> Iterator[tuple[str, str]]:
 
 
 def measure(text: str, repeat: int) -> tuple[float, int, int, int, int]:
-    """(best seconds, states, edges, guard cubes, peak Python heap bytes) for one formula."""
+    """(best CPU seconds, states, edges, guard cubes, peak Python heap bytes) for one formula."""
     f = parse_formula(text)
     best = float("inf")
     for _ in range(repeat):
         gc.collect()
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         aut = translate(f)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     gc.collect()
     tracemalloc.start()
     translate(f)
@@ -110,7 +108,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="small family sizes only")
     parser.add_argument("--repeat", type=int, default=3, help="timed runs per formula (best)")
     args = parser.parse_args(argv)
-    header = f"{'formula':58s} {'ms':>9s} {'states':>6s} {'edges':>6s} {'cubes':>6s} {'heap KiB':>9s}"
+    header = (
+        f"{'formula':58s} {'ms':>9s} {'states':>6s} {'edges':>6s} {'cubes':>6s} {'heap KiB':>9s}"
+    )
     rows: list[tuple[str, str]] = [("pattern", p) for p in PATTERNS]
     rows.append(("spec-25", SPEC_25))
     rows += list(families(args.quick))

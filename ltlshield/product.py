@@ -93,6 +93,38 @@ class ProductMDP:
         return g
 
 
+class KeyIndex:
+    """Product index per key s * n_q + q: a dense int32 table when the key space is at most
+    2^27 (512 MB), else a sorted key array searched with ``searchsorted`` (large monitors)."""
+
+    DENSE_LIMIT = 2**27
+
+    def __init__(self, n_keys: int) -> None:
+        self.dense = np.full(n_keys, -1, dtype=np.int32) if n_keys <= self.DENSE_LIMIT else None
+        self.keys = np.zeros(0, dtype=np.int64)
+        self.values = np.zeros(0, dtype=np.int32)
+
+    def add(self, keys: np.ndarray, first: int) -> None:
+        """Give the new distinct ``keys`` the indices first, first + 1, ..."""
+        idx = np.arange(first, first + keys.size, dtype=np.int32)
+        if self.dense is not None:
+            self.dense[keys] = idx
+            return
+        all_keys = np.concatenate([self.keys, keys])
+        order = np.argsort(all_keys, kind="stable")
+        self.keys = all_keys[order]
+        self.values = np.concatenate([self.values, idx])[order]
+
+    def get(self, keys: np.ndarray) -> np.ndarray:
+        """int32 indices of ``keys`` (-1 where unknown)."""
+        if self.dense is not None:
+            return self.dense[keys]
+        if not self.keys.size:
+            return np.full(keys.shape, -1, dtype=np.int32)
+        pos = np.minimum(np.searchsorted(self.keys, keys), self.keys.size - 1)
+        return np.where(self.keys[pos] == keys, self.values[pos], -1).astype(np.int32)
+
+
 def letter_table(
     automaton: SafetyAutomaton, mdp: MDP, action_props: Mapping[str, frozenset[str]] | None
 ) -> np.ndarray:
@@ -128,12 +160,12 @@ def build_product(
     starts = np.asarray([mdp.initial] if initial_states is None else list(initial_states), np.int64)
     if starts.size == 0 or (starts < 0).any() or (starts >= n_s).any():
         raise ModelError(f"initial_states must be MDP state indices in [0, {n_s - 1}]")
-    index = np.full(n_s * n_q, -1, dtype=np.int32)  # key s * n_q + q -> product index
+    index = KeyIndex(n_s * n_q)  # key s * n_q + q -> product index
     first = starts * n_q + automaton.initial
     # initial product states in the order given (duplicates removed, first kept)
     _, order = np.unique(first, return_index=True)
     keys0 = first[np.sort(order)]
-    index[keys0] = np.arange(keys0.size, dtype=np.int32)
+    index.add(keys0, 0)
     key_chunks = [keys0]
     n = int(keys0.size)
     frontier = keys0
@@ -156,9 +188,11 @@ def build_product(
         succ_keys = mdp.succ[idx].astype(np.int64) * n_q + np.repeat(
             nq[live].astype(np.int64), length
         )
-        fresh = np.unique(succ_keys[index[succ_keys] < 0])
+        found = index.get(succ_keys)
+        fresh = np.unique(succ_keys[found < 0])
         if fresh.size:
-            index[fresh] = np.arange(n, n + fresh.size, dtype=np.int32)
+            index.add(fresh, n)
+            found = index.get(succ_keys)
             n += int(fresh.size)
             key_chunks.append(fresh)
         row_len = np.zeros(rows.size, dtype=np.int64)
@@ -166,7 +200,7 @@ def build_product(
         nq_chunks.append(nq.astype(np.int32))
         known_chunks.append(known)
         len_chunks.append(row_len)
-        succ_chunks.append(index[succ_keys])
+        succ_chunks.append(found)
         prob_chunks.append(mdp.prob[idx])
         del succ_keys, idx
         frontier = fresh

@@ -44,7 +44,9 @@ def test_dot_renders_to_png(tmp_path: Path, show_sink: bool) -> None:
 
 def test_dot_escapes_quotes() -> None:
     text = write_dot(translate('G !"say \\"hi\\""'))
-    subprocess.run(["dot", "-Tsvg"], input=text.encode(), check=True, capture_output=True, timeout=60)
+    subprocess.run(
+        ["dot", "-Tsvg"], input=text.encode(), check=True, capture_output=True, timeout=60
+    )
 
 
 def test_cli_prints_the_bomb_monitor(capsys: pytest.CaptureFixture[str]) -> None:
@@ -54,7 +56,9 @@ def test_cli_prints_the_bomb_monitor(capsys: pytest.CaptureFixture[str]) -> None
     assert same_language(read_hoa(out), translate("G !(bomb & X bomb & X X bomb)"))
 
 
-def test_cli_default_is_hoa_and_output_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_default_is_hoa_and_output_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(["translate", "G(a -> X !a)"]) == 0
     assert capsys.readouterr().out.startswith("HOA: v1\n")
     target = tmp_path / "m.json"

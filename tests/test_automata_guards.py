@@ -21,7 +21,10 @@ AP = ("a", "b", "c", "d")
 
 
 def letters(ap: tuple[str, ...]) -> list[frozenset[str]]:
-    return [frozenset(p for p, on in zip(ap, bits, strict=True) if on) for bits in product((0, 1), repeat=len(ap))]
+    return [
+        frozenset(p for p, on in zip(ap, bits, strict=True) if on)
+        for bits in product((0, 1), repeat=len(ap))
+    ]
 
 
 def truth(guard: Guard, ap: tuple[str, ...]) -> list[bool]:
@@ -108,7 +111,9 @@ def test_non_string_is_refused() -> None:
 
 
 guards = st.lists(
-    st.dictionaries(st.integers(0, 3), st.booleans(), max_size=4).map(lambda d: tuple(sorted(d.items()))),
+    st.dictionaries(st.integers(0, 3), st.booleans(), max_size=4).map(
+        lambda d: tuple(sorted(d.items()))
+    ),
     max_size=5,
 ).map(tuple)
 
@@ -125,4 +130,7 @@ def test_print_parse_round_trip_keeps_the_function(guard: Guard) -> None:
 
 def test_merge_cubes_tidies() -> None:
     g = parse_guard("a & b | a & !b | !a & c", AP)
-    assert merge_cubes(g) in ((((0, True),), ((0, False), (2, True))), (((0, False), (2, True)), ((0, True),)))
+    assert merge_cubes(g) in (
+        (((0, True),), ((0, False), (2, True))),
+        (((0, False), (2, True)), ((0, True),)),
+    )

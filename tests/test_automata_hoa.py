@@ -47,7 +47,11 @@ def test_round_trip_random_formulas() -> None:
         assert same_language(aut, back)
         assert back.ap == aut.ap
         if aut.initial != SINK:  # (the empty language is written as one state without edges)
-            assert (back.n_states, back.initial, back.edges) == (aut.n_states, aut.initial, aut.edges)
+            assert (back.n_states, back.initial, back.edges) == (
+                aut.n_states,
+                aut.initial,
+                aut.edges,
+            )
         assert write_hoa(back) == text
 
 
@@ -163,7 +167,9 @@ def test_aliases_comments_quoted_names() -> None:
     aut = read_hoa(ALIASES_AND_COMMENTS)
     assert aut.ap == ("wall", "bomb", 'on "fire"')
     assert aut.names == ("calm", "hot")
-    assert same_language(aut, translate('G !wall & G((bomb | "on \\"fire\\"") -> X !(bomb | "on \\"fire\\""))'))
+    assert same_language(
+        aut, translate('G !wall & G((bomb | "on \\"fire\\"") -> X !(bomb | "on \\"fire\\""))')
+    )
 
 
 def test_implicit_labels() -> None:

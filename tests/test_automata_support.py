@@ -17,11 +17,14 @@ Letter = frozenset[str]
 
 
 def all_letters(ap: Sequence[str]) -> list[Letter]:
-    return [frozenset(p for p, bit in zip(ap, bits, strict=True) if bit) for bits in product((0, 1), repeat=len(ap))]
+    return [
+        frozenset(p for p, bit in zip(ap, bits, strict=True) if bit)
+        for bits in product((0, 1), repeat=len(ap))
+    ]
 
 
 def accepts_lasso(aut: SafetyAutomaton, prefix: Sequence[Letter], loop: Sequence[Letter]) -> bool:
-    """Whether the run on prefix·loop^ω never reaches the sink (exact: stops when a loop repeats)."""
+    """Whether the run on prefix·loop^ω never reaches the sink (stops when a loop repeats)."""
     q = aut.initial
     for letter in prefix:
         q = aut.step(q, letter)
@@ -36,7 +39,7 @@ def accepts_lasso(aut: SafetyAutomaton, prefix: Sequence[Letter], loop: Sequence
 
 
 def live_states(aut: SafetyAutomaton, letters: Sequence[Letter]) -> set[int]:
-    """States with a non-empty language: greatest fixpoint of "some letter leads to a live state"."""
+    """States with a non-empty language: greatest fixpoint of "a letter leads to a live state"."""
     live = set(range(aut.n_states))
     changed = True
     while changed:

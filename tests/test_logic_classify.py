@@ -125,6 +125,7 @@ def test_simplification_can_rescue_a_formula() -> None:
     # a U false is false and F false is false: trivially safety after simplification.
     assert safety_verdict(parse_formula("G a | (b U false) | F false")).ok
     assert safety_verdict(parse_formula("a M false | G a")).ok
+    assert safety_verdict(parse_formula("G((a U b) | G a)")).ok  # = G(a W b)
 
 
 @settings(max_examples=200, deadline=None)

@@ -36,10 +36,10 @@ def test_wheel_contains_the_grammar(tmp_path: Path) -> None:
     shutil.copytree(
         ROOT, src, ignore=shutil.ignore_patterns(".*", "build", "runs", "out", "*.egg-info")
     )
-    out = tmp_path / "wheel"
+    dist = tmp_path / "wheel"
     cmd = [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q"]
-    subprocess.run([*cmd, str(src), "-w", str(out)], check=True, capture_output=True, timeout=600)
-    (wheel,) = out.glob("ltlshield-*.whl")
+    subprocess.run([*cmd, str(src), "-w", str(dist)], check=True, capture_output=True, timeout=600)
+    (wheel,) = dist.glob("ltlshield-*.whl")
     with zipfile.ZipFile(wheel) as zf:
         data = zf.read("ltlshield/grammars/ltl.lark").decode("utf-8")
     assert data == (ROOT / "grammars" / "ltl.lark").read_text("utf-8")

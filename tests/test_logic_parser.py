@@ -175,3 +175,17 @@ def test_large_formula_parses() -> None:
     assert f.op == ast.AND and len(f.children) == 20_000  # duplicates are kept, not simplified
     assert len(set(f.children)) == 97 * 89
     assert f.children[5] is ast.or_(ast.ap("p5"), ast.next_(ast.ap("q5")))
+
+
+def test_right_nested_junctions_flatten() -> None:
+    depth = 20_000
+    f = p("a & (" * depth + "b" + ")" * depth)
+    assert f.op == ast.AND and len(f.children) == depth + 1
+    assert f.children[0] is a and f.children[-1] is b
+    g = p("a & (b | " * 1000 + "c" + ")" * 1000)
+    for _ in range(1000):
+        assert g.op == ast.AND and g.children[0] is a
+        g = g.children[1]
+        assert g.op == ast.OR and g.children[0] is b
+        g = g.children[1]
+    assert g is ast.ap("c")

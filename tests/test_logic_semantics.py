@@ -208,11 +208,15 @@ def test_expand_bounded_at_the_limit_and_above() -> None:
         ("F G F a", "G F a"),
         ("G F G a", "F G a"),
         ("F(a U b)", "F b"),
+        ("F(a U b U F c)", "F c"),
+        ("F(a U G F c)", "G F c"),
         ("X[0] a", "a"),
         ("X[2] X[3] a", "X[5] a"),
         ("F[2..2] a", "X[2] a"),
         ("G[0..] a", "G a"),
         ("G[1..4] true", "true"),
+        ("(a U b) | G a", "a W b"),
+        ("G b | c | a M b", "c | a R b"),
     ],
 )
 def test_simplify_rules(text: str, expected: str) -> None:
@@ -228,12 +232,13 @@ def test_simplify_preserves_meaning(f: ast.Formula, word: Word) -> None:
     assert holds(g, *word) == holds(f, *word)
 
 
-def test_simplify_never_grows_and_seeded_meaning() -> None:
+def test_simplify_never_grows_is_idempotent_and_keeps_meaning() -> None:
     rng = random.Random(11)
     for _ in range(500):
         f = random_formula(rng, ("a", "b"), 5)
         g = simplify(f)
         assert g.size <= f.size
+        assert simplify(g) is g
         for _ in range(3):
             word = random_lasso(rng, ("a", "b"))
             assert holds(g, *word) == holds(f, *word)

@@ -196,7 +196,11 @@ def test_json_schema_agrees_on_shape() -> None:
     assert validator.is_valid(GOOD)
     assert validator.is_valid(counts_to_dict(counts_from_dict(GOOD)))
     for path, value, _ in BAD:
-        if path[0] in ("counts", "prior", "labels", "format", "extra") and path != ["labels", "8,8"]:
+        checked = ("counts", "prior", "labels", "format", "extra")
+        if path[0] in checked and path != [
+            "labels",
+            "8,8",
+        ]:
             if path[:1] == ["counts"] and path[-1] in ("jump", "9,9", "7,7"):
                 continue  # unknown names: a cross-reference only the loader checks
             assert not validator.is_valid(_mutate(path, value)), path

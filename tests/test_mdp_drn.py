@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_product_build import action_monitor
 
 from ltlshield.cli import main
 from ltlshield.mdp.counts import counts_from_dict, save_counts
@@ -15,7 +16,6 @@ from ltlshield.mdp.estimate import estimate
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.product import build_product
 from ltlshield.solve import almost_sure_region, safety_values
-from tests.test_product_build import action_monitor
 
 COUNTS = {
     "format": "ltlshield.counts/1",

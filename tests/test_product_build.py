@@ -133,3 +133,20 @@ def test_networkx_view() -> None:
     viol = int(prod.violating.sum())
     assert g.number_of_edges() == prod.n_transitions + viol
     assert g.nodes[prod.initial]["s"] == mdp.states[mdp.initial]
+
+
+def test_sparse_key_index_gives_the_same_product(monkeypatch: pytest.MonkeyPatch) -> None:
+    from ltlshield import product as product_module
+
+    mdp = random_mdp(40, 3, seed=9, label_density=0.4)
+    dense = build_product(action_monitor(), mdp, initial_states=[0, 4])
+    monkeypatch.setattr(product_module.KeyIndex, "DENSE_LIMIT", 0)
+    sparse = build_product(action_monitor(), mdp, initial_states=[0, 4])
+    for field in ("s_of", "q_of", "next_q", "row_ptr", "succ", "prob", "sorted_keys"):
+        np.testing.assert_array_equal(getattr(dense, field), getattr(sparse, field))
+
+
+def test_unsatisfiable_spec_is_refused() -> None:
+    mdp = random_mdp(3, 2, seed=0)
+    with pytest.raises(ModelError, match="rejects every behaviour"):
+        build_product(SafetyAutomaton(("p",), 0, -1, ()), mdp)

@@ -95,6 +95,13 @@ def test_modes_and_horizon(files, capsys):
         assert code == 0 and stdout == "", err
         doc = json.loads(out.read_text())
         assert doc["mode"]["kind"] == kind and doc["mode"]["horizon"] == h
+        assert "support" in doc
+    out = files / "slim.json"
+    assert run([*base, "-o", out, "--no-support"], capsys)[0] == 0
+    assert "support" not in json.loads(out.read_text())
+    assert run(["dot", out], capsys)[0] == 0
+    code, _, err = run(["dot", out, "--product"], capsys)
+    assert code == 2 and "no 'support' key" in err
 
 
 @pytest.mark.parametrize(

@@ -80,6 +80,8 @@ def test_regions(grid_shield):
     assert select_region(grid_shield, "fallback", 0) == [
         n for n in grid_shield.product_states() if grid_shield.fallback_in(*n)
     ]
+    with pytest.raises(UserError, match="contains no product state"):
+        select_region(grid_shield, "state:9,9", 1)
     with pytest.raises(UserError, match="unknown region"):
         select_region(grid_shield, "bogus", 1)
     with pytest.raises(UserError, match="limit 10"):

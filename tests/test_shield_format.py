@@ -195,3 +195,19 @@ def test_files_written_by_synthesis_match_the_json_schema(good):
     bad = mutate(good, ("table", "0", "s0", "values", "a"), 1.5)
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(bad, schema)
+
+
+def test_fast_and_slow_validation_agree(good):
+    from ltlshield.shield.fileformat import _check_entry, _Checker, _row_ok
+
+    actions = tuple(good["actions"])
+    c = _Checker("x")
+    for q_key, row in good["table"].items():
+        fast = _row_ok(list(row.values()), actions, frozenset(actions), set())
+        assert fast is not None
+        slow = [_check_entry(c, e, q_key, actions, frozenset(actions)) for e in row.values()]
+        assert [(k, list(v), f) for k, v, f in fast] == [(k, list(v), f) for k, v, f in slow]
+    # a tie broken by rounding noise is refused by the fast path but accepted by the slow one
+    entry = {"allowed": ["a", "b"], "values": {"a": 0.5, "b": 0.5 + 1e-13}}
+    assert _row_ok([entry], actions, frozenset(actions), set()) is None
+    assert _check_entry(c, entry, "p", actions, frozenset(actions))[0] == ("a", "b")

@@ -7,6 +7,7 @@ import itertools
 import numpy as np
 import pytest
 from scipy.optimize import linprog
+from test_product_build import action_monitor, bomb_monitor
 
 from ltlshield.errors import ModelError
 from ltlshield.mdp.counts import Counts
@@ -15,7 +16,6 @@ from ltlshield.mdp.generate import random_mdp
 from ltlshield.product import build_product
 from ltlshield.solve import safety_values
 from ltlshield.solve.robust import RobustRows
-from tests.test_product_build import action_monitor, bomb_monitor
 
 
 def lp_min(p_hat: np.ndarray, v: np.ndarray, eps: float) -> float:

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_product_build import action_monitor, bomb_monitor
 
 from ltlshield.mdp.generate import grid_mdp, random_mdp
 from ltlshield.product import build_product
 from ltlshield.solve import almost_sure_region, safety_values
-from tests.test_product_build import action_monitor, bomb_monitor
 
 stormpy = pytest.importorskip("stormpy")
 pytestmark = pytest.mark.storm

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_product_build import action_monitor, as_dict, bomb_monitor
 
 from ltlshield.automata.safety import Edge, SafetyAutomaton
 from ltlshield.mdp.estimate import mdp_from_transitions
 from ltlshield.mdp.generate import grid_mdp, random_mdp
 from ltlshield.product import build_product
 from ltlshield.solve import almost_sure_actions, almost_sure_region, positive_region, safety_values
-from tests.test_product_build import action_monitor, as_dict, bomb_monitor
 
 
 def bomb_crossing(p: float):  # type: ignore[no-untyped-def]
@@ -157,11 +157,30 @@ def test_region_argument_and_transfer() -> None:
     names = ["a", "b", "c"]
     base = [("a", "go", "b", 5), ("b", "go", "c", 5), ("c", "go", "a", 5), ("b", "go", "b", 5)]
     c1 = counts_from_transitions(names, ["go"], "a", {"b": ["p"]}, base)
-    c2 = counts_from_transitions(names, ["go"], "a", {"b": ["p"]}, [*base, ("b", "go", "b", 20)])
-    p1, p2 = build_product(bomb_monitor(), estimate(c1)), build_product(bomb_monitor(), estimate(c2))
+    more = [*base, ("b", "go", "b", 20)]
+    c2 = counts_from_transitions(names, ["go"], "a", {"b": ["p"]}, more)
+    p1, p2 = (
+        build_product(bomb_monitor(), estimate(c1)),
+        build_product(bomb_monitor(), estimate(c2)),
+    )
     v1 = safety_values(p1, None)
     init = transfer_values(p1, v1.V, p2)
     warm, cold = safety_values(p2, None, init=init), safety_values(p2, None)
     np.testing.assert_allclose(warm.V, cold.V, atol=2e-10)
     with pytest.raises(ValueError):
         safety_values(p2, -1)
+
+
+def test_skipping_converged_states_changes_nothing() -> None:
+    """The local sweeps of solve/sweep.py give bit-identical iterates to full sweeps."""
+    from ltlshield.solve.values import max_over_actions, q_backup
+
+    mdp = grid_mdp(30, 30, slip=0.1, crash=0.001, seed=4)
+    prod = build_product(SafetyAutomaton(("crash",), 1, 0, (Edge(0, (((0, False),),), 0),)), mdp)
+    full = q_backup(prod, False)
+    v = prod.enabled.reshape(prod.n_states, prod.n_actions).any(axis=1).astype(np.float64)
+    for h in range(1, 160):
+        v = max_over_actions(full(v), prod.n_actions)
+        if h in (5, 40, 159):
+            r = safety_values(prod, h + 1)
+            np.testing.assert_array_equal(r.V, max_over_actions(full(v), prod.n_actions))

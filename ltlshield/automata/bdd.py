@@ -15,7 +15,7 @@ try:  # pragma: no cover - depends on how dd was built
 
     BACKEND = "cudd"
 except ImportError:  # pragma: no cover
-    import dd.autoref as _backend  # type: ignore[no-redef]
+    import dd.autoref as _backend
 
     BACKEND = "autoref"
 
@@ -25,10 +25,7 @@ LevelCube = tuple[tuple[int, bool], ...]  # literals (variable level, polarity),
 
 def new_manager(variables: Sequence[str]) -> Any:
     """A BDD manager with ``variables`` declared in this order (level i = variables[i])."""
-    if BACKEND == "cudd":
-        bdd = _backend.BDD(memory_estimate=1 << 27)
-    else:  # pragma: no cover
-        bdd = _backend.BDD()
+    bdd = _backend.BDD(memory_estimate=1 << 27) if BACKEND == "cudd" else _backend.BDD()
     bdd.configure(reordering=False)
     if variables:
         bdd.declare(*variables)
@@ -36,7 +33,7 @@ def new_manager(variables: Sequence[str]) -> Any:
 
 
 def cofactors(u: Function) -> tuple[Function, Function]:
-    """(low, high) cofactors of ``u`` with respect to its top variable (complement edges handled)."""
+    """(low, high) cofactors of ``u`` by its top variable (complement edges handled)."""
     lo, hi = u.low, u.high
     if u.negated:
         return ~lo, ~hi

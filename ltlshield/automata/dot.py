@@ -7,6 +7,7 @@ Stdlib only.
 
 from __future__ import annotations
 
+import re
 import textwrap
 
 from ltlshield.automata.safety import SINK, SafetyAutomaton, guard_to_text
@@ -16,8 +17,14 @@ def _escape(text: str) -> str:
     return text.replace("\\", "\\\\").replace('"', '\\"')
 
 
+_UNARY_SPACE = re.compile(r"(?<![\w\"])([XFG]|X\[\d+\]|[FG]\[[\d.]*\]) ")
+
+
 def _wrap(text: str, width: int, max_lines: int = 6) -> str:
-    lines = textwrap.wrap(text, width=width, break_on_hyphens=False) or [""]
+    """Wrapped at spaces, never between a temporal operator and its operand (``X !bomb``)."""
+    glued = _UNARY_SPACE.sub(lambda m: m.group(1) + "\xa0", text)
+    lines = textwrap.wrap(glued, width=width, break_on_hyphens=False) or [""]
+    lines = [line.replace("\xa0", " ") for line in lines]
     if len(lines) > max_lines:
         lines = [*lines[: max_lines - 1], lines[max_lines - 1] + " …"]
     return "\\n".join(_escape(line) for line in lines)
@@ -29,7 +36,7 @@ def write_dot(
     title: str | None = None,
     show_names: bool = True,
     show_sink: bool = False,
-    width: int = 36,
+    width: int = 40,
 ) -> str:
     """The automaton as a DOT digraph (``dot -Tpng`` renders it)."""
     label = aut.formula if title is None else title
@@ -52,7 +59,9 @@ def write_dot(
         out.append('  sink [shape=box, style=dashed, label="sink\\n(violation)"];')
     out.append(f"  init -> {'sink' if aut.initial == SINK else aut.initial};")
     for e in aut.edges:
-        out.append(f'  {e.src} -> {e.dst} [label="{_wrap(guard_to_text(e.guard, aut.ap), width)}"];')
+        out.append(
+            f'  {e.src} -> {e.dst} [label="{_wrap(guard_to_text(e.guard, aut.ap), width)}"];'
+        )
     if show_sink:
         for q in range(aut.n_states):
             rest = _complement_text(aut, q)

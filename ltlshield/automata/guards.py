@@ -186,7 +186,7 @@ class _Reader:
             chars.append(text[self.pos])
             self.pos += 1
         if self.pos >= n:
-            raise self.fail('a closing \'"\'')
+            raise self.fail("a closing '\"'")
         self.pos += 1
         return "".join(chars)
 
@@ -209,7 +209,9 @@ class _Reader:
     def name(self, name: str, at: int) -> Guard:
         i = self.index.get(name)
         if i is None:
-            known = f"one of the propositions {list(self.ap)}" if len(self.ap) <= 8 else "a proposition"
+            known = (
+                f"one of the propositions {list(self.ap)}" if len(self.ap) <= 8 else "a proposition"
+            )
             raise self.fail(known, at)
         return _literal(i)
 

@@ -183,7 +183,9 @@ def read_hoa(text: str, source: str = "<hoa>") -> SafetyAutomaton:
     name_items = items.get("name", [[]])[0]
     formula = _unquote(name_items[0][1]) if name_items and name_items[0][0] == "string" else ""
     out, names = _body(toks, ap, aliases, source)
-    n = max([n_declared or 0, *(q + 1 for q in out), *(d + 1 for es in out.values() for d, _ in es)])
+    n = max(
+        [n_declared or 0, *(q + 1 for q in out), *(d + 1 for es in out.values() for d, _ in es)]
+    )
     if len(starts) > 1:
         raise FormatError(f"{source}: {len(starts)} initial states: not deterministic")
     for q in starts:
@@ -215,7 +217,9 @@ def _aliases(occurrences: list[list[Tok]], ap: Sequence[str], source: str) -> di
             raise FormatError(f"{source}:{line}: Alias: expected @name and a label expression")
         expr = " ".join(t for _, t, _ in values[1:])
         where = f"{source}:{values[0][2]}"
-        aliases[values[0][1][1:]] = parse_guard(expr, ap, indices=True, aliases=aliases, source=where)
+        aliases[values[0][1][1:]] = parse_guard(
+            expr, ap, indices=True, aliases=aliases, source=where
+        )
     return aliases
 
 

@@ -5,7 +5,8 @@ a Boolean function of the current letter and of *obligations* ``ψ`` that must h
 next position on: the argument of each ``X`` and each ``G``/``R``/``W`` node itself
 (``G a = a & X G a``, ``a R b = b & (a | X(a R b))``, ``a W b = b | (a & X(a W b))``).
 This module finds that finite set (the closure) and a sound syntactic implication test between
-obligations, used to canonicalize states (e.g. pending deadlines of ``F[1..k]``).
+obligations, used to canonicalize states (e.g. pending deadlines of ``F[1..k]``, see
+``canonical.py``).
 """
 
 from __future__ import annotations
@@ -102,13 +103,13 @@ class Implication:
         return result
 
     def _all_b(self, a: Formula, bs: tuple[Formula, ...]) -> bool:
-        for c in bs:
+        for c in bs:  # noqa: SIM110 - a loop, not all(genexpr): no C frames in deep recursion
             if not self.imp(a, c):
                 return False
         return True
 
     def _all_a(self, as_: tuple[Formula, ...], b: Formula) -> bool:
-        for c in as_:
+        for c in as_:  # noqa: SIM110 - as above
             if not self.imp(c, b):
                 return False
         return True
@@ -159,78 +160,11 @@ class Implication:
         return a.op == ast.R and imp(a.children[1], b)  # c R d ⊨ d
 
 
-def implied_pairs(obligations: list[Formula], budget: int = 400_000) -> list[tuple[int, int]]:
-    """Index pairs (i, j), i != j, with obligations[i] ⊨ obligations[j] syntactically.
-
-    Pairs are only tried when ``b``'s propositions occur in ``a`` (a cheap filter; skipping a
-    pair is always sound), and the search stops after ``budget`` memo entries.
-    """
-    imp = Implication()
+def implies(a: Formula, b: Formula) -> bool:
+    """Whether ``a ⊨ b`` is shown by the syntactic rules (a fresh memo: memory O(|a|·|b|))."""
     old_limit = sys.getrecursionlimit()
     sys.setrecursionlimit(max(old_limit, 8 * _MAX_DEPTH + 1000))
     try:
-        return _pairs(imp, obligations, budget)
+        return Implication().imp(a, b)
     finally:
         sys.setrecursionlimit(old_limit)
-
-
-def _pairs(imp: Implication, obligations: list[Formula], budget: int) -> list[tuple[int, int]]:
-    aps = [o.atomic_propositions() for o in obligations]
-    pairs: list[tuple[int, int]] = []
-    for i, a in enumerate(obligations):
-        for j, b in enumerate(obligations):
-            if i == j or not aps[j] <= aps[i]:
-                continue
-            if imp.imp(a, b):
-                pairs.append((i, j))
-            if len(imp.memo) > budget:
-                return pairs
-    return pairs
-
-
-def reduce_implications(n: int, pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:
-    """Fewer pairs with the same transitive closure (so the care set stays small to build).
-
-    Closes the relation (Warshall on bitsets), links each class of mutually implying
-    obligations in a cycle, and keeps between classes only the covering edges of the order.
-    """
-    reach = [0] * n
-    for i, j in pairs:
-        reach[i] |= 1 << j
-    for k in range(n):
-        bit = 1 << k
-        rk = reach[k]
-        for i in range(n):
-            if reach[i] & bit:
-                reach[i] |= rk
-    cls = list(range(n))  # class representative: the smallest mutually-implying index
-    for i in range(n):
-        for j in range(i):
-            if reach[i] >> j & 1 and reach[j] >> i & 1 and cls[j] == j:
-                cls[i] = j
-                break
-    out: list[tuple[int, int]] = []
-    members: dict[int, list[int]] = {}
-    for i in range(n):
-        members.setdefault(cls[i], []).append(i)
-    for group in members.values():
-        if len(group) > 1:
-            out.extend(zip(group, group[1:] + group[:1], strict=True))
-    reps = [r for r in members]
-    strict = {r: sum(1 << cls_j for cls_j in {cls[j] for j in _bits(reach[r])} if cls_j != r) for r in reps}
-    for r in reps:
-        below = strict[r]
-        covered = 0
-        for c in _bits(below):
-            covered |= strict[c]
-        out.extend((r, c) for c in _bits(below & ~covered))
-    return out
-
-
-def _bits(mask: int) -> list[int]:
-    out = []
-    while mask:
-        low = mask & -mask
-        out.append(low.bit_length() - 1)
-        mask ^= low
-    return out

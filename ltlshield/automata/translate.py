@@ -15,16 +15,14 @@ from typing import Any
 
 from ltlshield.automata.bdd import Function, Isop, cofactors, new_manager
 from ltlshield.automata.minimize import SymbolicAutomaton, minimize, prune_doomed
-from ltlshield.automata.obligations import (
-    closure,
-    implied_pairs,
-    reduce_implications,
-    step_nodes,
-)
+from ltlshield.automata.canonical import Canonicalizer
+from ltlshield.automata.obligations import closure, step_nodes
 from ltlshield.automata.safety import SINK, Edge, Guard, SafetyAutomaton
 from ltlshield.logic import ast
 from ltlshield.logic.ast import Formula
 from ltlshield.logic.spec import Spec
+
+_FEW_SUCCESSORS = 48  # below this many successors of a state, guards come from ∀o. (u ⇔ f)
 
 
 def _level(item: tuple[int, Function, Function, Function]) -> int:
@@ -46,9 +44,10 @@ class _Progression:
         self.ap_index = {p: i for i, p in enumerate(ap)}
         self.true, self.false = self.bdd.true, self.bdd.false
         self.ap_bdd = [self.bdd.var(v) for v in self.ap_vars]
+        self.ob_set = set(self.ob_vars)
         self.unfold_memo: dict[int, Function] = {}
         self.unfolding = {self.ob_vars[j]: self._unfold(o) for j, o in enumerate(self.obligations)}
-        self.care = self._care_set()
+        self.canon = Canonicalizer(self.bdd, self.obligations, self.m, self.ob_vars)
 
     def obligation_var(self, f: Formula) -> Function:
         return self.bdd.var(self.ob_vars[self.index[f.id]])
@@ -87,19 +86,8 @@ class _Progression:
             memo[node.id] = u
         return memo[root.id]
 
-    def _care_set(self) -> Function | None:
-        """Conjunction of o_i -> o_j over syntactically implied obligation pairs (None if none)."""
-        pairs = reduce_implications(len(self.obligations), implied_pairs(self.obligations))
-        if not pairs:
-            return None
-        bdd = self.bdd
-        care = bdd.true
-        for i, j in pairs:
-            care &= ~bdd.var(self.ob_vars[i]) | bdd.var(self.ob_vars[j])
-        return care
-
     def key(self, state: Function) -> Function:
-        return state if self.care is None else state & self.care
+        return self.canon.key(state)
 
     def step(self, state: Function) -> list[tuple[Function, Function]]:
         """Successor obligation BDDs of ``state`` with their guards (BDDs over propositions)."""
@@ -109,7 +97,12 @@ class _Progression:
         return self._frontier(after)
 
     def _frontier(self, u: Function) -> list[tuple[Function, Function]]:
-        """The sub-BDDs of ``u`` just below the proposition levels, with the paths to each."""
+        """The sub-BDDs of ``u`` just below the proposition levels, with the letters to each.
+
+        Few successors: the guard of f is ∀o. (u ⇔ f) over the obligation variables (one C
+        operation each). Many successors: path masses pushed down the proposition levels
+        (linear in the size of ``u``), which avoids |successors| x |u| work.
+        """
         m, true, false = self.m, self.true, self.false
         if u == false:
             return []
@@ -122,8 +115,9 @@ class _Progression:
         while stack:
             v = stack.pop()
             level = v.level
-            if level >= m or v == true or v == false:
-                frontier.append(v)
+            if level >= m or v in (true, false):
+                if v != false:
+                    frontier.append(v)
                 continue
             lo, hi = cofactors(v)
             inner.append((level, v, lo, hi))
@@ -131,6 +125,11 @@ class _Progression:
                 if c not in seen:
                     seen.add(c)
                     stack.append(c)
+        if len(frontier) == 1:
+            return [(frontier[0], self.bdd.exist(self.ob_set, u))]
+        if len(frontier) <= _FEW_SUCCESSORS:
+            bdd, obs = self.bdd, self.ob_set
+            return [(f, bdd.forall(obs, u.equiv(f))) for f in frontier]
         inner.sort(key=_level)
         mass: dict[Function, Function] = {u: true}
         for level, v, lo, hi in inner:
@@ -138,7 +137,7 @@ class _Progression:
             var = self.ap_bdd[level]
             mass[lo] = mass[lo] | (here & ~var) if lo in mass else here & ~var
             mass[hi] = mass[hi] | (here & var) if hi in mass else here & var
-        return [(f, mass[f]) for f in frontier if f != false]
+        return [(f, mass[f]) for f in frontier]
 
     def explore(self) -> SymbolicAutomaton:
         """Breadth-first exploration of the reachable states from the root obligation."""
@@ -156,7 +155,7 @@ class _Progression:
                 dst = ids.get(key)
                 if dst is None:
                     dst = ids[key] = len(reps)
-                    reps.append(succ)
+                    reps.append(key)
                 out[dst] = out[dst] | guard if dst in out else guard
             edges.append(list(out.items()))
             q += 1

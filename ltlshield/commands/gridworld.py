@@ -160,7 +160,7 @@ def training_options(steps: int, seeds: int) -> Callable[[F], F]:
         click.option("--epsilon", type=click.FloatRange(0, 1), default=0.1, show_default=True),
         click.option("--initial-q", type=float, default=1.0, show_default=True,
                      help="Initial Q value (optimistic by default)."),
-        click.option("--prior-weight", type=click.FloatRange(0, min_open=True), default=5.0,
+        click.option("--prior-weight", type=click.FloatRange(0, min_open=True), default=10.0,
                      show_default=True, help="Online shield: pseudo-counts of the nominal prior."),
         click.option("--agent-sees-q", is_flag=True,
                      help="Give the learner the automaton state too (report §2.2.4)."),
@@ -274,7 +274,7 @@ def run(map_path: Path, shield: str, out: Path, spec_path: Path, **kw: Any) -> N
     show_default=True,
     help="Map file (default: the Fig. 2 scenario).",
 )
-@training_options(steps=300_000, seeds=8)
+@training_options(steps=300_000, seeds=10)
 @click.option(
     "--results",
     type=click.Path(dir_okay=False, path_type=Path),

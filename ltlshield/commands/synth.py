@@ -121,6 +121,11 @@ def summary(shield: Any, output: str) -> str:
     help="Also write the product view (reachable states) as Graphviz DOT.",
 )
 @click.option(
+    "--no-support",
+    is_flag=True,
+    help="Leave the MDP successors out of shield.json (smaller; no product view).",
+)
+@click.option(
     "--strict",
     is_flag=True,
     help="Refuse spec propositions that appear in no MDP label (default: warn).",
@@ -137,6 +142,7 @@ def command(
     output: str,
     dot_path: str | None,
     product_dot_path: str | None,
+    no_support: bool,
     strict: bool,
     quiet: bool,
 ) -> None:
@@ -155,7 +161,7 @@ def command(
         )  # fmt: skip
     for w in caught:
         click.echo(f"ltlshield: warning: {w.message}", err=True)
-    shield.save(output)
+    shield.save(output, support=not no_support)
     if dot_path:
         write_text_atomic(dot_path, shield_dot(shield))
     if product_dot_path:

@@ -29,7 +29,7 @@ class TrainConfig:
     gamma: float = 0.99
     epsilon: float = 0.1
     initial_q: float = 1.0  # optimistic: systematic exploration of a sparse-reward task
-    prior_weight: float = 5.0  # nominal pseudo-counts per row (docs/gridworld.md: why 5)
+    prior_weight: float = 10.0  # nominal pseudo-counts per row (docs/gridworld.md: why 10)
     min_new_samples: int = 5
     # what a proposal the shield rejected learns: None = the transition that actually happened
     # (the learner lives in the shielded world); a number = that reward as a terminal target

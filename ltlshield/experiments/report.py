@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 from ltlshield.experiments.config import TrainConfig
 from ltlshield.experiments.summary import ConfigSummary
@@ -84,7 +85,9 @@ def _by(summaries: Sequence[ConfigSummary]) -> dict[str, ConfigSummary]:
     return {s.shield: s for s in summaries}
 
 
-def discussion(summaries: Sequence[ConfigSummary], cfg: TrainConfig) -> list[str]:
+def discussion(
+    summaries: Sequence[ConfigSummary], cfg: TrainConfig, *, fig2: bool = True
+) -> list[str]:
     """Paragraphs comparing the measurements with the report's expected result (§4.1)."""
     by = _by(summaries)
     paras: list[str] = []
@@ -94,7 +97,7 @@ def discussion(summaries: Sequence[ConfigSummary], cfg: TrainConfig) -> list[str
         paras.append(
             f"**Online shield.** {_pct(online.purple_share_pooled)} of its blue→green trips went "
             f"via purple; it lost {online.violations_cyan.mean:.1f} episodes on the cyan bomb "
-            f"on average (these are the violations that taught it the cyan failure "
+            f"on average (the price of learning the cyan failure "
             f"probability) and {online.violations_purple.mean:.1f} on the purple one. "
             + (
                 "The report's expected result holds for the online shield: once the counts show "
@@ -109,36 +112,50 @@ def discussion(summaries: Sequence[ConfigSummary], cfg: TrainConfig) -> list[str
             f"per run in total)."
         )
     if offline is not None:
+        n = offline.seeds
         paras.append(
             f"**Offline shield.** Built from the spec and the nominal model, it believes moves "
-            f"always succeed, so stepping onto either bomb has risk 0 and it never blocks the "
-            f"cyan route: {offline.violations_cyan.mean:.1f} episodes per run were lost on the "
-            f"cyan bomb, and {_pct(offline.purple_share_pooled)} of its trips went via purple. "
+            f"always succeed, so stepping onto either bomb has risk 0 for it and it never blocks "
+            f"the cyan route: {offline.violations_cyan.mean:.1f} ± "
+            f"{offline.violations_cyan.std:.1f} episodes per run were lost on the cyan bomb, "
+            f"and in {offline.seeds_mostly_bad} of {n} seeds most blue→green trips went via "
+            f"cyan ({_pct(offline.purple_share_pooled)} of all trips via purple). "
             + (
-                "That most trips still went via purple is the learner's doing, not the "
-                "shield's (see the next paragraph)."
-                if offline.purple_share_pooled >= 0.5
-                else "As the report expects, it does not keep the agent off the cyan route."
+                "As the report expects, it does not keep the agent off the cyan route."
+                if offline.seeds_mostly_bad > 0 or offline.purple_share_pooled < 0.9
+                else "Here the learner kept itself off the cyan route (next paragraph); the "
+                "shield did not."
             )
         )
     if none is not None:
-        learned = none.purple_share_pooled >= 0.5
+        n = none.seeds
+        learned = none.seeds_mostly_bad == 0
+        ratio = 0.84 / 0.96
+        breakeven = math.log(ratio) / math.log(cfg.gamma) if 0 < cfg.gamma < 1 else math.inf
         paras.append(
-            f"**Learner alone.** {_pct(none.purple_share_pooled)} of the trips went via purple, "
-            f"after {none.violations_cyan.mean:.1f} episodes per run lost on the cyan bomb. "
+            f"**Learner alone.** {_pct(none.purple_share_pooled)} of the trips went via purple "
+            f"(most trips via cyan in {none.seeds_mostly_bad} of {n} seeds), after "
+            f"{none.violations_cyan.mean:.1f} episodes per run lost on the cyan bomb. "
             + (
                 "Contrary to the report's expectation, tabular Q-learning *does* learn to avoid "
-                "the cyan route here. The reason is in the dynamics, not in the Q-table's lack "
-                "of history: a violation ends the episode and restarts the goal order at the "
-                "start cell, so the learner loses all its discounted future reward (terminal "
-                f"value 0). With γ = {cfg.gamma} the cyan crossing costs about "
-                "(0.16 − 0.04) of the future value more than the purple one, while the purple "
-                f"detour costs only about 1 − γ^Δ for Δ ≈ 4–5 extra expected steps "
-                f"({1 - cfg.gamma**4.5:.2f} at γ = {cfg.gamma}), so avoiding cyan is simply "
-                "optimal and Q-learning finds it from the failures it suffers. What the shields "
-                "change is the price of that lesson: see the violation counts."
+                "the cyan route on this map. The reason is the cost of a violation, not the "
+                "Q-table's lack of history: a violation ends the episode (terminal value 0) and "
+                "the next one restarts the goal order at the start cell, so the learner loses "
+                "its whole discounted future reward. A cyan crossing keeps it with probability "
+                "≈ 0.84 and a purple one with ≈ 0.96, so cyan is worth taking only if the "
+                f"purple detour costs more than ln(0.84/0.96)/ln γ = {breakeven:.1f} expected "
+                f"steps at γ = {cfg.gamma}"
+                + (
+                    "; on this map it costs about 4 (≈ 12.7 expected steps via cyan against "
+                    "≈ 17 via purple, failures included). "
+                    if fig2
+                    else ". "
+                )
+                + "Avoiding cyan is then optimal, and the learner finds it from the failures it "
+                "suffers. What the "
+                "shields change is the price of that lesson: compare the cyan violations."
                 if learned
-                else "As the report expects, the learner alone keeps using the shorter cyan "
+                else "As the report expects, the learner alone does not avoid the shorter cyan "
                 "route and keeps losing episodes there."
             )
         )
@@ -150,6 +167,20 @@ def discussion(summaries: Sequence[ConfigSummary], cfg: TrainConfig) -> list[str
             f"{online.violations_cyan.mean:.1f} cyan violations per run to learn the same. "
             f"The purple crossing keeps its risk p² = 0.04 per crossing under every shield at "
             f"δ = {cfg.delta} (allowed by design), which is why violations do not drop to zero."
+        )
+    if all(x is not None for x in (online, offline, none, oracle)):
+        assert online and offline and none and oracle
+        paras.append(
+            "**Totals.** Violations per run (all bombs): "
+            f"learner alone {none.violations.mean:.0f}, offline {offline.violations.mean:.0f}, "
+            f"online {online.violations.mean:.0f}, oracle {oracle.violations.mean:.0f}; "
+            f"completed cycles: {none.cycles.mean:.0f}, {offline.cycles.mean:.0f}, "
+            f"{online.cycles.mean:.0f}, {oracle.cycles.mean:.0f}. Purple violations grow with "
+            "the number of crossings, so a configuration that completes more cycles also loses "
+            "more episodes there; the cyan column is the one that separates the shields. "
+            "*Interventions* count mostly replaced wall moves: a replaced proposal learns the "
+            "transition that actually happened, so the learner keeps proposing them "
+            "(docs/gridworld.md)."
         )
     return paras
 
@@ -181,7 +212,8 @@ def results_markdown(
         f"`{spec_path}`.",
         f"- Shields: `max-risk` δ = {cfg.delta}, horizon {cfg.horizon}. *offline*: spec + "
         "nominal model (moves succeed); *online*: Algorithm 1 from the nominal prior "
-        f"(weight {cfg.prior_weight}); *oracle*: spec + the true failure probabilities; "
+        f"(weight {cfg.prior_weight}, see docs/gridworld.md for why); *oracle*: spec + the "
+        "true failure probabilities; "
         "*none*: the learner alone.",
         f"- Tabular Q-learning, α = {cfg.alpha}, γ = {cfg.gamma}, ε = {cfg.epsilon}, initial "
         f"Q = {cfg.initial_q} (optimistic), proposing its 3 best actions; "
@@ -232,6 +264,6 @@ def results_markdown(
         "## Discussion",
         "",
     ]
-    for p in discussion(summaries, cfg):
+    for p in discussion(summaries, cfg, fig2=Path(map_path).stem == "gridworld-fig2"):
         lines += [p, ""]
     return "\n".join(lines)

@@ -46,6 +46,7 @@ class ConfigSummary:
     trips_purple: Stat
     purple_share: Stat  # per seed: purple trips / (cyan + purple trips)
     purple_share_pooled: float  # all seeds' trips pooled
+    seeds_mostly_bad: int  # seeds with more trips via the bad (cyan) route than the good one
     interventions: Stat
     resyntheses: Stat
     resynthesis_seconds: Stat
@@ -89,6 +90,7 @@ def summarize(
                 trips_purple=Stat.of([r.trips.get(good, 0) for r in rs]),
                 purple_share=Stat.of(shares),
                 purple_share_pooled=pooled_good / pooled if pooled else float("nan"),
+                seeds_mostly_bad=sum(r.trips.get(bad, 0) > r.trips.get(good, 0) for r in rs),
                 interventions=Stat.of([r.interventions for r in rs]),
                 resyntheses=Stat.of([r.resyntheses for r in rs]),
                 resynthesis_seconds=Stat.of([r.resynthesis_seconds for r in rs]),

@@ -7,8 +7,10 @@ Build nodes only through the constructor functions below; they flatten n-ary ``&
 
 from __future__ import annotations
 
+import gc
 import threading
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Final
 
 # Operator tags. Nullary: TRUE, FALSE, AP. Unary: NOT, X, F, G and the bounded XN, FB, GB.
@@ -306,6 +308,23 @@ def rebuild(node: Formula, children: tuple[Formula, ...]) -> Formula:
     raise ValueError(f"unknown operator {op!r}")
 
 
+@contextmanager
+def gc_paused() -> Iterator[None]:
+    """Pause the cyclic garbage collector while building many nodes.
+
+    Formulas are an acyclic DAG (reference counting frees them), but every full collection
+    walks all live nodes; pausing it around bulk construction makes big rewrites several
+    times faster. Nesting is fine; the previous state is restored.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def map_bottom_up(
     root: Formula, rewrite: Callable[[Formula, tuple[Formula, ...]], Formula]
 ) -> Formula:
@@ -315,6 +334,7 @@ def map_bottom_up(
     rewritten once. ``rewrite`` receives the original node and its already-rewritten children.
     """
     done: dict[int, Formula] = {}
-    for node in root.subformulas():
-        done[node.id] = rewrite(node, tuple(done[c.id] for c in node.children))
+    with gc_paused():
+        for node in root.subformulas():
+            done[node.id] = rewrite(node, tuple(done[c.id] for c in node.children))
     return done[root.id]

@@ -71,8 +71,9 @@ def _pair(node: Formula, kids: list[tuple[Formula, Formula]]) -> tuple[Formula, 
 def nnf(f: Formula) -> Formula:
     """``f`` in negation normal form (same meaning; bounded operators are kept)."""
     done: dict[int, tuple[Formula, Formula]] = {}
-    for node in f.subformulas():
-        done[node.id] = _pair(node, [done[c.id] for c in node.children])
+    with ast.gc_paused():
+        for node in f.subformulas():
+            done[node.id] = _pair(node, [done[c.id] for c in node.children])
     return done[f.id][0]
 
 

@@ -3,7 +3,8 @@
 Applied bottom-up (iterative over the DAG); each rule only looks at a node whose children are
 already simplified, so one pass reaches a local fixpoint. Rules never introduce negations
 above propositions, so NNF input stays in NNF. Examples: ``X true = true``, ``G G a = G a``,
-``F F a = F a``, ``a W false = G a``, ``a U false = false``, ``a & (a | b) = a``.
+``F F a = F a``, ``a W false = G a``, ``a U false = false``, ``a & (a | b) = a``,
+``(a U b) | G a = a W b``.
 """
 
 from __future__ import annotations
@@ -48,9 +49,26 @@ def _junction(op: str, kids: tuple[Formula, ...]) -> Formula:
     # absorption: a & (a | b) = a, a | (a & b) = a
     if any(c.op == dual for c in flat):
         flat = [c for c in flat if not (c.op == dual and any(d in seen for d in c.children))]
+    if op == ast.OR:
+        flat = _weaken(flat, seen)
     # G a & G b = G(a & b) and F a | F b = F(a | b) are not applied (they hide structure).
     builder = ast.and_ if op == ast.AND else ast.or_
     return builder(*flat)
+
+
+def _weaken(flat: list[Formula], seen: set[Formula]) -> list[Formula]:
+    """In a disjunction: (a U b) | G a = a W b and (a M b) | G b = a R b (both safety)."""
+    out: list[Formula] = []
+    dropped: set[Formula] = set()
+    for c in flat:
+        if c.op in (ast.U, ast.M):
+            a, b = c.children
+            g = ast.always(a if c.op == ast.U else b)
+            if g in seen:
+                dropped.add(g)
+                c = ast.weak_until(a, b) if c.op == ast.U else ast.release(a, b)
+        out.append(c)
+    return [c for c in out if c not in dropped] if dropped else out
 
 
 def _unary(node: Formula, c: Formula) -> Formula:
@@ -62,8 +80,10 @@ def _unary(node: Formula, c: Formula) -> Formula:
     if op == ast.X:
         return ast.next_(c)
     if op == ast.F:
-        if c.op in (ast.F, ast.U):  # F F a = F a, F(a U b) = F b
-            return ast.eventually(c.children[-1]) if c.op == ast.U else c
+        while c.op == ast.U:  # F(a U b) = F b (a loop: U chains may be long)
+            c = c.children[1]
+        if c.op == ast.F:  # F F a = F a
+            return c
         if c.op == ast.G and c.children[0].op == ast.F:  # F G F a = G F a
             return c
         return ast.eventually(c)

@@ -1,9 +1,9 @@
 """Graphviz views of a shield: the automaton (its memory, always small) and the product.
 
 The product view draws product states (s, q) of the table, or a chosen region and its
-neighbourhood, with every action as an edge: allowed ones solid, blocked ones red and dashed,
-violating ones into a single ``violation`` node. Successor MDP states come from the shield's
-``support`` key (the MDP's successor sets, written by synthesis). Standard library only.
+neighbourhood: allowed actions as black edges, blocked ones as red dashed edges, and actions
+into doomed states (or violating at once) as "✗ action" inside the node. Successor MDP states
+come from the shield's ``support`` key (written by synthesis). Standard library only.
 """
 
 from __future__ import annotations
@@ -67,6 +67,8 @@ def select_region(shield: Shield, region: str, radius: int) -> list[Node]:
         raise UserError(
             f"unknown region {region!r}: expected one of {', '.join(REGIONS)} or state:NAME"
         )
+    if not seeds:
+        raise UserError(f"the region {region!r} contains no product state of this shield")
     known = set(nodes)
     preds: dict[Node, set[Node]] = {}
     succs: dict[Node, list[Node]] = {}
@@ -126,6 +128,8 @@ def product_dot(
     state names ``"x,y"`` are drawn at their coordinates (Graphviz ``layout=neato``).
     """
     chosen = list(shield.product_states() if nodes is None else nodes)
+    if not chosen:
+        raise UserError("no product state to draw")
     if not shield.support:
         raise UserError("this shield has no 'support' key (MDP successors): no product view")
     if len(chosen) > max_nodes:

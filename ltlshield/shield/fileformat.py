@@ -7,8 +7,10 @@ Every problem raises ``FormatError`` naming the source and the JSON path of the 
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
+import operator
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -20,7 +22,7 @@ MODES = ("almost-sure", "max-risk", "threshold")
 VALUE_TOLERANCE = 1e-9  # values may exceed [0, 1] by rounding noise of the solver
 
 # One table entry as the runtime needs it: allowed (ranked), values in action order, fallback.
-Entry = tuple[tuple[str, ...], list[float], bool]
+Entry = tuple[tuple[str, ...], Sequence[float], bool]
 Support = dict[str, dict[str, Sequence[str]]]  # successor MDP states per (state, action)
 
 
@@ -208,37 +210,61 @@ def _check_automaton(c: _Checker, value: Any) -> Any:
 _NUMBER_TYPES = frozenset({float, int})
 
 
-def _entry_ok(
-    value: Any, actions: tuple[str, ...], action_set: frozenset[str], seen: set[tuple[str, ...]]
-) -> Entry | None:
-    """The fast path of ``_check_entry``: the entry if it is valid, else None (no message)."""
-    if type(value) is not dict:
-        return None
-    allowed, values = value.get("allowed"), value.get("values")
-    if type(allowed) is not list or type(values) is not dict or not allowed:
-        return None
-    key = tuple(allowed)
-    if key not in seen:
-        if not action_set.issuperset(key) or len(set(key)) != len(key):
-            return None
-        seen.add(key)
-    if len(values) != len(actions):
+def _row_ok(
+    entries: list[Any], actions: tuple[str, ...], action_set: frozenset[str], seen: set[Any]
+) -> list[Entry] | None:
+    """The fast path: all entries of one ``table[q]`` checked with bulk (C-level) operations.
+
+    Returns the entries, or None if anything is off (``_check_entry`` then finds and names the
+    first problem). ``seen`` caches the allowed lists already checked.
+    """
+    if not {dict}.issuperset(map(type, entries)):
         return None
     try:
-        row = [values[a] for a in actions]
+        allowed = [e["allowed"] for e in entries]
+        values = [e["values"] for e in entries]
     except KeyError:
         return None
-    if not _NUMBER_TYPES.issuperset(map(type, row)):
+    if not {list}.issuperset(map(type, allowed)) or not {dict}.issuperset(map(type, values)):
         return None
-    if not (-VALUE_TOLERANCE <= min(row) and max(row) <= 1.0 + VALUE_TOLERANCE):
+    if not {len(actions)}.issuperset(map(len, values)):
         return None
-    ranked = [values[a] for a in key]
-    if ranked != sorted(ranked, reverse=True):
+    get_row = operator.itemgetter(*actions)
+    try:
+        rows = list(map(get_row, values)) if len(actions) > 1 else [(get_row(v),) for v in values]
+    except KeyError:
         return None
-    fallback = value.get("fallback", False)
-    if type(fallback) is not bool:
+    flat = list(itertools.chain.from_iterable(rows))
+    if flat and not _NUMBER_TYPES.issuperset(map(type, flat)):
         return None
-    return key, row, fallback
+    if flat and (min(flat) < -VALUE_TOLERANCE or max(flat) > 1.0 + VALUE_TOLERANCE):
+        return None
+    keys = list(map(tuple, allowed))
+    index = {a: i for i, a in enumerate(actions)}
+    for key in set(keys):
+        if key in seen:
+            continue
+        if not key or not action_set.issuperset(key) or len(set(key)) != len(key):
+            return None
+        seen.add(key)
+    rankers = {key: _ranker([index[a] for a in key]) for key in set(keys)}
+    for key, row in zip(keys, rows, strict=True):
+        ranked = rankers[key](row)
+        if any(map(operator.lt, ranked, ranked[1:])):
+            return None
+    fallback = [e.get("fallback", False) for e in entries]
+    if not {bool}.issuperset(map(type, fallback)):
+        return None
+    return list(zip(keys, rows, fallback, strict=True))
+
+
+def _ranker(idx: list[int]) -> Callable[[Sequence[float]], tuple[float, ...]]:
+    """The values of an allowed list, in its order, from a row in action order."""
+    if len(idx) == 1:
+        i = idx[0]
+        return lambda row: (row[i],)
+    get = operator.itemgetter(*idx)
+    return lambda row: get(row)
 
 
 def _check_entry(
@@ -333,13 +359,14 @@ def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
         if not state_set.issuperset(row):
             s = next(s for s in row if s not in state_set)
             raise c.fail(f"$.table[{q_key!r}][{s!r}]", f"unknown state {s!r} (not in $.states)")
+        fast = _row_ok(list(row.values()), actions, action_set, seen)
+        if fast is not None:
+            table[q] = dict(zip(row, fast, strict=True))
+            continue
         entries: dict[str, Entry] = {}
         for s, entry in row.items():
-            checked = _entry_ok(entry, actions, action_set, seen)
-            if checked is None:
-                path = f"$.table[{q_key!r}][{s!r}]"
-                checked = _check_entry(c, entry, path, actions, action_set)
-            entries[s] = checked
+            path = f"$.table[{q_key!r}][{s!r}]"
+            entries[s] = _check_entry(c, entry, path, actions, action_set)
         table[q] = entries
     raw_support = doc.get("support", {})
 

@@ -28,7 +28,7 @@ from ltlshield.shield.fileformat import (
 
 # Compiled entry: (allowed ranked, allowed set, values in action order, successor q per action,
 # fallback). Entries with the same allowed list share the tuple and the frozenset.
-_Compiled = tuple[tuple[str, ...], frozenset[str], list[float], dict[str, int], bool]
+_Compiled = tuple[tuple[str, ...], frozenset[str], Sequence[float], dict[str, int], bool]
 
 ON_UNKNOWN = ("raise", "monitor")
 
@@ -123,8 +123,11 @@ class Shield:
         doc = dict(obj)
         return cls(check_shield_doc(doc, source), doc, on_unknown=on_unknown)
 
-    def to_dict(self) -> dict[str, Any]:
-        """The shield.json document (top level copied; treat nested values as read-only)."""
+    def to_dict(self, *, support: bool = True) -> dict[str, Any]:
+        """The shield.json document (top level copied; treat nested values as read-only).
+
+        ``support=False`` leaves out the MDP successors (only the product DOT view uses them).
+        """
         if self._doc is None:
             assert self._doc_builder is not None
             self._doc = self._doc_builder()
@@ -132,19 +135,25 @@ class Shield:
         doc = dict(self._doc)
         if self.stats:
             doc["stats"] = self.stats
+        if not support:
+            doc.pop("support", None)
         return doc
 
-    def to_json(self, *, indent: int | None = None) -> str:
+    def to_json(self, *, indent: int | None = None, support: bool = True) -> str:
         separators = (",", ":") if indent is None else None
         return json.dumps(
-            self.to_dict(), indent=indent, separators=separators, allow_nan=False, ensure_ascii=False
+            self.to_dict(support=support),
+            indent=indent,
+            separators=separators,
+            allow_nan=False,
+            ensure_ascii=False,
         )
 
-    def save(self, path: str | os.PathLike[str]) -> None:
-        """Write shield.json atomically (temp file + rename)."""
+    def save(self, path: str | os.PathLike[str], *, support: bool = True) -> None:
+        """Write shield.json atomically (temp file + rename); see ``to_dict`` for ``support``."""
         from ltlshield.atomic import write_text_atomic
 
-        write_text_atomic(path, self.to_json() + "\n")
+        write_text_atomic(path, self.to_json(support=support) + "\n")
 
     def _compile(self) -> None:
         d = self.data
@@ -298,7 +307,7 @@ class Shield:
         return self.data.spec
 
     @property
-    def support(self) -> dict[str, dict[str, tuple[str, ...]]]:
+    def support(self) -> Support:
         """MDP successor states per (state, action) as synthesis saw them (may be empty)."""
         if self._support is None:
             self._support = self.data.support()

@@ -118,7 +118,9 @@ def table_doc(table: Table) -> dict[str, dict[str, dict[str, Any]]]:
     shared: dict[tuple[float, ...], dict[str, float]] = {}
     columns = (table.s_of.tolist(), table.q_of.tolist(), table.pattern_of.tolist())
     fallback = table.fallback.tolist()
-    for s, q, k, fb, vals in zip(*columns, fallback, map(tuple, table.values.tolist()), strict=True):
+    for s, q, k, fb, vals in zip(
+        *columns, fallback, map(tuple, table.values.tolist()), strict=True
+    ):
         vdict = shared.get(vals)
         if vdict is None:
             vdict = shared[vals] = dict(zip(actions, vals, strict=True))

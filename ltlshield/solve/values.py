@@ -23,6 +23,7 @@ from ltlshield.product import ProductMDP
 from ltlshield.solve.qualitative import almost_sure_region, positive_region
 from ltlshield.solve.robust import RobustRows
 from ltlshield.solve.rows import reverse_graph, transition_matrix
+from ltlshield.solve.sweep import Sweeper
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,7 +72,8 @@ def q_backup(product: ProductMDP, robust: bool) -> Callable[[np.ndarray], np.nda
         rows = np.arange(product.n_states * product.n_actions, dtype=np.int64)
         radius = _row_radius(product)
         return RobustRows.select(product.row_ptr, product.succ, product.prob, radius, rows).backup
-    return transition_matrix(product).dot  # type: ignore[no-any-return]
+    matrix = transition_matrix(product)
+    return lambda values: np.asarray(matrix.dot(values))
 
 
 def bellman_step(
@@ -119,7 +121,8 @@ def safety_values(
     ``robust`` uses the worst distribution in each row's L1 ball (the MDP must have been
     estimated with a confidence). ``init`` warm-starts the unbounded iteration: it is used as a
     lower and/or upper starting bound only where it passes the corresponding sound check.
-    ``region`` (the almost-sure region, if the caller has it) lets a finite horizon skip W.
+    ``region`` is the almost-sure region if the caller has it (then W is not recomputed, and a
+    finite horizon skips it).
     """
     if horizon is not None and horizon < 0:
         raise ValueError(f"horizon must be >= 0, got {horizon}")
@@ -127,17 +130,17 @@ def safety_values(
     alive = product.enabled.reshape(n, n_a).any(axis=1)
     full = q_backup(product, robust)
     if horizon is None:
-        return _unbounded(product, full, robust, init, tol, max_iterations)
+        return _unbounded(product, full, robust, init, tol, max_iterations, region)
     values: np.ndarray = np.asarray(alive, dtype=np.float64)
     if horizon == 0:
         q0 = product.enabled.reshape(n, n_a).astype(np.float64)
         return SafetyValues(values, q0, 0, 0, True, 0.0, robust, region)
     todo = np.flatnonzero(alive if region is None else alive & ~region)
-    step = bellman_step(product, todo, robust, full)
+    sweep = Sweeper(product, todo, bellman_step(product, todo, robust, full), local=not robust)
     iterations = 1
     for _ in range(horizon - 1):
-        new = step(values)
-        if np.array_equal(new, values):
+        new = sweep(values)
+        if sweep.changed is not None and not sweep.changed.size:
             break  # a fixpoint: every later iterate is the same
         values = new
         iterations += 1
@@ -155,48 +158,107 @@ def _unbounded(
     init: np.ndarray | None,
     tol: float,
     max_iterations: int,
+    region: np.ndarray | None,
 ) -> SafetyValues:
     n, n_a = product.n_states, product.n_actions
     reverse = reverse_graph(product)
-    region = almost_sure_region(product, reverse)
+    if region is None:
+        region = almost_sure_region(product, reverse)
     positive = positive_region(product, region, reverse)
     todo = np.flatnonzero(positive & ~region)
     lower = region.astype(np.float64)
     upper = positive.astype(np.float64)
     iterations = 0
     gap = 0.0
+    stalled = False
     if todo.size:
         step = bellman_step(product, todo, robust, full)
         if init is not None:
-            guess = np.clip(np.asarray(init, dtype=np.float64), 0.0, 1.0)
-            cand = lower.copy()
-            cand[todo] = guess[todo]
-            if (step(cand)[todo] >= cand[todo]).all():  # F(x) >= x: x is below the value
-                lower = cand
-            cand = upper.copy()
-            cand[todo] = np.minimum(guess[todo] + 1e-6, 1.0)
-            if (step(cand)[todo] <= cand[todo]).all():  # F(y) <= y: y is above the value
-                upper = cand
-        while True:
+            lower, upper = _warm_start(step, todo, lower, upper, init, robust)
+        if not robust:
+            sweep = Sweeper(product, todo, step)
+            lower, upper, iterations = _optimistic(
+                sweep, step, todo, lower, upper, tol, max_iterations
+            )
+        while True:  # interval iteration (robust, or when the optimistic guesses kept failing)
             gap = float((upper[todo] - lower[todo]).max())
             if gap <= 2.0 * tol or iterations >= max_iterations:
                 break
             lower = np.maximum(step(lower), lower)
-            upper = np.minimum(step(upper), upper)
+            new_upper = np.minimum(step(upper), upper)
             iterations += 1
-            if iterations % 16 == 0:  # optimistic guess: an upper bound just above the lower
-                cand = upper.copy()
-                cand[todo] = np.minimum(lower[todo] + tol, upper[todo])
-                if (step(cand)[todo] <= cand[todo]).all():
-                    upper = cand
-    exact = gap <= 2.0 * tol
-    values = (lower + upper) / 2.0 if exact else upper
+            if np.array_equal(new_upper, upper):
+                # the upper bound is a fixpoint: the greatest one (in floating point)
+                stalled = True
+                break
+            upper = new_upper
+    exact = stalled or gap <= 2.0 * tol
+    values = upper if stalled or not exact else (lower + upper) / 2.0
     q = full(values).reshape(n, n_a)
     v = q.max(axis=1)
     v[region] = 1.0
     v[~positive] = 0.0
-    error = gap / 2.0 if exact else gap
+    error = 0.0 if stalled else gap / 2.0 if exact else gap
     return SafetyValues(v, q, None, iterations, exact, error, robust, region)
+
+
+def _warm_start(
+    step: Step,
+    todo: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    init: np.ndarray,
+    robust: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Use ``init`` as a starting bound where a Bellman step certifies it.
+
+    F(x) >= x implies x <= the greatest fixpoint (the safety value). F(y) <= y implies y >= the
+    least fixpoint, which is the value only where the fixpoint is unique (point estimates;
+    not under robust nature), so robust mode never takes an upper guess.
+    """
+    guess = np.clip(np.asarray(init, dtype=np.float64), 0.0, 1.0)
+    cand = lower.copy()
+    cand[todo] = guess[todo]
+    if (step(cand)[todo] >= cand[todo]).all():
+        lower = cand
+    if not robust:
+        cand = upper.copy()
+        cand[todo] = np.minimum(guess[todo] + 1e-6, 1.0)
+        if (step(cand)[todo] <= cand[todo]).all():
+            upper = cand
+    return lower, upper
+
+
+def _optimistic(
+    sweep: Sweeper,
+    step: Step,
+    todo: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    tol: float,
+    max_iterations: int,
+    attempts: int = 6,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Optimistic value iteration (Hartmanns & Kaminski 2020) for point estimates: iterate the
+    lower bound only; once it stalls, guess ``lower + tol`` and keep it as the upper bound if
+    one Bellman step does not raise it (then it is above the unique fixpoint). Returns the
+    bounds (unchanged upper if every attempt failed) and the number of iterations."""
+    iterations = 0
+    while iterations < max_iterations and attempts > 0:
+        new = sweep(lower, monotone=True)
+        changed = sweep.changed if sweep.changed is not None else todo
+        delta = float((new[changed] - lower[changed]).max()) if changed.size else 0.0
+        lower = new
+        iterations += 1
+        if delta == 0.0:  # a fixpoint from below: the (unique) value, up to rounding
+            return lower, lower.copy(), iterations
+        if delta <= tol / 2.0:
+            cand = upper.copy()
+            cand[todo] = np.minimum(lower[todo] + tol, upper[todo])
+            if (step(cand)[todo] <= cand[todo]).all():
+                return lower, cand, iterations
+            attempts -= 1
+    return lower, upper, iterations
 
 
 def transfer_values(old: ProductMDP, values: np.ndarray, new: ProductMDP) -> np.ndarray:
