@@ -71,7 +71,7 @@ def storm_times(product: Any) -> dict[str, float]:
         "H=100": 'Pmin=? [F<=101 "bad"]',
         "unbounded": 'Pmin=? [F "bad"]',
     }
-    for task, text in props.items():
+    for task, text in props.items():  # Storm's default precision is 1e-6 (relative)
         if text is None:
             prop = stormpy.parse_properties('Pmin=? [F "bad"]')[0]
             out[task], _ = timed(partial(prob01, prop))
@@ -147,7 +147,11 @@ def main() -> None:
             flush=True,
         )
     if with_storm:
-        print("Storm: almost-sure = prob0 of Pmin [F bad]; H=k = Pmin [F<=k+1 bad]; default env.")
+        print(
+            "Storm: almost-sure = prob0 of Pmin [F bad]; H=k = Pmin [F<=k+1 bad]; unbounded ="
+            " Pmin [F bad]; stormpy's default (sound) environment, precision 1e-6 relative."
+            " Ours: unbounded within 1e-10 absolute (the library default)."
+        )
     np.set_printoptions()
 
 

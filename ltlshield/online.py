@@ -34,8 +34,6 @@ from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.counts import Counts
 from ltlshield.shield.runtime import Shield
 
-TIE = 1e-12
-
 
 @dataclass(frozen=True)
 class Resynthesis:
@@ -144,7 +142,6 @@ class OnlineShield:
         """Observations and (weighted) prior as a ``Counts`` value (what synthesis estimates)."""
         from ltlshield.mdp.counts import canonical_coo
 
-        n_a = len(self.actions)
         obs = [(r, j, n) for r, row in enumerate(self._obs) for j, n in row.items()]
         pri = [(r, j, w) for r, row in enumerate(self._prior_rows) for j, w in row.items()]
         n_s = len(self.states)
@@ -160,7 +157,6 @@ class OnlineShield:
 
         r, j, c = arrays(obs, np.int64)
         pr, pj, pv = arrays(pri, np.float64)
-        del n_a
         p = self.prior
         return Counts(
             p.states, p.actions, p.initial, p.label_sets, p.label_of,

@@ -18,7 +18,7 @@ import numpy as np
 
 from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import ModelError
-from ltlshield.mdp.csr import entries_of_rows
+from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.mdp.model import MDP
 
 
@@ -189,7 +189,7 @@ def build_product(
             nq[live].astype(np.int64), length
         )
         found = index.get(succ_keys)
-        fresh = np.unique(succ_keys[found < 0])
+        fresh = distinct(succ_keys[found < 0])
         if fresh.size:
             index.add(fresh, n)
             found = index.get(succ_keys)

@@ -94,3 +94,7 @@ def test_cli_refuses_non_safety_with_exit_2() -> None:
     assert proc.stdout == ""
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "liveness" in lines[0] and "Traceback" not in proc.stderr
+
+
+def test_cli_unwritable_output_is_a_user_error(tmp_path: Path) -> None:
+    assert main(["translate", "G a", "-o", str(tmp_path / "missing" / "a.hoa")]) == 2

@@ -53,3 +53,13 @@ def test_implication_is_sound_on_random_pairs() -> None:
                 if holds(x, prefix, loop):
                     assert holds(y, prefix, loop), (str(x), str(y), prefix, loop)
     assert proven > 100  # the test exercised the rules
+
+
+def test_canonical_keys_keep_the_explored_graph_linear() -> None:
+    """Before minimization: k + 1 explored states, not 2^k sets of pending deadlines."""
+    from ltlshield.automata.translate import _Progression
+
+    for text in ("G(!a | F[1..12] b)", "G(!a | G[0..12] b)"):
+        f = expand_bounded(parse_formula(text))
+        explored = _Progression(f, ("a", "b")).explore()
+        assert explored.n_states == 13, text

@@ -145,3 +145,28 @@ def test_render_rgb_and_png(tmp_path):
     save_map_png(env.gmap, path, heat=heat, agent=(0, 0), title="t")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert GridWorld().render() is None  # no render mode
+
+
+def test_automaton_state_in_the_observation():
+    from ltlshield.envs.abstraction import map_mdp
+    from ltlshield.envs.observe_q import AutomatonObservation
+    from ltlshield.gym import ShieldWrapper
+    from ltlshield.logic.parser import load_spec_or_formula
+    from ltlshield.shield.synthesis import synthesize
+
+    gmap = parse_map("grid:\n S * P #\n", "hand.map")
+    spec = load_spec_or_formula(str(default_map_path("gridworld.ltl")))
+    shield = synthesize(spec, map_mdp(gmap, "nominal"), mode="max-risk", delta=0.1, horizon=3)
+    env = AutomatonObservation(
+        ShieldWrapper(GridWorld(gmap), shield, lambda obs, info: info["state"]), shield
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    assert list(env.observation_space.nvec) == [4, 1, 1, shield.automaton.n_states]
+    q_start = int(obs[3])
+    obs, *_ = env.step(R)  # onto the bomb: the automaton state changes only afterwards
+    obs, *_ = env.step(STAY)
+    assert obs[:2].tolist() == [1, 0] and int(obs[3]) != q_start
+    assert int(obs[3]) == shield.q

@@ -174,3 +174,24 @@ def test_save_writes_shield_counts_and_log(spec, fig2, free_cells, tmp_path):
     assert int(counts.count.sum()) == online.observations
     log = json.loads((tmp_path / "out" / "resyntheses.json").read_text())
     assert log["resyntheses"][0]["reason"] == "test"
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_after_training_the_final_shield_forbids_cyan_and_allows_purple(spec, fig2, tmp_path, seed):
+    from ltlshield.experiments.config import TrainConfig
+    from ltlshield.experiments.train import train
+
+    result = train(
+        fig2, spec, TrainConfig(shield="online", steps=100_000, seed=seed), out_dir=tmp_path
+    )
+    assert result.resyntheses > 0 and result.violations_by_region.get("cyan", 0) > 0
+    final = Shield.load(tmp_path / "shield.json")
+    q0 = final.automaton.initial
+    assert allowed_moves(final, CYAN_STEPS, q0) == [False, False]
+    assert allowed_moves(final, PURPLE_STEPS, q0) == [True, True]
+    # and the offline shield, trained the same way, still allows both
+    offline = train(fig2, spec, TrainConfig(shield="offline", steps=2000, seed=seed),
+                    out_dir=tmp_path / "off")  # fmt: skip
+    assert offline.resyntheses == 0
+    off = Shield.load(tmp_path / "off" / "shield.json")
+    assert allowed_moves(off, CYAN_STEPS + PURPLE_STEPS, q0) == [True] * 4

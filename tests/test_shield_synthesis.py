@@ -216,3 +216,17 @@ def test_grid_spec_text_round_trips_through_the_translator():
             for letter in word:
                 qa, qh = aut.step(qa, letter), hand.step(qh, letter)
             assert (qa == SINK) == (qh == SINK)
+
+
+@pytest.mark.parametrize("n_actions", [1, 2, 17])  # 17 actions: the 2-D pattern grouping path
+def test_ranking_with_few_and_many_actions(n_actions):
+    actions = tuple(f"a{i}" for i in range(n_actions))
+    mdp = random_mdp(np.random.default_rng(n_actions), n_states=8, actions=actions, p_bomb=0.5)
+    sh = synthesize(bomb_monitor(), mdp, mode="max-risk", delta=0.3, horizon=4)
+    ref = Reference(bomb_monitor(), mdp)
+    q = ref.q_values(4)
+    for p in range(len(ref.nodes)):
+        # ties: values equal to 12 decimals rank in action order (the file rounds them)
+        key = lambda a, p=p: (-round(q[p, a], 12), a)  # noqa: E731
+        want = sorted(expected_allowed(ref, q, p, "max-risk", 0.3), key=key)
+        assert sh.allowed_in(*ref.name(p)) == [actions[a] for a in want]

@@ -106,3 +106,12 @@ def test_robust_needs_confidence() -> None:
     prod = build_product(bomb_monitor(), estimate(_counts_of(1)))
     with pytest.raises(ModelError, match="confidence"):
         safety_values(prod, 3, robust=True)
+
+
+def test_robust_warm_start_is_sound() -> None:
+    counts = _counts_of(3)
+    prod = build_product(action_monitor(), estimate(counts, confidence=0.9))
+    cold = safety_values(prod, None, robust=True)
+    for init in (cold.V, np.ones(prod.n_states), np.random.default_rng(1).random(prod.n_states)):
+        warm = safety_values(prod, None, robust=True, init=init)
+        np.testing.assert_allclose(warm.V, cold.V, atol=3e-10)

@@ -133,7 +133,7 @@ def test_warm_start_is_sound() -> None:
     prod = build_product(action_monitor(), mdp)
     cold = safety_values(prod, None)
     warm = safety_values(prod, None, init=cold.V)
-    assert warm.iterations <= cold.iterations
+    assert warm.iterations * 3 <= cold.iterations, (warm.iterations, cold.iterations)
     np.testing.assert_allclose(warm.V, cold.V, atol=2e-10)
     rng = np.random.default_rng(0)
     garbage = safety_values(prod, None, init=rng.random(prod.n_states))

@@ -14,8 +14,8 @@ from __future__ import annotations
 from typing import Any
 
 from ltlshield.automata.bdd import Function, Isop, cofactors, new_manager
-from ltlshield.automata.minimize import SymbolicAutomaton, minimize, prune_doomed
 from ltlshield.automata.canonical import Canonicalizer
+from ltlshield.automata.minimize import SymbolicAutomaton, minimize, prune_doomed
 from ltlshield.automata.obligations import closure, step_nodes
 from ltlshield.automata.safety import SINK, Edge, Guard, SafetyAutomaton
 from ltlshield.logic import ast

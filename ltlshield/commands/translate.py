@@ -37,5 +37,9 @@ def command(spec: str, fmt: str, output: str | None) -> None:
         click.echo(text, nl=False)
     else:
         from ltlshield.atomic import write_text_atomic
+        from ltlshield.errors import UserError
 
-        write_text_atomic(output, text)
+        try:
+            write_text_atomic(output, text)
+        except OSError as err:
+            raise UserError(f"{output}: cannot write: {err.strerror or err}") from None

@@ -37,8 +37,9 @@ def draw_map(
     title: str | None = None,
     legend: bool = False,
 ) -> None:
-    """Draw ``gmap`` on ``ax``; ``heat`` is a (height, width) array of visit counts (log scale)."""
-    from matplotlib.colors import LogNorm
+    """Draw ``gmap`` on ``ax``; ``heat`` is a (height, width) array of visit counts (square-root
+    colour scale: routes stand out, rarely visited cells stay visible)."""
+    from matplotlib.colors import PowerNorm
     from matplotlib.patches import Circle, Patch, Rectangle
 
     w, h = gmap.width, gmap.height
@@ -54,7 +55,7 @@ def draw_map(
         masked = np.ma.masked_less_equal(heat.astype(float), 0)
         ax.imshow(
             masked, extent=(0, w, h, 0), cmap="Blues", alpha=0.95,
-            norm=LogNorm(vmin=max(1.0, float(heat.max()) / 3000), vmax=max(float(heat.max()), 2.0)),
+            norm=PowerNorm(0.5, vmin=0.0, vmax=max(float(heat.max()), 1.0)),
             interpolation="nearest",
         )  # fmt: skip
     # with a heat map, regions and goals are outlined so the visit colours stay readable

@@ -41,7 +41,7 @@ def save_learning_curves(runs: Sequence[RunResult], path: str | os.PathLike[str]
 
 
 def save_heatmaps(runs: Sequence[RunResult], gmap: GridMap, path: str | os.PathLike[str]) -> None:
-    """The map once per configuration with the visits of all its seeds (log colour scale)."""
+    """The map once per configuration with the visits of all its seeds (square-root scale)."""
     heats = []
     for kind in dict.fromkeys(r.shield for r in runs):
         rs = [r for r in runs if r.shield == kind]

@@ -81,6 +81,25 @@ def markdown_table(summaries: Sequence[ConfigSummary]) -> str:
     return "\n".join(out)
 
 
+def _resynthesis_note(s: ConfigSummary) -> str:
+    total = sum(s.resyntheses_by_reason.values())
+    if not total:
+        return ""
+    parts = ", ".join(f"{n} after a {why}" for why, n in s.resyntheses_by_reason.items())
+    share = s.resyntheses_unchanged / total
+    text = (
+        f"Over all seeds: {parts.replace('a value', 'a value below the bound')}; "
+        f"{_pct(share)} of them changed no allowed set."
+    )
+    if share > 0.5 and s.violations_purple.mean > s.violations_cyan.mean:
+        text += (
+            " Most violations are on the purple bomb, whose risk the bound accepts, so the new "
+            "counts rarely move a decision: triggering on every violation re-synthesizes far "
+            "more often than needed."
+        )
+    return text
+
+
 def _by(summaries: Sequence[ConfigSummary]) -> dict[str, ConfigSummary]:
     return {s.shield: s for s in summaries}
 
@@ -109,7 +128,7 @@ def discussion(
             )
             + f" It re-synthesized {online.resyntheses.mean:.0f} times per run on average, "
             f"{online.mean_resynthesis_ms:.1f} ms each ({online.resynthesis_seconds.mean:.2f} s "
-            f"per run in total)."
+            f"per run in total). " + _resynthesis_note(online)
         )
     if offline is not None:
         n = offline.seeds
@@ -259,7 +278,8 @@ def results_markdown(
         "",
         f"![visit heat maps]({images['heatmaps']})",
         "",
-        "Where each configuration's agent spent its time (all seeds, log scale).",
+        "Where each configuration's agent spent its time (all seeds; square-root colour "
+        "scale, white = never visited).",
         "",
         "## Discussion",
         "",

@@ -51,6 +51,8 @@ class ConfigSummary:
     resyntheses: Stat
     resynthesis_seconds: Stat
     mean_resynthesis_ms: float  # total time / total count over all seeds
+    resyntheses_by_reason: dict[str, int]  # pooled over seeds: "violation", "value"
+    resyntheses_unchanged: int  # pooled: re-syntheses that changed no allowed set
     us_per_step: Stat
     episode_length: Stat
 
@@ -77,6 +79,12 @@ def summarize(
         count = sum(r.resyntheses for r in rs)
         total = sum(r.resynthesis_seconds for r in rs)
         lengths = [statistics.fmean(r.episode_lengths) for r in rs if r.episode_lengths]
+        reasons: dict[str, int] = {}
+        unchanged = 0
+        for r in rs:
+            for entry in r.resynthesis_log:
+                reasons[entry["reason"]] = reasons.get(entry["reason"], 0) + 1
+                unchanged += entry["changed"] == 0
         out.append(
             ConfigSummary(
                 shield=kind,
@@ -95,6 +103,8 @@ def summarize(
                 resyntheses=Stat.of([r.resyntheses for r in rs]),
                 resynthesis_seconds=Stat.of([r.resynthesis_seconds for r in rs]),
                 mean_resynthesis_ms=1e3 * total / count if count else 0.0,
+                resyntheses_by_reason=dict(sorted(reasons.items())),
+                resyntheses_unchanged=unchanged,
                 us_per_step=Stat.of([r.us_per_step for r in rs]),
                 episode_length=Stat.of(lengths),
             )

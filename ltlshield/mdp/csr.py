@@ -19,3 +19,11 @@ def row_pointer(row: np.ndarray, n_rows: int) -> np.ndarray:
     ptr = np.zeros(n_rows + 1, dtype=np.int64)
     np.cumsum(np.bincount(row, minlength=n_rows), out=ptr[1:])
     return ptr
+
+
+def distinct(values: np.ndarray) -> np.ndarray:
+    """Sorted distinct values (sort-based: faster than numpy's hashing ``unique`` here)."""
+    if values.size < 2:
+        return values
+    values = np.sort(values)
+    return values[np.concatenate(([True], values[1:] != values[:-1]))]

@@ -68,8 +68,15 @@ def ranked_patterns(
         return [], np.zeros(0, dtype=np.int64)
     order = np.argsort(-q_values, axis=1, kind="stable")
     sorted_mask = np.take_along_axis(allowed, order, axis=1)
-    code = np.where(sorted_mask, order, -1).astype(np.int32)
-    unique, inverse = np.unique(code, axis=0, return_inverse=True)
+    code = np.where(sorted_mask, order, -1).astype(np.int64)
+    n_a = code.shape[1]
+    if (n_a + 1) ** n_a < 2**62:  # one integer per row: a 1-D unique is much faster
+        weights = (n_a + 1) ** np.arange(n_a, dtype=np.int64)
+        keys = (code + 1) @ weights
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+        unique = code[first]
+    else:
+        unique, inverse = np.unique(code, axis=0, return_inverse=True)
     patterns = [[actions[i] for i in row if i >= 0] for row in unique.tolist()]
     return patterns, inverse.reshape(-1)
 

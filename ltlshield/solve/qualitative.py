@@ -9,10 +9,9 @@ when some round is small.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
+from ltlshield.mdp.csr import distinct
 from ltlshield.product import ProductMDP
 from ltlshield.solve.rows import any_per_row, gather, reverse_graph
 
@@ -32,13 +31,17 @@ class _LazyReverse:
         return self.value
 
 
-def _small(frontier: np.ndarray, product: ProductMDP, reverse: Callable[[], Reverse]) -> bool:
-    """Expand ``frontier`` backwards (True) or by a full pass (False)?"""
-    if frontier.size * 8 > product.n_states:
-        return False
+def _small(frontier: np.ndarray, product: ProductMDP, reverse: _LazyReverse) -> bool:
+    """Expand ``frontier`` backwards (True) or by a full pass over all transitions (False)?
+
+    Frontiers are disjoint, so at most three rounds can need a third of all transitions: those
+    take the full pass, the others the reverse graph.
+    """
+    if reverse.value is None and frontier.size * 8 > product.n_states:
+        return False  # a big first frontier: do not build the reverse graph for it
     rev_ptr = reverse()[0]
     work = int((rev_ptr[frontier + 1] - rev_ptr[frontier]).sum())
-    return work * 4 < product.n_transitions
+    return work * 3 < product.n_transitions
 
 
 def almost_sure_region(product: ProductMDP, reverse: Reverse | None = None) -> np.ndarray:
@@ -77,14 +80,6 @@ def any_action(rows: np.ndarray, n_a: int) -> np.ndarray:
     for a in range(1, n_a):
         out |= rows[a::n_a]
     return out
-
-
-def distinct(values: np.ndarray) -> np.ndarray:
-    """Sorted distinct values (sort-based: faster than hashing for these integer arrays)."""
-    if values.size < 2:
-        return values
-    values = np.sort(values)
-    return values[np.concatenate(([True], values[1:] != values[:-1]))]
 
 
 def almost_sure_actions(product: ProductMDP, region: np.ndarray) -> np.ndarray:

@@ -14,9 +14,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ltlshield.mdp.csr import entries_of_rows
+from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.product import ProductMDP
-from ltlshield.solve.qualitative import distinct
 from ltlshield.solve.rows import gather, reverse_graph
 
 
@@ -34,6 +33,7 @@ class Sweeper:
         *,
         local: bool = True,
         max_fraction: float = 0.04,
+        reverse: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         self.product = product
         self.step = step
@@ -42,7 +42,7 @@ class Sweeper:
         self.is_todo = np.zeros(product.n_states, dtype=bool)
         self.is_todo[todo] = True
         self.changed: np.ndarray | None = None  # states changed by the last sweep
-        self._reverse: tuple[np.ndarray, np.ndarray] | None = None
+        self._reverse = reverse
 
     def __call__(self, values: np.ndarray, *, monotone: bool = False) -> np.ndarray:
         """The next iterate (a new array); ``monotone`` keeps max(step(values), values)."""

@@ -173,13 +173,22 @@ def _unbounded(
     stalled = False
     if todo.size:
         step = bellman_step(product, todo, robust, full)
-        if init is not None:
-            lower, upper = _warm_start(step, todo, lower, upper, init, robust)
-        if not robust:
-            sweep = Sweeper(product, todo, step)
-            lower, upper, iterations = _optimistic(
-                sweep, step, todo, lower, upper, tol, max_iterations
+        sweep = Sweeper(product, todo, step, reverse=reverse)
+        done = False
+        if init is not None and robust:
+            lower = _robust_warm_lower(step, todo, lower, init)
+        elif init is not None:
+            lo, hi, iterations, done = _from_guess(
+                sweep, step, todo, lower, upper, init, tol, max_iterations
             )
+            if done:
+                lower, upper = lo, hi
+        if not robust and not done:
+            sweep.changed = None
+            lower, upper, more = _optimistic(
+                sweep, step, todo, lower, upper, tol, max_iterations - iterations
+            )
+            iterations += more
         while True:  # interval iteration (robust, or when the optimistic guesses kept failing)
             gap = float((upper[todo] - lower[todo]).max())
             if gap <= 2.0 * tol or iterations >= max_iterations:
@@ -202,31 +211,56 @@ def _unbounded(
     return SafetyValues(v, q, None, iterations, exact, error, robust, region)
 
 
-def _warm_start(
+SLACK = 1e-15  # certification checks allow this much floating-point rounding
+
+
+def _robust_warm_lower(
+    step: Step, todo: np.ndarray, lower: np.ndarray, init: np.ndarray
+) -> np.ndarray:
+    """``init`` as the robust lower start if F(x) >= x (then x <= the greatest fixpoint, the
+    robust safety value); upper guesses are never taken in robust mode, where the fixpoint
+    need not be unique."""
+    cand = lower.copy()
+    cand[todo] = np.clip(np.asarray(init, dtype=np.float64)[todo], 0.0, 1.0)
+    return cand if (step(cand)[todo] >= cand[todo] - SLACK).all() else lower
+
+
+def _from_guess(
+    sweep: Sweeper,
     step: Step,
     todo: np.ndarray,
     lower: np.ndarray,
     upper: np.ndarray,
     init: np.ndarray,
-    robust: bool,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Use ``init`` as a starting bound where a Bellman step certifies it.
-
-    F(x) >= x implies x <= the greatest fixpoint (the safety value). F(y) <= y implies y >= the
-    least fixpoint, which is the value only where the fixpoint is unique (point estimates;
-    not under robust nature), so robust mode never takes an upper guess.
-    """
-    guess = np.clip(np.asarray(init, dtype=np.float64), 0.0, 1.0)
-    cand = lower.copy()
-    cand[todo] = guess[todo]
-    if (step(cand)[todo] >= cand[todo]).all():
-        lower = cand
-    if not robust:
-        cand = upper.copy()
-        cand[todo] = np.minimum(guess[todo] + 1e-6, 1.0)
-        if (step(cand)[todo] <= cand[todo]).all():
-            upper = cand
-    return lower, upper
+    tol: float,
+    max_iterations: int,
+    attempts: int = 4,
+) -> tuple[np.ndarray, np.ndarray, int, bool]:
+    """Warm start for point estimates: plain value iteration from ``init`` (from any start it
+    converges to the unique fixpoint), then certify ``lo = x - tol/2`` by F(lo) >= lo (so lo is
+    below the value) and ``hi = x + tol/2`` by F(hi) <= hi (so hi is above it). Returns
+    (lower, upper, iterations, certified); on failure the cold bounds come back unchanged."""
+    x = lower.copy()
+    x[todo] = np.clip(np.asarray(init, dtype=np.float64)[todo], 0.0, 1.0)
+    iterations = 0
+    threshold = tol / 4.0
+    while iterations < max_iterations and attempts > 0:
+        new = sweep(x)
+        changed = sweep.changed if sweep.changed is not None else todo
+        delta = float(np.abs(new[changed] - x[changed]).max()) if changed.size else 0.0
+        x = new
+        iterations += 1
+        if delta <= threshold:
+            lo, hi = x.copy(), x.copy()
+            lo[todo] = np.maximum(x[todo] - tol / 2.0, lower[todo])
+            hi[todo] = np.minimum(x[todo] + tol / 2.0, upper[todo])
+            if (step(lo)[todo] >= lo[todo] - SLACK).all() and (
+                step(hi)[todo] <= hi[todo] + SLACK
+            ).all():
+                return lo, hi, iterations, True
+            attempts -= 1
+            threshold /= 16.0
+    return lower, upper, iterations, False
 
 
 def _optimistic(
@@ -237,13 +271,15 @@ def _optimistic(
     upper: np.ndarray,
     tol: float,
     max_iterations: int,
-    attempts: int = 6,
+    attempts: int = 24,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Optimistic value iteration (Hartmanns & Kaminski 2020) for point estimates: iterate the
-    lower bound only; once it stalls, guess ``lower + tol`` and keep it as the upper bound if
-    one Bellman step does not raise it (then it is above the unique fixpoint). Returns the
-    bounds (unchanged upper if every attempt failed) and the number of iterations."""
+    lower bound only; once its last step moved it by at most ``threshold``, guess
+    ``lower + tol`` and keep it as the upper bound if one Bellman step does not raise it (then
+    it is above the unique fixpoint); after a failed guess the threshold shrinks 4-fold.
+    Returns the bounds (unchanged upper if every attempt failed) and the iterations."""
     iterations = 0
+    threshold = tol / 2.0
     while iterations < max_iterations and attempts > 0:
         new = sweep(lower, monotone=True)
         changed = sweep.changed if sweep.changed is not None else todo
@@ -252,12 +288,13 @@ def _optimistic(
         iterations += 1
         if delta == 0.0:  # a fixpoint from below: the (unique) value, up to rounding
             return lower, lower.copy(), iterations
-        if delta <= tol / 2.0:
+        if delta <= threshold:
             cand = upper.copy()
             cand[todo] = np.minimum(lower[todo] + tol, upper[todo])
-            if (step(cand)[todo] <= cand[todo]).all():
+            if (step(cand)[todo] <= cand[todo] + SLACK).all():
                 return lower, cand, iterations
             attempts -= 1
+            threshold /= 4.0
     return lower, upper, iterations
 
 
