@@ -208,3 +208,10 @@ def test_refusals_are_one_line(text: str, reason: str) -> None:
     with pytest.raises(FormatError, match=reason) as err:
         read_hoa(text, "m.hoa")
     assert "\n" not in str(err.value) and str(err.value).startswith("m.hoa")
+
+
+def test_acceptance_marks_need_acceptance_sets() -> None:
+    with_empty = SPOT_G_A_IMPLIES_X_B.replace("State: 1\n", "State: 1 {}\n")
+    assert same_language(read_hoa(with_empty), read_hoa(SPOT_G_A_IMPLIES_X_B))
+    with pytest.raises(FormatError, match="no sets"):
+        read_hoa(SPOT_G_A_IMPLIES_X_B.replace("[0] 1", "[0] 1 {0}"), "m.hoa")

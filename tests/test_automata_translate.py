@@ -94,7 +94,6 @@ def test_minimal_sizes_in_nnf(text: str, nnf_text: str, size: int) -> None:
 
 @pytest.mark.parametrize(("text", "nnf_text", "size"), SIZES)
 def test_minimal_sizes_through_the_safety_check(text: str, nnf_text: str, size: int) -> None:
-    pytest.importorskip("ltlshield.logic.classify")
     aut = translate(text)
     assert aut.n_states == size
     assert minimality_problems(aut) == []
@@ -187,7 +186,6 @@ def test_many_propositions_without_enumerating_letters() -> None:
 
 
 def test_refuses_non_safety() -> None:
-    pytest.importorskip("ltlshield.logic.classify")
     with pytest.raises(NotSafetyError):
         translate("G(a -> F b)")
     with pytest.raises(NotSafetyError):
@@ -204,5 +202,32 @@ def test_many_deeper_random_formulas() -> None:
         for _ in range(20):
             prefix, loop = random_lasso(rng, aps, max_prefix=5, max_loop=4)
             assert accepts_lasso(aut, prefix, loop) == holds(f, prefix, loop), str(f)
+        if aut.n_states <= 40:
+            assert minimality_problems(aut) == [], str(f)
+
+
+TEMPLATES = [
+    "G({x} -> F[{i}..{j}] {y})",
+    "G({x} -> G[{i}..{j}] {y})",
+    "({x} W F[{i}..{j}] {y})",
+    "G(F[{i}..{j}] {x} | G[{i}..{j}] {y})",
+    "X[{i}] {x} R F[0..{j}] {y}",
+    "G({x} -> X[{i}] ({y} | F[0..{j}] {x}))",
+]
+
+
+def test_wider_bounded_combinations() -> None:
+    """Overlapping deadlines (bounds up to 7) exercise the canonical keys; oracle + minimality."""
+    rng = random.Random(1)
+    for _ in range(60):
+        parts = []
+        for _ in range(rng.randint(1, 3)):
+            i = rng.randint(0, 3)
+            x, y = rng.choice(APS), rng.choice(APS)
+            x = "!" + x if rng.random() < 0.3 else x
+            parts.append(rng.choice(TEMPLATES).format(x=x, y=y, i=i, j=i + rng.randint(0, 4)))
+        f = parse_formula((" & " if rng.random() < 0.6 else " | ").join(parts))
+        aut = translate(f)
+        check_against_oracle(f, aut, rng, 30)
         if aut.n_states <= 40:
             assert minimality_problems(aut) == [], str(f)

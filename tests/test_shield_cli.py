@@ -152,3 +152,19 @@ def test_console_script_end_to_end(files, tmp_path):
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert out.stderr == "" and "wrote" in out.stdout
+
+
+def test_synth_path_stays_lean(files, tmp_path):
+    code = (
+        "import sys\n"
+        "from ltlshield.cli import main\n"
+        f"rc = main(['synth', {str(files / 'grid.ltl')!r}, '--mdp', "
+        f"{str(files / 'grid.counts.json')!r}, '-o', {str(tmp_path / 's.json')!r}, "
+        f"'--dot', {str(tmp_path / 's.dot')!r}, '-q'])\n"
+        "heavy = ('networkx', 'matplotlib', 'gymnasium', 'rich', 'torch')\n"
+        "print(rc, [m for m in heavy if m in sys.modules])\n"
+        "import networkx\n"  # the temporary block on networkx was lifted
+        "print(networkx.__name__)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.stdout.splitlines() == ["0 []", "networkx"], out.stderr

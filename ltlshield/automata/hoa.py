@@ -13,7 +13,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 
-from ltlshield.automata.guards import TRUE_GUARD, guard_and, guard_or, merge_cubes, parse_guard
+from ltlshield.automata.guards import guard_and, guard_or, merge_cubes, parse_guard
 from ltlshield.automata.safety import SINK, Cube, Edge, Guard, SafetyAutomaton
 from ltlshield.errors import FormatError
 
@@ -246,7 +246,7 @@ def _body(
         out[q] = []
         if toks.peek()[0] == "string":
             names[q] = _unquote(toks.next()[1])
-        _skip_acc(toks)
+        _no_acceptance_sets(toks)
         implicit = 0
         while toks.peek()[0] in ("label", "int"):
             kind, text, eline = toks.next()
@@ -262,15 +262,16 @@ def _body(
                 dst = int(text)
             if toks.peek()[0] == "punct" and toks.peek()[1] == "&":
                 raise FormatError(f"{where}: a conjunction of destinations (alternating)")
-            _skip_acc(toks)
+            _no_acceptance_sets(toks)
             out[q].append((dst, guard))
         if implicit and implicit != n_letters:
             raise toks.fail(f"state {q} has {implicit} implicit edges, expected {n_letters}", line)
 
 
-def _skip_acc(toks: _Tokens) -> None:
-    """Skip an acceptance-set list ``{...}`` (meaningless under ``Acceptance: 0 t``)."""
-    if toks.peek() == ("punct", "{", toks.peek()[2]):
+def _no_acceptance_sets(toks: _Tokens) -> None:
+    """Allow an empty acceptance-set list ``{}``; ``Acceptance: 0 t`` has no sets to name."""
+    kind, text, _ = toks.peek()
+    if kind == "punct" and text == "{":
         toks.next()
         while not (toks.peek()[0] == "punct" and toks.peek()[1] == "}"):
             kind, text, line = toks.next()
@@ -309,6 +310,3 @@ def _deterministic_edges(
                     )
         edges.extend(Edge(q, merge_cubes(merged[d]), d) for d in sorted(dsts))
     return tuple(edges)
-
-
-__all__ = ["PROPERTIES", "TRUE_GUARD", "hoa_label", "read_hoa", "write_hoa"]

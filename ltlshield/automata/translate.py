@@ -3,10 +3,10 @@
 One BDD variable per atomic proposition (sorted by name, on the top levels) and one per
 obligation (``obligations.closure``). A state is a BDD over obligation variables; its
 successors come from substituting every obligation by its one-step unfolding and reading off
-the distinct sub-BDDs below the proposition levels, the guard of each being the set of
-proposition paths that lead to it, so letters are never enumerated. States are keyed modulo the
-care set of syntactic implications between obligations, then doomed states are merged into the
-sink and Moore refinement makes the result minimal. See docs/automata.md.
+the distinct sub-BDDs below the proposition levels, the guard of each being the set of letters
+that lead to it, so letters are never enumerated. States are keyed by a canonical form modulo
+syntactic implications between obligations (``canonical.py``), then doomed states are merged
+into the sink and Moore refinement makes the result minimal. See docs/automata.md.
 """
 
 from __future__ import annotations
@@ -206,12 +206,8 @@ def translate_nnf(f: Formula, formula_text: str | None = None) -> SafetyAutomato
 
 def _prepare(f: Formula, source: str) -> Formula:
     """Safety check and normalization (bounded operators expanded, simplified NNF)."""
-    try:
-        from ltlshield.logic.classify import require_safety
-    except ImportError:  # pragma: no cover - until the logic package provides it
-        from ltlshield.logic.bounded import expand_bounded
+    from ltlshield.logic.classify import require_safety
 
-        return expand_bounded(f)
     return require_safety(f, source=source)
 
 

@@ -46,6 +46,19 @@ def resolve_mode(mode: str | None, max_risk: float | None, threshold: float | No
     return chosen
 
 
+def import_dd_without_networkx() -> None:
+    """Import the BDD backend while hiding networkx, which dd imports eagerly (~0.08 s) but
+    needs only for its graph export, which ltlshield never uses. The block is lifted right
+    after, so a later ``import networkx`` works as usual."""
+    if "dd" in sys.modules or "networkx" in sys.modules:
+        return
+    sys.modules["networkx"] = None  # type: ignore[assignment]  # import networkx -> ImportError
+    try:
+        import ltlshield.automata.bdd  # noqa: F401
+    finally:
+        del sys.modules["networkx"]
+
+
 def summary(shield: Any, output: str) -> str:
     """The short report printed after synthesis."""
     st = shield.stats
@@ -149,6 +162,7 @@ def command(
     """Synthesize a shield from SPEC (spec file or formula) and an MDP."""  # fmt: skip
     chosen = resolve_mode(mode, max_risk, threshold)
     h = parse_horizon(horizon)
+    import_dd_without_networkx()
     from ltlshield.atomic import write_text_atomic
     from ltlshield.shield.export import product_dot, shield_dot
     from ltlshield.shield.synthesis import synthesize
