@@ -43,11 +43,18 @@ def monitor() -> SafetyAutomaton:
     return SafetyAutomaton(("hazard", "crash"), 3, 0, edges, formula=spec)
 
 
+REPEAT = 2  # best of REPEAT runs per task: the machine is shared, minima are the stable figure
+
+
 def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
-    gc.collect()
-    t = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t, out
+    best, out = math.inf, None
+    for _ in range(REPEAT):
+        out = None  # free the previous result first: memory is measured too
+        gc.collect()
+        t = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+    return best, out
 
 
 def storm_times(product: Any) -> dict[str, float]:
@@ -116,7 +123,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", nargs="*", type=float, default=[1e3, 1e4, 1e5, 1e6])
     parser.add_argument("--no-storm", action="store_true")
+    parser.add_argument("--repeat", type=int, default=REPEAT, help="best of N runs per task")
     args = parser.parse_args()
+    globals()["REPEAT"] = max(1, args.repeat)
     try:
         import stormpy  # noqa: F401
 
@@ -150,7 +159,8 @@ def main() -> None:
         print(
             "Storm: almost-sure = prob0 of Pmin [F bad]; H=k = Pmin [F<=k+1 bad]; unbounded ="
             " Pmin [F bad]; stormpy's default (sound) environment, precision 1e-6 relative."
-            " Ours: unbounded within 1e-10 absolute (the library default)."
+            " Ours: unbounded within 1e-10 absolute (the library default). Best of"
+            f" {REPEAT} runs per task."
         )
     np.set_printoptions()
 

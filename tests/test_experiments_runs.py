@@ -105,17 +105,39 @@ def test_cli_run_writes_metrics_and_plots(tmp_path, capsys):
     assert "online" in printed and "violations" in printed
 
 
-def test_cli_compare_writes_the_results_page(tmp_path, capsys):
+def test_cli_compare_runs_both_fig2_maps_by_default(tmp_path, capsys):
     results = tmp_path / "docs" / "results.md"
     code = main(["gridworld", "compare", "--steps", "2000", "--seeds", "1", "--jobs", "2",
                  "--results", str(results), "--out", str(tmp_path / "m")])  # fmt: skip
     assert code == 0
     text = results.read_text()
-    assert "| online |" in text and "img/results-curves.png" in text
-    assert (tmp_path / "docs" / "img" / "results-heatmaps.png").exists()
+    assert "## Map `gridworld-fig2`" in text and "## Map `gridworld-fig2-long`" in text
+    assert text.count("| online |") == 2
+    for name in ("gridworld-fig2", "gridworld-fig2-long"):
+        for kind in ("curves", "heatmaps"):
+            assert f"img/results-{name}-{kind}.png" in text
+            assert (tmp_path / "docs" / "img" / f"results-{name}-{kind}.png").exists()
+        doc = json.loads((tmp_path / "m" / name / "metrics.json").read_text())
+        assert doc["map"].endswith(f"{name}.map") and len(doc["runs"]) == 4
     printed = capsys.readouterr().out
     assert "risk of down from 1,3 onto the cyan bomb 1,4: 0.096 (true model)" in printed
     assert "risk of down from 6,3 onto the purple bomb 6,4: 0.032 (true model)" in printed
+    assert "risk of down from 18,3 onto the purple bomb 18,4: 0.032 (true model)" in printed
+    assert "runs on 2 map(s) in" in printed and "s wall" in printed
+
+
+def test_cli_compare_one_map_and_per_map_default_steps(tmp_path, monkeypatch):
+    from ltlshield.commands import gridworld as cmd
+
+    monkeypatch.setitem(cmd.COMPARE_STEPS, "gridworld-fig2", 1500)
+    results = tmp_path / "r.md"
+    code = main(["gridworld", "compare", "--map", str(FIG2), "--seeds", "1", "--jobs", "1",
+                 "--results", str(results), "--out", str(tmp_path / "m")])  # fmt: skip
+    assert code == 0
+    text = results.read_text()
+    assert "## Map `gridworld-fig2`" in text and "gridworld-fig2-long" not in text
+    doc = json.loads((tmp_path / "m" / "gridworld-fig2" / "metrics.json").read_text())
+    assert doc["settings"]["steps"] == 1500
 
 
 @pytest.mark.parametrize(

@@ -20,8 +20,8 @@ def env_of(text: str, **kw) -> GridWorld:
     return env
 
 
-def test_check_env_passes_on_both_maps():
-    for name in ("gridworld.map", "gridworld-fig2.map"):
+def test_check_env_passes_on_all_maps():
+    for name in ("gridworld.map", "gridworld-fig2.map", "gridworld-fig2-long.map"):
         env = GridWorld(default_map_path(name), render_mode="rgb_array")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "no spec" notice about render modes

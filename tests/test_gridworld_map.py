@@ -55,6 +55,58 @@ def test_fig2_map_regions_and_barrier():
     assert {x for x in range(9) if (x, 4) not in m.walls} == {1, 6}
 
 
+def _reachable(m, sources, obstacles):
+    """Cells reachable from ``sources`` by moves that avoid ``obstacles`` (BFS)."""
+    seen, todo = set(sources), list(sources)
+    while todo:
+        x, y = todo.pop()
+        for nxt in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)):
+            if m.in_bounds(nxt) and nxt not in obstacles and nxt not in seen:
+                seen.add(nxt)
+                todo.append(nxt)
+    return seen
+
+
+@pytest.mark.parametrize("name", ["gridworld-fig2.map", "gridworld-fig2-long.map"])
+def test_every_path_from_blue_to_green_crosses_a_bomb(name):
+    m = load_map(SPECS / name)
+    blue, green = m.goal_cells("blue"), m.goal_cells("green")
+    assert not _reachable(m, blue, m.walls | m.bombs) & green  # bombs removed: no path
+    assert green <= _reachable(m, blue, m.walls)  # with them: green is reachable
+    for bomb in m.bombs:  # and each bomb alone opens a route
+        others = m.bombs - {bomb}
+        assert green <= _reachable(m, blue, m.walls | others), bomb
+    # moves succeed outside the two regions
+    free = {(x, y) for x in range(m.width) for y in range(m.height)} - m.walls
+    assert {c for c in free if m.fail_of(c) > 0} == {
+        c for r in m.regions for c in r.cells if c not in m.walls
+    }
+
+
+def test_long_map_is_fig2_with_the_middle_stretched():
+    short, long_ = (
+        load_map(SPECS / "gridworld-fig2.map"),
+        load_map(SPECS / "gridworld-fig2-long.map"),
+    )
+    assert (long_.width, long_.height) == (21, 9) and long_.order == short.order == REPORT_ORDER
+    assert long_.bombs == {(1, 4), (18, 4)} and long_.start == short.start
+    assert long_.region_of((1, 4)) == "cyan" and long_.fail_of((1, 4)) == 0.4
+    assert long_.region_of((18, 4)) == "purple" and long_.fail_of((18, 4)) == 0.2
+    k = long_.width - short.width  # extra columns, copies of column x=3
+
+    def column(m, x):
+        return [
+            ("#" if (x, y) in m.walls else "*" if (x, y) in m.bombs else m.goal_of((x, y)) or ".",
+             m.fail_of((x, y)))
+            for y in range(m.height)
+        ]  # fmt: skip
+
+    for x in range(short.width):
+        assert column(long_, x if x < 4 else x + k) == column(short, x), x
+    for x in range(4, 4 + k):
+        assert column(long_, x) == column(short, 3), x
+
+
 def test_default_order_and_the_original_order_is_selectable():
     m = parse_map("grid:\n S P B G Y\n")
     assert m.order == REPORT_ORDER

@@ -63,3 +63,18 @@ def test_grid_product_equals_storm() -> None:
         safety_values(prod, None).V, storm_values(model, None, storm_environment()), atol=1e-9
     )
     np.testing.assert_array_equal(almost_sure_region(prod), storm_almost_sure(model))
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_tiny_products_with_many_unknown_rows_equal_storm(seed: int) -> None:
+    mdp = random_mdp(3 + seed % 6, 1 + seed % 3, seed=100 + seed, unknown=0.3, label_density=0.4)
+    prod = build_product(bomb_monitor() if seed % 2 else action_monitor(), mdp)
+    model = to_storm(prod)
+    for horizon in (0, 2, 6):
+        np.testing.assert_allclose(
+            safety_values(prod, horizon).V, storm_values(model, horizon), atol=1e-9, rtol=0
+        )
+    np.testing.assert_allclose(
+        safety_values(prod, None).V, storm_values(model, None, storm_environment()), atol=1e-9
+    )
+    np.testing.assert_array_equal(almost_sure_region(prod), storm_almost_sure(model))

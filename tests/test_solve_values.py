@@ -184,3 +184,18 @@ def test_skipping_converged_states_changes_nothing() -> None:
         if h in (5, 40, 159):
             r = safety_values(prod, h + 1)
             np.testing.assert_array_equal(r.V, max_over_actions(full(v), prod.n_actions))
+
+
+def test_trailing_empty_rows_regression() -> None:
+    """Found by hypothesis: rows without successors at the end of the CSR arrays."""
+    from ltlshield.solve.rows import any_per_row
+
+    ptr = np.array([0, 2, 4, 4, 4])
+    assert any_per_row(np.array([False, False, False, True]), ptr).tolist() == [
+        False, True, False, False,
+    ]  # fmt: skip
+    mdp = random_mdp(4, 2, seed=869, unknown=0.25, label_density=0.4)
+    prod = build_product(action_monitor(), mdp)
+    np.testing.assert_array_equal(almost_sure_region(prod), reference_region(prod))
+    assert not almost_sure_region(prod).any()
+    np.testing.assert_allclose(safety_values(prod, None).V, reference_values(prod, None), atol=1e-9)

@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 from ltlshield.automata.bdd import Function, Isop
-from ltlshield.automata.obligations import implies
+from ltlshield.automata.obligations import ChainIndex, implies
 from ltlshield.logic.ast import Formula
 
 
@@ -35,6 +35,7 @@ class Canonicalizer:
             self.masks.append(mask)
         self.level_of = {v: bdd.level_of_var(v) for v in ob_vars}
         self.pairs: dict[tuple[int, int], bool] = {}
+        self.chains = ChainIndex()
         self.keys: dict[Function, Function] = {}
         self.plain_supports: set[frozenset[str]] = set()
 
@@ -46,7 +47,8 @@ class Canonicalizer:
             return False  # b mentions a proposition a does not: never shown (sound to skip)
         hit = self.pairs.get((i, j))
         if hit is None:
-            hit = self.pairs[(i, j)] = implies(self.obligations[i], self.obligations[j])
+            hit = implies(self.obligations[i], self.obligations[j], self.chains)
+            self.pairs[(i, j)] = hit
         return hit
 
     def _may_reduce(self, support: frozenset[str]) -> bool:

@@ -71,6 +71,56 @@ def closure(root: Formula) -> list[Formula]:
     return order
 
 
+Chain = tuple[str, frozenset[int], int]  # (AND or OR, ids of the body's parts, length)
+
+
+class ChainIndex:
+    """Recognizes the expansions of ``F[0..n] f`` and ``G[0..n] f`` (memoized, iterative).
+
+    ``f | X(f | X(... f))`` is the OR-chain of body f and length n ("f within n steps"),
+    ``f & X(f & X(... f))`` the AND-chain ("f for n more steps"). Between chains of one body,
+    implication is a comparison of lengths, so checking pending deadlines costs O(1) instead
+    of a walk down the chain.
+    """
+
+    def __init__(self) -> None:
+        self.memo: dict[int, Chain | None] = {}
+
+    @staticmethod
+    def _parts(f: Formula, op: str) -> frozenset[int]:
+        return frozenset(c.id for c in f.children) if f.op == op else frozenset((f.id,))
+
+    @staticmethod
+    def _link(f: Formula) -> tuple[Formula, frozenset[int]] | None:
+        """(next chain node, ids of the other parts) if ``f`` is ``body op X next``."""
+        xs = [c for c in f.children if c.op == ast.X]
+        if len(xs) != 1:
+            return None
+        return xs[0].children[0], frozenset(c.id for c in f.children if c is not xs[0])
+
+    def chain(self, f: Formula, op: str) -> Chain | None:
+        """The chain ``f`` is with junction ``op`` (AND/OR), or None; bodies of length 0 too."""
+        path: list[tuple[Formula, frozenset[int]]] = []
+        node = f
+        while node.op == op and node.id not in self.memo:
+            link = self._link(node)
+            if link is None:
+                break
+            path.append((node, link[1]))
+            node = link[0]
+        below = self.memo.get(node.id) if node.id in self.memo else None
+        if node.id not in self.memo:
+            below = (op, self._parts(node, op), 0)
+            self.memo[node.id] = below
+        for n, body in reversed(path):
+            below = (
+                (op, body, below[2] + 1) if below is not None and below[:2] == (op, body) else None
+            )
+            self.memo[n.id] = below
+        hit = self.memo[f.id]
+        return hit if hit is not None and hit[0] == op else None
+
+
 class Implication:
     """Sound, incomplete syntactic test ``a ⊨ b`` for NNF safety formulas (memoized).
 
@@ -78,15 +128,29 @@ class Implication:
     than ``_MAX_DEPTH`` answer False ("not shown"), which is always sound.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, chains: ChainIndex | None = None) -> None:
         self.memo: dict[tuple[int, int], bool] = {}
         self.depth = 0
+        self.chains = ChainIndex() if chains is None else chains
+
+    def _chain_rule(self, a: Formula, b: Formula) -> bool | None:
+        """Between chains of one body: True/False by their lengths; None when not chains."""
+        if a.op != b.op or a.op not in (ast.AND, ast.OR):
+            return None
+        ca, cb = self.chains.chain(a, a.op), self.chains.chain(b, b.op)
+        if ca is None or cb is None or ca[1] != cb[1] or (ca[2] == 0 and cb[2] == 0):
+            return None
+        # OR: within fewer steps implies within more; AND: for more steps implies fewer.
+        return ca[2] <= cb[2] if a.op == ast.OR else ca[2] >= cb[2]
 
     def imp(self, a: Formula, b: Formula) -> bool:
         if a is b or b.op == ast.TRUE or a.op == ast.FALSE:
             return True
         if b.op == ast.FALSE or a.op == ast.TRUE:
             return False
+        by_length = self._chain_rule(a, b)
+        if by_length is not None:
+            return by_length
         key = (a.id, b.id)
         hit = self.memo.get(key)
         if hit is not None:
@@ -160,11 +224,11 @@ class Implication:
         return a.op == ast.R and imp(a.children[1], b)  # c R d ⊨ d
 
 
-def implies(a: Formula, b: Formula) -> bool:
+def implies(a: Formula, b: Formula, chains: ChainIndex | None = None) -> bool:
     """Whether ``a ⊨ b`` is shown by the syntactic rules (a fresh memo: memory O(|a|·|b|))."""
     old_limit = sys.getrecursionlimit()
     sys.setrecursionlimit(max(old_limit, 8 * _MAX_DEPTH + 1000))
     try:
-        return Implication().imp(a, b)
+        return Implication(chains).imp(a, b)
     finally:
         sys.setrecursionlimit(old_limit)

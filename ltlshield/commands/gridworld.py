@@ -23,6 +23,12 @@ F = TypeVar("F", bound=Callable[..., Any])
 SPECS = Path(__file__).resolve().parents[2] / "specs"
 DEFAULT_MAP = SPECS / "gridworld.map"
 FIG2_MAP = SPECS / "gridworld-fig2.map"
+FIG2_LONG_MAP = SPECS / "gridworld-fig2-long.map"
+COMPARE_MAPS = (FIG2_MAP, FIG2_LONG_MAP)
+# compare's default training steps per map (by map name): the long-detour map is larger and
+# its learner alone needs longer to settle on a route (docs/gridworld.md); other maps: 300,000
+COMPARE_STEPS = {"gridworld-fig2": 300_000, "gridworld-fig2-long": 2_000_000}
+COMPARE_DEFAULT_STEPS = 300_000
 DEFAULT_SPEC = SPECS / "gridworld.ltl"
 CONFIGS = ("none", "offline", "online", "oracle")
 
@@ -136,15 +142,23 @@ def _shields(value: str) -> tuple[str, ...]:
     return kinds
 
 
-def training_options(steps: int, seeds: int) -> Callable[[F], F]:
-    """The options ``run`` and ``compare`` share (defaults differ in steps and seeds)."""
+def training_options(steps: int | None, seeds: int) -> Callable[[F], F]:
+    """The options ``run`` and ``compare`` share (defaults differ in steps and seeds;
+    ``steps=None``: compare's per-map default)."""
     from ltlshield.experiments.config import DEFAULT_DELTA, DEFAULT_HORIZON
 
+    per_map = ", ".join(f"{v:,} on {k}" for k, v in COMPARE_STEPS.items())
+    steps_help = (
+        "Training steps per run."
+        if steps is not None
+        else f"Training steps per run, on every map (default: {per_map}, "
+        f"{COMPARE_DEFAULT_STEPS:,} on other maps)."
+    )
     opts = [
         click.option("--spec", "spec_path", type=click.Path(dir_okay=False, path_type=Path),
                      default=DEFAULT_SPEC, show_default=True, help="Safety spec (.ltl)."),
-        click.option("--steps", type=click.IntRange(1), default=steps, show_default=True,
-                     help="Training steps per run."),
+        click.option("--steps", type=click.IntRange(1), default=steps,
+                     show_default=steps is not None, help=steps_help),
         click.option("--seeds", type=click.IntRange(1), default=seeds, show_default=True,
                      help="Runs per configuration (seeds first-seed, first-seed+1, ...)."),
         click.option("--first-seed", type=click.IntRange(0), default=0, show_default=True),
@@ -181,7 +195,7 @@ def _base_config(**kw: Any) -> TrainConfig:
     from ltlshield.experiments.config import TrainConfig
 
     return TrainConfig(
-        steps=kw["steps"],
+        steps=kw["steps"] if kw["steps"] is not None else COMPARE_DEFAULT_STEPS,
         delta=kw["delta"],
         horizon=kw["horizon"],
         max_episode_steps=kw["episode_steps"],
@@ -212,24 +226,46 @@ def _map_for_run(map_path: Path, order: str | None, out: Path) -> Path:
 def _train_all(
     map_path: Path, spec_path: Path, kinds: tuple[str, ...], out: Path, kw: dict[str, Any]
 ) -> tuple[list[RunResult], TrainConfig, dict[str, Any], float, str]:
+    ((runs, base, doc),), seconds, command = _train_maps([(map_path, out)], spec_path, kinds, kw)
+    return runs, base, doc, seconds, command
+
+
+def _train_maps(
+    maps: list[tuple[Path, Path]], spec_path: Path, kinds: tuple[str, ...], kw: dict[str, Any],
+    steps_of: Callable[[Path], int] | None = None,
+) -> tuple[list[tuple[list[RunResult], TrainConfig, dict[str, Any]]], float, str]:  # fmt: skip
+    """Train every configuration on every (map, output folder) in one pool of workers."""
     import shlex
     import sys
+    import time
+    from dataclasses import replace
 
-    from ltlshield.experiments.runner import expand, metrics_document, run_all, timed
+    from ltlshield.experiments.runner import expand, metrics_document, run_batches
 
     if kw["horizon"] < 3:
         click.echo("warning: a horizon below 3 cannot see the three-step bomb violation", err=True)
-    base = _base_config(**kw)
-    configs = expand(base, kinds, kw["seeds"], kw["first_seed"])
-    run_map = _map_for_run(map_path, kw.get("order"), out)
-    runs, seconds = timed(
-        lambda: run_all(run_map, spec_path, configs, jobs=kw["jobs"], save_dir=kw.get("save_dir"))
-    )
+    bases = []
+    batches = []
+    for map_path, out in maps:
+        base = _base_config(**kw)
+        if steps_of is not None:
+            base = replace(base, steps=steps_of(map_path))
+        run_map = _map_for_run(map_path, kw.get("order"), out)
+        save = kw.get("save_dir")
+        batches.append((run_map, expand(base, kinds, kw["seeds"], kw["first_seed"]), save))
+        bases.append(base)
+    began = time.perf_counter()
+    results = run_batches(batches, spec_path, jobs=kw["jobs"])
+    seconds = time.perf_counter() - began
     command = "ltlshield " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    doc = metrics_document(
-        runs, map_path=map_path, spec_path=spec_path, base=base, seconds=seconds, command=command
-    )
-    return runs, base, doc, seconds, command
+    out_list = []
+    for (map_path, _), base, runs in zip(maps, bases, results, strict=True):
+        doc = metrics_document(
+            runs, map_path=map_path, spec_path=spec_path, base=base, seconds=seconds,
+            command=command,
+        )  # fmt: skip
+        out_list.append((runs, base, doc))
+    return out_list, seconds, command
 
 
 @group.command("run")
@@ -266,15 +302,15 @@ def run(map_path: Path, shield: str, out: Path, spec_path: Path, **kw: Any) -> N
 
 
 @group.command("compare")
-@click.option(  # the Fig. 2 map by default
+@click.option(
     "--map",
-    "map_path",
+    "map_paths",
     type=click.Path(dir_okay=False, path_type=Path),
-    default=FIG2_MAP,
-    show_default=True,
-    help="Map file (default: the Fig. 2 scenario).",
+    multiple=True,
+    help="Map file; repeat the option for several maps, one results section each "
+    "(default: specs/gridworld-fig2.map and specs/gridworld-fig2-long.map).",
 )
-@training_options(steps=300_000, seeds=10)
+@training_options(steps=None, seeds=5)
 @click.option(
     "--results",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -286,49 +322,87 @@ def run(map_path: Path, shield: str, out: Path, spec_path: Path, **kw: Any) -> N
     "--img-prefix",
     default="results",
     show_default=True,
-    help="Plots go to <results folder>/img/<prefix>-curves.png and -heatmaps.png.",
+    help="Plots go to <results folder>/img/<prefix>-<map name>-curves.png and -heatmaps.png.",
 )
 @click.option(
     "--out",
     type=click.Path(file_okay=False, path_type=Path),
     default=Path("runs/compare"),
     show_default=True,
-    help="Folder for metrics.json.",
+    help="Folder for <map name>/metrics.json.",
 )
 def compare(
-    map_path: Path, results: Path, img_prefix: str, out: Path, spec_path: Path, **kw
-) -> None:
-    """Run all four configurations on the Fig. 2 map; write docs/results.md with the plots."""
+    map_paths: tuple[Path, ...], results: Path, img_prefix: str, out: Path, spec_path: Path,
+    **kw: Any,
+) -> None:  # fmt: skip
+    """Run all four configurations on the Fig. 2 maps; write docs/results.md with the plots."""
     from ltlshield.atomic import write_text_atomic
     from ltlshield.experiments.plots import save_heatmaps, save_learning_curves
-    from ltlshield.experiments.report import console_table, results_markdown
+    from ltlshield.experiments.report import MapResults, console_table, results_markdown
     from ltlshield.experiments.risks import bomb_risks
-    from ltlshield.experiments.runner import write_outputs
+    from ltlshield.experiments.routes import route_values
+    from ltlshield.experiments.runner import write_metrics
     from ltlshield.experiments.summary import summarize
 
-    gmap = _load(map_path, kw.get("order"))
-    runs, base, doc, seconds, command = _train_all(map_path, spec_path, CONFIGS, out, kw)
-    write_outputs(runs, gmap, out, doc)
+    paths = list(dict.fromkeys(map_paths or COMPARE_MAPS))
+    gmaps = [_load(p, kw.get("order")) for p in paths]
+    names = [g.name for g in gmaps]
+    if len(set(names)) != len(names):
+        raise UserError(f"--map: two maps have the same name ({', '.join(names)})")
+    steps = kw["steps"]
+
+    def steps_of(path: Path) -> int:
+        if steps is not None:
+            return int(steps)
+        return COMPARE_STEPS.get(_load(path, None).name, COMPARE_DEFAULT_STEPS)
+
+    outs = [out / g.name for g in gmaps]
+    trained, seconds, command = _train_maps(
+        list(zip(paths, outs, strict=True)), spec_path, CONFIGS, kw, steps_of
+    )
     img_dir = results.parent / "img"
     img_dir.mkdir(parents=True, exist_ok=True)
-    curves = img_dir / f"{img_prefix}-curves.png"
-    heatmaps = img_dir / f"{img_prefix}-heatmaps.png"
-    save_learning_curves(runs, curves)
-    save_heatmaps(runs, gmap, heatmaps)
-    summaries = summarize(runs)
-    risks = bomb_risks(gmap, spec_path, base)
+    sections = []
+    written: list[Path] = []
+    for path, gmap, map_out, (runs, base, doc) in zip(paths, gmaps, outs, trained, strict=True):
+        written.append(write_metrics(map_out, doc))
+        curves = img_dir / f"{img_prefix}-{gmap.name}-curves.png"
+        heatmaps = img_dir / f"{img_prefix}-{gmap.name}-heatmaps.png"
+        save_learning_curves(runs, curves)
+        save_heatmaps(runs, gmap, heatmaps)
+        written += [curves, heatmaps]
+        summaries = summarize(runs)
+        risks = bomb_risks(gmap, spec_path, base)
+        routes = route_values(gmap, base.gamma)
+        sections.append(
+            MapResults(
+                name=gmap.name, map_path=_rel(path), cfg=base, summaries=summaries,
+                risks=risks, routes=routes,
+                images={"curves": f"img/{curves.name}", "heatmaps": f"img/{heatmaps.name}"},
+            )
+        )  # fmt: skip
+        click.echo(f"\n{gmap.name} ({_rel(path)}, {base.steps:,} steps per run, "
+                   f"{kw['seeds']} seeds per configuration)")  # fmt: skip
+        click.echo(console_table(summaries))
+        for r in risks:
+            click.echo(
+                f"risk of {r.action} from {r.cell} onto the {r.region} bomb {r.bomb}: "
+                f"{r.risk_true:.3f} (true model), {r.risk_nominal:.3f} (nominal)"
+            )
+        for rv in routes.routes:
+            click.echo(
+                f"route via {rv.route} from {rv.start[0]},{rv.start[1]}: value "
+                f"{rv.value:.3f} = {rv.survival:.2f} x gamma^{rv.steps:.1f}"
+            )
     text = results_markdown(
-        summaries, base, command=command, map_path=_rel(map_path), spec_path=_rel(spec_path),
-        seeds=kw["seeds"], wall_seconds=seconds, jobs=kw["jobs"], risks=risks,
-        images={"curves": f"img/{curves.name}", "heatmaps": f"img/{heatmaps.name}"},
+        sections, command=command, spec_path=_rel(spec_path), seeds=kw["seeds"],
+        wall_seconds=seconds, jobs=kw["jobs"],
     )  # fmt: skip
     write_text_atomic(results, text + "\n")
-    click.echo(console_table(summaries))
-    for r in risks:
-        click.echo(f"risk of {r.action} from {r.cell} onto the {r.region} bomb {r.bomb}: "
-                   f"{r.risk_true:.3f} (true model), {r.risk_nominal:.3f} (nominal)")  # fmt: skip
-    click.echo(f"{len(runs)} runs in {seconds:.1f} s; wrote {results}, {curves}, {heatmaps}, "
-               f"{out / 'metrics.json'}", err=True)  # fmt: skip
+    n_runs = sum(len(r) for r, _, _ in trained)
+    click.echo(f"\n{n_runs} runs on {len(paths)} map(s) in {seconds:.1f} s wall "
+               f"({kw['jobs']} worker processes)")  # fmt: skip
+    click.echo(f"wrote {results}, " + ", ".join(str(p) for p in written), err=True)
 
 
 def _rel(path: Path) -> str:

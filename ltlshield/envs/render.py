@@ -104,13 +104,23 @@ def draw_map(
 
 
 def _figure(
-    n: int = 1, size: float = 3.6, extra_width: float = 0.0
+    n: int = 1, size: float = 3.6, extra_width: float = 0.0, aspect: float = 1.0
 ) -> tuple[Figure, Sequence[Axes]]:
+    """``n`` map panels of height ``size`` inches and width ``size * aspect`` (the map's
+    width / height), side by side, or two per row for wide maps."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(size * n + extra_width, size), dpi=110)
-    axes = fig.subplots(1, n, squeeze=False)[0]
-    return fig, list(axes)
+    cols = n if aspect <= 1.5 or n <= 1 else 2
+    rows = -(-n // cols)
+    fig = Figure(figsize=(size * aspect * cols + extra_width, size * rows), dpi=110)
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    for ax in axes[n:]:
+        ax.set_axis_off()
+    return fig, list(axes[:n])
+
+
+def _aspect(gmap: GridMap) -> float:
+    return max(1.0, gmap.width / gmap.height)
 
 
 def figure_png(fig: Figure) -> bytes:
@@ -127,7 +137,7 @@ def render_rgb(gmap: GridMap, *, agent: Cell | None = None) -> np.ndarray:
     """An RGB array (H, W, 3) of the map with the agent, for ``GridWorld.render``."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    fig, (ax,) = _figure(1)
+    fig, (ax,) = _figure(1, aspect=_aspect(gmap))
     draw_map(ax, gmap, agent=agent)
     canvas = FigureCanvasAgg(fig)
     canvas.draw()
@@ -143,7 +153,7 @@ def save_map_png(
     title: str | None = None,
 ) -> None:
     """Write a picture of the map (with legend) as PNG, atomically."""
-    fig, (ax,) = _figure(1, size=4.0, extra_width=1.6)
+    fig, (ax,) = _figure(1, size=4.0, extra_width=1.6, aspect=_aspect(gmap))
     draw_map(ax, gmap, heat=heat, agent=agent, title=title, legend=True)
     write_bytes_atomic(path, figure_png(fig))
 
@@ -152,7 +162,7 @@ def save_heatmaps_png(
     gmap: GridMap, path: str | os.PathLike[str], heats: Sequence[tuple[str, np.ndarray]]
 ) -> None:
     """One map panel per (title, visit counts) pair, side by side, as PNG."""
-    fig, axes = _figure(len(heats), size=3.4)
+    fig, axes = _figure(len(heats), size=3.4, aspect=_aspect(gmap))
     for ax, (title, heat) in zip(axes, heats, strict=True):
         draw_map(ax, gmap, heat=heat, title=title)
     write_bytes_atomic(path, figure_png(fig))

@@ -150,9 +150,10 @@ def _route_value(
                     else:
                         new_s[i, k] += p * surv[j, k2]
                         new_t[i, k] += p * (time_mass[j, k2] + surv[j, k2])
-        done = max(
-            float(np.max(np.abs(new_s - surv))), float(np.max(np.abs(new_t - time_mass)))
-        ) < 1e-11
+        done = (
+            max(float(np.max(np.abs(new_s - surv))), float(np.max(np.abs(new_t - time_mass))))
+            < 1e-11
+        )
         surv, time_mass = new_s, new_t
         if done:
             break

@@ -22,19 +22,19 @@ from ltlshield.experiments.train import RunResult, train
 
 METRICS_FORMAT = "ltlshield.gridworld-metrics/1"
 
-_worker_inputs: dict[str, Any] = {}
+_worker_inputs: dict[tuple[str, str], tuple[GridMap, Any]] = {}  # per process
 
 
 def _load_inputs(map_path: str, spec_path: str) -> tuple[GridMap, Any]:
     key = (map_path, spec_path)
-    if _worker_inputs.get("key") != key:
+    if key not in _worker_inputs:
         from ltlshield.automata.translate import translate
         from ltlshield.logic.parser import load_spec_or_formula
 
         spec = load_spec_or_formula(spec_path)
         translate(spec)  # fail early on a spec outside the safety fragment
-        _worker_inputs.update(key=key, map=load_map(map_path), spec=spec)
-    return _worker_inputs["map"], _worker_inputs["spec"]
+        _worker_inputs[key] = (load_map(map_path), spec)
+    return _worker_inputs[key]
 
 
 def _run_one(task: tuple[int, str, str, TrainConfig, str | None]) -> tuple[int, RunResult]:
@@ -53,6 +53,10 @@ def expand(
     ]
 
 
+# relative cost of a training step per configuration, to start the slowest runs first
+_COST = {"none": 1.0, "offline": 1.5, "oracle": 1.5, "online": 2.5}
+
+
 def run_all(
     map_path: Path,
     spec_path: Path,
@@ -63,42 +67,57 @@ def run_all(
     progress: bool | None = None,
 ) -> list[RunResult]:
     """Train every configuration; a rich progress bar (by runs and steps) on a terminal only."""
+    return run_batches([(map_path, configs, save_dir)], spec_path, jobs=jobs, progress=progress)[0]
+
+
+def run_batches(
+    batches: Sequence[tuple[Path, Sequence[TrainConfig], Path | None]],
+    spec_path: Path,
+    *,
+    jobs: int = 1,
+    progress: bool | None = None,
+) -> list[list[RunResult]]:
+    """Train several (map, configurations, save folder) batches in one pool of workers, the
+    most expensive runs first; returns the results per batch, in the configurations' order."""
     if progress is None:
         progress = sys.stderr.isatty()
-    _load_inputs(str(map_path), str(spec_path))  # bad input fails here, in the parent
-    tasks = [
-        (i, str(map_path), str(spec_path), cfg, None if save_dir is None else str(save_dir))
-        for i, cfg in enumerate(configs)
-    ]
-    total = sum(c.steps for c in configs)
-    results: list[RunResult | None] = [None] * len(tasks)
+    tasks: list[tuple[int, str, str, TrainConfig, str | None]] = []
+    where: list[tuple[int, int]] = []
+    for b, (map_path, configs, save_dir) in enumerate(batches):
+        _load_inputs(str(map_path), str(spec_path))  # bad input fails here, in the parent
+        for i, cfg in enumerate(configs):
+            out = None if save_dir is None else str(save_dir)
+            tasks.append((len(tasks), str(map_path), str(spec_path), cfg, out))
+            where.append((b, i))
+    tasks.sort(key=lambda t: -t[3].steps * _COST.get(t[3].shield, 1.0))
+    total = sum(t[3].steps for t in tasks)
+    flat: list[RunResult | None] = [None] * len(tasks)
     advance: Callable[[int], None] = lambda n: None  # noqa: E731
     bar: Any = None
-    if jobs <= 1:
-        if progress:
-            bar, advance = _progress_bar(total)
-        try:
+    if progress:
+        bar, advance = _progress_bar(total)
+    try:
+        if jobs <= 1:
             for task in tasks:
                 i, map_s, spec_s, cfg, out = task
                 gmap, spec = _load_inputs(map_s, spec_s)
                 out_dir = None if out is None else Path(out) / f"{cfg.shield}-seed{cfg.seed}"
-                results[i] = train(gmap, spec, cfg, progress=advance, out_dir=out_dir)
-        finally:
-            if bar is not None:
-                bar.stop()
-    else:
-        ctx = multiprocessing.get_context("fork" if os.name == "posix" else "spawn")
-        with ctx.Pool(processes=jobs) as pool:
-            if progress:
-                bar, advance = _progress_bar(total)
-            try:
+                flat[i] = train(gmap, spec, cfg, progress=advance, out_dir=out_dir)
+        else:
+            ctx = multiprocessing.get_context("fork" if os.name == "posix" else "spawn")
+            with ctx.Pool(processes=min(jobs, len(tasks))) as pool:
                 for i, result in pool.imap_unordered(_run_one, tasks):
-                    results[i] = result
-                    advance(configs[i].steps)
-            finally:
-                if bar is not None:
-                    bar.stop()
-    return [r for r in results if r is not None]
+                    flat[i] = result
+                    advance(result.steps)
+    finally:
+        if bar is not None:
+            bar.stop()
+    out_batches: list[list[RunResult]] = [[] for _ in batches]
+    for i, (b, _) in sorted(enumerate(where), key=lambda e: e[1]):
+        done = flat[i]
+        assert done is not None
+        out_batches[b].append(done)
+    return out_batches
 
 
 def _progress_bar(total: int) -> tuple[Any, Callable[[int], None]]:
@@ -156,6 +175,14 @@ def _finite(obj: Any) -> Any:
     return obj
 
 
+def write_metrics(out: Path, doc: dict[str, Any]) -> Path:
+    """``out/metrics.json`` (atomically); returns its path."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "metrics.json"
+    write_text_atomic(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    return path
+
+
 def write_outputs(
     runs: Sequence[RunResult], gmap: GridMap, out: Path, doc: dict[str, Any], *, prefix: str = ""
 ) -> dict[str, Path]:
@@ -168,7 +195,7 @@ def write_outputs(
         "curves": out / f"{prefix}curves.png",
         "heatmaps": out / f"{prefix}heatmaps.png",
     }
-    write_text_atomic(paths["metrics"], json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    write_metrics(out, doc)
     save_learning_curves(runs, paths["curves"])
     save_heatmaps(runs, gmap, paths["heatmaps"])
     return paths

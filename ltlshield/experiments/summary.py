@@ -46,7 +46,9 @@ class ConfigSummary:
     trips_purple: Stat
     purple_share: Stat  # per seed: purple trips / (cyan + purple trips)
     purple_share_pooled: float  # all seeds' trips pooled
+    purple_share_final: float  # pooled, trips of the last quarter of training only
     seeds_mostly_bad: int  # seeds with more trips via the bad (cyan) route than the good one
+    seeds_mostly_bad_final: int  # the same, counting the trips of the last quarter only
     interventions: Stat
     resyntheses: Stat
     resynthesis_seconds: Stat
@@ -76,6 +78,8 @@ def summarize(
                 shares.append(r.trips.get(good, 0) / n)
         pooled_good = sum(r.trips.get(good, 0) for r in rs)
         pooled = pooled_good + sum(r.trips.get(bad, 0) for r in rs)
+        final_good = sum(r.trips_final.get(good, 0) for r in rs)
+        final = final_good + sum(r.trips_final.get(bad, 0) for r in rs)
         count = sum(r.resyntheses for r in rs)
         total = sum(r.resynthesis_seconds for r in rs)
         lengths = [statistics.fmean(r.episode_lengths) for r in rs if r.episode_lengths]
@@ -98,7 +102,11 @@ def summarize(
                 trips_purple=Stat.of([r.trips.get(good, 0) for r in rs]),
                 purple_share=Stat.of(shares),
                 purple_share_pooled=pooled_good / pooled if pooled else float("nan"),
+                purple_share_final=final_good / final if final else float("nan"),
                 seeds_mostly_bad=sum(r.trips.get(bad, 0) > r.trips.get(good, 0) for r in rs),
+                seeds_mostly_bad_final=sum(
+                    r.trips_final.get(bad, 0) > r.trips_final.get(good, 0) for r in rs
+                ),
                 interventions=Stat.of([r.interventions for r in rs]),
                 resyntheses=Stat.of([r.resyntheses for r in rs]),
                 resynthesis_seconds=Stat.of([r.resynthesis_seconds for r in rs]),

@@ -22,6 +22,7 @@ from ltlshield.envs.gridworld import GridWorld
 from ltlshield.experiments.config import TrainConfig
 
 PROGRESS_EVERY = 5000
+FINAL_SHARE = 4  # trips_final: the last 1/FINAL_SHARE of the training steps
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,7 @@ class RunResult:
     resynthesis_seconds: float
     resynthesis_log: tuple[dict[str, Any], ...]
     trips: dict[str, int]  # completed trip_from -> trip_to trips by route (region of the bomb)
+    trips_final: dict[str, int]  # the same, only the trips completed in the last quarter
     violations_by_region: dict[str, int]
     curve_steps: tuple[int, ...]
     curve_cycles: tuple[int, ...]  # cumulative completed cycles (= reward) at curve_steps
@@ -114,6 +116,8 @@ def train(
     trip_goal = gmap.order.index(cfg.trip_to) if cfg.trip_to in gmap.order else -1
     trip_ok = trip_goal > 0 and gmap.order[trip_goal - 1] == cfg.trip_from
     trips: dict[str, int] = {}
+    trips_final: dict[str, int] = {}
+    final_from = cfg.steps - cfg.steps // FINAL_SHARE  # the learned policy's routes
     violations_by_region: dict[str, int] = {}
     visits = [0] * gmap.n_cells
     lengths: list[int] = []
@@ -167,6 +171,8 @@ def train(
             elif goal_before == trip_goal:  # just reached trip_to
                 key = last_bomb or "none"
                 trips[key] = trips.get(key, 0) + 1
+                if t > final_from:
+                    trips_final[key] = trips_final.get(key, 0) + 1
         q2 = monitor.q if (monitor is not None and n_q > 1) else 0
         s2 = (pos2 * n_goals + env.goal) * n_q + q2
         agent.update(s, a, reward, s2, terminated)
@@ -225,6 +231,7 @@ def train(
         resynthesis_seconds=resyn_seconds,
         resynthesis_log=log,
         trips=dict(sorted(trips.items())),
+        trips_final=dict(sorted(trips_final.items())),
         violations_by_region=dict(sorted(violations_by_region.items())),
         curve_steps=tuple(curve_steps),
         curve_cycles=tuple(curve_cycles),

@@ -27,13 +27,17 @@ def transition_matrix(product: ProductMDP, dtype: type = np.float64) -> sp.csr_m
 
 
 def any_per_row(values: np.ndarray, row_ptr: np.ndarray) -> np.ndarray:
-    """bool per CSR row: some entry of the row is True (empty rows give False)."""
+    """bool per CSR row: some entry of the row is True (empty rows give False).
+
+    ``reduceat`` runs over the non-empty rows only: their starts are strictly increasing and
+    each segment ends where the next non-empty row starts, as it must.
+    """
     n_rows = row_ptr.shape[0] - 1
-    if values.shape[0] == 0:
-        return np.zeros(n_rows, dtype=bool)
-    starts = np.minimum(row_ptr[:-1], values.shape[0] - 1)
-    out = np.logical_or.reduceat(values, starts)
-    return out & (row_ptr[1:] > row_ptr[:-1])
+    out = np.zeros(n_rows, dtype=bool)
+    nonempty = np.flatnonzero(row_ptr[1:] > row_ptr[:-1])
+    if nonempty.size:
+        out[nonempty] = np.logical_or.reduceat(values, row_ptr[nonempty])
+    return out
 
 
 def reverse_graph(product: ProductMDP) -> tuple[np.ndarray, np.ndarray]:
