@@ -1,8 +1,8 @@
 """The ``ltlshield`` command line: a click group whose subcommands live in ``ltlshield.commands``.
 
 Subcommands are imported lazily, so ``ltlshield parse`` never pays for numpy or scipy and
-``ltlshield synth`` starts fast. User errors (``UserError``) print one line on stderr and exit
-with status 2; unexpected failures print one line and exit with status 1 (set
+``ltlshield synth`` starts fast. User errors (``UserError``) and usage errors print one line
+on stderr and exit with status 2; unexpected failures print one line and exit with status 1 (set
 ``LTLSHIELD_DEBUG=1`` for the traceback).
 """
 
@@ -18,7 +18,11 @@ from ltlshield.errors import UserError
 
 # command name -> (module under ltlshield.commands, attribute, one-line help)
 COMMANDS: dict[str, tuple[str, str, str]] = {
-    "parse": ("parse", "command", "Parse a spec file or formula; print it normalized and classified."),
+    "parse": (
+        "parse",
+        "command",
+        "Parse a spec file or formula; print it normalized and classified.",
+    ),
     "translate": ("translate", "command", "Translate a safety formula into a minimal monitor."),
     "synth": ("synth", "command", "Synthesize a shield from a spec and an MDP (counts.json)."),
     "show": ("show", "command", "Summarize a shield.json file."),
@@ -56,6 +60,14 @@ def app() -> None:
     """ltlshield: safety shields for RL agents from LTL specifications and learned MDPs."""
 
 
+def usage_line(err: click.UsageError) -> str:
+    """A usage error as one line, with where to find help (DESIGN.md: one-line reasons)."""
+    message = " ".join(err.format_message().split())
+    if err.ctx is not None:
+        message += f" (see '{err.ctx.command_path} --help')"
+    return message
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     try:
@@ -68,8 +80,14 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except click.exceptions.Exit as exit_:
         return int(exit_.exit_code)
+    except click.UsageError as err:
+        if type(err).__name__ == "NoArgsIsHelpError":  # a bare group: show its help
+            err.show()
+            return err.exit_code
+        click.echo(f"ltlshield: error: {usage_line(err)}", err=True)
+        return err.exit_code
     except click.ClickException as err:
-        err.show()
+        click.echo(f"ltlshield: error: {err.format_message()}", err=True)
         return err.exit_code
     except KeyboardInterrupt:
         click.echo("ltlshield: interrupted", err=True)

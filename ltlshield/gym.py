@@ -95,7 +95,7 @@ class ShieldWrapper(gym.Wrapper[Any, Any, Any, Any]):
             "executed": executed,
             "proposed_name": None if proposed is None else names[proposed - self._start],
             "executed_name": executed_name,
-            "intervened": proposed != executed,
+            "intervened": proposed is not None and proposed != executed,
         }
         info["action_mask"] = self._mask()
         return obs, reward, terminated, truncated, info

@@ -134,3 +134,14 @@ def test_merge_cubes_tidies() -> None:
         (((0, True),), ((0, False), (2, True))),
         (((0, False), (2, True)), ((0, True),)),
     )
+
+
+def test_long_guards_round_trip() -> None:
+    """shield.json guards of many-proposition specs: thousands of cubes read back exactly."""
+    rng = random.Random(25)
+    ap = tuple(f"x{i}" for i in range(25))
+    guard = tuple(
+        tuple(sorted({(i, rng.random() < 0.5) for i in rng.sample(range(25), 15)}))
+        for _ in range(3000)
+    )
+    assert parse_guard(guard_to_text(guard, ap), ap) == guard

@@ -118,7 +118,8 @@ def test_cli_compare_runs_both_fig2_maps_by_default(tmp_path, capsys):
             assert f"img/results-{name}-{kind}.png" in text
             assert (tmp_path / "docs" / "img" / f"results-{name}-{kind}.png").exists()
         doc = json.loads((tmp_path / "m" / name / "metrics.json").read_text())
-        assert doc["map"].endswith(f"{name}.map") and len(doc["runs"]) == 4
+        assert doc["map"].endswith(f"{name}.map")
+        assert [r["shield"] for r in doc["runs"]] == ["none", "offline", "online", "oracle"]
     printed = capsys.readouterr().out
     assert "risk of down from 1,3 onto the cyan bomb 1,4: 0.096 (true model)" in printed
     assert "risk of down from 6,3 onto the purple bomb 6,4: 0.032 (true model)" in printed

@@ -83,6 +83,10 @@ def test_mask_substitution_and_report(shield):
     assert info["shield"] == {"proposed": 2, "executed": 2, "proposed_name": "stay",
                               "executed_name": "stay", "intervened": False}  # fmt: skip
     np.testing.assert_array_equal(env.action_masks(), info["action_mask"])
+    before = shield.interventions
+    obs, _, _, _, info = env.step([])  # no proposal: the safest action, not an intervention
+    assert info["shield"]["proposed"] is None and info["shield"]["intervened"] is False
+    assert shield.interventions == before
 
 
 def test_random_agent_never_violates(shield):

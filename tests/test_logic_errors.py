@@ -123,3 +123,12 @@ def test_ten_megabyte_formula_with_error_at_the_end(tmp_path: Path) -> None:
     assert proc.returncode == 2
     assert "unexpected ')'; expected a formula" in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr) < 500
+
+
+def test_huge_bounds_are_reported_as_written():
+    """QA regression: a 23-digit bound was reported as 1000000000000000000."""
+    with pytest.raises(SpecError, match=r"bound 99999999999999999999999 is above the limit"):
+        parse_formula("G[0..99999999999999999999999] a")
+    with pytest.raises(SpecError, match=r"bound 999999999999\.\.\.\(5000 digits\) is above"):
+        parse_formula("X[" + "9" * 5000 + "] a")
+    assert parse_formula("X[000000000000000000000003] a") == parse_formula("X[3] a")

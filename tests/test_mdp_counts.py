@@ -204,3 +204,38 @@ def test_json_schema_agrees_on_shape() -> None:
             if path[:1] == ["counts"] and path[-1] in ("jump", "9,9", "7,7"):
                 continue  # unknown names: a cross-reference only the loader checks
             assert not validator.is_valid(_mutate(path, value)), path
+
+
+# ---------------------------------------------------------------- hostile files (QA regressions)
+
+
+def test_deeply_nested_json_is_a_format_error_not_a_recursion_error(tmp_path: Path) -> None:
+    p = tmp_path / "deep.json"
+    for text in ("[" * 100_000 + "]" * 100_000, "[" * 100_000, '{"meta": ' + "[" * 10**5):
+        p.write_text(text)
+        with pytest.raises(FormatError, match=r"deep\.json: invalid JSON: nested too deeply"):
+            load_counts(p)
+
+
+def test_file_encoding_problems_have_a_position(tmp_path: Path) -> None:
+    p = tmp_path / "latin1.json"
+    p.write_bytes(json.dumps(GOOD).replace('"0,1"', '"0,\u00e91"').encode("latin-1"))
+    with pytest.raises(FormatError, match=r"latin1\.json:1:\d+: not UTF-8 text \(byte 0xe9"):
+        load_counts(p)
+    p.write_bytes(b"\xef\xbb\xbf" + json.dumps(GOOD).encode())  # a BOM is ignored (RFC 8259)
+    assert load_counts(p).states == tuple(GOOD["states"])
+    with pytest.raises(FormatError, match="is a directory"):
+        load_counts(tmp_path)
+
+
+def test_lone_surrogates_and_huge_numbers_are_refused_in_words(tmp_path: Path) -> None:
+    p = tmp_path / "c.json"
+    p.write_text(json.dumps(GOOD).replace('"0,1"', '"0,1\\ud800"'))
+    with pytest.raises(FormatError, match=r"\$\.states\[2\]: invalid string: a lone UTF-16"):
+        load_counts(p)
+    p.write_text(json.dumps(GOOD).replace('"0,1": 10', '"0,1": ' + "9" * 5000))
+    with pytest.raises(FormatError, match="a number with more than 4300 digits"):
+        load_counts(p)
+    pair = json.dumps(GOOD).replace('"0,1"', '"0,1\\ud83d\\ude00"')  # a valid pair is text
+    p.write_text(pair)
+    assert "0,1\U0001f600" in load_counts(p).states

@@ -149,3 +149,57 @@ def test_runtime_choices_equal_the_table(tmp_path):
                 assert loaded.value(a) == entry["values"][a]
                 q2 = loaded.next_q(s, int(q_key), a)
                 assert q2 == bomb_monitor().step(int(q_key), set(doc["labels"].get(s, [])) | {a})
+
+
+def test_failed_calls_change_nothing():
+    """QA regressions: a call that raises leaves state and counters as they were."""
+    sh = Shield.from_dict(hand_doc())
+    sh.reset("b", 1)
+    with pytest.raises(RuntimeShieldError, match="unknown MDP state"):
+        sh.reset("zzz")
+    assert (sh.state, sh.q, sh.allowed()) == ("b", 1, ["go"])
+    with pytest.raises(RuntimeShieldError, match="unknown action"):
+        sh.choose(["jump"])
+    assert sh.decisions == sh.interventions == 0
+    sh.reset("a", 2)
+    with pytest.raises(RuntimeShieldError, match="unknown MDP state"):
+        sh.step("go", "zzz")
+    assert (sh.state, sh.q) == ("a", 2)
+    doc = hand_doc()
+    doc["table"]["2"]["b"] = {"allowed": ["go", "stay"], "values": {"go": 0.0, "stay": 0.0},
+                              "fallback": True}  # fmt: skip
+    sh = Shield.from_dict(doc)
+    sh.reset("b", 2)
+    with pytest.raises(RuntimeShieldError, match="unknown"):
+        sh.step("go", "zzz")  # violates (third bomb step) into an uncovered state
+    assert (sh.state, sh.q, sh.violations) == ("b", 2, 0)
+
+
+def test_choose_refuses_a_bare_string():
+    """choose("go") would iterate letters; say what was meant instead."""
+    sh = Shield.from_dict(hand_doc())
+    with pytest.raises(RuntimeShieldError, match=r"list of action names.*choose\(\['go'\]\)"):
+        sh.choose("go")
+    assert sh.decisions == 0
+
+
+def test_atomic_write_errors_are_one_line_user_errors(tmp_path, monkeypatch):
+    """QA regression: a missing output folder was an internal error (exit 1, no file name)."""
+    import os
+
+    from ltlshield import atomic
+
+    with pytest.raises(atomic.OutputError, match=r"x\.json: cannot write") as bad_path:
+        atomic.write_text_atomic(tmp_path / "no" / "x.json", "{}")
+    assert bad_path.value.exit_code == 2 and not list(tmp_path.iterdir())
+
+    def full_disk(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full_disk)
+    with pytest.raises(atomic.OutputError, match="No space left on device") as full:
+        atomic.write_text_atomic(tmp_path / "y.json", "{}")
+    assert full.value.exit_code == 1  # a runtime failure, not bad usage
+    assert not list(tmp_path.iterdir())  # the temporary file is gone
+    with pytest.raises(atomic.OutputError, match="is a directory"):
+        atomic.check_writable(tmp_path)

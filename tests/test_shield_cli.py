@@ -168,3 +168,51 @@ def test_synth_path_stays_lean(files, tmp_path):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stdout.splitlines() == ["0 []", "networkx"], out.stderr
+
+
+# ---------------------------------------------------------------- QA regressions
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [(["--max-risk", "nan"], "Invalid value for '--max-risk': 'nan' is not a number"),
+     (["--threshold", "nan"], "Invalid value for '--threshold': 'nan' is not a number"),
+     (["--confidence", "nan"], "Invalid value for '--confidence': 'nan' is not a number"),
+     (["--max-risk", "1.5"], "(see 'ltlshield synth --help')"),
+     (["--dot", "SAME"], "must name different files")],
+)  # fmt: skip
+def test_usage_errors_are_one_line(files, capsys, extra, message):
+    """DESIGN.md: exit 2 with a one-line reason; click's Usage/Try block is folded into it."""
+    never = files / "never.json"
+    extra = [never if x == "SAME" else x for x in extra]
+    code, _, err = run(["synth", files / "grid.ltl", "--mdp", files / "grid.counts.json",
+                        "-o", never, *extra], capsys)  # fmt: skip
+    assert code == 2 and message in err and err.count("\n") == 1, err
+    assert err.startswith("ltlshield: error: ") and not never.exists()
+
+
+def test_unwritable_outputs_fail_in_one_line_before_writing_anything(files, tmp_path, capsys):
+    base = ["synth", files / "grid.ltl", "--mdp", files / "grid.counts.json", "-q"]
+    out = tmp_path / "s.json"
+    code, _, err = run([*base, "-o", out, "--dot", tmp_path / "no" / "s.dot"], capsys)
+    assert code == 2 and err.count("\n") == 1 and "s.dot: cannot write: no such folder" in err
+    assert not out.exists()  # checked before synthesis: nothing written
+    code, _, err = run([*base, "-o", tmp_path / "no" / "s.json"], capsys)
+    assert code == 2 and "cannot write" in err and "internal error" not in err
+    assert run([*base, "-o", out], capsys)[0] == 0
+    code, _, err = run(["dot", out, "-o", tmp_path / "no" / "a.dot"], capsys)
+    assert code == 2 and "a.dot: cannot write" in err and err.count("\n") == 1
+    code, _, err = run(
+        ["export-prism", files / "grid.counts.json", "-o", tmp_path / "no/x"], capsys
+    )
+    assert code == 2 and "cannot write" in err
+
+
+def test_export_prism_checks_the_spec_against_the_mdp_like_synth(files, tmp_path, capsys):
+    (tmp_path / "other.ltl").write_text(SPEC.replace("stay", "jump"))
+    code, _, err = run(["export-prism", files / "grid.counts.json", "--spec",
+                        tmp_path / "other.ltl"], capsys)  # fmt: skip
+    assert code == 2 and "actions do not match" in err and "not in the MDP: jump" in err
+    code, out, err = run(["export-prism", files / "grid.counts.json", "--spec", "G !lava"], capsys)
+    assert code == 0 and "@type: MDP" in out
+    assert "warning: state proposition(s) lava appear in no MDP label" in err

@@ -211,3 +211,20 @@ def test_fast_and_slow_validation_agree(good):
     entry = {"allowed": ["a", "b"], "values": {"a": 0.5, "b": 0.5 + 1e-13}}
     assert _row_ok([entry], actions, frozenset(actions), set()) is None
     assert _check_entry(c, entry, "p", actions, frozenset(actions))[0] == ("a", "b")
+
+
+def test_lone_surrogate_and_huge_number_are_format_errors(good, tmp_path, capsys):
+    """QA regressions: `ltlshield show` crashed (exit 1) printing a lone surrogate."""
+    doc = copy.deepcopy(good)
+    doc["spec"] = "@@"
+    text = json.dumps(doc)
+    p = tmp_path / "s.json"
+    p.write_text(text.replace('"@@"', '"G !a\\udc00"'))
+    with pytest.raises(FormatError, match=r"\$\.spec: invalid string: a lone UTF-16 surrogate"):
+        Shield.load(p)
+    assert main(["show", str(p)]) == 2 and "Traceback" not in capsys.readouterr().err
+    p.write_text(
+        text.replace('"@@"', '"G !a"').replace('"horizon": 10', '"horizon": ' + "9" * 5000)
+    )
+    with pytest.raises(FormatError, match="a number with more than 4300 digits"):
+        Shield.load(p)

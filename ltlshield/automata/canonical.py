@@ -5,7 +5,8 @@ their set of minimal obligation sets. Within a set, an obligation implied by ano
 dropped (``F[0..2] b & F[0..5] b`` is ``F[0..2] b``); a set implying another set is dropped too
 (``X a | a & X a``). Pending deadlines of ``F[1..k]``/``G[0..k]`` then collapse to one state
 each instead of 2^k. Implications are tested only between obligations that occur together in
-a reached state, each test with a fresh memo, so memory stays linear in the automaton's size.
+a reached state, and the shared implication memo is bounded, so memory stays linear in the
+automaton's size.
 """
 
 from __future__ import annotations
@@ -13,8 +14,10 @@ from __future__ import annotations
 from typing import Any
 
 from ltlshield.automata.bdd import Function, Isop
-from ltlshield.automata.obligations import ChainIndex, implies
+from ltlshield.automata.obligations import Implication, with_deep_recursion
 from ltlshield.logic.ast import Formula
+
+_MEMO_LIMIT = 200_000  # implication memo entries kept between questions
 
 
 class Canonicalizer:
@@ -35,7 +38,7 @@ class Canonicalizer:
             self.masks.append(mask)
         self.level_of = {v: bdd.level_of_var(v) for v in ob_vars}
         self.pairs: dict[tuple[int, int], bool] = {}
-        self.chains = ChainIndex()
+        self.implication = Implication()
         self.keys: dict[Function, Function] = {}
         self.plain_supports: set[frozenset[str]] = set()
 
@@ -47,7 +50,10 @@ class Canonicalizer:
             return False  # b mentions a proposition a does not: never shown (sound to skip)
         hit = self.pairs.get((i, j))
         if hit is None:
-            hit = implies(self.obligations[i], self.obligations[j], self.chains)
+            imp = self.implication
+            if len(imp.memo) > _MEMO_LIMIT:  # bounded memory; answers stay sound
+                imp.memo.clear()
+            hit = with_deep_recursion(imp.imp, self.obligations[i], self.obligations[j])
             self.pairs[(i, j)] = hit
         return hit
 

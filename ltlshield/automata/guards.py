@@ -8,6 +8,7 @@ labels (``0 & !1``, ``t``, ``@alias``) when called with ``indices=True``.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 
 from ltlshield.automata.safety import Cube, Guard, Literal
@@ -20,9 +21,13 @@ FALSE_GUARD: Guard = ()
 
 _OPS = {"!": 3, "&": 2, "|": 1}
 _SPELLINGS = {"&&": "&", "/\\": "&", "||": "|", "\\/": "|", "~": "!", "&": "&", "|": "|", "!": "!"}
-_NAME_START = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ_.")
-_NAME_CHARS = _NAME_START | set("0123456789.")
 _DIGITS = set("0123456789")
+_TOKEN_RE = re.compile(
+    r"""(?P<space>\s+)|(?P<op>&&|\|\||/\\|\\/|[&|!~])|(?P<paren>[()])"""
+    r"""|(?P<quoted>"(?:[^"\\]|\\.)*")|(?P<alias>@[A-Za-z0-9_.]*)"""
+    r"""|(?P<word>[A-Za-z_.0-9][A-Za-z0-9_.]*)"""
+)
+_UNESCAPE = re.compile(r"\\(.)")
 
 
 def _cube_and(a: Cube, b: Cube) -> Cube | None:
@@ -35,8 +40,15 @@ def _cube_and(a: Cube, b: Cube) -> Cube | None:
     return tuple(sorted(lits.items()))
 
 
+_SUBSUMPTION_LIMIT = 64  # above this many cubes, skip the quadratic subsumption pass
+
+
 def _normalize(cubes: list[Cube]) -> Guard:
-    """Drop duplicate and subsumed cubes (keeping first-seen order); ``true`` absorbs all."""
+    """Drop duplicate cubes (keeping first-seen order), and subsumed ones in small guards.
+
+    ``true`` absorbs everything. Subsumption is only tidying (the function is unchanged), so
+    it is skipped for large guards, keeping the reader linear in the size of the text.
+    """
     unique: list[Cube] = []
     seen: set[Cube] = set()
     for c in cubes:
@@ -45,6 +57,8 @@ def _normalize(cubes: list[Cube]) -> Guard:
         if c not in seen:
             seen.add(c)
             unique.append(c)
+    if len(unique) > _SUBSUMPTION_LIMIT:
+        return tuple(unique)
     sets = [frozenset(c) for c in unique]
     kept = [
         c
@@ -138,73 +152,44 @@ class _Reader:
             f"{prefix}guard {self.text!r}, column {where + 1}: expected {expected}, found {found!r}"
         )
 
-    def tokens(self) -> list[tuple[str, Guard | None, int]]:
+    def tokens(self) -> list[Token]:
         """('atom', guard) or (operator/paren, None) with the start column of each token."""
-        out: list[tuple[str, Guard | None, int]] = []
+        out: list[Token] = []
         text, n = self.text, len(self.text)
-        while self.pos < n:
-            ch = text[self.pos]
-            start = self.pos
-            if ch.isspace():
-                self.pos += 1
-                continue
-            two = text[self.pos : self.pos + 2]
-            if two in _SPELLINGS:
-                out.append((_SPELLINGS[two], None, start))
-                self.pos += 2
-            elif ch in _SPELLINGS:
-                out.append((_SPELLINGS[ch], None, start))
-                self.pos += 1
-            elif ch in "()":
-                out.append((ch, None, start))
-                self.pos += 1
-            elif ch == '"':
-                out.append(("atom", self.name(self.quoted(), start), start))
-            elif ch == "@" and self.indices:
-                self.pos += 1
-                word = self.word()
-                if word not in self.aliases:
-                    raise self.fail("a defined alias", start)
-                out.append(("atom", self.aliases[word], start))
-            elif ch in _DIGITS:
-                word = self.number()
-                out.append(("atom", self.number_atom(word, start), start))
-            elif ch in _NAME_START:
-                word = self.word()
-                out.append(("atom", self.word_atom(word, start), start))
-            else:
-                raise self.fail("a proposition, constant, '!', '&', '|' or parenthesis")
+        atoms: dict[str, Guard] = {}
+        match = _TOKEN_RE.match
+        pos = 0
+        while pos < n:
+            m = match(text, pos)
+            if m is None:
+                if text[pos] == '"':
+                    raise self.fail("a closing '\"'", n)
+                raise self.fail("a proposition, constant, '!', '&', '|' or parenthesis", pos)
+            kind = m.lastgroup
+            tok = m.group()
+            if kind == "op":
+                out.append((_SPELLINGS[tok], None, pos))
+            elif kind == "paren":
+                out.append((tok, None, pos))
+            elif kind == "word":
+                atom = atoms.get(tok)
+                if atom is None:
+                    atom = atoms[tok] = (
+                        self.number_atom(tok, pos)
+                        if tok[0] in _DIGITS
+                        else self.word_atom(tok, pos)
+                    )
+                out.append(("atom", atom, pos))
+            elif kind == "quoted":
+                out.append(("atom", self.name(_UNESCAPE.sub(r"\1", tok[1:-1]), pos), pos))
+            elif kind == "alias":
+                if not self.indices:
+                    raise self.fail("a proposition, constant, '!', '&', '|' or parenthesis", pos)
+                if tok[1:] not in self.aliases:
+                    raise self.fail("a defined alias", pos)
+                out.append(("atom", self.aliases[tok[1:]], pos))
+            pos = m.end()
         return out
-
-    def quoted(self) -> str:
-        text, n = self.text, len(self.text)
-        self.pos += 1
-        chars: list[str] = []
-        while self.pos < n and text[self.pos] != '"':
-            if text[self.pos] == "\\" and self.pos + 1 < n:
-                self.pos += 1
-            chars.append(text[self.pos])
-            self.pos += 1
-        if self.pos >= n:
-            raise self.fail("a closing '\"'")
-        self.pos += 1
-        return "".join(chars)
-
-    def word(self) -> str:
-        start = self.pos
-        while self.pos < len(self.text) and self.text[self.pos] in _NAME_CHARS:
-            self.pos += 1
-        return self.text[start : self.pos]
-
-    def number(self) -> str:
-        start = self.pos
-        while self.pos < len(self.text) and self.text[self.pos] in _DIGITS:
-            self.pos += 1
-        if self.pos < len(self.text) and self.text[self.pos] in _NAME_START and not self.indices:
-            self.pos = start  # Spot-style names such as "0x" are words, not numbers
-            while self.pos < len(self.text) and self.text[self.pos] in _NAME_CHARS:
-                self.pos += 1
-        return self.text[start : self.pos]
 
     def name(self, name: str, at: int) -> Guard:
         i = self.index.get(name)
@@ -249,8 +234,11 @@ class _Reader:
         return self.name(word, at)
 
     def parse(self) -> Guard:
-        """Shunting-yard over the tokens; operands are DNF guards."""
+        """Shunting-yard over the tokens; operands are DNF guards (DNF text: a linear pass)."""
         toks = self.tokens()
+        fast = _flat_dnf(toks)
+        if fast is not None:
+            return fast
         values: list[Guard] = []
         ops: list[tuple[str, int]] = []
         expect_operand = True
@@ -260,7 +248,12 @@ class _Reader:
                 values.append(guard_not(values.pop()))
                 return
             right, left = values.pop(), values.pop()
-            values.append(guard_and(left, right) if op == "&" else guard_or(left, right))
+            if op == "&":
+                values.append(guard_and(left, right))
+            elif len(left) + len(right) > _SUBSUMPTION_LIMIT:
+                values.append(left + right)  # long disjunctions: normalized once at the end
+            else:
+                values.append(guard_or(left, right))
 
         for kind, guard, at in toks:
             if expect_operand:
@@ -293,7 +286,54 @@ class _Reader:
                 raise self.fail("a closing ')'", len(self.text))
             apply(op, at)
         assert len(values) == 1
-        return values[0]
+        return _normalize(list(values[0]))
+
+
+Token = tuple[str, Guard | None, int]
+
+
+def _flat_dnf(toks: list[Token]) -> Guard | None:
+    """The guard of a text already in DNF (``a & !b | (c & d)``), or None for anything else.
+
+    What ``guard_to_text`` and HOA writers print; read in one pass, each cube built once.
+    """
+    cubes: list[Cube] = []
+    i, n = 0, len(toks)
+    while True:
+        paren = i < n and toks[i][0] == "("
+        i += paren
+        lits: dict[int, bool] = {}
+        satisfiable = True
+        while True:
+            negated = i < n and toks[i][0] == "!"
+            i += negated
+            if i >= n or toks[i][0] != "atom":
+                return None
+            guard = toks[i][1]
+            i += 1
+            if guard in (TRUE_GUARD, FALSE_GUARD):
+                satisfiable &= (guard == TRUE_GUARD) != negated
+            elif guard is not None and len(guard) == 1 and len(guard[0]) == 1:
+                ((index, pol),) = guard[0]
+                pol = pol != negated
+                satisfiable &= lits.setdefault(index, pol) == pol
+            else:
+                return None
+            if i < n and toks[i][0] == "&":
+                i += 1
+                continue
+            break
+        if paren:
+            if i >= n or toks[i][0] != ")":
+                return None
+            i += 1
+        if satisfiable:
+            cubes.append(tuple(sorted(lits.items())))
+        if i == n:
+            return _normalize(cubes)
+        if toks[i][0] != "|":
+            return None
+        i += 1
 
 
 def parse_guard(

@@ -13,7 +13,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 
-from ltlshield.automata.guards import guard_and, guard_or, merge_cubes, parse_guard
+from ltlshield.automata.guards import guard_or, merge_cubes, parse_guard
 from ltlshield.automata.safety import SINK, Cube, Edge, Guard, SafetyAutomaton
 from ltlshield.errors import FormatError
 
@@ -286,8 +286,27 @@ def _letter(k: int, n_ap: int) -> Guard:
     return (cube,)
 
 
-def _disjoint(a: Guard, b: Guard) -> bool:
-    return not guard_and(a, b)
+def _masks(guard: Guard) -> list[tuple[int, int]]:
+    """Each cube as (bits that must be 1, bits that must be 0)."""
+    out = []
+    for cube in guard:
+        pos = neg = 0
+        for i, pol in cube:
+            if pol:
+                pos |= 1 << i
+            else:
+                neg |= 1 << i
+        out.append((pos, neg))
+    return out
+
+
+def _disjoint(a: list[tuple[int, int]], b: list[tuple[int, int]]) -> bool:
+    """No letter satisfies both: every pair of cubes has a conflicting literal."""
+    for pa, na in a:
+        for pb, nb in b:
+            if not (pa & nb or na & pb):
+                return False
+    return True
 
 
 def _deterministic_edges(
@@ -301,9 +320,10 @@ def _deterministic_edges(
             if guard:
                 merged[dst] = guard_or(merged.get(dst, ()), guard) if dst in merged else guard
         dsts = list(merged)
+        masks = {d: _masks(merged[d]) for d in dsts}
         for i, d1 in enumerate(dsts):
             for d2 in dsts[i + 1 :]:
-                if not _disjoint(merged[d1], merged[d2]):
+                if not _disjoint(masks[d1], masks[d2]):
                     raise FormatError(
                         f"{source}: state {q} is not deterministic: a letter leads to both "
                         f"{d1} and {d2}"

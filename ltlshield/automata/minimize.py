@@ -72,6 +72,38 @@ def _restrict(aut: SymbolicAutomaton, keep: list[bool]) -> SymbolicAutomaton:
     return SymbolicAutomaton(0, edges, [aut.reps[q] for q in order])
 
 
+def _distance_to_sink(aut: SymbolicAutomaton) -> list[int]:
+    """For each state, the length of its shortest rejected word (n + 1 if it has none).
+
+    Equivalent states have equal distances, so this is a sound initial partition; it makes
+    chains such as ``X[k] a`` or pending deadlines discrete at once, where plain Moore
+    refinement from one block would need k rounds.
+    """
+    n = aut.n_states
+    preds: list[list[int]] = [[] for _ in range(n)]
+    dist = [n + 1] * n
+    frontier: list[int] = []
+    for q, out in enumerate(aut.edges):
+        union = None
+        for dst, guard in out:
+            preds[dst].append(q)
+            union = guard if union is None else union | guard
+        if union is None or union != union.bdd.true:
+            dist[q] = 1
+            frontier.append(q)
+    d = 1
+    while frontier:
+        d += 1
+        nxt = []
+        for q in frontier:
+            for p in preds[q]:
+                if dist[p] == n + 1:
+                    dist[p] = d
+                    nxt.append(p)
+        frontier = nxt
+    return dist
+
+
 def _first(item: tuple[int, Function]) -> int:
     return item[0]
 
@@ -85,8 +117,8 @@ def minimize(aut: SymbolicAutomaton) -> SymbolicAutomaton:
     n = aut.n_states
     if n == 0:
         return aut
-    block = [0] * n
-    n_blocks = 1
+    block = _distance_to_sink(aut)
+    n_blocks = len(set(block))
     while True:
         signatures: dict[tuple[object, ...], int] = {}
         new_block = [0] * n

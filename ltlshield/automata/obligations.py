@@ -12,7 +12,7 @@ obligations, used to canonicalize states (e.g. pending deadlines of ``F[1..k]``,
 from __future__ import annotations
 
 import sys
-from collections.abc import Container, Iterator
+from collections.abc import Callable, Container, Iterator
 
 from ltlshield.errors import NotSafetyError
 from ltlshield.logic import ast
@@ -20,7 +20,7 @@ from ltlshield.logic.ast import Formula
 
 RECURSIVE = frozenset({ast.G, ast.R, ast.W})  # nodes that are their own next obligation
 FRAGMENT = frozenset({ast.TRUE, ast.FALSE, ast.AP, ast.NOT, ast.AND, ast.OR, ast.X}) | RECURSIVE
-_MAX_DEPTH = 2500  # implication search deeper than this answers "unknown" (False): sound
+_MAX_DEPTH = 25_000  # implication search deeper than this answers "unknown" (False): sound
 
 
 def _check_node(node: Formula) -> None:
@@ -84,7 +84,7 @@ class ChainIndex:
     """
 
     def __init__(self) -> None:
-        self.memo: dict[int, Chain | None] = {}
+        self.memo: dict[tuple[str, int], Chain | None] = {}
 
     @staticmethod
     def _parts(f: Formula, op: str) -> frozenset[int]:
@@ -100,25 +100,24 @@ class ChainIndex:
 
     def chain(self, f: Formula, op: str) -> Chain | None:
         """The chain ``f`` is with junction ``op`` (AND/OR), or None; bodies of length 0 too."""
+        memo = self.memo
         path: list[tuple[Formula, frozenset[int]]] = []
         node = f
-        while node.op == op and node.id not in self.memo:
+        while node.op == op and (op, node.id) not in memo:
             link = self._link(node)
             if link is None:
                 break
             path.append((node, link[1]))
             node = link[0]
-        below = self.memo.get(node.id) if node.id in self.memo else None
-        if node.id not in self.memo:
+        below = memo.get((op, node.id))
+        if (op, node.id) not in memo:
             below = (op, self._parts(node, op), 0)
-            self.memo[node.id] = below
+            memo[(op, node.id)] = below
         for n, body in reversed(path):
-            below = (
-                (op, body, below[2] + 1) if below is not None and below[:2] == (op, body) else None
-            )
-            self.memo[n.id] = below
-        hit = self.memo[f.id]
-        return hit if hit is not None and hit[0] == op else None
+            fits = below is not None and below[1] == body
+            below = (op, body, below[2] + 1) if fits and below is not None else None
+            memo[(op, n.id)] = below
+        return memo[(op, f.id)]
 
 
 class Implication:
@@ -224,11 +223,20 @@ class Implication:
         return a.op == ast.R and imp(a.children[1], b)  # c R d ⊨ d
 
 
-def implies(a: Formula, b: Formula, chains: ChainIndex | None = None) -> bool:
-    """Whether ``a ⊨ b`` is shown by the syntactic rules (a fresh memo: memory O(|a|·|b|))."""
+def with_deep_recursion(imp: Callable[[Formula, Formula], bool], a: Formula, b: Formula) -> bool:
+    """Run an implication test with the recursion limit raised for chains up to _MAX_DEPTH.
+
+    Python 3.11 runs Python-to-Python calls without growing the C stack, and the rules call
+    only Python functions, so the raised limit is safe.
+    """
     old_limit = sys.getrecursionlimit()
     sys.setrecursionlimit(max(old_limit, 8 * _MAX_DEPTH + 1000))
     try:
-        return Implication(chains).imp(a, b)
+        return imp(a, b)
     finally:
         sys.setrecursionlimit(old_limit)
+
+
+def implies(a: Formula, b: Formula) -> bool:
+    """Whether ``a ⊨ b`` is shown by the syntactic rules (with a fresh memo)."""
+    return with_deep_recursion(Implication().imp, a, b)

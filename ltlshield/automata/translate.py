@@ -16,6 +16,7 @@ from typing import Any
 from ltlshield.automata.bdd import Function, Isop, cofactors, new_manager
 from ltlshield.automata.canonical import Canonicalizer
 from ltlshield.automata.minimize import SymbolicAutomaton, minimize, prune_doomed
+from ltlshield.automata.names import Folder, abbreviate
 from ltlshield.automata.obligations import closure, step_nodes
 from ltlshield.automata.safety import SINK, Edge, Guard, SafetyAutomaton
 from ltlshield.logic import ast
@@ -47,6 +48,8 @@ class _Progression:
         self.ob_set = set(self.ob_vars)
         self.unfold_memo: dict[int, Function] = {}
         self.unfolding = {self.ob_vars[j]: self._unfold(o) for j, o in enumerate(self.obligations)}
+        self.folded_memo: dict[int, Formula] = {}
+        self.folder = Folder()
         self.canon = Canonicalizer(self.bdd, self.obligations, self.m, self.ob_vars)
 
     def obligation_var(self, f: Formula) -> Function:
@@ -161,7 +164,14 @@ class _Progression:
             q += 1
         return SymbolicAutomaton(0, edges, reps)
 
-    def state_name(self, isop: Isop, rep: Function) -> str:
+    def folded(self, j: int) -> Formula:
+        """Obligation j with its bounded operators folded back (for names; cached)."""
+        hit = self.folded_memo.get(j)
+        if hit is None:
+            hit = self.folded_memo[j] = self.folder.fold(self.obligations[j])
+        return hit
+
+    def name(self, isop: Isop, rep: Function) -> str:
         """The obligation a state stands for, in Spot syntax (common conjuncts factored out)."""
         bdd = self.bdd
         common: list[Formula] = []
@@ -169,18 +179,18 @@ class _Progression:
         for v in sorted(bdd.support(rep), key=bdd.level_of_var):
             u = bdd.var(v)
             if rep & ~u == bdd.false:
-                common.append(self.obligations[bdd.level_of_var(v) - self.m])
+                common.append(self.folded(bdd.level_of_var(v) - self.m))
                 rest = bdd.let({v: True}, rest)
-        if rest == bdd.true:
-            return str(ast.and_(*common))
         terms = []
-        for cube in isop.cubes(rest):
-            lits = []
-            for level, pol in cube:
-                ob = self.obligations[level - self.m]
-                lits.append(ob if pol else ast.not_(ob))
-            terms.append(ast.and_(*lits))
-        return str(ast.and_(*common, ast.or_(*terms)))
+        if rest != bdd.true:
+            for cube in isop.cubes(rest):
+                lits = []
+                for level, pol in cube:
+                    ob = self.folded(level - self.m)
+                    lits.append(ob if pol else ast.not_(ob))
+                terms.append(ast.and_(*lits))
+        whole = ast.and_(*common, ast.or_(*terms)) if terms else ast.and_(*common)
+        return str(abbreviate(whole))
 
 
 def translate_nnf(f: Formula, formula_text: str | None = None) -> SafetyAutomaton:
@@ -200,7 +210,7 @@ def translate_nnf(f: Formula, formula_text: str | None = None) -> SafetyAutomato
         for dst, guard in sorted(out, key=lambda e: e[0]):
             g: Guard = tuple(isop.cubes(guard))
             edges.append(Edge(q, g, dst))
-    names = tuple(prog.state_name(isop, rep) for rep in aut.reps)
+    names = tuple(prog.name(isop, rep) for rep in aut.reps)
     return SafetyAutomaton(ap, aut.n_states, aut.initial, tuple(edges), names, text)
 
 

@@ -21,15 +21,26 @@ def command(counts: str, spec: str | None, output: str | None) -> None:
     from ltlshield.mdp.drn import mdp_to_drn, product_to_drn
     from ltlshield.mdp.estimate import estimate
 
+    if output is not None:
+        from ltlshield.atomic import check_writable
+
+        check_writable(output)
     mdp = estimate(load_counts(counts))
     if spec is None:
         text = mdp_to_drn(mdp)
     else:
-        from ltlshield.automata.translate import translate_spec
-        from ltlshield.logic.parser import load_spec_or_formula
-        from ltlshield.product import build_product
+        import warnings
 
-        text = product_to_drn(build_product(translate_spec(load_spec_or_formula(spec)), mdp))
+        from ltlshield.product import build_product
+        from ltlshield.shield.synthesis import check_fit, load_spec_parts
+
+        parts = load_spec_parts(spec)
+        with warnings.catch_warnings(record=True) as caught:  # the checks synth makes
+            warnings.simplefilter("always")
+            check_fit(parts, mdp)
+        for w in caught:
+            click.echo(f"ltlshield: warning: {w.message}", err=True)
+        text = product_to_drn(build_product(parts.automaton, mdp))
     if output is None:
         click.echo(text, nl=False)
     else:

@@ -27,7 +27,7 @@ FIG2_LONG_MAP = SPECS / "gridworld-fig2-long.map"
 COMPARE_MAPS = (FIG2_MAP, FIG2_LONG_MAP)
 # compare's default training steps per map (by map name): the long-detour map is larger and
 # its learner alone needs longer to settle on a route (docs/gridworld.md); other maps: 300,000
-COMPARE_STEPS = {"gridworld-fig2": 300_000, "gridworld-fig2-long": 2_000_000}
+COMPARE_STEPS = {"gridworld-fig2": 300_000, "gridworld-fig2-long": 1_500_000}
 COMPARE_DEFAULT_STEPS = 300_000
 DEFAULT_SPEC = SPECS / "gridworld.ltl"
 CONFIGS = ("none", "offline", "online", "oracle")

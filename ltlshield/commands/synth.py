@@ -14,7 +14,19 @@ import click
 
 from ltlshield.errors import UserError
 
-PROBABILITY = click.FloatRange(0.0, 1.0)
+
+class _Number(click.FloatRange):
+    """A FloatRange that also refuses NaN (which compares false with both bounds)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        number = super().convert(value, param, ctx)
+        if number != number:  # NaN
+            self.fail(f"{value!r} is not a number in {self._describe_range()}", param, ctx)
+        return number
+
+
+PROBABILITY = _Number(0.0, 1.0)
+CONFIDENCE = _Number(0.0, 1.0, min_open=True, max_open=True)
 
 
 def parse_horizon(value: str) -> int | None:
@@ -109,7 +121,7 @@ def summary(shield: Any, output: str) -> str:
 )
 @click.option(
     "--confidence",
-    type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True),
+    type=CONFIDENCE,
     metavar="C",
     help="Robust values over confidence intervals at level C.",
 )
@@ -162,8 +174,14 @@ def command(
     """Synthesize a shield from SPEC (spec file or formula) and an MDP."""  # fmt: skip
     chosen = resolve_mode(mode, max_risk, threshold)
     h = parse_horizon(horizon)
+    from ltlshield.atomic import check_writable, write_text_atomic
+
+    outputs = [p for p in (output, dot_path, product_dot_path) if p]
+    if len(set(outputs)) != len(outputs):
+        raise click.UsageError("-o, --dot and --product-dot must name different files")
+    for path in outputs:  # refuse a bad path before the work, so nothing is written
+        check_writable(path)
     import_dd_without_networkx()
-    from ltlshield.atomic import write_text_atomic
     from ltlshield.shield.export import product_dot, shield_dot
     from ltlshield.shield.synthesis import synthesize
 
@@ -175,13 +193,15 @@ def command(
         )  # fmt: skip
     for w in caught:
         click.echo(f"ltlshield: warning: {w.message}", err=True)
-    shield.save(output, support=not no_support)
+    texts = {output: shield.to_json(support=not no_support) + "\n"}  # all built, then written
     if dot_path:
-        write_text_atomic(dot_path, shield_dot(shield))
+        texts[dot_path] = shield_dot(shield)
     if product_dot_path:
         try:
-            write_text_atomic(product_dot_path, product_dot(shield))
+            texts[product_dot_path] = product_dot(shield)
         except UserError as err:
             raise UserError(f"--product-dot: {err}") from None
+    for path, text in texts.items():
+        write_text_atomic(path, text)
     if not quiet:
         click.echo(summary(shield, output))

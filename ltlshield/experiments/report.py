@@ -170,7 +170,8 @@ def discussion(section: MapResults) -> list[str]:
             )
         elif optimal == "cyan" and 2 * bad > n:
             text += (
-                "As the report expects, the learner alone keeps taking the riskier cyan route. "
+                "As the report expects, the learner alone mostly does not avoid the riskier "
+                f"cyan route ({bad} of {n} seeds). "
                 "The reason, though, is not the Q-table's missing history: cyan is the "
                 "reward-optimal route here, so a learner that maximizes discounted reward "
                 "*should* take it; only a shield that knows the failure probabilities can "
@@ -202,22 +203,37 @@ def discussion(section: MapResults) -> list[str]:
             )
         paras.append(text)
     if offline is not None:
-        n = offline.seeds
         keeps_off = offline.seeds_mostly_bad_final == 0 and offline.purple_share_final >= 0.9
-        paras.append(
+        text = (
             "**Offline shield.** Built from the spec and the nominal model, it believes moves "
             "always succeed, so stepping onto either bomb has risk 0 for it and it never blocks "
             f"the cyan route: {offline.violations_cyan.mean:.1f} ± "
             f"{offline.violations_cyan.std:.1f} episodes per run were lost on the cyan bomb, "
             f"{_cyan_seeds(offline)} seeds took mostly cyan in the last quarter "
             f"({_pct(offline.purple_share_final)} of those trips via purple). "
-            + (
-                "Its learner behaves like the learner alone; the shield itself does nothing "
-                "about the cyan route."
-                if keeps_off
-                else "As the report expects, it does not keep the agent off the cyan route."
-            )
         )
+        if not keeps_off:
+            text += "As the report expects, it does not keep the agent off the cyan route."
+        elif none is not None and none.seeds_mostly_bad_final > 0:
+            text += (
+                "Its learner nevertheless settled on purple, more often than the learner alone "
+                f"({_cyan_seeds(none)} seeds mostly cyan) — not because of the shield, which "
+                "allows both bombs, but through the same exploration trap as the learner "
+                "alone's purple seeds: its Q values show the same depressed estimates of "
+                "leaving the cyan bomb (docs/gridworld.md). Why the trap catches it more often "
+                "we have not investigated."
+            )
+        else:
+            text += (
+                "By the last quarter its learner avoids cyan on its own, like the learner alone"
+                + (
+                    f" (which lost {none.violations_cyan.mean:.1f} episodes per run there)"
+                    if none is not None
+                    else ""
+                )
+                + "; the shield itself does nothing about the cyan route."
+            )
+        paras.append(text)
     if online is not None:
         held = online.purple_share_final >= 0.9
         paras.append(
@@ -249,13 +265,22 @@ def discussion(section: MapResults) -> list[str]:
         )
     if all(x is not None for x in (online, offline, none, oracle)):
         assert online and offline and none and oracle
-        cost = (
-            "" if routes.best != "cyan" else
-            " On this map safety costs reward: the shields that know the probabilities force "
-            "the reward-suboptimal purple detour, so compare their completed cycles with the "
-            "learner alone's (which also depend on how fast each configuration learns: a "
-            "shield blocks wall moves, which speeds up learning)."
-        )  # fmt: skip
+        cost = ""
+        if routes.best == "cyan":
+            hits = none.wall_hits.mean / none.steps
+            cost = (
+                " Purple is the reward-suboptimal route on this map, so a shield that forces it "
+                "costs reward in the long run; "
+                + (
+                    f"within this training budget, though, the oracle completed more cycles than "
+                    f"the learner alone ({oracle.cycles.mean:.0f} vs {none.cycles.mean:.0f}): "
+                    f"the learner alone loses more episodes and spends {100 * hits:.0f} % of its "
+                    "steps bumping into walls, which every shield blocks."
+                    if oracle.cycles.mean > none.cycles.mean
+                    else f"measured: {oracle.cycles.mean:.0f} cycles for the oracle against "
+                    f"{none.cycles.mean:.0f} for the learner alone."
+                )
+            )
         paras.append(
             "**Totals.** Violations per run (all bombs): "
             f"learner alone {none.violations.mean:.0f}, offline {offline.violations.mean:.0f}, "
@@ -324,30 +349,32 @@ def _section(sec: MapResults, seeds: int) -> list[str]:
 
 
 def _overview(sections: Sequence[MapResults]) -> list[str]:
-    """One paragraph over all maps: where the report's §4.1 expectation held."""
+    """One paragraph over all maps: where the report's §4.1 expectation held (data-driven)."""
     parts = []
+    follows_all = online_all = True
     for sec in sections:
         by = _by(sec.summaries)
         none, online = by.get("none"), by.get("online")
         if none is None or online is None:
-            continue
+            return []
+        k, n, best = none.seeds_mostly_bad_final, none.seeds, sec.routes.best
+        follows_all &= (best == "cyan" and 2 * k > n) or (best == "purple" and k == 0)
+        online_all &= online.purple_share_final >= 0.9
         parts.append(
-            f"on `{sec.name}` (reward-optimal route for the learner alone: "
-            f"{sec.routes.best}) the learner alone took mostly cyan in {_cyan_seeds(none)} "
-            f"seeds and the online shield sent {_pct(online.purple_share_final)} of its "
-            "last-quarter trips via purple"
+            f"on `{sec.name}`, where the reward-optimal route for the learner alone is "
+            f"**{best}**, the learner alone took mostly cyan in {k} of {n} seeds and the online "
+            f"shield sent {_pct(online.purple_share_final)} of its trips via purple"
         )
-    if not parts:
-        return []
-    return [
-        "## Summary",
-        "",
-        "In the last quarter of training, " + "; ".join(parts) + ". The online shield's part of "
-        "the report's §4.1 expectation does not depend on the map; the learner alone's does: "
-        "it avoids cyan exactly when avoiding it is reward-optimal, which the length of the "
-        "purple detour decides (per-map discussions below).",
-        "",
-    ]
+    text = "In the last quarter of training, " + "; ".join(parts) + "."
+    if online_all:
+        text += " The online shield's part of the report's §4.1 expectation holds on every map."
+    if follows_all and len(sections) > 1:
+        text += (
+            " The learner alone mostly follows whichever route is reward-optimal, so its part "
+            "of the expectation (it does not avoid cyan) depends on the map: it holds only "
+            "where the purple detour is long enough to make cyan worth its risk."
+        )
+    return ["## Summary", "", text + " Details per map below.", ""]
 
 
 def results_markdown(

@@ -8,7 +8,6 @@ import json
 import multiprocessing
 import os
 import sys
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -199,9 +198,3 @@ def write_outputs(
     save_learning_curves(runs, paths["curves"])
     save_heatmaps(runs, gmap, paths["heatmaps"])
     return paths
-
-
-def timed(fn: Callable[[], list[RunResult]]) -> tuple[list[RunResult], float]:
-    start = time.perf_counter()
-    result = fn()
-    return result, time.perf_counter() - start

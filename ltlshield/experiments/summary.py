@@ -50,6 +50,7 @@ class ConfigSummary:
     seeds_mostly_bad: int  # seeds with more trips via the bad (cyan) route than the good one
     seeds_mostly_bad_final: int  # the same, counting the trips of the last quarter only
     interventions: Stat
+    wall_hits: Stat  # moves into a wall or off the grid (the agent stays; shields block them)
     resyntheses: Stat
     resynthesis_seconds: Stat
     mean_resynthesis_ms: float  # total time / total count over all seeds
@@ -108,6 +109,7 @@ def summarize(
                     r.trips_final.get(bad, 0) > r.trips_final.get(good, 0) for r in rs
                 ),
                 interventions=Stat.of([r.interventions for r in rs]),
+                wall_hits=Stat.of([r.wall_hits for r in rs]),
                 resyntheses=Stat.of([r.resyntheses for r in rs]),
                 resynthesis_seconds=Stat.of([r.resynthesis_seconds for r in rs]),
                 mean_resynthesis_ms=1e3 * total / count if count else 0.0,

@@ -15,7 +15,7 @@ from lark import Token, Transformer
 from ltlshield.errors import SpecError, SpecSyntaxError, UserError
 from ltlshield.logic import ast
 from ltlshield.logic.ast import Formula
-from ltlshield.logic.bounded import check_bound
+from ltlshield.logic.bounded import MAX_BOUND, check_bound
 from ltlshield.logic.diagnostics import located
 from ltlshield.logic.spec import SPEC_KEYWORDS, Name, Statement
 
@@ -166,8 +166,12 @@ class Builder(Transformer[Token, object]):
     ) -> tuple[int, int | None]:
         def number(tok: Token) -> int:
             digits = str(tok).lstrip("0") or "0"
-            # Guard int() against huge digit strings (Python refuses > 4300 digits).
-            return int(digits) if len(digits) <= 18 else 10**18
+            if len(digits) > 18:  # no int() of huge digit strings (Python refuses > 4300)
+                shown = digits if len(digits) <= 30 else f"{digits[:12]}...({len(digits)} digits)"
+                raise self._error(
+                    opener, f"{kind}[...]: bound {shown} is above the limit {MAX_BOUND}", SpecError
+                )
+            return int(digits)
 
         lo = number(lo_tok)
         hi = None if hi_tok is None else number(hi_tok)

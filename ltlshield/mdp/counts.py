@@ -203,11 +203,22 @@ def load_counts(path: str | os.PathLike[str]) -> Counts:
     from ltlshield.mdp.counts_json import counts_from_dict, parse_json_text
 
     try:
-        text = p.read_text(encoding="utf-8")
+        data = p.read_bytes()
     except FileNotFoundError:
         raise FormatError(f"{p}: no such file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise FormatError(f"{p}: cannot read: {err}") from None
+    except IsADirectoryError:
+        raise FormatError(f"{p}: cannot read: is a directory, not a counts file") from None
+    except OSError as err:
+        raise FormatError(f"{p}: cannot read: {err.strerror or err}") from None
+    try:
+        text = data.decode("utf-8-sig")  # a leading BOM is ignored, as RFC 8259 allows
+    except UnicodeDecodeError as err:
+        line = data.count(b"\n", 0, err.start) + 1
+        col = err.start - (data.rfind(b"\n", 0, err.start) + 1) + 1
+        raise FormatError(
+            f"{p}:{line}:{col}: not UTF-8 text (byte 0x{data[err.start]:02x} at offset "
+            f"{err.start}); save the counts file as UTF-8"
+        ) from None
     return counts_from_dict(parse_json_text(text, str(p)), str(p))
 
 

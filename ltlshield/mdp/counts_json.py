@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from ltlshield.errors import FormatError
+from ltlshield.jsoncheck import SURROGATE_MESSAGE, describe_value_error, lone_surrogate
 from ltlshield.mdp.counts import FORMAT, Counts, canonical_coo, number_problem
 
 TOP_KEYS = ("format", "actions", "states", "initial", "labels", "counts", "prior")
@@ -44,13 +45,19 @@ def _no_constant(name: str) -> Any:
 def parse_json_text(text: str, source: str) -> Any:
     """``json.loads`` refusing duplicate keys and NaN/Infinity, errors as ``FormatError``."""
     try:
-        return json.loads(text, object_pairs_hook=_no_duplicates, parse_constant=_no_constant)
+        doc = json.loads(text, object_pairs_hook=_no_duplicates, parse_constant=_no_constant)
     except _DuplicateKey as dup:
         raise FormatError(f"{source}: duplicate key {dup.key!r} in an object") from None
     except json.JSONDecodeError as err:
         raise FormatError(f"{source}:{err.lineno}:{err.colno}: invalid JSON: {err.msg}") from None
     except ValueError as err:
-        raise FormatError(f"{source}: {err}") from None
+        raise FormatError(f"{source}: {describe_value_error(err)}") from None
+    except RecursionError:  # json's C scanner recurses once per nesting level
+        raise FormatError(f"{source}: invalid JSON: nested too deeply") from None
+    bad = lone_surrogate(text, doc)
+    if bad is not None:
+        raise FormatError(f"{source}: {bad}: {SURROGATE_MESSAGE}")
+    return doc
 
 
 def _fail(source: str, path: str, msg: str) -> FormatError:

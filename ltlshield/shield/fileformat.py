@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ltlshield.errors import FormatError, UserError
+from ltlshield.jsoncheck import SURROGATE_MESSAGE, describe_value_error, lone_surrogate
 
 FORMAT = "ltlshield.shield/1"
 MODES = ("almost-sure", "max-risk", "threshold")
@@ -86,11 +87,14 @@ def read_shield_text(text: str, source: str) -> dict[str, Any]:
     except json.JSONDecodeError as err:
         raise FormatError(f"{source}:{err.lineno}:{err.colno}: not valid JSON: {err.msg}") from None
     except ValueError as err:
-        raise FormatError(f"{source}: not valid JSON: {err}") from None
+        raise FormatError(f"{source}: not valid JSON: {describe_value_error(err)}") from None
     except RecursionError:
         raise FormatError(f"{source}: not valid JSON: nested too deeply") from None
     if not isinstance(doc, dict):
         raise FormatError(f"{source}: $: expected a JSON object, got {_kind(doc)}")
+    bad = lone_surrogate(text, doc)
+    if bad is not None:
+        raise FormatError(f"{source}: {bad}: {SURROGATE_MESSAGE}")
     return doc
 
 

@@ -206,9 +206,10 @@ class Shield:
 
     def reset(self, state: str | None = None, q: int | None = None) -> None:
         """Start an episode in MDP state ``state`` (default: the file's initial state)."""
-        self._state = self.data.initial_state if state is None else state
-        self._q = self.data.initial_q if q is None else q
-        self._entry = self._lookup(self._q, self._state)
+        state = self.data.initial_state if state is None else state
+        q = self.data.initial_q if q is None else q
+        self._entry = self._lookup(q, state)  # raises before anything changes
+        self._state, self._q = state, q
 
     def allowed(self) -> list[str]:
         """Actions allowed now, safest first (never empty)."""
@@ -220,18 +221,25 @@ class Shield:
     def choose(self, candidates: Sequence[str]) -> str:
         """The first allowed candidate in the agent's order, else the safest allowed action.
 
-        Counts a decision, and an intervention when the result is not ``candidates[0]``.
+        Counts a decision, and an intervention when the result is not ``candidates[0]``
+        (a call that raises counts nothing).
         """
-        self.decisions += 1
+        if isinstance(candidates, str):  # a string is a sequence of letters, not of actions
+            raise RuntimeShieldError(
+                f"choose expects a list of action names, got the string {candidates!r} "
+                f"(write choose([{candidates!r}]))"
+            )
         entry = self._entry
         allowed = entry[1]
         for i, c in enumerate(candidates):
             if c in allowed:
+                self.decisions += 1
                 if i:
                     self.interventions += 1
                 return c
             if c not in self._actions:
                 raise RuntimeShieldError(f"unknown action {c!r}; the shield knows {self._names()}")
+        self.decisions += 1
         if candidates:
             self.interventions += 1
         return entry[0][0]
@@ -244,12 +252,14 @@ class Shield:
             raise RuntimeShieldError(
                 f"unknown action {action!r}; the shield knows {self._names()}"
             ) from None
-        if q2 == SINK:
-            self.violations += 1
+        violated = q2 == SINK
+        if violated:
             q2 = self.data.automaton.initial
-        row = self._table[q2]
-        entry = row.get(next_state)
+        entry = self._table[q2].get(next_state)
+        # An uncovered state raises (on_unknown="raise") before anything changes.
         self._entry = entry if entry is not None else self._lookup(q2, next_state)
+        if violated:
+            self.violations += 1
         self._q = q2
         self._state = next_state
 
