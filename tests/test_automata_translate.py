@@ -62,6 +62,7 @@ def test_hypothesis_formulas_and_lassos(f: ast.Formula, lasso: tuple[list, list]
     prefix, loop = lasso
     aut = nnf_automaton(f)
     assert accepts_lasso(aut, prefix, loop) == holds(f, prefix, loop)
+    assert minimality_problems(aut) == []
 
 
 # Minimal sizes (sink not counted): the published formulas, as written and in NNF.

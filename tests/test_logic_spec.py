@@ -162,3 +162,12 @@ def test_utf8_bom_is_accepted(tmp_path: Path) -> None:
     path = tmp_path / "bom.ltl"
     path.write_bytes(b"\xef\xbb\xbfsafety G a\n")
     assert load_spec(path).formula is parse_formula("G a")
+
+
+def test_a_directory_argument_is_not_read_as_a_proposition(tmp_path: Path, monkeypatch) -> None:
+    """QA regression: `ltlshield synth specs --mdp ...` enforced the proposition 'specs'."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "specs").mkdir()
+    with pytest.raises(SpecError, match=r"specs: is a directory, not a spec file.*'\"specs\"'"):
+        load_spec_or_formula("specs")
+    assert load_spec_or_formula('"specs"').formula is parse_formula('"specs"')

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 
@@ -9,9 +10,10 @@ import numpy as np
 import pytest
 from test_product_build import action_monitor
 
+from ltlshield.automata.translate import translate
 from ltlshield.cli import main
 from ltlshield.mdp.counts import counts_from_dict, save_counts
-from ltlshield.mdp.drn import drn_label, mdp_to_drn, product_to_drn
+from ltlshield.mdp.drn import drn_label, label_names, mdp_to_drn, product_to_drn
 from ltlshield.mdp.estimate import estimate
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.product import build_product
@@ -92,3 +94,21 @@ def test_storm_reads_our_drn(tmp_path: Path) -> None:
     mpath.write_text(mdp_to_drn(estimate(counts)))
     m = stormpy.build_model_from_drn(str(mpath))
     assert m.nr_states == 4 and m.nr_choices == 7
+
+
+def test_label_clashes_get_distinct_names() -> None:
+    """QA regression: a proposition named 'bad' (or 'init') merged with the reserved labels,
+    so Storm's Pmin=? [F "bad"] on the exported product counted the user's 'bad' states."""
+    names = label_names(["bad", "init", "a b", "a_b", "bad_1", "x"], ("init", "bad"))
+    assert names["x"] == "x" and names["a_b"] == "a_b" and names["bad_1"] == "bad_1"
+    assert len(set(names.values())) == 6
+    assert not {names["bad"], names["init"]} & {"bad", "init"}
+    counts = copy.deepcopy(COUNTS)
+    counts["labels"] = {s: ["bad"] for s in counts["labels"]}
+    mdp = estimate(counts_from_dict(counts))
+    text = product_to_drn(build_product(translate("G !(bad & X bad)"), mdp))
+    n = text.count("\nstate ") - 1  # the absorbing state is the last one
+    bad_states = [line for line in text.splitlines() if line.startswith("state ")]
+    assert [line for line in bad_states if line.split()[2:] == ["bad"]] == [f"state {n} bad"]
+    assert "label bad_1 is the proposition 'bad'" in text and "state 0 init" in text
+    assert "init" not in mdp_to_drn(mdp).split("@model")[1].replace("state 0 init", "")

@@ -170,7 +170,11 @@ def test_missing_state_propositions_warn_or_refuse():
     [{"mode": "max-risk"}, {"mode": "threshold"}, {"mode": "almost-sure", "delta": 0.1},
      {"mode": "max-risk", "delta": 1.5}, {"mode": "threshold", "lam": -0.1},
      {"horizon": -1}, {"mode": "paranoid"}, {"confidence": 1.0}, {"mode": "max-risk", "lam": 0.5,
-                                                                  "delta": 0.1}],
+                                                                  "delta": 0.1},
+     # QA regressions: a bool is not a probability; a string confidence was a TypeError;
+     # a string of initial states was read letter by letter
+     {"mode": "max-risk", "delta": True}, {"confidence": "0.9"},
+     {"confidence": float("nan")}, {"initial_states": "s0"}],
 )  # fmt: skip
 def test_bad_parameters(kwargs):
     with pytest.raises(UserError):
@@ -230,3 +234,13 @@ def test_ranking_with_few_and_many_actions(n_actions):
         key = lambda a, p=p: (-round(q[p, a], 12), a)  # noqa: E731
         want = sorted(expected_allowed(ref, q, p, "max-risk", 0.3), key=key)
         assert sh.allowed_in(*ref.name(p)) == [actions[a] for a in want]
+
+
+def test_a_state_proposition_named_like_an_action_is_refused():
+    """QA regression: `state go` with an MDP action `go` was silently read as the action."""
+    from ltlshield.logic.parser import parse_spec
+
+    mdp = random_mdp(np.random.default_rng(2), n_states=3, actions=("go", "stay"))
+    spec = parse_spec("state go\nsafety G !go\n")
+    with pytest.raises(ModelError, match="declares go as state proposition"):
+        synthesize(spec, mdp)

@@ -336,6 +336,46 @@ def _flat_dnf(toks: list[Token]) -> Guard | None:
         i += 1
 
 
+_CONSTANT_WORDS = frozenset({"true", "false", "1", "0", "t", "f"})
+
+
+def _split_dnf(text: str, index: Mapping[str, int], indices: bool, n_ap: int) -> Guard | None:
+    """Plain DNF text (``a & !b | (c & d)``, ``0&!1 | 2``) by string splitting, else None.
+
+    What our writers print, read at C speed; anything unusual (quotes, aliases, constants,
+    nesting, unknown names) returns None and goes through the full reader, which also
+    produces the error messages.
+    """
+    if '"' in text or "@" in text:
+        return None
+    cubes: list[Cube] = []
+    for part in text.split("|"):
+        part = part.strip()
+        if part[:1] == "(" and part[-1:] == ")":
+            part = part[1:-1]
+        lits: dict[int, bool] = {}
+        satisfiable = True
+        for lit in part.split("&"):
+            lit = lit.strip()
+            negated = lit[:1] == "!"
+            name = lit[1:].lstrip() if negated else lit
+            if indices:
+                if not name.isdigit() or int(name) >= n_ap:
+                    return None
+                i = int(name)
+            else:
+                if name in _CONSTANT_WORDS:
+                    return None
+                j = index.get(name)
+                if j is None:
+                    return None
+                i = j
+            satisfiable &= lits.setdefault(i, not negated) == (not negated)
+        if satisfiable:
+            cubes.append(tuple(sorted(lits.items())))
+    return _normalize(cubes)
+
+
 def parse_guard(
     text: str,
     ap: Sequence[str],
@@ -353,4 +393,6 @@ def parse_guard(
     """
     if not isinstance(text, str):
         raise FormatError(f"{source + ': ' if source else ''}guard must be a string, got {text!r}")
-    return _Reader(text, ap, indices, aliases, source).parse()
+    reader = _Reader(text, ap, indices, aliases, source)
+    quick = _split_dnf(text, reader.index, indices, len(ap))
+    return quick if quick is not None else reader.parse()

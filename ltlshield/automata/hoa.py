@@ -300,8 +300,20 @@ def _masks(guard: Guard) -> list[tuple[int, int]]:
     return out
 
 
+def _common(masks: list[tuple[int, int]]) -> tuple[int, int]:
+    """The literals shared by all cubes, as (positive bits, negative bits)."""
+    pos, neg = -1, -1
+    for p, n in masks:
+        pos &= p
+        neg &= n
+    return (pos, neg) if masks else (0, 0)
+
+
 def _disjoint(a: list[tuple[int, int]], b: list[tuple[int, int]]) -> bool:
     """No letter satisfies both: every pair of cubes has a conflicting literal."""
+    (ca, cna), (cb, cnb) = _common(a), _common(b)
+    if ca & cnb or cna & cb:  # a literal common to all of a, its negation to all of b
+        return True
     for pa, na in a:
         for pb, nb in b:
             if not (pa & nb or na & pb):
@@ -316,9 +328,13 @@ def _deterministic_edges(
     edges: list[Edge] = []
     for q in sorted(out):
         merged: dict[int, Guard] = {}
+        several: set[int] = set()  # destinations reached by several edges: tidy their guards
         for dst, guard in out[q]:
-            if guard:
-                merged[dst] = guard_or(merged.get(dst, ()), guard) if dst in merged else guard
+            if guard and dst in merged:
+                merged[dst] = guard_or(merged[dst], guard)
+                several.add(dst)
+            elif guard:
+                merged[dst] = guard
         dsts = list(merged)
         masks = {d: _masks(merged[d]) for d in dsts}
         for i, d1 in enumerate(dsts):
@@ -328,5 +344,7 @@ def _deterministic_edges(
                         f"{source}: state {q} is not deterministic: a letter leads to both "
                         f"{d1} and {d2}"
                     )
-        edges.extend(Edge(q, merge_cubes(merged[d]), d) for d in sorted(dsts))
+        edges.extend(
+            Edge(q, merge_cubes(merged[d]) if d in several else merged[d], d) for d in sorted(dsts)
+        )
     return tuple(edges)

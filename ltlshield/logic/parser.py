@@ -8,12 +8,14 @@ recursion, so 10^5-deep nesting and multi-megabyte formulas work. Every failure 
 from __future__ import annotations
 
 import functools
+import hashlib
 import importlib.resources
 import os
 import threading
 from pathlib import Path
 
 from lark import Lark
+from lark import __version__ as lark_version
 from lark.exceptions import UnexpectedInput
 
 from ltlshield.errors import SpecError, SpecSyntaxError
@@ -42,6 +44,25 @@ def grammar_text() -> str:
 _lock = threading.Lock()  # the builder holds per-parse state: one parse at a time
 
 
+def _cache_file(start: str) -> str | bool:
+    """Where Lark may cache its LALR tables: a per-user folder, never a shared temp folder.
+
+    The cache turns ~0.1 s of grammar analysis into a ~3 ms load at every start of the CLI.
+    Lark stores it with pickle, so it lives only where the user alone can write (like
+    ``__pycache__``); when no such folder can be made the tables are simply rebuilt.
+    """
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    folder = os.path.join(base, "ltlshield")
+    try:
+        os.makedirs(folder, mode=0o700, exist_ok=True)
+        if os.stat(folder).st_uid != os.getuid() or not os.access(folder, os.W_OK):
+            return False
+    except OSError:
+        return False
+    digest = hashlib.sha256(grammar_text().encode("utf-8")).hexdigest()[:16]
+    return os.path.join(folder, f"ltl-{start}-{digest}-lark{lark_version}.cache")
+
+
 @functools.cache
 def _parser(start: str) -> tuple[Lark, Builder]:
     """One LALR parser per start symbol (separate tables give exact 'expected' sets)."""
@@ -54,6 +75,7 @@ def _parser(start: str) -> tuple[Lark, Builder]:
         transformer=builder,
         lexer_callbacks={"AP": builder.check_word},
         maybe_placeholders=False,
+        cache=_cache_file(start),
     )
     return lark, builder
 
@@ -115,6 +137,11 @@ def load_spec_or_formula(arg: str) -> Spec:
     if "\n" not in arg and len(arg) < 4096:
         if os.path.isfile(arg):
             return load_spec(arg)
+        if os.path.isdir(arg):  # a mistyped path, not a one-proposition formula
+            raise SpecError(
+                f"{arg}: is a directory, not a spec file (for a proposition of that name, "
+                f"quote it: '\"{arg}\"')"
+            )
         if arg.endswith(".ltl"):
             raise SpecError(f"{arg}: no such spec file")
     formula = parse_formula(arg, source="<formula>")

@@ -6,12 +6,15 @@ without any known action gets a self-loop choice named ``__unknown`` and the lab
 ``unknown``. The product (``product_to_drn``): states 0..n-1 are the product states and n is
 an absorbing state labelled ``bad``; every action of every product state is a choice, and a
 violating or unknown one leads to ``bad`` -- so V_H = 1 - Pmin=? [F<=H+1 "bad"] state by state.
-Label names are sanitized to Storm's identifier syntax (other characters become ``_``).
+Label names are sanitized to Storm's identifier syntax (other characters become ``_``); a
+proposition whose label would clash with another or with ``init``/``bad``/``unknown`` gets a
+numbered suffix, which a header comment names.
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -25,6 +28,41 @@ def drn_label(name: str) -> str:
     """A DRN-safe label for a proposition name (``_`` for other characters, no leading digit)."""
     clean = _BAD_CHARS.sub("_", name)
     return clean if clean and not clean[0].isdigit() else f"_{clean}"
+
+
+def label_names(props: Iterable[str], reserved: Iterable[str]) -> dict[str, str]:
+    """A distinct DRN label per proposition, none equal to a ``reserved`` one (``init``,
+    ``bad``, ``unknown``: a user proposition called ``bad`` must not turn its states into the
+    absorbing violation state's label). Clashes get a ``_1``, ``_2``, ... suffix."""
+    # Names that are already identifiers keep them first; then the sanitized ones, sorted.
+    unique = sorted(set(props), key=lambda p: (drn_label(p) != p, p))
+    natural = {drn_label(p) for p in unique}
+    taken = set(reserved)
+    names: dict[str, str] = {}
+    pending: list[tuple[str, str]] = []
+    for prop in unique:
+        base = drn_label(prop)
+        if base in taken:
+            pending.append((prop, base))
+        else:
+            names[prop] = base
+            taken.add(base)
+    for prop, base in pending:
+        k = 1
+        while f"{base}_{k}" in taken or f"{base}_{k}" in natural:
+            k += 1
+        names[prop] = f"{base}_{k}"
+        taken.add(names[prop])
+    return names
+
+
+def _label_strings(mdp: MDP, reserved: Iterable[str]) -> tuple[list[str], list[str]]:
+    """Per label set, its DRN labels joined by spaces; and comments naming renamed labels."""
+    props = [p for ls in mdp.label_sets for p in ls]
+    names = label_names(props, reserved)
+    renamed = [f"label {names[p]} is the proposition {p!r}" for p in sorted(names) if names[p] != p]
+    labels = [" ".join(sorted(names[p] for p in ls)) for ls in mdp.label_sets]
+    return labels, renamed
 
 
 def _header(n_states: int, n_choices: int, comments: list[str]) -> list[str]:
@@ -53,10 +91,11 @@ def mdp_to_drn(mdp: MDP) -> str:
     n_a = mdp.n_actions
     known = mdp.known.reshape(mdp.n_states, n_a)
     none_known = np.logical_not(np.any(known, axis=1))
-    labels = [" ".join(sorted(drn_label(p) for p in ls)) for ls in mdp.label_sets]
+    labels, renamed = _label_strings(mdp, ("init", "unknown"))
     entries = _entries(mdp.succ, mdp.prob)
     actions = [drn_label(a) for a in mdp.actions]
-    out = _header(mdp.n_states, int(known.sum() + none_known.sum()), ["Exported by ltlshield"])
+    comments = ["Exported by ltlshield", *renamed]
+    out = _header(mdp.n_states, int(known.sum() + none_known.sum()), comments)
     ptr = mdp.row_ptr.tolist()
     label_of = mdp.label_of.tolist()
     for s in range(mdp.n_states):
@@ -80,7 +119,7 @@ def product_to_drn(product: ProductMDP) -> str:
     """The product plus an absorbing ``bad`` state in DRN; header comments map states to (s, q)."""
     n, n_a = product.n_states, product.n_actions
     mdp = product.mdp
-    labels = [" ".join(sorted(drn_label(p) for p in ls)) for ls in mdp.label_sets]
+    labels, renamed = _label_strings(mdp, ("init", "bad"))
     actions = [drn_label(a) for a in mdp.actions]
     entries = _entries(product.succ, product.prob)
     initial = set(np.asarray(product.initial_states).tolist())
@@ -89,6 +128,7 @@ def product_to_drn(product: ProductMDP) -> str:
         "Exported by ltlshield: product of the MDP with the monitor of",
         f"  {product.automaton.formula or '(unnamed specification)'}",
         f"state i < {n} is (MDP state s, monitor state q) as listed; {n} is the absorbing 'bad'",
+        *renamed,
         *(
             f"  {p}: s={mdp.states[s]} q={q}"
             for p, (s, q) in enumerate(zip(s_of, q_of, strict=True))

@@ -57,6 +57,11 @@ class SolverState:
     almost_sure: np.ndarray  # bool[n_product]: in the almost-sure-safe region W
 
 
+def _is_number(x: object) -> bool:
+    """A real number (int, float or numpy scalar) that is not a bool (True is not 1.0 here)."""
+    return isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool)
+
+
 def make_mode(
     mode: str = "almost-sure",
     *,
@@ -77,13 +82,13 @@ def make_mode(
     if mode != "threshold" and lam is not None:
         raise UserError(f"lam is only for threshold mode, not {mode}")
     for name, x in (("delta", delta), ("lambda", lam)):
-        if x is not None and not (isinstance(x, int | float) and 0.0 <= x <= 1.0):
+        if x is not None and not (_is_number(x) and 0.0 <= x <= 1.0):
             raise UserError(f"{name} must be a number in [0, 1], got {x!r}")
     if horizon is not None and (isinstance(horizon, bool) or not isinstance(horizon, int)):
         raise UserError(f"horizon must be a non-negative integer or None, got {horizon!r}")
     if horizon is not None and horizon < 0:
         raise UserError(f"horizon must be >= 0, got {horizon}")
-    if confidence is not None and not (0.0 < confidence < 1.0):
+    if confidence is not None and not (_is_number(confidence) and 0.0 < confidence < 1.0):
         raise UserError(f"confidence must be in (0, 1), got {confidence!r}")
     return Mode(
         mode,
@@ -155,6 +160,12 @@ def check_fit(parts: SpecParts, mdp: MDP, *, strict: bool = False) -> None:
         raise ModelError(
             f"the spec's actions do not match the MDP's ({'; '.join(detail)}); "
             f"MDP actions: {', '.join(mdp.actions)}"
+        )
+    declared_as_state = sorted(set(parts.state_props) & actions)
+    if declared_as_state:
+        raise ModelError(
+            f"the spec declares {', '.join(declared_as_state)} as state proposition(s), but "
+            "the MDP has action(s) of that name; declare them with 'action'"
         )
     labelled = set().union(*mdp.label_sets) if mdp.label_sets else set()
     clash = sorted(labelled & actions)
@@ -271,6 +282,8 @@ def _product(
     from ltlshield.product import build_product
 
     starts = None
+    if isinstance(initial_states, str):  # a string would be read letter by letter
+        raise UserError(f"initial_states must be a list of MDP state names, got {initial_states!r}")
     if initial_states is not None:
         index = {n: i for i, n in enumerate(mdp.states)}
         unknown = [s for s in initial_states if s not in index]
