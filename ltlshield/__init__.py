@@ -26,15 +26,16 @@ _LAZY = {
 __all__ = ["__version__", *_LAZY]
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ltlshield.automata.translate import translate
-    from ltlshield.gym import ShieldWrapper
-    from ltlshield.logic.parser import parse_formula, parse_spec
-    from ltlshield.mdp.counts import load_counts
-    from ltlshield.mdp.estimate import estimate
-    from ltlshield.online import OnlineShield
-    from ltlshield.product import build_product
-    from ltlshield.shield.runtime import Shield
-    from ltlshield.shield.synthesis import synthesize
+    from ltlshield.automata.translate import translate as translate
+    from ltlshield.gym import ShieldWrapper as ShieldWrapper
+    from ltlshield.logic.parser import parse_formula as parse_formula
+    from ltlshield.logic.parser import parse_spec as parse_spec
+    from ltlshield.mdp.counts import load_counts as load_counts
+    from ltlshield.mdp.estimate import estimate as estimate
+    from ltlshield.online import OnlineShield as OnlineShield
+    from ltlshield.product import build_product as build_product
+    from ltlshield.shield.runtime import Shield as Shield
+    from ltlshield.shield.synthesis import synthesize as synthesize
 
 
 def __getattr__(name: str) -> Any:

@@ -14,7 +14,8 @@ class UserError(Exception):
 
 
 class SpecSyntaxError(UserError):
-    """A formula or spec file does not parse; the message has file:line:col, a caret, expectations."""
+    """A formula or spec file does not parse; the message has file:line:col, a caret and what
+    was expected."""
 
 
 class SpecError(UserError):

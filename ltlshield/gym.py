@@ -7,19 +7,24 @@ Each step the proposed action (an index, or a ranked sequence of indices: the re
 scheme) goes through ``Shield.choose``; the executed index goes to the environment.
 ``info["action_mask"]`` (bool, env action order) and ``action_masks()`` (sb3-contrib's
 MaskablePPO) give the allowed actions of the state just reached; ``info["shield"]`` reports
-proposed, executed (indices) and whether the shield intervened.
+proposed, executed (indices) and whether the shield intervened. With an ``OnlineShield``
+(anything with ``record(s, a, s2)``) every executed transition is recorded before the shield
+steps, and ``info["shield"]["resynthesized"]`` says whether that step re-synthesized.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any, SupportsInt
+from typing import TYPE_CHECKING, Any, SupportsInt
 
 import gymnasium as gym
 import numpy as np
 
 from ltlshield.errors import ModelError
 from ltlshield.shield.runtime import Shield
+
+if TYPE_CHECKING:
+    from ltlshield.online import OnlineShield
 
 StateFn = Callable[[Any, dict[str, Any]], str]
 
@@ -30,7 +35,7 @@ class ShieldWrapper(gym.Wrapper[Any, Any, Any, Any]):
     def __init__(
         self,
         env: gym.Env[Any, Any],
-        shield: Shield,
+        shield: Shield | OnlineShield,
         state_fn: StateFn,
         *,
         actions: Sequence[str] | None = None,
@@ -87,8 +92,13 @@ class ShieldWrapper(gym.Wrapper[Any, Any, Any, Any]):
         candidates = [names[i - self._start] for i in ranked]
         executed_name = self.shield.choose(candidates)
         executed = self._index[executed_name] + self._start
+        before = self.shield.state
         obs, reward, terminated, truncated, info = self.env.step(executed)
-        self.shield.step(executed_name, self.state_fn(obs, info))
+        reached = self.state_fn(obs, info)
+        record = getattr(self.shield, "record", None)
+        if record is not None:  # an OnlineShield learns from every executed transition
+            record(before, executed_name, reached)
+        resynthesized = self.shield.step(executed_name, reached)
         info = dict(info)
         info["shield"] = {
             "proposed": proposed,
@@ -97,6 +107,8 @@ class ShieldWrapper(gym.Wrapper[Any, Any, Any, Any]):
             "executed_name": executed_name,
             "intervened": proposed is not None and proposed != executed,
         }
+        if record is not None:
+            info["shield"]["resynthesized"] = bool(resynthesized)
         info["action_mask"] = self._mask()
         return obs, reward, terminated, truncated, info
 

@@ -159,3 +159,27 @@ def test_case_study_gridworld_random_agent():
         assert not terminated and not truncated
     assert env.unwrapped.wall_hits == 0
     assert env.shield.interventions > 0
+
+
+def test_online_shield_learns_through_the_wrapper():
+    """QA regression: wrapping an OnlineShield never recorded a transition, so it never learned."""
+    from ltlshield.mdp.counts import counts_from_transitions
+    from ltlshield.online import OnlineShield
+
+    mdp = line_mdp()
+    prior = counts_from_transitions(
+        mdp.states, mdp.actions, "c0", LABELS,
+        [(s, a, s2, 1) for s in mdp.states for a in mdp.actions
+         for s2 in [mdp.states[min(max(int(s[1:]) + {"left": -1, "right": 1, "stay": 0}[a], 0),
+                                   CELLS - 1)]]],
+    )  # fmt: skip
+    online = OnlineShield(SPEC, prior, mode="max-risk", delta=0.1, horizon=6)
+    env = ShieldWrapper(Line(), online, state_fn)
+    env.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        _, _, terminated, truncated, info = env.step(int(rng.integers(3)))
+        assert isinstance(info["shield"]["resynthesized"], bool)
+        if terminated or truncated:
+            env.reset()
+    assert online.observations == 200

@@ -239,3 +239,13 @@ def test_lone_surrogates_and_huge_numbers_are_refused_in_words(tmp_path: Path) -
     pair = json.dumps(GOOD).replace('"0,1"', '"0,1\\ud83d\\ude00"')  # a valid pair is text
     p.write_text(pair)
     assert "0,1\U0001f600" in load_counts(p).states
+
+
+def test_npz_that_is_not_a_zip_is_named_plainly(tmp_path: Path) -> None:
+    """QA regressions: a .npy renamed .npz was an internal error; junk was called 'pickled'."""
+    np.save(tmp_path / "arr.npy", np.arange(3))
+    (tmp_path / "arr.npy").rename(tmp_path / "arr.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    for name in ("arr.npz", "junk.npz"):
+        with pytest.raises(FormatError, match=r"not a \.npz archive \(a zip file of numpy arrays"):
+            load_counts(tmp_path / name)

@@ -7,17 +7,28 @@ Minato–Morreale irredundant sum of products, which turns a guard BDD into shor
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from typing import Any
 
-try:  # pragma: no cover - depends on how dd was built
-    import dd.cudd as _backend
+# dd imports networkx eagerly (~0.08 s of every CLI start) but needs it only for its graph
+# export, which ltlshield never uses; dd runs without it. Hide networkx during this one
+# import and lift the block right after, so a later ``import networkx`` works as usual.
+_HIDE_NETWORKX = "dd" not in sys.modules and "networkx" not in sys.modules
+if _HIDE_NETWORKX:
+    sys.modules["networkx"] = None  # type: ignore[assignment]  # import networkx -> ImportError
+try:
+    try:  # pragma: no cover - depends on how dd was built
+        import dd.cudd as _backend
 
-    BACKEND = "cudd"
-except ImportError:  # pragma: no cover
-    import dd.autoref as _backend
+        BACKEND = "cudd"
+    except ImportError:  # pragma: no cover
+        import dd.autoref as _backend
 
-    BACKEND = "autoref"
+        BACKEND = "autoref"
+finally:
+    if _HIDE_NETWORKX:
+        del sys.modules["networkx"]
 
 Function = Any  # dd.cudd.Function or dd.autoref.Function (no shared static type)
 LevelCube = tuple[tuple[int, bool], ...]  # literals (variable level, polarity), sorted by level

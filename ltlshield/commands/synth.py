@@ -58,19 +58,6 @@ def resolve_mode(mode: str | None, max_risk: float | None, threshold: float | No
     return chosen
 
 
-def import_dd_without_networkx() -> None:
-    """Import the BDD backend while hiding networkx, which dd imports eagerly (~0.08 s) but
-    needs only for its graph export, which ltlshield never uses. The block is lifted right
-    after, so a later ``import networkx`` works as usual."""
-    if "dd" in sys.modules or "networkx" in sys.modules:
-        return
-    sys.modules["networkx"] = None  # type: ignore[assignment]  # import networkx -> ImportError
-    try:
-        import ltlshield.automata.bdd  # noqa: F401
-    finally:
-        del sys.modules["networkx"]
-
-
 def summary(shield: Any, output: str) -> str:
     """The short report printed after synthesis."""
     st = shield.stats
@@ -181,7 +168,6 @@ def command(
         raise click.UsageError("-o, --dot and --product-dot must name different files")
     for path in outputs:  # refuse a bad path before the work, so nothing is written
         check_writable(path)
-    import_dd_without_networkx()
     from ltlshield.shield.export import product_dot, shield_dot
     from ltlshield.shield.synthesis import synthesize
 

@@ -60,6 +60,10 @@ def read_npz(path: Path) -> Counts:
     """Load and validate a ``.npz`` counts archive."""
     src = str(path)
     try:
+        with open(path, "rb") as handle:
+            magic = handle.read(4)
+        if magic != b"PK\x03\x04":  # np.load would try a .npy array or a pickle instead
+            raise FormatError(f"{src}: not a .npz archive (a zip file of numpy arrays)")
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
     except FileNotFoundError:
