@@ -2,16 +2,18 @@
 
 It starts from the shield of the spec with a prior model (typically the nominal one: moves
 succeed) given as pseudo-counts, records every observed transition, and re-synthesizes from
-prior + counts (Eq. 7), warm-started from the previous values, only when an *unsafe state* is
-reached. A step reaches an unsafe state when
+prior + counts (Eq. 7), warm-started from the previous values (which only an unbounded horizon
+uses), only when an *unsafe state* is reached. A step reaches an unsafe state when
 
-1. the action violated the specification (the automaton hit its rejecting sink), or
+1. the action violated the specification (the automaton hit its rejecting sink, or reached a
+   product state where every action does: the third step on a bomb), or
 2. the action just taken in (s, q) met the shield's rule (it was allowed and (s, q) is not a
    fallback state) but no longer meets it once its
    row P(s, a, .) is re-estimated from the updated counts, using the current shield's values
    of the successors (a one-step Bellman backup): the value of (s, q) under that action fell
-   below the threshold. To bound work, this check fires only after ``min_new_samples`` new
-   observations of that row since the last synthesis.
+   below the threshold. To bound work, this check runs only once ``min_new_samples`` new
+   observations of that row have arrived since the row was last checked or the shield last
+   re-synthesized.
 
 Between re-syntheses stepping costs what ``Shield`` costs plus a dictionary update.
 """
@@ -107,14 +109,14 @@ class OnlineShield:
                 d = self._prior_rows[r]
                 d[s2] = d.get(s2, 0.0) + v * self.prior_weight
         self._obs: list[dict[int, int]] = [{} for _ in range(n_rows)]
-        self._obs_total = [0] * n_rows
-        self._since: list[int] = [0] * n_rows  # observations of the row since the last synthesis
+        # observations of the row since it was last value-checked or the shield re-synthesized
+        self._since: list[int] = [0] * n_rows
         self.observations = 0
         self.t = 0
         self.log: list[Resynthesis] = []
         self._doomed_cache: dict[tuple[str, int], bool] = {}
         self.shield = self._synthesize(None)
-        self._fresh_counters()
+        self.shield.reset_counters()
 
     # ------------------------------------------------------------------ learning
 
@@ -127,7 +129,6 @@ class OnlineShield:
             raise ModelError(f"record: unknown state or action {err.args[0]!r}") from None
         row = self._obs[r]
         row[j] = row.get(j, 0) + 1
-        self._obs_total[r] += 1
         self._since[r] += 1
         self.observations += 1
 
@@ -303,9 +304,6 @@ class OnlineShield:
         self.log.append(
             Resynthesis(self.t, reason, s, q, action, seconds, changed, self.observations)
         )
-
-    def _fresh_counters(self) -> None:
-        self.shield.reset_counters()
 
     # ------------------------------------------------------------------ reporting
 

@@ -201,6 +201,9 @@ def test_dead_end_states_keep_their_meaning() -> None:
         (SPOT_G_A_IMPLIES_X_B.replace("--END--", "--ABORT--"), "aborted"),
         (SPOT_G_A_IMPLIES_X_B.replace("--END--\n", ""), "State:"),
         (SPOT_G_A_IMPLIES_X_B.replace("Acceptance: 0 t\n", ""), "Acceptance"),
+        (SPOT_G_A_IMPLIES_X_B.replace("[0] 1", "[0] 2"), "state 2 .*States: 2"),
+        (SPOT_G_A_IMPLIES_X_B.replace("State: 1\n", "State: 5\n"), "state 5 .*States: 2"),
+        (SPOT_G_A_IMPLIES_X_B.replace("Start: 0", "Start: 2"), "state 2 .*States: 2"),
         ("not an automaton", "HOA"),
     ],
 )

@@ -195,3 +195,28 @@ def test_after_training_the_final_shield_forbids_cyan_and_allows_purple(spec, fi
     assert offline.resyntheses == 0
     off = Shield.load(tmp_path / "off" / "shield.json")
     assert allowed_moves(off, CYAN_STEPS + PURPLE_STEPS, q0) == [True] * 4
+
+
+def test_resynthesis_bookkeeping_does_not_count_unknown_visits():
+    """Comparing the old and new tables (and the value check) must not look like visits."""
+    from ltlshield.mdp.counts import counts_from_transitions
+
+    # Nominally "a" only leads to "b"; an observed a -> c makes (c, q) a new product state
+    # that the first shield does not cover.
+    prior = counts_from_transitions(
+        ["a", "b", "c"], ["go", "stay"], "a", {"c": ["hot"]}, (),
+        prior=[(s, act, s2, 1.0) for s, s2 in (("a", "b"), ("b", "b"), ("c", "c"))
+               for act in ("go", "stay")],
+    )  # fmt: skip
+    online = OnlineShield("G !(hot & X hot & X X hot)", prior, min_new_samples=1, horizon=3,
+                          delta=0.5)  # fmt: skip
+    q0 = online.shield.automaton.initial
+    assert ("c", q0) not in online.shield.product_states()
+    online.reset("a")
+    for _ in range(3):
+        online.record("a", "go", "c")
+    # the value check reads the uncovered successor c (as unsafe: value 0), not a visit
+    assert online.step("go", "b") is True
+    assert online.log[-1].reason == "value" and online.log[-1].changed > 0
+    assert ("c", q0) in online.shield.product_states()
+    assert online.shield.unknown_visits == 0

@@ -58,6 +58,7 @@ class QLearner:
 
     @property
     def q(self) -> np.ndarray:
+        """A copy of the Q table as a float64 array (n_states, n_actions)."""
         return np.array(self._table, dtype=np.float64)
 
     def _draw(self) -> tuple[float, tuple[int, ...]]:
@@ -76,7 +77,7 @@ class QLearner:
         return sorted(perm, key=row.__getitem__, reverse=True)[: self._k]
 
     def greedy(self, s: int) -> int:
-        """The best action in ``s`` (first of the candidates without exploration)."""
+        """The best action in ``s``; ties go to the lowest action index (no randomness)."""
         row = self._table[s]
         return max(range(self.n_actions), key=row.__getitem__)
 

@@ -183,9 +183,14 @@ def read_hoa(text: str, source: str = "<hoa>") -> SafetyAutomaton:
     name_items = items.get("name", [[]])[0]
     formula = _unquote(name_items[0][1]) if name_items and name_items[0][0] == "string" else ""
     out, names = _body(toks, ap, aliases, source)
-    n = max(
-        [n_declared or 0, *(q + 1 for q in out), *(d + 1 for es in out.values() for d, _ in es)]
-    )
+    used = [*starts, *out, *(d for es in out.values() for d, _ in es)]
+    if n_declared is not None:
+        for q in used:
+            if q >= n_declared:
+                raise FormatError(
+                    f"{source}: state {q} is used, but the header declares States: {n_declared}"
+                )
+    n = max([n_declared or 0, *(q + 1 for q in used[len(starts) :])])
     if len(starts) > 1:
         raise FormatError(f"{source}: {len(starts)} initial states: not deterministic")
     for q in starts:

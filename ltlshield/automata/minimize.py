@@ -111,8 +111,9 @@ def _first(item: tuple[int, Function]) -> int:
 def minimize(aut: SymbolicAutomaton) -> SymbolicAutomaton:
     """The minimal equivalent automaton (all states live assumed: call ``prune_doomed`` first).
 
-    Moore refinement from the one-block partition; the result is renumbered in BFS order from
-    the initial state and keeps, for each block, the representative discovered first.
+    Moore refinement, started from the partition by distance to the sink (``_distance_to_sink``)
+    rather than from one block; the result is renumbered in BFS order from the initial state
+    and keeps, for each block, the representative discovered first.
     """
     n = aut.n_states
     if n == 0:

@@ -21,10 +21,12 @@ Guard = tuple[Cube, ...]  # disjunction of cubes; () is ``false``, ((),) is ``tr
 
 
 def cube_holds(cube: Cube, letter: frozenset[str] | set[str], ap: Sequence[str]) -> bool:
+    """Whether the set of true propositions ``letter`` satisfies every literal of ``cube``."""
     return all((ap[i] in letter) == pol for i, pol in cube)
 
 
 def guard_holds(guard: Guard, letter: frozenset[str] | set[str], ap: Sequence[str]) -> bool:
+    """Whether ``letter`` satisfies some cube of ``guard`` (never for ``false``, ``()``)."""
     return any(cube_holds(c, letter, ap) for c in guard)
 
 
@@ -47,6 +49,8 @@ def guard_to_text(guard: Guard, ap: Sequence[str]) -> str:
 
 @dataclass(frozen=True)
 class Edge:
+    """An edge ``src -> dst`` taken on the letters that satisfy ``guard`` (a DNF)."""
+
     src: int
     guard: Guard
     dst: int
@@ -79,6 +83,7 @@ class SafetyAutomaton:
         object.__setattr__(self, "_out", out)
 
     def out_edges(self, q: int) -> list[Edge]:
+        """The edges leaving ``q`` (none for the sink or a state out of range)."""
         return self._out.get(q, [])
 
     def step(self, q: int, letter: Iterable[str]) -> int:

@@ -9,8 +9,8 @@ since any action taken there violates the spec.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from typing import TYPE_CHECKING, Literal
+from collections.abc import Iterable, Iterator
+from typing import TYPE_CHECKING, Any, Literal
 
 from ltlshield.envs.gridmap import Cell, GridMap, cell_name
 
@@ -71,31 +71,34 @@ def transitions(gmap: GridMap, model: Model = "nominal") -> Iterator[tuple[str, 
 
 def nominal_counts(gmap: GridMap, *, weight: int = 1, goal_labels: bool = True) -> Counts:
     """The nominal model as counts: ``weight`` per deterministic transition (``export-mdp``)."""
-    from ltlshield.mdp.counts import counts_from_transitions
-
-    items = ((s, a, s2, weight) for s, a, s2, _ in transitions(gmap, "nominal"))
-    return counts_from_transitions(
-        state_names(gmap),
-        ACTIONS,
-        cell_name(gmap.start),
-        labels(gmap, goal_labels=goal_labels),
-        items,
-        source=gmap.source,
-    )
+    return _counts(gmap, goal_labels, _nominal_items(gmap, weight))
 
 
 def nominal_prior(gmap: GridMap, *, weight: float = 1.0, goal_labels: bool = True) -> Counts:
     """The nominal model as *prior pseudo-counts* with no observations (OnlineShield's start)."""
+    return _counts(gmap, goal_labels, (), prior=_nominal_items(gmap, weight))
+
+
+def _nominal_items(gmap: GridMap, weight: Any) -> Iterator[tuple[str, str, str, Any]]:
+    return ((s, a, s2, weight) for s, a, s2, _ in transitions(gmap, "nominal"))
+
+
+def _counts(
+    gmap: GridMap,
+    goal_labels: bool,
+    counts: Iterable[tuple[str, str, str, Any]],
+    prior: Iterable[tuple[str, str, str, float]] | None = None,
+) -> Counts:
+    """``counts_from_transitions`` over the map's states, actions, start and labels."""
     from ltlshield.mdp.counts import counts_from_transitions
 
-    items = ((s, a, s2, weight) for s, a, s2, _ in transitions(gmap, "nominal"))
     return counts_from_transitions(
         state_names(gmap),
         ACTIONS,
         cell_name(gmap.start),
         labels(gmap, goal_labels=goal_labels),
-        (),
-        prior=items,
+        counts,
+        prior=prior,
         source=gmap.source,
     )
 
@@ -103,17 +106,8 @@ def nominal_prior(gmap: GridMap, *, weight: float = 1.0, goal_labels: bool = Tru
 def true_counts(gmap: GridMap, *, scale: int = 100, goal_labels: bool = True) -> Counts:
     """The true model as integer counts (``scale`` samples per row, rounded exactly when the
     failure probabilities have at most log10(scale) decimals)."""
-    from ltlshield.mdp.counts import counts_from_transitions
-
     items = ((s, a, s2, round(p * scale)) for s, a, s2, p in transitions(gmap, "true"))
-    return counts_from_transitions(
-        state_names(gmap),
-        ACTIONS,
-        cell_name(gmap.start),
-        labels(gmap, goal_labels=goal_labels),
-        items,
-        source=gmap.source,
-    )
+    return _counts(gmap, goal_labels, items)
 
 
 def map_mdp(gmap: GridMap, model: Model = "nominal", *, goal_labels: bool = True) -> MDP:

@@ -17,7 +17,7 @@ import numpy as np
 
 from ltlshield.agents.qlearning import QLearner, QParams
 from ltlshield.envs.abstraction import ACTIONS, map_mdp, nominal_prior
-from ltlshield.envs.gridmap import GridMap
+from ltlshield.envs.gridmap import GridMap, cell_name
 from ltlshield.envs.gridworld import GridWorld
 from ltlshield.experiments.config import TrainConfig
 
@@ -64,8 +64,8 @@ def build_shield(kind: str, gmap: GridMap, spec: Any, cfg: TrainConfig) -> Any:
     """The shield of a configuration: None, a ``Shield`` or an ``OnlineShield``."""
     if kind == "none":
         return None
-    free = [f"{x},{y}" for y in range(gmap.height) for x in range(gmap.width)]
-    free = [s for s in free if tuple(int(v) for v in s.split(",")) not in gmap.walls]
+    cells = (gmap.cell_of(i) for i in range(gmap.n_cells))
+    free = [cell_name(c) for c in cells if c not in gmap.walls]
     options: dict[str, Any] = {"mode": "max-risk", "delta": cfg.delta, "horizon": cfg.horizon}
     if kind == "online":
         from ltlshield.online import OnlineShield
