@@ -8,12 +8,12 @@ uses), only when an *unsafe state* is reached. A step reaches an unsafe state wh
 1. the action violated the specification (the automaton hit its rejecting sink, or reached a
    product state where every action does: the third step on a bomb), or
 2. the action just taken in (s, q) met the shield's rule (it was allowed and (s, q) is not a
-   fallback state) but no longer meets it once its
-   row P(s, a, .) is re-estimated from the updated counts, using the current shield's values
-   of the successors (a one-step Bellman backup): the value of (s, q) under that action fell
-   below the threshold. To bound work, this check runs only once ``min_new_samples`` new
-   observations of that row have arrived since the row was last checked or the shield last
-   re-synthesized.
+   fallback state) but no longer meets it once its row P(s, a, .) is re-estimated from the
+   updated counts, using the current shield's values of the successors (a one-step Bellman
+   backup; a successor its table does not cover counts as unsafe, value 0): the value of
+   (s, q) under that action fell below the threshold. To bound work, this check runs only
+   once ``min_new_samples`` new observations of that row have arrived since the row was last
+   checked or the shield last re-synthesized.
 
 Between re-syntheses stepping costs what ``Shield`` costs plus a dictionary update.
 """
@@ -47,7 +47,7 @@ class Resynthesis:
     q: int
     action: str
     seconds: float  # wall time of estimate + synthesize
-    changed: int  # product states whose allowed set changed
+    changed: int  # product states whose allowed set changed (or that are newly covered)
     observations: int  # total recorded transitions at that point
 
 
@@ -117,6 +117,9 @@ class OnlineShield:
         self._doomed_cache: dict[tuple[str, int], bool] = {}
         self.shield = self._synthesize(None)
         self.shield.reset_counters()
+        # the product states the current table covers: looking up any other one goes through
+        # the runtime's on_unknown path, which counts it as a visit
+        self._covered = set(self.shield.product_states())
 
     # ------------------------------------------------------------------ learning
 
@@ -258,11 +261,9 @@ class OnlineShield:
             return False
         value = 0.0
         for j, w in weights.items():
-            try:
-                succ_values = sh.values_in(self.states[j], q2)
-            except UserError:
-                return True  # a successor the shield never considered: treat as unsafe
-            value += w / total * max(succ_values.values(), default=0.0)
+            succ = self.states[j]
+            if (succ, q2) in self._covered:  # else a state the shield never considered: unsafe
+                value += w / total * max(sh.values_in(succ, q2).values(), default=0.0)
         self._since[r] = 0
         kind = self.options["mode"]
         if kind == "max-risk":
@@ -289,17 +290,15 @@ class OnlineShield:
         start = time.perf_counter()
         new = self._synthesize(old)
         seconds = time.perf_counter() - start
-        changed = 0
-        for ps, pq in new.product_states():
-            try:
-                if old.allowed_in(ps, pq) != new.allowed_in(ps, pq):
-                    changed += 1
-            except UserError:
-                changed += 1
+        covered = new.product_states()
+        changed = sum(
+            p not in self._covered or old.allowed_in(*p) != new.allowed_in(*p) for p in covered
+        )
         # carry the runtime counters over, so statistics span the whole training
         new.decisions, new.interventions = old.decisions, old.interventions
         new.violations, new.unknown_visits = old.violations, old.unknown_visits
         self.shield = new
+        self._covered = set(covered)
         self._since = [0] * len(self._since)
         self.log.append(
             Resynthesis(self.t, reason, s, q, action, seconds, changed, self.observations)
