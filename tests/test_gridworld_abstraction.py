@@ -96,3 +96,22 @@ def test_export_mdp_bad_map_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"{bad}:2:4: unknown cell '?'" in err and "Traceback" not in err
     assert not (tmp_path / "o.json").exists()
+
+
+def test_export_mdp_needs_an_explicit_output(capsys):
+    """No default output: running it from anywhere never overwrites the repository's file."""
+    assert main(["gridworld", "export-mdp"]) == 2
+    assert "Missing option '-o'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("option", "value"),
+    [("--initial-q", "nan"), ("--initial-q", "inf"), ("--max-risk", "nan"),
+     ("--prior-weight", "nan"), ("--gamma", "nan")],
+)  # fmt: skip
+def test_run_refuses_non_finite_numbers(tmp_path, capsys, option, value):
+    args = ["gridworld", "run", "--steps", "10", "--seeds", "1", "--shield", "none",
+            "--out", str(tmp_path), option, value]  # fmt: skip
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert f"Invalid value for '{option}'" in err and "finite" in err and "Traceback" not in err

@@ -175,9 +175,9 @@ def test_synth_path_stays_lean(files, tmp_path):
 
 @pytest.mark.parametrize(
     ("extra", "message"),
-    [(["--max-risk", "nan"], "Invalid value for '--max-risk': 'nan' is not a number"),
-     (["--threshold", "nan"], "Invalid value for '--threshold': 'nan' is not a number"),
-     (["--confidence", "nan"], "Invalid value for '--confidence': 'nan' is not a number"),
+    [(["--max-risk", "nan"], "Invalid value for '--max-risk': 'nan' is not a finite number"),
+     (["--threshold", "nan"], "Invalid value for '--threshold': 'nan' is not a finite number"),
+     (["--confidence", "nan"], "Invalid value for '--confidence': 'nan' is not a finite number"),
      (["--max-risk", "1.5"], "(see 'ltlshield synth --help')"),
      (["--dot", "SAME"], "must name different files")],
 )  # fmt: skip

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
+from ltlshield.commands.options import PROBABILITY, FiniteFloatRange
 from ltlshield.errors import UserError
 
 if TYPE_CHECKING:
@@ -78,9 +79,8 @@ def group() -> None:
     "-o",
     "--output",
     type=click.Path(dir_okay=False, path_type=Path),
-    default=SPECS / "gridworld.counts.json",
-    show_default=True,
-    help="Output counts file (.json or .npz).",
+    required=True,
+    help="Output counts file (.json or .npz), e.g. specs/gridworld.counts.json.",
 )
 @click.option(
     "--model",
@@ -162,19 +162,19 @@ def training_options(steps: int | None, seeds: int) -> Callable[[F], F]:
         click.option("--seeds", type=click.IntRange(1), default=seeds, show_default=True,
                      help="Runs per configuration (seeds first-seed, first-seed+1, ...)."),
         click.option("--first-seed", type=click.IntRange(0), default=0, show_default=True),
-        click.option("--max-risk", "delta", type=click.FloatRange(0, 1), default=DEFAULT_DELTA,
+        click.option("--max-risk", "delta", type=PROBABILITY, default=DEFAULT_DELTA,
                      show_default=True, help="Risk bound δ of the max-risk shields."),
         click.option("--horizon", type=click.IntRange(1), default=DEFAULT_HORIZON,
                      show_default=True, help="Horizon H of the safety values (>= 3)."),
         click.option("--episode-steps", type=click.IntRange(1), default=500, show_default=True,
                      help="Step limit of an episode (truncation)."),
-        click.option("--alpha", type=click.FloatRange(0, 1, min_open=True), default=0.1,
+        click.option("--alpha", type=FiniteFloatRange(0, 1, min_open=True), default=0.1,
                      show_default=True),
-        click.option("--gamma", type=click.FloatRange(0, 1), default=0.99, show_default=True),
-        click.option("--epsilon", type=click.FloatRange(0, 1), default=0.1, show_default=True),
-        click.option("--initial-q", type=float, default=1.0, show_default=True,
+        click.option("--gamma", type=PROBABILITY, default=0.99, show_default=True),
+        click.option("--epsilon", type=PROBABILITY, default=0.1, show_default=True),
+        click.option("--initial-q", type=FiniteFloatRange(), default=1.0, show_default=True,
                      help="Initial Q value (optimistic by default)."),
-        click.option("--prior-weight", type=click.FloatRange(0, min_open=True), default=10.0,
+        click.option("--prior-weight", type=FiniteFloatRange(0, min_open=True), default=10.0,
                      show_default=True, help="Online shield: pseudo-counts of the nominal prior."),
         click.option("--agent-sees-q", is_flag=True,
                      help="Give the learner the automaton state too (report §2.2.4)."),

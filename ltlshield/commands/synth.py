@@ -12,21 +12,10 @@ from typing import Any
 
 import click
 
+from ltlshield.commands.options import OPEN_PROBABILITY, PROBABILITY
 from ltlshield.errors import UserError
 
-
-class _Number(click.FloatRange):
-    """A FloatRange that also refuses NaN (which compares false with both bounds)."""
-
-    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
-        number = super().convert(value, param, ctx)
-        if number != number:  # NaN
-            self.fail(f"{value!r} is not a number in {self._describe_range()}", param, ctx)
-        return number
-
-
-PROBABILITY = _Number(0.0, 1.0)
-CONFIDENCE = _Number(0.0, 1.0, min_open=True, max_open=True)
+CONFIDENCE = OPEN_PROBABILITY
 
 
 def parse_horizon(value: str) -> int | None:
