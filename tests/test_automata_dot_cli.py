@@ -98,3 +98,22 @@ def test_cli_refuses_non_safety_with_exit_2() -> None:
 
 def test_cli_unwritable_output_is_a_user_error(tmp_path: Path) -> None:
     assert main(["translate", "G a", "-o", str(tmp_path / "missing" / "a.hoa")]) == 2
+
+
+def test_exponential_monitor_hits_the_state_limit_with_one_line(capsys) -> None:
+    """G(p -> X[n] q) needs 2^n states: refused at the limit instead of exhausting memory."""
+    from ltlshield.errors import SpecError
+
+    with pytest.raises(SpecError, match="more than 500 states"):
+        translate("G(p -> X[12] q)", max_states=500)
+    assert translate("G(p -> X[3] q)", max_states=500).n_states == 8  # 2^3, under the limit
+    assert main(["translate", "G(p -> X[12] q)", "--max-states", "500"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--max-states" in err and "Traceback" not in err
+
+
+def test_output_format_flags_exclude_each_other(capsys) -> None:
+    assert main(["translate", "G a", "--hoa", "--dot"]) == 2
+    assert "exclude each other" in capsys.readouterr().err
+    assert main(["translate", "G a", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["states"] == 1

@@ -15,6 +15,7 @@ from typing import Any
 
 from ltlshield.automata.bdd import Function, Isop, cofactors, new_manager
 from ltlshield.automata.canonical import Canonicalizer
+from ltlshield.automata.limits import DEFAULT_MAX_STATES, too_many_states
 from ltlshield.automata.minimize import SymbolicAutomaton, minimize, prune_doomed
 from ltlshield.automata.names import Folder, abbreviate
 from ltlshield.automata.obligations import closure, step_nodes
@@ -142,8 +143,12 @@ class _Progression:
             mass[hi] = mass[hi] | (here & var) if hi in mass else here & var
         return [(f, mass[f]) for f in frontier]
 
-    def explore(self) -> SymbolicAutomaton:
-        """Breadth-first exploration of the reachable states from the root obligation."""
+    def explore(self, max_states: int = DEFAULT_MAX_STATES) -> SymbolicAutomaton:
+        """Breadth-first exploration of the reachable states from the root obligation.
+
+        Stops with a ``SpecError`` once more than ``max_states`` states are found, so a formula
+        whose monitor is exponential (``G(p -> X[200] q)``) fails fast instead of eating memory.
+        """
         start = self.obligation_var(self.root)
         ids: dict[Function, int] = {self.key(start): 0}
         reps: list[Function] = [start]
@@ -157,6 +162,8 @@ class _Progression:
                     continue
                 dst = ids.get(key)
                 if dst is None:
+                    if len(reps) >= max_states:
+                        raise too_many_states(max_states)
                     dst = ids[key] = len(reps)
                     reps.append(key)
                 out[dst] = out[dst] | guard if dst in out else guard
@@ -193,15 +200,18 @@ class _Progression:
         return str(abbreviate(whole))
 
 
-def translate_nnf(f: Formula, formula_text: str | None = None) -> SafetyAutomaton:
+def translate_nnf(
+    f: Formula, formula_text: str | None = None, *, max_states: int = DEFAULT_MAX_STATES
+) -> SafetyAutomaton:
     """The minimal automaton of ``f``, which must already be a simplified safety NNF.
 
     ``f`` may use only literals, true/false, ``&``, ``|``, ``X``, ``G``, ``R`` and ``W``.
+    ``max_states`` bounds the exploration before minimization (see ``automata/limits.py``).
     """
     ap = tuple(sorted(f.atomic_propositions()))
     text = str(f) if formula_text is None else formula_text
     prog = _Progression(f, ap)
-    aut = minimize(prune_doomed(prog.explore()))
+    aut = minimize(prune_doomed(prog.explore(max_states)))
     if aut.initial < 0:
         return SafetyAutomaton(ap, 0, SINK, (), (), text)
     isop = Isop(prog.bdd)
@@ -221,20 +231,28 @@ def _prepare(f: Formula, source: str) -> Formula:
     return require_safety(f, source=source)
 
 
-def translate(f: Formula | Spec | str, *, source: str = "<formula>") -> SafetyAutomaton:
+def translate(
+    f: Formula | Spec | str,
+    *,
+    source: str = "<formula>",
+    max_states: int = DEFAULT_MAX_STATES,
+) -> SafetyAutomaton:
     """The minimal deterministic safety automaton of a formula, spec or formula text.
 
-    Raises ``NotSafetyError`` (a ``UserError``) when the formula is not a safety property.
+    Raises ``NotSafetyError`` (a ``UserError``) when the formula is not a safety property, and
+    ``SpecError`` when its monitor would have more than ``max_states`` states.
     """
     if isinstance(f, Spec):
-        return translate_spec(f)
+        return translate_spec(f, max_states=max_states)
     if isinstance(f, str):
         from ltlshield.logic.parser import parse_formula
 
         f = parse_formula(f, source=source)
-    return translate_nnf(_prepare(f, source), formula_text=str(f))
+    return translate_nnf(_prepare(f, source), formula_text=str(f), max_states=max_states)
 
 
-def translate_spec(spec: Spec) -> SafetyAutomaton:
+def translate_spec(spec: Spec, *, max_states: int = DEFAULT_MAX_STATES) -> SafetyAutomaton:
     """The automaton of the conjunction of a spec's ``safety`` lines."""
-    return translate_nnf(_prepare(spec.formula, spec.source), formula_text=str(spec.formula))
+    return translate_nnf(
+        _prepare(spec.formula, spec.source), formula_text=str(spec.formula), max_states=max_states
+    )

@@ -10,19 +10,33 @@ import json
 
 import click
 
+from ltlshield.automata.limits import DEFAULT_MAX_STATES
+
 
 @click.command(name="translate")
 @click.argument("spec", metavar="SPEC|FORMULA")
-@click.option("--hoa", "fmt", flag_value="hoa", default=True, help="HOA v1 monitor (default).")
-@click.option("--dot", "fmt", flag_value="dot", help="Graphviz DOT (render with dot -Tpng).")
-@click.option("--json", "fmt", flag_value="json", help="The 'automaton' object of shield.json.")
+@click.option("--hoa", is_flag=True, help="HOA v1 monitor (the default).")
+@click.option("--dot", is_flag=True, help="Graphviz DOT (render with dot -Tpng).")
+@click.option("--json", "as_json", is_flag=True, help="The 'automaton' object of shield.json.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write here (atomically).")
-def command(spec: str, fmt: str, output: str | None) -> None:
+@click.option(
+    "--max-states",
+    type=click.IntRange(1),
+    default=DEFAULT_MAX_STATES,
+    show_default=True,
+    help="Refuse formulas whose monitor grows beyond this many states.",
+)
+def command(
+    spec: str, hoa: bool, dot: bool, as_json: bool, output: str | None, max_states: int
+) -> None:
     """Translate a safety formula (or a spec file's safety lines) into a minimal monitor."""
     from ltlshield.automata.translate import translate_spec
     from ltlshield.logic.parser import load_spec_or_formula
 
-    aut = translate_spec(load_spec_or_formula(spec))
+    if hoa + dot + as_json > 1:
+        raise click.UsageError("--hoa, --dot and --json exclude each other")
+    fmt = "dot" if dot else "json" if as_json else "hoa"
+    aut = translate_spec(load_spec_or_formula(spec), max_states=max_states)
     if fmt == "dot":
         from ltlshield.automata.dot import write_dot
 
