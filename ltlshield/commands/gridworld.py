@@ -57,7 +57,7 @@ map_option = click.option(
     "map_path",
     type=click.Path(dir_okay=False, path_type=Path),
     default=DEFAULT_MAP,
-    show_default=True,
+    show_default="specs/gridworld.map",
     help="Map file (docs/gridworld.md).",
 )
 order_option = click.option(
@@ -156,7 +156,8 @@ def training_options(steps: int | None, seeds: int) -> Callable[[F], F]:
     )
     opts = [
         click.option("--spec", "spec_path", type=click.Path(dir_okay=False, path_type=Path),
-                     default=DEFAULT_SPEC, show_default=True, help="Safety spec (.ltl)."),
+                     default=DEFAULT_SPEC, show_default="specs/gridworld.ltl",
+                     help="Safety spec (.ltl)."),
         click.option("--steps", type=click.IntRange(1), default=steps,
                      show_default=steps is not None, help=steps_help),
         click.option("--seeds", type=click.IntRange(1), default=seeds, show_default=True,

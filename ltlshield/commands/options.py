@@ -11,6 +11,11 @@ import click
 class FiniteFloatRange(click.FloatRange):
     """A FloatRange that also refuses NaN and infinities (NaN compares false with both bounds)."""
 
+    def _describe_range(self) -> str:
+        if self.min is None and self.max is None:
+            return "finite"
+        return super()._describe_range()
+
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
         number = super().convert(value, param, ctx)
         if not math.isfinite(number):
