@@ -2,24 +2,147 @@
 
 Runs Q-learning with ``OnlineShield`` (report Algorithm 1) on the Fig. 2 map and prints the
 mean wall time per step (goal: < 50 µs), the number of re-syntheses and their total time,
-next to the same run without a shield and with the offline shield for comparison.
+next to the same run without a shield and with the offline shield for comparison, and the
+online run once more with the finite-horizon warm start disabled ("online-cold": every
+re-synthesis runs its H sweeps on the whole product, as before issue 6's warm start).
 
-    python benchmarks/bench_online.py [--steps 300000] [--seeds 3]
+Then (``--big``, default sizes 10^4 and 10^5 cells) the warm start on larger generated models:
+slippery grids (``mdp.generate.grid_mdp``) with the 3-state monitor of bench_solver.py,
+max-risk, H = 5; each re-synthesis changes the probabilities of a few rows (as new counts
+would) and is timed warm (``warm_start`` + ``changed_rows``) and from scratch, total and solve
+stage, checking that both give the same values bit for bit.
+
+    python benchmarks/bench_online.py [--steps 300000] [--seeds 3] [--big 1e4 1e5 | --big]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 import statistics
+import time
 from pathlib import Path
+from typing import Any
 
+import numpy as np
+
+import ltlshield.shield.synthesis as synthesis
 from ltlshield.envs.gridmap import load_map
 from ltlshield.experiments.config import TrainConfig
 from ltlshield.experiments.train import train
 from ltlshield.logic.parser import load_spec_or_formula
+from ltlshield.mdp.generate import grid_mdp
+from ltlshield.mdp.model import MDP
+from ltlshield.solve import safety_values
+from ltlshield.solve.warm import warm_safety_values
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_US = 50.0
+
+
+def _no_finite_warm(*args: Any, **kwargs: Any) -> None:
+    return None
+
+
+def online_runs(gmap: Any, spec: Any, args: argparse.Namespace) -> None:
+    for kind in ("none", "offline", "online", "online-cold"):
+        per_step, counts, totals, recomputed, product = [], [], [], [], 0
+        saved = synthesis._warm_finite
+        if kind == "online-cold":
+            synthesis._warm_finite = _no_finite_warm  # type: ignore[assignment]
+        try:
+            for seed in range(args.seeds):
+                shield = "online" if kind.startswith("online") else kind
+                r = train(gmap, spec, TrainConfig(shield=shield, steps=args.steps, seed=seed))
+                per_step.append(r.us_per_step)
+                counts.append(r.resyntheses)
+                totals.append(r.resynthesis_seconds)
+                recomputed += [e["recomputed"] for e in r.resynthesis_log]
+                if r.resynthesis_log and kind == "online":
+                    product = max(product, max(e["recomputed"] for e in r.resynthesis_log))
+        finally:
+            synthesis._warm_finite = saved  # type: ignore[assignment]
+        line = f"{kind:11s} {statistics.fmean(per_step):6.1f} µs/step (runs: "
+        line += ", ".join(f"{x:.1f}" for x in per_step) + ")"
+        if kind.startswith("online"):
+            n, t = sum(counts), sum(totals)
+            line += (
+                f"; {n} re-syntheses in {t:.2f} s ({1e3 * t / max(n, 1):.2f} ms each, "
+                f"{1e6 * t / (args.steps * args.seeds):.1f} µs/step of the mean); "
+                f"{statistics.fmean(recomputed) if recomputed else 0:.0f} states recomputed "
+                "on average"
+            )
+            verdict = "meets" if statistics.fmean(per_step) < GOAL_US else "MISSES"
+            line += f"\n            {verdict} the goal of {GOAL_US:.0f} µs per step"
+        print(line)
+
+
+def perturb(mdp: MDP, rng: np.random.Generator, n_rows: int) -> tuple[MDP, np.ndarray]:
+    """New probabilities (same successors) in ``n_rows`` random known rows."""
+    known = np.flatnonzero(mdp.known)
+    rows = np.sort(rng.choice(known, size=n_rows, replace=False))
+    prob = mdp.prob.copy()
+    for r in rows.tolist():
+        lo, hi = int(mdp.row_ptr[r]), int(mdp.row_ptr[r + 1])
+        w = rng.integers(1, 20, size=hi - lo).astype(np.float64)
+        prob[lo:hi] = w / w.sum()
+    return dataclasses.replace(mdp, prob=prob), rows
+
+
+def big_models(sizes: list[float], rounds: int, n_changed: int) -> None:
+    from bench_solver import monitor  # the 3-state monitor (same directory)
+
+    aut = monitor()
+    opts: dict[str, Any] = {"mode": "max-risk", "delta": 0.1, "horizon": 5}
+    print(f"\ngenerated grids, max-risk H = 5, {n_changed} changed rows per re-synthesis, "
+          f"{rounds} re-syntheses (ms: mean total / mean solve stage)")  # fmt: skip
+    for size in sizes:
+        side = max(2, round(math.sqrt(size)))
+        mdp = grid_mdp(side, side, seed=1)
+        rng = np.random.default_rng(0)
+        prev = synthesis.synthesize(aut, mdp, **opts)
+        warm_t, warm_s, cold_t, cold_s, recomputed = [], [], [], [], []
+        warm_v, cold_v = [], []
+        for _ in range(rounds):
+            mdp, rows = perturb(mdp, rng, n_changed)
+            t = time.perf_counter()
+            warm = synthesis.synthesize(aut, mdp, warm_start=prev, changed_rows=rows, **opts)
+            warm_t.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            cold = synthesis.synthesize(aut, mdp, **opts)
+            cold_t.append(time.perf_counter() - t)
+            warm_s.append(warm.stats["timings"]["solve"])
+            cold_s.append(cold.stats["timings"]["solve"])
+            info = warm.stats["warm_start"]
+            assert info["used"]
+            recomputed.append(info["recomputed_states"])
+            w, c = warm.solver, cold.solver
+            perm = c.product.index_of(w.s_of, w.q_of)
+            assert np.array_equal(w.V.view(np.int64), c.V[perm].view(np.int64))
+            assert np.array_equal(w.Q.view(np.int64), c.Q[perm].view(np.int64))
+            # the value computation alone (same inputs as inside synthesize)
+            p, region = c.product, c.almost_sure
+            t = time.perf_counter()
+            warm_safety_values(
+                p, 5, prev.solver.product, prev.solver.V, prev.solver.Q, region=region,
+                previous_region=prev.solver.almost_sure, changed_rows=rows,
+                previous_reverse=prev.solver.reverse,
+            )  # fmt: skip
+            warm_v.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            safety_values(p, 5, region=region)
+            cold_v.append(time.perf_counter() - t)
+            prev = warm
+        n = prev.stats["product_states"]
+        print(
+            f"{side}x{side} grid, {n:,} product states: warm {1e3 * statistics.fmean(warm_t):.1f}"
+            f" / {1e3 * statistics.fmean(warm_s):.1f} ms, from scratch "
+            f"{1e3 * statistics.fmean(cold_t):.1f} / {1e3 * statistics.fmean(cold_s):.1f} ms; "
+            f"{statistics.fmean(recomputed):.0f} states recomputed on average (values equal)\n"
+            f"    values alone (V_5, Q_5): warm {1e3 * statistics.fmean(warm_v):.1f} ms, "
+            f"from scratch {1e3 * statistics.fmean(cold_v):.1f} ms"
+        )
 
 
 def main() -> None:
@@ -27,28 +150,19 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=300_000)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--map", type=Path, default=ROOT / "specs" / "gridworld-fig2.map")
+    ap.add_argument("--big", type=float, nargs="*", default=[1e4, 1e5],
+                    help="generated model sizes (cells); none given: skip")  # fmt: skip
+    ap.add_argument("--rounds", type=int, default=10)
+    ap.add_argument("--changed", type=int, default=3)
+    ap.add_argument("--skip-online", action="store_true")
     args = ap.parse_args()
-    gmap = load_map(args.map)
-    spec = load_spec_or_formula(str(ROOT / "specs" / "gridworld.ltl"))
-    print(f"map {args.map.name}, {args.steps:,} training steps per run, {args.seeds} seeds")
-    for kind in ("none", "offline", "online"):
-        per_step, counts, totals = [], [], []
-        for seed in range(args.seeds):
-            r = train(gmap, spec, TrainConfig(shield=kind, steps=args.steps, seed=seed))
-            per_step.append(r.us_per_step)
-            counts.append(r.resyntheses)
-            totals.append(r.resynthesis_seconds)
-        line = f"{kind:8s} {statistics.fmean(per_step):6.1f} µs/step (runs: "
-        line += ", ".join(f"{x:.1f}" for x in per_step) + ")"
-        if kind == "online":
-            n, t = sum(counts), sum(totals)
-            line += (
-                f"; {n} re-syntheses in {t:.2f} s ({1e3 * t / max(n, 1):.1f} ms each, "
-                f"{1e6 * t / (args.steps * args.seeds):.1f} µs/step of the mean)"
-            )
-            verdict = "meets" if statistics.fmean(per_step) < GOAL_US else "MISSES"
-            line += f"\n         {verdict} the goal of {GOAL_US:.0f} µs per step"
-        print(line)
+    if not args.skip_online:
+        gmap = load_map(args.map)
+        spec = load_spec_or_formula(str(ROOT / "specs" / "gridworld.ltl"))
+        print(f"map {args.map.name}, {args.steps:,} training steps per run, {args.seeds} seeds")
+        online_runs(gmap, spec, args)
+    if args.big:
+        big_models(args.big, args.rounds, args.changed)
 
 
 if __name__ == "__main__":

@@ -49,6 +49,8 @@ class Resynthesis:
     seconds: float  # wall time of estimate + synthesize
     changed: int  # product states whose allowed set changed (or that are newly covered)
     observations: int  # total recorded transitions at that point
+    warm: bool = False  # the finite-horizon warm path was used (else a full solve)
+    recomputed: int = 0  # product states whose values were recomputed (all of them if not warm)
 
 
 class OnlineShield:
@@ -111,6 +113,8 @@ class OnlineShield:
         self._obs: list[dict[int, int]] = [{} for _ in range(n_rows)]
         # observations of the row since it was last value-checked or the shield re-synthesized
         self._since: list[int] = [0] * n_rows
+        # rows with new observations since the last synthesis (the warm start's hint)
+        self._dirty: set[int] = set()
         self.observations = 0
         self.t = 0
         self.log: list[Resynthesis] = []
@@ -133,6 +137,7 @@ class OnlineShield:
         row = self._obs[r]
         row[j] = row.get(j, 0) + 1
         self._since[r] += 1
+        self._dirty.add(r)
         self.observations += 1
 
     def estimate_row(self, s: str, a: str) -> dict[str, float]:
@@ -276,14 +281,17 @@ class OnlineShield:
     def _synthesize(self, warm: Shield | None) -> Shield:
         from ltlshield.shield.synthesis import synthesize
 
-        return synthesize(
+        shield = synthesize(
             self.automaton if warm is not None else self._spec_arg,
             self.counts(),
             initial_states=self.initial_states,
             warm_start=warm,
+            changed_rows=sorted(self._dirty) if warm is not None else None,
             on_unknown="monitor",
             **self.options,
         )
+        self._dirty.clear()
+        return shield
 
     def _resynthesize(self, reason: str, s: str, q: int, action: str) -> None:
         old = self.shield
@@ -300,9 +308,10 @@ class OnlineShield:
         self.shield = new
         self._covered = set(covered)
         self._since = [0] * len(self._since)
-        self.log.append(
-            Resynthesis(self.t, reason, s, q, action, seconds, changed, self.observations)
-        )
+        info = new.stats.get("warm_start", {})
+        warm, recomputed = bool(info.get("used", False)), int(info.get("recomputed_states", 0))
+        where = (self.t, reason, s, q, action, seconds, changed, self.observations)
+        self.log.append(Resynthesis(*where, warm, recomputed))
 
     # ------------------------------------------------------------------ reporting
 

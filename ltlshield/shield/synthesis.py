@@ -55,6 +55,10 @@ class SolverState:
     V: np.ndarray
     Q: np.ndarray
     almost_sure: np.ndarray  # bool[n_product]: in the almost-sure-safe region W
+    product: Any = None  # the ProductMDP solved (finite-horizon warm starts diff against it)
+    horizon: int | None = None
+    robust: bool = False
+    reverse: Any = None  # the product's reverse graph if a warm solve built it (reused)
 
 
 def _is_number(x: object) -> bool:
@@ -239,6 +243,7 @@ def synthesize(
     initial_states: Sequence[str] | None = None,
     action_props: dict[str, frozenset[str]] | None = None,
     warm_start: Shield | None = None,
+    changed_rows: Sequence[int] | np.ndarray | None = None,
     progress: bool = False,
     strict: bool = False,
     on_unknown: str = "raise",
@@ -248,6 +253,15 @@ def synthesize(
     ``spec``: Spec, Formula, formula text, spec file path or SafetyAutomaton. ``mdp``: MDP,
     Counts or counts file path. ``horizon=None`` solves the unbounded problem. ``strict``
     turns the unknown-proposition warning into a ModelError.
+
+    ``warm_start``: a previous shield of the same spec and MDP states. Unbounded horizons
+    start their iteration from its values; finite horizons (point estimates) recompute only
+    the product states whose H-step forward cone meets an MDP row whose data changed (bitwise
+    the same result as a full solve; docs/solver.md). ``changed_rows`` (MDP row indices
+    s * n_actions + a) names rows known to have new counts; rows whose data differ are found
+    by comparing the two MDPs anyway, so it can only widen what is recomputed.
+    ``stats["warm_start"]`` says whether the warm path was used and how many states it
+    recomputed.
     """
     the_mode = make_mode(mode, horizon=horizon, delta=delta, lam=lam, confidence=confidence)
     stages = _Stages(progress, 6)
@@ -260,7 +274,7 @@ def synthesize(
         with stages.stage("product"):
             product = _product(parts.automaton, model, action_props, initial_states)
         with stages.stage("solve"):
-            solved = _solve(product, the_mode, warm_start)
+            solved = _solve(product, the_mode, warm_start, changed_rows)
         with stages.stage("rule"):
             decision = decide(the_mode, solved.Q, solved.action_mask)
         with stages.stage("table"):
@@ -301,6 +315,8 @@ class _Solved:
     action_mask: np.ndarray  # bool[n, n_actions]: actions keeping the product in W
     iterations: int
     exact: bool
+    warm: dict[str, Any]  # {"used": bool, "recomputed_states": int, "swept_states": int}
+    reverse: Any = None  # reverse graph of the product (warm path only)
 
 
 def _warm_init(product: Any, warm: Shield | None) -> np.ndarray | None:
@@ -317,22 +333,69 @@ def _warm_init(product: Any, warm: Shield | None) -> np.ndarray | None:
     return init
 
 
-def _solve(product: Any, mode: Mode, warm: Shield | None) -> _Solved:
+def _warm_finite(
+    product: Any,
+    mode: Mode,
+    warm: Shield | None,
+    region: np.ndarray,
+    changed_rows: Sequence[int] | np.ndarray | None,
+) -> Any:
+    """The finite-horizon warm solve (solve/warm.py), or None when it does not apply."""
+    from ltlshield.solve.warm import warm_safety_values
+
+    prev = None if warm is None else warm.solver
+    if not isinstance(prev, SolverState) or prev.product is None:
+        return None
+    if mode.horizon is None or prev.horizon != mode.horizon:
+        return None
+    if mode.confidence is not None or prev.robust:
+        return None
+    if prev.states != product.mdp.states:
+        return None
+    hint = None if changed_rows is None else np.asarray(changed_rows, dtype=np.int64)
+    return warm_safety_values(
+        product,
+        mode.horizon,
+        prev.product,
+        prev.V,
+        prev.Q,
+        region=region,
+        previous_region=prev.almost_sure,
+        changed_rows=hint,
+        previous_reverse=prev.reverse,
+    )
+
+
+def _solve(
+    product: Any,
+    mode: Mode,
+    warm: Shield | None,
+    changed_rows: Sequence[int] | np.ndarray | None = None,
+) -> _Solved:
     from ltlshield.solve import almost_sure_actions, almost_sure_region, safety_values
 
     region = np.asarray(almost_sure_region(product), dtype=bool)
-    values = safety_values(
-        product,
-        mode.horizon,
-        robust=mode.confidence is not None,
-        init=_warm_init(product, warm),
-        region=region,
-    )
+    info: dict[str, Any] = {"used": False, "recomputed_states": product.n_states}
+    fast = _warm_finite(product, mode, warm, region, changed_rows)
+    reverse = None
+    if fast is not None:
+        reverse = fast.reverse
+        values = fast.values
+        info = {"used": True, "recomputed_states": fast.affected, "swept_states": fast.swept}
+    else:
+        values = safety_values(
+            product,
+            mode.horizon,
+            robust=mode.confidence is not None,
+            init=_warm_init(product, warm),
+            region=region,
+        )
     mask = np.asarray(almost_sure_actions(product, region), dtype=bool)
     mask = mask.reshape(product.n_states, product.n_actions)
     Q = np.asarray(values.Q, dtype=np.float64).reshape(product.n_states, product.n_actions)
     V = np.asarray(values.V, dtype=np.float64)
-    return _Solved(V, Q, region, mask, int(values.iterations), bool(values.exact))
+    iterations, exact = int(values.iterations), bool(values.exact)
+    return _Solved(V, Q, region, mask, iterations, exact, info, reverse)
 
 
 def support_of(product: Any, mdp: MDP) -> Support:
@@ -422,8 +485,9 @@ def _assemble(
     )
     shield = Shield(data, None, doc_builder=document)
     shield.solver = SolverState(
-        mdp.states, parts.automaton, product.s_of, product.q_of, solved.V, solved.Q, solved.region
-    )
+        mdp.states, parts.automaton, product.s_of, product.q_of, solved.V, solved.Q,
+        solved.region, product, mode.horizon, mode.confidence is not None, solved.reverse,
+    )  # fmt: skip
     return shield
 
 
@@ -476,5 +540,6 @@ def _stats(
         "unknown_pairs": int((~product.known).sum()),
         "initial_value": float(solved.V[int(product.initial)]),
         "solver_iterations": solved.iterations,
+        "warm_start": solved.warm,
         "timings": {**timings, "total": round(sum(timings.values()), 6)},
     }

@@ -1,0 +1,214 @@
+"""Warm start for finite horizons: after some MDP rows changed, recompute only the product
+states whose horizon-H values can depend on them, and copy the previous values elsewhere.
+
+What ``safety_values(product, H, region=W)`` computes for a state p (point estimates) reads:
+the rows of p (Q_H), the values V_{H-1} of its successors, and so on down to V_0 = "alive" of
+the states H steps ahead; a state's update also depends on whether it is iterated at all
+(alive and not in W) and its final V on whether it is in W. So V_H(p) and Q_H(p, .) -- the
+very floats, not just the real numbers -- are those of the previous solve unless some state
+within H steps of p (p included) *changed*: it owns a product row whose data differ (MDP
+successors or probabilities, ``known``, or the automaton successor ``next_q``) or its
+membership of W differs. The affected set A is the backward closure of the changed states
+within H steps (over the reverse graph); A is recomputed by the same Jacobi sweeps restricted
+to N = the forward closure of A within H - 1 steps. V_0 is exact everywhere, and a state at
+distance d from A is exact in V_k whenever d + k <= H (its successors, at distance <= d + 1,
+are exact in V_{k-1}); that covers all A's final backup reads (successors of A, distance 1,
+in V_{H-1}); states of N farther out may hold stale values that nothing needed reads.
+Each row's backup is scipy's CSR mat-vec on a row slice of the same matrix (same products
+summed in the same order as the full solve), so the result is bitwise equal to a full solve;
+tests/test_solve_warm.py checks it on random models. The full solve may stop early at a
+fixpoint; later iterates would be the same floats, so the restricted sweeps need no such stop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ltlshield.mdp.csr import distinct, entries_of_rows
+from ltlshield.mdp.model import MDP
+from ltlshield.product import ProductMDP
+from ltlshield.solve.rows import gather, reverse_graph, transition_matrix
+from ltlshield.solve.values import SafetyValues, max_over_actions
+
+
+@dataclass(frozen=True)
+class WarmResult:
+    """The values (as ``safety_values`` would give them) and how many states were recomputed
+    (``affected``: A, whose V/Q were recomputed; ``swept``: N, the states the sweeps touched)."""
+
+    values: SafetyValues
+    affected: int
+    swept: int
+    reverse: tuple[np.ndarray, np.ndarray]  # reverse_graph(product), for the next warm start
+
+
+def changed_mdp_rows(old: MDP, new: MDP) -> np.ndarray | None:
+    """bool per MDP row: its data (known, successors, probabilities bit for bit) differ.
+
+    None if the two MDPs are not comparable row by row (states, actions or labels differ).
+    """
+    if old.states != new.states or old.actions != new.actions:
+        return None
+    if old.label_sets != new.label_sets or not np.array_equal(old.label_of, new.label_of):
+        return None
+    if np.array_equal(old.row_ptr, new.row_ptr):  # same row lengths: compare entry by entry
+        changed = old.known != new.known
+        differs = np.flatnonzero((old.succ != new.succ) | (_bits(old.prob) != _bits(new.prob)))
+        changed[np.searchsorted(old.row_ptr, differs, side="right") - 1] = True
+        return changed
+    length_old, length_new = np.diff(old.row_ptr), np.diff(new.row_ptr)
+    changed = (length_old != length_new) | (old.known != new.known)
+    same = np.flatnonzero(~changed)
+    pos_old, length = entries_of_rows(old.row_ptr, same)
+    pos_new, _ = entries_of_rows(new.row_ptr, same)
+    entry_differs = (old.succ[pos_old] != new.succ[pos_new]) | (
+        _bits(old.prob[pos_old]) != _bits(new.prob[pos_new])
+    )
+    owner = np.repeat(np.arange(same.size, dtype=np.int64), length)
+    changed[same[np.unique(owner[entry_differs])]] = True
+    return changed
+
+
+def _any_action(rows: np.ndarray, n_a: int) -> np.ndarray:
+    """bool per state: some of its n_a consecutive rows is True (strided, like
+    ``max_over_actions``: faster than ``.any(axis=1)``)."""
+    out = rows[0::n_a].copy()
+    for a in range(1, n_a):
+        out |= rows[a::n_a]
+    return out
+
+
+def _bits(x: np.ndarray) -> np.ndarray:
+    """float64 values as their bit patterns (so -0.0 != 0.0 and the comparison is exact)."""
+    return np.ascontiguousarray(x, dtype=np.float64).view(np.int64)
+
+
+def backward_closure(
+    reverse: tuple[np.ndarray, np.ndarray], n_actions: int, seeds: np.ndarray, steps: int
+) -> np.ndarray:
+    """bool[n]: states with a path of at most ``steps`` transitions to a seed (bool[n])."""
+    mark = seeds.copy()
+    frontier = np.flatnonzero(seeds)
+    for _ in range(steps):
+        if not frontier.size:
+            break
+        states = distinct(gather(reverse[0], reverse[1], frontier) // n_actions)
+        frontier = states[~mark[states]]
+        mark[frontier] = True
+    return mark
+
+
+def forward_closure(product: ProductMDP, start: np.ndarray, steps: int) -> np.ndarray:
+    """bool[n]: states reachable from ``start`` (bool[n]) in at most ``steps`` transitions."""
+    n_a = product.n_actions
+    mark = start.copy()
+    frontier = np.flatnonzero(start).astype(np.int64)
+    for _ in range(steps):
+        if not frontier.size:
+            break
+        rows = (frontier[:, None] * n_a + np.arange(n_a)).ravel()
+        pos, _ = entries_of_rows(product.row_ptr, rows)
+        states = distinct(product.succ[pos])
+        frontier = states[~mark[states]].astype(np.int64)
+        mark[frontier] = True
+    return mark
+
+
+def warm_safety_values(
+    product: ProductMDP,
+    horizon: int,
+    previous: ProductMDP,
+    previous_V: np.ndarray,
+    previous_Q: np.ndarray,
+    *,
+    region: np.ndarray | None = None,
+    previous_region: np.ndarray | None = None,
+    changed_rows: np.ndarray | None = None,
+    previous_reverse: tuple[np.ndarray, np.ndarray] | None = None,
+) -> WarmResult | None:
+    """``safety_values(product, horizon, region=region)`` from the previous solve, or None.
+
+    ``previous_V``/``previous_Q`` must be ``safety_values(previous, horizon,
+    region=previous_region)`` (point estimates; ``region`` and ``previous_region`` both given
+    or both None). ``changed_rows`` (MDP row indices) may name rows known to have changed; the
+    rows whose data differ are found anyway, so the hint can only widen the recomputed set.
+    ``previous_reverse`` is ``reverse_graph(previous)`` if the caller kept it (reused when
+    the product's graph is the same; ``WarmResult.reverse`` is the one to keep for the next
+    call). None (fall back to the full solve) if the horizon is < 1, the product states (the
+    (s, q) set) or the automaton differ, or the MDPs are not comparable.
+    """
+    if horizon < 1 or (region is None) != (previous_region is None):
+        return None
+    if previous.automaton is not product.automaton and previous.automaton != product.automaton:
+        return None
+    n, n_a = product.n_states, product.n_actions
+    if previous.n_states != n:
+        return None
+    same_order = np.array_equal(previous.s_of, product.s_of) and np.array_equal(
+        previous.q_of, product.q_of
+    )
+    to_old: np.ndarray | None = None  # new index -> old index (None: the same indices)
+    if not same_order:
+        if not np.array_equal(previous.sorted_keys, product.sorted_keys):
+            return None
+        to_old = np.empty(n, dtype=np.int64)
+        to_old[product.index_of(previous.s_of, previous.q_of)] = np.arange(n, dtype=np.int64)
+    mdp_changed = changed_mdp_rows(previous.mdp, product.mdp)
+    if mdp_changed is None:
+        return None
+    if changed_rows is not None:
+        mdp_changed[np.asarray(changed_rows, dtype=np.int64)] = True
+
+    def old(x: np.ndarray, per_row: bool = False) -> np.ndarray:
+        """A previous per-state (or per-row) array in the new product's order (a copy)."""
+        if to_old is None:
+            return np.array(x)
+        if not per_row:
+            return np.asarray(x)[to_old]
+        return np.asarray(x).reshape(-1, n_a)[to_old].reshape(np.shape(x))
+
+    mdp_rows = (product.s_of.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
+    row_changed = (
+        mdp_changed[mdp_rows]
+        | (old(previous.next_q, True) != product.next_q)
+        | (old(previous.known, True) != product.known)
+    )
+    seeds = _any_action(row_changed, n_a)
+    if region is not None and previous_region is not None:
+        seeds |= old(np.asarray(previous_region, dtype=bool)) != region
+    V = old(np.asarray(previous_V, dtype=np.float64))
+    Q = old(np.asarray(previous_Q, dtype=np.float64).reshape(n, n_a), True)
+    same_graph = (
+        to_old is None
+        and previous_reverse is not None
+        and np.array_equal(previous.row_ptr, product.row_ptr)
+        and np.array_equal(previous.succ, product.succ)
+    )
+    reverse = previous_reverse if same_graph and previous_reverse is not None else None
+    if reverse is None:
+        reverse = reverse_graph(product)
+    affected = backward_closure(reverse, n_a, seeds, horizon)
+    a_idx = np.flatnonzero(affected)
+    if not a_idx.size:
+        values = SafetyValues(V, Q, horizon, 0, True, 0.0, False, region)
+        return WarmResult(values, 0, 0, reverse)
+    alive = _any_action(product.enabled, n_a)
+    values_k = np.asarray(alive, dtype=np.float64)
+    swept = forward_closure(product, affected, horizon - 1)
+    todo = swept & alive if region is None else swept & alive & ~region
+    upd = np.flatnonzero(todo).astype(np.int64)
+    matrix = transition_matrix(product)
+    if horizon >= 2 and upd.size:
+        sub = matrix[(upd[:, None] * n_a + np.arange(n_a)).ravel()]
+        for _ in range(horizon - 1):
+            values_k[upd] = max_over_actions(np.asarray(sub.dot(values_k)), n_a)
+    rows_a = (a_idx.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
+    q_a = np.asarray(matrix[rows_a].dot(values_k)).reshape(-1, n_a)
+    Q[a_idx] = q_a
+    V[a_idx] = q_a.max(axis=1)
+    if region is not None:
+        V[a_idx[region[a_idx]]] = 1.0
+    result = SafetyValues(V, Q, horizon, horizon, True, 0.0, False, region)
+    return WarmResult(result, int(a_idx.size), int(np.count_nonzero(swept)), reverse)
