@@ -83,6 +83,8 @@ def families(quick: bool) -> Iterator[tuple[str, str]]:
         yield f"G-bounded k={k}", f"G(a -> G[0..{k}] b)"
     for k in ks:
         yield f"F-bounded k={k}", f"G(a -> F[1..{k}] b)"
+    for n in [10, 100] if quick else [100, 200, 400, 1000]:
+        yield f"X-chain n={n}", f"G X[{n}] a"
 
 
 def measure(text: str, repeat: int) -> tuple[float, int, int, int, int]:

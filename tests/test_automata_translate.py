@@ -7,6 +7,8 @@ must equal the oracle's verdict; every result must be minimal by an explicit-let
 
 from __future__ import annotations
 
+import hashlib
+import json
 import random
 
 import pytest
@@ -166,6 +168,49 @@ def test_bounded_families_stay_linear() -> None:
     aut = nnf_automaton(f)
     check_against_oracle(f, aut, random.Random(1), 200)
     assert minimality_problems(aut) == []
+
+
+def test_long_x_chains_are_linear() -> None:
+    """``G X[n] a`` has n + 1 states (and explores no more); cubic before the window filter."""
+    text = "G X[300] a"
+    aut = translate(text)
+    assert (aut.n_states, len(aut.edges)) == (301, 301)
+    assert all(e.dst == (e.src + 1 if e.src < 300 else 300) for e in aut.edges)
+    from ltlshield.automata.translate import _Progression
+    from ltlshield.logic.classify import require_safety
+
+    f = require_safety(parse_formula(text), source="t")
+    assert _Progression(f, ("a",)).explore().n_states == 301
+    small = parse_formula("G X[4] a")
+    check_against_oracle(small, translate(small), random.Random(2), 100)
+
+
+def _chain(op: str, n: int) -> str:
+    return f" {op} ".join(("X" * i + " q").strip() for i in range(n + 1))
+
+
+# (formula, states, edges, SHA-1 prefix of the JSON automaton: structure, guards and names),
+# all computed by the translation before the candidate filter of canonical.py; the filter
+# must change none of them (the benchmark's families and some mixed bounded formulas).
+FROZEN_AUTOMATA = [
+    (f"G(p -> ({_chain('|', 20)}))", 21, 41, "895839909621cb54"),
+    (f"G(p -> ({_chain('&', 20)}))", 21, 42, "4eeeb058345aa757"),
+    ("G p1 | G p2 | G p3 | G p4 | G p5 | G p6", 63, 665, "bb260e0907db238a"),
+    ("G(a -> G[0..50] b)", 51, 102, "b681850cb87f240d"),
+    ("G(a -> F[1..50] b)", 51, 151, "c45245ac5e4e1274"),
+    ("G X[40] a", 41, 41, "d92eea9f016ea32c"),
+    ("G(a -> (b W (c & X d))) & G(e -> X X !f) & (g R h)", 32, 360, "fa271cf9f25fff19"),
+    ("G(p -> X[3] q) & G X[6] (a | X b)", 47, 126, "f147783fef81044c"),
+    ("G (X[5] a | X[2] b) & G(c -> F[1..6] d) & G(e -> G[0..6] a)", 80, 584, "d2917919429397ee"),
+]
+
+
+@pytest.mark.parametrize(("text", "states", "edges", "digest"), FROZEN_AUTOMATA)
+def test_bounded_families_are_unchanged(text: str, states: int, edges: int, digest: str) -> None:
+    aut = translate(text)
+    assert (aut.n_states, len(aut.edges)) == (states, edges)
+    dump = json.dumps(aut.to_json_obj(), sort_keys=True).encode()
+    assert hashlib.sha1(dump).hexdigest()[:16] == digest
 
 
 def test_many_propositions_without_enumerating_letters() -> None:

@@ -42,7 +42,11 @@ def abbreviate(f: Formula, budget: int = NAME_BUDGET) -> Formula:
             done[node.id] = ast.rebuild(node, tuple(done[c.id] for c in node.children))
         else:
             stack.append((node, True))
-            stack.extend((c, False) for c in node.children)
+            for c in node.children:  # cut children at once: a wide node costs no stack work
+                if c.id in kept:
+                    stack.append((c, False))
+                else:
+                    done[c.id] = cut
     return done[f.id]
 
 

@@ -223,6 +223,79 @@ class Implication:
         return a.op == ast.R and imp(a.children[1], b)  # c R d ⊨ d
 
 
+INF = float("inf")
+Window = tuple[float, float]  # (low, high) X-depths; see depth_windows
+
+
+def depth_windows(roots: list[Formula]) -> list[Window]:
+    """The depth window ``(low(f), high(f))`` of each root: a necessary condition for ``imp``.
+
+    ``Implication.imp(a, b)`` can only answer True when ``low(a) <= low(b)`` and
+    ``high(a) >= high(b)`` (a's window contains b's), so pairs failing this never need asking.
+    Literals: (0, 0); ``true``: (inf, 0); ``false``: (0, inf); ``X c``: both + 1; ``&``: (min of
+    lows, max of highs); ``|``: (max of lows, min of highs); ``G c``: (low c, inf);
+    ``c W d``: (max of lows, min of highs) like ``c | d``; ``c R d``: the window of ``d``.
+
+    Soundness, by induction on the order in which ``imp`` derives True answers (every rule is
+    monotone: it answers True only from True sub-answers; memo hits replay earlier answers,
+    and the depth limit only answers False):
+
+    * ``a is b``: equal windows. ``b = true``: low inf, high 0. ``a = false``: low 0, high inf.
+    * chains of one body B (``_chain_rule``): an AND-chain of length n has the window
+      (min low(B), max high(B) + n), an OR-chain (max low(B) + n, min high(B)); the rule says
+      True exactly for AND n_a >= n_b and OR n_a <= n_b, which is containment.
+    * ``b = & bs``: a contains every child's window, hence (min, max) of them. ``a = | as``:
+      every child contains b's window, hence so does (max, min) of them. ``b = | bs`` via one
+      child c: b's window (max lows, min highs) lies inside c's. ``a = & as`` via one child c:
+      a's window (min lows, max highs) contains c's.
+    * ``X c ⊨ X d`` from ``c ⊨ d``: both shifted by one.
+    * ``G c`` (high inf; low(G c) = low c): ``G c ⊨ b`` from ``c ⊨ b``; ``G c ⊨ X b'`` from
+      ``G c ⊨ b'`` (low(b') < low(X b')); ``G c ⊨ G d`` from ``c ⊨ d``; ``G c ⊨ e W f`` from
+      ``c ⊨ e`` (low(e W f) >= low e); ``G c ⊨ e R f`` from ``c ⊨ f`` (low(e R f) = low f).
+    * W/W and R/R monotonicity: the windows are monotone in the compared children.
+    * ``a ⊨ e W f`` from ``a ⊨ f``: (max lows, min highs) lies inside f's window.
+    * ``a ⊨ e R f`` from ``a ⊨ e`` and ``a ⊨ f``: e R f has f's window.
+    * ``c W d ⊨ b`` from ``c ⊨ b`` and ``d ⊨ b``: like ``c | d``. ``c R d ⊨ b`` from ``d ⊨ b``.
+
+    Iterative and memoized over the shared DAG of all roots (linear in its size).
+    """
+    memo: dict[int, Window] = {}
+    for root in roots:
+        if root.id in memo:
+            continue
+        stack: list[tuple[Formula, bool]] = [(root, False)]
+        while stack:
+            node, expanded = stack.pop()
+            if node.id in memo:
+                continue
+            if not expanded and node.children:
+                stack.append((node, True))
+                stack.extend((c, False) for c in node.children if c.id not in memo)
+                continue
+            op = node.op
+            kids = [memo[c.id] for c in node.children]
+            if op in (ast.AP, ast.NOT):
+                w: Window = (0, 0)
+            elif op == ast.TRUE:
+                w = (INF, 0)
+            elif op == ast.FALSE:
+                w = (0, INF)
+            elif op == ast.X:
+                w = (kids[0][0] + 1, kids[0][1] + 1)
+            elif op == ast.AND:
+                w = (min(k[0] for k in kids), max(k[1] for k in kids))
+            elif op in (ast.OR, ast.W):
+                w = (max(k[0] for k in kids), min(k[1] for k in kids))
+            elif op == ast.G:
+                w = (kids[0][0], INF)
+            elif op == ast.R:
+                w = kids[1]
+            else:  # outside the fragment (never an obligation): no rule looks into such a
+                w = (0, INF)  # node, so the induction holds for any fixed window
+            memo[node.id] = w
+    return [memo[r.id] for r in roots]
+
+
 def with_deep_recursion(imp: Callable[[Formula, Formula], bool], a: Formula, b: Formula) -> bool:
     """Run an implication test with the recursion limit raised for chains up to _MAX_DEPTH.
 

@@ -183,11 +183,19 @@ class _Progression:
         bdd = self.bdd
         common: list[Formula] = []
         rest = rep
-        for v in sorted(bdd.support(rep), key=bdd.level_of_var):
-            u = bdd.var(v)
-            if rep & ~u == bdd.false:
-                common.append(self.folded(bdd.level_of_var(v) - self.m))
-                rest = bdd.let({v: True}, rest)
+        support = bdd.support(rep)
+        if support and rep == bdd.cube(dict.fromkeys(support, True)):
+            # A conjunction of obligations: the loop below would find every one of them common
+            # and leave ``true``; the same result without its 2 |support| BDD operations.
+            level_of = self.canon.level_of
+            common = [self.folded(lv - self.m) for lv in sorted(level_of[v] for v in support)]
+            rest = bdd.true
+        else:
+            for v in sorted(support, key=bdd.level_of_var):
+                u = bdd.var(v)
+                if rep & ~u == bdd.false:
+                    common.append(self.folded(bdd.level_of_var(v) - self.m))
+                    rest = bdd.let({v: True}, rest)
         terms = []
         if rest != bdd.true:
             for cube in isop.cubes(rest):
