@@ -50,22 +50,13 @@ def _proposition_masks(obligations: list[Formula]) -> list[int]:
     """Per obligation, the bitset of the propositions it mentions (one pass over the DAG)."""
     bit: dict[str, int] = {}
     memo: dict[int, int] = {}
-    for root in obligations:
-        stack: list[tuple[Formula, bool]] = [(root, False)]
-        while stack:
-            node, expanded = stack.pop()
-            if node.id in memo:
-                continue
-            if not expanded and node.children:
-                stack.append((node, True))
-                stack.extend((c, False) for c in node.children if c.id not in memo)
-                continue
-            mask = 0
-            if node.op == ast.AP and node.name is not None:
-                mask = 1 << bit.setdefault(node.name, len(bit))
-            for c in node.children:
-                mask |= memo[c.id]
-            memo[node.id] = mask
+    for node in ast.postorder(obligations):
+        mask = 0
+        if node.op == ast.AP and node.name is not None:
+            mask = 1 << bit.setdefault(node.name, len(bit))
+        for c in node.children:
+            mask |= memo[c.id]
+        memo[node.id] = mask
     return [memo[o.id] for o in obligations]
 
 

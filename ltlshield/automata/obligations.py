@@ -260,39 +260,28 @@ def depth_windows(roots: list[Formula]) -> list[Window]:
     Iterative and memoized over the shared DAG of all roots (linear in its size).
     """
     memo: dict[int, Window] = {}
-    for root in roots:
-        if root.id in memo:
-            continue
-        stack: list[tuple[Formula, bool]] = [(root, False)]
-        while stack:
-            node, expanded = stack.pop()
-            if node.id in memo:
-                continue
-            if not expanded and node.children:
-                stack.append((node, True))
-                stack.extend((c, False) for c in node.children if c.id not in memo)
-                continue
-            op = node.op
-            kids = [memo[c.id] for c in node.children]
-            if op in (ast.AP, ast.NOT):
-                w: Window = (0, 0)
-            elif op == ast.TRUE:
-                w = (INF, 0)
-            elif op == ast.FALSE:
-                w = (0, INF)
-            elif op == ast.X:
-                w = (kids[0][0] + 1, kids[0][1] + 1)
-            elif op == ast.AND:
-                w = (min(k[0] for k in kids), max(k[1] for k in kids))
-            elif op in (ast.OR, ast.W):
-                w = (max(k[0] for k in kids), min(k[1] for k in kids))
-            elif op == ast.G:
-                w = (kids[0][0], INF)
-            elif op == ast.R:
-                w = kids[1]
-            else:  # outside the fragment (never an obligation): no rule looks into such a
-                w = (0, INF)  # node, so the induction holds for any fixed window
-            memo[node.id] = w
+    for node in ast.postorder(roots):
+        op = node.op
+        kids = [memo[c.id] for c in node.children]
+        if op in (ast.AP, ast.NOT):
+            w: Window = (0, 0)
+        elif op == ast.TRUE:
+            w = (INF, 0)
+        elif op == ast.FALSE:
+            w = (0, INF)
+        elif op == ast.X:
+            w = (kids[0][0] + 1, kids[0][1] + 1)
+        elif op == ast.AND:
+            w = (min(k[0] for k in kids), max(k[1] for k in kids))
+        elif op in (ast.OR, ast.W):
+            w = (max(k[0] for k in kids), min(k[1] for k in kids))
+        elif op == ast.G:
+            w = (kids[0][0], INF)
+        elif op == ast.R:
+            w = kids[1]
+        else:  # outside the fragment (never an obligation): no rule looks into such a
+            w = (0, INF)  # node, so the induction holds for any fixed window
+        memo[node.id] = w
     return [memo[r.id] for r in roots]
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import gc
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from typing import Final
 
@@ -98,8 +98,21 @@ class Formula:
 
     def subformulas(self) -> Iterator[Formula]:
         """Every distinct node of the DAG once, children before parents (iterative)."""
-        seen: set[int] = set()
-        stack: list[tuple[Formula, bool]] = [(self, False)]
+        return postorder((self,))
+
+    def atomic_propositions(self) -> frozenset[str]:
+        return frozenset(n.name for n in self.subformulas() if n.op == AP and n.name is not None)
+
+
+def postorder(roots: Iterable[Formula]) -> Iterator[Formula]:
+    """Every distinct node reachable from ``roots`` once, children before parents.
+
+    Iterative (nesting may be 10^5 deep) and shared across the roots, so a fold over many
+    formulas that share subformulas visits each node once.
+    """
+    seen: set[int] = set()
+    for root in roots:
+        stack: list[tuple[Formula, bool]] = [(root, False)]
         while stack:
             node, expanded = stack.pop()
             if node.id in seen:
@@ -112,9 +125,6 @@ class Formula:
                 for child in reversed(node.children):
                     if child.id not in seen:
                         stack.append((child, False))
-
-    def atomic_propositions(self) -> frozenset[str]:
-        return frozenset(n.name for n in self.subformulas() if n.op == AP and n.name is not None)
 
 
 def _from_spot(text: str) -> Formula:
