@@ -9,25 +9,13 @@ from pathlib import Path
 import pytest
 
 from ltlshield.cli import main
-from ltlshield.envs.gridmap import load_map
 from ltlshield.experiments.config import SHIELDS, TrainConfig
 from ltlshield.experiments.summary import summarize
 from ltlshield.experiments.train import train
-from ltlshield.logic.parser import load_spec_or_formula
 
 SPECS = Path(__file__).resolve().parents[1] / "specs"
 FIG2 = SPECS / "gridworld-fig2.map"
 SHORT = 4000
-
-
-@pytest.fixture(scope="module")
-def spec():
-    return load_spec_or_formula(str(SPECS / "gridworld.ltl"))
-
-
-@pytest.fixture(scope="module")
-def fig2():
-    return load_map(FIG2)
 
 
 @pytest.fixture(scope="module")

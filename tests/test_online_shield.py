@@ -9,10 +9,8 @@ import numpy as np
 import pytest
 
 from ltlshield.envs.abstraction import map_mdp, nominal_prior, transitions
-from ltlshield.envs.gridmap import load_map
 from ltlshield.errors import ModelError
 from ltlshield.experiments.config import DEFAULT_DELTA, DEFAULT_HORIZON
-from ltlshield.logic.parser import load_spec_or_formula
 from ltlshield.online import OnlineShield
 from ltlshield.shield.runtime import Shield
 from ltlshield.shield.synthesis import synthesize
@@ -21,21 +19,6 @@ SPECS = Path(__file__).resolve().parents[1] / "specs"
 OPTS = {"mode": "max-risk", "delta": DEFAULT_DELTA, "horizon": DEFAULT_HORIZON}
 CYAN_STEPS = [("1,3", "down"), ("1,5", "up")]  # onto the cyan bomb (1,4)
 PURPLE_STEPS = [("6,3", "down"), ("6,5", "up")]  # onto the purple bomb (6,4)
-
-
-@pytest.fixture(scope="module")
-def spec():
-    return load_spec_or_formula(str(SPECS / "gridworld.ltl"))
-
-
-@pytest.fixture(scope="module")
-def fig2():
-    return load_map(SPECS / "gridworld-fig2.map")
-
-
-@pytest.fixture(scope="module")
-def free_cells(fig2):
-    return [f"{x},{y}" for y in range(9) for x in range(9) if (x, y) not in fig2.walls]
 
 
 def new_online(spec, fig2, free_cells, **kw) -> OnlineShield:

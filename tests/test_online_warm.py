@@ -6,30 +6,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pytest
 from test_online_shield import OPTS, feed_true_samples, new_online
 
-from ltlshield.envs.gridmap import load_map
-from ltlshield.logic.parser import load_spec_or_formula
 from ltlshield.online import OnlineShield
 from ltlshield.shield.synthesis import synthesize
 
 SPECS = Path(__file__).resolve().parents[1] / "specs"
-
-
-@pytest.fixture(scope="module")
-def spec():
-    return load_spec_or_formula(str(SPECS / "gridworld.ltl"))
-
-
-@pytest.fixture(scope="module")
-def fig2():
-    return load_map(SPECS / "gridworld-fig2.map")
-
-
-@pytest.fixture(scope="module")
-def free_cells(fig2):
-    return [f"{x},{y}" for y in range(9) for x in range(9) if (x, y) not in fig2.walls]
 
 
 def from_scratch(online: OnlineShield):
