@@ -5,23 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from design_grid import DESIGN_GRID
 
 from ltlshield.envs.gridmap import ORIGINAL_ORDER, REPORT_ORDER, load_map, parse_map, with_order
 from ltlshield.errors import FormatError, UserError
 
 SPECS = Path(__file__).resolve().parents[1] / "specs"
-
-DESIGN_GRID = """\
-S . . . . . . . P
-B B # # # # # # #
-B B . . * . . . .
-* . # # . . . . .
-. . . . . . . * .
-. . . * . # . # #
-. # # # . # . . .
-. # G # . . # Y .
-. . . . . . . Y .
-"""
 
 
 def test_the_design_map_is_exactly_the_one_in_design_md():

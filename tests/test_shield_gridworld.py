@@ -12,6 +12,7 @@ import functools
 from pathlib import Path
 
 import pytest
+from design_grid import DESIGN_GRID
 from test_shield_support import grid_monitor
 
 from ltlshield.automata.safety import SINK
@@ -19,23 +20,12 @@ from ltlshield.mdp.estimate import mdp_from_transitions
 from ltlshield.mdp.model import MDP
 from ltlshield.shield.synthesis import synthesize
 
-MAP = """\
-S . . . . . . . P
-B B # # # # # # #
-B B . . * . . . .
-* . # # . . . . .
-. . . . . . . * .
-. . . * . # . # #
-. # # # . # . . .
-. # G # . . # Y .
-. . . . . . . Y .
-"""
 MOVES = {"right": (1, 0), "down": (0, 1), "left": (-1, 0), "up": (0, -1), "stay": (0, 0)}
 SPECS = Path(__file__).resolve().parent.parent / "specs"
 
 
 def grid() -> tuple[MDP, set[tuple[int, int]], set[tuple[int, int]]]:
-    rows = [line.split() for line in MAP.splitlines()]
+    rows = [line.split() for line in DESIGN_GRID.splitlines()]
     walls = {(x, y) for y, r in enumerate(rows) for x, c in enumerate(r) if c == "#"}
     bombs = {(x, y) for y, r in enumerate(rows) for x, c in enumerate(r) if c == "*"}
     cells = [(x, y) for y in range(9) for x in range(9)]
