@@ -6,6 +6,8 @@ from typing import Any
 
 import click
 
+from ltlshield.errors import FormatError
+
 
 def describe(shield: Any, path: str) -> str:
     """The summary as text (computed from the table; synthesis stats added when present)."""
@@ -36,6 +38,9 @@ def describe(shield: Any, path: str) -> str:
         )
     timings = st.get("timings")
     if isinstance(timings, dict) and timings:
+        for k, v in timings.items():  # informational, but junk is a format error, not a crash
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise FormatError(f"{path}: $.stats.timings.{k}: expected a number of seconds")
         parts = ", ".join(f"{k} {float(v):.3f}" for k, v in timings.items() if k != "total")
         lines.append(f"  synthesis time: {float(timings.get('total', 0.0)):.3f} s ({parts})")
     return "\n".join(lines)

@@ -3,6 +3,11 @@
 ``read_shield_text`` parses JSON strictly (NaN/Infinity refused); ``check_shield_doc`` walks the
 document once and returns ``ShieldData``: the parts the runtime compiles into lookup tables.
 Every problem raises ``FormatError`` naming the source and the JSON path of the first problem.
+
+Declared sizes are never trusted: the automaton's ``states`` must be backed by the edges or
+names the file holds, and the tables the runtime compiles are bounded (``MAX_*`` below,
+docs/limits.md) before anything is allocated. Every value used as a name is checked to be a
+string before it is hashed, so junk types are format errors, not crashes.
 """
 
 from __future__ import annotations
@@ -21,6 +26,16 @@ from ltlshield.jsoncheck import SURROGATE_MESSAGE, describe_value_error, lone_su
 FORMAT = "ltlshield.shield/1"
 MODES = ("almost-sure", "max-risk", "threshold")
 VALUE_TOLERANCE = 1e-9  # values may exceed [0, 1] by rounding noise of the solver
+
+# Limits (docs/limits.md). A state the file declares but never mentions costs memory and means
+# nothing, so ``states`` may exceed the states named by edges/initial/names only by nothing.
+MAX_AUTOMATON_STATES = 10_000_000
+# The runtime precomputes the automaton successor for every (q, label set, action): this many
+# cells at most, checked before compiling (2*10^6 cells took 0.3 GB and 0.8 s to load with the
+# dict-based runtime of December 2026: 10^7 took 1.3 GB and 7 s).
+MAX_TRANSITION_CELLS = 2_000_000
+# Guard cubes leaving one automaton state (their pairwise disjointness is checked).
+MAX_CUBES_PER_STATE = 1 << 14
 
 # One table entry as the runtime needs it: allowed (ranked), values in action order, fallback.
 Entry = tuple[tuple[str, ...], Sequence[float], bool]
@@ -192,23 +207,85 @@ def _check_automaton(c: _Checker, value: Any) -> Any:
     obj = c.obj(value, "$.automaton")
     c.names(c.get(obj, "ap", "$.automaton"), "$.automaton.ap")
     n = c.integer(c.get(obj, "states", "$.automaton"), "$.automaton.states", 1)
-    c.integer(c.get(obj, "initial", "$.automaton"), "$.automaton.initial", 0, n - 1)
     edges = c.get(obj, "edges", "$.automaton")
     if not isinstance(edges, list):
         raise c.fail("$.automaton.edges", f"expected an array, got {_kind(edges)}")
+    names = obj.get("names")
+    if names is not None and not (
+        isinstance(names, list) and len(names) == n and all(isinstance(x, str) for x in names)
+    ):
+        raise c.fail("$.automaton.names", f"expected an array of {n} strings")
+    # Before allocating anything per state: every state is the initial one, or the source or
+    # target of an edge, or has a name (a state nothing mentions is dead and unreachable).
+    held = max(2 * len(edges) + 1, len(names) if names is not None else 0)
+    if n > MAX_AUTOMATON_STATES:
+        raise c.fail(
+            "$.automaton.states", f"{n} states, more than the limit {MAX_AUTOMATON_STATES}"
+        )
+    if n > held:
+        raise c.fail(
+            "$.automaton.states",
+            f"declares {n} states, but its {len(edges)} edges and the initial state can mention "
+            f"at most {held} (a state no edge or name mentions is not allowed)",
+        )
+    c.integer(c.get(obj, "initial", "$.automaton"), "$.automaton.initial", 0, n - 1)
     for i, edge in enumerate(edges):
         path = f"$.automaton.edges[{i}]"
         if not (isinstance(edge, list) and len(edge) == 3 and isinstance(edge[1], str)):
             raise c.fail(path, "expected [source state, guard string, target state]")
         c.integer(edge[0], f"{path}[0]", 0, n - 1)
         c.integer(edge[2], f"{path}[2]", 0, n - 1)
-    names = obj.get("names")
-    if names is not None and not (isinstance(names, list) and len(names) == n):
-        raise c.fail("$.automaton.names", f"expected an array of {n} strings")
     try:
-        return automaton_from_json_obj(obj)
+        automaton = automaton_from_json_obj(obj)
     except (UserError, ValueError, KeyError, TypeError) as err:
         raise c.fail("$.automaton.edges", f"bad guard or edge: {err}") from None
+    _check_deterministic(c, automaton)
+    return automaton
+
+
+def _check_deterministic(c: _Checker, automaton: Any) -> None:
+    """Refuse guards leaving one state that overlap and lead to different targets.
+
+    The runtime takes one successor per letter; overlapping guards would make it depend on the
+    order of the edges. Cubes are compared pairwise as bit masks with numpy (vectorized per
+    block of rows), so the cost is bounded by ``MAX_CUBES_PER_STATE`` squared.
+    """
+    import numpy as np
+
+    n_ap = len(automaton.ap)
+    words = max(1, (n_ap + 63) // 64)
+    by_src: dict[int, list[tuple[int, int, Any]]] = {}
+    for k, e in enumerate(automaton.edges):
+        for cube in e.guard:
+            by_src.setdefault(e.src, []).append((k, e.dst, cube))
+    for src, cubes in by_src.items():
+        if len({dst for _, dst, _ in cubes}) < 2:
+            continue
+        if len(cubes) > MAX_CUBES_PER_STATE:
+            raise c.fail(
+                "$.automaton.edges",
+                f"the guards leaving state {src} have {len(cubes)} cubes together, more than "
+                f"the limit {MAX_CUBES_PER_STATE}",
+            )
+        pos = np.zeros((len(cubes), words), dtype=np.uint64)
+        neg = np.zeros((len(cubes), words), dtype=np.uint64)
+        for row, (_, _, cube) in enumerate(cubes):
+            for i, pol in cube:
+                (pos if pol else neg)[row, i // 64] |= np.uint64(1 << (i % 64))
+        dst = np.array([d for _, d, _ in cubes])
+        block = max(1, (1 << 22) // (len(cubes) * words))
+        for i0 in range(0, len(cubes), block):
+            p, q = pos[i0 : i0 + block, None, :], neg[i0 : i0 + block, None, :]
+            conflict = ((p & neg[None]) | (q & pos[None])).any(axis=2)
+            clash = ~conflict & (dst[i0 : i0 + block, None] != dst[None, :])
+            hit = np.argwhere(clash)
+            if len(hit):
+                a, b = cubes[i0 + int(hit[0][0])][0], cubes[int(hit[0][1])][0]
+                raise c.fail(
+                    f"$.automaton.edges[{max(a, b)}]",
+                    f"its guard overlaps the guard of edge {min(a, b)} from the same state "
+                    "with a different target (the automaton must be deterministic)",
+                )
 
 
 _NUMBER_TYPES = frozenset({float, int})
@@ -230,6 +307,8 @@ def _row_ok(
     except KeyError:
         return None
     if not {list}.issuperset(map(type, allowed)) or not {dict}.issuperset(map(type, values)):
+        return None
+    if not {str}.issuperset(map(type, itertools.chain.from_iterable(allowed))):
         return None
     if not {len(actions)}.issuperset(map(len, values)):
         return None
@@ -288,6 +367,8 @@ def _check_entry(
             raise c.fail(path, "missing required key 'values'")
         raise c.fail(f"{path}.values", f"expected an object, got {_kind(values)}")
     for i, a in enumerate(allowed):
+        if not isinstance(a, str):
+            raise c.fail(f"{path}.allowed[{i}]", f"expected an action name, got {_kind(a)}")
         if a not in action_set:
             raise c.fail(f"{path}.allowed[{i}]", f"unknown action {a!r} (not in $.actions)")
     if len(set(allowed)) != len(allowed):
@@ -338,6 +419,14 @@ def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
         labels[s] = frozenset(c.names(props, f"$.labels[{s!r}]"))
     automaton = _check_automaton(c, doc["automaton"])
     n_q = int(automaton.n_states)
+    n_letters = len(set(labels.values()) | {frozenset()}) * len(actions)
+    cells = n_letters * (n_q + len(automaton.ap))
+    if cells > MAX_TRANSITION_CELLS:
+        raise c.fail(
+            "$.automaton",
+            f"{n_q} automaton states x {n_letters} (label set, action) letters need {cells} "
+            f"transition cells, more than the limit {MAX_TRANSITION_CELLS}",
+        )
     action_props: dict[str, frozenset[str]] = {a: frozenset((a,)) for a in actions}
     if "action_props" in doc:
         for a, props in c.obj(doc["action_props"], "$.action_props").items():
@@ -346,6 +435,8 @@ def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
             action_props[a] = frozenset(c.names(props, f"$.action_props[{a!r}]"))
     init = c.obj(doc["initial"], "$.initial")
     init_state = c.get(init, "state", "$.initial")
+    if not isinstance(init_state, str):
+        raise c.fail("$.initial.state", f"expected a state name, got {_kind(init_state)}")
     if init_state not in state_set:
         raise c.fail("$.initial.state", f"unknown state {init_state!r} (not in $.states)")
     init_q = c.integer(c.get(init, "q", "$.initial"), "$.initial.q", 0, n_q - 1)
