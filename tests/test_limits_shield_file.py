@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 from test_shield_support import bomb_monitor, random_mdp
 
+from ltlshield.automata.limits import MAX_AUTOMATON_STATES
 from ltlshield.cli import main
 from ltlshield.errors import FormatError
-from ltlshield.shield.fileformat import MAX_AUTOMATON_STATES, MAX_TRANSITION_CELLS
+from ltlshield.shield.fileformat import MAX_TRANSITION_CELLS
 from ltlshield.shield.runtime import Shield
 from ltlshield.shield.synthesis import synthesize
 

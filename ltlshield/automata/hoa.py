@@ -14,6 +14,7 @@ import re
 from collections.abc import Sequence
 
 from ltlshield.automata.guards import guard_or, merge_cubes, parse_guard
+from ltlshield.automata.limits import unbacked_states
 from ltlshield.automata.safety import SINK, Cube, Edge, Guard, SafetyAutomaton
 from ltlshield.errors import FormatError
 
@@ -191,6 +192,11 @@ def read_hoa(text: str, source: str = "<hoa>") -> SafetyAutomaton:
                     f"{source}: state {q} is used, but the header declares States: {n_declared}"
                 )
     n = max([n_declared or 0, *(q + 1 for q in used[len(starts) :])])
+    # Before allocating per state: the size must be backed by what the body mentions.
+    n_edges = sum(len(es) for es in out.values())
+    bad = unbacked_states(n, 2 * n_edges + len(out) + len(starts) + 1)
+    if bad is not None:
+        raise FormatError(f"{source}: States: {bad}")
     if len(starts) > 1:
         raise FormatError(f"{source}: {len(starts)} initial states: not deterministic")
     for q in starts:

@@ -10,6 +10,25 @@ from __future__ import annotations
 from ltlshield.errors import SpecError
 
 DEFAULT_MAX_STATES = 100_000
+# An automaton read from a file (HOA, shield.json) has at most this many states; its declared
+# size must also be backed by the states the file mentions (docs/limits.md).
+MAX_AUTOMATON_STATES = 10_000_000
+
+
+def unbacked_states(declared: int, mentioned: int) -> str | None:
+    """Why a file's declared state count is refused, or None when it is acceptable.
+
+    ``mentioned`` bounds the states the file can refer to (edges, names, initial state): a
+    declared state nothing mentions is dead and unreachable, and costs memory for nothing.
+    """
+    if declared > MAX_AUTOMATON_STATES:
+        return f"{declared} states, more than the limit {MAX_AUTOMATON_STATES}"
+    if declared > mentioned:
+        return (
+            f"declares {declared} states, but its edges and initial state can mention at most "
+            f"{mentioned} (a state that nothing mentions is not allowed)"
+        )
+    return None
 
 
 def too_many_states(limit: int) -> SpecError:

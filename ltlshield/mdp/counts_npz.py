@@ -1,7 +1,9 @@
 """The compact binary form of counts.json: a numpy ``.npz`` archive with the same content.
 
 Names are stored as unicode arrays and labels as CSR over a proposition table, so no pickle
-is ever needed (files are loaded with ``allow_pickle=False``). Validation is vectorized and
+is ever needed (object arrays are refused). Members are read with ``zipfile`` and numpy's
+``.npy`` header reader: every declared size is checked against the zip directory and the
+``MAX_NPZ_BYTES`` limit before anything is decompressed. Validation is vectorized and
 names the array (``$.count[17]``) of the first problem.
 """
 
@@ -56,6 +58,59 @@ def _first_bad(mask: np.ndarray) -> int:
     return int(np.flatnonzero(mask)[0])
 
 
+# Limits (docs/limits.md): checked from the zip directory and the .npy headers, before any
+# member is decompressed, so a zip bomb or a header declaring shape (10^11,) costs nothing.
+MAX_NPZ_BYTES = 1 << 29  # 512 MiB: the arrays of a counts archive, uncompressed, in total
+_DTYPE_KINDS = "biufU"  # booleans, integers, floats, unicode strings (never objects)
+
+
+def _read_member(z: zipfile.ZipFile, info: zipfile.ZipInfo, src: str) -> np.ndarray:
+    """One ``.npy`` member, its header checked against the member's size before reading."""
+    key = info.filename[:-4]
+    with z.open(info) as handle:
+        try:
+            version = np.lib.format.read_magic(handle)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(handle)
+            else:
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(handle)
+        except ValueError as err:
+            raise FormatError(f"{src}: $.{key}: not a numpy array ({err})") from None
+        if dtype.kind not in _DTYPE_KINDS or dtype.hasobject:
+            raise FormatError(f"{src}: $.{key}: unsupported array type {dtype.str!r}")
+        data_bytes = info.file_size - handle.tell()
+        need = int(np.prod(shape, dtype=object)) * dtype.itemsize
+        if need != data_bytes:
+            raise FormatError(
+                f"{src}: $.{key}: the header declares shape {shape} ({need} bytes), but the "
+                f"member holds {data_bytes} bytes"
+            )
+        raw = handle.read(data_bytes)
+    if dtype.itemsize == 0:  # e.g. an empty array of empty strings
+        return np.zeros(shape, dtype=dtype)
+    arr = np.frombuffer(raw, dtype=dtype)
+    return arr.reshape(shape, order="F" if fortran else "C")
+
+
+def _load_members(path: Path, src: str) -> dict[str, np.ndarray]:
+    """The arrays of an .npz archive, with sizes checked from the zip directory first."""
+    with zipfile.ZipFile(path) as z:
+        infos = z.infolist()
+        total = sum(info.file_size for info in infos)
+        if total > MAX_NPZ_BYTES:
+            raise FormatError(
+                f"{src}: the archive expands to {total} bytes, more than the limit "
+                f"{MAX_NPZ_BYTES} (counts files are bounded; see docs/limits.md)"
+            )
+        data: dict[str, np.ndarray] = {}
+        for info in infos:
+            if not info.filename.endswith(".npy") or info.is_dir():
+                raise FormatError(f"{src}: member {info.filename!r} is not a numpy array (.npy)")
+            if info.filename[:-4] in ARRAYS:
+                data[info.filename[:-4]] = _read_member(z, info, src)
+        return data
+
+
 def read_npz(path: Path) -> Counts:
     """Load and validate a ``.npz`` counts archive."""
     src = str(path)
@@ -64,11 +119,10 @@ def read_npz(path: Path) -> Counts:
             magic = handle.read(4)
         if magic != b"PK\x03\x04":  # np.load would try a .npy array or a pickle instead
             raise FormatError(f"{src}: not a .npz archive (a zip file of numpy arrays)")
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
+        data = _load_members(path, src)
     except FileNotFoundError:
         raise FormatError(f"{src}: no such file") from None
-    except (OSError, ValueError, zipfile.BadZipFile) as err:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError) as err:
         raise FormatError(f"{src}: not a readable .npz archive ({err})") from None
     for k in ARRAYS:
         if k not in data:

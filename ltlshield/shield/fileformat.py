@@ -20,6 +20,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from ltlshield.automata.limits import unbacked_states
 from ltlshield.errors import FormatError, UserError
 from ltlshield.jsoncheck import SURROGATE_MESSAGE, describe_value_error, lone_surrogate
 
@@ -27,9 +28,8 @@ FORMAT = "ltlshield.shield/1"
 MODES = ("almost-sure", "max-risk", "threshold")
 VALUE_TOLERANCE = 1e-9  # values may exceed [0, 1] by rounding noise of the solver
 
-# Limits (docs/limits.md). A state the file declares but never mentions costs memory and means
-# nothing, so ``states`` may exceed the states named by edges/initial/names only by nothing.
-MAX_AUTOMATON_STATES = 10_000_000
+# Limits (docs/limits.md); the automaton's declared ``states`` is checked by
+# ``automata.limits.unbacked_states`` (a limit, and backed by the file's edges/names).
 # The runtime precomputes the automaton successor for every (q, label set, action): this many
 # cells at most, checked before compiling (2*10^6 cells took 0.3 GB and 0.8 s to load with the
 # dict-based runtime of December 2026: 10^7 took 1.3 GB and 7 s).
@@ -218,16 +218,9 @@ def _check_automaton(c: _Checker, value: Any) -> Any:
     # Before allocating anything per state: every state is the initial one, or the source or
     # target of an edge, or has a name (a state nothing mentions is dead and unreachable).
     held = max(2 * len(edges) + 1, len(names) if names is not None else 0)
-    if n > MAX_AUTOMATON_STATES:
-        raise c.fail(
-            "$.automaton.states", f"{n} states, more than the limit {MAX_AUTOMATON_STATES}"
-        )
-    if n > held:
-        raise c.fail(
-            "$.automaton.states",
-            f"declares {n} states, but its {len(edges)} edges and the initial state can mention "
-            f"at most {held} (a state no edge or name mentions is not allowed)",
-        )
+    bad = unbacked_states(n, held)
+    if bad is not None:
+        raise c.fail("$.automaton.states", bad)
     c.integer(c.get(obj, "initial", "$.automaton"), "$.automaton.initial", 0, n - 1)
     for i, edge in enumerate(edges):
         path = f"$.automaton.edges[{i}]"
