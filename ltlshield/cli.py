@@ -24,7 +24,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "Parse a spec file or formula; print it normalized and classified.",
     ),
     "translate": ("translate", "command", "Translate a safety formula into a minimal monitor."),
-    "synth": ("synth", "command", "Synthesize a shield from a spec and an MDP (counts.json)."),
+    "synth": (
+        "synth",
+        "command",
+        "Synthesize a shield from a spec and an MDP (counts.json or a known model).",
+    ),
     "show": ("show", "command", "Summarize a shield.json file."),
     "dot": ("dot", "command", "Print a shield's automaton (or product) as Graphviz DOT."),
     "export-prism": ("export_prism", "command", "Write an MDP or product in Storm/PRISM format."),

@@ -1,4 +1,4 @@
-"""``ltlshield synth SPEC --mdp counts.json``: synthesize a shield and write shield.json.
+"""``ltlshield synth SPEC (--mdp counts.json | --model FILE)``: write a shield (shield.json).
 
 Imports stay lean (no matplotlib, gymnasium or networkx; rich only for a terminal's progress
 bar) so that the grid-world job, interpreter start included, takes well under a second.
@@ -65,14 +65,64 @@ def summary(shield: Any, output: str) -> str:
     return "\n".join(lines)
 
 
+def check_model_options(
+    mdp_path: str | None,
+    model_path: str | None,
+    constants: str | None,
+    confidence: float | None,
+    choice_names: str,
+) -> None:
+    """Exactly one of --mdp / --model; --const and --choice-names only with --model."""
+    if (mdp_path is None) == (model_path is None):
+        raise click.UsageError("give exactly one of --mdp counts.json and --model FILE")
+    if model_path is None and constants is not None:
+        raise click.UsageError("--const applies to a --model (PRISM constants)")
+    if model_path is None and choice_names != "labels":
+        raise click.UsageError("--choice-names applies to a --model")
+    if model_path is not None and confidence is not None:
+        raise click.UsageError(
+            "--confidence needs counts (--mdp); a known model (--model) is used as it is"
+        )
+
+
+def known_model(spec: str, model_path: str, constants: str | None, choice_names: str) -> Any:
+    """(Spec, MDP) for ``--model``: the spec's declared actions fix the MDP's action order."""
+    from ltlshield.logic.parser import load_spec_or_formula
+    from ltlshield.mdp.storm_models import load_model
+
+    the_spec = load_spec_or_formula(spec)
+    declared = tuple(getattr(the_spec, "action_props", ())) or None
+    mdp = load_model(model_path, constants=constants, actions=declared, choice_names=choice_names)
+    return the_spec, mdp
+
+
 @click.command(name="synth")
 @click.argument("spec")
 @click.option(
     "--mdp",
     "mdp_path",
-    required=True,
     type=click.Path(dir_okay=False),
     help="counts.json (or .npz) with the learned or nominal MDP.",
+)
+@click.option(
+    "--model",
+    "model_path",
+    type=click.Path(dir_okay=False),
+    help="A known model: PRISM (.prism/.nm/.pm), DRN (.drn) or explicit .tra (+ .lab); "
+    "needs stormpy.",
+)
+@click.option(
+    "--const",
+    "constants",
+    metavar="N=5,...",
+    help="Values of the PRISM model's undefined constants.",
+)
+@click.option(
+    "--choice-names",
+    type=click.Choice(["labels", "index"]),
+    default="labels",
+    show_default=True,
+    help="Actions of a --model: its choice labels, or c0, c1, ... per state (unlabelled models).",
 )
 @click.option(
     "--mode",
@@ -134,7 +184,10 @@ def summary(shield: Any, output: str) -> str:
 @click.option("-q", "--quiet", is_flag=True, help="No summary.")
 def command(
     spec: str,
-    mdp_path: str,
+    mdp_path: str | None,
+    model_path: str | None,
+    constants: str | None,
+    choice_names: str,
     mode: str | None,
     max_risk: float | None,
     threshold: float | None,
@@ -150,6 +203,7 @@ def command(
     """Synthesize a shield from SPEC (spec file or formula) and an MDP."""  # fmt: skip
     chosen = resolve_mode(mode, max_risk, threshold)
     h = parse_horizon(horizon)
+    check_model_options(mdp_path, model_path, constants, confidence, choice_names)
     from ltlshield.atomic import check_writable, write_text_atomic
 
     outputs = [p for p in (output, dot_path, product_dot_path) if p]
@@ -162,8 +216,12 @@ def command(
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
+        the_spec: Any = spec
+        the_mdp: Any = mdp_path
+        if model_path is not None:
+            the_spec, the_mdp = known_model(spec, model_path, constants, choice_names)
         shield = synthesize(
-            spec, mdp_path, mode=chosen, horizon=h, delta=max_risk, lam=threshold,
+            the_spec, the_mdp, mode=chosen, horizon=h, delta=max_risk, lam=threshold,
             confidence=confidence, progress=sys.stderr.isatty(), strict=strict,
         )  # fmt: skip
     for w in caught:

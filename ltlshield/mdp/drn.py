@@ -1,7 +1,9 @@
 """Storm's explicit DRN format for an MDP or a product (so users can check our numbers).
 
 The MDP: one DRN state per MDP state (in order), labelled ``init`` and its propositions; one
-choice per known action, named after the action. Unknown (s, a) rows are left out; a state
+choice per known action, named after the action; under each ``state`` line a ``//[name]``
+comment (where Storm writes a state's valuation) keeps the state's name for
+``mdp/storm_models.py``. Unknown (s, a) rows are left out; a state
 without any known action gets a self-loop choice named ``__unknown`` and the label
 ``unknown``. The product (``product_to_drn``): states 0..n-1 are the product states and n is
 an absorbing state labelled ``bad``; every action of every product state is a choice, and a
@@ -105,6 +107,7 @@ def mdp_to_drn(mdp: MDP) -> str:
         if none_known[s]:
             tags.append("unknown")
         out.append(f"state {s} {' '.join(tags)}".rstrip())
+        out.append(f"//[{' '.join(mdp.states[s].split())}]")  # the name, as Storm's valuations
         if none_known[s]:
             out += ["\taction __unknown", f"\t\t{s} : 1"]
             continue

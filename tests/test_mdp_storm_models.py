@@ -1,0 +1,208 @@
+"""Known models (``synth --model``): PRISM, DRN and explicit files read through stormpy."""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ltlshield.cli import main
+from ltlshield.errors import ModelError, UserError
+from ltlshield.mdp.storm_models import load_model, model_kind, parse_constants
+from ltlshield.shield.synthesis import synthesize
+
+ROOT = Path(__file__).resolve().parent.parent
+GRID_PRISM = ROOT / "specs" / "slippery-grid.prism"
+GRID_SPEC = ROOT / "specs" / "slippery-grid.ltl"
+
+TINY = """mdp
+const double p;
+module m
+  s : [0..2] init 0;
+  [go]   s = 0 -> p : (s' = 1) + 1 - p : (s' = 2);
+  [stay] s = 0 -> (s' = 0);
+  [go]   s > 0 -> (s' = s);
+endmodule
+label "hole" = s = 1;
+"""
+
+
+def test_constants_and_suffixes_need_no_storm() -> None:
+    assert parse_constants("N=5, p = 0.3") == {"N": "5", "p": "0.3"}
+    assert parse_constants(None) == {}
+    with pytest.raises(UserError, match="item 2 'x': expected NAME=VALUE"):
+        parse_constants("N=5,x")
+    with pytest.raises(UserError, match="given twice"):
+        parse_constants("N=5,N=6")
+    assert model_kind("a.prism") == "prism" and model_kind("a.nm") == "prism"
+    assert model_kind("a.drn") == "drn" and model_kind("a.tra") == "explicit"
+    with pytest.raises(UserError, match=r"unknown model format '\.json'"):
+        model_kind("counts.json")
+
+
+def test_without_stormpy_the_message_says_how_to_install(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setitem(sys.modules, "stormpy", None)  # import stormpy -> ImportError
+    path = tmp_path / "m.prism"
+    path.write_text(TINY)
+    with pytest.raises(ModelError, match=r"pip install 'ltlshield\[storm\]'"):
+        load_model(path)
+    out = tmp_path / "s.json"
+    assert main(["synth", "G !hole", "--model", str(path), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "ltlshield[storm]" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_cli_refuses_mixed_or_missing_model_options(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    counts = str(ROOT / "specs" / "gridworld.counts.json")
+    assert main(["synth", "G !wall"]) == 2
+    assert "exactly one of --mdp" in capsys.readouterr().err
+    assert main(["synth", "G !wall", "--mdp", counts, "--const", "N=3"]) == 2
+    assert "--const applies to a --model" in capsys.readouterr().err
+    assert main(["synth", "G !wall", "--model", "m.prism", "--confidence", "0.9"]) == 2
+    assert "a known model (--model) is used as it is" in capsys.readouterr().err
+
+
+stormpy = pytest.importorskip("stormpy")
+
+
+@pytest.mark.storm
+def test_prism_model_becomes_the_mdp(tmp_path: Path) -> None:
+    path = tmp_path / "tiny.prism"
+    path.write_text(TINY)
+    mdp = load_model(path, constants={"p": 0.25})
+    assert mdp.states == ("s=0", "s=1", "s=2") and mdp.actions == ("go", "stay")
+    assert mdp.states[mdp.initial] == "s=0"
+    assert mdp.label(1) == frozenset({"hole"}) and mdp.label(0) == frozenset()
+    r = mdp.row(0, 0)
+    succ = mdp.succ[mdp.row_ptr[r] : mdp.row_ptr[r + 1]].tolist()
+    prob = mdp.prob[mdp.row_ptr[r] : mdp.row_ptr[r + 1]].tolist()
+    assert dict(zip(succ, prob, strict=True)) == {1: 0.25, 2: 0.75}
+    # "stay" exists in s=0 only: the other rows are unavailable (the shield never allows them)
+    assert mdp.known.tolist() == [True, True, True, False, True, False]
+    # the spec's declared action order wins over the order of first appearance
+    assert load_model(path, constants="p=0.5", actions=["stay", "go"]).actions == ("stay", "go")
+
+
+@pytest.mark.storm
+@pytest.mark.parametrize(
+    ("text", "consts", "message"),
+    [
+        (TINY, None, r"undefined constant\(s\) p; give --const p=\.\.\."),
+        (TINY, "p=0.5,q=1", r"the model has no constant 'q' \(undefined constants: p\)"),
+        (TINY.replace("const double p;", "const double p = 0.5;"), "p=0.2", "already defined"),
+        (TINY.replace("(s' = 0);", "(s' = 0)"), "p=0.5", r"m\.prism:7:\d+: syntax error"),
+        (TINY.replace("[stay]", "[]"), "p=0.5", "has a choice without an action label"),
+        (TINY.replace("mdp", "ctmc"), "p=0.5", "CTMC"),
+        ("pomdp\n" + TINY[4:], "p=0.5", "POMDP model; ltlshield reads MDPs"),
+    ],
+)
+def test_bad_models_are_one_line_errors(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    text: str,
+    consts: str | None,
+    message: str,
+) -> None:
+    path = tmp_path / "m.prism"
+    path.write_text(text)
+    out = tmp_path / "s.json"
+    argv = ["synth", "G !hole", "--model", str(path), "-o", str(out)]
+    assert main([*argv, *(["--const", consts] if consts else [])]) == 2
+    captured = capsys.readouterr()
+    assert len(captured.err.strip().splitlines()) == 1, captured.err
+    assert captured.out == ""  # Storm's own log lines are captured, not printed
+    assert re.search(message, captured.err), captured.err
+    assert not out.exists()
+
+
+@pytest.mark.storm
+def test_dtmc_is_an_mdp_with_one_action_and_index_names(tmp_path: Path) -> None:
+    path = tmp_path / "d.pm"
+    path.write_text(TINY.replace("mdp", "dtmc").replace("[stay] s = 0 -> (s' = 0);\n", ""))
+    mdp = load_model(path, constants="p=0.5")
+    assert mdp.actions == ("step",) and mdp.known.all()
+    unlabelled = tmp_path / "u.nm"
+    unlabelled.write_text(TINY.replace("[go]", "[]").replace("[stay]", "[]"))
+    indexed = load_model(unlabelled, constants="p=0.5", choice_names="index")
+    assert indexed.actions == ("c0", "c1")
+
+
+@pytest.mark.storm
+def test_explicit_tra_lab_and_choice_labels(tmp_path: Path) -> None:
+    (tmp_path / "m.tra").write_text("mdp\n0 0 1 0.5\n0 0 2 0.5\n0 1 0 1\n1 0 1 1\n2 0 2 1\n")
+    (tmp_path / "m.lab").write_text("#DECLARATION\ninit hole\n#END\n0 init\n1 hole\n")
+    (tmp_path / "m.choicelab").write_text(
+        "#DECLARATION\ngo stay\n#END\n0 0 go\n0 1 stay\n1 0 go\n2 0 go\n"
+    )
+    mdp = load_model(tmp_path / "m.tra")
+    assert mdp.states == ("0", "1", "2") and mdp.actions == ("go", "stay")
+    assert mdp.label(1) == frozenset({"hole"})
+    doc = json.loads(synthesize("G !hole", mdp, mode="max-risk", delta=0.1, horizon=3).to_json())
+    assert doc["table"]["0"]["0"]["allowed"] == ["stay"]
+    assert doc["table"]["0"]["0"]["values"]["go"] == 0.5
+    (tmp_path / "m.choicelab").unlink()
+    with pytest.raises(ModelError, match="choice without an action label"):
+        load_model(tmp_path / "m.tra")
+
+
+def _shield_doc(path: Path) -> dict[str, object]:
+    doc = json.loads(path.read_text())
+    doc.pop("stats")  # timings differ
+    return doc
+
+
+@pytest.mark.storm
+@pytest.mark.parametrize("mode", [[], ["--max-risk", "0.1"], ["--threshold", "0.9"]])
+def test_export_prism_round_trips_to_the_same_shield(tmp_path: Path, mode: list[str]) -> None:
+    counts = {
+        "format": "ltlshield.counts/1",
+        "actions": ["go", "stay"],
+        "states": ["start", "on-bomb", "after", "lost"],
+        "initial": "start",
+        "labels": {"on-bomb": ["on-bomb"]},
+        "counts": {
+            "start": {"go": {"on-bomb": 7, "after": 3}, "stay": {"start": 3}},
+            "on-bomb": {"go": {"after": 6, "on-bomb": 4}, "stay": {"on-bomb": 2}},
+            "after": {"go": {"after": 1}, "stay": {"after": 1, "start": 2}},
+        },
+    }
+    src = tmp_path / "c.json"
+    src.write_text(json.dumps(counts))
+    assert main(["export-prism", str(src), "-o", str(tmp_path / "m.drn")]) == 0
+    spec = 'G !("on-bomb" & X "on-bomb")'
+    common = ["--horizon", "4", "-q", *mode]
+    assert main(["synth", spec, "--mdp", str(src), "-o", str(tmp_path / "a.json"), *common]) == 0
+    drn = str(tmp_path / "m.drn")
+    assert main(["synth", spec, "--model", drn, "-o", str(tmp_path / "b.json"), *common]) == 0
+    assert _shield_doc(tmp_path / "a.json") == _shield_doc(tmp_path / "b.json")
+
+
+@pytest.mark.storm
+def test_prism_and_storms_drn_export_give_the_same_shield(tmp_path: Path) -> None:
+    mdp = load_model(GRID_PRISM, constants="W=6,H=6")
+    program, _ = stormpy.instantiate_constants(
+        stormpy.parse_prism_program(str(GRID_PRISM)), "W=6,H=6"
+    )
+    model = stormpy.build_model(program, options=stormpy.BuilderOptions(build_full=True))
+    stormpy.io.export_to_drn(model, str(tmp_path / "g.drn"))
+    again = load_model(tmp_path / "g.drn")
+    assert again.states == mdp.states and again.actions == mdp.actions
+    np.testing.assert_array_equal(again.succ, mdp.succ)
+    np.testing.assert_allclose(again.prob, mdp.prob, rtol=0, atol=1e-15)
+    args = ["--max-risk", "0.05", "--horizon", "6", "-q"]
+    for name, path, extra in (
+        ("a", GRID_PRISM, ["--const", "W=6,H=6"]),
+        ("b", tmp_path / "g.drn", []),
+    ):
+        out = str(tmp_path / f"{name}.json")
+        assert main(["synth", str(GRID_SPEC), "--model", str(path), "-o", out, *args, *extra]) == 0
+    assert _shield_doc(tmp_path / "a.json") == _shield_doc(tmp_path / "b.json")
