@@ -206,3 +206,63 @@ def test_prism_and_storms_drn_export_give_the_same_shield(tmp_path: Path) -> Non
         out = str(tmp_path / f"{name}.json")
         assert main(["synth", str(GRID_SPEC), "--model", str(path), "-o", out, *args, *extra]) == 0
     assert _shield_doc(tmp_path / "a.json") == _shield_doc(tmp_path / "b.json")
+
+
+def _storm_value(model_path: str, constants: str | None, pctl: str) -> float:
+    program = stormpy.parse_prism_program(model_path)
+    if constants:
+        program, _ = stormpy.instantiate_constants(program, constants)
+    model = stormpy.build_model(program)
+    result = stormpy.model_checking(model, stormpy.parse_properties(pctl)[0])
+    return float(result.get_value_vector()[int(model.initial_states[0])])
+
+
+@pytest.mark.storm
+@pytest.mark.parametrize(
+    ("name", "constants", "spec", "horizon", "pctl", "expected"),
+    [
+        ("two_dice.nm", None, "G !seven", 10, '1 - Pmin=? [F<=10 "seven"]', 0.841796875),
+        ("coin2-2.nm", None, "F[0..40] finished", 40, 'Pmax=? [F<=40 "finished"]', 0.533203125),
+        (None, "W=8,H=8", "G !hole & F[0..20] goal", 20, 'Pmax=? [!"hole" U<=20 "goal"]', None),
+    ],
+)
+def test_shield_values_equal_storms_on_peer_models(
+    name: str | None,
+    constants: str | None,
+    spec: str,
+    horizon: int,
+    pctl: str,
+    expected: float | None,
+) -> None:
+    """The shield's value at the initial state is what Storm computes on the model it built
+    itself (benchmarks/bench_models.py runs the whole table); and every product state agrees
+    with Storm on our product."""
+    import stormpy.examples.files as files
+
+    from ltlshield.solve.storm import storm_environment, storm_values, to_storm
+
+    path = str(Path(files.testfile_dir) / "mdp" / name) if name else str(GRID_PRISM)
+    mdp = load_model(path, constants=constants, choice_names="index" if name else "labels")
+    shield = synthesize(spec, mdp, mode="max-risk", delta=0.05, horizon=horizon)
+    product, ours = shield.solver.product, shield.solver.V
+    complement = pctl.startswith("1 - ")
+    theirs = _storm_value(path, constants, pctl.removeprefix("1 - "))
+    value = 1.0 - theirs if complement else theirs
+    assert 0.0 < value < 1.0  # a model where the shield has something to decide
+    assert ours[int(product.initial)] == pytest.approx(value, abs=1e-9)
+    if expected is not None:
+        assert value == pytest.approx(expected, abs=1e-9)
+    storm = storm_values(to_storm(product), horizon, storm_environment(1e-12))
+    np.testing.assert_allclose(ours, storm, atol=1e-9, rtol=0)
+
+
+@pytest.mark.storm
+def test_matrix_read_from_umb_equals_the_row_iterator() -> None:
+    from ltlshield.mdp.storm_models import _coo_loop, _coo_umb
+
+    program, _ = stormpy.instantiate_constants(
+        stormpy.parse_prism_program(str(GRID_PRISM)), "W=7,H=5"
+    )
+    model = stormpy.build_model(program)
+    for fast, slow in zip(_coo_umb(model), _coo_loop(model), strict=True):
+        np.testing.assert_array_equal(fast, slow)

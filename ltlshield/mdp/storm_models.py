@@ -210,7 +210,47 @@ def _check_type(stormpy: Any, path: str, model: Any) -> bool:
 
 
 def _coo(model: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(choice row, column, value) of every matrix entry (one pass over the entries)."""
+    """(choice row, column, value) of every matrix entry, sorted by row: read from the UMB
+    archive Storm writes (binary arrays, no Python loop), else one Python pass per entry."""
+    try:
+        return _coo_umb(model)
+    except Exception:  # an older stormpy without UMB, or an archive we do not expect
+        return _coo_loop(model)
+
+
+def _coo_umb(model: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The matrix via Storm's UMB export: ``choice-to-branches`` (CSR pointer),
+    ``branch-to-target`` and ``branch-to-probability`` as little-endian arrays."""
+    import tarfile
+
+    import stormpy
+
+    options = stormpy.io.UmbExportOptions()
+    options.compression = stormpy.io.CompressionMode.NO_COMPRESSION
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = os.path.join(tmp, "model.umb")
+        with _captured_output():
+            stormpy.io.export_to_umb(model, archive, options=options)
+        with tarfile.open(archive) as tar:
+
+            def read(name: str, dtype: str) -> np.ndarray:
+                member = tar.extractfile(name)
+                if member is None:
+                    raise ValueError(name)
+                return np.frombuffer(member.read(), dtype=dtype)
+
+            ptr = read("choice-to-branches.bin", "<u8").astype(np.int64)
+            cols = read("branch-to-target.bin", "<u8").astype(np.int64)
+            vals = read("branch-to-probability.bin", "<f8").astype(np.float64)
+    n_rows = model.transition_matrix.nr_rows
+    if ptr.size != n_rows + 1 or cols.size != vals.size or int(ptr[-1]) != cols.size:
+        raise ValueError("unexpected UMB arrays")
+    rows = np.repeat(np.arange(n_rows, dtype=np.int64), np.diff(ptr))
+    return rows, cols, vals
+
+
+def _coo_loop(model: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The matrix entries by stormpy's row iterator (about 4 µs per entry)."""
     matrix = model.transition_matrix
     rows: list[int] = []
     cols: list[int] = []
@@ -265,6 +305,10 @@ def _state_names(model: Any, kind: str, from_drn: tuple[str, ...] | None) -> tup
     return tuple(str(s) for s in range(n))
 
 
+ALL_ACTIONS = -1  # a deadlock self-loop: the same row under every action
+NO_DATA = -2  # ltlshield's ``__unknown`` self-loop: no row at all
+
+
 def _choice_actions(
     model: Any,
     path: str,
@@ -272,39 +316,47 @@ def _choice_actions(
     choice_names: str,
     is_dtmc: bool,
     deadlock: np.ndarray,
-) -> list[str | None]:
-    """The action name of every choice (None: a deadlock self-loop, valid for every action)."""
-    n_choices = model.nr_choices
+) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
+    """(int64 action index per choice (or ALL_ACTIONS / NO_DATA), the action names in order
+    of first appearance, int64 state of every choice)."""
+    n = model.nr_states
+    ptr = np.arange(n + 1, dtype=np.int64) if is_dtmc else _choice_ptr(model)
+    state_of = np.repeat(np.arange(n, dtype=np.int64), np.diff(ptr))
     if is_dtmc:
-        return [DTMC_ACTION] * model.nr_states
-    ptr = _choice_ptr(model)
-    state_of = np.repeat(np.arange(model.nr_states), np.diff(ptr))
+        return np.zeros(n, dtype=np.int64), (DTMC_ACTION,), state_of
+    local = np.arange(state_of.size, dtype=np.int64) - ptr[state_of]
     if choice_names == "index":
-        return [f"c{c - int(ptr[s])}" for c, s in enumerate(state_of.tolist())]
-    labels: list[list[str]] = [[] for _ in range(n_choices)]
-    if model.has_choice_labeling():
-        cl = model.choice_labeling
-        for label in sorted(cl.get_labels()):
-            for c in cl.get_choices(label):
-                labels[int(c)].append(label)
-    out: list[str | None] = []
-    for c, labs in enumerate(labels):
-        s = int(state_of[c])
-        if len(labs) == 1 and labs[0] != "__unknown":
-            out.append(labs[0])
-        elif labs == ["__unknown"] or (not labs and deadlock[s] and ptr[s + 1] - ptr[s] == 1):
-            out.append(None if not labs else "__unknown")
-        elif not labs:
-            raise ModelError(
-                f"{path}: state {names[s]!r} has a choice without an action label"
-                f"{_origin(model, c)}; label every command, or use --choice-names index"
-            )
-        else:
-            raise ModelError(
-                f"{path}: a choice of state {names[s]!r} has several action labels "
-                f"({', '.join(labs)}); ltlshield needs one action per choice"
-            )
-    return out
+        return local, tuple(f"c{i}" for i in range(int(np.diff(ptr).max(initial=0)))), state_of
+    count = np.zeros(state_of.size, dtype=np.int64)
+    which = np.full(state_of.size, -1, dtype=np.int64)
+    labels = sorted(model.choice_labeling.get_labels()) if model.has_choice_labeling() else []
+    for j, label in enumerate(labels):
+        chosen = np.fromiter((int(c) for c in model.choice_labeling.get_choices(label)), np.int64)
+        count[chosen] += 1
+        which[chosen] = j
+    several = np.flatnonzero(count > 1)
+    if several.size:
+        c = int(several[0])
+        labs = sorted(model.choice_labeling.get_labels_of_choice(c))
+        raise ModelError(
+            f"{path}: a choice of state {names[int(state_of[c])]!r} has several action labels "
+            f"({', '.join(labs)}); ltlshield needs one action per choice"
+        )
+    alone = (np.diff(ptr) == 1)[state_of]
+    loops = (count == 0) & deadlock[state_of] & alone
+    bad = np.flatnonzero((count == 0) & ~loops)
+    if bad.size:
+        c = int(bad[0])
+        raise ModelError(
+            f"{path}: state {names[int(state_of[c])]!r} has a choice without an action label"
+            f"{_origin(model, c)}; label every command, or use --choice-names index"
+        )
+    seen, first = np.unique(which[which >= 0], return_index=True)
+    order = [int(j) for j in seen[np.argsort(first)] if labels[int(j)] != "__unknown"]
+    remap = np.full(len(labels) + 1, NO_DATA, dtype=np.int64)  # [-1]: unlabelled choices
+    remap[order] = np.arange(len(order))
+    act = np.where(loops, ALL_ACTIONS, remap[which])
+    return act, tuple(labels[j] for j in order), state_of
 
 
 def _choice_ptr(model: Any) -> np.ndarray:
@@ -320,18 +372,21 @@ def _origin(model: Any, choice: int) -> str:
     return f" {info}" if info else ""
 
 
-def _order(found: Sequence[str], actions: Sequence[str] | None, path: str) -> tuple[str, ...]:
-    """The action order: ``actions`` (the spec's declaration) when given, else first seen."""
-    seen = tuple(dict.fromkeys(found))
+def _order(
+    found: tuple[str, ...], actions: Sequence[str] | None, path: str
+) -> tuple[tuple[str, ...], np.ndarray]:
+    """The action order -- ``actions`` (the spec's declaration) when given, else ``found``
+    (first seen) -- and the position of each found action in it."""
     if actions is None:
-        return seen
-    extra = [a for a in seen if a not in actions]
+        return found, np.arange(len(found), dtype=np.int64)
+    extra = [a for a in found if a not in actions]
     if extra:
         raise ModelError(
             f"{path}: the model's action(s) {', '.join(extra)} are not declared in the spec "
             f"(declared: {', '.join(actions)})"
         )
-    return tuple(actions)
+    final = tuple(actions)
+    return final, np.array([final.index(a) for a in found], dtype=np.int64)
 
 
 def _labels(
@@ -340,19 +395,23 @@ def _labels(
     """(label sets, label_of, initial states) from Storm's state labelling. ``renames`` maps
     DRN labels back to propositions; the ``unknown`` label of a state with no data (ltlshield's
     ``__unknown`` self-loop, ``no_data``) is dropped, since that state is unknown again."""
-    props: list[set[str]] = [set() for _ in range(n)]
+    names = sorted(model.labeling.get_labels())
+    props = [renames.get(label, label) for label in names if label != "init"]
+    has = np.zeros((n, len(props)), dtype=bool)
     initial: list[int] = []
-    for label in sorted(model.labeling.get_labels()):
-        states = [int(s) for s in model.labeling.get_states(label)]
+    j = 0
+    for label in names:
+        states = np.fromiter((int(s) for s in model.labeling.get_states(label)), np.int64)
         if label == "init":
-            initial = states
+            initial = states.tolist()
             continue
-        for s in states:
-            if not (label == "unknown" and no_data[s]):
-                props[s].add(renames.get(label, label))
-    sets: dict[frozenset[str], int] = {frozenset(): 0}
-    label_of = np.array([sets.setdefault(frozenset(p), len(sets)) for p in props], np.int32)
-    return tuple(sets), label_of, initial
+        if label == "unknown":
+            states = states[~no_data[states]]
+        has[states, j] = True
+        j += 1
+    rows, label_of = np.unique(has, axis=0, return_inverse=True)
+    sets = tuple(frozenset(p for p, on in zip(props, row, strict=True) if on) for row in rows)
+    return sets, label_of.reshape(-1).astype(np.int32), initial
 
 
 def storm_to_mdp(
@@ -372,49 +431,40 @@ def storm_to_mdp(
     deadlock = np.zeros(n, dtype=bool)
     if model.labeling.contains_label("deadlock"):
         deadlock[[int(s) for s in model.labeling.get_states("deadlock")]] = True
-    per_choice = _choice_actions(model, path, names, choice_names, is_dtmc, deadlock)
-    ptr = np.arange(n + 1, dtype=np.int64) if is_dtmc else _choice_ptr(model)
-    state_of = np.repeat(np.arange(n, dtype=np.int64), np.diff(ptr))
-    no_data = np.ones(n, dtype=bool)
-    no_data[state_of[[a != "__unknown" for a in per_choice]]] = False
+    act, found, state_of = _choice_actions(model, path, names, choice_names, is_dtmc, deadlock)
+    acts, position = _order(found, actions, path)
+    act = np.where(act >= 0, position[np.maximum(act, 0)] if position.size else act, act)
+    no_data = np.bincount(state_of[act != NO_DATA], minlength=n) == 0
     label_sets, label_of, initial = _labels(model, n, renames, no_data)
     if len(initial) != 1:
         raise ModelError(
             f"{path}: the model has {len(initial)} initial states; ltlshield needs exactly one"
         )
-    acts = _order([a for a in per_choice if a is not None and a != "__unknown"], actions, path)
     if not acts:
-        acts = (DTMC_ACTION,) if actions is None else tuple(actions)
-    index = {a: i for i, a in enumerate(acts)}
+        acts = (DTMC_ACTION,)
     n_a = len(acts)
     # MDP row(s) of each choice: one for a labelled choice, all n_a for a deadlock self-loop.
-    choice_rows: list[list[int]] = []
-    for c, a in enumerate(per_choice):
-        s = int(state_of[c])
-        if a is None:
-            choice_rows.append([s * n_a + k for k in range(n_a)])
-        elif a == "__unknown":
-            choice_rows.append([])
-        else:
-            choice_rows.append([s * n_a + index[a]])
-    flat = [r for rows in choice_rows for r in rows]
-    if len(set(flat)) != len(flat):
-        _duplicate(choice_rows, names, acts, n_a, path)
+    per = np.where(act >= 0, 1, np.where(act == ALL_ACTIONS, n_a, 0))
+    take = np.repeat(np.arange(act.size, dtype=np.int64), per)
+    k = np.arange(take.size, dtype=np.int64) - np.repeat(np.cumsum(per) - per, per)
+    target = state_of[take] * n_a + np.where(act[take] >= 0, act[take], k)
+    distinct_rows, first_at = np.unique(target, return_index=True)
+    if distinct_rows.size != target.size:
+        dup = np.setdiff1d(np.arange(target.size), first_at)[0]
+        s, a = divmod(int(target[dup]), n_a)
+        raise ModelError(
+            f"{path}: state {names[s]!r} has several choices labelled {acts[a]!r}; "
+            "ltlshield needs one choice per action (or use --choice-names index)"
+        )
     rows, cols, vals = _coo(model)
-    counts = np.array([len(r) for r in choice_rows], dtype=np.int64)
-    take = np.repeat(np.arange(len(per_choice)), counts)
-    target = np.asarray(flat, dtype=np.int64)
-    # entries of choice c go to each of its target rows
-    starts = np.searchsorted(rows, np.arange(len(per_choice) + 1))
+    starts = np.searchsorted(rows, np.arange(act.size + 1))
     lengths = np.diff(starts)[take]
-    src = np.repeat(starts[take] - (np.cumsum(lengths) - lengths), lengths) + np.arange(
-        int(lengths.sum())
-    )
+    offsets = np.cumsum(lengths) - lengths
+    src = np.repeat(starts[take] - offsets, lengths) + np.arange(int(lengths.sum()))
     row = np.repeat(target, lengths)
     order = np.lexsort((cols[src], row))
     row, src = row[order], src[order]
-    n_rows = n * n_a
-    known = np.zeros(n_rows, dtype=bool)
+    known = np.zeros(n * n_a, dtype=bool)
     known[target] = True
     return MDP(
         states=names,
@@ -422,26 +472,11 @@ def storm_to_mdp(
         initial=initial[0],
         label_sets=label_sets,
         label_of=label_of,
-        row_ptr=row_pointer(row, n_rows),
+        row_ptr=row_pointer(row, n * n_a),
         succ=cols[src].astype(np.int32),
         prob=vals[src],
         known=known,
     )
-
-
-def _duplicate(
-    choice_rows: list[list[int]], names: tuple[str, ...], acts: tuple[str, ...], n_a: int, path: str
-) -> None:
-    seen: set[int] = set()
-    for rows in choice_rows:
-        for r in rows:
-            if r in seen:
-                s, a = divmod(r, n_a)
-                raise ModelError(
-                    f"{path}: state {names[s]!r} has several choices labelled {acts[a]!r}; "
-                    "ltlshield needs one choice per action (or use --choice-names index)"
-                )
-            seen.add(r)
 
 
 def load_model(
