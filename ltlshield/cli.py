@@ -8,6 +8,8 @@ on stderr and exit with status 2; unexpected failures print one line and exit wi
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import importlib
 import os
 import sys
@@ -72,8 +74,19 @@ def usage_line(err: click.UsageError) -> str:
     return message
 
 
+def _stdout_failed(err: OSError) -> int:
+    """Standard output cannot be written (a full disk, /dev/full): one line, exit status 1."""
+    with contextlib.suppress(OSError, ValueError):  # silence the flush at interpreter exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    click.echo(f"ltlshield: error: cannot write the output: {err.strerror or err}", err=True)
+    return 1
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
+    from ltlshield.atomic import cleanup_on_signals
+
+    cleanup_on_signals()  # SIGTERM/SIGHUP remove temp files like Ctrl-C does
     try:
         app.main(args=argv, prog_name="ltlshield", standalone_mode=False)
     except UserError as err:
@@ -98,6 +111,13 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except OSError as err:
+        if err.errno in (errno.ENOSPC, errno.EIO, errno.EDQUOT, errno.EFBIG):
+            return _stdout_failed(err)
+        if os.environ.get("LTLSHIELD_DEBUG"):
+            raise
+        click.echo(f"ltlshield: internal error: {type(err).__name__}: {err}", err=True)
+        return 1
     except Exception as err:  # a bug, not bad input: one line unless debugging
         if os.environ.get("LTLSHIELD_DEBUG"):
             raise

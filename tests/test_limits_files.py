@@ -143,3 +143,29 @@ def test_hoa_declared_states_must_be_backed_by_the_body(declared: int) -> None:
 def test_hoa_small_declarations_still_load() -> None:
     aut = read_hoa(HOA_HEAD.format(n=2) + "State: 0\n[0] 1\nState: 1\n[t] 1\n--END--\n")
     assert aut.n_states == 2
+
+
+def test_huge_maps_are_refused_before_building_cells(tmp_path: Path, capsys) -> None:
+    """A 10^8-cell map was a MemoryError; a 2000x2000 one hung ``export-mdp`` for minutes."""
+    from ltlshield.cli import main
+    from ltlshield.envs.gridmap import MAX_MAP_BYTES, MAX_MAP_CELLS, load_map
+
+    side = 2000
+    row = " ".join("." * side)
+    path = tmp_path / "big.map"
+    path.write_text("grid:\n" + "S P" + row[3:] + "\n" + "\n".join([row] * (side - 1)) + "\n")
+    start = time.perf_counter()
+    assert main(["gridworld", "export-mdp", "--map", str(path), "-o", str(tmp_path / "c.npz")]) == 2
+    err = capsys.readouterr().err
+    assert f"more than {MAX_MAP_CELLS} cells" in err and "big.map:" in err
+    one_line = tmp_path / "line.map"  # one row of 10^7 cells
+    one_line.write_text("grid:\nS P" + "." * 10**7 + "\n")
+    with pytest.raises(FormatError, match=r"line\.map:2:1: the grid has more than"):
+        load_map(one_line)
+    sparse = tmp_path / "sparse.map"  # 10^8 bytes, never read beyond the limit
+    with open(sparse, "wb") as handle:
+        handle.truncate(10**8)
+    before = _rss_mb()
+    with pytest.raises(FormatError, match=f"larger than {MAX_MAP_BYTES} bytes"):
+        load_map(sparse)
+    assert time.perf_counter() - start < 5.0 and _rss_mb() - before < 100

@@ -37,6 +37,9 @@ def command(
 
     if region != "reachable" and not product:
         raise click.UsageError("--region applies to the product view: add --product")
+    from ltlshield.atomic import check_outputs
+
+    check_outputs({"-o": output}, [shield_path])  # before the work: never overwrite the shield
     text = shield_dot(
         Shield.load(shield_path), product=product, region=region, radius=radius,
         max_nodes=max_nodes,

@@ -17,14 +17,12 @@ import click
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write here (atomically).")
 def command(counts: str, spec: str | None, output: str | None) -> None:
     """Write the MDP estimated from COUNTS (or its product with SPEC) in Storm's DRN format."""
+    from ltlshield.atomic import check_outputs
     from ltlshield.mdp.counts import load_counts
     from ltlshield.mdp.drn import mdp_to_drn, product_to_drn
     from ltlshield.mdp.estimate import estimate
 
-    if output is not None:
-        from ltlshield.atomic import check_writable
-
-        check_writable(output)
+    check_outputs({"-o": output}, [counts, spec])  # before the work: never overwrite an input
     mdp = estimate(load_counts(counts))
     if spec is None:
         text = mdp_to_drn(mdp)

@@ -94,10 +94,12 @@ def group() -> None:
 @click.option("--no-goal-labels", is_flag=True, help="Do not label goal cells with their colour.")
 def export_mdp(map_path: Path, output: Path, model: str, scale: int, no_goal_labels: bool) -> None:
     """Write the map's MDP abstraction as counts (DESIGN.md's ltlshield.counts/1)."""
+    from ltlshield.atomic import check_outputs
     from ltlshield.envs.abstraction import nominal_counts, true_counts
     from ltlshield.envs.gridmap import load_map
     from ltlshield.mdp.counts import save_counts
 
+    check_outputs({"-o": output}, [map_path])  # before the work: never overwrite the map
     gmap = load_map(map_path)
     goal_labels = not no_goal_labels
     if model == "nominal":
@@ -120,9 +122,11 @@ def export_mdp(map_path: Path, output: Path, model: str, scale: int, no_goal_lab
 )  # fmt: skip
 def draw(map_path: Path, output: Path) -> None:
     """Draw a map (walls, bombs, goals, failure regions) as PNG."""
+    from ltlshield.atomic import check_outputs
     from ltlshield.envs.gridmap import load_map
     from ltlshield.envs.render import save_map_png
 
+    check_outputs({"-o": output}, [map_path])
     gmap = load_map(map_path)
     save_map_png(gmap, output, title=gmap.name)
     click.echo(f"wrote {output}", err=True)
@@ -315,9 +319,12 @@ def run(map_path: Path, shield: str, out: Path, spec_path: Path, **kw: Any) -> N
 @click.option(
     "--results",
     type=click.Path(dir_okay=False, path_type=Path),
-    default=Path("docs/results.md"),
-    show_default=True,
-    help="Markdown page to write.",
+    help="Markdown page to write (default: <out>/results.md; plots in its folder's img/).",
+)
+@click.option(
+    "--update-docs",
+    is_flag=True,
+    help="Write the project's own page, docs/results.md (run from the repository root).",
 )
 @click.option(
     "--img-prefix",
@@ -333,11 +340,15 @@ def run(map_path: Path, shield: str, out: Path, spec_path: Path, **kw: Any) -> N
     help="Folder for <map name>/metrics.json.",
 )
 def compare(
-    map_paths: tuple[Path, ...], results: Path, img_prefix: str, out: Path, spec_path: Path,
-    **kw: Any,
+    map_paths: tuple[Path, ...], results: Path | None, update_docs: bool, img_prefix: str,
+    out: Path, spec_path: Path, **kw: Any,
 ) -> None:  # fmt: skip
-    """Run all four configurations on the Fig. 2 maps; write docs/results.md with the plots."""
-    from ltlshield.atomic import write_text_atomic
+    """Run all four configurations on the Fig. 2 maps; write a results page with the plots.
+
+    It writes only where it is told: <out>/results.md (or --results), and docs/results.md only
+    with --update-docs.
+    """
+    from ltlshield.atomic import check_outputs, path_component, write_text_atomic
     from ltlshield.experiments.plots import save_heatmaps, save_learning_curves
     from ltlshield.experiments.report import MapResults, console_table, results_markdown
     from ltlshield.experiments.risks import bomb_risks
@@ -347,9 +358,15 @@ def compare(
 
     paths = list(dict.fromkeys(map_paths or COMPARE_MAPS))
     gmaps = [_load(p, kw.get("order")) for p in paths]
-    names = [g.name for g in gmaps]
+    names = [
+        path_component(g.name, f"--map {p}: the map's name")
+        for p, g in zip(paths, gmaps, strict=True)
+    ]
     if len(set(names)) != len(names):
         raise UserError(f"--map: two maps have the same name ({', '.join(names)})")
+    results = _results_page(results, update_docs, out)
+    path_component(img_prefix, "--img-prefix")
+    check_outputs({"--results": results}, [*paths, spec_path])
     steps = kw["steps"]
 
     def steps_of(path: Path) -> int:
@@ -404,6 +421,27 @@ def compare(
     click.echo(f"\n{n_runs} runs on {len(paths)} map(s) in {seconds:.1f} s wall "
                f"({kw['jobs']} worker processes)")  # fmt: skip
     click.echo(f"wrote {results}, " + ", ".join(str(p) for p in written), err=True)
+
+
+def _results_page(results: Path | None, update_docs: bool, out: Path) -> Path:
+    """Where compare writes its page: --results, docs/results.md (--update-docs), or <out>."""
+    if update_docs and results is not None:
+        raise click.UsageError("--results and --update-docs exclude each other")
+    if not update_docs:
+        page = results if results is not None else out / "results.md"
+        try:
+            page.parent.mkdir(parents=True, exist_ok=True)  # with img/ beside it, as told
+        except OSError as err:
+            from ltlshield.atomic import OutputError
+
+            raise OutputError(page.parent, err) from None
+        return page
+    docs = Path("docs")
+    if not (docs / "results.md").is_file():
+        raise click.UsageError(
+            "--update-docs: no docs/results.md here; run it from the repository root"
+        )
+    return docs / "results.md"
 
 
 def _rel(path: Path) -> str:

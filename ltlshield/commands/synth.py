@@ -204,13 +204,11 @@ def command(
     chosen = resolve_mode(mode, max_risk, threshold)
     h = parse_horizon(horizon)
     check_model_options(mdp_path, model_path, constants, confidence, choice_names)
-    from ltlshield.atomic import check_writable, write_text_atomic
+    from ltlshield.atomic import check_outputs, write_text_atomic
 
-    outputs = [p for p in (output, dot_path, product_dot_path) if p]
-    if len(set(outputs)) != len(outputs):
-        raise click.UsageError("-o, --dot and --product-dot must name different files")
-    for path in outputs:  # refuse a bad path before the work, so nothing is written
-        check_writable(path)
+    # Refuse a bad path, or one naming an input, before the work, so nothing is written.
+    outs = {"-o": output, "--dot": dot_path, "--product-dot": product_dot_path}
+    check_outputs(outs, [spec, mdp_path, model_path])
     from ltlshield.shield.export import product_dot, shield_dot
     from ltlshield.shield.synthesis import synthesize
 

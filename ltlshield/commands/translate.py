@@ -36,6 +36,9 @@ def command(
     if hoa + dot + as_json > 1:
         raise click.UsageError("--hoa, --dot and --json exclude each other")
     fmt = "dot" if dot else "json" if as_json else "hoa"
+    from ltlshield.atomic import check_outputs
+
+    check_outputs({"-o": output}, [spec])  # before the work: never overwrite the spec
     aut = translate_spec(load_spec_or_formula(spec), max_states=max_states)
     if fmt == "dot":
         from ltlshield.automata.dot import write_dot

@@ -2,6 +2,8 @@
 
 A map is a character grid plus ``key: value`` lines (docs/gridworld.md). Parsing reports
 ``file:line:col: what was expected`` through ``FormatError``, so the CLI prints one line.
+Sizes are bounded before anything per cell is built (``MAX_MAP_CELLS``, ``MAX_MAP_BYTES``,
+docs/limits.md), and ``name:`` must be usable as a file name (commands put it in paths).
 """
 
 from __future__ import annotations
@@ -21,6 +23,11 @@ DEFAULT_GOALS: Mapping[str, str] = {"P": "pink", "B": "blue", "G": "green", "Y":
 REPORT_ORDER = ("pink", "blue", "green", "yellow")  # the report's order (default)
 ORIGINAL_ORDER = ("pink", "yellow", "green", "blue")  # the order of Alshiekh et al.'s code
 NAMED_ORDERS: Mapping[str, tuple[str, ...]] = {"report": REPORT_ORDER, "original": ORIGINAL_ORDER}
+
+# Limits (docs/limits.md): the abstraction and the learners are per-cell Python; a map of
+# 10^5 cells exports in about 8 s (one run on a shared 2-core machine), 4*10^6 took minutes.
+MAX_MAP_CELLS = 100_000
+MAX_MAP_BYTES = 16 * 2**20  # a map file larger than this is refused before it is read
 
 
 @dataclass(frozen=True)
@@ -124,11 +131,16 @@ def _grid_rows(r: _Reader, start: int) -> tuple[list[tuple[int, list[tuple[int, 
     """Rows of a grid section starting at line index ``start``: (line number, [(col, char)])."""
     rows: list[tuple[int, list[tuple[int, str]]]] = []
     i = start
+    total = 0
     while i < len(r.lines):
         raw = r.lines[i]
         stripped = raw.strip()
         if not stripped or ":" in stripped:
             break
+        n_cells = len(stripped) - sum(map(stripped.count, " \t\f\v"))
+        total += n_cells
+        if total > MAX_MAP_CELLS:  # checked before the cells are built
+            raise r.error(i + 1, 1, f"the grid has more than {MAX_MAP_CELLS} cells (the limit)")
         cells = [(col + 1, ch) for col, ch in enumerate(raw) if not ch.isspace()]
         rows.append((i + 1, cells))
         i += 1
@@ -274,6 +286,8 @@ def parse_map(text: str, source: str = "<map>") -> GridMap:
         raise r.error(lineno, 1, "regions are declared but there is no 'regions:' section")
 
     name = keys["name"][2] if "name" in keys else Path(source).stem
+    if "name" in keys:
+        _check_name(r, *keys["name"])
     default_fail = 0.0
     if "fail" in keys:
         lineno, col, value = keys["fail"]
@@ -313,11 +327,27 @@ def parse_map(text: str, source: str = "<map>") -> GridMap:
     )
 
 
+def _check_name(r: _Reader, lineno: int, col: int, value: str) -> None:
+    """``name:`` becomes part of file names (``<out>/<name>/metrics.json``): keep it one plain
+    component (no ``/``, ``..``, leading dot or dash)."""
+    from ltlshield.atomic import path_component
+    from ltlshield.errors import UserError
+
+    try:
+        path_component(value, "name")
+    except UserError as err:
+        raise r.error(lineno, col, str(err)) from None
+
+
 def load_map(path: str | os.PathLike[str]) -> GridMap:
     """Read and parse a map file (``FormatError`` with file:line:col on bad input)."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        with open(p, "rb") as handle:
+            data = handle.read(MAX_MAP_BYTES + 1)
+        if len(data) > MAX_MAP_BYTES:
+            raise FormatError(f"{p}: map file larger than {MAX_MAP_BYTES} bytes (the limit)")
+        text = data.decode("utf-8")
     except OSError as err:
         raise FormatError(f"{p}: cannot read map file: {err.strerror}") from None
     except UnicodeDecodeError:
