@@ -3,7 +3,8 @@
 Prior pseudo-counts are added to the observed counts before normalizing, so a nominal model
 given as pseudo-counts is gradually overridden by data. An (s, a) with neither counts nor
 prior is unknown (``known`` False: the product makes it a violation). With ``confidence``
-the MDP also carries an L1 radius per row (``mdp/intervals.py``) for robust solving.
+the MDP also carries the confidence set of every row for robust solving (``mdp/confidence.py``:
+an L1 radius per row, or with ``support="unknown"`` the worst case itself).
 """
 
 from __future__ import annotations
@@ -13,19 +14,27 @@ from collections.abc import Iterable, Mapping, Sequence
 import numpy as np
 
 from ltlshield.errors import ModelError
+from ltlshield.mdp.confidence import SupportArg, robust_model, support_kind
 from ltlshield.mdp.counts import Counts, _check_names, _labels_arrays, _unique_names, canonical_coo
 from ltlshield.mdp.csr import row_pointer
-from ltlshield.mdp.intervals import l1_radius
 from ltlshield.mdp.model import MDP
 
 
-def estimate(counts: Counts, *, confidence: float | None = None) -> MDP:
-    """The point estimate of Eq. 7 (counts plus prior pseudo-counts), optionally with radii.
+def estimate(
+    counts: Counts, *, confidence: float | None = None, support: SupportArg = "observed"
+) -> MDP:
+    """The point estimate of Eq. 7 (counts plus prior pseudo-counts), optionally robust.
 
-    ``confidence`` in (0, 1) fills ``MDP.l1_radius``: the Weissman L1 radius of every known
-    row, with pseudo-counts counted as observations (a prior of weight w is as strong as w
-    samples).
+    ``confidence`` in (0, 1) adds every row's confidence set, built from the real
+    observations only (pseudo-counts move the centre, not the radius). ``support`` says what
+    is known about the successors: ``"observed"`` (the counts and the prior name all of
+    them: the transition graph is known), ``"unknown"`` (unseen successors are possible;
+    their mass goes to the absorbing state ``"<unseen>"``, a violation), or a function /
+    mapping ``(state, action) -> possible successors``. See ``mdp/confidence.py``.
     """
+    kind = support_kind(support)
+    if confidence is None and kind != "observed":
+        raise ValueError("support= only applies with a confidence (robust mode)")
     n_rows = counts.n_states * counts.n_actions
     if counts.has_prior:
         row, succ, w = canonical_coo(
@@ -38,21 +47,18 @@ def estimate(counts: Counts, *, confidence: float | None = None) -> MDP:
         row, succ, w = counts.row, counts.succ, counts.count.astype(np.float64)
     total = np.bincount(row, weights=w, minlength=n_rows)
     prob = w / total[row]
-    row_ptr = row_pointer(row, n_rows)
-    radius = None
     if confidence is not None:
-        radius = l1_radius(total, np.diff(row_ptr), confidence)
+        return robust_model(counts, row, succ, prob, total > 0, confidence, support)
     return MDP(
         states=counts.states,
         actions=counts.actions,
         initial=counts.initial,
         label_sets=counts.label_sets,
         label_of=counts.label_of,
-        row_ptr=row_ptr,
+        row_ptr=row_pointer(row, n_rows),
         succ=succ.astype(np.int32),
         prob=prob,
         known=total > 0,
-        l1_radius=radius,
     )
 
 

@@ -26,11 +26,9 @@ class MDP:
     succ: np.ndarray  # int32[nnz]
     prob: np.ndarray  # float64[nnz]
     known: np.ndarray  # bool[n_states * n_actions]
-    # Robust mode: per-row L1 radius (None = exact point estimate) -- see mdp/intervals.py.
+    # Robust mode: per-row L1 radius around ``prob`` (None = a point estimate without a
+    # confidence set) -- see mdp/confidence.py and mdp/intervals.py.
     l1_radius: np.ndarray | None = None  # float64[n_states * n_actions]
-    # Optional per-entry interval bounds [lower, upper] aligned with succ/prob.
-    lower: np.ndarray | None = None
-    upper: np.ndarray | None = None
 
     @property
     def n_states(self) -> int:

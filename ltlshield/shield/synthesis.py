@@ -134,7 +134,7 @@ def load_spec_parts(spec: Any) -> SpecParts:
 def load_mdp(mdp: Any, confidence: float | None) -> MDP:
     """Accept an MDP, a Counts or a counts file path (estimated with ``confidence``)."""
     if isinstance(mdp, MDP):
-        if confidence is not None and mdp.l1_radius is None and mdp.lower is None:
+        if confidence is not None and mdp.l1_radius is None:
             raise ModelError(
                 "confidence needs counts (pass a Counts or a counts file), "
                 "or an MDP estimated with confidence"
