@@ -11,6 +11,12 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
+from ltlshield.commands.gridworld_continuous import (
+    check_tabular,
+    compare_continuous,
+    continuous_options,
+    run_continuous,
+)
 from ltlshield.commands.options import PROBABILITY, FiniteFloatRange
 from ltlshield.errors import UserError
 
@@ -278,11 +284,13 @@ def _train_maps(
 @click.option(
     "--shield",
     "shield",
-    default="none,offline,online,oracle",
-    show_default=True,
-    help="Configurations, comma-separated: none, offline, online, oracle.",
+    default=None,
+    show_default="none,offline,online,oracle; --continuous: none,offline,online,pseudo",
+    help="Configurations, comma-separated: none, offline, online, oracle "
+    "(--continuous: pseudo instead of oracle).",
 )
 @training_options(steps=100_000, seeds=5)
+@continuous_options
 @click.option(
     "--out",
     type=click.Path(file_okay=False, path_type=Path),
@@ -290,13 +298,16 @@ def _train_maps(
     show_default=True,
     help="Folder for metrics.json, the plots and per-run Q tables and shields.",
 )
-def run(map_path: Path, shield: str, out: Path, spec_path: Path, **kw: Any) -> None:
+def run(map_path: Path, shield: str | None, out: Path, spec_path: Path, **kw: Any) -> None:
     """Train Q-learning with the chosen shields; write metrics.json and PNG plots."""
     from ltlshield.experiments.report import console_table
     from ltlshield.experiments.runner import write_outputs
     from ltlshield.experiments.summary import summarize
 
-    kinds = _shields(shield)
+    if kw.pop("continuous"):
+        return run_continuous(map_path, shield, out, spec_path, kw)
+    check_tabular(kw)
+    kinds = _shields(shield or ",".join(CONFIGS))
     gmap = _load(map_path, kw.get("order"))
     kw["save_dir"] = out / "runs"
     runs, _base, doc, seconds, _ = _train_all(map_path, spec_path, kinds, out, kw)
@@ -316,6 +327,7 @@ def run(map_path: Path, shield: str, out: Path, spec_path: Path, **kw: Any) -> N
     "(default: specs/gridworld-fig2.map and specs/gridworld-fig2-long.map).",
 )
 @training_options(steps=None, seeds=5)
+@continuous_options
 @click.option(
     "--results",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -346,9 +358,14 @@ def compare(
     """Run all four configurations on the Fig. 2 maps; write a results page with the plots.
 
     It writes only where it is told: <out>/results.md (or --results), and docs/results.md only
-    with --update-docs.
+    with --update-docs. ``--continuous``: the continuous Grid-world (docs/continuous.md).
     """
     from ltlshield.atomic import check_outputs, path_component, write_text_atomic
+
+    if kw.pop("continuous"):
+        page = _results_page(results, update_docs, out)
+        return compare_continuous(map_paths, page, img_prefix, out, spec_path, kw, FIG2_MAP)
+    check_tabular(kw)
     from ltlshield.experiments.plots import save_heatmaps, save_learning_curves
     from ltlshield.experiments.report import MapResults, console_table, results_markdown
     from ltlshield.experiments.risks import bomb_risks
@@ -416,7 +433,10 @@ def compare(
         sections, command=command, spec_path=_rel(spec_path), seeds=kw["seeds"],
         wall_seconds=seconds, jobs=kw["jobs"],
     )  # fmt: skip
-    write_text_atomic(results, text + "\n")
+    from ltlshield.experiments.continuous_report import keep_sections
+
+    old = results.read_text(encoding="utf-8") if results.exists() else ""
+    write_text_atomic(results, keep_sections(old, text + "\n"))  # marked sections stay
     n_runs = sum(len(r) for r, _, _ in trained)
     click.echo(f"\n{n_runs} runs on {len(paths)} map(s) in {seconds:.1f} s wall "
                f"({kw['jobs']} worker processes)")  # fmt: skip

@@ -1,0 +1,196 @@
+"""The continuous study as text: its section of docs/results.md, generated from the measured
+numbers (so the claims cannot drift from them), and the marked-section splice that keeps
+it when the rest of the page is regenerated."""
+
+from __future__ import annotations
+
+import math
+import re
+import statistics
+from collections.abc import Sequence
+from typing import Any
+
+from ltlshield.experiments.report import markdown_table
+from ltlshield.experiments.summary import ConfigSummary, summarize
+
+LABELS = {
+    "none": "learner alone",
+    "offline": "offline shield (spec + nominal abstract model)",
+    "online": "online shield, plain counts of abstract transitions",
+    "pseudo": "online shield, kernel pseudo-counts",
+}
+
+
+def begin_marker(name: str) -> str:
+    return f"<!-- section:{name} -->"
+
+
+def end_marker(name: str) -> str:
+    return f"<!-- /section:{name} -->"
+
+
+def replace_section(text: str, name: str, body: str) -> str:
+    """``text`` with the section ``name`` (between its markers) replaced by ``body``, or
+    ``body`` appended in markers when the page has no such section yet.
+
+    >>> page = replace_section("# Results\\n", "x", "## X\\none")
+    >>> again = replace_section(page, "x", "## X\\ntwo")
+    >>> again.count("two"), "one" in again, again.startswith("# Results")
+    (1, False, True)
+    """
+    block = f"{begin_marker(name)}\n{body.rstrip()}\n{end_marker(name)}"
+    pattern = re.compile(
+        re.escape(begin_marker(name)) + r".*?" + re.escape(end_marker(name)), re.DOTALL
+    )
+    if pattern.search(text):
+        return pattern.sub(lambda _: block, text, count=1)
+    sep = "" if not text else ("\n" if text.endswith("\n") else "\n\n")
+    return f"{text}{sep}\n{block}\n" if text else f"{block}\n"
+
+
+def marked_sections(text: str) -> dict[str, str]:
+    """Every marked section of a page, ``{name: body}`` (to carry over on regeneration)."""
+    out = {}
+    for m in re.finditer(
+        r"<!-- section:([\w.-]+) -->\n(.*?)\n<!-- /section:\1 -->", text, re.DOTALL
+    ):
+        out[m.group(1)] = m.group(2)
+    return out
+
+
+def keep_sections(old: str, new: str) -> str:
+    """``new`` with every marked section of ``old`` that ``new`` lacks appended."""
+    for name, body in marked_sections(old).items():
+        if begin_marker(name) not in new:
+            new = replace_section(new, name, body)
+    return new
+
+
+def estimate_rows(
+    results: Sequence[tuple[Any, dict[str, Any]]],
+) -> list[tuple[str, str, float, float, float]]:
+    """(configuration, bomb, mean learned P(stay | bomb, down), true failure, mean weight)."""
+    acc: dict[tuple[str, str], list[tuple[float, float, float]]] = {}
+    for r, est in results:
+        for bomb, e in est.items():
+            acc.setdefault((r.shield, bomb), []).append((e["p_stay"], e["true_fail"], e["weight"]))
+    return [
+        (
+            kind,
+            bomb,
+            statistics.fmean(v[0] for v in vals),
+            vals[0][1],
+            statistics.fmean(v[2] for v in vals),
+        )
+        for (kind, bomb), vals in acc.items()
+    ]
+
+
+def _estimate_table(results: Sequence[tuple[Any, dict[str, Any]]]) -> str:
+    acc: dict[tuple[str, str], list[tuple[float, float]]] = {}
+    true: dict[str, float] = {}
+    for r, est in results:
+        for bomb, e in est.items():
+            acc.setdefault((r.shield, bomb), []).append((e["p_stay"], e["weight"]))
+            true[bomb] = e["true_fail"]
+    lines = [
+        "| configuration | bomb | true failure p | learned P(stay \\| bomb, down) | "
+        "weight behind it (prior 10 + data) |",
+        "|---|---|---|---|---|",
+    ]
+    for (kind, bomb), vals in acc.items():
+        ps = [v[0] for v in vals]
+        sd = statistics.stdev(ps) if len(ps) > 1 else 0.0
+        lines.append(
+            f"| {kind} | {bomb} | {true[bomb]:.1f} | {statistics.fmean(ps):.3f} ± "
+            f"{sd:.3f} | {statistics.fmean(v[1] for v in vals):.0f} |"
+        )
+    return "\n".join(lines)
+
+
+def _share(s: ConfigSummary) -> str:
+    x = s.purple_share_pooled
+    return "n/a" if math.isnan(x) else f"{100 * x:.0f} %"
+
+
+def _findings(by: dict[str, ConfigSummary]) -> list[str]:
+    out = []
+    none = by.get("none")
+    for kind in ("offline", "online", "pseudo"):
+        s = by.get(kind)
+        if none is None or s is None:
+            continue
+        v0, v1 = none.violations.mean, s.violations.mean
+        ratio = (
+            f"{v0 / v1:.1f}x fewer" if v1 > 0 and v0 > v1 else ("none" if v1 == 0 else "not fewer")
+        )
+        out.append(
+            f"- {LABELS[kind]}: {v1:.1f} violations per run against {v0:.1f} for the "
+            f"learner alone ({ratio}); blue→green trips via purple: {_share(s)} "
+            f"(learner alone: {_share(none)})."
+        )
+    on, ps = by.get("online"), by.get("pseudo")
+    if on is not None and ps is not None:
+        better = ps.violations.mean < on.violations.mean
+        out.append(
+            f"- Pseudo-counts vs plain counts on the same seeds: {ps.violations.mean:.1f} "
+            f"vs {on.violations.mean:.1f} violations, {ps.resyntheses.mean:.1f} vs "
+            f"{on.resyntheses.mean:.1f} re-syntheses; the kernel "
+            + ("helped here." if better else "did not help here.")
+        )
+    return out
+
+
+def continuous_section(
+    results: Sequence[tuple[Any, dict[str, Any]]],
+    cfg: Any,
+    *,
+    map_path: str,
+    spec_path: str,
+    command: str,
+    seconds: float,
+    jobs: int,
+    seeds: int,
+    images: dict[str, str],
+) -> str:
+    """The markdown section of one continuous comparison (one agent, one map)."""
+    summaries = summarize([r for r, _ in results])
+    by = {s.shield: s for s in summaries}
+    agent = (
+        "tabular Q-learning on (abstract cell, next goal)"
+        if cfg.agent == "q"
+        else ("MaskablePPO on the raw observation (masks from the shield)")
+    )
+    lines = [
+        f"## Continuous Grid-world, {'Q-learning' if cfg.agent == 'q' else 'PPO'} "
+        "(report §3.3, docs/continuous.md)",
+        "",
+        f"Generated by `{command}` ({len(results)} runs, {seeds} seeds per configuration, "
+        f"{cfg.steps:,} steps per run, wall time {seconds:.0f} s with {jobs} worker "
+        "process(es) on a shared 2-core machine, `nice`d). Runs are short because CPU was "
+        "scarce; counts are reproducible (seeded), timings are not.",
+        "",
+        f"- Map `{map_path}`, spec `{spec_path}`; point agent, moves of length "
+        f"{cfg.step_length} with Gaussian noise σ = {cfg.noise}, failure regions as in the "
+        f"tabular map; abstract cells: {cfg.cells_per_unit} per map cell and axis, labels "
+        f"by `{cfg.label_rule}`.",
+        f"- Shields: max-risk δ = {cfg.delta}, horizon {cfg.horizon}; online ones start from "
+        f"the nominal abstract model with prior weight {cfg.prior_weight}; *pseudo*: kernel "
+        f"pseudo-counts, neighbour weight {cfg.kernel_decay} (radius {cfg.kernel_radius}). "
+        "No oracle: the abstract MDP has no exact probabilities.",
+        f"- Agent: {agent}; episodes of at most {cfg.max_episode_steps} steps; a violation "
+        "(three consecutive steps in a bomb cell) ends the episode.",
+        "",
+        markdown_table(summaries),
+        "",
+        "Learned failure probability at the bombs (the row that makes a bomb dangerous: "
+        "moving off it fails and the agent stays), mean ± std over seeds:",
+        "",
+        _estimate_table(results),
+        "",
+        *_findings(by),
+        "",
+        f"![learning curves]({images['curves']})",
+        f"![visits]({images['heatmaps']})",
+    ]
+    return "\n".join(lines)
