@@ -120,6 +120,8 @@ def read_npz(path: Path) -> Counts:
         if magic != b"PK\x03\x04":  # np.load would try a .npy array or a pickle instead
             raise FormatError(f"{src}: not a .npz archive (a zip file of numpy arrays)")
         data = _load_members(path, src)
+    except FormatError:
+        raise
     except FileNotFoundError:
         raise FormatError(f"{src}: no such file") from None
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError) as err:
