@@ -46,5 +46,5 @@ def test_library_calls_raise_catchable_value_errors(tmp_path) -> None:
         load_counts(bad)
     npz = tmp_path / "c.npz"
     npz.write_bytes(b"not a zip")
-    with pytest.raises(errors.FormatError, match="not a .npz archive"):
+    with pytest.raises(errors.FormatError, match=r"not a \.npz archive"):
         load_counts(npz)

@@ -3,42 +3,109 @@
 Hash-consing gives structural sharing for free, makes equality an identity test and hashing
 O(1), so formulas with 10^5 nodes (or 10^5 nesting levels) are cheap and never recurse.
 Build nodes only through the constructor functions below; they flatten n-ary ``&``/``|``.
+The table of nodes holds them weakly: a formula nobody references any more is freed (its
+parents hold their children, so a live formula keeps its whole DAG). Formulas pickle as a flat
+list of constructor calls, so unpickling needs neither the parser nor Lark.
+
+>>> from ltlshield.logic import ast
+>>> f = ast.always(ast.implies(ast.ap("a"), ast.next_(ast.ap("b"))))
+>>> str(f)
+'G(a -> X b)'
+>>> f is ast.always(ast.implies(ast.ap("a"), ast.next_(ast.ap("b"))))
+True
+>>> import pickle
+>>> pickle.loads(pickle.dumps(f)) is f
+True
 """
 
 from __future__ import annotations
 
 import gc
 import threading
+import weakref
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
-from typing import Final
 
-# Operator tags. Nullary: TRUE, FALSE, AP. Unary: NOT, X, F, G and the bounded XN, FB, GB.
-# Binary: IMPLIES, EQUIV, XOR, U, R, W, M. N-ary (>= 2 children): AND, OR.
-TRUE: Final = "true"
-FALSE: Final = "false"
-AP: Final = "ap"
-NOT: Final = "!"
-AND: Final = "&"
-OR: Final = "|"
-XOR: Final = "xor"
-IMPLIES: Final = "->"
-EQUIV: Final = "<->"
-X: Final = "X"
-F: Final = "F"
-G: Final = "G"
-U: Final = "U"
-R: Final = "R"
-W: Final = "W"
-M: Final = "M"
-XN: Final = "X[n]"  # X[n] f, lo = n
-FB: Final = "F[a..b]"  # F[lo..hi] f, hi None means unbounded (F[lo..])
-GB: Final = "G[a..b]"  # G[lo..hi] f, hi None means unbounded (G[lo..])
+# The operator tags live in ``ops`` (shared with the printer); they are part of this module's
+# vocabulary too (``ast.AND``), so they are re-exported here.
+from ltlshield.logic.ops import (
+    AND,
+    AP,
+    BINARY,
+    EQUIV,
+    FALSE,
+    FB,
+    GB,
+    IMPLIES,
+    NARY,
+    NOT,
+    OR,
+    TEMPORAL,
+    TRUE,
+    UNARY,
+    XN,
+    XOR,
+    F,
+    G,
+    M,
+    R,
+    U,
+    W,
+    X,
+)
+from ltlshield.logic.printer import to_spot
 
-UNARY: Final = frozenset({NOT, X, F, G, XN, FB, GB})
-BINARY: Final = frozenset({IMPLIES, EQUIV, XOR, U, R, W, M})
-NARY: Final = frozenset({AND, OR})
-TEMPORAL: Final = frozenset({X, F, G, U, R, W, M, XN, FB, GB})
+__all__ = [
+    "AND",
+    "AP",
+    "BINARY",
+    "EQUIV",
+    "FALSE",
+    "FB",
+    "GB",
+    "IMPLIES",
+    "NARY",
+    "NOT",
+    "OR",
+    "TEMPORAL",
+    "TRUE",
+    "UNARY",
+    "XN",
+    "XOR",
+    "F",
+    "Formula",
+    "G",
+    "M",
+    "R",
+    "U",
+    "W",
+    "X",
+    "always",
+    "always_bounded",
+    "and_",
+    "ap",
+    "const",
+    "equiv",
+    "eventually",
+    "eventually_bounded",
+    "false",
+    "gc_paused",
+    "implies",
+    "live_nodes",
+    "map_bottom_up",
+    "next_",
+    "next_n",
+    "not_",
+    "or_",
+    "postorder",
+    "rebuild",
+    "release",
+    "strong_release",
+    "true",
+    "until",
+    "weak_until",
+    "xor",
+]
 
 _Key = tuple[str, tuple[int, ...], str | None, int | None, int | None]
 
@@ -74,23 +141,32 @@ class Formula:
         return self.id < other.id
 
     def __repr__(self) -> str:
-        from ltlshield.logic.printer import to_spot
-
         text = to_spot(self)
         if len(text) > 200:
             text = text[:200] + "..."
         return f"Formula({text!r})"
 
     def __str__(self) -> str:
-        from ltlshield.logic.printer import to_spot
-
         return to_spot(self)
 
     def __reduce__(self) -> tuple[object, ...]:
-        """Pickle/copy by re-parsing the printed form keeps hash-consing intact."""
-        from ltlshield.logic.printer import to_spot
+        """Pickle as the DAG's nodes in post-order, rebuilt by ``_make`` (no parser needed).
 
-        return (_from_spot, (to_spot(self),))
+        Flat, so a formula nested 10^5 deep pickles without recursion; hash-consing makes the
+        unpickled formula the very same object when it is still alive.
+        """
+        nodes = list(self.subformulas())
+        index = {n.id: i for i, n in enumerate(nodes)}
+        rows = tuple(
+            (n.op, tuple(index[c.id] for c in n.children), n.name, n.lo, n.hi) for n in nodes
+        )
+        return (_from_rows, (rows,))
+
+    def __copy__(self) -> Formula:
+        return self
+
+    def __deepcopy__(self, memo: dict[int, object]) -> Formula:
+        return self
 
     @property
     def is_constant(self) -> bool:
@@ -127,16 +203,53 @@ def postorder(roots: Iterable[Formula]) -> Iterator[Formula]:
                         stack.append((child, False))
 
 
-def _from_spot(text: str) -> Formula:
-    from ltlshield.logic.parser import parse_formula
+def _from_rows(
+    rows: tuple[tuple[str, tuple[int, ...], str | None, int | None, int | None], ...],
+) -> Formula:
+    """Inverse of ``Formula.__reduce__``: rows ``(op, child rows, name, lo, hi)`` in post-order."""
+    built: list[Formula] = []
+    for op, kids, name, lo, hi in rows:
+        built.append(_make(op, tuple(built[k] for k in kids), name, lo, hi))
+    return built[-1]
 
-    return parse_formula(text)
 
-
-_table: dict[_Key, Formula] = {}
+# The unique node per key, held by a plain weak reference (no callback: creating one is cheap
+# and freeing a node runs no Python code). A dropped formula is freed at once by reference
+# counting; the dead entries it leaves are swept whenever the table has doubled since the last
+# sweep, so the table stays within a constant factor of the live nodes (amortized O(1) per
+# node). Keys name children by id, and ids are never reused, so a key never matches a node
+# built from different children.
+_table: dict[_Key, weakref.ref[Formula]] = {}
 _lock = threading.Lock()
 _next_id = 0
+_sweep_at = 1 << 12  # sweep dead entries when the table grows past this size
 _SIZE_CAP = 1 << 62
+
+
+def _sweep() -> None:
+    """Drop the entries of freed nodes (call with ``_lock`` held)."""
+    global _sweep_at
+    dead = [key for key, ref in _table.items() if ref() is None]
+    for key in dead:
+        del _table[key]
+    _sweep_at = max(1 << 12, 2 * len(_table))
+
+
+def live_nodes() -> int:
+    """How many distinct formula nodes are alive (in the hash-cons table) right now.
+
+    >>> from ltlshield.logic import ast
+    >>> before = live_nodes()
+    >>> f = ast.and_(ast.ap("fresh_1"), ast.ap("fresh_2"))
+    >>> live_nodes() - before
+    3
+    >>> del f
+    >>> live_nodes() - before
+    0
+    """
+    with _lock:
+        _sweep()
+        return len(_table)
 
 
 def _make(
@@ -149,13 +262,17 @@ def _make(
     """Return the unique node for this key, creating it on first use."""
     global _next_id
     key: _Key = (op, tuple(c.id for c in children), name, lo, hi)
-    node = _table.get(key)
-    if node is not None:
-        return node
-    with _lock:
-        node = _table.get(key)
+    ref = _table.get(key)
+    if ref is not None:
+        node = ref()
         if node is not None:
             return node
+    with _lock:
+        ref = _table.get(key)
+        if ref is not None:
+            node = ref()
+            if node is not None:
+                return node
         node = object.__new__(Formula)
         node.op = op
         node.children = children
@@ -166,7 +283,9 @@ def _make(
         _next_id += 1
         node.size = min(_SIZE_CAP, 1 + sum(c.size for c in children))
         node._hash = hash(key)
-        _table[key] = node
+        _table[key] = weakref.ref(node)
+        if len(_table) > _sweep_at:
+            _sweep()
         return node
 
 

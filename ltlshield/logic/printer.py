@@ -2,14 +2,16 @@
 
 Iterative (an explicit stack, no Python recursion): formulas may be nested 10^5 deep.
 Style: ``!a``, ``X a``, ``G(a -> X[2] b)``, ``a U (b U c)``; constants print as true/false.
+The printer reads only the ``ops.Node`` shape, so ``ast`` can use it for ``str(f)`` without a
+cycle.
 """
 
 from __future__ import annotations
 
 import re
 
-from ltlshield.logic import ast
-from ltlshield.logic.ast import Formula
+from ltlshield.logic import ops
+from ltlshield.logic.ops import Node
 
 # Binding strength, lowest first; the parser uses the same table (see grammars/ltl.lark).
 PREC_IMPLIES = 1  # -> <-> (right associative)
@@ -25,24 +27,24 @@ _PLAIN_AP = re.compile(r"[a-zA-EH-WYZ_.][a-zA-Z0-9_.]*|[FGX][0-9][a-zA-Z0-9_.]*"
 _KEYWORDS = frozenset({"U", "R", "V", "W", "M", "xor"})
 
 _BINARY_TEXT = {
-    ast.IMPLIES: " -> ",
-    ast.EQUIV: " <-> ",
-    ast.XOR: " xor ",
-    ast.U: " U ",
-    ast.R: " R ",
-    ast.W: " W ",
-    ast.M: " M ",
+    ops.IMPLIES: " -> ",
+    ops.EQUIV: " <-> ",
+    ops.XOR: " xor ",
+    ops.U: " U ",
+    ops.R: " R ",
+    ops.W: " W ",
+    ops.M: " M ",
 }
 _PREC = {
-    ast.IMPLIES: PREC_IMPLIES,
-    ast.EQUIV: PREC_IMPLIES,
-    ast.OR: PREC_OR,
-    ast.XOR: PREC_XOR,
-    ast.AND: PREC_AND,
-    ast.U: PREC_UNTIL,
-    ast.R: PREC_UNTIL,
-    ast.W: PREC_UNTIL,
-    ast.M: PREC_UNTIL,
+    ops.IMPLIES: PREC_IMPLIES,
+    ops.EQUIV: PREC_IMPLIES,
+    ops.OR: PREC_OR,
+    ops.XOR: PREC_XOR,
+    ops.AND: PREC_AND,
+    ops.U: PREC_UNTIL,
+    ops.R: PREC_UNTIL,
+    ops.W: PREC_UNTIL,
+    ops.M: PREC_UNTIL,
 }
 
 
@@ -57,31 +59,31 @@ def quote_ap(name: str) -> str:
     return '"' + name.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def precedence(f: Formula) -> int:
+def precedence(f: Node) -> int:
     """How tightly the printed form of ``f`` binds (atoms highest)."""
-    if f.op in (ast.TRUE, ast.FALSE, ast.AP):
+    if f.op in (ops.TRUE, ops.FALSE, ops.AP):
         return PREC_ATOM
     return _PREC.get(f.op, PREC_UNARY)
 
 
-def _prefix(f: Formula) -> str:
+def _prefix(f: Node) -> str:
     op = f.op
-    if op == ast.NOT:
+    if op == ops.NOT:
         return "!"
-    if op == ast.XN:
+    if op == ops.XN:
         return f"X[{f.lo}]"
-    if op == ast.FB:
+    if op == ops.FB:
         return f"F[{f.lo}..{'' if f.hi is None else f.hi}]"
-    if op == ast.GB:
+    if op == ops.GB:
         return f"G[{f.lo}..{'' if f.hi is None else f.hi}]"
     return op  # X F G
 
 
-def to_spot(f: Formula) -> str:
+def to_spot(f: Node) -> str:
     """The formula in Spot syntax with the fewest parentheses that keep its structure."""
     out: list[str] = []
-    # Work items: a Formula to print (with "parenthesize?" flag) or a literal string.
-    stack: list[tuple[Formula, bool] | str] = [(f, False)]
+    # Work items: a Node to print (with "parenthesize?" flag) or a literal string.
+    stack: list[tuple[Node, bool] | str] = [(f, False)]
     while stack:
         item = stack.pop()
         if isinstance(item, str):
@@ -92,24 +94,24 @@ def to_spot(f: Formula) -> str:
             out.append("(")
             stack.append(")")
         op = node.op
-        if op == ast.TRUE:
+        if op == ops.TRUE:
             out.append("true")
-        elif op == ast.FALSE:
+        elif op == ops.FALSE:
             out.append("false")
-        elif op == ast.AP:
+        elif op == ops.AP:
             assert node.name is not None
             out.append(quote_ap(node.name))
-        elif op in ast.UNARY:
+        elif op in ops.UNARY:
             child = node.children[0]
             wrap = precedence(child) < PREC_UNARY
             text = _prefix(node)
-            if op != ast.NOT and not wrap:
+            if op != ops.NOT and not wrap:
                 text += " "
             out.append(text)
             stack.append((child, wrap))
-        elif op in (ast.AND, ast.OR):
+        elif op in (ops.AND, ops.OR):
             prec = _PREC[op]
-            sep = " & " if op == ast.AND else " | "
+            sep = " & " if op == ops.AND else " | "
             for i in range(len(node.children) - 1, -1, -1):
                 child = node.children[i]
                 stack.append((child, precedence(child) <= prec))
@@ -118,7 +120,7 @@ def to_spot(f: Formula) -> str:
         else:
             prec = _PREC[op]
             left, right = node.children
-            if op == ast.XOR:  # left associative
+            if op == ops.XOR:  # left associative
                 wrap_left, wrap_right = precedence(left) < prec, precedence(right) <= prec
             else:  # right associative
                 wrap_left, wrap_right = precedence(left) <= prec, precedence(right) < prec
