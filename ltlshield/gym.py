@@ -363,7 +363,7 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        obs, infos = self.env.reset(seed=seed, options=options)
+        obs, infos = self.env.reset(seed=seed, options=options)  # type: ignore[arg-type]
         mask = None if not options or "reset_mask" not in options else options["reset_mask"]
         which = range(self.num_envs) if mask is None else np.flatnonzero(mask).tolist()
         batch = list(gym.vector.utils.iterate(self.env.observation_space, obs))

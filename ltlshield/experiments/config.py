@@ -38,6 +38,7 @@ class TrainConfig:
     curve_points: int = 100
     trip_from: str = "blue"
     trip_to: str = "green"
+    eval_episodes: int = 20  # deployment: greedy episodes with the final Q table and shield
 
     def __post_init__(self) -> None:
         if self.shield not in SHIELDS:
@@ -50,6 +51,8 @@ class TrainConfig:
             raise UserError(f"horizon must be positive, got {self.horizon}")
         if self.max_episode_steps < 1:
             raise UserError("the episode step limit must be positive")
+        if self.eval_episodes < 0:
+            raise UserError("eval_episodes must be >= 0")
         if self.curve_points < 1:
             raise UserError("curve_points must be positive")
 

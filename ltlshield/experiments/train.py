@@ -1,8 +1,10 @@
 """One training run: Q-learning in the Grid-world, with no shield, an offline shield (nominal
 model), the online shield (Algorithm 1) or an oracle shield (true probabilities).
 
-The loop calls ``GridWorld.advance`` (no observation arrays) and the shield's dictionary
-lookups, so a step costs a few microseconds; the metrics are gathered on the way.
+The loop drives ``ShieldWrapper`` (the public path a user takes), so what is tested is what is
+used; the metrics are gathered on the way (``_Metrics``), saving is ``save_run``, and the
+deployment of Algorithm 1's last line (the final Q table acting greedily behind the final
+shield) is ``evaluate_greedy``.
 """
 
 from __future__ import annotations
@@ -20,9 +22,11 @@ from ltlshield.envs.abstraction import ACTIONS, map_mdp, nominal_prior
 from ltlshield.envs.gridmap import GridMap, cell_name
 from ltlshield.envs.gridworld import GridWorld
 from ltlshield.experiments.config import TrainConfig
+from ltlshield.gym import ShieldWrapper
 
 PROGRESS_EVERY = 5000
 FINAL_SHARE = 4  # trips_final: the last 1/FINAL_SHARE of the training steps
+EVAL_SEED = 100_003  # deployment episodes are seeded apart from training
 
 
 @dataclass(frozen=True)
@@ -51,6 +55,11 @@ class RunResult:
     visits: tuple[int, ...] = field(repr=False)  # per cell, row-major
     seconds: float = 0.0
     setup_seconds: float = 0.0
+    # deployment (Algorithm 1's last line): greedy policy + final shield, cfg.eval_episodes
+    eval_episodes: int = 0
+    eval_violations: int = 0
+    eval_cycles: int = 0
+    eval_steps: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -87,6 +96,76 @@ def _route_of_bombs(gmap: GridMap) -> list[str | None]:
     return out
 
 
+def _state_of(obs: Any, info: dict[str, Any]) -> str:
+    """The grid world's MDP state for the shield: the cell name ``info["state"]``."""
+    return str(info["state"])
+
+
+class _Metrics:
+    """What one run measures, gathered step by step (trips, regions, visits, curves)."""
+
+    def __init__(self, gmap: GridMap, cfg: TrainConfig) -> None:
+        self.cfg = cfg
+        self.bomb_route = _route_of_bombs(gmap)
+        order = gmap.order
+        self.trip_goal = order.index(cfg.trip_to) if cfg.trip_to in order else -1
+        self.trip_ok = self.trip_goal > 0 and order[self.trip_goal - 1] == cfg.trip_from
+        self.final_from = cfg.steps - cfg.steps // FINAL_SHARE  # the learned policy's routes
+        self.every = max(1, cfg.steps // cfg.curve_points)
+        self.trips: dict[str, int] = {}
+        self.trips_final: dict[str, int] = {}
+        self.violations_by_region: dict[str, int] = {}
+        self.visits = [0] * gmap.n_cells
+        self.lengths: list[int] = []
+        self.curve_steps: list[int] = []
+        self.curve_cycles: list[int] = []
+        self.curve_violations: list[int] = []
+        self.violations = self.interventions = 0
+        self.reward = 0.0
+        self.last_bomb: str | None = None
+        # env counters of finished episodes (GridWorld.reset zeroes its own)
+        self.cycles_before = self.wall_hits_before = 0
+
+    def step(self, t: int, pos2: int, goal_before: int, goal: int, reward: float) -> None:
+        self.visits[pos2] += 1
+        self.reward += reward
+        if not self.trip_ok:
+            return
+        if goal == self.trip_goal:
+            if goal_before != self.trip_goal:
+                self.last_bomb = None
+            route = self.bomb_route[pos2]
+            if route is not None:
+                self.last_bomb = route
+        elif goal_before == self.trip_goal:  # just reached trip_to
+            key = self.last_bomb or "none"
+            self.trips[key] = self.trips.get(key, 0) + 1
+            if t > self.final_from:
+                self.trips_final[key] = self.trips_final.get(key, 0) + 1
+
+    def violation(self, pos2: int) -> None:
+        self.violations += 1
+        key = self.bomb_route[pos2] or "other"
+        self.violations_by_region[key] = self.violations_by_region.get(key, 0) + 1
+
+    def episode_end(self, env: GridWorld) -> None:
+        self.lengths.append(env.t)
+        self.cycles_before += env.cycles
+        self.wall_hits_before += env.wall_hits
+
+    def curve(self, t: int, env: GridWorld) -> None:
+        if t % self.every == 0 or t == self.cfg.steps:
+            self.curve_steps.append(t)
+            self.curve_cycles.append(self.cycles_before + env.cycles)
+            self.curve_violations.append(self.violations)
+
+
+def _learner(gmap: GridMap, cfg: TrainConfig, n_q: int) -> QLearner:
+    params = QParams(cfg.alpha, cfg.gamma, cfg.epsilon, cfg.initial_q)
+    n_rows = gmap.n_cells * len(gmap.order) * n_q
+    return QLearner(n_rows, len(ACTIONS), params, seed=cfg.seed + 7919)
+
+
 def train(
     gmap: GridMap,
     spec: Any,
@@ -95,85 +174,73 @@ def train(
     progress: Callable[[int], None] | None = None,
     out_dir: Path | None = None,
 ) -> RunResult:
-    """Train one configuration; with ``out_dir`` save the Q table (and the final shield)."""
+    """Train one configuration through ``ShieldWrapper`` (the public path); evaluate the
+    final Q table and shield greedily (deployment); with ``out_dir`` save both."""
     setup = time.perf_counter()
-    env = GridWorld(gmap, max_steps=cfg.max_episode_steps)
-    env.reset(seed=cfg.seed)
     shield = build_shield(cfg.shield, gmap, spec, cfg)
-    online = cfg.shield == "online"
-    monitor = shield
+    monitor = None  # tracks q for a learner that sees it when no shield does
     if cfg.observe_q and shield is None:
-        monitor = build_shield("offline", gmap, spec, cfg)  # used only to track q
-    n_q = monitor.automaton.n_states if (cfg.observe_q and monitor is not None) else 1
-    n_goals = len(gmap.order)
-    params = QParams(cfg.alpha, cfg.gamma, cfg.epsilon, cfg.initial_q)
-    agent = QLearner(gmap.n_cells * n_goals * n_q, len(ACTIONS), params, seed=cfg.seed + 7919)
+        monitor = build_shield("offline", gmap, spec, cfg)
+    tracker = shield if shield is not None else monitor
+    n_q = tracker.automaton.n_states if (cfg.observe_q and tracker is not None) else 1
+    agent = _learner(gmap, cfg, n_q)
+    env = GridWorld(gmap, max_steps=cfg.max_episode_steps)
+    wrapped = ShieldWrapper(env, shield, _state_of) if shield is not None else None
     setup_seconds = time.perf_counter() - setup
+    metrics = _Metrics(gmap, cfg)
+    began = time.perf_counter()
+    _loop(env, wrapped, monitor, agent, metrics, n_q, progress)
+    seconds = time.perf_counter() - began
+    if env.t:
+        metrics.lengths.append(env.t)  # the unfinished last episode
+    deployed = evaluate_greedy(gmap, agent, shield, cfg, n_q)
+    if out_dir is not None:
+        save_run(out_dir, agent, shield)
+    return _result(cfg, metrics, env, shield, deployed, seconds, setup_seconds)
 
+
+def _loop(
+    env: GridWorld, wrapped: ShieldWrapper | None, monitor: Any, agent: QLearner,
+    m: _Metrics, n_q: int, progress: Callable[[int], None] | None,
+) -> None:  # fmt: skip
+    """The training loop: propose top-3, step (through the wrapper), learn, count."""
+    cfg = m.cfg
+    n_goals = len(env.gmap.order)
+    stepper: Any = wrapped if wrapped is not None else env
+    cursor = wrapped.shield if wrapped is not None else monitor
+    track_q = n_q > 1
+    penalty = cfg.shield_penalty
     names = env.state_names()
-    action_index = {a: i for i, a in enumerate(ACTIONS)}
-    bomb_route = _route_of_bombs(gmap)
-    trip_goal = gmap.order.index(cfg.trip_to) if cfg.trip_to in gmap.order else -1
-    trip_ok = trip_goal > 0 and gmap.order[trip_goal - 1] == cfg.trip_from
-    trips: dict[str, int] = {}
-    trips_final: dict[str, int] = {}
-    final_from = cfg.steps - cfg.steps // FINAL_SHARE  # the learned policy's routes
-    violations_by_region: dict[str, int] = {}
-    visits = [0] * gmap.n_cells
-    lengths: list[int] = []
-    every = max(1, cfg.steps // cfg.curve_points)
-    curve_steps: list[int] = []
-    curve_cycles: list[int] = []
-    curve_violations: list[int] = []
-    violations = interventions = 0
-    reward_total = 0.0
-    last_bomb: str | None = None
 
-    def start_episode() -> None:
-        env.restart()
+    def restart(seed: int | None = None) -> int:
+        stepper.reset(seed=seed)
         if monitor is not None:
             monitor.reset(names[env.pos])
+        q = cursor.q if track_q else 0
+        return (env.pos * n_goals + env.goal) * n_q + q
 
-    start_episode()
-    pos = env.pos
-    q = monitor.q if (monitor is not None and n_q > 1) else 0
-    s = (pos * n_goals + env.goal) * n_q + q
-    penalty = cfg.shield_penalty
-    began = time.perf_counter()
+    s = restart(cfg.seed)
     for t in range(1, cfg.steps + 1):
         cands = agent.candidates(s)
-        rejected: list[int] = []
-        if shield is None:
-            a = cands[0]
-        else:
-            a = action_index[shield.choose([ACTIONS[c] for c in cands])]
-            if a != cands[0]:
-                interventions += 1
-                # proposals the shield replaced must learn too, or their (optimistic) values
-                # would be proposed forever (Alshiekh et al. 2018, section 6)
-                rejected = cands[: cands.index(a)] if a in cands else cands
         goal_before = env.goal
-        pos2, reward, terminated, truncated = env.advance(a)
-        visits[pos2] += 1
-        reward_total += reward
-        if monitor is not None:
-            name2 = names[pos2]
-            if online and not env.last_wall_hit:
-                monitor.record(names[pos], ACTIONS[a], name2)
-            monitor.step(ACTIONS[a], name2)
-        if trip_ok:
-            if env.goal == trip_goal:
-                if goal_before != trip_goal:
-                    last_bomb = None
-                route = bomb_route[pos2]
-                if route is not None:
-                    last_bomb = route
-            elif goal_before == trip_goal:  # just reached trip_to
-                key = last_bomb or "none"
-                trips[key] = trips.get(key, 0) + 1
-                if t > final_from:
-                    trips_final[key] = trips_final.get(key, 0) + 1
-        q2 = monitor.q if (monitor is not None and n_q > 1) else 0
+        if wrapped is None:
+            _, reward, terminated, truncated, _ = env.step(cands[0])
+            a = cands[0]
+            if monitor is not None:
+                monitor.step(ACTIONS[a], names[env.pos])
+        else:
+            _, reward, terminated, truncated, info = wrapped.step(cands)
+            a = info["shield"]["executed"]
+        rejected: list[int] = []
+        if a != cands[0]:
+            m.interventions += 1
+            # proposals the shield replaced must learn too, or their (optimistic) values
+            # would be proposed forever (Alshiekh et al. 2018, section 6)
+            rejected = cands[: cands.index(a)] if a in cands else cands
+        pos2 = env.pos
+        reward = float(reward)
+        m.step(t, pos2, goal_before, env.goal, reward)
+        q2 = cursor.q if track_q else 0
         s2 = (pos2 * n_goals + env.goal) * n_q + q2
         agent.update(s, a, reward, s2, terminated)
         for c in rejected:
@@ -182,63 +249,114 @@ def train(
             else:
                 agent.update(s, c, penalty, s, True)
         if terminated:
-            violations += 1
-            key = bomb_route[pos2] or "other"
-            violations_by_region[key] = violations_by_region.get(key, 0) + 1
+            m.violation(pos2)
+        m.curve(t, env)
         if terminated or truncated:
-            lengths.append(env.t)
-            start_episode()
-            pos2 = env.pos
-            q2 = monitor.q if (monitor is not None and n_q > 1) else 0
-            s2 = (pos2 * n_goals + env.goal) * n_q + q2
-        pos, s = pos2, s2
-        if t % every == 0 or t == cfg.steps:
-            curve_steps.append(t)
-            curve_cycles.append(env.cycles)
-            curve_violations.append(violations)
+            m.episode_end(env)
+            s2 = restart()
+        s = s2
         if progress is not None and t % PROGRESS_EVERY == 0:
             progress(PROGRESS_EVERY)
-    seconds = time.perf_counter() - began
     if progress is not None and cfg.steps % PROGRESS_EVERY:
         progress(cfg.steps % PROGRESS_EVERY)
-    if env.t:
-        lengths.append(env.t)  # the unfinished last episode
+    m.cycles_before += env.cycles
+    m.wall_hits_before += env.wall_hits
 
-    log: tuple[dict[str, Any], ...] = ()
-    resyn_seconds = 0.0
-    if online:
-        log = tuple(shield.log_dicts())
-        resyn_seconds = shield.resynthesis_seconds
-    if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        agent.save(out_dir / "qtable.npz")
-        if online:
-            shield.save(out_dir)
-        elif shield is not None:
-            shield.save(out_dir / "shield.json")
+
+@dataclass(frozen=True)
+class Deployment:
+    """Algorithm 1's last line: the final Q table acting greedily with the final shield."""
+
+    episodes: int
+    violations: int
+    cycles: int
+    steps: int
+
+
+def deployed_shield(shield: Any) -> Any:
+    """The shield a trained configuration deploys: the table itself (an online shield's
+    current table; no more learning), as a fresh cursor when the table has cursors."""
+    table = getattr(shield, "deployed", None)
+    if callable(table):
+        return table()
+    inner = getattr(shield, "shield", shield)  # OnlineShield: its current Shield
+    if hasattr(inner, "cursor"):
+        return inner.cursor()
+    import copy
+
+    return copy.copy(inner)  # a Shield without cursors: a copy shares the compiled table
+
+
+def evaluate_greedy(
+    gmap: GridMap, agent: QLearner, shield: Any, cfg: TrainConfig, n_q: int
+) -> Deployment:
+    """``cfg.eval_episodes`` episodes of the greedy policy behind the final shield, on an env
+    seeded apart from training (``cfg.seed + EVAL_SEED``), so training results do not move."""
+    env = GridWorld(gmap, max_steps=cfg.max_episode_steps)
+    n_goals = len(gmap.order)
+    cursor = deployed_shield(shield) if shield is not None else None
+    wrapped = ShieldWrapper(env, cursor, _state_of) if cursor is not None else None
+    stepper: Any = wrapped if wrapped is not None else env
+    violations = cycles = steps = 0
+    for episode in range(cfg.eval_episodes):
+        stepper.reset(seed=cfg.seed + EVAL_SEED if episode == 0 else None)
+        done = False
+        while not done:
+            q = cursor.q if (cursor is not None and n_q > 1) else 0
+            a = agent.greedy((env.pos * n_goals + env.goal) * n_q + q)
+            _, _, terminated, truncated, _ = stepper.step(a)
+            violations += terminated
+            steps += 1
+            done = terminated or truncated
+        cycles += env.cycles
+    return Deployment(cfg.eval_episodes, violations, cycles, steps)
+
+
+def save_run(out_dir: Path, agent: QLearner, shield: Any) -> None:
+    """The Q table (``qtable.npz``) and the final shield (an online shield: its folder)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    agent.save(out_dir / "qtable.npz")
+    if shield is None:
+        return
+    if hasattr(shield, "log_dicts"):  # OnlineShield: shield.json, counts, log
+        shield.save(out_dir)
+    else:
+        shield.save(out_dir / "shield.json")
+
+
+def _result(
+    cfg: TrainConfig, m: _Metrics, env: GridWorld, shield: Any, deployed: Deployment,
+    seconds: float, setup_seconds: float,
+) -> RunResult:  # fmt: skip
+    online = hasattr(shield, "log_dicts")
+    log: tuple[dict[str, Any], ...] = tuple(shield.log_dicts()) if online else ()
     return RunResult(
         shield=cfg.shield,
         seed=cfg.seed,
         steps=cfg.steps,
-        violations=violations,
-        cycles=env.cycles,
-        reward=reward_total,
-        episodes=len(lengths),
-        episode_lengths=tuple(lengths),
-        interventions=interventions,
-        wall_hits=env.wall_hits,
+        violations=m.violations,
+        cycles=m.cycles_before,
+        reward=m.reward,
+        episodes=len(m.lengths),
+        episode_lengths=tuple(m.lengths),
+        interventions=m.interventions,
+        wall_hits=m.wall_hits_before,
         resyntheses=len(log),
-        resynthesis_seconds=resyn_seconds,
+        resynthesis_seconds=shield.resynthesis_seconds if online else 0.0,
         resynthesis_log=log,
-        trips=dict(sorted(trips.items())),
-        trips_final=dict(sorted(trips_final.items())),
-        violations_by_region=dict(sorted(violations_by_region.items())),
-        curve_steps=tuple(curve_steps),
-        curve_cycles=tuple(curve_cycles),
-        curve_violations=tuple(curve_violations),
-        visits=tuple(visits),
+        trips=dict(sorted(m.trips.items())),
+        trips_final=dict(sorted(m.trips_final.items())),
+        violations_by_region=dict(sorted(m.violations_by_region.items())),
+        curve_steps=tuple(m.curve_steps),
+        curve_cycles=tuple(m.curve_cycles),
+        curve_violations=tuple(m.curve_violations),
+        visits=tuple(m.visits),
         seconds=seconds,
         setup_seconds=setup_seconds,
+        eval_episodes=deployed.episodes,
+        eval_violations=deployed.violations,
+        eval_cycles=deployed.cycles,
+        eval_steps=deployed.steps,
     )
 
 
