@@ -35,6 +35,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "dot": ("dot", "command", "Print a shield's automaton (or product) as Graphviz DOT."),
     "export-prism": ("export_prism", "command", "Write an MDP or product in Storm/PRISM format."),
     "gridworld": ("gridworld", "group", "The Grid-world case study: export, train, compare."),
+    "gym": ("gym", "group", "Shield Gymnasium envs through adapters (FrozenLake, MiniGrid)."),
 }
 
 

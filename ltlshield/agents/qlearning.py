@@ -56,6 +56,14 @@ class QLearner:
         self._uniform: list[float] = []
         self._perm_idx: list[int] = []
 
+    def grow(self, n_states: int) -> None:
+        """Make room for ``n_states`` states (new rows start at ``initial_q``): a learner over
+        states found online (``ltlshield gym compare``) grows its table as they appear."""
+        extra = n_states - self.n_states
+        if extra > 0:
+            self._table.extend([self.params.initial_q] * self.n_actions for _ in range(extra))
+            self.n_states = n_states
+
     @property
     def q(self) -> np.ndarray:
         """A copy of the Q table as a float64 array (n_states, n_actions)."""

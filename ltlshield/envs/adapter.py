@@ -11,6 +11,8 @@ An adapter bundles the user's knowledge of an environment, all as plain function
   observation, e.g. "moves succeed"), ``true_model(state, action) -> {next: probability}``
   (the oracle configuration of ``ltlshield gym compare``), and ``outcome_class``/``outcomes``
   for counts pooled over rows with the same noise (``ltlshield.mdp.tied``);
+- ``states``/``initial``: the state list and start, when known up front (FrozenLake, the grid
+  world; MiniGrid's are found online);
 - ``prepare(env)``: wrappers the environment needs first (e.g. MiniGrid's action subset and
   the info keys ``state_fn`` reads), and ``spec``: the default safety spec; ``unsafe``: the
   labels whose states count as violations in the metrics.
@@ -79,6 +81,8 @@ class Adapter:
     outcome_class: Callable[[Any, str], Hashable | None] | None = None
     outcomes: Callable[[Any, str], Mapping[Any, Any]] | None = None
     prepare: Callable[[Any], Any] = field(default=_identity)
+    states: tuple[Any, ...] | None = None  # every state, when known up front (else found online)
+    initial: Any = None  # the initial state, when known up front
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "actions", tuple(self.actions))

@@ -107,6 +107,8 @@ def frozenlake_adapter(env: Any) -> Adapter:
         true_model=true_model if p_table is not None else None,
         outcome_class=lambda s, a: None if str(s) in terminal else "move",
         outcomes=outcomes,
+        states=tuple(letter),
+        initial=next(s for s, ch in letter.items() if ch == "S"),
     )
 
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ltlshield.envs.abstraction import ACTIONS, OUTSIDE, labels, transitions
+from ltlshield.envs.abstraction import ACTIONS, OUTSIDE, labels, state_names, transitions
 from ltlshield.envs.adapter import Adapter
 from ltlshield.envs.gridmap import GridMap, cell_name
 
@@ -71,4 +71,6 @@ def gridworld_adapter(gmap: GridMap) -> Adapter:
         true_model=lambda s, a: dict(true[(str(s), a)]),
         outcome_class=outcome_class,
         outcomes=outcomes,
+        states=state_names(gmap),
+        initial=cell_name(gmap.start),
     )

@@ -83,6 +83,18 @@ def markdown_table(summaries: Sequence[ConfigSummary]) -> str:
     return "\n".join(out)
 
 
+def deployment_table(summaries: Sequence[ConfigSummary]) -> str:
+    """Algorithm 1's last line per configuration: greedy episodes with the final Q table and
+    shield (mean ± standard deviation over seeds of the per-episode rates)."""
+    out = [
+        "| configuration | violations per episode | goal cycles per episode |",
+        "|---|---|---|",
+    ]
+    for s in summaries:
+        out.append(f"| {s.shield} | {s.eval_violations.text(2)} | {s.eval_cycles.text(2)} |")
+    return "\n".join(out)
+
+
 def _resynthesis_note(s: ConfigSummary) -> str:
     total = sum(s.resyntheses_by_reason.values())
     if not total:
@@ -337,6 +349,13 @@ def _section(sec: MapResults, seeds: int) -> list[str]:
         f"{cfg.steps:,} steps).",
         "",
         markdown_table(sec.summaries),
+        "",
+        f"**Deployment** (Algorithm 1's last line): after training, the saved Q table acts "
+        f"greedily behind the final shield (the online shield's last table, no more learning) "
+        f"for {sec.summaries[0].eval_episodes} episodes of at most {cfg.max_episode_steps} "
+        "steps per run, on an environment seeded apart from training.",
+        "",
+        deployment_table(sec.summaries),
         "",
         f"![learning curves, {sec.name}]({sec.images['curves']})",
         "",

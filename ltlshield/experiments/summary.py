@@ -58,6 +58,10 @@ class ConfigSummary:
     resyntheses_unchanged: int  # pooled: re-syntheses that changed no allowed set
     us_per_step: Stat
     episode_length: Stat
+    # deployment (Algorithm 1's last line): greedy final Q table behind the final shield
+    eval_episodes: int = 0  # per run
+    eval_violations: Stat = Stat(0.0, 0.0, 0.0, 0.0)  # per episode
+    eval_cycles: Stat = Stat(0.0, 0.0, 0.0, 0.0)  # per episode
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -117,6 +121,13 @@ def summarize(
                 resyntheses_unchanged=unchanged,
                 us_per_step=Stat.of([r.us_per_step for r in rs]),
                 episode_length=Stat.of(lengths),
+                eval_episodes=rs[0].eval_episodes,
+                eval_violations=Stat.of([_per(r.eval_violations, r) for r in rs]),
+                eval_cycles=Stat.of([_per(r.eval_cycles, r) for r in rs]),
             )
         )
     return out
+
+
+def _per(total: int, run: RunResult) -> float:
+    return total / run.eval_episodes if run.eval_episodes else float("nan")
