@@ -44,6 +44,7 @@ def table_rows(summaries: Sequence[ConfigSummary]) -> list[list[str]]:
         "blue→green trips cyan / purple", "via purple (pooled)", "via purple, last quarter",
         "interventions",
         "re-syntheses", "re-synthesis time (s)", "ms per re-synthesis", "µs per step",
+        "greedy: violations / episode", "greedy: cycles / episode",
     ]  # fmt: skip
     rows = [header]
     for s in summaries:
@@ -62,6 +63,8 @@ def table_rows(summaries: Sequence[ConfigSummary]) -> list[list[str]]:
                 s.resynthesis_seconds.text(3),
                 f"{s.mean_resynthesis_ms:.1f}",
                 s.us_per_step.text(1),
+                s.eval_violations.text(2),
+                s.eval_cycles.text(2),
             ]
         )
     return rows
@@ -80,18 +83,6 @@ def markdown_table(summaries: Sequence[ConfigSummary]) -> str:
     rows = table_rows(summaries)
     out = ["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
     out += ["| " + " | ".join(r) + " |" for r in rows[1:]]
-    return "\n".join(out)
-
-
-def deployment_table(summaries: Sequence[ConfigSummary]) -> str:
-    """Algorithm 1's last line per configuration: greedy episodes with the final Q table and
-    shield (mean ± standard deviation over seeds of the per-episode rates)."""
-    out = [
-        "| configuration | violations per episode | goal cycles per episode |",
-        "|---|---|---|",
-    ]
-    for s in summaries:
-        out.append(f"| {s.shield} | {s.eval_violations.text(2)} | {s.eval_cycles.text(2)} |")
     return "\n".join(out)
 
 
@@ -350,12 +341,10 @@ def _section(sec: MapResults, seeds: int) -> list[str]:
         "",
         markdown_table(sec.summaries),
         "",
-        f"**Deployment** (Algorithm 1's last line): after training, the saved Q table acts "
-        f"greedily behind the final shield (the online shield's last table, no more learning) "
-        f"for {sec.summaries[0].eval_episodes} episodes of at most {cfg.max_episode_steps} "
-        "steps per run, on an environment seeded apart from training.",
-        "",
-        deployment_table(sec.summaries),
+        f"*Greedy* columns, deployment (Algorithm 1's last line): after training, the saved Q "
+        "table acts greedily behind the final shield (the online shield's last table, no more "
+        f"learning) for {sec.summaries[0].eval_episodes} episodes of at most "
+        f"{cfg.max_episode_steps} steps per run, on an environment seeded apart from training.",
         "",
         f"![learning curves, {sec.name}]({sec.images['curves']})",
         "",
