@@ -58,8 +58,13 @@ class OnlineShield:
 
     ``prior`` holds the prior model as counts and/or pseudo-counts (e.g.
     ``envs.abstraction.nominal_prior``); both are used as pseudo-counts scaled by
-    ``prior_weight`` (a prior of weight w is as strong as w observations per row).
-    The other keyword arguments are ``synthesize``'s.
+    ``prior_weight`` (a prior of weight w is as strong as w observations per row in the
+    point estimate; never in a confidence set). The other keyword arguments are
+    ``synthesize``'s, except the default of ``support``: with a ``confidence`` an online
+    shield assumes nothing about successors it has not seen (``support="unknown"``: their
+    mass is a violation; docs/solver.md, "What the robust bound guarantees"); pass
+    ``support="observed"`` for the known-graph assumption or a function / mapping of possible
+    successors.
     """
 
     def __init__(
@@ -72,6 +77,7 @@ class OnlineShield:
         lam: float | None = None,
         horizon: int | None = 10,
         confidence: float | None = None,
+        support: Any = None,
         prior_weight: float = 1.0,
         initial_states: Sequence[str] | None = None,
         min_new_samples: int = 5,
@@ -92,6 +98,7 @@ class OnlineShield:
         self.options: dict[str, Any] = {
             "mode": mode, "delta": delta, "lam": lam, "horizon": horizon,
             "confidence": confidence,
+            "support": support if support is not None or confidence is None else "unknown",
         }  # fmt: skip
         self.initial_states = tuple(initial_states) if initial_states is not None else None
         self.min_new_samples = int(min_new_samples)

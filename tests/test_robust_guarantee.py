@@ -7,6 +7,7 @@ implementation of the same confidence sets (and against Storm where the model is
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
 
@@ -397,3 +398,101 @@ def test_support_argument_errors() -> None:
     clash = counts_from_transitions(["s0", UNSEEN], ["a0"], "s0", {}, [("s0", "a0", "s0", 1)])
     with pytest.raises(ModelError, match="already has one"):
         estimate(clash, confidence=0.9, support="unknown")
+
+
+# ------------------------------------------------------------------ synthesis, files, CLI, online
+
+
+def test_synthesize_records_the_support_and_files_round_trip(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from ltlshield.shield.runtime import Shield
+    from ltlshield.shield.synthesis import synthesize
+
+    c = _counterexample_counts()
+    opts = {"mode": "max-risk", "delta": 0.01, "horizon": 1, "confidence": 0.95}
+    for support, kind, value in (
+        ("unknown", "unknown", (0.05 / 3) ** (1 / 19)),
+        (NEIGHBOURS, "possible", 1 - math.sqrt(2 / 20 * (math.log(2) + math.log(3 / 0.05))) / 2),
+        (None, None, 1.0),
+    ):
+        shield = synthesize(SPEC, c, support=support, **opts)  # type: ignore[arg-type]
+        assert shield.mode.support == kind
+        assert shield.values_in("s0", 0)["a0"] == pytest.approx(value, rel=1e-9)
+        shield.save(tmp_path / "s.json")
+        assert Shield.load(tmp_path / "s.json").mode.support == kind
+        doc = json.loads((tmp_path / "s.json").read_text())
+        assert doc["mode"].get("support") == kind  # absent for the default (old files unchanged)
+    # an MDP estimated with support="unknown" says so by itself
+    model = estimate(c, confidence=0.95, support="unknown")
+    assert synthesize(SPEC, model, **opts).mode.support == "unknown"  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [({"support": "unknown"}, "give a confidence"),
+     ({"support": "graph", "confidence": 0.9}, "support must be"),
+     ({"support": 5, "confidence": 0.9}, "support must be")],
+)  # fmt: skip
+def test_synthesize_support_errors(kw: dict[str, object], match: str) -> None:
+    from ltlshield.errors import UserError
+    from ltlshield.shield.synthesis import synthesize
+
+    with pytest.raises(UserError, match=match):
+        synthesize(SPEC, _counterexample_counts(), **kw)  # type: ignore[arg-type]
+
+
+def test_bad_support_in_shield_file(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from ltlshield.errors import FormatError
+    from ltlshield.shield.runtime import Shield
+    from ltlshield.shield.synthesis import synthesize
+
+    shield = synthesize(SPEC, _counterexample_counts(), confidence=0.9, support="unknown")
+    doc = json.loads(shield.to_json())
+    for bad, match in (("graph", "expected one of"), ("unknown", "needs a confidence")):
+        doc["mode"]["support"] = bad
+        if bad == "unknown":
+            doc["mode"]["confidence"] = None
+        (tmp_path / "bad.json").write_text(json.dumps(doc))
+        with pytest.raises(FormatError, match=r"\$\.mode\.support.*" + match):
+            Shield.load(tmp_path / "bad.json")
+
+
+def test_cli_support_and_show_state_the_guarantee(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from ltlshield.cli import main
+    from ltlshield.mdp.counts import save_counts
+
+    save_counts(_counterexample_counts(), tmp_path / "c.json")
+    out = tmp_path / "s.json"
+    base = ["synth", SPEC, "--mdp", str(tmp_path / "c.json"), "--max-risk", "0.01",
+            "--horizon", "1", "-o", str(out), "-q"]  # fmt: skip
+    assert main([*base, "--support", "unknown"]) == 2
+    assert "give --confidence too" in capsys.readouterr().err and not out.exists()
+    assert main([*base, "--confidence", "0.95", "--support", "unknown"]) == 0
+    assert main(["show", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "support unknown" in text and "value 0.806145" in text
+    assert "guarantee: with probability >= 0.95 over the counts" in text
+    assert "nothing about unseen successors" in text and "not a bound on a whole episode" in text
+    assert main(base) == 0  # plain: no confidence
+    assert main(["show", str(out)]) == 0
+    assert "guarantee: none beyond the model" in capsys.readouterr().out
+
+
+def test_online_shield_defaults_to_unknown_support() -> None:
+    from ltlshield.online import OnlineShield
+
+    prior = counts_from_transitions(STATES, ["a0"], "s0", {s: ["bad"] for s in BAD}, [],
+                                    prior=[("s0", "a0", "s1", 1.0), ("s1", "a0", "s1", 1.0),
+                                           ("s2", "a0", "s2", 1.0)])  # fmt: skip
+    opts = {"mode": "max-risk", "delta": 0.01, "horizon": 1}
+    online = OnlineShield(SPEC, prior, confidence=0.95, **opts)  # type: ignore[arg-type]
+    assert online.shield.mode.support == "unknown"
+    assert online.values_in("s0", 0)["a0"] == 0.0  # a prior is not evidence
+    for _ in range(20):
+        online.record("s0", "a0", "s1")
+        online.record("s1", "a0", "s1")
+        online.record("s2", "a0", "s2")
+    online.resynthesize()
+    assert online.values_in("s0", 0)["a0"] == pytest.approx((0.05 / 3) ** (1 / 19), rel=1e-9)
+    observed = OnlineShield(SPEC, prior, confidence=0.95, support="observed", **opts)  # type: ignore[arg-type]
+    assert observed.shield.mode.support == "observed"
+    assert OnlineShield(SPEC, prior, **opts).shield.mode.confidence is None  # type: ignore[arg-type]

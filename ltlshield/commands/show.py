@@ -30,6 +30,12 @@ def describe(shield: Any, path: str) -> str:
         f"  value < 1 (unsafe within the horizon): {len(unsafe)} states{_examples(unsafe)}",
         f"  fallback (no action meets the rule): {len(fallback)} states{_examples(fallback)}",
     ]
+    from ltlshield.mdp.confidence import guarantee_text
+
+    mode = shield.data.mode
+    lines += [
+        "  " + x for x in guarantee_text(mode.confidence, mode.support, mode.horizon, mode.delta)
+    ]
     if "shielded_reachable_states" in st:
         lines.append(
             f"  reachable under the shield: {st['shielded_reachable_states']} states, of which "

@@ -152,6 +152,12 @@ def known_model(spec: str, model_path: str, constants: str | None, choice_names:
     help="Robust values over confidence intervals at level C.",
 )
 @click.option(
+    "--support",
+    type=click.Choice(["observed", "unknown"]),
+    help="With --confidence: successors never seen are impossible (observed, the default) "
+    "or possible and a violation (unknown). See docs/solver.md.",
+)
+@click.option(
     "-o",
     "--output",
     default="shield.json",
@@ -193,6 +199,7 @@ def command(
     threshold: float | None,
     horizon: str,
     confidence: float | None,
+    support: str | None,
     output: str,
     dot_path: str | None,
     product_dot_path: str | None,
@@ -204,6 +211,8 @@ def command(
     chosen = resolve_mode(mode, max_risk, threshold)
     h = parse_horizon(horizon)
     check_model_options(mdp_path, model_path, constants, confidence, choice_names)
+    if support is not None and confidence is None:
+        raise click.UsageError("--support applies to robust shields: give --confidence too")
     from ltlshield.atomic import check_outputs, write_text_atomic
 
     # Refuse a bad path, or one naming an input, before the work, so nothing is written.
@@ -220,7 +229,7 @@ def command(
             the_spec, the_mdp = known_model(spec, model_path, constants, choice_names)
         shield = synthesize(
             the_spec, the_mdp, mode=chosen, horizon=h, delta=max_risk, lam=threshold,
-            confidence=confidence, progress=sys.stderr.isatty(), strict=strict,
+            confidence=confidence, support=support, progress=sys.stderr.isatty(), strict=strict,
         )  # fmt: skip
     for w in caught:
         click.echo(f"ltlshield: warning: {w.message}", err=True)

@@ -215,3 +215,42 @@ def _unseen_model(counts: Counts, confidence: float) -> MDP:
         counts, row_ptr, all_succ[order], all_prob[order], known, np.zeros(n_rows + n_a),
         (*counts.states, UNSEEN), label_sets, label_of,
     )  # fmt: skip
+
+
+_ASSUMES = {
+    "observed": "every successor of positive probability was seen in the counts or named by "
+    "the prior (the transition graph is known)",
+    "possible": "the true successors of each row are among the possible successors given",
+    "unknown": "nothing about unseen successors (their mass counts as a violation)",
+}
+
+
+def guarantee_text(
+    confidence: float | None, support: str | None, horizon: int | None, delta: float | None
+) -> list[str]:
+    """What a shield's values mean, in lines for ``ltlshield show`` (docs/solver.md)."""
+    steps = "the unbounded horizon" if horizon is None else f"the next {horizon} steps"
+    if confidence is None:
+        return [
+            "guarantee: none beyond the model -- values are safety probabilities of the point "
+            "estimate (exact only if the model is the true one)"
+        ]
+    kind = support or "observed"
+    lines = [
+        f"guarantee: with probability >= {confidence:g} over the counts, every value is a lower "
+        f"bound of the true probability of no violation in {steps} (all states and actions "
+        "at once: union bound over the rows with observations)",
+        f"  assumes: independent samples per (state, action), sample sizes not chosen from "
+        f"their outcomes, and {_ASSUMES.get(kind, kind)}",
+        "  per synthesis and per step: a value is that of the action taken now followed by "
+        "the robust-best actions; it is not a bound on a whole episode (docs/solver.md, "
+        "'What the robust bound guarantees')",
+    ]
+    if delta is not None:
+        lines[-1] = (
+            "  per synthesis and per step: in a state that is not a fallback, an allowed action "
+            f"keeps the spec for {steps} with probability >= {1 - delta:g} if the robust-best "
+            "actions follow; not a bound on a whole episode (docs/solver.md, 'What the robust "
+            "bound guarantees')"
+        )
+    return lines

@@ -26,6 +26,7 @@ from ltlshield.jsoncheck import SURROGATE_MESSAGE, describe_value_error, lone_su
 
 FORMAT = "ltlshield.shield/1"
 MODES = ("almost-sure", "max-risk", "threshold")
+SUPPORT_KINDS = ("observed", "unknown", "possible")  # Mode.support (mdp/confidence.py)
 VALUE_TOLERANCE = 1e-9  # values may exceed [0, 1] by rounding noise of the solver
 
 # Limits (docs/limits.md); the automaton's declared ``states`` is checked by
@@ -51,15 +52,21 @@ class Mode:
     lam: float | None = None
     horizon: int | None = 10
     confidence: float | None = None
+    # what the confidence sets assume about successors (mdp/confidence.py): "observed",
+    # "unknown" or "possible"; None = "observed" (files written before issue 15)
+    support: str | None = None
 
     def to_json_obj(self) -> dict[str, object]:
-        return {
+        obj: dict[str, object] = {
             "kind": self.kind,
             "delta": self.delta,
             "lambda": self.lam,
             "horizon": self.horizon,
             "confidence": self.confidence,
         }
+        if self.support is not None:
+            obj["support"] = self.support
+        return obj
 
     def describe(self) -> str:
         """One line such as ``max-risk δ=0.1, horizon 10``."""
@@ -67,7 +74,9 @@ class Mode:
         parts = [rule.get(self.kind, self.kind)]
         parts.append("unbounded horizon" if self.horizon is None else f"horizon {self.horizon}")
         if self.confidence is not None:
-            parts.append(f"robust, confidence {self.confidence}")
+            parts.append(
+                f"robust, confidence {self.confidence}, support {self.support or 'observed'}"
+            )
         return ", ".join(parts)
 
 
@@ -198,7 +207,14 @@ def check_mode(c: _Checker, value: Any) -> Mode:
         raise c.fail("$.mode.delta", "max-risk mode needs a number delta in [0, 1]")
     if kind == "threshold" and lam is None:
         raise c.fail("$.mode.lambda", "threshold mode needs a number lambda in [0, 1]")
-    return Mode(kind, delta, lam, horizon, conf)
+    support = obj.get("support")
+    if support is not None and support not in SUPPORT_KINDS:
+        raise c.fail(
+            "$.mode.support", f"expected one of {', '.join(SUPPORT_KINDS)} or null, got {support!r}"
+        )
+    if support is not None and conf is None:
+        raise c.fail("$.mode.support", "a support assumption needs a confidence")
+    return Mode(kind, delta, lam, horizon, conf, support)
 
 
 def _check_automaton(c: _Checker, value: Any) -> Any:

@@ -73,8 +73,13 @@ def make_mode(
     delta: float | None = None,
     lam: float | None = None,
     confidence: float | None = None,
+    support: Any = None,
 ) -> Mode:
-    """Validate the mode parameters (UserError on conflicts or values out of range)."""
+    """Validate the mode parameters (UserError on conflicts or values out of range).
+
+    ``support`` (robust mode only): "observed", "unknown", or a function / mapping of possible
+    successors (recorded as "possible"); see ``mdp/confidence.py``.
+    """
     if mode not in ("almost-sure", "max-risk", "threshold"):
         raise UserError(f"mode must be almost-sure, max-risk or threshold, got {mode!r}")
     if mode == "max-risk" and delta is None:
@@ -94,12 +99,23 @@ def make_mode(
         raise UserError(f"horizon must be >= 0, got {horizon}")
     if confidence is not None and not (_is_number(confidence) and 0.0 < confidence < 1.0):
         raise UserError(f"confidence must be in (0, 1), got {confidence!r}")
+    kind = None
+    if support is not None:
+        from ltlshield.mdp.confidence import support_kind
+
+        if confidence is None:
+            raise UserError("support only applies to robust shields: give a confidence too")
+        try:
+            kind = support_kind(support)
+        except (TypeError, ValueError) as err:
+            raise UserError(str(err)) from None
     return Mode(
         mode,
         None if delta is None else float(delta),
         None if lam is None else float(lam),
         horizon,
         None if confidence is None else float(confidence),
+        kind,
     )
 
 
@@ -131,8 +147,9 @@ def load_spec_parts(spec: Any) -> SpecParts:
     )
 
 
-def load_mdp(mdp: Any, confidence: float | None) -> MDP:
-    """Accept an MDP, a Counts or a counts file path (estimated with ``confidence``)."""
+def load_mdp(mdp: Any, confidence: float | None, support: Any = None) -> MDP:
+    """Accept an MDP, a Counts or a counts file path (estimated with ``confidence`` and
+    ``support``; an MDP is taken as it is)."""
     if isinstance(mdp, MDP):
         if confidence is not None and mdp.l1_radius is None:
             raise ModelError(
@@ -147,7 +164,18 @@ def load_mdp(mdp: Any, confidence: float | None) -> MDP:
         mdp = load_counts(mdp)
     if not isinstance(mdp, Counts):
         raise UserError(f"expected an MDP, Counts or counts file, got {type(mdp).__name__}")
-    return estimate(mdp, confidence=confidence)
+    return estimate(mdp, confidence=confidence, support="observed" if support is None else support)
+
+
+def _support_of_model(mode: Mode, mdp: MDP) -> Mode:
+    """A robust MDP estimated with support="unknown" (it has the sink state) says so."""
+    from dataclasses import replace
+
+    from ltlshield.mdp.confidence import UNSEEN
+
+    if mode.confidence is not None and mode.support is None and UNSEEN in mdp.states:
+        return replace(mode, support="unknown")
+    return mode
 
 
 def check_fit(parts: SpecParts, mdp: MDP, *, strict: bool = False) -> None:
@@ -240,6 +268,7 @@ def synthesize(
     delta: float | None = None,
     lam: float | None = None,
     confidence: float | None = None,
+    support: Any = None,
     initial_states: Sequence[str] | None = None,
     action_props: dict[str, frozenset[str]] | None = None,
     warm_start: Shield | None = None,
@@ -252,7 +281,10 @@ def synthesize(
 
     ``spec``: Spec, Formula, formula text, spec file path or SafetyAutomaton. ``mdp``: MDP,
     Counts or counts file path. ``horizon=None`` solves the unbounded problem. ``strict``
-    turns the unknown-proposition warning into a ModelError.
+    turns the unknown-proposition warning into a ModelError. ``confidence`` makes the values
+    robust lower bounds; ``support`` says what they assume about unseen successors
+    ("observed" by default, "unknown", or a function/mapping of possible successors:
+    ``mdp/confidence.py``, docs/solver.md "What the robust bound guarantees").
 
     ``warm_start``: a previous shield of the same spec and MDP states. Unbounded horizons
     start their iteration from its values; finite horizons (point estimates) recompute only
@@ -263,13 +295,16 @@ def synthesize(
     ``stats["warm_start"]`` says whether the warm path was used and how many states it
     recomputed.
     """
-    the_mode = make_mode(mode, horizon=horizon, delta=delta, lam=lam, confidence=confidence)
+    the_mode = make_mode(
+        mode, horizon=horizon, delta=delta, lam=lam, confidence=confidence, support=support
+    )
     stages = _Stages(progress, 6)
     try:
         with stages.stage("spec"):
             parts = load_spec_parts(spec)
         with stages.stage("mdp"):
-            model = load_mdp(mdp, confidence)
+            model = load_mdp(mdp, confidence, support)
+            the_mode = _support_of_model(the_mode, model)
             check_fit(parts, model, strict=strict)
         with stages.stage("product"):
             product = _product(parts.automaton, model, action_props, initial_states)
