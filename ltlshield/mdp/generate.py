@@ -141,3 +141,72 @@ def grid_mdp(
         frozenset({"crash"}),
     )
     return _from_coo(names, GRID_ACTIONS, label_sets, label_of, row, succ, prob)
+
+
+def pit_grid_mdp(
+    width: int,
+    height: int,
+    *,
+    slip: float = 0.1,
+    crash: float = 0.01,
+    hazard_density: float = 0.02,
+    shelter_density: float = 0.02,
+    seed: int = 0,
+) -> MDP:
+    """A hard slippery grid: safety values strictly between 0 and 1 almost everywhere.
+
+    Independent of ``grid_mdp``: a move (right, down, left, up) reaches its target cell with
+    probability 1 - 2 slip - crash, slips to *each* of the two side cells (perpendicular to
+    the move) with probability ``slip``, and falls into the absorbing pit (the last state,
+    labelled ``crash``) with probability ``crash``; ``stay`` keeps the cell with probability
+    1 - crash. Moves off the grid stay in place. Every move of every cell can crash, except
+    ``stay`` in a shelter (deterministic), so a state is safe forever only in a shelter and
+    everywhere else its value is the chance of reaching one without crashing (about
+    0.99^distance): graph analysis decides almost nothing. Hazard cells are labelled
+    ``hazard``. About 19 transitions per cell; state 0, the corner (0, 0), is a plain cell.
+    """
+    if not 0.0 <= crash < 1.0 or not slip >= 0.0 or 2.0 * slip + crash > 1.0:
+        raise ValueError("need 0 <= crash < 1, slip >= 0 and 2 * slip + crash <= 1")
+    rng = np.random.default_rng(seed)
+    n_cells = width * height
+    cell = np.arange(n_cells, dtype=np.int64)
+    x, y = cell % width, cell // width
+    draw = rng.random(n_cells)
+    hazard = draw < hazard_density
+    shelter = (draw >= hazard_density) & (draw < hazard_density + shelter_density)
+    hazard[0] = shelter[0] = False
+    dx = np.array([1, 0, -1, 0, 0])
+    dy = np.array([0, 1, 0, -1, 0])
+    n_a = len(GRID_ACTIONS)
+
+    def target(d: np.ndarray) -> np.ndarray:  # d: one direction per action column
+        tx = np.clip(x[:, None] + dx[d], 0, width - 1)
+        ty = np.clip(y[:, None] + dy[d], 0, height - 1)
+        return (ty * width + tx).ravel()
+
+    moves = np.arange(n_a)
+    side_a = np.array([1, 0, 1, 0, 4])  # right/left slip down and up, down/up slip right/left
+    side_b = np.array([3, 2, 3, 2, 4])
+    is_move = moves < n_a - 1
+    safe_stay = np.zeros((n_cells, n_a), dtype=bool)
+    safe_stay[:, n_a - 1] = shelter
+    p_main = np.where(safe_stay, 1.0, np.where(is_move, 1.0 - 2.0 * slip - crash, 1.0 - crash))
+    p_side = np.where(is_move & ~safe_stay, slip, 0.0)
+    p_crash = np.where(safe_stay, 0.0, crash)
+    pit = n_cells
+    rows = (cell[:, None] * n_a + moves).ravel()
+    row = np.concatenate([rows] * 4 + [pit * n_a + moves])
+    succ = np.concatenate(
+        [target(moves), target(side_a), target(side_b), np.full(rows.size, pit), np.full(n_a, pit)]
+    )
+    prob = np.concatenate(
+        [p_main.ravel(), p_side.ravel(), p_side.ravel(), p_crash.ravel(), np.ones(n_a)]
+    )
+    label_of = np.concatenate([hazard.astype(np.int64), [2]])
+    names = (*tuple(f"{i % width},{i // width}" for i in range(n_cells)), "pit")
+    label_sets: tuple[frozenset[str], ...] = (
+        frozenset(),
+        frozenset({"hazard"}),
+        frozenset({"crash"}),
+    )
+    return _from_coo(names, GRID_ACTIONS, label_sets, label_of, row, succ, prob)

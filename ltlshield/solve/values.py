@@ -20,6 +20,7 @@ import numpy as np
 
 from ltlshield.errors import ModelError
 from ltlshield.product import ProductMDP
+from ltlshield.solve.layout import Iterator, Layout, layers_from, make_layout
 from ltlshield.solve.qualitative import almost_sure_region, positive_region
 from ltlshield.solve.robust import RobustRows
 from ltlshield.solve.rows import reverse_graph, transition_matrix
@@ -136,19 +137,53 @@ def safety_values(
         q0 = product.enabled.reshape(n, n_a).astype(np.float64)
         return SafetyValues(values, q0, 0, 0, True, 0.0, robust, region)
     todo = np.flatnonzero(alive if region is None else alive & ~region)
-    sweep = Sweeper(product, todo, bellman_step(product, todo, robust, full), local=not robust)
-    iterations = 1
-    for _ in range(horizon - 1):
-        new = sweep(values)
-        if sweep.changed is not None and not sweep.changed.size:
-            break  # a fixpoint: every later iterate is the same
-        values = new
-        iterations += 1
+    if robust:
+        values, iterations = _finite_robust(product, todo, full, values, horizon)
+    else:
+        values, iterations = _finite_point(product, todo, values, horizon)
     q = full(values).reshape(n, n_a)
     v = q.max(axis=1)
     if region is not None:
         v[region] = 1.0
     return SafetyValues(v, q, horizon, iterations, True, 0.0, robust, region)
+
+
+def _finite_point(
+    product: ProductMDP, todo: np.ndarray, values: np.ndarray, horizon: int
+) -> tuple[np.ndarray, int]:
+    """V_{H-1} by Jacobi sweeps on the solver layout (bit-identical to plain mat-vecs)."""
+    if not todo.size or horizon < 2:
+        return values, 1
+    layout = make_layout(product, todo)
+    it = Iterator(layout)
+    x = layout.to_internal(values)
+    iterations = 1
+    for _ in range(horizon - 1):
+        new = it.jacobi(x)
+        if not it.changed_chunks.any():
+            break  # a fixpoint: every later iterate is the same
+        x = new
+        iterations += 1
+    return layout.to_product(x), iterations
+
+
+def _finite_robust(
+    product: ProductMDP,
+    todo: np.ndarray,
+    full: Callable[[np.ndarray], np.ndarray],
+    values: np.ndarray,
+    horizon: int,
+) -> tuple[np.ndarray, int]:
+    """V_{H-1} with the robust backup (Jacobi sweeps over the product rows)."""
+    sweep = Sweeper(product, todo, bellman_step(product, todo, True, full), local=False)
+    iterations = 1
+    for _ in range(horizon - 1):
+        new = sweep(values)
+        if sweep.changed is not None and not sweep.changed.size:
+            break
+        values = new
+        iterations += 1
+    return values, iterations
 
 
 def _unbounded(
@@ -164,51 +199,84 @@ def _unbounded(
     reverse = reverse_graph(product)
     if region is None:
         region = almost_sure_region(product, reverse)
-    positive = positive_region(product, region, reverse)
+    # BFS layers back from W: positive_region's states (layer >= 0), and the Gauss-Seidel order
+    layers = None if robust else layers_from(product, region, reverse)
+    positive = positive_region(product, region, reverse) if layers is None else layers >= 0
     todo = np.flatnonzero(positive & ~region)
-    lower = region.astype(np.float64)
-    upper = positive.astype(np.float64)
-    iterations = 0
-    gap = 0.0
-    stalled = False
-    if todo.size:
-        step = bellman_step(product, todo, robust, full)
-        sweep = Sweeper(product, todo, step, reverse=reverse)
-        done = False
-        if init is not None and robust:
-            lower = _robust_warm_lower(step, todo, lower, init)
-        elif init is not None:
-            lo, hi, iterations, done = _from_guess(
-                sweep, step, todo, lower, upper, init, tol, max_iterations
-            )
-            if done:
-                lower, upper = lo, hi
-        if not robust and not done:
-            sweep.changed = None
-            lower, upper, more = _optimistic(
-                sweep, step, todo, lower, upper, tol, max_iterations - iterations
-            )
-            iterations += more
-        while True:  # interval iteration (robust, or when the optimistic guesses kept failing)
-            gap = float((upper[todo] - lower[todo]).max())
-            if gap <= 2.0 * tol or iterations >= max_iterations:
-                break
-            lower = np.maximum(step(lower), lower)
-            new_upper = np.minimum(step(upper), upper)
-            iterations += 1
-            if np.array_equal(new_upper, upper):
-                # the upper bound is a fixpoint: the greatest one (in floating point)
-                stalled = True
-                break
-            upper = new_upper
-    exact = stalled or gap <= 2.0 * tol
-    values = upper if stalled or not exact else (lower + upper) / 2.0
+    bounds = Bounds(region.astype(np.float64), positive.astype(np.float64), 0, False)
+    if todo.size and layers is None:
+        bounds = _robust_bounds(product, full, todo, bounds, init, tol, max_iterations)
+    elif todo.size:
+        layout = make_layout(product, todo, layers)
+        bounds = _point_bounds(layout, bounds, init, tol, max_iterations)
+    lower, upper = bounds.lower, bounds.upper
+    gap = float((upper[todo] - lower[todo]).max()) if todo.size else 0.0
+    exact = bounds.stalled or gap <= 2.0 * tol
+    values = upper if bounds.stalled or not exact else (lower + upper) / 2.0
     q = full(values).reshape(n, n_a)
     v = q.max(axis=1)
     v[region] = 1.0
     v[~positive] = 0.0
-    error = 0.0 if stalled else gap / 2.0 if exact else gap
-    return SafetyValues(v, q, None, iterations, exact, error, robust, region)
+    error = 0.0 if bounds.stalled else gap / 2.0 if exact else gap
+    return SafetyValues(v, q, None, bounds.iterations, exact, error, robust, region)
+
+
+@dataclass(frozen=True, eq=False)
+class Bounds:
+    """A lower and an upper bound of the unbounded value; ``stalled``: the upper bound is a
+    floating-point fixpoint (the greatest one, i.e. the value)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    iterations: int
+    stalled: bool
+
+
+def _robust_bounds(
+    product: ProductMDP,
+    full: Callable[[np.ndarray], np.ndarray],
+    todo: np.ndarray,
+    cold: Bounds,
+    init: np.ndarray | None,
+    tol: float,
+    max_iterations: int,
+) -> Bounds:
+    """Interval iteration with the robust backup (Jacobi sweeps over the product rows)."""
+    step = bellman_step(product, todo, True, full)
+    lower, upper = cold.lower, cold.upper
+    if init is not None:
+        lower = _robust_warm_lower(step, todo, lower, init)
+    iterations = 0
+    while True:
+        gap = float((upper[todo] - lower[todo]).max())
+        if gap <= 2.0 * tol or iterations >= max_iterations:
+            return Bounds(lower, upper, iterations, False)
+        lower = np.maximum(step(lower), lower)
+        new_upper = np.minimum(step(upper), upper)
+        iterations += 1
+        if np.array_equal(new_upper, upper):
+            return Bounds(lower, upper, iterations, True)
+        upper = new_upper
+
+
+def _point_bounds(
+    layout: Layout, cold: Bounds, init: np.ndarray | None, tol: float, max_iterations: int
+) -> Bounds:
+    """Point estimates on the solver layout (internal order inside, product order out):
+    the warm guess if it certifies, else optimistic value iteration with Gauss-Seidel
+    sweeps, else interval iteration."""
+    lo, hi = layout.to_internal(cold.lower), layout.to_internal(cold.upper)
+    iterations, done = 0, False
+    if init is not None:
+        lo, hi, iterations, done = _from_guess(layout, lo, hi, init, tol, max_iterations)
+    if not done:
+        lo, hi, more, done = _optimistic(layout, lo, hi, tol, max_iterations - iterations)
+        iterations += more
+    stalled = False
+    if not done:  # interval iteration (when the optimistic guesses kept failing)
+        lo, hi, more, stalled = _interval(layout, lo, hi, tol, max_iterations - iterations)
+        iterations += more
+    return Bounds(layout.to_product(lo), layout.to_product(hi), iterations, stalled)
 
 
 SLACK = 1e-15  # certification checks allow this much floating-point rounding
@@ -225,10 +293,15 @@ def _robust_warm_lower(
     return cand if (step(cand)[todo] >= cand[todo] - SLACK).all() else lower
 
 
+def _certified(layout: Layout, x: np.ndarray, below: bool) -> bool:
+    """One full Jacobi step: F(x) >= x (x is below the value) or F(x) <= x (above it)."""
+    t = layout.todo
+    fx = Iterator(layout).jacobi(x)[t]
+    return bool((fx >= x[t] - SLACK).all() if below else (fx <= x[t] + SLACK).all())
+
+
 def _from_guess(
-    sweep: Sweeper,
-    step: Step,
-    todo: np.ndarray,
+    layout: Layout,
     lower: np.ndarray,
     upper: np.ndarray,
     init: np.ndarray,
@@ -236,27 +309,25 @@ def _from_guess(
     max_iterations: int,
     attempts: int = 4,
 ) -> tuple[np.ndarray, np.ndarray, int, bool]:
-    """Warm start for point estimates: plain value iteration from ``init`` (from any start it
-    converges to the unique fixpoint), then certify ``lo = x - tol/2`` by F(lo) >= lo (so lo is
-    below the value) and ``hi = x + tol/2`` by F(hi) <= hi (so hi is above it). Returns
-    (lower, upper, iterations, certified); on failure the cold bounds come back unchanged."""
+    """Warm start for point estimates: plain (Gauss-Seidel) value iteration from ``init``
+    (from any start it converges to the unique fixpoint), then certify ``lo = x - tol/2`` by
+    F(lo) >= lo (so lo is below the value) and ``hi = x + tol/2`` by F(hi) <= hi (so hi is
+    above it). Internal order. Returns (lower, upper, iterations, certified); on failure
+    the cold bounds come back unchanged."""
+    t = layout.todo
     x = lower.copy()
-    x[todo] = np.clip(np.asarray(init, dtype=np.float64)[todo], 0.0, 1.0)
+    x[t] = np.clip(layout.to_internal(init)[t], 0.0, 1.0)
+    it = Iterator(layout)
     iterations = 0
     threshold = tol / 4.0
     while iterations < max_iterations and attempts > 0:
-        new = sweep(x)
-        changed = sweep.changed if sweep.changed is not None else todo
-        delta = float(np.abs(new[changed] - x[changed]).max()) if changed.size else 0.0
-        x = new
+        delta = it.gauss_seidel(x)
         iterations += 1
         if delta <= threshold:
             lo, hi = x.copy(), x.copy()
-            lo[todo] = np.maximum(x[todo] - tol / 2.0, lower[todo])
-            hi[todo] = np.minimum(x[todo] + tol / 2.0, upper[todo])
-            if (step(lo)[todo] >= lo[todo] - SLACK).all() and (
-                step(hi)[todo] <= hi[todo] + SLACK
-            ).all():
+            lo[t] = np.maximum(x[t] - tol / 2.0, lower[t])
+            hi[t] = np.minimum(x[t] + tol / 2.0, upper[t])
+            if _certified(layout, lo, True) and _certified(layout, hi, False):
                 return lo, hi, iterations, True
             attempts -= 1
             threshold /= 16.0
@@ -264,38 +335,55 @@ def _from_guess(
 
 
 def _optimistic(
-    sweep: Sweeper,
-    step: Step,
-    todo: np.ndarray,
+    layout: Layout,
     lower: np.ndarray,
     upper: np.ndarray,
     tol: float,
     max_iterations: int,
     attempts: int = 24,
-) -> tuple[np.ndarray, np.ndarray, int]:
+) -> tuple[np.ndarray, np.ndarray, int, bool]:
     """Optimistic value iteration (Hartmanns & Kaminski 2020) for point estimates: iterate the
-    lower bound only; once its last step moved it by at most ``threshold``, guess
-    ``lower + tol`` and keep it as the upper bound if one Bellman step does not raise it (then
-    it is above the unique fixpoint); after a failed guess the threshold shrinks 4-fold.
-    Returns the bounds (unchanged upper if every attempt failed) and the iterations."""
+    lower bound only (Gauss-Seidel sweeps from below stay below the value); once a sweep
+    moved it by at most ``threshold``, guess ``lower + tol`` and keep it as the upper bound
+    if one Jacobi step does not raise it (then it is above the unique fixpoint); after a
+    failed guess the threshold shrinks 4-fold. Internal order. Returns the bounds, the
+    iterations and whether they are certified (False: every attempt failed)."""
+    t = layout.todo
+    lower = lower.copy()
+    it = Iterator(layout)
     iterations = 0
     threshold = tol / 2.0
     while iterations < max_iterations and attempts > 0:
-        new = sweep(lower, monotone=True)
-        changed = sweep.changed if sweep.changed is not None else todo
-        delta = float((new[changed] - lower[changed]).max()) if changed.size else 0.0
-        lower = new
+        delta = it.gauss_seidel(lower, monotone=True)
         iterations += 1
         if delta == 0.0:  # a fixpoint from below: the (unique) value, up to rounding
-            return lower, lower.copy(), iterations
+            return lower, lower.copy(), iterations, True
         if delta <= threshold:
             cand = upper.copy()
-            cand[todo] = np.minimum(lower[todo] + tol, upper[todo])
-            if (step(cand)[todo] <= cand[todo] + SLACK).all():
-                return lower, cand, iterations
+            cand[t] = np.minimum(lower[t] + tol, upper[t])
+            if _certified(layout, cand, False):
+                return lower, cand, iterations, True
             attempts -= 1
             threshold /= 4.0
-    return lower, upper, iterations
+    return lower, upper, iterations, False
+
+
+def _interval(
+    layout: Layout, lower: np.ndarray, upper: np.ndarray, tol: float, max_iterations: int
+) -> tuple[np.ndarray, np.ndarray, int, bool]:
+    """Interval iteration: Jacobi sweeps from both bounds until they are ``2 * tol`` apart or
+    the upper bound is an exact floating-point fixpoint (returned as ``stalled``)."""
+    t = layout.todo
+    below, above = Iterator(layout), Iterator(layout)
+    iterations = 0
+    while iterations < max_iterations and float((upper[t] - lower[t]).max()) > 2.0 * tol:
+        lower = below.jacobi(lower, monotone=True)
+        new_upper = np.minimum(above.jacobi(upper), upper)
+        iterations += 1
+        if np.array_equal(new_upper, upper):
+            return lower, upper, iterations, True
+        upper = new_upper
+    return lower, upper, iterations, False
 
 
 def transfer_values(old: ProductMDP, values: np.ndarray, new: ProductMDP) -> np.ndarray:
