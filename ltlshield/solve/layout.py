@@ -120,9 +120,14 @@ def make_layout(product: ProductMDP, todo: np.ndarray, rank: np.ndarray | None =
     rows = (todo[:, None] * n_a + np.arange(n_a)).ravel()  # a state's rows stay adjacent
     sub = transition_matrix(product)[rows]  # scipy's compiled row gather
     indptr = sub.indptr.astype(idt, copy=False)
-    indices = position.astype(idt)[sub.indices]
-    data = sub.data
+    indices, data = sub.indices, sub.data
     del sub
+    if np.shares_memory(indices, product.succ):  # never the product's own array
+        indices = indices.copy()
+    position_i = position.astype(idt)
+    step = 1 << 20
+    for lo in range(0, indices.size, step):  # columns -> positions, in place by blocks
+        indices[lo : lo + step] = position_i[indices[lo : lo + step]]
     empty = tuple(np.zeros(0, dtype=np.int64) for _ in range(len(chunks) - 1))
     return Layout(order, position, n_a, chunks, empty, indptr, indices, data,
                   np.arange(todo.size, dtype=np.int64))  # fmt: skip
@@ -197,12 +202,13 @@ class Iterator:
             )
         return self._matrices[c]
 
-    def jacobi(self, x: np.ndarray, *, monotone: bool = False) -> np.ndarray:
-        """One Jacobi sweep: a new vector (``monotone``: max with x). Skips clean chunks."""
+    def jacobi(self, x: np.ndarray, *, monotone: bool = False, skip: bool = True) -> np.ndarray:
+        """One Jacobi sweep: a new vector (``monotone``: max with x). Skips clean chunks
+        (``skip=False``: recomputes every chunk and keeps no record)."""
         lay = self.layout
         new = x.copy()
         changed = np.zeros(lay.n_chunks, dtype=bool)
-        for c in np.flatnonzero(self.dirty).tolist():
+        for c in np.flatnonzero(self.dirty).tolist() if skip else range(lay.n_chunks):
             lo, hi = int(lay.chunks[c]), int(lay.chunks[c + 1])
             vals = self.backup(c, x)
             if monotone:
@@ -211,7 +217,8 @@ class Iterator:
                 new[lo:hi] = vals
                 changed[c] = True
         self.changed_chunks = changed
-        self._mark(changed, reset=True)
+        if skip:
+            self._mark(changed, reset=True)
         return new
 
     def gauss_seidel(

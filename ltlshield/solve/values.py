@@ -151,20 +151,20 @@ def safety_values(
 def _finite_point(
     product: ProductMDP, todo: np.ndarray, values: np.ndarray, horizon: int
 ) -> tuple[np.ndarray, int]:
-    """V_{H-1} by Jacobi sweeps on the solver layout (bit-identical to plain mat-vecs)."""
+    """V_{H-1} by Jacobi sweeps: full ones on the (identity) solver layout, local ones once few
+    states still change (solve/sweep.py); both bit-identical to plain mat-vecs."""
     if not todo.size or horizon < 2:
         return values, 1
-    layout = make_layout(product, todo)
-    it = Iterator(layout)
-    x = layout.to_internal(values)
+    it = Iterator(make_layout(product, todo))
+    sweep = Sweeper(product, todo, lambda x: it.jacobi(x, skip=False))
     iterations = 1
     for _ in range(horizon - 1):
-        new = it.jacobi(x)
-        if not it.changed_chunks.any():
+        new = sweep(values)
+        if sweep.changed is not None and not sweep.changed.size:
             break  # a fixpoint: every later iterate is the same
-        x = new
+        values = new
         iterations += 1
-    return layout.to_product(x), iterations
+    return values, iterations
 
 
 def _finite_robust(
@@ -202,6 +202,7 @@ def _unbounded(
     # BFS layers back from W: positive_region's states (layer >= 0), and the Gauss-Seidel order
     layers = None if robust else layers_from(product, region, reverse)
     positive = positive_region(product, region, reverse) if layers is None else layers >= 0
+    del reverse  # (peak memory: the solver layout is built next)
     todo = np.flatnonzero(positive & ~region)
     bounds = Bounds(region.astype(np.float64), positive.astype(np.float64), 0, False)
     if todo.size and layers is None:
