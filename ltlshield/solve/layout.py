@@ -124,7 +124,7 @@ def make_layout(product: ProductMDP, todo: np.ndarray, rank: np.ndarray | None =
     del sub
     if np.shares_memory(indices, product.succ):  # never the product's own array
         indices = indices.copy()
-    position_i = position.astype(idt)
+    position_i: np.ndarray = position.astype(idt)
     step = 1 << 20
     for lo in range(0, indices.size, step):  # columns -> positions, in place by blocks
         indices[lo : lo + step] = position_i[indices[lo : lo + step]]
