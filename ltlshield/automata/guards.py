@@ -1,4 +1,15 @@
-"""A tiny reader of Boolean guards (``a & !b | "c d"``) into the DNF cubes of ``Guard``.
+"""Guards: Boolean functions over propositions as DNF cubes, and a tiny reader for them.
+
+A ``Guard`` is a disjunction of cubes, a cube a sorted conjunction of literals ``(ap index,
+polarity)``; they label automaton edges (``safety.SafetyAutomaton``), evaluate on a letter
+with ``guard_holds`` and print in Spot syntax with ``guard_to_text``. The reader turns text
+(``a & !b | "c d"``) into a guard.
+
+>>> g = parse_guard('a & !b | "c d"', ("a", "b", "c d"))
+>>> g
+(((0, True), (1, False)), ((2, True),))
+>>> guard_holds(g, {"c d"}, ("a", "b", "c d")), guard_to_text(g, ("a", "b", "c d"))
+(True, '(a & !b) | "c d"')
 
 Stdlib only, because the deployed runtime loads shield.json with it. The reader is iterative
 (shunting-yard), so nesting depth is limited only by memory, and every syntax error is a
@@ -11,8 +22,38 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping, Sequence
 
-from ltlshield.automata.safety import Cube, Guard, Literal
 from ltlshield.errors import FormatError
+from ltlshield.logic.printer import quote_ap
+
+Literal = tuple[int, bool]  # (index into ``ap``, polarity: True means the proposition holds)
+Cube = tuple[Literal, ...]  # conjunction of literals, sorted by index; () is ``true``
+Guard = tuple[Cube, ...]  # disjunction of cubes; () is ``false``, ((),) is ``true``
+
+
+def cube_holds(cube: Cube, letter: frozenset[str] | set[str], ap: Sequence[str]) -> bool:
+    """Whether the set of true propositions ``letter`` satisfies every literal of ``cube``."""
+    return all((ap[i] in letter) == pol for i, pol in cube)
+
+
+def guard_holds(guard: Guard, letter: frozenset[str] | set[str], ap: Sequence[str]) -> bool:
+    """Whether ``letter`` satisfies some cube of ``guard`` (never for ``false``, ``()``)."""
+    return any(cube_holds(c, letter, ap) for c in guard)
+
+
+def guard_to_text(guard: Guard, ap: Sequence[str]) -> str:
+    """Spot syntax for a guard: ``t`` style constants become ``true``/``false``."""
+    if not guard:
+        return "false"
+    parts = []
+    for cube in guard:
+        if not cube:
+            return "true"
+        lits = [("" if pol else "!") + quote_ap(ap[i]) for i, pol in cube]
+        parts.append(" & ".join(lits))
+    if len(parts) == 1:
+        return parts[0]
+    return " | ".join(p if " & " not in p else f"({p})" for p in parts)
+
 
 MAX_CUBES = 1 << 14  # a guard whose DNF grows beyond this is refused rather than exhausting memory
 

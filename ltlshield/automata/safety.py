@@ -13,38 +13,32 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+# The guard values and their evaluation live in ``guards`` (with the DNF reader the runtime
+# uses); they are part of the automaton's vocabulary, so this module re-exports them.
+from ltlshield.automata.guards import (
+    Cube,
+    Guard,
+    Literal,
+    cube_holds,
+    guard_holds,
+    guard_to_text,
+    parse_guard,
+)
+
+__all__ = [
+    "SINK",
+    "Cube",
+    "Edge",
+    "Guard",
+    "Literal",
+    "SafetyAutomaton",
+    "automaton_from_json_obj",
+    "cube_holds",
+    "guard_holds",
+    "guard_to_text",
+]
+
 SINK = -1
-
-Literal = tuple[int, bool]  # (index into ``ap``, polarity: True means the proposition holds)
-Cube = tuple[Literal, ...]  # conjunction of literals, sorted by index; () is ``true``
-Guard = tuple[Cube, ...]  # disjunction of cubes; () is ``false``, ((),) is ``true``
-
-
-def cube_holds(cube: Cube, letter: frozenset[str] | set[str], ap: Sequence[str]) -> bool:
-    """Whether the set of true propositions ``letter`` satisfies every literal of ``cube``."""
-    return all((ap[i] in letter) == pol for i, pol in cube)
-
-
-def guard_holds(guard: Guard, letter: frozenset[str] | set[str], ap: Sequence[str]) -> bool:
-    """Whether ``letter`` satisfies some cube of ``guard`` (never for ``false``, ``()``)."""
-    return any(cube_holds(c, letter, ap) for c in guard)
-
-
-def guard_to_text(guard: Guard, ap: Sequence[str]) -> str:
-    """Spot syntax for a guard: ``t`` style constants become ``true``/``false``."""
-    from ltlshield.logic.printer import quote_ap
-
-    if not guard:
-        return "false"
-    parts = []
-    for cube in guard:
-        if not cube:
-            return "true"
-        lits = [("" if pol else "!") + quote_ap(ap[i]) for i, pol in cube]
-        parts.append(" & ".join(lits))
-    if len(parts) == 1:
-        return parts[0]
-    return " | ".join(p if " & " not in p else f"({p})" for p in parts)
 
 
 @dataclass(frozen=True)
@@ -138,8 +132,6 @@ class SafetyAutomaton:
 
 def automaton_from_json_obj(obj: Mapping[str, object]) -> SafetyAutomaton:
     """Inverse of ``to_json_obj`` (guards parsed with the runtime's tiny DNF reader)."""
-    from ltlshield.automata.guards import parse_guard
-
     ap = tuple(str(p) for p in obj["ap"])  # type: ignore[attr-defined]
     edges = tuple(
         Edge(int(src), parse_guard(str(text), ap), int(dst))
