@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ltlshield.automata import letters
 from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import ModelError
 from ltlshield.mdp.csr import distinct, entries_of_rows
@@ -128,15 +129,11 @@ class KeyIndex:
 def letter_table(
     automaton: SafetyAutomaton, mdp: MDP, action_props: Mapping[str, frozenset[str]] | None
 ) -> np.ndarray:
-    """δ for every (q, label class, action): int32 (n_q, n_labels * n_actions)."""
-    props = {a: frozenset([a]) for a in mdp.actions}
-    if action_props is not None:
-        unknown = set(action_props) - set(mdp.actions)
-        if unknown:
-            raise ModelError(f"action_props: unknown actions {sorted(unknown)}")
-        props.update({a: frozenset(v) for a, v in action_props.items()})
-    letters = [ls | props[a] for ls in mdp.label_sets for a in mdp.actions]
-    return automaton.transition_table(letters)
+    """δ for every (q, label class, action): int32 (n_q, n_labels * n_actions).
+
+    The MDP's view of ``automata.letters.letter_table`` (the one definition of the letters).
+    """
+    return letters.letter_table(automaton, mdp.label_sets, mdp.actions, action_props)
 
 
 def build_product(

@@ -29,6 +29,7 @@ import numpy as np
 from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
+from ltlshield.solve.qualitative import any_action
 from ltlshield.solve.rows import gather, reverse_graph, transition_matrix
 from ltlshield.solve.values import SafetyValues, max_over_actions
 
@@ -69,15 +70,6 @@ def changed_mdp_rows(old: MDP, new: MDP) -> np.ndarray | None:
     owner = np.repeat(np.arange(same.size, dtype=np.int64), length)
     changed[same[np.unique(owner[entry_differs])]] = True
     return changed
-
-
-def _any_action(rows: np.ndarray, n_a: int) -> np.ndarray:
-    """bool per state: some of its n_a consecutive rows is True (strided, like
-    ``max_over_actions``: faster than ``.any(axis=1)``)."""
-    out = rows[0::n_a].copy()
-    for a in range(1, n_a):
-        out |= rows[a::n_a]
-    return out
 
 
 def _bits(x: np.ndarray) -> np.ndarray:
@@ -175,7 +167,7 @@ def warm_safety_values(
         | (old(previous.next_q, True) != product.next_q)
         | (old(previous.known, True) != product.known)
     )
-    seeds = _any_action(row_changed, n_a)
+    seeds = any_action(row_changed, n_a)
     if region is not None and previous_region is not None:
         seeds |= old(np.asarray(previous_region, dtype=bool)) != region
     V = old(np.asarray(previous_V, dtype=np.float64))
@@ -194,7 +186,7 @@ def warm_safety_values(
     if not a_idx.size:
         values = SafetyValues(V, Q, horizon, 0, True, 0.0, False, region)
         return WarmResult(values, 0, 0, reverse)
-    alive = _any_action(product.enabled, n_a)
+    alive = any_action(product.enabled, n_a)
     values_k = np.asarray(alive, dtype=np.float64)
     swept = forward_closure(product, affected, horizon - 1)
     todo = swept & alive if region is None else swept & alive & ~region
