@@ -43,6 +43,45 @@ def new_manager(variables: Sequence[str]) -> Any:
     return bdd
 
 
+def support(bdd: Any, u: Function, n_vars: int) -> set[str]:
+    """The variables ``u`` depends on.
+
+    ``dd.cudd``'s ``support`` (like its ``cube``, ``exist`` and multi-variable ``let``) costs
+    O(number of declared variables) per call, which makes a formula with k obligations
+    quadratic in k (``G[0..4000] a``); a walk over u's nodes is used when u is small.
+    """
+    if u.dag_size * 16 > n_vars:
+        return set(bdd.support(u))
+    names: set[str] = set()
+    seen = {u}
+    stack = [u]
+    true, false = bdd.true, bdd.false
+    while stack:
+        v = stack.pop()
+        if v in (true, false):
+            continue
+        names.add(v.var)
+        for c in (v.low, v.high):
+            if c not in seen:
+                seen.add(c)
+                stack.append(c)
+    return names
+
+
+def quantify(bdd: Any, names: set[str], u: Function, n_vars: int, *, forall: bool) -> Function:
+    """∃names. u (or ∀), one single-variable substitution per name when that is cheaper than
+    dd's call, whose cost grows with the number of declared variables (see ``support``)."""
+    if not names:
+        return u
+    if len(names) * 256 > n_vars:
+        return bdd.forall(names, u) if forall else bdd.exist(names, u)
+    true, false = bdd.true, bdd.false
+    for v in names:
+        lo, hi = bdd.let({v: false}, u), bdd.let({v: true}, u)
+        u = (lo & hi) if forall else (lo | hi)
+    return u
+
+
 def cofactors(u: Function) -> tuple[Function, Function]:
     """(low, high) cofactors of ``u`` by its top variable (complement edges handled)."""
     lo, hi = u.low, u.high

@@ -31,6 +31,7 @@ from collections.abc import Iterator
 from typing import Any
 
 from ltlshield.automata.bdd import Function, Isop
+from ltlshield.automata.bdd import support as bdd_support
 from ltlshield.automata.obligations import Implication, depth_windows, with_deep_recursion
 from ltlshield.logic import ast
 from ltlshield.logic.ast import Formula
@@ -175,7 +176,7 @@ class Canonicalizer:
         hit = self.keys.get(state)
         if hit is not None:
             return hit
-        support = frozenset(self.bdd.support(state))
+        support = frozenset(bdd_support(self.bdd, state, self.m + len(self.ob_vars)))
         if len(support) < 2 or support in self.plain_supports:
             self.keys[state] = state
             return state

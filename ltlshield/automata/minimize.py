@@ -1,9 +1,13 @@
 """Trimming and minimization of a deterministic safety automaton with BDD guards.
 
 ``prune_doomed`` merges every state whose language is empty into the rejecting sink (the
-greatest fixpoint of "has an edge to a live state"); ``minimize`` is Moore's partition
-refinement where a state's signature maps each successor block to the union of the guards
-leading there. BDDs are canonical, so signatures compare exactly without enumerating letters.
+greatest fixpoint of "has an edge to a live state"); ``minimize`` is Hopcroft's partition
+refinement for symbolic automata (D'Antoni and Veanes, POPL 2014): a splitter block S splits
+every block whose states disagree on the guard leading into S (the union of their edges' BDD
+guards), and of the parts of a split block all but the largest become splitters. Each state
+is in a splitter O(log n) times, so the cost is O(m log n) BDD operations for m edges, where
+Moore's rounds were O(n m) (``G[0..1000] a``: 2 s). BDDs are canonical, so guards compare
+exactly without enumerating letters.
 """
 
 from __future__ import annotations
@@ -72,69 +76,19 @@ def _restrict(aut: SymbolicAutomaton, keep: list[bool]) -> SymbolicAutomaton:
     return SymbolicAutomaton(0, edges, [aut.reps[q] for q in order])
 
 
-def _distance_to_sink(aut: SymbolicAutomaton) -> list[int]:
-    """For each state, the length of its shortest rejected word (n + 1 if it has none).
-
-    Equivalent states have equal distances, so this is a sound initial partition; it makes
-    chains such as ``X[k] a`` or pending deadlines discrete at once, where plain Moore
-    refinement from one block would need k rounds.
-    """
-    n = aut.n_states
-    preds: list[list[int]] = [[] for _ in range(n)]
-    dist = [n + 1] * n
-    frontier: list[int] = []
-    for q, out in enumerate(aut.edges):
-        union = None
-        for dst, guard in out:
-            preds[dst].append(q)
-            union = guard if union is None else union | guard
-        if union is None or union != union.bdd.true:
-            dist[q] = 1
-            frontier.append(q)
-    d = 1
-    while frontier:
-        d += 1
-        nxt = []
-        for q in frontier:
-            for p in preds[q]:
-                if dist[p] == n + 1:
-                    dist[p] = d
-                    nxt.append(p)
-        frontier = nxt
-    return dist
-
-
-def _first(item: tuple[int, Function]) -> int:
-    return item[0]
-
-
 def minimize(aut: SymbolicAutomaton) -> SymbolicAutomaton:
     """The minimal equivalent automaton (all states live assumed: call ``prune_doomed`` first).
 
-    Moore refinement, started from the partition by distance to the sink (``_distance_to_sink``)
-    rather than from one block; the result is renumbered in BFS order from the initial state
-    and keeps, for each block, the representative discovered first.
+    Hopcroft refinement from the partition {live states} / {sink}; the result is renumbered in
+    BFS order from the initial state and keeps, for each block, its lowest-numbered state as
+    representative (the one discovered first). An automaton that is already minimal is
+    returned unchanged.
     """
     n = aut.n_states
     if n == 0:
         return aut
-    block = _distance_to_sink(aut)
-    n_blocks = len(set(block))
-    while True:
-        signatures: dict[tuple[object, ...], int] = {}
-        new_block = [0] * n
-        for q in range(n):
-            merged: dict[int, Function] = {}
-            for dst, guard in aut.edges[q]:
-                b = block[dst]
-                prev = merged.get(b)
-                merged[b] = guard if prev is None else prev | guard
-            sig = (block[q], *sorted(merged.items(), key=_first))
-            new_block[q] = signatures.setdefault(sig, len(signatures))
-        block = new_block
-        if len(signatures) == n_blocks:
-            break
-        n_blocks = len(signatures)
+    block = _hopcroft(aut)
+    n_blocks = max(block) + 1
     if n_blocks == n:
         return aut
     rep_of_block: dict[int, int] = {}
@@ -151,3 +105,80 @@ def minimize(aut: SymbolicAutomaton) -> SymbolicAutomaton:
     reps = [aut.reps[rep_of_block[b]] for b in range(n_blocks)]
     quotient = SymbolicAutomaton(block[aut.initial], edges, reps)
     return _restrict(quotient, [True] * n_blocks)
+
+
+def _predecessors(aut: SymbolicAutomaton) -> list[list[tuple[int, Function]]]:
+    """``preds[q]`` = [(p, guard of p -> q)], with the implicit sink as state n."""
+    n = aut.n_states
+    true = aut.reps[0].bdd.true
+    preds: list[list[tuple[int, Function]]] = [[] for _ in range(n + 1)]
+    for p, out in enumerate(aut.edges):
+        union = ~true
+        for dst, guard in out:
+            preds[dst].append((p, guard))
+            union = union | guard
+        if union != true:
+            preds[n].append((p, ~union))
+    return preds
+
+
+def _hopcroft(aut: SymbolicAutomaton) -> list[int]:
+    """Block numbers 0..k-1 of the coarsest stable partition of the live states."""
+    n = aut.n_states
+    preds = _predecessors(aut)
+    members: list[set[int]] = [set(range(n)), {n}]  # block 1: the sink, never split
+    block = [0] * n + [1]
+    todo = [1]  # splitters: all blocks but the largest of the initial partition
+    while todo:
+        into: dict[int, Function] = {}  # state -> union of its guards into the splitter
+        for q in members[todo.pop()]:
+            for p, guard in preds[q]:
+                prev = into.get(p)
+                into[p] = guard if prev is None else prev | guard
+        touched: dict[int, list[int]] = {}
+        for p in into:
+            touched.setdefault(block[p], []).append(p)
+        for b, states in touched.items():
+            _split(b, states, into, members, block, todo)
+    return _renumber(block[:n])
+
+
+def _split(
+    b: int,
+    states: list[int],
+    into: dict[int, Function],
+    members: list[set[int]],
+    block: list[int],
+    todo: list[int],
+) -> None:
+    """Split block ``b`` by the guards ``into`` the splitter of its ``states`` (the others of
+    ``b`` have none). Costs O(len(states)): the untouched states are listed only when they are
+    fewer than the largest touched group, so the largest part keeps ``b`` without a scan."""
+    parts: dict[Function, list[int]] = {}
+    for p in states:
+        parts.setdefault(into[p], []).append(p)
+    n_untouched = len(members[b]) - len(states)
+    if len(parts) + (n_untouched > 0) < 2:
+        return
+    groups = sorted(parts.values(), key=len, reverse=True)
+    if n_untouched >= len(groups[0]):
+        new_groups = groups  # the untouched states keep b
+        for group in groups:
+            members[b].difference_update(group)
+    else:
+        hit = set(states)
+        untouched = [q for q in members[b] if q not in hit]  # fewer than len(groups[0])
+        members[b] = set(groups[0])
+        new_groups = [g for g in (untouched, *groups[1:]) if g]
+    for group in new_groups:  # the largest part keeps b (still a splitter if b was)
+        new = len(members)
+        members.append(set(group))
+        for q in group:
+            block[q] = new
+        todo.append(new)
+
+
+def _renumber(block: list[int]) -> list[int]:
+    """Blocks numbered 0.. in order of their lowest state (deterministic output)."""
+    number: dict[int, int] = {}
+    return [number.setdefault(b, len(number)) for b in block]

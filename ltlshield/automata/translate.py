@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ltlshield.automata.bdd import Function, Isop, cofactors, new_manager
+from ltlshield.automata.bdd import Function, Isop, cofactors, new_manager, quantify, support
 from ltlshield.automata.canonical import Canonicalizer
 from ltlshield.automata.limits import DEFAULT_MAX_STATES, too_many_states
 from ltlshield.automata.minimize import SymbolicAutomaton, minimize, prune_doomed
@@ -43,6 +43,7 @@ class _Progression:
         self.ap_vars = [f"p{i}" for i in range(self.m)]
         self.ob_vars = [f"o{j}" for j in range(len(self.obligations))]
         self.bdd: Any = new_manager(self.ap_vars + self.ob_vars)
+        self.n_vars = len(self.ap_vars) + len(self.ob_vars)
         self.ap_index = {p: i for i, p in enumerate(ap)}
         self.true, self.false = self.bdd.true, self.bdd.false
         self.ap_bdd = [self.bdd.var(v) for v in self.ap_vars]
@@ -96,7 +97,7 @@ class _Progression:
     def step(self, state: Function) -> list[tuple[Function, Function]]:
         """Successor obligation BDDs of ``state`` with their guards (BDDs over propositions)."""
         bdd = self.bdd
-        sub = {v: self.unfolding[v] for v in bdd.support(state)}
+        sub = {v: self.unfolding[v] for v in support(bdd, state, self.n_vars)}
         after = bdd.let(sub, state) if sub else state
         return self._frontier(after)
 
@@ -129,11 +130,14 @@ class _Progression:
                 if c not in seen:
                     seen.add(c)
                     stack.append(c)
+        # Quantify over the obligations u depends on, not all of them: a cube of every
+        # obligation variable costs O(#obligations) per call (quadratic for G[0..k] a).
+        bdd, n_vars = self.bdd, self.n_vars
+        obs = self.ob_set.intersection(support(bdd, u, n_vars))
         if len(frontier) == 1:
-            return [(frontier[0], self.bdd.exist(self.ob_set, u))]
+            return [(frontier[0], quantify(bdd, obs, u, n_vars, forall=False))]
         if len(frontier) <= _FEW_SUCCESSORS:
-            bdd, obs = self.bdd, self.ob_set
-            return [(f, bdd.forall(obs, u.equiv(f))) for f in frontier]
+            return [(f, quantify(bdd, obs, u.equiv(f), n_vars, forall=True)) for f in frontier]
         inner.sort(key=_level)
         mass: dict[Function, Function] = {u: true}
         for level, v, lo, hi in inner:
@@ -183,19 +187,22 @@ class _Progression:
         bdd = self.bdd
         common: list[Formula] = []
         rest = rep
-        support = bdd.support(rep)
-        if support and rep == bdd.cube(dict.fromkeys(support, True)):
+        rep_support = support(bdd, rep, self.n_vars)
+        conj = bdd.true
+        for v in rep_support:
+            conj &= bdd.var(v)
+        if rep_support and rep == conj:
             # A conjunction of obligations: the loop below would find every one of them common
             # and leave ``true``; the same result without its 2 |support| BDD operations.
             level_of = self.canon.level_of
-            common = [self.folded(lv - self.m) for lv in sorted(level_of[v] for v in support)]
+            common = [self.folded(lv - self.m) for lv in sorted(level_of[v] for v in rep_support)]
             rest = bdd.true
         else:
-            for v in sorted(support, key=bdd.level_of_var):
+            for v in sorted(rep_support, key=bdd.level_of_var):
                 u = bdd.var(v)
                 if rep & ~u == bdd.false:
                     common.append(self.folded(bdd.level_of_var(v) - self.m))
-                    rest = bdd.let({v: True}, rest)
+                    rest = bdd.let({v: bdd.true}, rest)  # one variable: dd's fast path
         terms = []
         if rest != bdd.true:
             for cube in isop.cubes(rest):
