@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ltlshield.mdp.storm_models import load_model
-from ltlshield.shield.synthesis import synthesize
+from ltlshield.shield.synthesis import solver_state, synthesize
 from ltlshield.solve.storm import storm_environment, storm_values, to_storm
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -139,12 +139,13 @@ def run(case: Case) -> dict[str, Any]:
     t = time.perf_counter()
     shield = synthesize(case.spec, mdp, mode="max-risk", delta=0.05, horizon=case.horizon)
     t_synth = time.perf_counter() - t
-    product = shield.solver.product
+    state = solver_state(shield)
+    product = state.product
     t = time.perf_counter()
     sm = to_storm(product)
     theirs = storm_values(sm, case.horizon, storm_environment(1e-12))
     t_storm = time.perf_counter() - t
-    ours = shield.solver.V
+    ours = state.V
     row: dict[str, Any] = {
         "model": case.name,
         "spec": case.spec,

@@ -117,17 +117,18 @@ def big_models(sizes: list[float], rounds: int, n_changed: int) -> None:
             info = warm.stats["warm_start"]
             assert info["used"]
             recomputed.append(info["recomputed_states"])
-            w, c = warm.solver, cold.solver
+            w, c = synthesis.solver_state(warm), synthesis.solver_state(cold)
             perm = c.product.index_of(w.s_of, w.q_of)
             assert np.array_equal(w.V.view(np.int64), c.V[perm].view(np.int64))
             assert np.array_equal(w.Q.view(np.int64), c.Q[perm].view(np.int64))
             # the value computation alone (same inputs as inside synthesize)
             p, region = c.product, c.almost_sure
+            ps = synthesis.solver_state(prev)
             t = time.perf_counter()
             warm_safety_values(
-                p, 5, prev.solver.product, prev.solver.V, prev.solver.Q, region=region,
-                previous_region=prev.solver.almost_sure, changed_rows=rows,
-                previous_reverse=prev.solver.reverse,
+                p, 5, ps.product, ps.V, ps.Q, region=region,
+                previous_region=ps.almost_sure, changed_rows=rows,
+                previous_reverse=ps.reverse,
             )  # fmt: skip
             warm_v.append(time.perf_counter() - t)
             t = time.perf_counter()

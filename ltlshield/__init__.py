@@ -12,8 +12,12 @@ __version__ = "0.1.0"
 
 _LAZY = {
     "Shield": "ltlshield.shield.runtime",
+    "ShieldTable": "ltlshield.shield.runtime",
+    "ShieldCursor": "ltlshield.shield.runtime",
+    "Rule": "ltlshield.shield.rule",
     "synthesize": "ltlshield.shield.synthesis",
-    "OnlineShield": "ltlshield.online",
+    "Synthesizer": "ltlshield.shield.synthesis",
+    "OnlineShield": "ltlshield.shield.online",
     "ShieldWrapper": "ltlshield.gym",
     "parse_formula": "ltlshield.logic.parser",
     "parse_spec": "ltlshield.logic.parser",
@@ -32,9 +36,13 @@ if TYPE_CHECKING:  # pragma: no cover
     from ltlshield.logic.parser import parse_spec as parse_spec
     from ltlshield.mdp.counts import load_counts as load_counts
     from ltlshield.mdp.estimate import estimate as estimate
-    from ltlshield.online import OnlineShield as OnlineShield
     from ltlshield.product import build_product as build_product
+    from ltlshield.shield.online import OnlineShield as OnlineShield
+    from ltlshield.shield.rule import Rule as Rule
     from ltlshield.shield.runtime import Shield as Shield
+    from ltlshield.shield.runtime import ShieldCursor as ShieldCursor
+    from ltlshield.shield.runtime import ShieldTable as ShieldTable
+    from ltlshield.shield.synthesis import Synthesizer as Synthesizer
     from ltlshield.shield.synthesis import synthesize as synthesize
 
 

@@ -13,7 +13,7 @@ import pytest
 from ltlshield.cli import main
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.storm_models import load_model, model_kind, parse_constants
-from ltlshield.shield.synthesis import synthesize
+from ltlshield.shield.synthesis import solver_state, synthesize
 
 ROOT = Path(__file__).resolve().parent.parent
 GRID_PRISM = ROOT / "specs" / "slippery-grid.prism"
@@ -244,7 +244,8 @@ def test_shield_values_equal_storms_on_peer_models(
     path = str(Path(files.testfile_dir) / "mdp" / name) if name else str(GRID_PRISM)
     mdp = load_model(path, constants=constants, choice_names="index" if name else "labels")
     shield = synthesize(spec, mdp, mode="max-risk", delta=0.05, horizon=horizon)
-    product, ours = shield.solver.product, shield.solver.V
+    state = solver_state(shield)
+    product, ours = state.product, state.V
     complement = pctl.startswith("1 - ")
     theirs = _storm_value(path, constants, pctl.removeprefix("1 - "))
     value = 1.0 - theirs if complement else theirs

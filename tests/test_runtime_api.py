@@ -69,8 +69,11 @@ def test_violating_step_is_counted_and_the_monitor_restarts():
     sh = Shield.from_dict(hand_doc(), on_unknown="monitor")
     sh.reset("b", 1)
     sh.step("stay", "b")  # not allowed, but the agent did it anyway: (b, 2) is doomed
-    assert (sh.state, sh.q, sh.violations) == ("b", 2, 0)
-    sh.step("go", "a")  # the third bomb letter: a violation
+    # issue 9, defect 4: the violation is counted at the step that makes it (reaching the
+    # third bomb letter, whatever comes next); it was 0 here before, so an episode ending on
+    # the bomb counted nothing
+    assert (sh.state, sh.q, sh.violations) == ("b", 2, 1)
+    sh.step("go", "a")  # the third bomb letter read: the same violation, not counted again
     assert sh.violations == 1
     assert (sh.state, sh.q) == ("a", 0)
 

@@ -11,7 +11,7 @@ from test_shield_support import GRID_SPEC, Reference, bomb_monitor, grid_monitor
 from ltlshield.automata.safety import SINK
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.estimate import mdp_from_transitions
-from ltlshield.shield.synthesis import PropositionWarning, synthesize
+from ltlshield.shield.synthesis import PropositionWarning, solver_state, synthesize
 
 
 def expected_allowed(ref: Reference, q: np.ndarray, p: int, mode: str, x: float | None) -> set[int]:
@@ -186,7 +186,7 @@ def test_warm_start_gives_the_same_shield():
     cold = synthesize(bomb_monitor(), mdp, mode="max-risk", delta=0.1, horizon=None)
     warm = synthesize(bomb_monitor(), mdp, mode="max-risk", delta=0.1, horizon=None,
                       warm_start=cold)  # fmt: skip
-    assert warm.solver is not None
+    assert solver_state(warm) is not None
     for s, q in cold.product_states():
         assert warm.allowed_in(s, q) == cold.allowed_in(s, q)
         for a, v in cold.values_in(s, q).items():

@@ -14,7 +14,7 @@ from ltlshield.mdp.counts import Counts, canonical_coo
 from ltlshield.mdp.estimate import estimate
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.product import ProductMDP, build_product
-from ltlshield.shield.synthesis import synthesize
+from ltlshield.shield.synthesis import solver_state, synthesize
 from ltlshield.solve import almost_sure_region, safety_values
 from ltlshield.solve.warm import changed_mdp_rows, warm_safety_values
 
@@ -195,14 +195,17 @@ def test_synthesize_warm_equals_from_scratch(seed: int, mode: str, kw: dict) -> 
         for s, q in cold.product_states():
             assert warm.allowed_in(s, q) == cold.allowed_in(s, q)
             assert warm.values_in(s, q) == cold.values_in(s, q)
-        assert np.array_equal(bits(warm.solver.V), bits(cold.solver.V[_perm(warm, cold)]))
+        assert np.array_equal(
+            bits(solver_state(warm).V), bits(solver_state(cold).V[_perm(warm, cold)])
+        )
         shield = warm
     assert used >= 1
 
 
 def _perm(a, b) -> np.ndarray:
     """Index of a's product states in b's product."""
-    return b.solver.product.index_of(a.solver.s_of, a.solver.q_of)
+    sa, sb = solver_state(a), solver_state(b)
+    return sb.product.index_of(sa.s_of, sa.q_of)
 
 
 def test_robust_and_unbounded_do_not_take_the_finite_warm_path() -> None:

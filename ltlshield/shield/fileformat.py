@@ -23,10 +23,11 @@ from typing import Any
 from ltlshield.automata.limits import unbacked_states
 from ltlshield.errors import FormatError, UserError
 from ltlshield.jsoncheck import SURROGATE_MESSAGE, describe_value_error, lone_surrogate
+from ltlshield.shield.rule import KINDS, SUPPORTS, Mode, Rule
 
 FORMAT = "ltlshield.shield/1"
-MODES = ("almost-sure", "max-risk", "threshold")
-SUPPORT_KINDS = ("observed", "unknown", "possible")  # Mode.support (mdp/confidence.py)
+MODES = KINDS
+SUPPORT_KINDS = SUPPORTS  # Rule.support (mdp/confidence.py)
 VALUE_TOLERANCE = 1e-9  # values may exceed [0, 1] by rounding noise of the solver
 
 # Limits (docs/limits.md); the automaton's declared ``states`` is checked by
@@ -44,48 +45,11 @@ Support = dict[str, dict[str, Sequence[str]]]  # successor MDP states per (state
 
 
 @dataclass(frozen=True)
-class Mode:
-    """The rule a shield was built with (DESIGN.md, Semantics: shield modes)."""
-
-    kind: str = "almost-sure"
-    delta: float | None = None
-    lam: float | None = None
-    horizon: int | None = 10
-    confidence: float | None = None
-    # what the confidence sets assume about successors (mdp/confidence.py): "observed",
-    # "unknown" or "possible"; None = "observed" (files written before issue 15)
-    support: str | None = None
-
-    def to_json_obj(self) -> dict[str, object]:
-        obj: dict[str, object] = {
-            "kind": self.kind,
-            "delta": self.delta,
-            "lambda": self.lam,
-            "horizon": self.horizon,
-            "confidence": self.confidence,
-        }
-        if self.support is not None:
-            obj["support"] = self.support
-        return obj
-
-    def describe(self) -> str:
-        """One line such as ``max-risk δ=0.1, horizon 10``."""
-        rule = {"max-risk": f"max-risk δ={self.delta}", "threshold": f"threshold λ={self.lam}"}
-        parts = [rule.get(self.kind, self.kind)]
-        parts.append("unbounded horizon" if self.horizon is None else f"horizon {self.horizon}")
-        if self.confidence is not None:
-            parts.append(
-                f"robust, confidence {self.confidence}, support {self.support or 'observed'}"
-            )
-        return ", ".join(parts)
-
-
-@dataclass(frozen=True)
 class ShieldData:
     """A validated shield.json, in the shapes the runtime compiles (see runtime.Shield)."""
 
     spec: str
-    mode: Mode
+    mode: Rule
     actions: tuple[str, ...]
     states: tuple[str, ...]
     labels: dict[str, frozenset[str]]
@@ -214,7 +178,10 @@ def check_mode(c: _Checker, value: Any) -> Mode:
         )
     if support is not None and conf is None:
         raise c.fail("$.mode.support", "a support assumption needs a confidence")
-    return Mode(kind, delta, lam, horizon, conf, support)
+    try:
+        return Rule(kind, delta, lam, horizon, conf, support)
+    except UserError as err:
+        raise c.fail("$.mode", str(err)) from None
 
 
 def _check_automaton(c: _Checker, value: Any) -> Any:

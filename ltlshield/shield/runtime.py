@@ -1,70 +1,144 @@
-"""The shield at run time: a Mealy machine stepping in dictionary lookups.
+"""The shield at run time: an immutable table, light cursors over it, and ``Shield``.
 
-Memory is the automaton state q; input is the MDP state (observation) and the agent's proposed
-action(s); output is the executed action. ``allowed()`` is the pre-shield view (the allowed set,
-safest first), ``choose(candidates)`` the post-shield view (substitution). Everything is
-precomputed at load: per (q, s) the ranked allowed tuple, its frozenset, the values, and the
-automaton successor per action, so a decision costs a few dict lookups. This module imports
-only the standard library, numpy and ltlshield.automata / ltlshield.errors, so a deployed agent
-does not pull in the synthesis stack.
+- ``ShieldTable`` is what shield.json holds, compiled once: per product state (q, s) the ranked
+  allowed tuple, its frozenset and bool mask, the values, the fallback flag and the automaton
+  successor per action. It never changes after construction, so any number of cursors (one per
+  vectorized sub-environment, say) share one copy.
+- ``ShieldCursor`` is the Mealy machine's memory over a table: the current (s, q), the counters
+  (decisions, interventions, violations, unknown visits) and the ``on_unknown`` policy. Choosing
+  and stepping cost a few dictionary lookups.
+- ``Shield`` is a cursor that owns its table (``Shield.load``, ``Shield.from_dict``,
+  ``synthesize``): every method it had before the split, so existing code keeps working.
+  ``shield.cursor()`` gives further independent cursors over the same table.
+
+Imports only the standard library, numpy and the stdlib-only parts of ltlshield (automata.safety,
+errors, shield.fileformat, shield.rule), so a deployed agent does not pull in the synthesis stack.
+
+>>> import ltlshield.shield.runtime as rt
+>>> sorted(n for n in ("ShieldTable", "ShieldCursor", "Shield") if hasattr(rt, n))
+['Shield', 'ShieldCursor', 'ShieldTable']
 """
 
 from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable, Mapping, Sequence
+import warnings
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from typing import Any
+
+import numpy as np
 
 from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import FormatError, RuntimeShieldError
 from ltlshield.shield.fileformat import (
-    Mode,
     ShieldData,
     Support,
     check_shield_doc,
     read_shield_text,
 )
+from ltlshield.shield.rule import Rule
+
+__all__ = [
+    "MONITOR_CACHE_MAX",
+    "ON_UNKNOWN",
+    "Shield",
+    "ShieldCursor",
+    "ShieldTable",
+    "ShieldWarning",
+    "monitor_entry",
+    "state_name",
+]
 
 # Compiled entry: (allowed ranked, allowed set, values in action order, successor q per action,
-# fallback). Entries with the same allowed list share the tuple and the frozenset.
-_Compiled = tuple[tuple[str, ...], frozenset[str], Sequence[float], dict[str, int], bool]
+# fallback, allowed mask in action order, doomed: every action violates at once). Entries with
+# the same allowed list share the tuple, the frozenset and the (read-only) mask.
+_Compiled = tuple[
+    tuple[str, ...], frozenset[str], Sequence[float], dict[str, int], bool, np.ndarray, bool
+]
+MonitorFn = Callable[[int, str], _Compiled]
+_NO_ENTRY: _Compiled = ((), frozenset(), (), {}, False, np.zeros(0, dtype=bool), False)
 
 ON_UNKNOWN = ("raise", "monitor")
+WARN_MIN_DECISIONS = 1000  # decisions before the "overrides most proposals" warning may fire
 
 
-class Shield:
-    """A loaded shield: ``Shield.load(path)``, ``Shield.from_dict(obj)`` or ``synthesize(...)``.
+class ShieldWarning(UserWarning):
+    """A shield that is legal but probably not what its user wants (vacuous, overriding)."""
 
-    ``on_unknown`` says what happens in a product state the table does not cover (an MDP state
-    the model never saw, or one it deemed unreachable): ``"raise"`` (default) raises
-    ``RuntimeShieldError``; ``"monitor"`` falls back to a one-step monitor that allows every
-    action not violating the spec at once (value 0.0, ``known`` False) and counts the visit.
-    Unknown *action* names always raise. A step with an action that violates the spec at once
-    counts a violation and restarts the monitor from the automaton's initial state.
+
+MONITOR_CACHE_MAX = 1 << 16  # monitor-mode entries kept per table (issue 12: bounded memory)
+
+
+def state_name(state: Hashable) -> str:
+    """The one rule for MDP state names: strings as they are, other hashables by ``str()``.
+
+    Used at build, save, load and run time alike, so ``0`` and ``"0"`` name the same state.
+    ``None`` and unhashable values are refused (``RuntimeShieldError``, also a ``ValueError``
+    once errors.py makes it one).
+
+    >>> state_name(3), state_name("3"), state_name((1, 2))
+    ('3', '3', '(1, 2)')
+    """
+    if type(state) is str:
+        return state
+    if state is None:
+        raise RuntimeShieldError("a state name cannot be None")
+    try:
+        hash(state)
+    except TypeError:
+        raise RuntimeShieldError(
+            f"a state must be hashable (a name), got {type(state).__name__} {state!r}"
+        ) from None
+    return str(state)
+
+
+def _frozen_mask(allowed: Sequence[str], index: Mapping[str, int], n: int) -> np.ndarray:
+    mask = np.zeros(n, dtype=bool)
+    mask[[index[a] for a in allowed]] = True
+    mask.setflags(write=False)
+    return mask
+
+
+def monitor_entry(
+    actions: tuple[str, ...],
+    nexts: dict[str, int],
+    doomed: bool,
+    lost: Callable[[str, int], bool],
+) -> _Compiled:
+    """A fail-safe entry: block actions that violate at once or that ``lost(action, q')`` says
+    may reach a doomed state; if nothing is left, every action not violating at once (all if
+    none). Values 0.0, marked fallback."""
+    live = tuple(a for a in actions if nexts[a] != SINK)
+    ok = tuple(a for a in live if not lost(a, nexts[a])) or live or actions
+    index = {a: i for i, a in enumerate(actions)}
+    mask = _frozen_mask(ok, index, len(actions))
+    return (ok, frozenset(ok), [0.0] * len(actions), nexts, True, mask, doomed)
+
+
+class ShieldTable:
+    """The compiled, immutable shield table (what shield.json holds).
+
+    Build one with ``ShieldTable.load(path)``, ``ShieldTable.from_dict(obj)`` or synthesis;
+    step through it with ``table.cursor()``. Lookups by product state: ``allowed_in``,
+    ``values_in``, ``fallback_in``, ``next_q``, ``product_states``.
     """
 
     __slots__ = (
-        "_action_index",
-        "_actions",
+        "__weakref__",
         "_doc",
         "_doc_builder",
-        "_entry",
-        "_label_index",
         "_monitor_cache",
-        "_next_by_label",
-        "_q",
-        "_state",
         "_support",
-        "_table",
+        "action_index",
+        "action_set",
+        "actions",
         "data",
-        "decisions",
-        "interventions",
-        "on_unknown",
-        "solver",
+        "doomed_by_label",
+        "entries",
+        "label_index",
+        "next_by_label",
         "stats",
-        "unknown_visits",
-        "violations",
     )
 
     def __init__(
@@ -72,36 +146,30 @@ class Shield:
         data: ShieldData,
         doc: dict[str, Any] | None,
         *,
-        on_unknown: str = "raise",
         doc_builder: Callable[[], dict[str, Any]] | None = None,
+        stats: Mapping[str, Any] | None = None,
     ) -> None:
         """Compile ``data``; ``doc`` is its shield.json (or built on demand by ``doc_builder``)."""
-        if on_unknown not in ON_UNKNOWN:
-            raise ValueError(f"on_unknown must be one of {ON_UNKNOWN}, got {on_unknown!r}")
         if doc is None and doc_builder is None:
-            raise ValueError("a Shield needs its document or a function building it")
+            raise ValueError("a shield table needs its document or a function building it")
         self.data = data
         self._doc = doc
         self._doc_builder = doc_builder
         self._support: Support | None = None
-        self.on_unknown = on_unknown
-        self._actions = frozenset(data.actions)
-        self._action_index = {a: i for i, a in enumerate(data.actions)}
-        stats = (doc or {}).get("stats")
-        self.stats: dict[str, Any] = dict(stats) if isinstance(stats, dict) else {}
-        self.solver: Any = None  # synthesis attaches its SafetyValues here (warm starts)
-        self._compile()
-        self.decisions = 0
-        self.interventions = 0
-        self.violations = 0
-        self.unknown_visits = 0
+        self.actions: tuple[str, ...] = data.actions
+        self.action_set = frozenset(data.actions)
+        self.action_index = {a: i for i, a in enumerate(data.actions)}
+        if stats is None:
+            raw = (doc or {}).get("stats")
+            stats = raw if isinstance(raw, dict) else {}
+        self.stats: dict[str, Any] = dict(stats)
         self._monitor_cache: dict[tuple[int, str], _Compiled] = {}
-        self.reset()
+        self._compile()
 
     # ------------------------------------------------------------------ construction
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], *, on_unknown: str = "raise") -> Shield:
+    def load(cls, path: str | os.PathLike[str]) -> ShieldTable:
         """Read and validate a shield.json file (json only, nothing is executed)."""
         source = os.fspath(path)
         try:
@@ -111,17 +179,19 @@ class Shield:
             raise FormatError(f"{source}: cannot read: {err.strerror or err}") from None
         except UnicodeDecodeError:
             raise FormatError(f"{source}: not a UTF-8 text file") from None
-        return cls.from_dict(read_shield_text(text, source), on_unknown=on_unknown, source=source)
+        return cls.from_dict(read_shield_text(text, source), source=source)
 
     @classmethod
-    def from_dict(
-        cls, obj: Mapping[str, Any], *, on_unknown: str = "raise", source: str = "<shield>"
-    ) -> Shield:
+    def from_dict(cls, obj: Mapping[str, Any], *, source: str = "<shield>") -> ShieldTable:
         """Validate a shield.json document already parsed into Python objects."""
         if not isinstance(obj, Mapping):
             raise FormatError(f"{source}: $: expected a JSON object")
         doc = dict(obj)
-        return cls(check_shield_doc(doc, source), doc, on_unknown=on_unknown)
+        return cls(check_shield_doc(doc, source), doc)
+
+    def cursor(self, *, on_unknown: str = "raise") -> ShieldCursor:
+        """A new cursor at the table's initial product state, counters at zero."""
+        return ShieldCursor(self, on_unknown=on_unknown)
 
     def to_dict(self, *, support: bool = True) -> dict[str, Any]:
         """The shield.json document (top level copied; treat nested values as read-only).
@@ -160,63 +230,294 @@ class Shield:
         aut: SafetyAutomaton = d.automaton
         label_sets: list[frozenset[str]] = [frozenset()]
         index: dict[frozenset[str], int] = {frozenset(): 0}
-        self._label_index: dict[str, int] = {}
+        self.label_index: dict[str, int] = {}
         for s in d.states:
             lab = d.labels.get(s, frozenset())
             li = index.get(lab)
             if li is None:
                 li = index[lab] = len(label_sets)
                 label_sets.append(lab)
-            self._label_index[s] = li
+            self.label_index[s] = li
         letters = [lab | d.action_props[a] for lab in label_sets for a in d.actions]
         delta = aut.transition_table(letters).tolist()  # (n_q, n_labels * n_actions)
         n_a = len(d.actions)
-        self._next_by_label: list[list[dict[str, int]]] = [
+        self.next_by_label: list[list[dict[str, int]]] = [
             [
                 dict(zip(d.actions, row[li * n_a : (li + 1) * n_a], strict=True))
                 for li in index.values()
             ]
             for row in delta
         ]
+        self.doomed_by_label: list[list[bool]] = [
+            [all(q2 == SINK for q2 in nexts.values()) for nexts in row]
+            for row in self.next_by_label
+        ]
         table: list[dict[str, _Compiled]] = [{} for _ in range(aut.n_states)]
-        label_index = self._label_index
-        nexts_of = self._next_by_label
+        label_index = self.label_index
+        nexts_of = self.next_by_label
+        doomed_of = self.doomed_by_label
+        a_index = self.action_index
         if d.arrays is not None:  # synthesis: straight from the arrays (one pass, no dicts)
             t = d.arrays
-            pairs = [(tuple(p), frozenset(p)) for p in t.patterns]
+            pairs = [(tuple(p), frozenset(p), _frozen_mask(p, a_index, n_a)) for p in t.patterns]
             names = t.state_names
             columns = (t.s_of.tolist(), t.q_of.tolist(), t.pattern_of.tolist(), t.fallback.tolist())
             for s, q, k, fb, vals in zip(*columns, t.values.tolist(), strict=True):
                 name = names[s]
-                pair = pairs[k]
-                table[q][name] = (pair[0], pair[1], vals, nexts_of[q][label_index[name]], fb)
+                pair, li = pairs[k], label_index[name]
+                nexts, doomed = nexts_of[q][li], doomed_of[q][li]
+                table[q][name] = (pair[0], pair[1], vals, nexts, fb, pair[2], doomed)
         else:
-            interned: dict[tuple[str, ...], tuple[tuple[str, ...], frozenset[str]]] = {}
+            interned: dict[tuple[str, ...], tuple[tuple[str, ...], frozenset[str], np.ndarray]] = {}
             for q, row in d.table.items():
-                nexts = nexts_of[q]
+                nexts_q, doomed_q = nexts_of[q], doomed_of[q]
                 out = table[q]
                 for s, (allowed, values, fallback) in row.items():
                     pair = interned.get(allowed)
                     if pair is None:
-                        pair = interned[allowed] = (allowed, frozenset(allowed))
-                    out[s] = (pair[0], pair[1], values, nexts[label_index[s]], fallback)
-        self._table = table
+                        mask = _frozen_mask(allowed, a_index, n_a)
+                        pair = interned[allowed] = (allowed, frozenset(allowed), mask)
+                    li = label_index[s]
+                    entry = (pair[0], pair[1], values, nexts_q[li], fallback, pair[2], doomed_q[li])
+                    out[s] = entry
+        self.entries = table
+
+    # ------------------------------------------------------------------ lookups
+
+    @property
+    def rule(self) -> Rule:
+        """The rule the table was built with."""
+        return self.data.mode
+
+    mode = rule
+
+    @property
+    def spec(self) -> str:
+        return self.data.spec
+
+    @property
+    def states(self) -> tuple[str, ...]:
+        return self.data.states
+
+    @property
+    def automaton(self) -> SafetyAutomaton:
+        result: SafetyAutomaton = self.data.automaton
+        return result
+
+    @property
+    def initial(self) -> tuple[str, int]:
+        """The initial product state (MDP state, automaton state)."""
+        return self.data.initial_state, self.data.initial_q
+
+    @property
+    def support(self) -> Support:
+        """MDP successor states per (state, action) as synthesis saw them (may be empty)."""
+        if self._support is None:
+            self._support = self.data.support()
+        return self._support
+
+    @property
+    def n_product_states(self) -> int:
+        return sum(len(row) for row in self.entries)
+
+    def covers(self, state: str, q: int) -> bool:
+        """True when the table has an entry for product state (state, q)."""
+        return 0 <= q < len(self.entries) and state in self.entries[q]
+
+    def product_states(self) -> list[tuple[str, int]]:
+        """Every (MDP state, automaton state) the table covers."""
+        return [(s, q) for q, row in enumerate(self.entries) for s in row]
+
+    def allowed_in(self, state: str, q: int) -> list[str]:
+        """Allowed actions (safest first) in product state (state, q)."""
+        return list(self.entry(q, state, "raise")[0])
+
+    def values_in(self, state: str, q: int) -> dict[str, float]:
+        return dict(zip(self.actions, self.entry(q, state, "raise")[2], strict=True))
+
+    def fallback_in(self, state: str, q: int) -> bool:
+        return self.entry(q, state, "raise")[4]
+
+    def next_q(self, state: str, q: int, action: str) -> int:
+        """Automaton state after ``action`` in (state, q); SINK (-1) if it violates at once."""
+        self.check_q(q)
+        li = self.label_index.get(state, 0)
+        try:
+            return self.next_by_label[q][li][action]
+        except (KeyError, TypeError):
+            raise RuntimeShieldError(f"unknown action {action!r}") from None
+
+    def check_q(self, q: int) -> None:
+        if isinstance(q, bool) or not isinstance(q, int) or not 0 <= q < len(self.entries):
+            raise RuntimeShieldError(
+                f"unknown automaton state {q!r} (expected 0..{len(self.entries) - 1})"
+            )
+
+    def entry(self, q: int, state: str, on_unknown: str) -> _Compiled:
+        """The compiled entry of (state, q); outside the table per ``on_unknown``."""
+        self.check_q(q)
+        try:
+            entry = self.entries[q].get(state)
+        except TypeError:
+            entry = None
+            state = state_name(state)  # raises for unhashable states
+        if entry is not None:
+            return entry
+        if on_unknown == "raise":
+            what = "product state" if state in self.label_index else "MDP state"
+            raise RuntimeShieldError(
+                f"unknown {what} ({state!r}, q={q}): not covered by the shield "
+                "(pass on_unknown='monitor' for a one-step fail-safe)"
+            )
+        return self.monitor_entry(q, state)
+
+    def monitor_entry(self, q: int, state: str) -> _Compiled:
+        """The fail-safe entry of an uncovered (state, q) (``on_unknown="monitor"``).
+
+        Conservative with what the table knows: an action is blocked if it violates at once,
+        or if a successor that synthesis saw for (state, action) (the ``support``) is doomed
+        under the automaton state it leads to (every action there violates at once, e.g. a
+        hole for ``G !hole``). If that blocks everything, the actions not violating at once are
+        allowed (all of them if none). Values are 0.0 and the entry counts as a fallback.
+        Cached per (q, state), at most ``MONITOR_CACHE_MAX`` entries.
+        """
+        key = (q, state)
+        cached = self._monitor_cache.get(key)
+        if cached is not None:
+            return cached
+        li = self.label_index.get(state, 0)
+        succ = self.support.get(state, {}) if state in self.label_index else {}
+        label_index, doomed = self.label_index, self.doomed_by_label
+
+        def lost(a: str, q2: int) -> bool:
+            return any(doomed[q2][label_index.get(s2, 0)] for s2 in succ.get(a, ()))
+
+        entry = monitor_entry(
+            self.actions, self.next_by_label[q][li], self.doomed_by_label[q][li], lost
+        )
+        if len(self._monitor_cache) >= MONITOR_CACHE_MAX:
+            self._monitor_cache.clear()  # bounded: recomputing an entry is cheap
+        self._monitor_cache[key] = entry
+        return entry
+
+    def __repr__(self) -> str:
+        return (
+            f"ShieldTable({self.data.mode.describe()}, {len(self.actions)} actions, "
+            f"{self.n_product_states} product states)"
+        )
+
+
+class ShieldCursor:
+    """Where one agent is in a shield table: (s, q), the counters, the ``on_unknown`` policy.
+
+    ``on_unknown`` says what happens in a product state the table does not cover (an MDP state
+    the model never saw, or one it deemed unreachable): ``"raise"`` (default) raises
+    ``RuntimeShieldError``; ``"monitor"`` falls back to a one-step monitor that allows every
+    action not violating the spec at once (value 0.0, ``known`` False) and counts the visit.
+    Unknown *action* names always raise. A step with an action that violates the spec at once
+    counts a violation and restarts the monitor from the automaton's initial state. A call
+    that raises changes nothing.
+    """
+
+    __slots__ = (
+        "_actions",
+        "_entry",
+        "_monitor",
+        "_q",
+        "_state",
+        "_table",
+        "_violations",
+        "_warned",
+        "decisions",
+        "interventions",
+        "on_unknown",
+        "table",
+        "unknown_visits",
+    )
+
+    def __init__(
+        self, table: ShieldTable, *, on_unknown: str = "raise", monitor: MonitorFn | None = None
+    ) -> None:
+        if on_unknown not in ON_UNKNOWN:
+            raise ValueError(f"on_unknown must be one of {ON_UNKNOWN}, got {on_unknown!r}")
+        self.on_unknown = on_unknown
+        # the fail-safe entry of uncovered states, if not the table's (online shields know
+        # labels and successors the table does not)
+        self._monitor = monitor
+        self._warned = False
+        self._bind(table)
+        self.decisions = 0
+        self.interventions = 0
+        self._violations = 0
+        self.unknown_visits = 0
+        self._entry = _NO_ENTRY
+        self.reset()
+
+    def _bind(self, table: ShieldTable) -> None:
+        self.table = table
+        self._table = table.entries
+        self._actions = table.action_set
+
+    def rebind(self, table: ShieldTable, state: str | None = None, q: int | None = None) -> None:
+        """Move to another table (a re-synthesized one), keeping the counters; continue in
+        (state, q), default the current product state. Raises (changing nothing) if the new
+        table cannot hold it."""
+        state = self._state if state is None else state
+        q = self._q if q is None else q
+        old = self.table, self._table, self._actions
+        self._bind(table)
+        try:
+            self.reset(state, q)
+        except BaseException:
+            self.table, self._table, self._actions = old
+            raise
+
+    def cursor(self) -> ShieldCursor:
+        """A new independent cursor over the same table (same ``on_unknown``)."""
+        return ShieldCursor(self.table, on_unknown=self.on_unknown, monitor=self._monitor)
 
     # ------------------------------------------------------------------ stepping
 
-    def reset(self, state: str | None = None, q: int | None = None) -> None:
-        """Start an episode in MDP state ``state`` (default: the file's initial state)."""
-        state = self.data.initial_state if state is None else state
-        q = self.data.initial_q if q is None else q
-        self._entry = self._lookup(q, state)  # raises before anything changes
-        self._state, self._q = state, q
+    def reset(self, state: Hashable | None = None, q: int | None = None) -> None:
+        """Start an episode in MDP state ``state`` (default: the table's initial state)."""
+        data = self.table.data
+        name = data.initial_state if state is None else state_name(state)
+        q = data.initial_q if q is None else q
+        entry = self._lookup(q, name)  # raises before anything changes
+        # A doomed state left by reset keeps its (pending) violation; one entered by reset is
+        # not a violation of this episode until a step makes it one (the step out of it).
+        self._violations += self._entry[6] - entry[6]
+        self._entry = entry
+        self._state, self._q = name, q
+        if not self._warned and self.decisions >= WARN_MIN_DECISIONS:
+            self._check_interventions()
+
+    def _check_interventions(self) -> None:
+        """Warn once when the shield overrides most of the agent's proposals."""
+        if 2 * self.interventions > self.decisions:
+            self._warned = True
+            warnings.warn(
+                f"the shield overrode {self.interventions} of {self.decisions} proposals: the "
+                f"rule ({self.table.rule.describe()}) blocks most of what the agent tries; "
+                "check the labels and the model, or allow more risk (--max-risk D, "
+                "Rule.max_risk(delta))",
+                ShieldWarning,
+                stacklevel=3,
+            )
 
     def allowed(self) -> list[str]:
         """Actions allowed now, safest first (never empty)."""
         return list(self._entry[0])
 
     def is_allowed(self, action: str) -> bool:
-        return action in self._entry[1]
+        try:
+            return action in self._entry[1]
+        except TypeError:
+            return False
+
+    def mask(self) -> np.ndarray:
+        """bool[n_actions], in the table's action order: allowed now (read-only, shared)."""
+        return self._entry[5]
 
     def choose(self, candidates: Sequence[str]) -> str:
         """The first allowed candidate in the agent's order, else the safest allowed action.
@@ -231,50 +532,95 @@ class Shield:
             )
         entry = self._entry
         allowed = entry[1]
-        for i, c in enumerate(candidates):
-            if c in allowed:
-                self.decisions += 1
-                if i:
-                    self.interventions += 1
-                return c
-            if c not in self._actions:
-                raise RuntimeShieldError(f"unknown action {c!r}; the shield knows {self._names()}")
+        try:
+            for i, c in enumerate(candidates):
+                if c in allowed:
+                    self.decisions += 1
+                    if i:
+                        self.interventions += 1
+                    return c
+                if c not in self._actions:
+                    raise RuntimeShieldError(
+                        f"unknown action {c!r}; the shield knows {self._names()}"
+                    )
+        except TypeError:
+            raise RuntimeShieldError(
+                f"choose expects a list of action names, got {candidates!r}"
+            ) from None
         self.decisions += 1
         if candidates:
             self.interventions += 1
         return entry[0][0]
 
-    def step(self, action: str, next_state: str) -> None:
-        """Advance the memory: ``action`` was executed and the MDP reached ``next_state``."""
+    def step(self, action: str, next_state: Hashable) -> None:
+        """Advance the memory: ``action`` was executed and the MDP reached ``next_state``.
+
+        A violation is counted at the step that makes it: when the action violates the spec
+        at once, or when the state reached is *doomed* (every action there violates at once,
+        e.g. a hole for ``G !hole``: the violation is certain, and the episode may end there).
+        The step out of a doomed state is that same violation, not counted again. After a
+        violation at once the monitor restarts from the automaton's initial state.
+        """
         try:
             q2 = self._entry[3][action]
-        except KeyError:
+        except (KeyError, TypeError):
             raise RuntimeShieldError(
                 f"unknown action {action!r}; the shield knows {self._names()}"
             ) from None
         violated = q2 == SINK
         if violated:
-            q2 = self.data.automaton.initial
-        entry = self._table[q2].get(next_state)
-        # An uncovered state raises (on_unknown="raise") before anything changes.
-        self._entry = entry if entry is not None else self._lookup(q2, next_state)
-        if violated:
-            self.violations += 1
+            q2 = self.table.data.initial_q
+        try:
+            entry = self._table[q2].get(next_state)  # type: ignore[call-overload]
+        except TypeError:  # unhashable: state_name says so
+            entry = None
+        name: str = next_state  # type: ignore[assignment]
+        if entry is None:
+            if type(next_state) is not str:  # the one naming rule: str() of any hashable
+                name = state_name(next_state)
+                entry = self._table[q2].get(name)
+            if entry is None:  # uncovered: raises (on_unknown="raise") before anything changes
+                entry = self._lookup(q2, name)
+        if violated:  # out of a doomed state, this turns its pending violation into a counted one
+            self._violations += 1
+        self._entry = entry
         self._q = q2
-        self._state = next_state
+        self._state = name
+
+    @property
+    def violations(self) -> int:
+        """Violations so far, each counted at the step that makes it (see ``step``); a doomed
+        state reached counts at once (it is the entry's pending violation)."""
+        return self._violations + self._entry[6]
+
+    @violations.setter
+    def violations(self, value: int) -> None:
+        self._violations = value - self._entry[6]
 
     def value(self, action: str) -> float:
         """Safety value of ``action`` now (probability of no violation within the horizon)."""
         try:
-            return self._entry[2][self._action_index[action]]
-        except KeyError:
+            return self._entry[2][self.table.action_index[action]]
+        except (KeyError, TypeError):
             raise RuntimeShieldError(
                 f"unknown action {action!r}; the shield knows {self._names()}"
             ) from None
 
     def values(self) -> dict[str, float]:
         """Safety values of every action now."""
-        return dict(zip(self.data.actions, self._entry[2], strict=True))
+        return dict(zip(self.table.actions, self._entry[2], strict=True))
+
+    def reset_counters(self) -> None:
+        self.decisions = self.interventions = self.violations = self.unknown_visits = 0
+
+    def counters(self) -> dict[str, int]:
+        """decisions, interventions, violations and unknown_visits as a dict."""
+        return {
+            "decisions": self.decisions,
+            "interventions": self.interventions,
+            "violations": self.violations,
+            "unknown_visits": self.unknown_visits,
+        }
 
     # ------------------------------------------------------------------ inspection
 
@@ -302,100 +648,142 @@ class Shield:
 
     @property
     def actions(self) -> tuple[str, ...]:
-        return self.data.actions
+        return self.table.actions
+
+    def _names(self) -> str:
+        return ", ".join(self.table.actions)
+
+    def _lookup(self, q: int, state: str) -> _Compiled:
+        table = self.table
+        table.check_q(q)
+        entry = self._table[q].get(state)
+        if entry is not None:
+            return entry
+        monitor = self._monitor
+        if monitor is not None and self.on_unknown == "monitor":
+            entry = monitor(q, state)
+        else:
+            entry = table.entry(q, state, self.on_unknown)  # raises under "raise"
+        self.unknown_visits += 1
+        return entry
+
+    def __repr__(self) -> str:
+        rule = self.table.data.mode.describe()
+        return f"{type(self).__name__}({rule}, at ({self._state!r}, {self._q}))"
+
+
+class Shield(ShieldCursor):
+    """A loaded shield: ``Shield.load(path)``, ``Shield.from_dict(obj)`` or ``synthesize(...)``.
+
+    A cursor (see ``ShieldCursor``) that owns its ``ShieldTable``; the table's lookups and
+    serialization are available here too. ``shield.cursor()`` gives another cursor over the
+    same table (one per vectorized sub-environment).
+    """
+
+    __slots__ = ()
+
+    def __init__(
+        self,
+        data: ShieldData | ShieldTable,
+        doc: dict[str, Any] | None = None,
+        *,
+        on_unknown: str = "raise",
+        doc_builder: Callable[[], dict[str, Any]] | None = None,
+        monitor: MonitorFn | None = None,
+    ) -> None:
+        """Compile ``data`` (or wrap an existing table); ``doc`` is its shield.json."""
+        if on_unknown not in ON_UNKNOWN:
+            raise ValueError(f"on_unknown must be one of {ON_UNKNOWN}, got {on_unknown!r}")
+        table = data if isinstance(data, ShieldTable) else ShieldTable(
+            data, doc, doc_builder=doc_builder
+        )  # fmt: skip
+        super().__init__(table, on_unknown=on_unknown, monitor=monitor)
+
+    # ------------------------------------------------------------------ construction
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], *, on_unknown: str = "raise") -> Shield:
+        """Read and validate a shield.json file (json only, nothing is executed)."""
+        return cls(ShieldTable.load(path), on_unknown=on_unknown)
+
+    @classmethod
+    def from_dict(
+        cls, obj: Mapping[str, Any], *, on_unknown: str = "raise", source: str = "<shield>"
+    ) -> Shield:
+        """Validate a shield.json document already parsed into Python objects."""
+        return cls(ShieldTable.from_dict(obj, source=source), on_unknown=on_unknown)
+
+    def to_dict(self, *, support: bool = True) -> dict[str, Any]:
+        """The shield.json document (see ``ShieldTable.to_dict``)."""
+        return self.table.to_dict(support=support)
+
+    def to_json(self, *, indent: int | None = None, support: bool = True) -> str:
+        return self.table.to_json(indent=indent, support=support)
+
+    def save(self, path: str | os.PathLike[str], *, support: bool = True) -> None:
+        """Write shield.json atomically (temp file + rename)."""
+        self.table.save(path, support=support)
+
+    # ------------------------------------------------------------------ the table's views
+
+    @property
+    def data(self) -> ShieldData:
+        return self.table.data
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        """Sizes, timings, unsafe and fallback states of the synthesis (saved in the file)."""
+        return self.table.stats
 
     @property
     def states(self) -> tuple[str, ...]:
-        return self.data.states
+        return self.table.states
 
     @property
-    def mode(self) -> Mode:
-        return self.data.mode
+    def mode(self) -> Rule:
+        return self.table.rule
+
+    @property
+    def rule(self) -> Rule:
+        return self.table.rule
 
     @property
     def spec(self) -> str:
-        return self.data.spec
+        return self.table.spec
 
     @property
     def support(self) -> Support:
         """MDP successor states per (state, action) as synthesis saw them (may be empty)."""
-        if self._support is None:
-            self._support = self.data.support()
-        return self._support
+        return self.table.support
 
     @property
     def automaton(self) -> SafetyAutomaton:
-        result: SafetyAutomaton = self.data.automaton
-        return result
+        return self.table.automaton
 
     @property
     def n_product_states(self) -> int:
-        return sum(len(row) for row in self._table)
+        return self.table.n_product_states
 
     def allowed_in(self, state: str, q: int) -> list[str]:
         """Allowed actions (safest first) in product state (state, q), without moving."""
-        return list(self._lookup(q, state)[0])
+        return list(self._lookup(q, state_name(state))[0])
 
     def values_in(self, state: str, q: int) -> dict[str, float]:
-        return dict(zip(self.data.actions, self._lookup(q, state)[2], strict=True))
+        return dict(zip(self.table.actions, self._lookup(q, state_name(state))[2], strict=True))
 
     def fallback_in(self, state: str, q: int) -> bool:
-        return self._lookup(q, state)[4]
+        return self._lookup(q, state_name(state))[4]
 
     def next_q(self, state: str, q: int, action: str) -> int:
         """Automaton state after ``action`` in (state, q); SINK (-1) if it violates at once."""
-        self._check_q(q)
-        li = self._label_index.get(state, 0)
-        try:
-            return self._next_by_label[q][li][action]
-        except KeyError:
-            raise RuntimeShieldError(f"unknown action {action!r}") from None
+        return self.table.next_q(state_name(state), q, action)
 
     def product_states(self) -> list[tuple[str, int]]:
         """Every (MDP state, automaton state) the table covers."""
-        return [(s, q) for q, row in enumerate(self._table) for s in row]
-
-    def reset_counters(self) -> None:
-        self.decisions = self.interventions = self.violations = self.unknown_visits = 0
+        return self.table.product_states()
 
     def __repr__(self) -> str:
         return (
-            f"Shield({self.data.mode.describe()}, {len(self.data.actions)} actions, "
+            f"Shield({self.table.data.mode.describe()}, {len(self.table.actions)} actions, "
             f"{self.n_product_states} product states, at ({self._state!r}, {self._q}))"
         )
-
-    # ------------------------------------------------------------------ helpers
-
-    def _names(self) -> str:
-        return ", ".join(self.data.actions)
-
-    def _check_q(self, q: int) -> None:
-        if isinstance(q, bool) or not isinstance(q, int) or not 0 <= q < len(self._table):
-            raise RuntimeShieldError(
-                f"unknown automaton state {q!r} (expected 0..{len(self._table) - 1})"
-            )
-
-    def _lookup(self, q: int, state: str) -> _Compiled:
-        self._check_q(q)
-        entry = self._table[q].get(state)
-        if entry is not None:
-            return entry
-        known = state in self._label_index
-        if self.on_unknown == "raise":
-            what = "product state" if known else "MDP state"
-            raise RuntimeShieldError(
-                f"unknown {what} ({state!r}, q={q}): not covered by the shield "
-                "(pass on_unknown='monitor' for a one-step fail-safe)"
-            )
-        self.unknown_visits += 1
-        return self._monitor_entry(q, state)
-
-    def _monitor_entry(self, q: int, state: str) -> _Compiled:
-        cached = self._monitor_cache.get((q, state))
-        if cached is not None:
-            return cached
-        nexts = self._next_by_label[q][self._label_index.get(state, 0)]
-        ok = tuple(a for a in self.data.actions if nexts[a] != SINK) or self.data.actions
-        entry = (ok, frozenset(ok), [0.0] * len(self.data.actions), nexts, True)
-        self._monitor_cache[(q, state)] = entry
-        return entry

@@ -1,11 +1,17 @@
-"""``synthesize(spec, mdp, ...) -> Shield``: spec and MDP in, a ready-to-step shield out.
+"""``synthesize(spec, model, rule=...) -> Shield`` and the ``Synthesizer`` that owns solver state.
 
 Stages: load/translate the spec into a SafetyAutomaton, load/estimate the MDP, check that the
 two fit (action and state propositions), build the reachable product, solve (almost-sure
-region, horizon-H or unbounded safety values, robust with ``confidence``), apply the mode's
-rule with the never-empty fallback, and build the shield.json document. The returned shield
-carries ``stats`` (sizes, timings, unsafe and fallback states) and ``solver`` (the values, for
-warm starts) in memory; ``stats`` is also saved in the file.
+region, horizon-H or unbounded safety values, robust with ``confidence``), apply the rule
+(``Rule.mask``) with the never-empty fallback, and build the shield table (the shield.json
+document only when asked for). The table carries ``stats`` (sizes, timings, unsafe and fallback
+states), also saved in the file.
+
+The solver state of a synthesis (product, V, Q, the almost-sure region, the reverse graph)
+lives in the ``Synthesizer``, not in the runtime objects: ``Synthesizer.run(new_counts)`` turns
+new counts into a new table, warm-started from the previous solve. ``synthesize(...,
+warm_start=shield)`` still works: the synthesis module remembers (weakly, per table) the solver
+state that built each table, see ``solver_state``.
 """
 
 from __future__ import annotations
@@ -13,19 +19,45 @@ from __future__ import annotations
 import os
 import time
 import warnings
-from collections.abc import Iterator, Sequence
+import weakref
+from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from types import EllipsisType
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
 
 from ltlshield.automata.safety import SafetyAutomaton
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.model import MDP
-from ltlshield.shield.fileformat import FORMAT, Mode, ShieldData, Support
-from ltlshield.shield.runtime import Shield
-from ltlshield.shield.table import decide, make_table, table_doc
+from ltlshield.shield.fileformat import FORMAT, ShieldData, Support
+from ltlshield.shield.rule import DEFAULT_HORIZON, Rule
+from ltlshield.shield.runtime import Shield, ShieldTable, state_name
+from ltlshield.shield.table import Decision, decide, make_table, table_doc
+
+if TYPE_CHECKING:
+    from ltlshield.logic.ast import Formula
+    from ltlshield.logic.spec import Spec
+    from ltlshield.mdp.counts import Counts
+    from ltlshield.product import ProductMDP
+
+__all__ = [
+    "PropositionWarning",
+    "SolverState",
+    "SpecParts",
+    "Synthesizer",
+    "check_fit",
+    "load_mdp",
+    "load_spec_parts",
+    "make_mode",
+    "make_rule",
+    "solver_state",
+    "synthesize",
+]
+
+SpecLike: TypeAlias = "Spec | Formula | SafetyAutomaton | str | os.PathLike[str]"
+ModelLike: TypeAlias = "MDP | Counts | str | os.PathLike[str]"
 
 MAX_EXAMPLES = 20  # unsafe / fallback product states listed by name in stats
 
@@ -46,7 +78,7 @@ class SpecParts:
 
 @dataclass(frozen=True)
 class SolverState:
-    """The solver's values kept on a shield for warm-starting the next synthesis."""
+    """The solver's values of one synthesis, kept by the ``Synthesizer`` for warm starts."""
 
     states: tuple[str, ...]
     automaton: SafetyAutomaton
@@ -55,82 +87,118 @@ class SolverState:
     V: np.ndarray
     Q: np.ndarray
     almost_sure: np.ndarray  # bool[n_product]: in the almost-sure-safe region W
-    product: Any = None  # the ProductMDP solved (finite-horizon warm starts diff against it)
+    product: ProductMDP | None = None  # the product solved (finite-horizon warm starts diff it)
     horizon: int | None = None
     robust: bool = False
     reverse: Any = None  # the product's reverse graph if a warm solve built it (reused)
 
 
-def _is_number(x: object) -> bool:
-    """A real number (int, float or numpy scalar) that is not a bool (True is not 1.0 here)."""
-    return isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool)
+# The solver state that built each table (weakly: it goes when the table goes).
+_STATES: weakref.WeakKeyDictionary[ShieldTable, SolverState] = weakref.WeakKeyDictionary()
+
+
+def solver_state(shield: Shield | ShieldTable | None) -> SolverState | None:
+    """The solver state of the synthesis that built ``shield`` (None for a loaded file)."""
+    if shield is None:
+        return None
+    table = shield.table if isinstance(shield, Shield) else shield
+    return _STATES.get(table)
+
+
+def make_rule(
+    rule: Rule | None = None,
+    *,
+    mode: str | None = None,
+    horizon: int | EllipsisType | None = ...,
+    delta: float | None = None,
+    lam: float | None = None,
+    confidence: float | None = None,
+    support: Any = None,
+) -> Rule:
+    """The rule from ``rule=`` or the old keywords (``mode``, ``delta``, ``lam``); ``horizon``,
+    ``confidence`` and ``support`` override the rule's own when given. ``support`` may be
+    "observed", "unknown" or a function / mapping of possible successors (the rule records
+    "possible"; ``mdp/confidence.py``).
+
+    Raises
+    ------
+    UserError
+        When ``rule`` and ``mode``/``delta``/``lam`` are both given, or a value is invalid.
+    """
+    if rule is not None:
+        if not isinstance(rule, Rule):
+            raise UserError(f"rule must be a Rule (e.g. Rule.max_risk(0.1)), got {rule!r}")
+        if mode is not None or delta is not None or lam is not None:
+            raise UserError("give either rule= or mode=/delta=/lam=, not both")
+        changes: dict[str, Any] = {}
+        if horizon is not ...:
+            changes["horizon"] = horizon
+        if confidence is not None:
+            changes["confidence"] = confidence
+        if support is not None:
+            changes["support"] = _support_kind(support, confidence or rule.confidence)
+        return rule.replace(**changes) if changes else rule
+    h = DEFAULT_HORIZON if horizon is ... else horizon
+    if h is not None and (isinstance(h, bool) or not isinstance(h, int | np.integer)):
+        raise UserError(f"horizon must be a non-negative integer or None, got {h!r}")
+    kind = None if support is None else _support_kind(support, confidence)
+    return Rule.from_options(
+        "almost-sure" if mode is None else mode,
+        delta=delta,
+        lam=lam,
+        horizon=None if h is None else int(h),
+        confidence=confidence,
+    ).replace(support=kind)
+
+
+def _support_kind(support: Any, confidence: float | None) -> str:
+    from ltlshield.mdp.confidence import support_kind
+
+    if confidence is None:
+        raise UserError("support only applies to robust shields: give a confidence too")
+    try:
+        return support_kind(support)
+    except (TypeError, ValueError) as err:
+        raise UserError(str(err)) from None
 
 
 def make_mode(
     mode: str = "almost-sure",
     *,
-    horizon: int | None = 10,
+    horizon: int | None = DEFAULT_HORIZON,
     delta: float | None = None,
     lam: float | None = None,
     confidence: float | None = None,
     support: Any = None,
-) -> Mode:
-    """Validate the mode parameters (UserError on conflicts or values out of range).
-
-    ``support`` (robust mode only): "observed", "unknown", or a function / mapping of possible
-    successors (recorded as "possible"); see ``mdp/confidence.py``.
-    """
-    if mode not in ("almost-sure", "max-risk", "threshold"):
-        raise UserError(f"mode must be almost-sure, max-risk or threshold, got {mode!r}")
-    if mode == "max-risk" and delta is None:
-        raise UserError("max-risk mode needs delta (the allowed risk) in [0, 1]")
-    if mode == "threshold" and lam is None:
-        raise UserError("threshold mode needs lam (the fraction of the best value) in [0, 1]")
-    if mode != "max-risk" and delta is not None:
-        raise UserError(f"delta is only for max-risk mode, not {mode}")
-    if mode != "threshold" and lam is not None:
-        raise UserError(f"lam is only for threshold mode, not {mode}")
-    for name, x in (("delta", delta), ("lambda", lam)):
-        if x is not None and not (_is_number(x) and 0.0 <= x <= 1.0):
-            raise UserError(f"{name} must be a number in [0, 1], got {x!r}")
-    if horizon is not None and (isinstance(horizon, bool) or not isinstance(horizon, int)):
-        raise UserError(f"horizon must be a non-negative integer or None, got {horizon!r}")
-    if horizon is not None and horizon < 0:
-        raise UserError(f"horizon must be >= 0, got {horizon}")
-    if confidence is not None and not (_is_number(confidence) and 0.0 < confidence < 1.0):
-        raise UserError(f"confidence must be in (0, 1), got {confidence!r}")
-    kind = None
-    if support is not None:
-        from ltlshield.mdp.confidence import support_kind
-
-        if confidence is None:
-            raise UserError("support only applies to robust shields: give a confidence too")
-        try:
-            kind = support_kind(support)
-        except (TypeError, ValueError) as err:
-            raise UserError(str(err)) from None
-    return Mode(
-        mode,
-        None if delta is None else float(delta),
-        None if lam is None else float(lam),
-        horizon,
-        None if confidence is None else float(confidence),
-        kind,
+) -> Rule:
+    """Validate the old mode keywords (UserError on conflicts or values out of range)."""
+    return make_rule(
+        mode=mode, horizon=horizon, delta=delta, lam=lam, confidence=confidence, support=support
     )
 
 
 # ---------------------------------------------------------------------------- inputs
 
 
-def load_spec_parts(spec: Any) -> SpecParts:
-    """Accept a SafetyAutomaton, a Spec, a Formula, a formula string or a spec file path."""
+def load_spec_parts(spec: SpecLike | SpecParts) -> SpecParts:
+    """Accept a SafetyAutomaton, a Spec, a Formula, spec text, a formula or a spec file path.
+
+    A string is a spec file if such a file exists; spec text if it has several lines or starts
+    with a declaration (``state``, ``action``, ``define``, ``safety``); otherwise one formula.
+    """
+    if isinstance(spec, SpecParts):
+        return spec
     if isinstance(spec, SafetyAutomaton):
         return SpecParts(spec, spec.formula, (), ())
     from ltlshield.automata.translate import translate
     from ltlshield.logic.ast import Formula
     from ltlshield.logic.printer import to_spot
 
-    if isinstance(spec, str | os.PathLike):
+    if isinstance(spec, str) and _is_spec_text(spec):
+        from ltlshield.logic.parser import parse_spec
+
+        spec = parse_spec(spec, source="<spec>")
+    elif isinstance(spec, str | os.PathLike):
         from ltlshield.logic.parser import load_spec_or_formula
 
         spec = load_spec_or_formula(os.fspath(spec))
@@ -147,7 +215,23 @@ def load_spec_parts(spec: Any) -> SpecParts:
     )
 
 
-def load_mdp(mdp: Any, confidence: float | None, support: Any = None) -> MDP:
+_KEYWORDS = ("state", "action", "define", "safety")
+
+
+def _is_spec_text(text: str) -> bool:
+    """Spec text rather than a path or one formula: its first line (comments and blank lines
+    skipped) starts with a declaration keyword followed by more text."""
+    if "\n" not in text and len(text) < 4096 and os.path.isfile(text):
+        return False
+    for line in text.splitlines():
+        words = line.split("#", 1)[0].split(None, 1)
+        if words:
+            rest = words[1] if len(words) == 2 else ""
+            return words[0] in _KEYWORDS and (rest[:1].isalnum() or rest[:1] in ('"', "_"))
+    return False
+
+
+def load_mdp(mdp: ModelLike, confidence: float | None, support: Any = None) -> MDP:
     """Accept an MDP, a Counts or a counts file path (estimated with ``confidence`` and
     ``support``; an MDP is taken as it is)."""
     if isinstance(mdp, MDP):
@@ -167,18 +251,16 @@ def load_mdp(mdp: Any, confidence: float | None, support: Any = None) -> MDP:
     return estimate(mdp, confidence=confidence, support="observed" if support is None else support)
 
 
-def _support_of_model(mode: Mode, mdp: MDP) -> Mode:
+def _support_of_model(rule: Rule, mdp: MDP) -> Rule:
     """A robust MDP estimated with support="unknown" (it has the sink state) says so."""
-    from dataclasses import replace
-
     from ltlshield.mdp.confidence import UNSEEN
 
-    if mode.confidence is not None and mode.support is None and UNSEEN in mdp.states:
-        return replace(mode, support="unknown")
-    return mode
+    if rule.confidence is not None and rule.support is None and UNSEEN in mdp.states:
+        return rule.replace(support="unknown")
+    return rule
 
 
-def check_fit(parts: SpecParts, mdp: MDP, *, strict: bool = False) -> None:
+def check_fit(parts: SpecParts, mdp: MDP, *, strict: bool = False, warn: bool = True) -> None:
     """The spec's actions must be the MDP's; warn (or refuse) on propositions no label sets."""
     actions = set(mdp.actions)
     if parts.action_props and set(parts.action_props) != actions:
@@ -212,7 +294,8 @@ def check_fit(parts: SpecParts, mdp: MDP, *, strict: bool = False) -> None:
         )
         if strict:
             raise ModelError(message)
-        warnings.warn(message, PropositionWarning, stacklevel=3)
+        if warn:
+            warnings.warn(message, PropositionWarning, stacklevel=3)
 
 
 # ---------------------------------------------------------------------------- progress
@@ -260,66 +343,200 @@ class _Stages:
 
 
 def synthesize(
-    spec: Any,
-    mdp: Any,
+    spec: SpecLike,
+    model: ModelLike | None = None,
     *,
-    mode: str = "almost-sure",
-    horizon: int | None = 10,
+    rule: Rule | None = None,
+    mode: str | None = None,
+    horizon: int | EllipsisType | None = ...,
     delta: float | None = None,
     lam: float | None = None,
     confidence: float | None = None,
     support: Any = None,
-    initial_states: Sequence[str] | None = None,
+    initial_states: Sequence[Hashable] | None = None,
     action_props: dict[str, frozenset[str]] | None = None,
-    warm_start: Shield | None = None,
+    warm_start: Shield | ShieldTable | None = None,
     changed_rows: Sequence[int] | np.ndarray | None = None,
     progress: bool = False,
     strict: bool = False,
     on_unknown: str = "raise",
+    mdp: ModelLike | None = None,
 ) -> Shield:
     """Synthesize a shield (DESIGN.md, Semantics: shield modes).
 
-    ``spec``: Spec, Formula, formula text, spec file path or SafetyAutomaton. ``mdp``: MDP,
-    Counts or counts file path. ``horizon=None`` solves the unbounded problem. ``strict``
-    turns the unknown-proposition warning into a ModelError. ``confidence`` makes the values
-    robust lower bounds; ``support`` says what they assume about unseen successors
-    ("observed" by default, "unknown", or a function/mapping of possible successors:
-    ``mdp/confidence.py``, docs/solver.md "What the robust bound guarantees").
+    Parameters
+    ----------
+    spec
+        Spec, Formula, formula or spec text, spec file path or SafetyAutomaton.
+    model
+        MDP, Counts or counts file path (``mdp=`` is the old keyword for it).
+    rule
+        A ``Rule`` (``Rule.max_risk(0.1, horizon=5)``); or the old keywords ``mode``
+        (almost-sure, max-risk, threshold), ``delta``, ``lam``. ``horizon`` (default 10;
+        None: unbounded) and ``confidence`` override the rule's own when given.
+        ``confidence`` makes the values robust lower bounds; ``support`` says what they assume
+        about unseen successors ("observed" by default, "unknown", or a function/mapping of
+        possible successors: ``mdp/confidence.py``, docs/solver.md "What the robust bound
+        guarantees").
+    initial_states
+        MDP state names the table must cover with the automaton's initial state.
+    warm_start
+        A previous shield of the same spec and MDP states: unbounded horizons start their
+        iteration from its values; finite horizons (point estimates) recompute only the
+        product states whose H-step forward cone meets an MDP row whose data changed (bitwise
+        the same result as a full solve; docs/solver.md). ``changed_rows`` (MDP row indices
+        s * n_actions + a) names rows known to have new counts; rows whose data differ are
+        found by comparing the two MDPs anyway, so it can only widen what is recomputed.
+        ``stats["warm_start"]`` says whether the warm path was used.
+    strict
+        Turns the unknown-proposition warning into a ModelError.
 
-    ``warm_start``: a previous shield of the same spec and MDP states. Unbounded horizons
-    start their iteration from its values; finite horizons (point estimates) recompute only
-    the product states whose H-step forward cone meets an MDP row whose data changed (bitwise
-    the same result as a full solve; docs/solver.md). ``changed_rows`` (MDP row indices
-    s * n_actions + a) names rows known to have new counts; rows whose data differ are found
-    by comparing the two MDPs anyway, so it can only widen what is recomputed.
-    ``stats["warm_start"]`` says whether the warm path was used and how many states it
-    recomputed.
+    Raises
+    ------
+    UserError
+        Bad spec, model or rule (ModelError when they do not fit together).
+
+    Examples
+    --------
+    >>> from ltlshield.mdp.counts import counts_from_transitions
+    >>> counts = counts_from_transitions(["a", "b"], ["go"], "a", {"b": ["hot"]},
+    ...                                  [("a", "go", "b", 1), ("b", "go", "a", 1)])
+    >>> shield = synthesize("G !(hot & X hot)", counts, rule=Rule.max_risk(0.1, horizon=3))
+    >>> shield.allowed(), shield.rule.describe()
+    (['go'], 'max-risk δ=0.1, horizon 3')
     """
-    the_mode = make_mode(
-        mode, horizon=horizon, delta=delta, lam=lam, confidence=confidence, support=support
-    )
+    if model is None:
+        model = mdp
+    elif mdp is not None:
+        raise UserError("give the model once (model= or mdp=)")
+    if model is None:
+        raise UserError("synthesize needs a model: an MDP, Counts or counts file")
+    the_rule = make_rule(
+        rule, mode=mode, horizon=horizon, delta=delta, lam=lam, confidence=confidence,
+        support=support,
+    )  # fmt: skip
     stages = _Stages(progress, 6)
     try:
         with stages.stage("spec"):
-            parts = load_spec_parts(spec)
-        with stages.stage("mdp"):
-            model = load_mdp(mdp, confidence, support)
-            the_mode = _support_of_model(the_mode, model)
-            check_fit(parts, model, strict=strict)
-        with stages.stage("product"):
-            product = _product(parts.automaton, model, action_props, initial_states)
-        with stages.stage("solve"):
-            solved = _solve(product, the_mode, warm_start, changed_rows)
-        with stages.stage("rule"):
-            decision = decide(the_mode, solved.Q, solved.action_mask)
-        with stages.stage("table"):
-            shield = _assemble(parts, model, product, the_mode, solved, decision, action_props)
+            synth = Synthesizer(
+                spec, the_rule, initial_states=initial_states, action_props=action_props,
+                strict=strict, support=support,
+            )  # fmt: skip
+        synth.state = solver_state(warm_start)
+        table = synth.run(model, changed_rows=changed_rows, stages=stages)
     finally:
         stages.close()
-    shield.on_unknown = on_unknown
-    stats = _stats(product, solved, decision, model, stages.timings)
-    shield.stats.update(stats)
-    return shield
+    return Shield(table, on_unknown=on_unknown)
+
+
+class Synthesizer:
+    """The spec's monitor, the rule, and the solver state of the last synthesis.
+
+    ``run(model)`` synthesizes a new ``ShieldTable`` from an MDP or counts, warm-started from
+    the previous run's solver state (``state``) when it fits (same MDP states and automaton;
+    finite horizons: point estimates). The tables it returns are immutable; cursors over an
+    old table keep working while a new one is built.
+
+    >>> from ltlshield.mdp.counts import counts_from_transitions
+    >>> counts = counts_from_transitions(["a", "b"], ["go"], "a", {"b": ["hot"]},
+    ...                                  [("a", "go", "b", 1), ("b", "go", "a", 1)])
+    >>> synth = Synthesizer("G !(hot & X hot)", Rule.max_risk(0.1, horizon=3))
+    >>> synth.run(counts).allowed_in("a", 0)
+    ['go']
+    >>> synth.state is not None
+    True
+    """
+
+    def __init__(
+        self,
+        spec: SpecLike | SpecParts,
+        rule: Rule | None = None,
+        *,
+        initial_states: Sequence[Hashable] | None = None,
+        action_props: dict[str, frozenset[str]] | None = None,
+        strict: bool = False,
+        warn_unlabelled: bool = True,
+        support: Any = None,
+    ) -> None:
+        """``warn_unlabelled=False`` keeps quiet about spec propositions no label sets yet
+        (an online shield finds its states, and their labels, later). ``support``: the
+        possible successors for robust estimation when ``rule.support`` is "possible" (a
+        function or mapping; a string names the kind, default the rule's)."""
+        self.warn_unlabelled = warn_unlabelled
+        if support is None and rule is not None and rule.support not in (None, "possible"):
+            support = rule.support
+        if (
+            rule is not None
+            and rule.support == "possible"
+            and not (callable(support) or isinstance(support, Mapping))
+        ):
+            raise UserError(
+                "support 'possible' needs the possible successors: pass support= a function "
+                "or mapping (state, action) -> successors"
+            )
+        self.support = support
+        self.rule = Rule.almost_sure() if rule is None else make_rule(rule)
+        if isinstance(initial_states, str):  # a string would be read letter by letter
+            raise UserError(
+                f"initial_states must be a list of MDP state names, got {initial_states!r}"
+            )
+        self.parts = load_spec_parts(spec)
+        self.initial_states: tuple[str, ...] | None = (
+            None if initial_states is None else tuple(state_name(s) for s in initial_states)
+        )
+        self.action_props = action_props
+        self.strict = strict
+        self.state: SolverState | None = None
+
+    @property
+    def automaton(self) -> SafetyAutomaton:
+        return self.parts.automaton
+
+    def run(
+        self,
+        model: ModelLike,
+        *,
+        changed_rows: Sequence[int] | np.ndarray | None = None,
+        warm: bool = True,
+        progress: bool = False,
+        stages: _Stages | None = None,
+    ) -> ShieldTable:
+        """A new table from ``model`` (MDP, Counts or counts path); ``warm=False`` solves from
+        scratch. ``changed_rows``: MDP rows with new data, a hint for the warm start."""
+        own = stages is None
+        st = _Stages(progress, 5) if stages is None else stages
+        rule = self.rule
+        try:
+            with st.stage("mdp"):
+                mdp = load_mdp(model, rule.confidence, self.support)
+                rule = _support_of_model(rule, mdp)
+                check_fit(self.parts, mdp, strict=self.strict, warn=self.warn_unlabelled)
+            with st.stage("product"):
+                product = _product(
+                    self.parts.automaton, mdp, self.action_props, self.initial_states
+                )
+            with st.stage("solve"):
+                prev = self.state if warm else None
+                solved = _solve(product, rule, prev, changed_rows)
+            with st.stage("rule"):
+                decision = decide(rule, solved.Q, solved.action_mask)
+            with st.stage("table"):
+                data, document = _assemble(
+                    self.parts, mdp, product, rule, decision, solved, self.action_props
+                )
+        finally:
+            if own:
+                st.close()
+        timings = dict(st.timings)
+        timings.setdefault("spec", 0.0)
+        stats = _stats(product, solved, decision, mdp, timings)
+        table = ShieldTable(data, None, doc_builder=document, stats=stats)
+        self.state = SolverState(
+            mdp.states, self.parts.automaton, product.s_of, product.q_of, solved.V, solved.Q,
+            solved.region, product, rule.horizon, rule.robust, solved.reverse,
+        )  # fmt: skip
+        _STATES[table] = self.state
+        return table
 
 
 def _product(
@@ -327,12 +544,10 @@ def _product(
     mdp: MDP,
     action_props: dict[str, frozenset[str]] | None,
     initial_states: Sequence[str] | None,
-) -> Any:
+) -> ProductMDP:
     from ltlshield.product import build_product
 
     starts = None
-    if isinstance(initial_states, str):  # a string would be read letter by letter
-        raise UserError(f"initial_states must be a list of MDP state names, got {initial_states!r}")
     if initial_states is not None:
         index = {n: i for i, n in enumerate(mdp.states)}
         unknown = [s for s in initial_states if s not in index]
@@ -354,10 +569,9 @@ class _Solved:
     reverse: Any = None  # reverse graph of the product (warm path only)
 
 
-def _warm_init(product: Any, warm: Shield | None) -> np.ndarray | None:
+def _warm_init(product: ProductMDP, prev: SolverState | None) -> np.ndarray | None:
     """The previous values mapped onto the new product (same MDP states and automaton only)."""
-    prev = None if warm is None else warm.solver
-    if not isinstance(prev, SolverState):
+    if prev is None:
         return None
     if prev.states != product.mdp.states or prev.automaton != product.automaton:
         return None
@@ -369,28 +583,27 @@ def _warm_init(product: Any, warm: Shield | None) -> np.ndarray | None:
 
 
 def _warm_finite(
-    product: Any,
-    mode: Mode,
-    warm: Shield | None,
+    product: ProductMDP,
+    rule: Rule,
+    prev: SolverState | None,
     region: np.ndarray,
     changed_rows: Sequence[int] | np.ndarray | None,
 ) -> Any:
     """The finite-horizon warm solve (solve/warm.py), or None when it does not apply."""
     from ltlshield.solve.warm import warm_safety_values
 
-    prev = None if warm is None else warm.solver
-    if not isinstance(prev, SolverState) or prev.product is None:
+    if prev is None or prev.product is None:
         return None
-    if mode.horizon is None or prev.horizon != mode.horizon:
+    if rule.horizon is None or prev.horizon != rule.horizon:
         return None
-    if mode.confidence is not None or prev.robust:
+    if rule.robust or prev.robust:
         return None
     if prev.states != product.mdp.states:
         return None
     hint = None if changed_rows is None else np.asarray(changed_rows, dtype=np.int64)
     return warm_safety_values(
         product,
-        mode.horizon,
+        rule.horizon,
         prev.product,
         prev.V,
         prev.Q,
@@ -402,16 +615,16 @@ def _warm_finite(
 
 
 def _solve(
-    product: Any,
-    mode: Mode,
-    warm: Shield | None,
+    product: ProductMDP,
+    rule: Rule,
+    prev: SolverState | None,
     changed_rows: Sequence[int] | np.ndarray | None = None,
 ) -> _Solved:
     from ltlshield.solve import almost_sure_actions, almost_sure_region, safety_values
 
     region = np.asarray(almost_sure_region(product), dtype=bool)
     info: dict[str, Any] = {"used": False, "recomputed_states": product.n_states}
-    fast = _warm_finite(product, mode, warm, region, changed_rows)
+    fast = _warm_finite(product, rule, prev, region, changed_rows)
     reverse = None
     if fast is not None:
         reverse = fast.reverse
@@ -420,9 +633,9 @@ def _solve(
     else:
         values = safety_values(
             product,
-            mode.horizon,
-            robust=mode.confidence is not None,
-            init=_warm_init(product, warm),
+            rule.horizon,
+            robust=rule.robust,
+            init=_warm_init(product, prev),
             region=region,
         )
     mask = np.asarray(almost_sure_actions(product, region), dtype=bool)
@@ -433,7 +646,7 @@ def _solve(
     return _Solved(V, Q, region, mask, iterations, exact, info, reverse)
 
 
-def support_of(product: Any, mdp: MDP) -> Support:
+def support_of(product: ProductMDP, mdp: MDP) -> Support:
     """MDP successors of every known row of the MDP states in the product (for DOT views)."""
     n_a = mdp.n_actions
     names = np.asarray(mdp.states, dtype=object)[mdp.succ].tolist()
@@ -454,13 +667,14 @@ def support_of(product: Any, mdp: MDP) -> Support:
 def _assemble(
     parts: SpecParts,
     mdp: MDP,
-    product: Any,
-    mode: Mode,
+    product: ProductMDP,
+    rule: Rule,
+    decision: Decision,
     solved: _Solved,
-    decision: Any,
     action_props: dict[str, frozenset[str]] | None,
-) -> Shield:
-    """The Shield: runtime entries now, the shield.json document only when asked for."""
+) -> tuple[ShieldData, Callable[[], dict[str, Any]]]:
+    """The table's data (runtime entries now) and a function building the shield.json document
+    (only when asked for)."""
     table = make_table(
         actions=mdp.actions,
         state_names=mdp.states,
@@ -491,7 +705,7 @@ def _assemble(
         doc: dict[str, Any] = {
             "format": FORMAT,
             "spec": parts.text,
-            "mode": mode.to_json_obj(),
+            "mode": rule.to_json_obj(),
             "actions": list(mdp.actions),
             "states": list(mdp.states),
             "labels": labels,
@@ -506,7 +720,7 @@ def _assemble(
 
     data = ShieldData(
         spec=parts.text,
-        mode=mode,
+        mode=rule,
         actions=tuple(mdp.actions),
         states=tuple(mdp.states),
         labels={s: frozenset(v) for s, v in labels.items()},
@@ -518,20 +732,15 @@ def _assemble(
         support=support,
         arrays=table,
     )
-    shield = Shield(data, None, doc_builder=document)
-    shield.solver = SolverState(
-        mdp.states, parts.automaton, product.s_of, product.q_of, solved.V, solved.Q,
-        solved.region, product, mode.horizon, mode.confidence is not None, solved.reverse,
-    )  # fmt: skip
-    return shield
+    return data, document
 
 
-def _names(product: Any, mdp: MDP, mask: np.ndarray) -> list[list[Any]]:
+def _names(product: ProductMDP, mdp: MDP, mask: np.ndarray) -> list[list[Any]]:
     idx = np.flatnonzero(mask)[:MAX_EXAMPLES].tolist()
     return [[mdp.states[int(product.s_of[p])], int(product.q_of[p])] for p in idx]
 
 
-def reachable_under(product: Any, allowed: np.ndarray) -> np.ndarray:
+def reachable_under(product: ProductMDP, allowed: np.ndarray) -> np.ndarray:
     """bool[n]: product states reachable from the initial ones using allowed actions only."""
     n_a = product.n_actions
     row_ptr, succ = product.row_ptr, product.succ
@@ -552,7 +761,7 @@ def reachable_under(product: Any, allowed: np.ndarray) -> np.ndarray:
 
 
 def _stats(
-    product: Any, solved: _Solved, decision: Any, mdp: MDP, timings: dict[str, float]
+    product: ProductMDP, solved: _Solved, decision: Decision, mdp: MDP, timings: dict[str, float]
 ) -> dict[str, Any]:
     blocked = ~decision.allowed
     unsafe = ~solved.region

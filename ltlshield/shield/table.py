@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from ltlshield.shield.fileformat import Mode
+from ltlshield.shield.rule import TIE, Rule
 
-TIE = 1e-12  # values closer than this count as equal (rules and "safest" ties)
+__all__ = ["TIE", "Decision", "Table", "decide", "make_table", "ranked_patterns", "table_doc"]
 
 
 @dataclass(frozen=True)
@@ -26,29 +26,18 @@ class Decision:
     fallback: np.ndarray  # bool[n_product]: no action met the rule, the safest ones are allowed
 
 
-def rule_mask(mode: Mode, q_values: np.ndarray, almost_sure: np.ndarray | None) -> np.ndarray:
-    """Which actions meet the mode's rule (may leave a row empty; see ``decide``)."""
-    if mode.kind == "almost-sure":
-        if almost_sure is None:
-            raise ValueError("almost-sure mode needs the almost-sure action mask")
-        return almost_sure.astype(bool, copy=True)
-    if mode.kind == "max-risk":
-        assert mode.delta is not None
-        return bool_array(q_values >= 1.0 - mode.delta - TIE)
-    if mode.kind == "threshold":
-        assert mode.lam is not None
-        best = q_values.max(axis=1, initial=0.0)
-        return bool_array(q_values >= mode.lam * best[:, None] - TIE)
-    raise ValueError(f"unknown mode {mode.kind!r}")
+def rule_mask(mode: Rule, q_values: np.ndarray, almost_sure: np.ndarray | None) -> np.ndarray:
+    """Which actions meet the rule (may leave a row empty; see ``decide``): ``Rule.mask``."""
+    return mode.mask(q_values, almost_sure)
 
 
 def bool_array(x: Any) -> np.ndarray:
     return np.asarray(x, dtype=bool)
 
 
-def decide(mode: Mode, q_values: np.ndarray, almost_sure: np.ndarray | None = None) -> Decision:
+def decide(mode: Rule, q_values: np.ndarray, almost_sure: np.ndarray | None = None) -> Decision:
     """The rule mask, with empty rows replaced by the safest actions (max Q, ties within TIE)."""
-    mask = rule_mask(mode, q_values, almost_sure)
+    mask = mode.mask(q_values, almost_sure)
     fallback: np.ndarray = np.logical_not(mask.any(axis=1))
     if fallback.any():
         sub = q_values[fallback]
