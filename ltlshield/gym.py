@@ -235,7 +235,9 @@ class ShieldWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
     ) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=options)
         self.shield.reset(self.state_fn(obs, info))
-        info["action_mask"] = self._plan.mask(self.shield)
+        # a fresh array at reset (Gymnasium's checker: reset infos share no object); steps
+        # keep the shield's cached read-only mask
+        info["action_mask"] = self._plan.mask(self.shield).copy()
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:

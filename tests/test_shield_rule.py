@@ -99,4 +99,4 @@ def test_online_recheck_uses_the_tables_rule():
     assert "go" not in online.allowed_in("a", 0)
     assert online.rule == Rule.max_risk(0.3, horizon=2)
     assert online.options == {"mode": "max-risk", "delta": 0.3, "lam": None, "horizon": 2,
-                              "confidence": None}  # fmt: skip
+                              "confidence": None, "support": None}  # fmt: skip

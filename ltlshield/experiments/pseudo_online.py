@@ -4,90 +4,48 @@ The store (``mdp.pseudocounts.KernelPseudoCounts``) receives every recorded tran
 answers each row with float pseudo-counts; they replace the plain observation counts in the
 estimate (Eq. 7: prior + pseudo-counts) used by re-synthesis and by the value check. Rows the
 store reports as changed (a whole kernel neighbourhood per observation) count as new data.
+It plugs into ``OnlineShield(..., store=...)`` through ``shield.protocols.CountStore``; the
+value check counts the observations of the row itself (``samples``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
-import numpy as np
-
-from ltlshield.errors import ModelError
 from ltlshield.mdp.counts import Counts
-from ltlshield.online import OnlineShield
+from ltlshield.shield.online import OnlineShield
 
 
-class PseudoCountShield(OnlineShield):
-    """``OnlineShield`` with ``store`` in place of its plain counts (see the module doc)."""
+class KernelStore:
+    """``CountStore`` over a kernel pseudo-count store (``record``, ``row``, ``rows()`` of
+    keys, ``take_changed``); ``samples`` counts the observations recorded for the row."""
 
-    store: Any
+    def __init__(self, store: Any) -> None:
+        self.store = store
+        self._samples: dict[tuple[str, str], int] = {}
 
     def record(self, s: str, a: str, s2: str) -> None:
-        if s not in self._s_index or s2 not in self._s_index or a not in self._a_index:
-            raise ModelError(f"record: unknown state or action in {(s, a, s2)!r}")
         self.store.record(s, a, s2)
-        n_a = len(self.actions)
-        for s_row, a_row in self.store.take_changed():
-            i = self._s_index.get(s_row)
-            if i is None:
-                continue
-            r = i * n_a + self._a_index[a_row]
-            self._dirty.add(r)
-        r0 = self._s_index[s] * n_a + self._a_index[a]
-        self._since[r0] += 1
-        self.observations += 1
+        self._samples[(s, a)] = self._samples.get((s, a), 0) + 1
 
-    def _row_weights(self, r: int) -> dict[int, float]:
-        weights = dict(self._prior_rows[r])
-        n_a = len(self.actions)
-        s, a = self.states[r // n_a], self.actions[r % n_a]
-        for s2, w in self.store.row(s, a).items():
-            j = self._s_index.get(s2)
-            if j is not None and w > 0:
-                weights[j] = weights.get(j, 0.0) + w
-        return weights
+    def row(self, s: str, a: str) -> Mapping[str, float]:
+        return self.store.row(s, a)
 
-    def counts(self) -> Counts:
-        """Prior and pseudo-counts together as the ``prior`` of a ``Counts`` value (they are
-        floats); the observation arrays stay empty."""
-        from ltlshield.mdp.counts import canonical_coo
+    def rows(
+        self, states: Sequence[str], actions: Sequence[str]
+    ) -> Iterator[tuple[str, str, Mapping[str, float]]]:
+        for s, a in list(self.store.rows()):
+            yield s, a, self.store.row(s, a)
 
-        n_s = len(self.states)
-        items = [
-            (r, j, w) for r in range(len(self._prior_rows)) for j, w in self._row_weights(r).items()
-        ]
-        e = np.zeros(0, dtype=np.int64)
-        if items:
-            rr, jj, vv = zip(*items, strict=True)
-            pr, pj, pv = canonical_coo(
-                np.array(rr, np.int64),
-                np.array(jj, np.int64),
-                np.array(vv, np.float64),
-                n_s,
-                np.float64,
-            )
-        else:
-            pr, pj, pv = e, e.astype(np.int32), np.zeros(0)
-        p = self.prior
-        return Counts(
-            p.states,
-            p.actions,
-            p.initial,
-            p.label_sets,
-            p.label_of,
-            e,
-            e.astype(np.int32),
-            e.copy(),
-            pr,
-            pj.astype(np.int32),
-            pv,
-        )
+    def pop_changed(self) -> set[tuple[str, str]]:
+        changed: set[tuple[str, str]] = self.store.take_changed()
+        return changed
+
+    def samples(self, s: str, a: str) -> float:
+        return self._samples.get((s, a), 0)
 
 
 def pseudo_count_shield(spec: Any, prior: Counts, store: Any, **kw: Any) -> OnlineShield:
     """An online shield learning from ``store``'s pseudo-counts (``OnlineShield``'s keywords)."""
-    cls = PseudoCountShield
-    shield = cls.__new__(cls)
-    shield.store = store
-    OnlineShield.__init__(shield, spec, prior, **kw)
-    return shield
+    return OnlineShield(spec, prior, store=KernelStore(store), **kw)

@@ -533,6 +533,8 @@ class OnlineShield(OnlineCursor):
             weights[r // n_a] = self.prior_weight
         observed = self.store.row(self._states[r // n_a], self._actions[r % n_a])
         for n2, w in observed.items():
+            if not w > 0:
+                continue
             j = self._s_index.get(n2)
             if j is None:
                 j = self._learn_state(n2, n2)
