@@ -13,11 +13,12 @@ from test_product_build import action_monitor
 from ltlshield.automata.translate import translate
 from ltlshield.cli import main
 from ltlshield.mdp.counts import counts_from_dict, save_counts
-from ltlshield.mdp.drn import drn_label, label_names, mdp_to_drn, product_to_drn
+from ltlshield.mdp.drn import drn_label, label_names, mdp_to_drn
 from ltlshield.mdp.estimate import estimate
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.product import build_product
 from ltlshield.solve import almost_sure_region, safety_values
+from ltlshield.solve.storm import product_to_drn
 
 COUNTS = {
     "format": "ltlshield.counts/1",

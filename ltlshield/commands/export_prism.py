@@ -19,8 +19,9 @@ def command(counts: str, spec: str | None, output: str | None) -> None:
     """Write the MDP estimated from COUNTS (or its product with SPEC) in Storm's DRN format."""
     from ltlshield.atomic import check_outputs
     from ltlshield.mdp.counts import load_counts
-    from ltlshield.mdp.drn import mdp_to_drn, product_to_drn
+    from ltlshield.mdp.drn import mdp_to_drn
     from ltlshield.mdp.estimate import estimate
+    from ltlshield.solve.storm import product_to_drn
 
     check_outputs({"-o": output}, [counts, spec])  # before the work: never overwrite an input
     mdp = estimate(load_counts(counts))

@@ -8,13 +8,16 @@ literals (which Python's json module would silently accept) are refused too.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
 from ltlshield.errors import FormatError
 from ltlshield.jsoncheck import SURROGATE_MESSAGE, describe_value_error, lone_surrogate
-from ltlshield.mdp.counts import FORMAT, Counts, canonical_coo, number_problem
+from ltlshield.mdp.counts_value import FORMAT, Counts, number_problem
+from ltlshield.mdp.csr import canonical_coo
+from ltlshield.mdp.space import index_transitions
 
 TOP_KEYS = ("format", "actions", "states", "initial", "labels", "counts", "prior")
 FREE_KEYS = ("meta", "comment")  # ignored, for the user's notes
@@ -89,43 +92,42 @@ def _table(
     integral: bool,
     source: str,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The nested ``{s: {a: {s': n}}}`` object as COO arrays (row, succ, value)."""
-    rows: list[int] = []
-    succs: list[int] = []
-    vals: list[float] = []
+    """The nested ``{s: {a: {s': n}}}`` object as COO arrays (row, succ, value).
+
+    The walk checks the object's shape (and the names that key an object, so the path of an
+    unknown state or action is that of its key); each leaf ``(s, a, s', n)`` then goes through
+    the one validator of name-based transitions, ``space.index_transitions``.
+    """
     table = obj.get(key, {})
     base = f"$.{key}"
     if not isinstance(table, dict):
         raise _fail(source, base, "expected an object {state: {action: {successor: count}}}")
-    n_a = len(a_index)
-    for s, per_action in table.items():
-        ps = _path(base, s)
-        if s not in s_index:
-            raise _fail(source, ps, f"unknown state {s!r}")
-        if not isinstance(per_action, dict):
-            raise _fail(source, ps, "expected an object {action: {successor: count}}")
-        for a, per_succ in per_action.items():
-            pa = _path(ps, a)
-            if a not in a_index:
-                raise _fail(source, pa, f"unknown action {a!r}")
-            if not isinstance(per_succ, dict):
-                raise _fail(source, pa, "expected an object {successor: count}")
-            r = s_index[s] * n_a + a_index[a]
-            for s2, n in per_succ.items():
-                p2 = _path(pa, s2)
-                if s2 not in s_index:
-                    raise _fail(source, p2, f"unknown successor state {s2!r}")
-                problem = number_problem(n, integral)
-                if problem:
-                    raise _fail(source, p2, problem)
-                rows.append(r)
-                succs.append(s_index[s2])
-                vals.append(n)
-    dtype = np.int64 if integral else np.float64
-    return canonical_coo(
-        np.array(rows, dtype=np.int64), np.array(succs, dtype=np.int64),
-        np.array(vals, dtype=dtype), len(s_index), dtype,
+    paths: list[str] = []
+
+    def leaves() -> Iterator[tuple[str, str, str, Any]]:
+        for s, per_action in table.items():
+            ps = _path(base, s)
+            if s not in s_index:
+                raise _fail(source, ps, f"unknown state {s!r}")
+            if not isinstance(per_action, dict):
+                raise _fail(source, ps, "expected an object {action: {successor: count}}")
+            for a, per_succ in per_action.items():
+                pa = _path(ps, a)
+                if a not in a_index:
+                    raise _fail(source, pa, f"unknown action {a!r}")
+                if not isinstance(per_succ, dict):
+                    raise _fail(source, pa, "expected an object {successor: count}")
+                for s2, n in per_succ.items():
+                    paths.append(_path(pa, s2))
+                    yield s, a, s2, n
+
+    row, succ, vals = index_transitions(
+        leaves(), s_index, a_index, where=lambda k, part: f"{source}: {paths[k]}",
+        check=lambda n: number_problem(n, integral), successor="successor state",
+        error=FormatError,
     )  # fmt: skip
+    dtype = np.int64 if integral else np.float64
+    return canonical_coo(row, succ, np.array(vals, dtype=dtype), len(s_index), dtype)
 
 
 def counts_from_dict(obj: Any, source: str = "counts.json") -> Counts:

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from ltlshield.errors import FormatError
-from ltlshield.mdp.counts import FORMAT, MAX_COUNT, Counts, canonical_coo
+from ltlshield.mdp.counts_value import FORMAT, MAX_COUNT, Counts
+from ltlshield.mdp.csr import canonical_coo
 
 ARRAYS = (
     "format", "states", "actions", "initial", "label_props", "label_ptr", "label_idx",

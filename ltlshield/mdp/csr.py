@@ -1,4 +1,5 @@
-"""CSR helpers (numpy only) shared by the product construction and the solvers."""
+"""Sparse-array helpers (numpy only): COO canonicalization for counts and models, CSR rows for
+the product construction and the solvers."""
 
 from __future__ import annotations
 
@@ -27,3 +28,23 @@ def distinct(values: np.ndarray) -> np.ndarray:
         return values
     values = np.sort(values)
     return values[np.concatenate(([True], values[1:] != values[:-1]))]
+
+
+def canonical_coo(
+    row: np.ndarray, succ: np.ndarray, value: np.ndarray, n_states: int, dtype: type
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sort COO entries by (row, succ), sum duplicates, drop zeros (sorted input costs O(k))."""
+    n = max(n_states, 1)
+    key = np.asarray(row, dtype=np.int64) * n + np.asarray(succ, dtype=np.int64)
+    val: np.ndarray = np.asarray(value, dtype=dtype)
+    if key.size > 1 and not bool((key[1:] > key[:-1]).all()):
+        order = np.argsort(key, kind="stable")
+        key, val = key[order], val[order]
+        starts = np.flatnonzero(np.concatenate(([True], key[1:] != key[:-1])))
+        if starts.size != key.size:
+            val = np.add.reduceat(val, starts)
+            key = key[starts]
+    keep = val != 0
+    if not keep.all():
+        key, val = key[keep], val[keep]
+    return key // n, (key % n).astype(np.int32), val

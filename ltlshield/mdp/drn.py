@@ -21,7 +21,6 @@ from collections.abc import Iterable
 import numpy as np
 
 from ltlshield.mdp.model import MDP
-from ltlshield.product import ProductMDP
 
 _BAD_CHARS = re.compile(r"[^A-Za-z0-9_]")
 
@@ -58,7 +57,7 @@ def label_names(props: Iterable[str], reserved: Iterable[str]) -> dict[str, str]
     return names
 
 
-def _label_strings(mdp: MDP, reserved: Iterable[str]) -> tuple[list[str], list[str]]:
+def label_strings(mdp: MDP, reserved: Iterable[str]) -> tuple[list[str], list[str]]:
     """Per label set, its DRN labels joined by spaces; and comments naming renamed labels."""
     props = [p for ls in mdp.label_sets for p in ls]
     names = label_names(props, reserved)
@@ -67,7 +66,7 @@ def _label_strings(mdp: MDP, reserved: Iterable[str]) -> tuple[list[str], list[s
     return labels, renamed
 
 
-def _header(n_states: int, n_choices: int, comments: list[str]) -> list[str]:
+def drn_header(n_states: int, n_choices: int, comments: list[str]) -> list[str]:
     return [
         *(f"// {c}" for c in comments),
         "@type: MDP",
@@ -84,7 +83,7 @@ def _header(n_states: int, n_choices: int, comments: list[str]) -> list[str]:
     ]
 
 
-def _entries(succ: np.ndarray, prob: np.ndarray) -> list[str]:
+def drn_entries(succ: np.ndarray, prob: np.ndarray) -> list[str]:
     return [f"\t\t{j} : {p!r}" for j, p in zip(succ.tolist(), prob.tolist(), strict=True)]
 
 
@@ -93,11 +92,11 @@ def mdp_to_drn(mdp: MDP) -> str:
     n_a = mdp.n_actions
     known = mdp.known.reshape(mdp.n_states, n_a)
     none_known = np.logical_not(np.any(known, axis=1))
-    labels, renamed = _label_strings(mdp, ("init", "unknown"))
-    entries = _entries(mdp.succ, mdp.prob)
+    labels, renamed = label_strings(mdp, ("init", "unknown"))
+    entries = drn_entries(mdp.succ, mdp.prob)
     actions = [drn_label(a) for a in mdp.actions]
     comments = ["Exported by ltlshield", *renamed]
-    out = _header(mdp.n_states, int(known.sum() + none_known.sum()), comments)
+    out = drn_header(mdp.n_states, int(known.sum() + none_known.sum()), comments)
     ptr = mdp.row_ptr.tolist()
     label_of = mdp.label_of.tolist()
     for s in range(mdp.n_states):
@@ -115,42 +114,4 @@ def mdp_to_drn(mdp: MDP) -> str:
             r = s * n_a + a
             out.append(f"\taction {actions[a]}")
             out += entries[ptr[r] : ptr[r + 1]]
-    return "\n".join(out) + "\n"
-
-
-def product_to_drn(product: ProductMDP) -> str:
-    """The product plus an absorbing ``bad`` state in DRN; header comments map states to (s, q)."""
-    n, n_a = product.n_states, product.n_actions
-    mdp = product.mdp
-    labels, renamed = _label_strings(mdp, ("init", "bad"))
-    actions = [drn_label(a) for a in mdp.actions]
-    entries = _entries(product.succ, product.prob)
-    initial = set(np.asarray(product.initial_states).tolist())
-    s_of, q_of = product.s_of.tolist(), product.q_of.tolist()
-    comments = [
-        "Exported by ltlshield: product of the MDP with the monitor of",
-        f"  {product.automaton.formula or '(unnamed specification)'}",
-        f"state i < {n} is (MDP state s, monitor state q) as listed; {n} is the absorbing 'bad'",
-        *renamed,
-        *(
-            f"  {p}: s={mdp.states[s]} q={q}"
-            for p, (s, q) in enumerate(zip(s_of, q_of, strict=True))
-        ),
-    ]
-    out = _header(n + 1, n * n_a + 1, comments)
-    ptr = product.row_ptr.tolist()
-    label_of = mdp.label_of.tolist()
-    for p in range(n):
-        tags = ["init"] if p in initial else []
-        if labels[label_of[s_of[p]]]:
-            tags.append(labels[label_of[s_of[p]]])
-        out.append(f"state {p} {' '.join(tags)}".rstrip())
-        for a in range(n_a):
-            r = p * n_a + a
-            out.append(f"\taction {actions[a]}")
-            if ptr[r] == ptr[r + 1]:
-                out.append(f"\t\t{n} : 1")
-            else:
-                out += entries[ptr[r] : ptr[r + 1]]
-    out += [f"state {n} bad", "\taction __bad", f"\t\t{n} : 1"]
     return "\n".join(out) + "\n"

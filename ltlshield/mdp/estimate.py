@@ -15,9 +15,10 @@ import numpy as np
 
 from ltlshield.errors import ModelError
 from ltlshield.mdp.confidence import SupportArg, robust_model, support_kind
-from ltlshield.mdp.counts import Counts, _check_names, _labels_arrays, _unique_names, canonical_coo
-from ltlshield.mdp.csr import row_pointer
+from ltlshield.mdp.counts_value import Counts
+from ltlshield.mdp.csr import canonical_coo, row_pointer
 from ltlshield.mdp.model import MDP
+from ltlshield.mdp.space import build_space, index_transitions
 
 
 def estimate(
@@ -77,32 +78,18 @@ def mdp_from_transitions(
     Repeated tuples are summed; every mentioned row must sum to 1 within ``tol`` (it is then
     renormalized exactly). Zero-probability entries are dropped.
     """
-    s_index = _unique_names(states, "states", source)
-    a_index = _unique_names(actions, "actions", source)
-    if initial not in s_index:
-        raise ModelError(f"{source}: initial: unknown state {initial!r}")
+    space, s_index, a_index = build_space(states, actions, initial, labels, source)
     n_a = len(actions)
-    rows: list[int] = []
-    succs: list[int] = []
-    probs: list[float] = []
-    mentioned: list[int] = []
-    for k, (s, a, s2, p) in enumerate(transitions):
-        _check_names(s, a, s2, s_index, a_index, f"{source}[{k}]")
-        if isinstance(p, bool) or not isinstance(p, int | float) or not 0.0 <= p <= 1.0:
-            raise ModelError(f"{source}[{k}]: expected a probability in [0, 1], got {p!r}")
-        r = s_index[s] * n_a + a_index[a]
-        rows.append(r)
-        succs.append(s_index[s2])
-        probs.append(float(p))
-        mentioned.append(r)
+    rows, succs, probs = index_transitions(
+        transitions, s_index, a_index, where=source, check=_probability_problem
+    )
     n_rows = len(states) * n_a
     row, succ, prob = canonical_coo(
-        np.array(rows, dtype=np.int64), np.array(succs, dtype=np.int64),
-        np.array(probs, dtype=np.float64), len(states), np.float64,
-    )  # fmt: skip
+        rows, succs, np.array(probs, dtype=np.float64), len(states), np.float64
+    )
     total = np.bincount(row, weights=prob, minlength=n_rows)
     seen = np.zeros(n_rows, dtype=bool)
-    seen[np.array(mentioned, dtype=np.int64)] = True
+    seen[rows] = True
     bad = seen & (np.abs(total - 1.0) > tol)
     if bad.any():
         r = int(np.flatnonzero(bad)[0])
@@ -111,15 +98,20 @@ def mdp_from_transitions(
             f"{source}: probabilities of ({states[si]!r}, {actions[ai]!r}) sum to "
             f"{total[r]:.12g}, expected 1"
         )
-    label_sets, label_of = _labels_arrays(states, labels, source)
     return MDP(
-        states=tuple(states),
-        actions=tuple(actions),
-        initial=s_index[initial],
-        label_sets=label_sets,
-        label_of=label_of,
+        states=space.states,
+        actions=space.actions,
+        initial=space.initial,
+        label_sets=space.label_sets,
+        label_of=space.label_of,
         row_ptr=row_pointer(row, n_rows),
         succ=succ.astype(np.int32),
         prob=prob / total[row],
         known=total > 0,
     )
+
+
+def _probability_problem(p: object) -> str | None:
+    if isinstance(p, bool) or not isinstance(p, int | float) or not 0.0 <= p <= 1.0:
+        return f"expected a probability in [0, 1], got {p!r}"
+    return None

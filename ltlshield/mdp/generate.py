@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ltlshield.mdp.counts import canonical_coo
-from ltlshield.mdp.csr import row_pointer
+from ltlshield.mdp.csr import canonical_coo, row_pointer
 from ltlshield.mdp.model import MDP
 
 GRID_ACTIONS = ("right", "down", "left", "up", "stay")

@@ -12,16 +12,31 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ltlshield.mdp.space import StateSpace
+
+__all__ = ["MDP"]
+
 
 @dataclass(frozen=True, eq=False)
-class MDP:
-    """A finite MDP with labelled states. Arrays are read-only by convention."""
+class MDP(StateSpace):
+    """A finite MDP with labelled states. Arrays are read-only by convention.
 
-    states: tuple[str, ...]
-    actions: tuple[str, ...]
-    initial: int
-    label_sets: tuple[frozenset[str], ...]  # the distinct labels
-    label_of: np.ndarray  # int32[n_states]: index into label_sets
+    The state space (states, actions, initial, labels and their accessors ``n_states``,
+    ``label(s)``, ``labels_dict()``, ``state_index(name)``) is the ``StateSpace`` it shares
+    with ``Counts``; the transitions are CSR arrays over the state-action rows.
+
+    Examples
+    --------
+    >>> from ltlshield.mdp.estimate import mdp_from_transitions
+    >>> mdp = mdp_from_transitions(["s0", "s1"], ["go"], "s0", {"s1": ["bomb"]},
+    ...                            [("s0", "go", "s1", 0.25), ("s0", "go", "s0", 0.75)])
+    >>> mdp.n_states, mdp.n_transitions, mdp.known.tolist()
+    (2, 2, [True, False])
+    >>> r = mdp.row(0, 0)
+    >>> mdp.succ[mdp.row_ptr[r]:mdp.row_ptr[r + 1]].tolist(), mdp.prob[:2].tolist()
+    ([0, 1], [0.75, 0.25])
+    """
+
     row_ptr: np.ndarray  # int64[n_states * n_actions + 1]
     succ: np.ndarray  # int32[nnz]
     prob: np.ndarray  # float64[nnz]
@@ -31,27 +46,9 @@ class MDP:
     l1_radius: np.ndarray | None = None  # float64[n_states * n_actions]
 
     @property
-    def n_states(self) -> int:
-        return len(self.states)
-
-    @property
-    def n_actions(self) -> int:
-        return len(self.actions)
-
-    @property
     def n_transitions(self) -> int:
         return int(self.succ.shape[0])
 
     def row(self, s: int, a: int) -> int:
+        """The row index of (state ``s``, action ``a``): ``s * n_actions + a``."""
         return s * len(self.actions) + a
-
-    def label(self, s: int) -> frozenset[str]:
-        return self.label_sets[int(self.label_of[s])]
-
-    def state_index(self, name: str) -> int:
-        """Index of a state by name (builds a dict lazily; fine for interactive use)."""
-        index: dict[str, int] | None = self.__dict__.get("_state_index")
-        if index is None:
-            index = {n: i for i, n in enumerate(self.states)}
-            object.__setattr__(self, "_state_index", index)
-        return index[name]

@@ -3,6 +3,8 @@
 Storm's view of DESIGN.md's product: one extra absorbing state ``bad`` (index n, labelled
 "bad"); a violating or unknown product row leads to it with probability 1. Every product
 state keeps all its actions as choices, so V_H = 1 - Pmin=? [F<=H+1 "bad"] state by state.
+The same model is written in Storm's explicit DRN format by ``product_to_drn`` (states 0..n-1
+are the product states, n is ``bad``; no stormpy needed).
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ltlshield.mdp.drn import drn_entries, drn_header, drn_label, label_strings
 from ltlshield.product import ProductMDP
 
 
@@ -86,3 +89,41 @@ def storm_almost_sure(model: Any) -> np.ndarray:
     prob0, _ = stormpy.analysis.compute_prob01_states(model, prop)
     n = model.nr_states
     return np.array([prob0.get(i) for i in range(n - 1)], dtype=bool)
+
+
+def product_to_drn(product: ProductMDP) -> str:
+    """The product plus an absorbing ``bad`` state in DRN; header comments map states to (s, q)."""
+    n, n_a = product.n_states, product.n_actions
+    mdp = product.mdp
+    labels, renamed = label_strings(mdp, ("init", "bad"))
+    actions = [drn_label(a) for a in mdp.actions]
+    entries = drn_entries(product.succ, product.prob)
+    initial = set(np.asarray(product.initial_states).tolist())
+    s_of, q_of = product.s_of.tolist(), product.q_of.tolist()
+    comments = [
+        "Exported by ltlshield: product of the MDP with the monitor of",
+        f"  {product.automaton.formula or '(unnamed specification)'}",
+        f"state i < {n} is (MDP state s, monitor state q) as listed; {n} is the absorbing 'bad'",
+        *renamed,
+        *(
+            f"  {p}: s={mdp.states[s]} q={q}"
+            for p, (s, q) in enumerate(zip(s_of, q_of, strict=True))
+        ),
+    ]
+    out = drn_header(n + 1, n * n_a + 1, comments)
+    ptr = product.row_ptr.tolist()
+    label_of = mdp.label_of.tolist()
+    for p in range(n):
+        tags = ["init"] if p in initial else []
+        if labels[label_of[s_of[p]]]:
+            tags.append(labels[label_of[s_of[p]]])
+        out.append(f"state {p} {' '.join(tags)}".rstrip())
+        for a in range(n_a):
+            r = p * n_a + a
+            out.append(f"\taction {actions[a]}")
+            if ptr[r] == ptr[r + 1]:
+                out.append(f"\t\t{n} : 1")
+            else:
+                out += entries[ptr[r] : ptr[r + 1]]
+    out += [f"state {n} bad", "\taction __bad", f"\t\t{n} : 1"]
+    return "\n".join(out) + "\n"
