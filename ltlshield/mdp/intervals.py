@@ -38,7 +38,6 @@ guarantees").
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import betainc
 
 
 def _check_confidence(confidence: float) -> None:
@@ -91,6 +90,8 @@ def unseen_lower_bound(
     active = k >= 2  # N = 0 or 1: g(q) >= 1 > delta for every q, so L = 0
     lo = np.zeros(k.shape)
     if active.any():
+        from scipy.special import betainc  # lazy: scipy.special costs ~0.5 s to import
+
         ka, na, da = k[active], n[active], d[active]
         a, b = np.zeros(ka.shape), ka / na
         for _ in range(iterations):
