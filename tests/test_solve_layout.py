@@ -145,3 +145,41 @@ def test_pit_grid_is_hard() -> None:
     assert inner.mean() > 0.9
     with pytest.raises(ValueError):
         pit_grid_mdp(3, 3, slip=0.5, crash=0.1)
+
+
+def test_numpy_and_scipy_paths_agree_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Small products use numpy only (no scipy import); the floats are scipy's."""
+    import ltlshield.solve.rows as rows_mod
+
+    prods = products()
+    small = [(safety_values(p, 6), safety_values(p, None), reverse_graph(p)) for p in prods]
+    monkeypatch.setattr(rows_mod, "SMALL", -1)
+    monkeypatch.setattr(layout_mod, "SMALL", -1)
+    for p, (h6, unb, rev) in zip(prods, small, strict=True):
+        big_rev = reverse_graph(p)
+        np.testing.assert_array_equal(rev[0], big_rev[0])
+        np.testing.assert_array_equal(rev[1], big_rev[1])
+        for a, b in ((h6, safety_values(p, 6)), (unb, safety_values(p, None))):
+            np.testing.assert_array_equal(a.V.view(np.int64), b.V.view(np.int64))
+            np.testing.assert_array_equal(a.Q.view(np.int64), b.Q.view(np.int64))
+
+
+def test_cold_synth_of_a_small_model_imports_no_scipy(tmp_path: object) -> None:
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    out = Path(str(tmp_path)) / "shield.json"
+    code = (
+        "import sys; from ltlshield.cli import main\n"
+        "try:\n"
+        f"    main(['synth', {str(root / 'specs/gridworld.ltl')!r}, '--mdp',"
+        f" {str(root / 'specs/gridworld.counts.json')!r}, '-o', {str(out)!r}])\n"
+        "except SystemExit as e:\n"
+        "    assert not e.code, e.code\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'networkx'))\n"
+        "assert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, cwd=root)
+    assert out.exists()

@@ -26,18 +26,31 @@ worked out the first time some chunk stops changing.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
-from ltlshield.mdp.csr import distinct
+from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.product import ProductMDP
-from ltlshield.solve.rows import gather, index_dtype, transition_matrix
+from ltlshield.solve.rows import (
+    SMALL,
+    gather,
+    index_dtype,
+    is_small,
+    row_of_entries,
+    transition_matrix,
+)
 
-try:  # scipy's compiled y += A x on CSR arrays (private, but present since scipy 0.7)
-    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
-except ImportError:  # pragma: no cover - other scipy layouts fall back to A @ x
-    _csr_matvec = None
+
+def _compiled_matvec() -> Any:
+    """scipy's compiled ``y += A x`` on CSR arrays (private, present since scipy 0.7), or None
+    (then ``A @ x`` on a per-chunk scipy matrix)."""
+    try:
+        from scipy.sparse._sparsetools import csr_matvec
+    except ImportError:  # pragma: no cover - other scipy layouts
+        return None
+    return csr_matvec
+
 
 MAX_CHUNKS = 48
 MIN_CHUNK = 4096
@@ -118,10 +131,16 @@ def make_layout(product: ProductMDP, todo: np.ndarray, rank: np.ndarray | None =
     position[order] = np.arange(n, dtype=np.int64)
     chunks = _chunk_bounds(np.asarray(rank)[todo])
     rows = (todo[:, None] * n_a + np.arange(n_a)).ravel()  # a state's rows stay adjacent
-    sub = transition_matrix(product)[rows]  # scipy's compiled row gather
-    indptr = sub.indptr.astype(idt, copy=False)
-    indices, data = sub.indices, sub.data
-    del sub
+    if is_small(product):
+        pos, length = entries_of_rows(product.row_ptr, rows)
+        indptr: np.ndarray = np.zeros(rows.size + 1, dtype=idt)
+        np.cumsum(length, out=indptr[1:])
+        indices, data = product.succ[pos].astype(idt), product.prob[pos]
+    else:
+        sub = transition_matrix(product)[rows]  # scipy's compiled row gather
+        indptr = sub.indptr.astype(idt, copy=False)
+        indices, data = sub.indices, sub.data
+        del sub
     if np.shares_memory(indices, product.succ):  # never the product's own array
         indices = indices.copy()
     position_i: np.ndarray = position.astype(idt)
@@ -164,7 +183,10 @@ class Iterator:
         self.dirty = np.ones(layout.n_chunks, dtype=bool)  # must be recomputed next sweep
         self.changed_chunks = np.zeros(layout.n_chunks, dtype=bool)
         self.readers: list[list[int]] | None = None  # chunks reading each chunk (lazy)
-        self._matrices: dict[int, sp.csr_matrix] = {}
+        small = int(layout.indices.size) <= SMALL
+        self._owner = row_of_entries(layout.indptr) if small else None  # numpy backups
+        self._kernel = None if small else _compiled_matvec()
+        self._matrices: dict[int, Any] = {}
 
     def reset(self) -> None:
         """Forget what changed: the next sweep recomputes every chunk."""
@@ -178,9 +200,13 @@ class Iterator:
         n_a = lay.n_actions
         r0, r1 = n_a * lo, n_a * hi
         y = self.buffer[: r1 - r0]
-        if _csr_matvec is not None:
+        if self._owner is not None:  # small: numpy (same floats as the compiled kernel)
+            e0, e1 = int(lay.indptr[r0]), int(lay.indptr[r1])
+            contrib = lay.data[e0:e1] * x[lay.indices[e0:e1]]
+            y[:] = np.bincount(self._owner[e0:e1] - r0, weights=contrib, minlength=r1 - r0)
+        elif self._kernel is not None:
             y.fill(0.0)
-            _csr_matvec(r1 - r0, x.size, lay.indptr[r0 : r1 + 1], lay.indices, lay.data, x, y)
+            self._kernel(r1 - r0, x.size, lay.indptr[r0 : r1 + 1], lay.indices, lay.data, x, y)
         else:  # pragma: no cover
             y[:] = self._matrix(c, x.size) @ x
         out = y[0::n_a]
@@ -191,7 +217,9 @@ class Iterator:
             out[fixed] = x[lo + fixed]
         return out
 
-    def _matrix(self, c: int, n: int) -> sp.csr_matrix:  # pragma: no cover - fallback only
+    def _matrix(self, c: int, n: int) -> Any:  # pragma: no cover - fallback only
+        import scipy.sparse as sp
+
         if c not in self._matrices:
             lay = self.layout
             r0, r1 = lay.n_actions * int(lay.chunks[c]), lay.n_actions * int(lay.chunks[c + 1])

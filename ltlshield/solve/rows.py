@@ -1,12 +1,41 @@
-"""Array helpers shared by the solvers: per-row reductions, the scipy matrix, the reverse graph."""
+"""Array helpers shared by the solvers: per-row reductions, the mat-vec, the reverse graph.
+
+Products with at most ``SMALL`` transitions are handled with numpy alone (``np.bincount``
+sums each row's products in entry order from 0.0, exactly as scipy's CSR mat-vec does, so
+the floats are the same), which keeps scipy -- about a tenth of a second to import -- out
+of a cold ``ltlshield synth`` on a small model; larger ones use scipy's compiled kernels.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
-import scipy.sparse as sp
 
 from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.product import ProductMDP
+
+SMALL = 1 << 16  # transitions up to which the solvers use numpy only
+
+
+def is_small(product: ProductMDP) -> bool:
+    return product.n_transitions <= SMALL
+
+
+def row_of_entries(row_ptr: np.ndarray) -> np.ndarray:
+    """int64 row index of each CSR entry."""
+    return np.repeat(np.arange(row_ptr.shape[0] - 1, dtype=np.int64), np.diff(row_ptr))
+
+
+def matvec(product: ProductMDP) -> Callable[[np.ndarray], np.ndarray]:
+    """values[n] -> P values over all product rows (flat), numpy-only for small products."""
+    if not is_small(product):
+        matrix = transition_matrix(product)
+        return lambda values: np.asarray(matrix.dot(values))
+    owner = row_of_entries(product.row_ptr)
+    n_rows, succ, prob = product.n_states * product.n_actions, product.succ, product.prob
+    return lambda values: np.bincount(owner, weights=prob * values[succ], minlength=n_rows)
 
 
 def index_dtype(product: ProductMDP) -> type:
@@ -15,8 +44,10 @@ def index_dtype(product: ProductMDP) -> type:
     return np.int64 if big else np.int32
 
 
-def transition_matrix(product: ProductMDP, dtype: type = np.float64) -> sp.csr_matrix:
+def transition_matrix(product: ProductMDP, dtype: type = np.float64) -> Any:
     """P as a scipy CSR matrix (n * n_actions) x n sharing ``succ`` (no copy of the indices)."""
+    import scipy.sparse as sp
+
     idt = index_dtype(product)
     return sp.csr_matrix(
         (product.prob.astype(dtype, copy=False), product.succ.astype(idt, copy=False),
@@ -43,6 +74,14 @@ def any_per_row(values: np.ndarray, row_ptr: np.ndarray) -> np.ndarray:
 def reverse_graph(product: ProductMDP) -> tuple[np.ndarray, np.ndarray]:
     """Predecessor rows per product state, as CSR (ptr int64[n+1], rows int32/int64[nnz])."""
     n_rows = product.n_states * product.n_actions
+    if is_small(product):  # numpy: a stable sort by successor keeps the rows ascending
+        order = np.argsort(product.succ, kind="stable")
+        ptr = np.zeros(product.n_states + 1, dtype=np.int64)
+        np.cumsum(np.bincount(product.succ, minlength=product.n_states), out=ptr[1:])
+        rows: np.ndarray = row_of_entries(product.row_ptr)[order].astype(index_dtype(product))
+        return ptr, rows
+    import scipy.sparse as sp
+
     idt = index_dtype(product)
     m = sp.csr_matrix(
         (np.ones(product.n_transitions, dtype=np.int8), product.succ.astype(idt, copy=False),

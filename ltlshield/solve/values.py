@@ -23,7 +23,7 @@ from ltlshield.product import ProductMDP
 from ltlshield.solve.layout import Iterator, Layout, layers_from, make_layout
 from ltlshield.solve.qualitative import almost_sure_region, positive_region
 from ltlshield.solve.robust import RobustRows
-from ltlshield.solve.rows import reverse_graph, transition_matrix
+from ltlshield.solve.rows import matvec, reverse_graph
 from ltlshield.solve.sweep import Sweeper
 
 
@@ -73,28 +73,15 @@ def q_backup(product: ProductMDP, robust: bool) -> Callable[[np.ndarray], np.nda
         rows = np.arange(product.n_states * product.n_actions, dtype=np.int64)
         radius = _row_radius(product)
         return RobustRows.select(product.row_ptr, product.succ, product.prob, radius, rows).backup
-    matrix = transition_matrix(product)
-    return lambda values: np.asarray(matrix.dot(values))
+    return matvec(product)
 
 
 def bellman_step(
-    product: ProductMDP, todo: np.ndarray, robust: bool, full: Callable[[np.ndarray], np.ndarray]
+    product: ProductMDP, todo: np.ndarray, full: Callable[[np.ndarray], np.ndarray]
 ) -> Step:
-    """One Bellman update of the states ``todo``; every other state keeps its value.
-
-    A small ``todo`` gets its own sub-matrix; a large one reuses the full product ``full``.
-    """
+    """One Bellman update of the states ``todo`` with the backup ``full`` (robust values);
+    every other state keeps its value."""
     n, n_a = product.n_states, product.n_actions
-    if not robust and todo.size * 2 <= n:
-        rows = (todo.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
-        sub = transition_matrix(product)[rows]
-
-        def step_sub(values: np.ndarray) -> np.ndarray:
-            out = values.copy()
-            out[todo] = max_over_actions(sub.dot(values), n_a)
-            return out
-
-        return step_sub
     keep = np.ones(n, dtype=bool)
     keep[todo] = False
     kept = np.flatnonzero(keep)
@@ -175,7 +162,7 @@ def _finite_robust(
     horizon: int,
 ) -> tuple[np.ndarray, int]:
     """V_{H-1} with the robust backup (Jacobi sweeps over the product rows)."""
-    sweep = Sweeper(product, todo, bellman_step(product, todo, True, full), local=False)
+    sweep = Sweeper(product, todo, bellman_step(product, todo, full), local=False)
     iterations = 1
     for _ in range(horizon - 1):
         new = sweep(values)
@@ -243,7 +230,7 @@ def _robust_bounds(
     max_iterations: int,
 ) -> Bounds:
     """Interval iteration with the robust backup (Jacobi sweeps over the product rows)."""
-    step = bellman_step(product, todo, True, full)
+    step = bellman_step(product, todo, full)
     lower, upper = cold.lower, cold.upper
     if init is not None:
         lower = _robust_warm_lower(step, todo, lower, init)
