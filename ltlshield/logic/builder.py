@@ -225,13 +225,25 @@ class Builder(Transformer[Token, object]):
         return Name(text, tok.line or 1, tok.column or 1, quoted)
 
     def _statement(
-        self, kind: str, keyword: Token, names: Iterable[Name], formula: Formula | None
+        self,
+        kind: str,
+        keyword: Token,
+        names: Iterable[Name],
+        formula: Formula | None,
+        priority: int | None = None,
     ) -> Statement:
         occurrences = tuple(self.occurrences)
         self.occurrences = []
-        return Statement(
-            kind, keyword.line or 1, keyword.column or 1, tuple(names), formula, occurrences
-        )
+        line, column = keyword.line or 1, keyword.column or 1
+        return Statement(kind, line, column, tuple(names), formula, occurrences, priority)
+
+    def _priority(self, keyword: Token) -> int:
+        """The N of ``safety[N]``: a priority >= 1 (1 is the most important)."""
+        number = int(str(keyword).split("[", 1)[1].rstrip("] \t"))
+        if number < 1:
+            message = f"priorities start at 1 (the most important), got {number}"
+            raise self._error(keyword, message, SpecError)
+        return number
 
     def state_decl(self, c: list[object]) -> Statement:
         return self._statement("state", c[0], c[1:], None)  # type: ignore[arg-type]
@@ -247,6 +259,14 @@ class Builder(Transformer[Token, object]):
 
     def safety(self, c: list[object]) -> Statement:
         return self._statement("safety", c[0], [], _f(c[1]))  # type: ignore[arg-type]
+
+    def safety_ranked_named(self, c: list[object]) -> Statement:
+        rank = self._priority(c[0])  # type: ignore[arg-type]
+        return self._statement("safety", c[0], [c[1]], _f(c[2]), rank)  # type: ignore[arg-type, list-item]
+
+    def safety_ranked(self, c: list[object]) -> Statement:
+        rank = self._priority(c[0])  # type: ignore[arg-type]
+        return self._statement("safety", c[0], [], _f(c[1]), rank)  # type: ignore[arg-type]
 
     def spec(self, c: list[Statement]) -> tuple[Statement, ...]:
         return tuple(c)

@@ -1,4 +1,7 @@
-"""Spec files: declared propositions, macros (``define``) and the conjoined ``safety`` lines.
+"""Spec files: declared propositions, macros (``define``) and the ``safety`` lines.
+
+Lines of one priority are conjoined; ``safety[N]`` lines give priority N (1 first, plain
+``safety`` lines are priority 1), which ``Spec.levels`` groups for lexicographic shields.
 
 ``build_spec`` turns the parsed statements into a ``Spec``: it expands macros (defined before
 use, no self-reference or cycles), and, when the file declares propositions, refuses any
@@ -32,11 +35,39 @@ class Spec:
     defines: tuple[tuple[str, Formula], ...]
     safety: tuple[tuple[str, Formula], ...]
     formula: Formula
+    priorities: tuple[int, ...] = ()  # per safety line (``safety[N]``); () or all 1: one level
 
     @property
     def declared(self) -> frozenset[str]:
         """All declared propositions (state and action)."""
         return frozenset(self.state_props) | frozenset(self.action_props)
+
+    @property
+    def levels(self) -> tuple[Level, ...]:
+        """The priority levels, most important first: the lines of one priority conjoined. A
+        plain ``safety`` line has priority 1, so a spec without ``safety[N]`` lines (or with
+        priority 1 only) has one level whose formula is ``formula``."""
+        ranks = self.priorities or (1,) * len(self.safety)
+        out = []
+        for rank in sorted(set(ranks)):
+            lines = [line for line, r in zip(self.safety, ranks, strict=True) if r == rank]
+            out.append(Level(rank, tuple(n for n, _ in lines), ast.and_(*(f for _, f in lines))))
+        return tuple(out)
+
+
+@dataclass(frozen=True, slots=True)
+class Level:
+    """One priority level of a spec: its number, the names of its lines, their conjunction."""
+
+    priority: int
+    names: tuple[str, ...]
+    formula: Formula
+
+    @property
+    def label(self) -> str:
+        """``holes`` or ``holes+walls``; ``[2]`` for unnamed lines of priority 2."""
+        named = "+".join(n for n in self.names if n)
+        return named or f"[{self.priority}]"
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,6 +90,7 @@ class Statement:
     names: tuple[Name, ...]
     formula: Formula | None
     occurrences: tuple[Name, ...]  # propositions used in ``formula``, in order
+    priority: int | None = None  # ``safety[N]``: N; None for a plain ``safety`` line (= 1)
 
 
 class _Checker:
@@ -116,6 +148,7 @@ def build_spec(source: str, text: str, statements: tuple[Statement, ...]) -> Spe
     macros: dict[str, Formula] = {}
     defines: list[tuple[str, Formula]] = []
     safety: list[tuple[str, Formula]] = []
+    priorities: list[int] = []
     for st in statements:
         if st.kind in ("state", "action"):
             continue
@@ -139,6 +172,7 @@ def build_spec(source: str, text: str, statements: tuple[Statement, ...]) -> Spe
             if label and any(label == other for other, _ in safety):
                 raise check.error(st.names[0], f"two safety lines are named {label!r}")
             safety.append((label, formula))
+            priorities.append(1 if st.priority is None else st.priority)
     if not statements:
         raise SpecError(
             located(
@@ -158,6 +192,7 @@ def build_spec(source: str, text: str, statements: tuple[Statement, ...]) -> Spe
         defines=tuple(defines),
         safety=tuple(safety),
         formula=ast.and_(*(f for _, f in safety)),
+        priorities=tuple(priorities),
     )
 
 

@@ -63,6 +63,7 @@ _EXPECTED_TEXT = {
     "ACTION": "a statement (state, action, define, safety)",
     "DEFINE": "a statement (state, action, define, safety)",
     "SAFETY": "a statement (state, action, define, safety)",
+    "RANKED": "a statement (state, action, define, safety)",
     "$END": "end of input",
 }
 
