@@ -45,7 +45,10 @@ def report(spec: Any) -> dict[str, Any]:
     """The JSON-ready summary of a parsed Spec (what ``--json`` prints)."""
     state, action = spec.state_props, spec.action_props
     lines = [_entry(name, f, state, action) for name, f in spec.safety]
-    return {
+    ranks = getattr(spec, "priorities", ()) or (1,) * len(lines)
+    for line, rank in zip(lines, ranks, strict=True):
+        line["priority"] = rank
+    rep: dict[str, Any] = {
         "source": spec.source,
         "state_props": list(state),
         "action_props": list(action),
@@ -53,6 +56,13 @@ def report(spec: Any) -> dict[str, Any]:
         "safety": lines,
         "spec": _entry("", spec.formula, state, action),
     }
+    levels = getattr(spec, "levels", ())
+    if len(levels) > 1:  # prioritized lines: the shield keeps level 1 first (lexicographic)
+        rep["levels"] = [
+            {"priority": lv.priority, "names": list(lv.names), "formula": str(lv.formula)}
+            for lv in levels
+        ]
+    return rep
 
 
 def _prop_text(props: dict[str, list[str]]) -> str:
@@ -73,12 +83,16 @@ def _human(rep: dict[str, Any]) -> str:
         out.append(f"define {name} = {body}")
     entries = rep["safety"] if len(rep["safety"]) > 1 else []
     for i, e in enumerate(entries, 1):
-        out.append(f"safety {e['name'] or '#' + str(i)}: {e['formula']}")
+        rank = f"[{e['priority']}]" if rep.get("levels") else ""
+        out.append(f"safety{rank} {e['name'] or '#' + str(i)}: {e['formula']}")
         out.append(f"  normalized:   {e['normalized']}")
         out.append(f"  class:        {e['class']}")
         out.append(f"  propositions: {_prop_text(e['props'])}")
+    for lv in rep.get("levels", []):
+        names = ", ".join(n or "(unnamed)" for n in lv["names"])
+        out.append(f"priority {lv['priority']} ({names}): {lv['formula']}")
     e = rep["spec"]
-    out.append(f"spec: {e['formula']}")
+    out.append(f"spec: {e['formula']}" + ("  (all levels conjoined)" if rep.get("levels") else ""))
     out.append(f"  normalized:   {e['normalized']}")
     out.append(f"  class:        {e['class']}" + ("" if e["safety"] else "  (not shieldable)"))
     out.append(f"  propositions: {_prop_text(e['props'])}")
