@@ -35,6 +35,7 @@ CELL_LABELS = {b"S": "start", b"F": "frozen", b"H": "hole", b"G": "goal"}
 HEADER = "state start, frozen, hole, goal\naction left, down, right, up\n"
 PLAIN = HEADER + "safety holes: G !hole\nsafety linger: G !(frozen & X frozen)\n"
 PRIORITIZED = HEADER + "safety[1] holes: G !hole\nsafety[2] linger: G !(frozen & X frozen)\n"
+HOLES_ONLY = HEADER + "safety holes: G !hole\n"
 
 
 def make_env(seed: int | None = None) -> Any:
@@ -98,6 +99,7 @@ def main() -> None:
         ("no shield", None),
         ("plain shield (conjunction)", shield_for(PLAIN, mdp, args.delta, args.horizon)),
         ("prioritized shield", shield_for(PRIORITIZED, mdp, args.delta, args.horizon)),
+        ("holes-only shield (reference)", shield_for(HOLES_ONLY, mdp, args.delta, args.horizon)),
     ]
     print(f"FrozenLake-v1 4x4 slippery, random agent, {args.episodes} episodes, seed {args.seed}, "
           f"max-risk {args.delta}, horizon {args.horizon}")  # fmt: skip
