@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from frozenlake_priorities import (
     HOLES_ONLY,
@@ -116,3 +117,35 @@ def test_holes_per_episode_through_the_shield_wrapper(mdp) -> None:  # type: ign
     assert plain["holes"] > 0.9 and none["holes"] > 0.9  # the plain shield does not help
     assert prio["holes"] < 0.35 and prio["goals"] > 0.3
     assert np.isfinite(prio["linger"])
+
+
+def test_prioritized_file_round_trips_and_matches_the_json_schema(mdp, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from ltlshield.errors import FormatError
+    from ltlshield.shield.runtime import Shield
+
+    sh = shield(PRIORITIZED, mdp, mode="max-risk", delta=0.1)
+    path = tmp_path / "prio.json"
+    path.write_text(sh.to_json())
+    back = Shield.load(path)
+    assert back.levels == ("holes", "linger")
+    for cursor in (sh, back):
+        walk(cursor)
+    assert back.allowed() == sh.allowed() == ["left", "right"]
+    assert back.level_values() == sh.level_values()
+    assert back.level_values()["left"][0] == back.value("left")
+    good = json.loads(path.read_text())
+    jsonschema = pytest.importorskip("jsonschema")
+    schema = json.loads((ROOT / "docs" / "schemas" / "shield.schema.json").read_text())
+    jsonschema.validate(good, schema)
+    bad = json.loads(path.read_text())
+    bad["table"]["0"]["0"]["level_values"]["left"][1] = 1.5
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)
+    with pytest.raises(FormatError, match=r"level_values\.left\[1\]: expected a probability"):
+        Shield.from_dict(bad)
+    bad = json.loads(path.read_text())
+    del bad["levels"]
+    with pytest.raises(FormatError, match=r"\$: missing required key 'levels'"):
+        Shield.from_dict(bad)
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)

@@ -36,6 +36,7 @@ def describe(shield: Any, path: str) -> str:
     lines += [
         "  " + x for x in guarantee_text(mode.confidence, mode.support, mode.horizon, mode.delta)
     ]
+    lines += _levels(shield, nodes, init)
     if "shielded_reachable_states" in st:
         lines.append(
             f"  reachable under the shield: {st['shielded_reachable_states']} states, of which "
@@ -50,6 +51,24 @@ def describe(shield: Any, path: str) -> str:
         parts = ", ".join(f"{k} {float(v):.3f}" for k, v in timings.items() if k != "total")
         lines.append(f"  synthesis time: {float(timings.get('total', 0.0)):.3f} s ({parts})")
     return "\n".join(lines)
+
+
+def _levels(shield: Any, nodes: list[tuple[str, int]], init: tuple[str, int]) -> list[str]:
+    """For a prioritized shield: per level its formula, initial value and value < 1 count."""
+    levels = getattr(shield.data, "levels", ())
+    get = getattr(shield.data, "level_values", None)
+    if not levels or get is None:
+        return []
+    lines = ["  levels (lexicographic: level 1 first, lower levels among what it keeps):"]
+    rows = {node: get(node[1], node[0]) for node in nodes}
+    for i, level in enumerate(levels):
+        best = {node: max(r[i] for r in row) for node, row in rows.items()}
+        below = sum(1 for v in best.values() if v < 1.0)
+        lines.append(
+            f"    [{level.priority}] {level.name}: {level.formula}; initial value "
+            f"{best.get(init, 0.0):.6g}; value < 1 in {below} states"
+        )
+    return lines
 
 
 def _examples(nodes: list[tuple[str, int]], limit: int = 6) -> str:

@@ -132,3 +132,21 @@ def level_stats(result: LevelResult, monitor: LevelMonitor, initial: int) -> lis
         }
         for lab, lv in zip(monitor.labels, result.levels, strict=True)
     ]
+
+
+def level_fields(
+    result: LevelResult, docs: list[dict[str, Any]], product: ProductMDP, mdp: Any
+) -> dict[str, Any]:
+    """ShieldData's ``levels`` and ``level_values(q, s)`` for an in-memory shield."""
+    from ltlshield.shield.levels_format import LevelInfo
+
+    values = np.round(np.clip(result.level_values, 0.0, 1.0), DECIMALS)
+
+    def level_values(q: int, state: str) -> tuple[tuple[float, ...], ...]:
+        p = int(product.index_of(mdp.state_index(state), q))
+        if p < 0:
+            raise KeyError((state, q))
+        return tuple(map(tuple, values[p].tolist()))
+
+    infos = tuple(LevelInfo(d["priority"], d["name"], d["formula"]) for d in docs)
+    return {"levels": infos, "level_values": level_values}

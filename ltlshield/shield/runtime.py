@@ -606,6 +606,25 @@ class ShieldCursor:
                 f"unknown action {action!r}; the shield knows {self._names()}"
             ) from None
 
+    @property
+    def levels(self) -> tuple[str, ...]:
+        """The names of a prioritized shield's levels, most important first (else ())."""
+        return tuple(level.name for level in self.data.levels)
+
+    def level_values(self) -> dict[str, list[float]]:
+        """Every action's value for every level now (prioritized shields; level 1 first).
+
+        ``value(a)`` is level 1's. In a product state the shield does not cover (``on_unknown``
+        = "monitor") every value is 0, as ``values()`` says.
+        """
+        if self.data.level_values is None:
+            raise RuntimeShieldError("level_values: this shield has no priority levels")
+        try:
+            rows = self.data.level_values(self._q, self._state)
+        except KeyError:
+            rows = [[0.0] * len(self.data.levels)] * len(self.data.actions)
+        return {a: list(row) for a, row in zip(self.data.actions, rows, strict=True)}
+
     def values(self) -> dict[str, float]:
         """Safety values of every action now."""
         return dict(zip(self.table.actions, self._entry[2], strict=True))
