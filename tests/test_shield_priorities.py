@@ -11,10 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ltlshield.logic.parser import parse_spec
+from ltlshield.shield.synthesis import synthesize
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from frozenlake_priorities import (
+from frozenlake_priorities import (  # noqa: E402  (the experiment script is the fixture)
     HOLES_ONLY,
     PLAIN,
     PRIORITIZED,
@@ -22,9 +25,6 @@ from frozenlake_priorities import (
     make_env,
     run,
 )
-
-from ltlshield.logic.parser import parse_spec
-from ltlshield.shield.synthesis import synthesize
 
 MODES = [
     {"mode": "almost-sure"},
