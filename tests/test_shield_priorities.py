@@ -149,3 +149,23 @@ def test_prioritized_file_round_trips_and_matches_the_json_schema(mdp, tmp_path)
         Shield.from_dict(bad)
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(bad, schema)
+
+
+def test_cli_synth_and_show_a_prioritized_spec(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    pytest.importorskip("stormpy")
+    from ltlshield.cli import main
+
+    spec = tmp_path / "grid.ltl"
+    spec.write_text(
+        "state hole, ice, goal\naction right, down, left, up\n"
+        "safety[1] holes: G !hole\nsafety[2] ice: G !(ice & X ice & X X ice)\n"
+    )
+    out = tmp_path / "s.json"
+    model = str(ROOT / "specs" / "slippery-grid.prism")
+    argv = ["synth", str(spec), "--model", model, "--const", "W=8,H=8", "--max-risk", "0.05"]
+    assert main([*argv, "-o", str(out)]) == 0
+    assert "level 2 ice: initial value" in capsys.readouterr().out
+    assert main(["show", str(out)]) == 0
+    shown = capsys.readouterr().out
+    assert "[1] holes: G !hole; initial value 1" in shown and "[2] ice:" in shown
+    assert json.loads(out.read_text())["format"] == "ltlshield.shield/2"

@@ -62,6 +62,11 @@ def summary(shield: Any, output: str) -> str:
         f"{st['shielded_fallback_states']} reachable under the shield",
         f"  initial value {st['initial_value']:.6g}; synthesis {t:.3f} s",
     ]
+    for i, lv in enumerate(st.get("levels", []), 1):  # a prioritized (lexicographic) shield
+        lines.append(
+            f"  level {i} {lv['name']}: initial value {lv['initial_value']:.6g}, "
+            f"{lv['fallback_states']} fallback states"
+        )
     return "\n".join(lines)
 
 
