@@ -267,3 +267,19 @@ def test_matrix_read_from_umb_equals_the_row_iterator() -> None:
     model = stormpy.build_model(program)
     for fast, slow in zip(_coo_umb(model), _coo_loop(model), strict=True):
         np.testing.assert_array_equal(fast, slow)
+
+
+@pytest.mark.storm
+def test_spec_propositions_no_model_state_carries(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A misspelled PRISM label: a warning, and with --strict a one-line error (exit 2)."""
+    path = tmp_path / "tiny.prism"
+    path.write_text(TINY)
+    out = tmp_path / "s.json"
+    argv = ["synth", "G !hloe", "--model", str(path), "--const", "p=0.5", "-o", str(out)]
+    assert main(argv) == 0
+    assert "hloe appear in no MDP label" in capsys.readouterr().err
+    assert main([*argv, "--strict"]) == 2
+    err = capsys.readouterr().err
+    assert "hloe appear in no MDP label" in err and len(err.strip().splitlines()) == 1
