@@ -163,9 +163,16 @@ def _prism_program(stormpy: Any, path: str, constants: Mapping[str, object]) -> 
         hint = ",".join(f"{n}=..." for n in missing)
         raise ModelError(f"{path}: undefined constant(s) {', '.join(missing)}; give --const {hint}")
     if constants:
-        spec = ",".join(f"{k}={v}" for k, v in constants.items())
+        spec = ",".join(f"{k}={_prism_value(v)}" for k, v in constants.items())
         program, _ = _call(path, stormpy.instantiate_constants, program, spec)
     return program
+
+
+def _prism_value(value: object) -> str:
+    """A constant's value as PRISM writes it (``true``/``false`` for Python booleans)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
 
 
 def _build(stormpy: Any, path: str, kind: str, constants: Mapping[str, object]) -> Any:
