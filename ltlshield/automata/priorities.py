@@ -27,6 +27,7 @@ import numpy as np
 
 from ltlshield.automata.guards import TRUE_GUARD, guard_and, guard_not, guard_or, merge_cubes
 from ltlshield.automata.safety import SINK, Edge, Guard, SafetyAutomaton
+from ltlshield.errors import SpecError
 
 MAX_TUPLE_STATES = 1 << 16  # refuse rather than exhaust memory on many large levels
 
@@ -107,7 +108,10 @@ def level_monitor(
         for dst, guard in merged.items():
             if dst not in ids:
                 if len(order) >= MAX_TUPLE_STATES:
-                    raise ValueError(f"the prioritized monitor exceeds {MAX_TUPLE_STATES} states")
+                    raise SpecError(
+                        f"the monitor of the prioritized lines exceeds {MAX_TUPLE_STATES} "
+                        "states (the product of the levels' monitors); merge some levels"
+                    )
                 ids[dst] = len(order)
                 order.append(dst)
             edges.append(Edge(k, merge_cubes(guard), ids[dst]))
