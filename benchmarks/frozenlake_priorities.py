@@ -19,6 +19,7 @@ after 100 steps), goal per episode, and linger violations per episode.
 from __future__ import annotations
 
 import argparse
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -88,6 +89,7 @@ def run(shield: Any, episodes: int, seed: int) -> dict[str, float]:
 
 
 def main() -> None:
+    warnings.filterwarnings("ignore", message="the shield overrode")  # a random agent: expected
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=20000)
     parser.add_argument("--seed", type=int, default=0)

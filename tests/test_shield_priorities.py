@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from ltlshield.logic.parser import parse_spec
-from ltlshield.shield.synthesis import synthesize
+from ltlshield.shield.synthesis import solver_state, synthesize
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -71,7 +71,7 @@ def test_level_one_equals_the_holes_only_shield(mdp) -> None:  # type: ignore[no
     """Level 1 is decided as if it were the whole spec; level 2 only orders within it."""
     prio = shield(PRIORITIZED, mdp, mode="max-risk", delta=0.1)
     holes = shield(HOLES_ONLY, mdp, mode="max-risk", delta=0.1)
-    st = prio.solver
+    st = solver_state(prio)
     names = mdp.states
     checked = 0
     for s, q in zip(st.s_of.tolist(), st.q_of.tolist(), strict=True):
@@ -108,6 +108,7 @@ def test_mixed_plain_and_ranked_lines(mdp) -> None:  # type: ignore[no-untyped-d
     assert all(v[0] == entry["values"][a] for a, v in entry["level_values"].items())
 
 
+@pytest.mark.filterwarnings("ignore:the shield overrode")  # a random agent: expected
 def test_holes_per_episode_through_the_shield_wrapper(mdp) -> None:  # type: ignore[no-untyped-def]
     """The issue's measurement, smaller: a random agent through ShieldWrapper."""
     episodes = 600

@@ -26,6 +26,7 @@ from ltlshield.jsoncheck import SURROGATE_MESSAGE, describe_value_error, lone_su
 from ltlshield.shield.rule import KINDS, SUPPORTS, Mode, Rule
 
 FORMAT = "ltlshield.shield/1"
+FORMAT_LEVELS = "ltlshield.shield/2"  # /1 plus prioritized levels (shield/levels_format.py)
 MODES = KINDS
 SUPPORT_KINDS = SUPPORTS  # Rule.support (mdp/confidence.py)
 VALUE_TOLERANCE = 1e-9  # values may exceed [0, 1] by rounding noise of the solver
@@ -62,6 +63,10 @@ class ShieldData:
     support: Callable[[], Support]
     # Synthesis passes its table as arrays (shield.table.Table) instead of ``table`` entries.
     arrays: Any = None
+    # Prioritized shields (format /2, shield/levels_format.py): the levels, and per product
+    # state (q, s) every action's value for every level (in action order); () / None otherwise.
+    levels: tuple[Any, ...] = ()
+    level_values: Callable[[int, str], Any] | None = None
 
 
 def _reject_constant(name: str) -> float:
@@ -375,9 +380,9 @@ def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
     """Validate a parsed shield.json (DESIGN.md, Files) and return its parts."""
     c = _Checker(source)
     fmt = c.get(doc, "format", "$")
-    if fmt != FORMAT:
+    if fmt not in (FORMAT, FORMAT_LEVELS):
         hint = " (a counts file? use --mdp)" if fmt == "ltlshield.counts/1" else ""
-        raise c.fail("$.format", f"expected {FORMAT!r}, got {fmt!r}{hint}")
+        raise c.fail("$.format", f"expected {FORMAT!r} or {FORMAT_LEVELS!r}, got {fmt!r}{hint}")
     for key in ("spec", "mode", "actions", "states", "labels", "automaton", "initial", "table"):
         c.get(doc, key, "$")
     spec = doc["spec"]
@@ -448,10 +453,33 @@ def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
         raise c.fail(
             "$.table", f"no entry for the initial product state ({init_state!r}, {init_q})"
         )
+    levels: tuple[Any, ...] = ()
+    level_values = None
+    if fmt == FORMAT_LEVELS:
+        levels, level_values = _check_levels(c, doc, table, actions)
     return ShieldData(
         spec, mode, actions, states, labels, automaton, action_props, init_state, init_q, table,
-        support,
+        support, None, levels, level_values,
     )  # fmt: skip
+
+
+def _check_levels(
+    c: _Checker, doc: Mapping[str, Any], table: dict[int, dict[str, Entry]], actions: Any
+) -> tuple[tuple[Any, ...], Callable[[int, str], Any]]:
+    """A /2 file's ``levels`` and every entry's ``level_values`` (shield/levels_format.py)."""
+    from ltlshield.shield.levels_format import check_level_values, check_levels
+
+    levels = check_levels(c.get(doc, "levels", "$"), c.fail)
+    found: dict[int, dict[str, Any]] = {}
+    for q, row in table.items():
+        raw = doc["table"][str(q)]
+        found[q] = {
+            s: check_level_values(
+                raw[s], entry[1], actions, len(levels), f"$.table[{str(q)!r}][{s!r}]", c.fail
+            )
+            for s, entry in row.items()
+        }
+    return levels, lambda q, s: found[q][s]
 
 
 def _check_support(

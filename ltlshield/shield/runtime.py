@@ -338,6 +338,28 @@ class ShieldTable:
     def fallback_in(self, state: str, q: int) -> bool:
         return self.entry(q, state, "raise")[4]
 
+    @property
+    def levels(self) -> tuple[str, ...]:
+        """The names of a prioritized shield's levels (``safety[N]``), most important first;
+        () for an ordinary shield."""
+        return tuple(level.name for level in self.data.levels)
+
+    def level_values_in(
+        self, state: str, q: int, *, covered: bool = True
+    ) -> dict[str, list[float]]:
+        """{action: [value of level 1, level 2, ...]} in (state, q) of a prioritized shield.
+        ``covered=False`` answers 0 for every level where the table has no entry."""
+        get = self.data.level_values
+        if get is None:
+            raise RuntimeShieldError("level_values: this shield has no priority levels")
+        try:
+            rows = get(q, state)
+        except KeyError:
+            if covered:
+                self.entry(q, state, "raise")  # names the uncovered product state
+            rows = [[0.0] * len(self.data.levels)] * len(self.actions)
+        return {a: list(row) for a, row in zip(self.actions, rows, strict=True)}
+
     def next_q(self, state: str, q: int, action: str) -> int:
         """Automaton state after ``action`` in (state, q); SINK (-1) if it violates at once."""
         self.check_q(q)
@@ -609,21 +631,13 @@ class ShieldCursor:
     @property
     def levels(self) -> tuple[str, ...]:
         """The names of a prioritized shield's levels, most important first (else ())."""
-        return tuple(level.name for level in self.data.levels)
+        return self.table.levels
 
     def level_values(self) -> dict[str, list[float]]:
         """Every action's value for every level now (prioritized shields; level 1 first).
-
-        ``value(a)`` is level 1's. In a product state the shield does not cover (``on_unknown``
-        = "monitor") every value is 0, as ``values()`` says.
-        """
-        if self.data.level_values is None:
-            raise RuntimeShieldError("level_values: this shield has no priority levels")
-        try:
-            rows = self.data.level_values(self._q, self._state)
-        except KeyError:
-            rows = [[0.0] * len(self.data.levels)] * len(self.data.actions)
-        return {a: list(row) for a, row in zip(self.data.actions, rows, strict=True)}
+        ``value(a)`` is level 1's; in a product state the table does not cover
+        (``on_unknown="monitor"``) every value is 0, as ``values()`` says."""
+        return self.table.level_values_in(self._state, self._q, covered=False)
 
     def values(self) -> dict[str, float]:
         """Safety values of every action now."""

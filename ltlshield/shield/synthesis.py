@@ -31,7 +31,17 @@ import numpy as np
 from ltlshield.automata.safety import SafetyAutomaton
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.model import MDP
-from ltlshield.shield.fileformat import FORMAT, ShieldData, Support
+from ltlshield.shield.fileformat import FORMAT, FORMAT_LEVELS, ShieldData, Support
+from ltlshield.shield.priorities import (
+    LevelResult,
+    add_level_values,
+    level_fields,
+    level_stats,
+    levels_doc,
+    prioritized_monitor,
+    rerank,
+    solve_levels,
+)
 from ltlshield.shield.rule import DEFAULT_HORIZON, Rule
 from ltlshield.shield.runtime import Shield, ShieldTable, state_name
 from ltlshield.shield.table import Decision, decide, make_table, table_doc
@@ -74,6 +84,10 @@ class SpecParts:
     text: str
     state_props: tuple[str, ...]
     action_props: tuple[str, ...]
+    # prioritized ``safety[N]`` lines (two or more levels): the tuple monitor (``automaton``
+    # is its automaton) and shield.json's ``levels``; None / () for an ordinary spec
+    monitor: Any = None
+    levels: tuple[dict[str, Any], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -207,12 +221,15 @@ def load_spec_parts(spec: SpecLike | SpecParts) -> SpecParts:
     formula = getattr(spec, "formula", None)
     if not isinstance(formula, Formula):
         raise UserError(f"expected a spec, formula or automaton, got {type(spec).__name__}")
-    return SpecParts(
-        translate(spec),
-        to_spot(formula),
-        tuple(getattr(spec, "state_props", ())),
-        tuple(getattr(spec, "action_props", ())),
-    )
+    state_props = tuple(getattr(spec, "state_props", ()))
+    action_props = tuple(getattr(spec, "action_props", ()))
+    monitor = prioritized_monitor(spec, to_spot(formula))
+    if monitor is not None:  # safety[N] lines: the product needs every level's monitor
+        docs = tuple(levels_doc(monitor, spec))
+        return SpecParts(
+            monitor.automaton, to_spot(formula), state_props, action_props, monitor, docs
+        )
+    return SpecParts(translate(spec), to_spot(formula), state_props, action_props)
 
 
 _KEYWORDS = ("state", "action", "define", "safety")
@@ -227,6 +244,8 @@ def _is_spec_text(text: str) -> bool:
         words = line.split("#", 1)[0].split(None, 1)
         if words:
             rest = words[1] if len(words) == 2 else ""
+            if words[0].startswith("safety["):  # a prioritized line: safety[N] name: ...
+                return True
             return words[0] in _KEYWORDS and (rest[:1].isalnum() or rest[:1] in ('"', "_"))
     return False
 
@@ -515,14 +534,22 @@ class Synthesizer:
                 product = _product(
                     self.parts.automaton, mdp, self.action_props, self.initial_states
                 )
+            levels: LevelResult | None = None
             with st.stage("solve"):
-                prev = self.state if warm else None
-                solved = _solve(product, rule, prev, changed_rows)
+                if self.parts.monitor is None:
+                    prev = self.state if warm else None
+                    solved = _solve(product, rule, prev, changed_rows)
+                else:  # prioritized lines: level by level, no warm start
+                    levels = solve_levels(product, self.parts.monitor, rule)
+                    solved = _solved_of_levels(levels)
             with st.stage("rule"):
-                decision = decide(rule, solved.Q, solved.action_mask)
+                if levels is None:
+                    decision = decide(rule, solved.Q, solved.action_mask)
+                else:
+                    decision = levels.decision
             with st.stage("table"):
                 data, document = _assemble(
-                    self.parts, mdp, product, rule, decision, solved, self.action_props
+                    self.parts, mdp, product, rule, decision, solved, self.action_props, levels
                 )
         finally:
             if own:
@@ -530,6 +557,8 @@ class Synthesizer:
         timings = dict(st.timings)
         timings.setdefault("spec", 0.0)
         stats = _stats(product, solved, decision, mdp, timings)
+        if levels is not None:
+            stats["levels"] = level_stats(levels, self.parts.monitor, int(product.initial))
         table = ShieldTable(data, None, doc_builder=document, stats=stats)
         self.state = SolverState(
             mdp.states, self.parts.automaton, product.s_of, product.q_of, solved.V, solved.Q,
@@ -672,9 +701,11 @@ def _assemble(
     decision: Decision,
     solved: _Solved,
     action_props: dict[str, frozenset[str]] | None,
+    levels: LevelResult | None = None,
 ) -> tuple[ShieldData, Callable[[], dict[str, Any]]]:
     """The table's data (runtime entries now) and a function building the shield.json document
-    (only when asked for)."""
+    (only when asked for). ``levels``: a prioritized spec's lexicographic solve (values are
+    level 1's, allowed lists ranked by every level, ``levels`` and ``level_values`` added)."""
     table = make_table(
         actions=mdp.actions,
         state_names=mdp.states,
@@ -683,6 +714,8 @@ def _assemble(
         q_values=solved.Q,
         decision=decision,
     )
+    if levels is not None:
+        table = rerank(table, levels)
     labels = {
         s: sorted(mdp.label_sets[k])
         for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
@@ -716,6 +749,10 @@ def _assemble(
         }
         if action_props:
             doc["action_props"] = {a: sorted(v) for a, v in props.items()}
+        if levels is not None:
+            doc["format"] = FORMAT_LEVELS
+            doc["levels"] = list(parts.levels)
+            add_level_values(doc["table"], table, levels)
         return doc
 
     data = ShieldData(
@@ -731,8 +768,17 @@ def _assemble(
         table={},
         support=support,
         arrays=table,
+        **({} if levels is None else level_fields(levels, list(parts.levels), product, mdp)),
     )
     return data, document
+
+
+def _solved_of_levels(levels: LevelResult) -> _Solved:
+    """Level 1's values in the shape of an ordinary solve (what stats and the solver state keep)."""
+    top = levels.primary
+    iterations = sum(lv.iterations for lv in levels.levels)
+    info = {"used": False, "recomputed_states": int(top.V.shape[0])}
+    return _Solved(top.V, top.Q, top.region, top.action_mask, iterations, True, info)
 
 
 def _names(product: ProductMDP, mdp: MDP, mask: np.ndarray) -> list[list[Any]]:
