@@ -138,3 +138,21 @@ def test_minigrid_noise_and_true_model(minigrid):
         lava.labels("ffffffff:1,1,0")
     with pytest.raises(ValueError, match="probability"):
         minigrid.minigrid_adapter(noise=1.5)
+
+
+def test_minigrid_state_observation_skips_the_image_only(minigrid):
+    runs = []
+    for observation in ("image", "state"):
+        lava = minigrid.minigrid_adapter(noise=0.1, observation=observation)
+        env = lava.prepare(gym.make("MiniGrid-LavaGapS7-v0"))
+        obs, info = env.reset(seed=4)
+        seen = [info["state"]]
+        for k in range(60):
+            obs, _, terminated, truncated, info = env.step(k % 3)
+            seen.append(info["state"])
+            if observation == "state":
+                assert obs == info["state"] and env.observation_space.contains(obs)
+            if terminated or truncated:
+                obs, info = env.reset(seed=k)
+        runs.append(seen)
+    assert runs[0] == runs[1]

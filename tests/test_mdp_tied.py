@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from ltlshield.mdp.tied import RowCounts, TiedCounts
+from ltlshield.mdp.tied import TiedCounts
 
 N = 10  # a line of cells 0..9; "right" moves right with 0.8, stays with 0.2
 
@@ -22,8 +22,8 @@ def test_one_observation_teaches_every_row_of_its_class():
     store.record(0, "right", 1)
     assert store.row(7, "right") == {8: 1.0}
     assert store.samples(7, "right") == 1
-    assert {(0, "right"), (7, "right")} <= store.take_changed()
-    assert store.take_changed() == set()  # forgotten once taken
+    assert {(0, "right"), (7, "right")} <= store.pop_changed()
+    assert store.pop_changed() == set()  # forgotten once taken
     store.record(3, "right", 3)
     assert store.row(5, "right") == {6: 1.0, 5: 1.0}
     assert store.effect_counts("move") == {"moved": 1.0, "stayed": 1.0}
@@ -49,13 +49,23 @@ def test_save_and_load_round_trip():
     for s2 in ("1", "0", "1"):
         store.record("0", "right", s2)
     store.record("4", "right", "9")
-    doc = json.loads(json.dumps(store.to_dict()))
-    again = TiedCounts.from_dict(doc, store.outcome_class, store.outcomes)
+    doc = json.loads(json.dumps(store.to_json_obj()))
+    again = TiedCounts(store.outcome_class, store.outcomes)
+    again.restore(doc)
     assert again.row("5", "right") == store.row("5", "right") == {"6": 2.0, "5": 1.0}
     assert again.row("4", "right") == store.row("4", "right")
     assert again.observations == 4
-    with pytest.raises(ValueError, match="tied-counts"):
-        TiedCounts.from_dict({"format": "nope"}, store.outcome_class, store.outcomes)
+    from ltlshield.errors import FormatError
+
+    with pytest.raises(FormatError, match=r"x.json: \$.store: expected a ltlshield.tied-counts"):
+        again.restore({"kind": "nope"}, "x.json")
+    with pytest.raises(FormatError, match=r"\$.store.residual\[0\]"):
+        again.restore({"kind": "ltlshield.tied-counts/1", "residual": [[1, 2]]}, "x.json")
+    assert sorted(r[:2] for r in again.rows(["0", "4", "5"], ["right"])) == [
+        ("0", "right"),
+        ("4", "right"),
+        ("5", "right"),
+    ]
     with pytest.raises(TypeError):
         TiedCounts("move", outcomes)  # type: ignore[arg-type]
 
@@ -64,7 +74,9 @@ def test_pooled_estimates_converge_where_per_cell_has_no_data():
     """The same 200 observations, spread over the line: pooled counts estimate the slip in
     every cell within 0.1; per-cell counts leave most cells with a handful of samples."""
     rng = np.random.default_rng(0)
-    pooled, per_cell = TiedCounts(lambda s, a: "move", outcomes), RowCounts()
+    from ltlshield.shield.store import CellCounts
+
+    pooled, per_cell = TiedCounts(lambda s, a: "move", outcomes), CellCounts()
     for _ in range(200):
         s = int(rng.integers(0, N - 1))
         s2 = s + 1 if rng.random() < 0.8 else s

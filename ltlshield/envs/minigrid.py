@@ -99,18 +99,44 @@ class Layouts:
 class MiniGridStates(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
     """Action subset left/right/forward, action noise, and ``info["state"]`` (module docstring).
 
-    No vector version: wrap each sub-env (``gym.make_vec(..., wrappers=[...])``) and give them
-    one ``Layouts``.
+    ``observation="state"`` makes the observation the abstract state itself (a ``Text`` space)
+    and skips MiniGrid's egocentric image, three quarters of a step's cost: for tabular learners
+    (``ltlshield gym compare``), which read only the state. No vector version: wrap each sub-env
+    (``gym.make_vec(..., wrappers=[...])``) and give them one ``Layouts``.
     """
 
-    def __init__(self, env: gym.Env[Any, Any], layouts: Layouts, noise: float = 0.0) -> None:
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        layouts: Layouts,
+        noise: float = 0.0,
+        observation: str = "image",
+    ) -> None:
         if not 0.0 <= noise <= 1.0:
             raise ValueError(f"noise must be a probability, got {noise!r}")
-        gym.utils.RecordConstructorArgs.__init__(self, layouts=layouts, noise=noise)
+        if observation not in ("image", "state"):
+            raise ValueError(f"observation must be 'image' or 'state', got {observation!r}")
+        gym.utils.RecordConstructorArgs.__init__(
+            self, layouts=layouts, noise=noise, observation=observation
+        )
         gym.Wrapper.__init__(self, env)
         self.layouts = layouts
         self.noise = float(noise)
         self.action_space = gym.spaces.Discrete(len(ACTIONS))
+        self.state_only = observation == "state"
+        if self.state_only:
+            self.observation_space = gym.spaces.Text(64, charset="0123456789abcdef:,")
+            u: Any = env.unwrapped
+            real = u.gen_obs
+            cached: dict[str, Any] = {}
+
+            def no_image() -> Any:  # never shown: the first real observation stands in
+                if "obs" not in cached:
+                    cached["obs"] = real()
+                return {k: np.copy(v) if isinstance(v, np.ndarray) else v
+                        for k, v in cached["obs"].items()}  # fmt: skip
+
+            u.gen_obs = no_image
         self._rng = np.random.default_rng()
         self._key = ""
 
@@ -121,7 +147,8 @@ class MiniGridStates(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructo
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         self._key = self.layouts.register(self.env.unwrapped.grid)  # type: ignore[attr-defined]
-        return obs, {**info, "state": self._state()}
+        state = self._state()
+        return (state if self.state_only else obs), {**info, "state": state}
 
     def step(self, action: int) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         a = int(action)
@@ -131,8 +158,10 @@ class MiniGridStates(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructo
         if self.noise and self._rng.random() < self.noise:
             executed = (a + 1 + int(self._rng.integers(len(ACTIONS) - 1))) % len(ACTIONS)
         obs, reward, terminated, truncated, info = self.env.step(executed)
-        return obs, reward, terminated, truncated, {**info, "state": self._state(),
-                                                    "executed": executed}  # fmt: skip
+        state = self._state()
+        if self.state_only:
+            obs = state
+        return obs, reward, terminated, truncated, {**info, "state": state, "executed": executed}
 
     def _state(self) -> str:
         u = self.env.unwrapped
@@ -156,7 +185,9 @@ def require_minigrid() -> None:
         ) from None
 
 
-def minigrid_adapter(noise: float = 0.1, layouts: Layouts | None = None) -> Adapter:
+def minigrid_adapter(
+    noise: float = 0.1, layouts: Layouts | None = None, observation: str = "image"
+) -> Adapter:
     """The ``Adapter`` of MiniGrid's lava worlds with ``noise`` (see the module docstring).
 
     Raises
@@ -220,5 +251,5 @@ def minigrid_adapter(noise: float = 0.1, layouts: Layouts | None = None) -> Adap
         true_model=true_model,
         outcome_class=lambda s, a: None if terminal(s) else a,
         outcomes=outcomes,
-        prepare=lambda env: MiniGridStates(env, reg, noise),
+        prepare=lambda env: MiniGridStates(env, reg, noise, observation),
     )

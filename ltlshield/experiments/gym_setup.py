@@ -86,7 +86,7 @@ def make_env(cfg: GymConfig) -> tuple[Adapter, Any]:
         return frozenlake_adapter(env), env
     from ltlshield.envs.minigrid import minigrid_adapter
 
-    adapter = minigrid_adapter(noise=cfg.noise)
+    adapter = minigrid_adapter(noise=cfg.noise, observation="state")  # tabular: no image
     env_id = cfg.map if cfg.map.startswith("MiniGrid-") else f"MiniGrid-{cfg.map}-v0"
     if env_id not in gym.registry:
         known = sorted(k[9:-3] for k in gym.registry if k.startswith("MiniGrid-Lava"))
@@ -172,7 +172,7 @@ def online_shield(
 
     options: dict[str, Any] = {"prior_weight": weight, "min_new_samples": cfg.min_new_samples}
     if "labels" in inspect.signature(OnlineShield).parameters:
-        extra = {} if store is None else {"counts": store}
+        extra = {} if store is None else {"store": store}
         kwargs = {"actions": adapter.spec_actions, "labels": adapter.labels, "prior": prior}
         return OnlineShield(spec_of(adapter), **kwargs, **extra, **options, **rule)
     # an OnlineShield that needs the state list up front: the prior as pseudo-counts over it

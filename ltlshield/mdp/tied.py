@@ -19,9 +19,11 @@ into it) cannot be attributed without bias and tells nothing the class does not:
 in ``ambiguous`` and otherwise ignored.
 
 The store is plain Python over dictionaries (no shield imports): it implements the count-store
-protocol ``OnlineShield`` learns through (``record``, ``row``, ``samples``, ``take_changed``)
-and saves as JSON (``to_dict`` / ``from_dict``; the two functions are code and are passed
-again when loading).
+protocol ``OnlineShield`` learns through (``shield.protocols.CountStore``: ``record``, ``row``,
+``rows``, ``samples``, ``pop_changed``; pass it as ``OnlineShield(..., store=TiedCounts(...))``)
+and saves with the shield (``to_json_obj`` / ``restore``; the two functions are code and are
+passed again: ``OnlineShield.load(path, store=TiedCounts(outcome_class, outcomes))``). State
+and action names are text, as the online shield names them (``str()``).
 
 Examples
 --------
@@ -36,15 +38,17 @@ cell 0 are enough to estimate the move in cell 5 too.
 >>> store.row(5, "left")
 {4: 1.0, 5: 1.0}
 >>> store.samples(5, "left")
-2
+2.0
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Hashable, Iterable, Mapping
+from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
 from typing import Any
 
-__all__ = ["FORMAT", "RowCounts", "TiedCounts"]
+from ltlshield.errors import FormatError
+
+__all__ = ["FORMAT", "TiedCounts"]
 
 FORMAT = "ltlshield.tied-counts/1"
 
@@ -52,46 +56,6 @@ _AMBIGUOUS = object()
 
 OutcomeClass = Callable[[Any, Any], Hashable | None]
 Outcomes = Callable[[Any, Any], Mapping[Any, Any]]
-
-
-class RowCounts:
-    """The per-cell store: one count per (s, a, s2), nothing shared (the baseline of
-    ``TiedCounts``, same protocol).
-
-    >>> store = RowCounts()
-    >>> store.record("a", "go", "b"); store.record("a", "go", "b")
-    >>> store.row("a", "go"), store.row("b", "go"), sorted(store.take_changed())
-    ({'b': 2.0}, {}, [('a', 'go')])
-    """
-
-    def __init__(self) -> None:
-        self._rows: dict[tuple[Any, Any], dict[Any, float]] = {}
-        self._changed: set[tuple[Any, Any]] = set()
-        self.observations = 0
-
-    def record(self, s: Any, a: Any, s2: Any) -> None:
-        """Count one observed transition."""
-        row = self._rows.setdefault((s, a), {})
-        row[s2] = row.get(s2, 0.0) + 1.0
-        self._changed.add((s, a))
-        self.observations += 1
-
-    def row(self, s: Any, a: Any) -> dict[Any, float]:
-        """Observed successors of (s, a) with their counts (empty if never observed)."""
-        return dict(self._rows.get((s, a), {}))
-
-    def samples(self, s: Any, a: Any) -> int:
-        """Observations behind ``row(s, a)``."""
-        return int(sum(self._rows.get((s, a), {}).values()))
-
-    def take_changed(self) -> set[tuple[Any, Any]]:
-        """The rows whose estimate changed since the last call (then forgotten)."""
-        out, self._changed = self._changed, set()
-        return out
-
-    def to_dict(self) -> dict[str, Any]:
-        rows = [[s, a, s2, n] for (s, a), row in self._rows.items() for s2, n in row.items()]
-        return {"format": "ltlshield.row-counts/1", "rows": rows}
 
 
 class TiedCounts:
@@ -102,8 +66,8 @@ class TiedCounts:
     outcome_class : (s, a) -> class name or None
         Rows of one class share their effect counts; ``None``: the row is learned alone.
     outcomes : (s, a) -> {effect: successor}
-        What each effect does in (s, a). Called for every row of a class the store is asked
-        about, so it should be cheap (or cached by the caller).
+        What each effect does in (s, a). Called once per row (the store caches it): a pure
+        function of the row.
 
     Raises
     ------
@@ -121,6 +85,7 @@ class TiedCounts:
         self._residual: dict[tuple[Any, Any], dict[Any, float]] = {}
         self._members: dict[Hashable, set[tuple[Any, Any]]] = {}  # rows seen, per class
         self._class_of: dict[tuple[Any, Any], Hashable | None] = {}
+        self._succ: dict[tuple[Any, Any], Mapping[Hashable, Any]] = {}  # outcomes, cached
         self._changed: set[tuple[Any, Any]] = set()
         self.observations = 0
         self.pooled = 0  # observations attributed to a class
@@ -162,14 +127,28 @@ class TiedCounts:
                     out[s2] = out.get(s2, 0.0) + n
         return out
 
-    def samples(self, s: Any, a: Any) -> int:
+    def samples(self, s: Any, a: Any) -> float:
         """Observations behind ``row(s, a)`` (the class's and the row's own)."""
         key = (s, a)
         cls = self._class(key)
         pooled = sum(self._classes.get(cls, {}).values()) if cls is not None else 0.0
-        return int(pooled + sum(self._residual.get(key, {}).values()))
+        return float(pooled + sum(self._residual.get(key, {}).values()))
 
-    def take_changed(self) -> set[tuple[Any, Any]]:
+    def rows(
+        self, states: Sequence[Any], actions: Sequence[Any]
+    ) -> Iterator[tuple[Any, Any, dict[Any, float]]]:
+        """Every non-empty row among ``states`` x ``actions``."""
+        if not self._classes:  # only residual rows can be non-empty
+            for (s, a), row in list(self._residual.items()):
+                yield s, a, dict(row)
+            return
+        for s in states:
+            for a in actions:
+                row = self.row(s, a)
+                if row:
+                    yield s, a, row
+
+    def pop_changed(self) -> set[tuple[Any, Any]]:
         """Rows whose estimate changed since the last call: one pooled observation changes
         every row of its class the store has met."""
         out, self._changed = self._changed, set()
@@ -181,10 +160,10 @@ class TiedCounts:
         """Pooled counts per effect of class ``cls`` (empty if never observed)."""
         return dict(self._classes.get(cls, {}))
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_json_obj(self) -> dict[str, Any]:
         """JSON-ready: class and effect counts (names as ``str``) and residual rows."""
         return {
-            "format": FORMAT,
+            "kind": FORMAT,
             "classes": {
                 str(c): {str(e): n for e, n in eff.items()} for c, eff in self._classes.items()
             },
@@ -196,30 +175,38 @@ class TiedCounts:
             "ambiguous": self.ambiguous,
         }
 
-    @classmethod
-    def from_dict(
-        cls, doc: Mapping[str, Any], outcome_class: OutcomeClass, outcomes: Outcomes
-    ) -> TiedCounts:
-        """Rebuild a store saved by ``to_dict`` (class and effect names were saved as text,
-        so ``outcome_class`` and ``outcomes`` should name them by ``str``).
+    def restore(self, obj: Any, source: str = "online.json") -> None:
+        """Replace the counts by those ``to_json_obj`` saved (class and effect names were saved
+        as text, so ``outcome_class`` and ``outcomes`` should name them by ``str``).
 
         Raises
         ------
-        ValueError
-            If ``doc`` is not a tied-counts document.
+        FormatError
+            If ``obj`` is not such a document (the file and JSON path are named).
         """
-        if not isinstance(doc, Mapping) or doc.get("format") != FORMAT:
-            raise ValueError(f"expected a {FORMAT} document")
-        store = cls(outcome_class, outcomes)
-        for c, eff in dict(doc.get("classes", {})).items():
-            store._classes[c] = {e: float(n) for e, n in dict(eff).items()}
-        for item in doc.get("residual", []):
-            s, a, s2, n = _residual_item(item)
-            store._residual.setdefault((s, a), {})[s2] = float(n)
-        store.observations = int(doc.get("observations", 0))
-        store.pooled = int(doc.get("pooled", 0))
-        store.ambiguous = int(doc.get("ambiguous", 0))
-        return store
+        if not isinstance(obj, Mapping) or obj.get("kind") != FORMAT:
+            raise FormatError(f"{source}: $.store: expected a {FORMAT} count store")
+        classes: dict[Hashable, dict[Hashable, float]] = {}
+        raw = obj.get("classes", {})
+        if not isinstance(raw, Mapping):
+            raise FormatError(f"{source}: $.store.classes: expected an object")
+        for c, eff in raw.items():
+            if not isinstance(eff, Mapping) or not all(_count(n) for n in eff.values()):
+                raise FormatError(f"{source}: $.store.classes[{c!r}]: expected effect counts")
+            classes[c] = {e: float(n) for e, n in eff.items()}
+        residual: dict[tuple[Any, Any], dict[Any, float]] = {}
+        for k, item in enumerate(obj.get("residual", [])):
+            if not (isinstance(item, list) and len(item) == 4 and _count(item[3])):
+                raise FormatError(f"{source}: $.store.residual[{k}]: expected [s, a, s2, count]")
+            s, a, s2, n = item
+            residual.setdefault((s, a), {})[s2] = float(n)
+        self._classes, self._residual = classes, residual
+        for key in ("observations", "pooled", "ambiguous"):
+            value = obj.get(key, 0)
+            if not _count(value):
+                raise FormatError(f"{source}: $.store.{key}: expected a count")
+            setattr(self, key, int(value))
+        self._changed = set(self._class_of) | set(residual)
 
     # ------------------------------------------------------------------ helpers
 
@@ -234,9 +221,12 @@ class TiedCounts:
             return cls
 
     def _outcomes(self, s: Any, a: Any) -> Mapping[Hashable, Any]:
-        succ = self.outcomes(s, a)
-        if not isinstance(succ, Mapping):
-            raise TypeError(f"outcomes({s!r}, {a!r}) must return a mapping effect -> successor")
+        succ = self._succ.get((s, a))
+        if succ is None:
+            succ = self.outcomes(s, a)
+            if not isinstance(succ, Mapping):
+                raise TypeError(f"outcomes({s!r}, {a!r}) must return a mapping effect -> successor")
+            self._succ[(s, a)] = succ
         return succ
 
     def _effect(self, s: Any, a: Any, s2: Any) -> Hashable | None:
@@ -247,14 +237,5 @@ class TiedCounts:
         return found[0] if found else None
 
 
-def _residual_item(item: Iterable[Any]) -> tuple[Any, Any, Any, float]:
-    parts = list(item)
-    if len(parts) != 4:
-        raise ValueError(f"residual entries are [s, a, s2, count], got {parts!r}")
-    s, a, s2, n = parts
-    return (
-        (tuple(s) if isinstance(s, list) else s),
-        a,
-        (tuple(s2) if isinstance(s2, list) else s2),
-        float(n),
-    )
+def _count(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and value >= 0
