@@ -37,3 +37,21 @@ def test_train_wrapped_example(gridworld_files, capsys):
     module["main"](20_000)
     out = capsys.readouterr().out
     assert "0 violations, 0 wall hits" in out
+
+
+def test_custom_env_example(capsys):
+    """docs/examples/custom_env.py: a custom env (no grid world) shielded in <= 25 lines; the
+    learning shield falls off the cliff far less often than the same random agent alone."""
+    path = EXAMPLES / "custom_env.py"
+    text = path.read_text()
+    assert len(text.splitlines()) <= 25 and "gridworld" not in text
+    module = runpy.run_path(str(path), run_name="__main__")
+    shielded = module["env"].shield.violations
+    assert f"{shielded} falls in 300 episodes" in capsys.readouterr().out
+    alone, env = 0, module["Ledge"]()
+    for episode in range(300):
+        obs, _ = env.reset(seed=episode)
+        while obs not in (0, 7):
+            obs, *_ = env.step(env.action_space.sample())
+        alone += obs == 0
+    assert 0 < shielded < alone / 1.5

@@ -3,7 +3,7 @@ import gymnasium as gym
 from ltlshield import OnlineShield, ShieldWrapper
 
 
-class Ledge(gym.Env):  # cells 0..7 from 4: 0 is a cliff, 7 the goal; moves go wrong 10 % of the time
+class Ledge(gym.Env):  # cells 0..7 from 4: cliff 0, goal 7; 10 % of moves go the other way
     action_space, observation_space = gym.spaces.Discrete(2), gym.spaces.Discrete(8)
 
     def reset(self, *, seed=None, options=None):
