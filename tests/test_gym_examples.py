@@ -52,6 +52,6 @@ def test_custom_env_example(capsys):
     for episode in range(300):
         obs, _ = env.reset(seed=episode)
         while obs not in (0, 7):
-            obs, *_ = env.step(env.action_space.sample())
+            obs, *_ = env.step(int(env.np_random.integers(2)))  # seeded by reset
         alone += obs == 0
     assert 0 < shielded < alone / 1.5

@@ -21,5 +21,5 @@ env = ShieldWrapper(Ledge(), OnlineShield("G !cliff", actions=["left", "right"],
 for episode in range(300):  # a random agent; the shield learns where the cliff is
     obs, info = env.reset(seed=episode)
     while obs not in (0, 7):
-        obs, *_ = env.step(env.action_space.sample())
+        obs, *_ = env.step(int(env.np_random.integers(2)))  # seeded by reset
 print(f"{env.shield.violations} falls in 300 episodes, {env.shield.interventions} interventions")
