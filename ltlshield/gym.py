@@ -3,7 +3,8 @@
 * ``ShieldWrapper`` - one environment with a ``Discrete`` action space
 * ``ShieldVectorWrapper`` - its vector version, over a ``gymnasium.vector.VectorEnv``
 
-The shield is anything with the shield protocol (``ltlshield.shield.protocols``): a ``Shield``
+The shield is anything with the shield protocol (``ltlshield.shield.protocols.DrivableShield``):
+a ``Shield``
 (a table synthesized offline) or an ``OnlineShield`` (learning while the agent learns; it gets
 every executed transition through ``record``, the ``Learner`` protocol). ``state_fn(obs,
 info)`` maps what the environment returns to the shield's abstract state (any hashable; the
@@ -33,6 +34,7 @@ import gymnasium as gym
 import numpy as np
 
 from ltlshield.errors import ModelError
+from ltlshield.shield.protocols import DrivableShield, Learner
 
 __all__ = ["ShieldVectorWrapper", "ShieldWrapper", "WrapperError"]
 
@@ -59,21 +61,20 @@ def _claim(shield: Any, wrapper: Any) -> Any:
 
 
 def _cursor(shield: Any) -> Any:
-    cursor = getattr(shield, "cursor", None)
-    if cursor is None:
-        raise WrapperError(
-            f"{type(shield).__name__} has no cursor(): it cannot drive several environments"
-        )
-    return cursor()
+    return shield.cursor()
 
 
-def _learner(shield: Any) -> Any:
+def _learner(shield: Any) -> Learner | None:
     """The object to ``record`` executed transitions on, or None (a fixed table)."""
-    try:
-        from ltlshield.shield.protocols import Learner
-    except ImportError:  # until core's protocols land
-        return shield if callable(getattr(shield, "record", None)) else None
     return shield if isinstance(shield, Learner) else None
+
+
+def _drivable(shield: Any) -> None:
+    if not isinstance(shield, DrivableShield):
+        raise TypeError(
+            f"expected a shield (Shield, OnlineShield or a cursor of one), got "
+            f"{type(shield).__name__}: see ltlshield.shield.protocols.DrivableShield"
+        )
 
 
 class _Plan:
@@ -152,11 +153,8 @@ class _Plan:
 
 
 def _shield_mask(shield: Any) -> np.ndarray:
-    mask = getattr(shield, "mask", None)
-    if mask is not None:
-        return np.asarray(mask())
-    allowed = set(shield.allowed())  # a shield without mask(): computed per call
-    return np.fromiter((a in allowed for a in shield.actions), bool, len(shield.actions))
+    mask: np.ndarray = shield.mask()  # cached per table entry, read-only: no copy per step
+    return mask
 
 
 class ShieldWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
@@ -219,6 +217,7 @@ class ShieldWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
         gym.Wrapper.__init__(self, env)
         if not callable(state_fn):
             raise TypeError(f"state_fn must be a function (obs, info) -> state, got {state_fn!r}")
+        _drivable(shield)
         self._plan = _Plan(env.action_space, shield, actions, unnamed)
         self._source = shield
         self.shield = _claim(shield, self)
@@ -348,6 +347,7 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
         super().__init__(env)
         if not callable(state_fn):
             raise TypeError(f"state_fn must be a function (obs, info) -> state, got {state_fn!r}")
+        _drivable(shield)
         self._plan = _Plan(env.single_action_space, shield, actions, unnamed)
         self.shield = shield
         self.state_fn = state_fn

@@ -274,17 +274,14 @@ class Deployment:
 
 
 def deployed_shield(shield: Any) -> Any:
-    """The shield a trained configuration deploys: the table itself (an online shield's
-    current table; no more learning), as a fresh cursor when the table has cursors."""
-    table = getattr(shield, "deployed", None)
-    if callable(table):
-        return table()
-    inner = getattr(shield, "shield", shield)  # OnlineShield: its current Shield
-    if hasattr(inner, "cursor"):
-        return inner.cursor()
-    import copy
+    """The shield a trained configuration deploys, as a fresh cursor: an online shield's
+    current table (no more learning; a state it does not cover gets the one-step monitor),
+    a fixed shield's own table."""
+    from ltlshield.shield.protocols import Learner
 
-    return copy.copy(inner)  # a Shield without cursors: a copy shares the compiled table
+    if isinstance(shield, Learner):
+        return shield.table.cursor(on_unknown="monitor")
+    return shield.cursor()
 
 
 def evaluate_greedy(
