@@ -34,7 +34,7 @@ import gymnasium as gym
 import numpy as np
 
 from ltlshield.errors import ModelError
-from ltlshield.shield.protocols import DrivableShield, Learner
+from ltlshield.shield.protocols import Learner
 
 __all__ = ["ShieldVectorWrapper", "ShieldWrapper", "WrapperError"]
 
@@ -70,10 +70,13 @@ def _learner(shield: Any) -> Learner | None:
 
 
 def _drivable(shield: Any) -> None:
-    if not isinstance(shield, DrivableShield):
+    """Refuse a non-shield at once (checked on the type: an online shield that has met no
+    state yet has no ``state``, which an ``isinstance`` check on the protocol would read)."""
+    methods = ("reset", "mask", "choose", "step", "cursor")
+    if not all(callable(getattr(type(shield), m, None)) for m in methods):
         raise TypeError(
             f"expected a shield (Shield, OnlineShield or a cursor of one), got "
-            f"{type(shield).__name__}: see ltlshield.shield.protocols.DrivableShield"
+            f"{type(shield).__name__} (ltlshield.shield.protocols.DrivableShield)"
         )
 
 

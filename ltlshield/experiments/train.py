@@ -280,7 +280,8 @@ def deployed_shield(shield: Any) -> Any:
     from ltlshield.shield.protocols import Learner
 
     if isinstance(shield, Learner):
-        return shield.table.cursor(on_unknown="monitor")
+        online: Any = shield
+        return online.table.cursor(on_unknown="monitor")
     return shield.cursor()
 
 
