@@ -325,7 +325,7 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
         >>> import gymnasium as gym
         >>> from ltlshield import OnlineShield
         >>> from ltlshield.envs.frozenlake import frozenlake_adapter
-        >>> envs = gym.make_vec("FrozenLake-v1", num_envs=3, map_name="4x4")
+        >>> envs = gym.make_vec("FrozenLake-v1", num_envs=3, map_name="4x4", is_slippery=False)
         >>> lake = frozenlake_adapter(envs.envs[0])
         >>> shield = OnlineShield(lake.spec, actions=lake.actions, labels=lake.labels,
         ...                       prior=lake.prior, mode="max-risk", delta=0.1, horizon=5)

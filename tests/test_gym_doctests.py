@@ -12,6 +12,7 @@ MODULES = [
     "ltlshield.envs.frozenlake",
     "ltlshield.envs.grid_adapter",
     "ltlshield.envs.minigrid",
+    "ltlshield.gym",
     "ltlshield.mdp.tied",
 ]
 
