@@ -70,7 +70,7 @@ def test_per_env_wrappers_over_one_shield_do_not_mix_states(shield):
     rng = np.random.default_rng(0)
     pits = 0
     for _ in range(300):
-        obs, _, term, trunc, _ = envs.step(rng.integers(0, 3, 3))
+        obs, *_ = envs.step(rng.integers(0, 3, 3))
         for i, w in enumerate(wrappers):
             # NextStep autoreset: after a done step the sub-env reset (its wrapper too)
             assert w.shield.state == state_fn(w.unwrapped.pos, {}), i
