@@ -145,8 +145,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=200_000)
     parser.add_argument("--json", default=None)
+    parser.add_argument(
+        "--baseline",
+        default=None,
+        help="a gym.py of another version (e.g. `git show ee57ec7:ltlshield/gym.py > old.py`) "
+        "whose ShieldWrapper is measured in the same run",
+    )
     args = parser.parse_args()
     result = run(args.steps)
+    if args.baseline:
+        global ShieldWrapper, vector
+        import importlib.util
+
+        spec = importlib.util.spec_from_file_location("baseline_gym", args.baseline)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        ShieldWrapper, vector = module.ShieldWrapper, lambda steps: {}
+        base = run(args.steps)
+        result["baseline_wrapper_overhead_us"] = base["wrapper_overhead_us"]
     for key, value in result.items():
         print(f"{key:>22}: {value:.3f}" if isinstance(value, float) else f"{key:>22}: {value}")
     if args.json:

@@ -362,8 +362,12 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
         self._autoreset = np.zeros(env.num_envs, dtype=bool)
 
     def action_masks(self) -> np.ndarray:
-        """Allowed env actions per sub-env: bool ``(num_envs, n)``."""
-        return np.stack([self._plan.mask(c) for c in self.cursors])
+        """Allowed env actions per sub-env: bool ``(num_envs, n)`` (a new array)."""
+        out = np.empty((self.num_envs, self._plan.n), dtype=bool)
+        mask = self._plan.mask
+        for i, c in enumerate(self.cursors):
+            out[i] = mask(c)
+        return out
 
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
@@ -384,11 +388,15 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
         rows = np.asarray(actions)
         if rows.shape[:1] != (n,):
             raise WrapperError(f"expected {n} actions (one per sub-env), got {actions!r}")
-        resetting = self._autoreset & (self.autoreset_mode == gym.vector.AutoresetMode.NEXT_STEP)
-        picks = [plan.candidates(_row(rows[i])) for i in range(n)]  # validate all first
-        executed = np.full(n, plan.start, dtype=np.int64)
-        proposed = np.full(n, -1, dtype=np.int64)
+        picks = [plan.candidates(a) for a in rows.tolist()]  # validate all first
+        if self.autoreset_mode == gym.vector.AutoresetMode.NEXT_STEP:
+            resetting = self._autoreset.tolist()
+        else:
+            resetting = [False] * n
+        executed = [plan.start] * n
+        proposed = [-1] * n
         names: list[str | None] = [None] * n
+        cursors = self.cursors
         for i, (prop, cands, passed) in enumerate(picks):
             if resetting[i]:
                 continue  # the env resets this sub-env and ignores its action
@@ -396,17 +404,19 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
             if passed >= 0:
                 executed[i] = passed
             else:
-                names[i] = self.cursors[i].choose(cands)
-                executed[i] = plan.index[names[i]]
-        before = [c.state for c in self.cursors]
-        obs, rewards, terms, truncs, infos = self.env.step(executed)
-        self._follow(obs, infos, names, before, resetting, terms | truncs)
-        self._autoreset = np.logical_or(terms, truncs)
-        stepped = ~resetting
+                name = names[i] = cursors[i].choose(cands)
+                executed[i] = plan.index[name]
+        before = [c.state for c in cursors]
+        obs, rewards, terms, truncs, infos = self.env.step(np.array(executed, dtype=np.int64))
+        done = np.logical_or(terms, truncs)
+        self._follow(obs, infos, names, before, resetting, done.tolist())
+        self._autoreset = done
+        stepped = ~np.array(resetting, dtype=bool)
+        ex, prop_arr = np.array(executed, dtype=np.int64), np.array(proposed, dtype=np.int64)
         infos["shield"] = {
-            "proposed": proposed,
-            "executed": executed,
-            "intervened": stepped & (proposed >= 0) & (proposed != executed),
+            "proposed": prop_arr,
+            "executed": ex,
+            "intervened": stepped & (prop_arr >= 0) & (prop_arr != ex),
         }
         infos["_shield"] = stepped
         infos["action_mask"] = self.action_masks()
@@ -415,7 +425,7 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
 
     def _follow(
         self, obs: Any, infos: dict[str, Any], names: list[str | None], before: list[Any],
-        resetting: np.ndarray, done: np.ndarray,
+        resetting: list[bool], done: list[bool],
     ) -> None:  # fmt: skip
         """Step (or restart) every cursor after the vector env stepped."""
         batch = list(gym.vector.utils.iterate(self.env.observation_space, obs))
@@ -425,7 +435,7 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
             if resetting[i]:
                 cursor.reset(self.state_fn(batch[i], info))
                 continue
-            final = same_step and bool(done[i])
+            final = same_step and done[i]
             reached = (
                 self.state_fn(infos["final_obs"][i], _sub_info(infos["final_info"], i))
                 if final
@@ -441,10 +451,6 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
                 cursor.step(name, reached)
             if final:
                 cursor.reset(self.state_fn(batch[i], info))
-
-
-def _row(row: np.ndarray) -> Any:
-    return int(row) if row.ndim == 0 else row
 
 
 def _sub_info(infos: dict[str, Any], i: int) -> dict[str, Any]:
