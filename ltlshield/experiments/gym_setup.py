@@ -86,7 +86,10 @@ def make_env(cfg: GymConfig) -> tuple[Adapter, Any]:
         return frozenlake_adapter(env), env
     from ltlshield.envs.minigrid import minigrid_adapter
 
-    adapter = minigrid_adapter(noise=cfg.noise, observation="state")  # tabular: no image
+    try:
+        adapter = minigrid_adapter(noise=cfg.noise, observation="state")  # tabular: no image
+    except ImportError as err:
+        raise UserError(str(err)) from None
     env_id = cfg.map if cfg.map.startswith("MiniGrid-") else f"MiniGrid-{cfg.map}-v0"
     if env_id not in gym.registry:
         known = sorted(k[9:-3] for k in gym.registry if k.startswith("MiniGrid-Lava"))
