@@ -100,11 +100,11 @@ def compare(adapter: str, map_name: str | None, shields: str, out: Path, **kw: A
     from ltlshield.experiments.gym_compare import (
         expand,
         metrics_document,
-        replace_section,
         run_configs,
         save_curves,
         section_markdown,
         summarize_gym,
+        update_page,
         write_metrics,
     )  # fmt: skip
     from ltlshield.experiments.gym_setup import GymConfig, make_env
@@ -143,7 +143,7 @@ def compare(adapter: str, map_name: str | None, shields: str, out: Path, **kw: A
     write_text_atomic(out / "results.md", section.replace(image, "curves.png") + "\n")
     written.append(out / "results.md")
     if kw["update_docs"] is not None:
-        replace_section(kw["update_docs"], marker, section)
+        update_page(kw["update_docs"], marker, section)
         written.append(kw["update_docs"])
     for s in summarize_gym(runs):
         click.echo(

@@ -20,7 +20,14 @@ from ltlshield.experiments.gym_setup import GymConfig
 from ltlshield.experiments.gym_train import GymRun, train_gym
 from ltlshield.experiments.summary import Stat
 
-__all__ = ["METRICS_FORMAT", "GymSummary", "run_configs", "section_markdown", "summarize_gym"]
+__all__ = [
+    "METRICS_FORMAT",
+    "GymSummary",
+    "run_configs",
+    "section_markdown",
+    "summarize_gym",
+    "update_page",
+]
 
 METRICS_FORMAT = "ltlshield.gym-metrics/1"
 COLOURS = {"none": "#7f7f7f", "online": "#2ca02c", "online-pooled": "#1f77b4", "oracle": "#d62728"}
@@ -241,18 +248,14 @@ def _paragraph(sums: Sequence[GymSummary]) -> str:
     return text.strip()
 
 
-def replace_section(page: Path, marker: str, body: str) -> None:
-    """Put ``body`` between ``<!-- section:marker -->`` lines of ``page`` (appended if absent)."""
-    start, end = f"<!-- section:{marker} -->", f"<!-- /section:{marker} -->"
+def update_page(page: Path, marker: str, body: str) -> None:
+    """Put ``body`` between ``<!-- section:marker -->`` lines of ``page`` (appended if absent;
+    the marked-section format ``gridworld compare`` carries over when it regenerates the
+    page)."""
+    from ltlshield.experiments.continuous_report import replace_section
+
     text = page.read_text(encoding="utf-8") if page.exists() else ""
-    block = f"{start}\n{body.rstrip()}\n{end}"
-    if start in text and end in text:
-        head, rest = text.split(start, 1)
-        _, tail = rest.split(end, 1)
-        text = head + block + tail
-    else:
-        text = text.rstrip() + ("\n\n" if text else "") + block + "\n"
-    write_text_atomic(page, text)
+    write_text_atomic(page, replace_section(text, marker, body))
 
 
 def mean_seconds(runs: Sequence[GymRun]) -> float:
