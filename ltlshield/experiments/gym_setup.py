@@ -168,27 +168,11 @@ def adapter_mdp(adapter: Adapter, model: Any) -> Any:
 def online_shield(
     adapter: Adapter, prior: Any, weight: float, store: Any, cfg: GymConfig, rule: dict[str, Any]
 ) -> Any:
-    """The OnlineShield a user builds from an adapter (states found online)."""
-    import inspect
-
+    """The OnlineShield a user builds from an adapter: states found online, labels and prior
+    from the adapter, ``store`` (pooled counts) or per-cell counts."""
     from ltlshield.online import OnlineShield
 
-    options: dict[str, Any] = {"prior_weight": weight, "min_new_samples": cfg.min_new_samples}
-    if "labels" in inspect.signature(OnlineShield).parameters:
-        extra = {} if store is None else {"store": store}
-        kwargs = {"actions": adapter.spec_actions, "labels": adapter.labels, "prior": prior}
-        return OnlineShield(spec_of(adapter), **kwargs, **extra, **options, **rule)
-    # an OnlineShield that needs the state list up front: the prior as pseudo-counts over it
-    if adapter.states is None or store is not None:
-        raise UserError("this OnlineShield needs a state list and per-cell counts")
-    from ltlshield.mdp.counts import counts_from_transitions
-
-    states = [str(s) for s in adapter.states]
-    labels = {str(s): sorted(adapter.labels(s)) for s in adapter.states}
-    items = [(str(s), a, str(s2), w) for s in adapter.states for a in adapter.spec_actions
-             for s2, w in prior(s, a).items()]  # fmt: skip
-    used = {k: v for k, v in labels.items() if v}
-    counts = counts_from_transitions(
-        states, adapter.spec_actions, str(adapter.initial), used, (), prior=items
-    )
-    return OnlineShield(spec_of(adapter), counts, initial_states=states, **options, **rule)
+    return OnlineShield(
+        spec_of(adapter), prior, actions=adapter.spec_actions, labels=adapter.labels,
+        prior_weight=weight, min_new_samples=cfg.min_new_samples, store=store, **rule,
+    )  # fmt: skip
