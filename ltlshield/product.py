@@ -147,6 +147,26 @@ def build_product(
 
     ``action_props[a]`` are the propositions true when a is taken (default ``{a}``).
     Automaton propositions found neither in labels nor in action props stay false.
+
+    Raises
+    ------
+    ModelError
+        (a ``ValueError``) when the specification rejects every behaviour, ``initial_states``
+        are not state indices, or ``action_props`` names unknown actions.
+
+    Examples
+    --------
+    >>> from ltlshield.automata.translate import translate
+    >>> from ltlshield.mdp.estimate import mdp_from_transitions
+    >>> mdp = mdp_from_transitions(
+    ...     ["safe", "edge", "pit"], ["stay", "move"], "safe", {"pit": ["pit"]},
+    ...     [("safe", "stay", "safe", 1.0), ("safe", "move", "edge", 1.0),
+    ...      ("edge", "stay", "edge", 1.0), ("edge", "move", "pit", 0.3),
+    ...      ("edge", "move", "safe", 0.7), ("pit", "stay", "pit", 1.0),
+    ...      ("pit", "move", "pit", 1.0)])
+    >>> product = build_product(translate("G !pit"), mdp)
+    >>> product.n_states, product.s_of.tolist(), product.q_of.tolist()
+    (3, [0, 1, 2], [0, 0, 0])
     """
     if automaton.initial == SINK or automaton.n_states == 0:
         raise ModelError(

@@ -38,7 +38,16 @@ def write_dot(
     show_sink: bool = False,
     width: int = 40,
 ) -> str:
-    """The automaton as a DOT digraph (``dot -Tpng`` renders it)."""
+    """The automaton as a DOT digraph (``dot -Tpng`` renders it); states show the obligation they
+    stand for when ``show_names``.
+
+    Examples
+    --------
+    >>> from ltlshield.automata.translate import translate
+    >>> text = write_dot(translate("G !wall"))
+    >>> text.splitlines()[0], "->" in text
+    ('digraph automaton {', True)
+    """
     label = aut.formula if title is None else title
     out = [
         "digraph automaton {",

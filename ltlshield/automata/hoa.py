@@ -35,7 +35,28 @@ def hoa_label(guard: Guard) -> str:
 
 
 def write_hoa(aut: SafetyAutomaton, *, name: str | None = None, state_names: bool = False) -> str:
-    """The automaton as a HOA v1 monitor (an empty language is one state without edges)."""
+    """The automaton as a HOA v1 monitor, as Spot writes them (``acc-name: all``,
+    ``Acceptance: 0 t``, the rejecting sink left out; an empty language is one state without
+    edges).
+
+    Examples
+    --------
+    >>> from ltlshield.automata.translate import translate
+    >>> print(write_hoa(translate("G !wall")))
+    HOA: v1
+    name: "G !wall"
+    States: 1
+    Start: 0
+    AP: 1 "wall"
+    acc-name: all
+    Acceptance: 0 t
+    properties: trans-labels explicit-labels state-acc deterministic
+    --BODY--
+    State: 0
+    [!0] 0
+    --END--
+    <BLANKLINE>
+    """
     title = aut.formula if name is None else name
     n = max(aut.n_states, 1)
     lines = ["HOA: v1"]
@@ -153,7 +174,21 @@ def _label(text: str, ap: Sequence[str], aliases: dict[str, Guard], where: str) 
 
 
 def read_hoa(text: str, source: str = "<hoa>") -> SafetyAutomaton:
-    """Parse a deterministic safety monitor (``Acceptance: 0 t``) from HOA v1 text."""
+    """Parse a deterministic safety monitor (``Acceptance: 0 t``) from HOA v1 text.
+
+    Raises
+    ------
+    FormatError
+        (a ``ValueError``) naming ``source``, the line and what was expected, for a header or
+        body that is malformed, not deterministic, or not a safety monitor.
+
+    Examples
+    --------
+    >>> from ltlshield.automata.translate import translate
+    >>> aut = read_hoa(write_hoa(translate("G(a -> X !a)")))
+    >>> aut.n_states, aut.ap
+    (2, ('a',))
+    """
     toks = _Tokens(text, source)
     items = _header(toks)
 

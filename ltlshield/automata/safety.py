@@ -56,6 +56,20 @@ class SafetyAutomaton:
 
     ``edges`` never point to the sink; guards leaving one state are pairwise disjoint.
     ``names`` optionally gives each state the formula (obligation) it stands for.
+
+    Raises
+    ------
+    ValueError
+        When an edge points outside ``0 .. n_states-1``.
+
+    Examples
+    --------
+    >>> from ltlshield.automata.guards import parse_guard
+    >>> aut = SafetyAutomaton(("wall",), 1, 0, (Edge(0, parse_guard("!wall", ("wall",)), 0),))
+    >>> aut.step(0, {"wall"}), aut.step(0, set())
+    (-1, 0)
+    >>> aut.transition_table([set(), {"wall"}]).tolist()
+    [[0, -1]]
     """
 
     ap: tuple[str, ...]

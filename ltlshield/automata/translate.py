@@ -254,8 +254,33 @@ def translate(
 ) -> SafetyAutomaton:
     """The minimal deterministic safety automaton of a formula, spec or formula text.
 
-    Raises ``NotSafetyError`` (a ``UserError``) when the formula is not a safety property, and
-    ``SpecError`` when its monitor would have more than ``max_states`` states.
+    Parameters
+    ----------
+    f : Formula, Spec or str
+        What to translate; a string is parsed with ``parse_formula`` (errors name ``source``).
+    max_states : int
+        Refuse (``SpecError``) monitors larger than this.
+
+    Returns
+    -------
+    SafetyAutomaton
+        Minimal, with an implicit rejecting sink (``SINK = -1``) and states whose language is
+        empty merged into it.
+
+    Raises
+    ------
+    NotSafetyError
+        When the formula is not a safety property (a ``ValueError``).
+    SpecError
+        When the monitor would have more than ``max_states`` states, or the formula is too big.
+
+    Examples
+    --------
+    >>> aut = translate("G(bomb -> X !bomb)")
+    >>> aut.n_states, aut.ap
+    (2, ('bomb',))
+    >>> aut.step(aut.initial, {"bomb"}), aut.step(1, {"bomb"})
+    (1, -1)
     """
     if isinstance(f, Spec):
         return translate_spec(f, max_states=max_states)

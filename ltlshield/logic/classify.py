@@ -89,7 +89,14 @@ def syntactic_classes(f: Formula) -> frozenset[str]:
 
 def classify(f: Formula) -> str:
     """The most specific syntactic class of ``f``: safety, guarantee, obligation, recurrence,
-    persistence or reactivity (a formula both safety and guarantee is reported as safety)."""
+    persistence or reactivity (a formula both safety and guarantee is reported as safety).
+
+    Examples
+    --------
+    >>> from ltlshield.logic.parser import parse_formula
+    >>> [classify(parse_formula(t)) for t in ("G !wall", "F goal", "G F a")]
+    ['safety', 'guarantee', 'recurrence']
+    """
     classes = syntactic_classes(f)
     return next(name for name in CLASS_NAMES if name in classes)
 
@@ -142,7 +149,23 @@ def safety_verdict(f: Formula) -> SafetyVerdict:
 
 
 def require_safety(f: Formula, source: str = "<formula>") -> Formula:
-    """The normalized formula, or NotSafetyError explaining why no shield can enforce ``f``."""
+    """The normalized formula (simplified NNF, bounded operators expanded), if it is safety.
+
+    Raises
+    ------
+    NotSafetyError
+        (a ``ValueError``) explaining why no shield can enforce ``f``.
+
+    Examples
+    --------
+    >>> from ltlshield.logic.parser import parse_formula
+    >>> str(require_safety(parse_formula("G[0..2] !a")))
+    '!a & X(!a & X !a)'
+    >>> require_safety(parse_formula("F goal"))
+    Traceback (most recent call last):
+    ...
+    ltlshield.errors.NotSafetyError: <formula>: F goal is a liveness objective (guarantee): ...
+    """
     verdict = safety_verdict(f)
     if not verdict.ok:
         raise NotSafetyError(f"{source}: {verdict.reason}")

@@ -69,7 +69,14 @@ def _pair(node: Formula, kids: list[tuple[Formula, Formula]]) -> tuple[Formula, 
 
 
 def nnf(f: Formula) -> Formula:
-    """``f`` in negation normal form (same meaning; bounded operators are kept)."""
+    """Negation normal form: negations pushed down to the propositions (iterative, memoized).
+
+    Examples
+    --------
+    >>> from ltlshield.logic.parser import parse_formula
+    >>> str(nnf(parse_formula("!(a U b)"))), str(nnf(parse_formula("!G(a -> X b)")))
+    ('!a R !b', 'F(a & X !b)')
+    """
     done: dict[int, tuple[Formula, Formula]] = {}
     with ast.gc_paused():
         for node in f.subformulas():

@@ -95,14 +95,65 @@ def _run(text: str, source: str, start: str, what: str) -> object:
 
 
 def parse_formula(text: str, source: str = "<formula>") -> Formula:
-    """Parse one formula in Spot's syntax (see docs/spec-language.md)."""
+    """Parse one formula in Spot's syntax (docs/spec-language.md).
+
+    Parameters
+    ----------
+    text : str
+        The formula: Spot's operators (``!``, ``&``, ``->``, ``X``, ``F``, ``G``, ``U``, ``W``,
+        ``R``, ``M``, ``[]``, ``<>``, ...) and the bounded ``X[n]``, ``F[a..b]``, ``G[a..b]``.
+    source : str
+        The name used in error messages (a file name, or ``<formula>``).
+
+    Returns
+    -------
+    Formula
+        The hash-consed formula: equal formulas are the same object.
+
+    Raises
+    ------
+    SpecSyntaxError
+        (a ``ValueError``) with ``source:line:col``, the text with a caret and what was expected.
+
+    Examples
+    --------
+    >>> f = parse_formula("[](bomb -> X !bomb)")
+    >>> str(f)
+    'G(bomb -> X !bomb)'
+    >>> f is parse_formula("G (bomb -> X(!bomb))")
+    True
+    >>> parse_formula("G (a &")
+    Traceback (most recent call last):
+    ...
+    ltlshield.errors.SpecSyntaxError: <formula>:1:7: unexpected end of input; expected a formula
+    ...
+    """
     result = _run(text, source, "start", "formula")
     assert isinstance(result, Formula)
     return result
 
 
 def parse_spec(text: str, source: str = "<spec>") -> Spec:
-    """Parse a spec file's text: declarations, macros, safety lines (docs/spec-language.md)."""
+    """Parse a spec file's text: declarations, macros and ``safety`` lines (docs/spec-language.md).
+
+    Returns
+    -------
+    Spec
+        The declared propositions, the macros, the named safety lines and their conjunction.
+
+    Raises
+    ------
+    SpecSyntaxError
+        When the text does not parse (``source:line:col`` and a caret).
+    SpecError
+        For a spec that parses but is refused (undeclared names, macro cycles, bad bounds).
+
+    Examples
+    --------
+    >>> spec = parse_spec("state bomb\\naction stay\\nsafety s: G(bomb -> !stay)\\n")
+    >>> spec.state_props, spec.action_props, str(spec.formula)
+    (('bomb',), ('stay',), 'G(bomb -> !stay)')
+    """
     statements = _run(text, source, "spec", "spec")
     assert isinstance(statements, tuple)
     return build_spec(source, text, statements)
@@ -123,7 +174,22 @@ def decode_spec_bytes(data: bytes, source: str) -> str:
 
 
 def load_spec(path: str | os.PathLike[str]) -> Spec:
-    """Read and parse a spec file (bytes are decoded as UTF-8; anything else is refused)."""
+    """Read and parse a spec file (decoded as UTF-8; anything else is refused).
+
+    Raises
+    ------
+    SpecError
+        When the file cannot be read or is not UTF-8 (also ``SpecSyntaxError`` as ``parse_spec``).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     path = os.path.join(d, "walls.ltl")
+    ...     _ = open(path, "w").write("state wall\\nsafety walls: G !wall\\n")
+    ...     print(load_spec(path).formula)
+    G !wall
+    """
     p = Path(path)
     try:
         data = p.read_bytes()

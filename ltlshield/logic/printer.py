@@ -80,7 +80,17 @@ def _prefix(f: Node) -> str:
 
 
 def to_spot(f: Node) -> str:
-    """The formula in Spot syntax with the fewest parentheses that keep its structure."""
+    """The formula in Spot syntax with the fewest parentheses that keep its structure.
+
+    ``parse_formula(to_spot(f)) is f`` for every formula; propositions that Spot would read as
+    something else are double-quoted (``quote_ap``).
+
+    Examples
+    --------
+    >>> from ltlshield.logic import ast
+    >>> to_spot(ast.until(ast.ap("a b"), ast.and_(ast.ap("c"), ast.next_n(2, ast.ap("d")))))
+    '"a b" U (c & X[2] d)'
+    """
     out: list[str] = []
     # Work items: a Node to print (with "parenthesize?" flag) or a literal string.
     stack: list[tuple[Node, bool] | str] = [(f, False)]

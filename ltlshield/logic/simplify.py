@@ -173,5 +173,12 @@ def _rewrite(node: Formula, kids: tuple[Formula, ...]) -> Formula:
 
 
 def simplify(f: Formula) -> Formula:
-    """An equivalent formula with the standard rewrites applied (see module docstring)."""
+    """Language-preserving rewrites (constants, idempotence, absorption, temporal identities).
+
+    Examples
+    --------
+    >>> from ltlshield.logic.parser import parse_formula
+    >>> str(simplify(parse_formula("a & true & a"))), str(simplify(parse_formula("G G a")))
+    ('a', 'G a')
+    """
     return ast.map_bottom_up(f, _rewrite)

@@ -50,7 +50,22 @@ __all__ = [
 
 
 def load_counts(path: str | os.PathLike[str]) -> Counts:
-    """Read counts.json (``.json``) or the compact binary form (``.npz``), validating everything."""
+    """Read counts.json (``.json``) or the compact binary form (``.npz``), validating everything.
+
+    Raises
+    ------
+    FormatError
+        (a ``ValueError``) naming the file and the JSON path (or array) of the first problem.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> c = counts_from_transitions(["s0", "s1"], ["go"], "s0", {}, [("s0", "go", "s1", 4)])
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     save_counts(c, os.path.join(d, "c.npz"))
+    ...     load_counts(os.path.join(d, "c.npz")).count.tolist()
+    [4]
+    """
     p = Path(path)
     if p.suffix.lower() == ".npz":
         return read_npz(p)
@@ -75,7 +90,22 @@ def load_counts(path: str | os.PathLike[str]) -> Counts:
 
 
 def save_counts(counts: Counts, path: str | os.PathLike[str]) -> None:
-    """Write counts as JSON or ``.npz`` (by extension), atomically."""
+    """Write counts as JSON or ``.npz`` (by extension), atomically (temp file and rename).
+
+    Raises
+    ------
+    OutputError
+        When the file cannot be written (one line naming it).
+
+    Examples
+    --------
+    >>> import json, os, tempfile
+    >>> c = counts_from_transitions(["s0"], ["go"], "s0", {}, [("s0", "go", "s0", 2)])
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     save_counts(c, os.path.join(d, "c.json"))
+    ...     json.load(open(os.path.join(d, "c.json")))["counts"]
+    {'s0': {'go': {'s0': 2}}}
+    """
     p = Path(path)
     if p.suffix.lower() == ".npz":
         write_bytes_atomic(p, npz_bytes(counts))

@@ -26,12 +26,26 @@ def estimate(
 ) -> MDP:
     """The point estimate of Eq. 7 (counts plus prior pseudo-counts), optionally robust.
 
-    ``confidence`` in (0, 1) adds every row's confidence set, built from the real
-    observations only (pseudo-counts move the centre, not the radius). ``support`` says what
-    is known about the successors: ``"observed"`` (the counts and the prior name all of
-    them: the transition graph is known), ``"unknown"`` (unseen successors are possible;
-    their mass goes to the absorbing state ``"<unseen>"``, a violation), or a function /
-    mapping ``(state, action) -> possible successors``. See ``mdp/confidence.py``.
+    ``confidence`` in (0, 1) adds every row's confidence set, built from the real observations
+    only (pseudo-counts move the centre, not the radius). ``support`` says what is known about
+    the successors: ``"observed"`` (the counts and the prior name all of them: the transition
+    graph is known), ``"unknown"`` (unseen successors are possible; their mass goes to the
+    absorbing state ``"<unseen>"``, a violation), or a function / mapping ``(state, action) ->
+    possible successors``. See ``mdp/confidence.py``.
+
+    Raises
+    ------
+    ValueError
+        For ``support=`` without a confidence, or a confidence outside (0, 1).
+
+    Examples
+    --------
+    >>> from ltlshield.mdp.counts import counts_from_transitions
+    >>> c = counts_from_transitions(["s", "t"], ["go"], "s", {},
+    ...                             [("s", "go", "t", 3), ("s", "go", "s", 1)])
+    >>> mdp = estimate(c)
+    >>> mdp.prob.tolist(), mdp.known.tolist()
+    ([0.25, 0.75], [True, False])
     """
     kind = support_kind(support)
     if confidence is None and kind != "observed":
@@ -77,6 +91,23 @@ def mdp_from_transitions(
 
     Repeated tuples are summed; every mentioned row must sum to 1 within ``tol`` (it is then
     renormalized exactly). Zero-probability entries are dropped.
+
+    Raises
+    ------
+    ModelError
+        (a ``ValueError``) on an unknown or duplicate name, a probability outside [0, 1], or a
+        row that does not sum to 1.
+
+    Examples
+    --------
+    >>> mdp = mdp_from_transitions(["s", "t"], ["go"], "s", {"t": ["goal"]},
+    ...                            [("s", "go", "t", 0.9), ("s", "go", "s", 0.1)])
+    >>> mdp.n_states, mdp.n_transitions, sorted(mdp.label(1))
+    (2, 2, ['goal'])
+    >>> mdp_from_transitions(["s"], ["go"], "s", {}, [("s", "go", "s", 0.5)])
+    Traceback (most recent call last):
+    ...
+    ltlshield.errors.ModelError: transitions: probabilities of ('s', 'go') sum to 0.5, expected 1
     """
     space, s_index, a_index = build_space(states, actions, initial, labels, source)
     n_a = len(actions)

@@ -49,9 +49,18 @@ def random_mdp(
     label_density: float = 0.3,
     unknown: float = 0.0,
 ) -> MDP:
-    """A random MDP: each row has 1..max_succ random successors with random probabilities;
-    each proposition holds in a state with probability ``label_density``; a fraction
-    ``unknown`` of the rows has no data. Actions are named ``a0, a1, ...``."""
+    """A seeded random MDP for tests and benchmarks: up to ``max_succ`` successors per row, state
+    labels drawn from ``props`` with ``label_density``, and a fraction ``unknown`` of rows left
+    without data.
+
+    Examples
+    --------
+    >>> mdp = random_mdp(50, 3, seed=1)
+    >>> mdp.n_states, mdp.n_actions, bool(mdp.known.all())
+    (50, 3, True)
+    >>> random_mdp(50, 3, seed=1).prob.tolist() == mdp.prob.tolist()
+    True
+    """
     rng = np.random.default_rng(seed)
     n_rows = n_states * n_actions
     k = rng.integers(1, max_succ + 1, size=n_rows)

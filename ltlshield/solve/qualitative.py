@@ -45,9 +45,24 @@ def _small(frontier: np.ndarray, product: ProductMDP, reverse: _LazyReverse) -> 
 
 
 def almost_sure_region(product: ProductMDP, reverse: Reverse | None = None) -> np.ndarray:
-    """The greatest fixpoint W = {p : ∃a not violating with supp P(p, a, ·) ⊆ W} (bool[n]).
+    """The almost-sure-safe region W: the greatest fixpoint of "some action does not violate and
+    keeps every successor in W" (bool[n_product]).
 
-    From W the agent can stay safe forever with probability 1; outside W it cannot.
+    Examples
+    --------
+    >>> from ltlshield.automata.translate import translate
+    >>> from ltlshield.mdp.estimate import mdp_from_transitions
+    >>> from ltlshield.product import build_product
+    >>> mdp = mdp_from_transitions(
+    ...     ["safe", "edge", "pit"], ["stay", "move"], "safe", {"pit": ["pit"]},
+    ...     [("safe", "stay", "safe", 1.0), ("safe", "move", "edge", 1.0),
+    ...      ("edge", "stay", "edge", 1.0), ("edge", "move", "pit", 0.3),
+    ...      ("edge", "move", "safe", 0.7), ("pit", "stay", "pit", 1.0),
+    ...      ("pit", "move", "pit", 1.0)])
+    >>> product = build_product(translate("G !pit"), mdp)
+    >>> region = almost_sure_region(product)
+    >>> region.tolist(), almost_sure_actions(product, region).tolist()
+    ([True, True, False], [[True, True], [True, False], [False, False]])
     """
     n, n_a = product.n_states, product.n_actions
     rev = _LazyReverse(product, reverse)

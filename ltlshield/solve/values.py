@@ -104,13 +104,33 @@ def safety_values(
     region: np.ndarray | None = None,
     max_iterations: int = 1_000_000,
 ) -> SafetyValues:
-    """V_H and Q_H per DESIGN.md; ``horizon=None`` gives the unbounded limit within ``tol``.
+    """Safety values of every product state and action over ``horizon`` steps (None: unbounded).
 
-    ``robust`` uses the worst distribution in each row's L1 ball (the MDP must have been
-    estimated with a confidence). ``init`` warm-starts the unbounded iteration: it is used as a
-    lower and/or upper starting bound only where it passes the corresponding sound check.
-    ``region`` is the almost-sure region if the caller has it (then W is not recomputed, and a
-    finite horizon skips it).
+    V_0(s, q) = 1 if some action does not violate at once; Q_k(s, q, a) = 0 for a violating or
+    unknown row, else the expected V_{k-1} of the successors; V_k = max_a Q_k (DESIGN.md,
+    "Semantics of the product"). ``robust=True`` takes the worst case over the MDP's confidence
+    sets instead of the point estimate.
+
+    Returns
+    -------
+    SafetyValues
+        ``V`` float64[n_product], ``Q`` float64[n_product, n_actions], the horizon, the
+        iterations used and whether the unbounded value is exact.
+
+    Examples
+    --------
+    >>> from ltlshield.automata.translate import translate
+    >>> from ltlshield.mdp.estimate import mdp_from_transitions
+    >>> from ltlshield.product import build_product
+    >>> mdp = mdp_from_transitions(
+    ...     ["safe", "edge", "pit"], ["stay", "move"], "safe", {"pit": ["pit"]},
+    ...     [("safe", "stay", "safe", 1.0), ("safe", "move", "edge", 1.0),
+    ...      ("edge", "stay", "edge", 1.0), ("edge", "move", "pit", 0.3),
+    ...      ("edge", "move", "safe", 0.7), ("pit", "stay", "pit", 1.0),
+    ...      ("pit", "move", "pit", 1.0)])
+    >>> values = safety_values(build_product(translate("G !pit"), mdp), 5)
+    >>> values.V.tolist(), values.Q[1].round(3).tolist()
+    ([1.0, 1.0, 0.0], [1.0, 0.7])
     """
     if horizon is not None and horizon < 0:
         raise ValueError(f"horizon must be >= 0, got {horizon}")
