@@ -37,10 +37,10 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from bench_solver import monitor
 
-from ltlshield.mdp.drn import product_to_drn
 from ltlshield.mdp.generate import pit_grid_mdp
 from ltlshield.product import ProductMDP, build_product
 from ltlshield.solve import almost_sure_region, safety_values
+from ltlshield.solve.storm import product_to_drn
 
 GOAL = 0.5
 TASKS = ("almost-sure", "H=10", "H=100", "unbounded", "unbounded 1e-6")
