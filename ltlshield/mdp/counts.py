@@ -24,7 +24,7 @@ from pathlib import Path
 
 from ltlshield.atomic import write_bytes_atomic, write_text_atomic
 from ltlshield.errors import FormatError
-from ltlshield.mdp.counts_json import counts_from_dict, counts_to_dict, parse_json_text
+from ltlshield.mdp.counts_json import counts_from_dict, counts_to_dict, fast_counts, parse_json_text
 from ltlshield.mdp.counts_npz import npz_bytes, read_npz
 from ltlshield.mdp.counts_value import (
     FORMAT,
@@ -86,7 +86,8 @@ def load_counts(path: str | os.PathLike[str]) -> Counts:
             f"{p}:{line}:{col}: not UTF-8 text (byte 0x{data[err.start]:02x} at offset "
             f"{err.start}); save the counts file as UTF-8"
         ) from None
-    return counts_from_dict(parse_json_text(text, str(p)), str(p))
+    fast = fast_counts(text)  # valid files: vectorized; any problem: the exact path explains
+    return fast if fast is not None else counts_from_dict(parse_json_text(text, str(p)), str(p))
 
 
 def save_counts(counts: Counts, path: str | os.PathLike[str]) -> None:

@@ -3,19 +3,28 @@
 Every problem is reported as ``FILE: $.path: what was expected``, naming the first bad value,
 so a user can fix the file without reading code. Duplicate object keys and NaN/Infinity
 literals (which Python's json module would silently accept) are refused too.
+
+Reading has two paths giving the same ``Counts``. The *fast* one (``fast_counts``) parses
+with orjson when installed (else ``json.loads`` without hooks), flattens the nested tables
+with one Python step per (state, action) and validates names and numbers with numpy; it
+proves "no duplicate key" by counting object members against the ``:`` characters of the
+text (a colon inside a name makes the counts differ, and then the slow path runs). Anything
+it does not accept -- any problem at all -- sends the file to the *exact* path, the
+per-value walk below, which finds and reports the first problem.
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Iterator
+from itertools import chain, repeat
 from typing import Any
 
 import numpy as np
 
 from ltlshield.errors import FormatError
 from ltlshield.jsoncheck import SURROGATE_MESSAGE, describe_value_error, lone_surrogate
-from ltlshield.mdp.counts_value import FORMAT, Counts, number_problem
+from ltlshield.mdp.counts_value import FORMAT, MAX_COUNT, Counts, number_problem
 from ltlshield.mdp.csr import canonical_coo
 from ltlshield.mdp.space import index_transitions
 
@@ -61,6 +70,109 @@ def parse_json_text(text: str, source: str) -> Any:
     if bad is not None:
         raise FormatError(f"{source}: {bad}: {SURROGATE_MESSAGE}")
     return doc
+
+
+def _loads_fast(text: str) -> Any:
+    """The parsed document, or None if the fast parser refused it (then the exact path runs)."""
+    try:
+        import orjson  # optional: ~2-4x json.loads on large files
+
+        return orjson.loads(text)
+    except ImportError:
+        pass
+    except Exception:  # orjson.JSONDecodeError and anything else: let the exact path explain
+        return None
+    try:
+        return json.loads(text, parse_constant=_no_constant)
+    except (ValueError, RecursionError):
+        return None
+
+
+def _names_fast(value: Any) -> dict[str, int] | None:
+    """{name: index} for a non-empty list of distinct non-empty strings, else None."""
+    if type(value) is not list or not value or set(map(type, value)) != {str} or "" in value:
+        return None
+    index = dict(zip(value, range(len(value)), strict=False))
+    return index if len(index) == len(value) else None
+
+
+def _indices(names: list[Any], index: dict[str, int]) -> np.ndarray:
+    """index[name] per name (-1 for unknown names), in one C-level pass."""
+    return np.fromiter(map(index.get, names, repeat(-1)), dtype=np.int64, count=len(names))
+
+
+def _table_fast(
+    table: Any, s_index: dict[str, int], a_index: dict[str, int], integral: bool
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], int] | None:
+    """The nested table as canonical COO arrays and its number of object members, or None.
+
+    Every level is flattened by C-level iteration (``map``, ``chain``): no Python statement
+    runs per state, action or entry."""
+    if type(table) is not dict:
+        return None
+    per_state = list(table.values())
+    if per_state and set(map(type, per_state)) != {dict}:
+        return None
+    per_action = list(chain.from_iterable(map(dict.values, per_state)))
+    if per_action and set(map(type, per_action)) != {dict}:
+        return None
+    state = _indices(list(table), s_index)
+    action = _indices(list(chain.from_iterable(per_state)), a_index)
+    names = list(chain.from_iterable(per_action))
+    vals = list(chain.from_iterable(map(dict.values, per_action)))
+    succ = _indices(names, s_index)
+    if (state < 0).any() or (action < 0).any() or (succ < 0).any():
+        return None
+    if not set(map(type, vals)) <= ({int} if integral else {int, float}):
+        return None  # bools, strings, floats among counts, ...: the exact path explains
+    try:
+        arr = np.array(vals, dtype=np.int64 if integral else np.float64)
+    except OverflowError:
+        return None
+    if not (arr >= 0).all() or (arr > MAX_COUNT).any():
+        return None  # (NaN fails ``arr >= 0``)
+    n_a = len(a_index)
+    per_state_len = np.fromiter(map(len, per_state), dtype=np.int64, count=len(per_state))
+    rows = np.repeat(state * n_a, per_state_len) + action
+    lengths = np.fromiter(map(len, per_action), dtype=np.int64, count=len(per_action))
+    members = len(per_state) + len(per_action) + len(names)
+    dtype = np.int64 if integral else np.float64
+    return canonical_coo(np.repeat(rows, lengths), succ, arr, len(s_index), dtype), members
+
+
+def fast_counts(text: str) -> Counts | None:
+    """counts.json text as ``Counts`` when it is valid and the fast path can prove it; None
+    sends the caller to ``counts_from_dict(parse_json_text(...))``, which explains any problem.
+    """
+    obj = _loads_fast(text)
+    if type(obj) is not dict or obj.get("format") != FORMAT:
+        return None
+    if any(k not in TOP_KEYS and k not in FREE_KEYS for k in obj):
+        return None
+    if "\\u" in text and lone_surrogate(text, obj) is not None:
+        return None
+    a_index, s_index = _names_fast(obj.get("actions")), _names_fast(obj.get("states"))
+    initial, labels = obj.get("initial"), obj.get("labels", {})
+    if a_index is None or s_index is None or type(initial) is not str or initial not in s_index:
+        return None
+    if type(labels) is not dict or any(type(v) is not list for v in labels.values()):
+        return None
+    members = len(obj) + len(labels)
+    counts = _table_fast(obj.get("counts", {}), s_index, a_index, True)
+    prior = _table_fast(obj.get("prior", {}), s_index, a_index, False)
+    if counts is None or prior is None:
+        return None
+    if members + counts[1] + prior[1] != text.count(":"):
+        return None  # duplicate keys (or a colon inside a name, or objects under meta/comment)
+    try:  # names, initial and labels by the exact path (no tables: cheap)
+        base = counts_from_dict({k: v for k, v in obj.items() if k not in ("counts", "prior")})
+    except FormatError:
+        return None
+    (row, succ, count), (prow, psucc, pval) = counts[0], prior[0]
+    return Counts(
+        base.states, base.actions, base.initial, base.label_sets, base.label_of,
+        row, succ, count, prow, psucc, pval,
+    )  # fmt: skip
 
 
 def _fail(source: str, path: str, msg: str) -> FormatError:
