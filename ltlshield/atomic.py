@@ -1,10 +1,11 @@
 """Atomic file output: write to a temporary file in the target folder, then rename over it.
 
 Readers never see a half-written file, and a failure leaves the old file (or none) in place.
-The temporary file is removed on any exception, and on SIGTERM/SIGHUP too once
-``cleanup_on_signals`` is installed (the CLI does). ``check_outputs`` refuses, before any work,
-output names that cannot be written (empty, too long, a folder, missing folder) and outputs
-that are one of the inputs (same file by inode), so no command destroys what it reads.
+The temporary file is removed on any exception, and on SIGTERM/SIGHUP during the write too
+(their default action is turned into ``SystemExit`` for that moment only).
+``check_outputs`` refuses, before any work, output names that cannot be written (empty, too
+long, a folder, missing folder) and outputs that are one of the inputs (same file by inode),
+so no command destroys what it reads.
 ``path_component`` checks a name from user data (a map's ``name:``) before it becomes part of
 a path.
 """
@@ -16,9 +17,11 @@ import errno
 import os
 import re
 import signal
-from collections.abc import Iterable, Mapping
+import threading
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from types import FrameType
+from typing import Any
 
 from ltlshield.errors import UserError
 
@@ -138,26 +141,30 @@ def path_component(name: str, what: str) -> str:
     return name
 
 
-# Temporary files being written: removed by the signal handler before the process exits.
-_PENDING: set[str] = set()
+def _raise_exit(signum: int, frame: FrameType | None) -> None:
+    raise SystemExit(128 + signum)
 
 
-def cleanup_on_signals(signals: Iterable[int] = (signal.SIGTERM, signal.SIGHUP)) -> None:
-    """Make SIGTERM and SIGHUP exit through Python (status 128 + signal number).
+@contextlib.contextmanager
+def _exit_on_signals() -> Iterator[None]:
+    """While a temp file exists, SIGTERM/SIGHUP exit through Python so ``except`` removes it.
 
-    The handler raises ``SystemExit``, so the ``finally`` blocks of a write in progress remove
-    its temporary file, exactly as for Ctrl-C; temp files created but not yet inside that
-    block are removed by the handler itself. Call from the main thread (the CLI does).
+    Installed only around the write (a computation stays killable at once, even inside C
+    code), only in the main thread and only where the default action would kill the process
+    (an application's own handlers are left alone).
     """
-
-    def handler(signum: int, frame: FrameType | None) -> None:
-        for tmp in list(_PENDING):
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-        raise SystemExit(128 + signum)
-
-    for sig in signals:
-        with contextlib.suppress(ValueError, OSError):  # not the main thread, or unsupported
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old: dict[signal.Signals, Any] = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        with contextlib.suppress(ValueError, OSError):
+            if signal.getsignal(sig) is signal.SIG_DFL:
+                old[sig] = signal.signal(sig, _raise_exit)
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
             signal.signal(sig, handler)
 
 
@@ -179,25 +186,23 @@ def _temp_prefix(name: str) -> str:
 
 
 def _write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> None:
-    import tempfile  # here: the CLI imports this module at start (cleanup_on_signals)
+    import tempfile  # here: commands import this module before their work (check_outputs)
 
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(target.name), suffix=".tmp", dir=folder)
-    _PENDING.add(tmp)
-    try:
-        os.chmod(tmp, _default_mode())
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-    finally:
-        _PENDING.discard(tmp)
+    with _exit_on_signals():
+        fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(target.name), suffix=".tmp", dir=folder)
+        try:
+            os.chmod(tmp, _default_mode())
+            with os.fdopen(fd, "wb") as handle:
+                handle.write(data)
+                handle.flush()
+                os.fsync(handle.fileno())
+            os.replace(tmp, target)
+        except BaseException:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            raise
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:

@@ -85,9 +85,6 @@ def _stdout_failed(err: OSError) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
-    from ltlshield.atomic import cleanup_on_signals
-
-    cleanup_on_signals()  # SIGTERM/SIGHUP remove temp files like Ctrl-C does
     try:
         app.main(args=argv, prog_name="ltlshield", standalone_mode=False)
     except UserError as err:

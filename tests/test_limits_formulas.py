@@ -84,3 +84,39 @@ def test_hopcroft_matches_moore_on_redundant_automata() -> None:
     out = minimize(aut)
     assert out.n_states == 2
     assert sorted(len(e) for e in out.edges) == [1, 2]
+
+
+def test_a_thousand_propositions_translate_without_recursion() -> None:
+    """``G(p0 | ... | p999)`` was ``internal error: RecursionError`` (ISOP recursed per level)."""
+    from ltlshield.logic import ast
+
+    f = ast.always(ast.or_(*[ast.ap(f"p{i}") for i in range(1000)]))
+    start = time.perf_counter()
+    aut = translate(f)
+    assert aut.n_states == 1 and len(aut.edges[0].guard) == 1000
+    assert time.perf_counter() - start < 10.0
+
+
+def test_too_many_propositions_are_refused_at_once() -> None:
+    """10^5 propositions hung (and crashed inside CUDD): refused before any BDD is built."""
+    from ltlshield.automata.limits import MAX_PROPOSITIONS
+    from ltlshield.logic import ast
+
+    f = ast.always(ast.or_(*[ast.ap(f"p{i}") for i in range(MAX_PROPOSITIONS + 1)]))
+    start = time.perf_counter()
+    with pytest.raises(SpecError, match=f"more than the limit {MAX_PROPOSITIONS}"):
+        translate(f)
+    assert time.perf_counter() - start < 3.0
+
+
+@pytest.mark.slow
+def test_bdd_blowup_is_refused_by_the_memory_limit() -> None:
+    """``G(p0 & X p1 | p1 & X p2 | ...)`` needs 2^n BDD nodes with propositions on top: it took
+    6 GB before; now CUDD stops at MAX_BDD_BYTES and the formula is refused."""
+    from ltlshield.logic import ast
+
+    n = 4096
+    p = [ast.ap(f"p{i}") for i in range(n)]
+    f = ast.always(ast.or_(*[ast.and_(p[i], ast.next_(p[(i + 1) % n])) for i in range(n)]))
+    with pytest.raises(SpecError, match="BDDs need more than"):
+        translate(f)

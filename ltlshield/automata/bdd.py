@@ -36,8 +36,12 @@ LevelCube = tuple[tuple[int, bool], ...]  # literals (variable level, polarity),
 
 def new_manager(variables: Sequence[str]) -> Any:
     """A BDD manager with ``variables`` declared in this order (level i = variables[i])."""
+    from ltlshield.automata.limits import MAX_BDD_BYTES
+
     bdd = _backend.BDD(memory_estimate=1 << 27) if BACKEND == "cudd" else _backend.BDD()
     bdd.configure(reordering=False)
+    if BACKEND == "cudd":  # past this an operation fails (ValueError) instead of swapping
+        bdd.configure(max_memory=MAX_BDD_BYTES)
     if variables:
         bdd.declare(*variables)
     return bdd
@@ -103,32 +107,64 @@ class Isop:
             return u, u
         return cofactors(u)
 
-    def cover(self, lower: Function, upper: Function) -> tuple[Function, list[LevelCube]]:
-        """A cover f with lower <= f <= upper, as its BDD and its irredundant cube list."""
-        bdd = self.bdd
+    def _known(self, lower: Function, upper: Function) -> tuple[Function, list[LevelCube]] | None:
+        """The cover when it needs no recursion (a constant, or memoized), else None."""
         if lower == self.false:
             return self.false, []
         if upper == self.true:
             return self.true, [()]
-        key = (lower, upper)
-        hit = self.memo.get(key)
-        if hit is not None:
-            return hit
-        level = min(lower.level, upper.level)
-        l0, l1 = self._cof(lower, level)
-        u0, u1 = self._cof(upper, level)
-        c0, cubes0 = self.cover(l0 & ~u1, u0)
-        c1, cubes1 = self.cover(l1 & ~u0, u1)
-        rest = (l0 & ~c0) | (l1 & ~c1)
-        cd, cubes_d = self.cover(rest, u0 & u1)
-        var = bdd.var(bdd.var_at_level(level))
-        cover = (~var & c0) | (var & c1) | cd
-        cubes = [((level, True), *c) for c in cubes1]
-        cubes += [((level, False), *c) for c in cubes0]
-        cubes += cubes_d
-        result = (cover, cubes)
-        self.memo[key] = result
-        return result
+        return self.memo.get((lower, upper))
+
+    def cover(self, lower: Function, upper: Function) -> tuple[Function, list[LevelCube]]:
+        """A cover f with lower <= f <= upper, as its BDD and its irredundant cube list.
+
+        Minato-Morreale's recursion, run on an explicit stack: its depth is the number of BDD
+        levels (propositions), which may be far beyond Python's recursion limit.
+        """
+        known = self._known(lower, upper)
+        if known is not None:
+            return known
+        bdd = self.bdd
+        results: list[tuple[Function, list[LevelCube]]] = []
+        frames: list[list[Any]] = [[lower, upper, 0]]  # [lower, upper, stage, locals...]
+        while frames:
+            fr = frames[-1]
+            stage = fr[2]
+            if stage == 0:
+                lo_f, up_f = fr[0], fr[1]
+                level = min(lo_f.level, up_f.level)
+                l0, l1 = self._cof(lo_f, level)
+                u0, u1 = self._cof(up_f, level)
+                fr[2:] = [1, level, l0, l1, u0, u1]
+                child = (l0 & ~u1, u0)
+            elif stage == 1:
+                _, _, _, level, l0, l1, u0, u1 = fr
+                fr.append(results.pop())  # (c0, cubes0)
+                fr[2] = 2
+                child = (l1 & ~u0, u1)
+            elif stage == 2:
+                _, _, _, level, l0, l1, u0, u1, r0 = fr
+                fr.append(results.pop())  # (c1, cubes1)
+                fr[2] = 3
+                child = ((l0 & ~r0[0]) | (l1 & ~fr[-1][0]), u0 & u1)
+            else:
+                _, _, _, level, l0, l1, u0, u1, (c0, cubes0), (c1, cubes1) = fr
+                cd, cubes_d = results.pop()
+                var = bdd.var(bdd.var_at_level(level))
+                cover = (~var & c0) | (var & c1) | cd
+                cubes = [((level, True), *c) for c in cubes1]
+                cubes += [((level, False), *c) for c in cubes0]
+                cubes += cubes_d
+                self.memo[(fr[0], fr[1])] = result = (cover, cubes)
+                frames.pop()
+                results.append(result)
+                continue
+            known = self._known(*child)
+            if known is not None:
+                results.append(known)
+            else:
+                frames.append([child[0], child[1], 0])
+        return results.pop()
 
     def cube(self, u: Function) -> LevelCube | None:
         """The literals of ``u`` if it is a single cube (one path to ``true``), else None."""

@@ -74,6 +74,11 @@ def _fold(node: Formula, kids: tuple[Formula, ...]) -> Formula:
         if node.op == ast.AND:
             bounded, make = (ast.GB, ast.always_bounded)
         for k, kid in enumerate(kids):
+            is_bounded = kid.op == bounded and kid.lo == 1 and kid.hi is not None
+            if not (is_bounded or kid.op == ast.X):
+                continue  # only X body / F[1..h] body can fold with the rest: O(n), not O(n^2)
+            if len(kids) > 2 and kid.children[0].op != node.op:
+                continue
             rest = kids[:k] + kids[k + 1 :]
             body = ast.or_(*rest) if node.op == ast.OR else ast.and_(*rest)
             if kid.op == bounded and kid.lo == 1 and kid.hi is not None and kid.children[0] is body:

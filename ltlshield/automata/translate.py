@@ -15,7 +15,13 @@ from typing import Any
 
 from ltlshield.automata.bdd import Function, Isop, cofactors, new_manager, quantify, support
 from ltlshield.automata.canonical import Canonicalizer
-from ltlshield.automata.limits import DEFAULT_MAX_STATES, too_many_states
+from ltlshield.automata.limits import (
+    DEFAULT_MAX_STATES,
+    MAX_PROPOSITIONS,
+    bdd_out_of_memory,
+    too_many_propositions,
+    too_many_states,
+)
 from ltlshield.automata.minimize import SymbolicAutomaton, minimize, prune_doomed
 from ltlshield.automata.names import Folder, abbreviate
 from ltlshield.automata.obligations import closure, step_nodes
@@ -25,6 +31,18 @@ from ltlshield.logic.ast import Formula
 from ltlshield.logic.spec import Spec
 
 _FEW_SUCCESSORS = 48  # below this many successors of a state, guards come from ∀o. (u ⇔ f)
+
+
+def _balanced(parts: list[Function], conj: bool) -> Function:
+    """The conjunction (or disjunction) of ``parts`` as a balanced tree of BDD operations.
+
+    A left fold of 10^4 propositions costs O(n^2) (each step copies the growing BDD)."""
+    while len(parts) > 1:
+        pairs = [
+            (a & b) if conj else (a | b) for a, b in zip(parts[::2], parts[1::2], strict=False)
+        ]
+        parts = pairs + ([parts[-1]] if len(parts) % 2 else [])
+    return parts[0]
 
 
 def _level(item: tuple[int, Function, Function, Function]) -> int:
@@ -76,10 +94,7 @@ class _Progression:
             elif op == ast.X:
                 u = self.obligation_var(node.children[0])
             elif op in (ast.AND, ast.OR):
-                parts = [memo[c.id] for c in node.children]
-                u = parts[0]
-                for p in parts[1:]:
-                    u = (u & p) if op == ast.AND else (u | p)
+                u = _balanced([memo[c.id] for c in node.children], op == ast.AND)
             elif op == ast.G:
                 u = memo[node.children[0].id] & self.obligation_var(node)
             elif op == ast.R:
@@ -224,7 +239,18 @@ def translate_nnf(
     ``max_states`` bounds the exploration before minimization (see ``automata/limits.py``).
     """
     ap = tuple(sorted(f.atomic_propositions()))
-    text = str(f) if formula_text is None else formula_text
+    if len(ap) > MAX_PROPOSITIONS:
+        raise too_many_propositions(len(ap))
+    try:
+        return _translate(f, ap, str(f) if formula_text is None else formula_text, max_states)
+    except ValueError as err:
+        if "NULL" in str(err):  # CUDD refused to grow past MAX_BDD_BYTES (new_manager)
+            raise bdd_out_of_memory() from None
+        raise
+
+
+def _translate(f: Formula, ap: tuple[str, ...], text: str, max_states: int) -> SafetyAutomaton:
+    """Explore, prune, minimize and name (``translate_nnf`` without its limit checks)."""
     prog = _Progression(f, ap)
     aut = minimize(prune_doomed(prog.explore(max_states)))
     if aut.initial < 0:
