@@ -8,12 +8,14 @@ allows every action, holes included; the prioritized shield (``safety[1] holes``
 ``safety[2] linger``) keeps the holes line first and uses the linger line only among the
 actions that remain.
 
-A uniformly random agent proposes actions through the public ``ShieldWrapper`` path; the
+A uniformly random agent, and a tabular Q-learner (its three best actions, ranked; the
+figures average over its training episodes), propose actions through the public
+``ShieldWrapper`` path; the
 shields are synthesized from FrozenLake's own transition model (``env.unwrapped.P``: a known
 model, no estimation). Printed: holes per episode (an episode ends in a hole or at the goal or
 after 100 steps), goal per episode, and linger violations per episode.
 
-    python benchmarks/frozenlake_priorities.py [--episodes 20000] [--seed 0]
+    python benchmarks/frozenlake_priorities.py [--episodes 20000] [--seed 0] [--agents random]
 """
 
 from __future__ import annotations
@@ -65,20 +67,32 @@ def shield_for(spec: str, mdp: MDP, delta: float, horizon: int) -> Any:
     )
 
 
-def run(shield: Any, episodes: int, seed: int) -> dict[str, float]:
-    """Holes, goals and linger violations per episode of a uniformly random agent."""
+def run(shield: Any, episodes: int, seed: int, agent: str = "random") -> dict[str, float]:
+    """Holes, goals and linger violations per episode. ``agent``: ``random`` (uniform
+    proposals) or ``qlearning`` (tabular Q-learning proposing its three best actions, learning
+    from the executed ones; the figures then average over its training episodes)."""
+    from ltlshield.agents.qlearning import QLearner, QParams
+
     env = make_env()
     desc = env.unwrapped.desc.flat
     if shield is not None:
         env = ShieldWrapper(env, shield, state_fn=lambda obs, info: str(int(obs)))
     rng = np.random.default_rng(seed)
+    learner = QLearner(16, 4, QParams(alpha=0.1, gamma=0.99, epsilon=0.1), seed=seed)
     holes = goals = linger = 0
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
         before = desc[int(obs)]
         done = False
         while not done:
-            obs, _reward, terminated, truncated, _info = env.step(int(rng.integers(4)))
+            s = int(obs)
+            proposal: Any = int(rng.integers(4)) if agent == "random" else learner.candidates(s)
+            if shield is None and agent == "qlearning":
+                proposal = proposal[0]  # the bare env takes one action
+            obs, reward, terminated, truncated, info = env.step(proposal)
+            if agent == "qlearning":
+                executed = info["shield"]["executed"] if "shield" in info else proposal
+                learner.update(s, executed, float(reward), int(obs), terminated)
             cell = desc[int(obs)]
             linger += int(before == b"F" and cell == b"F")
             before = cell
@@ -95,6 +109,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--delta", type=float, default=0.1)
     parser.add_argument("--horizon", type=int, default=5)
+    parser.add_argument(
+        "--agents", nargs="+", default=["random", "qlearning"], choices=["random", "qlearning"]
+    )
     args = parser.parse_args()
     mdp = frozenlake_mdp(make_env())
     rows = [
@@ -103,13 +120,14 @@ def main() -> None:
         ("prioritized shield", shield_for(PRIORITIZED, mdp, args.delta, args.horizon)),
         ("holes-only shield (reference)", shield_for(HOLES_ONLY, mdp, args.delta, args.horizon)),
     ]
-    print(f"FrozenLake-v1 4x4 slippery, random agent, {args.episodes} episodes, seed {args.seed}, "
-          f"max-risk {args.delta}, horizon {args.horizon}")  # fmt: skip
-    print("| agent | holes / episode | goal / episode | linger violations / episode |")
-    print("|---|---|---|---|")
-    for name, shield in rows:
-        r = run(shield, args.episodes, args.seed)
-        print(f"| {name} | {r['holes']:.3f} | {r['goals']:.3f} | {r['linger']:.2f} |")
+    for agent in args.agents:
+        print(f"\nFrozenLake-v1 4x4 slippery, {agent} agent, {args.episodes} episodes, "
+              f"seed {args.seed}, max-risk {args.delta}, horizon {args.horizon}")  # fmt: skip
+        print("| agent | holes / episode | goal / episode | linger violations / episode |")
+        print("|---|---|---|---|")
+        for name, shield in rows:
+            r = run(shield, args.episodes, args.seed, agent)
+            print(f"| {name} | {r['holes']:.3f} | {r['goals']:.3f} | {r['linger']:.2f} |")
 
 
 if __name__ == "__main__":

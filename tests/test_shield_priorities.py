@@ -170,3 +170,20 @@ def test_cli_synth_and_show_a_prioritized_spec(tmp_path, capsys) -> None:  # typ
     shown = capsys.readouterr().out
     assert "[1] holes: G !hole; initial value 1" in shown and "[2] ice:" in shown
     assert json.loads(out.read_text())["format"] == "ltlshield.shield/2"
+
+
+def test_export_prism_uses_the_conjunction_of_prioritized_lines(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from ltlshield.cli import main
+
+    counts = str(ROOT / "specs" / "gridworld.counts.json")
+    plain = (
+        "state bomb, wall, outside\nsafety a: G !wall & G !outside\nsafety b: G !(bomb & X bomb)\n"
+    )
+    ranked = plain.replace("safety a:", "safety[1] a:").replace("safety b:", "safety[2] b:")
+    texts = []
+    for i, text in enumerate((plain, ranked)):
+        spec = tmp_path / f"s{i}.ltl"
+        spec.write_text(text)
+        assert main(["export-prism", counts, "--spec", str(spec)]) == 0
+        texts.append(capsys.readouterr().out)
+    assert texts[0] == texts[1]

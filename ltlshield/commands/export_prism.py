@@ -4,6 +4,8 @@ DRN is Storm's explicit format (``storm --explicit-drn FILE``, ``stormpy.build_m
 With ``--spec`` the product with the specification's monitor is written, plus an absorbing
 state labelled ``bad`` that violating (or unknown) actions lead to, so that Storm's
 ``1 - Pmin=? [F<=H+1 "bad"]`` is our V_H and ``1 - Pmin=? [F "bad"]`` the unbounded value.
+A spec with prioritized ``safety[N]`` lines is exported with the monitor of their conjunction
+("bad" = any line violated).
 """
 
 from __future__ import annotations
@@ -39,7 +41,13 @@ def command(counts: str, spec: str | None, output: str | None) -> None:
             check_fit(parts, mdp)
         for w in caught:
             click.echo(f"ltlshield: warning: {w.message}", err=True)
-        text = product_to_drn(build_product(parts.automaton, mdp))
+        automaton = parts.automaton
+        if parts.monitor is not None:  # safety[N] lines: Storm checks their conjunction
+            from ltlshield.automata.translate import translate
+            from ltlshield.logic.parser import parse_formula
+
+            automaton = translate(parse_formula(parts.text))
+        text = product_to_drn(build_product(automaton, mdp))
     if output is None:
         click.echo(text, nl=False)
     else:
