@@ -496,3 +496,59 @@ def test_online_shield_defaults_to_unknown_support() -> None:
     observed = OnlineShield(SPEC, prior, confidence=0.95, support="observed", **opts)  # type: ignore[arg-type]
     assert observed.shield.mode.support == "observed"
     assert OnlineShield(SPEC, prior, **opts).shield.mode.confidence is None  # type: ignore[arg-type]
+
+
+# ------------------------------------------------------------------ the robust shield's decision
+
+
+def _two_action_counts(safe_obs: int, risky_obs: int) -> Counts:
+    """s0: 'risky' reaches the bad s2 in 5 % of the truth; 'safe' stays in s0 (never bad)."""
+    items = [("s0", "safe", "s0", safe_obs), ("s0", "risky", "s1", risky_obs),
+             ("s1", "safe", "s1", 30), ("s1", "risky", "s1", 30), ("s2", "safe", "s2", 30),
+             ("s2", "risky", "s2", 30)]  # fmt: skip
+    prior = [("s0", "risky", "s1", 10.0), ("s0", "safe", "s0", 10.0)]
+    return counts_from_transitions(STATES, ["safe", "risky"], "s0", {"s2": ["bad"]},
+                                   [x for x in items if x[3]], prior=prior)  # fmt: skip
+
+
+def test_robust_shield_allows_only_certified_actions_where_there_are_any() -> None:
+    from ltlshield.shield.synthesis import synthesize
+
+    spec = "G !bad"
+    opts = {"mode": "max-risk", "delta": 0.1, "horizon": 1}
+    # 'safe' seen 400 times (certified), 'risky' 20 times: only 'safe' is allowed
+    robust = synthesize(
+        spec, _two_action_counts(400, 20), confidence=0.9, support="unknown", **opts
+    )  # type: ignore[arg-type]
+    plain = synthesize(spec, _two_action_counts(400, 20), **opts)  # type: ignore[arg-type]
+    assert set(plain.allowed_in("s0", 0)) == {"safe", "risky"}
+    # the bounds: 400 of 400 gives 0.99, 20 of 20 gives 0.81 < 0.9 (delta = 0.1 / 6 rows)
+    assert robust.values_in("s0", 0)["risky"] == pytest.approx((0.1 / 6) ** (1 / 19), rel=1e-9)
+    assert robust.allowed_in("s0", 0) == ["safe"] and not robust.fallback_in("s0", 0)
+    # no observations of s0 at all: nothing certified, the plain rule decides (both allowed)
+    none = synthesize(spec, _two_action_counts(0, 0), confidence=0.9, support="unknown", **opts)  # type: ignore[arg-type]
+    assert none.fallback_in("s0", 0)
+    assert set(none.allowed_in("s0", 0)) == set(plain.allowed_in("s0", 0))
+    assert none.values_in("s0", 0) == {"safe": 0.0, "risky": 0.0}
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_robust_shield_never_allows_what_the_plain_one_blocks(seed: int) -> None:
+    from ltlshield.shield.synthesis import synthesize
+
+    rng = np.random.default_rng(seed)
+    truth = _random_truth(seed)
+    obs = _sample(truth, int(rng.integers(5, 300)), rng)
+    c = _counts(RANDOM_STATES, RANDOM_BAD, obs)
+    for mode in ({"mode": "max-risk", "delta": 0.3}, {"mode": "threshold", "lam": 0.9}):
+        plain = synthesize(SPEC, c, horizon=2, **mode)  # type: ignore[arg-type]
+        for support in ("observed", "unknown"):
+            robust = synthesize(SPEC, c, horizon=2, confidence=0.9, support=support, **mode)  # type: ignore[arg-type]
+            covered = set(robust.product_states())
+            for s, q in plain.product_states():
+                if (s, q) not in covered:
+                    continue
+                if robust.fallback_in(s, q):  # nothing certified: the plain shield's choice
+                    assert set(robust.allowed_in(s, q)) == set(plain.allowed_in(s, q))
+                elif mode["mode"] == "max-risk":  # certified => meets the rule on the point
+                    assert set(robust.allowed_in(s, q)) <= set(plain.allowed_in(s, q))

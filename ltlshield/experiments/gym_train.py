@@ -96,11 +96,17 @@ class _Tally:
 
 
 def train_gym(
-    cfg: GymConfig, *, progress: Callable[[int], None] | None = None, out_dir: Path | None = None
+    cfg: GymConfig,
+    *,
+    progress: Callable[[int], None] | None = None,
+    out_dir: Path | None = None,
+    shield_fn: Callable[[Adapter], Any] | None = None,
 ) -> GymRun:
-    """Train one configuration; evaluate greedily; with ``out_dir`` save Q table and shield."""
+    """Train one configuration; evaluate greedily; with ``out_dir`` save Q table and shield.
+    ``shield_fn(adapter)`` (optional) builds the shield instead of ``cfg.shield`` (e.g. a
+    robust one, ``experiments/robust_compare.py``)."""
     adapter, env = make_env(cfg)
-    shield = build_shield(adapter, cfg)
+    shield = build_shield(adapter, cfg) if shield_fn is None else shield_fn(adapter)
     params = QParams(cfg.alpha, cfg.gamma, cfg.epsilon, cfg.initial_q)
     n_actions = int(env.action_space.n)
     agent = QLearner(64, n_actions, params, seed=cfg.seed + 7919)

@@ -173,11 +173,15 @@ def train(
     *,
     progress: Callable[[int], None] | None = None,
     out_dir: Path | None = None,
+    shield: Any = None,
 ) -> RunResult:
     """Train one configuration through ``ShieldWrapper`` (the public path); evaluate the
-    final Q table and shield greedily (deployment); with ``out_dir`` save both."""
+    final Q table and shield greedily (deployment); with ``out_dir`` save both. ``shield``
+    (optional) is a prebuilt shield used instead of ``cfg.shield``'s (e.g. a robust one,
+    ``experiments/robust_compare.py``)."""
     setup = time.perf_counter()
-    shield = build_shield(cfg.shield, gmap, spec, cfg)
+    if shield is None:
+        shield = build_shield(cfg.shield, gmap, spec, cfg)
     monitor = None  # tracks q for a learner that sees it when no shield does
     if cfg.observe_q and shield is None:
         monitor = build_shield("offline", gmap, spec, cfg)

@@ -527,6 +527,10 @@ class Synthesizer:
         rule = self.rule
         try:
             with st.stage("mdp"):
+                if isinstance(model, str | os.PathLike):
+                    from ltlshield.mdp.counts import load_counts
+
+                    model = load_counts(model)
                 mdp = load_mdp(model, rule.confidence, self.support)
                 rule = _support_of_model(rule, mdp)
                 check_fit(self.parts, mdp, strict=self.strict, warn=self.warn_unlabelled)
@@ -543,10 +547,13 @@ class Synthesizer:
                     levels = solve_levels(product, self.parts.monitor, rule)
                     solved = _solved_of_levels(levels)
             with st.stage("rule"):
-                if levels is None:
-                    decision = decide(rule, solved.Q, solved.action_mask)
-                else:
+                if levels is not None:
                     decision = levels.decision
+                elif rule.robust:
+                    point = model if isinstance(model, MDP) else load_mdp(model, None)
+                    decision = self._robust_decision(point, rule, product, solved)
+                else:
+                    decision = decide(rule, solved.Q, solved.action_mask)
             with st.stage("table"):
                 data, document = _assemble(
                     self.parts, mdp, product, rule, decision, solved, self.action_props, levels
@@ -566,6 +573,22 @@ class Synthesizer:
         )  # fmt: skip
         _STATES[table] = self.state
         return table
+
+    def _robust_decision(
+        self, point: MDP, rule: Rule, product: ProductMDP, solved: _Solved
+    ) -> Decision:
+        """Certified actions, else the plain rule on the point estimate (shield/certified.py)."""
+        from ltlshield.shield.certified import certified_decision
+        from ltlshield.solve import almost_sure_actions, almost_sure_region, safety_values
+
+        plain = _product(self.parts.automaton, point, self.action_props, self.initial_states)
+        region = np.asarray(almost_sure_region(plain), dtype=bool)
+        q = safety_values(plain, rule.horizon, region=region).Q.reshape(-1, plain.n_actions)
+        mask = np.asarray(almost_sure_actions(plain, region), dtype=bool).reshape(q.shape)
+        idx = plain.index_of(product.s_of, product.q_of)
+        found = idx >= 0
+        at = np.where(found, idx, 0)
+        return certified_decision(rule, solved.Q, solved.action_mask, q[at], mask[at], found)
 
 
 def _product(
