@@ -116,6 +116,43 @@ def monitor_entry(
     return (ok, frozenset(ok), [0.0] * len(actions), nexts, True, mask, doomed)
 
 
+def _orjson_dumps(doc: dict[str, Any]) -> str | None:
+    """Compact JSON by orjson (several times faster than json.dumps on large shields), or
+    None when orjson is missing or declines the document (then json.dumps writes it). Only
+    used when saving: loading and stepping import nothing but the standard library and numpy.
+    NaN/Infinity are refused as json.dumps(allow_nan=False) refuses them (orjson would write
+    null)."""
+    try:
+        import orjson
+    except ImportError:
+        return None
+    try:
+        text: str = orjson.dumps(doc).decode("utf-8")
+    except (TypeError, orjson.JSONEncodeError):
+        return None
+    # orjson writes NaN/Infinity as null: a null the small parts do not explain sends the
+    # whole document through the exact check (the table and support hold no None values)
+    small = {k: v for k, v in doc.items() if k not in ("table", "support")}
+    if text.count("null") > orjson.dumps(small).count(b"null") and _has_nonfinite(doc):
+        raise ValueError("Out of range float values are not JSON compliant")
+    return text
+
+
+def _has_nonfinite(value: Any) -> bool:
+    """Some float in the (nested) value is NaN or infinite."""
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, float):
+            if v != v or v in (float("inf"), float("-inf")):
+                return True
+        elif isinstance(v, dict):
+            stack.extend(v.values())
+        elif isinstance(v, list | tuple):
+            stack.extend(v)
+    return False
+
+
 class ShieldTable:
     """The compiled, immutable shield table (what shield.json holds).
 
@@ -210,13 +247,14 @@ class ShieldTable:
         return doc
 
     def to_json(self, *, indent: int | None = None, support: bool = True) -> str:
+        doc = self.to_dict(support=support)
+        if indent is None:
+            fast = _orjson_dumps(doc)
+            if fast is not None:
+                return fast
         separators = (",", ":") if indent is None else None
         return json.dumps(
-            self.to_dict(support=support),
-            indent=indent,
-            separators=separators,
-            allow_nan=False,
-            ensure_ascii=False,
+            doc, indent=indent, separators=separators, allow_nan=False, ensure_ascii=False
         )
 
     def save(self, path: str | os.PathLike[str], *, support: bool = True) -> None:

@@ -23,6 +23,7 @@ import weakref
 from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+from itertools import islice
 from types import EllipsisType
 from typing import TYPE_CHECKING, Any, TypeAlias
 
@@ -699,21 +700,25 @@ def _solve(
 
 
 def support_of(product: ProductMDP, mdp: MDP) -> Support:
-    """MDP successors of every known row of the MDP states in the product (for DOT views)."""
+    """MDP successors of every known row of the MDP states in the product (for DOT views).
+
+    Built by C-level iteration (``map``/``islice`` over precomputed slices): one ``dict``
+    call per MDP state, no Python statement per row or successor."""
     n_a = mdp.n_actions
     names = np.asarray(mdp.states, dtype=object)[mdp.succ].tolist()
-    ptr = mdp.row_ptr.tolist()
-    actions = mdp.actions
+    s_list = np.unique(product.s_of).astype(np.int64)
+    rows = (s_list[:, None] * n_a + np.arange(n_a)).ravel()
+    length = np.diff(mdp.row_ptr)[rows]
+    kept = rows[length > 0]
+    starts, ends = mdp.row_ptr[kept].tolist(), mdp.row_ptr[kept + 1].tolist()
+    slices = map(names.__getitem__, map(slice, starts, ends))
+    acts = np.asarray(mdp.actions, dtype=object)[kept % n_a].tolist()
+    pairs = zip(acts, slices, strict=True)
+    per_state = (length > 0).reshape(-1, n_a).sum(axis=1).tolist()
     states = mdp.states
-    out: Support = {}
-    for s in np.unique(product.s_of).tolist():
-        base = s * n_a
-        out[states[s]] = {
-            a: names[ptr[base + i] : ptr[base + i + 1]]
-            for i, a in enumerate(actions)
-            if ptr[base + i] < ptr[base + i + 1]
-        }
-    return out
+    return {
+        states[s]: dict(islice(pairs, k)) for s, k in zip(s_list.tolist(), per_state, strict=True)
+    }
 
 
 def _assemble(
