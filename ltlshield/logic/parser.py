@@ -8,14 +8,12 @@ recursion, so 10^5-deep nesting and multi-megabyte formulas work. Every failure 
 from __future__ import annotations
 
 import functools
-import hashlib
 import importlib.resources
 import os
 import threading
 from pathlib import Path
 
 from lark import Lark
-from lark import __version__ as lark_version
 from lark.exceptions import UnexpectedInput
 
 from ltlshield.errors import SpecError, SpecSyntaxError
@@ -44,40 +42,30 @@ def grammar_text() -> str:
 _lock = threading.Lock()  # the builder holds per-parse state: one parse at a time
 
 
-def _cache_file(start: str) -> str | bool:
-    """Where Lark may cache its LALR tables: a per-user folder, never a shared temp folder.
-
-    The cache turns ~0.1 s of grammar analysis into a ~3 ms load at every start of the CLI.
-    Lark stores it with pickle, so it lives only where the user alone can write (like
-    ``__pycache__``); when no such folder can be made the tables are simply rebuilt.
-    """
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    folder = os.path.join(base, "ltlshield")
-    try:
-        os.makedirs(folder, mode=0o700, exist_ok=True)
-        if os.stat(folder).st_uid != os.getuid() or not os.access(folder, os.W_OK):
-            return False
-    except OSError:
-        return False
-    digest = hashlib.sha256(grammar_text().encode("utf-8")).hexdigest()[:16]
-    return os.path.join(folder, f"ltl-{start}-{digest}-lark{lark_version}.cache")
-
-
 @functools.cache
 def _parser(start: str) -> tuple[Lark, Builder]:
-    """One LALR parser per start symbol (separate tables give exact 'expected' sets)."""
+    """One LALR parser per start symbol (separate tables give exact 'expected' sets).
+
+    The tables come from a per-user JSON cache when a safe one exists (``grammar_cache``:
+    never a pickle), else they are built (~0.1 s) and cached.
+    """
+    from ltlshield.logic.grammar_cache import cached_lark
+
     builder = Builder()
-    lark = Lark(
-        grammar_text(),
-        parser="lalr",
-        lexer="contextual",
-        start=start,
-        transformer=builder,
-        lexer_callbacks={"AP": builder.check_word},
-        maybe_placeholders=False,
-        cache=_cache_file(start),
-    )
-    return lark, builder
+    runtime = {"transformer": builder, "lexer_callbacks": {"AP": builder.check_word}}
+
+    def build() -> Lark:
+        return Lark(
+            grammar_text(),
+            parser="lalr",
+            lexer="contextual",
+            start=start,
+            maybe_placeholders=False,
+            cache=False,
+            **runtime,
+        )
+
+    return cached_lark(grammar_text(), start, runtime, build), builder
 
 
 def _run(text: str, source: str, start: str, what: str) -> object:
