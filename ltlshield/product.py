@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,6 +21,9 @@ from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import ModelError
 from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.mdp.model import MDP
+
+if TYPE_CHECKING:  # networkx is imported only when the graph is asked for
+    import networkx as nx
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,7 +77,7 @@ class ProductMDP:
         hit = valid & (pos < self.n_states) & (self.sorted_keys[pos_c] == key)
         return np.where(hit, self.sorted_index[pos_c], -1).astype(np.int64)
 
-    def to_networkx(self) -> Any:
+    def to_networkx(self) -> nx.MultiDiGraph:
         """A ``networkx.MultiDiGraph`` for inspection only: nodes p with ``s``/``q``, edges per
         (action, successor) with ``prob``; violating actions lead to the node ``"sink"``."""
         import networkx as nx

@@ -46,7 +46,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the count stores are imported on first use
+    from ltlshield.mdp.tied import TiedCounts
 
 __all__ = ["Adapter", "StateFn"]
 
@@ -114,7 +117,7 @@ class Adapter:
         """True when the adapter names outcome classes (``pooled_counts`` works)."""
         return self.outcome_class is not None
 
-    def pooled_counts(self) -> Any:
+    def pooled_counts(self) -> TiedCounts:
         """A fresh ``TiedCounts`` store over the adapter's outcome classes.
 
         Raises

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
-from typing import Any, SupportsFloat
+from typing import TYPE_CHECKING, Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -39,6 +39,10 @@ from ltlshield.envs.discretize import OUTSIDE, GridDiscretizer
 from ltlshield.envs.gridmap import GridMap, load_map
 from ltlshield.envs.gridworld import BOMB_LIMIT, default_map_path
 from ltlshield.envs.regions import BoxRegion, RegionLabels, Rule
+
+if TYPE_CHECKING:  # the model builders are imported on first use
+    from ltlshield.mdp.counts import Counts
+    from ltlshield.mdp.model import MDP
 
 __all__ = ["ContinuousGridWorld", "abstract_transitions"]
 
@@ -315,7 +319,7 @@ def shield_labels(env: ContinuousGridWorld) -> dict[str, list[str]]:
     return out
 
 
-def nominal_prior(env: ContinuousGridWorld, *, weight: float = 1.0) -> Any:
+def nominal_prior(env: ContinuousGridWorld, *, weight: float = 1.0) -> Counts:
     """The nominal abstract model as prior pseudo-counts (``Counts`` with no observations)."""
     from ltlshield.mdp.counts import counts_from_transitions
 
@@ -331,7 +335,7 @@ def nominal_prior(env: ContinuousGridWorld, *, weight: float = 1.0) -> Any:
     )
 
 
-def nominal_mdp(env: ContinuousGridWorld) -> Any:
+def nominal_mdp(env: ContinuousGridWorld) -> MDP:
     """The nominal abstract model as an MDP (what the offline shield is built from)."""
     from ltlshield.mdp.estimate import mdp_from_transitions
 

@@ -9,17 +9,21 @@ observation becomes ``[x, y, next_goal, q]``. The shield must be stepped by an i
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+if TYPE_CHECKING:  # the synthesis side is not imported at run time
+    from ltlshield.shield.online import OnlineShield
+    from ltlshield.shield.runtime import Shield
+
 
 class AutomatonObservation(gym.ObservationWrapper[np.ndarray, Any, np.ndarray]):
     """Observation ``obs + [shield.q]`` over ``MultiDiscrete([..., n_automaton_states])``."""
 
-    def __init__(self, env: gym.Env[np.ndarray, Any], shield: Any) -> None:
+    def __init__(self, env: gym.Env[np.ndarray, Any], shield: Shield | OnlineShield) -> None:
         super().__init__(env)
         space = env.observation_space
         if not isinstance(space, spaces.MultiDiscrete):

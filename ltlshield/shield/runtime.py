@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from ltlshield.automata.letters import letter_table
 from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import FormatError, RuntimeShieldError
 from ltlshield.shield.fileformat import (
@@ -276,8 +277,8 @@ class ShieldTable:
                 li = index[lab] = len(label_sets)
                 label_sets.append(lab)
             self.label_index[s] = li
-        letters = [lab | d.action_props[a] for lab in label_sets for a in d.actions]
-        delta = aut.transition_table(letters).tolist()  # (n_q, n_labels * n_actions)
+        # (n_q, n_labels * n_actions): the letters defined once, in automata/letters.py
+        delta = letter_table(aut, label_sets, d.actions, d.action_props).tolist()
         n_a = len(d.actions)
         self.next_by_label: list[list[dict[str, int]]] = [
             [
