@@ -28,7 +28,22 @@ if TYPE_CHECKING:  # networkx is imported only when the graph is asked for
 
 @dataclass(frozen=True, eq=False)
 class ProductMDP:
-    """Reachable product states ``p`` = (s_of[p], q_of[p]) with CSR rows ``p * n_actions + a``."""
+    """Reachable product states ``p`` = (s_of[p], q_of[p]) with CSR rows ``p * n_actions + a``.
+
+    ``next_q[row]`` is the automaton state after the row's letter (SINK when the action violates
+    at once: such rows, and unknown MDP rows, have no successors). Build it with
+    ``build_product``.
+
+    Examples
+    --------
+    >>> from ltlshield.automata.translate import translate
+    >>> from ltlshield.mdp.estimate import mdp_from_transitions
+    >>> mdp = mdp_from_transitions(["s", "t"], ["go", "stay"], "s", {"t": ["bad"]},
+    ...                            [("s", "go", "t", 1.0), ("s", "stay", "s", 1.0)])
+    >>> p = build_product(translate("G !bad"), mdp)
+    >>> p.n_states, p.next_q.tolist()
+    (2, [0, 0, -1, -1])
+    """
 
     mdp: MDP
     automaton: SafetyAutomaton

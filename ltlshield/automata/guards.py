@@ -126,7 +126,13 @@ def guard_or(a: Guard, b: Guard) -> Guard:
 
 
 def guard_not(a: Guard) -> Guard:
-    """Complement by De Morgan: the conjunction over cubes of their negated literals."""
+    """The complement of a guard, as a DNF (cubes merged).
+
+    Examples
+    --------
+    >>> guard_not((((0, True), (1, True)),))
+    (((0, False),), ((1, False),))
+    """
     result: Guard = TRUE_GUARD
     for cube in a:
         negated: Guard = tuple(((i, not pol),) for i, pol in cube)
@@ -137,9 +143,13 @@ def guard_not(a: Guard) -> Guard:
 
 
 def merge_cubes(guard: Guard) -> Guard:
-    """Merge cubes that differ in one literal's polarity (``a&x | a&!x`` -> ``a``) to a fixpoint.
+    """The guard with cubes that differ in one literal's polarity merged (``a & b | a & !b`` is
+    ``a``), repeated until nothing merges; the function is unchanged.
 
-    Keeps the function; used to tidy guards read from files with implicit or verbose labels.
+    Examples
+    --------
+    >>> merge_cubes((((0, True), (1, True)), ((0, True), (1, False))))
+    (((0, True),),)
     """
     cubes = list(_normalize(list(guard)))
     changed = True

@@ -98,8 +98,20 @@ def _expand_node(node: Formula, children: tuple[Formula, ...]) -> Formula:
 
 
 def expand_bounded(f: Formula) -> Formula:
-    """``f`` without bounded operators (raises SpecError for a bound above MAX_BOUND or a
-    formula past ``check_size``'s limits)."""
+    """``f`` without bounded operators: ``X[n]``, ``F[a..b]``, ``G[a..b]`` unrolled into ``X``.
+
+    Raises
+    ------
+    SpecError
+        For a bound above ``MAX_BOUND`` or a formula past ``check_size``'s limits (refused
+        before anything is expanded).
+
+    Examples
+    --------
+    >>> from ltlshield.logic.parser import parse_formula
+    >>> [str(expand_bounded(parse_formula(t))) for t in ("F[1..2] a", "X[2] b")]
+    ['X(a | X a)', 'X X b']
+    """
     check_size(f)
     if not any(n.op in (ast.XN, ast.FB, ast.GB) for n in f.subformulas()):
         return f

@@ -243,7 +243,25 @@ def _table(
 
 
 def counts_from_dict(obj: Any, source: str = "counts.json") -> Counts:
-    """Validate a parsed counts.json object; the first problem raises ``FormatError``."""
+    """Validate a parsed counts.json object; the first problem raises ``FormatError``.
+
+    Raises
+    ------
+    FormatError
+        (a ``ValueError``) ``source: $.json.path: what was expected``.
+
+    Examples
+    --------
+    >>> doc = {"format": "ltlshield.counts/1", "actions": ["go"], "states": ["s", "t"],
+    ...        "initial": "s", "counts": {"s": {"go": {"t": 3}}}}
+    >>> c = counts_from_dict(doc)
+    >>> c.count.tolist(), counts_to_dict(c)["counts"]
+    ([3], {'s': {'go': {'t': 3}}})
+    >>> counts_from_dict({**doc, "counts": {"s": {"go": {"u": 1}}}})
+    Traceback (most recent call last):
+    ...
+    ltlshield.errors.FormatError: counts.json: $.counts.s.go.u: unknown successor state 'u'
+    """
     if not isinstance(obj, dict):
         raise _fail(source, "$", "expected a JSON object with format, actions, states, ...")
     fmt = obj.get("format")

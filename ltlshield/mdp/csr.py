@@ -16,7 +16,14 @@ def entries_of_rows(row_ptr: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, 
 
 
 def row_pointer(row: np.ndarray, n_rows: int) -> np.ndarray:
-    """CSR row pointer (int64[n_rows + 1]) for COO entries sorted by ``row``."""
+    """CSR row pointer (int64[n_rows + 1]) for COO entries sorted by ``row``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> row_pointer(np.array([0, 0, 2]), 3).tolist()
+    [0, 2, 2, 3]
+    """
     ptr = np.zeros(n_rows + 1, dtype=np.int64)
     np.cumsum(np.bincount(row, minlength=n_rows), out=ptr[1:])
     return ptr
@@ -33,7 +40,16 @@ def distinct(values: np.ndarray) -> np.ndarray:
 def canonical_coo(
     row: np.ndarray, succ: np.ndarray, value: np.ndarray, n_states: int, dtype: type
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sort COO entries by (row, succ), sum duplicates, drop zeros (sorted input costs O(k))."""
+    """Sort COO entries by (row, succ), sum duplicates, drop zeros (sorted input costs O(k)).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> r, s, v = canonical_coo(np.array([1, 0, 1]), np.array([0, 1, 0]), np.array([2, 3, 4]),
+    ...                         2, np.int64)
+    >>> r.tolist(), s.tolist(), v.tolist()
+    ([0, 1], [1, 0], [3, 6])
+    """
     n = max(n_states, 1)
     key = np.asarray(row, dtype=np.int64) * n + np.asarray(succ, dtype=np.int64)
     val: np.ndarray = np.asarray(value, dtype=dtype)

@@ -88,7 +88,24 @@ def drn_entries(succ: np.ndarray, prob: np.ndarray) -> list[str]:
 
 
 def mdp_to_drn(mdp: MDP) -> str:
-    """The MDP in DRN (unknown rows left out; see the module docstring)."""
+    """The MDP in Storm's explicit DRN format (unknown rows left out; see the module docstring).
+
+    Examples
+    --------
+    >>> from ltlshield.mdp.estimate import mdp_from_transitions
+    >>> mdp = mdp_from_transitions(["s", "t"], ["go"], "s", {"t": ["goal"]},
+    ...                            [("s", "go", "t", 0.5), ("s", "go", "s", 0.5)])
+    >>> print(mdp_to_drn(mdp).split("@model")[1].strip())
+    state 0 init
+    //[s]
+        action go
+            0 : 0.5
+            1 : 0.5
+    state 1 goal unknown
+    //[t]
+        action __unknown
+            1 : 1
+    """
     n_a = mdp.n_actions
     known = mdp.known.reshape(mdp.n_states, n_a)
     none_known = np.logical_not(np.any(known, axis=1))
