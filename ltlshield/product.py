@@ -6,6 +6,20 @@ to s' with P(s, a, s'). If q' is the sink the action violates at once: its produ
 successors (so every solver gives it value 0), and ``next_q`` is SINK. Unknown MDP rows also
 have no successors. The product is built breadth-first, one frontier at a time, by array
 operations; product indices are in discovery order (the initial states first).
+
+Examples
+--------
+>>> from ltlshield.automata.translate import translate
+>>> from ltlshield.mdp.estimate import mdp_from_transitions
+>>> mdp = mdp_from_transitions(
+...     ["safe", "edge", "pit"], ["stay", "move"], "safe", {"pit": ["pit"]},
+...     [("safe", "stay", "safe", 1.0), ("safe", "move", "edge", 1.0),
+...      ("edge", "stay", "edge", 1.0), ("edge", "move", "pit", 0.3),
+...      ("edge", "move", "safe", 0.7), ("pit", "stay", "pit", 1.0),
+...      ("pit", "move", "pit", 1.0)])
+>>> product = build_product(translate("G !pit"), mdp)
+>>> product.n_states, product.s_of.tolist(), product.q_of.tolist()
+(3, [0, 1, 2], [0, 0, 0])
 """
 
 from __future__ import annotations
@@ -164,27 +178,14 @@ def build_product(
     """The reachable product from (s, q_initial) for s in ``initial_states`` (default: initial).
 
     ``action_props[a]`` are the propositions true when a is taken (default ``{a}``).
-    Automaton propositions found neither in labels nor in action props stay false.
+    Automaton propositions found neither in labels nor in action props stay false. See the
+    module docstring for an example.
 
     Raises
     ------
     ModelError
         (a ``ValueError``) when the specification rejects every behaviour, ``initial_states``
         are not state indices, or ``action_props`` names unknown actions.
-
-    Examples
-    --------
-    >>> from ltlshield.automata.translate import translate
-    >>> from ltlshield.mdp.estimate import mdp_from_transitions
-    >>> mdp = mdp_from_transitions(
-    ...     ["safe", "edge", "pit"], ["stay", "move"], "safe", {"pit": ["pit"]},
-    ...     [("safe", "stay", "safe", 1.0), ("safe", "move", "edge", 1.0),
-    ...      ("edge", "stay", "edge", 1.0), ("edge", "move", "pit", 0.3),
-    ...      ("edge", "move", "safe", 0.7), ("pit", "stay", "pit", 1.0),
-    ...      ("pit", "move", "pit", 1.0)])
-    >>> product = build_product(translate("G !pit"), mdp)
-    >>> product.n_states, product.s_of.tolist(), product.q_of.tolist()
-    (3, [0, 1, 2], [0, 0, 0])
     """
     if automaton.initial == SINK or automaton.n_states == 0:
         raise ModelError(

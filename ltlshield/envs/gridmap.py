@@ -147,15 +147,76 @@ def _grid_rows(r: _Reader, start: int) -> tuple[list[tuple[int, list[tuple[int, 
     return rows, i
 
 
-def parse_map(text: str, source: str = "<map>") -> GridMap:
-    """Parse a map file's text; see docs/gridworld.md for the format."""
-    r = _Reader(text, source)
-    keys: dict[str, tuple[int, int, str]] = {}
-    goal_letters: dict[str, str] = dict(DEFAULT_GOALS)
-    region_defs: dict[str, tuple[str, float, int]] = {}
+@dataclass
+class _Sections:
+    """What the top-level lines of a map file declare (filled by ``_read_sections``)."""
+
+    keys: dict[str, tuple[int, int, str]] = field(default_factory=dict)
+    goal_letters: dict[str, str] = field(default_factory=lambda: dict(DEFAULT_GOALS))
+    region_defs: dict[str, tuple[str, float, int]] = field(default_factory=dict)
     grid: list[tuple[int, list[tuple[int, str]]]] | None = None
     layer: list[tuple[int, list[tuple[int, str]]]] | None = None
-    grid_line = layer_line = 0
+    grid_line: int = 0
+    layer_line: int = 0
+
+
+@dataclass(frozen=True)
+class _Cells:
+    """The grid section read into cell sets."""
+
+    width: int
+    height: int
+    walls: frozenset[Cell]
+    bombs: frozenset[Cell]
+    goal_cells: dict[str, set[Cell]]
+    start: Cell
+
+
+def parse_map(text: str, source: str = "<map>") -> GridMap:
+    """Parse a map file's text; see docs/gridworld.md for the format.
+
+    Raises
+    ------
+    FormatError
+        (a ``ValueError``) with ``source:line:col`` and what was expected.
+
+    Examples
+    --------
+    >>> gmap = parse_map("name: tiny\\ngrid:\\n  S . G\\n  # * .\\n")
+    >>> gmap.width, gmap.height, gmap.start, sorted(gmap.walls), gmap.order
+    (3, 2, (0, 0), [(0, 1)], ('green',))
+    """
+    r = _Reader(text, source)
+    sec = _read_sections(r)
+    cells = _read_grid(r, sec)
+    regions = _read_regions(r, sec, cells)
+    keys = sec.keys
+    name = keys["name"][2] if "name" in keys else Path(source).stem
+    if "name" in keys:
+        _check_name(r, *keys["name"])
+    default_fail = 0.0
+    if "fail" in keys:
+        lineno, col, value = keys["fail"]
+        default_fail = _parse_prob(r, value, lineno, col)
+    present = [c for c in dict.fromkeys(sec.goal_letters.values()) if c in cells.goal_cells]
+    return GridMap(
+        name=name,
+        width=cells.width,
+        height=cells.height,
+        walls=cells.walls,
+        bombs=cells.bombs,
+        goals=tuple((colour, frozenset(cells.goal_cells[colour])) for colour in present),
+        order=_goal_order(r, sec, cells, present),
+        start=cells.start,
+        default_fail=default_fail,
+        regions=regions,
+        source=source,
+    )
+
+
+def _read_sections(r: _Reader) -> _Sections:
+    """The ``key: value`` lines and the ``grid:``/``regions:`` sections, in file order."""
+    sec = _Sections()
     i = 0
     while i < len(r.lines):
         raw = r.lines[i]
@@ -173,69 +234,97 @@ def parse_map(text: str, source: str = "<map>") -> GridMap:
         value = value.strip()
         words = key.split()
         if key in ("grid", "regions"):
-            if value:
-                raise r.error(lineno, col_value, f"expected the {key} rows on the following lines")
-            rows, i = _grid_rows(r, i + 1)
-            if not rows:
-                raise r.error(lineno + 1, 1, f"expected at least one {key} row")
-            if key == "grid":
-                if grid is not None:
-                    raise r.error(lineno, 1, "duplicate 'grid:' section")
-                grid, grid_line = rows, lineno
-            else:
-                if layer is not None:
-                    raise r.error(lineno, 1, "duplicate 'regions:' section")
-                layer, layer_line = rows, lineno
+            i = _read_rows_section(r, sec, key, lineno, col_value, value)
             continue
         if len(words) == 2 and words[0] in ("goal", "region"):
-            letter = words[1]
-            if len(letter) != 1 or letter in (FREE, WALL, BOMB, START, "#"):
-                raise r.error(
-                    lineno,
-                    len(key_text) - len(key_text.lstrip()) + 1 + len(words[0]) + 1,
-                    f"expected a single letter for the {words[0]}, got {letter!r}",
-                )
-            parts = value.split()
-            if words[0] == "goal":
-                if len(parts) != 1 or not parts[0].isidentifier():
-                    raise r.error(
-                        lineno, col_value, "expected a goal colour name, e.g. 'goal R: red'"
-                    )
-                goal_letters[letter] = parts[0]
-            else:
-                if len(parts) != 2 or not parts[0].isidentifier():
-                    raise r.error(
-                        lineno,
-                        col_value,
-                        "expected a region name and a failure probability, e.g. 'cyan 0.4'",
-                    )
-                if letter in region_defs:
-                    raise r.error(lineno, 1, f"duplicate region letter {letter!r}")
-                prob = _parse_prob(r, parts[1], lineno, col_value + len(value) - len(parts[1]))
-                region_defs[letter] = (parts[0], prob, lineno)
-            i += 1
-            continue
-        if key not in ("name", "order", "fail"):
-            raise r.error(
-                lineno,
-                len(raw) - len(raw.lstrip()) + 1,
-                f"unknown key {key!r}; expected name, order, fail, goal X, region X, "
-                "grid or regions",
-            )
-        if key in keys:
-            raise r.error(lineno, 1, f"duplicate key {key!r}")
-        keys[key] = (lineno, col_value, value)
+            _read_letter_key(r, sec, words, lineno, key_text, col_value, value)
+        else:
+            _read_plain_key(r, sec, key, lineno, raw, col_value, value)
         i += 1
-
-    if grid is None:
+    if sec.grid is None:
         raise r.error(len(r.lines) + 1, 1, "expected a 'grid:' section")
-    width = len(grid[0][1])
-    height = len(grid)
+    return sec
+
+
+def _read_rows_section(
+    r: _Reader, sec: _Sections, key: str, lineno: int, col_value: int, value: str
+) -> int:
+    """A ``grid:`` or ``regions:`` section starting at ``lineno``; returns the next line index."""
+    if value:
+        raise r.error(lineno, col_value, f"expected the {key} rows on the following lines")
+    rows, i = _grid_rows(r, lineno)
+    if not rows:
+        raise r.error(lineno + 1, 1, f"expected at least one {key} row")
+    if key == "grid":
+        if sec.grid is not None:
+            raise r.error(lineno, 1, "duplicate 'grid:' section")
+        sec.grid, sec.grid_line = rows, lineno
+    else:
+        if sec.layer is not None:
+            raise r.error(lineno, 1, "duplicate 'regions:' section")
+        sec.layer, sec.layer_line = rows, lineno
+    return i
+
+
+def _read_letter_key(
+    r: _Reader,
+    sec: _Sections,
+    words: list[str],
+    lineno: int,
+    key_text: str,
+    col_value: int,
+    value: str,
+) -> None:
+    """``goal X: colour`` or ``region X: name probability``."""
+    kind, letter = words
+    if len(letter) != 1 or letter in (FREE, WALL, BOMB, START, "#"):
+        raise r.error(
+            lineno,
+            len(key_text) - len(key_text.lstrip()) + 1 + len(kind) + 1,
+            f"expected a single letter for the {kind}, got {letter!r}",
+        )
+    parts = value.split()
+    if kind == "goal":
+        if len(parts) != 1 or not parts[0].isidentifier():
+            raise r.error(lineno, col_value, "expected a goal colour name, e.g. 'goal R: red'")
+        sec.goal_letters[letter] = parts[0]
+        return
+    if len(parts) != 2 or not parts[0].isidentifier():
+        raise r.error(
+            lineno,
+            col_value,
+            "expected a region name and a failure probability, e.g. 'cyan 0.4'",
+        )
+    if letter in sec.region_defs:
+        raise r.error(lineno, 1, f"duplicate region letter {letter!r}")
+    prob = _parse_prob(r, parts[1], lineno, col_value + len(value) - len(parts[1]))
+    sec.region_defs[letter] = (parts[0], prob, lineno)
+
+
+def _read_plain_key(
+    r: _Reader, sec: _Sections, key: str, lineno: int, raw: str, col_value: int, value: str
+) -> None:
+    """``name:``, ``order:`` or ``fail:`` (checked later, once the grid is known)."""
+    if key not in ("name", "order", "fail"):
+        raise r.error(
+            lineno,
+            len(raw) - len(raw.lstrip()) + 1,
+            f"unknown key {key!r}; expected name, order, fail, goal X, region X, grid or regions",
+        )
+    if key in sec.keys:
+        raise r.error(lineno, 1, f"duplicate key {key!r}")
+    sec.keys[key] = (lineno, col_value, value)
+
+
+def _read_grid(r: _Reader, sec: _Sections) -> _Cells:
+    """Walls, bombs, goal cells and the start cell of the ``grid:`` section."""
+    assert sec.grid is not None
+    width = len(sec.grid[0][1])
     walls: set[Cell] = set()
     bombs: set[Cell] = set()
     goal_cells: dict[str, set[Cell]] = {}
     start: Cell | None = None
-    for y, (lineno, cells) in enumerate(grid):
+    for y, (lineno, cells) in enumerate(sec.grid):
         if len(cells) != width:
             col = cells[-1][0] + 1 if cells else 1
             raise r.error(
@@ -250,51 +339,55 @@ def parse_map(text: str, source: str = "<map>") -> GridMap:
                 if start is not None:
                     raise r.error(lineno, col, "a second start cell 'S'; expected exactly one")
                 start = (x, y)
-            elif ch in goal_letters:
-                goal_cells.setdefault(goal_letters[ch], set()).add((x, y))
+            elif ch in sec.goal_letters:
+                goal_cells.setdefault(sec.goal_letters[ch], set()).add((x, y))
             elif ch != FREE:
                 raise r.error(
                     lineno, col, f"unknown cell {ch!r}; expected . # * S or a goal letter"
                 )
     if start is None:
-        raise r.error(grid_line, 1, "expected a start cell 'S' in the grid")
+        raise r.error(sec.grid_line, 1, "expected a start cell 'S' in the grid")
+    return _Cells(width, len(sec.grid), frozenset(walls), frozenset(bombs), goal_cells, start)
 
-    regions: list[Region] = []
-    if layer is not None:
-        if len(layer) != height:
-            raise r.error(layer_line, 1, f"expected {height} region rows, got {len(layer)}")
-        members: dict[str, set[Cell]] = {letter: set() for letter in region_defs}
-        for y, (lineno, cells) in enumerate(layer):
-            if len(cells) != width:
-                col = cells[-1][0] + 1 if cells else 1
-                raise r.error(lineno, col, f"expected {width} cells in every region row")
-            for x, (col, ch) in enumerate(cells):
-                if ch == FREE:
-                    continue
-                if ch not in region_defs:
-                    raise r.error(
-                        lineno,
-                        col,
-                        f"undeclared region letter {ch!r}; declare it with "
-                        f"'region {ch}: NAME PROBABILITY'",
-                    )
-                members[ch].add((x, y))
-        for letter, (name, prob, _) in region_defs.items():
-            regions.append(Region(letter, name, prob, frozenset(members[letter])))
-    elif region_defs:
-        lineno = min(line for _, _, line in region_defs.values())
-        raise r.error(lineno, 1, "regions are declared but there is no 'regions:' section")
 
-    name = keys["name"][2] if "name" in keys else Path(source).stem
-    if "name" in keys:
-        _check_name(r, *keys["name"])
-    default_fail = 0.0
-    if "fail" in keys:
-        lineno, col, value = keys["fail"]
-        default_fail = _parse_prob(r, value, lineno, col)
-    present = [colour for colour in dict.fromkeys(goal_letters.values()) if colour in goal_cells]
-    if "order" in keys:
-        lineno, col, value = keys["order"]
+def _read_regions(r: _Reader, sec: _Sections, grid: _Cells) -> tuple[Region, ...]:
+    """The regions of the ``regions:`` section (its letters declared by ``region X:`` keys)."""
+    if sec.layer is None:
+        if sec.region_defs:
+            lineno = min(line for _, _, line in sec.region_defs.values())
+            raise r.error(lineno, 1, "regions are declared but there is no 'regions:' section")
+        return ()
+    if len(sec.layer) != grid.height:
+        raise r.error(
+            sec.layer_line, 1, f"expected {grid.height} region rows, got {len(sec.layer)}"
+        )
+    members: dict[str, set[Cell]] = {letter: set() for letter in sec.region_defs}
+    for y, (lineno, cells) in enumerate(sec.layer):
+        if len(cells) != grid.width:
+            col = cells[-1][0] + 1 if cells else 1
+            raise r.error(lineno, col, f"expected {grid.width} cells in every region row")
+        for x, (col, ch) in enumerate(cells):
+            if ch == FREE:
+                continue
+            if ch not in sec.region_defs:
+                raise r.error(
+                    lineno,
+                    col,
+                    f"undeclared region letter {ch!r}; declare it with "
+                    f"'region {ch}: NAME PROBABILITY'",
+                )
+            members[ch].add((x, y))
+    return tuple(
+        Region(letter, name, prob, frozenset(members[letter]))
+        for letter, (name, prob, _) in sec.region_defs.items()
+    )
+
+
+def _goal_order(r: _Reader, sec: _Sections, grid: _Cells, present: list[str]) -> tuple[str, ...]:
+    """The order of the goals: the ``order:`` key, else the report's, else file order."""
+    goal_cells = grid.goal_cells
+    if "order" in sec.keys:
+        lineno, col, value = sec.keys["order"]
         if value in NAMED_ORDERS:
             order = NAMED_ORDERS[value]
         else:
@@ -304,27 +397,13 @@ def parse_map(text: str, source: str = "<map>") -> GridMap:
                 raise r.error(lineno, col, f"goal {colour!r} in the order has no cells in the grid")
         if len(set(order)) != len(order) or not order:
             raise r.error(lineno, col, "expected a comma-separated list of distinct goal colours")
+    elif all(c in goal_cells for c in REPORT_ORDER):
+        order = tuple(c for c in REPORT_ORDER if c in goal_cells)
     else:
-        order = (
-            tuple(c for c in REPORT_ORDER if c in goal_cells)
-            if all(c in goal_cells for c in REPORT_ORDER)
-            else tuple(present)
-        )
+        order = tuple(present)
     if not order:
-        raise r.error(grid_line, 1, "expected at least one goal cell in the grid")
-    return GridMap(
-        name=name,
-        width=width,
-        height=height,
-        walls=frozenset(walls),
-        bombs=frozenset(bombs),
-        goals=tuple((colour, frozenset(goal_cells[colour])) for colour in present),
-        order=order,
-        start=start,
-        default_fail=default_fail,
-        regions=tuple(regions),
-        source=source,
-    )
+        raise r.error(sec.grid_line, 1, "expected at least one goal cell in the grid")
+    return order
 
 
 def _check_name(r: _Reader, lineno: int, col: int, value: str) -> None:
