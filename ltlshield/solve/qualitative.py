@@ -111,6 +111,21 @@ def positive_region(
     With ``region`` = W these are exactly the states of positive unbounded safety value: a run
     that stays safe forever ends (almost surely) in an end component of non-violating actions,
     which lies inside W.
+
+    Examples
+    --------
+    >>> from ltlshield.automata.translate import translate
+    >>> from ltlshield.mdp.estimate import mdp_from_transitions
+    >>> from ltlshield.product import build_product
+    >>> mdp = mdp_from_transitions(
+    ...     ["safe", "edge", "pit"], ["stay", "move"], "safe", {"pit": ["pit"]},
+    ...     [("safe", "stay", "safe", 1.0), ("safe", "move", "edge", 1.0),
+    ...      ("edge", "stay", "edge", 1.0), ("edge", "move", "pit", 0.3),
+    ...      ("edge", "move", "safe", 0.7), ("pit", "stay", "pit", 1.0),
+    ...      ("pit", "move", "pit", 1.0)])
+    >>> product = build_product(translate("G !pit"), mdp)
+    >>> positive_region(product, almost_sure_region(product)).tolist()
+    [True, True, False]
     """
     n_a = product.n_actions
     rev = _LazyReverse(product, reverse)

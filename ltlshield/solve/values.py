@@ -397,7 +397,24 @@ def _interval(
 def transfer_values(old: ProductMDP, values: np.ndarray, new: ProductMDP) -> np.ndarray:
     """Carry a value vector of ``old`` over to ``new`` by (s, q) -- a warm start after the
     counts changed. Product states new to ``new`` get 0.5 (the soundness checks of
-    ``safety_values`` decide whether the guess is used at all)."""
+    ``safety_values`` decide whether the guess is used at all).
+
+    Examples
+    --------
+    >>> from ltlshield.automata.translate import translate
+    >>> from ltlshield.mdp.estimate import mdp_from_transitions
+    >>> from ltlshield.product import build_product
+    >>> mdp = mdp_from_transitions(
+    ...     ["safe", "edge", "pit"], ["stay", "move"], "safe", {"pit": ["pit"]},
+    ...     [("safe", "stay", "safe", 1.0), ("safe", "move", "edge", 1.0),
+    ...      ("edge", "stay", "edge", 1.0), ("edge", "move", "pit", 0.3),
+    ...      ("edge", "move", "safe", 0.7), ("pit", "stay", "pit", 1.0),
+    ...      ("pit", "move", "pit", 1.0)])
+    >>> product = build_product(translate("G !pit"), mdp)
+    >>> v = safety_values(product, None).V
+    >>> transfer_values(product, v, product).tolist() == v.tolist()
+    True
+    """
     idx = old.index_of(new.s_of, new.q_of)
     out = np.full(new.n_states, 0.5)
     hit = idx >= 0
