@@ -220,6 +220,7 @@ def _from_rows(
 # node). Keys name children by id, and ids are never reused, so a key never matches a node
 # built from different children.
 _table: dict[_Key, weakref.ref[Formula]] = {}
+_table_get = _table.get  # bound once: _make is the hottest function of the logic layer
 _lock = threading.Lock()
 _next_id = 0
 _sweep_at = 1 << 12  # sweep dead entries when the table grows past this size
@@ -261,8 +262,8 @@ def _make(
 ) -> Formula:
     """Return the unique node for this key, creating it on first use."""
     global _next_id
-    key: _Key = (op, tuple(c.id for c in children), name, lo, hi)
-    ref = _table.get(key)
+    key: _Key = (op, tuple([c.id for c in children]), name, lo, hi)
+    ref = _table_get(key)
     if ref is not None:
         node = ref()
         if node is not None:
@@ -281,7 +282,7 @@ def _make(
         node.hi = hi
         node.id = _next_id
         _next_id += 1
-        node.size = min(_SIZE_CAP, 1 + sum(c.size for c in children))
+        node.size = min(_SIZE_CAP, 1 + sum([c.size for c in children]))
         node._hash = hash(key)
         _table[key] = weakref.ref(node)
         if len(_table) > _sweep_at:
