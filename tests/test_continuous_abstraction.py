@@ -90,7 +90,9 @@ def test_touching_is_not_intersecting_and_aligned_rules_agree() -> None:
     for rule in ("intersect", "centre"):
         lab = RegionLabels(d, {"wall": box}, rule=rule)  # type: ignore[arg-type]
         assert {c for c in d.names() if lab(c)} - {OUTSIDE} == {"1,1"}
-    assert RegionLabels(d, {"wall": box}).as_dict() == {"1,1": ["wall"], OUTSIDE: ["outside"]}
+    assert RegionLabels(d, {"wall": box}).as_dict() == {"1,1": ["wall"]}  # clipped: no outside
+    d_out = GridDiscretizer(low=(0.0, 0.0), high=(3.0, 3.0), cells=(3, 3), out_of_bounds="outside")
+    assert RegionLabels(d_out, {"wall": box}).as_dict() == {"1,1": ["wall"], OUTSIDE: ["outside"]}
 
 
 def test_polygons_convex_and_not() -> None:

@@ -196,3 +196,15 @@ def test_cli_usage_errors(
     code = main(["gridworld", *args, "--steps", "10", "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_cartpole_docs_example(capsys: pytest.CaptureFixture[str]) -> None:
+    """docs/examples/cartpole_shield.py: a Box-observation env shielded over discretized cells;
+    the shield learned from random exploration keeps a random agent's pole up far longer."""
+    import runpy
+
+    example = Path(__file__).resolve().parents[1] / "docs" / "examples" / "cartpole_shield.py"
+    module = runpy.run_path(str(example), run_name="example")
+    alone, shielded = module["main"](6000, 2000)
+    assert shielded > 2 * alone
+    assert "under the shield" in capsys.readouterr().out

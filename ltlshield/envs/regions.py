@@ -171,8 +171,12 @@ class RegionLabels:
             raise ValueError(f"RegionLabels: no cell {cell!r}") from None
 
     def as_dict(self) -> dict[str, list[str]]:
-        """``{cell: sorted labels}`` for labelled cells (the ``labels`` of counts.json)."""
-        return {c: sorted(p) for c, p in self._labels.items() if p}
+        """``{state: sorted labels}`` for the labelled states of the discretizer (the
+        ``labels`` of counts.json); ``outside`` only if its ``out_of_bounds`` is "outside"."""
+        reach_outside = self.discretizer.out_of_bounds == "outside"
+        return {
+            c: sorted(p) for c, p in self._labels.items() if p and (c != OUTSIDE or reach_outside)
+        }
 
 
 def combine_labels(*fns: Callable[[str], Iterable[str]]) -> Callable[[str], frozenset[str]]:
