@@ -93,3 +93,16 @@ def test_total_variation() -> None:
     assert total_variation({"a": 1}, {"a": 3}) == 0.0
     assert total_variation({"a": 1}, {"b": 1}) == 1.0
     assert total_variation({"a": 1, "b": 1}, {"a": 1}) == pytest.approx(0.5)
+
+
+def test_no_evidence_is_lent_towards_walls_or_off_the_grid() -> None:
+    walls = frozenset({"1,2"})
+    store = KernelPseudoCounts(GridKernel((3, 3), decay=0.5, exclude=walls), outside=None)
+    store.record("1,0", "down", "1,1")  # one cell down, seen at (1, 0)
+    # from (1, 1) one cell down is the wall: the neighbour learns nothing for that effect
+    assert store.row("1,1", "down") == {}
+    # from (2, 1) and (0, 1) it is free; from (2, 0) too; off the grid nothing is lent
+    assert set(store.row("2,1", "down")) == {"2,2"} and set(store.row("0,0", "down")) == {"0,1"}
+    store.record("1,1", "right", "2,1")
+    assert store.row("2,0", "right") == {}  # (3, 0) is off the grid
+    assert store.row("1,1", "right")["2,1"] > 0  # the observation itself always counts

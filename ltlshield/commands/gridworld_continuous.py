@@ -33,7 +33,7 @@ def continuous_options(fn: F) -> F:
             "--continuous",
             is_flag=True,
             help="The continuous Grid-world: a point agent with Gaussian move noise, "
-            "shielded over abstract cells (docs/continuous.md).",
+            "shielded over abstract cells (docs/continuous.md); --max-risk defaults to 0.1 there.",
         ),
         click.option(
             "--agent",
@@ -100,7 +100,7 @@ def base_config(kw: dict[str, Any], steps: int) -> Any:
     return ContinuousConfig(
         agent=agent,
         steps=steps,
-        delta=kw["delta"],
+        delta=_delta(kw["delta"]),
         horizon=kw["horizon"],
         max_episode_steps=kw["episode_steps"],
         alpha=kw["alpha"],
@@ -113,6 +113,17 @@ def base_config(kw: dict[str, Any], steps: int) -> Any:
         cells_per_unit=kw.get("cells_per_unit") or 1,
         per_goal_reward=agent == "ppo",
     )
+
+
+def _delta(given: float) -> float:
+    """``--max-risk`` as given, or the continuous default when it was left at the tabular one."""
+    from ltlshield.experiments.continuous import CONTINUOUS_DELTA
+
+    ctx = click.get_current_context(silent=True)
+    source = ctx.get_parameter_source("delta") if ctx is not None else None
+    if source is None or source == click.core.ParameterSource.DEFAULT:
+        return CONTINUOUS_DELTA
+    return given
 
 
 def _check_agent(agent: str) -> None:

@@ -27,10 +27,15 @@ from ltlshield.envs.abstraction import ACTIONS
 from ltlshield.envs.continuous import ContinuousGridWorld, nominal_mdp, nominal_prior
 from ltlshield.envs.gridmap import GridMap
 from ltlshield.errors import UserError
-from ltlshield.experiments.config import DEFAULT_DELTA, DEFAULT_HORIZON
+from ltlshield.experiments.config import DEFAULT_HORIZON
 from ltlshield.experiments.train import FINAL_SHARE, RunResult
 
 SHIELDS = ("none", "offline", "online", "pseudo")
+# Fig. 2 map, continuous: moving off a bomb also fails when the noisy path grazes the walls
+# beside it, so the measured P(stay | bomb, down) is about 0.42 (cyan) and 0.28 (purple), and
+# the risk of stepping onto the bombs about 0.16 and 0.07 (docs/results.md); the default bound
+# lies between the two, as the tabular study's 0.06 does for its 0.096 and 0.032.
+CONTINUOUS_DELTA = 0.1
 AGENTS = ("q", "ppo")
 
 
@@ -42,7 +47,7 @@ class ContinuousConfig:
     agent: str = "q"
     steps: int = 100_000
     seed: int = 0
-    delta: float = DEFAULT_DELTA
+    delta: float = CONTINUOUS_DELTA
     horizon: int = DEFAULT_HORIZON
     max_episode_steps: int = 500
     noise: float = 0.1  # standard deviation of a move's Gaussian noise (map units)
@@ -119,7 +124,9 @@ def build_shield(env: ContinuousGridWorld, spec: Any, cfg: ContinuousConfig) -> 
     kernel = GridKernel(
         env.discretizer.cells, radius=cfg.kernel_radius, decay=cfg.kernel_decay, exclude=walls
     )
-    return pseudo_count_shield(spec, prior, KernelPseudoCounts(kernel), **kw)
+    # the env never lets the agent into a wall or off the map: borrowed evidence for that is
+    # dropped (outside=None), own observations never show it
+    return pseudo_count_shield(spec, prior, KernelPseudoCounts(kernel, outside=None), **kw)
 
 
 class RunRecorder(gym.Wrapper[Any, Any, Any, Any]):

@@ -86,24 +86,30 @@ def estimate_rows(
     ]
 
 
-def _estimate_table(results: Sequence[tuple[Any, dict[str, Any]]]) -> str:
-    acc: dict[tuple[str, str], list[tuple[float, float]]] = {}
-    true: dict[str, float] = {}
+def _mean_sd(values: Sequence[float]) -> str:
+    vals = [v for v in values if not math.isnan(v)]
+    if not vals:
+        return "n/a"
+    sd = statistics.stdev(vals) if len(vals) > 1 else 0.0
+    return f"{statistics.fmean(vals):.3f} ± {sd:.3f}"
+
+
+def _estimate_table(results: Sequence[tuple[Any, dict[str, Any]]], delta: float) -> str:
+    acc: dict[tuple[str, str], list[dict[str, float]]] = {}
     for r, est in results:
         for bomb, e in est.items():
-            acc.setdefault((r.shield, bomb), []).append((e["p_stay"], e["weight"]))
-            true[bomb] = e["true_fail"]
+            acc.setdefault((r.shield, bomb), []).append(e)
     lines = [
-        "| configuration | bomb | true failure p | learned P(stay \\| bomb, down) | "
-        "weight behind it (prior 10 + data) |",
-        "|---|---|---|---|---|",
+        "| configuration | bomb | failure p of its region | learned P(stay \\| bomb, down) | "
+        f"weight behind it (prior + data) | shield's risk of stepping onto it (δ = {delta}) |",
+        "|---|---|---|---|---|---|",
     ]
     for (kind, bomb), vals in acc.items():
-        ps = [v[0] for v in vals]
-        sd = statistics.stdev(ps) if len(ps) > 1 else 0.0
         lines.append(
-            f"| {kind} | {bomb} | {true[bomb]:.1f} | {statistics.fmean(ps):.3f} ± "
-            f"{sd:.3f} | {statistics.fmean(v[1] for v in vals):.0f} |"
+            f"| {kind} | {bomb} | {vals[0]['true_fail']:.1f} | "
+            f"{_mean_sd([v['p_stay'] for v in vals])} | "
+            f"{statistics.fmean(v['weight'] for v in vals):.0f} | "
+            f"{_mean_sd([v.get('entry_risk', math.nan) for v in vals])} |"
         )
     return "\n".join(lines)
 
@@ -186,7 +192,7 @@ def continuous_section(
         "Learned failure probability at the bombs (the row that makes a bomb dangerous: "
         "moving off it fails and the agent stays), mean ± std over seeds:",
         "",
-        _estimate_table(results),
+        _estimate_table(results, cfg.delta),
         "",
         *_findings(by),
         "",

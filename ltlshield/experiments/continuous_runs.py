@@ -60,10 +60,15 @@ def bomb_estimates(shield: Any, gmap: GridMap) -> dict[str, dict[str, float]]:
         weight = float(np.sum(counts.count[counts.row == r])) + float(
             np.sum(counts.prior_value[counts.prior_row == r])
         )
+        above = f"{x},{y - 1}"
+        q0 = shield.automaton.initial
+        entry = shield.values_in(above, q0).get("down") if y > 0 else None
         out[f"{gmap.region_of((x, y)) or 'other'} {cell}"] = {
             "p_stay": float(row.get(cell, 0.0)),
             "true_fail": float(gmap.fail_of((x, y))),
             "weight": weight,  # prior (prior_weight) + observations or pseudo-counts
+            # the shield's risk of moving down onto the bomb from the cell above it
+            "entry_risk": float("nan") if entry is None else 1.0 - float(entry),
         }
     return out
 

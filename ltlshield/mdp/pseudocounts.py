@@ -175,10 +175,13 @@ class KernelPseudoCounts:
     """A count store fed by observed transitions, answering with pseudo-counts per row.
 
     ``record(s, a, s2)`` adds one observation; ``row(s, a)`` is ``{s2: N̂}`` over the effects
-    seen in the neighbourhood; ``take_changed()`` returns (and forgets) the rows whose mass
-    changed since the last call (one observation changes the rows of the whole
-    neighbourhood). ``outside`` names the state a displacement off the grid leads to.
-    Between two calls ``row`` values also drift slightly with ``n`` (the formula's n);
+    seen in the neighbourhood. An observation lends nothing to a neighbour where its effect
+    would lead into an excluded cell (a wall: the agent is never there, so nothing leads
+    there) or off the grid when ``outside`` is None (the kernel's mass there is dropped).
+    ``take_changed()`` returns (and forgets) the rows whose mass changed since the last call
+    (one observation changes the rows of the whole neighbourhood). ``outside`` names the
+    state a displacement off the grid leads to. Between two calls ``row`` values also drift
+    slightly with ``n`` (the formula's n);
     only rows whose mass changed are reported.
     """
 
@@ -192,10 +195,18 @@ class KernelPseudoCounts:
     def record(self, s: str, a: str, s2: str) -> None:
         e = self.kernel.effect(s, s2)
         for nb, w in self.kernel.neighbours(s):
+            if nb != s and not self._possible(nb, e):
+                continue  # no evidence for an impossible event: that mass is dropped
             row = self._mass.setdefault((nb, a), {})
             row[e] = row.get(e, 0.0) + w
             self._changed.add((nb, a))
         self.n += 1
+
+    def _possible(self, s: str, e: Effect) -> bool:
+        """False when effect ``e`` from ``s`` leads into an excluded cell or off the grid with
+        no ``outside`` state: the agent is never there, so no transition can lead there."""
+        s2 = self.kernel.apply(s, e, self.outside)
+        return s2 is not None and s2 not in self.kernel.exclude
 
     def density(self, s: str, a: str, s2: str) -> tuple[float, float]:
         """(ρ_n(x), ρ'_n(x)) of the event x = (s, a, effect of s -> s2)."""
