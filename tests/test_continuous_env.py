@@ -110,7 +110,7 @@ def test_short_training_runs_through_the_wrapper(kind: str) -> None:
     gmap = load_map(FIG2)
     spec = load_spec_or_formula(str(SPECS / "gridworld.ltl"))
     cfg = ContinuousConfig(shield=kind, steps=1500, seed=3, curve_points=10)
-    result, shield = train_run(gmap, spec, cfg)
+    result, shield, recorder = train_run(gmap, spec, cfg)
     assert result.steps == 1500 and len(result.curve_steps) == 10
     assert sum(result.visits) == 1500
     assert result.violations == sum(result.violations_by_region.values())
@@ -121,6 +121,9 @@ def test_short_training_runs_through_the_wrapper(kind: str) -> None:
         assert result.wall_hits < 200  # the shields block moves into walls and off the map
     if kind in ("online", "pseudo"):
         assert shield.observations == 1500
+    snaps = recorder.same_data.snapshots
+    assert [snap["step"] for snap in snaps] == [150, 375, 750, 1500]
+    assert recorder.same_data.plain.n == 1500 == recorder.same_data.kernel.n
 
 
 def test_cli_run_continuous_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -33,7 +33,7 @@ def test_masked_ppo_only_takes_allowed_actions() -> None:
     cfg = ContinuousConfig(
         shield="offline", agent="ppo", steps=512, seed=0, curve_points=5, noise=0.0
     )
-    result, _shield = train_run(gmap, spec, cfg)
+    result, _shield, _rec = train_run(gmap, spec, cfg)
     assert result.steps >= 512
     # the policy samples from the shield's mask, so the shield never replaces a proposal,
     # and (without noise) moves into walls or off the map, which the mask forbids, never happen

@@ -157,6 +157,15 @@ class RunRecorder(gym.Wrapper[Any, Any, Any, Any]):
         self._goal = 0
         self._last_bomb: str | None = None
         self._episode_t = 0
+        self._cell = base.cell
+        from ltlshield.experiments.estimators import SameDataEstimates
+
+        d = base.discretizer
+        walls = frozenset(s for s in d.names() if "wall" in base.labels(s))
+        bombs = tuple((m.region_of(c) or "other", base.discretizer.name((c[0] + 0.5, c[1] + 0.5)))
+                      for c in sorted(m.bombs))  # fmt: skip
+        self.same_data = SameDataEstimates(d.cells, walls, bombs, steps, decay=cfg.kernel_decay,
+                                           radius=cfg.kernel_radius)  # fmt: skip
 
     def action_masks(self) -> np.ndarray:
         """The shield's mask (sb3-contrib's MaskablePPO asks the outermost wrapper)."""
@@ -171,7 +180,9 @@ class RunRecorder(gym.Wrapper[Any, Any, Any, Any]):
         self._episode_t = 0
         self._goal = 0
         self._last_bomb = None
-        return self.env.reset(**kwargs)
+        obs, info = self.env.reset(**kwargs)
+        self._cell = info["cell"]
+        return obs, info
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
@@ -183,6 +194,9 @@ class RunRecorder(gym.Wrapper[Any, Any, Any, Any]):
         shield_info = info.get("shield")
         if shield_info is not None and shield_info.get("intervened"):
             self.interventions += 1
+        executed = shield_info["executed_name"] if shield_info else ACTIONS[int(action)]
+        self.same_data.record(self.t, self._cell, executed, info["cell"])
+        self._cell = info["cell"]
         self._trips(int(obs["goal"]), cell)
         if terminated:
             self.violations += 1
@@ -266,8 +280,9 @@ def train_continuous(
 
 def train_run(
     gmap: GridMap, spec: Any, cfg: ContinuousConfig, *, out_dir: Path | None = None
-) -> tuple[RunResult, Any]:
-    """``train_continuous``, also returning the final shield (None for ``none``)."""
+) -> tuple[RunResult, Any, RunRecorder]:
+    """``train_continuous``, also returning the final shield (None for ``none``) and the
+    recorder (``recorder.same_data``: plain vs pseudo-count estimates on the run's data)."""
     setup = time.perf_counter()
     env, base, shield = make_training_env(gmap, spec, cfg)
     setup_seconds = time.perf_counter() - setup
@@ -286,7 +301,7 @@ def train_run(
             shield.save(out_dir)
         elif shield is not None:
             shield.save(out_dir / "shield.json")
-    return env.result(cfg, shield, seconds, setup_seconds), shield
+    return env.result(cfg, shield, seconds, setup_seconds), shield, env
 
 
 def _train_q(

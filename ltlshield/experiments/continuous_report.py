@@ -72,7 +72,7 @@ def estimate_rows(
     """(configuration, bomb, mean learned P(stay | bomb, down), true failure, mean weight)."""
     acc: dict[tuple[str, str], list[tuple[float, float, float]]] = {}
     for r, est in results:
-        for bomb, e in est.items():
+        for bomb, e in est["bombs"].items():
             acc.setdefault((r.shield, bomb), []).append((e["p_stay"], e["true_fail"], e["weight"]))
     return [
         (
@@ -97,7 +97,7 @@ def _mean_sd(values: Sequence[float]) -> str:
 def _estimate_table(results: Sequence[tuple[Any, dict[str, Any]]], delta: float) -> str:
     acc: dict[tuple[str, str], list[dict[str, float]]] = {}
     for r, est in results:
-        for bomb, e in est.items():
+        for bomb, e in est["bombs"].items():
             acc.setdefault((r.shield, bomb), []).append(e)
     lines = [
         "| configuration | bomb | failure p of its region | learned P(stay \\| bomb, down) | "
@@ -111,6 +111,51 @@ def _estimate_table(results: Sequence[tuple[Any, dict[str, Any]]], delta: float)
             f"{statistics.fmean(v['weight'] for v in vals):.0f} | "
             f"{_mean_sd([v.get('entry_risk', math.nan) for v in vals])} |"
         )
+    return "\n".join(lines)
+
+
+def same_data_rows(results: Sequence[tuple[Any, dict[str, Any]]]) -> list[list[str]]:
+    """Plain counts vs kernel pseudo-counts on identical data: per bomb and checkpoint, the
+    mean absolute error of P(stay | bomb, down) against the reference (all runs' plain counts
+    at their end, pooled) and the mean (pseudo-)samples behind each estimate."""
+    snaps = [est.get("same_data", []) for _, est in results]
+    bombs = sorted({k.split(" ")[0] for ss in snaps for snap in ss for k in snap if k != "step"})
+    rows = []
+    for bomb in bombs:
+        stay = total = 0.0
+        for ss in snaps:
+            if ss and ss[-1].get(f"{bomb} plain p_stay") is not None:
+                n = ss[-1][f"{bomb} plain samples"]
+                stay += ss[-1][f"{bomb} plain p_stay"] * n
+                total += n
+        if not total:
+            continue
+        ref = stay / total
+        for k in range(max(len(ss) for ss in snaps)):
+            cells = [f"{bomb}", f"{ref:.3f}"]
+            step = None
+            for name in ("plain", "kernel"):
+                errs, ns = [], []
+                for ss in snaps:
+                    if k < len(ss):
+                        step = ss[k]["step"]
+                        p = ss[k].get(f"{bomb} {name} p_stay")
+                        ns.append(ss[k].get(f"{bomb} {name} samples", 0.0))
+                        if p is not None:
+                            errs.append(abs(p - ref))
+                err = f"{statistics.fmean(errs):.3f}" if errs else "n/a"
+                cells.append(f"{err} ({statistics.fmean(ns):.0f})")
+            rows.append([cells[0], f"{step:,}", cells[1], *cells[2:]])
+    return rows
+
+
+def _same_data_table(results: Sequence[tuple[Any, dict[str, Any]]]) -> str:
+    lines = [
+        "| bomb | after step | reference P(stay \\| bomb, down) | plain counts: mean error "
+        "(samples) | kernel pseudo-counts: mean error (pseudo-samples) |",
+        "|---|---|---|---|---|",
+    ]
+    lines += ["| " + " | ".join(r) + " |" for r in same_data_rows(results)]
     return "\n".join(lines)
 
 
@@ -193,6 +238,12 @@ def continuous_section(
         "moving off it fails and the agent stays), mean ± std over seeds:",
         "",
         _estimate_table(results, cfg.delta),
+        "",
+        "Plain counts and kernel pseudo-counts fed the *same* transitions (every run, whatever "
+        "its shield; error against the pooled plain estimate of all runs at their end, mean "
+        "over runs; a run that has not yet moved off a bomb has no estimate):",
+        "",
+        _same_data_table(results),
         "",
         *_findings(by),
         "",

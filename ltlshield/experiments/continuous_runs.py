@@ -80,8 +80,11 @@ def run_one(
     map_path, spec_path, cfg, save = task
     gmap, spec = load_inputs(map_path, spec_path)
     out = None if save is None else Path(save) / f"{cfg.agent}-{cfg.shield}-seed{cfg.seed}"
-    result, shield = train_run(gmap, spec, cfg, out_dir=out)
-    return result, bomb_estimates(shield, gmap)
+    result, shield, recorder = train_run(gmap, spec, cfg, out_dir=out)
+    return result, {
+        "bombs": bomb_estimates(shield, gmap),
+        "same_data": recorder.same_data.snapshots,
+    }
 
 
 def run_all(
@@ -119,7 +122,8 @@ def metrics_document(
     entries = []
     for r, est in results:
         d = r.to_dict()
-        d["bomb_estimates"] = est
+        d["bomb_estimates"] = est["bombs"]
+        d["same_data_estimates"] = est["same_data"]
         entries.append(d)
     return {
         "format": METRICS_FORMAT,
