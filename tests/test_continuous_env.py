@@ -109,7 +109,7 @@ def test_bad_parameters() -> None:
 def test_short_training_runs_through_the_wrapper(kind: str) -> None:
     gmap = load_map(FIG2)
     spec = load_spec_or_formula(str(SPECS / "gridworld.ltl"))
-    cfg = ContinuousConfig(shield=kind, steps=1500, seed=3, curve_points=10)
+    cfg = ContinuousConfig(shield=kind, steps=1500, seed=3, curve_points=10, eval_episodes=2)
     result, shield, recorder = train_run(gmap, spec, cfg)
     assert result.steps == 1500 and len(result.curve_steps) == 10
     assert sum(result.visits) == 1500
@@ -121,6 +121,7 @@ def test_short_training_runs_through_the_wrapper(kind: str) -> None:
         assert result.wall_hits < 200  # the shields block moves into walls and off the map
     if kind in ("online", "pseudo"):
         assert shield.observations == 1500
+    assert result.eval_episodes == 2 and 0 < result.eval_steps <= 2 * cfg.max_episode_steps
     snaps = recorder.same_data.snapshots
     assert [snap["step"] for snap in snaps] == [150, 375, 750, 1500]
     assert recorder.same_data.plain.n == 1500 == recorder.same_data.kernel.n
@@ -140,6 +141,8 @@ def test_cli_run_continuous_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[
             "--seeds",
             "1",
             "--jobs",
+            "1",
+            "--eval-episodes",
             "1",
             "--shield",
             "none,pseudo",
@@ -170,6 +173,8 @@ def test_cli_compare_continuous_writes_its_section(
         "--seeds",
         "1",
         "--jobs",
+        "1",
+        "--eval-episodes",
         "1",
         "--results",
         str(page),

@@ -31,7 +31,7 @@ def test_masked_ppo_only_takes_allowed_actions() -> None:
     gmap = load_map(SPECS / "gridworld-fig2.map")
     spec = load_spec_or_formula(str(SPECS / "gridworld.ltl"))
     cfg = ContinuousConfig(
-        shield="offline", agent="ppo", steps=512, seed=0, curve_points=5, noise=0.0
+        shield="offline", agent="ppo", steps=512, seed=0, curve_points=5, eval_episodes=1, noise=0.0
     )
     result, _shield, _rec = train_run(gmap, spec, cfg)
     assert result.steps >= 512

@@ -23,7 +23,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 CONTINUOUS_SHIELDS = "none,offline,online,pseudo"
 SECTION = "continuous"
-ONLY = ("agent", "noise", "kernel_decay", "cells_per_unit")
+ONLY = ("agent", "noise", "kernel_decay", "cells_per_unit", "eval_episodes")
 
 
 def continuous_options(fn: F) -> F:
@@ -54,6 +54,13 @@ def continuous_options(fn: F) -> F:
             default=None,
             help="--continuous, shield 'pseudo': weight of a neighbouring cell in "
             "the pseudo-count kernel [default: 0.25].",
+        ),
+        click.option(
+            "--eval-episodes",
+            type=click.IntRange(0),
+            default=None,
+            help="--continuous: deployment episodes after training (greedy agent, final "
+            "shield) [default: 20].",
         ),
         click.option(
             "--cells-per-unit",
@@ -112,6 +119,7 @@ def base_config(kw: dict[str, Any], steps: int) -> Any:
         kernel_decay=0.25 if kw.get("kernel_decay") is None else kw["kernel_decay"],
         cells_per_unit=kw.get("cells_per_unit") or 1,
         per_goal_reward=agent == "ppo",
+        eval_episodes=20 if kw.get("eval_episodes") is None else kw["eval_episodes"],
     )
 
 

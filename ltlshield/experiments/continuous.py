@@ -16,7 +16,7 @@ apply unchanged (``RunResult``).
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +64,7 @@ class ContinuousConfig:
     kernel_radius: int = 1
     per_goal_reward: bool = False  # PPO: 1/n_goals per goal reached in order
     curve_points: int = 100
+    eval_episodes: int = 20  # deployment: greedy policy + final shield, episodes after training
     trip_from: str = "blue"
     trip_to: str = "green"
 
@@ -265,9 +266,7 @@ def make_training_env(
     shield = build_shield(base, spec, cfg)
     inner: gym.Env[Any, Any] = base
     if shield is not None:
-        inner = ShieldWrapper(
-            base, shield, state_fn=lambda obs, info: info["cell"], actions=list(ACTIONS)
-        )
+        inner = ShieldWrapper(base, shield, state_fn=_cell_of, actions=list(ACTIONS))
     return RunRecorder(inner, base, cfg.steps, cfg), base, shield
 
 
@@ -294,6 +293,11 @@ def train_run(
 
         agent = train_ppo(env, cfg.steps, seed=cfg.seed, gamma=cfg.gamma, masked=shield is not None)
     seconds = time.perf_counter() - began
+    result = env.result(cfg, shield, seconds, setup_seconds)
+    if cfg.eval_episodes:
+        episodes, violations, cycles, steps = deploy(gmap, cfg, agent, shield)
+        result = replace(result, eval_episodes=episodes, eval_violations=violations,
+                         eval_cycles=cycles, eval_steps=steps)  # fmt: skip
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         agent.save(out_dir / ("qtable.npz" if cfg.agent == "q" else "ppo.zip"))
@@ -301,7 +305,45 @@ def train_run(
             shield.save(out_dir)
         elif shield is not None:
             shield.save(out_dir / "shield.json")
-    return env.result(cfg, shield, seconds, setup_seconds), shield, env
+    return result, shield, env
+
+
+def deploy(
+    gmap: GridMap, cfg: ContinuousConfig, agent: Any, shield: Any
+) -> tuple[int, int, int, int]:
+    """Algorithm 1's last line: the trained agent acting greedily (Q: argmax; PPO:
+    deterministic, masked) behind the final shield (no more learning), ``cfg.eval_episodes``
+    episodes on an env seeded apart from training. Returns (episodes, violations, cycles,
+    steps)."""
+    from ltlshield.experiments.train import EVAL_SEED, deployed_shield
+    from ltlshield.gym import ShieldWrapper
+
+    base = cfg.make_env(gmap)
+    env: gym.Env[Any, Any] = base
+    if shield is not None:
+        env = ShieldWrapper(base, deployed_shield(shield), state_fn=_cell_of, actions=list(ACTIONS))
+    d = base.discretizer
+    index = {name: i for i, name in enumerate(d.names())}
+    n_goals = len(gmap.order)
+    violations = steps = 0
+    for episode in range(cfg.eval_episodes):
+        obs, info = env.reset(seed=cfg.seed + EVAL_SEED if episode == 0 else None)
+        done = False
+        while not done:
+            if cfg.agent == "q":
+                action: Any = agent.greedy(index[info["cell"]] * n_goals + int(obs["goal"]))
+            else:
+                masks = env.action_masks() if shield is not None else None  # type: ignore[attr-defined]
+                action, _ = agent.predict(obs, deterministic=True, action_masks=masks)
+            obs, _, terminated, truncated, info = env.step(int(action))
+            violations += terminated
+            steps += 1
+            done = terminated or truncated
+    return cfg.eval_episodes, violations, base.cycles, steps
+
+
+def _cell_of(obs: Any, info: dict[str, Any]) -> str:
+    return str(info["cell"])
 
 
 def _train_q(
