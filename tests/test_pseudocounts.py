@@ -58,6 +58,10 @@ def test_no_sharing_is_plain_counts_and_sharing_generalizes() -> None:
         plain.record(*t)
         shared.record(*t)
     assert plain.row("2,2", "down") == {"2,3": 6.0, "2,2": 4.0}
+    assert plain.samples("2,2", "down") == 10.0 and set(plain.rows()) == {
+        ("2,2", "down"),
+        ("0,0", "up"),
+    }
     assert plain.row("2,1", "down") == {}
     # the neighbour (2,1) learns the same *effects*: one cell down, or stay
     row = shared.row("2,1", "down")

@@ -230,6 +230,10 @@ class KernelPseudoCounts:
             out[s2] = out.get(s2, 0.0) + kernel_pseudo_count(m, self.n, k0)
         return out
 
+    def samples(self, s: str, a: str) -> float:
+        """The pseudo-samples behind the row (s, a): the sum of its pseudo-counts."""
+        return sum(self.row(s, a).values())
+
     def rows(self) -> Iterator[tuple[str, str]]:
         """Every row with some mass."""
         yield from self._mass
