@@ -172,7 +172,7 @@ class RunRecorder(gym.Wrapper[Any, Any, Any, Any]):
         """The shield's mask (sb3-contrib's MaskablePPO asks the outermost wrapper)."""
         inner = self.env
         if hasattr(inner, "action_masks"):
-            return np.asarray(inner.action_masks(), dtype=bool)
+            return np.array(inner.action_masks(), dtype=bool)  # a writable copy (torch)
         return np.ones(len(ACTIONS), dtype=bool)
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
