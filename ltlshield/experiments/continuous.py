@@ -333,7 +333,7 @@ def deploy(
             if cfg.agent == "q":
                 action: Any = agent.greedy(index[info["cell"]] * n_goals + int(obs["goal"]))
             else:
-                masks = env.action_masks() if shield is not None else None  # type: ignore[attr-defined]
+                masks = np.array(env.action_masks()) if shield is not None else None  # type: ignore[attr-defined]
                 action, _ = agent.predict(obs, deterministic=True, action_masks=masks)
             obs, _, terminated, truncated, info = env.step(int(action))
             violations += terminated
