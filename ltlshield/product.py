@@ -173,9 +173,10 @@ def build_product(
     mdp: MDP,
     *,
     action_props: Mapping[str, frozenset[str]] | None = None,
-    initial_states: Sequence[int] | None = None,
+    initial_states: Sequence[int | str] | None = None,
 ) -> ProductMDP:
-    """The reachable product from (s, q_initial) for s in ``initial_states`` (default: initial).
+    """The reachable product from (s, q_initial) for s in ``initial_states`` (default: initial;
+    MDP state names, as ``synthesize`` takes them, or indices).
 
     ``action_props[a]`` are the propositions true when a is taken (default ``{a}``).
     Automaton propositions found neither in labels nor in action props stay false. See the
@@ -193,7 +194,9 @@ def build_product(
         )
     n_q, n_a, n_s = automaton.n_states, mdp.n_actions, mdp.n_states
     table = letter_table(automaton, mdp, action_props)  # (n_q, n_labels * n_a)
-    starts = np.asarray([mdp.initial] if initial_states is None else list(initial_states), np.int64)
+    starts = np.asarray(
+        [mdp.initial] if initial_states is None else _start_indices(mdp, initial_states), np.int64
+    )
     if starts.size == 0 or (starts < 0).any() or (starts >= n_s).any():
         raise ModelError(f"initial_states must be MDP state indices in [0, {n_s - 1}]")
     index = KeyIndex(n_s * n_q)  # key s * n_q + q -> product index
@@ -260,6 +263,26 @@ def build_product(
         sorted_keys=keys[order_k],
         sorted_index=order_k.astype(np.int32),
     )
+
+
+def _start_indices(mdp: MDP, initial_states: Sequence[int | str]) -> list[int]:
+    """MDP state names (as ``synthesize`` takes them) or indices, as indices."""
+    if isinstance(initial_states, str):
+        raise ModelError(f"initial_states must be a list of MDP states, got {initial_states!r}")
+    out: list[int] = []
+    index: dict[str, int] | None = None
+    for s in initial_states:
+        if isinstance(s, str):
+            if index is None:
+                index = {name: i for i, name in enumerate(mdp.states)}
+            if s not in index:
+                raise ModelError(f"initial_states: unknown MDP state {s!r}")
+            out.append(index[s])
+        elif isinstance(s, int | np.integer) and not isinstance(s, bool):
+            out.append(int(s))
+        else:
+            raise ModelError(f"initial_states: expected MDP state names or indices, got {s!r}")
+    return out
 
 
 def _concat(chunks: list[np.ndarray], dtype: type) -> np.ndarray:

@@ -66,7 +66,11 @@ def random_mdp(
 
 class Reference:
     """The product and its finite-horizon values computed independently of ltlshield.product
-    and ltlshield.solve: BFS over (s, q) with ``SafetyAutomaton.step``, dense matrices."""
+    and ltlshield.solve: BFS over (s, q) with ``SafetyAutomaton.step``, dense matrices.
+
+    Reachable includes restarts: after an action that violates at once the runtime restarts
+    the automaton in the MDP state reached, so (s', q0) is a node for every successor s' of a
+    violating (s, a) (issue 9, defect 1); such moves carry no probability (violation)."""
 
     def __init__(self, aut: SafetyAutomaton, mdp: MDP) -> None:
         self.aut, self.mdp = aut, mdp
@@ -85,6 +89,13 @@ class Reference:
                 nq_row.append(q2)
                 dist: dict[int, float] = {}
                 r = s * n_a + a
+                if q2 == SINK and mdp.known[r]:  # the restarts: nodes, but no transitions
+                    for j in range(int(mdp.row_ptr[r]), int(mdp.row_ptr[r + 1])):
+                        node = (int(mdp.succ[j]), aut.initial)
+                        if node not in self.index:
+                            self.index[node] = len(self.nodes)
+                            self.nodes.append(node)
+                            todo.append(node)
                 if q2 != SINK and mdp.known[r]:
                     for j in range(int(mdp.row_ptr[r]), int(mdp.row_ptr[r + 1])):
                         node = (int(mdp.succ[j]), q2)

@@ -37,6 +37,15 @@ def describe(shield: Any, path: str) -> str:
         "  " + x for x in guarantee_text(mode.confidence, mode.support, mode.horizon, mode.delta)
     ]
     lines += _levels(shield, nodes, init)
+    from ltlshield.shield.advice import vacuity
+
+    for message in vacuity(
+        mode,
+        initial_fallback=shield.fallback_in(*init),
+        fallback=len(fallback),
+        states=len(nodes),
+    ):
+        lines.append(f"  warning: {message}")
     if "shielded_reachable_states" in st:
         lines.append(
             f"  reachable under the shield: {st['shielded_reachable_states']} states, of which "

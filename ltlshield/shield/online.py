@@ -15,8 +15,9 @@ reaches an unsafe state when
    ``Rule.allows`` that built the table. To bound work, this check runs only once
    ``min_new_samples`` new observations of that row have arrived since the row was last
    checked or the shield last re-synthesized, or
-3. the agent reached a product state the table does not cover while something new was
-   learned since the last synthesis (a state met for the first time, new counts).
+3. the agent reached a product state the table does not cover, of an MDP state whose rows
+   the model knows something about (prior or observations; a state met for the first time
+   with nothing known is handled by the fail-safe, which a table could not improve on).
 
 **States found online.** No state list is needed: a state met for the first time (in
 ``reset``, ``record`` or ``step``; any hashable, named by ``str()``) gets its label from
@@ -681,12 +682,24 @@ class OnlineShield(OnlineCursor):
             if fresh >= self.min_new_samples and self._fails_rule(r, s, q, q2):
                 reason = "value"
         sh.step(action, name)
-        if reason is None and not sh.known and (self._dirty or self._new_states):
+        if reason is None and not sh.known and self._informed(j):
             reason = "new state"
         if reason is None:
             return False
         self._resynthesize(reason, s, q, action)
         return True
+
+    def _informed(self, j: int) -> bool:
+        """Whether re-synthesizing could improve on the fail-safe in uncovered state j: the
+        model knows something of its rows (prior or observations). A state met for the first
+        time with nothing known gets the same allowed set from the monitor as from a table
+        (its rows follow the unknown-row rule), so it waits for the next re-synthesis."""
+        n_a, name = len(self._actions), self._states[j]
+        base = j * n_a
+        return any(
+            self._prior_rows.get(base + k) or self.store.samples(name, a) > 0
+            for k, a in enumerate(self._actions)
+        )
 
     def resynthesize(self, reason: str = "manual") -> None:
         """Re-synthesize now from prior + counts (also logged), staying in the current state."""

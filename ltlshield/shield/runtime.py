@@ -554,8 +554,9 @@ class ShieldCursor:
             self._check_interventions()
 
     def _check_interventions(self) -> None:
-        """Warn once when the shield overrides most of the agent's proposals."""
-        if 2 * self.interventions > self.decisions:
+        """Warn once when the shield overrides most (over three quarters) of the agent's
+        proposals."""
+        if 4 * self.interventions > 3 * self.decisions:
             self._warned = True
             warnings.warn(
                 f"the shield overrode {self.interventions} of {self.decisions} proposals: the "

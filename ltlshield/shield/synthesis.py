@@ -29,9 +29,10 @@ from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
 
-from ltlshield.automata.safety import SafetyAutomaton
+from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.model import MDP
+from ltlshield.shield.advice import vacuity
 from ltlshield.shield.fileformat import FORMAT, FORMAT_LEVELS, ShieldData, Support
 from ltlshield.shield.priorities import (
     LevelResult,
@@ -44,7 +45,7 @@ from ltlshield.shield.priorities import (
     solve_levels,
 )
 from ltlshield.shield.rule import DEFAULT_HORIZON, Rule
-from ltlshield.shield.runtime import Shield, ShieldTable, state_name
+from ltlshield.shield.runtime import Shield, ShieldTable, ShieldWarning, state_name
 from ltlshield.shield.table import Decision, decide, make_table, table_doc
 
 if TYPE_CHECKING:
@@ -269,6 +270,26 @@ def load_mdp(mdp: ModelLike, confidence: float | None, support: Any = None) -> M
     if not isinstance(mdp, Counts):
         raise UserError(f"expected an MDP, Counts or counts file, got {type(mdp).__name__}")
     return estimate(mdp, confidence=confidence, support="observed" if support is None else support)
+
+
+def named_states(mdp: MDP) -> MDP:
+    """The MDP with every state named by ``state_name`` (``str()`` of hashables: the one rule
+    at build, save, load and run time; issue 9, defect 3)."""
+    if all(type(s) is str for s in mdp.states):
+        return mdp
+    import dataclasses
+
+    names = tuple(state_name(s) for s in mdp.states)
+    if len(set(names)) != len(names):
+        seen: dict[str, object] = {}
+        for raw, name in zip(mdp.states, names, strict=True):
+            if name in seen:
+                raise ModelError(
+                    f"states {seen[name]!r} and {raw!r} have the same name {name!r} "
+                    "(state names are str() of the states)"
+                )
+            seen[name] = raw
+    return dataclasses.replace(mdp, states=names)
 
 
 def _support_of_model(rule: Rule, mdp: MDP) -> Rule:
@@ -507,6 +528,7 @@ class Synthesizer:
         self.action_props = action_props
         self.strict = strict
         self.state: SolverState | None = None
+        self._warned: set[str] = set()
 
     @property
     def automaton(self) -> SafetyAutomaton:
@@ -532,7 +554,7 @@ class Synthesizer:
                     from ltlshield.mdp.counts import load_counts
 
                     model = load_counts(model)
-                mdp = load_mdp(model, rule.confidence, self.support)
+                mdp = named_states(load_mdp(model, rule.confidence, self.support))
                 rule = _support_of_model(rule, mdp)
                 check_fit(self.parts, mdp, strict=self.strict, warn=self.warn_unlabelled)
             with st.stage("product"):
@@ -567,6 +589,17 @@ class Synthesizer:
         stats = _stats(product, solved, decision, mdp, timings)
         if levels is not None:
             stats["levels"] = level_stats(levels, self.parts.monitor, int(product.initial))
+        stats["warnings"] = vacuity(
+            rule,
+            initial_fallback=bool(decision.fallback[int(product.initial)]),
+            fallback=stats["shielded_fallback_states"],
+            states=stats["shielded_reachable_states"],
+        )
+        for message in stats["warnings"]:
+            key = message.split(":", 1)[0]
+            if key not in self._warned:  # once per synthesizer (online: not per re-synthesis)
+                self._warned.add(key)
+                warnings.warn(message, ShieldWarning, stacklevel=3)
         table = ShieldTable(data, None, doc_builder=document, stats=stats)
         self.state = SolverState(
             mdp.states, self.parts.automaton, product.s_of, product.q_of, solved.V, solved.Q,
@@ -598,16 +631,31 @@ def _product(
     action_props: dict[str, frozenset[str]] | None,
     initial_states: Sequence[str] | None,
 ) -> ProductMDP:
+    """The reachable product from the initial states *and every restart*: after a violation
+    the runtime restarts the automaton in the MDP state reached, so (s', q0) is covered for
+    every successor s' of a violating (s, a) (issue 9, defect 1)."""
+    from ltlshield.mdp.csr import entries_of_rows
     from ltlshield.product import build_product
 
-    starts = None
-    if initial_states is not None:
+    if initial_states is None:
+        starts = [int(mdp.initial)]
+    else:
         index = {n: i for i, n in enumerate(mdp.states)}
         unknown = [s for s in initial_states if s not in index]
         if unknown:
             raise ModelError(f"initial_states: unknown MDP state {unknown[0]!r}")
         starts = [index[s] for s in initial_states]
-    return build_product(automaton, mdp, action_props=action_props, initial_states=starts)
+    q0, n_a = automaton.initial, mdp.n_actions
+    while True:
+        product = build_product(automaton, mdp, action_props=action_props, initial_states=starts)
+        rows = np.flatnonzero(product.next_q == SINK)  # product rows violating at once
+        mdp_rows = np.unique(product.s_of[rows // n_a].astype(np.int64) * n_a + rows % n_a)
+        mdp_rows = mdp_rows[mdp.known[mdp_rows]]
+        succ = np.unique(mdp.succ[entries_of_rows(mdp.row_ptr, mdp_rows)[0]]).astype(np.int64)
+        missing = succ[product.index_of(succ, np.full(succ.shape, q0)) < 0]
+        if not missing.size:
+            return product
+        starts = starts + missing.tolist()
 
 
 @dataclass(frozen=True)
