@@ -66,8 +66,10 @@ def test_rule_value_and_unshielded_comparison_on_frozenlake():
         env = gym.make("FrozenLake-v1", map_name="4x4", is_slippery=True)
         holes = frozenlake_holes(env)
         if shielded:
-            shield = OnlineShield(SPEC, actions=ACTIONS, rule=Rule.max_risk(0.1, horizon=5),
-                                  labels=lambda s, h=holes: {"hole"} if s in h else set())  # fmt: skip
+            shield = OnlineShield(
+                SPEC, actions=ACTIONS, rule=Rule.max_risk(0.1, horizon=5),
+                labels=lambda s, h=holes: {"hole"} if s in h else set(),
+            )  # fmt: skip
             env = ShieldWrapper(env, shield, state_fn=lambda obs, info: obs)
         rng = np.random.default_rng(1)
         obs, _ = env.reset(seed=1)
