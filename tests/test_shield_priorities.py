@@ -55,9 +55,10 @@ def test_plain_conjunction_allows_a_hole_the_prioritized_shield_does_not(mdp, mo
     plain, prio = shield(PLAIN, mdp, **mode), shield(PRIORITIZED, mdp, **mode)
     walk(plain)
     walk(prio)
-    # the conjunction is violated: the plain shield restarts its monitor in a product state
-    # it never solved (every value 0, every action allowed), holes included
-    assert plain.violations == 1 and plain.unknown_visits == 1
+    # the conjunction is violated: the plain shield restarts its monitor in (6, q0), covered
+    # since issue 9 (defect 1: restarts are in the table), but every value is 0 there, so
+    # every action is allowed, holes included
+    assert plain.violations == 1 and plain.unknown_visits == 0 and plain.known
     assert set(plain.allowed()) == {"left", "down", "right", "up"}
     assert all(v == 0.0 for v in plain.values().values())
     # the prioritized shield knows (cell 6, holes kept, linger violated): down/up slip into a
