@@ -1,0 +1,162 @@
+"""End to end: ``ltlshield synth`` from counts to shield.json on the hard grid (issue 14).
+
+The model is ``mdp/generate.pit_grid_mdp`` (see bench_hard.py) written as counts (each
+probability times 1000, at least 1) with the monitor ``G !crash & G !(hazard & X hazard &
+X X hazard)`` and ``--max-risk 0.1`` (H = 10). In one run, each command in a fresh
+interpreter (as a user runs it):
+
+1. counts.json and counts.npz of ``--cells`` cells (default 10^5): the whole command's wall
+   time against its own solve time (goal: whole <= 2x solve), the counts reading speed
+   (file size / the "mdp" stage: read, validate, estimate; goal >= 50 MB/s), and the rest
+   (imports, product, table, writing shield.json);
+2. the scale figure: ``--scale-cells`` cells (default 5 * 10^5, >= 10^7 product
+   transitions) from counts.npz to shield.json, with wall time and peak memory (max RSS of
+   the synth process), and ``Shield.load`` of that shield.json in a fresh interpreter.
+
+    python benchmarks/bench_synth_e2e.py [--cells 1e5] [--scale-cells 5e5] [--no-scale]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+SPEC = "state hazard, crash\nsafety pit: G !crash & G !(hazard & X hazard & X X hazard)\n"
+
+RUN = """
+import resource, runpy, sys
+sys.argv = ["ltlshield"] + sys.argv[1:]
+try:
+    runpy.run_module("ltlshield.cli", run_name="__main__")
+except SystemExit as e:
+    if e.code:
+        raise
+print("maxrss_kb", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)
+"""
+
+LOAD = """
+import sys, time
+t = time.perf_counter()
+from ltlshield import Shield
+s = Shield.load(sys.argv[1])
+print(time.perf_counter() - t, s.n_product_states)
+"""
+
+
+def write_counts(n_cells: int, folder: str) -> tuple[str, str]:
+    """counts.json and counts.npz of the hard grid with ``n_cells`` cells."""
+    from ltlshield.mdp.counts import save_counts
+    from ltlshield.mdp.counts_value import Counts
+    from ltlshield.mdp.generate import pit_grid_mdp
+
+    side = max(2, round(math.sqrt(n_cells)))
+    mdp = pit_grid_mdp(side, side, seed=1)
+    row = np.repeat(np.arange(mdp.n_states * mdp.n_actions), np.diff(mdp.row_ptr))
+    count = np.maximum(1, np.round(mdp.prob * 1000)).astype(np.int64)
+    empty = np.zeros(0, dtype=np.int64)
+    counts = Counts(
+        mdp.states, mdp.actions, mdp.initial, mdp.label_sets, mdp.label_of,
+        row, mdp.succ, count, empty, empty.astype(np.int32), np.zeros(0),
+    )  # fmt: skip
+    paths = (os.path.join(folder, f"c{n_cells}.json"), os.path.join(folder, f"c{n_cells}.npz"))
+    for p in paths:
+        save_counts(counts, p)
+    return paths
+
+
+def synth(counts: str, spec: str, out: str) -> dict[str, Any]:
+    """Run the CLI once; wall time, peak memory, the shield's stats and the file sizes."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    cmd = [sys.executable, "-c", RUN, "synth", spec, "--mdp", counts, "--max-risk", "0.1"]
+    t = time.perf_counter()
+    res = subprocess.run(
+        [*cmd, "-o", out, "-q"], check=True, capture_output=True, text=True, env=env, cwd=ROOT
+    )
+    wall = time.perf_counter() - t
+    rss = int(res.stderr.split("maxrss_kb")[-1].split()[0]) * 1024
+    with open(out, encoding="utf-8") as f:
+        stats = json.load(f)["stats"]
+    return {
+        "wall": wall,
+        "rss": rss,
+        "stats": stats,
+        "in_mb": os.path.getsize(counts) / 1e6,
+        "out_mb": os.path.getsize(out) / 1e6,
+    }
+
+
+def load_time(shield: str) -> tuple[float, int]:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    res = subprocess.run(
+        [sys.executable, "-c", LOAD, shield],
+        check=True, capture_output=True, text=True, env=env, cwd=ROOT,
+    )  # fmt: skip
+    t, n = res.stdout.split()
+    return float(t), int(n)
+
+
+def report(name: str, r: dict[str, Any]) -> None:
+    st, tm = r["stats"], r["stats"]["timings"]
+    solve, read = tm["solve"], tm["mdp"]
+    rest = r["wall"] - tm["total"]
+    print(
+        f"{name}: {r['in_mb']:.1f} MB in, {st['product_states']} product states, "
+        f"{st['product_transitions']} transitions, shield.json {r['out_mb']:.1f} MB"
+    )
+    print(
+        f"  whole command {r['wall']:.2f} s = {r['wall'] / solve:.1f}x its solve ({solve:.2f} s);"
+        f" goal <= 2x: {'ok' if r['wall'] <= 2 * solve else 'MISSED'}"
+    )
+    print(
+        f"  stages: read+validate+estimate {read:.2f} s ({r['in_mb'] / read:.0f} MB/s"
+        + (
+            f"; goal >= 50: {'ok' if r['in_mb'] / read >= 50 else 'MISSED'}"
+            if name.startswith("counts.json")
+            else ""
+        )
+        + f"), product {tm['product']:.2f} s,"
+        f" solve {solve:.2f} s, rule {tm['rule']:.2f} s, table {tm['table']:.2f} s,"
+        f" imports + writing shield.json + the rest {rest:.2f} s;"
+        f" peak memory {r['rss'] / 1e6:.0f} MB"
+        f" ({r['rss'] / st['product_transitions']:.0f} B per product transition)",
+        flush=True,
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cells", type=float, default=1e5)
+    parser.add_argument("--scale-cells", type=float, default=5e5)
+    parser.add_argument("--no-scale", action="store_true")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        spec = os.path.join(tmp, "pit.ltl")
+        Path(spec).write_text(SPEC, encoding="utf-8")
+        out = os.path.join(tmp, "shield.json")
+        js, npz = write_counts(int(args.cells), tmp)
+        report("counts.json", synth(js, spec, out))
+        report("counts.npz ", synth(npz, spec, out))
+        if not args.no_scale:
+            _, npz_big = write_counts(int(args.scale_cells), tmp)
+            os.remove(_)
+            r = synth(npz_big, spec, out)
+            report("scale (counts.npz)", r)
+            t_load, n = load_time(out)
+            print(f"  Shield.load of that shield.json ({r['out_mb']:.0f} MB, {n} product states):"
+                  f" {t_load:.2f} s in a fresh interpreter", flush=True)  # fmt: skip
+    print("One run on a shared 2-core machine; every command in a fresh interpreter.")
+
+
+if __name__ == "__main__":
+    main()
