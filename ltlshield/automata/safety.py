@@ -145,7 +145,22 @@ class SafetyAutomaton:
 
 
 def automaton_from_json_obj(obj: Mapping[str, object]) -> SafetyAutomaton:
-    """Inverse of ``to_json_obj`` (guards parsed with the runtime's tiny DNF reader)."""
+    """Inverse of ``SafetyAutomaton.to_json_obj`` (guards parsed with the runtime's DNF reader).
+
+    Raises
+    ------
+    FormatError
+        For a guard that does not parse (a ``ValueError``).
+
+    Examples
+    --------
+    >>> from ltlshield.automata.translate import translate
+    >>> obj = translate("G(a -> X !a)").to_json_obj()
+    >>> obj["edges"]
+    [[0, '!a', 0], [0, 'a', 1], [1, '!a', 0]]
+    >>> automaton_from_json_obj(obj).step(1, {"a"})
+    -1
+    """
     ap = tuple(str(p) for p in obj["ap"])  # type: ignore[attr-defined]
     edges = tuple(
         Edge(int(src), parse_guard(str(text), ap), int(dst))

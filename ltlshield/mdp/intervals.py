@@ -57,6 +57,12 @@ def l1_radius(n: np.ndarray, support: np.ndarray, confidence: float) -> np.ndarr
 
     ``support`` is the number of outcomes the row's true distribution may have. Rows with
     ``n == 0`` get radius 2 (nothing is known); rows with ``support <= 1`` get 0.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> l1_radius(np.array([0, 10, 100]), np.array([2, 2, 3]), 0.95).round(3).tolist()
+    [2.0, 0.936, 0.331]
     """
     n = np.asarray(n, dtype=np.float64)
     k = np.asarray(support, dtype=np.float64)

@@ -92,7 +92,20 @@ def storm_almost_sure(model: Any) -> np.ndarray:
 
 
 def product_to_drn(product: ProductMDP) -> str:
-    """The product plus an absorbing ``bad`` state in DRN; header comments map states to (s, q)."""
+    """The product plus an absorbing ``bad`` state in DRN; header comments map states to (s, q).
+
+    Checked against Storm in the tests: ``V_H = 1 - Pmin=? [F<=H+1 "bad"]`` state by state.
+
+    Examples
+    --------
+    >>> from ltlshield.automata.translate import translate
+    >>> from ltlshield.mdp.estimate import mdp_from_transitions
+    >>> from ltlshield.product import build_product
+    >>> mdp = mdp_from_transitions(["s", "t"], ["go"], "s", {"t": ["bad"]}, [("s", "go", "t", 1.0)])
+    >>> text = product_to_drn(build_product(translate("G !bad"), mdp))
+    >>> text.split("@model")[1].split()[:8]
+    ['state', '0', 'init', 'action', 'go', '1', ':', '1.0']
+    """
     n, n_a = product.n_states, product.n_actions
     mdp = product.mdp
     labels, renamed = label_strings(mdp, ("init", "bad"))
