@@ -77,7 +77,14 @@ def _flags(node: Formula, kids: list[_Flags]) -> _Flags:
 
 
 def syntactic_classes(f: Formula) -> frozenset[str]:
-    """Every syntactic class ``f`` belongs to (reactivity always)."""
+    """Every syntactic class ``f`` belongs to (reactivity always).
+
+    Examples
+    --------
+    >>> from ltlshield.logic.parser import parse_formula
+    >>> sorted(syntactic_classes(parse_formula("a U b")))
+    ['guarantee', 'obligation', 'persistence', 'reactivity', 'recurrence']
+    """
     done: dict[int, _Flags] = {}
     for node in f.subformulas():
         done[node.id] = _flags(node, [done[c.id] for c in node.children])
@@ -113,7 +120,14 @@ class SafetyVerdict:
 
 
 def normalize(f: Formula) -> Formula:
-    """The simplified NNF of ``f`` with bounded operators expanded."""
+    """The simplified NNF of ``f`` with bounded operators expanded.
+
+    Examples
+    --------
+    >>> from ltlshield.logic.parser import parse_formula
+    >>> str(normalize(parse_formula("!F[0..1] a")))
+    '!a & X !a'
+    """
     return simplify(expand_bounded(nnf(f)))
 
 
@@ -133,7 +147,23 @@ def _culprit(f: Formula) -> Formula:
 
 
 def safety_verdict(f: Formula) -> SafetyVerdict:
-    """Normalize ``f`` and decide whether it is in the (syntactic) safety fragment."""
+    """Normalize ``f`` and decide whether it is in the (syntactic) safety fragment.
+
+    Returns
+    -------
+    SafetyVerdict
+        ``ok``, the normalized ``formula``, its class and, when not ok, the ``reason`` naming
+        the outermost subformula outside the fragment.
+
+    Examples
+    --------
+    >>> from ltlshield.logic.parser import parse_formula
+    >>> v = safety_verdict(parse_formula("G(a -> F b)"))
+    >>> v.ok, v.klass, str(v.formula)
+    (False, 'recurrence', 'G(!a | F b)')
+    >>> v.reason
+    'F b is a liveness objective (guarantee): put it in the reward, not the shield'
+    """
     g = normalize(f)
     klass = classify(g)
     if klass == SAFETY:

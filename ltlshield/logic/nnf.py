@@ -85,7 +85,14 @@ def nnf(f: Formula) -> Formula:
 
 
 def is_nnf(f: Formula) -> bool:
-    """Whether negations apply only to propositions and no xor/->/<-> occurs."""
+    """Whether negations apply only to propositions and no xor/->/<-> occurs.
+
+    Examples
+    --------
+    >>> from ltlshield.logic.parser import parse_formula
+    >>> is_nnf(parse_formula("!a U b")), is_nnf(parse_formula("!(a U b)"))
+    (True, False)
+    """
     for node in f.subformulas():
         if node.op in (ast.XOR, ast.IMPLIES, ast.EQUIV):
             return False

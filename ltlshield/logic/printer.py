@@ -49,7 +49,13 @@ _PREC = {
 
 
 def quote_ap(name: str) -> str:
-    """The proposition as Spot must read it: bare if Spot's lexer takes it whole, else quoted."""
+    """The proposition as Spot must read it: bare if Spot's lexer takes it whole, else quoted.
+
+    Examples
+    --------
+    >>> [quote_ap(n) for n in ("bomb", "x1", "a b", "U", "true")]
+    ['bomb', 'x1', '"a b"', '"U"', '"true"']
+    """
     if (
         _PLAIN_AP.fullmatch(name)
         and name not in _KEYWORDS

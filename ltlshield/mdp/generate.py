@@ -99,7 +99,14 @@ def grid_mdp(
     ``crash`` (the last state, labelled ``crash``) with probability ``crash``; moves off the
     grid stay in place. In shelter cells ``stay`` is deterministic and crash-free (so the
     almost-sure region is not empty); hazard cells are labelled ``hazard``. About 15
-    transitions per state; state 0 is the corner (0, 0), a plain cell."""
+    transitions per state; state 0 is the corner (0, 0), a plain cell.
+
+    Examples
+    --------
+    >>> mdp = grid_mdp(3, 3)
+    >>> mdp.n_states, mdp.actions, sorted(mdp.label(mdp.n_states - 1))
+    (10, ('right', 'down', 'left', 'up', 'stay'), ['crash'])
+    """
     rng = np.random.default_rng(seed)
     n_cells = width * height
     cell = np.arange(n_cells, dtype=np.int64)
