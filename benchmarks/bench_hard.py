@@ -9,7 +9,7 @@ each side cell with probability 0.1 and falls into an absorbing pit with probabi
 For each size, in one process: our times for the almost-sure region, V_H for H = 10 and 100
 and the unbounded value (library default: sound, 1e-10 absolute; and with tol = 1e-6
 absolute, still sound, at Storm's default precision), then Storm's on the *same product
-exported as DRN* (``mdp/drn.product_to_drn``, read with ``stormpy.build_model_from_drn``)
+exported as DRN* (``solve/storm.product_to_drn``, read with ``stormpy.build_model_from_drn``)
 with stormpy's default environment (topological min-max method, precision 1e-6 relative,
 not sound) -- and, with ``--storm-sound``, Storm's sound environment at 1e-6 absolute.
 Ratios are ours / Storm (goal: <= 0.5 for the finite horizons and the unbounded value);
