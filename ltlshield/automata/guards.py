@@ -110,6 +110,15 @@ def _normalize(cubes: list[Cube]) -> Guard:
 
 
 def guard_and(a: Guard, b: Guard) -> Guard:
+    """The conjunction of two guards, as a DNF (contradictory cubes dropped, cubes merged).
+
+    Examples
+    --------
+    >>> guard_and((((0, True),),), (((1, False),),))
+    (((0, True), (1, False)),)
+    >>> guard_and((((0, True),),), (((0, False),),))
+    ()
+    """
     out: list[Cube] = []
     for ca in a:
         for cb in b:
@@ -122,6 +131,13 @@ def guard_and(a: Guard, b: Guard) -> Guard:
 
 
 def guard_or(a: Guard, b: Guard) -> Guard:
+    """The disjunction of two guards, as a DNF (subsumed cubes dropped: ``a & b | a`` is ``a``).
+
+    Examples
+    --------
+    >>> guard_or((((0, True), (1, True)),), (((0, True),),))
+    (((0, True),),)
+    """
     return _normalize(list(a) + list(b))
 
 

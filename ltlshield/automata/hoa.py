@@ -26,7 +26,13 @@ def _quote(text: str) -> str:
 
 
 def hoa_label(guard: Guard) -> str:
-    """A guard in HOA label syntax over proposition numbers: ``0&!1 | 2``, ``t``, ``f``."""
+    """A guard in HOA label syntax over proposition numbers: ``0&!1 | 2``, ``t``, ``f``.
+
+    Examples
+    --------
+    >>> hoa_label((((0, True), (1, False)), ((2, True),))), hoa_label(((),)), hoa_label(())
+    ('0&!1 | 2', 't', 'f')
+    """
     if not guard:
         return "f"
     if () in guard:
