@@ -283,3 +283,11 @@ def test_spec_propositions_no_model_state_carries(
     assert main([*argv, "--strict"]) == 2
     err = capsys.readouterr().err
     assert "hloe appear in no MDP label" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.storm
+def test_synthesize_reads_a_model_path_by_its_suffix(tmp_path: Path) -> None:
+    path = tmp_path / "tiny.prism"
+    path.write_text(TINY.replace("const double p;", "const double p = 0.25;"))
+    shield = synthesize("G !hole", str(path), mode="max-risk", delta=0.5, horizon=2)
+    assert shield.allowed() == ["stay", "go"] and shield.value("go") == 0.75

@@ -254,7 +254,9 @@ def _is_spec_text(text: str) -> bool:
 
 def load_mdp(mdp: ModelLike, confidence: float | None, support: Any = None) -> MDP:
     """Accept an MDP, a Counts or a counts file path (estimated with ``confidence`` and
-    ``support``; an MDP is taken as it is)."""
+    ``support``; an MDP is taken as it is). A path ending in a known-model suffix (``.prism``,
+    ``.nm``, ``.drn``, ``.tra``, ...) is read by ``mdp.storm_models.load_model`` (no
+    constants: call ``load_model`` yourself for those)."""
     if isinstance(mdp, MDP):
         if confidence is not None and mdp.l1_radius is None:
             raise ModelError(
@@ -266,6 +268,10 @@ def load_mdp(mdp: ModelLike, confidence: float | None, support: Any = None) -> M
     from ltlshield.mdp.estimate import estimate
 
     if isinstance(mdp, str | os.PathLike):
+        from ltlshield.mdp.storm_models import MODEL_SUFFIXES, load_model
+
+        if os.fspath(mdp).lower().endswith(MODEL_SUFFIXES):  # a known model (PRISM, DRN, .tra)
+            return load_mdp(load_model(mdp), confidence, support)
         mdp = load_counts(mdp)
     if not isinstance(mdp, Counts):
         raise UserError(f"expected an MDP, Counts or counts file, got {type(mdp).__name__}")
