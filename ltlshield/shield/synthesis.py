@@ -252,6 +252,13 @@ def _is_spec_text(text: str) -> bool:
     return False
 
 
+def _is_model_path(path: str | os.PathLike[str]) -> bool:
+    """A path that names a known model (``.prism``, ``.nm``, ``.drn``, ``.tra``, ...)."""
+    from ltlshield.mdp.storm_models import MODEL_SUFFIXES
+
+    return os.fspath(path).lower().endswith(MODEL_SUFFIXES)
+
+
 def load_mdp(mdp: ModelLike, confidence: float | None, support: Any = None) -> MDP:
     """Accept an MDP, a Counts or a counts file path (estimated with ``confidence`` and
     ``support``; an MDP is taken as it is). A path ending in a known-model suffix (``.prism``,
@@ -268,9 +275,9 @@ def load_mdp(mdp: ModelLike, confidence: float | None, support: Any = None) -> M
     from ltlshield.mdp.estimate import estimate
 
     if isinstance(mdp, str | os.PathLike):
-        from ltlshield.mdp.storm_models import MODEL_SUFFIXES, load_model
+        if _is_model_path(mdp):  # a known model (PRISM, DRN, .tra): read by stormpy
+            from ltlshield.mdp.storm_models import load_model
 
-        if os.fspath(mdp).lower().endswith(MODEL_SUFFIXES):  # a known model (PRISM, DRN, .tra)
             return load_mdp(load_model(mdp), confidence, support)
         mdp = load_counts(mdp)
     if not isinstance(mdp, Counts):
@@ -556,7 +563,7 @@ class Synthesizer:
         rule = self.rule
         try:
             with st.stage("mdp"):
-                if isinstance(model, str | os.PathLike):
+                if isinstance(model, str | os.PathLike) and not _is_model_path(model):
                     from ltlshield.mdp.counts import load_counts
 
                     model = load_counts(model)
