@@ -58,9 +58,9 @@ def main() -> None:
     minutes = (time.perf_counter() - began) / 60
     body = _header(args, minutes) + "\n\n".join(parts)
     if args.update_docs:
-        from ltlshield.experiments.gym_compare import replace_section
+        from ltlshield.experiments.gym_compare import update_page
 
-        replace_section(Path("docs/results.md"), "robust", body)
+        update_page(Path("docs/results.md"), "robust", body)
         _note("docs/results.md: section 'robust' updated")
     else:
         print(body)
