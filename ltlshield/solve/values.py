@@ -304,7 +304,7 @@ def _robust_warm_lower(
 def _certified(layout: Layout, x: np.ndarray, below: bool) -> bool:
     """One full Jacobi step: F(x) >= x (x is below the value) or F(x) <= x (above it)."""
     t = layout.todo
-    fx = Iterator(layout).jacobi(x)[t]
+    fx = Iterator(layout).jacobi(x, skip=False)[t]  # one full step, no skipping records
     return bool((fx >= x[t] - SLACK).all() if below else (fx <= x[t] + SLACK).all())
 
 
