@@ -26,7 +26,18 @@ class Spec:
     """A parsed specification; ``formula`` is the conjunction of the safety lines, macros expanded.
 
     ``state_props``/``action_props`` are empty when the file declares none (then any
-    proposition is accepted). Unnamed safety lines have the name ``""``.
+    proposition is accepted). Unnamed safety lines have the name ``""``. Build it with
+    ``parser.parse_spec`` or ``parser.load_spec``.
+
+    Examples
+    --------
+    >>> from ltlshield.logic.parser import parse_spec
+    >>> spec = parse_spec("state bomb\\naction stay, go\\ndefine twice = bomb & X bomb\\n"
+    ...                   "safety b: G !twice\\nsafety G(bomb -> !stay)\\n")
+    >>> [(name, str(f)) for name, f in spec.safety]
+    [('b', 'G !(bomb & X bomb)'), ('', 'G(bomb -> !stay)')]
+    >>> str(spec.formula)
+    'G !(bomb & X bomb) & G(bomb -> !stay)'
     """
 
     source: str

@@ -98,7 +98,10 @@ def any_action(rows: np.ndarray, n_a: int) -> np.ndarray:
 
 
 def almost_sure_actions(product: ProductMDP, region: np.ndarray) -> np.ndarray:
-    """bool[n, n_actions]: actions that do not violate and keep every successor in ``region``."""
+    """bool[n, n_actions]: actions that do not violate and keep every successor in ``region``.
+
+    ``almost_sure_region``'s example shows it on a three-state model.
+    """
     leaves = any_per_row(~region[product.succ], product.row_ptr)
     return (product.enabled & ~leaves).reshape(product.n_states, product.n_actions)
 
