@@ -33,6 +33,13 @@ __all__ = [
 ]
 
 
+def name_list(names: list[str] | tuple[str, ...], limit: int = 10) -> str:
+    """Names for a one-line message: the first ``limit`` and how many more (10^5 unused
+    propositions made a 789 KB warning line)."""
+    shown = ", ".join(names[:limit])
+    return shown if len(names) <= limit else f"{shown}, ... and {len(names) - limit} more"
+
+
 class UserError(Exception):
     """Bad input or usage. ``str(err)`` is the complete one-line (or caret-annotated) message."""
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -32,7 +33,10 @@ def test_dot_has_states_initial_arrow_and_guards() -> None:
     assert "sink" in write_dot(aut, show_sink=True)
 
 
-@pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz dot not installed")
+needs_dot = pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz dot not installed")
+
+
+@needs_dot
 @pytest.mark.parametrize("show_sink", [False, True])
 def test_dot_renders_to_png(tmp_path: Path, show_sink: bool) -> None:
     src = tmp_path / "a.dot"
@@ -43,6 +47,14 @@ def test_dot_renders_to_png(tmp_path: Path, show_sink: bool) -> None:
 
 
 def test_dot_escapes_quotes() -> None:
+    text = write_dot(translate('G !"say \\"hi\\""'))
+    assert "say" in text
+    for line in text.splitlines():  # every quote inside a label is escaped: quotes balance
+        assert re.sub(r"\\.", "", line).count('"') % 2 == 0, line
+
+
+@needs_dot
+def test_dot_with_quotes_renders() -> None:
     text = write_dot(translate('G !"say \\"hi\\""'))
     subprocess.run(
         ["dot", "-Tsvg"], input=text.encode(), check=True, capture_output=True, timeout=60

@@ -169,3 +169,19 @@ def test_huge_maps_are_refused_before_building_cells(tmp_path: Path, capsys) -> 
     with pytest.raises(FormatError, match=f"larger than {MAX_MAP_BYTES} bytes"):
         load_map(sparse)
     assert time.perf_counter() - start < 5.0 and _rss_mb() - before < 100
+
+
+@pytest.mark.parametrize("parity", [False, True])
+def test_hoa_many_implicit_edges_read_in_linear_time(parity: bool) -> None:
+    """12 propositions, 4096 implicit-label edges per state: 26.5 s before (pairwise unions)."""
+    n = 12
+    head = HOA_HEAD.format(n=2).replace(
+        'AP: 1 "a"', f"AP: {n} " + " ".join(f'"p{i}"' for i in range(n))
+    )
+    dst = [bin(k).count("1") % 2 if parity else k % 2 for k in range(1 << n)]
+    body = "State: 0\n" + "\n".join(map(str, dst)) + "\nState: 1\n" + "0\n" * (1 << n)
+    start = time.perf_counter()
+    aut = read_hoa(head + body + "--END--\n")
+    assert aut.n_states == 2 and time.perf_counter() - start < 5.0
+    if not parity:
+        assert [len(e.guard) for e in aut.edges] == [1, 1, 1]  # merged to p0 / !p0 / true

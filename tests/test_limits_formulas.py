@@ -120,3 +120,11 @@ def test_bdd_blowup_is_refused_by_the_memory_limit() -> None:
     f = ast.always(ast.or_(*[ast.and_(p[i], ast.next_(p[(i + 1) % n])) for i in range(n)]))
     with pytest.raises(SpecError, match="BDDs need more than"):
         translate(f)
+
+
+@pytest.mark.parametrize("text", ["[](a -> ()b)", "[](a -> () b)", "G(a -> ○b)"])
+def test_spot_spellings_of_next(text: str) -> None:
+    """Spot's ``()`` for X was refused although ``[]`` and ``<>`` worked (issue 12, class 13)."""
+    from ltlshield.logic.parser import parse_formula
+
+    assert parse_formula(text) is parse_formula("G(a -> X b)")

@@ -175,3 +175,36 @@ def test_compare_writes_only_under_out(tmp_path, monkeypatch, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["docs", "o"]
     code = main(["gridworld", "compare", "--map", fig2, "--update-docs", "--results", "r.md"])
     assert code == 2 and "exclude each other" in capsys.readouterr().err
+
+
+def test_drn_comments_cannot_be_broken_by_names(tmp_path, capsys):
+    """A state name with a newline broke out of a ``//`` comment in the product's DRN."""
+    import json
+
+    doc = {
+        "format": "ltlshield.counts/1", "actions": ["go"],
+        "states": ["a\nstate 99 init", "b\u2028x"], "initial": "a\nstate 99 init",
+        "labels": {"b\u2028x": ["bomb"]}, "counts": {"a\nstate 99 init": {"go": {"b\u2028x": 1}}},
+    }  # fmt: skip
+    counts = tmp_path / "c.json"
+    counts.write_text(json.dumps(doc))
+    for extra in ([], ["--spec", "G !bomb"]):
+        assert main(["export-prism", str(counts), *extra]) == 0
+        out = capsys.readouterr().out
+        lines = out.splitlines()
+        assert not any(ln.startswith("state 99") for ln in lines), out
+        inits = [ln for ln in lines if ln.startswith("state ") and "init" in ln.split()]
+        assert len(inits) == 1, out
+        assert "\u2028" not in out
+
+
+def test_many_unused_propositions_give_a_short_warning(tmp_path, capsys):
+    """10^5 declared but unused propositions printed one 789 KB warning line."""
+    names = [f"p{i}" for i in range(100_000)]
+    spec = tmp_path / "s.ltl"
+    spec.write_text("state " + ", ".join(names) + "\nsafety s: G !(p0 | p1 | p99999)\n")
+    argv = ["synth", str(spec), "--mdp", str(SPECS / "gridworld.counts.json"), "-q",
+            "-o", str(tmp_path / "s.json")]  # fmt: skip
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert len(err) < 1000 and "... and 99990 more" in err, err[:300]

@@ -141,6 +141,11 @@ def guard_or(a: Guard, b: Guard) -> Guard:
     return _normalize(list(a) + list(b))
 
 
+def guard_union(guards: list[Guard]) -> Guard:
+    """The disjunction of many guards, normalized once (linear, unlike repeated guard_or)."""
+    return _normalize([c for g in guards for c in g])
+
+
 def guard_not(a: Guard) -> Guard:
     """The complement of a guard, as a DNF (cubes merged).
 
@@ -162,31 +167,36 @@ def merge_cubes(guard: Guard) -> Guard:
     """The guard with cubes that differ in one literal's polarity merged (``a & b | a & !b`` is
     ``a``), repeated until nothing merges; the function is unchanged.
 
+    Used to tidy guards read from files with implicit or verbose labels.
+    Partners are found by hashing (the cube with one literal flipped), so the cost is
+    O(cubes x literals^2) rather than quadratic in the cubes (4096 minterms of 12 propositions
+    took 26 s).
+
     Examples
     --------
     >>> merge_cubes((((0, True), (1, True)), ((0, True), (1, False))))
     (((0, True),),)
     """
-    cubes = list(_normalize(list(guard)))
-    changed = True
-    while changed:
-        changed = False
-        for i in range(len(cubes)):
-            for j in range(i + 1, len(cubes)):
-                a, b = dict(cubes[i]), dict(cubes[j])
-                if a.keys() != b.keys():
-                    continue
-                diff = [k for k in a if a[k] != b[k]]
-                if len(diff) == 1:
-                    del a[diff[0]]
-                    merged: Cube = tuple(sorted(a.items()))
-                    cubes = [c for k, c in enumerate(cubes) if k not in (i, j)] + [merged]
-                    cubes = list(_normalize(cubes))
-                    changed = True
-                    break
-            if changed:
+    cubes: dict[Cube, None] = dict.fromkeys(_normalize(list(guard)))
+    if () in cubes:
+        return TRUE_GUARD
+    work = list(cubes)
+    while work:
+        c = work.pop()
+        if c not in cubes:
+            continue
+        for k, (i, pol) in enumerate(c):
+            partner = (*c[:k], (i, not pol), *c[k + 1 :])
+            if partner in cubes:
+                del cubes[c], cubes[partner]
+                merged = c[:k] + c[k + 1 :]
+                if not merged:
+                    return TRUE_GUARD
+                if merged not in cubes:
+                    cubes[merged] = None
+                    work.append(merged)
                 break
-    return tuple(cubes)
+    return _normalize(list(cubes))
 
 
 def _literal(i: int, pol: bool = True) -> Guard:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 
-from ltlshield.automata.guards import guard_or, merge_cubes, parse_guard
+from ltlshield.automata.guards import guard_union, merge_cubes, parse_guard
 from ltlshield.automata.limits import unbacked_states
 from ltlshield.automata.safety import SINK, Cube, Edge, Guard, SafetyAutomaton
 from ltlshield.errors import FormatError
@@ -379,14 +379,15 @@ def _deterministic_edges(
     """Edges merged per destination; refuses overlapping guards to different states."""
     edges: list[Edge] = []
     for q in sorted(out):
-        merged: dict[int, Guard] = {}
-        several: set[int] = set()  # destinations reached by several edges: tidy their guards
+        parts: dict[int, list[Guard]] = {}
         for dst, guard in out[q]:
-            if guard and dst in merged:
-                merged[dst] = guard_or(merged[dst], guard)
-                several.add(dst)
-            elif guard:
-                merged[dst] = guard
+            if guard:
+                parts.setdefault(dst, []).append(guard)
+        # destinations reached by several edges: one union (pairwise guard_or was quadratic)
+        several = {d for d, gs in parts.items() if len(gs) > 1}
+        merged: dict[int, Guard] = {
+            d: gs[0] if len(gs) == 1 else guard_union(gs) for d, gs in parts.items()
+        }
         dsts = list(merged)
         masks = {d: _masks(merged[d]) for d in dsts}
         for i, d1 in enumerate(dsts):

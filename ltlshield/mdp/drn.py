@@ -66,9 +66,18 @@ def label_strings(mdp: MDP, reserved: Iterable[str]) -> tuple[list[str], list[st
     return labels, renamed
 
 
+_LINE_BREAKS = re.compile("[\r\n\v\f\x1c-\x1e\x85\u2028\u2029]")
+
+
+def comment_text(text: str) -> str:
+    """``text`` safe inside a ``//`` comment line: every line break becomes a space (a state
+    name or formula with a newline would otherwise end the comment and inject DRN lines)."""
+    return _LINE_BREAKS.sub(" ", text)
+
+
 def drn_header(n_states: int, n_choices: int, comments: list[str]) -> list[str]:
     return [
-        *(f"// {c}" for c in comments),
+        *(f"// {comment_text(c)}" for c in comments),
         "@type: MDP",
         "@value_type: double",
         "@parameters",

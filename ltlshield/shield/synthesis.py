@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any, TypeAlias
 import numpy as np
 
 from ltlshield.automata.safety import SINK, SafetyAutomaton
-from ltlshield.errors import ModelError, UserError
+from ltlshield.errors import ModelError, UserError, name_list
 from ltlshield.mdp.model import MDP
 from ltlshield.shield.advice import vacuity
 from ltlshield.shield.fileformat import FORMAT, FORMAT_LEVELS, ShieldData, Support
@@ -343,7 +343,7 @@ def check_fit(parts: SpecParts, mdp: MDP, *, strict: bool = False, warn: bool = 
     missing = sorted(p for p in used - actions - labelled if p not in parts.action_props)
     if missing:
         message = (
-            f"state proposition(s) {', '.join(missing)} appear in no MDP label, "
+            f"state proposition(s) {name_list(missing)} appear in no MDP label, "
             "so the shield treats them as always false"
         )
         if strict:
