@@ -174,9 +174,12 @@ def build_product(
     *,
     action_props: Mapping[str, frozenset[str]] | None = None,
     initial_states: Sequence[int | str] | None = None,
+    restarts: bool = False,
 ) -> ProductMDP:
     """The reachable product from (s, q_initial) for s in ``initial_states`` (default: initial;
-    MDP state names, as ``synthesize`` takes them, or indices).
+    MDP state names, as ``synthesize`` takes them, or indices). ``restarts=True`` also covers
+    (s', q_initial) for every successor s' of a row that violates at once (the runtime
+    restarts its monitor there after a violation; synthesis asks for it).
 
     ``action_props[a]`` are the propositions true when a is taken (default ``{a}``).
     Automaton propositions found neither in labels nor in action props stay false. See the
@@ -243,6 +246,17 @@ def build_product(
         prob_chunks.append(mdp.prob[idx])
         del succ_keys, idx
         frontier = fresh
+        if restarts:  # after a violation the runtime restarts in (s', q0): cover it
+            dead = rows[(nq == SINK) & known]
+            if dead.size:
+                pos, _ = entries_of_rows(mdp.row_ptr, dead)
+                rk = distinct(mdp.succ[pos].astype(np.int64) * n_q + automaton.initial)
+                rk = rk[index.get(rk) < 0]
+                if rk.size:
+                    index.add(rk, n)
+                    n += int(rk.size)
+                    key_chunks.append(rk)
+                    frontier = np.concatenate([frontier, rk])
     keys = np.concatenate(key_chunks)
     del index
     row_ptr = np.zeros(n * n_a + 1, dtype=np.int64)

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
 
-from ltlshield.automata.safety import SINK, SafetyAutomaton
+from ltlshield.automata.safety import SafetyAutomaton
 from ltlshield.errors import ModelError, UserError, name_list
 from ltlshield.mdp.model import MDP
 from ltlshield.shield.advice import vacuity
@@ -542,9 +542,6 @@ class Synthesizer:
         self.strict = strict
         self.state: SolverState | None = None
         self._warned: set[str] = set()
-        # the restart states (MDP indices) of the last run, per MDP state list: the next
-        # run's product search starts from them (one build instead of two)
-        self._restarts: tuple[tuple[str, ...], tuple[int, ...]] = ((), ())
 
     @property
     def automaton(self) -> SafetyAutomaton:
@@ -574,11 +571,9 @@ class Synthesizer:
                 rule = _support_of_model(rule, mdp)
                 check_fit(self.parts, mdp, strict=self.strict, warn=self.warn_unlabelled)
             with st.stage("product"):
-                hint = self._restarts[1] if self._restarts[0] == mdp.states else ()
-                product, found = _product(
-                    self.parts.automaton, mdp, self.action_props, self.initial_states, hint
+                product = _product(
+                    self.parts.automaton, mdp, self.action_props, self.initial_states
                 )
-                self._restarts = (mdp.states, found)
             levels: LevelResult | None = None
             with st.stage("solve"):
                 if self.parts.monitor is None:
@@ -634,7 +629,7 @@ class Synthesizer:
         from ltlshield.shield.certified import certified_decision
         from ltlshield.solve import almost_sure_actions, almost_sure_region, safety_values
 
-        plain, _ = _product(self.parts.automaton, point, self.action_props, self.initial_states)
+        plain = _product(self.parts.automaton, point, self.action_props, self.initial_states)
         region = np.asarray(almost_sure_region(plain), dtype=bool)
         q = safety_values(plain, rule.horizon, region=region).Q.reshape(-1, plain.n_actions)
         mask = np.asarray(almost_sure_actions(plain, region), dtype=bool).reshape(q.shape)
@@ -649,38 +644,23 @@ def _product(
     mdp: MDP,
     action_props: dict[str, frozenset[str]] | None,
     initial_states: Sequence[str] | None,
-    restarts: Sequence[int] = (),
-) -> tuple[ProductMDP, tuple[int, ...]]:
+) -> ProductMDP:
     """The reachable product from the initial states *and every restart*: after a violation
     the runtime restarts the automaton in the MDP state reached, so (s', q0) is covered for
-    every successor s' of a violating (s, a) (issue 9, defect 1). ``restarts`` (MDP state
-    indices, e.g. the previous run's) seed the search so that usually one build suffices;
-    returns the product and the restarts it covers (sorted)."""
-    from ltlshield.mdp.csr import entries_of_rows
+    every successor s' of a violating (s, a) (issue 9, defect 1; one breadth-first search,
+    ``build_product(restarts=True)``)."""
     from ltlshield.product import build_product
 
-    if initial_states is None:
-        starts = [int(mdp.initial)]
-    else:
+    starts = None
+    if initial_states is not None:
         index = {n: i for i, n in enumerate(mdp.states)}
         unknown = [s for s in initial_states if s not in index]
         if unknown:
             raise ModelError(f"initial_states: unknown MDP state {unknown[0]!r}")
         starts = [index[s] for s in initial_states]
-    q0, n_a = automaton.initial, mdp.n_actions
-    found = sorted(set(restarts))
-    while True:
-        product = build_product(
-            automaton, mdp, action_props=action_props, initial_states=starts + found
-        )
-        rows = np.flatnonzero(product.next_q == SINK)  # product rows violating at once
-        mdp_rows = np.unique(product.s_of[rows // n_a].astype(np.int64) * n_a + rows % n_a)
-        mdp_rows = mdp_rows[mdp.known[mdp_rows]]
-        succ = np.unique(mdp.succ[entries_of_rows(mdp.row_ptr, mdp_rows)[0]]).astype(np.int64)
-        missing = succ[product.index_of(succ, np.full(succ.shape, q0)) < 0]
-        if not missing.size:
-            return product, tuple(found)
-        found = sorted(set(found) | set(missing.tolist()))
+    return build_product(
+        automaton, mdp, action_props=action_props, initial_states=starts, restarts=True
+    )
 
 
 @dataclass(frozen=True)
