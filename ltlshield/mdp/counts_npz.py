@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -125,7 +126,14 @@ def read_npz(path: Path) -> Counts:
         raise
     except FileNotFoundError:
         raise FormatError(f"{src}: no such file") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError) as err:
+    except (
+        OSError,
+        ValueError,
+        EOFError,
+        zipfile.BadZipFile,
+        NotImplementedError,
+        zlib.error,
+    ) as err:
         raise FormatError(f"{src}: not a readable .npz archive ({err})") from None
     for k in ARRAYS:
         if k not in data:
