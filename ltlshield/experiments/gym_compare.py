@@ -159,7 +159,8 @@ def save_curves(runs: Sequence[GymRun], path: Path, title: str) -> None:
 
     from ltlshield.envs.render import figure_png
 
-    fig = Figure(figsize=(10, 3.6), dpi=110)
+    fig = Figure(figsize=(10, 3.9), dpi=110, layout="constrained")
+    fig.suptitle(title, fontsize=10)
     ax_s, ax_v = fig.subplots(1, 2)
     for kind in dict.fromkeys(r.shield for r in runs):
         rs = [r for r in runs if r.shield == kind]
@@ -170,8 +171,8 @@ def save_curves(runs: Sequence[GymRun], path: Path, title: str) -> None:
             ax.plot(steps, data.mean(axis=0), color=colour,
                     label=f"{LABELS.get(kind, kind)} ({len(rs)} seeds)")  # fmt: skip
             ax.fill_between(steps, data.min(axis=0), data.max(axis=0), color=colour, alpha=0.15)
-    ax_s.set_title(f"{title}: episodes that reached the goal", fontsize=9)
-    ax_v.set_title(f"{title}: cumulative violations", fontsize=9)
+    ax_s.set_title("training episodes that reached the goal (cumulative)", fontsize=9)
+    ax_v.set_title("violations during training (cumulative)", fontsize=9)
     for ax in (ax_s, ax_v):
         ax.set_xlabel("training step", fontsize=8)
         ax.tick_params(labelsize=7)

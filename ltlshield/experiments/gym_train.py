@@ -57,6 +57,11 @@ class GymRun:
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
+    @classmethod
+    def from_dict(cls, obj: dict[str, Any]) -> GymRun:
+        """A run back from its metrics.json entry (curves as tuples)."""
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in obj.items()})
+
     @property
     def success_rate(self) -> float:
         return self.successes / self.episodes if self.episodes else 0.0
