@@ -8,7 +8,7 @@ import pytest
 
 from ltlshield.cli import main
 from ltlshield.experiments.gym_setup import GymConfig
-from ltlshield.experiments.gym_train import train_gym
+from ltlshield.experiments.gym_train import GymRun, train_gym
 
 KINDS = "none,online,oracle"
 
@@ -76,3 +76,18 @@ def test_a_lake_file(tmp_path):
 
     with pytest.raises(UserError, match=r"bad.txt:1: expected a row of S, F, H, G"):
         train_gym(GymConfig(adapter="frozenlake", map=str(bad), steps=10))
+
+
+def test_minigrid_compare_finds_layouts_online(tmp_path):
+    pytest.importorskip("minigrid")
+    from ltlshield.experiments.gym_compare import run_configs, summarize_gym
+
+    base = GymConfig(adapter="minigrid", map="LavaGapS5", steps=300, eval_episodes=2)
+    runs = run_configs([GymConfig(**{**base.to_dict(), "shield": k})
+                        for k in ("none", "online-pooled", "oracle")])  # fmt: skip
+    assert [r.shield for r in runs] == ["none", "online-pooled", "oracle"]
+    assert all(r.states_found > 10 and r.curve_steps[-1] == 300 for r in runs)
+    assert runs[1].pooled_observations > 0  # the noise is learned by class
+    assert {s.shield for s in summarize_gym(runs)} == {"none", "online-pooled", "oracle"}
+    again = GymRun.from_dict(runs[1].to_dict())
+    assert again == runs[1]

@@ -126,7 +126,7 @@ def train_gym(
     if out_dir is not None:
         save_run(out_dir, agent, shield)
     log = getattr(shield, "log", ())
-    store = getattr(shield, "count_store", None)
+    store = getattr(shield, "store", None)
     return GymRun(
         adapter=cfg.adapter, map=cfg.map, shield=cfg.shield, seed=cfg.seed, steps=cfg.steps,
         violations=tally.violations, episodes=tally.episodes, successes=tally.successes,
