@@ -60,7 +60,8 @@ class GymRun:
     @classmethod
     def from_dict(cls, obj: dict[str, Any]) -> GymRun:
         """A run back from its metrics.json entry (curves as tuples)."""
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in obj.items()})
+        fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in obj.items()}
+        return cls(**fields)
 
     @property
     def success_rate(self) -> float:
