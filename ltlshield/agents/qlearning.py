@@ -89,6 +89,12 @@ class QLearner:
         row = self._table[s]
         return max(range(self.n_actions), key=row.__getitem__)
 
+    def ranked(self, s: int) -> list[int]:
+        """Every action in ``s``, best first; ties to the lower index (no randomness): the
+        greedy policy's proposals to a shield, which executes the first allowed one."""
+        row = self._table[s]
+        return sorted(range(self.n_actions), key=lambda a: -row[a])
+
     def update(self, s: int, a: int, reward: float, s2: int, terminal: bool) -> None:
         """One Q-learning backup; ``terminal`` (a violation) does not bootstrap from ``s2``."""
         row = self._table[s]

@@ -196,9 +196,10 @@ def evaluate(
         obs, info = stepper.reset(seed=cfg.seed + EVAL_SEED + episode)
         done = False
         while not done:
-            obs, reward, terminated, truncated, info = stepper.step(
-                agent.greedy(index(adapter.state_fn(obs, info)))
-            )
+            s = index(adapter.state_fn(obs, info))
+            # greedy: all actions ranked by Q; a shield executes the first allowed one
+            proposal = agent.ranked(s) if cursor is not None else agent.greedy(s)
+            obs, reward, terminated, truncated, info = stepper.step(proposal)
             steps += 1
             violations += adapter.is_unsafe(adapter.state_fn(obs, info))
             successes += terminated and float(reward) > 0

@@ -293,7 +293,9 @@ def evaluate_greedy(
     gmap: GridMap, agent: QLearner, shield: Any, cfg: TrainConfig, n_q: int
 ) -> Deployment:
     """``cfg.eval_episodes`` episodes of the greedy policy behind the final shield, on an env
-    seeded apart from training (``cfg.seed + EVAL_SEED``), so training results do not move."""
+    seeded apart from training (``cfg.seed + EVAL_SEED``), so training results do not move.
+    Greedy behind a shield: the agent proposes all actions ranked by Q (no exploration) and
+    the shield executes the first allowed one, as in training."""
     env = GridWorld(gmap, max_steps=cfg.max_episode_steps)
     n_goals = len(gmap.order)
     cursor = deployed_shield(shield) if shield is not None else None
@@ -305,8 +307,10 @@ def evaluate_greedy(
         done = False
         while not done:
             q = cursor.q if (cursor is not None and n_q > 1) else 0
-            a = agent.greedy((env.pos * n_goals + env.goal) * n_q + q)
-            _, _, terminated, truncated, _ = stepper.step(a)
+            s = (env.pos * n_goals + env.goal) * n_q + q
+            # greedy: all actions ranked by Q; the shield executes the first allowed one
+            proposal = agent.ranked(s) if wrapped is not None else agent.greedy(s)
+            _, _, terminated, truncated, _ = stepper.step(proposal)
             violations += terminated
             steps += 1
             done = terminated or truncated
