@@ -6,7 +6,7 @@ successors come from substituting every obligation by its one-step unfolding and
 the distinct sub-BDDs below the proposition levels, the guard of each being the set of letters
 that lead to it, so letters are never enumerated. States are keyed by a canonical form modulo
 syntactic implications between obligations (``canonical.py``), then doomed states are merged
-into the sink and Moore refinement makes the result minimal. See docs/automata.md.
+into the sink and Hopcroft refinement makes the result minimal. See docs/automata.md.
 """
 
 from __future__ import annotations
