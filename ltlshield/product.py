@@ -197,16 +197,8 @@ def build_product(
         )
     n_q, n_a, n_s = automaton.n_states, mdp.n_actions, mdp.n_states
     table = letter_table(automaton, mdp, action_props)  # (n_q, n_labels * n_a)
-    starts = np.asarray(
-        [mdp.initial] if initial_states is None else _start_indices(mdp, initial_states), np.int64
-    )
-    if starts.size == 0 or (starts < 0).any() or (starts >= n_s).any():
-        raise ModelError(f"initial_states must be MDP state indices in [0, {n_s - 1}]")
+    keys0 = _start_keys(mdp, initial_states, n_q, automaton.initial)
     index = KeyIndex(n_s * n_q)  # key s * n_q + q -> product index
-    first = starts * n_q + automaton.initial
-    # initial product states in the order given (duplicates removed, first kept)
-    _, order = np.unique(first, return_index=True)
-    keys0 = first[np.sort(order)]
     index.add(keys0, 0)
     key_chunks = [keys0]
     n = int(keys0.size)
@@ -247,16 +239,12 @@ def build_product(
         del succ_keys, idx
         frontier = fresh
         if restarts:  # after a violation the runtime restarts in (s', q0): cover it
-            dead = rows[(nq == SINK) & known]
-            if dead.size:
-                pos, _ = entries_of_rows(mdp.row_ptr, dead)
-                rk = distinct(mdp.succ[pos].astype(np.int64) * n_q + automaton.initial)
-                rk = rk[index.get(rk) < 0]
-                if rk.size:
-                    index.add(rk, n)
-                    n += int(rk.size)
-                    key_chunks.append(rk)
-                    frontier = np.concatenate([frontier, rk])
+            rk = _restart_keys(mdp, rows[(nq == SINK) & known], index, n_q, automaton.initial)
+            if rk.size:
+                index.add(rk, n)
+                n += int(rk.size)
+                key_chunks.append(rk)
+                frontier = np.concatenate([frontier, rk])
     keys = np.concatenate(key_chunks)
     del index
     row_ptr = np.zeros(n * n_a + 1, dtype=np.int64)
@@ -277,6 +265,30 @@ def build_product(
         sorted_keys=keys[order_k],
         sorted_index=order_k.astype(np.int32),
     )
+
+
+def _start_keys(
+    mdp: MDP, initial_states: Sequence[int | str] | None, n_q: int, q0: int
+) -> np.ndarray:
+    """Keys s * n_q + q0 of the initial product states, in the order given, duplicates removed."""
+    n_s = mdp.n_states
+    starts = np.asarray(
+        [mdp.initial] if initial_states is None else _start_indices(mdp, initial_states), np.int64
+    )
+    if starts.size == 0 or (starts < 0).any() or (starts >= n_s).any():
+        raise ModelError(f"initial_states must be MDP state indices in [0, {n_s - 1}]")
+    first = starts * n_q + q0
+    _, order = np.unique(first, return_index=True)
+    return first[np.sort(order)]
+
+
+def _restart_keys(mdp: MDP, dead: np.ndarray, index: KeyIndex, n_q: int, q0: int) -> np.ndarray:
+    """Keys of (s', q0) not yet indexed, for the successors s' of the violating rows ``dead``."""
+    if not dead.size:
+        return dead
+    pos, _ = entries_of_rows(mdp.row_ptr, dead)
+    rk = distinct(mdp.succ[pos].astype(np.int64) * n_q + q0)
+    return rk[index.get(rk) < 0]
 
 
 def _start_indices(mdp: MDP, initial_states: Sequence[int | str]) -> list[int]:
