@@ -10,13 +10,8 @@ operations; product indices are in discovery order (the initial states first).
 Examples
 --------
 >>> from ltlshield.automata.translate import translate
->>> from ltlshield.mdp.estimate import mdp_from_transitions
->>> mdp = mdp_from_transitions(
-...     ["safe", "edge", "pit"], ["stay", "move"], "safe", {"pit": ["pit"]},
-...     [("safe", "stay", "safe", 1.0), ("safe", "move", "edge", 1.0),
-...      ("edge", "stay", "edge", 1.0), ("edge", "move", "pit", 0.3),
-...      ("edge", "move", "safe", 0.7), ("pit", "stay", "pit", 1.0),
-...      ("pit", "move", "pit", 1.0)])
+>>> from ltlshield.mdp.generate import edge_pit_mdp
+>>> mdp = edge_pit_mdp()
 >>> product = build_product(translate("G !pit"), mdp)
 >>> product.n_states, product.s_of.tolist(), product.q_of.tolist()
 (3, [0, 1, 2], [0, 0, 0])

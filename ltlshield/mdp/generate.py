@@ -225,3 +225,32 @@ def pit_grid_mdp(
         frozenset({"crash"}),
     )
     return _from_coo(names, GRID_ACTIONS, label_sets, label_of, row, succ, prob)
+
+
+def edge_pit_mdp() -> MDP:
+    """The three-state example of the docstrings: ``safe`` can ``move`` to ``edge``, where
+    ``move`` falls into the absorbing ``pit`` (labelled ``pit``) with probability 0.3.
+
+    Examples
+    --------
+    >>> mdp = edge_pit_mdp()
+    >>> mdp.states, mdp.actions, mdp.n_transitions
+    (('safe', 'edge', 'pit'), ('stay', 'move'), 7)
+    """
+    from ltlshield.mdp.estimate import mdp_from_transitions
+
+    return mdp_from_transitions(
+        ["safe", "edge", "pit"],
+        ["stay", "move"],
+        "safe",
+        {"pit": ["pit"]},
+        [
+            ("safe", "stay", "safe", 1.0),
+            ("safe", "move", "edge", 1.0),
+            ("edge", "stay", "edge", 1.0),
+            ("edge", "move", "pit", 0.3),
+            ("edge", "move", "safe", 0.7),
+            ("pit", "stay", "pit", 1.0),
+            ("pit", "move", "pit", 1.0),
+        ],
+    )

@@ -51,14 +51,9 @@ def almost_sure_region(product: ProductMDP, reverse: Reverse | None = None) -> n
     Examples
     --------
     >>> from ltlshield.automata.translate import translate
-    >>> from ltlshield.mdp.estimate import mdp_from_transitions
+    >>> from ltlshield.mdp.generate import edge_pit_mdp
     >>> from ltlshield.product import build_product
-    >>> mdp = mdp_from_transitions(
-    ...     ["safe", "edge", "pit"], ["stay", "move"], "safe", {"pit": ["pit"]},
-    ...     [("safe", "stay", "safe", 1.0), ("safe", "move", "edge", 1.0),
-    ...      ("edge", "stay", "edge", 1.0), ("edge", "move", "pit", 0.3),
-    ...      ("edge", "move", "safe", 0.7), ("pit", "stay", "pit", 1.0),
-    ...      ("pit", "move", "pit", 1.0)])
+    >>> mdp = edge_pit_mdp()
     >>> product = build_product(translate("G !pit"), mdp)
     >>> region = almost_sure_region(product)
     >>> region.tolist(), almost_sure_actions(product, region).tolist()
@@ -118,14 +113,9 @@ def positive_region(
     Examples
     --------
     >>> from ltlshield.automata.translate import translate
-    >>> from ltlshield.mdp.estimate import mdp_from_transitions
+    >>> from ltlshield.mdp.generate import edge_pit_mdp
     >>> from ltlshield.product import build_product
-    >>> mdp = mdp_from_transitions(
-    ...     ["safe", "edge", "pit"], ["stay", "move"], "safe", {"pit": ["pit"]},
-    ...     [("safe", "stay", "safe", 1.0), ("safe", "move", "edge", 1.0),
-    ...      ("edge", "stay", "edge", 1.0), ("edge", "move", "pit", 0.3),
-    ...      ("edge", "move", "safe", 0.7), ("pit", "stay", "pit", 1.0),
-    ...      ("pit", "move", "pit", 1.0)])
+    >>> mdp = edge_pit_mdp()
     >>> product = build_product(translate("G !pit"), mdp)
     >>> positive_region(product, almost_sure_region(product)).tolist()
     [True, True, False]

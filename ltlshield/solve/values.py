@@ -120,14 +120,9 @@ def safety_values(
     Examples
     --------
     >>> from ltlshield.automata.translate import translate
-    >>> from ltlshield.mdp.estimate import mdp_from_transitions
+    >>> from ltlshield.mdp.generate import edge_pit_mdp
     >>> from ltlshield.product import build_product
-    >>> mdp = mdp_from_transitions(
-    ...     ["safe", "edge", "pit"], ["stay", "move"], "safe", {"pit": ["pit"]},
-    ...     [("safe", "stay", "safe", 1.0), ("safe", "move", "edge", 1.0),
-    ...      ("edge", "stay", "edge", 1.0), ("edge", "move", "pit", 0.3),
-    ...      ("edge", "move", "safe", 0.7), ("pit", "stay", "pit", 1.0),
-    ...      ("pit", "move", "pit", 1.0)])
+    >>> mdp = edge_pit_mdp()
     >>> values = safety_values(build_product(translate("G !pit"), mdp), 5)
     >>> values.V.tolist(), values.Q[1].round(3).tolist()
     ([1.0, 1.0, 0.0], [1.0, 0.7])
@@ -402,14 +397,9 @@ def transfer_values(old: ProductMDP, values: np.ndarray, new: ProductMDP) -> np.
     Examples
     --------
     >>> from ltlshield.automata.translate import translate
-    >>> from ltlshield.mdp.estimate import mdp_from_transitions
+    >>> from ltlshield.mdp.generate import edge_pit_mdp
     >>> from ltlshield.product import build_product
-    >>> mdp = mdp_from_transitions(
-    ...     ["safe", "edge", "pit"], ["stay", "move"], "safe", {"pit": ["pit"]},
-    ...     [("safe", "stay", "safe", 1.0), ("safe", "move", "edge", 1.0),
-    ...      ("edge", "stay", "edge", 1.0), ("edge", "move", "pit", 0.3),
-    ...      ("edge", "move", "safe", 0.7), ("pit", "stay", "pit", 1.0),
-    ...      ("pit", "move", "pit", 1.0)])
+    >>> mdp = edge_pit_mdp()
     >>> product = build_product(translate("G !pit"), mdp)
     >>> v = safety_values(product, None).V
     >>> transfer_values(product, v, product).tolist() == v.tolist()
