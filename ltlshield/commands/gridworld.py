@@ -366,11 +366,11 @@ def compare(
         page = _results_page(results, update_docs, out)
         return compare_continuous(map_paths, page, img_prefix, out, spec_path, kw, FIG2_MAP)
     check_tabular(kw)
+    from ltlshield.experiments.metrics_io import write_metrics
     from ltlshield.experiments.plots import save_heatmaps, save_learning_curves
     from ltlshield.experiments.report import MapResults, console_table, results_markdown
     from ltlshield.experiments.risks import bomb_risks
     from ltlshield.experiments.routes import route_values
-    from ltlshield.experiments.runner import write_metrics
     from ltlshield.experiments.summary import summarize
 
     paths = list(dict.fromkeys(map_paths or COMPARE_MAPS))

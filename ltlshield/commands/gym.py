@@ -105,9 +105,9 @@ def compare(adapter: str, map_name: str | None, shields: str, out: Path, **kw: A
         section_markdown,
         summarize_gym,
         update_page,
-        write_metrics,
     )  # fmt: skip
     from ltlshield.experiments.gym_setup import GymConfig, make_env
+    from ltlshield.experiments.metrics_io import write_metrics
 
     kinds = _configs(shields)
     base = GymConfig(

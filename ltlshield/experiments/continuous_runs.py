@@ -15,7 +15,7 @@ from typing import Any
 from ltlshield.atomic import write_text_atomic
 from ltlshield.envs.gridmap import GridMap, load_map
 from ltlshield.experiments.continuous import ContinuousConfig, train_run
-from ltlshield.experiments.runner import _finite
+from ltlshield.experiments.metrics_io import json_finite
 from ltlshield.experiments.summary import summarize
 from ltlshield.experiments.train import RunResult
 
@@ -132,8 +132,8 @@ def metrics_document(
         "spec": str(spec_path),
         "settings": settings,
         "wall_seconds": round(seconds, 3),
-        "summary": _finite({s.shield: s.to_dict() for s in summarize(runs)}),
-        "runs": _finite(entries),
+        "summary": json_finite({s.shield: s.to_dict() for s in summarize(runs)}),
+        "runs": json_finite(entries),
     }
 
 

@@ -6,7 +6,6 @@ Results do not depend on the number of workers: each run seeds its own env and l
 
 from __future__ import annotations
 
-import json
 import multiprocessing
 import os
 import statistics
@@ -18,6 +17,7 @@ from typing import Any
 from ltlshield.atomic import write_bytes_atomic, write_text_atomic
 from ltlshield.experiments.gym_setup import GymConfig
 from ltlshield.experiments.gym_train import GymRun, train_gym
+from ltlshield.experiments.metrics_io import json_finite
 from ltlshield.experiments.summary import Stat
 
 __all__ = [
@@ -126,29 +126,12 @@ def metrics_document(
     settings = base.to_dict()
     for key in ("shield", "seed"):
         settings.pop(key)
-    return _finite({
+    return json_finite({
         "format": METRICS_FORMAT, "command": command, "settings": settings,
         "wall_seconds": round(seconds, 3),
         "summary": {s.shield: s.to_dict() for s in summarize_gym(runs)},
         "runs": [r.to_dict() for r in runs],
     })  # fmt: skip
-
-
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return None if obj != obj else obj
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
-
-
-def write_metrics(out: Path, doc: dict[str, Any]) -> Path:
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "metrics.json"
-    write_text_atomic(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
-    return path
 
 
 def save_curves(runs: Sequence[GymRun], path: Path, title: str) -> None:

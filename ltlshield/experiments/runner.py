@@ -4,7 +4,6 @@ seeds its own environment and learner."""
 
 from __future__ import annotations
 
-import json
 import multiprocessing
 import os
 import sys
@@ -13,9 +12,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from ltlshield.atomic import write_text_atomic
 from ltlshield.envs.gridmap import GridMap, load_map
 from ltlshield.experiments.config import TrainConfig
+from ltlshield.experiments.metrics_io import json_finite, write_metrics
 from ltlshield.experiments.summary import summarize
 from ltlshield.experiments.train import RunResult, train
 
@@ -158,28 +157,9 @@ def metrics_document(
         "spec": str(spec_path),
         "settings": settings,
         "wall_seconds": round(seconds, 3),
-        "summary": _finite({s.shield: s.to_dict() for s in summarize(runs)}),
-        "runs": _finite([r.to_dict() for r in runs]),
+        "summary": json_finite({s.shield: s.to_dict() for s in summarize(runs)}),
+        "runs": json_finite([r.to_dict() for r in runs]),
     }
-
-
-def _finite(obj: Any) -> Any:
-    """NaN (e.g. a share over zero trips) becomes null: JSON has no NaN."""
-    if isinstance(obj, float):
-        return None if obj != obj else obj
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
-
-
-def write_metrics(out: Path, doc: dict[str, Any]) -> Path:
-    """``out/metrics.json`` (atomically); returns its path."""
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "metrics.json"
-    write_text_atomic(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
-    return path
 
 
 def write_outputs(
