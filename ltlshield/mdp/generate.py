@@ -81,6 +81,30 @@ def random_mdp(
     )  # fmt: skip
 
 
+_DX = np.array([1, 0, -1, 0, 0])  # right, down, left, up, stay
+_DY = np.array([0, 1, 0, -1, 0])
+
+
+def _hazards_and_shelters(
+    rng: np.random.Generator, n_cells: int, hazard_density: float, shelter_density: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Random hazard and shelter cells (disjoint; the corner cell 0 is neither)."""
+    draw = rng.random(n_cells)
+    hazard = draw < hazard_density
+    shelter = (draw >= hazard_density) & (draw < hazard_density + shelter_density)
+    hazard[0] = shelter[0] = False
+    return hazard, shelter
+
+
+def _moved(cell: np.ndarray, d: np.ndarray, width: int, height: int) -> np.ndarray:
+    """The cell reached from each ``cell`` (rows) in direction ``d`` (columns); off-grid moves
+    stay at the border."""
+    x, y = cell % width, cell // width
+    tx = np.clip(x[:, None] + _DX[d], 0, width - 1)
+    ty = np.clip(y[:, None] + _DY[d], 0, height - 1)
+    return ty * width + tx
+
+
 def grid_mdp(
     width: int,
     height: int,
@@ -110,19 +134,11 @@ def grid_mdp(
     rng = np.random.default_rng(seed)
     n_cells = width * height
     cell = np.arange(n_cells, dtype=np.int64)
-    x, y = cell % width, cell // width
-    draw = rng.random(n_cells)
-    hazard = draw < hazard_density
-    shelter = (draw >= hazard_density) & (draw < hazard_density + shelter_density)
-    hazard[0] = shelter[0] = False
-    dx = np.array([1, 0, -1, 0, 0])
-    dy = np.array([0, 1, 0, -1, 0])
+    hazard, shelter = _hazards_and_shelters(rng, n_cells, hazard_density, shelter_density)
     lateral = np.array([3, 0, 1, 2])  # clockwise of right, down, left, up
 
     def target_of(d: np.ndarray) -> np.ndarray:  # d: direction per (cell, action)
-        tx = np.clip(x[:, None] + dx[d], 0, width - 1)
-        ty = np.clip(y[:, None] + dy[d], 0, height - 1)
-        return ty * width + tx
+        return _moved(cell, d, width, height)
 
     def target(d: np.ndarray) -> np.ndarray:
         return target_of(np.broadcast_to(d, (n_cells, d.size)))
@@ -185,19 +201,11 @@ def pit_grid_mdp(
     rng = np.random.default_rng(seed)
     n_cells = width * height
     cell = np.arange(n_cells, dtype=np.int64)
-    x, y = cell % width, cell // width
-    draw = rng.random(n_cells)
-    hazard = draw < hazard_density
-    shelter = (draw >= hazard_density) & (draw < hazard_density + shelter_density)
-    hazard[0] = shelter[0] = False
-    dx = np.array([1, 0, -1, 0, 0])
-    dy = np.array([0, 1, 0, -1, 0])
+    hazard, shelter = _hazards_and_shelters(rng, n_cells, hazard_density, shelter_density)
     n_a = len(GRID_ACTIONS)
 
     def target(d: np.ndarray) -> np.ndarray:  # d: one direction per action column
-        tx = np.clip(x[:, None] + dx[d], 0, width - 1)
-        ty = np.clip(y[:, None] + dy[d], 0, height - 1)
-        return (ty * width + tx).ravel()
+        return _moved(cell, d, width, height).ravel()
 
     moves = np.arange(n_a)
     side_a = np.array([1, 0, 1, 0, 4])  # right/left slip down and up, down/up slip right/left
