@@ -38,6 +38,32 @@ def matvec(product: ProductMDP) -> Callable[[np.ndarray], np.ndarray]:
     return lambda values: np.bincount(owner, weights=prob * values[succ], minlength=n_rows)
 
 
+def rows_matvec(
+    product: ProductMDP,
+) -> Callable[[np.ndarray], Callable[[np.ndarray], np.ndarray]]:
+    """``rows -> (values[n] -> P values over the product rows rows)``, rows int64 in order.
+
+    The same floats as ``transition_matrix(product)[rows].dot(values)`` (each row's products
+    summed in entry order from 0.0); numpy-only for small products, so a warm re-synthesis
+    of a small model does not import scipy either. The scipy matrix is built once."""
+    if not is_small(product):
+        matrix = transition_matrix(product)
+
+        def scipy_rows(rows: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+            sub = matrix[rows]  # scipy's compiled row gather
+            return lambda values: np.asarray(sub.dot(values))
+
+        return scipy_rows
+
+    def numpy_rows(rows: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        pos, length = entries_of_rows(product.row_ptr, rows)
+        owner = np.repeat(np.arange(rows.shape[0], dtype=np.int64), length)
+        succ, prob, n_rows = product.succ[pos], product.prob[pos], int(rows.shape[0])
+        return lambda values: np.bincount(owner, weights=prob * values[succ], minlength=n_rows)
+
+    return numpy_rows
+
+
 def index_dtype(product: ProductMDP) -> type:
     """int32 indices for scipy when they fit (halves the matrix's index memory)."""
     big = max(product.n_transitions, product.n_states * product.n_actions) >= 2**31 - 1

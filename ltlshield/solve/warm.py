@@ -14,8 +14,9 @@ to N = the forward closure of A within H - 1 steps. V_0 is exact everywhere, and
 distance d from A is exact in V_k whenever d + k <= H (its successors, at distance <= d + 1,
 are exact in V_{k-1}); that covers all A's final backup reads (successors of A, distance 1,
 in V_{H-1}); states of N farther out may hold stale values that nothing needed reads.
-Each row's backup is scipy's CSR mat-vec on a row slice of the same matrix (same products
-summed in the same order as the full solve), so the result is bitwise equal to a full solve;
+Each row's backup is a mat-vec on a row slice of the same matrix (``rows.rows_matvec``: same
+products summed in the same order as the full solve; numpy alone for small products, as the
+full solve), so the result is bitwise equal to a full solve;
 tests/test_solve_warm.py checks it on random models. The full solve may stop early at a
 fixpoint; later iterates would be the same floats, so the restricted sweeps need no such stop.
 """
@@ -30,7 +31,7 @@ from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
 from ltlshield.solve.qualitative import any_action
-from ltlshield.solve.rows import gather, reverse_graph, transition_matrix
+from ltlshield.solve.rows import gather, reverse_graph, rows_matvec
 from ltlshield.solve.values import SafetyValues, max_over_actions
 
 
@@ -191,13 +192,13 @@ def warm_safety_values(
     swept = forward_closure(product, affected, horizon - 1)
     todo = swept & alive if region is None else swept & alive & ~region
     upd = np.flatnonzero(todo).astype(np.int64)
-    matrix = transition_matrix(product)
+    rows_of = rows_matvec(product)
     if horizon >= 2 and upd.size:
-        sub = matrix[(upd[:, None] * n_a + np.arange(n_a)).ravel()]
+        sweep = rows_of((upd[:, None] * n_a + np.arange(n_a)).ravel())
         for _ in range(horizon - 1):
-            values_k[upd] = max_over_actions(np.asarray(sub.dot(values_k)), n_a)
+            values_k[upd] = max_over_actions(sweep(values_k), n_a)
     rows_a = (a_idx.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
-    q_a = np.asarray(matrix[rows_a].dot(values_k)).reshape(-1, n_a)
+    q_a = rows_of(rows_a)(values_k).reshape(-1, n_a)
     Q[a_idx] = q_a
     V[a_idx] = q_a.max(axis=1)
     if region is not None:
