@@ -9,6 +9,7 @@ import pytest
 from test_product_build import action_monitor, bomb_monitor
 
 import ltlshield.solve.rows as rows_mod
+from ltlshield.mdp.counts import Counts
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.product import ProductMDP, build_product
 from ltlshield.solve.rows import rows_matvec, transition_matrix
@@ -64,3 +65,62 @@ def test_warm_online_resynthesis_of_a_small_model_imports_no_scipy() -> None:
         "assert not bad, bad[:5]\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, cwd=root)
+
+
+def counts_of(weights: dict[tuple[str, str, str], int]) -> Counts:
+    from ltlshield.mdp.counts import counts_from_transitions
+
+    states = ["a", "b", "c", "hole"]
+    labels = {"hole": ["hot"]}
+    return counts_from_transitions(
+        states, ["go", "stay"], "a", labels, [(s, a, t, n) for (s, a, t), n in weights.items()]
+    )
+
+
+BASE = {
+    ("a", "go", "b"): 5, ("a", "go", "hole"): 1, ("a", "stay", "a"): 3,
+    ("b", "go", "c"): 4, ("b", "go", "hole"): 2, ("b", "stay", "b"): 2,
+    ("c", "go", "a"): 3, ("c", "stay", "c"): 1, ("hole", "go", "a"): 1,
+    ("hole", "stay", "hole"): 1,
+}  # fmt: skip
+
+
+def same_solve(warm: object, cold: object) -> None:
+    from ltlshield.shield.synthesis import solver_state
+
+    w, c = solver_state(warm), solver_state(cold)  # type: ignore[arg-type]
+    assert w is not None and c is not None
+    for name in ("s_of", "q_of", "next_q", "known", "row_ptr", "succ", "prob"):
+        np.testing.assert_array_equal(getattr(w.product, name), getattr(c.product, name))
+    np.testing.assert_array_equal(w.almost_sure, c.almost_sure)
+    np.testing.assert_array_equal(w.V.view(np.int64), c.V.view(np.int64))
+    np.testing.assert_array_equal(w.Q.view(np.int64), c.Q.view(np.int64))
+    a, b = warm.to_dict(), cold.to_dict()  # type: ignore[attr-defined]
+    a.pop("stats"), b.pop("stats")
+    assert a == b
+
+
+@pytest.mark.parametrize("horizon", [3, None])
+def test_counts_that_only_move_probabilities_reuse_the_product(horizon: int | None) -> None:
+    """Same graph: the warm run reuses the previous product's arrays (only ``prob`` is new)
+    and gives what a fresh synthesis gives; a new successor builds the product again."""
+    from ltlshield.shield.rule import Rule
+    from ltlshield.shield.synthesis import Synthesizer, solver_state
+
+    rule = Rule.max_risk(0.2, horizon=horizon)
+    synth = Synthesizer("G !(hot & X hot)", rule)
+    first = synth.run(counts_of(BASE))
+    more = dict(BASE)
+    more[("a", "go", "hole")] += 3  # same successors, new probabilities
+    second = synth.run(more_counts := counts_of(more), changed_rows=[0])
+    p1, p2 = solver_state(first).product, solver_state(second).product  # type: ignore[union-attr]
+    assert p2 is not p1 and p2.succ is p1.succ and p2.row_ptr is p1.row_ptr
+    assert not np.array_equal(p2.prob, p1.prob)
+    same_solve(second, Synthesizer("G !(hot & X hot)", rule).run(more_counts, warm=False))
+    more[("c", "stay", "hole")] = 1  # a new successor: a new graph
+    third = synth.run(new_counts := counts_of(more))
+    p3 = solver_state(third).product  # type: ignore[union-attr]
+    assert p3.succ is not p2.succ and p3.n_transitions == p2.n_transitions + 1
+    same_solve(third, Synthesizer("G !(hot & X hot)", rule).run(new_counts, warm=False))
+    fourth = synth.run(new_counts, warm=False)  # warm=False never reuses
+    assert solver_state(fourth).product.succ is not p3.succ  # type: ignore[union-attr]

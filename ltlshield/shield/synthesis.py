@@ -16,6 +16,7 @@ state that built each table, see ``solver_state``.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 import warnings
@@ -107,6 +108,10 @@ class SolverState:
     horizon: int | None = None
     robust: bool = False
     reverse: Any = None  # the product's reverse graph if a warm solve built it (reused)
+    # how the product was built (start states, action props) and, per product transition, its
+    # MDP entry: a next model with the same graph reuses the product with new probabilities
+    built: tuple[Any, ...] | None = None
+    entries: np.ndarray | None = None
 
 
 # The solver state that built each table (weakly: it goes when the table goes).
@@ -290,8 +295,6 @@ def named_states(mdp: MDP) -> MDP:
     at build, save, load and run time; issue 9, defect 3)."""
     if all(type(s) is str for s in mdp.states):
         return mdp
-    import dataclasses
-
     names = tuple(state_name(s) for s in mdp.states)
     if len(set(names)) != len(names):
         seen: dict[str, object] = {}
@@ -570,15 +573,22 @@ class Synthesizer:
                 mdp = named_states(load_mdp(model, rule.confidence, self.support))
                 rule = _support_of_model(rule, mdp)
                 check_fit(self.parts, mdp, strict=self.strict, warn=self.warn_unlabelled)
+            built = (self.parts.automaton, self.initial_states, self.action_props)
+            reuse = warm and self.parts.monitor is None and not rule.robust
             with st.stage("product"):
-                product = _product(
-                    self.parts.automaton, mdp, self.action_props, self.initial_states
-                )
+                same = _same_graph_product(self.state, mdp, built) if reuse else None
+                if same is None:
+                    product = _product(
+                        self.parts.automaton, mdp, self.action_props, self.initial_states
+                    )
+                else:
+                    product, entries = same
             levels: LevelResult | None = None
             with st.stage("solve"):
                 if self.parts.monitor is None:
                     prev = self.state if warm else None
-                    solved = _solve(product, rule, prev, changed_rows)
+                    region = None if same is None or prev is None else prev.almost_sure
+                    solved = _solve(product, rule, prev, changed_rows, region)
                 else:  # prioritized lines: level by level, no warm start
                     levels = solve_levels(product, self.parts.monitor, rule)
                     solved = _solved_of_levels(levels)
@@ -617,7 +627,8 @@ class Synthesizer:
         table.stats.update(stats)
         self.state = SolverState(
             mdp.states, self.parts.automaton, product.s_of, product.q_of, solved.V, solved.Q,
-            solved.region, product, rule.horizon, rule.robust, solved.reverse,
+            solved.region, product, rule.horizon, rule.robust, solved.reverse, built,
+            None if same is None else entries,
         )  # fmt: skip
         _STATES[table] = self.state
         return table
@@ -661,6 +672,52 @@ def _product(
     return build_product(
         automaton, mdp, action_props=action_props, initial_states=starts, restarts=True
     )
+
+
+def _mdp_entries(product: ProductMDP) -> np.ndarray | None:
+    """Per product transition, the MDP entry it copies (``build_product`` gathers
+    ``mdp.prob`` of the rows that neither violate nor lack data, in product-row order)."""
+    from ltlshield.automata.safety import SINK
+    from ltlshield.mdp.csr import entries_of_rows
+
+    n_a = product.n_actions
+    rows = (product.s_of.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
+    live = (product.next_q != SINK) & product.known
+    pos, _ = entries_of_rows(product.mdp.row_ptr, rows[live])
+    return pos if pos.shape[0] == product.n_transitions else None
+
+
+def _same_graph_product(
+    prev: SolverState | None, mdp: MDP, built: tuple[Any, ...]
+) -> tuple[ProductMDP, np.ndarray] | None:
+    """The previous product with ``mdp``'s probabilities, when ``mdp`` has the previous
+    model's graph (states, actions, labels, initial state, known rows, successors) and the
+    product is built the same way (``built``: automaton, start states, action props). Then
+    ``build_product`` would return the same states, rows and successors, with ``mdp.prob``
+    gathered into them: the gather's indices are returned too (kept for the next run). An
+    online shield's counts often only move probabilities; this skips the product build and
+    (same graph, same almost-sure region) the qualitative solve. None otherwise."""
+    if prev is None or prev.product is None or prev.built != built:
+        return None
+    old = prev.product.mdp
+    if old.l1_radius is not None or mdp.l1_radius is not None:
+        return None
+    if old.states != mdp.states or old.actions != mdp.actions or old.initial != mdp.initial:
+        return None
+    if old.label_sets != mdp.label_sets or not np.array_equal(old.label_of, mdp.label_of):
+        return None
+    same = (
+        np.array_equal(old.known, mdp.known)
+        and np.array_equal(old.row_ptr, mdp.row_ptr)
+        and np.array_equal(old.succ, mdp.succ)
+    )
+    if not same:
+        return None
+    entries = _mdp_entries(prev.product) if prev.entries is None else prev.entries
+    if entries is None:
+        return None
+    prob = mdp.prob[entries].astype(np.float64, copy=False)
+    return dataclasses.replace(prev.product, mdp=mdp, prob=prob), entries
 
 
 @dataclass(frozen=True)
@@ -725,10 +782,14 @@ def _solve(
     rule: Rule,
     prev: SolverState | None,
     changed_rows: Sequence[int] | np.ndarray | None = None,
+    region: np.ndarray | None = None,
 ) -> _Solved:
+    """Values, region and action mask; ``region``: the almost-sure region if known (a product
+    with the previous one's graph has the previous region: it depends on the graph only)."""
     from ltlshield.solve import almost_sure_actions, almost_sure_region, safety_values
 
-    region = np.asarray(almost_sure_region(product), dtype=bool)
+    if region is None:
+        region = np.asarray(almost_sure_region(product), dtype=bool)
     info: dict[str, Any] = {"used": False, "recomputed_states": product.n_states}
     fast = _warm_finite(product, rule, prev, region, changed_rows)
     reverse = None
