@@ -87,6 +87,20 @@ class Resynthesis:
     recomputed: int = 0  # product states whose values were recomputed (all of them if not warm)
 
 
+def _coo(
+    entries: list[tuple[int, int, float]], n_s: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Canonical float64 COO arrays (row, successor as int32, value) of (r, j, w) entries."""
+    from ltlshield.mdp.counts import canonical_coo
+
+    r0, j0, v0 = zip(*entries, strict=True) if entries else ((), (), ())
+    r, j, v = canonical_coo(
+        np.array(r0, np.int64), np.array(j0, np.int64), np.array(v0, np.float64), n_s,
+        np.float64,
+    )  # fmt: skip
+    return r, j.astype(np.int32), v
+
+
 class NotStartedError(RuntimeShieldError, AttributeError):
     """The online shield knows no state yet (an AttributeError too, so ``hasattr`` and
     protocol checks see "not available yet" rather than a crash)."""
@@ -383,6 +397,8 @@ class OnlineShield(OnlineCursor):
         self._label_id: dict[frozenset[str], int] = {}
         self._state_label: list[int] = []
         self._prior_rows: dict[int, dict[int, float]] = {}
+        self._prior_version = 0  # bumped whenever _prior_rows changes (see _prior_coo)
+        self._prior_cache: tuple[tuple[int, int], tuple[np.ndarray, ...]] | None = None
         # the store's samples(s, a) of row r when it was last value-checked or re-synthesized
         self._base: dict[int, float] = {}
         self._dirty: set[int] = set()  # rows with new observations since the last synthesis
@@ -452,6 +468,7 @@ class OnlineShield(OnlineCursor):
                 if not dist:
                     continue
                 row = self._prior_rows.setdefault(i * len(self._actions) + ai, {})
+                self._prior_version += 1
                 for s2, w in dist.items():
                     if (
                         isinstance(w, bool)
@@ -553,44 +570,60 @@ class OnlineShield(OnlineCursor):
         obs_r: list[int] = []
         obs_j: list[int] = []
         obs_n: list[float] = []
-        a_index, n_a = self._a_index, len(self._actions)
+        a_index, n_a, s_index = self._a_index, len(self._actions), self._s_index
         for s, a, row in list(self.store.rows(self._states, self._actions)):
-            i = self._index_of(s)
+            i = s_index.get(s)
+            base = (self._index_of(s) if i is None else i) * n_a + a_index[a]
             for n2, n in row.items():
-                obs_r.append(i * n_a + a_index[a])
-                obs_j.append(self._index_of(n2))
+                k = s_index.get(n2)
+                obs_r.append(base)
+                obs_j.append(self._index_of(n2) if k is None else k)
                 obs_n.append(n)
-        pri = [(r, j, w) for r, row in self._prior_rows.items() for j, w in row.items()]
         n_s = len(self._states)
-        if self.unknown == "stay":
-            have = np.zeros(n_s * n_a, dtype=bool)
-            have[[r for r, row in self._prior_rows.items() if row]] = True
-            missing = np.flatnonzero(~have).tolist()
-            pri.extend((r, r // n_a, self.prior_weight) for r in missing)
-        integral = all(float(n).is_integer() for n in obs_n)
+        as_float = np.array(obs_n, np.float64)
+        integral = bool((np.isfinite(as_float) & (as_float == np.trunc(as_float))).all())
         r, j, c = canonical_coo(
             np.array(obs_r, np.int64), np.array(obs_j, np.int64),
-            np.array(obs_n, np.int64 if integral else np.float64), n_s,
+            np.array(obs_n, np.int64) if integral else as_float, n_s,
             np.int64 if integral else np.float64,
         )  # fmt: skip
-        if not integral:  # a pooled store's fractional weights go with the pseudo-counts
+        if integral:
+            pr, pj, pv = self._prior_coo()
+        else:  # a pooled store's fractional weights go with the pseudo-counts
+            pri = self._prior_entries()
             pri.extend(zip(r.tolist(), j.tolist(), c.tolist(), strict=True))
             r, j, c = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
-        if pri:
-            pr0, pj0, pv0 = zip(*pri, strict=True)
-        else:
-            pr0, pj0, pv0 = (), (), ()
-        pr, pj, pv = canonical_coo(
-            np.array(pr0, np.int64), np.array(pj0, np.int64), np.array(pv0, np.float64), n_s,
-            np.float64,
-        )  # fmt: skip
+            pr, pj, pv = _coo(pri, n_s)
         first = self._initial_name or (self._starts[0] if self._starts else None)
         initial = 0 if first is None else self._s_index[first]
         return Counts(
             tuple(self._states), self._actions, initial, tuple(self._label_sets),
             np.asarray(self._state_label, dtype=np.int32),
-            r, j.astype(np.int32), c.astype(np.int64), pr, pj.astype(np.int32), pv,
+            r, j.astype(np.int32), c.astype(np.int64), pr, pj, pv,
         )  # fmt: skip
+
+    def _prior_entries(self) -> list[tuple[int, int, float]]:
+        """The prior's pseudo-counts (r, j, w), with the unknown-row rule's rows."""
+        pri = [(r, j, w) for r, row in self._prior_rows.items() for j, w in row.items()]
+        if self.unknown == "stay":
+            n_a = len(self._actions)
+            have = np.zeros(len(self._states) * n_a, dtype=bool)
+            have[[r for r, row in self._prior_rows.items() if row]] = True
+            missing = np.flatnonzero(~have).tolist()
+            pri.extend((r, r // n_a, self.prior_weight) for r in missing)
+        return pri
+
+    def _prior_coo(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``_coo(_prior_entries())``, kept until a state or a prior row is added (a
+        re-synthesis does not rebuild the prior's arrays; they are never mutated)."""
+        key = (len(self._states), self._prior_version)
+        if self._prior_cache is None or self._prior_cache[0] != key:
+            arrays = _coo(self._prior_entries(), len(self._states))
+            for a in arrays:
+                a.flags.writeable = False  # shared by every Counts made from this cache
+            self._prior_cache = (key, arrays)
+        pr, pj, pv = self._prior_cache[1]
+        return pr, pj, pv
 
     # ------------------------------------------------------------------ the automaton, by label
 
@@ -923,6 +956,7 @@ class OnlineShield(OnlineCursor):
             for a, row in by_action.items():
                 r = index[s] * n_a + self._a_index[a]
                 self._prior_rows[r] = {index[s2]: float(w) for s2, w in row.items()}
+        self._prior_version += 1
         restore = getattr(self.store, "restore", None)
         if not callable(restore):
             kind = type(self.store).__name__
