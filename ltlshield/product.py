@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -143,6 +144,13 @@ class KeyIndex:
         self.keys = all_keys[order]
         self.values = np.concatenate([self.values, idx])[order]
 
+    def sorted(self) -> tuple[np.ndarray, np.ndarray]:
+        """The indexed keys, sorted (int64), and their product indices (int32)."""
+        if self.dense is not None:
+            keys = np.flatnonzero(self.dense >= 0)
+            return keys, self.dense[keys]
+        return self.keys.astype(np.int64), self.values.astype(np.int32)
+
     def get(self, keys: np.ndarray) -> np.ndarray:
         """int32 indices of ``keys`` (-1 where unknown)."""
         if self.dense is not None:
@@ -190,76 +198,131 @@ def build_product(
         raise ModelError(
             "the specification rejects every behaviour (its monitor starts in the sink)"
         )
-    n_q, n_a, n_s = automaton.n_states, mdp.n_actions, mdp.n_states
+    n_q = automaton.n_states
     table = letter_table(automaton, mdp, action_props)  # (n_q, n_labels * n_a)
     keys0 = _start_keys(mdp, initial_states, n_q, automaton.initial)
-    index = KeyIndex(n_s * n_q)  # key s * n_q + q -> product index
-    index.add(keys0, 0)
-    key_chunks = [keys0]
-    n = int(keys0.size)
-    frontier = keys0
-    nq_chunks: list[np.ndarray] = []
-    known_chunks: list[np.ndarray] = []
-    len_chunks: list[np.ndarray] = []
-    succ_chunks: list[np.ndarray] = []
-    prob_chunks: list[np.ndarray] = []
-    label_of = mdp.label_of.astype(np.int64)
-    acts = np.arange(n_a, dtype=np.int64)
+    out = _Rows(mdp, n_q, keys0)
+    frontier = out.keys_dtype(keys0)
     while frontier.size:
-        s = frontier // n_q
-        q = frontier % n_q
-        rows = (s[:, None] * n_a + acts).ravel()  # MDP rows, in product-row order
-        col = (label_of[s][:, None] * n_a + acts).ravel()
-        nq = table[np.repeat(q, n_a), col]
-        known = mdp.known[rows]
+        fresh, dead = out.expand(frontier, table)
+        frontier = fresh
+        if restarts and dead.size:  # after a violation the runtime restarts in (s', q0)
+            rk = out.keys_dtype(_restart_keys(mdp, dead, out.index, n_q, automaton.initial))
+            if rk.size:
+                out.index.add(rk, out.n)
+                out.n += int(rk.size)
+                frontier = np.concatenate([fresh, rk])
+    return out.finish(automaton, int(keys0.size))
+
+
+class _Grow:
+    """A 1-d array filled from the front that grows in place (``ndarray.resize`` reallocates,
+    which moves no data for large blocks on Linux): the rows are written once, straight into
+    the final array, with no per-frontier chunks to concatenate."""
+
+    def __init__(self, dtype: type, capacity: int) -> None:
+        self.array: np.ndarray = np.empty(max(capacity, 16), dtype=dtype)
+        self.size = 0
+
+    def take(self, k: int) -> np.ndarray:
+        """A view of the next ``k`` free slots (use it before the next ``take``)."""
+        need = self.size + k
+        if need > self.array.shape[0]:
+            self.array.resize(max(need, self.array.shape[0] * 3 // 2), refcheck=False)
+        view = self.array[self.size : need]
+        self.size = need
+        return view
+
+    def finish(self) -> np.ndarray:
+        """The filled part, the spare capacity given back."""
+        self.array.resize(self.size, refcheck=False)
+        return self.array
+
+
+class _Rows:
+    """The product under construction: the key index and the final arrays, filled one BFS
+    frontier at a time in product-row order (the order of the original chunked construction,
+    so the arrays are bit-identical to it)."""
+
+    def __init__(self, mdp: MDP, n_q: int, keys0: np.ndarray) -> None:
+        self.mdp, self.n_q, self.n_a = mdp, n_q, mdp.n_actions
+        n_keys = mdp.n_states * n_q
+        self.keys_dtype = partial(np.asarray, dtype=np.int32 if n_keys < 2**31 else np.int64)
+        self.index = KeyIndex(n_keys)  # key s * n_q + q -> product index
+        self.index.add(keys0, 0)
+        self.n = int(keys0.size)
+        # Room for 1.5x the MDP (address space only: untouched pages cost no memory).
+        rows, entries = mdp.n_states * self.n_a * 3 // 2, mdp.n_transitions * 3 // 2
+        self.next_q, self.known = _Grow(np.int32, rows), _Grow(np.bool_, rows)
+        self.length = _Grow(np.int64, rows + 1)
+        self.length.take(1)[0] = 0
+        self.succ, self.prob = _Grow(np.int32, entries), _Grow(np.float64, entries)
+        self.label_cols = mdp.label_of.astype(np.int64) * self.n_a
+        self.acts = np.arange(self.n_a, dtype=np.int64)
+
+    def expand(self, frontier: np.ndarray, table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Write the rows of the ``frontier`` keys; the new keys found (sorted, indexed from
+        ``n`` on) and the known rows that violate at once (for the restart keys)."""
+        mdp, n_a = self.mdp, self.n_a
+        s = (frontier // self.n_q).astype(np.int64)
+        q = frontier - s * self.n_q
+        rows = (s[:, None] * n_a + self.acts).ravel()  # MDP rows, in product-row order
+        nq = self.next_q.take(rows.size)
+        cols = (q * table.shape[1] + self.label_cols[s])[:, None] + self.acts
+        np.take(table, cols.ravel(), out=nq, mode="clip")  # table: flat (n_q, n_labels * n_a)
+        known = self.known.take(rows.size)
+        np.take(mdp.known, rows, out=known, mode="clip")
         live = (nq != SINK) & known
         idx, length = entries_of_rows(mdp.row_ptr, rows[live])
-        succ_keys = mdp.succ[idx].astype(np.int64) * n_q + np.repeat(
-            nq[live].astype(np.int64), length
-        )
-        found = index.get(succ_keys)
-        fresh = distinct(succ_keys[found < 0])
-        if fresh.size:
-            index.add(fresh, n)
-            found = index.get(succ_keys)
-            n += int(fresh.size)
-            key_chunks.append(fresh)
-        row_len = np.zeros(rows.size, dtype=np.int64)
+        row_len = self.length.take(rows.size)
+        row_len[:] = 0
         row_len[live] = length
-        nq_chunks.append(nq.astype(np.int32))
-        known_chunks.append(known)
-        len_chunks.append(row_len)
-        succ_chunks.append(found)
-        prob_chunks.append(mdp.prob[idx])
-        del succ_keys, idx
-        frontier = fresh
-        if restarts:  # after a violation the runtime restarts in (s', q0): cover it
-            rk = _restart_keys(mdp, rows[(nq == SINK) & known], index, n_q, automaton.initial)
-            if rk.size:
-                index.add(rk, n)
-                n += int(rk.size)
-                key_chunks.append(rk)
-                frontier = np.concatenate([frontier, rk])
-    keys = np.concatenate(key_chunks)
-    del index
-    row_ptr = np.zeros(n * n_a + 1, dtype=np.int64)
-    np.cumsum(np.concatenate(len_chunks), out=row_ptr[1:])
-    order_k = np.argsort(keys, kind="stable")
-    return ProductMDP(
-        mdp=mdp,
-        automaton=automaton,
-        s_of=(keys // n_q).astype(np.int32),
-        q_of=(keys % n_q).astype(np.int32),
-        initial=0,
-        initial_states=np.arange(keys0.size, dtype=np.int32),
-        next_q=np.concatenate(nq_chunks),
-        known=np.concatenate(known_chunks),
-        row_ptr=row_ptr,
-        succ=_concat(succ_chunks, np.int32),
-        prob=_concat(prob_chunks, np.float64),
-        sorted_keys=keys[order_k],
-        sorted_index=order_k.astype(np.int32),
-    )
+        np.take(mdp.prob, idx, out=self.prob.take(idx.size), mode="clip")
+        keys = self.keys_dtype(mdp.succ[idx])
+        keys *= self.n_q
+        keys += np.repeat(nq[live], length)
+        found = self.succ.take(idx.size)
+        fresh = self._lookup(keys, found)
+        return fresh, rows[(nq == SINK) & known]
+
+    def _lookup(self, keys: np.ndarray, found: np.ndarray) -> np.ndarray:
+        """Write the product indices of ``keys`` into ``found``, indexing the unseen ones."""
+        if self.index.dense is not None:
+            np.take(self.index.dense, keys, out=found, mode="clip")
+        else:
+            found[:] = self.index.get(keys)
+        new = np.flatnonzero(found < 0)
+        if not new.size:
+            return keys[:0]
+        unseen = keys[new]
+        fresh = distinct(unseen)
+        self.index.add(fresh, self.n)
+        self.n += int(fresh.size)
+        found[new] = self.index.get(unseen)
+        return fresh
+
+    def finish(self, automaton: SafetyAutomaton, n_initial: int) -> ProductMDP:
+        """The ProductMDP of the filled arrays."""
+        row_ptr = self.length.finish()
+        np.cumsum(row_ptr, out=row_ptr)
+        sorted_keys, sorted_index = self.index.sorted()
+        keys = np.empty(self.n, dtype=np.int64)
+        keys[sorted_index] = sorted_keys
+        return ProductMDP(
+            mdp=self.mdp,
+            automaton=automaton,
+            s_of=(keys // self.n_q).astype(np.int32),
+            q_of=(keys % self.n_q).astype(np.int32),
+            initial=0,
+            initial_states=np.arange(n_initial, dtype=np.int32),
+            next_q=self.next_q.finish(),
+            known=self.known.finish(),
+            row_ptr=row_ptr,
+            succ=self.succ.finish(),
+            prob=self.prob.finish(),
+            sorted_keys=sorted_keys,
+            sorted_index=sorted_index,
+        )
 
 
 def _start_keys(
@@ -303,16 +366,4 @@ def _start_indices(mdp: MDP, initial_states: Sequence[int | str]) -> list[int]:
             out.append(int(s))
         else:
             raise ModelError(f"initial_states: expected MDP state names or indices, got {s!r}")
-    return out
-
-
-def _concat(chunks: list[np.ndarray], dtype: type) -> np.ndarray:
-    """Concatenate and free the chunks as we go (keeps peak memory near one copy)."""
-    total = sum(int(c.shape[0]) for c in chunks)
-    out: np.ndarray = np.empty(total, dtype=dtype)
-    pos = 0
-    while chunks:
-        c = chunks.pop(0)
-        out[pos : pos + c.shape[0]] = c
-        pos += c.shape[0]
     return out
