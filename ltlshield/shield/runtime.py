@@ -32,6 +32,7 @@ import numpy as np
 from ltlshield.automata.letters import letter_table
 from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import FormatError, RuntimeShieldError
+from ltlshield.shield.entries import entries_from_arrays, label_index_from_codes, state_classes
 from ltlshield.shield.fileformat import (
     ShieldData,
     Support,
@@ -99,6 +100,24 @@ def _frozen_mask(allowed: Sequence[str], index: Mapping[str, int], n: int) -> np
     mask[[index[a] for a in allowed]] = True
     mask.setflags(write=False)
     return mask
+
+
+def _label_classes(
+    states: Sequence[str], labels: Mapping[str, frozenset[str]]
+) -> tuple[dict[str, int], list[frozenset[str]]]:
+    """Per state its label class (0 = no label, then by first appearance) and the classes'
+    label sets (``entries.label_index_from_codes`` does the same from label codes in bulk)."""
+    label_sets: list[frozenset[str]] = [frozenset()]
+    index: dict[frozenset[str], int] = {frozenset(): 0}
+    label_index: dict[str, int] = {}
+    for s in states:
+        lab = labels.get(s, frozenset())
+        li = index.get(lab)
+        if li is None:
+            li = index[lab] = len(label_sets)
+            label_sets.append(lab)
+        label_index[s] = li
+    return label_index, label_sets
 
 
 def monitor_entry(
@@ -267,23 +286,20 @@ class ShieldTable:
     def _compile(self) -> None:
         d = self.data
         aut: SafetyAutomaton = d.automaton
-        label_sets: list[frozenset[str]] = [frozenset()]
-        index: dict[frozenset[str], int] = {frozenset(): 0}
-        self.label_index: dict[str, int] = {}
-        for s in d.states:
-            lab = d.labels.get(s, frozenset())
-            li = index.get(lab)
-            if li is None:
-                li = index[lab] = len(label_sets)
-                label_sets.append(lab)
-            self.label_index[s] = li
+        t = d.arrays
+        if t is not None and getattr(t, "label_of", None) is not None:  # synthesis: in bulk
+            self.label_index, label_sets = label_index_from_codes(
+                d.states, t.label_of, t.label_sets
+            )
+        else:
+            self.label_index, label_sets = _label_classes(d.states, d.labels)
         # (n_q, n_labels * n_actions): the letters defined once, in automata/letters.py
         delta = letter_table(aut, label_sets, d.actions, d.action_props).tolist()
         n_a = len(d.actions)
         self.next_by_label: list[list[dict[str, int]]] = [
             [
                 dict(zip(d.actions, row[li * n_a : (li + 1) * n_a], strict=True))
-                for li in index.values()
+                for li in range(len(label_sets))
             ]
             for row in delta
         ]
@@ -296,16 +312,12 @@ class ShieldTable:
         nexts_of = self.next_by_label
         doomed_of = self.doomed_by_label
         a_index = self.action_index
-        if d.arrays is not None:  # synthesis: straight from the arrays (one pass, no dicts)
-            t = d.arrays
-            pairs = [(tuple(p), frozenset(p), _frozen_mask(p, a_index, n_a)) for p in t.patterns]
-            names = t.state_names
-            columns = (t.s_of.tolist(), t.q_of.tolist(), t.pattern_of.tolist(), t.fallback.tolist())
-            for s, q, k, fb, vals in zip(*columns, t.values.tolist(), strict=True):
-                name = names[s]
-                pair, li = pairs[k], label_index[name]
-                nexts, doomed = nexts_of[q][li], doomed_of[q][li]
-                table[q][name] = (pair[0], pair[1], vals, nexts, fb, pair[2], doomed)
+        if t is not None:  # synthesis: straight from the arrays, in bulk (shield/entries.py)
+            classes = state_classes(label_index, t.state_names)
+            table = entries_from_arrays(
+                t, aut.n_states, classes, nexts_of, doomed_of,
+                lambda p: _frozen_mask(p, a_index, n_a),
+            )  # fmt: skip
         else:
             interned: dict[tuple[str, ...], tuple[tuple[str, ...], frozenset[str], np.ndarray]] = {}
             for q, row in d.table.items():

@@ -855,6 +855,8 @@ def _assemble(
         q_of=product.q_of,
         q_values=solved.Q,
         decision=decision,
+        label_of=mdp.label_of,
+        label_sets=mdp.label_sets,
     )
     if levels is not None:
         table = rerank(table, levels)

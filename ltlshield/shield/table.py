@@ -85,6 +85,10 @@ class Table:
     patterns: list[list[str]]  # distinct ranked allowed lists
     pattern_of: np.ndarray  # int64[n_product]: index into patterns
     fallback: np.ndarray  # bool[n_product]
+    # the MDP's label code per state and the code's label set (the runtime compiles the label
+    # classes from them in bulk; None: from the document's ``labels``)
+    label_of: np.ndarray | None = None
+    label_sets: tuple[frozenset[str], ...] | None = None
 
 
 def make_table(
@@ -95,12 +99,14 @@ def make_table(
     q_of: np.ndarray,
     q_values: np.ndarray,
     decision: Decision,
+    label_of: np.ndarray | None = None,
+    label_sets: Sequence[frozenset[str]] | None = None,
 ) -> Table:
     values = np.round(np.clip(q_values, 0.0, 1.0), DECIMALS)
     patterns, inverse = ranked_patterns(values, decision.allowed, actions)
     return Table(
         tuple(actions), tuple(state_names), s_of, q_of, values, patterns, inverse,
-        decision.fallback,
+        decision.fallback, label_of, None if label_sets is None else tuple(label_sets),
     )  # fmt: skip
 
 

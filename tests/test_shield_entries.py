@@ -1,0 +1,53 @@
+"""The runtime entries compiled in bulk from synthesis's arrays (shield/entries.py) equal the
+entries compiled from the same table's shield.json document, entry by entry and in order."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ltlshield.mdp.generate import random_mdp
+from ltlshield.shield.entries import label_index_from_codes
+from ltlshield.shield.rule import Rule
+from ltlshield.shield.runtime import ShieldTable, _label_classes
+from ltlshield.shield.synthesis import Synthesizer
+
+
+def assert_same_entries(a: ShieldTable, b: ShieldTable) -> None:
+    assert a.label_index == b.label_index
+    assert a.next_by_label == b.next_by_label
+    assert a.doomed_by_label == b.doomed_by_label
+    assert len(a.entries) == len(b.entries)
+    for row_a, row_b in zip(a.entries, b.entries, strict=True):
+        assert list(row_a) == list(row_b)  # same states, same order
+        for name, ea in row_a.items():
+            eb = row_b[name]
+            assert ea[0] == eb[0] and ea[1] == eb[1] and list(ea[2]) == list(eb[2])
+            assert ea[3] == eb[3] and ea[4] == eb[4] and ea[6] == eb[6]
+            np.testing.assert_array_equal(ea[5], eb[5])
+            assert not ea[5].flags.writeable
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("horizon", [3, None])
+def test_bulk_entries_equal_the_document_entries(seed: int, horizon: int | None) -> None:
+    mdp = random_mdp(120, 3, seed=seed, unknown=0.05, label_density=0.3)
+    synth = Synthesizer("G !(p & X p) & G !(r & X X r)", Rule.max_risk(0.2, horizon=horizon))
+    table = synth.run(mdp)
+    assert table.data.arrays is not None and table.data.arrays.label_of is not None
+    reread = ShieldTable.from_dict(table.to_dict())
+    assert_same_entries(table, reread)
+    # shared objects, as in the file path: one tuple / frozenset / mask per allowed list
+    masks = {id(e[5]) for row in table.entries for e in row.values()}
+    assert len(masks) == len(table.data.arrays.patterns)
+
+
+def test_label_classes_from_codes_match_the_mapping_path() -> None:
+    states = ("a", "b", "c", "d", "e", "f")
+    sets = (frozenset({"x"}), frozenset(), frozenset({"y"}), frozenset({"x"}))
+    codes = np.array([2, 1, 0, 3, 1, 2], dtype=np.int32)  # code 3 names the same set as 0
+    index, classes = label_index_from_codes(states, codes, sets)
+    labels = {s: sets[int(k)] for s, k in zip(states, codes, strict=True) if sets[int(k)]}
+    assert (index, classes) == _label_classes(states, labels)
+    assert classes == [frozenset(), frozenset({"y"}), frozenset({"x"})]
+    assert label_index_from_codes((), np.zeros(0, dtype=np.int32), ()) == ({}, [frozenset()])
