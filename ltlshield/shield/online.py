@@ -57,6 +57,7 @@ from ltlshield.shield.online_file import FORMAT, SavedOnline, read_online
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.runtime import Shield, ShieldTable, monitor_entry, state_name
+from ltlshield.shield.skipbound import Skipper
 from ltlshield.shield.store import CellCounts
 
 if TYPE_CHECKING:
@@ -66,6 +67,7 @@ __all__ = ["FORMAT", "NotStartedError", "OnlineCursor", "OnlineShield", "Resynth
 
 MAX_PRIOR_STATES = 1_000_000  # states a prior function may name transitively (then an error)
 UNKNOWN_RULES = ("stay", "unsafe")
+SKIPPABLE = ("violation", "value")  # re-synthesis reasons the skip test may answer
 
 PriorFn: TypeAlias = Callable[[Any, str], Mapping[Any, float] | None]
 LabelFn: TypeAlias = Callable[[Any], Iterable[str]]
@@ -85,6 +87,9 @@ class Resynthesis:
     observations: int  # total recorded transitions at that point
     warm: bool = False  # the finite-horizon warm path was used (else a full solve)
     recomputed: int = 0  # product states whose values were recomputed (all of them if not warm)
+    kind: str = "full"  # "skipped" (no decision could change), "incremental" or "full"
+    decisions: int = 0  # product states whose allowed *set* changed (or that are newly covered)
+    not_skipped: str = ""  # why the skip test did not skip ("" if it skipped or was not asked)
 
 
 def _coo(
@@ -288,6 +293,7 @@ class OnlineShield(OnlineCursor):
         value_check: bool = True,
         unknown: str | None = None,
         store: CountStore | None = None,
+        skip_unchanged: bool = True,
     ) -> None:
         from ltlshield.shield.synthesis import Synthesizer, load_spec_parts, make_rule
 
@@ -336,6 +342,8 @@ class OnlineShield(OnlineCursor):
         self.labels = labels
         self.min_new_samples = int(min_new_samples)
         self.value_check = bool(value_check)
+        self.skip_unchanged = bool(skip_unchanged)  # skip re-syntheses that change no decision
+        self._skipper = Skipper()
         self.store: CountStore = CellCounts() if store is None else store
         self._init_model()
         self.initial_states: tuple[str, ...] | None = (
@@ -719,8 +727,7 @@ class OnlineShield(OnlineCursor):
             reason = "new state"
         if reason is None:
             return False
-        self._resynthesize(reason, s, q, action)
-        return True
+        return self._resynthesize(reason, s, q, action)
 
     def _informed(self, j: int) -> bool:
         """Whether re-synthesizing could improve on the fail-safe in uncovered state j: the
@@ -787,28 +794,54 @@ class OnlineShield(OnlineCursor):
             self._base[r] = self.store.samples(states[r // n_a], actions[r % n_a])
         self._new_states = False
 
-    def _resynthesize(self, reason: str, s: str, q: int, action: str) -> None:
+    def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
+        """Re-synthesize (or skip: shield/skipbound.py); True if a new table was installed."""
         old = self.table
         assert old is not None
         start = time.perf_counter()
         rows = self._take_changed()
+        where = (self.t, reason, s, q, action)
+        why = ""
+        if self.skip_unchanged and reason in SKIPPABLE:
+            check = self._skipper.check(self._synth, rows, self._row_weights)
+            if check.fixed:
+                self._dirty = rows  # still new to the last synthesis
+                seconds = time.perf_counter() - start
+                skip = Resynthesis(*where, seconds, 0, self.observations, kind="skipped")
+                self.log.append(skip)
+                return False
+            why = check.reason
         counts = self.counts()
         self._synth.initial_states = tuple(self._starts)
         new = self._synth.run(counts, changed_rows=sorted(rows))
         seconds = time.perf_counter() - start
-        changed = 0
+        changed = decisions = 0
         for row_new, row_old in zip(new.entries, old.entries, strict=True):
             for name, entry in row_new.items():
                 prev = row_old.get(name)
                 changed += prev is None or prev[0] != entry[0]
+                decisions += prev is None or prev[1] != entry[1]
         self._set_table(new, rows)
         for cur in list(self._cursors):
             if not isinstance(cur.shield, _NotStarted):
                 cur.shield.rebind(new)  # same (s, q), counters kept
         info = new.stats.get("warm_start", {})
         warm, recomputed = bool(info.get("used", False)), int(info.get("recomputed_states", 0))
-        where = (self.t, reason, s, q, action, seconds, changed, self.observations)
-        self.log.append(Resynthesis(*where, warm, recomputed))
+        kind = "incremental" if warm else "full"
+        self.log.append(
+            Resynthesis(
+                *where,
+                seconds,
+                changed,
+                self.observations,
+                warm,
+                recomputed,
+                kind,
+                decisions,
+                why,
+            )
+        )
+        return True
 
     def _names(self) -> str:
         return ", ".join(self._actions)
@@ -901,6 +934,7 @@ class OnlineShield(OnlineCursor):
             "options": {
                 "prior_weight": self.prior_weight, "min_new_samples": self.min_new_samples,
                 "value_check": self.value_check, "unknown": self.unknown,
+                "skip_unchanged": self.skip_unchanged,
                 "initial": self._initial_name,
             },
             "prior": prior,
@@ -942,6 +976,7 @@ class OnlineShield(OnlineCursor):
             saved.parts, prior, actions=saved.actions, labels=labels, rule=saved.rule,
             prior_weight=o["prior_weight"], min_new_samples=o["min_new_samples"],
             value_check=o["value_check"], unknown=o["unknown"], store=store,
+            skip_unchanged=o["skip_unchanged"],
         )  # fmt: skip
         online._restore(saved)
         return online

@@ -184,7 +184,11 @@ def _options(c: _Checker, obj: dict[str, Any], known: frozenset[str]) -> dict[st
     value_check = obj.get("value_check", True)
     if not isinstance(value_check, bool):
         raise c.fail("$.options.value_check", "expected a boolean")
+    skip = obj.get("skip_unchanged", True)
+    if not isinstance(skip, bool):
+        raise c.fail("$.options.skip_unchanged", "expected a boolean")
     return {
+        "skip_unchanged": skip,
         "prior_weight": weight,
         "min_new_samples": c.integer(obj.get("min_new_samples", 5), "$.options.min_new_samples", 1),
         "value_check": value_check,

@@ -1,0 +1,374 @@
+"""A cheap, sound test that new row estimates cannot change any decision of a finite-horizon shield.
+
+Before an online shield pays for a re-synthesis, ``decisions_fixed`` bounds how far the new
+estimates of k MDP rows can move Q_H of every product state and compares the bound with the
+*decision margin* of each action (its distance from the boundary that decides "allowed"). When
+no decision can flip, a full solve would give the same allowed sets, and the re-synthesis is
+skipped.
+
+**The bound.** Let P and P' be the old and new transition functions (they differ only on the
+changed rows), V_k, V'_k the horizon-k values and e_k(p) = |V'_k(p) - V_k(p)|. For a row (p, a)
+
+    Q'_k - Q_k = Σ (P' - P)(p, a, x) y(x)  +  Σ P'(p, a, x) (V'_{k-1} - V_{k-1})(x),
+
+with y = V_{k-1} on the old successors and V'_{k-1} on successors only P' has (all in [0, 1]).
+The first sum is 0 for unchanged rows; for a changed row it is at most d/2 · (1 - m) where d is
+the L1 distance between the two distributions and m the least old V_H over both supports: a
+mass-preserving change of total d/2 moves values that lie in [m, 1], because V_{k-1} >= V_H
+(safety values do not grow with the horizon) and the successors only the new row has are
+bounded below by V_H too (they must be states of the old product, see below; otherwise the test
+gives up). Hence e_k(p) <= β_k(p) with β_0 = 0 (V_0, "some action does not violate", reads only
+``known`` and the automaton, which do not change) and
+
+    β_k(p) = max_a [ c(p, a) + Σ P'(p, a, x) β_{k-1}(x) ],   c = d/2 · (1 - m) on changed rows.
+
+β_k is 0 outside the states within k steps (backwards) of a changed row, so H sparse backups
+over that cone give the bound bQ(p, a) = c(p, a) + P' β_{H-1} of every |Q'_H - Q_H|. A margin
+``EPS`` (1e-13) covers floating-point rounding of both solves.
+
+**The decisions** (``Rule.admits`` and ``table.decide``'s fallback, both with tolerance TIE) are
+certain when, for every action of every state in the cone, the interval [Q - bQ, Q + bQ] lies
+on one side of the boundary: ``Q >= 1 - δ - TIE`` (max-risk); ``Q - λ·V >= -TIE`` with V moving
+by at most max_a bQ (threshold); the almost-sure rule reads only the graph (the test requires
+the changed rows' supports to stay the same); in a fallback state (no action meets the rule)
+every pairwise comparison ``Q_a >= Q_b - TIE`` of the safest-actions set must be certain.
+States outside the cone keep their values to the last bit (docs/solver.md, finite-horizon
+warm start), so their decisions are the same.
+
+**When it gives up** (``Check.reason``): a changed row had no data before or has none now
+(``known`` would change); a new successor is a product state the old product lacks (product
+growth: the table would gain states); the almost-sure region W could change (a W state's
+W-keeping row gets a successor outside W; in almost-sure mode any support change); the rule is
+robust or unbounded (no horizon to propagate over).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ltlshield.automata.safety import SINK
+from ltlshield.mdp.csr import distinct, entries_of_rows
+from ltlshield.mdp.model import MDP
+from ltlshield.product import ProductMDP
+from ltlshield.shield.rule import TIE, Rule
+from ltlshield.solve.rows import gather, reverse_graph
+
+if TYPE_CHECKING:
+    from ltlshield.shield.synthesis import Synthesizer
+
+__all__ = ["EPS", "Check", "NewRows", "Skipper", "decisions_fixed", "q_change_bound", "rows_of"]
+
+EPS = 1e-13  # rounding of the stored and the would-be values (far below the rules' TIE)
+
+
+@dataclass(frozen=True)
+class NewRows:
+    """New estimates of some MDP rows, as COO entries: ``rows`` (MDP row indices, distinct),
+    and per entry ``owner`` (position in ``rows``), ``succ`` (MDP state) and ``prob``."""
+
+    rows: np.ndarray  # int64[k]
+    owner: np.ndarray  # int64[m]
+    succ: np.ndarray  # int64[m]
+    prob: np.ndarray  # float64[m]
+
+
+@dataclass(frozen=True)
+class Check:
+    """The outcome: ``fixed`` (no decision can change), the largest Q bound in the cone, the
+    cone's size (product states), and why the test gave up ("" when it did not)."""
+
+    fixed: bool
+    bound: float
+    cone: int
+    reason: str = ""
+
+
+def _give_up(reason: str) -> Check:
+    return Check(False, float("inf"), 0, reason)
+
+
+def decisions_fixed(
+    product: ProductMDP,
+    V: np.ndarray,
+    Q: np.ndarray,
+    region: np.ndarray,
+    rule: Rule,
+    new: NewRows,
+    reverse: tuple[np.ndarray, np.ndarray],
+) -> Check:
+    """Whether the rows ``new`` (replacing those rows of ``product.mdp``) provably change no
+    allowed set of the shield solved as ``V``, ``Q`` (n x n_actions), ``region`` (W) on
+    ``product`` with ``rule`` (module docstring). ``reverse`` is ``reverse_graph(product)``."""
+    if rule.robust or rule.horizon is None:
+        return _give_up("robust or unbounded rule")
+    if rule.horizon == 0 or not new.rows.size:
+        return Check(True, 0.0, 0)
+    rows = _changed_product_rows(product, V, new)
+    if isinstance(rows, str):
+        return _give_up(rows)
+    if rows.support_grows.any():
+        if rule.kind == "almost-sure":
+            return _give_up("a support changed (almost-sure rule)")
+        if _region_may_change(product, region, rows):
+            return _give_up("the almost-sure region may change")
+    if not np.any(rows.cost > 0):
+        return Check(True, 0.0, 0)
+    bq, cone = _bound(product, rows, rule.horizon, reverse)
+    return _certain(product, Q, bq, cone, rule, region)
+
+
+def q_change_bound(
+    product: ProductMDP,
+    V: np.ndarray,
+    horizon: int,
+    new: NewRows,
+    reverse: tuple[np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray] | str:
+    """(bQ, cone): ``|Q'_H - Q_H| <= bQ`` on the rows of the cone's states (|cone| x
+    n_actions), Q unchanged elsewhere; or the reason no bound is given (module docstring)."""
+    rows = _changed_product_rows(product, V, new)
+    if isinstance(rows, str):
+        return rows
+    return _bound(product, rows, horizon, reverse)
+
+
+def rows_of(mdp: MDP, rows: np.ndarray) -> NewRows:
+    """The rows ``rows`` of ``mdp`` (e.g. a new estimate) as ``NewRows``."""
+    rows = np.asarray(rows, dtype=np.int64)
+    pos, length = entries_of_rows(mdp.row_ptr, rows)
+    owner = np.repeat(np.arange(rows.size, dtype=np.int64), length)
+    return NewRows(rows, owner, mdp.succ[pos].astype(np.int64), mdp.prob[pos])
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """The product rows of the changed MDP rows and, per (product row, successor of the
+    union of both supports), the entries: row position, product successor, whether only the
+    new row has it, whether the row violates at once."""
+
+    prow: np.ndarray  # int64[r]: product rows
+    owner: np.ndarray  # int64[r]: position of its MDP row in NewRows.rows
+    cost: np.ndarray  # float64[r]: c = d/2 (1 - m)
+    e_row: np.ndarray  # int64[e]: position in prow
+    e_succ: np.ndarray  # int64[e]: product successor (restart state for violating rows)
+    support_grows: np.ndarray  # bool[e]: successor only the new row has (non-violating rows)
+    e_prob: np.ndarray  # float64[e]: P'(p, a, successor); 0 for violating rows
+
+
+def _changed_product_rows(product: ProductMDP, V: np.ndarray, new: NewRows) -> _Rows | str:
+    """The product rows of the changed MDP rows with c = d/2 · (1 - m) (module docstring), or
+    the reason to give up."""
+    mdp, n_a = product.mdp, product.n_actions
+    n_q = max(product.automaton.n_states, 1)
+    rows = np.asarray(new.rows, dtype=np.int64)
+    has_new = np.bincount(new.owner, minlength=rows.size) > 0
+    if not mdp.known[rows].all() or not has_new.all():
+        return "a changed row had no data or has none now"
+    # the union of the old and new supports per MDP row, with the probability change
+    pos, length = entries_of_rows(mdp.row_ptr, rows)
+    owner = np.concatenate([np.repeat(np.arange(rows.size), length), new.owner])
+    succ = np.concatenate([mdp.succ[pos].astype(np.int64), new.succ])
+    diff = np.concatenate([-mdp.prob[pos], new.prob])
+    is_old = np.concatenate([np.ones(pos.size), np.zeros(new.succ.size)])
+    n_s = max(mdp.n_states, int(new.succ.max(initial=0)) + 1)
+    uniq, inv = np.unique(owner * n_s + succ, return_inverse=True)
+    u_owner, u_succ = uniq // n_s, uniq % n_s
+    u_diff = np.bincount(inv, weights=diff, minlength=uniq.size)
+    u_old = np.bincount(inv, weights=is_old, minlength=uniq.size) > 0
+    u_new = np.bincount(inv, weights=np.where(is_old > 0, 0.0, diff), minlength=uniq.size)
+    d = np.bincount(u_owner, weights=np.abs(u_diff), minlength=rows.size)
+    # product rows (p, a) of each changed MDP row (s, a): every q with (s, q) in the product
+    cand = product.index_of(np.repeat(rows // n_a, n_q), np.tile(np.arange(n_q), rows.size))
+    which = np.repeat(np.arange(rows.size), n_q)[cand >= 0]
+    prow = cand[cand >= 0] * n_a + rows[which] % n_a
+    q2 = product.next_q[prow].astype(np.int64)
+    # (product row) x (union entry of its MDP row)
+    starts = np.searchsorted(u_owner, np.arange(rows.size + 1))
+    e_len = np.diff(starts)[which]
+    e_row = np.repeat(np.arange(prow.size), e_len)
+    first = np.repeat(starts[which] - (np.cumsum(e_len) - e_len), e_len)
+    e_u = np.arange(int(e_len.sum())) + first
+    live = q2[e_row] != SINK
+    target_q = np.where(live, q2[e_row], product.automaton.initial)  # violating: a restart
+    e_succ = product.index_of(u_succ[e_u], target_q)
+    if (e_succ < 0).any():
+        return "a new successor is not in the product (product growth)"
+    low = np.ones(prow.size)
+    np.minimum.at(low, e_row[live], np.asarray(V, dtype=np.float64)[e_succ[live]])
+    cost = np.where(q2 == SINK, 0.0, d[which] / 2.0 * (1.0 - low))
+    grows = ~u_old[e_u] & live
+    return _Rows(prow, which, cost, e_row, e_succ, grows, np.where(live, u_new[e_u], 0.0))
+
+
+def _region_may_change(product: ProductMDP, region: np.ndarray, rows: _Rows) -> bool:
+    """W can change only if a W state's W-keeping row gains a successor outside W (a state
+    outside W stays out when its rows gain successors; a row that already left W stays so)."""
+    n_a = product.n_actions
+    p = rows.prow // n_a
+    pos, length = entries_of_rows(product.row_ptr, rows.prow)
+    owner = np.repeat(np.arange(rows.prow.size), length)
+    leaves = np.zeros(rows.prow.size, dtype=bool)
+    leaves[owner[~region[product.succ[pos]]]] = True
+    keeps = region[p] & ~leaves & (product.next_q[rows.prow] != SINK)
+    gains_out = np.zeros(rows.prow.size, dtype=bool)
+    gains_out[rows.e_row[rows.support_grows & ~region[rows.e_succ]]] = True
+    return bool((keeps & gains_out).any())
+
+
+def _bound(
+    product: ProductMDP,
+    rows: _Rows,
+    horizon: int,
+    reverse: tuple[np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray]:
+    """bQ (|cone| x n_actions, the bound of |Q'_H - Q_H|) and the cone (product states within
+    H steps backwards of a changed row), by H backups of β with the new rows' probabilities."""
+    n, n_a = product.n_states, product.n_actions
+    seeds = distinct(rows.prow // n_a)
+    mark = np.zeros(n, dtype=bool)
+    mark[seeds] = True
+    frontier = seeds
+    for _ in range(horizon - 1):  # β_{H-1} lives within H - 1 steps; bQ on one step more
+        if not frontier.size:
+            break
+        states = distinct(gather(reverse[0], reverse[1], frontier) // n_a)
+        frontier = states[~mark[states]]
+        mark[frontier] = True
+    cone = np.flatnonzero(mark)
+    cone_rows = (cone[:, None] * n_a + np.arange(n_a)).ravel()
+    local = np.full(n * n_a, -1, dtype=np.int64)
+    local[cone_rows] = np.arange(cone_rows.size)
+    # the cone's rows with the old entries of changed rows replaced by the new ones
+    pos, length = entries_of_rows(product.row_ptr, cone_rows)
+    r_of = np.repeat(np.arange(cone_rows.size), length)
+    changed = np.zeros(cone_rows.size, dtype=bool)
+    changed[local[rows.prow]] = True
+    keep = ~changed[r_of]
+    new_r = local[rows.prow][rows.e_row]
+    new_p = rows.e_prob
+    live = new_p > 0
+    r_all = np.concatenate([r_of[keep], new_r[live]])
+    col = np.concatenate([product.succ[pos][keep].astype(np.int64), rows.e_succ[live]])
+    prob = np.concatenate([product.prob[pos][keep], new_p[live]])
+    cost = np.zeros(cone_rows.size)
+    cost[local[rows.prow]] = rows.cost
+    beta = np.zeros(n)
+    bq = cost
+    for _ in range(horizon):
+        bq = cost + np.bincount(r_all, weights=prob * beta[col], minlength=cone_rows.size)
+        beta[cone] = bq.reshape(-1, n_a).max(axis=1)
+    return bq.reshape(-1, n_a), cone
+
+
+def _certain(
+    product: ProductMDP,
+    Q: np.ndarray,
+    bq: np.ndarray,
+    cone: np.ndarray,
+    rule: Rule,
+    region: np.ndarray,
+) -> Check:
+    """Whether every decision in the cone is the same for all Q' within ``bq`` (+ EPS) of Q."""
+    n_a = product.n_actions
+    q = np.asarray(Q, dtype=np.float64).reshape(-1, n_a)[cone]
+    b = bq + EPS
+    bound = float(bq.max(initial=0.0))
+    if rule.kind == "max-risk":
+        assert rule.delta is not None
+        gap = q - (1.0 - rule.delta - TIE)
+        admitted = rule.admits(q, 0.0, False)
+        unsure = np.abs(gap) <= b
+    elif rule.kind == "threshold":
+        assert rule.lam is not None
+        best = q.max(axis=1, keepdims=True)
+        gap = q - rule.lam * best + TIE
+        admitted = rule.admits(q, best, False)
+        unsure = np.abs(gap) <= b + rule.lam * b.max(axis=1, keepdims=True)
+    else:  # almost-sure: the graph decides, and the supports did not change
+        admitted = _keeps_region(product, cone, region)
+        unsure = np.zeros_like(admitted)
+    if unsure.any():
+        return Check(False, bound, int(cone.size), "a rule decision is within the bound")
+    fallback = ~admitted.any(axis=1)
+    if fallback.any():
+        qf, bf = q[fallback], b[fallback]
+        diff = qf[:, :, None] - qf[:, None, :] + TIE  # Q_a - Q_b + TIE >= 0: a ties with b
+        width = bf[:, :, None] + bf[:, None, :]
+        other = ~np.eye(n_a, dtype=bool)  # an action always ties with itself
+        if ((np.abs(diff) <= width) & other).any():
+            return Check(False, bound, int(cone.size), "a fallback tie is within the bound")
+    return Check(True, bound, int(cone.size))
+
+
+def _keeps_region(product: ProductMDP, cone: np.ndarray, region: np.ndarray) -> np.ndarray:
+    """bool[|cone|, n_actions]: the action does not violate and every successor is in W
+    (``almost_sure_actions`` on the cone's rows only)."""
+    n_a = product.n_actions
+    cone_rows = (cone[:, None] * n_a + np.arange(n_a)).ravel()
+    pos, length = entries_of_rows(product.row_ptr, cone_rows)
+    owner = np.repeat(np.arange(cone_rows.size), length)
+    out = np.zeros(cone_rows.size, dtype=bool)
+    out[owner[~region[product.succ[pos]]]] = True
+    return ((length > 0) & ~out).reshape(-1, n_a)  # enabled (has successors), stays in W
+
+
+class Skipper:
+    """The skip test as an online shield asks it: the synthesizer's last solve, the rows with
+    new data and their new weights (keeps the reverse graph of the last product it saw)."""
+
+    def __init__(self) -> None:
+        self._product: ProductMDP | None = None
+        self._reverse: tuple[np.ndarray, np.ndarray] | None = None
+
+    def check(
+        self,
+        synth: Synthesizer,
+        rows: Iterable[int],
+        weights: Callable[[int], Mapping[int, float]],
+    ) -> Check:
+        """``decisions_fixed`` for the MDP rows ``rows`` whose new pseudo-counts plus counts
+        are ``weights(row) -> {successor: weight}`` (normalized here, as Eq. 7 does)."""
+        state = synth.state
+        if state is None or state.product is None or synth.parts.monitor is not None:
+            return _give_up("no solver state of a plain spec to compare with")
+        if state.horizon != synth.rule.horizon or state.robust:
+            return _give_up("robust or unbounded rule")
+        product = state.product
+        if self._product is not product:
+            self._product = product
+            self._reverse = state.reverse if state.reverse is not None else reverse_graph(product)
+        assert self._reverse is not None
+        new = _weights_to_rows(sorted(rows), weights, product.mdp.n_states, product.n_actions)
+        if new is None:
+            return _give_up("a changed row belongs to a state the last solve did not know")
+        return decisions_fixed(
+            product, state.V, state.Q, state.almost_sure, synth.rule, new, self._reverse
+        )
+
+
+def _weights_to_rows(
+    rows: list[int], weights: Callable[[int], Mapping[int, float]], n_states: int, n_a: int
+) -> NewRows | None:
+    """NewRows from per-row weights (None if a row is of a state beyond ``n_states``)."""
+    if rows and rows[-1] >= n_states * n_a:
+        return None
+    owner: list[int] = []
+    succ: list[int] = []
+    prob: list[float] = []
+    for k, r in enumerate(rows):
+        w = {j: x for j, x in weights(r).items() if x > 0}
+        total = sum(w.values())
+        for j, x in w.items():
+            owner.append(k)
+            succ.append(j)
+            prob.append(x / total)
+    return NewRows(
+        np.array(rows, dtype=np.int64),
+        np.array(owner, dtype=np.int64),
+        np.array(succ, dtype=np.int64),
+        np.array(prob, dtype=np.float64),
+    )

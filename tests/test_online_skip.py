@@ -1,0 +1,120 @@
+"""OnlineShield skips a re-synthesis only when a full synthesis from the same counts would give
+the same allowed set in every product state: checked at every skip of a grid-world training run
+and of random walks on random MDPs; the log says skipped / incremental / full."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from ltlshield.envs.abstraction import nominal_prior
+from ltlshield.envs.gridmap import cell_name, load_map
+from ltlshield.experiments.config import TrainConfig
+from ltlshield.experiments.train import train
+from ltlshield.logic.parser import load_spec_or_formula
+from ltlshield.mdp.generate import random_mdp
+from ltlshield.shield.online import OnlineShield
+from ltlshield.shield.runtime import ShieldTable
+from ltlshield.shield.synthesis import Synthesizer
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def allowed_sets(table: ShieldTable) -> dict[tuple[int, str], frozenset[str]]:
+    return {(q, s): entry[1] for q, row in enumerate(table.entries) for s, entry in row.items()}
+
+
+class Checked(OnlineShield):
+    """An OnlineShield that, at every skipped re-synthesis, synthesizes from scratch and
+    compares the allowed sets with the table it kept."""
+
+    checked = 0
+
+    def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
+        done = super()._resynthesize(reason, s, q, action)
+        if self.log[-1].kind == "skipped":
+            full = Synthesizer(self._parts, self._synth.rule, warn_unlabelled=False)
+            full.initial_states = tuple(self._starts)
+            assert self.table is not None
+            fresh = full.run(self.counts(), warm=False)
+            assert allowed_sets(fresh) == allowed_sets(self.table)
+            self.checked += 1
+        return done
+
+
+def test_gridworld_training_skips_soundly() -> None:
+    gmap = load_map(ROOT / "specs" / "gridworld-fig2.map")
+    spec = load_spec_or_formula(str(ROOT / "specs" / "gridworld.ltl"))
+    free = [cell_name(c) for c in map(gmap.cell_of, range(gmap.n_cells)) if c not in gmap.walls]
+    total = kinds = 0
+    for seed in range(3):
+        cfg = TrainConfig(shield="online", steps=20_000, seed=seed)
+        shield = Checked(
+            spec, nominal_prior(gmap), prior_weight=cfg.prior_weight, initial_states=free,
+            min_new_samples=cfg.min_new_samples, mode="max-risk", delta=cfg.delta,
+            horizon=cfg.horizon,
+        )  # fmt: skip
+        train(gmap, spec, cfg, shield=shield)
+        total += shield.checked
+        kinds |= {e.kind for e in shield.log} >= {"skipped", "incremental"}
+    assert total > 0 and kinds
+
+
+def random_walk(shield: OnlineShield, mdp: Any, rng: np.random.Generator, steps: int) -> None:
+    s = 0
+    shield.reset(mdp.states[s])
+    n_a = mdp.n_actions
+    for _ in range(steps):
+        a = int(rng.integers(n_a))
+        r = s * n_a + a
+        lo, hi = int(mdp.row_ptr[r]), int(mdp.row_ptr[r + 1])
+        if lo == hi:
+            s2 = s
+        else:
+            s2 = int(mdp.succ[lo + rng.choice(hi - lo, p=mdp.prob[lo:hi])])
+        name, name2, act = mdp.states[s], mdp.states[s2], mdp.actions[a]
+        shield.record(name, act, name2)
+        shield.step(act, name2)
+        s = s2
+        if rng.random() < 0.05:
+            s = int(rng.integers(mdp.n_states))
+            shield.reset(mdp.states[s])
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("mode", ["max-risk", "threshold", "almost-sure"])
+def test_random_models_skip_soundly(seed: int, mode: str) -> None:
+    rng = np.random.default_rng(seed)
+    mdp = random_mdp(int(rng.integers(5, 25)), 3, seed=seed, props=("bad",), label_density=0.2)
+    labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist())}
+    options: dict[str, Any] = {"mode": mode, "horizon": int(rng.integers(1, 6))}
+    if mode == "max-risk":
+        options["delta"] = float(rng.choice([0.05, 0.2, 0.5]))
+    if mode == "threshold":
+        options["lam"] = float(rng.choice([0.5, 0.9]))
+    shield = Checked(
+        "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
+        labels=labels.__getitem__, min_new_samples=2, **options,
+    )  # fmt: skip
+    random_walk(shield, mdp, rng, 1500)
+    kinds = {e.kind for e in shield.log}
+    assert kinds <= {"skipped", "incremental", "full"}
+    assert all(e.decisions == 0 for e in shield.log if e.kind == "skipped")
+
+
+def test_skip_can_be_disabled() -> None:
+    mdp = random_mdp(12, 2, seed=4, props=("bad",), label_density=0.3)
+    labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist())}
+    logs = []
+    for skip in (True, False):
+        shield = OnlineShield(
+            "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
+            labels=labels.__getitem__, min_new_samples=2, mode="max-risk", delta=0.3,
+            horizon=3, skip_unchanged=skip,
+        )  # fmt: skip
+        random_walk(shield, mdp, np.random.default_rng(1), 3000)
+        logs.append({e.kind for e in shield.log})
+    assert "skipped" not in logs[1]
