@@ -71,10 +71,7 @@ def random_walk(shield: OnlineShield, mdp: Any, rng: np.random.Generator, steps:
         a = int(rng.integers(n_a))
         r = s * n_a + a
         lo, hi = int(mdp.row_ptr[r]), int(mdp.row_ptr[r + 1])
-        if lo == hi:
-            s2 = s
-        else:
-            s2 = int(mdp.succ[lo + rng.choice(hi - lo, p=mdp.prob[lo:hi])])
+        s2 = s if lo == hi else int(mdp.succ[lo + rng.choice(hi - lo, p=mdp.prob[lo:hi])])
         name, name2, act = mdp.states[s], mdp.states[s2], mdp.actions[a]
         shield.record(name, act, name2)
         shield.step(act, name2)
@@ -89,7 +86,9 @@ def random_walk(shield: OnlineShield, mdp: Any, rng: np.random.Generator, steps:
 def test_random_models_skip_soundly(seed: int, mode: str) -> None:
     rng = np.random.default_rng(seed)
     mdp = random_mdp(int(rng.integers(5, 25)), 3, seed=seed, props=("bad",), label_density=0.2)
-    labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist())}
+    labels = {
+        s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
+    }
     options: dict[str, Any] = {"mode": mode, "horizon": int(rng.integers(1, 6))}
     if mode == "max-risk":
         options["delta"] = float(rng.choice([0.05, 0.2, 0.5]))
@@ -107,7 +106,9 @@ def test_random_models_skip_soundly(seed: int, mode: str) -> None:
 
 def test_skip_can_be_disabled() -> None:
     mdp = random_mdp(12, 2, seed=4, props=("bad",), label_density=0.3)
-    labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist())}
+    labels = {
+        s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
+    }
     logs = []
     for skip in (True, False):
         shield = OnlineShield(
@@ -117,4 +118,4 @@ def test_skip_can_be_disabled() -> None:
         )  # fmt: skip
         random_walk(shield, mdp, np.random.default_rng(1), 3000)
         logs.append({e.kind for e in shield.log})
-    assert "skipped" not in logs[1]
+    assert "skipped" in logs[0] and "skipped" not in logs[1]

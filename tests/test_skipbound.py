@@ -17,6 +17,9 @@ from ltlshield.shield.table import decide
 from ltlshield.solve import almost_sure_actions
 from ltlshield.solve.rows import reverse_graph
 
+# random models often make almost-sure shields vacuous: that warning is not what is tested
+pytestmark = pytest.mark.filterwarnings("ignore::ltlshield.shield.runtime.ShieldWarning")
+
 
 def allowed(state: SolverState, rule: Rule) -> dict[tuple[int, int], frozenset[int]]:
     """(s, q) -> allowed action indices, as the table holds them."""
