@@ -218,7 +218,7 @@ def command(
     check_model_options(mdp_path, model_path, constants, confidence, choice_names)
     if support is not None and confidence is None:
         raise click.UsageError("--support applies to robust shields: give --confidence too")
-    from ltlshield.atomic import check_outputs, write_text_atomic
+    from ltlshield.atomic import check_outputs, write_bytes_atomic, write_text_atomic
 
     # Refuse a bad path, or one naming an input, before the work, so nothing is written.
     outs = {"-o": output, "--dot": dot_path, "--product-dot": product_dot_path}
@@ -238,7 +238,8 @@ def command(
         )  # fmt: skip
     for w in caught:
         click.echo(f"ltlshield: warning: {w.message}", err=True)
-    texts = {output: shield.to_json(support=not no_support) + "\n"}  # all built, then written
+    # all built, then written; shield.json as bytes straight from the table's arrays
+    texts: dict[str, str | bytes] = {output: shield.to_json_bytes(support=not no_support) + b"\n"}
     if dot_path:
         texts[dot_path] = shield_dot(shield)
     if product_dot_path:
@@ -247,6 +248,9 @@ def command(
         except UserError as err:
             raise UserError(f"--product-dot: {err}") from None
     for path, text in texts.items():
-        write_text_atomic(path, text)
+        if isinstance(text, bytes):
+            write_bytes_atomic(path, text)
+        else:
+            write_text_atomic(path, text)
     if not quiet:
         click.echo(summary(shield, output))

@@ -59,6 +59,7 @@ _Compiled = tuple[
     tuple[str, ...], frozenset[str], Sequence[float], dict[str, int], bool, np.ndarray, bool
 ]
 MonitorFn = Callable[[int, str], _Compiled]
+TextBuilder = Callable[[Mapping[str, Any], bool], bytes | None]  # (stats, support) -> JSON
 _NO_ENTRY: _Compiled = ((), frozenset(), (), {}, False, np.zeros(0, dtype=bool), False)
 
 ON_UNKNOWN = ("raise", "monitor")
@@ -187,6 +188,7 @@ class ShieldTable:
         "_doc_builder",
         "_monitor_cache",
         "_support",
+        "_text_builder",
         "action_index",
         "action_set",
         "actions",
@@ -204,14 +206,18 @@ class ShieldTable:
         doc: dict[str, Any] | None,
         *,
         doc_builder: Callable[[], dict[str, Any]] | None = None,
+        text_builder: TextBuilder | None = None,
         stats: Mapping[str, Any] | None = None,
     ) -> None:
-        """Compile ``data``; ``doc`` is its shield.json (or built on demand by ``doc_builder``)."""
+        """Compile ``data``; ``doc`` is its shield.json (or built on demand by ``doc_builder``).
+        ``text_builder(stats, support)`` writes the compact JSON of that document without
+        building it (synthesis: shield/document.py), or returns None to let json do it."""
         if doc is None and doc_builder is None:
             raise ValueError("a shield table needs its document or a function building it")
         self.data = data
         self._doc = doc
         self._doc_builder = doc_builder
+        self._text_builder = text_builder
         self._support: Support | None = None
         self.actions: tuple[str, ...] = data.actions
         self.action_set = frozenset(data.actions)
@@ -267,6 +273,11 @@ class ShieldTable:
         return doc
 
     def to_json(self, *, indent: int | None = None, support: bool = True) -> str:
+        """The shield.json text: compact by default, ``indent`` spaces per level if given."""
+        if indent is None:
+            raw = self._fast_json(support)
+            if raw is not None:
+                return raw.decode("utf-8")
         doc = self.to_dict(support=support)
         if indent is None:
             fast = _orjson_dumps(doc)
@@ -277,11 +288,22 @@ class ShieldTable:
             doc, indent=indent, separators=separators, allow_nan=False, ensure_ascii=False
         )
 
+    def to_json_bytes(self, *, support: bool = True) -> bytes:
+        """The compact shield.json as UTF-8 bytes (what ``save`` writes, without the newline)."""
+        raw = self._fast_json(support)
+        return raw if raw is not None else self.to_json(support=support).encode("utf-8")
+
+    def _fast_json(self, support: bool) -> bytes | None:
+        """The compact JSON written from the table's arrays (synthesized tables), or None."""
+        if self._doc is not None or self._text_builder is None:
+            return None
+        return self._text_builder(self.stats, support)
+
     def save(self, path: str | os.PathLike[str], *, support: bool = True) -> None:
         """Write shield.json atomically (temp file + rename); see ``to_dict`` for ``support``."""
-        from ltlshield.atomic import write_text_atomic
+        from ltlshield.atomic import write_bytes_atomic
 
-        write_text_atomic(path, self.to_json(support=support) + "\n")
+        write_bytes_atomic(path, self.to_json_bytes(support=support) + b"\n")
 
     def _compile(self) -> None:
         d = self.data
@@ -804,6 +826,10 @@ class Shield(ShieldCursor):
 
     def to_json(self, *, indent: int | None = None, support: bool = True) -> str:
         return self.table.to_json(indent=indent, support=support)
+
+    def to_json_bytes(self, *, support: bool = True) -> bytes:
+        """The compact shield.json as UTF-8 bytes (see ``ShieldTable.to_json_bytes``)."""
+        return self.table.to_json_bytes(support=support)
 
     def save(self, path: str | os.PathLike[str], *, support: bool = True) -> None:
         """Write shield.json atomically (temp file + rename)."""

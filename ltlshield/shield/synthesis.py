@@ -21,10 +21,10 @@ import os
 import time
 import warnings
 import weakref
-from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
+from collections.abc import Hashable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from itertools import islice
+from functools import partial
 from types import EllipsisType
 from typing import TYPE_CHECKING, Any, TypeAlias
 
@@ -34,10 +34,10 @@ from ltlshield.automata.safety import SafetyAutomaton
 from ltlshield.errors import ModelError, UserError, name_list
 from ltlshield.mdp.model import MDP
 from ltlshield.shield.advice import vacuity
+from ltlshield.shield.document import DocumentParts, document_dict, document_json, support_of
 from ltlshield.shield.fileformat import FORMAT, FORMAT_LEVELS, ShieldData, Support
 from ltlshield.shield.priorities import (
     LevelResult,
-    add_level_values,
     level_fields,
     level_stats,
     levels_doc,
@@ -47,7 +47,7 @@ from ltlshield.shield.priorities import (
 )
 from ltlshield.shield.rule import DEFAULT_HORIZON, Rule
 from ltlshield.shield.runtime import Shield, ShieldTable, ShieldWarning, state_name
-from ltlshield.shield.table import Decision, decide, make_table, table_doc
+from ltlshield.shield.table import DECIMALS, Decision, decide, make_table
 
 if TYPE_CHECKING:
     from ltlshield.logic.ast import Formula
@@ -604,7 +604,10 @@ class Synthesizer:
                 data, document = _assemble(
                     self.parts, mdp, product, rule, decision, solved, self.action_props, levels
                 )
-                table = ShieldTable(data, None, doc_builder=document)  # the runtime entries
+                table = ShieldTable(
+                    data, None, doc_builder=partial(document_dict, document),
+                    text_builder=partial(document_json, document),
+                )  # fmt: skip
         finally:
             if own:
                 st.close()
@@ -813,28 +816,6 @@ def _solve(
     return _Solved(V, Q, region, mask, iterations, exact, info, reverse)
 
 
-def support_of(product: ProductMDP, mdp: MDP) -> Support:
-    """MDP successors of every known row of the MDP states in the product (for DOT views).
-
-    Built by C-level iteration (``map``/``islice`` over precomputed slices): one ``dict``
-    call per MDP state, no Python statement per row or successor."""
-    n_a = mdp.n_actions
-    names = np.asarray(mdp.states, dtype=object)[mdp.succ].tolist()
-    s_list = np.unique(product.s_of).astype(np.int64)
-    rows = (s_list[:, None] * n_a + np.arange(n_a)).ravel()
-    length = np.diff(mdp.row_ptr)[rows]
-    kept = rows[length > 0]
-    starts, ends = mdp.row_ptr[kept].tolist(), mdp.row_ptr[kept + 1].tolist()
-    slices = map(names.__getitem__, map(slice, starts, ends))
-    acts = np.asarray(mdp.actions, dtype=object)[kept % n_a].tolist()
-    pairs = zip(acts, slices, strict=True)
-    per_state = (length > 0).reshape(-1, n_a).sum(axis=1).tolist()
-    states = mdp.states
-    return {
-        states[s]: dict(islice(pairs, k)) for s, k in zip(s_list.tolist(), per_state, strict=True)
-    }
-
-
 def _assemble(
     parts: SpecParts,
     mdp: MDP,
@@ -844,10 +825,11 @@ def _assemble(
     solved: _Solved,
     action_props: dict[str, frozenset[str]] | None,
     levels: LevelResult | None = None,
-) -> tuple[ShieldData, Callable[[], dict[str, Any]]]:
-    """The table's data (runtime entries now) and a function building the shield.json document
-    (only when asked for). ``levels``: a prioritized spec's lexicographic solve (values are
-    level 1's, allowed lists ranked by every level, ``levels`` and ``level_values`` added)."""
+) -> tuple[ShieldData, DocumentParts]:
+    """The table's data (runtime entries now) and the parts of the shield.json document
+    (``shield/document.py`` builds or writes it when asked for). ``levels``: a prioritized
+    spec's lexicographic solve (values are level 1's, allowed lists ranked by every level,
+    ``levels`` and ``level_values`` added)."""
     table = make_table(
         actions=mdp.actions,
         state_names=mdp.states,
@@ -871,34 +853,32 @@ def _assemble(
     props = {a: frozenset((a,)) for a in mdp.actions}
     if action_props:
         props.update({a: frozenset(v) for a, v in action_props.items()})
+    support_states = np.unique(product.s_of).astype(np.int64)
     cache: list[Support] = []
 
     def support() -> Support:
         if not cache:
-            cache.append(support_of(product, mdp))
+            cache.append(support_of(mdp, support_states))
         return cache[0]
 
-    def document() -> dict[str, Any]:
-        doc: dict[str, Any] = {
-            "format": FORMAT,
-            "spec": parts.text,
-            "mode": rule.to_json_obj(),
-            "actions": list(mdp.actions),
-            "states": list(mdp.states),
-            "labels": labels,
-            "automaton": parts.automaton.to_json_obj(),
-            "initial": {"state": init_state, "q": init_q},
-            "table": table_doc(table),
-            "support": support(),
-        }
-        if action_props:
-            doc["action_props"] = {a: sorted(v) for a, v in props.items()}
-        if levels is not None:
-            doc["format"] = FORMAT_LEVELS
-            doc["levels"] = list(parts.levels)
-            add_level_values(doc["table"], table, levels)
-        return doc
-
+    head: dict[str, Any] = {
+        "format": FORMAT if levels is None else FORMAT_LEVELS,
+        "spec": parts.text,
+        "mode": rule.to_json_obj(),
+        "actions": list(mdp.actions),
+        "states": list(mdp.states),
+        "labels": labels,
+        "automaton": parts.automaton.to_json_obj(),
+        "initial": {"state": init_state, "q": init_q},
+    }
+    tail: dict[str, Any] = {}
+    if action_props:
+        tail["action_props"] = {a: sorted(v) for a, v in props.items()}
+    level_values = None
+    if levels is not None:
+        tail["levels"] = list(parts.levels)
+        level_values = np.round(np.clip(levels.level_values, 0.0, 1.0), DECIMALS)
+    document = DocumentParts(head, table, mdp, support_states, support, tail, level_values)
     data = ShieldData(
         spec=parts.text,
         mode=rule,

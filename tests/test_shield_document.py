@@ -1,0 +1,100 @@
+"""shield.json written straight from the arrays (shield/document.py) is byte for byte what
+orjson writes from the document as Python objects, for every shape of shield: several
+automaton states, fallbacks, action propositions, prioritized levels (/2), no support."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from test_shield_support import bomb_monitor, grid_monitor, random_mdp
+
+from ltlshield.logic.parser import parse_spec
+from ltlshield.shield.document import document_json
+from ltlshield.shield.runtime import Shield, _orjson_dumps
+from ltlshield.shield.synthesis import synthesize
+
+pytest.importorskip("orjson")
+
+
+def _reference(sh: Shield, *, support: bool = True) -> bytes:
+    """The old writer: the document as dicts, serialized by orjson."""
+    text = _orjson_dumps(sh.table.to_dict(support=support))
+    assert text is not None
+    return text.encode("utf-8")
+
+
+def _both(sh: Shield, *, support: bool = True) -> tuple[bytes, bytes]:
+    """(new writer, old writer) on one shield; the new one first (``to_dict`` caches the
+    document, and a table with a document serializes that)."""
+    raw = sh.to_json_bytes(support=support)
+    return raw, _reference(sh, support=support)
+
+
+@pytest.mark.filterwarnings("ignore")
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize(
+    "rule",
+    [
+        {"mode": "almost-sure"},
+        {"mode": "max-risk", "delta": 0.2, "horizon": 4},
+        {"mode": "threshold", "lam": 0.8, "horizon": None},
+    ],
+)
+def test_same_bytes_as_the_document_dicts(seed: int, rule: dict) -> None:
+    rng = np.random.default_rng(seed)
+    mdp = random_mdp(rng, n_states=int(rng.integers(3, 25)), max_succ=int(rng.integers(1, 5)))
+    monitor = bomb_monitor() if seed % 2 else grid_monitor()
+    sh = synthesize(monitor, mdp, **rule)
+    assert sh.to_json() == sh.to_json_bytes().decode("utf-8")
+    raw, ref = _both(sh, support=False)
+    assert raw == ref
+    sh = synthesize(monitor, mdp, **rule)
+    raw, ref = _both(sh)
+    assert raw == ref
+    assert Shield.from_dict(json.loads(raw)).product_states() == sh.product_states()
+
+
+def test_action_props_and_one_action(tmp_path) -> None:
+    spec = tmp_path / "s.ltl"
+    spec.write_text("state bomb\naction left\nsafety s: G !(bomb & left)\n")
+    mdp = random_mdp(np.random.default_rng(3), actions=("left",))
+    props = {"left": frozenset({"left", "moving"})}
+    raw, ref = _both(synthesize(str(spec), mdp, mode="max-risk", delta=0.5, action_props=props))
+    assert b'"action_props"' in raw and raw == ref
+
+
+def test_prioritized_levels_format_2() -> None:
+    text = (
+        "state bomb\naction a, b, c\n"
+        "safety[1] never: G !(bomb & X bomb & X X bomb)\nsafety[2] rare: G !(bomb & X bomb)\n"
+    )
+    mdp = random_mdp(np.random.default_rng(5), n_states=15)
+    raw, ref = _both(synthesize(parse_spec(text), mdp, mode="max-risk", delta=0.3))
+    assert b'"format":"ltlshield.shield/2"' in raw and b'"level_values"' in raw
+    assert raw == ref
+    raw, ref = _both(synthesize(parse_spec(text), mdp, mode="max-risk", delta=0.3), support=False)
+    assert raw == ref
+
+
+def test_saved_file_loads_to_the_same_shield(tmp_path) -> None:
+    mdp = random_mdp(np.random.default_rng(7), n_states=30)
+    sh = synthesize(grid_monitor(), mdp, mode="max-risk", delta=0.1)
+    sh.save(tmp_path / "a.json")
+    (tmp_path / "b.json").write_text(json.dumps(sh.to_dict(), ensure_ascii=False) + "\n")
+    a, b = Shield.load(tmp_path / "a.json"), Shield.load(tmp_path / "b.json")
+    assert a.to_dict() == b.to_dict()
+    for s, q in a.product_states():
+        assert a.allowed_in(s, q) == b.allowed_in(s, q)
+        assert a.values_in(s, q) == b.values_in(s, q)
+
+
+def test_non_finite_values_are_refused() -> None:
+    mdp = random_mdp(np.random.default_rng(2), n_states=8)
+    sh = synthesize(bomb_monitor(), mdp, mode="max-risk", delta=0.2)
+    parts = sh.table._text_builder.args[0]  # type: ignore[union-attr]
+    parts.table.values[0, 0] = math.nan
+    with pytest.raises(ValueError, match="not JSON compliant"):
+        document_json(parts, {})
