@@ -6,12 +6,35 @@ file that caused it). ``lone_surrogate`` finds the first such string with its JS
 walks the document only when the text contains a surrogate escape, so valid files pay one
 regular-expression search. ``describe_value_error`` turns the ``ValueError`` messages of
 ``json.loads`` that are not syntax errors (integers with too many digits) into plain words.
+``gc_paused`` holds the cyclic garbage collector off while a large document is parsed and
+flattened.
 """
 
 from __future__ import annotations
 
+import gc
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
+
+
+@contextmanager
+def gc_paused() -> Iterator[None]:
+    """No cyclic garbage collection inside the block (restored after, also on errors).
+
+    Parsing a large JSON document creates millions of containers that cannot form cycles;
+    every 700 of them trigger a collection, and the full ones walk everything parsed so far.
+    On a 44 MB counts.json that was 40 % of the reading time, on a 42 MB shield.json two
+    thirds of ``Shield.load`` (docs/shield.md, Performance). Nested use is fine."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
 
 # A high surrogate escape not followed by a low one, or a low one not preceded by a high one.
 _LONE = re.compile(

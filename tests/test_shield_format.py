@@ -198,19 +198,37 @@ def test_files_written_by_synthesis_match_the_json_schema(good):
 
 
 def test_fast_and_slow_validation_agree(good):
-    from ltlshield.shield.fileformat import _check_entry, _Checker, _row_ok
+    from ltlshield.shield.fileformat import _check_entry, _Checker, _row_fast
 
     actions = tuple(good["actions"])
     c = _Checker("x")
+
+    def fast_entries(entries):
+        patterns = {}
+        got = _row_fast(entries, actions, frozenset(actions), patterns)
+        if got is None:
+            return None
+        names = list(patterns)
+        pattern, vals, fallback = got
+        return [
+            (names[k], v, f)
+            for k, v, f in zip(pattern.tolist(), vals.tolist(), fallback.tolist(), strict=True)
+        ]
+
     for q_key, row in good["table"].items():
-        fast = _row_ok(list(row.values()), actions, frozenset(actions), set())
+        fast = fast_entries(list(row.values()))
         assert fast is not None
         slow = [_check_entry(c, e, q_key, actions, frozenset(actions)) for e in row.values()]
         assert [(k, list(v), f) for k, v, f in fast] == [(k, list(v), f) for k, v, f in slow]
-    # a tie broken by rounding noise is refused by the fast path but accepted by the slow one
+    # a tie broken by rounding noise (within 1e-12): both paths accept it, ranked as written
     entry = {"allowed": ["a", "b"], "values": {"a": 0.5, "b": 0.5 + 1e-13}}
-    assert _row_ok([entry], actions, frozenset(actions), set()) is None
+    assert fast_entries([entry]) == [(("a", "b"), [0.5, 0.5 + 1e-13], False)]
     assert _check_entry(c, entry, "p", actions, frozenset(actions))[0] == ("a", "b")
+    # a real increase is refused by the fast path; the slow one names it
+    entry = {"allowed": ["a", "b"], "values": {"a": 0.5, "b": 0.6}}
+    assert fast_entries([entry]) is None
+    with pytest.raises(FormatError, match="not ranked safest first"):
+        _check_entry(c, entry, "p", actions, frozenset(actions))
 
 
 def test_lone_surrogate_and_huge_number_are_format_errors(good, tmp_path, capsys):

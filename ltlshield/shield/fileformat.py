@@ -58,11 +58,10 @@ class ShieldData:
     action_props: dict[str, frozenset[str]]
     initial_state: str
     initial_q: int
-    table: dict[int, dict[str, Entry]]  # empty when ``arrays`` holds the table
     # The optional ``support`` key, parsed and validated on first use (only DOT needs it).
     support: Callable[[], Support]
-    # Synthesis passes its table as arrays (shield.table.Table) instead of ``table`` entries.
-    arrays: Any = None
+    # The table as arrays (shield.table.Table), from synthesis or from the file's ``table``.
+    arrays: Any
     # Prioritized shields (format /2, shield/levels_format.py): the levels, and per product
     # state (q, s) every action's value for every level (in action order); () / None otherwise.
     levels: tuple[Any, ...] = ()
@@ -129,6 +128,8 @@ class _Checker:
     def names(self, value: Any, path: str, *, nonempty: bool = False) -> tuple[str, ...]:
         if not isinstance(value, list):
             raise self.fail(path, f"expected an array of strings, got {_kind(value)}")
+        if (value or not nonempty) and _distinct_names(value):  # C-level; else find the problem
+            return tuple(value)
         seen: set[str] = set()
         for i, item in enumerate(value):
             if not isinstance(item, str) or not item:
@@ -159,6 +160,28 @@ class _Checker:
     def optional_number(self, obj: Mapping[str, Any], key: str, path: str) -> float | None:
         value = obj.get(key)
         return None if value is None else self.number(value, f"{path}.{key}", 0.0, 1.0)
+
+
+def _distinct_names(value: list[Any]) -> bool:
+    """All non-empty strings, no two equal (checked without a Python step per item)."""
+    return {str}.issuperset(map(type, value)) and "" not in value and len(set(value)) == len(value)
+
+
+def _labels_fast(value: Any, states: frozenset[str]) -> dict[str, frozenset[str]] | None:
+    """``labels`` when every key is a state and every value a list of distinct non-empty
+    strings (checked by C-level iteration), else None (the per-state walk names the problem)."""
+    if not isinstance(value, dict) or not states.issuperset(value):
+        return None
+    props = list(value.values())
+    if not {list}.issuperset(map(type, props)):
+        return None
+    flat = list(itertools.chain.from_iterable(props))
+    if not {str}.issuperset(map(type, flat)) or "" in flat:
+        return None
+    sets = list(map(frozenset, props))
+    if any(map(operator.ne, map(len, sets), map(len, props))):
+        return None
+    return dict(zip(value, sets, strict=True))
 
 
 def check_mode(c: _Checker, value: Any) -> Mode:
@@ -270,65 +293,80 @@ def _check_deterministic(c: _Checker, automaton: Any) -> None:
 
 
 _NUMBER_TYPES = frozenset({float, int})
+_ALLOWED = operator.itemgetter("allowed")
+_VALUES = operator.itemgetter("values")
+_FALLBACK = operator.methodcaller("get", "fallback", False)
+
+# One ``table[q]`` as arrays: pattern index, values (float64[n, n_actions]), fallback (bool[n]).
+RowArrays = tuple[Any, Any, Any]
 
 
-def _row_ok(
-    entries: list[Any], actions: tuple[str, ...], action_set: frozenset[str], seen: set[Any]
-) -> list[Entry] | None:
-    """The fast path: all entries of one ``table[q]`` checked with bulk (C-level) operations.
+def _row_fast(
+    entries: list[Any], actions: tuple[str, ...], action_set: frozenset[str],
+    patterns: dict[tuple[str, ...], int],
+) -> RowArrays | None:  # fmt: skip
+    """The fast path: every entry of one ``table[q]`` checked by C-level iteration (``map``)
+    and numpy, no Python statement per entry. Returns its arrays, or None if anything is off
+    (``_check_entry`` then finds and names the first problem). ``patterns`` numbers the
+    distinct allowed lists (each is checked once, when first seen)."""
+    import numpy as np
 
-    Returns the entries, or None if anything is off (``_check_entry`` then finds and names the
-    first problem). ``seen`` caches the allowed lists already checked.
-    """
+    n, n_a = len(entries), len(actions)
     if not {dict}.issuperset(map(type, entries)):
         return None
     try:
-        allowed = [e["allowed"] for e in entries]
-        values = [e["values"] for e in entries]
+        allowed = list(map(_ALLOWED, entries))
+        values = list(map(_VALUES, entries))
     except KeyError:
         return None
     if not {list}.issuperset(map(type, allowed)) or not {dict}.issuperset(map(type, values)):
         return None
     if not {str}.issuperset(map(type, itertools.chain.from_iterable(allowed))):
         return None
-    if not {len(actions)}.issuperset(map(len, values)):
+    if not {n_a}.issuperset(map(len, values)):
         return None
-    get_row = operator.itemgetter(*actions)
-    try:
-        rows = list(map(get_row, values)) if len(actions) > 1 else [(get_row(v),) for v in values]
+    try:  # n_a keys each, all of them actions: the keys are exactly the actions
+        rows = list(map(operator.itemgetter(*actions), values))
     except KeyError:
         return None
-    flat = list(itertools.chain.from_iterable(rows))
-    if flat and not _NUMBER_TYPES.issuperset(map(type, flat)):
+    flat = rows if n_a == 1 else list(itertools.chain.from_iterable(rows))
+    if not _NUMBER_TYPES.issuperset(map(type, flat)):
         return None
-    if flat and (min(flat) < -VALUE_TOLERANCE or max(flat) > 1.0 + VALUE_TOLERANCE):
+    vals = np.array(flat, dtype=np.float64).reshape(n, n_a)
+    if n and (vals.min() < -VALUE_TOLERANCE or vals.max() > 1.0 + VALUE_TOLERANCE):
         return None
     keys = list(map(tuple, allowed))
-    index = {a: i for i, a in enumerate(actions)}
-    for key in set(keys):
-        if key in seen:
-            continue
+    for key in set(keys).difference(patterns):
         if not key or not action_set.issuperset(key) or len(set(key)) != len(key):
             return None
-        seen.add(key)
-    rankers = {key: _ranker([index[a] for a in key]) for key in set(keys)}
-    for key, row in zip(keys, rows, strict=True):
-        ranked = rankers[key](row)
-        if any(map(operator.lt, ranked, ranked[1:])):
-            return None
-    fallback = [e.get("fallback", False) for e in entries]
+        patterns[key] = len(patterns)
+    pattern = np.fromiter(map(patterns.__getitem__, keys), dtype=np.int64, count=n)
+    if not _ranked(vals, pattern, list(patterns), actions):
+        return None
+    fallback = list(map(_FALLBACK, entries))
     if not {bool}.issuperset(map(type, fallback)):
         return None
-    return list(zip(keys, rows, fallback, strict=True))
+    return pattern, vals, np.array(fallback, dtype=bool).reshape(n)
 
 
-def _ranker(idx: list[int]) -> Callable[[Sequence[float]], tuple[float, ...]]:
-    """The values of an allowed list, in its order, from a row in action order."""
-    if len(idx) == 1:
-        i = idx[0]
-        return lambda row: (row[i],)
-    get = operator.itemgetter(*idx)
-    return lambda row: get(row)
+def _ranked(
+    vals: Any, pattern: Any, patterns: list[tuple[str, ...]], actions: tuple[str, ...]
+) -> bool:
+    """Every allowed list is ranked safest first (as ``_check_entry`` checks it: no value
+    above the previous one by more than 1e-12), for all entries at once."""
+    import numpy as np
+
+    if not len(vals) or len(actions) == 1:
+        return True
+    index = {a: i for i, a in enumerate(actions)}
+    order = np.full((len(patterns), len(actions)), -1, dtype=np.int64)
+    for k, key in enumerate(patterns):
+        order[k, : len(key)] = [index[a] for a in key]
+    at = order[pattern]
+    used = at >= 0
+    ranked = np.take_along_axis(vals, np.where(used, at, 0), axis=1)
+    rises = used[:, 1:] & (ranked[:, 1:] > ranked[:, :-1] + 1e-12)
+    return not bool(rises.any())
 
 
 def _check_entry(
@@ -393,8 +431,8 @@ def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
     action_set = frozenset(actions)
     states = c.names(doc["states"], "$.states", nonempty=True)
     state_set = frozenset(states)
-    labels: dict[str, frozenset[str]] = {}
-    for s, props in c.obj(doc["labels"], "$.labels").items():
+    labels = _labels_fast(doc["labels"], state_set) or {}
+    for s, props in () if labels else c.obj(doc["labels"], "$.labels").items():
         if s not in state_set:
             raise c.fail(f"$.labels[{s!r}]", f"unknown state {s!r} (not in $.states)")
         labels[s] = frozenset(c.names(props, f"$.labels[{s!r}]"))
@@ -421,9 +459,46 @@ def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
     if init_state not in state_set:
         raise c.fail("$.initial.state", f"unknown state {init_state!r} (not in $.states)")
     init_q = c.integer(c.get(init, "q", "$.initial"), "$.initial.q", 0, n_q - 1)
-    table: dict[int, dict[str, Entry]] = {}
-    seen: set[tuple[str, ...]] = set()  # allowed lists already checked
-    for q_key, row in c.obj(doc["table"], "$.table").items():
+    table = _check_table(c, doc["table"], actions, action_set, states, n_q)
+    raw_support = doc.get("support", {})
+
+    def support() -> Support:
+        return _check_support(c, raw_support, state_set, action_set)
+
+    if not _covers(table, states.index(init_state), init_q):
+        raise c.fail(
+            "$.table", f"no entry for the initial product state ({init_state!r}, {init_q})"
+        )
+    levels: tuple[Any, ...] = ()
+    level_values = None
+    if fmt == FORMAT_LEVELS:
+        levels, level_values = _check_levels(c, doc, table, actions)
+    return ShieldData(
+        spec, mode, actions, states, labels, automaton, action_props, init_state, init_q,
+        support, table, levels, level_values,
+    )  # fmt: skip
+
+
+def _covers(table: Any, s: int, q: int) -> bool:
+    return bool(((table.s_of == s) & (table.q_of == q)).any())
+
+
+def _check_table(
+    c: _Checker, value: Any, actions: tuple[str, ...], action_set: frozenset[str],
+    states: tuple[str, ...], n_q: int,
+) -> Any:  # fmt: skip
+    """``table`` as arrays (shield.table.Table: what synthesis hands the runtime), checked row
+    by row: the fast path first, the entry-by-entry one when it declines (it names the first
+    problem)."""
+    import numpy as np
+
+    from ltlshield.shield.table import Table
+
+    state_set = frozenset(states)
+    s_index = dict(zip(states, range(len(states)), strict=True))
+    patterns: dict[tuple[str, ...], int] = {}
+    parts: list[tuple[int, Any, Any, Any, Any]] = []
+    for q_key, row in c.obj(value, "$.table").items():
         try:
             q = int(q_key)
         except ValueError:
@@ -435,50 +510,58 @@ def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
         if not state_set.issuperset(row):
             s = next(s for s in row if s not in state_set)
             raise c.fail(f"$.table[{q_key!r}][{s!r}]", f"unknown state {s!r} (not in $.states)")
-        fast = _row_ok(list(row.values()), actions, action_set, seen)
-        if fast is not None:
-            table[q] = dict(zip(row, fast, strict=True))
-            continue
-        entries: dict[str, Entry] = {}
-        for s, entry in row.items():
-            path = f"$.table[{q_key!r}][{s!r}]"
-            entries[s] = _check_entry(c, entry, path, actions, action_set)
-        table[q] = entries
-    raw_support = doc.get("support", {})
+        arrays = _row_fast(list(row.values()), actions, action_set, patterns)
+        if arrays is None:
+            arrays = _row_exact(c, q_key, row, actions, action_set, patterns)
+        s_of = np.fromiter(map(s_index.__getitem__, row), dtype=np.int32, count=len(row))
+        parts.append((q, s_of, *arrays))
+    n_a = len(actions)
 
-    def support() -> Support:
-        return _check_support(c, raw_support, state_set, action_set)
+    def joined(i: int, dtype: Any, shape: tuple[int, ...] = ()) -> Any:
+        got = [p[i] for p in parts]
+        return np.concatenate(got) if got else np.zeros((0, *shape), dtype=dtype)
 
-    if init_state not in table.get(init_q, {}):
-        raise c.fail(
-            "$.table", f"no entry for the initial product state ({init_state!r}, {init_q})"
-        )
-    levels: tuple[Any, ...] = ()
-    level_values = None
-    if fmt == FORMAT_LEVELS:
-        levels, level_values = _check_levels(c, doc, table, actions)
-    return ShieldData(
-        spec, mode, actions, states, labels, automaton, action_props, init_state, init_q, table,
-        support, None, levels, level_values,
+    sizes = np.array([len(p[1]) for p in parts], dtype=np.int64)
+    q_of = np.repeat(np.array([p[0] for p in parts], dtype=np.int32), sizes)
+    return Table(
+        actions, states, joined(1, np.int32), q_of,
+        joined(3, np.float64, (n_a,)), [list(k) for k in patterns], joined(2, np.int64),
+        joined(4, bool),
     )  # fmt: skip
 
 
+def _row_exact(
+    c: _Checker, q_key: str, row: dict[str, Any], actions: tuple[str, ...],
+    action_set: frozenset[str], patterns: dict[tuple[str, ...], int],
+) -> RowArrays:  # fmt: skip
+    """The slow path: every entry checked on its own, the first problem named by JSON path."""
+    import numpy as np
+
+    entries = [
+        _check_entry(c, entry, f"$.table[{q_key!r}][{s!r}]", actions, action_set)
+        for s, entry in row.items()
+    ]
+    pattern = [patterns.setdefault(allowed, len(patterns)) for allowed, _, _ in entries]
+    vals = np.array([v for _, v, _ in entries], dtype=np.float64).reshape(-1, len(actions))
+    return np.array(pattern, dtype=np.int64), vals, np.array([f for *_, f in entries], bool)
+
+
 def _check_levels(
-    c: _Checker, doc: Mapping[str, Any], table: dict[int, dict[str, Entry]], actions: Any
+    c: _Checker, doc: Mapping[str, Any], table: Any, actions: Any
 ) -> tuple[tuple[Any, ...], Callable[[int, str], Any]]:
     """A /2 file's ``levels`` and every entry's ``level_values`` (shield/levels_format.py)."""
     from ltlshield.shield.levels_format import check_level_values, check_levels
 
     levels = check_levels(c.get(doc, "levels", "$"), c.fail)
     found: dict[int, dict[str, Any]] = {}
-    for q, row in table.items():
-        raw = doc["table"][str(q)]
-        found[q] = {
-            s: check_level_values(
-                raw[s], entry[1], actions, len(levels), f"$.table[{str(q)!r}][{s!r}]", c.fail
-            )
-            for s, entry in row.items()
-        }
+    names = table.state_names
+    rows = zip(table.q_of.tolist(), table.s_of.tolist(), table.values.tolist(), strict=True)
+    for q, si, values in rows:
+        s = names[si]
+        found.setdefault(q, {})[s] = check_level_values(
+            doc["table"][str(q)][s], values, actions, len(levels), f"$.table[{str(q)!r}][{s!r}]",
+            c.fail,
+        )  # fmt: skip
     return levels, lambda q, s: found[q][s]
 
 

@@ -21,6 +21,7 @@ errors, shield.fileformat, shield.rule), so a deployed agent does not pull in th
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import warnings
@@ -32,6 +33,7 @@ import numpy as np
 from ltlshield.automata.letters import letter_table
 from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import FormatError, RuntimeShieldError
+from ltlshield.jsoncheck import gc_paused
 from ltlshield.shield.entries import entries_from_arrays, label_index_from_codes, state_classes
 from ltlshield.shield.fileformat import (
     ShieldData,
@@ -107,18 +109,16 @@ def _label_classes(
     states: Sequence[str], labels: Mapping[str, frozenset[str]]
 ) -> tuple[dict[str, int], list[frozenset[str]]]:
     """Per state its label class (0 = no label, then by first appearance) and the classes'
-    label sets (``entries.label_index_from_codes`` does the same from label codes in bulk)."""
-    label_sets: list[frozenset[str]] = [frozenset()]
-    index: dict[frozenset[str], int] = {frozenset(): 0}
-    label_index: dict[str, int] = {}
-    for s in states:
-        lab = labels.get(s, frozenset())
-        li = index.get(lab)
-        if li is None:
-            li = index[lab] = len(label_sets)
-            label_sets.append(lab)
-        label_index[s] = li
-    return label_index, label_sets
+    label sets (``entries.label_index_from_codes`` does the same from label codes in bulk).
+    C-level: each state's set gets the position of its first appearance (``setdefault`` with
+    a counter), numbered in that order."""
+    empty: frozenset[str] = frozenset()
+    labs = list(map(labels.get, states, itertools.repeat(empty)))
+    first: dict[frozenset[str], int] = {empty: -1}
+    ids = np.fromiter(map(first.setdefault, labs, itertools.count()), np.int64, len(labs))
+    distinct, label_of = np.unique(np.concatenate(([-1], ids)), return_inverse=True)
+    label_sets = [empty] + [labs[i] for i in distinct[1:].tolist()]
+    return dict(zip(states, label_of[1:].tolist(), strict=True)), label_sets
 
 
 def monitor_entry(
@@ -172,6 +172,26 @@ def _has_nonfinite(value: Any) -> bool:
         elif isinstance(v, list | tuple):
             stack.extend(v)
     return False
+
+
+def _load_fast(source: str) -> tuple[ShieldData, dict[str, Any]] | None:
+    """(data, document) of a valid shield.json parsed by orjson; None when orjson is missing,
+    or refuses the file, or the checks do (then the exact path reads it and explains)."""
+    try:
+        import orjson  # optional: not a runtime dependency
+    except ImportError:
+        return None
+    try:
+        with open(source, "rb") as handle:
+            doc = orjson.loads(handle.read())
+    except (OSError, orjson.JSONDecodeError, ValueError, RecursionError):
+        return None
+    if type(doc) is not dict:
+        return None
+    try:
+        return check_shield_doc(doc, source), doc
+    except FormatError:
+        return None
 
 
 class ShieldTable:
@@ -233,16 +253,24 @@ class ShieldTable:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> ShieldTable:
-        """Read and validate a shield.json file (json only, nothing is executed)."""
+        """Read and validate a shield.json file (json only, nothing is executed).
+
+        Parsed by orjson when it is installed (optional; several times faster than json on
+        large files), else by json. Whatever orjson or the checks refuse is read again by
+        the exact path (json, strict), so every error message is the one json gives."""
         source = os.fspath(path)
-        try:
-            with open(source, encoding="utf-8") as handle:
-                text = handle.read()
-        except OSError as err:
-            raise FormatError(f"{source}: cannot read: {err.strerror or err}") from None
-        except UnicodeDecodeError:
-            raise FormatError(f"{source}: not a UTF-8 text file") from None
-        return cls.from_dict(read_shield_text(text, source), source=source)
+        with gc_paused():
+            fast = _load_fast(source)
+            if fast is not None:
+                return cls(fast[0], fast[1])
+            try:
+                with open(source, encoding="utf-8") as handle:
+                    text = handle.read()
+            except OSError as err:
+                raise FormatError(f"{source}: cannot read: {err.strerror or err}") from None
+            except UnicodeDecodeError:
+                raise FormatError(f"{source}: not a UTF-8 text file") from None
+            return cls.from_dict(read_shield_text(text, source), source=source)
 
     @classmethod
     def from_dict(cls, obj: Mapping[str, Any], *, source: str = "<shield>") -> ShieldTable:
@@ -250,7 +278,8 @@ class ShieldTable:
         if not isinstance(obj, Mapping):
             raise FormatError(f"{source}: $: expected a JSON object")
         doc = dict(obj)
-        return cls(check_shield_doc(doc, source), doc)
+        with gc_paused():
+            return cls(check_shield_doc(doc, source), doc)
 
     def cursor(self, *, on_unknown: str = "raise") -> ShieldCursor:
         """A new cursor at the table's initial product state, counters at zero."""
@@ -306,10 +335,12 @@ class ShieldTable:
         write_bytes_atomic(path, self.to_json_bytes(support=support) + b"\n")
 
     def _compile(self) -> None:
+        """Per product state one ``_Compiled`` tuple, built from the table's arrays (from
+        synthesis or from the file) in bulk: shield/entries.py."""
         d = self.data
         aut: SafetyAutomaton = d.automaton
         t = d.arrays
-        if t is not None and getattr(t, "label_of", None) is not None:  # synthesis: in bulk
+        if getattr(t, "label_of", None) is not None:  # synthesis: from the MDP's label codes
             self.label_index, label_sets = label_index_from_codes(
                 d.states, t.label_of, t.label_sets
             )
@@ -329,31 +360,12 @@ class ShieldTable:
             [all(q2 == SINK for q2 in nexts.values()) for nexts in row]
             for row in self.next_by_label
         ]
-        table: list[dict[str, _Compiled]] = [{} for _ in range(aut.n_states)]
-        label_index = self.label_index
-        nexts_of = self.next_by_label
-        doomed_of = self.doomed_by_label
         a_index = self.action_index
-        if t is not None:  # synthesis: straight from the arrays, in bulk (shield/entries.py)
-            classes = state_classes(label_index, t.state_names)
-            table = entries_from_arrays(
-                t, aut.n_states, classes, nexts_of, doomed_of,
-                lambda p: _frozen_mask(p, a_index, n_a),
-            )  # fmt: skip
-        else:
-            interned: dict[tuple[str, ...], tuple[tuple[str, ...], frozenset[str], np.ndarray]] = {}
-            for q, row in d.table.items():
-                nexts_q, doomed_q = nexts_of[q], doomed_of[q]
-                out = table[q]
-                for s, (allowed, values, fallback) in row.items():
-                    pair = interned.get(allowed)
-                    if pair is None:
-                        mask = _frozen_mask(allowed, a_index, n_a)
-                        pair = interned[allowed] = (allowed, frozenset(allowed), mask)
-                    li = label_index[s]
-                    entry = (pair[0], pair[1], values, nexts_q[li], fallback, pair[2], doomed_q[li])
-                    out[s] = entry
-        self.entries = table
+        classes = state_classes(self.label_index, t.state_names)
+        self.entries: list[dict[str, _Compiled]] = entries_from_arrays(
+            t, aut.n_states, classes, self.next_by_label, self.doomed_by_label,
+            lambda p: _frozen_mask(p, a_index, n_a),
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ lookups
 

@@ -889,7 +889,6 @@ def _assemble(
         action_props=props,
         initial_state=init_state,
         initial_q=init_q,
-        table={},
         support=support,
         arrays=table,
         **({} if levels is None else level_fields(levels, list(parts.levels), product, mdp)),
