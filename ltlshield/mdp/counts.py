@@ -24,6 +24,7 @@ from pathlib import Path
 
 from ltlshield.atomic import write_bytes_atomic, write_text_atomic
 from ltlshield.errors import FormatError
+from ltlshield.jsoncheck import gc_paused
 from ltlshield.mdp.counts_json import counts_from_dict, counts_to_dict, fast_counts, parse_json_text
 from ltlshield.mdp.counts_npz import npz_bytes, read_npz
 from ltlshield.mdp.counts_value import (
@@ -77,17 +78,20 @@ def load_counts(path: str | os.PathLike[str]) -> Counts:
         raise FormatError(f"{p}: cannot read: is a directory, not a counts file") from None
     except OSError as err:
         raise FormatError(f"{p}: cannot read: {err.strerror or err}") from None
-    try:
-        text = data.decode("utf-8-sig")  # a leading BOM is ignored, as RFC 8259 allows
-    except UnicodeDecodeError as err:
-        line = data.count(b"\n", 0, err.start) + 1
-        col = err.start - (data.rfind(b"\n", 0, err.start) + 1) + 1
-        raise FormatError(
-            f"{p}:{line}:{col}: not UTF-8 text (byte 0x{data[err.start]:02x} at offset "
-            f"{err.start}); save the counts file as UTF-8"
-        ) from None
-    fast = fast_counts(text)  # valid files: vectorized; any problem: the exact path explains
-    return fast if fast is not None else counts_from_dict(parse_json_text(text, str(p)), str(p))
+    with gc_paused():  # millions of parsed objects, none in a cycle (jsoncheck.gc_paused)
+        fast = fast_counts(data)  # valid files: vectorized; any problem: the exact path explains
+        if fast is not None:
+            return fast
+        try:
+            text = data.decode("utf-8-sig")  # a leading BOM is ignored, as RFC 8259 allows
+        except UnicodeDecodeError as err:
+            line = data.count(b"\n", 0, err.start) + 1
+            col = err.start - (data.rfind(b"\n", 0, err.start) + 1) + 1
+            raise FormatError(
+                f"{p}:{line}:{col}: not UTF-8 text (byte 0x{data[err.start]:02x} at offset "
+                f"{err.start}); save the counts file as UTF-8"
+            ) from None
+        return counts_from_dict(parse_json_text(text, str(p)), str(p))
 
 
 def save_counts(counts: Counts, path: str | os.PathLike[str]) -> None:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator
-from itertools import chain, repeat
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -72,20 +72,24 @@ def parse_json_text(text: str, source: str) -> Any:
     return doc
 
 
-def _loads_fast(text: str) -> Any:
-    """The parsed document, or None if the fast parser refused it (then the exact path runs)."""
+def _loads_fast(data: str | bytes) -> tuple[Any, bool]:
+    """(the parsed document or None if the fast parser refused it, whether it was orjson).
+
+    orjson refuses lone surrogates, NaN/Infinity and invalid UTF-8 itself; json's result is
+    checked for surrogates by the caller. Bytes go to json only as strict UTF-8 text."""
     try:
         import orjson  # optional: ~2-4x json.loads on large files
 
-        return orjson.loads(text)
+        return orjson.loads(data), True
     except ImportError:
         pass
     except Exception:  # orjson.JSONDecodeError and anything else: let the exact path explain
-        return None
+        return None, True
     try:
-        return json.loads(text, parse_constant=_no_constant)
-    except (ValueError, RecursionError):
-        return None
+        text = data.decode("utf-8") if isinstance(data, bytes) else data
+        return json.loads(text, parse_constant=_no_constant), False
+    except (ValueError, RecursionError):  # UnicodeDecodeError is a ValueError
+        return None, False
 
 
 def _names_fast(value: Any) -> dict[str, int] | None:
@@ -96,9 +100,12 @@ def _names_fast(value: Any) -> dict[str, int] | None:
     return index if len(index) == len(value) else None
 
 
-def _indices(names: list[Any], index: dict[str, int]) -> np.ndarray:
-    """index[name] per name (-1 for unknown names), in one C-level pass."""
-    return np.fromiter(map(index.get, names, repeat(-1)), dtype=np.int64, count=len(names))
+def _indices(names: list[Any], index: dict[str, int]) -> np.ndarray | None:
+    """index[name] per name in one C-level pass; None if a name is unknown (or unhashable)."""
+    try:
+        return np.fromiter(map(index.__getitem__, names), dtype=np.int64, count=len(names))
+    except (KeyError, TypeError):
+        return None
 
 
 def _table_fast(
@@ -121,7 +128,7 @@ def _table_fast(
     names = list(chain.from_iterable(per_action))
     vals = list(chain.from_iterable(map(dict.values, per_action)))
     succ = _indices(names, s_index)
-    if (state < 0).any() or (action < 0).any() or (succ < 0).any():
+    if state is None or action is None or succ is None:
         return None
     if not set(map(type, vals)) <= ({int} if integral else {int, float}):
         return None  # bools, strings, floats among counts, ...: the exact path explains
@@ -140,17 +147,23 @@ def _table_fast(
     return canonical_coo(np.repeat(rows, lengths), succ, arr, len(s_index), dtype), members
 
 
-def fast_counts(text: str) -> Counts | None:
-    """counts.json text as ``Counts`` when it is valid and the fast path can prove it; None
-    sends the caller to ``counts_from_dict(parse_json_text(...))``, which explains any problem.
+def fast_counts(data: str | bytes) -> Counts | None:
+    """counts.json (text, or its UTF-8 bytes: parsed without decoding them when orjson is
+    installed) as ``Counts`` when it is valid and the fast path can prove it; None sends the
+    caller to ``counts_from_dict(parse_json_text(...))``, which explains any problem.
+    The caller may pause the garbage collector around it (``jsoncheck.gc_paused``).
     """
-    obj = _loads_fast(text)
+    if isinstance(data, bytes) and data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]  # a leading BOM is ignored, as RFC 8259 allows (and the exact path)
+    obj, by_orjson = _loads_fast(data)
     if type(obj) is not dict or obj.get("format") != FORMAT:
         return None
     if any(k not in TOP_KEYS and k not in FREE_KEYS for k in obj):
         return None
-    if "\\u" in text and lone_surrogate(text, obj) is not None:
-        return None
+    if not by_orjson:
+        text = data.decode("utf-8") if isinstance(data, bytes) else data
+        if "\\u" in text and lone_surrogate(text, obj) is not None:
+            return None
     a_index, s_index = _names_fast(obj.get("actions")), _names_fast(obj.get("states"))
     initial, labels = obj.get("initial"), obj.get("labels", {})
     if a_index is None or s_index is None or type(initial) is not str or initial not in s_index:
@@ -162,15 +175,16 @@ def fast_counts(text: str) -> Counts | None:
     prior = _table_fast(obj.get("prior", {}), s_index, a_index, False)
     if counts is None or prior is None:
         return None
-    if members + counts[1] + prior[1] != text.count(":"):
+    colons = data.count(b":") if isinstance(data, bytes) else data.count(":")
+    if members + counts[1] + prior[1] != colons:
         return None  # duplicate keys (or a colon inside a name, or objects under meta/comment)
-    try:  # names, initial and labels by the exact path (no tables: cheap)
-        base = counts_from_dict({k: v for k, v in obj.items() if k not in ("counts", "prior")})
+    try:  # labels by the exact walk (names and initial are checked above)
+        sets, label_of = _labels(obj, s_index, "counts.json")
     except FormatError:
         return None
     (row, succ, count), (prow, psucc, pval) = counts[0], prior[0]
     return Counts(
-        base.states, base.actions, base.initial, base.label_sets, base.label_of,
+        tuple(obj["states"]), tuple(obj["actions"]), s_index[initial], tuple(sets), label_of,
         row, succ, count, prow, psucc, pval,
     )  # fmt: skip
 
@@ -242,6 +256,29 @@ def _table(
     return canonical_coo(row, succ, np.array(vals, dtype=dtype), len(s_index), dtype)
 
 
+def _labels(
+    obj: dict[str, Any], s_index: dict[str, int], source: str
+) -> tuple[dict[frozenset[str], int], np.ndarray]:
+    """The label sets (the empty one first) and each state's index into them."""
+    labels = obj.get("labels", {})
+    if not isinstance(labels, dict):
+        raise _fail(source, "$.labels", "expected an object {state: [proposition, ...]}")
+    sets: dict[frozenset[str], int] = {frozenset(): 0}
+    label_of = np.zeros(len(s_index), dtype=np.int32)
+    for s, props in labels.items():
+        ps = _path("$.labels", s)
+        if s not in s_index:
+            raise _fail(source, ps, f"unknown state {s!r}")
+        if not isinstance(props, list):
+            raise _fail(source, ps, f"expected a list of proposition names, got {props!r:.60}")
+        for i, p in enumerate(props):
+            if not isinstance(p, str) or not p:
+                raise _fail(source, f"{ps}[{i}]", f"expected a proposition name, got {p!r}")
+        fs = frozenset(props)
+        label_of[s_index[s]] = sets.setdefault(fs, len(sets))
+    return sets, label_of
+
+
 def counts_from_dict(obj: Any, source: str = "counts.json") -> Counts:
     """Validate a parsed counts.json object; the first problem raises ``FormatError``.
 
@@ -280,23 +317,7 @@ def counts_from_dict(obj: Any, source: str = "counts.json") -> Counts:
     if not isinstance(initial, str) or initial not in s_index:
         raise _fail(source, "$.initial", f"expected the name of a state, got {initial!r}")
 
-    labels = obj.get("labels", {})
-    if not isinstance(labels, dict):
-        raise _fail(source, "$.labels", "expected an object {state: [proposition, ...]}")
-    sets: dict[frozenset[str], int] = {frozenset(): 0}
-    label_of = np.zeros(len(states), dtype=np.int32)
-    for s, props in labels.items():
-        ps = _path("$.labels", s)
-        if s not in s_index:
-            raise _fail(source, ps, f"unknown state {s!r}")
-        if not isinstance(props, list):
-            raise _fail(source, ps, f"expected a list of proposition names, got {props!r:.60}")
-        for i, p in enumerate(props):
-            if not isinstance(p, str) or not p:
-                raise _fail(source, f"{ps}[{i}]", f"expected a proposition name, got {p!r}")
-        fs = frozenset(props)
-        label_of[s_index[s]] = sets.setdefault(fs, len(sets))
-
+    sets, label_of = _labels(obj, s_index, source)
     row, succ, count = _table(obj, "counts", s_index, a_index, True, source)
     prow, psucc, pval = _table(obj, "prior", s_index, a_index, False, source)
     return Counts(
