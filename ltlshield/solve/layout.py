@@ -11,10 +11,12 @@ Two layouts:
 
 - *identity* (``rank=None``): the product's own arrays and order, no copy -- finite
   horizons, whose Jacobi iterates must be exactly V_1, V_2, ...;
-- *ranked*: the iterated states first, ordered by ``rank`` (BFS layers backwards from the
-  states of known value), their rows copied in that order (12 bytes per transition, made
-  once per solve) -- for Gauss-Seidel sweeps that carry values outward from the known
-  states in one pass.
+- *ranked*: the iterated states ordered by ``rank`` (BFS layers backwards from the states
+  of known value), their rows copied in that order by scipy's compiled row gather (12 bytes
+  per transition, made once per solve) -- for Gauss-Seidel sweeps that carry values outward
+  from the known states in one pass. Columns stay product states and value vectors stay in
+  the product's order (a chunk reads and writes its states by index), so no column remap
+  and no permuted copies of the vectors are needed.
 
 Rows keep their entries in the product's order, so every Q value is the very float a CSR
 mat-vec on the product gives (same products, same summation order): Jacobi sweeps here are
@@ -30,10 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from ltlshield.mdp.csr import distinct, entries_of_rows
+from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.product import ProductMDP
 from ltlshield.solve.rows import (
     SMALL,
+    distinct_states,
     gather,
     index_dtype,
     is_small,
@@ -58,35 +61,42 @@ MIN_CHUNK = 4096
 
 @dataclass(frozen=True, eq=False)
 class Layout:
-    """States ``order[i]`` at internal position i (``order`` None: the product's order).
+    """Chunks of states and their rows; value vectors stay in the product's order.
 
-    Chunk c holds positions ``chunks[c]:chunks[c + 1]``, its rows are ``n_actions * pos + a``
-    of the CSR arrays ``indptr``/``indices``/``data`` (columns are internal positions);
-    ``fixed[c]`` are the positions in chunk c whose values are not iterated.
+    ``order`` None (identity): chunk c is the product states ``chunks[c]:chunks[c + 1]`` and
+    its rows are the product's own rows; ``fixed[c]`` are the offsets in chunk c of the states
+    whose values are not iterated. Ranked: chunk c is the states ``order[chunks[c]:chunks[c +
+    1]]`` and the i-th state of ``order`` has rows ``n_actions * i + a`` of ``indptr``/
+    ``indices``/``data`` (a copy of the product's rows in that order). Columns are always
+    product states, so a sweep reads and writes product-order vectors.
     """
 
-    order: np.ndarray | None  # int64[n]
-    position: np.ndarray | None  # int64[n]: internal position of each product state
+    order: np.ndarray | None  # int64[t]: the iterated states in sweep order (ranked)
+    n_states: int
     n_actions: int
     chunks: np.ndarray  # int64[n_chunks + 1]
     fixed: tuple[np.ndarray, ...]
     indptr: np.ndarray
     indices: np.ndarray
     data: np.ndarray
-    todo: np.ndarray  # int64: the iterated positions
+    todo: np.ndarray  # int64: the iterated states (ranked: ``order``)
 
     @property
     def n_chunks(self) -> int:
         return int(self.chunks.shape[0]) - 1
 
+    def states(self, c: int) -> slice | np.ndarray:
+        """The product states of chunk c (a slice for the identity layout)."""
+        lo, hi = int(self.chunks[c]), int(self.chunks[c + 1])
+        return slice(lo, hi) if self.order is None else self.order[lo:hi]
+
     def to_internal(self, values: np.ndarray) -> np.ndarray:
-        """A product-order vector in internal order (a new array)."""
-        v = np.asarray(values, dtype=np.float64)
-        return v.copy() if self.order is None else v[self.order]
+        """The vector the sweeps work on (product order: a float64 copy)."""
+        return np.array(values, dtype=np.float64)
 
     def to_product(self, x: np.ndarray) -> np.ndarray:
-        """An internal-order vector in product order (a new array)."""
-        return x.copy() if self.position is None else x[self.position]
+        """A sweep vector in product order (a copy)."""
+        return x.copy()
 
 
 def _chunk_bounds(ranks: np.ndarray) -> np.ndarray:
@@ -120,17 +130,15 @@ def make_layout(product: ProductMDP, todo: np.ndarray, rank: np.ndarray | None =
             for lo, hi in zip(chunks[:-1].tolist(), chunks[1:].tolist(), strict=True)
         )
         return Layout(
-            None, None, n_a, chunks, fixed, product.row_ptr.astype(idt), product.succ,
+            None, n, n_a, chunks, fixed, product.row_ptr.astype(idt), product.succ,
             product.prob, todo,
         )  # fmt: skip
-    todo = todo[np.argsort(np.asarray(rank)[todo], kind="stable")]
-    is_todo = np.zeros(n, dtype=bool)
-    is_todo[todo] = True
-    order = np.concatenate([todo, np.flatnonzero(~is_todo)])
-    position = np.empty(n, dtype=np.int64)
-    position[order] = np.arange(n, dtype=np.int64)
-    chunks = _chunk_bounds(np.asarray(rank)[todo])
-    rows = (todo[:, None] * n_a + np.arange(n_a)).ravel()  # a state's rows stay adjacent
+    key = np.asarray(rank)[todo]
+    if key.size and int(key.min()) >= 0 and int(key.max()) < 2**15:
+        key = key.astype(np.int16)  # numpy sorts 16-bit keys stably by radix sort
+    order = todo[np.argsort(key, kind="stable")]
+    chunks = _chunk_bounds(np.asarray(rank)[order])
+    rows = (order[:, None] * n_a + np.arange(n_a)).ravel()  # a state's rows stay adjacent
     if is_small(product):
         pos, length = entries_of_rows(product.row_ptr, rows)
         indptr: np.ndarray = np.zeros(rows.size + 1, dtype=idt)
@@ -141,30 +149,23 @@ def make_layout(product: ProductMDP, todo: np.ndarray, rank: np.ndarray | None =
         indptr = sub.indptr.astype(idt, copy=False)
         indices, data = sub.indices, sub.data
         del sub
-    if np.shares_memory(indices, product.succ):  # never the product's own array
-        indices = indices.copy()
-    position_i: np.ndarray = position.astype(idt)
-    step = 1 << 20
-    for lo in range(0, indices.size, step):  # columns -> positions, in place by blocks
-        indices[lo : lo + step] = position_i[indices[lo : lo + step]]
     empty = tuple(np.zeros(0, dtype=np.int64) for _ in range(len(chunks) - 1))
-    return Layout(order, position, n_a, chunks, empty, indptr, indices, data,
-                  np.arange(todo.size, dtype=np.int64))  # fmt: skip
+    return Layout(order, n, n_a, chunks, empty, indptr, indices, data, order)
 
 
 def chunk_reads(layout: Layout) -> list[list[int]]:
     """For each chunk, the chunks whose values its rows read."""
     lay = layout
     n_chunks = lay.n_chunks
-    covered = int(lay.chunks[-1])
-    chunk_of = np.full(covered + 1, n_chunks, dtype=np.int16)  # n_chunks: not in a chunk
-    chunk_of[:covered] = np.repeat(np.arange(n_chunks, dtype=np.int16), np.diff(lay.chunks))
+    chunk_of = np.full(lay.n_states, n_chunks, dtype=np.int16)  # n_chunks: not in a chunk
+    for c in range(n_chunks):
+        chunk_of[lay.states(c)] = c
     out = []
     for c in range(n_chunks):
         lo = int(lay.indptr[lay.n_actions * int(lay.chunks[c])])
         hi = int(lay.indptr[lay.n_actions * int(lay.chunks[c + 1])])
         seen = np.zeros(n_chunks + 1, dtype=bool)
-        seen[chunk_of[np.minimum(lay.indices[lo:hi], covered)]] = True
+        seen[chunk_of[lay.indices[lo:hi]]] = True
         out.append(np.flatnonzero(seen[:n_chunks]).tolist())
     return out
 
@@ -213,9 +214,26 @@ class Iterator:
         for a in range(1, n_a):
             np.maximum(out, y[a::n_a], out=out)
         fixed = lay.fixed[c]
-        if fixed.size:
+        if fixed.size:  # identity layouts only: chunk c is the states lo .. hi - 1
             out[fixed] = x[lo + fixed]
         return out
+
+    def q_values(self, x: np.ndarray) -> np.ndarray:
+        """P x over all of the layout's rows (flat: ``n_actions`` per position, in order), the
+        same floats as ``backup`` computes chunk by chunk."""
+        lay = self.layout
+        n_rows = int(lay.indptr.shape[0]) - 1
+        if self._owner is not None:
+            w = lay.data * x[lay.indices]
+            return np.bincount(self._owner, weights=w, minlength=n_rows).astype(np.float64)
+        y = np.zeros(n_rows)
+        if self._kernel is not None:
+            self._kernel(n_rows, x.size, lay.indptr, lay.indices, lay.data, x, y)
+            return y
+        import scipy.sparse as sp  # pragma: no cover - fallback only
+
+        m = sp.csr_matrix((lay.data, lay.indices, lay.indptr), shape=(n_rows, x.size))
+        return np.asarray(m @ x)  # pragma: no cover
 
     def _matrix(self, c: int, n: int) -> Any:  # pragma: no cover - fallback only
         import scipy.sparse as sp
@@ -237,12 +255,13 @@ class Iterator:
         new = x.copy()
         changed = np.zeros(lay.n_chunks, dtype=bool)
         for c in np.flatnonzero(self.dirty).tolist() if skip else range(lay.n_chunks):
-            lo, hi = int(lay.chunks[c]), int(lay.chunks[c + 1])
+            states = lay.states(c)
             vals = self.backup(c, x)
+            old = x[states]
             if monotone:
-                np.maximum(vals, x[lo:hi], out=vals)
-            if not np.array_equal(vals, x[lo:hi]):
-                new[lo:hi] = vals
+                np.maximum(vals, old, out=vals)
+            if not np.array_equal(vals, old):
+                new[states] = vals
                 changed[c] = True
         self.changed_chunks = changed
         if skip:
@@ -260,18 +279,18 @@ class Iterator:
         for c in range(lay.n_chunks - 1, -1, -1) if backwards else range(lay.n_chunks):
             if not self.dirty[c]:
                 continue
-            lo, hi = int(lay.chunks[c]), int(lay.chunks[c + 1])
+            states = lay.states(c)
             vals = self.backup(c, x)
-            old = x[lo:hi]
+            old = x[states]
             if monotone:
                 np.maximum(vals, old, out=vals)
-            tmp = self.scratch[: hi - lo]
+            tmp = self.scratch[: vals.size]
             np.subtract(vals, old, out=tmp)
             if not monotone:
                 np.abs(tmp, out=tmp)
-            diff = float(tmp.max()) if hi > lo else 0.0
+            diff = float(tmp.max()) if vals.size else 0.0
             if diff > 0.0:
-                x[lo:hi] = vals
+                x[states] = vals
                 changed[c] = True
                 delta = max(delta, diff)
         self.changed_chunks = changed
@@ -314,7 +333,7 @@ def layers_from(
     k = 0
     while frontier.size:
         k += 1
-        states = distinct(gather(reverse[0], reverse[1], frontier) // n_a)
+        states = distinct_states(gather(reverse[0], reverse[1], frontier) // n_a, product.n_states)
         frontier = states[layer[states] < 0]
         layer[frontier] = k
     return layer

@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ltlshield.mdp.csr import distinct
 from ltlshield.product import ProductMDP
-from ltlshield.solve.rows import any_per_row, gather, reverse_graph
+from ltlshield.solve.rows import any_per_row, distinct_states, gather, reverse_graph
 
 Reverse = tuple[np.ndarray, np.ndarray]
 
@@ -80,7 +79,7 @@ def almost_sure_region(product: ProductMDP, reverse: Reverse | None = None) -> n
         states = states[in_w[states]]
         dead = states[~any_action(ok_by_state[states].ravel(), n_a)]
         in_w[dead] = False
-        frontier = distinct(dead)
+        frontier = distinct_states(dead, n)
     return in_w
 
 
@@ -134,5 +133,5 @@ def positive_region(
         states = gather(rev_ptr, rev_rows, frontier) // n_a
         new = states[~pos[states]]
         pos[new] = True
-        frontier = distinct(new)
+        frontier = distinct_states(new, product.n_states)
     return pos

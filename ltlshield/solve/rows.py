@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ltlshield.mdp.csr import entries_of_rows
+from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.product import ProductMDP
 
 SMALL = 1 << 16  # transitions up to which the solvers use numpy only
@@ -116,6 +116,16 @@ def reverse_graph(product: ProductMDP) -> tuple[np.ndarray, np.ndarray]:
     )  # fmt: skip
     t = m.tocsc()  # column-major = predecessors of each state; O(nnz) in C
     return t.indptr.astype(np.int64, copy=False), t.indices
+
+
+def distinct_states(states: np.ndarray, n: int) -> np.ndarray:
+    """Sorted distinct values of ``states`` (ints in 0 .. n-1): a mark-and-scan over n flags
+    when there are many (no O(k log k) sort), else a sort."""
+    if states.size * 8 < n:
+        return distinct(states)
+    mark = np.zeros(n, dtype=bool)
+    mark[states] = True
+    return np.flatnonzero(mark)
 
 
 def gather(ptr: np.ndarray, idx: np.ndarray, items: np.ndarray) -> np.ndarray:
