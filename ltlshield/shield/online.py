@@ -336,6 +336,7 @@ class OnlineShield(OnlineCursor):
         self._parts = parts
         self._actions = self._resolve_actions(prior, actions, parts.action_props)
         self._a_index = {a: i for i, a in enumerate(self._actions)}
+        self._n_actions = len(self._actions)
         self.prior = prior
         self.prior_weight = float(prior_weight)
         self.unknown = unknown
@@ -531,14 +532,14 @@ class OnlineShield(OnlineCursor):
             raise ModelError(f"record: unknown action {a!r}; the shield knows {self._names()}")
         n1 = s if type(s) is str else state_name(s)
         n2 = s2 if type(s2) is str else state_name(s2)
-        i = self._s_index.get(n1)
+        index = self._s_index
+        i = index.get(n1)
         if i is None:
             i = self._learn_state(s, n1)
-        if n2 not in self._s_index:
+        if n2 not in index:
             self._learn_state(s2, n2)
         self.store.record(n1, a, n2)
-        r = i * len(self._actions) + ai
-        self._dirty.add(r)
+        self._dirty.add(i * self._n_actions + ai)
         self.observations += 1
 
     def estimate_row(self, s: Hashable, a: str) -> dict[str, float]:
@@ -703,25 +704,35 @@ class OnlineShield(OnlineCursor):
         cursor.shield.reset(name, q)
 
     def _step(self, cursor: OnlineCursor, action: str, next_state: Hashable) -> bool:
+        # the per-step path of training: cached lookups inlined (_nexts_of, _is_doomed)
         sh = cursor.shield
         s, q = sh.state, sh.q
-        if not isinstance(action, str) or action not in self._a_index:
+        ai = self._a_index.get(action) if isinstance(action, str) else None
+        if ai is None:
             raise RuntimeShieldError(f"unknown action {action!r}; the shield knows {self._names()}")
         name = next_state if type(next_state) is str else state_name(next_state)
         i = self._s_index[s]
-        q2 = self._nexts_of(i, q)[action]
+        label = self._state_label
+        nexts = self._nexts.get((q, label[i]))
+        q2 = (self._nexts_of(i, q) if nexts is None else nexts)[action]
         j = self._s_index.get(name)
         if j is None:
             j = self._learn_state(next_state, name)
         self.t += 1
         reason = None
-        if q2 == SINK or self._is_doomed(j, q2):
+        if q2 == SINK:
             reason = "violation"
-        elif self.value_check and not sh.fallback and sh.is_allowed(action):
-            r = i * len(self._actions) + self._a_index[action]
-            fresh = self.store.samples(s, action) - self._base.get(r, 0)
-            if fresh >= self.min_new_samples and self._fails_rule(r, s, q, q2):
-                reason = "value"
+        else:
+            doomed = self._doomed.get((q2, label[j]))
+            if doomed is None:
+                doomed = self._is_doomed(j, q2)
+            if doomed:
+                reason = "violation"
+            elif self.value_check and not sh.fallback and sh.is_allowed(action):
+                r = i * self._n_actions + ai
+                fresh = self.store.samples(s, action) - self._base.get(r, 0)
+                if fresh >= self.min_new_samples and self._fails_rule(r, s, q, q2):
+                    reason = "value"
         sh.step(action, name)
         if reason is None and not sh.known and self._informed(j):
             reason = "new state"

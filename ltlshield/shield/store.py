@@ -40,8 +40,9 @@ class CellCounts:
         row = self._rows.get(key)
         if row is None:
             row = self._rows[key] = {}
+            self._totals[key] = 0
         row[s2] = row.get(s2, 0) + 1
-        self._totals[key] = self._totals.get(key, 0) + 1
+        self._totals[key] += 1
         self._changed.add(key)
         self.total += 1
 
