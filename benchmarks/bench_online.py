@@ -3,8 +3,10 @@
 Runs Q-learning with ``OnlineShield`` (report Algorithm 1) on the Fig. 2 map and prints the
 mean wall time per step (goal: < 50 µs), the number of re-syntheses and their total time,
 next to the same run without a shield and with the offline shield for comparison, and the
-online run once more with the finite-horizon warm start disabled ("online-cold": every
-re-synthesis runs its H sweeps on the whole product, as before issue 6's warm start).
+online run once more without any warm start ("online-cold": every re-synthesis builds the
+product and runs its H sweeps on the whole of it, as before issue 6's warm start; the warm
+path reuses the previous product when the counts only moved probabilities and recomputes
+only the H-cone of the changed rows).
 
 Then (``--big``, default sizes 10^4 and 10^5 cells) the warm start on larger generated models:
 slippery grids (``mdp.generate.grid_mdp``) with the 3-state monitor of bench_solver.py,
@@ -48,9 +50,10 @@ def _no_finite_warm(*args: Any, **kwargs: Any) -> None:
 def online_runs(gmap: Any, spec: Any, args: argparse.Namespace) -> None:
     for kind in ("none", "offline", "online", "online-cold"):
         per_step, counts, totals, recomputed, product = [], [], [], [], 0
-        saved = synthesis._warm_finite
+        saved = synthesis._warm_finite, synthesis._same_graph_product
         if kind == "online-cold":
             synthesis._warm_finite = _no_finite_warm  # type: ignore[assignment]
+            synthesis._same_graph_product = _no_finite_warm  # type: ignore[assignment]
         try:
             for seed in range(args.seeds):
                 shield = "online" if kind.startswith("online") else kind
@@ -62,7 +65,7 @@ def online_runs(gmap: Any, spec: Any, args: argparse.Namespace) -> None:
                 if r.resynthesis_log and kind == "online":
                     product = max(product, max(e["recomputed"] for e in r.resynthesis_log))
         finally:
-            synthesis._warm_finite = saved  # type: ignore[assignment]
+            synthesis._warm_finite, synthesis._same_graph_product = saved  # type: ignore[assignment]
         line = f"{kind:11s} {statistics.fmean(per_step):6.1f} µs/step (runs: "
         line += ", ".join(f"{x:.1f}" for x in per_step) + ")"
         if kind.startswith("online"):
