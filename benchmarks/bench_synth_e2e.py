@@ -7,8 +7,11 @@ interpreter (as a user runs it):
 
 1. counts.json and counts.npz of ``--cells`` cells (default 10^5): the whole command's wall
    time against its own solve time (goal: whole <= 2x solve), the counts reading speed
-   (file size / the "mdp" stage: read, validate, estimate; goal >= 50 MB/s), and the rest
-   (imports, product, table, writing shield.json);
+   (file size / the "mdp" stage: read, validate, estimate; goal >= 50 MB/s), every stage
+   (interpreter start, imports by ``-X importtime``, the synthesis stages from the shield's
+   ``stats.timings``, the shield.json bytes and the file write timed in the process), and
+   ``Shield.load`` of the shield.json; the same with the unbounded rule (``--horizon inf``),
+   whose solve is larger;
 2. the scale figure: ``--scale-cells`` cells (default 5 * 10^5, >= 10^7 product
    transitions) from counts.npz to shield.json, with wall time and peak memory (max RSS of
    the synth process), and ``Shield.load`` of that shield.json in a fresh interpreter.
@@ -34,14 +37,33 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = "state hazard, crash\nsafety pit: G !crash & G !(hazard & X hazard & X X hazard)\n"
 
+# The CLI in this interpreter, with timers around the two writing steps (the JSON bytes and
+# the atomic file write) and the time from interpreter start to here; imports are timed by
+# ``-X importtime`` (top-level cumulative times summed).
 RUN = """
+import time
+T0 = time.perf_counter()
 import resource, runpy, sys
+import ltlshield.atomic as atomic
+import ltlshield.shield.runtime as runtime
+WRITE = {"json": 0.0, "file": 0.0}
+def timed(fn, key):
+    def inner(*a, **k):
+        t = time.perf_counter()
+        try:
+            return fn(*a, **k)
+        finally:
+            WRITE[key] += time.perf_counter() - t
+    return inner
+runtime.ShieldTable.to_json_bytes = timed(runtime.ShieldTable.to_json_bytes, "json")
+atomic.write_bytes_atomic = timed(atomic.write_bytes_atomic, "file")
 sys.argv = ["ltlshield"] + sys.argv[1:]
 try:
     runpy.run_module("ltlshield.cli", run_name="__main__")
 except SystemExit as e:
     if e.code:
         raise
+print("e2e_timers", WRITE["json"], WRITE["file"], time.perf_counter() - T0, file=sys.stderr)
 print("maxrss_kb", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)
 """
 
@@ -75,16 +97,42 @@ def write_counts(n_cells: int, folder: str) -> tuple[str, str]:
     return paths
 
 
-def synth(counts: str, spec: str, out: str) -> dict[str, Any]:
+def _top_level_imports(stderr: str) -> dict[str, int]:
+    """Top-level module -> cumulative microseconds, from ``-X importtime`` output."""
+    out: dict[str, int] = {}
+    for line in stderr.splitlines():
+        parts = line.removeprefix("import time:").split("|")
+        if not line.startswith("import time:") or len(parts) != 3:
+            continue
+        cum, name = parts[1].strip(), parts[2]
+        if cum.isdigit() and name.startswith(" ") and not name.startswith("  "):
+            out[name.strip()] = int(cum)
+    return out
+
+
+STARTUP = set(_top_level_imports(subprocess.run(
+    [sys.executable, "-X", "importtime", "-c", "pass"], capture_output=True, text=True
+).stderr))  # fmt: skip
+
+
+def import_seconds(stderr: str) -> float:
+    """Imports of the command (the interpreter's own start-up imports left out), in s."""
+    found = _top_level_imports(stderr)
+    return sum(us for name, us in found.items() if name not in STARTUP) / 1e6
+
+
+def synth(counts: str, spec: str, out: str, horizon: str = "10") -> dict[str, Any]:
     """Run the CLI once; wall time, peak memory, the shield's stats and the file sizes."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    cmd = [sys.executable, "-c", RUN, "synth", spec, "--mdp", counts, "--max-risk", "0.1"]
+    cmd = [sys.executable, "-X", "importtime", "-c", RUN, "synth", spec, "--mdp", counts]
+    cmd += ["--max-risk", "0.1", "--horizon", horizon]
     t = time.perf_counter()
     res = subprocess.run(
         [*cmd, "-o", out, "-q"], check=True, capture_output=True, text=True, env=env, cwd=ROOT
     )
     wall = time.perf_counter() - t
     rss = int(res.stderr.split("maxrss_kb")[-1].split()[0]) * 1024
+    t_json, t_file, t_inside = map(float, res.stderr.split("e2e_timers")[-1].split()[:3])
     with open(out, encoding="utf-8") as f:
         stats = json.load(f)["stats"]
     return {
@@ -93,6 +141,11 @@ def synth(counts: str, spec: str, out: str) -> dict[str, Any]:
         "stats": stats,
         "in_mb": os.path.getsize(counts) / 1e6,
         "out_mb": os.path.getsize(out) / 1e6,
+        "json": t_json,
+        "file": t_file,
+        "startup": wall - t_inside,  # interpreter start (and the wrapper's own imports)
+        "imports": import_seconds(res.stderr),
+        "horizon": horizon,
     }
 
 
@@ -109,25 +162,34 @@ def load_time(shield: str) -> tuple[float, int]:
 def report(name: str, r: dict[str, Any]) -> None:
     st, tm = r["stats"], r["stats"]["timings"]
     solve, read = tm["solve"], tm["mdp"]
-    rest = r["wall"] - tm["total"]
+    stages = {
+        "interpreter start": r["startup"],
+        "imports": r["imports"],
+        "spec": tm.get("spec", 0.0),
+        "read+validate+estimate": read,
+        "product": tm["product"],
+        "solve": solve,
+        "rule": tm["rule"],
+        "table": tm["table"],
+        "shield.json bytes": r["json"],
+        "file write+fsync": r["file"],
+    }
+    # imports happen inside the stages too (lazily): the rest may be negative by that overlap
+    rest = r["wall"] - sum(v for k, v in stages.items() if k != "imports") - r["imports"]
     print(
-        f"{name}: {r['in_mb']:.1f} MB in, {st['product_states']} product states, "
-        f"{st['product_transitions']} transitions, shield.json {r['out_mb']:.1f} MB"
+        f"{name} (H = {r['horizon']}): {r['in_mb']:.1f} MB in, {st['product_states']} product"
+        f" states, {st['product_transitions']} transitions, shield.json {r['out_mb']:.1f} MB"
     )
     print(
         f"  whole command {r['wall']:.2f} s = {r['wall'] / solve:.1f}x its solve ({solve:.2f} s);"
         f" goal <= 2x: {'ok' if r['wall'] <= 2 * solve else 'MISSED'}"
     )
+    speed = r["in_mb"] / read
+    goal = f"; goal >= 50: {'ok' if speed >= 50 else 'MISSED'}" if "json" in name else ""
+    print(f"  counts read at {speed:.0f} MB/s{goal}")
+    print("  stages: " + ", ".join(f"{k} {v:.2f} s" for k, v in stages.items()))
     print(
-        f"  stages: read+validate+estimate {read:.2f} s ({r['in_mb'] / read:.0f} MB/s"
-        + (
-            f"; goal >= 50: {'ok' if r['in_mb'] / read >= 50 else 'MISSED'}"
-            if name.startswith("counts.json")
-            else ""
-        )
-        + f"), product {tm['product']:.2f} s,"
-        f" solve {solve:.2f} s, rule {tm['rule']:.2f} s, table {tm['table']:.2f} s,"
-        f" imports + writing shield.json + the rest {rest:.2f} s;"
+        f"  other (CLI, stats, overlap of lazy imports) {rest:+.2f} s;"
         f" peak memory {r['rss'] / 1e6:.0f} MB"
         f" ({r['rss'] / st['product_transitions']:.0f} B per product transition)",
         flush=True,
@@ -146,7 +208,11 @@ def main() -> None:
         out = os.path.join(tmp, "shield.json")
         js, npz = write_counts(int(args.cells), tmp)
         report("counts.json", synth(js, spec, out))
-        report("counts.npz ", synth(npz, spec, out))
+        t_load, n = load_time(out)
+        print(f"  Shield.load of that shield.json: {t_load:.2f} s in a fresh interpreter")
+        report("counts.npz", synth(npz, spec, out))
+        report("counts.npz", synth(npz, spec, out, horizon="inf"))
+        report("counts.json", synth(js, spec, out, horizon="inf"))
         if not args.no_scale:
             _, npz_big = write_counts(int(args.scale_cells), tmp)
             os.remove(_)

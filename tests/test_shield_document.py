@@ -4,6 +4,7 @@ automaton states, fallbacks, action propositions, prioritized levels (/2), no su
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -98,3 +99,22 @@ def test_non_finite_values_are_refused() -> None:
     parts.table.values[0, 0] = math.nan
     with pytest.raises(ValueError, match="not JSON compliant"):
         document_json(parts, {})
+
+
+@pytest.mark.filterwarnings("ignore")
+def test_long_state_names_and_small_chunks_give_the_same_bytes(monkeypatch) -> None:
+    """Names wider than MAX_NAME_CELL take the piece-joining writer; records assembled a few
+    at a time (CHUNK_BYTES) give the same bytes as in one go."""
+    import ltlshield.shield.document as document
+
+    rng = np.random.default_rng(9)
+    mdp = random_mdp(rng, n_states=14)
+    long = {s: s + "-" + "x" * 80 + '\u00e9"' for s in mdp.states}
+    renamed = dataclasses.replace(mdp, states=tuple(long[s] for s in mdp.states))
+    for model in (mdp, renamed):
+        raw, ref = _both(synthesize(bomb_monitor(), model, mode="max-risk", delta=0.2))
+        assert raw == ref
+        monkeypatch.setattr(document, "CHUNK_BYTES", 100)
+        raw, ref = _both(synthesize(bomb_monitor(), model, mode="max-risk", delta=0.2))
+        assert raw == ref
+        monkeypatch.undo()

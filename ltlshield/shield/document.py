@@ -32,6 +32,10 @@ if TYPE_CHECKING:
 __all__ = ["DocumentParts", "document_dict", "document_json", "support_of"]
 
 NOT_FINITE = "Out of range float values are not JSON compliant"  # json.dumps's words
+# The fixed-width writer pads every state name to the longest one: beyond this many bytes of
+# JSON per name, the piece-joining writer (same bytes, slower) is used instead.
+MAX_NAME_CELL = 64
+CHUNK_BYTES = 1 << 24  # fixed-width records are assembled this many bytes at a time
 
 
 @dataclass(frozen=True)
@@ -116,9 +120,12 @@ def document_json(
     except (TypeError, orjson.JSONEncodeError):
         return None
     dumps = orjson.dumps
-    pieces = [head[:-1], b',"table":', _table_json(parts, names, actions, patterns, dumps)]
+    fixed = max(map(len, names), default=0) <= MAX_NAME_CELL
+    table = _table_records if fixed else _table_json
+    pieces = [head[:-1], b',"table":', table(parts, names, actions, patterns, dumps)]
     if support:
-        pieces += [b',"support":', _support_json(parts.mdp, parts.support_states, names, actions)]
+        write = _support_records if fixed else _support_json
+        pieces += [b',"support":', write(parts.mdp, parts.support_states, names, actions)]
     if len(tail) > 2:
         pieces += [b",", tail[1:]]
     else:
@@ -241,3 +248,180 @@ def _support_json(mdp: MDP, states: np.ndarray, names: np.ndarray, actions: list
     with_comma, with_close = np.add(names, b","), np.add(names, b"]")
     pieces[at] = np.where(last, with_close[succ], with_comma[succ])
     return b"{" + b"".join(pieces.tolist()) + b"}"
+
+
+# ---------------------------------------------------------------- the fixed-width writer
+#
+# Each row of the output (a table entry, or a support state or successor) is a record of
+# fixed-width byte cells -- separators and keys from small vocabularies, the state name, the
+# numbers -- gathered with numpy into one uint8 matrix; the NUL padding is then dropped in one
+# pass (JSON written by orjson never holds a raw NUL: it escapes it as \u0000).
+
+Cell = tuple[np.ndarray, np.ndarray | None]  # (S-dtype texts, row -> index) or (texts per row)
+
+
+def _fixed(items: list[bytes]) -> np.ndarray:
+    """The texts as one NUL-padded fixed-width array (numpy ``S`` dtype)."""
+    return np.array(items, dtype=f"S{max(1, max(map(len, items), default=1))}")
+
+
+def _records(cells: list[Cell], n: int) -> bytes:
+    """Row by row, every cell's text, concatenated. A cell is (texts, codes): row i holds
+    texts[codes[i]]; codes None: texts has one text per row, or one for every row."""
+    widths = [texts.dtype.itemsize for texts, _ in cells]
+    total = sum(widths)
+    step = max(1, CHUNK_BYTES // total)
+    out = []
+    for a in range(0, n, step):
+        b = min(n, a + step)
+        rows = np.empty((b - a, total), dtype=np.uint8)
+        at = 0
+        for (texts, codes), w in zip(cells, widths, strict=True):
+            if codes is not None:
+                part = texts[codes[a:b]]
+            else:
+                part = texts if len(texts) == 1 else np.ascontiguousarray(texts[a:b])
+            rows[:, at : at + w] = part.view(np.uint8).reshape(-1, w)
+            at += w
+        flat = rows.reshape(-1)
+        out.append(flat[flat != 0].tobytes())
+    return b"".join(out)
+
+
+def _const(text: bytes) -> Cell:
+    return _fixed([text]), None
+
+
+def _number_cells(values: np.ndarray, dumps: Callable[..., bytes]) -> np.ndarray:
+    """orjson's text of each number of ``values`` (float64[n, m]) as fixed-width S[n, m]; for
+    float64[n, m, k] the texts ``v1,...,vk`` of the last axis. Cut out of one orjson dump:
+    every byte of a text is scattered to (its text, its place in the text), found from the
+    separators before it (numbers hold no ``,``, ``[`` or ``]``)."""
+    import orjson
+
+    n, m = values.shape[:2]
+    flat = np.ascontiguousarray(values.reshape(n * m, -1) if values.ndim == 3 else values.ravel())
+    buf = np.frombuffer(dumps(flat, option=orjson.OPT_SERIALIZE_NUMPY), dtype=np.uint8)[1:-1]
+    if values.ndim == 3:  # [v,v],[v,v],...: the bytes between each "[" and the next "]"
+        opens = buf == ord("[")
+        piece = np.cumsum(opens, dtype=np.int32) - 1
+        keep = (piece - np.cumsum(buf == ord("]")) + 1 == 1) & ~opens
+        starts = np.flatnonzero(opens) + 1
+    else:  # v,v,v,...
+        commas = buf == ord(",")
+        piece = np.cumsum(commas, dtype=np.int32)
+        keep = ~commas
+        starts = np.concatenate(([0], np.flatnonzero(commas) + 1))
+    where = np.flatnonzero(keep)
+    piece = piece[where]
+    col = where - starts[piece]
+    width = int(col.max(initial=0)) + 1
+    cells = np.zeros(n * m * width, dtype=np.uint8)
+    cells[piece.astype(np.int64) * width + col] = buf[where]
+    return cells.view(f"S{width}").reshape(n, m)
+
+
+def _table_records(
+    parts: DocumentParts,
+    names: np.ndarray,
+    actions: list[bytes],
+    patterns: list[bytes],
+    dumps: Callable[..., bytes],
+) -> bytes:
+    """``_table_json``'s bytes, as fixed-width records (one per product state)."""
+    t = parts.table
+    n, n_a = t.values.shape
+    if n == 0:
+        return b"{}"
+    order, keys, starts = _grouped(t.q_of)
+    values = t.values[order]
+    lv = None if parts.level_values is None else parts.level_values[order]
+    if not np.isfinite(values).all() or (lv is not None and not np.isfinite(lv).all()):
+        raise ValueError(NOT_FINITE)
+    sep = np.zeros(n, dtype=np.int64)
+    sep[starts] = np.arange(1, len(starts) + 1)
+    openers = [(b"}," if i else b"") + b'"%d":{' % k for i, k in enumerate(keys.tolist())]
+    opening = [b':{"allowed":' + p + b',"values":{' + actions[0] + b":" for p in patterns]
+    cells: list[Cell] = [
+        (_fixed([b",", *openers]), sep),
+        (_fixed(list(names)), t.s_of[order]),
+        (_fixed(opening), t.pattern_of[order]),
+    ]
+    numbers = _number_cells(values, dumps)
+    for i in range(n_a):
+        cells.append((numbers[:, i], None))
+        if i + 1 < n_a:
+            cells.append(_const(b"," + actions[i + 1] + b":"))
+    fallback = t.fallback[order].astype(np.int64)
+    if lv is None:
+        cells.append((_fixed([b"}}", b'},"fallback":true}']), fallback))
+    else:
+        more = b',"level_values":{' + actions[0] + b":["
+        cells.append((_fixed([b"}" + more, b'},"fallback":true' + more]), fallback))
+        level = _number_cells(lv, dumps)
+        for i in range(n_a):
+            cells.append((level[:, i], None))
+            cells.append(_const(b"]}}" if i + 1 == n_a else b"],%s:[" % actions[i + 1]))
+    return b"{" + _records(cells, n) + b"}}"
+
+
+def _grouped(q_of: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Product states grouped by automaton state (groups in order of first appearance,
+    product order inside), the group keys, and where each group starts."""
+    q = q_of.astype(np.int64)
+    distinct, first = np.unique(q, return_index=True)
+    keys = distinct[np.argsort(first)]
+    rank = np.zeros(int(distinct[-1]) + 1, dtype=np.int64)
+    rank[keys] = np.arange(keys.size)
+    order = np.argsort(rank[q], kind="stable")
+    sorted_q = q[order]
+    starts = np.flatnonzero(np.concatenate(([True], sorted_q[1:] != sorted_q[:-1])))
+    return order, keys, starts
+
+
+def _support_records(
+    mdp: MDP, states: np.ndarray, names: np.ndarray, actions: list[bytes]
+) -> bytes:
+    """``_support_json``'s bytes, as fixed-width records [lead, name, trail]: one opening
+    each state (``},"s":{``) and one per successor (``,"a":["t"`` ... ``,"t"]``)."""
+    n_a = mdp.n_actions
+    s_list = np.asarray(states, dtype=np.int64)
+    if s_list.size == 0:
+        return b"{}"
+    rows = (s_list[:, None] * n_a + np.arange(n_a)).ravel()
+    length = np.diff(mdp.row_ptr)[rows]
+    keep = length > 0
+    kept, klen = rows[keep], length[keep]
+    state_of_row = np.repeat(np.arange(s_list.size), n_a)[keep]
+    total = int(klen.sum())
+    offsets = np.cumsum(klen) - klen
+    elem = np.arange(total, dtype=np.int64)
+    succ = mdp.succ[np.repeat(mdp.row_ptr[kept] - offsets, klen) + elem]
+    state_of_elem = np.repeat(state_of_row, klen)
+    n_s = s_list.size
+    records = n_s + total
+    is_state = np.zeros(records, dtype=bool)
+    per_state = np.bincount(state_of_elem, minlength=n_s)
+    state_at = np.arange(n_s) + np.cumsum(per_state) - per_state
+    is_state[state_at] = True
+    elem_at = np.flatnonzero(~is_state)
+    # lead: 0 "", 1 "},", 2 ",", 3 + a: ',"a":[', 3 + n_a + a: '"a":[' (a state's first row)
+    lead = np.full(records, 2, dtype=np.int64)
+    lead[state_at] = 1
+    lead[state_at[0]] = 0
+    first_row = np.concatenate(([True], state_of_row[1:] != state_of_row[:-1]))
+    lead[elem_at[offsets]] = 3 + first_row * n_a + kept % n_a
+    # trail: 0 "", 1 ":{", 2 "]"
+    trail = np.zeros(records, dtype=np.int64)
+    trail[state_at] = 1
+    trail[elem_at[offsets + klen - 1]] = 2
+    name = np.empty(records, dtype=np.int64)
+    name[state_at] = s_list
+    name[elem_at] = succ
+    leads = [b"", b"},", b","] + [b"," + a + b":[" for a in actions] + [a + b":[" for a in actions]
+    cells: list[Cell] = [
+        (_fixed(leads), lead),
+        (_fixed(list(names)), name),
+        (_fixed([b"", b":{", b"]"]), trail),
+    ]
+    return b"{" + _records(cells, records) + b"}}"
