@@ -395,27 +395,26 @@ def _support_records(
     state_of_row = np.repeat(np.arange(s_list.size), n_a)[keep]
     total = int(klen.sum())
     offsets = np.cumsum(klen) - klen
-    elem = np.arange(total, dtype=np.int64)
-    succ = mdp.succ[np.repeat(mdp.row_ptr[kept] - offsets, klen) + elem]
-    state_of_elem = np.repeat(state_of_row, klen)
+    succ = mdp.succ[np.repeat(mdp.row_ptr[kept] - offsets, klen) + np.arange(total)]
     n_s = s_list.size
     records = n_s + total
-    is_state = np.zeros(records, dtype=bool)
-    per_state = np.bincount(state_of_elem, minlength=n_s)
+    per_state = np.bincount(state_of_row, weights=klen, minlength=n_s).astype(np.int64)
     state_at = np.arange(n_s) + np.cumsum(per_state) - per_state
+    is_state = np.zeros(records, dtype=bool)
     is_state[state_at] = True
     elem_at = np.flatnonzero(~is_state)
+    del is_state
     # lead: 0 "", 1 "},", 2 ",", 3 + a: ',"a":[', 3 + n_a + a: '"a":[' (a state's first row)
-    lead = np.full(records, 2, dtype=np.int64)
+    lead = np.full(records, 2, dtype=np.int32)
     lead[state_at] = 1
     lead[state_at[0]] = 0
     first_row = np.concatenate(([True], state_of_row[1:] != state_of_row[:-1]))
     lead[elem_at[offsets]] = 3 + first_row * n_a + kept % n_a
     # trail: 0 "", 1 ":{", 2 "]"
-    trail = np.zeros(records, dtype=np.int64)
+    trail = np.zeros(records, dtype=np.int8)
     trail[state_at] = 1
     trail[elem_at[offsets + klen - 1]] = 2
-    name = np.empty(records, dtype=np.int64)
+    name = np.empty(records, dtype=np.int32)
     name[state_at] = s_list
     name[elem_at] = succ
     leads = [b"", b"},", b","] + [b"," + a + b":[" for a in actions] + [a + b":[" for a in actions]
