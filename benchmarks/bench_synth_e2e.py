@@ -10,8 +10,10 @@ interpreter (as a user runs it):
    (file size / the "mdp" stage: read, validate, estimate; goal >= 50 MB/s), every stage
    (interpreter start, imports by ``-X importtime``, the synthesis stages from the shield's
    ``stats.timings``, the shield.json bytes and the file write timed in the process), and
-   ``Shield.load`` of the shield.json; the same with the unbounded rule (``--horizon inf``),
-   whose solve is larger;
+   ``Shield.load`` of the shield.json; the writers side by side in one process (the document
+   as Python objects + orjson, as before, against the bytes from the arrays) and
+   ``Shield.load`` with and without orjson; the same with the unbounded rule
+   (``--horizon inf``), whose solve is larger;
 2. the scale figure: ``--scale-cells`` cells (default 5 * 10^5, >= 10^7 product
    transitions) from counts.npz to shield.json, with wall time and peak memory (max RSS of
    the synth process), and ``Shield.load`` of that shield.json in a fresh interpreter.
@@ -149,6 +151,41 @@ def synth(counts: str, spec: str, out: str, horizon: str = "10") -> dict[str, An
     }
 
 
+# The writers side by side on one synthesized shield (same process): the document built as
+# Python objects and serialized by orjson (the writer before December 2026) against the bytes
+# written straight from the arrays; then Shield.load with orjson and with json alone.
+AB = """
+import json, sys, time
+from ltlshield.shield.runtime import Shield, _orjson_dumps
+from ltlshield.shield.synthesis import synthesize
+sh = synthesize(sys.argv[1], sys.argv[2], mode="max-risk", delta=0.1)
+t = time.perf_counter(); new = sh.to_json_bytes(); t_new = time.perf_counter() - t
+t = time.perf_counter(); old = _orjson_dumps(sh.to_dict()).encode(); t_old = time.perf_counter() - t
+assert new == old
+with open(sys.argv[3], "wb") as f:
+    f.write(new)
+t = time.perf_counter(); Shield.load(sys.argv[3]); t_fast = time.perf_counter() - t
+sys.modules["orjson"] = None
+t = time.perf_counter(); Shield.load(sys.argv[3]); t_json = time.perf_counter() - t
+print(t_old, t_new, t_fast, t_json)
+"""
+
+
+def side_by_side(spec: str, counts: str, out: str) -> None:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    res = subprocess.run(
+        [sys.executable, "-c", AB, spec, counts, out],
+        check=True, capture_output=True, text=True, env=env, cwd=ROOT,
+    )  # fmt: skip
+    t_old, t_new, t_fast, t_json = map(float, res.stdout.split())
+    print(
+        f"  same process, same shield: document as dicts + orjson {t_old:.2f} s, from the arrays"
+        f" {t_new:.2f} s ({t_old / t_new:.1f}x, byte-identical); Shield.load with orjson"
+        f" {t_fast:.2f} s, json only {t_json:.2f} s",
+        flush=True,
+    )
+
+
 def load_time(shield: str) -> tuple[float, int]:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     res = subprocess.run(
@@ -211,6 +248,7 @@ def main() -> None:
         t_load, n = load_time(out)
         print(f"  Shield.load of that shield.json: {t_load:.2f} s in a fresh interpreter")
         report("counts.npz", synth(npz, spec, out))
+        side_by_side(spec, npz, out)
         report("counts.npz", synth(npz, spec, out, horizon="inf"))
         report("counts.json", synth(js, spec, out, horizon="inf"))
         if not args.no_scale:
