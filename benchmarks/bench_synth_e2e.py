@@ -65,7 +65,9 @@ try:
 except SystemExit as e:
     if e.code:
         raise
-print("e2e_timers", WRITE["json"], WRITE["file"], time.perf_counter() - T0, file=sys.stderr)
+use = resource.getrusage(resource.RUSAGE_SELF)
+print("e2e_timers", WRITE["json"], WRITE["file"], time.perf_counter() - T0,
+      use.ru_utime + use.ru_stime, file=sys.stderr)
 print("maxrss_kb", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)
 """
 
@@ -134,7 +136,7 @@ def synth(counts: str, spec: str, out: str, horizon: str = "10") -> dict[str, An
     )
     wall = time.perf_counter() - t
     rss = int(res.stderr.split("maxrss_kb")[-1].split()[0]) * 1024
-    t_json, t_file, t_inside = map(float, res.stderr.split("e2e_timers")[-1].split()[:3])
+    t_json, t_file, t_inside, cpu = map(float, res.stderr.split("e2e_timers")[-1].split()[:4])
     with open(out, encoding="utf-8") as f:
         stats = json.load(f)["stats"]
     return {
@@ -148,6 +150,7 @@ def synth(counts: str, spec: str, out: str, horizon: str = "10") -> dict[str, An
         "startup": wall - t_inside,  # interpreter start (and the wrapper's own imports)
         "imports": import_seconds(res.stderr),
         "horizon": horizon,
+        "cpu": cpu,  # user + system CPU seconds of the synth process (less inflated by load)
     }
 
 
@@ -158,16 +161,20 @@ AB = """
 import json, sys, time
 from ltlshield.shield.runtime import Shield, _orjson_dumps
 from ltlshield.shield.synthesis import synthesize
+def timed(fn):
+    w, c = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - w, time.process_time() - c
 sh = synthesize(sys.argv[1], sys.argv[2], mode="max-risk", delta=0.1)
-t = time.perf_counter(); new = sh.to_json_bytes(); t_new = time.perf_counter() - t
-t = time.perf_counter(); old = _orjson_dumps(sh.to_dict()).encode(); t_old = time.perf_counter() - t
+new, w_new, c_new = timed(sh.to_json_bytes)
+old, w_old, c_old = timed(lambda: _orjson_dumps(sh.to_dict()).encode())
 assert new == old
 with open(sys.argv[3], "wb") as f:
     f.write(new)
-t = time.perf_counter(); Shield.load(sys.argv[3]); t_fast = time.perf_counter() - t
+_, w_fast, c_fast = timed(lambda: Shield.load(sys.argv[3]))
 sys.modules["orjson"] = None
-t = time.perf_counter(); Shield.load(sys.argv[3]); t_json = time.perf_counter() - t
-print(t_old, t_new, t_fast, t_json)
+_, w_json, c_json = timed(lambda: Shield.load(sys.argv[3]))
+print(w_old, c_old, w_new, c_new, w_fast, c_fast, w_json, c_json)
 """
 
 
@@ -177,11 +184,12 @@ def side_by_side(spec: str, counts: str, out: str) -> None:
         [sys.executable, "-c", AB, spec, counts, out],
         check=True, capture_output=True, text=True, env=env, cwd=ROOT,
     )  # fmt: skip
-    t_old, t_new, t_fast, t_json = map(float, res.stdout.split())
+    w_old, c_old, w_new, c_new, w_fast, c_fast, w_json, c_json = map(float, res.stdout.split())
     print(
-        f"  same process, same shield: document as dicts + orjson {t_old:.2f} s, from the arrays"
-        f" {t_new:.2f} s ({t_old / t_new:.1f}x, byte-identical); Shield.load with orjson"
-        f" {t_fast:.2f} s, json only {t_json:.2f} s",
+        "  same process, same shield (wall / CPU): document as dicts + orjson"
+        f" {w_old:.2f} / {c_old:.2f} s, bytes from the arrays {w_new:.2f} / {c_new:.2f} s"
+        f" ({c_old / c_new:.1f}x in CPU, byte-identical); Shield.load with orjson"
+        f" {w_fast:.2f} / {c_fast:.2f} s, with json only {w_json:.2f} / {c_json:.2f} s",
         flush=True,
     )
 
@@ -219,7 +227,8 @@ def report(name: str, r: dict[str, Any]) -> None:
     )
     print(
         f"  whole command {r['wall']:.2f} s = {r['wall'] / solve:.1f}x its solve ({solve:.2f} s);"
-        f" goal <= 2x: {'ok' if r['wall'] <= 2 * solve else 'MISSED'}"
+        f" goal <= 2x: {'ok' if r['wall'] <= 2 * solve else 'MISSED'};"
+        f" CPU time of the process {r['cpu']:.2f} s"
     )
     speed = r["in_mb"] / read
     goal = f"; goal >= 50: {'ok' if speed >= 50 else 'MISSED'}" if "json" in name else ""

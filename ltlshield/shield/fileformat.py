@@ -1,8 +1,11 @@
-"""shield.json reading and validation (standard library only, never executes file content).
+"""shield.json reading and validation (standard library and numpy, never executes file content).
 
 ``read_shield_text`` parses JSON strictly (NaN/Infinity refused); ``check_shield_doc`` walks the
-document once and returns ``ShieldData``: the parts the runtime compiles into lookup tables.
-Every problem raises ``FormatError`` naming the source and the JSON path of the first problem.
+document once and returns ``ShieldData``: the parts the runtime compiles into lookup tables,
+the table as arrays (``shield.table.Table``, as synthesis hands it over). Each ``table[q]`` is
+checked in bulk first (C-level iteration and numpy, no Python statement per entry); when that
+declines, the entry-by-entry walk runs and names the first problem. Every problem raises
+``FormatError`` naming the source and the JSON path of the first problem.
 
 Declared sizes are never trusted: the automaton's ``states`` must be backed by the edges or
 names the file holds, and the tables the runtime compiles are bounded (``MAX_*`` below,
