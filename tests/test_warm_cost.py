@@ -96,8 +96,11 @@ def same_solve(warm: object, cold: object) -> None:
     np.testing.assert_array_equal(w.V.view(np.int64), c.V.view(np.int64))
     np.testing.assert_array_equal(w.Q.view(np.int64), c.Q.view(np.int64))
     a, b = warm.to_dict(), cold.to_dict()  # type: ignore[attr-defined]
-    a.pop("stats"), b.pop("stats")
+    sa, sb = a.pop("stats"), b.pop("stats")
     assert a == b
+    for key in ("timings", "warm_start", "solver_iterations"):  # a warm solve runs all H
+        sa.pop(key), sb.pop(key)
+    assert sa == sb  # shielded_reachable_states etc. (reused or not)
 
 
 @pytest.mark.parametrize("horizon", [3, None])
@@ -124,3 +127,7 @@ def test_counts_that_only_move_probabilities_reuse_the_product(horizon: int | No
     same_solve(third, Synthesizer("G !(hot & X hot)", rule).run(new_counts, warm=False))
     fourth = synth.run(new_counts, warm=False)  # warm=False never reuses
     assert solver_state(fourth).product.succ is not p3.succ  # type: ignore[union-attr]
+    fifth = synth.run(new_counts)  # same graph, same allowed actions: same reachable set
+    s4, s5 = solver_state(fourth), solver_state(fifth)
+    assert s4 is not None and s5 is not None and s5.shielded is s4.shielded
+    same_solve(fifth, fourth)

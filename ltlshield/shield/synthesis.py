@@ -112,6 +112,10 @@ class SolverState:
     # MDP entry: a next model with the same graph reuses the product with new probabilities
     built: tuple[Any, ...] | None = None
     entries: np.ndarray | None = None
+    # the decision's allowed actions and the product states reachable under them (stats): the
+    # same graph and the same allowed actions give the same reachable set
+    allowed: np.ndarray | None = None
+    shielded: np.ndarray | None = None
 
 
 # The solver state that built each table (weakly: it goes when the table goes).
@@ -293,7 +297,7 @@ def load_mdp(mdp: ModelLike, confidence: float | None, support: Any = None) -> M
 def named_states(mdp: MDP) -> MDP:
     """The MDP with every state named by ``state_name`` (``str()`` of hashables: the one rule
     at build, save, load and run time; issue 9, defect 3)."""
-    if all(type(s) is str for s in mdp.states):
+    if set(map(type, mdp.states)) <= {str}:  # C-level scan (a warm re-synthesis pays it)
         return mdp
     names = tuple(state_name(s) for s in mdp.states)
     if len(set(names)) != len(names):
@@ -613,7 +617,10 @@ class Synthesizer:
                 st.close()
         timings = dict(st.timings)
         timings.setdefault("spec", 0.0)
-        stats = _stats(product, solved, decision, mdp, timings)
+        shielded = _same_reachable(self.state if same is not None else None, decision)
+        if shielded is None:
+            shielded = reachable_under(product, decision.allowed)
+        stats = _stats(product, solved, decision, mdp, timings, shielded)
         if levels is not None:
             stats["levels"] = level_stats(levels, self.parts.monitor, int(product.initial))
         stats["warnings"] = vacuity(
@@ -631,7 +638,7 @@ class Synthesizer:
         self.state = SolverState(
             mdp.states, self.parts.automaton, product.s_of, product.q_of, solved.V, solved.Q,
             solved.region, product, rule.horizon, rule.robust, solved.reverse, built,
-            None if same is None else entries,
+            None if same is None else entries, decision.allowed, shielded,
         )  # fmt: skip
         _STATES[table] = self.state
         return table
@@ -909,6 +916,14 @@ def _names(product: ProductMDP, mdp: MDP, mask: np.ndarray) -> list[list[Any]]:
     return [[mdp.states[int(product.s_of[p])], int(product.q_of[p])] for p in idx]
 
 
+def _same_reachable(prev: SolverState | None, decision: Decision) -> np.ndarray | None:
+    """The previous reachable set when the product is the previous one's graph (``prev``
+    given) and the allowed actions are the same; None otherwise."""
+    if prev is None or prev.shielded is None or prev.allowed is None:
+        return None
+    return prev.shielded if np.array_equal(prev.allowed, decision.allowed) else None
+
+
 def reachable_under(product: ProductMDP, allowed: np.ndarray) -> np.ndarray:
     """bool[n]: product states reachable from the initial ones using allowed actions only."""
     n_a = product.n_actions
@@ -930,11 +945,16 @@ def reachable_under(product: ProductMDP, allowed: np.ndarray) -> np.ndarray:
 
 
 def _stats(
-    product: ProductMDP, solved: _Solved, decision: Decision, mdp: MDP, timings: dict[str, float]
+    product: ProductMDP,
+    solved: _Solved,
+    decision: Decision,
+    mdp: MDP,
+    timings: dict[str, float],
+    shielded: np.ndarray,
 ) -> dict[str, Any]:
+    """``shielded``: the product states reachable under the allowed actions."""
     blocked = ~decision.allowed
     unsafe = ~solved.region
-    shielded = reachable_under(product, decision.allowed)
     return {
         "mdp_states": mdp.n_states,
         "mdp_transitions": mdp.n_transitions,
