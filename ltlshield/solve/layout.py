@@ -34,6 +34,7 @@ import numpy as np
 
 from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.product import ProductMDP
+from ltlshield.solve.qualitative import any_action
 from ltlshield.solve.rows import (
     SMALL,
     distinct_states,
@@ -41,6 +42,7 @@ from ltlshield.solve.rows import (
     index_dtype,
     is_small,
     row_of_entries,
+    rows_reaching,
     transition_matrix,
 )
 
@@ -324,16 +326,26 @@ def layers_from(
 ) -> np.ndarray:
     """BFS layer of each product state backwards from ``seeds`` (bool[n]); -1 if unreached.
 
-    Layer k: some row of the state reaches layer k - 1 with positive probability.
+    Layer k: some row of the state reaches layer k - 1 with positive probability. A frontier
+    with many predecessor entries (an eighth of all transitions or more, large products) is
+    expanded by one mat-vec with its indicator instead of a gather over the reverse graph.
     """
     n_a = product.n_actions
     layer = np.full(product.n_states, -1, dtype=np.int64)
     frontier = np.flatnonzero(seeds)
     layer[frontier] = 0
+    rev_ptr = reverse[0]
     k = 0
     while frontier.size:
         k += 1
-        states = distinct_states(gather(reverse[0], reverse[1], frontier) // n_a, product.n_states)
-        frontier = states[layer[states] < 0]
+        work = int((rev_ptr[frontier + 1] - rev_ptr[frontier]).sum())
+        if not is_small(product) and work * 8 >= product.n_transitions:
+            mark = np.zeros(product.n_states, dtype=bool)
+            mark[frontier] = True
+            hit = any_action(rows_reaching(product, mark), n_a)
+            frontier = np.flatnonzero(hit & (layer < 0))
+        else:
+            states = distinct_states(gather(rev_ptr, reverse[1], frontier) // n_a, product.n_states)
+            frontier = states[layer[states] < 0]
         layer[frontier] = k
     return layer

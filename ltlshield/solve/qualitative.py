@@ -12,7 +12,13 @@ from __future__ import annotations
 import numpy as np
 
 from ltlshield.product import ProductMDP
-from ltlshield.solve.rows import any_per_row, distinct_states, gather, reverse_graph
+from ltlshield.solve.rows import (
+    distinct_states,
+    gather,
+    is_small,
+    reverse_graph,
+    rows_reaching,
+)
 
 Reverse = tuple[np.ndarray, np.ndarray]
 
@@ -33,14 +39,15 @@ class _LazyReverse:
 def _small(frontier: np.ndarray, product: ProductMDP, reverse: _LazyReverse) -> bool:
     """Expand ``frontier`` backwards (True) or by a full pass over all transitions (False)?
 
-    Frontiers are disjoint, so at most three rounds can need a third of all transitions: those
-    take the full pass, the others the reverse graph.
+    Frontiers are disjoint, so at most a few rounds can need a large share of all transitions:
+    those take the full pass, the others the reverse graph. On large products the full pass is
+    one compiled mat-vec (``rows.rows_reaching``), so it wins from an eighth of the transitions.
     """
     if reverse.value is None and frontier.size * 8 > product.n_states:
         return False  # a big first frontier: do not build the reverse graph for it
     rev_ptr = reverse()[0]
     work = int((rev_ptr[frontier + 1] - rev_ptr[frontier]).sum())
-    return work * 3 < product.n_transitions
+    return work * (3 if is_small(product) else 8) < product.n_transitions
 
 
 def almost_sure_region(product: ProductMDP, reverse: Reverse | None = None) -> np.ndarray:
@@ -66,7 +73,7 @@ def almost_sure_region(product: ProductMDP, reverse: Reverse | None = None) -> n
     frontier = np.flatnonzero(~in_w)
     while frontier.size:
         if not _small(frontier, product, rev):
-            ok &= ~any_per_row(~in_w[product.succ], product.row_ptr)
+            ok &= ~rows_reaching(product, ~in_w)
             still = any_action(ok, n_a)
             frontier = np.flatnonzero(in_w & ~still)
             in_w = still
@@ -75,11 +82,10 @@ def almost_sure_region(product: ProductMDP, reverse: Reverse | None = None) -> n
         preds = gather(rev_ptr, rev_rows, frontier)
         preds = preds[ok[preds]]
         ok[preds] = False  # these actions may now leave W
-        states = preds // n_a
+        states = distinct_states(preds // n_a, n)  # each state checked once
         states = states[in_w[states]]
-        dead = states[~any_action(ok_by_state[states].ravel(), n_a)]
-        in_w[dead] = False
-        frontier = distinct_states(dead, n)
+        frontier = states[~any_action(ok_by_state[states].ravel(), n_a)]
+        in_w[frontier] = False
     return in_w
 
 
@@ -96,7 +102,7 @@ def almost_sure_actions(product: ProductMDP, region: np.ndarray) -> np.ndarray:
 
     ``almost_sure_region``'s example shows it on a three-state model.
     """
-    leaves = any_per_row(~region[product.succ], product.row_ptr)
+    leaves = rows_reaching(product, ~region)
     return (product.enabled & ~leaves).reshape(product.n_states, product.n_actions)
 
 
@@ -125,7 +131,7 @@ def positive_region(
     frontier = np.flatnonzero(region)
     while frontier.size:
         if not _small(frontier, product, rev):
-            hit = any_action(any_per_row(pos[product.succ], product.row_ptr), n_a)
+            hit = any_action(rows_reaching(product, pos), n_a)
             frontier = np.flatnonzero(hit & ~pos)
             pos |= hit
             continue

@@ -97,6 +97,15 @@ def any_per_row(values: np.ndarray, row_ptr: np.ndarray) -> np.ndarray:
     return out
 
 
+def rows_reaching(product: ProductMDP, states: np.ndarray) -> np.ndarray:
+    """bool per product row: some successor is in ``states`` (bool[n]). Large products: one
+    compiled mat-vec with the indicator (every stored probability is positive, so a row's sum
+    is positive exactly when it reaches the set) -- a fraction of the gather-and-reduce."""
+    if is_small(product):
+        return any_per_row(states[product.succ], product.row_ptr)
+    return np.asarray(transition_matrix(product) @ states.astype(np.float64)) > 0.0
+
+
 def reverse_graph(product: ProductMDP) -> tuple[np.ndarray, np.ndarray]:
     """Predecessor rows per product state, as CSR (ptr int64[n+1], rows int32/int64[nnz])."""
     n_rows = product.n_states * product.n_actions
