@@ -8,7 +8,8 @@ each side cell with probability 0.1 and falls into an absorbing pit with probabi
 
 For each size, in one process: our times for the almost-sure region, V_H for H = 10 and 100
 and the unbounded value (library default: sound, 1e-10 absolute; and with tol = 1e-6
-absolute, still sound, at Storm's default precision), then Storm's on the *same product
+absolute, still sound, at Storm's default precision), wall and CPU time (best of
+``--repeat``), then Storm's on the *same product
 exported as DRN* (``solve/storm.product_to_drn``, read with ``stormpy.build_model_from_drn``)
 with stormpy's default environment (topological min-max method, precision 1e-6 relative,
 not sound) -- and, with ``--storm-sound``, Storm's sound environment at 1e-6 absolute.
@@ -47,27 +48,39 @@ TASKS = ("almost-sure", "H=10", "H=100", "unbounded", "unbounded 1e-6")
 
 
 def best(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
-    """Minimum wall time of ``repeat`` calls (the machine is shared) and the last result."""
-    t_best, out = math.inf, None
+    """Minimum wall time of ``repeat`` calls (the machine is shared) and the last result; the
+    minimum CPU time of this process over the same calls goes to ``CPU[id(fn)]``."""
+    t_best, c_best, out = math.inf, math.inf, None
     for _ in range(repeat):
         out = None
         gc.collect()
+        c = time.process_time()
         t = time.perf_counter()
         out = fn()
         t_best = min(t_best, time.perf_counter() - t)
+        c_best = min(c_best, time.process_time() - c)
+    LAST_CPU[0] = c_best
     return t_best, out
+
+
+LAST_CPU = [0.0]  # CPU seconds of the last ``best`` call (both sides run in this process)
 
 
 def ours(product: ProductMDP, repeat: int) -> tuple[dict[str, float], dict[str, np.ndarray]]:
     times: dict[str, float] = {}
     values: dict[str, np.ndarray] = {}
     times["almost-sure"], w = best(lambda: almost_sure_region(product), repeat)
+    CPU["ours", "almost-sure"] = LAST_CPU[0]
     values["almost-sure"] = w
     for task, h, tol in (("H=10", 10, 0.0), ("H=100", 100, 0.0), ("unbounded", None, 1e-10),
                          ("unbounded 1e-6", None, 1e-6)):  # fmt: skip
         times[task], r = best(lambda h=h, tol=tol: safety_values(product, h, tol=tol), repeat)
+        CPU["ours", task] = LAST_CPU[0]
         values[task] = r.V
     return times, values
+
+
+CPU: dict[tuple[str, str], float] = {}  # (side, task) -> best CPU seconds
 
 
 def storm(
@@ -92,6 +105,7 @@ def storm(
     times["almost-sure"], (prob0, _) = best(
         lambda: stormpy.analysis.compute_prob01_states(model, prop), repeat
     )
+    CPU["Storm", "almost-sure"] = LAST_CPU[0]
     values["almost-sure"] = np.array([prob0.get(i) for i in range(product.n_states)])
     for task, bound in (("H=10", "<=11"), ("H=100", "<=101"), ("unbounded", "")):
         p = stormpy.parse_properties(f'Pmin=? [F{bound} "bad"]')[0]
@@ -101,8 +115,10 @@ def storm(
             ),
             repeat,
         )
+        CPU["Storm", task] = LAST_CPU[0]
         values[task] = 1.0 - np.asarray(res.get_value_vector())[: product.n_states]
     times["unbounded 1e-6"] = times["unbounded"]
+    CPU["Storm", "unbounded 1e-6"] = CPU["Storm", "unbounded"]
     values["unbounded 1e-6"] = values["unbounded"]
     return times, values, load
 
@@ -127,7 +143,10 @@ def run(n_cells: int, repeat: int, with_storm: bool, sound: bool) -> None:
     if with_storm:
         s_times, s_vals, load = storm(product, repeat, sound)
         print(f"Storm read the DRN export in {load:.2f} s", flush=True)
-    print(f"{'task':<16}{'ours s':>9}{'Storm s':>9}{'ratio':>7}  {'goal':<8}{'max |diff|':>11}")
+    print(
+        f"{'task':<16}{'ours s':>9}{'Storm s':>9}{'ratio':>7}  {'goal':<8}{'max |diff|':>11}"
+        f"{'cpu ratio':>10}"
+    )
     for task in TASKS:
         line = f"{task:<16}{o_times[task]:>9.3f}"
         if task in s_times:
@@ -139,6 +158,7 @@ def run(n_cells: int, repeat: int, with_storm: bool, sound: bool) -> None:
                 diff = float(np.abs(o_vals[task] - s_vals[task]).max())
                 goal = "ok" if ratio <= GOAL else "MISSED"
             line += f"{s_times[task]:>9.3f}{ratio:>7.2f}  {goal:<8}{diff:>11.2g}"
+            line += f"{CPU['ours', task] / max(CPU['Storm', task], 1e-9):>10.2f}"
         print(line, flush=True)
 
 
@@ -156,8 +176,9 @@ def main() -> None:
     except ImportError:
         with_storm = False
     print(
-        "Precision: ours 'H=k' exact Jacobi iterates (float64); 'unbounded' sound optimistic"
-        " value iteration, |V - value| <= 1e-10 (library default); 'unbounded 1e-6' the same"
+        "Precision: ours 'H=k' exact Jacobi iterates (float64); 'unbounded' sound: bounds"
+        " certified by F(l) >= l and F(u) <= u (policy-iteration guess, else optimistic value"
+        " iteration), |V - value| <= 1e-10 (library default); 'unbounded 1e-6' the same"
         " with tol = 1e-6. Storm: "
         + (
             "sound environment, 1e-6 absolute."
@@ -166,10 +187,12 @@ def main() -> None:
             " relative, not sound); its 'unbounded 1e-6' row repeats 'unbounded'."
         )
         + f" Almost-sure: diff = states where the regions differ. Best of {args.repeat} runs"
-        " per task, one process, shared 2-core machine."
+        " per task, one process, shared 2-core machine; 'cpu ratio': the same ratio of the"
+        " best CPU times of this process (robust against waiting for a core under load)."
     )
     for n in args.sizes:
         run(int(n), max(1, args.repeat), with_storm, args.storm_sound)
+        print("load average (1, 5, 15 min): {:.1f} {:.1f} {:.1f}".format(*os.getloadavg()))
 
 
 if __name__ == "__main__":

@@ -38,7 +38,6 @@ from ltlshield.solve.rows import SMALL
 SLACK = 1e-15  # certification checks allow this much floating-point rounding (as values.py)
 WARMUP = 12  # Gauss-Seidel sweeps over all actions before the first policy
 LOOSE = 0.01
-MERGE = 1
 ROUNDS = 8  # policy evaluations before giving up (the caller falls back)
 
 
@@ -70,11 +69,7 @@ def policy_layout(layout: Layout, sigma: np.ndarray) -> Layout:
         shape = (int(layout.indptr.size) - 1, layout.n_states)
         sub = sp.csr_matrix((layout.data, layout.indices, layout.indptr), shape=shape)[rows]
         indptr, indices, data = sub.indptr.astype(layout.indptr.dtype), sub.indices, sub.data
-    chunks = layout.chunks
-    if MERGE > 1 and chunks.size > 2:  # fewer, larger chunks: a chain row is cheap
-        chunks = np.unique(np.concatenate([chunks[::MERGE], chunks[-1:]]))
-    fixed = tuple(np.zeros(0, dtype=np.int64) for _ in range(chunks.size - 1))
-    return Layout(layout.order, layout.n_states, 1, chunks, fixed, indptr,
+    return Layout(layout.order, layout.n_states, 1, layout.chunks, layout.fixed, indptr,
                   indices, data, layout.todo)  # fmt: skip
 
 

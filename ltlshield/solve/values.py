@@ -217,8 +217,9 @@ def _unbounded(
     gap = float((upper[todo] - lower[todo]).max()) if todo.size else 0.0
     exact = bounds.stalled or gap <= 2.0 * tol
     values = upper if bounds.stalled or not exact else (lower + upper) / 2.0
-    q = full(values).reshape(n, n_a)
-    v = q.max(axis=1)
+    q_flat = full(values)
+    v = max_over_actions(q_flat, n_a)
+    q = q_flat.reshape(n, n_a)
     v[region] = 1.0
     v[~positive] = 0.0
     error = 0.0 if bounds.stalled else gap / 2.0 if exact else gap
