@@ -125,6 +125,7 @@ def policy_bounds(
     shift = it.q_values(inside)  # P 1_T per row: Q(x -+ eps on T) = Q(x) -+ eps * shift
     shift *= eps
     q = it.q_values(x)
+    image = np.empty_like(q)  # reused buffers (10^6 states: 48 MB each)
     sigma = np.argmax(q.reshape(-1, n_a), axis=1)
     gain = float((_max_over(q, n_a) - x[todo]).max())  # how far x is from a fixpoint
     threshold = tol / 8.0
@@ -137,10 +138,12 @@ def policy_bounds(
             sweeps += 1
             if delta <= max(threshold, LOOSE * gain):
                 break
-        q = it.q_values(x)
+        it.q_values(x, out=q)
         xt = x[todo]
-        lo_ok = (_max_over(q - shift, n_a) >= xt - eps - SLACK).all()
-        if lo_ok and (_max_over(q + shift, n_a) <= xt + eps + SLACK).all():
+        np.add(q, shift, out=image)
+        hi_ok = (_max_over(image, n_a) <= xt + eps + SLACK).all()
+        np.subtract(q, shift, out=image)
+        if hi_ok and (_max_over(image, n_a) >= xt - eps - SLACK).all():
             lo, hi = x.copy(), x.copy()
             lo[todo] = np.maximum(xt - eps, below[todo])
             hi[todo] = np.minimum(xt + eps, upper[todo])
