@@ -22,7 +22,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -120,6 +120,9 @@ class ProductMDP:
             for j in range(int(self.row_ptr[r]), int(self.row_ptr[r + 1])):
                 g.add_edge(p, int(self.succ[j]), action=actions[a], prob=float(self.prob[j]))
         return g
+
+
+USE_SCIPY_GATHER = True  # tests switch it off to check the numpy path gives the same arrays
 
 
 class KeyIndex:
@@ -259,6 +262,8 @@ class _Rows:
         self.succ, self.prob = _Grow(np.int32, entries), _Grow(np.float64, entries)
         self.label_cols = mdp.label_of.astype(np.int64) * self.n_a
         self.acts = np.arange(self.n_a, dtype=np.int64)
+        self.row_gather = _row_gather(mdp)
+        self.row_ptr32 = mdp.row_ptr.astype(np.int32) if self.row_gather is not None else None
 
     def expand(self, frontier: np.ndarray, table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Write the rows of the ``frontier`` keys; the new keys found (sorted, indexed from
@@ -273,17 +278,33 @@ class _Rows:
         known = self.known.take(rows.size)
         np.take(mdp.known, rows, out=known, mode="clip")
         live = (nq != SINK) & known
-        idx, length = entries_of_rows(mdp.row_ptr, rows[live])
+        keys, length = self._entries(rows[live])
         row_len = self.length.take(rows.size)
         row_len[:] = 0
         row_len[live] = length
-        np.take(mdp.prob, idx, out=self.prob.take(idx.size), mode="clip")
-        keys = self.keys_dtype(mdp.succ[idx])
         keys *= self.n_q
         keys += np.repeat(nq[live], length)
-        found = self.succ.take(idx.size)
-        fresh = self._lookup(keys, found)
+        fresh = self._lookup(keys, self.succ.take(keys.size))
         return fresh, rows[(nq == SINK) & known]
+
+    def _entries(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The successors of MDP ``rows`` (a new array, keys' dtype) and the row lengths; the
+        probabilities are written to the product's buffer. One compiled pass over the rows
+        with scipy's CSR row gather when available, else positions and two numpy gathers."""
+        mdp = self.mdp
+        if self.row_gather is None:
+            idx, length = entries_of_rows(mdp.row_ptr, rows)
+            np.take(mdp.prob, idx, out=self.prob.take(idx.size), mode="clip")
+            return self.keys_dtype(mdp.succ[idx]), length
+        start = mdp.row_ptr[rows]
+        length = mdp.row_ptr[rows + 1] - start
+        total = int(length.sum())
+        succ = np.empty(total, dtype=np.int32)
+        rows32 = rows.astype(np.int32)
+        self.row_gather(
+            rows.size, rows32, self.row_ptr32, mdp.succ, mdp.prob, succ, self.prob.take(total)
+        )
+        return self.keys_dtype(succ), length
 
     def _lookup(self, keys: np.ndarray, found: np.ndarray) -> np.ndarray:
         """Write the product indices of ``keys`` into ``found``, indexing the unseen ones."""
@@ -323,6 +344,23 @@ class _Rows:
             sorted_keys=sorted_keys,
             sorted_index=sorted_index,
         )
+
+
+def _row_gather(mdp: MDP) -> Any:
+    """scipy's compiled CSR row gather ``csr_row_index(n, rows, Ap, Aj, Ax, Bj, Bx)`` (private,
+    present since scipy 0.14) when the MDP's arrays fit it (int32 successors and offsets,
+    float64 probabilities, contiguous), else None: the numpy path gives the same arrays."""
+    if not USE_SCIPY_GATHER or mdp.n_transitions >= 2**31 or mdp.n_states * mdp.n_actions >= 2**31:
+        return None
+    if mdp.succ.dtype != np.int32 or mdp.prob.dtype != np.float64:
+        return None
+    if not (mdp.succ.flags.c_contiguous and mdp.prob.flags.c_contiguous):
+        return None
+    try:
+        from scipy.sparse._sparsetools import csr_row_index
+    except ImportError:  # pragma: no cover - scipy missing or another layout
+        return None
+    return csr_row_index
 
 
 def _start_keys(

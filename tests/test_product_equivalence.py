@@ -1,7 +1,7 @@
 """The block-filled product construction against the original chunked one (kept verbatim in
 ``tests/product_reference.py``): identical arrays, dtypes and order on random MDPs and automata,
-with and without restarts, several start states, both key indexes, and a growth of the
-preallocated buffers."""
+with and without restarts, several start states, both key indexes, both row gathers (scipy's
+compiled one and numpy's), and a growth of the preallocated buffers."""
 
 from __future__ import annotations
 
@@ -41,9 +41,16 @@ def automata() -> list[SafetyAutomaton]:
     ]
 
 
+@pytest.fixture(params=["scipy-gather", "numpy-gather"])
+def gather(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Both ways of reading the MDP rows (scipy's compiled row gather, numpy positions)."""
+    monkeypatch.setattr(product_module, "USE_SCIPY_GATHER", request.param == "scipy-gather")
+    return str(request.param)
+
+
 @pytest.mark.parametrize("seed", range(8))
 @pytest.mark.parametrize("restarts", [False, True])
-def test_same_arrays_as_the_original_construction(seed: int, restarts: bool) -> None:
+def test_same_arrays_as_the_original_construction(seed: int, restarts: bool, gather: str) -> None:
     mdp = random_mdp(60 + 7 * seed, 2 + seed % 3, seed=seed, unknown=0.15, label_density=0.35)
     starts = [0] if seed % 2 else [0, 9, 3, 9]
     for aut in automata():
@@ -63,7 +70,7 @@ def test_same_arrays_with_the_sparse_key_index(
     assert_identical(new, old)
 
 
-def test_buffers_grow_past_their_first_reservation() -> None:
+def test_buffers_grow_past_their_first_reservation(gather: str) -> None:
     # a 6-state counter monitor reaches ~6 automaton states per MDP state: the product is far
     # larger than the 1.5x of the MDP reserved up front, so every buffer grows several times
     mdp: MDP = random_mdp(200, 2, seed=2, label_density=0.5, props=("p",))
@@ -74,7 +81,7 @@ def test_buffers_grow_past_their_first_reservation() -> None:
 
 
 @pytest.mark.parametrize("make", [grid_mdp, pit_grid_mdp])
-def test_same_arrays_on_the_benchmark_grids(make: object) -> None:
+def test_same_arrays_on_the_benchmark_grids(make: object, gather: str) -> None:
     mdp = make(30, 30, seed=1)  # type: ignore[operator]
     aut = bomb_monitor("hazard")
     for restarts in (False, True):
