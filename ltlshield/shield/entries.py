@@ -84,7 +84,8 @@ def _build(
     shared: tuple[np.ndarray, np.ndarray, np.ndarray],
 ) -> list[dict[str, Any]]:
     ranked, sets, masks = shared
-    names = _objects(list(table.state_names))
+    names = np.empty(len(table.state_names), dtype=object)
+    names[:] = list(table.state_names)  # strings: filled at C level
     q_of = np.asarray(table.q_of)
     order = np.argsort(q_of, kind="stable")  # product order within each q
     bounds = np.searchsorted(q_of[order], np.arange(n_q + 1)).tolist()

@@ -32,6 +32,7 @@ import numpy as np
 
 from ltlshield.automata.safety import SafetyAutomaton
 from ltlshield.errors import ModelError, UserError, name_list
+from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.mdp.model import MDP
 from ltlshield.shield.advice import vacuity
 from ltlshield.shield.document import DocumentParts, document_dict, document_json, support_of
@@ -849,18 +850,14 @@ def _assemble(
     )
     if levels is not None:
         table = rerank(table, levels)
-    labels = {
-        s: sorted(mdp.label_sets[k])
-        for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
-        if mdp.label_sets[k]
-    }
+    labels = _labels(mdp)
     init_p = int(product.initial)
     init_state = mdp.states[int(product.s_of[init_p])]
     init_q = int(product.q_of[init_p])
     props = {a: frozenset((a,)) for a in mdp.actions}
     if action_props:
         props.update({a: frozenset(v) for a, v in action_props.items()})
-    support_states = np.unique(product.s_of).astype(np.int64)
+    support_states = np.flatnonzero(np.bincount(product.s_of, minlength=mdp.n_states))
     cache: list[Support] = []
 
     def support() -> Support:
@@ -903,6 +900,17 @@ def _assemble(
     return data, document
 
 
+def _labels(mdp: MDP) -> dict[str, list[str]]:
+    """``{state: sorted labels}`` of the labelled states, in state order (only those are
+    visited: the unlabelled majority is skipped in bulk)."""
+    nonempty = np.asarray([bool(ls) for ls in mdp.label_sets], dtype=bool)
+    codes = np.asarray(mdp.label_of, dtype=np.int64)
+    at = np.flatnonzero(nonempty[codes]) if codes.size else codes
+    states, sets = mdp.states, mdp.label_sets
+    pairs = zip(at.tolist(), codes[at].tolist(), strict=True)
+    return {states[i]: sorted(sets[k]) for i, k in pairs}
+
+
 def _solved_of_levels(levels: LevelResult) -> _Solved:
     """Level 1's values in the shape of an ordinary solve (what stats and the solver state keep)."""
     top = levels.primary
@@ -925,21 +933,28 @@ def _same_reachable(prev: SolverState | None, decision: Decision) -> np.ndarray 
 
 
 def reachable_under(product: ProductMDP, allowed: np.ndarray) -> np.ndarray:
-    """bool[n]: product states reachable from the initial ones using allowed actions only."""
+    """bool[n]: product states reachable from the initial ones using allowed actions only.
+
+    Breadth-first by frontiers; each frontier's successors are made distinct with a stamp
+    array (one scatter and one gather) instead of a sort or hash per frontier."""
     n_a = product.n_actions
     row_ptr, succ = product.row_ptr, product.succ
     seen = np.zeros(product.n_states, dtype=bool)
-    frontier = np.asarray(product.initial_states, dtype=np.int64)
+    stamp = np.zeros(product.n_states, dtype=np.int64)
+    frontier = np.unique(np.asarray(product.initial_states, dtype=np.int64))
     seen[frontier] = True
     flat = allowed.reshape(-1)
+    acts = np.arange(n_a, dtype=np.int64)
     while frontier.size:
-        rows = (frontier[:, None] * n_a + np.arange(n_a)).ravel()
-        rows = rows[flat[rows]]
-        start, stop = row_ptr[rows], row_ptr[rows + 1]
-        length = stop - start
-        idx = np.repeat(start - (np.cumsum(length) - length), length) + np.arange(length.sum())
-        nxt = np.unique(succ[idx])
-        frontier = nxt[~seen[nxt]]
+        rows = (frontier[:, None] * n_a + acts).ravel()
+        idx, _ = entries_of_rows(row_ptr, rows[flat[rows]])
+        nxt = succ[idx]
+        nxt = nxt[~seen[nxt]]
+        if not nxt.size:
+            break
+        order = np.arange(nxt.size, dtype=np.int64)
+        stamp[nxt] = order  # one position survives per state
+        frontier = nxt[stamp[nxt] == order].astype(np.int64)
         seen[frontier] = True
     return seen
 

@@ -1,0 +1,130 @@
+"""The whole synthesis in one process against Storm's model checking of the same product.
+
+Issue 14's goal: counts -> shield table (estimate, product, solve, rule, table: a
+``ShieldTable`` ready to step, no file written) in at most Storm's model-checking time on the
+same product, with the table build a fraction of the solve. The model is the hard grid
+``mdp/generate.pit_grid_mdp`` (see bench_hard.py) given as in-memory counts (each probability
+times 1000, at least 1: bench_synth_e2e.py's counts), the spec ``G !crash & G !(hazard & X hazard
+& X X hazard)`` with ``--max-risk 0.1``, H = 10 and unbounded. Per size and horizon: one
+``Synthesizer.run`` (stages from its ``stats["timings"]``; "stats" is the rest of the call: the
+reachability and counts of ``stats``), then Storm on the synthesis's own product exported as
+DRN (``solve/storm.product_to_drn``; stormpy's default environment; Storm's time is its
+``model_checking`` call only, reading the DRN is not counted). One run each, shared machine.
+
+    python benchmarks/bench_synth_inprocess.py                 # 10^5 and 10^6 cells
+    python benchmarks/bench_synth_inprocess.py --sizes 1e5 --no-storm
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import math
+import os
+import tempfile
+import time
+from typing import Any
+
+import numpy as np
+
+from ltlshield.mdp.counts_value import Counts
+from ltlshield.mdp.generate import pit_grid_mdp
+from ltlshield.product import ProductMDP
+from ltlshield.shield.rule import Rule
+from ltlshield.shield.synthesis import Synthesizer
+
+SPEC = "state hazard, crash\nsafety pit: G !crash & G !(hazard & X hazard & X X hazard)\n"
+STAGES = ("mdp", "product", "solve", "rule", "table")
+HORIZONS: tuple[int | None, ...] = (10, None)
+
+
+def grid_counts(n_cells: int) -> Counts:
+    """The hard grid of ``n_cells`` cells as counts (probability x 1000, at least 1)."""
+    side = max(2, round(math.sqrt(n_cells)))
+    mdp = pit_grid_mdp(side, side, seed=1)
+    row = np.repeat(np.arange(mdp.n_states * mdp.n_actions), np.diff(mdp.row_ptr))
+    count = np.maximum(1, np.round(mdp.prob * 1000)).astype(np.int64)
+    empty = np.zeros(0, dtype=np.int64)
+    return Counts(
+        mdp.states, mdp.actions, mdp.initial, mdp.label_sets, mdp.label_of,
+        row, mdp.succ, count, empty, empty.astype(np.int32), np.zeros(0),
+    )  # fmt: skip
+
+
+def synthesize_once(counts: Counts, horizon: int | None) -> tuple[float, dict[str, float], Any]:
+    """Wall time of one cold ``Synthesizer.run``, its stage timings, and the product."""
+    synth = Synthesizer(SPEC, Rule.max_risk(0.1, horizon=horizon))
+    gc.collect()
+    t = time.perf_counter()
+    table = synth.run(counts, warm=False)
+    wall = time.perf_counter() - t
+    stages = {k: float(table.stats["timings"].get(k, 0.0)) for k in STAGES}
+    stages["stats"] = max(0.0, wall - sum(stages.values()))
+    assert synth.state is not None
+    return wall, stages, synth.state.product
+
+
+def storm_check(product: ProductMDP, horizon: int | None) -> float:
+    """Storm's model-checking time of Pmin [F<=H+1 "bad"] (unbounded: F "bad")."""
+    import stormpy
+
+    from ltlshield.solve.storm import product_to_drn
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "product.drn")
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(product_to_drn(product))
+        model = stormpy.build_model_from_drn(path)
+    bound = "" if horizon is None else f"<={horizon + 1}"
+    prop = stormpy.parse_properties(f'Pmin=? [F{bound} "bad"]')[0]
+    gc.collect()
+    t = time.perf_counter()
+    stormpy.model_checking(model, prop, only_initial_states=False)
+    return time.perf_counter() - t
+
+
+def run(n_cells: int, with_storm: bool) -> None:
+    counts = grid_counts(n_cells)
+    for horizon in HORIZONS:
+        wall, stages, product = synthesize_once(counts, horizon)
+        name = "unbounded" if horizon is None else f"H={horizon}"
+        head = f"{counts.n_states:>9} {product.n_states:>9} {product.n_transitions:>10} {name:>9}"
+        cells = "".join(f" {stages[k]:>7.3f}" for k in (*STAGES, "stats"))
+        line = f"{head}{cells} {wall:>7.3f} {stages['table'] / stages['solve']:>6.2f}"
+        if with_storm:
+            storm = storm_check(product, horizon)
+            line += f" {storm:>7.3f} {wall / storm:>6.2f}"
+        print(line, flush=True)
+        del product
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", nargs="*", type=float, default=[1e5, 1e6])
+    parser.add_argument("--no-storm", action="store_true")
+    args = parser.parse_args()
+    try:
+        import stormpy  # noqa: F401
+
+        with_storm = not args.no_storm
+    except ImportError:
+        with_storm = False
+    synthesize_once(grid_counts(100), 10)  # imports and first calls out of the figures
+    cols = (*STAGES, "stats")
+    print(
+        f"{'MDP st.':>9} {'prod st.':>9} {'prod tr.':>10} {'horizon':>9}"
+        + "".join(f" {c:>7}" for c in cols)
+        + f" {'whole':>7} {'tb/sv':>6}"
+        + (f" {'Storm':>7} {'ratio':>6}" if with_storm else "")
+    )
+    for n in args.sizes:
+        run(int(n), with_storm)
+    print(
+        "Seconds, one run each. mdp = counts -> MDP estimate; whole = the Synthesizer.run call;"
+        " tb/sv = table / solve; Storm = its model_checking of the same product (default"
+        " environment, 1e-6 relative); ratio = whole / Storm (goal <= 1)."
+    )
+
+
+if __name__ == "__main__":
+    main()

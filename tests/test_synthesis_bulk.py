@@ -1,0 +1,57 @@
+"""Bulk (vectorized) helpers of synthesis checked against plain-Python definitions:
+reachability under the allowed actions, and the labels of the shield.json head."""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+import pytest
+from test_product_build import bomb_monitor
+
+from ltlshield.mdp.generate import random_mdp
+from ltlshield.product import build_product
+from ltlshield.shield.synthesis import _labels, reachable_under
+
+
+def reference_reachable(product, allowed: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
+    seen = set(int(p) for p in product.initial_states)
+    todo = deque(seen)
+    n_a = product.n_actions
+    while todo:
+        p = todo.popleft()
+        for a in range(n_a):
+            r = p * n_a + a
+            if not allowed[p, a]:
+                continue
+            for j in range(int(product.row_ptr[r]), int(product.row_ptr[r + 1])):
+                t = int(product.succ[j])
+                if t not in seen:
+                    seen.add(t)
+                    todo.append(t)
+    out = np.zeros(product.n_states, dtype=bool)
+    out[list(seen)] = True
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_reachable_under_matches_a_plain_search(seed: int) -> None:
+    mdp = random_mdp(150, 3, seed=seed, unknown=0.1)
+    product = build_product(bomb_monitor(), mdp, initial_states=[0, 7, 7, 3], restarts=True)
+    rng = np.random.default_rng(seed)
+    for density in (1.0, 0.6, 0.3):
+        allowed = rng.random((product.n_states, product.n_actions)) < density
+        got = reachable_under(product, allowed)
+        assert got.dtype == bool
+        np.testing.assert_array_equal(got, reference_reachable(product, allowed))
+
+
+def test_labels_lists_the_labelled_states_in_state_order() -> None:
+    mdp = random_mdp(40, 2, seed=3, label_density=0.3)
+    expected = {
+        s: sorted(mdp.label_sets[k])
+        for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
+        if mdp.label_sets[k]
+    }
+    got = _labels(mdp)
+    assert got == expected and list(got) == list(expected)
