@@ -123,6 +123,9 @@ class ProductMDP:
 
 
 USE_SCIPY_GATHER = True  # tests switch it off to check the numpy path gives the same arrays
+# Below this many MDP transitions the numpy path is as fast, and a small synthesis does not
+# import scipy (cold start, issue 14).
+SCIPY_GATHER_MIN_TRANSITIONS = 1 << 16
 
 
 class KeyIndex:
@@ -350,7 +353,9 @@ def _row_gather(mdp: MDP) -> Any:
     """scipy's compiled CSR row gather ``csr_row_index(n, rows, Ap, Aj, Ax, Bj, Bx)`` (private,
     present since scipy 0.14) when the MDP's arrays fit it (int32 successors and offsets,
     float64 probabilities, contiguous), else None: the numpy path gives the same arrays."""
-    if not USE_SCIPY_GATHER or mdp.n_transitions >= 2**31 or mdp.n_states * mdp.n_actions >= 2**31:
+    if not USE_SCIPY_GATHER or mdp.n_transitions < SCIPY_GATHER_MIN_TRANSITIONS:
+        return None
+    if mdp.n_transitions >= 2**31 or mdp.n_states * mdp.n_actions >= 2**31:
         return None
     if mdp.succ.dtype != np.int32 or mdp.prob.dtype != np.float64:
         return None

@@ -45,6 +45,7 @@ def automata() -> list[SafetyAutomaton]:
 def gather(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
     """Both ways of reading the MDP rows (scipy's compiled row gather, numpy positions)."""
     monkeypatch.setattr(product_module, "USE_SCIPY_GATHER", request.param == "scipy-gather")
+    monkeypatch.setattr(product_module, "SCIPY_GATHER_MIN_TRANSITIONS", 0)
     return str(request.param)
 
 
