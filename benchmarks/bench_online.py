@@ -6,7 +6,10 @@ next to the same run without a shield and with the offline shield for comparison
 online run once more without any warm start ("online-cold": every re-synthesis builds the
 product and runs its H sweeps on the whole of it, as before issue 6's warm start; the warm
 path reuses the previous product when the counts only moved probabilities and recomputes
-only the H-cone of the changed rows).
+only the H-cone of the changed rows). Unsafe states the skip test answers (shield/skipbound.py:
+no decision can change, so no re-synthesis runs) are counted apart; ``--no-skip`` turns the
+test off, so every unsafe state re-synthesizes as before it existed (the same log as older
+trees, for before/after comparisons of the re-synthesis itself).
 
 Then (``--big``, default sizes 10^4 and 10^5 cells) the warm start on larger generated models:
 slippery grids (``mdp.generate.grid_mdp``) with the 3-state monitor of bench_solver.py,
@@ -15,6 +18,7 @@ would) and is timed warm (``warm_start`` + ``changed_rows``) and from scratch, t
 stage, checking that both give the same values bit for bit.
 
     python benchmarks/bench_online.py [--steps 300000] [--seeds 3] [--big 1e4 1e5 | --big]
+                                      [--no-skip]
 """
 
 from __future__ import annotations
@@ -48,37 +52,55 @@ def _no_finite_warm(*args: Any, **kwargs: Any) -> None:
 
 
 def online_runs(gmap: Any, spec: Any, args: argparse.Namespace) -> None:
+    from ltlshield.shield.online import OnlineShield
+
+    defaults = OnlineShield.__init__.__kwdefaults__
+    skip_default = defaults["skip_unchanged"]
     for kind in ("none", "offline", "online", "online-cold"):
-        per_step, counts, totals, recomputed, product = [], [], [], [], 0
+        per_step: list[float] = []
+        done: list[dict[str, Any]] = []  # log entries of re-syntheses that ran
+        skipped: list[dict[str, Any]] = []  # unsafe states the skip test answered
         saved = synthesis._warm_finite, synthesis._same_graph_product
         if kind == "online-cold":
             synthesis._warm_finite = _no_finite_warm  # type: ignore[assignment]
             synthesis._same_graph_product = _no_finite_warm  # type: ignore[assignment]
+        if args.no_skip:  # the training loop builds its OnlineShield with the defaults
+            defaults["skip_unchanged"] = False
         try:
             for seed in range(args.seeds):
                 shield = "online" if kind.startswith("online") else kind
                 r = train(gmap, spec, TrainConfig(shield=shield, steps=args.steps, seed=seed))
                 per_step.append(r.us_per_step)
-                counts.append(r.resyntheses)
-                totals.append(r.resynthesis_seconds)
-                recomputed += [e["recomputed"] for e in r.resynthesis_log]
-                if r.resynthesis_log and kind == "online":
-                    product = max(product, max(e["recomputed"] for e in r.resynthesis_log))
+                for e in r.resynthesis_log:
+                    (skipped if e.get("kind") == "skipped" else done).append(e)
         finally:
             synthesis._warm_finite, synthesis._same_graph_product = saved  # type: ignore[assignment]
+            defaults["skip_unchanged"] = skip_default
         line = f"{kind:11s} {statistics.fmean(per_step):6.1f} µs/step (runs: "
         line += ", ".join(f"{x:.1f}" for x in per_step) + ")"
         if kind.startswith("online"):
-            n, t = sum(counts), sum(totals)
-            line += (
-                f"; {n} re-syntheses in {t:.2f} s ({1e3 * t / max(n, 1):.2f} ms each, "
-                f"{1e6 * t / (args.steps * args.seeds):.1f} µs/step of the mean); "
-                f"{statistics.fmean(recomputed) if recomputed else 0:.0f} states recomputed "
-                "on average"
-            )
+            print(line + "\n" + _resynthesis_line(done, skipped, args.steps * args.seeds))
             verdict = "meets" if statistics.fmean(per_step) < GOAL_US else "MISSES"
-            line += f"\n            {verdict} the goal of {GOAL_US:.0f} µs per step"
-        print(line)
+            print(f"            {verdict} the goal of {GOAL_US:.0f} µs per step")
+        else:
+            print(line)
+
+
+def _resynthesis_line(done: list[dict[str, Any]], skipped: list[dict[str, Any]], steps: int) -> str:
+    """Count, mean and median wall time of the re-syntheses that ran (and of the skipped)."""
+    t = [e["seconds"] for e in done]
+    n, total = len(t), sum(t)
+    line = (
+        f"            {n} re-syntheses in {total:.3f} s: {1e3 * total / max(n, 1):.2f} ms each "
+        f"(median {1e3 * statistics.median(t) if t else 0:.2f}), "
+        f"{1e6 * total / steps:.1f} µs/step of the mean; "
+        f"{statistics.fmean(e['recomputed'] for e in done) if done else 0:.0f} states "
+        "recomputed on average"
+    )
+    if skipped:
+        ts = sum(e["seconds"] for e in skipped)
+        line += f"; {len(skipped)} skipped by the skip test ({1e3 * ts / len(skipped):.2f} ms each)"
+    return line
 
 
 def perturb(mdp: MDP, rng: np.random.Generator, n_rows: int) -> tuple[MDP, np.ndarray]:
@@ -159,6 +181,9 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=10)
     ap.add_argument("--changed", type=int, default=3)
     ap.add_argument("--skip-online", action="store_true")
+    ap.add_argument("--no-skip", action="store_true",
+                    help="online runs without the skip test (skip_unchanged=False): every "
+                         "unsafe state re-synthesizes, as before issue 14")  # fmt: skip
     args = ap.parse_args()
     if not args.skip_online:
         gmap = load_map(args.map)
