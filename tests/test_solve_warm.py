@@ -73,10 +73,7 @@ def check_step(
         new, horizon, prev, prev_vals.V, prev_vals.Q,
         region=r_new, previous_region=r_prev, changed_rows=hint,
     )  # fmt: skip
-    same_states = np.array_equal(prev.sorted_keys, new.sorted_keys)
-    assert (warm is not None) == same_states
-    if warm is None:
-        return full, False
+    assert warm is not None  # also when the product gained or lost states (matched by (s, q))
     assert np.array_equal(bits(warm.values.V), bits(full.V))
     assert np.array_equal(bits(warm.values.Q), bits(full.Q.reshape(new.n_states, -1)))
     assert 0 <= warm.affected <= warm.swept <= new.n_states
@@ -290,3 +287,61 @@ def test_changed_action_propositions_are_seen_through_next_q() -> None:
         assert np.array_equal(bits(warm.values.Q), bits(full.Q))
         warm_used += 1
     assert warm_used >= 3
+
+
+def grow_counts(c: Counts, rng: np.random.Generator, m: int) -> tuple[Counts, list[int]]:
+    """``m`` new MDP states appended (states found online), labelled at random, each reached
+    by a new observation from a random old row and with observed rows of its own."""
+    n, n_a = len(c.states), len(c.actions)
+    states = c.states + tuple(f"new{n + i}" for i in range(m))
+    label_of = np.concatenate([c.label_of, rng.integers(0, len(c.label_sets), m)]).astype(
+        c.label_of.dtype
+    )
+    src = rng.choice(n * n_a, size=m).astype(np.int64)
+    own = (np.arange(n, n + m)[:, None] * n_a + np.arange(n_a)).ravel()
+    row = np.concatenate([c.row, src, own])
+    succ = np.concatenate([c.succ, np.arange(n, n + m), rng.integers(0, n + m, own.size)])
+    cnt = np.concatenate([c.count, rng.integers(1, 4, m + own.size)])
+    r, j, v = canonical_coo(row, succ.astype(np.int32), cnt.astype(np.int64), n + m, np.int64)
+    out = Counts(
+        states, c.actions, c.initial, c.label_sets, label_of, r, j.astype(np.int32), v,
+        c.prior_row, c.prior_succ, c.prior_value,
+    )  # fmt: skip
+    return out, sorted(set(src.tolist()) | set(own.tolist()))
+
+
+@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("use_region", [False, True])
+def test_product_growth_is_bitwise_the_full_solve(seed: int, use_region: bool) -> None:
+    """States found online (new MDP states, hence new product states and rows): the previous
+    values are carried over by (s, q), the new states and their cone recomputed, bit for bit
+    the full solve's; also along a chain that grows and changes counts."""
+    rng = np.random.default_rng(seed)
+    aut = bomb_monitor() if seed % 2 else action_monitor()
+    horizon = int(rng.integers(1, 7))
+    counts = base_counts(int(rng.integers(5, 40)), int(rng.integers(1, 4)), seed, 0.1)
+    starts = list(range(len(counts.states)))  # the old states; new ones are reached by rows
+    prev = build_product(aut, estimate(counts), initial_states=starts)
+    r_prev = almost_sure_region(prev) if use_region else None
+    prev_vals = safety_values(prev, horizon, region=r_prev)
+    grown = 0
+    for step in range(4):
+        if step % 2 == 0:
+            counts, rows = grow_counts(counts, rng, int(rng.integers(1, 5)))
+        else:
+            counts, rows = add_counts(counts, rng, 3)
+        new = build_product(aut, estimate(counts), initial_states=starts)
+        grown += new.n_states != prev.n_states
+        prev_vals, _ = check_step(prev, new, horizon, use_region, prev_vals, rows)
+        prev = new
+    assert grown >= 1
+
+
+def test_changed_rows_of_a_grown_mdp() -> None:
+    counts = base_counts(10, 2, 4, 0.0)
+    grown, rows = grow_counts(counts, np.random.default_rng(1), 3)
+    changed = changed_mdp_rows(estimate(counts), estimate(grown))
+    assert changed is not None and changed.size == 13 * 2
+    assert changed[20:].all()  # every row of a new state
+    assert set(np.flatnonzero(changed).tolist()) <= set(rows)
+    assert changed_mdp_rows(estimate(grown), estimate(counts)) is None  # states lost

@@ -772,7 +772,7 @@ def _warm_finite(
         return None
     if rule.robust or prev.robust:
         return None
-    if prev.states != product.mdp.states:
+    if product.mdp.states[: len(prev.states)] != prev.states:  # states found online: appended
         return None
     hint = None if changed_rows is None else np.asarray(changed_rows, dtype=np.int64)
     return warm_safety_values(

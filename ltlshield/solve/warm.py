@@ -47,29 +47,47 @@ class WarmResult:
 
 
 def changed_mdp_rows(old: MDP, new: MDP) -> np.ndarray | None:
-    """bool per MDP row: its data (known, successors, probabilities bit for bit) differ.
+    """bool per row of ``new``: its data (known, successors, probabilities bit for bit) differ
+    from ``old``'s; every row of a state ``old`` lacks counts as changed.
 
-    None if the two MDPs are not comparable row by row (states, actions or labels differ).
+    ``new`` may have more states than ``old`` (states found online are appended: ``old``'s
+    states must be the first ones of ``new``, with the same labels). None if the two MDPs are
+    not comparable row by row (actions, the common states or their labels differ).
     """
-    if old.states != new.states or old.actions != new.actions:
+    n_old, n_a = old.n_states, old.n_actions
+    if old.actions != new.actions or new.states[:n_old] != old.states:
         return None
-    if old.label_sets != new.label_sets or not np.array_equal(old.label_of, new.label_of):
+    if old.label_sets == new.label_sets[: len(old.label_sets)]:
+        same_labels = np.array_equal(old.label_of, new.label_of[:n_old])
+    else:  # the label table was rebuilt: compare the label sets themselves
+        index = {label: i for i, label in enumerate(new.label_sets)}
+        conv = np.array([index.get(label, -1) for label in old.label_sets], dtype=np.int64)
+        same_labels = np.array_equal(conv[old.label_of], new.label_of[:n_old])
+    if not same_labels:
         return None
-    if np.array_equal(old.row_ptr, new.row_ptr):  # same row lengths: compare entry by entry
-        changed = old.known != new.known
-        differs = np.flatnonzero((old.succ != new.succ) | (_bits(old.prob) != _bits(new.prob)))
-        changed[np.searchsorted(old.row_ptr, differs, side="right") - 1] = True
+    rows = n_old * n_a
+    changed = np.ones(new.n_states * n_a, dtype=bool)
+    ptr_new = new.row_ptr[: rows + 1]
+    if np.array_equal(old.row_ptr, ptr_new):  # same row lengths: compare entry by entry
+        end = int(old.row_ptr[-1])
+        head = old.known != new.known[:rows]
+        differs = np.flatnonzero(
+            (old.succ != new.succ[:end]) | (_bits(old.prob) != _bits(new.prob[:end]))
+        )
+        head[np.searchsorted(old.row_ptr, differs, side="right") - 1] = True
+        changed[:rows] = head
         return changed
-    length_old, length_new = np.diff(old.row_ptr), np.diff(new.row_ptr)
-    changed = (length_old != length_new) | (old.known != new.known)
-    same = np.flatnonzero(~changed)
+    length_old, length_new = np.diff(old.row_ptr), np.diff(ptr_new)
+    head = (length_old != length_new) | (old.known != new.known[:rows])
+    same = np.flatnonzero(~head)
     pos_old, length = entries_of_rows(old.row_ptr, same)
     pos_new, _ = entries_of_rows(new.row_ptr, same)
     entry_differs = (old.succ[pos_old] != new.succ[pos_new]) | (
         _bits(old.prob[pos_old]) != _bits(new.prob[pos_new])
     )
     owner = np.repeat(np.arange(same.size, dtype=np.int64), length)
-    changed[same[np.unique(owner[entry_differs])]] = True
+    head[same[np.unique(owner[entry_differs])]] = True
+    changed[:rows] = head
     return changed
 
 
@@ -109,6 +127,48 @@ def forward_closure(product: ProductMDP, start: np.ndarray, steps: int) -> np.nd
     return mark
 
 
+def _carry(
+    product: ProductMDP,
+    previous: ProductMDP,
+    previous_V: np.ndarray,
+    previous_Q: np.ndarray,
+    region: np.ndarray | None,
+    previous_region: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None] | None:
+    """The previous V and Q in the new product's order, the changed states (seeds: rows whose
+    data, ``known`` or ``next_q`` differ, W membership changed, or new to the product) and the
+    index map new -> old (None: the same indices); None if the MDPs are not comparable."""
+    n, n_a = product.n_states, product.n_actions
+    mdp_changed = changed_mdp_rows(previous.mdp, product.mdp)
+    if mdp_changed is None:
+        return None
+    same_order = (
+        previous.n_states == n
+        and np.array_equal(previous.s_of, product.s_of)
+        and np.array_equal(previous.q_of, product.q_of)
+    )
+    to_old = None if same_order else previous.index_of(product.s_of, product.q_of)
+    mapped = slice(None) if to_old is None else np.flatnonzero(to_old >= 0)
+    src = slice(None) if to_old is None else to_old[to_old >= 0]
+    old_next = np.asarray(previous.next_q).reshape(-1, n_a)[src]
+    old_known = np.asarray(previous.known).reshape(-1, n_a)[src]
+    mdp_rows = (product.s_of.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
+    row_changed = np.ones((n, n_a), dtype=bool)  # states new to the product: changed
+    row_changed[mapped] = (
+        mdp_changed[mdp_rows].reshape(n, n_a)[mapped]
+        | (old_next != product.next_q.reshape(n, n_a)[mapped])
+        | (old_known != product.known.reshape(n, n_a)[mapped])
+    )
+    seeds = row_changed.any(axis=1)
+    if region is not None and previous_region is not None:
+        seeds[mapped] |= np.asarray(previous_region, dtype=bool)[src] != region[mapped]
+    V = np.zeros(n)
+    V[mapped] = np.asarray(previous_V, dtype=np.float64)[src]
+    Q = np.zeros((n, n_a))
+    Q[mapped] = np.asarray(previous_Q, dtype=np.float64).reshape(-1, n_a)[src]
+    return seeds, V, Q, to_old
+
+
 def warm_safety_values(
     product: ProductMDP,
     horizon: int,
@@ -129,50 +189,25 @@ def warm_safety_values(
     rows whose data differ are found anyway, so the hint can only widen the recomputed set.
     ``previous_reverse`` is ``reverse_graph(previous)`` if the caller kept it (reused when
     the product's graph is the same; ``WarmResult.reverse`` is the one to keep for the next
-    call). None (fall back to the full solve) if the horizon is < 1, the product states (the
-    (s, q) set) or the automaton differ, or the MDPs are not comparable.
+    call). The product may have gained or lost states (states found online: ``product.mdp``
+    may extend ``previous.mdp``'s states, see ``changed_mdp_rows``); product states are
+    matched by (s, q), and new ones are recomputed. None (fall back to the full solve) if the
+    horizon is < 1, the automaton differs, or the MDPs are not comparable.
     """
     if horizon < 1 or (region is None) != (previous_region is None):
         return None
     if previous.automaton is not product.automaton and previous.automaton != product.automaton:
         return None
-    n, n_a = product.n_states, product.n_actions
-    if previous.n_states != n:
+    carried = _carry(product, previous, previous_V, previous_Q, region, previous_region)
+    if carried is None:
         return None
-    same_order = np.array_equal(previous.s_of, product.s_of) and np.array_equal(
-        previous.q_of, product.q_of
-    )
-    to_old: np.ndarray | None = None  # new index -> old index (None: the same indices)
-    if not same_order:
-        if not np.array_equal(previous.sorted_keys, product.sorted_keys):
-            return None
-        to_old = np.empty(n, dtype=np.int64)
-        to_old[product.index_of(previous.s_of, previous.q_of)] = np.arange(n, dtype=np.int64)
-    mdp_changed = changed_mdp_rows(previous.mdp, product.mdp)
-    if mdp_changed is None:
-        return None
+    seeds, V, Q, to_old = carried
+    n_a = product.n_actions
     if changed_rows is not None:
-        mdp_changed[np.asarray(changed_rows, dtype=np.int64)] = True
-
-    def old(x: np.ndarray, per_row: bool = False) -> np.ndarray:
-        """A previous per-state (or per-row) array in the new product's order (a copy)."""
-        if to_old is None:
-            return np.array(x)
-        if not per_row:
-            return np.asarray(x)[to_old]
-        return np.asarray(x).reshape(-1, n_a)[to_old].reshape(np.shape(x))
-
-    mdp_rows = (product.s_of.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
-    row_changed = (
-        mdp_changed[mdp_rows]
-        | (old(previous.next_q, True) != product.next_q)
-        | (old(previous.known, True) != product.known)
-    )
-    seeds = any_action(row_changed, n_a)
-    if region is not None and previous_region is not None:
-        seeds |= old(np.asarray(previous_region, dtype=bool)) != region
-    V = old(np.asarray(previous_V, dtype=np.float64))
-    Q = old(np.asarray(previous_Q, dtype=np.float64).reshape(n, n_a), True)
+        hint = np.zeros(product.mdp.n_states * n_a, dtype=bool)
+        hint[np.asarray(changed_rows, dtype=np.int64)] = True
+        mdp_rows = (product.s_of.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
+        seeds |= any_action(hint[mdp_rows], n_a)
     same_graph = (
         to_old is None
         and previous_reverse is not None
