@@ -159,7 +159,7 @@ def _carry(
         | (old_next != product.next_q.reshape(n, n_a)[mapped])
         | (old_known != product.known.reshape(n, n_a)[mapped])
     )
-    seeds = row_changed.any(axis=1)
+    seeds: np.ndarray = np.asarray(row_changed.any(axis=1), dtype=bool)
     if region is not None and previous_region is not None:
         seeds[mapped] |= np.asarray(previous_region, dtype=bool)[src] != region[mapped]
     V = np.zeros(n)
