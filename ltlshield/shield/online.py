@@ -376,7 +376,7 @@ class OnlineShield(OnlineSaving, OnlineCursor):
                 cur.shield.rebind(new)  # same (s, q), counters kept
         info = new.stats.get("warm_start", {})
         warm, recomputed = bool(info.get("used", False)), int(info.get("recomputed_states", 0))
-        kind = "incremental" if warm else "full"
+        kind = "incremental" if warm or info.get("incremental") else "full"
         self.log.append(
             Resynthesis(
                 *where,

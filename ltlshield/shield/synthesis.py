@@ -117,6 +117,7 @@ class SolverState:
     # same graph and the same allowed actions give the same reachable set
     allowed: np.ndarray | None = None
     shielded: np.ndarray | None = None
+    error: float = 0.0  # bound of |V - value| (the incremental unbounded update's constants)
 
 
 # The solver state that built each table (weakly: it goes when the table goes).
@@ -639,7 +640,7 @@ class Synthesizer:
         self.state = SolverState(
             mdp.states, self.parts.automaton, product.s_of, product.q_of, solved.V, solved.Q,
             solved.region, product, rule.horizon, rule.robust, solved.reverse, built,
-            None if same is None else entries, decision.allowed, shielded,
+            None if same is None else entries, decision.allowed, shielded, solved.error,
         )  # fmt: skip
         _STATES[table] = self.state
         return table
@@ -741,6 +742,7 @@ class _Solved:
     exact: bool
     warm: dict[str, Any]  # {"used": bool, "recomputed_states": int, "swept_states": int}
     reverse: Any = None  # reverse graph of the product (warm path only)
+    error: float = 0.0  # bound of |V - value| (SafetyValues.error)
 
 
 def _warm_init(product: ProductMDP, prev: SolverState | None) -> np.ndarray | None:
@@ -788,6 +790,29 @@ def _warm_finite(
     )
 
 
+def _warm_unbounded(
+    product: ProductMDP,
+    rule: Rule,
+    prev: SolverState | None,
+    region: np.ndarray,
+    changed_rows: Sequence[int] | np.ndarray | None,
+) -> Any:
+    """The incremental unbounded update (solve/incremental.py), or None when it does not apply."""
+    from ltlshield.solve.incremental import incremental_unbounded
+
+    if prev is None or prev.product is None or rule.horizon is not None:
+        return None
+    if prev.horizon is not None or rule.robust or prev.robust:
+        return None
+    if product.mdp.states[: len(prev.states)] != prev.states:
+        return None
+    hint = None if changed_rows is None else np.asarray(changed_rows, dtype=np.int64)
+    return incremental_unbounded(
+        product, prev.product, prev.V, prev.Q, prev.error, region=region,
+        previous_region=prev.almost_sure, changed_rows=hint, previous_reverse=prev.reverse,
+    )  # fmt: skip
+
+
 def _solve(
     product: ProductMDP,
     rule: Rule,
@@ -803,11 +828,17 @@ def _solve(
         region = np.asarray(almost_sure_region(product), dtype=bool)
     info: dict[str, Any] = {"used": False, "recomputed_states": product.n_states}
     fast = _warm_finite(product, rule, prev, region, changed_rows)
+    if fast is None:
+        fast = _warm_unbounded(product, rule, prev, region, changed_rows)
     reverse = None
     if fast is not None:
         reverse = fast.reverse
         values = fast.values
-        info = {"used": True, "recomputed_states": fast.affected, "swept_states": fast.swept}
+        if hasattr(fast, "swept"):  # the finite-horizon warm path
+            info = {"used": True, "recomputed_states": fast.affected, "swept_states": fast.swept}
+        else:  # the incremental unbounded update
+            info = {"used": False, "incremental": True, "recomputed_states": fast.affected,
+                    "swept_states": fast.iterated}  # fmt: skip
     else:
         values = safety_values(
             product,
@@ -821,7 +852,7 @@ def _solve(
     Q = np.asarray(values.Q, dtype=np.float64).reshape(product.n_states, product.n_actions)
     V = np.asarray(values.V, dtype=np.float64)
     iterations, exact = int(values.iterations), bool(values.exact)
-    return _Solved(V, Q, region, mask, iterations, exact, info, reverse)
+    return _Solved(V, Q, region, mask, iterations, exact, info, reverse, float(values.error))
 
 
 def _assemble(

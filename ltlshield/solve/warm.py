@@ -127,7 +127,7 @@ def forward_closure(product: ProductMDP, start: np.ndarray, steps: int) -> np.nd
     return mark
 
 
-def _carry(
+def carry(
     product: ProductMDP,
     previous: ProductMDP,
     previous_V: np.ndarray,
@@ -198,7 +198,7 @@ def warm_safety_values(
         return None
     if previous.automaton is not product.automaton and previous.automaton != product.automaton:
         return None
-    carried = _carry(product, previous, previous_V, previous_Q, region, previous_region)
+    carried = carry(product, previous, previous_V, previous_Q, region, previous_region)
     if carried is None:
         return None
     seeds, V, Q, to_old = carried

@@ -1,0 +1,210 @@
+"""Incremental unbounded safety values: after some rows changed, iterate only the states whose
+value can change, from the previous solution, with certified bounds.
+
+The unbounded value of a state depends on the rows it can reach; after new counts in some rows
+(or product growth: new product states and rows), the values that can change are those of the
+*affected* states: the changed states (a row whose data, ``known`` or ``next_q`` differ, a
+change of W or of the positive region, or new to the product) and, backwards over the reverse
+graph, every state that can reach one through states whose value is not fixed by graph
+analysis (states of W stay 1, states of value 0 stay 0, so the cone does not pass through
+them unless they are changed states themselves). Every other state keeps its true value, so its
+previous V is still within the previous error ``e`` of it.
+
+On the affected iterated states U (affected, positive and outside W) the Bellman operator with
+the other states as constants has a unique fixpoint (no end component of enabled actions lies
+outside W, docs/solver.md), so:
+
+1. Gauss-Seidel sweeps over U (ordered by distance from the changed states: values flow from
+   them outwards) from the previous values, the states outside U held at their previous V;
+2. once a sweep moves U by at most ``tol / 4``, ``lo = x - tol/2`` on U with ``V_prev - e`` on
+   the unaffected iterated states is certified by one Jacobi step: G(lo) >= lo on U puts lo
+   below the fixpoint with those (lower) constants, hence below the value; ``hi = x + tol/2``
+   with ``V_prev + e`` by G(hi) <= hi likewise (the same argument as ``safety_values``' warm
+   start; the constants are certified bounds because the unaffected values did not change);
+3. the result is the midpoint on U, one Bellman step of it on the affected states' rows (as
+   the full solve returns V and Q), 1 on W and 0 off the positive region: |V - value| <=
+   max(tol/2, e) everywhere, the full solve's guarantee -- errors do not accumulate over a
+   chain of updates, since each state's interval is certified against certified constants.
+
+If certification fails eight times (the sweep threshold shrinking 16-fold each time: a state
+whose mass all stays among the iterated and held states needs a residual below the 1e-15
+rounding slack) the caller solves in full.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ltlshield.mdp.csr import distinct
+from ltlshield.product import ProductMDP
+from ltlshield.solve.layout import Iterator, Layout, make_layout
+from ltlshield.solve.qualitative import positive_region
+from ltlshield.solve.rows import gather, reverse_graph, rows_matvec
+from ltlshield.solve.values import SafetyValues
+from ltlshield.solve.warm import carry
+
+__all__ = ["IncrementalResult", "affected_depth", "incremental_unbounded"]
+
+SLACK = 1e-15  # certification allows this much floating-point rounding (as safety_values)
+
+
+@dataclass(frozen=True)
+class IncrementalResult:
+    """The values (``error`` as the full solve states it), how many states were affected
+    (values or Q recomputed) and iterated, and the reverse graph (kept for the next call)."""
+
+    values: SafetyValues
+    affected: int
+    iterated: int
+    reverse: tuple[np.ndarray, np.ndarray]
+
+
+def affected_depth(
+    reverse: tuple[np.ndarray, np.ndarray], n_a: int, seeds: np.ndarray, through: np.ndarray
+) -> np.ndarray:
+    """int64[n]: backward distance from the seeds (bool[n]), -1 where none is reached; the
+    search expands the seeds and the states of ``through`` only (the others are reached but
+    their predecessors are not: their values are fixed)."""
+    depth = np.full(seeds.shape[0], -1, dtype=np.int64)
+    frontier = np.flatnonzero(seeds)
+    depth[frontier] = 0
+    expand = seeds | through
+    d = 0
+    while frontier.size:
+        d += 1
+        grow = frontier[expand[frontier]]
+        if not grow.size:
+            break
+        states = distinct(gather(reverse[0], reverse[1], grow) // n_a)
+        frontier = states[depth[states] < 0]
+        depth[frontier] = d
+    return depth
+
+
+def incremental_unbounded(
+    product: ProductMDP,
+    previous: ProductMDP,
+    previous_V: np.ndarray,
+    previous_Q: np.ndarray,
+    previous_error: float,
+    *,
+    region: np.ndarray,
+    previous_region: np.ndarray,
+    changed_rows: np.ndarray | None = None,
+    previous_reverse: tuple[np.ndarray, np.ndarray] | None = None,
+    tol: float = 1e-10,
+    max_iterations: int = 100_000,
+) -> IncrementalResult | None:
+    """``safety_values(product, None, region=region)`` (point estimates) from the previous
+    solve of ``previous`` (``previous_V``, ``previous_Q``, its ``error``), iterating only the
+    affected states (module docstring); None if the MDPs are not comparable (the caller then
+    solves in full) or certification failed. ``changed_rows`` (MDP rows) is a hint that can
+    only widen the affected set; ``previous_reverse`` is reused when the graph is the same."""
+    carried = carry(product, previous, previous_V, previous_Q, region, previous_region)
+    if carried is None:
+        return None
+    seeds, V, Q, to_old = carried
+    n_a = product.n_actions
+    if changed_rows is not None:
+        hint = np.zeros(product.mdp.n_states * n_a, dtype=bool)
+        hint[np.asarray(changed_rows, dtype=np.int64)] = True
+        seeds |= hint[product.s_of.astype(np.int64)[:, None] * n_a + np.arange(n_a)].any(axis=1)
+    reverse = _reverse(product, previous, to_old, previous_reverse)
+    positive = np.asarray(positive_region(product, region, reverse), dtype=bool)
+    seeds |= (V > 0) != positive  # the positive region changed (new states are seeds anyway)
+    todo = positive & ~region
+    depth = affected_depth(reverse, n_a, seeds, todo)
+    affected = np.flatnonzero(depth >= 0)
+    U = affected[todo[affected]]
+    error = max(float(previous_error), tol / 2.0)
+    y = V.copy()
+    y[region] = 1.0
+    y[~positive] = 0.0
+    y[U] = np.clip(y[U], 0.0, 1.0)
+    iterations = 0
+    if U.size:
+        solved = _solve_cone(product, y, U, depth[U], todo, float(previous_error), tol,
+                             max_iterations)  # fmt: skip
+        if solved is None:
+            return None
+        y, iterations = solved
+    if affected.size:
+        rows = (affected[:, None] * n_a + np.arange(n_a)).ravel()
+        q = rows_matvec(product)(rows)(y).reshape(-1, n_a)
+        Q[affected] = q
+        V[affected] = q.max(axis=1)
+    V[region] = 1.0
+    V[~positive] = 0.0
+    values = SafetyValues(V, Q, None, iterations, True, error, False, region)
+    return IncrementalResult(values, int(affected.size), int(U.size), reverse)
+
+
+def _reverse(
+    product: ProductMDP,
+    previous: ProductMDP,
+    to_old: np.ndarray | None,
+    previous_reverse: tuple[np.ndarray, np.ndarray] | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    same_graph = (
+        to_old is None
+        and previous_reverse is not None
+        and np.array_equal(previous.row_ptr, product.row_ptr)
+        and np.array_equal(previous.succ, product.succ)
+    )
+    if same_graph and previous_reverse is not None:
+        return previous_reverse
+    return reverse_graph(product)
+
+
+def _solve_cone(
+    product: ProductMDP,
+    y: np.ndarray,
+    U: np.ndarray,
+    rank: np.ndarray,
+    todo: np.ndarray,
+    previous_error: float,
+    tol: float,
+    max_iterations: int,
+    attempts: int = 8,
+) -> tuple[np.ndarray, int] | None:
+    """Gauss-Seidel on U from y (the others held), then certified bounds (module docstring);
+    the midpoint on U (product order) and the sweeps used, or None."""
+    n = product.n_states
+    order_rank = np.zeros(n, dtype=np.int64)
+    order_rank[U] = rank
+    layout = make_layout(product, U, order_rank)
+    t = layout.todo
+    x = layout.to_internal(y)
+    outside = np.zeros(n, dtype=bool)
+    outside[todo] = True
+    outside[U] = False
+    held = layout.to_internal(outside.astype(np.float64)) > 0  # unaffected iterated states
+    it = Iterator(layout)
+    threshold = tol / 4.0
+    iterations = 0
+    while iterations < max_iterations and attempts > 0:
+        delta = it.gauss_seidel(x)
+        iterations += 1
+        if delta > threshold:
+            continue
+        lo, hi = x.copy(), x.copy()
+        lo[t] = np.maximum(x[t] - tol / 2.0, 0.0)
+        hi[t] = np.minimum(x[t] + tol / 2.0, 1.0)
+        lo[held] = np.maximum(x[held] - previous_error, 0.0)
+        hi[held] = np.minimum(x[held] + previous_error, 1.0)
+        if _step_ok(layout, lo, True) and _step_ok(layout, hi, False):
+            mid = x.copy()
+            mid[t] = (lo[t] + hi[t]) / 2.0
+            return layout.to_product(mid), iterations
+        attempts -= 1
+        threshold /= 16.0
+    return None
+
+
+def _step_ok(layout: Layout, x: np.ndarray, below: bool) -> bool:
+    """One full Jacobi step on U: G(x) >= x (x below the fixpoint) or G(x) <= x (above)."""
+    t = layout.todo
+    gx = Iterator(layout).jacobi(x, skip=False)[t]
+    return bool((gx >= x[t] - SLACK).all() if below else (gx <= x[t] + SLACK).all())
