@@ -60,7 +60,17 @@ from ltlshield.solve.rows import gather, reverse_graph
 if TYPE_CHECKING:
     from ltlshield.shield.synthesis import Synthesizer
 
-__all__ = ["EPS", "Check", "NewRows", "Skipper", "decisions_fixed", "q_change_bound", "rows_of"]
+__all__ = [
+    "EPS",
+    "Check",
+    "NewRows",
+    "Skipper",
+    "decisions_fixed",
+    "is_rounding_safe",
+    "q_change_bound",
+    "rounding",
+    "rows_of",
+]
 
 EPS = 1e-13  # rounding of the stored and the would-be values (far below the rules' TIE)
 
@@ -85,6 +95,7 @@ class Check:
     bound: float
     cone: int
     reason: str = ""
+    exact: bool = False  # the bound did not decide; Q'_H was recomputed on the cone
 
 
 def _give_up(reason: str) -> Check:
@@ -99,10 +110,16 @@ def decisions_fixed(
     rule: Rule,
     new: NewRows,
     reverse: tuple[np.ndarray, np.ndarray],
+    rounding_safe: Callable[[], bool] | None = None,
+    exact: bool = True,
 ) -> Check:
     """Whether the rows ``new`` (replacing those rows of ``product.mdp``) provably change no
     allowed set of the shield solved as ``V``, ``Q`` (n x n_actions), ``region`` (W) on
-    ``product`` with ``rule`` (module docstring). ``reverse`` is ``reverse_graph(product)``."""
+    ``product`` with ``rule`` (module docstring). ``reverse`` is ``reverse_graph(product)``;
+    ``rounding_safe()`` (optional, e.g. cached per product) is ``is_rounding_safe(...)`` of
+    this solve, asked only when W may change. When the bound cannot decide, ``exact``
+    recomputes Q'_H on the cone (the warm start's sweeps on the old product with the new rows)
+    and compares the decisions themselves, within rounding."""
     if rule.robust or rule.horizon is None:
         return _give_up("robust or unbounded rule")
     if rule.horizon == 0 or not new.rows.size:
@@ -110,15 +127,51 @@ def decisions_fixed(
     rows = _changed_product_rows(product, V, new)
     if isinstance(rows, str):
         return _give_up(rows)
+    eps = rounding(rule.horizon)
     if rows.support_grows.any():
         if rule.kind == "almost-sure":
             return _give_up("a support changed (almost-sure rule)")
         if _region_may_change(product, region, rows):
-            return _give_up("the almost-sure region may change")
+            safe = rounding_safe() if rounding_safe is not None else None
+            if safe is None:
+                safe = is_rounding_safe(product, Q, rule, region)
+            if not safe:
+                return _give_up("W may change and a decision is within rounding of its boundary")
     if not np.any(rows.cost > 0):
         return Check(True, 0.0, 0)
-    bq, cone = _bound(product, rows, rule.horizon, reverse)
-    return _certain(product, Q, bq, cone, rule, region)
+    cone = _cone(product, rows, rule.horizon, reverse)
+    q_old = np.asarray(Q, dtype=np.float64).reshape(-1, product.n_actions)[cone]
+    bq = _bound(product, rows, rule.horizon, cone)
+    bound = float(bq.max(initial=0.0))
+    why = _same_decisions(product, q_old, q_old, bq + eps, cone, rule, region)
+    if not why:
+        return Check(True, bound, int(cone.size))
+    if not exact:
+        return Check(False, bound, int(cone.size), why)
+    q_new = _recomputed(product, rows, rule.horizon, cone, region)  # the exact check
+    width = np.full_like(q_new, eps)
+    why = _same_decisions(product, q_old, q_new, width, cone, rule, region)
+    return Check(not why, bound, int(cone.size), why, exact=True)
+
+
+def rounding(horizon: int) -> float:
+    """How far the floats of two solves of the same horizon-H values may differ: each sweep
+    rounds a sum of probability-weighted values (relative error a few 1e-16) and W's states
+    are fixed at 1.0 by one solve and iterated by the other (values like 1 - 2e-16); 1.6e-14
+    per step is ample, and stays below half the rules' TIE (1e-12) up to H = 30."""
+    return EPS + 1.6e-14 * horizon
+
+
+def is_rounding_safe(product: ProductMDP, Q: np.ndarray, rule: Rule, region: np.ndarray) -> bool:
+    """Every decision of the solve (all product states) stays the same when each Q moves by
+    ``rounding(H)``: then a change of W (which moves values only by rounding outside the
+    changed rows' cone, since W's states have value 1 anyway) cannot flip a decision there."""
+    if rule.horizon is None:
+        return False
+    cone = np.arange(product.n_states, dtype=np.int64)
+    q = np.asarray(Q, dtype=np.float64).reshape(product.n_states, product.n_actions)
+    width = np.full_like(q, rounding(rule.horizon))
+    return not _same_decisions(product, q, q, width, cone, rule, region)
 
 
 def q_change_bound(
@@ -133,7 +186,8 @@ def q_change_bound(
     rows = _changed_product_rows(product, V, new)
     if isinstance(rows, str):
         return rows
-    return _bound(product, rows, horizon, reverse)
+    cone = _cone(product, rows, horizon, reverse)
+    return _bound(product, rows, horizon, cone), cone
 
 
 def rows_of(mdp: MDP, rows: np.ndarray) -> NewRows:
@@ -219,89 +273,138 @@ def _region_may_change(product: ProductMDP, region: np.ndarray, rows: _Rows) -> 
     return bool((keeps & gains_out).any())
 
 
-def _bound(
-    product: ProductMDP,
-    rows: _Rows,
-    horizon: int,
-    reverse: tuple[np.ndarray, np.ndarray],
-) -> tuple[np.ndarray, np.ndarray]:
-    """bQ (|cone| x n_actions, the bound of |Q'_H - Q_H|) and the cone (product states within
-    H steps backwards of a changed row), by H backups of β with the new rows' probabilities."""
-    n, n_a = product.n_states, product.n_actions
+def _cone(
+    product: ProductMDP, rows: _Rows, horizon: int, reverse: tuple[np.ndarray, np.ndarray]
+) -> np.ndarray:
+    """Product states within H - 1 steps backwards of a changed row (sorted): the only states
+    whose Q_H can change (β_{H-1} lives within H - 2 steps, bQ one step further)."""
+    n_a = product.n_actions
     seeds = distinct(rows.prow // n_a)
-    mark = np.zeros(n, dtype=bool)
+    mark = np.zeros(product.n_states, dtype=bool)
     mark[seeds] = True
     frontier = seeds
-    for _ in range(horizon - 1):  # β_{H-1} lives within H - 1 steps; bQ on one step more
+    for _ in range(horizon - 1):
         if not frontier.size:
             break
         states = distinct(gather(reverse[0], reverse[1], frontier) // n_a)
         frontier = states[~mark[states]]
         mark[frontier] = True
-    cone = np.flatnonzero(mark)
-    cone_rows = (cone[:, None] * n_a + np.arange(n_a)).ravel()
-    local = np.full(n * n_a, -1, dtype=np.int64)
-    local[cone_rows] = np.arange(cone_rows.size)
-    # the cone's rows with the old entries of changed rows replaced by the new ones
-    pos, length = entries_of_rows(product.row_ptr, cone_rows)
-    r_of = np.repeat(np.arange(cone_rows.size), length)
-    changed = np.zeros(cone_rows.size, dtype=bool)
-    changed[local[rows.prow]] = True
+    return np.flatnonzero(mark)
+
+
+def _local_rows(
+    product: ProductMDP, rows: _Rows, states: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The rows of ``states`` as COO (local row, product column, probability) with the
+    changed rows' entries replaced by their new estimates; and each changed row's local row
+    (-1 if its state is not among ``states``)."""
+    n_a = product.n_actions
+    local_rows = (states[:, None] * n_a + np.arange(n_a)).ravel()
+    local = np.full(product.n_states * n_a, -1, dtype=np.int64)
+    local[local_rows] = np.arange(local_rows.size)
+    pos, length = entries_of_rows(product.row_ptr, local_rows)
+    r_of = np.repeat(np.arange(local_rows.size), length)
+    changed = np.zeros(local_rows.size, dtype=bool)
+    where = local[rows.prow]
+    changed[where[where >= 0]] = True
     keep = ~changed[r_of]
-    new_r = local[rows.prow][rows.e_row]
-    new_p = rows.e_prob
-    live = new_p > 0
+    new_r = where[rows.e_row]
+    live = (rows.e_prob > 0) & (new_r >= 0)
     r_all = np.concatenate([r_of[keep], new_r[live]])
     col = np.concatenate([product.succ[pos][keep].astype(np.int64), rows.e_succ[live]])
-    prob = np.concatenate([product.prob[pos][keep], new_p[live]])
-    cost = np.zeros(cone_rows.size)
-    cost[local[rows.prow]] = rows.cost
+    prob = np.concatenate([product.prob[pos][keep], rows.e_prob[live]])
+    return r_all, col, prob, where
+
+
+def _bound(product: ProductMDP, rows: _Rows, horizon: int, cone: np.ndarray) -> np.ndarray:
+    """bQ (|cone| x n_actions, the bound of |Q'_H - Q_H|) by H backups of β with the new
+    rows' probabilities over the cone's rows."""
+    n, n_a = product.n_states, product.n_actions
+    r_all, col, prob, where = _local_rows(product, rows, cone)
+    cost = np.zeros(cone.size * n_a)
+    cost[where] = rows.cost
     beta = np.zeros(n)
     bq = cost
     for _ in range(horizon):
-        bq = cost + np.bincount(r_all, weights=prob * beta[col], minlength=cone_rows.size)
+        bq = cost + np.bincount(r_all, weights=prob * beta[col], minlength=cost.size)
         beta[cone] = bq.reshape(-1, n_a).max(axis=1)
-    return bq.reshape(-1, n_a), cone
+    return bq.reshape(-1, n_a)
 
 
-def _certain(
+def _recomputed(
+    product: ProductMDP, rows: _Rows, horizon: int, cone: np.ndarray, region: np.ndarray
+) -> np.ndarray:
+    """Q'_H of the cone's rows (|cone| x n_actions) with the new rows, up to rounding: the
+    finite-horizon warm start's sweeps (solve/warm.py) on N = the forward closure of the cone
+    within H - 1 steps over the new graph, from V_0 (unchanged: ``known`` is)."""
+    n, n_a = product.n_states, product.n_actions
+    alive = product.enabled.reshape(n, n_a).any(axis=1)
+    mark = np.zeros(n, dtype=bool)
+    mark[cone] = True
+    frontier = cone
+    for _ in range(horizon - 1):
+        if not frontier.size:
+            break
+        _, col, _, _ = _local_rows(product, rows, frontier)
+        nxt = distinct(col)
+        frontier = nxt[~mark[nxt]]
+        mark[frontier] = True
+    upd = np.flatnonzero(mark & alive & ~region)
+    values: np.ndarray = np.asarray(alive, dtype=np.float64)
+    if horizon >= 2 and upd.size:
+        r_all, col, prob, _ = _local_rows(product, rows, upd)
+        for _ in range(horizon - 1):
+            q = np.bincount(r_all, weights=prob * values[col], minlength=upd.size * n_a)
+            values[upd] = q.reshape(-1, n_a).max(axis=1)
+    r_all, col, prob, _ = _local_rows(product, rows, cone)
+    q = np.bincount(r_all, weights=prob * values[col], minlength=cone.size * n_a)
+    return q.reshape(-1, n_a)
+
+
+def _same_decisions(
     product: ProductMDP,
-    Q: np.ndarray,
-    bq: np.ndarray,
+    q_old: np.ndarray,
+    center: np.ndarray,
+    b: np.ndarray,
     cone: np.ndarray,
     rule: Rule,
     region: np.ndarray,
-) -> Check:
-    """Whether every decision in the cone is the same for all Q' within ``bq`` (+ EPS) of Q."""
+) -> str:
+    """ "" if every Q' within ``b`` of ``center`` gives the allowed sets ``q_old`` gives, on the
+    cone's states (rows of ``q_old``, ``center``, ``b``); else what may differ."""
     n_a = product.n_actions
-    q = np.asarray(Q, dtype=np.float64).reshape(-1, n_a)[cone]
-    b = bq + EPS
-    bound = float(bq.max(initial=0.0))
-    if rule.kind == "max-risk":
-        assert rule.delta is not None
-        gap = q - (1.0 - rule.delta - TIE)
-        admitted = rule.admits(q, 0.0, False)
-        unsure = np.abs(gap) <= b
-    elif rule.kind == "threshold":
-        assert rule.lam is not None
-        best = q.max(axis=1, keepdims=True)
-        gap = q - rule.lam * best + TIE
-        admitted = rule.admits(q, best, False)
-        unsure = np.abs(gap) <= b + rule.lam * b.max(axis=1, keepdims=True)
-    else:  # almost-sure: the graph decides, and the supports did not change
+    if rule.kind == "almost-sure":  # the graph decides, and the supports did not change
         admitted = _keeps_region(product, cone, region)
-        unsure = np.zeros_like(admitted)
-    if unsure.any():
-        return Check(False, bound, int(cone.size), "a rule decision is within the bound")
+        admitted_old = admitted
+    elif rule.kind == "max-risk":
+        assert rule.delta is not None
+        admitted = rule.admits(center, 0.0, False)
+        admitted_old = rule.admits(q_old, 0.0, False)
+        if (np.abs(center - (1.0 - rule.delta - TIE)) <= b).any():
+            return "a rule decision is within the bound"
+    else:
+        assert rule.lam is not None
+        best = center.max(axis=1, keepdims=True)
+        admitted = rule.admits(center, best, False)
+        admitted_old = rule.admits(q_old, q_old.max(axis=1, keepdims=True), False)
+        width = b + rule.lam * b.max(axis=1, keepdims=True)
+        if (np.abs(center - rule.lam * best + TIE) <= width).any():
+            return "a rule decision is within the bound"
+    if not np.array_equal(admitted, admitted_old):
+        return "a rule decision changes"
     fallback = ~admitted.any(axis=1)
     if fallback.any():
-        qf, bf = q[fallback], b[fallback]
+        qf, bf = center[fallback], b[fallback]
         diff = qf[:, :, None] - qf[:, None, :] + TIE  # Q_a - Q_b + TIE >= 0: a ties with b
         width = bf[:, :, None] + bf[:, None, :]
         other = ~np.eye(n_a, dtype=bool)  # an action always ties with itself
         if ((np.abs(diff) <= width) & other).any():
-            return Check(False, bound, int(cone.size), "a fallback tie is within the bound")
-    return Check(True, bound, int(cone.size))
+            return "a fallback tie is within the bound"
+        qo = q_old[fallback]
+        ties_old = qo >= qo.max(axis=1, keepdims=True) - TIE
+        if not np.array_equal(qf >= qf.max(axis=1, keepdims=True) - TIE, ties_old):
+            return "a fallback's safest actions change"
+    return ""
 
 
 def _keeps_region(product: ProductMDP, cone: np.ndarray, region: np.ndarray) -> np.ndarray:
@@ -323,6 +426,7 @@ class Skipper:
     def __init__(self) -> None:
         self._product: ProductMDP | None = None
         self._reverse: tuple[np.ndarray, np.ndarray] | None = None
+        self._safe: list[bool] = []  # is_rounding_safe of the last product's solve, once asked
 
     def check(
         self,
@@ -341,12 +445,19 @@ class Skipper:
         if self._product is not product:
             self._product = product
             self._reverse = state.reverse if state.reverse is not None else reverse_graph(product)
+            self._safe = []
         assert self._reverse is not None
+
+        def safe() -> bool:
+            if not self._safe:
+                self._safe.append(is_rounding_safe(product, state.Q, synth.rule, state.almost_sure))
+            return self._safe[0]
+
         new = _weights_to_rows(sorted(rows), weights, product.mdp.n_states, product.n_actions)
         if new is None:
             return _give_up("a changed row belongs to a state the last solve did not know")
         return decisions_fixed(
-            product, state.V, state.Q, state.almost_sure, synth.rule, new, self._reverse
+            product, state.V, state.Q, state.almost_sure, synth.rule, new, self._reverse, safe
         )
 
 
