@@ -338,6 +338,7 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         """Install a new table; the value check counts samples of ``rows`` from now on."""
         self.table = table
         self._dirty.clear()
+        self._pending.clear()
         n_a, states, actions = len(self._actions), self._states, self._actions
         for r in rows:
             self._base[r] = self.store.samples(states[r // n_a], actions[r % n_a])
@@ -348,13 +349,14 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         old = self.table
         assert old is not None
         start = time.perf_counter()
-        rows = self._take_changed()
+        fresh = self._take_changed()  # new data since the last synthesis or skip test
+        rows = fresh | self._pending
         where = (self.t, reason, s, q, action)
         why = ""
         if self.skip_unchanged and reason in SKIPPABLE:
-            check = self._skipper.check(self._synth, rows, self._row_weights)
+            check = self._skipper.check(self._synth, rows, self._row_weights, fresh)
             if check.fixed:
-                self._dirty = rows  # still new to the last synthesis
+                self._pending, self._dirty = rows, set()  # still new to the last synthesis
                 seconds = time.perf_counter() - start
                 skip = Resynthesis(*where, seconds, 0, self.observations, kind="skipped")
                 self.log.append(skip)

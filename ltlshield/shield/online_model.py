@@ -98,6 +98,7 @@ class OnlineModel:
         # the store's samples(s, a) of row r when it was last value-checked or re-synthesized
         self._base: dict[int, float] = {}
         self._dirty: set[int] = set()  # rows with new observations since the last synthesis
+        self._pending: set[int] = set()  # rows new to the last synthesis, as of a skipped one
         self._new_states = False  # states added since the last synthesis
         self._nexts: dict[tuple[int, int], dict[str, int]] = {}
         self._doomed: dict[tuple[int, int], bool] = {}

@@ -109,7 +109,7 @@ class OnlineSaving(OnlineRecheck):
             "counters": self.shield.counters(),
             "at": [self.shield.state, self.shield.q],
             "base": {str(r): n for r, n in self._base.items()},
-            "dirty": sorted(self._dirty),
+            "dirty": sorted(self._dirty | self._pending),
             "new_states": self._new_states,
             "log": self.log_dicts(),
         }  # fmt: skip

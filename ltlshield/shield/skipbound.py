@@ -427,15 +427,19 @@ class Skipper:
         self._product: ProductMDP | None = None
         self._reverse: tuple[np.ndarray, np.ndarray] | None = None
         self._safe: list[bool] = []  # is_rounding_safe of the last product's solve, once asked
+        self._rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # row -> (succ, prob), new
 
     def check(
         self,
         synth: Synthesizer,
         rows: Iterable[int],
         weights: Callable[[int], Mapping[int, float]],
+        fresh: Iterable[int] | None = None,
     ) -> Check:
         """``decisions_fixed`` for the MDP rows ``rows`` whose new pseudo-counts plus counts
-        are ``weights(row) -> {successor: weight}`` (normalized here, as Eq. 7 does)."""
+        are ``weights(row) -> {successor: weight}`` (normalized here, as Eq. 7 does).
+        ``fresh``: the rows whose weights may have changed since the last call (the others are
+        reused; default all)."""
         state = synth.state
         if state is None or state.product is None or synth.parts.monitor is not None:
             return _give_up("no solver state of a plain spec to compare with")
@@ -446,6 +450,7 @@ class Skipper:
             self._product = product
             self._reverse = state.reverse if state.reverse is not None else reverse_graph(product)
             self._safe = []
+            self._rows = {}
         assert self._reverse is not None
 
         def safe() -> bool:
@@ -453,33 +458,34 @@ class Skipper:
                 self._safe.append(is_rounding_safe(product, state.Q, synth.rule, state.almost_sure))
             return self._safe[0]
 
-        new = _weights_to_rows(sorted(rows), weights, product.mdp.n_states, product.n_actions)
-        if new is None:
+        order = sorted(rows)
+        if order and order[-1] >= product.mdp.n_states * product.n_actions:
             return _give_up("a changed row belongs to a state the last solve did not know")
+        cache = self._rows
+        for r in order if fresh is None else set(fresh) | (set(order) - cache.keys()):
+            cache[r] = _normalized(weights(r))
+        new = _stack(order, cache)
         return decisions_fixed(
             product, state.V, state.Q, state.almost_sure, synth.rule, new, self._reverse, safe
         )
 
 
-def _weights_to_rows(
-    rows: list[int], weights: Callable[[int], Mapping[int, float]], n_states: int, n_a: int
-) -> NewRows | None:
-    """NewRows from per-row weights (None if a row is of a state beyond ``n_states``)."""
-    if rows and rows[-1] >= n_states * n_a:
-        return None
-    owner: list[int] = []
-    succ: list[int] = []
-    prob: list[float] = []
-    for k, r in enumerate(rows):
-        w = {j: x for j, x in weights(r).items() if x > 0}
-        total = sum(w.values())
-        for j, x in w.items():
-            owner.append(k)
-            succ.append(j)
-            prob.append(x / total)
-    return NewRows(
-        np.array(rows, dtype=np.int64),
-        np.array(owner, dtype=np.int64),
-        np.array(succ, dtype=np.int64),
-        np.array(prob, dtype=np.float64),
-    )
+def _normalized(weights: Mapping[int, float]) -> tuple[np.ndarray, np.ndarray]:
+    """A row's successors and probabilities from its weights (Eq. 7's normalization)."""
+    w = {j: x for j, x in weights.items() if x > 0}
+    succ = np.fromiter(w.keys(), dtype=np.int64, count=len(w))
+    prob = np.fromiter(w.values(), dtype=np.float64, count=len(w))
+    return succ, prob / prob.sum() if prob.size else prob
+
+
+def _stack(rows: list[int], cache: Mapping[int, tuple[np.ndarray, np.ndarray]]) -> NewRows:
+    """NewRows of ``rows`` from the per-row arrays."""
+    if not rows:
+        empty = np.zeros(0, dtype=np.int64)
+        return NewRows(empty, empty, empty, np.zeros(0))
+    parts = [cache[r] for r in rows]
+    length = np.fromiter((p[0].size for p in parts), dtype=np.int64, count=len(parts))
+    owner = np.repeat(np.arange(len(rows), dtype=np.int64), length)
+    succ = np.concatenate([p[0] for p in parts])
+    prob = np.concatenate([p[1] for p in parts])
+    return NewRows(np.array(rows, dtype=np.int64), owner, succ, prob)
