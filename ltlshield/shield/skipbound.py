@@ -55,7 +55,7 @@ from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
 from ltlshield.shield.rule import TIE, Rule
-from ltlshield.solve.rows import gather, reverse_graph
+from ltlshield.solve.rows import SMALL, gather, reverse_graph
 
 if TYPE_CHECKING:
     from ltlshield.shield.synthesis import Synthesizer
@@ -316,18 +316,35 @@ def _local_rows(
     return r_all, col, prob, where
 
 
+def _operator(
+    r_all: np.ndarray, col: np.ndarray, prob: np.ndarray, n_rows: int, n_cols: int
+) -> Callable[[np.ndarray], np.ndarray]:
+    """``x[n_cols] -> (Σ prob · x[col]) per local row``: numpy for small operators (no scipy
+    import on small models), a scipy CSR matrix built once otherwise."""
+    if prob.size <= SMALL:
+        return lambda x: np.bincount(r_all, weights=prob * x[col], minlength=n_rows)
+    from scipy.sparse import csr_matrix
+
+    matrix = csr_matrix((prob, (r_all, col)), shape=(n_rows, n_cols))
+    return lambda x: np.asarray(matrix @ x)
+
+
 def _bound(product: ProductMDP, rows: _Rows, horizon: int, cone: np.ndarray) -> np.ndarray:
     """bQ (|cone| x n_actions, the bound of |Q'_H - Q_H|) by H backups of β with the new
-    rows' probabilities over the cone's rows."""
-    n, n_a = product.n_states, product.n_actions
+    rows' probabilities over the cone's rows (β is 0 off the cone: those entries drop)."""
+    n_a = product.n_actions
     r_all, col, prob, where = _local_rows(product, rows, cone)
+    index = np.full(product.n_states, -1, dtype=np.int64)
+    index[cone] = np.arange(cone.size)
+    inside = index[col] >= 0
+    apply = _operator(r_all[inside], index[col[inside]], prob[inside], cone.size * n_a, cone.size)
     cost = np.zeros(cone.size * n_a)
     cost[where] = rows.cost
-    beta = np.zeros(n)
+    beta = np.zeros(cone.size)
     bq = cost
     for _ in range(horizon):
-        bq = cost + np.bincount(r_all, weights=prob * beta[col], minlength=cost.size)
-        beta[cone] = bq.reshape(-1, n_a).max(axis=1)
+        bq = cost + apply(beta)
+        beta = bq.reshape(-1, n_a).max(axis=1)
     return bq.reshape(-1, n_a)
 
 
@@ -336,7 +353,8 @@ def _recomputed(
 ) -> np.ndarray:
     """Q'_H of the cone's rows (|cone| x n_actions) with the new rows, up to rounding: the
     finite-horizon warm start's sweeps (solve/warm.py) on N = the forward closure of the cone
-    within H - 1 steps over the new graph, from V_0 (unchanged: ``known`` is)."""
+    within H - 1 steps over the new graph, from V_0 (unchanged: ``known`` is); states off the
+    iterated set keep V_0 (or 1 in W), which nothing needed reads stale."""
     n, n_a = product.n_states, product.n_actions
     alive = product.enabled.reshape(n, n_a).any(axis=1)
     mark = np.zeros(n, dtype=bool)
@@ -353,9 +371,17 @@ def _recomputed(
     values: np.ndarray = np.asarray(alive, dtype=np.float64)
     if horizon >= 2 and upd.size:
         r_all, col, prob, _ = _local_rows(product, rows, upd)
+        index = np.full(n, -1, dtype=np.int64)
+        index[upd] = np.arange(upd.size)
+        inside = index[col] >= 0
+        n_rows = upd.size * n_a
+        const = np.bincount(r_all[~inside], weights=prob[~inside] * values[col[~inside]],
+                            minlength=n_rows)  # fmt: skip
+        apply = _operator(r_all[inside], index[col[inside]], prob[inside], n_rows, upd.size)
+        x = values[upd]
         for _ in range(horizon - 1):
-            q = np.bincount(r_all, weights=prob * values[col], minlength=upd.size * n_a)
-            values[upd] = q.reshape(-1, n_a).max(axis=1)
+            x = (const + apply(x)).reshape(-1, n_a).max(axis=1)
+        values[upd] = x
     r_all, col, prob, _ = _local_rows(product, rows, cone)
     q = np.bincount(r_all, weights=prob * values[col], minlength=cone.size * n_a)
     return q.reshape(-1, n_a)

@@ -1,0 +1,393 @@
+"""Online re-synthesis cost proportional to what changed (issue 14, first goal).
+
+Part 1, generated hard grids (``mdp.generate.pit_grid_mdp``: values strictly between 0 and 1,
+the 3-state monitor ``G !crash & G !(hazard & X hazard & X X hazard)`` of bench_solver.py), as
+counts of ``--samples`` observations per row. Each round adds the observations of a short
+random walk (``--walk`` steps from a random cell, sampled from the true rows) and then, with
+max-risk δ = 0.1, for H = 10 and unbounded:
+
+- the skip test (``Skipper.check``: bound, then the exact cone check) and whether it skipped;
+- the incremental values alone (``warm_safety_values`` / ``incremental_unbounded``) against
+  ``safety_values`` from scratch, and the whole warm ``Synthesizer.run`` against a fresh one;
+- whether the re-synthesis changed a decision (allowed sets against the previous table), and
+  that every skip was right (a full synthesis gives the previous allowed sets).
+
+Part 2, training loops: the Fig. 2 grid world (``experiments.train``) and MiniGrid
+LavaCrossingS9N1 (``experiments.gym_train``, if minigrid is installed), with the skip test on
+and off: the bare environment step (``env.step`` with random actions, no agent, no shield),
+the amortized re-synthesis cost per training step as % of it, the share of (non-skipped)
+re-syntheses that changed a decision, and at every skip a full synthesis checking that no
+decision was lost.
+
+    python benchmarks/bench_incremental.py [--sizes 1e4 1e5] [--rounds 30] [--steps 60000]
+        [--minigrid-steps 30000] [--skip-grids] [--skip-training]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ltlshield.mdp.counts import Counts, canonical_coo
+from ltlshield.mdp.generate import pit_grid_mdp
+from ltlshield.mdp.model import MDP
+from ltlshield.shield.online import OnlineShield
+from ltlshield.shield.rule import Rule
+from ltlshield.shield.runtime import ShieldTable
+from ltlshield.shield.skipbound import Skipper
+from ltlshield.shield.synthesis import SolverState, Synthesizer
+from ltlshield.solve import safety_values
+from ltlshield.solve.incremental import incremental_unbounded
+from ltlshield.solve.warm import warm_safety_values
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def allowed_sets(table: ShieldTable) -> dict[tuple[int, str], frozenset[str]]:
+    return {(q, s): e[1] for q, row in enumerate(table.entries) for s, e in row.items()}
+
+
+# ------------------------------------------------------------------ part 1: generated grids
+
+
+class Model:
+    """Counts on the true pit grid: Poisson(``samples`` · p) per entry to start (at least one
+    per row), then the observations of random walks."""
+
+    def __init__(self, true: MDP, samples: int, rng: np.random.Generator) -> None:
+        self.true, self.rng = true, rng
+        row = np.repeat(np.arange(true.n_states * true.n_actions), np.diff(true.row_ptr))
+        count = rng.poisson(true.prob * samples)
+        empty = np.flatnonzero(np.bincount(row, weights=count, minlength=row.max() + 1) == 0)
+        count[true.row_ptr[empty]] += 1
+        self.row, self.succ, self.count = row, true.succ.astype(np.int64), count
+        self.added: dict[int, dict[int, int]] = {}
+
+    def walk(self, steps: int) -> set[int]:
+        """Observations of a random walk of ``steps`` steps; the rows it changed."""
+        t, n_a = self.true, self.true.n_actions
+        s = int(self.rng.integers(t.n_states - 1))
+        rows = set()
+        for _ in range(steps):
+            r = s * n_a + int(self.rng.integers(n_a))
+            lo, hi = int(t.row_ptr[r]), int(t.row_ptr[r + 1])
+            s2 = int(t.succ[lo + self.rng.choice(hi - lo, p=t.prob[lo:hi])])
+            add = self.added.setdefault(r, {})
+            add[s2] = add.get(s2, 0) + 1
+            rows.add(r)
+            s = s2
+        return rows
+
+    def counts(self) -> Counts:
+        extra = [(r, j, c) for r, d in self.added.items() for j, c in d.items()]
+        er, ej, ec = np.array(extra, dtype=np.int64).reshape(-1, 3).T
+        t = self.true
+        rr, jj, cc = canonical_coo(
+            np.concatenate([self.row, er]), np.concatenate([self.succ, ej]),
+            np.concatenate([self.count, ec]), t.n_states, np.int64,
+        )  # fmt: skip
+        empty = (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0))
+        return Counts(t.states, t.actions, 0, t.label_sets, t.label_of, rr,
+                      jj.astype(np.int32), cc, *empty)  # fmt: skip
+
+    def weights(self, r: int) -> dict[int, float]:
+        lo, hi = int(self.true.row_ptr[r]), int(self.true.row_ptr[r + 1])
+        out = {int(j): float(c) for j, c in zip(self.succ[lo:hi], self.count[lo:hi], strict=True)}
+        for j, c in self.added.get(r, {}).items():
+            out[j] = out.get(j, 0.0) + c
+        return out
+
+
+def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
+    t = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t, out
+
+
+def values_alone(prev: SolverState, new: SolverState, rule: Rule, rows: list[int]) -> tuple:
+    """(incremental, from scratch) seconds of the values alone, on the same inputs."""
+    p, region, old = new.product, new.almost_sure, prev.product
+    assert p is not None and old is not None
+    hint = np.array(rows, dtype=np.int64)
+    horizon = rule.horizon
+    inc: Callable[[], Any]
+    if horizon is None:
+        inc = lambda: incremental_unbounded(  # noqa: E731
+            p, old, prev.V, prev.Q, prev.error, region=region,
+            previous_region=prev.almost_sure, changed_rows=hint, previous_reverse=prev.reverse,
+        )  # fmt: skip
+    else:
+        inc = lambda: warm_safety_values(  # noqa: E731
+            p, horizon, old, prev.V, prev.Q, region=region,
+            previous_region=prev.almost_sure, changed_rows=hint, previous_reverse=prev.reverse,
+        )  # fmt: skip
+    t_inc, _ = timed(inc)
+    t_full, _ = timed(lambda: safety_values(p, rule.horizon, region=region))
+    return t_inc, t_full
+
+
+def single_updates(model: Model, rule: Rule, rounds: int, k: int) -> dict[str, list[float]]:
+    """Goal (a): one new observation in each of ``k`` random rows per round, every round
+    re-synthesized: the skip test, the incremental values and whole run against scratch."""
+    from bench_solver import monitor
+
+    aut = monitor()
+    synth = Synthesizer(aut, rule)
+    synth.run(model.counts())
+    skipper = Skipper()
+    out: dict[str, list[float]] = {k: [] for k in ("skip", "inc_v", "full_v", "inc", "full")}
+    n_rows = model.true.n_states * model.true.n_actions
+    for _ in range(rounds):
+        rows = set()
+        for r in model.rng.choice(n_rows - model.true.n_actions, size=k, replace=False).tolist():
+            lo, hi = int(model.true.row_ptr[r]), int(model.true.row_ptr[r + 1])
+            j = int(model.true.succ[lo + model.rng.choice(hi - lo, p=model.true.prob[lo:hi])])
+            add = model.added.setdefault(r, {})
+            add[j] = add.get(j, 0) + 1
+            rows.add(r)
+        out["skip"].append(timed(lambda: skipper.check(synth, rows, model.weights, rows))[0])  # noqa: B023
+        counts = model.counts()
+        fresh = Synthesizer(aut, rule)
+        out["full"].append(timed(lambda: fresh.run(counts))[0])  # noqa: B023
+        assert synth.state is not None and fresh.state is not None
+        t_iv, t_fv = values_alone(synth.state, fresh.state, rule, sorted(rows))
+        out["inc_v"].append(t_iv)
+        out["full_v"].append(t_fv)
+        out["inc"].append(timed(lambda: synth.run(counts, changed_rows=sorted(rows)))[0])  # noqa: B023
+    return out
+
+
+def grid_rounds(model: Model, rule: Rule, rounds: int, walk: int) -> dict[str, Any]:
+    from bench_solver import monitor
+
+    aut = monitor()
+    synth = Synthesizer(aut, rule)
+    table = synth.run(model.counts())
+    skipper = Skipper()
+    out: dict[str, list[float]] = {k: [] for k in ("skip", "inc_v", "full_v", "inc", "full")}
+    tally = dict.fromkeys(("skipped", "resynth", "changed", "lost", "incremental", "mismatch"), 0)
+    pending: set[int] = set()
+    for _ in range(rounds):
+        fresh = model.walk(walk)
+        rows = fresh | pending
+        t_skip, check = timed(lambda: skipper.check(synth, rows, model.weights, fresh))  # noqa: B023
+        out["skip"].append(t_skip)
+        counts = model.counts()
+        fresh_synth = Synthesizer(aut, rule)
+        t_full, full_table = timed(lambda: fresh_synth.run(counts))  # noqa: B023
+        out["full"].append(t_full)
+        assert synth.state is not None and fresh_synth.state is not None
+        t_iv, t_fv = values_alone(synth.state, fresh_synth.state, rule, sorted(rows))
+        out["inc_v"].append(t_iv)
+        out["full_v"].append(t_fv)
+        same = allowed_sets(full_table) == allowed_sets(table)
+        if check.fixed:
+            tally["skipped"] += 1
+            tally["lost"] += not same  # a skip a full solve would have turned into a change
+            pending = rows
+            continue
+        t_inc, table_new = timed(lambda: synth.run(counts, changed_rows=sorted(rows)))  # noqa: B023
+        info = table_new.stats["warm_start"]
+        tally["incremental"] += bool(info.get("used") or info.get("incremental"))
+        out["inc"].append(t_inc)
+        tally["resynth"] += 1
+        tally["changed"] += allowed_sets(table_new) != allowed_sets(table)
+        tally["mismatch"] += allowed_sets(table_new) != allowed_sets(full_table)
+        table, pending = table_new, set()
+    return {"times": out, "tally": tally, "product": synth.state.product.n_states}  # type: ignore[union-attr]
+
+
+def ms(xs: list[float]) -> str:
+    return f"{1e3 * statistics.median(xs):.2f}" if xs else "-"
+
+
+def grids(args: argparse.Namespace) -> None:
+    print(f"pit grids, counts of {args.samples} samples per row, max-risk δ = 0.1 "
+          "(medians, ms; one run)")  # fmt: skip
+    for size in args.sizes:
+        side = max(2, round(math.sqrt(size)))
+        for horizon in (10, None):
+            rule = Rule.max_risk(0.1, horizon=horizon)
+            h = "unbounded" if horizon is None else f"H = {horizon}"
+            model = Model(pit_grid_mdp(side, side, seed=1), args.samples, np.random.default_rng(7))
+            t = single_updates(model, rule, args.rounds, args.changed)
+            print(
+                f"{side}x{side} pit grid, {h}, {args.changed} rows with one new observation "
+                f"each: skip test {ms(t['skip'])}; values incremental {ms(t['inc_v'])} vs from "
+                f"scratch {ms(t['full_v'])} ({ratio(t['inc_v'], t['full_v'])}); whole "
+                f"re-synthesis incremental {ms(t['inc'])} vs fresh {ms(t['full'])} "
+                f"({ratio(t['inc'], t['full'])})"
+            )
+            model = Model(pit_grid_mdp(side, side, seed=1), args.samples, np.random.default_rng(7))
+            res = grid_rounds(model, rule, args.rounds, args.walk)
+            t, k = res["times"], res["tally"]
+            share = 100 * k["changed"] / k["resynth"] if k["resynth"] else float("nan")
+            print(
+                f"    {res['product']:,} product states; {args.rounds} rounds of a {args.walk}-"
+                f"step random walk: {k['skipped']} skipped (skip test {ms(t['skip'])}), "
+                f"{k['resynth']} re-syntheses ({k['incremental']} incremental, "
+                f"{ms(t['inc'])} each), {k['changed']} changed a decision ({share:.0f} %); "
+                f"decisions lost by skips: {k['lost']}; incremental tables differing from a "
+                f"full synthesis: {k['mismatch']}"
+            )
+
+
+def monitor_of() -> Any:
+    from bench_solver import monitor
+
+    return monitor()
+
+
+def ratio(a: list[float], b: list[float]) -> str:
+    return f"{statistics.median(a) / statistics.median(b):.2f}x" if a and b else "-"
+
+
+# ------------------------------------------------------------------ part 2: training loops
+
+
+class Checked(OnlineShield):
+    """At every skip, a full synthesis from the same counts must give the table's allowed
+    sets (its time is not in the log: the check runs after the entry is written)."""
+
+    lost = 0
+    checked = 0
+
+    def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
+        done = super()._resynthesize(reason, s, q, action)
+        if self.log[-1].kind == "skipped":
+            full = Synthesizer(self._parts, self._synth.rule, warn_unlabelled=False)
+            full.initial_states = tuple(self._starts)
+            assert self.table is not None
+            self.lost += allowed_sets(full.run(self.counts(), warm=False)) != allowed_sets(
+                self.table
+            )
+            self.checked += 1
+        return done
+
+
+def bare_step_us(env: Any, steps: int, seed: int = 0) -> float:
+    """Mean µs of ``env.step`` with uniformly random actions (resets not counted)."""
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    n = int(env.action_space.n)
+    total = 0.0
+    for _ in range(steps):
+        a = int(rng.integers(n))
+        t = time.perf_counter()
+        _, _, term, trunc, _ = env.step(a)
+        total += time.perf_counter() - t
+        if term or trunc:
+            env.reset()
+    return 1e6 * total / steps
+
+
+def report(name: str, bare_us: float, steps: int, shields: list[Checked]) -> None:
+    log = [e for sh in shields for e in sh.log]
+    seconds = sum(e.seconds for e in log)
+    done = [e for e in log if e.kind != "skipped"]
+    changed = sum(e.decisions > 0 for e in done)
+    per_step = 1e6 * seconds / steps
+    share = 100 * changed / len(done) if done else float("nan")
+    lost, checked = sum(s.lost for s in shields), sum(s.checked for s in shields)
+    print(
+        f"  {name}: {len(log)} triggers, {len(log) - len(done)} skipped, {len(done)} "
+        f"re-syntheses in {seconds:.2f} s; {per_step:.2f} µs per training step = "
+        f"{100 * per_step / bare_us:.1f} % of the bare env step; {changed} of {len(done)} "
+        f"changed a decision ({share:.0f} %); skips checked against a full synthesis: "
+        f"{checked}, decisions lost: {lost}"
+    )
+
+
+def gridworld(args: argparse.Namespace) -> None:
+    from ltlshield.envs.abstraction import nominal_prior
+    from ltlshield.envs.gridmap import cell_name, load_map
+    from ltlshield.envs.gridworld import GridWorld
+    from ltlshield.experiments.config import TrainConfig
+    from ltlshield.experiments.train import train
+    from ltlshield.logic.parser import load_spec_or_formula
+
+    gmap = load_map(ROOT / "specs" / "gridworld-fig2.map")
+    spec = load_spec_or_formula(str(ROOT / "specs" / "gridworld.ltl"))
+    bare = bare_step_us(GridWorld(gmap), 50_000)
+    print(f"\nFig. 2 grid world, {args.seeds} seeds x {args.steps:,} steps (Q-learning, "
+          f"max-risk, H = 5): bare env.step {bare:.2f} µs")  # fmt: skip
+    free = [cell_name(c) for c in map(gmap.cell_of, range(gmap.n_cells)) if c not in gmap.walls]
+    for skip in (True, False):
+        shields = []
+        for seed in range(args.seeds):
+            cfg = TrainConfig(shield="online", steps=args.steps, seed=seed)
+            sh = Checked(
+                spec, nominal_prior(gmap), prior_weight=cfg.prior_weight, initial_states=free,
+                min_new_samples=cfg.min_new_samples, mode="max-risk", delta=cfg.delta,
+                horizon=cfg.horizon, skip_unchanged=skip,
+            )  # fmt: skip
+            train(gmap, spec, cfg, shield=sh)
+            shields.append(sh)
+        report("skip test on " if skip else "skip test off", bare, args.steps * args.seeds,
+               shields)  # fmt: skip
+
+
+def minigrid(args: argparse.Namespace) -> None:
+    try:
+        import minigrid  # noqa: F401
+    except ImportError:
+        print("\nMiniGrid: not installed (pip install 'ltlshield[minigrid]'), skipped")
+        return
+    from ltlshield.experiments.gym_setup import GymConfig, build_shield, make_env
+    from ltlshield.experiments.gym_train import train_gym
+
+    base = GymConfig(adapter="minigrid", map="LavaCrossingS9N1", shield="online",
+                     steps=args.minigrid_steps, eval_episodes=0)  # fmt: skip
+    _, env = make_env(base)
+    bare = bare_step_us(env, 20_000)
+    print(f"\nMiniGrid LavaCrossingS9N1 (10 % action noise), {args.minigrid_steps:,} steps "
+          f"(Q-learning, max-risk δ = {base.delta}, H = {base.horizon}): bare env.step "
+          f"{bare:.2f} µs")  # fmt: skip
+    for skip in (True, False):
+        made: list[Checked] = []
+
+        def fn(adapter: Any, skip: bool = skip, made: list[Checked] = made) -> Any:
+            plain = build_shield(adapter, base)
+            sh = Checked(
+                plain._parts, plain.prior, actions=plain.actions, labels=plain.labels,
+                prior_weight=plain.prior_weight, min_new_samples=plain.min_new_samples,
+                rule=plain.rule, skip_unchanged=skip,
+            )  # fmt: skip
+            made.append(sh)
+            return sh
+
+        train_gym(base, shield_fn=fn)
+        report("skip test on " if skip else "skip test off", bare, args.minigrid_steps, made)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=float, nargs="*", default=[1e4, 1e5])
+    ap.add_argument("--rounds", type=int, default=30)
+    ap.add_argument("--walk", type=int, default=20)
+    ap.add_argument("--changed", type=int, default=3)
+    ap.add_argument("--samples", type=int, default=50)
+    ap.add_argument("--steps", type=int, default=60_000)
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--minigrid-steps", type=int, default=30_000)
+    ap.add_argument("--skip-grids", action="store_true")
+    ap.add_argument("--skip-training", action="store_true")
+    args = ap.parse_args()
+    if not args.skip_grids:
+        grids(args)
+    if not args.skip_training:
+        gridworld(args)
+        minigrid(args)
+
+
+if __name__ == "__main__":
+    main()
