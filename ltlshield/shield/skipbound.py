@@ -23,8 +23,7 @@ gives up). Hence e_k(p) <= β_k(p) with β_0 = 0 (V_0, "some action does not vio
     β_k(p) = max_a [ c(p, a) + Σ P'(p, a, x) β_{k-1}(x) ],   c = d/2 · (1 - m) on changed rows.
 
 β_k is 0 outside the states within k steps (backwards) of a changed row, so H sparse backups
-over that cone give the bound bQ(p, a) = c(p, a) + P' β_{H-1} of every |Q'_H - Q_H|. A margin
-``EPS`` (1e-13) covers floating-point rounding of both solves.
+over that cone give the bound bQ(p, a) = c(p, a) + P' β_{H-1} of every |Q'_H - Q_H|.
 
 **The decisions** (``Rule.admits`` and ``table.decide``'s fallback, both with tolerance TIE) are
 certain when, for every action of every state in the cone, the interval [Q - bQ, Q + bQ] lies
@@ -32,14 +31,27 @@ on one side of the boundary: ``Q >= 1 - δ - TIE`` (max-risk); ``Q - λ·V >= -T
 by at most max_a bQ (threshold); the almost-sure rule reads only the graph (the test requires
 the changed rows' supports to stay the same); in a fallback state (no action meets the rule)
 every pairwise comparison ``Q_a >= Q_b - TIE`` of the safest-actions set must be certain.
-States outside the cone keep their values to the last bit (docs/solver.md, finite-horizon
-warm start), so their decisions are the same.
+States outside the cone keep their values (docs/solver.md, finite-horizon warm start), so
+their decisions are the same. ``rounding(H)`` widens every interval for the floating-point
+rounding of two solves.
+
+**The exact check.** When the bound cannot decide, Q'_H is recomputed on the cone itself: the
+warm start's sweeps (solve/warm.py) on the old product with the changed rows replaced, over
+the forward closure of the cone within H - 1 steps. Its decisions (within ``rounding(H)``)
+must be those of the table. This costs about what the bound costs and decides exactly, so a
+re-synthesis is paid for only when some allowed set really changes (or the test gives up).
+
+**W.** The almost-sure region W can change only if a W state's W-keeping row gains a successor
+outside W (checked locally). W's states have value 1 at every horizon, so a change of W moves
+the floats of the states outside the cone by rounding only (one solve fixes 1.0, the other
+iterates values like 1 - 2e-16): harmless when every decision of the solve is farther than
+``rounding(H)`` from its boundary, which ``is_rounding_safe`` checks once per solve.
 
 **When it gives up** (``Check.reason``): a changed row had no data before or has none now
 (``known`` would change); a new successor is a product state the old product lacks (product
-growth: the table would gain states); the almost-sure region W could change (a W state's
-W-keeping row gets a successor outside W; in almost-sure mode any support change); the rule is
-robust or unbounded (no horizon to propagate over).
+growth: the table would gain states); W may change and some decision is within rounding of
+its boundary; the almost-sure rule and a support changed; the rule is robust or unbounded (no
+horizon to propagate over).
 """
 
 from __future__ import annotations
