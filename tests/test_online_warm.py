@@ -56,9 +56,17 @@ def test_resyntheses_during_training_equal_from_scratch(spec, fig2, monkeypatch)
     checked: list[int] = []
 
     def resynthesize_and_compare(self, *args):
-        original(self, *args)
-        assert_same_shield(self.shield, from_scratch(self))
+        done = original(self, *args)
+        cold = from_scratch(self)
+        if done:
+            assert_same_shield(self.shield, cold)
+        else:  # skipped (shield/skipbound.py): a full synthesis has the same allowed sets
+            assert self.log[-1].kind == "skipped"
+            assert self.shield.product_states() == cold.product_states()
+            for s, q in cold.product_states():
+                assert set(self.shield.allowed_in(s, q)) == set(cold.allowed_in(s, q))
         checked.append(self.log[-1].recomputed)
+        return done
 
     monkeypatch.setattr(OnlineShield, "_resynthesize", resynthesize_and_compare)
     result = train(fig2, spec, TrainConfig(shield="online", steps=40_000, seed=0))

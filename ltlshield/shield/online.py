@@ -314,7 +314,8 @@ class OnlineShield(OnlineSaving, OnlineCursor):
             reason = "new state"
         if reason is None:
             return False
-        return self._resynthesize(reason, s, q, action)
+        self._resynthesize(reason, s, q, action)  # or skipped: no decision could change
+        return True
 
     def resynthesize(self, reason: str = "manual") -> None:
         """Re-synthesize now from prior + counts (also logged), staying in the current state."""

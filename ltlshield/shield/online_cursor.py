@@ -112,8 +112,10 @@ class OnlineCursor:
     def step(self, action: str, next_state: Hashable) -> bool:
         """Advance like ``Shield.step``; re-synthesize if an unsafe state was reached.
 
-        Returns True when a re-synthesis happened (every cursor continues from its product
-        state in the new table, or from the automaton's initial state after a violation).
+        Returns True when an unsafe state was reached and the shield re-synthesized -- or
+        skipped the re-synthesis because no decision could change (``log[-1].kind ==
+        "skipped"``). Every cursor continues from its product state in the new table, or from
+        the automaton's initial state after a violation.
         """
         return self._owner._step(self, action, next_state)
 
