@@ -1,5 +1,5 @@
 """The incremental unbounded update (solve/incremental.py) keeps the full solve's guarantee
-|V - value| <= error (error = tol / 2) along chains of count updates and product growth, on
+|V - value| <= error <= tol along chains of count updates and product growth, on
 random MDPs x two monitors; it recomputes only part of a larger model; and synthesis uses it."""
 
 from __future__ import annotations
@@ -49,10 +49,10 @@ def test_incremental_is_within_the_error_of_the_value(seed: int) -> None:
         else:
             used += 1
             exact = truth(new, region)
-            assert got.values.error <= TOL / 2 * (1 + 1e-6)  # as the full solve
+            assert got.values.error <= TOL  # the full solve's guarantee (its error <= tol)
             assert np.abs(got.values.V - exact.V).max() <= got.values.error + 1e-13
             q = got.values.Q.reshape(new.n_states, -1)
-            assert np.abs(q - exact.Q.reshape(new.n_states, -1)).max() <= TOL / 2 + 1e-13
+            assert np.abs(q - exact.Q.reshape(new.n_states, -1)).max() <= got.values.error + 1e-13
             assert (got.values.V[region] == 1.0).all()
             vals = got.values
         prev, r_prev = new, region
@@ -78,7 +78,8 @@ def test_only_the_affected_cone_is_iterated() -> None:
             new, prev, vals.V, vals.Q, vals.error, region=region, previous_region=r_prev
         )
         assert got is not None
-        assert np.abs(got.values.V - truth(new, region).V).max() <= TOL / 2 + 1e-13
+        assert np.abs(got.values.V - truth(new, region).V).max() <= got.values.error + 1e-13
+        assert got.values.error <= TOL
         partial += got.affected < new.n_states
         vals, prev, r_prev = got.values, new, region
     assert partial >= 5
@@ -96,7 +97,7 @@ def test_synthesizer_uses_it_and_matches_a_full_synthesis() -> None:
         assert warm.stats["warm_start"]["incremental"]
         full = Synthesizer(bomb_monitor(), rule, initial_states=list(counts.states)).run(counts)
         st = synth.state
-        assert st is not None and st.error <= TOL / 2 * (1 + 1e-6)
+        assert st is not None and st.error <= TOL
         for q, row in enumerate(full.entries):
             for s, entry in row.items():
                 mine = warm.entries[q][s]

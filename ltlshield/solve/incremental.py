@@ -16,15 +16,17 @@ outside W, docs/solver.md), so:
 
 1. Gauss-Seidel sweeps over U (ordered by distance from the changed states: values flow from
    them outwards) from the previous values, the states outside U held at their previous V;
-2. once a sweep moves U by at most ``tol / 4``, ``lo = x - tol/2`` on U with ``V_prev - e`` on
-   the unaffected iterated states is certified by one Jacobi step: G(lo) >= lo on U puts lo
-   below the fixpoint with those (lower) constants, hence below the value; ``hi = x + tol/2``
-   with ``V_prev + e`` by G(hi) <= hi likewise (the same argument as ``safety_values``' warm
-   start; the constants are certified bounds because the unaffected values did not change);
+2. once a sweep moves U by at most ``tol / 4``, ``lo = x - s`` (s = max(tol/2, e)) on U with
+   ``V_prev - e`` on the unaffected iterated states is certified by one Jacobi step: G(lo) >= lo
+   on U puts lo below the fixpoint with those (lower) constants, hence below the value;
+   ``hi = x + s`` with ``V_prev + e`` by G(hi) <= hi likewise (the same argument as
+   ``safety_values``' warm start; the constants are certified bounds because the unaffected
+   values did not change);
 3. the result is the midpoint on U, one Bellman step of it on the affected states' rows (as
-   the full solve returns V and Q), 1 on W and 0 off the positive region: |V - value| <=
-   max(tol/2, e) everywhere, the full solve's guarantee -- errors do not accumulate over a
-   chain of updates, since each state's interval is certified against certified constants.
+   the full solve returns V and Q), 1 on W and 0 off the positive region: |V - value| <= s
+   everywhere, the full solve's guarantee (its error, at most tol) -- errors do not accumulate
+   over a chain of updates, since each state's interval is certified against certified
+   constants.
 
 If certification fails eight times (the sweep threshold shrinking 16-fold each time: a state
 whose mass all stays among the iterated and held states needs a residual below the 1e-15
@@ -182,6 +184,7 @@ def _solve_cone(
     outside[U] = False
     held = layout.to_internal(outside.astype(np.float64)) > 0  # unaffected iterated states
     it = Iterator(layout)
+    shift = max(tol / 2.0, previous_error)  # never below the held states' own error
     threshold = tol / 4.0
     iterations = 0
     while iterations < max_iterations and attempts > 0:
@@ -190,8 +193,8 @@ def _solve_cone(
         if delta > threshold:
             continue
         lo, hi = x.copy(), x.copy()
-        lo[t] = np.maximum(x[t] - tol / 2.0, 0.0)
-        hi[t] = np.minimum(x[t] + tol / 2.0, 1.0)
+        lo[t] = np.maximum(x[t] - shift, 0.0)
+        hi[t] = np.minimum(x[t] + shift, 1.0)
         lo[held] = np.maximum(x[held] - previous_error, 0.0)
         hi[held] = np.minimum(x[held] + previous_error, 1.0)
         if _step_ok(layout, lo, True) and _step_ok(layout, hi, False):
