@@ -13,6 +13,7 @@ MODULES = [
     "ltlshield.shield.protocols",
     "ltlshield.shield.store",
     "ltlshield.shield.synthesis",
+    "ltlshield.shield.inputs",
     "ltlshield.shield.online",
 ]
 
