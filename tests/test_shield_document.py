@@ -67,7 +67,11 @@ def test_action_props_and_one_action(tmp_path) -> None:
     assert b'"action_props"' in raw and raw == ref
 
 
-def test_prioritized_levels_format_2() -> None:
+@pytest.mark.parametrize("slice_size", [1 << 16, 2])
+def test_prioritized_levels_format_2(slice_size: int, monkeypatch) -> None:
+    import ltlshield.shield.document as document
+
+    monkeypatch.setattr(document, "NUMBERS_PER_SLICE", slice_size)
     text = (
         "state bomb\naction a, b, c\n"
         "safety[1] never: G !(bomb & X bomb & X X bomb)\nsafety[2] rare: G !(bomb & X bomb)\n"
@@ -115,6 +119,7 @@ def test_long_state_names_and_small_chunks_give_the_same_bytes(monkeypatch) -> N
         raw, ref = _both(synthesize(bomb_monitor(), model, mode="max-risk", delta=0.2))
         assert raw == ref
         monkeypatch.setattr(document, "CHUNK_BYTES", 100)
+        monkeypatch.setattr(document, "NUMBERS_PER_SLICE", 3)
         raw, ref = _both(synthesize(bomb_monitor(), model, mode="max-risk", delta=0.2))
         assert raw == ref
         monkeypatch.undo()

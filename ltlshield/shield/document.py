@@ -35,7 +35,8 @@ NOT_FINITE = "Out of range float values are not JSON compliant"  # json.dumps's 
 # The fixed-width writer pads every state name to the longest one: beyond this many bytes of
 # JSON per name, the piece-joining writer (same bytes, slower) is used instead.
 MAX_NAME_CELL = 64
-CHUNK_BYTES = 1 << 24  # fixed-width records are assembled this many bytes at a time
+CHUNK_BYTES = 1 << 20  # fixed-width records are assembled this many bytes at a time (cache-sized)
+NUMBERS_PER_SLICE = 1 << 16  # numbers formatted and cut out per orjson dump
 
 
 @dataclass(frozen=True)
@@ -122,10 +123,10 @@ def document_json(
     dumps = orjson.dumps
     fixed = max(map(len, names), default=0) <= MAX_NAME_CELL
     table = _table_records if fixed else _table_json
-    pieces = [head[:-1], b',"table":', table(parts, names, actions, patterns, dumps)]
+    pieces = [head[:-1], b',"table":', *table(parts, names, actions, patterns, dumps)]
     if support:
         write = _support_records if fixed else _support_json
-        pieces += [b',"support":', write(parts.mdp, parts.support_states, names, actions)]
+        pieces += [b',"support":', *write(parts.mdp, parts.support_states, names, actions)]
     if len(tail) > 2:
         pieces += [b",", tail[1:]]
     else:
@@ -159,13 +160,13 @@ def _table_json(
     actions: list[bytes],
     patterns: list[bytes],
     dumps: Callable[..., bytes],
-) -> bytes:
+) -> list[bytes]:
     """``{"q": {"state": {"allowed": [...], "values": {...}, "fallback": true}, ...}, ...}``:
     q in order of first appearance, states in product order (as ``table_doc``'s dicts)."""
     t = parts.table
     n, n_a = t.values.shape
     if n == 0:
-        return b"{}"
+        return [b"{}"]
     q = t.q_of.astype(np.int64)
     distinct, first = np.unique(q, return_index=True)
     keys = distinct[np.argsort(first)]  # automaton states in order of first appearance
@@ -206,10 +207,12 @@ def _table_json(
         for i in range(n_a):
             closing = b"]}}" if i + 1 == n_a else b"],%s:[" % actions[i + 1]
             cells[:, 2 * n_a + 3 + i] = np.add(cells[:, 2 * n_a + 3 + i], closing)
-    return b"{" + b"".join(cells.ravel().tolist()) + b"}}"
+    return [b"{", b"".join(cells.ravel().tolist()), b"}}"]
 
 
-def _support_json(mdp: MDP, states: np.ndarray, names: np.ndarray, actions: list[bytes]) -> bytes:
+def _support_json(
+    mdp: MDP, states: np.ndarray, names: np.ndarray, actions: list[bytes]
+) -> list[bytes]:
     """``{"state": {"action": ["successor", ...], ...}, ...}`` as ``support_of`` builds it.
 
     One piece per state opening, row opening, successor and state closing, placed by index
@@ -217,7 +220,7 @@ def _support_json(mdp: MDP, states: np.ndarray, names: np.ndarray, actions: list
     n_a = mdp.n_actions
     s_list = np.asarray(states, dtype=np.int64)
     if s_list.size == 0:
-        return b"{}"
+        return [b"{}"]
     rows = (s_list[:, None] * n_a + np.arange(n_a)).ravel()
     length = np.diff(mdp.row_ptr)[rows]
     keep = length > 0
@@ -247,7 +250,7 @@ def _support_json(mdp: MDP, states: np.ndarray, names: np.ndarray, actions: list
     last[offsets + klen - 1] = True
     with_comma, with_close = np.add(names, b","), np.add(names, b"]")
     pieces[at] = np.where(last, with_close[succ], with_comma[succ])
-    return b"{" + b"".join(pieces.tolist()) + b"}"
+    return [b"{", b"".join(pieces.tolist()), b"}"]
 
 
 # ---------------------------------------------------------------- the fixed-width writer
@@ -265,7 +268,7 @@ def _fixed(items: list[bytes]) -> np.ndarray:
     return np.array(items, dtype=f"S{max(1, max(map(len, items), default=1))}")
 
 
-def _records(cells: list[Cell], n: int) -> bytes:
+def _records(cells: list[Cell], n: int) -> list[bytes]:
     """Row by row, every cell's text, concatenated. A cell is (texts, codes): row i holds
     texts[codes[i]]; codes None: texts has one text per row, or one for every row."""
     widths = [texts.dtype.itemsize for texts, _ in cells]
@@ -285,7 +288,7 @@ def _records(cells: list[Cell], n: int) -> bytes:
             at += w
         flat = rows.reshape(-1)
         out.append(flat[flat != 0].tobytes())
-    return b"".join(out)
+    return out
 
 
 def _const(text: bytes) -> Cell:
@@ -294,18 +297,34 @@ def _const(text: bytes) -> Cell:
 
 def _number_cells(values: np.ndarray, dumps: Callable[..., bytes]) -> np.ndarray:
     """orjson's text of each number of ``values`` (float64[n, m]) as fixed-width S[n, m]; for
-    float64[n, m, k] the texts ``v1,...,vk`` of the last axis. Cut out of one orjson dump:
-    every byte of a text is scattered to (its text, its place in the text), found from the
-    separators before it (numbers hold no ``,``, ``[`` or ``]``)."""
-    import orjson
-
+    float64[n, m, k] the texts ``v1,...,vk`` of the last axis. Cut out of orjson dumps of
+    cache-sized slices: every byte of a text is scattered to (its text, its place in the
+    text), found from the separators before it (numbers hold no ``,``, ``[`` or ``]``)."""
     n, m = values.shape[:2]
     flat = np.ascontiguousarray(values.reshape(n * m, -1) if values.ndim == 3 else values.ravel())
+    step = max(1, NUMBERS_PER_SLICE // (1 if values.ndim == 2 else flat.shape[1]))
+    parts = [_texts_of(flat[a : a + step], dumps) for a in range(0, max(len(flat), 1), step)]
+    width = max(p.dtype.itemsize for p in parts)
+    out = np.zeros(len(flat), dtype=f"S{width}")
+    at = 0
+    for p in parts:
+        out[at : at + len(p)] = p
+        at += len(p)
+    return out.reshape(n, m)
+
+
+def _texts_of(flat: np.ndarray, dumps: Callable[..., bytes]) -> np.ndarray:
+    """One slice of ``_number_cells``: S[len(flat)] texts of the numbers (1-D input) or of the
+    rows (2-D input)."""
+    import orjson
+
+    if len(flat) == 0:
+        return np.zeros(0, dtype="S1")
     buf = np.frombuffer(dumps(flat, option=orjson.OPT_SERIALIZE_NUMPY), dtype=np.uint8)[1:-1]
-    if values.ndim == 3:  # [v,v],[v,v],...: the bytes between each "[" and the next "]"
+    if flat.ndim == 2:  # [v,v],[v,v],...: the bytes between each "[" and the next "]"
         opens = buf == ord("[")
         piece = np.cumsum(opens, dtype=np.int32) - 1
-        keep = (piece - np.cumsum(buf == ord("]")) + 1 == 1) & ~opens
+        keep = (piece - np.cumsum(buf == ord("]"), dtype=np.int32) + 1 == 1) & ~opens
         starts = np.flatnonzero(opens) + 1
     else:  # v,v,v,...
         commas = buf == ord(",")
@@ -316,9 +335,9 @@ def _number_cells(values: np.ndarray, dumps: Callable[..., bytes]) -> np.ndarray
     piece = piece[where]
     col = where - starts[piece]
     width = int(col.max(initial=0)) + 1
-    cells = np.zeros(n * m * width, dtype=np.uint8)
-    cells[piece.astype(np.int64) * width + col] = buf[where]
-    return cells.view(f"S{width}").reshape(n, m)
+    cells = np.zeros(len(flat) * width, dtype=np.uint8)
+    cells[piece * width + col] = buf[where]
+    return cells.view(f"S{width}")
 
 
 def _table_records(
@@ -327,12 +346,12 @@ def _table_records(
     actions: list[bytes],
     patterns: list[bytes],
     dumps: Callable[..., bytes],
-) -> bytes:
+) -> list[bytes]:
     """``_table_json``'s bytes, as fixed-width records (one per product state)."""
     t = parts.table
     n, n_a = t.values.shape
     if n == 0:
-        return b"{}"
+        return [b"{}"]
     order, keys, starts = _grouped(t.q_of)
     values = t.values[order]
     lv = None if parts.level_values is None else parts.level_values[order]
@@ -362,7 +381,7 @@ def _table_records(
         for i in range(n_a):
             cells.append((level[:, i], None))
             cells.append(_const(b"]}}" if i + 1 == n_a else b"],%s:[" % actions[i + 1]))
-    return b"{" + _records(cells, n) + b"}}"
+    return [b"{", *_records(cells, n), b"}}"]
 
 
 def _grouped(q_of: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -381,13 +400,13 @@ def _grouped(q_of: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def _support_records(
     mdp: MDP, states: np.ndarray, names: np.ndarray, actions: list[bytes]
-) -> bytes:
+) -> list[bytes]:
     """``_support_json``'s bytes, as fixed-width records [lead, name, trail]: one opening
     each state (``},"s":{``) and one per successor (``,"a":["t"`` ... ``,"t"]``)."""
     n_a = mdp.n_actions
     s_list = np.asarray(states, dtype=np.int64)
     if s_list.size == 0:
-        return b"{}"
+        return [b"{}"]
     rows = (s_list[:, None] * n_a + np.arange(n_a)).ravel()
     length = np.diff(mdp.row_ptr)[rows]
     keep = length > 0
@@ -423,4 +442,4 @@ def _support_records(
         (_fixed(list(names)), name),
         (_fixed([b"", b":{", b"]"]), trail),
     ]
-    return b"{" + _records(cells, records) + b"}}"
+    return [b"{", *_records(cells, records), b"}}"]
