@@ -57,7 +57,10 @@ def timed(fn, key):
         finally:
             WRITE[key] += time.perf_counter() - t
     return inner
-runtime.ShieldTable.to_json_bytes = timed(runtime.ShieldTable.to_json_bytes, "json")
+for name in ("to_json_bytes", "to_json"):  # (to_json: the writer before December 2026)
+    if hasattr(runtime.ShieldTable, name):
+        setattr(runtime.ShieldTable, name, timed(getattr(runtime.ShieldTable, name), "json"))
+        break
 atomic.write_bytes_atomic = timed(atomic.write_bytes_atomic, "file")
 sys.argv = ["ltlshield"] + sys.argv[1:]
 try:
@@ -68,7 +71,15 @@ except SystemExit as e:
 use = resource.getrusage(resource.RUSAGE_SELF)
 print("e2e_timers", WRITE["json"], WRITE["file"], time.perf_counter() - T0,
       use.ru_utime + use.ru_stime, file=sys.stderr)
-print("maxrss_kb", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)
+# Peak RSS of this program: VmHWM (Linux) starts at exec; ru_maxrss would also count the
+# benchmark's own memory, shared with the child between fork and exec.
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+try:
+    with open("/proc/self/status") as f:
+        peak = int(next(l for l in f if l.startswith("VmHWM:")).split()[1])
+except (OSError, StopIteration):
+    pass
+print("maxrss_kb", peak, file=sys.stderr)
 """
 
 LOAD = """
@@ -172,24 +183,33 @@ assert new == old
 with open(sys.argv[3], "wb") as f:
     f.write(new)
 _, w_fast, c_fast = timed(lambda: Shield.load(sys.argv[3]))
+from ltlshield.mdp.counts import load_counts
+_, w_read, c_read = timed(lambda: load_counts(sys.argv[4]))
 sys.modules["orjson"] = None
 _, w_json, c_json = timed(lambda: Shield.load(sys.argv[3]))
-print(w_old, c_old, w_new, c_new, w_fast, c_fast, w_json, c_json)
+print(w_old, c_old, w_new, c_new, w_fast, c_fast, w_json, c_json, w_read, c_read)
 """
 
 
-def side_by_side(spec: str, counts: str, out: str) -> None:
+def side_by_side(spec: str, counts: str, out: str, counts_json: str) -> None:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     res = subprocess.run(
-        [sys.executable, "-c", AB, spec, counts, out],
+        [sys.executable, "-c", AB, spec, counts, out, counts_json],
         check=True, capture_output=True, text=True, env=env, cwd=ROOT,
     )  # fmt: skip
-    w_old, c_old, w_new, c_new, w_fast, c_fast, w_json, c_json = map(float, res.stdout.split())
+    got = map(float, res.stdout.split())
+    w_old, c_old, w_new, c_new, w_fast, c_fast, w_json, c_json, w_read, c_read = got
     print(
         "  same process, same shield (wall / CPU): document as dicts + orjson"
         f" {w_old:.2f} / {c_old:.2f} s, bytes from the arrays {w_new:.2f} / {c_new:.2f} s"
         f" ({c_old / c_new:.1f}x in CPU, byte-identical); Shield.load with orjson"
         f" {w_fast:.2f} / {c_fast:.2f} s, with json only {w_json:.2f} / {c_json:.2f} s",
+        flush=True,
+    )
+    mb = os.path.getsize(counts_json) / 1e6
+    print(
+        f"  load_counts of counts.json (read, validate; no estimate) {w_read:.2f} / {c_read:.2f} s:"
+        f" {mb / w_read:.0f} MB/s wall, {mb / c_read:.0f} MB/s of CPU time",
         flush=True,
     )
 
@@ -257,7 +277,7 @@ def main() -> None:
         t_load, n = load_time(out)
         print(f"  Shield.load of that shield.json: {t_load:.2f} s in a fresh interpreter")
         report("counts.npz", synth(npz, spec, out))
-        side_by_side(spec, npz, out)
+        side_by_side(spec, npz, out, js)
         report("counts.npz", synth(npz, spec, out, horizon="inf"))
         report("counts.json", synth(js, spec, out, horizon="inf"))
         if not args.no_scale:
