@@ -40,6 +40,10 @@ __all__ = ["ShieldVectorWrapper", "ShieldWrapper", "WrapperError"]
 
 StateFn = Callable[[Any, dict[str, Any]], Hashable]
 UNNAMED = ("block", "pass")
+PICK_CACHE_MAX = 1 << 12  # distinct proposals whose checked form a wrapper keeps
+# (proposed env index or None, shield names to choose among, unnamed index to pass or -1,
+# the proposed action's shield name or None)
+_Pick = tuple[int | None, tuple[str, ...], int, str | None]
 
 
 class WrapperError(ModelError, ValueError):
@@ -110,18 +114,23 @@ class _Plan:
         self.n = n
         self.unnamed = unnamed
         self.index = {a: i + self.start for i, a in enumerate(names) if a is not None}
-        self.single = [(a,) if a is not None else () for a in names]
+        self.single: list[tuple[str, ...]] = [(a,) if a is not None else () for a in names]
         # env order == shield order: the shield's mask is the env's mask, no copy
         self.identity = names == known
         self.perm = np.array([known.index(a) if a is not None else 0 for a in names])
         self.named = np.array([a is not None for a in names])
         self._masks: dict[bytes, np.ndarray] = {}
+        # checked proposals by int or tuple of ints (pick): hashing makes 4, np.int64(4),
+        # 4.0 and True hit the same entry, and their checks agree
+        self.picks: dict[Any, _Pick] = {}
 
     def mask(self, shield: Any) -> np.ndarray:
         """Allowed env actions (bool, env order; read-only, shared: copy before changing)."""
-        m = _shield_mask(shield)
-        if self.identity:
-            return m
+        m: np.ndarray = shield.mask()  # cached per table entry, read-only: no copy per step
+        return m if self.identity else self.env_mask(m)
+
+    def env_mask(self, m: np.ndarray) -> np.ndarray:
+        """The shield's mask ``m`` (shield action order) in env action order."""
         key = m.tobytes()
         out = self._masks.get(key)
         if out is None:
@@ -132,32 +141,53 @@ class _Plan:
             self._masks[key] = out
         return out
 
-    def candidates(self, action: Any) -> tuple[Any, Sequence[str], int]:
+    def pick(self, action: Any) -> _Pick:
+        """``candidates(action)``, cached for plain ints and lists/tuples of ints (an agent
+        proposes the same few rankings again and again: the check and the name lookups are
+        paid once per distinct proposal)."""
+        kind = type(action)
+        if kind is int:
+            key: Any = action
+        elif kind is list or kind is tuple:
+            key = tuple(action)
+        else:
+            return self.candidates(action)
+        try:
+            return self.picks[key]
+        except KeyError:
+            pass
+        except TypeError:  # an unhashable element: the full check says what is wrong
+            return self.candidates(action)
+        out = self.candidates(action)
+        if kind is int or all(type(a) is int for a in key):
+            if len(self.picks) >= PICK_CACHE_MAX:
+                self.picks.clear()  # bounded: recomputing a pick is cheap
+            self.picks[key] = out
+        return out
+
+    def candidates(self, action: Any) -> _Pick:
         """(proposed env index or None, shield names to choose among, index of an unnamed
-        action to pass through or -1); raises before anything moves."""
+        action to pass through or -1, the proposed action's name or None); raises before
+        anything moves."""
         if type(action) is int or isinstance(action, np.integer):
             i = int(action) - self.start
             if not 0 <= i < self.n:
                 raise WrapperError(f"action {action!r} is outside the env's action space")
-            if self.names[i] is None and self.unnamed == "pass":
-                return int(action), (), int(action)
-            return int(action), self.single[i], -1
+            name = self.names[i]
+            if name is None and self.unnamed == "pass":
+                return int(action), (), int(action), None
+            return int(action), self.single[i], -1, name
         ranked = _as_indices(action)
         for a in ranked:
             if not 0 <= a - self.start < self.n:
                 raise WrapperError(f"action {action!r} is outside the env's action space")
         if not ranked:
-            return None, (), -1
-        first = ranked[0] - self.start
-        if self.names[first] is None and self.unnamed == "pass":
-            return ranked[0], (), ranked[0]
+            return None, (), -1, None
+        first = self.names[ranked[0] - self.start]
+        if first is None and self.unnamed == "pass":
+            return ranked[0], (), ranked[0], None
         names = [self.names[a - self.start] for a in ranked]
-        return ranked[0], [a for a in names if a is not None], -1
-
-
-def _shield_mask(shield: Any) -> np.ndarray:
-    mask: np.ndarray = shield.mask()  # cached per table entry, read-only: no copy per step
-    return mask
+        return ranked[0], tuple(a for a in names if a is not None), -1, first
 
 
 class ShieldWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
@@ -244,30 +274,44 @@ class ShieldWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         """``action``: an env action index, or a ranked sequence of them (best first)."""
-        plan, shield = self._plan, self.shield
-        proposed, candidates, passed = plan.candidates(action)
+        plan = self._plan
+        try:  # a proposal seen before (plan.pick's cache; misses take the full check)
+            pick = plan.picks[tuple(action) if type(action) is list else action]
+        except (KeyError, TypeError):
+            pick = plan.pick(action)
+        proposed, candidates, passed, proposed_name = pick
         if passed >= 0:
             return self._pass(passed)
+        shield = self.shield
         executed_name = shield.choose(candidates)
         executed = plan.index[executed_name]
         learner = self._learner
-        before = shield.state if learner is not None else None
-        obs, reward, terminated, truncated, info = self.env.step(executed)
-        reached = self.state_fn(obs, info)
-        if learner is not None:  # a learning shield gets every executed transition
+        if learner is None:
+            obs, reward, terminated, truncated, info = self.env.step(executed)
+            shield.step(executed_name, self.state_fn(obs, info))
+            info["shield"] = {
+                "proposed": proposed,
+                "executed": executed,
+                "proposed_name": proposed_name,
+                "executed_name": executed_name,
+                "intervened": proposed is not None and proposed != executed,
+            }
+        else:  # a learning shield gets every executed transition
+            before = shield.state
+            obs, reward, terminated, truncated, info = self.env.step(executed)
+            reached = self.state_fn(obs, info)
             learner.record(before, executed_name, reached)
-        resynthesized = shield.step(executed_name, reached)
-        report = {
-            "proposed": proposed,
-            "executed": executed,
-            "proposed_name": None if proposed is None else plan.names[proposed - plan.start],
-            "executed_name": executed_name,
-            "intervened": proposed is not None and proposed != executed,
-        }
-        if learner is not None:
-            report["resynthesized"] = bool(resynthesized)
-        info["shield"] = report
-        info["action_mask"] = plan.mask(shield)
+            resynthesized = shield.step(executed_name, reached)
+            info["shield"] = {
+                "proposed": proposed,
+                "executed": executed,
+                "proposed_name": proposed_name,
+                "executed_name": executed_name,
+                "intervened": proposed is not None and proposed != executed,
+                "resynthesized": bool(resynthesized),
+            }
+        mask = shield.mask()
+        info["action_mask"] = mask if plan.identity else plan.env_mask(mask)
         return obs, reward, terminated, truncated, info
 
     def _pass(self, action: int) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -388,7 +432,7 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
         rows = np.asarray(actions)
         if rows.shape[:1] != (n,):
             raise WrapperError(f"expected {n} actions (one per sub-env), got {actions!r}")
-        picks = [plan.candidates(a) for a in rows.tolist()]  # validate all first
+        picks = [plan.pick(a) for a in rows.tolist()]  # validate all first
         if self.autoreset_mode == gym.vector.AutoresetMode.NEXT_STEP:
             resetting = self._autoreset.tolist()
         else:
@@ -397,7 +441,7 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
         proposed = [-1] * n
         names: list[str | None] = [None] * n
         cursors = self.cursors
-        for i, (prop, cands, passed) in enumerate(picks):
+        for i, (prop, cands, passed, _) in enumerate(picks):
             if resetting[i]:
                 continue  # the env resets this sub-env and ignores its action
             proposed[i] = -1 if prop is None else prop

@@ -50,6 +50,9 @@ class QLearner:
         self.n_states = n_states
         self.n_actions = n_actions
         self._k = min(self.params.n_candidates, n_actions)
+        # the parameters the per-step methods read, as plain attributes (hot path)
+        self._alpha, self._gamma = self.params.alpha, self.params.gamma
+        self._epsilon = self.params.epsilon
         self._table = [[self.params.initial_q] * n_actions for _ in range(n_states)]
         self._perms = list(itertools.permutations(range(n_actions)))
         self._rng = np.random.default_rng(seed)
@@ -69,20 +72,20 @@ class QLearner:
         """A copy of the Q table as a float64 array (n_states, n_actions)."""
         return np.array(self._table, dtype=np.float64)
 
-    def _draw(self) -> tuple[float, tuple[int, ...]]:
-        if not self._uniform:
-            self._uniform = self._rng.random(_BATCH).tolist()
-            self._perm_idx = self._rng.integers(0, len(self._perms), _BATCH).tolist()
-        return self._uniform.pop(), self._perms[self._perm_idx.pop()]
+    def _refill(self) -> None:
+        """The next batch of draws: one uniform and one permutation index per step."""
+        self._uniform = self._rng.random(_BATCH).tolist()
+        self._perm_idx = self._rng.integers(0, len(self._perms), _BATCH).tolist()
 
     def candidates(self, s: int) -> list[int]:
         """The actions to propose in state ``s``, best first (ε-greedy, random tie-breaking)."""
-        u, perm = self._draw()
-        if u < self.params.epsilon:
+        if not self._uniform:
+            self._refill()
+        perm = self._perms[self._perm_idx.pop()]
+        if self._uniform.pop() < self._epsilon:
             return list(perm[: self._k])
-        row = self._table[s]
         # a random permutation, then a stable sort by value: ties end up in random order
-        return sorted(perm, key=row.__getitem__, reverse=True)[: self._k]
+        return sorted(perm, key=self._table[s].__getitem__, reverse=True)[: self._k]
 
     def greedy(self, s: int) -> int:
         """The best action in ``s``; ties go to the lowest action index (no randomness)."""
@@ -98,8 +101,8 @@ class QLearner:
     def update(self, s: int, a: int, reward: float, s2: int, terminal: bool) -> None:
         """One Q-learning backup; ``terminal`` (a violation) does not bootstrap from ``s2``."""
         row = self._table[s]
-        target = reward if terminal else reward + self.params.gamma * max(self._table[s2])
-        row[a] += self.params.alpha * (target - row[a])
+        target = reward if terminal else reward + self._gamma * max(self._table[s2])
+        row[a] += self._alpha * (target - row[a])
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """The Q table and parameters as ``.npz`` (``q``, ``alpha``, ``gamma``, ``epsilon``)."""

@@ -22,6 +22,7 @@ from gymnasium import spaces
 from ltlshield.envs.abstraction import ACTIONS, MOVES
 from ltlshield.envs.gridmap import GridMap, cell_name, load_map
 
+N_ACTIONS = len(ACTIONS)
 BOMB_LIMIT = 3  # consecutive time steps on a bomb that violate the spec
 SPECS = Path(__file__).resolve().parents[2] / "specs"
 
@@ -78,6 +79,9 @@ class GridWorld(gym.Env[np.ndarray, np.int64]):
         colour_of = {c: name for name, cells in m.goals for c in cells}
         self._goal_at = [colour_of.get(m.cell_of(i)) for i in range(n)]
         self._order = m.order
+        self._n_goals = len(m.order)
+        # observations by pos * n_goals + goal, built on first use; step returns a copy
+        self._obs_of: list[np.ndarray | None] = [None] * (n * self._n_goals)
         self._start = m.index(m.start)
         self.pos = self._start
         self.goal = 0
@@ -105,11 +109,52 @@ class GridWorld(gym.Env[np.ndarray, np.int64]):
     def step(
         self, action: np.int64 | int
     ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        a = int(action)
-        if not 0 <= a < len(ACTIONS):
-            raise ValueError(f"invalid action {action!r}; expected 0..{len(ACTIONS) - 1}")
-        _, reward, terminated, truncated = self.advance(a)
-        return self._obs(), reward, terminated, truncated, self._info()
+        a = action if type(action) is int else int(action)
+        if not 0 <= a < N_ACTIONS:
+            raise ValueError(f"invalid action {action!r}; expected 0..{N_ACTIONS - 1}")
+        pos = self.pos
+        dest = self._succ[pos][a]
+        wall_hit = dest < 0
+        failed = False
+        if wall_hit:
+            self.wall_hits += 1
+            dest = pos
+        elif dest != pos:
+            p = self._fail[pos]
+            if p > 0.0 and self._rng.random() < p:
+                failed = True
+                dest = pos
+        self.pos = dest
+        self.t += 1
+        reward = 0.0
+        goal = self.goal
+        colour = self._goal_at[dest]
+        if colour is not None and colour == self._order[goal]:
+            goal += 1
+            if goal == self._n_goals:
+                goal = 0
+                self.cycles += 1
+                reward = 1.0
+            self.goal = goal
+        streak = self.streak = self.streak + 1 if self._bomb[dest] else 0
+        violation = streak >= BOMB_LIMIT
+        if violation:
+            reward += self.violation_reward
+        self.last_wall_hit, self.last_failed, self.last_violation = wall_hit, failed, violation
+        obs = self._obs_of[dest * self._n_goals + goal]
+        if obs is None:
+            obs = self._new_obs()
+        info = {  # the keys of _info, from the locals (the hot path)
+            "state": self._names[dest],
+            "next_goal": self._order[goal],
+            "wall_hit": wall_hit,
+            "move_failed": failed,
+            "violation": violation,
+            "bomb_streak": streak,
+            "wall_hits": self.wall_hits,
+            "cycles": self.cycles,
+        }
+        return obs.copy(), reward, violation, self.t >= self.max_steps, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
@@ -118,7 +163,7 @@ class GridWorld(gym.Env[np.ndarray, np.int64]):
 
         return render_rgb(self.gmap, agent=self.gmap.cell_of(self.pos))
 
-    # -- fast path (the trainer calls these directly) ------------------------------------------
+    # -- episodes --------------------------------------------------------------------------------
 
     def restart(self) -> int:
         """Start a new episode without reseeding; returns the start cell index."""
@@ -128,39 +173,6 @@ class GridWorld(gym.Env[np.ndarray, np.int64]):
         self.t = 0
         self.last_wall_hit = self.last_failed = self.last_violation = False
         return self.pos
-
-    def advance(self, a: int) -> tuple[int, float, bool, bool]:
-        """One step without building observations: (cell index, reward, terminated, truncated)."""
-        pos = self.pos
-        dest = self._succ[pos][a]
-        self.last_wall_hit = dest < 0
-        self.last_failed = False
-        if dest < 0:
-            self.wall_hits += 1
-            dest = pos
-        elif dest != pos:
-            p = self._fail[pos]
-            if p > 0.0 and self._rng.random() < p:
-                self.last_failed = True
-                dest = pos
-        self.pos = dest
-        self.t += 1
-        reward = 0.0
-        colour = self._goal_at[dest]
-        if colour is not None and colour == self._order[self.goal]:
-            self.goal += 1
-            if self.goal == len(self._order):
-                self.goal = 0
-                self.cycles += 1
-                reward = 1.0
-        if self._bomb[dest]:
-            self.streak += 1
-        else:
-            self.streak = 0
-        self.last_violation = self.streak >= BOMB_LIMIT
-        if self.last_violation:
-            reward += self.violation_reward
-        return dest, reward, self.last_violation, self.t >= self.max_steps
 
     # -- helpers -------------------------------------------------------------------------------
 
@@ -174,8 +186,16 @@ class GridWorld(gym.Env[np.ndarray, np.int64]):
         return list(self._names)
 
     def _obs(self) -> np.ndarray:
+        obs = self._obs_of[self.pos * self._n_goals + self.goal]
+        if obs is None:
+            obs = self._new_obs()
+        return obs.copy()  # the caller may change its observation (step inlines this)
+
+    def _new_obs(self) -> np.ndarray:
         x, y = self.gmap.cell_of(self.pos)
-        return np.array([x, y, self.goal], dtype=np.int64)
+        obs = np.array([x, y, self.goal], dtype=np.int64)
+        self._obs_of[self.pos * self._n_goals + self.goal] = obs
+        return obs
 
     def _info(self) -> dict[str, Any]:
         return {

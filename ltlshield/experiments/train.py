@@ -97,8 +97,9 @@ def _route_of_bombs(gmap: GridMap) -> list[str | None]:
 
 
 def _state_of(obs: Any, info: dict[str, Any]) -> str:
-    """The grid world's MDP state for the shield: the cell name ``info["state"]``."""
-    return str(info["state"])
+    """The grid world's MDP state for the shield: the cell name ``info["state"]`` (a str)."""
+    state: str = info["state"]
+    return state
 
 
 class _Metrics:
@@ -126,11 +127,8 @@ class _Metrics:
         # env counters of finished episodes (GridWorld.reset zeroes its own)
         self.cycles_before = self.wall_hits_before = 0
 
-    def step(self, t: int, pos2: int, goal_before: int, goal: int, reward: float) -> None:
-        self.visits[pos2] += 1
-        self.reward += reward
-        if not self.trip_ok:
-            return
+    def trip(self, t: int, pos2: int, goal_before: int, goal: int) -> None:
+        """Route bookkeeping of a step that is in, enters or leaves the trip's last leg."""
         if goal == self.trip_goal:
             if goal_before != self.trip_goal:
                 self.last_bomb = None
@@ -154,10 +152,11 @@ class _Metrics:
         self.wall_hits_before += env.wall_hits
 
     def curve(self, t: int, env: GridWorld) -> None:
-        if t % self.every == 0 or t == self.cfg.steps:
-            self.curve_steps.append(t)
-            self.curve_cycles.append(self.cycles_before + env.cycles)
-            self.curve_violations.append(self.violations)
+        """A point of the learning curves (the loop calls it every ``every`` steps and at the
+        last one)."""
+        self.curve_steps.append(t)
+        self.curve_cycles.append(self.cycles_before + env.cycles)
+        self.curve_violations.append(self.violations)
 
 
 def _learner(gmap: GridMap, cfg: TrainConfig, n_q: int) -> QLearner:
@@ -207,7 +206,11 @@ def _loop(
     env: GridWorld, wrapped: ShieldWrapper | None, monitor: Any, agent: QLearner,
     m: _Metrics, n_q: int, progress: Callable[[int], None] | None,
 ) -> None:  # fmt: skip
-    """The training loop: propose top-3, step (through the wrapper), learn, count."""
+    """The training loop: propose top-3, step (through the wrapper), learn, count.
+
+    Hot: the bound methods are locals and the per-step bookkeeping is inline (what is left
+    per step is the public path ``ShieldWrapper.step`` -> ``GridWorld.step``, the learner and
+    a few list updates)."""
     cfg = m.cfg
     n_goals = len(env.gmap.order)
     stepper: Any = wrapped if wrapped is not None else env
@@ -215,6 +218,9 @@ def _loop(
     track_q = n_q > 1
     penalty = cfg.shield_penalty
     names = env.state_names()
+    candidates, update, step = agent.candidates, agent.update, stepper.step
+    visits, trip = m.visits, m.trip if m.trip_ok else None
+    trip_goal, every, last = m.trip_goal, m.every, cfg.steps
 
     def restart(seed: int | None = None) -> int:
         stepper.reset(seed=seed)
@@ -224,43 +230,46 @@ def _loop(
         return (env.pos * n_goals + env.goal) * n_q + q
 
     s = restart(cfg.seed)
+    reward_total = 0.0
     for t in range(1, cfg.steps + 1):
-        cands = agent.candidates(s)
+        cands = candidates(s)
         goal_before = env.goal
         if wrapped is None:
-            _, reward, terminated, truncated, _ = env.step(cands[0])
+            _, reward, terminated, truncated, _ = step(cands[0])
             a = cands[0]
             if monitor is not None:
                 monitor.step(ACTIONS[a], names[env.pos])
         else:
-            _, reward, terminated, truncated, info = wrapped.step(cands)
+            _, reward, terminated, truncated, info = step(cands)
             a = info["shield"]["executed"]
-        rejected: list[int] = []
+        pos2, goal = env.pos, env.goal
+        visits[pos2] += 1
+        reward = float(reward)
+        reward_total += reward
+        if trip is not None and (goal == trip_goal or goal_before == trip_goal):
+            trip(t, pos2, goal_before, goal)
+        s2 = (pos2 * n_goals + goal) * n_q + (cursor.q if track_q else 0)
+        update(s, a, reward, s2, terminated)
         if a != cands[0]:
             m.interventions += 1
             # proposals the shield replaced must learn too, or their (optimistic) values
             # would be proposed forever (Alshiekh et al. 2018, section 6)
-            rejected = cands[: cands.index(a)] if a in cands else cands
-        pos2 = env.pos
-        reward = float(reward)
-        m.step(t, pos2, goal_before, env.goal, reward)
-        q2 = cursor.q if track_q else 0
-        s2 = (pos2 * n_goals + env.goal) * n_q + q2
-        agent.update(s, a, reward, s2, terminated)
-        for c in rejected:
-            if penalty is None:  # in the shielded world, proposing c led to this transition
-                agent.update(s, c, reward, s2, terminated)
-            else:
-                agent.update(s, c, penalty, s, True)
+            for c in cands[: cands.index(a)] if a in cands else cands:
+                if penalty is None:  # in the shielded world, proposing c led to this transition
+                    update(s, c, reward, s2, terminated)
+                else:
+                    update(s, c, penalty, s, True)
         if terminated:
             m.violation(pos2)
-        m.curve(t, env)
+        if not t % every or t == last:
+            m.curve(t, env)
         if terminated or truncated:
             m.episode_end(env)
             s2 = restart()
         s = s2
         if progress is not None and t % PROGRESS_EVERY == 0:
             progress(PROGRESS_EVERY)
+    m.reward += reward_total
     if progress is not None and cfg.steps % PROGRESS_EVERY:
         progress(cfg.steps % PROGRESS_EVERY)
     m.cycles_before += env.cycles

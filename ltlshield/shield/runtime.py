@@ -633,14 +633,18 @@ class ShieldCursor:
         Counts a decision, and an intervention when the result is not ``candidates[0]``
         (a call that raises counts nothing).
         """
-        if isinstance(candidates, str):  # a string is a sequence of letters, not of actions
-            raise RuntimeShieldError(
+        entry = self._entry
+        allowed = entry[1]
+        kind = type(candidates)
+        if kind is not tuple and kind is not list and isinstance(candidates, str):
+            raise RuntimeShieldError(  # a string is a sequence of letters, not of actions
                 f"choose expects a list of action names, got the string {candidates!r} "
                 f"(write choose([{candidates!r}]))"
             )
-        entry = self._entry
-        allowed = entry[1]
         try:
+            if (kind is tuple or kind is list) and candidates and candidates[0] in allowed:
+                self.decisions += 1  # the agent's first choice is allowed: the common case
+                return candidates[0]
             for i, c in enumerate(candidates):
                 if c in allowed:
                     self.decisions += 1
