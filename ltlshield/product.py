@@ -206,11 +206,12 @@ def build_product(
         )
     n_q = automaton.n_states
     table = letter_table(automaton, mdp, action_props)  # (n_q, n_labels * n_a)
+    table2 = np.ascontiguousarray(table, dtype=np.int32).reshape(-1, mdp.n_actions)
     keys0 = _start_keys(mdp, initial_states, n_q, automaton.initial)
     out = _Rows(mdp, n_q, keys0)
     frontier = out.keys_dtype(keys0)
     while frontier.size:
-        fresh, dead = out.expand(frontier, table)
+        fresh, dead = out.expand(frontier, table2)
         frontier = fresh
         if restarts and dead.size:  # after a violation the runtime restarts in (s', q0)
             rk = out.keys_dtype(_restart_keys(mdp, dead, out.index, n_q, automaton.initial))
@@ -263,51 +264,58 @@ class _Rows:
         self.length = _Grow(np.int64, rows + 1)
         self.length.take(1)[0] = 0
         self.succ, self.prob = _Grow(np.int32, entries), _Grow(np.float64, entries)
-        self.label_cols = mdp.label_of.astype(np.int64) * self.n_a
-        self.acts = np.arange(self.n_a, dtype=np.int64)
+        # Per MDP state its n_a rows as one 2-d row each: a frontier's rows, letters, known
+        # flags and row lengths are row gathers (np.take along axis 0), no broadcasting.
+        n_rows = mdp.n_states * self.n_a
+        row_dtype = np.int32 if n_rows < 2**31 and mdp.n_transitions < 2**31 else np.int64
+        self.rows2d = np.arange(n_rows, dtype=row_dtype).reshape(mdp.n_states, self.n_a)
+        self.known2d = mdp.known.reshape(mdp.n_states, self.n_a)
+        self.len2d = np.diff(mdp.row_ptr).astype(row_dtype).reshape(mdp.n_states, self.n_a)
+        self.label_of = mdp.label_of.astype(np.int64)
         self.row_gather = _row_gather(mdp)
         self.row_ptr32 = mdp.row_ptr.astype(np.int32) if self.row_gather is not None else None
 
     def expand(self, frontier: np.ndarray, table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Write the rows of the ``frontier`` keys; the new keys found (sorted, indexed from
-        ``n`` on) and the known rows that violate at once (for the restart keys)."""
-        mdp, n_a = self.mdp, self.n_a
-        s = (frontier // self.n_q).astype(np.int64)
+        ``n`` on) and the known rows that violate at once (for the restart keys).
+
+        ``table`` is the letter table as (n_q * n_labels, n_actions): row q * n_labels + label."""
+        n_a, m = self.n_a, frontier.size
+        s = frontier // self.n_q
         q = frontier - s * self.n_q
-        rows = (s[:, None] * n_a + self.acts).ravel()  # MDP rows, in product-row order
-        nq = self.next_q.take(rows.size)
-        cols = (q * table.shape[1] + self.label_cols[s])[:, None] + self.acts
-        np.take(table, cols.ravel(), out=nq, mode="clip")  # table: flat (n_q, n_labels * n_a)
-        known = self.known.take(rows.size)
-        np.take(mdp.known, rows, out=known, mode="clip")
+        letters = q * (table.shape[0] // self.n_q) + self.label_of[s]
+        nq = self.next_q.take(m * n_a)
+        np.take(table, letters, axis=0, out=nq.reshape(m, n_a), mode="clip")
+        known = self.known.take(m * n_a)
+        np.take(self.known2d, s, axis=0, out=known.reshape(m, n_a), mode="clip")
+        rows = np.take(self.rows2d, s, axis=0, mode="clip").ravel()  # product-row order
         live = (nq != SINK) & known
-        keys, length = self._entries(rows[live])
-        row_len = self.length.take(rows.size)
-        row_len[:] = 0
-        row_len[live] = length
+        row_len = self.length.take(m * n_a)
+        lengths = np.take(self.len2d, s, axis=0, mode="clip").ravel()
+        np.multiply(lengths, live, out=row_len)
+        length = lengths[live]
+        keys = self._entries(rows[live], length)
         keys *= self.n_q
         keys += np.repeat(nq[live], length)
         fresh = self._lookup(keys, self.succ.take(keys.size))
         return fresh, rows[(nq == SINK) & known]
 
-    def _entries(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The successors of MDP ``rows`` (a new array, keys' dtype) and the row lengths; the
-        probabilities are written to the product's buffer. One compiled pass over the rows
-        with scipy's CSR row gather when available, else positions and two numpy gathers."""
+    def _entries(self, rows: np.ndarray, length: np.ndarray) -> np.ndarray:
+        """The successors of MDP ``rows`` (of ``length`` entries; a new array of the keys'
+        dtype); the probabilities are written to the product's buffer. One compiled pass over
+        the rows with scipy's CSR row gather when available, else positions and two numpy
+        gathers."""
         mdp = self.mdp
         if self.row_gather is None:
-            idx, length = entries_of_rows(mdp.row_ptr, rows)
+            idx, _ = entries_of_rows(mdp.row_ptr, rows)
             np.take(mdp.prob, idx, out=self.prob.take(idx.size), mode="clip")
-            return self.keys_dtype(mdp.succ[idx]), length
-        start = mdp.row_ptr[rows]
-        length = mdp.row_ptr[rows + 1] - start
+            return self.keys_dtype(mdp.succ[idx])
         total = int(length.sum())
         succ = np.empty(total, dtype=np.int32)
-        rows32 = rows.astype(np.int32)
         self.row_gather(
-            rows.size, rows32, self.row_ptr32, mdp.succ, mdp.prob, succ, self.prob.take(total)
+            rows.size, rows, self.row_ptr32, mdp.succ, mdp.prob, succ, self.prob.take(total)
         )
-        return self.keys_dtype(succ), length
+        return self.keys_dtype(succ)
 
     def _lookup(self, keys: np.ndarray, found: np.ndarray) -> np.ndarray:
         """Write the product indices of ``keys`` into ``found``, indexing the unseen ones."""
