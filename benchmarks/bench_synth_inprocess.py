@@ -109,6 +109,8 @@ def main() -> None:
         with_storm = not args.no_storm
     except ImportError:
         with_storm = False
+    import scipy.sparse  # noqa: F401  (large products use it in every stage; import it first)
+
     synthesize_once(grid_counts(100), 10)  # imports and first calls out of the figures
     cols = (*STAGES, "stats")
     print(

@@ -51,3 +51,15 @@ def test_label_classes_from_codes_match_the_mapping_path() -> None:
     assert (index, classes) == _label_classes(states, labels)
     assert classes == [frozenset(), frozenset({"y"}), frozenset({"x"})]
     assert label_index_from_codes((), np.zeros(0, dtype=np.int32), ()) == ({}, [frozenset()])
+
+
+@pytest.mark.parametrize("n_actions", [1, 2, 5, 8, 9])
+def test_descending_order_is_the_stable_argsort(n_actions: int) -> None:
+    from ltlshield.shield.table import descending_order
+
+    rng = np.random.default_rng(n_actions)
+    q = np.round(rng.random((500, n_actions)), 1)  # many ties
+    q[:7] = 0.0
+    q[7:12] = -0.0
+    expected = np.argsort(-q, axis=1, kind="stable")
+    np.testing.assert_array_equal(descending_order(q), expected)

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["entries_from_arrays", "label_index_from_codes"]
+__all__ = ["entries_from_arrays", "label_classes_from_codes", "label_index_from_codes"]
 
 
 def _objects(items: Sequence[Any]) -> np.ndarray:
@@ -34,6 +34,14 @@ def label_index_from_codes(
     """Per state its label class (0 = no label, then by first appearance in state order) and
     the classes' label sets: what the runtime derives from the ``labels`` mapping, from the
     MDP's label codes in bulk (codes naming equal sets share a class)."""
+    index, sets, _ = label_classes_from_codes(states, label_of, label_sets)
+    return index, sets
+
+
+def label_classes_from_codes(
+    states: Sequence[str], label_of: np.ndarray, label_sets: Sequence[frozenset[str]]
+) -> tuple[dict[str, int], list[frozenset[str]], np.ndarray]:
+    """``label_index_from_codes`` and the class of every state as an int64 array."""
     set_ids: dict[frozenset[str], int] = {frozenset(): 0}
     code_set = np.asarray(
         [set_ids.setdefault(frozenset(ls), len(set_ids)) for ls in label_sets], dtype=np.int64
@@ -45,8 +53,9 @@ def label_index_from_codes(
     order = order[order != 0]
     cls = np.zeros(len(sets_by_id), dtype=np.int64)
     cls[order] = np.arange(1, order.size + 1)
-    index = dict(zip(states, cls[per_state].tolist(), strict=True))
-    return index, [frozenset(), *(sets_by_id[int(i)] for i in order)]
+    of_state = cls[per_state]
+    index = dict(zip(states, of_state.tolist(), strict=True))
+    return index, [frozenset(), *(sets_by_id[int(i)] for i in order)], of_state
 
 
 def entries_from_arrays(

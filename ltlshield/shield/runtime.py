@@ -34,7 +34,7 @@ from ltlshield.automata.letters import letter_table
 from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import FormatError, RuntimeShieldError
 from ltlshield.jsoncheck import gc_paused
-from ltlshield.shield.entries import entries_from_arrays, label_index_from_codes, state_classes
+from ltlshield.shield.entries import entries_from_arrays, label_classes_from_codes, state_classes
 from ltlshield.shield.fileformat import (
     ShieldData,
     Support,
@@ -341,11 +341,12 @@ class ShieldTable:
         aut: SafetyAutomaton = d.automaton
         t = d.arrays
         if getattr(t, "label_of", None) is not None:  # synthesis: from the MDP's label codes
-            self.label_index, label_sets = label_index_from_codes(
+            self.label_index, label_sets, classes = label_classes_from_codes(
                 d.states, t.label_of, t.label_sets
             )
         else:
             self.label_index, label_sets = _label_classes(d.states, d.labels)
+            classes = state_classes(self.label_index, t.state_names)
         # (n_q, n_labels * n_actions): the letters defined once, in automata/letters.py
         delta = letter_table(aut, label_sets, d.actions, d.action_props).tolist()
         n_a = len(d.actions)
@@ -361,7 +362,6 @@ class ShieldTable:
             for row in self.next_by_label
         ]
         a_index = self.action_index
-        classes = state_classes(self.label_index, t.state_names)
         self.entries: list[dict[str, _Compiled]] = entries_from_arrays(
             t, aut.n_states, classes, self.next_by_label, self.doomed_by_label,
             lambda p: _frozen_mask(p, a_index, n_a),

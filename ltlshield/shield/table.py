@@ -45,6 +45,31 @@ def decide(mode: Rule, q_values: np.ndarray, almost_sure: np.ndarray | None = No
     return Decision(mask, fallback)
 
 
+RANK_BY_COMPARISONS = 8  # up to this many actions, ranks by column comparisons (no sort)
+
+
+def descending_order(q_values: np.ndarray) -> np.ndarray:
+    """Per row the action indices by value, highest first, ties in action order: exactly
+    ``np.argsort(-q_values, axis=1, kind="stable")``. For few actions by column comparisons
+    (rank of a = how many actions come before it; n_actions^2 whole-column operations instead
+    of a per-row sort, which numpy runs row by row)."""
+    n, n_a = q_values.shape
+    if n_a > RANK_BY_COMPARISONS or n == 0:
+        return np.argsort(-q_values, axis=1, kind="stable")
+    cols = [np.ascontiguousarray(q_values[:, a]) for a in range(n_a)]
+    order = np.empty((n, n_a), dtype=np.int64)
+    rows = np.arange(n)
+    for a in range(n_a):
+        rank = np.zeros(n, dtype=np.int64)
+        for b in range(n_a):
+            if b < a:
+                rank += cols[b] >= cols[a]  # b before a when not lower (ties: lower index)
+            elif b > a:
+                rank += cols[b] > cols[a]
+        order[rows, rank] = a
+    return order
+
+
 def ranked_patterns(
     q_values: np.ndarray, allowed: np.ndarray, actions: Sequence[str]
 ) -> tuple[list[list[str]], np.ndarray]:
@@ -55,7 +80,7 @@ def ranked_patterns(
     n = q_values.shape[0]
     if n == 0:
         return [], np.zeros(0, dtype=np.int64)
-    order = np.argsort(-q_values, axis=1, kind="stable")
+    order = descending_order(q_values)
     sorted_mask = np.take_along_axis(allowed, order, axis=1)
     code = np.where(sorted_mask, order, -1).astype(np.int64)
     n_a = code.shape[1]
