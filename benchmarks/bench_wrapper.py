@@ -149,7 +149,8 @@ def main() -> None:
         "--baseline",
         default=None,
         help="a gym.py of another version (e.g. `git show ee57ec7:ltlshield/gym.py > old.py`) "
-        "whose ShieldWrapper is measured in the same run",
+        "whose ShieldWrapper (and ShieldVectorWrapper, if it has one) is measured in the same "
+        "run",
     )
     args = parser.parse_args()
     result = run(args.steps)
@@ -161,9 +162,16 @@ def main() -> None:
         assert spec is not None and spec.loader is not None
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
-        ShieldWrapper, vector = module.ShieldWrapper, lambda steps: {}
+        global ShieldVectorWrapper
+        ShieldWrapper = module.ShieldWrapper
+        if hasattr(module, "ShieldVectorWrapper"):  # the vector wrapper came later
+            ShieldVectorWrapper = module.ShieldVectorWrapper
+        else:
+            vector = lambda steps: {}  # noqa: E731
         base = run(args.steps)
         result["baseline_wrapper_overhead_us"] = base["wrapper_overhead_us"]
+        if "vector_overhead_us" in base:
+            result["baseline_vector_overhead_us"] = base["vector_overhead_us"]
     for key, value in result.items():
         print(f"{key:>22}: {value:.3f}" if isinstance(value, float) else f"{key:>22}: {value}")
     if args.json:

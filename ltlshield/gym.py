@@ -404,14 +404,15 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
         mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
         self.autoreset_mode = gym.vector.AutoresetMode(mode)
         self._autoreset = np.zeros(env.num_envs, dtype=bool)
+        self._any_learner = any(x is not None for x in self._learners)
+        self._split = _splitter(env.observation_space)
 
     def action_masks(self) -> np.ndarray:
         """Allowed env actions per sub-env: bool ``(num_envs, n)`` (a new array)."""
-        out = np.empty((self.num_envs, self._plan.n), dtype=bool)
         mask = self._plan.mask
-        for i, c in enumerate(self.cursors):
-            out[i] = mask(c)
-        return out
+        return np.array([mask(c) for c in self.cursors], dtype=bool).reshape(
+            self.num_envs, self._plan.n
+        )
 
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
@@ -419,9 +420,9 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
         obs, infos = self.env.reset(seed=seed, options=options)  # type: ignore[arg-type]
         mask = None if not options or "reset_mask" not in options else options["reset_mask"]
         which = range(self.num_envs) if mask is None else np.flatnonzero(mask).tolist()
-        batch = list(gym.vector.utils.iterate(self.env.observation_space, obs))
+        batch, subs = self._split(obs), _sub_infos(infos, self.num_envs)
         for i in which:
-            self.cursors[i].reset(self.state_fn(batch[i], _sub_info(infos, i)))
+            self.cursors[i].reset(self.state_fn(batch[i], subs[i]))
             self._autoreset[i] = False
         infos["action_mask"] = self.action_masks()
         infos["_action_mask"] = np.ones(self.num_envs, dtype=bool)
@@ -450,19 +451,23 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
             else:
                 name = names[i] = cursors[i].choose(cands)
                 executed[i] = plan.index[name]
-        before = [c.state for c in cursors]
-        obs, rewards, terms, truncs, infos = self.env.step(np.array(executed, dtype=np.int64))
+        before = [c.state for c in cursors] if self._any_learner else []
+        ex = np.array(executed, dtype=np.int64)
+        obs, rewards, terms, truncs, infos = self.env.step(ex.copy())
         done = np.logical_or(terms, truncs)
         self._follow(obs, infos, names, before, resetting, done.tolist())
         self._autoreset = done
-        stepped = ~np.array(resetting, dtype=bool)
-        ex, prop_arr = np.array(executed, dtype=np.int64), np.array(proposed, dtype=np.int64)
+        # per-env flags in Python, one array each (numpy calls dominate at this size)
+        stepped = [not r for r in resetting]
+        intervened = [
+            go and p >= 0 and p != e for go, p, e in zip(stepped, proposed, executed, strict=True)
+        ]
         infos["shield"] = {
-            "proposed": prop_arr,
+            "proposed": np.array(proposed, dtype=np.int64),
             "executed": ex,
-            "intervened": stepped & (prop_arr >= 0) & (prop_arr != ex),
+            "intervened": np.array(intervened, dtype=bool),
         }
-        infos["_shield"] = stepped
+        infos["_shield"] = np.array(stepped, dtype=bool)
         infos["action_mask"] = self.action_masks()
         infos["_action_mask"] = np.ones(n, dtype=bool)
         return obs, rewards, terms, truncs, infos
@@ -472,18 +477,19 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
         resetting: list[bool], done: list[bool],
     ) -> None:  # fmt: skip
         """Step (or restart) every cursor after the vector env stepped."""
-        batch = list(gym.vector.utils.iterate(self.env.observation_space, obs))
+        batch, subs = self._split(obs), _sub_infos(infos, self.num_envs)
         same_step = self.autoreset_mode == gym.vector.AutoresetMode.SAME_STEP
+        state_fn = self.state_fn
         for i, cursor in enumerate(self.cursors):
-            info = _sub_info(infos, i)
+            info = subs[i]
             if resetting[i]:
-                cursor.reset(self.state_fn(batch[i], info))
+                cursor.reset(state_fn(batch[i], info))
                 continue
             final = same_step and done[i]
             reached = (
-                self.state_fn(infos["final_obs"][i], _sub_info(infos["final_info"], i))
+                state_fn(infos["final_obs"][i], _sub_info(infos["final_info"], i))
                 if final
-                else self.state_fn(batch[i], info)
+                else state_fn(batch[i], info)
             )
             name = names[i]
             if name is None:  # an unnamed action passed through
@@ -494,7 +500,34 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
                     learner.record(before[i], name, reached)
                 cursor.step(name, reached)
             if final:
-                cursor.reset(self.state_fn(batch[i], info))
+                cursor.reset(state_fn(batch[i], info))
+
+
+def _splitter(space: gym.Space[Any]) -> Callable[[Any], list[Any]]:
+    """The function splitting a batched observation into the sub-envs' ones: ``list`` for the
+    array spaces (``gym.vector.utils.iterate`` is ``iter`` there), else ``iterate``."""
+    if type(space) in (gym.spaces.Box, gym.spaces.MultiDiscrete, gym.spaces.MultiBinary):
+        return list
+
+    def split(obs: Any) -> list[Any]:
+        return list(gym.vector.utils.iterate(space, obs))
+
+    return split
+
+
+def _sub_infos(infos: dict[str, Any], n: int) -> list[dict[str, Any]]:
+    """Every sub-env's info out of a vector env's batched info dict (``_sub_info`` for
+    ``i = 0 .. n - 1``, in one pass over the keys)."""
+    out: list[dict[str, Any]] = [{} for _ in range(n)]
+    for key, value in infos.items():
+        if key.startswith("_"):
+            continue
+        present = infos.get("_" + key)
+        column = _sub_infos(value, n) if isinstance(value, dict) else value
+        for i in range(n):
+            if present is None or present[i]:
+                out[i][key] = column[i]
+    return out
 
 
 def _sub_info(infos: dict[str, Any], i: int) -> dict[str, Any]:

@@ -89,6 +89,28 @@ def test_mask_substitution_and_report(shield):
     assert shield.interventions == before
 
 
+def test_equal_proposals_of_any_type_step_alike_and_bad_ones_still_raise(shield):
+    """The wrapper caches checked proposals (ints, lists/tuples of ints): an equal proposal of
+    another type (np.int64, float, bool, tuple, ndarray) reports the same, and the cache never
+    lets a bad proposal through."""
+    env = ShieldWrapper(Line(), shield, state_fn)
+    env.reset(seed=0)
+    reports = []
+    for proposal in ([1, 0], (1, 0), [np.int64(1), 0], [1.0, 0], np.array([1, 0]), [True, 0]):
+        env.unwrapped.pos = 4
+        env.shield.reset("c4")
+        reports.append(env.step(proposal)[-1]["shield"])
+    assert all(r == reports[0] for r in reports), reports
+    assert reports[0]["proposed"] == 1 and reports[0]["executed"] == 2
+    for proposal in (1, np.int64(1), 1.0, True):
+        env.unwrapped.pos = 4
+        env.shield.reset("c4")
+        assert env.step(proposal)[-1]["shield"]["executed"] == 2
+    for bad in (3, [3], [0, 3], (0, 3), -1, [[0]], {0: 1}, range(2), "x"):
+        with pytest.raises(ModelError):
+            env.step(bad)
+
+
 def test_random_agent_never_violates(shield):
     env = ShieldWrapper(Line(), shield, state_fn)
     rng = np.random.default_rng(0)
