@@ -47,11 +47,14 @@ the floats of the states outside the cone by rounding only (one solve fixes 1.0,
 iterates values like 1 - 2e-16): harmless when every decision of the solve is farther than
 ``rounding(H)`` from its boundary, which ``is_rounding_safe`` checks once per solve.
 
-**When it gives up** (``Check.reason``): a changed row had no data before or has none now
-(``known`` would change); a new successor is a product state the old product lacks (product
-growth: the table would gain states); W may change and some decision is within rounding of
-its boundary; the almost-sure rule and a support changed; the rule is robust or unbounded (no
-horizon to propagate over).
+**When it gives up** (``Check.reason``): the cone holds more than ``MAX_CONE_SHARE`` (a
+quarter) of a product of more than ``MIN_CONE`` states (then testing costs what
+re-synthesizing does; typically many rows changed since the last synthesis, and a
+re-synthesis starts afresh); a changed row had no data before or has none now (``known``
+would change); a new successor is a product state the old product lacks (product growth: the
+table would gain states); W may change and some decision is within rounding of its boundary;
+the almost-sure rule and a support changed; the rule is robust or unbounded (no horizon to
+propagate over).
 """
 
 from __future__ import annotations
@@ -84,6 +87,8 @@ __all__ = [
     "rows_of",
 ]
 
+MAX_CONE_SHARE = 0.25  # beyond this share of the product the test costs what a solve does
+MIN_CONE = 4096  # ... when the cone has more states than this (small products: always test)
 EPS = 1e-13  # rounding of the stored and the would-be values (far below the rules' TIE)
 
 
@@ -152,6 +157,8 @@ def decisions_fixed(
     if not np.any(rows.cost > 0):
         return Check(True, 0.0, 0)
     cone = _cone(product, rows, rule.horizon, reverse)
+    if cone.size > max(MAX_CONE_SHARE * product.n_states, MIN_CONE):  # costs a re-synthesis
+        return Check(False, float("inf"), int(cone.size), "the cone is most of the product")
     q_old = np.asarray(Q, dtype=np.float64).reshape(-1, product.n_actions)[cone]
     bq = _bound(product, rows, rule.horizon, cone)
     bound = float(bq.max(initial=0.0))
@@ -311,13 +318,11 @@ def _local_rows(
     changed rows' entries replaced by their new estimates; and each changed row's local row
     (-1 if its state is not among ``states``)."""
     n_a = product.n_actions
-    local_rows = (states[:, None] * n_a + np.arange(n_a)).ravel()
-    local = np.full(product.n_states * n_a, -1, dtype=np.int64)
-    local[local_rows] = np.arange(local_rows.size)
+    local_rows = (states[:, None] * n_a + np.arange(n_a)).ravel()  # sorted: states are
     pos, length = entries_of_rows(product.row_ptr, local_rows)
     r_of = np.repeat(np.arange(local_rows.size), length)
     changed = np.zeros(local_rows.size, dtype=bool)
-    where = local[rows.prow]
+    where = _find(local_rows, rows.prow)
     changed[where[where >= 0]] = True
     keep = ~changed[r_of]
     new_r = where[rows.e_row]
@@ -341,15 +346,22 @@ def _operator(
     return lambda x: np.asarray(matrix @ x)
 
 
+def _find(sorted_values: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Positions of ``x`` in ``sorted_values`` (-1 where absent), without an O(n) table."""
+    if not sorted_values.size:
+        return np.full(x.shape, -1, dtype=np.int64)
+    pos = np.minimum(np.searchsorted(sorted_values, x), sorted_values.size - 1)
+    return np.where(sorted_values[pos] == x, pos, -1).astype(np.int64)
+
+
 def _bound(product: ProductMDP, rows: _Rows, horizon: int, cone: np.ndarray) -> np.ndarray:
     """bQ (|cone| x n_actions, the bound of |Q'_H - Q_H|) by H backups of β with the new
     rows' probabilities over the cone's rows (β is 0 off the cone: those entries drop)."""
     n_a = product.n_actions
     r_all, col, prob, where = _local_rows(product, rows, cone)
-    index = np.full(product.n_states, -1, dtype=np.int64)
-    index[cone] = np.arange(cone.size)
-    inside = index[col] >= 0
-    apply = _operator(r_all[inside], index[col[inside]], prob[inside], cone.size * n_a, cone.size)
+    at = _find(cone, col)
+    inside = at >= 0
+    apply = _operator(r_all[inside], at[inside], prob[inside], cone.size * n_a, cone.size)
     cost = np.zeros(cone.size * n_a)
     cost[where] = rows.cost
     beta = np.zeros(cone.size)
@@ -383,13 +395,12 @@ def _recomputed(
     values: np.ndarray = np.asarray(alive, dtype=np.float64)
     if horizon >= 2 and upd.size:
         r_all, col, prob, _ = _local_rows(product, rows, upd)
-        index = np.full(n, -1, dtype=np.int64)
-        index[upd] = np.arange(upd.size)
-        inside = index[col] >= 0
+        at = _find(upd, col)
+        inside = at >= 0
         n_rows = upd.size * n_a
         const = np.bincount(r_all[~inside], weights=prob[~inside] * values[col[~inside]],
                             minlength=n_rows)  # fmt: skip
-        apply = _operator(r_all[inside], index[col[inside]], prob[inside], n_rows, upd.size)
+        apply = _operator(r_all[inside], at[inside], prob[inside], n_rows, upd.size)
         x = values[upd]
         for _ in range(horizon - 1):
             x = (const + apply(x)).reshape(-1, n_a).max(axis=1)
