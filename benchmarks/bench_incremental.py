@@ -44,7 +44,7 @@ from ltlshield.shield.rule import Rule
 from ltlshield.shield.runtime import ShieldTable
 from ltlshield.shield.skipbound import Skipper
 from ltlshield.shield.synthesis import SolverState, Synthesizer
-from ltlshield.solve import safety_values
+from ltlshield.solve import safety_values, transfer_values
 from ltlshield.solve.incremental import incremental_unbounded
 from ltlshield.solve.warm import warm_safety_values
 
@@ -120,11 +120,18 @@ def values_alone(prev: SolverState, new: SolverState, rule: Rule, rows: list[int
     hint = np.array(rows, dtype=np.int64)
     horizon = rule.horizon
     inc: Callable[[], Any]
-    if horizon is None:
-        inc = lambda: incremental_unbounded(  # noqa: E731
-            p, old, prev.V, prev.Q, prev.error, region=region,
-            previous_region=prev.almost_sure, changed_rows=hint, previous_reverse=prev.reverse,
-        )  # fmt: skip
+    if horizon is None:  # what synthesis does: incremental, else the warm-started full solve
+
+        def inc() -> Any:
+            got = incremental_unbounded(
+                p, old, prev.V, prev.Q, prev.error, region=region,
+                previous_region=prev.almost_sure, changed_rows=hint,
+                previous_reverse=prev.reverse,
+            )  # fmt: skip
+            if got is None:
+                return safety_values(p, None, region=region, init=transfer_values(old, prev.V, p))
+            return got
+
     else:
         inc = lambda: warm_safety_values(  # noqa: E731
             p, horizon, old, prev.V, prev.Q, region=region,

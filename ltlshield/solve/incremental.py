@@ -28,6 +28,9 @@ outside W, docs/solver.md), so:
    over a chain of updates, since each state's interval is certified against certified
    constants.
 
+When the affected iterated states are more than half of all iterated states (and more than
+4096), None is returned at once: the full solver (its own warm start from the previous values,
+policy-iteration guesses, layer-ordered sweeps) is faster on so large a cone.
 If certification fails eight times (the sweep threshold shrinking 16-fold each time: a state
 whose mass all stays among the iterated and held states needs a residual below the 1e-15
 rounding slack) the caller solves in full.
@@ -49,6 +52,8 @@ from ltlshield.solve.warm import carry
 
 __all__ = ["IncrementalResult", "affected_depth", "incremental_unbounded"]
 
+MAX_SHARE = 0.5  # beyond this share of the iterated states the full solver is faster ...
+MIN_CONE = 4096  # ... when the cone has more states than this
 SLACK = 1e-15  # certification allows this much floating-point rounding (as safety_values)
 
 
@@ -120,6 +125,8 @@ def incremental_unbounded(
     depth = affected_depth(reverse, n_a, seeds, todo)
     affected = np.flatnonzero(depth >= 0)
     U = affected[todo[affected]]
+    if U.size > MAX_SHARE * max(int(np.count_nonzero(todo)), 1) and U.size > MIN_CONE:
+        return None  # most values may change: the full solver, warm-started, is faster
     error = max(float(previous_error), tol / 2.0)
     y = V.copy()
     y[region] = 1.0
