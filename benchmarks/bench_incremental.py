@@ -382,7 +382,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=30)
     ap.add_argument("--walk", type=int, default=20)
     ap.add_argument("--changed", type=int, default=3)
-    ap.add_argument("--samples", type=int, default=50)
+    ap.add_argument("--samples", type=int, default=10)
     ap.add_argument("--steps", type=int, default=60_000)
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--minigrid-steps", type=int, default=30_000)
