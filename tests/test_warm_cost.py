@@ -131,3 +131,20 @@ def test_counts_that_only_move_probabilities_reuse_the_product(horizon: int | No
     s4, s5 = solver_state(fourth), solver_state(fifth)
     assert s4 is not None and s5 is not None and s5.shielded is s4.shielded
     same_solve(fifth, fourth)
+
+
+def test_action_props_changed_in_place_rebuild_the_product() -> None:
+    from ltlshield.shield.rule import Rule
+    from ltlshield.shield.synthesis import Synthesizer, solver_state
+
+    rule = Rule.max_risk(0.2, horizon=3)
+    props = {"go": frozenset({"go"}), "stay": frozenset({"stay"})}
+    synth = Synthesizer("G !(hot & X hot)", rule, action_props=props)
+    first = synth.run(counts := counts_of(BASE))
+    props["stay"] = frozenset({"stay", "hot"})  # staying now reads "hot": other letters
+    second = synth.run(counts)
+    s1, s2 = solver_state(first), solver_state(second)
+    assert s1 is not None and s2 is not None and s2.product is not None
+    assert s1.product is not None and s2.product.succ is not s1.product.succ
+    fresh = Synthesizer("G !(hot & X hot)", rule, action_props=dict(props)).run(counts)
+    same_solve(second, fresh)

@@ -300,7 +300,11 @@ class Synthesizer:
                 mdp = named_states(load_mdp(model, rule.confidence, self.support))
                 rule = _support_of_model(rule, mdp)
                 check_fit(self.parts, mdp, strict=self.strict, warn=self.warn_unlabelled)
-            built = (self.parts.automaton, self.initial_states, self.action_props)
+            props = self.action_props  # a value, not the (mutable) dict: compared next run
+            frozen = (
+                None if props is None else frozenset((k, frozenset(v)) for k, v in props.items())
+            )
+            built = (self.parts.automaton, self.initial_states, frozen)
             reuse = warm and self.parts.monitor is None and not rule.robust
             with st.stage("product"):
                 same = _same_graph_product(self.state, mdp, built) if reuse else None
