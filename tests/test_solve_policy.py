@@ -128,3 +128,38 @@ def test_policy_bounds_contain_storms_value_on_random_mdps(seed: int) -> None:
     check_certificate(prod, res, todo, 1e-9)
     assert (res.upper[todo] >= storm[todo] - 1e-11).all()
     np.testing.assert_allclose(safety_values(prod, None, tol=1e-9).V, storm, atol=2e-9)
+
+
+def test_patched_chain_gives_the_rebuilt_chains_floats() -> None:
+    from ltlshield.solve.layout import Iterator
+    from ltlshield.solve.policy import patch_chain, policy_layout
+
+    rng = np.random.default_rng(3)
+    patched_some = False
+    for prod in hard_products() + products():
+        rev = reverse_graph(prod)
+        region = almost_sure_region(prod, rev)
+        layers = layers_from(prod, region, rev)
+        todo = np.flatnonzero((layers >= 0) & ~region)
+        if todo.size < 4:
+            continue
+        lay = make_layout(prod, todo, layers)
+        x = rng.random(prod.n_states)
+        sigma = rng.integers(0, prod.n_actions, todo.size)
+        chain = policy_layout(lay, sigma)
+        for _ in range(5):
+            new = sigma.copy()
+            states = rng.choice(todo.size, size=max(1, todo.size // 10), replace=False)
+            new[states] = rng.integers(0, prod.n_actions, states.size)
+            changed = np.flatnonzero(new != sigma)
+            patched = patch_chain(chain, lay, changed, new)
+            want = Iterator(policy_layout(lay, new)).q_values(x)
+            if patched is None:  # some new row is longer: the caller rebuilds
+                chain = policy_layout(lay, new)
+            else:
+                patched_some = True
+                got = Iterator(patched).q_values(x)
+                np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))
+                chain = patched
+            sigma = new
+    assert patched_some

@@ -73,6 +73,30 @@ def policy_layout(layout: Layout, sigma: np.ndarray) -> Layout:
                   indices, data, layout.todo)  # fmt: skip
 
 
+def patch_chain(
+    chain: Layout, layout: Layout, states: np.ndarray, sigma: np.ndarray
+) -> Layout | None:
+    """``chain`` with the rows of the positions ``states`` switched to the actions
+    ``sigma[states]`` in place -- each new row written over the old one, the rest of the old
+    row's slots zeroed (a ``0.0 * x`` term leaves a row sum unchanged) -- or None when some
+    new row is longer than the old one (then rebuild with ``policy_layout``). A new Layout
+    object: an Iterator's record of which chunks read which must be made afresh."""
+    n_a = layout.n_actions
+    rows = states * n_a + sigma[states]
+    start = chain.indptr[states].astype(np.int64)
+    if (layout.indptr[rows + 1] - layout.indptr[rows] > chain.indptr[states + 1] - start).any():
+        return None
+    old, _ = entries_of_rows(chain.indptr, states)
+    chain.data[old] = 0.0  # the old columns stay: valid indices, now read with weight 0
+    src, length = entries_of_rows(layout.indptr, rows)
+    offsets = np.cumsum(length) - length
+    dst = np.arange(src.size, dtype=np.int64) + np.repeat(start - offsets, length)
+    chain.indices[dst] = layout.indices[src]
+    chain.data[dst] = layout.data[src]
+    return Layout(chain.order, chain.n_states, 1, chain.chunks, chain.fixed, chain.indptr,
+                  chain.indices, chain.data, chain.todo)  # fmt: skip
+
+
 def _max_over(q: np.ndarray, n_a: int) -> np.ndarray:
     """max over each position's n_a consecutive entries of a flat array (strided)."""
     out = q[0::n_a].copy()
@@ -129,10 +153,11 @@ def policy_bounds(
     sigma = np.argmax(q.reshape(-1, n_a), axis=1)
     gain = float((_max_over(q, n_a) - x[todo]).max())  # how far x is from a fixpoint
     threshold = tol / 8.0
+    chain_layout = policy_layout(layout, sigma)
     chain: Iterator | None = None
     for _ in range(rounds):
         if chain is None:
-            chain = Iterator(policy_layout(layout, sigma))
+            chain = Iterator(chain_layout)
         while sweeps < max_iterations:
             delta = chain.gauss_seidel(x)
             sweeps += 1
@@ -152,6 +177,9 @@ def policy_bounds(
             break
         new_sigma, gain = _improve(q, n_a, sigma, 1e-3 * eps)
         if gain > 0.0:
+            changed = np.flatnonzero(new_sigma != sigma)
+            patched = patch_chain(chain_layout, layout, changed, new_sigma)
+            chain_layout = policy_layout(layout, new_sigma) if patched is None else patched
             sigma, chain = new_sigma, None
         else:
             threshold /= 16.0  # same policy: evaluate it more precisely
