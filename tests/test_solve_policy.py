@@ -48,6 +48,7 @@ def solve_with_policy(
     todo = np.flatnonzero(positive & ~region)
     lay = make_layout(prod, todo, layers)
     lower, upper = region.astype(np.float64), positive.astype(np.float64)
+    kwargs.setdefault("rounds", 8)  # enough rounds to certify (safety_values stops at 3)
     return policy_bounds(lay, lower, upper, tol, 100_000, **kwargs), todo
 
 

@@ -38,7 +38,7 @@ from ltlshield.solve.rows import SMALL
 SLACK = 1e-15  # certification checks allow this much floating-point rounding (as values.py)
 WARMUP = 12  # Gauss-Seidel sweeps over all actions before the first policy
 LOOSE = 0.01
-ROUNDS = 8  # policy evaluations before giving up (the caller falls back)
+ROUNDS = 3  # policy evaluations before handing the iterate to plain sweeps (values.py)
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,6 +51,7 @@ class PolicyResult:
     upper: np.ndarray
     sweeps: int
     certified: bool
+    guess: np.ndarray | None = None  # uncertified: the last iterate (a warm start to go on)
 
 
 def policy_layout(layout: Layout, sigma: np.ndarray) -> Layout:
@@ -183,4 +184,4 @@ def policy_bounds(
             sigma, chain = new_sigma, None
         else:
             threshold /= 16.0  # same policy: evaluate it more precisely
-    return PolicyResult(below, upper, sweeps, False)
+    return PolicyResult(below, upper, sweeps, False, x)

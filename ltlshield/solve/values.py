@@ -281,6 +281,11 @@ def _point_bounds(
         lo, done = guess.lower, guess.certified
         if done:
             hi = guess.upper
+        elif guess.guess is not None:  # the policy kept changing: plain sweeps from its iterate
+            lo, hi, more, done = _from_guess(
+                layout, lo, hi, guess.guess, tol, max_iterations - iterations
+            )
+            iterations += more
     if not done:
         lo, hi, more, done = _optimistic(layout, lo, hi, tol, max_iterations - iterations)
         iterations += more
