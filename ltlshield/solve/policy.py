@@ -149,8 +149,7 @@ def policy_bounds(
     eps = 0.99 * tol  # bounds x -+ eps: 2 eps <= 2 tol after rounding
     shift = it.q_values(inside)  # P 1_T per row: Q(x -+ eps on T) = Q(x) -+ eps * shift
     shift *= eps
-    q = it.q_values(x)
-    image = np.empty_like(q)  # reused buffers (10^6 states: 48 MB each)
+    q = it.q_values(x)  # a reused buffer (10^6 states: 48 MB)
     sigma = np.argmax(q.reshape(-1, n_a), axis=1)
     gain = float((_max_over(q, n_a) - x[todo]).max())  # how far x is from a fixpoint
     threshold = tol / 8.0
@@ -166,10 +165,13 @@ def policy_bounds(
                 break
         it.q_values(x, out=q)
         xt = x[todo]
-        np.add(q, shift, out=image)
-        hi_ok = (_max_over(image, n_a) <= xt + eps + SLACK).all()
-        np.subtract(q, shift, out=image)
-        if hi_ok and (_max_over(image, n_a) >= xt - eps - SLACK).all():
+        q += shift  # Q(x + eps on the iterated states), in place (no second buffer)
+        hi_ok = (_max_over(q, n_a) <= xt + eps + SLACK).all()
+        q -= shift
+        q -= shift  # Q(x - eps on the iterated states)
+        lo_ok = (_max_over(q, n_a) >= xt - eps - SLACK).all()
+        q += shift  # Q(x) again up to rounding (3 ulps: within SLACK); only _improve reads it
+        if hi_ok and lo_ok:
             lo, hi = x.copy(), x.copy()
             lo[todo] = np.maximum(xt - eps, below[todo])
             hi[todo] = np.minimum(xt + eps, upper[todo])
