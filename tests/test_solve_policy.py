@@ -62,20 +62,20 @@ def check_certificate(prod: ProductMDP, res: PolicyResult, todo: np.ndarray, tol
 
 
 @pytest.mark.usefixtures("small_chunks")
-@pytest.mark.parametrize("tol", [1e-10, 1e-6])
-def test_policy_bounds_are_certified_and_contain_the_value(tol: float) -> None:
+def test_policy_bounds_are_certified_and_contain_the_value() -> None:
     rounds = 0
     for prod in products() + hard_products():
-        res, todo = solve_with_policy(prod, tol)
-        if not todo.size:
-            continue
-        rounds += res.sweeps > policy_mod.WARMUP
-        value = reference_values(prod, None)
-        assert (res.lower[todo] <= value[todo] + 1e-12).all()
-        assert res.certified
-        check_certificate(prod, res, todo, tol)
-        assert (res.upper[todo] >= value[todo] - 1e-12).all()
-    assert rounds >= 6
+        value = reference_values(prod, None)  # one reference, both tolerances
+        for tol in (1e-10, 1e-6):
+            res, todo = solve_with_policy(prod, tol)
+            if not todo.size:
+                continue
+            rounds += res.sweeps > policy_mod.WARMUP
+            assert (res.lower[todo] <= value[todo] + 1e-12).all()
+            assert res.certified
+            check_certificate(prod, res, todo, tol)
+            assert (res.upper[todo] >= value[todo] - 1e-12).all()
+    assert rounds >= 12
 
 
 def test_policy_bounds_on_a_large_pit_grid_agree_with_value_iteration(
