@@ -12,16 +12,19 @@ after about 12 sweeps it differs from the optimal one in under 0.1 % of the stat
    a fifth of the transitions on a five-action model -- swept by Gauss-Seidel (in the same
    BFS-layer order) until it barely moves: the value of sigma, approximately;
 3. one backup over all actions at that vector x gives every Q and hence, by linearity, the
-   Bellman images of ``x - tol`` and ``x + tol`` (with ``mass`` = P 1 over the iterated
-   states): if F(x - tol) >= x - tol and F(x + tol) <= x + tol, both are certified bounds
-   (W's states and the states of value 0 are fixed, no end component of non-violating
-   actions lies outside W, so F has a unique fixpoint there and F(l) >= l implies l <= V,
-   F(u) <= u implies u >= V -- the same checks as the warm start and optimistic value
-   iteration in solve/values.py); else sigma improves where some action is strictly better
-   and step 2 repeats, with a tighter threshold if the policy did not change.
+   Bellman images of ``x - eps`` and ``x + eps`` (eps = 0.99 tol; with ``shift`` = eps P 1
+   over the iterated states): if F(x - eps) >= x - eps and F(x + eps) <= x + eps, both are
+   certified bounds (W's states and the states of value 0 are fixed, no end component of
+   non-violating actions lies outside W, so F has a unique fixpoint there and F(l) >= l
+   implies l <= V, F(u) <= u implies u >= V -- the same checks as the warm start and
+   optimistic value iteration in solve/values.py); else sigma switches where some action is
+   better by more than 1e-3 eps (the chain's rows rewritten in place when they fit) and step
+   2 repeats, with a tighter threshold if the policy did not change -- at most ``ROUNDS``
+   times, then the last iterate goes back to the caller as a warm start.
 
 Nothing here has to be right for the result to be sound: a wrong policy or an inexact
-evaluation only makes the certification fail, and then the caller goes on with optimistic
+evaluation only makes the certification fail, and then the caller goes on with plain
+Gauss-Seidel sweeps from the iterate (certified the same way) and, failing that, optimistic
 value iteration from the lower bound of step 1.
 """
 
@@ -37,7 +40,7 @@ from ltlshield.solve.rows import SMALL
 
 SLACK = 1e-15  # certification checks allow this much floating-point rounding (as values.py)
 WARMUP = 12  # Gauss-Seidel sweeps over all actions before the first policy
-LOOSE = 0.01
+LOOSE = 0.01  # an evaluation stops at max(tol / 8, LOOSE * the last improvement)
 ROUNDS = 3  # policy evaluations before handing the iterate to plain sweeps (values.py)
 
 
