@@ -220,30 +220,6 @@ class Iterator:
             out[fixed] = x[lo + fixed]
         return out
 
-    def q_values(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """P x over all of the layout's rows (flat: ``n_actions`` per position, in order), the
-        same floats as ``backup`` computes chunk by chunk; into ``out`` if given (a reused
-        buffer: no fresh, page-faulting memory per call on large products)."""
-        lay = self.layout
-        n_rows = int(lay.indptr.shape[0]) - 1
-        if self._owner is not None:
-            w = lay.data * x[lay.indices]
-            q = np.bincount(self._owner, weights=w, minlength=n_rows).astype(np.float64)
-            if out is None:
-                return q
-            out[:] = q
-            return out
-        y = np.zeros(n_rows) if out is None else out
-        if out is not None:
-            y.fill(0.0)
-        if self._kernel is not None:
-            self._kernel(n_rows, x.size, lay.indptr, lay.indices, lay.data, x, y)
-            return y
-        import scipy.sparse as sp  # pragma: no cover - fallback only
-
-        m = sp.csr_matrix((lay.data, lay.indices, lay.indptr), shape=(n_rows, x.size))
-        return np.asarray(m @ x)  # pragma: no cover
-
     def _matrix(self, c: int, n: int) -> Any:  # pragma: no cover - fallback only
         import scipy.sparse as sp
 

@@ -21,7 +21,6 @@ import numpy as np
 from ltlshield.errors import ModelError
 from ltlshield.product import ProductMDP
 from ltlshield.solve.layout import Iterator, Layout, layers_from, make_layout
-from ltlshield.solve.policy import policy_bounds
 from ltlshield.solve.qualitative import almost_sure_region, positive_region
 from ltlshield.solve.robust import RobustRows
 from ltlshield.solve.rows import matvec, reverse_graph
@@ -268,24 +267,12 @@ def _point_bounds(
     layout: Layout, cold: Bounds, init: np.ndarray | None, tol: float, max_iterations: int
 ) -> Bounds:
     """Point estimates on the solver layout (internal order inside, product order out):
-    the warm guess if it certifies, else a certified policy-iteration guess
-    (solve/policy.py), else optimistic value iteration with Gauss-Seidel sweeps, else
-    interval iteration."""
+    the warm guess if it certifies, else optimistic value iteration with Gauss-Seidel
+    sweeps, else interval iteration."""
     lo, hi = layout.to_internal(cold.lower), layout.to_internal(cold.upper)
     iterations, done = 0, False
     if init is not None:
         lo, hi, iterations, done = _from_guess(layout, lo, hi, init, tol, max_iterations)
-    if not done:
-        guess = policy_bounds(layout, lo, hi, tol, max_iterations - iterations)
-        iterations += guess.sweeps
-        lo, done = guess.lower, guess.certified
-        if done:
-            hi = guess.upper
-        elif guess.guess is not None:  # the policy kept changing: plain sweeps from its iterate
-            lo, hi, more, done = _from_guess(
-                layout, lo, hi, guess.guess, tol, max_iterations - iterations
-            )
-            iterations += more
     if not done:
         lo, hi, more, done = _optimistic(layout, lo, hi, tol, max_iterations - iterations)
         iterations += more
