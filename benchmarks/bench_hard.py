@@ -176,9 +176,8 @@ def main() -> None:
     except ImportError:
         with_storm = False
     print(
-        "Precision: ours 'H=k' exact Jacobi iterates (float64); 'unbounded' sound: bounds"
-        " certified by F(l) >= l and F(u) <= u (policy-iteration guess, else optimistic value"
-        " iteration), |V - value| <= 1e-10 (library default); 'unbounded 1e-6' the same"
+        "Precision: ours 'H=k' exact Jacobi iterates (float64); 'unbounded' sound optimistic"
+        " value iteration, |V - value| <= 1e-10 (library default); 'unbounded 1e-6' the same"
         " with tol = 1e-6. Storm: "
         + (
             "sound environment, 1e-6 absolute."
