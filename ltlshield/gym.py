@@ -28,15 +28,15 @@ from __future__ import annotations
 
 import weakref
 from collections.abc import Callable, Hashable, Sequence
-from typing import Any, SupportsFloat
+from typing import Any, Protocol, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 
 from ltlshield.errors import ModelError
-from ltlshield.shield.protocols import Learner
+from ltlshield.shield.protocols import DrivableShield, Learner
 
-__all__ = ["ShieldVectorWrapper", "ShieldWrapper", "WrapperError"]
+__all__ = ["Drivable", "ShieldVectorWrapper", "ShieldWrapper", "WrapperError"]
 
 StateFn = Callable[[Any, dict[str, Any]], Hashable]
 UNNAMED = ("block", "pass")
@@ -46,15 +46,26 @@ PICK_CACHE_MAX = 1 << 12  # distinct proposals whose checked form a wrapper keep
 _Pick = tuple[int | None, tuple[str, ...], int, str | None]
 
 
+class Drivable(DrivableShield, Protocol):
+    """What the wrappers drive: a ``DrivableShield`` whose automaton state ``q`` they read
+    (an unnamed action passed through keeps it). ``Shield``, ``OnlineShield`` and their
+    cursors have it."""
+
+    @property
+    def q(self) -> int:
+        """The current automaton state."""
+        ...
+
+
 class WrapperError(ModelError, ValueError):
     """A wrapper set up or called with arguments that do not fit the env or the shield."""
 
 
 # id(shield) -> the wrapper driving it (a wrapper holds its shield, so the id stays valid)
-_drivers: dict[int, weakref.ref[Any]] = {}
+_drivers: dict[int, weakref.ref[ShieldWrapper]] = {}
 
 
-def _claim(shield: Any, wrapper: Any) -> Any:
+def _claim(shield: Drivable, wrapper: ShieldWrapper) -> Drivable:
     """``shield`` itself if no live wrapper drives it yet, else a new cursor of it."""
     ref = _drivers.get(id(shield))
     owner = ref() if ref is not None else None
@@ -64,16 +75,17 @@ def _claim(shield: Any, wrapper: Any) -> Any:
     return shield
 
 
-def _cursor(shield: Any) -> Any:
-    return shield.cursor()
+def _cursor(shield: Drivable) -> Drivable:
+    cursor: Drivable = shield.cursor()  # type: ignore[assignment]  # cursors have q
+    return cursor
 
 
-def _learner(shield: Any) -> Learner | None:
+def _learner(shield: Drivable) -> Learner | None:
     """The object to ``record`` executed transitions on, or None (a fixed table)."""
     return shield if isinstance(shield, Learner) else None
 
 
-def _drivable(shield: Any) -> None:
+def _drivable(shield: object) -> None:
     """Refuse a non-shield at once (checked on the type: an online shield that has met no
     state yet has no ``state``, which an ``isinstance`` check on the protocol would read)."""
     methods = ("reset", "mask", "choose", "step", "cursor")
@@ -88,7 +100,11 @@ class _Plan:
     """What a wrapper precomputes from (env action space, action names, shield)."""
 
     def __init__(
-        self, space: Any, shield: Any, actions: Sequence[str | None] | None, unnamed: str
+        self,
+        space: gym.Space[Any],
+        shield: Drivable,
+        actions: Sequence[str | None] | None,
+        unnamed: str,
     ) -> None:
         if not isinstance(space, gym.spaces.Discrete):
             raise WrapperError(f"a shield needs a Discrete action space, got {space}")
@@ -124,7 +140,7 @@ class _Plan:
         # 4.0 and True hit the same entry, and their checks agree
         self.picks: dict[Any, _Pick] = {}
 
-    def mask(self, shield: Any) -> np.ndarray:
+    def mask(self, shield: Drivable) -> np.ndarray:
         """Allowed env actions (bool, env order; read-only, shared: copy before changing)."""
         m: np.ndarray = shield.mask()  # cached per table entry, read-only: no copy per step
         return m if self.identity else self.env_mask(m)
@@ -238,7 +254,7 @@ class ShieldWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
     def __init__(
         self,
         env: gym.Env[Any, Any],
-        shield: Any,
+        shield: Drivable,
         state_fn: StateFn,
         *,
         actions: Sequence[str | None] | None = None,
@@ -385,7 +401,7 @@ class ShieldVectorWrapper(gym.vector.VectorWrapper):
     def __init__(
         self,
         env: gym.vector.VectorEnv[Any, Any, Any],
-        shield: Any,
+        shield: Drivable,
         state_fn: StateFn,
         *,
         actions: Sequence[str | None] | None = None,

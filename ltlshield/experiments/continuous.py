@@ -18,7 +18,7 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -29,6 +29,11 @@ from ltlshield.envs.gridmap import GridMap
 from ltlshield.errors import UserError
 from ltlshield.experiments.config import DEFAULT_HORIZON
 from ltlshield.experiments.train import FINAL_SHARE, RunResult
+
+if TYPE_CHECKING:  # the shield stack is imported on first use
+    from ltlshield.shield.inputs import SpecLike
+    from ltlshield.shield.online import OnlineShield
+    from ltlshield.shield.runtime import Shield
 
 SHIELDS = ("none", "offline", "online", "pseudo")
 # Fig. 2 map, continuous: moving off a bomb also fails when the noisy path grazes the walls
@@ -95,7 +100,9 @@ class ContinuousConfig:
         )
 
 
-def build_shield(env: ContinuousGridWorld, spec: Any, cfg: ContinuousConfig) -> Any:
+def build_shield(
+    env: ContinuousGridWorld, spec: SpecLike, cfg: ContinuousConfig
+) -> Shield | OnlineShield | None:
     """The shield of a configuration over the env's abstract cells (None for ``none``)."""
     if cfg.shield == "none":
         return None

@@ -9,10 +9,18 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ltlshield.envs.adapter import Adapter
 from ltlshield.errors import UserError
+
+if TYPE_CHECKING:  # the spec parser, MDP and shield stack are imported on first use
+    from ltlshield.envs.adapter import Model
+    from ltlshield.logic.spec import Spec
+    from ltlshield.mdp.model import MDP
+    from ltlshield.mdp.tied import TiedCounts
+    from ltlshield.shield.online import OnlineShield
+    from ltlshield.shield.runtime import Shield
 
 __all__ = ["ADAPTERS", "CONFIGS", "GymConfig", "build_shield", "make_env"]
 
@@ -112,7 +120,7 @@ def _lake_file(path: str) -> list[str]:
     return rows
 
 
-def build_shield(adapter: Adapter, cfg: GymConfig) -> Any:
+def build_shield(adapter: Adapter, cfg: GymConfig) -> Shield | OnlineShield | None:
     """None, a ``Shield`` (oracle with a state list) or an ``OnlineShield``.
 
     Raises
@@ -140,14 +148,14 @@ def build_shield(adapter: Adapter, cfg: GymConfig) -> Any:
     return online_shield(adapter, adapter.prior, cfg.prior_weight, store, cfg, rule)
 
 
-def spec_of(adapter: Adapter) -> Any:
+def spec_of(adapter: Adapter) -> Spec:
     """The adapter's spec text parsed (declarations, named safety statements)."""
     from ltlshield.logic.parser import parse_spec
 
     return parse_spec(adapter.spec, f"<{adapter.name} spec>")
 
 
-def adapter_mdp(adapter: Adapter, model: Any) -> Any:
+def adapter_mdp(adapter: Adapter, model: Model) -> MDP:
     """The adapter's states under ``model(s, a) -> {s2: p}`` as an ``MDP`` (needs a state
     list)."""
     from ltlshield.mdp.estimate import mdp_from_transitions
@@ -166,8 +174,13 @@ def adapter_mdp(adapter: Adapter, model: Any) -> Any:
 
 
 def online_shield(
-    adapter: Adapter, prior: Any, weight: float, store: Any, cfg: GymConfig, rule: dict[str, Any]
-) -> Any:
+    adapter: Adapter,
+    prior: Model | None,
+    weight: float,
+    store: TiedCounts | None,
+    cfg: GymConfig,
+    rule: dict[str, Any],
+) -> OnlineShield:
     """The OnlineShield a user builds from an adapter: states found online, labels and prior
     from the adapter, ``store`` (pooled counts) or per-cell counts."""
     from ltlshield.online import OnlineShield

@@ -7,15 +7,18 @@ routes' bomb steps (DESIGN.md: (1 - p_c) * p^2 for a move that itself fails with
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from ltlshield.envs.abstraction import ACTIONS, MOVES
 from ltlshield.envs.gridmap import GridMap, cell_name
 from ltlshield.experiments.config import TrainConfig
 from ltlshield.experiments.report import BombRisk
 
+if TYPE_CHECKING:  # the shield stack is imported on first use
+    from ltlshield.shield.inputs import SpecLike
 
-def bomb_risks(gmap: GridMap, spec: Any, cfg: TrainConfig) -> list[BombRisk]:
+
+def bomb_risks(gmap: GridMap, spec: SpecLike | Path, cfg: TrainConfig) -> list[BombRisk]:
     """For every bomb and every free neighbour: 1 - value of the move onto the bomb."""
     from ltlshield.experiments.train import build_shield
 
@@ -25,6 +28,7 @@ def bomb_risks(gmap: GridMap, spec: Any, cfg: TrainConfig) -> list[BombRisk]:
         spec = load_spec_or_formula(str(spec))
     true_shield = build_shield("oracle", gmap, spec, cfg)
     nominal_shield = build_shield("offline", gmap, spec, cfg)
+    assert true_shield is not None and nominal_shield is not None  # kinds with a shield
     q0 = true_shield.automaton.initial
     out = []
     for bomb in sorted(gmap.bombs, key=lambda c: (c[1], c[0])):

@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -23,6 +23,11 @@ from ltlshield.envs.gridmap import GridMap, cell_name
 from ltlshield.envs.gridworld import GridWorld
 from ltlshield.experiments.config import TrainConfig
 from ltlshield.gym import ShieldWrapper
+
+if TYPE_CHECKING:  # the shield stack is imported on first use (cold CLI start)
+    from ltlshield.shield.inputs import SpecLike
+    from ltlshield.shield.online import OnlineShield
+    from ltlshield.shield.runtime import Shield, ShieldCursor
 
 PROGRESS_EVERY = 5000
 FINAL_SHARE = 4  # trips_final: the last 1/FINAL_SHARE of the training steps
@@ -69,7 +74,9 @@ class RunResult:
         return 1e6 * self.seconds / self.steps
 
 
-def build_shield(kind: str, gmap: GridMap, spec: Any, cfg: TrainConfig) -> Any:
+def build_shield(
+    kind: str, gmap: GridMap, spec: SpecLike, cfg: TrainConfig
+) -> Shield | OnlineShield | None:
     """The shield of a configuration: None, a ``Shield`` or an ``OnlineShield``."""
     if kind == "none":
         return None
@@ -167,12 +174,12 @@ def _learner(gmap: GridMap, cfg: TrainConfig, n_q: int) -> QLearner:
 
 def train(
     gmap: GridMap,
-    spec: Any,
+    spec: SpecLike,
     cfg: TrainConfig,
     *,
     progress: Callable[[int], None] | None = None,
     out_dir: Path | None = None,
-    shield: Any = None,
+    shield: Shield | OnlineShield | None = None,
 ) -> RunResult:
     """Train one configuration through ``ShieldWrapper`` (the public path); evaluate the
     final Q table and shield greedily (deployment); with ``out_dir`` save both. ``shield``
@@ -203,7 +210,8 @@ def train(
 
 
 def _loop(
-    env: GridWorld, wrapped: ShieldWrapper | None, monitor: Any, agent: QLearner,
+    env: GridWorld, wrapped: ShieldWrapper | None, monitor: Shield | OnlineShield | None,
+    agent: QLearner,
     m: _Metrics, n_q: int, progress: Callable[[int], None] | None,
 ) -> None:  # fmt: skip
     """The training loop: propose top-3, step (through the wrapper), learn, count.
@@ -226,7 +234,7 @@ def _loop(
         stepper.reset(seed=seed)
         if monitor is not None:
             monitor.reset(names[env.pos])
-        q = cursor.q if track_q else 0
+        q = cursor.q if track_q and cursor is not None else 0
         return (env.pos * n_goals + env.goal) * n_q + q
 
     s = restart(cfg.seed)
@@ -248,7 +256,7 @@ def _loop(
         reward_total += reward
         if trip is not None and (goal == trip_goal or goal_before == trip_goal):
             trip(t, pos2, goal_before, goal)
-        s2 = (pos2 * n_goals + goal) * n_q + (cursor.q if track_q else 0)
+        s2 = (pos2 * n_goals + goal) * n_q + (cursor.q if track_q and cursor is not None else 0)
         update(s, a, reward, s2, terminated)
         if a != cands[0]:
             m.interventions += 1
@@ -286,20 +294,25 @@ class Deployment:
     steps: int
 
 
-def deployed_shield(shield: Any) -> Any:
+def deployed_shield(shield: Shield | OnlineShield) -> ShieldCursor:
     """The shield a trained configuration deploys, as a fresh cursor: an online shield's
     current table (no more learning; a state it does not cover gets the one-step monitor),
     a fixed shield's own table."""
     from ltlshield.shield.protocols import Learner
 
     if isinstance(shield, Learner):
-        online: Any = shield
-        return online.table.cursor(on_unknown="monitor")
+        table = cast("OnlineShield", shield).table
+        assert table is not None  # a trained online shield has met its start state
+        return table.cursor(on_unknown="monitor")
     return shield.cursor()
 
 
 def evaluate_greedy(
-    gmap: GridMap, agent: QLearner, shield: Any, cfg: TrainConfig, n_q: int
+    gmap: GridMap,
+    agent: QLearner,
+    shield: Shield | OnlineShield | None,
+    cfg: TrainConfig,
+    n_q: int,
 ) -> Deployment:
     """``cfg.eval_episodes`` episodes of the greedy policy behind the final shield, on an env
     seeded apart from training (``cfg.seed + EVAL_SEED``), so training results do not move.
@@ -327,7 +340,7 @@ def evaluate_greedy(
     return Deployment(cfg.eval_episodes, violations, cycles, steps)
 
 
-def save_run(out_dir: Path, agent: QLearner, shield: Any) -> None:
+def save_run(out_dir: Path, agent: QLearner, shield: Shield | OnlineShield | None) -> None:
     """The Q table (``qtable.npz``) and the final shield (an online shield: its folder)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     agent.save(out_dir / "qtable.npz")
@@ -340,11 +353,11 @@ def save_run(out_dir: Path, agent: QLearner, shield: Any) -> None:
 
 
 def _result(
-    cfg: TrainConfig, m: _Metrics, env: GridWorld, shield: Any, deployed: Deployment,
-    seconds: float, setup_seconds: float,
+    cfg: TrainConfig, m: _Metrics, env: GridWorld, shield: Shield | OnlineShield | None,
+    deployed: Deployment, seconds: float, setup_seconds: float,
 ) -> RunResult:  # fmt: skip
-    online = hasattr(shield, "log_dicts")
-    log: tuple[dict[str, Any], ...] = tuple(shield.log_dicts()) if online else ()
+    online = cast("OnlineShield", shield) if hasattr(shield, "log_dicts") else None
+    log: tuple[dict[str, Any], ...] = tuple(online.log_dicts()) if online is not None else ()
     return RunResult(
         shield=cfg.shield,
         seed=cfg.seed,
@@ -357,7 +370,7 @@ def _result(
         interventions=m.interventions,
         wall_hits=m.wall_hits_before,
         resyntheses=len(log),
-        resynthesis_seconds=shield.resynthesis_seconds if online else 0.0,
+        resynthesis_seconds=online.resynthesis_seconds if online is not None else 0.0,
         resynthesis_log=log,
         trips=dict(sorted(m.trips.items())),
         trips_final=dict(sorted(m.trips_final.items())),
