@@ -57,7 +57,7 @@ def timed(fn, key):
         finally:
             WRITE[key] += time.perf_counter() - t
     return inner
-for name in ("to_json_bytes", "to_json"):  # (to_json: the writer before December 2026)
+for name in ("_json_pieces", "to_json"):  # (to_json: the writer before December 2026)
     if hasattr(runtime.ShieldTable, name):
         setattr(runtime.ShieldTable, name, timed(getattr(runtime.ShieldTable, name), "json"))
         break

@@ -18,7 +18,7 @@ import os
 import re
 import signal
 import threading
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -168,8 +168,9 @@ def _exit_on_signals() -> Iterator[None]:
             signal.signal(sig, handler)
 
 
-def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically; an ``OSError`` becomes a one-line ``OutputError``."""
+def write_bytes_atomic(path: str | os.PathLike[str], data: bytes | Sequence[bytes]) -> None:
+    """Write ``data`` (bytes, or consecutive pieces of it) to ``path`` atomically; an
+    ``OSError`` becomes a one-line ``OutputError``."""
     try:
         _write_bytes_atomic(path, data)
     except OSError as err:
@@ -185,7 +186,7 @@ def _temp_prefix(name: str) -> str:
     return f".{name}."
 
 
-def _write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> None:
+def _write_bytes_atomic(path: str | os.PathLike[str], data: bytes | Sequence[bytes]) -> None:
     import tempfile  # here: commands import this module before their work (check_outputs)
 
     target = Path(path)
@@ -195,7 +196,10 @@ def _write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> None:
         try:
             os.chmod(tmp, _default_mode())
             with os.fdopen(fd, "wb") as handle:
-                handle.write(data)
+                if isinstance(data, bytes):
+                    handle.write(data)
+                else:
+                    handle.writelines(data)
                 handle.flush()
                 os.fsync(handle.fileno())
             os.replace(tmp, target)

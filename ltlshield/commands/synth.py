@@ -218,7 +218,7 @@ def command(
     check_model_options(mdp_path, model_path, constants, confidence, choice_names)
     if support is not None and confidence is None:
         raise click.UsageError("--support applies to robust shields: give --confidence too")
-    from ltlshield.atomic import check_outputs, write_bytes_atomic, write_text_atomic
+    from ltlshield.atomic import check_outputs, write_text_atomic
 
     # Refuse a bad path, or one naming an input, before the work, so nothing is written.
     outs = {"-o": output, "--dot": dot_path, "--product-dot": product_dot_path}
@@ -238,8 +238,9 @@ def command(
         )  # fmt: skip
     for w in caught:
         click.echo(f"ltlshield: warning: {w.message}", err=True)
-    # all built, then written; shield.json as bytes straight from the table's arrays
-    texts: dict[str, str | bytes] = {output: shield.to_json_bytes(support=not no_support) + b"\n"}
+    # everything that can fail is built before anything is written; shield.json is written
+    # by ``save`` from the byte pieces of the table's arrays (never held twice)
+    texts: dict[str, str] = {}
     if dot_path:
         texts[dot_path] = shield_dot(shield)
     if product_dot_path:
@@ -247,10 +248,8 @@ def command(
             texts[product_dot_path] = product_dot(shield)
         except UserError as err:
             raise UserError(f"--product-dot: {err}") from None
+    shield.save(output, support=not no_support)
     for path, text in texts.items():
-        if isinstance(text, bytes):
-            write_bytes_atomic(path, text)
-        else:
-            write_text_atomic(path, text)
+        write_text_atomic(path, text)
     if not quiet:
         click.echo(summary(shield, output))

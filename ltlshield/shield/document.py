@@ -29,7 +29,7 @@ from ltlshield.shield.table import Table, table_doc
 if TYPE_CHECKING:
     from ltlshield.mdp.model import MDP
 
-__all__ = ["DocumentParts", "document_dict", "document_json", "support_of"]
+__all__ = ["DocumentParts", "document_dict", "document_json", "document_pieces", "support_of"]
 
 NOT_FINITE = "Out of range float values are not JSON compliant"  # json.dumps's words
 # The fixed-width writer pads every state name to the longest one: beyond this many bytes of
@@ -105,6 +105,21 @@ def document_json(
     ValueError
         A value of the table is NaN or infinite (as ``json.dumps(allow_nan=False)``).
     """
+    pieces = document_pieces(parts, stats, support)
+    return None if pieces is None else b"".join(pieces)
+
+
+def document_pieces(
+    parts: DocumentParts, stats: Mapping[str, Any] | None, support: bool = True
+) -> list[bytes] | None:
+    """``document_json``'s bytes as consecutive pieces (not joined: a file can be written
+    from them without holding the document twice).
+
+    Raises
+    ------
+    ValueError
+        A value of the table is NaN or infinite (as ``json.dumps(allow_nan=False)``).
+    """
     try:
         import orjson
     except ImportError:
@@ -131,7 +146,7 @@ def document_json(
         pieces += [b",", tail[1:]]
     else:
         pieces.append(b"}")
-    return b"".join(pieces)
+    return pieces
 
 
 def _objects(items: list[bytes]) -> np.ndarray:

@@ -61,7 +61,8 @@ _Compiled = tuple[
     tuple[str, ...], frozenset[str], Sequence[float], dict[str, int], bool, np.ndarray, bool
 ]
 MonitorFn = Callable[[int, str], _Compiled]
-TextBuilder = Callable[[Mapping[str, Any], bool], bytes | None]  # (stats, support) -> JSON
+# (stats, support) -> the compact JSON as consecutive byte pieces, or None
+TextBuilder = Callable[[Mapping[str, Any], bool], list[bytes] | None]
 _NO_ENTRY: _Compiled = ((), frozenset(), (), {}, False, np.zeros(0, dtype=bool), False)
 
 ON_UNKNOWN = ("raise", "monitor")
@@ -306,7 +307,7 @@ class ShieldTable:
         if indent is None:
             raw = self._fast_json(support)
             if raw is not None:
-                return raw.decode("utf-8")
+                return b"".join(raw).decode("utf-8")
         doc = self.to_dict(support=support)
         if indent is None:
             fast = _orjson_dumps(doc)
@@ -319,10 +320,13 @@ class ShieldTable:
 
     def to_json_bytes(self, *, support: bool = True) -> bytes:
         """The compact shield.json as UTF-8 bytes (what ``save`` writes, without the newline)."""
-        raw = self._fast_json(support)
-        return raw if raw is not None else self.to_json(support=support).encode("utf-8")
+        return b"".join(self._json_pieces(support))
 
-    def _fast_json(self, support: bool) -> bytes | None:
+    def _json_pieces(self, support: bool) -> list[bytes]:
+        raw = self._fast_json(support)
+        return raw if raw is not None else [self.to_json(support=support).encode("utf-8")]
+
+    def _fast_json(self, support: bool) -> list[bytes] | None:
         """The compact JSON written from the table's arrays (synthesized tables), or None."""
         if self._doc is not None or self._text_builder is None:
             return None
@@ -332,7 +336,7 @@ class ShieldTable:
         """Write shield.json atomically (temp file + rename); see ``to_dict`` for ``support``."""
         from ltlshield.atomic import write_bytes_atomic
 
-        write_bytes_atomic(path, self.to_json_bytes(support=support) + b"\n")
+        write_bytes_atomic(path, [*self._json_pieces(support), b"\n"])
 
     def _compile(self) -> None:
         """Per product state one ``_Compiled`` tuple, built from the table's arrays (from

@@ -33,7 +33,7 @@ from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.mdp.model import MDP
 from ltlshield.shield.advice import vacuity
-from ltlshield.shield.document import DocumentParts, document_dict, document_json, support_of
+from ltlshield.shield.document import DocumentParts, document_dict, document_pieces, support_of
 from ltlshield.shield.fileformat import FORMAT, FORMAT_LEVELS, ShieldData, Support
 from ltlshield.shield.inputs import (
     ModelLike,
@@ -337,7 +337,7 @@ class Synthesizer:
                 )
                 table = ShieldTable(
                     data, None, doc_builder=partial(document_dict, document),
-                    text_builder=partial(document_json, document),
+                    text_builder=partial(document_pieces, document),
                 )  # fmt: skip
         finally:
             if own:
