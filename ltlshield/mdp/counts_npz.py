@@ -164,7 +164,7 @@ def read_npz(path: Path) -> Counts:
             raise FormatError(
                 f"{src}: $.{key}[{i}]: expected a value in [{lo}, {hi}], got {arr[i]}"
             )
-        return arr.astype(np.int64)
+        return arr.astype(np.int64, copy=False)
 
     states = names("states")
     actions = names("actions")
@@ -197,8 +197,11 @@ def read_npz(path: Path) -> Counts:
             raise FormatError(f"{src}: $.{vkey}: expected an integer array")
         if not integral and val.size and val.dtype.kind not in "iuf":
             raise FormatError(f"{src}: $.{vkey}: expected a float array")
-        valf = val.astype(np.float64)
-        bad = ~np.isfinite(valf) | (valf < 0) | (valf > MAX_COUNT)
+        if val.dtype.kind in "iu":  # integers are finite: no float copy to check them
+            bad = (val < 0) | (val > MAX_COUNT)
+        else:
+            valf = val.astype(np.float64)
+            bad = ~np.isfinite(valf) | (valf < 0) | (valf > MAX_COUNT)
         if bad.any():
             i = _first_bad(bad)
             what = "count" if integral else "finite pseudo-count"
@@ -206,7 +209,7 @@ def read_npz(path: Path) -> Counts:
                 f"{src}: $.{vkey}[{i}]: expected a non-negative {what} <= 2^53-1, got {val[i]}"
             )
         dtype = np.int64 if integral else np.float64
-        return canonical_coo(row, succ, val.astype(dtype), n, dtype)
+        return canonical_coo(row, succ, val.astype(dtype, copy=False), n, dtype)
 
     r, s_, c = table("", True)
     pr, ps, pv = table("prior_", False)

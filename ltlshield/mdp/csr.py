@@ -37,6 +37,14 @@ def distinct(values: np.ndarray) -> np.ndarray:
     return values[np.concatenate(([True], values[1:] != values[:-1]))]
 
 
+def _sorted_distinct(row: np.ndarray, succ: np.ndarray) -> bool:
+    """Entries already sorted by (row, succ) with no pair twice (what canonical_coo makes)."""
+    if row.size < 2:
+        return True
+    d_row = np.diff(row)
+    return bool(((d_row > 0) | ((d_row == 0) & (np.diff(succ.astype(np.int64)) > 0))).all())
+
+
 def canonical_coo(
     row: np.ndarray, succ: np.ndarray, value: np.ndarray, n_states: int, dtype: type
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -51,8 +59,14 @@ def canonical_coo(
     ([0, 1], [1, 0], [3, 6])
     """
     n = max(n_states, 1)
-    key = np.asarray(row, dtype=np.int64) * n + np.asarray(succ, dtype=np.int64)
     val: np.ndarray = np.asarray(value, dtype=dtype)
+    row, succ = np.array(row, dtype=np.int64), np.asarray(succ)  # (row: a copy, as before)
+    if _sorted_distinct(row, succ):  # files written by save_counts: no key arithmetic
+        keep = val != 0
+        if not keep.all():
+            row, succ, val = row[keep], succ[keep], val[keep]
+        return row, succ.astype(np.int32), val
+    key = row * n + succ.astype(np.int64)
     if key.size > 1 and not bool((key[1:] > key[:-1]).all()):
         order = np.argsort(key, kind="stable")
         key, val = key[order], val[order]
