@@ -100,7 +100,7 @@ def test_random_models_skip_soundly(seed: int, mode: str) -> None:
     )  # fmt: skip
     random_walk(shield, mdp, rng, 1500)
     kinds = {e.kind for e in shield.log}
-    assert kinds <= {"skipped", "incremental", "full"}
+    assert kinds <= {"skipped", "incremental"}  # states found online: incremental too
     assert all(e.decisions == 0 for e in shield.log if e.kind == "skipped")
 
 
@@ -119,3 +119,19 @@ def test_skip_can_be_disabled() -> None:
         random_walk(shield, mdp, np.random.default_rng(1), 3000)
         logs.append({e.kind for e in shield.log})
     assert "skipped" in logs[0] and "skipped" not in logs[1]
+
+
+def test_skip_flag_is_saved(tmp_path: Path) -> None:
+    mdp = random_mdp(6, 2, seed=2, props=("bad",), label_density=0.3)
+    labels = {
+        s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
+    }
+    shield = OnlineShield(
+        "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
+        labels=labels.__getitem__, mode="max-risk", delta=0.2, horizon=3, skip_unchanged=False,
+    )  # fmt: skip
+    random_walk(shield, mdp, np.random.default_rng(0), 200)
+    shield.save(tmp_path)
+    again = OnlineShield.load(tmp_path, labels=labels.__getitem__)
+    assert again.skip_unchanged is False
+    assert [e.kind for e in again.log] == [e.kind for e in shield.log]

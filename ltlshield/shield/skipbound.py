@@ -520,11 +520,13 @@ class Skipper:
 
 
 def _normalized(weights: Mapping[int, float]) -> tuple[np.ndarray, np.ndarray]:
-    """A row's successors and probabilities from its weights (Eq. 7's normalization)."""
-    w = {j: x for j, x in weights.items() if x > 0}
-    succ = np.fromiter(w.keys(), dtype=np.int64, count=len(w))
-    prob = np.fromiter(w.values(), dtype=np.float64, count=len(w))
-    return succ, prob / prob.sum() if prob.size else prob
+    """A row's successors and probabilities from its weights (Eq. 7's normalization; plain
+    Python sums: rows are short, a numpy reduction per row costs more)."""
+    items = [(j, x) for j, x in weights.items() if x > 0]
+    total = sum(x for _, x in items)
+    succ = np.fromiter((j for j, _ in items), dtype=np.int64, count=len(items))
+    prob = np.fromiter((x / total for _, x in items), dtype=np.float64, count=len(items))
+    return succ, prob
 
 
 def _stack(rows: list[int], cache: Mapping[int, tuple[np.ndarray, np.ndarray]]) -> NewRows:
