@@ -316,7 +316,7 @@ def train_run(
 
 
 def deploy(
-    gmap: GridMap, cfg: ContinuousConfig, agent: Any, shield: Any
+    gmap: GridMap, cfg: ContinuousConfig, agent: Any, shield: Shield | OnlineShield | None
 ) -> tuple[int, int, int, int]:
     """Algorithm 1's last line: the trained agent acting greedily (Q: argmax; PPO:
     deterministic, masked) behind the final shield (no more learning), ``cfg.eval_episodes``

@@ -14,13 +14,17 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ltlshield.agents.qlearning import QLearner, QParams
 from ltlshield.envs.adapter import Adapter
 from ltlshield.experiments.gym_setup import GymConfig, build_shield, make_env
 from ltlshield.experiments.train import deployed_shield, save_run
 from ltlshield.gym import ShieldWrapper
+
+if TYPE_CHECKING:  # the shield stack is imported on first use
+    from ltlshield.shield.online import OnlineShield
+    from ltlshield.shield.runtime import Shield
 
 __all__ = ["GymRun", "train_gym"]
 
@@ -182,7 +186,11 @@ def _loop(
 
 
 def evaluate(
-    cfg: GymConfig, adapter: Adapter, agent: QLearner, index: _Index, shield: Any
+    cfg: GymConfig,
+    adapter: Adapter,
+    agent: QLearner,
+    index: _Index,
+    shield: Shield | OnlineShield | None,
 ) -> tuple[int, int, int, int]:
     """(episodes, violations, successes, steps) of the greedy policy behind the final shield
     (no more learning), on a fresh env seeded apart from training."""

@@ -11,17 +11,21 @@ value check counts the observations of the row itself (``samples``).
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ltlshield.mdp.counts import Counts
 from ltlshield.shield.online import OnlineShield
+
+if TYPE_CHECKING:
+    from ltlshield.mdp.pseudocounts import KernelPseudoCounts
+    from ltlshield.shield.inputs import SpecLike
 
 
 class KernelStore:
     """``CountStore`` over a kernel pseudo-count store (``record``, ``row``, ``rows()`` of
     keys, ``take_changed``); ``samples`` counts the observations recorded for the row."""
 
-    def __init__(self, store: Any) -> None:
+    def __init__(self, store: KernelPseudoCounts) -> None:
         self.store = store
         self._samples: dict[tuple[str, str], int] = {}
 
@@ -46,6 +50,8 @@ class KernelStore:
         return self._samples.get((s, a), 0)
 
 
-def pseudo_count_shield(spec: Any, prior: Counts, store: Any, **kw: Any) -> OnlineShield:
+def pseudo_count_shield(
+    spec: SpecLike, prior: Counts, store: KernelPseudoCounts, **kw: Any
+) -> OnlineShield:
     """An online shield learning from ``store``'s pseudo-counts (``OnlineShield``'s keywords)."""
     return OnlineShield(spec, prior, store=KernelStore(store), **kw)
