@@ -113,15 +113,14 @@ def _load_members(path: Path, src: str) -> dict[str, np.ndarray]:
         return data
 
 
-def read_npz(path: Path) -> Counts:
-    """Load and validate a ``.npz`` counts archive."""
-    src = str(path)
+def _open_archive(path: Path, src: str) -> dict[str, np.ndarray]:
+    """The archive's known arrays, or a FormatError saying why the file is not a .npz."""
     try:
         with open(path, "rb") as handle:
             magic = handle.read(4)
         if magic != b"PK\x03\x04":  # np.load would try a .npy array or a pickle instead
             raise FormatError(f"{src}: not a .npz archive (a zip file of numpy arrays)")
-        data = _load_members(path, src)
+        return _load_members(path, src)
     except FormatError:
         raise
     except FileNotFoundError:
@@ -135,6 +134,12 @@ def read_npz(path: Path) -> Counts:
         zlib.error,
     ) as err:
         raise FormatError(f"{src}: not a readable .npz archive ({err})") from None
+
+
+def read_npz(path: Path) -> Counts:
+    """Load and validate a ``.npz`` counts archive."""
+    src = str(path)
+    data = _open_archive(path, src)
     for k in ARRAYS:
         if k not in data:
             raise FormatError(f"{src}: $: missing array {k!r}")
