@@ -302,30 +302,21 @@ class ShieldWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructor
         executed_name = shield.choose(candidates)
         executed = plan.index[executed_name]
         learner = self._learner
-        if learner is None:
-            obs, reward, terminated, truncated, info = self.env.step(executed)
-            shield.step(executed_name, self.state_fn(obs, info))
-            info["shield"] = {
-                "proposed": proposed,
-                "executed": executed,
-                "proposed_name": proposed_name,
-                "executed_name": executed_name,
-                "intervened": proposed is not None and proposed != executed,
-            }
-        else:  # a learning shield gets every executed transition
-            before = shield.state
-            obs, reward, terminated, truncated, info = self.env.step(executed)
-            reached = self.state_fn(obs, info)
+        before = shield.state if learner is not None else None
+        obs, reward, terminated, truncated, info = self.env.step(executed)
+        reached = self.state_fn(obs, info)
+        if learner is not None:  # a learning shield gets every executed transition
             learner.record(before, executed_name, reached)
-            resynthesized = shield.step(executed_name, reached)
-            info["shield"] = {
-                "proposed": proposed,
-                "executed": executed,
-                "proposed_name": proposed_name,
-                "executed_name": executed_name,
-                "intervened": proposed is not None and proposed != executed,
-                "resynthesized": bool(resynthesized),
-            }
+        resynthesized = shield.step(executed_name, reached)
+        info["shield"] = shield_info = {
+            "proposed": proposed,
+            "executed": executed,
+            "proposed_name": proposed_name,
+            "executed_name": executed_name,
+            "intervened": proposed is not None and proposed != executed,
+        }
+        if learner is not None:
+            shield_info["resynthesized"] = bool(resynthesized)
         mask = shield.mask()
         info["action_mask"] = mask if plan.identity else plan.env_mask(mask)
         return obs, reward, terminated, truncated, info

@@ -225,6 +225,16 @@ def _table_json(
     return [b"{", b"".join(cells.ravel().tolist()), b"}}"]
 
 
+def _nonempty_rows(mdp: MDP, s_list: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rows of the states ``s_list`` that have successors: (row, its length, position of
+    its state in ``s_list``), in state then action order (both support writers' layout)."""
+    n_a = mdp.n_actions
+    rows = (s_list[:, None] * n_a + np.arange(n_a)).ravel()
+    length = np.diff(mdp.row_ptr)[rows]
+    keep = length > 0
+    return rows[keep], length[keep], np.repeat(np.arange(s_list.size), n_a)[keep]
+
+
 def _support_json(
     mdp: MDP, states: np.ndarray, names: np.ndarray, actions: list[bytes]
 ) -> list[bytes]:
@@ -236,11 +246,7 @@ def _support_json(
     s_list = np.asarray(states, dtype=np.int64)
     if s_list.size == 0:
         return [b"{}"]
-    rows = (s_list[:, None] * n_a + np.arange(n_a)).ravel()
-    length = np.diff(mdp.row_ptr)[rows]
-    keep = length > 0
-    kept, klen = rows[keep], length[keep]
-    state_of_row = np.repeat(np.arange(s_list.size), n_a)[keep]
+    kept, klen, state_of_row = _nonempty_rows(mdp, s_list)
     row_pieces = 1 + klen
     before = np.cumsum(row_pieces) - row_pieces
     row_at = before + 2 * state_of_row + 1
@@ -422,11 +428,7 @@ def _support_records(
     s_list = np.asarray(states, dtype=np.int64)
     if s_list.size == 0:
         return [b"{}"]
-    rows = (s_list[:, None] * n_a + np.arange(n_a)).ravel()
-    length = np.diff(mdp.row_ptr)[rows]
-    keep = length > 0
-    kept, klen = rows[keep], length[keep]
-    state_of_row = np.repeat(np.arange(s_list.size), n_a)[keep]
+    kept, klen, state_of_row = _nonempty_rows(mdp, s_list)
     total = int(klen.sum())
     offsets = np.cumsum(klen) - klen
     succ = mdp.succ[np.repeat(mdp.row_ptr[kept] - offsets, klen) + np.arange(total)]
