@@ -42,13 +42,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ltlshield.mdp.csr import distinct
 from ltlshield.product import ProductMDP
 from ltlshield.solve.layout import Iterator, Layout, make_layout
 from ltlshield.solve.qualitative import positive_region
-from ltlshield.solve.rows import gather, reverse_graph, rows_matvec
+from ltlshield.solve.rows import reverse_graph, rows_matvec
 from ltlshield.solve.values import SafetyValues
-from ltlshield.solve.warm import carry
+from ltlshield.solve.warm import affected_depth, carry
 
 __all__ = ["IncrementalResult", "affected_depth", "incremental_unbounded"]
 
@@ -66,28 +65,6 @@ class IncrementalResult:
     affected: int
     iterated: int
     reverse: tuple[np.ndarray, np.ndarray]
-
-
-def affected_depth(
-    reverse: tuple[np.ndarray, np.ndarray], n_a: int, seeds: np.ndarray, through: np.ndarray
-) -> np.ndarray:
-    """int64[n]: backward distance from the seeds (bool[n]), -1 where none is reached; the
-    search expands the seeds and the states of ``through`` only (the others are reached but
-    their predecessors are not: their values are fixed)."""
-    depth = np.full(seeds.shape[0], -1, dtype=np.int64)
-    frontier = np.flatnonzero(seeds)
-    depth[frontier] = 0
-    expand = seeds | through
-    d = 0
-    while frontier.size:
-        d += 1
-        grow = frontier[expand[frontier]]
-        if not grow.size:
-            break
-        states = distinct(gather(reverse[0], reverse[1], grow) // n_a)
-        frontier = states[depth[states] < 0]
-        depth[frontier] = d
-    return depth
 
 
 def incremental_unbounded(

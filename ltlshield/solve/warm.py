@@ -100,15 +100,34 @@ def backward_closure(
     reverse: tuple[np.ndarray, np.ndarray], n_actions: int, seeds: np.ndarray, steps: int
 ) -> np.ndarray:
     """bool[n]: states with a path of at most ``steps`` transitions to a seed (bool[n])."""
-    mark = seeds.copy()
+    return affected_depth(reverse, n_actions, seeds, None, steps) >= 0
+
+
+def affected_depth(
+    reverse: tuple[np.ndarray, np.ndarray],
+    n_a: int,
+    seeds: np.ndarray,
+    through: np.ndarray | None = None,
+    steps: int | None = None,
+) -> np.ndarray:
+    """int64[n]: backward distance from the seeds (bool[n]), -1 where none is reached within
+    ``steps`` (None: no limit); the search expands the seeds and the states of ``through``
+    only (None: every state; the others are reached but their predecessors are not: their
+    values are fixed)."""
+    depth = np.full(seeds.shape[0], -1, dtype=np.int64)
     frontier = np.flatnonzero(seeds)
-    for _ in range(steps):
-        if not frontier.size:
+    depth[frontier] = 0
+    expand = None if through is None else seeds | through
+    d = 0
+    while frontier.size and (steps is None or d < steps):
+        d += 1
+        grow = frontier if expand is None else frontier[expand[frontier]]
+        if not grow.size:
             break
-        states = distinct(gather(reverse[0], reverse[1], frontier) // n_actions)
-        frontier = states[~mark[states]]
-        mark[frontier] = True
-    return mark
+        states = distinct(gather(reverse[0], reverse[1], grow) // n_a)
+        frontier = states[depth[states] < 0]
+        depth[frontier] = d
+    return depth
 
 
 def forward_closure(product: ProductMDP, start: np.ndarray, steps: int) -> np.ndarray:
