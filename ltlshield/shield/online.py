@@ -306,8 +306,9 @@ class OnlineShield(OnlineSaving, OnlineCursor):
                 reason = "violation"
             elif self.value_check and not sh.fallback and sh.is_allowed(action):
                 r = i * self._n_actions + ai
-                fresh = self.store.samples(s, action) - self._base.get(r, 0)
-                if fresh >= self.min_new_samples and self._fails_rule(r, s, q, q2):
+                samples = self.store.samples(s, action)
+                fresh = samples - self._base.get(r, 0)
+                if fresh >= self.min_new_samples and self._fails_rule(r, s, q, q2, samples):
                     reason = "value"
         sh.step(action, name)
         if reason is None and not sh.known and self._informed(j):

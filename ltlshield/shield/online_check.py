@@ -75,15 +75,15 @@ class OnlineRecheck(OnlineModel):
             for k, a in enumerate(self._actions)
         )
 
-    def _fails_rule(self, r: int, s: str, q: int, q2: int) -> bool:
+    def _fails_rule(self, r: int, s: str, q: int, q2: int, samples: float) -> bool:
         """One-step re-evaluation of row r in (s, q) with the updated estimate: does the
-        action still meet the rule (``Rule.allows``, the one the table was built with)?"""
+        action still meet the rule (``Rule.allows``, the one the table was built with)?
+        ``samples`` (the row's count now) becomes the row's base for the next check."""
         table = self.table
         assert table is not None
         weights = self._row_weights(r)
         total = sum(weights.values())
-        n_a = len(self._actions)
-        self._base[r] = self.store.samples(s, self._actions[r % n_a])
+        self._base[r] = samples
         if total <= 0:
             return False
         value = 0.0
