@@ -70,7 +70,8 @@ from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
 from ltlshield.shield.rule import TIE, Rule
-from ltlshield.solve.rows import SMALL, gather, reverse_graph
+from ltlshield.solve.rows import SMALL, reverse_graph
+from ltlshield.solve.warm import backward_closure
 
 if TYPE_CHECKING:
     from ltlshield.shield.synthesis import Synthesizer
@@ -298,17 +299,9 @@ def _cone(
     """Product states within H - 1 steps backwards of a changed row (sorted): the only states
     whose Q_H can change (β_{H-1} lives within H - 2 steps, bQ one step further)."""
     n_a = product.n_actions
-    seeds = distinct(rows.prow // n_a)
-    mark = np.zeros(product.n_states, dtype=bool)
-    mark[seeds] = True
-    frontier = seeds
-    for _ in range(horizon - 1):
-        if not frontier.size:
-            break
-        states = distinct(gather(reverse[0], reverse[1], frontier) // n_a)
-        frontier = states[~mark[states]]
-        mark[frontier] = True
-    return np.flatnonzero(mark)
+    seeds = np.zeros(product.n_states, dtype=bool)
+    seeds[rows.prow // n_a] = True
+    return np.flatnonzero(backward_closure(reverse, n_a, seeds, horizon - 1))
 
 
 def _local_rows(
