@@ -327,13 +327,12 @@ class OnlineShield(OnlineSaving, OnlineCursor):
 
     def _take_changed(self) -> set[int]:
         """Rows with new data since the last synthesis (recorded here or reported by the
-        store, which may change many rows per observation)."""
-        rows = set(self._dirty)
-        n_a = len(self._actions)
-        for s1, a1 in self.store.pop_changed():
-            i = self._index_of(s1)
-            if a1 in self._a_index:
-                rows.add(i * n_a + self._a_index[a1])
+        store, which may change many rows per observation); they are re-read into the kept
+        observation arrays at the next ``counts()`` / ``row_estimates``."""
+        self._pull_changes()
+        rows = self._dirty | self._popped
+        self._popped = set()
+        self._obs_stale |= rows
         return rows
 
     def _set_table(self, table: ShieldTable, rows: set[int]) -> None:
@@ -356,7 +355,7 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         where = (self.t, reason, s, q, action)
         why = ""
         if self.skip_unchanged and reason in SKIPPABLE:
-            check = self._skipper.check(self._synth, rows, self._row_weights, fresh)
+            check = self._skipper.check_rows(self._synth, self.row_estimates(sorted(rows)))
             if check.fixed:
                 self._pending, self._dirty = rows, set()  # still new to the last synthesis
                 seconds = time.perf_counter() - start
@@ -463,12 +462,13 @@ class OnlineShield(OnlineSaving, OnlineCursor):
             for a, row in by_action.items():
                 r = index[s] * n_a + self._a_index[a]
                 self._prior_rows[r] = {index[s2]: float(w) for s2, w in row.items()}
-        self._prior_version += 1
+        self._prior_from = 0
         restore = getattr(self.store, "restore", None)
         if not callable(restore):
             kind = type(self.store).__name__
             raise UserError(f"{saved.source}: the count store {kind} has no restore()")
         restore(saved.store, saved.source)
+        self._forget_observed()
         for s, _a, seen in list(self.store.rows(self._states, self._actions)):
             self._index_of(s)
             for s2 in seen:

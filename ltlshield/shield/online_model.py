@@ -5,6 +5,13 @@ hashable, named by ``str()``) with their labels from ``labels(state)``, the prio
 pseudo-counts per row (from a ``Counts`` or a prior function, whose rows may name further
 states), the count store of observations, and the ``Counts`` value synthesis estimates from
 (Eq. 7: prior + observations, the unknown-row rule for rows nothing is known about).
+
+**Kept incrementally** (issue 14: a re-synthesis after k new rows costs O(k) Python work plus
+numpy copies): the prior's pseudo-counts as canonical COO arrays, extended by the rows of
+states added since (prior rows belong to the state that was new when they were made), and the
+observations as canonical COO arrays in which only the rows the store reports changed
+(``pop_changed``, plus the rows ``record`` saw) are re-read. ``counts()`` and
+``row_estimates(rows)`` (the new estimates of some rows, for the skip test) read those arrays.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.counts import Counts
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.runtime import state_name
+from ltlshield.shield.skipbound import NewRows
 
 __all__ = ["MAX_PRIOR_STATES", "UNKNOWN_RULES", "LabelFn", "OnlineModel", "PriorFn"]
 
@@ -27,6 +35,16 @@ UNKNOWN_RULES = ("stay", "unsafe")
 
 PriorFn: TypeAlias = Callable[[Any, str], Mapping[Any, float] | None]
 LabelFn: TypeAlias = Callable[[Any], Iterable[str]]
+
+
+def _gather(sorted_rows: np.ndarray, want: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For the entries of ``sorted_rows`` (ascending row per entry) that belong to the rows
+    ``want``: their position in ``want`` and in ``sorted_rows`` (in ``want`` order)."""
+    lo = np.searchsorted(sorted_rows, want, side="left")
+    length = np.searchsorted(sorted_rows, want, side="right") - lo
+    offsets = np.cumsum(length) - length
+    pos = np.arange(int(length.sum()), dtype=np.int64) + np.repeat(lo - offsets, length)
+    return np.repeat(np.arange(want.size, dtype=np.int64), length), pos
 
 
 def _coo(
@@ -93,8 +111,16 @@ class OnlineModel:
         self._label_id: dict[frozenset[str], int] = {}
         self._state_label: list[int] = []
         self._prior_rows: dict[int, dict[int, float]] = {}
-        self._prior_version = 0  # bumped whenever _prior_rows changes (see _prior_coo)
-        self._prior_cache: tuple[tuple[int, int], tuple[np.ndarray, ...]] | None = None
+        # the prior's canonical COO arrays (unknown-row rule included) of the states below
+        # _prior_done; _prior_from: the first state whose prior rows changed since
+        self._prior_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._prior_done = 0
+        self._prior_from = 0
+        # the observations' canonical COO arrays (row, successor, weight as float64; None:
+        # rebuild from the store) and the rows to re-read into them
+        self._obs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._obs_stale: set[int] = set()
+        self._popped: set[int] = set()  # rows the store reported, not yet taken by a synthesis
         # the store's samples(s, a) of row r when it was last value-checked or re-synthesized
         self._base: dict[int, float] = {}
         self._dirty: set[int] = set()  # rows with new observations since the last synthesis
@@ -165,7 +191,7 @@ class OnlineModel:
                 if not dist:
                     continue
                 row = self._prior_rows.setdefault(i * len(self._actions) + ai, {})
-                self._prior_version += 1
+                self._prior_from = min(self._prior_from, i)
                 for s2, w in dist.items():
                     if (
                         isinstance(w, bool)
@@ -247,15 +273,114 @@ class OnlineModel:
         """Observations and (weighted) prior as a ``Counts`` value (what synthesis estimates).
 
         Rows nothing is known about get the unknown-row rule (``unknown="stay"``: a
-        pseudo-count of ``prior_weight`` on staying put) in the prior part.
+        pseudo-count of ``prior_weight`` on staying put) in the prior part. Built from the
+        arrays kept incrementally (module docstring): only rows with new data are re-read.
         """
+        r, j, w = self._observed()
+        n_s = len(self._states)
+        pr, pj, pv = self._prior_coo()
+        integral = bool((np.isfinite(w) & (w == np.trunc(w))).all())
+        if integral:
+            c = w.astype(np.int64)
+        else:  # a pooled store's fractional weights go with the pseudo-counts
+            from ltlshield.mdp.counts import canonical_coo
+
+            pr, pj, pv = canonical_coo(
+                np.concatenate([pr, r]), np.concatenate([pj.astype(np.int64), j]),
+                np.concatenate([pv, w]), n_s, np.float64,
+            )  # fmt: skip
+            r, j, c = (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0, np.int64))
+        first = self._initial_name or (self._starts[0] if self._starts else None)
+        initial = 0 if first is None else self._s_index[first]
+        return Counts(
+            tuple(self._states), self._actions, initial, tuple(self._label_sets),
+            np.asarray(self._state_label, dtype=np.int32),
+            r, j.astype(np.int32, copy=False), c, pr, pj.astype(np.int32, copy=False), pv,
+        )  # fmt: skip
+
+    def row_estimates(self, rows: Sequence[int] | np.ndarray) -> NewRows:
+        """The current estimates (Eq. 7) of MDP rows ``rows`` (distinct, ascending) as
+        ``NewRows``: ``_row_weights`` of each, normalized, vectorized over the kept arrays."""
+        want = np.asarray(rows, dtype=np.int64)
+        r, j, w = self._observed()
+        pr, pj, pv = self._prior_coo()
+        o_owner, o_pos = _gather(r, want)
+        p_owner, p_pos = _gather(pr, want)
+        live = w[o_pos] > 0
+        owner = np.concatenate([p_owner, o_owner[live]])
+        succ = np.concatenate([pj[p_pos], j[o_pos][live]]).astype(np.int64)
+        weight = np.concatenate([pv[p_pos], w[o_pos][live]])
+        n = max(len(self._states), 1)
+        key, inv = np.unique(owner * n + succ, return_inverse=True)
+        total_w = np.bincount(inv, weights=weight, minlength=key.size)
+        owner, succ = key // n, key % n
+        keep = total_w > 0
+        owner, succ, total_w = owner[keep], succ[keep], total_w[keep]
+        per_row = np.bincount(owner, weights=total_w, minlength=want.size)
+        return NewRows(want, owner, succ, total_w / per_row[owner])
+
+    # ------------------------------------------------------------------ kept arrays
+
+    def _pull_changes(self) -> None:
+        """Move the rows the store reports changed into the rows to re-read and the rows a
+        synthesis takes (``_popped``), learning states they name."""
+        changed = self.store.pop_changed()
+        if not changed:
+            return
+        n_a, a_index = self._n_actions, self._a_index
+        for s1, a1 in changed:
+            i = self._index_of(s1)
+            ai = a_index.get(a1)
+            if ai is not None:
+                r = i * n_a + ai
+                self._popped.add(r)
+                self._obs_stale.add(r)
+
+    def _observed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The observations as canonical COO (row int64, successor int32, weight float64),
+        re-reading only rows with new data (all of them the first time or after a restore)."""
         from ltlshield.mdp.counts import canonical_coo
 
+        self._pull_changes()
+        stale = self._obs_stale | self._dirty
+        self._obs_stale = set()
+        if self._obs is not None and not stale:
+            return self._obs
+        if self._obs is None:
+            entries = self._store_entries(None)
+            keep_r, keep_j = np.zeros(0, np.int64), np.zeros(0, np.int32)
+            keep_w = np.zeros(0, np.float64)
+        else:
+            r, j, w = self._obs
+            keep = ~np.isin(r, np.fromiter(stale, dtype=np.int64, count=len(stale)))
+            keep_r, keep_j, keep_w = r[keep], j[keep], w[keep]
+            entries = self._store_entries(stale)
+        new_r, new_j, new_w = entries
+        r, j, w = canonical_coo(
+            np.concatenate([keep_r, new_r]), np.concatenate([keep_j, new_j]),
+            np.concatenate([keep_w, new_w]), len(self._states), np.float64,
+        )  # fmt: skip
+        arrays = (r, j, w)
+        for x in arrays:
+            x.flags.writeable = False  # shared by the Counts values made from them
+        self._obs = arrays
+        return arrays
+
+    def _store_entries(self, rows: set[int] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The store's entries (row, successor, weight) of ``rows`` (None: every row)."""
         obs_r: list[int] = []
         obs_j: list[int] = []
         obs_n: list[float] = []
-        a_index, n_a, s_index = self._a_index, len(self._actions), self._s_index
-        for s, a, row in list(self.store.rows(self._states, self._actions)):
+        a_index, n_a, s_index = self._a_index, self._n_actions, self._s_index
+        states, actions, store = self._states, self._actions, self.store
+        if rows is None:
+            items: Iterable[tuple[str, str, Mapping[str, float]]] = list(
+                store.rows(states, actions)
+            )
+        else:
+            items = [(states[r // n_a], actions[r % n_a], store.row(states[r // n_a],
+                     actions[r % n_a])) for r in sorted(rows)]  # fmt: skip
+        for s, a, row in items:
             i = s_index.get(s)
             base = (self._index_of(s) if i is None else i) * n_a + a_index[a]
             for n2, n in row.items():
@@ -263,51 +388,49 @@ class OnlineModel:
                 obs_r.append(base)
                 obs_j.append(self._index_of(n2) if k is None else k)
                 obs_n.append(n)
-        n_s = len(self._states)
-        as_float = np.array(obs_n, np.float64)
-        integral = bool((np.isfinite(as_float) & (as_float == np.trunc(as_float))).all())
-        r, j, c = canonical_coo(
-            np.array(obs_r, np.int64), np.array(obs_j, np.int64),
-            np.array(obs_n, np.int64) if integral else as_float, n_s,
-            np.int64 if integral else np.float64,
-        )  # fmt: skip
-        if integral:
-            pr, pj, pv = self._prior_coo()
-        else:  # a pooled store's fractional weights go with the pseudo-counts
-            pri = self._prior_entries()
-            pri.extend(zip(r.tolist(), j.tolist(), c.tolist(), strict=True))
-            r, j, c = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
-            pr, pj, pv = _coo(pri, n_s)
-        first = self._initial_name or (self._starts[0] if self._starts else None)
-        initial = 0 if first is None else self._s_index[first]
-        return Counts(
-            tuple(self._states), self._actions, initial, tuple(self._label_sets),
-            np.asarray(self._state_label, dtype=np.int32),
-            r, j.astype(np.int32), c.astype(np.int64), pr, pj, pv,
+        return (
+            np.array(obs_r, np.int64), np.array(obs_j, np.int64), np.array(obs_n, np.float64)
         )  # fmt: skip
 
-    def _prior_entries(self) -> list[tuple[int, int, float]]:
-        """The prior's pseudo-counts (r, j, w), with the unknown-row rule's rows."""
-        pri = [(r, j, w) for r, row in self._prior_rows.items() for j, w in row.items()]
-        if self.unknown == "stay":
-            n_a = len(self._actions)
-            have = np.zeros(len(self._states) * n_a, dtype=bool)
-            have[[r for r, row in self._prior_rows.items() if row]] = True
-            missing = np.flatnonzero(~have).tolist()
-            pri.extend((r, r // n_a, self.prior_weight) for r in missing)
+    def _forget_observed(self) -> None:
+        """The store was replaced (restore): re-read every row at the next use."""
+        self._obs = None
+        self._obs_stale = set()
+
+    def _prior_entries(self, first: int = 0) -> list[tuple[int, int, float]]:
+        """The prior's pseudo-counts (r, j, w) of the states from ``first`` on, with the
+        unknown-row rule's rows, in row order."""
+        n_a, prior_rows = self._n_actions, self._prior_rows
+        stay = self.unknown == "stay"
+        pri: list[tuple[int, int, float]] = []
+        for r in range(first * n_a, len(self._states) * n_a):
+            row = prior_rows.get(r)
+            if row:
+                pri.extend((r, j, w) for j, w in row.items())
+            elif stay:
+                pri.append((r, r // n_a, self.prior_weight))
         return pri
 
     def _prior_coo(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``_coo(_prior_entries())``, kept until a state or a prior row is added (a
-        re-synthesis does not rebuild the prior's arrays; they are never mutated)."""
-        key = (len(self._states), self._prior_version)
-        if self._prior_cache is None or self._prior_cache[0] != key:
-            arrays = _coo(self._prior_entries(), len(self._states))
-            for a in arrays:
-                a.flags.writeable = False  # shared by every Counts made from this cache
-            self._prior_cache = (key, arrays)
-        pr, pj, pv = self._prior_cache[1]
-        return pr, pj, pv
+        """``_coo(_prior_entries())``, extended by the rows of the states added since the
+        last call (the arrays of the others are kept; they are never mutated)."""
+        n = len(self._states)
+        first = min(self._prior_done, self._prior_from)
+        if self._prior_cache is not None and first >= n:
+            return self._prior_cache
+        chunk = _coo(self._prior_entries(first), n)
+        if self._prior_cache is not None and first > 0:
+            pr, pj, pv = self._prior_cache
+            cut = int(np.searchsorted(pr, first * self._n_actions))
+            chunk = (
+                np.concatenate([pr[:cut], chunk[0]]), np.concatenate([pj[:cut], chunk[1]]),
+                np.concatenate([pv[:cut], chunk[2]]),
+            )  # fmt: skip
+        for x in chunk:
+            x.flags.writeable = False  # shared by every Counts made from this cache
+        self._prior_cache = chunk
+        self._prior_done = self._prior_from = n
+        return chunk
 
     def _names(self) -> str:
         return ", ".join(self._actions)

@@ -127,13 +127,14 @@ def decisions_fixed(
     region: np.ndarray,
     rule: Rule,
     new: NewRows,
-    reverse: tuple[np.ndarray, np.ndarray],
+    reverse: tuple[np.ndarray, np.ndarray] | Callable[[], tuple[np.ndarray, np.ndarray]],
     rounding_safe: Callable[[], bool] | None = None,
     exact: bool = True,
 ) -> Check:
     """Whether the rows ``new`` (replacing those rows of ``product.mdp``) provably change no
     allowed set of the shield solved as ``V``, ``Q`` (n x n_actions), ``region`` (W) on
-    ``product`` with ``rule`` (module docstring). ``reverse`` is ``reverse_graph(product)``;
+    ``product`` with ``rule`` (module docstring). ``reverse`` is ``reverse_graph(product)`` (or
+    a function giving it, called only when a cone is needed);
     ``rounding_safe()`` (optional, e.g. cached per product) is ``is_rounding_safe(...)`` of
     this solve, asked only when W may change. When the bound cannot decide, ``exact``
     recomputes Q'_H on the cone (the warm start's sweeps on the old product with the new rows)
@@ -157,7 +158,7 @@ def decisions_fixed(
                 return _give_up("W may change and a decision is within rounding of its boundary")
     if not np.any(rows.cost > 0):
         return Check(True, 0.0, 0)
-    cone = _cone(product, rows, rule.horizon, reverse)
+    cone = _cone(product, rows, rule.horizon, reverse() if callable(reverse) else reverse)
     if cone.size > max(MAX_CONE_SHARE * product.n_states, MIN_CONE):  # costs a re-synthesis
         return Check(False, float("inf"), int(cone.size), "the cone is most of the product")
     q_old = np.asarray(Q, dtype=np.float64).reshape(-1, product.n_actions)[cone]
@@ -297,10 +298,18 @@ def _cone(
     product: ProductMDP, rows: _Rows, horizon: int, reverse: tuple[np.ndarray, np.ndarray]
 ) -> np.ndarray:
     """Product states within H - 1 steps backwards of a changed row (sorted): the only states
-    whose Q_H can change (β_{H-1} lives within H - 2 steps, bQ one step further)."""
+    whose Q_H can change (β_{H-1} lives within H - 2 steps, bQ one step further).
+
+    Only changed rows with c > 0 or a successor the old row lacks seed the search: a row
+    with c = 0 moves no value by itself (its Q changes only through successors whose values
+    change, which lie in the cone), and when its support did not grow its edges are in the old
+    product's reverse graph, so the search reaches it from those successors. A new edge is not
+    in that graph: rows that gained a successor stay seeds."""
     n_a = product.n_actions
     seeds = np.zeros(product.n_states, dtype=bool)
-    seeds[rows.prow // n_a] = True
+    grows = np.zeros(rows.prow.size, dtype=bool)
+    grows[rows.e_row[rows.support_grows]] = True
+    seeds[rows.prow[(rows.cost > 0) | grows] // n_a] = True
     return np.flatnonzero(backward_closure(reverse, n_a, seeds, horizon - 1))
 
 
@@ -356,7 +365,8 @@ def _bound(product: ProductMDP, rows: _Rows, horizon: int, cone: np.ndarray) -> 
     inside = at >= 0
     apply = _operator(r_all[inside], at[inside], prob[inside], cone.size * n_a, cone.size)
     cost = np.zeros(cone.size * n_a)
-    cost[where] = rows.cost
+    inside_cone = where >= 0  # a changed row with c = 0 may lie off the cone
+    cost[where[inside_cone]] = rows.cost[inside_cone]
     beta = np.zeros(cone.size)
     bq = cost
     for _ in range(horizon):
@@ -470,6 +480,7 @@ class Skipper:
         self._reverse: tuple[np.ndarray, np.ndarray] | None = None
         self._safe: list[bool] = []  # is_rounding_safe of the last product's solve, once asked
         self._rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # row -> (succ, prob), new
+        self._rows_product: ProductMDP | None = None
 
     def check(
         self,
@@ -482,6 +493,18 @@ class Skipper:
         are ``weights(row) -> {successor: weight}`` (normalized here, as Eq. 7 does).
         ``fresh``: the rows whose weights may have changed since the last call (the others are
         reused; default all)."""
+        order = sorted(rows)
+        product = synth.state.product if synth.state is not None else None
+        if self._rows_product is not product:  # estimates cached per product (as before)
+            self._rows_product, self._rows = product, {}
+        cache = self._rows
+        for r in order if fresh is None else set(fresh) | (set(order) - cache.keys()):
+            cache[r] = _normalized(weights(r))
+        return self.check_rows(synth, _stack(order, cache))
+
+    def check_rows(self, synth: Synthesizer, new: NewRows) -> Check:
+        """``decisions_fixed`` for the new estimates ``new`` of some MDP rows (``rows``
+        ascending), e.g. ``OnlineModel.row_estimates``."""
         state = synth.state
         if state is None or state.product is None or synth.parts.monitor is not None:
             return _give_up("no solver state of a plain spec to compare with")
@@ -490,26 +513,26 @@ class Skipper:
         product = state.product
         if self._product is not product:
             self._product = product
-            self._reverse = state.reverse if state.reverse is not None else reverse_graph(product)
+            self._reverse = state.reverse if state.reverse is not None else None
             self._safe = []
-            self._rows = {}
-        assert self._reverse is not None
+        if new.rows.size and int(new.rows[-1]) >= product.mdp.n_states * product.n_actions:
+            return _give_up("a changed row belongs to a state the last solve did not know")
 
         def safe() -> bool:
             if not self._safe:
                 self._safe.append(is_rounding_safe(product, state.Q, synth.rule, state.almost_sure))
             return self._safe[0]
 
-        order = sorted(rows)
-        if order and order[-1] >= product.mdp.n_states * product.n_actions:
-            return _give_up("a changed row belongs to a state the last solve did not know")
-        cache = self._rows
-        for r in order if fresh is None else set(fresh) | (set(order) - cache.keys()):
-            cache[r] = _normalized(weights(r))
-        new = _stack(order, cache)
         return decisions_fixed(
-            product, state.V, state.Q, state.almost_sure, synth.rule, new, self._reverse, safe
+            product, state.V, state.Q, state.almost_sure, synth.rule, new, self.reverse, safe
         )
+
+    def reverse(self) -> tuple[np.ndarray, np.ndarray]:
+        """The reverse graph of the last product seen (built at the first need)."""
+        assert self._product is not None
+        if self._reverse is None:
+            self._reverse = reverse_graph(self._product)
+        return self._reverse
 
 
 def _normalized(weights: Mapping[int, float]) -> tuple[np.ndarray, np.ndarray]:

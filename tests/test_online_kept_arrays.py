@@ -1,0 +1,156 @@
+"""The online model keeps its count and prior arrays incrementally (shield/online_model.py):
+``counts()`` and ``row_estimates`` must equal what a rebuild from the store and the prior
+dictionaries gives, at every point of a run (states found online, prior functions, the
+unknown-row rule, skipped re-syntheses, a pooled store's fractional weights, save/load)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from ltlshield.mdp.counts import Counts, canonical_coo
+from ltlshield.mdp.generate import random_mdp
+from ltlshield.shield.online import OnlineShield
+from ltlshield.shield.store import CellCounts
+
+SPEC = "state bad\nsafety s: G !(bad & X bad)"
+
+
+def rebuilt(shield: OnlineShield) -> Counts:
+    """The Counts of ``shield`` from scratch: every store row and every prior row (the
+    algorithm before the arrays were kept)."""
+    n_a, index = len(shield.actions), shield._s_index
+    obs: list[tuple[int, int, float]] = []
+    for s, a, row in list(shield.store.rows(shield._states, shield.actions)):
+        base = shield._index_of(s) * n_a + shield.actions.index(a)
+        obs.extend((base, shield._index_of(n2), float(n)) for n2, n in row.items())
+    n_s = len(shield._states)
+    pri = [(r, j, w) for r, row in shield._prior_rows.items() for j, w in row.items()]
+    if shield.unknown == "stay":
+        pri += [(r, r // n_a, shield.prior_weight) for r in range(n_s * n_a)
+                if not shield._prior_rows.get(r)]  # fmt: skip
+    values = np.array([v for _, _, v in obs], np.float64)
+    integral = bool((values == np.trunc(values)).all())
+    if not integral:
+        pri, obs = pri + obs, []
+
+    def coo(entries: list[tuple[int, int, float]], dtype: type) -> tuple[np.ndarray, ...]:
+        r0, j0, v0 = zip(*entries, strict=True) if entries else ((), (), ())
+        return canonical_coo(np.array(r0, np.int64), np.array(j0, np.int64),
+                             np.array(v0, dtype), n_s, dtype)  # fmt: skip
+
+    r, j, c = coo(obs, np.int64)
+    pr, pj, pv = coo(pri, np.float64)
+    del index
+    return Counts(
+        tuple(shield._states), shield.actions, 0, tuple(shield._label_sets),
+        np.asarray(shield._state_label, dtype=np.int32), r, j, c, pr, pj, pv,
+    )  # fmt: skip
+
+
+def assert_same(got: Counts, want: Counts) -> None:
+    assert got.states == want.states
+    for name in ("row", "succ", "count", "prior_row", "prior_succ", "prior_value"):
+        a, b = getattr(got, name), getattr(want, name)
+        assert a.tolist() == b.tolist(), name
+        assert a.dtype == b.dtype, name
+
+
+def assert_estimates(shield: OnlineShield, rows: list[int]) -> None:
+    new = shield.row_estimates(rows)
+    assert new.rows.tolist() == rows
+    for k, r in enumerate(rows):
+        weights = {j: w for j, w in shield._row_weights(r).items() if w > 0}
+        total = sum(weights.values())
+        mine = {int(j): float(p) for j, p in
+                zip(new.succ[new.owner == k], new.prob[new.owner == k], strict=True)}  # fmt: skip
+        assert mine.keys() == weights.keys()
+        for j, p in mine.items():
+            assert p == pytest.approx(weights[j] / total, rel=1e-12)
+
+
+def walk(shield: OnlineShield, mdp: Any, rng: np.random.Generator, steps: int) -> None:
+    s = 0
+    shield.reset(mdp.states[s])
+    n_a = mdp.n_actions
+    for t in range(steps):
+        a = int(rng.integers(n_a))
+        r = s * n_a + a
+        lo, hi = int(mdp.row_ptr[r]), int(mdp.row_ptr[r + 1])
+        s2 = s if lo == hi else int(mdp.succ[lo + rng.choice(hi - lo, p=mdp.prob[lo:hi])])
+        shield.record(mdp.states[s], mdp.actions[a], mdp.states[s2])
+        shield.step(mdp.actions[a], mdp.states[s2])
+        s = s2
+        if rng.random() < 0.05:
+            s = int(rng.integers(mdp.n_states))
+            shield.reset(mdp.states[s])
+        if t % 97 == 0:
+            assert_same(shield.counts(), rebuilt(shield))
+            n_rows = len(shield._states) * n_a
+            assert_estimates(shield, sorted(rng.choice(n_rows, size=min(6, n_rows),
+                                                       replace=False).tolist()))  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("unknown", ["stay", "unsafe"])
+def test_kept_arrays_equal_a_rebuild_with_a_prior_function(seed: int, unknown: str) -> None:
+    rng = np.random.default_rng(seed)
+    mdp = random_mdp(int(rng.integers(8, 30)), 3, seed=seed, props=("bad",), label_density=0.2)
+    labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(),
+                                                       strict=True)}  # fmt: skip
+    half = set(mdp.states[::2])  # the prior knows every other state's rows
+
+    def prior(s: Any, a: str) -> dict[str, float] | None:
+        if s not in half:
+            return None
+        r = mdp.states.index(s) * mdp.n_actions + mdp.actions.index(a)
+        lo, hi = int(mdp.row_ptr[r]), int(mdp.row_ptr[r + 1])
+        return {mdp.states[int(mdp.succ[k])]: float(mdp.prob[k]) for k in range(lo, hi)}
+
+    shield = OnlineShield(SPEC, prior, actions=list(mdp.actions), labels=labels.__getitem__,
+                          min_new_samples=2, mode="max-risk", delta=0.2, horizon=3,
+                          unknown=unknown, prior_weight=2.0)  # fmt: skip
+    walk(shield, mdp, rng, 1200)
+    assert shield.log  # re-synthesized (or skipped) along the way
+
+
+class HalfStore(CellCounts):
+    """Fractional weights (a pooled store's kind): they go with the pseudo-counts."""
+
+    def row(self, s: str, a: str) -> dict[str, float]:
+        return {s2: n / 2 for s2, n in super().row(s, a).items()}
+
+    def rows(self, states: Any, actions: Any) -> Any:
+        for s, a, _ in list(super().rows(states, actions)):
+            yield s, a, self.row(s, a)
+
+
+def test_kept_arrays_with_fractional_weights() -> None:
+    mdp = random_mdp(15, 2, seed=3, props=("bad",), label_density=0.3)
+    labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(),
+                                                       strict=True)}  # fmt: skip
+    shield = OnlineShield(SPEC, actions=list(mdp.actions), labels=labels.__getitem__,
+                          min_new_samples=2, mode="max-risk", delta=0.3, horizon=3,
+                          store=HalfStore())  # fmt: skip
+    walk(shield, mdp, np.random.default_rng(2), 600)
+    assert shield.counts().has_prior and shield.counts().count.size == 0
+
+
+def test_kept_arrays_survive_save_and_load(tmp_path: Any) -> None:
+    mdp = random_mdp(12, 2, seed=5, props=("bad",), label_density=0.3)
+    labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(),
+                                                       strict=True)}  # fmt: skip
+    kw: dict[str, Any] = {"labels": labels.__getitem__}
+    shield = OnlineShield(SPEC, actions=list(mdp.actions), min_new_samples=2, mode="max-risk",
+                          delta=0.3, horizon=3, **kw)  # fmt: skip
+    rng = np.random.default_rng(7)
+    walk(shield, mdp, rng, 400)
+    shield.save(tmp_path / "run")
+    resumed = OnlineShield.load(tmp_path / "run", **kw)
+    assert_same(resumed.counts(), rebuilt(resumed))
+    for sh in (shield, resumed):
+        sh.record(mdp.states[0], mdp.actions[0], mdp.states[1])
+    assert_same(resumed.counts(), shield.counts())
+    assert_same(resumed.counts(), rebuilt(resumed))
