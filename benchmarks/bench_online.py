@@ -11,6 +11,16 @@ no decision can change, so no re-synthesis runs) are counted apart; ``--no-skip`
 test off, so every unsafe state re-synthesizes as before it existed (the same log as older
 trees, for before/after comparisons of the re-synthesis itself).
 
+Then (issue 14, unless ``--skip-share``) the amortized re-synthesis cost as a share of the bare
+environment's step, on the Fig. 2 grid world (``--seeds`` x ``--share-steps`` Q-learning steps,
+102 product states) and on MiniGrid LavaCrossingS9N1 (``--minigrid-steps``, if minigrid is
+installed: a new random layout per episode, states found online, ~7.4k product states after
+30k steps): the bare ``env.step`` (random actions, no agent, no shield), the total time of the
+re-syntheses and skip tests in the log per training step and as % of the bare step (goal
+<= 5 %), by reason and kind, the share of re-syntheses that ran and changed a decision (goal
+>= 50 %), and at every skip a full synthesis from the same counts checking that no decision
+was lost (``--no-check`` leaves it out; its time is never in the log).
+
 Then (``--big``, default sizes 10^4 and 10^5 cells) the warm start on larger generated models:
 slippery grids (``mdp.generate.grid_mdp``) with the 3-state monitor of bench_solver.py,
 max-risk, H = 5; each re-synthesis changes the probabilities of a few rows (as new counts
@@ -18,7 +28,8 @@ would) and is timed warm (``warm_start`` + ``changed_rows``) and from scratch, t
 stage, checking that both give the same values bit for bit.
 
     python benchmarks/bench_online.py [--steps 300000] [--seeds 3] [--big 1e4 1e5 | --big]
-                                      [--no-skip]
+                                      [--no-skip] [--share-steps 30000] [--minigrid-steps 30000]
+                                      [--skip-online] [--skip-share] [--no-check]
 """
 
 from __future__ import annotations
@@ -103,6 +114,137 @@ def _resynthesis_line(done: list[dict[str, Any]], skipped: list[dict[str, Any]],
     return line
 
 
+def allowed_sets(table: Any) -> dict[tuple[int, str], frozenset[str]]:
+    return {(q, s): e[1] for q, row in enumerate(table.entries) for s, e in row.items()}
+
+
+def checked_shield(check: bool, **kwargs: Any) -> Any:
+    """An OnlineShield that (``check``) compares every skip with a full synthesis from the
+    same counts (after the log entry is written: its time is not counted)."""
+    from ltlshield.shield.online import OnlineShield
+    from ltlshield.shield.synthesis import Synthesizer
+
+    class Checked(OnlineShield):
+        lost = 0
+        checked = 0
+
+        def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
+            done = super()._resynthesize(reason, s, q, action)
+            if check and self.log[-1].kind == "skipped":
+                full = Synthesizer(self._parts, self._synth.rule, warn_unlabelled=False)
+                full.initial_states = tuple(self._starts)
+                assert self.table is not None
+                fresh = full.run(self.counts(), warm=False)
+                self.lost += allowed_sets(fresh) != allowed_sets(self.table)
+                self.checked += 1
+            return done
+
+    return Checked(**kwargs)
+
+
+def bare_step_us(env: Any, steps: int, seed: int = 0) -> float:
+    """Mean µs of ``env.step`` with uniformly random actions (resets not counted)."""
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    n = int(env.action_space.n)
+    total = 0.0
+    for _ in range(steps):
+        a = int(rng.integers(n))
+        t = time.perf_counter()
+        _, _, term, trunc, _ = env.step(a)
+        total += time.perf_counter() - t
+        if term or trunc:
+            env.reset()
+    return 1e6 * total / steps
+
+
+def share_report(name: str, bare_us: float, steps: int, shields: list[Any]) -> None:
+    """Amortized re-synthesis cost (log seconds, skip tests included) per training step."""
+    log = [e for sh in shields for e in sh.log]
+    seconds = sum(e.seconds for e in log)
+    done = [e for e in log if e.kind != "skipped"]
+    changed = sum(e.decisions > 0 for e in done)
+    per_step = 1e6 * seconds / steps
+    share = 100 * changed / len(done) if done else float("nan")
+    lost, checked = sum(s.lost for s in shields), sum(s.checked for s in shields)
+    states = max(int(sh.table.stats.get("product_states", 0)) for sh in shields)
+    print(
+        f"  {name}: {len(log)} unsafe states, {len(log) - len(done)} skipped, {len(done)} "
+        f"re-syntheses; {seconds:.3f} s in all = {per_step:.2f} µs per training step = "
+        f"{100 * per_step / bare_us:.1f} % of the bare env step (goal <= 5 %); {changed} of "
+        f"{len(done)} re-syntheses changed a decision ({share:.0f} %, goal >= 50 %); skips "
+        f"checked against a full synthesis: {checked}, decisions lost: {lost}; product "
+        f"{states:,} states at the end"
+    )
+    kinds: dict[tuple[str, str], list[float]] = {}
+    for e in log:
+        kinds.setdefault((e.reason, e.kind), []).append(e.seconds)
+    for (reason, kind), t in sorted(kinds.items()):
+        print(f"      {reason:9s} {kind:11s} {len(t):4d} x {1e3 * statistics.fmean(t):6.2f} ms "
+              f"(median {1e3 * statistics.median(t):.2f}), {sum(t):.3f} s")  # fmt: skip
+
+
+def share_gridworld(args: argparse.Namespace) -> None:
+    from ltlshield.envs.abstraction import nominal_prior
+    from ltlshield.envs.gridmap import cell_name
+    from ltlshield.envs.gridworld import GridWorld
+
+    gmap = load_map(args.map)
+    spec = load_spec_or_formula(str(ROOT / "specs" / "gridworld.ltl"))
+    bare = bare_step_us(GridWorld(gmap), 50_000)
+    print(f"\nre-synthesis share, {args.map.name}: {args.seeds} seeds x {args.share_steps:,} "
+          f"steps (Q-learning, max-risk, H = 5); bare env.step {bare:.2f} µs")  # fmt: skip
+    free = [cell_name(c) for c in map(gmap.cell_of, range(gmap.n_cells)) if c not in gmap.walls]
+    for skip in (True, False):
+        shields = []
+        for seed in range(args.seeds):
+            cfg = TrainConfig(shield="online", steps=args.share_steps, seed=seed)
+            sh = checked_shield(
+                not args.no_check, spec=spec, prior=nominal_prior(gmap),
+                prior_weight=cfg.prior_weight, initial_states=free,
+                min_new_samples=cfg.min_new_samples, mode="max-risk", delta=cfg.delta,
+                horizon=cfg.horizon, skip_unchanged=skip,
+            )  # fmt: skip
+            train(gmap, spec, cfg, shield=sh)
+            shields.append(sh)
+        share_report("skip test on " if skip else "skip test off", bare,
+                     args.share_steps * args.seeds, shields)  # fmt: skip
+
+
+def share_minigrid(args: argparse.Namespace) -> None:
+    try:
+        import minigrid  # noqa: F401
+    except ImportError:
+        print("\nMiniGrid: not installed (pip install 'ltlshield[minigrid]'), skipped")
+        return
+    from ltlshield.experiments.gym_setup import GymConfig, build_shield, make_env
+    from ltlshield.experiments.gym_train import train_gym
+
+    base = GymConfig(adapter="minigrid", map="LavaCrossingS9N1", shield="online",
+                     steps=args.minigrid_steps, eval_episodes=0)  # fmt: skip
+    _, env = make_env(base)
+    bare = bare_step_us(env, 20_000)
+    print(f"\nre-synthesis share, MiniGrid LavaCrossingS9N1 (10 % action noise): "
+          f"{args.minigrid_steps:,} steps (Q-learning, max-risk δ = {base.delta}, "
+          f"H = {base.horizon}); bare env.step {bare:.2f} µs")  # fmt: skip
+    for skip in (True, False):
+        made: list[Any] = []
+
+        def fn(adapter: Any, skip: bool = skip, made: list[Any] = made) -> Any:
+            plain = build_shield(adapter, base)
+            sh = checked_shield(
+                not args.no_check, spec=plain._parts, prior=plain.prior,
+                actions=plain.actions, labels=plain.labels, prior_weight=plain.prior_weight,
+                min_new_samples=plain.min_new_samples, rule=plain.rule, skip_unchanged=skip,
+            )  # fmt: skip
+            made.append(sh)
+            return sh
+
+        train_gym(base, shield_fn=fn)
+        share_report("skip test on " if skip else "skip test off", bare, args.minigrid_steps,
+                     made)  # fmt: skip
+
+
 def perturb(mdp: MDP, rng: np.random.Generator, n_rows: int) -> tuple[MDP, np.ndarray]:
     """New probabilities (same successors) in ``n_rows`` random known rows."""
     known = np.flatnonzero(mdp.known)
@@ -181,6 +323,11 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=10)
     ap.add_argument("--changed", type=int, default=3)
     ap.add_argument("--skip-online", action="store_true")
+    ap.add_argument("--skip-share", action="store_true", help="leave out the share section")
+    ap.add_argument("--share-steps", type=int, default=30_000)
+    ap.add_argument("--minigrid-steps", type=int, default=30_000)
+    ap.add_argument("--no-check", action="store_true",
+                    help="do not compare skips with a full synthesis (share section)")  # fmt: skip
     ap.add_argument("--no-skip", action="store_true",
                     help="online runs without the skip test (skip_unchanged=False): every "
                          "unsafe state re-synthesizes, as before issue 14")  # fmt: skip
@@ -190,6 +337,9 @@ def main() -> None:
         spec = load_spec_or_formula(str(ROOT / "specs" / "gridworld.ltl"))
         print(f"map {args.map.name}, {args.steps:,} training steps per run, {args.seeds} seeds")
         online_runs(gmap, spec, args)
+    if not args.skip_share:
+        share_gridworld(args)
+        share_minigrid(args)
     if args.big:
         big_models(args.big, args.rounds, args.changed)
 

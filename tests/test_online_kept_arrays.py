@@ -13,6 +13,7 @@ import pytest
 from ltlshield.mdp.counts import Counts, canonical_coo
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.shield.online import OnlineShield
+from ltlshield.shield.online_diff import _entry_changes, table_changes
 from ltlshield.shield.store import CellCounts
 
 SPEC = "state bad\nsafety s: G !(bad & X bad)"
@@ -154,3 +155,33 @@ def test_kept_arrays_survive_save_and_load(tmp_path: Any) -> None:
         sh.record(mdp.states[0], mdp.actions[0], mdp.states[1])
     assert_same(resumed.counts(), shield.counts())
     assert_same(resumed.counts(), rebuilt(resumed))
+
+
+class Diffed(OnlineShield):
+    """At every re-synthesis, the vectorized table diff equals the entry-by-entry one."""
+
+    compared = 0
+
+    def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
+        old = self.table
+        done = super()._resynthesize(reason, s, q, action)
+        if done:
+            assert old is not None and self.table is not None
+            want = _entry_changes(old, self.table)
+            assert table_changes(old, self.table) == want
+            assert (self.log[-1].changed, self.log[-1].decisions) == want
+            self.compared += 1
+        return done
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_table_changes_equal_the_entry_by_entry_diff(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    mdp = random_mdp(20, 3, seed=seed, props=("bad",), label_density=0.25)
+    labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(),
+                                                       strict=True)}  # fmt: skip
+    shield = Diffed(SPEC, actions=list(mdp.actions), labels=labels.__getitem__,
+                    min_new_samples=2, mode="threshold", lam=0.8, horizon=3,
+                    skip_unchanged=False)  # fmt: skip
+    walk(shield, mdp, rng, 800)
+    assert shield.compared > 3

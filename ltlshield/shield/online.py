@@ -55,6 +55,7 @@ from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import RuntimeShieldError, UserError
 from ltlshield.mdp.counts import Counts
 from ltlshield.shield.online_cursor import NotStartedError, OnlineCursor, Resynthesis, _NotStarted
+from ltlshield.shield.online_diff import table_changes
 from ltlshield.shield.online_file import FORMAT, SavedOnline, read_online
 from ltlshield.shield.online_model import (
     MAX_PRIOR_STATES,
@@ -367,12 +368,7 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         self._synth.initial_states = tuple(self._starts)
         new = self._synth.run(counts, changed_rows=sorted(rows))
         seconds = time.perf_counter() - start
-        changed = decisions = 0
-        for row_new, row_old in zip(new.entries, old.entries, strict=True):
-            for name, entry in row_new.items():
-                prev = row_old.get(name)
-                changed += prev is None or prev[0] != entry[0]
-                decisions += prev is None or prev[1] != entry[1]
+        changed, decisions = table_changes(old, new)
         self._set_table(new, rows)
         for cur in list(self._cursors):
             if not isinstance(cur.shield, _NotStarted):

@@ -1,0 +1,66 @@
+"""What a re-synthesis changed: product states whose allowed actions differ between two tables.
+
+``OnlineShield`` logs, per re-synthesis, how many product states got another ranked allowed
+list (``changed``) or another allowed set (``decisions``), newly covered states counted in
+both. Vectorized over the tables' arrays (``ShieldTable.data.arrays``) when the new table's
+MDP states extend the old one's, as an online model's do (states are only appended): no
+Python loop over product states; otherwise entry by entry.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ltlshield.shield.runtime import ShieldTable
+
+__all__ = ["table_changes"]
+
+
+def table_changes(old: ShieldTable, new: ShieldTable) -> tuple[int, int]:
+    """(changed, decisions): the product states of ``new`` whose ranked allowed list /
+    allowed set differs from ``old``'s or that ``old`` does not cover. Vectorized over the
+    tables' arrays when ``new``'s states extend ``old``'s (an online model only appends
+    states); else entry by entry."""
+    a, b = getattr(old.data, "arrays", None), getattr(new.data, "arrays", None)
+    n_q = len(new.entries)
+    if (
+        a is None
+        or b is None
+        or len(old.entries) != n_q
+        or len(a.state_names) > len(b.state_names)
+        or tuple(b.state_names[: len(a.state_names)]) != tuple(a.state_names)
+    ):
+        return _entry_changes(old, new)
+    ids: dict[tuple[str, ...], int] = {}
+    sets: dict[frozenset[str], int] = {}
+    codes = []
+    for t in (a, b):
+        ranked = [ids.setdefault(tuple(p), len(ids)) for p in t.patterns]
+        as_set = [sets.setdefault(frozenset(p), len(sets)) for p in t.patterns]
+        at = np.asarray(t.pattern_of, dtype=np.int64)
+        codes.append((np.array(ranked, np.int64)[at], np.array(as_set, np.int64)[at]))
+    where = np.full(len(a.state_names) * n_q, -1, dtype=np.int64)
+    where[np.asarray(a.s_of, np.int64) * n_q + np.asarray(a.q_of, np.int64)] = np.arange(
+        len(a.s_of)
+    )
+    key = np.asarray(b.s_of, np.int64) * n_q + np.asarray(b.q_of, np.int64)
+    known = key < where.size
+    prev = np.full(key.size, -1, dtype=np.int64)
+    prev[known] = where[key[known]]
+    covered = prev >= 0
+    fresh = int((~covered).sum())
+    at = prev[covered]
+    changed = fresh + int((codes[1][0][covered] != codes[0][0][at]).sum())
+    decisions = fresh + int((codes[1][1][covered] != codes[0][1][at]).sum())
+    return changed, decisions
+
+
+def _entry_changes(old: ShieldTable, new: ShieldTable) -> tuple[int, int]:
+    """``table_changes`` entry by entry (tables without arrays or of other state lists)."""
+    changed = decisions = 0
+    for row_new, row_old in zip(new.entries, old.entries, strict=True):
+        for name, entry in row_new.items():
+            prev = row_old.get(name)
+            changed += prev is None or prev[0] != entry[0]
+            decisions += prev is None or prev[1] != entry[1]
+    return changed, decisions
