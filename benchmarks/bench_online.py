@@ -127,9 +127,12 @@ def checked_shield(check: bool, **kwargs: Any) -> Any:
     class Checked(OnlineShield):
         lost = 0
         checked = 0
+        cpu: list[float]  # process time per log entry (the log has wall time)
 
         def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
+            t = time.process_time()
             done = super()._resynthesize(reason, s, q, action)
+            self.cpu.append(time.process_time() - t)
             if check and self.log[-1].kind == "skipped":
                 full = Synthesizer(self._parts, self._synth.rule, warn_unlabelled=False)
                 full.initial_states = tuple(self._starts)
@@ -139,49 +142,52 @@ def checked_shield(check: bool, **kwargs: Any) -> Any:
                 self.checked += 1
             return done
 
-    return Checked(**kwargs)
+    shield = Checked(**kwargs)
+    shield.cpu = [0.0] * len(shield.log)
+    return shield
 
 
-def bare_step_us(env: Any, steps: int, seed: int = 0) -> float:
-    """Mean µs of ``env.step`` with uniformly random actions (resets not counted)."""
+def bare_step_us(env: Any, steps: int, seed: int = 0) -> tuple[float, float]:
+    """Mean µs of ``env.step`` with uniformly random actions, wall and CPU (process time),
+    resets included (rare)."""
     env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    n = int(env.action_space.n)
-    total = 0.0
-    for _ in range(steps):
-        a = int(rng.integers(n))
-        t = time.perf_counter()
+    actions = np.random.default_rng(seed).integers(int(env.action_space.n), size=steps).tolist()
+    wall, cpu = time.perf_counter(), time.process_time()
+    for a in actions:
         _, _, term, trunc, _ = env.step(a)
-        total += time.perf_counter() - t
         if term or trunc:
             env.reset()
-    return 1e6 * total / steps
+    return (1e6 * (time.perf_counter() - wall) / steps,
+            1e6 * (time.process_time() - cpu) / steps)  # fmt: skip
 
 
-def share_report(name: str, bare_us: float, steps: int, shields: list[Any]) -> None:
-    """Amortized re-synthesis cost (log seconds, skip tests included) per training step."""
+def share_report(name: str, bare: tuple[float, float], steps: int, shields: list[Any]) -> None:
+    """Amortized re-synthesis cost (skip tests included) per training step, CPU time (the
+    machine is shared: wall times carry other processes' load) and wall time (the log's)."""
     log = [e for sh in shields for e in sh.log]
-    seconds = sum(e.seconds for e in log)
+    cpu_of = [c for sh in shields for c in sh.cpu]
+    seconds, cpu = sum(e.seconds for e in log), sum(cpu_of)
     done = [e for e in log if e.kind != "skipped"]
     changed = sum(e.decisions > 0 for e in done)
-    per_step = 1e6 * seconds / steps
     share = 100 * changed / len(done) if done else float("nan")
     lost, checked = sum(s.lost for s in shields), sum(s.checked for s in shields)
     states = max(int(sh.table.stats.get("product_states", 0)) for sh in shields)
+    per_cpu, per_wall = 1e6 * cpu / steps, 1e6 * seconds / steps
     print(
         f"  {name}: {len(log)} unsafe states, {len(log) - len(done)} skipped, {len(done)} "
-        f"re-syntheses; {seconds:.3f} s in all = {per_step:.2f} µs per training step = "
-        f"{100 * per_step / bare_us:.1f} % of the bare env step (goal <= 5 %); {changed} of "
-        f"{len(done)} re-syntheses changed a decision ({share:.0f} %, goal >= 50 %); skips "
-        f"checked against a full synthesis: {checked}, decisions lost: {lost}; product "
-        f"{states:,} states at the end"
+        f"re-syntheses; CPU {cpu:.3f} s = {per_cpu:.2f} µs per training step = "
+        f"{100 * per_cpu / bare[1]:.1f} % of the bare env step's CPU (wall: {seconds:.3f} s, "
+        f"{100 * per_wall / bare[0]:.1f} %; goal <= 5 %); {changed} of {len(done)} "
+        f"re-syntheses changed a decision ({share:.0f} %, goal >= 50 %); skips checked "
+        f"against a full synthesis: {checked}, decisions lost: {lost}; product {states:,} "
+        "states at the end"
     )
     kinds: dict[tuple[str, str], list[float]] = {}
-    for e in log:
-        kinds.setdefault((e.reason, e.kind), []).append(e.seconds)
+    for e, c in zip(log, cpu_of, strict=True):
+        kinds.setdefault((e.reason, e.kind), []).append(c)
     for (reason, kind), t in sorted(kinds.items()):
         print(f"      {reason:9s} {kind:11s} {len(t):4d} x {1e3 * statistics.fmean(t):6.2f} ms "
-              f"(median {1e3 * statistics.median(t):.2f}), {sum(t):.3f} s")  # fmt: skip
+              f"CPU (median {1e3 * statistics.median(t):.2f}), {sum(t):.3f} s")  # fmt: skip
 
 
 def share_gridworld(args: argparse.Namespace) -> None:
@@ -193,7 +199,8 @@ def share_gridworld(args: argparse.Namespace) -> None:
     spec = load_spec_or_formula(str(ROOT / "specs" / "gridworld.ltl"))
     bare = bare_step_us(GridWorld(gmap), 50_000)
     print(f"\nre-synthesis share, {args.map.name}: {args.seeds} seeds x {args.share_steps:,} "
-          f"steps (Q-learning, max-risk, H = 5); bare env.step {bare:.2f} µs")  # fmt: skip
+          f"steps (Q-learning, max-risk, H = 5); bare env.step {bare[0]:.2f} µs wall, "
+          f"{bare[1]:.2f} µs CPU")  # fmt: skip
     free = [cell_name(c) for c in map(gmap.cell_of, range(gmap.n_cells)) if c not in gmap.walls]
     for skip in (True, False):
         shields = []
@@ -226,7 +233,8 @@ def share_minigrid(args: argparse.Namespace) -> None:
     bare = bare_step_us(env, 20_000)
     print(f"\nre-synthesis share, MiniGrid LavaCrossingS9N1 (10 % action noise): "
           f"{args.minigrid_steps:,} steps (Q-learning, max-risk δ = {base.delta}, "
-          f"H = {base.horizon}); bare env.step {bare:.2f} µs")  # fmt: skip
+          f"H = {base.horizon}); bare env.step {bare[0]:.2f} µs wall, "
+          f"{bare[1]:.2f} µs CPU")  # fmt: skip
     for skip in (True, False):
         made: list[Any] = []
 

@@ -346,20 +346,19 @@ class OnlineModel:
         self._obs_stale = set()
         if self._obs is not None and not stale:
             return self._obs
+        entries = self._store_entries(None if self._obs is None else stale)
+        n = max(len(self._states), 1)  # (reading rows may have met new states)
         if self._obs is None:
-            entries = self._store_entries(None)
-            keep_r, keep_j = np.zeros(0, np.int64), np.zeros(0, np.int32)
-            keep_w = np.zeros(0, np.float64)
-        else:
+            r, j, w = canonical_coo(*entries, n, np.float64)
+        else:  # drop the stale rows' entries, merge their new ones in (no sort of the rest)
             r, j, w = self._obs
-            keep = ~np.isin(r, np.fromiter(stale, dtype=np.int64, count=len(stale)))
-            keep_r, keep_j, keep_w = r[keep], j[keep], w[keep]
-            entries = self._store_entries(stale)
-        new_r, new_j, new_w = entries
-        r, j, w = canonical_coo(
-            np.concatenate([keep_r, new_r]), np.concatenate([keep_j, new_j]),
-            np.concatenate([keep_w, new_w]), len(self._states), np.float64,
-        )  # fmt: skip
+            want = np.fromiter(sorted(stale), dtype=np.int64, count=len(stale))
+            keep = np.ones(r.size, dtype=bool)
+            keep[_gather(r, want)[1]] = False
+            r, j, w = r[keep], j[keep], w[keep]
+            new_r, new_j, new_w = canonical_coo(*entries, n, np.float64)
+            at = np.searchsorted(r * n + j, new_r * n + new_j)
+            r, j, w = np.insert(r, at, new_r), np.insert(j, at, new_j), np.insert(w, at, new_w)
         arrays = (r, j, w)
         for x in arrays:
             x.flags.writeable = False  # shared by the Counts values made from them

@@ -39,7 +39,17 @@ rounding of two solves.
 warm start's sweeps (solve/warm.py) on the old product with the changed rows replaced, over
 the forward closure of the cone within H - 1 steps. Its decisions (within ``rounding(H)``)
 must be those of the table. This costs about what the bound costs and decides exactly, so a
-re-synthesis is paid for only when some allowed set really changes (or the test gives up).
+re-synthesis is paid for only when some allowed set really changes (or the test gives up). A
+``Skipper`` whose bound failed to decide ``BOUND_MISSES`` checks in a row goes to the exact
+check at once, trying the bound again every ``BOUND_RETRY``-th check (on MiniGrid
+LavaCrossingS9N1 the bound never decides: the cones hold states next to lava).
+
+**Which rows seed the cone.** Only changed rows with c > 0 or a successor the old row lacks:
+a changed row with c = 0 (same distribution, or every successor at value 1) moves no value by
+itself, so its state's Q changes only through successors whose values change, and those lie
+in the cone; its old edges are in the old product's reverse graph, so the backward search
+reaches it from them. A new edge is not in that graph, hence rows that gained a successor stay
+seeds. (After many skips most pending rows are of the first kind: a fraction of the cone.)
 
 **W.** The almost-sure region W can change only if a W state's W-keeping row gains a successor
 outside W (checked locally). W's states have value 1 at every horizon, so a change of W moves
@@ -90,6 +100,10 @@ __all__ = [
 
 MAX_CONE_SHARE = 0.25  # beyond this share of the product the test costs what a solve does
 MIN_CONE = 4096  # ... when the cone has more states than this (small products: always test)
+# after this many consecutive checks whose bound did not decide (the exact check did), go to
+# the exact check at once, trying the bound again every BOUND_RETRY-th check
+BOUND_MISSES = 3
+BOUND_RETRY = 8
 EPS = 1e-13  # rounding of the stored and the would-be values (far below the rules' TIE)
 
 
@@ -106,8 +120,9 @@ class NewRows:
 
 @dataclass(frozen=True)
 class Check:
-    """The outcome: ``fixed`` (no decision can change), the largest Q bound in the cone, the
-    cone's size (product states), and why the test gave up ("" when it did not)."""
+    """The outcome: ``fixed`` (no decision can change), the largest Q bound in the cone (nan
+    when only the exact check ran), the cone's size (product states), and why the test gave
+    up ("" when it did not)."""
 
     fixed: bool
     bound: float
@@ -130,6 +145,7 @@ def decisions_fixed(
     reverse: tuple[np.ndarray, np.ndarray] | Callable[[], tuple[np.ndarray, np.ndarray]],
     rounding_safe: Callable[[], bool] | None = None,
     exact: bool = True,
+    bound_first: bool = True,
 ) -> Check:
     """Whether the rows ``new`` (replacing those rows of ``product.mdp``) provably change no
     allowed set of the shield solved as ``V``, ``Q`` (n x n_actions), ``region`` (W) on
@@ -138,7 +154,9 @@ def decisions_fixed(
     ``rounding_safe()`` (optional, e.g. cached per product) is ``is_rounding_safe(...)`` of
     this solve, asked only when W may change. When the bound cannot decide, ``exact``
     recomputes Q'_H on the cone (the warm start's sweeps on the old product with the new rows)
-    and compares the decisions themselves, within rounding."""
+    and compares the decisions themselves, within rounding. ``bound_first=False`` (with
+    ``exact``) goes to the exact check at once (``Check.bound`` is then nan): the bound costs
+    about as much and, on some models, never decides."""
     if rule.robust or rule.horizon is None:
         return _give_up("robust or unbounded rule")
     if rule.horizon == 0 or not new.rows.size:
@@ -162,13 +180,15 @@ def decisions_fixed(
     if cone.size > max(MAX_CONE_SHARE * product.n_states, MIN_CONE):  # costs a re-synthesis
         return Check(False, float("inf"), int(cone.size), "the cone is most of the product")
     q_old = np.asarray(Q, dtype=np.float64).reshape(-1, product.n_actions)[cone]
-    bq = _bound(product, rows, rule.horizon, cone)
-    bound = float(bq.max(initial=0.0))
-    why = _same_decisions(product, q_old, q_old, bq + eps, cone, rule, region)
-    if not why:
-        return Check(True, bound, int(cone.size))
-    if not exact:
-        return Check(False, bound, int(cone.size), why)
+    bound = float("nan")
+    if bound_first or not exact:
+        bq = _bound(product, rows, rule.horizon, cone)
+        bound = float(bq.max(initial=0.0))
+        why = _same_decisions(product, q_old, q_old, bq + eps, cone, rule, region)
+        if not why:
+            return Check(True, bound, int(cone.size))
+        if not exact:
+            return Check(False, bound, int(cone.size), why)
     q_new = _recomputed(product, rows, rule.horizon, cone, region)  # the exact check
     width = np.full_like(q_new, eps)
     why = _same_decisions(product, q_old, q_new, width, cone, rule, region)
@@ -481,6 +501,8 @@ class Skipper:
         self._safe: list[bool] = []  # is_rounding_safe of the last product's solve, once asked
         self._rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # row -> (succ, prob), new
         self._rows_product: ProductMDP | None = None
+        self._misses = 0  # consecutive checks where the bound ran and did not decide
+        self._calls = 0
 
     def check(
         self,
@@ -523,9 +545,15 @@ class Skipper:
                 self._safe.append(is_rounding_safe(product, state.Q, synth.rule, state.almost_sure))
             return self._safe[0]
 
-        return decisions_fixed(
-            product, state.V, state.Q, state.almost_sure, synth.rule, new, self.reverse, safe
-        )
+        self._calls += 1
+        bound_first = self._misses < BOUND_MISSES or self._calls % BOUND_RETRY == 0
+        check = decisions_fixed(
+            product, state.V, state.Q, state.almost_sure, synth.rule, new, self.reverse, safe,
+            bound_first=bound_first,
+        )  # fmt: skip
+        if bound_first and check.cone:
+            self._misses = self._misses + 1 if check.exact else 0
+        return check
 
     def reverse(self) -> tuple[np.ndarray, np.ndarray]:
         """The reverse graph of the last product seen (built at the first need)."""
