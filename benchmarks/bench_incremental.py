@@ -1,16 +1,24 @@
 """Online re-synthesis cost proportional to what changed (issue 14, first goal).
 
-Part 1, generated hard grids (``mdp.generate.pit_grid_mdp``: values strictly between 0 and 1,
-the 3-state monitor ``G !crash & G !(hazard & X hazard & X X hazard)`` of bench_solver.py), as
-counts of ``--samples`` observations per row. Each round adds the observations of a short
-random walk (``--walk`` steps from a random cell, sampled from the true rows) and then, with
-max-risk δ = 0.1, for H = 10 and unbounded:
+Part 1, generated grids as counts of ``--samples`` observations per row: the hard pit grid
+(``mdp.generate.pit_grid_mdp``: values strictly between 0 and 1) and the kind grid of
+bench_solver.py (``grid_mdp``, 0.001 crash rate, shelters), with the 3-state monitor
+``G !crash & G !(hazard & X hazard & X X hazard)`` of bench_solver.py, max-risk δ = 0.1, for
+H = 10 and unbounded:
 
-- the skip test (``Skipper.check``: bound, then the exact cone check) and whether it skipped;
-- the incremental values alone (``warm_safety_values`` / ``incremental_unbounded``) against
-  ``safety_values`` from scratch, and the whole warm ``Synthesizer.run`` against a fresh one;
-- whether the re-synthesis changed a decision (allowed sets against the previous table), and
-  that every skip was right (a full synthesis gives the previous allowed sets).
+- single updates (the issue's latency goal, a single incremental update <= 10 ms at 10^4
+  product states): each round adds one observation to each of ``--changed`` random rows and
+  re-synthesizes incrementally (``Synthesizer.run(counts, changed_rows=...)``); printed: the
+  median against the goal (ratio), the stages of the run (``stats["timings"]``: estimate,
+  product, solve, rule, table, stats), the skip test, the values alone
+  (``warm_safety_values`` / ``incremental_unbounded``) against ``safety_values`` from
+  scratch, the whole run against a fresh ``Synthesizer``, and in how many rounds the allowed
+  sets differ from the fresh synthesis's (must be 0); ``--profile`` adds a cProfile of them;
+- random-walk rounds: each round adds the observations of a ``--walk``-step random walk, then
+  the skip test (``Skipper.check``: bound, then the exact cone check) and, unless skipped,
+  the incremental re-synthesis; whether it changed a decision (allowed sets against the
+  previous table), and that every skip was right (a full synthesis gives the previous
+  allowed sets).
 
 Part 2, training loops: the Fig. 2 grid world (``experiments.train``) and MiniGrid
 LavaCrossingS9N1 (``experiments.gym_train``, if minigrid is installed), with the skip test on
@@ -19,8 +27,9 @@ the amortized re-synthesis cost per training step as % of it, the share of (non-
 re-syntheses that changed a decision, and at every skip a full synthesis checking that no
 decision was lost.
 
-    python benchmarks/bench_incremental.py [--sizes 1e4 1e5] [--rounds 30] [--steps 60000]
-        [--minigrid-steps 30000] [--skip-grids] [--skip-training]
+    python benchmarks/bench_incremental.py [--sizes 1e4 1e5] [--rounds 30] [--changed 3]
+        [--steps 60000] [--minigrid-steps 30000] [--skip-grids] [--skip-training]
+        [--skip-rounds] [--profile]
 """
 
 from __future__ import annotations
@@ -37,11 +46,10 @@ from typing import Any
 import numpy as np
 
 from ltlshield.mdp.counts import Counts, canonical_coo
-from ltlshield.mdp.generate import pit_grid_mdp
+from ltlshield.mdp.generate import grid_mdp, pit_grid_mdp
 from ltlshield.mdp.model import MDP
-from ltlshield.shield.online import OnlineShield
 from ltlshield.shield.rule import Rule
-from ltlshield.shield.runtime import ShieldTable
+from ltlshield.shield.skipaudit import AuditedOnlineShield, allowed_sets
 from ltlshield.shield.skipbound import Skipper
 from ltlshield.shield.synthesis import SolverState, Synthesizer
 from ltlshield.solve import safety_values, transfer_values
@@ -50,10 +58,6 @@ from ltlshield.solve.warm import warm_safety_values
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-
-def allowed_sets(table: ShieldTable) -> dict[tuple[int, str], frozenset[str]]:
-    return {(q, s): e[1] for q, row in enumerate(table.entries) for s, e in row.items()}
 
 
 # ------------------------------------------------------------------ part 1: generated grids
@@ -142,34 +146,60 @@ def values_alone(prev: SolverState, new: SolverState, rule: Rule, rows: list[int
     return t_inc, t_full
 
 
-def single_updates(model: Model, rule: Rule, rounds: int, k: int) -> dict[str, list[float]]:
+STAGES = ("mdp", "product", "solve", "rule", "table", "stats")
+GOAL_MS = 10.0  # issue 14: a single incremental update <= 10 ms at 10^4 product states
+
+
+def add_rows(model: Model, k: int) -> list[int]:
+    """One new observation (sampled from the true row) in each of ``k`` random rows."""
+    t = model.true
+    rows = set()
+    for r in model.rng.choice(t.n_states * t.n_actions - t.n_actions, size=k, replace=False):
+        lo, hi = int(t.row_ptr[r]), int(t.row_ptr[r + 1])
+        j = int(t.succ[lo + model.rng.choice(hi - lo, p=t.prob[lo:hi])])
+        add = model.added.setdefault(int(r), {})
+        add[j] = add.get(j, 0) + 1
+        rows.add(int(r))
+    return sorted(rows)
+
+
+def single_updates(
+    model: Model, rule: Rule, rounds: int, k: int, profile: Any = None
+) -> dict[str, list[float]]:
     """Goal (a): one new observation in each of ``k`` random rows per round, every round
-    re-synthesized: the skip test, the incremental values and whole run against scratch."""
+    re-synthesized: the skip test, the incremental values and whole run against scratch,
+    the incremental run's stages (``stats["timings"]``), and whether its allowed sets are a
+    fresh synthesis's (``mismatch``: 1.0 per differing round)."""
     from bench_solver import monitor
 
     aut = monitor()
     synth = Synthesizer(aut, rule)
     synth.run(model.counts())
     skipper = Skipper()
-    out: dict[str, list[float]] = {k: [] for k in ("skip", "inc_v", "full_v", "inc", "full")}
-    n_rows = model.true.n_states * model.true.n_actions
+    keys = ("skip", "inc_v", "full_v", "inc", "full", "mismatch", "graph", *STAGES)
+    out: dict[str, list[float]] = {key: [] for key in keys}
     for _ in range(rounds):
-        rows = set()
-        for r in model.rng.choice(n_rows - model.true.n_actions, size=k, replace=False).tolist():
-            lo, hi = int(model.true.row_ptr[r]), int(model.true.row_ptr[r + 1])
-            j = int(model.true.succ[lo + model.rng.choice(hi - lo, p=model.true.prob[lo:hi])])
-            add = model.added.setdefault(r, {})
-            add[j] = add.get(j, 0) + 1
-            rows.add(r)
-        out["skip"].append(timed(lambda: skipper.check(synth, rows, model.weights, rows))[0])  # noqa: B023
+        rows = add_rows(model, k)
+        out["skip"].append(timed(lambda: skipper.check(synth, set(rows), model.weights, set(rows)))[0])  # noqa: B023
         counts = model.counts()
         fresh = Synthesizer(aut, rule)
-        out["full"].append(timed(lambda: fresh.run(counts))[0])  # noqa: B023
+        t_full, full_table = timed(lambda: fresh.run(counts))  # noqa: B023
+        out["full"].append(t_full)
         assert synth.state is not None and fresh.state is not None
-        t_iv, t_fv = values_alone(synth.state, fresh.state, rule, sorted(rows))
+        t_iv, t_fv = values_alone(synth.state, fresh.state, rule, rows)
         out["inc_v"].append(t_iv)
         out["full_v"].append(t_fv)
-        out["inc"].append(timed(lambda: synth.run(counts, changed_rows=sorted(rows)))[0])  # noqa: B023
+        old_graph = synth.state.product.mdp.succ.size  # type: ignore[union-attr]
+        if profile is not None:
+            profile.enable()
+        t_inc, table = timed(lambda: synth.run(counts, changed_rows=rows))  # noqa: B023
+        if profile is not None:
+            profile.disable()
+        out["inc"].append(t_inc)
+        out["graph"].append(float(synth.state.product.mdp.succ.size != old_graph))  # type: ignore[union-attr]
+        for stage in STAGES:
+            out[stage].append(table.stats["timings"].get(stage, 0.0))
+        out["mismatch"].append(float(allowed_sets(table) != allowed_sets(full_table)))
     return out
 
 
@@ -217,35 +247,63 @@ def ms(xs: list[float]) -> str:
     return f"{1e3 * statistics.median(xs):.2f}" if xs else "-"
 
 
+def grid_models(size: float) -> list[tuple[str, MDP]]:
+    """The hard pit grid (values strictly between 0 and 1) and the kind grid of
+    bench_solver.py (0.001 crash rate, shelters: graph analysis decides most states)."""
+    side = max(2, round(math.sqrt(size)))
+    return [
+        (f"{side}x{side} pit grid (hard)", pit_grid_mdp(side, side, seed=1)),
+        (f"{side}x{side} kind grid", grid_mdp(side, side, slip=0.1, crash=0.001, seed=1)),
+    ]
+
+
 def grids(args: argparse.Namespace) -> None:
-    print(f"pit grids, counts of {args.samples} samples per row, max-risk δ = 0.1 "
+    print(f"generated grids, counts of {args.samples} samples per row, max-risk δ = 0.1 "
           "(medians, ms; one run)")  # fmt: skip
+    profile = None
+    if args.profile:
+        import cProfile
+
+        profile = cProfile.Profile()
     for size in args.sizes:
-        side = max(2, round(math.sqrt(size)))
-        for horizon in (10, None):
-            rule = Rule.max_risk(0.1, horizon=horizon)
-            h = "unbounded" if horizon is None else f"H = {horizon}"
-            model = Model(pit_grid_mdp(side, side, seed=1), args.samples, np.random.default_rng(7))
-            t = single_updates(model, rule, args.rounds, args.changed)
-            print(
-                f"{side}x{side} pit grid, {h}, {args.changed} rows with one new observation "
-                f"each: skip test {ms(t['skip'])}; values incremental {ms(t['inc_v'])} vs from "
-                f"scratch {ms(t['full_v'])} ({ratio(t['inc_v'], t['full_v'])}); whole "
-                f"re-synthesis incremental {ms(t['inc'])} vs fresh {ms(t['full'])} "
-                f"({ratio(t['inc'], t['full'])})"
-            )
-            model = Model(pit_grid_mdp(side, side, seed=1), args.samples, np.random.default_rng(7))
-            res = grid_rounds(model, rule, args.rounds, args.walk)
-            t, k = res["times"], res["tally"]
-            share = 100 * k["changed"] / k["resynth"] if k["resynth"] else float("nan")
-            print(
-                f"    {res['product']:,} product states; {args.rounds} rounds of a {args.walk}-"
-                f"step random walk: {k['skipped']} skipped (skip test {ms(t['skip'])}), "
-                f"{k['resynth']} re-syntheses ({k['incremental']} incremental, "
-                f"{ms(t['inc'])} each), {k['changed']} changed a decision ({share:.0f} %); "
-                f"decisions lost by skips: {k['lost']}; incremental tables differing from a "
-                f"full synthesis: {k['mismatch']}"
-            )
+        for name, true in grid_models(size):
+            for horizon in (10, None):
+                rule = Rule.max_risk(0.1, horizon=horizon)
+                h = "unbounded" if horizon is None else f"H = {horizon}"
+                model = Model(true, args.samples, np.random.default_rng(7))
+                t = single_updates(model, rule, args.rounds, args.changed, profile)
+                stages = ", ".join(f"{st} {ms(t[st])}" for st in STAGES)
+                inc = statistics.median(t["inc"]) * 1e3
+                print(
+                    f"{name}, {h}, {args.changed} rows with one new observation each "
+                    f"({sum(t['graph']):.0f} of {args.rounds} rounds added a successor):\n"
+                    f"    single incremental update {inc:.2f} ms = {inc / GOAL_MS:.2f}x the "
+                    f"{GOAL_MS:.0f} ms goal (max {1e3 * max(t['inc']):.2f}); stages: {stages}\n"
+                    f"    skip test {ms(t['skip'])}; values incremental {ms(t['inc_v'])} vs "
+                    f"from scratch {ms(t['full_v'])} ({ratio(t['inc_v'], t['full_v'])}); "
+                    f"whole re-synthesis incremental {ms(t['inc'])} vs fresh {ms(t['full'])} "
+                    f"({ratio(t['inc'], t['full'])}); rounds whose allowed sets differ from "
+                    f"a fresh synthesis: {sum(t['mismatch']):.0f}"
+                )
+                if args.skip_rounds:
+                    continue
+                model = Model(true, args.samples, np.random.default_rng(7))
+                res = grid_rounds(model, rule, args.rounds, args.walk)
+                t, k = res["times"], res["tally"]
+                share = 100 * k["changed"] / k["resynth"] if k["resynth"] else float("nan")
+                print(
+                    f"    {res['product']:,} product states; {args.rounds} rounds of a "
+                    f"{args.walk}-step random walk: {k['skipped']} skipped (skip test "
+                    f"{ms(t['skip'])}), {k['resynth']} re-syntheses ({k['incremental']} "
+                    f"incremental, {ms(t['inc'])} each), {k['changed']} changed a decision "
+                    f"({share:.0f} %); decisions lost by skips: {k['lost']}; incremental "
+                    f"tables differing from a full synthesis: {k['mismatch']}"
+                )
+    if profile is not None:
+        import pstats
+
+        print("\nprofile of the single incremental updates (cumulative):")
+        pstats.Stats(profile).sort_stats("cumulative").print_stats(40)
 
 
 def monitor_of() -> Any:
@@ -259,26 +317,6 @@ def ratio(a: list[float], b: list[float]) -> str:
 
 
 # ------------------------------------------------------------------ part 2: training loops
-
-
-class Checked(OnlineShield):
-    """At every skip, a full synthesis from the same counts must give the table's allowed
-    sets (its time is not in the log: the check runs after the entry is written)."""
-
-    lost = 0
-    checked = 0
-
-    def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
-        done = super()._resynthesize(reason, s, q, action)
-        if self.log[-1].kind == "skipped":
-            full = Synthesizer(self._parts, self._synth.rule, warn_unlabelled=False)
-            full.initial_states = tuple(self._starts)
-            assert self.table is not None
-            self.lost += allowed_sets(full.run(self.counts(), warm=False)) != allowed_sets(
-                self.table
-            )
-            self.checked += 1
-        return done
 
 
 def bare_step_us(env: Any, steps: int, seed: int = 0) -> float:
@@ -297,7 +335,7 @@ def bare_step_us(env: Any, steps: int, seed: int = 0) -> float:
     return 1e6 * total / steps
 
 
-def report(name: str, bare_us: float, steps: int, shields: list[Checked]) -> None:
+def report(name: str, bare_us: float, steps: int, shields: list[AuditedOnlineShield]) -> None:
     log = [e for sh in shields for e in sh.log]
     seconds = sum(e.seconds for e in log)
     done = [e for e in log if e.kind != "skipped"]
@@ -332,7 +370,7 @@ def gridworld(args: argparse.Namespace) -> None:
         shields = []
         for seed in range(args.seeds):
             cfg = TrainConfig(shield="online", steps=args.steps, seed=seed)
-            sh = Checked(
+            sh = AuditedOnlineShield(
                 spec, nominal_prior(gmap), prior_weight=cfg.prior_weight, initial_states=free,
                 min_new_samples=cfg.min_new_samples, mode="max-risk", delta=cfg.delta,
                 horizon=cfg.horizon, skip_unchanged=skip,
@@ -360,11 +398,11 @@ def minigrid(args: argparse.Namespace) -> None:
           f"(Q-learning, max-risk δ = {base.delta}, H = {base.horizon}): bare env.step "
           f"{bare:.2f} µs")  # fmt: skip
     for skip in (True, False):
-        made: list[Checked] = []
+        made: list[AuditedOnlineShield] = []
 
-        def fn(adapter: Any, skip: bool = skip, made: list[Checked] = made) -> Any:
+        def fn(adapter: Any, skip: bool = skip, made: list[AuditedOnlineShield] = made) -> Any:
             plain = build_shield(adapter, base)
-            sh = Checked(
+            sh = AuditedOnlineShield(
                 plain._parts, plain.prior, actions=plain.actions, labels=plain.labels,
                 prior_weight=plain.prior_weight, min_new_samples=plain.min_new_samples,
                 rule=plain.rule, skip_unchanged=skip,
@@ -388,6 +426,8 @@ def main() -> None:
     ap.add_argument("--minigrid-steps", type=int, default=30_000)
     ap.add_argument("--skip-grids", action="store_true")
     ap.add_argument("--skip-training", action="store_true")
+    ap.add_argument("--skip-rounds", action="store_true", help="single updates only")
+    ap.add_argument("--profile", action="store_true", help="cProfile the single updates")
     args = ap.parse_args()
     if not args.skip_grids:
         grids(args)

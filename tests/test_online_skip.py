@@ -17,32 +17,9 @@ from ltlshield.experiments.train import train
 from ltlshield.logic.parser import load_spec_or_formula
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.shield.online import OnlineShield
-from ltlshield.shield.runtime import ShieldTable
-from ltlshield.shield.synthesis import Synthesizer
+from ltlshield.shield.skipaudit import AuditedOnlineShield
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def allowed_sets(table: ShieldTable) -> dict[tuple[int, str], frozenset[str]]:
-    return {(q, s): entry[1] for q, row in enumerate(table.entries) for s, entry in row.items()}
-
-
-class Checked(OnlineShield):
-    """An OnlineShield that, at every skipped re-synthesis, synthesizes from scratch and
-    compares the allowed sets with the table it kept."""
-
-    checked = 0
-
-    def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
-        done = super()._resynthesize(reason, s, q, action)
-        if self.log[-1].kind == "skipped":
-            full = Synthesizer(self._parts, self._synth.rule, warn_unlabelled=False)
-            full.initial_states = tuple(self._starts)
-            assert self.table is not None
-            fresh = full.run(self.counts(), warm=False)
-            assert allowed_sets(fresh) == allowed_sets(self.table)
-            self.checked += 1
-        return done
 
 
 def test_gridworld_training_skips_soundly() -> None:
@@ -52,12 +29,13 @@ def test_gridworld_training_skips_soundly() -> None:
     total = kinds = 0
     for seed in range(3):
         cfg = TrainConfig(shield="online", steps=20_000, seed=seed)
-        shield = Checked(
+        shield = AuditedOnlineShield(
             spec, nominal_prior(gmap), prior_weight=cfg.prior_weight, initial_states=free,
             min_new_samples=cfg.min_new_samples, mode="max-risk", delta=cfg.delta,
             horizon=cfg.horizon,
         )  # fmt: skip
         train(gmap, spec, cfg, shield=shield)
+        assert shield.lost == 0
         total += shield.checked
         kinds |= {e.kind for e in shield.log} >= {"skipped", "incremental"}
     assert total > 0 and kinds
@@ -94,11 +72,12 @@ def test_random_models_skip_soundly(seed: int, mode: str) -> None:
         options["delta"] = float(rng.choice([0.05, 0.2, 0.5]))
     if mode == "threshold":
         options["lam"] = float(rng.choice([0.5, 0.9]))
-    shield = Checked(
+    shield = AuditedOnlineShield(
         "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
         labels=labels.__getitem__, min_new_samples=2, **options,
     )  # fmt: skip
     random_walk(shield, mdp, rng, 1500)
+    assert shield.lost == 0
     kinds = {e.kind for e in shield.log}
     assert kinds <= {"skipped", "incremental"}  # states found online: incremental too
     assert all(e.decisions == 0 for e in shield.log if e.kind == "skipped")

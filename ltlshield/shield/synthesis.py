@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
 import warnings
 import weakref
 from collections.abc import Hashable, Mapping, Sequence
@@ -344,6 +345,7 @@ class Synthesizer:
                 st.close()
         timings = dict(st.timings)
         timings.setdefault("spec", 0.0)
+        start = time.perf_counter()  # the stats stage: reachable set, sizes, solver state
         shielded = _same_reachable(self.state if same is not None else None, decision)
         if shielded is None:
             shielded = reachable_under(product, decision.allowed)
@@ -361,6 +363,8 @@ class Synthesizer:
             if key not in self._warned:  # once per synthesizer (online: not per re-synthesis)
                 self._warned.add(key)
                 warnings.warn(message, ShieldWarning, stacklevel=3)
+        stats["timings"]["stats"] = round(time.perf_counter() - start, 6)
+        stats["timings"]["total"] = round(stats["timings"]["total"] + stats["timings"]["stats"], 6)
         table.stats.update(stats)
         self.state = SolverState(
             mdp.states, self.parts.automaton, product.s_of, product.q_of, solved.V, solved.Q,
