@@ -180,7 +180,8 @@ def single_updates(
     out: dict[str, list[float]] = {key: [] for key in keys}
     for _ in range(rounds):
         rows = add_rows(model, k)
-        out["skip"].append(timed(lambda: skipper.check(synth, set(rows), model.weights, set(rows)))[0])  # noqa: B023
+        hint = set(rows)
+        out["skip"].append(timed(lambda: skipper.check(synth, hint, model.weights, hint))[0])  # noqa: B023  # noqa: B023
         counts = model.counts()
         fresh = Synthesizer(aut, rule)
         t_full, full_table = timed(lambda: fresh.run(counts))  # noqa: B023

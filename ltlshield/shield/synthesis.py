@@ -31,6 +31,7 @@ import numpy as np
 
 from ltlshield.automata.safety import SafetyAutomaton
 from ltlshield.errors import ModelError, UserError
+from ltlshield.mdp.counts_value import Counts
 from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.mdp.model import MDP
 from ltlshield.shield.advice import vacuity
@@ -57,10 +58,17 @@ from ltlshield.shield.priorities import (
     rerank,
     solve_levels,
 )
+from ltlshield.shield.resynth import (
+    Increment,
+    increment,
+    incremental_decision,
+    reachable_update,
+    table_update,
+)
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.runtime import Shield, ShieldTable, ShieldWarning, state_name
 from ltlshield.shield.stages import _Stages
-from ltlshield.shield.table import DECIMALS, Decision, decide, make_table
+from ltlshield.shield.table import DECIMALS, Decision, Table, decide, make_table
 
 if TYPE_CHECKING:
     from ltlshield.product import ProductMDP
@@ -110,6 +118,13 @@ class SolverState:
     allowed: np.ndarray | None = None
     shielded: np.ndarray | None = None
     error: float = 0.0  # bound of |V - value| (the incremental unbounded update's constants)
+    # what the incremental re-synthesis (shield/resynth.py) updates: the counts the MDP was
+    # estimated from (Counts models only), the almost-sure actions, the fallback states and
+    # the table's arrays
+    counts: Any = None
+    action_mask: np.ndarray | None = None
+    fallback: np.ndarray | None = None
+    table: Table | None = None
 
 
 # The solver state that built each table (weakly: it goes when the table goes).
@@ -292,38 +307,30 @@ class Synthesizer:
         own = stages is None
         st = _Stages(progress, 5) if stages is None else stages
         rule = self.rule
+        props = self.action_props  # a value, not the (mutable) dict: compared next run
+        frozen = None if props is None else frozenset((k, frozenset(v)) for k, v in props.items())
+        built = (self.parts.automaton, self.initial_states, frozen)
+        reuse = warm and self.parts.monitor is None and not rule.robust
+        inc: Increment | None = None
         try:
             with st.stage("mdp"):
                 if isinstance(model, str | os.PathLike) and not _is_model_path(model):
                     from ltlshield.mdp.counts import load_counts
 
                     model = load_counts(model)
-                mdp = named_states(load_mdp(model, rule.confidence, self.support))
-                rule = _support_of_model(rule, mdp)
-                check_fit(self.parts, mdp, strict=self.strict, warn=self.warn_unlabelled)
-            props = self.action_props  # a value, not the (mutable) dict: compared next run
-            frozen = (
-                None if props is None else frozenset((k, frozenset(v)) for k, v in props.items())
-            )
-            built = (self.parts.automaton, self.initial_states, frozen)
-            reuse = warm and self.parts.monitor is None and not rule.robust
+                mdp, rule, inc = self._estimate(model, rule, changed_rows, built, reuse)
             with st.stage("product"):
-                same = _same_graph_product(self.state, mdp, built) if reuse else None
-                if same is None:
-                    product = _product(
-                        self.parts.automaton, mdp, self.action_props, self.initial_states
-                    )
-                else:
-                    product, entries = same
+                product, same = self._product_of(mdp, built, reuse, inc)
             levels: LevelResult | None = None
             with st.stage("solve"):
                 if self.parts.monitor is None:
                     prev = self.state if warm else None
                     region = None if same is None or prev is None else prev.almost_sure
-                    solved = _solve(product, rule, prev, changed_rows, region)
+                    solved = _solve(product, rule, prev, changed_rows, region, inc)
                 else:  # prioritized lines: level by level, no warm start
                     levels = solve_levels(product, self.parts.monitor, rule)
                     solved = _solved_of_levels(levels)
+            redo = None  # the states whose decision and table rows were recomputed
             with st.stage("rule"):
                 if levels is not None:
                     decision = levels.decision
@@ -331,11 +338,17 @@ class Synthesizer:
                     point = model if isinstance(model, MDP) else load_mdp(model, None)
                     decision = self._robust_decision(point, rule, product, solved)
                 else:
-                    decision = decide(rule, solved.Q, solved.action_mask)
+                    got = incremental_decision(rule, self.state, solved, inc)
+                    decision, redo = (
+                        got if got is not None else (decide(rule, *solved.rule_in), None)
+                    )
             with st.stage("table"):
+                arrays = None if redo is None else table_update(self.state, mdp, product, solved.Q,
+                                                                decision, redo)  # fmt: skip
                 data, document = _assemble(
-                    self.parts, mdp, product, rule, decision, solved, self.action_props, levels
-                )
+                    self.parts, mdp, product, rule, decision, solved, self.action_props, levels,
+                    arrays,
+                )  # fmt: skip
                 table = ShieldTable(
                     data, None, doc_builder=partial(document_dict, document),
                     text_builder=partial(document_pieces, document),
@@ -347,6 +360,8 @@ class Synthesizer:
         timings.setdefault("spec", 0.0)
         start = time.perf_counter()  # the stats stage: reachable set, sizes, solver state
         shielded = _same_reachable(self.state if same is not None else None, decision)
+        if shielded is None and redo is not None and inc is not None:
+            shielded = reachable_update(product, self.state, decision.allowed, inc, redo)
         if shielded is None:
             shielded = reachable_under(product, decision.allowed)
         stats = _stats(product, solved, decision, mdp, timings, shielded)
@@ -369,10 +384,48 @@ class Synthesizer:
         self.state = SolverState(
             mdp.states, self.parts.automaton, product.s_of, product.q_of, solved.V, solved.Q,
             solved.region, product, rule.horizon, rule.robust, solved.reverse, built,
-            None if same is None else entries, decision.allowed, shielded, solved.error,
+            None if same is None else same[1], decision.allowed, shielded, solved.error,
+            model if isinstance(model, Counts) and rule.confidence is None else None,
+            solved.action_mask, decision.fallback, data.arrays,
         )  # fmt: skip
         _STATES[table] = self.state
         return table
+
+    def _estimate(
+        self,
+        model: ModelLike,
+        rule: Rule,
+        changed_rows: Sequence[int] | np.ndarray | None,
+        built: tuple[Any, ...],
+        reuse: bool,
+    ) -> tuple[MDP, Rule, Increment | None]:
+        """The MDP (and the rule, told about a robust model's support), checked against the
+        spec; incrementally with the product and graph analyses when it fits (resynth.py)."""
+        inc = None
+        if reuse and rule.confidence is None:
+            inc = increment(self.state, model, changed_rows, built, self.action_props)
+        if inc is None:
+            mdp = named_states(load_mdp(model, rule.confidence, self.support))
+            rule = _support_of_model(rule, mdp)
+        else:
+            mdp = inc.mdp
+        prev = None if self.state is None else self.state.product
+        if inc is None or prev is None or mdp.label_sets != prev.mdp.label_sets:
+            check_fit(self.parts, mdp, strict=self.strict, warn=self.warn_unlabelled)
+        return mdp, rule, inc
+
+    def _product_of(
+        self, mdp: MDP, built: tuple[Any, ...], reuse: bool, inc: Increment | None
+    ) -> tuple[ProductMDP, tuple[ProductMDP, np.ndarray] | None]:
+        """The product: the incremental update's, the previous one with new probabilities
+        (same graph: also returned, with its MDP entries), or built."""
+        if inc is not None:
+            return inc.update.product, None
+        same = _same_graph_product(self.state, mdp, built) if reuse else None
+        if same is not None:
+            return same[0], same
+        automaton, starts = self.parts.automaton, self.initial_states
+        return _product(automaton, mdp, self.action_props, starts), None
 
     def _robust_decision(
         self, point: MDP, rule: Rule, product: ProductMDP, solved: _Solved
@@ -472,6 +525,12 @@ class _Solved:
     warm: dict[str, Any]  # {"used": bool, "recomputed_states": int, "swept_states": int}
     reverse: Any = None  # reverse graph of the product (warm path only)
     error: float = 0.0  # bound of |V - value| (SafetyValues.error)
+    affected: np.ndarray | None = None  # int64: states whose V/Q were recomputed (warm paths)
+
+    @property
+    def rule_in(self) -> tuple[np.ndarray, np.ndarray]:
+        """What the rule decides from: Q and the almost-sure action mask."""
+        return self.Q, self.action_mask
 
 
 def _warm_init(product: ProductMDP, prev: SolverState | None) -> np.ndarray | None:
@@ -493,6 +552,7 @@ def _warm_finite(
     prev: SolverState | None,
     region: np.ndarray,
     changed_rows: Sequence[int] | np.ndarray | None,
+    **known: Any,
 ) -> Any:
     """The finite-horizon warm solve (solve/warm.py), or None when it does not apply."""
     from ltlshield.solve.warm import warm_safety_values
@@ -516,6 +576,7 @@ def _warm_finite(
         previous_region=prev.almost_sure,
         changed_rows=hint,
         previous_reverse=prev.reverse,
+        **known,
     )
 
 
@@ -525,6 +586,7 @@ def _warm_unbounded(
     prev: SolverState | None,
     region: np.ndarray,
     changed_rows: Sequence[int] | np.ndarray | None,
+    **known: Any,
 ) -> Any:
     """The incremental unbounded update (solve/incremental.py), or None when it does not apply."""
     from ltlshield.solve.incremental import incremental_unbounded
@@ -539,6 +601,7 @@ def _warm_unbounded(
     return incremental_unbounded(
         product, prev.product, prev.V, prev.Q, prev.error, region=region,
         previous_region=prev.almost_sure, changed_rows=hint, previous_reverse=prev.reverse,
+        **known,
     )  # fmt: skip
 
 
@@ -548,18 +611,25 @@ def _solve(
     prev: SolverState | None,
     changed_rows: Sequence[int] | np.ndarray | None = None,
     region: np.ndarray | None = None,
+    inc: Increment | None = None,
 ) -> _Solved:
     """Values, region and action mask; ``region``: the almost-sure region if known (a product
-    with the previous one's graph has the previous region: it depends on the graph only)."""
+    with the previous one's graph has the previous region: it depends on the graph only).
+    ``inc``: the incremental path's product update and graph analyses (shield/resynth.py)."""
     from ltlshield.solve import almost_sure_actions, almost_sure_region, safety_values
 
+    mask = None
+    extra: dict[str, Any] = {}
+    if inc is not None:
+        region, mask = inc.region, inc.actions
+        extra = {"known": (inc.update.n_old, inc.update.changed), "reverse": inc.reverse}
     if region is None:
         region = np.asarray(almost_sure_region(product), dtype=bool)
     info: dict[str, Any] = {"used": False, "recomputed_states": product.n_states}
-    fast = _warm_finite(product, rule, prev, region, changed_rows)
+    fast = _warm_finite(product, rule, prev, region, changed_rows, **extra)
     if fast is None:
-        fast = _warm_unbounded(product, rule, prev, region, changed_rows)
-    reverse = None
+        fast = _warm_unbounded(product, rule, prev, region, changed_rows, **extra)
+    reverse = None if inc is None else inc.reverse
     if fast is not None:
         reverse = fast.reverse
         values = fast.values
@@ -576,12 +646,17 @@ def _solve(
             init=_warm_init(product, prev),
             region=region,
         )
-    mask = np.asarray(almost_sure_actions(product, region), dtype=bool)
+    if inc is not None:
+        info["incremental_run"] = True  # estimate, product and graph analyses incremental
+    if mask is None:
+        mask = np.asarray(almost_sure_actions(product, region), dtype=bool)
     mask = mask.reshape(product.n_states, product.n_actions)
     Q = np.asarray(values.Q, dtype=np.float64).reshape(product.n_states, product.n_actions)
     V = np.asarray(values.V, dtype=np.float64)
     iterations, exact = int(values.iterations), bool(values.exact)
-    return _Solved(V, Q, region, mask, iterations, exact, info, reverse, float(values.error))
+    affected = None if fast is None else fast.affected_states
+    return _Solved(V, Q, region, mask, iterations, exact, info, reverse, float(values.error),
+                   affected)  # fmt: skip
 
 
 def _assemble(
@@ -593,21 +668,25 @@ def _assemble(
     solved: _Solved,
     action_props: dict[str, frozenset[str]] | None,
     levels: LevelResult | None = None,
+    arrays: Table | None = None,
 ) -> tuple[ShieldData, DocumentParts]:
     """The table's data (runtime entries now) and the parts of the shield.json document
     (``shield/document.py`` builds or writes it when asked for). ``levels``: a prioritized
     spec's lexicographic solve (values are level 1's, allowed lists ranked by every level,
-    ``levels`` and ``level_values`` added)."""
-    table = make_table(
-        actions=mdp.actions,
-        state_names=mdp.states,
-        s_of=product.s_of,
-        q_of=product.q_of,
-        q_values=solved.Q,
-        decision=decision,
-        label_of=mdp.label_of,
-        label_sets=mdp.label_sets,
-    )
+    ``levels`` and ``level_values`` added). ``arrays``: the table's arrays if already made
+    (the incremental path)."""
+    table = arrays
+    if table is None:
+        table = make_table(
+            actions=mdp.actions,
+            state_names=mdp.states,
+            s_of=product.s_of,
+            q_of=product.q_of,
+            q_values=solved.Q,
+            decision=decision,
+            label_of=mdp.label_of,
+            label_sets=mdp.label_sets,
+        )
     if levels is not None:
         table = rerank(table, levels)
     labels = _labels(mdp)

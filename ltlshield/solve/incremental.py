@@ -47,7 +47,7 @@ from ltlshield.solve.layout import Iterator, Layout, make_layout
 from ltlshield.solve.qualitative import positive_region
 from ltlshield.solve.rows import reverse_graph, rows_matvec
 from ltlshield.solve.values import SafetyValues
-from ltlshield.solve.warm import affected_depth, carry
+from ltlshield.solve.warm import affected_depth, carry, carry_known
 
 __all__ = ["IncrementalResult", "affected_depth", "incremental_unbounded"]
 
@@ -65,6 +65,7 @@ class IncrementalResult:
     affected: int
     iterated: int
     reverse: tuple[np.ndarray, np.ndarray]
+    affected_states: np.ndarray | None = None  # int64: the states whose V/Q were recomputed
 
 
 def incremental_unbounded(
@@ -80,22 +81,30 @@ def incremental_unbounded(
     previous_reverse: tuple[np.ndarray, np.ndarray] | None = None,
     tol: float = 1e-10,
     max_iterations: int = 100_000,
+    known: tuple[int, np.ndarray] | None = None,
+    reverse: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> IncrementalResult | None:
     """``safety_values(product, None, region=region)`` (point estimates) from the previous
     solve of ``previous`` (``previous_V``, ``previous_Q``, its ``error``), iterating only the
     affected states (module docstring); None if the MDPs are not comparable (the caller then
     solves in full) or certification failed. ``changed_rows`` (MDP rows) is a hint that can
-    only widen the affected set; ``previous_reverse`` is reused when the graph is the same."""
-    carried = carry(product, previous, previous_V, previous_Q, region, previous_region)
-    if carried is None:
-        return None
-    seeds, V, Q, to_old = carried
+    only widen the affected set; ``previous_reverse`` is reused when the graph is the same.
+    ``known`` and ``reverse``: as ``warm_safety_values`` takes them (what changed, given by an
+    incremental product update, and the new product's reverse graph)."""
+    if known is not None:
+        seeds, V, Q, to_old = carry_known(*known, previous_V, previous_Q, region, previous_region)
+    else:
+        carried = carry(product, previous, previous_V, previous_Q, region, previous_region)
+        if carried is None:
+            return None
+        seeds, V, Q, to_old = carried
     n_a = product.n_actions
-    if changed_rows is not None:
+    if changed_rows is not None and known is None:
         hint = np.zeros(product.mdp.n_states * n_a, dtype=bool)
         hint[np.asarray(changed_rows, dtype=np.int64)] = True
         seeds |= hint[product.s_of.astype(np.int64)[:, None] * n_a + np.arange(n_a)].any(axis=1)
-    reverse = _reverse(product, previous, to_old, previous_reverse)
+    if reverse is None:
+        reverse = _reverse(product, previous, to_old, previous_reverse)
     positive = np.asarray(positive_region(product, region, reverse), dtype=bool)
     seeds |= (V > 0) != positive  # the positive region changed (new states are seeds anyway)
     todo = positive & ~region
@@ -124,7 +133,7 @@ def incremental_unbounded(
     V[region] = 1.0
     V[~positive] = 0.0
     values = SafetyValues(V, Q, None, iterations, True, error, False, region)
-    return IncrementalResult(values, int(affected.size), int(U.size), reverse)
+    return IncrementalResult(values, int(affected.size), int(U.size), reverse, affected)
 
 
 def _reverse(

@@ -44,6 +44,7 @@ class WarmResult:
     affected: int
     swept: int
     reverse: tuple[np.ndarray, np.ndarray]  # reverse_graph(product), for the next warm start
+    affected_states: np.ndarray | None = None  # int64: A, the states whose V/Q were recomputed
 
 
 def changed_mdp_rows(old: MDP, new: MDP) -> np.ndarray | None:
@@ -188,6 +189,30 @@ def carry(
     return seeds, V, Q, to_old
 
 
+def carry_known(
+    n_old: int,
+    changed: np.ndarray,
+    previous_V: np.ndarray,
+    previous_Q: np.ndarray,
+    region: np.ndarray | None,
+    previous_region: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, None]:
+    """``carry`` when the caller knows what changed (``product_update.update_product``): the
+    previous product's states are the first ``n_old`` (same indices) and ``changed`` (bool[n])
+    marks the states whose rows differ or are new; seeds add the states whose W membership
+    changed."""
+    n = changed.shape[0]
+    n_a = np.asarray(previous_Q).reshape(n_old, -1).shape[1] if n_old else 1
+    seeds = changed.copy()
+    if region is not None and previous_region is not None:
+        seeds[:n_old] |= np.asarray(previous_region, dtype=bool) != region[:n_old]
+    V = np.zeros(n)
+    V[:n_old] = previous_V
+    Q = np.zeros((n, n_a))
+    Q[:n_old] = np.asarray(previous_Q, dtype=np.float64).reshape(n_old, n_a)
+    return seeds, V, Q, None
+
+
 def warm_safety_values(
     product: ProductMDP,
     horizon: int,
@@ -199,6 +224,8 @@ def warm_safety_values(
     previous_region: np.ndarray | None = None,
     changed_rows: np.ndarray | None = None,
     previous_reverse: tuple[np.ndarray, np.ndarray] | None = None,
+    known: tuple[int, np.ndarray] | None = None,
+    reverse: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> WarmResult | None:
     """``safety_values(product, horizon, region=region)`` from the previous solve, or None.
 
@@ -212,35 +239,35 @@ def warm_safety_values(
     may extend ``previous.mdp``'s states, see ``changed_mdp_rows``); product states are
     matched by (s, q), and new ones are recomputed. None (fall back to the full solve) if the
     horizon is < 1, the automaton differs, or the MDPs are not comparable.
+
+    ``known`` = (n_old, changed) says what changed instead of comparing the products (the
+    product is ``previous`` with rows rewritten and states appended: ``carry_known``);
+    ``reverse`` is ``reverse_graph(product)`` if the caller has it.
     """
     if horizon < 1 or (region is None) != (previous_region is None):
         return None
     if previous.automaton is not product.automaton and previous.automaton != product.automaton:
         return None
-    carried = carry(product, previous, previous_V, previous_Q, region, previous_region)
-    if carried is None:
-        return None
-    seeds, V, Q, to_old = carried
+    if known is not None:
+        seeds, V, Q, to_old = carry_known(*known, previous_V, previous_Q, region, previous_region)
+    else:
+        carried = carry(product, previous, previous_V, previous_Q, region, previous_region)
+        if carried is None:
+            return None
+        seeds, V, Q, to_old = carried
     n_a = product.n_actions
-    if changed_rows is not None:
+    if changed_rows is not None and known is None:
         hint = np.zeros(product.mdp.n_states * n_a, dtype=bool)
         hint[np.asarray(changed_rows, dtype=np.int64)] = True
         mdp_rows = (product.s_of.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
         seeds |= any_action(hint[mdp_rows], n_a)
-    same_graph = (
-        to_old is None
-        and previous_reverse is not None
-        and np.array_equal(previous.row_ptr, product.row_ptr)
-        and np.array_equal(previous.succ, product.succ)
-    )
-    reverse = previous_reverse if same_graph and previous_reverse is not None else None
     if reverse is None:
-        reverse = reverse_graph(product)
+        reverse = _same_reverse(product, previous, to_old, previous_reverse)
     affected = backward_closure(reverse, n_a, seeds, horizon)
     a_idx = np.flatnonzero(affected)
     if not a_idx.size:
         values = SafetyValues(V, Q, horizon, 0, True, 0.0, False, region)
-        return WarmResult(values, 0, 0, reverse)
+        return WarmResult(values, 0, 0, reverse, a_idx)
     alive = any_action(product.enabled, n_a)
     values_k = np.asarray(alive, dtype=np.float64)
     swept = forward_closure(product, affected, horizon - 1)
@@ -258,4 +285,22 @@ def warm_safety_values(
     if region is not None:
         V[a_idx[region[a_idx]]] = 1.0
     result = SafetyValues(V, Q, horizon, horizon, True, 0.0, False, region)
-    return WarmResult(result, int(a_idx.size), int(np.count_nonzero(swept)), reverse)
+    return WarmResult(result, int(a_idx.size), int(np.count_nonzero(swept)), reverse, a_idx)
+
+
+def _same_reverse(
+    product: ProductMDP,
+    previous: ProductMDP,
+    to_old: np.ndarray | None,
+    previous_reverse: tuple[np.ndarray, np.ndarray] | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``previous_reverse`` when the product has the previous one's graph, else built."""
+    same_graph = (
+        to_old is None
+        and previous_reverse is not None
+        and np.array_equal(previous.row_ptr, product.row_ptr)
+        and np.array_equal(previous.succ, product.succ)
+    )
+    if same_graph and previous_reverse is not None:
+        return previous_reverse
+    return reverse_graph(product)

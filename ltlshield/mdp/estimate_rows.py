@@ -1,0 +1,169 @@
+"""The point estimate of new counts from the previous estimate, recomputing only the rows
+that may have changed.
+
+``estimate(counts)`` is row-local: a row's probabilities are its counts plus pseudo-counts
+over their sum (Eq. 7). So when ``counts`` differs from the counts of a previous estimate
+only in some rows (an online shield's new observations, states found online appended), the
+new MDP is the previous one with those rows estimated again -- the very floats ``estimate``
+gives (the same entries summed in the same order), at a cost proportional to the rows plus
+one block copy of the untouched arrays. The caller's list of rows is checked, not trusted:
+the counts outside them must equal the previous counts (integer compares over block
+slices), else None (estimate in full).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ltlshield.mdp.counts_value import Counts
+from ltlshield.mdp.csr import canonical_coo, entries_of_rows
+from ltlshield.mdp.model import MDP
+from ltlshield.mdp.splice import BLOCK_COPY_MAX_ROWS, splice_rows
+
+__all__ = ["estimate_rows"]
+
+
+def estimate_rows(
+    previous: Counts, previous_mdp: MDP, counts: Counts, rows: np.ndarray
+) -> tuple[MDP, np.ndarray] | None:
+    """``estimate(counts)`` (point estimate) and the sorted MDP rows whose data (known,
+    successors, probabilities bit for bit) differ from ``previous_mdp`` = ``estimate(previous)``
+    -- every row of a state ``previous`` lacks counts as differing.
+
+    ``rows``: the MDP rows whose counts or pseudo-counts may differ; states may have been
+    appended (their rows are added to ``rows``). None when ``counts`` is not ``previous``
+    with only those rows changed (other rows, the states, actions, initial state or labels of
+    the old states differ) or its entries are not sorted by row."""
+    n_old, n_a = previous.n_states, previous.n_actions
+    n_new = counts.n_states
+    if not _same_space(previous, counts) or previous.has_prior != counts.has_prior:
+        return None
+    if previous_mdp.n_states != n_old or previous_mdp.l1_radius is not None:
+        return None
+    n_rows = n_new * n_a
+    hint = np.asarray(rows, dtype=np.int64).reshape(-1)
+    hint = hint[(hint >= 0) & (hint < n_rows)]
+    todo = np.unique(np.concatenate([hint, np.arange(n_old * n_a, n_rows, dtype=np.int64)]))
+    parts = [
+        (previous.row, counts.row, (previous.succ, previous.count), (counts.succ, counts.count))
+    ]
+    if counts.has_prior:
+        parts.append(
+            (previous.prior_row, counts.prior_row,
+             (previous.prior_succ, previous.prior_value), (counts.prior_succ, counts.prior_value))
+        )  # fmt: skip
+    taken = []
+    for old_row, new_row, old_cols, new_cols in parts:
+        if not _sorted(new_row):
+            return None
+        at = _same_outside(old_row, old_cols, new_row, new_cols, todo)
+        if at is None:
+            return None
+        taken.append(at)
+    pos = taken[0]
+    if counts.has_prior:
+        pp = taken[1]
+        row, succ, w = canonical_coo(
+            np.concatenate([counts.row[pos], counts.prior_row[pp]]),
+            np.concatenate([counts.succ[pos], counts.prior_succ[pp]]),
+            np.concatenate([counts.count[pos].astype(np.float64), counts.prior_value[pp]]),
+            n_new, np.float64,
+        )  # fmt: skip
+    else:
+        row, succ, w = counts.row[pos], counts.succ[pos], counts.count[pos].astype(np.float64)
+    local = np.searchsorted(todo, row)  # row's position in todo (every row is in todo)
+    total = np.bincount(local, weights=w, minlength=todo.size)
+    prob = w / total[local]
+    length = np.bincount(local, minlength=todo.size)
+    ptr, (new_succ, new_prob) = splice_rows(
+        previous_mdp.row_ptr, [previous_mdp.succ, previous_mdp.prob], todo, length,
+        [succ.astype(previous_mdp.succ.dtype), prob], n_rows,
+    )  # fmt: skip
+    known = np.zeros(n_rows, dtype=bool)
+    known[: n_old * n_a] = previous_mdp.known
+    known[todo] = total > 0
+    mdp = MDP(
+        states=counts.states, actions=counts.actions, initial=counts.initial,
+        label_sets=counts.label_sets, label_of=counts.label_of, row_ptr=ptr, succ=new_succ,
+        prob=new_prob, known=known,
+    )  # fmt: skip
+    return mdp, _differing(previous_mdp, mdp, todo)
+
+
+def _same_space(previous: Counts, counts: Counts) -> bool:
+    """Same actions and initial state; ``counts``' states extend ``previous``' with the same
+    labels (the label table may have grown at its end)."""
+    n_old = previous.n_states
+    if previous.actions != counts.actions or previous.initial != counts.initial:
+        return False
+    if counts.n_states < n_old or counts.states[:n_old] != previous.states:
+        return False
+    k = len(previous.label_sets)
+    if counts.label_sets[:k] != previous.label_sets:
+        return False
+    return bool(np.array_equal(previous.label_of, np.asarray(counts.label_of)[:n_old]))
+
+
+def _sorted(row: np.ndarray) -> bool:
+    return row.shape[0] < 2 or bool((row[1:] >= row[:-1]).all())
+
+
+def _same_outside(
+    old_row: np.ndarray,
+    old_cols: tuple[np.ndarray, ...],
+    new_row: np.ndarray,
+    new_cols: tuple[np.ndarray, ...],
+    rows: np.ndarray,
+) -> np.ndarray | None:
+    """Positions of the new COO entries in ``rows`` (sorted), if the entries of the other
+    rows are the same in both COO arrays (both sorted by row); else None."""
+    lo_old, hi_old = np.searchsorted(old_row, rows), np.searchsorted(old_row, rows, "right")
+    lo_new, hi_new = np.searchsorted(new_row, rows), np.searchsorted(new_row, rows, "right")
+    if rows.size <= BLOCK_COPY_MAX_ROWS:
+        a_old = [0, *hi_old.tolist()]
+        b_old = [*lo_old.tolist(), old_row.shape[0]]
+        a_new = [0, *hi_new.tolist()]
+        b_new = [*lo_new.tolist(), new_row.shape[0]]
+        for a, b, c, d in zip(a_old, b_old, a_new, b_new, strict=True):
+            if b - a != d - c:
+                return None
+            if b > a:
+                for old, new in zip((old_row, *old_cols), (new_row, *new_cols), strict=True):
+                    if not np.array_equal(old[a:b], new[c:d]):
+                        return None
+    else:
+        keep_old = np.ones(old_row.shape[0], dtype=bool)
+        keep_new = np.ones(new_row.shape[0], dtype=bool)
+        keep_old[_ranges(lo_old, hi_old)] = False
+        keep_new[_ranges(lo_new, hi_new)] = False
+        for old, new in zip((old_row, *old_cols), (new_row, *new_cols), strict=True):
+            if not np.array_equal(old[keep_old], new[keep_new]):
+                return None
+    return _ranges(lo_new, hi_new)
+
+
+def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The positions lo[0] .. hi[0] - 1, lo[1] .. hi[1] - 1, ... concatenated (int64)."""
+    length = hi - lo
+    offsets = np.cumsum(length) - length
+    return np.arange(int(length.sum()), dtype=np.int64) + np.repeat(lo - offsets, length)
+
+
+def _differing(old: MDP, new: MDP, rows: np.ndarray) -> np.ndarray:
+    """The rows of ``rows`` (sorted) whose data differ between ``old`` and ``new`` (rows
+    ``old`` lacks count as differing)."""
+    n_old_rows = old.n_states * old.n_actions
+    mine = rows[rows < n_old_rows]
+    length_old = old.row_ptr[mine + 1] - old.row_ptr[mine]
+    length_new = new.row_ptr[mine + 1] - new.row_ptr[mine]
+    differs = (length_old != length_new) | (old.known[mine] != new.known[mine])
+    same = np.flatnonzero(~differs)
+    if same.size:
+        p_old, n = entries_of_rows(old.row_ptr, mine[same])
+        p_new, _ = entries_of_rows(new.row_ptr, mine[same])
+        bad = (old.succ[p_old] != new.succ[p_new]) | (
+            old.prob[p_old].view(np.int64) != new.prob[p_new].view(np.int64)
+        )
+        owner = np.repeat(np.arange(same.size), n)
+        differs[same[np.unique(owner[bad])]] = True
+    return np.concatenate([mine[differs], rows[rows >= n_old_rows]])

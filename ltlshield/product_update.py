@@ -1,0 +1,312 @@
+"""The product after some MDP rows changed, from the previous product: only the product rows
+built from those rows are rewritten, and the product grows by the states they newly reach.
+
+``build_product`` on the new MDP would give the same product states (as (s, q) pairs), the
+same rows and the same entries (in each row the MDP row's order) -- only numbered in
+breadth-first order. Here the previous states keep their indices and the states found now
+(new MDP states, or (s', q) pairs a changed row reaches first) are appended, discovered
+breadth-first from the changed rows, with the restart states of ``restarts=True``. That is
+the product of the new MDP as long as no state of the previous product became unreachable,
+which holds when no changed row lost a successor (an online shield's counts only grow);
+otherwise ``update_product`` returns None and the caller builds the product again.
+
+The changed product states (a row whose known flag or entries differ, or new) are returned
+with the product: they seed the warm value updates (solve/warm.py, solve/incremental.py),
+the region update (solve/region_update.py) and the table's rewrite.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from ltlshield.automata.safety import SINK
+from ltlshield.mdp.csr import distinct, entries_of_rows
+from ltlshield.mdp.model import MDP
+from ltlshield.mdp.splice import splice_rows
+from ltlshield.product import ProductMDP, letter_table
+
+__all__ = ["ProductUpdate", "update_product"]
+
+
+@dataclass(frozen=True)
+class ProductUpdate:
+    """The new product, how many of its first states are the previous product's (same
+    indices), the changed states (bool[n]: a row differs, or new), the previous states with
+    a row enabled now that was not (``opened``, bool[n]) and the transitions the previous
+    product lacked (``added``: successor state, product row; for the reverse graph)."""
+
+    product: ProductMDP
+    n_old: int
+    changed: np.ndarray
+    opened: np.ndarray
+    added: tuple[np.ndarray, np.ndarray]
+
+
+def update_product(
+    previous: ProductMDP,
+    mdp: MDP,
+    changed_rows: np.ndarray,
+    *,
+    action_props: Mapping[str, frozenset[str]] | None = None,
+    restarts: bool = True,
+    starts: np.ndarray | None = None,
+) -> ProductUpdate | None:
+    """``build_product(previous.automaton, mdp, restarts=restarts, ...)`` up to the numbering
+    of new states (module docstring), given that ``previous`` was built that way from an MDP
+    that differs from ``mdp`` only in ``changed_rows`` (sorted MDP rows; rows of appended MDP
+    states included). ``starts``: MDP states added to the start states (their (s, q0) are
+    appended to ``initial_states``). None if a changed row lost a successor."""
+    n_a, aut = mdp.n_actions, previous.automaton
+    n_q = max(aut.n_states, 1)
+    table = np.ascontiguousarray(letter_table(aut, mdp, action_props), dtype=np.int32)
+    table = table.reshape(-1, n_a)  # row q * n_labels + label
+    n_labels = table.shape[0] // n_q
+    rows = np.asarray(changed_rows, dtype=np.int64)
+    # the previous product's rows built from a changed MDP row
+    mdp_states = distinct(rows // n_a)
+    lo = np.searchsorted(previous.sorted_keys, mdp_states * n_q)
+    hi = np.searchsorted(previous.sorted_keys, (mdp_states + 1) * n_q)
+    owners = previous.sorted_index[_ranges(lo, hi)].astype(np.int64)  # product states
+    hit = np.zeros(mdp.n_states * n_a, dtype=bool)
+    hit[rows] = True
+    cand = (owners[:, None] * n_a + np.arange(n_a)).ravel()
+    mdp_row = (previous.s_of[owners].astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
+    keep = hit[mdp_row]
+    old_rows, old_mdp_rows = cand[keep], mdp_row[keep]
+    grow = _Growth(previous, mdp, table, n_q, n_labels, restarts)
+    next_q = previous.next_q[old_rows].astype(np.int64)
+    found = grow.rows(old_mdp_rows, next_q)
+    if found is None:
+        return None
+    succ_old, prob_old, len_old, known_old = found
+    if not _keeps_successors(previous, old_rows, succ_old, len_old):
+        return None
+    start_idx = previous.initial_states
+    if starts is not None and len(starts):
+        keys = np.asarray(starts, dtype=np.int64) * n_q + aut.initial
+        _, first = np.unique(keys, return_index=True)
+        found_starts = grow.lookup(keys[np.sort(first)])
+        fresh = found_starts[~np.isin(found_starts, previous.initial_states)]
+        start_idx = np.concatenate([start_idx, fresh.astype(start_idx.dtype)])
+    grow.expand()
+    n_old, n_new = previous.n_states, grow.n
+    len_before = previous.row_ptr[old_rows + 1] - previous.row_ptr[old_rows]
+    if n_new == n_old and np.array_equal(len_before, len_old):
+        same = _same_graph(previous, mdp, old_rows, succ_old, prob_old, known_old, start_idx)
+        if same is not None:
+            return same
+    new_rows = np.arange(n_old * n_a, n_new * n_a, dtype=np.int64)
+    all_rows = np.concatenate([old_rows, new_rows])
+    order = np.argsort(all_rows, kind="stable")
+    succ_new, prob_new, len_new, known_new = grow.new_rows()
+    lengths = np.concatenate([len_old, len_new])
+    row_ptr, (succ, prob) = splice_rows(
+        previous.row_ptr, [previous.succ, previous.prob], all_rows[order], lengths[order],
+        list(_in_row_order([succ_old, succ_new], [prob_old, prob_new], lengths, order)),
+        n_new * n_a,
+    )  # fmt: skip
+    known = np.concatenate([previous.known, known_new])
+    known[old_rows] = known_old
+    row_changed = (known_old != previous.known[old_rows]) | (len_old > 0) | (len_before > 0)
+    changed = np.zeros(n_new, dtype=bool)
+    changed[old_rows[row_changed] // n_a] = True
+    changed[n_old:] = True
+    opened = np.zeros(n_new, dtype=bool)
+    opened[old_rows[(len_old > 0) & (len_before == 0)] // n_a] = True
+    keys_new = grow.new_keys()
+    pos = np.searchsorted(previous.sorted_keys, keys_new)
+    order_keys = np.argsort(keys_new, kind="stable")
+    sorted_keys = np.insert(previous.sorted_keys, pos[order_keys], keys_new[order_keys])
+    sorted_index = np.insert(
+        previous.sorted_index, pos[order_keys],
+        (n_old + order_keys).astype(previous.sorted_index.dtype),
+    )  # fmt: skip
+    product = ProductMDP(
+        mdp=mdp, automaton=aut,
+        s_of=np.concatenate([previous.s_of, (keys_new // n_q).astype(np.int32)]),
+        q_of=np.concatenate([previous.q_of, (keys_new % n_q).astype(np.int32)]),
+        initial=previous.initial, initial_states=start_idx,
+        next_q=np.concatenate([previous.next_q, grow.new_next_q()]), known=known,
+        row_ptr=row_ptr, succ=succ, prob=prob, sorted_keys=sorted_keys,
+        sorted_index=sorted_index,
+    )  # fmt: skip
+    added = _added(previous, old_rows, succ_old, len_old, succ_new, len_new, new_rows)
+    return ProductUpdate(product, n_old, changed, opened, added)
+
+
+def _same_graph(
+    previous: ProductMDP,
+    mdp: MDP,
+    rows: np.ndarray,
+    succ: np.ndarray,
+    prob: np.ndarray,
+    known: np.ndarray,
+    starts: np.ndarray,
+) -> ProductUpdate | None:
+    """When the rewritten rows have their previous successors (only probabilities moved):
+    the previous product sharing every array but ``prob`` (and ``known``, unchanged then);
+    None otherwise."""
+    pos, _ = entries_of_rows(previous.row_ptr, rows)
+    if not np.array_equal(previous.succ[pos], succ) or not np.array_equal(
+        previous.known[rows], known
+    ):
+        return None
+    new_prob = previous.prob.copy()
+    new_prob[pos] = prob
+    product = dataclasses.replace(previous, mdp=mdp, prob=new_prob)
+    changed = np.zeros(previous.n_states, dtype=bool)
+    moved = previous.prob[pos].view(np.int64) != prob.view(np.int64)
+    owner = np.repeat(rows, previous.row_ptr[rows + 1] - previous.row_ptr[rows])
+    changed[owner[moved] // previous.n_actions] = True
+    if not np.array_equal(starts, previous.initial_states):
+        product = dataclasses.replace(product, initial_states=starts)
+    z = np.zeros(0, dtype=np.int64)
+    return ProductUpdate(product, previous.n_states, changed, np.zeros_like(changed), (z, z))
+
+
+def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    length = hi - lo
+    offsets = np.cumsum(length) - length
+    return np.arange(int(length.sum()), dtype=np.int64) + np.repeat(lo - offsets, length)
+
+
+def _in_row_order(
+    succ: list[np.ndarray], prob: list[np.ndarray], lengths: np.ndarray, order: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The entries of the rows (given grouped as ``succ``/``prob`` pieces, rows of
+    ``lengths``) rearranged into the row order ``order``."""
+    s, p = np.concatenate(succ), np.concatenate(prob)
+    ptr = np.zeros(lengths.size + 1, dtype=np.int64)
+    np.cumsum(lengths, out=ptr[1:])
+    pos, _ = entries_of_rows(ptr, order)
+    return s[pos], p[pos]
+
+
+def _keeps_successors(
+    previous: ProductMDP, rows: np.ndarray, succ: np.ndarray, length: np.ndarray
+) -> bool:
+    """Every successor a previous row had is still a successor of the rewritten row."""
+    pos, n = entries_of_rows(previous.row_ptr, rows)
+    if not pos.size:
+        return True
+    big = np.int64(max(previous.n_states, int(succ.max(initial=0)) + 1))
+    old_keys = np.repeat(np.arange(rows.size, dtype=np.int64), n) * big + previous.succ[pos]
+    new_keys = np.repeat(np.arange(rows.size, dtype=np.int64), length) * big + succ
+    return bool(np.isin(old_keys, new_keys).all())
+
+
+def _added(
+    previous: ProductMDP,
+    old_rows: np.ndarray,
+    succ_old: np.ndarray,
+    len_old: np.ndarray,
+    succ_new: np.ndarray,
+    len_new: np.ndarray,
+    new_rows: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(successor, row) of the transitions the previous product lacked."""
+    pos, n = entries_of_rows(previous.row_ptr, old_rows)
+    big = np.int64(2) ** 32
+    owner_old = np.repeat(old_rows, n)
+    before = owner_old * big + previous.succ[pos]
+    owner = np.repeat(old_rows, len_old)
+    after = owner * big + succ_old
+    fresh = ~np.isin(after, before)
+    targets = np.concatenate([succ_old[fresh], succ_new]).astype(np.int64)
+    rows = np.concatenate([owner[fresh], np.repeat(new_rows, len_new)])
+    return targets, rows
+
+
+class _Growth:
+    """The rows of changed MDP rows and of the product states found from them, breadth-first
+    (the new states' keys in discovery order, indexed from the previous product's size)."""
+
+    def __init__(
+        self,
+        previous: ProductMDP,
+        mdp: MDP,
+        table: np.ndarray,
+        n_q: int,
+        n_labels: int,
+        restarts: bool,
+    ) -> None:
+        self.previous, self.mdp, self.table = previous, mdp, table
+        self.n_q, self.n_labels, self.restarts = n_q, n_labels, restarts
+        self.n = previous.n_states
+        self.keys: list[np.ndarray] = []  # new keys, per discovery round
+        self.index: dict[int, int] = {}  # new key -> product index (few: a dict)
+        self.frontier = np.zeros(0, dtype=np.int64)
+        self.pieces: list[tuple[np.ndarray, ...]] = []  # per expanded frontier: row data
+
+    def lookup(self, keys: np.ndarray) -> np.ndarray:
+        """Product indices of ``keys`` (int64), indexing the unseen ones."""
+        old = self.previous.index_of(keys // self.n_q, keys % self.n_q)
+        miss = np.flatnonzero(old < 0)
+        if miss.size:
+            for k in distinct(keys[miss]).tolist():
+                if k not in self.index:
+                    self.index[k] = self.n
+                    self.n += 1
+                    self.frontier = np.append(self.frontier, k)
+            old[miss] = [self.index[k] for k in keys[miss].tolist()]
+        return old
+
+    def rows(
+        self, mdp_rows: np.ndarray, next_q: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """Successors (product indices), probabilities, lengths and known flags of product
+        rows built from ``mdp_rows`` with automaton successors ``next_q``."""
+        mdp = self.mdp
+        known = mdp.known[mdp_rows]
+        live = known & (next_q != SINK)
+        pos, length = entries_of_rows(mdp.row_ptr, mdp_rows[live])
+        lengths = np.zeros(mdp_rows.size, dtype=np.int64)
+        lengths[live] = length
+        s2 = mdp.succ[pos].astype(np.int64)
+        keys = s2 * self.n_q + np.repeat(next_q[live], length)
+        succ = self.lookup(keys).astype(np.int32)
+        if self.restarts:
+            dead = mdp_rows[known & (next_q == SINK)]
+            if dead.size:
+                d_pos, _ = entries_of_rows(mdp.row_ptr, dead)
+                q0 = self.previous.automaton.initial
+                self.lookup(distinct(mdp.succ[d_pos].astype(np.int64)) * self.n_q + q0)
+        return succ, mdp.prob[pos].astype(np.float64, copy=False), lengths, known
+
+    def expand(self) -> None:
+        """Rows of every new state, breadth-first until no new state is found."""
+        n_a = self.mdp.n_actions
+        while self.frontier.size:
+            keys, self.frontier = self.frontier, np.zeros(0, dtype=np.int64)
+            self.keys.append(keys)
+            s, q = keys // self.n_q, keys % self.n_q
+            letters = q * self.n_labels + self.mdp.label_of[s].astype(np.int64)
+            next_q = self.table[letters].astype(np.int64).ravel()
+            mdp_rows = (s[:, None] * n_a + np.arange(n_a)).ravel()
+            found = self.rows(mdp_rows, next_q)
+            assert found is not None
+            self.pieces.append((*found, next_q))
+
+    def new_keys(self) -> np.ndarray:
+        return np.concatenate(self.keys) if self.keys else np.zeros(0, dtype=np.int64)
+
+    def new_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The new states' rows (in product order): successors, probabilities, lengths,
+        known flags."""
+        if not self.pieces:
+            z = np.zeros(0, dtype=np.int64)
+            return z.astype(np.int32), z.astype(np.float64), z, z.astype(bool)
+        cols = list(zip(*self.pieces, strict=True))
+        return (
+            np.concatenate(cols[0]), np.concatenate(cols[1]), np.concatenate(cols[2]),
+            np.concatenate(cols[3]),
+        )  # fmt: skip
+
+    def new_next_q(self) -> np.ndarray:
+        if not self.pieces:
+            return np.zeros(0, dtype=np.int32)
+        return np.concatenate([p[4] for p in self.pieces]).astype(np.int32)

@@ -1,0 +1,289 @@
+"""The incremental re-synthesis: every stage of ``Synthesizer.run`` from the previous run's
+results and the rows that changed, at a cost proportional to what changed.
+
+When the model is a ``Counts`` that differs from the previous run's counts only in the rows
+``changed_rows`` names (checked, not trusted: ``mdp.estimate_rows``; states found online
+may be appended, and start states added):
+
+1. estimate: only those rows are estimated again (the exact rows whose data differ result);
+2. product: only the product rows built from them are rewritten, new product states are
+   appended (``product_update.update_product``);
+3. graph analyses: the reverse graph, the almost-sure region and actions are updated
+   (``solve.region_update``);
+4. values: the warm finite-horizon cone or the incremental unbounded update, seeded with the
+   changed states (no comparison of the products);
+5. rule: the decision is recomputed for the states whose values or almost-sure actions were
+   recomputed (the rule is row-local: ``Rule.mask``), copied elsewhere;
+6. table: those states' rows of the table arrays are rewritten (values rounded, ranked
+   allowed lists), the others copied;
+7. stats: the states reachable under the allowed actions grow from the changed states when
+   no reachable state lost an allowed action (else the search runs again).
+
+Each result is what the full pipeline gives on the same counts (as (s, q) pairs: new product
+states are numbered after the previous ones, not breadth-first); tests/test_resynth.py pins
+it to a fresh synthesis. Anything that does not fit (another kind of model, robust or
+prioritized rules, a changed automaton, action props or a dropped start state, a row that
+lost a successor) returns None and the full pipeline runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+
+from ltlshield.mdp.counts_value import Counts
+from ltlshield.mdp.estimate_rows import estimate_rows
+from ltlshield.mdp.model import MDP
+from ltlshield.shield.rule import Rule
+from ltlshield.shield.table import DECIMALS, Decision, Table, decide, ranked_patterns
+
+if TYPE_CHECKING:
+    from ltlshield.product import ProductMDP
+    from ltlshield.product_update import ProductUpdate
+
+__all__ = [
+    "Increment",
+    "Previous",
+    "decide_update",
+    "increment",
+    "incremental_decision",
+    "reachable_update",
+    "table_update",
+]
+
+Reverse = tuple[np.ndarray, np.ndarray]
+
+
+class Previous(Protocol):
+    """What the incremental path reads of the previous run (``synthesis.SolverState``)."""
+
+    @property
+    def product(self) -> ProductMDP | None: ...
+
+    @property
+    def almost_sure(self) -> np.ndarray: ...
+
+    @property
+    def reverse(self) -> Any: ...
+
+    @property
+    def built(self) -> tuple[Any, ...] | None: ...
+
+    @property
+    def allowed(self) -> np.ndarray | None: ...
+
+    @property
+    def shielded(self) -> np.ndarray | None: ...
+
+    @property
+    def counts(self) -> Any: ...
+
+    @property
+    def action_mask(self) -> np.ndarray | None: ...
+
+    @property
+    def fallback(self) -> np.ndarray | None: ...
+
+    @property
+    def table(self) -> Table | None: ...
+
+
+class Solved(Protocol):
+    """What the incremental decision reads of the solve (``synthesis._Solved``)."""
+
+    @property
+    def Q(self) -> np.ndarray: ...
+
+    @property
+    def action_mask(self) -> np.ndarray: ...
+
+    @property
+    def affected(self) -> np.ndarray | None: ...
+
+
+@dataclass(frozen=True)
+class Increment:
+    """Stages 1-3: the new MDP and product, what changed, the new graph analyses."""
+
+    mdp: MDP
+    update: ProductUpdate
+    reverse: Reverse
+    region: np.ndarray  # bool[n]: the almost-sure region
+    actions: np.ndarray  # bool[n, n_actions]: the almost-sure actions
+    redo: np.ndarray  # bool[n]: states whose almost-sure actions were recomputed
+
+
+def increment(
+    prev: Previous | None,
+    model: Any,
+    changed_rows: Sequence[int] | np.ndarray | None,
+    built: tuple[Any, ...],
+    action_props: Any,
+) -> Increment | None:
+    """Stages 1-3 (module docstring), or None when the incremental path does not apply."""
+    from ltlshield.product_update import update_product
+    from ltlshield.solve.region_update import extend_reverse, update_actions, update_region
+    from ltlshield.solve.rows import reverse_graph
+
+    if changed_rows is None or not isinstance(model, Counts):
+        return None
+    if prev is None or prev.counts is None or prev.product is None or prev.built is None:
+        return None
+    if prev.action_mask is None or prev.table is None or prev.allowed is None:
+        return None
+    starts = _new_starts(prev.built, built)
+    if starts is None:
+        return None
+    got = estimate_rows(prev.counts, prev.product.mdp, model, np.asarray(changed_rows))
+    if got is None:
+        return None
+    mdp, rows = got
+    if not all(type(s) is str for s in mdp.states[prev.product.mdp.n_states :]):
+        return None
+    start_idx = None
+    if starts:
+        index = {name: i for i, name in enumerate(mdp.states)}
+        if any(s not in index for s in starts):
+            return None
+        start_idx = np.array([index[s] for s in starts], dtype=np.int64)
+    up = update_product(prev.product, mdp, rows, action_props=action_props, starts=start_idx)
+    if up is None:
+        return None
+    product = up.product
+    reverse = prev.reverse if prev.reverse is not None else reverse_graph(prev.product)
+    reverse = extend_reverse(reverse, product.n_states, up.added)
+    region = update_region(product, up.n_old, prev.almost_sure, up.changed, reverse, up.opened)
+    actions, redo = update_actions(
+        product, up.n_old, prev.action_mask, prev.almost_sure, region, up.changed, reverse
+    )
+    return Increment(mdp, up, reverse, region, actions, redo)
+
+
+def _new_starts(old: tuple[Any, ...], new: tuple[Any, ...]) -> tuple[str, ...] | None:
+    """The start states ``new`` adds to ``old`` (same automaton and action props, old starts
+    a prefix of the new ones), or None if the product was built another way."""
+    if len(old) != len(new) or (old[0] is not new[0] and old[0] != new[0]) or old[2] != new[2]:
+        return None
+    before, after = old[1], new[1]
+    if before == after:
+        return ()
+    if before is None or after is None or after[: len(before)] != before:
+        return None
+    return tuple(after[len(before) :])
+
+
+def decide_update(
+    rule: Rule,
+    prev: Previous,
+    Q: np.ndarray,
+    mask: np.ndarray,
+    redo: np.ndarray,
+) -> tuple[Decision, np.ndarray]:
+    """``decide(rule, Q, mask)`` from the previous decision, recomputed on the states of
+    ``redo`` (bool[n]: values or almost-sure actions recomputed, or new); also returned."""
+    assert prev.allowed is not None and prev.fallback is not None
+    n, n_old = Q.shape[0], prev.allowed.shape[0]
+    allowed = np.zeros(Q.shape, dtype=bool)
+    allowed[:n_old] = prev.allowed
+    fallback = np.zeros(n, dtype=bool)
+    fallback[:n_old] = prev.fallback
+    states = np.flatnonzero(redo)
+    if states.size:
+        sub = decide(rule, Q[states], mask[states])
+        allowed[states] = sub.allowed
+        fallback[states] = sub.fallback
+    return Decision(allowed, fallback), states
+
+
+def incremental_decision(
+    rule: Rule, prev: Previous | None, solved: Solved, inc: Increment | None
+) -> tuple[Decision, np.ndarray] | None:
+    """Stage 5: ``decide_update`` on the states whose values or almost-sure actions were
+    recomputed (or new), when the run is incremental; None otherwise."""
+    if inc is None or prev is None or solved.affected is None:
+        return None
+    mark = inc.redo.copy()
+    mark[solved.affected] = True
+    return decide_update(rule, prev, solved.Q, solved.action_mask, mark)
+
+
+def table_update(
+    prev: Previous | None,
+    mdp: MDP,
+    product: ProductMDP,
+    Q: np.ndarray,
+    decision: Decision,
+    states: np.ndarray,
+) -> Table | None:
+    """Stage 6: ``make_table`` from the previous table, rewriting the rows of ``states``
+    (int64; every state past the previous table's must be among them); None without one."""
+    previous = None if prev is None else prev.table
+    if previous is None:
+        return None
+    s_of, q_of = product.s_of, product.q_of
+    n, n_old = Q.shape[0], previous.values.shape[0]
+    values = np.empty(Q.shape, dtype=np.float64)
+    values[:n_old] = previous.values
+    sub_values = np.round(np.clip(Q[states], 0.0, 1.0), DECIMALS)
+    values[states] = sub_values
+    sub_patterns, inverse = ranked_patterns(sub_values, decision.allowed[states], mdp.actions)
+    patterns = list(previous.patterns)
+    index = {tuple(p): i for i, p in enumerate(patterns)}
+    code = np.empty(len(sub_patterns), dtype=np.int64)
+    for i, p in enumerate(sub_patterns):  # distinct ranked lists: few
+        code[i] = index.setdefault(tuple(p), len(index))
+        if code[i] == len(patterns):
+            patterns.append(p)
+    pattern_of = np.zeros(n, dtype=np.int64)
+    pattern_of[:n_old] = previous.pattern_of
+    pattern_of[states] = code[inverse]
+    return Table(
+        tuple(mdp.actions), tuple(mdp.states), s_of, q_of, values, patterns, pattern_of,
+        decision.fallback, mdp.label_of, tuple(mdp.label_sets),
+    )  # fmt: skip
+
+
+def reachable_update(
+    product: ProductMDP,
+    prev: Previous | None,
+    allowed: np.ndarray,
+    inc: Increment,
+    redo: np.ndarray,
+) -> np.ndarray | None:
+    """Stage 7: the states reachable under ``allowed`` from the previous reachable set when
+    no previously reachable state lost an allowed action (searching on from the states whose
+    rows or decisions were recomputed: ``inc.update.changed``, ``redo``). None: search again."""
+    previous = None if prev is None else prev.shielded
+    if prev is None or previous is None or prev.allowed is None:
+        return None
+    previous_allowed = prev.allowed
+    changed = inc.update.changed.copy()
+    changed[redo] = True
+    n_old = previous.shape[0]
+    lost = (previous_allowed & ~allowed[:n_old]).any(axis=1) & previous
+    if lost.any():
+        return None
+    seen = np.zeros(product.n_states, dtype=bool)
+    seen[:n_old] = previous
+    frontier = np.flatnonzero(seen & changed)
+    return _search(product, allowed, seen, frontier)
+
+
+def _search(
+    product: ProductMDP, allowed: np.ndarray, seen: np.ndarray, frontier: np.ndarray
+) -> np.ndarray:
+    """Breadth-first from ``frontier`` over allowed actions, marking ``seen`` (in place)."""
+    from ltlshield.mdp.csr import distinct, entries_of_rows
+
+    n_a = product.n_actions
+    flat = allowed.reshape(-1)
+    while frontier.size:
+        rows = (frontier[:, None] * n_a + np.arange(n_a)).ravel()
+        idx, _ = entries_of_rows(product.row_ptr, rows[flat[rows]])
+        nxt = distinct(product.succ[idx].astype(np.int64))
+        frontier = nxt[~seen[nxt]]
+        seen[frontier] = True
+    return seen

@@ -1,0 +1,127 @@
+"""The graph analyses after an incremental product update (``product_update.update_product``:
+the previous states kept their indices, some of their rows gained successors or became known,
+new states were appended), recomputed only where they can change.
+
+- The reverse graph: the previous one with the added transitions spliced in.
+- The almost-sure region W' (the greatest fixpoint of "some enabled action keeps every
+  successor in W'"): a previous state outside W can be in W' only if it reaches a state
+  with a row enabled now that was not (a row that became known): a strategy staying in W'
+  that never meets such a row would also have stayed safe in the previous product, whose
+  rows had fewer successors and which it never leaves. So W' is the greatest fixpoint below
+  W ∪ new states ∪ the states reaching an opened row, found by removing states from that
+  set: first the changed, new and joining states that have no action into it, then,
+  backwards, predecessors of removed states only.
+- The almost-sure actions: rewritten for the changed and new states and the predecessors of
+  the states that left or joined W.
+
+Each costs the changed rows' entries and the predecessors of what changed, not the product.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ltlshield.mdp.csr import distinct, entries_of_rows
+from ltlshield.mdp.splice import splice_rows
+from ltlshield.product import ProductMDP
+from ltlshield.solve.rows import gather
+from ltlshield.solve.warm import affected_depth
+
+__all__ = ["extend_reverse", "update_actions", "update_region"]
+
+Reverse = tuple[np.ndarray, np.ndarray]
+
+
+def extend_reverse(
+    reverse: Reverse, n_states: int, added: tuple[np.ndarray, np.ndarray]
+) -> Reverse:
+    """``reverse`` (predecessor rows per state, rows ascending) of a product that gained the
+    transitions ``added`` = (successor states, rows) and grew to ``n_states`` states."""
+    ptr, rows = reverse
+    targets, new_rows = (np.asarray(a, dtype=np.int64) for a in added)
+    n_old = int(ptr.shape[0]) - 1
+    if not targets.size and n_states == n_old:
+        return reverse
+    hit = distinct(targets)
+    old_hit = hit[hit < n_old]
+    pos, length = entries_of_rows(ptr, old_hit)
+    owner = np.concatenate([np.repeat(np.searchsorted(hit, old_hit), length),
+                            np.searchsorted(hit, targets)])  # fmt: skip
+    preds = np.concatenate([rows[pos].astype(np.int64), new_rows])
+    order = np.lexsort((preds, owner))
+    lengths = np.bincount(owner, minlength=hit.size)
+    new_ptr, (out,) = splice_rows(
+        ptr, [rows], hit, lengths, [preds[order].astype(rows.dtype)], n_states
+    )
+    return new_ptr, out
+
+
+def update_region(
+    product: ProductMDP,
+    n_old: int,
+    previous_region: np.ndarray,
+    changed: np.ndarray,
+    reverse: Reverse,
+    opened: np.ndarray | None = None,
+) -> np.ndarray:
+    """The almost-sure region of ``product`` from the previous product's (module docstring);
+    ``changed``: bool[n] states whose rows changed (new states included); ``opened``:
+    bool[n] previous states with a row enabled now that was not (None: no such row)."""
+    n, n_a = product.n_states, product.n_actions
+    region = np.ones(n, dtype=bool)
+    region[:n_old] = previous_region
+    if opened is not None and opened.any():  # states that may join W: those reaching one
+        joins = affected_depth(reverse, n_a, opened) >= 0
+        joins[:n_old] &= ~previous_region
+        region |= joins
+        changed = changed | joins
+    check = np.flatnonzero(changed & region)
+    while check.size:
+        fail = check[~_kept_in(product, check, region)]
+        if not fail.size:
+            break
+        region[fail] = False
+        preds = distinct(gather(reverse[0], reverse[1], fail) // n_a)
+        check = preds[region[preds]]
+    return region
+
+
+def _kept_in(product: ProductMDP, states: np.ndarray, region: np.ndarray) -> np.ndarray:
+    """bool per state of ``states``: some enabled action has every successor in ``region``."""
+    return np.asarray(_safe_rows(product, states, region).any(axis=1), dtype=bool)
+
+
+def _safe_rows(product: ProductMDP, states: np.ndarray, region: np.ndarray) -> np.ndarray:
+    """bool (len(states), n_actions): the action is enabled and keeps the product in
+    ``region``."""
+    n_a = product.n_actions
+    rows = (states[:, None] * n_a + np.arange(n_a)).ravel()
+    pos, length = entries_of_rows(product.row_ptr, rows)
+    leaves = np.zeros(rows.size, dtype=bool)
+    owner = np.repeat(np.arange(rows.size), length)
+    leaves[owner[~region[product.succ[pos]]]] = True
+    return ((length > 0) & ~leaves).reshape(-1, n_a)
+
+
+def update_actions(
+    product: ProductMDP,
+    n_old: int,
+    previous_actions: np.ndarray,
+    previous_region: np.ndarray,
+    region: np.ndarray,
+    changed: np.ndarray,
+    reverse: Reverse,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``almost_sure_actions(product, region)`` from the previous product's, and the states
+    whose row of it was recomputed (bool[n]: changed, new, or a successor left or joined W)."""
+    n, n_a = product.n_states, product.n_actions
+    mask = np.zeros((n, n_a), dtype=bool)
+    mask[:n_old] = previous_actions
+    redo = changed.copy()
+    flipped = np.flatnonzero(previous_region != region[:n_old])
+    if flipped.size:
+        redo[gather(reverse[0], reverse[1], flipped) // n_a] = True
+    states = np.flatnonzero(redo)
+    if states.size:
+        mask[states] = _safe_rows(product, states, region)
+    return mask, redo

@@ -1,0 +1,65 @@
+"""The incremental re-synthesis (shield/resynth.py) gives what a fresh synthesis gives from
+the same counts: values, allowed sets, fallbacks, table rows and stats, by (s, q), on random
+models whose counts grow a few rows at a time (new successors, rows becoming known, states
+found later), finite and unbounded horizons."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from incremental_cases import GrowingCounts
+
+from ltlshield.shield.rule import Rule
+from ltlshield.shield.runtime import ShieldTable
+from ltlshield.shield.synthesis import Synthesizer
+
+SPEC = "G !(bad & X bad) & G (p -> X !p)"
+
+
+def by_state(table: ShieldTable) -> dict[tuple[int, str], Any]:
+    return {(q, s): (e[0], e[1], e[2], e[4]) for q, row in enumerate(table.entries)
+            for s, e in row.items()}  # fmt: skip
+
+
+STATS = ("product_states", "product_transitions", "unsafe_states", "fallback_states",
+         "shielded_reachable_states", "shielded_unsafe_states", "shielded_fallback_states",
+         "blocked_pairs", "unknown_pairs", "initial_value")  # fmt: skip
+GRAPH_STATS = ("product_states", "product_transitions", "unsafe_states", "unknown_pairs")
+
+
+@pytest.mark.parametrize("seed", range(10))
+@pytest.mark.parametrize("horizon", [3, None])
+def test_incremental_run_equals_fresh_synthesis(seed: int, horizon: int | None) -> None:
+    case = GrowingCounts(seed, n_states=40, hidden=10 if seed % 2 else 0, prior=seed % 3 == 0)
+    rule = Rule.max_risk(0.2, horizon=horizon) if seed % 4 else Rule.threshold(0.8, horizon=horizon)
+    synth = Synthesizer(SPEC, rule, warn_unlabelled=False)
+    synth.run(case.counts())
+    used = 0
+    for _ in range(10):
+        rows = case.step(int(case.rng.integers(1, 5)))
+        counts = case.counts()
+        table = synth.run(counts, changed_rows=rows)
+        fresh = Synthesizer(SPEC, rule, warn_unlabelled=False)
+        ref = fresh.run(counts)
+        used += table.stats["warm_start"].get("incremental_run", False)
+        got, want = by_state(table), by_state(ref)
+        assert got.keys() == want.keys()
+        for key, (allowed, aset, values, fb) in want.items():
+            g = got[key]
+            if horizon is not None:
+                assert g == (allowed, aset, values, fb), key  # finite: the same floats
+                continue
+            # unbounded: values within the solver's tolerance of each other; a decision may
+            # differ only where they are not the same floats (a tie or bound within 1e-10)
+            assert np.allclose(g[2], values, rtol=0.0, atol=2e-10), key
+            if g[2] == values:
+                assert (g[0], g[1], g[3]) == (allowed, aset, fb), key
+        same_decisions = all(got[k][:2] + got[k][3:] == v[:2] + v[3:] for k, v in want.items())
+        for k in STATS:
+            if horizon is None and k == "initial_value":
+                assert abs(table.stats[k] - ref.stats[k]) < 2e-10
+            elif same_decisions or k in GRAPH_STATS:
+                assert table.stats[k] == ref.stats[k], k
+    assert used > 0
