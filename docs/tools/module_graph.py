@@ -33,7 +33,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("logic", ("logic",)),
     ("automata", ("automata",)),
     ("mdp", ("mdp",)),
-    ("product", ("product",)),
+    ("product", ("product", "product_update")),
     ("solve", ("solve",)),
     ("shield", ("shield",)),
     ("online", ("online",)),
