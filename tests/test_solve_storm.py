@@ -78,3 +78,24 @@ def test_tiny_products_with_many_unknown_rows_equal_storm(seed: int) -> None:
         safety_values(prod, None).V, storm_values(model, None, storm_environment()), atol=1e-9
     )
     np.testing.assert_array_equal(almost_sure_region(prod), storm_almost_sure(model))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_policy_chain_path_equals_storm(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The unbounded path of large products (modified policy iteration, solve/policy_chain.py)
+    forced on small ones: Storm's sound values to 1e-9 on every state."""
+    from test_solve_policy_chain import hazard_monitor
+
+    import ltlshield.solve.values as values_mod
+    from ltlshield.mdp.generate import pit_grid_mdp
+
+    monkeypatch.setattr(values_mod, "POLICY_CHAIN_MIN_TRANSITIONS", 0)
+    if seed < 6:
+        mdp = random_mdp(50 + 11 * seed, 2 + seed % 4, seed=seed, unknown=0.05, label_density=0.35)
+        prod = build_product(bomb_monitor() if seed % 2 else action_monitor(), mdp)
+    else:
+        prod = build_product(hazard_monitor(), pit_grid_mdp(14, 14, seed=seed))  # 0 < V < 1
+    ours = safety_values(prod, None)
+    assert ours.exact
+    theirs = storm_values(to_storm(prod), None, storm_environment(1e-12))
+    np.testing.assert_allclose(ours.V, theirs, atol=1e-9, rtol=0)

@@ -21,9 +21,10 @@ import numpy as np
 from ltlshield.errors import ModelError
 from ltlshield.product import ProductMDP
 from ltlshield.solve.layout import Iterator, Layout, layers_from, make_layout
+from ltlshield.solve.policy_chain import policy_bounds
 from ltlshield.solve.qualitative import almost_sure_region, positive_region
 from ltlshield.solve.robust import RobustRows
-from ltlshield.solve.rows import matvec, reverse_graph
+from ltlshield.solve.rows import SMALL, matvec, reverse_graph
 from ltlshield.solve.sweep import Sweeper
 
 
@@ -209,9 +210,12 @@ def _unbounded(
     bounds = Bounds(region.astype(np.float64), positive.astype(np.float64), 0, False)
     if todo.size and layers is None:
         bounds = _robust_bounds(product, full, todo, bounds, init, tol, max_iterations)
-    elif todo.size:
-        layout = make_layout(product, todo, layers)
-        bounds = _point_bounds(layout, bounds, init, tol, max_iterations)
+    elif todo.size and layers is not None:
+        if init is None and uses_policy_chain(product):
+            bounds = _policy_bounds(product, layers, bounds, tol, max_iterations)
+        else:  # warm starts and small products: Gauss-Seidel sweeps over all actions
+            layout = make_layout(product, todo, layers)
+            bounds = _point_bounds(layout, bounds, init, tol, max_iterations)
     lower, upper = bounds.lower, bounds.upper
     gap = float((upper[todo] - lower[todo]).max()) if todo.size else 0.0
     exact = bounds.stalled or gap <= 2.0 * tol
@@ -261,6 +265,32 @@ def _robust_bounds(
         if np.array_equal(new_upper, upper):
             return Bounds(lower, upper, iterations, True)
         upper = new_upper
+
+
+POLICY_CHAIN_MIN_TRANSITIONS = SMALL + 1  # smaller products: numpy layout sweeps, no scipy
+
+
+def uses_policy_chain(product: ProductMDP) -> bool:
+    """Cold unbounded point solves of products this large use solve/policy_chain.py."""
+    return product.n_transitions >= POLICY_CHAIN_MIN_TRANSITIONS
+
+
+def _policy_bounds(
+    product: ProductMDP, layers: np.ndarray, cold: Bounds, tol: float, max_iterations: int
+) -> Bounds:
+    """Modified policy iteration inside optimistic value iteration; if its guesses keep
+    failing (or scipy's kernel is missing), interval iteration on the solver layout from its
+    (sound) lower bound."""
+    region, positive = cold.lower > 0.0, cold.upper > 0.0
+    res = policy_bounds(product, region, positive, layers, tol, max_iterations)
+    if res is not None and res.certified:
+        return Bounds(res.lower, res.upper, res.iterations, False)
+    done = 0 if res is None else res.iterations
+    lower = cold.lower if res is None else res.lower
+    layout = make_layout(product, np.flatnonzero(positive & ~region), layers)
+    lo, hi = layout.to_internal(lower), layout.to_internal(cold.upper)
+    lo, hi, more, stalled = _interval(layout, lo, hi, tol, max(0, max_iterations - done))
+    return Bounds(layout.to_product(lo), layout.to_product(hi), done + more, stalled)
 
 
 def _point_bounds(

@@ -1,0 +1,309 @@
+"""Modified policy iteration inside optimistic value iteration (unbounded, point estimates).
+
+Most of the work of a sweep over all ``n * n_actions`` product rows is spent on actions that
+are not the best one. Here most sweeps are Gauss-Seidel sweeps of one *fixed* policy sigma's
+operator F_sigma -- one row per iterated state, ~1/n_actions of the transitions -- and only an
+occasional *improvement* step looks at every action (the policy becomes greedy again there).
+
+Soundness of the lower bound. F_sigma <= F (the Bellman operator) for every policy, and both
+are monotone, so from any x <= V (the value, F's unique fixpoint outside W and the value-0
+states) every application of F_sigma or F -- in any order, state by state -- stays <= V:
+F_sigma(x) <= F(x) <= F(V) = V. The iteration starts at 0, so the lower bound is sound
+whatever the policy (up to floating-point rounding, as every iteration here). The upper bound
+is certified as before: u = lower + tol is accepted once one full Bellman step over all
+actions, computed with the product's own mat-vec, gives F(u) <= u (then u >= V).
+
+The policy's rows (``PolicyChain``) are a CSR matrix over *internal* columns: the iterated
+states in Gauss-Seidel order (BFS layers back from W), then one column holding 1.0 (every W
+state) and one holding 0.0 (every state of value 0). Each row starts with a -1 on its own
+diagonal. scipy's compiled ``csr_matvec(A, x, y)`` computes ``y_i += sum_j A_ij x_j`` row by
+row, reading ``x`` as it goes; called with ``y`` = the first t entries of ``x`` itself, row i
+starts from x_i, adds -x_i (exactly 0.0) and then the row's products in the product's entry
+order: a whole Gauss-Seidel sweep of the chain in one compiled call, each value the very float
+a fresh row sum gives. Rows are padded to the longest action of their state (padding points
+at the 0.0 column), so a policy switch rewrites a state's slots in place.
+
+Improvement steps skip states whose choice cannot have changed: after an improvement at x_0
+each state keeps the margin m = Q_sigma - max_{a != sigma} Q_a, and a row's Q moves by at most
+|x - x_0|_inf (rows are sub-stochastic), so while the values moved by less than m / 2 the
+choice stands and F(x) = F_sigma(x) there; only the other (*contested*) states get all their
+rows backed up, and max(F(x) - x) is the chain's residual elsewhere. The margins only steer
+the work: the upper bound's certificate is always the full step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ltlshield.product import ProductMDP
+from ltlshield.solve.rows import transition_matrix
+
+SLACK = 1e-15  # certification checks allow this much floating-point rounding
+HEURISTIC_RATE = 0.9  # the first policy is greedy for 0.9 ** (BFS layer from W)
+FULL_SWEEPS = 6  # chain sweeps after an improvement over all states
+PARTIAL_SWEEPS = 3  # ... after one over the contested states only
+FULL_SHARE = 8  # a full improvement when more than 1 / FULL_SHARE of the states are contested
+
+
+def compiled_matvec() -> Any:
+    """scipy's compiled ``y += A x`` on CSR arrays (private, present since scipy 0.7), or
+    None (then the solver keeps the layout sweeps of ``solve/layout.py``)."""
+    try:
+        from scipy.sparse._sparsetools import csr_matvec
+    except ImportError:  # pragma: no cover - other scipy layouts
+        return None
+    return csr_matvec
+
+
+def _segments(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Concatenated ranges ``starts[i] .. starts[i] + lengths[i] - 1`` (int64)."""
+    offsets = np.cumsum(lengths) - lengths
+    total = int(lengths.sum())
+    return np.arange(total, dtype=np.int64) + np.repeat(starts - offsets, lengths)
+
+
+class PolicyChain:
+    """The rows of one policy over internal columns, swept in place (Gauss-Seidel).
+
+    ``order``: the iterated product states in sweep order (t of them); ``colmap[p]``: the
+    internal column of product state p (its position in ``order``, t for W, t + 1 for the
+    states of value 0). Vectors have t + 2 entries, ``x[t] == 1.0`` and ``x[t + 1] == 0.0``.
+    """
+
+    def __init__(
+        self,
+        product: ProductMDP,
+        order: np.ndarray,
+        colmap: np.ndarray,
+        kernel: Any,
+        matrix: Any,
+    ) -> None:
+        n_a = product.n_actions
+        t = int(order.size)
+        self.product, self.order, self.colmap, self.kernel, self.t = (
+            product, order, colmap, kernel, t,
+        )  # fmt: skip
+        self.matrix = matrix  # the product's rows as a scipy CSR matrix (row gathers)
+        lengths = np.diff(product.row_ptr)
+        cap = lengths[0::n_a][order]
+        for a in range(1, n_a):
+            np.maximum(cap, lengths[a::n_a][order], out=cap)
+        cap += 1  # the diagonal -1
+        total = int(cap.sum())
+        idt = np.int64 if max(total, t + 2) >= 2**31 - 1 else np.int32
+        self.ptr = np.zeros(t + 1, dtype=idt)
+        np.cumsum(cap, out=self.ptr[1:])
+        self.indices = np.full(total, t + 1, dtype=idt)  # padding reads the 0.0 column
+        self.data = np.zeros(total)
+        self.indices[self.ptr[:-1]] = np.arange(t, dtype=idt)
+        self.data[self.ptr[:-1]] = -1.0
+        self.sigma = np.full(t, -1, dtype=np.int64)  # no row chosen yet: the row is x_i = 0
+
+    def choose(self, states: np.ndarray, actions: np.ndarray) -> None:
+        """Let internal states ``states`` take ``actions`` (their slots are rewritten)."""
+        if not states.size:
+            return
+        self.sigma[states] = actions
+        sub = self.matrix[self.order[states] * self.product.n_actions + actions]  # compiled
+        length = np.diff(sub.indptr)
+        first = self.ptr[states].astype(np.int64) + 1  # the slots after the diagonal
+        room = self.ptr[states + 1] - first
+        short = np.flatnonzero(length < room)
+        if short.size:  # clear what a longer row left behind
+            tail = _segments(first[short] + length[short], room[short] - length[short])
+            self.indices[tail] = self.t + 1
+            self.data[tail] = 0.0
+        dst = np.arange(sub.indices.size, dtype=np.int64)
+        dst += np.repeat(first - sub.indptr[:-1], length)
+        self.indices[dst] = self.colmap[sub.indices]
+        self.data[dst] = sub.data
+
+    def sweep(self, x: np.ndarray) -> None:
+        """One Gauss-Seidel sweep of F_sigma, in place, in the chain's row order."""
+        t = self.t
+        self.kernel(t, t + 2, self.ptr, self.indices, self.data, x, x[:t])
+
+    def residual(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """``out = F_sigma(x) - x`` on the t iterated states (one Jacobi step)."""
+        out.fill(0.0)
+        self.kernel(self.t, self.t + 2, self.ptr, self.indices, self.data, x, out)
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class PolicyBounds:
+    """Product-order bounds of the unbounded value: ``lower`` always sound; ``upper`` the
+    certified ``lower + tol`` when ``certified`` (``fixpoint``: lower is F's fixpoint, the
+    value itself), else the cold upper bound (the caller goes on with interval iteration)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    iterations: int
+    certified: bool
+    fixpoint: bool
+
+
+def _best_and_margin(q: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For Q by action (n_a, k; contiguous rows) and the current choices sigma: the greedy
+    choice (sigma kept on ties, else the last best action), max_a Q and its margin over the
+    second best action (>= 1 with a single action). ``q`` is changed (the chosen entries
+    lowered by 2)."""
+    n_a, k = q.shape
+    flat = q.ravel()
+    best = q.max(axis=0)
+    at = np.arange(k, dtype=np.int64)
+    pick = np.zeros(k, dtype=np.int64)
+    for a in range(1, n_a):  # the last action reaching the maximum (arithmetic: no masks)
+        np.maximum(pick, (q[a] == best) * a, out=pick)
+    cur = flat[sigma * k + at]
+    choice = sigma + (pick - sigma) * (cur < best)  # sigma stays on ties
+    at += choice * k
+    flat[at] -= 2.0  # Q values lie in [0, 1]: the chosen one drops below the others
+    return choice, best, best - q.max(axis=0)
+
+
+class _Iteration:
+    """State of one solve: the internal vector, the chain, the margins (see the module)."""
+
+    def __init__(
+        self, product: ProductMDP, region: np.ndarray, order: np.ndarray, kernel: Any
+    ) -> None:
+        n, t = product.n_states, int(order.size)
+        self.product, self.region, self.order, self.t = product, region, order, t
+        idt = np.int64 if t + 2 >= 2**31 - 1 else np.int32
+        self.colmap = np.full(n, t + 1, dtype=idt)
+        self.colmap[order] = np.arange(t, dtype=idt)
+        self.colmap[region] = t
+        self.matrix = transition_matrix(product)
+        self.chain = PolicyChain(product, order, self.colmap, kernel, self.matrix)
+        self.x = np.zeros(t + 2)
+        self.x[t] = 1.0
+        self.key = np.full(t, -np.inf)  # margin + 2 * moved at the last look: -inf = unknown
+        self.moved = 0.0  # bound on how far x moved since the start (sum of max changes)
+        self.buffer = np.zeros(t)
+
+    def product_vector(self, inner: np.ndarray) -> np.ndarray:
+        """An internal vector (t entries) in product order (W 1, value-0 states 0)."""
+        out = self.region.astype(np.float64)
+        out[self.order] = inner
+        return out
+
+    def q_all(self, values: np.ndarray) -> np.ndarray:
+        """Q of every action of every iterated state from product-order ``values``, by
+        action: (n_a, t), contiguous rows (one compiled mat-vec over all product rows)."""
+        q = np.asarray(self.matrix @ values).reshape(-1, self.product.n_actions)
+        return np.ascontiguousarray(q.take(self.order, axis=0).T)
+
+    def start(self, layers: np.ndarray, positive: np.ndarray) -> None:
+        """The first policy: greedy for the guess 0.9 ** layer (near W is better)."""
+        guess = np.where(positive, HEURISTIC_RATE ** np.maximum(layers, 0), 0.0)
+        self.chain.choose(np.arange(self.t), self.q_all(guess).argmax(axis=0))
+
+    def sweeps(self, k: int) -> None:
+        before = self.x[: self.t].copy()
+        for _ in range(k):
+            self.chain.sweep(self.x)
+        np.subtract(self.x[: self.t], before, out=before)
+        self.moved += float(np.abs(before).max(initial=0.0))
+
+    def improve(self, force_full: bool = False) -> tuple[float, bool]:
+        """One improvement step: max(F(x) - x) over the iterated states (exact when all
+        states were backed up: the second value True), the policy made greedy, x raised to
+        F(x) where that is larger."""
+        contested = np.flatnonzero(self.key <= 2.0 * self.moved + 1e-12)
+        full = force_full or contested.size * FULL_SHARE > self.t
+        x, t = self.x, self.t
+        if full:
+            q = self.q_all(self.product_vector(x[:t]))
+            states = np.arange(t)
+            delta_rest = -np.inf
+        else:
+            states = contested
+            q = self._rows_q(states)
+            r = self.chain.residual(x, self.buffer)
+            r[states] = -np.inf
+            delta_rest = float(r.max(initial=-np.inf))
+        choice, best, margin = _best_and_margin(q, self.chain.sigma[states])
+        changed = np.flatnonzero(choice != self.chain.sigma[states])
+        self.chain.choose(states[changed], choice[changed])
+        gain = best - x[states]
+        top = float(gain.max(initial=-np.inf))
+        if top > 0.0:
+            np.maximum(x[states], best, out=best)
+            x[states] = best
+            self.moved += top
+        self.key[states] = margin + 2.0 * self.moved
+        return max(top, delta_rest), full
+
+    def _rows_q(self, states: np.ndarray) -> np.ndarray:
+        """Q of every action of internal states ``states`` by action (n_a, k), from x."""
+        n_a = self.product.n_actions
+        rows = (self.order[states][:, None] * n_a + np.arange(n_a)).ravel()
+        q = np.asarray(self.matrix[rows] @ self.product_vector(self.x[: self.t]))
+        return np.ascontiguousarray(q.reshape(-1, n_a).T)
+
+    def promising(self, tol: float) -> bool:
+        """Is the guess ``x + tol`` likely to pass? To first order F(u) - u = r - tol * leak
+        (r = F_sigma(x) - x, leak = the chain's mass leaving the iterated states)."""
+        r = self.chain.residual(self.x, self.buffer).copy()
+        inside = np.zeros(self.t + 2)
+        inside[: self.t] = 1.0
+        stay = self.chain.residual(inside, self.buffer)  # A_sigma 1 - 1 = -leak
+        return bool((r + tol * stay <= SLACK).all())
+
+    def certify(self, tol: float) -> np.ndarray | None:
+        """``u = x + tol`` (capped at 1) in product order if F(u) <= u, else None."""
+        u = np.minimum(self.x[: self.t] + tol, 1.0)
+        up = self.product_vector(u)
+        return up if bool((self.q_all(up).max(axis=0) <= u + SLACK).all()) else None
+
+
+def policy_bounds(
+    product: ProductMDP,
+    region: np.ndarray,
+    positive: np.ndarray,
+    layers: np.ndarray,
+    tol: float,
+    max_iterations: int,
+    attempts: int = 24,
+) -> PolicyBounds | None:
+    """Optimistic value iteration whose lower bound is driven by modified policy iteration
+    (module docstring); None if scipy's compiled kernel is missing.
+
+    ``region`` W, ``positive`` the states of positive value, ``layers`` their BFS layers back
+    from W (the sweep order). Iterations count chain sweeps and improvement steps. After
+    ``attempts`` failed guesses the bounds come back uncertified (``upper`` = the cold one).
+    """
+    kernel = compiled_matvec()
+    if kernel is None:  # pragma: no cover - other scipy layouts
+        return None
+    todo = np.flatnonzero(positive & ~region)
+    key = layers[todo]
+    if key.size and int(key.max()) < 2**15:
+        key = key.astype(np.int16)  # numpy sorts 16-bit keys stably by radix sort
+    order = todo[np.argsort(key, kind="stable")]
+    it = _Iteration(product, region, order, kernel)
+    it.start(layers, positive)
+    iterations, threshold, full, force = 0, tol, True, False
+    while iterations < max_iterations and attempts > 0:
+        k = min(FULL_SWEEPS if full else PARTIAL_SWEEPS, max(1, max_iterations - iterations - 1))
+        moved = it.moved
+        it.sweeps(k)
+        delta, full = it.improve(force)
+        iterations += k + 1
+        force = not full and (delta <= 0.0 or it.moved == moved)  # settled: look at all states
+        if full and delta <= 0.0:  # F(x) <= x: x is F's fixpoint (the value), up to rounding
+            lower = it.product_vector(it.x[: it.t])
+            return PolicyBounds(lower, lower.copy(), iterations, True, True)
+        if delta <= threshold and it.promising(tol):
+            upper = it.certify(tol)
+            iterations += 1
+            if upper is not None:
+                return PolicyBounds(it.product_vector(it.x[: it.t]), upper, iterations, True, False)
+            attempts -= 1
+            threshold /= 4.0
+    lower = it.product_vector(it.x[: it.t])
+    return PolicyBounds(lower, positive.astype(np.float64), iterations, False, False)
