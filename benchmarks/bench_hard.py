@@ -15,6 +15,10 @@ with stormpy's default environment (topological min-max method, precision 1e-6 r
 not sound) -- and, with ``--storm-sound``, Storm's sound environment at 1e-6 absolute.
 Ratios are ours / Storm (goal: <= 0.5 for the finite horizons and the unbounded value);
 the largest difference between our values and Storm's over all states is printed too.
+The unbounded rows run the default solver (on these sizes: modified policy iteration inside
+optimistic value iteration, ``solve/policy_chain.py``); the ``unb. sweeps`` rows the same
+bounds by the previous method, Gauss-Seidel sweeps over all actions (``solve/layout.py``),
+for a before/after from one run.
 
     python benchmarks/bench_hard.py                    # 10^5 and 10^6 cells
     python benchmarks/bench_hard.py --sizes 1e5 --repeat 3 --storm-sound
@@ -38,13 +42,17 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from bench_solver import monitor
 
+import ltlshield.solve.values as values_mod
 from ltlshield.mdp.generate import pit_grid_mdp
 from ltlshield.product import ProductMDP, build_product
 from ltlshield.solve import almost_sure_region, safety_values
 from ltlshield.solve.storm import product_to_drn
 
 GOAL = 0.5
-TASKS = ("almost-sure", "H=10", "H=100", "unbounded", "unbounded 1e-6")
+TASKS = ("almost-sure", "H=10", "H=100", "unbounded", "unbounded 1e-6", "unb. sweeps",
+         "unb. sweeps 1e-6")  # fmt: skip
+STORM_TASK = {"unbounded 1e-6": "unbounded", "unb. sweeps": "unbounded",
+              "unb. sweeps 1e-6": "unbounded"}  # fmt: skip
 
 
 def best(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
@@ -77,6 +85,15 @@ def ours(product: ProductMDP, repeat: int) -> tuple[dict[str, float], dict[str, 
         times[task], r = best(lambda h=h, tol=tol: safety_values(product, h, tol=tol), repeat)
         CPU["ours", task] = LAST_CPU[0]
         values[task] = r.V
+    default = values_mod.POLICY_CHAIN_MIN_TRANSITIONS
+    values_mod.POLICY_CHAIN_MIN_TRANSITIONS = 2**62  # the Gauss-Seidel sweeps over all actions
+    try:
+        for task, tol in (("unb. sweeps", 1e-10), ("unb. sweeps 1e-6", 1e-6)):
+            times[task], r = best(lambda tol=tol: safety_values(product, None, tol=tol), repeat)
+            CPU["ours", task] = LAST_CPU[0]
+            values[task] = r.V
+    finally:
+        values_mod.POLICY_CHAIN_MIN_TRANSITIONS = default
     return times, values
 
 
@@ -117,9 +134,9 @@ def storm(
         )
         CPU["Storm", task] = LAST_CPU[0]
         values[task] = 1.0 - np.asarray(res.get_value_vector())[: product.n_states]
-    times["unbounded 1e-6"] = times["unbounded"]
-    CPU["Storm", "unbounded 1e-6"] = CPU["Storm", "unbounded"]
-    values["unbounded 1e-6"] = values["unbounded"]
+    for task, same in STORM_TASK.items():
+        times[task], values[task] = times[same], values[same]
+        CPU["Storm", task] = CPU["Storm", same]
     return times, values, load
 
 
@@ -178,12 +195,13 @@ def main() -> None:
     print(
         "Precision: ours 'H=k' exact Jacobi iterates (float64); 'unbounded' sound optimistic"
         " value iteration, |V - value| <= 1e-10 (library default); 'unbounded 1e-6' the same"
-        " with tol = 1e-6. Storm: "
+        " with tol = 1e-6 (both by modified policy iteration); 'unb. sweeps' the same bounds"
+        " by Gauss-Seidel sweeps over all actions (the solver before). Storm: "
         + (
             "sound environment, 1e-6 absolute."
             if args.storm_sound
             else "stormpy default environment (min-max method topological, precision 1e-6"
-            " relative, not sound); its 'unbounded 1e-6' row repeats 'unbounded'."
+            " relative, not sound); its rows below 'unbounded' repeat 'unbounded'."
         )
         + f" Almost-sure: diff = states where the regions differ. Best of {args.repeat} runs"
         " per task, one process, shared 2-core machine; 'cpu ratio': the same ratio of the"
