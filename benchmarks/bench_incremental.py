@@ -9,11 +9,11 @@ H = 10 and unbounded:
 - single updates (the issue's latency goal, a single incremental update <= 10 ms at 10^4
   product states): each round adds one observation to each of ``--changed`` random rows and
   re-synthesizes incrementally (``Synthesizer.run(counts, changed_rows=...)``); printed: the
-  median against the goal (ratio), the stages of the run (``stats["timings"]``: estimate,
-  product, solve, rule, table, stats), the skip test, the values alone
-  (``warm_safety_values`` / ``incremental_unbounded``) against ``safety_values`` from
-  scratch, the whole run against a fresh ``Synthesizer``, and in how many rounds the allowed
-  sets differ from the fresh synthesis's (must be 0); ``--profile`` adds a cProfile of them;
+  median against the goal (ratio; wall and CPU time of the thread), the stages of the run
+  (``stats["timings"]``: estimate, product, solve, rule, table, stats), the skip test, the
+  solve stage (almost-sure region and actions, values: updated, against a fresh
+  synthesis's), the whole run against a fresh ``Synthesizer``, and in how many rounds the
+  allowed sets differ from the fresh synthesis's (must be 0); ``--profile`` adds a cProfile;
 - random-walk rounds: each round adds the observations of a ``--walk``-step random walk, then
   the skip test (``Skipper.check``: bound, then the exact cone check) and, unless skipped,
   the incremental re-synthesis; whether it changed a decision (allowed sets against the
@@ -51,10 +51,7 @@ from ltlshield.mdp.model import MDP
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipaudit import AuditedOnlineShield, allowed_sets
 from ltlshield.shield.skipbound import Skipper
-from ltlshield.shield.synthesis import SolverState, Synthesizer
-from ltlshield.solve import safety_values, transfer_values
-from ltlshield.solve.incremental import incremental_unbounded
-from ltlshield.solve.warm import warm_safety_values
+from ltlshield.shield.synthesis import Synthesizer
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -117,35 +114,6 @@ def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
     return time.perf_counter() - t, out
 
 
-def values_alone(prev: SolverState, new: SolverState, rule: Rule, rows: list[int]) -> tuple:
-    """(incremental, from scratch) seconds of the values alone, on the same inputs."""
-    p, region, old = new.product, new.almost_sure, prev.product
-    assert p is not None and old is not None
-    hint = np.array(rows, dtype=np.int64)
-    horizon = rule.horizon
-    inc: Callable[[], Any]
-    if horizon is None:  # what synthesis does: incremental, else the warm-started full solve
-
-        def inc() -> Any:
-            got = incremental_unbounded(
-                p, old, prev.V, prev.Q, prev.error, region=region,
-                previous_region=prev.almost_sure, changed_rows=hint,
-                previous_reverse=prev.reverse,
-            )  # fmt: skip
-            if got is None:
-                return safety_values(p, None, region=region, init=transfer_values(old, prev.V, p))
-            return got
-
-    else:
-        inc = lambda: warm_safety_values(  # noqa: E731
-            p, horizon, old, prev.V, prev.Q, region=region,
-            previous_region=prev.almost_sure, changed_rows=hint, previous_reverse=prev.reverse,
-        )  # fmt: skip
-    t_inc, _ = timed(inc)
-    t_full, _ = timed(lambda: safety_values(p, rule.horizon, region=region))
-    return t_inc, t_full
-
-
 STAGES = ("mdp", "product", "solve", "rule", "table", "stats")
 GOAL_MS = 10.0  # issue 14: a single incremental update <= 10 ms at 10^4 product states
 
@@ -176,7 +144,7 @@ def single_updates(
     synth = Synthesizer(aut, rule)
     synth.run(model.counts())
     skipper = Skipper()
-    keys = ("skip", "inc_v", "full_v", "inc", "full", "mismatch", "graph", *STAGES)
+    keys = ("skip", "inc_v", "full_v", "inc", "cpu", "full", "mismatch", "graph", *STAGES)
     out: dict[str, list[float]] = {key: [] for key in keys}
     for _ in range(rounds):
         rows = add_rows(model, k)
@@ -187,16 +155,18 @@ def single_updates(
         t_full, full_table = timed(lambda: fresh.run(counts))  # noqa: B023
         out["full"].append(t_full)
         assert synth.state is not None and fresh.state is not None
-        t_iv, t_fv = values_alone(synth.state, fresh.state, rule, rows)
-        out["inc_v"].append(t_iv)
-        out["full_v"].append(t_fv)
         old_graph = synth.state.product.mdp.succ.size  # type: ignore[union-attr]
         if profile is not None:
             profile.enable()
+        cpu = time.thread_time()
         t_inc, table = timed(lambda: synth.run(counts, changed_rows=rows))  # noqa: B023
+        cpu = time.thread_time() - cpu
         if profile is not None:
             profile.disable()
         out["inc"].append(t_inc)
+        out["cpu"].append(cpu)
+        out["inc_v"].append(table.stats["timings"]["solve"])
+        out["full_v"].append(full_table.stats["timings"]["solve"])
         out["graph"].append(float(synth.state.product.mdp.succ.size != old_graph))  # type: ignore[union-attr]
         for stage in STAGES:
             out[stage].append(table.stats["timings"].get(stage, 0.0))
@@ -211,7 +181,7 @@ def grid_rounds(model: Model, rule: Rule, rounds: int, walk: int) -> dict[str, A
     synth = Synthesizer(aut, rule)
     table = synth.run(model.counts())
     skipper = Skipper()
-    out: dict[str, list[float]] = {k: [] for k in ("skip", "inc_v", "full_v", "inc", "full")}
+    out: dict[str, list[float]] = {k: [] for k in ("skip", "inc", "full")}
     tally = dict.fromkeys(("skipped", "resynth", "changed", "lost", "incremental", "mismatch"), 0)
     pending: set[int] = set()
     for _ in range(rounds):
@@ -224,9 +194,6 @@ def grid_rounds(model: Model, rule: Rule, rounds: int, walk: int) -> dict[str, A
         t_full, full_table = timed(lambda: fresh_synth.run(counts))  # noqa: B023
         out["full"].append(t_full)
         assert synth.state is not None and fresh_synth.state is not None
-        t_iv, t_fv = values_alone(synth.state, fresh_synth.state, rule, sorted(rows))
-        out["inc_v"].append(t_iv)
-        out["full_v"].append(t_fv)
         same = allowed_sets(full_table) == allowed_sets(table)
         if check.fixed:
             tally["skipped"] += 1
@@ -278,10 +245,13 @@ def grids(args: argparse.Namespace) -> None:
                 print(
                     f"{name}, {h}, {args.changed} rows with one new observation each "
                     f"({sum(t['graph']):.0f} of {args.rounds} rounds added a successor):\n"
-                    f"    single incremental update {inc:.2f} ms = {inc / GOAL_MS:.2f}x the "
-                    f"{GOAL_MS:.0f} ms goal (max {1e3 * max(t['inc']):.2f}); stages: {stages}\n"
-                    f"    skip test {ms(t['skip'])}; values incremental {ms(t['inc_v'])} vs "
-                    f"from scratch {ms(t['full_v'])} ({ratio(t['inc_v'], t['full_v'])}); "
+                    f"    single incremental update {inc:.2f} ms wall = {inc / GOAL_MS:.2f}x the "
+                    f"{GOAL_MS:.0f} ms goal ({ms(t['cpu'])} ms CPU = "
+                    f"{statistics.median(t['cpu']) * 1e3 / GOAL_MS:.2f}x; max "
+                    f"{1e3 * max(t['inc']):.2f} wall); stages: {stages}\n"
+                    f"    skip test {ms(t['skip'])}; solve stage (W, actions, values) "
+                    f"incremental {ms(t['inc_v'])} vs fresh {ms(t['full_v'])} "
+                    f"({ratio(t['inc_v'], t['full_v'])}); "
                     f"whole re-synthesis incremental {ms(t['inc'])} vs fresh {ms(t['full'])} "
                     f"({ratio(t['inc'], t['full'])}); rounds whose allowed sets differ from "
                     f"a fresh synthesis: {sum(t['mismatch']):.0f}"

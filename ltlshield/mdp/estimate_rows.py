@@ -75,10 +75,21 @@ def estimate_rows(
     total = np.bincount(local, weights=w, minlength=todo.size)
     prob = w / total[local]
     length = np.bincount(local, minlength=todo.size)
-    ptr, (new_succ, new_prob) = splice_rows(
-        previous_mdp.row_ptr, [previous_mdp.succ, previous_mdp.prob], todo, length,
-        [succ.astype(previous_mdp.succ.dtype), prob], n_rows,
-    )  # fmt: skip
+    succ = succ.astype(previous_mdp.succ.dtype)
+    old_ptr = previous_mdp.row_ptr
+    if n_new == n_old and np.array_equal(old_ptr[todo + 1] - old_ptr[todo], length):
+        # the rows kept their lengths: the row pointer is shared, successors too if equal
+        ptr, at = old_ptr, entries_of_rows(old_ptr, todo)[0]
+        new_succ = previous_mdp.succ
+        if not np.array_equal(new_succ[at], succ):
+            new_succ = new_succ.copy()
+            new_succ[at] = succ
+        new_prob = previous_mdp.prob.copy()
+        new_prob[at] = prob
+    else:
+        ptr, (new_succ, new_prob) = splice_rows(
+            old_ptr, [previous_mdp.succ, previous_mdp.prob], todo, length, [succ, prob], n_rows
+        )
     known = np.zeros(n_rows, dtype=bool)
     known[: n_old * n_a] = previous_mdp.known
     known[todo] = total > 0

@@ -5,25 +5,29 @@ When the model is a ``Counts`` that differs from the previous run's counts only 
 ``changed_rows`` names (checked, not trusted: ``mdp.estimate_rows``; states found online
 may be appended, and start states added):
 
-1. estimate: only those rows are estimated again (the exact rows whose data differ result);
-2. product: only the product rows built from them are rewritten, new product states are
-   appended (``product_update.update_product``);
-3. graph analyses: the reverse graph, the almost-sure region and actions are updated
-   (``solve.region_update``);
+1. estimate (``model_step``): only those rows are estimated again (the rows whose data
+   differ result exactly);
+2. product (``product_step``): only the product rows built from them are rewritten, new
+   product states are appended (``product_update.update_product``);
+3. graph analyses (``graph_step``): the reverse graph, the almost-sure region and actions are
+   updated (``solve.region_update``);
 4. values: the warm finite-horizon cone or the incremental unbounded update, seeded with the
    changed states (no comparison of the products);
-5. rule: the decision is recomputed for the states whose values or almost-sure actions were
-   recomputed (the rule is row-local: ``Rule.mask``), copied elsewhere;
-6. table: those states' rows of the table arrays are rewritten (values rounded, ranked
-   allowed lists), the others copied;
-7. stats: the states reachable under the allowed actions grow from the changed states when
-   no reachable state lost an allowed action (else the search runs again).
+5. rule (``incremental_decision``): the decision is recomputed for the states whose values or
+   almost-sure actions were recomputed (the rule is row-local: ``Rule.mask``), copied
+   elsewhere;
+6. table (``table_update``): those states' rows of the table arrays are rewritten (values
+   rounded, ranked allowed lists), the others copied;
+7. stats (``reachable_update``): the states reachable under the allowed actions grow from the
+   changed states when no reachable state lost an allowed action (else the search runs
+   again).
 
 Each result is what the full pipeline gives on the same counts (as (s, q) pairs: new product
 states are numbered after the previous ones, not breadth-first); tests/test_resynth.py pins
 it to a fresh synthesis. Anything that does not fit (another kind of model, robust or
-prioritized rules, a changed automaton, action props or a dropped start state, a row that
-lost a successor) returns None and the full pipeline runs.
+prioritized rules, a changed automaton or action props, a dropped start state) makes stage
+1 return None and the full pipeline run; a row that lost a successor makes stage 2 return
+None and the product be built from the (incrementally estimated) MDP.
 """
 
 from __future__ import annotations
@@ -46,10 +50,13 @@ if TYPE_CHECKING:
 
 __all__ = [
     "Increment",
+    "ModelStep",
     "Previous",
     "decide_update",
-    "increment",
+    "graph_step",
     "incremental_decision",
+    "model_step",
+    "product_step",
     "reachable_update",
     "table_update",
 ]
@@ -95,6 +102,9 @@ class Solved(Protocol):
     """What the incremental decision reads of the solve (``synthesis._Solved``)."""
 
     @property
+    def increment(self) -> Increment | None: ...
+
+    @property
     def Q(self) -> np.ndarray: ...
 
     @property
@@ -105,10 +115,19 @@ class Solved(Protocol):
 
 
 @dataclass(frozen=True)
-class Increment:
-    """Stages 1-3: the new MDP and product, what changed, the new graph analyses."""
+class ModelStep:
+    """Stage 1: the new MDP, its rows whose data differ from the previous MDP's, and the
+    start states added (MDP indices; None: none)."""
 
     mdp: MDP
+    rows: np.ndarray
+    starts: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class Increment:
+    """Stages 2-3: the product update and the new graph analyses."""
+
     update: ProductUpdate
     reverse: Reverse
     region: np.ndarray  # bool[n]: the almost-sure region
@@ -116,18 +135,13 @@ class Increment:
     redo: np.ndarray  # bool[n]: states whose almost-sure actions were recomputed
 
 
-def increment(
+def model_step(
     prev: Previous | None,
     model: Any,
     changed_rows: Sequence[int] | np.ndarray | None,
     built: tuple[Any, ...],
-    action_props: Any,
-) -> Increment | None:
-    """Stages 1-3 (module docstring), or None when the incremental path does not apply."""
-    from ltlshield.product_update import update_product
-    from ltlshield.solve.region_update import extend_reverse, update_actions, update_region
-    from ltlshield.solve.rows import reverse_graph
-
+) -> ModelStep | None:
+    """Stage 1 (module docstring), or None when the incremental path does not apply."""
     if changed_rows is None or not isinstance(model, Counts):
         return None
     if prev is None or prev.counts is None or prev.product is None or prev.built is None:
@@ -149,9 +163,25 @@ def increment(
         if any(s not in index for s in starts):
             return None
         start_idx = np.array([index[s] for s in starts], dtype=np.int64)
-    up = update_product(prev.product, mdp, rows, action_props=action_props, starts=start_idx)
-    if up is None:
-        return None
+    return ModelStep(mdp, rows, start_idx)
+
+
+def product_step(prev: Previous, step: ModelStep, action_props: Any) -> ProductUpdate | None:
+    """Stage 2: the previous product updated for ``step`` (None: build it again)."""
+    from ltlshield.product_update import update_product
+
+    assert prev.product is not None
+    return update_product(
+        prev.product, step.mdp, step.rows, action_props=action_props, starts=step.starts
+    )
+
+
+def graph_step(prev: Previous, up: ProductUpdate) -> Increment:
+    """Stage 3: the reverse graph, almost-sure region and actions of the updated product."""
+    from ltlshield.solve.region_update import extend_reverse, update_actions, update_region
+    from ltlshield.solve.rows import reverse_graph
+
+    assert prev.product is not None and prev.action_mask is not None
     product = up.product
     reverse = prev.reverse if prev.reverse is not None else reverse_graph(prev.product)
     reverse = extend_reverse(reverse, product.n_states, up.added)
@@ -159,7 +189,7 @@ def increment(
     actions, redo = update_actions(
         product, up.n_old, prev.action_mask, prev.almost_sure, region, up.changed, reverse
     )
-    return Increment(mdp, up, reverse, region, actions, redo)
+    return Increment(up, reverse, region, actions, redo)
 
 
 def _new_starts(old: tuple[Any, ...], new: tuple[Any, ...]) -> tuple[str, ...] | None:
@@ -199,10 +229,11 @@ def decide_update(
 
 
 def incremental_decision(
-    rule: Rule, prev: Previous | None, solved: Solved, inc: Increment | None
+    rule: Rule, prev: Previous | None, solved: Solved
 ) -> tuple[Decision, np.ndarray] | None:
     """Stage 5: ``decide_update`` on the states whose values or almost-sure actions were
     recomputed (or new), when the run is incremental; None otherwise."""
+    inc = solved.increment
     if inc is None or prev is None or solved.affected is None:
         return None
     mark = inc.redo.copy()

@@ -60,8 +60,11 @@ from ltlshield.shield.priorities import (
 )
 from ltlshield.shield.resynth import (
     Increment,
-    increment,
+    ModelStep,
+    graph_step,
     incremental_decision,
+    model_step,
+    product_step,
     reachable_update,
     table_update,
 )
@@ -72,6 +75,7 @@ from ltlshield.shield.table import DECIMALS, Decision, Table, decide, make_table
 
 if TYPE_CHECKING:
     from ltlshield.product import ProductMDP
+    from ltlshield.product_update import ProductUpdate
 
 __all__ = [
     "ModelLike",
@@ -311,22 +315,21 @@ class Synthesizer:
         frozen = None if props is None else frozenset((k, frozenset(v)) for k, v in props.items())
         built = (self.parts.automaton, self.initial_states, frozen)
         reuse = warm and self.parts.monitor is None and not rule.robust
-        inc: Increment | None = None
         try:
             with st.stage("mdp"):
                 if isinstance(model, str | os.PathLike) and not _is_model_path(model):
                     from ltlshield.mdp.counts import load_counts
 
                     model = load_counts(model)
-                mdp, rule, inc = self._estimate(model, rule, changed_rows, built, reuse)
+                mdp, rule, step = self._estimate(model, rule, changed_rows, built, reuse)
             with st.stage("product"):
-                product, same = self._product_of(mdp, built, reuse, inc)
+                product, same, update = self._product_of(mdp, built, reuse, step)
             levels: LevelResult | None = None
             with st.stage("solve"):
                 if self.parts.monitor is None:
                     prev = self.state if warm else None
                     region = None if same is None or prev is None else prev.almost_sure
-                    solved = _solve(product, rule, prev, changed_rows, region, inc)
+                    solved = _solve(product, rule, prev, changed_rows, region, update)
                 else:  # prioritized lines: level by level, no warm start
                     levels = solve_levels(product, self.parts.monitor, rule)
                     solved = _solved_of_levels(levels)
@@ -338,7 +341,7 @@ class Synthesizer:
                     point = model if isinstance(model, MDP) else load_mdp(model, None)
                     decision = self._robust_decision(point, rule, product, solved)
                 else:
-                    got = incremental_decision(rule, self.state, solved, inc)
+                    got = incremental_decision(rule, self.state, solved)
                     decision, redo = (
                         got if got is not None else (decide(rule, *solved.rule_in), None)
                     )
@@ -360,8 +363,10 @@ class Synthesizer:
         timings.setdefault("spec", 0.0)
         start = time.perf_counter()  # the stats stage: reachable set, sizes, solver state
         shielded = _same_reachable(self.state if same is not None else None, decision)
-        if shielded is None and redo is not None and inc is not None:
-            shielded = reachable_update(product, self.state, decision.allowed, inc, redo)
+        if shielded is None and redo is not None and solved.increment is not None:
+            shielded = reachable_update(
+                product, self.state, decision.allowed, solved.increment, redo
+            )
         if shielded is None:
             shielded = reachable_under(product, decision.allowed)
         stats = _stats(product, solved, decision, mdp, timings, shielded)
@@ -398,34 +403,37 @@ class Synthesizer:
         changed_rows: Sequence[int] | np.ndarray | None,
         built: tuple[Any, ...],
         reuse: bool,
-    ) -> tuple[MDP, Rule, Increment | None]:
+    ) -> tuple[MDP, Rule, ModelStep | None]:
         """The MDP (and the rule, told about a robust model's support), checked against the
-        spec; incrementally with the product and graph analyses when it fits (resynth.py)."""
-        inc = None
+        spec; only the changed rows estimated when the run can be incremental (resynth.py)."""
+        step = None
         if reuse and rule.confidence is None:
-            inc = increment(self.state, model, changed_rows, built, self.action_props)
-        if inc is None:
+            step = model_step(self.state, model, changed_rows, built)
+        if step is None:
             mdp = named_states(load_mdp(model, rule.confidence, self.support))
             rule = _support_of_model(rule, mdp)
         else:
-            mdp = inc.mdp
+            mdp = step.mdp
         prev = None if self.state is None else self.state.product
-        if inc is None or prev is None or mdp.label_sets != prev.mdp.label_sets:
+        if step is None or prev is None or mdp.label_sets != prev.mdp.label_sets:
             check_fit(self.parts, mdp, strict=self.strict, warn=self.warn_unlabelled)
-        return mdp, rule, inc
+        return mdp, rule, step
 
     def _product_of(
-        self, mdp: MDP, built: tuple[Any, ...], reuse: bool, inc: Increment | None
-    ) -> tuple[ProductMDP, tuple[ProductMDP, np.ndarray] | None]:
-        """The product: the incremental update's, the previous one with new probabilities
-        (same graph: also returned, with its MDP entries), or built."""
-        if inc is not None:
-            return inc.update.product, None
+        self, mdp: MDP, built: tuple[Any, ...], reuse: bool, step: ModelStep | None
+    ) -> tuple[ProductMDP, tuple[ProductMDP, np.ndarray] | None, ProductUpdate | None]:
+        """The product: the previous one updated (incremental run: the update returned), the
+        previous one with new probabilities (same graph: returned with its MDP entries), or
+        built."""
+        if step is not None and self.state is not None:
+            update = product_step(self.state, step, self.action_props)
+            if update is not None:
+                return update.product, None, update
         same = _same_graph_product(self.state, mdp, built) if reuse else None
         if same is not None:
-            return same[0], same
+            return same[0], same, None
         automaton, starts = self.parts.automaton, self.initial_states
-        return _product(automaton, mdp, self.action_props, starts), None
+        return _product(automaton, mdp, self.action_props, starts), None, None
 
     def _robust_decision(
         self, point: MDP, rule: Rule, product: ProductMDP, solved: _Solved
@@ -526,6 +534,7 @@ class _Solved:
     reverse: Any = None  # reverse graph of the product (warm path only)
     error: float = 0.0  # bound of |V - value| (SafetyValues.error)
     affected: np.ndarray | None = None  # int64: states whose V/Q were recomputed (warm paths)
+    increment: Increment | None = None  # the incremental path's graph analyses
 
     @property
     def rule_in(self) -> tuple[np.ndarray, np.ndarray]:
@@ -611,15 +620,17 @@ def _solve(
     prev: SolverState | None,
     changed_rows: Sequence[int] | np.ndarray | None = None,
     region: np.ndarray | None = None,
-    inc: Increment | None = None,
+    update: ProductUpdate | None = None,
 ) -> _Solved:
     """Values, region and action mask; ``region``: the almost-sure region if known (a product
     with the previous one's graph has the previous region: it depends on the graph only).
-    ``inc``: the incremental path's product update and graph analyses (shield/resynth.py)."""
+    ``update``: the incremental path's product update (shield/resynth.py: the graph analyses
+    are updated, not recomputed)."""
     from ltlshield.solve import almost_sure_actions, almost_sure_region, safety_values
 
     mask = None
     extra: dict[str, Any] = {}
+    inc = None if update is None or prev is None else graph_step(prev, update)
     if inc is not None:
         region, mask = inc.region, inc.actions
         extra = {"known": (inc.update.n_old, inc.update.changed), "reverse": inc.reverse}
@@ -656,7 +667,7 @@ def _solve(
     iterations, exact = int(values.iterations), bool(values.exact)
     affected = None if fast is None else fast.affected_states
     return _Solved(V, Q, region, mask, iterations, exact, info, reverse, float(values.error),
-                   affected)  # fmt: skip
+                   affected, inc)  # fmt: skip
 
 
 def _assemble(
