@@ -13,8 +13,13 @@ from ltlshield.mdp.estimate import estimate
 from ltlshield.mdp.estimate_rows import estimate_rows
 from ltlshield.product import build_product
 from ltlshield.product_update import update_product
-from ltlshield.solve import almost_sure_actions, almost_sure_region
-from ltlshield.solve.region_update import extend_reverse, update_actions, update_region
+from ltlshield.solve import almost_sure_actions, almost_sure_region, positive_region
+from ltlshield.solve.region_update import (
+    extend_reverse,
+    update_actions,
+    update_positive,
+    update_region,
+)
 from ltlshield.solve.rows import reverse_graph
 from ltlshield.solve.warm import changed_mdp_rows
 
@@ -31,7 +36,8 @@ def test_incremental_estimate_and_product_match_a_full_build(seed: int) -> None:
     reverse = reverse_graph(product)
     region = almost_sure_region(product)
     actions = almost_sure_actions(product, region)
-    grew = 0
+    positive = positive_region(product, region)
+    grew = updated = 0
     for _ in range(8):
         rows = case.step(int(case.rng.integers(1, 6)))
         new_counts = case.counts()
@@ -59,8 +65,15 @@ def test_incremental_estimate_and_product_match_a_full_build(seed: int) -> None:
                                        reverse)  # fmt: skip
         assert np.array_equal(actions, almost_sure_actions(new, new_region))
         assert redo[up.n_old :].all()
+        pos = update_positive(new, up.n_old, positive, region, new_region, up.changed, reverse)
+        want_pos = positive_region(new, new_region)
+        assert pos is None or np.array_equal(pos, want_pos)
+        assert pos is not None or (region & ~new_region[: up.n_old]).any()
+        updated += pos is not None
+        positive = want_pos
         counts, mdp, product, region = new_counts, new_mdp, new, new_region
     assert seed % 2 == 0 or grew  # states found later: the product grew
+    assert updated
 
 
 def test_estimate_rows_checks_the_hint() -> None:

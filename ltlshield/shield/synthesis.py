@@ -129,6 +129,7 @@ class SolverState:
     action_mask: np.ndarray | None = None
     fallback: np.ndarray | None = None
     table: Table | None = None
+    positive: np.ndarray | None = None  # unbounded: the positive region (incremental updates)
 
 
 # The solver state that built each table (weakly: it goes when the table goes).
@@ -391,7 +392,7 @@ class Synthesizer:
             solved.region, product, rule.horizon, rule.robust, solved.reverse, built,
             None if same is None else same[1], decision.allowed, shielded, solved.error,
             model if isinstance(model, Counts) and rule.confidence is None else None,
-            solved.action_mask, decision.fallback, data.arrays,
+            solved.action_mask, decision.fallback, data.arrays, solved.positive,
         )  # fmt: skip
         _STATES[table] = self.state
         return table
@@ -535,6 +536,7 @@ class _Solved:
     error: float = 0.0  # bound of |V - value| (SafetyValues.error)
     affected: np.ndarray | None = None  # int64: states whose V/Q were recomputed (warm paths)
     increment: Increment | None = None  # the incremental path's graph analyses
+    positive: np.ndarray | None = None  # the positive region, if the solve computed it
 
     @property
     def rule_in(self) -> tuple[np.ndarray, np.ndarray]:
@@ -606,6 +608,15 @@ def _warm_unbounded(
         return None
     if product.mdp.states[: len(prev.states)] != prev.states:
         return None
+    if "known" in known and prev.positive is not None:  # the positive region, updated
+        from ltlshield.solve.region_update import update_positive
+
+        n_old, changed = known["known"]
+        positive = update_positive(
+            product, n_old, prev.positive, prev.almost_sure, region, changed, known["reverse"]
+        )
+        if positive is not None:
+            known = {**known, "positive": positive}
     hint = None if changed_rows is None else np.asarray(changed_rows, dtype=np.int64)
     return incremental_unbounded(
         product, prev.product, prev.V, prev.Q, prev.error, region=region,
@@ -666,8 +677,9 @@ def _solve(
     V = np.asarray(values.V, dtype=np.float64)
     iterations, exact = int(values.iterations), bool(values.exact)
     affected = None if fast is None else fast.affected_states
+    positive = getattr(fast, "positive", None)
     return _Solved(V, Q, region, mask, iterations, exact, info, reverse, float(values.error),
-                   affected, inc)  # fmt: skip
+                   affected, inc, positive)  # fmt: skip
 
 
 def _assemble(

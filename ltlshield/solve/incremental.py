@@ -66,6 +66,7 @@ class IncrementalResult:
     iterated: int
     reverse: tuple[np.ndarray, np.ndarray]
     affected_states: np.ndarray | None = None  # int64: the states whose V/Q were recomputed
+    positive: np.ndarray | None = None  # bool[n]: the positive region (kept for the next call)
 
 
 def incremental_unbounded(
@@ -83,6 +84,7 @@ def incremental_unbounded(
     max_iterations: int = 100_000,
     known: tuple[int, np.ndarray] | None = None,
     reverse: tuple[np.ndarray, np.ndarray] | None = None,
+    positive: np.ndarray | None = None,
 ) -> IncrementalResult | None:
     """``safety_values(product, None, region=region)`` (point estimates) from the previous
     solve of ``previous`` (``previous_V``, ``previous_Q``, its ``error``), iterating only the
@@ -90,7 +92,8 @@ def incremental_unbounded(
     solves in full) or certification failed. ``changed_rows`` (MDP rows) is a hint that can
     only widen the affected set; ``previous_reverse`` is reused when the graph is the same.
     ``known`` and ``reverse``: as ``warm_safety_values`` takes them (what changed, given by an
-    incremental product update, and the new product's reverse graph)."""
+    incremental product update, and the new product's reverse graph); ``positive``: the new
+    product's positive region if the caller has it (``region_update.update_positive``)."""
     if known is not None:
         seeds, V, Q, to_old = carry_known(*known, previous_V, previous_Q, region, previous_region)
     else:
@@ -105,7 +108,8 @@ def incremental_unbounded(
         seeds |= hint[product.s_of.astype(np.int64)[:, None] * n_a + np.arange(n_a)].any(axis=1)
     if reverse is None:
         reverse = _reverse(product, previous, to_old, previous_reverse)
-    positive = np.asarray(positive_region(product, region, reverse), dtype=bool)
+    if positive is None:
+        positive = np.asarray(positive_region(product, region, reverse), dtype=bool)
     seeds |= (V > 0) != positive  # the positive region changed (new states are seeds anyway)
     todo = positive & ~region
     depth = affected_depth(reverse, n_a, seeds, todo)
@@ -133,7 +137,7 @@ def incremental_unbounded(
     V[region] = 1.0
     V[~positive] = 0.0
     values = SafetyValues(V, Q, None, iterations, True, error, False, region)
-    return IncrementalResult(values, int(affected.size), int(U.size), reverse, affected)
+    return IncrementalResult(values, int(affected.size), int(U.size), reverse, affected, positive)
 
 
 def _reverse(

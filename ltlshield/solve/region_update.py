@@ -13,6 +13,9 @@ new states were appended), recomputed only where they can change.
   backwards, predecessors of removed states only.
 - The almost-sure actions: rewritten for the changed and new states and the predecessors of
   the states that left or joined W.
+- The positive region (states with a path into W, the unbounded solve's states of positive
+  value) when W lost no state: it only grows, backwards from the states that joined W and
+  the changed states with a new way into it.
 
 Each costs the changed rows' entries and the predecessors of what changed, not the product.
 """
@@ -27,7 +30,7 @@ from ltlshield.product import ProductMDP
 from ltlshield.solve.rows import gather
 from ltlshield.solve.warm import affected_depth
 
-__all__ = ["extend_reverse", "update_actions", "update_region"]
+__all__ = ["extend_reverse", "update_actions", "update_positive", "update_region"]
 
 Reverse = tuple[np.ndarray, np.ndarray]
 
@@ -125,3 +128,41 @@ def update_actions(
     if states.size:
         mask[states] = _safe_rows(product, states, region)
     return mask, redo
+
+
+def update_positive(
+    product: ProductMDP,
+    n_old: int,
+    previous_positive: np.ndarray,
+    previous_region: np.ndarray,
+    region: np.ndarray,
+    changed: np.ndarray,
+    reverse: Reverse,
+) -> np.ndarray | None:
+    """``positive_region(product, region)`` (the states with a path into W) from the previous
+    product's, when no previous state left W (None otherwise: the caller computes it).
+
+    Transitions were only added and W only grew, so the positive region only grows: by the
+    states that joined W and the changed or new states with a successor in it, then
+    backwards from those."""
+    if (np.asarray(previous_region, dtype=bool) & ~region[:n_old]).any():
+        return None
+    n, n_a = product.n_states, product.n_actions
+    pos = np.zeros(n, dtype=bool)
+    pos[:n_old] = previous_positive
+    fresh = region & ~pos
+    pos |= region
+    check = np.flatnonzero(changed & ~pos)
+    if check.size:
+        rows = (check[:, None] * n_a + np.arange(n_a)).ravel()
+        at, length = entries_of_rows(product.row_ptr, rows)
+        hit = np.zeros(rows.size, dtype=bool)
+        hit[np.repeat(np.arange(rows.size), length)[pos[product.succ[at]]]] = True
+        fresh[check[hit.reshape(-1, n_a).any(axis=1)]] = True
+    frontier = np.flatnonzero(fresh)
+    pos[frontier] = True
+    while frontier.size:
+        states = distinct(gather(reverse[0], reverse[1], frontier) // n_a)
+        frontier = states[~pos[states]]
+        pos[frontier] = True
+    return pos
