@@ -67,7 +67,7 @@ from ltlshield.shield.online_save import OnlineSaving
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.runtime import Shield, ShieldTable, state_name
-from ltlshield.shield.skipbound import Skipper
+from ltlshield.shield.skipunbounded import OnlineSkipper
 from ltlshield.shield.store import CellCounts
 
 if TYPE_CHECKING:
@@ -208,7 +208,7 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         self.min_new_samples = int(min_new_samples)
         self.value_check = bool(value_check)
         self.skip_unchanged = bool(skip_unchanged)  # skip re-syntheses that change no decision
-        self._skipper = Skipper()
+        self._skipper = OnlineSkipper()
         self.store: CountStore = CellCounts() if store is None else store
         self._init_model()
         self.initial_states: tuple[str, ...] | None = (

@@ -64,7 +64,8 @@ re-synthesis starts afresh); a changed row had no data before or has none now (`
 would change); a new successor is a product state the old product lacks (product growth: the
 table would gain states); W may change and some decision is within rounding of its boundary;
 the almost-sure rule and a support changed; the rule is robust or unbounded (no horizon to
-propagate over).
+propagate over: ``Skipper`` hands unbounded rules to shield/skipunbounded.py, a fixed-point
+bound instead of H backups).
 """
 
 from __future__ import annotations
@@ -252,6 +253,7 @@ class _Rows:
     e_succ: np.ndarray  # int64[e]: product successor (restart state for violating rows)
     support_grows: np.ndarray  # bool[e]: successor only the new row has (non-violating rows)
     e_prob: np.ndarray  # float64[e]: P'(p, a, successor); 0 for violating rows
+    half_d: np.ndarray  # float64[r]: d/2, half the L1 distance of the old and new rows
 
 
 def _changed_product_rows(product: ProductMDP, V: np.ndarray, new: NewRows) -> _Rows | str:
@@ -296,7 +298,8 @@ def _changed_product_rows(product: ProductMDP, V: np.ndarray, new: NewRows) -> _
     np.minimum.at(low, e_row[live], np.asarray(V, dtype=np.float64)[e_succ[live]])
     cost = np.where(q2 == SINK, 0.0, d[which] / 2.0 * (1.0 - low))
     grows = ~u_old[e_u] & live
-    return _Rows(prow, which, cost, e_row, e_succ, grows, np.where(live, u_new[e_u], 0.0))
+    half_d = np.where(q2 == SINK, 0.0, d[which] / 2.0)
+    return _Rows(prow, which, cost, e_row, e_succ, grows, np.where(live, u_new[e_u], 0.0), half_d)
 
 
 def _region_may_change(product: ProductMDP, region: np.ndarray, rows: _Rows) -> bool:
@@ -530,8 +533,8 @@ class Skipper:
         state = synth.state
         if state is None or state.product is None or synth.parts.monitor is not None:
             return _give_up("no solver state of a plain spec to compare with")
-        if state.horizon != synth.rule.horizon or state.robust:
-            return _give_up("robust or unbounded rule")
+        if state.horizon != synth.rule.horizon or state.robust or synth.rule.robust:
+            return _give_up("robust rule, or another horizon than the last solve's")
         product = state.product
         if self._product is not product:
             self._product = product
@@ -539,6 +542,8 @@ class Skipper:
             self._safe = []
         if new.rows.size and int(new.rows[-1]) >= product.mdp.n_states * product.n_actions:
             return _give_up("a changed row belongs to a state the last solve did not know")
+        if synth.rule.horizon is None:
+            return self._unbounded(synth, new)
 
         def safe() -> bool:
             if not self._safe:
@@ -554,6 +559,10 @@ class Skipper:
         if bound_first and check.cone:
             self._misses = self._misses + 1 if check.exact else 0
         return check
+
+    def _unbounded(self, synth: Synthesizer, new: NewRows) -> Check:
+        """Unbounded rules: shield/skipunbounded.py's ``OnlineSkipper`` answers them."""
+        return _give_up("unbounded rule")
 
     def reverse(self) -> tuple[np.ndarray, np.ndarray]:
         """The reverse graph of the last product seen (built at the first need)."""
