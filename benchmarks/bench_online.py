@@ -19,7 +19,8 @@ installed: a new random layout per episode, states found online, ~7.4k product s
 re-syntheses and skip tests in the log per training step and as % of the bare step (goal
 <= 5 %), by reason and kind, the share of re-syntheses that ran and changed a decision (goal
 >= 50 %), and at every skip a full synthesis from the same counts checking that no decision
-was lost (``--no-check`` leaves it out; its time is never in the log).
+was lost (``--no-check`` leaves it out; its time is never in the log). ``--unbounded``: the
+same with unbounded rules (the skip test of shield/skipunbounded.py).
 
 Then (``--big``, default sizes 10^4 and 10^5 cells) the warm start on larger generated models:
 slippery grids (``mdp.generate.grid_mdp``) with the 3-state monitor of bench_solver.py,
@@ -29,7 +30,7 @@ stage, checking that both give the same values bit for bit.
 
     python benchmarks/bench_online.py [--steps 300000] [--seeds 3] [--big 1e4 1e5 | --big]
                                       [--no-skip] [--share-steps 30000] [--minigrid-steps 30000]
-                                      [--skip-online] [--skip-share] [--no-check]
+                                      [--skip-online] [--skip-share] [--no-check] [--unbounded]
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ import dataclasses
 import math
 import statistics
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -188,6 +190,12 @@ def share_report(name: str, bare: tuple[float, float], steps: int, shields: list
     for (reason, kind), t in sorted(kinds.items()):
         print(f"      {reason:9s} {kind:11s} {len(t):4d} x {1e3 * statistics.fmean(t):6.2f} ms "
               f"CPU (median {1e3 * statistics.median(t):.2f}), {sum(t):.3f} s")  # fmt: skip
+    why: dict[str, int] = {}
+    for e in done:
+        if e.not_skipped:
+            why[e.not_skipped] = why.get(e.not_skipped, 0) + 1
+    if why:
+        print("      not skipped: " + "; ".join(f"{n} x {w}" for w, n in sorted(why.items())))
 
 
 def share_gridworld(args: argparse.Namespace) -> None:
@@ -199,7 +207,8 @@ def share_gridworld(args: argparse.Namespace) -> None:
     spec = load_spec_or_formula(str(ROOT / "specs" / "gridworld.ltl"))
     bare = bare_step_us(GridWorld(gmap), 50_000)
     print(f"\nre-synthesis share, {args.map.name}: {args.seeds} seeds x {args.share_steps:,} "
-          f"steps (Q-learning, max-risk, H = 5); bare env.step {bare[0]:.2f} µs wall, "
+          f"steps (Q-learning, max-risk, H = {'unbounded' if args.unbounded else 5}); "
+          f"bare env.step {bare[0]:.2f} µs wall, "
           f"{bare[1]:.2f} µs CPU")  # fmt: skip
     free = [cell_name(c) for c in map(gmap.cell_of, range(gmap.n_cells)) if c not in gmap.walls]
     for skip in (True, False):
@@ -210,7 +219,7 @@ def share_gridworld(args: argparse.Namespace) -> None:
                 not args.no_check, spec=spec, prior=nominal_prior(gmap),
                 prior_weight=cfg.prior_weight, initial_states=free,
                 min_new_samples=cfg.min_new_samples, mode="max-risk", delta=cfg.delta,
-                horizon=cfg.horizon, skip_unchanged=skip,
+                horizon=None if args.unbounded else cfg.horizon, skip_unchanged=skip,
             )  # fmt: skip
             train(gmap, spec, cfg, shield=sh)
             shields.append(sh)
@@ -233,7 +242,8 @@ def share_minigrid(args: argparse.Namespace) -> None:
     bare = bare_step_us(env, 20_000)
     print(f"\nre-synthesis share, MiniGrid LavaCrossingS9N1 (10 % action noise): "
           f"{args.minigrid_steps:,} steps (Q-learning, max-risk δ = {base.delta}, "
-          f"H = {base.horizon}); bare env.step {bare[0]:.2f} µs wall, "
+          f"H = {'unbounded' if args.unbounded else base.horizon}); "
+          f"bare env.step {bare[0]:.2f} µs wall, "
           f"{bare[1]:.2f} µs CPU")  # fmt: skip
     for skip in (True, False):
         made: list[Any] = []
@@ -243,7 +253,8 @@ def share_minigrid(args: argparse.Namespace) -> None:
             sh = checked_shield(
                 not args.no_check, spec=plain._parts, prior=plain.prior,
                 actions=plain.actions, labels=plain.labels, prior_weight=plain.prior_weight,
-                min_new_samples=plain.min_new_samples, rule=plain.rule, skip_unchanged=skip,
+                min_new_samples=plain.min_new_samples, skip_unchanged=skip,
+                rule=replace(plain.rule, horizon=None) if args.unbounded else plain.rule,
             )  # fmt: skip
             made.append(sh)
             return sh
@@ -334,6 +345,8 @@ def main() -> None:
     ap.add_argument("--skip-share", action="store_true", help="leave out the share section")
     ap.add_argument("--share-steps", type=int, default=30_000)
     ap.add_argument("--minigrid-steps", type=int, default=30_000)
+    ap.add_argument("--unbounded", action="store_true",
+                    help="share section with unbounded rules (horizon None)")  # fmt: skip
     ap.add_argument("--no-check", action="store_true",
                     help="do not compare skips with a full synthesis (share section)")  # fmt: skip
     ap.add_argument("--no-skip", action="store_true",

@@ -133,3 +133,19 @@ def test_online_unbounded_skips_lose_no_decision(seed: int, mode: str) -> None:
     random_walk(shield, mdp, rng, 1000)  # Checked: a full synthesis at every skip
     assert {e.kind for e in shield.log} <= {"skipped", "incremental", "full"}
     assert all(e.decisions == 0 for e in shield.log if e.kind == "skipped")
+
+
+def test_online_unbounded_runs_do_skip() -> None:
+    seed = 5  # a random model where most unsafe states change no decision
+    rng = np.random.default_rng(seed)
+    mdp = random_mdp(int(rng.integers(5, 25)), 3, seed=seed, props=("bad",), label_density=0.2)
+    labels = {
+        s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
+    }
+    shield = Checked(
+        "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
+        labels=labels.__getitem__, min_new_samples=2, mode="max-risk",
+        delta=float(rng.choice([0.05, 0.2, 0.5])), horizon=None,
+    )  # fmt: skip
+    random_walk(shield, mdp, rng, 1500)
+    assert shield.checked > 20  # skipped (each one checked against a full synthesis)

@@ -305,6 +305,11 @@ def _changed_product_rows(product: ProductMDP, V: np.ndarray, new: NewRows) -> _
 def _region_may_change(product: ProductMDP, region: np.ndarray, rows: _Rows) -> bool:
     """W can change only if a W state's W-keeping row gains a successor outside W (a state
     outside W stays out when its rows gain successors; a row that already left W stays so)."""
+    return bool(_region_leavers(product, region, rows).any())
+
+
+def _region_leavers(product: ProductMDP, region: np.ndarray, rows: _Rows) -> np.ndarray:
+    """bool[n]: the W states with a W-keeping row that gains a successor outside W."""
     n_a = product.n_actions
     p = rows.prow // n_a
     pos, length = entries_of_rows(product.row_ptr, rows.prow)
@@ -314,7 +319,9 @@ def _region_may_change(product: ProductMDP, region: np.ndarray, rows: _Rows) -> 
     keeps = region[p] & ~leaves & (product.next_q[rows.prow] != SINK)
     gains_out = np.zeros(rows.prow.size, dtype=bool)
     gains_out[rows.e_row[rows.support_grows & ~region[rows.e_succ]]] = True
-    return bool((keeps & gains_out).any())
+    out = np.zeros(product.n_states, dtype=bool)
+    out[p[keeps & gains_out]] = True
+    return out
 
 
 def _cone(

@@ -16,19 +16,24 @@ where d is the L1 distance of the two rows and m the least stored V over both su
 true values there are >= m - ε, and exactly 1 on W); c = 0 on unchanged rows, and violating
 rows have Q = 0 in both models. Hence e <= T(e) with T(β)(p) = max_a [c(p, a) + P'β](p, a).
 
-- e = 0 on W: the test requires that W cannot lose a state (skipbound's ``_region_may_change``:
-  only a W state's W-keeping row that gains a successor outside W could); W states have
-  value 1 in both models.
-- e = 0 off the *cone* C: the changed rows with c > 0 or a grown support (seeds), and every
-  state with a path to a seed through non-W states in the old product (a W seed is not
-  expanded: its value is 1 either way). A non-W state off C has its successors off C or in W
-  under P' (a grown row is a seed), and its rows are unchanged (or identical): the same
+- e = 0 on W_fixed, the W states that stay in the new region W' (value 1 in both models).
+  Only a W state whose W-keeping row gains a successor outside W can make W lose states
+  (skipbound's ``_region_leavers``); those and the W states that reach them inside W are left
+  out of W_fixed and treated as any other state below (the inequality holds everywhere). Any
+  other W state keeps a strategy that stays in W under P' (W-keeping rows that gained no
+  outside successor, over states that are not leavers), so it stays in W'.
+- e = 0 off the *cone* C: the states of changed rows with c > 0 or a grown support and the W
+  states outside W_fixed (seeds), and every state with a path to a seed through states
+  outside W_fixed in the old product (a W_fixed seed is not expanded: its value is 1 either
+  way). A state off C outside W_fixed has its successors off C or in W_fixed under P' (a grown
+  row is a seed), and its rows are unchanged (or identical): the same
   Bellman equations on a set every policy leaves almost surely (outside W a finite MDP has no
   end component that avoids violations: it would be almost-surely safe, hence in W), whose
   solution is unique. So V'* = V* there, and Q'* = Q* on rows whose successors are all off C.
-- On C \\ W, any β with β >= e and β <= 1 gives β' = min(1, T(β)) >= e (T is monotone and
+- On C \\ W_fixed, any β with β >= e and β <= 1 gives β' = min(1, T(β)) >= e (T is monotone and
   e <= T(e)). Starting from β = 1 every sweep is a sound bound, decreasing towards the fixed
-  point (unique: C \\ W is transient under every policy), so the test may stop after any sweep.
+  point, so the test may stop after any sweep (β stays 1 on a set the process need not leave,
+  such as W states that may leave W: sound, only weak).
   It checks the decisions every ``CHECK_EVERY`` sweeps, up to ``MAX_SWEEPS``.
 
 Then bQ = c + P'β bounds |Q'* - Q*| on the cone's rows (0 elsewhere).
@@ -42,7 +47,7 @@ decision comparisons are skipbound's (``_same_decisions``: max-risk, threshold, 
 ties, the almost-sure rule with unchanged supports).
 
 **When it gives up**: as skipbound (a changed row without data, product growth, a cone over a
-quarter of a large product, W may change, the almost-sure rule and a support changed), and
+quarter of a large product, the almost-sure rule and a support changed), and
 when some decision is too close to its boundary for the bound after ``MAX_SWEEPS`` sweeps.
 There is no exact check here (it would be the incremental unbounded solve itself).
 """
@@ -68,7 +73,7 @@ from ltlshield.shield.skipbound import (
     _give_up,
     _local_rows,
     _operator,
-    _region_may_change,
+    _region_leavers,
     _same_decisions,
 )
 from ltlshield.solve.warm import affected_depth
@@ -79,6 +84,7 @@ if TYPE_CHECKING:
 __all__ = [
     "CHECK_EVERY",
     "MAX_SWEEPS",
+    "RESTING",
     "UNBOUNDED_TOL",
     "OnlineSkipper",
     "is_tolerance_safe",
@@ -88,6 +94,7 @@ __all__ = [
 UNBOUNDED_TOL = 1e-10  # |V - V*| of a converged full unbounded solve (safety_values' tol)
 MAX_SWEEPS = 64
 CHECK_EVERY = 8
+RESTING = 8  # OnlineSkipper: after this many unbounded tests without a skip, every 8th only
 
 
 def unbounded_fixed(
@@ -114,11 +121,15 @@ def unbounded_fixed(
     rows = _changed_product_rows(product, V, new)
     if isinstance(rows, str):
         return _give_up(rows)
+    graph = reverse() if callable(reverse) else reverse
+    n, n_a = product.n_states, product.n_actions
+    fixed_w = region  # W states whose value stays 1
     if rows.support_grows.any():
         if rule.kind == "almost-sure":
             return _give_up("a support changed (almost-sure rule)")
-        if _region_may_change(product, region, rows):
-            return _give_up("W may change (unbounded rule)")
+        leavers = _region_leavers(product, region, rows)
+        if leavers.any():  # they, and the W states reaching them inside W, may leave W
+            fixed_w = region & ~(affected_depth(graph, n_a, leavers, region) >= 0)
     safe = tolerance_safe() if tolerance_safe is not None else None
     if safe is None:
         safe = is_tolerance_safe(product, Q, rule, region, error)
@@ -130,33 +141,34 @@ def unbounded_fixed(
     seed_rows = (cost > 0) | grows
     if not seed_rows.any():
         return Check(True, 0.0, 0)
-    n, n_a = product.n_states, product.n_actions
     seeds = np.zeros(n, dtype=bool)
     seeds[rows.prow[seed_rows] // n_a] = True
-    graph = reverse() if callable(reverse) else reverse
-    reached = affected_depth(graph, n_a, seeds & ~region, ~region) >= 0
+    seeds |= region & ~fixed_w
+    reached = affected_depth(graph, n_a, seeds & ~fixed_w, ~fixed_w) >= 0
     cone = np.flatnonzero(reached | seeds)
     if cone.size > max(MAX_CONE_SHARE * n, MIN_CONE):
         return Check(False, float("inf"), int(cone.size), "the cone is most of the product")
-    return _iterate(product, Q, region, rule, rows, cost, cone, error)
+    return _iterate(product, Q, region, fixed_w, rule, rows, cost, cone, error)
 
 
 def _iterate(
     product: ProductMDP,
     Q: np.ndarray,
     region: np.ndarray,
+    fixed_w: np.ndarray,
     rule: Rule,
     rows: object,
     cost: np.ndarray,
     cone: np.ndarray,
     error: float,
 ) -> Check:
-    """β from 1 down on the cone's non-W states (every sweep a sound bound), the decisions
-    checked every CHECK_EVERY sweeps with bQ = c + P'β."""
+    """β from 1 down on the cone's states outside ``fixed_w`` (the W states that keep value
+    1; every sweep a sound bound), the decisions checked every CHECK_EVERY sweeps with
+    bQ = c + P'β."""
     n_a = product.n_actions
     r_all, col, prob, where = _local_rows(product, rows, cone)  # type: ignore[arg-type]
     at = _find(cone, col)
-    inner = ~region[cone]  # β lives on the non-W states of the cone
+    inner = ~fixed_w[cone]  # β lives on the cone's states whose value may move
     inside = at >= 0
     inside[inside] = inner[at[inside]]
     apply = _operator(r_all[inside], at[inside], prob[inside], cone.size * n_a, cone.size)
@@ -210,9 +222,25 @@ def is_tolerance_safe(
 
 class OnlineSkipper(Skipper):
     """skipbound's ``Skipper`` that also answers unbounded rules (``unbounded_fixed``, the
-    tolerance check cached per solve): what ``OnlineShield`` asks."""
+    tolerance check cached per solve): what ``OnlineShield`` asks. After ``RESTING``
+    unbounded tests in a row that did not skip it runs only every ``RESTING``-th (counted in
+    triggers, so runs stay reproducible): on models where the fixed-point bound is weak
+    (MiniGrid: long detours keep β near 1) the test would only add its cost."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._unbounded_misses = 0  # consecutive unbounded tests that did not skip
+        self._unbounded_calls = 0
 
     def _unbounded(self, synth: Synthesizer, new: NewRows) -> Check:
+        self._unbounded_calls += 1
+        if self._unbounded_misses >= RESTING and self._unbounded_calls % RESTING:
+            return _give_up(f"resting: the last {RESTING}+ unbounded tests did not skip")
+        check = self._unbounded_test(synth, new)
+        self._unbounded_misses = 0 if check.fixed else self._unbounded_misses + 1
+        return check
+
+    def _unbounded_test(self, synth: Synthesizer, new: NewRows) -> Check:
         state = synth.state
         assert state is not None and state.product is not None
         product = state.product
