@@ -117,16 +117,18 @@ def _resynthesis_line(done: list[dict[str, Any]], skipped: list[dict[str, Any]],
 
 
 def allowed_sets(table: Any) -> dict[tuple[int, str], frozenset[str]]:
-    return {(q, s): e[1] for q, row in enumerate(table.entries) for s, e in row.items()}
+    from ltlshield.shield.skipaudit import allowed_sets as sets
+
+    return sets(table)
 
 
 def checked_shield(check: bool, **kwargs: Any) -> Any:
-    """An OnlineShield that (``check``) compares every skip with a full synthesis from the
-    same counts (after the log entry is written: its time is not counted)."""
+    """An ``OnlineShield`` that keeps the process time of each log entry and (``check``)
+    audits every skip as shield/skipaudit.py does (a full synthesis from the same counts,
+    after the entry is timed, so its time is not counted)."""
     from ltlshield.shield.online import OnlineShield
-    from ltlshield.shield.synthesis import Synthesizer
 
-    class Checked(OnlineShield):
+    class Timed(OnlineShield):
         lost = 0
         checked = 0
         cpu: list[float]  # process time per log entry (the log has wall time)
@@ -135,16 +137,21 @@ def checked_shield(check: bool, **kwargs: Any) -> Any:
             t = time.process_time()
             done = super()._resynthesize(reason, s, q, action)
             self.cpu.append(time.process_time() - t)
-            if check and self.log[-1].kind == "skipped":
+            if check:  # the audit, after the timing
+                self._audit()
+            return done
+
+        def _audit(self) -> None:
+            if self.log[-1].kind == "skipped":
+                from ltlshield.shield.synthesis import Synthesizer
+
                 full = Synthesizer(self._parts, self._synth.rule, warn_unlabelled=False)
                 full.initial_states = tuple(self._starts)
-                assert self.table is not None
                 fresh = full.run(self.counts(), warm=False)
                 self.lost += allowed_sets(fresh) != allowed_sets(self.table)
                 self.checked += 1
-            return done
 
-    shield = Checked(**kwargs)
+    shield = Timed(**kwargs)
     shield.cpu = [0.0] * len(shield.log)
     return shield
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_online_skip import Checked, random_walk
+from test_online_skip import random_walk
 from test_product_build import action_monitor, bomb_monitor
 from test_skipbound import allowed
 from test_solve_warm import add_counts, base_counts
@@ -18,6 +18,7 @@ from test_solve_warm import add_counts, base_counts
 from ltlshield.mdp.estimate import estimate
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.shield.rule import Rule
+from ltlshield.shield.skipaudit import AuditedOnlineShield
 from ltlshield.shield.skipbound import _changed_product_rows, rows_of
 from ltlshield.shield.skipunbounded import UNBOUNDED_TOL, is_tolerance_safe, unbounded_fixed
 from ltlshield.shield.synthesis import Synthesizer
@@ -126,11 +127,12 @@ def test_online_unbounded_skips_lose_no_decision(seed: int, mode: str) -> None:
         options["delta"] = float(rng.choice([0.05, 0.2, 0.5]))
     if mode == "threshold":
         options["lam"] = float(rng.choice([0.5, 0.9]))
-    shield = Checked(
+    shield = AuditedOnlineShield(
         "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
         labels=labels.__getitem__, min_new_samples=2, **options,
     )  # fmt: skip
-    random_walk(shield, mdp, rng, 1000)  # Checked: a full synthesis at every skip
+    random_walk(shield, mdp, rng, 1000)  # a full synthesis at every skip
+    assert shield.lost == 0
     assert {e.kind for e in shield.log} <= {"skipped", "incremental", "full"}
     assert all(e.decisions == 0 for e in shield.log if e.kind == "skipped")
 
@@ -142,10 +144,10 @@ def test_online_unbounded_runs_do_skip() -> None:
     labels = {
         s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
     }
-    shield = Checked(
+    shield = AuditedOnlineShield(
         "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
         labels=labels.__getitem__, min_new_samples=2, mode="max-risk",
         delta=float(rng.choice([0.05, 0.2, 0.5])), horizon=None,
     )  # fmt: skip
     random_walk(shield, mdp, rng, 1500)
-    assert shield.checked > 20  # skipped (each one checked against a full synthesis)
+    assert shield.checked > 20 and shield.lost == 0  # skips, each checked by a full synthesis
