@@ -7,7 +7,10 @@ same product, with the table build a fraction of the solve. The model is the har
 times 1000, at least 1: bench_synth_e2e.py's counts), the spec ``G !crash & G !(hazard & X hazard
 & X X hazard)`` with ``--max-risk 0.1``, H = 10 and unbounded. Per size and horizon: one
 ``Synthesizer.run`` (stages from its ``stats["timings"]``; "stats" is the rest of the call: the
-reachability and counts of ``stats``), then Storm on the synthesis's own product exported as
+reachability and counts of ``stats``), then what stepping pays once on top ("index": the
+runtime's per-automaton-state index {MDP state name: product state}, built on a row's first
+lookup, here for every row; per-state entries are compiled on first visit, ~1 µs each, and not
+counted), then Storm on the synthesis's own product exported as
 DRN (``solve/storm.product_to_drn``; stormpy's default environment; Storm's time is its
 ``model_checking`` call only, reading the DRN is not counted). One run each, shared machine.
 
@@ -52,7 +55,8 @@ def grid_counts(n_cells: int) -> Counts:
 
 
 def synthesize_once(counts: Counts, horizon: int | None) -> tuple[float, dict[str, float], Any]:
-    """Wall time of one cold ``Synthesizer.run``, its stage timings, and the product."""
+    """Wall time of one cold ``Synthesizer.run``, its stage timings (and "index": the row
+    indices stepping builds on first use, every row's), and the product."""
     synth = Synthesizer(SPEC, Rule.max_risk(0.1, horizon=horizon))
     gc.collect()
     t = time.perf_counter()
@@ -60,6 +64,11 @@ def synthesize_once(counts: Counts, horizon: int | None) -> tuple[float, dict[st
     wall = time.perf_counter() - t
     stages = {k: float(table.stats["timings"].get(k, 0.0)) for k in STAGES}
     stages["stats"] = max(0.0, wall - sum(stages.values()))
+    t = time.perf_counter()
+    cursor = table.cursor()  # the initial state's row index and entry
+    for q in range(len(table.entries)):
+        table.entries[q].get(cursor.state)  # every other row's index
+    stages["index"] = time.perf_counter() - t
     assert synth.state is not None
     return wall, stages, synth.state.product
 
@@ -91,9 +100,11 @@ def run(n_cells: int, with_storm: bool) -> None:
         head = f"{counts.n_states:>9} {product.n_states:>9} {product.n_transitions:>10} {name:>9}"
         cells = "".join(f" {stages[k]:>7.3f}" for k in (*STAGES, "stats"))
         line = f"{head}{cells} {wall:>7.3f} {stages['table'] / stages['solve']:>6.2f}"
+        line += f" {stages['index']:>7.3f}"
         if with_storm:
             storm = storm_check(product, horizon)
-            line += f" {storm:>7.3f} {wall / storm:>6.2f}"
+            ready = wall + stages["index"]
+            line += f" {storm:>7.3f} {wall / storm:>6.2f} {ready / storm:>6.2f}"
         print(line, flush=True)
         del product
 
@@ -109,22 +120,25 @@ def main() -> None:
         with_storm = not args.no_storm
     except ImportError:
         with_storm = False
-    import scipy.sparse  # noqa: F401  (large products use it in every stage; import it first)
+    # large products use scipy.sparse in every stage, and csgraph for the reachability of
+    # stats (shield/reach.py): imported first, out of the figures
+    import scipy.sparse.csgraph  # noqa: F401
 
     synthesize_once(grid_counts(100), 10)  # imports and first calls out of the figures
     cols = (*STAGES, "stats")
     print(
         f"{'MDP st.':>9} {'prod st.':>9} {'prod tr.':>10} {'horizon':>9}"
         + "".join(f" {c:>7}" for c in cols)
-        + f" {'whole':>7} {'tb/sv':>6}"
-        + (f" {'Storm':>7} {'ratio':>6}" if with_storm else "")
+        + f" {'whole':>7} {'tb/sv':>6} {'index':>7}"
+        + (f" {'Storm':>7} {'ratio':>6} {'+index':>6}" if with_storm else "")
     )
     for n in args.sizes:
         run(int(n), with_storm)
     print(
         "Seconds, one run each. mdp = counts -> MDP estimate; whole = the Synthesizer.run call;"
-        " tb/sv = table / solve; Storm = its model_checking of the same product (default"
-        " environment, 1e-6 relative); ratio = whole / Storm (goal <= 1)."
+        " tb/sv = table / solve; index = the runtime's row indices, built on first lookup (every"
+        " row here); Storm = its model_checking of the same product (default environment, 1e-6"
+        " relative); ratio = whole / Storm (goal <= 1); +index = (whole + index) / Storm."
     )
 
 

@@ -63,3 +63,71 @@ def test_descending_order_is_the_stable_argsort(n_actions: int) -> None:
     q[7:12] = -0.0
     expected = np.argsort(-q, axis=1, kind="stable")
     np.testing.assert_array_equal(descending_order(q), expected)
+
+
+def _table(seed: int = 0) -> ShieldTable:
+    mdp = random_mdp(200, 3, seed=seed, unknown=0.05, label_density=0.3)
+    return Synthesizer("G !(p & X p)", Rule.max_risk(0.2, horizon=4)).run(mdp)
+
+
+def test_building_a_table_compiles_no_entry_and_a_lookup_compiles_one() -> None:
+    table = _table()
+    assert all(not cache for cache in table.caches)  # decisions stay arrays until asked
+    assert table.n_product_states == sum(len(row) for row in table.entries)
+    cursor = table.cursor()
+    assert sum(map(len, table.caches)) == 1  # the initial product state only
+    name = next(iter(table.entries[0]))
+    assert name in table.entries[0] and table.covers(name, 0)
+    entry = table.entries[0][name]
+    assert table.entries[0].get(name) is entry  # compiled once, then cached
+    assert table.entries[0].get("no such state") is None
+    assert cursor.allowed()
+
+
+def test_lazy_entries_equal_the_bulk_ones_and_keep_their_objects() -> None:
+    lazy, bulk = _table(1), _table(1)
+    for row in bulk.entries:
+        dict(row.items())  # whole rows in bulk
+    for row_l, row_b in zip(lazy.entries, bulk.entries, strict=True):
+        names = list(row_l)
+        assert names == list(row_b)
+        one_by_one = {name: row_l[name] for name in names[::2]}  # half of them, one by one
+        for name, eb in row_b.items():
+            ea = row_l[name]
+            assert ea[:5] == eb[:5] and ea[6] == eb[6]
+            np.testing.assert_array_equal(ea[5], eb[5])
+        items = dict(row_l.items())  # the rest in bulk: the earlier entries are kept
+        assert list(items) == names
+        assert all(items[name] is e for name, e in one_by_one.items())
+    assert_same_entries(lazy, bulk)
+
+
+def test_a_cursor_steps_across_a_row_compiled_in_bulk_meanwhile() -> None:
+    table = _table(2)
+    cursor = table.cursor()
+    start = cursor.state, cursor.q
+    a = cursor.allowed()[0]
+    succ = table.support[cursor.state][a]
+    dict(table.entries[table.next_q(cursor.state, cursor.q, a)].items())  # replaces a cache
+    cursor.step(a, succ[0])
+    assert cursor.state == succ[0] and cursor.known
+    assert cursor.allowed() == table.allowed_in(cursor.state, cursor.q)
+    cursor.reset(*start)
+    assert (cursor.state, cursor.q) == start
+
+
+@pytest.mark.parametrize("n_actions", [1, 2, 3, 5, 8, 9])
+def test_ranked_patterns_are_the_distinct_stably_ranked_allowed_lists(n_actions: int) -> None:
+    from ltlshield.shield.table import ranked_patterns
+
+    rng = np.random.default_rng(n_actions)
+    q = np.round(rng.random((400, n_actions)), 1)  # many ties
+    allowed = rng.random((400, n_actions)) < 0.6
+    allowed[np.arange(400), rng.integers(0, n_actions, 400)] = True
+    actions = [f"a{i}" for i in range(n_actions)]
+    patterns, of_row = ranked_patterns(q, allowed, actions)
+    expected = [
+        [actions[a] for a in np.argsort(-q[r], kind="stable") if allowed[r, a]] for r in range(400)
+    ]
+    assert [patterns[k] for k in of_row.tolist()] == expected
+    assert len({tuple(p) for p in patterns}) == len(patterns)  # one index per distinct list

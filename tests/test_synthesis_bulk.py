@@ -11,7 +11,9 @@ from test_product_build import bomb_monitor
 
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.product import build_product
-from ltlshield.shield.synthesis import _labels, reachable_under
+from ltlshield.shield import reach
+from ltlshield.shield.reach import reachable_under
+from ltlshield.shield.synthesis import _labels
 
 
 def reference_reachable(product, allowed: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
@@ -34,8 +36,14 @@ def reference_reachable(product, allowed: np.ndarray) -> np.ndarray:  # type: ig
     return out
 
 
+@pytest.mark.parametrize("compiled", [False, True])
 @pytest.mark.parametrize("seed", range(6))
-def test_reachable_under_matches_a_plain_search(seed: int) -> None:
+def test_reachable_under_matches_a_plain_search(
+    seed: int, compiled: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # compiled: scipy's csgraph search (large products), else the numpy frontier search
+    monkeypatch.setattr(reach, "SCIPY_REACH_MIN_TRANSITIONS", 0 if compiled else 1 << 62)
+    monkeypatch.setattr(reach, "SCIPY_REACH_ALWAYS", 0 if compiled else 1 << 62)
     mdp = random_mdp(150, 3, seed=seed, unknown=0.1)
     product = build_product(bomb_monitor(), mdp, initial_states=[0, 7, 7, 3], restarts=True)
     rng = np.random.default_rng(seed)

@@ -1,23 +1,39 @@
-"""The runtime's compiled entries built straight from synthesis's table arrays, in bulk.
+"""The runtime's compiled entries, kept as the table's arrays and compiled on first use.
 
-``ShieldTable`` keeps per automaton state q a dict ``{MDP state name: entry}`` (the cursor's
-hot path is one dict lookup). Synthesis hands over its table as arrays (``shield.table.Table``);
-this module turns them into those dicts with numpy gathers, ``tolist`` and C-level
-``dict(zip(...))``: no Python statement per product state or per MDP state, so compiling a
-10^6-state table costs a fraction of solving it. Entries with the same allowed list share one
-tuple, frozenset and read-only mask, as the file path does. Imports only numpy (the runtime's
-rule).
+A ``ShieldTable`` answers, per automaton state q and MDP state name, one compiled entry
+``(allowed, allowed set, values, nexts, fallback, mask, doomed)`` (runtime.py's
+``_Compiled``). Building those tuples for every product state up front cost ~1.5-2 µs per
+state, more than the solve of a 10-step horizon (issue 14). So the decisions stay the arrays
+synthesis (or the file) handed over (``shield.table.Table``) and ``LazyEntries`` compiles:
+
+- an entry on the first lookup of its product state (a few numpy scalar reads, ~1 µs), kept
+  in a per-q cache dict: a cursor's step is one lookup in that dict, as before;
+- the per-q index ``{MDP state name: product index}`` on the first lookup in that q (one
+  C-level ``dict(zip(...))``);
+- a whole row at once (numpy gathers, ``tolist`` and ``dict(zip(...))``, no Python statement
+  per state) when someone iterates its entries (``items``/``values``).
+
+Entries with the same allowed list share one tuple, frozenset and read-only mask, whichever
+way they were compiled. ``EntryRow`` is the read-only mapping view of one q that
+``ShieldTable.entries[q]`` returns. Imports only numpy (the runtime's rule).
 """
 
 from __future__ import annotations
 
 import gc
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-__all__ = ["entries_from_arrays", "label_classes_from_codes", "label_index_from_codes"]
+__all__ = [
+    "EntryRow",
+    "LazyEntries",
+    "label_classes_from_codes",
+    "label_index_from_codes",
+]
+
+SORT_ROWS_ABOVE = 8  # more automaton states than this: one sort finds every row's positions
 
 
 def _objects(items: Sequence[Any]) -> np.ndarray:
@@ -34,92 +50,212 @@ def label_index_from_codes(
     """Per state its label class (0 = no label, then by first appearance in state order) and
     the classes' label sets: what the runtime derives from the ``labels`` mapping, from the
     MDP's label codes in bulk (codes naming equal sets share a class)."""
-    index, sets, _ = label_classes_from_codes(states, label_of, label_sets)
-    return index, sets
+    of_state, sets = label_classes_from_codes(label_of, label_sets)
+    return dict(zip(states, of_state.tolist(), strict=True)), sets
 
 
 def label_classes_from_codes(
-    states: Sequence[str], label_of: np.ndarray, label_sets: Sequence[frozenset[str]]
-) -> tuple[dict[str, int], list[frozenset[str]], np.ndarray]:
-    """``label_index_from_codes`` and the class of every state as an int64 array."""
+    label_of: np.ndarray, label_sets: Sequence[frozenset[str]]
+) -> tuple[np.ndarray, list[frozenset[str]]]:
+    """The label class of every state (int64, in state order) and the classes' label sets,
+    from the MDP's label codes (``label_index_from_codes`` without the per-state dict)."""
     set_ids: dict[frozenset[str], int] = {frozenset(): 0}
     code_set = np.asarray(
         [set_ids.setdefault(frozenset(ls), len(set_ids)) for ls in label_sets], dtype=np.int64
     )
-    per_state = code_set[np.asarray(label_of, dtype=np.int64)] if len(states) else code_set[:0]
+    codes = np.asarray(label_of, dtype=np.int64)
+    per_state = code_set[codes] if codes.size else code_set[:0]
     sets_by_id = list(set_ids)
     present, first = np.unique(per_state, return_index=True)
     order = present[np.argsort(first, kind="stable")]
     order = order[order != 0]
     cls = np.zeros(len(sets_by_id), dtype=np.int64)
     cls[order] = np.arange(1, order.size + 1)
-    of_state = cls[per_state]
-    index = dict(zip(states, of_state.tolist(), strict=True))
-    return index, [frozenset(), *(sets_by_id[int(i)] for i in order)], of_state
+    return cls[per_state], [frozenset(), *(sets_by_id[int(i)] for i in order)]
 
 
-def entries_from_arrays(
-    table: Any,
-    n_q: int,
-    state_class: np.ndarray,
-    nexts_of: list[list[dict[str, int]]],
-    doomed_of: list[list[bool]],
-    mask_of: Callable[[Sequence[str]], np.ndarray],
-) -> list[dict[str, Any]]:
-    """``entries[q][name] = (allowed, allowed set, values, nexts, fallback, mask, doomed)`` for
-    every product state of ``table`` (a ``shield.table.Table``), in product order within q.
+class LazyEntries:
+    """Every product state's compiled entry, compiled from ``table``'s arrays on first use.
 
-    ``state_class[s]``: MDP state s's label class (the index into ``nexts_of[q]``).
+    ``table``: a ``shield.table.Table``; ``state_class[s]``: MDP state s's label class (the
+    index into ``nexts_of[q]`` and ``doomed_of[q]``); ``mask_of(allowed)``: the read-only
+    bool mask of an allowed list. ``caches[q]`` holds the entries of q compiled so far
+    (cursors read it directly: their step is one lookup there); ``get`` compiles the rest.
     """
-    patterns = [tuple(p) for p in table.patterns]
-    ranked = _objects(patterns)
-    sets = _objects([frozenset(p) for p in patterns])
-    masks = _objects([mask_of(p) for p in patterns])
-    paused = gc.isenabled()
-    gc.disable()  # millions of new tuples: the cyclic collector would rescan them over and over
-    try:
-        return _build(table, n_q, state_class, nexts_of, doomed_of, (ranked, sets, masks))
-    finally:
-        if paused:
-            gc.enable()
 
+    __slots__ = (
+        "_doomed_of",
+        "_fallback",
+        "_index",
+        "_masks",
+        "_names",
+        "_nexts_of",
+        "_pattern_of",
+        "_positions",
+        "_q_of",
+        "_ranked",
+        "_s_of",
+        "_sets",
+        "_state_class",
+        "_values",
+        "caches",
+        "full",
+        "rows",
+        "sizes",
+    )
 
-def _build(
-    table: Any,
-    n_q: int,
-    state_class: np.ndarray,
-    nexts_of: list[list[dict[str, int]]],
-    doomed_of: list[list[bool]],
-    shared: tuple[np.ndarray, np.ndarray, np.ndarray],
-) -> list[dict[str, Any]]:
-    ranked, sets, masks = shared
-    names = np.empty(len(table.state_names), dtype=object)
-    names[:] = list(table.state_names)  # strings: filled at C level
-    q_of = np.asarray(table.q_of)
-    order = np.argsort(q_of, kind="stable")  # product order within each q
-    bounds = np.searchsorted(q_of[order], np.arange(n_q + 1)).tolist()
-    out: list[dict[str, Any]] = []
-    for q in range(n_q):  # one round of bulk operations per automaton state
-        at = order[bounds[q] : bounds[q + 1]]
-        s = np.asarray(table.s_of)[at]
-        k = np.asarray(table.pattern_of)[at]
-        cls = state_class[s]
-        nexts = _objects(nexts_of[q])[cls].tolist()
-        doomed = np.asarray(doomed_of[q], dtype=bool)[cls].tolist()
+    def __init__(
+        self,
+        table: Any,
+        n_q: int,
+        state_class: np.ndarray,
+        nexts_of: list[list[dict[str, int]]],
+        doomed_of: list[list[bool]],
+        mask_of: Callable[[Sequence[str]], np.ndarray],
+    ) -> None:
+        ranked = [tuple(p) for p in table.patterns]
+        self._ranked, self._sets = ranked, [frozenset(p) for p in ranked]
+        self._masks = [mask_of(p) for p in ranked]
+        self._names: Sequence[str] = table.state_names
+        self._s_of = np.asarray(table.s_of)
+        self._q_of = np.asarray(table.q_of)
+        self._pattern_of = np.asarray(table.pattern_of)
+        self._values = np.asarray(table.values)
+        self._fallback = np.asarray(table.fallback, dtype=bool)
+        self._state_class = state_class
+        self._nexts_of, self._doomed_of = nexts_of, doomed_of
+        self.sizes: list[int] = np.bincount(self._q_of, minlength=n_q).tolist()[:n_q]
+        self.caches: list[dict[str, Any]] = [{} for _ in range(n_q)]
+        self.full = [False] * n_q  # caches[q] holds every entry of q, in product order
+        self._index: list[dict[str, int] | None] = [None] * n_q
+        self._positions: list[np.ndarray] | None = None
+        self.rows = [EntryRow(self, q) for q in range(n_q)]
+
+    # ------------------------------------------------------------------ lookups
+
+    def get(self, q: int, name: str) -> Any:
+        """The entry of (name, q), compiled now if it was not yet; None when not covered."""
+        entry = self.caches[q].get(name)
+        if entry is not None:
+            return entry
+        p = self.index(q).get(name)
+        if p is None:
+            return None
+        entry = self._compile(q, p)
+        self.caches[q][name] = entry
+        return entry
+
+    def index(self, q: int) -> dict[str, int]:
+        """``{MDP state name: product index}`` of q (built on its first use)."""
+        index = self._index[q]
+        if index is None:
+            at = self.positions(q)
+            index = dict(zip(self.names_at(at), at.tolist(), strict=True))
+            self._index[q] = index
+        return index
+
+    def positions(self, q: int) -> np.ndarray:
+        """The product indices of q's states, in product order."""
+        if self._positions is None:
+            n_q = len(self.caches)
+            if n_q > SORT_ROWS_ABOVE:
+                order = np.argsort(self._q_of, kind="stable")
+                bounds = np.searchsorted(self._q_of[order], np.arange(n_q + 1)).tolist()
+                self._positions = [order[bounds[i] : bounds[i + 1]] for i in range(n_q)]
+            else:
+                self._positions = [np.flatnonzero(self._q_of == i) for i in range(n_q)]
+        return self._positions[q]
+
+    def names_at(self, at: np.ndarray) -> list[str]:
+        """The MDP state names of the product states ``at``."""
+        return list(map(self._names.__getitem__, self._s_of[at].tolist()))  # C-level
+
+    def _compile(self, q: int, p: int) -> Any:
+        s = int(self._s_of[p])
+        k = int(self._pattern_of[p])
+        c = int(self._state_class[s])
+        return (
+            self._ranked[k], self._sets[k], self._values[p].tolist(), self._nexts_of[q][c],
+            bool(self._fallback[p]), self._masks[k], self._doomed_of[q][c],
+        )  # fmt: skip
+
+    def complete(self, q: int) -> dict[str, Any]:
+        """Every entry of q compiled (in bulk), in product order: ``caches[q]`` from now on.
+        Entries compiled before are kept (same objects), in their product-order place."""
+        if self.full[q]:
+            return self.caches[q]
+        paused = gc.isenabled()
+        gc.disable()  # many new tuples: the cyclic collector would rescan them over and over
+        try:
+            row = self._bulk(q)
+        finally:
+            if paused:
+                gc.enable()
+        row.update(self.caches[q])
+        self.caches[q] = row  # cursors index the list on every step: they see the new dict
+        self.full[q] = True
+        return row
+
+    def _bulk(self, q: int) -> dict[str, Any]:
+        at = self.positions(q)
+        s = self._s_of[at]
+        k = self._pattern_of[at]
+        cls = self._state_class[s]
+        nexts = _objects(self._nexts_of[q])[cls].tolist()
+        doomed = np.asarray(self._doomed_of[q], dtype=bool)[cls].tolist()
         columns = zip(
-            ranked[k].tolist(),
-            sets[k].tolist(),
-            table.values[at].tolist(),
+            _objects(self._ranked)[k].tolist(),
+            _objects(self._sets)[k].tolist(),
+            self._values[at].tolist(),
             nexts,
-            np.asarray(table.fallback)[at].tolist(),
-            masks[k].tolist(),
+            self._fallback[at].tolist(),
+            _objects(self._masks)[k].tolist(),
             doomed,
             strict=True,
         )
-        out.append(dict(zip(names[s].tolist(), columns, strict=True)))
-    return out
+        return dict(zip(self.names_at(at), columns, strict=True))
 
 
-def state_classes(label_index: Mapping[str, int], states: Sequence[str]) -> np.ndarray:
-    """int64[n_states]: the label class of every state, in state order (C-level gathers)."""
-    return np.fromiter(map(label_index.__getitem__, states), dtype=np.int64, count=len(states))
+class EntryRow(Mapping[str, Any]):
+    """``ShieldTable.entries[q]``: the read-only mapping {MDP state name: compiled entry} of
+    automaton state q, in product order. A lookup compiles one entry; iterating the entries
+    (``items``, ``values``) compiles the whole row in bulk; the names alone need neither."""
+
+    __slots__ = ("_entries", "_q")
+
+    def __init__(self, entries: LazyEntries, q: int) -> None:
+        self._entries = entries
+        self._q = q
+
+    def get(self, name: str, default: Any = None) -> Any:
+        entry = self._entries.caches[self._q].get(name)  # compiled already: the common case
+        if entry is None:
+            entry = self._entries.get(self._q, name)
+        return default if entry is None else entry
+
+    def __getitem__(self, name: str) -> Any:
+        entry = self._entries.get(self._q, name)
+        if entry is None:
+            raise KeyError(name)
+        return entry
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._entries.index(self._q)
+
+    def __len__(self) -> int:
+        return self._entries.sizes[self._q]
+
+    def __iter__(self) -> Iterator[str]:
+        entries = self._entries
+        if entries.full[self._q]:
+            return iter(entries.caches[self._q])
+        return iter(entries.names_at(entries.positions(self._q)))
+
+    def items(self) -> Any:
+        return self._entries.complete(self._q).items()
+
+    def values(self) -> Any:
+        return self._entries.complete(self._q).values()
+
+    def __repr__(self) -> str:
+        return f"EntryRow(q={self._q}, {len(self)} states)"

@@ -1,9 +1,11 @@
 """The shield at run time: an immutable table, light cursors over it, and ``Shield``.
 
-- ``ShieldTable`` is what shield.json holds, compiled once: per product state (q, s) the ranked
-  allowed tuple, its frozenset and bool mask, the values, the fallback flag and the automaton
-  successor per action. It never changes after construction, so any number of cursors (one per
-  vectorized sub-environment, say) share one copy.
+- ``ShieldTable`` is what shield.json holds: per product state (q, s) the ranked allowed
+  tuple, its frozenset and bool mask, the values, the fallback flag and the automaton successor
+  per action. The decisions stay the arrays synthesis or the file gave; a product state's entry
+  is compiled on its first lookup and kept (shield/entries.py), so building a table from a
+  solve costs vectorized numpy, not a Python object per state. Its content never changes after
+  construction, so any number of cursors (one per vectorized sub-environment, say) share it.
 - ``ShieldCursor`` is the Mealy machine's memory over a table: the current (s, q), the counters
   (decisions, interventions, violations, unknown visits) and the ``on_unknown`` policy. Choosing
   and stepping cost a few dictionary lookups.
@@ -34,7 +36,7 @@ from ltlshield.automata.letters import letter_table
 from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import FormatError, RuntimeShieldError
 from ltlshield.jsoncheck import gc_paused
-from ltlshield.shield.entries import entries_from_arrays, label_classes_from_codes, state_classes
+from ltlshield.shield.entries import EntryRow, LazyEntries, label_classes_from_codes
 from ltlshield.shield.fileformat import (
     ShieldData,
     Support,
@@ -110,16 +112,24 @@ def _label_classes(
     states: Sequence[str], labels: Mapping[str, frozenset[str]]
 ) -> tuple[dict[str, int], list[frozenset[str]]]:
     """Per state its label class (0 = no label, then by first appearance) and the classes'
-    label sets (``entries.label_index_from_codes`` does the same from label codes in bulk).
-    C-level: each state's set gets the position of its first appearance (``setdefault`` with
-    a counter), numbered in that order."""
+    label sets (``entries.label_index_from_codes`` does the same from label codes in bulk)."""
+    of_state, label_sets = _label_class_array(states, labels)
+    return dict(zip(states, of_state.tolist(), strict=True)), label_sets
+
+
+def _label_class_array(
+    states: Sequence[str], labels: Mapping[str, frozenset[str]]
+) -> tuple[np.ndarray, list[frozenset[str]]]:
+    """``_label_classes`` with the classes as an int64 array in state order. C-level: each
+    state's set gets the position of its first appearance (``setdefault`` with a counter),
+    numbered in that order."""
     empty: frozenset[str] = frozenset()
     labs = list(map(labels.get, states, itertools.repeat(empty)))
     first: dict[frozenset[str], int] = {empty: -1}
     ids = np.fromiter(map(first.setdefault, labs, itertools.count()), np.int64, len(labs))
     distinct, label_of = np.unique(np.concatenate(([-1], ids)), return_inverse=True)
     label_sets = [empty] + [labs[i] for i in distinct[1:].tolist()]
-    return dict(zip(states, label_of[1:].tolist(), strict=True)), label_sets
+    return label_of[1:].astype(np.int64, copy=False), label_sets
 
 
 def monitor_entry(
@@ -207,7 +217,10 @@ class ShieldTable:
         "__weakref__",
         "_doc",
         "_doc_builder",
+        "_label_index",
+        "_lazy",
         "_monitor_cache",
+        "_state_class",
         "_support",
         "_text_builder",
         "action_index",
@@ -216,7 +229,6 @@ class ShieldTable:
         "data",
         "doomed_by_label",
         "entries",
-        "label_index",
         "next_by_label",
         "stats",
     )
@@ -339,18 +351,22 @@ class ShieldTable:
         write_bytes_atomic(path, [*self._json_pieces(support), b"\n"])
 
     def _compile(self) -> None:
-        """Per product state one ``_Compiled`` tuple, built from the table's arrays (from
-        synthesis or from the file) in bulk: shield/entries.py."""
+        """The label classes and automaton successors; the entries stay the table's arrays
+        (from synthesis or from the file), compiled per product state on first use
+        (shield/entries.py: ``LazyEntries``)."""
         d = self.data
         aut: SafetyAutomaton = d.automaton
         t = d.arrays
         if getattr(t, "label_of", None) is not None:  # synthesis: from the MDP's label codes
-            self.label_index, label_sets, classes = label_classes_from_codes(
-                d.states, t.label_of, t.label_sets
-            )
+            classes, label_sets = label_classes_from_codes(t.label_of, t.label_sets)
         else:
-            self.label_index, label_sets = _label_classes(d.states, d.labels)
-            classes = state_classes(self.label_index, t.state_names)
+            classes, label_sets = _label_class_array(d.states, d.labels)
+        self._state_class = classes
+        self._label_index: dict[str, int] | None = None
+        if not (t.state_names is d.states or tuple(t.state_names) == d.states):
+            classes = np.fromiter(  # the table's own state order (not the case for our files)
+                map(self.label_index.__getitem__, t.state_names), np.int64, len(t.state_names)
+            )
         # (n_q, n_labels * n_actions): the letters defined once, in automata/letters.py
         delta = letter_table(aut, label_sets, d.actions, d.action_props).tolist()
         n_a = len(d.actions)
@@ -366,10 +382,26 @@ class ShieldTable:
             for row in self.next_by_label
         ]
         a_index = self.action_index
-        self.entries: list[dict[str, _Compiled]] = entries_from_arrays(
+        self._lazy = LazyEntries(
             t, aut.n_states, classes, self.next_by_label, self.doomed_by_label,
             lambda p: _frozen_mask(p, a_index, n_a),
         )  # fmt: skip
+        # per q the mapping {MDP state name: compiled entry}, compiled on first use
+        self.entries: list[EntryRow] = self._lazy.rows
+
+    @property
+    def label_index(self) -> dict[str, int]:
+        """``{MDP state name: label class}`` (the index into ``next_by_label[q]``), built on
+        first use (stepping does not need it)."""
+        if self._label_index is None:
+            states = self.data.states
+            self._label_index = dict(zip(states, self._state_class.tolist(), strict=True))
+        return self._label_index
+
+    @property
+    def caches(self) -> list[dict[str, _Compiled]]:
+        """Per q the entries compiled so far (what a cursor's step looks up first)."""
+        return self._lazy.caches
 
     # ------------------------------------------------------------------ lookups
 
@@ -407,7 +439,7 @@ class ShieldTable:
 
     @property
     def n_product_states(self) -> int:
-        return sum(len(row) for row in self.entries)
+        return sum(self._lazy.sizes)
 
     def covers(self, state: str, q: int) -> bool:
         """True when the table has an entry for product state (state, q)."""
@@ -566,7 +598,7 @@ class ShieldCursor:
 
     def _bind(self, table: ShieldTable) -> None:
         self.table = table
-        self._table = table.entries
+        self._table = table.caches
         self._actions = table.action_set
 
     def rebind(self, table: ShieldTable, state: str | None = None, q: int | None = None) -> None:
@@ -771,6 +803,7 @@ class ShieldCursor:
     @property
     def known(self) -> bool:
         """False while in a product state the table does not cover (``on_unknown="monitor"``)."""
+        # the current entry, when covered, is compiled and kept: one lookup in the cache
         return self._state in self._table[self._q]
 
     @property
@@ -783,7 +816,7 @@ class ShieldCursor:
     def _lookup(self, q: int, state: str) -> _Compiled:
         table = self.table
         table.check_q(q)
-        entry = self._table[q].get(state)
+        entry = table.entries[q].get(state)
         if entry is not None:
             return entry
         monitor = self._monitor

@@ -58,6 +58,7 @@ from ltlshield.shield.priorities import (
     rerank,
     solve_levels,
 )
+from ltlshield.shield.reach import reachable_under
 from ltlshield.shield.resynth import (
     Increment,
     ModelStep,
@@ -481,7 +482,6 @@ def _mdp_entries(product: ProductMDP) -> np.ndarray | None:
     """Per product transition, the MDP entry it copies (``build_product`` gathers
     ``mdp.prob`` of the rows that neither violate nor lack data, in product-row order)."""
     from ltlshield.automata.safety import SINK
-    from ltlshield.mdp.csr import entries_of_rows
 
     n_a = product.n_actions
     rows = (product.s_of.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
@@ -792,33 +792,6 @@ def _same_reachable(prev: SolverState | None, decision: Decision) -> np.ndarray 
     if prev is None or prev.shielded is None or prev.allowed is None:
         return None
     return prev.shielded if np.array_equal(prev.allowed, decision.allowed) else None
-
-
-def reachable_under(product: ProductMDP, allowed: np.ndarray) -> np.ndarray:
-    """bool[n]: product states reachable from the initial ones using allowed actions only.
-
-    Breadth-first by frontiers; each frontier's successors are made distinct with a stamp
-    array (one scatter and one gather) instead of a sort or hash per frontier."""
-    n_a = product.n_actions
-    row_ptr, succ = product.row_ptr, product.succ
-    seen = np.zeros(product.n_states, dtype=bool)
-    stamp = np.zeros(product.n_states, dtype=np.int64)
-    frontier = np.unique(np.asarray(product.initial_states, dtype=np.int64))
-    seen[frontier] = True
-    flat = allowed.reshape(-1)
-    acts = np.arange(n_a, dtype=np.int64)
-    while frontier.size:
-        rows = (frontier[:, None] * n_a + acts).ravel()
-        idx, _ = entries_of_rows(row_ptr, rows[flat[rows]])
-        nxt = succ[idx]
-        nxt = nxt[~seen[nxt]]
-        if not nxt.size:
-            break
-        order = np.arange(nxt.size, dtype=np.int64)
-        stamp[nxt] = order  # one position survives per state
-        frontier = nxt[stamp[nxt] == order].astype(np.int64)
-        seen[frontier] = True
-    return seen
 
 
 def _stats(

@@ -15,7 +15,16 @@ import numpy as np
 
 from ltlshield.shield.rule import TIE, Rule
 
-__all__ = ["TIE", "Decision", "Table", "decide", "make_table", "ranked_patterns", "table_doc"]
+__all__ = [
+    "TIE",
+    "Decision",
+    "Table",
+    "decide",
+    "make_table",
+    "ranked_keys",
+    "ranked_patterns",
+    "table_doc",
+]
 
 
 @dataclass(frozen=True)
@@ -76,21 +85,72 @@ def ranked_patterns(
     """Distinct ranked allowed lists and, per product state, the index of its list.
 
     Ranking is by value, highest first; ties keep the file's action order (stable sort).
+    Lists are numbered in the order of their keys (``ranked_keys``).
     """
-    n = q_values.shape[0]
+    n, n_a = q_values.shape
     if n == 0:
         return [], np.zeros(0, dtype=np.int64)
+    if n_a > RANK_BY_COMPARISONS:
+        return _ranked_by_sort(q_values, allowed, actions)
+    keys = ranked_keys(q_values, allowed)
+    base = n_a + 1
+    if base**n_a <= 4 * n + (1 << 16):  # small key space: a presence table, no sort
+        present = np.zeros(base**n_a, dtype=bool)
+        present[keys] = True
+        distinct = np.flatnonzero(present)
+        number = np.zeros(present.size, dtype=np.int64)
+        number[distinct] = np.arange(distinct.size)
+        inverse = number[keys]
+    else:
+        distinct, inverse = np.unique(keys, return_inverse=True)
+    patterns = []
+    for key in distinct.tolist():  # one per distinct list: few
+        ranked = []
+        while key:
+            key, digit = divmod(key, base)
+            ranked.append(actions[digit - 1])
+        patterns.append(ranked)
+    return patterns, inverse.reshape(-1).astype(np.int64, copy=False)
+
+
+def ranked_keys(q_values: np.ndarray, allowed: np.ndarray) -> np.ndarray:
+    """int64[n]: per row its ranked allowed list as one integer, digit r (base n_actions + 1)
+    = 1 + the action of rank r among the allowed ones (0 past the list's end).
+
+    The rank of an allowed action a is how many allowed actions come before it (a higher
+    value, or the same value and a lower index): n_actions^2 whole-column comparisons, no
+    per-row sort and no n x n_actions index array (few actions: ``RANK_BY_COMPARISONS``)."""
+    n, n_a = q_values.shape
+    cols = [np.ascontiguousarray(q_values[:, a]) for a in range(n_a)]
+    ok = [np.ascontiguousarray(allowed[:, a], dtype=bool) for a in range(n_a)]
+    digit_weight = (n_a + 1) ** np.arange(n_a, dtype=np.int64)
+    keys = np.zeros(n, dtype=np.int64)
+    before = np.empty(n, dtype=bool)
+    for a in range(n_a):
+        rank = np.zeros(n, dtype=np.int8)
+        for b in range(n_a):
+            if b == a:
+                continue
+            np.greater_equal(cols[b], cols[a], out=before) if b < a else np.greater(
+                cols[b], cols[a], out=before
+            )
+            before &= ok[b]
+            rank += before
+        keys += np.where(ok[a], (a + 1) * digit_weight[rank], 0)
+    return keys
+
+
+def _ranked_by_sort(
+    q_values: np.ndarray, allowed: np.ndarray, actions: Sequence[str]
+) -> tuple[list[list[str]], np.ndarray]:
+    """``ranked_patterns`` for many actions: a per-row sort, the allowed ones kept in order."""
     order = descending_order(q_values)
     sorted_mask = np.take_along_axis(allowed, order, axis=1)
     code = np.where(sorted_mask, order, -1).astype(np.int64)
-    n_a = code.shape[1]
-    if (n_a + 1) ** n_a < 2**62:  # one integer per row: a 1-D unique is much faster
-        weights = (n_a + 1) ** np.arange(n_a, dtype=np.int64)
-        keys = (code + 1) @ weights
-        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-        unique = code[first]
-    else:
-        unique, inverse = np.unique(code, axis=0, return_inverse=True)
+    # the allowed ones first, in rank order (the same list gives the same row)
+    first = np.argsort(~sorted_mask, axis=1, kind="stable")
+    code = np.take_along_axis(code, first, axis=1)
+    unique, inverse = np.unique(code, axis=0, return_inverse=True)
     patterns = [[actions[i] for i in row if i >= 0] for row in unique.tolist()]
     return patterns, inverse.reshape(-1)
 
