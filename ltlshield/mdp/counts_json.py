@@ -4,13 +4,16 @@ Every problem is reported as ``FILE: $.path: what was expected``, naming the fir
 so a user can fix the file without reading code. Duplicate object keys and NaN/Infinity
 literals (which Python's json module would silently accept) are refused too.
 
-Reading has two paths giving the same ``Counts``. The *fast* one (``fast_counts``) parses
-with orjson when installed (else ``json.loads`` without hooks), flattens the nested tables
-with one Python step per (state, action) and validates names and numbers with numpy; it
-proves "no duplicate key" by counting object members against the ``:`` characters of the
-text (a colon inside a name makes the counts differ, and then the slow path runs). Anything
-it does not accept -- any problem at all -- sends the file to the *exact* path, the
-per-value walk below, which finds and reports the first problem.
+Reading has three paths giving the same ``Counts``, tried in turn. For a large file the
+*scan* (``scanned_counts``) reads the big ``counts`` table's bytes with numpy
+(``counts_scan``: no Python object per entry) and parses only the rest with orjson. The
+*fast* one (``fast_counts``) parses with orjson when installed (else ``json.loads`` without
+hooks), flattens the nested tables with one Python step per (state, action) and validates
+names and numbers with numpy. Both prove "no duplicate key" in the parsed part by counting
+object members against the ``:`` characters of the text (a colon inside a name makes the
+counts differ, and then the next path runs). Anything they do not accept -- any problem at
+all -- sends the file to the *exact* path, the per-value walk below, which finds and
+reports the first problem.
 """
 
 from __future__ import annotations
@@ -24,10 +27,12 @@ import numpy as np
 
 from ltlshield.errors import FormatError
 from ltlshield.jsoncheck import SURROGATE_MESSAGE, describe_value_error, lone_surrogate
+from ltlshield.mdp.counts_scan import Table, find_table, locate_table, read_table
 from ltlshield.mdp.counts_value import FORMAT, MAX_COUNT, Counts, number_problem
 from ltlshield.mdp.csr import canonical_coo
 from ltlshield.mdp.space import index_transitions
 
+SCAN_MIN_BYTES = 1 << 20  # smaller files: orjson alone is as fast (and the scan's set-up)
 TOP_KEYS = ("format", "actions", "states", "initial", "labels", "counts", "prior")
 FREE_KEYS = ("meta", "comment")  # ignored, for the user's notes
 
@@ -149,21 +154,56 @@ def _table_fast(
 
 def fast_counts(data: str | bytes) -> Counts | None:
     """counts.json (text, or its UTF-8 bytes: parsed without decoding them when orjson is
-    installed) as ``Counts`` when it is valid and the fast path can prove it; None sends the
+    installed) as ``Counts`` when it is valid and a fast path can prove it; None sends the
     caller to ``counts_from_dict(parse_json_text(...))``, which explains any problem.
-    The caller may pause the garbage collector around it (``jsoncheck.gc_paused``).
+    Large files (bytes, at least ``SCAN_MIN_BYTES``) try the vectorized table reader first
+    (``counts_scan``), then orjson. The caller may pause the garbage collector around it
+    (``jsoncheck.gc_paused``).
     """
     if isinstance(data, bytes) and data.startswith(b"\xef\xbb\xbf"):
         data = data[3:]  # a leading BOM is ignored, as RFC 8259 allows (and the exact path)
+    if isinstance(data, bytes) and len(data) >= SCAN_MIN_BYTES:
+        scanned = scanned_counts(data)
+        if scanned is not None:
+            return scanned
     obj, by_orjson = _loads_fast(data)
+    if not by_orjson and type(obj) is dict:
+        text = data.decode("utf-8") if isinstance(data, bytes) else data
+        if "\\u" in text and lone_surrogate(text, obj) is not None:
+            return None
+    return _assemble(obj, data, None)
+
+
+def scanned_counts(data: bytes) -> Counts | None:
+    """counts.json's bytes read with the big ``counts`` table scanned by numpy
+    (``counts_scan``) and only the rest -- the skeleton, the table replaced by ``{}`` --
+    parsed by orjson; None when either part declines (then ``fast_counts``'s orjson path
+    or the exact path reads the file: same result, or the exact message)."""
+    if b"\\" in data:
+        return None  # an escape: quotes no longer delimit every string
+    start = find_table(data)
+    table = None if start is None else locate_table(data, start)
+    if start is None or table is None or data.find(b'"counts"', table.end) >= 0:
+        return None  # (a second '"counts"' after the table: which is the top-level key?)
+    try:
+        import orjson
+
+        skeleton = data[:start] + b"{}" + data[table.end :]
+        obj = orjson.loads(skeleton)
+    except Exception:  # ImportError, orjson.JSONDecodeError: the general paths decide
+        return None
+    if type(obj) is not dict or obj.get("counts") != {}:
+        return None  # (the one '"counts"' of the file is not the top-level key)
+    return _assemble(obj, skeleton, table)
+
+
+def _assemble(obj: Any, data: str | bytes, table: Table | None) -> Counts | None:
+    """``Counts`` from a parsed document whose names, labels and tables the checks below
+    accept (``table``: the scanned ``counts``, the document holding ``{}`` there)."""
     if type(obj) is not dict or obj.get("format") != FORMAT:
         return None
     if any(k not in TOP_KEYS and k not in FREE_KEYS for k in obj):
         return None
-    if not by_orjson:
-        text = data.decode("utf-8") if isinstance(data, bytes) else data
-        if "\\u" in text and lone_surrogate(text, obj) is not None:
-            return None
     a_index, s_index = _names_fast(obj.get("actions")), _names_fast(obj.get("states"))
     initial, labels = obj.get("initial"), obj.get("labels", {})
     if a_index is None or s_index is None or type(initial) is not str or initial not in s_index:
@@ -171,8 +211,12 @@ def fast_counts(data: str | bytes) -> Counts | None:
     if type(labels) is not dict or any(type(v) is not list for v in labels.values()):
         return None
     members = len(obj) + len(labels)
-    counts = _table_fast(obj.get("counts", {}), s_index, a_index, True)
     prior = _table_fast(obj.get("prior", {}), s_index, a_index, False)
+    if table is None:
+        counts = _table_fast(obj.get("counts", {}), s_index, a_index, True)
+    else:
+        coo = read_table(table, tuple(obj["states"]), tuple(obj["actions"]))
+        counts = None if coo is None else (canonical_coo(*coo, len(s_index), np.int64), 0)
     if counts is None or prior is None:
         return None
     colons = data.count(b":") if isinstance(data, bytes) else data.count(":")
