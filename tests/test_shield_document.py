@@ -107,19 +107,28 @@ def test_non_finite_values_are_refused() -> None:
 
 @pytest.mark.filterwarnings("ignore")
 def test_long_state_names_and_small_chunks_give_the_same_bytes(monkeypatch) -> None:
-    """Names wider than MAX_NAME_CELL take the piece-joining writer; records assembled a few
-    at a time (CHUNK_BYTES) give the same bytes as in one go."""
+    """Names wider than NAME_CELL (all of them, or a few among short ones, or just at the
+    edge) have their rest put back after the record's head; records assembled a few at a
+    time (CHUNK_BYTES) give the same bytes as in one go."""
     import ltlshield.shield.document as document
 
     rng = np.random.default_rng(9)
     mdp = random_mdp(rng, n_states=14)
     long = {s: s + "-" + "x" * 80 + '\u00e9"' for s in mdp.states}
     renamed = dataclasses.replace(mdp, states=tuple(long[s] for s in mdp.states))
-    for model in (mdp, renamed):
+    edge = document.NAME_CELL - 2  # the JSON text adds two quotes
+    mixed = tuple(
+        s + "y" * (5000 if i == 3 else edge - len(s) + i % 3) if i % 4 == 3 else s
+        for i, s in enumerate(mdp.states)
+    )
+    for model in (mdp, renamed, dataclasses.replace(mdp, states=mixed)):
         raw, ref = _both(synthesize(bomb_monitor(), model, mode="max-risk", delta=0.2))
         assert raw == ref
         monkeypatch.setattr(document, "CHUNK_BYTES", 100)
         monkeypatch.setattr(document, "NUMBERS_PER_SLICE", 3)
+        raw, ref = _both(synthesize(bomb_monitor(), model, mode="max-risk", delta=0.2))
+        assert raw == ref
+        monkeypatch.setattr(document, "TAIL_SHARE", 1)  # every name beyond NAME_CELL: a tail
         raw, ref = _both(synthesize(bomb_monitor(), model, mode="max-risk", delta=0.2))
         assert raw == ref
         monkeypatch.undo()

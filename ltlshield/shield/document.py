@@ -4,11 +4,12 @@ written straight from the arrays.
 ``document_dict`` is the document as dicts and lists (``Shield.to_dict``; what ``json.dumps``
 writes). ``document_json`` writes the same document as compact JSON without building it: the
 small keys go through orjson, and the two big ones -- ``table`` (one entry per product state)
-and ``support`` (the MDP successors) -- are assembled from the table's arrays as one array of
-byte pieces (state names, allowed lists and numbers formatted once each, by orjson) and one
-``bytes.join``. No Python statement runs per product state or transition, and the output is
-byte for byte what ``orjson.dumps(document_dict(...))`` writes (tests compare them), floats
-included: numbers are formatted by orjson's shortest round-trip writer.
+and ``support`` (the MDP successors) -- are assembled from the table's arrays as fixed-width
+records of byte cells (state names, allowed lists and numbers formatted once each, by
+orjson), gathered with numpy (see "the fixed-width writer" below). No Python statement runs
+per product state or transition, and the output is byte for byte what
+``orjson.dumps(document_dict(...))`` writes (tests compare them), floats included: numbers
+are formatted by orjson's shortest round-trip writer.
 
 Why: on a product of 10^7 transitions, building the document as Python objects took 37 s and
 most of the 3.7 GB peak memory of ``ltlshield synth`` (docs/shield.md, Performance).
@@ -32,9 +33,12 @@ if TYPE_CHECKING:
 __all__ = ["DocumentParts", "document_dict", "document_json", "document_pieces", "support_of"]
 
 NOT_FINITE = "Out of range float values are not JSON compliant"  # json.dumps's words
-# The fixed-width writer pads every state name to the longest one: beyond this many bytes of
-# JSON per name, the piece-joining writer (same bytes, slower) is used instead.
-MAX_NAME_CELL = 64
+# The name cell of a record holds this many bytes of a state name's JSON text, or more when
+# more than 1 name in TAIL_SHARE is longer (it is then as wide as the longest but that share);
+# the rest of a longer name is inserted after the NUL padding is dropped, so a few long names
+# do not widen every record. (A tail byte costs ~TAIL_SHARE times a padding byte.)
+NAME_CELL = 64
+TAIL_SHARE = 16
 CHUNK_BYTES = 1 << 20  # fixed-width records are assembled this many bytes at a time (cache-sized)
 NUMBERS_PER_SLICE = 1 << 16  # numbers formatted and cut out per orjson dump
 
@@ -130,99 +134,22 @@ def document_pieces(
     try:
         head = orjson.dumps(parts.head)
         tail = orjson.dumps(rest)
-        names = _objects(list(map(orjson.dumps, parts.mdp.states)))
+        names = list(map(orjson.dumps, parts.mdp.states))
         actions = [orjson.dumps(a) for a in parts.table.actions]
         patterns = [orjson.dumps(p) for p in parts.table.patterns]
     except (TypeError, orjson.JSONEncodeError):
         return None
     dumps = orjson.dumps
-    fixed = max(map(len, names), default=0) <= MAX_NAME_CELL
-    table = _table_records if fixed else _table_json
-    pieces = [head[:-1], b',"table":', *table(parts, names, actions, patterns, dumps)]
+    name_cell = _NameCell.of(names)
+    pieces = [head[:-1], b',"table":', *_table_records(parts, name_cell, actions, patterns, dumps)]
     if support:
-        write = _support_records if fixed else _support_json
-        pieces += [b',"support":', *write(parts.mdp, parts.support_states, names, actions)]
+        states = parts.support_states
+        pieces += [b',"support":', *_support_records(parts.mdp, states, name_cell, actions)]
     if len(tail) > 2:
         pieces += [b",", tail[1:]]
     else:
         pieces.append(b"}")
     return pieces
-
-
-def _objects(items: list[bytes]) -> np.ndarray:
-    out = np.empty(len(items), dtype=object)
-    out[:] = items
-    return out
-
-
-def _numbers(values: np.ndarray, dumps: Callable[..., bytes]) -> np.ndarray:
-    """orjson's text of every number of ``values`` (float64[n, m] or [n, m, k]) as an object
-    array: [n, m] numbers, or for 3-D input [n, m] texts ``"v1,...,vk"`` of the last axis."""
-    import orjson
-
-    raw = dumps(np.ascontiguousarray(values, dtype=np.float64), option=orjson.OPT_SERIALIZE_NUMPY)
-    n, m = values.shape[:2]
-    if values.ndim == 2:
-        flat = raw[2:-2].replace(b"],[", b",").split(b",")
-    else:
-        flat = raw[3:-3].replace(b"]],[[", b"],[").split(b"],[")
-    return _objects(flat).reshape(n, m)
-
-
-def _table_json(
-    parts: DocumentParts,
-    names: np.ndarray,
-    actions: list[bytes],
-    patterns: list[bytes],
-    dumps: Callable[..., bytes],
-) -> list[bytes]:
-    """``{"q": {"state": {"allowed": [...], "values": {...}, "fallback": true}, ...}, ...}``:
-    q in order of first appearance, states in product order (as ``table_doc``'s dicts)."""
-    t = parts.table
-    n, n_a = t.values.shape
-    if n == 0:
-        return [b"{}"]
-    q = t.q_of.astype(np.int64)
-    distinct, first = np.unique(q, return_index=True)
-    keys = distinct[np.argsort(first)]  # automaton states in order of first appearance
-    rank = np.zeros(int(distinct[-1]) + 1, dtype=np.int64)
-    rank[keys] = np.arange(keys.size)
-    order = np.argsort(rank[q], kind="stable")
-    values = t.values[order]
-    if not np.isfinite(values).all():
-        raise ValueError(NOT_FINITE)
-    lv = None if parts.level_values is None else parts.level_values[order]
-    if lv is not None and not np.isfinite(lv).all():
-        raise ValueError(NOT_FINITE)
-    # separator, name, allowed list + first key, number and next key per action, the end
-    width = 2 * n_a + 3 + (0 if lv is None else n_a)
-    cells = np.empty((n, width), dtype=object)
-    sep = np.full(n, b",", dtype=object)
-    starts = np.flatnonzero(np.concatenate(([True], q[order][1:] != q[order][:-1])))
-    sep[starts] = [(b"}," if i else b"") + b'"%d":{' % k for i, k in enumerate(keys.tolist())]
-    cells[:, 0] = sep
-    cells[:, 1] = names[t.s_of[order]]
-    opening = _objects([b':{"allowed":' + p + b',"values":{' + actions[0] + b":" for p in patterns])
-    cells[:, 2] = opening[t.pattern_of[order]]
-    numbers = _numbers(values, dumps)
-    for i in range(n_a):
-        cells[:, 3 + 2 * i] = numbers[:, i]
-        if i + 1 < n_a:
-            cells[:, 4 + 2 * i] = b"," + actions[i + 1] + b":"
-    fallback = t.fallback[order]
-    if lv is None:
-        cells[:, -1] = np.where(fallback, b'},"fallback":true}', b"}}").astype(object)
-    else:
-        more = b',"level_values":{' + actions[0] + b":["
-        cells[:, 2 * n_a + 2] = np.where(fallback, b'},"fallback":true' + more, b"}" + more)
-        level = _numbers(lv, dumps)
-        for i in range(n_a):
-            cells[:, 2 * n_a + 3 + i] = level[:, i]
-        # the separators after each action's list ride on the next column's text
-        for i in range(n_a):
-            closing = b"]}}" if i + 1 == n_a else b"],%s:[" % actions[i + 1]
-            cells[:, 2 * n_a + 3 + i] = np.add(cells[:, 2 * n_a + 3 + i], closing)
-    return [b"{", b"".join(cells.ravel().tolist()), b"}}"]
 
 
 def _nonempty_rows(mdp: MDP, s_list: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -233,45 +160,6 @@ def _nonempty_rows(mdp: MDP, s_list: np.ndarray) -> tuple[np.ndarray, np.ndarray
     length = np.diff(mdp.row_ptr)[rows]
     keep = length > 0
     return rows[keep], length[keep], np.repeat(np.arange(s_list.size), n_a)[keep]
-
-
-def _support_json(
-    mdp: MDP, states: np.ndarray, names: np.ndarray, actions: list[bytes]
-) -> list[bytes]:
-    """``{"state": {"action": ["successor", ...], ...}, ...}`` as ``support_of`` builds it.
-
-    One piece per state opening, row opening, successor and state closing, placed by index
-    arithmetic: before row r come the pieces of the earlier rows and two per earlier state."""
-    n_a = mdp.n_actions
-    s_list = np.asarray(states, dtype=np.int64)
-    if s_list.size == 0:
-        return [b"{}"]
-    kept, klen, state_of_row = _nonempty_rows(mdp, s_list)
-    row_pieces = 1 + klen
-    before = np.cumsum(row_pieces) - row_pieces
-    row_at = before + 2 * state_of_row + 1
-    rows_of_state = np.bincount(state_of_row, weights=row_pieces, minlength=s_list.size)
-    state_pieces = 2 + rows_of_state.astype(np.int64)
-    state_at = np.cumsum(state_pieces) - state_pieces
-    pieces = np.empty(int(state_pieces.sum()), dtype=object)
-    opening = np.add(names[s_list], b":{")
-    opening[1:] = np.add(b",", opening[1:])
-    pieces[state_at] = opening
-    pieces[state_at + state_pieces - 1] = b"}"
-    first_row = np.concatenate(([True], state_of_row[1:] != state_of_row[:-1]))
-    row_open = _objects([b"," + a + b":[" for a in actions] + [a + b":[" for a in actions])
-    pieces[row_at] = row_open[first_row * n_a + kept % n_a]
-    start = mdp.row_ptr[kept]
-    total = int(klen.sum())
-    offsets = np.cumsum(klen) - klen
-    elem = np.arange(total, dtype=np.int64)
-    succ = mdp.succ[np.repeat(start - offsets, klen) + elem]
-    at = np.repeat(row_at + 1 - offsets, klen) + elem
-    last = np.zeros(total, dtype=bool)
-    last[offsets + klen - 1] = True
-    with_comma, with_close = np.add(names, b","), np.add(names, b"]")
-    pieces[at] = np.where(last, with_close[succ], with_comma[succ])
-    return [b"{", b"".join(pieces.tolist()), b"}"]
 
 
 # ---------------------------------------------------------------- the fixed-width writer
@@ -289,9 +177,34 @@ def _fixed(items: list[bytes]) -> np.ndarray:
     return np.array(items, dtype=f"S{max(1, max(map(len, items), default=1))}")
 
 
-def _records(cells: list[Cell], n: int) -> list[bytes]:
+@dataclass(frozen=True)
+class _NameCell:
+    """The state names' JSON texts as a record cell: at most ``NAME_CELL`` bytes each
+    (``head``, NUL-padded), and the rest of the longer ones (``tail`` bytes; name i's rest
+    is tail[tail_start[i] : tail_start[i] + tail_len[i]])."""
+
+    head: np.ndarray
+    tail: np.ndarray
+    tail_start: np.ndarray
+    tail_len: np.ndarray
+
+    @staticmethod
+    def of(texts: list[bytes]) -> _NameCell:
+        length = np.sort(np.fromiter(map(len, texts), dtype=np.int64, count=len(texts)))
+        longer = len(texts) // TAIL_SHARE  # names allowed to be longer than the cell
+        width = NAME_CELL if longer >= len(texts) else max(NAME_CELL, int(length[-1 - longer]))
+        rest = [t[width:] for t in texts]
+        tail_len = np.fromiter(map(len, rest), dtype=np.int64, count=len(rest))
+        tail = np.frombuffer(b"".join(rest), dtype=np.uint8)
+        starts = np.cumsum(tail_len) - tail_len
+        return _NameCell(_fixed([t[:width] for t in texts]), tail, starts, tail_len)
+
+
+def _records(cells: list[Cell], n: int, names: tuple[int, _NameCell] | None = None) -> list[bytes]:
     """Row by row, every cell's text, concatenated. A cell is (texts, codes): row i holds
-    texts[codes[i]]; codes None: texts has one text per row, or one for every row."""
+    texts[codes[i]]; codes None: texts has one text per row, or one for every row. ``names``:
+    (which cell holds name heads, the names): the tails of long names are put back after
+    their heads."""
     widths = [texts.dtype.itemsize for texts, _ in cells]
     total = sum(widths)
     step = max(1, CHUNK_BYTES // total)
@@ -308,8 +221,31 @@ def _records(cells: list[Cell], n: int) -> list[bytes]:
             rows[:, at : at + w] = part.view(np.uint8).reshape(-1, w)
             at += w
         flat = rows.reshape(-1)
-        out.append(flat[flat != 0].tobytes())
+        text = flat[flat != 0]
+        codes = None if names is None else cells[names[0]][1]
+        if names is not None and codes is not None:
+            end = sum(widths[: names[0] + 1])
+            text = _with_tails(rows, text, names[1], codes[a:b], end)
+        out.append(text.tobytes())
     return out
+
+
+def _with_tails(
+    rows: np.ndarray, text: np.ndarray, names: _NameCell, codes: np.ndarray, name_end: int
+) -> np.ndarray:
+    """``text`` (the rows without NULs) with each long name's tail inserted after its head
+    (which ends at column ``name_end`` of its row, all of its bytes non-NUL)."""
+    length = names.tail_len[codes]
+    long = np.flatnonzero(length)
+    if long.size == 0:
+        return text
+    kept = rows != 0
+    per_row = kept.sum(axis=1)
+    at = (np.cumsum(per_row) - per_row)[long] + kept[long, :name_end].sum(axis=1)
+    length = length[long]
+    offsets = np.cumsum(length) - length
+    src = np.repeat(names.tail_start[codes[long]] - offsets, length) + np.arange(int(length.sum()))
+    return np.insert(text, np.repeat(at, length), names.tail[src])
 
 
 def _const(text: bytes) -> Cell:
@@ -363,12 +299,14 @@ def _texts_of(flat: np.ndarray, dumps: Callable[..., bytes]) -> np.ndarray:
 
 def _table_records(
     parts: DocumentParts,
-    names: np.ndarray,
+    names: _NameCell,
     actions: list[bytes],
     patterns: list[bytes],
     dumps: Callable[..., bytes],
 ) -> list[bytes]:
-    """``_table_json``'s bytes, as fixed-width records (one per product state)."""
+    """``{"q": {"state": {"allowed": [...], "values": {...}, "fallback": true}, ...}, ...}``
+    (q in order of first appearance, states in product order, as ``table_doc``'s dicts), as
+    fixed-width records (one per product state)."""
     t = parts.table
     n, n_a = t.values.shape
     if n == 0:
@@ -384,7 +322,7 @@ def _table_records(
     opening = [b':{"allowed":' + p + b',"values":{' + actions[0] + b":" for p in patterns]
     cells: list[Cell] = [
         (_fixed([b",", *openers]), sep),
-        (_fixed(list(names)), t.s_of[order]),
+        (names.head, t.s_of[order]),
         (_fixed(opening), t.pattern_of[order]),
     ]
     numbers = _number_cells(values, dumps)
@@ -402,7 +340,7 @@ def _table_records(
         for i in range(n_a):
             cells.append((level[:, i], None))
             cells.append(_const(b"]}}" if i + 1 == n_a else b"],%s:[" % actions[i + 1]))
-    return [b"{", *_records(cells, n), b"}}"]
+    return [b"{", *_records(cells, n, (1, names)), b"}}"]
 
 
 def _grouped(q_of: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -420,10 +358,11 @@ def _grouped(q_of: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _support_records(
-    mdp: MDP, states: np.ndarray, names: np.ndarray, actions: list[bytes]
+    mdp: MDP, states: np.ndarray, names: _NameCell, actions: list[bytes]
 ) -> list[bytes]:
-    """``_support_json``'s bytes, as fixed-width records [lead, name, trail]: one opening
-    each state (``},"s":{``) and one per successor (``,"a":["t"`` ... ``,"t"]``)."""
+    """``{"state": {"action": ["successor", ...], ...}, ...}`` as ``support_of`` builds it,
+    as fixed-width records [lead, name, trail]: one opening each state (``},"s":{``) and one
+    per successor (``,"a":["t"`` ... ``,"t"]``)."""
     n_a = mdp.n_actions
     s_list = np.asarray(states, dtype=np.int64)
     if s_list.size == 0:
@@ -456,7 +395,7 @@ def _support_records(
     leads = [b"", b"},", b","] + [b"," + a + b":[" for a in actions] + [a + b":[" for a in actions]
     cells: list[Cell] = [
         (_fixed(leads), lead),
-        (_fixed(list(names)), name),
+        (names.head, name),
         (_fixed([b"", b":{", b"]"]), trail),
     ]
-    return [b"{", *_records(cells, records), b"}}"]
+    return [b"{", *_records(cells, records, (1, names)), b"}}"]
