@@ -183,11 +183,22 @@ assert new == old
 with open(sys.argv[3], "wb") as f:
     f.write(new)
 _, w_fast, c_fast = timed(lambda: Shield.load(sys.argv[3]))
+from ltlshield.jsoncheck import gc_paused
+import ltlshield.mdp.counts_json as counts_json
 from ltlshield.mdp.counts import load_counts
-_, w_read, c_read = timed(lambda: load_counts(sys.argv[4]))
+read = {}
+for way in ("orjson", "scan", "orjson", "scan"):  # alternated, best of 2 each
+    counts_json.SCAN_MIN_BYTES = 1 << 62 if way == "orjson" else 1 << 20
+    got = timed(lambda: load_counts(sys.argv[4]))[1:]
+    read[way] = min(read.get(way, got), got)
+npz = min(timed(lambda: load_counts(sys.argv[2]))[1:] for _ in range(2))
+data = open(sys.argv[4], "rb").read()
+with gc_paused():
+    assert counts_json.scanned_counts(data) is not None  # the scan took the file
 sys.modules["orjson"] = None
 _, w_json, c_json = timed(lambda: Shield.load(sys.argv[3]))
-print(w_old, c_old, w_new, c_new, w_fast, c_fast, w_json, c_json, w_read, c_read)
+print(w_old, c_old, w_new, c_new, w_fast, c_fast, w_json, c_json, *read["scan"], *read["orjson"],
+      *npz)
 """
 
 
@@ -197,8 +208,9 @@ def side_by_side(spec: str, counts: str, out: str, counts_json: str) -> None:
         [sys.executable, "-c", AB, spec, counts, out, counts_json],
         check=True, capture_output=True, text=True, env=env, cwd=ROOT,
     )  # fmt: skip
-    got = map(float, res.stdout.split())
-    w_old, c_old, w_new, c_new, w_fast, c_fast, w_json, c_json, w_read, c_read = got
+    got = list(map(float, res.stdout.split()))
+    w_old, c_old, w_new, c_new, w_fast, c_fast, w_json, c_json = got[:8]
+    w_read, c_read, w_or, c_or, w_npz, c_npz = got[8:]
     print(
         "  same process, same shield (wall / CPU): document as dicts + orjson"
         f" {w_old:.2f} / {c_old:.2f} s, bytes from the arrays {w_new:.2f} / {c_new:.2f} s"
@@ -207,9 +219,15 @@ def side_by_side(spec: str, counts: str, out: str, counts_json: str) -> None:
         flush=True,
     )
     mb = os.path.getsize(counts_json) / 1e6
+    verdict = "ok" if mb / w_read >= 50 else "MISSED"
     print(
-        f"  load_counts of counts.json (read, validate; no estimate) {w_read:.2f} / {c_read:.2f} s:"
-        f" {mb / w_read:.0f} MB/s wall, {mb / c_read:.0f} MB/s of CPU time",
+        f"  load_counts of counts.json (read, validate; no estimate), best of 2: the table scanned"
+        f" by numpy {w_read:.2f} / {c_read:.2f} s = {mb / w_read:.0f} MB/s wall,"
+        f" {mb / c_read:.0f} MB/s of CPU time (goal >= 50 in wall time: {verdict});"
+        f" all of it by orjson {w_or:.2f} / {c_or:.2f} s = {mb / w_or:.0f} MB/s"
+        f" wall ({c_or / c_read:.2f}x the scan's CPU time); the same counts as .npz"
+        f" ({os.path.getsize(counts) / 1e6:.1f} MB) {w_npz:.2f} / {c_npz:.2f} s"
+        f" ({c_read / c_npz:.1f}x less CPU than the scanned counts.json)",
         flush=True,
     )
 

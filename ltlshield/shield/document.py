@@ -255,8 +255,7 @@ def _const(text: bytes) -> Cell:
 def _number_cells(values: np.ndarray, dumps: Callable[..., bytes]) -> np.ndarray:
     """orjson's text of each number of ``values`` (float64[n, m]) as fixed-width S[n, m]; for
     float64[n, m, k] the texts ``v1,...,vk`` of the last axis. Cut out of orjson dumps of
-    cache-sized slices: every byte of a text is scattered to (its text, its place in the
-    text), found from the separators before it (numbers hold no ``,``, ``[`` or ``]``)."""
+    cache-sized slices (numbers hold no ``,``, ``[`` or ``]``)."""
     n, m = values.shape[:2]
     flat = np.ascontiguousarray(values.reshape(n * m, -1) if values.ndim == 3 else values.ravel())
     step = max(1, NUMBERS_PER_SLICE // (1 if values.ndim == 2 else flat.shape[1]))
@@ -272,29 +271,14 @@ def _number_cells(values: np.ndarray, dumps: Callable[..., bytes]) -> np.ndarray
 
 def _texts_of(flat: np.ndarray, dumps: Callable[..., bytes]) -> np.ndarray:
     """One slice of ``_number_cells``: S[len(flat)] texts of the numbers (1-D input) or of the
-    rows (2-D input)."""
+    rows (2-D input): the dump split at its separators, in C."""
     import orjson
 
     if len(flat) == 0:
         return np.zeros(0, dtype="S1")
-    buf = np.frombuffer(dumps(flat, option=orjson.OPT_SERIALIZE_NUMPY), dtype=np.uint8)[1:-1]
-    if flat.ndim == 2:  # [v,v],[v,v],...: the bytes between each "[" and the next "]"
-        opens = buf == ord("[")
-        piece = np.cumsum(opens, dtype=np.int32) - 1
-        keep = (piece - np.cumsum(buf == ord("]"), dtype=np.int32) + 1 == 1) & ~opens
-        starts = np.flatnonzero(opens) + 1
-    else:  # v,v,v,...
-        commas = buf == ord(",")
-        piece = np.cumsum(commas, dtype=np.int32)
-        keep = ~commas
-        starts = np.concatenate(([0], np.flatnonzero(commas) + 1))
-    where = np.flatnonzero(keep)
-    piece = piece[where]
-    col = where - starts[piece]
-    width = int(col.max(initial=0)) + 1
-    cells = np.zeros(len(flat) * width, dtype=np.uint8)
-    cells[piece * width + col] = buf[where]
-    return cells.view(f"S{width}")
+    raw = dumps(flat, option=orjson.OPT_SERIALIZE_NUMPY)
+    items = raw[2:-2].split(b"],[") if flat.ndim == 2 else raw[1:-1].split(b",")
+    return np.array(items, dtype=f"S{max(map(len, items))}")
 
 
 def _table_records(
