@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from test_mdp_counts import BAD, GOOD, _mutate, _same
 
 import ltlshield.mdp.counts_json as counts_json
+import ltlshield.mdp.counts_scan as counts_scan
 from ltlshield.errors import FormatError
 from ltlshield.mdp.counts import Counts, counts_from_dict, load_counts, save_counts
 from ltlshield.mdp.counts_json import parse_json_text, scanned_counts
@@ -50,8 +51,12 @@ def test_good_file_is_scanned_in_every_layout(fmt: dict[str, Any]) -> None:
     assert got.succ.dtype == np.int32 and got.count.dtype == np.int64
 
 
-def test_hard_grid_as_saved(tmp_path: Path) -> None:
-    """A file written by save_counts (indent 1), read through load_counts with the scan on."""
+@pytest.mark.parametrize("block", [counts_scan.BLOCK, 7])
+def test_hard_grid_as_saved(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, block: int) -> None:
+    """A file written by save_counts (indent 1), read through load_counts with the scan on
+    (its keys read a block at a time: the default, and 7 keys per block)."""
+    monkeypatch.setattr(counts_scan, "BLOCK", block)
+    monkeypatch.setattr(counts_json, "SCAN_MIN_BYTES", 0)
     mdp = pit_grid_mdp(12, 12, seed=1)
     row = np.repeat(np.arange(mdp.n_states * mdp.n_actions), np.diff(mdp.row_ptr))
     count = np.maximum(1, np.round(mdp.prob * 1000)).astype(np.int64)
@@ -67,6 +72,10 @@ def test_hard_grid_as_saved(tmp_path: Path) -> None:
     assert got is not None
     _same(got, exact(data))
     _same(load_counts(path), got)
+    # an edit in the last key (the table's last successor, "pit") is refused as well
+    at = data.rindex(b'"pit"')
+    assert at > data.rindex(b'"counts"')
+    assert scanned_counts(data[:at] + b'"pot"' + data[at + 5 :]) is None
 
 
 @pytest.mark.parametrize(("path", "value", "fragment"), BAD)
@@ -206,7 +215,11 @@ def test_one_byte_edits_never_accepted_wrongly(data: st.DataObject) -> None:
     else:
         del text[at]
     edited = bytes(text)
-    got = scanned_counts(edited)
+    counts_scan.BLOCK, before = data.draw(st.sampled_from([2, 5, 1 << 13])), counts_scan.BLOCK
+    try:
+        got = scanned_counts(edited)
+    finally:
+        counts_scan.BLOCK = before
     if got is not None:
         want = exact_or_error(edited)
         assert not isinstance(want, FormatError), (edited, want)
@@ -243,7 +256,11 @@ def test_scan_equals_exact_on_random_files(
     }
     fmt = data.draw(st.sampled_from(FORMATS))
     text = json.dumps(obj, ensure_ascii=data.draw(st.booleans()), **fmt).encode()
-    got = scanned_counts(text)
+    counts_scan.BLOCK, before = data.draw(st.sampled_from([3, 1 << 13])), counts_scan.BLOCK
+    try:
+        got = scanned_counts(text)
+    finally:
+        counts_scan.BLOCK = before
     joined = "".join(states + actions)  # (':' in a name: the skeleton's count; '}': the scan's)
     must = '"counts"' not in json.dumps(states + actions) and not set(joined) & set(":}")
     if must and "\\" not in text.decode() and max(len(n.encode()) for n in states + actions) <= 64:

@@ -34,6 +34,7 @@ from ltlshield.mdp.counts_value import MAX_COUNT
 __all__ = ["MAX_NAME_BYTES", "Table", "find_table", "locate_table", "read_table"]
 
 MAX_NAME_BYTES = 64  # longer names: the general reader (words per key grow with the name)
+BLOCK = 1 << 13  # keys read per step (temporaries of 64 KiB: no fresh pages per step)
 WHITESPACE = b" \t\n\r"  # JSON's whitespace (RFC 8259); any other byte counts as a token
 
 _U64 = np.uint64
@@ -99,7 +100,11 @@ class _Names:
     def find(self, words: np.ndarray, is_action: np.ndarray) -> np.ndarray | None:
         """Each key's index among the states and actions together (actions after the
         states) -- the name whose words equal the key's, of the key's level (words [k] or
-        [k, n_words]) -- or None if a key matches none."""
+        [k, n_words]) -- or None if a key matches none.
+
+        The key's words are taken with the key's own length, so a match means: the key is
+        the name's bytes followed by NULs only. The caller counts the *names'* bytes: a key
+        longer than its name leaves a byte of the table unexplained and is refused there."""
         h = _mix(words, is_action)
         slot = self._slot(h)
         out = self.slot_name[slot]
@@ -308,58 +313,53 @@ def read_table(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Phase two: the counts (row, successor, count, in file order) of a located table, or
     None when a key is not a name of its level, a value is not a count, a key is repeated,
-    a ',' is missing or a byte of the table is none of the expected ones."""
+    a ',' is missing or a byte of the table is none of the expected ones.
+
+    Keys are read ``BLOCK`` at a time: the temporaries stay small (reused by the allocator,
+    no fresh pages to fault in: a fresh page costs about as much as the work on it)."""
     text = table.text
-    numbers = np.flatnonzero(~table.is_obj)
-    parsed = _counts_at(text, table.value[numbers])
-    if parsed is None:
+    names = _Names(states, actions)
+    if names.n_words * 8 > MAX_NAME_BYTES:
         return None
-    count, n_digits = parsed
     n = len(table.opens)
-    after = np.where(table.after < 0, table.value[numbers] + n_digits, table.after)
-    has_next = numbers < n - 1
-    if not bool((text.byte(after[has_next]) == 44).all()):
-        return None
-    keys = _lookup(text, table.opens, table.closes, table.depth, states, actions)
-    if keys is None:
-        return None
-    index, solid = keys
-    n_obj = int(table.is_obj.sum())
-    expected = solid + n + 2 * (n_obj + 1) + int(has_next.sum()) + int(n_digits.sum())
+    index = np.empty(n, dtype=np.int64)
+    count = np.empty(len(table.after), dtype=np.int64)
+    solid, commas, digits, done = 3 * n, 0, 0, 0  # the quotes and ':' of every key, ...
+    for a in range(0, n, BLOCK):
+        b = min(n, a + BLOCK)
+        start = table.opens[a:b] + 1
+        length = table.closes[a:b] - start
+        if int(length.max()) > 8 * names.n_words:
+            return None  # (a key beyond the words compared could end in unseen whitespace)
+        is_action = table.depth[a:b] == 2
+        found = names.find(_key_words(text, start, length, names.n_words), is_action)
+        if found is None:
+            return None
+        solid += int(names.solid[found].sum())  # the names' bytes (see _Names.find)
+        found[is_action] -= names.n_states
+        index[a:b] = found
+        numbers = np.flatnonzero(~table.is_obj[a:b])
+        value = table.value[a:b][numbers]
+        parsed = _counts_at(text, value)
+        if parsed is None:
+            return None
+        got, n_digits = parsed
+        after = table.after[done : done + len(numbers)]
+        after = np.where(after < 0, value + n_digits, after)
+        has_next = numbers < n - 1 - a
+        if not bool((text.byte(after[has_next]) == 44).all()):
+            return None
+        count[done : done + len(numbers)] = got
+        commas += int(has_next.sum())
+        digits += int(n_digits.sum())
+        done += len(numbers)
+    n_obj = n - len(count)
+    expected = solid + 2 * (n_obj + 1) + commas + digits
     nonblank = len(text.data[table.start : table.end].translate(None, WHITESPACE))
     if nonblank != expected:
         return None  # some byte of the table is none of the above
+    numbers = np.flatnonzero(~table.is_obj)
     return _coo(index, table.depth, numbers, count, len(actions), len(states))
-
-
-def _lookup(
-    text: _Text,
-    opens: np.ndarray,
-    closes: np.ndarray,
-    depth: np.ndarray,
-    states: tuple[str, ...],
-    actions: tuple[str, ...],
-) -> tuple[np.ndarray, int] | None:
-    """Each key's index among the states (depth 1 and 3) or actions (depth 2), and the
-    non-whitespace bytes that the matched names and their quotes make; None for a key that
-    is no name of its level.
-
-    A key equals its name's bytes followed by NULs only (the words are compared with the
-    key's own length); so counting the *names'* bytes, a longer key leaves a byte of the
-    table unexplained, and the caller's count of non-whitespace bytes refuses it."""
-    names = _Names(states, actions)
-    start = opens + 1
-    length = closes - start
-    if names.n_words * 8 > MAX_NAME_BYTES or int(length.max(initial=0)) > 8 * names.n_words:
-        return None  # (a key beyond the words compared could end in unseen whitespace)
-    is_action = depth == 2
-    found = names.find(_key_words(text, start, length, names.n_words), is_action)
-    if found is None:
-        return None
-    uses = np.bincount(found, minlength=len(names.solid))
-    solid = 2 * len(opens) + int(uses @ names.solid)  # quotes and names
-    found[is_action] -= names.n_states
-    return found, solid
 
 
 def _coo(
