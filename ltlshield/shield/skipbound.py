@@ -55,7 +55,11 @@ seeds. (After many skips most pending rows are of the first kind: a fraction of 
 outside W (checked locally). W's states have value 1 at every horizon, so a change of W moves
 the floats of the states outside the cone by rounding only (one solve fixes 1.0, the other
 iterates values like 1 - 2e-16): harmless when every decision of the solve is farther than
-``rounding(H)`` from its boundary, which ``is_rounding_safe`` checks once per solve.
+``rounding(H)`` from its boundary, which ``is_rounding_safe`` checks once per solve. Inside
+the cone the exact check must not keep such states at 1: a W state whose W-keeping row gained
+an outside successor, and every W state reaching one inside W, may have left W (its V'_H can
+drop below 1), so the exact check iterates them like any other state (iterating a state that
+stays in W gives 1 up to rounding).
 
 **When it gives up** (``Check.reason``): the cone holds more than ``MAX_CONE_SHARE`` (a
 quarter) of a product of more than ``MIN_CONE`` states (then testing costs what
@@ -82,7 +86,7 @@ from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
 from ltlshield.shield.rule import TIE, Rule
 from ltlshield.solve.rows import SMALL, reverse_graph
-from ltlshield.solve.warm import backward_closure
+from ltlshield.solve.warm import affected_depth, backward_closure
 
 if TYPE_CHECKING:
     from ltlshield.shield.synthesis import Synthesizer
@@ -166,15 +170,20 @@ def decisions_fixed(
     if isinstance(rows, str):
         return _give_up(rows)
     eps = rounding(rule.horizon)
+    fixed_w = region  # W states the exact check may keep at value 1
     if rows.support_grows.any():
         if rule.kind == "almost-sure":
             return _give_up("a support changed (almost-sure rule)")
-        if _region_may_change(product, region, rows):
+        leavers = _region_leavers(product, region, rows)
+        if leavers.any():
             safe = rounding_safe() if rounding_safe is not None else None
             if safe is None:
                 safe = is_rounding_safe(product, Q, rule, region)
             if not safe:
                 return _give_up("W may change and a decision is within rounding of its boundary")
+            graph = reverse() if callable(reverse) else reverse
+            # they and the W states reaching them inside W may leave W: iterated, not fixed
+            fixed_w = region & ~(affected_depth(graph, product.n_actions, leavers, region) >= 0)
     if not np.any(rows.cost > 0):
         return Check(True, 0.0, 0)
     cone = _cone(product, rows, rule.horizon, reverse() if callable(reverse) else reverse)
@@ -190,7 +199,7 @@ def decisions_fixed(
             return Check(True, bound, int(cone.size))
         if not exact:
             return Check(False, bound, int(cone.size), why)
-    q_new = _recomputed(product, rows, rule.horizon, cone, region)  # the exact check
+    q_new = _recomputed(product, rows, rule.horizon, cone, fixed_w)  # the exact check
     width = np.full_like(q_new, eps)
     why = _same_decisions(product, q_old, q_new, width, cone, rule, region)
     return Check(not why, bound, int(cone.size), why, exact=True)
@@ -302,14 +311,10 @@ def _changed_product_rows(product: ProductMDP, V: np.ndarray, new: NewRows) -> _
     return _Rows(prow, which, cost, e_row, e_succ, grows, np.where(live, u_new[e_u], 0.0), half_d)
 
 
-def _region_may_change(product: ProductMDP, region: np.ndarray, rows: _Rows) -> bool:
-    """W can change only if a W state's W-keeping row gains a successor outside W (a state
-    outside W stays out when its rows gain successors; a row that already left W stays so)."""
-    return bool(_region_leavers(product, region, rows).any())
-
-
 def _region_leavers(product: ProductMDP, region: np.ndarray, rows: _Rows) -> np.ndarray:
-    """bool[n]: the W states with a W-keeping row that gains a successor outside W."""
+    """bool[n]: the W states with a W-keeping row that gains a successor outside W. W can
+    change only through them (a state outside W stays out when its rows gain successors; a
+    row that already left W stays so)."""
     n_a = product.n_actions
     p = rows.prow // n_a
     pos, length = entries_of_rows(product.row_ptr, rows.prow)
