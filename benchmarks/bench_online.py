@@ -117,9 +117,8 @@ def _resynthesis_line(done: list[dict[str, Any]], skipped: list[dict[str, Any]],
 
 
 def allowed_sets(table: Any) -> dict[tuple[int, str], frozenset[str]]:
-    from ltlshield.shield.skipaudit import allowed_sets as sets
-
-    return sets(table)
+    """As shield/skipaudit.py (written out: the benchmark also runs on older trees)."""
+    return {(q, s): e[1] for q, row in enumerate(table.entries) for s, e in row.items()}
 
 
 def checked_shield(check: bool, **kwargs: Any) -> Any:

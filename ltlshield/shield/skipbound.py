@@ -57,9 +57,10 @@ the floats of the states outside the cone by rounding only (one solve fixes 1.0,
 iterates values like 1 - 2e-16): harmless when every decision of the solve is farther than
 ``rounding(H)`` from its boundary, which ``is_rounding_safe`` checks once per solve. Inside
 the cone the exact check must not keep such states at 1: a W state whose W-keeping row gained
-an outside successor, and every W state reaching one inside W, may have left W (its V'_H can
-drop below 1), so the exact check iterates them like any other state (iterating a state that
-stays in W gives 1 up to rounding).
+an outside successor, and every W state reaching one inside W within H - 1 steps, may have
+V'_k < 1 for some k < H, so the exact check iterates them like any other state (iterating a
+state that stays in W gives 1 up to rounding). A W state farther from every such state keeps
+V'_k = 1 for k < H: its old W-keeping strategy follows old rows for those H - 1 steps.
 
 **When it gives up** (``Check.reason``): the cone holds more than ``MAX_CONE_SHARE`` (a
 quarter) of a product of more than ``MIN_CONE`` states (then testing costs what
@@ -81,7 +82,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ltlshield.automata.safety import SINK
-from ltlshield.mdp.csr import distinct, entries_of_rows
+from ltlshield.mdp.csr import distinct, entries_of_rows, row_pointer
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
 from ltlshield.shield.rule import TIE, Rule
@@ -182,8 +183,10 @@ def decisions_fixed(
             if not safe:
                 return _give_up("W may change and a decision is within rounding of its boundary")
             graph = reverse() if callable(reverse) else reverse
-            # they and the W states reaching them inside W may leave W: iterated, not fixed
-            fixed_w = region & ~(affected_depth(graph, product.n_actions, leavers, region) >= 0)
+            # they and the W states reaching them inside W within H - 1 steps may have
+            # V'_k < 1 for some k < H: iterated, not fixed
+            near = affected_depth(graph, product.n_actions, leavers, region, rule.horizon - 1)
+            fixed_w = region & ~(near >= 0)
     if not np.any(rows.cost > 0):
         return Check(True, 0.0, 0)
     cone = _cone(product, rows, rule.horizon, reverse() if callable(reverse) else reverse)
@@ -263,6 +266,12 @@ class _Rows:
     support_grows: np.ndarray  # bool[e]: successor only the new row has (non-violating rows)
     e_prob: np.ndarray  # float64[e]: P'(p, a, successor); 0 for violating rows
     half_d: np.ndarray  # float64[r]: d/2, half the L1 distance of the old and new rows
+    # the new rows as an overlay on the product's CSR: which product rows changed, and their
+    # live entries (P' > 0) by product row (row pointer over all product rows)
+    changed: np.ndarray  # bool[n * n_actions]
+    new_ptr: np.ndarray  # int64[n * n_actions + 1]
+    new_col: np.ndarray  # int64[k]
+    new_prob: np.ndarray  # float64[k]
 
 
 def _changed_product_rows(product: ProductMDP, V: np.ndarray, new: NewRows) -> _Rows | str:
@@ -308,7 +317,17 @@ def _changed_product_rows(product: ProductMDP, V: np.ndarray, new: NewRows) -> _
     cost = np.where(q2 == SINK, 0.0, d[which] / 2.0 * (1.0 - low))
     grows = ~u_old[e_u] & live
     half_d = np.where(q2 == SINK, 0.0, d[which] / 2.0)
-    return _Rows(prow, which, cost, e_row, e_succ, grows, np.where(live, u_new[e_u], 0.0), half_d)
+    e_prob = np.where(live, u_new[e_u], 0.0)
+    changed = np.zeros(product.n_states * n_a, dtype=bool)
+    changed[prow] = True
+    on = e_prob > 0
+    at = prow[e_row[on]]
+    order = np.argsort(at, kind="stable")
+    new_ptr = row_pointer(at[order], product.n_states * n_a)
+    return _Rows(
+        prow, which, cost, e_row, e_succ, grows, e_prob, half_d, changed, new_ptr,
+        e_succ[on][order], e_prob[on][order],
+    )  # fmt: skip
 
 
 def _region_leavers(product: ProductMDP, region: np.ndarray, rows: _Rows) -> np.ndarray:
@@ -354,20 +373,26 @@ def _local_rows(
     """The rows of ``states`` as COO (local row, product column, probability) with the
     changed rows' entries replaced by their new estimates; and each changed row's local row
     (-1 if its state is not among ``states``)."""
+    r_all, col, prob, local_rows = _overlay_rows(product, rows, states)
+    return r_all, col, prob, _find(local_rows, rows.prow)
+
+
+def _overlay_rows(
+    product: ProductMDP, rows: _Rows, states: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``_local_rows`` without the changed rows' positions (and the local rows' product rows):
+    the old CSR rows of ``states`` where unchanged, the overlay's entries where changed."""
     n_a = product.n_actions
     local_rows = (states[:, None] * n_a + np.arange(n_a)).ravel()  # sorted: states are
     pos, length = entries_of_rows(product.row_ptr, local_rows)
-    r_of = np.repeat(np.arange(local_rows.size), length)
-    changed = np.zeros(local_rows.size, dtype=bool)
-    where = _find(local_rows, rows.prow)
-    changed[where[where >= 0]] = True
-    keep = ~changed[r_of]
-    new_r = where[rows.e_row]
-    live = (rows.e_prob > 0) & (new_r >= 0)
-    r_all = np.concatenate([r_of[keep], new_r[live]])
-    col = np.concatenate([product.succ[pos][keep].astype(np.int64), rows.e_succ[live]])
-    prob = np.concatenate([product.prob[pos][keep], rows.e_prob[live]])
-    return r_all, col, prob, where
+    local = np.arange(local_rows.size)
+    r_of = np.repeat(local, length)
+    keep = ~np.repeat(rows.changed[local_rows], length)
+    pos_new, length_new = entries_of_rows(rows.new_ptr, local_rows)
+    r_all = np.concatenate([r_of[keep], np.repeat(local, length_new)])
+    col = np.concatenate([product.succ[pos[keep]].astype(np.int64), rows.new_col[pos_new]])
+    prob = np.concatenate([product.prob[pos[keep]], rows.new_prob[pos_new]])
+    return r_all, col, prob, local_rows
 
 
 def _operator(
@@ -425,14 +450,14 @@ def _recomputed(
     for _ in range(horizon - 1):
         if not frontier.size:
             break
-        _, col, _, _ = _local_rows(product, rows, frontier)
+        _, col, _, _ = _overlay_rows(product, rows, frontier)
         nxt = distinct(col)
         frontier = nxt[~mark[nxt]]
         mark[frontier] = True
     upd = np.flatnonzero(mark & alive & ~region)
     values: np.ndarray = np.asarray(alive, dtype=np.float64)
     if horizon >= 2 and upd.size:
-        r_all, col, prob, _ = _local_rows(product, rows, upd)
+        r_all, col, prob, _ = _overlay_rows(product, rows, upd)
         at = _find(upd, col)
         inside = at >= 0
         n_rows = upd.size * n_a
@@ -443,7 +468,7 @@ def _recomputed(
         for _ in range(horizon - 1):
             x = (const + apply(x)).reshape(-1, n_a).max(axis=1)
         values[upd] = x
-    r_all, col, prob, _ = _local_rows(product, rows, cone)
+    r_all, col, prob, _ = _overlay_rows(product, rows, cone)
     q = np.bincount(r_all, weights=prob * values[col], minlength=cone.size * n_a)
     return q.reshape(-1, n_a)
 
