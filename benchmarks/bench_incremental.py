@@ -171,6 +171,7 @@ def single_updates(
         for stage in STAGES:
             out[stage].append(table.stats["timings"].get(stage, 0.0))
         out["mismatch"].append(float(allowed_sets(table) != allowed_sets(full_table)))
+    out["states"] = [float(table.stats["product_states"])]
     return out
 
 
@@ -242,13 +243,16 @@ def grids(args: argparse.Namespace) -> None:
                 t = single_updates(model, rule, args.rounds, args.changed, profile)
                 stages = ", ".join(f"{st} {ms(t[st])}" for st in STAGES)
                 inc = statistics.median(t["inc"]) * 1e3
+                n = int(t["states"][0])
+                at = "" if n <= 20_000 else " (the goal is stated at 10^4 product states)"
                 print(
-                    f"{name}, {h}, {args.changed} rows with one new observation each "
+                    f"{name}, {n:,} product states, {h}, {args.changed} rows with one new "
+                    f"observation each "
                     f"({sum(t['graph']):.0f} of {args.rounds} rounds added a successor):\n"
                     f"    single incremental update {inc:.2f} ms wall = {inc / GOAL_MS:.2f}x the "
                     f"{GOAL_MS:.0f} ms goal ({ms(t['cpu'])} ms CPU = "
                     f"{statistics.median(t['cpu']) * 1e3 / GOAL_MS:.2f}x; max "
-                    f"{1e3 * max(t['inc']):.2f} wall); stages: {stages}\n"
+                    f"{1e3 * max(t['inc']):.2f} wall){at}; stages: {stages}\n"
                     f"    skip test {ms(t['skip'])}; solve stage (W, actions, values) "
                     f"incremental {ms(t['inc_v'])} vs fresh {ms(t['full_v'])} "
                     f"({ratio(t['inc_v'], t['full_v'])}); "
