@@ -44,6 +44,9 @@ def test_incremental_run_equals_fresh_synthesis(seed: int, horizon: int | None) 
         fresh = Synthesizer(SPEC, rule, warn_unlabelled=False)
         ref = fresh.run(counts)
         used += table.stats["warm_start"].get("incremental_run", False)
+        assert table.data.labels == ref.data.labels and table.data.states == ref.data.states
+        doc, ref_doc = table.to_dict(support=False), ref.to_dict(support=False)
+        assert doc["labels"] == ref_doc["labels"] and list(doc["labels"]) == list(ref_doc["labels"])
         got, want = by_state(table), by_state(ref)
         assert got.keys() == want.keys()
         for key, (allowed, aset, values, fb) in want.items():

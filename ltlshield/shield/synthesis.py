@@ -131,6 +131,7 @@ class SolverState:
     fallback: np.ndarray | None = None
     table: Table | None = None
     positive: np.ndarray | None = None  # unbounded: the positive region (incremental updates)
+    labels: Any = None  # the file's and the runtime's labels (``_labels_pair``), reused
 
 
 # The solver state that built each table (weakly: it goes when the table goes).
@@ -350,9 +351,10 @@ class Synthesizer:
             with st.stage("table"):
                 arrays = None if redo is None else table_update(self.state, mdp, product, solved.Q,
                                                                 decision, redo)  # fmt: skip
+                known = None if arrays is None else _grown_labels(self.state, mdp)
                 data, document = _assemble(
                     self.parts, mdp, product, rule, decision, solved, self.action_props, levels,
-                    arrays,
+                    arrays, known,
                 )  # fmt: skip
                 table = ShieldTable(
                     data, None, doc_builder=partial(document_dict, document),
@@ -394,6 +396,7 @@ class Synthesizer:
             None if same is None else same[1], decision.allowed, shielded, solved.error,
             model if isinstance(model, Counts) and rule.confidence is None else None,
             solved.action_mask, decision.fallback, data.arrays, solved.positive,
+            (document.head["labels"], data.labels),
         )  # fmt: skip
         _STATES[table] = self.state
         return table
@@ -692,12 +695,13 @@ def _assemble(
     action_props: dict[str, frozenset[str]] | None,
     levels: LevelResult | None = None,
     arrays: Table | None = None,
+    known_labels: Labels | None = None,
 ) -> tuple[ShieldData, DocumentParts]:
     """The table's data (runtime entries now) and the parts of the shield.json document
     (``shield/document.py`` builds or writes it when asked for). ``levels``: a prioritized
     spec's lexicographic solve (values are level 1's, allowed lists ranked by every level,
-    ``levels`` and ``level_values`` added). ``arrays``: the table's arrays if already made
-    (the incremental path)."""
+    ``levels`` and ``level_values`` added). ``arrays``: the table's arrays if already made,
+    ``known_labels`` the labels (the incremental path: ``_grown_labels``)."""
     table = arrays
     if table is None:
         table = make_table(
@@ -712,7 +716,7 @@ def _assemble(
         )
     if levels is not None:
         table = rerank(table, levels)
-    labels = _labels(mdp)
+    labels, frozen = _labels_pair(mdp) if known_labels is None else known_labels
     init_p = int(product.initial)
     init_state = mdp.states[int(product.s_of[init_p])]
     init_q = int(product.q_of[init_p])
@@ -750,7 +754,7 @@ def _assemble(
         mode=rule,
         actions=tuple(mdp.actions),
         states=tuple(mdp.states),
-        labels={s: frozenset(v) for s, v in labels.items()},
+        labels=frozen,
         automaton=parts.automaton,
         action_props=props,
         initial_state=init_state,
@@ -762,14 +766,34 @@ def _assemble(
     return data, document
 
 
-def _labels(mdp: MDP) -> dict[str, list[str]]:
-    """``{state: sorted labels}`` of the labelled states, in state order (only those are
-    visited: the unlabelled majority is skipped in bulk)."""
+Labels = tuple[dict[str, list[str]], dict[str, frozenset[str]]]
+
+
+def _labels_pair(mdp: MDP, first: int = 0) -> Labels:
+    """``_labels(mdp)`` and the same as frozensets (the file's and the runtime's), of the
+    states from ``first`` on."""
+    labels = _labels(mdp, first)
+    return labels, {s: frozenset(v) for s, v in labels.items()}
+
+
+def _grown_labels(prev: SolverState | None, mdp: MDP) -> Labels | None:
+    """The previous run's labels with those of the states ``mdp`` appended (the incremental
+    path checked that the previous states kept their labels); None without them."""
+    if prev is None or prev.labels is None or prev.product is None:
+        return None
+    labels, frozen = prev.labels
+    more, more_frozen = _labels_pair(mdp, prev.product.mdp.n_states)
+    return {**labels, **more}, {**frozen, **more_frozen}
+
+
+def _labels(mdp: MDP, first: int = 0) -> dict[str, list[str]]:
+    """``{state: sorted labels}`` of the labelled states (from state ``first`` on), in state
+    order (only those are visited: the unlabelled majority is skipped in bulk)."""
     nonempty = np.asarray([bool(ls) for ls in mdp.label_sets], dtype=bool)
-    codes = np.asarray(mdp.label_of, dtype=np.int64)
+    codes = np.asarray(mdp.label_of, dtype=np.int64)[first:]
     at = np.flatnonzero(nonempty[codes]) if codes.size else codes
     states, sets = mdp.states, mdp.label_sets
-    pairs = zip(at.tolist(), codes[at].tolist(), strict=True)
+    pairs = zip((at + first).tolist(), codes[at].tolist(), strict=True)
     return {states[i]: sorted(sets[k]) for i, k in pairs}
 
 
