@@ -21,18 +21,20 @@ from __future__ import annotations
 import json
 from collections.abc import Iterator
 from itertools import chain
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ltlshield.errors import FormatError
 from ltlshield.jsoncheck import SURROGATE_MESSAGE, describe_value_error, lone_surrogate
-from ltlshield.mdp.counts_scan import Table, find_table, locate_table, read_table
 from ltlshield.mdp.counts_value import FORMAT, MAX_COUNT, Counts, number_problem
 from ltlshield.mdp.csr import canonical_coo
 from ltlshield.mdp.space import index_transitions
 
 SCAN_MIN_BYTES = 1 << 20  # smaller files: orjson alone is as fast (and the scan's set-up)
+if TYPE_CHECKING:
+    from ltlshield.mdp.counts_scan import Table
+
 TOP_KEYS = ("format", "actions", "states", "initial", "labels", "counts", "prior")
 FREE_KEYS = ("meta", "comment")  # ignored, for the user's notes
 
@@ -181,6 +183,8 @@ def scanned_counts(data: bytes) -> Counts | None:
     or the exact path reads the file: same result, or the exact message)."""
     if b"\\" in data:
         return None  # an escape: quotes no longer delimit every string
+    from ltlshield.mdp.counts_scan import find_table, locate_table  # (large files only)
+
     start = find_table(data)
     table = None if start is None else locate_table(data, start)
     if start is None or table is None or data.find(b'"counts"', table.end) >= 0:
@@ -215,6 +219,8 @@ def _assemble(obj: Any, data: str | bytes, table: Table | None) -> Counts | None
     if table is None:
         counts = _table_fast(obj.get("counts", {}), s_index, a_index, True)
     else:
+        from ltlshield.mdp.counts_scan import read_table
+
         coo = read_table(table, tuple(obj["states"]), tuple(obj["actions"]))
         counts = None if coo is None else (canonical_coo(*coo, len(s_index), np.int64), 0)
     if counts is None or prior is None:
