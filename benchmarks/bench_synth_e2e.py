@@ -10,9 +10,11 @@ interpreter (as a user runs it):
    (file size / the "mdp" stage: read, validate, estimate; goal >= 50 MB/s), every stage
    (interpreter start, imports by ``-X importtime``, the synthesis stages from the shield's
    ``stats.timings``, the shield.json bytes and the file write timed in the process), and
-   ``Shield.load`` of the shield.json; the writers side by side in one process (the document
-   as Python objects + orjson, as before, against the bytes from the arrays) and
-   ``Shield.load`` with and without orjson; the same with the unbounded rule
+   ``Shield.load`` of the shield.json; in one process, side by side: the writers (the
+   document as Python objects + orjson, as before, against the bytes from the arrays),
+   ``Shield.load`` with and without orjson, and ``load_counts`` of counts.json with its
+   table scanned by numpy (``mdp/counts_scan``) against all of it parsed by orjson, and of
+   the same counts as .npz; the same with the unbounded rule
    (``--horizon inf``), whose solve is larger;
 2. the scale figure: ``--scale-cells`` cells (default 5 * 10^5, >= 10^7 product
    transitions) from counts.npz to shield.json, with wall time and peak memory (max RSS of
