@@ -122,3 +122,10 @@ def test_unbounded_and_robust_give_up(kind: int | None) -> None:
     check = decisions_fixed(st.product, st.V, st.Q, st.almost_sure, rule, new,
                             reverse_graph(st.product))  # fmt: skip
     assert not check.fixed and check.reason
+
+
+def test_skip_is_sound_when_a_region_state_may_leave_w() -> None:
+    # seed 427: a W state's W-keeping row gains a successor outside W; the exact check kept
+    # that state at value 1 and skipped a re-synthesis that changes a decision (fixed: W
+    # states within H - 1 steps of such a state inside W are iterated)
+    run_case(427)
