@@ -356,7 +356,8 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         where = (self.t, reason, s, q, action)
         why = ""
         if self.skip_unchanged and reason in SKIPPABLE:
-            check = self._skipper.check_rows(self._synth, self.row_estimates(sorted(rows)))
+            at = (self._s_index[s], q)
+            check = self._skipper.check_rows(self._synth, self.row_estimates(sorted(rows)), at)
             if check.fixed:
                 self._pending, self._dirty = rows, set()  # still new to the last synthesis
                 seconds = time.perf_counter() - start

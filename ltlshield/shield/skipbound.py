@@ -110,6 +110,7 @@ MIN_CONE = 4096  # ... when the cone has more states than this (small products: 
 # the exact check at once, trying the bound again every BOUND_RETRY-th check
 BOUND_MISSES = 3
 BOUND_RETRY = 8
+PROBE_MAX = 4096  # the unsafe-state probe runs on products of at most this many states
 EPS = 1e-13  # rounding of the stored and the would-be values (far below the rules' TIE)
 
 
@@ -152,6 +153,7 @@ def decisions_fixed(
     rounding_safe: Callable[[], bool] | None = None,
     exact: bool = True,
     bound_first: bool = True,
+    probe: np.ndarray | None = None,
 ) -> Check:
     """Whether the rows ``new`` (replacing those rows of ``product.mdp``) provably change no
     allowed set of the shield solved as ``V``, ``Q`` (n x n_actions), ``region`` (W) on
@@ -162,7 +164,9 @@ def decisions_fixed(
     recomputes Q'_H on the cone (the warm start's sweeps on the old product with the new rows)
     and compares the decisions themselves, within rounding. ``bound_first=False`` (with
     ``exact``) goes to the exact check at once (``Check.bound`` is then nan): the bound costs
-    about as much and, on some models, never decides."""
+    about as much and, on some models, never decides. ``probe`` (product states, sorted; on
+    products of at most ``PROBE_MAX`` states): their exact Q'_H is computed first, and a
+    decision that changes there ends the test (not fixed) before the cone is built."""
     if rule.robust or rule.horizon is None:
         return _give_up("robust or unbounded rule")
     if rule.horizon == 0 or not new.rows.size:
@@ -189,6 +193,16 @@ def decisions_fixed(
             fixed_w = region & ~(near >= 0)
     if not np.any(rows.cost > 0):
         return Check(True, 0.0, 0)
+    if probe is not None and probe.size and exact and product.n_states <= PROBE_MAX:
+        # the exact Q'_H of the unsafe state first (its forward closure only): a decision
+        # that changes there decides the test at a fraction of the cone's cost
+        q_probe = _recomputed(product, rows, rule.horizon, probe, fixed_w)
+        q_here = np.asarray(Q, dtype=np.float64).reshape(-1, product.n_actions)[probe]
+        why = _same_decisions(
+            product, q_here, q_probe, np.full_like(q_probe, eps), probe, rule, region
+        )
+        if why:
+            return Check(False, float("nan"), 0, why + " (at the unsafe state)", exact=True)
     cone = _cone(product, rows, rule.horizon, reverse() if callable(reverse) else reverse)
     if cone.size > max(MAX_CONE_SHARE * product.n_states, MIN_CONE):  # costs a re-synthesis
         return Check(False, float("inf"), int(cone.size), "the cone is most of the product")
@@ -564,9 +578,12 @@ class Skipper:
             cache[r] = _normalized(weights(r))
         return self.check_rows(synth, _stack(order, cache))
 
-    def check_rows(self, synth: Synthesizer, new: NewRows) -> Check:
+    def check_rows(
+        self, synth: Synthesizer, new: NewRows, at: tuple[int, int] | None = None
+    ) -> Check:
         """``decisions_fixed`` for the new estimates ``new`` of some MDP rows (``rows``
-        ascending), e.g. ``OnlineModel.row_estimates``."""
+        ascending), e.g. ``OnlineModel.row_estimates``; ``at`` = (MDP state index, q) of the
+        unsafe state, probed first on small products."""
         state = synth.state
         if state is None or state.product is None or synth.parts.monitor is not None:
             return _give_up("no solver state of a plain spec to compare with")
@@ -589,9 +606,13 @@ class Skipper:
 
         self._calls += 1
         bound_first = self._misses < BOUND_MISSES or self._calls % BOUND_RETRY == 0
+        probe = None
+        if at is not None and at[0] < product.mdp.n_states:
+            found = product.index_of(np.array([at[0]]), np.array([at[1]]))
+            probe = found[found >= 0].astype(np.int64)
         check = decisions_fixed(
             product, state.V, state.Q, state.almost_sure, synth.rule, new, self.reverse, safe,
-            bound_first=bound_first,
+            bound_first=bound_first, probe=probe,
         )  # fmt: skip
         if bound_first and check.cone:
             self._misses = self._misses + 1 if check.exact else 0
