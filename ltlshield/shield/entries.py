@@ -34,6 +34,7 @@ __all__ = [
 ]
 
 SORT_ROWS_ABOVE = 8  # more automaton states than this: one sort finds every row's positions
+FEW_LABEL_SETS = 64  # up to this many distinct label sets: one scan per set instead of a sort
 
 
 def _objects(items: Sequence[Any]) -> np.ndarray:
@@ -66,12 +67,23 @@ def label_classes_from_codes(
     codes = np.asarray(label_of, dtype=np.int64)
     per_state = code_set[codes] if codes.size else code_set[:0]
     sets_by_id = list(set_ids)
-    present, first = np.unique(per_state, return_index=True)
+    present, first = _first_appearances(per_state, len(sets_by_id))
     order = present[np.argsort(first, kind="stable")]
     order = order[order != 0]
     cls = np.zeros(len(sets_by_id), dtype=np.int64)
     cls[order] = np.arange(1, order.size + 1)
     return cls[per_state], [frozenset(), *(sets_by_id[int(i)] for i in order)]
+
+
+def _first_appearances(values: np.ndarray, n_values: int) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct values of ``values`` (ints in [0, n_values)) and where each first appears:
+    ``np.unique(values, return_index=True)``, by a count and one scan per value when there are
+    few (label sets are: no sort of a 10^6-state array)."""
+    if n_values > FEW_LABEL_SETS:
+        return np.unique(values, return_index=True)
+    present = np.flatnonzero(np.bincount(values, minlength=n_values))
+    first = np.array([int(np.argmax(values == v)) for v in present.tolist()], dtype=np.int64)
+    return present, first
 
 
 class LazyEntries:

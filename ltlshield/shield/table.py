@@ -187,7 +187,8 @@ def make_table(
     label_of: np.ndarray | None = None,
     label_sets: Sequence[frozenset[str]] | None = None,
 ) -> Table:
-    values = np.round(np.clip(q_values, 0.0, 1.0), DECIMALS)
+    values = np.clip(q_values, 0.0, 1.0)
+    np.round(values, DECIMALS, out=values)  # in place: one array of n x n_actions, not two
     patterns, inverse = ranked_patterns(values, decision.allowed, actions)
     return Table(
         tuple(actions), tuple(state_names), s_of, q_of, values, patterns, inverse,
