@@ -183,12 +183,12 @@ class LazyEntries:
         return list(map(self._names.__getitem__, self._s_of[at].tolist()))  # C-level
 
     def _compile(self, q: int, p: int) -> Any:
-        s = int(self._s_of[p])
-        k = int(self._pattern_of[p])
-        c = int(self._state_class[s])
+        s = self._s_of.item(p)  # .item: a Python int, no numpy scalar in between
+        k = self._pattern_of.item(p)
+        c = self._state_class.item(s)
         return (
             self._ranked[k], self._sets[k], self._values[p].tolist(), self._nexts_of[q][c],
-            bool(self._fallback[p]), self._masks[k], self._doomed_of[q][c],
+            self._fallback.item(p), self._masks[k], self._doomed_of[q][c],
         )  # fmt: skip
 
     def complete(self, q: int) -> dict[str, Any]:
