@@ -8,11 +8,11 @@ times 1000, at least 1: bench_synth_e2e.py's counts), the spec ``G !crash & G !(
 & X X hazard)`` with ``--max-risk 0.1``, H = 10 and unbounded. Per size and horizon: one
 ``Synthesizer.run`` (stages from its ``stats["timings"]``; "stats" is the rest of the call: the
 reachability and counts of ``stats``), then what stepping pays once on top ("index": the
-runtime's per-automaton-state index {MDP state name: product state}, built on a row's first
-lookup, here for every row; per-state entries are compiled on first visit, ~1 µs each, and not
-counted), then Storm on the synthesis's own product exported as
-DRN (``solve/storm.product_to_drn``; stormpy's default environment; Storm's time is its
-``model_checking`` call only, reading the DRN is not counted). One run each, shared machine.
+runtime's per-automaton-state index {MDP state name: product state}, built after a row's
+first few lookups, here for every row by ``ShieldTable.build_index``; per-state entries are
+compiled on first visit, ~1 µs each, not counted), then Storm on the synthesis's own product
+exported as DRN (``solve/storm.product_to_drn``; stormpy's default environment; Storm's time is
+its ``model_checking`` call only, reading the DRN is not counted). One run each, shared machine.
 
     python benchmarks/bench_synth_inprocess.py                 # 10^5 and 10^6 cells
     python benchmarks/bench_synth_inprocess.py --sizes 1e5 --no-storm
@@ -59,22 +59,23 @@ def synthesize_once(counts: Counts, horizon: int | None) -> tuple[float, dict[st
     indices stepping builds on first use, every row's), and the product."""
     synth = Synthesizer(SPEC, Rule.max_risk(0.1, horizon=horizon))
     gc.collect()
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     table = synth.run(counts, warm=False)
     wall = time.perf_counter() - t
     stages = {k: float(table.stats["timings"].get(k, 0.0)) for k in STAGES}
     stages["stats"] = max(0.0, wall - sum(stages.values()))
+    stages["cpu"] = time.process_time() - cpu
     t = time.perf_counter()
-    cursor = table.cursor()  # the initial state's row index and entry
-    for q in range(len(table.entries)):
-        table.entries[q].get(cursor.state)  # every other row's index
+    table.cursor()  # the initial state's entry
+    table.build_index()  # every row's index (stepping builds them on demand)
     stages["index"] = time.perf_counter() - t
     assert synth.state is not None
     return wall, stages, synth.state.product
 
 
-def storm_check(product: ProductMDP, horizon: int | None) -> float:
-    """Storm's model-checking time of Pmin [F<=H+1 "bad"] (unbounded: F "bad")."""
+def storm_check(product: ProductMDP, horizon: int | None) -> tuple[float, float]:
+    """Storm's model-checking time of Pmin [F<=H+1 "bad"] (unbounded: F "bad"): wall and CPU
+    (process time: on a shared machine the fairer comparison, as ours is taken alike)."""
     import stormpy
 
     from ltlshield.solve.storm import product_to_drn
@@ -87,9 +88,9 @@ def storm_check(product: ProductMDP, horizon: int | None) -> float:
     bound = "" if horizon is None else f"<={horizon + 1}"
     prop = stormpy.parse_properties(f'Pmin=? [F{bound} "bad"]')[0]
     gc.collect()
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     stormpy.model_checking(model, prop, only_initial_states=False)
-    return time.perf_counter() - t
+    return time.perf_counter() - t, time.process_time() - cpu
 
 
 def run(n_cells: int, with_storm: bool) -> None:
@@ -102,9 +103,10 @@ def run(n_cells: int, with_storm: bool) -> None:
         line = f"{head}{cells} {wall:>7.3f} {stages['table'] / stages['solve']:>6.2f}"
         line += f" {stages['index']:>7.3f}"
         if with_storm:
-            storm = storm_check(product, horizon)
+            storm, storm_cpu = storm_check(product, horizon)
             ready = wall + stages["index"]
             line += f" {storm:>7.3f} {wall / storm:>6.2f} {ready / storm:>6.2f}"
+            line += f" {stages['cpu']:>7.3f} {storm_cpu:>7.3f} {stages['cpu'] / storm_cpu:>6.2f}"
         print(line, flush=True)
         del product
 
@@ -130,15 +132,21 @@ def main() -> None:
         f"{'MDP st.':>9} {'prod st.':>9} {'prod tr.':>10} {'horizon':>9}"
         + "".join(f" {c:>7}" for c in cols)
         + f" {'whole':>7} {'tb/sv':>6} {'index':>7}"
-        + (f" {'Storm':>7} {'ratio':>6} {'+index':>6}" if with_storm else "")
+        + (
+            f" {'Storm':>7} {'ratio':>6} {'+index':>6} {'cpu':>7} {'St.cpu':>7} {'ratio':>6}"
+            if with_storm
+            else ""
+        )
     )
     for n in args.sizes:
         run(int(n), with_storm)
     print(
         "Seconds, one run each. mdp = counts -> MDP estimate; whole = the Synthesizer.run call;"
-        " tb/sv = table / solve; index = the runtime's row indices, built on first lookup (every"
-        " row here); Storm = its model_checking of the same product (default environment, 1e-6"
-        " relative); ratio = whole / Storm (goal <= 1); +index = (whole + index) / Storm."
+        " tb/sv = table / solve; index = the runtime's row indices, built on demand by"
+        " stepping (every row here); Storm = its model_checking of the same product (default"
+        " environment, 1e-6 relative); ratio = whole / Storm (goal <= 1); +index = (whole +"
+        " index) / Storm; cpu, St.cpu = process time of the Synthesizer.run call and of Storm's"
+        " check, ratio of the two (the load-robust comparison on a shared machine)."
     )
 
 

@@ -131,3 +131,21 @@ def test_ranked_patterns_are_the_distinct_stably_ranked_allowed_lists(n_actions:
     ]
     assert [patterns[k] for k in of_row.tolist()] == expected
     assert len({tuple(p) for p in patterns}) == len(patterns)  # one index per distinct list
+
+
+def test_few_lookups_build_no_row_index_and_many_build_it() -> None:
+    from ltlshield.shield.entries import SCANS_BEFORE_INDEX
+
+    table = _table(3)
+    lazy = table._lazy
+    names = list(table.entries[0])
+    assert table.entries[0].get(names[0]) is not None  # answered by a scan
+    assert table.entries[0].get("not a state") is None and "not a state" not in table.entries[0]
+    assert lazy._index[0] is None
+    for name in names[1 : SCANS_BEFORE_INDEX + 2]:
+        assert name in table.entries[0]
+    assert lazy._index[0] is not None  # past the scans: the row's index
+    table.build_index()
+    assert all(index is not None for index in lazy._index)
+    reread = ShieldTable.from_dict(table.to_dict())
+    assert_same_entries(table, reread)

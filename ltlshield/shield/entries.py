@@ -8,8 +8,8 @@ synthesis (or the file) handed over (``shield.table.Table``) and ``LazyEntries``
 
 - an entry on the first lookup of its product state (a few numpy scalar reads, ~1 µs), kept
   in a per-q cache dict: a cursor's step is one lookup in that dict, as before;
-- the per-q index ``{MDP state name: product index}`` on the first lookup in that q (one
-  C-level ``dict(zip(...))``);
+- the per-q index ``{MDP state name: product index}`` after the first few lookups in that q
+  (``SCANS_BEFORE_INDEX``, answered by C-level scans; then one ``dict(zip(...))``);
 - a whole row at once (numpy gathers, ``tolist`` and ``dict(zip(...))``, no Python statement
   per state) when someone iterates its entries (``items``/``values``).
 
@@ -33,6 +33,10 @@ __all__ = [
     "label_index_from_codes",
 ]
 
+# Lookups per automaton state answered by scanning (O(states) in C, ~10 ns per state) before
+# its index is built (O(states) dict inserts, ~0.2-0.4 µs each): a table that answers a few
+# lookups (a loaded shield's reset, an online re-synthesis's rebind) builds no index at all.
+SCANS_BEFORE_INDEX = 8
 SORT_ROWS_ABOVE = 8  # more automaton states than this: one sort finds every row's positions
 FEW_LABEL_SETS = 64  # up to this many distinct label sets: one scan per set instead of a sort
 
@@ -107,6 +111,7 @@ class LazyEntries:
         "_q_of",
         "_ranked",
         "_s_of",
+        "_scans",
         "_sets",
         "_state_class",
         "_values",
@@ -140,6 +145,7 @@ class LazyEntries:
         self.caches: list[dict[str, Any]] = [{} for _ in range(n_q)]
         self.full = [False] * n_q  # caches[q] holds every entry of q, in product order
         self._index: list[dict[str, int] | None] = [None] * n_q
+        self._scans = [0] * n_q  # lookups answered by a scan, before q's index is built
         self._positions: list[np.ndarray] | None = None
         self.rows = [EntryRow(self, q) for q in range(n_q)]
 
@@ -150,7 +156,12 @@ class LazyEntries:
         entry = self.caches[q].get(name)
         if entry is not None:
             return entry
-        p = self.index(q).get(name)
+        index = self._index[q]
+        if index is None and self._scans[q] < SCANS_BEFORE_INDEX:
+            self._scans[q] += 1
+            p = self._scan(q, name)
+        else:
+            p = self.index(q).get(name)
         if p is None:
             return None
         entry = self._compile(q, p)
@@ -165,6 +176,17 @@ class LazyEntries:
             index = dict(zip(self.names_at(at), at.tolist(), strict=True))
             self._index[q] = index
         return index
+
+    def _scan(self, q: int, name: str) -> int | None:
+        """The product index of (name, q) without the row's index: a C-level scan of the
+        state names and one vectorized compare over q's states."""
+        try:
+            s = self._names.index(name)
+        except ValueError:
+            return None
+        at = self.positions(q)
+        hit = np.flatnonzero(self._s_of[at] == s)
+        return int(at[hit[0]]) if hit.size else None
 
     def positions(self, q: int) -> np.ndarray:
         """The product indices of q's states, in product order."""
@@ -252,7 +274,7 @@ class EntryRow(Mapping[str, Any]):
         return entry
 
     def __contains__(self, name: object) -> bool:
-        return name in self._entries.index(self._q)
+        return self.get(name) is not None  # type: ignore[arg-type]
 
     def __len__(self) -> int:
         return self._entries.sizes[self._q]

@@ -398,6 +398,14 @@ class ShieldTable:
             self._label_index = dict(zip(states, self._state_class.tolist(), strict=True))
         return self._label_index
 
+    def build_index(self) -> None:
+        """Build every automaton state's index {MDP state name: product state} now, as a
+        long-running cursor ends up doing (stepping builds them on demand: after a few
+        lookups per automaton state). For a predictable first-visit latency, and what
+        benchmarks/bench_synth_inprocess.py times as "index"."""
+        for q in range(len(self.entries)):
+            self._lazy.index(q)
+
     @property
     def caches(self) -> list[dict[str, _Compiled]]:
         """Per q the entries compiled so far (what a cursor's step looks up first)."""
