@@ -11,11 +11,18 @@ import numpy as np
 import pytest
 from incremental_cases import GrowingCounts
 
+from ltlshield.shield import resynth
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.runtime import ShieldTable
 from ltlshield.shield.synthesis import Synthesizer
 
 SPEC = "G !(bad & X bad) & G (p -> X !p)"
+
+
+@pytest.fixture(autouse=True)
+def incremental_on_small_products(monkeypatch: pytest.MonkeyPatch) -> None:
+    """These models are small: take the incremental path anyway (resynth.MIN_PRODUCT_STATES)."""
+    monkeypatch.setattr(resynth, "MIN_PRODUCT_STATES", 0)
 
 
 def by_state(table: ShieldTable) -> dict[tuple[int, str], Any]:
@@ -66,3 +73,13 @@ def test_incremental_run_equals_fresh_synthesis(seed: int, horizon: int | None) 
             elif same_decisions or k in GRAPH_STATS:
                 assert table.stats[k] == ref.stats[k], k
     assert used > 0
+
+
+def test_small_products_take_the_full_pipeline(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(resynth, "MIN_PRODUCT_STATES", 10**9)
+    case = GrowingCounts(1)
+    synth = Synthesizer(SPEC, Rule.max_risk(0.2, horizon=3), warn_unlabelled=False)
+    synth.run(case.counts())
+    rows = case.step(3)
+    table = synth.run(case.counts(), changed_rows=rows)
+    assert "incremental_run" not in table.stats["warm_start"]

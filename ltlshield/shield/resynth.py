@@ -24,7 +24,8 @@ may be appended, and start states added):
 
 Each result is what the full pipeline gives on the same counts (as (s, q) pairs: new product
 states are numbered after the previous ones, not breadth-first); tests/test_resynth.py pins
-it to a fresh synthesis. Anything that does not fit (another kind of model, robust or
+it to a fresh synthesis. Products below ``MIN_PRODUCT_STATES`` states take the full
+pipeline, faster there. Anything else that does not fit (another kind of model, robust or
 prioritized rules, a changed automaton or action props, a dropped start state) makes stage
 1 return None and the full pipeline run; a row that lost a successor makes stage 2 return
 None and the product be built from the (incrementally estimated) MDP.
@@ -62,6 +63,12 @@ __all__ = [
 ]
 
 Reverse = tuple[np.ndarray, np.ndarray]
+
+# Below this many product states the warm full pipeline is faster than the incremental one
+# (its stages cost a few dozen small array operations each, whatever the size): measured
+# crossover ~1 500-2 400 states on pit grids, H = 10, k = 3 (Fig. 2's 102 states: 2.5 vs
+# 1.7 ms); tests set it to 0.
+MIN_PRODUCT_STATES = 2048
 
 
 class Previous(Protocol):
@@ -147,6 +154,8 @@ def model_step(
     if prev is None or prev.counts is None or prev.product is None or prev.built is None:
         return None
     if prev.action_mask is None or prev.table is None or prev.allowed is None:
+        return None
+    if prev.product.n_states < MIN_PRODUCT_STATES:
         return None
     starts = _new_starts(prev.built, built)
     if starts is None:
