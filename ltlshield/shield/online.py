@@ -86,6 +86,11 @@ __all__ = [
 ]
 
 SKIPPABLE = ("violation", "value")  # re-synthesis reasons the skip test may answer
+# A skip keeps its rows pending (the table is the last synthesis's), so every later test
+# re-checks them and its cost grows with them; past max(PENDING_MIN, MDP rows /
+# PENDING_SHARE) pending rows a re-synthesis (which clears them) is cheaper than testing.
+PENDING_MIN = 512
+PENDING_SHARE = 8
 
 
 class OnlineShield(OnlineSaving, OnlineCursor):
@@ -355,7 +360,10 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         rows = fresh | self._pending
         where = (self.t, reason, s, q, action)
         why = ""
-        if self.skip_unchanged and reason in SKIPPABLE:
+        pending_max = max(PENDING_MIN, len(self._states) * self._n_actions // PENDING_SHARE)
+        if self.skip_unchanged and reason in SKIPPABLE and len(rows) > pending_max:
+            why = "too many rows pending since the last synthesis (re-synthesizing clears them)"
+        elif self.skip_unchanged and reason in SKIPPABLE:
             at = (self._s_index[s], q)
             check = self._skipper.check_rows(self._synth, self.row_estimates(sorted(rows)), at)
             if check.fixed:
