@@ -114,9 +114,11 @@ def test_pit_grid_policy_changes_many_times(monkeypatch: pytest.MonkeyPatch) -> 
     switched: list[int] = []
     choose = pc.PolicyChain.choose
 
-    def counting(self: pc.PolicyChain, states: np.ndarray, actions: np.ndarray) -> None:
+    def counting(
+        self: pc.PolicyChain, states: np.ndarray, actions: np.ndarray, fresh: bool = False
+    ) -> None:
         switched.append(int(states.size))
-        choose(self, states, actions)
+        choose(self, states, actions, fresh=fresh)
 
     monkeypatch.setattr(pc.PolicyChain, "choose", counting)
     monkeypatch.setattr(values_mod, "POLICY_CHAIN_MIN_TRANSITIONS", values_mod.SMALL + 1)

@@ -45,6 +45,7 @@ SLACK = 1e-15  # certification checks allow this much floating-point rounding
 HEURISTIC_RATE = 0.9  # the first policy is greedy for 0.9 ** (BFS layer from W)
 FULL_SWEEPS = 6  # chain sweeps after an improvement over all states
 PARTIAL_SWEEPS = 3  # ... after one over the contested states only
+MARGINS_BELOW = 1e-2  # margins are kept once an improvement step moved x by less than this
 FULL_SHARE = 8  # a full improvement when more than 1 / FULL_SHARE of the states are contested
 
 
@@ -102,8 +103,9 @@ class PolicyChain:
         self.data[self.ptr[:-1]] = -1.0
         self.sigma = np.full(t, -1, dtype=np.int64)  # no row chosen yet: the row is x_i = 0
 
-    def choose(self, states: np.ndarray, actions: np.ndarray) -> None:
-        """Let internal states ``states`` take ``actions`` (their slots are rewritten)."""
+    def choose(self, states: np.ndarray, actions: np.ndarray, *, fresh: bool = False) -> None:
+        """Let internal states ``states`` take ``actions`` (their slots are rewritten;
+        ``fresh``: the states had no row yet, their slots are padding already)."""
         if not states.size:
             return
         self.sigma[states] = actions
@@ -111,7 +113,7 @@ class PolicyChain:
         length = np.diff(sub.indptr)
         first = self.ptr[states].astype(np.int64) + 1  # the slots after the diagonal
         room = self.ptr[states + 1] - first
-        short = np.flatnonzero(length < room)
+        short = np.zeros(0, dtype=np.int64) if fresh else np.flatnonzero(length < room)
         if short.size:  # clear what a longer row left behind
             tail = _segments(first[short] + length[short], room[short] - length[short])
             self.indices[tail] = self.t + 1
@@ -146,11 +148,13 @@ class PolicyBounds:
     fixpoint: bool
 
 
-def _best_and_margin(q: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _best_and_margin(
+    q: np.ndarray, sigma: np.ndarray, margin: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """For Q by action (n_a, k; contiguous rows) and the current choices sigma: the greedy
     choice (sigma kept on ties, else the last best action), max_a Q and its margin over the
-    second best action (>= 1 with a single action). ``q`` is changed (the chosen entries
-    lowered by 2)."""
+    second best action (>= 1 with a single action; None unless ``margin``). ``q`` is
+    changed (the chosen entries lowered by 2)."""
     n_a, k = q.shape
     flat = q.ravel()
     best = q.max(axis=0)
@@ -160,6 +164,8 @@ def _best_and_margin(q: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.n
         np.maximum(pick, (q[a] == best) * a, out=pick)
     cur = flat[sigma * k + at]
     choice = sigma + (pick - sigma) * (cur < best)  # sigma stays on ties
+    if not margin:
+        return choice, best, None
     at += choice * k
     flat[at] -= 2.0  # Q values lie in [0, 1]: the chosen one drops below the others
     return choice, best, best - q.max(axis=0)
@@ -184,6 +190,11 @@ class _Iteration:
         self.key = np.full(t, -np.inf)  # margin + 2 * moved at the last look: -inf = unknown
         self.moved = 0.0  # bound on how far x moved since the start (sum of max changes)
         self.buffer = np.zeros(t)
+        self.last_delta = np.inf  # max(F(x) - x) at the last improvement step
+        self.kernel = kernel
+        self.qflat = np.zeros(n * product.n_actions)
+        self.q_by_state = np.zeros((t, product.n_actions))
+        self.q_by_action = np.zeros((product.n_actions, t))
 
     def product_vector(self, inner: np.ndarray) -> np.ndarray:
         """An internal vector (t entries) in product order (W 1, value-0 states 0)."""
@@ -194,13 +205,19 @@ class _Iteration:
     def q_all(self, values: np.ndarray) -> np.ndarray:
         """Q of every action of every iterated state from product-order ``values``, by
         action: (n_a, t), contiguous rows (one compiled mat-vec over all product rows)."""
-        q = np.asarray(self.matrix @ values).reshape(-1, self.product.n_actions)
-        return np.ascontiguousarray(q.take(self.order, axis=0).T)
+        m, n_a = self.matrix, self.product.n_actions
+        self.qflat.fill(0.0)  # reused buffers: no fresh pages for the largest arrays
+        self.kernel(m.shape[0], m.shape[1], m.indptr, m.indices, m.data, values, self.qflat)
+        np.take(self.qflat.reshape(-1, n_a), self.order, axis=0, out=self.q_by_state, mode="clip")
+        np.copyto(self.q_by_action, self.q_by_state.T)
+        return self.q_by_action
 
     def start(self, layers: np.ndarray, positive: np.ndarray) -> None:
         """The first policy: greedy for the guess 0.9 ** layer (near W is better)."""
         guess = np.where(positive, HEURISTIC_RATE ** np.maximum(layers, 0), 0.0)
-        self.chain.choose(np.arange(self.t), self.q_all(guess).argmax(axis=0))
+        q = self.q_all(guess)
+        choice, _, _ = _best_and_margin(q, np.zeros(self.t, dtype=np.int64), margin=False)
+        self.chain.choose(np.arange(self.t), choice, fresh=True)
 
     def sweeps(self, k: int) -> None:
         before = self.x[: self.t].copy()
@@ -226,7 +243,9 @@ class _Iteration:
             r = self.chain.residual(x, self.buffer)
             r[states] = -np.inf
             delta_rest = float(r.max(initial=-np.inf))
-        choice, best, margin = _best_and_margin(q, self.chain.sigma[states])
+        # margins pay only once the values settle (else every state is contested anyway)
+        with_margin = not full or self.last_delta < MARGINS_BELOW
+        choice, best, margin = _best_and_margin(q, self.chain.sigma[states], with_margin)
         changed = np.flatnonzero(choice != self.chain.sigma[states])
         self.chain.choose(states[changed], choice[changed])
         gain = best - x[states]
@@ -235,8 +254,9 @@ class _Iteration:
             np.maximum(x[states], best, out=best)
             x[states] = best
             self.moved += top
-        self.key[states] = margin + 2.0 * self.moved
-        return max(top, delta_rest), full
+        self.key[states] = -np.inf if margin is None else margin + 2.0 * self.moved
+        self.last_delta = max(top, delta_rest)
+        return self.last_delta, full
 
     def _rows_q(self, states: np.ndarray) -> np.ndarray:
         """Q of every action of internal states ``states`` by action (n_a, k), from x."""
