@@ -159,11 +159,14 @@ def _best_and_margin(
     flat = q.ravel()
     best = q.max(axis=0)
     at = np.arange(k, dtype=np.int64)
-    pick = np.zeros(k, dtype=np.int64)
+    worse = np.flatnonzero(flat[sigma * k + at] < best)  # sigma stays on ties
+    few = 4 * worse.size <= k  # few switches: look at those states only
+    sub, top = (q[:, worse], best[worse]) if few else (q, best)
+    pick = np.zeros(sub.shape[1], dtype=np.int64)
     for a in range(1, n_a):  # the last action reaching the maximum (arithmetic: no masks)
-        np.maximum(pick, (q[a] == best) * a, out=pick)
-    cur = flat[sigma * k + at]
-    choice = sigma + (pick - sigma) * (cur < best)  # sigma stays on ties
+        np.maximum(pick, (sub[a] == top) * a, out=pick)
+    choice = sigma.copy()
+    choice[worse] = pick if few else pick[worse]
     if not margin:
         return choice, best, None
     at += choice * k
@@ -233,28 +236,28 @@ class _Iteration:
         contested = np.flatnonzero(self.key <= 2.0 * self.moved + 1e-12)
         full = force_full or contested.size * FULL_SHARE > self.t
         x, t = self.x, self.t
+        sel: slice | np.ndarray  # the states looked at (a slice: no fancy indexing)
         if full:
             q = self.q_all(self.product_vector(x[:t]))
-            states = np.arange(t)
-            delta_rest = -np.inf
+            sel, delta_rest = slice(0, t), -np.inf
         else:
-            states = contested
-            q = self._rows_q(states)
+            sel = contested
+            q = self._rows_q(contested)
             r = self.chain.residual(x, self.buffer)
-            r[states] = -np.inf
+            r[contested] = -np.inf
             delta_rest = float(r.max(initial=-np.inf))
         # margins pay only once the values settle (else every state is contested anyway)
         with_margin = not full or self.last_delta < MARGINS_BELOW
-        choice, best, margin = _best_and_margin(q, self.chain.sigma[states], with_margin)
-        changed = np.flatnonzero(choice != self.chain.sigma[states])
-        self.chain.choose(states[changed], choice[changed])
-        gain = best - x[states]
-        top = float(gain.max(initial=-np.inf))
+        choice, best, margin = _best_and_margin(q, self.chain.sigma[sel], with_margin)
+        changed = np.flatnonzero(choice != self.chain.sigma[sel])
+        self.chain.choose(changed if full else contested[changed], choice[changed])
+        mine = x[sel]
+        top = float((best - mine).max(initial=-np.inf))
         if top > 0.0:
-            np.maximum(x[states], best, out=best)
-            x[states] = best
+            np.maximum(mine, best, out=mine)
+            x[sel] = mine  # (a no-op for a slice)
             self.moved += top
-        self.key[states] = -np.inf if margin is None else margin + 2.0 * self.moved
+        self.key[sel] = -np.inf if margin is None else margin + 2.0 * self.moved
         self.last_delta = max(top, delta_rest)
         return self.last_delta, full
 
