@@ -3,13 +3,15 @@ with numpy, without a Python object per entry.
 
 A counts.json of 10^5 cells is ~45 MB, nearly all of it the nested ``counts`` object
 ``{state: {action: {successor: n}}}``; parsing it into dicts (orjson) and flattening them
-costs ~0.8 s, i.e. ~55 MB/s. Here the table's bytes are scanned with a few array passes
-instead: the quote positions delimit the keys (the file may hold no backslash, so every
-quote opens or closes a string), the byte after each key must be ``:``, the value is ``{``
-(a nested object) or the digits of a count, read eight at a time from unaligned 64-bit
-words; the ``}`` positions give each key's depth; the keys are looked up in a hash table of
-the names (64-bit words of their UTF-8 bytes). The rest of the file (format, names, labels,
-prior: the *skeleton*, the table replaced by ``{}``) is parsed by the caller.
+costs ~0.8 s, i.e. ~55 MB/s. Here the table's bytes are scanned with array passes instead
+(~1.2-1.3x less CPU time; docs/shield.md, Performance): the quote positions delimit the
+keys (the file may hold no backslash, so every quote opens or closes a string), the byte
+after each key must be ``:``, the value is ``{`` (a nested object) or the digits of a count,
+read eight at a time from unaligned 64-bit words; the ``}`` positions give each key's depth;
+the keys are looked up in a hash table of the names (64-bit words of their UTF-8 bytes). The
+rest of the file (format, names, labels, prior: the *skeleton*, the table replaced by
+``{}``) is parsed by the caller. Phase one (``locate_table``) needs no names: it finds where
+the table ends, so the caller can parse the skeleton; phase two (``read_table``) reads it.
 
 Soundness (this path only accepts; it never explains): every byte it reads as structure is
 checked at its place (the ``:`` after each key, the ``{`` or digits of the value, the ``,``
@@ -17,9 +19,10 @@ right after a count or after a key's last ``}``), every key must be a known name
 byte, and then the number of non-whitespace bytes of the table must equal what those account
 for (keys with their quotes, ``:``, ``{``, ``}``, ``,`` and digits), so no other byte can be
 anywhere. Duplicate keys are found from the indices. Anything else -- a backslash, a name
-longer than ``MAX_NAME_BYTES``, an empty object, a count with a sign, a fraction, an exponent
-or a leading zero, whitespace before a ``:`` or a ``,``, two spaces after a ``:`` -- returns
-None, and the caller reads the file the general way (same result, or the exact message).
+longer than ``MAX_NAME_BYTES``, a ``}`` inside a name, an empty object (or table), a count
+with a sign, a fraction, an exponent, a leading zero or more than 15 digits, whitespace
+before a ``:`` or a ``,``, two spaces after a ``:`` -- returns None, and the caller reads the
+file the general way (same result, or the exact message).
 """
 
 from __future__ import annotations
