@@ -147,20 +147,34 @@ def _mix(words: np.ndarray, is_action: np.ndarray) -> np.ndarray:
 
 
 class _Text:
-    """The file's bytes (with 80 zero bytes appended, so every read below stays inside) as
-    a uint8 array and as unaligned little-endian 64-bit words (word p: bytes p..p+7)."""
+    """The file's bytes as a uint8 array and as unaligned little-endian 64-bit words (word p:
+    bytes p..p+7), both reading as zeros past the end. Reads near the end (the last 80 bytes:
+    only the last few keys) go to a small zero-padded copy of the end, not of the file."""
 
     def __init__(self, data: bytes) -> None:
-        padded = data + bytes(80)
         self.data = data
-        self.buf = np.frombuffer(padded, dtype=np.uint8)
-        self.words = np.ndarray((len(padded) - 7,), dtype="<u8", buffer=padded, strides=(1,))
+        self.buf = np.frombuffer(data, dtype=np.uint8)
+        self.words = np.ndarray((max(len(data) - 7, 0),), dtype="<u8", buffer=data, strides=(1,))
+        self.edge = max(len(data) - 80, 0)  # reads from here on use the padded end
+        end = data[self.edge :] + bytes(88)
+        self.end_buf = np.frombuffer(end, dtype=np.uint8)
+        self.end_words = np.ndarray((len(end) - 7,), dtype="<u8", buffer=end, strides=(1,))
 
     def byte(self, pos: np.ndarray) -> np.ndarray:
-        return self.buf[pos]
+        if pos.size == 0 or int(pos.max()) < self.edge:
+            return self.buf[pos]
+        near = pos >= self.edge
+        out = self.buf[np.where(near, 0, pos)]
+        out[near] = self.end_buf[pos[near] - self.edge]
+        return out
 
     def word(self, at: np.ndarray) -> np.ndarray:
-        return self.words[at]
+        if at.size == 0 or int(at.max()) < self.edge:
+            return self.words[at]
+        near = at >= self.edge
+        out = self.words[np.where(near, 0, at)]
+        out[near] = self.end_words[at[near] - self.edge]
+        return out
 
 
 _KEEP = np.array([(1 << (8 * k)) - 1 for k in range(9)], dtype=np.uint64)  # low k bytes
