@@ -256,8 +256,8 @@ def report(name: str, r: dict[str, Any]) -> None:
         "solve": solve,
         "rule": tm["rule"],
         "table": tm["table"],
-        "shield.json bytes": r["json"],
-        "file write+fsync": r["file"],
+        # the pieces are made while the file is written (since December 2026): one stage
+        "shield.json bytes + file write": r["json"] + r["file"],
     }
     # imports happen inside the stages too (lazily): the rest may be negative by that overlap
     rest = r["wall"] - sum(v for k, v in stages.items() if k != "imports") - r["imports"]

@@ -18,7 +18,7 @@ import os
 import re
 import signal
 import threading
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -168,9 +168,11 @@ def _exit_on_signals() -> Iterator[None]:
             signal.signal(sig, handler)
 
 
-def write_bytes_atomic(path: str | os.PathLike[str], data: bytes | Sequence[bytes]) -> None:
-    """Write ``data`` (bytes, or consecutive pieces of it) to ``path`` atomically; an
-    ``OSError`` becomes a one-line ``OutputError``."""
+def write_bytes_atomic(path: str | os.PathLike[str], data: bytes | Iterable[bytes]) -> None:
+    """Write ``data`` (bytes, or consecutive pieces of it, possibly made as they are
+    written) to ``path`` atomically; an ``OSError`` becomes a one-line ``OutputError``. If
+    making a piece raises, the temp file is removed and the error goes on: nothing is
+    written."""
     try:
         _write_bytes_atomic(path, data)
     except OSError as err:
@@ -186,7 +188,7 @@ def _temp_prefix(name: str) -> str:
     return f".{name}."
 
 
-def _write_bytes_atomic(path: str | os.PathLike[str], data: bytes | Sequence[bytes]) -> None:
+def _write_bytes_atomic(path: str | os.PathLike[str], data: bytes | Iterable[bytes]) -> None:
     import tempfile  # here: commands import this module before their work (check_outputs)
 
     target = Path(path)

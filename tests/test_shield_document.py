@@ -96,13 +96,17 @@ def test_saved_file_loads_to_the_same_shield(tmp_path) -> None:
         assert a.values_in(s, q) == b.values_in(s, q)
 
 
-def test_non_finite_values_are_refused() -> None:
+def test_non_finite_values_are_refused(tmp_path) -> None:  # type: ignore[no-untyped-def]
     mdp = random_mdp(np.random.default_rng(2), n_states=8)
     sh = synthesize(bomb_monitor(), mdp, mode="max-risk", delta=0.2)
     parts = sh.table._text_builder.args[0]  # type: ignore[union-attr]
     parts.table.values[0, 0] = math.nan
     with pytest.raises(ValueError, match="not JSON compliant"):
         document_json(parts, {})
+    # save streams the pieces into a temp file: the error leaves no file, no temp file
+    with pytest.raises(ValueError, match="not JSON compliant"):
+        sh.table.save(tmp_path / "shield.json")
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.filterwarnings("ignore")

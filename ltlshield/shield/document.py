@@ -17,7 +17,7 @@ most of the 3.7 GB peak memory of ``ltlshield synth`` (docs/shield.md, Performan
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from itertools import islice
 from typing import TYPE_CHECKING, Any
@@ -115,14 +115,16 @@ def document_json(
 
 def document_pieces(
     parts: DocumentParts, stats: Mapping[str, Any] | None, support: bool = True
-) -> list[bytes] | None:
-    """``document_json``'s bytes as consecutive pieces (not joined: a file can be written
-    from them without holding the document twice).
+) -> Iterator[bytes] | None:
+    """``document_json``'s bytes as consecutive pieces, made as they are consumed (a file is
+    written from them chunk by chunk: the document is never held whole). None (decided
+    before any piece) when orjson is missing or declines a small part.
 
     Raises
     ------
     ValueError
-        A value of the table is NaN or infinite (as ``json.dumps(allow_nan=False)``).
+        From the iterator, before its first record: a value of the table is NaN or infinite
+        (as ``json.dumps(allow_nan=False)``).
     """
     try:
         import orjson
@@ -139,17 +141,28 @@ def document_pieces(
         patterns = [orjson.dumps(p) for p in parts.table.patterns]
     except (TypeError, orjson.JSONEncodeError):
         return None
-    dumps = orjson.dumps
+    return _pieces(parts, support, head, tail, names, actions, patterns)
+
+
+def _pieces(
+    parts: DocumentParts,
+    support: bool,
+    head: bytes,
+    tail: bytes,
+    names: list[bytes],
+    actions: list[bytes],
+    patterns: list[bytes],
+) -> Iterator[bytes]:
+    import orjson
+
     name_cell = _NameCell.of(names)
-    pieces = [head[:-1], b',"table":', *_table_records(parts, name_cell, actions, patterns, dumps)]
+    yield head[:-1]
+    yield b',"table":'
+    yield from _table_records(parts, name_cell, actions, patterns, orjson.dumps)
     if support:
-        states = parts.support_states
-        pieces += [b',"support":', *_support_records(parts.mdp, states, name_cell, actions)]
-    if len(tail) > 2:
-        pieces += [b",", tail[1:]]
-    else:
-        pieces.append(b"}")
-    return pieces
+        yield b',"support":'
+        yield from _support_records(parts.mdp, parts.support_states, name_cell, actions)
+    yield b"," + tail[1:] if len(tail) > 2 else b"}"
 
 
 def _nonempty_rows(mdp: MDP, s_list: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -200,7 +213,9 @@ class _NameCell:
         return _NameCell(_fixed([t[:width] for t in texts]), tail, starts, tail_len)
 
 
-def _records(cells: list[Cell], n: int, names: tuple[int, _NameCell] | None = None) -> list[bytes]:
+def _records(
+    cells: list[Cell], n: int, names: tuple[int, _NameCell] | None = None
+) -> Iterator[bytes]:
     """Row by row, every cell's text, concatenated. A cell is (texts, codes): row i holds
     texts[codes[i]]; codes None: texts has one text per row, or one for every row. ``names``:
     (which cell holds name heads, the names): the tails of long names are put back after
@@ -208,7 +223,6 @@ def _records(cells: list[Cell], n: int, names: tuple[int, _NameCell] | None = No
     widths = [texts.dtype.itemsize for texts, _ in cells]
     total = sum(widths)
     step = max(1, CHUNK_BYTES // total)
-    out = []
     for a in range(0, n, step):
         b = min(n, a + step)
         rows = np.empty((b - a, total), dtype=np.uint8)
@@ -226,8 +240,7 @@ def _records(cells: list[Cell], n: int, names: tuple[int, _NameCell] | None = No
         if names is not None and codes is not None:
             end = sum(widths[: names[0] + 1])
             text = _with_tails(rows, text, names[1], codes[a:b], end)
-        out.append(text.tobytes())
-    return out
+        yield text.tobytes()
 
 
 def _with_tails(
@@ -287,14 +300,15 @@ def _table_records(
     actions: list[bytes],
     patterns: list[bytes],
     dumps: Callable[..., bytes],
-) -> list[bytes]:
+) -> Iterator[bytes]:
     """``{"q": {"state": {"allowed": [...], "values": {...}, "fallback": true}, ...}, ...}``
     (q in order of first appearance, states in product order, as ``table_doc``'s dicts), as
     fixed-width records (one per product state)."""
     t = parts.table
     n, n_a = t.values.shape
     if n == 0:
-        return [b"{}"]
+        yield b"{}"
+        return
     order, keys, starts = _grouped(t.q_of)
     values = t.values[order]
     lv = None if parts.level_values is None else parts.level_values[order]
@@ -324,7 +338,9 @@ def _table_records(
         for i in range(n_a):
             cells.append((level[:, i], None))
             cells.append(_const(b"]}}" if i + 1 == n_a else b"],%s:[" % actions[i + 1]))
-    return [b"{", *_records(cells, n, (1, names)), b"}}"]
+    yield b"{"
+    yield from _records(cells, n, (1, names))
+    yield b"}}"
 
 
 def _grouped(q_of: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -343,14 +359,15 @@ def _grouped(q_of: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def _support_records(
     mdp: MDP, states: np.ndarray, names: _NameCell, actions: list[bytes]
-) -> list[bytes]:
+) -> Iterator[bytes]:
     """``{"state": {"action": ["successor", ...], ...}, ...}`` as ``support_of`` builds it,
     as fixed-width records [lead, name, trail]: one opening each state (``},"s":{``) and one
     per successor (``,"a":["t"`` ... ``,"t"]``)."""
     n_a = mdp.n_actions
     s_list = np.asarray(states, dtype=np.int64)
     if s_list.size == 0:
-        return [b"{}"]
+        yield b"{}"
+        return
     kept, klen, state_of_row = _nonempty_rows(mdp, s_list)
     total = int(klen.sum())
     offsets = np.cumsum(klen) - klen
@@ -382,4 +399,6 @@ def _support_records(
         (names.head, name),
         (_fixed([b"", b":{", b"]"]), trail),
     ]
-    return [b"{", *_records(cells, records, (1, names)), b"}}"]
+    yield b"{"
+    yield from _records(cells, records, (1, names))
+    yield b"}}"

@@ -27,7 +27,7 @@ import itertools
 import json
 import os
 import warnings
-from collections.abc import Callable, Hashable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -64,7 +64,7 @@ _Compiled = tuple[
 ]
 MonitorFn = Callable[[int, str], _Compiled]
 # (stats, support) -> the compact JSON as consecutive byte pieces, or None
-TextBuilder = Callable[[Mapping[str, Any], bool], list[bytes] | None]
+TextBuilder = Callable[[Mapping[str, Any], bool], Iterable[bytes] | None]
 _NO_ENTRY: _Compiled = ((), frozenset(), (), {}, False, np.zeros(0, dtype=bool), False)
 
 ON_UNKNOWN = ("raise", "monitor")
@@ -334,11 +334,11 @@ class ShieldTable:
         """The compact shield.json as UTF-8 bytes (what ``save`` writes, without the newline)."""
         return b"".join(self._json_pieces(support))
 
-    def _json_pieces(self, support: bool) -> list[bytes]:
+    def _json_pieces(self, support: bool) -> Iterable[bytes]:
         raw = self._fast_json(support)
         return raw if raw is not None else [self.to_json(support=support).encode("utf-8")]
 
-    def _fast_json(self, support: bool) -> list[bytes] | None:
+    def _fast_json(self, support: bool) -> Iterable[bytes] | None:
         """The compact JSON written from the table's arrays (synthesized tables), or None."""
         if self._doc is not None or self._text_builder is None:
             return None
@@ -348,7 +348,8 @@ class ShieldTable:
         """Write shield.json atomically (temp file + rename); see ``to_dict`` for ``support``."""
         from ltlshield.atomic import write_bytes_atomic
 
-        write_bytes_atomic(path, [*self._json_pieces(support), b"\n"])
+        # the pieces are made as the file is written (the document is never held whole)
+        write_bytes_atomic(path, itertools.chain(self._json_pieces(support), (b"\n",)))
 
     def _compile(self) -> None:
         """The label classes and automaton successors; the entries stay the table's arrays
