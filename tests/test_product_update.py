@@ -110,3 +110,25 @@ def test_update_product_refuses_a_lost_successor() -> None:
         if p >= 0 and product.row_ptr[p * 3 + r % 3 + 1] - product.row_ptr[p * 3 + r % 3] > 1
     ]  # fmt: skip
     assert (up is None) == bool(live)
+
+
+def test_estimate_rows_refuses_unsorted_counts() -> None:
+    import dataclasses
+
+    case = GrowingCounts(4)
+    counts = case.counts()
+    mdp = estimate(counts)
+    rows = case.step(3)
+    new = case.counts()
+    got = estimate_rows(counts, mdp, new, np.array(rows))
+    assert got is not None and same_mdp(got[0], estimate(new))
+    n = new.row.size
+    for i, j in [(0, n - 1), (1, 2), (n // 2, n // 2 + 1)]:
+        order = np.arange(n)
+        order[i], order[j] = j, i
+        if np.array_equal(new.row[order], new.row) and np.array_equal(new.succ[order], new.succ):
+            continue  # the swap changed nothing
+        shuffled = dataclasses.replace(
+            new, row=new.row[order], succ=new.succ[order], count=new.count[order]
+        )
+        assert estimate_rows(counts, mdp, shuffled, np.array(rows)) is None

@@ -54,8 +54,6 @@ def estimate_rows(
         )  # fmt: skip
     taken = []
     for old_row, new_row, old_cols, new_cols in parts:
-        if not _sorted(new_row):
-            return None
         at = _same_outside(old_row, old_cols, new_row, new_cols, todo)
         if at is None:
             return None
@@ -115,10 +113,6 @@ def _same_space(previous: Counts, counts: Counts) -> bool:
     return bool(np.array_equal(previous.label_of, np.asarray(counts.label_of)[:n_old]))
 
 
-def _sorted(row: np.ndarray) -> bool:
-    return row.shape[0] < 2 or bool((row[1:] >= row[:-1]).all())
-
-
 def _same_outside(
     old_row: np.ndarray,
     old_cols: tuple[np.ndarray, ...],
@@ -127,17 +121,27 @@ def _same_outside(
     rows: np.ndarray,
 ) -> np.ndarray | None:
     """Positions of the new COO entries in ``rows`` (sorted), if the entries of the other
-    rows are the same in both COO arrays (both sorted by row); else None."""
+    rows are the same in both COO arrays; else None. ``old_row`` is sorted (a previous
+    estimate's counts); the new entries are then sorted too, without a pass over them: the
+    blocks between the rows' segments equal the old blocks (sorted, rows strictly between),
+    and each segment holds its row only."""
     lo_old, hi_old = np.searchsorted(old_row, rows), np.searchsorted(old_row, rows, "right")
     lo_new, hi_new = np.searchsorted(new_row, rows), np.searchsorted(new_row, rows, "right")
+    ends_old = np.concatenate(([0], hi_old))
+    ends_new = np.concatenate(([0], hi_new))
+    starts_old = np.concatenate((lo_old, [old_row.shape[0]]))
+    starts_new = np.concatenate((lo_new, [new_row.shape[0]]))
+    if (starts_new < ends_new).any() or (hi_new < lo_new).any():
+        return None  # not sorted: segments out of order
+    if not np.array_equal(starts_new - ends_new, starts_old - ends_old):
+        return None  # blocks of other lengths
+    at = _ranges(lo_new, hi_new)
+    if not np.array_equal(new_row[at], np.repeat(rows, hi_new - lo_new)):
+        return None
     if rows.size <= BLOCK_COPY_MAX_ROWS:
-        a_old = [0, *hi_old.tolist()]
-        b_old = [*lo_old.tolist(), old_row.shape[0]]
-        a_new = [0, *hi_new.tolist()]
-        b_new = [*lo_new.tolist(), new_row.shape[0]]
-        for a, b, c, d in zip(a_old, b_old, a_new, b_new, strict=True):
-            if b - a != d - c:
-                return None
+        blocks = zip(ends_old.tolist(), starts_old.tolist(), ends_new.tolist(),
+                     starts_new.tolist(), strict=True)  # fmt: skip
+        for a, b, c, d in blocks:
             if b > a:
                 for old, new in zip((old_row, *old_cols), (new_row, *new_cols), strict=True):
                     if not np.array_equal(old[a:b], new[c:d]):
@@ -150,7 +154,7 @@ def _same_outside(
         for old, new in zip((old_row, *old_cols), (new_row, *new_cols), strict=True):
             if not np.array_equal(old[keep_old], new[keep_new]):
                 return None
-    return _ranges(lo_new, hi_new)
+    return at
 
 
 def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

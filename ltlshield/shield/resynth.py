@@ -303,7 +303,8 @@ def reachable_update(
     changed = inc.update.changed.copy()
     changed[redo] = True
     n_old = previous.shape[0]
-    lost = (previous_allowed & ~allowed[:n_old]).any(axis=1) & previous
+    old = redo[redo < n_old]  # only these states' allowed actions were recomputed
+    lost = (previous_allowed[old] & ~allowed[old]).any(axis=1) & previous[old]
     if lost.any():
         return None
     seen = np.zeros(product.n_states, dtype=bool)
