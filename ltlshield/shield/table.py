@@ -125,7 +125,7 @@ def ranked_keys(q_values: np.ndarray, allowed: np.ndarray) -> np.ndarray:
     ok = [np.ascontiguousarray(allowed[:, a], dtype=bool) for a in range(n_a)]
     digit_weight = (n_a + 1) ** np.arange(n_a, dtype=np.int64)
     small = np.int32 if (n_a + 1) ** n_a < 2**31 else np.int64  # less memory traffic
-    keys = np.zeros(n, dtype=small)
+    keys: np.ndarray = np.zeros(n, dtype=small)
     before = np.empty(n, dtype=bool)
     for a in range(n_a):
         rank = np.zeros(n, dtype=np.int8)
@@ -137,7 +137,7 @@ def ranked_keys(q_values: np.ndarray, allowed: np.ndarray) -> np.ndarray:
             )
             before &= ok[b]
             rank += before
-        digit = ((a + 1) * digit_weight).astype(small)[rank]  # a's digit at its rank
+        digit: np.ndarray = ((a + 1) * digit_weight).astype(small)[rank]  # a's digit at its rank
         digit *= ok[a]
         keys += digit
     return keys.astype(np.int64, copy=False)
