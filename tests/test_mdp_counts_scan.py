@@ -51,11 +51,15 @@ def test_good_file_is_scanned_in_every_layout(fmt: dict[str, Any]) -> None:
     assert got.succ.dtype == np.int32 and got.count.dtype == np.int64
 
 
-@pytest.mark.parametrize("block", [counts_scan.BLOCK, 7])
-def test_hard_grid_as_saved(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, block: int) -> None:
+@pytest.mark.parametrize(("block", "slice_bytes"), [(counts_scan.BLOCK, 1 << 18), (7, 5)])
+def test_hard_grid_as_saved(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, block: int, slice_bytes: int
+) -> None:
     """A file written by save_counts (indent 1), read through load_counts with the scan on
-    (its keys read a block at a time: the default, and 7 keys per block)."""
+    (its keys read a block at a time, its bytes searched a slice at a time: the defaults,
+    and 7 keys per block, 5 bytes per slice: strings cut by the slices' edges)."""
     monkeypatch.setattr(counts_scan, "BLOCK", block)
+    monkeypatch.setattr(counts_scan, "SLICE_BYTES", slice_bytes)
     monkeypatch.setattr(counts_json, "SCAN_MIN_BYTES", 0)
     mdp = pit_grid_mdp(12, 12, seed=1)
     row = np.repeat(np.arange(mdp.n_states * mdp.n_actions), np.diff(mdp.row_ptr))
@@ -216,10 +220,11 @@ def test_one_byte_edits_never_accepted_wrongly(data: st.DataObject) -> None:
         del text[at]
     edited = bytes(text)
     counts_scan.BLOCK, before = data.draw(st.sampled_from([2, 5, 1 << 13])), counts_scan.BLOCK
+    counts_scan.SLICE_BYTES = data.draw(st.sampled_from([3, 64, 1 << 18]))
     try:
         got = scanned_counts(edited)
     finally:
-        counts_scan.BLOCK = before
+        counts_scan.BLOCK, counts_scan.SLICE_BYTES = before, 1 << 18
     if got is not None:
         want = exact_or_error(edited)
         assert not isinstance(want, FormatError), (edited, want)

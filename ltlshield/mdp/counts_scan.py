@@ -38,6 +38,7 @@ __all__ = ["MAX_NAME_BYTES", "Table", "find_table", "locate_table", "read_table"
 
 MAX_NAME_BYTES = 64  # longer names: the general reader (words per key grow with the name)
 BLOCK = 1 << 13  # keys read per step (temporaries of 64 KiB: no fresh pages per step)
+SLICE_BYTES = 1 << 18  # bytes searched for quotes and braces per step (cache-sized)
 WHITESPACE = b" \t\n\r"  # JSON's whitespace (RFC 8259); any other byte counts as a token
 
 _U64 = np.uint64
@@ -254,19 +255,28 @@ def _eight_digits(w: np.ndarray, digits: np.ndarray) -> np.ndarray:
     return x.astype(np.int64)
 
 
-def _positions(buf: np.ndarray, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
-    """Offsets of every '"' and every '}' in buf[start:stop] (in cache-sized slices)."""
-    quotes, braces = [], []
-    step = 1 << 18
+def _positions(
+    buf: np.ndarray, start: int, stop: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Offsets in buf[start:stop] of the opening and the closing quote of every string and of
+    every '}' (in cache-sized slices), or None for an odd number of quotes."""
+    opens, closes, braces = [], [], []
+    step = SLICE_BYTES
     hit = np.empty(step, dtype=bool)
+    odd = 0  # quotes so far, mod 2: 1 when a string is open at the slice's start
     for a in range(start, stop, step):
         part = buf[a : min(a + step, stop)]
         m = hit[: len(part)]
         np.equal(part, 34, out=m)
-        quotes.append(np.flatnonzero(m) + a)
+        q = np.flatnonzero(m) + a
+        opens.append(q[odd::2])
+        closes.append(q[1 - odd :: 2])
+        odd = (odd + len(q)) % 2
         np.equal(part, 125, out=m)
         braces.append(np.flatnonzero(m) + a)
-    return np.concatenate(quotes), np.concatenate(braces)
+    if odd:
+        return None
+    return np.concatenate(opens), np.concatenate(closes), np.concatenate(braces)
 
 
 @dataclass(frozen=True, eq=False)
@@ -293,10 +303,10 @@ def locate_table(data: bytes, start: int) -> Table | None:
     if len(data) - start < 16:
         return None
     text = _Text(data)
-    quotes, braces = _positions(text.buf, start, len(data))
-    if quotes.size < 2 or quotes.size % 2:
+    found = _positions(text.buf, start, len(data))
+    if found is None or found[0].size == 0:
         return None
-    opens, closes = quotes[0::2], quotes[1::2]
+    opens, closes, braces = found
     # gap i: the bytes after string i (its ':' and value) up to the next string
     gap = np.searchsorted(opens, braces) - 1
     if gap.size == 0 or gap[0] < 0 or bool((braces < closes[np.maximum(gap, 0)]).any()):
