@@ -83,3 +83,29 @@ def test_small_products_take_the_full_pipeline(monkeypatch: pytest.MonkeyPatch) 
     rows = case.step(3)
     table = synth.run(case.counts(), changed_rows=rows)
     assert "incremental_run" not in table.stats["warm_start"]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_added_start_states_equal_a_fresh_synthesis(seed: int) -> None:
+    """Start states added between runs (an online shield's new episode starts): the product
+    update appends their (s, q0) and what they reach."""
+    case = GrowingCounts(seed, n_states=40, hidden=10)
+    rule = Rule.max_risk(0.2, horizon=3)
+    counts = case.counts()
+    starts = [counts.states[0]]
+    synth = Synthesizer(SPEC, rule, warn_unlabelled=False, initial_states=starts)
+    synth.run(counts)
+    used = 0
+    for _ in range(6):
+        rows = case.step(3)
+        counts = case.counts()
+        starts = [*starts, counts.states[int(case.rng.integers(counts.n_states))]]
+        synth.initial_states = tuple(starts)
+        table = synth.run(counts, changed_rows=rows)
+        used += table.stats["warm_start"].get("incremental_run", False)
+        ref = Synthesizer(SPEC, rule, warn_unlabelled=False, initial_states=starts).run(counts)
+        assert by_state(table) == by_state(ref)
+        for k in STATS:
+            assert table.stats[k] == ref.stats[k], k
+        assert table.allowed_in(starts[0], 0) == ref.allowed_in(starts[0], 0)
+    assert used

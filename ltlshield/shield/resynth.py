@@ -309,7 +309,10 @@ def reachable_update(
         return None
     seen = np.zeros(product.n_states, dtype=bool)
     seen[:n_old] = previous
-    frontier = np.flatnonzero(seen & changed)
+    starts = np.asarray(product.initial_states, dtype=np.int64)
+    added = starts[~seen[starts]]  # start states added since, not reachable before
+    seen[added] = True
+    frontier = np.union1d(np.flatnonzero(seen & changed), added)
     return _search(product, allowed, seen, frontier)
 
 
