@@ -14,6 +14,8 @@ H = 10 and unbounded:
   solve stage (almost-sure region and actions, values: updated, against a fresh
   synthesis's), the whole run against a fresh ``Synthesizer``, and in how many rounds the
   allowed sets differ from the fresh synthesis's (must be 0); ``--profile`` adds a cProfile;
+- ``--crossover``: on small pit grids, the incremental run against the warm full pipeline
+  (where ``resynth.MIN_PRODUCT_STATES`` switches between them);
 - random-walk rounds: each round adds the observations of a ``--walk``-step random walk, then
   the skip test (``Skipper.check``: bound, then the exact cone check) and, unless skipped,
   the incremental re-synthesis; whether it changed a decision (allowed sets against the
@@ -29,7 +31,7 @@ decision was lost.
 
     python benchmarks/bench_incremental.py [--sizes 1e4 1e5] [--rounds 30] [--changed 3]
         [--steps 60000] [--minigrid-steps 30000] [--skip-grids] [--skip-training]
-        [--skip-rounds] [--profile]
+        [--skip-rounds] [--profile] [--crossover]
 """
 
 from __future__ import annotations
@@ -281,6 +283,42 @@ def grids(args: argparse.Namespace) -> None:
         pstats.Stats(profile).sort_stats("cumulative").print_stats(40)
 
 
+def crossover(args: argparse.Namespace) -> None:
+    """The incremental run against the warm full pipeline on small products (where
+    ``resynth.MIN_PRODUCT_STATES`` switches between them): CPU time of the thread, medians."""
+    from bench_solver import monitor
+
+    from ltlshield.shield import resynth
+
+    print(f"\nsize threshold (resynth.MIN_PRODUCT_STATES = {resynth.MIN_PRODUCT_STATES}): "
+          f"pit grids, H = 10, {args.changed} rows per round, {args.rounds} rounds, CPU ms "
+          "medians, incremental / warm full pipeline")  # fmt: skip
+    keep = resynth.MIN_PRODUCT_STATES
+    try:
+        for side in (10, 20, 32, 45, 64):
+            got = {}
+            for minimum in (0, 1 << 62):
+                resynth.MIN_PRODUCT_STATES = minimum
+                model = Model(pit_grid_mdp(side, side, seed=1), args.samples,
+                              np.random.default_rng(7))  # fmt: skip
+                synth = Synthesizer(monitor(), Rule.max_risk(0.1, horizon=10))
+                synth.run(model.counts())
+                cpu = []
+                for _ in range(args.rounds):
+                    rows = add_rows(model, args.changed)
+                    counts = model.counts()
+                    start = time.thread_time()
+                    table = synth.run(counts, changed_rows=rows)
+                    cpu.append(time.thread_time() - start)
+                got[minimum] = statistics.median(cpu)
+            n = table.stats["product_states"]
+            inc, full = got[0], got[1 << 62]
+            print(f"    {n:,} product states: {1e3 * inc:.2f} / {1e3 * full:.2f} ms "
+                  f"({inc / full:.2f}x)")  # fmt: skip
+    finally:
+        resynth.MIN_PRODUCT_STATES = keep
+
+
 def monitor_of() -> Any:
     from bench_solver import monitor
 
@@ -403,9 +441,14 @@ def main() -> None:
     ap.add_argument("--skip-training", action="store_true")
     ap.add_argument("--skip-rounds", action="store_true", help="single updates only")
     ap.add_argument("--profile", action="store_true", help="cProfile the single updates")
+    ap.add_argument(
+        "--crossover", action="store_true", help="incremental vs full run on small products"
+    )
     args = ap.parse_args()
     if not args.skip_grids:
         grids(args)
+    if args.crossover:
+        crossover(args)
     if not args.skip_training:
         gridworld(args)
         minigrid(args)
