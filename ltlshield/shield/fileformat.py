@@ -417,8 +417,15 @@ def _check_entry(
     return tuple(allowed), [float(values[a]) for a in actions], fallback
 
 
-def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
-    """Validate a parsed shield.json (DESIGN.md, Files) and return its parts."""
+def check_shield_doc(
+    doc: Mapping[str, Any], source: str, *, reread: Callable[[], Mapping[str, Any]] | None = None
+) -> ShieldData:
+    """Validate a parsed shield.json (DESIGN.md, Files) and return its parts.
+
+    The result holds no container of ``doc`` except, for ``support()``, its ``support`` key;
+    with ``reread`` (the same document parsed again, e.g. from the file's bytes) not even
+    that, so the caller can free the parsed document (``ShieldTable.load`` does: see
+    docs/shield.md, "Loading without a collector pass")."""
     c = _Checker(source)
     fmt = c.get(doc, "format", "$")
     if fmt not in (FORMAT, FORMAT_LEVELS):
@@ -463,10 +470,11 @@ def check_shield_doc(doc: Mapping[str, Any], source: str) -> ShieldData:
         raise c.fail("$.initial.state", f"unknown state {init_state!r} (not in $.states)")
     init_q = c.integer(c.get(init, "q", "$.initial"), "$.initial.q", 0, n_q - 1)
     table = _check_table(c, doc["table"], actions, action_set, states, n_q)
-    raw_support = doc.get("support", {})
+    raw_support = doc.get("support", {}) if reread is None else None
 
     def support() -> Support:
-        return _check_support(c, raw_support, state_set, action_set)
+        value = raw_support if reread is None else reread().get("support", {})
+        return _check_support(c, value, state_set, action_set)
 
     if not _covers(table, states.index(init_state), init_q):
         raise c.fail(

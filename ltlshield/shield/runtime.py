@@ -185,24 +185,39 @@ def _has_nonfinite(value: Any) -> bool:
     return False
 
 
-def _load_fast(source: str) -> tuple[ShieldData, dict[str, Any]] | None:
-    """(data, document) of a valid shield.json parsed by orjson; None when orjson is missing,
-    or refuses the file, or the checks do (then the exact path reads it and explains)."""
+def _load_fast(
+    source: str,
+) -> tuple[ShieldData, Callable[[], dict[str, Any]], dict[str, Any]] | None:
+    """(data, the document parsed again from the file's bytes, its stats) of a valid
+    shield.json parsed by orjson; None when
+    orjson is missing, or refuses the file, or the checks do (then the exact path reads it and
+    explains). The parsed document is freed on return (see ``ShieldTable.load``)."""
     try:
         import orjson  # optional: not a runtime dependency
     except ImportError:
         return None
     try:
         with open(source, "rb") as handle:
-            doc = orjson.loads(handle.read())
+            raw = handle.read()
+        doc = orjson.loads(raw)
     except (OSError, orjson.JSONDecodeError, ValueError, RecursionError):
         return None
     if type(doc) is not dict:
         return None
+
+    def reread() -> dict[str, Any]:
+        again: dict[str, Any] = orjson.loads(raw)
+        return again
+
     try:
-        return check_shield_doc(doc, source), doc
+        return check_shield_doc(doc, source, reread=reread), reread, _stats_of(doc)
     except FormatError:
         return None
+
+
+def _stats_of(doc: Mapping[str, Any]) -> dict[str, Any]:
+    raw = doc.get("stats")
+    return raw if isinstance(raw, dict) else {}
 
 
 class ShieldTable:
@@ -272,10 +287,14 @@ class ShieldTable:
         large files), else by json. Whatever orjson or the checks refuse is read again by
         the exact path (json, strict), so every error message is the one json gives."""
         source = os.fspath(path)
+        # The parsed document (about 7 containers per product state) is freed before the
+        # collector is back on: kept, the collector's first pass after ``gc_paused`` walked
+        # all of it (0.3-0.45 s of ~1 s at 10^5 product states). The table keeps the file's
+        # text instead and parses it again if ``to_dict`` or ``support`` asks for it.
         with gc_paused():
             fast = _load_fast(source)
             if fast is not None:
-                return cls(fast[0], fast[1])
+                return cls(fast[0], None, doc_builder=fast[1], stats=fast[2])
             try:
                 with open(source, encoding="utf-8") as handle:
                     text = handle.read()
@@ -283,7 +302,11 @@ class ShieldTable:
                 raise FormatError(f"{source}: cannot read: {err.strerror or err}") from None
             except UnicodeDecodeError:
                 raise FormatError(f"{source}: not a UTF-8 text file") from None
-            return cls.from_dict(read_shield_text(text, source), source=source)
+            doc = read_shield_text(text, source)
+            data = check_shield_doc(doc, source, reread=lambda: read_shield_text(text, source))
+            stats = _stats_of(doc)
+            del doc
+            return cls(data, None, doc_builder=lambda: read_shield_text(text, source), stats=stats)
 
     @classmethod
     def from_dict(cls, obj: Mapping[str, Any], *, source: str = "<shield>") -> ShieldTable:
