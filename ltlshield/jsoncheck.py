@@ -7,7 +7,8 @@ walks the document only when the text contains a surrogate escape, so valid file
 regular-expression search. ``describe_value_error`` turns the ``ValueError`` messages of
 ``json.loads`` that are not syntax errors (integers with too many digits) into plain words.
 ``gc_paused`` holds the cyclic garbage collector off while a large document is parsed and
-flattened.
+flattened, or while many formula nodes are built (logic/ast.py re-exports it): the package's
+one definition, here because this is the lowest layer every user of it may import.
 """
 
 from __future__ import annotations
@@ -26,7 +27,11 @@ def gc_paused() -> Iterator[None]:
     Parsing a large JSON document creates millions of containers that cannot form cycles;
     every 700 of them trigger a collection, and the full ones walk everything parsed so far.
     On a 44 MB counts.json that was 40 % of the reading time, on a 42 MB shield.json two
-    thirds of ``Shield.load`` (docs/shield.md, Performance). Nested use is fine."""
+    thirds of ``Shield.load`` (docs/shield.md, Performance). Formulas are an acyclic DAG
+    (reference counting frees them) and bulk rewrites of them are several times faster
+    paused (logic/ast.py). Objects still alive when the block ends are walked by the next
+    collection: free what is not kept inside the block (``ShieldTable.load`` does). Nested
+    use is fine; the previous state is restored."""
     enabled = gc.isenabled()
     gc.disable()
     try:

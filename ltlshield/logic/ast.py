@@ -20,14 +20,13 @@ True
 
 from __future__ import annotations
 
-import gc
 import threading
 import weakref
 from collections.abc import Callable, Iterable, Iterator
-from contextlib import contextmanager
 
 # The operator tags live in ``ops`` (shared with the printer); they are part of this module's
 # vocabulary too (``ast.AND``), so they are re-exported here.
+from ltlshield.jsoncheck import gc_paused  # one definition for the package (re-exported)
 from ltlshield.logic.ops import (
     AND,
     AP,
@@ -436,23 +435,6 @@ def rebuild(node: Formula, children: tuple[Formula, ...]) -> Formula:
         assert node.lo is not None
         return always_bounded(node.lo, node.hi, children[0])
     raise ValueError(f"unknown operator {op!r}")
-
-
-@contextmanager
-def gc_paused() -> Iterator[None]:
-    """Pause the cyclic garbage collector while building many nodes.
-
-    Formulas are an acyclic DAG (reference counting frees them), but every full collection
-    walks all live nodes; pausing it around bulk construction makes big rewrites several
-    times faster. Nesting is fine; the previous state is restored.
-    """
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if enabled:
-            gc.enable()
 
 
 def map_bottom_up(
