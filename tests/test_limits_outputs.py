@@ -98,25 +98,50 @@ def test_a_250_byte_output_name_is_written(work, capsys):
     assert not [p for p in work.iterdir() if p.name.endswith(".tmp")]
 
 
+# The child starts with the tested signal at the disposition a terminal's shell hands over
+# (SIG_DFL; Python then installs its KeyboardInterrupt handler for SIGINT), whatever this
+# process inherited: a shell's background job (``cmd &`` without job control) ignores SIGINT
+# and ``nohup`` ignores SIGHUP, and an ignored signal rightly does nothing -- the test failed
+# "once under load" that way (exit status 0, the file written). Ignored: the second test.
+_CHILD = (
+    "import os, signal, sys\n"
+    "SIG = {sig}\n"
+    "signal.signal(SIG, {disposition})\n"
+    "def fsync(fd):\n"
+    "    signal.raise_signal(SIG)  # to this thread: handled before the next bytecode\n"
+    "os.fsync = fsync\n"
+    "from ltlshield.cli import main\n"
+    "sys.exit(main(['translate', 'G a', '-o', sys.argv[1]]))\n"
+)
+
+
+def _translate_killed_at_fsync(tmp_path, sig: int, disposition: str):
+    script = _CHILD.format(sig=int(sig), disposition=disposition)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run(
+        [sys.executable, "-c", script, str(tmp_path / "out.hoa")],
+        env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
 def test_temp_files_are_removed_on_termination_signals(tmp_path, sig):
     """SIGTERM or SIGHUP during a write left ``.out.hoa.*.tmp`` behind (SIGINT cleaned up)."""
-    script = (
-        "import os, signal, sys\n"
-        "def fsync(fd):\n"
-        f"    os.kill(os.getpid(), {int(sig)})\n"
-        "os.fsync = fsync\n"
-        "from ltlshield.cli import main\n"
-        "sys.exit(main(['translate', 'G a', '-o', sys.argv[1]]))\n"
-    )
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run(
-        [sys.executable, "-c", script, str(tmp_path / "out.hoa")],
-        env=env, capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
+    default = "signal.default_int_handler" if sig == signal.SIGINT else "signal.SIG_DFL"
+    proc = _translate_killed_at_fsync(tmp_path, sig, default)
     expected = {128 + sig} if sig != signal.SIGINT else {1, 130}  # click: "aborted", status 1
     assert proc.returncode in expected, proc.stderr
     assert list(tmp_path.iterdir()) == [], "a temp file was left behind"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
+def test_an_ignored_signal_lets_the_write_finish(tmp_path, sig):
+    """A signal the caller ignores (``nohup``, a background job) is left ignored: the
+    output is written whole and no temp file stays."""
+    proc = _translate_killed_at_fsync(tmp_path, sig, "signal.SIG_IGN")
+    assert proc.returncode == 0, proc.stderr
+    assert [p.name for p in tmp_path.iterdir()] == ["out.hoa"]
+    assert (tmp_path / "out.hoa").read_text().startswith("HOA: v1")
 
 
 def test_stdout_on_a_full_disk_is_one_line(tmp_path):
