@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+import ltlshield.shield.online as online_module
 from ltlshield.envs.abstraction import nominal_prior
 from ltlshield.envs.gridmap import cell_name, load_map
 from ltlshield.experiments.config import TrainConfig
@@ -20,6 +21,12 @@ from ltlshield.shield.online import OnlineShield
 from ltlshield.shield.skipaudit import AuditedOnlineShield
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True)
+def _skip_test_on_small_products(monkeypatch: pytest.MonkeyPatch) -> None:
+    """These products are small: run the skip test anyway (online.SKIP_MIN_PRODUCT_STATES)."""
+    monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 0)
 
 
 def test_gridworld_training_skips_soundly() -> None:
@@ -98,6 +105,26 @@ def test_skip_can_be_disabled() -> None:
         random_walk(shield, mdp, np.random.default_rng(1), 3000)
         logs.append({e.kind for e in shield.log})
     assert "skipped" in logs[0] and "skipped" not in logs[1]
+
+
+def test_small_products_run_no_skip_test(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Below online.SKIP_MIN_PRODUCT_STATES product states every trigger re-synthesizes (the test
+    would cost about as much as it saves); the log gives the reason."""
+    monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 10**9)
+    mdp = random_mdp(12, 2, seed=4, props=("bad",), label_density=0.3)
+    labels = {
+        s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
+    }
+    shield = OnlineShield(
+        "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
+        labels=labels.__getitem__, min_new_samples=2, mode="max-risk", delta=0.3, horizon=3,
+    )  # fmt: skip
+    random_walk(shield, mdp, np.random.default_rng(1), 3000)
+    kinds = {e.kind for e in shield.log}
+    assert "skipped" not in kinds and "incremental" in kinds
+    assert any(e.not_skipped.startswith("small product") for e in shield.log)
 
 
 def test_skip_flag_is_saved(tmp_path: Path) -> None:

@@ -15,6 +15,7 @@ from test_product_build import action_monitor, bomb_monitor
 from test_skipbound import allowed
 from test_solve_warm import add_counts, base_counts
 
+import ltlshield.shield.online as online_module
 from ltlshield.mdp.estimate import estimate
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.shield.rule import Rule
@@ -71,6 +72,12 @@ def run_case(seed: int) -> tuple[int, int]:
                 bounds += 1
         synth = fresh
     return skips, bounds
+
+
+@pytest.fixture(autouse=True)
+def _skip_test_on_small_products(monkeypatch: pytest.MonkeyPatch) -> None:
+    """These products are small: run the skip test anyway (online.SKIP_MIN_PRODUCT_STATES)."""
+    monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 0)
 
 
 def test_unbounded_skip_is_sound_on_random_models() -> None:

@@ -91,6 +91,10 @@ SKIPPABLE = ("violation", "value")  # re-synthesis reasons the skip test may ans
 # PENDING_SHARE) pending rows a re-synthesis (which clears them) is cheaper than testing.
 PENDING_MIN = 512
 PENDING_SHARE = 8
+# Below this many product states a re-synthesis costs about what the skip test does (Fig. 2,
+# 102 states: test 1.6 ms, re-synthesis 2.1 ms; MiniGrid LavaCrossingS9N1, 7 446 states:
+# 2.5 vs 4.1 ms), so the test is not run there and every trigger re-synthesizes.
+SKIP_MIN_PRODUCT_STATES = 1024
 
 
 class OnlineShield(OnlineSaving, OnlineCursor):
@@ -361,7 +365,13 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         where = (self.t, reason, s, q, action)
         why = ""
         pending_max = max(PENDING_MIN, len(self._states) * self._n_actions // PENDING_SHARE)
-        if self.skip_unchanged and reason in SKIPPABLE and len(rows) > pending_max:
+        if (
+            self.skip_unchanged
+            and reason in SKIPPABLE
+            and old.n_product_states < SKIP_MIN_PRODUCT_STATES
+        ):
+            why = "small product (a re-synthesis costs about what the skip test does)"
+        elif self.skip_unchanged and reason in SKIPPABLE and len(rows) > pending_max:
             why = "too many rows pending since the last synthesis (re-synthesizing clears them)"
         elif self.skip_unchanged and reason in SKIPPABLE:
             at = (self._s_index[s], q)
