@@ -22,12 +22,10 @@ H = 10 and unbounded:
   previous table), and that every skip was right (a full synthesis gives the previous
   allowed sets).
 
-Part 2, training loops: the Fig. 2 grid world (``experiments.train``) and MiniGrid
-LavaCrossingS9N1 (``experiments.gym_train``, if minigrid is installed), with the skip test on
-and off: the bare environment step (``env.step`` with random actions, no agent, no shield),
-the amortized re-synthesis cost per training step as % of it, the share of (non-skipped)
-re-syntheses that changed a decision, and at every skip a full synthesis checking that no
-decision was lost.
+Part 2, training loops: bench_online.py's re-synthesis share section (the Fig. 2 grid world
+and MiniGrid LavaCrossingS9N1, skip test on and off: the bare environment step, the amortized
+re-synthesis cost per training step as % of it, the share of re-syntheses that changed a
+decision, and at every skip a full synthesis checking that no decision was lost).
 
     python benchmarks/bench_incremental.py [--sizes 1e4 1e5] [--rounds 30] [--changed 3]
         [--steps 60000] [--minigrid-steps 30000] [--skip-grids] [--skip-training]
@@ -51,7 +49,7 @@ from ltlshield.mdp.counts import Counts, canonical_coo
 from ltlshield.mdp.generate import grid_mdp, pit_grid_mdp
 from ltlshield.mdp.model import MDP
 from ltlshield.shield.rule import Rule
-from ltlshield.shield.skipaudit import AuditedOnlineShield, allowed_sets
+from ltlshield.shield.skipaudit import allowed_sets
 from ltlshield.shield.skipbound import Skipper
 from ltlshield.shield.synthesis import Synthesizer
 
@@ -332,99 +330,16 @@ def ratio(a: list[float], b: list[float]) -> str:
 # ------------------------------------------------------------------ part 2: training loops
 
 
-def bare_step_us(env: Any, steps: int, seed: int = 0) -> float:
-    """Mean µs of ``env.step`` with uniformly random actions (resets not counted)."""
-    env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    n = int(env.action_space.n)
-    total = 0.0
-    for _ in range(steps):
-        a = int(rng.integers(n))
-        t = time.perf_counter()
-        _, _, term, trunc, _ = env.step(a)
-        total += time.perf_counter() - t
-        if term or trunc:
-            env.reset()
-    return 1e6 * total / steps
+def training(args: argparse.Namespace) -> None:
+    """Part 2: bench_online.py's re-synthesis share section (one implementation of those runs)."""
+    import bench_online
 
-
-def report(name: str, bare_us: float, steps: int, shields: list[AuditedOnlineShield]) -> None:
-    log = [e for sh in shields for e in sh.log]
-    seconds = sum(e.seconds for e in log)
-    done = [e for e in log if e.kind != "skipped"]
-    changed = sum(e.decisions > 0 for e in done)
-    per_step = 1e6 * seconds / steps
-    share = 100 * changed / len(done) if done else float("nan")
-    lost, checked = sum(s.lost for s in shields), sum(s.checked for s in shields)
-    print(
-        f"  {name}: {len(log)} triggers, {len(log) - len(done)} skipped, {len(done)} "
-        f"re-syntheses in {seconds:.2f} s; {per_step:.2f} µs per training step = "
-        f"{100 * per_step / bare_us:.1f} % of the bare env step; {changed} of {len(done)} "
-        f"changed a decision ({share:.0f} %); skips checked against a full synthesis: "
-        f"{checked}, decisions lost: {lost}"
-    )
-
-
-def gridworld(args: argparse.Namespace) -> None:
-    from ltlshield.envs.abstraction import nominal_prior
-    from ltlshield.envs.gridmap import cell_name, load_map
-    from ltlshield.envs.gridworld import GridWorld
-    from ltlshield.experiments.config import TrainConfig
-    from ltlshield.experiments.train import train
-    from ltlshield.logic.parser import load_spec_or_formula
-
-    gmap = load_map(ROOT / "specs" / "gridworld-fig2.map")
-    spec = load_spec_or_formula(str(ROOT / "specs" / "gridworld.ltl"))
-    bare = bare_step_us(GridWorld(gmap), 50_000)
-    print(f"\nFig. 2 grid world, {args.seeds} seeds x {args.steps:,} steps (Q-learning, "
-          f"max-risk, H = 5): bare env.step {bare:.2f} µs")  # fmt: skip
-    free = [cell_name(c) for c in map(gmap.cell_of, range(gmap.n_cells)) if c not in gmap.walls]
-    for skip in (True, False):
-        shields = []
-        for seed in range(args.seeds):
-            cfg = TrainConfig(shield="online", steps=args.steps, seed=seed)
-            sh = AuditedOnlineShield(
-                spec, nominal_prior(gmap), prior_weight=cfg.prior_weight, initial_states=free,
-                min_new_samples=cfg.min_new_samples, mode="max-risk", delta=cfg.delta,
-                horizon=cfg.horizon, skip_unchanged=skip,
-            )  # fmt: skip
-            train(gmap, spec, cfg, shield=sh)
-            shields.append(sh)
-        report("skip test on " if skip else "skip test off", bare, args.steps * args.seeds,
-               shields)  # fmt: skip
-
-
-def minigrid(args: argparse.Namespace) -> None:
-    try:
-        import minigrid  # noqa: F401
-    except ImportError:
-        print("\nMiniGrid: not installed (pip install 'ltlshield[minigrid]'), skipped")
-        return
-    from ltlshield.experiments.gym_setup import GymConfig, build_shield, make_env
-    from ltlshield.experiments.gym_train import train_gym
-
-    base = GymConfig(adapter="minigrid", map="LavaCrossingS9N1", shield="online",
-                     steps=args.minigrid_steps, eval_episodes=0)  # fmt: skip
-    _, env = make_env(base)
-    bare = bare_step_us(env, 20_000)
-    print(f"\nMiniGrid LavaCrossingS9N1 (10 % action noise), {args.minigrid_steps:,} steps "
-          f"(Q-learning, max-risk δ = {base.delta}, H = {base.horizon}): bare env.step "
-          f"{bare:.2f} µs")  # fmt: skip
-    for skip in (True, False):
-        made: list[AuditedOnlineShield] = []
-
-        def fn(adapter: Any, skip: bool = skip, made: list[AuditedOnlineShield] = made) -> Any:
-            plain = build_shield(adapter, base)
-            sh = AuditedOnlineShield(
-                plain._parts, plain.prior, actions=plain.actions, labels=plain.labels,
-                prior_weight=plain.prior_weight, min_new_samples=plain.min_new_samples,
-                rule=plain.rule, skip_unchanged=skip,
-            )  # fmt: skip
-            made.append(sh)
-            return sh
-
-        train_gym(base, shield_fn=fn)
-        report("skip test on " if skip else "skip test off", bare, args.minigrid_steps, made)
+    share = argparse.Namespace(
+        map=ROOT / "specs" / "gridworld-fig2.map", share_steps=args.steps, seeds=args.seeds,
+        minigrid_steps=args.minigrid_steps, unbounded=False, no_check=False,
+    )  # fmt: skip
+    bench_online.share_gridworld(share)
+    bench_online.share_minigrid(share)
 
 
 def main() -> None:
@@ -450,8 +365,7 @@ def main() -> None:
     if args.crossover:
         crossover(args)
     if not args.skip_training:
-        gridworld(args)
-        minigrid(args)
+        training(args)
 
 
 if __name__ == "__main__":

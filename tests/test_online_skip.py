@@ -66,15 +66,15 @@ def random_walk(shield: OnlineShield, mdp: Any, rng: np.random.Generator, steps:
             shield.reset(mdp.states[s])
 
 
-@pytest.mark.parametrize("seed", range(6))
-@pytest.mark.parametrize("mode", ["max-risk", "threshold", "almost-sure"])
-def test_random_models_skip_soundly(seed: int, mode: str) -> None:
+def audited_walk(seed: int, mode: str, *, finite: bool, steps: int) -> AuditedOnlineShield:
+    """A random walk of ``steps`` on the random model of ``seed`` under an audited online shield
+    (a full synthesis at every skip); the rule of ``mode``, a random horizon or unbounded."""
     rng = np.random.default_rng(seed)
     mdp = random_mdp(int(rng.integers(5, 25)), 3, seed=seed, props=("bad",), label_density=0.2)
     labels = {
         s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
     }
-    options: dict[str, Any] = {"mode": mode, "horizon": int(rng.integers(1, 6))}
+    options: dict[str, Any] = {"mode": mode, "horizon": int(rng.integers(1, 6)) if finite else None}
     if mode == "max-risk":
         options["delta"] = float(rng.choice([0.05, 0.2, 0.5]))
     if mode == "threshold":
@@ -83,7 +83,14 @@ def test_random_models_skip_soundly(seed: int, mode: str) -> None:
         "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
         labels=labels.__getitem__, min_new_samples=2, **options,
     )  # fmt: skip
-    random_walk(shield, mdp, rng, 1500)
+    random_walk(shield, mdp, rng, steps)
+    return shield
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("mode", ["max-risk", "threshold", "almost-sure"])
+def test_random_models_skip_soundly(seed: int, mode: str) -> None:
+    shield = audited_walk(seed, mode, finite=True, steps=1500)
     assert shield.lost == 0
     kinds = {e.kind for e in shield.log}
     assert kinds <= {"skipped", "incremental"}  # states found online: incremental too

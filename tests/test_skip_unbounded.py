@@ -6,20 +6,16 @@ random walks with the skip test on."""
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pytest
-from test_online_skip import random_walk
+from test_online_skip import audited_walk
 from test_product_build import action_monitor, bomb_monitor
 from test_skipbound import allowed
 from test_solve_warm import add_counts, base_counts
 
 import ltlshield.shield.online as online_module
 from ltlshield.mdp.estimate import estimate
-from ltlshield.mdp.generate import random_mdp
 from ltlshield.shield.rule import Rule
-from ltlshield.shield.skipaudit import AuditedOnlineShield
 from ltlshield.shield.skipbound import _changed_product_rows, rows_of
 from ltlshield.shield.skipunbounded import UNBOUNDED_TOL, is_tolerance_safe, unbounded_fixed
 from ltlshield.shield.synthesis import Synthesizer
@@ -124,21 +120,7 @@ def test_unchanged_rows_are_fixed_and_a_changed_row_is_costed() -> None:
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("mode", ["max-risk", "threshold", "almost-sure"])
 def test_online_unbounded_skips_lose_no_decision(seed: int, mode: str) -> None:
-    rng = np.random.default_rng(seed)
-    mdp = random_mdp(int(rng.integers(5, 25)), 3, seed=seed, props=("bad",), label_density=0.2)
-    labels = {
-        s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
-    }
-    options: dict[str, Any] = {"mode": mode, "horizon": None}
-    if mode == "max-risk":
-        options["delta"] = float(rng.choice([0.05, 0.2, 0.5]))
-    if mode == "threshold":
-        options["lam"] = float(rng.choice([0.5, 0.9]))
-    shield = AuditedOnlineShield(
-        "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
-        labels=labels.__getitem__, min_new_samples=2, **options,
-    )  # fmt: skip
-    random_walk(shield, mdp, rng, 1000)  # a full synthesis at every skip
+    shield = audited_walk(seed, mode, finite=False, steps=1000)  # a full synthesis at every skip
     assert shield.lost == 0
     assert {e.kind for e in shield.log} <= {"skipped", "incremental", "full"}
     assert all(e.decisions == 0 for e in shield.log if e.kind == "skipped")
@@ -146,15 +128,5 @@ def test_online_unbounded_skips_lose_no_decision(seed: int, mode: str) -> None:
 
 def test_online_unbounded_runs_do_skip() -> None:
     seed = 5  # a random model where most unsafe states change no decision
-    rng = np.random.default_rng(seed)
-    mdp = random_mdp(int(rng.integers(5, 25)), 3, seed=seed, props=("bad",), label_density=0.2)
-    labels = {
-        s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
-    }
-    shield = AuditedOnlineShield(
-        "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
-        labels=labels.__getitem__, min_new_samples=2, mode="max-risk",
-        delta=float(rng.choice([0.05, 0.2, 0.5])), horizon=None,
-    )  # fmt: skip
-    random_walk(shield, mdp, rng, 1500)
+    shield = audited_walk(seed, "max-risk", finite=False, steps=1500)
     assert shield.checked > 20 and shield.lost == 0  # skips, each checked by a full synthesis

@@ -45,9 +45,9 @@ import numpy as np
 from ltlshield.product import ProductMDP
 from ltlshield.solve.layout import Iterator, Layout, make_layout
 from ltlshield.solve.qualitative import positive_region
-from ltlshield.solve.rows import reverse_graph, rows_matvec
+from ltlshield.solve.rows import rows_matvec
 from ltlshield.solve.values import SafetyValues
-from ltlshield.solve.warm import affected_depth, carry, carry_known
+from ltlshield.solve.warm import affected_depth, warm_start
 
 __all__ = ["IncrementalResult", "affected_depth", "incremental_unbounded"]
 
@@ -94,20 +94,14 @@ def incremental_unbounded(
     ``known`` and ``reverse``: as ``warm_safety_values`` takes them (what changed, given by an
     incremental product update, and the new product's reverse graph); ``positive``: the new
     product's positive region if the caller has it (``region_update.update_positive``)."""
-    if known is not None:
-        seeds, V, Q, to_old = carry_known(*known, previous_V, previous_Q, region, previous_region)
-    else:
-        carried = carry(product, previous, previous_V, previous_Q, region, previous_region)
-        if carried is None:
-            return None
-        seeds, V, Q, to_old = carried
+    start = warm_start(
+        product, previous, previous_V, previous_Q, region, previous_region,
+        changed_rows, previous_reverse, known, reverse,
+    )  # fmt: skip
+    if start is None:
+        return None
+    seeds, V, Q, reverse = start
     n_a = product.n_actions
-    if changed_rows is not None and known is None:
-        hint = np.zeros(product.mdp.n_states * n_a, dtype=bool)
-        hint[np.asarray(changed_rows, dtype=np.int64)] = True
-        seeds |= hint[product.s_of.astype(np.int64)[:, None] * n_a + np.arange(n_a)].any(axis=1)
-    if reverse is None:
-        reverse = _reverse(product, previous, to_old, previous_reverse)
     if positive is None:
         positive = np.asarray(positive_region(product, region, reverse), dtype=bool)
     seeds |= (V > 0) != positive  # the positive region changed (new states are seeds anyway)
@@ -138,23 +132,6 @@ def incremental_unbounded(
     V[~positive] = 0.0
     values = SafetyValues(V, Q, None, iterations, True, error, False, region)
     return IncrementalResult(values, int(affected.size), int(U.size), reverse, affected, positive)
-
-
-def _reverse(
-    product: ProductMDP,
-    previous: ProductMDP,
-    to_old: np.ndarray | None,
-    previous_reverse: tuple[np.ndarray, np.ndarray] | None,
-) -> tuple[np.ndarray, np.ndarray]:
-    same_graph = (
-        to_old is None
-        and previous_reverse is not None
-        and np.array_equal(previous.row_ptr, product.row_ptr)
-        and np.array_equal(previous.succ, product.succ)
-    )
-    if same_graph and previous_reverse is not None:
-        return previous_reverse
-    return reverse_graph(product)
 
 
 def _solve_cone(

@@ -248,21 +248,14 @@ def warm_safety_values(
         return None
     if previous.automaton is not product.automaton and previous.automaton != product.automaton:
         return None
-    if known is not None:
-        seeds, V, Q, to_old = carry_known(*known, previous_V, previous_Q, region, previous_region)
-    else:
-        carried = carry(product, previous, previous_V, previous_Q, region, previous_region)
-        if carried is None:
-            return None
-        seeds, V, Q, to_old = carried
+    start = warm_start(
+        product, previous, previous_V, previous_Q, region, previous_region,
+        changed_rows, previous_reverse, known, reverse,
+    )  # fmt: skip
+    if start is None:
+        return None
+    seeds, V, Q, reverse = start
     n_a = product.n_actions
-    if changed_rows is not None and known is None:
-        hint = np.zeros(product.mdp.n_states * n_a, dtype=bool)
-        hint[np.asarray(changed_rows, dtype=np.int64)] = True
-        mdp_rows = (product.s_of.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
-        seeds |= any_action(hint[mdp_rows], n_a)
-    if reverse is None:
-        reverse = _same_reverse(product, previous, to_old, previous_reverse)
     affected = backward_closure(reverse, n_a, seeds, horizon)
     a_idx = np.flatnonzero(affected)
     if not a_idx.size:
@@ -286,6 +279,39 @@ def warm_safety_values(
         V[a_idx[region[a_idx]]] = 1.0
     result = SafetyValues(V, Q, horizon, horizon, True, 0.0, False, region)
     return WarmResult(result, int(a_idx.size), int(np.count_nonzero(swept)), reverse, a_idx)
+
+
+def warm_start(
+    product: ProductMDP,
+    previous: ProductMDP,
+    previous_V: np.ndarray,
+    previous_Q: np.ndarray,
+    region: np.ndarray | None,
+    previous_region: np.ndarray | None,
+    changed_rows: np.ndarray | None,
+    previous_reverse: tuple[np.ndarray, np.ndarray] | None,
+    known: tuple[int, np.ndarray] | None,
+    reverse: tuple[np.ndarray, np.ndarray] | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]] | None:
+    """What a warm solve starts from: the seed states (what changed, widened by the
+    ``changed_rows`` hint), the carried V and Q, and the new product's reverse graph (given,
+    or the previous one when the graph is the same); None if the products are not comparable."""
+    if known is not None:
+        seeds, V, Q, to_old = carry_known(*known, previous_V, previous_Q, region, previous_region)
+    else:
+        carried = carry(product, previous, previous_V, previous_Q, region, previous_region)
+        if carried is None:
+            return None
+        seeds, V, Q, to_old = carried
+    n_a = product.n_actions
+    if changed_rows is not None and known is None:
+        hint = np.zeros(product.mdp.n_states * n_a, dtype=bool)
+        hint[np.asarray(changed_rows, dtype=np.int64)] = True
+        mdp_rows = (product.s_of.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
+        seeds |= any_action(hint[mdp_rows], n_a)
+    if reverse is None:
+        reverse = _same_reverse(product, previous, to_old, previous_reverse)
+    return seeds, V, Q, reverse
 
 
 def _same_reverse(
