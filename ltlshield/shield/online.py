@@ -364,25 +364,23 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         rows = fresh | self._pending
         where = (self.t, reason, s, q, action)
         why = ""
-        pending_max = max(PENDING_MIN, len(self._states) * self._n_actions // PENDING_SHARE)
-        if (
-            self.skip_unchanged
-            and reason in SKIPPABLE
-            and old.n_product_states < SKIP_MIN_PRODUCT_STATES
-        ):
-            why = "small product (a re-synthesis costs about what the skip test does)"
-        elif self.skip_unchanged and reason in SKIPPABLE and len(rows) > pending_max:
-            why = "too many rows pending since the last synthesis (re-synthesizing clears them)"
-        elif self.skip_unchanged and reason in SKIPPABLE:
-            at = (self._s_index[s], q)
-            check = self._skipper.check_rows(self._synth, self.row_estimates(sorted(rows)), at)
-            if check.fixed:
-                self._pending, self._dirty = rows, set()  # still new to the last synthesis
-                seconds = time.perf_counter() - start
-                skip = Resynthesis(*where, seconds, 0, self.observations, kind="skipped")
-                self.log.append(skip)
-                return False
-            why = check.reason
+        if self.skip_unchanged and reason in SKIPPABLE:
+            pending_max = max(PENDING_MIN, len(self._states) * self._n_actions // PENDING_SHARE)
+            if old.n_product_states < SKIP_MIN_PRODUCT_STATES:
+                why = "small product (a re-synthesis costs about what the skip test does)"
+            elif len(rows) > pending_max:
+                why = "too many rows pending since the last synthesis (re-synthesizing clears them)"
+            else:
+                at = (self._s_index[s], q)
+                new_rows = self.row_estimates(sorted(rows))
+                check = self._skipper.check_rows(self._synth, new_rows, at)
+                if check.fixed:
+                    self._pending, self._dirty = rows, set()  # still new to the last synthesis
+                    seconds = time.perf_counter() - start
+                    skip = Resynthesis(*where, seconds, 0, self.observations, kind="skipped")
+                    self.log.append(skip)
+                    return False
+                why = check.reason
         counts = self.counts()
         self._synth.initial_states = tuple(self._starts)
         new = self._synth.run(counts, changed_rows=sorted(rows))

@@ -560,6 +560,17 @@ def _warm_init(product: ProductMDP, prev: SolverState | None) -> np.ndarray | No
     return init
 
 
+def _comparable(product: ProductMDP, rule: Rule, prev: SolverState | None) -> bool:
+    """Whether the previous solve can seed this one: same horizon, point estimates on both
+    sides, and the previous MDP's states a prefix of this one's (states found online are
+    appended)."""
+    if prev is None or prev.product is None or prev.horizon != rule.horizon:
+        return False
+    if rule.robust or prev.robust:
+        return False
+    return product.mdp.states[: len(prev.states)] == prev.states
+
+
 def _warm_finite(
     product: ProductMDP,
     rule: Rule,
@@ -571,14 +582,9 @@ def _warm_finite(
     """The finite-horizon warm solve (solve/warm.py), or None when it does not apply."""
     from ltlshield.solve.warm import warm_safety_values
 
-    if prev is None or prev.product is None:
+    if rule.horizon is None or not _comparable(product, rule, prev):
         return None
-    if rule.horizon is None or prev.horizon != rule.horizon:
-        return None
-    if rule.robust or prev.robust:
-        return None
-    if product.mdp.states[: len(prev.states)] != prev.states:  # states found online: appended
-        return None
+    assert prev is not None and prev.product is not None
     hint = None if changed_rows is None else np.asarray(changed_rows, dtype=np.int64)
     return warm_safety_values(
         product,
@@ -605,12 +611,9 @@ def _warm_unbounded(
     """The incremental unbounded update (solve/incremental.py), or None when it does not apply."""
     from ltlshield.solve.incremental import incremental_unbounded
 
-    if prev is None or prev.product is None or rule.horizon is not None:
+    if rule.horizon is not None or not _comparable(product, rule, prev):
         return None
-    if prev.horizon is not None or rule.robust or prev.robust:
-        return None
-    if product.mdp.states[: len(prev.states)] != prev.states:
-        return None
+    assert prev is not None and prev.product is not None
     if "known" in known and prev.positive is not None:  # the positive region, updated
         from ltlshield.solve.region_update import update_positive
 
