@@ -31,6 +31,7 @@ from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import ModelError
 from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.mdp.model import MDP
+from ltlshield.mdp.sparsetools import kernel
 
 if TYPE_CHECKING:  # networkx is imported only when the graph is asked for
     import networkx as nx
@@ -369,11 +370,7 @@ def _row_gather(mdp: MDP) -> Any:
         return None
     if not (mdp.succ.flags.c_contiguous and mdp.prob.flags.c_contiguous):
         return None
-    try:
-        from scipy.sparse._sparsetools import csr_row_index
-    except ImportError:  # pragma: no cover - scipy missing or another layout
-        return None
-    return csr_row_index
+    return kernel("csr_row_index")  # without importing scipy.sparse (mdp/sparsetools.py)
 
 
 def _start_keys(

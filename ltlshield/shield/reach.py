@@ -35,7 +35,7 @@ def reachable_under(product: Any, allowed: np.ndarray) -> np.ndarray:
     actions ``allowed`` (bool[n, n_actions]) marks."""
     starts = np.unique(np.asarray(product.initial_states, dtype=np.int64))
     m = int(product.n_transitions)
-    if m >= SCIPY_REACH_MIN_TRANSITIONS and m + starts.size + 2 < _INT32_MAX:
+    if _compiled_search(m) and m + starts.size + 2 < _INT32_MAX:
         return _reachable_csgraph(product, allowed, starts)
     return _reachable_frontiers(product, allowed, starts)
 

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from ltlshield.mdp.csr import entries_of_rows
+from ltlshield.mdp.sparsetools import kernel
 from ltlshield.product import ProductMDP
 from ltlshield.solve.qualitative import any_action
 from ltlshield.solve.rows import (
@@ -50,11 +51,7 @@ from ltlshield.solve.rows import (
 def _compiled_matvec() -> Any:
     """scipy's compiled ``y += A x`` on CSR arrays (private, present since scipy 0.7), or None
     (then ``A @ x`` on a per-chunk scipy matrix)."""
-    try:
-        from scipy.sparse._sparsetools import csr_matvec
-    except ImportError:  # pragma: no cover - other scipy layouts
-        return None
-    return csr_matvec
+    return kernel("csr_matvec")  # without importing scipy.sparse (mdp/sparsetools.py)
 
 
 MAX_CHUNKS = 48

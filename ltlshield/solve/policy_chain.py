@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from ltlshield.mdp.sparsetools import kernel
 from ltlshield.product import ProductMDP
 from ltlshield.solve.rows import transition_matrix
 
@@ -52,11 +53,7 @@ FULL_SHARE = 8  # a full improvement when more than 1 / FULL_SHARE of the states
 def compiled_matvec() -> Any:
     """scipy's compiled ``y += A x`` on CSR arrays (private, present since scipy 0.7), or
     None (then the solver keeps the layout sweeps of ``solve/layout.py``)."""
-    try:
-        from scipy.sparse._sparsetools import csr_matvec
-    except ImportError:  # pragma: no cover - other scipy layouts
-        return None
-    return csr_matvec
+    return kernel("csr_matvec")  # without importing scipy.sparse (mdp/sparsetools.py)
 
 
 def _segments(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:

@@ -3,7 +3,9 @@
 Products with at most ``SMALL`` transitions are handled with numpy alone (``np.bincount``
 sums each row's products in entry order from 0.0, exactly as scipy's CSR mat-vec does, so
 the floats are the same), which keeps scipy -- about a tenth of a second to import -- out
-of a cold ``ltlshield synth`` on a small model; larger ones use scipy's compiled kernels.
+of a cold ``ltlshield synth`` on a small model; larger ones use scipy's compiled kernels,
+called on the product's arrays and loaded without ``import scipy.sparse`` (``mdp/sparsetools``:
+that package import costs 0.15-0.35 s; the unbounded solver's row gathers still use it).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ltlshield.mdp.csr import distinct, entries_of_rows
+from ltlshield.mdp.sparsetools import kernel
 from ltlshield.product import ProductMDP
 
 SMALL = 1 << 16  # transitions up to which the solvers use numpy only
@@ -31,8 +34,7 @@ def row_of_entries(row_ptr: np.ndarray) -> np.ndarray:
 def matvec(product: ProductMDP) -> Callable[[np.ndarray], np.ndarray]:
     """values[n] -> P values over all product rows (flat), numpy-only for small products."""
     if not is_small(product):
-        matrix = transition_matrix(product)
-        return lambda values: np.asarray(matrix.dot(values))
+        return compiled_matvec(product)
     owner = row_of_entries(product.row_ptr)
     n_rows, succ, prob = product.n_states * product.n_actions, product.succ, product.prob
     return lambda values: np.bincount(owner, weights=prob * values[succ], minlength=n_rows)
@@ -103,7 +105,28 @@ def rows_reaching(product: ProductMDP, states: np.ndarray) -> np.ndarray:
     is positive exactly when it reaches the set) -- a fraction of the gather-and-reduce."""
     if is_small(product):
         return any_per_row(states[product.succ], product.row_ptr)
-    return np.asarray(transition_matrix(product) @ states.astype(np.float64)) > 0.0
+    return compiled_matvec(product)(states.astype(np.float64)) > 0.0
+
+
+def compiled_matvec(product: ProductMDP) -> Callable[[np.ndarray], np.ndarray]:
+    """values[n] -> P values over all product rows: scipy's compiled ``csr_matvec`` on the
+    product's arrays (``mdp/sparsetools``: no scipy.sparse import; the same floats as
+    ``transition_matrix(product) @ values``), else the scipy matrix's product."""
+    run = kernel("csr_matvec")
+    if run is None:  # pragma: no cover - other scipy layouts
+        matrix = transition_matrix(product)
+        return lambda values: np.asarray(matrix.dot(values))
+    idt, n_rows, n = index_dtype(product), product.n_states * product.n_actions, product.n_states
+    ptr: np.ndarray = product.row_ptr.astype(idt, copy=False)
+    succ: np.ndarray = product.succ.astype(idt, copy=False)
+    prob = product.prob.astype(np.float64, copy=False)
+
+    def product_rows(values: np.ndarray) -> np.ndarray:
+        out = np.zeros(n_rows)
+        run(n_rows, n, ptr, succ, prob, np.ascontiguousarray(values, dtype=np.float64), out)
+        return out
+
+    return product_rows
 
 
 def reverse_graph(product: ProductMDP) -> tuple[np.ndarray, np.ndarray]:
@@ -115,16 +138,19 @@ def reverse_graph(product: ProductMDP) -> tuple[np.ndarray, np.ndarray]:
         np.cumsum(np.bincount(product.succ, minlength=product.n_states), out=ptr[1:])
         rows: np.ndarray = row_of_entries(product.row_ptr)[order].astype(index_dtype(product))
         return ptr, rows
-    import scipy.sparse as sp
+    idt, m = index_dtype(product), product.n_transitions
+    ones = np.ones(m, dtype=np.int8)
+    ptr_in: np.ndarray = product.row_ptr.astype(idt, copy=False)
+    succ: np.ndarray = product.succ.astype(idt, copy=False)
+    to_csc = kernel("csr_tocsc")  # column-major = predecessors of each state; O(nnz) in C
+    if to_csc is None:  # pragma: no cover - other scipy layouts
+        import scipy.sparse as sp
 
-    idt = index_dtype(product)
-    m = sp.csr_matrix(
-        (np.ones(product.n_transitions, dtype=np.int8), product.succ.astype(idt, copy=False),
-         product.row_ptr.astype(idt, copy=False)),
-        shape=(n_rows, product.n_states), copy=False,
-    )  # fmt: skip
-    t = m.tocsc()  # column-major = predecessors of each state; O(nnz) in C
-    return t.indptr.astype(np.int64, copy=False), t.indices
+        t = sp.csr_matrix((ones, succ, ptr_in), shape=(n_rows, product.n_states)).tocsc()
+        return t.indptr.astype(np.int64, copy=False), t.indices
+    ptr, rows = np.empty(product.n_states + 1, dtype=idt), np.empty(m, dtype=idt)
+    to_csc(n_rows, product.n_states, ptr_in, succ, ones, ptr, rows, np.empty(m, dtype=np.int8))
+    return ptr.astype(np.int64, copy=False), rows
 
 
 def distinct_states(states: np.ndarray, n: int) -> np.ndarray:
