@@ -223,7 +223,12 @@ def _added(
 
 class _Growth:
     """The rows of changed MDP rows and of the product states found from them, breadth-first
-    (the new states' keys in discovery order, indexed from the previous product's size)."""
+    (the new states' keys in discovery order, indexed from the previous product's size).
+
+    New product states of MDP states the previous product lacks (appended MDP states: an
+    online shield's new layout) are indexed in a dense window over their keys (its size the
+    new MDP states times the automaton states: the new part only); new pairs of previous MDP
+    states (rare) in a small sorted array."""
 
     def __init__(
         self,
@@ -238,22 +243,58 @@ class _Growth:
         self.n_q, self.n_labels, self.restarts = n_q, n_labels, restarts
         self.n = previous.n_states
         self.keys: list[np.ndarray] = []  # new keys, per discovery round
-        self.index: dict[int, int] = {}  # new key -> product index (few: a dict)
-        self.frontier = np.zeros(0, dtype=np.int64)
+        self.base = np.int64(previous.mdp.n_states) * n_q  # first key of an appended MDP state
+        self.window = np.full(int(mdp.n_states * n_q - self.base), -1, dtype=np.int64)
+        self.old_keys = np.zeros(0, dtype=np.int64)  # new pairs of previous MDP states, sorted
+        self.old_index = np.zeros(0, dtype=np.int64)  # their product indices
+        self.found: list[np.ndarray] = []  # keys indexed since the last round, in index order
         self.pieces: list[tuple[np.ndarray, ...]] = []  # per expanded frontier: row data
 
+    def _index(self, fresh: np.ndarray) -> np.ndarray:
+        """Product indices for ``fresh`` (sorted distinct unseen keys), appended."""
+        idx = np.arange(self.n, self.n + fresh.size, dtype=np.int64)
+        self.n += fresh.size
+        self.found.append(fresh)
+        return idx
+
+    def _lookup_old(self, keys: np.ndarray) -> np.ndarray:
+        """``lookup`` for keys of previous MDP states."""
+        out = self.previous.index_of(keys // self.n_q, keys % self.n_q)
+        miss = out < 0
+        if not miss.any():
+            return out
+        want = keys[miss]
+        hit = np.zeros(want.size, dtype=bool)
+        if self.old_keys.size:
+            pos = np.minimum(np.searchsorted(self.old_keys, want), self.old_keys.size - 1)
+            hit = self.old_keys[pos] == want
+        if not hit.all():
+            fresh = distinct(want[~hit])
+            merged = np.concatenate([self.old_keys, fresh])
+            order = np.argsort(merged, kind="stable")
+            self.old_keys = merged[order]
+            self.old_index = np.concatenate([self.old_index, self._index(fresh)])[order]
+        out[miss] = self.old_index[np.searchsorted(self.old_keys, want)]
+        return out
+
     def lookup(self, keys: np.ndarray) -> np.ndarray:
-        """Product indices of ``keys`` (int64), indexing the unseen ones."""
-        old = self.previous.index_of(keys // self.n_q, keys % self.n_q)
-        miss = np.flatnonzero(old < 0)
-        if miss.size:
-            for k in distinct(keys[miss]).tolist():
-                if k not in self.index:
-                    self.index[k] = self.n
-                    self.n += 1
-                    self.frontier = np.append(self.frontier, k)
-            old[miss] = [self.index[k] for k in keys[miss].tolist()]
-        return old
+        """Product indices of ``keys`` (int64), indexing the unseen ones (in key order)."""
+        tail = keys >= self.base
+        if not tail.any():
+            return self._lookup_old(keys)
+        out = np.empty(keys.size, dtype=np.int64)
+        head = ~tail
+        if head.any():  # first: their keys are smaller (the numbering follows key order)
+            out[head] = self._lookup_old(keys[head])
+        local = keys[tail] - self.base
+        idx = self.window[local]
+        miss = idx < 0
+        if miss.any():
+            fresh = distinct(local[miss])
+            self.window[fresh] = self._index(fresh + self.base)
+            idx = self.window[local]
+        out[tail] = idx
+        return out
 
     def rows(
         self, mdp_rows: np.ndarray, next_q: np.ndarray
@@ -280,8 +321,9 @@ class _Growth:
     def expand(self) -> None:
         """Rows of every new state, breadth-first until no new state is found."""
         n_a = self.mdp.n_actions
-        while self.frontier.size:
-            keys, self.frontier = self.frontier, np.zeros(0, dtype=np.int64)
+        while self.found:
+            keys = np.concatenate(self.found) if len(self.found) > 1 else self.found[0]
+            self.found = []
             self.keys.append(keys)
             s, q = keys // self.n_q, keys % self.n_q
             letters = q * self.n_labels + self.mdp.label_of[s].astype(np.int64)

@@ -114,3 +114,59 @@ def same_product(a: ProductMDP, b: ProductMDP) -> bool:
         zip(b.s_of[b.initial_states].tolist(), b.q_of[b.initial_states].tolist(), strict=True)
     )
     return ok and starts == starts_b and perm[b.initial] == a.initial
+
+
+class DisjointRooms:
+    """Counts of a pit grid followed by rooms (small pit grids, disjoint from everything
+    before) that become visible one at a time, like an online shield's new layouts: each
+    ``grow`` appends a room's states and names its first cell (a new start state)."""
+
+    def __init__(self, seed: int, side: int = 6, room: int = 3, rooms: int = 4) -> None:
+        from ltlshield.mdp.generate import pit_grid_mdp
+
+        self.rng = np.random.default_rng(seed)
+        parts = [pit_grid_mdp(side, side, seed=seed)]
+        parts += [pit_grid_mdp(room, room, seed=seed + 1 + i) for i in range(rooms)]
+        codes: dict[frozenset[str], int] = {}
+        names: list[str] = []
+        label_of, rows, succ, count, self.ends = [], [], [], [], []
+        offset = 0
+        for i, m in enumerate(parts):
+            names += [f"r{i}/{s}" for s in m.states]
+            remap = np.array([codes.setdefault(ls, len(codes)) for ls in m.label_sets])
+            label_of.append(remap[np.asarray(m.label_of, dtype=np.int64)])
+            row = np.repeat(np.arange(m.n_states * m.n_actions), np.diff(m.row_ptr))
+            rows.append(row + offset * m.n_actions)
+            succ.append(m.succ.astype(np.int64) + offset)
+            count.append(self.rng.poisson(m.prob * 200) + (np.diff(m.row_ptr)[row] == 1))
+            offset += m.n_states
+            self.ends.append(offset)
+        self.names, self.actions = names, parts[0].actions
+        self.label_sets = sorted(codes, key=codes.__getitem__)
+        self.label_of = np.concatenate(label_of).astype(np.int32)
+        self.row, self.succ = np.concatenate(rows), np.concatenate(succ)
+        self.count = np.concatenate(count).astype(np.int64)
+        self.visible = 0
+
+    def grow(self) -> str:
+        first = self.ends[self.visible]
+        self.visible += 1
+        return self.names[first]
+
+    def step(self, k: int) -> list[int]:
+        """One more observation of an entry in each of ``k`` random visible rows."""
+        n = self.ends[self.visible] * len(self.actions)
+        rows = sorted(set(self.rng.choice(n, size=k).tolist()))
+        for r in rows:
+            lo, hi = np.searchsorted(self.row, [r, r + 1])
+            self.count[lo + int(self.rng.integers(hi - lo))] += 1
+        return rows
+
+    def counts(self) -> Counts:
+        n = self.ends[self.visible]
+        keep = (self.row < n * len(self.actions)) & (self.count > 0)
+        r, j, c = canonical_coo(self.row[keep], self.succ[keep], self.count[keep], n, np.int64)
+        used = int(self.label_of[:n].max()) + 1
+        empty = (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0))
+        return Counts(tuple(self.names[:n]), self.actions, 0, tuple(self.label_sets[:used]),
+                      self.label_of[:n], r, j.astype(np.int32), c, *empty)  # fmt: skip

@@ -9,6 +9,7 @@ import pytest
 from incremental_cases import GrowingCounts, same_mdp, same_product
 
 from ltlshield.automata.translate import translate
+from ltlshield.mdp import splice
 from ltlshield.mdp.estimate import estimate
 from ltlshield.mdp.estimate_rows import estimate_rows
 from ltlshield.product import build_product
@@ -27,7 +28,12 @@ SPEC = "G !(bad & X bad) & G (p -> X !p)"
 
 
 @pytest.mark.parametrize("seed", range(12))
-def test_incremental_estimate_and_product_match_a_full_build(seed: int) -> None:
+@pytest.mark.parametrize("stretches", [True, False])
+def test_incremental_estimate_and_product_match_a_full_build(
+    seed: int, stretches: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if not stretches:  # the one-gather paths of the splice and of the counts comparison
+        monkeypatch.setattr(splice, "BLOCK_COPY_MAX_ROWS", 0)
     case = GrowingCounts(seed, hidden=8 if seed % 2 else 0, prior=seed % 3 == 0)
     aut = translate(SPEC)
     counts = case.counts()
@@ -76,7 +82,10 @@ def test_incremental_estimate_and_product_match_a_full_build(seed: int) -> None:
     assert updated
 
 
-def test_estimate_rows_checks_the_hint() -> None:
+@pytest.mark.parametrize("stretches", [True, False])
+def test_estimate_rows_checks_the_hint(stretches: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    if not stretches:
+        monkeypatch.setattr(splice, "BLOCK_COPY_MAX_ROWS", 0)
     case = GrowingCounts(3)
     counts = case.counts()
     mdp = estimate(counts)

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from incremental_cases import GrowingCounts
+from incremental_cases import DisjointRooms, GrowingCounts
 
 from ltlshield.shield import resynth
 from ltlshield.shield.rule import Rule
@@ -109,3 +109,45 @@ def test_added_start_states_equal_a_fresh_synthesis(seed: int) -> None:
             assert table.stats[k] == ref.stats[k], k
         assert table.allowed_in(starts[0], 0) == ref.allowed_in(starts[0], 0)
     assert used
+
+
+ROOMS_SPEC = "G !crash & G !(hazard & X hazard)"
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("horizon", [3, None])
+def test_disjoint_growth_equals_a_fresh_synthesis(seed: int, horizon: int | None) -> None:
+    """Each run adds a component disjoint from the product (a new room with a start state:
+    an online shield's new layout) and new observations in a few rows: the incremental run
+    appends it and gives what a fresh synthesis gives."""
+    case = DisjointRooms(seed)
+    rule = Rule.max_risk(0.2, horizon=horizon)
+    starts = [case.names[0]]
+    synth = Synthesizer(ROOMS_SPEC, rule, initial_states=starts)
+    synth.run(case.counts())
+    for _ in range(4):
+        before = synth.state.product.n_states  # type: ignore[union-attr]
+        starts.append(case.grow())
+        rows = case.step(3)
+        counts = case.counts()
+        synth.initial_states = tuple(starts)
+        table = synth.run(counts, changed_rows=rows)
+        assert table.stats["warm_start"].get("incremental_run")
+        assert table.stats["product_states"] > before
+        ref = Synthesizer(ROOMS_SPEC, rule, initial_states=starts).run(counts)
+        got, want = by_state(table), by_state(ref)
+        assert got.keys() == want.keys()
+        values = np.array([v[2] for v in want.values()], dtype=float)
+        assert ((values > 0) & (values < 1)).mean() > 0.5  # a hard model
+        if horizon is not None:
+            assert got == want
+        else:
+            for key, (allowed, aset, values, fb) in want.items():
+                assert np.allclose(got[key][2], values, rtol=0.0, atol=2e-10), key
+                if got[key][2] == values:
+                    assert (got[key][0], got[key][1], got[key][3]) == (allowed, aset, fb), key
+        for k in STATS:
+            if k == "initial_value":
+                assert abs(table.stats[k] - ref.stats[k]) < 2e-10
+            else:
+                assert table.stats[k] == ref.stats[k], k

@@ -18,7 +18,7 @@ import numpy as np
 from ltlshield.mdp.counts_value import Counts
 from ltlshield.mdp.csr import canonical_coo, entries_of_rows
 from ltlshield.mdp.model import MDP
-from ltlshield.mdp.splice import BLOCK_COPY_MAX_ROWS, splice_rows
+from ltlshield.mdp.splice import few_stretches, shift_blocks, splice_rows
 
 __all__ = ["estimate_rows"]
 
@@ -124,7 +124,9 @@ def _same_outside(
     rows are the same in both COO arrays; else None. ``old_row`` is sorted (a previous
     estimate's counts); the new entries are then sorted too, without a pass over them: the
     blocks between the rows' segments equal the old blocks (sorted, rows strictly between),
-    and each segment holds its row only."""
+    and each segment holds its row only. Compared stretch by stretch (``shift_blocks``:
+    between the rows whose entry count changed), one vectorized compare per stretch and
+    array; arrays that are the very objects of the previous counts are not compared."""
     lo_old, hi_old = np.searchsorted(old_row, rows), np.searchsorted(old_row, rows, "right")
     lo_new, hi_new = np.searchsorted(new_row, rows), np.searchsorted(new_row, rows, "right")
     ends_old = np.concatenate(([0], hi_old))
@@ -138,23 +140,37 @@ def _same_outside(
     at = _ranges(lo_new, hi_new)
     if not np.array_equal(new_row[at], np.repeat(rows, hi_new - lo_new)):
         return None
-    if rows.size <= BLOCK_COPY_MAX_ROWS:
-        blocks = zip(ends_old.tolist(), starts_old.tolist(), ends_new.tolist(),
-                     starts_new.tolist(), strict=True)  # fmt: skip
-        for a, b, c, d in blocks:
-            if b > a:
-                for old, new in zip((old_row, *old_cols), (new_row, *new_cols), strict=True):
-                    if not np.array_equal(old[a:b], new[c:d]):
-                        return None
+    pairs = list(zip((old_row, *old_cols), (new_row, *new_cols), strict=True))
+    if all(old is new for old, new in pairs):
+        return at  # the same arrays (an online model's unchanged parts): equal everywhere
+    a, b, c = shift_blocks(lo_old, hi_old, lo_new, hi_new, int(old_row.shape[0]))
+    if few_stretches(len(a), int(old_row.shape[0])):
+        # compare stretch by stretch; the differences must all lie in the rows' segments
+        bad = [np.flatnonzero(old[lo:hi] != new[at_new : at_new + hi - lo]) + lo
+               for lo, hi, at_new in zip(a, b, c, strict=True) if lo < hi
+               for old, new in pairs if old is not new]  # fmt: skip
+        if bad and not _inside(np.concatenate(bad), lo_old, hi_old):
+            return None
     else:
         keep_old = np.ones(old_row.shape[0], dtype=bool)
         keep_new = np.ones(new_row.shape[0], dtype=bool)
         keep_old[_ranges(lo_old, hi_old)] = False
         keep_new[_ranges(lo_new, hi_new)] = False
-        for old, new in zip((old_row, *old_cols), (new_row, *new_cols), strict=True):
+        for old, new in pairs:
             if not np.array_equal(old[keep_old], new[keep_new]):
                 return None
     return at
+
+
+def _inside(where: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether every position of ``where`` lies in one of the segments [lo, hi) (sorted,
+    disjoint)."""
+    if not where.size:
+        return True
+    if not lo.size:
+        return False
+    seg = np.minimum(np.searchsorted(hi, where, side="right"), lo.size - 1)
+    return bool((lo[seg] <= where).all() and (where < hi[seg]).all())
 
 
 def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -2,8 +2,11 @@
 copy of the untouched entries (block copies, no per-entry index arithmetic).
 
 An incremental re-synthesis rewrites the few MDP rows with new counts and the product rows
-built from them (shield/resynth.py); rebuilding the whole arrays for it would cost as much
-as the first build.
+built from them (shield/resynth.py), and appends the rows of states found since; rebuilding
+the whole arrays for it would cost as much as the first build. Only the replaced rows whose
+length changes move the entries after them: between two such rows the untouched entries are
+one slice copy (``shift_blocks``), however many rows of unchanged length are replaced there
+(they are written over afterwards).
 
 >>> import numpy as np
 >>> ptr, (col,) = splice_rows(np.array([0, 2, 3, 5]), [np.array([1, 2, 3, 4, 5])],
@@ -20,9 +23,33 @@ import numpy as np
 
 from ltlshield.mdp.csr import entries_of_rows
 
-__all__ = ["splice_rows"]
+__all__ = ["few_stretches", "shift_blocks", "splice_rows"]
 
-BLOCK_COPY_MAX_ROWS = 512  # up to this many replaced rows: one slice copy per untouched block
+BLOCK_COPY_MAX_ROWS = 512  # up to this many rows changing length: one slice copy per stretch
+# A stretch's Python-level cost (a few µs) is that of a vectorized pass over about this many
+# entries: with more stretches than entries / STRETCH_ENTRIES, one gather over all is cheaper.
+STRETCH_ENTRIES = 128
+
+
+def few_stretches(n_stretches: int, n_entries: int) -> bool:
+    """Whether stretch-by-stretch copies or compares beat one vectorized pass over all
+    ``n_entries`` entries (measured unit costs: ``STRETCH_ENTRIES``)."""
+    return n_stretches <= min(BLOCK_COPY_MAX_ROWS, max(16, n_entries // STRETCH_ENTRIES))
+
+
+def shift_blocks(
+    lo_old: np.ndarray, hi_old: np.ndarray, lo_new: np.ndarray, hi_new: np.ndarray, end: int
+) -> tuple[list[int], list[int], list[int]]:
+    """The stretches of entries that keep their order between two CSR-like layouts whose named
+    segments (sorted, disjoint) are [lo_old, hi_old) before and [lo_new, hi_new) after: the
+    pieces between the segments whose length changed, as (old starts, old ends, new starts);
+    ``end`` is the old layout's last position. Segments of unchanged length lie inside a
+    piece (at the same offset in it)."""
+    moved = np.flatnonzero((hi_old - lo_old) != (hi_new - lo_new))
+    a = [0, *hi_old[moved].tolist()]
+    b = [*lo_old[moved].tolist(), end]
+    c = [0, *hi_new[moved].tolist()]
+    return a, b, c
 
 
 def splice_rows(
@@ -42,30 +69,61 @@ def splice_rows(
     if n_rows < old_n:
         raise ValueError(f"splice_rows: cannot shrink {old_n} rows to {n_rows}")
     rows = np.asarray(rows, dtype=np.int64)
+    lengths = np.asarray(lengths, dtype=np.int64)
+    inside = int(np.searchsorted(rows, old_n))  # rows[:inside] are old rows
+    old_rows = rows[:inside]
+    before = row_ptr[old_rows + 1] - row_ptr[old_rows]
+    delta = lengths[:inside] - before
+    moved = np.flatnonzero(delta)
+    if not few_stretches(moved.size + 1, int(row_ptr[-1])):
+        return _splice_gather(row_ptr, columns, rows, lengths, values, n_rows)
+    ptr = np.empty(n_rows + 1, dtype=np.int64)
+    shifts = [0, *np.cumsum(delta[moved]).tolist()]
+    cuts = [0, *(old_rows[moved] + 1).tolist(), old_n + 1]  # row-pointer pieces
+    for i, shift in enumerate(shifts):
+        np.add(row_ptr[cuts[i] : cuts[i + 1]], shift, out=ptr[cuts[i] : cuts[i + 1]])
+    size = np.zeros(n_rows - old_n, dtype=np.int64)  # the appended rows
+    size[rows[inside:] - old_n] = lengths[inside:]
+    np.cumsum(size, out=ptr[old_n + 1 :])
+    ptr[old_n + 1 :] += ptr[old_n]
+    out = [np.empty(int(ptr[-1]), dtype=c.dtype) for c in columns]
+    lo_old, hi_old = row_ptr[old_rows], row_ptr[old_rows + 1]
+    lo_new, hi_new = ptr[old_rows], ptr[old_rows + 1]
+    a, b, c = shift_blocks(lo_old, hi_old, lo_new, hi_new, int(row_ptr[-1]))
+    for lo, hi, at in zip(a, b, c, strict=True):  # the stretches between moved rows
+        if lo < hi:
+            for new, old in zip(out, columns, strict=True):
+                new[at : at + hi - lo] = old[lo:hi]
+    if rows.size:
+        at_rows, _ = entries_of_rows(ptr, rows)
+        for new, val in zip(out, values, strict=True):
+            new[at_rows] = val
+    return ptr, out
+
+
+def _splice_gather(
+    row_ptr: np.ndarray,
+    columns: Sequence[np.ndarray],
+    rows: np.ndarray,
+    lengths: np.ndarray,
+    values: Sequence[np.ndarray],
+    n_rows: int,
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """``splice_rows`` when many rows change length: the untouched entries by one gather."""
+    old_n = int(row_ptr.shape[0]) - 1
     size = np.zeros(n_rows, dtype=np.int64)
     size[:old_n] = np.diff(row_ptr)
     size[rows] = lengths
     ptr = np.zeros(n_rows + 1, dtype=np.int64)
     np.cumsum(size, out=ptr[1:])
     out = [np.empty(int(ptr[-1]), dtype=c.dtype) for c in columns]
-    old_rows = rows[rows < old_n]
-    if old_rows.size <= BLOCK_COPY_MAX_ROWS:
-        firsts = np.concatenate(([0], old_rows + 1))
-        ends = np.concatenate((old_rows, [old_n]))
-        starts = row_ptr[firsts].tolist()
-        blocks = zip(starts, row_ptr[ends].tolist(), ptr[firsts].tolist(), strict=True)
-        for lo, hi, at in blocks:  # the untouched blocks of rows [first, end)
-            if lo < hi:
-                for new, old in zip(out, columns, strict=True):
-                    new[at : at + hi - lo] = old[lo:hi]
-    else:  # many rows: the untouched entries by one gather
-        keep = np.ones(old_n, dtype=bool)
-        keep[old_rows] = False
-        kept = np.flatnonzero(keep)
-        src, _ = entries_of_rows(row_ptr, kept)
-        dst, _ = entries_of_rows(ptr, kept)
-        for new, old in zip(out, columns, strict=True):
-            new[dst] = old[src]
+    keep = np.ones(old_n, dtype=bool)
+    keep[rows[rows < old_n]] = False
+    kept = np.flatnonzero(keep)
+    src, _ = entries_of_rows(row_ptr, kept)
+    dst, _ = entries_of_rows(ptr, kept)
+    for new, old in zip(out, columns, strict=True):
+        new[dst] = old[src]
     if rows.size:
         at, _ = entries_of_rows(ptr, rows)
         for new, val in zip(out, values, strict=True):

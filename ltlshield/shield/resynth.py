@@ -168,11 +168,27 @@ def model_step(
         return None
     start_idx = None
     if starts:
-        index = {name: i for i, name in enumerate(mdp.states)}
-        if any(s not in index for s in starts):
+        start_idx = _state_indices(mdp.states, starts, prev.product.mdp.n_states)
+        if start_idx is None:
             return None
-        start_idx = np.array([index[s] for s in starts], dtype=np.int64)
     return ModelStep(mdp, rows, start_idx)
+
+
+def _state_indices(states: Sequence[str], names: Sequence[str], first: int) -> np.ndarray | None:
+    """Indices of ``names`` in ``states`` (None if one is missing): looked up among the states
+    from ``first`` on (those appended since the last run, where new start states usually are),
+    then by ``tuple.index`` (a C-level scan, no dict of every state)."""
+    tail = {name: first + i for i, name in enumerate(states[first:])}
+    out = np.empty(len(names), dtype=np.int64)
+    for k, name in enumerate(names):  # the start states added since the last run: few
+        i = tail.get(name)
+        if i is None:
+            try:
+                i = states.index(name)
+            except ValueError:
+                return None
+        out[k] = i
+    return out
 
 
 def product_step(prev: Previous, step: ModelStep, action_props: Any) -> ProductUpdate | None:
