@@ -66,9 +66,12 @@ def random_walk(shield: OnlineShield, mdp: Any, rng: np.random.Generator, steps:
             shield.reset(mdp.states[s])
 
 
-def audited_walk(seed: int, mode: str, *, finite: bool, steps: int) -> AuditedOnlineShield:
+def audited_walk(
+    seed: int, mode: str, *, finite: bool, steps: int, **extra: Any
+) -> AuditedOnlineShield:
     """A random walk of ``steps`` on the random model of ``seed`` under an audited online shield
-    (a full synthesis at every skip); the rule of ``mode``, a random horizon or unbounded."""
+    (a full synthesis at every skip); the rule of ``mode``, a random horizon or unbounded;
+    ``extra``: more keywords for ``AuditedOnlineShield``."""
     rng = np.random.default_rng(seed)
     mdp = random_mdp(int(rng.integers(5, 25)), 3, seed=seed, props=("bad",), label_density=0.2)
     labels = {
@@ -81,7 +84,7 @@ def audited_walk(seed: int, mode: str, *, finite: bool, steps: int) -> AuditedOn
         options["lam"] = float(rng.choice([0.5, 0.9]))
     shield = AuditedOnlineShield(
         "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
-        labels=labels.__getitem__, min_new_samples=2, **options,
+        labels=labels.__getitem__, min_new_samples=2, **options, **extra,
     )  # fmt: skip
     random_walk(shield, mdp, rng, steps)
     return shield

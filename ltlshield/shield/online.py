@@ -86,9 +86,10 @@ __all__ = [
 ]
 
 SKIPPABLE = ("violation", "value")  # re-synthesis reasons the skip test may answer
-# A skip keeps its rows pending (the table is the last synthesis's), so every later test
-# re-checks them and its cost grows with them; past max(PENDING_MIN, MDP rows /
-# PENDING_SHARE) pending rows a re-synthesis (which clears them) is cheaper than testing.
+# A skip that could not be absorbed into the solver state (shield/absorb.py: rare, e.g. a
+# bound-only unbounded skip) keeps its rows to test, so every later test re-checks them
+# and its cost grows with them; past max(PENDING_MIN, MDP rows / PENDING_SHARE) such rows
+# a re-synthesis (which clears them) is cheaper than testing.
 PENDING_MIN = 512
 PENDING_SHARE = 8
 # Below this many product states a re-synthesis costs about what the skip test does (Fig. 2,
@@ -220,6 +221,9 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         self._skipper = OnlineSkipper()
         self.store: CountStore = CellCounts() if store is None else store
         self._init_model()
+        # rows new to the last synthesis that built a table but not absorbed by a skip: the
+        # next skip test checks them again (the absorbed ones are in the solver state)
+        self._unabsorbed: set[int] = set()
         self.initial_states: tuple[str, ...] | None = (
             None if initial_states is None else tuple(state_name(s) for s in initial_states)
         )
@@ -350,6 +354,7 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         self.table = table
         self._dirty.clear()
         self._pending.clear()
+        self._unabsorbed.clear()
         n_a, states, actions = len(self._actions), self._states, self._actions
         for r in rows:
             self._base[r] = self.store.samples(states[r // n_a], actions[r % n_a])
@@ -361,23 +366,28 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         assert old is not None
         start = time.perf_counter()
         fresh = self._take_changed()  # new data since the last synthesis or skip test
-        rows = fresh | self._pending
+        rows = fresh | self._pending  # new to the last synthesis that built a table
         where = (self.t, reason, s, q, action)
         why = ""
         if self.skip_unchanged and reason in SKIPPABLE:
+            test = fresh | self._unabsorbed  # the solver state has the other rows' estimates
             pending_max = max(PENDING_MIN, len(self._states) * self._n_actions // PENDING_SHARE)
             if old.n_product_states < SKIP_MIN_PRODUCT_STATES:
                 why = "small product (a re-synthesis costs about what the skip test does)"
-            elif len(rows) > pending_max:
+            elif len(test) > pending_max:
                 why = "too many rows pending since the last synthesis (re-synthesizing clears them)"
             else:
                 at = (self._s_index[s], q)
-                new_rows = self.row_estimates(sorted(rows))
+                new_rows = self.row_estimates(sorted(test))
                 check = self._skipper.check_rows(self._synth, new_rows, at)
                 if check.fixed:
                     self._pending, self._dirty = rows, set()  # still new to the last synthesis
+                    self._unabsorbed = set() if check.absorbed else test
                     seconds = time.perf_counter() - start
-                    skip = Resynthesis(*where, seconds, 0, self.observations, kind="skipped")
+                    skip = Resynthesis(
+                        *where, seconds, 0, self.observations, recomputed=check.cone,
+                        kind="skipped", absorbed=check.absorbed,
+                    )  # fmt: skip
                     self.log.append(skip)
                     return False
                 why = check.reason

@@ -51,6 +51,7 @@ class Resynthesis:
     kind: str = "full"  # "skipped" (no decision could change), "incremental" or "full"
     decisions: int = 0  # product states whose allowed *set* changed (or that are newly covered)
     not_skipped: str = ""  # why the skip test did not skip ("" if it skipped or was not asked)
+    absorbed: bool = False  # a skip committed into the solver state (shield/absorb.py)
 
 
 class NotStartedError(RuntimeShieldError, AttributeError):

@@ -1,15 +1,20 @@
-"""``AuditedOnlineShield``: an ``OnlineShield`` that checks every skipped re-synthesis.
+"""``AuditedOnlineShield``: an ``OnlineShield`` that checks every skip and every re-synthesis.
 
 At every skip (``log[-1].kind == "skipped"``) it synthesizes from scratch from the same counts
 and compares the allowed set of every product state with the table it kept: ``checked``
 counts the skips checked, ``lost`` those where a full synthesis would have changed a
-decision (the skip test promises none). The check runs after the log entry is written, so
-its time is not in the log. The tests (tests/test_online_skip.py) and the benchmark
-(benchmarks/bench_incremental.py) share it; it is a measuring aid, not for production use
-(each skip costs a full synthesis).
+decision (the skip test promises none). Skips are absorbed into the solver state the next
+re-synthesis starts from (shield/absorb.py), so a wrong absorption would show in a later
+table: with ``audit_resyntheses`` every table a re-synthesis installs is compared with a
+full synthesis's too (``resyntheses_checked``, ``resyntheses_lost``). The checks run after
+the log entry is written, so their time is not in the log. The tests
+(tests/test_online_skip.py, tests/test_skip_unbounded.py) and the benchmarks share it; it is
+a measuring aid, not for production use (each check costs a full synthesis).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 from ltlshield.shield.online import OnlineShield
 from ltlshield.shield.runtime import ShieldTable
@@ -23,21 +28,34 @@ def allowed_sets(table: ShieldTable) -> dict[tuple[int, str], frozenset[str]]:
 
 
 class AuditedOnlineShield(OnlineShield):
-    """An OnlineShield that, at every skipped re-synthesis, synthesizes from scratch and
-    compares the allowed sets with the table it kept (``checked``, ``lost``)."""
+    """An OnlineShield that, at every skipped re-synthesis (and, with ``audit_resyntheses``,
+    every re-synthesis), synthesizes from scratch and compares the allowed sets with its
+    table (``checked``/``lost`` for skips, ``resyntheses_checked``/``resyntheses_lost``)."""
 
     checked = 0
     lost = 0
+    resyntheses_checked = 0
+    resyntheses_lost = 0
+
+    def __init__(self, *args: Any, audit_resyntheses: bool = False, **kwargs: Any) -> None:
+        self.audit_resyntheses = audit_resyntheses
+        super().__init__(*args, **kwargs)
 
     def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
         done = super()._resynthesize(reason, s, q, action)
-        if self.log[-1].kind == "skipped":
+        skipped = self.log[-1].kind == "skipped"
+        if skipped or (done and self.audit_resyntheses):
             from ltlshield.shield.synthesis import Synthesizer
 
             full = Synthesizer(self._parts, self._synth.rule, warn_unlabelled=False)
             full.initial_states = tuple(self._starts)
             assert self.table is not None
             fresh = full.run(self.counts(), warm=False)
-            self.lost += allowed_sets(fresh) != allowed_sets(self.table)
-            self.checked += 1
+            differs = allowed_sets(fresh) != allowed_sets(self.table)
+            if skipped:
+                self.lost += differs
+                self.checked += 1
+            else:
+                self.resyntheses_lost += differs
+                self.resyntheses_checked += 1
         return done

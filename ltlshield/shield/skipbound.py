@@ -136,6 +136,12 @@ class Check:
     cone: int
     reason: str = ""
     exact: bool = False  # the bound did not decide; Q'_H was recomputed on the cone
+    # when fixed and asked for (``values=True``): the product states whose Q can change
+    # (int64, sorted) and their new Q (one row each; finite horizons: Q'_H up to rounding)
+    states: np.ndarray | None = None
+    q: np.ndarray | None = None
+    absorbed: bool = False  # committed into the solver state (shield/absorb.py)
+    rows: _Rows | None = None  # the changed product rows (with ``values``, when fixed)
 
 
 def _give_up(reason: str) -> Check:
@@ -154,6 +160,7 @@ def decisions_fixed(
     exact: bool = True,
     bound_first: bool = True,
     probe: np.ndarray | None = None,
+    values: bool = False,
 ) -> Check:
     """Whether the rows ``new`` (replacing those rows of ``product.mdp``) provably change no
     allowed set of the shield solved as ``V``, ``Q`` (n x n_actions), ``region`` (W) on
@@ -166,11 +173,15 @@ def decisions_fixed(
     ``exact``) goes to the exact check at once (``Check.bound`` is then nan): the bound costs
     about as much and, on some models, never decides. ``probe`` (product states, sorted; on
     products of at most ``PROBE_MAX`` states): their exact Q'_H is computed first, and a
-    decision that changes there ends the test (not fixed) before the cone is built."""
+    decision that changes there ends the test (not fixed) before the cone is built.
+    ``values``: a fixed check also gives the cone's states and their Q'_H (``Check.states``,
+    ``Check.q``; computed when only the bound ran), for shield/absorb.py."""
     if rule.robust or rule.horizon is None:
         return _give_up("robust or unbounded rule")
+    none = np.zeros(0, dtype=np.int64)
+    no_q = np.zeros((0, product.n_actions))
     if rule.horizon == 0 or not new.rows.size:
-        return Check(True, 0.0, 0)
+        return Check(True, 0.0, 0, states=none, q=no_q) if values else Check(True, 0.0, 0)
     rows = _changed_product_rows(product, V, new)
     if isinstance(rows, str):
         return _give_up(rows)
@@ -191,8 +202,10 @@ def decisions_fixed(
             # V'_k < 1 for some k < H: iterated, not fixed
             near = affected_depth(graph, product.n_actions, leavers, region, rule.horizon - 1)
             fixed_w = region & ~(near >= 0)
-    if not np.any(rows.cost > 0):
-        return Check(True, 0.0, 0)
+    if not np.any(rows.cost > 0):  # no value moves
+        if not values:
+            return Check(True, 0.0, 0)
+        return Check(True, 0.0, 0, states=none, q=no_q, rows=rows)
     if probe is not None and probe.size and exact and product.n_states <= PROBE_MAX:
         # the exact Q'_H of the unsafe state first (its forward closure only): a decision
         # that changes there decides the test at a fraction of the cone's cost
@@ -213,13 +226,18 @@ def decisions_fixed(
         bound = float(bq.max(initial=0.0))
         why = _same_decisions(product, q_old, q_old, bq + eps, cone, rule, region)
         if not why:
-            return Check(True, bound, int(cone.size))
+            if not values:
+                return Check(True, bound, int(cone.size))
+            q_fixed = _recomputed(product, rows, rule.horizon, cone, fixed_w)
+            return Check(True, bound, int(cone.size), states=cone, q=q_fixed, rows=rows)
         if not exact:
             return Check(False, bound, int(cone.size), why)
     q_new = _recomputed(product, rows, rule.horizon, cone, fixed_w)  # the exact check
     width = np.full_like(q_new, eps)
     why = _same_decisions(product, q_old, q_new, width, cone, rule, region)
-    return Check(not why, bound, int(cone.size), why, exact=True)
+    if why or not values:
+        return Check(not why, bound, int(cone.size), why, exact=True)
+    return Check(True, bound, int(cone.size), exact=True, states=cone, q=q_new, rows=rows)
 
 
 def rounding(horizon: int) -> float:
@@ -579,11 +597,15 @@ class Skipper:
         return self.check_rows(synth, _stack(order, cache))
 
     def check_rows(
-        self, synth: Synthesizer, new: NewRows, at: tuple[int, int] | None = None
+        self,
+        synth: Synthesizer,
+        new: NewRows,
+        at: tuple[int, int] | None = None,
+        values: bool = False,
     ) -> Check:
         """``decisions_fixed`` for the new estimates ``new`` of some MDP rows (``rows``
         ascending), e.g. ``OnlineModel.row_estimates``; ``at`` = (MDP state index, q) of the
-        unsafe state, probed first on small products."""
+        unsafe state, probed first on small products; ``values``: as ``decisions_fixed``."""
         state = synth.state
         if state is None or state.product is None or synth.parts.monitor is not None:
             return _give_up("no solver state of a plain spec to compare with")
@@ -612,7 +634,7 @@ class Skipper:
             probe = found[found >= 0].astype(np.int64)
         check = decisions_fixed(
             product, state.V, state.Q, state.almost_sure, synth.rule, new, self.reverse, safe,
-            bound_first=bound_first, probe=probe,
+            bound_first=bound_first, probe=probe, values=values,
         )  # fmt: skip
         if bound_first and check.cone:
             self._misses = self._misses + 1 if check.exact else 0

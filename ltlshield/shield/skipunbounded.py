@@ -55,11 +55,13 @@ There is no exact check here (it would be the incremental unbounded solve itself
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ltlshield.product import ProductMDP
+from ltlshield.shield.absorb import Applied, absorb, apply_rows
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipbound import (
     EPS,
@@ -79,7 +81,8 @@ from ltlshield.shield.skipbound import (
 from ltlshield.solve.warm import affected_depth
 
 if TYPE_CHECKING:
-    from ltlshield.shield.synthesis import Synthesizer
+    from ltlshield.shield.synthesis import SolverState, Synthesizer
+    from ltlshield.solve.incremental import IncrementalResult
 
 __all__ = [
     "CHECK_EVERY",
@@ -87,6 +90,7 @@ __all__ = [
     "RESTING",
     "UNBOUNDED_TOL",
     "OnlineSkipper",
+    "incremental_fixed",
     "is_tolerance_safe",
     "unbounded_fixed",
 ]
@@ -221,16 +225,54 @@ def is_tolerance_safe(
 
 
 class OnlineSkipper(Skipper):
-    """skipbound's ``Skipper`` that also answers unbounded rules (``unbounded_fixed``, the
-    tolerance check cached per solve): what ``OnlineShield`` asks. After ``RESTING``
-    unbounded tests in a row that did not skip it runs only every ``RESTING``-th (counted in
-    triggers, so runs stay reproducible): on models where the fixed-point bound is weak
-    (MiniGrid: long detours keep β near 1) the test would only add its cost."""
+    """skipbound's ``Skipper`` as ``OnlineShield`` asks it: it also answers unbounded rules,
+    and (``absorb``, the default) commits every skip it can into the synthesizer's state
+    (shield/absorb.py), so later tests compare only rows new since then.
 
-    def __init__(self) -> None:
+    Finite horizons: the exact check's Q'_H on the cone is absorbed. Unbounded rules: with
+    ``absorb`` the test is ``incremental_fixed`` (the incremental unbounded solve on the
+    affected states, its decisions certain within its error + ``UNBOUNDED_TOL``), absorbed
+    when no decision changes; without, the fixed-point bound ``unbounded_fixed``. After
+    ``RESTING`` unbounded tests in a row that did not skip it runs only every
+    ``RESTING``-th (counted in triggers, so runs stay reproducible): where decisions keep
+    changing the test would only add its cost."""
+
+    def __init__(self, absorb: bool = True) -> None:
         super().__init__()
+        self.absorb = absorb
         self._unbounded_misses = 0  # consecutive unbounded tests that did not skip
         self._unbounded_calls = 0
+
+    def check_rows(
+        self,
+        synth: Synthesizer,
+        new: NewRows,
+        at: tuple[int, int] | None = None,
+        values: bool = False,
+    ) -> Check:
+        """``Skipper.check_rows``, and a fixed finite-horizon check absorbed (``absorb``)."""
+        check = super().check_rows(synth, new, at, values=values or self.absorb)
+        state = synth.state
+        if not (self.absorb and check.fixed and not check.absorbed and check.q is not None):
+            return check
+        if state is None or check.states is None or check.rows is None:
+            return check
+        if synth.rule.horizon is None:
+            return check
+        applied = apply_rows(state, new, check.rows)
+        if applied is None:
+            return check
+        self._moved(absorb(state, applied, check.states, check.q), synth, state.error)
+        return replace(check, absorbed=True)
+
+    def _moved(self, state: SolverState, synth: Synthesizer, error: float) -> None:
+        """Install an absorbed state; the cached rounding / tolerance answer carries over
+        when it was "safe" and the error did not grow (the cone's decisions were certain
+        within a wider margin, the others' values did not move)."""
+        safe = self._safe[:1] if self._safe == [True] and state.error <= error else []
+        synth.state = state
+        assert state.product is not None
+        self._product, self._reverse, self._safe = state.product, state.reverse, safe
 
     def _unbounded(self, synth: Synthesizer, new: NewRows) -> Check:
         self._unbounded_calls += 1
@@ -240,7 +282,7 @@ class OnlineSkipper(Skipper):
         self._unbounded_misses = 0 if check.fixed else self._unbounded_misses + 1
         return check
 
-    def _unbounded_test(self, synth: Synthesizer, new: NewRows) -> Check:
+    def _tolerance_safe(self, synth: Synthesizer) -> Callable[[], bool]:
         state = synth.state
         assert state is not None and state.product is not None
         product = state.product
@@ -255,7 +297,82 @@ class OnlineSkipper(Skipper):
                 )  # fmt: skip
             return self._safe[0]
 
-        return unbounded_fixed(
-            product, state.V, state.Q, state.almost_sure, synth.rule, new, self.reverse,
-            state.error, safe,
+        return safe
+
+    def _unbounded_test(self, synth: Synthesizer, new: NewRows) -> Check:
+        state = synth.state
+        assert state is not None and state.product is not None
+        product = state.product
+        safe = self._tolerance_safe(synth)
+        if not self.absorb:
+            return unbounded_fixed(
+                product, state.V, state.Q, state.almost_sure, synth.rule, new, self.reverse,
+                state.error, safe,
+            )  # fmt: skip
+        if not new.rows.size:
+            return Check(True, 0.0, 0)
+        rows = _changed_product_rows(product, state.V, new)
+        if isinstance(rows, str):
+            return _give_up(rows)
+        applied = apply_rows(state, new, rows)
+        if applied is None:
+            return _give_up("a changed row lost a successor")
+        check, solved = incremental_fixed(state, applied, synth.rule, safe)
+        if not check.fixed or solved is None or check.states is None or check.q is None:
+            return check
+        values = solved.values
+        absorbed = absorb(
+            state, applied, check.states, check.q, V=np.asarray(values.V, dtype=np.float64),
+            error=float(values.error), positive=solved.positive,
         )  # fmt: skip
+        self._moved(absorbed, synth, state.error)
+        return replace(check, absorbed=True)
+
+
+def incremental_fixed(
+    state: SolverState,
+    applied: Applied,
+    rule: Rule,
+    tolerance_safe: Callable[[], bool],
+) -> tuple[Check, IncrementalResult | None]:
+    """The exact unbounded test: the incremental unbounded solve (solve/incremental.py) of
+    the state's model with the new rows (``applied``), from the state's values; fixed when
+    every decision of the states it recomputed is the state's, certain within the new
+    values' error + ``UNBOUNDED_TOL`` (what a full solve may differ by), and every other
+    decision is certain within the stored error + ``UNBOUNDED_TOL`` (``tolerance_safe``:
+    their values did not move). ``Check.states``/``q``: the recomputed states and their Q."""
+    from ltlshield.solve.incremental import incremental_unbounded
+    from ltlshield.solve.region_update import update_positive
+
+    if rule.robust or rule.horizon is not None:
+        return _give_up("not a plain unbounded rule"), None
+    if not np.isfinite(state.error) or state.error > 1e-3:
+        return _give_up("the stored values are not precise enough"), None
+    prev = state.product
+    assert prev is not None and state.action_mask is not None
+    inc = applied.increment
+    up, n_a = inc.update, prev.n_actions
+    if rule.kind == "almost-sure" and not np.array_equal(inc.actions, state.action_mask):
+        return _give_up("an almost-sure action changed (almost-sure rule)"), None
+    if not tolerance_safe():
+        return _give_up("a decision is within the solvers' tolerance of its boundary"), None
+    positive = None
+    if state.positive is not None:
+        positive = update_positive(
+            up.product, up.n_old, state.positive, state.almost_sure, inc.region, up.changed,
+            inc.reverse,
+        )  # fmt: skip
+    solved = incremental_unbounded(
+        up.product, prev, state.V, state.Q, state.error, region=inc.region,
+        previous_region=state.almost_sure, known=(up.n_old, up.changed), reverse=inc.reverse,
+        positive=positive,
+    )  # fmt: skip
+    if solved is None or solved.affected_states is None:
+        return _give_up("the incremental solve does not apply (large cone or uncertified)"), None
+    states = np.asarray(solved.affected_states, dtype=np.int64)
+    q_new = np.asarray(solved.values.Q, dtype=np.float64).reshape(-1, n_a)[states]
+    q_old = np.asarray(state.Q, dtype=np.float64).reshape(-1, n_a)[states]
+    width = np.full_like(q_new, float(solved.values.error) + UNBOUNDED_TOL + EPS)
+    why = _same_decisions(prev, q_old, q_new, width, states, rule, state.almost_sure)
+    check = Check(not why, float("nan"), int(states.size), why, exact=True, states=states, q=q_new)
+    return check, solved

@@ -1,0 +1,150 @@
+"""Absorbing a skip: the solver state after new row estimates that changed no decision.
+
+When the skip test (shield/skipbound.py, shield/skipunbounded.py) finds that new estimates
+of some MDP rows change no allowed set, the table is kept. Before this module the rows
+stayed *pending*: the synthesizer's state was the last synthesis's, so every later test
+compared all rows changed since then with it, at a cost growing with them. ``absorb``
+instead commits the skip into the ``SolverState`` the next test and the next (warm or
+incremental) re-synthesis start from:
+
+- the MDP with those rows replaced by the new estimates, and its product rewritten on the
+  product rows built from them (``product_update.update_product``: the same product
+  ``build_product`` gives; no product growth, which the skip test refuses);
+- the graph analyses of that product (``resynth.graph_step``: reverse graph, almost-sure
+  region W and actions; supports may only grow, as counts do);
+- the values: V and Q of the states whose values can change (the test's cone) replaced by
+  the new ones the test computed (finite horizons: Q'_H on the cone, equal up to rounding
+  to what a full solve gives there; unbounded: the incremental solve's certified values),
+  copied elsewhere (unchanged there);
+- the decision (allowed actions, fallback states) unchanged: the test proved it equal to
+  a full synthesis's, which is why the table stays; the table *arrays* the next incremental
+  re-synthesis starts from get the new values and ranked lists on the cone
+  (``resynth.table_update``), and the reachable set under the allowed actions grows along
+  the rows' new successors (``resynth.reachable_update``).
+
+The counts the state remembers stay the last synthesis's: the caller hands the next
+re-synthesis every row changed since then (``changed_rows``), and ``estimate_rows`` checks
+the counts against them and finds which rows' estimates still differ from the absorbed ones.
+
+The installed table is not rebuilt: its allowed sets and fallback flags are those of a full
+synthesis from the current counts; its values (and the order of equally allowed actions)
+are those of the last synthesis that built a table.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ltlshield.automata.safety import SINK
+from ltlshield.mdp.model import MDP
+from ltlshield.mdp.splice import splice_rows
+from ltlshield.product_update import ProductUpdate
+from ltlshield.shield.resynth import Increment, graph_step, reachable_update, table_update
+from ltlshield.shield.skipbound import NewRows, _Rows
+from ltlshield.shield.table import Decision
+
+if TYPE_CHECKING:
+    from ltlshield.shield.synthesis import SolverState
+
+__all__ = ["Applied", "absorb", "apply_rows", "with_rows"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Applied:
+    """The solver state's model with the new rows: MDP, product update and graph analyses."""
+
+    mdp: MDP
+    increment: Increment
+
+
+def with_rows(mdp: MDP, new: NewRows) -> MDP:
+    """``mdp`` with the rows ``new.rows`` replaced by ``new``'s estimates (known stays: the
+    skip test refuses rows that had no data or have none now)."""
+    lengths = np.bincount(new.owner, minlength=new.rows.size)
+    ptr, (succ, prob) = splice_rows(
+        mdp.row_ptr, [mdp.succ, mdp.prob], new.rows, lengths,
+        [new.succ.astype(mdp.succ.dtype), new.prob.astype(np.float64)], mdp.row_ptr.size - 1,
+    )  # fmt: skip
+    return dataclasses.replace(mdp, row_ptr=ptr, succ=succ, prob=prob)
+
+
+def apply_rows(state: SolverState, new: NewRows, rows: _Rows) -> Applied | None:
+    """The state's MDP and product with the rows ``new`` (``rows``: their product rows, as
+    the skip test found them: ``skipbound._changed_product_rows``) and the updated graph
+    analyses; None when that is not a plain rewrite (a row lost a successor: W could grow).
+
+    The product rows built from the changed MDP rows are replaced by the new entries (in
+    the MDP row's order, as ``build_product`` writes them; violating rows stay empty), the
+    transitions they gained are spliced into the reverse graph and W and the almost-sure
+    actions are updated from the rewritten states (``resynth.graph_step``)."""
+    product = state.product
+    if product is None or state.action_mask is None or not new.rows.size:
+        return None
+    live = product.next_q[rows.prow[rows.e_row]] != SINK
+    if (live & ~rows.support_grows & (rows.e_prob <= 0)).any():
+        return None  # an old successor lost all its mass
+    mdp = with_rows(product.mdp, new)
+    order = np.argsort(rows.prow, kind="stable")
+    prow = rows.prow[order]
+    lengths = rows.new_ptr[prow + 1] - rows.new_ptr[prow]
+    ptr, (succ, prob) = splice_rows(
+        product.row_ptr, [product.succ, product.prob], prow, lengths,
+        [rows.new_col.astype(product.succ.dtype), rows.new_prob], product.row_ptr.size - 1,
+    )  # fmt: skip
+    rewritten = dataclasses.replace(product, mdp=mdp, row_ptr=ptr, succ=succ, prob=prob)
+    n = product.n_states
+    changed = np.zeros(n, dtype=bool)
+    changed[prow // product.n_actions] = True
+    grows = rows.support_grows
+    added = (rows.e_succ[grows], rows.prow[rows.e_row[grows]])
+    up = ProductUpdate(rewritten, n, changed, np.zeros(n, dtype=bool), added)
+    return Applied(mdp, graph_step(state, up))
+
+
+def absorb(
+    state: SolverState,
+    applied: Applied,
+    states: np.ndarray,
+    q_new: np.ndarray,
+    *,
+    V: np.ndarray | None = None,
+    error: float | None = None,
+    positive: np.ndarray | None = None,
+) -> SolverState:
+    """``state`` with the model of ``applied`` and the new Q of the product states
+    ``states`` (int64, ``q_new`` one row each; V their best action, 1 in W); ``V``: the whole
+    new V instead (the incremental unbounded solve's); ``error`` and ``positive``: the new
+    values' error bound and positive region (unbounded)."""
+    inc = applied.increment
+    product = inc.update.product
+    Q = np.array(state.Q, dtype=np.float64, copy=True).reshape(product.n_states, -1)
+    Q[states] = q_new
+    if V is None:
+        V = np.array(state.V, dtype=np.float64, copy=True)
+        V[states] = q_new.max(axis=1, initial=0.0)
+        V[states[inc.region[states]]] = 1.0
+    arrays = None
+    if state.table is not None and state.allowed is not None and state.fallback is not None:
+        decision = Decision(state.allowed, state.fallback)
+        arrays = table_update(state, applied.mdp, product, Q, decision, states)
+    shielded = None
+    if state.allowed is not None:
+        none = np.zeros(0, dtype=np.int64)
+        shielded = reachable_update(product, state, state.allowed, inc, none)
+    return dataclasses.replace(
+        state,
+        product=product,
+        V=V,
+        Q=Q,
+        almost_sure=inc.region,
+        reverse=inc.reverse,
+        entries=None,
+        action_mask=inc.actions,
+        table=arrays,
+        shielded=shielded,
+        error=state.error if error is None else error,
+        positive=state.positive if positive is None else positive,
+    )

@@ -1,0 +1,161 @@
+"""Absorbed skips (shield/absorb.py) leave the solver state a full synthesis would give: after
+each absorbed skip of a chain of count updates on random models the synthesizer's state
+(values, almost-sure region and actions, product rows, decision, reachable set, table arrays)
+is compared with a fresh synthesis from the same counts, and the re-syntheses that follow
+absorbed skips give the fresh synthesis's allowed sets. Finite horizons and unbounded rules,
+the full and the incremental re-synthesis path."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from test_online_skip import audited_walk
+from test_product_build import action_monitor, bomb_monitor
+from test_solve_warm import add_counts, base_counts
+
+import ltlshield.shield.online as online_module
+import ltlshield.shield.resynth as resynth
+from ltlshield.mdp.estimate import estimate
+from ltlshield.shield.rule import Rule
+from ltlshield.shield.skipaudit import allowed_sets
+from ltlshield.shield.skipbound import rounding, rows_of
+from ltlshield.shield.skipunbounded import UNBOUNDED_TOL, OnlineSkipper
+from ltlshield.shield.synthesis import SolverState, Synthesizer
+
+pytestmark = pytest.mark.filterwarnings("ignore::ltlshield.shield.runtime.ShieldWarning")
+
+
+@pytest.fixture(autouse=True)
+def _skip_test_on_small_products(monkeypatch: pytest.MonkeyPatch) -> None:
+    """These products are small: run the skip test anyway (online.SKIP_MIN_PRODUCT_STATES)."""
+    monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 0)
+
+
+def rule_of(rng: np.random.Generator, kind: int, finite: bool) -> Rule:
+    horizon = int(rng.integers(1, 7)) if finite else None
+    if kind == 0:
+        return Rule.max_risk(float(rng.choice([0.02, 0.1, 0.3, 0.6])), horizon=horizon)
+    if kind == 1:
+        return Rule.threshold(float(rng.choice([0.5, 0.9, 0.99])), horizon=horizon)
+    return Rule.almost_sure(horizon=horizon)
+
+
+def by_pair(state: SolverState) -> dict[tuple[int, int], int]:
+    p = state.product
+    assert p is not None
+    return {(int(s), int(q)): i for i, (s, q) in enumerate(zip(p.s_of, p.q_of, strict=True))}
+
+
+def assert_like_fresh(got: SolverState, fresh: SolverState, rule: Rule) -> None:
+    """The absorbed state equals the fresh synthesis's, up to the values' rounding/error."""
+    assert got.product is not None and fresh.product is not None
+    mine, theirs = by_pair(got), by_pair(fresh)
+    assert mine.keys() >= theirs.keys()
+    idx = np.array([mine[k] for k in theirs])  # fresh order -> absorbed index
+    n_a = got.product.n_actions
+    slack = (
+        rounding(rule.horizon)
+        if rule.horizon is not None
+        else (got.error + fresh.error + UNBOUNDED_TOL)
+    )
+    q_got = got.Q.reshape(-1, n_a)[idx]
+    assert np.abs(q_got - fresh.Q.reshape(-1, n_a)).max(initial=0.0) <= slack
+    assert np.abs(got.V[idx] - fresh.V).max(initial=0.0) <= slack
+    assert np.array_equal(got.almost_sure[idx], fresh.almost_sure)
+    assert got.action_mask is not None and fresh.action_mask is not None
+    assert np.array_equal(got.action_mask.reshape(-1, n_a)[idx], fresh.action_mask)
+    assert got.allowed is not None and fresh.allowed is not None
+    assert np.array_equal(got.allowed[idx], fresh.allowed)
+    assert got.shielded is not None and fresh.shielded is not None
+    assert np.array_equal(got.shielded[idx], fresh.shielded)
+    # the product rows: same successors (as (s, q)) and probabilities
+    gp, fp = got.product, fresh.product
+    for i_f, i_g in enumerate(idx.tolist()):
+        for a in range(n_a):
+            rf, rg = i_f * n_a + a, i_g * n_a + a
+            sf = fp.succ[fp.row_ptr[rf] : fp.row_ptr[rf + 1]]
+            sg = gp.succ[gp.row_ptr[rg] : gp.row_ptr[rg + 1]]
+            assert sorted(idx[sf].tolist()) == sorted(sg.tolist())
+            pf = dict(
+                zip(idx[sf].tolist(), fp.prob[fp.row_ptr[rf] : fp.row_ptr[rf + 1]], strict=True)
+            )
+            pg = dict(zip(sg.tolist(), gp.prob[gp.row_ptr[rg] : gp.row_ptr[rg + 1]], strict=True))
+            assert all(abs(pf[k] - pg[k]) <= 1e-12 for k in pf)
+    if got.table is not None and fresh.table is not None:
+        assert np.abs(got.table.values[idx] - fresh.table.values).max(initial=0.0) <= 1e-9
+
+
+def run_chain(seed: int, finite: bool) -> tuple[int, int]:
+    """A chain of count updates: absorbed skips checked against fresh syntheses, others
+    re-synthesized (warm/incremental from the absorbed state) and checked too."""
+    rng = np.random.default_rng(seed)
+    n, n_a = int(rng.integers(3, 25)), int(rng.integers(1, 4))
+    aut = bomb_monitor() if seed % 2 else action_monitor()
+    rule = rule_of(rng, seed % 3, finite)
+    counts = base_counts(n, n_a, seed, float(rng.choice([0.0, 0.1])))
+    starts = list(counts.states)
+    synth = Synthesizer(aut, rule, initial_states=starts, warn_unlabelled=False)
+    table = synth.run(counts)
+    skipper = OnlineSkipper()
+    pending: set[int] = set()
+    absorbed = resyntheses = 0
+    for _ in range(6):
+        # mostly probability moves on known successors: what absorbs
+        counts, rows = add_counts(counts, rng, int(rng.integers(1, 3)))
+        pending |= set(rows)
+        check = skipper.check_rows(synth, rows_of(estimate(counts), np.array(rows)))
+        fresh = Synthesizer(aut, rule, initial_states=starts, warn_unlabelled=False)
+        fresh_table = fresh.run(counts, warm=False)
+        assert fresh.state is not None and synth.state is not None
+        if check.fixed:
+            assert allowed_sets(fresh_table) == allowed_sets(table)  # the kept table
+        if check.absorbed:
+            absorbed += 1
+            assert_like_fresh(synth.state, fresh.state, rule)
+            continue
+        if check.fixed:
+            continue  # not absorbed: the rows stay to test (not here: re-synthesize below)
+        table = synth.run(counts, changed_rows=sorted(pending))
+        pending = set()
+        resyntheses += 1
+        assert allowed_sets(table) == allowed_sets(fresh_table)
+    return absorbed, resyntheses
+
+
+@pytest.mark.parametrize("incremental", [False, True])
+@pytest.mark.parametrize("finite", [True, False])
+def test_absorbed_state_is_a_full_synthesis(
+    finite: bool, incremental: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if incremental:  # the incremental re-synthesis path on these small products too
+        monkeypatch.setattr(resynth, "MIN_PRODUCT_STATES", 0)
+    outcomes = [run_chain(seed, finite) for seed in range(40)]
+    assert sum(a for a, _ in outcomes) > 20 and sum(r for _, r in outcomes) > 10
+
+
+def walk(seed: int, mode: str, finite: bool, **kwargs: Any) -> Any:
+    shield = audited_walk(seed, mode, finite=finite, steps=1500, **kwargs)
+    assert shield.lost == 0 and shield.resyntheses_lost == 0
+    return shield
+
+
+@pytest.mark.parametrize("finite", [True, False])
+@pytest.mark.parametrize("mode", ["max-risk", "threshold", "almost-sure"])
+def test_online_absorbed_skips_and_later_tables_are_full_syntheses(mode: str, finite: bool) -> None:
+    absorbed = 0
+    for seed in range(3):
+        shield = walk(seed, mode, finite, audit_resyntheses=True)
+        absorbed += sum(e.absorbed for e in shield.log)
+        assert all(e.kind == "skipped" for e in shield.log if e.absorbed)
+        assert not shield._unabsorbed or shield.log[-1].kind == "skipped"
+    assert absorbed > 0
+
+
+def test_absorbed_skips_test_only_fresh_rows() -> None:
+    """After an absorbed skip no row is left to test again; without absorption the rows
+    stay and later tests check them all."""
+    shield = walk(5, "max-risk", True)
+    absorbed = [e for e in shield.log if e.absorbed]
+    assert absorbed and shield.checked >= len(absorbed)
