@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ltlshield.automata.safety import SINK
+from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product_update import ProductUpdate
@@ -47,6 +48,7 @@ from ltlshield.shield.skipbound import NewRows, _Rows
 from ltlshield.shield.table import Decision
 
 if TYPE_CHECKING:
+    from ltlshield.product import ProductMDP
     from ltlshield.shield.synthesis import SolverState
 
 __all__ = ["Applied", "absorb", "apply_rows", "with_rows"]
@@ -64,11 +66,38 @@ def with_rows(mdp: MDP, new: NewRows) -> MDP:
     """``mdp`` with the rows ``new.rows`` replaced by ``new``'s estimates (known stays: the
     skip test refuses rows that had no data or have none now)."""
     lengths = np.bincount(new.owner, minlength=new.rows.size)
-    ptr, (succ, prob) = splice_rows(
-        mdp.row_ptr, [mdp.succ, mdp.prob], new.rows, lengths,
-        [new.succ.astype(mdp.succ.dtype), new.prob.astype(np.float64)], mdp.row_ptr.size - 1,
-    )  # fmt: skip
+    ptr, succ, prob = _replace_rows(
+        mdp.row_ptr, mdp.succ, mdp.prob, new.rows, lengths, new.succ, new.prob
+    )
     return dataclasses.replace(mdp, row_ptr=ptr, succ=succ, prob=prob)
+
+
+def _replace_rows(
+    row_ptr: np.ndarray,
+    succ: np.ndarray,
+    prob: np.ndarray,
+    rows: np.ndarray,
+    lengths: np.ndarray,
+    new_succ: np.ndarray,
+    new_prob: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The CSR with ``rows`` (sorted) replaced: in place of copies when every row keeps its
+    length (the row pointer shared; the usual case, new counts on known successors), else
+    ``splice_rows``."""
+    at, old_len = entries_of_rows(row_ptr, rows)
+    if np.array_equal(old_len, lengths):
+        out_succ = succ
+        if not np.array_equal(succ[at], new_succ):
+            out_succ = succ.copy()
+            out_succ[at] = new_succ
+        out_prob = prob.copy()
+        out_prob[at] = new_prob
+        return row_ptr, out_succ, out_prob
+    ptr, (out_succ, out_prob) = splice_rows(
+        row_ptr, [succ, prob], rows, lengths,
+        [new_succ.astype(succ.dtype), new_prob.astype(np.float64)], row_ptr.size - 1,
+    )  # fmt: skip
+    return ptr, out_succ, out_prob
 
 
 def apply_rows(state: SolverState, new: NewRows, rows: _Rows) -> Applied | None:
@@ -90,18 +119,42 @@ def apply_rows(state: SolverState, new: NewRows, rows: _Rows) -> Applied | None:
     order = np.argsort(rows.prow, kind="stable")
     prow = rows.prow[order]
     lengths = rows.new_ptr[prow + 1] - rows.new_ptr[prow]
-    ptr, (succ, prob) = splice_rows(
-        product.row_ptr, [product.succ, product.prob], prow, lengths,
-        [rows.new_col.astype(product.succ.dtype), rows.new_prob], product.row_ptr.size - 1,
-    )  # fmt: skip
-    rewritten = dataclasses.replace(product, mdp=mdp, row_ptr=ptr, succ=succ, prob=prob)
     n = product.n_states
     changed = np.zeros(n, dtype=bool)
-    changed[prow // product.n_actions] = True
+    changed[prow[_rewritten(product, prow, lengths, rows)] // product.n_actions] = True
+    ptr, succ, prob = _replace_rows(
+        product.row_ptr, product.succ, product.prob, prow, lengths, rows.new_col,
+        rows.new_prob,
+    )  # fmt: skip
+    rewritten = dataclasses.replace(product, mdp=mdp, row_ptr=ptr, succ=succ, prob=prob)
     grows = rows.support_grows
     added = (rows.e_succ[grows], rows.prow[rows.e_row[grows]])
     up = ProductUpdate(rewritten, n, changed, np.zeros(n, dtype=bool), added)
+    if not grows.any() and state.reverse is not None:  # same graph: same analyses
+        redo = np.zeros(n, dtype=bool)
+        same = Increment(up, state.reverse, state.almost_sure, state.action_mask, redo)
+        return Applied(mdp, same)
     return Applied(mdp, graph_step(state, up))
+
+
+def _rewritten(
+    product: ProductMDP, prow: np.ndarray, lengths: np.ndarray, rows: _Rows
+) -> np.ndarray:
+    """bool per product row of ``prow`` (sorted): its new entries differ from the old ones
+    (successors, or probabilities bit for bit), as ``update_product`` reports changes: the
+    states whose values may move seed the region and value updates, no others."""
+    _, old_len = entries_of_rows(product.row_ptr, prow)
+    differs = old_len != lengths
+    same = np.flatnonzero(~differs)
+    if same.size:
+        at, length = entries_of_rows(product.row_ptr, prow[same])
+        new_at, _ = entries_of_rows(rows.new_ptr, prow[same])
+        entry = (product.succ[at] != rows.new_col[new_at]) | (
+            product.prob[at].view(np.int64) != rows.new_prob[new_at].view(np.int64)
+        )
+        owner = np.repeat(np.arange(same.size), length)
+        differs[same[np.unique(owner[entry])]] = True
+    return differs
 
 
 def absorb(
@@ -130,8 +183,8 @@ def absorb(
     if state.table is not None and state.allowed is not None and state.fallback is not None:
         decision = Decision(state.allowed, state.fallback)
         arrays = table_update(state, applied.mdp, product, Q, decision, states)
-    shielded = None
-    if state.allowed is not None:
+    shielded = state.shielded  # the same graph reaches the same states
+    if state.allowed is not None and inc.update.added[0].size:
         none = np.zeros(0, dtype=np.int64)
         shielded = reachable_update(product, state, state.allowed, inc, none)
     return dataclasses.replace(

@@ -86,10 +86,9 @@ __all__ = [
 ]
 
 SKIPPABLE = ("violation", "value")  # re-synthesis reasons the skip test may answer
-# A skip that could not be absorbed into the solver state (shield/absorb.py: rare, e.g. a
-# bound-only unbounded skip) keeps its rows to test, so every later test re-checks them
-# and its cost grows with them; past max(PENDING_MIN, MDP rows / PENDING_SHARE) such rows
-# a re-synthesis (which clears them) is cheaper than testing.
+# A skip not absorbed into the solver state (shield/absorb.py; rare) keeps its rows to
+# test, so later tests re-check them; past max(PENDING_MIN, MDP rows / PENDING_SHARE) such
+# rows a re-synthesis (which clears them) is cheaper than testing.
 PENDING_MIN = 512
 PENDING_SHARE = 8
 # Below this many product states a re-synthesis costs about what the skip test does (Fig. 2,
@@ -221,9 +220,7 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         self._skipper = OnlineSkipper()
         self.store: CountStore = CellCounts() if store is None else store
         self._init_model()
-        # rows new to the last synthesis that built a table but not absorbed by a skip: the
-        # next skip test checks them again (the absorbed ones are in the solver state)
-        self._unabsorbed: set[int] = set()
+        self._unabsorbed: set[int] = set()  # rows a skip did not absorb: tested again
         self.initial_states: tuple[str, ...] | None = (
             None if initial_states is None else tuple(state_name(s) for s in initial_states)
         )
@@ -384,10 +381,8 @@ class OnlineShield(OnlineSaving, OnlineCursor):
                     self._pending, self._dirty = rows, set()  # still new to the last synthesis
                     self._unabsorbed = set() if check.absorbed else test
                     seconds = time.perf_counter() - start
-                    skip = Resynthesis(
-                        *where, seconds, 0, self.observations, recomputed=check.cone,
-                        kind="skipped", absorbed=check.absorbed,
-                    )  # fmt: skip
+                    skip = Resynthesis(*where, seconds, 0, self.observations, False, check.cone,
+                                       "skipped", absorbed=check.absorbed)  # fmt: skip
                     self.log.append(skip)
                     return False
                 why = check.reason

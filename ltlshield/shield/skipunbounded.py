@@ -60,6 +60,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.product import ProductMDP
 from ltlshield.shield.absorb import Applied, absorb, apply_rows
 from ltlshield.shield.rule import Rule
@@ -196,6 +197,29 @@ def _iterate(
         if not why or not still:
             break
     return Check(not why, bound, int(cone.size), why)
+
+
+def _widths(
+    product: ProductMDP,
+    states: np.ndarray,
+    region: np.ndarray,
+    positive: np.ndarray | None,
+    error: float,
+) -> np.ndarray:
+    """(|states| x n_actions): how far a full solve's Q of these states' rows may be from
+    values of error ``error``: error + ``UNBOUNDED_TOL``, or rounding only for a row whose
+    successors all lie in W or outside the positive region (values 1 and 0 in every solve,
+    fixed by graph analysis), as ``is_tolerance_safe`` has it."""
+    n_a = product.n_actions
+    rows = (states[:, None] * n_a + np.arange(n_a)).ravel()
+    width = np.full(rows.size, error + UNBOUNDED_TOL + EPS)
+    if positive is not None:
+        pos, length = entries_of_rows(product.row_ptr, rows)
+        loose = positive[product.succ[pos]] & ~region[product.succ[pos]]
+        uncertain = np.zeros(rows.size, dtype=bool)
+        uncertain[np.repeat(np.arange(rows.size), length)[loose]] = True
+        width[~uncertain] = EPS
+    return width.reshape(-1, n_a)
 
 
 def is_tolerance_safe(
@@ -372,7 +396,7 @@ def incremental_fixed(
     states = np.asarray(solved.affected_states, dtype=np.int64)
     q_new = np.asarray(solved.values.Q, dtype=np.float64).reshape(-1, n_a)[states]
     q_old = np.asarray(state.Q, dtype=np.float64).reshape(-1, n_a)[states]
-    width = np.full_like(q_new, float(solved.values.error) + UNBOUNDED_TOL + EPS)
+    width = _widths(up.product, states, inc.region, solved.positive, float(solved.values.error))
     why = _same_decisions(prev, q_old, q_new, width, states, rule, state.almost_sure)
     check = Check(not why, float("nan"), int(states.size), why, exact=True, states=states, q=q_new)
     return check, solved
