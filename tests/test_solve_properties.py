@@ -13,6 +13,7 @@ from ltlshield.mdp.estimate import estimate
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.product import build_product
 from ltlshield.solve import almost_sure_actions, almost_sure_region, safety_values
+from ltlshield.solve.qualitative import almost_sure_region_actions
 
 models = st.tuples(
     st.integers(2, 30),  # states
@@ -66,3 +67,30 @@ def test_robust_is_below_point(
     )
     assert (robust.V <= point.V + 1e-9).all()
     assert (robust.Q <= point.Q + 1e-9).all()
+
+
+@settings(max_examples=40, deadline=None)
+@given(models)
+def test_region_and_actions_from_one_fixpoint(params: tuple[int, int, int, float, bool]) -> None:
+    """The fixpoint's kept rows are almost_sure_actions of its region (synthesis uses both)."""
+    n, n_a, seed, unknown, bomb = params
+    mdp = random_mdp(n, n_a, seed=seed, unknown=unknown, label_density=0.4)
+    prod = build_product(bomb_monitor() if bomb else action_monitor(), mdp, restarts=True)
+    region, actions = almost_sure_region_actions(prod)
+    assert np.array_equal(region, almost_sure_region(prod))
+    assert np.array_equal(actions, almost_sure_actions(prod, region))
+
+
+def test_region_and_actions_on_a_large_product() -> None:
+    """Above SMALL transitions (scipy's mat-vec passes and the reverse graph both used)."""
+    from ltlshield.automata.translate import translate
+    from ltlshield.mdp.generate import pit_grid_mdp
+    from ltlshield.solve.rows import SMALL
+
+    mdp = pit_grid_mdp(70, 70, seed=3)
+    prod = build_product(translate("G !crash & G !(hazard & X hazard)"), mdp, restarts=True)
+    assert prod.n_transitions > SMALL
+    region, actions = almost_sure_region_actions(prod)
+    assert 0 < region.sum() < prod.n_states
+    assert np.array_equal(region, almost_sure_region(prod))
+    assert np.array_equal(actions, almost_sure_actions(prod, region))

@@ -58,10 +58,14 @@ def estimate(
             np.concatenate([counts.count.astype(np.float64), counts.prior_value]),
             counts.n_states, np.float64,
         )  # fmt: skip
-    else:
-        row, succ, w = counts.row, counts.succ, counts.count.astype(np.float64)
+        succ = succ.astype(np.int32, copy=False)  # canonical_coo's own array
+    else:  # the counts' arrays are not shared with the MDP (an online model reuses its own)
+        row, succ, w = counts.row, counts.succ.astype(np.int32), counts.count
+    # bincount sums each row's weights in float64 in entry order (int64 counts cast exactly),
+    # and the division casts the counts block by block: no float64 copy of them is kept
     total = np.bincount(row, weights=w, minlength=n_rows)
-    prob = w / total[row]
+    prob = total[row]
+    np.divide(w, prob, out=prob)
     if confidence is not None:
         return robust_model(counts, row, succ, prob, total > 0, confidence, support)
     return MDP(
@@ -71,7 +75,7 @@ def estimate(
         label_sets=counts.label_sets,
         label_of=counts.label_of,
         row_ptr=row_pointer(row, n_rows),
-        succ=succ.astype(np.int32),
+        succ=succ,
         prob=prob,
         known=total > 0,
     )

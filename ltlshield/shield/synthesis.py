@@ -331,8 +331,8 @@ class Synthesizer:
             with st.stage("solve"):
                 if self.parts.monitor is None:
                     prev = self.state if warm else None
-                    region = None if same is None or prev is None else prev.almost_sure
-                    solved = _solve(product, rule, prev, changed_rows, region, update)
+                    graph_of = None if same is None else prev  # the same graph: W, actions
+                    solved = _solve(product, rule, prev, changed_rows, graph_of, update)
                 else:  # prioritized lines: level by level, no warm start
                     levels = solve_levels(product, self.parts.monitor, rule)
                     solved = _solved_of_levels(levels)
@@ -636,23 +636,26 @@ def _solve(
     rule: Rule,
     prev: SolverState | None,
     changed_rows: Sequence[int] | np.ndarray | None = None,
-    region: np.ndarray | None = None,
+    graph_of: SolverState | None = None,
     update: ProductUpdate | None = None,
 ) -> _Solved:
-    """Values, region and action mask; ``region``: the almost-sure region if known (a product
-    with the previous one's graph has the previous region: it depends on the graph only).
-    ``update``: the incremental path's product update (shield/resynth.py: the graph analyses
-    are updated, not recomputed)."""
-    from ltlshield.solve import almost_sure_actions, almost_sure_region, safety_values
+    """Values, region and action mask; ``graph_of``: a previous solve of this product's graph
+    (its almost-sure region and actions are this one's: they depend on the graph only).
+    ``update``: the incremental path's product update
+    (shield/resynth.py: the graph analyses are updated, not recomputed). Otherwise one
+    fixpoint gives both (``almost_sure_region_actions``)."""
+    from ltlshield.solve import almost_sure_actions, safety_values
+    from ltlshield.solve.qualitative import almost_sure_region_actions
 
-    mask = None
     extra: dict[str, Any] = {}
+    region = None if graph_of is None else graph_of.almost_sure
+    mask = None if graph_of is None else graph_of.action_mask
     inc = None if update is None or prev is None else graph_step(prev, update)
     if inc is not None:
         region, mask = inc.region, inc.actions
         extra = {"known": (inc.update.n_old, inc.update.changed), "reverse": inc.reverse}
     if region is None:
-        region = np.asarray(almost_sure_region(product), dtype=bool)
+        region, mask = almost_sure_region_actions(product)
     info: dict[str, Any] = {"used": False, "recomputed_states": product.n_states}
     fast = _warm_finite(product, rule, prev, region, changed_rows, **extra)
     if fast is None:
@@ -774,9 +777,18 @@ Labels = tuple[dict[str, list[str]], dict[str, frozenset[str]]]
 
 def _labels_pair(mdp: MDP, first: int = 0) -> Labels:
     """``_labels(mdp)`` and the same as frozensets (the file's and the runtime's), of the
-    states from ``first`` on."""
-    labels = _labels(mdp, first)
-    return labels, {s: frozenset(v) for s, v in labels.items()}
+    states from ``first`` on. One sorted list and one frozenset per label code, shared by the
+    states of that code (nothing mutates them), so building the dicts is C-level."""
+    codes, at = _labelled(mdp, first)
+    if not at.size:
+        return {}, {}
+    names = [mdp.states[i] for i in (at + first).tolist()]
+    sets = mdp.label_sets
+    lists = [sorted(ls) for ls in sets]
+    frozen = [ls if isinstance(ls, frozenset) else frozenset(ls) for ls in sets]
+    used = codes[at].tolist()
+    labels = dict(zip(names, map(lists.__getitem__, used), strict=True))
+    return labels, dict(zip(names, map(frozen.__getitem__, used), strict=True))
 
 
 def _grown_labels(prev: SolverState | None, mdp: MDP) -> Labels | None:
@@ -789,15 +801,18 @@ def _grown_labels(prev: SolverState | None, mdp: MDP) -> Labels | None:
     return {**labels, **more}, {**frozen, **more_frozen}
 
 
-def _labels(mdp: MDP, first: int = 0) -> dict[str, list[str]]:
-    """``{state: sorted labels}`` of the labelled states (from state ``first`` on), in state
-    order (only those are visited: the unlabelled majority is skipped in bulk)."""
+def _labelled(mdp: MDP, first: int) -> tuple[np.ndarray, np.ndarray]:
+    """The label codes of the states from ``first`` on and the positions of the labelled
+    ones (the unlabelled majority is skipped in bulk)."""
     nonempty = np.asarray([bool(ls) for ls in mdp.label_sets], dtype=bool)
     codes = np.asarray(mdp.label_of, dtype=np.int64)[first:]
-    at = np.flatnonzero(nonempty[codes]) if codes.size else codes
-    states, sets = mdp.states, mdp.label_sets
-    pairs = zip((at + first).tolist(), codes[at].tolist(), strict=True)
-    return {states[i]: sorted(sets[k]) for i, k in pairs}
+    return codes, (np.flatnonzero(nonempty[codes]) if codes.size else codes)
+
+
+def _labels(mdp: MDP, first: int = 0) -> dict[str, list[str]]:
+    """``{state: sorted labels}`` of the labelled states (from state ``first`` on), in state
+    order."""
+    return _labels_pair(mdp, first)[0]
 
 
 def _solved_of_levels(levels: LevelResult) -> _Solved:

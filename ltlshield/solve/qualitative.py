@@ -65,6 +65,15 @@ def almost_sure_region(product: ProductMDP, reverse: Reverse | None = None) -> n
     >>> region.tolist(), almost_sure_actions(product, region).tolist()
     ([True, True, False], [[True, True], [True, False], [False, False]])
     """
+    return almost_sure_region_actions(product, reverse)[0]
+
+
+def almost_sure_region_actions(
+    product: ProductMDP, reverse: Reverse | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """W and ``almost_sure_actions(product, W)`` from one fixpoint: the rows the fixpoint keeps
+    are exactly those (every state that leaves W is once a frontier, and every row reaching a
+    frontier is struck), so the actions cost no extra pass over the transitions."""
     n, n_a = product.n_states, product.n_actions
     rev = _LazyReverse(product, reverse)
     ok = product.enabled.copy()
@@ -86,7 +95,7 @@ def almost_sure_region(product: ProductMDP, reverse: Reverse | None = None) -> n
         states = states[in_w[states]]
         frontier = states[~any_action(ok_by_state[states].ravel(), n_a)]
         in_w[frontier] = False
-    return in_w
+    return in_w, ok_by_state
 
 
 def any_action(rows: np.ndarray, n_a: int) -> np.ndarray:
