@@ -265,6 +265,8 @@ class _Rows:
         self.length = _Grow(np.int64, rows + 1)
         self.length.take(1)[0] = 0
         self.succ, self.prob = _Grow(np.int32, entries), _Grow(np.float64, entries)
+        states = mdp.n_states * 3 // 2
+        self.s_of, self.q_of = _Grow(np.int32, states), _Grow(np.int32, states)
         # Per MDP state its n_a rows as one 2-d row each: a frontier's rows, letters, known
         # flags and row lengths are row gathers (np.take along axis 0), no broadcasting.
         n_rows = mdp.n_states * self.n_a
@@ -282,8 +284,12 @@ class _Rows:
 
         ``table`` is the letter table as (n_q * n_labels, n_actions): row q * n_labels + label."""
         n_a, m = self.n_a, frontier.size
-        s = frontier // self.n_q
-        q = frontier - s * self.n_q
+        # the frontier's states are the next product indices, in order: their (s, q) are
+        # written straight into s_of and q_of
+        s = self.s_of.take(m)
+        np.floor_divide(frontier, self.n_q, out=s, casting="unsafe")
+        q = self.q_of.take(m)
+        np.remainder(frontier, self.n_q, out=q, casting="unsafe")
         letters = q * (table.shape[0] // self.n_q) + self.label_of[s]
         nq = self.next_q.take(m * n_a)
         np.take(table, letters, axis=0, out=nq.reshape(m, n_a), mode="clip")
@@ -339,13 +345,12 @@ class _Rows:
         row_ptr = self.length.finish()
         np.cumsum(row_ptr, out=row_ptr)
         sorted_keys, sorted_index = self.index.sorted()
-        keys = np.empty(self.n, dtype=np.int64)
-        keys[sorted_index] = sorted_keys
+        assert self.s_of.size == self.n  # every indexed state was expanded, in index order
         return ProductMDP(
             mdp=self.mdp,
             automaton=automaton,
-            s_of=(keys // self.n_q).astype(np.int32),
-            q_of=(keys % self.n_q).astype(np.int32),
+            s_of=self.s_of.finish(),
+            q_of=self.q_of.finish(),
             initial=0,
             initial_states=np.arange(n_initial, dtype=np.int32),
             next_q=self.next_q.finish(),

@@ -17,6 +17,7 @@ state that built each table, see ``solver_state``.
 from __future__ import annotations
 
 import dataclasses
+import operator
 import os
 import time
 import warnings
@@ -782,7 +783,7 @@ def _labels_pair(mdp: MDP, first: int = 0) -> Labels:
     codes, at = _labelled(mdp, first)
     if not at.size:
         return {}, {}
-    names = [mdp.states[i] for i in (at + first).tolist()]
+    names = _pick(mdp.states, at + first)
     sets = mdp.label_sets
     lists = [sorted(ls) for ls in sets]
     frozen = [ls if isinstance(ls, frozenset) else frozenset(ls) for ls in sets]
@@ -799,6 +800,13 @@ def _grown_labels(prev: SolverState | None, mdp: MDP) -> Labels | None:
     labels, frozen = prev.labels
     more, more_frozen = _labels_pair(mdp, prev.product.mdp.n_states)
     return {**labels, **more}, {**frozen, **more_frozen}
+
+
+def _pick(items: Sequence[str], at: np.ndarray) -> list[str]:
+    """``[items[i] for i in at]`` by one C-level ``itemgetter`` call."""
+    if at.size == 1:
+        return [items[int(at[0])]]
+    return list(operator.itemgetter(*at.tolist())(items))
 
 
 def _labelled(mdp: MDP, first: int) -> tuple[np.ndarray, np.ndarray]:
