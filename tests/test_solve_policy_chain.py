@@ -182,3 +182,36 @@ def test_robust_and_warm_solves_do_not_take_the_chain(monkeypatch: pytest.Monkey
 def test_sizes_of_the_default_switch() -> None:
     small = build_product(bomb_monitor(), random_mdp(30, 2, seed=1, label_density=0.3))
     assert not values_mod.uses_policy_chain(small)  # numpy layout sweeps, no scipy import
+
+
+def test_a_given_reverse_graph_gives_the_same_solve() -> None:
+    """``safety_values(..., reverse=...)`` (the caller's reverse graph) changes nothing."""
+    prod = build_product(hazard_monitor(), pit_grid_mdp(40, 40, seed=2))
+    plain = safety_values(prod, None)
+    given = safety_values(prod, None, reverse=reverse_graph(prod))
+    np.testing.assert_array_equal(plain.V, given.V)
+    np.testing.assert_array_equal(plain.Q, given.Q)
+    assert plain.iterations == given.iterations and plain.error == given.error
+
+
+def test_many_switches_are_gathered_in_product_order() -> None:
+    """A switch of most states (rows gathered in the product's order) writes the same chain
+    as the same switches made a few states at a time (rows gathered in sweep order)."""
+    prod = build_product(hazard_monitor(), pit_grid_mdp(48, 48, seed=5))
+    region = almost_sure_region(prod)
+    layers = layers_from(prod, region, reverse_graph(prod))
+    todo = np.flatnonzero((layers >= 0) & ~region)
+    order = todo[np.argsort(layers[todo], kind="stable")]
+    rng = np.random.default_rng(3)
+    first = rng.integers(0, prod.n_actions, order.size)
+    second = rng.integers(0, prod.n_actions, order.size)
+    chains = []
+    for step in (order.size, 7):
+        it = pc._Iteration(prod, region, order, pc.compiled_matvec())
+        it.chain.choose(np.arange(order.size), first, fresh=True)
+        for lo in range(0, order.size, step):
+            states = np.arange(lo, min(lo + step, order.size))[::-1]  # any order of states
+            it.chain.choose(states, second[states])
+        chains.append(it.chain)
+    for name in ("indices", "data", "sigma"):
+        np.testing.assert_array_equal(getattr(chains[0], name), getattr(chains[1], name))

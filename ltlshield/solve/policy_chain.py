@@ -38,9 +38,10 @@ from typing import Any
 
 import numpy as np
 
+from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.mdp.sparsetools import kernel
 from ltlshield.product import ProductMDP
-from ltlshield.solve.rows import transition_matrix
+from ltlshield.solve.rows import index_dtype
 
 SLACK = 1e-15  # certification checks allow this much floating-point rounding
 HEURISTIC_RATE = 0.9  # the first policy is greedy for 0.9 ** (BFS layer from W)
@@ -63,6 +64,38 @@ def _segments(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     return np.arange(total, dtype=np.int64) + np.repeat(starts - offsets, lengths)
 
 
+class ProductRows:
+    """The product's CSR rows for scipy's compiled kernels, called on the product's own arrays
+    (``mdp/sparsetools``: no scipy.sparse import): the mat-vec over all rows and row gathers
+    (``csr_row_index``; numpy positions and two gathers when it is missing: same arrays)."""
+
+    def __init__(self, product: ProductMDP, matvec: Any) -> None:
+        idt = index_dtype(product)
+        self.ptr: np.ndarray = product.row_ptr.astype(idt, copy=False)
+        self.succ: np.ndarray = product.succ.astype(idt, copy=False)
+        self.prob: np.ndarray = product.prob.astype(np.float64, copy=False)
+        self.n_rows, self.n = product.n_states * product.n_actions, product.n_states
+        self.matvec_kernel, self.gather_kernel = matvec, kernel("csr_row_index")
+
+    def matvec(self, values: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """``out = P values`` over all product rows (``out`` reused: no fresh pages)."""
+        out.fill(0.0)
+        self.matvec_kernel(self.n_rows, self.n, self.ptr, self.succ, self.prob, values, out)
+        return out
+
+    def gather(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rows ``rows`` concatenated: (their lengths, successors, probabilities)."""
+        rows = rows.astype(self.ptr.dtype, copy=False)
+        if self.gather_kernel is None:  # pragma: no cover - other scipy layouts
+            pos, length = entries_of_rows(self.ptr, rows)
+            return length, self.succ[pos], self.prob[pos]
+        length = self.ptr[rows + 1] - self.ptr[rows]
+        total = int(length.sum())
+        succ, prob = np.empty(total, dtype=self.succ.dtype), np.empty(total)
+        self.gather_kernel(rows.size, rows, self.ptr, self.succ, self.prob, succ, prob)
+        return length, succ, prob
+
+
 class PolicyChain:
     """The rows of one policy over internal columns, swept in place (Gauss-Seidel).
 
@@ -77,19 +110,19 @@ class PolicyChain:
         order: np.ndarray,
         colmap: np.ndarray,
         kernel: Any,
-        matrix: Any,
+        rows: ProductRows,
     ) -> None:
         n_a = product.n_actions
         t = int(order.size)
         self.product, self.order, self.colmap, self.kernel, self.t = (
             product, order, colmap, kernel, t,
         )  # fmt: skip
-        self.matrix = matrix  # the product's rows as a scipy CSR matrix (row gathers)
+        self.rows = rows  # the product's rows (gathers of the chosen ones)
         lengths = np.diff(product.row_ptr)
-        cap = lengths[0::n_a][order]
+        longest = lengths[0::n_a].copy()  # in product order (strided, sequential) ...
         for a in range(1, n_a):
-            np.maximum(cap, lengths[a::n_a][order], out=cap)
-        cap += 1  # the diagonal -1
+            np.maximum(longest, lengths[a::n_a], out=longest)
+        cap = longest[order] + 1  # ... then one gather; + 1: the diagonal -1
         total = int(cap.sum())
         idt = np.int64 if max(total, t + 2) >= 2**31 - 1 else np.int32
         self.ptr = np.zeros(t + 1, dtype=idt)
@@ -105,9 +138,10 @@ class PolicyChain:
         ``fresh``: the states had no row yet, their slots are padding already)."""
         if not states.size:
             return
+        if states.size * 8 > self.t:  # many rows: gather them in the product's order (the
+            states, actions = self._product_order(states, actions)  # reads stream)
         self.sigma[states] = actions
-        sub = self.matrix[self.order[states] * self.product.n_actions + actions]  # compiled
-        length = np.diff(sub.indptr)
+        length, succ, prob = self.rows.gather(self.order[states] * self.product.n_actions + actions)
         first = self.ptr[states].astype(np.int64) + 1  # the slots after the diagonal
         room = self.ptr[states + 1] - first
         short = np.zeros(0, dtype=np.int64) if fresh else np.flatnonzero(length < room)
@@ -115,10 +149,21 @@ class PolicyChain:
             tail = _segments(first[short] + length[short], room[short] - length[short])
             self.indices[tail] = self.t + 1
             self.data[tail] = 0.0
-        dst = np.arange(sub.indices.size, dtype=np.int64)
-        dst += np.repeat(first - sub.indptr[:-1], length)
-        self.indices[dst] = self.colmap[sub.indices]
-        self.data[dst] = sub.data
+        dst = np.arange(succ.size, dtype=np.int64)
+        dst += np.repeat(first - (np.cumsum(length) - length), length)
+        self.indices[dst] = self.colmap[succ]
+        self.data[dst] = prob
+
+    def _product_order(
+        self, states: np.ndarray, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The same (state, action) pairs, states sorted by product state (marks, no sort)."""
+        mark = np.zeros(self.product.n_states, dtype=bool)
+        mark[self.order[states]] = True
+        chosen = np.zeros(self.t, dtype=actions.dtype)
+        chosen[states] = actions
+        inner = self.colmap[np.flatnonzero(mark)].astype(np.int64)
+        return inner, chosen[inner]
 
     def sweep(self, x: np.ndarray) -> None:
         """One Gauss-Seidel sweep of F_sigma, in place, in the chain's row order."""
@@ -155,20 +200,28 @@ def _best_and_margin(
     n_a, k = q.shape
     flat = q.ravel()
     best = q.max(axis=0)
-    at = np.arange(k, dtype=np.int64)
-    worse = np.flatnonzero(flat[sigma * k + at] < best)  # sigma stays on ties
-    few = 4 * worse.size <= k  # few switches: look at those states only
-    sub, top = (q[:, worse], best[worse]) if few else (q, best)
-    pick = np.zeros(sub.shape[1], dtype=np.int64)
-    for a in range(1, n_a):  # the last action reaching the maximum (arithmetic: no masks)
-        np.maximum(pick, (sub[a] == top) * a, out=pick)
+    pos = sigma * k
+    pos += np.arange(k, dtype=np.int64)  # flat position of each state's chosen Q
+    worse = np.flatnonzero(flat[pos] < best)  # sigma stays on ties
     choice = sigma.copy()
-    choice[worse] = pick if few else pick[worse]
+    if 4 * worse.size <= k:  # few switches: look at those states only
+        sub, top = q[:, worse], best[worse]
+        pick = np.zeros(worse.size, dtype=np.int64)
+        for a in range(1, n_a):  # the last action reaching the maximum
+            pick[sub[a] == top] = a
+        choice[worse] = pick
+        pos[worse] = pick * k + worse
+    else:
+        pick = np.zeros(k, dtype=np.int64)
+        for a in range(1, n_a):  # (arithmetic over all states: no masks)
+            np.maximum(pick, (q[a] == best) * a, out=pick)
+        choice[worse] = pick[worse]
+        pos[worse] = pick[worse] * k + worse
     if not margin:
         return choice, best, None
-    at += choice * k
-    flat[at] -= 2.0  # Q values lie in [0, 1]: the chosen one drops below the others
-    return choice, best, best - q.max(axis=0)
+    flat[pos] -= 2.0  # Q values lie in [0, 1]: the chosen one drops below the others
+    second = q.max(axis=0)
+    return choice, best, np.subtract(best, second, out=second)
 
 
 class _Iteration:
@@ -183,8 +236,8 @@ class _Iteration:
         self.colmap = np.full(n, t + 1, dtype=idt)
         self.colmap[order] = np.arange(t, dtype=idt)
         self.colmap[region] = t
-        self.matrix = transition_matrix(product)
-        self.chain = PolicyChain(product, order, self.colmap, kernel, self.matrix)
+        self.rows = ProductRows(product, kernel)
+        self.chain = PolicyChain(product, order, self.colmap, kernel, self.rows)
         self.x = np.zeros(t + 2)
         self.x[t] = 1.0
         self.key = np.full(t, -np.inf)  # margin + 2 * moved at the last look: -inf = unknown
@@ -205,16 +258,17 @@ class _Iteration:
     def q_all(self, values: np.ndarray) -> np.ndarray:
         """Q of every action of every iterated state from product-order ``values``, by
         action: (n_a, t), contiguous rows (one compiled mat-vec over all product rows)."""
-        m, n_a = self.matrix, self.product.n_actions
-        self.qflat.fill(0.0)  # reused buffers: no fresh pages for the largest arrays
-        self.kernel(m.shape[0], m.shape[1], m.indptr, m.indices, m.data, values, self.qflat)
+        n_a = self.product.n_actions
+        self.rows.matvec(values, self.qflat)  # reused buffers: no fresh pages
         np.take(self.qflat.reshape(-1, n_a), self.order, axis=0, out=self.q_by_state, mode="clip")
         np.copyto(self.q_by_action, self.q_by_state.T)
         return self.q_by_action
 
     def start(self, layers: np.ndarray, positive: np.ndarray) -> None:
         """The first policy: greedy for the guess 0.9 ** layer (near W is better)."""
-        guess = np.where(positive, HEURISTIC_RATE ** np.maximum(layers, 0), 0.0)
+        rate = HEURISTIC_RATE ** np.arange(int(layers.max(initial=0)) + 2, dtype=np.float64)
+        rate[-1] = 0.0  # layer -1 (value 0)
+        guess = rate[layers]
         q = self.q_all(guess)
         choice, _, _ = _best_and_margin(q, np.zeros(self.t, dtype=np.int64), margin=False)
         self.chain.choose(np.arange(self.t), choice, fresh=True)
@@ -252,7 +306,8 @@ class _Iteration:
         top = float((best - mine).max(initial=-np.inf))
         if top > 0.0:
             np.maximum(mine, best, out=mine)
-            x[sel] = mine  # (a no-op for a slice)
+            if not full:  # (a slice's view is x itself)
+                x[sel] = mine
             self.moved += top
         self.key[sel] = -np.inf if margin is None else margin + 2.0 * self.moved
         self.last_delta = max(top, delta_rest)
@@ -262,7 +317,12 @@ class _Iteration:
         """Q of every action of internal states ``states`` by action (n_a, k), from x."""
         n_a = self.product.n_actions
         rows = (self.order[states][:, None] * n_a + np.arange(n_a)).ravel()
-        q = np.asarray(self.matrix[rows] @ self.product_vector(self.x[: self.t]))
+        length, succ, prob = self.rows.gather(rows)
+        ptr = np.zeros(rows.size + 1, dtype=succ.dtype)
+        np.cumsum(length, out=ptr[1:])
+        q = np.zeros(rows.size)
+        values = self.product_vector(self.x[: self.t])
+        self.kernel(rows.size, values.size, ptr, succ, prob, values, q)
         return np.ascontiguousarray(q.reshape(-1, n_a).T)
 
     def promising(self, tol: float) -> bool:

@@ -5,7 +5,8 @@ sums each row's products in entry order from 0.0, exactly as scipy's CSR mat-vec
 the floats are the same), which keeps scipy -- about a tenth of a second to import -- out
 of a cold ``ltlshield synth`` on a small model; larger ones use scipy's compiled kernels,
 called on the product's arrays and loaded without ``import scipy.sparse`` (``mdp/sparsetools``:
-that package import costs 0.15-0.35 s; the unbounded solver's row gathers still use it).
+that package import costs 0.15-0.35 s; the cold unbounded solve's row gathers call
+``csr_row_index`` the same way, warm ranked layouts still build a scipy matrix).
 """
 
 from __future__ import annotations

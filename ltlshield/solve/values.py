@@ -104,13 +104,16 @@ def safety_values(
     tol: float = 1e-10,
     region: np.ndarray | None = None,
     max_iterations: int = 1_000_000,
+    reverse: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> SafetyValues:
     """Safety values of every product state and action over ``horizon`` steps (None: unbounded).
 
     V_0(s, q) = 1 if some action does not violate at once; Q_k(s, q, a) = 0 for a violating or
     unknown row, else the expected V_{k-1} of the successors; V_k = max_a Q_k (DESIGN.md,
     "Semantics of the product"). ``robust=True`` takes the worst case over the MDP's confidence
-    sets instead of the point estimate.
+    sets instead of the point estimate. ``reverse``: the product's reverse graph
+    (``rows.reverse_graph``) when the caller has it already (unbounded solves use it for the
+    graph analyses; it is built otherwise); ``region``: W, when known.
 
     Returns
     -------
@@ -134,7 +137,7 @@ def safety_values(
     alive = product.enabled.reshape(n, n_a).any(axis=1)
     full = q_backup(product, robust)
     if horizon is None:
-        return _unbounded(product, full, robust, init, tol, max_iterations, region)
+        return _unbounded(product, full, robust, init, tol, max_iterations, region, reverse)
     values: np.ndarray = np.asarray(alive, dtype=np.float64)
     if horizon == 0:
         q0 = product.enabled.reshape(n, n_a).astype(np.float64)
@@ -197,9 +200,11 @@ def _unbounded(
     tol: float,
     max_iterations: int,
     region: np.ndarray | None,
+    reverse: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> SafetyValues:
     n, n_a = product.n_states, product.n_actions
-    reverse = reverse_graph(product)
+    if reverse is None:
+        reverse = reverse_graph(product)
     if region is None:
         region = almost_sure_region(product, reverse)
     # BFS layers back from W: positive_region's states (layer >= 0), and the Gauss-Seidel order
