@@ -17,10 +17,12 @@ H = 10 and unbounded:
 - ``--crossover``: on small pit grids, the incremental run against the warm full pipeline
   (where ``resynth.MIN_PRODUCT_STATES`` switches between them);
 - random-walk rounds: each round adds the observations of a ``--walk``-step random walk, then
-  the skip test (``Skipper.check``: bound, then the exact cone check) and, unless skipped,
-  the incremental re-synthesis; whether it changed a decision (allowed sets against the
-  previous table), and that every skip was right (a full synthesis gives the previous
-  allowed sets).
+  the skip test as ``OnlineShield`` asks it (``OnlineSkipper``: finite horizons the bound,
+  then the exact cone check; unbounded rules the incremental unbounded solve) and, unless
+  skipped, the incremental re-synthesis; whether it changed a decision (allowed sets against
+  the previous table), and that every skip was right (a full synthesis gives the previous
+  allowed sets). Twice: skips absorbed into the solver state (shield/absorb.py) and not
+  (their rows tested again; unbounded rules by the fixed-point bound).
 
 Part 2, training loops: bench_online.py's re-synthesis share section (the Fig. 2 grid world
 and MiniGrid LavaCrossingS9N1, skip test on and off: the bare environment step, the amortized
@@ -51,6 +53,7 @@ from ltlshield.mdp.model import MDP
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipaudit import allowed_sets
 from ltlshield.shield.skipbound import Skipper
+from ltlshield.shield.skipunbounded import OnlineSkipper
 from ltlshield.shield.synthesis import Synthesizer
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -175,20 +178,28 @@ def single_updates(
     return out
 
 
-def grid_rounds(model: Model, rule: Rule, rounds: int, walk: int) -> dict[str, Any]:
+def grid_rounds(
+    model: Model, rule: Rule, rounds: int, walk: int, absorb: bool = True
+) -> dict[str, Any]:
+    """Random-walk rounds with the skip test as ``OnlineShield`` asks it (``OnlineSkipper``:
+    absorbed skips, unbounded rules by the incremental solve; ``absorb=False``: the rows of
+    a skip stay to be tested again, unbounded rules by the fixed-point bound)."""
     from bench_solver import monitor
 
     aut = monitor()
     synth = Synthesizer(aut, rule)
     table = synth.run(model.counts())
-    skipper = Skipper()
+    skipper = OnlineSkipper(absorb=absorb)
     out: dict[str, list[float]] = {k: [] for k in ("skip", "inc", "full")}
-    tally = dict.fromkeys(("skipped", "resynth", "changed", "lost", "incremental", "mismatch"), 0)
-    pending: set[int] = set()
+    keys = ("skipped", "absorbed", "resynth", "changed", "lost", "incremental", "mismatch")
+    tally = dict.fromkeys(keys, 0)
+    pending: set[int] = set()  # rows new to the last table (the re-synthesis' hint)
+    untested: set[int] = set()  # rows of skips not absorbed (tested again)
     for _ in range(rounds):
         fresh = model.walk(walk)
         rows = fresh | pending
-        t_skip, check = timed(lambda: skipper.check(synth, rows, model.weights, fresh))  # noqa: B023
+        test = fresh | untested
+        t_skip, check = timed(lambda: skipper.check(synth, test, model.weights, fresh))  # noqa: B023
         out["skip"].append(t_skip)
         counts = model.counts()
         fresh_synth = Synthesizer(aut, rule)
@@ -198,8 +209,9 @@ def grid_rounds(model: Model, rule: Rule, rounds: int, walk: int) -> dict[str, A
         same = allowed_sets(full_table) == allowed_sets(table)
         if check.fixed:
             tally["skipped"] += 1
+            tally["absorbed"] += check.absorbed
             tally["lost"] += not same  # a skip a full solve would have turned into a change
-            pending = rows
+            pending, untested = rows, set() if check.absorbed else test
             continue
         t_inc, table_new = timed(lambda: synth.run(counts, changed_rows=sorted(rows)))  # noqa: B023
         info = table_new.stats["warm_start"]
@@ -208,7 +220,7 @@ def grid_rounds(model: Model, rule: Rule, rounds: int, walk: int) -> dict[str, A
         tally["resynth"] += 1
         tally["changed"] += allowed_sets(table_new) != allowed_sets(table)
         tally["mismatch"] += allowed_sets(table_new) != allowed_sets(full_table)
-        table, pending = table_new, set()
+        table, pending, untested = table_new, set(), set()
     return {"times": out, "tally": tally, "product": synth.state.product.n_states}  # type: ignore[union-attr]
 
 
@@ -262,18 +274,21 @@ def grids(args: argparse.Namespace) -> None:
                 )
                 if args.skip_rounds:
                     continue
-                model = Model(true, args.samples, np.random.default_rng(7))
-                res = grid_rounds(model, rule, args.rounds, args.walk)
-                t, k = res["times"], res["tally"]
-                share = 100 * k["changed"] / k["resynth"] if k["resynth"] else float("nan")
-                print(
-                    f"    {res['product']:,} product states; {args.rounds} rounds of a "
-                    f"{args.walk}-step random walk: {k['skipped']} skipped (skip test "
-                    f"{ms(t['skip'])}), {k['resynth']} re-syntheses ({k['incremental']} "
-                    f"incremental, {ms(t['inc'])} each), {k['changed']} changed a decision "
-                    f"({share:.0f} %); decisions lost by skips: {k['lost']}; incremental "
-                    f"tables differing from a full synthesis: {k['mismatch']}"
-                )
+                for absorb in (True, False):
+                    model = Model(true, args.samples, np.random.default_rng(7))
+                    res = grid_rounds(model, rule, args.rounds, args.walk, absorb)
+                    t, k = res["times"], res["tally"]
+                    share = 100 * k["changed"] / k["resynth"] if k["resynth"] else float("nan")
+                    print(
+                        f"    {'absorbing' if absorb else 'not absorbing'}: "
+                        f"{res['product']:,} product states; {args.rounds} rounds of a "
+                        f"{args.walk}-step random walk: {k['skipped']} skipped "
+                        f"({k['absorbed']} absorbed; skip test {ms(t['skip'])}), "
+                        f"{k['resynth']} re-syntheses ({k['incremental']} incremental, "
+                        f"{ms(t['inc'])} each), {k['changed']} changed a decision "
+                        f"({share:.0f} %); decisions lost by skips: {k['lost']}; "
+                        f"tables differing from a full synthesis: {k['mismatch']}"
+                    )
     if profile is not None:
         import pstats
 

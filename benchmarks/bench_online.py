@@ -19,8 +19,11 @@ installed: a new random layout per episode, states found online, ~7.4k product s
 re-syntheses and skip tests in the log per training step and as % of the bare step (goal
 <= 5 %), by reason and kind, the share of re-syntheses that ran and changed a decision (goal
 >= 50 %), and at every skip a full synthesis from the same counts checking that no decision
-was lost (``--no-check`` leaves it out; its time is never in the log). ``--unbounded``: the
-same with unbounded rules (the skip test of shield/skipunbounded.py).
+was lost (``--no-check`` leaves it out; its time is never in the log). Three runs each: the
+skip test on (skips absorbed into the solver state, shield/absorb.py), on without absorbing
+(the rows of a skip stay to be tested again), and off. ``--unbounded``: the same with
+unbounded rules (the skip test of shield/skipunbounded.py: with absorption the incremental
+unbounded solve, without it the fixed-point bound).
 
 Then (``--big``, default sizes 10^4 and 10^5 cells) the warm start on larger generated models:
 slippery grids (``mdp.generate.grid_mdp``) with the 3-state monitor of bench_solver.py,
@@ -121,10 +124,12 @@ def allowed_sets(table: Any) -> dict[tuple[int, str], frozenset[str]]:
     return {(q, s): e[1] for q, row in enumerate(table.entries) for s, e in row.items()}
 
 
-def checked_shield(check: bool, **kwargs: Any) -> Any:
+def checked_shield(check: bool, absorb: bool = True, **kwargs: Any) -> Any:
     """An ``OnlineShield`` that keeps the process time of each log entry and (``check``)
     audits every skip as shield/skipaudit.py does (a full synthesis from the same counts,
-    after the entry is timed, so its time is not counted)."""
+    after the entry is timed, so its time is not counted). ``absorb=False``: skips are not
+    absorbed into the solver state (shield/absorb.py; their rows stay to be tested again, as
+    before absorption existed)."""
     from ltlshield.shield.online import OnlineShield
 
     class Timed(OnlineShield):
@@ -152,7 +157,19 @@ def checked_shield(check: bool, **kwargs: Any) -> Any:
 
     shield = Timed(**kwargs)
     shield.cpu = [0.0] * len(shield.log)
+    if not absorb:
+        from ltlshield.shield.skipunbounded import OnlineSkipper
+
+        shield._skipper = OnlineSkipper(absorb=False)
     return shield
+
+
+# (name, skip_unchanged, absorb) of the share section's runs
+VARIANTS = (
+    ("skip test on ", True, True),
+    ("not absorbing", True, False),
+    ("skip test off", False, True),
+)
 
 
 def bare_step_us(env: Any, steps: int, seed: int = 0) -> tuple[float, float]:
@@ -182,7 +199,8 @@ def share_report(name: str, bare: tuple[float, float], steps: int, shields: list
     states = max(int(sh.table.stats.get("product_states", 0)) for sh in shields)
     per_cpu, per_wall = 1e6 * cpu / steps, 1e6 * seconds / steps
     print(
-        f"  {name}: {len(log)} unsafe states, {len(log) - len(done)} skipped, {len(done)} "
+        f"  {name}: {len(log)} unsafe states, {len(log) - len(done)} skipped ("
+        f"{sum(getattr(e, 'absorbed', False) for e in log)} absorbed), {len(done)} "
         f"re-syntheses; CPU {cpu:.3f} s = {per_cpu:.2f} µs per training step = "
         f"{100 * per_cpu / bare[1]:.1f} % of the bare env step's CPU (wall: {seconds:.3f} s, "
         f"{100 * per_wall / bare[0]:.1f} %; goal <= 5 %); {changed} of {len(done)} "
@@ -217,20 +235,19 @@ def share_gridworld(args: argparse.Namespace) -> None:
           f"bare env.step {bare[0]:.2f} µs wall, "
           f"{bare[1]:.2f} µs CPU")  # fmt: skip
     free = [cell_name(c) for c in map(gmap.cell_of, range(gmap.n_cells)) if c not in gmap.walls]
-    for skip in (True, False):
+    for name, skip, absorb in VARIANTS:
         shields = []
         for seed in range(args.seeds):
             cfg = TrainConfig(shield="online", steps=args.share_steps, seed=seed)
             sh = checked_shield(
-                not args.no_check, spec=spec, prior=nominal_prior(gmap),
+                not args.no_check, absorb, spec=spec, prior=nominal_prior(gmap),
                 prior_weight=cfg.prior_weight, initial_states=free,
                 min_new_samples=cfg.min_new_samples, mode="max-risk", delta=cfg.delta,
                 horizon=None if args.unbounded else cfg.horizon, skip_unchanged=skip,
             )  # fmt: skip
             train(gmap, spec, cfg, shield=sh)
             shields.append(sh)
-        share_report("skip test on " if skip else "skip test off", bare,
-                     args.share_steps * args.seeds, shields)  # fmt: skip
+        share_report(name, bare, args.share_steps * args.seeds, shields)
 
 
 def share_minigrid(args: argparse.Namespace) -> None:
@@ -251,13 +268,15 @@ def share_minigrid(args: argparse.Namespace) -> None:
           f"H = {'unbounded' if args.unbounded else base.horizon}); "
           f"bare env.step {bare[0]:.2f} µs wall, "
           f"{bare[1]:.2f} µs CPU")  # fmt: skip
-    for skip in (True, False):
+    for name, skip, absorb in VARIANTS:
         made: list[Any] = []
 
-        def fn(adapter: Any, skip: bool = skip, made: list[Any] = made) -> Any:
+        def fn(
+            adapter: Any, skip: bool = skip, absorb: bool = absorb, made: list[Any] = made
+        ) -> Any:
             plain = build_shield(adapter, base)
             sh = checked_shield(
-                not args.no_check, spec=plain._parts, prior=plain.prior,
+                not args.no_check, absorb, spec=plain._parts, prior=plain.prior,
                 actions=plain.actions, labels=plain.labels, prior_weight=plain.prior_weight,
                 min_new_samples=plain.min_new_samples, skip_unchanged=skip,
                 rule=replace(plain.rule, horizon=None) if args.unbounded else plain.rule,
@@ -266,8 +285,7 @@ def share_minigrid(args: argparse.Namespace) -> None:
             return sh
 
         train_gym(base, shield_fn=fn)
-        share_report("skip test on " if skip else "skip test off", bare, args.minigrid_steps,
-                     made)  # fmt: skip
+        share_report(name, bare, args.minigrid_steps, made)
 
 
 def perturb(mdp: MDP, rng: np.random.Generator, n_rows: int) -> tuple[MDP, np.ndarray]:
