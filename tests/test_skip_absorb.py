@@ -7,6 +7,7 @@ the full and the incremental re-synthesis path."""
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -153,9 +154,24 @@ def test_online_absorbed_skips_and_later_tables_are_full_syntheses(mode: str, fi
     assert absorbed > 0
 
 
-def test_absorbed_skips_test_only_fresh_rows() -> None:
-    """After an absorbed skip no row is left to test again; without absorption the rows
-    stay and later tests check them all."""
-    shield = walk(5, "max-risk", True)
-    absorbed = [e for e in shield.log if e.absorbed]
-    assert absorbed and shield.checked >= len(absorbed)
+def test_absorbed_skips_test_only_fresh_rows(monkeypatch: pytest.MonkeyPatch) -> None:
+    """After an absorbed skip its rows are not tested again (the next test checks only rows
+    with new data since); without absorption the rows of skips pile up in later tests."""
+    tested: list[int] = []
+    check_rows = OnlineSkipper.check_rows
+
+    def spy(self: OnlineSkipper, synth: Any, new: Any, *args: Any, **kwargs: Any) -> Any:
+        tested.append(int(new.rows.size))
+        return check_rows(self, synth, new, *args, **kwargs)
+
+    monkeypatch.setattr(OnlineSkipper, "check_rows", spy)
+    sizes = {}
+    for absorb in (True, False):
+        monkeypatch.setattr(online_module, "OnlineSkipper", partial(OnlineSkipper, absorb=absorb))
+        tested.clear()
+        shield = audited_walk(5, "max-risk", finite=True, steps=1500)
+        assert shield.lost == 0
+        skips = [e for e in shield.log if e.kind == "skipped"]
+        assert skips and any(e.absorbed for e in skips) == absorb
+        sizes[absorb] = sum(tested)
+    assert sizes[True] < sizes[False]

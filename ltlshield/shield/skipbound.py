@@ -49,7 +49,12 @@ a changed row with c = 0 (same distribution, or every successor at value 1) move
 itself, so its state's Q changes only through successors whose values change, and those lie
 in the cone; its old edges are in the old product's reverse graph, so the backward search
 reaches it from them. A new edge is not in that graph, hence rows that gained a successor stay
-seeds. (After many skips most pending rows are of the first kind: a fraction of the cone.)
+seeds. (Without absorption, after many skips most pending rows are of the first kind.)
+
+**Absorbing.** With ``values=True`` a fixed check also returns the cone, its Q'_H (the exact
+check's; computed after the bound when the bound decided) and the changed product rows;
+shield/absorb.py commits them into the solver state, so the next test compares only rows
+with data new since then (``OnlineSkipper`` in shield/skipunbounded.py does so).
 
 **W.** The almost-sure region W can change only if a W state's W-keeping row gains a successor
 outside W (checked locally). W's states have value 1 at every horizon, so a change of W moves

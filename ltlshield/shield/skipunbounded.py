@@ -49,7 +49,14 @@ ties, the almost-sure rule with unchanged supports).
 **When it gives up**: as skipbound (a changed row without data, product growth, a cone over a
 quarter of a large product, the almost-sure rule and a support changed), and
 when some decision is too close to its boundary for the bound after ``MAX_SWEEPS`` sweeps.
-There is no exact check here (it would be the incremental unbounded solve itself).
+
+**The exact check** (``incremental_fixed``) is the incremental unbounded solve itself
+(solve/incremental.py, certified values) on the state's model with the new rows: it skips
+when every recomputed decision is the state's and certain within the new error +
+``UNBOUNDED_TOL`` (rows fixed by graph analysis within rounding), the others certain by
+``is_tolerance_safe``. ``OnlineSkipper`` (absorbing, the default) uses it instead of the
+bound, which never decides on grids (long detours keep β near 1), and absorbs the new values
+(shield/absorb.py); the bound stays for ``OnlineSkipper(absorb=False)``.
 """
 
 from __future__ import annotations
