@@ -4,6 +4,7 @@ limit, W has value 1, robust values below the point estimate, Q consistent with 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_product_build import action_monitor, bomb_monitor
@@ -94,3 +95,27 @@ def test_region_and_actions_on_a_large_product() -> None:
     assert 0 < region.sum() < prod.n_states
     assert np.array_equal(region, almost_sure_region(prod))
     assert np.array_equal(actions, almost_sure_actions(prod, region))
+
+
+def test_wide_frontier_builds_no_reverse_graph(monkeypatch: pytest.MonkeyPatch) -> None:
+    """On the hard grid the first frontier (the pit and the doomed states, a few % of the
+    states) takes the full pass: its in-degree is counted without the reverse graph, which no
+    round then needs. W and the actions are those with the reverse graph given."""
+    from ltlshield.automata.translate import translate
+    from ltlshield.mdp.generate import pit_grid_mdp
+    from ltlshield.solve import qualitative
+    from ltlshield.solve.rows import reverse_graph
+
+    mdp = pit_grid_mdp(70, 70, seed=3)
+    prod = build_product(translate("G !crash & G !(hazard & X hazard)"), mdp, restarts=True)
+    given = almost_sure_region_actions(prod, reverse_graph(prod))
+    built: list[int] = []
+
+    def counting(product: object) -> object:
+        built.append(1)
+        return reverse_graph(product)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(qualitative, "reverse_graph", counting)
+    region, actions = almost_sure_region_actions(prod)
+    assert not built
+    assert np.array_equal(region, given[0]) and np.array_equal(actions, given[1])

@@ -21,6 +21,9 @@ from ltlshield.solve.rows import (
 )
 
 Reverse = tuple[np.ndarray, np.ndarray]
+# frontiers of more than 1/WIDE_FRONTIER of the states: their in-degree is counted before the
+# reverse graph is built (a wide frontier often takes the full pass)
+WIDE_FRONTIER = 64
 
 
 class _LazyReverse:
@@ -35,6 +38,18 @@ class _LazyReverse:
             self.value = reverse_graph(self.product)
         return self.value
 
+    def work(self, frontier: np.ndarray) -> int:
+        """How many transitions enter ``frontier``: from the reverse graph (built now if it
+        is not yet, unless the frontier is a sizable share of the states: then one gather
+        over the successors counts them, a fraction of building the graph -- which a round
+        that then takes the full pass would have built for nothing)."""
+        if self.value is None and frontier.size * WIDE_FRONTIER > self.product.n_states:
+            mark = np.zeros(self.product.n_states, dtype=bool)
+            mark[frontier] = True
+            return int(np.count_nonzero(mark[self.product.succ]))
+        ptr = self()[0]
+        return int((ptr[frontier + 1] - ptr[frontier]).sum())
+
 
 def _small(frontier: np.ndarray, product: ProductMDP, reverse: _LazyReverse) -> bool:
     """Expand ``frontier`` backwards (True) or by a full pass over all transitions (False)?
@@ -42,11 +57,11 @@ def _small(frontier: np.ndarray, product: ProductMDP, reverse: _LazyReverse) -> 
     Frontiers are disjoint, so at most a few rounds can need a large share of all transitions:
     those take the full pass, the others the reverse graph. On large products the full pass is
     one compiled mat-vec (``rows.rows_reaching``), so it wins from an eighth of the transitions.
+    The reverse graph is built only when a round is small.
     """
     if reverse.value is None and frontier.size * 8 > product.n_states:
         return False  # a big first frontier: do not build the reverse graph for it
-    rev_ptr = reverse()[0]
-    work = int((rev_ptr[frontier + 1] - rev_ptr[frontier]).sum())
+    work = reverse.work(frontier)
     return work * (3 if is_small(product) else 8) < product.n_transitions
 
 
