@@ -655,8 +655,13 @@ def _solve(
     if inc is not None:
         region, mask = inc.region, inc.actions
         extra = {"known": (inc.update.n_old, inc.update.changed), "reverse": inc.reverse}
+    box = []  # a cold unbounded solve's reverse graph: built once, for W and for the solver
     if region is None:
-        region, mask = almost_sure_region_actions(product)
+        if rule.horizon is None and not _comparable(product, rule, prev):
+            from ltlshield.solve.rows import reverse_graph
+
+            box.append(reverse_graph(product))
+        region, mask = almost_sure_region_actions(product, box[0] if box else None)
     info: dict[str, Any] = {"used": False, "recomputed_states": product.n_states}
     fast = _warm_finite(product, rule, prev, region, changed_rows, **extra)
     if fast is None:
@@ -677,6 +682,7 @@ def _solve(
             robust=rule.robust,
             init=_warm_init(product, prev),
             region=region,
+            reverse=box.pop() if box else None,  # popped: the solver frees it (peak memory)
         )
     if inc is not None:
         info["incremental_run"] = True  # estimate, product and graph analyses incremental
