@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ltlshield.mdp.csr import entries_of_rows
+from ltlshield.mdp.csr import distinct, entries_of_rows
 
 __all__ = ["SCIPY_REACH_ALWAYS", "SCIPY_REACH_MIN_TRANSITIONS", "reachable_under"]
 
@@ -33,7 +33,7 @@ _INT32_MAX = (1 << 31) - 1
 def reachable_under(product: Any, allowed: np.ndarray) -> np.ndarray:
     """bool[n]: product states reachable from ``product.initial_states`` using only the
     actions ``allowed`` (bool[n, n_actions]) marks."""
-    starts = np.unique(np.asarray(product.initial_states, dtype=np.int64))
+    starts = distinct(np.asarray(product.initial_states, dtype=np.int64))  # (np.unique: numpy.ma)
     m = int(product.n_transitions)
     if _compiled_search(m) and m + starts.size + 2 < _INT32_MAX:
         return _reachable_csgraph(product, allowed, starts)
