@@ -44,7 +44,8 @@ def test_kernels_give_scipys_floats_and_arrays() -> None:
 
 def test_large_finite_horizon_synth_imports_no_scipy_sparse() -> None:
     """A product over 2^16 transitions (compiled kernels in the product build, the region,
-    the sweeps and the reachability) without scipy.sparse's package import (~0.2 s)."""
+    the sweeps and the reachability) without scipy.sparse's package import (~0.2 s), nor
+    numpy.ma (which numpy 2.4's plain ``np.unique`` imports)."""
     code = textwrap.dedent(
         """
         import sys
@@ -58,7 +59,7 @@ def test_large_finite_horizon_synth_imports_no_scipy_sparse() -> None:
         synth = Synthesizer(spec, Rule.max_risk(0.1, horizon=10))
         table = synth.run(pit_grid_mdp(70, 70, seed=3))
         assert table.stats["product_transitions"] > SMALL
-        print(sorted(m for m in sys.modules if m.startswith("scipy")))
+        print(sorted(m for m in sys.modules if m.startswith(("scipy", "numpy.ma"))))
         """
     )
     out = subprocess.run(
