@@ -59,7 +59,8 @@ def test_large_finite_horizon_synth_imports_no_scipy_sparse() -> None:
         synth = Synthesizer(spec, Rule.max_risk(0.1, horizon=10))
         table = synth.run(pit_grid_mdp(70, 70, seed=3))
         assert table.stats["product_transitions"] > SMALL
-        print(sorted(m for m in sys.modules if m.startswith(("scipy", "numpy.ma"))))
+        heavy = ("scipy", "numpy.ma.")
+        print(sorted(m for m in sys.modules if m.startswith(heavy) or m == "numpy.ma"))
         """
     )
     out = subprocess.run(
