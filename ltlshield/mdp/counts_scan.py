@@ -48,6 +48,7 @@ _ZEROS = _U64(0x3030303030303030)
 _ABOVE_NINE = _U64(0x4646464646464646)  # + x (x < 0x80) sets the high bit iff x >= 0x3A
 _GOLDEN = _U64(0x9E3779B97F4A7C15)
 _OPENING = re.compile(rb"[ \t\n\r]*:[ \t\n\r]*\{")
+POS = np.int32  # offsets and per-key integers (files under 2 GiB): half the memory of int64
 
 
 def find_table(data: bytes, key: bytes = b'"counts"') -> int | None:
@@ -259,7 +260,7 @@ def _positions(
     buf: np.ndarray, start: int, stop: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Offsets in buf[start:stop] of the opening and the closing quote of every string and of
-    every '}' (in cache-sized slices), or None for an odd number of quotes."""
+    every '}' (in cache-sized slices; ``POS`` integers), or None for an odd number of quotes."""
     opens, closes, braces = [], [], []
     step = SLICE_BYTES
     hit = np.empty(step, dtype=bool)
@@ -268,12 +269,15 @@ def _positions(
         part = buf[a : min(a + step, stop)]
         m = hit[: len(part)]
         np.equal(part, 34, out=m)
-        q = np.flatnonzero(m) + a
+        q = np.flatnonzero(m).astype(POS)
+        q += a
         opens.append(q[odd::2])
         closes.append(q[1 - odd :: 2])
         odd = (odd + len(q)) % 2
         np.equal(part, 125, out=m)
-        braces.append(np.flatnonzero(m) + a)
+        b = np.flatnonzero(m).astype(POS)
+        b += a
+        braces.append(b)
     if odd:
         return None
     return np.concatenate(opens), np.concatenate(closes), np.concatenate(braces)
@@ -300,8 +304,8 @@ def locate_table(data: bytes, start: int) -> Table | None:
     """The layout of the table ``{state: {action: {successor: count}}}`` whose ``{`` is at
     ``start`` (``data`` holds no backslash), or None when its shape is not the one this path
     reads (see the module docstring)."""
-    if len(data) - start < 16:
-        return None
+    if len(data) - start < 16 or len(data) + 16 >= 2**31:
+        return None  # (offsets are int32: a file of 2 GiB goes the general way)
     text = _Text(data)
     found = _positions(text.buf, start, len(data))
     if found is None or found[0].size == 0:
@@ -311,27 +315,36 @@ def locate_table(data: bytes, start: int) -> Table | None:
     gap = np.searchsorted(opens, braces) - 1
     if gap.size == 0 or gap[0] < 0 or bool((braces < closes[np.maximum(gap, 0)]).any()):
         return None  # a '}' before the first key (an empty table) or inside a string
-    value = closes + 2 + (text.byte(closes + 2) == 32)  # after ':' and at most one space
+    value = closes + 2
+    value += text.byte(value) == 32  # after ':' and at most one space
     is_obj = text.byte(value) == 123
-    closing = np.bincount(gap, minlength=len(opens))
-    depth_after = 1 + np.cumsum(is_obj.astype(np.int64) - closing)
+    closing = np.bincount(gap, minlength=len(opens)).astype(POS)
+    depth_after = is_obj.astype(POS)
+    depth_after -= closing
+    np.cumsum(depth_after, out=depth_after)
+    depth_after += 1
     ends = np.flatnonzero(depth_after <= 0)
     if ends.size == 0:
         return None
     n = int(ends[0]) + 1  # the table's keys
     opens, closes, value, is_obj, closing = (a[:n] for a in (opens, closes, value, is_obj, closing))
-    depth = np.concatenate(([1], depth_after[: n - 1]))
+    depth = np.empty(n, dtype=POS)
+    depth[0] = 1
+    depth[1:] = depth_after[: n - 1]
+    del depth_after
     # the table's '}' is the (depth before the last key's closers)-th one in its gap
     end = int(braces[gap == n - 1][depth[-1] + int(is_obj[-1]) - 1]) + 1
     if not bool((text.byte(closes + 1) == 58).all()) or bool((is_obj != (depth < 3)).any()):
         return None
     if bool((is_obj & (closing > 0)).any()):
         return None  # an empty object: the general reader
-    last_brace = np.full(n, -1, dtype=np.int64)
+    last_brace = np.full(n, -1, dtype=POS)
     inside = gap < n - 1
     last_brace[gap[inside]] = braces[inside]  # ascending: the last one of each gap wins
     numbers = ~is_obj
-    after = np.where(closing[numbers] > 0, last_brace[numbers] + 1, -1)
+    after = last_brace[numbers]
+    after[after >= 0] += 1  # after the count's last '}' (-1: right after the count)
+    after[closing[numbers] == 0] = -1
     return Table(text, start, end, opens, closes, depth, value, is_obj, after)
 
 
@@ -349,7 +362,7 @@ def read_table(
     if names.n_words * 8 > MAX_NAME_BYTES:
         return None
     n = len(table.opens)
-    index = np.empty(n, dtype=np.int64)
+    index = np.empty(n, dtype=POS)  # (names: fewer than 2^31, as the offsets)
     count = np.empty(len(table.after), dtype=np.int64)
     solid, commas, digits, done = 3 * n, 0, 0, 0  # the quotes and ':' of every key, ...
     for a in range(0, n, BLOCK):
@@ -382,11 +395,21 @@ def read_table(
         done += len(numbers)
     n_obj = n - len(count)
     expected = solid + 2 * (n_obj + 1) + commas + digits
-    nonblank = len(text.data[table.start : table.end].translate(None, WHITESPACE))
+    nonblank = _solid_bytes(text.data, table.start, table.end)
     if nonblank != expected:
         return None  # some byte of the table is none of the above
     numbers = np.flatnonzero(~table.is_obj)
     return _coo(index, table.depth, numbers, count, len(actions), len(states))
+
+
+def _solid_bytes(data: bytes, start: int, stop: int) -> int:
+    """How many bytes of data[start:stop] are not JSON whitespace (by ``bytes.translate`` of
+    cache-sized slices: no copy of the whole table)."""
+    step = SLICE_BYTES * 4
+    return sum(
+        len(data[a : min(a + step, stop)].translate(None, WHITESPACE))
+        for a in range(start, stop, step)
+    )
 
 
 def _coo(
@@ -401,12 +424,18 @@ def _coo(
     duplicate key at any level."""
     is_state, is_action = depth == 1, depth == 2
     state = index[is_state]  # the state keys, in file order
-    parent = np.cumsum(is_state) - 1  # each key's state key (its rank among them)
-    rows = state[parent[is_action]] * n_actions + index[is_action]
-    owner = np.cumsum(is_action) - 1  # each key's action key
+    parent = np.cumsum(is_state, dtype=POS)  # each key's state key (its rank among them) + 1
+    parent -= 1
+    rows = state.astype(np.int64)[parent[is_action]]
+    rows *= n_actions
+    rows += index[is_action]
+    owner = np.cumsum(is_action, dtype=POS)  # each key's action key + 1
+    owner -= 1
     row = rows[owner[numbers]]
     succ = index[numbers]
-    if not (_distinct(state) and _distinct(rows) and _distinct(row * n_states + succ)):
+    key = row * n_states
+    key += succ
+    if not (_distinct(state) and _distinct(rows) and _distinct(key)):
         return None  # a duplicate key: the exact path names it
     return row, succ, count
 
