@@ -10,6 +10,10 @@ In one run, each timing the best of ``--repeat`` fresh interpreters (the machine
    interpreter -- goal: <= 1 µs per decision (the walk is recorded first, so only shield work
    is timed).
 
+Commands run with Python's bytecode cache (a temp ``PYTHONPYCACHEPREFIX``, filled by an
+untimed first run), as an installed package has it; the synth is also timed without it
+(``PYTHONDONTWRITEBYTECODE=1``, as this machine's shells set it).
+
     python benchmarks/bench_coldstart.py [--repeat 5] [--decisions 1000000]
 """
 
@@ -57,10 +61,24 @@ print(t_load, per)
 """
 
 
-def wall(cmd: list[str], repeat: int) -> float:
-    """Best wall time of ``repeat`` runs of ``cmd`` (fails loudly if the command fails)."""
-    best = math.inf
+def command_env(pycache: str, compiled: bool = True) -> dict[str, str]:
+    """A measured command's environment: bytecode cached in ``pycache`` (as an installed
+    package has it; ``PYTHONDONTWRITEBYTECODE`` removed, the source tree not written), or
+    (``compiled=False``) ``PYTHONDONTWRITEBYTECODE=1``: every module compiled every time."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env["PYTHONPYCACHEPREFIX"] = pycache
+    if not compiled:  # the interpreter's own caches only (stdlib, site-packages)
+        env["PYTHONDONTWRITEBYTECODE"] = "1"
+        del env["PYTHONPYCACHEPREFIX"]
+    return env
+
+
+def wall(cmd: list[str], repeat: int, env: dict[str, str]) -> float:
+    """Best wall time of ``repeat`` runs of ``cmd`` (fails loudly if the command fails); one
+    untimed run first (it fills the bytecode cache)."""
+    best = math.inf
+    subprocess.run(cmd, check=True, capture_output=True, env=env, cwd=ROOT)
     for _ in range(repeat):
         t = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True, env=env, cwd=ROOT)
@@ -77,9 +95,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "shield.json")
         synth = [py, "-m", "ltlshield.cli", "synth", str(SPEC), "--mdp", str(COUNTS), "-o", out]
-        t_numpy = wall([py, "-c", "import numpy"], args.repeat)
-        t_synth = wall(synth, args.repeat)
-        env = dict(os.environ, PYTHONPATH=str(ROOT))
+        env = command_env(os.path.join(tmp, "pycache"))
+        t_numpy = wall([py, "-c", "import numpy"], args.repeat, env)
+        t_synth = wall(synth, args.repeat, env)
+        t_compiling = wall(synth, args.repeat, command_env(env["PYTHONPYCACHEPREFIX"], False))
         res = subprocess.run(
             [py, "-c", DECIDE, out, str(args.decisions)],
             check=True, capture_output=True, text=True, env=env, cwd=ROOT,
@@ -92,12 +111,19 @@ def main() -> None:
         f"  above the numpy import             {above:7.3f} s  goal <= 0.300 s: "
         f"{'ok' if above <= 0.3 else 'MISSED'} (ratio {above / 0.3:.2f})"
     )
+    print(
+        f"  without a bytecode cache           {t_compiling - t_numpy:7.3f} s above numpy"
+        " (PYTHONDONTWRITEBYTECODE=1: every module compiled by every command)"
+    )
     print(f"import ltlshield + Shield.load      {t_load:7.3f} s")
     print(
         f"choose + step, {args.decisions} decisions  {per * 1e6:7.3f} µs each  goal <= 1 µs: "
         f"{'ok' if per <= 1e-6 else 'MISSED'} (ratio {per / 1e-6:.2f})"
     )
-    print("One run on a shared 2-core machine; each timing the best of fresh interpreters.")
+    print(
+        "One run on a shared 2-core machine; each timing the best of fresh interpreters,"
+        " bytecode cached (a temp PYTHONPYCACHEPREFIX) unless said otherwise."
+    )
 
 
 if __name__ == "__main__":

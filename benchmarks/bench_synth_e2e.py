@@ -20,6 +20,11 @@ interpreter (as a user runs it):
    transitions) from counts.npz to shield.json, with wall time and peak memory (max RSS of
    the synth process), and ``Shield.load`` of that shield.json in a fresh interpreter.
 
+Every command runs with Python's bytecode cache, as an installed package has it (a temp
+``PYTHONPYCACHEPREFIX``, filled by a first warm-up command; see ``command_env``), and the
+counts.json command once more without it (``PYTHONDONTWRITEBYTECODE=1``, as this machine's
+shells set it: every ltlshield module compiled again by every command).
+
     python benchmarks/bench_synth_e2e.py [--cells 1e5] [--scale-cells 5e5] [--no-scale]
 """
 
@@ -29,6 +34,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -138,9 +144,29 @@ def import_seconds(stderr: str) -> float:
     return sum(us for name, us in found.items() if name not in STARTUP) / 1e6
 
 
-def synth(counts: str, spec: str, out: str, horizon: str = "10") -> dict[str, Any]:
-    """Run the CLI once; wall time, peak memory, the shield's stats and the file sizes."""
+def command_env(compiled: bool = True) -> dict[str, str]:
+    """The environment of a measured command: bytecode cached as an installed package has it
+    (``PYTHONDONTWRITEBYTECODE`` removed, ``PYTHONPYCACHEPREFIX`` in a temp folder, so the
+    source tree is not written; the first command of the run fills it) -- with
+    ``PYTHONDONTWRITEBYTECODE=1``, as this machine's shells set it, every ltlshield module is
+    compiled again by every command (~0.1-0.2 s). ``compiled=False``: that setting."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env["PYTHONPYCACHEPREFIX"] = PYCACHE
+    if not compiled:  # the interpreter's own caches only (stdlib, site-packages)
+        env["PYTHONDONTWRITEBYTECODE"] = "1"
+        del env["PYTHONPYCACHEPREFIX"]
+    return env
+
+
+PYCACHE = tempfile.mkdtemp(prefix="ltlshield-pycache-")
+
+
+def synth(
+    counts: str, spec: str, out: str, horizon: str = "10", compiled: bool = True
+) -> dict[str, Any]:
+    """Run the CLI once; wall time, peak memory, the shield's stats and the file sizes."""
+    env = command_env(compiled)
     cmd = [sys.executable, "-X", "importtime", "-c", RUN, "synth", spec, "--mdp", counts]
     cmd += ["--max-risk", "0.1", "--horizon", horizon]
     t = time.perf_counter()
@@ -205,7 +231,7 @@ print(w_old, c_old, w_new, c_new, w_fast, c_fast, w_json, c_json, *read["scan"],
 
 
 def side_by_side(spec: str, counts: str, out: str, counts_json: str) -> None:
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = command_env()
     res = subprocess.run(
         [sys.executable, "-c", AB, spec, counts, out, counts_json],
         check=True, capture_output=True, text=True, env=env, cwd=ROOT,
@@ -235,7 +261,7 @@ def side_by_side(spec: str, counts: str, out: str, counts_json: str) -> None:
 
 
 def load_time(shield: str) -> tuple[float, int]:
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env = command_env()
     res = subprocess.run(
         [sys.executable, "-c", LOAD, shield],
         check=True, capture_output=True, text=True, env=env, cwd=ROOT,
@@ -293,9 +319,16 @@ def main() -> None:
         Path(spec).write_text(SPEC, encoding="utf-8")
         out = os.path.join(tmp, "shield.json")
         js, npz = write_counts(int(args.cells), tmp)
+        synth(npz, spec, out)  # a warm-up: fills the bytecode cache (see command_env)
         report("counts.json", synth(js, spec, out))
         t_load, n = load_time(out)
         print(f"  Shield.load of that shield.json: {t_load:.2f} s in a fresh interpreter")
+        r = synth(js, spec, out, compiled=False)
+        print(
+            f"  the same command without a bytecode cache (PYTHONDONTWRITEBYTECODE=1): whole"
+            f" {r['wall']:.2f} s, imports {r['imports']:.2f} s, CPU time {r['cpu']:.2f} s",
+            flush=True,
+        )
         report("counts.npz", synth(npz, spec, out))
         side_by_side(spec, npz, out, js)
         report("counts.npz", synth(npz, spec, out, horizon="inf"))
@@ -308,7 +341,11 @@ def main() -> None:
             t_load, n = load_time(out)
             print(f"  Shield.load of that shield.json ({r['out_mb']:.0f} MB, {n} product states):"
                   f" {t_load:.2f} s in a fresh interpreter", flush=True)  # fmt: skip
-    print("One run on a shared 2-core machine; every command in a fresh interpreter.")
+    shutil.rmtree(PYCACHE, ignore_errors=True)
+    print(
+        "One run on a shared 2-core machine; every command in a fresh interpreter, bytecode"
+        " cached (PYTHONPYCACHEPREFIX in a temp folder; see command_env)."
+    )
 
 
 if __name__ == "__main__":
