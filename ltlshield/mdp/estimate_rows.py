@@ -18,6 +18,7 @@ import numpy as np
 from ltlshield.mdp.counts_value import Counts
 from ltlshield.mdp.csr import canonical_coo, entries_of_rows
 from ltlshield.mdp.model import MDP
+from ltlshield.mdp.space import states_extend
 from ltlshield.mdp.splice import few_stretches, shift_blocks, splice_rows
 
 __all__ = ["estimate_rows"]
@@ -105,7 +106,7 @@ def _same_space(previous: Counts, counts: Counts) -> bool:
     n_old = previous.n_states
     if previous.actions != counts.actions or previous.initial != counts.initial:
         return False
-    if counts.n_states < n_old or counts.states[:n_old] != previous.states:
+    if counts.n_states < n_old or not states_extend(counts.states, previous.states):
         return False
     k = len(previous.label_sets)
     if counts.label_sets[:k] != previous.label_sets:

@@ -28,7 +28,7 @@ import numpy as np
 
 from ltlshield.errors import ModelError
 
-__all__ = ["StateSpace", "build_space", "index_transitions", "unique_names"]
+__all__ = ["StateSpace", "build_space", "index_transitions", "states_extend", "unique_names"]
 
 V = TypeVar("V")
 
@@ -87,6 +87,31 @@ class StateSpace:
             index = {n: i for i, n in enumerate(self.states)}
             object.__setattr__(self, "_state_index", index)
         return index[name]
+
+
+# The last few answers of ``states_extend`` (the tuples are held, so their ids stay theirs).
+_EXTENDS: list[tuple[tuple[str, ...], tuple[str, ...], bool]] = []
+
+
+def states_extend(new: Sequence[str], old: Sequence[str]) -> bool:
+    """Whether ``new`` starts with the states of ``old`` (states found online are appended).
+
+    An incremental re-synthesis asks this of the same two state tuples in several stages
+    (the estimate, the warm solve); the comparison of 10^5 names costs ~1 ms, so the last
+    answers are kept (by identity of the tuples, which are immutable)."""
+    if new is old:
+        return True
+    if len(new) < len(old):
+        return False
+    if not (isinstance(new, tuple) and isinstance(old, tuple)):
+        return list(new[: len(old)]) == list(old)
+    for a, b, same in _EXTENDS:
+        if a is new and b is old:
+            return same
+    same = new[: len(old)] == old
+    _EXTENDS.insert(0, (new, old, same))
+    del _EXTENDS[2:]
+    return same
 
 
 def unique_names(names: Sequence[str], what: str, source: str) -> dict[str, int]:

@@ -46,6 +46,7 @@ def shift_blocks(
     ``end`` is the old layout's last position. Segments of unchanged length lie inside a
     piece (at the same offset in it)."""
     moved = np.flatnonzero((hi_old - lo_old) != (hi_new - lo_new))
+    moved = moved[lo_old[moved] < end]  # segments past the old entries (appended) split nothing
     a = [0, *hi_old[moved].tolist()]
     b = [*lo_old[moved].tolist(), end]
     c = [0, *hi_new[moved].tolist()]

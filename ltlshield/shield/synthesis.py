@@ -35,6 +35,7 @@ from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.counts_value import Counts
 from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.mdp.model import MDP
+from ltlshield.mdp.space import states_extend
 from ltlshield.shield.advice import vacuity
 from ltlshield.shield.document import DocumentParts, document_dict, document_pieces, support_of
 from ltlshield.shield.fileformat import FORMAT, FORMAT_LEVELS, ShieldData, Support
@@ -569,7 +570,7 @@ def _comparable(product: ProductMDP, rule: Rule, prev: SolverState | None) -> bo
         return False
     if rule.robust or prev.robust:
         return False
-    return product.mdp.states[: len(prev.states)] == prev.states
+    return states_extend(product.mdp.states, prev.states)
 
 
 def _warm_finite(

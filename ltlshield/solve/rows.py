@@ -47,24 +47,32 @@ def rows_matvec(
     """``rows -> (values[n] -> P values over the product rows rows)``, rows int64 in order.
 
     The same floats as ``transition_matrix(product)[rows].dot(values)`` (each row's products
-    summed in entry order from 0.0); numpy-only for small products, so a warm re-synthesis
-    of a small model does not import scipy either. The scipy matrix is built once."""
-    if not is_small(product):
-        matrix = transition_matrix(product)
+    summed in entry order from 0.0). The rows' entries are gathered once per call of the
+    outer function (a cost of those rows only: no matrix of the whole product is built, as a
+    warm re-synthesis needs a few rows); large ones are summed by scipy's compiled
+    ``csr_matvec`` (``mdp/sparsetools``, no scipy.sparse import), small ones by numpy."""
+    run = None if is_small(product) else kernel("csr_matvec")
 
-        def scipy_rows(rows: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-            sub = matrix[rows]  # scipy's compiled row gather
-            return lambda values: np.asarray(sub.dot(values))
-
-        return scipy_rows
-
-    def numpy_rows(rows: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    def some_rows(rows: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
         pos, length = entries_of_rows(product.row_ptr, rows)
-        owner = np.repeat(np.arange(rows.shape[0], dtype=np.int64), length)
         succ, prob, n_rows = product.succ[pos], product.prob[pos], int(rows.shape[0])
-        return lambda values: np.bincount(owner, weights=prob * values[succ], minlength=n_rows)
+        if run is None or pos.shape[0] >= 2**31 - 1:
+            owner = np.repeat(np.arange(n_rows, dtype=np.int64), length)
+            return lambda values: np.bincount(owner, weights=prob * values[succ], minlength=n_rows)
+        ptr = np.zeros(n_rows + 1, dtype=np.int32)
+        np.cumsum(length, out=ptr[1:])
+        cols = succ.astype(np.int32, copy=False)
+        p = prob.astype(np.float64, copy=False)
+        n = product.n_states
 
-    return numpy_rows
+        def matvec_rows(values: np.ndarray) -> np.ndarray:
+            out = np.zeros(n_rows)
+            run(n_rows, n, ptr, cols, p, np.ascontiguousarray(values, dtype=np.float64), out)
+            return out
+
+        return matvec_rows
+
+    return some_rows
 
 
 def index_dtype(product: ProductMDP) -> type:
