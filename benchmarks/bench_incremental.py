@@ -14,6 +14,10 @@ H = 10 and unbounded:
   solve stage (almost-sure region and actions, values: updated, against a fresh
   synthesis's), the whole run against a fresh ``Synthesizer``, and in how many rounds the
   allowed sets differ from the fresh synthesis's (must be 0); ``--profile`` adds a cProfile;
+- growth (``bench_growth.py``; ``--skip-growth`` leaves it out): each round the product gains
+  a component disjoint from it (a new 13x13 pit-grid room with a start state, ~200 product
+  states: an online shield's new layout) and ``--changed`` rows one observation each; the
+  incremental run against a fresh synthesis, allowed sets compared;
 - ``--crossover``: on small pit grids, the incremental run against the warm full pipeline
   (where ``resynth.MIN_PRODUCT_STATES`` switches between them);
 - random-walk rounds: each round adds the observations of a ``--walk``-step random walk, then
@@ -31,7 +35,7 @@ decision, and at every skip a full synthesis checking that no decision was lost)
 
     python benchmarks/bench_incremental.py [--sizes 1e4 1e5] [--rounds 30] [--changed 3]
         [--steps 60000] [--minigrid-steps 30000] [--skip-grids] [--skip-training]
-        [--skip-rounds] [--profile] [--crossover]
+        [--skip-rounds] [--skip-growth] [--profile] [--crossover]
 """
 
 from __future__ import annotations
@@ -370,6 +374,7 @@ def main() -> None:
     ap.add_argument("--skip-grids", action="store_true")
     ap.add_argument("--skip-training", action="store_true")
     ap.add_argument("--skip-rounds", action="store_true", help="single updates only")
+    ap.add_argument("--skip-growth", action="store_true", help="leave out the growth rounds")
     ap.add_argument("--profile", action="store_true", help="cProfile the single updates")
     ap.add_argument(
         "--crossover", action="store_true", help="incremental vs full run on small products"
@@ -377,6 +382,10 @@ def main() -> None:
     args = ap.parse_args()
     if not args.skip_grids:
         grids(args)
+    if not args.skip_growth:
+        import bench_growth
+
+        bench_growth.growth(args.sizes, 10, args.changed, args.samples)
     if args.crossover:
         crossover(args)
     if not args.skip_training:
