@@ -82,3 +82,18 @@ def test_mdp_from_transitions_errors(transitions, fragment) -> None:  # type: ig
     with pytest.raises(ModelError) as info:
         mdp_from_transitions(STATES, ["go"], "a", {}, transitions)
     assert fragment in str(info.value)
+
+
+def test_estimate_of_counts_without_entries_is_all_unknown() -> None:
+    """No observations and no prior: every row unknown (bincount of no weights is int64; the
+    in-place division must still be float64)."""
+    import numpy as np
+
+    from ltlshield.mdp.counts_value import Counts
+    from ltlshield.mdp.estimate import estimate
+
+    z = np.zeros(0, dtype=np.int64)
+    counts = Counts(("a", "b"), ("go",), 0, (frozenset(),), np.zeros(2, np.int32), z,
+                    z.astype(np.int32), z, z, z.astype(np.int32), z.astype(np.float64))  # fmt: skip
+    mdp = estimate(counts)
+    assert not mdp.known.any() and mdp.prob.dtype == np.float64 and mdp.prob.size == 0

@@ -63,7 +63,8 @@ def estimate(
         row, succ, w = counts.row, counts.succ.astype(np.int32), counts.count
     # bincount sums each row's weights in float64 in entry order (int64 counts cast exactly),
     # and the division casts the counts block by block: no float64 copy of them is kept
-    total = np.bincount(row, weights=w, minlength=n_rows)
+    # (float64 even without entries: bincount of no weights is int64)
+    total = np.bincount(row, weights=w, minlength=n_rows).astype(np.float64, copy=False)
     prob = total[row]
     np.divide(w, prob, out=prob)
     if confidence is not None:
