@@ -47,11 +47,22 @@ def bool_array(x: Any) -> np.ndarray:
 def decide(mode: Rule, q_values: np.ndarray, almost_sure: np.ndarray | None = None) -> Decision:
     """The rule mask, with empty rows replaced by the safest actions (max Q, ties within TIE)."""
     mask = mode.mask(q_values, almost_sure)
-    fallback: np.ndarray = np.logical_not(mask.any(axis=1))
+    fallback: np.ndarray = np.logical_not(_any_per_row(mask))
     if fallback.any():
         sub = q_values[fallback]
         mask[fallback] = sub >= sub.max(axis=1, keepdims=True) - TIE
     return Decision(mask, fallback)
+
+
+def _any_per_row(mask: np.ndarray) -> np.ndarray:
+    """``mask.any(axis=1)`` by one OR per column (numpy's reduction over a short last axis
+    costs several times more per row)."""
+    if mask.ndim != 2 or mask.shape[1] == 0:
+        return np.asarray(mask.any(axis=1), dtype=bool)
+    out = mask[:, 0].copy()
+    for a in range(1, mask.shape[1]):
+        out |= mask[:, a]
+    return out
 
 
 RANK_BY_COMPARISONS = 8  # up to this many actions, ranks by column comparisons (no sort)
