@@ -215,7 +215,7 @@ def build_product(
         fresh, dead = out.expand(frontier, table2)
         frontier = fresh
         if restarts and dead.size:  # after a violation the runtime restarts in (s', q0)
-            rk = out.keys_dtype(_restart_keys(mdp, dead, out.index, n_q, automaton.initial))
+            rk = out.restart_keys(dead, automaton.initial)
             if rk.size:
                 out.index.add(rk, out.n)
                 out.n += int(rk.size)
@@ -277,6 +277,7 @@ class _Rows:
         self.label_of = mdp.label_of.astype(np.int64)
         self.row_gather = _row_gather(mdp)
         self.row_ptr32 = mdp.row_ptr.astype(np.int32) if self.row_gather is not None else None
+        self.scratch = np.empty(0, dtype=np.float64)  # restart_keys' gathered probabilities
 
     def expand(self, frontier: np.ndarray, table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Write the rows of the ``frontier`` keys; the new keys found (sorted, indexed from
@@ -323,6 +324,26 @@ class _Rows:
             rows.size, rows, self.row_ptr32, mdp.succ, mdp.prob, succ, self.prob.take(total)
         )
         return self.keys_dtype(succ)
+
+    def restart_keys(self, dead: np.ndarray, q0: int) -> np.ndarray:
+        """Keys (s', q0) not yet indexed, sorted, for the successors s' of the violating MDP
+        rows ``dead``: the successors by the compiled row gather when there is one (its
+        probabilities land in a scratch buffer), the unindexed ones kept before the sort."""
+        if self.row_gather is None:
+            return self.keys_dtype(_restart_keys(self.mdp, dead, self.index, self.n_q, q0))
+        mdp = self.mdp
+        total = int(self.len2d.reshape(-1)[dead].sum())
+        succ = np.empty(total, dtype=np.int32)
+        if self.scratch.shape[0] < total:
+            self.scratch = np.empty(max(total, 2 * self.scratch.shape[0]), dtype=np.float64)
+        self.row_gather(
+            dead.size, dead, self.row_ptr32, mdp.succ, mdp.prob, succ, self.scratch[:total]
+        )
+        keys = self.keys_dtype(succ)
+        keys *= self.n_q
+        keys += q0
+        keys = keys[self.index.get(keys) < 0]
+        return distinct(keys) if keys.size else keys
 
     def _lookup(self, keys: np.ndarray, found: np.ndarray) -> np.ndarray:
         """Write the product indices of ``keys`` into ``found``, indexing the unseen ones."""
