@@ -136,3 +136,15 @@ def test_long_state_names_and_small_chunks_give_the_same_bytes(monkeypatch) -> N
         raw, ref = _both(synthesize(bomb_monitor(), model, mode="max-risk", delta=0.2))
         assert raw == ref
         monkeypatch.undo()
+
+
+@pytest.mark.parametrize(
+    "names",
+    [(), ("a",), ("0,0", "1,0"), ('x"y', "z"), ("é", "\\", "a,b", '","'), ("\u2028", "t\tb")],
+)
+def test_name_texts_are_orjsons_per_name(names: tuple[str, ...]) -> None:
+    """One dump of all names cut at its separators, or one per name when any is escaped."""
+    orjson = pytest.importorskip("orjson")
+    from ltlshield.shield.document import _name_texts
+
+    assert _name_texts(names, orjson.dumps) == [orjson.dumps(n) for n in names]
