@@ -8,8 +8,9 @@ instead commits the skip into the ``SolverState`` the next test and the next (wa
 incremental) re-synthesis start from:
 
 - the MDP with those rows replaced by the new estimates, and its product rewritten on the
-  product rows built from them (``product_update.update_product``: the same product
-  ``build_product`` gives; no product growth, which the skip test refuses);
+  product rows built from them, from the skip test's product rows (``apply_rows``: the rows
+  ``build_product`` would write, in the MDP row's order; no product growth, which the skip
+  test refuses);
 - the graph analyses of that product (``resynth.graph_step``: reverse graph, almost-sure
   region W and actions; supports may only grow, as counts do);
 - the values: V and Q of the states whose values can change (the test's cone) replaced by
@@ -27,8 +28,12 @@ re-synthesis every row changed since then (``changed_rows``), and ``estimate_row
 the counts against them and finds which rows' estimates still differ from the absorbed ones.
 
 The installed table is not rebuilt: its allowed sets and fallback flags are those of a full
-synthesis from the current counts; its values (and the order of equally allowed actions)
+synthesis from the current counts; its values (and the ranking of its allowed actions)
 are those of the last synthesis that built a table.
+
+Cost: the changed rows, their cone and one copy of each array the state keeps immutable
+(probabilities, values, table arrays): ~0.9 ms at 7 400 product states, a few ms at 10^5
+(docs/solver.md, "Absorbing a skip").
 """
 
 from __future__ import annotations
