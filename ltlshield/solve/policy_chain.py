@@ -21,7 +21,12 @@ row, reading ``x`` as it goes; called with ``y`` = the first t entries of ``x`` 
 starts from x_i, adds -x_i (exactly 0.0) and then the row's products in the product's entry
 order: a whole Gauss-Seidel sweep of the chain in one compiled call, each value the very float
 a fresh row sum gives. Rows are padded to the longest action of their state (padding points
-at the 0.0 column), so a policy switch rewrites a state's slots in place.
+at the 0.0 column), so a policy switch rewrites a state's slots in place. The chosen rows are
+copied by scipy's compiled row gather on the product's own arrays (``ProductRows``: no
+scipy.sparse import); when many states switch at once, their rows are gathered in the
+product's order (the reads stream, the writes land in the chain's slots): the same chain.
+Over-relaxation of these sweeps was measured and not kept (docs/solver.md: the chain in
+layer order is not consistently ordered, omega > 1.1 slows it down).
 
 Improvement steps skip states whose choice cannot have changed: after an improvement at x_0
 each state keeps the margin m = Q_sigma - max_{a != sigma} Q_a, and a row's Q moves by at most
@@ -132,12 +137,14 @@ class PolicyChain:
         self.indices[self.ptr[:-1]] = np.arange(t, dtype=idt)
         self.data[self.ptr[:-1]] = -1.0
         self.sigma = np.full(t, -1, dtype=np.int64)  # no row chosen yet: the row is x_i = 0
+        self.version = 0  # counts the calls of choose that changed rows
 
     def choose(self, states: np.ndarray, actions: np.ndarray, *, fresh: bool = False) -> None:
         """Let internal states ``states`` take ``actions`` (their slots are rewritten;
         ``fresh``: the states had no row yet, their slots are padding already)."""
         if not states.size:
             return
+        self.version += 1
         if states.size * 8 > self.t:  # many rows: gather them in the product's order (the
             states, actions = self._product_order(states, actions)  # reads stream)
         self.sigma[states] = actions
@@ -244,6 +251,7 @@ class _Iteration:
         self.moved = 0.0  # bound on how far x moved since the start (sum of max changes)
         self.buffer = np.zeros(t)
         self.last_delta = np.inf  # max(F(x) - x) at the last improvement step
+        self.stay, self.stay_of = self.buffer, -1  # -leak of the chain of version stay_of
         self.kernel = kernel
         self.qflat = np.zeros(n * product.n_actions)
         self.q_by_state = np.zeros((t, product.n_actions))
@@ -277,8 +285,8 @@ class _Iteration:
         before = self.x[: self.t].copy()
         for _ in range(k):
             self.chain.sweep(self.x)
-        np.subtract(self.x[: self.t], before, out=before)
-        self.moved += float(np.abs(before).max(initial=0.0))
+        np.subtract(self.x[: self.t], before, out=before)  # max |change|, no temporary:
+        self.moved += max(float(before.max(initial=0.0)), -float(before.min(initial=0.0)))
 
     def improve(self, force_full: bool = False) -> tuple[float, bool]:
         """One improvement step: max(F(x) - x) over the iterated states (exact when all
@@ -328,11 +336,14 @@ class _Iteration:
     def promising(self, tol: float) -> bool:
         """Is the guess ``x + tol`` likely to pass? To first order F(u) - u = r - tol * leak
         (r = F_sigma(x) - x, leak = the chain's mass leaving the iterated states)."""
-        r = self.chain.residual(self.x, self.buffer).copy()
-        inside = np.zeros(self.t + 2)
-        inside[: self.t] = 1.0
-        stay = self.chain.residual(inside, self.buffer)  # A_sigma 1 - 1 = -leak
-        return bool((r + tol * stay <= SLACK).all())
+        if self.stay_of != self.chain.version:  # A_sigma 1 - 1 = -leak, once per policy
+            inside = np.zeros(self.t + 2)
+            inside[: self.t] = 1.0
+            self.stay = self.chain.residual(inside, np.zeros(self.t))
+            self.stay_of = self.chain.version
+        r = self.chain.residual(self.x, self.buffer)
+        r += tol * self.stay
+        return bool(r.max(initial=-np.inf) <= SLACK)
 
     def certify(self, tol: float) -> np.ndarray | None:
         """``u = x + tol`` (capped at 1) in product order if F(u) <= u, else None."""
