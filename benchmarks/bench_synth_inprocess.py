@@ -16,6 +16,11 @@ its ``model_checking`` call only, reading the DRN is not counted). One run each,
 
     python benchmarks/bench_synth_inprocess.py                 # 10^5 and 10^6 cells
     python benchmarks/bench_synth_inprocess.py --sizes 1e5 --no-storm
+    python benchmarks/bench_synth_inprocess.py --cpu-stages --repeat 3   # CPU per stage, min of 3
+
+``--cpu-stages`` prints each stage's process (CPU) time instead of its wall time (the stage
+timer is wrapped here, so it also runs against an older tree on PYTHONPATH: before/after
+figures with one script); ``--repeat N`` keeps each column's minimum over N runs.
 """
 
 from __future__ import annotations
@@ -26,6 +31,8 @@ import math
 import os
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -54,17 +61,40 @@ def grid_counts(n_cells: int) -> Counts:
     )  # fmt: skip
 
 
+STAGE_CPU: dict[str, float] = {}  # --cpu-stages: process time of each stage of the last run
+
+
+def time_stage_cpu() -> None:
+    """Wrap the synthesis stage timer so that it also records each stage's process time."""
+    from ltlshield.shield import stages as stage_module
+
+    timer = stage_module._Stages.stage
+
+    @contextmanager
+    def stage(self: Any, name: str) -> Iterator[None]:
+        start = time.process_time()
+        with timer(self, name):
+            yield
+        STAGE_CPU[name] = time.process_time() - start
+
+    stage_module._Stages.stage = stage  # type: ignore[method-assign]
+
+
 def synthesize_once(counts: Counts, horizon: int | None) -> tuple[float, dict[str, float], Any]:
-    """Wall time of one cold ``Synthesizer.run``, its stage timings (and "index": the row
-    indices stepping builds on first use, every row's), and the product."""
+    """Wall time of one cold ``Synthesizer.run``, its stage timings (CPU with --cpu-stages;
+    and "index": the row indices stepping builds on first use, every row's), and the product."""
     synth = Synthesizer(SPEC, Rule.max_risk(0.1, horizon=horizon))
     gc.collect()
+    STAGE_CPU.clear()
     t, cpu = time.perf_counter(), time.process_time()
     table = synth.run(counts, warm=False)
     wall = time.perf_counter() - t
     stages = {k: float(table.stats["timings"].get(k, 0.0)) for k in STAGES}
     stages["stats"] = max(0.0, wall - sum(stages.values()))
     stages["cpu"] = time.process_time() - cpu
+    if STAGE_CPU:
+        stages.update({k: STAGE_CPU.get(k, 0.0) for k in STAGES})
+        stages["stats"] = max(0.0, stages["cpu"] - sum(stages[k] for k in STAGES))
     t = time.perf_counter()
     table.cursor()  # the initial state's entry
     table.build_index()  # every row's index (stepping builds them on demand)
@@ -93,10 +123,23 @@ def storm_check(product: ProductMDP, horizon: int | None) -> tuple[float, float]
     return time.perf_counter() - t, time.process_time() - cpu
 
 
-def run(n_cells: int, with_storm: bool) -> None:
+def best_of(
+    counts: Counts, horizon: int | None, repeat: int
+) -> tuple[float, dict[str, float], Any]:
+    """``synthesize_once`` ``repeat`` times: each figure's minimum, the last product."""
+    wall, stages, product = synthesize_once(counts, horizon)
+    for _ in range(repeat - 1):
+        del product
+        w, more, product = synthesize_once(counts, horizon)
+        wall = min(wall, w)
+        stages = {k: min(v, more[k]) for k, v in stages.items()}
+    return wall, stages, product
+
+
+def run(n_cells: int, with_storm: bool, repeat: int = 1) -> None:
     counts = grid_counts(n_cells)
     for horizon in HORIZONS:
-        wall, stages, product = synthesize_once(counts, horizon)
+        wall, stages, product = best_of(counts, horizon, repeat)
         name = "unbounded" if horizon is None else f"H={horizon}"
         head = f"{counts.n_states:>9} {product.n_states:>9} {product.n_transitions:>10} {name:>9}"
         cells = "".join(f" {stages[k]:>7.3f}" for k in (*STAGES, "stats"))
@@ -115,7 +158,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", nargs="*", type=float, default=[1e5, 1e6])
     parser.add_argument("--no-storm", action="store_true")
+    parser.add_argument("--cpu-stages", action="store_true", help="stage columns in CPU time")
+    parser.add_argument("--repeat", type=int, default=1, help="minimum of N runs per figure")
     args = parser.parse_args()
+    if args.cpu_stages:
+        time_stage_cpu()
     try:
         import stormpy  # noqa: F401
 
@@ -139,9 +186,11 @@ def main() -> None:
         )
     )
     for n in args.sizes:
-        run(int(n), with_storm)
+        run(int(n), with_storm, max(1, args.repeat))
     print(
-        "Seconds, one run each. mdp = counts -> MDP estimate; whole = the Synthesizer.run call;"
+        f"Seconds, {f'the minimum of {args.repeat} runs' if args.repeat > 1 else 'one run'}"
+        f" each{'; stage columns in CPU time (whole and index: wall)' if args.cpu_stages else ''}."
+        " mdp = counts -> MDP estimate; whole = the Synthesizer.run call;"
         " tb/sv = table / solve; index = the runtime's row indices, built on demand by"
         " stepping (every row here); Storm = its model_checking of the same product (default"
         " environment, 1e-6 relative); ratio = whole / Storm (goal <= 1); +index = (whole +"

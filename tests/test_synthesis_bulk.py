@@ -66,32 +66,24 @@ def test_labels_lists_the_labelled_states_in_state_order() -> None:
 
 
 def test_cold_unbounded_synthesis_builds_one_reverse_graph(monkeypatch: pytest.MonkeyPatch) -> None:
-    """W and the unbounded solver share the reverse graph synthesis builds (it was built twice:
-    once for W, once inside the solver)."""
-    import ltlshield.solve as solve
+    """On the hard grid W's wide first frontier takes the full pass without a reverse graph, so
+    a cold unbounded synthesis builds one, the solver's (it was built twice: once for W)."""
     from ltlshield.mdp.generate import pit_grid_mdp
     from ltlshield.shield.rule import Rule
     from ltlshield.shield.synthesis import Synthesizer
     from ltlshield.solve import qualitative, rows, values
 
     built: list[int] = []
-    given: list[object] = []
-    original, solver = rows.reverse_graph, solve.safety_values
+    original = rows.reverse_graph
 
     def counting(product):  # type: ignore[no-untyped-def]
         built.append(product.n_states)
         return original(product)
 
-    def solving(*args, **kwargs):  # type: ignore[no-untyped-def]
-        given.append(kwargs.get("reverse"))
-        return solver(*args, **kwargs)
-
     for module in (rows, values, qualitative):
         monkeypatch.setattr(module, "reverse_graph", counting)
-    monkeypatch.setattr(solve, "safety_values", solving)
     mdp = pit_grid_mdp(70, 70, seed=3)
     table = Synthesizer("G !crash & G !(hazard & X hazard)", Rule.max_risk(0.1, horizon=None)).run(
         mdp, warm=False
     )
     assert built == [table.stats["product_states"]]
-    assert len(given) == 1 and given[0] is not None

@@ -656,13 +656,10 @@ def _solve(
     if inc is not None:
         region, mask = inc.region, inc.actions
         extra = {"known": (inc.update.n_old, inc.update.changed), "reverse": inc.reverse}
-    box = []  # a cold unbounded solve's reverse graph: built once, for W and for the solver
     if region is None:
-        if rule.horizon is None and not _comparable(product, rule, prev):
-            from ltlshield.solve.rows import reverse_graph
-
-            box.append(reverse_graph(product))
-        region, mask = almost_sure_region_actions(product, box[0] if box else None)
+        # (no reverse graph handed to the solver: kept alive through its solve, it costs more
+        # in fresh memory than its build; W builds one only for small frontiers)
+        region, mask = almost_sure_region_actions(product)
     info: dict[str, Any] = {"used": False, "recomputed_states": product.n_states}
     fast = _warm_finite(product, rule, prev, region, changed_rows, **extra)
     if fast is None:
@@ -683,7 +680,6 @@ def _solve(
             robust=rule.robust,
             init=_warm_init(product, prev),
             region=region,
-            reverse=box.pop() if box else None,  # popped: the solver frees it (peak memory)
         )
     if inc is not None:
         info["incremental_run"] = True  # estimate, product and graph analyses incremental
