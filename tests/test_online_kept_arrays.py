@@ -14,6 +14,7 @@ from ltlshield.mdp.counts import Counts, canonical_coo
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.shield.online import OnlineShield
 from ltlshield.shield.online_diff import _entry_changes, table_changes
+from ltlshield.shield.online_model import _gather
 from ltlshield.shield.store import CellCounts
 
 SPEC = "state bad\nsafety s: G !(bad & X bad)"
@@ -59,9 +60,35 @@ def assert_same(got: Counts, want: Counts) -> None:
         assert a.dtype == b.dtype, name
 
 
+def unique_estimates(shield: OnlineShield, rows: list[int]) -> tuple[np.ndarray, ...]:
+    """``row_estimates`` as it was before the merge sort (``np.unique`` over the keys of the
+    gathered prior and observation entries, ``np.bincount`` sums): owner, succ, prob."""
+    want = np.asarray(rows, dtype=np.int64)
+    r, j, w = shield._observed()
+    pr, pj, pv = shield._prior_coo()
+    o_owner, o_pos = _gather(r, want)
+    p_owner, p_pos = _gather(pr, want)
+    live = w[o_pos] > 0
+    owner = np.concatenate([p_owner, o_owner[live]])
+    succ = np.concatenate([pj[p_pos], j[o_pos][live]]).astype(np.int64)
+    weight = np.concatenate([pv[p_pos], w[o_pos][live]])
+    n = max(len(shield._states), 1)
+    key, inv = np.unique(owner * n + succ, return_inverse=True)
+    total_w = np.bincount(inv, weights=weight, minlength=key.size)
+    owner, succ = key // n, key % n
+    keep = total_w > 0
+    owner, succ, total_w = owner[keep], succ[keep], total_w[keep]
+    per_row = np.bincount(owner, weights=total_w, minlength=want.size)
+    return owner, succ, total_w / per_row[owner]
+
+
 def assert_estimates(shield: OnlineShield, rows: list[int]) -> None:
     new = shield.row_estimates(rows)
     assert new.rows.tolist() == rows
+    owner, succ, prob = unique_estimates(shield, rows)  # bit for bit
+    assert new.owner.tolist() == owner.tolist() and new.succ.tolist() == succ.tolist()
+    assert new.prob.view(np.int64).tolist() == prob.view(np.int64).tolist()
+    assert new.owner.dtype == np.int64 and new.succ.dtype == np.int64
     for k, r in enumerate(rows):
         weights = {j: w for j, w in shield._row_weights(r).items() if w > 0}
         total = sum(weights.values())

@@ -47,6 +47,34 @@ def _gather(sorted_rows: np.ndarray, want: np.ndarray) -> tuple[np.ndarray, np.n
     return np.repeat(np.arange(want.size, dtype=np.int64), length), pos
 
 
+def _merge_rows(
+    arrays: tuple[np.ndarray, np.ndarray, np.ndarray],
+    rows: np.ndarray,
+    new: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Canonical COO ``arrays`` (row, successor, weight) with the entries of ``rows``
+    (sorted, distinct) replaced by the canonical ``new`` ones (all in ``rows``). Once the
+    old entries of those rows are gone an entry's place is set by its row alone, so the new
+    ones go in before the first kept entry of a later row; one output array per field,
+    written by two masks (no key arithmetic over the arrays, no three ``np.insert``)."""
+    r, j, w = arrays
+    drop = _gather(r, rows)[1]
+    n_out = r.size - drop.size + new[0].size
+    keep = np.ones(r.size, dtype=bool)
+    keep[drop] = False
+    kept_r = r[keep]
+    at = np.searchsorted(kept_r, new[0]) + np.arange(new[0].size)
+    old_place = np.ones(n_out, dtype=bool)
+    old_place[at] = False
+    out = []
+    for x, y, kept in ((r, new[0], kept_r), (j, new[1], None), (w, new[2], None)):
+        z = np.empty(n_out, dtype=x.dtype)
+        z[old_place] = x[keep] if kept is None else kept
+        z[at] = y
+        out.append(z)
+    return out[0], out[1], out[2]
+
+
 def _coo(
     entries: list[tuple[int, int, float]], n_s: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -300,24 +328,39 @@ class OnlineModel:
 
     def row_estimates(self, rows: Sequence[int] | np.ndarray) -> NewRows:
         """The current estimates (Eq. 7) of MDP rows ``rows`` (distinct, ascending) as
-        ``NewRows``: ``_row_weights`` of each, normalized, vectorized over the kept arrays."""
+        ``NewRows``: ``_row_weights`` of each, normalized, vectorized over the kept arrays.
+
+        Both kept arrays are canonical (sorted by (row, successor), no pair twice), so the
+        gathered prior and observation entries are each sorted by (owner, successor) and a
+        pair occurs at most once in each: one stable merge sort and a neighbour test sum
+        them (prior weight + observation, as ``_row_weights`` adds them), no ``np.unique``.
+        """
         want = np.asarray(rows, dtype=np.int64)
         r, j, w = self._observed()
         pr, pj, pv = self._prior_coo()
         o_owner, o_pos = _gather(r, want)
         p_owner, p_pos = _gather(pr, want)
         live = w[o_pos] > 0
-        owner = np.concatenate([p_owner, o_owner[live]])
-        succ = np.concatenate([pj[p_pos], j[o_pos][live]]).astype(np.int64)
-        weight = np.concatenate([pv[p_pos], w[o_pos][live]])
+        if not live.all():
+            o_owner, o_pos = o_owner[live], o_pos[live]
         n = max(len(self._states), 1)
-        key, inv = np.unique(owner * n + succ, return_inverse=True)
-        total_w = np.bincount(inv, weights=weight, minlength=key.size)
-        owner, succ = key // n, key % n
-        keep = total_w > 0
-        owner, succ, total_w = owner[keep], succ[keep], total_w[keep]
-        per_row = np.bincount(owner, weights=total_w, minlength=want.size)
-        return NewRows(want, owner, succ, total_w / per_row[owner])
+        key = np.concatenate([p_owner * n + pj[p_pos], o_owner * n + j[o_pos]])
+        weight = np.concatenate([pv[p_pos], w[o_pos]])
+        if p_pos.size and o_pos.size:
+            order = np.argsort(key, kind="stable")  # prior before observation per pair
+            key, weight = key[order], weight[order]
+            first = np.empty(key.size, dtype=bool)
+            first[:1] = True
+            np.not_equal(key[1:], key[:-1], out=first[1:])
+            if not first.all():
+                starts = np.flatnonzero(first)
+                key, weight = key[starts], np.add.reduceat(weight, starts)
+        keep = weight > 0
+        if not keep.all():
+            key, weight = key[keep], weight[keep]
+        owner, succ = np.divmod(key, n)
+        per_row = np.bincount(owner, weights=weight, minlength=want.size)
+        return NewRows(want, owner, succ, weight / per_row[owner])
 
     # ------------------------------------------------------------------ kept arrays
 
@@ -351,14 +394,10 @@ class OnlineModel:
         if self._obs is None:
             r, j, w = canonical_coo(*entries, n, np.float64)
         else:  # drop the stale rows' entries, merge their new ones in (no sort of the rest)
-            r, j, w = self._obs
-            want = np.fromiter(sorted(stale), dtype=np.int64, count=len(stale))
-            keep = np.ones(r.size, dtype=bool)
-            keep[_gather(r, want)[1]] = False
-            r, j, w = r[keep], j[keep], w[keep]
-            new_r, new_j, new_w = canonical_coo(*entries, n, np.float64)
-            at = np.searchsorted(r * n + j, new_r * n + new_j)
-            r, j, w = np.insert(r, at, new_r), np.insert(j, at, new_j), np.insert(w, at, new_w)
+            r, j, w = _merge_rows(
+                self._obs, np.fromiter(sorted(stale), dtype=np.int64, count=len(stale)),
+                canonical_coo(*entries, n, np.float64),
+            )  # fmt: skip
         arrays = (r, j, w)
         for x in arrays:
             x.flags.writeable = False  # shared by the Counts values made from them
