@@ -199,11 +199,12 @@ class PolicyBounds:
 
 def _best_and_margin(
     q: np.ndarray, sigma: np.ndarray, margin: bool = True
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
     """For Q by action (n_a, k; contiguous rows) and the current choices sigma: the greedy
-    choice (sigma kept on ties, else the last best action), max_a Q and its margin over the
-    second best action (>= 1 with a single action; None unless ``margin``). ``q`` is
-    changed (the chosen entries lowered by 2)."""
+    choice (sigma kept on ties, else the last best action), max_a Q, its margin over the
+    second best action (>= 1 with a single action; None unless ``margin``) and the positions
+    whose choice changed (those where sigma is below the best). ``q`` is changed (the chosen
+    entries lowered by 2)."""
     n_a, k = q.shape
     flat = q.ravel()
     best = q.max(axis=0)
@@ -225,10 +226,10 @@ def _best_and_margin(
         choice[worse] = pick[worse]
         pos[worse] = pick[worse] * k + worse
     if not margin:
-        return choice, best, None
+        return choice, best, None, worse
     flat[pos] -= 2.0  # Q values lie in [0, 1]: the chosen one drops below the others
     second = q.max(axis=0)
-    return choice, best, np.subtract(best, second, out=second)
+    return choice, best, np.subtract(best, second, out=second), worse
 
 
 class _Iteration:
@@ -251,11 +252,17 @@ class _Iteration:
         self.moved = 0.0  # bound on how far x moved since the start (sum of max changes)
         self.buffer = np.zeros(t)
         self.last_delta = np.inf  # max(F(x) - x) at the last improvement step
+        self.current = region.astype(np.float64)  # values_now's buffer
         self.stay, self.stay_of = self.buffer, -1  # -leak of the chain of version stay_of
         self.kernel = kernel
         self.qflat = np.zeros(n * product.n_actions)
         self.q_by_state = np.zeros((t, product.n_actions))
         self.q_by_action = np.zeros((product.n_actions, t))
+
+    def values_now(self) -> np.ndarray:
+        """x in product order, in a buffer reused by every call (W 1, value-0 states 0)."""
+        self.current[self.order] = self.x[: self.t]
+        return self.current
 
     def product_vector(self, inner: np.ndarray) -> np.ndarray:
         """An internal vector (t entries) in product order (W 1, value-0 states 0)."""
@@ -278,7 +285,7 @@ class _Iteration:
         rate[-1] = 0.0  # layer -1 (value 0)
         guess = rate[layers]
         q = self.q_all(guess)
-        choice, _, _ = _best_and_margin(q, np.zeros(self.t, dtype=np.int64), margin=False)
+        choice, _, _, _ = _best_and_margin(q, np.zeros(self.t, dtype=np.int64), margin=False)
         self.chain.choose(np.arange(self.t), choice, fresh=True)
 
     def sweeps(self, k: int) -> None:
@@ -297,7 +304,7 @@ class _Iteration:
         x, t = self.x, self.t
         sel: slice | np.ndarray  # the states looked at (a slice: no fancy indexing)
         if full:
-            q = self.q_all(self.product_vector(x[:t]))
+            q = self.q_all(self.values_now())
             sel, delta_rest = slice(0, t), -np.inf
         else:
             sel = contested
@@ -307,8 +314,7 @@ class _Iteration:
             delta_rest = float(r.max(initial=-np.inf))
         # margins pay only once the values settle (else every state is contested anyway)
         with_margin = not full or self.last_delta < MARGINS_BELOW
-        choice, best, margin = _best_and_margin(q, self.chain.sigma[sel], with_margin)
-        changed = np.flatnonzero(choice != self.chain.sigma[sel])
+        choice, best, margin, changed = _best_and_margin(q, self.chain.sigma[sel], with_margin)
         self.chain.choose(changed if full else contested[changed], choice[changed])
         mine = x[sel]
         top = float((best - mine).max(initial=-np.inf))
@@ -329,7 +335,7 @@ class _Iteration:
         ptr = np.zeros(rows.size + 1, dtype=succ.dtype)
         np.cumsum(length, out=ptr[1:])
         q = np.zeros(rows.size)
-        values = self.product_vector(self.x[: self.t])
+        values = self.values_now()
         self.kernel(rows.size, values.size, ptr, succ, prob, values, q)
         return np.ascontiguousarray(q.reshape(-1, n_a).T)
 
