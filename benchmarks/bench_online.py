@@ -34,15 +34,22 @@ stage, checking that both give the same values bit for bit.
     python benchmarks/bench_online.py [--steps 300000] [--seeds 3] [--big 1e4 1e5 | --big]
                                       [--no-skip] [--share-steps 30000] [--minigrid-steps 30000]
                                       [--skip-online] [--skip-share] [--no-check] [--unbounded]
+                                      [--stages]
+
+``--stages``: in the MiniGrid run with the skip test on, the CPU time per call of the skip
+test's stages (row estimates, the product rows, the rows applied, the exact check, the
+absorption), each function wrapped by a process-time counter for that run only.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
 import statistics
 import time
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -250,6 +257,50 @@ def share_gridworld(args: argparse.Namespace) -> None:
         share_report(name, bare, args.share_steps * args.seeds, shields)
 
 
+# the skip test's stages timed by --stages: (module, owner attribute or "", function)
+STAGES = (
+    ("ltlshield.shield.online_model", "OnlineModel", "row_estimates"),
+    ("ltlshield.shield.skipunbounded", "", "_changed_product_rows"),
+    ("ltlshield.shield.skipunbounded", "", "apply_rows"),
+    ("ltlshield.shield.skipunbounded", "", "incremental_fixed"),
+    ("ltlshield.shield.skipunbounded", "", "absorb"),
+    ("ltlshield.shield.absorb", "", "with_rows"),
+    ("ltlshield.shield.absorb", "", "graph_step"),
+    ("ltlshield.shield.absorb", "", "table_update"),
+    ("ltlshield.shield.absorb", "", "reachable_update"),
+)
+
+
+@contextlib.contextmanager
+def stage_timers(on: bool) -> Iterator[dict[str, list[float]]]:
+    """Wrap the ``STAGES`` functions (``on``) by process-time counters; restored on exit."""
+    import importlib
+
+    times: dict[str, list[float]] = {}
+    saved: list[tuple[Any, str, Any]] = []
+    for mod_name, owner, name in STAGES if on else ():
+        mod = importlib.import_module(mod_name)
+        target = getattr(mod, owner) if owner else mod
+        fn = getattr(target, name, None)
+        if fn is None:  # an older tree without that stage
+            continue
+
+        def timed(*a: Any, _fn: Any = fn, _name: str = name, **k: Any) -> Any:
+            t = time.process_time()
+            try:
+                return _fn(*a, **k)
+            finally:
+                times.setdefault(_name, []).append(time.process_time() - t)
+
+        saved.append((target, name, fn))
+        setattr(target, name, timed)
+    try:
+        yield times
+    finally:
+        for target, name, fn in saved:
+            setattr(target, name, fn)
+
+
 def share_minigrid(args: argparse.Namespace) -> None:
     try:
         import minigrid  # noqa: F401
@@ -284,8 +335,13 @@ def share_minigrid(args: argparse.Namespace) -> None:
             made.append(sh)
             return sh
 
-        train_gym(base, shield_fn=fn)
+        with stage_timers(args.stages and skip and absorb) as times:
+            train_gym(base, shield_fn=fn)
         share_report(name, bare, args.minigrid_steps, made)
+        if times:
+            print("      skip-test stages (CPU per call): " + "; ".join(
+                f"{k} {len(t)} x {1e3 * statistics.fmean(t):.3f} ms" for k, t in times.items()
+            ))  # fmt: skip
 
 
 def perturb(mdp: MDP, rng: np.random.Generator, n_rows: int) -> tuple[MDP, np.ndarray]:
@@ -373,6 +429,11 @@ def main() -> None:
                     help="share section with unbounded rules (horizon None)")  # fmt: skip
     ap.add_argument("--no-check", action="store_true",
                     help="do not compare skips with a full synthesis (share section)")  # fmt: skip
+    ap.add_argument(
+        "--stages",
+        action="store_true",
+        help="MiniGrid, skip test on: CPU per call of the skip test's stages",
+    )
     ap.add_argument("--no-skip", action="store_true",
                     help="online runs without the skip test (skip_unchanged=False): every "
                          "unsafe state re-synthesizes, as before issue 14")  # fmt: skip
