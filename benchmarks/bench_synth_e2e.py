@@ -150,13 +150,10 @@ def command_env(compiled: bool = True) -> dict[str, str]:
     source tree is not written; the first command of the run fills it) -- with
     ``PYTHONDONTWRITEBYTECODE=1``, as this machine's shells set it, every ltlshield module is
     compiled again by every command (~0.1-0.2 s). ``compiled=False``: that setting."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    env.pop("PYTHONDONTWRITEBYTECODE", None)
-    env["PYTHONPYCACHEPREFIX"] = PYCACHE
-    if not compiled:  # the interpreter's own caches only (stdlib, site-packages)
-        env["PYTHONDONTWRITEBYTECODE"] = "1"
-        del env["PYTHONPYCACHEPREFIX"]
-    return env
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_coldstart
+
+    return bench_coldstart.command_env(PYCACHE, compiled)
 
 
 PYCACHE = tempfile.mkdtemp(prefix="ltlshield-pycache-")

@@ -15,6 +15,26 @@ def entries_of_rows(row_ptr: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, 
     return pos, length
 
 
+def rows_differ(
+    old: tuple[np.ndarray, np.ndarray, np.ndarray],
+    old_rows: np.ndarray,
+    new: tuple[np.ndarray, np.ndarray, np.ndarray],
+    new_rows: np.ndarray,
+) -> np.ndarray:
+    """bool per row pair: CSR row ``old_rows[i]`` of ``old`` = (row_ptr, columns, float values)
+    and row ``new_rows[i]`` of ``new`` (rows of equal lengths) differ in a column or in a
+    value's bits (an estimate moved at all, -0.0 against 0.0 included)."""
+    (old_ptr, old_col, old_val), (new_ptr, new_col, new_val) = old, new
+    at, length = entries_of_rows(old_ptr, old_rows)
+    new_at, _ = entries_of_rows(new_ptr, new_rows)
+    entry = (old_col[at] != new_col[new_at]) | (
+        old_val[at].view(np.int64) != new_val[new_at].view(np.int64)
+    )
+    differs = np.zeros(len(old_rows), dtype=bool)
+    differs[np.repeat(np.arange(len(old_rows)), length)[entry]] = True
+    return differs
+
+
 def row_pointer(row: np.ndarray, n_rows: int) -> np.ndarray:
     """CSR row pointer (int64[n_rows + 1]) for COO entries sorted by ``row``.
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ltlshield.mdp.counts_value import Counts
-from ltlshield.mdp.csr import canonical_coo, entries_of_rows
+from ltlshield.mdp.csr import canonical_coo, entries_of_rows, rows_differ
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.space import states_extend
 from ltlshield.mdp.splice import few_stretches, shift_blocks, splice_rows
@@ -191,11 +191,6 @@ def _differing(old: MDP, new: MDP, rows: np.ndarray) -> np.ndarray:
     differs = (length_old != length_new) | (old.known[mine] != new.known[mine])
     same = np.flatnonzero(~differs)
     if same.size:
-        p_old, n = entries_of_rows(old.row_ptr, mine[same])
-        p_new, _ = entries_of_rows(new.row_ptr, mine[same])
-        bad = (old.succ[p_old] != new.succ[p_new]) | (
-            old.prob[p_old].view(np.int64) != new.prob[p_new].view(np.int64)
-        )
-        owner = np.repeat(np.arange(same.size), n)
-        differs[same[np.unique(owner[bad])]] = True
+        rows_of = (old.row_ptr, old.succ, old.prob), (new.row_ptr, new.succ, new.prob)
+        differs[same] = rows_differ(rows_of[0], mine[same], rows_of[1], mine[same])
     return np.concatenate([mine[differs], rows[rows >= n_old_rows]])

@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ltlshield.automata.safety import SINK
-from ltlshield.mdp.csr import entries_of_rows
+from ltlshield.mdp.csr import entries_of_rows, rows_differ
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product_update import ProductUpdate
@@ -152,13 +152,9 @@ def _rewritten(
     differs = old_len != lengths
     same = np.flatnonzero(~differs)
     if same.size:
-        at, length = entries_of_rows(product.row_ptr, prow[same])
-        new_at, _ = entries_of_rows(rows.new_ptr, prow[same])
-        entry = (product.succ[at] != rows.new_col[new_at]) | (
-            product.prob[at].view(np.int64) != rows.new_prob[new_at].view(np.int64)
-        )
-        owner = np.repeat(np.arange(same.size), length)
-        differs[same[np.unique(owner[entry])]] = True
+        old = (product.row_ptr, product.succ, product.prob)
+        new = (rows.new_ptr, rows.new_col, rows.new_prob)
+        differs[same] = rows_differ(old, prow[same], new, prow[same])
     return differs
 
 
