@@ -67,3 +67,29 @@ def test_large_finite_horizon_synth_imports_no_scipy_sparse() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout
     assert out.strip() == "[]"
+
+
+def test_scipy_sparse_imports_normally_after_the_kernel_file_was_loaded() -> None:
+    """The extension module loaded from its file first, then ``import scipy.sparse`` the
+    ordinary way: the package and its own kernels work, and give the same floats."""
+    code = textwrap.dedent(
+        """
+        import numpy as np
+        from ltlshield.mdp.sparsetools import kernel
+        matvec = kernel("csr_matvec")
+        import scipy.sparse as sp
+        import scipy.sparse._sparsetools as st
+        a = sp.random(50, 40, density=0.2, format="csr", random_state=1)
+        x = np.arange(40, dtype=np.float64)
+        y = np.zeros(50)
+        matvec(50, 40, a.indptr, a.indices, a.data, x, y)
+        z = np.zeros(50)
+        st.csr_matvec(50, 40, a.indptr, a.indices, a.data, x, z)
+        assert np.array_equal(y, a @ x) and np.array_equal(z, y)
+        print("ok")
+        """
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    assert out.strip() == "ok"
