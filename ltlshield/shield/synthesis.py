@@ -582,10 +582,10 @@ def _warm_finite(
     **known: Any,
 ) -> Any:
     """The finite-horizon warm solve (solve/warm.py), or None when it does not apply."""
+    if rule.horizon is None or not _comparable(product, rule, prev):
+        return None  # (a cold synthesis does not import solve/warm.py)
     from ltlshield.solve.warm import warm_safety_values
 
-    if rule.horizon is None or not _comparable(product, rule, prev):
-        return None
     assert prev is not None and prev.product is not None
     hint = None if changed_rows is None else np.asarray(changed_rows, dtype=np.int64)
     return warm_safety_values(
@@ -611,10 +611,10 @@ def _warm_unbounded(
     **known: Any,
 ) -> Any:
     """The incremental unbounded update (solve/incremental.py), or None when it does not apply."""
-    from ltlshield.solve.incremental import incremental_unbounded
-
     if rule.horizon is not None or not _comparable(product, rule, prev):
         return None
+    from ltlshield.solve.incremental import incremental_unbounded
+
     assert prev is not None and prev.product is not None
     if "known" in known and prev.positive is not None:  # the positive region, updated
         from ltlshield.solve.region_update import update_positive

@@ -22,7 +22,7 @@ from ltlshield.errors import ModelError
 from ltlshield.product import ProductMDP
 from ltlshield.solve.layout import Iterator, Layout, layers_from, make_layout
 from ltlshield.solve.policy_chain import policy_bounds
-from ltlshield.solve.qualitative import almost_sure_region, positive_region
+from ltlshield.solve.qualitative import almost_sure_region, any_action, positive_region
 from ltlshield.solve.robust import RobustRows
 from ltlshield.solve.rows import SMALL, matvec, reverse_graph
 from ltlshield.solve.sweep import Sweeper
@@ -134,10 +134,10 @@ def safety_values(
     if horizon is not None and horizon < 0:
         raise ValueError(f"horizon must be >= 0, got {horizon}")
     n, n_a = product.n_states, product.n_actions
-    alive = product.enabled.reshape(n, n_a).any(axis=1)
     full = q_backup(product, robust)
     if horizon is None:
         return _unbounded(product, full, robust, init, tol, max_iterations, region, reverse)
+    alive = any_action(product.enabled, n_a)  # strided: numpy's short-axis any is slow
     values: np.ndarray = np.asarray(alive, dtype=np.float64)
     if horizon == 0:
         q0 = product.enabled.reshape(n, n_a).astype(np.float64)
@@ -147,11 +147,11 @@ def safety_values(
         values, iterations = _finite_robust(product, todo, full, values, horizon)
     else:
         values, iterations = _finite_point(product, todo, values, horizon)
-    q = full(values).reshape(n, n_a)
-    v = q.max(axis=1)
+    q_rows = full(values)
+    v = max_over_actions(q_rows, n_a)  # strided, as above
     if region is not None:
         v[region] = 1.0
-    return SafetyValues(v, q, horizon, iterations, True, 0.0, robust, region)
+    return SafetyValues(v, q_rows.reshape(n, n_a), horizon, iterations, True, 0.0, robust, region)
 
 
 def _finite_point(
