@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import shutil
 import subprocess
@@ -42,9 +41,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling benchmarks
 SPEC = "state hazard, crash\nsafety pit: G !crash & G !(hazard & X hazard & X X hazard)\n"
 
 # The CLI in this interpreter, with timers around the two writing steps (the JSON bytes and
@@ -100,20 +98,13 @@ print(time.perf_counter() - t, s.n_product_states)
 
 
 def write_counts(n_cells: int, folder: str) -> tuple[str, str]:
-    """counts.json and counts.npz of the hard grid with ``n_cells`` cells."""
-    from ltlshield.mdp.counts import save_counts
-    from ltlshield.mdp.counts_value import Counts
-    from ltlshield.mdp.generate import pit_grid_mdp
+    """counts.json and counts.npz of the hard grid with ``n_cells`` cells (the counts of
+    bench_synth_inprocess.py's ``grid_counts``)."""
+    from bench_synth_inprocess import grid_counts
 
-    side = max(2, round(math.sqrt(n_cells)))
-    mdp = pit_grid_mdp(side, side, seed=1)
-    row = np.repeat(np.arange(mdp.n_states * mdp.n_actions), np.diff(mdp.row_ptr))
-    count = np.maximum(1, np.round(mdp.prob * 1000)).astype(np.int64)
-    empty = np.zeros(0, dtype=np.int64)
-    counts = Counts(
-        mdp.states, mdp.actions, mdp.initial, mdp.label_sets, mdp.label_of,
-        row, mdp.succ, count, empty, empty.astype(np.int32), np.zeros(0),
-    )  # fmt: skip
+    from ltlshield.mdp.counts import save_counts
+
+    counts = grid_counts(n_cells)
     paths = (os.path.join(folder, f"c{n_cells}.json"), os.path.join(folder, f"c{n_cells}.npz"))
     for p in paths:
         save_counts(counts, p)
@@ -150,7 +141,6 @@ def command_env(compiled: bool = True) -> dict[str, str]:
     source tree is not written; the first command of the run fills it) -- with
     ``PYTHONDONTWRITEBYTECODE=1``, as this machine's shells set it, every ltlshield module is
     compiled again by every command (~0.1-0.2 s). ``compiled=False``: that setting."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
     import bench_coldstart
 
     return bench_coldstart.command_env(PYCACHE, compiled)
