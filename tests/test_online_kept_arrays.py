@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from test_online_skip import random_walk
 
 from ltlshield.mdp.counts import Counts, canonical_coo
 from ltlshield.mdp.generate import random_mdp
@@ -100,25 +101,16 @@ def assert_estimates(shield: OnlineShield, rows: list[int]) -> None:
 
 
 def walk(shield: OnlineShield, mdp: Any, rng: np.random.Generator, steps: int) -> None:
-    s = 0
-    shield.reset(mdp.states[s])
-    n_a = mdp.n_actions
-    for t in range(steps):
-        a = int(rng.integers(n_a))
-        r = s * n_a + a
-        lo, hi = int(mdp.row_ptr[r]), int(mdp.row_ptr[r + 1])
-        s2 = s if lo == hi else int(mdp.succ[lo + rng.choice(hi - lo, p=mdp.prob[lo:hi])])
-        shield.record(mdp.states[s], mdp.actions[a], mdp.states[s2])
-        shield.step(mdp.actions[a], mdp.states[s2])
-        s = s2
-        if rng.random() < 0.05:
-            s = int(rng.integers(mdp.n_states))
-            shield.reset(mdp.states[s])
+    """test_online_skip's random walk, the kept arrays compared with a rebuild every 97 steps."""
+
+    def check(t: int) -> None:
         if t % 97 == 0:
             assert_same(shield.counts(), rebuilt(shield))
-            n_rows = len(shield._states) * n_a
+            n_rows = len(shield._states) * mdp.n_actions
             assert_estimates(shield, sorted(rng.choice(n_rows, size=min(6, n_rows),
                                                        replace=False).tolist()))  # fmt: skip
+
+    random_walk(shield, mdp, rng, steps, after_step=check)
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -4,6 +4,7 @@ and of random walks on random MDPs; the log says skipped / incremental / full.""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -48,11 +49,19 @@ def test_gridworld_training_skips_soundly() -> None:
     assert total > 0 and kinds
 
 
-def random_walk(shield: OnlineShield, mdp: Any, rng: np.random.Generator, steps: int) -> None:
+def random_walk(
+    shield: OnlineShield,
+    mdp: Any,
+    rng: np.random.Generator,
+    steps: int,
+    after_step: Callable[[int], None] | None = None,
+) -> None:
+    """``steps`` random actions on ``mdp`` through ``shield`` (recorded and stepped), a random
+    restart with probability 0.05 after each; ``after_step(t)`` runs after step t."""
     s = 0
     shield.reset(mdp.states[s])
     n_a = mdp.n_actions
-    for _ in range(steps):
+    for t in range(steps):
         a = int(rng.integers(n_a))
         r = s * n_a + a
         lo, hi = int(mdp.row_ptr[r]), int(mdp.row_ptr[r + 1])
@@ -64,6 +73,8 @@ def random_walk(shield: OnlineShield, mdp: Any, rng: np.random.Generator, steps:
         if rng.random() < 0.05:
             s = int(rng.integers(mdp.n_states))
             shield.reset(mdp.states[s])
+        if after_step is not None:
+            after_step(t)
 
 
 def audited_walk(
