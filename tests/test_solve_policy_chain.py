@@ -19,6 +19,7 @@ import ltlshield.solve.policy_chain as pc
 import ltlshield.solve.values as values_mod
 from ltlshield.automata.safety import Edge, SafetyAutomaton
 from ltlshield.mdp.generate import pit_grid_mdp, random_mdp
+from ltlshield.mdp.sparsetools import kernel
 from ltlshield.product import ProductMDP, build_product
 from ltlshield.solve import almost_sure_region, safety_values
 from ltlshield.solve.layout import layers_from
@@ -86,7 +87,7 @@ def test_the_chain_sweep_is_an_in_place_gauss_seidel_sweep() -> None:
     layers = layers_from(prod, region, reverse_graph(prod))
     todo = np.flatnonzero((layers >= 0) & ~region)
     order = todo[np.argsort(layers[todo], kind="stable")]
-    it = pc._Iteration(prod, region, order, pc.compiled_matvec())
+    it = pc._Iteration(prod, region, order, kernel("csr_matvec"))
     rng = np.random.default_rng(0)
     choice = rng.integers(0, prod.n_actions, order.size)
     it.chain.choose(np.arange(order.size), choice)
@@ -207,7 +208,7 @@ def test_many_switches_are_gathered_in_product_order() -> None:
     second = rng.integers(0, prod.n_actions, order.size)
     chains = []
     for step in (order.size, 7):
-        it = pc._Iteration(prod, region, order, pc.compiled_matvec())
+        it = pc._Iteration(prod, region, order, kernel("csr_matvec"))
         it.chain.choose(np.arange(order.size), first, fresh=True)
         for lo in range(0, order.size, step):
             states = np.arange(lo, min(lo + step, order.size))[::-1]  # any order of states

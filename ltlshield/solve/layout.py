@@ -47,13 +47,6 @@ from ltlshield.solve.rows import (
     transition_matrix,
 )
 
-
-def _compiled_matvec() -> Any:
-    """scipy's compiled ``y += A x`` on CSR arrays (private, present since scipy 0.7), or None
-    (then ``A @ x`` on a per-chunk scipy matrix)."""
-    return kernel("csr_matvec")  # without importing scipy.sparse (mdp/sparsetools.py)
-
-
 MAX_CHUNKS = 48
 MIN_CHUNK = 4096
 
@@ -185,7 +178,7 @@ class Iterator:
         self.readers: list[list[int]] | None = None  # chunks reading each chunk (lazy)
         small = int(layout.indices.size) <= SMALL
         self._owner = row_of_entries(layout.indptr) if small else None  # numpy backups
-        self._kernel = None if small else _compiled_matvec()
+        self._kernel = None if small else kernel("csr_matvec")  # None: A @ x per chunk
         self._matrices: dict[int, Any] = {}
 
     def reset(self) -> None:

@@ -56,12 +56,6 @@ MARGINS_BELOW = 1e-2  # margins are kept once an improvement step moved x by les
 FULL_SHARE = 8  # a full improvement when more than 1 / FULL_SHARE of the states are contested
 
 
-def compiled_matvec() -> Any:
-    """scipy's compiled ``y += A x`` on CSR arrays (private, present since scipy 0.7), or
-    None (then the solver keeps the layout sweeps of ``solve/layout.py``)."""
-    return kernel("csr_matvec")  # without importing scipy.sparse (mdp/sparsetools.py)
-
-
 def _segments(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     """Concatenated ranges ``starts[i] .. starts[i] + lengths[i] - 1`` (int64)."""
     offsets = np.cumsum(lengths) - lengths
@@ -374,15 +368,15 @@ def policy_bounds(
     from W (the sweep order). Iterations count chain sweeps and improvement steps. After
     ``attempts`` failed guesses the bounds come back uncertified (``upper`` = the cold one).
     """
-    kernel = compiled_matvec()
-    if kernel is None:  # pragma: no cover - other scipy layouts
+    matvec = kernel("csr_matvec")  # None: the layout sweeps of solve/layout.py
+    if matvec is None:  # pragma: no cover - other scipy layouts
         return None
     todo = np.flatnonzero(positive & ~region)
     key = layers[todo]
     if key.size and int(key.max()) < 2**15:
         key = key.astype(np.int16)  # numpy sorts 16-bit keys stably by radix sort
     order = todo[np.argsort(key, kind="stable")]
-    it = _Iteration(product, region, order, kernel)
+    it = _Iteration(product, region, order, matvec)
     it.start(layers, positive)
     iterations, threshold, full, force = 0, tol, True, False
     while iterations < max_iterations and attempts > 0:
