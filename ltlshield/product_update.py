@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ltlshield.automata.safety import SINK
-from ltlshield.mdp.csr import distinct, entries_of_rows
+from ltlshield.mdp.csr import distinct, entries_of_rows, ranges
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product import ProductMDP, letter_table
@@ -70,7 +70,7 @@ def update_product(
     mdp_states = distinct(rows // n_a)
     lo = np.searchsorted(previous.sorted_keys, mdp_states * n_q)
     hi = np.searchsorted(previous.sorted_keys, (mdp_states + 1) * n_q)
-    owners = previous.sorted_index[_ranges(lo, hi)].astype(np.int64)  # product states
+    owners = previous.sorted_index[ranges(lo, hi)].astype(np.int64)  # product states
     hit = np.zeros(mdp.n_states * n_a, dtype=bool)
     hit[rows] = True
     cand = (owners[:, None] * n_a + np.arange(n_a)).ravel()
@@ -166,12 +166,6 @@ def _same_graph(
         product = dataclasses.replace(product, initial_states=starts)
     z = np.zeros(0, dtype=np.int64)
     return ProductUpdate(product, previous.n_states, changed, np.zeros_like(changed), (z, z))
-
-
-def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    length = hi - lo
-    offsets = np.cumsum(length) - length
-    return np.arange(int(length.sum()), dtype=np.int64) + np.repeat(lo - offsets, length)
 
 
 def _in_row_order(

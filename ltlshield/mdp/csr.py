@@ -6,13 +6,17 @@ from __future__ import annotations
 import numpy as np
 
 
+def ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The positions lo[0] .. hi[0] - 1, lo[1] .. hi[1] - 1, ... concatenated (int64)."""
+    length = hi - lo
+    offsets = np.cumsum(length) - length
+    return np.arange(int(length.sum()), dtype=np.int64) + np.repeat(lo - offsets, length)
+
+
 def entries_of_rows(row_ptr: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Positions of the entries of CSR rows ``rows`` (concatenated, in order) and row lengths."""
-    start = row_ptr[rows]
-    length = row_ptr[rows + 1] - start
-    offsets = np.cumsum(length) - length
-    pos = np.arange(int(length.sum()), dtype=np.int64) + np.repeat(start - offsets, length)
-    return pos, length
+    start, end = row_ptr[rows], row_ptr[rows + 1]
+    return ranges(start, end), end - start
 
 
 def rows_differ(

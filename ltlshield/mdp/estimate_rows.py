@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ltlshield.mdp.counts_value import Counts
-from ltlshield.mdp.csr import canonical_coo, entries_of_rows, rows_differ
+from ltlshield.mdp.csr import canonical_coo, entries_of_rows, ranges, rows_differ
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.space import states_extend
 from ltlshield.mdp.splice import few_stretches, shift_blocks, splice_rows
@@ -138,7 +138,7 @@ def _same_outside(
         return None  # not sorted: segments out of order
     if not np.array_equal(starts_new - ends_new, starts_old - ends_old):
         return None  # blocks of other lengths
-    at = _ranges(lo_new, hi_new)
+    at = ranges(lo_new, hi_new)
     if not np.array_equal(new_row[at], np.repeat(rows, hi_new - lo_new)):
         return None
     pairs = list(zip((old_row, *old_cols), (new_row, *new_cols), strict=True))
@@ -155,8 +155,8 @@ def _same_outside(
     else:
         keep_old = np.ones(old_row.shape[0], dtype=bool)
         keep_new = np.ones(new_row.shape[0], dtype=bool)
-        keep_old[_ranges(lo_old, hi_old)] = False
-        keep_new[_ranges(lo_new, hi_new)] = False
+        keep_old[ranges(lo_old, hi_old)] = False
+        keep_new[ranges(lo_new, hi_new)] = False
         for old, new in pairs:
             if not np.array_equal(old[keep_old], new[keep_new]):
                 return None
@@ -172,13 +172,6 @@ def _inside(where: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
         return False
     seg = np.minimum(np.searchsorted(hi, where, side="right"), lo.size - 1)
     return bool((lo[seg] <= where).all() and (where < hi[seg]).all())
-
-
-def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """The positions lo[0] .. hi[0] - 1, lo[1] .. hi[1] - 1, ... concatenated (int64)."""
-    length = hi - lo
-    offsets = np.cumsum(length) - length
-    return np.arange(int(length.sum()), dtype=np.int64) + np.repeat(lo - offsets, length)
 
 
 def _differing(old: MDP, new: MDP, rows: np.ndarray) -> np.ndarray:

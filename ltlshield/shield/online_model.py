@@ -24,6 +24,7 @@ import numpy as np
 
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.counts import Counts
+from ltlshield.mdp.csr import ranges
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.runtime import state_name
 from ltlshield.shield.skipbound import NewRows
@@ -41,10 +42,8 @@ def _gather(sorted_rows: np.ndarray, want: np.ndarray) -> tuple[np.ndarray, np.n
     """For the entries of ``sorted_rows`` (ascending row per entry) that belong to the rows
     ``want``: their position in ``want`` and in ``sorted_rows`` (in ``want`` order)."""
     lo = np.searchsorted(sorted_rows, want, side="left")
-    length = np.searchsorted(sorted_rows, want, side="right") - lo
-    offsets = np.cumsum(length) - length
-    pos = np.arange(int(length.sum()), dtype=np.int64) + np.repeat(lo - offsets, length)
-    return np.repeat(np.arange(want.size, dtype=np.int64), length), pos
+    hi = np.searchsorted(sorted_rows, want, side="right")
+    return np.repeat(np.arange(want.size, dtype=np.int64), hi - lo), ranges(lo, hi)
 
 
 def _merge_rows(

@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from ltlshield.mdp.csr import entries_of_rows
+from ltlshield.mdp.csr import entries_of_rows, ranges
 from ltlshield.mdp.sparsetools import kernel
 from ltlshield.product import ProductMDP
 from ltlshield.solve.rows import index_dtype
@@ -54,13 +54,6 @@ FULL_SWEEPS = 6  # chain sweeps after an improvement over all states
 PARTIAL_SWEEPS = 3  # ... after one over the contested states only
 MARGINS_BELOW = 1e-2  # margins are kept once an improvement step moved x by less than this
 FULL_SHARE = 8  # a full improvement when more than 1 / FULL_SHARE of the states are contested
-
-
-def _segments(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """Concatenated ranges ``starts[i] .. starts[i] + lengths[i] - 1`` (int64)."""
-    offsets = np.cumsum(lengths) - lengths
-    total = int(lengths.sum())
-    return np.arange(total, dtype=np.int64) + np.repeat(starts - offsets, lengths)
 
 
 class ProductRows:
@@ -147,7 +140,7 @@ class PolicyChain:
         room = self.ptr[states + 1] - first
         short = np.zeros(0, dtype=np.int64) if fresh else np.flatnonzero(length < room)
         if short.size:  # clear what a longer row left behind
-            tail = _segments(first[short] + length[short], room[short] - length[short])
+            tail = ranges(first[short] + length[short], first[short] + room[short])
             self.indices[tail] = self.t + 1
             self.data[tail] = 0.0
         dst = np.arange(succ.size, dtype=np.int64)
