@@ -22,7 +22,7 @@ starts from x_i, adds -x_i (exactly 0.0) and then the row's products in the prod
 order: a whole Gauss-Seidel sweep of the chain in one compiled call, each value the very float
 a fresh row sum gives. Rows are padded to the longest action of their state (padding points
 at the 0.0 column), so a policy switch rewrites a state's slots in place. The chosen rows are
-copied by scipy's compiled row gather on the product's own arrays (``ProductRows``: no
+copied by scipy's compiled row gather on the product's own arrays (``rows.ProductRows``: no
 scipy.sparse import); when many states switch at once, their rows are gathered in the
 product's order (the reads stream, the writes land in the chain's slots): the same chain.
 Over-relaxation of these sweeps was measured and not kept (docs/solver.md: the chain in
@@ -43,10 +43,10 @@ from typing import Any
 
 import numpy as np
 
-from ltlshield.mdp.csr import entries_of_rows, ranges
+from ltlshield.mdp.csr import ranges
 from ltlshield.mdp.sparsetools import kernel
 from ltlshield.product import ProductMDP
-from ltlshield.solve.rows import index_dtype
+from ltlshield.solve.rows import ProductRows
 
 SLACK = 1e-15  # certification checks allow this much floating-point rounding
 HEURISTIC_RATE = 0.9  # the first policy is greedy for 0.9 ** (BFS layer from W)
@@ -54,38 +54,6 @@ FULL_SWEEPS = 6  # chain sweeps after an improvement over all states
 PARTIAL_SWEEPS = 3  # ... after one over the contested states only
 MARGINS_BELOW = 1e-2  # margins are kept once an improvement step moved x by less than this
 FULL_SHARE = 8  # a full improvement when more than 1 / FULL_SHARE of the states are contested
-
-
-class ProductRows:
-    """The product's CSR rows for scipy's compiled kernels, called on the product's own arrays
-    (``mdp/sparsetools``: no scipy.sparse import): the mat-vec over all rows and row gathers
-    (``csr_row_index``; numpy positions and two gathers when it is missing: same arrays)."""
-
-    def __init__(self, product: ProductMDP, matvec: Any) -> None:
-        idt = index_dtype(product)
-        self.ptr: np.ndarray = product.row_ptr.astype(idt, copy=False)
-        self.succ: np.ndarray = product.succ.astype(idt, copy=False)
-        self.prob: np.ndarray = product.prob.astype(np.float64, copy=False)
-        self.n_rows, self.n = product.n_states * product.n_actions, product.n_states
-        self.matvec_kernel, self.gather_kernel = matvec, kernel("csr_row_index")
-
-    def matvec(self, values: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """``out = P values`` over all product rows (``out`` reused: no fresh pages)."""
-        out.fill(0.0)
-        self.matvec_kernel(self.n_rows, self.n, self.ptr, self.succ, self.prob, values, out)
-        return out
-
-    def gather(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Rows ``rows`` concatenated: (their lengths, successors, probabilities)."""
-        rows = rows.astype(self.ptr.dtype, copy=False)
-        if self.gather_kernel is None:  # pragma: no cover - other scipy layouts
-            pos, length = entries_of_rows(self.ptr, rows)
-            return length, self.succ[pos], self.prob[pos]
-        length = self.ptr[rows + 1] - self.ptr[rows]
-        total = int(length.sum())
-        succ, prob = np.empty(total, dtype=self.succ.dtype), np.empty(total)
-        self.gather_kernel(rows.size, rows, self.ptr, self.succ, self.prob, succ, prob)
-        return length, succ, prob
 
 
 class PolicyChain:

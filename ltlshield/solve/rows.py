@@ -125,17 +125,42 @@ def compiled_matvec(product: ProductMDP) -> Callable[[np.ndarray], np.ndarray]:
     if run is None:  # pragma: no cover - other scipy layouts
         matrix = transition_matrix(product)
         return lambda values: np.asarray(matrix.dot(values))
-    idt, n_rows, n = index_dtype(product), product.n_states * product.n_actions, product.n_states
-    ptr: np.ndarray = product.row_ptr.astype(idt, copy=False)
-    succ: np.ndarray = product.succ.astype(idt, copy=False)
-    prob = product.prob.astype(np.float64, copy=False)
+    rows = ProductRows(product, run)
+    return lambda values: rows.matvec(
+        np.ascontiguousarray(values, dtype=np.float64), np.empty(rows.n_rows)
+    )
 
-    def product_rows(values: np.ndarray) -> np.ndarray:
-        out = np.zeros(n_rows)
-        run(n_rows, n, ptr, succ, prob, np.ascontiguousarray(values, dtype=np.float64), out)
+
+class ProductRows:
+    """The product's CSR rows for scipy's compiled kernels, called on the product's own arrays
+    (``mdp/sparsetools``: no scipy.sparse import): the mat-vec over all rows and row gathers
+    (``csr_row_index``; numpy positions and two gathers when it is missing: same arrays)."""
+
+    def __init__(self, product: ProductMDP, matvec: Any) -> None:
+        idt = index_dtype(product)
+        self.ptr: np.ndarray = product.row_ptr.astype(idt, copy=False)
+        self.succ: np.ndarray = product.succ.astype(idt, copy=False)
+        self.prob: np.ndarray = product.prob.astype(np.float64, copy=False)
+        self.n_rows, self.n = product.n_states * product.n_actions, product.n_states
+        self.matvec_kernel, self.gather_kernel = matvec, kernel("csr_row_index")
+
+    def matvec(self, values: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """``out = P values`` over all product rows (``out`` reused: no fresh pages)."""
+        out.fill(0.0)
+        self.matvec_kernel(self.n_rows, self.n, self.ptr, self.succ, self.prob, values, out)
         return out
 
-    return product_rows
+    def gather(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rows ``rows`` concatenated: (their lengths, successors, probabilities)."""
+        rows = rows.astype(self.ptr.dtype, copy=False)
+        if self.gather_kernel is None:  # pragma: no cover - other scipy layouts
+            pos, length = entries_of_rows(self.ptr, rows)
+            return length, self.succ[pos], self.prob[pos]
+        length = self.ptr[rows + 1] - self.ptr[rows]
+        total = int(length.sum())
+        succ, prob = np.empty(total, dtype=self.succ.dtype), np.empty(total)
+        self.gather_kernel(rows.size, rows, self.ptr, self.succ, self.prob, succ, prob)
+        return length, succ, prob
 
 
 def reverse_graph(product: ProductMDP) -> tuple[np.ndarray, np.ndarray]:
