@@ -1,0 +1,48 @@
+"""The optional compiled kernels (``ltlshield._kernels``, C) or None, for solvers' fast paths.
+
+``pip install`` builds the extension when a C compiler is present (setup.py, optional like
+MarkupSafe's speedups); without it every caller keeps its numpy path, so results never depend
+on it beyond floating-point order of summation. ``LTLSHIELD_NO_KERNELS=1`` in the environment
+(read once, at the first call) or :func:`disabled` turns the kernels off, for comparisons and
+tests of the numpy paths.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import ModuleType
+
+__all__ = ["disabled", "kernels"]
+
+_state: list[ModuleType | None] = []  # [] until the first call, then [module or None]
+_off = [False]
+
+
+def _load() -> ModuleType | None:
+    if os.environ.get("LTLSHIELD_NO_KERNELS", "") not in ("", "0"):
+        return None
+    try:
+        from ltlshield import _kernels  # type: ignore[attr-defined]
+    except ImportError:  # not built (no compiler at install time): numpy paths
+        return None
+    return _kernels
+
+
+def kernels() -> ModuleType | None:
+    """The compiled kernel module, or None (not built, or turned off)."""
+    if not _state:
+        _state.append(_load())
+    return None if _off[0] else _state[0]
+
+
+@contextmanager
+def disabled() -> Iterator[None]:
+    """Within the block :func:`kernels` returns None (the numpy paths run)."""
+    before = _off[0]
+    _off[0] = True
+    try:
+        yield
+    finally:
+        _off[0] = before

@@ -1,0 +1,11 @@
+"""Build hook for the optional compiled kernels (everything else lives in pyproject.toml).
+
+``ltlshield._kernels`` is a small C extension (Python's buffer protocol only, no numpy C API)
+that fuses the max over actions into the solver's Gauss-Seidel sweeps. It is optional, as
+MarkupSafe's speedups are: without a C compiler the build skips it with a warning and the
+solvers use their numpy paths (ltlshield/solve/native.py).
+"""
+
+from setuptools import Extension, setup
+
+setup(ext_modules=[Extension("ltlshield._kernels", ["ltlshield/_kernels.c"], optional=True)])
