@@ -24,7 +24,7 @@ def _load() -> ModuleType | None:
     if os.environ.get("LTLSHIELD_NO_KERNELS", "") not in ("", "0"):
         return None
     try:
-        from ltlshield import _kernels  # type: ignore[attr-defined]
+        from ltlshield import _kernels
     except ImportError:  # not built (no compiler at install time): numpy paths
         return None
     return _kernels
