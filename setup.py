@@ -3,9 +3,15 @@
 ``ltlshield._kernels`` is a small C extension (Python's buffer protocol only, no numpy C API)
 that fuses the max over actions into the solver's Gauss-Seidel sweeps. It is optional, as
 MarkupSafe's speedups are: without a C compiler the build skips it with a warning and the
-solvers use their numpy paths (ltlshield/solve/native.py).
+solvers use their numpy paths (ltlshield/solve/native.py). ``ltlshield._online`` (same rules)
+holds the online skip test's kernels (backward depth, the exact finite-horizon check).
 """
 
 from setuptools import Extension, setup
 
-setup(ext_modules=[Extension("ltlshield._kernels", ["ltlshield/_kernels.c"], optional=True)])
+setup(
+    ext_modules=[
+        Extension("ltlshield._kernels", ["ltlshield/_kernels.c"], optional=True),
+        Extension("ltlshield._online", ["ltlshield/_online.c"], optional=True),
+    ]
+)

@@ -91,6 +91,7 @@ from ltlshield.mdp.csr import distinct, entries_of_rows, row_pointer
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
 from ltlshield.shield.rule import TIE, Rule
+from ltlshield.solve.native import online
 from ltlshield.solve.rows import SMALL, reverse_graph
 from ltlshield.solve.warm import affected_depth, backward_closure
 
@@ -478,8 +479,18 @@ def _recomputed(
     """Q'_H of the cone's rows (|cone| x n_actions) with the new rows, up to rounding: the
     finite-horizon warm start's sweeps (solve/warm.py) on N = the forward closure of the cone
     within H - 1 steps over the new graph, from V_0 (unchanged: ``known`` is); states off the
-    iterated set keep V_0 (or 1 in W), which nothing needed reads stale."""
+    iterated set keep V_0 (or 1 in W), which nothing needed reads stale. With the compiled
+    kernels (solve/native.py: ``online``) one ``finite_q`` call does all of it (sums in row
+    order: equal up to rounding)."""
     n, n_a = product.n_states, product.n_actions
+    kernel = online()
+    if kernel is not None:
+        out = np.empty(cone.size * n_a)
+        kernel.finite_q(
+            product.row_ptr, product.succ, product.prob, rows.changed, rows.new_ptr,
+            rows.new_col, rows.new_prob, n_a, cone, region, horizon, out,
+        )  # fmt: skip
+        return out.reshape(-1, n_a)
     alive = product.enabled.reshape(n, n_a).any(axis=1)
     mark = np.zeros(n, dtype=bool)
     mark[cone] = True

@@ -14,9 +14,10 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import ModuleType
 
-__all__ = ["disabled", "kernels"]
+__all__ = ["disabled", "kernels", "online"]
 
 _state: list[ModuleType | None] = []  # [] until the first call, then [module or None]
+_online: list[ModuleType | None] = []  # the same for ltlshield._online
 _off = [False]
 
 
@@ -37,9 +38,29 @@ def kernels() -> ModuleType | None:
     return None if _off[0] else _state[0]
 
 
+def _load_online() -> ModuleType | None:
+    if os.environ.get("LTLSHIELD_NO_KERNELS", "") not in ("", "0"):
+        return None
+    try:
+        from ltlshield import _online as module
+    except ImportError:  # not built: numpy paths
+        return None
+    return module
+
+
+def online() -> ModuleType | None:
+    """The online skip test's compiled kernels (``ltlshield._online``: ``backward_depth``,
+    ``finite_q``; docstrings in ltlshield/_online.c), or None (not built, or turned off by
+    the same switches as :func:`kernels`)."""
+    if not _online:
+        _online.append(_load_online())
+    return None if _off[0] else _online[0]
+
+
 @contextmanager
 def disabled() -> Iterator[None]:
-    """Within the block :func:`kernels` returns None (the numpy paths run)."""
+    """Within the block :func:`kernels` and :func:`online` return None (the numpy paths
+    run)."""
     before = _off[0]
     _off[0] = True
     try:

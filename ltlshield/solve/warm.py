@@ -30,6 +30,7 @@ import numpy as np
 from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
+from ltlshield.solve.native import online
 from ltlshield.solve.qualitative import any_action
 from ltlshield.solve.rows import gather, reverse_graph, rows_matvec
 from ltlshield.solve.values import SafetyValues, max_over_actions
@@ -114,11 +115,19 @@ def affected_depth(
     """int64[n]: backward distance from the seeds (bool[n]), -1 where none is reached within
     ``steps`` (None: no limit); the search expands the seeds and the states of ``through``
     only (None: every state; the others are reached but their predecessors are not: their
-    values are fixed)."""
+    values are fixed). With the compiled kernels (solve/native.py: ``online``) one call to
+    ``backward_depth`` searches (same depths)."""
     depth = np.full(seeds.shape[0], -1, dtype=np.int64)
+    expand = None if through is None else seeds | through
+    kernel = online()
+    if kernel is not None:
+        depth[seeds] = 0
+        kernel.backward_depth(
+            reverse[0], reverse[1], n_a, depth, expand, -1 if steps is None else steps
+        )
+        return depth
     frontier = np.flatnonzero(seeds)
     depth[frontier] = 0
-    expand = None if through is None else seeds | through
     d = 0
     while frontier.size and (steps is None or d < steps):
         d += 1

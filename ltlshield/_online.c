@@ -1,0 +1,395 @@
+/* Compiled kernels of the online skip test (optional: built by `pip install` when a C compiler
+ * is present; every caller keeps its numpy path, see ltlshield/solve/native.py: online()).
+ *
+ * A skip test on a product of a few thousand states spends its time in many small array
+ * operations (a breadth-first search costs a dozen numpy calls per level); these kernels run
+ * two whole stages of it in one call each:
+ *
+ *   backward_depth  the backward distance from seed states over the reverse graph
+ *                   (solve/warm.py: affected_depth, used for the skip test's cone and the
+ *                   incremental solves' affected sets);
+ *   finite_q        the exact check's Q'_H on the cone (shield/skipbound.py: _recomputed):
+ *                   the forward closure of the cone within H - 1 steps over the product rows
+ *                   with the changed rows replaced by an overlay, H - 1 Jacobi sweeps over
+ *                   its iterated states from V_0, one backup of the cone's rows.
+ *
+ * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before it
+ * is used (ValueError, never a crash); the loops run without the GIL.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct {
+    Py_buffer view;
+    int held;
+} Buf;
+
+static void release(Buf *b) {
+    if (b->held) {
+        PyBuffer_Release(&b->view);
+        b->held = 0;
+    }
+}
+
+/* A C-contiguous one-dimensional buffer: kind 'i' (int32 or int64), 'd' (float64) or 'b'
+ * (bool / uint8 / int8); `writable` asks for a writable one. */
+static int get(PyObject *obj, Buf *b, char kind, int writable, const char *name) {
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, &b->view, flags) != 0) {
+        PyErr_Format(PyExc_TypeError, "%s: expected a contiguous%s array", name,
+                     writable ? " writable" : "");
+        return -1;
+    }
+    b->held = 1;
+    const char *f = b->view.format ? b->view.format : "B";
+    if (*f == '<' || *f == '=' || *f == '@' || *f == '|') f++;
+    int ok;
+    if (kind == 'd') {
+        ok = (f[0] == 'd' && f[1] == 0 && b->view.itemsize == 8);
+    } else if (kind == 'b') {
+        ok = (f[1] == 0 && (f[0] == '?' || f[0] == 'B' || f[0] == 'b') && b->view.itemsize == 1);
+    } else {
+        ok = (f[1] == 0 && (f[0] == 'i' || f[0] == 'l' || f[0] == 'q') &&
+              (b->view.itemsize == 4 || b->view.itemsize == 8));
+    }
+    if (!ok || b->view.ndim > 1) {
+        PyErr_Format(PyExc_TypeError, "%s: expected a one-dimensional %s array", name,
+                     kind == 'd' ? "float64" : kind == 'b' ? "bool" : "int32 or int64");
+        release(b);
+        return -1;
+    }
+    return 0;
+}
+
+static inline Py_ssize_t len_of(const Buf *b) { return b->view.len / b->view.itemsize; }
+
+static inline int64_t at(const Buf *b, Py_ssize_t i) {
+    return b->view.itemsize == 4 ? (int64_t)((const int32_t *)b->view.buf)[i]
+                                 : ((const int64_t *)b->view.buf)[i];
+}
+
+/* ------------------------------------------------------------------ backward_depth */
+
+static const char backward_depth_doc[] =
+    "backward_depth(rev_ptr, rev_rows, n_actions, depth, expand=None, steps=-1) -> int\n\n"
+    "Breadth-first search backwards from the states with depth[p] == 0 (depth int64[n]: 0 on\n"
+    "the seeds, -1 elsewhere; written in place): the predecessors of state p are the states\n"
+    "rev_rows[j] // n_actions for j in rev_ptr[p]:rev_ptr[p+1] (the reverse graph of\n"
+    "solve/rows.reverse_graph).  A reached state gets its distance; only the seeds and the\n"
+    "states with expand[p] (bool[n], None: all) are expanded, and only within steps levels\n"
+    "(-1: no limit).  Returns the number of states reached (seeds included).  Depths equal\n"
+    "solve/warm.affected_depth's; indices are range-checked (ValueError).";
+
+static int bfs_back(const Buf *ptr, const Buf *rows, Py_ssize_t n_a, int64_t *depth,
+                    Py_ssize_t n, const unsigned char *expand, int64_t steps, int64_t *queue,
+                    Py_ssize_t *reached) {
+    Py_ssize_t head = 0, tail = 0, nnz = len_of(rows);
+    for (Py_ssize_t p = 0; p < n; p++) {
+        if (depth[p] == 0) queue[tail++] = p;
+        else if (depth[p] != -1) return -1;
+    }
+    while (head < tail) {
+        int64_t p = queue[head++];
+        int64_t d = depth[p];
+        if (steps >= 0 && d >= steps) continue;
+        if (d > 0 && expand && !expand[p]) continue;
+        int64_t lo = at(ptr, p), hi = at(ptr, p + 1);
+        if (lo < 0 || hi < lo || hi > nnz) return -1;
+        for (int64_t j = lo; j < hi; j++) {
+            int64_t r = at(rows, j);
+            if (r < 0 || r / n_a >= n) return -1;
+            int64_t s = r / n_a;
+            if (depth[s] < 0) {
+                depth[s] = d + 1;
+                queue[tail++] = s;
+            }
+        }
+    }
+    *reached = tail;
+    return 0;
+}
+
+static PyObject *backward_depth(PyObject *self, PyObject *args, PyObject *kw) {
+    static char *names[] = {"rev_ptr", "rev_rows", "n_actions", "depth", "expand", "steps", NULL};
+    PyObject *o_ptr, *o_rows, *o_depth, *o_expand = Py_None;
+    Py_ssize_t n_a;
+    long long steps = -1;
+    if (!PyArg_ParseTupleAndKeywords(args, kw, "OOnO|OL", names, &o_ptr, &o_rows, &n_a,
+                                     &o_depth, &o_expand, &steps))
+        return NULL;
+    Buf ptr = {0}, rows = {0}, depth = {0}, expand = {0};
+    PyObject *result = NULL;
+    int64_t *queue = NULL;
+    if (get(o_ptr, &ptr, 'i', 0, "rev_ptr") || get(o_rows, &rows, 'i', 0, "rev_rows") ||
+        get(o_depth, &depth, 'i', 1, "depth"))
+        goto done;
+    if (o_expand != Py_None && get(o_expand, &expand, 'b', 0, "expand")) goto done;
+    Py_ssize_t n = len_of(&depth);
+    if (depth.view.itemsize != 8) {
+        PyErr_SetString(PyExc_TypeError, "depth: expected an int64 array");
+        goto done;
+    }
+    if (n_a < 1 || len_of(&ptr) != n + 1 || (expand.held && len_of(&expand) != n)) {
+        PyErr_SetString(PyExc_ValueError,
+                        "backward_depth: expected n_actions >= 1, len(rev_ptr) = len(depth) + 1"
+                        " and len(expand) = len(depth)");
+        goto done;
+    }
+    queue = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n > 0 ? n : 1));
+    if (!queue) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Py_ssize_t reached = 0;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = bfs_back(&ptr, &rows, n_a, (int64_t *)depth.view.buf, n,
+                  expand.held ? (const unsigned char *)expand.view.buf : NULL, steps, queue,
+                  &reached);
+    Py_END_ALLOW_THREADS
+    if (rc != 0) {
+        PyErr_SetString(PyExc_ValueError,
+                        "backward_depth: index out of range (or depth not 0 / -1)");
+        goto done;
+    }
+    result = PyLong_FromSsize_t(reached);
+done:
+    free(queue);
+    release(&ptr);
+    release(&rows);
+    release(&depth);
+    release(&expand);
+    return result;
+}
+
+/* ------------------------------------------------------------------ finite_q */
+
+static const char finite_q_doc[] =
+    "finite_q(row_ptr, succ, prob, changed, new_ptr, new_col, new_prob, n_actions, cone,\n"
+    "         fixed, horizon, out) -> int\n\n"
+    "Q'_H of the rows of the states cone (int64, sorted, distinct) into out (float64,\n"
+    "len(cone) * n_actions), as shield/skipbound._recomputed computes it: the product rows\n"
+    "(row_ptr int64[n * n_actions + 1], succ int32/int64, prob float64) with every row r where\n"
+    "changed[r] (bool) replaced by the overlay's entries new_ptr[r]:new_ptr[r+1] of\n"
+    "new_col/new_prob; N = the states within horizon - 1 steps forward of the cone; V_0 = 1\n"
+    "on states with a non-empty old row, else 0; the states of N with V_0 = 1 and not fixed\n"
+    "(bool[n]: kept at V_0) are iterated horizon - 1 Jacobi sweeps (max over the n_actions\n"
+    "rows, an empty row counting 0), then one backup of the cone's rows.  Returns |N|.\n"
+    "Sums run in row order (numpy's bincount splits them: equal up to rounding).";
+
+typedef struct {
+    const Buf *ptr, *succ, *prob, *nptr, *ncol, *nprob;
+    const unsigned char *changed;
+    Py_ssize_t n, n_a, nnz, nnnz;
+} Rows;
+
+/* The entries [*lo, *hi) of row r and whether they are the overlay's; -1 when out of range. */
+static inline int row_range(const Rows *g, int64_t r, int64_t *lo, int64_t *hi, int *over) {
+    *over = g->changed[r] != 0;
+    if (*over) {
+        *lo = at(g->nptr, r);
+        *hi = at(g->nptr, r + 1);
+        return (*lo < 0 || *hi < *lo || *hi > g->nnnz) ? -1 : 0;
+    }
+    *lo = at(g->ptr, r);
+    *hi = at(g->ptr, r + 1);
+    return (*lo < 0 || *hi < *lo || *hi > g->nnz) ? -1 : 0;
+}
+
+/* sum_j P'(r, j) x[j]; -1 in *bad when a column is out of range */
+static inline double row_sum(const Rows *g, int64_t r, const double *x, int *bad) {
+    int64_t lo, hi;
+    int over;
+    if (row_range(g, r, &lo, &hi, &over)) {
+        *bad = 1;
+        return 0.0;
+    }
+    const Buf *col = over ? g->ncol : g->succ;
+    const double *p = (const double *)(over ? g->nprob : g->prob)->view.buf;
+    double s = 0.0;
+    for (int64_t j = lo; j < hi; j++) {
+        int64_t c = at(col, j);
+        if (c < 0 || c >= g->n) {
+            *bad = 1;
+            return 0.0;
+        }
+        s += p[j] * x[c];
+    }
+    return s;
+}
+
+static int finite_run(const Rows *g, const Buf *cone, const unsigned char *fixed, int64_t horizon,
+                      double *out, Py_ssize_t *closure) {
+    Py_ssize_t n = g->n, n_a = g->n_a, m = len_of(cone);
+    unsigned char *mark = (unsigned char *)calloc((size_t)(n > 0 ? n : 1), 1);
+    int64_t *queue = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n > 0 ? n : 1));
+    double *values = (double *)malloc(sizeof(double) * (size_t)(n > 0 ? n : 1));
+    double *next = NULL;
+    int rc = -2, bad = 0;
+    if (!mark || !queue || !values) goto fail;
+    Py_ssize_t tail = 0;
+    for (Py_ssize_t i = 0; i < m; i++) {
+        int64_t p = at(cone, i);
+        if (p < 0 || p >= n) {
+            rc = -1;
+            goto fail;
+        }
+        if (!mark[p]) {
+            mark[p] = 1;
+            queue[tail++] = p;
+        }
+    }
+    /* forward closure, level by level */
+    Py_ssize_t level_start = 0;
+    for (int64_t k = 0; k < horizon - 1 && level_start < tail; k++) {
+        Py_ssize_t level_end = tail;
+        for (Py_ssize_t i = level_start; i < level_end; i++) {
+            int64_t p = queue[i];
+            for (Py_ssize_t a = 0; a < n_a; a++) {
+                int64_t lo, hi;
+                int over;
+                if (row_range(g, p * n_a + a, &lo, &hi, &over)) {
+                    rc = -1;
+                    goto fail;
+                }
+                const Buf *col = over ? g->ncol : g->succ;
+                for (int64_t j = lo; j < hi; j++) {
+                    int64_t c = at(col, j);
+                    if (c < 0 || c >= n) {
+                        rc = -1;
+                        goto fail;
+                    }
+                    if (!mark[c]) {
+                        mark[c] = 1;
+                        queue[tail++] = c;
+                    }
+                }
+            }
+        }
+        level_start = level_end;
+    }
+    *closure = tail;
+    /* V_0: the old product's rows decide "alive" (known does not change) */
+    for (Py_ssize_t p = 0; p < n; p++) {
+        int64_t lo = at(g->ptr, p * n_a), hi = at(g->ptr, (p + 1) * n_a);
+        values[p] = hi > lo ? 1.0 : 0.0;
+    }
+    /* the iterated states: closure, alive, not fixed (compacted in the queue's front) */
+    Py_ssize_t n_upd = 0;
+    for (Py_ssize_t i = 0; i < tail; i++) {
+        int64_t p = queue[i];
+        if (values[p] > 0.0 && !fixed[p]) queue[n_upd++] = p;
+    }
+    if (horizon >= 2 && n_upd) {
+        next = (double *)malloc(sizeof(double) * (size_t)n_upd);
+        if (!next) goto fail;
+        for (int64_t k = 0; k < horizon - 1; k++) {
+            for (Py_ssize_t i = 0; i < n_upd; i++) {
+                int64_t p = queue[i];
+                double best = -INFINITY;
+                for (Py_ssize_t a = 0; a < n_a; a++) {
+                    double s = row_sum(g, p * n_a + a, values, &bad);
+                    if (s > best) best = s;
+                }
+                next[i] = best;
+            }
+            if (bad) {
+                rc = -1;
+                goto fail;
+            }
+            for (Py_ssize_t i = 0; i < n_upd; i++) values[queue[i]] = next[i];
+        }
+    }
+    for (Py_ssize_t i = 0; i < m; i++) {
+        int64_t p = at(cone, i);
+        for (Py_ssize_t a = 0; a < n_a; a++) out[i * n_a + a] = row_sum(g, p * n_a + a, values, &bad);
+    }
+    rc = bad ? -1 : 0;
+fail:
+    free(mark);
+    free(queue);
+    free(values);
+    free(next);
+    return rc;
+}
+
+static PyObject *finite_q(PyObject *self, PyObject *args, PyObject *kw) {
+    static char *names[] = {"row_ptr", "succ", "prob", "changed", "new_ptr", "new_col",
+                            "new_prob", "n_actions", "cone", "fixed", "horizon", "out", NULL};
+    PyObject *o[12];
+    Py_ssize_t n_a;
+    long long horizon;
+    if (!PyArg_ParseTupleAndKeywords(args, kw, "OOOOOOOnOOLO", names, &o[0], &o[1], &o[2],
+                                     &o[3], &o[4], &o[5], &o[6], &n_a, &o[8], &o[9], &horizon,
+                                     &o[11]))
+        return NULL;
+    Buf ptr = {0}, succ = {0}, prob = {0}, changed = {0}, nptr = {0}, ncol = {0}, nprob = {0};
+    Buf cone = {0}, fixed = {0}, out = {0};
+    PyObject *result = NULL;
+    if (get(o[0], &ptr, 'i', 0, "row_ptr") || get(o[1], &succ, 'i', 0, "succ") ||
+        get(o[2], &prob, 'd', 0, "prob") || get(o[3], &changed, 'b', 0, "changed") ||
+        get(o[4], &nptr, 'i', 0, "new_ptr") || get(o[5], &ncol, 'i', 0, "new_col") ||
+        get(o[6], &nprob, 'd', 0, "new_prob") || get(o[8], &cone, 'i', 0, "cone") ||
+        get(o[9], &fixed, 'b', 0, "fixed") || get(o[11], &out, 'd', 1, "out"))
+        goto done;
+    Py_ssize_t n = len_of(&fixed), rows = n * (n_a > 0 ? n_a : 1);
+    if (n_a < 1 || len_of(&ptr) != rows + 1 || len_of(&changed) != rows ||
+        len_of(&nptr) != rows + 1 || len_of(&prob) != len_of(&succ) ||
+        len_of(&nprob) != len_of(&ncol) || len_of(&out) != len_of(&cone) * n_a ||
+        horizon < 1) {
+        PyErr_SetString(PyExc_ValueError,
+                        "finite_q: expected n_actions >= 1, horizon >= 1, row_ptr/new_ptr of "
+                        "len(fixed) * n_actions + 1, changed of len(fixed) * n_actions, "
+                        "matching entry arrays and out of len(cone) * n_actions");
+        goto done;
+    }
+    Rows g = {&ptr, &succ, &prob, &nptr, &ncol, &nprob, (const unsigned char *)changed.view.buf,
+              n, n_a, len_of(&succ), len_of(&ncol)};
+    Py_ssize_t closure = 0;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = finite_run(&g, &cone, (const unsigned char *)fixed.view.buf, horizon,
+                    (double *)out.view.buf, &closure);
+    Py_END_ALLOW_THREADS
+    if (rc == -2) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    if (rc != 0) {
+        PyErr_SetString(PyExc_ValueError, "finite_q: index out of range");
+        goto done;
+    }
+    result = PyLong_FromSsize_t(closure);
+done:
+    release(&ptr);
+    release(&succ);
+    release(&prob);
+    release(&changed);
+    release(&nptr);
+    release(&ncol);
+    release(&nprob);
+    release(&cone);
+    release(&fixed);
+    release(&out);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
+     backward_depth_doc},
+    {"finite_q", (PyCFunction)(void (*)(void))finite_q, METH_VARARGS | METH_KEYWORDS,
+     finite_q_doc},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "ltlshield._online",
+    "Compiled kernels of the online skip test (optional; ltlshield/solve/native.py: online()).",
+    -1, methods,
+};
+
+PyMODINIT_FUNC PyInit__online(void) { return PyModule_Create(&module); }

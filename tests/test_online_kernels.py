@@ -1,0 +1,114 @@
+"""The online skip test's compiled kernels (ltlshield._online) against their numpy paths,
+and the skip test's soundness check once more with the numpy paths (native.disabled())."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_skipbound import run_case
+from test_solve_warm import add_counts, base_counts
+
+from ltlshield.mdp.estimate import estimate
+from ltlshield.shield.rule import Rule
+from ltlshield.shield.skipbound import _changed_product_rows, _recomputed, rows_of
+from ltlshield.shield.synthesis import Synthesizer
+from ltlshield.solve import native
+from ltlshield.solve.rows import reverse_graph
+from ltlshield.solve.warm import affected_depth
+
+_k = native.online()
+needs_kernels = pytest.mark.skipif(_k is None, reason="compiled kernels not built")
+
+
+def _states(seed: int):
+    """A solved random model and a chain of new row estimates on it (state, NewRows)."""
+    from test_product_build import bomb_monitor
+
+    rng = np.random.default_rng(seed)
+    n, n_a = int(rng.integers(5, 40)), int(rng.integers(1, 4))
+    counts = base_counts(n, n_a, seed, 0.1)
+    synth = Synthesizer(bomb_monitor(), Rule.max_risk(0.2, horizon=4),
+                        initial_states=list(counts.states), warn_unlabelled=False)  # fmt: skip
+    synth.run(counts)
+    counts, rows = add_counts(counts, rng, int(rng.integers(1, 5)))
+    state = synth.state
+    assert state is not None and state.product is not None
+    return state, rows_of(estimate(counts), np.array(rows)), rng
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(12))
+def test_backward_depth_matches_numpy(seed: int) -> None:
+    state, _, rng = _states(seed)
+    product = state.product
+    assert product is not None
+    rev = reverse_graph(product)
+    seeds = rng.random(product.n_states) < 0.1
+    through = rng.random(product.n_states) < 0.6
+    for expand in (None, through):
+        for steps in (None, 0, 1, 3):
+            got = affected_depth(rev, product.n_actions, seeds, expand, steps)
+            with native.disabled():
+                want = affected_depth(rev, product.n_actions, seeds, expand, steps)
+            assert np.array_equal(got, want)
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(12))
+def test_finite_q_matches_numpy(seed: int) -> None:
+    state, new, rng = _states(seed)
+    product = state.product
+    assert product is not None
+    rows = _changed_product_rows(product, state.V, new)
+    if isinstance(rows, str):
+        pytest.skip(rows)
+    for horizon in (1, 2, 5):
+        cone = np.flatnonzero(rng.random(product.n_states) < 0.4).astype(np.int64)
+        fixed = state.almost_sure & (rng.random(product.n_states) < 0.5)
+        got = _recomputed(product, rows, horizon, cone, fixed)
+        with native.disabled():
+            want = _recomputed(product, rows, horizon, cone, fixed)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
+
+
+@needs_kernels
+def test_kernels_reject_bad_input() -> None:
+    state, new, _ = _states(3)
+    product = state.product
+    assert product is not None
+    rev = reverse_graph(product)
+    n = product.n_states
+    depth = np.full(n, -1, dtype=np.int64)
+    depth[0] = 0
+    with pytest.raises(ValueError, match="rev_ptr"):
+        _k.backward_depth(rev[0][:-1], rev[1], product.n_actions, depth)
+    bad = rev[1].astype(np.int64)
+    bad[:] = n * product.n_actions + 7
+    with pytest.raises(ValueError, match="out of range"):
+        _k.backward_depth(rev[0], bad, product.n_actions, np.zeros(n, dtype=np.int64))
+    with pytest.raises(TypeError, match="int64"):
+        _k.backward_depth(rev[0], rev[1], product.n_actions, depth.astype(np.int32))
+    rows = _changed_product_rows(product, state.V, new)
+    assert not isinstance(rows, str)
+    args = [product.row_ptr, product.succ, product.prob, rows.changed, rows.new_ptr,
+            rows.new_col, rows.new_prob, product.n_actions]  # fmt: skip
+    fixed = np.zeros(n, dtype=bool)
+    with pytest.raises(ValueError, match="out of range"):
+        _k.finite_q(*args, np.array([n], dtype=np.int64), fixed, 3, np.empty(product.n_actions))
+    with pytest.raises(ValueError, match="len"):
+        _k.finite_q(*args, np.array([0], dtype=np.int64), fixed, 3, np.empty(1 + product.n_actions))
+    with pytest.raises(TypeError, match="bool"):
+        _k.finite_q(*args, np.array([0], dtype=np.int64), fixed.astype(np.int64), 3,
+                    np.empty(product.n_actions))  # fmt: skip
+
+
+def test_online_kernels_turned_off() -> None:
+    with native.disabled():
+        assert native.online() is None
+    assert native.online() is _k
+
+
+def test_skip_is_sound_with_numpy_paths() -> None:
+    with native.disabled():
+        outcomes = [run_case(seed) for seed in range(0, 120, 3)]
+    assert any(s for s, _ in outcomes) and any(n for _, n in outcomes)
