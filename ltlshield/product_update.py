@@ -215,6 +215,10 @@ def _added(
     return targets, rows
 
 
+def _c(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a)
+
+
 class _Growth:
     """The rows of changed MDP rows and of the product states found from them, breadth-first
     (the new states' keys in discovery order, indexed from the previous product's size).
@@ -313,8 +317,11 @@ class _Growth:
         return succ, mdp.prob[pos].astype(np.float64, copy=False), lengths, known
 
     def expand(self) -> None:
-        """Rows of every new state, breadth-first until no new state is found."""
+        """Rows of every new state, breadth-first until no new state is found (compiled when
+        ``ltlshield._growth`` is built: the same numbering and rows)."""
         n_a = self.mdp.n_actions
+        if self.found and self._expand_compiled():
+            return
         while self.found:
             keys = np.concatenate(self.found) if len(self.found) > 1 else self.found[0]
             self.found = []
@@ -326,6 +333,36 @@ class _Growth:
             found = self.rows(mdp_rows, next_q)
             assert found is not None
             self.pieces.append((*found, next_q))
+
+    def _expand_compiled(self) -> bool:
+        """``expand`` by ``_growth.grow`` (False: not built, or a new pair of a previous MDP
+        state met, which only the numpy path indexes; nothing changed then)."""
+        from ltlshield.solve.native import growth
+
+        kernel = growth()
+        if kernel is None:
+            return False
+        mdp, previous = self.mdp, self.previous
+        front = np.concatenate(self.found) if len(self.found) > 1 else self.found[0]
+        window = self.window.copy()
+        got = kernel.grow(
+            np.ascontiguousarray(front, dtype=np.int64), self.n, _c(mdp.row_ptr), _c(mdp.succ),
+            np.ascontiguousarray(mdp.prob, dtype=np.float64), _c(mdp.known), _c(mdp.label_of),
+            self.table.reshape(-1), self.n_q, self.n_labels, mdp.n_actions, int(self.base),
+            window, previous.sorted_keys, previous.sorted_index, self.old_keys,
+            self.old_index, int(self.restarts), int(previous.automaton.initial),
+        )  # fmt: skip
+        if got is None:
+            return False
+        n, keys, next_q, known, lengths, succ, prob = got
+        self.n, self.window, self.found = n, window, []
+        self.keys.append(np.frombuffer(keys, dtype=np.int64))
+        self.pieces.append((
+            np.frombuffer(succ, dtype=np.int32), np.frombuffer(prob, dtype=np.float64),
+            np.frombuffer(lengths, dtype=np.int64), np.frombuffer(known, dtype=bool),
+            np.frombuffer(next_q, dtype=np.int64),
+        ))  # fmt: skip
+        return True
 
     def new_keys(self) -> np.ndarray:
         return np.concatenate(self.keys) if self.keys else np.zeros(0, dtype=np.int64)

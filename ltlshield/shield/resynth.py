@@ -335,11 +335,20 @@ def reachable_update(
 def _search(
     product: ProductMDP, allowed: np.ndarray, seen: np.ndarray, frontier: np.ndarray
 ) -> np.ndarray:
-    """Breadth-first from ``frontier`` over allowed actions, marking ``seen`` (in place)."""
+    """Breadth-first from ``frontier`` over allowed actions, marking ``seen`` (in place;
+    compiled when ``ltlshield._growth`` is built: the same set)."""
     from ltlshield.mdp.csr import distinct, entries_of_rows
+    from ltlshield.solve.native import growth
 
     n_a = product.n_actions
     flat = allowed.reshape(-1)
+    kernel = growth()
+    if kernel is not None and frontier.size:
+        kernel.reach(
+            np.ascontiguousarray(product.row_ptr), np.ascontiguousarray(product.succ),
+            np.ascontiguousarray(flat), n_a, seen, np.ascontiguousarray(frontier),
+        )  # fmt: skip
+        return seen
     while frontier.size:
         rows = (frontier[:, None] * n_a + np.arange(n_a)).ravel()
         idx, _ = entries_of_rows(product.row_ptr, rows[flat[rows]])

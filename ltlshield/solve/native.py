@@ -1,4 +1,5 @@
-"""The optional compiled kernels (``ltlshield._kernels``, C) or None, for solvers' fast paths.
+"""The optional compiled kernels (``ltlshield._kernels``, C) or None, for solvers' fast paths;
+``growth()`` the same for the incremental re-synthesis' searches (``ltlshield._growth``).
 
 ``pip install`` builds the extension when a C compiler is present (setup.py, optional like
 MarkupSafe's speedups); without it every caller keeps its numpy path, so results never depend
@@ -14,10 +15,11 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import ModuleType
 
-__all__ = ["disabled", "kernels", "online"]
+__all__ = ["disabled", "growth", "kernels", "online"]
 
 _state: list[ModuleType | None] = []  # [] until the first call, then [module or None]
 _online: list[ModuleType | None] = []  # the same for ltlshield._online
+_growth_state: list[ModuleType | None] = []
 _off = [False]
 
 
@@ -29,6 +31,25 @@ def _load() -> ModuleType | None:
     except ImportError:  # not built (no compiler at install time): numpy paths
         return None
     return _kernels
+
+
+def _load_growth() -> ModuleType | None:
+    if os.environ.get("LTLSHIELD_NO_KERNELS", "") not in ("", "0"):
+        return None
+    try:
+        from ltlshield import _growth
+    except ImportError:  # not built: numpy paths
+        return None
+    return _growth
+
+
+def growth() -> ModuleType | None:
+    """The compiled kernels of the incremental re-synthesis (``ltlshield/_growth.c``: the
+    product growth's and the reachable set's breadth-first searches), or None (not built, or
+    turned off like :func:`kernels`)."""
+    if not _growth_state:
+        _growth_state.append(_load_growth())
+    return None if _off[0] else _growth_state[0]
 
 
 def kernels() -> ModuleType | None:
@@ -59,8 +80,8 @@ def online() -> ModuleType | None:
 
 @contextmanager
 def disabled() -> Iterator[None]:
-    """Within the block :func:`kernels` and :func:`online` return None (the numpy paths
-    run)."""
+    """Within the block :func:`kernels`, :func:`online` and :func:`growth` return None (the
+    numpy paths run)."""
     before = _off[0]
     _off[0] = True
     try:

@@ -1,0 +1,446 @@
+/* Compiled kernels of the incremental re-synthesis (shield/resynth.py, product_update.py).
+ *
+ * Optional, like ltlshield/_kernels.c: `pip install` builds it when a C compiler is present,
+ * ltlshield/solve/native.py: growth() loads it or gives None, and every caller keeps its
+ * numpy path (same results, array for array; the tests run both).
+ *
+ * Both kernels are breadth-first searches.  In numpy each search level costs a few dozen
+ * array operations whatever its size, and a product that grows by a new component (an
+ * online shield's new layout) or a reachable set that grows from a few changed states
+ * takes ~20 levels: on products of ~10^4 states the searches cost milliseconds of call
+ * overhead for microseconds of work.
+ *
+ * - `grow`: the product growth of product_update._Growth.expand -- the rows of the states
+ *   found so far and of every state they reach, numbered exactly as the numpy path numbers
+ *   them (per level: the unseen successor keys in key order, then the unseen restart keys
+ *   in key order).
+ * - `reach`: the states reachable over allowed product rows from a frontier
+ *   (resynth._search); a set, so the order of the search does not matter.
+ *
+ * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before
+ * it is used (ValueError, never a crash); the loops run without the GIL.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define SINK (-1) /* automata.safety.SINK */
+
+typedef struct {
+    Py_buffer view;
+    int held;
+} Buf;
+
+static void release(Buf *b) {
+    if (b->held) {
+        PyBuffer_Release(&b->view);
+        b->held = 0;
+    }
+}
+
+/* A C-contiguous buffer of kind `kind`: 'i' int32/int64, 'd' float64, 'b' bool/uint8. */
+static int get(PyObject *obj, Buf *b, char kind, int writable, const char *name) {
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, &b->view, flags) != 0) {
+        PyErr_Format(PyExc_TypeError, "%s: expected a contiguous%s array", name,
+                     writable ? " writable" : "");
+        return -1;
+    }
+    b->held = 1;
+    const char *f = b->view.format ? b->view.format : "B";
+    if (*f == '<' || *f == '=' || *f == '@') f++;
+    int ok;
+    if (kind == 'd') {
+        ok = (f[0] == 'd' && f[1] == 0 && b->view.itemsize == 8);
+    } else if (kind == 'b') {
+        ok = (f[1] == 0 && (f[0] == '?' || f[0] == 'b' || f[0] == 'B') && b->view.itemsize == 1);
+    } else {
+        ok = (f[1] == 0 && (f[0] == 'i' || f[0] == 'l' || f[0] == 'q') &&
+              (b->view.itemsize == 4 || b->view.itemsize == 8));
+    }
+    if (!ok) {
+        PyErr_Format(PyExc_TypeError, "%s: expected a %s array", name,
+                     kind == 'd' ? "float64" : (kind == 'b' ? "bool" : "int32 or int64"));
+        release(b);
+        return -1;
+    }
+    return 0;
+}
+
+static inline Py_ssize_t count(const Buf *b) { return b->view.len / b->view.itemsize; }
+
+static inline int64_t at(const Buf *b, Py_ssize_t i) {
+    return b->view.itemsize == 4 ? (int64_t)((const int32_t *)b->view.buf)[i]
+                                 : ((const int64_t *)b->view.buf)[i];
+}
+
+/* ------------------------------------------------------------------ growable arrays */
+
+typedef struct {
+    char *data;
+    size_t len, cap, item;
+} Vec;
+
+static int grow_to(Vec *v, size_t want) {
+    if (want <= v->cap) return 0;
+    size_t cap = v->cap ? v->cap : 64;
+    while (cap < want) cap *= 2;
+    char *d = realloc(v->data, cap * v->item);
+    if (!d) return -1;
+    v->data = d;
+    v->cap = cap;
+    return 0;
+}
+
+#define PUSH(v, T, x)                                                                      \
+    do {                                                                                   \
+        if ((v)->len == (v)->cap && grow_to((v), (v)->len + 1)) return -2;                 \
+        ((T *)(v)->data)[(v)->len++] = (x);                                                \
+    } while (0)
+
+static int cmp64(const void *a, const void *b) {
+    int64_t x = *(const int64_t *)a, y = *(const int64_t *)b;
+    return (x > y) - (x < y);
+}
+
+static size_t sort_distinct(int64_t *x, size_t n) {
+    if (n < 2) return n;
+    qsort(x, n, sizeof(int64_t), cmp64);
+    size_t m = 1;
+    for (size_t i = 1; i < n; i++)
+        if (x[i] != x[m - 1]) x[m++] = x[i];
+    return m;
+}
+
+/* ------------------------------------------------------------------------------ grow */
+
+typedef struct {
+    const int64_t *row_ptr;
+    Py_ssize_t n_rows, nnz;
+    const Buf *succ;
+    const double *prob;
+    const uint8_t *known;
+    const Buf *label_of;
+    Py_ssize_t n_s;
+    const Buf *table;
+    Py_ssize_t n_letters;
+    int64_t n_q, n_labels, n_a, base, q0;
+    int restarts;
+    int64_t *window;
+    Py_ssize_t w_len;
+    const int64_t *pkeys; /* the previous product's sorted keys and their indices */
+    const Buf *pindex;
+    Py_ssize_t n_prev;
+    const int64_t *okeys; /* new pairs of previous MDP states found before, sorted */
+    const Buf *oindex;
+    Py_ssize_t n_okeys;
+    Vec keys, next_q, known_out, lengths, succ_out, prob_out; /* the results */
+    Vec front, next, miss;
+    int64_t n;
+} Grow;
+
+static int64_t search(const int64_t *keys, Py_ssize_t n, int64_t key) {
+    Py_ssize_t lo = 0, hi = n;
+    while (lo < hi) {
+        Py_ssize_t mid = lo + (hi - lo) / 2;
+        if (keys[mid] < key)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return (lo < n && keys[lo] == key) ? (int64_t)lo : -1;
+}
+
+/* The product index of a key below `base` (a previous MDP state), -1 if it has none yet. */
+static int64_t head(const Grow *g, int64_t key) {
+    int64_t i = search(g->pkeys, g->n_prev, key);
+    if (i >= 0) return at(g->pindex, i);
+    i = search(g->okeys, g->n_okeys, key);
+    return i >= 0 ? at(g->oindex, i) : -1;
+}
+
+/* Return codes: 0 done, 1 give up (a new pair of a previous MDP state: the numpy path
+ * indexes those), -1 index out of range, -2 out of memory. */
+
+/* A key met: -1 if out of range, 1 give up, else 0 (window misses pushed to g->miss). */
+static int meet(Grow *g, int64_t key) {
+    if (key < g->base) return head(g, key) < 0 ? 1 : 0;
+    int64_t local = key - g->base;
+    if (local >= g->w_len) return -1;
+    if (g->window[local] < 0) PUSH(&g->miss, int64_t, local);
+    return 0;
+}
+
+/* The misses collected since the last call, indexed in key order (appended to g->next). */
+static int index_misses(Grow *g) {
+    int64_t *m = (int64_t *)g->miss.data;
+    size_t k = sort_distinct(m, g->miss.len);
+    for (size_t i = 0; i < k; i++) {
+        if (g->window[m[i]] >= 0) continue;
+        g->window[m[i]] = g->n++;
+        PUSH(&g->next, int64_t, m[i] + g->base);
+    }
+    g->miss.len = 0;
+    return g->n > INT32_MAX ? -1 : 0;
+}
+
+/* State key -> its letter row in the table (-1 out of range). */
+static int64_t letter_of(const Grow *g, int64_t key, int64_t *s) {
+    *s = key / g->n_q;
+    if (key < 0 || *s >= g->n_s) return -1;
+    int64_t lab = at(g->label_of, *s);
+    int64_t letter = (key % g->n_q) * g->n_labels + lab;
+    return (lab < 0 || lab >= g->n_labels || letter >= g->n_letters) ? -1 : letter;
+}
+
+/* Pass over the frontier's rows: mode 0 meets live successors, 1 writes the rows, 2 meets
+ * restart states. */
+static int rows_pass(Grow *g, int mode) {
+    const int64_t *front = (const int64_t *)g->front.data;
+    for (size_t k = 0; k < g->front.len; k++) {
+        int64_t s, letter = letter_of(g, front[k], &s);
+        if (letter < 0) return -1;
+        for (int64_t a = 0; a < g->n_a; a++) {
+            int64_t nq = at(g->table, letter * g->n_a + a), row = s * g->n_a + a;
+            if (row >= g->n_rows || nq < SINK || nq >= g->n_q) return -1;
+            int64_t lo = g->row_ptr[row], hi = g->row_ptr[row + 1];
+            if (lo < 0 || hi < lo || hi > g->nnz) return -1;
+            int live = g->known[row] && nq != SINK;
+            if (mode == 1) {
+                PUSH(&g->next_q, int64_t, nq);
+                PUSH(&g->known_out, uint8_t, g->known[row] ? 1 : 0);
+                PUSH(&g->lengths, int64_t, live ? hi - lo : 0);
+            }
+            if (mode == 2 ? !(g->known[row] && nq == SINK) : !live) continue;
+            for (int64_t j = lo; j < hi; j++) {
+                int64_t s2 = at(g->succ, j);
+                if (s2 < 0 || s2 >= g->n_s) return -1;
+                int64_t key = s2 * g->n_q + (mode == 2 ? g->q0 : nq);
+                if (mode != 1) {
+                    int rc = meet(g, key);
+                    if (rc) return rc;
+                    continue;
+                }
+                if (key >= g->base && key - g->base >= g->w_len) return -1;
+                int64_t idx = key < g->base ? head(g, key) : g->window[key - g->base];
+                if (idx < 0) return -1;
+                PUSH(&g->succ_out, int32_t, (int32_t)idx);
+                PUSH(&g->prob_out, double, g->prob[j]);
+            }
+        }
+    }
+    return 0;
+}
+
+static int grow_all(Grow *g) {
+    int rc;
+    while (g->front.len) {
+        const int64_t *f = (const int64_t *)g->front.data;
+        for (size_t k = 0; k < g->front.len; k++) PUSH(&g->keys, int64_t, f[k]);
+        g->next.len = 0;
+        if ((rc = rows_pass(g, 0)) || (rc = index_misses(g)) || (rc = rows_pass(g, 1)))
+            return rc;
+        if (g->restarts && ((rc = rows_pass(g, 2)) || (rc = index_misses(g)))) return rc;
+        Vec t = g->front;
+        g->front = g->next;
+        g->next = t;
+    }
+    return 0;
+}
+
+static PyObject *bytes_of(const Vec *v) {
+    return PyBytes_FromStringAndSize(v->data ? v->data : "", (Py_ssize_t)(v->len * v->item));
+}
+
+static const char grow_doc[] =
+    "grow(front, n, row_ptr, succ, prob, known, label_of, table, n_q, n_labels, n_actions,\n"
+    "     base, window, prev_keys, prev_index, old_keys, old_index, restarts, q0)\n"
+    "    -> (n, keys, next_q, known, lengths, succ, prob) | None\n\n"
+    "The product growth of product_update._Growth.expand from the frontier `front` (keys\n"
+    "s * n_q + q of the product states numbered n - len(front) .. n - 1, in that order):\n"
+    "breadth-first, each level's rows built from the MDP (row_ptr int64, succ, prob float64,\n"
+    "known bool, label_of) and the letter table (int32, row q * n_labels + label, n_actions\n"
+    "columns); successors' keys below `base` are looked up among prev_keys/prev_index and\n"
+    "old_keys/old_index (sorted), the others in `window` (int64, key - base -> index or -1;\n"
+    "updated in place), unseen ones numbered per level in key order (the successors first,\n"
+    "then with `restarts` the states (s', q0) after violating rows).  Returns the number of\n"
+    "states, the keys of the states expanded (int64 bytes), their rows' automaton successors\n"
+    "(int64), known flags (uint8), lengths (int64), successors (int32) and probabilities\n"
+    "(float64), in product order; None if a key below `base` has no index (the numpy path\n"
+    "indexes those).  Indices are range-checked (ValueError).";
+
+static PyObject *grow(PyObject *self, PyObject *args) {
+    PyObject *o[19];
+    Py_ssize_t n_start, n_q, n_labels, n_a, base, restarts, q0;
+    if (!PyArg_ParseTuple(args, "OnOOOOOOnnnnOOOOOnn", &o[0], &n_start, &o[2], &o[3], &o[4],
+                          &o[5], &o[6], &o[7], &n_q, &n_labels, &n_a, &base, &o[12], &o[13],
+                          &o[14], &o[15], &o[16], &restarts, &q0))
+        return NULL;
+    Buf front = {0}, ptr = {0}, succ = {0}, prob = {0}, known = {0}, label = {0}, table = {0};
+    Buf window = {0}, pkeys = {0}, pindex = {0}, okeys = {0}, oindex = {0};
+    PyObject *result = NULL;
+    Grow g;
+    memset(&g, 0, sizeof g);
+    if (get(o[0], &front, 'i', 0, "front") || get(o[2], &ptr, 'i', 0, "row_ptr") ||
+        get(o[3], &succ, 'i', 0, "succ") || get(o[4], &prob, 'd', 0, "prob") ||
+        get(o[5], &known, 'b', 0, "known") || get(o[6], &label, 'i', 0, "label_of") ||
+        get(o[7], &table, 'i', 0, "table") || get(o[12], &window, 'i', 1, "window") ||
+        get(o[13], &pkeys, 'i', 0, "prev_keys") || get(o[14], &pindex, 'i', 0, "prev_index") ||
+        get(o[15], &okeys, 'i', 0, "old_keys") || get(o[16], &oindex, 'i', 0, "old_index"))
+        goto done;
+    if (ptr.view.itemsize != 8 || window.view.itemsize != 8 || pkeys.view.itemsize != 8 ||
+        okeys.view.itemsize != 8 || front.view.itemsize != 8) {
+        PyErr_SetString(PyExc_TypeError,
+                        "grow: front, row_ptr, window, prev_keys, old_keys must be int64");
+        goto done;
+    }
+    if (n_q < 1 || n_a < 1 || n_labels < 1 || base < 0 || q0 < 0 || q0 >= n_q ||
+        count(&ptr) < 1 || count(&known) != count(&ptr) - 1 || count(&prob) != count(&succ) ||
+        count(&pindex) != count(&pkeys) || count(&oindex) != count(&okeys) ||
+        n_start < count(&front)) {
+        PyErr_SetString(PyExc_ValueError, "grow: inconsistent array sizes or parameters");
+        goto done;
+    }
+    g.row_ptr = (const int64_t *)ptr.view.buf;
+    g.n_rows = count(&ptr) - 1;
+    g.nnz = count(&succ);
+    g.succ = &succ;
+    g.prob = (const double *)prob.view.buf;
+    g.known = (const uint8_t *)known.view.buf;
+    g.label_of = &label;
+    g.n_s = count(&label);
+    g.table = &table;
+    g.n_letters = count(&table) / n_a;
+    g.n_q = n_q, g.n_labels = n_labels, g.n_a = n_a, g.base = base, g.q0 = q0;
+    g.restarts = restarts != 0;
+    g.window = (int64_t *)window.view.buf;
+    g.w_len = count(&window);
+    g.pkeys = (const int64_t *)pkeys.view.buf;
+    g.pindex = &pindex;
+    g.n_prev = count(&pkeys);
+    g.okeys = (const int64_t *)okeys.view.buf;
+    g.oindex = &oindex;
+    g.n_okeys = count(&okeys);
+    g.n = n_start;
+    g.keys.item = g.next_q.item = g.lengths.item = g.front.item = g.next.item = 8;
+    g.miss.item = g.prob_out.item = 8;
+    g.known_out.item = 1;
+    g.succ_out.item = 4;
+    int rc = grow_to(&g.front, (size_t)count(&front) + 1);
+    if (!rc) {
+        memcpy(g.front.data, front.view.buf, (size_t)front.view.len);
+        g.front.len = (size_t)count(&front);
+        Py_BEGIN_ALLOW_THREADS
+        rc = grow_all(&g);
+        Py_END_ALLOW_THREADS
+    }
+    if (rc == 1) {
+        result = Py_NewRef(Py_None);
+    } else if (rc == -2) {
+        PyErr_NoMemory();
+    } else if (rc != 0) {
+        PyErr_SetString(PyExc_ValueError, "grow: index out of range");
+    } else {
+        result = Py_BuildValue("(LNNNNNN)", (long long)g.n, bytes_of(&g.keys),
+                               bytes_of(&g.next_q), bytes_of(&g.known_out), bytes_of(&g.lengths),
+                               bytes_of(&g.succ_out), bytes_of(&g.prob_out));
+    }
+done:
+    free(g.keys.data), free(g.next_q.data), free(g.known_out.data), free(g.lengths.data);
+    free(g.succ_out.data), free(g.prob_out.data), free(g.front.data), free(g.next.data);
+    free(g.miss.data);
+    Buf *all[] = {&front, &ptr,   &succ,  &prob,   &known, &label,
+                  &table, &window, &pkeys, &pindex, &okeys, &oindex};
+    for (size_t i = 0; i < sizeof all / sizeof all[0]; i++) release(all[i]);
+    return result;
+}
+
+/* ----------------------------------------------------------------------------- reach */
+
+static int reach_all(const int64_t *ptr, Py_ssize_t n_rows, const Buf *succ, const uint8_t *ok,
+                     Py_ssize_t n_a, uint8_t *seen, Py_ssize_t n, Vec *stack, Py_ssize_t *marked) {
+    Py_ssize_t nnz = count(succ);
+    while (stack->len) {
+        int64_t p = ((int64_t *)stack->data)[--stack->len];
+        if (p < 0 || p >= n || (p + 1) * n_a > n_rows) return -1;
+        for (int64_t r = p * n_a; r < (p + 1) * n_a; r++) {
+            if (!ok[r]) continue;
+            int64_t lo = ptr[r], hi = ptr[r + 1];
+            if (lo < 0 || hi < lo || hi > nnz) return -1;
+            for (int64_t j = lo; j < hi; j++) {
+                int64_t t = at(succ, j);
+                if (t < 0 || t >= n) return -1;
+                if (seen[t]) continue;
+                seen[t] = 1;
+                (*marked)++;
+                PUSH(stack, int64_t, t);
+            }
+        }
+    }
+    return 0;
+}
+
+static const char reach_doc[] =
+    "reach(row_ptr, succ, allowed, n_actions, seen, frontier) -> int\n\n"
+    "Marks in `seen` (bool, writable, one per product state) every state reachable from the\n"
+    "states of `frontier` over the product rows r = p * n_actions + a with allowed[r] (bool,\n"
+    "one per row; row_ptr int64, succ int32/int64), not passing through states already\n"
+    "marked (the frontier's own marks are left as they are).  Returns how many states it\n"
+    "marked.  Indices are range-checked (ValueError).";
+
+static PyObject *reach(PyObject *self, PyObject *args) {
+    PyObject *o_ptr, *o_succ, *o_ok, *o_seen, *o_front;
+    Py_ssize_t n_a;
+    if (!PyArg_ParseTuple(args, "OOOnOO", &o_ptr, &o_succ, &o_ok, &n_a, &o_seen, &o_front))
+        return NULL;
+    Buf ptr = {0}, succ = {0}, ok = {0}, seen = {0}, front = {0};
+    PyObject *result = NULL;
+    Vec stack = {NULL, 0, 0, 8};
+    if (get(o_ptr, &ptr, 'i', 0, "row_ptr") || get(o_succ, &succ, 'i', 0, "succ") ||
+        get(o_ok, &ok, 'b', 0, "allowed") || get(o_seen, &seen, 'b', 1, "seen") ||
+        get(o_front, &front, 'i', 0, "frontier"))
+        goto done;
+    Py_ssize_t n = count(&seen), n_rows = count(&ptr) - 1;
+    if (ptr.view.itemsize != 8 || n_a < 1 || n_rows != count(&ok) || n_rows != n * n_a) {
+        PyErr_SetString(PyExc_ValueError,
+                        "reach: expected int64 row_ptr of len(seen) * n_actions + 1 entries and "
+                        "one allowed flag per row");
+        goto done;
+    }
+    Py_ssize_t m = count(&front), marked = 0;
+    int rc = grow_to(&stack, (size_t)m + 1);
+    if (!rc) {
+        for (Py_ssize_t k = 0; k < m; k++) ((int64_t *)stack.data)[k] = at(&front, k);
+        stack.len = (size_t)m;
+        Py_BEGIN_ALLOW_THREADS
+        rc = reach_all((const int64_t *)ptr.view.buf, n_rows, &succ, (const uint8_t *)ok.view.buf,
+                       n_a, (uint8_t *)seen.view.buf, n, &stack, &marked);
+        Py_END_ALLOW_THREADS
+    }
+    if (rc == -2)
+        PyErr_NoMemory();
+    else if (rc)
+        PyErr_SetString(PyExc_ValueError, "reach: index out of range");
+    else
+        result = PyLong_FromSsize_t(marked);
+done:
+    free(stack.data);
+    release(&ptr), release(&succ), release(&ok), release(&seen), release(&front);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"grow", grow, METH_VARARGS, grow_doc},
+    {"reach", reach, METH_VARARGS, reach_doc},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "ltlshield._growth",
+    "Compiled kernels of the incremental re-synthesis (optional; ltlshield/solve/native.py).",
+    -1, methods,
+};
+
+PyMODINIT_FUNC PyInit__growth(void) { return PyModule_Create(&module); }

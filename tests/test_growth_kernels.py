@@ -1,0 +1,155 @@
+"""The incremental re-synthesis' compiled searches (ltlshield._growth) against their numpy
+paths: the product growth gives the same arrays (same numbering), the reachable-set search
+the same set; bad input is a ValueError/TypeError, never a crash."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from incremental_cases import DisjointRooms, GrowingCounts, same_product
+
+from ltlshield.automata.translate import translate
+from ltlshield.mdp.estimate import estimate
+from ltlshield.mdp.estimate_rows import estimate_rows
+from ltlshield.mdp.generate import pit_grid_mdp
+from ltlshield.product import ProductMDP, build_product
+from ltlshield.product_update import ProductUpdate, _Growth, update_product
+from ltlshield.shield import resynth
+from ltlshield.solve import native
+
+_g = native.growth()
+pytestmark = pytest.mark.skipif(_g is None, reason="compiled kernels not built")
+
+SPEC = "G !(bad & X bad) & G (p -> X !p)"
+ROOMS_SPEC = "G !crash & G !(hazard & X hazard)"
+
+
+def _same_update(a: ProductUpdate, b: ProductUpdate) -> None:
+    """Every array of the two updates equal, dtypes included."""
+    for f in dataclasses.fields(ProductMDP):
+        x, y = getattr(a.product, f.name), getattr(b.product, f.name)
+        if isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype and np.array_equal(x, y), f.name
+    assert a.n_old == b.n_old
+    assert np.array_equal(a.changed, b.changed) and np.array_equal(a.opened, b.opened)
+    assert all(np.array_equal(x, y) for x, y in zip(a.added, b.added, strict=True))
+
+
+def _both(previous, mdp, rows, starts=None):
+    """``update_product`` compiled and numpy; how often the kernel ran."""
+    ran = []
+    real = _Growth._expand_compiled
+
+    def spy(self: _Growth) -> bool:
+        ran.append(real(self))
+        return ran[-1]
+
+    _Growth._expand_compiled = spy  # type: ignore[method-assign]
+    try:
+        got = update_product(previous, mdp, rows, starts=starts)
+    finally:
+        _Growth._expand_compiled = real  # type: ignore[method-assign]
+    with native.disabled():
+        want = update_product(previous, mdp, rows, starts=starts)
+    assert (got is None) == (want is None)
+    if got is not None and want is not None:
+        _same_update(got, want)
+    return got, sum(ran)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_grow_numbers_and_rows_as_numpy(seed: int) -> None:
+    """Rows gaining successors, states found later: the kernel's product is numpy's."""
+    case = GrowingCounts(seed, hidden=8 if seed % 2 else 0, prior=seed % 3 == 0)
+    aut = translate(SPEC)
+    counts = case.counts()
+    mdp = estimate(counts)
+    product = build_product(aut, mdp, restarts=True)
+    compiled = 0
+    for _ in range(8):
+        rows = case.step(int(case.rng.integers(1, 6)))
+        new_counts = case.counts()
+        got = estimate_rows(counts, mdp, new_counts, np.array(rows))
+        assert got is not None
+        new_mdp, changed = got
+        up, ran = _both(product, new_mdp, changed)
+        assert up is not None
+        assert same_product(up.product, build_product(aut, new_mdp, restarts=True))
+        counts, mdp, product = new_counts, new_mdp, up.product
+        compiled += ran
+    assert compiled  # (other rounds: new pairs of known MDP states, which numpy indexes)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_grow_disjoint_rooms_as_numpy(seed: int) -> None:
+    """A new component with a start state per round (an online shield's new layout): the
+    kernel expands it (never gives up there)."""
+    case = DisjointRooms(seed)
+    aut = translate(ROOMS_SPEC)
+    counts = case.counts()
+    mdp = estimate(counts)
+    start = [mdp.states.index(case.names[0])]
+    product = build_product(aut, mdp, restarts=True, initial_states=start)
+    for _ in range(4):
+        name = case.grow()
+        rows = case.step(3)
+        new_counts = case.counts()
+        got = estimate_rows(counts, mdp, new_counts, np.array(rows))
+        assert got is not None
+        new_mdp, changed = got
+        starts = np.array([new_mdp.states.index(name)])
+        up, ran = _both(product, new_mdp, changed, starts)
+        assert up is not None and ran == 1
+        assert up.product.n_states > product.n_states
+        start.append(int(starts[0]))
+        ref = build_product(aut, new_mdp, restarts=True, initial_states=start)
+        assert same_product(up.product, ref)
+        counts, mdp, product = new_counts, new_mdp, up.product
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_reach_is_the_numpy_search(seed: int) -> None:
+    product = build_product(translate("G !crash"), pit_grid_mdp(12, 9, seed=seed))
+    rng = np.random.default_rng(seed)
+    allowed = rng.random((product.n_states, product.n_actions)) < 0.4
+    seen = rng.random(product.n_states) < 0.05
+    frontier = np.flatnonzero(seen)[:3].astype(np.int64)
+    got = resynth._search(product, allowed, seen.copy(), frontier)
+    with native.disabled():
+        want = resynth._search(product, allowed, seen.copy(), frontier)
+    assert np.array_equal(got, want)
+    assert got.sum() > seen.sum()
+
+
+def test_kernels_check_their_input() -> None:
+    assert _g is not None
+    product = build_product(translate("G !crash"), pit_grid_mdp(4, 4, seed=0))
+    n, n_a = product.n_states, product.n_actions
+    ok = np.ones(n * n_a, dtype=bool)
+    seen = np.zeros(n, dtype=bool)
+    bad = product.succ.copy()
+    bad[0] = n + 5
+    with pytest.raises(ValueError, match="out of range"):
+        _g.reach(product.row_ptr, bad, ok, n_a, seen.copy(), np.array([0]))
+    with pytest.raises(ValueError, match="reach"):
+        _g.reach(product.row_ptr, product.succ, ok[:-1], n_a, seen.copy(), np.array([0]))
+    with pytest.raises(TypeError):
+        _g.reach(product.row_ptr, product.prob, ok, n_a, seen.copy(), np.array([0]))
+    with pytest.raises(ValueError, match="out of range"):
+        _g.reach(product.row_ptr, product.succ, ok, n_a, seen.copy(), np.array([n]))
+    mdp = product.mdp
+    table = np.zeros(2 * n_a, dtype=np.int32)
+    z = np.zeros(0, dtype=np.int64)
+    args = [np.array([0], dtype=np.int64), 1, mdp.row_ptr, mdp.succ, mdp.prob, mdp.known,
+            mdp.label_of, table, 1, 1, n_a, 0, np.full(1, -1, dtype=np.int64), z, z, z, z, 1,
+            0]  # fmt: skip
+    with pytest.raises(ValueError):  # the window covers one key only
+        _g.grow(*args)
+    args[4] = mdp.prob[:-1]
+    with pytest.raises(ValueError, match="sizes"):
+        _g.grow(*args)
+    args[4], args[5] = mdp.prob, mdp.known.astype(np.int64)
+    with pytest.raises(TypeError, match="known"):
+        _g.grow(*args)
