@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -54,12 +55,15 @@ def update_product(
     action_props: Mapping[str, frozenset[str]] | None = None,
     restarts: bool = True,
     starts: np.ndarray | None = None,
+    kernel: Any = None,
 ) -> ProductUpdate | None:
     """``build_product(previous.automaton, mdp, restarts=restarts, ...)`` up to the numbering
     of new states (module docstring), given that ``previous`` was built that way from an MDP
     that differs from ``mdp`` only in ``changed_rows`` (sorted MDP rows; rows of appended MDP
     states included). ``starts``: MDP states added to the start states (their (s, q0) are
-    appended to ``initial_states``). None if a changed row lost a successor."""
+    appended to ``initial_states``). None if a changed row lost a successor. ``kernel``: the
+    compiled searches (``solve.native.growth()``, handed in by the caller: this layer does not
+    import the solver's) expand the new states in one call, or None (numpy)."""
     n_a, aut = mdp.n_actions, previous.automaton
     n_q = max(aut.n_states, 1)
     table = np.ascontiguousarray(letter_table(aut, mdp, action_props), dtype=np.int32)
@@ -77,7 +81,7 @@ def update_product(
     mdp_row = (previous.s_of[owners].astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
     keep = hit[mdp_row]
     old_rows, old_mdp_rows = cand[keep], mdp_row[keep]
-    grow = _Growth(previous, mdp, table, n_q, n_labels, restarts)
+    grow = _Growth(previous, mdp, table, n_q, n_labels, restarts, kernel)
     next_q = previous.next_q[old_rows].astype(np.int64)
     found = grow.rows(old_mdp_rows, next_q)
     if found is None:
@@ -236,8 +240,9 @@ class _Growth:
         n_q: int,
         n_labels: int,
         restarts: bool,
+        kernel: Any = None,
     ) -> None:
-        self.previous, self.mdp, self.table = previous, mdp, table
+        self.previous, self.mdp, self.table, self.kernel = previous, mdp, table, kernel
         self.n_q, self.n_labels, self.restarts = n_q, n_labels, restarts
         self.n = previous.n_states
         self.keys: list[np.ndarray] = []  # new keys, per discovery round
@@ -317,8 +322,8 @@ class _Growth:
         return succ, mdp.prob[pos].astype(np.float64, copy=False), lengths, known
 
     def expand(self) -> None:
-        """Rows of every new state, breadth-first until no new state is found (compiled when
-        ``ltlshield._growth`` is built: the same numbering and rows)."""
+        """Rows of every new state, breadth-first until no new state is found (by the compiled
+        ``kernel.grow`` when given: the same numbering and rows)."""
         n_a = self.mdp.n_actions
         if self.found and self._expand_compiled():
             return
@@ -335,11 +340,9 @@ class _Growth:
             self.pieces.append((*found, next_q))
 
     def _expand_compiled(self) -> bool:
-        """``expand`` by ``_growth.grow`` (False: not built, or a new pair of a previous MDP
+        """``expand`` by ``kernel.grow`` (False: no kernel, or a new pair of a previous MDP
         state met, which only the numpy path indexes; nothing changed then)."""
-        from ltlshield.solve.native import growth
-
-        kernel = growth()
+        kernel = self.kernel
         if kernel is None:
             return False
         mdp, previous = self.mdp, self.previous

@@ -48,11 +48,10 @@ def _both(previous, mdp, rows, starts=None):
 
     _Growth._expand_compiled = spy  # type: ignore[method-assign]
     try:
-        got = update_product(previous, mdp, rows, starts=starts)
+        got = update_product(previous, mdp, rows, starts=starts, kernel=_g)
     finally:
         _Growth._expand_compiled = real  # type: ignore[method-assign]
-    with native.disabled():
-        want = update_product(previous, mdp, rows, starts=starts)
+    want = update_product(previous, mdp, rows, starts=starts)
     assert (got is None) == (want is None)
     if got is not None and want is not None:
         _same_update(got, want)

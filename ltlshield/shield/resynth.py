@@ -196,9 +196,12 @@ def product_step(prev: Previous, step: ModelStep, action_props: Any) -> ProductU
     from ltlshield.product_update import update_product
 
     assert prev.product is not None
+    from ltlshield.solve.native import growth
+
     return update_product(
-        prev.product, step.mdp, step.rows, action_props=action_props, starts=step.starts
-    )
+        prev.product, step.mdp, step.rows, action_props=action_props, starts=step.starts,
+        kernel=growth(),
+    )  # fmt: skip
 
 
 def graph_step(prev: Previous, up: ProductUpdate) -> Increment:
