@@ -12,6 +12,7 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <stdint.h>
+#include <string.h>
 
 typedef struct {
     Py_buffer view;
@@ -203,9 +204,474 @@ done:
     return result;
 }
 
+/* Writes v to item i of an int32 or int64 buffer. */
+static inline void put(const Buf *b, Py_ssize_t i, int64_t v) {
+    if (b->view.itemsize == 4)
+        ((int32_t *)b->view.buf)[i] = (int32_t)v;
+    else
+        ((int64_t *)b->view.buf)[i] = v;
+}
+
+#define FAIL(k)     \
+    do {            \
+        *bad = (k); \
+        return -1;  \
+    } while (0)
+
+static inline Py_ssize_t items(const Buf *b) { return b->view.len / b->view.itemsize; }
+
+/* ---- greedy: the improvement step of policy iteration ----------------------------------- */
+
+typedef struct {
+    Buf states, slots, ptr, succ, prob, x, sigma, best, margin;
+    Buf cptr, cidx, cdata, colmap; /* the policy's chain (held when given) */
+    int64_t pad;
+    Py_ssize_t n_actions;
+} Greedy;
+
+/* Row `row` of the product into the chain slot of internal state s (after its diagonal):
+ * columns mapped by colmap, the rest of the slot padded; 0, or -1 if it does not fit. */
+static int put_row(const Greedy *g, int64_t s, int64_t row) {
+    int64_t f = at(&g->cptr, s) + 1, end = at(&g->cptr, s + 1);
+    const int64_t *ptr = (const int64_t *)g->ptr.view.buf;
+    int64_t lo = ptr[row], hi = ptr[row + 1];
+    if (f < 1 || end > items(&g->cidx) || hi - lo > end - f) return -1;
+    double *data = (double *)g->cdata.view.buf;
+    for (int64_t j = lo; j < hi; j++, f++) {
+        put(&g->cidx, f, at(&g->colmap, at(&g->succ, j)));
+        data[f] = ((const double *)g->prob.view.buf)[j];
+    }
+    for (; f < end; f++) {
+        put(&g->cidx, f, g->pad);
+        data[f] = 0.0;
+    }
+    return 0;
+}
+
+/* Q_a of the states states[k0..k1) into q (n_actions per state, in that order): each row
+ * summed in entry order from 0.0.  Few live variables and no branch per entry (an index out
+ * of range reads x[0] and is reported at the end: -1), so the row sums overlap as in a
+ * plain CSR mat-vec. */
+#if defined(__GNUC__) || defined(__clang__)
+#define NOINLINE __attribute__((noinline))
+#else
+#define NOINLINE
+#endif
+
+#define ROW_SUMS(NAME, IDX_T)                                                                \
+    static NOINLINE int NAME(const Buf *states, Py_ssize_t k0, Py_ssize_t k1, const int64_t *ptr,   \
+                    const IDX_T *restrict succ, const double *restrict prob,               \
+                    const double *restrict x, uint64_t n, int64_t nnz, Py_ssize_t n_a,      \
+                    double *restrict q) {                                                   \
+        uint64_t bad = 0;                                                                   \
+        for (Py_ssize_t k = k0; k < k1; k++) {                                              \
+            uint64_t p = (uint64_t)at(states, k);                                           \
+            if (p >= n) return -1;                                                          \
+            const int64_t *r = ptr + p * n_a;                                               \
+            if (r[0] < 0 || r[n_a] > nnz) return -1;                                        \
+            for (Py_ssize_t a = 0; a < n_a; a++) {                                          \
+                int64_t lo = r[a], hi = r[a + 1];                                           \
+                double sum = 0.0;                                                           \
+                bad |= (uint64_t)(hi < lo);                                                 \
+                for (int64_t j = lo; j < hi; j++) {                                         \
+                    uint64_t c = (uint64_t)(int64_t)succ[j];                                \
+                    if (c >= n) return -1;                                                  \
+                    sum += prob[j] * x[c];                                                  \
+                }                                                                           \
+                *q++ = sum;                                                                 \
+            }                                                                               \
+        }                                                                                   \
+        return bad ? -1 : 0;                                                                \
+    }
+
+ROW_SUMS(row_sums32, int32_t)
+ROW_SUMS(row_sums64, int64_t)
+
+#define CHUNK 64 /* states whose Q are summed before their choices are made */
+
+/* For k in 0..m-1 (p = states[k], s = slots[k]): best[s] = max_a Q_a; the choice is
+ * sigma[s] if Q_sigma[s] == best (ties keep the policy; sigma -1, no row yet, counts as
+ * action 0 here), else the last action reaching best; margin[s] (when held) = best -
+ * max_{a != choice} Q_a (2.0 with one action); sigma[s] = the choice, and with a chain
+ * the chosen row is copied into s's slot when the choice changed (*changed counts them).
+ * Returns max_k (best - x[p]), -inf when m == 0; -1 and *bad = k on an index out of range.
+ * q: room for CHUNK * n_actions doubles.  The choices are made without branches (the best
+ * action is data-dependent: branches would mispredict). */
+static int greedy_loop(const Greedy *g, double *q, double *top, Py_ssize_t *changed,
+                       Py_ssize_t *bad) {
+    const double *x = (const double *)g->x.view.buf;
+    double *best = (double *)g->best.view.buf;
+    double *margin = g->margin.held ? (double *)g->margin.view.buf : NULL;
+    int64_t *sigma = (int64_t *)g->sigma.view.buf;
+    Py_ssize_t switched = 0;
+    uint64_t n = (uint64_t)(g->x.view.len / 8), n_out = (uint64_t)(g->best.view.len / 8);
+    Py_ssize_t m = items(&g->states), n_a = g->n_actions;
+    double worst = -INFINITY;
+    for (Py_ssize_t k0 = 0; k0 < m; k0 += CHUNK) {
+        Py_ssize_t k1 = k0 + CHUNK < m ? k0 + CHUNK : m;
+        for (Py_ssize_t lo = k0, hi = k1; lo < k1;) { /* on an error: find its state */
+            int rc = g->succ.view.itemsize == 4
+                         ? row_sums32(&g->states, lo, hi, g->ptr.view.buf, g->succ.view.buf,
+                                      g->prob.view.buf, x, n, items(&g->succ), n_a, q)
+                         : row_sums64(&g->states, lo, hi, g->ptr.view.buf, g->succ.view.buf,
+                                      g->prob.view.buf, x, n, items(&g->succ), n_a, q);
+            if (rc == 0 && hi == k1) break;
+            if (rc != 0 && hi == lo + 1) FAIL(lo);
+            if (rc != 0) hi = lo + 1;  /* the chunk failed: state by state */
+            else lo = hi, hi = lo + 1; /* (lo's sums are lost, but an error follows) */
+        }
+        for (Py_ssize_t k = k0; k < k1; k++) {
+            const double *qk = q + (k - k0) * n_a;
+            uint64_t s = (uint64_t)at(&g->slots, k), p = (uint64_t)at(&g->states, k);
+            if (s >= n_out) FAIL(k);
+            double m1 = -INFINITY, m2 = -INFINITY; /* the best and the second best */
+            int64_t arg = 0, keep = sigma[s];
+            for (Py_ssize_t a = 0; a < n_a; a++) {
+                double v = qk[a], low = v < m1 ? v : m1;
+                arg += (a - arg) & -(int64_t)(v >= m1); /* the last action reaching the best */
+                m2 = low > m2 ? low : m2;
+                m1 = v > m1 ? v : m1;
+            }
+            /* a tie with the current choice keeps it (its rival is as good: margin 0) */
+            int64_t held = (uint64_t)keep < (uint64_t)n_a ? keep : 0;
+            int tie = qk[held] == m1;
+            m2 = tie && held != arg ? m1 : m2;
+            arg = tie ? held : arg;
+            if (arg != keep) {
+                switched++;
+                sigma[s] = arg;
+                if (g->cptr.held && put_row(g, (int64_t)s, (int64_t)p * n_a + arg)) FAIL(k);
+            }
+            best[s] = m1;
+            if (margin) margin[s] = n_a == 1 ? 2.0 : m1 - m2;
+            double up = m1 - x[p];
+            worst = up > worst ? up : worst;
+        }
+    }
+    *top = worst;
+    *changed = switched;
+    return 0;
+}
+
+static const char greedy_doc[] =
+    "greedy(states, slots, row_ptr, succ, prob, n_actions, x, sigma, best, margin=None,\n"
+    "       chain=None) -> (top, changed)\n\n"
+    "The improvement step of policy iteration (Jacobi: x is only read).  For k, with\n"
+    "p = states[k] and s = slots[k]: Q_a = sum(prob[j] * x[succ[j]]) over the row\n"
+    "p * n_actions + a (summed in entry order from 0.0, as scipy's csr_matvec); best[s] =\n"
+    "max_a Q_a; the choice is sigma[s] when Q_sigma[s] == best[s] (ties keep the policy;\n"
+    "sigma[s] == -1, no row yet, counts as action 0 for ties), else the last action reaching\n"
+    "best[s]; sigma[s] = the choice; margin[s] = best[s] - max over the other actions (2.0\n"
+    "with one action).  chain = (ptr, indices, data, colmap, pad): the policy's rows; a\n"
+    "state whose choice changed gets its new row copied into indices/data[ptr[s] + 1 :\n"
+    "ptr[s + 1]] (columns colmap[succ[j]], the rest pad / 0.0).  Returns top = max_k\n"
+    "(best[s] - x[p]) (-inf when states is empty) and the number of changed choices.\n"
+    "row_ptr/sigma int64, other integer arrays int32 or int64, floats float64; indices are\n"
+    "range-checked (ValueError).";
+
+/* The chain's arrays, checked against the rest (0, or -1 with an exception set). */
+static int get_chain(PyObject *chain, Greedy *g, Py_ssize_t n, Py_ssize_t n_out) {
+    PyObject *o[4];
+    long long pad;
+    if (!PyArg_ParseTuple(chain, "OOOOL", &o[0], &o[1], &o[2], &o[3], &pad)) return -1;
+    if (get(o[0], &g->cptr, 'i', 0, "chain ptr") || get(o[1], &g->cidx, 'i', 1, "chain indices") ||
+        get(o[2], &g->cdata, 'd', 1, "chain data") || get(o[3], &g->colmap, 'i', 0, "colmap"))
+        return -1;
+    g->pad = (int64_t)pad;
+    if (items(&g->cptr) != n_out + 1 || items(&g->cdata) != items(&g->cidx) ||
+        items(&g->colmap) != n ||
+        (g->cidx.view.itemsize == 4 && (pad < INT32_MIN || pad > INT32_MAX))) {
+        PyErr_SetString(PyExc_ValueError,
+                        "greedy: chain ptr needs len(best) + 1 entries, data as many as "
+                        "indices, colmap len(x)");
+        return -1;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) { /* (the copied columns need no check later) */
+        int64_t c = at(&g->colmap, i);
+        if (g->cidx.view.itemsize == 4 && (c < INT32_MIN || c > INT32_MAX)) {
+            PyErr_SetString(PyExc_ValueError, "greedy: colmap entry too large for indices");
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static PyObject *greedy(PyObject *self, PyObject *args, PyObject *kw) {
+    static char *names[] = {"states", "slots", "row_ptr", "succ", "prob", "n_actions", "x",
+                            "sigma", "best", "margin", "chain", NULL};
+    PyObject *o[9], *o_margin = Py_None, *o_chain = Py_None;
+    Greedy g;
+    memset(&g, 0, sizeof g);
+    if (!PyArg_ParseTupleAndKeywords(args, kw, "OOOOOnOOO|OO", names, &o[0], &o[1], &o[2],
+                                     &o[3], &o[4], &g.n_actions, &o[5], &o[6], &o[7],
+                                     &o_margin, &o_chain))
+        return NULL;
+    PyObject *result = NULL;
+    double *q = NULL;
+    if (get(o[0], &g.states, 'i', 0, "states") || get(o[1], &g.slots, 'i', 0, "slots") ||
+        get(o[2], &g.ptr, 'i', 0, "row_ptr") || get(o[3], &g.succ, 'i', 0, "succ") ||
+        get(o[4], &g.prob, 'd', 0, "prob") || get(o[5], &g.x, 'd', 0, "x") ||
+        get(o[6], &g.sigma, 'i', 1, "sigma") || get(o[7], &g.best, 'd', 1, "best"))
+        goto done;
+    if (o_margin != Py_None && get(o_margin, &g.margin, 'd', 1, "margin")) goto done;
+    Py_ssize_t n = g.x.view.len / 8, n_out = g.best.view.len / 8;
+    if (g.ptr.view.itemsize != 8 || g.sigma.view.itemsize != 8) {
+        PyErr_SetString(PyExc_TypeError, "row_ptr, sigma: expected int64 arrays");
+        goto done;
+    }
+    if (g.n_actions < 1 || items(&g.ptr) != n * g.n_actions + 1) {
+        PyErr_SetString(PyExc_ValueError, "row_ptr: expected len(x) * n_actions + 1 entries");
+        goto done;
+    }
+    if (items(&g.prob) != items(&g.succ) || items(&g.slots) != items(&g.states) ||
+        items(&g.sigma) != n_out || (g.margin.held && items(&g.margin) != n_out)) {
+        PyErr_SetString(PyExc_ValueError,
+                        "greedy: prob/succ, slots/states and sigma/best/margin must have "
+                        "equal lengths");
+        goto done;
+    }
+    if (o_chain != Py_None && get_chain(o_chain, &g, n, n_out)) goto done;
+    q = PyMem_RawMalloc((size_t)g.n_actions * CHUNK * sizeof(double));
+    if (!q) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    double top = -INFINITY;
+    Py_ssize_t bad = -1, changed = 0;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = greedy_loop(&g, q, &top, &changed, &bad);
+    Py_END_ALLOW_THREADS
+    if (rc != 0) {
+        PyErr_Format(PyExc_ValueError,
+                     "greedy: index out of range or row longer than its slot at states[%zd]",
+                     bad);
+        goto done;
+    }
+    result = Py_BuildValue("(dn)", top, changed);
+done:
+    PyMem_RawFree(q);
+    release(&g.states), release(&g.slots), release(&g.ptr), release(&g.succ);
+    release(&g.prob), release(&g.x), release(&g.sigma), release(&g.best);
+    release(&g.margin), release(&g.cptr), release(&g.cidx), release(&g.cdata);
+    release(&g.colmap);
+    return result;
+}
+
+/* ---- copy_rows: product rows into the padded slots of a policy's chain ------------------ */
+
+/* For k: the entries of product row rows[k] go to out_idx/out_data at first[k] ..,
+ * columns mapped by colmap; the rest of the slot (room[k] entries) gets pad / 0.0. */
+static int copy_loop(const Buf *rows, const Buf *first, const Buf *room, const Buf *ptr,
+                     const Buf *succ, const double *prob, const Buf *colmap, int64_t pad,
+                     const Buf *out_idx, double *out_data, Py_ssize_t *bad) {
+    Py_ssize_t m = items(rows), n_rows = items(ptr) - 1, nnz = items(succ);
+    Py_ssize_t n_cols = items(colmap), n_out = items(out_idx);
+    for (Py_ssize_t k = 0; k < m; k++) {
+        int64_t r = at(rows, k), f = at(first, k), w = at(room, k);
+        if (r < 0 || r >= n_rows || f < 0 || w < 0 || f > n_out - w) FAIL(k);
+        int64_t lo = at(ptr, r), hi = at(ptr, r + 1);
+        if (lo < 0 || hi < lo || hi > nnz || hi - lo > w) FAIL(k);
+        for (int64_t j = lo; j < hi; j++, f++, w--) {
+            int64_t c = at(succ, j);
+            if (c < 0 || c >= n_cols) FAIL(k);
+            put(out_idx, f, at(colmap, c));
+            out_data[f] = prob[j];
+        }
+        for (; w > 0; w--, f++) {
+            put(out_idx, f, pad);
+            out_data[f] = 0.0;
+        }
+    }
+    return 0;
+}
+
+/* copy_loop for the usual dtypes (row_ptr, rows, first, room int64; succ, colmap, out_idx
+ * int32): no per-entry dtype dispatch. */
+static int copy_loop32(const int64_t *rows, const int64_t *first, const int64_t *room,
+                       Py_ssize_t m, const int64_t *ptr, Py_ssize_t n_rows,
+                       const int32_t *restrict succ, Py_ssize_t nnz, const double *restrict prob,
+                       const int32_t *restrict colmap, Py_ssize_t n_cols, int32_t pad,
+                       int32_t *restrict out_idx, double *restrict out_data, Py_ssize_t n_out,
+                       Py_ssize_t *bad) {
+    for (Py_ssize_t k = 0; k < m; k++) {
+        int64_t r = rows[k], f = first[k], w = room[k];
+        if (r < 0 || r >= n_rows || f < 0 || w < 0 || f > n_out - w) FAIL(k);
+        int64_t lo = ptr[r], hi = ptr[r + 1];
+        if (lo < 0 || hi < lo || hi > nnz || hi - lo > w) FAIL(k);
+        int32_t *oi = out_idx + f;
+        double *od = out_data + f;
+        for (int64_t j = lo; j < hi; j++) {
+            uint32_t c = (uint32_t)succ[j];
+            if (c >= (uint64_t)n_cols) FAIL(k);
+            *oi++ = colmap[c];
+            *od++ = prob[j];
+        }
+        for (int64_t e = hi - lo; e < w; e++) {
+            *oi++ = pad;
+            *od++ = 0.0;
+        }
+    }
+    return 0;
+}
+
+static int all_wide(const Buf *b, int count) {
+    for (int i = 0; i < count; i++)
+        if (b[i].view.itemsize != 8) return 0;
+    return 1;
+}
+
+static const char copy_rows_doc[] =
+    "copy_rows(rows, first, room, row_ptr, succ, prob, colmap, pad, out_idx, out_data)\n\n"
+    "For each k: the entries of CSR row rows[k] (row_ptr, succ, prob) are written to\n"
+    "out_idx[first[k]:] (colmap[succ[j]]) and out_data[first[k]:] (prob[j]), in entry order;\n"
+    "the rest of the room[k] slots gets pad and 0.0.  A row longer than its room, or any\n"
+    "index out of range, is a ValueError (nothing after that row is written).  Integer\n"
+    "arrays int32 or int64, prob/out_data float64.";
+
+static PyObject *copy_rows(PyObject *self, PyObject *args) {
+    PyObject *o[10];
+    long long pad;
+    if (!PyArg_ParseTuple(args, "OOOOOOOLOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
+                          &pad, &o[7], &o[8]))
+        return NULL;
+    Buf b[9];
+    memset(b, 0, sizeof b);
+    static const char *what[] = {"rows", "first", "room", "row_ptr", "succ", "prob", "colmap",
+                                 "out_idx", "out_data"};
+    PyObject *result = NULL;
+    for (int i = 0; i < 9; i++) {
+        char kind = (i == 5 || i == 8) ? 'd' : 'i';
+        if (get(o[i], &b[i], kind, i >= 7, what[i])) goto done;
+    }
+    if (items(&b[1]) != items(&b[0]) || items(&b[2]) != items(&b[0]) ||
+        items(&b[5]) != items(&b[4]) || items(&b[8]) != items(&b[7]) || items(&b[3]) < 1) {
+        PyErr_SetString(PyExc_ValueError,
+                        "copy_rows: rows/first/room, succ/prob and out_idx/out_data must have "
+                        "equal lengths (row_ptr at least one entry)");
+        goto done;
+    }
+    Py_ssize_t bad = -1;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    if (all_wide(b, 4) && b[4].view.itemsize == 4 && b[6].view.itemsize == 4 &&
+        b[7].view.itemsize == 4 && pad >= INT32_MIN && pad <= INT32_MAX)
+        rc = copy_loop32(b[0].view.buf, b[1].view.buf, b[2].view.buf, items(&b[0]),
+                         b[3].view.buf, items(&b[3]) - 1, b[4].view.buf, items(&b[4]),
+                         b[5].view.buf, b[6].view.buf, items(&b[6]), (int32_t)pad,
+                         b[7].view.buf, b[8].view.buf, items(&b[7]), &bad);
+    else
+        rc = copy_loop(&b[0], &b[1], &b[2], &b[3], &b[4], (const double *)b[5].view.buf, &b[6],
+                       (int64_t)pad, &b[7], (double *)b[8].view.buf, &bad);
+    Py_END_ALLOW_THREADS
+    if (rc != 0) {
+        PyErr_Format(PyExc_ValueError,
+                     "copy_rows: index out of range or row longer than its room at rows[%zd]",
+                     bad);
+        goto done;
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    for (int i = 0; i < 9; i++) release(&b[i]);
+    return result;
+}
+
+/* ---- bfs_layers: BFS layers backwards over a reverse graph ------------------------------ */
+
+/* The search; seen: n bytes (a compact visited set: the random reads stay in cache), the
+ * queue's next lists prefetched (the search jumps around the reverse graph). */
+static int bfs_loop(const Buf *rptr, const Buf *rrows, Py_ssize_t n_actions, int64_t *layer,
+                    Py_ssize_t n, int64_t *queue, unsigned char *seen, Py_ssize_t *bad) {
+    Py_ssize_t head = 0, tail = 0, nnz = items(rrows);
+    double inverse = 1.0 / (double)n_actions; /* r / n_actions by a multiplication (+ fix) */
+    for (Py_ssize_t s = 0; s < n; s++) {
+        seen[s] = layer[s] == 0;
+        if (layer[s] == 0)
+            queue[tail++] = s;
+        else if (layer[s] != -1)
+            FAIL(s);
+    }
+    while (head < tail) {
+        if (head + AHEAD < tail) {
+            int64_t f = queue[head + AHEAD], lo = at(rptr, f);
+            if (lo >= 0 && lo < nnz) PREFETCH((const char *)rrows->view.buf + lo * rrows->view.itemsize);
+        }
+        int64_t s = queue[head++], next = layer[s] + 1;
+        int64_t lo = at(rptr, s), hi = at(rptr, s + 1);
+        if (lo < 0 || hi < lo || hi > nnz) FAIL(s);
+        for (int64_t j = lo; j < hi; j++) {
+            int64_t r = at(rrows, j);
+            int64_t p = (int64_t)((double)r * inverse);
+            p -= p * n_actions > r;
+            p += (p + 1) * n_actions <= r;
+            if (r >= ((int64_t)1 << 52)) p = r / n_actions; /* beyond a double's exact range */
+            if (r < 0 || p >= n) FAIL(s);
+            if (!seen[p]) {
+                seen[p] = 1;
+                layer[p] = next;
+                queue[tail++] = p;
+            }
+        }
+    }
+    return 0;
+}
+
+static const char bfs_layers_doc[] =
+    "bfs_layers(rev_ptr, rev_rows, n_actions, layer)\n\n"
+    "Breadth-first layers backwards from the seeds: layer (int64, one entry per state) holds\n"
+    "0 at the seeds and -1 elsewhere on entry; on return layer[p] = k when some row of p\n"
+    "(rev_rows[j] // n_actions = p for a j in rev_ptr[s]:rev_ptr[s+1]) reaches a state s of\n"
+    "layer k - 1, -1 for states that reach no seed.  Other entries or indices out of range:\n"
+    "ValueError.";
+
+static PyObject *bfs_layers(PyObject *self, PyObject *args) {
+    PyObject *o_ptr, *o_rows, *o_layer;
+    Py_ssize_t n_actions;
+    if (!PyArg_ParseTuple(args, "OOnO", &o_ptr, &o_rows, &n_actions, &o_layer)) return NULL;
+    Buf ptr = {0}, rows = {0}, layer = {0};
+    PyObject *result = NULL;
+    int64_t *queue = NULL;
+    if (get(o_ptr, &ptr, 'i', 0, "rev_ptr") || get(o_rows, &rows, 'i', 0, "rev_rows") ||
+        get(o_layer, &layer, 'i', 1, "layer"))
+        goto done;
+    Py_ssize_t n = items(&layer);
+    if (layer.view.itemsize != 8 || n_actions < 1 || items(&ptr) != n + 1) {
+        PyErr_SetString(PyExc_ValueError,
+                        "bfs_layers: expected an int64 layer, n_actions >= 1 and "
+                        "len(rev_ptr) == len(layer) + 1");
+        goto done;
+    }
+    queue = PyMem_RawMalloc((size_t)(n > 0 ? n : 1) * (sizeof(int64_t) + 1));
+    if (!queue) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Py_ssize_t bad = -1;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = bfs_loop(&ptr, &rows, n_actions, (int64_t *)layer.view.buf, n, queue,
+                  (unsigned char *)(queue + (n > 0 ? n : 1)), &bad);
+    Py_END_ALLOW_THREADS
+    if (rc != 0) {
+        PyErr_Format(PyExc_ValueError, "bfs_layers: bad entry or index out of range at state %zd",
+                     bad);
+        goto done;
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    PyMem_RawFree(queue);
+    release(&ptr), release(&rows), release(&layer);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"max_backup", (PyCFunction)(void (*)(void))max_backup, METH_VARARGS | METH_KEYWORDS,
      max_backup_doc},
+    {"greedy", (PyCFunction)(void (*)(void))greedy, METH_VARARGS | METH_KEYWORDS, greedy_doc},
+    {"copy_rows", copy_rows, METH_VARARGS, copy_rows_doc},
+    {"bfs_layers", bfs_layers, METH_VARARGS, bfs_layers_doc},
     {NULL, NULL, 0, NULL},
 };
 

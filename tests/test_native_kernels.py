@@ -67,3 +67,158 @@ def test_disabled_turns_kernels_off():
     with native.disabled():
         assert native.kernels() is None
     assert native.kernels() is _k
+
+
+def _iteration(product):
+    """A policy-chain iteration (solve/policy_chain.py) of ``product``, with its order."""
+    from ltlshield.mdp.sparsetools import kernel
+    from ltlshield.solve import almost_sure_region
+    from ltlshield.solve.layout import layers_from
+    from ltlshield.solve.policy_chain import _Iteration
+    from ltlshield.solve.rows import reverse_graph
+
+    region = almost_sure_region(product)
+    layers = layers_from(product, region, reverse_graph(product))
+    todo = np.flatnonzero((layers >= 0) & ~region)
+    order = todo[np.argsort(layers[todo], kind="stable")]
+    return _Iteration(product, region, order, kernel("csr_matvec")), layers
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_greedy_matches_the_numpy_improvement_step(seed):
+    """Choices (ties keep sigma; -1 takes action 0 on ties), best values and margins as
+    policy_chain._best_and_margin gives them from the Q of all actions, bit for bit."""
+    from ltlshield.mdp.generate import random_mdp
+    from ltlshield.solve.policy_chain import _best_and_margin
+
+    mdp = pit_grid_mdp(9, 7, seed=seed) if seed % 2 else random_mdp(40, 1 + seed, seed=seed)
+    product = build_product(translate("G !crash"), mdp)
+    n, n_a = product.n_states, product.n_actions
+    rng = np.random.default_rng(seed)
+    for x in (rng.random(n), rng.integers(0, 3, n) / 2.0):  # the second: many ties
+        states = rng.permutation(n)[: n // 2 + 1]
+        slots = rng.permutation(states.size)
+        sigma = rng.integers(-1, n_a, states.size)
+        q = np.zeros(n * n_a)
+        rows = np.repeat(np.arange(n * n_a), np.diff(product.row_ptr))
+        np.add.at(q, rows, product.prob * x[product.succ])
+        q_by_slot = np.zeros((n_a, states.size))
+        q_by_slot[:, slots] = q.reshape(n, n_a)[states].T
+        choice, best, margin, _ = _best_and_margin(q_by_slot.copy(), np.maximum(sigma, 0))
+        got, out_best, out_margin = sigma.copy(), np.empty(states.size), np.empty(states.size)
+        top, changed = _k.greedy(states, slots, product.row_ptr, product.succ, product.prob,
+                                 n_a, x, got, out_best, out_margin)  # fmt: skip
+        np.testing.assert_array_equal(got, choice)
+        np.testing.assert_allclose(out_best, best, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(out_margin, margin, rtol=0, atol=1e-15)
+        assert changed == int((got != sigma).sum())
+        assert top == pytest.approx(float((out_best[slots] - x[states]).max()), abs=1e-15)
+
+
+def test_greedy_rewrites_the_chain_as_choose_does():
+    """greedy(..., chain=...) leaves the same chain as the numpy step + PolicyChain.choose."""
+    product = build_product(translate("G !crash"), pit_grid_mdp(12, 10, seed=4))
+    results = []
+    for compiled in (True, False):
+        it, _ = _iteration(product)
+        x = np.random.default_rng(5).random(product.n_states)
+        if compiled:
+            it.chain.greedy(_k, it.by_product, it.slot_of, x, it.best)  # first policy
+            it.chain.greedy(_k, it.by_product, it.slot_of, 1.0 - x, it.best)  # switches
+        else:
+            with native.disabled():
+                from ltlshield.solve.policy_chain import _best_and_margin
+
+                for i, values in enumerate((x, 1.0 - x)):
+                    q = np.zeros(product.n_states * product.n_actions)
+                    rows = np.repeat(np.arange(q.size), np.diff(product.row_ptr))
+                    np.add.at(q, rows, product.prob * values[product.succ])
+                    q_in = q.reshape(-1, product.n_actions)[it.order].T.copy()
+                    sigma = np.maximum(it.chain.sigma, 0)
+                    choice, _, _, changed = _best_and_margin(q_in, sigma, margin=False)
+                    if i == 0:
+                        changed = np.arange(it.t)
+                    it.chain.choose(changed, choice[changed], fresh=i == 0)
+        results.append(it.chain)
+    for name in ("indices", "data", "sigma", "ptr"):
+        np.testing.assert_array_equal(getattr(results[0], name), getattr(results[1], name))
+
+
+def test_bfs_layers_matches_the_numpy_search():
+    from ltlshield.solve import almost_sure_region
+    from ltlshield.solve.layout import layers_from
+    from ltlshield.solve.rows import reverse_graph
+
+    for seed in range(4):
+        product = build_product(translate("G !crash"), pit_grid_mdp(15, 11, seed=seed))
+        region, reverse = almost_sure_region(product), reverse_graph(product)
+        compiled = layers_from(product, region, reverse)
+        with native.disabled():
+            plain = layers_from(product, region, reverse)
+        np.testing.assert_array_equal(compiled, plain)
+        assert (compiled == -1).any() and compiled.max() > 5
+
+
+def test_new_kernels_reject_bad_input():
+    product = build_product(translate("G !crash"), pit_grid_mdp(4, 4))
+    n, n_a = product.n_states, product.n_actions
+    x, best = np.zeros(n), np.zeros(n)
+    sigma = np.zeros(n, dtype=np.int64)
+    args = (product.row_ptr, product.succ, product.prob, n_a, x, sigma, best)
+    with pytest.raises(ValueError, match="out of range"):
+        _k.greedy(np.array([n]), np.array([0]), *args)
+    with pytest.raises(ValueError, match="out of range"):
+        _k.greedy(np.array([0]), np.array([n]), *args)
+    bad = product.succ.copy()
+    bad[-1] = n + 3
+    with pytest.raises(ValueError, match="out of range"):
+        _k.greedy(np.arange(n), np.arange(n), product.row_ptr, bad, product.prob, n_a, x,
+                  sigma, best)  # fmt: skip
+    with pytest.raises(ValueError, match="equal lengths"):
+        _k.greedy(np.arange(n), np.arange(n - 1), *args)
+    with pytest.raises(TypeError, match="int64"):
+        _k.greedy(np.arange(n), np.arange(n), *args[:5], sigma.astype(np.int32), best)
+    tight = (np.arange(n + 1, dtype=np.int64), np.zeros(n, dtype=np.int32), np.zeros(n),
+             np.zeros(n, dtype=np.int32), n)  # fmt: skip
+    with pytest.raises(ValueError, match="longer than its slot"):  # slots of one entry
+        _k.greedy(np.arange(n), np.arange(n), *args[:5], np.full(n, -1), best, None, tight)
+    room = np.array([1])
+    out_idx, out_data = np.zeros(4, dtype=np.int32), np.zeros(4)
+    row = int(np.argmax(np.diff(product.row_ptr)))
+    with pytest.raises(ValueError, match="longer than its room"):
+        _k.copy_rows(np.array([row]), np.array([0]), room, product.row_ptr, product.succ,
+                     product.prob, np.zeros(n, dtype=np.int32), 0, out_idx, out_data)  # fmt: skip
+    with pytest.raises(ValueError, match="out of range"):
+        _k.copy_rows(np.array([row]), np.array([3]), np.array([4]), product.row_ptr,
+                     product.succ, product.prob, np.zeros(n, dtype=np.int32), 0, out_idx,
+                     out_data)  # fmt: skip
+    from ltlshield.solve.rows import reverse_graph
+
+    rev_ptr, rev_rows = reverse_graph(product)
+    with pytest.raises(ValueError, match="bad entry"):
+        _k.bfs_layers(rev_ptr, rev_rows, n_a, np.full(n, 2, dtype=np.int64))
+    bad_rows = rev_rows.copy()
+    bad_rows[0] = n * n_a
+    with pytest.raises(ValueError, match="out of range"):  # (all seeds: every list is read)
+        _k.bfs_layers(rev_ptr, bad_rows, n_a, np.zeros(n, dtype=np.int64))
+    with pytest.raises(ValueError, match="len"):
+        _k.bfs_layers(rev_ptr[:-1], rev_rows, n_a, np.zeros(n, dtype=np.int64))
+
+
+def test_compiled_and_numpy_unbounded_solves_agree(monkeypatch):
+    """The default unbounded solve (policy chain) with and without the kernels: the same
+    floats (every row is summed in the same order on both paths)."""
+    import ltlshield.solve.values as values_mod
+    from ltlshield.solve import safety_values
+    from ltlshield.solve.values import uses_policy_chain
+
+    monkeypatch.setattr(values_mod, "POLICY_CHAIN_MIN_TRANSITIONS", 0)  # (large products')
+    for seed in (1, 2):
+        product = build_product(translate("G !crash"), pit_grid_mdp(60, 50, seed=seed))
+        assert uses_policy_chain(product)
+        a = safety_values(product, None)
+        with native.disabled():
+            b = safety_values(product, None)
+        np.testing.assert_array_equal(a.V, b.V)
+        np.testing.assert_array_equal(a.Q, b.Q)
+        assert a.iterations == b.iterations and a.error == b.error and a.exact

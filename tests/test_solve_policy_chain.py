@@ -9,6 +9,7 @@ with the sound bounds checked on every state. Storm comparisons of this path are
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import numpy as np
@@ -21,7 +22,7 @@ from ltlshield.automata.safety import Edge, SafetyAutomaton
 from ltlshield.mdp.generate import pit_grid_mdp, random_mdp
 from ltlshield.mdp.sparsetools import kernel
 from ltlshield.product import ProductMDP, build_product
-from ltlshield.solve import almost_sure_region, safety_values
+from ltlshield.solve import almost_sure_region, native, safety_values
 from ltlshield.solve.layout import layers_from
 from ltlshield.solve.rows import reverse_graph
 
@@ -106,24 +107,35 @@ def test_the_chain_sweep_is_an_in_place_gauss_seidel_sweep() -> None:
     np.testing.assert_array_equal(x[: order.size], expected[order])
 
 
-def test_pit_grid_policy_changes_many_times(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("compiled", [True, False])
+def test_pit_grid_policy_changes_many_times(
+    compiled: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The hard grid: the greedy policy is switched in many improvement steps; the values
-    still agree with the layout path and the default (large-product) path is this one."""
+    still agree with the layout path and the default (large-product) path is this one.
+    ``compiled``: with the compiled kernels (if built) or their numpy fallbacks."""
+    if compiled and native.kernels() is None:
+        pytest.skip("compiled kernels not built")
     prod = build_product(hazard_monitor(), pit_grid_mdp(64, 64, seed=1))
     assert values_mod.uses_policy_chain(prod)  # above SMALL transitions: the default path
     ref = reference(prod, monkeypatch)
-    switched: list[int] = []
-    choose = pc.PolicyChain.choose
+    switched: list[int] = []  # states whose row changed, per step (the first policy first)
+    improve, start = pc._Iteration.improve, pc._Iteration.start
 
-    def counting(
-        self: pc.PolicyChain, states: np.ndarray, actions: np.ndarray, fresh: bool = False
-    ) -> None:
-        switched.append(int(states.size))
-        choose(self, states, actions, fresh=fresh)
+    def counting(step: Any) -> Any:
+        def run(self: pc._Iteration, *args: Any) -> Any:
+            before = self.chain.sigma.copy()
+            out = step(self, *args)
+            switched.append(int((self.chain.sigma != before).sum()))
+            return out
 
-    monkeypatch.setattr(pc.PolicyChain, "choose", counting)
+        return run
+
+    monkeypatch.setattr(pc._Iteration, "improve", counting(improve))
+    monkeypatch.setattr(pc._Iteration, "start", counting(start))
     monkeypatch.setattr(values_mod, "POLICY_CHAIN_MIN_TRANSITIONS", values_mod.SMALL + 1)
-    res = safety_values(prod, None)
+    with contextlib.nullcontext() if compiled else native.disabled():
+        res = safety_values(prod, None)
     assert sum(1 for k in switched[1:] if k) >= 4, switched  # switches after the first policy
     assert sum(switched[1:]) > prod.n_states // 10, switched
     assert res.exact and res.error == pytest.approx(5e-11)

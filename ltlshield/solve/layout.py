@@ -35,6 +35,7 @@ import numpy as np
 from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.mdp.sparsetools import kernel
 from ltlshield.product import ProductMDP
+from ltlshield.solve import native
 from ltlshield.solve.qualitative import any_action
 from ltlshield.solve.rows import (
     SMALL,
@@ -307,6 +308,10 @@ def layers_from(
     layer = np.full(product.n_states, -1, dtype=np.int64)
     frontier = np.flatnonzero(seeds)
     layer[frontier] = 0
+    c = native.kernels()
+    if c is not None:  # one compiled breadth-first search (the same layers)
+        c.bfs_layers(reverse[0], reverse[1], n_a, layer)
+        return layer
     rev_ptr = reverse[0]
     k = 0
     while frontier.size:

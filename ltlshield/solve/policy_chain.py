@@ -46,6 +46,7 @@ import numpy as np
 from ltlshield.mdp.csr import ranges
 from ltlshield.mdp.sparsetools import kernel
 from ltlshield.product import ProductMDP
+from ltlshield.solve import native
 from ltlshield.solve.rows import ProductRows
 
 SLACK = 1e-15  # certification checks allow this much floating-point rounding
@@ -103,9 +104,16 @@ class PolicyChain:
         if states.size * 8 > self.t:  # many rows: gather them in the product's order (the
             states, actions = self._product_order(states, actions)  # reads stream)
         self.sigma[states] = actions
-        length, succ, prob = self.rows.gather(self.order[states] * self.product.n_actions + actions)
+        rows = self.order[states] * self.product.n_actions + actions
         first = self.ptr[states].astype(np.int64) + 1  # the slots after the diagonal
         room = self.ptr[states + 1] - first
+        c = native.kernels()
+        if c is not None:  # one compiled pass: copy, map the columns, pad the rest
+            p = self.product
+            c.copy_rows(rows, first, room, p.row_ptr, p.succ, p.prob, self.colmap, self.t + 1,
+                        self.indices, self.data)  # fmt: skip
+            return
+        length, succ, prob = self.rows.gather(rows)
         short = np.zeros(0, dtype=np.int64) if fresh else np.flatnonzero(length < room)
         if short.size:  # clear what a longer row left behind
             tail = ranges(first[short] + length[short], first[short] + room[short])
@@ -115,6 +123,26 @@ class PolicyChain:
         dst += np.repeat(first - (np.cumsum(length) - length), length)
         self.indices[dst] = self.colmap[succ]
         self.data[dst] = prob
+
+    def greedy(
+        self,
+        native: Any,
+        states: np.ndarray,
+        slots: np.ndarray,
+        values: np.ndarray,
+        best: np.ndarray,
+        margin: np.ndarray | None = None,
+    ) -> float:
+        """The compiled improvement step (``_kernels.greedy``): product states ``states``
+        (internal ``slots``) take their greedy action at product-order ``values`` (ties keep
+        the current one; a state without a row takes action 0 on ties), switched rows are
+        copied into their slots; best (and margin) by slot; returns max(best - values)."""
+        p = self.product
+        chain = (self.ptr, self.indices, self.data, self.colmap, self.t + 1)
+        top, changed = native.greedy(states, slots, p.row_ptr, p.succ, p.prob, p.n_actions,
+                                     values, self.sigma, best, margin, chain)  # fmt: skip
+        self.version += 1 if changed else 0
+        return float(top)
 
     def _product_order(
         self, states: np.ndarray, actions: np.ndarray
@@ -210,9 +238,17 @@ class _Iteration:
         self.current = region.astype(np.float64)  # values_now's buffer
         self.stay, self.stay_of = self.buffer, -1  # -leak of the chain of version stay_of
         self.kernel = kernel
-        self.qflat = np.zeros(n * product.n_actions)
-        self.q_by_state = np.zeros((t, product.n_actions))
-        self.q_by_action = np.zeros((product.n_actions, t))
+        self.native = native.kernels()
+        if self.native is None:  # the Q buffers of the numpy path
+            self.qflat = np.zeros(n * product.n_actions)
+            self.q_by_state = np.zeros((t, product.n_actions))
+            self.q_by_action = np.zeros((product.n_actions, t))
+        else:  # the iterated states in product order (the compiled passes stream the rows)
+            mark = np.zeros(n, dtype=bool)
+            mark[order] = True
+            self.by_product = np.flatnonzero(mark)
+            self.slot_of = self.colmap[self.by_product]
+            self.best, self.margin = np.empty(t), np.empty(t)
 
     def values_now(self) -> np.ndarray:
         """x in product order, in a buffer reused by every call (W 1, value-0 states 0)."""
@@ -239,9 +275,23 @@ class _Iteration:
         rate = HEURISTIC_RATE ** np.arange(int(layers.max(initial=0)) + 2, dtype=np.float64)
         rate[-1] = 0.0  # layer -1 (value 0)
         guess = rate[layers]
+        if self.native is not None:  # (no row yet: ties take action 0, as below)
+            self.chain.greedy(self.native, self.by_product, self.slot_of, guess, self.best)
+            return
         q = self.q_all(guess)
         choice, _, _, _ = _best_and_margin(q, np.zeros(self.t, dtype=np.int64), margin=False)
         self.chain.choose(np.arange(self.t), choice, fresh=True)
+
+    def _greedy(self, sel: slice | np.ndarray, margin: bool) -> tuple[float, np.ndarray]:
+        """The compiled improvement of the states ``sel`` (all of them in product order when
+        ``sel`` is a slice): the policy made greedy in place; max(best - x) and best."""
+        assert self.native is not None
+        states, slots = (
+            (self.by_product, self.slot_of) if isinstance(sel, slice) else (self.order[sel], sel)
+        )
+        out = self.margin if margin else None
+        top = self.chain.greedy(self.native, states, slots, self.values_now(), self.best, out)
+        return top, self.best[sel]
 
     def sweeps(self, k: int) -> None:
         before = self.x[: self.t].copy()
@@ -259,20 +309,24 @@ class _Iteration:
         x, t = self.x, self.t
         sel: slice | np.ndarray  # the states looked at (a slice: no fancy indexing)
         if full:
-            q = self.q_all(self.values_now())
             sel, delta_rest = slice(0, t), -np.inf
         else:
             sel = contested
-            q = self._rows_q(contested)
             r = self.chain.residual(x, self.buffer)
             r[contested] = -np.inf
             delta_rest = float(r.max(initial=-np.inf))
         # margins pay only once the values settle (else every state is contested anyway)
         with_margin = not full or self.last_delta < MARGINS_BELOW
-        choice, best, margin, changed = _best_and_margin(q, self.chain.sigma[sel], with_margin)
-        self.chain.choose(changed if full else contested[changed], choice[changed])
+        margin: np.ndarray | None = None
+        if self.native is not None:
+            top, best = self._greedy(sel, with_margin)
+            margin = self.margin[sel] if with_margin else None
+        else:
+            q = self.q_all(self.values_now()) if full else self._rows_q(contested)
+            choice, best, margin, changed = _best_and_margin(q, self.chain.sigma[sel], with_margin)
+            self.chain.choose(changed if full else contested[changed], choice[changed])
+            top = float((best - x[sel]).max(initial=-np.inf))
         mine = x[sel]
-        top = float((best - mine).max(initial=-np.inf))
         if top > 0.0:
             np.maximum(mine, best, out=mine)
             if not full:  # (a slice's view is x itself)
@@ -310,6 +364,10 @@ class _Iteration:
         """``u = x + tol`` (capped at 1) in product order if F(u) <= u, else None."""
         u = np.minimum(self.x[: self.t] + tol, 1.0)
         up = self.product_vector(u)
+        if self.native is not None:  # F(u) by one compiled pass in product order
+            p, out = self.product, self.best
+            self.native.max_backup(self.by_product, p.row_ptr, p.succ, p.prob, p.n_actions, up, out)
+            return up if bool((out <= up[self.by_product] + SLACK).all()) else None
         return up if bool((self.q_all(up).max(axis=0) <= u + SLACK).all()) else None
 
 
