@@ -16,6 +16,10 @@
  *   in key order).
  * - `reach`: the states reachable over allowed product rows from a frontier
  *   (resynth._search); a set, so the order of the search does not matter.
+ * - `equal_outside`, `copy_outside`, `splice_ptr`: CSR arrays with some rows replaced
+ *   (mdp/splice.py, the counts check of mdp/estimate_rows.py): the untouched stretches
+ *   between the replaced rows compared or copied by memcmp/memcpy in one call, where numpy
+ *   pays a few array operations per stretch (or a masked pass with temporaries).
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before
  * it is used (ValueError, never a crash); the loops run without the GIL.
@@ -431,9 +435,176 @@ done:
     return result;
 }
 
+
+/* -------------------------------------------------------------- stretches of CSR data */
+
+/* The segments [lo_old[i], hi_old[i]) of `old` and [lo_new[i], hi_new[i]) of `new` (sorted,
+ * disjoint, one pair per replaced row) and the stretches between them: stretch i runs from
+ * the end of segment i - 1 (0 for i = 0) to the start of segment i (the array's end for
+ * i = m; copying, the last stretch of `new` is as long as the last of `old`: entries past it
+ * belong to appended rows).  mode 0 compares the stretches bytewise (1 equal, 0 not), mode
+ * 1 copies each old stretch into `new`.  -1: bad segments. */
+static int stretches(const char *old, Py_ssize_t n_old, char *new, Py_ssize_t n_new,
+                     Py_ssize_t item, const Buf *lo_o, const Buf *hi_o, const Buf *lo_n,
+                     const Buf *hi_n, int mode) {
+    Py_ssize_t m = count(lo_o);
+    int64_t end_o = 0, end_n = 0;
+    for (Py_ssize_t i = 0; i < m; i++) { /* the segments first: sorted, disjoint, in range */
+        int64_t a = at(lo_o, i), b = at(hi_o, i), c = at(lo_n, i), d = at(hi_n, i);
+        if (a < end_o || b < a || b > n_old || c < end_n || d < c || d > n_new) return -1;
+        end_o = b, end_n = d;
+    }
+    end_o = 0, end_n = 0;
+    for (Py_ssize_t i = 0; i <= m; i++) {
+        int64_t a_o = i < m ? at(lo_o, i) : n_old;
+        int64_t a_n = i < m ? at(lo_n, i) : (mode == 0 ? n_new : end_n + (n_old - end_o));
+        if (a_o < end_o || a_n < end_n || a_o > n_old || a_n > n_new) return -1;
+        int64_t len = a_o - end_o;
+        if (a_n - end_n != len) {
+            if (mode == 0) return 0;
+            return -1;
+        }
+        if (len) {
+            const char *src = old + end_o * item;
+            char *dst = new + end_n * item;
+            if (mode == 0) {
+                if (memcmp(src, dst, (size_t)(len * item)) != 0) return 0;
+            } else {
+                memcpy(dst, src, (size_t)(len * item));
+            }
+        }
+        if (i < m) {
+            end_o = at(hi_o, i), end_n = at(hi_n, i);
+            if (end_o < a_o || end_n < a_n || end_o > n_old || end_n > n_new) return -1;
+        }
+    }
+    return 1;
+}
+
+static PyObject *stretch_call(PyObject *args, int mode, const char *name) {
+    PyObject *o_old, *o_new, *o_lo, *o_hi, *o_lo2, *o_hi2;
+    if (!PyArg_ParseTuple(args, "OOOOOO", &o_old, &o_new, &o_lo, &o_hi, &o_lo2, &o_hi2))
+        return NULL;
+    Buf old = {0}, new = {0}, lo = {0}, hi = {0}, lo2 = {0}, hi2 = {0};
+    PyObject *result = NULL;
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT;
+    if (PyObject_GetBuffer(o_old, &old.view, flags) != 0) goto done;
+    old.held = 1;
+    if (PyObject_GetBuffer(o_new, &new.view, flags | (mode ? PyBUF_WRITABLE : 0)) != 0) goto done;
+    new.held = 1;
+    if (get(o_lo, &lo, 'i', 0, "lo_old") || get(o_hi, &hi, 'i', 0, "hi_old") ||
+        get(o_lo2, &lo2, 'i', 0, "lo_new") || get(o_hi2, &hi2, 'i', 0, "hi_new"))
+        goto done;
+    const char *f1 = old.view.format ? old.view.format : "B";
+    const char *f2 = new.view.format ? new.view.format : "B";
+    if (old.view.itemsize != new.view.itemsize || strcmp(f1, f2) != 0 ||
+        old.view.itemsize < 1) {
+        PyErr_Format(PyExc_TypeError, "%s: the two arrays must have the same dtype", name);
+        goto done;
+    }
+    Py_ssize_t m = count(&lo);
+    if (count(&hi) != m || count(&lo2) != m || count(&hi2) != m) {
+        PyErr_Format(PyExc_ValueError, "%s: expected four segment arrays of one length", name);
+        goto done;
+    }
+    Py_ssize_t item = old.view.itemsize;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = stretches((const char *)old.view.buf, old.view.len / item, (char *)new.view.buf,
+                   new.view.len / item, item, &lo, &hi, &lo2, &hi2, mode);
+    Py_END_ALLOW_THREADS
+    if (rc < 0)
+        PyErr_Format(PyExc_ValueError, "%s: segments out of order or out of range", name);
+    else
+        result = mode ? Py_NewRef(Py_None) : PyBool_FromLong(rc);
+done:
+    release(&old), release(&new), release(&lo), release(&hi), release(&lo2), release(&hi2);
+    return result;
+}
+
+static const char equal_outside_doc[] =
+    "equal_outside(old, new, lo_old, hi_old, lo_new, hi_new) -> bool\n\n"
+    "Whether `old` and `new` (one-dimensional, the same dtype) hold the same bytes outside\n"
+    "the segments [lo_old[i], hi_old[i]) of `old` and [lo_new[i], hi_new[i]) of `new`\n"
+    "(sorted, disjoint; int32/int64): the stretches between consecutive segments, and before\n"
+    "the first and after the last, must have equal lengths and bytes.  Bytewise, so -0.0 and\n"
+    "0.0 differ and equal NaNs agree.  ValueError for segments out of order or range.";
+
+static PyObject *equal_outside(PyObject *self, PyObject *args) {
+    (void)self;
+    return stretch_call(args, 0, "equal_outside");
+}
+
+static const char copy_outside_doc[] =
+    "copy_outside(old, new, lo_old, hi_old, lo_new, hi_new) -> None\n\n"
+    "Copies each stretch of `old` outside its segments (as in equal_outside) to the\n"
+    "matching stretch of `new` (writable, the same dtype); the stretches must have equal\n"
+    "lengths, except that `new` may go on after its last stretch (appended rows).  The\n"
+    "segments of `new` and what follows are left as they are.  ValueError otherwise.";
+
+static PyObject *copy_outside(PyObject *self, PyObject *args) {
+    (void)self;
+    return stretch_call(args, 1, "copy_outside");
+}
+
+static const char splice_ptr_doc[] =
+    "splice_ptr(row_ptr, rows, lengths, out) -> None\n\n"
+    "The row pointer of a CSR whose rows `rows` (sorted, distinct; int32/int64) get\n"
+    "`lengths` entries and whose other rows keep theirs (row_ptr int64); rows past the old\n"
+    "end that `rows` does not name are empty.  Written into `out` (int64, writable, one more\n"
+    "than the new number of rows).  ValueError for rows out of order or range.";
+
+static PyObject *splice_ptr(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o_ptr, *o_rows, *o_len, *o_out;
+    if (!PyArg_ParseTuple(args, "OOOO", &o_ptr, &o_rows, &o_len, &o_out)) return NULL;
+    Buf ptr = {0}, rows = {0}, len = {0}, out = {0};
+    PyObject *result = NULL;
+    if (get(o_ptr, &ptr, 'i', 0, "row_ptr") || get(o_rows, &rows, 'i', 0, "rows") ||
+        get(o_len, &len, 'i', 0, "lengths") || get(o_out, &out, 'i', 1, "out"))
+        goto done;
+    if (ptr.view.itemsize != 8 || out.view.itemsize != 8 || count(&ptr) < 1 ||
+        count(&out) < count(&ptr) || count(&len) != count(&rows)) {
+        PyErr_SetString(PyExc_ValueError,
+                        "splice_ptr: expected int64 row_ptr and out (out at least as long), "
+                        "one length per row");
+        goto done;
+    }
+    const int64_t *p = (const int64_t *)ptr.view.buf;
+    int64_t *o = (int64_t *)out.view.buf;
+    Py_ssize_t n_old = count(&ptr) - 1, n_new = count(&out) - 1, m = count(&rows), k = 0;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    o[0] = 0;
+    int64_t last = -1;
+    for (Py_ssize_t r = 0; r < n_new && !bad; r++) {
+        int64_t size = r < n_old ? p[r + 1] - p[r] : 0;
+        if (k < m && at(&rows, k) == r) {
+            size = at(&len, k++);
+            last = r;
+        } else if (k < m && at(&rows, k) <= last) {
+            bad = 1;
+        }
+        if (size < 0) bad = 1;
+        o[r + 1] = o[r] + size;
+    }
+    if (k != m) bad = 1;
+    Py_END_ALLOW_THREADS
+    if (bad)
+        PyErr_SetString(PyExc_ValueError, "splice_ptr: rows out of order or range");
+    else
+        result = Py_NewRef(Py_None);
+done:
+    release(&ptr), release(&rows), release(&len), release(&out);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"grow", grow, METH_VARARGS, grow_doc},
     {"reach", reach, METH_VARARGS, reach_doc},
+    {"equal_outside", equal_outside, METH_VARARGS, equal_outside_doc},
+    {"copy_outside", copy_outside, METH_VARARGS, copy_outside_doc},
+    {"splice_ptr", splice_ptr, METH_VARARGS, splice_ptr_doc},
     {NULL, NULL, 0, NULL},
 };
 

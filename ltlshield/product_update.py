@@ -111,7 +111,7 @@ def update_product(
     row_ptr, (succ, prob) = splice_rows(
         previous.row_ptr, [previous.succ, previous.prob], all_rows[order], lengths[order],
         list(_in_row_order([succ_old, succ_new], [prob_old, prob_new], lengths, order)),
-        n_new * n_a,
+        n_new * n_a, kernel,
     )  # fmt: skip
     known = np.concatenate([previous.known, known_new])
     known[old_rows] = known_old

@@ -152,3 +152,32 @@ def test_kernels_check_their_input() -> None:
     args[4], args[5] = mdp.prob, mdp.known.astype(np.int64)
     with pytest.raises(TypeError, match="known"):
         _g.grow(*args)
+
+
+def test_stretch_kernels_compare_copy_and_check() -> None:
+    assert _g is not None
+    old = np.arange(10, dtype=np.int64)
+    new = np.array([0, 1, 99, 98, 97, 4, 5, 6, 7, 8, 9], dtype=np.int64)  # row [2, 4) -> 3
+    seg = (np.array([2]), np.array([4]), np.array([2]), np.array([5]))
+    assert _g.equal_outside(old, new, *seg)
+    assert not _g.equal_outside(old, new[:-1], *seg)  # a last stretch of another length
+    changed = new.copy()
+    changed[9] = -1
+    assert not _g.equal_outside(old, changed, *seg)
+    out = np.full(13, -5, dtype=np.int64)  # two entries of an appended row at the end
+    _g.copy_outside(old, out, *seg)
+    assert out.tolist() == [0, 1, -5, -5, -5, 4, 5, 6, 7, 8, 9, -5, -5]
+    with pytest.raises(TypeError, match="dtype"):
+        _g.equal_outside(old, new.astype(np.int32), *seg)
+    with pytest.raises(ValueError, match="segments"):
+        _g.equal_outside(old, new, np.array([4]), np.array([2]), *seg[2:])
+    with pytest.raises(ValueError, match="one length"):
+        _g.copy_outside(old, out, np.array([2, 5]), *seg[1:])
+    ptr = np.array([0, 2, 2, 5], dtype=np.int64)
+    got = np.empty(5, dtype=np.int64)
+    _g.splice_ptr(ptr, np.array([1, 3]), np.array([4, 1]), got)
+    assert got.tolist() == [0, 2, 6, 9, 10]
+    with pytest.raises(ValueError, match="order"):
+        _g.splice_ptr(ptr, np.array([3, 1]), np.array([4, 1]), got)
+    with pytest.raises(ValueError, match="order"):
+        _g.splice_ptr(ptr, np.array([1, 7]), np.array([4, 1]), got)

@@ -4,6 +4,8 @@ the numbering of new states, with the changed states marked."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from incremental_cases import GrowingCounts, same_mdp, same_product
@@ -14,7 +16,7 @@ from ltlshield.mdp.estimate import estimate
 from ltlshield.mdp.estimate_rows import estimate_rows
 from ltlshield.product import build_product
 from ltlshield.product_update import update_product
-from ltlshield.solve import almost_sure_actions, almost_sure_region, positive_region
+from ltlshield.solve import almost_sure_actions, almost_sure_region, native, positive_region
 from ltlshield.solve.region_update import (
     extend_reverse,
     update_actions,
@@ -25,13 +27,25 @@ from ltlshield.solve.rows import reverse_graph
 from ltlshield.solve.warm import changed_mdp_rows
 
 SPEC = "G !(bad & X bad) & G (p -> X !p)"
+COMPILED = "compiled"  # the compiled kernels' paths (ltlshield._growth: checks, splices, growth)
+
+
+def _kernel(stretches: bool | str) -> Any:
+    """The kernel module for the ``COMPILED`` case (skipped when it is not built), else None."""
+    if stretches != COMPILED:
+        return None
+    kernel = native.growth()
+    if kernel is None:
+        pytest.skip("compiled kernels not built")
+    return kernel
 
 
 @pytest.mark.parametrize("seed", range(12))
-@pytest.mark.parametrize("stretches", [True, False])
+@pytest.mark.parametrize("stretches", [True, False, COMPILED])
 def test_incremental_estimate_and_product_match_a_full_build(
-    seed: int, stretches: bool, monkeypatch: pytest.MonkeyPatch
+    seed: int, stretches: bool | str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    kernel = _kernel(stretches)
     if not stretches:  # the one-gather paths of the splice and of the counts comparison
         monkeypatch.setattr(splice, "BLOCK_COPY_MAX_ROWS", 0)
     case = GrowingCounts(seed, hidden=8 if seed % 2 else 0, prior=seed % 3 == 0)
@@ -47,13 +61,13 @@ def test_incremental_estimate_and_product_match_a_full_build(
     for _ in range(8):
         rows = case.step(int(case.rng.integers(1, 6)))
         new_counts = case.counts()
-        got = estimate_rows(counts, mdp, new_counts, np.array(rows))
+        got = estimate_rows(counts, mdp, new_counts, np.array(rows), kernel)
         assert got is not None
         new_mdp, changed = got
         full = estimate(new_counts)
         assert same_mdp(new_mdp, full)
         assert np.array_equal(changed, np.flatnonzero(changed_mdp_rows(mdp, full)))
-        up = update_product(product, new_mdp, changed)
+        up = update_product(product, new_mdp, changed, kernel=kernel)
         assert up is not None
         ref = build_product(aut, full, restarts=True)
         assert same_product(up.product, ref)
@@ -82,8 +96,11 @@ def test_incremental_estimate_and_product_match_a_full_build(
     assert updated
 
 
-@pytest.mark.parametrize("stretches", [True, False])
-def test_estimate_rows_checks_the_hint(stretches: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("stretches", [True, False, COMPILED])
+def test_estimate_rows_checks_the_hint(
+    stretches: bool | str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    kernel = _kernel(stretches)
     if not stretches:
         monkeypatch.setattr(splice, "BLOCK_COPY_MAX_ROWS", 0)
     case = GrowingCounts(3)
@@ -91,7 +108,8 @@ def test_estimate_rows_checks_the_hint(stretches: bool, monkeypatch: pytest.Monk
     mdp = estimate(counts)
     rows = case.step(4)
     assert rows
-    assert estimate_rows(counts, mdp, case.counts(), np.array(rows[1:])) is None or len(rows) == 1
+    got = estimate_rows(counts, mdp, case.counts(), np.array(rows[1:]), kernel)
+    assert got is None or len(rows) == 1
 
 
 def test_update_product_refuses_a_lost_successor() -> None:

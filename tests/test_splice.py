@@ -1,5 +1,6 @@
 """``splice_rows`` (mdp/splice.py) against a row-by-row rebuild: rows replaced with other
-lengths or the same, rows appended, through both the stretch copies and the gather."""
+lengths or the same, rows appended, through the stretch copies, the gather and the compiled
+stretch copies (ltlshield._growth)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,9 @@ import pytest
 
 from ltlshield.mdp import splice
 from ltlshield.mdp.splice import splice_rows
+from ltlshield.solve import native
+
+COMPILED = -1  # max_moved value: the compiled kernels' path
 
 
 def rebuilt(ptr: np.ndarray, col: np.ndarray, rows: np.ndarray, lengths: np.ndarray,
@@ -23,11 +27,14 @@ def rebuilt(ptr: np.ndarray, col: np.ndarray, rows: np.ndarray, lengths: np.ndar
 
 
 @pytest.mark.parametrize("seed", range(40))
-@pytest.mark.parametrize("max_moved", [512, 0])
+@pytest.mark.parametrize("max_moved", [512, 0, COMPILED])
 def test_splice_rows_equals_a_rebuild(
     seed: int, max_moved: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(splice, "BLOCK_COPY_MAX_ROWS", max_moved)  # 0: the gather
+    kernel = native.growth() if max_moved == COMPILED else None
+    if max_moved == COMPILED and kernel is None:
+        pytest.skip("compiled kernels not built")
+    monkeypatch.setattr(splice, "BLOCK_COPY_MAX_ROWS", max(max_moved, 0))  # 0: the gather
     rng = np.random.default_rng(seed)
     n_old = int(rng.integers(0, 30))
     sizes = rng.integers(0, 4, size=n_old)
@@ -41,6 +48,6 @@ def test_splice_rows_equals_a_rebuild(
     inside = rows < n_old
     lengths[inside & same] = sizes[rows[inside & same]]
     values = rng.integers(100, 200, size=int(lengths.sum())).astype(np.int32)
-    got_ptr, (got,) = splice_rows(ptr, [col], rows, lengths, [values], n_rows)
+    got_ptr, (got,) = splice_rows(ptr, [col], rows, lengths, [values], n_rows, kernel)
     want_ptr, want = rebuilt(ptr, col, rows, lengths, values, n_rows)
     assert got_ptr.tolist() == want_ptr and got.tolist() == want and got.dtype == np.int32

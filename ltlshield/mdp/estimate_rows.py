@@ -13,10 +13,12 @@ slices), else None (estimate in full).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ltlshield.mdp.counts_value import Counts
-from ltlshield.mdp.csr import canonical_coo, entries_of_rows, ranges, rows_differ
+from ltlshield.mdp.csr import canonical_coo, distinct, entries_of_rows, ranges, rows_differ
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.space import states_extend
 from ltlshield.mdp.splice import few_stretches, shift_blocks, splice_rows
@@ -25,7 +27,7 @@ __all__ = ["estimate_rows"]
 
 
 def estimate_rows(
-    previous: Counts, previous_mdp: MDP, counts: Counts, rows: np.ndarray
+    previous: Counts, previous_mdp: MDP, counts: Counts, rows: np.ndarray, kernel: Any = None
 ) -> tuple[MDP, np.ndarray] | None:
     """``estimate(counts)`` (point estimate) and the sorted MDP rows whose data (known,
     successors, probabilities bit for bit) differ from ``previous_mdp`` = ``estimate(previous)``
@@ -34,7 +36,9 @@ def estimate_rows(
     ``rows``: the MDP rows whose counts or pseudo-counts may differ; states may have been
     appended (their rows are added to ``rows``). None when ``counts`` is not ``previous``
     with only those rows changed (other rows, the states, actions, initial state or labels of
-    the old states differ) or its entries are not sorted by row."""
+    the old states differ) or its entries are not sorted by row. ``kernel``: the compiled
+    stretch compares and copies (``solve.native.growth()``: ``equal_outside``,
+    ``splice_rows``), or None (numpy; the same results)."""
     n_old, n_a = previous.n_states, previous.n_actions
     n_new = counts.n_states
     if not _same_space(previous, counts) or previous.has_prior != counts.has_prior:
@@ -44,7 +48,7 @@ def estimate_rows(
     n_rows = n_new * n_a
     hint = np.asarray(rows, dtype=np.int64).reshape(-1)
     hint = hint[(hint >= 0) & (hint < n_rows)]
-    todo = np.unique(np.concatenate([hint, np.arange(n_old * n_a, n_rows, dtype=np.int64)]))
+    todo = distinct(np.concatenate([hint, np.arange(n_old * n_a, n_rows, dtype=np.int64)]))
     parts = [
         (previous.row, counts.row, (previous.succ, previous.count), (counts.succ, counts.count))
     ]
@@ -55,7 +59,7 @@ def estimate_rows(
         )  # fmt: skip
     taken = []
     for old_row, new_row, old_cols, new_cols in parts:
-        at = _same_outside(old_row, old_cols, new_row, new_cols, todo)
+        at = _same_outside(old_row, old_cols, new_row, new_cols, todo, kernel)
         if at is None:
             return None
         taken.append(at)
@@ -87,7 +91,13 @@ def estimate_rows(
         new_prob[at] = prob
     else:
         ptr, (new_succ, new_prob) = splice_rows(
-            old_ptr, [previous_mdp.succ, previous_mdp.prob], todo, length, [succ, prob], n_rows
+            old_ptr,
+            [previous_mdp.succ, previous_mdp.prob],
+            todo,
+            length,
+            [succ, prob],
+            n_rows,
+            kernel,
         )
     known = np.zeros(n_rows, dtype=bool)
     known[: n_old * n_a] = previous_mdp.known
@@ -120,6 +130,7 @@ def _same_outside(
     new_row: np.ndarray,
     new_cols: tuple[np.ndarray, ...],
     rows: np.ndarray,
+    kernel: Any = None,
 ) -> np.ndarray | None:
     """Positions of the new COO entries in ``rows`` (sorted), if the entries of the other
     rows are the same in both COO arrays; else None. ``old_row`` is sorted (a previous
@@ -144,6 +155,13 @@ def _same_outside(
     pairs = list(zip((old_row, *old_cols), (new_row, *new_cols), strict=True))
     if all(old is new for old, new in pairs):
         return at  # the same arrays (an online model's unchanged parts): equal everywhere
+    if kernel is not None:  # every stretch between the rows' segments, by memcmp
+        same = all(
+            kernel.equal_outside(np.ascontiguousarray(old), np.ascontiguousarray(new),
+                                 lo_old, hi_old, lo_new, hi_new)
+            for old, new in pairs if old is not new
+        )  # fmt: skip
+        return at if same else None
     a, b, c = shift_blocks(lo_old, hi_old, lo_new, hi_new, int(old_row.shape[0]))
     if few_stretches(len(a), int(old_row.shape[0])):
         # compare stretch by stretch; the differences must all lie in the rows' segments

@@ -18,6 +18,7 @@ one slice copy (``shift_blocks``), however many rows of unchanged length are rep
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -60,10 +61,13 @@ def splice_rows(
     lengths: np.ndarray,
     values: Sequence[np.ndarray],
     n_rows: int,
+    kernel: Any = None,
 ) -> tuple[np.ndarray, list[np.ndarray]]:
     """The CSR (``row_ptr``, ``columns``) with ``rows`` (sorted, distinct) replaced by rows of
     ``lengths`` entries whose column data are ``values`` (concatenated in row order), and
     grown to ``n_rows`` rows (rows past the old end that ``rows`` does not name are empty).
+    ``kernel``: the compiled stretch copies (``solve.native.growth()``, handed in by the
+    caller: this layer does not import the solver's), or None (numpy; the same arrays).
 
     Returns the new int64 row pointer and the new columns (same dtypes as ``columns``)."""
     old_n = int(row_ptr.shape[0]) - 1
@@ -71,6 +75,8 @@ def splice_rows(
         raise ValueError(f"splice_rows: cannot shrink {old_n} rows to {n_rows}")
     rows = np.asarray(rows, dtype=np.int64)
     lengths = np.asarray(lengths, dtype=np.int64)
+    if kernel is not None:
+        return _splice_compiled(kernel, row_ptr, columns, rows, lengths, values, n_rows)
     inside = int(np.searchsorted(rows, old_n))  # rows[:inside] are old rows
     old_rows = rows[:inside]
     before = row_ptr[old_rows + 1] - row_ptr[old_rows]
@@ -95,6 +101,32 @@ def splice_rows(
         if lo < hi:
             for new, old in zip(out, columns, strict=True):
                 new[at : at + hi - lo] = old[lo:hi]
+    if rows.size:
+        at_rows, _ = entries_of_rows(ptr, rows)
+        for new, val in zip(out, values, strict=True):
+            new[at_rows] = val
+    return ptr, out
+
+
+def _splice_compiled(
+    kernel: Any,
+    row_ptr: np.ndarray,
+    columns: Sequence[np.ndarray],
+    rows: np.ndarray,
+    lengths: np.ndarray,
+    values: Sequence[np.ndarray],
+    n_rows: int,
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """``splice_rows`` by ``kernel.splice_ptr`` (the row pointer in one pass) and one
+    ``kernel.copy_outside`` per column (the stretches between the replaced rows, memcpy)."""
+    row_ptr = np.ascontiguousarray(row_ptr, dtype=np.int64)
+    ptr = np.empty(n_rows + 1, dtype=np.int64)
+    kernel.splice_ptr(row_ptr, rows, lengths, ptr)
+    old_rows = rows[: int(np.searchsorted(rows, int(row_ptr.shape[0]) - 1))]
+    segments = (row_ptr[old_rows], row_ptr[old_rows + 1], ptr[old_rows], ptr[old_rows + 1])
+    out = [np.empty(int(ptr[-1]), dtype=c.dtype) for c in columns]
+    for new, old in zip(out, columns, strict=True):
+        kernel.copy_outside(np.ascontiguousarray(old), new, *segments)
     if rows.size:
         at_rows, _ = entries_of_rows(ptr, rows)
         for new, val in zip(out, values, strict=True):

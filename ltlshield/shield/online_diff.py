@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ltlshield.mdp.space import states_extend
 from ltlshield.shield.runtime import ShieldTable
 
 __all__ = ["table_changes"]
@@ -27,8 +28,7 @@ def table_changes(old: ShieldTable, new: ShieldTable) -> tuple[int, int]:
         a is None
         or b is None
         or len(old.entries) != n_q
-        or len(a.state_names) > len(b.state_names)
-        or tuple(b.state_names[: len(a.state_names)]) != tuple(a.state_names)
+        or not states_extend(tuple(b.state_names), tuple(a.state_names))
     ):
         return _entry_changes(old, new)
     ids: dict[tuple[str, ...], int] = {}

@@ -160,7 +160,11 @@ def model_step(
     starts = _new_starts(prev.built, built)
     if starts is None:
         return None
-    got = estimate_rows(prev.counts, prev.product.mdp, model, np.asarray(changed_rows))
+    from ltlshield.solve.native import growth
+
+    got = estimate_rows(
+        prev.counts, prev.product.mdp, model, np.asarray(changed_rows), kernel=growth()
+    )
     if got is None:
         return None
     mdp, rows = got

@@ -856,7 +856,8 @@ def _stats(
     shielded: np.ndarray,
 ) -> dict[str, Any]:
     """``shielded``: the product states reachable under the allowed actions."""
-    blocked = ~decision.allowed
+    count = np.count_nonzero  # (a bool array's sum converts it to integers first)
+    n_pairs = decision.allowed.size
     unsafe = ~solved.region
     return {
         "mdp_states": mdp.n_states,
@@ -865,15 +866,15 @@ def _stats(
         "automaton_states": product.automaton.n_states,
         "product_states": product.n_states,
         "product_transitions": product.n_transitions,
-        "unsafe_states": int(unsafe.sum()),
+        "unsafe_states": int(count(unsafe)),
         "unsafe_examples": _names(product, mdp, unsafe),
-        "fallback_states": int(decision.fallback.sum()),
+        "fallback_states": int(count(decision.fallback)),
         "fallback_examples": _names(product, mdp, decision.fallback),
-        "shielded_reachable_states": int(shielded.sum()),
-        "shielded_unsafe_states": int((unsafe & shielded).sum()),
-        "shielded_fallback_states": int((decision.fallback & shielded).sum()),
-        "blocked_pairs": int(blocked.sum()),
-        "unknown_pairs": int((~product.known).sum()),
+        "shielded_reachable_states": int(count(shielded)),
+        "shielded_unsafe_states": int(count(unsafe & shielded)),
+        "shielded_fallback_states": int(count(decision.fallback & shielded)),
+        "blocked_pairs": n_pairs - int(count(decision.allowed)),
+        "unknown_pairs": int(product.known.size - count(product.known)),
         "initial_value": float(solved.V[int(product.initial)]),
         "solver_iterations": solved.iterations,
         "warm_start": solved.warm,

@@ -27,6 +27,7 @@ import numpy as np
 from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product import ProductMDP
+from ltlshield.solve.native import growth
 from ltlshield.solve.rows import gather
 from ltlshield.solve.warm import affected_depth
 
@@ -54,7 +55,7 @@ def extend_reverse(
     order = np.lexsort((preds, owner))
     lengths = np.bincount(owner, minlength=hit.size)
     new_ptr, (out,) = splice_rows(
-        ptr, [rows], hit, lengths, [preds[order].astype(rows.dtype)], n_states
+        ptr, [rows], hit, lengths, [preds[order].astype(rows.dtype)], n_states, growth()
     )
     return new_ptr, out
 

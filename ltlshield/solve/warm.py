@@ -88,7 +88,7 @@ def changed_mdp_rows(old: MDP, new: MDP) -> np.ndarray | None:
         _bits(old.prob[pos_old]) != _bits(new.prob[pos_new])
     )
     owner = np.repeat(np.arange(same.size, dtype=np.int64), length)
-    head[same[np.unique(owner[entry_differs])]] = True
+    head[same[distinct(owner[entry_differs])]] = True  # (np.unique imports numpy.ma)
     changed[:rows] = head
     return changed
 
