@@ -46,11 +46,11 @@ import numpy as np
 from ltlshield.automata.safety import SINK
 from ltlshield.mdp.csr import entries_of_rows, rows_differ
 from ltlshield.mdp.model import MDP
-from ltlshield.mdp.splice import splice_rows
 from ltlshield.product_update import ProductUpdate
 from ltlshield.shield.resynth import Increment, graph_step, reachable_update, table_update
 from ltlshield.shield.skipbound import NewRows, _Rows
 from ltlshield.shield.table import Decision
+from ltlshield.solve.splice import splice_rows
 
 if TYPE_CHECKING:
     from ltlshield.product import ProductMDP
