@@ -12,6 +12,10 @@
  *                   the forward closure of the cone within H - 1 steps over the product rows
  *                   with the changed rows replaced by an overlay, H - 1 Jacobi sweeps over
  *                   its iterated states from V_0, one backup of the cone's rows;
+ *   row_estimates   Eq. 7's estimates of some MDP rows from the kept prior and observation
+ *                   arrays (shield/online_model.py: OnlineModel.row_estimates);
+ *   merge_coo       canonical COO arrays with some rows' entries replaced (the kept
+ *                   observations when the store reports rows changed);
  *   splice_ptr,     a CSR with some rows replaced (mdp/splice.splice_rows: the absorbed
  *   splice_copy     rows of the MDP, the product and the reverse graph): the new row
  *                   pointer, then one block copy per stretch of untouched rows.
@@ -540,11 +544,225 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ row_estimates */
+
+static const char row_estimates_doc[] =
+    "row_estimates(pj, pv, oj, ow, p_lo, p_hi, o_lo, o_hi, owner, succ, prob) -> int\n\n"
+    "The estimates (Eq. 7) of k rows from two canonical COO arrays, the prior's (successors\n"
+    "pj, weights pv) and the observations' (oj, ow): row i has the prior entries\n"
+    "p_lo[i]:p_hi[i] and the observed ones o_lo[i]:o_hi[i], each ascending by successor.\n"
+    "Observations of weight <= 0 are left out; a successor in both gets prior + observation;\n"
+    "successors of total weight <= 0 are left out; the rest are divided by the row's sum\n"
+    "(summed in successor order).  Writes the entries (row position i, successor,\n"
+    "probability) into owner/succ (int64) and prob (float64), which must have room for all\n"
+    "gathered entries; returns their number.  As OnlineModel.row_estimates' numpy path, bit\n"
+    "for bit.";
+
+static PyObject *row_estimates(PyObject *self, PyObject *args) {
+    PyObject *o[11];
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
+                          &o[7], &o[8], &o[9], &o[10]))
+        return NULL;
+    Buf pj = {0}, pv = {0}, oj = {0}, ow = {0}, plo = {0}, phi = {0}, olo = {0}, ohi = {0};
+    Buf owner = {0}, succ = {0}, prob = {0};
+    PyObject *result = NULL;
+    if (get(o[0], &pj, 'i', 0, "pj") || get(o[1], &pv, 'd', 0, "pv") ||
+        get(o[2], &oj, 'i', 0, "oj") || get(o[3], &ow, 'd', 0, "ow") ||
+        get(o[4], &plo, 'i', 0, "p_lo") || get(o[5], &phi, 'i', 0, "p_hi") ||
+        get(o[6], &olo, 'i', 0, "o_lo") || get(o[7], &ohi, 'i', 0, "o_hi") ||
+        get(o[8], &owner, 'i', 1, "owner") || get(o[9], &succ, 'i', 1, "succ") ||
+        get(o[10], &prob, 'd', 1, "prob"))
+        goto done;
+    Py_ssize_t k = len_of(&plo), cap = len_of(&prob);
+    if (len_of(&phi) != k || len_of(&olo) != k || len_of(&ohi) != k || len_of(&pv) != len_of(&pj) ||
+        len_of(&ow) != len_of(&oj) || len_of(&owner) < cap || len_of(&succ) < cap ||
+        owner.view.itemsize != 8 || succ.view.itemsize != 8) {
+        PyErr_SetString(PyExc_ValueError,
+                        "row_estimates: expected one p_lo/p_hi/o_lo/o_hi per row, matching "
+                        "entry arrays and int64 owner/succ as long as prob");
+        goto done;
+    }
+    const double *pw = (const double *)pv.view.buf, *w = (const double *)ow.view.buf;
+    int64_t *out_o = (int64_t *)owner.view.buf, *out_s = (int64_t *)succ.view.buf;
+    double *out_p = (double *)prob.view.buf;
+    Py_ssize_t np_ = len_of(&pj), no = len_of(&oj), m = 0;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < k && !bad; i++) {
+        int64_t a = at(&plo, i), a_end = at(&phi, i), b = at(&olo, i), b_end = at(&ohi, i);
+        if (a < 0 || a_end < a || a_end > np_ || b < 0 || b_end < b || b_end > no) {
+            bad = 1;
+            break;
+        }
+        Py_ssize_t first = m;
+        int64_t last = INT64_MIN;
+        while (a < a_end || b < b_end) {
+            if (b < b_end && !(w[b] > 0)) { /* dropped before the merge */
+                b++;
+                continue;
+            }
+            int64_t ja = a < a_end ? at(&pj, a) : INT64_MAX;
+            int64_t jb = b < b_end ? at(&oj, b) : INT64_MAX;
+            int64_t j = ja < jb ? ja : jb;
+            double x;
+            if (ja == jb) {
+                x = pw[a++] + w[b++];
+            } else if (ja < jb) {
+                x = pw[a++];
+            } else {
+                x = w[b++];
+            }
+            if (j <= last) { /* not canonical */
+                bad = 1;
+                break;
+            }
+            last = j;
+            if (!(x > 0)) continue;
+            if (m >= cap) {
+                bad = 1;
+                break;
+            }
+            out_o[m] = i;
+            out_s[m] = j;
+            out_p[m++] = x;
+        }
+        double total = 0.0;
+        for (Py_ssize_t e = first; e < m; e++) total += out_p[e];
+        for (Py_ssize_t e = first; e < m; e++) out_p[e] = out_p[e] / total;
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "row_estimates: entry ranges out of bounds, successors not ascending, or "
+                        "too little room in the outputs");
+        goto done;
+    }
+    result = PyLong_FromSsize_t(m);
+done:
+    release(&pj);
+    release(&pv);
+    release(&oj);
+    release(&ow);
+    release(&plo);
+    release(&phi);
+    release(&olo);
+    release(&ohi);
+    release(&owner);
+    release(&succ);
+    release(&prob);
+    return result;
+}
+
+/* ------------------------------------------------------------------ merge_coo */
+
+static const char merge_coo_doc[] =
+    "merge_coo(r, j, w, rows, nr, nj, nw, out_r, out_j, out_w) -> None\n\n"
+    "The COO arrays (r ascending row per entry, j, w) with every entry of the rows rows\n"
+    "(ascending, distinct) dropped and the entries (nr ascending, all in rows, nj, nw) put in\n"
+    "their place: before the first kept entry of a later row, as online_model._merge_rows\n"
+    "does.  out_* must have exactly the kept + new entries; r/nr/out_r int64, j/nj/out_j and\n"
+    "w/nw/out_w one item size each (copied by bytes).";
+
+static PyObject *merge_coo(PyObject *self, PyObject *args) {
+    PyObject *o[10];
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
+                          &o[7], &o[8], &o[9]))
+        return NULL;
+    Buf r = {0}, j = {0}, w = {0}, rows = {0}, nr = {0}, nj = {0}, nw = {0};
+    Buf orr = {0}, oj = {0}, ow = {0};
+    PyObject *result = NULL;
+    if (get(o[0], &r, 'i', 0, "r") || get_any(o[1], &j, 0, "j") || get_any(o[2], &w, 0, "w") ||
+        get(o[3], &rows, 'i', 0, "rows") || get(o[4], &nr, 'i', 0, "nr") ||
+        get_any(o[5], &nj, 0, "nj") || get_any(o[6], &nw, 0, "nw") ||
+        get(o[7], &orr, 'i', 1, "out_r") || get_any(o[8], &oj, 1, "out_j") ||
+        get_any(o[9], &ow, 1, "out_w"))
+        goto done;
+    Py_ssize_t n = len_of(&r), k = len_of(&nr), n_rows = len_of(&rows), n_out = len_of(&orr);
+    Py_ssize_t js = j.view.itemsize, ws = w.view.itemsize;
+    if (len_of(&j) != n || len_of(&w) != n || len_of(&nj) != k || len_of(&nw) != k ||
+        len_of(&oj) != n_out || len_of(&ow) != n_out || nj.view.itemsize != js ||
+        oj.view.itemsize != js || nw.view.itemsize != ws || ow.view.itemsize != ws ||
+        orr.view.itemsize != 8) {
+        PyErr_SetString(PyExc_ValueError,
+                        "merge_coo: expected matching lengths and item sizes (int64 out_r)");
+        goto done;
+    }
+    const char *jb = (const char *)j.view.buf, *wb = (const char *)w.view.buf;
+    const char *njb = (const char *)nj.view.buf, *nwb = (const char *)nw.view.buf;
+    int64_t *outr = (int64_t *)orr.view.buf;
+    char *ojb = (char *)oj.view.buf, *owb = (char *)ow.view.buf;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    Py_ssize_t i = 0, q = 0, s = 0, m = 0;
+    int64_t last = INT64_MIN, last_new = INT64_MIN;
+    while ((i < n || q < k) && !bad) {
+        int64_t ri = i < n ? at(&r, i) : INT64_MAX;
+        if (i < n) {
+            if (ri < last) {
+                bad = 1;
+                break;
+            }
+            last = ri;
+            while (s < n_rows && at(&rows, s) < ri) s++;
+            if (s < n_rows && at(&rows, s) == ri) { /* a replaced row: dropped */
+                i++;
+                continue;
+            }
+        }
+        int take_new = q < k && at(&nr, q) < ri;
+        if (m >= n_out) {
+            bad = 1;
+            break;
+        }
+        if (take_new) {
+            int64_t rq = at(&nr, q);
+            if (rq < last_new) {
+                bad = 1;
+                break;
+            }
+            last_new = rq;
+            outr[m] = rq;
+            memcpy(ojb + m * js, njb + q * js, (size_t)js);
+            memcpy(owb + m * ws, nwb + q * ws, (size_t)ws);
+            q++;
+        } else {
+            outr[m] = ri;
+            memcpy(ojb + m * js, jb + i * js, (size_t)js);
+            memcpy(owb + m * ws, wb + i * ws, (size_t)ws);
+            i++;
+        }
+        m++;
+    }
+    if (m != n_out) bad = 1;
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "merge_coo: rows not ascending, or out_* not of the kept + new entries");
+        goto done;
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release(&r);
+    release(&j);
+    release(&w);
+    release(&rows);
+    release(&nr);
+    release(&nj);
+    release(&nw);
+    release(&orr);
+    release(&oj);
+    release(&ow);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
      backward_depth_doc},
     {"finite_q", (PyCFunction)(void (*)(void))finite_q, METH_VARARGS | METH_KEYWORDS,
      finite_q_doc},
+    {"row_estimates", row_estimates, METH_VARARGS, row_estimates_doc},
+    {"merge_coo", merge_coo, METH_VARARGS, merge_coo_doc},
     {"splice_ptr", splice_ptr, METH_VARARGS, splice_ptr_doc},
     {"splice_copy", splice_copy, METH_VARARGS, splice_copy_doc},
     {NULL, NULL, 0, NULL},

@@ -17,6 +17,7 @@ from ltlshield.shield.online import OnlineShield
 from ltlshield.shield.online_diff import _entry_changes, table_changes
 from ltlshield.shield.online_model import _gather
 from ltlshield.shield.store import CellCounts
+from ltlshield.solve import native
 
 SPEC = "state bad\nsafety s: G !(bad & X bad)"
 
@@ -84,6 +85,12 @@ def unique_estimates(shield: OnlineShield, rows: list[int]) -> tuple[np.ndarray,
 
 
 def assert_estimates(shield: OnlineShield, rows: list[int]) -> None:
+    with native.disabled():  # the numpy path ...
+        assert_estimates_once(shield, rows)
+    assert_estimates_once(shield, rows)  # ... and the compiled kernel's, when built
+
+
+def assert_estimates_once(shield: OnlineShield, rows: list[int]) -> None:
     new = shield.row_estimates(rows)
     assert new.rows.tolist() == rows
     owner, succ, prob = unique_estimates(shield, rows)  # bit for bit

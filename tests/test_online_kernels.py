@@ -153,3 +153,39 @@ def test_splice_rejects_bad_input() -> None:
         _k.splice_copy(ptr, out, np.array([1]), old, np.arange(2, dtype=np.int32), res)
     _k.splice_copy(ptr, out, np.array([1]), old, np.array([7.0, 8.0]), res)
     assert res.tolist() == [0.0, 1.0, 7.0, 8.0]
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(20))
+def test_merge_coo_matches_numpy(seed: int) -> None:
+    from ltlshield.shield.online_model import _merge_rows
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(0, 80))
+    r = np.sort(rng.integers(0, 30, size=n)).astype(np.int64)
+    arrays = (r, rng.integers(0, 9, size=n).astype(np.int32), rng.random(n))
+    rows = np.flatnonzero(rng.random(30) < 0.3).astype(np.int64)
+    k = int(rng.integers(0, 10)) if rows.size else 0
+    nr = np.sort(rng.choice(rows, size=k)) if k else np.zeros(0, dtype=np.int64)
+    new = (nr.astype(np.int64), rng.integers(0, 9, size=k).astype(np.int64), rng.random(k))
+    got = _merge_rows(arrays, rows, new)
+    with native.disabled():
+        want = _merge_rows(arrays, rows, new)
+    for g, w in zip(got, want, strict=True):
+        assert g.dtype == w.dtype and np.array_equal(g, w)
+    with pytest.raises(ValueError, match="merge_coo"):
+        size = got[0].size + 1
+        outs = (np.empty(size, np.int64), np.empty(size, np.int32), np.empty(size))
+        _k.merge_coo(*arrays, rows, new[0], new[1].astype(np.int32), new[2], *outs)
+
+
+@needs_kernels
+def test_row_estimates_reject_bad_input() -> None:
+    pj, pv = np.array([2, 1], dtype=np.int32), np.array([1.0, 1.0])  # not ascending
+    lo, hi = np.array([0]), np.array([2])
+    empty_lo = np.array([0])
+    out = (np.empty(2, np.int64), np.empty(2, np.int64), np.empty(2))
+    with pytest.raises(ValueError, match="ascending"):
+        _k.row_estimates(pj, pv, pj[:0], pv[:0], lo, hi, empty_lo, empty_lo, *out)
+    m = _k.row_estimates(pj[::-1].copy(), pv, pj[:0], pv[:0], lo, hi, empty_lo, empty_lo, *out)
+    assert m == 2 and out[1].tolist() == [1, 2] and out[2].tolist() == [0.5, 0.5]

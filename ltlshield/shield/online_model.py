@@ -28,6 +28,7 @@ from ltlshield.mdp.csr import ranges
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.runtime import state_name
 from ltlshield.shield.skipbound import NewRows
+from ltlshield.solve.native import online
 
 __all__ = ["MAX_PRIOR_STATES", "UNKNOWN_RULES", "LabelFn", "OnlineModel", "PriorFn"]
 
@@ -55,8 +56,17 @@ def _merge_rows(
     (sorted, distinct) replaced by the canonical ``new`` ones (all in ``rows``). Once the
     old entries of those rows are gone an entry's place is set by its row alone, so the new
     ones go in before the first kept entry of a later row; one output array per field,
-    written by two masks (no key arithmetic over the arrays, no three ``np.insert``)."""
+    written by two masks (no key arithmetic over the arrays, no three ``np.insert``). With
+    the compiled kernels (solve/native.py: ``online``) one ``merge_coo`` pass (same arrays)."""
     r, j, w = arrays
+    kernel = online()
+    if kernel is not None:
+        dropped = np.searchsorted(r, rows, "right") - np.searchsorted(r, rows, "left")
+        size = r.size - int(dropped.sum()) + new[0].size
+        out_r, out_j, out_w = np.empty(size, r.dtype), np.empty(size, j.dtype), np.empty(size)
+        nj, nw = new[1].astype(j.dtype, copy=False), new[2].astype(w.dtype, copy=False)
+        kernel.merge_coo(r, j, w, rows, new[0], nj, nw, out_r, out_j, out_w)
+        return out_r, out_j, out_w
     drop = _gather(r, rows)[1]
     n_out = r.size - drop.size + new[0].size
     keep = np.ones(r.size, dtype=bool)
@@ -72,6 +82,23 @@ def _merge_rows(
         z[at] = y
         out.append(z)
     return out[0], out[1], out[2]
+
+
+def _compiled_estimates(
+    kernel: Any,
+    want: np.ndarray,
+    prior: tuple[np.ndarray, np.ndarray, np.ndarray],
+    observed: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> NewRows:
+    """``OnlineModel.row_estimates`` by the kernel: the rows' entry ranges in both arrays by
+    binary search, the merge, sums and normalization in one call."""
+    (pr, pj, pv), (r, j, w) = prior, observed
+    p_lo, p_hi = np.searchsorted(pr, want, "left"), np.searchsorted(pr, want, "right")
+    o_lo, o_hi = np.searchsorted(r, want, "left"), np.searchsorted(r, want, "right")
+    room = int((p_hi - p_lo).sum() + (o_hi - o_lo).sum())
+    owner, succ, prob = np.empty(room, np.int64), np.empty(room, np.int64), np.empty(room)
+    m = kernel.row_estimates(pj, pv, j, w, p_lo, p_hi, o_lo, o_hi, owner, succ, prob)
+    return NewRows(want, owner[:m], succ[:m], prob[:m])
 
 
 def _coo(
@@ -333,10 +360,15 @@ class OnlineModel:
         gathered prior and observation entries are each sorted by (owner, successor) and a
         pair occurs at most once in each: one stable merge sort and a neighbour test sum
         them (prior weight + observation, as ``_row_weights`` adds them), no ``np.unique``.
+        With the compiled kernels (solve/native.py: ``online``) one ``row_estimates`` call
+        merges the rows (the same arrays, bit for bit).
         """
         want = np.asarray(rows, dtype=np.int64)
         r, j, w = self._observed()
         pr, pj, pv = self._prior_coo()
+        kernel = online()
+        if kernel is not None:
+            return _compiled_estimates(kernel, want, (pr, pj, pv), (r, j, w))
         o_owner, o_pos = _gather(r, want)
         p_owner, p_pos = _gather(pr, want)
         live = w[o_pos] > 0
@@ -410,13 +442,9 @@ class OnlineModel:
         obs_n: list[float] = []
         a_index, n_a, s_index = self._a_index, self._n_actions, self._s_index
         states, actions, store = self._states, self._actions, self.store
-        if rows is None:
-            items: Iterable[tuple[str, str, Mapping[str, float]]] = list(
-                store.rows(states, actions)
-            )
-        else:
-            items = [(states[r // n_a], actions[r % n_a], store.row(states[r // n_a],
-                     actions[r % n_a])) for r in sorted(rows)]  # fmt: skip
+        if rows is not None:
+            return self._row_entries(sorted(rows))
+        items: Iterable[tuple[str, str, Mapping[str, float]]] = list(store.rows(states, actions))
         for s, a, row in items:
             i = s_index.get(s)
             base = (self._index_of(s) if i is None else i) * n_a + a_index[a]
@@ -425,6 +453,36 @@ class OnlineModel:
                 obs_r.append(base)
                 obs_j.append(self._index_of(n2) if k is None else k)
                 obs_n.append(n)
+        return (
+            np.array(obs_r, np.int64), np.array(obs_j, np.int64), np.array(obs_n, np.float64)
+        )  # fmt: skip
+
+    def _row_entries(self, rows: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The store's entries of ``rows`` (ascending), canonical: each row's successors
+        ascending (rows are short; a Python sort per row costs less than canonical_coo's
+        key arithmetic and argsort over all of them)."""
+        obs_r: list[int] = []
+        obs_j: list[int] = []
+        obs_n: list[float] = []
+        n_a, s_index, states, actions = self._n_actions, self._s_index, self._states, self._actions
+        row_of = self.store.row
+        got = [row_of(states[r // n_a], actions[r % n_a]) for r in rows]
+        for r, row in zip(rows, got, strict=True):
+            if len(row) == 1:  # the usual case: one successor so far
+                for n2, x in row.items():
+                    k = s_index.get(n2)
+                    obs_r.append(r)
+                    obs_j.append(self._index_of(n2) if k is None else k)
+                    obs_n.append(x)
+                continue
+            pairs = []
+            for n2, x in row.items():
+                k = s_index.get(n2)
+                pairs.append((self._index_of(n2) if k is None else k, x))
+            pairs.sort()
+            obs_r.extend([r] * len(pairs))
+            obs_j.extend(p[0] for p in pairs)
+            obs_n.extend(p[1] for p in pairs)
         return (
             np.array(obs_r, np.int64), np.array(obs_j, np.int64), np.array(obs_n, np.float64)
         )  # fmt: skip
