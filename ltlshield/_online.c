@@ -12,6 +12,8 @@
  *                   the forward closure of the cone within H - 1 steps over the product rows
  *                   with the changed rows replaced by an overlay, H - 1 Jacobi sweeps over
  *                   its iterated states from V_0, one backup of the cone's rows;
+ *   changed_rows    the product rows of the changed MDP rows with the bound's cost, their
+ *                   union entries and the overlay (shield/skipbound._changed_product_rows);
  *   row_estimates   Eq. 7's estimates of some MDP rows from the kept prior and observation
  *                   arrays (shield/online_model.py: OnlineModel.row_estimates);
  *   merge_coo       canonical COO arrays with some rows' entries replaced (the kept
@@ -756,11 +758,254 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ changed_rows */
+
+static const char changed_rows_doc[] =
+    "changed_rows(inputs, outputs) -> (int, int, int)\n\n"
+    "shield/skipbound._changed_product_rows in one pass.  inputs = (mdp_ptr, mdp_succ,\n"
+    "mdp_prob, known, rows, new_owner, new_succ, new_prob, sorted_keys, sorted_index, next_q,\n"
+    "V, n_q, n_actions, initial); outputs = (prow, which, cost, half_d, e_row, e_succ, grows,\n"
+    "e_prob, changed, new_ptr, new_col, new_prob), sized for every product row (rows x n_q)\n"
+    "and entry (their union entries x n_q); changed (bool) must be all False and new_ptr is\n"
+    "written whole.  Per changed MDP row the union of the old and new successors (ascending,\n"
+    "old before new on a tie; sums in that order), d its L1 change; per product row (s, q) of\n"
+    "it (q ascending) its union entries with the product successor ((succ, next q), or the\n"
+    "restart (succ, initial) when the row violates), cost d/2 (1 - min V over the live\n"
+    "successors) and d/2 (0 when violating).  Returns (0, product rows, entries), or (1, 0, 0)\n"
+    "when a row had no data or has no new entry, (2, 0, 0) when a successor is not in the\n"
+    "product.";
+
+typedef struct {
+    int64_t succ;
+    double diff, add;
+    int old;
+} Entry;
+
+static int64_t find_state(const Buf *keys, const Buf *index, int64_t key) {
+    Py_ssize_t lo = 0, hi = len_of(keys);
+    const int64_t *k = (const int64_t *)keys->view.buf;
+    while (lo < hi) {
+        Py_ssize_t mid = lo + (hi - lo) / 2;
+        if (k[mid] < key) lo = mid + 1;
+        else hi = mid;
+    }
+    return (lo < len_of(keys) && k[lo] == key) ? at(index, lo) : -1;
+}
+
+static PyObject *changed_rows(PyObject *self, PyObject *args) {
+    PyObject *ins, *outs;
+    if (!PyArg_ParseTuple(args, "O!O!", &PyTuple_Type, &ins, &PyTuple_Type, &outs)) return NULL;
+    if (PyTuple_GET_SIZE(ins) != 15 || PyTuple_GET_SIZE(outs) != 12) {
+        PyErr_SetString(PyExc_ValueError, "changed_rows: expected 15 inputs and 12 outputs");
+        return NULL;
+    }
+    Buf b[24];
+    memset(b, 0, sizeof(b));
+    static const char kinds[] = "iidbiiidiiid" "iiddiibdbiid";
+    static const char *names[] = {"mdp_ptr", "mdp_succ", "mdp_prob", "known", "rows",
+                                  "new_owner", "new_succ", "new_prob", "sorted_keys",
+                                  "sorted_index", "next_q", "V", "prow", "which", "cost",
+                                  "half_d", "e_row", "e_succ", "grows", "e_prob", "changed",
+                                  "new_ptr", "new_col", "new_prob_out"};
+    PyObject *result = NULL;
+    Entry *buf = NULL;
+    int64_t *counts = NULL;
+    for (int i = 0; i < 24; i++) {
+        PyObject *o = i < 12 ? PyTuple_GET_ITEM(ins, i) : PyTuple_GET_ITEM(outs, i - 12);
+        if (get(o, &b[i], kinds[i], i >= 12, names[i])) goto done;
+    }
+    long long n_q = PyLong_AsLongLong(PyTuple_GET_ITEM(ins, 12));
+    long long n_a = PyLong_AsLongLong(PyTuple_GET_ITEM(ins, 13));
+    long long initial = PyLong_AsLongLong(PyTuple_GET_ITEM(ins, 14));
+    if (PyErr_Occurred()) goto done;
+    const Buf *mptr = &b[0], *msucc = &b[1], *rows = &b[4], *nown = &b[5], *nsucc = &b[6];
+    const Buf *keys = &b[8], *index = &b[9], *nextq = &b[10];
+    const double *mprob = (const double *)b[2].view.buf, *nprob = (const double *)b[7].view.buf;
+    const double *V = (const double *)b[11].view.buf;
+    const unsigned char *known = (const unsigned char *)b[3].view.buf;
+    Py_ssize_t k = len_of(rows), n_mrows = len_of(mptr) - 1, n_new = len_of(nown);
+    Py_ssize_t n = len_of(&b[11]), n_rows = len_of(&b[20]);
+    Py_ssize_t cap_p = len_of(&b[12]), cap_e = len_of(&b[16]);
+    int ok = n_q >= 1 && n_a >= 1 && n_rows == n * n_a && len_of(&b[21]) == n_rows + 1 &&
+             len_of(&b[2]) == len_of(msucc) && len_of(&b[3]) == n_mrows &&
+             len_of(nsucc) == n_new && len_of(&b[7]) == n_new && len_of(index) == len_of(keys) &&
+             len_of(nextq) == n_rows && keys->view.itemsize == 8 && len_of(&b[13]) >= cap_p &&
+             len_of(&b[14]) >= cap_p && len_of(&b[15]) >= cap_p && len_of(&b[17]) >= cap_e &&
+             len_of(&b[18]) >= cap_e && len_of(&b[19]) >= cap_e && len_of(&b[22]) >= cap_e &&
+             len_of(&b[23]) >= cap_e;
+    for (int i = 12; i < 24; i++)
+        if (kinds[i] == 'i' && b[i].view.itemsize != 8) ok = 0;
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "changed_rows: array lengths or dtypes do not match");
+        goto done;
+    }
+    int64_t *prow = (int64_t *)b[12].view.buf, *which = (int64_t *)b[13].view.buf;
+    double *cost = (double *)b[14].view.buf, *half_d = (double *)b[15].view.buf;
+    int64_t *e_row = (int64_t *)b[16].view.buf, *e_succ = (int64_t *)b[17].view.buf;
+    unsigned char *grows = (unsigned char *)b[18].view.buf;
+    double *e_prob = (double *)b[19].view.buf;
+    unsigned char *changed = (unsigned char *)b[20].view.buf;
+    int64_t *new_ptr = (int64_t *)b[21].view.buf, *new_col = (int64_t *)b[22].view.buf;
+    double *new_pr = (double *)b[23].view.buf;
+    Py_ssize_t longest = 1;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        int64_t r = at(rows, i);
+        if (r < 0 || r >= n_mrows) {
+            PyErr_SetString(PyExc_ValueError, "changed_rows: a row is out of range");
+            goto done;
+        }
+        int64_t l = at(mptr, r + 1) - at(mptr, r);
+        if (l < 0 || at(mptr, r + 1) > len_of(msucc)) {
+            PyErr_SetString(PyExc_ValueError, "changed_rows: mdp_ptr out of range");
+            goto done;
+        }
+        if (l > longest) longest = l;
+    }
+    buf = (Entry *)malloc(sizeof(Entry) * (size_t)(longest + n_new + 1));
+    counts = (int64_t *)calloc((size_t)n_rows + 1, sizeof(int64_t));
+    if (!buf || !counts) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    int code = 0, bad = 0;
+    Py_ssize_t np_ = 0, ne = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0, t = 0; i < k && !bad; i++) { /* every row known, with new data */
+        Py_ssize_t t0 = t;
+        while (t < n_new && at(nown, t) == i) t++;
+        if (t < n_new && at(nown, t) < i) bad = 1;
+        if (!known[at(rows, i)] || t == t0) code = 1;
+    }
+    Py_ssize_t q_at = 0; /* the new entries of row i: [q_at, q_end) (owner ascending) */
+    for (Py_ssize_t i = 0; i < k && !code && !bad; i++) {
+        int64_t r = at(rows, i), s = r / n_a, a = r % n_a;
+        Py_ssize_t q_end = q_at;
+        while (q_end < n_new && at(nown, q_end) == i) q_end++;
+        if (q_end < n_new && at(nown, q_end) < i) {
+            bad = 1;
+            break;
+        }
+        if (!known[r] || q_end == q_at) {
+            code = 1;
+            break;
+        }
+        /* the union, insertion-sorted by successor (stable: old entries first) */
+        Py_ssize_t m = 0;
+        int64_t lo = at(mptr, r), hi = at(mptr, r + 1);
+        for (int64_t j = lo; j < hi + (q_end - q_at); j++) {
+            Entry e;
+            if (j < hi) {
+                e.succ = at(msucc, j);
+                e.diff = -mprob[j];
+                e.add = 0.0;
+                e.old = 1;
+            } else {
+                Py_ssize_t t = q_at + (j - hi);
+                e.succ = at(nsucc, t);
+                e.diff = nprob[t];
+                e.add = nprob[t];
+                e.old = 0;
+            }
+            Py_ssize_t p = m;
+            while (p > 0 && buf[p - 1].succ > e.succ) {
+                buf[p] = buf[p - 1];
+                p--;
+            }
+            buf[p] = e;
+            m++;
+        }
+        Py_ssize_t u = 0; /* combine equal successors (sums in entry order) */
+        for (Py_ssize_t t = 0; t < m; t++) {
+            if (u > 0 && buf[u - 1].succ == buf[t].succ) {
+                buf[u - 1].diff += buf[t].diff;
+                buf[u - 1].add += buf[t].add;
+                buf[u - 1].old |= buf[t].old;
+            } else {
+                /* bincount's sums start from 0.0 */
+                Entry e = buf[t];
+                e.diff = 0.0 + e.diff;
+                e.add = 0.0 + e.add;
+                buf[u++] = e;
+            }
+        }
+        double d = 0.0;
+        for (Py_ssize_t t = 0; t < u; t++) d += fabs(buf[t].diff);
+        q_at = q_end;
+        for (int64_t q = 0; q < n_q && !code && !bad; q++) {
+            int64_t p = s >= 0 ? find_state(keys, index, s * n_q + q) : -1;
+            if (p < 0) continue;
+            int64_t pr = p * n_a + a;
+            if (pr < 0 || pr >= n_rows || np_ >= cap_p || ne + u > cap_e || changed[pr]) {
+                bad = 1;
+                break;
+            }
+            int64_t q2 = at(nextq, pr);
+            int live = q2 != -1; /* SINK */
+            int64_t target = live ? q2 : initial;
+            double low = 1.0;
+            for (Py_ssize_t t = 0; t < u; t++) {
+                int64_t succ = buf[t].succ;
+                int64_t ps = (succ >= 0 && target >= 0 && target < n_q)
+                                 ? find_state(keys, index, succ * n_q + target) : -1;
+                if (ps < 0) {
+                    code = 2;
+                    break;
+                }
+                if (ps >= n) {
+                    bad = 1;
+                    break;
+                }
+                e_row[ne] = np_;
+                e_succ[ne] = ps;
+                grows[ne] = !buf[t].old && live;
+                e_prob[ne] = live ? buf[t].add : 0.0;
+                if (live && V[ps] < low) low = V[ps];
+                if (e_prob[ne] > 0) counts[pr + 1]++;
+                ne++;
+            }
+            prow[np_] = pr;
+            which[np_] = i;
+            cost[np_] = live ? d / 2.0 * (1.0 - low) : 0.0;
+            half_d[np_] = live ? d / 2.0 : 0.0;
+            changed[pr] = 1;
+            np_++;
+        }
+    }
+    if (!code && !bad) { /* the overlay: live entries by product row */
+        new_ptr[0] = 0;
+        for (Py_ssize_t r = 0; r < n_rows; r++) new_ptr[r + 1] = new_ptr[r] + counts[r + 1];
+        for (Py_ssize_t r = 0; r < n_rows; r++) counts[r] = new_ptr[r];
+        for (Py_ssize_t e = 0; e < ne; e++) {
+            if (e_prob[e] > 0) {
+                int64_t pr = prow[e_row[e]];
+                int64_t to = counts[pr]++;
+                new_col[to] = e_succ[e];
+                new_pr[to] = e_prob[e];
+            }
+        }
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "changed_rows: an index is out of range (or new_owner not ascending, "
+                        "outputs too small, changed not all False)");
+        goto done;
+    }
+    result = code ? Py_BuildValue("(iii)", code, 0, 0)
+                  : Py_BuildValue("(inn)", 0, np_, ne);
+done:
+    free(buf);
+    free(counts);
+    for (int i = 0; i < 24; i++) release(&b[i]);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
      backward_depth_doc},
     {"finite_q", (PyCFunction)(void (*)(void))finite_q, METH_VARARGS | METH_KEYWORDS,
      finite_q_doc},
+    {"changed_rows", changed_rows, METH_VARARGS, changed_rows_doc},
     {"row_estimates", row_estimates, METH_VARARGS, row_estimates_doc},
     {"merge_coo", merge_coo, METH_VARARGS, merge_coo_doc},
     {"splice_ptr", splice_ptr, METH_VARARGS, splice_ptr_doc},

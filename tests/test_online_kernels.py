@@ -189,3 +189,22 @@ def test_row_estimates_reject_bad_input() -> None:
         _k.row_estimates(pj, pv, pj[:0], pv[:0], lo, hi, empty_lo, empty_lo, *out)
     m = _k.row_estimates(pj[::-1].copy(), pv, pj[:0], pv[:0], lo, hi, empty_lo, empty_lo, *out)
     assert m == 2 and out[1].tolist() == [1, 2] and out[2].tolist() == [0.5, 0.5]
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(30))
+def test_changed_rows_match_numpy(seed: int) -> None:
+    state, new, _ = _states(seed)
+    product = state.product
+    assert product is not None
+    got = _changed_product_rows(product, state.V, new)
+    with native.disabled():
+        want = _changed_product_rows(product, state.V, new)
+    if isinstance(want, str):
+        assert got == want
+        return
+    assert not isinstance(got, str)
+    for name in want.__dataclass_fields__:
+        g, w = getattr(got, name), getattr(want, name)
+        assert g.dtype == w.dtype and g.shape == w.shape, name
+        assert np.array_equal(g.view(np.uint8), w.view(np.uint8)), name  # bit for bit

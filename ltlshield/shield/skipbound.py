@@ -82,7 +82,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -314,10 +314,14 @@ class _Rows:
 
 def _changed_product_rows(product: ProductMDP, V: np.ndarray, new: NewRows) -> _Rows | str:
     """The product rows of the changed MDP rows with c = d/2 · (1 - m) (module docstring), or
-    the reason to give up."""
+    the reason to give up. With the compiled kernels (solve/native.py: ``online``) one
+    ``changed_rows`` call (the same arrays)."""
     mdp, n_a = product.mdp, product.n_actions
     n_q = max(product.automaton.n_states, 1)
     rows = np.asarray(new.rows, dtype=np.int64)
+    kernel = online()
+    if kernel is not None:
+        return _compiled_rows(kernel, product, V, new, rows, n_q)
     has_new = np.bincount(new.owner, minlength=rows.size) > 0
     if not mdp.known[rows].all() or not has_new.all():
         return "a changed row had no data or has none now"
@@ -365,6 +369,41 @@ def _changed_product_rows(product: ProductMDP, V: np.ndarray, new: NewRows) -> _
     return _Rows(
         prow, which, cost, e_row, e_succ, grows, e_prob, half_d, changed, new_ptr,
         e_succ[on][order], e_prob[on][order],
+    )  # fmt: skip
+
+
+def _compiled_rows(
+    kernel: Any, product: ProductMDP, V: np.ndarray, new: NewRows, rows: np.ndarray, n_q: int
+) -> _Rows | str:
+    """``_changed_product_rows`` by the kernel, into arrays sized for every product row
+    (rows x n_q) and union entry (their old + new entries x n_q), cut to what it wrote."""
+    mdp, n_a = product.mdp, product.n_actions
+    lengths = mdp.row_ptr[rows + 1] - mdp.row_ptr[rows] if rows.size else rows
+    cap_p, cap_e = rows.size * n_q, (int(lengths.sum()) + new.succ.size) * n_q
+    n_rows = product.n_states * n_a
+    i64, f64 = np.int64, np.float64
+    out = (
+        np.empty(cap_p, i64), np.empty(cap_p, i64), np.empty(cap_p, f64), np.empty(cap_p, f64),
+        np.empty(cap_e, i64), np.empty(cap_e, i64), np.empty(cap_e, bool), np.empty(cap_e, f64),
+        np.zeros(n_rows, bool), np.empty(n_rows + 1, i64), np.empty(cap_e, i64),
+        np.empty(cap_e, f64),
+    )  # fmt: skip
+    inputs = (
+        mdp.row_ptr, mdp.succ, mdp.prob, mdp.known, rows, new.owner, new.succ, new.prob,
+        product.sorted_keys, product.sorted_index, product.next_q,
+        np.ascontiguousarray(V, dtype=np.float64), n_q, n_a, int(product.automaton.initial),
+    )  # fmt: skip
+    code, n_p, n_e = kernel.changed_rows(inputs, out)
+    if code == 1:
+        return "a changed row had no data or has none now"
+    if code == 2:
+        return "a new successor is not in the product (product growth)"
+    p_part = [x[:n_p] for x in out[:4]]
+    e_part = [x[:n_e] for x in out[4:8]]
+    n_on = int(out[9][-1])
+    return _Rows(
+        p_part[0], p_part[1], p_part[2], e_part[0], e_part[1], e_part[2], e_part[3],
+        p_part[3], out[8], out[9], out[10][:n_on], out[11][:n_on],
     )  # fmt: skip
 
 
