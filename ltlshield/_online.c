@@ -18,9 +18,6 @@
  *                   arrays (shield/online_model.py: OnlineModel.row_estimates);
  *   merge_coo       canonical COO arrays with some rows' entries replaced (the kept
  *                   observations when the store reports rows changed);
- *   splice_ptr,     a CSR with some rows replaced (mdp/splice.splice_rows: the absorbed
- *   splice_copy     rows of the MDP, the product and the reverse graph): the new row
- *                   pointer, then one block copy per stretch of untouched rows.
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before it
  * is used (ValueError, never a crash); the loops run without the GIL.
@@ -387,70 +384,6 @@ done:
     return result;
 }
 
-/* ------------------------------------------------------------------ splice */
-
-static const char splice_ptr_doc[] =
-    "splice_ptr(row_ptr, rows, lengths, out_ptr) -> int\n\n"
-    "The row pointer (into out_ptr, int64[n_rows + 1], n_rows >= len(row_ptr) - 1) of the CSR\n"
-    "whose rows rows (int64, ascending, distinct, < n_rows) have lengths entries and whose other\n"
-    "rows keep row_ptr's lengths (rows past the old end: empty).  Returns the entry count.";
-
-static PyObject *splice_ptr(PyObject *self, PyObject *args) {
-    PyObject *o_ptr, *o_rows, *o_len, *o_out;
-    if (!PyArg_ParseTuple(args, "OOOO", &o_ptr, &o_rows, &o_len, &o_out)) return NULL;
-    Buf ptr = {0}, rows = {0}, len = {0}, out = {0};
-    PyObject *result = NULL;
-    if (get(o_ptr, &ptr, 'i', 0, "row_ptr") || get(o_rows, &rows, 'i', 0, "rows") ||
-        get(o_len, &len, 'i', 0, "lengths") || get(o_out, &out, 'i', 1, "out_ptr"))
-        goto done;
-    Py_ssize_t n_old = len_of(&ptr) - 1, n_rows = len_of(&out) - 1, k = len_of(&rows);
-    if (out.view.itemsize != 8 || n_old < 0 || n_rows < n_old || len_of(&len) != k) {
-        PyErr_SetString(PyExc_ValueError,
-                        "splice_ptr: expected int64 out_ptr of at least len(row_ptr) entries "
-                        "and one length per row");
-        goto done;
-    }
-    int64_t *o = (int64_t *)out.view.buf;
-    int bad = 0;
-    Py_BEGIN_ALLOW_THREADS
-    Py_ssize_t next = 0;
-    int64_t prev = -1, total = 0;
-    o[0] = 0;
-    for (Py_ssize_t r = 0; r < n_rows && !bad; r++) {
-        int64_t l;
-        if (next < k && at(&rows, next) == r) {
-            l = at(&len, next++);
-            if (l < 0) bad = 1;
-        } else if (r < n_old) {
-            l = at(&ptr, r + 1) - at(&ptr, r);
-            if (l < 0) bad = 1;
-        } else {
-            l = 0;
-        }
-        total += l;
-        o[r + 1] = total;
-    }
-    for (Py_ssize_t i = 0; i < k && !bad; i++) {
-        int64_t r = at(&rows, i);
-        if (r <= prev || r >= n_rows) bad = 1;
-        prev = r;
-    }
-    Py_END_ALLOW_THREADS
-    if (bad) {
-        PyErr_SetString(PyExc_ValueError,
-                        "splice_ptr: rows must be ascending, distinct and < n_rows, lengths and "
-                        "row lengths >= 0");
-        goto done;
-    }
-    result = PyLong_FromLongLong((long long)o[n_rows]);
-done:
-    release(&ptr);
-    release(&rows);
-    release(&len);
-    release(&out);
-    return result;
-}
-
 /* any one-dimensional C-contiguous buffer (the copy is by bytes) */
 static int get_any(PyObject *obj, Buf *b, int writable, const char *name) {
     int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
@@ -466,84 +399,6 @@ static int get_any(PyObject *obj, Buf *b, int writable, const char *name) {
         return -1;
     }
     return 0;
-}
-
-static const char splice_copy_doc[] =
-    "splice_copy(row_ptr, out_ptr, rows, old, new, out) -> None\n\n"
-    "The entries of the spliced CSR (out_ptr from splice_ptr) into out: the rows rows take\n"
-    "new's entries (concatenated in row order), the others old's (rows of row_ptr), by one\n"
-    "block copy per stretch of untouched rows.  old, new and out have one item size.";
-
-static PyObject *splice_copy(PyObject *self, PyObject *args) {
-    PyObject *o_ptr, *o_optr, *o_rows, *o_old, *o_new, *o_out;
-    if (!PyArg_ParseTuple(args, "OOOOOO", &o_ptr, &o_optr, &o_rows, &o_old, &o_new, &o_out))
-        return NULL;
-    Buf ptr = {0}, optr = {0}, rows = {0}, old = {0}, nw = {0}, out = {0};
-    PyObject *result = NULL;
-    if (get(o_ptr, &ptr, 'i', 0, "row_ptr") || get(o_optr, &optr, 'i', 0, "out_ptr") ||
-        get(o_rows, &rows, 'i', 0, "rows") || get_any(o_old, &old, 0, "old") ||
-        get_any(o_new, &nw, 0, "new") || get_any(o_out, &out, 1, "out"))
-        goto done;
-    Py_ssize_t isz = old.view.itemsize;
-    Py_ssize_t n_old = len_of(&ptr) - 1, n_rows = len_of(&optr) - 1, k = len_of(&rows);
-    if (nw.view.itemsize != isz || out.view.itemsize != isz || n_old < 0 || n_rows < n_old ||
-        at(&optr, n_rows) != len_of(&out) || at(&ptr, n_old) > len_of(&old) ||
-        at(&optr, 0) != 0 || at(&ptr, 0) != 0) {
-        PyErr_SetString(PyExc_ValueError,
-                        "splice_copy: expected old/new/out of one item size, out of out_ptr[-1] "
-                        "entries and old of row_ptr[-1]");
-        goto done;
-    }
-    const char *src = (const char *)old.view.buf, *add = (const char *)nw.view.buf;
-    char *dst = (char *)out.view.buf;
-    Py_ssize_t n_new = len_of(&nw), n_out = len_of(&out);
-    int bad = 0;
-    Py_BEGIN_ALLOW_THREADS
-    int64_t r0 = 0, noff = 0;
-    for (Py_ssize_t i = 0; i <= k && !bad; i++) {
-        int64_t r = i < k ? at(&rows, i) : n_rows;
-        if (r < r0 || r > n_rows) {
-            bad = 1;
-            break;
-        }
-        int64_t stop = r < n_old ? r : n_old; /* untouched old rows [r0, stop) */
-        if (r0 < stop) {
-            int64_t lo = at(&ptr, r0), hi = at(&ptr, stop), to = at(&optr, r0);
-            if (lo < 0 || hi < lo || to < 0 || to + (hi - lo) > n_out ||
-                at(&optr, stop) - to != hi - lo) {
-                bad = 1;
-                break;
-            }
-            memcpy(dst + to * isz, src + lo * isz, (size_t)((hi - lo) * isz));
-        }
-        if (i == k) break;
-        int64_t to = at(&optr, r), l = at(&optr, r + 1) - to;
-        if (l < 0 || to < 0 || to + l > n_out || noff + l > n_new) {
-            bad = 1;
-            break;
-        }
-        memcpy(dst + to * isz, add + noff * isz, (size_t)(l * isz));
-        noff += l;
-        r0 = r + 1;
-    }
-    if (noff != n_new) bad = 1;
-    Py_END_ALLOW_THREADS
-    if (bad) {
-        PyErr_SetString(PyExc_ValueError,
-                        "splice_copy: rows, out_ptr and new do not match (rows ascending, "
-                        "distinct; len(new) = the rows' new lengths)");
-        goto done;
-    }
-    result = Py_None;
-    Py_INCREF(result);
-done:
-    release(&ptr);
-    release(&optr);
-    release(&rows);
-    release(&old);
-    release(&nw);
-    release(&out);
-    return result;
 }
 
 /* ------------------------------------------------------------------ row_estimates */
@@ -1008,8 +863,6 @@ static PyMethodDef methods[] = {
     {"changed_rows", changed_rows, METH_VARARGS, changed_rows_doc},
     {"row_estimates", row_estimates, METH_VARARGS, row_estimates_doc},
     {"merge_coo", merge_coo, METH_VARARGS, merge_coo_doc},
-    {"splice_ptr", splice_ptr, METH_VARARGS, splice_ptr_doc},
-    {"splice_copy", splice_copy, METH_VARARGS, splice_copy_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -116,47 +116,6 @@ def test_skip_is_sound_with_numpy_paths() -> None:
 
 @needs_kernels
 @pytest.mark.parametrize("seed", range(20))
-def test_splice_matches_numpy(seed: int) -> None:
-    from ltlshield.mdp import splice as numpy_splice
-    from ltlshield.solve.splice import splice_rows
-
-    rng = np.random.default_rng(seed)
-    n_old = int(rng.integers(0, 60))
-    ptr = np.concatenate([[0], np.cumsum(rng.integers(0, 4, size=n_old))]).astype(np.int64)
-    cols = [rng.integers(0, 99, size=int(ptr[-1])).astype(np.int32), rng.random(int(ptr[-1]))]
-    n_rows = n_old + int(rng.integers(0, 5))
-    rows = np.flatnonzero(rng.random(n_rows) < 0.3).astype(np.int64)
-    lengths = rng.integers(0, 5, size=rows.size)
-    total = int(lengths.sum())
-    values = [rng.integers(0, 99, size=total).astype(np.int64), rng.random(total)]
-    got_ptr, got = splice_rows(ptr, cols, rows, lengths, values, n_rows)
-    want_ptr, want = numpy_splice.splice_rows(ptr, cols, rows, lengths, values, n_rows)
-    assert np.array_equal(got_ptr, want_ptr)
-    for g, w in zip(got, want, strict=True):
-        assert g.dtype == w.dtype and np.array_equal(g, w)
-
-
-@needs_kernels
-def test_splice_rejects_bad_input() -> None:
-    ptr = np.array([0, 2, 3], dtype=np.int64)
-    out = np.empty(3, dtype=np.int64)
-    with pytest.raises(ValueError, match="ascending"):
-        _k.splice_ptr(ptr, np.array([1, 1]), np.array([1, 1]), out)
-    with pytest.raises(ValueError, match="ascending"):
-        _k.splice_ptr(ptr, np.array([5]), np.array([1]), out)
-    total = _k.splice_ptr(ptr, np.array([1]), np.array([2]), out)
-    assert total == 4 and out.tolist() == [0, 2, 4]
-    old, res = np.arange(3.0), np.empty(total)
-    with pytest.raises(ValueError, match="do not match"):
-        _k.splice_copy(ptr, out, np.array([1]), old, np.arange(3.0), res)
-    with pytest.raises(ValueError, match="item size"):
-        _k.splice_copy(ptr, out, np.array([1]), old, np.arange(2, dtype=np.int32), res)
-    _k.splice_copy(ptr, out, np.array([1]), old, np.array([7.0, 8.0]), res)
-    assert res.tolist() == [0.0, 1.0, 7.0, 8.0]
-
-
-@needs_kernels
-@pytest.mark.parametrize("seed", range(20))
 def test_merge_coo_matches_numpy(seed: int) -> None:
     from ltlshield.shield.online_model import _merge_rows
 

@@ -46,11 +46,12 @@ import numpy as np
 from ltlshield.automata.safety import SINK
 from ltlshield.mdp.csr import entries_of_rows, rows_differ
 from ltlshield.mdp.model import MDP
+from ltlshield.mdp.splice import splice_rows
 from ltlshield.product_update import ProductUpdate
 from ltlshield.shield.resynth import Increment, graph_step, reachable_update, table_update
 from ltlshield.shield.skipbound import NewRows, _Rows
 from ltlshield.shield.table import Decision
-from ltlshield.solve.splice import splice_rows
+from ltlshield.solve.native import growth
 
 if TYPE_CHECKING:
     from ltlshield.product import ProductMDP
@@ -101,6 +102,7 @@ def _replace_rows(
     ptr, (out_succ, out_prob) = splice_rows(
         row_ptr, [succ, prob], rows, lengths,
         [new_succ.astype(succ.dtype), new_prob.astype(np.float64)], row_ptr.size - 1,
+        growth(),
     )  # fmt: skip
     return ptr, out_succ, out_prob
 

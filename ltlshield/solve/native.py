@@ -71,9 +71,9 @@ def _load_online() -> ModuleType | None:
 
 def online() -> ModuleType | None:
     """The online skip test's compiled kernels (``ltlshield._online``: ``backward_depth``,
-    ``finite_q``, ``changed_rows``, ``row_estimates``, ``merge_coo``, ``splice_ptr``,
-    ``splice_copy``; docstrings in ltlshield/_online.c), or None (not built, or turned off by
-    the same switches as :func:`kernels`)."""
+    ``finite_q``, ``changed_rows``, ``row_estimates``, ``merge_coo``; docstrings in
+    ltlshield/_online.c), or None (not built, or turned off by the same switches as
+    :func:`kernels`)."""
     if not _online:
         _online.append(_load_online())
     return None if _off[0] else _online[0]

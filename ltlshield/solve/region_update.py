@@ -25,10 +25,10 @@ from __future__ import annotations
 import numpy as np
 
 from ltlshield.mdp.csr import distinct, entries_of_rows
+from ltlshield.mdp.splice import splice_rows
 from ltlshield.product import ProductMDP
 from ltlshield.solve.native import growth
 from ltlshield.solve.rows import gather
-from ltlshield.solve.splice import splice_rows
 from ltlshield.solve.warm import affected_depth
 
 __all__ = ["extend_reverse", "update_actions", "update_positive", "update_region"]
