@@ -85,6 +85,30 @@ def test_small_products_take_the_full_pipeline(monkeypatch: pytest.MonkeyPatch) 
     assert "incremental_run" not in table.stats["warm_start"]
 
 
+def test_small_products_that_grow_take_the_incremental_path(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """States appended (a new layout): the full pipeline would build the product again, so
+    the incremental run is taken below the threshold too, and equals a fresh synthesis."""
+    monkeypatch.setattr(resynth, "MIN_PRODUCT_STATES", 10**9)
+    case = DisjointRooms(0)
+    rule = Rule.max_risk(0.2, horizon=3)
+    starts = [case.names[0]]
+    synth = Synthesizer(ROOMS_SPEC, rule, initial_states=starts)
+    synth.run(case.counts())
+    rows = case.step(3)
+    table = synth.run(case.counts(), changed_rows=rows)  # same states: the full pipeline
+    assert "incremental_run" not in table.stats["warm_start"]
+    starts.append(case.grow())
+    rows = case.step(3)
+    counts = case.counts()
+    synth.initial_states = tuple(starts)
+    table = synth.run(counts, changed_rows=rows)
+    assert table.stats["warm_start"].get("incremental_run")
+    ref = Synthesizer(ROOMS_SPEC, rule, initial_states=starts).run(counts)
+    assert by_state(table) == by_state(ref)
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_added_start_states_equal_a_fresh_synthesis(seed: int) -> None:
     """Start states added between runs (an online shield's new episode starts): the product

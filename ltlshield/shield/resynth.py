@@ -25,10 +25,11 @@ may be appended, and start states added):
 Each result is what the full pipeline gives on the same counts (as (s, q) pairs: new product
 states are numbered after the previous ones, not breadth-first); tests/test_resynth.py pins
 it to a fresh synthesis. Products below ``MIN_PRODUCT_STATES`` states take the full
-pipeline, faster there. Anything else that does not fit (another kind of model, robust or
-prioritized rules, a changed automaton or action props, a dropped start state) makes stage
-1 return None and the full pipeline run; a row that lost a successor makes stage 2 return
-None and the product be built from the (incrementally estimated) MDP.
+pipeline when no state was appended, faster there. Anything else that does not fit
+(another kind of model, robust or prioritized rules, a changed automaton or action props, a
+dropped start state) makes stage 1 return None and the full pipeline run; a row that lost
+a successor makes stage 2 return None and the product be built from the (incrementally
+estimated) MDP.
 """
 
 from __future__ import annotations
@@ -65,9 +66,12 @@ __all__ = [
 Reverse = tuple[np.ndarray, np.ndarray]
 
 # Below this many product states the warm full pipeline is faster than the incremental one
-# (its stages cost a few dozen small array operations each, whatever the size): measured
-# crossover ~1 500-2 400 states on pit grids, H = 10, k = 3 (Fig. 2's 102 states: 2.5 vs
-# 1.7 ms); tests set it to 0.
+# when the MDP kept its states (its stages cost a few dozen small array operations each,
+# whatever the size; the full pipeline reuses a product whose graph stayed the same):
+# measured crossover ~1 200-2 400 states on pit grids, H = 10, k = 3 (Fig. 2's 102 states:
+# 2.5 vs 1.7 ms). When states were appended the full pipeline builds the product and W
+# again, so the incremental run is taken at any size (MiniGrid's new layouts at 183-2 014
+# product states: 1.5-2.6 vs 2.9-7.2 ms CPU). Tests set it to 0.
 MIN_PRODUCT_STATES = 2048
 
 
@@ -155,8 +159,8 @@ def model_step(
         return None
     if prev.action_mask is None or prev.table is None or prev.allowed is None:
         return None
-    if prev.product.n_states < MIN_PRODUCT_STATES:
-        return None
+    if prev.product.n_states < MIN_PRODUCT_STATES and model.n_states == prev.counts.n_states:
+        return None  # (states found: the full pipeline would build the product again)
     starts = _new_starts(prev.built, built)
     if starts is None:
         return None
