@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from ltlshield.automata.safety import SINK
-from ltlshield.mdp.csr import distinct, entries_of_rows, ranges
+from ltlshield.mdp.csr import distinct, entries_of_rows, member, ranges
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product import ProductMDP, letter_table
@@ -94,7 +94,7 @@ def update_product(
         keys = np.asarray(starts, dtype=np.int64) * n_q + aut.initial
         _, first = np.unique(keys, return_index=True)
         found_starts = grow.lookup(keys[np.sort(first)])
-        fresh = found_starts[~np.isin(found_starts, previous.initial_states)]
+        fresh = found_starts[~member(found_starts, previous.initial_states)]
         start_idx = np.concatenate([start_idx, fresh.astype(start_idx.dtype)])
     grow.expand()
     n_old, n_new = previous.n_states, grow.n
@@ -194,7 +194,7 @@ def _keeps_successors(
     big = np.int64(max(previous.n_states, int(succ.max(initial=0)) + 1))
     old_keys = np.repeat(np.arange(rows.size, dtype=np.int64), n) * big + previous.succ[pos]
     new_keys = np.repeat(np.arange(rows.size, dtype=np.int64), length) * big + succ
-    return bool(np.isin(old_keys, new_keys).all())
+    return bool(member(old_keys, new_keys).all())
 
 
 def _added(
@@ -213,7 +213,7 @@ def _added(
     before = owner_old * big + previous.succ[pos]
     owner = np.repeat(old_rows, len_old)
     after = owner * big + succ_old
-    fresh = ~np.isin(after, before)
+    fresh = ~member(after, before)
     targets = np.concatenate([succ_old[fresh], succ_new]).astype(np.int64)
     rows = np.concatenate([owner[fresh], np.repeat(new_rows, len_new)])
     return targets, rows

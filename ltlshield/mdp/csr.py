@@ -61,6 +61,16 @@ def distinct(values: np.ndarray) -> np.ndarray:
     return values[np.concatenate(([True], values[1:] != values[:-1]))]
 
 
+def member(values: np.ndarray, among: np.ndarray) -> np.ndarray:
+    """``np.isin(values, among)`` by one sort and a binary search (numpy's isin costs ~0.2 ms
+    of set-up on small arrays and, through ``np.unique``, imports numpy.ma once)."""
+    if not among.size:
+        return np.zeros(values.shape, dtype=bool)
+    ref = np.sort(among)
+    pos = np.minimum(np.searchsorted(ref, values), ref.size - 1)
+    return ref[pos] == values
+
+
 def _sorted_distinct(row: np.ndarray, succ: np.ndarray) -> bool:
     """Entries already sorted by (row, succ) with no pair twice (what canonical_coo makes)."""
     if row.size < 2:

@@ -353,8 +353,9 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         self._pending.clear()
         self._unabsorbed.clear()
         n_a, states, actions = len(self._actions), self._states, self._actions
-        for r in rows:
-            self._base[r] = self.store.samples(states[r // n_a], actions[r % n_a])
+        base, samples = self._base, self.store.samples
+        for r in rows:  # (locals: thousands of rows per re-synthesis on MiniGrid)
+            base[r] = samples(states[r // n_a], actions[r % n_a])
         self._new_states = False
 
     def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:

@@ -323,6 +323,8 @@ def reachable_update(
     """Stage 7: the states reachable under ``allowed`` from the previous reachable set when
     no previously reachable state lost an allowed action (searching on from the states whose
     rows or decisions were recomputed: ``inc.update.changed``, ``redo``). None: search again."""
+    from ltlshield.mdp.csr import distinct
+
     previous = None if prev is None else prev.shielded
     if prev is None or previous is None or prev.allowed is None:
         return None
@@ -339,7 +341,7 @@ def reachable_update(
     starts = np.asarray(product.initial_states, dtype=np.int64)
     added = starts[~seen[starts]]  # start states added since, not reachable before
     seen[added] = True
-    frontier = np.union1d(np.flatnonzero(seen & changed), added)
+    frontier = distinct(np.concatenate([np.flatnonzero(seen & changed), added]))
     return _search(product, allowed, seen, frontier)
 
 
