@@ -88,7 +88,7 @@ def assert_like_fresh(got: SolverState, fresh: SolverState, rule: Rule) -> None:
         assert np.abs(got.table.values[idx] - fresh.table.values).max(initial=0.0) <= 1e-9
 
 
-def run_chain(seed: int, finite: bool) -> tuple[int, int]:
+def run_chain(seed: int, finite: bool, defer: bool = True) -> tuple[int, int]:
     """A chain of count updates: absorbed skips checked against fresh syntheses, others
     re-synthesized (warm/incremental from the absorbed state) and checked too."""
     rng = np.random.default_rng(seed)
@@ -99,7 +99,7 @@ def run_chain(seed: int, finite: bool) -> tuple[int, int]:
     starts = list(counts.states)
     synth = Synthesizer(aut, rule, initial_states=starts, warn_unlabelled=False)
     table = synth.run(counts)
-    skipper = OnlineSkipper()
+    skipper = OnlineSkipper(defer=defer)
     pending: set[int] = set()
     absorbed = resyntheses = 0
     for _ in range(6):
@@ -114,10 +114,13 @@ def run_chain(seed: int, finite: bool) -> tuple[int, int]:
             assert allowed_sets(fresh_table) == allowed_sets(table)  # the kept table
         if check.absorbed:
             absorbed += 1
-            assert_like_fresh(synth.state, fresh.state, rule)
+            settled = skipper.settled(synth)  # deferred: what the skips so far left to do
+            assert settled is not None and (settled is synth.state) == (not defer)
+            assert_like_fresh(settled, fresh.state, rule)
             continue
         if check.fixed:
             continue  # not absorbed: the rows stay to test (not here: re-synthesize below)
+        skipper.settle(synth)
         table = synth.run(counts, changed_rows=sorted(pending))
         pending = set()
         resyntheses += 1
@@ -134,6 +137,8 @@ def test_absorbed_state_is_a_full_synthesis(
         monkeypatch.setattr(resynth, "MIN_PRODUCT_STATES", 0)
     outcomes = [run_chain(seed, finite) for seed in range(40)]
     assert sum(a for a, _ in outcomes) > 20 and sum(r for _, r in outcomes) > 10
+    # absorbing skip by skip (no deferred table / reachable-set stages): the same outcomes
+    assert [run_chain(seed, finite, defer=False) for seed in range(0, 40, 4)] == outcomes[::4]
 
 
 def walk(seed: int, mode: str, finite: bool, **kwargs: Any) -> Any:

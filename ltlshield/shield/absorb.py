@@ -50,14 +50,14 @@ from ltlshield.mdp.splice import splice_rows
 from ltlshield.product_update import ProductUpdate
 from ltlshield.shield.resynth import Increment, graph_step, reachable_update, table_update
 from ltlshield.shield.skipbound import NewRows, _Rows
-from ltlshield.shield.table import Decision
+from ltlshield.shield.table import Decision, Table
 from ltlshield.solve.native import growth
 
 if TYPE_CHECKING:
     from ltlshield.product import ProductMDP
     from ltlshield.shield.synthesis import SolverState
 
-__all__ = ["Applied", "absorb", "apply_rows", "with_rows"]
+__all__ = ["Applied", "Held", "absorb", "absorb_deferred", "apply_rows", "settle", "with_rows"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,6 +160,19 @@ def _rewritten(
     return differs
 
 
+@dataclasses.dataclass(frozen=True)
+class Held:
+    """What deferred absorptions left to do (``absorb_deferred``): the table arrays and the
+    reachable set of the last state that had them, the states whose values were replaced
+    since (bool[n]) and the changed states of the skips that gained transitions (bool[n]:
+    where the reachable set may grow). ``settle`` does it once for all of them."""
+
+    table: Table | None
+    shielded: np.ndarray | None
+    states: np.ndarray
+    grown: np.ndarray
+
+
 def absorb(
     state: SolverState,
     applied: Applied,
@@ -176,12 +189,7 @@ def absorb(
     values' error bound and positive region (unbounded)."""
     inc = applied.increment
     product = inc.update.product
-    Q = np.array(state.Q, dtype=np.float64, copy=True).reshape(product.n_states, -1)
-    Q[states] = q_new
-    if V is None:
-        V = np.array(state.V, dtype=np.float64, copy=True)
-        V[states] = q_new.max(axis=1, initial=0.0)
-        V[states[inc.region[states]]] = 1.0
+    V, Q = _new_values(state, inc, states, q_new, V)
     arrays = None
     if state.table is not None and state.allowed is not None and state.fallback is not None:
         decision = Decision(state.allowed, state.fallback)
@@ -190,6 +198,96 @@ def absorb(
     if state.allowed is not None and inc.update.added[0].size:
         none = np.zeros(0, dtype=np.int64)
         shielded = reachable_update(product, state, state.allowed, inc, none)
+    return _replaced(state, inc, V, Q, arrays, shielded, error, positive)
+
+
+def absorb_deferred(
+    state: SolverState,
+    applied: Applied,
+    states: np.ndarray,
+    q_new: np.ndarray,
+    held: Held | None,
+    *,
+    V: np.ndarray | None = None,
+    error: float | None = None,
+    positive: np.ndarray | None = None,
+) -> tuple[SolverState, Held]:
+    """``absorb`` without its table and reachable-set stages: the state returned has
+    neither (None: a re-synthesis from it builds both afresh, which is correct) and the
+    ``Held`` returned (``held``: the one of the skip before, None for the first of a run of
+    skips) says what ``settle`` must do to give them.
+
+    Rewriting the table on the union of the skips' cones with the last values equals
+    rewriting it skip by skip (a state's values change only where a skip's cone has it), and
+    one search from the union of the skips' changed states over the last graph reaches what
+    the searches skip by skip reach (supports only grow; the search expands every state it
+    reaches), so the settled state is the one ``absorb`` gives after the same skips (the
+    ranked lists may be numbered in another order)."""
+    inc = applied.increment
+    n = inc.update.product.n_states
+    if held is None:
+        none = np.zeros(n, dtype=bool)
+        held = Held(state.table, state.shielded, none, none)
+    V, Q = _new_values(state, inc, states, q_new, V)
+    marked = held.states.copy()
+    marked[states] = True
+    grown = held.grown | inc.update.changed if inc.update.added[0].size else held.grown
+    out = _replaced(state, inc, V, Q, None, None, error, positive)
+    return out, Held(held.table, held.shielded, marked, grown)
+
+
+def _new_values(
+    state: SolverState, inc: Increment, states: np.ndarray, q_new: np.ndarray, V: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """V and Q (copies) with the new Q of ``states`` (V: their best action, 1 in W)."""
+    n = inc.update.product.n_states
+    Q = np.array(state.Q, dtype=np.float64, copy=True).reshape(n, -1)
+    Q[states] = q_new
+    if V is None:
+        V = np.array(state.V, dtype=np.float64, copy=True)
+        V[states] = q_new.max(axis=1, initial=0.0)
+        V[states[inc.region[states]]] = 1.0
+    return V, Q
+
+
+def settle(state: SolverState, held: Held) -> SolverState:
+    """``state`` (absorbed with ``held``) with its table arrays and reachable set: the table
+    rewritten on the held states, the reachable set searched on from the grown ones."""
+    product = state.product
+    assert product is not None
+    arrays = None
+    if held.table is not None and state.allowed is not None and state.fallback is not None:
+        base = dataclasses.replace(state, table=held.table)
+        decision = Decision(state.allowed, state.fallback)
+        Q = np.asarray(state.Q, dtype=np.float64).reshape(product.n_states, -1)
+        states = np.flatnonzero(held.states)
+        arrays = table_update(base, product.mdp, product, Q, decision, states)
+    shielded = held.shielded
+    if shielded is not None and state.allowed is not None and held.grown.any():
+        n = product.n_states
+        up = ProductUpdate(product, n, held.grown, np.zeros(n, dtype=bool), _NO_EDGES)
+        assert state.reverse is not None and state.action_mask is not None
+        inc = Increment(up, state.reverse, state.almost_sure, state.action_mask, up.opened)
+        base = dataclasses.replace(state, shielded=held.shielded)
+        none = np.zeros(0, dtype=np.int64)
+        shielded = reachable_update(product, base, state.allowed, inc, none)
+    return dataclasses.replace(state, table=arrays, shielded=shielded)
+
+
+_NO_EDGES = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+
+
+def _replaced(
+    state: SolverState,
+    inc: Increment,
+    V: np.ndarray,
+    Q: np.ndarray,
+    arrays: Table | None,
+    shielded: np.ndarray | None,
+    error: float | None,
+    positive: np.ndarray | None,
+) -> SolverState:
+    product = inc.update.product
     return dataclasses.replace(
         state,
         product=product,

@@ -388,6 +388,7 @@ class OnlineShield(OnlineSaving, OnlineCursor):
                     return False
                 why = check.reason
         counts = self.counts()
+        self._skipper.settle(self._synth)  # what absorbed skips deferred (shield/absorb.py)
         self._synth.initial_states = tuple(self._starts)
         new = self._synth.run(counts, changed_rows=sorted(rows))
         seconds = time.perf_counter() - start

@@ -63,13 +63,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.product import ProductMDP
-from ltlshield.shield.absorb import Applied, absorb, apply_rows
+from ltlshield.shield.absorb import Applied, Held, absorb, absorb_deferred, apply_rows, settle
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipbound import (
     EPS,
@@ -268,9 +268,12 @@ class OnlineSkipper(Skipper):
     ``RESTING``-th (counted in triggers, so runs stay reproducible): where decisions keep
     changing the test would only add its cost."""
 
-    def __init__(self, absorb: bool = True) -> None:
+    def __init__(self, absorb: bool = True, defer: bool = True) -> None:
         super().__init__()
         self.absorb = absorb
+        self.defer = defer  # absorb_deferred: table arrays and reachable set at settle()
+        self._held: Held | None = None
+        self._held_for: SolverState | None = None  # the state the held work belongs to
         self._unbounded_misses = 0  # consecutive unbounded tests that did not skip
         self._unbounded_calls = 0
 
@@ -293,8 +296,43 @@ class OnlineSkipper(Skipper):
         applied = apply_rows(state, new, check.rows)
         if applied is None:
             return check
-        self._moved(absorb(state, applied, check.states, check.q), synth, state.error)
+        self._install(synth, state, applied, check.states, check.q)
         return replace(check, absorbed=True)
+
+    def _install(
+        self,
+        synth: Synthesizer,
+        state: SolverState,
+        applied: Applied,
+        states: np.ndarray,
+        q: np.ndarray,
+        **unbounded: Any,
+    ) -> None:
+        """Absorb (``defer``: ``absorb_deferred``, continuing the held work when ``state``
+        is the one the last absorption installed) and install the new state."""
+        if not self.defer:
+            self._moved(absorb(state, applied, states, q, **unbounded), synth, state.error)
+            return
+        held = self._held if self._held_for is state else None
+        out, self._held = absorb_deferred(state, applied, states, q, held, **unbounded)
+        self._held_for = out
+        self._moved(out, synth, state.error)
+
+    def settled(self, synth: Synthesizer) -> SolverState | None:
+        """``synth.state`` with the table arrays and the reachable set that deferred
+        absorptions left to do (shield/absorb.py: ``settle``); the state itself when none."""
+        state = synth.state
+        if state is None or self._held is None or state is not self._held_for:
+            return state
+        return settle(state, self._held)
+
+    def settle(self, synth: Synthesizer) -> None:
+        """Install ``settled(synth)``: before a re-synthesis (``OnlineShield`` does), whose
+        incremental path reuses the table arrays and the reachable set."""
+        state = self.settled(synth)
+        self._held = self._held_for = None
+        if state is not synth.state:
+            synth.state = state
 
     def _moved(self, state: SolverState, synth: Synthesizer, error: float) -> None:
         """Install an absorbed state; the cached rounding / tolerance answer carries over
@@ -352,11 +390,11 @@ class OnlineSkipper(Skipper):
         if not check.fixed or solved is None or check.states is None or check.q is None:
             return check
         values = solved.values
-        absorbed = absorb(
-            state, applied, check.states, check.q, V=np.asarray(values.V, dtype=np.float64),
-            error=float(values.error), positive=solved.positive,
+        self._install(
+            synth, state, applied, check.states, check.q,
+            V=np.asarray(values.V, dtype=np.float64), error=float(values.error),
+            positive=solved.positive,
         )  # fmt: skip
-        self._moved(absorbed, synth, state.error)
         return replace(check, absorbed=True)
 
 
