@@ -13,6 +13,7 @@
 #include <Python.h>
 #include <stdint.h>
 #include <string.h>
+#include <math.h>
 
 typedef struct {
     Py_buffer view;
@@ -225,21 +226,36 @@ static inline Py_ssize_t items(const Buf *b) { return b->view.len / b->view.item
 typedef struct {
     Buf states, slots, ptr, succ, prob, x, sigma, best, margin;
     Buf cptr, cidx, cdata, colmap; /* the policy's chain (held when given) */
-    int64_t pad;
+    int64_t pad, lead; /* the column of 0.0; entries before each row's (a diagonal) */
+    int narrow; /* succ, colmap and the chain's indices are all int32 */
     Py_ssize_t n_actions;
 } Greedy;
 
 /* Row `row` of the product into the chain slot of internal state s (after its diagonal):
  * columns mapped by colmap, the rest of the slot padded; 0, or -1 if it does not fit. */
 static int put_row(const Greedy *g, int64_t s, int64_t row) {
-    int64_t f = at(&g->cptr, s) + 1, end = at(&g->cptr, s + 1);
+    int64_t f = at(&g->cptr, s) + g->lead, end = at(&g->cptr, s + 1);
     const int64_t *ptr = (const int64_t *)g->ptr.view.buf;
     int64_t lo = ptr[row], hi = ptr[row + 1];
-    if (f < 1 || end > items(&g->cidx) || hi - lo > end - f) return -1;
+    if (f < g->lead || end > items(&g->cidx) || hi - lo > end - f) return -1;
     double *data = (double *)g->cdata.view.buf;
+    const double *prob = (const double *)g->prob.view.buf;
+    if (g->narrow) { /* int32 successors, columns and indices: no dispatch per entry */
+        const int32_t *succ = g->succ.view.buf, *colmap = g->colmap.view.buf;
+        int32_t *idx = g->cidx.view.buf;
+        for (int64_t j = lo; j < hi; j++, f++) {
+            idx[f] = colmap[succ[j]];
+            data[f] = prob[j];
+        }
+        for (; f < end; f++) {
+            idx[f] = (int32_t)g->pad;
+            data[f] = 0.0;
+        }
+        return 0;
+    }
     for (int64_t j = lo; j < hi; j++, f++) {
         put(&g->cidx, f, at(&g->colmap, at(&g->succ, j)));
-        data[f] = ((const double *)g->prob.view.buf)[j];
+        data[f] = prob[j];
     }
     for (; f < end; f++) {
         put(&g->cidx, f, g->pad);
@@ -258,7 +274,7 @@ static int put_row(const Greedy *g, int64_t s, int64_t row) {
 #define NOINLINE
 #endif
 
-#define ROW_SUMS(NAME, IDX_T)                                                                \
+#define ROW_SUMS(NAME, IDX_T, CHECKED)                                                       \
     static NOINLINE int NAME(const Buf *states, Py_ssize_t k0, Py_ssize_t k1, const int64_t *ptr,   \
                     const IDX_T *restrict succ, const double *restrict prob,               \
                     const double *restrict x, uint64_t n, int64_t nnz, Py_ssize_t n_a,      \
@@ -275,7 +291,7 @@ static int put_row(const Greedy *g, int64_t s, int64_t row) {
                 bad |= (uint64_t)(hi < lo);                                                 \
                 for (int64_t j = lo; j < hi; j++) {                                         \
                     uint64_t c = (uint64_t)(int64_t)succ[j];                                \
-                    if (c >= n) return -1;                                                  \
+                    if (CHECKED && c >= n) return -1;                                       \
                     sum += prob[j] * x[c];                                                  \
                 }                                                                           \
                 *q++ = sum;                                                                 \
@@ -284,8 +300,27 @@ static int put_row(const Greedy *g, int64_t s, int64_t row) {
         return bad ? -1 : 0;                                                                \
     }
 
-ROW_SUMS(row_sums32, int32_t)
-ROW_SUMS(row_sums64, int64_t)
+ROW_SUMS(row_sums32, int32_t, 1)
+ROW_SUMS(row_sums64, int64_t, 1)
+ROW_SUMS(row_sums32_valid, int32_t, 0) /* every successor is known to be in range */
+ROW_SUMS(row_sums64_valid, int64_t, 0)
+
+/* Are all successors in 0..n-1?  One vectorizable pass (cheaper than a test per entry when
+ * most rows are summed): v | (n - 1 - v) has its sign bit set exactly when v is outside. */
+static NOINLINE int all_below(const Buf *succ, int64_t n) {
+    Py_ssize_t m = items(succ);
+    if (n < 1) return m == 0;
+    if (succ->view.itemsize == 4) {
+        const int32_t *v = (const int32_t *)succ->view.buf;
+        int32_t last = n > INT32_MAX ? INT32_MAX : (int32_t)(n - 1), acc = 0;
+        for (Py_ssize_t j = 0; j < m; j++) acc |= v[j] | (last - v[j]);
+        return acc >= 0;
+    }
+    const int64_t *v = (const int64_t *)succ->view.buf;
+    int64_t acc = 0;
+    for (Py_ssize_t j = 0; j < m; j++) acc |= v[j] | ((n - 1) - v[j]);
+    return acc >= 0;
+}
 
 #define CHUNK 64 /* states whose Q are summed before their choices are made */
 
@@ -307,14 +342,20 @@ static int greedy_loop(const Greedy *g, double *q, double *top, Py_ssize_t *chan
     uint64_t n = (uint64_t)(g->x.view.len / 8), n_out = (uint64_t)(g->best.view.len / 8);
     Py_ssize_t m = items(&g->states), n_a = g->n_actions;
     double worst = -INFINITY;
+    int valid = (uint64_t)m * 4 >= n && all_below(&g->succ, (int64_t)n); /* large calls */
     for (Py_ssize_t k0 = 0; k0 < m; k0 += CHUNK) {
         Py_ssize_t k1 = k0 + CHUNK < m ? k0 + CHUNK : m;
         for (Py_ssize_t lo = k0, hi = k1; lo < k1;) { /* on an error: find its state */
-            int rc = g->succ.view.itemsize == 4
-                         ? row_sums32(&g->states, lo, hi, g->ptr.view.buf, g->succ.view.buf,
-                                      g->prob.view.buf, x, n, items(&g->succ), n_a, q)
-                         : row_sums64(&g->states, lo, hi, g->ptr.view.buf, g->succ.view.buf,
-                                      g->prob.view.buf, x, n, items(&g->succ), n_a, q);
+            const void *ptr = g->ptr.view.buf, *succ = g->succ.view.buf;
+            const double *prob = g->prob.view.buf;
+            Py_ssize_t nnz = items(&g->succ);
+            int wide = g->succ.view.itemsize == 8, rc;
+            if (valid)
+                rc = wide ? row_sums64_valid(&g->states, lo, hi, ptr, succ, prob, x, n, nnz, n_a, q)
+                          : row_sums32_valid(&g->states, lo, hi, ptr, succ, prob, x, n, nnz, n_a, q);
+            else
+                rc = wide ? row_sums64(&g->states, lo, hi, ptr, succ, prob, x, n, nnz, n_a, q)
+                          : row_sums32(&g->states, lo, hi, ptr, succ, prob, x, n, nnz, n_a, q);
             if (rc == 0 && hi == k1) break;
             if (rc != 0 && hi == lo + 1) FAIL(lo);
             if (rc != 0) hi = lo + 1;  /* the chunk failed: state by state */
@@ -362,8 +403,8 @@ static const char greedy_doc[] =
     "max_a Q_a; the choice is sigma[s] when Q_sigma[s] == best[s] (ties keep the policy;\n"
     "sigma[s] == -1, no row yet, counts as action 0 for ties), else the last action reaching\n"
     "best[s]; sigma[s] = the choice; margin[s] = best[s] - max over the other actions (2.0\n"
-    "with one action).  chain = (ptr, indices, data, colmap, pad): the policy's rows; a\n"
-    "state whose choice changed gets its new row copied into indices/data[ptr[s] + 1 :\n"
+    "with one action).  chain = (ptr, indices, data, colmap, pad, lead): the policy's rows;\n"
+    "a state whose choice changed gets its new row copied into indices/data[ptr[s] + lead :\n"
     "ptr[s + 1]] (columns colmap[succ[j]], the rest pad / 0.0).  Returns top = max_k\n"
     "(best[s] - x[p]) (-inf when states is empty) and the number of changed choices.\n"
     "row_ptr/sigma int64, other integer arrays int32 or int64, floats float64; indices are\n"
@@ -372,12 +413,19 @@ static const char greedy_doc[] =
 /* The chain's arrays, checked against the rest (0, or -1 with an exception set). */
 static int get_chain(PyObject *chain, Greedy *g, Py_ssize_t n, Py_ssize_t n_out) {
     PyObject *o[4];
-    long long pad;
-    if (!PyArg_ParseTuple(chain, "OOOOL", &o[0], &o[1], &o[2], &o[3], &pad)) return -1;
+    long long pad, lead;
+    if (!PyArg_ParseTuple(chain, "OOOOLL", &o[0], &o[1], &o[2], &o[3], &pad, &lead)) return -1;
+    if (lead < 0 || lead > 1) {
+        PyErr_SetString(PyExc_ValueError, "greedy: chain lead must be 0 or 1");
+        return -1;
+    }
+    g->lead = (int64_t)lead;
     if (get(o[0], &g->cptr, 'i', 0, "chain ptr") || get(o[1], &g->cidx, 'i', 1, "chain indices") ||
         get(o[2], &g->cdata, 'd', 1, "chain data") || get(o[3], &g->colmap, 'i', 0, "colmap"))
         return -1;
     g->pad = (int64_t)pad;
+    g->narrow = g->succ.view.itemsize == 4 && g->colmap.view.itemsize == 4 &&
+                g->cidx.view.itemsize == 4;
     if (items(&g->cptr) != n_out + 1 || items(&g->cdata) != items(&g->cidx) ||
         items(&g->colmap) != n ||
         (g->cidx.view.itemsize == 4 && (pad < INT32_MIN || pad > INT32_MAX))) {
@@ -593,9 +641,12 @@ static int bfs_loop(const Buf *rptr, const Buf *rrows, Py_ssize_t n_actions, int
             FAIL(s);
     }
     while (head < tail) {
+        if (head + 2 * AHEAD < tail) /* the list's bounds two steps ahead, its rows one */
+            PREFETCH((const char *)rptr->view.buf + queue[head + 2 * AHEAD] * rptr->view.itemsize);
         if (head + AHEAD < tail) {
             int64_t f = queue[head + AHEAD], lo = at(rptr, f);
-            if (lo >= 0 && lo < nnz) PREFETCH((const char *)rrows->view.buf + lo * rrows->view.itemsize);
+            if (lo >= 0 && lo < nnz)
+                PREFETCH((const char *)rrows->view.buf + lo * rrows->view.itemsize);
         }
         int64_t s = queue[head++], next = layer[s] + 1;
         int64_t lo = at(rptr, s), hi = at(rptr, s + 1);
@@ -666,12 +717,167 @@ done:
     return result;
 }
 
+/* ---- chain_sweeps / chain_residual: one policy's rows, swept in place ------------------ */
+
+/* sweeps > 0: that many Gauss-Seidel sweeps x[i] = sum_j data[j] x[idx[j]] over the rows
+ * i = 0..t-1 (each summed from 0.0 in entry order); sweeps == 0: out[i] = -x[i] + sum_j
+ * (the residual, x unchanged).  CHECKED: each column is tested (else the caller did). */
+#define CHAIN(NAME, IDX_T, CHECKED)                                                          \
+    static NOINLINE int NAME(const IDX_T *restrict ptr, const IDX_T *restrict idx,          \
+                             const double *restrict data, Py_ssize_t t, double *x,          \
+                             uint64_t n_x, int sweeps, double *out, Py_ssize_t *bad) {      \
+        for (int k = 0; k < (sweeps ? sweeps : 1); k++) {                                   \
+            for (Py_ssize_t i = 0; i < t; i++) {                                            \
+                double sum = sweeps ? 0.0 : -x[i];                                          \
+                for (int64_t j = (int64_t)ptr[i]; j < (int64_t)ptr[i + 1]; j++) {           \
+                    uint64_t c = (uint64_t)(int64_t)idx[j];                                 \
+                    if (CHECKED && c >= n_x) FAIL(i);                                       \
+                    sum += data[j] * x[c];                                                  \
+                }                                                                           \
+                if (sweeps)                                                                 \
+                    x[i] = sum;                                                             \
+                else                                                                        \
+                    out[i] = sum;                                                           \
+            }                                                                               \
+        }                                                                                   \
+        return 0;                                                                           \
+    }
+
+CHAIN(chain32, int32_t, 1)
+CHAIN(chain64, int64_t, 1)
+CHAIN(chain32_valid, int32_t, 0)
+CHAIN(chain64_valid, int64_t, 0)
+
+/* The chain's arrays: ptr (t + 1, non-decreasing from 0, ptr[t] <= len(indices) ==
+ * len(data)), indices of ptr's width; x at least t entries.  0, or -1 with an exception. */
+static int get_rows(PyObject *const *o, Buf *b, Py_ssize_t *t) {
+    if (get(o[0], &b[0], 'i', 0, "ptr") || get(o[1], &b[1], 'i', 0, "indices") ||
+        get(o[2], &b[2], 'd', 0, "data") || get(o[3], &b[3], 'd', 1, "x"))
+        return -1;
+    *t = items(&b[0]) - 1;
+    if (b[0].view.itemsize != b[1].view.itemsize || *t < 0 ||
+        items(&b[1]) != items(&b[2]) || items(&b[3]) < *t) {
+        PyErr_SetString(PyExc_ValueError,
+                        "chain: ptr and indices of one integer width, data as long as "
+                        "indices, len(x) >= len(ptr) - 1");
+        return -1;
+    }
+    int64_t last = 0;
+    for (Py_ssize_t i = 0; i <= *t; i++) {
+        int64_t v = at(&b[0], i);
+        if (v < last || (i == 0 && v != 0)) last = -1;
+        if (last < 0) break;
+        last = v;
+    }
+    if (last < 0 || last > items(&b[1])) {
+        PyErr_SetString(PyExc_ValueError, "chain: ptr must rise from 0 to at most len(indices)");
+        return -1;
+    }
+    return 0;
+}
+
+static const char chain_sweeps_doc[] =
+    "chain_sweeps(ptr, indices, data, x, count, before) -> float\n\n"
+    "count Gauss-Seidel sweeps of one policy's rows in place: for i in 0..t-1 (t =\n"
+    "len(ptr) - 1) x[i] = sum(data[j] * x[indices[j]] for j in ptr[i]:ptr[i+1]), summed from\n"
+    "0.0 in entry order (the floats of solve/policy_chain's scipy sweep, whose rows start\n"
+    "with a -1 diagonal).  before (float64, >= t entries) receives x[:t] as it was; returns\n"
+    "max_i |x[i] - before[i]|.  ptr and indices int32 or int64 (one width), range-checked.";
+
+static PyObject *chain_sweeps(PyObject *self, PyObject *args) {
+    PyObject *o[5];
+    int count;
+    if (!PyArg_ParseTuple(args, "OOOOiO", &o[0], &o[1], &o[2], &o[3], &count, &o[4]))
+        return NULL;
+    Buf b[5];
+    memset(b, 0, sizeof b);
+    PyObject *result = NULL;
+    Py_ssize_t t, bad = -1;
+    if (get_rows(o, b, &t) || get(o[4], &b[4], 'd', 1, "before")) goto done;
+    if (items(&b[4]) < t || count < 0) {
+        PyErr_SetString(PyExc_ValueError, "chain_sweeps: before needs t entries, count >= 0");
+        goto done;
+    }
+    double *x = b[3].view.buf, *before = b[4].view.buf, moved = 0.0;
+    int rc = 0, wide = b[0].view.itemsize == 8;
+    Py_BEGIN_ALLOW_THREADS
+    int64_t first = at(&b[0], 0), end = at(&b[0], t); /* the columns used, checked once */
+    Buf used = b[1];
+    used.view.buf = (char *)b[1].view.buf + first * b[1].view.itemsize;
+    used.view.len = (end - first) * b[1].view.itemsize;
+    int valid = all_below(&used, items(&b[3]));
+    memcpy(before, x, (size_t)t * sizeof(double));
+    const void *ptr = b[0].view.buf, *idx = b[1].view.buf;
+    const double *data = b[2].view.buf;
+    Py_ssize_t n_x = items(&b[3]);
+    if (count > 0 && wide && valid)
+        rc = chain64_valid(ptr, idx, data, t, x, n_x, count, NULL, &bad);
+    else if (count > 0 && wide)
+        rc = chain64(ptr, idx, data, t, x, n_x, count, NULL, &bad);
+    else if (count > 0 && valid)
+        rc = chain32_valid(ptr, idx, data, t, x, n_x, count, NULL, &bad);
+    else if (count > 0)
+        rc = chain32(ptr, idx, data, t, x, n_x, count, NULL, &bad);
+    for (Py_ssize_t i = 0; i < t && rc == 0; i++) {
+        double d = fabs(x[i] - before[i]);
+        moved = d > moved ? d : moved;
+    }
+    Py_END_ALLOW_THREADS
+    if (rc != 0) {
+        PyErr_Format(PyExc_ValueError, "chain_sweeps: column out of range in row %zd", bad);
+        goto done;
+    }
+    result = PyFloat_FromDouble(moved);
+done:
+    for (int i = 0; i < 5; i++) release(&b[i]);
+    return result;
+}
+
+static const char chain_residual_doc[] =
+    "chain_residual(ptr, indices, data, x, out) -> None\n\n"
+    "out[i] = -x[i] + sum(data[j] * x[indices[j]] for j in ptr[i]:ptr[i+1]) for i < t =\n"
+    "len(ptr) - 1 (F_sigma(x) - x of one policy; x unchanged), summed in that order.";
+
+static PyObject *chain_residual(PyObject *self, PyObject *args) {
+    PyObject *o[5];
+    if (!PyArg_ParseTuple(args, "OOOOO", &o[0], &o[1], &o[2], &o[3], &o[4])) return NULL;
+    Buf b[5];
+    memset(b, 0, sizeof b);
+    PyObject *result = NULL;
+    Py_ssize_t t, bad = -1;
+    if (get_rows(o, b, &t) || get(o[4], &b[4], 'd', 1, "out")) goto done;
+    if (items(&b[4]) < t) {
+        PyErr_SetString(PyExc_ValueError, "chain_residual: out needs len(ptr) - 1 entries");
+        goto done;
+    }
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    if (b[0].view.itemsize == 8)
+        rc = chain64(b[0].view.buf, b[1].view.buf, b[2].view.buf, t, b[3].view.buf,
+                     items(&b[3]), 0, b[4].view.buf, &bad);
+    else
+        rc = chain32(b[0].view.buf, b[1].view.buf, b[2].view.buf, t, b[3].view.buf,
+                     items(&b[3]), 0, b[4].view.buf, &bad);
+    Py_END_ALLOW_THREADS
+    if (rc != 0) {
+        PyErr_Format(PyExc_ValueError, "chain_residual: column out of range in row %zd", bad);
+        goto done;
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    for (int i = 0; i < 5; i++) release(&b[i]);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"max_backup", (PyCFunction)(void (*)(void))max_backup, METH_VARARGS | METH_KEYWORDS,
      max_backup_doc},
     {"greedy", (PyCFunction)(void (*)(void))greedy, METH_VARARGS | METH_KEYWORDS, greedy_doc},
     {"copy_rows", copy_rows, METH_VARARGS, copy_rows_doc},
     {"bfs_layers", bfs_layers, METH_VARARGS, bfs_layers_doc},
+    {"chain_sweeps", chain_sweeps, METH_VARARGS, chain_sweeps_doc},
+    {"chain_residual", chain_residual, METH_VARARGS, chain_residual_doc},
     {NULL, NULL, 0, NULL},
 };
 

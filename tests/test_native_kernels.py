@@ -116,32 +116,37 @@ def test_greedy_matches_the_numpy_improvement_step(seed):
 
 
 def test_greedy_rewrites_the_chain_as_choose_does():
-    """greedy(..., chain=...) leaves the same chain as the numpy step + PolicyChain.choose."""
-    product = build_product(translate("G !crash"), pit_grid_mdp(12, 10, seed=4))
-    results = []
-    for compiled in (True, False):
-        it, _ = _iteration(product)
-        x = np.random.default_rng(5).random(product.n_states)
-        if compiled:
-            it.chain.greedy(_k, it.by_product, it.slot_of, x, it.best)  # first policy
-            it.chain.greedy(_k, it.by_product, it.slot_of, 1.0 - x, it.best)  # switches
-        else:
-            with native.disabled():
-                from ltlshield.solve.policy_chain import _best_and_margin
+    """greedy(..., chain=...) leaves the same rows as the numpy step + PolicyChain.choose."""
+    from ltlshield.solve.policy_chain import _best_and_margin
 
-                for i, values in enumerate((x, 1.0 - x)):
-                    q = np.zeros(product.n_states * product.n_actions)
-                    rows = np.repeat(np.arange(q.size), np.diff(product.row_ptr))
-                    np.add.at(q, rows, product.prob * values[product.succ])
-                    q_in = q.reshape(-1, product.n_actions)[it.order].T.copy()
-                    sigma = np.maximum(it.chain.sigma, 0)
-                    choice, _, _, changed = _best_and_margin(q_in, sigma, margin=False)
-                    if i == 0:
-                        changed = np.arange(it.t)
-                    it.chain.choose(changed, choice[changed], fresh=i == 0)
+    product = build_product(translate("G !crash"), pit_grid_mdp(12, 10, seed=4))
+    x = np.random.default_rng(5).random(product.n_states)
+    results = []
+    it, _ = _iteration(product)
+    it.chain.greedy(_k, it.by_product, it.slot_of, x, it.best)  # the first policy
+    it.chain.greedy(_k, it.by_product, it.slot_of, 1.0 - x, it.best)  # switches
+    results.append(it.chain)
+    with native.disabled():
+        it, _ = _iteration(product)
+        for i, values in enumerate((x, 1.0 - x)):
+            q = np.zeros(product.n_states * product.n_actions)
+            rows = np.repeat(np.arange(q.size), np.diff(product.row_ptr))
+            np.add.at(q, rows, product.prob * values[product.succ])
+            q_in = q.reshape(-1, product.n_actions)[it.order].T.copy()
+            sigma = np.maximum(it.chain.sigma, 0)
+            choice, _, _, changed = _best_and_margin(q_in, sigma, margin=False)
+            if i == 0:
+                changed = np.arange(it.t)
+            it.chain.choose(changed, choice[changed], fresh=i == 0)
         results.append(it.chain)
-    for name in ("indices", "data", "sigma", "ptr"):
-        np.testing.assert_array_equal(getattr(results[0], name), getattr(results[1], name))
+    compiled, plain = results
+    assert compiled.lead == 0 and plain.lead == 1  # (the numpy chain has -1 diagonals)
+    rows = np.ones(plain.data.size, dtype=bool)
+    rows[plain.ptr[:-1]] = False
+    np.testing.assert_array_equal(compiled.ptr, plain.ptr - np.arange(plain.ptr.size))
+    np.testing.assert_array_equal(compiled.indices, plain.indices[rows])
+    np.testing.assert_array_equal(compiled.data, plain.data[rows])
+    np.testing.assert_array_equal(compiled.sigma, plain.sigma)
 
 
 def test_bfs_layers_matches_the_numpy_search():
@@ -179,7 +184,7 @@ def test_new_kernels_reject_bad_input():
     with pytest.raises(TypeError, match="int64"):
         _k.greedy(np.arange(n), np.arange(n), *args[:5], sigma.astype(np.int32), best)
     tight = (np.arange(n + 1, dtype=np.int64), np.zeros(n, dtype=np.int32), np.zeros(n),
-             np.zeros(n, dtype=np.int32), n)  # fmt: skip
+             np.zeros(n, dtype=np.int32), n, 1)  # fmt: skip
     with pytest.raises(ValueError, match="longer than its slot"):  # slots of one entry
         _k.greedy(np.arange(n), np.arange(n), *args[:5], np.full(n, -1), best, None, tight)
     room = np.array([1])

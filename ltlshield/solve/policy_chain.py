@@ -63,6 +63,8 @@ class PolicyChain:
     ``order``: the iterated product states in sweep order (t of them); ``colmap[p]``: the
     internal column of product state p (its position in ``order``, t for W, t + 1 for the
     states of value 0). Vectors have t + 2 entries, ``x[t] == 1.0`` and ``x[t + 1] == 0.0``.
+    ``native``: the compiled kernels (solve/native.py), which sweep rows without the -1
+    diagonal (``lead`` 0: less to read; the same floats), or None (scipy's sweep, ``lead`` 1).
     """
 
     def __init__(
@@ -72,26 +74,29 @@ class PolicyChain:
         colmap: np.ndarray,
         kernel: Any,
         rows: ProductRows,
+        native: Any = None,
     ) -> None:
         n_a = product.n_actions
         t = int(order.size)
         self.product, self.order, self.colmap, self.kernel, self.t = (
             product, order, colmap, kernel, t,
         )  # fmt: skip
+        self.native, self.lead = native, 0 if native is not None else 1
         self.rows = rows  # the product's rows (gathers of the chosen ones)
         lengths = np.diff(product.row_ptr)
         longest = lengths[0::n_a].copy()  # in product order (strided, sequential) ...
         for a in range(1, n_a):
             np.maximum(longest, lengths[a::n_a], out=longest)
-        cap = longest[order] + 1  # ... then one gather; + 1: the diagonal -1
+        cap = longest[order] + self.lead  # ... then one gather; + the diagonal -1
         total = int(cap.sum())
         idt = np.int64 if max(total, t + 2) >= 2**31 - 1 else np.int32
         self.ptr = np.zeros(t + 1, dtype=idt)
         np.cumsum(cap, out=self.ptr[1:])
         self.indices = np.full(total, t + 1, dtype=idt)  # padding reads the 0.0 column
         self.data = np.zeros(total)
-        self.indices[self.ptr[:-1]] = np.arange(t, dtype=idt)
-        self.data[self.ptr[:-1]] = -1.0
+        if self.lead:
+            self.indices[self.ptr[:-1]] = np.arange(t, dtype=idt)
+            self.data[self.ptr[:-1]] = -1.0
         self.sigma = np.full(t, -1, dtype=np.int64)  # no row chosen yet: the row is x_i = 0
         self.version = 0  # counts the calls of choose that changed rows
 
@@ -105,7 +110,7 @@ class PolicyChain:
             states, actions = self._product_order(states, actions)  # reads stream)
         self.sigma[states] = actions
         rows = self.order[states] * self.product.n_actions + actions
-        first = self.ptr[states].astype(np.int64) + 1  # the slots after the diagonal
+        first = self.ptr[states].astype(np.int64) + self.lead  # the slots after the diagonal
         room = self.ptr[states + 1] - first
         c = native.kernels()
         if c is not None:  # one compiled pass: copy, map the columns, pad the rest
@@ -138,7 +143,7 @@ class PolicyChain:
         the current one; a state without a row takes action 0 on ties), switched rows are
         copied into their slots; best (and margin) by slot; returns max(best - values)."""
         p = self.product
-        chain = (self.ptr, self.indices, self.data, self.colmap, self.t + 1)
+        chain = (self.ptr, self.indices, self.data, self.colmap, self.t + 1, self.lead)
         top, changed = native.greedy(states, slots, p.row_ptr, p.succ, p.prob, p.n_actions,
                                      values, self.sigma, best, margin, chain)  # fmt: skip
         self.version += 1 if changed else 0
@@ -157,11 +162,25 @@ class PolicyChain:
 
     def sweep(self, x: np.ndarray) -> None:
         """One Gauss-Seidel sweep of F_sigma, in place, in the chain's row order."""
+        self.sweeps(x, 1, np.empty(self.t))
+
+    def sweeps(self, x: np.ndarray, k: int, before: np.ndarray) -> float:
+        """k Gauss-Seidel sweeps of F_sigma in place; ``before`` receives x[:t] as it was;
+        returns max |x - before| over the t iterated states."""
         t = self.t
-        self.kernel(t, t + 2, self.ptr, self.indices, self.data, x, x[:t])
+        if self.native is not None:  # one compiled call (the rows without their diagonal)
+            return float(self.native.chain_sweeps(self.ptr, self.indices, self.data, x, k, before))
+        np.copyto(before[:t], x[:t])
+        for _ in range(k):
+            self.kernel(t, t + 2, self.ptr, self.indices, self.data, x, x[:t])
+        change = x[:t] - before[:t]
+        return max(float(change.max(initial=0.0)), -float(change.min(initial=0.0)))
 
     def residual(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
         """``out = F_sigma(x) - x`` on the t iterated states (one Jacobi step)."""
+        if self.native is not None:
+            self.native.chain_residual(self.ptr, self.indices, self.data, x, out)
+            return out
         out.fill(0.0)
         self.kernel(self.t, self.t + 2, self.ptr, self.indices, self.data, x, out)
         return out
@@ -228,7 +247,8 @@ class _Iteration:
         self.colmap[order] = np.arange(t, dtype=idt)
         self.colmap[region] = t
         self.rows = ProductRows(product, kernel)
-        self.chain = PolicyChain(product, order, self.colmap, kernel, self.rows)
+        self.native = native.kernels()
+        self.chain = PolicyChain(product, order, self.colmap, kernel, self.rows, self.native)
         self.x = np.zeros(t + 2)
         self.x[t] = 1.0
         self.key = np.full(t, -np.inf)  # margin + 2 * moved at the last look: -inf = unknown
@@ -238,7 +258,6 @@ class _Iteration:
         self.current = region.astype(np.float64)  # values_now's buffer
         self.stay, self.stay_of = self.buffer, -1  # -leak of the chain of version stay_of
         self.kernel = kernel
-        self.native = native.kernels()
         if self.native is None:  # the Q buffers of the numpy path
             self.qflat = np.zeros(n * product.n_actions)
             self.q_by_state = np.zeros((t, product.n_actions))
@@ -294,11 +313,7 @@ class _Iteration:
         return top, self.best[sel]
 
     def sweeps(self, k: int) -> None:
-        before = self.x[: self.t].copy()
-        for _ in range(k):
-            self.chain.sweep(self.x)
-        np.subtract(self.x[: self.t], before, out=before)  # max |change|, no temporary:
-        self.moved += max(float(before.max(initial=0.0)), -float(before.min(initial=0.0)))
+        self.moved += self.chain.sweeps(self.x, k, self.buffer)
 
     def improve(self, force_full: bool = False) -> tuple[float, bool]:
         """One improvement step: max(F(x) - x) over the iterated states (exact when all
