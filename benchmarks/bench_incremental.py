@@ -302,20 +302,26 @@ def grids(args: argparse.Namespace) -> None:
 
 def crossover(args: argparse.Namespace) -> None:
     """The incremental run against the warm full pipeline on small products (where
-    ``resynth.MIN_PRODUCT_STATES`` switches between them): CPU time of the thread, medians."""
+    ``resynth.MIN_PRODUCT_STATES`` switches between them): CPU time of the thread, medians.
+    Three runs per size: incremental (threshold 0), what a product below the threshold gets
+    (the estimate incremental, then the full pipeline when only probabilities moved, else
+    incremental: ``resynth.small_same_graph``), and the warm full pipeline (no incremental
+    stage at all)."""
     from bench_solver import monitor
 
-    from ltlshield.shield import resynth
+    from ltlshield.shield import resynth, synthesis
 
     print(f"\nsize threshold (resynth.MIN_PRODUCT_STATES = {resynth.MIN_PRODUCT_STATES}): "
           f"pit grids, H = 10, {args.changed} rows per round, {args.rounds} rounds, CPU ms "
-          "medians, incremental / warm full pipeline")  # fmt: skip
-    keep = resynth.MIN_PRODUCT_STATES
+          "medians, incremental / below the threshold / warm full pipeline")  # fmt: skip
+    keep, step = resynth.MIN_PRODUCT_STATES, synthesis.model_step
+    modes = {"incremental": (0, step), "below": (1 << 62, step), "full": (0, _no_step)}
     try:
         for side in (10, 20, 32, 45, 64):
             got = {}
-            for minimum in (0, 1 << 62):
+            for mode, (minimum, model_step) in modes.items():
                 resynth.MIN_PRODUCT_STATES = minimum
+                synthesis.model_step = model_step  # type: ignore[assignment]
                 model = Model(pit_grid_mdp(side, side, seed=1), args.samples,
                               np.random.default_rng(7))  # fmt: skip
                 synth = Synthesizer(monitor(), Rule.max_risk(0.1, horizon=10))
@@ -327,13 +333,18 @@ def crossover(args: argparse.Namespace) -> None:
                     start = time.thread_time()
                     table = synth.run(counts, changed_rows=rows)
                     cpu.append(time.thread_time() - start)
-                got[minimum] = statistics.median(cpu)
+                got[mode] = statistics.median(cpu)
             n = table.stats["product_states"]
-            inc, full = got[0], got[1 << 62]
-            print(f"    {n:,} product states: {1e3 * inc:.2f} / {1e3 * full:.2f} ms "
-                  f"({inc / full:.2f}x)")  # fmt: skip
+            inc, below, full = got["incremental"], got["below"], got["full"]
+            print(f"    {n:,} product states: {1e3 * inc:.2f} / {1e3 * below:.2f} / "
+                  f"{1e3 * full:.2f} ms ({inc / full:.2f}x, {below / full:.2f}x)")  # fmt: skip
     finally:
-        resynth.MIN_PRODUCT_STATES = keep
+        resynth.MIN_PRODUCT_STATES, synthesis.model_step = keep, step
+
+
+def _no_step(*args: Any, **kwargs: Any) -> None:
+    """``resynth.model_step`` that never applies (the warm full pipeline)."""
+    return None
 
 
 def monitor_of() -> Any:

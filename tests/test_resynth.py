@@ -5,6 +5,7 @@ found later), finite and unbounded horizons."""
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -76,13 +77,34 @@ def test_incremental_run_equals_fresh_synthesis(seed: int, horizon: int | None) 
 
 
 def test_small_products_take_the_full_pipeline(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Only probabilities moved: below the threshold the full pipeline runs from the product
+    on (it reuses the product and W); a row gaining a successor takes the incremental run."""
     monkeypatch.setattr(resynth, "MIN_PRODUCT_STATES", 10**9)
     case = GrowingCounts(1)
-    synth = Synthesizer(SPEC, Rule.max_risk(0.2, horizon=3), warn_unlabelled=False)
-    synth.run(case.counts())
-    rows = case.step(3)
-    table = synth.run(case.counts(), changed_rows=rows)
+    rule = Rule.max_risk(0.2, horizon=3)
+    synth = Synthesizer(SPEC, rule, warn_unlabelled=False)
+    counts = case.counts()
+    synth.run(counts)
+    more = counts.count.copy()
+    more[[0, 5]] += 1  # existing entries: the same graph
+    moved = dataclasses.replace(counts, count=more)
+    table = synth.run(moved, changed_rows=sorted({int(counts.row[0]), int(counts.row[5])}))
     assert "incremental_run" not in table.stats["warm_start"]
+    assert by_state(table) == by_state(Synthesizer(SPEC, rule, warn_unlabelled=False).run(moved))
+    synth = Synthesizer(SPEC, rule, warn_unlabelled=False)
+    synth.run(counts)
+    grew = False
+    for _ in range(10):  # rounds until a row gains a successor (or a hidden state is found)
+        before = synth.state.product.mdp.n_transitions  # type: ignore[union-attr]
+        rows = case.step(3)
+        counts = case.counts()
+        table = synth.run(counts, changed_rows=rows)
+        if synth.state.product.mdp.n_transitions > before:  # type: ignore[union-attr]
+            assert table.stats["warm_start"].get("incremental_run")
+            grew = True
+        ref = Synthesizer(SPEC, rule, warn_unlabelled=False).run(counts)
+        assert by_state(table) == by_state(ref)
+    assert grew
 
 
 def test_small_products_that_grow_take_the_incremental_path(

@@ -24,12 +24,12 @@ may be appended, and start states added):
 
 Each result is what the full pipeline gives on the same counts (as (s, q) pairs: new product
 states are numbered after the previous ones, not breadth-first); tests/test_resynth.py pins
-it to a fresh synthesis. Products below ``MIN_PRODUCT_STATES`` states take the full
-pipeline when no state was appended, faster there. Anything else that does not fit
-(another kind of model, robust or prioritized rules, a changed automaton or action props, a
-dropped start state) makes stage 1 return None and the full pipeline run; a row that lost
-a successor makes stage 2 return None and the product be built from the (incrementally
-estimated) MDP.
+it to a fresh synthesis. Products below ``MIN_PRODUCT_STATES`` states whose graph stayed
+the same (only probabilities moved) take the full pipeline after stage 1, faster there.
+Anything else that does not fit (another kind of model, robust or prioritized rules, a
+changed automaton or action props, a dropped start state) makes stage 1 return None and
+the full pipeline run; a row that lost a successor makes stage 2 return None and the
+product be built from the (incrementally estimated) MDP.
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from ltlshield.mdp.counts_value import Counts
+from ltlshield.mdp.csr import ranges
 from ltlshield.mdp.estimate_rows import estimate_rows
 from ltlshield.mdp.model import MDP
 from ltlshield.shield.rule import Rule
@@ -60,18 +61,20 @@ __all__ = [
     "model_step",
     "product_step",
     "reachable_update",
+    "small_same_graph",
     "table_update",
 ]
 
 Reverse = tuple[np.ndarray, np.ndarray]
 
 # Below this many product states the warm full pipeline is faster than the incremental one
-# when the MDP kept its states (its stages cost a few dozen small array operations each,
-# whatever the size; the full pipeline reuses a product whose graph stayed the same):
-# measured crossover ~1 200-2 400 states on pit grids, H = 10, k = 3 (Fig. 2's 102 states:
-# 2.5 vs 1.7 ms). When states were appended the full pipeline builds the product and W
-# again, so the incremental run is taken at any size (MiniGrid's new layouts at 183-2 014
-# product states: 1.5-2.6 vs 2.9-7.2 ms CPU). Tests set it to 0.
+# from the product on when the graph stayed the same (its stages cost a few dozen small
+# array operations each, whatever the size; the full pipeline then reuses the product and
+# W): measured crossover ~1 200-2 400 states on pit grids, H = 10, k = 3 (Fig. 2's 102
+# states: 2.5 vs 1.7 ms). When states were appended or a row gained a successor the full
+# pipeline builds the product and W again, so the incremental run is taken at any size
+# (MiniGrid's runs at 183-2 014 product states: 1.2-2.6 vs 2.5-7.2 ms CPU). The estimate is
+# incremental at any size (``small_same_graph``). Tests set it to 0.
 MIN_PRODUCT_STATES = 2048
 
 
@@ -159,8 +162,6 @@ def model_step(
         return None
     if prev.action_mask is None or prev.table is None or prev.allowed is None:
         return None
-    if prev.product.n_states < MIN_PRODUCT_STATES and model.n_states == prev.counts.n_states:
-        return None  # (states found: the full pipeline would build the product again)
     starts = _new_starts(prev.built, built)
     if starts is None:
         return None
@@ -197,6 +198,27 @@ def _state_indices(states: Sequence[str], names: Sequence[str], first: int) -> n
                 return None
         out[k] = i
     return out
+
+
+def small_same_graph(prev: Previous, step: ModelStep) -> bool:
+    """Whether the warm full pipeline is the faster one from stage 2 on: a product below
+    ``MIN_PRODUCT_STATES`` states whose MDP kept its states and, in every changed row, its
+    known flag and successors (only probabilities moved: the full pipeline reuses the
+    product and W, ``synthesis._same_graph_product``)."""
+    assert prev.product is not None
+    old = prev.product.mdp
+    if prev.product.n_states >= MIN_PRODUCT_STATES or step.mdp.n_states != old.n_states:
+        return False
+    rows, new = step.rows, step.mdp
+    if not np.array_equal(old.known[rows], new.known[rows]):
+        return False
+    lo, hi = old.row_ptr[rows], old.row_ptr[rows + 1]
+    if not np.array_equal(hi - lo, new.row_ptr[rows + 1] - new.row_ptr[rows]):
+        return False
+    at = ranges(lo, hi)
+    return bool(
+        np.array_equal(old.succ[at], new.succ[ranges(new.row_ptr[rows], new.row_ptr[rows + 1])])
+    )
 
 
 def product_step(prev: Previous, step: ModelStep, action_props: Any) -> ProductUpdate | None:

@@ -69,6 +69,7 @@ from ltlshield.shield.resynth import (
     model_step,
     product_step,
     reachable_update,
+    small_same_graph,
     table_update,
 )
 from ltlshield.shield.rule import Rule
@@ -432,11 +433,16 @@ class Synthesizer:
         """The product: the previous one updated (incremental run: the update returned), the
         previous one with new probabilities (same graph: returned with its MDP entries), or
         built."""
+        same = None
         if step is not None and self.state is not None:
-            update = product_step(self.state, step, self.action_props)
-            if update is not None:
-                return update.product, None, update
-        same = _same_graph_product(self.state, mdp, built) if reuse else None
+            if reuse and small_same_graph(self.state, step):
+                same = _same_graph_product(self.state, mdp, built)
+            if same is None:
+                update = product_step(self.state, step, self.action_props)
+                if update is not None:
+                    return update.product, None, update
+        if same is None and reuse:
+            same = _same_graph_product(self.state, mdp, built)
         if same is not None:
             return same[0], same, None
         automaton, starts = self.parts.automaton, self.initial_states
