@@ -14,6 +14,8 @@
  *                   its iterated states from V_0, one backup of the cone's rows;
  *   changed_rows    the product rows of the changed MDP rows with the bound's cost, their
  *                   union entries and the overlay (shield/skipbound._changed_product_rows);
+ *   rewrite_rows    the product with the changed rows replaced by the overlay, and which
+ *                   of them really differ (shield/absorb.apply_rows);
  *   row_estimates   Eq. 7's estimates of some MDP rows from the kept prior and observation
  *                   arrays (shield/online_model.py: OnlineModel.row_estimates);
  *   merge_coo       canonical COO arrays with some rows' entries replaced (the kept
@@ -399,6 +401,115 @@ static int get_any(PyObject *obj, Buf *b, int writable, const char *name) {
         return -1;
     }
     return 0;
+}
+
+/* ------------------------------------------------------------------ rewrite_rows */
+
+static inline void put(Buf *b, Py_ssize_t i, int64_t v) {
+    if (b->view.itemsize == 4) ((int32_t *)b->view.buf)[i] = (int32_t)v;
+    else ((int64_t *)b->view.buf)[i] = v;
+}
+
+static const char rewrite_rows_doc[] =
+    "rewrite_rows(row_ptr, succ, prob, prow, new_ptr, new_col, new_prob, out_ptr, out_succ,\n"
+    "             out_prob, differs) -> None\n\n"
+    "The CSR (row_ptr int64, succ int32/int64, prob) with the rows prow (int64, ascending,\n"
+    "distinct) replaced by the overlay's entries new_ptr[r]:new_ptr[r+1] of new_col/new_prob\n"
+    "(new_ptr over all rows), into out_ptr (int64, len(row_ptr)), out_succ (succ's item size)\n"
+    "and out_prob (sized for the result); differs[k] (bool): row prow[k]'s new entries differ\n"
+    "from its old ones (length, a successor, or a probability bit for bit).";
+
+static PyObject *rewrite_rows(PyObject *self, PyObject *args) {
+    PyObject *o[11];
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
+                          &o[7], &o[8], &o[9], &o[10]))
+        return NULL;
+    Buf ptr = {0}, succ = {0}, prob = {0}, prow = {0}, nptr = {0}, ncol = {0}, nprob = {0};
+    Buf optr = {0}, osucc = {0}, oprob = {0}, diff = {0};
+    PyObject *result = NULL;
+    if (get(o[0], &ptr, 'i', 0, "row_ptr") || get(o[1], &succ, 'i', 0, "succ") ||
+        get(o[2], &prob, 'd', 0, "prob") || get(o[3], &prow, 'i', 0, "prow") ||
+        get(o[4], &nptr, 'i', 0, "new_ptr") || get(o[5], &ncol, 'i', 0, "new_col") ||
+        get(o[6], &nprob, 'd', 0, "new_prob") || get(o[7], &optr, 'i', 1, "out_ptr") ||
+        get(o[8], &osucc, 'i', 1, "out_succ") || get(o[9], &oprob, 'd', 1, "out_prob") ||
+        get(o[10], &diff, 'b', 1, "differs"))
+        goto done;
+    Py_ssize_t n_rows = len_of(&ptr) - 1, k = len_of(&prow), nnz = len_of(&succ);
+    Py_ssize_t n_out = len_of(&osucc), n_new = len_of(&ncol);
+    if (n_rows < 0 || len_of(&nptr) != n_rows + 1 || len_of(&optr) != n_rows + 1 ||
+        optr.view.itemsize != 8 || osucc.view.itemsize != succ.view.itemsize ||
+        len_of(&oprob) != n_out || len_of(&prob) != nnz || len_of(&nprob) != n_new ||
+        len_of(&diff) != k) {
+        PyErr_SetString(PyExc_ValueError, "rewrite_rows: array lengths or dtypes do not match");
+        goto done;
+    }
+    const double *pv = (const double *)prob.view.buf, *nv = (const double *)nprob.view.buf;
+    double *ov = (double *)oprob.view.buf;
+    int64_t *op = (int64_t *)optr.view.buf;
+    unsigned char *df = (unsigned char *)diff.view.buf;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    Py_ssize_t next = 0, m = 0;
+    int64_t prev = -1;
+    op[0] = 0;
+    for (Py_ssize_t r = 0; r < n_rows && !bad; r++) {
+        int64_t lo = at(&ptr, r), hi = at(&ptr, r + 1);
+        if (lo < 0 || hi < lo || hi > nnz) {
+            bad = 1;
+            break;
+        }
+        if (next < k && at(&prow, next) == r) {
+            int64_t a = at(&nptr, r), b = at(&nptr, r + 1);
+            if (a < 0 || b < a || b > n_new || m + (b - a) > n_out || r <= prev) {
+                bad = 1;
+                break;
+            }
+            int differ = (b - a) != (hi - lo);
+            for (int64_t j = 0; j < b - a; j++) {
+                int64_t c = at(&ncol, a + j);
+                double x = nv[a + j];
+                if (!differ && (c != at(&succ, lo + j) || memcmp(&x, &pv[lo + j], 8) != 0))
+                    differ = 1;
+                put(&osucc, m, c);
+                ov[m++] = x;
+            }
+            df[next++] = (unsigned char)differ;
+            prev = r;
+        } else {
+            if (m + (hi - lo) > n_out) {
+                bad = 1;
+                break;
+            }
+            for (int64_t j = lo; j < hi; j++) {
+                put(&osucc, m, at(&succ, j));
+                ov[m++] = pv[j];
+            }
+        }
+        op[r + 1] = m;
+    }
+    if (next != k || m != n_out) bad = 1;
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "rewrite_rows: an index is out of range, prow not ascending within the "
+                        "rows, or the outputs not of the result's size");
+        goto done;
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release(&ptr);
+    release(&succ);
+    release(&prob);
+    release(&prow);
+    release(&nptr);
+    release(&ncol);
+    release(&nprob);
+    release(&optr);
+    release(&osucc);
+    release(&oprob);
+    release(&diff);
+    return result;
 }
 
 /* ------------------------------------------------------------------ row_estimates */
@@ -861,6 +972,7 @@ static PyMethodDef methods[] = {
     {"finite_q", (PyCFunction)(void (*)(void))finite_q, METH_VARARGS | METH_KEYWORDS,
      finite_q_doc},
     {"changed_rows", changed_rows, METH_VARARGS, changed_rows_doc},
+    {"rewrite_rows", rewrite_rows, METH_VARARGS, rewrite_rows_doc},
     {"row_estimates", row_estimates, METH_VARARGS, row_estimates_doc},
     {"merge_coo", merge_coo, METH_VARARGS, merge_coo_doc},
     {NULL, NULL, 0, NULL},

@@ -167,3 +167,29 @@ def test_changed_rows_match_numpy(seed: int) -> None:
         g, w = getattr(got, name), getattr(want, name)
         assert g.dtype == w.dtype and g.shape == w.shape, name
         assert np.array_equal(g.view(np.uint8), w.view(np.uint8)), name  # bit for bit
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(30))
+def test_rewritten_product_matches_numpy(seed: int) -> None:
+    from ltlshield.shield.absorb import apply_rows
+
+    state, new, _ = _states(seed)
+    product = state.product
+    assert product is not None
+    rows = _changed_product_rows(product, state.V, new)
+    if isinstance(rows, str):
+        return
+    got = apply_rows(state, new, rows)
+    with native.disabled():
+        want = apply_rows(state, new, rows)
+    assert (got is None) == (want is None)
+    if got is None or want is None:
+        return
+    g, w = got.increment.update, want.increment.update
+    assert np.array_equal(g.changed, w.changed)
+    for name in ("row_ptr", "succ", "prob"):
+        a, b = getattr(g.product, name), getattr(w.product, name)
+        assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
+    assert np.array_equal(got.increment.region, want.increment.region)
+    assert np.array_equal(got.increment.actions, want.increment.actions)

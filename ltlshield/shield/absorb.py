@@ -39,7 +39,7 @@ Cost: the changed rows, their cone and one copy of each array the state keeps im
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -51,7 +51,7 @@ from ltlshield.product_update import ProductUpdate
 from ltlshield.shield.resynth import Increment, graph_step, reachable_update, table_update
 from ltlshield.shield.skipbound import NewRows, _Rows
 from ltlshield.shield.table import Decision, Table
-from ltlshield.solve.native import growth
+from ltlshield.solve.native import growth, online
 
 if TYPE_CHECKING:
     from ltlshield.product import ProductMDP
@@ -90,8 +90,9 @@ def _replace_rows(
     """The CSR with ``rows`` (sorted) replaced: in place of copies when every row keeps its
     length (the row pointer shared; the usual case, new counts on known successors), else
     ``splice_rows``."""
-    at, old_len = entries_of_rows(row_ptr, rows)
+    old_len = row_ptr[rows + 1] - row_ptr[rows]
     if np.array_equal(old_len, lengths):
+        at, _ = entries_of_rows(row_ptr, rows)
         out_succ = succ
         if not np.array_equal(succ[at], new_succ):
             out_succ = succ.copy()
@@ -128,11 +129,16 @@ def apply_rows(state: SolverState, new: NewRows, rows: _Rows) -> Applied | None:
     lengths = rows.new_ptr[prow + 1] - rows.new_ptr[prow]
     n = product.n_states
     changed = np.zeros(n, dtype=bool)
-    changed[prow[_rewritten(product, prow, lengths, rows)] // product.n_actions] = True
-    ptr, succ, prob = _replace_rows(
-        product.row_ptr, product.succ, product.prob, prow, lengths, rows.new_col,
-        rows.new_prob,
-    )  # fmt: skip
+    kernel = online()
+    if kernel is not None:  # one pass: the rows replaced and which really differ
+        ptr, succ, prob, differs = _rewrite_compiled(kernel, product, prow, lengths, rows)
+        changed[prow[differs] // product.n_actions] = True
+    else:
+        changed[prow[_rewritten(product, prow, lengths, rows)] // product.n_actions] = True
+        ptr, succ, prob = _replace_rows(
+            product.row_ptr, product.succ, product.prob, prow, lengths, rows.new_col,
+            rows.new_prob,
+        )  # fmt: skip
     rewritten = dataclasses.replace(product, mdp=mdp, row_ptr=ptr, succ=succ, prob=prob)
     grows = rows.support_grows
     added = (rows.e_succ[grows], rows.prow[rows.e_row[grows]])
@@ -142,6 +148,23 @@ def apply_rows(state: SolverState, new: NewRows, rows: _Rows) -> Applied | None:
         same = Increment(up, state.reverse, state.almost_sure, state.action_mask, redo)
         return Applied(mdp, same)
     return Applied(mdp, graph_step(state, up))
+
+
+def _rewrite_compiled(
+    kernel: Any, product: ProductMDP, prow: np.ndarray, lengths: np.ndarray, rows: _Rows
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``_replace_rows`` of the product and ``_rewritten`` by the ``rewrite_rows`` kernel
+    (equal arrays; the row pointer and successors are new arrays even when unchanged)."""
+    old_len = product.row_ptr[prow + 1] - product.row_ptr[prow]
+    size = int(product.row_ptr[-1]) + int(lengths.sum()) - int(old_len.sum())
+    ptr = np.empty(product.row_ptr.size, dtype=np.int64)
+    succ, prob = np.empty(size, dtype=product.succ.dtype), np.empty(size)
+    differs = np.empty(prow.size, dtype=bool)
+    kernel.rewrite_rows(
+        product.row_ptr, product.succ, product.prob, prow, rows.new_ptr, rows.new_col,
+        rows.new_prob, ptr, succ, prob, differs,
+    )  # fmt: skip
+    return ptr, succ, prob, differs
 
 
 def _rewritten(
