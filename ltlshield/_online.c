@@ -449,45 +449,56 @@ static PyObject *rewrite_rows(PyObject *self, PyObject *args) {
     unsigned char *df = (unsigned char *)diff.view.buf;
     int bad = 0;
     Py_BEGIN_ALLOW_THREADS
-    Py_ssize_t next = 0, m = 0;
-    int64_t prev = -1;
+    Py_ssize_t m = 0, isz = succ.view.itemsize;
+    int64_t r0 = 0, prev = -1; /* rows [r0, r) are copied as one block */
+    const char *sb = (const char *)succ.view.buf;
+    char *ob = (char *)osucc.view.buf;
     op[0] = 0;
-    for (Py_ssize_t r = 0; r < n_rows && !bad; r++) {
-        int64_t lo = at(&ptr, r), hi = at(&ptr, r + 1);
-        if (lo < 0 || hi < lo || hi > nnz) {
+    for (Py_ssize_t i = 0; i <= k && !bad; i++) {
+        int64_t r = i < k ? at(&prow, i) : n_rows;
+        if (r <= prev || r > n_rows) {
             bad = 1;
             break;
         }
-        if (next < k && at(&prow, next) == r) {
-            int64_t a = at(&nptr, r), b = at(&nptr, r + 1);
-            if (a < 0 || b < a || b > n_new || m + (b - a) > n_out || r <= prev) {
+        if (r0 < r) { /* untouched rows: one block copy, their pointers shifted */
+            int64_t lo = at(&ptr, r0), hi = at(&ptr, r);
+            if (lo < 0 || hi < lo || hi > nnz || m + (hi - lo) > n_out) {
                 bad = 1;
                 break;
             }
-            int differ = (b - a) != (hi - lo);
-            for (int64_t j = 0; j < b - a; j++) {
-                int64_t c = at(&ncol, a + j);
-                double x = nv[a + j];
-                if (!differ && (c != at(&succ, lo + j) || memcmp(&x, &pv[lo + j], 8) != 0))
-                    differ = 1;
-                put(&osucc, m, c);
-                ov[m++] = x;
+            int64_t shift = m - lo;
+            for (int64_t q = r0; q < r; q++) {
+                int64_t e = at(&ptr, q + 1);
+                if (e < lo || e > hi) bad = 1;
+                op[q + 1] = e + shift;
             }
-            df[next++] = (unsigned char)differ;
-            prev = r;
-        } else {
-            if (m + (hi - lo) > n_out) {
-                bad = 1;
-                break;
-            }
-            for (int64_t j = lo; j < hi; j++) {
-                put(&osucc, m, at(&succ, j));
-                ov[m++] = pv[j];
-            }
+            memcpy(ob + m * isz, sb + lo * isz, (size_t)((hi - lo) * isz));
+            memcpy(ov + m, pv + lo, (size_t)(hi - lo) * sizeof(double));
+            m += hi - lo;
+        }
+        if (i == k || bad) break;
+        int64_t lo = at(&ptr, r), hi = at(&ptr, r + 1);
+        int64_t a = at(&nptr, r), b = at(&nptr, r + 1);
+        if (lo < 0 || hi < lo || hi > nnz || a < 0 || b < a || b > n_new ||
+            m + (b - a) > n_out) {
+            bad = 1;
+            break;
+        }
+        int differ = (b - a) != (hi - lo);
+        for (int64_t j = 0; j < b - a; j++) {
+            int64_t c = at(&ncol, a + j);
+            double x = nv[a + j];
+            if (!differ && (c != at(&succ, lo + j) || memcmp(&x, &pv[lo + j], 8) != 0))
+                differ = 1;
+            put(&osucc, m, c);
+            ov[m++] = x;
         }
         op[r + 1] = m;
+        df[i] = (unsigned char)differ;
+        prev = r;
+        r0 = r + 1;
     }
-    if (next != k || m != n_out) bad = 1;
+    if (m != n_out) bad = 1;
     Py_END_ALLOW_THREADS
     if (bad) {
         PyErr_SetString(PyExc_ValueError,

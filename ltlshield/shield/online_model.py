@@ -339,14 +339,17 @@ class OnlineModel:
         changed = self.store.pop_changed()
         if not changed:
             return
-        n_a, a_index = self._n_actions, self._a_index
+        n_a, a_index, s_index = self._n_actions, self._a_index, self._s_index
+        rows = []
         for s1, a1 in changed:
-            i = self._index_of(s1)
+            i = s_index.get(s1)
+            if i is None:
+                i = self._index_of(s1)
             ai = a_index.get(a1)
             if ai is not None:
-                r = i * n_a + ai
-                self._popped.add(r)
-                self._obs_stale.add(r)
+                rows.append(i * n_a + ai)
+        self._popped.update(rows)
+        self._obs_stale.update(rows)
 
     def _observed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The observations as canonical COO (row int64, successor int32, weight float64),
