@@ -415,7 +415,8 @@ static const char rewrite_rows_doc[] =
     "             out_prob, differs) -> None\n\n"
     "The CSR (row_ptr int64, succ int32/int64, prob) with the rows prow (int64, ascending,\n"
     "distinct) replaced by the overlay's entries new_ptr[r]:new_ptr[r+1] of new_col/new_prob\n"
-    "(new_ptr over all rows), into out_ptr (int64, len(row_ptr)), out_succ (succ's item size)\n"
+    "(new_ptr over all rows, or with len(prow) + 1 entries: one per replaced row, the new\n"
+    "entries concatenated in row order), into out_ptr (int64, len(row_ptr)), out_succ (succ's item size)\n"
     "and out_prob (sized for the result); differs[k] (bool): row prow[k]'s new entries differ\n"
     "from its old ones (length, a successor, or a probability bit for bit).";
 
@@ -436,7 +437,8 @@ static PyObject *rewrite_rows(PyObject *self, PyObject *args) {
         goto done;
     Py_ssize_t n_rows = len_of(&ptr) - 1, k = len_of(&prow), nnz = len_of(&succ);
     Py_ssize_t n_out = len_of(&osucc), n_new = len_of(&ncol);
-    if (n_rows < 0 || len_of(&nptr) != n_rows + 1 || len_of(&optr) != n_rows + 1 ||
+    int per_row = len_of(&nptr) == n_rows + 1; /* else one pointer per replaced row */
+    if (n_rows < 0 || (!per_row && len_of(&nptr) != k + 1) || len_of(&optr) != n_rows + 1 ||
         optr.view.itemsize != 8 || osucc.view.itemsize != succ.view.itemsize ||
         len_of(&oprob) != n_out || len_of(&prob) != nnz || len_of(&nprob) != n_new ||
         len_of(&diff) != k) {
@@ -478,7 +480,8 @@ static PyObject *rewrite_rows(PyObject *self, PyObject *args) {
         }
         if (i == k || bad) break;
         int64_t lo = at(&ptr, r), hi = at(&ptr, r + 1);
-        int64_t a = at(&nptr, r), b = at(&nptr, r + 1);
+        int64_t a = per_row ? at(&nptr, r) : at(&nptr, i);
+        int64_t b = per_row ? at(&nptr, r + 1) : at(&nptr, i + 1);
         if (lo < 0 || hi < lo || hi > nnz || a < 0 || b < a || b > n_new ||
             m + (b - a) > n_out) {
             bad = 1;

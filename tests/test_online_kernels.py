@@ -191,5 +191,8 @@ def test_rewritten_product_matches_numpy(seed: int) -> None:
     for name in ("row_ptr", "succ", "prob"):
         a, b = getattr(g.product, name), getattr(w.product, name)
         assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
+    for name in ("row_ptr", "succ", "prob"):
+        a, b = getattr(got.mdp, name), getattr(want.mdp, name)
+        assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
     assert np.array_equal(got.increment.region, want.increment.region)
     assert np.array_equal(got.increment.actions, want.increment.actions)

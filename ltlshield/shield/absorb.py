@@ -72,9 +72,22 @@ def with_rows(mdp: MDP, new: NewRows) -> MDP:
     """``mdp`` with the rows ``new.rows`` replaced by ``new``'s estimates (known stays: the
     skip test refuses rows that had no data or have none now)."""
     lengths = np.bincount(new.owner, minlength=new.rows.size)
-    ptr, succ, prob = _replace_rows(
-        mdp.row_ptr, mdp.succ, mdp.prob, new.rows, lengths, new.succ, new.prob
-    )
+    kernel = online()
+    if kernel is not None:  # one pass (the arrays _replace_rows gives)
+        old_len = mdp.row_ptr[new.rows + 1] - mdp.row_ptr[new.rows]
+        size = int(mdp.row_ptr[-1]) + new.succ.size - int(old_len.sum())
+        new_ptr = np.zeros(new.rows.size + 1, dtype=np.int64)
+        np.cumsum(lengths, out=new_ptr[1:])
+        ptr = np.empty(mdp.row_ptr.size, dtype=np.int64)
+        succ, prob = np.empty(size, dtype=mdp.succ.dtype), np.empty(size)
+        kernel.rewrite_rows(
+            mdp.row_ptr, mdp.succ, mdp.prob, new.rows, new_ptr, new.succ, new.prob, ptr, succ,
+            prob, np.empty(new.rows.size, dtype=bool),
+        )  # fmt: skip
+    else:
+        ptr, succ, prob = _replace_rows(
+            mdp.row_ptr, mdp.succ, mdp.prob, new.rows, lengths, new.succ, new.prob
+        )
     return dataclasses.replace(mdp, row_ptr=ptr, succ=succ, prob=prob)
 
 
