@@ -16,6 +16,8 @@
  *                   union entries and the overlay (shield/skipbound._changed_product_rows);
  *   rewrite_rows    the product with the changed rows replaced by the overlay, and which
  *                   of them really differ (shield/absorb.apply_rows);
+ *   extend_reverse  the reverse graph with the transitions a rewrite gained merged in
+ *                   (solve/region_update.extend_reverse);
  *   row_estimates   Eq. 7's estimates of some MDP rows from the kept prior and observation
  *                   arrays (shield/online_model.py: OnlineModel.row_estimates);
  *   merge_coo       canonical COO arrays with some rows' entries replaced (the kept
@@ -526,6 +528,107 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ extend_reverse */
+
+static const char extend_reverse_doc[] =
+    "extend_reverse(ptr, rows, targets, new_rows, out_ptr, out_rows) -> None\n\n"
+    "The reverse graph (ptr int64[n_old + 1], rows: predecessor rows per state, ascending)\n"
+    "with the transitions (targets[i] <- new_rows[i]), sorted by (target, row), merged in\n"
+    "(old rows first on a tie) and grown to len(out_ptr) - 1 states; out_rows has rows'\n"
+    "item size and len(rows) + len(new_rows) entries.";
+
+static PyObject *extend_reverse(PyObject *self, PyObject *args) {
+    PyObject *o[6];
+    if (!PyArg_ParseTuple(args, "OOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5])) return NULL;
+    Buf ptr = {0}, rows = {0}, tg = {0}, nr = {0}, optr = {0}, orows = {0};
+    PyObject *result = NULL;
+    if (get(o[0], &ptr, 'i', 0, "ptr") || get(o[1], &rows, 'i', 0, "rows") ||
+        get(o[2], &tg, 'i', 0, "targets") || get(o[3], &nr, 'i', 0, "new_rows") ||
+        get(o[4], &optr, 'i', 1, "out_ptr") || get(o[5], &orows, 'i', 1, "out_rows"))
+        goto done;
+    Py_ssize_t n_old = len_of(&ptr) - 1, n = len_of(&optr) - 1, nnz = len_of(&rows);
+    Py_ssize_t k = len_of(&tg), n_out = len_of(&orows);
+    if (n_old < 0 || n < n_old || len_of(&nr) != k || n_out != nnz + k ||
+        optr.view.itemsize != 8 || orows.view.itemsize != rows.view.itemsize ||
+        at(&ptr, 0) != 0 || at(&ptr, n_old) != nnz) {
+        PyErr_SetString(PyExc_ValueError, "extend_reverse: array lengths or dtypes do not match");
+        goto done;
+    }
+    int64_t *op = (int64_t *)optr.view.buf;
+    Py_ssize_t isz = rows.view.itemsize;
+    const char *rb = (const char *)rows.view.buf;
+    char *ob = (char *)orows.view.buf;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    Py_ssize_t m = 0, i = 0;
+    int64_t r0 = 0, last_t = -1, last_r = INT64_MIN;
+    op[0] = 0;
+    while (r0 <= n && !bad) {
+        int64_t t = i < k ? at(&tg, i) : n; /* the next state with new predecessors */
+        if (t < r0 || t > n) {
+            bad = 1;
+            break;
+        }
+        int64_t stop = t < n_old ? t : n_old; /* untouched old states [r0, stop) */
+        if (r0 < stop) {
+            int64_t lo = at(&ptr, r0), hi = at(&ptr, stop), shift = m - lo;
+            if (lo < 0 || hi < lo || hi > nnz) {
+                bad = 1;
+                break;
+            }
+            for (int64_t q = r0; q < stop; q++) op[q + 1] = at(&ptr, q + 1) + shift;
+            memcpy(ob + m * isz, rb + lo * isz, (size_t)((hi - lo) * isz));
+            m += hi - lo;
+        }
+        for (int64_t q = stop > r0 ? stop : r0; q < t; q++) op[q + 1] = m; /* new, none */
+        if (t == n) break;
+        int64_t lo = t < n_old ? at(&ptr, t) : 0, hi = t < n_old ? at(&ptr, t + 1) : 0;
+        if (lo < 0 || hi < lo || hi > nnz) {
+            bad = 1;
+            break;
+        }
+        Py_ssize_t j = i;
+        while (j < k && at(&tg, j) == t) j++;
+        Py_ssize_t a = lo, b = i; /* merge old [lo, hi) and new [i, j) */
+        while ((a < hi || b < j) && !bad) {
+            int64_t x = a < hi ? at(&rows, a) : INT64_MAX, y = b < j ? at(&nr, b) : INT64_MAX;
+            if (b < j && (t != last_t ? 0 : y < last_r)) bad = 1;
+            if (a < hi && x <= y) {
+                put(&orows, m++, x);
+                a++;
+            } else {
+                last_t = t;
+                last_r = y;
+                put(&orows, m++, y);
+                b++;
+            }
+            if (m > n_out) bad = 1;
+        }
+        op[t + 1] = m;
+        i = j;
+        r0 = t + 1;
+        if (i < k && at(&tg, i) <= t) bad = 1;
+    }
+    if (m != n_out) bad = 1;
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "extend_reverse: targets/new_rows not sorted by (target, row), an index "
+                        "out of range, or out_rows of the wrong size");
+        goto done;
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release(&ptr);
+    release(&rows);
+    release(&tg);
+    release(&nr);
+    release(&optr);
+    release(&orows);
+    return result;
+}
+
 /* ------------------------------------------------------------------ row_estimates */
 
 static const char row_estimates_doc[] =
@@ -987,6 +1090,7 @@ static PyMethodDef methods[] = {
      finite_q_doc},
     {"changed_rows", changed_rows, METH_VARARGS, changed_rows_doc},
     {"rewrite_rows", rewrite_rows, METH_VARARGS, rewrite_rows_doc},
+    {"extend_reverse", extend_reverse, METH_VARARGS, extend_reverse_doc},
     {"row_estimates", row_estimates, METH_VARARGS, row_estimates_doc},
     {"merge_coo", merge_coo, METH_VARARGS, merge_coo_doc},
     {NULL, NULL, 0, NULL},

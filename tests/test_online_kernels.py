@@ -196,3 +196,27 @@ def test_rewritten_product_matches_numpy(seed: int) -> None:
         assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
     assert np.array_equal(got.increment.region, want.increment.region)
     assert np.array_equal(got.increment.actions, want.increment.actions)
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(20))
+def test_extend_reverse_matches_numpy(seed: int) -> None:
+    from ltlshield.solve.region_update import extend_reverse
+
+    state, _, rng = _states(seed)
+    product = state.product
+    assert product is not None
+    rev = reverse_graph(product)
+    n = product.n_states
+    grow = int(rng.integers(0, 3))
+    k = int(rng.integers(1, 12))
+    targets = rng.integers(0, n + grow, size=k).astype(np.int64)
+    new_rows = rng.integers(0, (n + grow) * product.n_actions, size=k).astype(np.int64)
+    got = extend_reverse(rev, n + grow, (targets, new_rows))
+    with native.disabled():
+        want = extend_reverse(rev, n + grow, (targets, new_rows))
+    for g, w in zip(got, want, strict=True):
+        assert g.dtype == w.dtype and np.array_equal(g, w)
+    with pytest.raises(ValueError, match="sorted"):
+        out = (np.empty(n + 1, dtype=np.int64), np.empty(rev[1].size + 2, dtype=rev[1].dtype))
+        _k.extend_reverse(rev[0], rev[1], np.array([1, 0]), np.array([0, 0]), *out)

@@ -27,7 +27,7 @@ import numpy as np
 from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product import ProductMDP
-from ltlshield.solve.native import growth
+from ltlshield.solve.native import growth, online
 from ltlshield.solve.rows import gather
 from ltlshield.solve.warm import affected_depth
 
@@ -46,6 +46,13 @@ def extend_reverse(
     n_old = int(ptr.shape[0]) - 1
     if not targets.size and n_states == n_old:
         return reverse
+    kernel = online()
+    if kernel is not None:  # one merge pass (the same arrays)
+        order = np.lexsort((new_rows, targets))
+        new_ptr = np.empty(n_states + 1, dtype=np.int64)
+        out = np.empty(rows.size + targets.size, dtype=rows.dtype)
+        kernel.extend_reverse(ptr, rows, targets[order], new_rows[order], new_ptr, out)
+        return new_ptr, out
     hit = distinct(targets)
     old_hit = hit[hit < n_old]
     pos, length = entries_of_rows(ptr, old_hit)
