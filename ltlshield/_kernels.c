@@ -280,7 +280,22 @@ static int put_row(const Greedy *g, int64_t s, int64_t row) {
                     const double *restrict x, uint64_t n, int64_t nnz, Py_ssize_t n_a,      \
                     double *restrict q) {                                                   \
         uint64_t bad = 0;                                                                   \
+        Py_ssize_t m = items(states);                                                       \
         for (Py_ssize_t k = k0; k < k1; k++) {                                              \
+            if (k + 2 * AHEAD < m) {                                                        \
+                uint64_t f = (uint64_t)at(states, k + 2 * AHEAD);                           \
+                if (f < n) PREFETCH(ptr + f * n_a);                                         \
+            }                                                                               \
+            if (k + AHEAD < m) {                                                            \
+                uint64_t f = (uint64_t)at(states, k + AHEAD);                               \
+                if (f < n) {                                                                \
+                    int64_t lo = ptr[f * n_a], hi = ptr[(f + 1) * n_a];                     \
+                    if (lo >= 0 && lo <= hi && hi <= nnz) {                                 \
+                        for (int64_t e = lo; e < hi; e += 8) PREFETCH(succ + e);            \
+                        for (int64_t e = lo; e < hi; e += 8) PREFETCH(prob + e);            \
+                    }                                                                       \
+                }                                                                           \
+            }                                                                               \
             uint64_t p = (uint64_t)at(states, k);                                           \
             if (p >= n) return -1;                                                          \
             const int64_t *r = ptr + p * n_a;                                               \
