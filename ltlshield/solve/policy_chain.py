@@ -73,7 +73,7 @@ class PolicyChain:
         order: np.ndarray,
         colmap: np.ndarray,
         kernel: Any,
-        rows: ProductRows,
+        rows: ProductRows | None,
         native: Any = None,
     ) -> None:
         n_a = product.n_actions
@@ -82,7 +82,7 @@ class PolicyChain:
             product, order, colmap, kernel, t,
         )  # fmt: skip
         self.native, self.lead = native, 0 if native is not None else 1
-        self.rows = rows  # the product's rows (gathers of the chosen ones)
+        self.rows = rows  # the product's rows (the numpy path's gathers of the chosen ones)
         lengths = np.diff(product.row_ptr)
         longest = lengths[0::n_a].copy()  # in product order (strided, sequential) ...
         for a in range(1, n_a):
@@ -118,6 +118,7 @@ class PolicyChain:
             c.copy_rows(rows, first, room, p.row_ptr, p.succ, p.prob, self.colmap, self.t + 1,
                         self.indices, self.data)  # fmt: skip
             return
+        assert self.rows is not None
         length, succ, prob = self.rows.gather(rows)
         short = np.zeros(0, dtype=np.int64) if fresh else np.flatnonzero(length < room)
         if short.size:  # clear what a longer row left behind
@@ -246,8 +247,8 @@ class _Iteration:
         self.colmap = np.full(n, t + 1, dtype=idt)
         self.colmap[order] = np.arange(t, dtype=idt)
         self.colmap[region] = t
-        self.rows = ProductRows(product, kernel)
         self.native = native.kernels()
+        self.rows = None if self.native else ProductRows(product, kernel)  # (numpy path's)
         self.chain = PolicyChain(product, order, self.colmap, kernel, self.rows, self.native)
         self.x = np.zeros(t + 2)
         self.x[t] = 1.0
@@ -256,7 +257,6 @@ class _Iteration:
         self.buffer = np.zeros(t)
         self.last_delta = np.inf  # max(F(x) - x) at the last improvement step
         self.current = region.astype(np.float64)  # values_now's buffer
-        self.stay, self.stay_of = self.buffer, -1  # -leak of the chain of version stay_of
         self.kernel = kernel
         if self.native is None:  # the Q buffers of the numpy path
             self.qflat = np.zeros(n * product.n_actions)
@@ -284,6 +284,7 @@ class _Iteration:
         """Q of every action of every iterated state from product-order ``values``, by
         action: (n_a, t), contiguous rows (one compiled mat-vec over all product rows)."""
         n_a = self.product.n_actions
+        assert self.rows is not None
         self.rows.matvec(values, self.qflat)  # reused buffers: no fresh pages
         np.take(self.qflat.reshape(-1, n_a), self.order, axis=0, out=self.q_by_state, mode="clip")
         np.copyto(self.q_by_action, self.q_by_state.T)
@@ -355,6 +356,7 @@ class _Iteration:
         """Q of every action of internal states ``states`` by action (n_a, k), from x."""
         n_a = self.product.n_actions
         rows = (self.order[states][:, None] * n_a + np.arange(n_a)).ravel()
+        assert self.rows is not None
         length, succ, prob = self.rows.gather(rows)
         ptr = np.zeros(rows.size + 1, dtype=succ.dtype)
         np.cumsum(length, out=ptr[1:])
@@ -364,16 +366,12 @@ class _Iteration:
         return np.ascontiguousarray(q.reshape(-1, n_a).T)
 
     def promising(self, tol: float) -> bool:
-        """Is the guess ``x + tol`` likely to pass? To first order F(u) - u = r - tol * leak
-        (r = F_sigma(x) - x, leak = the chain's mass leaving the iterated states)."""
-        if self.stay_of != self.chain.version:  # A_sigma 1 - 1 = -leak, once per policy
-            inside = np.zeros(self.t + 2)
-            inside[: self.t] = 1.0
-            self.stay = self.chain.residual(inside, np.zeros(self.t))
-            self.stay_of = self.chain.version
-        r = self.chain.residual(self.x, self.buffer)
-        r += tol * self.stay
-        return bool(r.max(initial=-np.inf) <= SLACK)
+        """Is the guess ``x + tol`` likely to pass? F_sigma(u) <= u for u = x + tol on the
+        iterated states (not capped at 1; one pass over the chain: F(u) = F_sigma(u) where
+        the policy is greedy, so this is the certificate's check to first order)."""
+        u = self.x.copy()
+        u[: self.t] += tol
+        return bool(self.chain.residual(u, self.buffer).max(initial=-np.inf) <= SLACK)
 
     def certify(self, tol: float) -> np.ndarray | None:
         """``u = x + tol`` (capped at 1) in product order if F(u) <= u, else None."""
