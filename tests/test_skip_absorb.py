@@ -69,6 +69,10 @@ def assert_like_fresh(got: SolverState, fresh: SolverState, rule: Rule) -> None:
     assert np.array_equal(got.action_mask.reshape(-1, n_a)[idx], fresh.action_mask)
     assert got.allowed is not None and fresh.allowed is not None
     assert np.array_equal(got.allowed[idx], fresh.allowed)
+    if got.positive is not None:  # kept for the incremental solve and the tolerance test
+        from ltlshield.solve.qualitative import positive_region
+
+        assert np.array_equal(got.positive, positive_region(got.product, got.almost_sure))
     assert got.shielded is not None and fresh.shielded is not None
     assert np.array_equal(got.shielded[idx], fresh.shielded)
     # the product rows: same successors (as (s, q)) and probabilities

@@ -236,17 +236,20 @@ def is_tolerance_safe(
     region: np.ndarray,
     error: float,
     reverse: tuple[np.ndarray, np.ndarray] | None = None,
+    positive: np.ndarray | None = None,
 ) -> bool:
     """Every decision of the solve stays the same when each Q moves by ``error`` (the stored
     values' error) + ``UNBOUNDED_TOL`` (a full solve's): off the cone a re-solve cannot flip
     a decision. A row whose successors all lie in W or outside the positive region (values
-    1 and 0 in every solve, fixed by graph analysis) moves by rounding only."""
+    1 and 0 in every solve, fixed by graph analysis) moves by rounding only. ``positive``:
+    the positive region if the caller keeps it (``SolverState.positive``), else computed."""
     from ltlshield.solve.qualitative import positive_region
 
     n, n_a = product.n_states, product.n_actions
     cone = np.arange(n, dtype=np.int64)
     q = np.asarray(Q, dtype=np.float64).reshape(n, n_a)
-    positive = np.asarray(positive_region(product, region, reverse), dtype=bool)
+    if positive is None:
+        positive = np.asarray(positive_region(product, region, reverse), dtype=bool)
     loose = positive & ~region  # values only a solver's iteration fixes
     rows = np.repeat(np.arange(n * n_a), np.diff(product.row_ptr))
     uncertain = np.zeros(n * n_a, dtype=bool)
@@ -361,7 +364,7 @@ class OnlineSkipper(Skipper):
                 self._safe.append(
                     is_tolerance_safe(
                         product, state.Q, synth.rule, state.almost_sure, state.error,
-                        self.reverse(),
+                        self.reverse(), state.positive,
                     )
                 )  # fmt: skip
             return self._safe[0]
