@@ -18,6 +18,8 @@
  *                   of them really differ (shield/absorb.apply_rows);
  *   extend_reverse  the reverse graph with the transitions a rewrite gained merged in
  *                   (solve/region_update.extend_reverse);
+ *   row_leaves      which product rows have a successor outside a region, and which are
+ *                   enabled (solve/region_update._safe_rows, skipbound._region_leavers);
  *   row_estimates   Eq. 7's estimates of some MDP rows from the kept prior and observation
  *                   arrays (shield/online_model.py: OnlineModel.row_estimates);
  *   merge_coo       canonical COO arrays with some rows' entries replaced (the kept
@@ -629,6 +631,75 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ row_leaves */
+
+static const char row_leaves_doc[] =
+    "row_leaves(row_ptr, succ, region, rows, leaves, enabled) -> None\n\n"
+    "For each product row rows[i]: leaves[i] = some successor (succ[row_ptr[r]:row_ptr[r+1]])\n"
+    "lies outside region (bool[n]); enabled[i] = the row has an entry.";
+
+static PyObject *row_leaves(PyObject *self, PyObject *args) {
+    PyObject *o[6];
+    if (!PyArg_ParseTuple(args, "OOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5])) return NULL;
+    Buf ptr = {0}, succ = {0}, region = {0}, rows = {0}, lv = {0}, en = {0};
+    PyObject *result = NULL;
+    if (get(o[0], &ptr, 'i', 0, "row_ptr") || get(o[1], &succ, 'i', 0, "succ") ||
+        get(o[2], &region, 'b', 0, "region") || get(o[3], &rows, 'i', 0, "rows") ||
+        get(o[4], &lv, 'b', 1, "leaves") || get(o[5], &en, 'b', 1, "enabled"))
+        goto done;
+    Py_ssize_t n_rows = len_of(&ptr) - 1, k = len_of(&rows), nnz = len_of(&succ);
+    Py_ssize_t n = len_of(&region);
+    if (n_rows < 0 || len_of(&lv) != k || len_of(&en) != k) {
+        PyErr_SetString(PyExc_ValueError, "row_leaves: expected one output per row");
+        goto done;
+    }
+    const unsigned char *reg = (const unsigned char *)region.view.buf;
+    unsigned char *l = (unsigned char *)lv.view.buf, *e = (unsigned char *)en.view.buf;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < k && !bad; i++) {
+        int64_t r = at(&rows, i);
+        if (r < 0 || r >= n_rows) {
+            bad = 1;
+            break;
+        }
+        int64_t lo = at(&ptr, r), hi = at(&ptr, r + 1);
+        if (lo < 0 || hi < lo || hi > nnz) {
+            bad = 1;
+            break;
+        }
+        unsigned char out = 0;
+        for (int64_t j = lo; j < hi; j++) {
+            int64_t c = at(&succ, j);
+            if (c < 0 || c >= n) {
+                bad = 1;
+                break;
+            }
+            if (!reg[c]) {
+                out = 1;
+                break;
+            }
+        }
+        l[i] = out;
+        e[i] = hi > lo;
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, "row_leaves: an index is out of range");
+        goto done;
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release(&ptr);
+    release(&succ);
+    release(&region);
+    release(&rows);
+    release(&lv);
+    release(&en);
+    return result;
+}
+
 /* ------------------------------------------------------------------ row_estimates */
 
 static const char row_estimates_doc[] =
@@ -1091,6 +1162,7 @@ static PyMethodDef methods[] = {
     {"changed_rows", changed_rows, METH_VARARGS, changed_rows_doc},
     {"rewrite_rows", rewrite_rows, METH_VARARGS, rewrite_rows_doc},
     {"extend_reverse", extend_reverse, METH_VARARGS, extend_reverse_doc},
+    {"row_leaves", row_leaves, METH_VARARGS, row_leaves_doc},
     {"row_estimates", row_estimates, METH_VARARGS, row_estimates_doc},
     {"merge_coo", merge_coo, METH_VARARGS, merge_coo_doc},
     {NULL, NULL, 0, NULL},

@@ -220,3 +220,26 @@ def test_extend_reverse_matches_numpy(seed: int) -> None:
     with pytest.raises(ValueError, match="sorted"):
         out = (np.empty(n + 1, dtype=np.int64), np.empty(rev[1].size + 2, dtype=rev[1].dtype))
         _k.extend_reverse(rev[0], rev[1], np.array([1, 0]), np.array([0, 0]), *out)
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(20))
+def test_row_leaves_match_numpy(seed: int) -> None:
+    from ltlshield.shield.skipbound import _region_leavers
+    from ltlshield.solve.region_update import _safe_rows
+
+    state, new, rng = _states(seed)
+    product = state.product
+    assert product is not None
+    region = rng.random(product.n_states) < 0.7
+    states = np.flatnonzero(rng.random(product.n_states) < 0.5).astype(np.int64)
+    got = _safe_rows(product, states, region)
+    with native.disabled():
+        want = _safe_rows(product, states, region)
+    assert np.array_equal(got, want)
+    rows = _changed_product_rows(product, state.V, new)
+    if not isinstance(rows, str):
+        got = _region_leavers(product, region, rows)
+        with native.disabled():
+            want = _region_leavers(product, region, rows)
+        assert np.array_equal(got, want)

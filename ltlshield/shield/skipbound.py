@@ -413,10 +413,15 @@ def _region_leavers(product: ProductMDP, region: np.ndarray, rows: _Rows) -> np.
     row that already left W stays so)."""
     n_a = product.n_actions
     p = rows.prow // n_a
-    pos, length = entries_of_rows(product.row_ptr, rows.prow)
-    owner = np.repeat(np.arange(rows.prow.size), length)
-    leaves = np.zeros(rows.prow.size, dtype=bool)
-    leaves[owner[~region[product.succ[pos]]]] = True
+    kernel = online()
+    if kernel is not None:  # one pass over the rows (the same flags)
+        leaves, enabled = np.empty(p.size, dtype=bool), np.empty(p.size, dtype=bool)
+        kernel.row_leaves(product.row_ptr, product.succ, region, rows.prow, leaves, enabled)
+    else:
+        pos, length = entries_of_rows(product.row_ptr, rows.prow)
+        owner = np.repeat(np.arange(rows.prow.size), length)
+        leaves = np.zeros(rows.prow.size, dtype=bool)
+        leaves[owner[~region[product.succ[pos]]]] = True
     keeps = region[p] & ~leaves & (product.next_q[rows.prow] != SINK)
     gains_out = np.zeros(rows.prow.size, dtype=bool)
     gains_out[rows.e_row[rows.support_grows & ~region[rows.e_succ]]] = True

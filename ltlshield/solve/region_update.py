@@ -107,6 +107,11 @@ def _safe_rows(product: ProductMDP, states: np.ndarray, region: np.ndarray) -> n
     ``region``."""
     n_a = product.n_actions
     rows = (states[:, None] * n_a + np.arange(n_a)).ravel()
+    kernel = online()
+    if kernel is not None:  # one pass over the rows (the same flags)
+        out, enabled = np.empty(rows.size, dtype=bool), np.empty(rows.size, dtype=bool)
+        kernel.row_leaves(product.row_ptr, product.succ, region, rows, out, enabled)
+        return (enabled & ~out).reshape(-1, n_a)
     pos, length = entries_of_rows(product.row_ptr, rows)
     leaves = np.zeros(rows.size, dtype=bool)
     owner = np.repeat(np.arange(rows.size), length)
