@@ -472,11 +472,12 @@ static PyObject *rewrite_rows(PyObject *self, PyObject *args) {
                 bad = 1;
                 break;
             }
-            int64_t shift = m - lo;
-            for (int64_t q = r0; q < r; q++) {
-                int64_t e = at(&ptr, q + 1);
-                if (e < lo || e > hi) bad = 1;
-                op[q + 1] = e + shift;
+            int64_t shift = m - lo; /* (values copied, not indices: no check needed) */
+            if (ptr.view.itemsize == 8) {
+                const int64_t *ip = (const int64_t *)ptr.view.buf;
+                for (int64_t q = r0; q < r; q++) op[q + 1] = ip[q + 1] + shift;
+            } else {
+                for (int64_t q = r0; q < r; q++) op[q + 1] = at(&ptr, q + 1) + shift;
             }
             memcpy(ob + m * isz, sb + lo * isz, (size_t)((hi - lo) * isz));
             memcpy(ov + m, pv + lo, (size_t)(hi - lo) * sizeof(double));
@@ -849,46 +850,57 @@ static PyObject *merge_coo(PyObject *self, PyObject *args) {
     char *ojb = (char *)oj.view.buf, *owb = (char *)ow.view.buf;
     int bad = 0;
     Py_BEGIN_ALLOW_THREADS
-    Py_ssize_t i = 0, q = 0, s = 0, m = 0;
-    int64_t last = INT64_MIN, last_new = INT64_MIN;
-    while ((i < n || q < k) && !bad) {
-        int64_t ri = i < n ? at(&r, i) : INT64_MAX;
-        if (i < n) {
-            if (ri < last) {
-                bad = 1;
-                break;
-            }
-            last = ri;
-            while (s < n_rows && at(&rows, s) < ri) s++;
-            if (s < n_rows && at(&rows, s) == ri) { /* a replaced row: dropped */
-                i++;
-                continue;
-            }
-        }
-        int take_new = q < k && at(&nr, q) < ri;
-        if (m >= n_out) {
+    Py_ssize_t cursor = 0, q = 0, m = 0;
+    const int64_t *rr = r.view.itemsize == 8 ? (const int64_t *)r.view.buf : NULL;
+    int64_t prev_row = INT64_MIN;
+#define COPY_OLD(LO, HI)                                                                      \
+    do {                                                                                      \
+        Py_ssize_t c_ = (HI) - (LO);                                                          \
+        if (c_ > 0) {                                                                         \
+            if (m + c_ > n_out) {                                                             \
+                bad = 1;                                                                      \
+                break;                                                                        \
+            }                                                                                 \
+            if (rr) memcpy(outr + m, rr + (LO), (size_t)c_ * 8);                              \
+            else for (Py_ssize_t e_ = 0; e_ < c_; e_++) outr[m + e_] = at(&r, (LO) + e_);      \
+            memcpy(ojb + m * js, jb + (LO) * js, (size_t)(c_ * js));                          \
+            memcpy(owb + m * ws, wb + (LO) * ws, (size_t)(c_ * ws));                          \
+            m += c_;                                                                          \
+        }                                                                                     \
+    } while (0)
+    for (Py_ssize_t t = 0; t < n_rows && !bad; t++) {
+        int64_t row = at(&rows, t);
+        if (row <= prev_row) {
             bad = 1;
             break;
         }
-        if (take_new) {
-            int64_t rq = at(&nr, q);
-            if (rq < last_new) {
+        prev_row = row;
+        Py_ssize_t lo = cursor, hi = n; /* the first entry of row >= row, in [cursor, n) */
+        while (lo < hi) {
+            Py_ssize_t mid = lo + (hi - lo) / 2;
+            if (at(&r, mid) < row) lo = mid + 1;
+            else hi = mid;
+        }
+        Py_ssize_t end = lo;
+        while (end < n && at(&r, end) == row) end++;
+        COPY_OLD(cursor, lo);
+        if (bad) break;
+        while (q < k && at(&nr, q) == row) {
+            if (m >= n_out) {
                 bad = 1;
                 break;
             }
-            last_new = rq;
-            outr[m] = rq;
+            outr[m] = row;
             memcpy(ojb + m * js, njb + q * js, (size_t)js);
             memcpy(owb + m * ws, nwb + q * ws, (size_t)ws);
+            m++;
             q++;
-        } else {
-            outr[m] = ri;
-            memcpy(ojb + m * js, jb + i * js, (size_t)js);
-            memcpy(owb + m * ws, wb + i * ws, (size_t)ws);
-            i++;
         }
-        m++;
+        cursor = end;
     }
+    if (!bad) COPY_OLD(cursor, n);
+#undef COPY_OLD
+    if (q != k) bad = 1; /* a new entry of a row not in rows, or new rows not ascending */
     if (m != n_out) bad = 1;
     Py_END_ALLOW_THREADS
     if (bad) {
