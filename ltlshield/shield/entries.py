@@ -59,11 +59,31 @@ def label_index_from_codes(
     return dict(zip(states, of_state.tolist(), strict=True)), sets
 
 
+# The last answers of label_classes_from_codes, by identity of its arguments: an incremental
+# re-synthesis builds a new runtime table from the same MDP label arrays (O(n) passes each).
+_CLASSES: list[tuple[Any, Any, tuple[np.ndarray, list[frozenset[str]]]]] = []
+
+
 def label_classes_from_codes(
     label_of: np.ndarray, label_sets: Sequence[frozenset[str]]
 ) -> tuple[np.ndarray, list[frozenset[str]]]:
-    """The label class of every state (int64, in state order) and the classes' label sets,
-    from the MDP's label codes (``label_index_from_codes`` without the per-state dict)."""
+    """The label class of every state (int64, in state order, read-only) and the classes'
+    label sets, from the MDP's label codes (``label_index_from_codes`` without the
+    per-state dict). The last two answers are kept by the arguments' identity (a model's
+    arrays are not changed in place)."""
+    for codes, sets, got in _CLASSES:
+        if codes is label_of and sets is label_sets:
+            return got[0], list(got[1])
+    of_state, classes = _label_classes_from_codes(label_of, label_sets)
+    of_state.setflags(write=False)
+    _CLASSES.insert(0, (label_of, label_sets, (of_state, classes)))
+    del _CLASSES[2:]
+    return of_state, list(classes)
+
+
+def _label_classes_from_codes(
+    label_of: np.ndarray, label_sets: Sequence[frozenset[str]]
+) -> tuple[np.ndarray, list[frozenset[str]]]:
     set_ids: dict[frozenset[str], int] = {frozenset(): 0}
     code_set = np.asarray(
         [set_ids.setdefault(frozenset(ls), len(set_ids)) for ls in label_sets], dtype=np.int64

@@ -101,10 +101,23 @@ def state_name(state: Hashable) -> str:
     return str(state)
 
 
+# Read-only masks by (allowed actions, action index) content: the tables of an online
+# shield's re-syntheses share most of their ranked lists (hundreds at 10^5 product states).
+_MASKS: dict[tuple[tuple[str, ...], tuple[tuple[str, int], ...], int], np.ndarray] = {}
+
+
 def _frozen_mask(allowed: Sequence[str], index: Mapping[str, int], n: int) -> np.ndarray:
-    mask = np.zeros(n, dtype=bool)
-    mask[[index[a] for a in allowed]] = True
-    mask.setflags(write=False)
+    """The read-only bool mask of ``allowed`` over ``n`` actions numbered by ``index``
+    (shared between tables: masks are never written)."""
+    key = (tuple(allowed), tuple(index.items()), n)
+    mask = _MASKS.get(key)
+    if mask is None:
+        mask = np.zeros(n, dtype=bool)
+        mask[[index[a] for a in allowed]] = True
+        mask.setflags(write=False)
+        if len(_MASKS) >= 4096:
+            _MASKS.clear()
+        _MASKS[key] = mask
     return mask
 
 
