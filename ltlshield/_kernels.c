@@ -42,13 +42,15 @@ static int get(PyObject *obj, Buf *b, char kind, int writable, const char *name)
     int ok;
     if (kind == 'd') {
         ok = (f[0] == 'd' && f[1] == 0 && b->view.itemsize == 8);
+    } else if (kind == '?') {
+        ok = (f[1] == 0 && (f[0] == '?' || f[0] == 'B' || f[0] == 'b') && b->view.itemsize == 1);
     } else {
         ok = (f[1] == 0 && (f[0] == 'i' || f[0] == 'l' || f[0] == 'q') &&
               (b->view.itemsize == 4 || b->view.itemsize == 8));
     }
     if (!ok || b->view.ndim > 1) {
         PyErr_Format(PyExc_TypeError, "%s: expected a one-dimensional %s array", name,
-                     kind == 'd' ? "float64" : "int32 or int64");
+                     kind == 'd' ? "float64" : kind == '?' ? "bool" : "int32 or int64");
         release(b);
         return -1;
     }
@@ -885,6 +887,91 @@ done:
     return result;
 }
 
+/* ---- almost_sure: the almost-sure-safe region by one worklist over the reverse graph ---- */
+
+static int sure_loop(const Buf *rptr, const Buf *rrows, Py_ssize_t n_a, unsigned char *ok,
+                     unsigned char *in_w, Py_ssize_t n, int32_t *alive, int64_t *queue,
+                     Py_ssize_t *bad) {
+    Py_ssize_t head = 0, tail = 0, nnz = items(rrows);
+    for (Py_ssize_t s = 0; s < n; s++) {
+        int32_t count = 0;
+        for (Py_ssize_t a = 0; a < n_a; a++) count += ok[s * n_a + a] != 0;
+        alive[s] = count;
+        in_w[s] = count > 0;
+        if (!count) queue[tail++] = s;
+    }
+    while (head < tail) { /* s has left W: every row that may reach it is struck */
+        if (head + AHEAD < tail)
+            PREFETCH((const char *)rptr->view.buf + queue[head + AHEAD] * rptr->view.itemsize);
+        int64_t s = queue[head++], lo = at(rptr, s), hi = at(rptr, s + 1);
+        if (lo < 0 || hi < lo || hi > nnz) FAIL(s);
+        for (int64_t j = lo; j < hi; j++) {
+            int64_t r = at(rrows, j);
+            if (r < 0 || r >= n * n_a) FAIL(s);
+            if (!ok[r]) continue;
+            ok[r] = 0;
+            int64_t p = r / n_a;
+            if (--alive[p] == 0 && in_w[p]) {
+                in_w[p] = 0;
+                queue[tail++] = p;
+            }
+        }
+    }
+    return 0;
+}
+
+static const char almost_sure_doc[] =
+    "almost_sure(rev_ptr, rev_rows, n_actions, ok, in_w) -> None\n\n"
+    "The almost-sure-safe region W (greatest fixpoint of: some kept row whose successors all\n"
+    "lie in W) by one worklist over the reverse graph (rev_rows: the rows entering each\n"
+    "state).  ok (bool, one per row: the rows that do not violate) is updated in place to the\n"
+    "kept rows (those of W's states that stay in W: qualitative.almost_sure_actions); in_w\n"
+    "(bool, one per state) receives W.  Indices are range-checked (ValueError).";
+
+static PyObject *almost_sure(PyObject *self, PyObject *args) {
+    PyObject *o_ptr, *o_rows, *o_ok, *o_w;
+    Py_ssize_t n_a;
+    if (!PyArg_ParseTuple(args, "OOnOO", &o_ptr, &o_rows, &n_a, &o_ok, &o_w)) return NULL;
+    Buf ptr = {0}, rows = {0}, ok = {0}, w = {0};
+    PyObject *result = NULL;
+    void *work = NULL;
+    if (get(o_ptr, &ptr, 'i', 0, "rev_ptr") || get(o_rows, &rows, 'i', 0, "rev_rows") ||
+        get(o_ok, &ok, '?', 1, "ok") || get(o_w, &w, '?', 1, "in_w"))
+        goto done;
+    Py_ssize_t n = items(&w);
+    if (n_a < 1 || items(&ptr) != n + 1 || items(&ok) != n * n_a) {
+        PyErr_SetString(PyExc_ValueError,
+                        "almost_sure: expected len(rev_ptr) == len(in_w) + 1 and len(ok) == "
+                        "len(in_w) * n_actions");
+        goto done;
+    }
+    work = PyMem_RawMalloc((size_t)(n > 0 ? n : 1) * (sizeof(int32_t) + sizeof(int64_t)));
+    if (!work) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    if (n_a > INT32_MAX) {
+        PyErr_SetString(PyExc_ValueError, "almost_sure: too many actions");
+        goto done;
+    }
+    Py_ssize_t bad = -1;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = sure_loop(&ptr, &rows, n_a, ok.view.buf, w.view.buf, n,
+                   (int32_t *)((int64_t *)work + (n > 0 ? n : 1)), work, &bad);
+    Py_END_ALLOW_THREADS
+    if (rc != 0) {
+        PyErr_Format(PyExc_ValueError, "almost_sure: index out of range at state %zd", bad);
+        goto done;
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    PyMem_RawFree(work);
+    release(&ptr), release(&rows), release(&ok), release(&w);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"max_backup", (PyCFunction)(void (*)(void))max_backup, METH_VARARGS | METH_KEYWORDS,
      max_backup_doc},
@@ -892,6 +979,7 @@ static PyMethodDef methods[] = {
     {"copy_rows", copy_rows, METH_VARARGS, copy_rows_doc},
     {"bfs_layers", bfs_layers, METH_VARARGS, bfs_layers_doc},
     {"chain_sweeps", chain_sweeps, METH_VARARGS, chain_sweeps_doc},
+    {"almost_sure", almost_sure, METH_VARARGS, almost_sure_doc},
     {"chain_residual", chain_residual, METH_VARARGS, chain_residual_doc},
     {NULL, NULL, 0, NULL},
 };

@@ -227,3 +227,35 @@ def test_compiled_and_numpy_unbounded_solves_agree(monkeypatch):
         np.testing.assert_array_equal(a.V, b.V)
         np.testing.assert_array_equal(a.Q, b.Q)
         assert a.iterations == b.iterations and a.error == b.error and a.exact
+
+
+def test_almost_sure_matches_the_numpy_fixpoint():
+    """W and its kept rows by the compiled worklist = the numpy fixpoint (hard grids, and
+    random models with two monitors)."""
+    from test_solve_policy_chain import random_products
+
+    from ltlshield.solve.qualitative import almost_sure_region_actions
+    from ltlshield.solve.rows import reverse_graph
+
+    products = [build_product(translate("G !crash"), pit_grid_mdp(15, 11, seed=s)) for s in (0, 1)]
+    nontrivial = 0
+    for product in products + random_products():
+        reverse = reverse_graph(product)
+        region, actions = almost_sure_region_actions(product, reverse)
+        with native.disabled():
+            plain_region, plain_actions = almost_sure_region_actions(product, reverse)
+        np.testing.assert_array_equal(region, plain_region)
+        np.testing.assert_array_equal(actions, plain_actions)
+        nontrivial += bool(0 < region.sum() < product.n_states)
+    assert nontrivial >= 10
+    n, n_a = products[0].n_states, products[0].n_actions
+    rev_ptr, rev_rows = reverse_graph(products[0])
+    bad = rev_rows.copy()
+    bad[:] = n * n_a  # every entry out of range
+    with pytest.raises(ValueError, match="out of range"):
+        _k.almost_sure(rev_ptr, bad, n_a, products[0].enabled.copy(), np.empty(n, dtype=bool))
+    with pytest.raises(TypeError, match="bool"):
+        _k.almost_sure(rev_ptr, rev_rows, n_a, products[0].enabled.astype(np.int64),
+                       np.empty(n, dtype=bool))  # fmt: skip
+    with pytest.raises(ValueError, match="len"):
+        _k.almost_sure(rev_ptr, rev_rows, n_a, products[0].enabled.copy(), np.empty(n - 1, bool))

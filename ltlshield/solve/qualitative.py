@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ltlshield.product import ProductMDP
+from ltlshield.solve import native
 from ltlshield.solve.rows import (
     distinct_states,
     gather,
@@ -88,8 +89,14 @@ def almost_sure_region_actions(
 ) -> tuple[np.ndarray, np.ndarray]:
     """W and ``almost_sure_actions(product, W)`` from one fixpoint: the rows the fixpoint keeps
     are exactly those (every state that leaves W is once a frontier, and every row reaching a
-    frontier is struck), so the actions cost no extra pass over the transitions."""
+    frontier is struck), so the actions cost no extra pass over the transitions. With the
+    compiled kernels and a given reverse graph: the same fixpoint by one worklist in C."""
     n, n_a = product.n_states, product.n_actions
+    c = native.kernels()
+    if c is not None and reverse is not None:  # one compiled worklist over the reverse graph
+        ok, in_w = product.enabled.copy(), np.empty(n, dtype=bool)
+        c.almost_sure(reverse[0], reverse[1], n_a, ok, in_w)
+        return in_w, ok.reshape(n, n_a)
     rev = _LazyReverse(product, reverse)
     ok = product.enabled.copy()
     ok_by_state = ok.reshape(n, n_a)
