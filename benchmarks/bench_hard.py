@@ -16,9 +16,11 @@ not sound) -- and, with ``--storm-sound``, Storm's sound environment at 1e-6 abs
 Ratios are ours / Storm (goal: <= 0.5 for the finite horizons and the unbounded value);
 the largest difference between our values and Storm's over all states is printed too.
 The unbounded rows run the default solver (on these sizes: modified policy iteration inside
-optimistic value iteration, ``solve/policy_chain.py``); the ``unb. sweeps`` rows the same
-bounds by the previous method, Gauss-Seidel sweeps over all actions (``solve/layout.py``),
-for a before/after from one run.
+optimistic value iteration, ``solve/policy_chain.py``, with the compiled kernels of
+``ltlshield/_kernels.c`` when they are built); ``unb. numpy`` the same solver with the kernels
+turned off (``solve/native.disabled()``: its numpy/scipy paths); the ``unb. sweeps`` rows the
+same bounds by the previous method, Gauss-Seidel sweeps over all actions
+(``solve/layout.py``), for a before/after from one run.
 
     python benchmarks/bench_hard.py                    # 10^5 and 10^6 cells
     python benchmarks/bench_hard.py --sizes 1e5 --repeat 3 --storm-sound
@@ -45,14 +47,14 @@ from bench_solver import monitor
 import ltlshield.solve.values as values_mod
 from ltlshield.mdp.generate import pit_grid_mdp
 from ltlshield.product import ProductMDP, build_product
-from ltlshield.solve import almost_sure_region, safety_values
+from ltlshield.solve import almost_sure_region, native, safety_values
 from ltlshield.solve.storm import product_to_drn
 
 GOAL = 0.5
-TASKS = ("almost-sure", "H=10", "H=100", "unbounded", "unbounded 1e-6", "unb. sweeps",
-         "unb. sweeps 1e-6")  # fmt: skip
-STORM_TASK = {"unbounded 1e-6": "unbounded", "unb. sweeps": "unbounded",
-              "unb. sweeps 1e-6": "unbounded"}  # fmt: skip
+TASKS = ("almost-sure", "H=10", "H=100", "unbounded", "unbounded 1e-6", "unb. numpy",
+         "unb. sweeps", "unb. sweeps 1e-6")  # fmt: skip
+STORM_TASK = {"unbounded 1e-6": "unbounded", "unb. numpy": "unbounded",
+              "unb. sweeps": "unbounded", "unb. sweeps 1e-6": "unbounded"}  # fmt: skip
 
 
 def best(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
@@ -85,6 +87,10 @@ def ours(product: ProductMDP, repeat: int) -> tuple[dict[str, float], dict[str, 
         times[task], r = best(lambda h=h, tol=tol: safety_values(product, h, tol=tol), repeat)
         CPU["ours", task] = LAST_CPU[0]
         values[task] = r.V
+    with native.disabled():  # the same solver on its numpy paths (no compiled kernels)
+        times["unb. numpy"], r = best(lambda: safety_values(product, None), repeat)
+        CPU["ours", "unb. numpy"] = LAST_CPU[0]
+        values["unb. numpy"] = r.V
     default = values_mod.POLICY_CHAIN_MIN_TRANSITIONS
     values_mod.POLICY_CHAIN_MIN_TRANSITIONS = 2**62  # the Gauss-Seidel sweeps over all actions
     try:
@@ -195,7 +201,9 @@ def main() -> None:
     print(
         "Precision: ours 'H=k' exact Jacobi iterates (float64); 'unbounded' sound optimistic"
         " value iteration, |V - value| <= 1e-10 (library default); 'unbounded 1e-6' the same"
-        " with tol = 1e-6 (both by modified policy iteration); 'unb. sweeps' the same bounds"
+        " with tol = 1e-6 (both by modified policy iteration, compiled kernels "
+        + ("built" if native.kernels() is not None else "NOT built")
+        + "); 'unb. numpy' the first without the kernels; 'unb. sweeps' the same bounds"
         " by Gauss-Seidel sweeps over all actions (the solver before). Storm: "
         + (
             "sound environment, 1e-6 absolute."
