@@ -972,6 +972,76 @@ done:
     return result;
 }
 
+/* ---- backup_all: Q of every row and V = max over actions ------------------------------- */
+
+static int backup_loop(const int64_t *ptr, const Buf *succ, const double *prob,
+                       Py_ssize_t n_a, const double *x, Py_ssize_t n, double *q, double *v,
+                       Py_ssize_t *bad) {
+    Py_ssize_t nnz = items(succ);
+    int wide = succ->view.itemsize == 8;
+    const int32_t *s32 = succ->view.buf;
+    const int64_t *s64 = succ->view.buf;
+    for (Py_ssize_t p = 0; p < n; p++) {
+        double top = -INFINITY;
+        for (Py_ssize_t a = 0; a < n_a; a++) {
+            int64_t r = p * n_a + a, lo = ptr[r], hi = ptr[r + 1];
+            if (lo < 0 || hi < lo || hi > nnz) FAIL(p);
+            double sum = 0.0;
+            for (int64_t j = lo; j < hi; j++) {
+                uint64_t c = wide ? (uint64_t)s64[j] : (uint64_t)(int64_t)s32[j];
+                if (c >= (uint64_t)n) FAIL(p);
+                sum += prob[j] * x[c];
+            }
+            q[r] = sum;
+            top = sum > top ? sum : top;
+        }
+        v[p] = top;
+    }
+    return 0;
+}
+
+static const char backup_all_doc[] =
+    "backup_all(row_ptr, succ, prob, n_actions, x, q, v) -> None\n\n"
+    "q[r] = sum(prob[j] * x[succ[j]] for j in row_ptr[r]:row_ptr[r+1]) for every row r (from\n"
+    "0.0 in entry order: scipy's csr_matvec floats) and v[p] = max over p's n_actions rows,\n"
+    "in one pass.  row_ptr int64, succ int32 or int64, the rest float64; range-checked.";
+
+static PyObject *backup_all(PyObject *self, PyObject *args) {
+    PyObject *o[6];
+    Py_ssize_t n_a;
+    if (!PyArg_ParseTuple(args, "OOOnOOO", &o[0], &o[1], &o[2], &n_a, &o[3], &o[4], &o[5]))
+        return NULL;
+    Buf ptr = {0}, succ = {0}, prob = {0}, x = {0}, q = {0}, v = {0};
+    PyObject *result = NULL;
+    if (get(o[0], &ptr, 'i', 0, "row_ptr") || get(o[1], &succ, 'i', 0, "succ") ||
+        get(o[2], &prob, 'd', 0, "prob") || get(o[3], &x, 'd', 0, "x") ||
+        get(o[4], &q, 'd', 1, "q") || get(o[5], &v, 'd', 1, "v"))
+        goto done;
+    Py_ssize_t n = items(&x);
+    if (ptr.view.itemsize != 8 || n_a < 1 || items(&ptr) != n * n_a + 1 ||
+        items(&prob) != items(&succ) || items(&q) != n * n_a || items(&v) != n) {
+        PyErr_SetString(PyExc_ValueError,
+                        "backup_all: expected int64 row_ptr of len(x) * n_actions + 1, prob as "
+                        "long as succ, len(q) == len(x) * n_actions, len(v) == len(x)");
+        goto done;
+    }
+    Py_ssize_t bad = -1;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = backup_loop(ptr.view.buf, &succ, prob.view.buf, n_a, x.view.buf, n, q.view.buf,
+                     v.view.buf, &bad);
+    Py_END_ALLOW_THREADS
+    if (rc != 0) {
+        PyErr_Format(PyExc_ValueError, "backup_all: index out of range at state %zd", bad);
+        goto done;
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    release(&ptr), release(&succ), release(&prob), release(&x), release(&q), release(&v);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"max_backup", (PyCFunction)(void (*)(void))max_backup, METH_VARARGS | METH_KEYWORDS,
      max_backup_doc},
@@ -980,6 +1050,7 @@ static PyMethodDef methods[] = {
     {"bfs_layers", bfs_layers, METH_VARARGS, bfs_layers_doc},
     {"chain_sweeps", chain_sweeps, METH_VARARGS, chain_sweeps_doc},
     {"almost_sure", almost_sure, METH_VARARGS, almost_sure_doc},
+    {"backup_all", backup_all, METH_VARARGS, backup_all_doc},
     {"chain_residual", chain_residual, METH_VARARGS, chain_residual_doc},
     {NULL, NULL, 0, NULL},
 };

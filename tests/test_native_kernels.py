@@ -259,3 +259,23 @@ def test_almost_sure_matches_the_numpy_fixpoint():
                        np.empty(n, dtype=bool))  # fmt: skip
     with pytest.raises(ValueError, match="len"):
         _k.almost_sure(rev_ptr, rev_rows, n_a, products[0].enabled.copy(), np.empty(n - 1, bool))
+
+
+def test_backup_all_is_the_product_mat_vec_and_its_max():
+    from ltlshield.mdp.sparsetools import kernel
+    from ltlshield.solve.rows import ProductRows
+
+    product = build_product(translate("G !crash"), pit_grid_mdp(20, 13, seed=2))
+    n, n_a = product.n_states, product.n_actions
+    x = np.random.default_rng(2).random(n)
+    q, v = np.empty(n * n_a), np.empty(n)
+    _k.backup_all(product.row_ptr, product.succ, product.prob, n_a, x, q, v)
+    want = ProductRows(product, kernel("csr_matvec")).matvec(x, np.empty(n * n_a))
+    np.testing.assert_array_equal(q, want)  # the same floats as scipy's mat-vec
+    np.testing.assert_array_equal(v, want.reshape(n, n_a).max(axis=1))
+    bad = product.succ.copy()
+    bad[5] = -1
+    with pytest.raises(ValueError, match="out of range"):
+        _k.backup_all(product.row_ptr, bad, product.prob, n_a, x, q, v)
+    with pytest.raises(ValueError, match="len"):
+        _k.backup_all(product.row_ptr, product.succ, product.prob, n_a, x, q[:-1], v)

@@ -20,11 +20,12 @@ import numpy as np
 
 from ltlshield.errors import ModelError
 from ltlshield.product import ProductMDP
+from ltlshield.solve import native
 from ltlshield.solve.layout import Iterator, Layout, layers_from, make_layout
 from ltlshield.solve.policy_chain import policy_bounds
 from ltlshield.solve.qualitative import almost_sure_region, any_action, positive_region
 from ltlshield.solve.robust import RobustRows
-from ltlshield.solve.rows import SMALL, matvec, reverse_graph
+from ltlshield.solve.rows import SMALL, is_small, matvec, reverse_graph
 from ltlshield.solve.sweep import Sweeper
 
 
@@ -225,8 +226,14 @@ def _unbounded(
     gap = float((upper[todo] - lower[todo]).max()) if todo.size else 0.0
     exact = bounds.stalled or gap <= 2.0 * tol
     values = upper if bounds.stalled or not exact else (lower + upper) / 2.0
-    q_flat = full(values)
-    v = max_over_actions(q_flat, n_a)
+    c = native.kernels()
+    if c is not None and not robust and not is_small(product):  # Q and V in one compiled
+        q_flat, v = np.empty(n * n_a), np.empty(n)  # pass (the floats of full's mat-vec)
+        x = np.ascontiguousarray(values, dtype=np.float64)
+        c.backup_all(product.row_ptr, product.succ, product.prob, n_a, x, q_flat, v)
+    else:
+        q_flat = full(values)
+        v = max_over_actions(q_flat, n_a)
     q = q_flat.reshape(n, n_a)
     v[region] = 1.0
     v[~positive] = 0.0
