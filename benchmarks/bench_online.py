@@ -264,6 +264,8 @@ STAGES = (
     ("ltlshield.shield.skipunbounded", "", "apply_rows"),
     ("ltlshield.shield.skipunbounded", "", "incremental_fixed"),
     ("ltlshield.shield.skipunbounded", "", "absorb"),
+    ("ltlshield.shield.skipunbounded", "", "absorb_deferred"),
+    ("ltlshield.shield.skipbound", "", "_recomputed"),
     ("ltlshield.shield.absorb", "", "with_rows"),
     ("ltlshield.shield.absorb", "", "graph_step"),
     ("ltlshield.shield.absorb", "", "table_update"),
