@@ -243,3 +243,44 @@ def test_row_leaves_match_numpy(seed: int) -> None:
         with native.disabled():
             want = _region_leavers(product, region, rows)
         assert np.array_equal(got, want)
+
+
+@needs_kernels
+def test_row_kernels_reject_bad_input() -> None:
+    state, new, _ = _states(5)
+    product = state.product
+    assert product is not None
+    n, n_a = product.n_states, product.n_actions
+    region = np.ones(n, dtype=bool)
+    out = (np.empty(1, dtype=bool), np.empty(1, dtype=bool))
+    with pytest.raises(ValueError, match="out of range"):
+        _k.row_leaves(product.row_ptr, product.succ, region, np.array([n * n_a]), *out)
+    bad = product.succ.astype(np.int64)
+    bad[:] = n + 3
+    rows = np.arange(n * n_a, dtype=np.int64)
+    many = (np.empty(rows.size, dtype=bool), np.empty(rows.size, dtype=bool))
+    with pytest.raises(ValueError, match="out of range"):
+        _k.row_leaves(product.row_ptr, bad, region, rows, *many)
+    with pytest.raises(ValueError, match="one output"):
+        _k.row_leaves(product.row_ptr, product.succ, region, rows, *out)
+    changed = _changed_product_rows(product, state.V, new)
+    assert not isinstance(changed, str)
+    size = product.succ.size + changed.new_col.size
+    res = (np.empty(n * n_a + 1, dtype=np.int64), np.empty(size, dtype=product.succ.dtype),
+           np.empty(size), np.empty(1, dtype=bool))  # fmt: skip
+    with pytest.raises(ValueError, match="rewrite_rows"):  # prow not ascending / sizes
+        _k.rewrite_rows(product.row_ptr, product.succ, product.prob, np.array([3, 1]),
+                        changed.new_ptr, changed.new_col, changed.new_prob, *res)  # fmt: skip
+    inputs = (
+        product.mdp.row_ptr, product.mdp.succ, product.mdp.prob, product.mdp.known,
+        np.array([product.mdp.n_states * n_a + 5]), new.owner[:0], new.succ[:0], new.prob[:0],
+        product.sorted_keys, product.sorted_index, product.next_q, state.V,
+        product.automaton.n_states, n_a, 0,
+    )  # fmt: skip
+    kinds = (np.int64, np.int64, float, float, np.int64, np.int64, bool, float)
+    outs = (
+        *(np.empty(4, dtype=d) for d in kinds), np.zeros(n * n_a, bool),
+        np.empty(n * n_a + 1, np.int64), np.empty(4, np.int64), np.empty(4),
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="out of range"):
+        _k.changed_rows(inputs, outs)
