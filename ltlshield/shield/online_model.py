@@ -407,7 +407,7 @@ class OnlineModel:
         obs_n: list[float] = []
         n_a, s_index, states, actions = self._n_actions, self._s_index, self._states, self._actions
         row_of = self.store.row
-        got = [row_of(states[r // n_a], actions[r % n_a]) for r in rows]
+        got = [row_of(states[s], actions[a]) for s, a in (divmod(r, n_a) for r in rows)]
         for r, row in zip(rows, got, strict=True):
             if len(row) == 1:  # the usual case: one successor so far
                 for n2, x in row.items():

@@ -689,7 +689,7 @@ class Skipper:
         self._calls += 1
         bound_first = self._misses < BOUND_MISSES or self._calls % BOUND_RETRY == 0
         probe = None
-        if at is not None and at[0] < product.mdp.n_states:
+        if at is not None and at[0] < product.mdp.n_states and product.n_states <= PROBE_MAX:
             found = product.index_of(np.array([at[0]]), np.array([at[1]]))
             probe = found[found >= 0].astype(np.int64)
         check = decisions_fixed(
