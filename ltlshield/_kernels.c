@@ -5,6 +5,12 @@
  * Gauss-Seidel backup of state p needs max_a sum_j P(p, a, j) x_j with the x_j already
  * updated in this sweep.  `max_backup` does exactly that over the product's own CSR arrays
  * (rows p * n_actions + a, no copy, no column remap), in the order the caller gives.
+ * The unbounded solver (solve/policy_chain.py) uses: `greedy` (its improvement step: Q of all
+ * actions, the greedy choice keeping the policy on ties, the margin, switched rows copied
+ * into the chain), `copy_rows`, `chain_sweeps` / `chain_residual` (the policy's rows, without
+ * a diagonal), `bfs_layers`, `almost_sure` and `backup_all` (docs/solver.md, "Compiled
+ * kernels").  Every row is summed from 0.0 in entry order, as scipy's csr_matvec does, so the
+ * numpy paths give the same floats.
  *
  * Only the Python buffer protocol is used (no numpy C API, so no build-time numpy).  Every
  * index is checked before it is used; the loops run without the GIL.

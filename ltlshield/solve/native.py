@@ -1,6 +1,11 @@
 """The optional compiled kernels (``ltlshield._kernels``, C) or None, for solvers' fast paths;
 ``growth()`` the same for the incremental re-synthesis' searches (``ltlshield._growth``).
 
+``ltlshield._kernels`` (docstrings in ltlshield/_kernels.c): ``max_backup``, ``greedy``,
+``copy_rows``, ``chain_sweeps``, ``chain_residual``, ``bfs_layers``, ``almost_sure``,
+``backup_all`` -- the unbounded solver's passes over the product's CSR arrays
+(docs/solver.md, "Compiled kernels (fifth session)").
+
 ``pip install`` builds the extension when a C compiler is present (setup.py, optional like
 MarkupSafe's speedups); without it every caller keeps its numpy path, so results never depend
 on it beyond floating-point order of summation. ``LTLSHIELD_NO_KERNELS=1`` in the environment
