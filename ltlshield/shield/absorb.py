@@ -31,9 +31,14 @@ The installed table is not rebuilt: its allowed sets and fallback flags are thos
 synthesis from the current counts; its values (and the ranking of its allowed actions)
 are those of the last synthesis that built a table.
 
+``absorb_deferred`` leaves the table arrays and the reachable set to ``settle``, which does
+them once for a run of skips (before the next re-synthesis; docs/solver.md, "Deferred table
+and reachable set").
+
 Cost: the changed rows, their cone and one copy of each array the state keeps immutable
-(probabilities, values, table arrays): ~0.9 ms at 7 400 product states, a few ms at 10^5
-(docs/solver.md, "Absorbing a skip").
+(probabilities, values): with the compiled kernels (solve/native.py: ``online``) ~0.5 ms at
+7 400 product states, ~0.9 ms with the numpy paths, a few ms at 10^5 (docs/solver.md,
+"Absorbing a skip").
 """
 
 from __future__ import annotations

@@ -269,7 +269,9 @@ class OnlineSkipper(Skipper):
     when no decision changes; without, the fixed-point bound ``unbounded_fixed``. After
     ``RESTING`` unbounded tests in a row that did not skip it runs only every
     ``RESTING``-th (counted in triggers, so runs stay reproducible): where decisions keep
-    changing the test would only add its cost."""
+    changing the test would only add its cost. ``defer`` (the default): absorptions leave
+    the table arrays and the reachable set to ``settle`` (shield/absorb.py), which the
+    caller runs before the next re-synthesis."""
 
     def __init__(self, absorb: bool = True, defer: bool = True) -> None:
         super().__init__()
