@@ -313,7 +313,12 @@ static int finite_run(const Rows *g, const Buf *cone, const unsigned char *fixed
                 rc = -1;
                 goto fail;
             }
-            for (Py_ssize_t i = 0; i < n_upd; i++) values[queue[i]] = next[i];
+            int moved = 0;
+            for (Py_ssize_t i = 0; i < n_upd; i++) {
+                moved |= values[queue[i]] != next[i];
+                values[queue[i]] = next[i];
+            }
+            if (!moved) break; /* a fixpoint: every later sweep gives the same floats */
         }
     }
     for (Py_ssize_t i = 0; i < m; i++) {
@@ -947,7 +952,8 @@ typedef struct {
     int old;
 } Entry;
 
-static int64_t find_state(const Buf *keys, const Buf *index, int64_t key) {
+/* The position of the first sorted key >= key (len(keys) if none). */
+static Py_ssize_t first_key(const Buf *keys, int64_t key) {
     Py_ssize_t lo = 0, hi = len_of(keys);
     const int64_t *k = (const int64_t *)keys->view.buf;
     while (lo < hi) {
@@ -955,7 +961,13 @@ static int64_t find_state(const Buf *keys, const Buf *index, int64_t key) {
         if (k[mid] < key) lo = mid + 1;
         else hi = mid;
     }
-    return (lo < len_of(keys) && k[lo] == key) ? at(index, lo) : -1;
+    return lo;
+}
+
+static int64_t find_state(const Buf *keys, const Buf *index, int64_t key) {
+    Py_ssize_t lo = first_key(keys, key);
+    return (lo < len_of(keys) && ((const int64_t *)keys->view.buf)[lo] == key) ? at(index, lo)
+                                                                                : -1;
 }
 
 static PyObject *changed_rows(PyObject *self, PyObject *args) {
@@ -1097,8 +1109,17 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
         double d = 0.0;
         for (Py_ssize_t t = 0; t < u; t++) d += fabs(buf[t].diff);
         q_at = q_end;
-        for (int64_t q = 0; q < n_q && !code && !bad; q++) {
-            int64_t p = s >= 0 ? find_state(keys, index, s * n_q + q) : -1;
+        if (s > (INT64_MAX - n_q) / n_q) { /* keys s * n_q + q would overflow */
+            bad = 1;
+            break;
+        }
+        /* the product states (s, q), q ascending: the sorted keys in [s * n_q, (s + 1) * n_q)
+         * (a walk from the first, not one search per q: n_q may be large) */
+        int64_t base = s * n_q;
+        const int64_t *kv = (const int64_t *)keys->view.buf;
+        for (Py_ssize_t pos = first_key(keys, base); pos < len_of(keys) && !code && !bad; pos++) {
+            if (kv[pos] >= base + n_q) break;
+            int64_t p = at(index, pos);
             if (p < 0) continue;
             int64_t pr = p * n_a + a;
             if (pr < 0 || pr >= n_rows || np_ >= cap_p || ne + u > cap_e || changed[pr]) {
@@ -1111,7 +1132,8 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
             double low = 1.0;
             for (Py_ssize_t t = 0; t < u; t++) {
                 int64_t succ = buf[t].succ;
-                int64_t ps = (succ >= 0 && target >= 0 && target < n_q)
+                int64_t ps = (succ >= 0 && target >= 0 && target < n_q &&
+                              succ <= (INT64_MAX - target) / n_q)
                                  ? find_state(keys, index, succ * n_q + target) : -1;
                 if (ps < 0) {
                     code = 2;

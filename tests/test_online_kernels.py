@@ -284,3 +284,50 @@ def test_row_kernels_reject_bad_input() -> None:
     )  # fmt: skip
     with pytest.raises(ValueError, match="out of range"):
         _k.changed_rows(inputs, outs)
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(6))
+def test_finite_q_stops_at_a_fixpoint(seed: int) -> None:
+    """A horizon of 2**40 (a user may write one) ends once a sweep changes nothing: both
+    paths give the same Q as each other (found by fuzzing: the kernel ran 2**40 sweeps)."""
+    state, new, rng = _states(seed)
+    product = state.product
+    assert product is not None
+    rows = _changed_product_rows(product, state.V, new)
+    if isinstance(rows, str):
+        pytest.skip(rows)
+    cone = np.flatnonzero(rng.random(product.n_states) < 0.4).astype(np.int64)
+    fixed = state.almost_sure & (rng.random(product.n_states) < 0.5)
+    got = _recomputed(product, rows, 2**40, cone, fixed)
+    with native.disabled():
+        want = _recomputed(product, rows, 2**40, cone, fixed)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
+@needs_kernels
+@pytest.mark.parametrize("n_q", [2**40, 2**62])
+def test_changed_rows_with_a_huge_automaton_size(n_q: int) -> None:
+    """A hostile n_q is answered at once (a result or ValueError): the kernel walks the sorted
+    product keys of each MDP state instead of searching every q, and rejects keys s * n_q + q
+    that would overflow (found by fuzzing: it ran n_q searches per row)."""
+    state, new, _ = _states(3)
+    product = state.product
+    assert product is not None
+    mdp, n_a, i64 = product.mdp, product.n_actions, np.int64
+    cap, n_rows = 64, product.n_states * n_a
+    outs = (
+        np.empty(cap, i64), np.empty(cap, i64), np.empty(cap), np.empty(cap),
+        np.empty(cap, i64), np.empty(cap, i64), np.empty(cap, bool), np.empty(cap),
+        np.zeros(n_rows, bool), np.empty(n_rows + 1, i64), np.empty(cap, i64), np.empty(cap),
+    )  # fmt: skip
+    inputs = (
+        mdp.row_ptr, mdp.succ, mdp.prob, mdp.known, new.rows, new.owner, new.succ, new.prob,
+        product.sorted_keys, product.sorted_index, product.next_q, state.V, n_q, n_a,
+        int(product.automaton.initial),
+    )  # fmt: skip
+    try:
+        code, _, _ = _k.changed_rows(inputs, outs)
+    except ValueError:
+        return
+    assert code in (0, 1, 2)

@@ -558,7 +558,10 @@ def _recomputed(
         apply = _operator(r_all[inside], at[inside], prob[inside], n_rows, upd.size)
         x = values[upd]
         for _ in range(horizon - 1):
-            x = (const + apply(x)).reshape(-1, n_a).max(axis=1)
+            nxt = (const + apply(x)).reshape(-1, n_a).max(axis=1)
+            if np.array_equal(nxt, x):
+                break  # a fixpoint: every later sweep gives the same floats
+            x = nxt
         values[upd] = x
     r_all, col, prob, _ = _overlay_rows(product, rows, cone)
     q = np.bincount(r_all, weights=prob * values[col], minlength=cone.size * n_a)
