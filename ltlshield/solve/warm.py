@@ -279,7 +279,10 @@ def warm_safety_values(
     if horizon >= 2 and upd.size:
         sweep = rows_of((upd[:, None] * n_a + np.arange(n_a)).ravel())
         for _ in range(horizon - 1):
-            values_k[upd] = max_over_actions(sweep(values_k), n_a)
+            nxt = max_over_actions(sweep(values_k), n_a)
+            if np.array_equal(nxt, values_k[upd]):
+                break  # a fixpoint: every later sweep gives the same floats (huge horizons)
+            values_k[upd] = nxt
     rows_a = (a_idx.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
     q_a = rows_of(rows_a)(values_k).reshape(-1, n_a)
     Q[a_idx] = q_a
