@@ -11,10 +11,12 @@ holds the online skip test's kernels (backward depth, the exact finite-horizon c
 
 from setuptools import Extension, setup
 
+HEADERS = ["ltlshield/_buffers.h"]  # shared by the three (buffer checks)
+
 setup(
     ext_modules=[
-        Extension("ltlshield._kernels", ["ltlshield/_kernels.c"], optional=True),
-        Extension("ltlshield._online", ["ltlshield/_online.c"], optional=True),
-        Extension("ltlshield._growth", ["ltlshield/_growth.c"], optional=True),
+        Extension("ltlshield._kernels", ["ltlshield/_kernels.c"], depends=HEADERS, optional=True),
+        Extension("ltlshield._online", ["ltlshield/_online.c"], depends=HEADERS, optional=True),
+        Extension("ltlshield._growth", ["ltlshield/_growth.c"], depends=HEADERS, optional=True),
     ]
 )

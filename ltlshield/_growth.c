@@ -32,53 +32,9 @@
 
 #define SINK (-1) /* automata.safety.SINK */
 
-typedef struct {
-    Py_buffer view;
-    int held;
-} Buf;
+#include "_buffers.h"
 
-static void release(Buf *b) {
-    if (b->held) {
-        PyBuffer_Release(&b->view);
-        b->held = 0;
-    }
-}
 
-/* A C-contiguous buffer of kind `kind`: 'i' int32/int64, 'd' float64, 'b' bool/uint8. */
-static int get(PyObject *obj, Buf *b, char kind, int writable, const char *name) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(obj, &b->view, flags) != 0) {
-        PyErr_Format(PyExc_TypeError, "%s: expected a contiguous%s array", name,
-                     writable ? " writable" : "");
-        return -1;
-    }
-    b->held = 1;
-    const char *f = b->view.format ? b->view.format : "B";
-    if (*f == '<' || *f == '=' || *f == '@') f++;
-    int ok;
-    if (kind == 'd') {
-        ok = (f[0] == 'd' && f[1] == 0 && b->view.itemsize == 8);
-    } else if (kind == 'b') {
-        ok = (f[1] == 0 && (f[0] == '?' || f[0] == 'b' || f[0] == 'B') && b->view.itemsize == 1);
-    } else {
-        ok = (f[1] == 0 && (f[0] == 'i' || f[0] == 'l' || f[0] == 'q') &&
-              (b->view.itemsize == 4 || b->view.itemsize == 8));
-    }
-    if (!ok) {
-        PyErr_Format(PyExc_TypeError, "%s: expected a %s array", name,
-                     kind == 'd' ? "float64" : (kind == 'b' ? "bool" : "int32 or int64"));
-        release(b);
-        return -1;
-    }
-    return 0;
-}
-
-static inline Py_ssize_t count(const Buf *b) { return b->view.len / b->view.itemsize; }
-
-static inline int64_t at(const Buf *b, Py_ssize_t i) {
-    return b->view.itemsize == 4 ? (int64_t)((const int32_t *)b->view.buf)[i]
-                                 : ((const int64_t *)b->view.buf)[i];
-}
 
 /* ------------------------------------------------------------------ growable arrays */
 
@@ -301,41 +257,41 @@ static PyObject *grow(PyObject *self, PyObject *args) {
         goto done;
     }
     if (n_q < 1 || n_a < 1 || n_labels < 1 || base < 0 || q0 < 0 || q0 >= n_q ||
-        count(&ptr) < 1 || count(&known) != count(&ptr) - 1 || count(&prob) != count(&succ) ||
-        count(&pindex) != count(&pkeys) || count(&oindex) != count(&okeys) ||
-        n_start < count(&front)) {
+        len_of(&ptr) < 1 || len_of(&known) != len_of(&ptr) - 1 || len_of(&prob) != len_of(&succ) ||
+        len_of(&pindex) != len_of(&pkeys) || len_of(&oindex) != len_of(&okeys) ||
+        n_start < len_of(&front)) {
         PyErr_SetString(PyExc_ValueError, "grow: inconsistent array sizes or parameters");
         goto done;
     }
     g.row_ptr = (const int64_t *)ptr.view.buf;
-    g.n_rows = count(&ptr) - 1;
-    g.nnz = count(&succ);
+    g.n_rows = len_of(&ptr) - 1;
+    g.nnz = len_of(&succ);
     g.succ = &succ;
     g.prob = (const double *)prob.view.buf;
     g.known = (const uint8_t *)known.view.buf;
     g.label_of = &label;
-    g.n_s = count(&label);
+    g.n_s = len_of(&label);
     g.table = &table;
-    g.n_letters = count(&table) / n_a;
+    g.n_letters = len_of(&table) / n_a;
     g.n_q = n_q, g.n_labels = n_labels, g.n_a = n_a, g.base = base, g.q0 = q0;
     g.restarts = restarts != 0;
     g.window = (int64_t *)window.view.buf;
-    g.w_len = count(&window);
+    g.w_len = len_of(&window);
     g.pkeys = (const int64_t *)pkeys.view.buf;
     g.pindex = &pindex;
-    g.n_prev = count(&pkeys);
+    g.n_prev = len_of(&pkeys);
     g.okeys = (const int64_t *)okeys.view.buf;
     g.oindex = &oindex;
-    g.n_okeys = count(&okeys);
+    g.n_okeys = len_of(&okeys);
     g.n = n_start;
     g.keys.item = g.next_q.item = g.lengths.item = g.front.item = g.next.item = 8;
     g.miss.item = g.prob_out.item = 8;
     g.known_out.item = 1;
     g.succ_out.item = 4;
-    int rc = grow_to(&g.front, (size_t)count(&front) + 1);
+    int rc = grow_to(&g.front, (size_t)len_of(&front) + 1);
     if (!rc) {
         memcpy(g.front.data, front.view.buf, (size_t)front.view.len);
-        g.front.len = (size_t)count(&front);
+        g.front.len = (size_t)len_of(&front);
         Py_BEGIN_ALLOW_THREADS
         rc = grow_all(&g);
         Py_END_ALLOW_THREADS
@@ -365,7 +321,7 @@ done:
 
 static int reach_all(const int64_t *ptr, Py_ssize_t n_rows, const Buf *succ, const uint8_t *ok,
                      Py_ssize_t n_a, uint8_t *seen, Py_ssize_t n, Vec *stack, Py_ssize_t *marked) {
-    Py_ssize_t nnz = count(succ);
+    Py_ssize_t nnz = len_of(succ);
     while (stack->len) {
         int64_t p = ((int64_t *)stack->data)[--stack->len];
         if (p < 0 || p >= n || (p + 1) * n_a > n_rows) return -1;
@@ -406,14 +362,14 @@ static PyObject *reach(PyObject *self, PyObject *args) {
         get(o_ok, &ok, 'b', 0, "allowed") || get(o_seen, &seen, 'b', 1, "seen") ||
         get(o_front, &front, 'i', 0, "frontier"))
         goto done;
-    Py_ssize_t n = count(&seen), n_rows = count(&ptr) - 1;
-    if (ptr.view.itemsize != 8 || n_a < 1 || n_rows != count(&ok) || n_rows != n * n_a) {
+    Py_ssize_t n = len_of(&seen), n_rows = len_of(&ptr) - 1;
+    if (ptr.view.itemsize != 8 || n_a < 1 || n_rows != len_of(&ok) || n_rows != n * n_a) {
         PyErr_SetString(PyExc_ValueError,
                         "reach: expected int64 row_ptr of len(seen) * n_actions + 1 entries and "
                         "one allowed flag per row");
         goto done;
     }
-    Py_ssize_t m = count(&front), marked = 0;
+    Py_ssize_t m = len_of(&front), marked = 0;
     int rc = grow_to(&stack, (size_t)m + 1);
     if (!rc) {
         for (Py_ssize_t k = 0; k < m; k++) ((int64_t *)stack.data)[k] = at(&front, k);
@@ -447,7 +403,7 @@ done:
 static int stretches(const char *old, Py_ssize_t n_old, char *new, Py_ssize_t n_new,
                      Py_ssize_t item, const Buf *lo_o, const Buf *hi_o, const Buf *lo_n,
                      const Buf *hi_n, int mode) {
-    Py_ssize_t m = count(lo_o);
+    Py_ssize_t m = len_of(lo_o);
     int64_t end_o = 0, end_n = 0;
     for (Py_ssize_t i = 0; i < m; i++) { /* the segments first: sorted, disjoint, in range */
         int64_t a = at(lo_o, i), b = at(hi_o, i), c = at(lo_n, i), d = at(hi_n, i);
@@ -502,8 +458,8 @@ static PyObject *stretch_call(PyObject *args, int mode, const char *name) {
         PyErr_Format(PyExc_TypeError, "%s: the two arrays must have the same dtype", name);
         goto done;
     }
-    Py_ssize_t m = count(&lo);
-    if (count(&hi) != m || count(&lo2) != m || count(&hi2) != m) {
+    Py_ssize_t m = len_of(&lo);
+    if (len_of(&hi) != m || len_of(&lo2) != m || len_of(&hi2) != m) {
         PyErr_Format(PyExc_ValueError, "%s: expected four segment arrays of one length", name);
         goto done;
     }
@@ -563,8 +519,8 @@ static PyObject *splice_ptr(PyObject *self, PyObject *args) {
     if (get(o_ptr, &ptr, 'i', 0, "row_ptr") || get(o_rows, &rows, 'i', 0, "rows") ||
         get(o_len, &len, 'i', 0, "lengths") || get(o_out, &out, 'i', 1, "out"))
         goto done;
-    if (ptr.view.itemsize != 8 || out.view.itemsize != 8 || count(&ptr) < 1 ||
-        count(&out) < count(&ptr) || count(&len) != count(&rows)) {
+    if (ptr.view.itemsize != 8 || out.view.itemsize != 8 || len_of(&ptr) < 1 ||
+        len_of(&out) < len_of(&ptr) || len_of(&len) != len_of(&rows)) {
         PyErr_SetString(PyExc_ValueError,
                         "splice_ptr: expected int64 row_ptr and out (out at least as long), "
                         "one length per row");
@@ -572,7 +528,7 @@ static PyObject *splice_ptr(PyObject *self, PyObject *args) {
     }
     const int64_t *p = (const int64_t *)ptr.view.buf;
     int64_t *o = (int64_t *)out.view.buf;
-    Py_ssize_t n_old = count(&ptr) - 1, n_new = count(&out) - 1, m = count(&rows), k = 0;
+    Py_ssize_t n_old = len_of(&ptr) - 1, n_new = len_of(&out) - 1, m = len_of(&rows), k = 0;
     int bad = 0;
     Py_BEGIN_ALLOW_THREADS
     o[0] = 0;

@@ -21,52 +21,8 @@
 #include <string.h>
 #include <math.h>
 
-typedef struct {
-    Py_buffer view;
-    int held;
-} Buf;
+#include "_buffers.h"
 
-static void release(Buf *b) {
-    if (b->held) {
-        PyBuffer_Release(&b->view);
-        b->held = 0;
-    }
-}
-
-/* A C-contiguous one-dimensional buffer of `itemsize`-byte items of format kind `kind`
- * ('i' signed integer, 'd' float64); `writable` asks for a writable one. */
-static int get(PyObject *obj, Buf *b, char kind, int writable, const char *name) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(obj, &b->view, flags) != 0) {
-        PyErr_Format(PyExc_TypeError, "%s: expected a contiguous%s array", name,
-                     writable ? " writable" : "");
-        return -1;
-    }
-    b->held = 1;
-    const char *f = b->view.format ? b->view.format : "B";
-    if (*f == '<' || *f == '=' || *f == '@') f++;
-    int ok;
-    if (kind == 'd') {
-        ok = (f[0] == 'd' && f[1] == 0 && b->view.itemsize == 8);
-    } else if (kind == '?') {
-        ok = (f[1] == 0 && (f[0] == '?' || f[0] == 'B' || f[0] == 'b') && b->view.itemsize == 1);
-    } else {
-        ok = (f[1] == 0 && (f[0] == 'i' || f[0] == 'l' || f[0] == 'q') &&
-              (b->view.itemsize == 4 || b->view.itemsize == 8));
-    }
-    if (!ok || b->view.ndim > 1) {
-        PyErr_Format(PyExc_TypeError, "%s: expected a one-dimensional %s array", name,
-                     kind == 'd' ? "float64" : kind == '?' ? "bool" : "int32 or int64");
-        release(b);
-        return -1;
-    }
-    return 0;
-}
-
-static inline int64_t at(const Buf *b, Py_ssize_t i) {
-    return b->view.itemsize == 4 ? (int64_t)((const int32_t *)b->view.buf)[i]
-                                 : ((const int64_t *)b->view.buf)[i];
-}
 
 /* The sweep: for k in order, best = max_a sum_{j in row(order[k], a)} prob_j x[succ_j];
  * in place (Gauss-Seidel, out NULL): x[p] = max(x[p], best); else out[k] = best.
@@ -213,13 +169,6 @@ done:
     return result;
 }
 
-/* Writes v to item i of an int32 or int64 buffer. */
-static inline void put(const Buf *b, Py_ssize_t i, int64_t v) {
-    if (b->view.itemsize == 4)
-        ((int32_t *)b->view.buf)[i] = (int32_t)v;
-    else
-        ((int64_t *)b->view.buf)[i] = v;
-}
 
 #define FAIL(k)     \
     do {            \
@@ -227,7 +176,6 @@ static inline void put(const Buf *b, Py_ssize_t i, int64_t v) {
         return -1;  \
     } while (0)
 
-static inline Py_ssize_t items(const Buf *b) { return b->view.len / b->view.itemsize; }
 
 /* ---- greedy: the improvement step of policy iteration ----------------------------------- */
 
@@ -245,7 +193,7 @@ static int put_row(const Greedy *g, int64_t s, int64_t row) {
     int64_t f = at(&g->cptr, s) + g->lead, end = at(&g->cptr, s + 1);
     const int64_t *ptr = (const int64_t *)g->ptr.view.buf;
     int64_t lo = ptr[row], hi = ptr[row + 1];
-    if (f < g->lead || end > items(&g->cidx) || hi - lo > end - f) return -1;
+    if (f < g->lead || end > len_of(&g->cidx) || hi - lo > end - f) return -1;
     double *data = (double *)g->cdata.view.buf;
     const double *prob = (const double *)g->prob.view.buf;
     if (g->narrow) { /* int32 successors, columns and indices: no dispatch per entry */
@@ -288,7 +236,7 @@ static int put_row(const Greedy *g, int64_t s, int64_t row) {
                     const double *restrict x, uint64_t n, int64_t nnz, Py_ssize_t n_a,      \
                     double *restrict q) {                                                   \
         uint64_t bad = 0;                                                                   \
-        Py_ssize_t m = items(states);                                                       \
+        Py_ssize_t m = len_of(states);                                                       \
         for (Py_ssize_t k = k0; k < k1; k++) {                                              \
             if (k + 2 * AHEAD < m) {                                                        \
                 uint64_t f = (uint64_t)at(states, k + 2 * AHEAD);                           \
@@ -331,7 +279,7 @@ ROW_SUMS(row_sums64_valid, int64_t, 0)
 /* Are all successors in 0..n-1?  One vectorizable pass (cheaper than a test per entry when
  * most rows are summed): v | (n - 1 - v) has its sign bit set exactly when v is outside. */
 static NOINLINE int all_below(const Buf *succ, int64_t n) {
-    Py_ssize_t m = items(succ);
+    Py_ssize_t m = len_of(succ);
     if (n < 1) return m == 0;
     if (succ->view.itemsize == 4) {
         const int32_t *v = (const int32_t *)succ->view.buf;
@@ -363,7 +311,7 @@ static int greedy_loop(const Greedy *g, double *q, double *top, Py_ssize_t *chan
     int64_t *sigma = (int64_t *)g->sigma.view.buf;
     Py_ssize_t switched = 0;
     uint64_t n = (uint64_t)(g->x.view.len / 8), n_out = (uint64_t)(g->best.view.len / 8);
-    Py_ssize_t m = items(&g->states), n_a = g->n_actions;
+    Py_ssize_t m = len_of(&g->states), n_a = g->n_actions;
     double worst = -INFINITY;
     int valid = (uint64_t)m * 4 >= n && all_below(&g->succ, (int64_t)n); /* large calls */
     for (Py_ssize_t k0 = 0; k0 < m; k0 += CHUNK) {
@@ -371,7 +319,7 @@ static int greedy_loop(const Greedy *g, double *q, double *top, Py_ssize_t *chan
         for (Py_ssize_t lo = k0, hi = k1; lo < k1;) { /* on an error: find its state */
             const void *ptr = g->ptr.view.buf, *succ = g->succ.view.buf;
             const double *prob = g->prob.view.buf;
-            Py_ssize_t nnz = items(&g->succ);
+            Py_ssize_t nnz = len_of(&g->succ);
             int wide = g->succ.view.itemsize == 8, rc;
             if (valid)
                 rc = wide ? row_sums64_valid(&g->states, lo, hi, ptr, succ, prob, x, n, nnz, n_a, q)
@@ -449,8 +397,8 @@ static int get_chain(PyObject *chain, Greedy *g, Py_ssize_t n, Py_ssize_t n_out)
     g->pad = (int64_t)pad;
     g->narrow = g->succ.view.itemsize == 4 && g->colmap.view.itemsize == 4 &&
                 g->cidx.view.itemsize == 4;
-    if (items(&g->cptr) != n_out + 1 || items(&g->cdata) != items(&g->cidx) ||
-        items(&g->colmap) != n ||
+    if (len_of(&g->cptr) != n_out + 1 || len_of(&g->cdata) != len_of(&g->cidx) ||
+        len_of(&g->colmap) != n ||
         (g->cidx.view.itemsize == 4 && (pad < INT32_MIN || pad > INT32_MAX))) {
         PyErr_SetString(PyExc_ValueError,
                         "greedy: chain ptr needs len(best) + 1 entries, data as many as "
@@ -490,12 +438,12 @@ static PyObject *greedy(PyObject *self, PyObject *args, PyObject *kw) {
         PyErr_SetString(PyExc_TypeError, "row_ptr, sigma: expected int64 arrays");
         goto done;
     }
-    if (g.n_actions < 1 || items(&g.ptr) != n * g.n_actions + 1) {
+    if (g.n_actions < 1 || len_of(&g.ptr) != n * g.n_actions + 1) {
         PyErr_SetString(PyExc_ValueError, "row_ptr: expected len(x) * n_actions + 1 entries");
         goto done;
     }
-    if (items(&g.prob) != items(&g.succ) || items(&g.slots) != items(&g.states) ||
-        items(&g.sigma) != n_out || (g.margin.held && items(&g.margin) != n_out)) {
+    if (len_of(&g.prob) != len_of(&g.succ) || len_of(&g.slots) != len_of(&g.states) ||
+        len_of(&g.sigma) != n_out || (g.margin.held && len_of(&g.margin) != n_out)) {
         PyErr_SetString(PyExc_ValueError,
                         "greedy: prob/succ, slots/states and sigma/best/margin must have "
                         "equal lengths");
@@ -536,8 +484,8 @@ done:
 static int copy_loop(const Buf *rows, const Buf *first, const Buf *room, const Buf *ptr,
                      const Buf *succ, const double *prob, const Buf *colmap, int64_t pad,
                      const Buf *out_idx, double *out_data, Py_ssize_t *bad) {
-    Py_ssize_t m = items(rows), n_rows = items(ptr) - 1, nnz = items(succ);
-    Py_ssize_t n_cols = items(colmap), n_out = items(out_idx);
+    Py_ssize_t m = len_of(rows), n_rows = len_of(ptr) - 1, nnz = len_of(succ);
+    Py_ssize_t n_cols = len_of(colmap), n_out = len_of(out_idx);
     for (Py_ssize_t k = 0; k < m; k++) {
         int64_t r = at(rows, k), f = at(first, k), w = at(room, k);
         if (r < 0 || r >= n_rows || f < 0 || w < 0 || f > n_out - w) FAIL(k);
@@ -615,8 +563,8 @@ static PyObject *copy_rows(PyObject *self, PyObject *args) {
         char kind = (i == 5 || i == 8) ? 'd' : 'i';
         if (get(o[i], &b[i], kind, i >= 7, what[i])) goto done;
     }
-    if (items(&b[1]) != items(&b[0]) || items(&b[2]) != items(&b[0]) ||
-        items(&b[5]) != items(&b[4]) || items(&b[8]) != items(&b[7]) || items(&b[3]) < 1) {
+    if (len_of(&b[1]) != len_of(&b[0]) || len_of(&b[2]) != len_of(&b[0]) ||
+        len_of(&b[5]) != len_of(&b[4]) || len_of(&b[8]) != len_of(&b[7]) || len_of(&b[3]) < 1) {
         PyErr_SetString(PyExc_ValueError,
                         "copy_rows: rows/first/room, succ/prob and out_idx/out_data must have "
                         "equal lengths (row_ptr at least one entry)");
@@ -627,10 +575,10 @@ static PyObject *copy_rows(PyObject *self, PyObject *args) {
     Py_BEGIN_ALLOW_THREADS
     if (all_wide(b, 4) && b[4].view.itemsize == 4 && b[6].view.itemsize == 4 &&
         b[7].view.itemsize == 4 && pad >= INT32_MIN && pad <= INT32_MAX)
-        rc = copy_loop32(b[0].view.buf, b[1].view.buf, b[2].view.buf, items(&b[0]),
-                         b[3].view.buf, items(&b[3]) - 1, b[4].view.buf, items(&b[4]),
-                         b[5].view.buf, b[6].view.buf, items(&b[6]), (int32_t)pad,
-                         b[7].view.buf, b[8].view.buf, items(&b[7]), &bad);
+        rc = copy_loop32(b[0].view.buf, b[1].view.buf, b[2].view.buf, len_of(&b[0]),
+                         b[3].view.buf, len_of(&b[3]) - 1, b[4].view.buf, len_of(&b[4]),
+                         b[5].view.buf, b[6].view.buf, len_of(&b[6]), (int32_t)pad,
+                         b[7].view.buf, b[8].view.buf, len_of(&b[7]), &bad);
     else
         rc = copy_loop(&b[0], &b[1], &b[2], &b[3], &b[4], (const double *)b[5].view.buf, &b[6],
                        (int64_t)pad, &b[7], (double *)b[8].view.buf, &bad);
@@ -654,7 +602,7 @@ done:
  * queue's next lists prefetched (the search jumps around the reverse graph). */
 static int bfs_loop(const Buf *rptr, const Buf *rrows, Py_ssize_t n_actions, int64_t *layer,
                     Py_ssize_t n, int64_t *queue, unsigned char *seen, Py_ssize_t *bad) {
-    Py_ssize_t head = 0, tail = 0, nnz = items(rrows);
+    Py_ssize_t head = 0, tail = 0, nnz = len_of(rrows);
     double inverse = 1.0 / (double)n_actions; /* r / n_actions by a multiplication (+ fix) */
     for (Py_ssize_t s = 0; s < n; s++) {
         seen[s] = layer[s] == 0;
@@ -709,8 +657,8 @@ static PyObject *bfs_layers(PyObject *self, PyObject *args) {
     if (get(o_ptr, &ptr, 'i', 0, "rev_ptr") || get(o_rows, &rows, 'i', 0, "rev_rows") ||
         get(o_layer, &layer, 'i', 1, "layer"))
         goto done;
-    Py_ssize_t n = items(&layer);
-    if (layer.view.itemsize != 8 || n_actions < 1 || items(&ptr) != n + 1) {
+    Py_ssize_t n = len_of(&layer);
+    if (layer.view.itemsize != 8 || n_actions < 1 || len_of(&ptr) != n + 1) {
         PyErr_SetString(PyExc_ValueError,
                         "bfs_layers: expected an int64 layer, n_actions >= 1 and "
                         "len(rev_ptr) == len(layer) + 1");
@@ -777,9 +725,9 @@ static int get_rows(PyObject *const *o, Buf *b, Py_ssize_t *t) {
     if (get(o[0], &b[0], 'i', 0, "ptr") || get(o[1], &b[1], 'i', 0, "indices") ||
         get(o[2], &b[2], 'd', 0, "data") || get(o[3], &b[3], 'd', 1, "x"))
         return -1;
-    *t = items(&b[0]) - 1;
+    *t = len_of(&b[0]) - 1;
     if (b[0].view.itemsize != b[1].view.itemsize || *t < 0 ||
-        items(&b[1]) != items(&b[2]) || items(&b[3]) < *t) {
+        len_of(&b[1]) != len_of(&b[2]) || len_of(&b[3]) < *t) {
         PyErr_SetString(PyExc_ValueError,
                         "chain: ptr and indices of one integer width, data as long as "
                         "indices, len(x) >= len(ptr) - 1");
@@ -792,7 +740,7 @@ static int get_rows(PyObject *const *o, Buf *b, Py_ssize_t *t) {
         if (last < 0) break;
         last = v;
     }
-    if (last < 0 || last > items(&b[1])) {
+    if (last < 0 || last > len_of(&b[1])) {
         PyErr_SetString(PyExc_ValueError, "chain: ptr must rise from 0 to at most len(indices)");
         return -1;
     }
@@ -817,7 +765,7 @@ static PyObject *chain_sweeps(PyObject *self, PyObject *args) {
     PyObject *result = NULL;
     Py_ssize_t t, bad = -1;
     if (get_rows(o, b, &t) || get(o[4], &b[4], 'd', 1, "before")) goto done;
-    if (items(&b[4]) < t || count < 0) {
+    if (len_of(&b[4]) < t || count < 0) {
         PyErr_SetString(PyExc_ValueError, "chain_sweeps: before needs t entries, count >= 0");
         goto done;
     }
@@ -828,11 +776,11 @@ static PyObject *chain_sweeps(PyObject *self, PyObject *args) {
     Buf used = b[1];
     used.view.buf = (char *)b[1].view.buf + first * b[1].view.itemsize;
     used.view.len = (end - first) * b[1].view.itemsize;
-    int valid = all_below(&used, items(&b[3]));
+    int valid = all_below(&used, len_of(&b[3]));
     memcpy(before, x, (size_t)t * sizeof(double));
     const void *ptr = b[0].view.buf, *idx = b[1].view.buf;
     const double *data = b[2].view.buf;
-    Py_ssize_t n_x = items(&b[3]);
+    Py_ssize_t n_x = len_of(&b[3]);
     if (count > 0 && wide && valid)
         rc = chain64_valid(ptr, idx, data, t, x, n_x, count, NULL, &bad);
     else if (count > 0 && wide)
@@ -869,7 +817,7 @@ static PyObject *chain_residual(PyObject *self, PyObject *args) {
     PyObject *result = NULL;
     Py_ssize_t t, bad = -1;
     if (get_rows(o, b, &t) || get(o[4], &b[4], 'd', 1, "out")) goto done;
-    if (items(&b[4]) < t) {
+    if (len_of(&b[4]) < t) {
         PyErr_SetString(PyExc_ValueError, "chain_residual: out needs len(ptr) - 1 entries");
         goto done;
     }
@@ -877,10 +825,10 @@ static PyObject *chain_residual(PyObject *self, PyObject *args) {
     Py_BEGIN_ALLOW_THREADS
     if (b[0].view.itemsize == 8)
         rc = chain64(b[0].view.buf, b[1].view.buf, b[2].view.buf, t, b[3].view.buf,
-                     items(&b[3]), 0, b[4].view.buf, &bad);
+                     len_of(&b[3]), 0, b[4].view.buf, &bad);
     else
         rc = chain32(b[0].view.buf, b[1].view.buf, b[2].view.buf, t, b[3].view.buf,
-                     items(&b[3]), 0, b[4].view.buf, &bad);
+                     len_of(&b[3]), 0, b[4].view.buf, &bad);
     Py_END_ALLOW_THREADS
     if (rc != 0) {
         PyErr_Format(PyExc_ValueError, "chain_residual: column out of range in row %zd", bad);
@@ -898,7 +846,7 @@ done:
 static int sure_loop(const Buf *rptr, const Buf *rrows, Py_ssize_t n_a, unsigned char *ok,
                      unsigned char *in_w, Py_ssize_t n, int32_t *alive, int64_t *queue,
                      Py_ssize_t *bad) {
-    Py_ssize_t head = 0, tail = 0, nnz = items(rrows);
+    Py_ssize_t head = 0, tail = 0, nnz = len_of(rrows);
     for (Py_ssize_t s = 0; s < n; s++) {
         int32_t count = 0;
         for (Py_ssize_t a = 0; a < n_a; a++) count += ok[s * n_a + a] != 0;
@@ -944,8 +892,8 @@ static PyObject *almost_sure(PyObject *self, PyObject *args) {
     if (get(o_ptr, &ptr, 'i', 0, "rev_ptr") || get(o_rows, &rows, 'i', 0, "rev_rows") ||
         get(o_ok, &ok, '?', 1, "ok") || get(o_w, &w, '?', 1, "in_w"))
         goto done;
-    Py_ssize_t n = items(&w);
-    if (n_a < 1 || items(&ptr) != n + 1 || items(&ok) != n * n_a) {
+    Py_ssize_t n = len_of(&w);
+    if (n_a < 1 || len_of(&ptr) != n + 1 || len_of(&ok) != n * n_a) {
         PyErr_SetString(PyExc_ValueError,
                         "almost_sure: expected len(rev_ptr) == len(in_w) + 1 and len(ok) == "
                         "len(in_w) * n_actions");
@@ -983,7 +931,7 @@ done:
 static int backup_loop(const int64_t *ptr, const Buf *succ, const double *prob,
                        Py_ssize_t n_a, const double *x, Py_ssize_t n, double *q, double *v,
                        Py_ssize_t *bad) {
-    Py_ssize_t nnz = items(succ);
+    Py_ssize_t nnz = len_of(succ);
     int wide = succ->view.itemsize == 8;
     const int32_t *s32 = succ->view.buf;
     const int64_t *s64 = succ->view.buf;
@@ -1023,9 +971,9 @@ static PyObject *backup_all(PyObject *self, PyObject *args) {
         get(o[2], &prob, 'd', 0, "prob") || get(o[3], &x, 'd', 0, "x") ||
         get(o[4], &q, 'd', 1, "q") || get(o[5], &v, 'd', 1, "v"))
         goto done;
-    Py_ssize_t n = items(&x);
-    if (ptr.view.itemsize != 8 || n_a < 1 || items(&ptr) != n * n_a + 1 ||
-        items(&prob) != items(&succ) || items(&q) != n * n_a || items(&v) != n) {
+    Py_ssize_t n = len_of(&x);
+    if (ptr.view.itemsize != 8 || n_a < 1 || len_of(&ptr) != n * n_a + 1 ||
+        len_of(&prob) != len_of(&succ) || len_of(&q) != n * n_a || len_of(&v) != n) {
         PyErr_SetString(PyExc_ValueError,
                         "backup_all: expected int64 row_ptr of len(x) * n_actions + 1, prob as "
                         "long as succ, len(q) == len(x) * n_actions, len(v) == len(x)");

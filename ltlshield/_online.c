@@ -35,54 +35,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-typedef struct {
-    Py_buffer view;
-    int held;
-} Buf;
+#include "_buffers.h"
 
-static void release(Buf *b) {
-    if (b->held) {
-        PyBuffer_Release(&b->view);
-        b->held = 0;
-    }
-}
 
-/* A C-contiguous one-dimensional buffer: kind 'i' (int32 or int64), 'd' (float64) or 'b'
- * (bool / uint8 / int8); `writable` asks for a writable one. */
-static int get(PyObject *obj, Buf *b, char kind, int writable, const char *name) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(obj, &b->view, flags) != 0) {
-        PyErr_Format(PyExc_TypeError, "%s: expected a contiguous%s array", name,
-                     writable ? " writable" : "");
-        return -1;
-    }
-    b->held = 1;
-    const char *f = b->view.format ? b->view.format : "B";
-    if (*f == '<' || *f == '=' || *f == '@' || *f == '|') f++;
-    int ok;
-    if (kind == 'd') {
-        ok = (f[0] == 'd' && f[1] == 0 && b->view.itemsize == 8);
-    } else if (kind == 'b') {
-        ok = (f[1] == 0 && (f[0] == '?' || f[0] == 'B' || f[0] == 'b') && b->view.itemsize == 1);
-    } else {
-        ok = (f[1] == 0 && (f[0] == 'i' || f[0] == 'l' || f[0] == 'q') &&
-              (b->view.itemsize == 4 || b->view.itemsize == 8));
-    }
-    if (!ok || b->view.ndim > 1) {
-        PyErr_Format(PyExc_TypeError, "%s: expected a one-dimensional %s array", name,
-                     kind == 'd' ? "float64" : kind == 'b' ? "bool" : "int32 or int64");
-        release(b);
-        return -1;
-    }
-    return 0;
-}
-
-static inline Py_ssize_t len_of(const Buf *b) { return b->view.len / b->view.itemsize; }
-
-static inline int64_t at(const Buf *b, Py_ssize_t i) {
-    return b->view.itemsize == 4 ? (int64_t)((const int32_t *)b->view.buf)[i]
-                                 : ((const int64_t *)b->view.buf)[i];
-}
 
 /* ------------------------------------------------------------------ backward_depth */
 
@@ -414,10 +369,6 @@ static int get_any(PyObject *obj, Buf *b, int writable, const char *name) {
 
 /* ------------------------------------------------------------------ rewrite_rows */
 
-static inline void put(Buf *b, Py_ssize_t i, int64_t v) {
-    if (b->view.itemsize == 4) ((int32_t *)b->view.buf)[i] = (int32_t)v;
-    else ((int64_t *)b->view.buf)[i] = v;
-}
 
 static const char rewrite_rows_doc[] =
     "rewrite_rows(row_ptr, succ, prob, prow, new_ptr, new_col, new_prob, out_ptr, out_succ,\n"
