@@ -221,9 +221,10 @@ static int put_row(const Greedy *g, int64_t s, int64_t row) {
 }
 
 /* Q_a of the states states[k0..k1) into q (n_actions per state, in that order): each row
- * summed in entry order from 0.0.  Few live variables and no branch per entry (an index out
- * of range reads x[0] and is reported at the end: -1), so the row sums overlap as in a
- * plain CSR mat-vec. */
+ * summed in entry order from 0.0.  Few live variables and no branch per row (a row whose
+ * pointers are out of order or out of range is clamped to read nothing and reported at the
+ * end: -1) nor per entry unless the successors are not known to be in range (CHECKED), so
+ * the row sums overlap as in a plain CSR mat-vec. */
 #if defined(__GNUC__) || defined(__clang__)
 #define NOINLINE __attribute__((noinline))
 #else
@@ -259,7 +260,10 @@ static int put_row(const Greedy *g, int64_t s, int64_t row) {
             for (Py_ssize_t a = 0; a < n_a; a++) {                                          \
                 int64_t lo = r[a], hi = r[a + 1];                                           \
                 double sum = 0.0;                                                           \
-                bad |= (uint64_t)(hi < lo);                                                 \
+                bad |= (uint64_t)(hi < lo) | (uint64_t)(hi > nnz) | (uint64_t)(lo < 0);     \
+                lo = lo < 0 ? 0 : lo; /* clamped (no branch): a bad row reads nothing */    \
+                hi = hi < nnz ? hi : nnz;                                                   \
+                hi = hi > lo ? hi : lo;                                                     \
                 for (int64_t j = lo; j < hi; j++) {                                         \
                     uint64_t c = (uint64_t)(int64_t)succ[j];                                \
                     if (CHECKED && c >= n) return -1;                                       \

@@ -181,6 +181,11 @@ def test_new_kernels_reject_bad_input():
                   sigma, best)  # fmt: skip
     with pytest.raises(ValueError, match="equal lengths"):
         _k.greedy(np.arange(n), np.arange(n - 1), *args)
+    for lo, hi in ((0, 10**9), (-7, 2), (5, 3)):  # row pointers past the entries / out of order
+        ptr = product.row_ptr.copy()  # (found by fuzzing: greedy read past succ)
+        ptr[2], ptr[3] = lo, hi
+        with pytest.raises(ValueError, match="out of range"):
+            _k.greedy(np.arange(n), np.arange(n), ptr, *args[1:])
     with pytest.raises(TypeError, match="int64"):
         _k.greedy(np.arange(n), np.arange(n), *args[:5], sigma.astype(np.int32), best)
     tight = (np.arange(n + 1, dtype=np.int64), np.zeros(n, dtype=np.int32), np.zeros(n),
