@@ -695,33 +695,43 @@ done:
 /* ---- chain_sweeps / chain_residual: one policy's rows, swept in place ------------------ */
 
 /* sweeps > 0: that many Gauss-Seidel sweeps x[i] = sum_j data[j] x[idx[j]] over the rows
- * i = 0..t-1 (each summed from 0.0 in entry order); sweeps == 0: out[i] = -x[i] + sum_j
- * (the residual, x unchanged).  CHECKED: each column is tested (else the caller did). */
-#define CHAIN(NAME, IDX_T, CHECKED)                                                          \
+ * i = 0..t-1 (each summed from 0.0 in entry order); the first sweep saves x[i] into
+ * before[i] just before it overwrites it, the last one keeps max_i |x[i] - before[i]| in
+ * *moved (no separate copy and max passes: the same floats).  sweeps == 0: out[i] = -x[i] +
+ * sum_j (the residual, x unchanged).  Each column is tested as it is read (no separate
+ * range-check pass over the indices). */
+#define CHAIN(NAME, IDX_T)                                                                   \
     static NOINLINE int NAME(const IDX_T *restrict ptr, const IDX_T *restrict idx,          \
                              const double *restrict data, Py_ssize_t t, double *x,          \
-                             uint64_t n_x, int sweeps, double *out, Py_ssize_t *bad) {      \
+                             uint64_t n_x, int sweeps, double *out, double *before,         \
+                             double *moved, Py_ssize_t *bad) {                              \
+        double most = 0.0;                                                                  \
         for (int k = 0; k < (sweeps ? sweeps : 1); k++) {                                   \
             for (Py_ssize_t i = 0; i < t; i++) {                                            \
                 double sum = sweeps ? 0.0 : -x[i];                                          \
                 for (int64_t j = (int64_t)ptr[i]; j < (int64_t)ptr[i + 1]; j++) {           \
                     uint64_t c = (uint64_t)(int64_t)idx[j];                                 \
-                    if (CHECKED && c >= n_x) FAIL(i);                                       \
+                    if (c >= n_x) FAIL(i);                                                  \
                     sum += data[j] * x[c];                                                  \
                 }                                                                           \
-                if (sweeps)                                                                 \
-                    x[i] = sum;                                                             \
-                else                                                                        \
+                if (!sweeps) {                                                              \
                     out[i] = sum;                                                           \
+                    continue;                                                               \
+                }                                                                           \
+                if (k == 0) before[i] = x[i];                                               \
+                if (k == sweeps - 1) {                                                      \
+                    double d = fabs(sum - before[i]);                                       \
+                    most = d > most ? d : most;                                             \
+                }                                                                           \
+                x[i] = sum;                                                                 \
             }                                                                               \
         }                                                                                   \
+        if (moved) *moved = most;                                                           \
         return 0;                                                                           \
     }
 
-CHAIN(chain32, int32_t, 1)
-CHAIN(chain64, int64_t, 1)
-CHAIN(chain32_valid, int32_t, 0)
-CHAIN(chain64_valid, int64_t, 0)
+CHAIN(chain32, int32_t)
+CHAIN(chain64, int64_t)
 
 /* The chain's arrays: ptr (t + 1, non-decreasing from 0, ptr[t] <= len(indices) ==
  * len(data)), indices of ptr's width; x at least t entries.  0, or -1 with an exception. */
@@ -775,28 +785,16 @@ static PyObject *chain_sweeps(PyObject *self, PyObject *args) {
     }
     double *x = b[3].view.buf, *before = b[4].view.buf, moved = 0.0;
     int rc = 0, wide = b[0].view.itemsize == 8;
-    Py_BEGIN_ALLOW_THREADS
-    int64_t first = at(&b[0], 0), end = at(&b[0], t); /* the columns used, checked once */
-    Buf used = b[1];
-    used.view.buf = (char *)b[1].view.buf + first * b[1].view.itemsize;
-    used.view.len = (end - first) * b[1].view.itemsize;
-    int valid = all_below(&used, len_of(&b[3]));
-    memcpy(before, x, (size_t)t * sizeof(double));
-    const void *ptr = b[0].view.buf, *idx = b[1].view.buf;
-    const double *data = b[2].view.buf;
     Py_ssize_t n_x = len_of(&b[3]);
-    if (count > 0 && wide && valid)
-        rc = chain64_valid(ptr, idx, data, t, x, n_x, count, NULL, &bad);
-    else if (count > 0 && wide)
-        rc = chain64(ptr, idx, data, t, x, n_x, count, NULL, &bad);
-    else if (count > 0 && valid)
-        rc = chain32_valid(ptr, idx, data, t, x, n_x, count, NULL, &bad);
-    else if (count > 0)
-        rc = chain32(ptr, idx, data, t, x, n_x, count, NULL, &bad);
-    for (Py_ssize_t i = 0; i < t && rc == 0; i++) {
-        double d = fabs(x[i] - before[i]);
-        moved = d > moved ? d : moved;
-    }
+    Py_BEGIN_ALLOW_THREADS
+    if (count == 0)
+        memcpy(before, x, (size_t)t * sizeof(double)); /* (no sweep: moved 0) */
+    else if (wide)
+        rc = chain64(b[0].view.buf, b[1].view.buf, b[2].view.buf, t, x, n_x, count, NULL,
+                     before, &moved, &bad);
+    else
+        rc = chain32(b[0].view.buf, b[1].view.buf, b[2].view.buf, t, x, n_x, count, NULL,
+                     before, &moved, &bad);
     Py_END_ALLOW_THREADS
     if (rc != 0) {
         PyErr_Format(PyExc_ValueError, "chain_sweeps: column out of range in row %zd", bad);
@@ -829,10 +827,10 @@ static PyObject *chain_residual(PyObject *self, PyObject *args) {
     Py_BEGIN_ALLOW_THREADS
     if (b[0].view.itemsize == 8)
         rc = chain64(b[0].view.buf, b[1].view.buf, b[2].view.buf, t, b[3].view.buf,
-                     len_of(&b[3]), 0, b[4].view.buf, &bad);
+                     len_of(&b[3]), 0, b[4].view.buf, NULL, NULL, &bad);
     else
         rc = chain32(b[0].view.buf, b[1].view.buf, b[2].view.buf, t, b[3].view.buf,
-                     len_of(&b[3]), 0, b[4].view.buf, &bad);
+                     len_of(&b[3]), 0, b[4].view.buf, NULL, NULL, &bad);
     Py_END_ALLOW_THREADS
     if (rc != 0) {
         PyErr_Format(PyExc_ValueError, "chain_residual: column out of range in row %zd", bad);
