@@ -154,6 +154,37 @@ class HalfStore(CellCounts):
             yield s, a, self.row(s, a)
 
 
+def test_bulk_store_reads_equal_the_row_by_row_ones() -> None:
+    """``CellCounts.rows_of`` / ``samples_of`` (the online model's bulk reads) give what
+    ``row`` / ``samples`` give key by key, a subclass's own ``row`` included."""
+    for store in (CellCounts(), HalfStore()):
+        for s, a, s2 in [("x", "go", "y"), ("x", "go", "y"), ("x", "go", "z"), ("y", "up", "x")]:
+            store.record(s, a, s2)
+        keys = [("x", "go"), ("y", "up"), ("z", "go"), ("x", "up")]
+        assert store.rows_of(iter(keys)) == [store.row(s, a) for s, a in keys]
+        assert store.samples_of(iter(keys)) == [store.samples(s, a) for s, a in keys]
+    assert HalfStore().rows_of([]) == []
+
+
+class CountedStore(CellCounts):
+    """A store without the bulk reads' fast path (``row`` overridden): the online model
+    reads it row by row and the kept arrays are the same."""
+
+    def row(self, s: str, a: str) -> Any:
+        return dict(super().row(s, a))
+
+
+def test_kept_arrays_with_a_store_read_row_by_row() -> None:
+    mdp = random_mdp(14, 2, seed=4, props=("bad",), label_density=0.3)
+    labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(),
+                                                       strict=True)}  # fmt: skip
+    shield = OnlineShield(SPEC, actions=list(mdp.actions), labels=labels.__getitem__,
+                          min_new_samples=2, mode="max-risk", delta=0.3, horizon=3,
+                          store=CountedStore())  # fmt: skip
+    walk(shield, mdp, np.random.default_rng(5), 500)
+    assert shield.log
+
+
 def test_kept_arrays_with_fractional_weights() -> None:
     mdp = random_mdp(15, 2, seed=3, props=("bad",), label_density=0.3)
     labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(),

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
+from itertools import chain, repeat, starmap
 from typing import Any, TypeAlias
 
 import numpy as np
@@ -34,23 +35,10 @@ __all__ = ["MAX_PRIOR_STATES", "UNKNOWN_RULES", "LabelFn", "OnlineModel", "Prior
 
 MAX_PRIOR_STATES = 1_000_000  # states a prior function may name transitively (then an error)
 UNKNOWN_RULES = ("stay", "unsafe")
+_NONE: dict[int, float] = {}  # (a row without prior pseudo-counts; never mutated)
 
 PriorFn: TypeAlias = Callable[[Any, str], Mapping[Any, float] | None]
 LabelFn: TypeAlias = Callable[[Any], Iterable[str]]
-
-
-def _coo(
-    entries: list[tuple[int, int, float]], n_s: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Canonical float64 COO arrays (row, successor as int32, value) of (r, j, w) entries."""
-    from ltlshield.mdp.counts import canonical_coo
-
-    r0, j0, v0 = zip(*entries, strict=True) if entries else ((), (), ())
-    r, j, v = canonical_coo(
-        np.array(r0, np.int64), np.array(j0, np.int64), np.array(v0, np.float64), n_s,
-        np.float64,
-    )  # fmt: skip
-    return r, j.astype(np.int32), v
 
 
 class OnlineModel:
@@ -399,62 +387,88 @@ class OnlineModel:
         )  # fmt: skip
 
     def _row_entries(self, rows: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The store's entries of ``rows`` (ascending), canonical: each row's successors
-        ascending (rows are short; a Python sort per row costs less than canonical_coo's
-        key arithmetic and argsort over all of them)."""
-        obs_r: list[int] = []
-        obs_j: list[int] = []
-        obs_n: list[float] = []
+        """The store's entries (row, successor, weight) of ``rows`` (ascending), in store
+        order (``_observed``'s ``canonical_coo`` sorts them; a row's successors are distinct
+        names, so no pair occurs twice). Read without a Python loop per row or entry: the
+        rows by the store's ``rows_of`` (or one ``map`` over its ``row``), their names,
+        weights and lengths by ``np.fromiter`` over the chained rows (~150 rows per skip
+        test on MiniGrid). Names not known yet are learned in the order met, as a loop over
+        the entries would."""
         n_a, s_index, states, actions = self._n_actions, self._s_index, self._states, self._actions
-        row_of = self.store.row
-        got = [row_of(states[s], actions[a]) for s, a in (divmod(r, n_a) for r in rows)]
-        for r, row in zip(rows, got, strict=True):
-            if len(row) == 1:  # the usual case: one successor so far
-                for n2, x in row.items():
-                    k = s_index.get(n2)
-                    obs_r.append(r)
-                    obs_j.append(self._index_of(n2) if k is None else k)
-                    obs_n.append(x)
-                continue
-            pairs = []
-            for n2, x in row.items():
-                k = s_index.get(n2)
-                pairs.append((self._index_of(n2) if k is None else k, x))
-            pairs.sort()
-            obs_r.extend([r] * len(pairs))
-            obs_j.extend(p[0] for p in pairs)
-            obs_n.extend(p[1] for p in pairs)
-        return (
-            np.array(obs_r, np.int64), np.array(obs_j, np.int64), np.array(obs_n, np.float64)
-        )  # fmt: skip
+        at = np.asarray(rows, dtype=np.int64)
+        s_of, a_of = np.divmod(at, n_a)
+        names = map(states.__getitem__, s_of.tolist())
+        keys = zip(names, map(actions.__getitem__, a_of.tolist()), strict=True)
+        bulk = getattr(self.store, "rows_of", None)  # (CellCounts: one map, store.py)
+        got = bulk(keys) if bulk is not None else list(starmap(self.store.row, keys))
+        sizes = np.fromiter(map(len, got), dtype=np.int64, count=len(got))
+        total = int(sizes.sum())
+        met: list[str] = list(chain.from_iterable(got))
+        index = list(map(s_index.get, met))
+        if None in index:
+            for k, i in enumerate(index):
+                if i is None:
+                    index[k] = self._index_of(met[k])
+        weight = np.fromiter(
+            chain.from_iterable(row.values() for row in got), dtype=np.float64, count=total
+        )
+        return np.repeat(at, sizes), np.array(index, dtype=np.int64), weight
+
+    def _samples_of(self, rows: set[int]) -> dict[int, float]:
+        """The store's ``samples`` of each of ``rows`` by row (the value check's base after
+        a re-synthesis: hundreds of rows on MiniGrid, read by the store's ``samples_of`` or
+        one ``map``, no Python loop per row)."""
+        if not rows:
+            return {}
+        at = np.fromiter(rows, dtype=np.int64, count=len(rows))
+        s_of, a_of = np.divmod(at, self._n_actions)
+        names = map(self._states.__getitem__, s_of.tolist())
+        keys = zip(names, map(self._actions.__getitem__, a_of.tolist()), strict=True)
+        bulk = getattr(self.store, "samples_of", None)  # (CellCounts: one map, store.py)
+        taken = bulk(keys) if bulk is not None else starmap(self.store.samples, keys)
+        return dict(zip(at.tolist(), taken, strict=True))
 
     def _forget_observed(self) -> None:
         """The store was replaced (restore): re-read every row at the next use."""
         self._obs = None
         self._obs_stale = set()
 
-    def _prior_entries(self, first: int = 0) -> list[tuple[int, int, float]]:
-        """The prior's pseudo-counts (r, j, w) of the states from ``first`` on, with the
-        unknown-row rule's rows, in row order."""
-        n_a, prior_rows = self._n_actions, self._prior_rows
-        stay = self.unknown == "stay"
-        pri: list[tuple[int, int, float]] = []
-        for r in range(first * n_a, len(self._states) * n_a):
-            row = prior_rows.get(r)
-            if row:
-                pri.extend((r, j, w) for j, w in row.items())
-            elif stay:
-                pri.append((r, r // n_a, self.prior_weight))
-        return pri
+    def _prior_arrays(self, first: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The prior's pseudo-counts of the states from ``first`` on, with the unknown-row
+        rule's rows, as canonical COO arrays (row int64, successor int32, weight float64).
+
+        Read without a Python loop per entry (hundreds of rows per new layout on MiniGrid):
+        each row's dict by one ``map``, its keys and values by ``np.fromiter`` over chained
+        dicts. A row's successors are distinct dict keys and the rule's rows are rows without
+        a dict, so no pair occurs twice: the canonical sort only orders them (the arrays the
+        per-entry loop gave, bit for bit)."""
+        from ltlshield.mdp.counts import canonical_coo
+
+        n_a, n = self._n_actions, len(self._states)
+        lo, hi = first * n_a, n * n_a
+        got: list[dict[int, float]] = list(map(self._prior_rows.get, range(lo, hi), repeat(_NONE)))
+        sizes = np.fromiter(map(len, got), dtype=np.int64, count=hi - lo)
+        total = int(sizes.sum())
+        rows = np.arange(lo, hi, dtype=np.int64)
+        r = np.repeat(rows, sizes)
+        j = np.fromiter(chain.from_iterable(got), dtype=np.int64, count=total)
+        w = np.fromiter(chain.from_iterable(map(dict.values, got)), dtype=np.float64, count=total)
+        if self.unknown == "stay":
+            stay = rows[sizes == 0]
+            r = np.concatenate([r, stay])
+            j = np.concatenate([j, stay // n_a])
+            w = np.concatenate([w, np.full(stay.size, float(self.prior_weight))])
+        pr, pj, pv = canonical_coo(r, j, w, n, np.float64)
+        return pr, pj.astype(np.int32, copy=False), pv
 
     def _prior_coo(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``_coo(_prior_entries())``, extended by the rows of the states added since the
+        """``_prior_arrays()``, extended by the rows of the states added since the
         last call (the arrays of the others are kept; they are never mutated)."""
         n = len(self._states)
         first = min(self._prior_done, self._prior_from)
         if self._prior_cache is not None and first >= n:
             return self._prior_cache
-        chunk = _coo(self._prior_entries(first), n)
+        chunk = self._prior_arrays(first)
         if self._prior_cache is not None and first > 0:
             pr, pj, pv = self._prior_cache
             cut = int(np.searchsorted(pr, first * self._n_actions))

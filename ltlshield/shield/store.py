@@ -13,7 +13,8 @@ the online shield last re-synthesized (the warm start's hint). It satisfies
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from itertools import repeat, starmap
 from typing import Any
 
 from ltlshield.errors import FormatError
@@ -51,6 +52,20 @@ class CellCounts:
 
     def samples(self, s: str, a: str) -> float:
         return self._totals.get((s, a), 0)
+
+    def rows_of(self, keys: Iterable[tuple[str, str]]) -> list[Mapping[str, float]]:
+        """``[row(s, a) for s, a in keys]`` by one ``map`` (the online shield reads
+        hundreds of rows per re-synthesis; not part of ``CountStore``: it falls back on
+        ``row`` for stores without it). A subclass's own ``row`` is honoured."""
+        if type(self).row is not CellCounts.row:
+            return list(starmap(self.row, keys))
+        return list(map(self._rows.get, keys, repeat(_EMPTY)))
+
+    def samples_of(self, keys: Iterable[tuple[str, str]]) -> list[float]:
+        """``[samples(s, a) for s, a in keys]`` by one ``map`` (as ``rows_of``)."""
+        if type(self).samples is not CellCounts.samples:
+            return list(starmap(self.samples, keys))
+        return list(map(self._totals.get, keys, repeat(0)))
 
     def rows(
         self, states: Sequence[str], actions: Sequence[str]
