@@ -36,9 +36,11 @@ stage, checking that both give the same values bit for bit.
                                       [--skip-online] [--skip-share] [--no-check] [--unbounded]
                                       [--stages]
 
-``--stages``: in the MiniGrid run with the skip test on, the CPU time per call of the skip
-test's stages (row estimates, the product rows, the rows applied, the exact check, the
-absorption), each function wrapped by a process-time counter for that run only.
+``--stages``: in the MiniGrid runs with the skip test on and off (the absorbing ones), the
+CPU time per call of the skip test's stages (row estimates, the product rows, the rows
+applied, the exact check, the absorption) and of a re-synthesis's work around
+``Synthesizer.run`` (``counts``, the settle of deferred skips, ``_set_table``), each function
+wrapped by a process-time counter for that run only.
 """
 
 from __future__ import annotations
@@ -270,6 +272,10 @@ STAGES = (
     ("ltlshield.shield.absorb", "", "graph_step"),
     ("ltlshield.shield.absorb", "", "table_update"),
     ("ltlshield.shield.absorb", "", "reachable_update"),
+    # and what a re-synthesis does around Synthesizer.run
+    ("ltlshield.shield.online_model", "OnlineModel", "counts"),
+    ("ltlshield.shield.skipunbounded", "OnlineSkipper", "settle"),
+    ("ltlshield.shield.online", "OnlineShield", "_set_table"),
 )
 
 
@@ -337,11 +343,11 @@ def share_minigrid(args: argparse.Namespace) -> None:
             made.append(sh)
             return sh
 
-        with stage_timers(args.stages and skip and absorb) as times:
+        with stage_timers(args.stages and absorb) as times:
             train_gym(base, shield_fn=fn)
         share_report(name, bare, args.minigrid_steps, made)
         if times:
-            print("      skip-test stages (CPU per call): " + "; ".join(
+            print("      stages (CPU per call): " + "; ".join(
                 f"{k} {len(t)} x {1e3 * statistics.fmean(t):.3f} ms" for k, t in times.items()
             ))  # fmt: skip
 
@@ -434,7 +440,8 @@ def main() -> None:
     ap.add_argument(
         "--stages",
         action="store_true",
-        help="MiniGrid, skip test on: CPU per call of the skip test's stages",
+        help="MiniGrid, skip test on and off: CPU per call of the skip test's and the "
+        "re-synthesis's stages",
     )
     ap.add_argument("--no-skip", action="store_true",
                     help="online runs without the skip test (skip_unchanged=False): every "
