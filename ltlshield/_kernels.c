@@ -177,11 +177,78 @@ done:
     } while (0)
 
 
+/* ---- codes: a chain's weights as one byte each, into a palette of at most 256 floats ----- */
+
+/* The chain's weights are read on every sweep; most models have few distinct probabilities,
+ * so a chain may store code[j] (uint8) with the weight palette[code[j]] (the very float the
+ * product holds: the same sums).  codes = (palette float64[256], slots int32[CODE_SLOTS],
+ * fill int64[1]): a hash table over the floats' bits (open addressing), fill the palette's
+ * entries in use.  A full palette makes the writing kernel report it; the caller then goes
+ * on with float64 weights (PolicyChain.widen). */
+#define CODE_SLOTS 1024
+#define PALETTE_FULL (-2)
+
+typedef struct {
+    Buf pal, slot, fill;
+} Codes;
+
+static void release_codes(Codes *c) { release(&c->pal), release(&c->slot), release(&c->fill); }
+
+/* Parses and checks codes (every slot -1 or below fill <= 256); 0, or -1 with an exception. */
+static int get_codes(PyObject *o, Codes *c) {
+    PyObject *p[3];
+    if (!PyTuple_Check(o) || !PyArg_ParseTuple(o, "OOO", &p[0], &p[1], &p[2])) {
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "codes: expected a tuple");
+        return -1;
+    }
+    if (get(p[0], &c->pal, 'd', 1, "palette") || get(p[1], &c->slot, 'i', 1, "slots") ||
+        get(p[2], &c->fill, 'i', 1, "fill"))
+        return -1;
+    if (len_of(&c->pal) != 256 || len_of(&c->slot) != CODE_SLOTS ||
+        c->slot.view.itemsize != 4 || len_of(&c->fill) != 1 || c->fill.view.itemsize != 8) {
+        PyErr_SetString(PyExc_ValueError,
+                        "codes: palette float64[256], slots int32[1024], fill int64[1]");
+        return -1;
+    }
+    int64_t fill = *(int64_t *)c->fill.view.buf;
+    const int32_t *slot = c->slot.view.buf;
+    int ok = fill >= 0 && fill <= 256;
+    for (int i = 0; i < CODE_SLOTS && ok; i++) ok = slot[i] >= -1 && slot[i] < fill;
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "codes: fill in 0..256, slots in -1..fill-1");
+        return -1;
+    }
+    return 0;
+}
+
+/* The code of v (inserted when new), or PALETTE_FULL. */
+static inline int code_of(const Codes *c, double v) {
+    uint64_t bits, have;
+    memcpy(&bits, &v, sizeof bits);
+    double *pal = c->pal.view.buf;
+    int32_t *slot = c->slot.view.buf;
+    int64_t *fill = c->fill.view.buf;
+    for (uint64_t h = (bits * 0x9E3779B97F4A7C15ull) >> 54, k = 0; k < CODE_SLOTS;
+         k++, h = (h + 1) & (CODE_SLOTS - 1)) {
+        int32_t s = slot[h];
+        if (s < 0) {
+            if (*fill >= 256) return PALETTE_FULL;
+            pal[*fill] = v;
+            slot[h] = (int32_t)*fill;
+            return (int)(*fill)++;
+        }
+        memcpy(&have, &pal[s], sizeof have);
+        if (have == bits) return s;
+    }
+    return PALETTE_FULL; /* (unreachable: 256 entries never fill 1024 slots) */
+}
+
 /* ---- greedy: the improvement step of policy iteration ----------------------------------- */
 
 typedef struct {
     Buf states, slots, ptr, succ, prob, x, sigma, best, margin;
     Buf cptr, cidx, cdata, colmap; /* the policy's chain (held when given) */
+    Codes codes; /* held: cdata holds one-byte codes into codes' palette */
     int64_t pad, lead; /* the column of 0.0; entries before each row's (a diagonal) */
     int narrow; /* succ, colmap and the chain's indices are all int32 */
     Py_ssize_t n_actions;
@@ -194,8 +261,24 @@ static int put_row(const Greedy *g, int64_t s, int64_t row) {
     const int64_t *ptr = (const int64_t *)g->ptr.view.buf;
     int64_t lo = ptr[row], hi = ptr[row + 1];
     if (f < g->lead || end > len_of(&g->cidx) || hi - lo > end - f) return -1;
-    double *data = (double *)g->cdata.view.buf;
     const double *prob = (const double *)g->prob.view.buf;
+    if (g->codes.pal.held) { /* weights as codes (a full palette: nothing of sigma changes) */
+        unsigned char *code = g->cdata.view.buf;
+        int zero = code_of(&g->codes, 0.0);
+        if (zero < 0) return PALETTE_FULL;
+        for (int64_t j = lo; j < hi; j++, f++) {
+            int c = code_of(&g->codes, prob[j]);
+            if (c < 0) return PALETTE_FULL;
+            put(&g->cidx, f, at(&g->colmap, at(&g->succ, j)));
+            code[f] = (unsigned char)c;
+        }
+        for (; f < end; f++) {
+            put(&g->cidx, f, g->pad);
+            code[f] = (unsigned char)zero;
+        }
+        return 0;
+    }
+    double *data = (double *)g->cdata.view.buf;
     if (g->narrow) { /* int32 successors, columns and indices: no dispatch per entry */
         const int32_t *succ = g->succ.view.buf, *colmap = g->colmap.view.buf;
         int32_t *idx = g->cidx.view.buf;
@@ -353,10 +436,15 @@ static int greedy_loop(const Greedy *g, double *q, double *top, Py_ssize_t *chan
             int tie = qk[held] == m1;
             m2 = tie && held != arg ? m1 : m2;
             arg = tie ? held : arg;
-            if (arg != keep) {
+            if (arg != keep) { /* (the row first: a full palette leaves sigma[s] as it was) */
+                int put = g->cptr.held ? put_row(g, (int64_t)s, (int64_t)p * n_a + arg) : 0;
+                if (put == PALETTE_FULL) {
+                    *changed = switched;
+                    return PALETTE_FULL;
+                }
+                if (put) FAIL(k);
                 switched++;
                 sigma[s] = arg;
-                if (g->cptr.held && put_row(g, (int64_t)s, (int64_t)p * n_a + arg)) FAIL(k);
             }
             best[s] = m1;
             if (margin) margin[s] = n_a == 1 ? 2.0 : m1 - m2;
@@ -380,23 +468,30 @@ static const char greedy_doc[] =
     "best[s]; sigma[s] = the choice; margin[s] = best[s] - max over the other actions (2.0\n"
     "with one action).  chain = (ptr, indices, data, colmap, pad, lead): the policy's rows;\n"
     "a state whose choice changed gets its new row copied into indices/data[ptr[s] + lead :\n"
-    "ptr[s + 1]] (columns colmap[succ[j]], the rest pad / 0.0).  Returns top = max_k\n"
+    "ptr[s + 1]] (columns colmap[succ[j]], the rest pad / 0.0).  A 7th chain item codes =\n"
+    "(palette float64[256], slots int32[1024], fill int64[1]): data is uint8, weight\n"
+    "palette[data[j]] (new floats are added); when the palette is full the call returns\n"
+    "None (the states before the full one are done).  Returns top = max_k\n"
     "(best[s] - x[p]) (-inf when states is empty) and the number of changed choices.\n"
     "row_ptr/sigma int64, other integer arrays int32 or int64, floats float64; indices are\n"
     "range-checked (ValueError).";
 
 /* The chain's arrays, checked against the rest (0, or -1 with an exception set). */
 static int get_chain(PyObject *chain, Greedy *g, Py_ssize_t n, Py_ssize_t n_out) {
-    PyObject *o[4];
+    PyObject *o[4], *o_codes = Py_None;
     long long pad, lead;
-    if (!PyArg_ParseTuple(chain, "OOOOLL", &o[0], &o[1], &o[2], &o[3], &pad, &lead)) return -1;
+    if (!PyArg_ParseTuple(chain, "OOOOLL|O", &o[0], &o[1], &o[2], &o[3], &pad, &lead, &o_codes))
+        return -1;
+    int coded = o_codes != Py_None;
+    if (coded && get_codes(o_codes, &g->codes)) return -1;
     if (lead < 0 || lead > 1) {
         PyErr_SetString(PyExc_ValueError, "greedy: chain lead must be 0 or 1");
         return -1;
     }
     g->lead = (int64_t)lead;
     if (get(o[0], &g->cptr, 'i', 0, "chain ptr") || get(o[1], &g->cidx, 'i', 1, "chain indices") ||
-        get(o[2], &g->cdata, 'd', 1, "chain data") || get(o[3], &g->colmap, 'i', 0, "colmap"))
+        get(o[2], &g->cdata, coded ? 'b' : 'd', 1, "chain data") ||
+        get(o[3], &g->colmap, 'i', 0, "colmap"))
         return -1;
     g->pad = (int64_t)pad;
     g->narrow = g->succ.view.itemsize == 4 && g->colmap.view.itemsize == 4 &&
@@ -465,6 +560,11 @@ static PyObject *greedy(PyObject *self, PyObject *args, PyObject *kw) {
     Py_BEGIN_ALLOW_THREADS
     rc = greedy_loop(&g, q, &top, &changed, &bad);
     Py_END_ALLOW_THREADS
+    if (rc == PALETTE_FULL) {
+        Py_INCREF(Py_None);
+        result = Py_None;
+        goto done;
+    }
     if (rc != 0) {
         PyErr_Format(PyExc_ValueError,
                      "greedy: index out of range or row longer than its slot at states[%zd]",
@@ -478,6 +578,7 @@ done:
     release(&g.prob), release(&g.x), release(&g.sigma), release(&g.best);
     release(&g.margin), release(&g.cptr), release(&g.cidx), release(&g.cdata);
     release(&g.colmap);
+    release_codes(&g.codes);
     return result;
 }
 
@@ -487,9 +588,13 @@ done:
  * columns mapped by colmap; the rest of the slot (room[k] entries) gets pad / 0.0. */
 static int copy_loop(const Buf *rows, const Buf *first, const Buf *room, const Buf *ptr,
                      const Buf *succ, const double *prob, const Buf *colmap, int64_t pad,
-                     const Buf *out_idx, double *out_data, Py_ssize_t *bad) {
+                     const Buf *out_idx, void *out_data, const Codes *codes, Py_ssize_t *bad) {
     Py_ssize_t m = len_of(rows), n_rows = len_of(ptr) - 1, nnz = len_of(succ);
     Py_ssize_t n_cols = len_of(colmap), n_out = len_of(out_idx);
+    double *weight = codes ? NULL : out_data;
+    unsigned char *code = codes ? out_data : NULL;
+    int zero = codes ? code_of(codes, 0.0) : 0;
+    if (zero < 0) return PALETTE_FULL;
     for (Py_ssize_t k = 0; k < m; k++) {
         int64_t r = at(rows, k), f = at(first, k), w = at(room, k);
         if (r < 0 || r >= n_rows || f < 0 || w < 0 || f > n_out - w) FAIL(k);
@@ -499,11 +604,20 @@ static int copy_loop(const Buf *rows, const Buf *first, const Buf *room, const B
             int64_t c = at(succ, j);
             if (c < 0 || c >= n_cols) FAIL(k);
             put(out_idx, f, at(colmap, c));
-            out_data[f] = prob[j];
+            if (codes) {
+                int e = code_of(codes, prob[j]);
+                if (e < 0) return PALETTE_FULL;
+                code[f] = (unsigned char)e;
+            } else {
+                weight[f] = prob[j];
+            }
         }
         for (; w > 0; w--, f++) {
             put(out_idx, f, pad);
-            out_data[f] = 0.0;
+            if (codes)
+                code[f] = (unsigned char)zero;
+            else
+                weight[f] = 0.0;
         }
     }
     return 0;
@@ -545,26 +659,32 @@ static int all_wide(const Buf *b, int count) {
 }
 
 static const char copy_rows_doc[] =
-    "copy_rows(rows, first, room, row_ptr, succ, prob, colmap, pad, out_idx, out_data)\n\n"
+    "copy_rows(rows, first, room, row_ptr, succ, prob, colmap, pad, out_idx, out_data,\n"
+    "          codes=None) -> bool\n\n"
     "For each k: the entries of CSR row rows[k] (row_ptr, succ, prob) are written to\n"
     "out_idx[first[k]:] (colmap[succ[j]]) and out_data[first[k]:] (prob[j]), in entry order;\n"
     "the rest of the room[k] slots gets pad and 0.0.  A row longer than its room, or any\n"
     "index out of range, is a ValueError (nothing after that row is written).  Integer\n"
-    "arrays int32 or int64, prob/out_data float64.";
+    "arrays int32 or int64, prob/out_data float64.  With codes = (palette float64[256],\n"
+    "slots int32[1024], fill int64[1]) out_data is uint8 codes into the palette (see\n"
+    "greedy); returns False if the palette ran full (rows partly written), else True.";
 
 static PyObject *copy_rows(PyObject *self, PyObject *args) {
-    PyObject *o[10];
+    PyObject *o[10], *o_codes = Py_None;
     long long pad;
-    if (!PyArg_ParseTuple(args, "OOOOOOOLOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
-                          &pad, &o[7], &o[8]))
+    if (!PyArg_ParseTuple(args, "OOOOOOOLOO|O", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5],
+                          &o[6], &pad, &o[7], &o[8], &o_codes))
         return NULL;
     Buf b[9];
     memset(b, 0, sizeof b);
+    Codes codes;
+    memset(&codes, 0, sizeof codes);
+    int coded = o_codes != Py_None;
     static const char *what[] = {"rows", "first", "room", "row_ptr", "succ", "prob", "colmap",
                                  "out_idx", "out_data"};
     PyObject *result = NULL;
     for (int i = 0; i < 9; i++) {
-        char kind = (i == 5 || i == 8) ? 'd' : 'i';
+        char kind = i == 5 || (i == 8 && !coded) ? 'd' : i == 8 ? 'b' : 'i';
         if (get(o[i], &b[i], kind, i >= 7, what[i])) goto done;
     }
     if (len_of(&b[1]) != len_of(&b[0]) || len_of(&b[2]) != len_of(&b[0]) ||
@@ -574,10 +694,11 @@ static PyObject *copy_rows(PyObject *self, PyObject *args) {
                         "equal lengths (row_ptr at least one entry)");
         goto done;
     }
+    if (coded && get_codes(o_codes, &codes)) goto done;
     Py_ssize_t bad = -1;
     int rc;
     Py_BEGIN_ALLOW_THREADS
-    if (all_wide(b, 4) && b[4].view.itemsize == 4 && b[6].view.itemsize == 4 &&
+    if (!coded && all_wide(b, 4) && b[4].view.itemsize == 4 && b[6].view.itemsize == 4 &&
         b[7].view.itemsize == 4 && pad >= INT32_MIN && pad <= INT32_MAX)
         rc = copy_loop32(b[0].view.buf, b[1].view.buf, b[2].view.buf, len_of(&b[0]),
                          b[3].view.buf, len_of(&b[3]) - 1, b[4].view.buf, len_of(&b[4]),
@@ -585,18 +706,24 @@ static PyObject *copy_rows(PyObject *self, PyObject *args) {
                          b[7].view.buf, b[8].view.buf, len_of(&b[7]), &bad);
     else
         rc = copy_loop(&b[0], &b[1], &b[2], &b[3], &b[4], (const double *)b[5].view.buf, &b[6],
-                       (int64_t)pad, &b[7], (double *)b[8].view.buf, &bad);
+                       (int64_t)pad, &b[7], b[8].view.buf, coded ? &codes : NULL, &bad);
     Py_END_ALLOW_THREADS
+    if (rc == PALETTE_FULL) {
+        Py_INCREF(Py_False);
+        result = Py_False;
+        goto done;
+    }
     if (rc != 0) {
         PyErr_Format(PyExc_ValueError,
                      "copy_rows: index out of range or row longer than its room at rows[%zd]",
                      bad);
         goto done;
     }
-    Py_INCREF(Py_None);
-    result = Py_None;
+    Py_INCREF(Py_True);
+    result = Py_True;
 done:
     for (int i = 0; i < 9; i++) release(&b[i]);
+    release_codes(&codes);
     return result;
 }
 
@@ -699,12 +826,13 @@ done:
  * before[i] just before it overwrites it, the last one keeps max_i |x[i] - before[i]| in
  * *moved (no separate copy and max passes: the same floats).  sweeps == 0: out[i] = -x[i] +
  * sum_j (the residual, x unchanged).  Each column is tested as it is read (no separate
- * range-check pass over the indices). */
-#define CHAIN(NAME, IDX_T)                                                                   \
+ * range-check pass over the indices).  W_T / WEIGHT: the weights as float64 (data[j]) or
+ * as one-byte codes into a 256-entry palette (pal[data[j]]: a fifth of the bytes). */
+#define CHAIN(NAME, IDX_T, W_T, WEIGHT)                                                      \
     static NOINLINE int NAME(const IDX_T *restrict ptr, const IDX_T *restrict idx,          \
-                             const double *restrict data, Py_ssize_t t, double *x,          \
-                             uint64_t n_x, int sweeps, double *out, double *before,         \
-                             double *moved, Py_ssize_t *bad) {                              \
+                             const W_T *restrict data, const double *restrict pal,          \
+                             Py_ssize_t t, double *x, uint64_t n_x, int sweeps,             \
+                             double *out, double *before, double *moved, Py_ssize_t *bad) { \
         double most = 0.0;                                                                  \
         for (int k = 0; k < (sweeps ? sweeps : 1); k++) {                                   \
             for (Py_ssize_t i = 0; i < t; i++) {                                            \
@@ -712,7 +840,7 @@ done:
                 for (int64_t j = (int64_t)ptr[i]; j < (int64_t)ptr[i + 1]; j++) {           \
                     uint64_t c = (uint64_t)(int64_t)idx[j];                                 \
                     if (c >= n_x) FAIL(i);                                                  \
-                    sum += data[j] * x[c];                                                  \
+                    sum += WEIGHT(j) * x[c];                                                \
                 }                                                                           \
                 if (!sweeps) {                                                              \
                     out[i] = sum;                                                           \
@@ -730,15 +858,37 @@ done:
         return 0;                                                                           \
     }
 
-CHAIN(chain32, int32_t)
-CHAIN(chain64, int64_t)
+#define PLAIN(j) data[j]
+#define CODED(j) pal[data[j]]
+CHAIN(chain32, int32_t, double, PLAIN)
+CHAIN(chain64, int64_t, double, PLAIN)
+CHAIN(chain32c, int32_t, unsigned char, CODED)
+CHAIN(chain64c, int64_t, unsigned char, CODED)
+
+/* The chain kernel for the index width and weight kind (one call: sweeps, or the residual). */
+static int chain_run(const Buf *b, const double *pal, Py_ssize_t t, double *x, uint64_t n_x,
+                     int sweeps, double *out, double *before, double *moved, Py_ssize_t *bad) {
+    const void *ptr = b[0].view.buf, *idx = b[1].view.buf, *data = b[2].view.buf;
+    if (b[0].view.itemsize == 8)
+        return pal ? chain64c(ptr, idx, data, pal, t, x, n_x, sweeps, out, before, moved, bad)
+                   : chain64(ptr, idx, data, pal, t, x, n_x, sweeps, out, before, moved, bad);
+    return pal ? chain32c(ptr, idx, data, pal, t, x, n_x, sweeps, out, before, moved, bad)
+               : chain32(ptr, idx, data, pal, t, x, n_x, sweeps, out, before, moved, bad);
+}
 
 /* The chain's arrays: ptr (t + 1, non-decreasing from 0, ptr[t] <= len(indices) ==
- * len(data)), indices of ptr's width; x at least t entries.  0, or -1 with an exception. */
-static int get_rows(PyObject *const *o, Buf *b, Py_ssize_t *t) {
+ * len(data)), indices of ptr's width; x at least t entries; data float64, or uint8 codes
+ * when palette (float64[256]) is not None.  0, or -1 with an exception. */
+static int get_rows(PyObject *const *o, Buf *b, Py_ssize_t *t, PyObject *palette, Buf *pal) {
+    int coded = palette != Py_None;
     if (get(o[0], &b[0], 'i', 0, "ptr") || get(o[1], &b[1], 'i', 0, "indices") ||
-        get(o[2], &b[2], 'd', 0, "data") || get(o[3], &b[3], 'd', 1, "x"))
+        get(o[2], &b[2], coded ? 'b' : 'd', 0, "data") || get(o[3], &b[3], 'd', 1, "x") ||
+        (coded && get(palette, pal, 'd', 0, "palette")))
         return -1;
+    if (coded && len_of(pal) != 256) {
+        PyErr_SetString(PyExc_ValueError, "chain: a palette has 256 entries");
+        return -1;
+    }
     *t = len_of(&b[0]) - 1;
     if (b[0].view.itemsize != b[1].view.itemsize || *t < 0 ||
         len_of(&b[1]) != len_of(&b[2]) || len_of(&b[3]) < *t) {
@@ -762,39 +912,37 @@ static int get_rows(PyObject *const *o, Buf *b, Py_ssize_t *t) {
 }
 
 static const char chain_sweeps_doc[] =
-    "chain_sweeps(ptr, indices, data, x, count, before) -> float\n\n"
+    "chain_sweeps(ptr, indices, data, x, count, before, palette=None) -> float\n\n"
     "count Gauss-Seidel sweeps of one policy's rows in place: for i in 0..t-1 (t =\n"
     "len(ptr) - 1) x[i] = sum(data[j] * x[indices[j]] for j in ptr[i]:ptr[i+1]), summed from\n"
     "0.0 in entry order (the floats of solve/policy_chain's scipy sweep, whose rows start\n"
     "with a -1 diagonal).  before (float64, >= t entries) receives x[:t] as it was; returns\n"
-    "max_i |x[i] - before[i]|.  ptr and indices int32 or int64 (one width), range-checked.";
+    "max_i |x[i] - before[i]|.  ptr and indices int32 or int64 (one width), range-checked.\n"
+    "palette (float64[256]): data is uint8, the weight of entry j is palette[data[j]].";
 
 static PyObject *chain_sweeps(PyObject *self, PyObject *args) {
-    PyObject *o[5];
+    PyObject *o[5], *palette = Py_None;
     int count;
-    if (!PyArg_ParseTuple(args, "OOOOiO", &o[0], &o[1], &o[2], &o[3], &count, &o[4]))
+    if (!PyArg_ParseTuple(args, "OOOOiO|O", &o[0], &o[1], &o[2], &o[3], &count, &o[4], &palette))
         return NULL;
-    Buf b[5];
+    Buf b[6];
     memset(b, 0, sizeof b);
     PyObject *result = NULL;
     Py_ssize_t t, bad = -1;
-    if (get_rows(o, b, &t) || get(o[4], &b[4], 'd', 1, "before")) goto done;
+    if (get_rows(o, b, &t, palette, &b[5]) || get(o[4], &b[4], 'd', 1, "before")) goto done;
     if (len_of(&b[4]) < t || count < 0) {
         PyErr_SetString(PyExc_ValueError, "chain_sweeps: before needs t entries, count >= 0");
         goto done;
     }
     double *x = b[3].view.buf, *before = b[4].view.buf, moved = 0.0;
-    int rc = 0, wide = b[0].view.itemsize == 8;
+    int rc = 0;
     Py_ssize_t n_x = len_of(&b[3]);
+    const double *pal = b[5].held ? b[5].view.buf : NULL;
     Py_BEGIN_ALLOW_THREADS
     if (count == 0)
         memcpy(before, x, (size_t)t * sizeof(double)); /* (no sweep: moved 0) */
-    else if (wide)
-        rc = chain64(b[0].view.buf, b[1].view.buf, b[2].view.buf, t, x, n_x, count, NULL,
-                     before, &moved, &bad);
     else
-        rc = chain32(b[0].view.buf, b[1].view.buf, b[2].view.buf, t, x, n_x, count, NULL,
-                     before, &moved, &bad);
+        rc = chain_run(b, pal, t, x, n_x, count, NULL, before, &moved, &bad);
     Py_END_ALLOW_THREADS
     if (rc != 0) {
         PyErr_Format(PyExc_ValueError, "chain_sweeps: column out of range in row %zd", bad);
@@ -802,35 +950,33 @@ static PyObject *chain_sweeps(PyObject *self, PyObject *args) {
     }
     result = PyFloat_FromDouble(moved);
 done:
-    for (int i = 0; i < 5; i++) release(&b[i]);
+    for (int i = 0; i < 6; i++) release(&b[i]);
     return result;
 }
 
 static const char chain_residual_doc[] =
-    "chain_residual(ptr, indices, data, x, out) -> None\n\n"
+    "chain_residual(ptr, indices, data, x, out, palette=None) -> None\n\n"
     "out[i] = -x[i] + sum(data[j] * x[indices[j]] for j in ptr[i]:ptr[i+1]) for i < t =\n"
-    "len(ptr) - 1 (F_sigma(x) - x of one policy; x unchanged), summed in that order.";
+    "len(ptr) - 1 (F_sigma(x) - x of one policy; x unchanged), summed in that order;\n"
+    "palette as in chain_sweeps.";
 
 static PyObject *chain_residual(PyObject *self, PyObject *args) {
-    PyObject *o[5];
-    if (!PyArg_ParseTuple(args, "OOOOO", &o[0], &o[1], &o[2], &o[3], &o[4])) return NULL;
-    Buf b[5];
+    PyObject *o[5], *palette = Py_None;
+    if (!PyArg_ParseTuple(args, "OOOOO|O", &o[0], &o[1], &o[2], &o[3], &o[4], &palette))
+        return NULL;
+    Buf b[6];
     memset(b, 0, sizeof b);
     PyObject *result = NULL;
     Py_ssize_t t, bad = -1;
-    if (get_rows(o, b, &t) || get(o[4], &b[4], 'd', 1, "out")) goto done;
+    if (get_rows(o, b, &t, palette, &b[5]) || get(o[4], &b[4], 'd', 1, "out")) goto done;
     if (len_of(&b[4]) < t) {
         PyErr_SetString(PyExc_ValueError, "chain_residual: out needs len(ptr) - 1 entries");
         goto done;
     }
     int rc;
+    const double *pal = b[5].held ? b[5].view.buf : NULL;
     Py_BEGIN_ALLOW_THREADS
-    if (b[0].view.itemsize == 8)
-        rc = chain64(b[0].view.buf, b[1].view.buf, b[2].view.buf, t, b[3].view.buf,
-                     len_of(&b[3]), 0, b[4].view.buf, NULL, NULL, &bad);
-    else
-        rc = chain32(b[0].view.buf, b[1].view.buf, b[2].view.buf, t, b[3].view.buf,
-                     len_of(&b[3]), 0, b[4].view.buf, NULL, NULL, &bad);
+    rc = chain_run(b, pal, t, b[3].view.buf, len_of(&b[3]), 0, b[4].view.buf, NULL, NULL, &bad);
     Py_END_ALLOW_THREADS
     if (rc != 0) {
         PyErr_Format(PyExc_ValueError, "chain_residual: column out of range in row %zd", bad);
@@ -839,7 +985,7 @@ static PyObject *chain_residual(PyObject *self, PyObject *args) {
     Py_INCREF(Py_None);
     result = Py_None;
 done:
-    for (int i = 0; i < 5; i++) release(&b[i]);
+    for (int i = 0; i < 6; i++) release(&b[i]);
     return result;
 }
 

@@ -145,7 +145,7 @@ def test_greedy_rewrites_the_chain_as_choose_does():
     rows[plain.ptr[:-1]] = False
     np.testing.assert_array_equal(compiled.ptr, plain.ptr - np.arange(plain.ptr.size))
     np.testing.assert_array_equal(compiled.indices, plain.indices[rows])
-    np.testing.assert_array_equal(compiled.data, plain.data[rows])
+    np.testing.assert_array_equal(compiled.weights(), plain.data[rows])
     np.testing.assert_array_equal(compiled.sigma, plain.sigma)
 
 
@@ -284,3 +284,77 @@ def test_backup_all_is_the_product_mat_vec_and_its_max():
         _k.backup_all(product.row_ptr, bad, product.prob, n_a, x, q, v)
     with pytest.raises(ValueError, match="len"):
         _k.backup_all(product.row_ptr, product.succ, product.prob, n_a, x, q[:-1], v)
+
+
+def test_chain_weights_as_codes_and_the_full_palette_fallback(monkeypatch):
+    """The compiled chain keeps its weights as one-byte codes into a palette (the pit grid
+    has a handful of distinct probabilities); a model with more than 256 of them turns the
+    weights into float64 mid-solve (PolicyChain.widen) -- both solves give the numpy path's
+    floats."""
+    import dataclasses
+
+    import ltlshield.solve.policy_chain as pc
+    import ltlshield.solve.values as values_mod
+    from ltlshield.solve import safety_values
+
+    monkeypatch.setattr(values_mod, "POLICY_CHAIN_MIN_TRANSITIONS", 0)
+    chains = []
+    init = pc.PolicyChain.__init__
+
+    def keep(self, *args, **kw):
+        init(self, *args, **kw)
+        chains.append(self)
+
+    monkeypatch.setattr(pc.PolicyChain, "__init__", keep)
+    grid = build_product(translate("G !crash"), pit_grid_mdp(30, 20, seed=3))
+    shrink = np.random.default_rng(7).uniform(0.99, 1.0, grid.prob.size)  # (sub-stochastic)
+    many = dataclasses.replace(grid, prob=grid.prob * shrink)
+    assert np.unique(many.prob).size > 256
+    for product, coded in ((grid, True), (many, False)):
+        chains.clear()
+        a = safety_values(product, None)
+        assert len(chains) == 1 and (chains[0].palette is not None) == coded
+        if coded:
+            assert 1 < int(chains[0].codes[2][0]) <= 8
+        with native.disabled():
+            b = safety_values(product, None)
+        np.testing.assert_array_equal(a.V, b.V)
+        np.testing.assert_array_equal(a.Q, b.Q)
+        assert a.iterations == b.iterations and a.error == b.error
+
+
+def test_codes_are_checked():
+    """Palettes of the wrong size, slots beyond the palette's fill and float weights given
+    as codes are refused before any kernel reads them."""
+    ptr, idx = np.array([0, 2], dtype=np.int32), np.array([1, 2], dtype=np.int32)
+    codes = np.zeros(2, dtype=np.uint8)
+    x = np.array([0.5, 1.0, 0.0])
+    with pytest.raises(ValueError, match="256"):
+        _k.chain_sweeps(ptr, idx, codes, x, 1, np.empty(1), np.zeros(255))
+    with pytest.raises(TypeError, match="bool"):
+        _k.chain_residual(ptr, idx, codes.astype(np.float64), x, np.empty(1), np.zeros(256))
+    out = np.empty(1)
+    pal = np.zeros(256)
+    pal[1] = 0.25
+    _k.chain_residual(ptr, idx, np.array([1, 1], dtype=np.uint8), x, out, pal)
+    assert out[0] == 0.25 * 1.0 + 0.25 * 0.0 - 0.5
+    product = build_product(translate("G !crash"), pit_grid_mdp(4, 4))
+    row = 0
+    args = (np.array([row]), np.array([0]), np.array([8]), product.row_ptr, product.succ,
+            product.prob, np.zeros(product.n_states, dtype=np.int32), 0,
+            np.zeros(8, dtype=np.int32), np.zeros(8, dtype=np.uint8))  # fmt: skip
+    slots = np.full(1024, -1, dtype=np.int32)
+    for fill, bad_slot in ((300, -1), (0, 0), (2, 5)):
+        s = slots.copy()
+        if bad_slot >= 0:
+            s[17] = bad_slot
+        with pytest.raises(ValueError, match="fill"):
+            _k.copy_rows(*args, (np.zeros(256), s, np.array([fill])))
+    with pytest.raises(ValueError, match="palette"):
+        _k.copy_rows(*args, (np.zeros(10), slots, np.array([0])))
+    palette, fill = np.zeros(256), np.array([0])
+    assert _k.copy_rows(*args, (palette, slots.copy(), fill)) is True
+    assert fill[0] >= 2 and palette[0] == 0.0  # 0.0 (the padding) first, then the row's
+    full = np.arange(1, 257) / 512.0  # a palette full of other floats
+    s = slots.copy()
+    assert _k.copy_rows(*args, (full, s, np.array([256]))) is False

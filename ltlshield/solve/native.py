@@ -4,7 +4,9 @@
 ``ltlshield._kernels`` (docstrings in ltlshield/_kernels.c): ``max_backup``, ``greedy``,
 ``copy_rows``, ``chain_sweeps``, ``chain_residual``, ``bfs_layers``, ``almost_sure``,
 ``backup_all`` -- the unbounded solver's passes over the product's CSR arrays
-(docs/solver.md, "Compiled kernels (fifth session)").
+(docs/solver.md, "Compiled kernels (fifth session)"). ``greedy``, ``copy_rows`` and the chain
+kernels also take a policy chain whose weights are one-byte codes into a 256-float palette
+(``codes``: ``policy_chain.PolicyChain``; the same floats, a fifth of the bytes per sweep).
 
 ``pip install`` builds the extension when a C compiler is present (setup.py, optional like
 MarkupSafe's speedups); without it every caller keeps its numpy path, so results never depend

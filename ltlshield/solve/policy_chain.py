@@ -65,6 +65,9 @@ class PolicyChain:
     states of value 0). Vectors have t + 2 entries, ``x[t] == 1.0`` and ``x[t + 1] == 0.0``.
     ``native``: the compiled kernels (solve/native.py), which sweep rows without the -1
     diagonal (``lead`` 0: less to read; the same floats), or None (scipy's sweep, ``lead`` 1).
+    With the kernels the weights are one-byte codes into a palette of the product's distinct
+    probabilities (``codes``; a sweep reads a fifth of the weight bytes, the same floats), until
+    a 257th distinct value turns them into float64 (``widen``).
     """
 
     def __init__(
@@ -93,7 +96,12 @@ class PolicyChain:
         self.ptr = np.zeros(t + 1, dtype=idt)
         np.cumsum(cap, out=self.ptr[1:])
         self.indices = np.full(total, t + 1, dtype=idt)  # padding reads the 0.0 column
-        self.data = np.zeros(total)
+        self.codes: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.palette: np.ndarray | None = None
+        if native is not None:  # (palette, hash slots, entries used): _kernels.c "codes"
+            self.palette = np.zeros(256)
+            self.codes = (self.palette, np.full(1024, -1, dtype=np.int32), np.zeros(1, np.int64))
+        self.data = np.zeros(total, dtype=np.uint8 if self.codes else np.float64)
         if self.lead:
             self.indices[self.ptr[:-1]] = np.arange(t, dtype=idt)
             self.data[self.ptr[:-1]] = -1.0
@@ -115,8 +123,11 @@ class PolicyChain:
         c = native.kernels()
         if c is not None:  # one compiled pass: copy, map the columns, pad the rest
             p = self.product
-            c.copy_rows(rows, first, room, p.row_ptr, p.succ, p.prob, self.colmap, self.t + 1,
-                        self.indices, self.data)  # fmt: skip
+            args = (rows, first, room, p.row_ptr, p.succ, p.prob, self.colmap, self.t + 1,
+                    self.indices)  # fmt: skip
+            if not c.copy_rows(*args, self.data, self.codes):  # the palette ran full
+                self.widen()
+                c.copy_rows(*args, self.data, None)
             return
         assert self.rows is not None
         length, succ, prob = self.rows.gather(rows)
@@ -144,11 +155,29 @@ class PolicyChain:
         the current one; a state without a row takes action 0 on ties), switched rows are
         copied into their slots; best (and margin) by slot; returns max(best - values)."""
         p = self.product
-        chain = (self.ptr, self.indices, self.data, self.colmap, self.t + 1, self.lead)
-        top, changed = native.greedy(states, slots, p.row_ptr, p.succ, p.prob, p.n_actions,
-                                     values, self.sigma, best, margin, chain)  # fmt: skip
+        for _ in range(2):  # (a second call once a full palette made the weights float64)
+            chain = (self.ptr, self.indices, self.data, self.colmap, self.t + 1, self.lead,
+                     self.codes)  # fmt: skip
+            out = native.greedy(states, slots, p.row_ptr, p.succ, p.prob, p.n_actions,
+                                values, self.sigma, best, margin, chain)  # fmt: skip
+            if out is not None:
+                break
+            self.widen()  # (the states before the full one have their new rows already)
+            self.version += 1
+        assert out is not None
+        top, changed = out
         self.version += 1 if changed else 0
         return float(top)
+
+    def widen(self) -> None:
+        """The weights as float64 from now on (the palette ran full)."""
+        if self.palette is not None:
+            self.data = self.palette[self.data]
+            self.codes = self.palette = None
+
+    def weights(self) -> np.ndarray:
+        """The chain's weights as float64 (a copy when they are codes)."""
+        return self.data if self.palette is None else self.palette[self.data]
 
     def _product_order(
         self, states: np.ndarray, actions: np.ndarray
@@ -170,7 +199,8 @@ class PolicyChain:
         returns max |x - before| over the t iterated states."""
         t = self.t
         if self.native is not None:  # one compiled call (the rows without their diagonal)
-            return float(self.native.chain_sweeps(self.ptr, self.indices, self.data, x, k, before))
+            args = (self.ptr, self.indices, self.data, x, k, before, self.palette)
+            return float(self.native.chain_sweeps(*args))
         np.copyto(before[:t], x[:t])
         for _ in range(k):
             self.kernel(t, t + 2, self.ptr, self.indices, self.data, x, x[:t])
@@ -180,7 +210,7 @@ class PolicyChain:
     def residual(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
         """``out = F_sigma(x) - x`` on the t iterated states (one Jacobi step)."""
         if self.native is not None:
-            self.native.chain_residual(self.ptr, self.indices, self.data, x, out)
+            self.native.chain_residual(self.ptr, self.indices, self.data, x, out, self.palette)
             return out
         out.fill(0.0)
         self.kernel(self.t, self.t + 2, self.ptr, self.indices, self.data, x, out)
