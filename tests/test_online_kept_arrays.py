@@ -155,14 +155,13 @@ class HalfStore(CellCounts):
 
 
 def test_bulk_store_reads_equal_the_row_by_row_ones() -> None:
-    """``CellCounts.rows_of`` / ``samples_of`` (the online model's bulk reads) give what
-    ``row`` / ``samples`` give key by key, a subclass's own ``row`` included."""
+    """``CellCounts.rows_of`` (the online model's bulk read) gives what ``row`` gives key
+    by key, a subclass's own ``row`` included."""
     for store in (CellCounts(), HalfStore()):
         for s, a, s2 in [("x", "go", "y"), ("x", "go", "y"), ("x", "go", "z"), ("y", "up", "x")]:
             store.record(s, a, s2)
         keys = [("x", "go"), ("y", "up"), ("z", "go"), ("x", "up")]
         assert store.rows_of(iter(keys)) == [store.row(s, a) for s, a in keys]
-        assert store.samples_of(iter(keys)) == [store.samples(s, a) for s, a in keys]
     assert HalfStore().rows_of([]) == []
 
 

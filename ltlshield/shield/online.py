@@ -352,7 +352,10 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         self._dirty.clear()
         self._pending.clear()
         self._unabsorbed.clear()
-        self._base.update(self._samples_of(rows))
+        n_a, states, actions = len(self._actions), self._states, self._actions
+        base, samples = self._base, self.store.samples
+        for r in rows:  # (locals: thousands of rows per re-synthesis on MiniGrid)
+            base[r] = samples(states[r // n_a], actions[r % n_a])
         self._new_states = False
 
     def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:

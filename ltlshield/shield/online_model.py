@@ -90,6 +90,7 @@ class OnlineModel:
         self._label_sets: list[frozenset[str]] = []
         self._label_id: dict[frozenset[str], int] = {}
         self._state_label: list[int] = []
+        self._label_kept = np.zeros(0, dtype=np.int32)  # _state_label as an array (so far)
         self._prior_rows: dict[int, dict[int, float]] = {}
         # the prior's canonical COO arrays (unknown-row rule included) of the states below
         # _prior_done; _prior_from: the first state whose prior rows changed since
@@ -274,9 +275,21 @@ class OnlineModel:
         initial = 0 if first is None else self._s_index[first]
         return Counts(
             tuple(self._states), self._actions, initial, tuple(self._label_sets),
-            np.asarray(self._state_label, dtype=np.int32),
+            self._label_array(),
             r, j.astype(np.int32, copy=False), c, pr, pj.astype(np.int32, copy=False), pv,
         )  # fmt: skip
+
+    def _label_array(self) -> np.ndarray:
+        """``_state_label`` as a read-only int32 array, kept: states are only appended, so
+        only the labels of the states added since the last call are converted (the whole
+        list took ~0.15 ms per ``counts()`` at 7 400 states)."""
+        kept, n = self._label_kept, len(self._state_label)
+        if kept.size < n:
+            tail = np.array(self._state_label[kept.size :], dtype=np.int32)
+            kept = np.concatenate([kept, tail])
+            kept.flags.writeable = False  # shared by the Counts values made from it
+            self._label_kept = kept
+        return kept
 
     def row_estimates(self, rows: Sequence[int] | np.ndarray) -> NewRows:
         """The current estimates (Eq. 7) of MDP rows ``rows`` (distinct, ascending) as
@@ -413,20 +426,6 @@ class OnlineModel:
             chain.from_iterable(row.values() for row in got), dtype=np.float64, count=total
         )
         return np.repeat(at, sizes), np.array(index, dtype=np.int64), weight
-
-    def _samples_of(self, rows: set[int]) -> dict[int, float]:
-        """The store's ``samples`` of each of ``rows`` by row (the value check's base after
-        a re-synthesis: hundreds of rows on MiniGrid, read by the store's ``samples_of`` or
-        one ``map``, no Python loop per row)."""
-        if not rows:
-            return {}
-        at = np.fromiter(rows, dtype=np.int64, count=len(rows))
-        s_of, a_of = np.divmod(at, self._n_actions)
-        names = map(self._states.__getitem__, s_of.tolist())
-        keys = zip(names, map(self._actions.__getitem__, a_of.tolist()), strict=True)
-        bulk = getattr(self.store, "samples_of", None)  # (CellCounts: one map, store.py)
-        taken = bulk(keys) if bulk is not None else starmap(self.store.samples, keys)
-        return dict(zip(at.tolist(), taken, strict=True))
 
     def _forget_observed(self) -> None:
         """The store was replaced (restore): re-read every row at the next use."""

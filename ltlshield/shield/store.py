@@ -54,18 +54,12 @@ class CellCounts:
         return self._totals.get((s, a), 0)
 
     def rows_of(self, keys: Iterable[tuple[str, str]]) -> list[Mapping[str, float]]:
-        """``[row(s, a) for s, a in keys]`` by one ``map`` (the online shield reads
-        hundreds of rows per re-synthesis; not part of ``CountStore``: it falls back on
-        ``row`` for stores without it). A subclass's own ``row`` is honoured."""
+        """``[row(s, a) for s, a in keys]`` by one ``map`` (the online model re-reads the
+        rows with new data this way; not part of ``CountStore``: it falls back on ``row``
+        for stores without it). A subclass's own ``row`` is honoured."""
         if type(self).row is not CellCounts.row:
             return list(starmap(self.row, keys))
         return list(map(self._rows.get, keys, repeat(_EMPTY)))
-
-    def samples_of(self, keys: Iterable[tuple[str, str]]) -> list[float]:
-        """``[samples(s, a) for s, a in keys]`` by one ``map`` (as ``rows_of``)."""
-        if type(self).samples is not CellCounts.samples:
-            return list(starmap(self.samples, keys))
-        return list(map(self._totals.get, keys, repeat(0)))
 
     def rows(
         self, states: Sequence[str], actions: Sequence[str]
