@@ -133,6 +133,9 @@ def allowed_sets(table: Any) -> dict[tuple[int, str], frozenset[str]]:
     return {(q, s): e[1] for q, row in enumerate(table.entries) for s, e in row.items()}
 
 
+IN_TRIGGER = [False]  # inside a timed trigger (skip test or re-synthesis), not an audit
+
+
 def checked_shield(check: bool, absorb: bool = True, **kwargs: Any) -> Any:
     """An ``OnlineShield`` that keeps the process time of each log entry and (``check``)
     audits every skip as shield/skipaudit.py does (a full synthesis from the same counts,
@@ -148,7 +151,11 @@ def checked_shield(check: bool, absorb: bool = True, **kwargs: Any) -> Any:
 
         def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
             t = time.process_time()
-            done = super()._resynthesize(reason, s, q, action)
+            IN_TRIGGER[0] = True  # (the stage counters count only what a trigger does)
+            try:
+                done = super()._resynthesize(reason, s, q, action)
+            finally:
+                IN_TRIGGER[0] = False
             self.cpu.append(time.process_time() - t)
             if check:  # the audit, after the timing
                 self._audit()
@@ -298,7 +305,8 @@ def stage_timers(on: bool) -> Iterator[dict[str, list[float]]]:
             try:
                 return _fn(*a, **k)
             finally:
-                times.setdefault(_name, []).append(time.process_time() - t)
+                if IN_TRIGGER[0]:  # (not the audit's full synthesis and counts())
+                    times.setdefault(_name, []).append(time.process_time() - t)
 
         saved.append((target, name, fn))
         setattr(target, name, timed)
