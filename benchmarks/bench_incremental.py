@@ -217,7 +217,12 @@ def grid_rounds(
             tally["lost"] += not same  # a skip a full solve would have turned into a change
             pending, untested = rows, set() if check.absorbed else test
             continue
-        t_inc, table_new = timed(lambda: synth.run(counts, changed_rows=sorted(rows)))  # noqa: B023
+
+        def resynthesize() -> Any:  # as OnlineShield does: settle deferred absorptions first
+            skipper.settle(synth)
+            return synth.run(counts, changed_rows=sorted(rows))  # noqa: B023
+
+        t_inc, table_new = timed(resynthesize)
         info = table_new.stats["warm_start"]
         tally["incremental"] += bool(info.get("used") or info.get("incremental"))
         out["inc"].append(t_inc)
