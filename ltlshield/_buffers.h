@@ -21,9 +21,9 @@ static void release(Buf *b) {
     }
 }
 
-/* A C-contiguous one-dimensional buffer of kind `kind`: 'i' (int32 or int64), 'd' (float64)
- * or 'b' / '?' (bool, uint8 or int8); `writable` asks for a writable one.  TypeError naming
- * `name` otherwise. */
+/* A C-contiguous one-dimensional buffer of kind `kind`: 'i' (int32 or int64), 'd' (float64),
+ * 'b' / '?' (bool, uint8 or int8) or '*' (any item type: copied by bytes); `writable` asks
+ * for a writable one.  TypeError naming `name` otherwise. */
 static int get(PyObject *obj, Buf *b, char kind, int writable, const char *name) {
     int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
     if (PyObject_GetBuffer(obj, &b->view, flags) != 0) {
@@ -35,7 +35,9 @@ static int get(PyObject *obj, Buf *b, char kind, int writable, const char *name)
     const char *f = b->view.format ? b->view.format : "B";
     if (*f == '<' || *f == '=' || *f == '@' || *f == '|') f++;
     int boolean = kind == 'b' || kind == '?', ok;
-    if (kind == 'd') {
+    if (kind == '*') {
+        ok = 1;
+    } else if (kind == 'd') {
         ok = (f[0] == 'd' && f[1] == 0 && b->view.itemsize == 8);
     } else if (boolean) {
         ok = (f[1] == 0 && (f[0] == '?' || f[0] == 'B' || f[0] == 'b') && b->view.itemsize == 1);
@@ -44,8 +46,9 @@ static int get(PyObject *obj, Buf *b, char kind, int writable, const char *name)
               (b->view.itemsize == 4 || b->view.itemsize == 8));
     }
     if (!ok || b->view.ndim > 1) {
-        PyErr_Format(PyExc_TypeError, "%s: expected a one-dimensional %s array", name,
-                     kind == 'd' ? "float64" : boolean ? "bool" : "int32 or int64");
+        PyErr_Format(PyExc_TypeError, "%s: expected a one-dimensional %sarray", name,
+                     kind == '*' ? "" : kind == 'd' ? "float64 " : boolean ? "bool "
+                                                                        : "int32 or int64 ");
         release(b);
         return -1;
     }

@@ -350,22 +350,6 @@ done:
     return result;
 }
 
-/* any one-dimensional C-contiguous buffer (the copy is by bytes) */
-static int get_any(PyObject *obj, Buf *b, int writable, const char *name) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(obj, &b->view, flags) != 0) {
-        PyErr_Format(PyExc_TypeError, "%s: expected a contiguous%s array", name,
-                     writable ? " writable" : "");
-        return -1;
-    }
-    b->held = 1;
-    if (b->view.ndim > 1) {
-        PyErr_Format(PyExc_TypeError, "%s: expected a one-dimensional array", name);
-        release(b);
-        return -1;
-    }
-    return 0;
-}
 
 /* ------------------------------------------------------------------ rewrite_rows */
 
@@ -784,11 +768,11 @@ static PyObject *merge_coo(PyObject *self, PyObject *args) {
     Buf r = {0}, j = {0}, w = {0}, rows = {0}, nr = {0}, nj = {0}, nw = {0};
     Buf orr = {0}, oj = {0}, ow = {0};
     PyObject *result = NULL;
-    if (get(o[0], &r, 'i', 0, "r") || get_any(o[1], &j, 0, "j") || get_any(o[2], &w, 0, "w") ||
+    if (get(o[0], &r, 'i', 0, "r") || get(o[1], &j, '*', 0, "j") || get(o[2], &w, '*', 0, "w") ||
         get(o[3], &rows, 'i', 0, "rows") || get(o[4], &nr, 'i', 0, "nr") ||
-        get_any(o[5], &nj, 0, "nj") || get_any(o[6], &nw, 0, "nw") ||
-        get(o[7], &orr, 'i', 1, "out_r") || get_any(o[8], &oj, 1, "out_j") ||
-        get_any(o[9], &ow, 1, "out_w"))
+        get(o[5], &nj, '*', 0, "nj") || get(o[6], &nw, '*', 0, "nw") ||
+        get(o[7], &orr, 'i', 1, "out_r") || get(o[8], &oj, '*', 1, "out_j") ||
+        get(o[9], &ow, '*', 1, "out_w"))
         goto done;
     Py_ssize_t n = len_of(&r), k = len_of(&nr), n_rows = len_of(&rows), n_out = len_of(&orr);
     Py_ssize_t js = j.view.itemsize, ws = w.view.itemsize;
