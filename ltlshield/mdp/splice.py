@@ -101,10 +101,7 @@ def splice_rows(
         if lo < hi:
             for new, old in zip(out, columns, strict=True):
                 new[at : at + hi - lo] = old[lo:hi]
-    if rows.size:
-        at_rows, _ = entries_of_rows(ptr, rows)
-        for new, val in zip(out, values, strict=True):
-            new[at_rows] = val
+    _write_rows(ptr, rows, out, values)
     return ptr, out
 
 
@@ -127,10 +124,7 @@ def _splice_compiled(
     out = [np.empty(int(ptr[-1]), dtype=c.dtype) for c in columns]
     for new, old in zip(out, columns, strict=True):
         kernel.copy_outside(np.ascontiguousarray(old), new, *segments)
-    if rows.size:
-        at_rows, _ = entries_of_rows(ptr, rows)
-        for new, val in zip(out, values, strict=True):
-            new[at_rows] = val
+    _write_rows(ptr, rows, out, values)
     return ptr, out
 
 
@@ -157,8 +151,16 @@ def _splice_gather(
     dst, _ = entries_of_rows(ptr, kept)
     for new, old in zip(out, columns, strict=True):
         new[dst] = old[src]
+    _write_rows(ptr, rows, out, values)
+    return ptr, out
+
+
+def _write_rows(
+    ptr: np.ndarray, rows: np.ndarray, out: Sequence[np.ndarray], values: Sequence[np.ndarray]
+) -> None:
+    """The replaced rows' entries (``values``, one array per column, in row order) into their
+    places of the spliced columns ``out`` (row pointer ``ptr``): the last step of every path."""
     if rows.size:
         at, _ = entries_of_rows(ptr, rows)
         for new, val in zip(out, values, strict=True):
             new[at] = val
-    return ptr, out
