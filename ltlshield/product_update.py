@@ -66,7 +66,7 @@ def update_product(
     import the solver's) expand the new states in one call, or None (numpy)."""
     n_a, aut = mdp.n_actions, previous.automaton
     n_q = max(aut.n_states, 1)
-    table = np.ascontiguousarray(letter_table(aut, mdp, action_props), dtype=np.int32)
+    table = _letters(aut, mdp, action_props)
     table = table.reshape(-1, n_a)  # row q * n_labels + label
     n_labels = table.shape[0] // n_q
     rows = np.asarray(changed_rows, dtype=np.int64)
@@ -140,6 +140,25 @@ def update_product(
     )  # fmt: skip
     added = _added(previous, old_rows, succ_old, len_old, succ_new, len_new, new_rows)
     return ProductUpdate(product, n_old, changed, opened, added)
+
+
+# The last answers of _letters, by the automaton's identity and equal letters: every update
+# of an online shield's product asks the same table (~0.06 ms to build at MiniGrid's sizes).
+_LETTERS: list[tuple[tuple[Any, ...], np.ndarray]] = []
+
+
+def _letters(aut: Any, mdp: MDP, action_props: Mapping[str, frozenset[str]] | None) -> np.ndarray:
+    """``letter_table(aut, mdp, action_props)`` as a contiguous read-only int32 array."""
+    key = (tuple(mdp.label_sets), tuple(mdp.actions),
+           None if action_props is None else dict(action_props))  # fmt: skip
+    for (kept_aut, *kept_key), table in _LETTERS:
+        if kept_aut is aut and tuple(kept_key) == key:
+            return table
+    table = np.ascontiguousarray(letter_table(aut, mdp, action_props), dtype=np.int32)
+    table.setflags(write=False)
+    _LETTERS.insert(0, ((aut, *key), table))
+    del _LETTERS[2:]
+    return table
 
 
 def _same_graph(

@@ -14,8 +14,9 @@ from test_online_skip import random_walk
 from ltlshield.mdp.counts import Counts, canonical_coo
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.shield.online import OnlineShield
-from ltlshield.shield.online_diff import _entry_changes, table_changes
+from ltlshield.shield.online_diff import _entry_changes, _kept_in_place, table_changes
 from ltlshield.shield.online_model import _gather
+from ltlshield.shield.rule import Rule
 from ltlshield.shield.store import CellCounts
 from ltlshield.solve import native
 
@@ -217,12 +218,14 @@ class Diffed(OnlineShield):
     """At every re-synthesis, the vectorized table diff equals the entry-by-entry one."""
 
     compared = 0
+    in_place = 0  # diffs taken by the path of tables that keep the old states in place
 
     def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
         old = self.table
         done = super()._resynthesize(reason, s, q, action)
         if done:
             assert old is not None and self.table is not None
+            self.in_place += _kept_in_place(old.data.arrays, self.table.data.arrays)
             want = _entry_changes(old, self.table)
             assert table_changes(old, self.table) == want
             assert (self.log[-1].changed, self.log[-1].decisions) == want
@@ -241,3 +244,21 @@ def test_table_changes_equal_the_entry_by_entry_diff(seed: int) -> None:
                     skip_unchanged=False)  # fmt: skip
     walk(shield, mdp, rng, 800)
     assert shield.compared > 3
+    assert shield.in_place > 0  # the path of tables keeping the old states in place
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_table_changes_of_renumbered_tables_equal_the_entry_by_entry_diff(seed: int) -> None:
+    """Tables numbering the same product states differently (other start-state orders) take
+    the general path of the vectorized diff, with the entry-by-entry answer."""
+    from ltlshield.shield.synthesis import Synthesizer
+
+    mdp = random_mdp(30, 3, seed=seed, props=("bad",), label_density=0.25)
+    tables: list[Any] = []
+    for starts in (mdp.states[:6], mdp.states[:6][::-1]):
+        synth = Synthesizer(SPEC, Rule.max_risk(0.1 * (1 + len(tables)), horizon=3))
+        synth.initial_states = tuple(starts)
+        tables.append(synth.run(mdp))
+    old, new = tables
+    assert not _kept_in_place(old.data.arrays, new.data.arrays)
+    assert table_changes(old, new) == _entry_changes(old, new)

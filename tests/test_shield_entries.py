@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from ltlshield.mdp.generate import random_mdp
+from ltlshield.shield import entries
 from ltlshield.shield.entries import label_index_from_codes
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.runtime import ShieldTable, _label_classes
@@ -51,6 +52,28 @@ def test_label_classes_from_codes_match_the_mapping_path() -> None:
     assert (index, classes) == _label_classes(states, labels)
     assert classes == [frozenset(), frozenset({"y"}), frozenset({"x"})]
     assert label_index_from_codes((), np.zeros(0, dtype=np.int32), ()) == ({}, [frozenset()])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_label_classes_of_grown_codes_equal_a_fresh_classification(seed: int) -> None:
+    """Codes extending a kept answer's (states and label sets appended, as an online model's)
+    are classified from it: the same classes as from scratch."""
+    rng = np.random.default_rng(seed)
+    pool = [frozenset(), frozenset({"x"}), frozenset({"y"}), frozenset({"x", "y"}),
+            frozenset({"z"})]  # fmt: skip
+    sets: tuple[frozenset[str], ...] = tuple(pool[i] for i in rng.integers(len(pool), size=2))
+    codes = rng.integers(len(sets), size=int(rng.integers(0, 30))).astype(np.int32)
+    entries._CLASSES.clear()
+    for _ in range(6):
+        got = entries.label_classes_from_codes(codes, sets)
+        want = entries._label_classes_from_codes(codes, sets)
+        np.testing.assert_array_equal(got[0], want[0])
+        assert got[1] == want[1] and not got[0].flags.writeable
+        if rng.random() < 0.5:  # a new label set (maybe one already named by another code)
+            sets = (*sets, pool[int(rng.integers(len(pool)))])
+        tail = rng.integers(len(sets), size=int(rng.integers(0, 8))).astype(np.int32)
+        codes = np.concatenate([codes, tail])
+    assert entries._grown_classes(codes[:0], sets, codes, sets, want) is None  # shorter: no
 
 
 @pytest.mark.parametrize("n_actions", [1, 2, 5, 8, 9])
@@ -149,3 +172,14 @@ def test_few_lookups_build_no_row_index_and_many_build_it() -> None:
     assert all(index is not None for index in lazy._index)
     reread = ShieldTable.from_dict(table.to_dict())
     assert_same_entries(table, reread)
+
+
+def test_tables_of_the_same_letters_share_their_successor_lists() -> None:
+    """Re-syntheses' runtime tables share ``next_by_label`` (kept by the automaton and letters;
+    never mutated); other letters get their own."""
+    mdp = random_mdp(40, 3, seed=3, label_density=0.3)
+    synth = Synthesizer("G !(p & X p)", Rule.max_risk(0.2, horizon=3))
+    a, b = synth.run(mdp), synth.run(mdp, warm=False)
+    assert a.next_by_label is b.next_by_label and a.doomed_by_label is b.doomed_by_label
+    other = Synthesizer("G !(p & X p)", Rule.max_risk(0.2, horizon=3)).run(mdp)
+    assert other.next_by_label == a.next_by_label and other.next_by_label is not a.next_by_label

@@ -70,11 +70,15 @@ def label_classes_from_codes(
     """The label class of every state (int64, in state order, read-only) and the classes'
     label sets, from the MDP's label codes (``label_index_from_codes`` without the
     per-state dict). The last two answers are kept by the arguments' identity (a model's
-    arrays are not changed in place)."""
+    arrays are not changed in place); codes that extend a kept answer's (states appended, label
+    sets too: an online model) are classified from it, the appended states only."""
+    grown = None
     for codes, sets, got in _CLASSES:
         if codes is label_of and sets is label_sets:
             return got[0], list(got[1])
-    of_state, classes = _label_classes_from_codes(label_of, label_sets)
+        if grown is None:
+            grown = _grown_classes(label_of, label_sets, codes, sets, got)
+    of_state, classes = _label_classes_from_codes(label_of, label_sets) if grown is None else grown
     of_state.setflags(write=False)
     _CLASSES.insert(0, (label_of, label_sets, (of_state, classes)))
     del _CLASSES[2:]
@@ -97,6 +101,41 @@ def _label_classes_from_codes(
     cls = np.zeros(len(sets_by_id), dtype=np.int64)
     cls[order] = np.arange(1, order.size + 1)
     return cls[per_state], [frozenset(), *(sets_by_id[int(i)] for i in order)]
+
+
+def _grown_classes(
+    label_of: np.ndarray,
+    label_sets: Sequence[frozenset[str]],
+    codes: np.ndarray,
+    sets: Sequence[frozenset[str]],
+    got: tuple[np.ndarray, list[frozenset[str]]],
+) -> tuple[np.ndarray, list[frozenset[str]]] | None:
+    """``_label_classes_from_codes(label_of, label_sets)`` from the kept answer ``got`` of
+    (``codes``, ``sets``) when ``label_of`` starts with ``codes`` and ``label_sets`` with
+    ``sets``; else None. Classes go by first appearance, so the kept states keep theirs and
+    label sets first met among the appended states follow in their order of appearance."""
+    k, n_sets = int(codes.shape[0]), len(sets)
+    label_of = np.asarray(label_of)
+    if label_of.ndim != 1 or label_of.shape[0] < k or len(label_sets) < n_sets:
+        return None
+    if tuple(label_sets[:n_sets]) != tuple(sets) or not np.array_equal(label_of[:k], codes):
+        return None
+    of_state, classes = got
+    classes = list(classes)
+    tail = np.asarray(label_of[k:], dtype=np.int64)
+    if not tail.size:
+        return of_state, classes
+    index = {ls: i for i, ls in enumerate(classes)}
+    code_class = np.zeros(len(label_sets), dtype=np.int64)
+    present, first = _first_appearances(tail, len(label_sets))
+    for code in present[np.argsort(first, kind="stable")].tolist():  # distinct sets: few
+        ls = frozenset(label_sets[code])
+        cls = index.get(ls)
+        if cls is None:
+            cls = index[ls] = len(classes)
+            classes.append(ls)
+        code_class[code] = cls
+    return np.concatenate([of_state, code_class[tail]]), classes
 
 
 def _first_appearances(values: np.ndarray, n_values: int) -> tuple[np.ndarray, np.ndarray]:

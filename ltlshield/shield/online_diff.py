@@ -4,10 +4,13 @@
 list (``changed``) or another allowed set (``decisions``), newly covered states counted in
 both. Vectorized over the tables' arrays (``ShieldTable.data.arrays``) when the new table's
 MDP states extend the old one's, as an online model's do (states are only appended): no
-Python loop over product states; otherwise entry by entry.
+Python loop over product states (and no index of the old states when the new table keeps
+them first, in place: an incremental re-synthesis); otherwise entry by entry.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -33,12 +36,23 @@ def table_changes(old: ShieldTable, new: ShieldTable) -> tuple[int, int]:
         return _entry_changes(old, new)
     ids: dict[tuple[str, ...], int] = {}
     sets: dict[frozenset[str], int] = {}
-    codes = []
-    for t in (a, b):
-        ranked = [ids.setdefault(tuple(p), len(ids)) for p in t.patterns]
-        as_set = [sets.setdefault(frozenset(p), len(sets)) for p in t.patterns]
-        at = np.asarray(t.pattern_of, dtype=np.int64)
-        codes.append((np.array(ranked, np.int64)[at], np.array(as_set, np.int64)[at]))
+    per_pattern = [
+        (np.array([ids.setdefault(tuple(p), len(ids)) for p in t.patterns], np.int64),
+         np.array([sets.setdefault(frozenset(p), len(sets)) for p in t.patterns], np.int64))
+        for t in (a, b)
+    ]  # fmt: skip
+    n_old = len(a.s_of)
+    if _kept_in_place(a, b):  # the incremental path: old states first, in their places
+        pa, pb = np.asarray(a.pattern_of), np.asarray(b.pattern_of)[:n_old]
+        fresh = len(b.s_of) - n_old
+        (ranked_a, set_a), (ranked_b, set_b) = per_pattern
+        changed = fresh + int(np.count_nonzero(ranked_b[pb] != ranked_a[pa]))
+        return changed, fresh + int(np.count_nonzero(set_b[pb] != set_a[pa]))
+    codes = [
+        (ranked[np.asarray(t.pattern_of, dtype=np.int64)],
+         as_set[np.asarray(t.pattern_of, dtype=np.int64)])
+        for t, (ranked, as_set) in zip((a, b), per_pattern, strict=True)
+    ]  # fmt: skip
     where = np.full(len(a.state_names) * n_q, -1, dtype=np.int64)
     where[np.asarray(a.s_of, np.int64) * n_q + np.asarray(a.q_of, np.int64)] = np.arange(
         len(a.s_of)
@@ -53,6 +67,16 @@ def table_changes(old: ShieldTable, new: ShieldTable) -> tuple[int, int]:
     changed = fresh + int((codes[1][0][covered] != codes[0][0][at]).sum())
     decisions = fresh + int((codes[1][1][covered] != codes[0][1][at]).sum())
     return changed, decisions
+
+
+def _kept_in_place(a: Any, b: Any) -> bool:
+    """Whether ``b``'s first product states are ``a``'s, in the same order (an incremental
+    re-synthesis appends the new ones): then state i of both is the same (s, q)."""
+    n_old = len(a.s_of)
+    return len(b.s_of) >= n_old and bool(
+        np.array_equal(np.asarray(b.s_of)[:n_old], a.s_of)
+        and np.array_equal(np.asarray(b.q_of)[:n_old], a.q_of)
+    )
 
 
 def _entry_changes(old: ShieldTable, new: ShieldTable) -> tuple[int, int]:

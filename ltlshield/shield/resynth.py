@@ -184,19 +184,19 @@ def model_step(
 
 
 def _state_indices(states: Sequence[str], names: Sequence[str], first: int) -> np.ndarray | None:
-    """Indices of ``names`` in ``states`` (None if one is missing): looked up among the states
+    """Indices of ``names`` in ``states`` (None if one is missing): searched among the states
     from ``first`` on (those appended since the last run, where new start states usually are),
-    then by ``tuple.index`` (a C-level scan, no dict of every state)."""
-    tail = {name: first + i for i, name in enumerate(states[first:])}
+    then from the start (C-level scans of the tuple, no dict of its states)."""
     out = np.empty(len(names), dtype=np.int64)
+    index = states.index
     for k, name in enumerate(names):  # the start states added since the last run: few
-        i = tail.get(name)
-        if i is None:
+        try:
+            out[k] = index(name, first)
+        except ValueError:
             try:
-                i = states.index(name)
+                out[k] = index(name)
             except ValueError:
                 return None
-        out[k] = i
     return out
 
 

@@ -233,6 +233,38 @@ def _stats_of(doc: Mapping[str, Any]) -> dict[str, Any]:
     return raw if isinstance(raw, dict) else {}
 
 
+# The last answers of _successors_by_label by (automaton identity, letters): every table of
+# an online shield's re-syntheses asks the same ones (~0.1 ms each at MiniGrid's sizes).
+_SUCCESSORS: list[tuple[tuple[Any, ...], tuple[list[list[dict[str, int]]], list[list[bool]]]]] = []
+
+
+def _successors_by_label(
+    aut: SafetyAutomaton,
+    label_sets: Sequence[frozenset[str]],
+    actions: tuple[str, ...],
+    action_props: Mapping[str, frozenset[str]] | None,
+) -> tuple[list[list[dict[str, int]]], list[list[bool]]]:
+    """Per automaton state and label class, ``{action: successor q}`` and whether every action
+    violates (the letters defined once, in automata/letters.py). Shared, never mutated: the
+    last two answers are kept by the automaton's identity and equal letters."""
+    key = (tuple(label_sets), actions, None if action_props is None else dict(action_props))
+    for (kept_aut, *kept_key), got in _SUCCESSORS:
+        if kept_aut is aut and tuple(kept_key) == key:
+            return got
+    # (n_q, n_labels * n_actions)
+    delta = letter_table(aut, label_sets, actions, action_props).tolist()
+    n_a = len(actions)
+    nexts = [
+        [dict(zip(actions, row[li * n_a : (li + 1) * n_a], strict=True))
+         for li in range(len(label_sets))]
+        for row in delta
+    ]  # fmt: skip
+    doomed = [[all(q2 == SINK for q2 in row.values()) for row in by_label] for by_label in nexts]
+    _SUCCESSORS.insert(0, ((aut, *key), (nexts, doomed)))
+    del _SUCCESSORS[2:]
+    return nexts, doomed
+
+
 class ShieldTable:
     """The compiled, immutable shield table (what shield.json holds).
 
@@ -404,20 +436,10 @@ class ShieldTable:
             classes = np.fromiter(  # the table's own state order (not the case for our files)
                 map(self.label_index.__getitem__, t.state_names), np.int64, len(t.state_names)
             )
-        # (n_q, n_labels * n_actions): the letters defined once, in automata/letters.py
-        delta = letter_table(aut, label_sets, d.actions, d.action_props).tolist()
+        self.next_by_label, self.doomed_by_label = _successors_by_label(
+            aut, label_sets, d.actions, d.action_props
+        )
         n_a = len(d.actions)
-        self.next_by_label: list[list[dict[str, int]]] = [
-            [
-                dict(zip(d.actions, row[li * n_a : (li + 1) * n_a], strict=True))
-                for li in range(len(label_sets))
-            ]
-            for row in delta
-        ]
-        self.doomed_by_label: list[list[bool]] = [
-            [all(q2 == SINK for q2 in nexts.values()) for nexts in row]
-            for row in self.next_by_label
-        ]
         a_index = self.action_index
         self._lazy = LazyEntries(
             t, aut.n_states, classes, self.next_by_label, self.doomed_by_label,
