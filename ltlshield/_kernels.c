@@ -10,7 +10,8 @@
  * into the chain), `copy_rows`, `chain_sweeps` / `chain_residual` (the policy's rows, without
  * a diagonal), `bfs_layers`, `almost_sure` and `backup_all` (docs/solver.md, "Compiled
  * kernels").  Every row is summed from 0.0 in entry order, as scipy's csr_matvec does, so the
- * numpy paths give the same floats.
+ * numpy paths give the same floats.  `product_rows` builds the whole product breadth-first
+ * (product.build_product), numbered and laid out as its numpy path does.
  *
  * Only the Python buffer protocol is used (no numpy C API, so no build-time numpy).  Every
  * index is checked before it is used; the loops run without the GIL.
@@ -1144,6 +1145,271 @@ done:
     return result;
 }
 
+/* ---- product_rows: the whole product's breadth-first construction ---------------------- */
+
+/* Sorts keys ascending (insertion sort for short runs, else quicksort on the median of three;
+ * the levels of a product search hold tens to thousands of keys). */
+static void sort_keys(int64_t *a, Py_ssize_t n) {
+    while (n > 24) {
+        int64_t x = a[0], y = a[n / 2], z = a[n - 1];
+        int64_t pivot = x < y ? (y < z ? y : (x < z ? z : x)) : (x < z ? x : (y < z ? z : y));
+        Py_ssize_t i = 0, j = n - 1;
+        for (;;) {
+            while (a[i] < pivot) i++;
+            while (a[j] > pivot) j--;
+            if (i >= j) break;
+            int64_t t = a[i];
+            a[i++] = a[j];
+            a[j--] = t;
+        }
+        /* [0, j] <= pivot <= [j + 1, n): recurse on the smaller part, loop on the larger */
+        if (j + 1 < n - j - 1) {
+            sort_keys(a, j + 1);
+            a += j + 1, n -= j + 1;
+        } else {
+            sort_keys(a + j + 1, n - j - 1);
+            n = j + 1;
+        }
+    }
+    for (Py_ssize_t i = 1; i < n; i++) {
+        int64_t v = a[i];
+        Py_ssize_t k = i;
+        for (; k > 0 && a[k - 1] > v; k--) a[k] = a[k - 1];
+        a[k] = v;
+    }
+}
+
+typedef struct {
+    const int64_t *ptr;   /* the MDP: row_ptr (n_s * n_a + 1), succ, prob, known, label_of */
+    const Buf *succ, *label;
+    const double *prob;
+    const unsigned char *known;
+    const Buf *table;     /* letter table, row q * n_labels + label, n_a columns */
+    int64_t n_s, n_a, n_q, n_labels, n_letters, nnz, q0;
+    int restarts;
+    int32_t *index;       /* key s * n_q + q -> product index, -1 unseen (n_s * n_q) */
+    int32_t *s_of, *q_of; /* product state -> (s, q), capacities below */
+    int32_t *next_q, *out_succ;
+    unsigned char *known_out;
+    int64_t *out_ptr;
+    double *out_prob;
+    int64_t cap_states, cap_rows, cap_entries;
+    int64_t *pending;     /* one level's newly met keys (capacity cap_pending) */
+    int64_t cap_pending;
+} Product;
+
+/* A product state's letter row and MDP state, -1 when out of range. */
+static int64_t letter_at(const Product *g, int64_t p, int64_t *s) {
+    int64_t q = g->q_of[p];
+    *s = g->s_of[p];
+    if (*s < 0 || *s >= g->n_s || q < 0 || q >= g->n_q) return -1;
+    int64_t lab = at(g->label, *s);
+    if (lab < 0 || lab >= g->n_labels || q > g->n_letters / g->n_labels) return -1;
+    int64_t letter = q * g->n_labels + lab; /* <= 2 n_letters: no overflow */
+    return letter < g->n_letters ? letter : -1;
+}
+
+/* The entries of the level's live rows (*live) and of its known violating rows (*dead),
+ * every row pointer and automaton successor checked. */
+static int level_sizes(const Product *g, int64_t lo, int64_t hi, int64_t *live, int64_t *dead) {
+    *live = *dead = 0;
+    for (int64_t p = lo; p < hi; p++) {
+        int64_t s, letter = letter_at(g, p, &s);
+        if (letter < 0) return -1;
+        for (int64_t a = 0; a < g->n_a; a++) {
+            int64_t nq = at(g->table, letter * g->n_a + a), r = s * g->n_a + a;
+            int64_t b = g->ptr[r], e = g->ptr[r + 1];
+            if (nq < -1 || nq >= g->n_q || b < 0 || e < b || e > g->nnz) return -1;
+            if (!g->known[r]) continue;
+            if (nq != -1)
+                *live += e - b;
+            else
+                *dead += e - b;
+        }
+    }
+    return 0;
+}
+
+/* Meets the successors of the level's rows (mode 0: live rows, (s', q'); mode 1: known
+ * violating rows, (s', q0)); the unseen keys are numbered from *n on in key order. */
+static int meet_level(const Product *g, int64_t lo, int64_t hi, int mode, int64_t *n) {
+    int64_t m = 0;
+    for (int64_t p = lo; p < hi; p++) {
+        int64_t s, letter = letter_at(g, p, &s);
+        for (int64_t a = 0; a < g->n_a; a++) {
+            int64_t nq = at(g->table, letter * g->n_a + a), r = s * g->n_a + a;
+            if (!g->known[r] || (mode == 0) != (nq != -1)) continue;
+            int64_t q2 = mode == 0 ? nq : g->q0;
+            for (int64_t j = g->ptr[r]; j < g->ptr[r + 1]; j++) {
+                int64_t s2 = at(g->succ, j);
+                if (s2 < 0 || s2 >= g->n_s || m >= g->cap_pending) return -1;
+                int64_t key = s2 * g->n_q + q2;
+                if (g->index[key] != -1) continue;
+                g->index[key] = -2; /* met: pending */
+                g->pending[m++] = key;
+            }
+        }
+    }
+    sort_keys(g->pending, m);
+    for (int64_t i = 0; i < m; i++, (*n)++) {
+        int64_t key = g->pending[i];
+        g->index[key] = (int32_t)*n;
+        g->s_of[*n] = (int32_t)(key / g->n_q);
+        g->q_of[*n] = (int32_t)(key % g->n_q);
+    }
+    return 0;
+}
+
+/* Writes the level's product rows (row p * n_a + a) from entry *nnz on. */
+static int write_level(const Product *g, int64_t lo, int64_t hi, int64_t *nnz) {
+    int64_t k = *nnz;
+    for (int64_t p = lo; p < hi; p++) {
+        int64_t s, letter = letter_at(g, p, &s);
+        for (int64_t a = 0; a < g->n_a; a++) {
+            int64_t nq = at(g->table, letter * g->n_a + a), r = s * g->n_a + a;
+            int64_t row = p * g->n_a + a;
+            g->next_q[row] = (int32_t)nq;
+            g->known_out[row] = g->known[r] ? 1 : 0;
+            if (g->known[r] && nq != -1) {
+                for (int64_t j = g->ptr[r]; j < g->ptr[r + 1]; j++, k++) {
+                    int32_t idx = g->index[at(g->succ, j) * g->n_q + nq];
+                    if (idx < 0) return -1; /* an index entry the caller corrupted */
+                    g->out_succ[k] = idx;
+                    g->out_prob[k] = g->prob[j];
+                }
+            }
+            g->out_ptr[row + 1] = k;
+        }
+    }
+    *nnz = k;
+    return 0;
+}
+
+/* The search from st = {done, level_end, n, nnz}; 0 finished, 1 an output is too small
+ * (need[] = the capacities the next level wants, st where to resume), -1 out of range,
+ * -2 out of memory. */
+static int product_loop(Product *g, int64_t *st, int64_t *need) {
+    while (st[0] < st[1]) {
+        int64_t lo = st[0], hi = st[1], live, dead;
+        if (level_sizes(g, lo, hi, &live, &dead)) return -1;
+        if (!g->restarts) dead = 0;
+        need[0] = st[2] + live + dead; /* at most every key once */
+        if (need[0] > g->n_s * g->n_q) need[0] = g->n_s * g->n_q;
+        need[1] = hi * g->n_a, need[2] = st[3] + live;
+        if (need[0] > g->cap_states || need[1] > g->cap_rows || need[2] > g->cap_entries)
+            return 1;
+        if (live + dead > g->cap_pending) {
+            int64_t cap = live + dead > 2 * g->cap_pending ? live + dead : 2 * g->cap_pending;
+            int64_t *more = realloc(g->pending, (size_t)cap * sizeof(int64_t));
+            if (!more) return -2;
+            g->pending = more, g->cap_pending = cap;
+        }
+        if (meet_level(g, lo, hi, 0, &st[2])) return -1;
+        if (g->restarts && meet_level(g, lo, hi, 1, &st[2])) return -1;
+        if (write_level(g, lo, hi, &st[3])) return -1;
+        st[0] = hi, st[1] = st[2];
+    }
+    return 0;
+}
+
+static const char product_rows_doc[] =
+    "product_rows(row_ptr, succ, prob, known, label_of, table, n_labels, n_q, restarts, q0,\n"
+    "             index, s_of, q_of, next_q, known_out, out_ptr, out_succ, out_prob, state)\n"
+    "    -> bool\n\n"
+    "The product's breadth-first construction of product.build_product, numbered as its\n"
+    "numpy path numbers it: per level the unseen successor keys s' * n_q + q' in key order,\n"
+    "then (restarts) the unseen (s', q0) after known violating rows in key order.  The MDP:\n"
+    "row_ptr int64 (n_s * n_actions + 1), succ, prob float64, known bool, label_of (n_s);\n"
+    "table: the letter table (int32 or int64, row q * n_labels + label, n_actions columns,\n"
+    "-1 = sink).  index (int32, n_s * n_q, writable): key -> product index, -1 unseen;\n"
+    "s_of, q_of (int32), next_q (int32), known_out (bool), out_ptr (int64, out_ptr[0] = 0),\n"
+    "out_succ (int32), out_prob (float64): the product's arrays, written in product order\n"
+    "(their lengths are the capacities).  state (int64, 7, writable): done, level_end, n,\n"
+    "nnz -- states expanded, end of the current level, states numbered, entries written;\n"
+    "start with 0, k, k, 0 after numbering the k start states in index/s_of/q_of.  Returns\n"
+    "True when the search is done, False when an output is too small: state[4:7] then hold\n"
+    "the states, rows and entries the next level needs; grow the arrays (keeping their\n"
+    "contents) and call again with the same state.  Indices out of range: ValueError.";
+
+static PyObject *product_rows(PyObject *self, PyObject *args) {
+    PyObject *o[19];
+    Py_ssize_t n_labels, n_q, restarts, q0;
+    if (!PyArg_ParseTuple(args, "OOOOOOnnnnOOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &o[5], &n_labels, &n_q, &restarts, &q0, &o[10], &o[11], &o[12],
+                          &o[13], &o[14], &o[15], &o[16], &o[17], &o[18]))
+        return NULL;
+    static const char *what[] = {"row_ptr", "succ", "prob",      "known",   "label_of",
+                                 "table",   "",     "",          "",        "",
+                                 "index",   "s_of", "q_of",      "next_q",  "known_out",
+                                 "out_ptr", "out_succ", "out_prob", "state"};
+    static const char kinds[] = "iidbii____iiiibiidi";
+    Buf b[19];
+    memset(b, 0, sizeof b);
+    PyObject *result = NULL;
+    Product g;
+    memset(&g, 0, sizeof g);
+    for (int i = 0; i < 19; i++) {
+        if (kinds[i] == '_') continue;
+        if (get(o[i], &b[i], kinds[i], i >= 10, what[i])) goto done;
+    }
+    int wide[] = {0, 10, 11, 12, 13, 15, 16, 18}, width[] = {8, 4, 4, 4, 4, 8, 4, 8};
+    for (int i = 0; i < 8; i++) {
+        if (b[wide[i]].view.itemsize != width[i]) {
+            PyErr_Format(PyExc_TypeError, "product_rows: %s must be int%d", what[wide[i]],
+                         8 * width[i]);
+            goto done;
+        }
+    }
+    Py_ssize_t n_s = len_of(&b[4]), n_rows = len_of(&b[0]) - 1;
+    int64_t *st = (int64_t *)b[18].view.buf;
+    int64_t cap_states = len_of(&b[11]), cap_rows = len_of(&b[13]);
+    if (n_q < 1 || n_labels < 1 || q0 < 0 || q0 >= n_q || n_rows < 0 || n_s < 1 ||
+        n_rows % n_s != 0 || n_rows == 0 || len_of(&b[1]) != len_of(&b[2]) ||
+        len_of(&b[3]) != n_rows || len_of(&b[5]) % (n_rows / n_s) != 0 ||
+        n_s > INT32_MAX / n_q || len_of(&b[10]) != n_s * n_q || len_of(&b[12]) != cap_states ||
+        len_of(&b[14]) != cap_rows || len_of(&b[15]) != cap_rows + 1 ||
+        len_of(&b[16]) != len_of(&b[17]) || len_of(&b[18]) != 7) {
+        PyErr_SetString(PyExc_ValueError, "product_rows: inconsistent array sizes or parameters");
+        goto done;
+    }
+    g.n_a = n_rows / n_s;
+    /* the state must describe a search in progress that fits the arrays it wrote */
+    if (st[0] < 0 || st[1] < st[0] || st[2] < st[1] || st[2] > cap_states || st[3] < 0 ||
+        st[3] > len_of(&b[16]) || st[0] > cap_rows / g.n_a ||
+        ((int64_t *)b[15].view.buf)[st[0] * g.n_a] != st[3]) {
+        PyErr_SetString(PyExc_ValueError, "product_rows: state does not fit the arrays");
+        goto done;
+    }
+    g.ptr = (const int64_t *)b[0].view.buf;
+    g.succ = &b[1], g.label = &b[4], g.table = &b[5];
+    g.prob = (const double *)b[2].view.buf;
+    g.known = (const unsigned char *)b[3].view.buf;
+    g.n_s = n_s, g.n_q = n_q, g.n_labels = n_labels, g.q0 = q0, g.restarts = restarts != 0;
+    g.n_letters = len_of(&b[5]) / g.n_a;
+    g.nnz = len_of(&b[1]);
+    g.index = (int32_t *)b[10].view.buf;
+    g.s_of = (int32_t *)b[11].view.buf, g.q_of = (int32_t *)b[12].view.buf;
+    g.next_q = (int32_t *)b[13].view.buf, g.known_out = (unsigned char *)b[14].view.buf;
+    g.out_ptr = (int64_t *)b[15].view.buf, g.out_succ = (int32_t *)b[16].view.buf;
+    g.out_prob = (double *)b[17].view.buf;
+    g.cap_states = cap_states, g.cap_rows = cap_rows, g.cap_entries = len_of(&b[16]);
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = product_loop(&g, st, st + 4);
+    Py_END_ALLOW_THREADS
+    free(g.pending);
+    if (rc == -2) {
+        PyErr_NoMemory();
+    } else if (rc < 0) {
+        PyErr_SetString(PyExc_ValueError, "product_rows: index out of range");
+    } else {
+        result = Py_NewRef(rc == 0 ? Py_True : Py_False);
+    }
+done:
+    for (int i = 0; i < 19; i++) release(&b[i]);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"max_backup", (PyCFunction)(void (*)(void))max_backup, METH_VARARGS | METH_KEYWORDS,
      max_backup_doc},
@@ -1154,6 +1420,7 @@ static PyMethodDef methods[] = {
     {"almost_sure", almost_sure, METH_VARARGS, almost_sure_doc},
     {"backup_all", backup_all, METH_VARARGS, backup_all_doc},
     {"chain_residual", chain_residual, METH_VARARGS, chain_residual_doc},
+    {"product_rows", product_rows, METH_VARARGS, product_rows_doc},
     {NULL, NULL, 0, NULL},
 };
 

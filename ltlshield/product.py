@@ -185,6 +185,7 @@ def build_product(
     action_props: Mapping[str, frozenset[str]] | None = None,
     initial_states: Sequence[int | str] | None = None,
     restarts: bool = False,
+    kernel: Any = None,
 ) -> ProductMDP:
     """The reachable product from (s, q_initial) for s in ``initial_states`` (default: initial;
     MDP state names, as ``synthesize`` takes them, or indices). ``restarts=True`` also covers
@@ -193,7 +194,9 @@ def build_product(
 
     ``action_props[a]`` are the propositions true when a is taken (default ``{a}``).
     Automaton propositions found neither in labels nor in action props stay false. See the
-    module docstring for an example.
+    module docstring for an example. ``kernel``: the compiled kernel module
+    (``solve.native.kernels()``; this layer does not import solve.*) -- its ``product_rows``
+    runs the whole search in one call, the same arrays as the numpy path's frontiers.
 
     Raises
     ------
@@ -209,6 +212,8 @@ def build_product(
     table = letter_table(automaton, mdp, action_props)  # (n_q, n_labels * n_a)
     table2 = np.ascontiguousarray(table, dtype=np.int32).reshape(-1, mdp.n_actions)
     keys0 = _start_keys(mdp, initial_states, n_q, automaton.initial)
+    if kernel is not None and 0 < mdp.n_states * n_q <= KeyIndex.DENSE_LIMIT and mdp.n_actions:
+        return _Compiled(kernel, mdp, n_q, keys0, automaton).run(table2, restarts)
     out = _Rows(mdp, n_q, keys0)
     frontier = out.keys_dtype(keys0)
     while frontier.size:
@@ -221,6 +226,78 @@ def build_product(
                 out.n += int(rk.size)
                 frontier = np.concatenate([fresh, rk])
     return out.finish(automaton, int(keys0.size))
+
+
+class _Compiled:
+    """The product by ``kernel.product_rows``: the whole breadth-first search in one call into
+    arrays sized like the numpy path's (1.5x the MDP, address space only), grown in place and
+    the call resumed when a level does not fit (the kernel says what it needs)."""
+
+    def __init__(
+        self, kernel: Any, mdp: MDP, n_q: int, keys0: np.ndarray, automaton: SafetyAutomaton
+    ) -> None:
+        self.kernel, self.mdp, self.n_q, self.automaton = kernel, mdp, n_q, automaton
+        self.keys0 = keys0
+        k, n_a = int(keys0.size), mdp.n_actions
+        states = max(mdp.n_states * 3 // 2, k)
+        rows, entries = states * n_a, mdp.n_transitions * 3 // 2
+        self.index = np.full(mdp.n_states * n_q, -1, dtype=np.int32)
+        self.index[keys0] = np.arange(k, dtype=np.int32)
+        self.s_of, self.q_of = np.empty(states, np.int32), np.empty(states, np.int32)
+        np.floor_divide(keys0, n_q, out=self.s_of[:k], casting="unsafe")
+        np.remainder(keys0, n_q, out=self.q_of[:k], casting="unsafe")
+        self.next_q, self.known = np.empty(rows, np.int32), np.empty(rows, np.bool_)
+        self.row_ptr = np.empty(rows + 1, np.int64)
+        self.row_ptr[0] = 0
+        self.succ, self.prob = np.empty(entries, np.int32), np.empty(entries, np.float64)
+        self.state = np.array([0, k, k, 0, 0, 0, 0], dtype=np.int64)
+
+    def run(self, table: np.ndarray, restarts: bool) -> ProductMDP:
+        mdp = self.mdp
+        args = (
+            _c(mdp.row_ptr, np.int64), _c(mdp.succ), _c(mdp.prob, np.float64),
+            _c(mdp.known, np.bool_), _c(mdp.label_of), table.reshape(-1),
+            len(mdp.label_sets), self.n_q, int(restarts), self.automaton.initial,
+        )  # fmt: skip
+        while not self.kernel.product_rows(
+            *args, self.index, self.s_of, self.q_of, self.next_q, self.known, self.row_ptr,
+            self.succ, self.prob, self.state,
+        ):  # fmt: skip
+            self._grow(*(int(x) for x in self.state[4:]))
+        return self._finish()
+
+    def _grow(self, states: int, rows: int, entries: int) -> None:
+        """Room for at least the next level (1.5x, in place: no data moves for large blocks)."""
+        n_a = self.mdp.n_actions
+        states = max(states, self.s_of.shape[0] * 3 // 2, rows // n_a)
+        for a in (self.s_of, self.q_of):
+            a.resize(states, refcheck=False)
+        self.next_q.resize(states * n_a, refcheck=False)
+        self.known.resize(states * n_a, refcheck=False)
+        self.row_ptr.resize(states * n_a + 1, refcheck=False)
+        if entries > self.succ.shape[0]:
+            entries = max(entries, self.succ.shape[0] * 3 // 2)
+            self.succ.resize(entries, refcheck=False)
+            self.prob.resize(entries, refcheck=False)
+
+    def _finish(self) -> ProductMDP:
+        n, nnz, n_a = int(self.state[2]), int(self.state[3]), self.mdp.n_actions
+        for a, size in ((self.s_of, n), (self.q_of, n), (self.next_q, n * n_a),
+                        (self.known, n * n_a), (self.row_ptr, n * n_a + 1), (self.succ, nnz),
+                        (self.prob, nnz)):  # fmt: skip
+            a.resize(size, refcheck=False)
+        keys = np.flatnonzero(self.index >= 0)
+        return ProductMDP(
+            mdp=self.mdp, automaton=self.automaton, s_of=self.s_of, q_of=self.q_of,
+            initial=0, initial_states=np.arange(self.keys0.size, dtype=np.int32),
+            next_q=self.next_q, known=self.known, row_ptr=self.row_ptr, succ=self.succ,
+            prob=self.prob, sorted_keys=keys, sorted_index=self.index[keys],
+        )  # fmt: skip
+
+
+def _c(a: np.ndarray, dtype: type | None = None) -> np.ndarray:
+    """``a`` as a contiguous array of ``dtype`` (default: its own; no copy when it is one)."""
+    return np.ascontiguousarray(a, dtype=dtype)
 
 
 class _Grow:

@@ -1,7 +1,8 @@
 """The block-filled product construction against the original chunked one (kept verbatim in
 ``tests/product_reference.py``): identical arrays, dtypes and order on random MDPs and automata,
 with and without restarts, several start states, both key indexes, both row gathers (scipy's
-compiled one and numpy's), and a growth of the preallocated buffers."""
+compiled one and numpy's), the compiled whole search (``_kernels.product_rows``, when built),
+and a growth of the preallocated buffers."""
 
 from __future__ import annotations
 
@@ -15,7 +16,9 @@ from ltlshield.automata.safety import SafetyAutomaton
 from ltlshield.automata.translate import translate
 from ltlshield.mdp.generate import grid_mdp, pit_grid_mdp, random_mdp
 from ltlshield.mdp.model import MDP
-from ltlshield.product import ProductMDP, build_product
+from ltlshield.product import ProductMDP
+from ltlshield.product import build_product as numpy_build
+from ltlshield.solve import native
 
 FIELDS = (
     "s_of", "q_of", "initial_states", "next_q", "known", "row_ptr", "succ", "prob",
@@ -41,11 +44,22 @@ def automata() -> list[SafetyAutomaton]:
     ]
 
 
-@pytest.fixture(params=["scipy-gather", "numpy-gather"])
+KERNEL: dict[str, object] = {"module": None}  # what build_product gets ("compiled" param)
+
+
+def build_product(*args: object, **kwargs: object) -> ProductMDP:
+    return numpy_build(*args, kernel=KERNEL["module"], **kwargs)  # type: ignore[arg-type]
+
+
+@pytest.fixture(params=["scipy-gather", "numpy-gather", "compiled"])
 def gather(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
-    """Both ways of reading the MDP rows (scipy's compiled row gather, numpy positions)."""
+    """Every way of building the rows: scipy's compiled row gather, numpy positions (both by
+    numpy frontiers), and the whole search by the compiled ``product_rows``."""
+    if request.param == "compiled" and native.kernels() is None:
+        pytest.skip("compiled kernels not built")
     monkeypatch.setattr(product_module, "USE_SCIPY_GATHER", request.param == "scipy-gather")
     monkeypatch.setattr(product_module, "SCIPY_GATHER_MIN_TRANSITIONS", 0)
+    monkeypatch.setitem(KERNEL, "module", native.kernels() if request.param == "compiled" else None)
     return str(request.param)
 
 

@@ -474,8 +474,9 @@ def _product(
     """The reachable product from the initial states *and every restart*: after a violation
     the runtime restarts the automaton in the MDP state reached, so (s', q0) is covered for
     every successor s' of a violating (s, a) (issue 9, defect 1; one breadth-first search,
-    ``build_product(restarts=True)``)."""
+    ``build_product(restarts=True)``, by the compiled ``product_rows`` when built)."""
     from ltlshield.product import build_product
+    from ltlshield.solve import native
 
     starts = None
     if initial_states is not None:
@@ -485,8 +486,9 @@ def _product(
             raise ModelError(f"initial_states: unknown MDP state {unknown[0]!r}")
         starts = [index[s] for s in initial_states]
     return build_product(
-        automaton, mdp, action_props=action_props, initial_states=starts, restarts=True
-    )
+        automaton, mdp, action_props=action_props, initial_states=starts, restarts=True,
+        kernel=native.kernels(),
+    )  # fmt: skip
 
 
 def _mdp_entries(product: ProductMDP) -> np.ndarray | None:
@@ -653,7 +655,6 @@ def _solve(
     (shield/resynth.py: the graph analyses are updated, not recomputed). Otherwise one
     fixpoint gives both (``almost_sure_region_actions``)."""
     from ltlshield.solve import almost_sure_actions, safety_values
-    from ltlshield.solve.qualitative import almost_sure_region_actions
 
     extra: dict[str, Any] = {}
     region = None if graph_of is None else graph_of.almost_sure
@@ -662,13 +663,13 @@ def _solve(
     if inc is not None:
         region, mask = inc.region, inc.actions
         extra = {"known": (inc.update.n_old, inc.update.changed), "reverse": inc.reverse}
-    if region is None:
-        # (no reverse graph handed to the solver: kept alive through its solve, it costs more
-        # in fresh memory than its build; W builds one only for small frontiers)
-        region, mask = almost_sure_region_actions(product)
+    if region is None and (rule.horizon is not None or _comparable(product, rule, prev)):
+        region, mask = _region_actions(product)
     info: dict[str, Any] = {"used": False, "recomputed_states": product.n_states}
-    fast = _warm_finite(product, rule, prev, region, changed_rows, **extra)
-    if fast is None:
+    fast = None  # (no warm path without W: a cold unbounded solve)
+    if region is not None:
+        fast = _warm_finite(product, rule, prev, region, changed_rows, **extra)
+    if fast is None and region is not None:
         fast = _warm_unbounded(product, rule, prev, region, changed_rows, **extra)
     reverse = None if inc is None else inc.reverse
     if fast is not None:
@@ -687,6 +688,8 @@ def _solve(
             init=_warm_init(product, prev),
             region=region,
         )
+    if region is None:  # a cold unbounded solve: W and its actions came from the solver
+        region, mask = values.region, values.actions
     if inc is not None:
         info["incremental_run"] = True  # estimate, product and graph analyses incremental
     if mask is None:
@@ -699,6 +702,22 @@ def _solve(
     positive = getattr(fast, "positive", None)
     return _Solved(V, Q, region, mask, iterations, exact, info, reverse, float(values.error),
                    affected, inc, positive)  # fmt: skip
+
+
+def _region_actions(product: ProductMDP) -> tuple[np.ndarray, np.ndarray]:
+    """W and its almost-sure actions: by the compiled fixpoint over the reverse graph when the
+    kernels are built and the product is not small (the graph is dropped right after: kept
+    alive through the solve it would cost more in fresh memory than its build), else numpy's
+    frontier rounds (which build the graph only for small frontiers). A cold unbounded solve
+    does not come here: it builds the graph anyway and gives W and the actions back
+    (``SafetyValues.actions``)."""
+    from ltlshield.solve import native
+    from ltlshield.solve.qualitative import almost_sure_region_actions
+    from ltlshield.solve.rows import is_small, reverse_graph
+
+    if native.kernels() is None or is_small(product):
+        return almost_sure_region_actions(product)
+    return almost_sure_region_actions(product, reverse_graph(product))
 
 
 def _assemble(

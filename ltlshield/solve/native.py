@@ -7,6 +7,11 @@
 (docs/solver.md, "Compiled kernels (fifth session)"). ``greedy``, ``copy_rows`` and the chain
 kernels also take a policy chain whose weights are one-byte codes into a 256-float palette
 (``codes``: ``policy_chain.PolicyChain``; the same floats, a fifth of the bytes per sweep).
+``product_rows`` is the whole breadth-first product construction of
+``product.build_product`` in one call (numbered and laid out as the numpy frontiers do; it
+writes into the caller's arrays and returns False, saying what it needs, when they are full,
+so the caller grows them and resumes; docs/solver.md, "Whole unbounded synthesis, sixth
+session").
 
 ``pip install`` builds the extension when a C compiler is present (setup.py, optional like
 MarkupSafe's speedups); without it every caller keeps its numpy path, so results never depend

@@ -23,7 +23,11 @@ from ltlshield.product import ProductMDP
 from ltlshield.solve import native
 from ltlshield.solve.layout import Iterator, Layout, layers_from, make_layout
 from ltlshield.solve.policy_chain import policy_bounds
-from ltlshield.solve.qualitative import almost_sure_region, any_action, positive_region
+from ltlshield.solve.qualitative import (
+    almost_sure_region_actions,
+    any_action,
+    positive_region,
+)
 from ltlshield.solve.robust import RobustRows
 from ltlshield.solve.rows import SMALL, is_small, matvec, reverse_graph
 from ltlshield.solve.sweep import Sweeper
@@ -36,7 +40,9 @@ class SafetyValues:
     ``exact`` is False only if an unbounded iteration hit ``max_iterations`` before its bounds
     met; then ``V`` is the (sound) upper bound and ``error`` the remaining gap. ``region`` is
     the almost-sure region W when it was computed (always for ``horizon=None``, or when the
-    caller passed it), else None.
+    caller passed it), else None; ``actions`` W's almost-sure actions (bool[n, n_actions],
+    ``qualitative.almost_sure_actions``) when the solve computed W itself (an unbounded
+    solve without ``region``: one fixpoint gives both), else None.
     """
 
     V: np.ndarray
@@ -47,6 +53,7 @@ class SafetyValues:
     error: float
     robust: bool
     region: np.ndarray | None
+    actions: np.ndarray | None = None
 
 
 Step = Callable[[np.ndarray], np.ndarray]  # values[n] -> next values[n]
@@ -206,8 +213,9 @@ def _unbounded(
     n, n_a = product.n_states, product.n_actions
     if reverse is None:
         reverse = reverse_graph(product)
-    if region is None:
-        region = almost_sure_region(product, reverse)
+    actions = None
+    if region is None:  # (with the reverse graph: the compiled fixpoint when built)
+        region, actions = almost_sure_region_actions(product, reverse)
     # BFS layers back from W: positive_region's states (layer >= 0), and the Gauss-Seidel order
     layers = None if robust else layers_from(product, region, reverse)
     positive = positive_region(product, region, reverse) if layers is None else layers >= 0
@@ -238,7 +246,7 @@ def _unbounded(
     v[region] = 1.0
     v[~positive] = 0.0
     error = 0.0 if bounds.stalled else gap / 2.0 if exact else gap
-    return SafetyValues(v, q, None, bounds.iterations, exact, error, robust, region)
+    return SafetyValues(v, q, None, bounds.iterations, exact, error, robust, region, actions)
 
 
 @dataclass(frozen=True, eq=False)
