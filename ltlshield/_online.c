@@ -24,6 +24,8 @@
  *                   arrays (shield/online_model.py: OnlineModel.row_estimates);
  *   merge_coo       canonical COO arrays with some rows' entries replaced (the kept
  *                   observations when the store reports rows changed);
+ *   same_decisions  whether every Q' within a width of the new Q gives the old allowed sets
+ *                   (shield/skipbound._same_decisions: the rule, fallback ties);
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before it
  * is used (ValueError, never a crash); the loops run without the GIL.
@@ -1123,6 +1125,121 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ same_decisions */
+
+static const char same_decisions_doc[] =
+    "same_decisions(kind, n_actions, q_old, center, width, admitted, threshold, lam, tie) -> int\n\n"
+    "shield/skipbound._same_decisions on n states (q_old, center, width: float64[n * n_actions],\n"
+    "row-major): 0 when every Q' within width of center gives q_old's allowed sets, else the\n"
+    "first reason found, in the numpy path's order: 1 a rule decision is within the bound, 2 a\n"
+    "rule decision changes, 3 a fallback tie is within the bound, 4 a fallback's safest\n"
+    "actions change.  kind 0: max-risk (allowed: q >= threshold, the caller's 1 - delta - TIE);\n"
+    "1: threshold (q >= lam * best - tie; the bound widened by lam * the state's widest);\n"
+    "2: almost-sure (admitted, bool[n * n_actions], is the decision of both).  A state none of\n"
+    "whose actions is allowed is a fallback: every pair a != b must have |Q_a - Q_b + tie| >\n"
+    "width_a + width_b, and the safest actions (Q >= max - tie) must be the same.";
+
+/* NaN-propagating maximum of x[0:m] (numpy's max). */
+static double row_max(const double *x, Py_ssize_t m) {
+    double best = x[0];
+    for (Py_ssize_t a = 1; a < m; a++)
+        if (x[a] > best || x[a] != x[a]) best = x[a];
+    return best;
+}
+
+static int decisions_pass(int kind, Py_ssize_t n, Py_ssize_t n_a, const double *qo,
+                          const double *qc, const double *w, const unsigned char *adm,
+                          double threshold, double lam, double tie, unsigned char *fb) {
+    /* 1: a rule decision within the bound; 2: one changes (over all states, in order) */
+    for (int pass = 1; pass <= 2 && kind != 2; pass++) {
+        for (Py_ssize_t i = 0; i < n; i++) {
+            const double *c = qc + i * n_a, *o = qo + i * n_a, *b = w + i * n_a;
+            double cut = threshold, cut_old = threshold, wide = 0.0, top = 0.0;
+            if (kind == 1) {  /* numpy's order of operations, for the same floats */
+                top = lam * row_max(c, n_a);
+                cut = top - tie;
+                cut_old = lam * row_max(o, n_a) - tie;
+                wide = lam * row_max(b, n_a);
+            }
+            for (Py_ssize_t a = 0; a < n_a; a++) {
+                if (pass == 1) {
+                    double dist = kind == 1 ? fabs(c[a] - top + tie) : fabs(c[a] - threshold);
+                    if (dist <= b[a] + wide) return 1;
+                } else if ((c[a] >= cut) != (o[a] >= cut_old)) {
+                    return 2;
+                }
+            }
+        }
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double *c = qc + i * n_a;
+        double cut = kind == 1 ? lam * row_max(c, n_a) - tie : threshold;
+        unsigned char any = 0;
+        for (Py_ssize_t a = 0; a < n_a && !any; a++)
+            any = kind == 2 ? adm[i * n_a + a] != 0 : c[a] >= cut;
+        fb[i] = !any;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {  /* 3: a fallback tie within the bound */
+        if (!fb[i]) continue;
+        const double *c = qc + i * n_a, *b = w + i * n_a;
+        for (Py_ssize_t a = 0; a < n_a; a++)
+            for (Py_ssize_t a2 = 0; a2 < n_a; a2++)
+                if (a != a2 && fabs(c[a] - c[a2] + tie) <= b[a] + b[a2]) return 3;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {  /* 4: the safest actions change */
+        if (!fb[i]) continue;
+        const double *c = qc + i * n_a, *o = qo + i * n_a;
+        double top = row_max(c, n_a) - tie, top_old = row_max(o, n_a) - tie;
+        for (Py_ssize_t a = 0; a < n_a; a++)
+            if ((c[a] >= top) != (o[a] >= top_old)) return 4;
+    }
+    return 0;
+}
+
+static PyObject *same_decisions(PyObject *self, PyObject *args) {
+    int kind;
+    Py_ssize_t n_a;
+    PyObject *o_old, *o_center, *o_width, *o_adm;
+    double threshold, lam, tie;
+    if (!PyArg_ParseTuple(args, "inOOOOddd", &kind, &n_a, &o_old, &o_center, &o_width, &o_adm,
+                          &threshold, &lam, &tie))
+        return NULL;
+    Buf qo = {0}, qc = {0}, w = {0}, adm = {0};
+    PyObject *result = NULL;
+    unsigned char *fb = NULL;
+    if (get(o_old, &qo, 'd', 0, "q_old") || get(o_center, &qc, 'd', 0, "center") ||
+        get(o_width, &w, 'd', 0, "width") || get(o_adm, &adm, 'b', 0, "admitted"))
+        goto done;
+    Py_ssize_t m = len_of(&qo);
+    if (kind < 0 || kind > 2 || n_a < 1 || m % n_a || len_of(&qc) != m || len_of(&w) != m ||
+        (kind == 2 && len_of(&adm) != m)) {
+        PyErr_SetString(PyExc_ValueError,
+                        "same_decisions: expected kind 0-2, n_actions >= 1 and arrays of "
+                        "n * n_actions values (admitted too for kind 2)");
+        goto done;
+    }
+    Py_ssize_t n = m / n_a;
+    fb = (unsigned char *)malloc(n > 0 ? (size_t)n : 1);
+    if (!fb) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    int code;
+    Py_BEGIN_ALLOW_THREADS
+    code = decisions_pass(kind, n, n_a, (const double *)qo.view.buf,
+                          (const double *)qc.view.buf, (const double *)w.view.buf,
+                          (const unsigned char *)adm.view.buf, threshold, lam, tie, fb);
+    Py_END_ALLOW_THREADS
+    result = PyLong_FromLong(code);
+done:
+    free(fb);
+    release(&qo);
+    release(&qc);
+    release(&w);
+    release(&adm);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
      backward_depth_doc},
@@ -1134,6 +1251,7 @@ static PyMethodDef methods[] = {
     {"row_leaves", row_leaves, METH_VARARGS, row_leaves_doc},
     {"row_estimates", row_estimates, METH_VARARGS, row_estimates_doc},
     {"merge_coo", merge_coo, METH_VARARGS, merge_coo_doc},
+    {"same_decisions", same_decisions, METH_VARARGS, same_decisions_doc},
     {NULL, NULL, 0, NULL},
 };
 

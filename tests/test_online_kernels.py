@@ -331,3 +331,61 @@ def test_changed_rows_with_a_huge_automaton_size(n_q: int) -> None:
     except ValueError:
         return
     assert code in (0, 1, 2)
+
+
+def _decision_case(seed: int, kind: str):
+    """A solved product and Q arrays near the rule's boundaries and in exact ties (so every
+    reason of _same_decisions occurs among the seeds)."""
+    state, _, rng = _states(seed)
+    product = state.product
+    assert product is not None
+    n, n_a = product.n_states, product.n_actions
+    rule = {"max-risk": Rule.max_risk(0.2, horizon=4), "threshold": Rule.threshold(0.9, horizon=4),
+            "almost-sure": Rule.almost_sure(horizon=4)}[kind]  # fmt: skip
+    q_old = rng.choice([0.0, 0.5, 0.8, 0.8 + 1e-13, 0.9, 1.0], size=(n, n_a))
+    q_old[rng.random((n, n_a)) < 0.5] = rng.random()
+    center = q_old + rng.choice([0.0, 0.0, 1e-13, -0.05, 0.3], size=(n, n_a))
+    width = rng.choice([0.0, 1e-14, 1e-3, 0.1], size=(n, n_a)) * (rng.random() < 0.5)
+    return product, q_old, center, width, np.arange(n, dtype=np.int64), rule, state.almost_sure
+
+
+@needs_kernels
+@pytest.mark.parametrize("kind", ["max-risk", "threshold", "almost-sure"])
+def test_same_decisions_matches_numpy(kind: str) -> None:
+    from ltlshield.shield.skipbound import _same_decisions
+
+    reasons = set()
+    for seed in range(40):
+        product, q_old, center, width, cone, rule, region = _decision_case(seed, kind)
+        singles = [cone[i : i + 1] for i in range(min(cone.size, 8))]
+        for states in [cone, cone[: max(1, cone.size // 3)], cone[:0], *singles]:
+            args = (product, q_old[states], center[states], width[states], states, rule, region)
+            got = _same_decisions(*args)
+            with native.disabled():
+                want = _same_decisions(*args)
+            assert got == want
+            reasons.add(got)
+            same = (product, q_old[states], q_old[states], np.zeros_like(width[states]))
+            got = _same_decisions(*same, states, rule, region)
+            with native.disabled():
+                assert got == _same_decisions(*same, states, rule, region)
+    assert len(reasons) >= 3  # the cases reach several outcomes
+
+
+@needs_kernels
+def test_same_decisions_rejects_bad_input() -> None:
+    q = np.zeros(6)
+    none = np.zeros(0, dtype=bool)
+    assert _k.same_decisions(0, 3, q, q, q, none, 0.9, 0.0, 1e-12) in (0, 1, 2, 3, 4)
+    with pytest.raises(ValueError, match="n_actions"):
+        _k.same_decisions(0, 4, q, q, q, none, 0.9, 0.0, 1e-12)
+    with pytest.raises(ValueError, match="kind"):
+        _k.same_decisions(3, 3, q, q, q, none, 0.9, 0.0, 1e-12)
+    with pytest.raises(ValueError, match="admitted"):
+        _k.same_decisions(2, 3, q, q, q, none, 0.9, 0.0, 1e-12)
+    with pytest.raises(ValueError, match="n_actions"):
+        _k.same_decisions(0, 0, q, q, q, none, 0.9, 0.0, 1e-12)
+    with pytest.raises(ValueError):
+        _k.same_decisions(1, 3, q, q[:5], q, none, 0.9, 0.9, 1e-12)
+    with pytest.raises(TypeError, match="float64"):
+        _k.same_decisions(0, 3, q.astype(np.int64), q, q, none, 0.9, 0.0, 1e-12)

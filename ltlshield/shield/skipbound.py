@@ -578,8 +578,13 @@ def _same_decisions(
     region: np.ndarray,
 ) -> str:
     """ "" if every Q' within ``b`` of ``center`` gives the allowed sets ``q_old`` gives, on the
-    cone's states (rows of ``q_old``, ``center``, ``b``); else what may differ."""
+    cone's states (rows of ``q_old``, ``center``, ``b``); else what may differ. With the
+    compiled kernels (solve/native.py: ``online``) one ``same_decisions`` pass (the same
+    comparisons in the same order)."""
     n_a = product.n_actions
+    kernel = online()
+    if kernel is not None:
+        return _compiled_decisions(kernel, product, q_old, center, b, cone, rule, region)
     if rule.kind == "almost-sure":  # the graph decides, and the supports did not change
         admitted = _keeps_region(product, cone, region)
         admitted_old = admitted
@@ -612,6 +617,37 @@ def _same_decisions(
         if not np.array_equal(qf >= qf.max(axis=1, keepdims=True) - TIE, ties_old):
             return "a fallback's safest actions change"
     return ""
+
+
+_REASONS = (
+    "",
+    "a rule decision is within the bound",
+    "a rule decision changes",
+    "a fallback tie is within the bound",
+    "a fallback's safest actions change",
+)
+_KINDS = {"max-risk": 0, "threshold": 1, "almost-sure": 2}
+_NO_MASK = np.zeros(0, dtype=bool)
+
+
+def _compiled_decisions(
+    kernel: Any,
+    product: ProductMDP,
+    q_old: np.ndarray,
+    center: np.ndarray,
+    b: np.ndarray,
+    cone: np.ndarray,
+    rule: Rule,
+    region: np.ndarray,
+) -> str:
+    """``_same_decisions`` by the ``same_decisions`` kernel."""
+    kind = _KINDS[rule.kind]
+    admitted = _keeps_region(product, cone, region).ravel() if kind == 2 else _NO_MASK
+    threshold = 1.0 - rule.delta - TIE if kind == 0 and rule.delta is not None else 0.0
+    lam = float(rule.lam) if kind == 1 and rule.lam is not None else 0.0
+    flat = [np.ascontiguousarray(x, dtype=np.float64).ravel() for x in (q_old, center, b)]
+    code = kernel.same_decisions(kind, product.n_actions, *flat, admitted, threshold, lam, TIE)
+    return _REASONS[code]
 
 
 def _keeps_region(product: ProductMDP, cone: np.ndarray, region: np.ndarray) -> np.ndarray:
