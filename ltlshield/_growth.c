@@ -20,6 +20,9 @@
  *   (mdp/splice.py, the counts check of mdp/estimate_rows.py): the untouched stretches
  *   between the replaced rows compared or copied by memcmp/memcpy in one call, where numpy
  *   pays a few array operations per stretch (or a masked pass with temporaries).
+ * - `estimate`: mdp/estimate_rows' counts check (the counts outside the changed rows equal
+ *   the previous ones) and the changed rows' estimates in one call (~25 array operations
+ *   and two binary searches per row and part in numpy).
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before
  * it is used (ValueError, never a crash); the loops run without the GIL.
@@ -555,12 +558,283 @@ done:
     return result;
 }
 
+/* -------------------------------------------------------------------------- estimate */
+
+/* One COO part (a Counts' observations or pseudo-counts): row, successor and value arrays
+ * (values int32/int64 counts, or float64 pseudo-counts when `real`). */
+typedef struct {
+    const Buf *row, *succ, *val;
+    int real;
+} Part;
+
+static inline double value_at(const Part *p, Py_ssize_t k) {
+    return p->real ? ((const double *)p->val->view.buf)[k] : (double)at(p->val, k);
+}
+
+/* numpy's searchsorted on a sorted int array: the first position whose item is >= x
+ * (`right`: > x). */
+static Py_ssize_t bound(const Buf *a, int64_t x, int right) {
+    Py_ssize_t lo = 0, hi = len_of(a);
+    while (lo < hi) {
+        Py_ssize_t mid = lo + (hi - lo) / 2;
+        int64_t v = at(a, mid);
+        if (v < x || (right && v == x))
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
+/* The segment [lo, hi) of each of the sorted `rows` in the row array `a` (written to
+ * seg[4 * i + off], seg[4 * i + off + 1]): binary searches for few rows, else one pass over
+ * `a` (sequential: many binary searches over a cold array cost more).  -3: the pass met `a`
+ * out of order (the caller declines). */
+static int locate(const Buf *a, const int64_t *rows, Py_ssize_t m, int64_t *seg, int off) {
+    Py_ssize_t n = len_of(a);
+    if (m <= n / 32) {
+        for (Py_ssize_t i = 0; i < m; i++)
+            seg[4 * i + off] = bound(a, rows[i], 0), seg[4 * i + off + 1] = bound(a, rows[i], 1);
+        return 1;
+    }
+    Py_ssize_t k = 0;
+    int64_t last = INT64_MIN;
+    for (Py_ssize_t i = 0; i < m; i++) {
+        for (; k < n; k++) {
+            int64_t v = at(a, k);
+            if (v < last) return -3;
+            last = v;
+            if (v >= rows[i]) break;
+        }
+        seg[4 * i + off] = k;
+        for (; k < n && at(a, k) == rows[i]; k++) {}
+        seg[4 * i + off + 1] = k;
+    }
+    return 1;
+}
+
+static int same_bytes(const Buf *a, Py_ssize_t i, const Buf *b, Py_ssize_t j, Py_ssize_t n) {
+    Py_ssize_t item = a->view.itemsize;
+    return !n || memcmp((const char *)a->view.buf + i * item, (const char *)b->view.buf + j * item,
+                        (size_t)(n * item)) == 0;
+}
+
+/* mdp/estimate_rows._same_outside for one part: the segments of `rows` in the old and new
+ * row arrays (written to seg: lo_old, hi_old, lo_new, hi_new per row), checked as there.
+ * 1: the new entries equal the old ones outside the segments and each new segment holds its
+ * row only; 0: not; -3: arrays of other item sizes (the caller declines). */
+static int part_outside(const Part *o, const Part *n, const int64_t *rows, Py_ssize_t m,
+                        int64_t *seg, int check) {
+    const Buf *arr_o[3] = {o->row, o->succ, o->val}, *arr_n[3] = {n->row, n->succ, n->val};
+    for (int c = 0; c < 3; c++)
+        if (arr_o[c]->view.itemsize != arr_n[c]->view.itemsize) return -3;
+    Py_ssize_t len_o = len_of(o->row), len_n = len_of(n->row);
+    if (len_of(o->succ) != len_o || len_of(o->val) != len_o || len_of(n->succ) != len_n ||
+        len_of(n->val) != len_n)
+        return -3;
+    if (locate(n->row, rows, m, seg, 2) != 1 || (check && locate(o->row, rows, m, seg, 0) != 1))
+        return -3;
+    if (!check) { /* recorded equal outside the rows: each new segment checked only */
+        for (Py_ssize_t i = 0; i < m; i++) {
+            const int64_t *s = seg + 4 * i;
+            if (s[3] < s[2] || (i && s[2] < s[-1])) return 0;
+            for (int64_t k = s[2]; k < s[3]; k++)
+                if (at(n->row, k) != rows[i]) return 0;
+        }
+        return 1;
+    }
+    int64_t end_o = 0, end_n = 0;
+    for (Py_ssize_t i = 0; i <= m; i++) { /* stretch i: from segment i - 1 to segment i */
+        int64_t start_o = i < m ? seg[4 * i] : len_o, start_n = i < m ? seg[4 * i + 2] : len_n;
+        if (start_n < end_n || start_o < end_o || start_n - end_n != start_o - end_o) return 0;
+        if (i < m && (seg[4 * i + 3] < seg[4 * i + 2] || seg[4 * i + 1] < seg[4 * i])) return 0;
+        for (int c = 0; c < 3; c++)
+            if (arr_o[c]->view.buf != arr_n[c]->view.buf || end_o != end_n)
+                if (!same_bytes(arr_o[c], end_o, arr_n[c], end_n, start_o - end_o)) return 0;
+        if (i < m) {
+            for (int64_t k = seg[4 * i + 2]; k < seg[4 * i + 3]; k++)
+                if (at(n->row, k) != rows[i]) return 0;
+            end_o = seg[4 * i + 1], end_n = seg[4 * i + 3];
+        }
+    }
+    return 1;
+}
+
+/* Whether the successors of part p in [lo, hi) increase strictly and lie in [0, n_s). */
+static int ordered(const Part *p, int64_t lo, int64_t hi, int64_t n_s) {
+    int64_t last = -1;
+    for (int64_t k = lo; k < hi; k++) {
+        int64_t s = at(p->succ, k);
+        if (s <= last || s >= n_s || s > INT32_MAX) return 0;
+        last = s;
+    }
+    return 1;
+}
+
+/* The estimate of every row (mdp/estimate_rows): per row its observations and pseudo-counts
+ * merged by successor (a pair in both: count + pseudo-count, in that order), zeros dropped,
+ * divided by the row's sum (added in successor order); without pseudo-counts (p NULL) the
+ * observations as they are.  -3: a segment not strictly ordered or out of range (the caller
+ * declines). */
+static int merge_rows(const Part *c, const Part *p, Py_ssize_t m, const int64_t *seg_c,
+                      const int64_t *seg_p, int64_t n_s, int64_t *lengths, int32_t *succ,
+                      double *prob, uint8_t *known) {
+    Py_ssize_t out = 0;
+    for (Py_ssize_t i = 0; i < m; i++) {
+        int64_t a = seg_c[4 * i + 2], a_end = seg_c[4 * i + 3];
+        int64_t b = p ? seg_p[4 * i + 2] : 0, b_end = p ? seg_p[4 * i + 3] : 0;
+        Py_ssize_t first = out;
+        double total = 0.0;
+        if (!p) { /* observations only: the entries as they are (zeros kept, as numpy) */
+            for (; a < a_end; a++, out++) {
+                int64_t s = at(c->succ, a);
+                if (s < 0 || s > INT32_MAX) return -3;
+                succ[out] = (int32_t)s, prob[out] = value_at(c, a), total += prob[out];
+            }
+        } else if (!ordered(c, a, a_end, n_s) || !ordered(p, b, b_end, n_s)) {
+            return -3;
+        }
+        while (a < a_end || b < b_end) {
+            int64_t sa = a < a_end ? at(c->succ, a) : INT64_MAX;
+            int64_t sb = b < b_end ? at(p->succ, b) : INT64_MAX;
+            double v;
+            int64_t s;
+            if (sa < sb) {
+                s = sa, v = value_at(c, a++);
+            } else if (sb < sa) {
+                s = sb, v = value_at(p, b++);
+            } else {
+                s = sa, v = value_at(c, a++);
+                v += value_at(p, b++);
+            }
+            if (v != 0.0) {
+                succ[out] = (int32_t)s, prob[out] = v, total += v;
+                out++;
+            }
+        }
+        for (Py_ssize_t k = first; k < out; k++) prob[k] /= total;
+        lengths[i] = out - first;
+        known[i] = total > 0.0;
+    }
+    return (int)(out >= 0);
+}
+
+static const char estimate_doc[] =
+    "estimate(rows, n_states, old, new, old_prior, new_prior, check)\n"
+    "    -> (lengths, succ, prob, known) | None\n\n"
+    "mdp/estimate_rows.estimate_rows' counts check and new rows in one call.  `old`, `new`,\n"
+    "`old_prior`, `new_prior` are (row, successor, value) triples of COO arrays (counts: int\n"
+    "values; pseudo-counts: float64; the prior pair may be None, None).  Checks, as\n"
+    "_same_outside, that each new part equals the old one outside the segments of `rows`\n"
+    "(sorted, distinct; the old rows sorted) bytewise and that each new segment holds its row\n"
+    "only; then, per row, merges observations and pseudo-counts by successor (count +\n"
+    "pseudo-count), drops zeros and normalizes (without the prior pair: the observations as\n"
+    "they are, normalized).  Returns the rows' lengths (int64 bytes), successors (int32),\n"
+    "probabilities (float64) and known flags (uint8); None if the parts differ outside the\n"
+    "rows, a merged segment's successors do not increase strictly within [0, n_states), or\n"
+    "item sizes differ (the numpy path decides then).  check=0: the parts are known to be\n"
+    "equal outside the rows (mdp/counts_lineage.py): only each new segment is located and\n"
+    "checked to hold its row.";
+
+static PyObject *estimate(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o_rows, *t[4];
+    Py_ssize_t n_s, check;
+    if (!PyArg_ParseTuple(args, "OnOOOOn", &o_rows, &n_s, &t[0], &t[1], &t[2], &t[3], &check))
+        return NULL;
+    Buf rows = {0}, b[12] = {{{0}}};
+    int n_parts = t[2] == Py_None && t[3] == Py_None ? 2 : 4;
+    const char *names[3] = {"row", "succ", "value"};
+    PyObject *result = NULL;
+    int64_t *seg = NULL, *lengths = NULL;
+    int32_t *succ = NULL;
+    double *prob = NULL;
+    uint8_t *known = NULL;
+    if (get(o_rows, &rows, 'i', 0, "rows")) goto done;
+    for (int k = 0; k < n_parts; k++) {
+        PyObject *x, *y, *z;
+        if (!PyTuple_Check(t[k]) || !PyArg_ParseTuple(t[k], "OOO", &x, &y, &z)) {
+            PyErr_SetString(PyExc_TypeError, "estimate: expected (row, successor, value) triples");
+            goto done;
+        }
+        PyObject *xs[3] = {x, y, z};
+        for (int c = 0; c < 3; c++)
+            if (get(xs[c], &b[3 * k + c], c == 2 && k >= 2 ? 'd' : 'i', 0, names[c])) goto done;
+    }
+    Py_ssize_t m = len_of(&rows);
+    if (n_s < 0 || m > PY_SSIZE_T_MAX / 64) {
+        PyErr_SetString(PyExc_ValueError, "estimate: bad n_states or too many rows");
+        goto done;
+    }
+    Part parts[4];
+    for (int k = 0; k < n_parts; k++)
+        parts[k] = (Part){&b[3 * k], &b[3 * k + 1], &b[3 * k + 2], k >= 2};
+    int64_t *row_list = malloc((size_t)(m ? m : 1) * sizeof(int64_t));
+    seg = malloc((size_t)(m ? m : 1) * 8 * sizeof(int64_t));
+    lengths = malloc((size_t)(m ? m : 1) * sizeof(int64_t));
+    known = malloc((size_t)(m ? m : 1));
+    if (!row_list || !seg || !lengths || !known) {
+        free(row_list);
+        PyErr_NoMemory();
+        goto done;
+    }
+    int rc = 1;
+    Py_ssize_t room = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < m && rc == 1; i++) {
+        row_list[i] = at(&rows, i);
+        if (i && row_list[i] <= row_list[i - 1]) rc = -1;
+    }
+    for (int k = 0; k < n_parts && rc == 1; k += 2)
+        rc = part_outside(&parts[k], &parts[k + 1], row_list, m, seg + 4 * m * (k / 2),
+                          check != 0);
+    for (Py_ssize_t i = 0; i < m && rc == 1; i++)
+        for (int k = 0; k < n_parts / 2; k++)
+            room += seg[4 * m * k + 4 * i + 3] - seg[4 * m * k + 4 * i + 2];
+    Py_END_ALLOW_THREADS
+    free(row_list);
+    if (rc == -1) {
+        PyErr_SetString(PyExc_ValueError, "estimate: rows not sorted and distinct");
+        goto done;
+    }
+    if (rc != 1) {
+        result = Py_NewRef(Py_None);
+        goto done;
+    }
+    succ = malloc((size_t)(room ? room : 1) * sizeof(int32_t));
+    prob = malloc((size_t)(room ? room : 1) * sizeof(double));
+    if (!succ || !prob) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    rc = merge_rows(&parts[1], n_parts == 4 ? &parts[3] : NULL, m, seg, seg + 4 * m, n_s,
+                    lengths, succ, prob, known);
+    Py_END_ALLOW_THREADS
+    if (rc != 1) {
+        result = Py_NewRef(Py_None);
+        goto done;
+    }
+    Py_ssize_t total = 0;
+    for (Py_ssize_t i = 0; i < m; i++) total += lengths[i];
+    result = Py_BuildValue(
+        "(y#y#y#y#)", (const char *)lengths, (Py_ssize_t)(m * sizeof(int64_t)), (const char *)succ,
+        (Py_ssize_t)(total * sizeof(int32_t)), (const char *)prob,
+        (Py_ssize_t)(total * sizeof(double)), (const char *)known, m);
+done:
+    free(seg), free(lengths), free(succ), free(prob), free(known);
+    release(&rows);
+    for (int k = 0; k < 12; k++) release(&b[k]);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"grow", grow, METH_VARARGS, grow_doc},
     {"reach", reach, METH_VARARGS, reach_doc},
     {"equal_outside", equal_outside, METH_VARARGS, equal_outside_doc},
     {"copy_outside", copy_outside, METH_VARARGS, copy_outside_doc},
     {"splice_ptr", splice_ptr, METH_VARARGS, splice_ptr_doc},
+    {"estimate", estimate, METH_VARARGS, estimate_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -5,10 +5,11 @@ the same set; bad input is a ValueError/TypeError, never a crash."""
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 import pytest
-from incremental_cases import DisjointRooms, GrowingCounts, same_product
+from incremental_cases import DisjointRooms, GrowingCounts, same_mdp, same_product
 
 from ltlshield.automata.translate import translate
 from ltlshield.mdp.estimate import estimate
@@ -181,3 +182,92 @@ def test_stretch_kernels_compare_copy_and_check() -> None:
         _g.splice_ptr(ptr, np.array([3, 1]), np.array([4, 1]), got)
     with pytest.raises(ValueError, match="order"):
         _g.splice_ptr(ptr, np.array([1, 7]), np.array([4, 1]), got)
+
+
+class _Counted:
+    """The growth kernels, counting ``estimate`` calls and what they returned."""
+
+    def __init__(self) -> None:
+        self.answers: list[bool] = []
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(_g, name)
+
+    def estimate(self, *args: Any) -> Any:
+        got = _g.estimate(*args)  # type: ignore[union-attr]
+        self.answers.append(got is not None)
+        return got
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("prior", [False, True])
+def test_compiled_estimate_is_the_numpy_and_the_full_estimate(seed: int, prior: bool) -> None:
+    """estimate_rows with the ``estimate`` kernel: the numpy path's MDP and rows, and the full
+    estimate's arrays (probabilities bit for bit), states found on the way included."""
+    case = GrowingCounts(seed, hidden=8, prior=prior)
+    counts = case.counts()
+    mdp = estimate(counts)
+    spy = _Counted()
+    for _ in range(8):
+        rows = np.array(case.step(int(case.rng.integers(1, 8))), dtype=np.int64)
+        new = case.counts()
+        got = estimate_rows(counts, mdp, new, rows, kernel=spy)
+        want = estimate_rows(counts, mdp, new, rows)
+        assert got is not None and want is not None
+        assert same_mdp(got[0], want[0]) and np.array_equal(got[1], want[1])
+        assert same_mdp(got[0], estimate(new))
+        counts, mdp = new, got[0]
+    assert spy.answers and all(spy.answers)
+
+
+def test_compiled_estimate_declines_what_numpy_decides() -> None:
+    """Counts that differ outside the named rows: None on both paths; a row's successors out
+    of order (not canonical): the kernel declines and the numpy path answers."""
+    case = GrowingCounts(5, prior=True)
+    counts = case.counts()
+    mdp = estimate(counts)
+    rows = case.step(6)
+    new = case.counts()
+    spy = _Counted()
+    assert estimate_rows(counts, mdp, new, np.array(rows[1:]), kernel=spy) is None
+    assert estimate_rows(counts, mdp, new, np.array(rows[1:])) is None
+    assert spy.answers == [False]
+    lo, hi = np.searchsorted(new.row, rows[0]), np.searchsorted(new.row, rows[0], "right")
+    if hi - lo >= 2:  # swap a row's two first observations
+        succ, count = new.succ.copy(), new.count.copy()
+        succ[[lo, lo + 1]], count[[lo, lo + 1]] = succ[[lo + 1, lo]], count[[lo + 1, lo]]
+        swapped = dataclasses.replace(new, succ=succ, count=count)
+        got = estimate_rows(counts, mdp, swapped, np.array(rows), kernel=spy)
+        want = estimate_rows(counts, mdp, swapped, np.array(rows))
+        assert spy.answers[-1] is False and got is not None and want is not None
+        assert same_mdp(got[0], want[0]) and same_mdp(got[0], estimate(new))
+
+
+def test_estimate_kernel_checks_its_input() -> None:
+    assert _g is not None
+    r = np.array([0, 0, 1], dtype=np.int64)
+    j = np.array([0, 1, 1], dtype=np.int32)
+    c = np.array([1, 2, 3], dtype=np.int64)
+    part = (r, j, c)
+    lengths, succ, prob, known = _g.estimate(np.array([0, 1]), 2, part, part, None, None, 1)
+    assert np.frombuffer(lengths, np.int64).tolist() == [2, 1]
+    assert np.frombuffer(succ, np.int32).tolist() == [0, 1, 1]
+    assert np.frombuffer(prob, np.float64).tolist() == [1 / 3, 2 / 3, 1.0]
+    assert np.frombuffer(known, bool).tolist() == [True, True]
+    with pytest.raises(ValueError, match="sorted"):
+        _g.estimate(np.array([1, 0]), 2, part, part, None, None, 1)
+    with pytest.raises(TypeError, match="triples"):
+        _g.estimate(np.array([0]), 2, part, part, None, part, 1)
+    with pytest.raises(TypeError, match="float64"):  # pseudo-counts are floats
+        _g.estimate(np.array([0]), 2, part, part, part, part, 1)
+    with pytest.raises(TypeError):
+        _g.estimate(np.array([0]), 2, part, (r, j, c.astype(np.float64)), None, None, 1)
+    assert _g.estimate(np.array([0]), 2, part, (r[:2], j[:2], c[:2]), None, None, 1) is None
+    assert _g.estimate(np.array([1]), 2, part, (r, j, c[::-1].copy()), None, None, 1) is None
+    z = (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0))
+    prior = (r, j, np.array([0.5, 0.5, 0.5]))
+    got = _g.estimate(np.array([0]), 2, part, part, prior, prior, 1)
+    assert np.frombuffer(got[2], np.float64).tolist() == [1.5 / 4, 2.5 / 4]
+    assert _g.estimate(np.array([0]), 1, part, part, prior, prior, 1) is None  # succ >= n_states
+    assert _g.estimate(np.array([0]), 2, part, part, z, prior, 1) is None  # row 1 differs
+    assert _g.estimate(np.array([0]), 2, part, part, z, prior, 0) is not None  # (not compared)

@@ -8,7 +8,9 @@ new MDP is the previous one with those rows estimated again -- the very floats `
 gives (the same entries summed in the same order), at a cost proportional to the rows plus
 one block copy of the untouched arrays. The caller's list of rows is checked, not trusted:
 the counts outside them must equal the previous counts (integer compares over block
-slices), else None (estimate in full).
+slices), else None (estimate in full) -- unless the code that made the new counts recorded
+the rows it rewrote (mdp/counts_lineage.py: the online model does): then those rows are
+re-estimated too and the rest is not compared (only each row's segment is located).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ltlshield.mdp.counts_lineage import rows_since
 from ltlshield.mdp.counts_value import Counts
 from ltlshield.mdp.csr import canonical_coo, distinct, entries_of_rows, ranges, rows_differ
 from ltlshield.mdp.model import MDP
@@ -48,37 +51,19 @@ def estimate_rows(
     n_rows = n_new * n_a
     hint = np.asarray(rows, dtype=np.int64).reshape(-1)
     hint = hint[(hint >= 0) & (hint < n_rows)]
-    todo = distinct(np.concatenate([hint, np.arange(n_old * n_a, n_rows, dtype=np.int64)]))
-    parts = [
-        (previous.row, counts.row, (previous.succ, previous.count), (counts.succ, counts.count))
-    ]
-    if counts.has_prior:
-        parts.append(
-            (previous.prior_row, counts.prior_row,
-             (previous.prior_succ, previous.prior_value), (counts.prior_succ, counts.prior_value))
-        )  # fmt: skip
-    taken = []
-    for old_row, new_row, old_cols, new_cols in parts:
-        at = _same_outside(old_row, old_cols, new_row, new_cols, todo, kernel)
-        if at is None:
+    since = rows_since(counts, previous)  # recorded by the code that made ``counts``
+    extra = [] if since is None else [since[since < n_rows]]
+    todo = distinct(np.concatenate([hint, np.arange(n_old * n_a, n_rows, dtype=np.int64), *extra]))
+    check = since is None
+    got = None
+    if kernel is not None:
+        got = _compiled_rows(kernel, previous, counts, todo, n_new, check)
+    if got is None:
+        got = _new_rows(previous, counts, todo, n_new, kernel, check)
+        if got is None:
             return None
-        taken.append(at)
-    pos = taken[0]
-    if counts.has_prior:
-        pp = taken[1]
-        row, succ, w = canonical_coo(
-            np.concatenate([counts.row[pos], counts.prior_row[pp]]),
-            np.concatenate([counts.succ[pos], counts.prior_succ[pp]]),
-            np.concatenate([counts.count[pos].astype(np.float64), counts.prior_value[pp]]),
-            n_new, np.float64,
-        )  # fmt: skip
-    else:
-        row, succ, w = counts.row[pos], counts.succ[pos], counts.count[pos].astype(np.float64)
-    local = np.searchsorted(todo, row)  # row's position in todo (every row is in todo)
-    total = np.bincount(local, weights=w, minlength=todo.size)
-    prob = w / total[local]
-    length = np.bincount(local, minlength=todo.size)
-    succ = succ.astype(previous_mdp.succ.dtype)
+    length, succ, prob, live = got
+    succ = succ.astype(previous_mdp.succ.dtype, copy=False)
     old_ptr = previous_mdp.row_ptr
     if n_new == n_old and np.array_equal(old_ptr[todo + 1] - old_ptr[todo], length):
         # the rows kept their lengths: the row pointer is shared, successors too if equal
@@ -101,13 +86,79 @@ def estimate_rows(
         )
     known = np.zeros(n_rows, dtype=bool)
     known[: n_old * n_a] = previous_mdp.known
-    known[todo] = total > 0
+    known[todo] = live
     mdp = MDP(
         states=counts.states, actions=counts.actions, initial=counts.initial,
         label_sets=counts.label_sets, label_of=counts.label_of, row_ptr=ptr, succ=new_succ,
         prob=new_prob, known=known,
     )  # fmt: skip
     return mdp, _differing(previous_mdp, mdp, todo)
+
+
+def _new_rows(
+    previous: Counts, counts: Counts, todo: np.ndarray, n_new: int, kernel: Any, check: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """The estimates of the rows ``todo`` (sorted) from ``counts`` -- their lengths,
+    successors, probabilities (in row order) and known flags -- if ``counts`` equals
+    ``previous`` outside those rows (``_same_outside``; not compared when not ``check``:
+    recorded, mdp/counts_lineage.py); else None."""
+    parts = [
+        (previous.row, counts.row, (previous.succ, previous.count), (counts.succ, counts.count))
+    ]
+    if counts.has_prior:
+        parts.append(
+            (previous.prior_row, counts.prior_row,
+             (previous.prior_succ, previous.prior_value), (counts.prior_succ, counts.prior_value))
+        )  # fmt: skip
+    taken = []
+    for old_row, new_row, old_cols, new_cols in parts:
+        at = _same_outside(old_row, old_cols, new_row, new_cols, todo, kernel, check)
+        if at is None:
+            return None
+        taken.append(at)
+    pos = taken[0]
+    if counts.has_prior:
+        pp = taken[1]
+        row, succ, w = canonical_coo(
+            np.concatenate([counts.row[pos], counts.prior_row[pp]]),
+            np.concatenate([counts.succ[pos], counts.prior_succ[pp]]),
+            np.concatenate([counts.count[pos].astype(np.float64), counts.prior_value[pp]]),
+            n_new, np.float64,
+        )  # fmt: skip
+    else:
+        row, succ, w = counts.row[pos], counts.succ[pos], counts.count[pos].astype(np.float64)
+    local = np.searchsorted(todo, row)  # row's position in todo (every row is in todo)
+    total = np.bincount(local, weights=w, minlength=todo.size)
+    prob = w / total[local]
+    length = np.bincount(local, minlength=todo.size)
+    return length, succ, prob, total > 0
+
+
+def _compiled_rows(
+    kernel: Any, previous: Counts, counts: Counts, todo: np.ndarray, n_new: int, check: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """``_new_rows`` by the kernel's ``estimate`` (one call: both parts' checks and the rows'
+    merge; the same arrays, bit for bit). None when it declines (the parts differ outside
+    the rows, unordered rows, other dtypes): the numpy path decides then."""
+    if counts.count.dtype.kind != "i" or previous.count.dtype.kind != "i":
+        return None
+    c = np.ascontiguousarray
+    parts: list[tuple[np.ndarray, ...] | None] = [
+        (c(x.row), c(x.succ), c(x.count)) for x in (previous, counts)
+    ]
+    if counts.has_prior:
+        parts += [(c(x.prior_row), c(x.prior_succ), c(x.prior_value, dtype=np.float64))
+                  for x in (previous, counts)]  # fmt: skip
+    else:
+        parts += [None, None]
+    got = kernel.estimate(todo, n_new, *parts, int(check))
+    if got is None:
+        return None
+    length, succ, prob, known = got
+    return (
+        np.frombuffer(length, dtype=np.int64), np.frombuffer(succ, dtype=np.int32),
+        np.frombuffer(prob, dtype=np.float64), np.frombuffer(known, dtype=bool),
+    )  # fmt: skip
 
 
 def _same_space(previous: Counts, counts: Counts) -> bool:
@@ -131,6 +182,7 @@ def _same_outside(
     new_cols: tuple[np.ndarray, ...],
     rows: np.ndarray,
     kernel: Any = None,
+    check: bool = True,
 ) -> np.ndarray | None:
     """Positions of the new COO entries in ``rows`` (sorted), if the entries of the other
     rows are the same in both COO arrays; else None. ``old_row`` is sorted (a previous
@@ -139,8 +191,13 @@ def _same_outside(
     and each segment holds its row only. Compared stretch by stretch (``shift_blocks``:
     between the rows whose entry count changed), one vectorized compare per stretch and
     array; arrays that are the very objects of the previous counts are not compared."""
-    lo_old, hi_old = np.searchsorted(old_row, rows), np.searchsorted(old_row, rows, "right")
     lo_new, hi_new = np.searchsorted(new_row, rows), np.searchsorted(new_row, rows, "right")
+    if not check:  # recorded equal outside the rows (mdp/counts_lineage.py): segments only
+        if (hi_new < lo_new).any() or (lo_new[1:] < hi_new[:-1]).any():
+            return None
+        at = ranges(lo_new, hi_new)
+        return at if np.array_equal(new_row[at], np.repeat(rows, hi_new - lo_new)) else None
+    lo_old, hi_old = np.searchsorted(old_row, rows), np.searchsorted(old_row, rows, "right")
     ends_old = np.concatenate(([0], hi_old))
     ends_new = np.concatenate(([0], hi_new))
     starts_old = np.concatenate((lo_old, [old_row.shape[0]]))

@@ -4,20 +4,23 @@ gathered or replaced, and the tested rows' estimates (Eq. 7) by the compiled ker
 The observations and the prior's pseudo-counts are kept as canonical COO arrays (row,
 successor, weight; sorted by (row, successor), no pair twice). A re-read of some rows
 replaces their entries (``_merge_rows``); the skip test asks the estimates of some rows
-(``OnlineModel.row_estimates``, or ``compiled_estimates`` when the kernels are built).
+(``OnlineModel.row_estimates``, or ``compiled_estimates`` when the kernels are built); each
+``counts()`` records the rows rewritten since recent values (``record_rows``).
 """
 
 from __future__ import annotations
 
+import weakref
 from typing import Any
 
 import numpy as np
 
-from ltlshield.mdp.csr import ranges
+from ltlshield.mdp.counts_lineage import derived
+from ltlshield.mdp.csr import distinct, ranges
 from ltlshield.shield.skipbound import NewRows
 from ltlshield.solve.native import online
 
-__all__ = ["compiled_estimates"]
+__all__ = ["compiled_estimates", "record_rows"]
 
 
 def _gather(sorted_rows: np.ndarray, want: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -80,3 +83,26 @@ def compiled_estimates(
     owner, succ, prob = np.empty(room, np.int64), np.empty(room, np.int64), np.empty(room)
     m = kernel.row_estimates(pj, pv, j, w, p_lo, p_hi, o_lo, o_hi, owner, succ, prob)
     return NewRows(want, owner[:m], succ[:m], prob[:m])
+
+
+def record_rows(
+    counts: Any,
+    since: list[tuple[weakref.ref[Any], np.ndarray]],
+    rewritten: list[np.ndarray] | None,
+    keep: int,
+) -> list[tuple[weakref.ref[Any], np.ndarray]]:
+    """Record ``counts`` (mdp/counts_lineage.py) against the recent Counts values of
+    ``since`` still alive -- (value, rows rewritten since it) pairs -- with the rows
+    ``rewritten`` since the last of them added (None: the arrays were rebuilt whole, no
+    record); the new ``since`` (at most ``keep`` values, ``counts`` last)."""
+    out: list[tuple[weakref.ref[Any], np.ndarray]] = []
+    if rewritten is not None:
+        fresh = np.concatenate([np.zeros(0, np.int64), *rewritten])
+        for ref, rows in since[-keep + 1 :]:
+            parent = ref()
+            if parent is not None:
+                rows = distinct(np.concatenate([rows, fresh]))
+                derived(counts, parent, rows)
+                out.append((ref, rows))
+    out.append((weakref.ref(counts), np.zeros(0, np.int64)))
+    return out

@@ -12,11 +12,14 @@ states added since (prior rows belong to the state that was new when they were m
 observations as canonical COO arrays in which only the rows the store reports changed
 (``pop_changed``, plus the rows ``record`` saw) are re-read. ``counts()`` and
 ``row_estimates(rows)`` (the new estimates of some rows, for the skip test) read those arrays.
+Each ``counts()`` records which rows its arrays rewrote since the previous one
+(mdp/counts_lineage.py), so the incremental estimate need not compare the others.
 """
 
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from itertools import chain, repeat, starmap
 from typing import Any, TypeAlias
@@ -25,7 +28,7 @@ import numpy as np
 
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.counts import Counts
-from ltlshield.shield.online_arrays import _gather, _merge_rows, compiled_estimates
+from ltlshield.shield.online_arrays import _gather, _merge_rows, compiled_estimates, record_rows
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.runtime import state_name
 from ltlshield.shield.skipbound import NewRows
@@ -34,6 +37,7 @@ from ltlshield.solve.native import online
 __all__ = ["MAX_PRIOR_STATES", "UNKNOWN_RULES", "LabelFn", "OnlineModel", "PriorFn"]
 
 MAX_PRIOR_STATES = 1_000_000  # states a prior function may name transitively (then an error)
+KEPT_LINEAGE = 8  # recent Counts values a new one is recorded against (counts_lineage.py)
 UNKNOWN_RULES = ("stay", "unsafe")
 _NONE: dict[int, float] = {}  # (a row without prior pseudo-counts; never mutated)
 
@@ -107,6 +111,11 @@ class OnlineModel:
         self._dirty: set[int] = set()  # rows with new observations since the last synthesis
         self._pending: set[int] = set()  # rows new to the last synthesis, as of a skipped one
         self._new_states = False  # states added since the last synthesis
+        # the rows the kept arrays rewrote since the last counts() (None: rebuilt whole), and
+        # per recent Counts value (up to KEPT_LINEAGE) the rows rewritten since it: each
+        # counts() records its rows against those (mdp/counts_lineage.py)
+        self._rewritten: list[np.ndarray] | None = None
+        self._since: list[tuple[weakref.ref[Counts], np.ndarray]] = []
         self._nexts: dict[tuple[int, int], dict[str, int]] = {}
         self._doomed: dict[tuple[int, int], bool] = {}
         prior = self.prior
@@ -271,13 +280,17 @@ class OnlineModel:
                 np.concatenate([pv, w]), n_s, np.float64,
             )  # fmt: skip
             r, j, c = (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0, np.int64))
+            self._rewritten = None  # (rows may have moved between the parts: no record)
         first = self._initial_name or (self._starts[0] if self._starts else None)
         initial = 0 if first is None else self._s_index[first]
-        return Counts(
+        counts = Counts(
             tuple(self._states), self._actions, initial, tuple(self._label_sets),
             self._label_array(),
             r, j.astype(np.int32, copy=False), c, pr, pj.astype(np.int32, copy=False), pv,
         )  # fmt: skip
+        self._since = record_rows(counts, self._since, self._rewritten, KEPT_LINEAGE)
+        self._rewritten = []
+        return counts
 
     def _label_array(self) -> np.ndarray:
         """``_state_label`` as a read-only int32 array, kept: states are only appended, so
@@ -366,11 +379,12 @@ class OnlineModel:
         n = max(len(self._states), 1)  # (reading rows may have met new states)
         if self._obs is None:
             r, j, w = canonical_coo(*entries, n, np.float64)
+            self._rewritten = None
         else:  # drop the stale rows' entries, merge their new ones in (no sort of the rest)
-            r, j, w = _merge_rows(
-                self._obs, np.fromiter(sorted(stale), dtype=np.int64, count=len(stale)),
-                canonical_coo(*entries, n, np.float64),
-            )  # fmt: skip
+            at = np.fromiter(sorted(stale), dtype=np.int64, count=len(stale))
+            r, j, w = _merge_rows(self._obs, at, canonical_coo(*entries, n, np.float64))
+            if self._rewritten is not None:
+                self._rewritten.append(at)
         arrays = (r, j, w)
         for x in arrays:
             x.flags.writeable = False  # shared by the Counts values made from them
@@ -431,6 +445,7 @@ class OnlineModel:
         """The store was replaced (restore): re-read every row at the next use."""
         self._obs = None
         self._obs_stale = set()
+        self._rewritten = None
 
     def _prior_arrays(self, first: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The prior's pseudo-counts of the states from ``first`` on, with the unknown-row
@@ -468,6 +483,10 @@ class OnlineModel:
         if self._prior_cache is not None and first >= n:
             return self._prior_cache
         chunk = self._prior_arrays(first)
+        if self._prior_cache is None or first == 0:
+            self._rewritten = None
+        elif self._rewritten is not None:  # (the rows of states appended, mostly)
+            self._rewritten.append(np.arange(first * self._n_actions, n * self._n_actions))
         if self._prior_cache is not None and first > 0:
             pr, pj, pv = self._prior_cache
             cut = int(np.searchsorted(pr, first * self._n_actions))
