@@ -22,7 +22,8 @@
  *   pays a few array operations per stretch (or a masked pass with temporaries).
  * - `estimate`: mdp/estimate_rows' counts check (the counts outside the changed rows equal
  *   the previous ones) and the changed rows' estimates in one call (~25 array operations
- *   and two binary searches per row and part in numpy).
+ *   and two binary searches per row and part in numpy); `differing`: which of those rows'
+ *   estimates moved from the previous MDP's.
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before
  * it is used (ValueError, never a crash); the loops run without the GIL.
@@ -828,6 +829,84 @@ done:
     return result;
 }
 
+static const char differing_doc[] =
+    "differing(rows, row_ptr, succ, prob, known, lengths, new_succ, new_prob, new_known)\n"
+    "    -> bytes\n\n"
+    "Per row of `rows` (sorted, distinct) whether its new data -- `lengths` entries each\n"
+    "(int64), concatenated in row order in `new_succ` (int32/int64) and `new_prob` (float64),\n"
+    "known flag `new_known` (bool) -- differ from the row of the CSR (row_ptr int64, succ,\n"
+    "prob float64, known bool): in length, known flag, a successor or a probability's bits;\n"
+    "rows past the CSR's end differ.  One uint8 flag per row (mdp/estimate_rows._differing).\n"
+    "ValueError for inconsistent sizes or rows out of order.";
+
+static PyObject *differing(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[9];
+    if (!PyArg_ParseTuple(args, "OOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
+                          &o[7], &o[8]))
+        return NULL;
+    Buf rows = {0}, ptr = {0}, succ = {0}, prob = {0}, known = {0}, len = {0}, nsucc = {0};
+    Buf nprob = {0}, nknown = {0};
+    PyObject *result = NULL;
+    if (get(o[0], &rows, 'i', 0, "rows") || get(o[1], &ptr, 'i', 0, "row_ptr") ||
+        get(o[2], &succ, 'i', 0, "succ") || get(o[3], &prob, 'd', 0, "prob") ||
+        get(o[4], &known, 'b', 0, "known") || get(o[5], &len, 'i', 0, "lengths") ||
+        get(o[6], &nsucc, 'i', 0, "new_succ") || get(o[7], &nprob, 'd', 0, "new_prob") ||
+        get(o[8], &nknown, 'b', 0, "new_known"))
+        goto done;
+    Py_ssize_t m = len_of(&rows), n_rows = len_of(&ptr) - 1, nnz = len_of(&succ);
+    if (ptr.view.itemsize != 8 || n_rows < 0 || len_of(&known) != n_rows ||
+        len_of(&prob) != nnz || len_of(&len) != m || len_of(&nknown) != m ||
+        len_of(&nprob) != len_of(&nsucc)) {
+        PyErr_SetString(PyExc_ValueError, "differing: inconsistent array sizes");
+        goto done;
+    }
+    PyObject *flags = PyBytes_FromStringAndSize(NULL, m);
+    if (!flags) goto done;
+    uint8_t *out = (uint8_t *)PyBytes_AS_STRING(flags);
+    const int64_t *p = (const int64_t *)ptr.view.buf;
+    const double *pr = (const double *)prob.view.buf, *npr = (const double *)nprob.view.buf;
+    const uint8_t *kn = (const uint8_t *)known.view.buf, *nkn = (const uint8_t *)nknown.view.buf;
+    Py_ssize_t total = len_of(&nsucc), k = 0;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    int64_t last = -1;
+    for (Py_ssize_t i = 0; i < m && !bad; i++) {
+        int64_t r = at(&rows, i), n = at(&len, i);
+        if (r <= last || n < 0 || n > total - k) {
+            bad = 1;
+            break;
+        }
+        last = r;
+        int d = 1;
+        if (r < n_rows) {
+            int64_t lo = p[r], hi = p[r + 1];
+            if (lo < 0 || hi < lo || hi > nnz) {
+                bad = 1;
+                break;
+            }
+            d = hi - lo != n || (kn[r] != 0) != (nkn[i] != 0);
+            for (int64_t e = 0; !d && e < n; e++)
+                d = at(&succ, lo + e) != at(&nsucc, k + e) ||
+                    memcmp(pr + lo + e, npr + k + e, sizeof(double)) != 0;
+        }
+        out[i] = (uint8_t)d;
+        k += n;
+    }
+    if (k != total) bad = 1;
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        Py_DECREF(flags);
+        PyErr_SetString(PyExc_ValueError, "differing: rows out of order or lengths out of range");
+    } else {
+        result = flags;
+    }
+done:
+    release(&rows), release(&ptr), release(&succ), release(&prob), release(&known);
+    release(&len), release(&nsucc), release(&nprob), release(&nknown);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"grow", grow, METH_VARARGS, grow_doc},
     {"reach", reach, METH_VARARGS, reach_doc},
@@ -835,6 +914,7 @@ static PyMethodDef methods[] = {
     {"copy_outside", copy_outside, METH_VARARGS, copy_outside_doc},
     {"splice_ptr", splice_ptr, METH_VARARGS, splice_ptr_doc},
     {"estimate", estimate, METH_VARARGS, estimate_doc},
+    {"differing", differing, METH_VARARGS, differing_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -271,3 +271,28 @@ def test_estimate_kernel_checks_its_input() -> None:
     assert _g.estimate(np.array([0]), 1, part, part, prior, prior, 1) is None  # succ >= n_states
     assert _g.estimate(np.array([0]), 2, part, part, z, prior, 1) is None  # row 1 differs
     assert _g.estimate(np.array([0]), 2, part, part, z, prior, 0) is not None  # (not compared)
+
+
+def test_differing_kernel_flags_moved_rows_and_checks_its_input() -> None:
+    assert _g is not None
+    ptr = np.array([0, 2, 2, 3], dtype=np.int64)
+    succ, prob = np.array([0, 1, 2], dtype=np.int32), np.array([0.5, 0.5, 1.0])
+    known = np.array([True, False, True])
+    rows = np.array([0, 1, 2, 3])  # row 3 is new
+    lengths = np.array([2, 0, 1, 1], dtype=np.int64)
+    new_succ = np.array([0, 1, 2, 0], dtype=np.int32)
+    new_prob = np.array([0.5, 0.5, -0.0 + 1.0, 1.0])
+    new_known = np.array([True, True, True, True])
+    got = _g.differing(rows, ptr, succ, prob, known, lengths, new_succ, new_prob, new_known)
+    assert np.frombuffer(got, bool).tolist() == [False, True, False, True]
+    moved = new_prob.copy()
+    moved[1] = np.nextafter(0.5, 1.0)
+    got = _g.differing(rows, ptr, succ, prob, known, lengths, new_succ, moved, new_known)
+    assert np.frombuffer(got, bool).tolist()[0]
+    with pytest.raises(ValueError, match="order"):
+        _g.differing(rows[::-1].copy(), ptr, succ, prob, known, lengths, new_succ, new_prob,
+                     new_known)  # fmt: skip
+    with pytest.raises(ValueError, match="range"):
+        _g.differing(rows, ptr, succ, prob, known, lengths + 1, new_succ, new_prob, new_known)
+    with pytest.raises(ValueError, match="sizes"):
+        _g.differing(rows, ptr, succ, prob[:2], known, lengths, new_succ, new_prob, new_known)

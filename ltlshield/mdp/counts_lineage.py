@@ -6,9 +6,10 @@ the whole COO arrays, which at MiniGrid's sizes (~35 000 entries, a new layout p
 cost as much as the rest of the estimate. The code that builds a ``Counts`` from an earlier
 one often knows which rows it rewrote (the online model re-reads only rows with new data,
 and appends the rows of states found since: shield/online_model.py). It records that here,
-``derived(child, parent, rows)``: the arrays of ``child`` hold, for every row outside
-``rows``, exactly the entries ``parent`` holds for it (same successors and values, in the
-same order), and are sorted by row (a child may be recorded against several parents).
+``derived(child, parent, rows)``: the states and state labels of ``child`` extend those of
+``parent`` (states appended), and its arrays hold, for every row outside ``rows``, exactly
+the entries ``parent`` holds for it (same successors and values, in the same order), sorted
+by row (a child may be recorded against several parents).
 ``rows_since(new, old)`` returns the rows recorded for that pair (None if none are): the
 estimate then re-estimates those rows too and skips the compare.
 
@@ -42,8 +43,9 @@ _LINKS: dict[int, tuple[weakref.ref[Any], list[tuple[weakref.ref[Any], np.ndarra
 
 
 def derived(child: Any, parent: Any, rows: np.ndarray) -> None:
-    """Record that ``child``'s COO arrays hold ``parent``'s entries for every row outside
-    ``rows`` (int64, any order; duplicates allowed), and are sorted by row."""
+    """Record that ``child``'s states and labels extend ``parent``'s and its COO arrays hold
+    ``parent``'s entries for every row outside ``rows`` (int64, any order; duplicates
+    allowed), sorted by row."""
     key = id(child)
     link = _LINKS.get(key)
     if link is None or link[0]() is not child:

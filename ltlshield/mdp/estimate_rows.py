@@ -44,14 +44,14 @@ def estimate_rows(
     ``splice_rows``), or None (numpy; the same results)."""
     n_old, n_a = previous.n_states, previous.n_actions
     n_new = counts.n_states
-    if not _same_space(previous, counts) or previous.has_prior != counts.has_prior:
+    since = rows_since(counts, previous)  # recorded by the code that made ``counts``
+    if not _same_space(previous, counts, since is None) or previous.has_prior != counts.has_prior:
         return None
     if previous_mdp.n_states != n_old or previous_mdp.l1_radius is not None:
         return None
     n_rows = n_new * n_a
     hint = np.asarray(rows, dtype=np.int64).reshape(-1)
     hint = hint[(hint >= 0) & (hint < n_rows)]
-    since = rows_since(counts, previous)  # recorded by the code that made ``counts``
     extra = [] if since is None else [since[since < n_rows]]
     todo = distinct(np.concatenate([hint, np.arange(n_old * n_a, n_rows, dtype=np.int64), *extra]))
     check = since is None
@@ -64,6 +64,15 @@ def estimate_rows(
             return None
     length, succ, prob, live = got
     succ = succ.astype(previous_mdp.succ.dtype, copy=False)
+    moved = None
+    if kernel is not None:  # which rows' estimates moved, before the splice (one pass)
+        c = np.ascontiguousarray
+        flags = kernel.differing(
+            todo, c(previous_mdp.row_ptr, dtype=np.int64), c(previous_mdp.succ),
+            c(previous_mdp.prob, dtype=np.float64), c(previous_mdp.known),
+            c(length, dtype=np.int64), c(succ), c(prob, dtype=np.float64), c(live, dtype=bool),
+        )  # fmt: skip
+        moved = todo[np.frombuffer(flags, dtype=bool)]
     old_ptr = previous_mdp.row_ptr
     if n_new == n_old and np.array_equal(old_ptr[todo + 1] - old_ptr[todo], length):
         # the rows kept their lengths: the row pointer is shared, successors too if equal
@@ -92,7 +101,7 @@ def estimate_rows(
         label_sets=counts.label_sets, label_of=counts.label_of, row_ptr=ptr, succ=new_succ,
         prob=new_prob, known=known,
     )  # fmt: skip
-    return mdp, _differing(previous_mdp, mdp, todo)
+    return mdp, _differing(previous_mdp, mdp, todo) if moved is None else moved
 
 
 def _new_rows(
@@ -161,16 +170,19 @@ def _compiled_rows(
     )  # fmt: skip
 
 
-def _same_space(previous: Counts, counts: Counts) -> bool:
+def _same_space(previous: Counts, counts: Counts, check: bool = True) -> bool:
     """Same actions and initial state; ``counts``' states extend ``previous``' with the same
-    labels (the label table may have grown at its end)."""
+    labels (the label table may have grown at its end; the states and labels of the old
+    states not compared when not ``check``: recorded, mdp/counts_lineage.py)."""
     n_old = previous.n_states
     if previous.actions != counts.actions or previous.initial != counts.initial:
         return False
-    if counts.n_states < n_old or not states_extend(counts.states, previous.states):
-        return False
     k = len(previous.label_sets)
-    if counts.label_sets[:k] != previous.label_sets:
+    if counts.n_states < n_old or counts.label_sets[:k] != previous.label_sets:
+        return False
+    if not check:
+        return True
+    if not states_extend(counts.states, previous.states):
         return False
     return bool(np.array_equal(previous.label_of, np.asarray(counts.label_of)[:n_old]))
 
