@@ -11,7 +11,8 @@
  * a diagonal), `bfs_layers`, `almost_sure` and `backup_all` (docs/solver.md, "Compiled
  * kernels").  Every row is summed from 0.0 in entry order, as scipy's csr_matvec does, so the
  * numpy paths give the same floats.  `product_rows` builds the whole product breadth-first
- * (product.build_product), numbered and laid out as its numpy path does.
+ * (product.build_product), numbered and laid out as its numpy path does; `normalize_rows`
+ * the point estimate of sorted counts (mdp/estimate.py) in one pass.
  *
  * Only the Python buffer protocol is used (no numpy C API, so no build-time numpy).  Every
  * index is checked before it is used; the loops run without the GIL.
@@ -1410,6 +1411,100 @@ done:
     return result;
 }
 
+/* ---- normalize_rows: the point estimate of sorted COO counts ---------------------------- */
+
+/* One pass over the rows' runs: each row's total (from 0.0 in entry order, as numpy's
+ * bincount sums it), then its entries divided by it while they are in cache.  Returns 0, 1
+ * when the rows are not sorted (the caller keeps its numpy path), -1 on a row out of range. */
+#define NORMALIZE(NAME, ROW_T, W_T)                                                          \
+    static int NAME(const ROW_T *row, const W_T *w, Py_ssize_t m, Py_ssize_t n_rows,        \
+                    double *prob, int64_t *ptr, unsigned char *known) {                     \
+        Py_ssize_t j = 0;                                                                   \
+        int64_t next = 0; /* the first row whose pointer is not yet written */              \
+        ptr[0] = 0;                                                                         \
+        while (j < m) {                                                                     \
+            int64_t r = (int64_t)row[j];                                                    \
+            if (r < next - 1 || r < 0) return r < 0 ? -1 : 1;                               \
+            if (r >= n_rows) return -1;                                                     \
+            if (r == next - 1) return 1; /* a row met again after another: not sorted */    \
+            for (; next <= r; next++) {                                                     \
+                ptr[next] = j;                                                              \
+                if (next < r) known[next] = 0;                                              \
+            }                                                                               \
+            Py_ssize_t end = j;                                                             \
+            double total = 0.0;                                                             \
+            while (end < m && (int64_t)row[end] == r) total += (double)w[end++];            \
+            for (Py_ssize_t k = j; k < end; k++) prob[k] = (double)w[k] / total;            \
+            known[r] = total > 0.0;                                                         \
+            j = end;                                                                        \
+        }                                                                                   \
+        for (; next <= n_rows; next++) {                                                    \
+            ptr[next] = m;                                                                  \
+            if (next < n_rows) known[next] = 0;                                             \
+        }                                                                                   \
+        return 0;                                                                           \
+    }
+
+NORMALIZE(normalize_64_i, int64_t, int64_t)
+NORMALIZE(normalize_64_d, int64_t, double)
+NORMALIZE(normalize_32_i, int32_t, int64_t)
+NORMALIZE(normalize_32_d, int32_t, double)
+
+static const char normalize_rows_doc[] =
+    "normalize_rows(row, weight, n_rows, prob, row_ptr, known) -> bool\n\n"
+    "The point estimate of counts given as COO entries sorted by row (mdp/estimate.py):\n"
+    "prob[j] = weight[j] / total[row[j]], total = the row's weights summed from 0.0 in entry\n"
+    "order (numpy's bincount floats), row_ptr (int64, n_rows + 1) the CSR row pointer and\n"
+    "known[r] = total > 0 (bool, n_rows).  row int32 or int64, weight int64 or float64\n"
+    "(cast to float64 as numpy does), prob float64 as long as row.  False (outputs\n"
+    "unspecified) when the rows are not sorted; a row outside [0, n_rows): ValueError.";
+
+static PyObject *normalize_rows(PyObject *self, PyObject *args) {
+    PyObject *o[6];
+    Py_ssize_t n_rows;
+    if (!PyArg_ParseTuple(args, "OOnOOO", &o[0], &o[1], &n_rows, &o[3], &o[4], &o[5]))
+        return NULL;
+    Buf row = {0}, w = {0}, prob = {0}, ptr = {0}, known = {0};
+    PyObject *result = NULL;
+    if (get(o[0], &row, 'i', 0, "row") || get(o[1], &w, '*', 0, "weight") ||
+        get(o[3], &prob, 'd', 1, "prob") || get(o[4], &ptr, 'i', 1, "row_ptr") ||
+        get(o[5], &known, 'b', 1, "known"))
+        goto done;
+    const char *f = w.view.format ? w.view.format : "B";
+    if (*f == '<' || *f == '=' || *f == '@') f++;
+    int wf = (f[1] == 0 && f[0] == 'd') ? 1 : (f[1] == 0 && (f[0] == 'l' || f[0] == 'q')) ? 0 : -1;
+    if (wf < 0 || w.view.itemsize != 8 || w.view.ndim > 1 || ptr.view.itemsize != 8) {
+        PyErr_SetString(PyExc_TypeError,
+                        "normalize_rows: weight must be int64 or float64, row_ptr int64");
+        goto done;
+    }
+    Py_ssize_t m = len_of(&row);
+    if (n_rows < 0 || len_of(&w) != m || len_of(&prob) != m || len_of(&ptr) != n_rows + 1 ||
+        len_of(&known) != n_rows) {
+        PyErr_SetString(PyExc_ValueError, "normalize_rows: inconsistent array sizes");
+        goto done;
+    }
+    int rc;
+    void *r = row.view.buf, *x = w.view.buf;
+    double *pr = prob.view.buf;
+    int64_t *pt = ptr.view.buf;
+    unsigned char *kn = known.view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    if (row.view.itemsize == 8)
+        rc = wf ? normalize_64_d(r, x, m, n_rows, pr, pt, kn) : normalize_64_i(r, x, m, n_rows, pr, pt, kn);
+    else
+        rc = wf ? normalize_32_d(r, x, m, n_rows, pr, pt, kn) : normalize_32_i(r, x, m, n_rows, pr, pt, kn);
+    Py_END_ALLOW_THREADS
+    if (rc < 0) {
+        PyErr_SetString(PyExc_ValueError, "normalize_rows: row index out of range");
+        goto done;
+    }
+    result = Py_NewRef(rc == 0 ? Py_True : Py_False);
+done:
+    release(&row), release(&w), release(&prob), release(&ptr), release(&known);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"max_backup", (PyCFunction)(void (*)(void))max_backup, METH_VARARGS | METH_KEYWORDS,
      max_backup_doc},
@@ -1421,6 +1516,7 @@ static PyMethodDef methods[] = {
     {"backup_all", backup_all, METH_VARARGS, backup_all_doc},
     {"chain_residual", chain_residual, METH_VARARGS, chain_residual_doc},
     {"product_rows", product_rows, METH_VARARGS, product_rows_doc},
+    {"normalize_rows", normalize_rows, METH_VARARGS, normalize_rows_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -11,6 +11,7 @@ from ltlshield.errors import ModelError
 from ltlshield.mdp.counts import counts_from_transitions
 from ltlshield.mdp.estimate import estimate, mdp_from_transitions
 from ltlshield.mdp.intervals import l1_radius
+from ltlshield.solve import native
 
 STATES = ["a", "b", "c"]
 
@@ -97,3 +98,65 @@ def test_estimate_of_counts_without_entries_is_all_unknown() -> None:
                     z.astype(np.int32), z, z, z.astype(np.int32), z.astype(np.float64))  # fmt: skip
     mdp = estimate(counts)
     assert not mdp.known.any() and mdp.prob.dtype == np.float64 and mdp.prob.size == 0
+
+
+_KERNELS = native.kernels()
+_needs_kernels = pytest.mark.skipif(_KERNELS is None, reason="compiled kernels not built")
+_FIELDS = ("row_ptr", "succ", "prob", "known", "label_of")
+
+
+def _random_counts(seed: int, prior: bool, zeros: bool):  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(seed)
+    states = [f"s{i}" for i in range(40)]
+    rows = [(str(rng.choice(states)), str(rng.choice(["go", "stay", "hop"])), str(s2))
+            for s2 in rng.choice(states, size=300)]  # fmt: skip
+    low = 0 if zeros else 1
+    transitions = [(s, a, t, int(rng.integers(low, 20))) for s, a, t in rows]
+    pseudo = [(s, a, t, float(rng.random())) for s, a, t in rows[:40]] if prior else None
+    return counts_from_transitions(states, ["go", "stay", "hop"], "s0", {"s3": ["goal"]},
+                                   transitions, prior=pseudo)  # fmt: skip
+
+
+@_needs_kernels
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_estimate_gives_the_same_mdp(seed: int) -> None:
+    counts = _random_counts(seed, prior=seed % 2 == 1, zeros=seed % 3 == 0)
+    want, got = estimate(counts), estimate(counts, kernel=_KERNELS)
+    for field in _FIELDS:  # bit for bit, NaN of rows whose counts are all zero included
+        a, b = getattr(want, field), getattr(got, field)
+        assert a.dtype == b.dtype, field
+        np.testing.assert_array_equal(a.view(np.uint8), b.view(np.uint8), err_msg=field)
+
+
+@_needs_kernels
+def test_normalize_rows_checks_its_input() -> None:
+    row = np.array([0, 0, 2, 5])
+    w = np.array([1, 3, 2, 4])
+    prob, ptr, known = np.empty(4), np.empty(7, dtype=np.int64), np.empty(6, dtype=bool)
+    assert _KERNELS.normalize_rows(row, w, 6, prob, ptr, known)
+    assert prob.tolist() == [0.25, 0.75, 1.0, 1.0] and ptr.tolist() == [0, 2, 2, 3, 3, 3, 4]
+    assert known.tolist() == [True, False, True, False, False, True]
+    assert not _KERNELS.normalize_rows(row[::-1].copy(), w, 6, prob, ptr, known)  # unsorted
+    with pytest.raises(ValueError, match="out of range"):
+        _KERNELS.normalize_rows(np.array([0, 0, 2, 6]), w, 6, prob, ptr, known)
+    with pytest.raises(ValueError, match="out of range"):
+        _KERNELS.normalize_rows(np.array([-1, 0, 2, 5]), w, 6, prob, ptr, known)
+    with pytest.raises(ValueError, match="inconsistent"):
+        _KERNELS.normalize_rows(row, w, 5, prob, ptr, known)
+    with pytest.raises(TypeError, match="int64 or float64"):
+        _KERNELS.normalize_rows(row, w.astype(np.int32), 6, prob, ptr, known)
+    with pytest.raises(TypeError, match="writable"):
+        _KERNELS.normalize_rows(row, w, 6, np.frombuffer(prob.tobytes()), ptr, known)
+
+
+def test_unsorted_rows_keep_the_numpy_path() -> None:
+    # a kernel that declines (rows not sorted) leaves the numpy estimate
+    class Declines:
+        @staticmethod
+        def normalize_rows(*args: object) -> bool:
+            return False
+
+    counts = _random_counts(1, prior=False, zeros=False)
+    want, got = estimate(counts), estimate(counts, kernel=Declines())
+    for field in _FIELDS:
+        np.testing.assert_array_equal(getattr(want, field), getattr(got, field))

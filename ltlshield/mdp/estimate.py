@@ -10,6 +10,7 @@ an L1 radius per row, or with ``support="unknown"`` the worst case itself).
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -22,7 +23,11 @@ from ltlshield.mdp.space import build_space, index_transitions
 
 
 def estimate(
-    counts: Counts, *, confidence: float | None = None, support: SupportArg = "observed"
+    counts: Counts,
+    *,
+    confidence: float | None = None,
+    support: SupportArg = "observed",
+    kernel: Any = None,
 ) -> MDP:
     """The point estimate of Eq. 7 (counts plus prior pseudo-counts), optionally robust.
 
@@ -31,7 +36,9 @@ def estimate(
     the successors: ``"observed"`` (the counts and the prior name all of them: the transition
     graph is known), ``"unknown"`` (unseen successors are possible; their mass goes to the
     absorbing state ``"<unseen>"``, a violation), or a function / mapping ``(state, action) ->
-    possible successors``. See ``mdp/confidence.py``.
+    possible successors``. See ``mdp/confidence.py``. ``kernel``: the compiled kernel module
+    (``solve.native.kernels()``; this layer does not import solve.*) -- its
+    ``normalize_rows`` gives the point estimate in one pass, the same floats.
 
     Raises
     ------
@@ -61,6 +68,10 @@ def estimate(
         succ = succ.astype(np.int32, copy=False)  # canonical_coo's own array
     else:  # the counts' arrays are not shared with the MDP (an online model reuses its own)
         row, succ, w = counts.row, counts.succ.astype(np.int32), counts.count
+    if confidence is None and kernel is not None:
+        mdp = _compiled(counts, row, succ, w, n_rows, kernel)
+        if mdp is not None:
+            return mdp
     # bincount sums each row's weights in float64 in entry order (int64 counts cast exactly),
     # and the division casts the counts block by block: no float64 copy of them is kept
     # (float64 even without entries: bincount of no weights is int64)
@@ -80,6 +91,28 @@ def estimate(
         prob=prob,
         known=total > 0,
     )
+
+
+def _compiled(
+    counts: Counts, row: np.ndarray, succ: np.ndarray, w: np.ndarray, n_rows: int, kernel: Any
+) -> MDP | None:
+    """The point estimate by ``kernel.normalize_rows`` (one pass over the sorted rows: each
+    row's total summed in entry order, its entries divided while in cache -- the floats of
+    bincount, the gather and the division below); None when the arrays do not fit it (the
+    numpy path then)."""
+    if row.dtype not in (np.int32, np.int64) or w.dtype not in (np.int64, np.float64):
+        return None
+    prob = np.empty(row.shape[0], dtype=np.float64)
+    ptr, known = np.empty(n_rows + 1, dtype=np.int64), np.empty(n_rows, dtype=bool)
+    if not kernel.normalize_rows(
+        np.ascontiguousarray(row), np.ascontiguousarray(w), n_rows, prob, ptr, known
+    ):
+        return None  # rows not sorted
+    return MDP(
+        states=counts.states, actions=counts.actions, initial=counts.initial,
+        label_sets=counts.label_sets, label_of=counts.label_of, row_ptr=ptr, succ=succ,
+        prob=prob, known=known,
+    )  # fmt: skip
 
 
 def mdp_from_transitions(

@@ -222,6 +222,7 @@ def load_mdp(mdp: ModelLike, confidence: float | None, support: Any = None) -> M
         return mdp
     from ltlshield.mdp.counts import Counts, load_counts
     from ltlshield.mdp.estimate import estimate
+    from ltlshield.solve import native
 
     if isinstance(mdp, str | os.PathLike):
         if _is_model_path(mdp):  # a known model (PRISM, DRN, .tra): read by stormpy
@@ -231,7 +232,8 @@ def load_mdp(mdp: ModelLike, confidence: float | None, support: Any = None) -> M
         mdp = load_counts(mdp)
     if not isinstance(mdp, Counts):
         raise UserError(f"expected an MDP, Counts or counts file, got {type(mdp).__name__}")
-    return estimate(mdp, confidence=confidence, support="observed" if support is None else support)
+    kind = "observed" if support is None else support
+    return estimate(mdp, confidence=confidence, support=kind, kernel=native.kernels())
 
 
 def named_states(mdp: MDP) -> MDP:
