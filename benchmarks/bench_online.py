@@ -34,7 +34,14 @@ stage, checking that both give the same values bit for bit.
     python benchmarks/bench_online.py [--steps 300000] [--seeds 3] [--big 1e4 1e5 | --big]
                                       [--no-skip] [--share-steps 30000] [--minigrid-steps 30000]
                                       [--skip-online] [--skip-share] [--no-check] [--unbounded]
-                                      [--stages]
+                                      [--stages] [--margins]
+
+``--margins``: in the MiniGrid run with the skip test on, at every finite-horizon test with
+a row of cost c > 0 the least decision margin on its cone (the widest uniform interval
+around Q that keeps every decision there, by skipbound's own comparison) against skipbound's
+bound and a *drift budget* H · max d/2 over the changed rows (issue 14, sixth session: a
+budget that would skip a test without reading the rows must stay below that margin; this
+run's timings then include the probe, so quote them from a run without it).
 
 ``--stages``: in the MiniGrid runs with the skip test on and off (the absorbing ones), the
 CPU time per call of the skip test's stages (row estimates, the product rows, the rows
@@ -317,6 +324,66 @@ def stage_timers(on: bool) -> Iterator[dict[str, list[float]]]:
             setattr(target, name, fn)
 
 
+def least_margin(product: Any, q: np.ndarray, cone: np.ndarray, rule: Any, region: Any) -> float:
+    """The widest uniform interval around every Q of ``cone`` (rows of ``q``) that keeps its
+    decisions (skipbound._same_decisions, bisected): the budget a drift bound must stay under."""
+    from ltlshield.shield.skipbound import _same_decisions
+
+    lo, hi = 0.0, 1.0
+    if _same_decisions(product, q, q, np.full_like(q, lo), cone, rule, region):
+        return 0.0
+    for _ in range(40):
+        mid = (lo + hi) / 2
+        same = not _same_decisions(product, q, q, np.full_like(q, mid), cone, rule, region)
+        lo, hi = (mid, hi) if same else (lo, mid)
+    return lo
+
+
+@contextlib.contextmanager
+def margin_probe(on: bool) -> Iterator[list[tuple[float, float, float]]]:
+    """(``--margins``) At every finite-horizon skip test with a row of cost c > 0, the least
+    decision margin on the cone, skipbound's bound (max bQ) and a drift budget H · max d/2 over
+    the changed rows (d: the L1 distance the test sees; any budget built from per-observation
+    bounds is at least this)."""
+    import ltlshield.shield.skipbound as sb
+
+    found: list[tuple[float, float, float]] = []
+    plain = sb.decisions_fixed
+
+    def probed(product: Any, V: Any, Q: Any, region: Any, rule: Any, new: Any, reverse: Any,
+               *a: Any, **k: Any) -> Any:  # fmt: skip
+        out = plain(product, V, Q, region, rule, new, reverse, *a, **k)
+        if not (IN_TRIGGER[0] and rule.horizon and not rule.robust and new.rows.size):
+            return out
+        rows = sb._changed_product_rows(product, V, new)
+        if isinstance(rows, str) or not (rows.cost > 0).any():
+            return out
+        cone = sb._cone(product, rows, rule.horizon, reverse() if callable(reverse) else reverse)
+        q = np.asarray(Q, dtype=np.float64).reshape(-1, product.n_actions)[cone]
+        bound = float(sb._bound(product, rows, rule.horizon, cone).max(initial=0.0))
+        budget = rule.horizon * float(rows.half_d.max(initial=0.0))
+        found.append((least_margin(product, q, cone, rule, region), bound, budget))
+        return out
+
+    if on:
+        sb.decisions_fixed = probed  # type: ignore[assignment]
+    try:
+        yield found
+    finally:
+        sb.decisions_fixed = plain  # type: ignore[assignment]
+
+
+def margin_report(found: list[tuple[float, float, float]]) -> None:
+    if not found:
+        return
+    margin, bound, budget = (sorted(x) for x in zip(*found, strict=True))
+    decides = sum(b + 1e-13 < m for m, _, b in found)
+    print(f"      drift budget (H · max d/2 of the changed rows) below the least decision "
+          f"margin on the cone: {decides} of {len(found)} tests; medians: margin "
+          f"{statistics.median(margin):.4f}, skipbound's bound {statistics.median(bound):.4f}, "
+          f"budget {statistics.median(budget):.4f}")  # fmt: skip
+
+
 def share_minigrid(args: argparse.Namespace) -> None:
     try:
         import minigrid  # noqa: F401
@@ -351,9 +418,13 @@ def share_minigrid(args: argparse.Namespace) -> None:
             made.append(sh)
             return sh
 
-        with stage_timers(args.stages and absorb) as times:
+        with (
+            stage_timers(args.stages and absorb) as times,
+            margin_probe(args.margins and skip and absorb) as margins,
+        ):
             train_gym(base, shield_fn=fn)
         share_report(name, bare, args.minigrid_steps, made)
+        margin_report(margins)
         if times:
             print("      stages (CPU per call): " + "; ".join(
                 f"{k} {len(t)} x {1e3 * statistics.fmean(t):.3f} ms" for k, t in times.items()
@@ -450,6 +521,13 @@ def main() -> None:
         action="store_true",
         help="MiniGrid, skip test on and off: CPU per call of the skip test's and the "
         "re-synthesis's stages",
+    )
+    ap.add_argument(
+        "--margins",
+        action="store_true",
+        help="MiniGrid, skip test on: at every finite-horizon test the least decision margin on "
+        "the cone against skipbound's bound and a drift budget (not timed: the probe's work is "
+        "inside the triggers)",
     )
     ap.add_argument("--no-skip", action="store_true",
                     help="online runs without the skip test (skip_unchanged=False): every "

@@ -162,3 +162,36 @@ def test_skip_flag_is_saved(tmp_path: Path) -> None:
     again = OnlineShield.load(tmp_path, labels=labels.__getitem__)
     assert again.skip_unchanged is False
     assert [e.kind for e in again.log] == [e.kind for e in shield.log]
+
+
+def test_changed_rows_skip_the_store_report_only_when_record_made_every_change(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """OnlineShield._take_changed empties a per-cell store's report without converting its
+    names only while every change came through ``record`` (store total and observations grew
+    alike); a change made past ``record`` is read from the report (and still tested)."""
+    mdp = random_mdp(12, 2, seed=4, props=("bad",), label_density=0.3)
+    labels = {
+        s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
+    }
+    shield = OnlineShield(
+        "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
+        labels=labels.__getitem__, min_new_samples=2, mode="max-risk", delta=0.3, horizon=3,
+    )  # fmt: skip
+    random_walk(shield, mdp, np.random.default_rng(1), 300)
+    pulls: list[int] = []
+    pull = OnlineShield._pull_changes
+    monkeypatch.setattr(OnlineShield, "_pull_changes", lambda self: pulls.append(1) or pull(self))
+    s0, s1, act = mdp.states[0], mdp.states[1], mdp.actions[1]
+    row = shield._s_index[s0] * len(mdp.actions) + 1
+    shield._take_changed()  # (the mark is set by a full take at the latest here)
+    shield.record(s0, act, s1)
+    pulls.clear()
+    assert row in shield._take_changed() and not pulls  # recorded: the report is not read
+    other = shield._s_index[s1] * len(mdp.actions) + 1
+    shield._dirty.clear()
+    shield.store.record(s1, act, s0)  # past record: only the store knows
+    assert other in shield._take_changed() and pulls
+    shield.record(s0, act, s1)
+    pulls.clear()
+    assert row in shield._take_changed() and not pulls  # consistent again

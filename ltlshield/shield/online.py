@@ -221,6 +221,7 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         self.store: CountStore = CellCounts() if store is None else store
         self._init_model()
         self._unabsorbed: set[int] = set()  # rows a skip did not absorb: tested again
+        self._store_mark: int | None = None  # CellCounts total - observations (_take_changed)
         self.initial_states: tuple[str, ...] | None = (
             None if initial_states is None else tuple(state_name(s) for s in initial_states)
         )
@@ -339,8 +340,17 @@ class OnlineShield(OnlineSaving, OnlineCursor):
     def _take_changed(self) -> set[int]:
         """Rows with new data since the last synthesis (recorded here or reported by the
         store, which may change many rows per observation); they are re-read into the kept
-        observation arrays at the next ``counts()`` / ``row_estimates``."""
-        self._pull_changes()
+        observation arrays at the next ``counts()`` / ``row_estimates``. A per-cell store
+        grown only by ``record`` since its report was last taken in full (its total and
+        ``observations`` grew alike) reports rows ``_dirty`` has: emptied, not converted."""
+        store, mark = self.store, self._store_mark
+        if type(store) is CellCounts and mark == store.total - self.observations:
+            store.pop_changed()
+        else:
+            self._pull_changes()
+            self._store_mark = (
+                store.total - self.observations if type(store) is CellCounts else None
+            )
         rows = self._dirty | self._popped
         self._popped = set()
         self._obs_stale |= rows
@@ -400,19 +410,9 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         info = new.stats.get("warm_start", {})
         warm, recomputed = bool(info.get("used", False)), int(info.get("recomputed_states", 0))
         kind = "incremental" if warm or info.get("incremental") else "full"
-        self.log.append(
-            Resynthesis(
-                *where,
-                seconds,
-                changed,
-                self.observations,
-                warm,
-                recomputed,
-                kind,
-                decisions,
-                why,
-            )
-        )
+        entry = Resynthesis(*where, seconds, changed, self.observations, warm, recomputed, kind,
+                            decisions, why)  # fmt: skip
+        self.log.append(entry)
         return True
 
     # ------------------------------------------------------------------ reporting

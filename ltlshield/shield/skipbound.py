@@ -67,6 +67,16 @@ V'_k < 1 for some k < H, so the exact check iterates them like any other state (
 state that stays in W gives 1 up to rounding). A W state farther from every such state keeps
 V'_k = 1 for k < H: its old W-keeping strategy follows old rows for those H - 1 steps.
 
+**No drift budget.** A test that skips without reading the changed rows would bound their
+drift instead: one observation moves a row of total weight n by L1 <= 2/(n+1), so rows
+with accumulated bounds D_r move Q_H by at most H · max D_r / 2 (the bound above with
+c <= d/2), and a trigger could be skipped when that stays below the least decision margin
+on the rows' cones. Measured first (``bench_online.py --margins``, docs/shield.md "Skip
+tests, sixth session"): on MiniGrid LavaCrossingS9N1 even the budget of the distances the
+test actually sees (a lower bound of any such budget) is far above the least margin on
+the cone in every test — the cones hold states next to lava whose Q sits within ~0.02 of
+1 - δ — so no budget is kept; the exact check decides instead.
+
 **When it gives up** (``Check.reason``): the cone holds more than ``MAX_CONE_SHARE`` (a
 quarter) of a product of more than ``MIN_CONE`` states (then testing costs what
 re-synthesizing does; typically many rows changed since the last synthesis, and a
