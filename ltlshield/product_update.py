@@ -92,8 +92,8 @@ def update_product(
     start_idx = previous.initial_states
     if starts is not None and len(starts):
         keys = np.asarray(starts, dtype=np.int64) * n_q + aut.initial
-        _, first = np.unique(keys, return_index=True)
-        found_starts = grow.lookup(keys[np.sort(first)])
+        once = np.fromiter(dict.fromkeys(keys.tolist()), np.int64)  # (few: first occurrences)
+        found_starts = grow.lookup(once)
         fresh = found_starts[~member(found_starts, previous.initial_states)]
         start_idx = np.concatenate([start_idx, fresh.astype(start_idx.dtype)])
     grow.expand()
@@ -105,12 +105,16 @@ def update_product(
             return same
     new_rows = np.arange(n_old * n_a, n_new * n_a, dtype=np.int64)
     all_rows = np.concatenate([old_rows, new_rows])
-    order = np.argsort(all_rows, kind="stable")
     succ_new, prob_new, len_new, known_new = grow.new_rows()
     lengths = np.concatenate([len_old, len_new])
+    if old_rows.size < 2 or bool((old_rows[1:] > old_rows[:-1]).all()):  # in row order
+        entries = [np.concatenate([succ_old, succ_new]), np.concatenate([prob_old, prob_new])]
+    else:
+        order = np.argsort(all_rows, kind="stable")
+        entries = list(_in_row_order([succ_old, succ_new], [prob_old, prob_new], lengths, order))
+        all_rows, lengths = all_rows[order], lengths[order]
     row_ptr, (succ, prob) = splice_rows(
-        previous.row_ptr, [previous.succ, previous.prob], all_rows[order], lengths[order],
-        list(_in_row_order([succ_old, succ_new], [prob_old, prob_new], lengths, order)),
+        previous.row_ptr, [previous.succ, previous.prob], all_rows, lengths, entries,
         n_new * n_a, kernel,
     )  # fmt: skip
     known = np.concatenate([previous.known, known_new])
