@@ -55,6 +55,33 @@ static int get(PyObject *obj, Buf *b, char kind, int writable, const char *name)
     return 0;
 }
 
+/* One array argument of a kernel: the object, the Buf it fills, and get()'s kind, writable
+ * flag and name.  A kernel lists its arrays in a table, takes them with get_all() and gives
+ * them back with release_all() (the place of the get / release chains each kernel wrote out). */
+typedef struct {
+    PyObject *obj;
+    Buf *buf;
+    char kind;
+    int writable;
+    const char *name;
+} Arg;
+
+#define N_ARGS(table) (sizeof(table) / sizeof((table)[0]))
+
+/* get() every argument of the table in order: 0, or -1 with the first refusal's TypeError
+ * set (the arguments taken before stay held: release_all gives every one back). */
+static inline int get_all(const Arg *args, size_t n) {
+    for (size_t i = 0; i < n; i++)
+        if (get(args[i].obj, args[i].buf, args[i].kind, args[i].writable, args[i].name))
+            return -1;
+    return 0;
+}
+
+/* release() the Buf of every argument of the table (held or not). */
+static inline void release_all(const Arg *args, size_t n) {
+    for (size_t i = 0; i < n; i++) release(args[i].buf);
+}
+
 /* The number of items. */
 static inline Py_ssize_t len_of(const Buf *b) { return b->view.len / b->view.itemsize; }
 

@@ -247,13 +247,15 @@ static PyObject *grow(PyObject *self, PyObject *args) {
     PyObject *result = NULL;
     Grow g;
     memset(&g, 0, sizeof g);
-    if (get(o[0], &front, 'i', 0, "front") || get(o[2], &ptr, 'i', 0, "row_ptr") ||
-        get(o[3], &succ, 'i', 0, "succ") || get(o[4], &prob, 'd', 0, "prob") ||
-        get(o[5], &known, 'b', 0, "known") || get(o[6], &label, 'i', 0, "label_of") ||
-        get(o[7], &table, 'i', 0, "table") || get(o[12], &window, 'i', 1, "window") ||
-        get(o[13], &pkeys, 'i', 0, "prev_keys") || get(o[14], &pindex, 'i', 0, "prev_index") ||
-        get(o[15], &okeys, 'i', 0, "old_keys") || get(o[16], &oindex, 'i', 0, "old_index"))
-        goto done;
+    const Arg arrays[] = {
+        {o[0], &front, 'i', 0, "front"},        {o[2], &ptr, 'i', 0, "row_ptr"},
+        {o[3], &succ, 'i', 0, "succ"},          {o[4], &prob, 'd', 0, "prob"},
+        {o[5], &known, 'b', 0, "known"},        {o[6], &label, 'i', 0, "label_of"},
+        {o[7], &table, 'i', 0, "table"},        {o[12], &window, 'i', 1, "window"},
+        {o[13], &pkeys, 'i', 0, "prev_keys"},   {o[14], &pindex, 'i', 0, "prev_index"},
+        {o[15], &okeys, 'i', 0, "old_keys"},    {o[16], &oindex, 'i', 0, "old_index"},
+    };
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
     if (ptr.view.itemsize != 8 || window.view.itemsize != 8 || pkeys.view.itemsize != 8 ||
         okeys.view.itemsize != 8 || front.view.itemsize != 8) {
         PyErr_SetString(PyExc_TypeError,
@@ -315,9 +317,7 @@ done:
     free(g.keys.data), free(g.next_q.data), free(g.known_out.data), free(g.lengths.data);
     free(g.succ_out.data), free(g.prob_out.data), free(g.front.data), free(g.next.data);
     free(g.miss.data);
-    Buf *all[] = {&front, &ptr,   &succ,  &prob,   &known, &label,
-                  &table, &window, &pkeys, &pindex, &okeys, &oindex};
-    for (size_t i = 0; i < sizeof all / sizeof all[0]; i++) release(all[i]);
+    release_all(arrays, N_ARGS(arrays));
     return result;
 }
 
@@ -362,10 +362,12 @@ static PyObject *reach(PyObject *self, PyObject *args) {
     Buf ptr = {0}, succ = {0}, ok = {0}, seen = {0}, front = {0};
     PyObject *result = NULL;
     Vec stack = {NULL, 0, 0, 8};
-    if (get(o_ptr, &ptr, 'i', 0, "row_ptr") || get(o_succ, &succ, 'i', 0, "succ") ||
-        get(o_ok, &ok, 'b', 0, "allowed") || get(o_seen, &seen, 'b', 1, "seen") ||
-        get(o_front, &front, 'i', 0, "frontier"))
-        goto done;
+    const Arg arrays[] = {
+        {o_ptr, &ptr, 'i', 0, "row_ptr"}, {o_succ, &succ, 'i', 0, "succ"},
+        {o_ok, &ok, 'b', 0, "allowed"},   {o_seen, &seen, 'b', 1, "seen"},
+        {o_front, &front, 'i', 0, "frontier"},
+    };
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
     Py_ssize_t n = len_of(&seen), n_rows = len_of(&ptr) - 1;
     if (ptr.view.itemsize != 8 || n_a < 1 || n_rows != len_of(&ok) || n_rows != n * n_a) {
         PyErr_SetString(PyExc_ValueError,
@@ -391,7 +393,7 @@ static PyObject *reach(PyObject *self, PyObject *args) {
         result = PyLong_FromSsize_t(marked);
 done:
     free(stack.data);
-    release(&ptr), release(&succ), release(&ok), release(&seen), release(&front);
+    release_all(arrays, N_ARGS(arrays));
     return result;
 }
 
@@ -447,14 +449,12 @@ static PyObject *stretch_call(PyObject *args, int mode, const char *name) {
         return NULL;
     Buf old = {0}, new = {0}, lo = {0}, hi = {0}, lo2 = {0}, hi2 = {0};
     PyObject *result = NULL;
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT;
-    if (PyObject_GetBuffer(o_old, &old.view, flags) != 0) goto done;
-    old.held = 1;
-    if (PyObject_GetBuffer(o_new, &new.view, flags | (mode ? PyBUF_WRITABLE : 0)) != 0) goto done;
-    new.held = 1;
-    if (get(o_lo, &lo, 'i', 0, "lo_old") || get(o_hi, &hi, 'i', 0, "hi_old") ||
-        get(o_lo2, &lo2, 'i', 0, "lo_new") || get(o_hi2, &hi2, 'i', 0, "hi_new"))
-        goto done;
+    const Arg arrays[] = {
+        {o_old, &old, '*', 0, "old"},     {o_new, &new, '*', mode, "new"},
+        {o_lo, &lo, 'i', 0, "lo_old"},    {o_hi, &hi, 'i', 0, "hi_old"},
+        {o_lo2, &lo2, 'i', 0, "lo_new"},  {o_hi2, &hi2, 'i', 0, "hi_new"},
+    };
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
     const char *f1 = old.view.format ? old.view.format : "B";
     const char *f2 = new.view.format ? new.view.format : "B";
     if (old.view.itemsize != new.view.itemsize || strcmp(f1, f2) != 0 ||
@@ -478,7 +478,7 @@ static PyObject *stretch_call(PyObject *args, int mode, const char *name) {
     else
         result = mode ? Py_NewRef(Py_None) : PyBool_FromLong(rc);
 done:
-    release(&old), release(&new), release(&lo), release(&hi), release(&lo2), release(&hi2);
+    release_all(arrays, N_ARGS(arrays));
     return result;
 }
 
@@ -520,9 +520,11 @@ static PyObject *splice_ptr(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOOO", &o_ptr, &o_rows, &o_len, &o_out)) return NULL;
     Buf ptr = {0}, rows = {0}, len = {0}, out = {0};
     PyObject *result = NULL;
-    if (get(o_ptr, &ptr, 'i', 0, "row_ptr") || get(o_rows, &rows, 'i', 0, "rows") ||
-        get(o_len, &len, 'i', 0, "lengths") || get(o_out, &out, 'i', 1, "out"))
-        goto done;
+    const Arg arrays[] = {
+        {o_ptr, &ptr, 'i', 0, "row_ptr"},  {o_rows, &rows, 'i', 0, "rows"},
+        {o_len, &len, 'i', 0, "lengths"},  {o_out, &out, 'i', 1, "out"},
+    };
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
     if (ptr.view.itemsize != 8 || out.view.itemsize != 8 || len_of(&ptr) < 1 ||
         len_of(&out) < len_of(&ptr) || len_of(&len) != len_of(&rows)) {
         PyErr_SetString(PyExc_ValueError,
@@ -555,7 +557,7 @@ static PyObject *splice_ptr(PyObject *self, PyObject *args) {
     else
         result = Py_NewRef(Py_None);
 done:
-    release(&ptr), release(&rows), release(&len), release(&out);
+    release_all(arrays, N_ARGS(arrays));
     return result;
 }
 
@@ -751,17 +753,17 @@ static PyObject *estimate(PyObject *self, PyObject *args) {
     int32_t *succ = NULL;
     double *prob = NULL;
     uint8_t *known = NULL;
-    if (get(o_rows, &rows, 'i', 0, "rows")) goto done;
+    Arg arrays[13] = {{o_rows, &rows, 'i', 0, "rows"}};
     for (int k = 0; k < n_parts; k++) {
-        PyObject *x, *y, *z;
-        if (!PyTuple_Check(t[k]) || !PyArg_ParseTuple(t[k], "OOO", &x, &y, &z)) {
+        if (!PyTuple_Check(t[k]) || PyTuple_GET_SIZE(t[k]) != 3) {
             PyErr_SetString(PyExc_TypeError, "estimate: expected (row, successor, value) triples");
             goto done;
         }
-        PyObject *xs[3] = {x, y, z};
         for (int c = 0; c < 3; c++)
-            if (get(xs[c], &b[3 * k + c], c == 2 && k >= 2 ? 'd' : 'i', 0, names[c])) goto done;
+            arrays[1 + 3 * k + c] = (Arg){PyTuple_GET_ITEM(t[k], c), &b[3 * k + c],
+                                          c == 2 && k >= 2 ? 'd' : 'i', 0, names[c]};
     }
+    if (get_all(arrays, 1 + 3 * (size_t)n_parts)) goto done;
     Py_ssize_t m = len_of(&rows);
     if (n_s < 0 || m > PY_SSIZE_T_MAX / 64) {
         PyErr_SetString(PyExc_ValueError, "estimate: bad n_states or too many rows");
@@ -825,7 +827,7 @@ static PyObject *estimate(PyObject *self, PyObject *args) {
 done:
     free(seg), free(lengths), free(succ), free(prob), free(known);
     release(&rows);
-    for (int k = 0; k < 12; k++) release(&b[k]);
+    for (int k = 0; k < 12; k++) release(&b[k]);  /* (held or not: arrays may be cut short) */
     return result;
 }
 
@@ -848,12 +850,14 @@ static PyObject *differing(PyObject *self, PyObject *args) {
     Buf rows = {0}, ptr = {0}, succ = {0}, prob = {0}, known = {0}, len = {0}, nsucc = {0};
     Buf nprob = {0}, nknown = {0};
     PyObject *result = NULL;
-    if (get(o[0], &rows, 'i', 0, "rows") || get(o[1], &ptr, 'i', 0, "row_ptr") ||
-        get(o[2], &succ, 'i', 0, "succ") || get(o[3], &prob, 'd', 0, "prob") ||
-        get(o[4], &known, 'b', 0, "known") || get(o[5], &len, 'i', 0, "lengths") ||
-        get(o[6], &nsucc, 'i', 0, "new_succ") || get(o[7], &nprob, 'd', 0, "new_prob") ||
-        get(o[8], &nknown, 'b', 0, "new_known"))
-        goto done;
+    const Arg arrays[] = {
+        {o[0], &rows, 'i', 0, "rows"},        {o[1], &ptr, 'i', 0, "row_ptr"},
+        {o[2], &succ, 'i', 0, "succ"},        {o[3], &prob, 'd', 0, "prob"},
+        {o[4], &known, 'b', 0, "known"},      {o[5], &len, 'i', 0, "lengths"},
+        {o[6], &nsucc, 'i', 0, "new_succ"},   {o[7], &nprob, 'd', 0, "new_prob"},
+        {o[8], &nknown, 'b', 0, "new_known"},
+    };
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
     Py_ssize_t m = len_of(&rows), n_rows = len_of(&ptr) - 1, nnz = len_of(&succ);
     if (ptr.view.itemsize != 8 || n_rows < 0 || len_of(&known) != n_rows ||
         len_of(&prob) != nnz || len_of(&len) != m || len_of(&nknown) != m ||
@@ -902,8 +906,7 @@ static PyObject *differing(PyObject *self, PyObject *args) {
         result = flags;
     }
 done:
-    release(&rows), release(&ptr), release(&succ), release(&prob), release(&known);
-    release(&len), release(&nsucc), release(&nprob), release(&nknown);
+    release_all(arrays, N_ARGS(arrays));
     return result;
 }
 

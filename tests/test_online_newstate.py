@@ -68,6 +68,14 @@ class Compared(OnlineShield):
                     got = mine[name]
                     assert got[0] == entry[0] and got[1] == entry[1] and got[4] == entry[4]
                     assert list(got[2]) == list(entry[2])  # values, exactly
+            for key in (
+                "shielded_reachable_states",
+                "shielded_unsafe_states",
+                "shielded_fallback_states",
+                "unsafe_states",
+                "fallback_states",
+            ):
+                assert self.table.stats[key] == want.stats[key], key  # fmt: skip
             self.compared += 1
             self.new_state += reason == "new state"
         return done
@@ -95,7 +103,7 @@ def train(rooms: Rooms, seed: int, steps: int) -> Compared:
     return shield
 
 
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", [1, 2, 4])
 @pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("recorded", [True, False])
 def test_new_state_resyntheses_equal_full_syntheses(
@@ -111,6 +119,14 @@ def test_new_state_resyntheses_equal_full_syntheses(
         return got
 
     monkeypatch.setattr(estimate_module, "rows_since", spy)
+    again: list[Any] = []
+    search_again = resynth._search_again
+
+    def spy_again(product: Any, allowed: Any) -> Any:
+        again.append(search_again(product, allowed))
+        return again[-1]
+
+    monkeypatch.setattr(resynth, "_search_again", spy_again)
     if compiled and native.growth() is None:
         pytest.skip("compiled kernels not built")
     rooms = Rooms(seed)
@@ -121,3 +137,4 @@ def test_new_state_resyntheses_equal_full_syntheses(
             shield = train(rooms, seed, 60)
     assert shield.new_state >= 4 and shield.compared > shield.new_state
     assert used and all(used) == recorded  # every incremental estimate took the asked path
+    assert again and all((x is not None) == compiled for x in again)  # the reachable set anew

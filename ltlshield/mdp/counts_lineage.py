@@ -32,6 +32,7 @@ stays true.
 from __future__ import annotations
 
 import weakref
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -39,13 +40,13 @@ import numpy as np
 __all__ = ["derived", "rows_since"]
 
 # id(child) -> (child, [(parent, rows), ...]): weak references, the entry dropped with the child
-_LINKS: dict[int, tuple[weakref.ref[Any], list[tuple[weakref.ref[Any], np.ndarray]]]] = {}
+_LINKS: dict[int, tuple[weakref.ref[Any], list[tuple[weakref.ref[Any], Sequence[np.ndarray]]]]] = {}
 
 
-def derived(child: Any, parent: Any, rows: np.ndarray) -> None:
+def derived(child: Any, parent: Any, rows: np.ndarray | Sequence[np.ndarray]) -> None:
     """Record that ``child``'s states and labels extend ``parent``'s and its COO arrays hold
     ``parent``'s entries for every row outside ``rows`` (int64, any order; duplicates
-    allowed), sorted by row."""
+    allowed; or a sequence of such arrays, joined when asked), sorted by row."""
     key = id(child)
     link = _LINKS.get(key)
     if link is None or link[0]() is not child:
@@ -54,7 +55,10 @@ def derived(child: Any, parent: Any, rows: np.ndarray) -> None:
             _LINKS.pop(key, None)
 
         link = _LINKS[key] = (weakref.ref(child, forget), [])
-    link[1].append((weakref.ref(parent), np.asarray(rows, dtype=np.int64).reshape(-1)))
+    pieces = [rows] if isinstance(rows, np.ndarray) else list(rows)
+    link[1].append(
+        (weakref.ref(parent), [np.asarray(x, dtype=np.int64).reshape(-1) for x in pieces])
+    )
 
 
 def rows_since(new: Any, old: Any) -> np.ndarray | None:
@@ -70,5 +74,5 @@ def rows_since(new: Any, old: Any) -> np.ndarray | None:
         return None
     for parent, rows in link[1]:
         if parent() is old:
-            return distinct(rows)
+            return distinct(np.concatenate([np.zeros(0, np.int64), *rows]))
     return None

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ltlshield.mdp.counts_lineage import derived
-from ltlshield.mdp.csr import distinct, ranges
+from ltlshield.mdp.csr import ranges
 from ltlshield.shield.skipbound import NewRows
 from ltlshield.solve.native import online
 
@@ -87,22 +87,22 @@ def compiled_estimates(
 
 def record_rows(
     counts: Any,
-    since: list[tuple[weakref.ref[Any], np.ndarray]],
+    since: list[tuple[weakref.ref[Any], list[np.ndarray]]],
     rewritten: list[np.ndarray] | None,
     keep: int,
-) -> list[tuple[weakref.ref[Any], np.ndarray]]:
+) -> list[tuple[weakref.ref[Any], list[np.ndarray]]]:
     """Record ``counts`` (mdp/counts_lineage.py) against the recent Counts values of
-    ``since`` still alive -- (value, rows rewritten since it) pairs -- with the rows
-    ``rewritten`` since the last of them added (None: the arrays were rebuilt whole, no
-    record); the new ``since`` (at most ``keep`` values, ``counts`` last)."""
-    out: list[tuple[weakref.ref[Any], np.ndarray]] = []
+    ``since`` still alive -- (value, the rows rewritten since it, as pieces) pairs -- with the
+    rows ``rewritten`` since the last of them added (None: the arrays were rebuilt whole, no
+    record); the new ``since`` (at most ``keep`` values, ``counts`` last). The pieces are
+    joined only when the estimate asks (``rows_since``)."""
+    out: list[tuple[weakref.ref[Any], list[np.ndarray]]] = []
     if rewritten is not None:
-        fresh = np.concatenate([np.zeros(0, np.int64), *rewritten])
         for ref, rows in since[-keep + 1 :]:
             parent = ref()
             if parent is not None:
-                rows = distinct(np.concatenate([rows, fresh]))
+                rows = [*rows, *rewritten]
                 derived(counts, parent, rows)
                 out.append((ref, rows))
-    out.append((weakref.ref(counts), np.zeros(0, np.int64)))
+    out.append((weakref.ref(counts), []))
     return out

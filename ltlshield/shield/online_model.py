@@ -37,7 +37,7 @@ from ltlshield.solve.native import online
 __all__ = ["MAX_PRIOR_STATES", "UNKNOWN_RULES", "LabelFn", "OnlineModel", "PriorFn"]
 
 MAX_PRIOR_STATES = 1_000_000  # states a prior function may name transitively (then an error)
-KEPT_LINEAGE = 8  # recent Counts values a new one is recorded against (counts_lineage.py)
+KEPT_LINEAGE = 3  # recent Counts values a new one is recorded against (counts_lineage.py)
 UNKNOWN_RULES = ("stay", "unsafe")
 _NONE: dict[int, float] = {}  # (a row without prior pseudo-counts; never mutated)
 
@@ -115,7 +115,7 @@ class OnlineModel:
         # per recent Counts value (up to KEPT_LINEAGE) the rows rewritten since it: each
         # counts() records its rows against those (mdp/counts_lineage.py)
         self._rewritten: list[np.ndarray] | None = None
-        self._since: list[tuple[weakref.ref[Counts], np.ndarray]] = []
+        self._since: list[tuple[weakref.ref[Counts], list[np.ndarray]]] = []
         self._nexts: dict[tuple[int, int], dict[str, int]] = {}
         self._doomed: dict[tuple[int, int], bool] = {}
         prior = self.prior

@@ -20,7 +20,7 @@ may be appended, and start states added):
    rounded, ranked allowed lists), the others copied;
 7. stats (``reachable_update``): the states reachable under the allowed actions grow from the
    changed states when no reachable state lost an allowed action (else the search runs
-   again).
+   again: compiled from the start states when the kernels are built).
 
 Each result is what the full pipeline gives on the same counts (as (s, q) pairs: new product
 states are numbered after the previous ones, not breadth-first); tests/test_resynth.py pins
@@ -344,7 +344,8 @@ def reachable_update(
 ) -> np.ndarray | None:
     """Stage 7: the states reachable under ``allowed`` from the previous reachable set when
     no previously reachable state lost an allowed action (searching on from the states whose
-    rows or decisions were recomputed: ``inc.update.changed``, ``redo``). None: search again."""
+    rows or decisions were recomputed: ``inc.update.changed``, ``redo``); else the search
+    again from the start states, compiled (None without the kernels: synthesis searches)."""
     from ltlshield.mdp.csr import distinct
 
     previous = None if prev is None else prev.shielded
@@ -357,7 +358,7 @@ def reachable_update(
     old = redo[redo < n_old]  # only these states' allowed actions were recomputed
     lost = (previous_allowed[old] & ~allowed[old]).any(axis=1) & previous[old]
     if lost.any():
-        return None
+        return _search_again(product, allowed)
     seen = np.zeros(product.n_states, dtype=bool)
     seen[:n_old] = previous
     starts = np.asarray(product.initial_states, dtype=np.int64)
@@ -365,6 +366,20 @@ def reachable_update(
     seen[added] = True
     frontier = distinct(np.concatenate([np.flatnonzero(seen & changed), added]))
     return _search(product, allowed, seen, frontier)
+
+
+def _search_again(product: ProductMDP, allowed: np.ndarray) -> np.ndarray | None:
+    """``reach.reachable_under``'s set by the compiled search from the start states (None
+    without the kernels: synthesis runs its own search then)."""
+    from ltlshield.mdp.csr import distinct
+    from ltlshield.solve.native import growth
+
+    if growth() is None:
+        return None
+    seen = np.zeros(product.n_states, dtype=bool)
+    starts = distinct(np.asarray(product.initial_states, dtype=np.int64))
+    seen[starts] = True
+    return _search(product, allowed, seen, starts)
 
 
 def _search(
