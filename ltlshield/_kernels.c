@@ -1253,6 +1253,7 @@ static int meet_level(const Product *g, int64_t lo, int64_t hi, int mode, int64_
     }
     sort_keys(g->pending, m);
     for (int64_t i = 0; i < m; i++, (*n)++) {
+        if (*n >= g->cap_states) return -1; /* start states the index does not mark as met */
         int64_t key = g->pending[i];
         g->index[key] = (int32_t)*n;
         g->s_of[*n] = (int32_t)(key / g->n_q);

@@ -104,6 +104,21 @@ def test_refuses_bad_input():
     fails(TypeError, "writable", a16=lambda a: np.frombuffer(a.tobytes(), np.int32))
 
 
+def test_start_states_the_index_does_not_mark_cannot_write_past_the_buffers():
+    # found by fuzzing: start states listed in s_of but left unseen (-1) in index are met
+    # again and numbered past them; the capacity check assumed every key is numbered once
+    row_ptr, succ, prob = np.array([0, 2, 4]), np.array([0, 1, 0, 1], np.int32), np.full(4, 0.5)
+    s_of, q_of = np.array([0, 1], np.int32), np.zeros(2, np.int32)
+    state = np.array([0, 2, 2, 0, 0, 0, 0], dtype=np.int64)
+    args = [
+        row_ptr, succ, prob, np.ones(2, bool), np.zeros(2, np.int32), np.zeros(1, np.int32),
+        1, 1, 0, 0, np.full(2, -1, np.int32), s_of, q_of, np.zeros(2, np.int32),
+        np.zeros(2, bool), np.zeros(3, np.int64), np.zeros(100, np.int32), np.zeros(100), state,
+    ]  # fmt: skip
+    with pytest.raises(ValueError, match="out of range"):
+        _k.product_rows(*args)
+
+
 @pytest.mark.parametrize("horizon", [10, None])
 def test_synthesis_with_and_without_kernels_agrees(horizon):
     # ~4300 product states, 76 k transitions: above the solvers' small-product size (the
