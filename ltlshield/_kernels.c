@@ -12,7 +12,8 @@
  * kernels").  Every row is summed from 0.0 in entry order, as scipy's csr_matvec does, so the
  * numpy paths give the same floats.  `product_rows` builds the whole product breadth-first
  * (product.build_product), numbered and laid out as its numpy path does; `normalize_rows`
- * the point estimate of sorted counts (mdp/estimate.py) in one pass.
+ * the point estimate of sorted counts (mdp/estimate.py) in one pass; `ranked_keys` the
+ * shield table's ranked allowed lists (shield/table.py) in one pass.
  *
  * Only the Python buffer protocol is used (no numpy C API, so no build-time numpy).  Every
  * index is checked before it is used; the loops run without the GIL.
@@ -1506,6 +1507,59 @@ done:
     return result;
 }
 
+/* ---- ranked_keys: each row's ranked allowed list as one integer ------------------------- */
+
+static const char ranked_keys_doc[] =
+    "ranked_keys(q, allowed, n_actions, keys) -> None\n\n"
+    "shield/table.ranked_keys in one pass: for row p (q float64 and allowed bool, n_actions\n"
+    "per row, row-major) keys[p] (int64) = sum over its allowed actions a of (a + 1) *\n"
+    "(n_actions + 1) ** rank(a), rank(a) = how many allowed b come before a (q[b] >= q[a] for\n"
+    "b < a, q[b] > q[a] for b > a: a higher value first, ties in action order).  n_actions\n"
+    "from 1 to 8.";
+
+static PyObject *ranked_keys(PyObject *self, PyObject *args) {
+    PyObject *o_q, *o_ok, *o_keys;
+    Py_ssize_t n_a;
+    if (!PyArg_ParseTuple(args, "OOnO", &o_q, &o_ok, &n_a, &o_keys)) return NULL;
+    Buf q = {0}, ok = {0}, keys = {0};
+    PyObject *result = NULL;
+    if (get(o_q, &q, 'd', 0, "q") || get(o_ok, &ok, 'b', 0, "allowed") ||
+        get(o_keys, &keys, 'i', 1, "keys"))
+        goto done;
+    Py_ssize_t n = len_of(&keys);
+    if (keys.view.itemsize != 8 || n_a < 1 || n_a > 8 || len_of(&q) != n * n_a ||
+        len_of(&ok) != n * n_a) {
+        PyErr_SetString(PyExc_ValueError,
+                        "ranked_keys: expected 1 <= n_actions <= 8, int64 keys and q, allowed "
+                        "of len(keys) * n_actions");
+        goto done;
+    }
+    const double *qv = q.view.buf;
+    const unsigned char *okv = ok.view.buf;
+    int64_t *out = keys.view.buf, weight[9];
+    weight[0] = 1;
+    for (int i = 1; i <= 8; i++) weight[i] = weight[i - 1] * (n_a + 1);
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t p = 0; p < n; p++) {
+        const double *row = qv + p * n_a;
+        const unsigned char *allowed = okv + p * n_a;
+        int64_t key = 0;
+        for (Py_ssize_t a = 0; a < n_a; a++) {
+            if (!allowed[a]) continue;
+            int rank = 0;
+            for (Py_ssize_t b = 0; b < a; b++) rank += allowed[b] && row[b] >= row[a];
+            for (Py_ssize_t b = a + 1; b < n_a; b++) rank += allowed[b] && row[b] > row[a];
+            key += (int64_t)(a + 1) * weight[rank];
+        }
+        out[p] = key;
+    }
+    Py_END_ALLOW_THREADS
+    result = Py_NewRef(Py_None);
+done:
+    release(&q), release(&ok), release(&keys);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"max_backup", (PyCFunction)(void (*)(void))max_backup, METH_VARARGS | METH_KEYWORDS,
      max_backup_doc},
@@ -1518,6 +1572,7 @@ static PyMethodDef methods[] = {
     {"chain_residual", chain_residual, METH_VARARGS, chain_residual_doc},
     {"product_rows", product_rows, METH_VARARGS, product_rows_doc},
     {"normalize_rows", normalize_rows, METH_VARARGS, normalize_rows_doc},
+    {"ranked_keys", ranked_keys, METH_VARARGS, ranked_keys_doc},
     {NULL, NULL, 0, NULL},
 };
 

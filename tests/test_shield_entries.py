@@ -156,6 +156,31 @@ def test_ranked_patterns_are_the_distinct_stably_ranked_allowed_lists(n_actions:
     assert len({tuple(p) for p in patterns}) == len(patterns)  # one index per distinct list
 
 
+@pytest.mark.parametrize("n_actions", [1, 2, 3, 5, 8])
+def test_compiled_ranked_keys_are_the_numpy_ones(n_actions: int) -> None:
+    from ltlshield.shield import table as table_module
+    from ltlshield.solve import native
+
+    if native.kernels() is None:
+        pytest.skip("compiled kernels not built")
+    rng = np.random.default_rng(n_actions)
+    q = np.round(rng.random((500, n_actions)), 1)  # many ties
+    q[rng.random(q.shape) < 0.05] = np.nan  # compared like numpy (never before, never after)
+    allowed = rng.random((500, n_actions)) < 0.6
+    compiled = table_module.ranked_keys(q, allowed)
+    with native.disabled():
+        plain = table_module.ranked_keys(q, allowed)
+    assert compiled.dtype == plain.dtype == np.int64
+    np.testing.assert_array_equal(compiled, plain)
+    kernel = native.kernels()
+    assert kernel is not None
+    with pytest.raises(ValueError, match="n_actions"):
+        kernel.ranked_keys(q.reshape(-1), allowed.reshape(-1), n_actions + 1, compiled)
+    with pytest.raises(TypeError, match="float64"):
+        kernel.ranked_keys(q.reshape(-1).astype(np.float32), allowed.reshape(-1), n_actions,
+                           compiled)  # fmt: skip
+
+
 def test_few_lookups_build_no_row_index_and_many_build_it() -> None:
     from ltlshield.shield.entries import SCANS_BEFORE_INDEX
 

@@ -130,8 +130,13 @@ def ranked_keys(q_values: np.ndarray, allowed: np.ndarray) -> np.ndarray:
 
     The rank of an allowed action a is how many allowed actions come before it (a higher
     value, or the same value and a lower index): n_actions^2 whole-column comparisons, no
-    per-row sort and no n x n_actions index array (few actions: ``RANK_BY_COMPARISONS``)."""
+    per-row sort and no n x n_actions index array (few actions: ``RANK_BY_COMPARISONS``).
+    With the compiled kernels: the same keys in one pass over the rows
+    (``_kernels.ranked_keys``)."""
     n, n_a = q_values.shape
+    compiled = _ranked_keys_compiled(q_values, allowed)
+    if compiled is not None:
+        return compiled
     cols = [np.ascontiguousarray(q_values[:, a]) for a in range(n_a)]
     ok = [np.ascontiguousarray(allowed[:, a], dtype=bool) for a in range(n_a)]
     digit_weight = (n_a + 1) ** np.arange(n_a, dtype=np.int64)
@@ -152,6 +157,22 @@ def ranked_keys(q_values: np.ndarray, allowed: np.ndarray) -> np.ndarray:
         digit *= ok[a]
         keys += digit
     return keys.astype(np.int64, copy=False)
+
+
+def _ranked_keys_compiled(q_values: np.ndarray, allowed: np.ndarray) -> np.ndarray | None:
+    """``ranked_keys`` by the compiled kernel, or None (not built, or a layout it does not
+    take). Imported here: the runtime imports this module without the solvers."""
+    from ltlshield.solve import native
+
+    kernel = native.kernels()
+    n, n_a = q_values.shape
+    if kernel is None or q_values.dtype != np.float64 or not 1 <= n_a <= RANK_BY_COMPARISONS:
+        return None
+    keys = np.empty(n, dtype=np.int64)
+    q = np.ascontiguousarray(q_values).reshape(-1)
+    ok = np.ascontiguousarray(allowed, dtype=bool).reshape(-1)
+    kernel.ranked_keys(q, ok, n_a, keys)
+    return keys
 
 
 def _ranked_by_sort(
