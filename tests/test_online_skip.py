@@ -128,12 +128,9 @@ def test_skip_can_be_disabled() -> None:
     assert "skipped" in logs[0] and "skipped" not in logs[1]
 
 
-def test_small_products_run_no_skip_test(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    """Below online.SKIP_MIN_PRODUCT_STATES product states every trigger re-synthesizes (the test
-    would cost about as much as it saves); the log gives the reason."""
-    monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 10**9)
+def small_walk(steps: int) -> tuple[Any, OnlineShield]:
+    """The random 12-state model of seed 4 and a max-risk H = 3 online shield after
+    ``steps`` random steps on it."""
     mdp = random_mdp(12, 2, seed=4, props=("bad",), label_density=0.3)
     labels = {
         s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
@@ -142,7 +139,17 @@ def test_small_products_run_no_skip_test(
         "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
         labels=labels.__getitem__, min_new_samples=2, mode="max-risk", delta=0.3, horizon=3,
     )  # fmt: skip
-    random_walk(shield, mdp, np.random.default_rng(1), 3000)
+    random_walk(shield, mdp, np.random.default_rng(1), steps)
+    return mdp, shield
+
+
+def test_small_products_run_no_skip_test(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Below online.SKIP_MIN_PRODUCT_STATES product states every trigger re-synthesizes (the test
+    would cost about as much as it saves); the log gives the reason."""
+    monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 10**9)
+    _, shield = small_walk(3000)
     kinds = {e.kind for e in shield.log}
     assert "skipped" not in kinds and "incremental" in kinds
     assert any(e.not_skipped.startswith("small product") for e in shield.log)
@@ -170,15 +177,7 @@ def test_changed_rows_skip_the_store_report_only_when_record_made_every_change(
     """OnlineShield._take_changed empties a per-cell store's report without converting its
     names only while every change came through ``record`` (store total and observations grew
     alike); a change made past ``record`` is read from the report (and still tested)."""
-    mdp = random_mdp(12, 2, seed=4, props=("bad",), label_density=0.3)
-    labels = {
-        s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(), strict=True)
-    }
-    shield = OnlineShield(
-        "state bad\nsafety s: G !(bad & X bad)", actions=list(mdp.actions),
-        labels=labels.__getitem__, min_new_samples=2, mode="max-risk", delta=0.3, horizon=3,
-    )  # fmt: skip
-    random_walk(shield, mdp, np.random.default_rng(1), 300)
+    mdp, shield = small_walk(300)
     pulls: list[int] = []
     pull = OnlineShield._pull_changes
     monkeypatch.setattr(OnlineShield, "_pull_changes", lambda self: pulls.append(1) or pull(self))

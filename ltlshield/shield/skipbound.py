@@ -594,7 +594,13 @@ def _same_decisions(
     n_a = product.n_actions
     kernel = online()
     if kernel is not None:
-        return _compiled_decisions(kernel, product, q_old, center, b, cone, rule, region)
+        kind = _KINDS[rule.kind]
+        admitted = _keeps_region(product, cone, region).ravel() if kind == 2 else _NO_MASK
+        threshold = 1.0 - rule.delta - TIE if kind == 0 and rule.delta is not None else 0.0
+        lam = float(rule.lam) if kind == 1 and rule.lam is not None else 0.0
+        flat = [np.ascontiguousarray(x, dtype=np.float64).ravel() for x in (q_old, center, b)]
+        code = kernel.same_decisions(kind, n_a, *flat, admitted, threshold, lam, TIE)
+        return _REASONS[code]
     if rule.kind == "almost-sure":  # the graph decides, and the supports did not change
         admitted = _keeps_region(product, cone, region)
         admitted_old = admitted
@@ -638,26 +644,6 @@ _REASONS = (
 )
 _KINDS = {"max-risk": 0, "threshold": 1, "almost-sure": 2}
 _NO_MASK = np.zeros(0, dtype=bool)
-
-
-def _compiled_decisions(
-    kernel: Any,
-    product: ProductMDP,
-    q_old: np.ndarray,
-    center: np.ndarray,
-    b: np.ndarray,
-    cone: np.ndarray,
-    rule: Rule,
-    region: np.ndarray,
-) -> str:
-    """``_same_decisions`` by the ``same_decisions`` kernel."""
-    kind = _KINDS[rule.kind]
-    admitted = _keeps_region(product, cone, region).ravel() if kind == 2 else _NO_MASK
-    threshold = 1.0 - rule.delta - TIE if kind == 0 and rule.delta is not None else 0.0
-    lam = float(rule.lam) if kind == 1 and rule.lam is not None else 0.0
-    flat = [np.ascontiguousarray(x, dtype=np.float64).ravel() for x in (q_old, center, b)]
-    code = kernel.same_decisions(kind, product.n_actions, *flat, admitted, threshold, lam, TIE)
-    return _REASONS[code]
 
 
 def _keeps_region(product: ProductMDP, cone: np.ndarray, region: np.ndarray) -> np.ndarray:
