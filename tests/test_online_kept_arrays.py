@@ -262,3 +262,28 @@ def test_table_changes_of_renumbered_tables_equal_the_entry_by_entry_diff(seed: 
     old, new = tables
     assert not _kept_in_place(old.data.arrays, new.data.arrays)
     assert table_changes(old, new) == _entry_changes(old, new)
+
+
+def test_growing_coo_keeps_what_it_handed_out() -> None:
+    """Views handed out by GrowingCoo never change: appends write past them (in place while
+    there is room), a replacement from inside them makes new buffers."""
+    from ltlshield.shield.online_arrays import GrowingCoo
+
+    def chunk(rows: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r = np.array(rows, dtype=np.int64)
+        return r, (r % 7).astype(np.int32), r * 0.5
+
+    grown = GrowingCoo()
+    kept = []
+    rows: list[int] = []
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        cut = len(rows) if rng.random() < 0.8 else int(rng.integers(len(rows) + 1))
+        new = [int(x) for x in rng.integers(100, size=int(rng.integers(0, 30)))]
+        rows = rows[:cut] + new
+        got = grown.replace_from(cut, chunk(new))
+        assert [a.tolist() for a in got] == [a.tolist() for a in chunk(rows)]
+        assert not any(a.flags.writeable for a in got)
+        kept.append((got, [a.copy() for a in got]))
+    for got, copy in kept:  # every value handed out is as it was
+        assert all(np.array_equal(a, b) for a, b in zip(got, copy, strict=True))

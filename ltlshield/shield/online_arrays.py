@@ -20,7 +20,7 @@ from ltlshield.mdp.csr import ranges
 from ltlshield.shield.skipbound import NewRows
 from ltlshield.solve.native import online
 
-__all__ = ["compiled_estimates", "record_rows"]
+__all__ = ["GrowingCoo", "compiled_estimates", "record_rows"]
 
 
 def _gather(sorted_rows: np.ndarray, want: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -106,3 +106,39 @@ def record_rows(
                 out.append((ref, rows))
     out.append((weakref.ref(counts), []))
     return out
+
+
+class GrowingCoo:
+    """COO arrays (row, successor, weight) grown at their end in place, the capacity doubled
+    when full (the prior's pseudo-counts: a new layout appends its rows; a copy of the whole
+    arrays per layout cost ~0.05 ms at MiniGrid's sizes). What ``replace_from`` hands out
+    are read-only views of a prefix of the buffers, which are never written again: only
+    past their end (an append), else new buffers are made."""
+
+    __slots__ = ("_bufs", "size")
+
+    def __init__(self) -> None:
+        self._bufs: list[np.ndarray] | None = None
+        self.size = 0
+
+    def replace_from(
+        self, cut: int, chunk: tuple[np.ndarray, np.ndarray, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The first ``cut`` entries of the arrays followed by ``chunk``'s (same dtypes)."""
+        size = cut + int(chunk[0].size)
+        bufs = self._bufs
+        if bufs is None or cut != self.size or size > bufs[0].size:
+            room = max(size, 2 * (0 if bufs is None else int(bufs[0].size)), 64)
+            fresh = [np.empty(room, dtype=c.dtype) for c in chunk]
+            if bufs is not None and cut:
+                for new, old in zip(fresh, bufs, strict=True):
+                    new[:cut] = old[:cut]
+            bufs = self._bufs = fresh
+        views = []
+        for buf, c in zip(bufs, chunk, strict=True):
+            buf[cut:size] = c
+            view = buf[:size]
+            view.flags.writeable = False
+            views.append(view)
+        self.size = size
+        return views[0], views[1], views[2]

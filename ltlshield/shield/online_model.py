@@ -28,7 +28,13 @@ import numpy as np
 
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.counts import Counts
-from ltlshield.shield.online_arrays import _gather, _merge_rows, compiled_estimates, record_rows
+from ltlshield.shield.online_arrays import (
+    GrowingCoo,
+    _gather,
+    _merge_rows,
+    compiled_estimates,
+    record_rows,
+)
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.runtime import state_name
 from ltlshield.shield.skipbound import NewRows
@@ -99,6 +105,7 @@ class OnlineModel:
         # the prior's canonical COO arrays (unknown-row rule included) of the states below
         # _prior_done; _prior_from: the first state whose prior rows changed since
         self._prior_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._prior_grown = GrowingCoo()
         self._prior_done = 0
         self._prior_from = 0
         # the observations' canonical COO arrays (row, successor, weight as float64; None:
@@ -487,15 +494,11 @@ class OnlineModel:
             self._rewritten = None
         elif self._rewritten is not None:  # (the rows of states appended, mostly)
             self._rewritten.append(np.arange(first * self._n_actions, n * self._n_actions))
+        cut = 0
         if self._prior_cache is not None and first > 0:
-            pr, pj, pv = self._prior_cache
-            cut = int(np.searchsorted(pr, first * self._n_actions))
-            chunk = (
-                np.concatenate([pr[:cut], chunk[0]]), np.concatenate([pj[:cut], chunk[1]]),
-                np.concatenate([pv[:cut], chunk[2]]),
-            )  # fmt: skip
-        for x in chunk:
-            x.flags.writeable = False  # shared by every Counts made from this cache
+            cut = int(np.searchsorted(self._prior_cache[0], first * self._n_actions))
+        # (read-only views, shared by every Counts made from them: grown in place at the end)
+        chunk = self._prior_grown.replace_from(cut, chunk)
         self._prior_cache = chunk
         self._prior_done = self._prior_from = n
         return chunk
