@@ -87,7 +87,8 @@ def update_product(
     if found is None:
         return None
     succ_old, prob_old, len_old, known_old = found
-    if not _keeps_successors(previous, old_rows, succ_old, len_old):
+    old_entries = entries_of_rows(previous.row_ptr, old_rows)  # (their previous entries)
+    if not _keeps_successors(previous, old_entries, old_rows, succ_old, len_old):
         return None
     start_idx = previous.initial_states
     if starts is not None and len(starts):
@@ -126,13 +127,17 @@ def update_product(
     opened = np.zeros(n_new, dtype=bool)
     opened[old_rows[(len_old > 0) & (len_before == 0)] // n_a] = True
     keys_new = grow.new_keys()
-    pos = np.searchsorted(previous.sorted_keys, keys_new)
     order_keys = np.argsort(keys_new, kind="stable")
-    sorted_keys = np.insert(previous.sorted_keys, pos[order_keys], keys_new[order_keys])
-    sorted_index = np.insert(
-        previous.sorted_index, pos[order_keys],
-        (n_old + order_keys).astype(previous.sorted_index.dtype),
-    )  # fmt: skip
+    index_new = (n_old + order_keys).astype(previous.sorted_index.dtype)
+    old_keys = previous.sorted_keys
+    if not keys_new.size or not old_keys.size or int(keys_new.min()) > int(old_keys[-1]):
+        # (new MDP states only, the usual case: their keys follow every previous key)
+        sorted_keys = np.concatenate([old_keys, keys_new[order_keys]])
+        sorted_index = np.concatenate([previous.sorted_index, index_new])
+    else:
+        pos = np.searchsorted(old_keys, keys_new)[order_keys]
+        sorted_keys = np.insert(old_keys, pos, keys_new[order_keys])
+        sorted_index = np.insert(previous.sorted_index, pos, index_new)
     product = ProductMDP(
         mdp=mdp, automaton=aut,
         s_of=np.concatenate([previous.s_of, (keys_new // n_q).astype(np.int32)]),
@@ -142,7 +147,7 @@ def update_product(
         row_ptr=row_ptr, succ=succ, prob=prob, sorted_keys=sorted_keys,
         sorted_index=sorted_index,
     )  # fmt: skip
-    added = _added(previous, old_rows, succ_old, len_old, succ_new, len_new, new_rows)
+    added = _added(previous, old_entries, old_rows, succ_old, len_old, succ_new, len_new, new_rows)
     return ProductUpdate(product, n_old, changed, opened, added)
 
 
@@ -208,10 +213,15 @@ def _in_row_order(
 
 
 def _keeps_successors(
-    previous: ProductMDP, rows: np.ndarray, succ: np.ndarray, length: np.ndarray
+    previous: ProductMDP,
+    entries: tuple[np.ndarray, np.ndarray],
+    rows: np.ndarray,
+    succ: np.ndarray,
+    length: np.ndarray,
 ) -> bool:
-    """Every successor a previous row had is still a successor of the rewritten row."""
-    pos, n = entries_of_rows(previous.row_ptr, rows)
+    """Every successor a previous row had is still a successor of the rewritten row
+    (``entries``: ``entries_of_rows(previous.row_ptr, rows)``)."""
+    pos, n = entries
     if not pos.size:
         return True
     big = np.int64(max(previous.n_states, int(succ.max(initial=0)) + 1))
@@ -222,6 +232,7 @@ def _keeps_successors(
 
 def _added(
     previous: ProductMDP,
+    entries: tuple[np.ndarray, np.ndarray],
     old_rows: np.ndarray,
     succ_old: np.ndarray,
     len_old: np.ndarray,
@@ -229,8 +240,9 @@ def _added(
     len_new: np.ndarray,
     new_rows: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(successor, row) of the transitions the previous product lacked."""
-    pos, n = entries_of_rows(previous.row_ptr, old_rows)
+    """(successor, row) of the transitions the previous product lacked (``entries``: the
+    previous entries of ``old_rows``, ``entries_of_rows``)."""
+    pos, n = entries
     big = np.int64(2) ** 32
     owner_old = np.repeat(old_rows, n)
     before = owner_old * big + previous.succ[pos]
