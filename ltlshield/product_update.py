@@ -127,17 +127,7 @@ def update_product(
     opened = np.zeros(n_new, dtype=bool)
     opened[old_rows[(len_old > 0) & (len_before == 0)] // n_a] = True
     keys_new = grow.new_keys()
-    order_keys = np.argsort(keys_new, kind="stable")
-    index_new = (n_old + order_keys).astype(previous.sorted_index.dtype)
-    old_keys = previous.sorted_keys
-    if not keys_new.size or not old_keys.size or int(keys_new.min()) > int(old_keys[-1]):
-        # (new MDP states only, the usual case: their keys follow every previous key)
-        sorted_keys = np.concatenate([old_keys, keys_new[order_keys]])
-        sorted_index = np.concatenate([previous.sorted_index, index_new])
-    else:
-        pos = np.searchsorted(old_keys, keys_new)[order_keys]
-        sorted_keys = np.insert(old_keys, pos, keys_new[order_keys])
-        sorted_index = np.insert(previous.sorted_index, pos, index_new)
+    sorted_keys, sorted_index = _sorted_keys(previous, keys_new)
     product = ProductMDP(
         mdp=mdp, automaton=aut,
         s_of=np.concatenate([previous.s_of, (keys_new // n_q).astype(np.int32)]),
@@ -210,6 +200,21 @@ def _in_row_order(
     np.cumsum(lengths, out=ptr[1:])
     pos, _ = entries_of_rows(ptr, order)
     return s[pos], p[pos]
+
+
+def _sorted_keys(previous: ProductMDP, keys_new: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``previous``'s sorted keys and their product indices with the appended states' keys
+    ``keys_new`` (numbered from ``previous.n_states`` on, in that order) merged in."""
+    order = np.argsort(keys_new, kind="stable")
+    index_new = (previous.n_states + order).astype(previous.sorted_index.dtype)
+    old_keys = previous.sorted_keys
+    if not keys_new.size or not old_keys.size or int(keys_new.min()) > int(old_keys[-1]):
+        # (new MDP states only, the usual case: their keys follow every previous key)
+        return (np.concatenate([old_keys, keys_new[order]]),
+                np.concatenate([previous.sorted_index, index_new]))  # fmt: skip
+    pos = np.searchsorted(old_keys, keys_new)[order]
+    return (np.insert(old_keys, pos, keys_new[order]),
+            np.insert(previous.sorted_index, pos, index_new))  # fmt: skip
 
 
 def _keeps_successors(
