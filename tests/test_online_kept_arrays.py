@@ -14,8 +14,8 @@ from test_online_skip import random_walk
 from ltlshield.mdp.counts import Counts, canonical_coo
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.shield.online import OnlineShield
+from ltlshield.shield.online_arrays import _gather
 from ltlshield.shield.online_diff import _entry_changes, _kept_in_place, table_changes
-from ltlshield.shield.online_model import _gather
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.store import CellCounts
 from ltlshield.solve import native

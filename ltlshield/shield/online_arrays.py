@@ -11,16 +11,58 @@ replaces their entries (``_merge_rows``); the skip test asks the estimates of so
 from __future__ import annotations
 
 import weakref
+from itertools import chain, repeat
 from typing import Any
 
 import numpy as np
 
 from ltlshield.mdp.counts_lineage import derived
-from ltlshield.mdp.csr import ranges
+from ltlshield.mdp.csr import canonical_coo, ranges
 from ltlshield.shield.skipbound import NewRows
 from ltlshield.solve.native import online
 
-__all__ = ["GrowingCoo", "compiled_estimates", "record_rows"]
+__all__ = [
+    "GrowingCoo",
+    "compiled_estimates",
+    "fold_pairs",
+    "numpy_estimates",
+    "prior_arrays",
+    "record_rows",
+    "rows_with_pairs",
+]
+
+
+_NONE: dict[int, float] = {}  # (a row without prior pseudo-counts; never mutated)
+
+
+def prior_arrays(
+    prior_rows: dict[int, dict[int, float]], first: int, n: int, n_a: int, stay: float | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pseudo-counts ``prior_rows`` (row -> successor -> weight) of the states from
+    ``first`` to ``n``, with the unknown-row rule's rows (a row without a dict stays put
+    with weight ``stay``; None: no rule), as canonical COO arrays (row int64, successor
+    int32, weight float64).
+
+    Read without a Python loop per entry (hundreds of rows per new layout on MiniGrid):
+    each row's dict by one ``map``, its keys and values by ``np.fromiter`` over chained
+    dicts. A row's successors are distinct dict keys and the rule's rows are rows without
+    a dict, so no pair occurs twice: the canonical sort only orders them (the arrays the
+    per-entry loop gave, bit for bit)."""
+    lo, hi = first * n_a, n * n_a
+    got: list[dict[int, float]] = list(map(prior_rows.get, range(lo, hi), repeat(_NONE)))
+    sizes = np.fromiter(map(len, got), dtype=np.int64, count=hi - lo)
+    total = int(sizes.sum())
+    rows = np.arange(lo, hi, dtype=np.int64)
+    r = np.repeat(rows, sizes)
+    j = np.fromiter(chain.from_iterable(got), dtype=np.int64, count=total)
+    w = np.fromiter(chain.from_iterable(map(dict.values, got)), dtype=np.float64, count=total)
+    if stay is not None:
+        unknown = rows[sizes == 0]
+        r = np.concatenate([r, unknown])
+        j = np.concatenate([j, unknown // n_a])
+        w = np.concatenate([w, np.full(unknown.size, stay)])
+    pr, pj, pv = canonical_coo(r, j, w, n, np.float64)
+    return pr, pj.astype(np.int32, copy=False), pv
 
 
 def _gather(sorted_rows: np.ndarray, want: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -66,6 +108,90 @@ def _merge_rows(
         z[at] = y
         out.append(z)
     return out[0], out[1], out[2]
+
+
+def numpy_estimates(
+    want: np.ndarray,
+    prior: tuple[np.ndarray, np.ndarray, np.ndarray],
+    observed: tuple[np.ndarray, np.ndarray, np.ndarray],
+    n: int,
+) -> NewRows:
+    """``OnlineModel.row_estimates`` without the kernels (``n``: states known, at least 1).
+
+    Both arrays are canonical (sorted by (row, successor), no pair twice), so the gathered
+    prior and observation entries are each sorted by (owner, successor) and a pair occurs at
+    most once in each: one stable merge sort and a neighbour test sum them (prior weight +
+    observation, as ``_row_weights`` adds them), no ``np.unique``."""
+    (pr, pj, pv), (r, j, w) = prior, observed
+    o_owner, o_pos = _gather(r, want)
+    p_owner, p_pos = _gather(pr, want)
+    live = w[o_pos] > 0
+    if not live.all():
+        o_owner, o_pos = o_owner[live], o_pos[live]
+    key = np.concatenate([p_owner * n + pj[p_pos], o_owner * n + j[o_pos]])
+    weight = np.concatenate([pv[p_pos], w[o_pos]])
+    if p_pos.size and o_pos.size:
+        order = np.argsort(key, kind="stable")  # prior before observation per pair
+        key, weight = key[order], weight[order]
+        first = np.empty(key.size, dtype=bool)
+        first[:1] = True
+        np.not_equal(key[1:], key[:-1], out=first[1:])
+        if not first.all():
+            starts = np.flatnonzero(first)
+            key, weight = key[starts], np.add.reduceat(weight, starts)
+    keep = weight > 0
+    if not keep.all():
+        key, weight = key[keep], weight[keep]
+    owner, succ = np.divmod(key, n)
+    per_row = np.bincount(owner, weights=weight, minlength=want.size)
+    return NewRows(want, owner, succ, weight / per_row[owner])
+
+
+def _with_pairs(
+    observed: tuple[np.ndarray, np.ndarray, np.ndarray],
+    pos: np.ndarray,
+    add_r: np.ndarray,
+    add_j: np.ndarray,
+    n: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The canonical entries ``pos`` of ``observed`` plus one count per (``add_r``,
+    ``add_j``) pair, summed per pair (integer counts: exact in any order)."""
+    r, j, w = observed
+    return canonical_coo(
+        np.concatenate([r[pos], add_r]), np.concatenate([j[pos].astype(np.int64), add_j]),
+        np.concatenate([w[pos], np.ones(add_r.size)]), n, np.float64,
+    )  # fmt: skip
+
+
+def rows_with_pairs(
+    observed: tuple[np.ndarray, np.ndarray, np.ndarray],
+    pairs: list[int],
+    want: np.ndarray,
+    n: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The canonical observation arrays of the rows ``want`` (distinct, ascending, not
+    empty) once the flat (row, successor) ``pairs`` (one count each; ``OnlineModel.record``)
+    are added to ``observed``: only those rows' entries and pairs are touched."""
+    pos = _gather(observed[0], want)[1]
+    if not pairs:
+        return observed[0][pos], observed[1][pos], observed[2][pos]
+    both = np.array(pairs, dtype=np.int64)
+    add_r, add_j = both[0::2], both[1::2]
+    hit = want[np.minimum(np.searchsorted(want, add_r), want.size - 1)] == add_r
+    return _with_pairs(observed, pos, add_r[hit], add_j[hit], n)
+
+
+def fold_pairs(
+    observed: tuple[np.ndarray, np.ndarray, np.ndarray], pairs: list[int], n: int
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    """``observed`` with the flat (row, successor) ``pairs`` (one count each, not empty)
+    added, and the rows they touch: those rows' entries and the pairs summed, merged in by
+    ``_merge_rows``. Equal, bit for bit, to re-reading the rows' integer counts."""
+    both = np.array(pairs, dtype=np.int64)
+    add_r, add_j = both[0::2], both[1::2]
+    rows = np.unique(add_r)
+    merged = _with_pairs(observed, _gather(observed[0], rows)[1], add_r, add_j, n)
+    return _merge_rows(observed, rows, merged), rows
 
 
 def compiled_estimates(

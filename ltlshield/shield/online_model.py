@@ -12,6 +12,9 @@ states added since (prior rows belong to the state that was new when they were m
 observations as canonical COO arrays in which only the rows the store reports changed
 (``pop_changed``, plus the rows ``record`` saw) are re-read. ``counts()`` and
 ``row_estimates(rows)`` (the new estimates of some rows, for the skip test) read those arrays.
+With the default ``CellCounts`` store, while every change came through ``record``, the
+observations are kept in index space: ``record`` appends (row, successor) pairs that the skip
+test reads with the kept arrays and ``counts()`` folds in, so no row is re-read by name.
 Each ``counts()`` records which rows its arrays rewrote since the previous one
 (mdp/counts_lineage.py), so the incremental estimate need not compare the others.
 """
@@ -21,31 +24,27 @@ from __future__ import annotations
 import math
 import weakref
 from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
-from itertools import chain, repeat, starmap
+from itertools import chain, starmap
 from typing import Any, TypeAlias
 
 import numpy as np
 
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.counts import Counts
-from ltlshield.shield.online_arrays import (
-    GrowingCoo,
-    _gather,
-    _merge_rows,
-    compiled_estimates,
-    record_rows,
-)
+from ltlshield.shield import online_arrays
+from ltlshield.shield.online_arrays import GrowingCoo, _merge_rows, compiled_estimates, record_rows
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.runtime import state_name
 from ltlshield.shield.skipbound import NewRows
+from ltlshield.shield.store import CellCounts
 from ltlshield.solve.native import online
 
 __all__ = ["MAX_PRIOR_STATES", "UNKNOWN_RULES", "LabelFn", "OnlineModel", "PriorFn"]
 
 MAX_PRIOR_STATES = 1_000_000  # states a prior function may name transitively (then an error)
+MAX_RECORDED = 1 << 16  # flat (row, successor) pairs kept by record before a fold
 KEPT_LINEAGE = 3  # recent Counts values a new one is recorded against (counts_lineage.py)
 UNKNOWN_RULES = ("stay", "unsafe")
-_NONE: dict[int, float] = {}  # (a row without prior pseudo-counts; never mutated)
 
 PriorFn: TypeAlias = Callable[[Any, str], Mapping[Any, float] | None]
 LabelFn: TypeAlias = Callable[[Any], Iterable[str]]
@@ -112,6 +111,10 @@ class OnlineModel:
         # rebuild from the store) and the rows to re-read into them
         self._obs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._obs_stale: set[int] = set()
+        # (row, successor) pairs ``record`` counted since the arrays matched a plain
+        # CellCounts store, flat (None: read rows by name), and its mark then (_mark_now)
+        self._obs_new: list[int] | None = None
+        self._obs_mark: tuple[Any, int] | None = None
         self._popped: set[int] = set()  # rows the store reported, not yet taken by a synthesis
         # the store's samples(s, a) of row r when it was last value-checked or re-synthesized
         self._base: dict[int, float] = {}
@@ -234,11 +237,18 @@ class OnlineModel:
         i = index.get(n1)
         if i is None:
             i = self._learn_state(s, n1)
-        if n2 not in index:
-            self._learn_state(s2, n2)
+        j = index.get(n2)
+        if j is None:
+            j = self._learn_state(s2, n2)
         self.store.record(n1, a, n2)
-        self._dirty.add(i * self._n_actions + ai)
+        r = i * self._n_actions + ai
+        self._dirty.add(r)
         self.observations += 1
+        new = self._obs_new
+        if new is not None:  # (the kept arrays take it by index: fold_pairs)
+            new += (r, j)
+            if len(new) > MAX_RECORDED:
+                self._observed()
 
     def estimate_row(self, s: Hashable, a: str) -> dict[str, float]:
         """The current estimate of P(s, a, .) (Eq. 7 with the prior as pseudo-counts)."""
@@ -323,34 +333,14 @@ class OnlineModel:
         merges the rows (the same arrays, bit for bit).
         """
         want = np.asarray(rows, dtype=np.int64)
-        r, j, w = self._observed()
+        observed = self._recorded_rows(want)
+        r, j, w = self._observed() if observed is None else observed
         pr, pj, pv = self._prior_coo()
         kernel = online()
         if kernel is not None:
             return compiled_estimates(kernel, want, (pr, pj, pv), (r, j, w))
-        o_owner, o_pos = _gather(r, want)
-        p_owner, p_pos = _gather(pr, want)
-        live = w[o_pos] > 0
-        if not live.all():
-            o_owner, o_pos = o_owner[live], o_pos[live]
         n = max(len(self._states), 1)
-        key = np.concatenate([p_owner * n + pj[p_pos], o_owner * n + j[o_pos]])
-        weight = np.concatenate([pv[p_pos], w[o_pos]])
-        if p_pos.size and o_pos.size:
-            order = np.argsort(key, kind="stable")  # prior before observation per pair
-            key, weight = key[order], weight[order]
-            first = np.empty(key.size, dtype=bool)
-            first[:1] = True
-            np.not_equal(key[1:], key[:-1], out=first[1:])
-            if not first.all():
-                starts = np.flatnonzero(first)
-                key, weight = key[starts], np.add.reduceat(weight, starts)
-        keep = weight > 0
-        if not keep.all():
-            key, weight = key[keep], weight[keep]
-        owner, succ = np.divmod(key, n)
-        per_row = np.bincount(owner, weights=weight, minlength=want.size)
-        return NewRows(want, owner, succ, weight / per_row[owner])
+        return online_arrays.numpy_estimates(want, (pr, pj, pv), (r, j, w), n)
 
     # ------------------------------------------------------------------ kept arrays
 
@@ -374,12 +364,25 @@ class OnlineModel:
 
     def _observed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The observations as canonical COO (row int64, successor int32, weight float64),
-        re-reading only rows with new data (all of them the first time or after a restore)."""
+        re-reading only rows with new data (all of them the first time or after a restore);
+        while the mark holds (``_mark_now``) the pairs ``record`` kept are added instead."""
         from ltlshield.mdp.counts import canonical_coo
 
         self._pull_changes()
+        new = self._obs_new
+        if new is not None and self._obs is not None and self._obs_mark == self._mark_now():
+            self._obs_stale = set()  # (their data: in the arrays or in ``new``)
+            if not new:
+                return self._obs
+            self._obs_new = []
+            (r, j, w), at = online_arrays.fold_pairs(self._obs, new, max(len(self._states), 1))
+            if self._rewritten is not None:
+                self._rewritten.append(at)
+            return self._keep_observed(r, j, w)
         stale = self._obs_stale | self._dirty
-        self._obs_stale = set()
+        stale.update(new[::2] if new else ())
+        self._obs_stale, self._obs_mark = set(), self._mark_now()  # (pairs from now on)
+        self._obs_new = None if self._obs_mark is None else []
         if self._obs is not None and not stale:
             return self._obs
         entries = self._store_entries(None if self._obs is None else stale)
@@ -392,11 +395,30 @@ class OnlineModel:
             r, j, w = _merge_rows(self._obs, at, canonical_coo(*entries, n, np.float64))
             if self._rewritten is not None:
                 self._rewritten.append(at)
-        arrays = (r, j, w)
+        return self._keep_observed(r, j, w)
+
+    def _keep_observed(self, *arrays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         for x in arrays:
             x.flags.writeable = False  # shared by the Counts values made from them
-        self._obs = arrays
-        return arrays
+        self._obs = (arrays[0], arrays[1], arrays[2])
+        return self._obs
+
+    def _mark_now(self) -> tuple[Any, int] | None:
+        """(store, total - observations) for a plain ``CellCounts`` store (else None): the
+        same while every change of the store came through ``record``."""
+        store = self.store
+        return (store, store.total - self.observations) if type(store) is CellCounts else None
+
+    def _recorded_rows(self, want: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``_observed()``'s entries of the rows ``want`` (ascending), bit for bit, from the
+        pairs not folded in (the O(entries) fold waits for ``counts()``); None: no mark."""
+        new, obs = self._obs_new, self._obs
+        if new is None or obs is None or not want.size:
+            return None
+        self._pull_changes()  # (keeps the rows a synthesis takes; the report is mostly empty)
+        if self._obs_mark != self._mark_now():
+            return None
+        return online_arrays.rows_with_pairs(obs, new, want, max(len(self._states), 1))
 
     def _store_entries(self, rows: set[int] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The store's entries (row, successor, weight) of ``rows`` (None: every row)."""
@@ -452,35 +474,15 @@ class OnlineModel:
         """The store was replaced (restore): re-read every row at the next use."""
         self._obs = None
         self._obs_stale = set()
+        self._obs_new = self._obs_mark = None
         self._rewritten = None
 
     def _prior_arrays(self, first: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The prior's pseudo-counts of the states from ``first`` on, with the unknown-row
-        rule's rows, as canonical COO arrays (row int64, successor int32, weight float64).
-
-        Read without a Python loop per entry (hundreds of rows per new layout on MiniGrid):
-        each row's dict by one ``map``, its keys and values by ``np.fromiter`` over chained
-        dicts. A row's successors are distinct dict keys and the rule's rows are rows without
-        a dict, so no pair occurs twice: the canonical sort only orders them (the arrays the
-        per-entry loop gave, bit for bit)."""
-        from ltlshield.mdp.counts import canonical_coo
-
-        n_a, n = self._n_actions, len(self._states)
-        lo, hi = first * n_a, n * n_a
-        got: list[dict[int, float]] = list(map(self._prior_rows.get, range(lo, hi), repeat(_NONE)))
-        sizes = np.fromiter(map(len, got), dtype=np.int64, count=hi - lo)
-        total = int(sizes.sum())
-        rows = np.arange(lo, hi, dtype=np.int64)
-        r = np.repeat(rows, sizes)
-        j = np.fromiter(chain.from_iterable(got), dtype=np.int64, count=total)
-        w = np.fromiter(chain.from_iterable(map(dict.values, got)), dtype=np.float64, count=total)
-        if self.unknown == "stay":
-            stay = rows[sizes == 0]
-            r = np.concatenate([r, stay])
-            j = np.concatenate([j, stay // n_a])
-            w = np.concatenate([w, np.full(stay.size, float(self.prior_weight))])
-        pr, pj, pv = canonical_coo(r, j, w, n, np.float64)
-        return pr, pj.astype(np.int32, copy=False), pv
+        rule's rows, as canonical COO arrays (online_arrays.prior_arrays)."""
+        stay = float(self.prior_weight) if self.unknown == "stay" else None
+        n, n_a = len(self._states), self._n_actions
+        return online_arrays.prior_arrays(self._prior_rows, first, n, n_a, stay)
 
     def _prior_coo(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``_prior_arrays()``, extended by the rows of the states added since the
