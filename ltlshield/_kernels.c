@@ -1183,10 +1183,10 @@ static void sort_keys(int64_t *a, Py_ssize_t n) {
 
 typedef struct {
     const int64_t *ptr;   /* the MDP: row_ptr (n_s * n_a + 1), succ, prob, known, label_of */
-    const Buf *succ, *label;
+    const int32_t *succ, *label;
     const double *prob;
     const unsigned char *known;
-    const Buf *table;     /* letter table, row q * n_labels + label, n_a columns */
+    const int32_t *table; /* letter table, row q * n_labels + label, n_a columns */
     int64_t n_s, n_a, n_q, n_labels, n_letters, nnz, q0;
     int restarts;
     int32_t *index;       /* key s * n_q + q -> product index, -1 unseen (n_s * n_q) */
@@ -1205,7 +1205,7 @@ static int64_t letter_at(const Product *g, int64_t p, int64_t *s) {
     int64_t q = g->q_of[p];
     *s = g->s_of[p];
     if (*s < 0 || *s >= g->n_s || q < 0 || q >= g->n_q) return -1;
-    int64_t lab = at(g->label, *s);
+    int64_t lab = g->label[*s];
     if (lab < 0 || lab >= g->n_labels || q > g->n_letters / g->n_labels) return -1;
     int64_t letter = q * g->n_labels + lab; /* <= 2 n_letters: no overflow */
     return letter < g->n_letters ? letter : -1;
@@ -1219,7 +1219,7 @@ static int level_sizes(const Product *g, int64_t lo, int64_t hi, int64_t *live, 
         int64_t s, letter = letter_at(g, p, &s);
         if (letter < 0) return -1;
         for (int64_t a = 0; a < g->n_a; a++) {
-            int64_t nq = at(g->table, letter * g->n_a + a), r = s * g->n_a + a;
+            int64_t nq = g->table[letter * g->n_a + a], r = s * g->n_a + a;
             int64_t b = g->ptr[r], e = g->ptr[r + 1];
             if (nq < -1 || nq >= g->n_q || b < 0 || e < b || e > g->nnz) return -1;
             if (!g->known[r]) continue;
@@ -1235,20 +1235,25 @@ static int level_sizes(const Product *g, int64_t lo, int64_t hi, int64_t *live, 
 /* Meets the successors of the level's rows (mode 0: live rows, (s', q'); mode 1: known
  * violating rows, (s', q0)); the unseen keys are numbered from *n on in key order. */
 static int meet_level(const Product *g, int64_t lo, int64_t hi, int mode, int64_t *n) {
-    int64_t m = 0;
+    int64_t m = 0, n_a = g->n_a, n_q = g->n_q, n_s = g->n_s, cap = g->cap_pending;
+    const int64_t *restrict ptr = g->ptr;
+    const int32_t *restrict succ = g->succ, *restrict table = g->table;
+    const unsigned char *restrict known = g->known;
+    int32_t *restrict index = g->index;
+    int64_t *restrict pending = g->pending;
     for (int64_t p = lo; p < hi; p++) {
         int64_t s, letter = letter_at(g, p, &s);
-        for (int64_t a = 0; a < g->n_a; a++) {
-            int64_t nq = at(g->table, letter * g->n_a + a), r = s * g->n_a + a;
-            if (!g->known[r] || (mode == 0) != (nq != -1)) continue;
+        for (int64_t a = 0; a < n_a; a++) {
+            int64_t nq = table[letter * n_a + a], r = s * n_a + a;
+            if (!known[r] || (mode == 0) != (nq != -1)) continue;
             int64_t q2 = mode == 0 ? nq : g->q0;
-            for (int64_t j = g->ptr[r]; j < g->ptr[r + 1]; j++) {
-                int64_t s2 = at(g->succ, j);
-                if (s2 < 0 || s2 >= g->n_s || m >= g->cap_pending) return -1;
-                int64_t key = s2 * g->n_q + q2;
-                if (g->index[key] != -1) continue;
-                g->index[key] = -2; /* met: pending */
-                g->pending[m++] = key;
+            for (int64_t j = ptr[r]; j < ptr[r + 1]; j++) {
+                int64_t s2 = succ[j];
+                if (s2 < 0 || s2 >= n_s || m >= cap) return -1;
+                int64_t key = s2 * n_q + q2;
+                if (index[key] != -1) continue;
+                index[key] = -2; /* met: pending */
+                pending[m++] = key;
             }
         }
     }
@@ -1265,23 +1270,31 @@ static int meet_level(const Product *g, int64_t lo, int64_t hi, int mode, int64_
 
 /* Writes the level's product rows (row p * n_a + a) from entry *nnz on. */
 static int write_level(const Product *g, int64_t lo, int64_t hi, int64_t *nnz) {
-    int64_t k = *nnz;
+    int64_t k = *nnz, n_a = g->n_a, n_q = g->n_q;
+    const int64_t *restrict ptr = g->ptr;
+    const int32_t *restrict succ = g->succ, *restrict table = g->table, *restrict index = g->index;
+    const unsigned char *restrict known = g->known;
+    const double *restrict prob = g->prob;
+    int32_t *restrict out_succ = g->out_succ, *restrict next_q = g->next_q;
+    double *restrict out_prob = g->out_prob;
+    unsigned char *restrict known_out = g->known_out;
+    int64_t *restrict out_ptr = g->out_ptr;
     for (int64_t p = lo; p < hi; p++) {
         int64_t s, letter = letter_at(g, p, &s);
-        for (int64_t a = 0; a < g->n_a; a++) {
-            int64_t nq = at(g->table, letter * g->n_a + a), r = s * g->n_a + a;
-            int64_t row = p * g->n_a + a;
-            g->next_q[row] = (int32_t)nq;
-            g->known_out[row] = g->known[r] ? 1 : 0;
-            if (g->known[r] && nq != -1) {
-                for (int64_t j = g->ptr[r]; j < g->ptr[r + 1]; j++, k++) {
-                    int32_t idx = g->index[at(g->succ, j) * g->n_q + nq];
+        for (int64_t a = 0; a < n_a; a++) {
+            int64_t nq = table[letter * n_a + a], r = s * n_a + a;
+            int64_t row = p * n_a + a;
+            next_q[row] = (int32_t)nq;
+            known_out[row] = known[r] ? 1 : 0;
+            if (known[r] && nq != -1) {
+                for (int64_t j = ptr[r]; j < ptr[r + 1]; j++, k++) {
+                    int32_t idx = index[succ[j] * n_q + nq];
                     if (idx < 0) return -1; /* an index entry the caller corrupted */
-                    g->out_succ[k] = idx;
-                    g->out_prob[k] = g->prob[j];
+                    out_succ[k] = idx;
+                    out_prob[k] = prob[j];
                 }
             }
-            g->out_ptr[row + 1] = k;
+            out_ptr[row + 1] = k;
         }
     }
     *nnz = k;
@@ -1322,9 +1335,9 @@ static const char product_rows_doc[] =
     "The product's breadth-first construction of product.build_product, numbered as its\n"
     "numpy path numbers it: per level the unseen successor keys s' * n_q + q' in key order,\n"
     "then (restarts) the unseen (s', q0) after known violating rows in key order.  The MDP:\n"
-    "row_ptr int64 (n_s * n_actions + 1), succ, prob float64, known bool, label_of (n_s);\n"
-    "table: the letter table (int32 or int64, row q * n_labels + label, n_actions columns,\n"
-    "-1 = sink).  index (int32, n_s * n_q, writable): key -> product index, -1 unseen;\n"
+    "row_ptr int64 (n_s * n_actions + 1), succ int32, prob float64, known bool, label_of\n"
+    "int32 (n_s); table: the letter table (int32, row q * n_labels + label, n_actions\n"
+    "columns, -1 = sink).  index (int32, n_s * n_q, writable): key -> product index, -1 unseen;\n"
     "s_of, q_of (int32), next_q (int32), known_out (bool), out_ptr (int64, out_ptr[0] = 0),\n"
     "out_succ (int32), out_prob (float64): the product's arrays, written in product order\n"
     "(their lengths are the capacities).  state (int64, 7, writable): done, level_end, n,\n"
@@ -1355,8 +1368,9 @@ static PyObject *product_rows(PyObject *self, PyObject *args) {
         if (kinds[i] == '_') continue;
         if (get(o[i], &b[i], kinds[i], i >= 10, what[i])) goto done;
     }
-    int wide[] = {0, 10, 11, 12, 13, 15, 16, 18}, width[] = {8, 4, 4, 4, 4, 8, 4, 8};
-    for (int i = 0; i < 8; i++) {
+    int wide[] = {0, 1, 4, 5, 10, 11, 12, 13, 15, 16, 18};
+    int width[] = {8, 4, 4, 4, 4, 4, 4, 4, 8, 4, 8};
+    for (int i = 0; i < 11; i++) {
         if (b[wide[i]].view.itemsize != width[i]) {
             PyErr_Format(PyExc_TypeError, "product_rows: %s must be int%d", what[wide[i]],
                          8 * width[i]);
@@ -1384,7 +1398,8 @@ static PyObject *product_rows(PyObject *self, PyObject *args) {
         goto done;
     }
     g.ptr = (const int64_t *)b[0].view.buf;
-    g.succ = &b[1], g.label = &b[4], g.table = &b[5];
+    g.succ = (const int32_t *)b[1].view.buf, g.label = (const int32_t *)b[4].view.buf;
+    g.table = (const int32_t *)b[5].view.buf;
     g.prob = (const double *)b[2].view.buf;
     g.known = (const unsigned char *)b[3].view.buf;
     g.n_s = n_s, g.n_q = n_q, g.n_labels = n_labels, g.q0 = q0, g.restarts = restarts != 0;

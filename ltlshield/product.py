@@ -255,8 +255,8 @@ class _Compiled:
     def run(self, table: np.ndarray, restarts: bool) -> ProductMDP:
         mdp = self.mdp
         args = (
-            _c(mdp.row_ptr, np.int64), _c(mdp.succ), _c(mdp.prob, np.float64),
-            _c(mdp.known, np.bool_), _c(mdp.label_of), table.reshape(-1),
+            _c(mdp.row_ptr, np.int64), _c(mdp.succ, np.int32), _c(mdp.prob, np.float64),
+            _c(mdp.known, np.bool_), _c(mdp.label_of, np.int32), _c(table.reshape(-1), np.int32),
             len(mdp.label_sets), self.n_q, int(restarts), self.automaton.initial,
         )  # fmt: skip
         while not self.kernel.product_rows(

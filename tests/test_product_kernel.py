@@ -99,6 +99,9 @@ def test_refuses_bad_input():
     fails(ValueError, "state", a18=lambda a: np.array([0, 2**40, 1, 0, 0, 0, 0]))
     fails(ValueError, "state", a18=lambda a: np.array([0, 1, 1, 5, 0, 0, 0]))
     fails(TypeError, "int32", a10=lambda a: a.astype(np.int64))
+    fails(TypeError, "int32", a1=lambda a: a.astype(np.int64))  # succ, label_of, table: int32
+    fails(TypeError, "int32", a4=lambda a: a.astype(np.int64))
+    fails(TypeError, "int32", a5=lambda a: a.astype(np.int64))
     fails(TypeError, "int64", a0=lambda a: a.astype(np.int32))
     fails(TypeError, "float64", a2=lambda a: a.astype(np.float32))
     fails(TypeError, "writable", a16=lambda a: np.frombuffer(a.tobytes(), np.int32))
