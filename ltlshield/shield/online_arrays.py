@@ -172,12 +172,15 @@ def rows_with_pairs(
     """The canonical observation arrays of the rows ``want`` (distinct, ascending, not
     empty) once the flat (row, successor) ``pairs`` (one count each; ``OnlineModel.record``)
     are added to ``observed``: only those rows' entries and pairs are touched."""
-    pos = _gather(observed[0], want)[1]
-    if not pairs:
-        return observed[0][pos], observed[1][pos], observed[2][pos]
-    both = np.array(pairs, dtype=np.int64)
-    add_r, add_j = both[0::2], both[1::2]
-    hit = want[np.minimum(np.searchsorted(want, add_r), want.size - 1)] == add_r
+    r = observed[0]
+    pos = ranges(np.searchsorted(r, want, "left"), np.searchsorted(r, want, "right"))
+    hit = None
+    if pairs:
+        both = np.array(pairs, dtype=np.int64)
+        add_r, add_j = both[0::2], both[1::2]
+        hit = want.take(np.searchsorted(want, add_r), mode="clip") == add_r
+    if hit is None or not hit.any():
+        return r[pos], observed[1][pos], observed[2][pos]
     return _with_pairs(observed, pos, add_r[hit], add_j[hit], n)
 
 
