@@ -13,7 +13,8 @@
  * numpy paths give the same floats.  `product_rows` builds the whole product breadth-first
  * (product.build_product), numbered and laid out as its numpy path does; `normalize_rows`
  * the point estimate of sorted counts (mdp/estimate.py) in one pass; `ranked_keys` the
- * shield table's ranked allowed lists (shield/table.py) in one pass.
+ * shield table's ranked allowed lists (shield/table.py) in one pass; `reach_rows` the
+ * states reachable under the allowed rows (shield/reach.py), breadth-first.
  *
  * Only the Python buffer protocol is used (no numpy C API, so no build-time numpy).  Every
  * index is checked before it is used; the loops run without the GIL.
@@ -1575,6 +1576,95 @@ done:
     return result;
 }
 
+/* ---- reach_rows: the states reachable under allowed rows ------------------------------- */
+
+static const char reach_rows_doc[] =
+    "reach_rows(row_ptr, succ, allowed, n_actions, starts, seen) -> int\n\n"
+    "Breadth-first from the product states `starts` (int32 or int64) over the rows\n"
+    "r = p * n_actions + a with allowed[r] (bool, one per row; row_ptr int64 of\n"
+    "len(seen) * n_actions + 1, succ int32): marks every state reached in `seen` (bool,\n"
+    "writable; states marked on entry count as visited and are not expanded) and returns how\n"
+    "many it marked (shield/reach.reachable_under; product states are numbered breadth-first,\n"
+    "so the queue reads the rows nearly in order).  Indices are range-checked (ValueError).";
+
+static PyObject *reach_rows(PyObject *self, PyObject *args) {
+    PyObject *o_ptr, *o_succ, *o_ok, *o_starts, *o_seen;
+    Py_ssize_t n_a;
+    if (!PyArg_ParseTuple(args, "OOOnOO", &o_ptr, &o_succ, &o_ok, &n_a, &o_starts, &o_seen))
+        return NULL;
+    Buf ptr = {0}, succ = {0}, ok = {0}, starts = {0}, seen = {0};
+    PyObject *result = NULL;
+    int32_t *queue = NULL;
+    if (get(o_ptr, &ptr, 'i', 0, "row_ptr") || get(o_succ, &succ, 'i', 0, "succ") ||
+        get(o_ok, &ok, 'b', 0, "allowed") || get(o_starts, &starts, 'i', 0, "starts") ||
+        get(o_seen, &seen, 'b', 1, "seen"))
+        goto done;
+    Py_ssize_t n = len_of(&seen), nnz = len_of(&succ), m = len_of(&starts);
+    if (ptr.view.itemsize != 8 || succ.view.itemsize != 4) {
+        PyErr_SetString(PyExc_TypeError, "reach_rows: row_ptr must be int64, succ int32");
+        goto done;
+    }
+    if (n_a < 1 || n > INT32_MAX || n > PY_SSIZE_T_MAX / n_a || len_of(&ptr) != n * n_a + 1 ||
+        len_of(&ok) != n * n_a) {
+        PyErr_SetString(PyExc_ValueError,
+                        "reach_rows: expected row_ptr of len(seen) * n_actions + 1 entries and "
+                        "one allowed flag per row");
+        goto done;
+    }
+    queue = PyMem_RawMalloc((size_t)(n > 0 ? n : 1) * sizeof(int32_t));
+    if (!queue) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const int64_t *rp = ptr.view.buf;
+    const int32_t *sc = succ.view.buf;
+    const unsigned char *allowed = ok.view.buf;
+    unsigned char *mark = seen.view.buf;
+    Py_ssize_t head = 0, tail = 0;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t k = 0; k < m && !bad; k++) {
+        int64_t p = at(&starts, k);
+        if (p < 0 || p >= n) {
+            bad = 1;
+        } else if (!mark[p]) {
+            mark[p] = 1;
+            queue[tail++] = (int32_t)p;
+        }
+    }
+    while (head < tail && !bad) {
+        int64_t p = queue[head++];
+        for (int64_t r = p * n_a; r < (p + 1) * n_a && !bad; r++) {
+            if (!allowed[r]) continue;
+            int64_t lo = rp[r], hi = rp[r + 1];
+            if (lo < 0 || hi < lo || hi > nnz) {
+                bad = 1;
+                break;
+            }
+            for (int64_t j = lo; j < hi; j++) {
+                uint32_t t = (uint32_t)sc[j];
+                if (t >= (uint64_t)n) {
+                    bad = 1;
+                    break;
+                }
+                if (!mark[t]) {
+                    mark[t] = 1;
+                    queue[tail++] = (int32_t)t;
+                }
+            }
+        }
+    }
+    Py_END_ALLOW_THREADS
+    if (bad)
+        PyErr_SetString(PyExc_ValueError, "reach_rows: index out of range");
+    else
+        result = PyLong_FromSsize_t(tail);
+done:
+    PyMem_RawFree(queue);
+    release(&ptr), release(&succ), release(&ok), release(&starts), release(&seen);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"max_backup", (PyCFunction)(void (*)(void))max_backup, METH_VARARGS | METH_KEYWORDS,
      max_backup_doc},
@@ -1588,6 +1678,7 @@ static PyMethodDef methods[] = {
     {"product_rows", product_rows, METH_VARARGS, product_rows_doc},
     {"normalize_rows", normalize_rows, METH_VARARGS, normalize_rows_doc},
     {"ranked_keys", ranked_keys, METH_VARARGS, ranked_keys_doc},
+    {"reach_rows", reach_rows, METH_VARARGS, reach_rows_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -14,6 +14,7 @@ from ltlshield.product import build_product
 from ltlshield.shield import reach
 from ltlshield.shield.reach import reachable_under
 from ltlshield.shield.synthesis import _labels
+from ltlshield.solve import native
 
 
 def reference_reachable(product, allowed: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
@@ -36,12 +37,17 @@ def reference_reachable(product, allowed: np.ndarray) -> np.ndarray:  # type: ig
     return out
 
 
-@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("compiled", [False, True, "kernel"])
 @pytest.mark.parametrize("seed", range(6))
 def test_reachable_under_matches_a_plain_search(
-    seed: int, compiled: bool, monkeypatch: pytest.MonkeyPatch
+    seed: int, compiled: bool | str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    # compiled: scipy's csgraph search (large products), else the numpy frontier search
+    # compiled: scipy's csgraph search (large products), else the numpy frontier search;
+    # "kernel": the compiled breadth-first search (_kernels.reach_rows, when built)
+    if compiled == "kernel" and native.kernels() is None:
+        pytest.skip("compiled kernels not built")
+    if compiled != "kernel":
+        monkeypatch.setattr(reach, "_reachable_compiled", lambda *args: None)
     monkeypatch.setattr(reach, "SCIPY_REACH_MIN_TRANSITIONS", 0 if compiled else 1 << 62)
     monkeypatch.setattr(reach, "SCIPY_REACH_ALWAYS", 0 if compiled else 1 << 62)
     mdp = random_mdp(150, 3, seed=seed, unknown=0.1)
@@ -52,6 +58,30 @@ def test_reachable_under_matches_a_plain_search(
         got = reachable_under(product, allowed)
         assert got.dtype == bool
         np.testing.assert_array_equal(got, reference_reachable(product, allowed))
+
+
+def test_reach_rows_checks_its_input() -> None:
+    kernel = native.kernels()
+    if kernel is None:
+        pytest.skip("compiled kernels not built")
+    product = build_product(bomb_monitor(), random_mdp(40, 2, seed=1), restarts=True)
+    ok = np.ones(product.n_states * product.n_actions, dtype=bool)
+    starts = np.array([0], dtype=np.int64)
+    seen = np.zeros(product.n_states, dtype=bool)
+    args = (product.row_ptr, product.succ, ok, product.n_actions)
+    assert kernel.reach_rows(*args, starts, seen) == int(seen.sum()) > 0
+    bad = product.succ.copy()
+    bad[:] = product.n_states  # every successor past the states
+    with pytest.raises(ValueError, match="out of range"):
+        kernel.reach_rows(product.row_ptr, bad, ok, product.n_actions, starts,
+                          np.zeros(product.n_states, dtype=bool))  # fmt: skip
+    with pytest.raises(ValueError, match="out of range"):
+        kernel.reach_rows(*args, np.array([product.n_states]), np.zeros(product.n_states, bool))
+    with pytest.raises(ValueError, match="allowed flag"):
+        kernel.reach_rows(*args, starts, np.zeros(product.n_states + 1, dtype=bool))
+    with pytest.raises(TypeError, match="int32"):
+        kernel.reach_rows(product.row_ptr, product.succ.astype(np.int64), ok, product.n_actions,
+                          starts, seen)  # fmt: skip
 
 
 def test_labels_lists_the_labelled_states_in_state_order() -> None:

@@ -7,7 +7,9 @@ products: breadth-first by frontiers in numpy (no scipy import, which matters fo
 numpy calls per BFS level, and a grid of 10^6 cells has thousands of levels, so the search
 runs in scipy's compiled ``csgraph.breadth_first_order`` over the product's own successor
 array (copied once, the blocked rows' entries pointing at a dead-end node; no per-edge data
-is allocated).
+is allocated). With the compiled kernels built: one breadth-first search in C
+(``_kernels.reach_rows``) over the product's own arrays at any size, no scipy (~2x faster than
+csgraph's on the pit grids: 4 vs 8 ms at 10^5 cells, 45 vs 92 ms at 10^6).
 """
 
 from __future__ import annotations
@@ -34,10 +36,29 @@ def reachable_under(product: Any, allowed: np.ndarray) -> np.ndarray:
     """bool[n]: product states reachable from ``product.initial_states`` using only the
     actions ``allowed`` (bool[n, n_actions]) marks."""
     starts = distinct(np.asarray(product.initial_states, dtype=np.int64))  # (np.unique: numpy.ma)
+    seen = _reachable_compiled(product, allowed, starts)
+    if seen is not None:
+        return seen
     m = int(product.n_transitions)
     if _compiled_search(m) and m + starts.size + 2 < _INT32_MAX:
         return _reachable_csgraph(product, allowed, starts)
     return _reachable_frontiers(product, allowed, starts)
+
+
+def _reachable_compiled(product: Any, allowed: np.ndarray, starts: np.ndarray) -> np.ndarray | None:
+    """``reachable_under`` by ``_kernels.reach_rows``, or None (kernels not built, or arrays it
+    does not take). The solvers' module is imported here, on first use."""
+    from ltlshield.solve import native
+
+    kernel = native.kernels()
+    if kernel is None or product.succ.dtype != np.int32 or product.n_states >= _INT32_MAX:
+        return None
+    seen = np.zeros(product.n_states, dtype=bool)
+    flat = np.ascontiguousarray(np.asarray(allowed, dtype=bool).reshape(-1))
+    row_ptr = np.ascontiguousarray(product.row_ptr, dtype=np.int64)
+    kernel.reach_rows(row_ptr, np.ascontiguousarray(product.succ), flat, product.n_actions,
+                      starts, seen)  # fmt: skip
+    return seen
 
 
 def _compiled_search(n_transitions: int) -> bool:

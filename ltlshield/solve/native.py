@@ -11,7 +11,9 @@ kernels also take a policy chain whose weights are one-byte codes into a 256-flo
 ``product.build_product`` in one call (numbered and laid out as the numpy frontiers do; it
 writes into the caller's arrays and returns False, saying what it needs, when they are full,
 so the caller grows them and resumes; docs/solver.md, "Whole unbounded synthesis, sixth
-session").
+session"). ``normalize_rows`` (mdp/estimate.py's point estimate), ``ranked_keys``
+(shield/table.py) and ``reach_rows`` (shield/reach.py) are one-pass versions of those
+modules' numpy code, with the same results.
 
 ``pip install`` builds the extension when a C compiler is present (setup.py, optional like
 MarkupSafe's speedups); without it every caller keeps its numpy path, so results never depend
