@@ -155,12 +155,18 @@ def _with_pairs(
     n: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The canonical entries ``pos`` of ``observed`` plus one count per (``add_r``,
-    ``add_j``) pair, summed per pair (integer counts: exact in any order)."""
+    ``add_j``) pair (not none), summed per pair (integer counts: exact in any order). What
+    ``canonical_coo`` gives, without its checks: the keys are not sorted and no weight is 0."""
     r, j, w = observed
-    return canonical_coo(
-        np.concatenate([r[pos], add_r]), np.concatenate([j[pos].astype(np.int64), add_j]),
-        np.concatenate([w[pos], np.ones(add_r.size)]), n, np.float64,
-    )  # fmt: skip
+    key = np.concatenate([r[pos] * n + j[pos], add_r * n + add_j])
+    order = np.argsort(key, kind="stable")
+    key, weight = key[order], np.concatenate([w[pos], np.ones(add_r.size)])[order]
+    first = np.empty(key.size, dtype=bool)
+    first[0] = True
+    np.not_equal(key[1:], key[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    key, weight = key[starts], np.add.reduceat(weight, starts)
+    return key // n, (key % n).astype(np.int32), weight
 
 
 def rows_with_pairs(
