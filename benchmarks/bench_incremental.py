@@ -372,6 +372,7 @@ def training(args: argparse.Namespace) -> None:
     share = argparse.Namespace(
         map=ROOT / "specs" / "gridworld-fig2.map", share_steps=args.steps, seeds=args.seeds,
         minigrid_steps=args.minigrid_steps, unbounded=False, no_check=False, stages=False,
+        margins=False,
     )  # fmt: skip
     bench_online.share_gridworld(share)
     bench_online.share_minigrid(share)
