@@ -1539,9 +1539,9 @@ static PyObject *ranked_keys(PyObject *self, PyObject *args) {
     if (!PyArg_ParseTuple(args, "OOnO", &o_q, &o_ok, &n_a, &o_keys)) return NULL;
     Buf q = {0}, ok = {0}, keys = {0};
     PyObject *result = NULL;
-    if (get(o_q, &q, 'd', 0, "q") || get(o_ok, &ok, 'b', 0, "allowed") ||
-        get(o_keys, &keys, 'i', 1, "keys"))
-        goto done;
+    const Arg arrays[] = {
+        {o_q, &q, 'd', 0, "q"}, {o_ok, &ok, 'b', 0, "allowed"}, {o_keys, &keys, 'i', 1, "keys"}};
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
     Py_ssize_t n = len_of(&keys);
     if (keys.view.itemsize != 8 || n_a < 1 || n_a > 8 || len_of(&q) != n * n_a ||
         len_of(&ok) != n * n_a) {
@@ -1572,7 +1572,7 @@ static PyObject *ranked_keys(PyObject *self, PyObject *args) {
     Py_END_ALLOW_THREADS
     result = Py_NewRef(Py_None);
 done:
-    release(&q), release(&ok), release(&keys);
+    release_all(arrays, N_ARGS(arrays));
     return result;
 }
 
@@ -1595,10 +1595,12 @@ static PyObject *reach_rows(PyObject *self, PyObject *args) {
     Buf ptr = {0}, succ = {0}, ok = {0}, starts = {0}, seen = {0};
     PyObject *result = NULL;
     int32_t *queue = NULL;
-    if (get(o_ptr, &ptr, 'i', 0, "row_ptr") || get(o_succ, &succ, 'i', 0, "succ") ||
-        get(o_ok, &ok, 'b', 0, "allowed") || get(o_starts, &starts, 'i', 0, "starts") ||
-        get(o_seen, &seen, 'b', 1, "seen"))
-        goto done;
+    const Arg arrays[] = {
+        {o_ptr, &ptr, 'i', 0, "row_ptr"}, {o_succ, &succ, 'i', 0, "succ"},
+        {o_ok, &ok, 'b', 0, "allowed"},   {o_starts, &starts, 'i', 0, "starts"},
+        {o_seen, &seen, 'b', 1, "seen"},
+    };
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
     Py_ssize_t n = len_of(&seen), nnz = len_of(&succ), m = len_of(&starts);
     if (ptr.view.itemsize != 8 || succ.view.itemsize != 4) {
         PyErr_SetString(PyExc_TypeError, "reach_rows: row_ptr must be int64, succ int32");
@@ -1661,7 +1663,7 @@ static PyObject *reach_rows(PyObject *self, PyObject *args) {
         result = PyLong_FromSsize_t(tail);
 done:
     PyMem_RawFree(queue);
-    release(&ptr), release(&succ), release(&ok), release(&starts), release(&seen);
+    release_all(arrays, N_ARGS(arrays));
     return result;
 }
 
