@@ -4,18 +4,16 @@
  * ltlshield/solve/native.py: growth() loads it or gives None, and every caller keeps its
  * numpy path (same results, array for array; the tests run both).
  *
- * Both kernels are breadth-first searches.  In numpy each search level costs a few dozen
- * array operations whatever its size, and a product that grows by a new component (an
- * online shield's new layout) or a reachable set that grows from a few changed states
- * takes ~20 levels: on products of ~10^4 states the searches cost milliseconds of call
- * overhead for microseconds of work.
+ * `grow` is a breadth-first search.  In numpy each search level costs a few dozen array
+ * operations whatever its size, and a product that grows by a new component (an online
+ * shield's new layout) takes ~20 levels: on products of ~10^4 states the search costs
+ * milliseconds of call overhead for microseconds of work.  (The reachable set that grows
+ * from a few changed states, resynth._search, runs _kernels.c's `reach_rows`.)
  *
  * - `grow`: the product growth of product_update._Growth.expand -- the rows of the states
  *   found so far and of every state they reach, numbered exactly as the numpy path numbers
  *   them (per level: the unseen successor keys in key order, then the unseen restart keys
  *   in key order).
- * - `reach`: the states reachable over allowed product rows from a frontier
- *   (resynth._search); a set, so the order of the search does not matter.
  * - `equal_outside`, `copy_outside`, `splice_ptr`: CSR arrays with some rows replaced
  *   (mdp/splice.py, the counts check of mdp/estimate_rows.py): the untouched stretches
  *   between the replaced rows compared or copied by memcmp/memcpy in one call, where numpy
@@ -320,83 +318,6 @@ done:
     release_all(arrays, N_ARGS(arrays));
     return result;
 }
-
-/* ----------------------------------------------------------------------------- reach */
-
-static int reach_all(const int64_t *ptr, Py_ssize_t n_rows, const Buf *succ, const uint8_t *ok,
-                     Py_ssize_t n_a, uint8_t *seen, Py_ssize_t n, Vec *stack, Py_ssize_t *marked) {
-    Py_ssize_t nnz = len_of(succ);
-    while (stack->len) {
-        int64_t p = ((int64_t *)stack->data)[--stack->len];
-        if (p < 0 || p >= n || (p + 1) * n_a > n_rows) return -1;
-        for (int64_t r = p * n_a; r < (p + 1) * n_a; r++) {
-            if (!ok[r]) continue;
-            int64_t lo = ptr[r], hi = ptr[r + 1];
-            if (lo < 0 || hi < lo || hi > nnz) return -1;
-            for (int64_t j = lo; j < hi; j++) {
-                int64_t t = at(succ, j);
-                if (t < 0 || t >= n) return -1;
-                if (seen[t]) continue;
-                seen[t] = 1;
-                (*marked)++;
-                PUSH(stack, int64_t, t);
-            }
-        }
-    }
-    return 0;
-}
-
-static const char reach_doc[] =
-    "reach(row_ptr, succ, allowed, n_actions, seen, frontier) -> int\n\n"
-    "Marks in `seen` (bool, writable, one per product state) every state reachable from the\n"
-    "states of `frontier` over the product rows r = p * n_actions + a with allowed[r] (bool,\n"
-    "one per row; row_ptr int64, succ int32/int64), not passing through states already\n"
-    "marked (the frontier's own marks are left as they are).  Returns how many states it\n"
-    "marked.  Indices are range-checked (ValueError).";
-
-static PyObject *reach(PyObject *self, PyObject *args) {
-    PyObject *o_ptr, *o_succ, *o_ok, *o_seen, *o_front;
-    Py_ssize_t n_a;
-    if (!PyArg_ParseTuple(args, "OOOnOO", &o_ptr, &o_succ, &o_ok, &n_a, &o_seen, &o_front))
-        return NULL;
-    Buf ptr = {0}, succ = {0}, ok = {0}, seen = {0}, front = {0};
-    PyObject *result = NULL;
-    Vec stack = {NULL, 0, 0, 8};
-    const Arg arrays[] = {
-        {o_ptr, &ptr, 'i', 0, "row_ptr"}, {o_succ, &succ, 'i', 0, "succ"},
-        {o_ok, &ok, 'b', 0, "allowed"},   {o_seen, &seen, 'b', 1, "seen"},
-        {o_front, &front, 'i', 0, "frontier"},
-    };
-    if (get_all(arrays, N_ARGS(arrays))) goto done;
-    Py_ssize_t n = len_of(&seen), n_rows = len_of(&ptr) - 1;
-    if (ptr.view.itemsize != 8 || n_a < 1 || n_rows != len_of(&ok) || n_rows != n * n_a) {
-        PyErr_SetString(PyExc_ValueError,
-                        "reach: expected int64 row_ptr of len(seen) * n_actions + 1 entries and "
-                        "one allowed flag per row");
-        goto done;
-    }
-    Py_ssize_t m = len_of(&front), marked = 0;
-    int rc = grow_to(&stack, (size_t)m + 1);
-    if (!rc) {
-        for (Py_ssize_t k = 0; k < m; k++) ((int64_t *)stack.data)[k] = at(&front, k);
-        stack.len = (size_t)m;
-        Py_BEGIN_ALLOW_THREADS
-        rc = reach_all((const int64_t *)ptr.view.buf, n_rows, &succ, (const uint8_t *)ok.view.buf,
-                       n_a, (uint8_t *)seen.view.buf, n, &stack, &marked);
-        Py_END_ALLOW_THREADS
-    }
-    if (rc == -2)
-        PyErr_NoMemory();
-    else if (rc)
-        PyErr_SetString(PyExc_ValueError, "reach: index out of range");
-    else
-        result = PyLong_FromSsize_t(marked);
-done:
-    free(stack.data);
-    release_all(arrays, N_ARGS(arrays));
-    return result;
-}
-
 
 /* -------------------------------------------------------------- stretches of CSR data */
 
@@ -912,7 +833,6 @@ done:
 
 static PyMethodDef methods[] = {
     {"grow", grow, METH_VARARGS, grow_doc},
-    {"reach", reach, METH_VARARGS, reach_doc},
     {"equal_outside", equal_outside, METH_VARARGS, equal_outside_doc},
     {"copy_outside", copy_outside, METH_VARARGS, copy_outside_doc},
     {"splice_ptr", splice_ptr, METH_VARARGS, splice_ptr_doc},

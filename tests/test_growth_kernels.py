@@ -131,14 +131,15 @@ def test_kernels_check_their_input() -> None:
     seen = np.zeros(n, dtype=bool)
     bad = product.succ.copy()
     bad[0] = n + 5
+    reach = native.kernels().reach_rows  # (resynth._search's kernel)
     with pytest.raises(ValueError, match="out of range"):
-        _g.reach(product.row_ptr, bad, ok, n_a, seen.copy(), np.array([0]))
+        reach(product.row_ptr, bad, ok, n_a, np.array([0]), seen.copy())
     with pytest.raises(ValueError, match="reach"):
-        _g.reach(product.row_ptr, product.succ, ok[:-1], n_a, seen.copy(), np.array([0]))
+        reach(product.row_ptr, product.succ, ok[:-1], n_a, np.array([0]), seen.copy())
     with pytest.raises(TypeError):
-        _g.reach(product.row_ptr, product.prob, ok, n_a, seen.copy(), np.array([0]))
+        reach(product.row_ptr, product.prob, ok, n_a, np.array([0]), seen.copy())
     with pytest.raises(ValueError, match="out of range"):
-        _g.reach(product.row_ptr, product.succ, ok, n_a, seen.copy(), np.array([n]))
+        reach(product.row_ptr, product.succ, ok, n_a, np.array([n]), seen.copy())
     mdp = product.mdp
     table = np.zeros(2 * n_a, dtype=np.int32)
     z = np.zeros(0, dtype=np.int64)

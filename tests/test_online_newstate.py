@@ -13,7 +13,7 @@ import pytest
 
 from ltlshield.mdp import estimate_rows as estimate_module
 from ltlshield.mdp.generate import random_mdp
-from ltlshield.shield import resynth
+from ltlshield.shield import reach, resynth
 from ltlshield.shield.online import OnlineShield
 from ltlshield.shield.synthesis import Synthesizer
 from ltlshield.solve import native
@@ -119,14 +119,25 @@ def test_new_state_resyntheses_equal_full_syntheses(
         return got
 
     monkeypatch.setattr(estimate_module, "rows_since", spy)
-    again: list[Any] = []
-    search_again = resynth._search_again
+    again: list[bool] = []  # per search from the start states: did the kernel answer?
+    searching: list[bool] = []
+    search_again, compiled_search = resynth.reachable_under, reach._reachable_compiled
 
     def spy_again(product: Any, allowed: Any) -> Any:
-        again.append(search_again(product, allowed))
-        return again[-1]
+        searching.append(True)
+        try:
+            return search_again(product, allowed)
+        finally:
+            searching.pop()
 
-    monkeypatch.setattr(resynth, "_search_again", spy_again)
+    def spy_compiled(*args: Any) -> Any:
+        got = compiled_search(*args)
+        if searching:
+            again.append(got is not None)
+        return got
+
+    monkeypatch.setattr(resynth, "reachable_under", spy_again)
+    monkeypatch.setattr(reach, "_reachable_compiled", spy_compiled)
     if compiled and native.growth() is None:
         pytest.skip("compiled kernels not built")
     rooms = Rooms(seed)
@@ -137,4 +148,4 @@ def test_new_state_resyntheses_equal_full_syntheses(
             shield = train(rooms, seed, 60)
     assert shield.new_state >= 4 and shield.compared > shield.new_state
     assert used and all(used) == recorded  # every incremental estimate took the asked path
-    assert again and all((x is not None) == compiled for x in again)  # the reachable set anew
+    assert again and all(x == compiled for x in again)  # the reachable set anew

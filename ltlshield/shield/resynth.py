@@ -20,7 +20,7 @@ may be appended, and start states added):
    rounded, ranked allowed lists), the others copied;
 7. stats (``reachable_update``): the states reachable under the allowed actions grow from the
    changed states when no reachable state lost an allowed action (else the search runs
-   again: compiled from the start states when the kernels are built).
+   again from the start states: ``reach.reachable_under``).
 
 Each result is what the full pipeline gives on the same counts (as (s, q) pairs: new product
 states are numbered after the previous ones, not breadth-first); tests/test_resynth.py pins
@@ -44,6 +44,7 @@ from ltlshield.mdp.counts_value import Counts
 from ltlshield.mdp.csr import ranges
 from ltlshield.mdp.estimate_rows import estimate_rows
 from ltlshield.mdp.model import MDP
+from ltlshield.shield.reach import reachable_under
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.table import DECIMALS, Decision, Table, decide, ranked_patterns
 
@@ -345,7 +346,7 @@ def reachable_update(
     """Stage 7: the states reachable under ``allowed`` from the previous reachable set when
     no previously reachable state lost an allowed action (searching on from the states whose
     rows or decisions were recomputed: ``inc.update.changed``, ``redo``); else the search
-    again from the start states, compiled (None without the kernels: synthesis searches)."""
+    again from the start states (``reach.reachable_under``, compiled when built)."""
     from ltlshield.mdp.csr import distinct
 
     previous = None if prev is None else prev.shielded
@@ -358,7 +359,7 @@ def reachable_update(
     old = redo[redo < n_old]  # only these states' allowed actions were recomputed
     lost = (previous_allowed[old] & ~allowed[old]).any(axis=1) & previous[old]
     if lost.any():
-        return _search_again(product, allowed)
+        return reachable_under(product, allowed)
     seen = np.zeros(product.n_states, dtype=bool)
     seen[:n_old] = previous
     starts = np.asarray(product.initial_states, dtype=np.int64)
@@ -368,35 +369,24 @@ def reachable_update(
     return _search(product, allowed, seen, frontier)
 
 
-def _search_again(product: ProductMDP, allowed: np.ndarray) -> np.ndarray | None:
-    """``reach.reachable_under``'s set by the compiled search from the start states (None
-    without the kernels: synthesis runs its own search then)."""
-    from ltlshield.mdp.csr import distinct
-    from ltlshield.solve.native import growth
-
-    if growth() is None:
-        return None
-    seen = np.zeros(product.n_states, dtype=bool)
-    starts = distinct(np.asarray(product.initial_states, dtype=np.int64))
-    seen[starts] = True
-    return _search(product, allowed, seen, starts)
-
-
 def _search(
     product: ProductMDP, allowed: np.ndarray, seen: np.ndarray, frontier: np.ndarray
 ) -> np.ndarray:
-    """Breadth-first from ``frontier`` over allowed actions, marking ``seen`` (in place;
-    compiled when ``ltlshield._growth`` is built: the same set)."""
+    """Breadth-first from ``frontier`` (marked in ``seen``) over allowed actions, marking
+    ``seen`` (in place; compiled by ``_kernels.reach_rows``, the stats' search, when built:
+    the same set)."""
     from ltlshield.mdp.csr import distinct, entries_of_rows
-    from ltlshield.solve.native import growth
+    from ltlshield.solve.native import kernels
 
     n_a = product.n_actions
     flat = allowed.reshape(-1)
-    kernel = growth()
-    if kernel is not None and frontier.size:
-        kernel.reach(
-            np.ascontiguousarray(product.row_ptr), np.ascontiguousarray(product.succ),
-            np.ascontiguousarray(flat), n_a, seen, np.ascontiguousarray(frontier),
+    kernel = kernels()
+    if kernel is not None and frontier.size and product.succ.dtype == np.int32:
+        seen[frontier] = False  # (reach_rows expands the starts it marks, not marked ones)
+        kernel.reach_rows(
+            np.ascontiguousarray(product.row_ptr, dtype=np.int64),
+            np.ascontiguousarray(product.succ), np.ascontiguousarray(flat, dtype=bool), n_a,
+            np.ascontiguousarray(frontier), seen,
         )  # fmt: skip
         return seen
     while frontier.size:

@@ -59,8 +59,8 @@ def _load_growth() -> ModuleType | None:
 
 def growth() -> ModuleType | None:
     """The compiled kernels of the incremental re-synthesis (``ltlshield/_growth.c``: the
-    product growth's and the reachable set's breadth-first searches), or None (not built, or
-    turned off like :func:`kernels`)."""
+    product growth's breadth-first search, the CSR splices and the incremental estimate), or
+    None (not built, or turned off like :func:`kernels`)."""
     if not _growth_state:
         _growth_state.append(_load_growth())
     return None if _off[0] else _growth_state[0]
