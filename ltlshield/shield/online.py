@@ -221,7 +221,7 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         self.store: CountStore = CellCounts() if store is None else store
         self._init_model()
         self._unabsorbed: set[int] = set()  # rows a skip did not absorb: tested again
-        self._store_mark: int | None = None  # CellCounts total - observations (_take_changed)
+        self._store_mark: tuple[Any, int] | None = None  # _mark_now() at _take_changed
         self.initial_states: tuple[str, ...] | None = (
             None if initial_states is None else tuple(state_name(s) for s in initial_states)
         )
@@ -343,14 +343,12 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         observation arrays at the next ``counts()`` / ``row_estimates``. A per-cell store
         grown only by ``record`` since its report was last taken in full (its total and
         ``observations`` grew alike) reports rows ``_dirty`` has: emptied, not converted."""
-        store, mark = self.store, self._store_mark
-        if type(store) is CellCounts and mark == store.total - self.observations:
-            store.pop_changed()
+        mark = self._mark_now()
+        if mark is not None and mark == self._store_mark:
+            self.store.pop_changed()
         else:
             self._pull_changes()
-            self._store_mark = (
-                store.total - self.observations if type(store) is CellCounts else None
-            )
+            self._store_mark = self._mark_now()
         rows = self._dirty | self._popped
         self._popped = set()
         self._obs_stale |= rows
