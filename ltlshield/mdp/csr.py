@@ -79,6 +79,24 @@ def _sorted_distinct(row: np.ndarray, succ: np.ndarray) -> bool:
     return bool(((d_row > 0) | ((d_row == 0) & (np.diff(succ.astype(np.int64)) > 0))).all())
 
 
+def summed_by_key(key: np.ndarray, val: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``key`` sorted (stably) with the values of equal keys summed in their order (the first
+    one's value plus the later ones', by ``np.add.reduceat``).
+
+    >>> k, v = summed_by_key(np.array([3, 1, 3]), np.array([1.0, 2.0, 4.0]))
+    >>> k.tolist(), v.tolist()
+    ([1, 3], [2.0, 5.0])
+    """
+    if key.size < 2:
+        return key, val
+    order = np.argsort(key, kind="stable")
+    key, val = key[order], val[order]
+    starts = np.flatnonzero(np.concatenate(([True], key[1:] != key[:-1])))
+    if starts.size != key.size:
+        return key[starts], np.add.reduceat(val, starts)
+    return key, val
+
+
 def canonical_coo(
     row: np.ndarray, succ: np.ndarray, value: np.ndarray, n_states: int, dtype: type
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -102,12 +120,7 @@ def canonical_coo(
         return row, succ.astype(np.int32), val
     key = row * n + succ.astype(np.int64)
     if key.size > 1 and not bool((key[1:] > key[:-1]).all()):
-        order = np.argsort(key, kind="stable")
-        key, val = key[order], val[order]
-        starts = np.flatnonzero(np.concatenate(([True], key[1:] != key[:-1])))
-        if starts.size != key.size:
-            val = np.add.reduceat(val, starts)
-            key = key[starts]
+        key, val = summed_by_key(key, val)
     keep = val != 0
     if not keep.all():
         key, val = key[keep], val[keep]

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ltlshield.mdp.counts_lineage import derived
-from ltlshield.mdp.csr import canonical_coo, ranges
+from ltlshield.mdp.csr import canonical_coo, ranges, summed_by_key
 from ltlshield.shield.skipbound import NewRows
 from ltlshield.solve.native import online
 
@@ -130,15 +130,8 @@ def numpy_estimates(
         o_owner, o_pos = o_owner[live], o_pos[live]
     key = np.concatenate([p_owner * n + pj[p_pos], o_owner * n + j[o_pos]])
     weight = np.concatenate([pv[p_pos], w[o_pos]])
-    if p_pos.size and o_pos.size:
-        order = np.argsort(key, kind="stable")  # prior before observation per pair
-        key, weight = key[order], weight[order]
-        first = np.empty(key.size, dtype=bool)
-        first[:1] = True
-        np.not_equal(key[1:], key[:-1], out=first[1:])
-        if not first.all():
-            starts = np.flatnonzero(first)
-            key, weight = key[starts], np.add.reduceat(weight, starts)
+    if p_pos.size and o_pos.size:  # (stable: prior before observation per pair)
+        key, weight = summed_by_key(key, weight)
     keep = weight > 0
     if not keep.all():
         key, weight = key[keep], weight[keep]
@@ -159,13 +152,7 @@ def _with_pairs(
     ``canonical_coo`` gives, without its checks: the keys are not sorted and no weight is 0."""
     r, j, w = observed
     key = np.concatenate([r[pos] * n + j[pos], add_r * n + add_j])
-    order = np.argsort(key, kind="stable")
-    key, weight = key[order], np.concatenate([w[pos], np.ones(add_r.size)])[order]
-    first = np.empty(key.size, dtype=bool)
-    first[0] = True
-    np.not_equal(key[1:], key[:-1], out=first[1:])
-    starts = np.flatnonzero(first)
-    key, weight = key[starts], np.add.reduceat(weight, starts)
+    key, weight = summed_by_key(key, np.concatenate([w[pos], np.ones(add_r.size)]))
     return key // n, (key % n).astype(np.int32), weight
 
 
