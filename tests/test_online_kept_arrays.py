@@ -166,6 +166,16 @@ def test_bulk_store_reads_equal_the_row_by_row_ones() -> None:
     assert HalfStore().rows_of([]) == []
 
 
+def online_on(mdp: Any, **options: Any) -> OnlineShield:
+    """An online shield of SPEC over ``mdp``'s actions and labels (states found online),
+    max-risk 0.3 at H = 3 and a value check after 2 new samples unless ``options`` say
+    otherwise."""
+    labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(),
+                                                       strict=True)}  # fmt: skip
+    rule = {"min_new_samples": 2, "mode": "max-risk", "delta": 0.3, "horizon": 3} | options
+    return OnlineShield(SPEC, actions=list(mdp.actions), labels=labels.__getitem__, **rule)
+
+
 class CountedStore(CellCounts):
     """A store without the bulk reads' fast path (``row`` overridden): the online model
     reads it row by row and the kept arrays are the same."""
@@ -176,22 +186,14 @@ class CountedStore(CellCounts):
 
 def test_kept_arrays_with_a_store_read_row_by_row() -> None:
     mdp = random_mdp(14, 2, seed=4, props=("bad",), label_density=0.3)
-    labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(),
-                                                       strict=True)}  # fmt: skip
-    shield = OnlineShield(SPEC, actions=list(mdp.actions), labels=labels.__getitem__,
-                          min_new_samples=2, mode="max-risk", delta=0.3, horizon=3,
-                          store=CountedStore())  # fmt: skip
+    shield = online_on(mdp, store=CountedStore())
     walk(shield, mdp, np.random.default_rng(5), 500)
     assert shield.log
 
 
 def test_kept_arrays_with_fractional_weights() -> None:
     mdp = random_mdp(15, 2, seed=3, props=("bad",), label_density=0.3)
-    labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(),
-                                                       strict=True)}  # fmt: skip
-    shield = OnlineShield(SPEC, actions=list(mdp.actions), labels=labels.__getitem__,
-                          min_new_samples=2, mode="max-risk", delta=0.3, horizon=3,
-                          store=HalfStore())  # fmt: skip
+    shield = online_on(mdp, store=HalfStore())
     walk(shield, mdp, np.random.default_rng(2), 600)
     assert shield.counts().has_prior and shield.counts().count.size == 0
 

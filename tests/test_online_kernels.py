@@ -36,6 +36,17 @@ def _states(seed: int):
     return state, rows_of(estimate(counts), np.array(rows)), rng
 
 
+def _changed_or_skip(seed: int):
+    """``_states(seed)``'s state, its product, the changed product rows and the generator;
+    the test is skipped when skipbound gives up on the rows (its reason)."""
+    state, new, rng = _states(seed)
+    product = state.product
+    rows = _changed_product_rows(product, state.V, new)
+    if isinstance(rows, str):
+        pytest.skip(rows)
+    return state, product, rows, rng
+
+
 @needs_kernels
 @pytest.mark.parametrize("seed", range(12))
 def test_backward_depth_matches_numpy(seed: int) -> None:
@@ -56,12 +67,7 @@ def test_backward_depth_matches_numpy(seed: int) -> None:
 @needs_kernels
 @pytest.mark.parametrize("seed", range(12))
 def test_finite_q_matches_numpy(seed: int) -> None:
-    state, new, rng = _states(seed)
-    product = state.product
-    assert product is not None
-    rows = _changed_product_rows(product, state.V, new)
-    if isinstance(rows, str):
-        pytest.skip(rows)
+    state, product, rows, rng = _changed_or_skip(seed)
     for horizon in (1, 2, 5):
         cone = np.flatnonzero(rng.random(product.n_states) < 0.4).astype(np.int64)
         fixed = state.almost_sure & (rng.random(product.n_states) < 0.5)
@@ -291,12 +297,7 @@ def test_row_kernels_reject_bad_input() -> None:
 def test_finite_q_stops_at_a_fixpoint(seed: int) -> None:
     """A horizon of 2**40 (a user may write one) ends once a sweep changes nothing: both
     paths give the same Q as each other (found by fuzzing: the kernel ran 2**40 sweeps)."""
-    state, new, rng = _states(seed)
-    product = state.product
-    assert product is not None
-    rows = _changed_product_rows(product, state.V, new)
-    if isinstance(rows, str):
-        pytest.skip(rows)
+    state, product, rows, rng = _changed_or_skip(seed)
     cone = np.flatnonzero(rng.random(product.n_states) < 0.4).astype(np.int64)
     fixed = state.almost_sure & (rng.random(product.n_states) < 0.5)
     got = _recomputed(product, rows, 2**40, cone, fixed)

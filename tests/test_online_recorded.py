@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_online_kept_arrays import CountedStore, assert_same, rebuilt
+from test_online_kept_arrays import CountedStore, assert_same, online_on, rebuilt
 from test_online_skip import random_walk
 
 import ltlshield.shield.online as online_module
@@ -24,8 +24,6 @@ from ltlshield.shield.online_model import OnlineModel
 from ltlshield.shield.store import CellCounts
 from ltlshield.solve import native
 
-SPEC = "state bad\nsafety s: G !(bad & X bad)"
-
 
 @pytest.fixture(autouse=True)
 def _skip_test_on_small_products(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -35,12 +33,7 @@ def _skip_test_on_small_products(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def make(seed: int, store: Any = None) -> tuple[Any, OnlineShield]:
     mdp = random_mdp(16, 2, seed=seed, props=("bad",), label_density=0.3)
-    labels = {s: set(mdp.label_sets[k]) for s, k in zip(mdp.states, mdp.label_of.tolist(),
-                                                       strict=True)}  # fmt: skip
-    shield = OnlineShield(SPEC, actions=list(mdp.actions), labels=labels.__getitem__,
-                          min_new_samples=2, mode="max-risk", delta=0.3, horizon=3,
-                          store=store)  # fmt: skip
-    return mdp, shield
+    return mdp, online_on(mdp, store=store)
 
 
 def same_estimates(a: Any, b: Any) -> bool:
