@@ -831,6 +831,216 @@ done:
     return result;
 }
 
+/* ---------------------------------------------------------------- forward marks / region */
+
+/* The entries [lo, hi) of row r of a CSR (row_ptr int64 over n_rows rows, nnz entries):
+ * 0, or -1 when the pointer pair is out of order or outside the entry array. */
+static inline int row_span(const int64_t *ptr, int64_t r, Py_ssize_t nnz, int64_t *lo,
+                           int64_t *hi) {
+    *lo = ptr[r], *hi = ptr[r + 1];
+    return (*lo < 0 || *hi < *lo || *hi > nnz) ? -1 : 0;
+}
+
+static const char forward_marks_doc[] =
+    "forward_marks(row_ptr, succ, n_actions, mark, steps) -> int\n\n"
+    "solve/warm.forward_closure in one call: marks (in place, `mark` bool[n], n = len(row_ptr)\n"
+    "- 1 over n_actions) every state reachable from the marked ones in at most `steps`\n"
+    "transitions over every row of the product's CSR (row_ptr int64, succ int32/int64), level\n"
+    "by level.  Returns how many states are marked then.  ValueError (mark may be partly\n"
+    "written) for inconsistent sizes, a row's pointer pair out of order or outside succ, or a\n"
+    "successor outside [0, n).";
+
+static PyObject *forward_marks(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[2], *o_mark;
+    Py_ssize_t n_a, steps;
+    if (!PyArg_ParseTuple(args, "OOnOn", &o[0], &o[1], &n_a, &o_mark, &steps)) return NULL;
+    Buf ptr = {0}, succ = {0}, mark = {0};
+    PyObject *result = NULL;
+    const Arg arrays[] = {
+        {o[0], &ptr, 'i', 0, "row_ptr"},
+        {o[1], &succ, 'i', 0, "succ"},
+        {o_mark, &mark, 'b', 1, "mark"},
+    };
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t n_rows = len_of(&ptr) - 1, nnz = len_of(&succ), n = len_of(&mark);
+    if (ptr.view.itemsize != 8 || n_a < 1 || n_rows < 0 || n > PY_SSIZE_T_MAX / n_a ||
+        n * n_a != n_rows || steps < 0) {
+        PyErr_SetString(PyExc_ValueError, "forward_marks: inconsistent array sizes");
+        goto done;
+    }
+    int64_t *queue = malloc((size_t)(n ? n : 1) * sizeof(int64_t));
+    if (!queue) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const int64_t *p = (const int64_t *)ptr.view.buf;
+    uint8_t *m = (uint8_t *)mark.view.buf;
+    Py_ssize_t size = 0;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t s = 0; s < n; s++)
+        if (m[s]) queue[size++] = s;
+    Py_ssize_t level = 0;
+    for (Py_ssize_t d = 0; d < steps && level < size && !bad; d++) {
+        Py_ssize_t end = size;
+        for (Py_ssize_t i = level; i < end && !bad; i++) {
+            for (int64_t r = queue[i] * n_a, stop = r + n_a; r < stop && !bad; r++) {
+                int64_t lo, hi;
+                if (row_span(p, r, nnz, &lo, &hi)) {
+                    bad = 1;
+                    break;
+                }
+                for (int64_t e = lo; e < hi; e++) {
+                    int64_t t = at(&succ, e);
+                    if (t < 0 || t >= n) {
+                        bad = 1;
+                        break;
+                    }
+                    if (!m[t]) m[t] = 1, queue[size++] = t;
+                }
+            }
+        }
+        level = end;
+    }
+    Py_END_ALLOW_THREADS
+    free(queue);
+    if (bad)
+        PyErr_SetString(PyExc_ValueError,
+                        "forward_marks: a row's entries or a successor out of range");
+    else
+        result = PyLong_FromSsize_t(size);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
+static const char region_fixpoint_doc[] =
+    "region_fixpoint(row_ptr, succ, rev_ptr, rev_rows, n_actions, region, check) -> int\n\n"
+    "solve/region_update.update_region's removal loop in one call: from the states `check`\n"
+    "(int32/int64), removes from `region` (bool[n], in place) every state that has no\n"
+    "enabled action (a non-empty row of the product's CSR row_ptr int64 / succ) whose\n"
+    "successors all lie in `region`, and re-checks the predecessors still in `region` of each\n"
+    "removed state (rev_ptr int64[n + 1] / rev_rows: predecessor product rows, row //\n"
+    "n_actions the state), until none fails: the same greatest fixpoint as the numpy rounds.\n"
+    "Returns how many states were removed.  ValueError (region may be partly written) for\n"
+    "inconsistent sizes or any pointer pair, successor, predecessor row or checked state out\n"
+    "of range.";
+
+/* Whether state s keeps an enabled action into the region: 1 yes, 0 no, -1 out of range. */
+static int keeps(const int64_t *p, const Buf *succ, Py_ssize_t nnz, Py_ssize_t n_a,
+                 const uint8_t *region, Py_ssize_t n, int64_t s) {
+    for (int64_t r = s * n_a, stop = r + n_a; r < stop; r++) {
+        int64_t lo, hi;
+        if (row_span(p, r, nnz, &lo, &hi)) return -1;
+        if (lo == hi) continue;
+        int all = 1;
+        for (int64_t e = lo; e < hi; e++) {
+            int64_t t = at(succ, e);
+            if (t < 0 || t >= n) return -1;
+            if (!region[t]) {
+                all = 0;
+                break;
+            }
+        }
+        if (all) return 1;
+    }
+    return 0;
+}
+
+static PyObject *region_fixpoint(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[4], *o_region, *o_check;
+    Py_ssize_t n_a;
+    if (!PyArg_ParseTuple(args, "OOOOnOO", &o[0], &o[1], &o[2], &o[3], &n_a, &o_region,
+                          &o_check))
+        return NULL;
+    Buf ptr = {0}, succ = {0}, rptr = {0}, rrows = {0}, region = {0}, check = {0};
+    PyObject *result = NULL;
+    const Arg arrays[] = {
+        {o[0], &ptr, 'i', 0, "row_ptr"},      {o[1], &succ, 'i', 0, "succ"},
+        {o[2], &rptr, 'i', 0, "rev_ptr"},     {o[3], &rrows, 'i', 0, "rev_rows"},
+        {o_region, &region, 'b', 1, "region"}, {o_check, &check, 'i', 0, "check"},
+    };
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t n = len_of(&region), n_rows = len_of(&ptr) - 1, nnz = len_of(&succ);
+    Py_ssize_t n_rev = len_of(&rrows), m = len_of(&check);
+    if (ptr.view.itemsize != 8 || rptr.view.itemsize != 8 || n_a < 1 || n_rows < 0 ||
+        n > PY_SSIZE_T_MAX / n_a || n * n_a != n_rows || len_of(&rptr) != n + 1) {
+        PyErr_SetString(PyExc_ValueError, "region_fixpoint: inconsistent array sizes");
+        goto done;
+    }
+    /* a state is queued at most once per removal of a successor: a growable stack */
+    size_t cap = (size_t)(m > 64 ? m : 64);
+    int64_t *stack = malloc(cap * sizeof(int64_t));
+    if (!stack) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const int64_t *p = (const int64_t *)ptr.view.buf, *rp = (const int64_t *)rptr.view.buf;
+    uint8_t *w = (uint8_t *)region.view.buf;
+    Py_ssize_t removed = 0;
+    size_t top = 0;
+    int bad = 0, oom = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < m; i++) {
+        int64_t s = at(&check, i);
+        if (s < 0 || s >= n) {
+            bad = 1;
+            break;
+        }
+        stack[top++] = s;
+    }
+    while (top && !bad && !oom) {
+        int64_t s = stack[--top];
+        if (!w[s]) continue;
+        int k = keeps(p, &succ, nnz, n_a, w, n, s);
+        if (k < 0) {
+            bad = 1;
+            break;
+        }
+        if (k) continue;
+        w[s] = 0;
+        removed++;
+        int64_t lo, hi;
+        if (row_span(rp, s, n_rev, &lo, &hi)) {
+            bad = 1;
+            break;
+        }
+        for (int64_t e = lo; e < hi; e++) {
+            int64_t row = at(&rrows, e);
+            if (row < 0 || row >= n_rows) {
+                bad = 1;
+                break;
+            }
+            int64_t u = row / n_a;
+            if (!w[u]) continue;
+            if (top == cap) {
+                int64_t *more = realloc(stack, 2 * cap * sizeof(int64_t));
+                if (!more) {
+                    oom = 1;
+                    break;
+                }
+                stack = more, cap *= 2;
+            }
+            stack[top++] = u;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    free(stack);
+    if (oom)
+        PyErr_NoMemory();
+    else if (bad)
+        PyErr_SetString(PyExc_ValueError,
+                        "region_fixpoint: a pointer pair, successor, predecessor row or checked "
+                        "state out of range");
+    else
+        result = PyLong_FromSsize_t(removed);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"grow", grow, METH_VARARGS, grow_doc},
     {"equal_outside", equal_outside, METH_VARARGS, equal_outside_doc},
@@ -838,6 +1048,8 @@ static PyMethodDef methods[] = {
     {"splice_ptr", splice_ptr, METH_VARARGS, splice_ptr_doc},
     {"estimate", estimate, METH_VARARGS, estimate_doc},
     {"differing", differing, METH_VARARGS, differing_doc},
+    {"forward_marks", forward_marks, METH_VARARGS, forward_marks_doc},
+    {"region_fixpoint", region_fixpoint, METH_VARARGS, region_fixpoint_doc},
     {NULL, NULL, 0, NULL},
 };
 

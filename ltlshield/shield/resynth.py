@@ -174,7 +174,7 @@ def model_step(
     if got is None:
         return None
     mdp, rows = got
-    if not all(type(s) is str for s in mdp.states[prev.product.mdp.n_states :]):
+    if not set(map(type, mdp.states[prev.product.mdp.n_states :])) <= {str}:  # (C-level)
         return None
     start_idx = None
     if starts:

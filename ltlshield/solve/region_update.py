@@ -87,6 +87,14 @@ def update_region(
         region |= joins
         changed = changed | joins
     check = np.flatnonzero(changed & region)
+    kernel = growth()
+    if kernel is not None and check.size and product.row_ptr.dtype == np.int64:
+        # one worklist pass: the same greatest fixpoint as the rounds below
+        kernel.region_fixpoint(
+            product.row_ptr, np.ascontiguousarray(product.succ), reverse[0],
+            np.ascontiguousarray(reverse[1]), n_a, region, check,
+        )  # fmt: skip
+        return region
     while check.size:
         fail = check[~_kept_in(product, check, region)]
         if not fail.size:

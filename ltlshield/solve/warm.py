@@ -30,7 +30,7 @@ import numpy as np
 from ltlshield.mdp.csr import distinct, entries_of_rows
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
-from ltlshield.solve.native import online
+from ltlshield.solve.native import growth, online
 from ltlshield.solve.qualitative import any_action
 from ltlshield.solve.rows import gather, reverse_graph, rows_matvec
 from ltlshield.solve.values import SafetyValues, max_over_actions
@@ -141,9 +141,15 @@ def affected_depth(
 
 
 def forward_closure(product: ProductMDP, start: np.ndarray, steps: int) -> np.ndarray:
-    """bool[n]: states reachable from ``start`` (bool[n]) in at most ``steps`` transitions."""
+    """bool[n]: states reachable from ``start`` (bool[n]) in at most ``steps`` transitions
+    (one call of the compiled ``forward_marks`` when built: the same set)."""
     n_a = product.n_actions
     mark = start.copy()
+    kernel = growth()
+    if kernel is not None and mark.dtype == np.bool_ and product.row_ptr.dtype == np.int64:
+        kernel.forward_marks(product.row_ptr, np.ascontiguousarray(product.succ), n_a, mark,
+                             steps)  # fmt: skip
+        return mark
     frontier = np.flatnonzero(start).astype(np.int64)
     for _ in range(steps):
         if not frontier.size:
@@ -154,6 +160,14 @@ def forward_closure(product: ProductMDP, start: np.ndarray, steps: int) -> np.nd
         frontier = states[~mark[states]].astype(np.int64)
         mark[frontier] = True
     return mark
+
+
+def alive_states(product: ProductMDP) -> np.ndarray:
+    """bool[n]: states with an enabled action (a non-empty row): ``any_action(
+    product.enabled)`` by one compare of the row pointer at the states' first rows (the
+    pointer is monotone, so a state's rows hold entries iff its pointer span is non-empty)."""
+    n_a, ptr = product.n_actions, product.row_ptr
+    return np.asarray(ptr[n_a::n_a] > ptr[:-1:n_a], dtype=bool)
 
 
 def carry(
@@ -270,8 +284,8 @@ def warm_safety_values(
     if not a_idx.size:
         values = SafetyValues(V, Q, horizon, 0, True, 0.0, False, region)
         return WarmResult(values, 0, 0, reverse, a_idx)
-    alive = any_action(product.enabled, n_a)
-    values_k = np.asarray(alive, dtype=np.float64)
+    alive = alive_states(product)
+    values_k = alive.astype(np.float64)
     swept = forward_closure(product, affected, horizon - 1)
     todo = swept & alive if region is None else swept & alive & ~region
     upd = np.flatnonzero(todo).astype(np.int64)
