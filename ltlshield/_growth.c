@@ -482,6 +482,150 @@ done:
     return result;
 }
 
+
+static const char splice_doc[] =
+    "splice(row_ptr, rows, lengths, out_ptr, old, new, values) -> None\n\n"
+    "mdp/splice.splice_rows in one call: the row pointer (as splice_ptr, into `out_ptr`:\n"
+    "int64, writable, the new number of rows + 1) and, per column, the entries outside the\n"
+    "replaced rows copied from `old[c]` (the stretches between them, memcpy) and the replaced\n"
+    "rows' entries from `values[c]` (concatenated in row order) into `new[c]` (writable, as\n"
+    "long as out_ptr's last entry).  `old`, `new`, `values`: tuples of 1 to 4 one-dimensional\n"
+    "arrays, column c of one item size and format in all three.  `rows` sorted, distinct\n"
+    "(int32/int64), `lengths` one per row; row_ptr int64, non-decreasing from 0 within the\n"
+    "old columns (checked before any entry is copied).  ValueError / TypeError otherwise.";
+
+#define SPLICE_MAX 4
+
+static PyObject *splice(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o_ptr, *o_rows, *o_len, *o_out, *t[3];
+    if (!PyArg_ParseTuple(args, "OOOOO!O!O!", &o_ptr, &o_rows, &o_len, &o_out, &PyTuple_Type,
+                          &t[0], &PyTuple_Type, &t[1], &PyTuple_Type, &t[2]))
+        return NULL;
+    Py_ssize_t k = PyTuple_GET_SIZE(t[0]);
+    if (k < 1 || k > SPLICE_MAX || PyTuple_GET_SIZE(t[1]) != k || PyTuple_GET_SIZE(t[2]) != k) {
+        PyErr_SetString(PyExc_ValueError, "splice: expected 1 to 4 columns in each tuple");
+        return NULL;
+    }
+    Buf ptr = {0}, rows = {0}, len = {0}, out = {0}, col[3 * SPLICE_MAX] = {{{0}}};
+    PyObject *result = NULL;
+    Arg arrays[4 + 3 * SPLICE_MAX] = {
+        {o_ptr, &ptr, 'i', 0, "row_ptr"}, {o_rows, &rows, 'i', 0, "rows"},
+        {o_len, &len, 'i', 0, "lengths"}, {o_out, &out, 'i', 1, "out_ptr"},
+    };
+    const char *names[3] = {"old", "new", "values"};
+    for (int j = 0; j < 3; j++)
+        for (Py_ssize_t c = 0; c < k; c++)
+            arrays[4 + j * k + c] =
+                (Arg){PyTuple_GET_ITEM(t[j], c), &col[j * k + c], '*', j == 1, names[j]};
+    size_t n_args = 4 + 3 * (size_t)k;
+    if (get_all(arrays, n_args)) goto done;
+    for (Py_ssize_t c = 0; c < k; c++) {
+        const Buf *a = &col[c], *b = &col[k + c], *v = &col[2 * k + c];
+        const char *fa = a->view.format ? a->view.format : "B";
+        const char *fb = b->view.format ? b->view.format : "B";
+        const char *fv = v->view.format ? v->view.format : "B";
+        if (a->view.itemsize < 1 || a->view.itemsize != b->view.itemsize ||
+            a->view.itemsize != v->view.itemsize || strcmp(fa, fb) || strcmp(fa, fv)) {
+            PyErr_SetString(PyExc_TypeError, "splice: a column's three arrays differ in dtype");
+            goto done;
+        }
+    }
+    Py_ssize_t n_old = len_of(&ptr) - 1, n_new = len_of(&out) - 1, m = len_of(&rows);
+    if (ptr.view.itemsize != 8 || out.view.itemsize != 8 || n_old < 0 || n_new < n_old ||
+        len_of(&len) != m) {
+        PyErr_SetString(PyExc_ValueError,
+                        "splice: expected int64 row_ptr and out_ptr (out_ptr at least as long), "
+                        "one length per row");
+        goto done;
+    }
+    const int64_t *p = (const int64_t *)ptr.view.buf;
+    int64_t *o = (int64_t *)out.view.buf;
+    Py_ssize_t total_vals = len_of(&col[2 * k]);
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    /* the old pointer: from 0, non-decreasing, within every old column (a branch-free
+     * pass the compiler vectorizes) */
+    int down = p[0] != 0;
+    for (Py_ssize_t r = 0; r < n_old; r++) down |= p[r + 1] < p[r];
+    bad = down;
+    for (Py_ssize_t c = 0; c < k && !bad; c++)
+        if (p[n_old] > len_of(&col[c]) || len_of(&col[2 * k + c]) != total_vals) bad = 1;
+    /* the new pointer, stretch by stretch between the replaced rows (rows sorted, distinct,
+     * below n_new; lengths >= 0): old rows shifted, appended rows empty unless replaced */
+    int64_t last = -1, sum = 0, shift = 0, cur = 0;
+    Py_ssize_t next = 0; /* the first entry of o not written yet */
+    for (Py_ssize_t j = 0; j < m && !bad; j++) {
+        int64_t x = at(&rows, j), size = at(&len, j);
+        if (x <= last || x >= n_new || size < 0 || size > INT64_MAX / 4 - sum) {
+            bad = 1;
+            break;
+        }
+        last = x, sum += size;
+        if (x < n_old) {
+            for (Py_ssize_t r = next; r <= x; r++) o[r] = p[r] + shift;
+            shift += size - (p[x + 1] - p[x]);
+            next = x + 1;
+        } else {
+            if (next <= n_old) {
+                for (Py_ssize_t r = next; r <= n_old; r++) o[r] = p[r] + shift;
+                cur = o[n_old], next = n_old + 1;
+            }
+            for (Py_ssize_t r = next; r <= x; r++) o[r] = cur;
+            cur += size;
+            o[x + 1] = cur;
+            next = x + 2;
+        }
+    }
+    if (!bad) {
+        if (next <= n_old) {
+            for (Py_ssize_t r = next; r <= n_old; r++) o[r] = p[r] + shift;
+            cur = o[n_old], next = n_old + 1;
+        }
+        for (Py_ssize_t r = next; r <= n_new; r++) o[r] = cur;
+        if (sum != total_vals) bad = 1;
+    }
+    for (Py_ssize_t c = 0; c < k && !bad; c++)
+        if (len_of(&col[k + c]) != o[n_new]) bad = 1;
+    /* the entries: old stretches between replaced rows, then each replaced row's values */
+    if (!bad) {
+        int64_t co = 0, cn = 0, cv = 0; /* cursors: old entries, new entries, values */
+        int flushed = 0;
+        for (Py_ssize_t j = 0; j <= m; j++) {
+            int64_t row = j < m ? at(&rows, j) : n_new;
+            if (!flushed) {
+                int64_t upto = row < n_old ? p[row] : p[n_old];
+                for (Py_ssize_t c = 0; c < k && upto > co; c++) {
+                    Py_ssize_t item = col[c].view.itemsize;
+                    memmove((char *)col[k + c].view.buf + cn * item,
+                           (const char *)col[c].view.buf + co * item, (size_t)((upto - co) * item));
+                }
+                cn += upto - co, co = upto;
+                if (row >= n_old) flushed = 1;
+            }
+            if (j == m) break;
+            int64_t lo = o[row], n = o[row + 1] - o[row];
+            for (Py_ssize_t c = 0; c < k && n; c++) {
+                Py_ssize_t item = col[c].view.itemsize;
+                memmove((char *)col[k + c].view.buf + lo * item,
+                       (const char *)col[2 * k + c].view.buf + cv * item, (size_t)(n * item));
+            }
+            cv += n;
+            if (row < n_old) co = p[row + 1], cn = o[row + 1];
+        }
+    }
+    Py_END_ALLOW_THREADS
+    if (bad)
+        PyErr_SetString(PyExc_ValueError,
+                        "splice: row_ptr not non-decreasing from 0 within the old columns, rows "
+                        "out of order or range, or lengths not matching the arrays");
+    else
+        result = Py_NewRef(Py_None);
+done:
+    release_all(arrays, n_args);
+    return result;
+}
+
 /* -------------------------------------------------------------------------- estimate */
 
 /* One COO part (a Counts' observations or pseudo-counts): row, successor and value arrays
@@ -1046,6 +1190,7 @@ static PyMethodDef methods[] = {
     {"equal_outside", equal_outside, METH_VARARGS, equal_outside_doc},
     {"copy_outside", copy_outside, METH_VARARGS, copy_outside_doc},
     {"splice_ptr", splice_ptr, METH_VARARGS, splice_ptr_doc},
+    {"splice", splice, METH_VARARGS, splice_doc},
     {"estimate", estimate, METH_VARARGS, estimate_doc},
     {"differing", differing, METH_VARARGS, differing_doc},
     {"forward_marks", forward_marks, METH_VARARGS, forward_marks_doc},

@@ -114,10 +114,24 @@ def _splice_compiled(
     values: Sequence[np.ndarray],
     n_rows: int,
 ) -> tuple[np.ndarray, list[np.ndarray]]:
-    """``splice_rows`` by ``kernel.splice_ptr`` (the row pointer in one pass) and one
-    ``kernel.copy_outside`` per column (the stretches between the replaced rows, memcpy)."""
+    """``splice_rows`` by ``kernel.splice`` (the row pointer, the stretches between the
+    replaced rows and the replaced rows' entries in one call; older builds: ``splice_ptr``,
+    one ``copy_outside`` per column and ``_write_rows``)."""
     row_ptr = np.ascontiguousarray(row_ptr, dtype=np.int64)
     ptr = np.empty(n_rows + 1, dtype=np.int64)
+    one_call = getattr(kernel, "splice", None)
+    if one_call is not None and 1 <= len(columns) <= 4:
+        total = int(row_ptr[-1]) + int(lengths.sum())
+        if rows.size:  # minus the replaced old rows' previous entries
+            old_rows = rows[: int(np.searchsorted(rows, int(row_ptr.shape[0]) - 1))]
+            total -= int((row_ptr[old_rows + 1] - row_ptr[old_rows]).sum())
+        olds = tuple(np.ascontiguousarray(c) for c in columns)
+        vals = tuple(
+            np.ascontiguousarray(v, dtype=c.dtype) for v, c in zip(values, olds, strict=True)
+        )
+        made = tuple(np.empty(total, dtype=c.dtype) for c in olds)
+        one_call(row_ptr, rows, lengths, ptr, olds, made, vals)
+        return ptr, list(made)
     kernel.splice_ptr(row_ptr, rows, lengths, ptr)
     old_rows = rows[: int(np.searchsorted(rows, int(row_ptr.shape[0]) - 1))]
     segments = (row_ptr[old_rows], row_ptr[old_rows + 1], ptr[old_rows], ptr[old_rows + 1])
