@@ -366,6 +366,71 @@ static const char rewrite_rows_doc[] =
     "and out_prob (sized for the result); differs[k] (bool): row prow[k]'s new entries differ\n"
     "from its old ones (length, a successor, or a probability bit for bit).";
 
+/* int64 items from a buffer or from a C array (the fused kernels' scratch). */
+typedef struct {
+    const Buf *buf;
+    const int64_t *arr;
+} Ints;
+
+static inline int64_t ints_at(const Ints *x, Py_ssize_t i) {
+    return x->arr ? x->arr[i] : at(x->buf, i);
+}
+
+/* rewrite_rows' loop: the CSR (ptr over n_rows rows, succ, pv of nnz entries) with the rows
+ * prow[0:k] (ascending) replaced by the entries nptr[r]:nptr[r+1] (per_row) or
+ * nptr[i]:nptr[i+1] of ncol/nv (n_new entries), into op/osucc/ov (room for n_out entries);
+ * differs[i]: row prow[i] changed.  0 with the entries written in *m_out, or -1. */
+static int rewrite_core(const Buf *ptr, const Buf *succ, const double *pv, Py_ssize_t n_rows,
+                        const Ints *prow, Py_ssize_t k, const Ints *nptr, int per_row,
+                        const Buf *ncol, const double *nv, int64_t *op, const Buf *osucc,
+                        double *ov, Py_ssize_t n_out, unsigned char *df, Py_ssize_t *m_out) {
+    Py_ssize_t m = 0, isz = succ->view.itemsize, nnz = len_of(succ), n_new = len_of(ncol);
+    int64_t r0 = 0, prev = -1; /* rows [r0, r) are copied as one block */
+    const char *sb = (const char *)succ->view.buf;
+    char *ob = (char *)osucc->view.buf;
+    op[0] = 0;
+    for (Py_ssize_t i = 0; i <= k; i++) {
+        int64_t r = i < k ? ints_at(prow, i) : n_rows;
+        if (r <= prev || r > n_rows || (i < k && r == n_rows)) return -1;
+        if (r0 < r) { /* untouched rows: one block copy, their pointers shifted */
+            int64_t lo = at(ptr, r0), hi = at(ptr, r);
+            if (lo < 0 || hi < lo || hi > nnz || m + (hi - lo) > n_out) return -1;
+            int64_t shift = m - lo; /* (values copied, not indices: no check needed) */
+            if (ptr->view.itemsize == 8) {
+                const int64_t *ip = (const int64_t *)ptr->view.buf;
+                for (int64_t q = r0; q < r; q++) op[q + 1] = ip[q + 1] + shift;
+            } else {
+                for (int64_t q = r0; q < r; q++) op[q + 1] = at(ptr, q + 1) + shift;
+            }
+            memcpy(ob + m * isz, sb + lo * isz, (size_t)((hi - lo) * isz));
+            memcpy(ov + m, pv + lo, (size_t)(hi - lo) * sizeof(double));
+            m += hi - lo;
+        }
+        if (i == k) break;
+        int64_t lo = at(ptr, r), hi = at(ptr, r + 1);
+        int64_t a = per_row ? ints_at(nptr, r) : ints_at(nptr, i);
+        int64_t b = per_row ? ints_at(nptr, r + 1) : ints_at(nptr, i + 1);
+        if (lo < 0 || hi < lo || hi > nnz || a < 0 || b < a || b > n_new ||
+            m + (b - a) > n_out)
+            return -1;
+        int differ = (b - a) != (hi - lo);
+        for (int64_t j = 0; j < b - a; j++) {
+            int64_t c = at(ncol, a + j);
+            double x = nv[a + j];
+            if (!differ && (c != at(succ, lo + j) || memcmp(&x, &pv[lo + j], 8) != 0))
+                differ = 1;
+            put(osucc, m, c);
+            ov[m++] = x;
+        }
+        op[r + 1] = m;
+        df[i] = (unsigned char)differ;
+        prev = r;
+        r0 = r + 1;
+    }
+    *m_out = m;
+    return 0;
+}
+
 static PyObject *rewrite_rows(PyObject *self, PyObject *args) {
     PyObject *o[11];
     if (!PyArg_ParseTuple(args, "OOOOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
@@ -373,14 +438,16 @@ static PyObject *rewrite_rows(PyObject *self, PyObject *args) {
         return NULL;
     Buf ptr = {0}, succ = {0}, prob = {0}, prow = {0}, nptr = {0}, ncol = {0}, nprob = {0};
     Buf optr = {0}, osucc = {0}, oprob = {0}, diff = {0};
+    const Arg table[] = {
+        {o[0], &ptr, 'i', 0, "row_ptr"},   {o[1], &succ, 'i', 0, "succ"},
+        {o[2], &prob, 'd', 0, "prob"},     {o[3], &prow, 'i', 0, "prow"},
+        {o[4], &nptr, 'i', 0, "new_ptr"},  {o[5], &ncol, 'i', 0, "new_col"},
+        {o[6], &nprob, 'd', 0, "new_prob"}, {o[7], &optr, 'i', 1, "out_ptr"},
+        {o[8], &osucc, 'i', 1, "out_succ"}, {o[9], &oprob, 'd', 1, "out_prob"},
+        {o[10], &diff, 'b', 1, "differs"},
+    };
     PyObject *result = NULL;
-    if (get(o[0], &ptr, 'i', 0, "row_ptr") || get(o[1], &succ, 'i', 0, "succ") ||
-        get(o[2], &prob, 'd', 0, "prob") || get(o[3], &prow, 'i', 0, "prow") ||
-        get(o[4], &nptr, 'i', 0, "new_ptr") || get(o[5], &ncol, 'i', 0, "new_col") ||
-        get(o[6], &nprob, 'd', 0, "new_prob") || get(o[7], &optr, 'i', 1, "out_ptr") ||
-        get(o[8], &osucc, 'i', 1, "out_succ") || get(o[9], &oprob, 'd', 1, "out_prob") ||
-        get(o[10], &diff, 'b', 1, "differs"))
-        goto done;
+    if (get_all(table, N_ARGS(table))) goto done;
     Py_ssize_t n_rows = len_of(&ptr) - 1, k = len_of(&prow), nnz = len_of(&succ);
     Py_ssize_t n_out = len_of(&osucc), n_new = len_of(&ncol);
     int per_row = len_of(&nptr) == n_rows + 1; /* else one pointer per replaced row */
@@ -391,66 +458,16 @@ static PyObject *rewrite_rows(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "rewrite_rows: array lengths or dtypes do not match");
         goto done;
     }
-    const double *pv = (const double *)prob.view.buf, *nv = (const double *)nprob.view.buf;
-    double *ov = (double *)oprob.view.buf;
-    int64_t *op = (int64_t *)optr.view.buf;
-    unsigned char *df = (unsigned char *)diff.view.buf;
-    int bad = 0;
+    Ints rows_of = {&prow, NULL}, ptr_of = {&nptr, NULL};
+    Py_ssize_t m = 0;
+    int rc;
     Py_BEGIN_ALLOW_THREADS
-    Py_ssize_t m = 0, isz = succ.view.itemsize;
-    int64_t r0 = 0, prev = -1; /* rows [r0, r) are copied as one block */
-    const char *sb = (const char *)succ.view.buf;
-    char *ob = (char *)osucc.view.buf;
-    op[0] = 0;
-    for (Py_ssize_t i = 0; i <= k && !bad; i++) {
-        int64_t r = i < k ? at(&prow, i) : n_rows;
-        if (r <= prev || r > n_rows) {
-            bad = 1;
-            break;
-        }
-        if (r0 < r) { /* untouched rows: one block copy, their pointers shifted */
-            int64_t lo = at(&ptr, r0), hi = at(&ptr, r);
-            if (lo < 0 || hi < lo || hi > nnz || m + (hi - lo) > n_out) {
-                bad = 1;
-                break;
-            }
-            int64_t shift = m - lo; /* (values copied, not indices: no check needed) */
-            if (ptr.view.itemsize == 8) {
-                const int64_t *ip = (const int64_t *)ptr.view.buf;
-                for (int64_t q = r0; q < r; q++) op[q + 1] = ip[q + 1] + shift;
-            } else {
-                for (int64_t q = r0; q < r; q++) op[q + 1] = at(&ptr, q + 1) + shift;
-            }
-            memcpy(ob + m * isz, sb + lo * isz, (size_t)((hi - lo) * isz));
-            memcpy(ov + m, pv + lo, (size_t)(hi - lo) * sizeof(double));
-            m += hi - lo;
-        }
-        if (i == k || bad) break;
-        int64_t lo = at(&ptr, r), hi = at(&ptr, r + 1);
-        int64_t a = per_row ? at(&nptr, r) : at(&nptr, i);
-        int64_t b = per_row ? at(&nptr, r + 1) : at(&nptr, i + 1);
-        if (lo < 0 || hi < lo || hi > nnz || a < 0 || b < a || b > n_new ||
-            m + (b - a) > n_out) {
-            bad = 1;
-            break;
-        }
-        int differ = (b - a) != (hi - lo);
-        for (int64_t j = 0; j < b - a; j++) {
-            int64_t c = at(&ncol, a + j);
-            double x = nv[a + j];
-            if (!differ && (c != at(&succ, lo + j) || memcmp(&x, &pv[lo + j], 8) != 0))
-                differ = 1;
-            put(&osucc, m, c);
-            ov[m++] = x;
-        }
-        op[r + 1] = m;
-        df[i] = (unsigned char)differ;
-        prev = r;
-        r0 = r + 1;
-    }
-    if (m != n_out) bad = 1;
+    rc = rewrite_core(&ptr, &succ, (const double *)prob.view.buf, n_rows, &rows_of, k, &ptr_of,
+                      per_row, &ncol, (const double *)nprob.view.buf, (int64_t *)optr.view.buf,
+                      &osucc, (double *)oprob.view.buf, n_out, (unsigned char *)diff.view.buf,
+                      &m);
     Py_END_ALLOW_THREADS
-    if (bad) {
+    if (rc || m != n_out) {
         PyErr_SetString(PyExc_ValueError,
                         "rewrite_rows: an index is out of range, prow not ascending within the "
                         "rows, or the outputs not of the result's size");
@@ -459,17 +476,7 @@ static PyObject *rewrite_rows(PyObject *self, PyObject *args) {
     result = Py_None;
     Py_INCREF(result);
 done:
-    release(&ptr);
-    release(&succ);
-    release(&prob);
-    release(&prow);
-    release(&nptr);
-    release(&ncol);
-    release(&nprob);
-    release(&optr);
-    release(&osucc);
-    release(&oprob);
-    release(&diff);
+    release_all(table, N_ARGS(table));
     return result;
 }
 
@@ -482,15 +489,70 @@ static const char extend_reverse_doc[] =
     "(old rows first on a tie) and grown to len(out_ptr) - 1 states; out_rows has rows'\n"
     "item size and len(rows) + len(new_rows) entries.";
 
+/* extend_reverse's merge: the reverse graph (ptr over n_old states, rows) with the k
+ * transitions (tg[i] <- nr[i]), sorted by (target, row), merged in, grown to n states, into
+ * op (n + 1) / orows (room for n_out).  0 with the entries written in *m_out, or -1. */
+static int extend_core(const Buf *ptr, const Buf *rows, Py_ssize_t n_old, Py_ssize_t n,
+                       const Ints *tg, const Ints *nr, Py_ssize_t k, int64_t *op,
+                       const Buf *orows, Py_ssize_t n_out, Py_ssize_t *m_out) {
+    Py_ssize_t isz = rows->view.itemsize, nnz = len_of(rows);
+    const char *rb = (const char *)rows->view.buf;
+    char *ob = (char *)orows->view.buf;
+    Py_ssize_t m = 0, i = 0;
+    int64_t r0 = 0, last_t = -1, last_r = INT64_MIN;
+    op[0] = 0;
+    while (r0 <= n) {
+        int64_t t = i < k ? ints_at(tg, i) : n; /* the next state with new predecessors */
+        if (t < r0 || t > n) return -1;
+        int64_t stop = t < n_old ? t : n_old; /* untouched old states [r0, stop) */
+        if (r0 < stop) {
+            int64_t lo = at(ptr, r0), hi = at(ptr, stop), shift = m - lo;
+            if (lo < 0 || hi < lo || hi > nnz || m + (hi - lo) > n_out) return -1;
+            for (int64_t q = r0; q < stop; q++) op[q + 1] = at(ptr, q + 1) + shift;
+            memcpy(ob + m * isz, rb + lo * isz, (size_t)((hi - lo) * isz));
+            m += hi - lo;
+        }
+        for (int64_t q = stop > r0 ? stop : r0; q < t; q++) op[q + 1] = m; /* new, none */
+        if (t == n) break;
+        int64_t lo = t < n_old ? at(ptr, t) : 0, hi = t < n_old ? at(ptr, t + 1) : 0;
+        if (lo < 0 || hi < lo || hi > nnz) return -1;
+        Py_ssize_t j = i;
+        while (j < k && ints_at(tg, j) == t) j++;
+        Py_ssize_t a = lo, b = i; /* merge old [lo, hi) and new [i, j) */
+        while (a < hi || b < j) {
+            int64_t x = a < hi ? at(rows, a) : INT64_MAX, y = b < j ? ints_at(nr, b) : INT64_MAX;
+            if (b < j && (t != last_t ? 0 : y < last_r)) return -1;
+            if (m >= n_out) return -1;
+            if (a < hi && x <= y) {
+                put(orows, m++, x);
+                a++;
+            } else {
+                last_t = t;
+                last_r = y;
+                put(orows, m++, y);
+                b++;
+            }
+        }
+        op[t + 1] = m;
+        i = j;
+        r0 = t + 1;
+        if (i < k && ints_at(tg, i) <= t) return -1;
+    }
+    *m_out = m;
+    return 0;
+}
+
 static PyObject *extend_reverse(PyObject *self, PyObject *args) {
     PyObject *o[6];
     if (!PyArg_ParseTuple(args, "OOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5])) return NULL;
     Buf ptr = {0}, rows = {0}, tg = {0}, nr = {0}, optr = {0}, orows = {0};
+    const Arg table[] = {
+        {o[0], &ptr, 'i', 0, "ptr"},          {o[1], &rows, 'i', 0, "rows"},
+        {o[2], &tg, 'i', 0, "targets"},       {o[3], &nr, 'i', 0, "new_rows"},
+        {o[4], &optr, 'i', 1, "out_ptr"},     {o[5], &orows, 'i', 1, "out_rows"},
+    };
     PyObject *result = NULL;
-    if (get(o[0], &ptr, 'i', 0, "ptr") || get(o[1], &rows, 'i', 0, "rows") ||
-        get(o[2], &tg, 'i', 0, "targets") || get(o[3], &nr, 'i', 0, "new_rows") ||
-        get(o[4], &optr, 'i', 1, "out_ptr") || get(o[5], &orows, 'i', 1, "out_rows"))
-        goto done;
+    if (get_all(table, N_ARGS(table))) goto done;
     Py_ssize_t n_old = len_of(&ptr) - 1, n = len_of(&optr) - 1, nnz = len_of(&rows);
     Py_ssize_t k = len_of(&tg), n_out = len_of(&orows);
     if (n_old < 0 || n < n_old || len_of(&nr) != k || n_out != nnz + k ||
@@ -499,64 +561,14 @@ static PyObject *extend_reverse(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "extend_reverse: array lengths or dtypes do not match");
         goto done;
     }
-    int64_t *op = (int64_t *)optr.view.buf;
-    Py_ssize_t isz = rows.view.itemsize;
-    const char *rb = (const char *)rows.view.buf;
-    char *ob = (char *)orows.view.buf;
-    int bad = 0;
+    Ints t_of = {&tg, NULL}, r_of = {&nr, NULL};
+    Py_ssize_t m = 0;
+    int rc;
     Py_BEGIN_ALLOW_THREADS
-    Py_ssize_t m = 0, i = 0;
-    int64_t r0 = 0, last_t = -1, last_r = INT64_MIN;
-    op[0] = 0;
-    while (r0 <= n && !bad) {
-        int64_t t = i < k ? at(&tg, i) : n; /* the next state with new predecessors */
-        if (t < r0 || t > n) {
-            bad = 1;
-            break;
-        }
-        int64_t stop = t < n_old ? t : n_old; /* untouched old states [r0, stop) */
-        if (r0 < stop) {
-            int64_t lo = at(&ptr, r0), hi = at(&ptr, stop), shift = m - lo;
-            if (lo < 0 || hi < lo || hi > nnz) {
-                bad = 1;
-                break;
-            }
-            for (int64_t q = r0; q < stop; q++) op[q + 1] = at(&ptr, q + 1) + shift;
-            memcpy(ob + m * isz, rb + lo * isz, (size_t)((hi - lo) * isz));
-            m += hi - lo;
-        }
-        for (int64_t q = stop > r0 ? stop : r0; q < t; q++) op[q + 1] = m; /* new, none */
-        if (t == n) break;
-        int64_t lo = t < n_old ? at(&ptr, t) : 0, hi = t < n_old ? at(&ptr, t + 1) : 0;
-        if (lo < 0 || hi < lo || hi > nnz) {
-            bad = 1;
-            break;
-        }
-        Py_ssize_t j = i;
-        while (j < k && at(&tg, j) == t) j++;
-        Py_ssize_t a = lo, b = i; /* merge old [lo, hi) and new [i, j) */
-        while ((a < hi || b < j) && !bad) {
-            int64_t x = a < hi ? at(&rows, a) : INT64_MAX, y = b < j ? at(&nr, b) : INT64_MAX;
-            if (b < j && (t != last_t ? 0 : y < last_r)) bad = 1;
-            if (a < hi && x <= y) {
-                put(&orows, m++, x);
-                a++;
-            } else {
-                last_t = t;
-                last_r = y;
-                put(&orows, m++, y);
-                b++;
-            }
-            if (m > n_out) bad = 1;
-        }
-        op[t + 1] = m;
-        i = j;
-        r0 = t + 1;
-        if (i < k && at(&tg, i) <= t) bad = 1;
-    }
-    if (m != n_out) bad = 1;
+    rc = extend_core(&ptr, &rows, n_old, n, &t_of, &r_of, k, (int64_t *)optr.view.buf, &orows,
+                     n_out, &m);
     Py_END_ALLOW_THREADS
-    if (bad) {
+    if (rc || m != n_out) {
         PyErr_SetString(PyExc_ValueError,
                         "extend_reverse: targets/new_rows not sorted by (target, row), an index "
                         "out of range, or out_rows of the wrong size");
@@ -565,12 +577,7 @@ static PyObject *extend_reverse(PyObject *self, PyObject *args) {
     result = Py_None;
     Py_INCREF(result);
 done:
-    release(&ptr);
-    release(&rows);
-    release(&tg);
-    release(&nr);
-    release(&optr);
-    release(&orows);
+    release_all(table, N_ARGS(table));
     return result;
 }
 
@@ -1240,6 +1247,339 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ absorb_rows */
+
+static const char absorb_rows_doc[] =
+    "absorb_rows(inputs, outputs) -> (int, int, int, int, int)\n\n"
+    "shield/absorb.apply_rows in one call: the MDP and the product with the changed rows\n"
+    "rewritten and, when some row gained a successor, resynth.graph_step's reverse graph,\n"
+    "almost-sure region and actions.  inputs = (mdp_ptr, mdp_succ, mdp_prob, rows, new_owner,\n"
+    "new_succ, new_prob, row_ptr, succ, prob, next_q, prow, e_row, e_succ, grows, e_prob,\n"
+    "new_ptr, new_col, new_prob, rev_ptr, rev_rows, region, actions, n_actions, sink): the\n"
+    "MDP's CSR, NewRows (rows ascending, owner ascending), the product's CSR and next_q, the\n"
+    "skip test's _Rows (prow any order, distinct), the reverse graph, W (bool[n]) and the\n"
+    "almost-sure actions (bool[n * n_actions]).  outputs = (mdp_ptr, mdp_succ, mdp_prob,\n"
+    "ptr, succ, prob, changed, rev_ptr, rev_rows, region, actions, redo, added_succ,\n"
+    "added_row): CSR pointers of the inputs' lengths, entry arrays with room for the result\n"
+    "(old + new entries), bool[n] changed / region / redo, bool[n * n_actions] actions, the\n"
+    "gained transitions (room for len(e_row), int64).  Returns (code, MDP entries, product\n"
+    "entries, reverse entries, gained transitions): code 1 when an old successor lost all its\n"
+    "mass (nothing else is written), 3 when no row gained a successor (the graph outputs are\n"
+    "not written: the analyses stay), else 0.  changed[p]: a row of p differs bit for bit;\n"
+    "W is the greatest fixpoint below the old W re-checked from the changed states (the\n"
+    "removal order does not matter), actions recomputed on the changed states and the\n"
+    "predecessors of states that left W (redo).";
+
+typedef struct {
+    int64_t target, row;
+} Edge;
+
+static int edge_order(const void *a, const void *b) {
+    const Edge *x = (const Edge *)a, *y = (const Edge *)b;
+    if (x->target != y->target) return x->target < y->target ? -1 : 1;
+    return x->row < y->row ? -1 : x->row > y->row;
+}
+
+static int index_order(const void *a, const void *b) {
+    int64_t x = ((const int64_t *)a)[0], y = ((const int64_t *)b)[0];
+    return x < y ? -1 : x > y;
+}
+
+/* Whether state p keeps the product in region: some row with entries, all successors in it. */
+static inline int keeps_in(const int64_t *ptr, const Buf *succ, Py_ssize_t nnz, Py_ssize_t n,
+                           Py_ssize_t n_a, int64_t p, const unsigned char *region, int *bad) {
+    for (Py_ssize_t a = 0; a < n_a; a++) {
+        int64_t lo = ptr[p * n_a + a], hi = ptr[p * n_a + a + 1];
+        if (lo < 0 || hi < lo || hi > nnz) {
+            *bad = 1;
+            return 0;
+        }
+        if (hi == lo) continue;
+        int in = 1;
+        for (int64_t j = lo; j < hi && in; j++) {
+            int64_t c = at(succ, j);
+            if (c < 0 || c >= n) {
+                *bad = 1;
+                return 0;
+            }
+            in = region[c] != 0;
+        }
+        if (in) return 1;
+    }
+    return 0;
+}
+
+/* The predecessor states of p (reverse graph rptr/rrows over n states of n_a rows each) into
+ * fn(state); -1 on an index out of range. */
+#define FOR_PREDS(rptr, rrows, rnnz, n, n_a, p, s, body)                                     \
+    do {                                                                                     \
+        int64_t lo_ = (rptr)[p], hi_ = (rptr)[(p) + 1];                                      \
+        if (lo_ < 0 || hi_ < lo_ || hi_ > (rnnz)) return -1;                                 \
+        for (int64_t j_ = lo_; j_ < hi_; j_++) {                                             \
+            int64_t r_ = at(rrows, j_);                                                      \
+            if (r_ < 0 || r_ >= (int64_t)(n) * (n_a)) return -1;                             \
+            int64_t s = r_ / (n_a);                                                          \
+            body                                                                             \
+        }                                                                                    \
+    } while (0)
+
+/* update_region (no opened rows) and update_actions on the rewritten product (ptr/succ of
+ * nnz entries) and the extended reverse graph (rptr/rrows of rnnz entries). */
+static int graph_core(const int64_t *ptr, const Buf *succ, Py_ssize_t nnz, Py_ssize_t n,
+                      Py_ssize_t n_a, const int64_t *rptr, const Buf *rrows, Py_ssize_t rnnz,
+                      const unsigned char *changed, const unsigned char *old_region,
+                      const unsigned char *old_actions, unsigned char *region,
+                      unsigned char *actions, unsigned char *redo, int64_t *queue,
+                      unsigned char *queued) {
+    int bad = 0;
+    Py_ssize_t head = 0, size = 0; /* a ring of at most n states (queued: in it) */
+    memcpy(region, old_region, (size_t)n);
+    memset(queued, 0, (size_t)n);
+    for (Py_ssize_t p = 0; p < n; p++)
+        if (changed[p] && region[p]) {
+            queue[size++] = p;
+            queued[p] = 1;
+        }
+    while (size) {
+        int64_t p = queue[head];
+        head = head + 1 == n ? 0 : head + 1;
+        size--;
+        queued[p] = 0;
+        if (!region[p] || keeps_in(ptr, succ, nnz, n, n_a, p, region, &bad)) {
+            if (bad) return -1;
+            continue;
+        }
+        region[p] = 0;
+        FOR_PREDS(rptr, rrows, rnnz, n, n_a, p, s, {
+            if (region[s] && !queued[s]) {
+                queued[s] = 1;
+                Py_ssize_t tail = head + size;
+                queue[tail >= n ? tail - n : tail] = s;
+                size++;
+            }
+        });
+    }
+    memcpy(redo, changed, (size_t)n);
+    for (Py_ssize_t p = 0; p < n; p++)
+        if ((old_region[p] != 0) != (region[p] != 0))
+            FOR_PREDS(rptr, rrows, rnnz, n, n_a, p, s, { redo[s] = 1; });
+    memcpy(actions, old_actions, (size_t)(n * n_a));
+    for (Py_ssize_t p = 0; p < n; p++) {
+        if (!redo[p]) continue;
+        for (Py_ssize_t a = 0; a < n_a; a++) {
+            int64_t lo = ptr[p * n_a + a], hi = ptr[p * n_a + a + 1];
+            if (lo < 0 || hi < lo || hi > nnz) return -1;
+            int in = hi > lo;
+            for (int64_t j = lo; j < hi && in; j++) {
+                int64_t c = at(succ, j);
+                if (c < 0 || c >= n) return -1;
+                in = region[c] != 0;
+            }
+            actions[p * n_a + a] = (unsigned char)in;
+        }
+    }
+    return 0;
+}
+
+enum {
+    A_MPTR, A_MSUCC, A_MPROB, A_ROWS, A_OWNER, A_NSUCC, A_NPROB, A_PTR, A_SUCC, A_PROB, A_NEXTQ,
+    A_PROW, A_EROW, A_ESUCC, A_GROWS, A_EPROB, A_OVPTR, A_OVCOL, A_OVPROB, A_RPTR, A_RROWS,
+    A_REGION, A_ACTIONS, N_IN_ARRAYS,
+    O_MPTR = 0, O_MSUCC, O_MPROB, O_PTR, O_SUCC, O_PROB, O_CHANGED, O_RPTR, O_RROWS, O_REGION,
+    O_ACTIONS, O_REDO, O_ASUCC, O_AROW, N_OUT_ARRAYS
+};
+
+typedef struct {
+    Buf *in, *out;
+    Py_ssize_t n, n_a, k, n_p, n_e;
+    int64_t sink;
+    Py_ssize_t m_mdp, m_prod, m_rev, n_added;
+} Absorb;
+
+static int absorb_run(Absorb *x, int64_t *scratch, Edge *edges, unsigned char *queued) {
+    Buf *in = x->in, *out = x->out;
+    Py_ssize_t n = x->n, n_a = x->n_a, k = x->k, n_p = x->n_p, n_e = x->n_e;
+    const double *e_prob = (const double *)in[A_EPROB].view.buf;
+    const unsigned char *grows = (const unsigned char *)in[A_GROWS].view.buf;
+    Py_ssize_t n_rows = n * n_a;
+    /* an old successor that lost all its mass: not a plain rewrite */
+    for (Py_ssize_t e = 0; e < n_e; e++) {
+        int64_t i = at(&in[A_EROW], e);
+        if (i < 0 || i >= n_p) return -1;
+        int64_t r = at(&in[A_PROW], i);
+        if (r < 0 || r >= n_rows) return -1;
+        if (at(&in[A_NEXTQ], r) != x->sink && !grows[e] && e_prob[e] <= 0) return 1;
+    }
+    /* the MDP rows: one pointer per replaced row from the owners (ascending) */
+    int64_t *mptr = scratch; /* k + 1 */
+    Py_ssize_t n_new = len_of(&in[A_OWNER]);
+    for (Py_ssize_t i = 0; i <= k; i++) mptr[i] = 0;
+    for (Py_ssize_t j = 0; j < n_new; j++) {
+        int64_t o = at(&in[A_OWNER], j);
+        if (o < 0 || o >= k) return -1;
+        mptr[o + 1]++;
+    }
+    for (Py_ssize_t i = 0; i < k; i++) mptr[i + 1] += mptr[i];
+    Ints rows_of = {&in[A_ROWS], NULL}, mptr_of = {NULL, mptr};
+    unsigned char *df = (unsigned char *)(scratch + k + 1); /* k, then n_p */
+    if (rewrite_core(&in[A_MPTR], &in[A_MSUCC], (const double *)in[A_MPROB].view.buf,
+                     len_of(&in[A_MPTR]) - 1, &rows_of, k, &mptr_of, 0, &in[A_NSUCC],
+                     (const double *)in[A_NPROB].view.buf, (int64_t *)out[O_MPTR].view.buf,
+                     &out[O_MSUCC], (double *)out[O_MPROB].view.buf, len_of(&out[O_MSUCC]), df,
+                     &x->m_mdp))
+        return -1;
+    /* the product rows, ascending */
+    int64_t *order = scratch + k + 1 + (k + 8) / 8; /* 2 * n_p: (prow, position) pairs */
+    for (Py_ssize_t i = 0; i < n_p; i++) {
+        order[2 * i] = at(&in[A_PROW], i);
+        order[2 * i + 1] = i;
+    }
+    qsort(order, (size_t)n_p, 2 * sizeof(int64_t), index_order);
+    int64_t *sorted = order + 2 * n_p; /* n_p */
+    for (Py_ssize_t i = 0; i < n_p; i++) sorted[i] = order[2 * i];
+    Ints prow_of = {NULL, sorted}, ov_of = {&in[A_OVPTR], NULL};
+    df = (unsigned char *)(sorted + n_p);
+    if (rewrite_core(&in[A_PTR], &in[A_SUCC], (const double *)in[A_PROB].view.buf, n_rows,
+                     &prow_of, n_p, &ov_of, 1, &in[A_OVCOL],
+                     (const double *)in[A_OVPROB].view.buf, (int64_t *)out[O_PTR].view.buf,
+                     &out[O_SUCC], (double *)out[O_PROB].view.buf, len_of(&out[O_SUCC]), df,
+                     &x->m_prod))
+        return -1;
+    unsigned char *changed = (unsigned char *)out[O_CHANGED].view.buf;
+    memset(changed, 0, (size_t)n);
+    for (Py_ssize_t i = 0; i < n_p; i++)
+        if (df[i]) changed[sorted[i] / n_a] = 1;
+    /* the transitions gained, in entry order (the numpy path's), then by (target, row) */
+    int64_t *a_succ = (int64_t *)out[O_ASUCC].view.buf, *a_row = (int64_t *)out[O_AROW].view.buf;
+    Py_ssize_t g = 0;
+    for (Py_ssize_t e = 0; e < n_e; e++) {
+        if (!grows[e]) continue;
+        int64_t t = at(&in[A_ESUCC], e);
+        if (t < 0 || t >= n) return -1;
+        a_succ[g] = t;
+        a_row[g] = at(&in[A_PROW], at(&in[A_EROW], e));
+        edges[g].target = t;
+        edges[g].row = a_row[g];
+        g++;
+    }
+    x->n_added = g;
+    if (!g) return 3;
+    qsort(edges, (size_t)g, sizeof(Edge), edge_order);
+    int64_t *tg = sorted + n_p + (n_p + 8) / 8, *nr = tg + g;
+    for (Py_ssize_t i = 0; i < g; i++) {
+        tg[i] = edges[i].target;
+        nr[i] = edges[i].row;
+    }
+    Ints tg_of = {NULL, tg}, nr_of = {NULL, nr};
+    const Buf *rp = &in[A_RPTR];
+    if (len_of(rp) != n + 1 || at(rp, 0) != 0 || at(rp, n) != len_of(&in[A_RROWS])) return -1;
+    int64_t *rptr = (int64_t *)out[O_RPTR].view.buf;
+    if (extend_core(rp, &in[A_RROWS], n, n, &tg_of, &nr_of, g, rptr, &out[O_RROWS],
+                    len_of(&out[O_RROWS]), &x->m_rev))
+        return -1;
+    return graph_core((const int64_t *)out[O_PTR].view.buf, &out[O_SUCC], x->m_prod, n, n_a,
+                      rptr, &out[O_RROWS], x->m_rev, changed,
+                      (const unsigned char *)in[A_REGION].view.buf,
+                      (const unsigned char *)in[A_ACTIONS].view.buf,
+                      (unsigned char *)out[O_REGION].view.buf,
+                      (unsigned char *)out[O_ACTIONS].view.buf,
+                      (unsigned char *)out[O_REDO].view.buf, tg /* n: reused */, queued);
+}
+
+static PyObject *absorb_rows(PyObject *self, PyObject *args) {
+    PyObject *ins, *outs;
+    if (!PyArg_ParseTuple(args, "O!O!", &PyTuple_Type, &ins, &PyTuple_Type, &outs)) return NULL;
+    if (PyTuple_GET_SIZE(ins) != N_IN_ARRAYS + 2 || PyTuple_GET_SIZE(outs) != N_OUT_ARRAYS) {
+        PyErr_SetString(PyExc_ValueError, "absorb_rows: expected 25 inputs and 14 outputs");
+        return NULL;
+    }
+    static const char in_kinds[] = "iidiiidiidiiiibdiidiibb";
+    static const char out_kinds[] = "iidiidbiibbbii";
+    static const char *in_names[] = {
+        "mdp_ptr", "mdp_succ", "mdp_prob", "rows", "new_owner", "new_succ", "new_prob",
+        "row_ptr", "succ", "prob", "next_q", "prow", "e_row", "e_succ", "grows", "e_prob",
+        "new_ptr", "new_col", "new_prob", "rev_ptr", "rev_rows", "region", "actions"};
+    static const char *out_names[] = {
+        "out mdp_ptr", "out mdp_succ", "out mdp_prob", "out ptr", "out succ", "out prob",
+        "changed", "out rev_ptr", "out rev_rows", "out region", "out actions", "redo",
+        "added_succ", "added_row"};
+    Buf in[N_IN_ARRAYS], out[N_OUT_ARRAYS];
+    Arg table[N_IN_ARRAYS + N_OUT_ARRAYS];
+    memset(in, 0, sizeof(in));
+    memset(out, 0, sizeof(out));
+    for (int i = 0; i < N_IN_ARRAYS; i++)
+        table[i] = (Arg){PyTuple_GET_ITEM(ins, i), &in[i], in_kinds[i], 0, in_names[i]};
+    for (int i = 0; i < N_OUT_ARRAYS; i++)
+        table[N_IN_ARRAYS + i] =
+            (Arg){PyTuple_GET_ITEM(outs, i), &out[i], out_kinds[i], 1, out_names[i]};
+    PyObject *result = NULL;
+    int64_t *scratch = NULL;
+    Edge *edges = NULL;
+    unsigned char *queued = NULL;
+    if (get_all(table, N_ARGS(table))) goto done;
+    long long n_a = PyLong_AsLongLong(PyTuple_GET_ITEM(ins, N_IN_ARRAYS));
+    long long sink = PyLong_AsLongLong(PyTuple_GET_ITEM(ins, N_IN_ARRAYS + 1));
+    if (PyErr_Occurred()) goto done;
+    Py_ssize_t n = len_of(&in[A_REGION]), k = len_of(&in[A_ROWS]), n_p = len_of(&in[A_PROW]);
+    Py_ssize_t n_e = len_of(&in[A_EROW]);
+    int ok = n_a >= 1 && len_of(&in[A_PTR]) == n * n_a + 1 && len_of(&in[A_NEXTQ]) == n * n_a &&
+             len_of(&in[A_ACTIONS]) == n * n_a && len_of(&in[A_OVPTR]) == n * n_a + 1 &&
+             len_of(&in[A_MPROB]) == len_of(&in[A_MSUCC]) &&
+             len_of(&in[A_NPROB]) == len_of(&in[A_NSUCC]) &&
+             len_of(&in[A_OWNER]) == len_of(&in[A_NSUCC]) &&
+             len_of(&in[A_PROB]) == len_of(&in[A_SUCC]) &&
+             len_of(&in[A_OVPROB]) == len_of(&in[A_OVCOL]) && len_of(&in[A_ESUCC]) == n_e &&
+             len_of(&in[A_GROWS]) == n_e && len_of(&in[A_EPROB]) == n_e &&
+             len_of(&out[O_MPTR]) == len_of(&in[A_MPTR]) && len_of(&in[A_MPTR]) >= 1 &&
+             len_of(&out[O_MPROB]) == len_of(&out[O_MSUCC]) &&
+             out[O_MSUCC].view.itemsize == in[A_MSUCC].view.itemsize &&
+             len_of(&out[O_PTR]) == n * n_a + 1 &&
+             len_of(&out[O_PROB]) == len_of(&out[O_SUCC]) &&
+             out[O_SUCC].view.itemsize == in[A_SUCC].view.itemsize &&
+             len_of(&out[O_CHANGED]) == n && len_of(&out[O_RPTR]) == n + 1 &&
+             out[O_RROWS].view.itemsize == in[A_RROWS].view.itemsize &&
+             len_of(&out[O_REGION]) == n && len_of(&out[O_ACTIONS]) == n * n_a &&
+             len_of(&out[O_REDO]) == n && len_of(&out[O_ASUCC]) >= n_e &&
+             len_of(&out[O_AROW]) >= n_e;
+    for (int i = 0; i < N_OUT_ARRAYS; i++)
+        if (out_kinds[i] == 'i' && i != O_MSUCC && i != O_SUCC && i != O_RROWS &&
+            out[i].view.itemsize != 8)
+            ok = 0;
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "absorb_rows: array lengths or dtypes do not match");
+        goto done;
+    }
+    /* scratch: mdp pointers (k + 1), k flags, (prow, position) pairs, sorted prow, n_p flags,
+     * then targets and rows of the gained transitions (n_e each; at least n for the queue) */
+    size_t words = (size_t)(k + 1) + (size_t)(k + 8) / 8 + 3 * (size_t)n_p +
+                   (size_t)(n_p + 8) / 8 + 2 * (size_t)n_e + (size_t)n + 1;
+    scratch = (int64_t *)malloc(words * sizeof(int64_t));
+    edges = (Edge *)malloc(sizeof(Edge) * (size_t)(n_e > 0 ? n_e : 1));
+    queued = (unsigned char *)malloc((size_t)(n > 0 ? n : 1));
+    if (!scratch || !edges || !queued) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Absorb x = {in, out, n, (Py_ssize_t)n_a, k, n_p, n_e, (int64_t)sink, 0, 0, 0, 0};
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = absorb_run(&x, scratch, edges, queued);
+    Py_END_ALLOW_THREADS
+    if (rc < 0) {
+        PyErr_SetString(PyExc_ValueError,
+                        "absorb_rows: an index is out of range, rows or prow not ascending / "
+                        "distinct, or an output too small");
+        goto done;
+    }
+    result = Py_BuildValue("(innnn)", rc, x.m_mdp, x.m_prod, x.m_rev, x.n_added);
+done:
+    free(scratch);
+    free(edges);
+    free(queued);
+    release_all(table, N_ARGS(table));
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
      backward_depth_doc},
@@ -1252,6 +1592,7 @@ static PyMethodDef methods[] = {
     {"row_estimates", row_estimates, METH_VARARGS, row_estimates_doc},
     {"merge_coo", merge_coo, METH_VARARGS, merge_coo_doc},
     {"same_decisions", same_decisions, METH_VARARGS, same_decisions_doc},
+    {"absorb_rows", absorb_rows, METH_VARARGS, absorb_rows_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -175,14 +175,28 @@ def test_changed_rows_match_numpy(seed: int) -> None:
         assert np.array_equal(g.view(np.uint8), w.view(np.uint8)), name  # bit for bit
 
 
+def _same_bits(a: np.ndarray, b: np.ndarray, name: str) -> None:
+    assert a.dtype == b.dtype and a.shape == b.shape, name
+    assert np.array_equal(np.ascontiguousarray(a).view(np.uint8),
+                          np.ascontiguousarray(b).view(np.uint8)), name  # fmt: skip
+
+
 @needs_kernels
 @pytest.mark.parametrize("seed", range(30))
-def test_rewritten_product_matches_numpy(seed: int) -> None:
+@pytest.mark.parametrize("with_reverse", [False, True])
+def test_rewritten_product_matches_numpy(seed: int, with_reverse: bool) -> None:
+    """apply_rows: with the state's reverse graph kept, one absorb_rows call (MDP and
+    product rewritten, reverse graph, W, almost-sure actions, redo, gained transitions),
+    else the separate kernels; both bit for bit the numpy path's."""
+    import dataclasses
+
     from ltlshield.shield.absorb import apply_rows
 
     state, new, _ = _states(seed)
     product = state.product
     assert product is not None
+    if with_reverse:
+        state = dataclasses.replace(state, reverse=reverse_graph(product))
     rows = _changed_product_rows(product, state.V, new)
     if isinstance(rows, str):
         return
@@ -193,15 +207,53 @@ def test_rewritten_product_matches_numpy(seed: int) -> None:
     if got is None or want is None:
         return
     g, w = got.increment.update, want.increment.update
-    assert np.array_equal(g.changed, w.changed)
+    assert np.array_equal(g.changed, w.changed) and g.n_old == w.n_old
+    assert np.array_equal(g.opened, w.opened)
+    for a, b, name in zip(g.added, w.added, ("added succ", "added row"), strict=True):
+        assert np.array_equal(a, b), name
     for name in ("row_ptr", "succ", "prob"):
-        a, b = getattr(g.product, name), getattr(w.product, name)
-        assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
-    for name in ("row_ptr", "succ", "prob"):
-        a, b = getattr(got.mdp, name), getattr(want.mdp, name)
-        assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
+        _same_bits(getattr(g.product, name), getattr(w.product, name), name)
+        _same_bits(getattr(got.mdp, name), getattr(want.mdp, name), "mdp " + name)
+    assert g.product.mdp is got.mdp
     assert np.array_equal(got.increment.region, want.increment.region)
     assert np.array_equal(got.increment.actions, want.increment.actions)
+    assert got.increment.actions.shape == want.increment.actions.shape
+    assert np.array_equal(got.increment.redo, want.increment.redo)
+    for a, b in zip(got.increment.reverse, want.increment.reverse, strict=True):
+        _same_bits(np.asarray(a), np.asarray(b), "reverse")
+
+
+@needs_kernels
+def test_absorb_rows_refuses_bad_input() -> None:
+    """absorb_rows checks its arrays' lengths and every index it reads (ValueError)."""
+    import dataclasses
+
+    from ltlshield.shield.absorb import _apply_compiled
+
+    for seed in range(30):
+        state, new, _ = _states(seed)
+        product = state.product
+        rows = _changed_product_rows(product, state.V, new)
+        if not isinstance(rows, str) and rows.support_grows.any():
+            break
+    else:
+        pytest.skip("no seed with a gained successor")
+    state = dataclasses.replace(state, reverse=reverse_graph(product))
+    assert _apply_compiled(_k, state, product, new, rows) is not None
+    n_rows = product.n_states * product.n_actions
+    for prow in (np.repeat(rows.prow[:1], rows.prow.size), rows.prow + n_rows):
+        if prow.size < 2 and prow[0] < n_rows:
+            continue  # (one row cannot repeat)
+        with pytest.raises(ValueError, match="absorb_rows"):  # repeated / out of range
+            _apply_compiled(_k, state, product, new, dataclasses.replace(rows, prow=prow))
+    far = dataclasses.replace(rows, e_succ=rows.e_succ + product.n_states)
+    with pytest.raises(ValueError, match="absorb_rows"):
+        _apply_compiled(_k, state, product, new, far)
+    short = dataclasses.replace(state, almost_sure=state.almost_sure[:-1])
+    with pytest.raises(ValueError, match="absorb_rows"):
+        _apply_compiled(_k, short, product, new, rows)
+    with pytest.raises(ValueError, match="absorb_rows"):
+        _k.absorb_rows((), ())
 
 
 @needs_kernels

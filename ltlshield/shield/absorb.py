@@ -138,6 +138,9 @@ def apply_rows(state: SolverState, new: NewRows, rows: _Rows) -> Applied | None:
     product = state.product
     if product is None or state.action_mask is None or not new.rows.size:
         return None
+    kernel = online()
+    if kernel is not None and state.reverse is not None:
+        return _apply_compiled(kernel, state, product, new, rows)
     live = product.next_q[rows.prow[rows.e_row]] != SINK
     if (live & ~rows.support_grows & (rows.e_prob <= 0)).any():
         return None  # an old successor lost all its mass
@@ -166,6 +169,48 @@ def apply_rows(state: SolverState, new: NewRows, rows: _Rows) -> Applied | None:
         same = Increment(up, state.reverse, state.almost_sure, state.action_mask, redo)
         return Applied(mdp, same)
     return Applied(mdp, graph_step(state, up))
+
+
+def _apply_compiled(
+    kernel: Any, state: SolverState, product: ProductMDP, new: NewRows, rows: _Rows
+) -> Applied | None:
+    """``apply_rows`` by one ``absorb_rows`` call (the same arrays as ``with_rows``, the
+    product rewrite and ``resynth.graph_step``; entry arrays are views of buffers sized for
+    the old + new entries)."""
+    mdp, n, n_a = product.mdp, product.n_states, product.n_actions
+    assert state.reverse is not None and state.action_mask is not None
+    rev_ptr, rev_rows = state.reverse
+    n_e = rows.e_row.size
+    cap_m, cap_p = mdp.succ.size + new.succ.size, product.succ.size + rows.new_col.size
+    i64 = np.int64
+    out = (
+        np.empty(mdp.row_ptr.size, i64), np.empty(cap_m, mdp.succ.dtype), np.empty(cap_m),
+        np.empty(product.row_ptr.size, i64), np.empty(cap_p, product.succ.dtype),
+        np.empty(cap_p), np.empty(n, bool), np.empty(n + 1, i64),
+        np.empty(rev_rows.size + n_e, rev_rows.dtype), np.empty(n, bool),
+        np.empty(n * n_a, bool), np.empty(n, bool), np.empty(n_e, i64), np.empty(n_e, i64),
+    )  # fmt: skip
+    inputs = (
+        mdp.row_ptr, mdp.succ, mdp.prob, new.rows, new.owner, new.succ, new.prob,
+        product.row_ptr, product.succ, product.prob, product.next_q, rows.prow, rows.e_row,
+        rows.e_succ, rows.support_grows, rows.e_prob, rows.new_ptr, rows.new_col,
+        rows.new_prob, rev_ptr, rev_rows, state.almost_sure, state.action_mask.ravel(), n_a,
+        SINK,
+    )  # fmt: skip
+    code, m_mdp, m_prod, m_rev, n_added = kernel.absorb_rows(inputs, out)
+    if code == 1:
+        return None  # an old successor lost all its mass
+    mdp = dataclasses.replace(mdp, row_ptr=out[0], succ=out[1][:m_mdp], prob=out[2][:m_mdp])
+    rewritten = dataclasses.replace(
+        product, mdp=mdp, row_ptr=out[3], succ=out[4][:m_prod], prob=out[5][:m_prod]
+    )
+    added = (out[12][:n_added], out[13][:n_added])
+    up = ProductUpdate(rewritten, n, out[6], np.zeros(n, dtype=bool), added)
+    if code == 3:  # same graph: same analyses
+        same = Increment(up, state.reverse, state.almost_sure, state.action_mask, np.zeros(n, bool))
+        return Applied(mdp, same)
+    actions = out[10].reshape(n, n_a)
+    return Applied(mdp, Increment(up, (out[7], out[8][:m_rev]), out[9], actions, out[11]))
 
 
 def _rewrite_compiled(
