@@ -39,6 +39,17 @@
 
 #include "_buffers.h"
 
+/* int64 items from a buffer or from a C array (the fused kernels' scratch). */
+typedef struct {
+    const Buf *buf;
+    const int64_t *arr;
+} Ints;
+
+static inline int64_t ints_at(const Ints *x, Py_ssize_t i) {
+    return x->arr ? x->arr[i] : at(x->buf, i);
+}
+
+
 
 
 /* ------------------------------------------------------------------ backward_depth */
@@ -191,9 +202,9 @@ static inline double row_sum(const Rows *g, int64_t r, const double *x, int *bad
     return s;
 }
 
-static int finite_run(const Rows *g, const Buf *cone, const unsigned char *fixed, int64_t horizon,
-                      double *out, Py_ssize_t *closure) {
-    Py_ssize_t n = g->n, n_a = g->n_a, m = len_of(cone);
+static int finite_run(const Rows *g, const Ints *cone, Py_ssize_t m, const unsigned char *fixed,
+                      int64_t horizon, double *out, Py_ssize_t *closure) {
+    Py_ssize_t n = g->n, n_a = g->n_a;
     unsigned char *mark = (unsigned char *)calloc((size_t)(n > 0 ? n : 1), 1);
     int64_t *queue = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n > 0 ? n : 1));
     double *values = (double *)malloc(sizeof(double) * (size_t)(n > 0 ? n : 1));
@@ -202,7 +213,7 @@ static int finite_run(const Rows *g, const Buf *cone, const unsigned char *fixed
     if (!mark || !queue || !values) goto fail;
     Py_ssize_t tail = 0;
     for (Py_ssize_t i = 0; i < m; i++) {
-        int64_t p = at(cone, i);
+        int64_t p = ints_at(cone, i);
         if (p < 0 || p >= n) {
             rc = -1;
             goto fail;
@@ -279,7 +290,7 @@ static int finite_run(const Rows *g, const Buf *cone, const unsigned char *fixed
         }
     }
     for (Py_ssize_t i = 0; i < m; i++) {
-        int64_t p = at(cone, i);
+        int64_t p = ints_at(cone, i);
         for (Py_ssize_t a = 0; a < n_a; a++) out[i * n_a + a] = row_sum(g, p * n_a + a, values, &bad);
     }
     rc = bad ? -1 : 0;
@@ -326,7 +337,8 @@ static PyObject *finite_q(PyObject *self, PyObject *args, PyObject *kw) {
     Py_ssize_t closure = 0;
     int rc;
     Py_BEGIN_ALLOW_THREADS
-    rc = finite_run(&g, &cone, (const unsigned char *)fixed.view.buf, horizon,
+    Ints cone_of = {&cone, NULL};
+    rc = finite_run(&g, &cone_of, len_of(&cone), (const unsigned char *)fixed.view.buf, horizon,
                     (double *)out.view.buf, &closure);
     Py_END_ALLOW_THREADS
     if (rc == -2) {
@@ -365,16 +377,6 @@ static const char rewrite_rows_doc[] =
     "entries concatenated in row order), into out_ptr (int64, len(row_ptr)), out_succ (succ's item size)\n"
     "and out_prob (sized for the result); differs[k] (bool): row prow[k]'s new entries differ\n"
     "from its old ones (length, a successor, or a probability bit for bit).";
-
-/* int64 items from a buffer or from a C array (the fused kernels' scratch). */
-typedef struct {
-    const Buf *buf;
-    const int64_t *arr;
-} Ints;
-
-static inline int64_t ints_at(const Ints *x, Py_ssize_t i) {
-    return x->arr ? x->arr[i] : at(x->buf, i);
-}
 
 /* rewrite_rows' loop: the CSR (ptr over n_rows rows, succ, pv of nnz entries) with the rows
  * prow[0:k] (ascending) replaced by the entries nptr[r]:nptr[r+1] (per_row) or
@@ -1580,6 +1582,227 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ exact_check */
+
+static const char exact_check_doc[] =
+    "exact_check(inputs, outputs, params) -> (int, int, int)\n\n"
+    "shield/skipbound.decisions_fixed's exact path after the changed rows, in one call: the W\n"
+    "states that may leave W and those reaching them inside W within horizon - 1 steps (not\n"
+    "kept at 1), the cone (states within horizon - 1 steps backwards of a changed row with\n"
+    "cost > 0 or a gained successor), its Q'_H (finite_q) and _same_decisions against the\n"
+    "old Q within eps.  inputs = (row_ptr, succ, prob, next_q, region, Q, prow, cost, e_row,\n"
+    "e_succ, grows, changed, new_ptr, new_col, new_prob, rev_ptr, rev_rows): the product, W\n"
+    "(bool[n]), Q (float64[n * n_actions]), the skip test's _Rows and the reverse graph;\n"
+    "outputs = (cone int64[n], q float64[cap * n_actions]); params = (n_actions, horizon,\n"
+    "kind, threshold, lam, tie, eps, safe, sink, max_cone): kind as same_decisions, safe\n"
+    "is_rounding_safe's answer (-1: not known yet).  Returns (status, size, code): status 0\n"
+    "with the cone (sorted) in cone[:size], its Q'_H in q and same_decisions' code; 10 a\n"
+    "support grew under the almost-sure rule, 11 W may change and safe is -1 (ask, call\n"
+    "again), 12 W may change and safe is 0, 13 no row moves a value, 14 the cone (size) has\n"
+    "more than max_cone states or more than q has room for.";
+
+enum {
+    X_PTR, X_SUCC, X_PROB, X_NEXTQ, X_REGION, X_Q, X_PROW, X_COST, X_EROW, X_ESUCC, X_GROWS,
+    X_CHANGED, X_OVPTR, X_OVCOL, X_OVPROB, X_RPTR, X_RROWS, N_X_IN,
+    X_CONE = 0, X_QOUT, N_X_OUT
+};
+
+typedef struct {
+    Buf *in, *out;
+    Py_ssize_t n, n_a, n_p, n_e, cap;
+    int64_t horizon, sink, max_cone;
+    int kind, safe;
+    double threshold, lam, tie, eps;
+    Py_ssize_t size;
+    int code;
+} Exact;
+
+/* Scratch: depth (n int64), queue (n int64), fixed (n bytes), flags (n_p bytes), q_old,
+ * width (cap * n_a doubles each), admitted (cap * n_a bytes), fallback (cap bytes). */
+static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fixed,
+                     unsigned char *flags, double *q_old, double *width, unsigned char *adm,
+                     unsigned char *fb) {
+    Buf *in = x->in;
+    Py_ssize_t n = x->n, n_a = x->n_a, n_p = x->n_p, n_e = x->n_e, n_rows = n * n_a;
+    const Buf *ptr = &in[X_PTR], *succ = &in[X_SUCC];
+    Py_ssize_t nnz = len_of(succ);
+    const unsigned char *region = (const unsigned char *)in[X_REGION].view.buf;
+    const unsigned char *grows = (const unsigned char *)in[X_GROWS].view.buf;
+    const double *cost = (const double *)in[X_COST].view.buf;
+    int any_grows = 0;
+    for (Py_ssize_t i = 0; i < n_p; i++) {
+        int64_t r = at(&in[X_PROW], i);
+        if (r < 0 || r >= n_rows) return -1;
+    }
+    /* flags[i]: row i gains a successor (bit 1), one outside W (bit 2) */
+    memset(flags, 0, (size_t)(n_p > 0 ? n_p : 1));
+    for (Py_ssize_t e = 0; e < n_e; e++) {
+        if (!grows[e]) continue;
+        int64_t i = at(&in[X_EROW], e), t = at(&in[X_ESUCC], e);
+        if (i < 0 || i >= n_p || t < 0 || t >= n) return -1;
+        flags[i] |= 1;
+        if (!region[t]) flags[i] |= 2;
+        any_grows = 1;
+    }
+    memcpy(fixed, region, (size_t)n);
+    if (any_grows) {
+        if (x->kind == 2) return 10;
+        int leavers = 0;
+        for (Py_ssize_t p = 0; p < n; p++) depth[p] = -1;
+        for (Py_ssize_t i = 0; i < n_p; i++) { /* skipbound._region_leavers */
+            int64_t r = at(&in[X_PROW], i);
+            if (r < 0 || r >= n_rows) return -1;
+            int64_t p = r / n_a;
+            if (!(flags[i] & 2) || !region[p] || at(&in[X_NEXTQ], r) == x->sink) continue;
+            int64_t lo = at(ptr, r), hi = at(ptr, r + 1);
+            if (lo < 0 || hi < lo || hi > nnz) return -1;
+            int leaves = 0;
+            for (int64_t j = lo; j < hi && !leaves; j++) {
+                int64_t c = at(succ, j);
+                if (c < 0 || c >= n) return -1;
+                leaves = !region[c];
+            }
+            if (!leaves) {
+                depth[p] = 0;
+                leavers = 1;
+            }
+        }
+        if (leavers) {
+            if (x->safe < 0) return 11;
+            if (x->safe == 0) return 12;
+            Py_ssize_t reached;
+            if (bfs_back(&in[X_RPTR], &in[X_RROWS], n_a, depth, n, region, x->horizon - 1, queue,
+                         &reached))
+                return -1;
+            for (Py_ssize_t p = 0; p < n; p++)
+                if (depth[p] >= 0) fixed[p] = 0;
+        }
+    }
+    int moves = 0;
+    for (Py_ssize_t i = 0; i < n_p && !moves; i++) moves = cost[i] > 0;
+    if (!moves) return 13;
+    /* the cone: seeds are the rows with cost > 0 or a gained successor */
+    for (Py_ssize_t p = 0; p < n; p++) depth[p] = -1;
+    for (Py_ssize_t i = 0; i < n_p; i++)
+        if (cost[i] > 0 || (flags[i] & 1)) depth[at(&in[X_PROW], i) / n_a] = 0;
+    Py_ssize_t reached;
+    if (bfs_back(&in[X_RPTR], &in[X_RROWS], n_a, depth, n, NULL, x->horizon - 1, queue, &reached))
+        return -1;
+    int64_t *cone = (int64_t *)x->out[X_CONE].view.buf;
+    Py_ssize_t m = 0;
+    for (Py_ssize_t p = 0; p < n; p++)
+        if (depth[p] >= 0) cone[m++] = p;
+    x->size = m;
+    if (m > x->max_cone || m > x->cap) return 14;
+    Rows g = {ptr, succ, &in[X_PROB], &in[X_OVPTR], &in[X_OVCOL], &in[X_OVPROB],
+              (const unsigned char *)in[X_CHANGED].view.buf, n, n_a, nnz, len_of(&in[X_OVCOL])};
+    Ints cone_of = {NULL, cone};
+    double *q = (double *)x->out[X_QOUT].view.buf;
+    Py_ssize_t closure;
+    int rc = finite_run(&g, &cone_of, m, fixed, x->horizon, q, &closure);
+    if (rc) return rc == -2 ? -2 : -1;
+    const double *Q = (const double *)in[X_Q].view.buf;
+    for (Py_ssize_t i = 0; i < m; i++) {
+        for (Py_ssize_t a = 0; a < n_a; a++) {
+            q_old[i * n_a + a] = Q[cone[i] * n_a + a];
+            width[i * n_a + a] = x->eps;
+        }
+        if (x->kind != 2) continue;
+        for (Py_ssize_t a = 0; a < n_a; a++) { /* skipbound._keeps_region */
+            int64_t r = cone[i] * n_a + a, lo = at(ptr, r), hi = at(ptr, r + 1);
+            if (lo < 0 || hi < lo || hi > nnz) return -1;
+            int in_w = hi > lo;
+            for (int64_t j = lo; j < hi && in_w; j++) {
+                int64_t c = at(succ, j);
+                if (c < 0 || c >= n) return -1;
+                in_w = region[c] != 0;
+            }
+            adm[i * n_a + a] = (unsigned char)in_w;
+        }
+    }
+    x->code = decisions_pass(x->kind, m, n_a, q_old, q, width, adm, x->threshold, x->lam,
+                             x->tie, fb);
+    return 0;
+}
+
+static PyObject *exact_check(PyObject *self, PyObject *args) {
+    PyObject *ins, *outs;
+    int kind, safe;
+    Py_ssize_t n_a;
+    long long horizon, sink, max_cone;
+    double threshold, lam, tie, eps;
+    if (!PyArg_ParseTuple(args, "O!O!(nLiddddiLL)", &PyTuple_Type, &ins, &PyTuple_Type, &outs,
+                          &n_a, &horizon, &kind, &threshold, &lam, &tie, &eps, &safe, &sink,
+                          &max_cone))
+        return NULL;
+    if (PyTuple_GET_SIZE(ins) != N_X_IN || PyTuple_GET_SIZE(outs) != N_X_OUT) {
+        PyErr_SetString(PyExc_ValueError, "exact_check: expected 17 inputs and 2 outputs");
+        return NULL;
+    }
+    static const char in_kinds[] = "iidibdidiibbiidii";
+    static const char *in_names[] = {
+        "row_ptr", "succ", "prob", "next_q", "region", "Q", "prow", "cost", "e_row", "e_succ",
+        "grows", "changed", "new_ptr", "new_col", "new_prob", "rev_ptr", "rev_rows"};
+    Buf in[N_X_IN], out[N_X_OUT];
+    Arg table[N_X_IN + N_X_OUT];
+    memset(in, 0, sizeof(in));
+    memset(out, 0, sizeof(out));
+    for (int i = 0; i < N_X_IN; i++)
+        table[i] = (Arg){PyTuple_GET_ITEM(ins, i), &in[i], in_kinds[i], 0, in_names[i]};
+    table[N_X_IN] = (Arg){PyTuple_GET_ITEM(outs, 0), &out[X_CONE], 'i', 1, "cone"};
+    table[N_X_IN + 1] = (Arg){PyTuple_GET_ITEM(outs, 1), &out[X_QOUT], 'd', 1, "q"};
+    PyObject *result = NULL;
+    int64_t *words = NULL;
+    unsigned char *bytes = NULL;
+    double *reals = NULL;
+    if (get_all(table, N_ARGS(table))) goto done;
+    Py_ssize_t n = len_of(&in[X_REGION]), n_rows = n * (n_a > 0 ? n_a : 1);
+    Py_ssize_t n_p = len_of(&in[X_PROW]), n_e = len_of(&in[X_EROW]);
+    Py_ssize_t cap = n_a > 0 ? len_of(&out[X_QOUT]) / n_a : 0;
+    int ok = n_a >= 1 && horizon >= 1 && kind >= 0 && kind <= 2 &&
+             len_of(&in[X_PTR]) == n_rows + 1 && len_of(&in[X_PROB]) == len_of(&in[X_SUCC]) &&
+             len_of(&in[X_NEXTQ]) == n_rows && len_of(&in[X_Q]) == n_rows &&
+             len_of(&in[X_COST]) == n_p && len_of(&in[X_ESUCC]) == n_e &&
+             len_of(&in[X_GROWS]) == n_e && len_of(&in[X_CHANGED]) == n_rows &&
+             len_of(&in[X_OVPTR]) == n_rows + 1 &&
+             len_of(&in[X_OVPROB]) == len_of(&in[X_OVCOL]) && len_of(&in[X_RPTR]) == n + 1 &&
+             len_of(&out[X_CONE]) == n && out[X_CONE].view.itemsize == 8;
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "exact_check: array lengths or dtypes do not match");
+        goto done;
+    }
+    Py_ssize_t c1 = cap > 0 ? cap : 1;
+    words = (int64_t *)malloc(sizeof(int64_t) * (size_t)(2 * (n > 0 ? n : 1)));
+    bytes = (unsigned char *)malloc((size_t)(n + n_p + c1 * n_a + c1 + 1));
+    reals = (double *)malloc(sizeof(double) * (size_t)(2 * c1 * n_a));
+    if (!words || !bytes || !reals) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Exact x = {in, out, n, n_a, n_p, n_e, cap, horizon, sink, max_cone, kind, safe,
+               threshold, lam, tie, eps, 0, 0};
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = exact_run(&x, words, words + (n > 0 ? n : 1), bytes, bytes + n, reals, reals + c1 * n_a,
+                   bytes + n + n_p, bytes + n + n_p + c1 * n_a);
+    Py_END_ALLOW_THREADS
+    if (rc == -2) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    if (rc < 0) {
+        PyErr_SetString(PyExc_ValueError, "exact_check: an index is out of range");
+        goto done;
+    }
+    result = Py_BuildValue("(inn)", rc, x.size, (Py_ssize_t)x.code);
+done:
+    free(words);
+    free(bytes);
+    free(reals);
+    release_all(table, N_ARGS(table));
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
      backward_depth_doc},
@@ -1593,6 +1816,7 @@ static PyMethodDef methods[] = {
     {"merge_coo", merge_coo, METH_VARARGS, merge_coo_doc},
     {"same_decisions", same_decisions, METH_VARARGS, same_decisions_doc},
     {"absorb_rows", absorb_rows, METH_VARARGS, absorb_rows_doc},
+    {"exact_check", exact_check, METH_VARARGS, exact_check_doc},
     {NULL, NULL, 0, NULL},
 };
 

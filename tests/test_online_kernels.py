@@ -257,6 +257,66 @@ def test_absorb_rows_refuses_bad_input() -> None:
 
 
 @needs_kernels
+@pytest.mark.parametrize("seed", range(40))
+def test_exact_check_matches_numpy(seed: int) -> None:
+    """decisions_fixed's exact check at once: one exact_check call gives the numpy stages'
+    outcome (fixed, reason, cone, states) and their Q'_H up to rounding, for the three rule
+    kinds and horizons 1-6, W leavers included (the rounding answer asked only when needed)."""
+    from test_skipbound import rule_of
+
+    from ltlshield.shield.skipbound import decisions_fixed
+
+    state, new, rng = _states(seed)
+    product = state.product
+    assert product is not None
+    rev = reverse_graph(product)
+    for kind in range(3):
+        rule = rule_of(rng, kind, int(rng.integers(1, 7)))
+        answer = bool(rng.random() < 0.7)  # is_rounding_safe's, as a skipper caches it
+        args = (product, state.V, state.Q, state.almost_sure, rule, new, rev, lambda a=answer: a)
+        got = decisions_fixed(*args, bound_first=False, values=True)
+        with native.disabled():
+            want = decisions_fixed(*args, bound_first=False, values=True)
+        assert (got.fixed, got.reason, got.cone, got.exact) == (
+            want.fixed, want.reason, want.cone, want.exact), (kind, got, want)  # fmt: skip
+        assert np.isnan(got.bound) == np.isnan(want.bound)
+        assert (got.states is None) == (want.states is None)
+        if got.states is not None and want.states is not None:
+            assert np.array_equal(got.states, want.states)
+            assert got.q is not None and want.q is not None and got.q.shape == want.q.shape
+            np.testing.assert_allclose(got.q, want.q, rtol=0, atol=1e-14)
+        assert (got.rows is None) == (want.rows is None)
+
+
+@needs_kernels
+def test_exact_check_refuses_bad_input() -> None:
+    """exact_check checks its arrays' lengths and every index it reads (ValueError)."""
+    import dataclasses
+
+    from ltlshield.shield.skipbound import _exact_compiled
+
+    state, product, rows, _ = _changed_or_skip(3)
+    rev = reverse_graph(product)
+    rule = Rule.max_risk(0.2, horizon=4)
+    args = (product, state.Q, state.almost_sure, rule)
+    _exact_compiled(_k, *args, rows, rev, lambda: True, True)
+    n_rows = product.n_states * product.n_actions
+    for bad in (
+        dataclasses.replace(rows, prow=rows.prow + n_rows),
+        dataclasses.replace(rows, e_row=rows.e_row + rows.prow.size,
+                            support_grows=np.ones_like(rows.support_grows)),
+        dataclasses.replace(rows, new_col=rows.new_col + product.n_states),
+    ):  # fmt: skip
+        with pytest.raises(ValueError, match="exact_check"):
+            _exact_compiled(_k, *args, bad, rev, lambda: True, True)
+    with pytest.raises(ValueError, match="exact_check"):
+        _exact_compiled(_k, *args, rows, (rev[0], rev[1] + n_rows), lambda: True, True)
+    with pytest.raises(ValueError, match="exact_check"):
+        _exact_compiled(_k, product, state.Q[:-1], state.almost_sure, rule, rows, rev,
+                        lambda: True, True)  # fmt: skip
+
+
+@needs_kernels
 @pytest.mark.parametrize("seed", range(20))
 def test_extend_reverse_matches_numpy(seed: int) -> None:
     from ltlshield.solve.region_update import extend_reverse

@@ -41,8 +41,9 @@ def rule_of(rng: np.random.Generator, kind: int, horizon: int) -> Rule:
     return Rule.almost_sure(horizon=horizon)
 
 
-def run_case(seed: int) -> tuple[bool, bool]:
-    """One random model and chain of count updates; returns (some skip, some non-skip)."""
+def run_case(seed: int, bound_first: bool = True) -> tuple[bool, bool]:
+    """One random model and chain of count updates; returns (some skip, some non-skip).
+    ``bound_first=False``: the exact check at once (one compiled call when built)."""
     rng = np.random.default_rng(seed)
     n, n_a = int(rng.integers(3, 30)), int(rng.integers(1, 4))
     aut = bomb_monitor() if seed % 2 else action_monitor()
@@ -61,7 +62,8 @@ def run_case(seed: int) -> tuple[bool, bool]:
         new_mdp = estimate(counts)
         new = rows_of(new_mdp, np.array(rows))
         rev = reverse_graph(old.product)
-        check = decisions_fixed(old.product, old.V, old.Q, old.almost_sure, rule, new, rev)
+        check = decisions_fixed(old.product, old.V, old.Q, old.almost_sure, rule, new, rev,
+                                bound_first=bound_first)  # fmt: skip
         bound = q_change_bound(old.product, old.V, horizon, new, rev)
         before = allowed(old, rule)
         fresh = Synthesizer(aut, rule, initial_states=starts, warn_unlabelled=False)
@@ -87,8 +89,9 @@ def run_case(seed: int) -> tuple[bool, bool]:
     return skipped, not_skipped
 
 
-def test_skip_is_sound_on_random_models() -> None:
-    outcomes = [run_case(seed) for seed in range(120)]
+@pytest.mark.parametrize("bound_first", [True, False])
+def test_skip_is_sound_on_random_models(bound_first: bool) -> None:
+    outcomes = [run_case(seed, bound_first) for seed in range(120)]
     assert any(s for s, _ in outcomes) and any(n for _, n in outcomes)
 
 
@@ -129,3 +132,4 @@ def test_skip_is_sound_when_a_region_state_may_leave_w() -> None:
     # that state at value 1 and skipped a re-synthesis that changes a decision (fixed: W
     # states within H - 1 steps of such a state inside W are iterated)
     run_case(427)
+    run_case(427, bound_first=False)

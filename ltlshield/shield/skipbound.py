@@ -202,6 +202,11 @@ def decisions_fixed(
     if isinstance(rows, str):
         return _give_up(rows)
     eps = rounding(rule.horizon)
+    kernel = online()
+    probes = probe is not None and probe.size > 0 and product.n_states <= PROBE_MAX
+    if kernel is not None and exact and not bound_first and not probes:
+        return _exact_compiled(kernel, product, Q, region, rule, rows, reverse, rounding_safe,
+                               values)  # fmt: skip
     fixed_w = region  # W states the exact check may keep at value 1
     if rows.support_grows.any():
         if rule.kind == "almost-sure":
@@ -254,6 +259,68 @@ def decisions_fixed(
     if why or not values:
         return Check(not why, bound, int(cone.size), why, exact=True)
     return Check(True, bound, int(cone.size), exact=True, states=cone, q=q_new, rows=rows)
+
+
+def _exact_compiled(
+    kernel: Any,
+    product: ProductMDP,
+    Q: np.ndarray,
+    region: np.ndarray,
+    rule: Rule,
+    rows: _Rows,
+    reverse: tuple[np.ndarray, np.ndarray] | Callable[[], tuple[np.ndarray, np.ndarray]],
+    rounding_safe: Callable[[], bool] | None,
+    values: bool,
+) -> Check:
+    """``decisions_fixed``'s exact check at once (no probe, no bound) by one ``exact_check``
+    call: W's leavers and the states near them, the cone, its Q'_H and the decisions, the
+    same outcome as the numpy stages (Q'_H up to rounding); asked again once with
+    ``rounding_safe``'s answer when W may change."""
+    assert rule.horizon is not None
+    n, n_a = product.n_states, product.n_actions
+    graph = reverse() if callable(reverse) else reverse
+    max_cone = int(max(MAX_CONE_SHARE * n, MIN_CONE))  # (cone sizes are whole: same test)
+    cone, q = np.empty(n, dtype=np.int64), np.empty(min(n, max_cone) * n_a)
+    kind = _KINDS[rule.kind]
+    threshold = 1.0 - rule.delta - TIE if kind == 0 and rule.delta is not None else 0.0
+    lam = float(rule.lam) if kind == 1 and rule.lam is not None else 0.0
+    inputs = (
+        product.row_ptr, product.succ, product.prob, product.next_q, region,
+        np.ascontiguousarray(Q, dtype=np.float64).reshape(-1), rows.prow, rows.cost,
+        rows.e_row, rows.e_succ, rows.support_grows, rows.changed, rows.new_ptr, rows.new_col,
+        rows.new_prob, graph[0], graph[1],
+    )  # fmt: skip
+    safe = -1
+    while True:
+        params = (n_a, rule.horizon, kind, threshold, lam, TIE, rounding(rule.horizon), safe,
+                  SINK, max_cone)  # fmt: skip
+        status, size, code = kernel.exact_check(inputs, (cone, q), params)
+        if status != _ASK_SAFE:
+            break
+        answer = rounding_safe() if rounding_safe is not None else None
+        safe = int(is_rounding_safe(product, Q, rule, region) if answer is None else answer)
+    if status in _GIVE_UP:
+        return _give_up(_GIVE_UP[status])
+    if status == _NO_MOVE:
+        if not values:
+            return Check(True, 0.0, 0)
+        none = np.zeros(0, dtype=np.int64)
+        return Check(True, 0.0, 0, states=none, q=np.zeros((0, n_a)), rows=rows)
+    if status == _LARGE_CONE:
+        return Check(False, float("inf"), size, "the cone is most of the product")
+    why = _REASONS[code]
+    if why or not values:
+        return Check(not why, float("nan"), size, why, exact=True)
+    q_new = q[: size * n_a].reshape(size, n_a)
+    return Check(True, float("nan"), size, exact=True, states=cone[:size], q=q_new, rows=rows)
+
+
+# exact_check's statuses other than 0 (checked)
+_GIVE_UP = {
+    10: "a support changed (almost-sure rule)",
+    12: "W may change and a decision is within rounding of its boundary",
+}
+_ASK_SAFE, _NO_MOVE, _LARGE_CONE = 11, 13, 14
 
 
 def rounding(horizon: int) -> float:
