@@ -54,6 +54,7 @@ from typing import TYPE_CHECKING, Any
 from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import RuntimeShieldError, UserError
 from ltlshield.mdp.counts import Counts
+from ltlshield.shield import online_base
 from ltlshield.shield.online_cursor import NotStartedError, OnlineCursor, Resynthesis, _NotStarted
 from ltlshield.shield.online_diff import table_changes
 from ltlshield.shield.online_file import FORMAT, SavedOnline, read_online
@@ -71,6 +72,8 @@ from ltlshield.shield.skipunbounded import OnlineSkipper
 from ltlshield.shield.store import CellCounts
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from ltlshield.shield.synthesis import SpecLike, SpecParts, Synthesizer
 
 __all__ = [
@@ -251,7 +254,7 @@ class OnlineShield(OnlineSaving, OnlineCursor):
 
     def _first_table(self) -> None:
         self._synth.initial_states = tuple(self._starts)
-        rows = self._take_changed()
+        rows = online_base.sorted_rows(self._take_changed())
         table = self._synth.run(self.counts(), warm=False)
         self._set_table(table, rows)
         self.shield = self._new_shield(table)
@@ -319,7 +322,7 @@ class OnlineShield(OnlineSaving, OnlineCursor):
             elif self.value_check and not sh.fallback and sh.is_allowed(action):
                 r = i * self._n_actions + ai
                 samples = self.store.samples(s, action)
-                fresh = samples - self._base.get(r, 0)
+                fresh = samples - self._base[r]
                 if fresh >= self.min_new_samples and self._fails_rule(r, s, q, q2, samples):
                     reason = "value"
         sh.step(action, name)
@@ -354,16 +357,14 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         self._obs_stale |= rows
         return rows
 
-    def _set_table(self, table: ShieldTable, rows: set[int]) -> None:
-        """Install a new table; the value check counts samples of ``rows`` from now on."""
+    def _set_table(self, table: ShieldTable, rows: np.ndarray) -> None:
+        """Install a new table; the value check counts samples of ``rows`` (sorted, distinct)
+        from now on (``OnlineModel._rebase``)."""
         self.table = table
         self._dirty.clear()
         self._pending.clear()
         self._unabsorbed.clear()
-        n_a, states, actions = len(self._actions), self._states, self._actions
-        base, samples = self._base, self.store.samples
-        for r in rows:  # (locals: thousands of rows per re-synthesis on MiniGrid)
-            base[r] = samples(states[r // n_a], actions[r % n_a])
+        self._rebase(rows)
         self._new_states = False
 
     def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
@@ -398,10 +399,11 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         counts = self.counts()
         self._skipper.settle(self._synth)  # what absorbed skips deferred (shield/absorb.py)
         self._synth.initial_states = tuple(self._starts)
-        new = self._synth.run(counts, changed_rows=sorted(rows))
+        taken = online_base.sorted_rows(rows)
+        new = self._synth.run(counts, changed_rows=taken)
         seconds = time.perf_counter() - start
         changed, decisions = table_changes(old, new)
-        self._set_table(new, rows)
+        self._set_table(new, taken)
         for cur in list(self._cursors):
             if not isinstance(cur.shield, _NotStarted):
                 cur.shield.rebind(new)  # same (s, q), counters kept
@@ -498,14 +500,14 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         self.log = [Resynthesis(**entry) for entry in saved.log]
         self._synth.initial_states = tuple(self._starts)
         self.store.pop_changed()
-        self._set_table(saved.table, set())
+        self._set_table(saved.table, online_base.sorted_rows(set()))
         self.shield = self._new_shield(saved.table)
         self._cursors.add(self)
         if saved.at is not None:
             self.shield.reset(*saved.at)
         for key, n in saved.counters.items():
             setattr(self.shield, key, n)
-        self._base = dict(saved.base)
+        online_base.restore(self._base, saved.base)
         self._dirty = set(saved.dirty)
         self._new_states = saved.new_states
 

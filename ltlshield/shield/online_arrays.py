@@ -11,7 +11,8 @@ replaces their entries (``_merge_rows``); the skip test asks the estimates of so
 from __future__ import annotations
 
 import weakref
-from itertools import chain, repeat
+from collections.abc import Callable
+from itertools import chain, repeat, starmap
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,7 @@ __all__ = [
     "numpy_estimates",
     "prior_arrays",
     "record_rows",
+    "row_entries",
     "rows_with_pairs",
 ]
 
@@ -188,6 +190,42 @@ def fold_pairs(
     rows = np.unique(add_r)
     merged = _with_pairs(observed, _gather(observed[0], rows)[1], add_r, add_j, n)
     return _merge_rows(observed, rows, merged), rows
+
+
+def row_entries(
+    store: Any,
+    rows: list[int],
+    states: list[str],
+    actions: tuple[str, ...],
+    s_index: dict[str, int],
+    index_of: Callable[[str], int],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ``store``'s entries (row, successor, weight) of ``rows`` (ascending), in store
+    order (the online model's ``_observed`` sorts them by ``canonical_coo``; a row's
+    successors are distinct names, so no pair occurs twice). Read without a Python loop per
+    row or entry: the rows by the store's ``rows_of`` (or one ``map`` over its ``row``),
+    their names, weights and lengths by ``np.fromiter`` over the chained rows (~150 rows per
+    skip test on MiniGrid). Names not in ``s_index`` are learned by ``index_of`` in the
+    order met, as a loop over the entries would."""
+    n_a = len(actions)
+    at = np.asarray(rows, dtype=np.int64)
+    s_of, a_of = np.divmod(at, n_a)
+    names = map(states.__getitem__, s_of.tolist())
+    keys = zip(names, map(actions.__getitem__, a_of.tolist()), strict=True)
+    bulk = getattr(store, "rows_of", None)  # (CellCounts: one map, store.py)
+    got = bulk(keys) if bulk is not None else list(starmap(store.row, keys))
+    sizes = np.fromiter(map(len, got), dtype=np.int64, count=len(got))
+    total = int(sizes.sum())
+    met: list[str] = list(chain.from_iterable(got))
+    index = list(map(s_index.get, met))
+    if None in index:
+        for k, i in enumerate(index):
+            if i is None:
+                index[k] = index_of(met[k])
+    weight = np.fromiter(
+        chain.from_iterable(row.values() for row in got), dtype=np.float64, count=total
+    )
+    return np.repeat(at, sizes), np.array(index, dtype=np.int64), weight
 
 
 def compiled_estimates(

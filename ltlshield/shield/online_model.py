@@ -24,14 +24,13 @@ from __future__ import annotations
 import math
 import weakref
 from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
-from itertools import chain, starmap
 from typing import Any, TypeAlias
 
 import numpy as np
 
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.counts import Counts
-from ltlshield.shield import online_arrays
+from ltlshield.shield import online_arrays, online_base
 from ltlshield.shield.online_arrays import GrowingCoo, _merge_rows, compiled_estimates, record_rows
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.runtime import state_name
@@ -116,8 +115,10 @@ class OnlineModel:
         self._obs_new: list[int] | None = None
         self._obs_mark: tuple[Any, int] | None = None
         self._popped: set[int] = set()  # rows the store reported, not yet taken by a synthesis
-        # the store's samples(s, a) of row r when it was last value-checked or re-synthesized
-        self._base: dict[int, float] = {}
+        # per row r the store's samples(s, a) when it was last value-checked or re-synthesized
+        # (0 if never), by row index (shield/online_base.py): grown with the states
+        self._base: list[float] = []
+        self._base_row: list[float] = [0] * self._n_actions  # (one state's rows)
         self._dirty: set[int] = set()  # rows with new observations since the last synthesis
         self._pending: set[int] = set()  # rows new to the last synthesis, as of a skipped one
         self._new_states = False  # states added since the last synthesis
@@ -171,6 +172,7 @@ class OnlineModel:
             lid = self._label_id[label] = len(self._label_sets)
             self._label_sets.append(label)
         self._state_label.append(lid)
+        self._base.extend(self._base_row)
         self._new_states = True
         return i
 
@@ -420,6 +422,23 @@ class OnlineModel:
             return None
         return online_arrays.rows_with_pairs(obs, new, want, max(len(self._states), 1))
 
+    def _rebase(self, rows: np.ndarray) -> None:
+        """The value check's base of ``rows`` (sorted, distinct): the store's ``samples``
+        now (shield/online_base.py), from the kept arrays when they hold every count."""
+        got = self._kept_samples(rows)
+        online_base.rebase(self._base, rows, got, self.store.samples, self._states, self._actions)
+
+    def _kept_samples(self, rows: np.ndarray) -> np.ndarray | None:
+        """The store's ``samples`` of ``rows`` (int64) from the kept observation arrays, or
+        None unless they hold every count: a plain ``CellCounts`` store (integer counts)
+        under the mark, no pair or stale row left to fold in (as right after ``counts()``)."""
+        obs = self._obs
+        if obs is None or self._obs_new or self._obs_stale or not rows.size:
+            return None
+        if self._obs_new is None or self._obs_mark != self._mark_now():
+            return None
+        return online_base.row_totals(obs, rows, len(self._states) * self._n_actions)
+
     def _store_entries(self, rows: set[int] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The store's entries (row, successor, weight) of ``rows`` (None: every row)."""
         obs_r: list[int] = []
@@ -444,31 +463,10 @@ class OnlineModel:
 
     def _row_entries(self, rows: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The store's entries (row, successor, weight) of ``rows`` (ascending), in store
-        order (``_observed``'s ``canonical_coo`` sorts them; a row's successors are distinct
-        names, so no pair occurs twice). Read without a Python loop per row or entry: the
-        rows by the store's ``rows_of`` (or one ``map`` over its ``row``), their names,
-        weights and lengths by ``np.fromiter`` over the chained rows (~150 rows per skip
-        test on MiniGrid). Names not known yet are learned in the order met, as a loop over
-        the entries would."""
-        n_a, s_index, states, actions = self._n_actions, self._s_index, self._states, self._actions
-        at = np.asarray(rows, dtype=np.int64)
-        s_of, a_of = np.divmod(at, n_a)
-        names = map(states.__getitem__, s_of.tolist())
-        keys = zip(names, map(actions.__getitem__, a_of.tolist()), strict=True)
-        bulk = getattr(self.store, "rows_of", None)  # (CellCounts: one map, store.py)
-        got = bulk(keys) if bulk is not None else list(starmap(self.store.row, keys))
-        sizes = np.fromiter(map(len, got), dtype=np.int64, count=len(got))
-        total = int(sizes.sum())
-        met: list[str] = list(chain.from_iterable(got))
-        index = list(map(s_index.get, met))
-        if None in index:
-            for k, i in enumerate(index):
-                if i is None:
-                    index[k] = self._index_of(met[k])
-        weight = np.fromiter(
-            chain.from_iterable(row.values() for row in got), dtype=np.float64, count=total
+        order (``online_arrays.row_entries``; names not known yet are learned)."""
+        return online_arrays.row_entries(
+            self.store, rows, self._states, self._actions, self._s_index, self._index_of
         )
-        return np.repeat(at, sizes), np.array(index, dtype=np.int64), weight
 
     def _forget_observed(self) -> None:
         """The store was replaced (restore): re-read every row at the next use."""

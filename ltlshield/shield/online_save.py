@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from ltlshield.atomic import write_text_atomic
 from ltlshield.errors import RuntimeShieldError
+from ltlshield.shield import online_base
 from ltlshield.shield.online_check import OnlineRecheck
 from ltlshield.shield.online_cursor import Resynthesis
 from ltlshield.shield.online_file import FORMAT
@@ -108,7 +109,7 @@ class OnlineSaving(OnlineRecheck):
             "observations": self.observations,
             "counters": self.shield.counters(),
             "at": [self.shield.state, self.shield.q],
-            "base": {str(r): n for r, n in self._base.items()},
+            "base": online_base.saved_obj(self._base),
             "dirty": sorted(self._dirty | self._pending),
             "new_states": self._new_states,
             "log": self.log_dicts(),

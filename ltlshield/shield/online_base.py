@@ -1,0 +1,73 @@
+"""The online value check's base per row index: the samples a row had when it was last
+checked or re-synthesized (shield/online.py ``_step``: a row is re-checked once
+``min_new_samples`` more have arrived).
+
+The base is a list over the MDP rows (r = s * n_actions + a; 0 where never set), grown with
+the states (``OnlineModel._append_state``) and read once per training step: a list index is
+the cheapest read there is (18 ns against 36 ns for the dictionary it replaces and 65 ns
+for an ``array("d")``, whose items are made afresh; measured on CPython 3.11). A
+re-synthesis re-bases every row it takes (thousands after a run of absorbed skips on
+MiniGrid at 300 000 steps): ``rebase`` writes them from the rows' samples that the online
+model gives from its kept observation arrays (``row_totals``: a plain ``CellCounts`` store
+whose every change came through ``record``; shield/online_model.py), with no store lookup
+(~40 µs for 2 000 rows), else asks the store by name row by row, as before (1.5-1.8 ms).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["rebase", "restore", "row_totals", "saved_obj", "sorted_rows"]
+
+
+def sorted_rows(rows: set[int]) -> np.ndarray:
+    """``rows`` as a sorted int64 array (a re-synthesis's ``changed_rows``, the rows it
+    re-bases)."""
+    at = np.fromiter(rows, dtype=np.int64, count=len(rows))
+    at.sort()
+    return at
+
+
+def row_totals(
+    observed: tuple[np.ndarray, np.ndarray, np.ndarray], at: np.ndarray, n_rows: int
+) -> np.ndarray:
+    """Per row of ``at`` (any order, each below ``n_rows``, which bounds the rows of
+    ``observed``) the sum of its weights in the COO ``observed`` arrays, as int64 (integer
+    counts below 2^53: the sums are exact, the store's ``samples``). One ``bincount`` over
+    the entries (~40 000 on MiniGrid) costs less than a binary search per row of ~2 000."""
+    r, w = observed[0], observed[2]
+    return np.bincount(r, weights=w, minlength=n_rows)[at].astype(np.int64)
+
+
+def rebase(
+    base: list[float],
+    rows: np.ndarray,
+    kept: np.ndarray | None,
+    samples: Callable[[str, str], float],
+    states: Sequence[str],
+    actions: Sequence[str],
+) -> None:
+    """Set ``base`` of ``rows`` to ``kept`` (their samples, in ``rows`` order; as Python
+    ints, what a ``CellCounts`` store's ``samples`` gives), or, when None, to the store's
+    ``samples(state, action)`` row by row."""
+    if kept is not None:
+        for r, n in zip(rows.tolist(), kept.tolist(), strict=True):
+            base[r] = n
+    elif rows.size:
+        n_a = len(actions)
+        for r in rows.tolist():
+            base[r] = samples(states[r // n_a], actions[r % n_a])
+
+
+def restore(base: list[float], saved: Mapping[int, float]) -> None:
+    """``base`` as saved (row -> samples, rows below its size: online_file.py), 0 elsewhere."""
+    base[:] = [0] * len(base)
+    for r, n in saved.items():
+        base[r] = n
+
+
+def saved_obj(base: list[float]) -> dict[str, float]:
+    """``base`` as ``online.json`` saves it: the rows with a base (row index as a string)."""
+    return {str(r): n for r, n in enumerate(base) if n}
