@@ -26,6 +26,8 @@
  *                   observations when the store reports rows changed);
  *   same_decisions  whether every Q' within a width of the new Q gives the old allowed sets
  *                   (shield/skipbound._same_decisions: the rule, fallback ties);
+ *   fold_pairs      the kept observations with the (row, successor) pairs recorded since
+ *                   added, and their integer count array (shield/online_arrays.fold_pairs);
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before it
  * is used (ValueError, never a crash); the loops run without the GIL.
@@ -1803,6 +1805,127 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ fold_pairs */
+
+static const char fold_pairs_doc[] =
+    "fold_pairs(r, j, w, keys, n, out_r, out_j, out_w, out_c, out_rows) -> (m, k, integral)\n\n"
+    "The canonical observation arrays (r int64 ascending, j successors in [0, n), w float64;\n"
+    "(r, j) strictly ascending) with one count added per key of keys (int64 ascending,\n"
+    "row * n + successor; repeats allowed): a pair already present gets its weight plus its\n"
+    "keys' count, a new one becomes an entry in its place.  Writes the m entries to out_r,\n"
+    "out_j (j's item size), out_w and, when every weight is integral (and below 2^63),\n"
+    "out_c (int64, the Counts' count array; integral = 1, else 0 and out_c is not\n"
+    "meaningful), and the k distinct rows of the keys (ascending) to out_rows; the outputs\n"
+    "need room for len(r) + len(keys) entries and len(keys) rows.  The arrays\n"
+    "online_arrays.fold_pairs' numpy path gives, bit for bit (integer sums).  A non-canonical\n"
+    "input, a successor outside [0, n) or a key overflowing row * n is a ValueError.";
+
+static PyObject *fold_pairs(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[9];
+    Py_ssize_t n;
+    if (!PyArg_ParseTuple(args, "OOOOnOOOOO", &o[0], &o[1], &o[2], &o[3], &n, &o[4], &o[5],
+                          &o[6], &o[7], &o[8]))
+        return NULL;
+    Buf r = {0}, j = {0}, w = {0}, keys = {0}, orr = {0}, oj = {0}, ow = {0}, oc = {0};
+    Buf orows = {0};
+    Arg arrays[] = {
+        {o[0], &r, 'i', 0, "r"},          {o[1], &j, 'i', 0, "j"},
+        {o[2], &w, 'd', 0, "w"},          {o[3], &keys, 'i', 0, "keys"},
+        {o[4], &orr, 'i', 1, "out_r"},    {o[5], &oj, 'i', 1, "out_j"},
+        {o[6], &ow, 'd', 1, "out_w"},     {o[7], &oc, 'i', 1, "out_c"},
+        {o[8], &orows, 'i', 1, "out_rows"},
+    };
+    PyObject *result = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t nk = len_of(&r), np_ = len_of(&keys);
+    if (len_of(&j) != nk || len_of(&w) != nk || r.view.itemsize != 8 ||
+        keys.view.itemsize != 8 || orr.view.itemsize != 8 || oc.view.itemsize != 8 ||
+        orows.view.itemsize != 8 || oj.view.itemsize != j.view.itemsize) {
+        PyErr_SetString(PyExc_ValueError,
+                        "fold_pairs: expected matching lengths (int64 r, keys, out_r, out_c, "
+                        "out_rows; out_j of j's item size)");
+        goto done;
+    }
+    Py_ssize_t room = len_of(&orr);
+    if (n < 1 || nk > PY_SSIZE_T_MAX - np_ || room < nk + np_ || len_of(&oj) < room ||
+        len_of(&ow) < room || len_of(&oc) < room || len_of(&orows) < np_) {
+        PyErr_SetString(PyExc_ValueError,
+                        "fold_pairs: n must be positive and the outputs need room for "
+                        "len(r) + len(keys) entries and len(keys) rows");
+        goto done;
+    }
+    const int64_t *rr = (const int64_t *)r.view.buf, *kk = (const int64_t *)keys.view.buf;
+    const double *ww = (const double *)w.view.buf;
+    int64_t *outr = (int64_t *)orr.view.buf, *outc = (int64_t *)oc.view.buf;
+    int64_t *outrows = (int64_t *)orows.view.buf;
+    double *outw = (double *)ow.view.buf;
+    const int64_t max_row = (INT64_MAX - ((int64_t)n - 1)) / (int64_t)n;
+    int bad = 0, integral = 1;
+    Py_ssize_t m = 0, k = 0;
+    Py_BEGIN_ALLOW_THREADS
+    Py_ssize_t i = 0, p = 0;
+    int64_t prev = -1;  /* the last kept key (strictly ascending) */
+    for (Py_ssize_t q = 0; q < np_ && !bad; q++)
+        if (kk[q] < 0 || (q && kk[q] < kk[q - 1])) bad = 1;
+    while (!bad && (i < nk || p < np_)) {
+        int64_t ki = INT64_MAX, row, succ;
+        double weight;
+        if (i < nk) {
+            int64_t ri = rr[i], ji = at(&j, i);
+            if (ri < 0 || ri > max_row || ji < 0 || ji >= (int64_t)n) {
+                bad = 1;
+                break;
+            }
+            ki = ri * (int64_t)n + ji;
+            if (ki <= prev) {
+                bad = 1;
+                break;
+            }
+        }
+        if (p < np_ && (i >= nk || kk[p] <= ki)) {
+            int64_t kp = kk[p];
+            Py_ssize_t q = p;
+            while (q < np_ && kk[q] == kp) q++;
+            row = kp / (int64_t)n;
+            succ = kp % (int64_t)n;
+            weight = (double)(q - p);
+            p = q;
+            if (kp == ki) {
+                weight += ww[i];
+                prev = ki;
+                i++;
+            }
+            if (!k || outrows[k - 1] != row) outrows[k++] = row;
+        } else {
+            row = rr[i];
+            succ = ki % (int64_t)n;
+            weight = ww[i];
+            prev = ki;
+            i++;
+        }
+        outr[m] = row;
+        put(&oj, m, succ);
+        outw[m] = weight;
+        if (integral && weight == trunc(weight) && fabs(weight) < 9.2e18)
+            outc[m] = (int64_t)weight;
+        else
+            integral = 0;
+        m++;
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "fold_pairs: r/j not canonical (sorted, distinct, successors in "
+                        "[0, n)) or keys not ascending and non-negative");
+        goto done;
+    }
+    result = Py_BuildValue("nni", m, k, integral);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
      backward_depth_doc},
@@ -1817,6 +1940,7 @@ static PyMethodDef methods[] = {
     {"same_decisions", same_decisions, METH_VARARGS, same_decisions_doc},
     {"absorb_rows", absorb_rows, METH_VARARGS, absorb_rows_doc},
     {"exact_check", exact_check, METH_VARARGS, exact_check_doc},
+    {"fold_pairs", fold_pairs, METH_VARARGS, fold_pairs_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -24,9 +24,11 @@ from ltlshield.solve.native import online
 
 __all__ = [
     "GrowingCoo",
+    "all_entries",
     "compiled_estimates",
     "fold_pairs",
     "numpy_estimates",
+    "pairs_array",
     "prior_arrays",
     "record_rows",
     "row_entries",
@@ -158,21 +160,34 @@ def _with_pairs(
     return key // n, (key % n).astype(np.int32), weight
 
 
+def pairs_array(pairs: list[int], done: tuple[list[int], np.ndarray] | None) -> np.ndarray:
+    """The flat (row, successor) ``pairs`` as int64, converting only the items appended
+    since ``done`` = (the same list, its array then) (``OnlineModel.record`` only appends;
+    a new list is converted whole): the skip tests between two re-syntheses read the pairs
+    again and again (~5 000 at 300 000 MiniGrid steps: 0.1 ms a conversion)."""
+    if done is None or done[0] is not pairs or done[1].size > len(pairs):
+        return np.array(pairs, dtype=np.int64)
+    arr = done[1]
+    if arr.size < len(pairs):
+        arr = np.concatenate([arr, np.array(pairs[arr.size :], dtype=np.int64)])
+    return arr
+
+
 def rows_with_pairs(
     observed: tuple[np.ndarray, np.ndarray, np.ndarray],
-    pairs: list[int],
+    pairs: np.ndarray,
     want: np.ndarray,
     n: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The canonical observation arrays of the rows ``want`` (distinct, ascending, not
-    empty) once the flat (row, successor) ``pairs`` (one count each; ``OnlineModel.record``)
-    are added to ``observed``: only those rows' entries and pairs are touched."""
+    empty) once the flat (row, successor) ``pairs`` (int64, one count each;
+    ``OnlineModel.record``) are added to ``observed``: only those rows' entries and pairs
+    are touched."""
     r = observed[0]
     pos = ranges(np.searchsorted(r, want, "left"), np.searchsorted(r, want, "right"))
     hit = None
-    if pairs:
-        both = np.array(pairs, dtype=np.int64)
-        add_r, add_j = both[0::2], both[1::2]
+    if pairs.size:
+        add_r, add_j = pairs[0::2], pairs[1::2]
         hit = want.take(np.searchsorted(want, add_r), mode="clip") == add_r
     if hit is None or not hit.any():
         return r[pos], observed[1][pos], observed[2][pos]
@@ -180,16 +195,34 @@ def rows_with_pairs(
 
 
 def fold_pairs(
-    observed: tuple[np.ndarray, np.ndarray, np.ndarray], pairs: list[int], n: int
-) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
-    """``observed`` with the flat (row, successor) ``pairs`` (one count each, not empty)
-    added, and the rows they touch: those rows' entries and the pairs summed, merged in by
-    ``_merge_rows``. Equal, bit for bit, to re-reading the rows' integer counts."""
-    both = np.array(pairs, dtype=np.int64)
-    add_r, add_j = both[0::2], both[1::2]
+    observed: tuple[np.ndarray, np.ndarray, np.ndarray], pairs: np.ndarray, n: int
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, np.ndarray | None]:
+    """``observed`` (canonical, successors below ``n``) with the flat (row, successor)
+    ``pairs`` (int64, one count each, not empty) added, the rows they touch (sorted,
+    distinct), and the weights as an int64 count array when the kernel gave it (every
+    weight integral; else None). Equal, bit for bit, to re-reading the rows' integer counts.
+
+    With the compiled kernels (solve/native.py: ``online``) one ``fold_pairs`` pass over
+    the kept entries and the pairs' sorted keys (row * n + successor), which also writes the
+    count array ``counts()`` needs; else those rows' entries and the pairs summed
+    (``_with_pairs``), merged in by ``_merge_rows`` (~15 numpy calls: 1.2 ms for ~5 800
+    pairs into ~39 000 entries at 300 000 MiniGrid steps)."""
+    add_r, add_j = pairs[0::2], pairs[1::2]
+    kernel = online()
+    if kernel is not None:
+        r, j, w = observed
+        keys = add_r * n + add_j
+        keys.sort()
+        room = r.size + keys.size
+        out_r, out_j = np.empty(room, np.int64), np.empty(room, j.dtype)
+        out_w, out_c = np.empty(room), np.empty(room, np.int64)
+        out_rows = np.empty(keys.size, np.int64)
+        m, k, integral = kernel.fold_pairs(r, j, w, keys, n, out_r, out_j, out_w, out_c,
+                                           out_rows)  # fmt: skip
+        return (out_r[:m], out_j[:m], out_w[:m]), out_rows[:k], out_c[:m] if integral else None
     rows = np.unique(add_r)
     merged = _with_pairs(observed, _gather(observed[0], rows)[1], add_r, add_j, n)
-    return _merge_rows(observed, rows, merged), rows
+    return _merge_rows(observed, rows, merged), rows, None
 
 
 def row_entries(
@@ -226,6 +259,31 @@ def row_entries(
         chain.from_iterable(row.values() for row in got), dtype=np.float64, count=total
     )
     return np.repeat(at, sizes), np.array(index, dtype=np.int64), weight
+
+
+def all_entries(
+    store: Any,
+    states: list[str],
+    actions: tuple[str, ...],
+    s_index: dict[str, int],
+    index_of: Callable[[str], int],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every entry (row, successor, weight) of ``store``, in store order (names not in
+    ``s_index`` learned by ``index_of`` in the order met): the first read, or after a
+    restore."""
+    obs_r: list[int] = []
+    obs_j: list[int] = []
+    obs_n: list[float] = []
+    n_a, a_index = len(actions), {a: k for k, a in enumerate(actions)}
+    for s, a, row in list(store.rows(states, actions)):
+        i = s_index.get(s)
+        base = (index_of(s) if i is None else i) * n_a + a_index[a]
+        for n2, n in row.items():
+            k = s_index.get(n2)
+            obs_r.append(base)
+            obs_j.append(index_of(n2) if k is None else k)
+            obs_n.append(n)
+    return np.array(obs_r, np.int64), np.array(obs_j, np.int64), np.array(obs_n, np.float64)
 
 
 def compiled_estimates(

@@ -113,6 +113,8 @@ class OnlineModel:
         # (row, successor) pairs ``record`` counted since the arrays matched a plain
         # CellCounts store, flat (None: read rows by name), and its mark then (_mark_now)
         self._obs_new: list[int] | None = None
+        self._obs_new_arr: tuple[list[int], np.ndarray] | None = None  # (pairs_array)
+        self._obs_c: tuple[np.ndarray, np.ndarray] | None = None  # (weights, as int64 counts)
         self._obs_mark: tuple[Any, int] | None = None
         self._popped: set[int] = set()  # rows the store reported, not yet taken by a synthesis
         # per row r the store's samples(s, a) when it was last value-checked or re-synthesized
@@ -288,9 +290,10 @@ class OnlineModel:
         r, j, w = self._observed()
         n_s = len(self._states)
         pr, pj, pv = self._prior_coo()
-        integral = bool((np.isfinite(w) & (w == np.trunc(w))).all())
+        kept = self._obs_c if self._obs_c is not None and self._obs_c[0] is w else None
+        integral = kept is not None or bool((np.isfinite(w) & (w == np.trunc(w))).all())
         if integral:
-            c = w.astype(np.int64)
+            c = w.astype(np.int64) if kept is None else kept[1]
         else:  # a pooled store's fractional weights go with the pseudo-counts
             from ltlshield.mdp.counts import canonical_coo
 
@@ -376,11 +379,12 @@ class OnlineModel:
             self._obs_stale = set()  # (their data: in the arrays or in ``new``)
             if not new:
                 return self._obs
-            self._obs_new = []
-            (r, j, w), at = online_arrays.fold_pairs(self._obs, new, max(len(self._states), 1))
+            pairs, self._obs_new = self._pairs(), []
+            n = max(len(self._states), 1)
+            (r, j, w), at, c = online_arrays.fold_pairs(self._obs, pairs, n)
             if self._rewritten is not None:
                 self._rewritten.append(at)
-            return self._keep_observed(r, j, w)
+            return self._keep_observed(r, j, w, c)
         stale = self._obs_stale | self._dirty
         stale.update(new[::2] if new else ())
         self._obs_stale, self._obs_mark = set(), self._mark_now()  # (pairs from now on)
@@ -399,11 +403,22 @@ class OnlineModel:
                 self._rewritten.append(at)
         return self._keep_observed(r, j, w)
 
-    def _keep_observed(self, *arrays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        for x in arrays:
+    def _keep_observed(
+        self, r: np.ndarray, j: np.ndarray, w: np.ndarray, c: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Keep (r, j, w) (and ``c``, w as int64 counts, when a fold gave it)."""
+        for x in (r, j, w) if c is None else (r, j, w, c):
             x.flags.writeable = False  # shared by the Counts values made from them
-        self._obs = (arrays[0], arrays[1], arrays[2])
+        self._obs = (r, j, w)
+        self._obs_c = None if c is None else (w, c)
         return self._obs
+
+    def _pairs(self) -> np.ndarray:
+        """The recorded pairs (``_obs_new``, not None) as int64 (``pairs_array``)."""
+        assert self._obs_new is not None
+        arr = online_arrays.pairs_array(self._obs_new, self._obs_new_arr)
+        self._obs_new_arr = (self._obs_new, arr)
+        return arr
 
     def _mark_now(self) -> tuple[Any, int] | None:
         """(store, total - observations) for a plain ``CellCounts`` store (else None): the
@@ -420,7 +435,7 @@ class OnlineModel:
         self._pull_changes()  # (keeps the rows a synthesis takes; the report is mostly empty)
         if self._obs_mark != self._mark_now():
             return None
-        return online_arrays.rows_with_pairs(obs, new, want, max(len(self._states), 1))
+        return online_arrays.rows_with_pairs(obs, self._pairs(), want, max(len(self._states), 1))
 
     def _rebase(self, rows: np.ndarray) -> None:
         """The value check's base of ``rows`` (sorted, distinct): the store's ``samples``
@@ -440,33 +455,13 @@ class OnlineModel:
         return online_base.row_totals(obs, rows, len(self._states) * self._n_actions)
 
     def _store_entries(self, rows: set[int] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The store's entries (row, successor, weight) of ``rows`` (None: every row)."""
-        obs_r: list[int] = []
-        obs_j: list[int] = []
-        obs_n: list[float] = []
-        a_index, n_a, s_index = self._a_index, self._n_actions, self._s_index
-        states, actions, store = self._states, self._actions, self.store
-        if rows is not None:
-            return self._row_entries(sorted(rows))
-        items: Iterable[tuple[str, str, Mapping[str, float]]] = list(store.rows(states, actions))
-        for s, a, row in items:
-            i = s_index.get(s)
-            base = (self._index_of(s) if i is None else i) * n_a + a_index[a]
-            for n2, n in row.items():
-                k = s_index.get(n2)
-                obs_r.append(base)
-                obs_j.append(self._index_of(n2) if k is None else k)
-                obs_n.append(n)
-        return (
-            np.array(obs_r, np.int64), np.array(obs_j, np.int64), np.array(obs_n, np.float64)
-        )  # fmt: skip
-
-    def _row_entries(self, rows: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The store's entries (row, successor, weight) of ``rows`` (ascending), in store
-        order (``online_arrays.row_entries``; names not known yet are learned)."""
-        return online_arrays.row_entries(
-            self.store, rows, self._states, self._actions, self._s_index, self._index_of
-        )
+        """The store's entries (row, successor, weight) of ``rows`` (None: every row), in
+        store order (online_arrays: ``row_entries``, ``all_entries``; names not known yet
+        are learned)."""
+        got = (self.store, self._states, self._actions, self._s_index, self._index_of)
+        if rows is None:
+            return online_arrays.all_entries(*got)
+        return online_arrays.row_entries(got[0], sorted(rows), *got[1:])
 
     def _forget_observed(self) -> None:
         """The store was replaced (restore): re-read every row at the next use."""
