@@ -1848,10 +1848,12 @@ static PyObject *fold_pairs(PyObject *self, PyObject *args) {
         goto done;
     }
     Py_ssize_t room = len_of(&orr);
-    if (n < 1 || nk > PY_SSIZE_T_MAX - np_ || room < nk + np_ || len_of(&oj) < room ||
+    if (n < 1 || (oj.view.itemsize == 4 && n - 1 > INT32_MAX) || nk > PY_SSIZE_T_MAX - np_ ||
+        room < nk + np_ || len_of(&oj) < room ||
         len_of(&ow) < room || len_of(&oc) < room || len_of(&orows) < np_) {
         PyErr_SetString(PyExc_ValueError,
-                        "fold_pairs: n must be positive and the outputs need room for "
+                        "fold_pairs: n must be positive (successors fitting out_j) and the "
+                        "outputs need room for "
                         "len(r) + len(keys) entries and len(keys) rows");
         goto done;
     }

@@ -1,0 +1,125 @@
+"""The fold of the recorded (row, successor) pairs into the kept observation arrays
+(shield/online_arrays.fold_pairs): the compiled ``_online.fold_pairs`` pass gives the numpy
+path's arrays and touched rows bit for bit, plus the int64 count array ``counts()`` uses;
+bad input is a ValueError or TypeError, never a crash."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from ltlshield.mdp.counts import canonical_coo
+from ltlshield.shield import online_arrays
+from ltlshield.solve import native
+
+
+def kernel() -> Any:
+    k = native.online()
+    if k is None or not hasattr(k, "fold_pairs"):
+        pytest.skip("compiled kernels not built")
+    return k
+
+
+def observed(rng: np.random.Generator, n: int, n_rows: int, size: int, frac: bool = False) -> Any:
+    r = rng.integers(n_rows, size=size)
+    j = rng.integers(n, size=size)
+    w = rng.integers(1, 9, size=size).astype(np.float64) + (0.5 if frac else 0.0)
+    rr, jj, ww = canonical_coo(r, j, w, n, np.float64)
+    return rr, jj.astype(np.int32), ww
+
+
+def pairs(rng: np.random.Generator, n: int, n_rows: int, size: int) -> np.ndarray:
+    both = np.empty(2 * size, dtype=np.int64)
+    both[0::2] = rng.integers(n_rows, size=size)
+    both[1::2] = rng.integers(n, size=size)
+    return both
+
+
+def same(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_compiled_fold_equals_the_numpy_fold(seed: int) -> None:
+    kernel()
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 30))
+    n_rows = n * int(rng.integers(1, 4))
+    obs = observed(rng, n, n_rows, int(rng.integers(0, 80)), frac=seed % 7 == 3)
+    add = pairs(rng, n, n_rows, int(rng.integers(1, 60)))
+    got, rows, c = online_arrays.fold_pairs(obs, add, n)
+    with native.disabled():
+        want, want_rows, none = online_arrays.fold_pairs(obs, add, n)
+    assert none is None
+    for x, y in zip(got, want, strict=True):
+        assert same(x, y)
+    assert rows.tolist() == want_rows.tolist()
+    if seed % 7 == 3:  # (fractional weights: no count array)
+        assert c is None
+    else:
+        assert c is not None and c.dtype == np.int64 and c.tolist() == want[2].tolist()
+
+
+def test_fold_into_empty_arrays_and_repeated_pairs() -> None:
+    kernel()
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0))
+    add = np.array([3, 1, 3, 1, 0, 2, 3, 0], dtype=np.int64)
+    (r, j, w), rows, c = online_arrays.fold_pairs(empty, add, 4)
+    assert r.tolist() == [0, 3, 3] and j.tolist() == [2, 0, 1] and w.tolist() == [1, 1, 2]
+    assert rows.tolist() == [0, 3] and c is not None and c.tolist() == [1, 1, 2]
+
+
+def call(k: Any, r: Any, j: Any, w: Any, keys: Any, n: int, room: int | None = None) -> Any:
+    size = len(r) + len(keys) if room is None else room
+    return k.fold_pairs(
+        r, j, w, keys, n, np.empty(size, np.int64), np.empty(size, np.asarray(j).dtype),
+        np.empty(size), np.empty(size, np.int64), np.empty(max(len(keys), 0), np.int64),
+    )  # fmt: skip
+
+
+def test_fold_refuses_bad_input() -> None:
+    k = kernel()
+    r = np.array([0, 0, 2], np.int64)
+    j = np.array([0, 1, 1], np.int32)
+    w = np.array([1.0, 2.0, 3.0])
+    keys = np.array([1, 4, 4], np.int64)
+    assert call(k, r, j, w, keys, 2)[:2] == (4, 2)
+    bad = [
+        (r, j, w, keys[::-1].copy(), 2),  # keys not ascending
+        (r, j, w, np.array([-1], np.int64), 2),  # negative key
+        (r, np.array([0, 2, 1], np.int32), w, keys, 2),  # successor >= n
+        (r, np.array([1, 0, 1], np.int32), w, keys, 2),  # (r, j) not ascending
+        (np.array([0, 0, 0], np.int64), np.array([1, 1, 1], np.int32), w, keys, 2),  # repeats
+        (np.array([-1, 0, 2], np.int64), j, w, keys, 2),  # negative row
+        (np.array([0, 0, 2**62], np.int64), j, w, keys, 4),  # row * n overflows
+        (r, j, w, keys, 0),  # n < 1
+    ]
+    for args in bad:
+        with pytest.raises(ValueError):
+            call(k, *args)
+    with pytest.raises(ValueError):
+        call(k, r, j, w, keys, 2, room=5)  # outputs too small
+    with pytest.raises(ValueError):
+        call(k, r, j[:2], w, keys, 2)  # lengths differ
+    with pytest.raises(TypeError):
+        call(k, r, j, w.astype(np.float32), keys, 2)
+    with pytest.raises(ValueError):
+        call(k, r.astype(np.int32), j, w, keys, 2)  # r must be int64
+    with pytest.raises(TypeError):
+        k.fold_pairs(r, j, w, keys, 2, None, None, None, None, None)
+    out = [np.empty(6, np.int64), np.empty(6, np.int32), np.empty(6), np.empty(6, np.int64)]
+    out[1].flags.writeable = False
+    with pytest.raises(TypeError):
+        k.fold_pairs(r, j, w, keys, 2, *out, np.empty(3, np.int64))
+
+
+def test_pairs_array_converts_only_what_was_appended() -> None:
+    pairs = [1, 2, 3, 4]
+    first = online_arrays.pairs_array(pairs, None)
+    pairs += (5, 6)
+    again = online_arrays.pairs_array(pairs, (pairs, first))
+    assert again.tolist() == [1, 2, 3, 4, 5, 6]
+    assert online_arrays.pairs_array([7, 8], (pairs, again)).tolist() == [7, 8]  # a new list
+    assert online_arrays.pairs_array(pairs, (pairs, again)) is again
