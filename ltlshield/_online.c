@@ -28,6 +28,10 @@
  *                   (shield/skipbound._same_decisions: the rule, fallback ties);
  *   fold_pairs      the kept observations with the (row, successor) pairs recorded since
  *                   added, and their integer count array (shield/online_arrays.fold_pairs);
+ *   exact_check     skipbound.decisions_fixed after the changed rows in one call: W's
+ *                   leavers, the cone, the bound, Q'_H and the decisions (_exact_compiled);
+ *   absorb_rows     absorb.apply_rows in one call: MDP and product rows rewritten, the
+ *                   reverse graph extended, W and the almost-sure actions updated;
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before it
  * is used (ValueError, never a crash); the loops run without the GIL.
@@ -1587,7 +1591,7 @@ done:
 /* ------------------------------------------------------------------ exact_check */
 
 static const char exact_check_doc[] =
-    "exact_check(inputs, outputs, params) -> (int, int, int)\n\n"
+    "exact_check(inputs, outputs, params) -> (int, int, int, int, float)\n\n"
     "shield/skipbound.decisions_fixed's exact path after the changed rows, in one call: the W\n"
     "states that may leave W and those reaching them inside W within horizon - 1 steps (not\n"
     "kept at 1), the cone (states within horizon - 1 steps backwards of a changed row with\n"
@@ -1596,9 +1600,12 @@ static const char exact_check_doc[] =
     "e_succ, grows, changed, new_ptr, new_col, new_prob, rev_ptr, rev_rows): the product, W\n"
     "(bool[n]), Q (float64[n * n_actions]), the skip test's _Rows and the reverse graph;\n"
     "outputs = (cone int64[n], q float64[cap * n_actions]); params = (n_actions, horizon,\n"
-    "kind, threshold, lam, tie, eps, safe, sink, max_cone): kind as same_decisions, safe\n"
-    "is_rounding_safe's answer (-1: not known yet).  Returns (status, size, code): status 0\n"
-    "with the cone (sorted) in cone[:size], its Q'_H in q and same_decisions' code; 10 a\n"
+    "kind, threshold, lam, tie, eps, safe, sink, max_cone, bound_first): kind as\n"
+    "same_decisions, safe is_rounding_safe's answer (-1: not known yet); bound_first: the\n"
+    "bound bQ first (skipbound._bound: horizon backups over the cone, sums in its order),\n"
+    "its decisions within bQ + eps, and Q'_H then still computed.  Returns (status, size,\n"
+    "code, by_bound, bound): status 0 with the cone (sorted) in cone[:size], its Q'_H in q\n"
+    "and same_decisions' code (0 when by_bound: the bound decided), bound = max bQ; 10 a\n"
     "support grew under the almost-sure rule, 11 W may change and safe is -1 (ask, call\n"
     "again), 12 W may change and safe is 0, 13 no row moves a value, 14 the cone (size) has\n"
     "more than max_cone states or more than q has room for.";
@@ -1613,17 +1620,56 @@ typedef struct {
     Buf *in, *out;
     Py_ssize_t n, n_a, n_p, n_e, cap;
     int64_t horizon, sink, max_cone;
-    int kind, safe;
+    int kind, safe, bound_first;
     double threshold, lam, tie, eps;
     Py_ssize_t size;
-    int code;
+    int code, by_bound;
+    double bound;
 } Exact;
+
+/* skipbound._bound: bQ (m * n_a) by horizon backups of beta over the cone's rows (the
+ * overlay's entries where changed; successors off the cone dropped: beta is 0 there), sums
+ * in row order from 0 then the row's cost added (numpy's order); local[p]: p's position in
+ * the cone, -1 off it.  beta: m doubles of scratch.  0, or -1 on an index out of range. */
+static int bound_run(const Rows *g, const int64_t *cone, Py_ssize_t m, const int64_t *local,
+                     const double *cost, const Buf *prow, Py_ssize_t n_p, int64_t horizon,
+                     double *bq, double *beta) {
+    Py_ssize_t n_a = g->n_a, n = g->n;
+    double *c = beta + m; /* the cone rows' costs (m * n_a) */
+    for (Py_ssize_t j = 0; j < m * n_a; j++) c[j] = 0.0;
+    for (Py_ssize_t i = 0; i < n_p; i++) {
+        int64_t r = at(prow, i), l = local[r / n_a];
+        if (l >= 0) c[l * n_a + r % n_a] = cost[i];
+    }
+    for (Py_ssize_t i = 0; i < m; i++) beta[i] = 0.0;
+    for (Py_ssize_t j = 0; j < m * n_a; j++) bq[j] = c[j];
+    for (int64_t k = 0; k < horizon; k++) {
+        for (Py_ssize_t i = 0; i < m; i++) {
+            for (Py_ssize_t a = 0; a < n_a; a++) {
+                int64_t lo, hi;
+                int over;
+                if (row_range(g, cone[i] * n_a + a, &lo, &hi, &over)) return -1;
+                const Buf *col = over ? g->ncol : g->succ;
+                const double *p = (const double *)(over ? g->nprob : g->prob)->view.buf;
+                double s = 0.0;
+                for (int64_t j = lo; j < hi; j++) {
+                    int64_t t = at(col, j);
+                    if (t < 0 || t >= n) return -1;
+                    if (local[t] >= 0) s += p[j] * beta[local[t]];
+                }
+                bq[i * n_a + a] = c[i * n_a + a] + s;
+            }
+        }
+        for (Py_ssize_t i = 0; i < m; i++) beta[i] = row_max(bq + i * n_a, n_a);
+    }
+    return 0;
+}
 
 /* Scratch: depth (n int64), queue (n int64), fixed (n bytes), flags (n_p bytes), q_old,
  * width (cap * n_a doubles each), admitted (cap * n_a bytes), fallback (cap bytes). */
 static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fixed,
                      unsigned char *flags, double *q_old, double *width, unsigned char *adm,
-                     unsigned char *fb) {
+                     unsigned char *fb, double *bq, double *beta) {
     Buf *in = x->in;
     Py_ssize_t n = x->n, n_a = x->n_a, n_p = x->n_p, n_e = x->n_e, n_rows = n * n_a;
     const Buf *ptr = &in[X_PTR], *succ = &in[X_SUCC];
@@ -1700,9 +1746,6 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
               (const unsigned char *)in[X_CHANGED].view.buf, n, n_a, nnz, len_of(&in[X_OVCOL])};
     Ints cone_of = {NULL, cone};
     double *q = (double *)x->out[X_QOUT].view.buf;
-    Py_ssize_t closure;
-    int rc = finite_run(&g, &cone_of, m, fixed, x->horizon, q, &closure);
-    if (rc) return rc == -2 ? -2 : -1;
     const double *Q = (const double *)in[X_Q].view.buf;
     for (Py_ssize_t i = 0; i < m; i++) {
         for (Py_ssize_t a = 0; a < n_a; a++) {
@@ -1722,6 +1765,26 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
             adm[i * n_a + a] = (unsigned char)in_w;
         }
     }
+    Py_ssize_t closure;
+    if (x->bound_first) { /* skipbound._bound, then its decisions within bQ + eps */
+        for (Py_ssize_t i = 0; i < m; i++) depth[cone[i]] = i; /* local indices */
+        int rc = bound_run(&g, cone, m, depth, cost, &in[X_PROW], n_p, x->horizon, bq, beta);
+        if (rc) return -1;
+        double top = 0.0;
+        for (Py_ssize_t j = 0; j < m * n_a; j++) {
+            if (bq[j] > top || bq[j] != bq[j]) top = bq[j];
+            bq[j] += x->eps;
+        }
+        x->bound = top;
+        if (!decisions_pass(x->kind, m, n_a, q_old, q_old, bq, adm, x->threshold, x->lam, x->tie,
+                            fb)) {
+            x->by_bound = 1;
+            rc = finite_run(&g, &cone_of, m, fixed, x->horizon, q, &closure);
+            return rc ? (rc == -2 ? -2 : -1) : 0;
+        }
+    }
+    int rc = finite_run(&g, &cone_of, m, fixed, x->horizon, q, &closure);
+    if (rc) return rc == -2 ? -2 : -1;
     x->code = decisions_pass(x->kind, m, n_a, q_old, q, width, adm, x->threshold, x->lam,
                              x->tie, fb);
     return 0;
@@ -1729,13 +1792,13 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
 
 static PyObject *exact_check(PyObject *self, PyObject *args) {
     PyObject *ins, *outs;
-    int kind, safe;
+    int kind, safe, bound_first;
     Py_ssize_t n_a;
     long long horizon, sink, max_cone;
     double threshold, lam, tie, eps;
-    if (!PyArg_ParseTuple(args, "O!O!(nLiddddiLL)", &PyTuple_Type, &ins, &PyTuple_Type, &outs,
+    if (!PyArg_ParseTuple(args, "O!O!(nLiddddiLLp)", &PyTuple_Type, &ins, &PyTuple_Type, &outs,
                           &n_a, &horizon, &kind, &threshold, &lam, &tie, &eps, &safe, &sink,
-                          &max_cone))
+                          &max_cone, &bound_first))
         return NULL;
     if (PyTuple_GET_SIZE(ins) != N_X_IN || PyTuple_GET_SIZE(outs) != N_X_OUT) {
         PyErr_SetString(PyExc_ValueError, "exact_check: expected 17 inputs and 2 outputs");
@@ -1776,17 +1839,19 @@ static PyObject *exact_check(PyObject *self, PyObject *args) {
     Py_ssize_t c1 = cap > 0 ? cap : 1;
     words = (int64_t *)malloc(sizeof(int64_t) * (size_t)(2 * (n > 0 ? n : 1)));
     bytes = (unsigned char *)malloc((size_t)(n + n_p + c1 * n_a + c1 + 1));
-    reals = (double *)malloc(sizeof(double) * (size_t)(2 * c1 * n_a));
+    /* q_old, width, bQ, then beta (cap) and the cone rows' costs (cap * n_a) */
+    reals = (double *)malloc(sizeof(double) * (size_t)(4 * c1 * n_a + c1));
     if (!words || !bytes || !reals) {
         PyErr_NoMemory();
         goto done;
     }
     Exact x = {in, out, n, n_a, n_p, n_e, cap, horizon, sink, max_cone, kind, safe,
-               threshold, lam, tie, eps, 0, 0};
+               bound_first, threshold, lam, tie, eps, 0, 0, 0, 0.0};
     int rc;
     Py_BEGIN_ALLOW_THREADS
     rc = exact_run(&x, words, words + (n > 0 ? n : 1), bytes, bytes + n, reals, reals + c1 * n_a,
-                   bytes + n + n_p, bytes + n + n_p + c1 * n_a);
+                   bytes + n + n_p, bytes + n + n_p + c1 * n_a, reals + 2 * c1 * n_a,
+                   reals + 3 * c1 * n_a);
     Py_END_ALLOW_THREADS
     if (rc == -2) {
         PyErr_NoMemory();
@@ -1796,7 +1861,7 @@ static PyObject *exact_check(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "exact_check: an index is out of range");
         goto done;
     }
-    result = Py_BuildValue("(inn)", rc, x.size, (Py_ssize_t)x.code);
+    result = Py_BuildValue("(innid)", rc, x.size, (Py_ssize_t)x.code, x.by_bound, x.bound);
 done:
     free(words);
     free(bytes);

@@ -258,10 +258,12 @@ def test_absorb_rows_refuses_bad_input() -> None:
 
 @needs_kernels
 @pytest.mark.parametrize("seed", range(40))
-def test_exact_check_matches_numpy(seed: int) -> None:
-    """decisions_fixed's exact check at once: one exact_check call gives the numpy stages'
-    outcome (fixed, reason, cone, states) and their Q'_H up to rounding, for the three rule
-    kinds and horizons 1-6, W leavers included (the rounding answer asked only when needed)."""
+@pytest.mark.parametrize("bound_first", [False, True])
+def test_exact_check_matches_numpy(seed: int, bound_first: bool) -> None:
+    """decisions_fixed after the changed rows: one exact_check call gives the numpy stages'
+    outcome (fixed, reason, cone, whether the exact check ran, the bound bit for bit,
+    states) and their Q'_H up to rounding, for the three rule kinds and horizons 1-6, W
+    leavers included (the rounding answer asked only when needed)."""
     from test_skipbound import rule_of
 
     from ltlshield.shield.skipbound import decisions_fixed
@@ -273,13 +275,15 @@ def test_exact_check_matches_numpy(seed: int) -> None:
     for kind in range(3):
         rule = rule_of(rng, kind, int(rng.integers(1, 7)))
         answer = bool(rng.random() < 0.7)  # is_rounding_safe's, as a skipper caches it
-        args = (product, state.V, state.Q, state.almost_sure, rule, new, rev, lambda a=answer: a)
-        got = decisions_fixed(*args, bound_first=False, values=True)
+        known = answer if kind == 1 else (lambda a=answer: a)  # the answer, or asked for it
+        args = (product, state.V, state.Q, state.almost_sure, rule, new, rev, known)
+        got = decisions_fixed(*args, bound_first=bound_first, values=True)
         with native.disabled():
-            want = decisions_fixed(*args, bound_first=False, values=True)
+            want = decisions_fixed(*args, bound_first=bound_first, values=True)
         assert (got.fixed, got.reason, got.cone, got.exact) == (
             want.fixed, want.reason, want.cone, want.exact), (kind, got, want)  # fmt: skip
         assert np.isnan(got.bound) == np.isnan(want.bound)
+        assert np.isnan(want.bound) or got.bound == want.bound
         assert (got.states is None) == (want.states is None)
         if got.states is not None and want.states is not None:
             assert np.array_equal(got.states, want.states)

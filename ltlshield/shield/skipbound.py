@@ -172,7 +172,7 @@ def decisions_fixed(
     rule: Rule,
     new: NewRows,
     reverse: tuple[np.ndarray, np.ndarray] | Callable[[], tuple[np.ndarray, np.ndarray]],
-    rounding_safe: Callable[[], bool] | None = None,
+    rounding_safe: Callable[[], bool] | bool | None = None,
     exact: bool = True,
     bound_first: bool = True,
     probe: np.ndarray | None = None,
@@ -181,11 +181,13 @@ def decisions_fixed(
     """Whether the rows ``new`` (replacing those rows of ``product.mdp``) provably change no
     allowed set of the shield solved as ``V``, ``Q`` (n x n_actions), ``region`` (W) on
     ``product`` with ``rule`` (module docstring). ``reverse`` is ``reverse_graph(product)`` (or
-    a function giving it, called only when a cone is needed);
-    ``rounding_safe()`` (optional, e.g. cached per product) is ``is_rounding_safe(...)`` of
-    this solve, asked only when W may change. When the bound cannot decide, ``exact``
-    recomputes Q'_H on the cone (the warm start's sweeps on the old product with the new rows)
-    and compares the decisions themselves, within rounding. ``bound_first=False`` (with
+    a function giving it, called only when a cone is needed); ``rounding_safe()``
+    (optional, e.g. cached per product) is ``is_rounding_safe(...)`` of this solve, asked
+    only when W may change (or that answer itself, when known). When the bound cannot
+    decide, ``exact`` recomputes Q'_H on the cone (the warm start's sweeps on the old
+    product with the new rows) and compares the decisions themselves, within rounding.
+    With the compiled kernels (solve/native.py: ``online``) everything after the changed
+    rows but a probe is one ``exact_check`` call (``_exact_compiled``). ``bound_first=False`` (with
     ``exact``) goes to the exact check at once (``Check.bound`` is then nan): the bound costs
     about as much and, on some models, never decides. ``probe`` (product states, sorted; on
     products of at most ``PROBE_MAX`` states): their exact Q'_H is computed first, and a
@@ -204,16 +206,16 @@ def decisions_fixed(
     eps = rounding(rule.horizon)
     kernel = online()
     probes = probe is not None and probe.size > 0 and product.n_states <= PROBE_MAX
-    if kernel is not None and exact and not bound_first and not probes:
+    if kernel is not None and exact and not probes:
         return _exact_compiled(kernel, product, Q, region, rule, rows, reverse, rounding_safe,
-                               values)  # fmt: skip
+                               values, bound_first)  # fmt: skip
     fixed_w = region  # W states the exact check may keep at value 1
     if rows.support_grows.any():
         if rule.kind == "almost-sure":
             return _give_up("a support changed (almost-sure rule)")
         leavers = _region_leavers(product, region, rows)
         if leavers.any():
-            safe = rounding_safe() if rounding_safe is not None else None
+            safe = rounding_safe() if callable(rounding_safe) else rounding_safe
             if safe is None:
                 safe = is_rounding_safe(product, Q, rule, region)
             if not safe:
@@ -269,13 +271,16 @@ def _exact_compiled(
     rule: Rule,
     rows: _Rows,
     reverse: tuple[np.ndarray, np.ndarray] | Callable[[], tuple[np.ndarray, np.ndarray]],
-    rounding_safe: Callable[[], bool] | None,
+    rounding_safe: Callable[[], bool] | bool | None,
     values: bool,
+    bound_first: bool = False,
 ) -> Check:
-    """``decisions_fixed``'s exact check at once (no probe, no bound) by one ``exact_check``
-    call: W's leavers and the states near them, the cone, its Q'_H and the decisions, the
-    same outcome as the numpy stages (Q'_H up to rounding); asked again once with
-    ``rounding_safe``'s answer when W may change."""
+    """``decisions_fixed`` after the changed rows (with the exact check, no probe) by one
+    ``exact_check`` call: W's leavers and the states near them, the cone, with
+    ``bound_first`` the bound and its decisions (``_bound``'s sums in its order), Q'_H
+    (also when the bound decided: it is absorbed) and its decisions; the numpy stages'
+    outcome, Q'_H up to rounding. Called once more with ``rounding_safe``'s answer when W
+    may change."""
     assert rule.horizon is not None
     n, n_a = product.n_states, product.n_actions
     graph = reverse() if callable(reverse) else reverse
@@ -290,14 +295,14 @@ def _exact_compiled(
         rows.e_row, rows.e_succ, rows.support_grows, rows.changed, rows.new_ptr, rows.new_col,
         rows.new_prob, graph[0], graph[1],
     )  # fmt: skip
-    safe = -1
+    safe = -1 if rounding_safe is None or callable(rounding_safe) else int(rounding_safe)
     while True:
         params = (n_a, rule.horizon, kind, threshold, lam, TIE, rounding(rule.horizon), safe,
-                  SINK, max_cone)  # fmt: skip
-        status, size, code = kernel.exact_check(inputs, (cone, q), params)
+                  SINK, max_cone, bound_first)  # fmt: skip
+        status, size, code, by_bound, bound = kernel.exact_check(inputs, (cone, q), params)
         if status != _ASK_SAFE:
             break
-        answer = rounding_safe() if rounding_safe is not None else None
+        answer = rounding_safe() if callable(rounding_safe) else rounding_safe
         safe = int(is_rounding_safe(product, Q, rule, region) if answer is None else answer)
     if status in _GIVE_UP:
         return _give_up(_GIVE_UP[status])
@@ -308,11 +313,12 @@ def _exact_compiled(
         return Check(True, 0.0, 0, states=none, q=np.zeros((0, n_a)), rows=rows)
     if status == _LARGE_CONE:
         return Check(False, float("inf"), size, "the cone is most of the product")
-    why = _REASONS[code]
+    bound = bound if bound_first else float("nan")
+    why, exact = ("", False) if by_bound else (_REASONS[code], True)
     if why or not values:
-        return Check(not why, float("nan"), size, why, exact=True)
+        return Check(not why, bound, size, why, exact=exact)
     q_new = q[: size * n_a].reshape(size, n_a)
-    return Check(True, float("nan"), size, exact=True, states=cone[:size], q=q_new, rows=rows)
+    return Check(True, bound, size, exact=exact, states=cone[:size], q=q_new, rows=rows)
 
 
 # exact_check's statuses other than 0 (checked)
@@ -794,8 +800,9 @@ class Skipper:
         if at is not None and at[0] < product.mdp.n_states and product.n_states <= PROBE_MAX:
             found = product.index_of(np.array([at[0]]), np.array([at[1]]))
             probe = found[found >= 0].astype(np.int64)
+        known = self._safe[0] if self._safe else safe  # (the answer itself once asked)
         check = decisions_fixed(
-            product, state.V, state.Q, state.almost_sure, synth.rule, new, self.reverse, safe,
+            product, state.V, state.Q, state.almost_sure, synth.rule, new, self.reverse, known,
             bound_first=bound_first, probe=probe, values=values,
         )  # fmt: skip
         if bound_first and check.cone:

@@ -85,7 +85,9 @@ def _load_online() -> ModuleType | None:
 
 def online() -> ModuleType | None:
     """The online skip test's compiled kernels (``ltlshield._online``: ``backward_depth``,
-    ``finite_q``, ``changed_rows``, ``row_estimates``, ``merge_coo``; docstrings in
+    ``finite_q``, ``changed_rows``, ``rewrite_rows``, ``extend_reverse``, ``row_leaves``,
+    ``row_estimates``, ``merge_coo``, ``same_decisions``, ``exact_check`` (the finite-horizon
+    test after the changed rows), ``absorb_rows`` (absorb.apply_rows); docstrings in
     ltlshield/_online.c), or None (not built, or turned off by the same switches as
     :func:`kernels`)."""
     if not _online:
