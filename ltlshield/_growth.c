@@ -1185,6 +1185,111 @@ done:
     return result;
 }
 
+static const char warm_sweeps_doc[] =
+    "warm_sweeps(row_ptr, succ, prob, n_actions, upd, values, steps, states, q) -> int\n\n"
+    "solve/warm.warm_safety_values' restricted sweeps and final backup in one call: up to\n"
+    "`steps` Jacobi sweeps `values[upd] = max over actions of P values` (each product row's\n"
+    "products summed in entry order from 0.0, as rows.rows_matvec), stopping at a fixpoint\n"
+    "(a sweep that changes no value); then q[j * n_actions + a] = the row sum of state\n"
+    "states[j]'s action a on the final values.  CSR row_ptr int64 (n * n_actions + 1), succ\n"
+    "int32/int64, prob float64; `values` float64[n] (in place), upd / states int32/int64 in\n"
+    "[0, n), q float64 writable of len(states) * n_actions.  Returns the sweeps run.\n"
+    "ValueError (values may be partly written) for inconsistent sizes, a state out of range,\n"
+    "a row's pointer pair out of order or outside succ, or a successor outside [0, n).";
+
+/* The sum of row r's products prob * values[succ] in entry order from 0.0; -1 in *bad when
+ * the row or a successor is out of range. */
+static inline double row_sum(const int64_t *p, const Buf *succ, const double *pr,
+                             Py_ssize_t nnz, const double *v, Py_ssize_t n, int64_t r, int *bad) {
+    int64_t lo, hi;
+    if (row_span(p, r, nnz, &lo, &hi)) {
+        *bad = 1;
+        return 0.0;
+    }
+    double sum = 0.0;
+    for (int64_t e = lo; e < hi; e++) {
+        int64_t t = at(succ, e);
+        if (t < 0 || t >= n) {
+            *bad = 1;
+            return 0.0;
+        }
+        sum += pr[e] * v[t];
+    }
+    return sum;
+}
+
+static PyObject *warm_sweeps(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[3], *o_upd, *o_values, *o_states, *o_q;
+    Py_ssize_t n_a, steps;
+    if (!PyArg_ParseTuple(args, "OOOnOOnOO", &o[0], &o[1], &o[2], &n_a, &o_upd, &o_values,
+                          &steps, &o_states, &o_q))
+        return NULL;
+    Buf ptr = {0}, succ = {0}, prob = {0}, upd = {0}, values = {0}, states = {0}, q = {0};
+    PyObject *result = NULL;
+    const Arg arrays[] = {
+        {o[0], &ptr, 'i', 0, "row_ptr"},        {o[1], &succ, 'i', 0, "succ"},
+        {o[2], &prob, 'd', 0, "prob"},          {o_upd, &upd, 'i', 0, "upd"},
+        {o_values, &values, 'd', 1, "values"},  {o_states, &states, 'i', 0, "states"},
+        {o_q, &q, 'd', 1, "q"},
+    };
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t n = len_of(&values), n_rows = len_of(&ptr) - 1, nnz = len_of(&succ);
+    Py_ssize_t m = len_of(&upd), k = len_of(&states);
+    if (ptr.view.itemsize != 8 || n_a < 1 || n_rows < 0 || n > PY_SSIZE_T_MAX / n_a ||
+        n * n_a != n_rows || len_of(&prob) != nnz || steps < 0 || k > PY_SSIZE_T_MAX / n_a ||
+        len_of(&q) != k * n_a) {
+        PyErr_SetString(PyExc_ValueError, "warm_sweeps: inconsistent array sizes");
+        goto done;
+    }
+    double *next = malloc((size_t)(m ? m : 1) * sizeof(double));
+    if (!next) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const int64_t *p = (const int64_t *)ptr.view.buf;
+    const double *pr = (const double *)prob.view.buf;
+    double *v = (double *)values.view.buf, *out = (double *)q.view.buf;
+    int bad = 0;
+    Py_ssize_t done_steps = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < m && !bad; i++)
+        if (at(&upd, i) < 0 || at(&upd, i) >= n) bad = 1;
+    for (Py_ssize_t j = 0; j < k && !bad; j++)
+        if (at(&states, j) < 0 || at(&states, j) >= n) bad = 1;
+    for (Py_ssize_t d = 0; d < steps && m && !bad; d++) {
+        int moved = 0;
+        for (Py_ssize_t i = 0; i < m && !bad; i++) {
+            int64_t r = at(&upd, i) * n_a;
+            double best = row_sum(p, &succ, pr, nnz, v, n, r, &bad);
+            for (Py_ssize_t a = 1; a < n_a; a++) {
+                double x = row_sum(p, &succ, pr, nnz, v, n, r + a, &bad);
+                if (x > best) best = x;
+            }
+            next[i] = best;
+            moved |= best != v[at(&upd, i)];
+        }
+        if (bad || !moved) break; /* a fixpoint: every later sweep gives the same floats */
+        for (Py_ssize_t i = 0; i < m; i++) v[at(&upd, i)] = next[i];
+        done_steps++;
+    }
+    for (Py_ssize_t j = 0; j < k && !bad; j++) {
+        int64_t r = at(&states, j) * n_a;
+        for (Py_ssize_t a = 0; a < n_a; a++)
+            out[j * n_a + a] = row_sum(p, &succ, pr, nnz, v, n, r + a, &bad);
+    }
+    Py_END_ALLOW_THREADS
+    free(next);
+    if (bad)
+        PyErr_SetString(PyExc_ValueError,
+                        "warm_sweeps: a state, a row's entries or a successor out of range");
+    else
+        result = PyLong_FromSsize_t(done_steps);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"grow", grow, METH_VARARGS, grow_doc},
     {"equal_outside", equal_outside, METH_VARARGS, equal_outside_doc},
@@ -1195,6 +1300,7 @@ static PyMethodDef methods[] = {
     {"differing", differing, METH_VARARGS, differing_doc},
     {"forward_marks", forward_marks, METH_VARARGS, forward_marks_doc},
     {"region_fixpoint", region_fixpoint, METH_VARARGS, region_fixpoint_doc},
+    {"warm_sweeps", warm_sweeps, METH_VARARGS, warm_sweeps_doc},
     {NULL, NULL, 0, NULL},
 };
 

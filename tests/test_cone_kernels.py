@@ -132,3 +132,66 @@ def test_forward_and_region_kernels_check_their_input() -> None:
         _g.region_fixpoint(ptr, succ, rptr, rrows, n_a, frozen, check)
     assert _g.region_fixpoint(ptr, succ, rptr, rrows, n_a, np.ones(n, dtype=bool),
                               check[:0]) == 0  # fmt: skip
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("horizon", [1, 2, 5, 300])
+def test_warm_sweeps_are_the_numpy_sweeps(seed: int, horizon: int) -> None:
+    """The restricted sweeps and final backup: the same floats bit for bit (300 steps: the
+    fixpoint stop is reached)."""
+    from ltlshield.solve.warm import _sweeps
+
+    product = _product(seed)
+    rng = np.random.default_rng(seed)
+    alive = alive_states(product)
+    upd = np.flatnonzero((rng.random(product.n_states) < 0.5) & alive).astype(np.int64)
+    a_idx = np.flatnonzero(rng.random(product.n_states) < 0.3).astype(np.int64)
+    got_v = alive.astype(np.float64)
+    got = _sweeps(product, horizon, upd, got_v, a_idx)
+    want_v = alive.astype(np.float64)
+    with native.disabled():
+        want = _sweeps(product, horizon, upd, want_v, a_idx)
+    assert got.shape == want.shape == (a_idx.size, product.n_actions)
+    assert np.array_equal(got.view(np.int64), want.view(np.int64))
+    assert np.array_equal(got_v.view(np.int64), want_v.view(np.int64))
+
+
+def test_warm_sweeps_checks_its_input() -> None:
+    if _g is None:
+        pytest.skip("compiled kernels not built")
+    product = _product(1)
+    n, n_a = product.n_states, product.n_actions
+    ptr, succ, prob = product.row_ptr, np.ascontiguousarray(product.succ), product.prob
+    upd, states = np.arange(n, dtype=np.int64), np.arange(3, dtype=np.int64)
+
+    def call(p=ptr, s=succ, pr=prob, a=n_a, u=upd, v=None, steps=3, st=states, q=None):
+        v = np.ones(n) if v is None else v
+        q = np.empty(st.size * n_a) if q is None else q
+        return _g.warm_sweeps(p, s, pr, a, u, v, steps, st, q)
+
+    assert 0 <= call() <= 3
+    with pytest.raises(ValueError, match="out of range"):
+        call(s=np.full_like(succ, n))
+    with pytest.raises(ValueError, match="out of range"):
+        call(u=upd + 1)
+    with pytest.raises(ValueError, match="out of range"):
+        call(st=np.array([-1]))
+    torn = ptr.copy()
+    torn[1] = torn[-1] + 7
+    with pytest.raises(ValueError, match="out of range"):
+        call(p=torn)
+    with pytest.raises(ValueError, match="sizes"):
+        call(pr=prob[:-1])
+    with pytest.raises(ValueError, match="sizes"):
+        call(q=np.empty(2))
+    with pytest.raises(ValueError, match="sizes"):
+        call(v=np.ones(n - 1))
+    with pytest.raises(ValueError, match="sizes"):
+        call(steps=-1)
+    with pytest.raises(TypeError, match="prob"):
+        call(pr=prob.astype(np.float32))
+    with pytest.raises(TypeError, match="values"):
+        frozen = np.ones(n)
+        frozen.setflags(write=False)
+        call(v=frozen)

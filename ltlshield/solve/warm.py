@@ -289,6 +289,35 @@ def warm_safety_values(
     swept = forward_closure(product, affected, horizon - 1)
     todo = swept & alive if region is None else swept & alive & ~region
     upd = np.flatnonzero(todo).astype(np.int64)
+    q_a = _sweeps(product, horizon, upd, values_k, a_idx)
+    Q[a_idx] = q_a
+    V[a_idx] = q_a.max(axis=1)
+    if region is not None:
+        V[a_idx[region[a_idx]]] = 1.0
+    result = SafetyValues(V, Q, horizon, horizon, True, 0.0, False, region)
+    return WarmResult(result, int(a_idx.size), int(np.count_nonzero(swept)), reverse, a_idx)
+
+
+def _sweeps(
+    product: ProductMDP, horizon: int, upd: np.ndarray, values_k: np.ndarray, a_idx: np.ndarray
+) -> np.ndarray:
+    """The restricted Jacobi sweeps on ``upd`` (``values_k`` in place, V_0 on entry; at most
+    ``horizon - 1``, up to a fixpoint) and the final backup Q of the states ``a_idx``
+    (len(a_idx), n_a). One call of the compiled ``warm_sweeps`` when built (each row summed
+    in entry order from 0.0, as ``rows_matvec``: the same floats)."""
+    n_a = product.n_actions
+    kernel = growth()
+    if (
+        kernel is not None
+        and product.row_ptr.dtype == np.int64
+        and product.prob.dtype == np.float64
+    ):
+        q = np.empty(a_idx.size * n_a)
+        kernel.warm_sweeps(
+            product.row_ptr, np.ascontiguousarray(product.succ), np.ascontiguousarray(product.prob),
+            n_a, upd, values_k, max(horizon - 1, 0), np.ascontiguousarray(a_idx), q,
+        )  # fmt: skip
+        return q.reshape(-1, n_a)
     rows_of = rows_matvec(product)
     if horizon >= 2 and upd.size:
         sweep = rows_of((upd[:, None] * n_a + np.arange(n_a)).ravel())
@@ -298,13 +327,7 @@ def warm_safety_values(
                 break  # a fixpoint: every later sweep gives the same floats (huge horizons)
             values_k[upd] = nxt
     rows_a = (a_idx.astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
-    q_a = rows_of(rows_a)(values_k).reshape(-1, n_a)
-    Q[a_idx] = q_a
-    V[a_idx] = q_a.max(axis=1)
-    if region is not None:
-        V[a_idx[region[a_idx]]] = 1.0
-    result = SafetyValues(V, Q, horizon, horizon, True, 0.0, False, region)
-    return WarmResult(result, int(a_idx.size), int(np.count_nonzero(swept)), reverse, a_idx)
+    return rows_of(rows_a)(values_k).reshape(-1, n_a)
 
 
 def warm_start(
