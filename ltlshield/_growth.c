@@ -1193,7 +1193,8 @@ static const char warm_sweeps_doc[] =
     "(a sweep that changes no value); then q[j * n_actions + a] = the row sum of state\n"
     "states[j]'s action a on the final values.  CSR row_ptr int64 (n * n_actions + 1), succ\n"
     "int32/int64, prob float64; `values` float64[n] (in place), upd / states int32/int64 in\n"
-    "[0, n), q float64 writable of len(states) * n_actions.  Returns the sweeps run.\n"
+    "[0, n), q float64 writable of len(states) * n_actions; steps an int (< 2^31: the\n"
+    "caller sweeps longer horizons by numpy).  Returns the sweeps run.\n"
     "ValueError (values may be partly written) for inconsistent sizes, a state out of range,\n"
     "a row's pointer pair out of order or outside succ, or a successor outside [0, n).";
 
@@ -1221,8 +1222,9 @@ static inline double row_sum(const int64_t *p, const Buf *succ, const double *pr
 static PyObject *warm_sweeps(PyObject *self, PyObject *args) {
     (void)self;
     PyObject *o[3], *o_upd, *o_values, *o_states, *o_q;
-    Py_ssize_t n_a, steps;
-    if (!PyArg_ParseTuple(args, "OOOnOOnOO", &o[0], &o[1], &o[2], &n_a, &o_upd, &o_values,
+    Py_ssize_t n_a;
+    int steps; /* (an int: at most 2^31 - 1 sweeps per call) */
+    if (!PyArg_ParseTuple(args, "OOOnOOiOO", &o[0], &o[1], &o[2], &n_a, &o_upd, &o_values,
                           &steps, &o_states, &o_q))
         return NULL;
     Buf ptr = {0}, succ = {0}, prob = {0}, upd = {0}, values = {0}, states = {0}, q = {0};
@@ -1257,7 +1259,7 @@ static PyObject *warm_sweeps(PyObject *self, PyObject *args) {
         if (at(&upd, i) < 0 || at(&upd, i) >= n) bad = 1;
     for (Py_ssize_t j = 0; j < k && !bad; j++)
         if (at(&states, j) < 0 || at(&states, j) >= n) bad = 1;
-    for (Py_ssize_t d = 0; d < steps && m && !bad; d++) {
+    for (int d = 0; d < steps && m && !bad; d++) {
         int moved = 0;
         for (Py_ssize_t i = 0; i < m && !bad; i++) {
             int64_t r = at(&upd, i) * n_a;

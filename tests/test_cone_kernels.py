@@ -189,9 +189,25 @@ def test_warm_sweeps_checks_its_input() -> None:
         call(v=np.ones(n - 1))
     with pytest.raises(ValueError, match="sizes"):
         call(steps=-1)
+    with pytest.raises(OverflowError):  # (a C int: a fuzzed 2^40 sweeps ran for hours)
+        call(steps=2**40)
     with pytest.raises(TypeError, match="prob"):
         call(pr=prob.astype(np.float32))
     with pytest.raises(TypeError, match="values"):
         frozen = np.ones(n)
         frozen.setflags(write=False)
         call(v=frozen)
+
+
+@needs_kernels
+def test_warm_sweeps_past_a_c_int_take_numpy_to_the_same_fixpoint() -> None:
+    from ltlshield.solve.warm import MAX_KERNEL_HORIZON, _sweeps
+
+    product = _product(3)
+    alive = alive_states(product)
+    upd = np.flatnonzero(alive).astype(np.int64)
+    a_idx = np.arange(product.n_states, dtype=np.int64)
+    short_v, long_v = alive.astype(np.float64), alive.astype(np.float64)
+    short = _sweeps(product, 5000, upd, short_v, a_idx)  # the fixpoint is reached
+    long = _sweeps(product, MAX_KERNEL_HORIZON + 5, upd, long_v, a_idx)  # numpy's loop
+    assert np.array_equal(short, long) and np.array_equal(short_v, long_v)

@@ -200,7 +200,11 @@ class LazyEntries:
         self._fallback = np.asarray(table.fallback, dtype=bool)
         self._state_class = state_class
         self._nexts_of, self._doomed_of = nexts_of, doomed_of
-        self.sizes: list[int] = np.bincount(self._q_of, minlength=n_q).tolist()[:n_q]
+        self.sizes: list[int] = (
+            [int(self._q_of.shape[0])]  # (one automaton state: every product state's q is 0)
+            if n_q == 1
+            else np.bincount(self._q_of, minlength=n_q).tolist()[:n_q]
+        )
         self.caches: list[dict[str, Any]] = [{} for _ in range(n_q)]
         self.full = [False] * n_q  # caches[q] holds every entry of q, in product order
         self._index: list[dict[str, int] | None] = [None] * n_q

@@ -317,7 +317,9 @@ def table_update(
     n, n_old = Q.shape[0], previous.values.shape[0]
     values = np.empty(Q.shape, dtype=np.float64)
     values[:n_old] = previous.values
-    sub_values = np.round(np.clip(Q[states], 0.0, 1.0), DECIMALS)
+    sub_values = np.asarray(Q[states], dtype=np.float64)  # (a copy: rounded in place)
+    np.clip(sub_values, 0.0, 1.0, out=sub_values)
+    np.round(sub_values, DECIMALS, out=sub_values)
     values[states] = sub_values
     sub_patterns, inverse = ranked_patterns(sub_values, decision.allowed[states], mdp.actions)
     patterns = list(previous.patterns)

@@ -860,8 +860,10 @@ def _solved_of_levels(levels: LevelResult) -> _Solved:
 
 
 def _names(product: ProductMDP, mdp: MDP, mask: np.ndarray) -> list[list[Any]]:
-    idx = np.flatnonzero(mask)[:MAX_EXAMPLES].tolist()
-    return [[mdp.states[int(product.s_of[p])], int(product.q_of[p])] for p in idx]
+    idx = np.flatnonzero(mask)[:MAX_EXAMPLES]
+    states = mdp.states
+    pairs = zip(product.s_of[idx].tolist(), product.q_of[idx].tolist(), strict=True)
+    return [[states[s], q] for s, q in pairs]
 
 
 def _same_reachable(prev: SolverState | None, decision: Decision) -> np.ndarray | None:

@@ -298,6 +298,9 @@ def warm_safety_values(
     return WarmResult(result, int(a_idx.size), int(np.count_nonzero(swept)), reverse, a_idx)
 
 
+MAX_KERNEL_HORIZON = 2**31  # warm_sweeps takes its sweep count as a C int
+
+
 def _sweeps(
     product: ProductMDP, horizon: int, upd: np.ndarray, values_k: np.ndarray, a_idx: np.ndarray
 ) -> np.ndarray:
@@ -307,11 +310,8 @@ def _sweeps(
     in entry order from 0.0, as ``rows_matvec``: the same floats)."""
     n_a = product.n_actions
     kernel = growth()
-    if (
-        kernel is not None
-        and product.row_ptr.dtype == np.int64
-        and product.prob.dtype == np.float64
-    ):
+    fits = product.row_ptr.dtype == np.int64 and product.prob.dtype == np.float64
+    if kernel is not None and fits and horizon <= MAX_KERNEL_HORIZON:
         q = np.empty(a_idx.size * n_a)
         kernel.warm_sweeps(
             product.row_ptr, np.ascontiguousarray(product.succ), np.ascontiguousarray(product.prob),
