@@ -1292,6 +1292,197 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------ product update: old rows */
+
+static const char owned_rows_doc[] =
+    "owned_rows(rows, n_actions, n_q, sorted_keys, sorted_index, n_states)\n"
+    "    -> (product_rows, mdp_rows)\n\n"
+    "product_update.update_product's previous product rows built from the changed MDP rows\n"
+    "`rows` (sorted, distinct, int32/int64): for each MDP state s of them, in order, the\n"
+    "product states of the keys s * n_q .. (s + 1) * n_q - 1 of the previous product\n"
+    "(`sorted_keys` ascending, int64, and their product indices `sorted_index`, in\n"
+    "[0, n_states)), in key order, and per such state p each action a whose MDP row s *\n"
+    "n_actions + a is in `rows`: the product row p * n_actions + a and that MDP row (int64\n"
+    "bytes each).  ValueError for rows out of order or range, sizes that differ or a product\n"
+    "index out of range (a disordered sorted_keys gives other rows, never a read out of\n"
+    "range).";
+
+/* The first position of sorted `keys` (n of them) holding a key >= x. */
+static Py_ssize_t lower(const int64_t *keys, Py_ssize_t n, int64_t x) {
+    Py_ssize_t lo = 0, hi = n;
+    while (lo < hi) {
+        Py_ssize_t mid = lo + (hi - lo) / 2;
+        if (keys[mid] < x)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
+static PyObject *owned_rows(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o_rows, *o_keys, *o_index;
+    Py_ssize_t n_a, n_q, n_states;
+    if (!PyArg_ParseTuple(args, "OnnOOn", &o_rows, &n_a, &n_q, &o_keys, &o_index, &n_states))
+        return NULL;
+    Buf rows = {0}, keys = {0}, index = {0};
+    PyObject *result = NULL;
+    int64_t *out = NULL;
+    const Arg arrays[] = {
+        {o_rows, &rows, 'i', 0, "rows"},
+        {o_keys, &keys, 'i', 0, "sorted_keys"},
+        {o_index, &index, 'i', 0, "sorted_index"},
+    };
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t m = len_of(&rows), n_keys = len_of(&keys);
+    if (keys.view.itemsize != 8 || len_of(&index) != n_keys || n_a < 1 || n_q < 1 ||
+        n_states < 0 || n_a > 4096 || n_q > ((int64_t)1 << 31)) {
+        PyErr_SetString(PyExc_ValueError, "owned_rows: inconsistent sizes");
+        goto done;
+    }
+    const int64_t *k = (const int64_t *)keys.view.buf;
+    const int64_t limit = INT64_MAX / n_q / n_a - 1; /* rows / n_a below: keys fit */
+    int bad = 0;
+    size_t total = 0;
+    /* two passes: count, then write (the same walk) */
+    for (int pass = 0; pass < 2 && !bad; pass++) {
+        size_t w = 0;
+        Py_BEGIN_ALLOW_THREADS
+        int64_t last = -1;
+        uint8_t present[4096];
+        for (Py_ssize_t i = 0; i < m && !bad;) {
+            int64_t r = at(&rows, i);
+            if (r <= last || r < 0 || r / n_a > limit) {
+                bad = 1;
+                break;
+            }
+            int64_t st = r / n_a;
+            memset(present, 0, (size_t)n_a);
+            Py_ssize_t j = i;
+            for (; j < m; j++) { /* the rows of state st: consecutive */
+                int64_t x = at(&rows, j);
+                if (x / n_a != st) break;
+                if (j > i && x <= at(&rows, j - 1)) {
+                    bad = 1;
+                    break;
+                }
+                present[x % n_a] = 1;
+            }
+            if (bad) break;
+            last = at(&rows, j - 1);
+            i = j;
+            Py_ssize_t lo = lower(k, n_keys, st * n_q), hi = lower(k, n_keys, (st + 1) * n_q);
+            for (Py_ssize_t e = lo; e < hi && !bad; e++) {
+                int64_t p = at(&index, e);
+                if (p < 0 || p >= n_states || p > INT64_MAX / n_a - n_a) {
+                    bad = 1;
+                    break;
+                }
+                for (Py_ssize_t a = 0; a < n_a; a++) {
+                    if (!present[a]) continue;
+                    if (pass) {
+                        if (w >= total) { /* (the rows changed between the passes) */
+                            bad = 1;
+                            break;
+                        }
+                        out[w] = p * n_a + a, out[total + w] = st * n_a + a;
+                    }
+                    w++;
+                }
+            }
+        }
+        Py_END_ALLOW_THREADS
+        if (bad) break;
+        if (!pass) {
+            total = w;
+            out = malloc((total ? 2 * total : 1) * sizeof(int64_t));
+            if (!out) {
+                PyErr_NoMemory();
+                goto done;
+            }
+        }
+    }
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "owned_rows: rows out of order or range, or a product index out of range");
+        goto done;
+    }
+    result = Py_BuildValue("(y#y#)", (const char *)out, (Py_ssize_t)(total * sizeof(int64_t)),
+                           (const char *)(out + total), (Py_ssize_t)(total * sizeof(int64_t)));
+done:
+    free(out);
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
+static const char row_news_doc[] =
+    "row_news(row_ptr, succ, rows, new_succ, lengths) -> (kept, fresh)\n\n"
+    "product_update's successor checks of rewritten rows in one pass: for each row rows[i] of\n"
+    "the previous product's CSR (row_ptr int64, succ) and its new successors (`lengths[i]`\n"
+    "of them, concatenated in row order in new_succ), whether every previous successor is\n"
+    "still one (`kept`: True when all rows keep theirs) and, per new entry, whether its\n"
+    "successor is new to the row (`fresh`: uint8 bytes, one per entry of new_succ).  Pairwise\n"
+    "per row (the caller hands over short rows only).  ValueError for inconsistent sizes or a\n"
+    "row, pointer pair or length out of range.";
+
+static PyObject *row_news(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[5];
+    if (!PyArg_ParseTuple(args, "OOOOO", &o[0], &o[1], &o[2], &o[3], &o[4])) return NULL;
+    Buf ptr = {0}, succ = {0}, rows = {0}, nsucc = {0}, len = {0};
+    PyObject *result = NULL;
+    const Arg arrays[] = {
+        {o[0], &ptr, 'i', 0, "row_ptr"},    {o[1], &succ, 'i', 0, "succ"},
+        {o[2], &rows, 'i', 0, "rows"},      {o[3], &nsucc, 'i', 0, "new_succ"},
+        {o[4], &len, 'i', 0, "lengths"},
+    };
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t n_rows = len_of(&ptr) - 1, nnz = len_of(&succ), m = len_of(&rows);
+    Py_ssize_t total = len_of(&nsucc);
+    if (ptr.view.itemsize != 8 || n_rows < 0 || len_of(&len) != m) {
+        PyErr_SetString(PyExc_ValueError, "row_news: inconsistent array sizes");
+        goto done;
+    }
+    PyObject *fresh = PyBytes_FromStringAndSize(NULL, total);
+    if (!fresh) goto done;
+    uint8_t *f = (uint8_t *)PyBytes_AS_STRING(fresh);
+    const int64_t *p = (const int64_t *)ptr.view.buf;
+    int bad = 0, kept = 1;
+    Py_BEGIN_ALLOW_THREADS
+    Py_ssize_t at_new = 0;
+    for (Py_ssize_t i = 0; i < m && !bad; i++) {
+        int64_t r = at(&rows, i), n = at(&len, i), lo, hi;
+        if (r < 0 || r >= n_rows || n < 0 || n > total - at_new || row_span(p, r, nnz, &lo, &hi)) {
+            bad = 1;
+            break;
+        }
+        for (int64_t e = lo; e < hi && kept; e++) { /* every old successor still one */
+            int64_t t = at(&succ, e), found = 0;
+            for (int64_t x = 0; x < n && !found; x++) found = at(&nsucc, at_new + x) == t;
+            kept = (int)found;
+        }
+        for (int64_t x = 0; x < n; x++) { /* new entries whose successor the row lacked */
+            int64_t t = at(&nsucc, at_new + x), found = 0;
+            for (int64_t e = lo; e < hi && !found; e++) found = at(&succ, e) == t;
+            f[at_new + x] = (uint8_t)!found;
+        }
+        at_new += n;
+    }
+    if (!bad && at_new != total) bad = 1;
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        Py_DECREF(fresh);
+        PyErr_SetString(PyExc_ValueError,
+                        "row_news: a row, its pointer pair or a length out of range");
+        goto done;
+    }
+    result = Py_BuildValue("(ON)", kept ? Py_True : Py_False, fresh);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"grow", grow, METH_VARARGS, grow_doc},
     {"equal_outside", equal_outside, METH_VARARGS, equal_outside_doc},
@@ -1303,6 +1494,8 @@ static PyMethodDef methods[] = {
     {"forward_marks", forward_marks, METH_VARARGS, forward_marks_doc},
     {"region_fixpoint", region_fixpoint, METH_VARARGS, region_fixpoint_doc},
     {"warm_sweeps", warm_sweeps, METH_VARARGS, warm_sweeps_doc},
+    {"owned_rows", owned_rows, METH_VARARGS, owned_rows_doc},
+    {"row_news", row_news, METH_VARARGS, row_news_doc},
     {NULL, NULL, 0, NULL},
 };
 

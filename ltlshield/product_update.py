@@ -70,25 +70,15 @@ def update_product(
     table = table.reshape(-1, n_a)  # row q * n_labels + label
     n_labels = table.shape[0] // n_q
     rows = np.asarray(changed_rows, dtype=np.int64)
-    # the previous product's rows built from a changed MDP row
-    mdp_states = distinct(rows // n_a)
-    lo = np.searchsorted(previous.sorted_keys, mdp_states * n_q)
-    hi = np.searchsorted(previous.sorted_keys, (mdp_states + 1) * n_q)
-    owners = previous.sorted_index[ranges(lo, hi)].astype(np.int64)  # product states
-    hit = np.zeros(mdp.n_states * n_a, dtype=bool)
-    hit[rows] = True
-    cand = (owners[:, None] * n_a + np.arange(n_a)).ravel()
-    mdp_row = (previous.s_of[owners].astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
-    keep = hit[mdp_row]
-    old_rows, old_mdp_rows = cand[keep], mdp_row[keep]
+    old_rows, old_mdp_rows = _owned_rows(previous, mdp, rows, n_q, kernel)
     grow = _Growth(previous, mdp, table, n_q, n_labels, restarts, kernel)
     next_q = previous.next_q[old_rows].astype(np.int64)
     found = grow.rows(old_mdp_rows, next_q)
     if found is None:
         return None
     succ_old, prob_old, len_old, known_old = found
-    old_entries = entries_of_rows(previous.row_ptr, old_rows)  # (their previous entries)
-    if not _keeps_successors(previous, old_entries, old_rows, succ_old, len_old):
+    news = _row_news(previous, old_rows, succ_old, len_old, kernel)
+    if not news[0]:
         return None
     start_idx = previous.initial_states
     if starts is not None and len(starts):
@@ -137,7 +127,7 @@ def update_product(
         row_ptr=row_ptr, succ=succ, prob=prob, sorted_keys=sorted_keys,
         sorted_index=sorted_index,
     )  # fmt: skip
-    added = _added(previous, old_entries, old_rows, succ_old, len_old, succ_new, len_new, new_rows)
+    added = _added(old_rows, news[1], succ_old, len_old, succ_new, len_new, new_rows)
     return ProductUpdate(product, n_old, changed, opened, added)
 
 
@@ -217,46 +207,69 @@ def _sorted_keys(previous: ProductMDP, keys_new: np.ndarray) -> tuple[np.ndarray
             np.insert(previous.sorted_index, pos, index_new))  # fmt: skip
 
 
-def _keeps_successors(
-    previous: ProductMDP,
-    entries: tuple[np.ndarray, np.ndarray],
-    rows: np.ndarray,
-    succ: np.ndarray,
-    length: np.ndarray,
-) -> bool:
-    """Every successor a previous row had is still a successor of the rewritten row
-    (``entries``: ``entries_of_rows(previous.row_ptr, rows)``)."""
-    pos, n = entries
-    if not pos.size:
-        return True
-    big = np.int64(max(previous.n_states, int(succ.max(initial=0)) + 1))
-    old_keys = np.repeat(np.arange(rows.size, dtype=np.int64), n) * big + previous.succ[pos]
-    new_keys = np.repeat(np.arange(rows.size, dtype=np.int64), length) * big + succ
-    return bool(member(old_keys, new_keys).all())
-
-
 def _added(
-    previous: ProductMDP,
-    entries: tuple[np.ndarray, np.ndarray],
     old_rows: np.ndarray,
+    fresh: np.ndarray,
     succ_old: np.ndarray,
     len_old: np.ndarray,
     succ_new: np.ndarray,
     len_new: np.ndarray,
     new_rows: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(successor, row) of the transitions the previous product lacked (``entries``: the
-    previous entries of ``old_rows``, ``entries_of_rows``)."""
-    pos, n = entries
-    big = np.int64(2) ** 32
-    owner_old = np.repeat(old_rows, n)
-    before = owner_old * big + previous.succ[pos]
+    """(successor, row) of the transitions the previous product lacked: the rewritten rows'
+    ``fresh`` entries (``_row_news``) and every entry of the new states' rows."""
     owner = np.repeat(old_rows, len_old)
-    after = owner * big + succ_old
-    fresh = ~member(after, before)
     targets = np.concatenate([succ_old[fresh], succ_new]).astype(np.int64)
     rows = np.concatenate([owner[fresh], np.repeat(new_rows, len_new)])
     return targets, rows
+
+
+SHORT_ROW = 64  # row_news compares rows pairwise: rows up to this long go to it
+
+
+def _owned_rows(
+    previous: ProductMDP, mdp: MDP, rows: np.ndarray, n_q: int, kernel: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """The previous product's rows built from a changed MDP row of ``rows`` (sorted), and
+    those MDP rows: per MDP state its product states in key order (``kernel.owned_rows``
+    when given: the same rows)."""
+    n_a = mdp.n_actions
+    if kernel is not None and previous.sorted_keys.dtype == np.int64:
+        got = kernel.owned_rows(
+            rows, n_a, n_q, previous.sorted_keys, np.ascontiguousarray(previous.sorted_index),
+            previous.n_states,
+        )  # fmt: skip
+        return np.frombuffer(got[0], dtype=np.int64), np.frombuffer(got[1], dtype=np.int64)
+    mdp_states = distinct(rows // n_a)
+    lo = np.searchsorted(previous.sorted_keys, mdp_states * n_q)
+    hi = np.searchsorted(previous.sorted_keys, (mdp_states + 1) * n_q)
+    owners = previous.sorted_index[ranges(lo, hi)].astype(np.int64)  # product states
+    hit = np.zeros(mdp.n_states * n_a, dtype=bool)
+    hit[rows] = True
+    cand = (owners[:, None] * n_a + np.arange(n_a)).ravel()
+    mdp_row = (previous.s_of[owners].astype(np.int64)[:, None] * n_a + np.arange(n_a)).ravel()
+    keep = hit[mdp_row]
+    return cand[keep], mdp_row[keep]
+
+
+def _row_news(
+    previous: ProductMDP, rows: np.ndarray, succ: np.ndarray, length: np.ndarray, kernel: Any
+) -> tuple[bool, np.ndarray]:
+    """Whether every previous successor of the rewritten ``rows`` is still one (new
+    successors ``succ``, ``length`` per row), and per new entry whether its successor is new
+    to its row (``kernel.row_news`` when given and the rows are short: the same answers)."""
+    ptr = previous.row_ptr
+    before = ptr[rows + 1] - ptr[rows]
+    short = not rows.size or max(int(before.max()), int(length.max())) <= SHORT_ROW
+    if kernel is not None and short and ptr.dtype == np.int64:
+        kept, fresh = kernel.row_news(ptr, np.ascontiguousarray(previous.succ), rows,
+                                      np.ascontiguousarray(succ), length)  # fmt: skip
+        return bool(kept), np.frombuffer(fresh, dtype=bool)
+    pos, n = entries_of_rows(ptr, rows)
+    big = np.int64(2) ** 32
+    old_keys = np.repeat(np.arange(rows.size, dtype=np.int64), n) * big + previous.succ[pos]
+    new_keys = np.repeat(np.arange(rows.size, dtype=np.int64), length) * big + succ
+    return bool(member(old_keys, new_keys).all()), ~member(new_keys, old_keys)
 
 
 def _index_of_keys(product: ProductMDP, keys: np.ndarray) -> np.ndarray:

@@ -211,3 +211,84 @@ def test_warm_sweeps_past_a_c_int_take_numpy_to_the_same_fixpoint() -> None:
     short = _sweeps(product, 5000, upd, short_v, a_idx)  # the fixpoint is reached
     long = _sweeps(product, MAX_KERNEL_HORIZON + 5, upd, long_v, a_idx)  # numpy's loop
     assert np.array_equal(short, long) and np.array_equal(short_v, long_v)
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(6))
+def test_owned_rows_and_row_news_are_the_numpy_answers(seed: int) -> None:
+    """The product update's old rows of changed MDP rows, and the successor checks of their
+    rewrites (random new successors: some keep every old one, some lose one)."""
+    from ltlshield.product_update import _owned_rows, _row_news
+
+    product = _product(seed)
+    mdp, n_a = product.mdp, product.n_actions
+    n_q = max(product.automaton.n_states, 1)
+    rng = np.random.default_rng(seed)
+    rows = np.flatnonzero(rng.random(mdp.n_states * n_a) < 0.2).astype(np.int64)
+    got = _owned_rows(product, mdp, rows, n_q, _g)
+    want = _owned_rows(product, mdp, rows, n_q, None)
+    assert all(np.array_equal(x, y) for x, y in zip(got, want, strict=True))
+    assert got[0].size > 0
+    old_rows = got[0]
+    ptr = product.row_ptr
+    for lose in (False, True):
+        pieces, lengths = [], []
+        for r in old_rows.tolist():
+            old = product.succ[ptr[r] : ptr[r + 1]].tolist()
+            if lose and old and rng.random() < 0.3:
+                old = old[1:]
+            extra = rng.integers(0, product.n_states, size=int(rng.integers(0, 3))).tolist()
+            row = sorted(set(old + extra))
+            pieces.append(row)
+            lengths.append(len(row))
+        succ = np.array([s for row in pieces for s in row], dtype=np.int32)
+        length = np.array(lengths, dtype=np.int64)
+        a = _row_news(product, old_rows, succ, length, _g)
+        b = _row_news(product, old_rows, succ, length, None)
+        assert a[0] == b[0] and np.array_equal(a[1], b[1])
+
+
+def test_owned_rows_and_row_news_check_their_input() -> None:
+    if _g is None:
+        pytest.skip("compiled kernels not built")
+    product = _product(0)
+    n, n_a = product.n_states, product.n_actions
+    keys, index = product.sorted_keys, np.ascontiguousarray(product.sorted_index)
+    rows = np.array([0, 1, 5], dtype=np.int64)
+    _g.owned_rows(rows, n_a, 1, keys, index, n)
+    with pytest.raises(ValueError, match="out of order"):
+        _g.owned_rows(rows[::-1].copy(), n_a, 1, keys, index, n)
+    with pytest.raises(ValueError, match="out of order"):
+        _g.owned_rows(np.array([0, 0]), n_a, 1, keys, index, n)
+    with pytest.raises(ValueError, match="out of order"):
+        _g.owned_rows(np.array([-3]), n_a, 1, keys, index, n)
+    far = _g.owned_rows(np.array([2**62]), n_a, 1, keys, index, n)  # no such state: none
+    assert far == (b"", b"")
+    with pytest.raises(ValueError, match="out of order"):  # (its keys would overflow)
+        _g.owned_rows(np.array([2**63 - 1]), n_a, 1, keys, index, n)
+    with pytest.raises(ValueError, match="out of range"):
+        _g.owned_rows(rows, n_a, 1, keys, np.full_like(index, n), n)
+    with pytest.raises(ValueError, match="sizes"):
+        _g.owned_rows(rows, n_a, 1, keys, index[:-1], n)
+    with pytest.raises(ValueError, match="sizes"):
+        _g.owned_rows(rows, 0, 1, keys, index, n)
+    with pytest.raises(ValueError, match="sizes"):
+        _g.owned_rows(rows, n_a, 1, keys.astype(np.int32), index, n)
+    ptr, succ = product.row_ptr, np.ascontiguousarray(product.succ)
+    prow = np.array([0, 1], dtype=np.int64)
+    new = succ[ptr[0] : ptr[2]].copy()
+    lengths = np.array([ptr[1] - ptr[0], ptr[2] - ptr[1]], dtype=np.int64)
+    kept, fresh = _g.row_news(ptr, succ, prow, new, lengths)
+    assert kept is True and not any(fresh)
+    with pytest.raises(ValueError, match="out of range"):
+        _g.row_news(ptr, succ, np.array([n * n_a, 0]), new, lengths)
+    with pytest.raises(ValueError, match="out of range"):
+        _g.row_news(ptr, succ, prow, new, lengths + 5)
+    with pytest.raises(ValueError, match="out of range"):
+        _g.row_news(ptr, succ, prow, new, lengths - 1)  # (entries left over)
+    torn = ptr.copy()
+    torn[1] = torn[-1] + 4
+    with pytest.raises(ValueError, match="out of range"):
+        _g.row_news(torn, succ, prow, new, lengths)
+    with pytest.raises(ValueError, match="sizes"):
+        _g.row_news(ptr, succ, prow, new, lengths[:1])
