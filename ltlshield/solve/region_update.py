@@ -48,7 +48,14 @@ def extend_reverse(
         return reverse
     kernel = online()
     if kernel is not None:  # one merge pass (the same arrays)
-        order = np.lexsort((new_rows, targets))
+        # by (successor, row): one stable sort of a combined key (lexsort's order; rows and
+        # states fit 32 bits below the kernel's int64 arrays, else lexsort)
+        small = targets.size and max(int(targets.max()), int(new_rows.max())) < 2**31
+        order = (
+            np.argsort((targets << 32) | new_rows, kind="stable")
+            if small
+            else np.lexsort((new_rows, targets))
+        )
         new_ptr = np.empty(n_states + 1, dtype=np.int64)
         out = np.empty(rows.size + targets.size, dtype=rows.dtype)
         kernel.extend_reverse(ptr, rows, targets[order], new_rows[order], new_ptr, out)
