@@ -3,6 +3,8 @@ the product construction and the solvers."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 
@@ -125,3 +127,15 @@ def canonical_coo(
     if not keep.all():
         key, val = key[keep], val[keep]
     return key // n, (key % n).astype(np.int32), val
+
+
+def grown(prefix: np.ndarray, n: int, fill: bool | float = 0, dtype: Any = None) -> np.ndarray:
+    """``prefix`` (along its first axis) followed by ``fill`` up to ``n`` items, in a new
+    array: ``np.empty`` and two writes, not a zeroed array written again (at the incremental
+    re-synthesis' sizes the zeroing is a pass of its own over fresh, uncached memory)."""
+    prefix = np.asarray(prefix)
+    out = np.empty((n, *prefix.shape[1:]), dtype=prefix.dtype if dtype is None else dtype)
+    k = prefix.shape[0]
+    out[:k] = prefix
+    out[k:] = fill
+    return out

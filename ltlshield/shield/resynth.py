@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from ltlshield.mdp.counts_value import Counts
-from ltlshield.mdp.csr import ranges
+from ltlshield.mdp.csr import grown, ranges
 from ltlshield.mdp.estimate_rows import estimate_rows
 from ltlshield.mdp.model import MDP
 from ltlshield.shield.reach import reachable_under
@@ -275,10 +275,8 @@ def decide_update(
     ``redo`` (bool[n]: values or almost-sure actions recomputed, or new); also returned."""
     assert prev.allowed is not None and prev.fallback is not None
     n, n_old = Q.shape[0], prev.allowed.shape[0]
-    allowed = np.zeros(Q.shape, dtype=bool)
-    allowed[:n_old] = prev.allowed
-    fallback = np.zeros(n, dtype=bool)
-    fallback[:n_old] = prev.fallback
+    allowed = grown(np.asarray(prev.allowed, dtype=bool).reshape(n_old, -1), n, False)
+    fallback = grown(np.asarray(prev.fallback, dtype=bool), n, False)
     states = np.flatnonzero(redo)
     if states.size:
         sub = decide(rule, Q[states], mask[states])
@@ -329,8 +327,7 @@ def table_update(
         code[i] = index.setdefault(tuple(p), len(index))
         if code[i] == len(patterns):
             patterns.append(p)
-    pattern_of = np.zeros(n, dtype=np.int64)
-    pattern_of[:n_old] = previous.pattern_of
+    pattern_of = grown(previous.pattern_of, n, 0, np.int64)
     pattern_of[states] = code[inverse]
     return Table(
         tuple(mdp.actions), tuple(mdp.states), s_of, q_of, values, patterns, pattern_of,
@@ -362,8 +359,7 @@ def reachable_update(
     lost = (previous_allowed[old] & ~allowed[old]).any(axis=1) & previous[old]
     if lost.any():
         return reachable_under(product, allowed)
-    seen = np.zeros(product.n_states, dtype=bool)
-    seen[:n_old] = previous
+    seen = grown(np.asarray(previous, dtype=bool), product.n_states, False)
     starts = np.asarray(product.initial_states, dtype=np.int64)
     added = starts[~seen[starts]]  # start states added since, not reachable before
     seen[added] = True

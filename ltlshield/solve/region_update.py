@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ltlshield.mdp.csr import distinct, entries_of_rows
+from ltlshield.mdp.csr import distinct, entries_of_rows, grown
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product import ProductMDP
 from ltlshield.solve.native import growth, online
@@ -86,8 +86,7 @@ def update_region(
     ``changed``: bool[n] states whose rows changed (new states included); ``opened``:
     bool[n] previous states with a row enabled now that was not (None: no such row)."""
     n, n_a = product.n_states, product.n_actions
-    region = np.ones(n, dtype=bool)
-    region[:n_old] = previous_region
+    region = grown(np.asarray(previous_region, dtype=bool), n, True)
     if opened is not None and opened.any():  # states that may join W: those reaching one
         joins = affected_depth(reverse, n_a, opened) >= 0
         joins[:n_old] &= ~previous_region
@@ -146,8 +145,7 @@ def update_actions(
     """``almost_sure_actions(product, region)`` from the previous product's, and the states
     whose row of it was recomputed (bool[n]: changed, new, or a successor left or joined W)."""
     n, n_a = product.n_states, product.n_actions
-    mask = np.zeros((n, n_a), dtype=bool)
-    mask[:n_old] = previous_actions
+    mask = grown(np.asarray(previous_actions, dtype=bool).reshape(n_old, n_a), n, False)
     redo = changed.copy()
     flipped = np.flatnonzero(previous_region != region[:n_old])
     if flipped.size:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ltlshield.mdp.csr import distinct, entries_of_rows
+from ltlshield.mdp.csr import distinct, entries_of_rows, grown
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
 from ltlshield.solve.native import growth, online
@@ -229,10 +229,8 @@ def carry_known(
     seeds = changed.copy()
     if region is not None and previous_region is not None:
         seeds[:n_old] |= np.asarray(previous_region, dtype=bool) != region[:n_old]
-    V = np.zeros(n)
-    V[:n_old] = previous_V
-    Q = np.zeros((n, n_a))
-    Q[:n_old] = np.asarray(previous_Q, dtype=np.float64).reshape(n_old, n_a)
+    V = grown(np.asarray(previous_V, dtype=np.float64), n)
+    Q = grown(np.asarray(previous_Q, dtype=np.float64).reshape(n_old, n_a), n)
     return seeds, V, Q, None
 
 
