@@ -8,7 +8,8 @@ states, counts and rows kept. Then each is replayed ``--repeat`` times from that
 garbage collector paused, and the best CPU time of each is kept: the cost of the
 re-synthesis itself, without the training loop's cache and collector noise. Printed: how
 many took the incremental path, their mean CPU time (all, the first 14 and the rest, the
-last 10), the mean stage timings (``stats["timings"]``, wall) and the product's size.
+last 10), the mean stage timings (``stats["timings"]``, wall) and the product's size; then
+the same for the "new state" ones alone (states were found: a new layout's).
 
     python benchmarks/bench_resynth_replay.py [--minigrid-steps 30000] [--repeat 7]
                                               [--unbounded]
@@ -78,8 +79,10 @@ def replay(synth: Any, calls: list[tuple[Any, ...]], repeat: int) -> list[dict[s
             finally:
                 gc.enable()
         info = table.stats["warm_start"]
+        before = None if state is None or state.product is None else state.product.mdp.n_states
         out.append({"cpu": best, "incremental": bool(info.get("incremental_run")),
                     "states": int(table.stats["product_states"]),
+                    "new_state": before is not None and model.n_states > before,
                     "timings": dict(table.stats["timings"])})  # fmt: skip
     return out
 
@@ -114,6 +117,13 @@ def main() -> None:
         f"{k} {1e3 * statistics.fmean(g['timings'].get(k, 0.0) for g in got):.2f}"
         for k in stages
     ))  # fmt: skip
+    new = [g for g in got if g["new_state"]]  # states found: a new layout's
+    if new:
+        cpu_new = [g["cpu"] for g in new]
+        print(f"  new state ({len(new)}): {ms(cpu_new)} (median "
+              f"{1e3 * statistics.median(cpu_new):.2f} ms); stages (wall, mean): " + ", ".join(
+                  f"{k} {1e3 * statistics.fmean(g['timings'].get(k, 0.0) for g in new):.2f}"
+                  for k in stages))  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -1307,9 +1307,13 @@ static const char owned_rows_doc[] =
     "index out of range (a disordered sorted_keys gives other rows, never a read out of\n"
     "range).";
 
-/* The first position of sorted `keys` (n of them) holding a key >= x. */
-static Py_ssize_t lower(const int64_t *keys, Py_ssize_t n, int64_t x) {
-    Py_ssize_t lo = 0, hi = n;
+/* The first position of sorted `keys` (n of them) from `from` on holding a key >= x: a
+ * galloping search (the states come in increasing order, so the next range is usually
+ * near the last). */
+static Py_ssize_t lower_from(const int64_t *keys, Py_ssize_t n, Py_ssize_t from, int64_t x) {
+    Py_ssize_t lo = from, step = 1, hi = from;
+    while (hi < n && keys[hi] < x) lo = hi + 1, hi += step, step *= 2;
+    if (hi > n) hi = n;
     while (lo < hi) {
         Py_ssize_t mid = lo + (hi - lo) / 2;
         if (keys[mid] < x)
@@ -1341,75 +1345,72 @@ static PyObject *owned_rows(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "owned_rows: inconsistent sizes");
         goto done;
     }
+    /* at most one product row per changed row and key of its state: m * n_q, and at most
+     * every key's rows */
+    size_t cap = (size_t)n_keys * (size_t)n_a;
+    if ((size_t)m <= cap / (size_t)n_q) cap = (size_t)m * (size_t)n_q;
+    out = malloc((cap ? 2 * cap : 1) * sizeof(int64_t));
+    if (!out) {
+        PyErr_NoMemory();
+        goto done;
+    }
     const int64_t *k = (const int64_t *)keys.view.buf;
-    const int64_t limit = INT64_MAX / n_q / n_a - 1; /* rows / n_a below: keys fit */
+    const int64_t limit = INT64_MAX / n_q / n_a - 1; /* states below: their keys fit */
     int bad = 0;
-    size_t total = 0;
-    /* two passes: count, then write (the same walk) */
-    for (int pass = 0; pass < 2 && !bad; pass++) {
-        size_t w = 0;
-        Py_BEGIN_ALLOW_THREADS
-        int64_t last = -1;
-        uint8_t present[4096];
-        for (Py_ssize_t i = 0; i < m && !bad;) {
-            int64_t r = at(&rows, i);
-            if (r <= last || r < 0 || r / n_a > limit) {
+    size_t w = 0;
+    Py_BEGIN_ALLOW_THREADS
+    int64_t last = -1;
+    Py_ssize_t from = 0;
+    uint8_t present[4096];
+    for (Py_ssize_t i = 0; i < m && !bad;) {
+        int64_t r = at(&rows, i);
+        if (r <= last || r < 0 || r / n_a > limit) {
+            bad = 1;
+            break;
+        }
+        int64_t st = r / n_a;
+        memset(present, 0, (size_t)n_a);
+        Py_ssize_t j = i;
+        for (; j < m; j++) { /* the rows of state st: consecutive */
+            int64_t x = at(&rows, j);
+            if (x / n_a != st) break;
+            if (j > i && x <= at(&rows, j - 1)) {
                 bad = 1;
                 break;
             }
-            int64_t st = r / n_a;
-            memset(present, 0, (size_t)n_a);
-            Py_ssize_t j = i;
-            for (; j < m; j++) { /* the rows of state st: consecutive */
-                int64_t x = at(&rows, j);
-                if (x / n_a != st) break;
-                if (j > i && x <= at(&rows, j - 1)) {
-                    bad = 1;
-                    break;
-                }
-                present[x % n_a] = 1;
-            }
-            if (bad) break;
-            last = at(&rows, j - 1);
-            i = j;
-            Py_ssize_t lo = lower(k, n_keys, st * n_q), hi = lower(k, n_keys, (st + 1) * n_q);
-            for (Py_ssize_t e = lo; e < hi && !bad; e++) {
-                int64_t p = at(&index, e);
-                if (p < 0 || p >= n_states || p > INT64_MAX / n_a - n_a) {
-                    bad = 1;
-                    break;
-                }
-                for (Py_ssize_t a = 0; a < n_a; a++) {
-                    if (!present[a]) continue;
-                    if (pass) {
-                        if (w >= total) { /* (the rows changed between the passes) */
-                            bad = 1;
-                            break;
-                        }
-                        out[w] = p * n_a + a, out[total + w] = st * n_a + a;
-                    }
-                    w++;
-                }
-            }
+            present[x % n_a] = 1;
         }
-        Py_END_ALLOW_THREADS
         if (bad) break;
-        if (!pass) {
-            total = w;
-            out = malloc((total ? 2 * total : 1) * sizeof(int64_t));
-            if (!out) {
-                PyErr_NoMemory();
-                goto done;
+        last = at(&rows, j - 1);
+        i = j;
+        Py_ssize_t lo = lower_from(k, n_keys, from, st * n_q);
+        Py_ssize_t hi = lower_from(k, n_keys, lo, (st + 1) * n_q);
+        from = hi;
+        for (Py_ssize_t e = lo; e < hi && !bad; e++) {
+            int64_t p = at(&index, e);
+            if (p < 0 || p >= n_states || p > INT64_MAX / n_a - n_a) {
+                bad = 1;
+                break;
+            }
+            for (Py_ssize_t a = 0; a < n_a; a++) {
+                if (!present[a]) continue;
+                if (w >= cap) { /* (a disordered sorted_keys: more keys in range) */
+                    bad = 1;
+                    break;
+                }
+                out[w] = p * n_a + a, out[cap + w] = st * n_a + a;
+                w++;
             }
         }
     }
+    Py_END_ALLOW_THREADS
     if (bad) {
         PyErr_SetString(PyExc_ValueError,
                         "owned_rows: rows out of order or range, or a product index out of range");
         goto done;
     }
-    result = Py_BuildValue("(y#y#)", (const char *)out, (Py_ssize_t)(total * sizeof(int64_t)),
-                           (const char *)(out + total), (Py_ssize_t)(total * sizeof(int64_t)));
+    result = Py_BuildValue("(y#y#)", (const char *)out, (Py_ssize_t)(w * sizeof(int64_t)),
+                           (const char *)(out + cap), (Py_ssize_t)(w * sizeof(int64_t)));
 done:
     free(out);
     release_all(arrays, N_ARGS(arrays));

@@ -270,6 +270,8 @@ def test_owned_rows_and_row_news_check_their_input() -> None:
         _g.owned_rows(rows, n_a, 1, keys, np.full_like(index, n), n)
     with pytest.raises(ValueError, match="sizes"):
         _g.owned_rows(rows, n_a, 1, keys, index[:-1], n)
+    with pytest.raises(ValueError, match="out of range"):  # repeated keys: more than fit
+        _g.owned_rows(rows, n_a, 1, np.zeros_like(keys), index, n)
     with pytest.raises(ValueError, match="sizes"):
         _g.owned_rows(rows, 0, 1, keys, index, n)
     with pytest.raises(ValueError, match="sizes"):
