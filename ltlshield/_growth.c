@@ -22,6 +22,12 @@
  *   the previous ones) and the changed rows' estimates in one call (~25 array operations
  *   and two binary searches per row and part in numpy); `differing`: which of those rows'
  *   estimates moved from the previous MDP's.
+ * - `splice`: mdp/splice.splice_rows whole (row pointer, stretches, replaced rows' entries).
+ * - `owned_rows`, `row_news`: product_update's previous rows of the changed MDP rows, and
+ *   their rewrites' kept-successor check and new transitions.
+ * - `forward_marks`, `warm_sweeps`: solve/warm.py's forward closure and restricted sweeps
+ *   (each row summed in entry order from 0.0: the floats of rows.rows_matvec);
+ *   `region_fixpoint`: solve/region_update.update_region's removal rounds as one worklist.
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before
  * it is used (ValueError, never a crash); the loops run without the GIL.
