@@ -1288,11 +1288,6 @@ static int edge_order(const void *a, const void *b) {
     return x->row < y->row ? -1 : x->row > y->row;
 }
 
-static int index_order(const void *a, const void *b) {
-    int64_t x = ((const int64_t *)a)[0], y = ((const int64_t *)b)[0];
-    return x < y ? -1 : x > y;
-}
-
 /* Whether state p keeps the product in region: some row with entries, all successors in it. */
 static inline int keeps_in(const int64_t *ptr, const Buf *succ, Py_ssize_t nnz, Py_ssize_t n,
                            Py_ssize_t n_a, int64_t p, const unsigned char *region, int *bad) {
@@ -1404,12 +1399,17 @@ typedef struct {
     Py_ssize_t m_mdp, m_prod, m_rev, n_added;
 } Absorb;
 
-static int absorb_run(Absorb *x, int64_t *scratch, Edge *edges, unsigned char *queued) {
+static int absorb_run(Absorb *x, int64_t *scratch, Edge *edges, unsigned char *queued,
+                      unsigned char *marks) {
     Buf *in = x->in, *out = x->out;
     Py_ssize_t n = x->n, n_a = x->n_a, k = x->k, n_p = x->n_p, n_e = x->n_e;
     const double *e_prob = (const double *)in[A_EPROB].view.buf;
     const unsigned char *grows = (const unsigned char *)in[A_GROWS].view.buf;
     Py_ssize_t n_rows = n * n_a;
+    for (Py_ssize_t i = 0; i < n_p; i++) {
+        int64_t r = at(&in[A_PROW], i);
+        if (r < 0 || r >= n_rows) return -1;
+    }
     /* an old successor that lost all its mass: not a plain rewrite */
     for (Py_ssize_t e = 0; e < n_e; e++) {
         int64_t i = at(&in[A_EROW], e);
@@ -1436,15 +1436,16 @@ static int absorb_run(Absorb *x, int64_t *scratch, Edge *edges, unsigned char *q
                      &out[O_MSUCC], (double *)out[O_MPROB].view.buf, len_of(&out[O_MSUCC]), df,
                      &x->m_mdp))
         return -1;
-    /* the product rows, ascending */
-    int64_t *order = scratch + k + 1 + (k + 8) / 8; /* 2 * n_p: (prow, position) pairs */
+    /* the product rows, ascending: marked (ranges were checked above), then read off */
+    int64_t *sorted = scratch + k + 1 + (k + 8) / 8; /* n_p */
+    memset(marks, 0, (size_t)n_rows);
     for (Py_ssize_t i = 0; i < n_p; i++) {
-        order[2 * i] = at(&in[A_PROW], i);
-        order[2 * i + 1] = i;
+        int64_t r = at(&in[A_PROW], i);
+        if (marks[r]) return -1; /* a product row twice */
+        marks[r] = 1;
     }
-    qsort(order, (size_t)n_p, 2 * sizeof(int64_t), index_order);
-    int64_t *sorted = order + 2 * n_p; /* n_p */
-    for (Py_ssize_t i = 0; i < n_p; i++) sorted[i] = order[2 * i];
+    for (Py_ssize_t r = 0, i = 0; i < n_p; r++)
+        if (marks[r]) sorted[i++] = r;
     Ints prow_of = {NULL, sorted}, ov_of = {&in[A_OVPTR], NULL};
     df = (unsigned char *)(sorted + n_p);
     if (rewrite_core(&in[A_PTR], &in[A_SUCC], (const double *)in[A_PROB].view.buf, n_rows,
@@ -1557,13 +1558,13 @@ static PyObject *absorb_rows(PyObject *self, PyObject *args) {
         PyErr_SetString(PyExc_ValueError, "absorb_rows: array lengths or dtypes do not match");
         goto done;
     }
-    /* scratch: mdp pointers (k + 1), k flags, (prow, position) pairs, sorted prow, n_p flags,
+    /* scratch: mdp pointers (k + 1), k flags, sorted prow, n_p flags,
      * then targets and rows of the gained transitions (n_e each; at least n for the queue) */
-    size_t words = (size_t)(k + 1) + (size_t)(k + 8) / 8 + 3 * (size_t)n_p +
+    size_t words = (size_t)(k + 1) + (size_t)(k + 8) / 8 + (size_t)n_p +
                    (size_t)(n_p + 8) / 8 + 2 * (size_t)n_e + (size_t)n + 1;
     scratch = (int64_t *)malloc(words * sizeof(int64_t));
     edges = (Edge *)malloc(sizeof(Edge) * (size_t)(n_e > 0 ? n_e : 1));
-    queued = (unsigned char *)malloc((size_t)(n > 0 ? n : 1));
+    queued = (unsigned char *)malloc((size_t)(n * n_a > 0 ? n * n_a : 1)); /* n, or marks */
     if (!scratch || !edges || !queued) {
         PyErr_NoMemory();
         goto done;
@@ -1571,7 +1572,7 @@ static PyObject *absorb_rows(PyObject *self, PyObject *args) {
     Absorb x = {in, out, n, (Py_ssize_t)n_a, k, n_p, n_e, (int64_t)sink, 0, 0, 0, 0};
     int rc;
     Py_BEGIN_ALLOW_THREADS
-    rc = absorb_run(&x, scratch, edges, queued);
+    rc = absorb_run(&x, scratch, edges, queued, queued); /* (marks used before the queue) */
     Py_END_ALLOW_THREADS
     if (rc < 0) {
         PyErr_SetString(PyExc_ValueError,

@@ -184,3 +184,50 @@ def test_absorbed_skips_test_only_fresh_rows(monkeypatch: pytest.MonkeyPatch) ->
         assert skips and any(e.absorbed for e in skips) == absorb
         sizes[absorb] = sum(tested)
     assert sizes[True] < sizes[False]
+
+
+def _arrays(state: SolverState) -> dict[str, np.ndarray]:
+    """Every array of a solver state that an absorption rewrites (copies, for later)."""
+    product = state.product
+    assert product is not None
+    out = {"V": state.V, "Q": state.Q, "W": state.almost_sure, "actions": state.action_mask}
+    for name in ("row_ptr", "succ", "prob"):
+        out[name] = getattr(product, name)
+        out["mdp " + name] = getattr(product.mdp, name)
+    if state.reverse is not None:
+        out["reverse ptr"], out["reverse rows"] = state.reverse
+    return {k: np.array(v, copy=True) for k, v in out.items() if v is not None}
+
+
+@pytest.mark.parametrize("finite", [True, False])
+def test_earlier_tables_unchanged_by_later_absorbed_skips(
+    finite: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Absorptions write the V and Q of the state they installed in place (absorb.Held.owned):
+    every table the online shield installed, its allowed sets and its synthesis's solver state
+    (solver_state) are unchanged after all the later absorbed skips and re-syntheses."""
+    from ltlshield.shield.synthesis import solver_state
+
+    seen: list[tuple[Any, dict[Any, Any], dict[str, np.ndarray]]] = []
+    set_table = online_module.OnlineShield._set_table
+
+    def spy(self: Any, table: Any, rows: Any) -> None:
+        state = solver_state(table)
+        assert state is not None
+        seen.append((table, allowed_sets(table), _arrays(state)))
+        set_table(self, table, rows)
+
+    monkeypatch.setattr(online_module.OnlineShield, "_set_table", spy)
+    absorbed = 0
+    for seed in range(4):
+        shield = walk(seed, "max-risk", finite)
+        absorbed += sum(e.absorbed for e in shield.log)
+    assert absorbed > 5 and len(seen) > 5
+    for table, allowed, arrays in seen:
+        assert allowed_sets(table) == allowed
+        state = solver_state(table)
+        assert state is not None
+        now = _arrays(state)
+        assert now.keys() == arrays.keys()
+        for name, before in arrays.items():
+            assert np.array_equal(now[name], before), name

@@ -257,6 +257,10 @@ class Held:
     shielded: np.ndarray | None
     states: np.ndarray
     grown: np.ndarray
+    # the V and Q arrays absorb_deferred allocated for the state it returned with this Held
+    # (None: not its own, e.g. an unbounded solve's V): nothing else holds them, so the next
+    # absorption from that state writes them in place instead of copying
+    owned: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
 
 
 def absorb(
@@ -303,6 +307,12 @@ def absorb_deferred(
     ``Held`` returned (``held``: the one of the skip before, None for the first of a run of
     skips) says what ``settle`` must do to give them.
 
+    A ``held`` is consumed: its arrays, and the state's V and Q when they are the ones it
+    ``owned`` (the absorbed state it came with is replaced, and a state absorbed from is not
+    read again), are written in place; so pass each Held once, with the state returned
+    with it (``OnlineSkipper`` does). The first absorption after a re-synthesis copies them:
+    the state a synthesis left is shared with its table (solver_state) and never written.
+
     Rewriting the table on the union of the skips' cones with the last values equals
     rewriting it skip by skip (a state's values change only where a skip's cone has it), and
     one search from the union of the skips' changed states over the last graph reaches what
@@ -312,25 +322,38 @@ def absorb_deferred(
     inc = applied.increment
     n = inc.update.product.n_states
     if held is None:
-        none = np.zeros(n, dtype=bool)
-        held = Held(state.table, state.shielded, none, none)
-    V, Q = _new_values(state, inc, states, q_new, V)
-    marked = held.states.copy()
+        held = Held(state.table, state.shielded, np.zeros(n, dtype=bool), np.zeros(n, bool))
+    own_v, own_q = held.owned
+    given = V is not None
+    V, Q = _new_values(state, inc, states, q_new, V,
+                       own_v if own_v is not None and state.V is own_v else None,
+                       own_q if own_q is not None and state.Q is own_q else None)  # fmt: skip
+    marked, grown = held.states, held.grown  # (the held's own: written in place)
     marked[states] = True
-    grown = held.grown | inc.update.changed if inc.update.added[0].size else held.grown
+    if inc.update.added[0].size:
+        np.logical_or(grown, inc.update.changed, out=grown)
     out = _replaced(state, inc, V, Q, None, None, error, positive)
-    return out, Held(held.table, held.shielded, marked, grown)
+    return out, Held(held.table, held.shielded, marked, grown, (None if given else V, Q))
 
 
 def _new_values(
-    state: SolverState, inc: Increment, states: np.ndarray, q_new: np.ndarray, V: np.ndarray | None
+    state: SolverState,
+    inc: Increment,
+    states: np.ndarray,
+    q_new: np.ndarray,
+    V: np.ndarray | None,
+    own_v: np.ndarray | None = None,
+    own_q: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """V and Q (copies) with the new Q of ``states`` (V: their best action, 1 in W)."""
+    """V and Q with the new Q of ``states`` (V: their best action, 1 in W): copies, or
+    ``own_v`` / ``own_q`` (the state's own arrays, nothing else holds them) written in
+    place."""
     n = inc.update.product.n_states
-    Q = np.array(state.Q, dtype=np.float64, copy=True).reshape(n, -1)
+    Q = own_q if own_q is not None else np.array(state.Q, dtype=np.float64, copy=True)
+    Q = Q.reshape(n, -1)
     Q[states] = q_new
     if V is None:
-        V = np.array(state.V, dtype=np.float64, copy=True)
+        V = own_v if own_v is not None else np.array(state.V, dtype=np.float64, copy=True)
         V[states] = q_new.max(axis=1, initial=0.0)
         V[states[inc.region[states]]] = 1.0
     return V, Q

@@ -325,7 +325,9 @@ class OnlineSkipper(Skipper):
 
     def settled(self, synth: Synthesizer) -> SolverState | None:
         """``synth.state`` with the table arrays and the reachable set that deferred
-        absorptions left to do (shield/absorb.py: ``settle``); the state itself when none."""
+        absorptions left to do (shield/absorb.py: ``settle``); the state itself when none.
+        The state returned shares the V and Q that later absorptions write in place
+        (``absorb.Held.owned``) until ``settle`` installs it."""
         state = synth.state
         if state is None or self._held is None or state is not self._held_for:
             return state
