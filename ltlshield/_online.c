@@ -992,7 +992,7 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
         if (l > longest) longest = l;
     }
     buf = (Entry *)malloc(sizeof(Entry) * (size_t)(longest + n_new + 1));
-    counts = (int64_t *)calloc((size_t)n_rows + 1, sizeof(int64_t));
+    counts = (int64_t *)malloc(sizeof(int64_t) * (size_t)(cap_p > 0 ? cap_p : 1));
     if (!buf || !counts) {
         PyErr_NoMemory();
         goto done;
@@ -1100,7 +1100,6 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
                 grows[ne] = !buf[t].old && live;
                 e_prob[ne] = live ? buf[t].add : 0.0;
                 if (live && V[ps] < low) low = V[ps];
-                if (e_prob[ne] > 0) counts[pr + 1]++;
                 ne++;
             }
             prow[np_] = pr;
@@ -1112,13 +1111,16 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
         }
     }
     if (!code && !bad) { /* the overlay: live entries by product row */
-        new_ptr[0] = 0;
-        for (Py_ssize_t r = 0; r < n_rows; r++) new_ptr[r + 1] = new_ptr[r] + counts[r + 1];
-        for (Py_ssize_t r = 0; r < n_rows; r++) counts[r] = new_ptr[r];
+        /* new_ptr holds the counts (one pass over the rows), then their running sums; the
+         * entries go to each changed row's cursor (counts[i], the product row prow[i]) */
+        memset(new_ptr, 0, sizeof(int64_t) * (size_t)(n_rows + 1));
+        for (Py_ssize_t e = 0; e < ne; e++)
+            if (e_prob[e] > 0) new_ptr[prow[e_row[e]] + 1]++;
+        for (Py_ssize_t r = 0; r < n_rows; r++) new_ptr[r + 1] += new_ptr[r];
+        for (Py_ssize_t i = 0; i < np_; i++) counts[i] = new_ptr[prow[i]];
         for (Py_ssize_t e = 0; e < ne; e++) {
             if (e_prob[e] > 0) {
-                int64_t pr = prow[e_row[e]];
-                int64_t to = counts[pr]++;
+                int64_t to = counts[e_row[e]]++;
                 new_col[to] = e_succ[e];
                 new_pr[to] = e_prob[e];
             }
