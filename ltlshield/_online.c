@@ -1886,7 +1886,7 @@ static const char fold_pairs_doc[] =
     "meaningful), and the k distinct rows of the keys (ascending) to out_rows; the outputs\n"
     "need room for len(r) + len(keys) entries and len(keys) rows.  The arrays\n"
     "online_arrays.fold_pairs' numpy path gives, bit for bit (integer sums).  A non-canonical\n"
-    "input, a successor outside [0, n) or a key overflowing row * n is a ValueError.";
+    "input, a successor outside [0, n) is a ValueError.";
 
 static PyObject *fold_pairs(PyObject *self, PyObject *args) {
     (void)self;
@@ -1930,59 +1930,67 @@ static PyObject *fold_pairs(PyObject *self, PyObject *args) {
     int64_t *outr = (int64_t *)orr.view.buf, *outc = (int64_t *)oc.view.buf;
     int64_t *outrows = (int64_t *)orows.view.buf;
     double *outw = (double *)ow.view.buf;
-    const int64_t max_row = (INT64_MAX - ((int64_t)n - 1)) / (int64_t)n;
+    const char *jb = (const char *)j.view.buf;
+    char *ojb = (char *)oj.view.buf;
+    const Py_ssize_t js = j.view.itemsize;
     int bad = 0, integral = 1;
     Py_ssize_t m = 0, k = 0;
     Py_BEGIN_ALLOW_THREADS
+    /* the inputs' order and ranges first (no index below is read unchecked); branch-free */
+    for (Py_ssize_t q = 1; q < np_; q++) bad |= kk[q] < kk[q - 1];
+    if (np_) bad |= kk[0] < 0;
+#define CHECK_KEPT(T)                                                                         \
+    do {                                                                                      \
+        const T *jj_ = (const T *)jb;                                                         \
+        int64_t pr_ = -1, pj_ = (int64_t)n;                                                   \
+        for (Py_ssize_t i_ = 0; i_ < nk; i_++) {                                              \
+            int64_t ri_ = rr[i_], ji_ = (int64_t)jj_[i_];                                     \
+            bad |= (ri_ < pr_) | ((ri_ == pr_) & (ji_ <= pj_)) | (ji_ < 0) | (ji_ >= n);      \
+            pr_ = ri_;                                                                        \
+            pj_ = ji_;                                                                        \
+        }                                                                                     \
+    } while (0)
+    if (js == 4) CHECK_KEPT(int32_t);
+    else CHECK_KEPT(int64_t);
+#undef CHECK_KEPT
+    /* runs of kept entries copied by bytes, each pair key merged at its place */
+#define KEPT_RUN(LO, HI)                                                                      \
+    do {                                                                                      \
+        Py_ssize_t c_ = (HI) - (LO);                                                          \
+        memcpy(outr + m, rr + (LO), (size_t)c_ * 8);                                          \
+        memcpy(ojb + m * js, jb + (LO) * js, (size_t)(c_ * js));                              \
+        memcpy(outw + m, ww + (LO), (size_t)c_ * 8);                                          \
+        for (Py_ssize_t t_ = 0; t_ < c_; t_++) {                                              \
+            double v_ = ww[(LO) + t_];                                                        \
+            int ok_ = fabs(v_) < 9.2e18; /* (false for NaN: the cast below stays defined) */  \
+            int64_t c1_ = (int64_t)(ok_ ? v_ : 0.0);                                          \
+            integral &= ok_ & ((double)c1_ == v_);                                            \
+            outc[m + t_] = c1_;                                                               \
+        }                                                                                     \
+        m += c_;                                                                              \
+    } while (0)
     Py_ssize_t i = 0, p = 0;
-    int64_t prev = -1;  /* the last kept key (strictly ascending) */
-    for (Py_ssize_t q = 0; q < np_ && !bad; q++)
-        if (kk[q] < 0 || (q && kk[q] < kk[q - 1])) bad = 1;
-    while (!bad && (i < nk || p < np_)) {
-        int64_t ki = INT64_MAX, row, succ;
-        double weight;
-        if (i < nk) {
-            int64_t ri = rr[i], ji = at(&j, i);
-            if (ri < 0 || ri > max_row || ji < 0 || ji >= (int64_t)n) {
-                bad = 1;
-                break;
-            }
-            ki = ri * (int64_t)n + ji;
-            if (ki <= prev) {
-                bad = 1;
-                break;
-            }
-        }
-        if (p < np_ && (i >= nk || kk[p] <= ki)) {
-            int64_t kp = kk[p];
-            Py_ssize_t q = p;
-            while (q < np_ && kk[q] == kp) q++;
-            row = kp / (int64_t)n;
-            succ = kp % (int64_t)n;
-            weight = (double)(q - p);
-            p = q;
-            if (kp == ki) {
-                weight += ww[i];
-                prev = ki;
-                i++;
-            }
-            if (!k || outrows[k - 1] != row) outrows[k++] = row;
-        } else {
-            row = rr[i];
-            succ = ki % (int64_t)n;
-            weight = ww[i];
-            prev = ki;
-            i++;
-        }
-        outr[m] = row;
-        put(&oj, m, succ);
+    while (!bad && p < np_) {
+        int64_t kp = kk[p], rp = kp / (int64_t)n, sp = kp % (int64_t)n;
+        Py_ssize_t q = p, lo = i;
+        while (q < np_ && kk[q] == kp) q++;
+        while (i < nk && (rr[i] < rp || (rr[i] == rp && at(&j, i) < sp))) i++;
+        KEPT_RUN(lo, i);
+        double weight = (double)(q - p);
+        if (i < nk && rr[i] == rp && at(&j, i) == sp) weight += ww[i++];
+        outr[m] = rp;
+        put(&oj, m, sp);
         outw[m] = weight;
-        if (integral && weight == trunc(weight) && fabs(weight) < 9.2e18)
+        if (integral && fabs(weight) < 9.2e18 && (double)(int64_t)weight == weight)
             outc[m] = (int64_t)weight;
         else
             integral = 0;
         m++;
+        if (!k || outrows[k - 1] != rp) outrows[k++] = rp;
+        p = q;
     }
+    if (!bad) KEPT_RUN(i, nk);
+#undef KEPT_RUN
     Py_END_ALLOW_THREADS
     if (bad) {
         PyErr_SetString(PyExc_ValueError,

@@ -93,7 +93,6 @@ def test_fold_refuses_bad_input() -> None:
         (r, np.array([1, 0, 1], np.int32), w, keys, 2),  # (r, j) not ascending
         (np.array([0, 0, 0], np.int64), np.array([1, 1, 1], np.int32), w, keys, 2),  # repeats
         (np.array([-1, 0, 2], np.int64), j, w, keys, 2),  # negative row
-        (np.array([0, 0, 2**62], np.int64), j, w, keys, 4),  # row * n overflows
         (r, j, w, keys, 0),  # n < 1
     ]
     for args in bad:
