@@ -361,12 +361,13 @@ def _new_values(
 
 def settle(state: SolverState, held: Held) -> SolverState:
     """``state`` (absorbed with ``held``) with its table arrays and reachable set: the table
-    rewritten on the held states, the reachable set searched on from the grown ones."""
+    rewritten on the held states, the reachable set searched on from the grown ones (both
+    read the held table / reachable set from one copy of the state)."""
     product = state.product
     assert product is not None
     arrays = None
+    base = dataclasses.replace(state, table=held.table, shielded=held.shielded)
     if held.table is not None and state.allowed is not None and state.fallback is not None:
-        base = dataclasses.replace(state, table=held.table)
         decision = Decision(state.allowed, state.fallback)
         Q = np.asarray(state.Q, dtype=np.float64).reshape(product.n_states, -1)
         states = np.flatnonzero(held.states)
@@ -377,10 +378,9 @@ def settle(state: SolverState, held: Held) -> SolverState:
         up = ProductUpdate(product, n, held.grown, np.zeros(n, dtype=bool), _NO_EDGES)
         assert state.reverse is not None and state.action_mask is not None
         inc = Increment(up, state.reverse, state.almost_sure, state.action_mask, up.opened)
-        base = dataclasses.replace(state, shielded=held.shielded)
         none = np.zeros(0, dtype=np.int64)
         shielded = reachable_update(product, base, state.allowed, inc, none)
-    return dataclasses.replace(state, table=arrays, shielded=shielded)
+    return dataclasses.replace(base, table=arrays, shielded=shielded)
 
 
 _NO_EDGES = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
