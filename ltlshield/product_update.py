@@ -71,6 +71,12 @@ def update_product(
     n_labels = table.shape[0] // n_q
     rows = np.asarray(changed_rows, dtype=np.int64)
     old_rows, old_mdp_rows = _owned_rows(previous, mdp, rows, n_q, kernel)
+    if old_rows.size > 1 and not bool((old_rows[1:] > old_rows[:-1]).all()):
+        # in product row order (found in key order): the rewrites are spliced in that order,
+        # and the new states' numbering does not depend on it (each lookup numbers its
+        # unseen keys in key order)
+        order = np.argsort(old_rows, kind="stable")
+        old_rows, old_mdp_rows = old_rows[order], old_mdp_rows[order]
     grow = _Growth(previous, mdp, table, n_q, n_labels, restarts, kernel)
     next_q = previous.next_q[old_rows].astype(np.int64)
     found = grow.rows(old_mdp_rows, next_q)
@@ -98,12 +104,7 @@ def update_product(
     all_rows = np.concatenate([old_rows, new_rows])
     succ_new, prob_new, len_new, known_new = grow.new_rows()
     lengths = np.concatenate([len_old, len_new])
-    if old_rows.size < 2 or bool((old_rows[1:] > old_rows[:-1]).all()):  # in row order
-        entries = [np.concatenate([succ_old, succ_new]), np.concatenate([prob_old, prob_new])]
-    else:
-        order = np.argsort(all_rows, kind="stable")
-        entries = list(_in_row_order([succ_old, succ_new], [prob_old, prob_new], lengths, order))
-        all_rows, lengths = all_rows[order], lengths[order]
+    entries = [np.concatenate([succ_old, succ_new]), np.concatenate([prob_old, prob_new])]
     row_ptr, (succ, prob) = splice_rows(
         previous.row_ptr, [previous.succ, previous.prob], all_rows, lengths, entries,
         n_new * n_a, kernel,
@@ -178,18 +179,6 @@ def _same_graph(
         product = dataclasses.replace(product, initial_states=starts)
     z = np.zeros(0, dtype=np.int64)
     return ProductUpdate(product, previous.n_states, changed, np.zeros_like(changed), (z, z))
-
-
-def _in_row_order(
-    succ: list[np.ndarray], prob: list[np.ndarray], lengths: np.ndarray, order: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The entries of the rows (given grouped as ``succ``/``prob`` pieces, rows of
-    ``lengths``) rearranged into the row order ``order``."""
-    s, p = np.concatenate(succ), np.concatenate(prob)
-    ptr = np.zeros(lengths.size + 1, dtype=np.int64)
-    np.cumsum(lengths, out=ptr[1:])
-    pos, _ = entries_of_rows(ptr, order)
-    return s[pos], p[pos]
 
 
 def _sorted_keys(previous: ProductMDP, keys_new: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
