@@ -860,10 +860,21 @@ def _solved_of_levels(levels: LevelResult) -> _Solved:
 
 
 def _names(product: ProductMDP, mdp: MDP, mask: np.ndarray) -> list[list[Any]]:
-    idx = np.flatnonzero(mask)[:MAX_EXAMPLES]
+    idx = _first_true(mask, MAX_EXAMPLES)
     states = mdp.states
     pairs = zip(product.s_of[idx].tolist(), product.q_of[idx].tolist(), strict=True)
     return [[states[s], q] for s, q in pairs]
+
+
+def _first_true(mask: np.ndarray, k: int) -> np.ndarray:
+    """``np.flatnonzero(mask)[:k]``, searching growing windows from the start (the first k
+    of ~10^4 unsafe states are usually in the first few hundred: no index of them all)."""
+    flat, window = mask.reshape(-1), 64 * max(k, 1)
+    found = np.flatnonzero(flat[:window])
+    while found.size < k and window < flat.size:
+        window *= 8
+        found = np.flatnonzero(flat[:window])
+    return found[:k]
 
 
 def _same_reachable(prev: SolverState | None, decision: Decision) -> np.ndarray | None:
