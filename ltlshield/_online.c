@@ -1260,7 +1260,7 @@ done:
 /* ------------------------------------------------------------------ absorb_rows */
 
 static const char absorb_rows_doc[] =
-    "absorb_rows(inputs, outputs) -> (int, int, int, int, int)\n\n"
+    "absorb_rows(inputs, outputs, inplace=False) -> (int, int, int, int, int)\n\n"
     "shield/absorb.apply_rows in one call: the MDP and the product with the changed rows\n"
     "rewritten and, when some row gained a successor, resynth.graph_step's reverse graph,\n"
     "almost-sure region and actions.  inputs = (mdp_ptr, mdp_succ, mdp_prob, rows, new_owner,\n"
@@ -1278,7 +1278,11 @@ static const char absorb_rows_doc[] =
     "not written: the analyses stay), else 0.  changed[p]: a row of p differs bit for bit;\n"
     "W is the greatest fixpoint below the old W re-checked from the changed states (the\n"
     "removal order does not matter), actions recomputed on the changed states and the\n"
-    "predecessors of states that left W (redo).";
+    "predecessors of states that left W (redo).  inplace: the MDP, product and reverse\n"
+    "arrays, W and the actions of the outputs are the inputs' own memory (the entry arrays\n"
+    "with room past the inputs' ends): the rows are rewritten where they lie, the stretches\n"
+    "after them moved (rows only grow); code 4, nothing written, when a row would shrink or\n"
+    "the entries not fit (then copy).";
 
 typedef struct {
     int64_t target, row;
@@ -1328,6 +1332,112 @@ static inline int keeps_in(const int64_t *ptr, const Buf *succ, Py_ssize_t nnz, 
         }                                                                                    \
     } while (0)
 
+/* rewrite_core in place, for rows that only grow: the CSR ptr (n_rows + 1, written) over
+ * nnz entries of succ/pv (room for cap) with the rows prow[0:k] (ascending) replaced by
+ * nptr/ncol/nv's entries (per_row: nptr over all rows).  The stretches between replaced
+ * rows move right, last first (each by the growth of the rows before it), and their
+ * pointers with them.  -3 (nothing written) when a row would shrink or the entries not fit
+ * (the caller copies instead), -1 on an index out of range, else 0 with the entries in
+ * *m_out.  differs as rewrite_core's (compared before anything moves). */
+static int rewrite_inplace(int64_t *ptr, const Buf *succ, double *pv, Py_ssize_t n_rows,
+                           Py_ssize_t nnz, Py_ssize_t cap, const Ints *prow, Py_ssize_t k,
+                           const Ints *nptr, int per_row, const Buf *ncol, const double *nv,
+                           unsigned char *df, Py_ssize_t *m_out, int check_only) {
+    Py_ssize_t n_new = len_of(ncol), isz = succ->view.itemsize;
+    if (ptr[0] != 0 || ptr[n_rows] != nnz) return -1;
+    int64_t grow = 0, prev = -1, last_hi = 0;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        int64_t r = ints_at(prow, i);
+        if (r <= prev || r >= n_rows) return -1;
+        int64_t lo = ptr[r], hi = ptr[r + 1];
+        int64_t a = per_row ? ints_at(nptr, r) : ints_at(nptr, i);
+        int64_t b = per_row ? ints_at(nptr, r + 1) : ints_at(nptr, i + 1);
+        if (lo < last_hi || hi < lo || hi > nnz || a < 0 || b < a || b > n_new) return -1;
+        if (b - a < hi - lo) return -3;
+        grow += (b - a) - (hi - lo);
+        prev = r;
+        last_hi = hi;
+    }
+    if (nnz + grow > cap) return -3;
+    if (check_only) return 0;
+    char *sb = (char *)succ->view.buf;
+    for (Py_ssize_t i = 0; i < k; i++) { /* differs, before anything moves */
+        int64_t r = ints_at(prow, i), lo = ptr[r], hi = ptr[r + 1];
+        int64_t a = per_row ? ints_at(nptr, r) : ints_at(nptr, i);
+        int64_t b = per_row ? ints_at(nptr, r + 1) : ints_at(nptr, i + 1);
+        int differ = (b - a) != (hi - lo);
+        for (int64_t j = 0; j < b - a && !differ; j++) {
+            double x = nv[a + j];
+            differ = at(ncol, a + j) != at(succ, lo + j) || memcmp(&x, &pv[lo + j], 8) != 0;
+        }
+        df[i] = (unsigned char)differ;
+    }
+    int64_t shift = grow;
+    for (Py_ssize_t i = k - 1; i >= 0; i--) {
+        int64_t r = ints_at(prow, i), stop = i == k - 1 ? n_rows : ints_at(prow, i + 1);
+        int64_t lo = ptr[r], hi = ptr[r + 1], end = i == k - 1 ? nnz : ptr[stop];
+        if (end < hi) return -1; /* (pointers not ascending between replaced rows) */
+        if (shift && end > hi) {
+            memmove(sb + (hi + shift) * isz, sb + hi * isz, (size_t)((end - hi) * isz));
+            memmove(pv + hi + shift, pv + hi, (size_t)(end - hi) * sizeof(double));
+        }
+        if (shift)
+            for (int64_t q = r + 1; q <= stop; q++) ptr[q] += shift;
+        int64_t a = per_row ? ints_at(nptr, r) : ints_at(nptr, i);
+        int64_t b = per_row ? ints_at(nptr, r + 1) : ints_at(nptr, i + 1);
+        shift -= (b - a) - (hi - lo);
+        for (int64_t j = 0; j < b - a; j++) {
+            put(succ, lo + shift + j, at(ncol, a + j));
+            pv[lo + shift + j] = nv[a + j];
+        }
+    }
+    *m_out = nnz + grow;
+    return 0;
+}
+
+/* extend_core in place: the reverse graph (ptr over n states, rows of nnz entries, room for
+ * cap) with the k transitions (tg[i] <- nr[i], sorted by (target, row)) merged in, last
+ * target first (a backward merge: old rows first on a tie, as extend_core).  -3 (nothing
+ * written) when they do not fit, -1 on an index out of range or unsorted transitions. */
+static int extend_inplace(int64_t *ptr, const Buf *rows, Py_ssize_t n, Py_ssize_t nnz,
+                          Py_ssize_t cap, const int64_t *tg, const int64_t *nr, Py_ssize_t k,
+                          Py_ssize_t *m_out, int check_only) {
+    if (ptr[0] != 0 || ptr[n] != nnz) return -1;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        if (tg[i] < 0 || tg[i] >= n || (i && (tg[i] < tg[i - 1] ||
+                                               (tg[i] == tg[i - 1] && nr[i] < nr[i - 1]))))
+            return -1;
+        int64_t lo = ptr[tg[i]], hi = ptr[tg[i] + 1];
+        if (lo < 0 || hi < lo || hi > nnz) return -1;
+        if (i && tg[i] != tg[i - 1] && lo < ptr[tg[i - 1] + 1]) return -1;
+    }
+    if (nnz + k > cap) return -3;
+    if (check_only) return 0;
+    Py_ssize_t isz = rows->view.itemsize;
+    char *rb = (char *)rows->view.buf;
+    int64_t shift = k;
+    for (Py_ssize_t j1 = k; j1 > 0;) {
+        Py_ssize_t j0 = j1 - 1;
+        int64_t t = tg[j0];
+        while (j0 > 0 && tg[j0 - 1] == t) j0--;
+        int64_t stop = j1 == k ? n : tg[j1];
+        int64_t lo = ptr[t], hi = ptr[t + 1], end = j1 == k ? nnz : ptr[stop];
+        if (end < hi) return -1;
+        if (end > hi)
+            memmove(rb + (hi + shift) * isz, rb + hi * isz, (size_t)((end - hi) * isz));
+        for (int64_t q = t + 1; q <= stop; q++) ptr[q] += shift;
+        shift -= j1 - j0;
+        Py_ssize_t a = hi, b = j1, w = hi + shift + (j1 - j0);
+        while (w > lo + shift) { /* backward merge: the larger last, new after old on a tie */
+            if (b > j0 && (a == lo || nr[b - 1] >= at(rows, a - 1))) put(rows, --w, nr[--b]);
+            else put(rows, --w, at(rows, --a));
+        }
+        j1 = j0;
+    }
+    *m_out = nnz + k;
+    return 0;
+}
+
 /* update_region (no opened rows) and update_actions on the rewritten product (ptr/succ of
  * nnz entries) and the extended reverse graph (rptr/rrows of rnnz entries). */
 static int graph_core(const int64_t *ptr, const Buf *succ, Py_ssize_t nnz, Py_ssize_t n,
@@ -1335,10 +1445,10 @@ static int graph_core(const int64_t *ptr, const Buf *succ, Py_ssize_t nnz, Py_ss
                       const unsigned char *changed, const unsigned char *old_region,
                       const unsigned char *old_actions, unsigned char *region,
                       unsigned char *actions, unsigned char *redo, int64_t *queue,
-                      unsigned char *queued) {
+                      unsigned char *queued, int64_t *removed) {
     int bad = 0;
-    Py_ssize_t head = 0, size = 0; /* a ring of at most n states (queued: in it) */
-    memcpy(region, old_region, (size_t)n);
+    Py_ssize_t head = 0, size = 0, n_removed = 0; /* a ring of at most n states */
+    if (region != old_region) memcpy(region, old_region, (size_t)n); /* (else in place) */
     memset(queued, 0, (size_t)n);
     for (Py_ssize_t p = 0; p < n; p++)
         if (changed[p] && region[p]) {
@@ -1355,6 +1465,7 @@ static int graph_core(const int64_t *ptr, const Buf *succ, Py_ssize_t nnz, Py_ss
             continue;
         }
         region[p] = 0;
+        removed[n_removed++] = p; /* (W only shrinks: its flips) */
         FOR_PREDS(rptr, rrows, rnnz, n, n_a, p, s, {
             if (region[s] && !queued[s]) {
                 queued[s] = 1;
@@ -1365,10 +1476,11 @@ static int graph_core(const int64_t *ptr, const Buf *succ, Py_ssize_t nnz, Py_ss
         });
     }
     memcpy(redo, changed, (size_t)n);
-    for (Py_ssize_t p = 0; p < n; p++)
-        if ((old_region[p] != 0) != (region[p] != 0))
-            FOR_PREDS(rptr, rrows, rnnz, n, n_a, p, s, { redo[s] = 1; });
-    memcpy(actions, old_actions, (size_t)(n * n_a));
+    for (Py_ssize_t i = 0; i < n_removed; i++) {
+        int64_t p = removed[i];
+        FOR_PREDS(rptr, rrows, rnnz, n, n_a, p, s, { redo[s] = 1; });
+    }
+    if (actions != old_actions) memcpy(actions, old_actions, (size_t)(n * n_a));
     for (Py_ssize_t p = 0; p < n; p++) {
         if (!redo[p]) continue;
         for (Py_ssize_t a = 0; a < n_a; a++) {
@@ -1399,6 +1511,7 @@ typedef struct {
     Py_ssize_t n, n_a, k, n_p, n_e;
     int64_t sink;
     Py_ssize_t m_mdp, m_prod, m_rev, n_added;
+    int inplace;
 } Absorb;
 
 static int absorb_run(Absorb *x, int64_t *scratch, Edge *edges, unsigned char *queued,
@@ -1432,12 +1545,6 @@ static int absorb_run(Absorb *x, int64_t *scratch, Edge *edges, unsigned char *q
     for (Py_ssize_t i = 0; i < k; i++) mptr[i + 1] += mptr[i];
     Ints rows_of = {&in[A_ROWS], NULL}, mptr_of = {NULL, mptr};
     unsigned char *df = (unsigned char *)(scratch + k + 1); /* k, then n_p */
-    if (rewrite_core(&in[A_MPTR], &in[A_MSUCC], (const double *)in[A_MPROB].view.buf,
-                     len_of(&in[A_MPTR]) - 1, &rows_of, k, &mptr_of, 0, &in[A_NSUCC],
-                     (const double *)in[A_NPROB].view.buf, (int64_t *)out[O_MPTR].view.buf,
-                     &out[O_MSUCC], (double *)out[O_MPROB].view.buf, len_of(&out[O_MSUCC]), df,
-                     &x->m_mdp))
-        return -1;
     /* the product rows, ascending: marked (ranges were checked above), then read off */
     int64_t *sorted = scratch + k + 1 + (k + 8) / 8; /* n_p */
     memset(marks, 0, (size_t)n_rows);
@@ -1449,17 +1556,7 @@ static int absorb_run(Absorb *x, int64_t *scratch, Edge *edges, unsigned char *q
     for (Py_ssize_t r = 0, i = 0; i < n_p; r++)
         if (marks[r]) sorted[i++] = r;
     Ints prow_of = {NULL, sorted}, ov_of = {&in[A_OVPTR], NULL};
-    df = (unsigned char *)(sorted + n_p);
-    if (rewrite_core(&in[A_PTR], &in[A_SUCC], (const double *)in[A_PROB].view.buf, n_rows,
-                     &prow_of, n_p, &ov_of, 1, &in[A_OVCOL],
-                     (const double *)in[A_OVPROB].view.buf, (int64_t *)out[O_PTR].view.buf,
-                     &out[O_SUCC], (double *)out[O_PROB].view.buf, len_of(&out[O_SUCC]), df,
-                     &x->m_prod))
-        return -1;
-    unsigned char *changed = (unsigned char *)out[O_CHANGED].view.buf;
-    memset(changed, 0, (size_t)n);
-    for (Py_ssize_t i = 0; i < n_p; i++)
-        if (df[i]) changed[sorted[i] / n_a] = 1;
+    unsigned char *pdf = (unsigned char *)(sorted + n_p);
     /* the transitions gained, in entry order (the numpy path's), then by (target, row) */
     int64_t *a_succ = (int64_t *)out[O_ASUCC].view.buf, *a_row = (int64_t *)out[O_AROW].view.buf;
     Py_ssize_t g = 0;
@@ -1474,32 +1571,70 @@ static int absorb_run(Absorb *x, int64_t *scratch, Edge *edges, unsigned char *q
         g++;
     }
     x->n_added = g;
-    if (!g) return 3;
     qsort(edges, (size_t)g, sizeof(Edge), edge_order);
     int64_t *tg = sorted + n_p + (n_p + 8) / 8, *nr = tg + g;
     for (Py_ssize_t i = 0; i < g; i++) {
         tg[i] = edges[i].target;
         nr[i] = edges[i].row;
     }
-    Ints tg_of = {NULL, tg}, nr_of = {NULL, nr};
     const Buf *rp = &in[A_RPTR];
     if (len_of(rp) != n + 1 || at(rp, 0) != 0 || at(rp, n) != len_of(&in[A_RROWS])) return -1;
+    int64_t *mp = (int64_t *)out[O_MPTR].view.buf, *pp = (int64_t *)out[O_PTR].view.buf;
     int64_t *rptr = (int64_t *)out[O_RPTR].view.buf;
-    if (extend_core(rp, &in[A_RROWS], n, n, &tg_of, &nr_of, g, rptr, &out[O_RROWS],
-                    len_of(&out[O_RROWS]), &x->m_rev))
-        return -1;
-    return graph_core((const int64_t *)out[O_PTR].view.buf, &out[O_SUCC], x->m_prod, n, n_a,
-                      rptr, &out[O_RROWS], x->m_rev, changed,
-                      (const unsigned char *)in[A_REGION].view.buf,
+    if (x->inplace) { /* everything checked before anything is written */
+        for (int check = 1; check >= 0; check--) {
+            int rc = rewrite_inplace(mp, &out[O_MSUCC], (double *)out[O_MPROB].view.buf,
+                                     len_of(&in[A_MPTR]) - 1, len_of(&in[A_MSUCC]),
+                                     len_of(&out[O_MSUCC]), &rows_of, k, &mptr_of, 0,
+                                     &in[A_NSUCC], (const double *)in[A_NPROB].view.buf, df,
+                                     &x->m_mdp, check);
+            if (!rc)
+                rc = rewrite_inplace(pp, &out[O_SUCC], (double *)out[O_PROB].view.buf, n_rows,
+                                     len_of(&in[A_SUCC]), len_of(&out[O_SUCC]), &prow_of, n_p,
+                                     &ov_of, 1, &in[A_OVCOL],
+                                     (const double *)in[A_OVPROB].view.buf, pdf, &x->m_prod,
+                                     check);
+            if (!rc && g)
+                rc = extend_inplace(rptr, &out[O_RROWS], n, len_of(&in[A_RROWS]),
+                                    len_of(&out[O_RROWS]), tg, nr, g, &x->m_rev, check);
+            if (rc) return rc == -3 ? 4 : -1;
+        }
+    } else {
+        if (rewrite_core(&in[A_MPTR], &in[A_MSUCC], (const double *)in[A_MPROB].view.buf,
+                         len_of(&in[A_MPTR]) - 1, &rows_of, k, &mptr_of, 0, &in[A_NSUCC],
+                         (const double *)in[A_NPROB].view.buf, mp, &out[O_MSUCC],
+                         (double *)out[O_MPROB].view.buf, len_of(&out[O_MSUCC]), df,
+                         &x->m_mdp))
+            return -1;
+        if (rewrite_core(&in[A_PTR], &in[A_SUCC], (const double *)in[A_PROB].view.buf, n_rows,
+                         &prow_of, n_p, &ov_of, 1, &in[A_OVCOL],
+                         (const double *)in[A_OVPROB].view.buf, pp, &out[O_SUCC],
+                         (double *)out[O_PROB].view.buf, len_of(&out[O_SUCC]), pdf,
+                         &x->m_prod))
+            return -1;
+        Ints tg_of = {NULL, tg}, nr_of = {NULL, nr};
+        if (g && extend_core(rp, &in[A_RROWS], n, n, &tg_of, &nr_of, g, rptr, &out[O_RROWS],
+                             len_of(&out[O_RROWS]), &x->m_rev))
+            return -1;
+    }
+    unsigned char *changed = (unsigned char *)out[O_CHANGED].view.buf;
+    memset(changed, 0, (size_t)n);
+    for (Py_ssize_t i = 0; i < n_p; i++)
+        if (pdf[i]) changed[sorted[i] / n_a] = 1;
+    if (!g) return 3;
+    return graph_core(pp, &out[O_SUCC], x->m_prod, n, n_a, rptr, &out[O_RROWS], x->m_rev,
+                      changed, (const unsigned char *)in[A_REGION].view.buf,
                       (const unsigned char *)in[A_ACTIONS].view.buf,
                       (unsigned char *)out[O_REGION].view.buf,
                       (unsigned char *)out[O_ACTIONS].view.buf,
-                      (unsigned char *)out[O_REDO].view.buf, tg /* n: reused */, queued);
+                      (unsigned char *)out[O_REDO].view.buf, tg /* n: reused */, queued,
+                      tg + n);
 }
 
 static PyObject *absorb_rows(PyObject *self, PyObject *args) {
     PyObject *ins, *outs;
-    if (!PyArg_ParseTuple(args, "O!O!", &PyTuple_Type, &ins, &PyTuple_Type, &outs)) return NULL;
+    int inplace = 0;
+    if (!PyArg_ParseTuple(args, "O!O!|p", &PyTuple_Type, &ins, &PyTuple_Type, &outs, &inplace)) return NULL;
     if (PyTuple_GET_SIZE(ins) != N_IN_ARRAYS + 2 || PyTuple_GET_SIZE(outs) != N_OUT_ARRAYS) {
         PyErr_SetString(PyExc_ValueError, "absorb_rows: expected 25 inputs and 14 outputs");
         return NULL;
@@ -1556,14 +1691,25 @@ static PyObject *absorb_rows(PyObject *self, PyObject *args) {
         if (out_kinds[i] == 'i' && i != O_MSUCC && i != O_SUCC && i != O_RROWS &&
             out[i].view.itemsize != 8)
             ok = 0;
+    if (inplace) { /* the outputs are the inputs' own memory (entry arrays: with room) */
+        static const int pairs[][2] = {{A_MPTR, O_MPTR}, {A_MSUCC, O_MSUCC}, {A_MPROB, O_MPROB},
+                                       {A_PTR, O_PTR},   {A_SUCC, O_SUCC},   {A_PROB, O_PROB},
+                                       {A_RPTR, O_RPTR}, {A_RROWS, O_RROWS}, {A_REGION, O_REGION},
+                                       {A_ACTIONS, O_ACTIONS}};
+        for (size_t i = 0; i < sizeof(pairs) / sizeof(pairs[0]); i++)
+            if (in[pairs[i][0]].view.buf != out[pairs[i][1]].view.buf ||
+                len_of(&out[pairs[i][1]]) < len_of(&in[pairs[i][0]]))
+                ok = 0;
+    }
     if (!ok) {
         PyErr_SetString(PyExc_ValueError, "absorb_rows: array lengths or dtypes do not match");
         goto done;
     }
     /* scratch: mdp pointers (k + 1), k flags, sorted prow, n_p flags,
-     * then targets and rows of the gained transitions (n_e each; at least n for the queue) */
+     * then targets and rows of the gained transitions (n_e each), later the queue and the
+     * states that left W (n each) */
     size_t words = (size_t)(k + 1) + (size_t)(k + 8) / 8 + (size_t)n_p +
-                   (size_t)(n_p + 8) / 8 + 2 * (size_t)n_e + (size_t)n + 1;
+                   (size_t)(n_p + 8) / 8 + 2 * (size_t)n_e + 2 * (size_t)n + 1;
     scratch = (int64_t *)malloc(words * sizeof(int64_t));
     edges = (Edge *)malloc(sizeof(Edge) * (size_t)(n_e > 0 ? n_e : 1));
     queued = (unsigned char *)malloc((size_t)(n * n_a > 0 ? n * n_a : 1)); /* n, or marks */
@@ -1571,7 +1717,7 @@ static PyObject *absorb_rows(PyObject *self, PyObject *args) {
         PyErr_NoMemory();
         goto done;
     }
-    Absorb x = {in, out, n, (Py_ssize_t)n_a, k, n_p, n_e, (int64_t)sink, 0, 0, 0, 0};
+    Absorb x = {in, out, n, (Py_ssize_t)n_a, k, n_p, n_e, (int64_t)sink, 0, 0, 0, 0, inplace};
     int rc;
     Py_BEGIN_ALLOW_THREADS
     rc = absorb_run(&x, scratch, edges, queued, queued); /* (marks used before the queue) */

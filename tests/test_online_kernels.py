@@ -3,6 +3,8 @@ and the skip test's soundness check once more with the numpy paths (native.disab
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from test_skipbound import run_case
@@ -506,3 +508,86 @@ def test_same_decisions_rejects_bad_input() -> None:
         _k.same_decisions(1, 3, q, q[:5], q, none, 0.9, 0.9, 1e-12)
     with pytest.raises(TypeError, match="float64"):
         _k.same_decisions(0, 3, q.astype(np.int64), q, q, none, 0.9, 0.0, 1e-12)
+
+
+def _lying_in_buffers(state: Any, room: int) -> tuple[Any, Any]:
+    """``state`` with its MDP, product, reverse graph, W and actions copied into buffers
+    with ``room`` more entries (absorb.Buffers), and those buffers."""
+    import dataclasses
+
+    from ltlshield.shield.absorb import Buffers
+
+    def spare(a: np.ndarray, extra: int) -> tuple[np.ndarray, np.ndarray]:
+        buf = np.empty(a.size + extra, a.dtype)
+        buf[: a.size] = a
+        return buf, buf[: a.size]
+
+    product = state.product
+    mdp = product.mdp
+    (ms, msv), (mp, mpv) = spare(mdp.succ, room), spare(mdp.prob, room)
+    (ps, psv), (pp, ppv) = spare(product.succ, room), spare(product.prob, room)
+    (rr, rrv) = spare(state.reverse[1], room)
+    buffers = Buffers(
+        (mdp.row_ptr.copy(), ms, mp), (product.row_ptr.copy(), ps, pp),
+        (state.reverse[0].copy(), rr), state.almost_sure.copy(), state.action_mask.ravel().copy(),
+    )  # fmt: skip
+    mdp2 = dataclasses.replace(mdp, row_ptr=buffers.mdp[0], succ=msv, prob=mpv)
+    product2 = dataclasses.replace(product, mdp=mdp2, row_ptr=buffers.product[0], succ=psv,
+                                   prob=ppv)  # fmt: skip
+    state2 = dataclasses.replace(
+        state, product=product2, reverse=(buffers.reverse[0], rrv), almost_sure=buffers.region,
+        action_mask=buffers.actions.reshape(state.action_mask.shape),
+    )  # fmt: skip
+    return state2, buffers
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(30))
+def test_absorb_rows_in_place_matches_copy(seed: int) -> None:
+    """absorb_rows in place (rows rewritten where they lie, the stretches after them moved,
+    the reverse graph merged backwards) gives the copying call's arrays bit for bit; without
+    room it writes nothing and apply_rows copies."""
+    import dataclasses
+
+    from ltlshield.shield.absorb import _apply_compiled, _lies_in, apply_rows
+
+    state, new, _ = _states(seed)
+    product = state.product
+    state = dataclasses.replace(state, reverse=reverse_graph(product))
+    rows = _changed_product_rows(product, state.V, new)
+    if isinstance(rows, str):
+        return
+    want = _apply_compiled(_k, state, product, new, rows)
+    for room in (0, 10_000):
+        state2, buffers = _lying_in_buffers(state, room)
+        assert _lies_in(state2, state2.product, buffers)
+        saved = [np.array(a, copy=True) for a in (*buffers.mdp, *buffers.product)]
+        got = _apply_compiled(_k, state2, state2.product, new, rows, buffers)
+        if want is None:
+            assert got is None
+            continue
+        assert not isinstance(want, str)
+        grows = (want.mdp.succ.size > product.mdp.succ.size
+                 or want.increment.update.product.succ.size > product.succ.size
+                 or want.increment.update.added[0].size > 0)  # fmt: skip
+        if room == 0 and grows:
+            assert isinstance(got, str)  # no room: nothing written
+            for a, b in zip(saved, (*buffers.mdp, *buffers.product), strict=True):
+                _same_bits(a, b, "untouched")
+            again = apply_rows(state2, new, rows, buffers)  # copies instead
+            assert again is not None and again.buffers is not None
+            assert again.buffers.mdp[1] is not buffers.mdp[1]
+            got = again
+        assert got is not None and not isinstance(got, str)
+        g, w = got.increment.update, want.increment.update
+        assert np.array_equal(g.changed, w.changed)
+        for a, b in zip(g.added, w.added, strict=True):
+            assert np.array_equal(a, b)
+        for name in ("row_ptr", "succ", "prob"):
+            _same_bits(getattr(g.product, name), getattr(w.product, name), name)
+            _same_bits(getattr(got.mdp, name), getattr(want.mdp, name), "mdp " + name)
+        for a, b in zip(got.increment.reverse, want.increment.reverse, strict=True):
+            _same_bits(np.asarray(a), np.asarray(b), "reverse")
+        for name in ("region", "actions", "redo"):
+            a, b = getattr(got.increment, name), getattr(want.increment, name)
+            assert np.array_equal(a, b) and a.shape == b.shape, name

@@ -231,3 +231,29 @@ def test_earlier_tables_unchanged_by_later_absorbed_skips(
         assert now.keys() == arrays.keys()
         for name, before in arrays.items():
             assert np.array_equal(now[name], before), name
+
+
+@pytest.mark.parametrize("mode", ["max-risk", "threshold"])
+def test_in_place_absorption_matches_copies(mode: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Absorbing into the last absorption's own arrays (absorb.Buffers: MDP, product, reverse
+    graph, W, actions) gives the log and, after every walk, the solver state that copying
+    them each time gives, bit for bit."""
+    import ltlshield.shield.absorb as absorb_module
+
+    def run(seed: int) -> tuple[list[tuple[str, bool]], dict[str, np.ndarray]]:
+        shield = walk(seed, mode, True)
+        state = shield._synth.state
+        assert state is not None
+        return [(e.kind, e.absorbed) for e in shield.log], _arrays(state)
+
+    seeds = range(3)
+    in_place = [run(seed) for seed in seeds]
+    assert sum(a for log, _ in in_place for _, a in log) > 3
+    monkeypatch.setattr(absorb_module, "_lies_in", lambda *args: False)
+    copied = [run(seed) for seed in seeds]
+    for (log_a, arrays_a), (log_b, arrays_b) in zip(in_place, copied, strict=True):
+        assert log_a == log_b
+        assert arrays_a.keys() == arrays_b.keys()
+        for name in arrays_a:
+            a, b = arrays_a[name], arrays_b[name]
+            assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name

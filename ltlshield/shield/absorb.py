@@ -35,10 +35,14 @@ are those of the last synthesis that built a table.
 them once for a run of skips (before the next re-synthesis; docs/solver.md, "Deferred table
 and reachable set").
 
-Cost: the changed rows, their cone and one copy of each array the state keeps immutable
-(probabilities, values): with the compiled kernels (solve/native.py: ``online``) ~0.5 ms at
-7 400 product states, ~0.9 ms with the numpy paths, a few ms at 10^5 (docs/solver.md,
-"Absorbing a skip").
+Cost: the changed rows, their cone and the arrays the state keeps. The first absorption after
+a re-synthesis copies them (the state a synthesis left is shared with its table, which must
+never change); with the compiled kernels (solve/native.py: ``online``) the copies get room
+for more entries (``Buffers``), and the absorptions that follow rewrite those arrays in
+place (``apply_rows(owned=)``, ``Held.owned``): nothing else holds them, the state absorbed
+from is replaced. ~0.25 ms at 7 400 product states (MiniGrid), ~0.9 ms with the numpy paths,
+a few ms at 10^5 (docs/solver.md, "Absorbing a skip"; docs/shield.md, "Skip tests, seventh
+session").
 """
 
 from __future__ import annotations
@@ -62,15 +66,41 @@ if TYPE_CHECKING:
     from ltlshield.product import ProductMDP
     from ltlshield.shield.synthesis import SolverState
 
-__all__ = ["Applied", "Held", "absorb", "absorb_deferred", "apply_rows", "settle", "with_rows"]
+__all__ = [
+    "Applied",
+    "Buffers",
+    "Held",
+    "absorb",
+    "absorb_deferred",
+    "apply_rows",
+    "settle",
+    "with_rows",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class Buffers:
+    """The arrays one compiled absorption wrote (``absorb_rows``' outputs): the MDP's and the
+    product's row pointers and entry arrays (with room past the used entries), the reverse
+    graph's, W and the almost-sure actions (flat); the absorbed state's arrays are these or
+    views of them. Nothing else holds them (the state a synthesis left is never written), so
+    the next absorption from that state rewrites them in place (``apply_rows(owned=)``)."""
+
+    mdp: tuple[np.ndarray, np.ndarray, np.ndarray]
+    product: tuple[np.ndarray, np.ndarray, np.ndarray]
+    reverse: tuple[np.ndarray, np.ndarray]
+    region: np.ndarray
+    actions: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
 class Applied:
-    """The solver state's model with the new rows: MDP, product update and graph analyses."""
+    """The solver state's model with the new rows: MDP, product update and graph analyses
+    (``buffers``: what they lie in, when a compiled absorption wrote all of them)."""
 
     mdp: MDP
     increment: Increment
+    buffers: Buffers | None = None
 
 
 def with_rows(mdp: MDP, new: NewRows) -> MDP:
@@ -126,7 +156,9 @@ def _replace_rows(
     return ptr, out_succ, out_prob
 
 
-def apply_rows(state: SolverState, new: NewRows, rows: _Rows) -> Applied | None:
+def apply_rows(
+    state: SolverState, new: NewRows, rows: _Rows, owned: Buffers | None = None
+) -> Applied | None:
     """The state's MDP and product with the rows ``new`` (``rows``: their product rows, as
     the skip test found them: ``skipbound._changed_product_rows``) and the updated graph
     analyses; None when that is not a plain rewrite (a row lost a successor: W could grow).
@@ -134,13 +166,24 @@ def apply_rows(state: SolverState, new: NewRows, rows: _Rows) -> Applied | None:
     The product rows built from the changed MDP rows are replaced by the new entries (in
     the MDP row's order, as ``build_product`` writes them; violating rows stay empty), the
     transitions they gained are spliced into the reverse graph and W and the almost-sure
-    actions are updated from the rewritten states (``resynth.graph_step``)."""
+    actions are updated from the rewritten states (``resynth.graph_step``).
+
+    ``owned``: the ``Buffers`` the state's arrays lie in, when the caller holds them alone
+    (``OnlineSkipper``: the state its last absorption installed, the table and the test
+    already decided); the compiled path then rewrites them in place (the state passed in is
+    consumed) unless a row shrinks or the room runs out."""
     product = state.product
     if product is None or state.action_mask is None or not new.rows.size:
         return None
     kernel = online()
     if kernel is not None and state.reverse is not None:
-        return _apply_compiled(kernel, state, product, new, rows)
+        if owned is not None and _lies_in(state, product, owned):
+            done = _apply_compiled(kernel, state, product, new, rows, owned)
+            if not isinstance(done, str):
+                return done  # (else no room: nothing written, copy)
+        copied = _apply_compiled(kernel, state, product, new, rows)
+        assert not isinstance(copied, str)
+        return copied
     live = product.next_q[rows.prow[rows.e_row]] != SINK
     if (live & ~rows.support_grows & (rows.e_prob <= 0)).any():
         return None  # an old successor lost all its mass
@@ -172,24 +215,36 @@ def apply_rows(state: SolverState, new: NewRows, rows: _Rows) -> Applied | None:
 
 
 def _apply_compiled(
-    kernel: Any, state: SolverState, product: ProductMDP, new: NewRows, rows: _Rows
-) -> Applied | None:
+    kernel: Any,
+    state: SolverState,
+    product: ProductMDP,
+    new: NewRows,
+    rows: _Rows,
+    owned: Buffers | None = None,
+) -> Applied | str | None:
     """``apply_rows`` by one ``absorb_rows`` call (the same arrays as ``with_rows``, the
-    product rewrite and ``resynth.graph_step``; entry arrays are views of buffers sized for
-    the old + new entries)."""
+    product rewrite and ``resynth.graph_step``): into new buffers with room past the used
+    entries (``ROOM``), or into ``owned`` in place (``_NO_ROOM`` when they cannot take it:
+    nothing written)."""
     mdp, n, n_a = product.mdp, product.n_states, product.n_actions
     assert state.reverse is not None and state.action_mask is not None
     rev_ptr, rev_rows = state.reverse
     n_e = rows.e_row.size
-    cap_m, cap_p = mdp.succ.size + new.succ.size, product.succ.size + rows.new_col.size
     i64 = np.int64
-    out = (
-        np.empty(mdp.row_ptr.size, i64), np.empty(cap_m, mdp.succ.dtype), np.empty(cap_m),
-        np.empty(product.row_ptr.size, i64), np.empty(cap_p, product.succ.dtype),
-        np.empty(cap_p), np.empty(n, bool), np.empty(n + 1, i64),
-        np.empty(rev_rows.size + n_e, rev_rows.dtype), np.empty(n, bool),
-        np.empty(n * n_a, bool), np.empty(n, bool), np.empty(n_e, i64), np.empty(n_e, i64),
-    )  # fmt: skip
+    small = (np.empty(n, bool), np.empty(n, bool), np.empty(n_e, i64), np.empty(n_e, i64))
+    if owned is not None:
+        big = (*owned.mdp, *owned.product, *owned.reverse, owned.region, owned.actions)
+    else:
+        cap_m = _room(mdp.succ.size + new.succ.size)
+        cap_p = _room(product.succ.size + rows.new_col.size)
+        big = (
+            np.empty(mdp.row_ptr.size, i64), np.empty(cap_m, mdp.succ.dtype), np.empty(cap_m),
+            np.empty(product.row_ptr.size, i64), np.empty(cap_p, product.succ.dtype),
+            np.empty(cap_p), np.empty(n + 1, i64),
+            np.empty(_room(rev_rows.size + n_e), rev_rows.dtype), np.empty(n, bool),
+            np.empty(n * n_a, bool),
+        )  # fmt: skip
+    out = (*big[:6], small[0], *big[6:], small[1], small[2], small[3])
     inputs = (
         mdp.row_ptr, mdp.succ, mdp.prob, new.rows, new.owner, new.succ, new.prob,
         product.row_ptr, product.succ, product.prob, product.next_q, rows.prow, rows.e_row,
@@ -197,20 +252,49 @@ def _apply_compiled(
         rows.new_prob, rev_ptr, rev_rows, state.almost_sure, state.action_mask.ravel(), n_a,
         SINK,
     )  # fmt: skip
-    code, m_mdp, m_prod, m_rev, n_added = kernel.absorb_rows(inputs, out)
+    code, m_mdp, m_prod, m_rev, n_added = kernel.absorb_rows(inputs, out, owned is not None)
     if code == 1:
         return None  # an old successor lost all its mass
+    if code == 4:
+        return _NO_ROOM
     mdp = dataclasses.replace(mdp, row_ptr=out[0], succ=out[1][:m_mdp], prob=out[2][:m_mdp])
     rewritten = dataclasses.replace(
         product, mdp=mdp, row_ptr=out[3], succ=out[4][:m_prod], prob=out[5][:m_prod]
     )
     added = (out[12][:n_added], out[13][:n_added])
     up = ProductUpdate(rewritten, n, out[6], np.zeros(n, dtype=bool), added)
-    if code == 3:  # same graph: same analyses
+    if code == 3:  # same graph: same analyses (in place: still the owned ones)
         same = Increment(up, state.reverse, state.almost_sure, state.action_mask, np.zeros(n, bool))
-        return Applied(mdp, same)
-    actions = out[10].reshape(n, n_a)
-    return Applied(mdp, Increment(up, (out[7], out[8][:m_rev]), out[9], actions, out[11]))
+        mine = None if owned is None else Buffers(out[0:3], out[3:6], owned.reverse,
+                                                  owned.region, owned.actions)  # fmt: skip
+        return Applied(mdp, same, mine)
+    reverse = (out[7], out[8][:m_rev])
+    inc = Increment(up, reverse, out[9], out[10].reshape(n, n_a), out[11])
+    return Applied(mdp, inc, Buffers(out[0:3], out[3:6], out[7:9], out[9], out[10]))
+
+
+ROOM = 8  # copies leave room for len // ROOM + 64 more entries, for in-place rewrites later
+_NO_ROOM = "no room"  # (_apply_compiled: the owned buffers cannot take the rows)
+
+
+def _room(size: int) -> int:
+    return size + size // ROOM + 64
+
+
+def _lies_in(state: SolverState, product: ProductMDP, owned: Buffers) -> bool:
+    """Whether the state's MDP, product, reverse graph, W and actions are ``owned``'s arrays
+    (or views of them)."""
+    mdp, rev = product.mdp, state.reverse
+    if rev is None or state.action_mask is None:
+        return False
+    pairs: list[tuple[np.ndarray, np.ndarray]] = [
+        (mdp.row_ptr, owned.mdp[0]), (mdp.succ, owned.mdp[1]), (mdp.prob, owned.mdp[2]),
+        (product.row_ptr, owned.product[0]), (product.succ, owned.product[1]),
+        (product.prob, owned.product[2]), (state.almost_sure, owned.region),
+        (rev[0], owned.reverse[0]), (rev[1], owned.reverse[1]),
+        (state.action_mask.reshape(-1), owned.actions),
+    ]  # fmt: skip
+    return all(a is b or a.base is b for a, b in pairs)
 
 
 def _rewrite_compiled(
@@ -261,6 +345,7 @@ class Held:
     # (None: not its own, e.g. an unbounded solve's V): nothing else holds them, so the next
     # absorption from that state writes them in place instead of copying
     owned: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
+    buffers: Buffers | None = None  # the arrays the state's model lies in (apply_rows)
 
 
 def absorb(
@@ -333,7 +418,8 @@ def absorb_deferred(
     if inc.update.added[0].size:
         np.logical_or(grown, inc.update.changed, out=grown)
     out = _replaced(state, inc, V, Q, None, None, error, positive)
-    return out, Held(held.table, held.shielded, marked, grown, (None if given else V, Q))
+    mine = (None if given else V, Q)
+    return out, Held(held.table, held.shielded, marked, grown, mine, applied.buffers)
 
 
 def _new_values(

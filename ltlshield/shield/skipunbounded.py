@@ -298,7 +298,10 @@ class OnlineSkipper(Skipper):
             return check
         if synth.rule.horizon is None:
             return check
-        applied = apply_rows(state, new, check.rows)
+        # the test decided: the arrays of the state the last absorption installed (nothing
+        # else holds them) are rewritten in place
+        held = self._held if self._held_for is state and self.defer else None
+        applied = apply_rows(state, new, check.rows, None if held is None else held.buffers)
         if applied is None:
             return check
         self._install(synth, state, applied, check.states, check.q)
