@@ -18,8 +18,10 @@ the region update (solve/region_update.py) and the table's rewrite.
 from __future__ import annotations
 
 import dataclasses
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -121,10 +123,10 @@ def update_product(
     sorted_keys, sorted_index = _sorted_keys(previous, keys_new)
     product = ProductMDP(
         mdp=mdp, automaton=aut,
-        s_of=np.concatenate([previous.s_of, (keys_new // n_q).astype(np.int32)]),
-        q_of=np.concatenate([previous.q_of, (keys_new % n_q).astype(np.int32)]),
+        s_of=appended(previous.s_of, keys_new // n_q),
+        q_of=appended(previous.q_of, keys_new % n_q),
         initial=previous.initial, initial_states=start_idx,
-        next_q=np.concatenate([previous.next_q, grow.new_next_q()]), known=known,
+        next_q=appended(previous.next_q, grow.new_next_q()), known=known,
         row_ptr=row_ptr, succ=succ, prob=prob, sorted_keys=sorted_keys,
         sorted_index=sorted_index,
     )  # fmt: skip
@@ -181,6 +183,51 @@ def _same_graph(
     return ProductUpdate(product, previous.n_states, changed, np.zeros_like(changed), (z, z))
 
 
+class _Buffer:
+    """An array grown at its end in place, and how many of its first items are in use."""
+
+    __slots__ = ("array", "used")
+
+    def __init__(self, array: np.ndarray, used: int) -> None:
+        self.array, self.used = array, used
+
+
+# id(view handed out) -> (weak reference to that view, its buffer)
+_VIEWS: dict[int, tuple[weakref.ref[np.ndarray], _Buffer]] = {}
+
+
+def appended(prefix: np.ndarray, tail: np.ndarray) -> np.ndarray:
+    """``np.concatenate([prefix, tail])`` (``prefix``'s dtype), read-only. When ``prefix`` is
+    a view this function handed out and still the whole used part of its buffer (the
+    previous product's ``s_of``, ``next_q``, keys ...: their items never change), ``tail`` is
+    written past it in place and a longer view of the same buffer returned: no copy of the
+    prefix. Else (another array, a second update from the same prefix, a full buffer) a new
+    buffer with room to double is made. Views are never written where they reach: a buffer
+    is only written past its used part."""
+    n, k = int(prefix.shape[0]), int(tail.shape[0])
+    entry = _VIEWS.get(id(prefix))
+    buf = None
+    if entry is not None and entry[0]() is prefix and prefix.ndim == 1:
+        buf = entry[1]
+        if buf.used != n or buf.array.shape[0] < n + k:
+            buf = None
+    if buf is None:
+        array = np.empty(max(2 * (n + k), 64), dtype=prefix.dtype)
+        array[:n] = prefix
+        buf = _Buffer(array, n)
+    buf.array[n : n + k] = tail
+    buf.used = n + k
+    view = buf.array[: n + k]
+    view.flags.writeable = False
+    _VIEWS[id(view)] = (weakref.ref(view, partial(_forget_view, id(view))), buf)
+    return view
+
+
+def _forget_view(key: int, _: object) -> None:
+    """The entry of a view handed out by ``appended``, dropped with the view."""
+    _VIEWS.pop(key, None)
+
+
 def _sorted_keys(previous: ProductMDP, keys_new: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``previous``'s sorted keys and their product indices with the appended states' keys
     ``keys_new`` (numbered from ``previous.n_states`` on, in that order) merged in."""
@@ -189,8 +236,7 @@ def _sorted_keys(previous: ProductMDP, keys_new: np.ndarray) -> tuple[np.ndarray
     old_keys = previous.sorted_keys
     if not keys_new.size or not old_keys.size or int(keys_new.min()) > int(old_keys[-1]):
         # (new MDP states only, the usual case: their keys follow every previous key)
-        return (np.concatenate([old_keys, keys_new[order]]),
-                np.concatenate([previous.sorted_index, index_new]))  # fmt: skip
+        return appended(old_keys, keys_new[order]), appended(previous.sorted_index, index_new)
     pos = np.searchsorted(old_keys, keys_new)[order]
     return (np.insert(old_keys, pos, keys_new[order]),
             np.insert(previous.sorted_index, pos, index_new))  # fmt: skip

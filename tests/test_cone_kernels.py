@@ -294,3 +294,28 @@ def test_owned_rows_and_row_news_check_their_input() -> None:
         _g.row_news(torn, succ, prow, new, lengths)
     with pytest.raises(ValueError, match="sizes"):
         _g.row_news(ptr, succ, prow, new, lengths[:1])
+
+
+def test_appended_grows_in_place_and_never_rewrites_a_view() -> None:
+    """``product_update.appended``: a chain of appends shares one buffer; a second append
+    from an older view (or a full buffer, or another array) copies, so no view handed out
+    ever changes."""
+    from ltlshield.product_update import appended
+
+    base = np.arange(5, dtype=np.int32)
+    a = appended(base, np.array([5, 6], dtype=np.int64))
+    assert a.dtype == np.int32 and a.tolist() == list(range(7)) and not a.flags.writeable
+    assert not np.shares_memory(a, base)  # (not one of its views: copied)
+    b = appended(a, np.array([7]))
+    assert np.shares_memory(a, b) and b.tolist() == list(range(8))
+    c = appended(a, np.array([70, 71]))  # a second child of a: b holds the buffer's end
+    assert not np.shares_memory(c, b) and c.tolist() == [*range(7), 70, 71]
+    assert a.tolist() == list(range(7)) and b.tolist() == list(range(8))
+    d = appended(b, np.arange(8, 200))  # past the buffer's room: a new one
+    assert d.tolist() == list(range(200)) and b.tolist() == list(range(8))
+    e = appended(d, np.zeros(0, dtype=np.int32))
+    assert e.tolist() == d.tolist() and np.shares_memory(d, e)
+    f = appended(e, np.array([9]))
+    assert f.tolist() == [*range(200), 9] and d.tolist() == list(range(200))
+    with pytest.raises(ValueError):
+        f[0] = 1
