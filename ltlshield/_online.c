@@ -28,6 +28,8 @@
  *                   (shield/skipbound._same_decisions: the rule, fallback ties);
  *   fold_pairs      the kept observations with the (row, successor) pairs recorded since
  *                   added, and their integer count array (shield/online_arrays.fold_pairs);
+ *   pair_rows       some rows of those arrays with the pairs added, without the fold
+ *                   (shield/online_arrays.rows_with_pairs: the skip test's observations);
  *   exact_check     skipbound.decisions_fixed after the changed rows in one call: W's
  *                   leavers, the cone, the bound, Q'_H and the decisions (_exact_compiled);
  *   absorb_rows     absorb.apply_rows in one call: MDP and product rows rewritten, the
@@ -2150,6 +2152,164 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ pair_rows */
+
+static const char pair_rows_doc[] =
+    "pair_rows(r, j, w, pairs, want, n) -> (rows, succ, weight) as bytes\n\n"
+    "The canonical observation entries of the MDP rows want (int64, strictly ascending) once\n"
+    "one count per (row, successor) pair of pairs (flat int64: row, successor, row, ...) is\n"
+    "added to the canonical arrays (r int64 sorted by (row, successor), j successors in\n"
+    "[0, n), w float64): the rows' entries found by binary search, the pairs of those rows\n"
+    "bucketed and sorted, each row's entries and pairs merged (a pair already present adds to\n"
+    "its weight).  Returns int64 rows, successors of j's item size and float64 weights, the\n"
+    "arrays online_arrays.rows_with_pairs' numpy path gives (integer sums: bit for bit).  A\n"
+    "want row's entries out of order, a successor outside [0, n), a negative pair or an odd\n"
+    "pairs length is a ValueError.";
+
+static int cmp_i64(const void *a, const void *b) {
+    int64_t x = *(const int64_t *)a, y = *(const int64_t *)b;
+    return (x > y) - (x < y);
+}
+
+static Py_ssize_t lower_bound(const int64_t *a, Py_ssize_t n, int64_t v) {
+    Py_ssize_t lo = 0, hi = n;
+    while (lo < hi) {
+        Py_ssize_t mid = lo + (hi - lo) / 2;
+        if (a[mid] < v) lo = mid + 1;
+        else hi = mid;
+    }
+    return lo;
+}
+
+static PyObject *pair_rows(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[5];
+    Py_ssize_t n;
+    if (!PyArg_ParseTuple(args, "OOOOOn", &o[0], &o[1], &o[2], &o[3], &o[4], &n)) return NULL;
+    Buf r = {0}, j = {0}, w = {0}, pairs = {0}, want = {0};
+    Arg arrays[] = {
+        {o[0], &r, 'i', 0, "r"},         {o[1], &j, 'i', 0, "j"}, {o[2], &w, 'd', 0, "w"},
+        {o[3], &pairs, 'i', 0, "pairs"}, {o[4], &want, 'i', 0, "want"},
+    };
+    PyObject *result = NULL;
+    Py_ssize_t *seg = NULL, *bucket_at = NULL;
+    int64_t *succs = NULL, *out_r = NULL;
+    char *out_j = NULL;
+    double *out_w = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t nk = len_of(&r), np2 = len_of(&pairs), nw = len_of(&want);
+    if (len_of(&j) != nk || len_of(&w) != nk || r.view.itemsize != 8 ||
+        pairs.view.itemsize != 8 || want.view.itemsize != 8 || np2 % 2 || n < 1 ||
+        (j.view.itemsize == 4 && n - 1 > INT32_MAX)) {
+        PyErr_SetString(PyExc_ValueError,
+                        "pair_rows: expected matching lengths, int64 r, pairs (even length) "
+                        "and want, and n >= 1 (successors fitting j)");
+        goto done;
+    }
+    Py_ssize_t np_ = np2 / 2, js = j.view.itemsize;
+    const int64_t *rr = (const int64_t *)r.view.buf, *pp = (const int64_t *)pairs.view.buf;
+    const int64_t *ww_ = (const int64_t *)want.view.buf;
+    const double *wv = (const double *)w.view.buf;
+    seg = malloc(((size_t)nw * 2 + 1) * sizeof(Py_ssize_t));
+    bucket_at = malloc(((size_t)nw + 2) * sizeof(Py_ssize_t));
+    succs = malloc(((size_t)np_ + 1) * sizeof(int64_t));
+    if (!seg || !bucket_at || !succs) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    int bad = 0;
+    Py_ssize_t room = 0, m = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t k = 0; k < nw && !bad; k++)
+        if (ww_[k] < 0 || ww_[k] == INT64_MAX || (k && ww_[k] <= ww_[k - 1])) bad = 1;
+    /* each want row's segment of r, checked: its row only, successors ascending in [0, n) */
+    for (Py_ssize_t k = 0; k < nw && !bad; k++) {
+        Py_ssize_t lo = lower_bound(rr, nk, ww_[k]), hi = lower_bound(rr, nk, ww_[k] + 1);
+        if (hi < lo) hi = lo;
+        for (Py_ssize_t t = lo; t < hi && !bad; t++) {
+            int64_t jt = at(&j, t);
+            if (rr[t] != ww_[k] || jt < 0 || jt >= (int64_t)n || (t > lo && jt <= at(&j, t - 1)))
+                bad = 1;
+        }
+        seg[2 * k] = lo;
+        seg[2 * k + 1] = hi;
+        room += hi - lo;
+    }
+    /* the pairs of want rows, bucketed by row (counting sort), each bucket sorted */
+    for (Py_ssize_t k = 0; k <= nw; k++) bucket_at[k] = 0;
+    for (Py_ssize_t q = 0; q < np_ && !bad; q++) {
+        int64_t a = pp[2 * q], b = pp[2 * q + 1];
+        if (a < 0 || b < 0 || b >= (int64_t)n) {
+            bad = 1;
+            break;
+        }
+        Py_ssize_t k = lower_bound(ww_, nw, a);
+        if (k < nw && ww_[k] == a) bucket_at[k + 1]++;
+    }
+    for (Py_ssize_t k = 0; k < nw && !bad; k++) bucket_at[k + 1] += bucket_at[k];
+    if (!bad) {
+        for (Py_ssize_t q = 0; q < np_; q++) {
+            int64_t a = pp[2 * q];
+            Py_ssize_t k = lower_bound(ww_, nw, a);
+            if (k < nw && ww_[k] == a) succs[bucket_at[k]++] = pp[2 * q + 1];
+        }
+        /* bucket_at[k] now ends bucket k; shift back so bucket k = [at[k], at[k + 1]) */
+        for (Py_ssize_t k = nw; k > 0; k--) bucket_at[k] = bucket_at[k - 1];
+        bucket_at[0] = 0;
+        for (Py_ssize_t k = 0; k < nw; k++) {
+            Py_ssize_t lo = bucket_at[k], hi = bucket_at[k + 1];
+            if (hi - lo > 1) qsort(succs + lo, (size_t)(hi - lo), sizeof(int64_t), cmp_i64);
+        }
+        room += bucket_at[nw];
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "pair_rows: want not strictly ascending and non-negative, a want row's "
+                        "entries not canonical, or a pair outside [0, n)");
+        goto done;
+    }
+    out_r = malloc(((size_t)room + 1) * 8);
+    out_j = malloc(((size_t)room + 1) * (size_t)js);
+    out_w = malloc(((size_t)room + 1) * 8);
+    if (!out_r || !out_j || !out_w) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t k = 0; k < nw; k++) {
+        Py_ssize_t t = seg[2 * k], t_end = seg[2 * k + 1];
+        Py_ssize_t q = bucket_at[k], q_end = bucket_at[k + 1];
+        while (t < t_end || q < q_end) {
+            int64_t jt = t < t_end ? at(&j, t) : INT64_MAX, sq = q < q_end ? succs[q] : INT64_MAX;
+            int64_t succ = jt < sq ? jt : sq;
+            double weight = 0.0;
+            if (jt == succ) weight = wv[t++];
+            while (q < q_end && succs[q] == succ) {
+                weight += 1.0;
+                q++;
+            }
+            out_r[m] = ww_[k];
+            if (js == 4) ((int32_t *)out_j)[m] = (int32_t)succ;
+            else ((int64_t *)out_j)[m] = succ;
+            out_w[m] = weight;
+            m++;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    result = Py_BuildValue("(y#y#y#)", (const char *)out_r, m * 8, out_j, m * js,
+                           (const char *)out_w, m * 8);
+done:
+    free(seg);
+    free(bucket_at);
+    free(succs);
+    free(out_r);
+    free(out_j);
+    free(out_w);
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
      backward_depth_doc},
@@ -2165,6 +2325,7 @@ static PyMethodDef methods[] = {
     {"absorb_rows", absorb_rows, METH_VARARGS, absorb_rows_doc},
     {"exact_check", exact_check, METH_VARARGS, exact_check_doc},
     {"fold_pairs", fold_pairs, METH_VARARGS, fold_pairs_doc},
+    {"pair_rows", pair_rows, METH_VARARGS, pair_rows_doc},
     {NULL, NULL, 0, NULL},
 };
 

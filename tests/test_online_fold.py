@@ -122,3 +122,55 @@ def test_pairs_array_converts_only_what_was_appended() -> None:
     assert again.tolist() == [1, 2, 3, 4, 5, 6]
     assert online_arrays.pairs_array([7, 8], (pairs, again)).tolist() == [7, 8]  # a new list
     assert online_arrays.pairs_array(pairs, (pairs, again)) is again
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_compiled_pair_rows_equal_the_numpy_ones(seed: int) -> None:
+    """``rows_with_pairs`` (the skip test's observations: some rows with the pairs added,
+    nothing folded) by ``_online.pair_rows`` and by numpy: the same arrays, bit for bit."""
+    kernel()
+    rng = np.random.default_rng(100 + seed)
+    n = int(rng.integers(1, 30))
+    n_rows = n * int(rng.integers(1, 4))
+    obs = observed(rng, n, n_rows, int(rng.integers(0, 80)), frac=seed % 5 == 2)
+    add = pairs(rng, n, n_rows, int(rng.integers(1, 60)))
+    want = np.unique(rng.integers(n_rows, size=int(rng.integers(1, 12))))
+    if seed % 4 == 1:  # (rows with pairs for sure)
+        want = np.union1d(want, add[0::2][:3])
+    got = online_arrays.rows_with_pairs(obs, add, want, n)
+    with native.disabled():
+        want_arrays = online_arrays.rows_with_pairs(obs, add, want, n)
+    for x, y in zip(got, want_arrays, strict=True):
+        assert same(x, y)
+
+
+def test_pair_rows_refuses_bad_input() -> None:
+    k = kernel()
+    r = np.array([0, 0, 2], np.int64)
+    j = np.array([0, 1, 1], np.int32)
+    w = np.array([1.0, 2.0, 3.0])
+    add = np.array([0, 1, 2, 0, 0, 1], np.int64)
+    rows, succ, weight = k.pair_rows(r, j, w, add, np.array([0, 2], np.int64), 2)
+    assert np.frombuffer(rows, np.int64).tolist() == [0, 0, 2, 2]
+    assert np.frombuffer(succ, np.int32).tolist() == [0, 1, 0, 1]
+    assert np.frombuffer(weight).tolist() == [1.0, 4.0, 1.0, 3.0]
+    bad = [
+        (r, j, w, add, np.array([2, 0], np.int64), 2),  # want not ascending
+        (r, j, w, add, np.array([-1], np.int64), 2),  # negative row
+        (r, j, w, add, np.array([2**63 - 1], np.int64), 2),  # (row + 1 would overflow)
+        (r, np.array([1, 0, 1], np.int32), w, add, np.array([0], np.int64), 2),  # unsorted
+        (r, np.array([0, 3, 1], np.int32), w, add, np.array([0], np.int64), 2),  # j >= n
+        (r, j, w, np.array([0, 5], np.int64), np.array([0], np.int64), 2),  # pair succ >= n
+        (r, j, w, np.array([-3, 0], np.int64), np.array([0], np.int64), 2),  # negative pair
+        (r, j, w, add[:3], np.array([0], np.int64), 2),  # odd pairs length
+        (r, j[:2], w, add, np.array([0], np.int64), 2),  # lengths differ
+        (r, j, w, add, np.array([0], np.int64), 0),  # n < 1
+        (r.astype(np.int32), j, w, add, np.array([0], np.int64), 2),  # r must be int64
+    ]
+    for args in bad:
+        with pytest.raises(ValueError):
+            k.pair_rows(*args)
+    with pytest.raises(TypeError):
+        k.pair_rows(r, j, w.astype(np.float32), add, np.array([0], np.int64), 2)
+    with pytest.raises(TypeError):
+        k.pair_rows(r, j, w, [0, 1], np.array([0], np.int64), 2)

@@ -182,7 +182,17 @@ def rows_with_pairs(
     """The canonical observation arrays of the rows ``want`` (distinct, ascending, not
     empty) once the flat (row, successor) ``pairs`` (int64, one count each;
     ``OnlineModel.record``) are added to ``observed``: only those rows' entries and pairs
-    are touched."""
+    are touched. With the compiled kernels (solve/native.py: ``online``) one ``pair_rows``
+    call (the same arrays: the rows' segments by binary search, their pairs bucketed and
+    merged); else the rows' keys with the pairs' summed by ``summed_by_key``."""
+    kernel = online()
+    if kernel is not None and pairs.size:  # (one call: no sort of the rows' keys)
+        got = kernel.pair_rows(observed[0], observed[1], observed[2], pairs, want, n)
+        j_type = observed[1].dtype
+        return (
+            np.frombuffer(got[0], dtype=np.int64), np.frombuffer(got[1], dtype=j_type),
+            np.frombuffer(got[2], dtype=np.float64),
+        )  # fmt: skip
     r = observed[0]
     pos = ranges(np.searchsorted(r, want, "left"), np.searchsorted(r, want, "right"))
     hit = None
