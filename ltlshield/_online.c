@@ -2171,14 +2171,23 @@ static int cmp_i64(const void *a, const void *b) {
     return (x > y) - (x < y);
 }
 
+/* The first index of a (ascending, n items) whose item is >= v; branch-free steps (a
+ * conditional move each: the searches' outcomes are unpredictable). */
 static Py_ssize_t lower_bound(const int64_t *a, Py_ssize_t n, int64_t v) {
-    Py_ssize_t lo = 0, hi = n;
-    while (lo < hi) {
-        Py_ssize_t mid = lo + (hi - lo) / 2;
-        if (a[mid] < v) lo = mid + 1;
-        else hi = mid;
+    if (n <= 0) return 0;
+    const int64_t *base = a;
+    while (n > 1) {
+        Py_ssize_t half = n / 2;
+        base = base[half] < v ? base + half : base;
+        n -= half;
     }
-    return lo;
+    return (base - a) + (*base < v);
+}
+
+/* The index of v in want (ascending, n items), or -1. */
+static Py_ssize_t bucket_search(const int64_t *want, Py_ssize_t n, int64_t v) {
+    Py_ssize_t k = lower_bound(want, n, v);
+    return k < n && want[k] == v ? k : -1;
 }
 
 static PyObject *pair_rows(PyObject *self, PyObject *args) {
@@ -2193,6 +2202,7 @@ static PyObject *pair_rows(PyObject *self, PyObject *args) {
     };
     PyObject *result = NULL;
     Py_ssize_t *seg = NULL, *bucket_at = NULL;
+    int32_t *slot = NULL;
     int64_t *succs = NULL, *out_r = NULL;
     char *out_j = NULL;
     double *out_w = NULL;
@@ -2235,24 +2245,43 @@ static PyObject *pair_rows(PyObject *self, PyObject *args) {
         seg[2 * k + 1] = hi;
         room += hi - lo;
     }
-    /* the pairs of want rows, bucketed by row (counting sort), each bucket sorted */
+    /* the pairs of want rows, bucketed by row (counting sort), each bucket sorted; a pair's
+     * bucket by a dense table over want's span when it is small (else binary search) */
     for (Py_ssize_t k = 0; k <= nw; k++) bucket_at[k] = 0;
+    int64_t first = 0, span = 0;
+    if (!bad && nw) {  /* (want checked: ascending, non-negative, no overflow) */
+        first = ww_[0];
+        span = ww_[nw - 1] - first + 1;
+    }
+    int dense = !bad && nw && nw < INT32_MAX && span <= 4 * (int64_t)(np_ + nw) + 4096;
+    if (dense) {
+        slot = malloc((size_t)span * sizeof(int32_t));
+        if (!slot) dense = 0;
+        else {
+            memset(slot, 0xff, (size_t)span * sizeof(int32_t));
+            for (Py_ssize_t k = 0; k < nw; k++) slot[ww_[k] - first] = (int32_t)k;
+        }
+    }
+#define BUCKET_OF(A)                                                                          \
+    (dense ? ((A) - first < span && (A) >= first ? (Py_ssize_t)slot[(A) - first] : -1)        \
+           : bucket_search(ww_, nw, (A)))
     for (Py_ssize_t q = 0; q < np_ && !bad; q++) {
         int64_t a = pp[2 * q], b = pp[2 * q + 1];
         if (a < 0 || b < 0 || b >= (int64_t)n) {
             bad = 1;
             break;
         }
-        Py_ssize_t k = lower_bound(ww_, nw, a);
-        if (k < nw && ww_[k] == a) bucket_at[k + 1]++;
+        Py_ssize_t k = BUCKET_OF(a);
+        if (k >= 0) bucket_at[k + 1]++;
     }
     for (Py_ssize_t k = 0; k < nw && !bad; k++) bucket_at[k + 1] += bucket_at[k];
     if (!bad) {
         for (Py_ssize_t q = 0; q < np_; q++) {
             int64_t a = pp[2 * q];
-            Py_ssize_t k = lower_bound(ww_, nw, a);
-            if (k < nw && ww_[k] == a) succs[bucket_at[k]++] = pp[2 * q + 1];
+            Py_ssize_t k = BUCKET_OF(a);
+            if (k >= 0) succs[bucket_at[k]++] = pp[2 * q + 1];
         }
+#undef BUCKET_OF
         /* bucket_at[k] now ends bucket k; shift back so bucket k = [at[k], at[k + 1]) */
         for (Py_ssize_t k = nw; k > 0; k--) bucket_at[k] = bucket_at[k - 1];
         bucket_at[0] = 0;
@@ -2301,6 +2330,7 @@ static PyObject *pair_rows(PyObject *self, PyObject *args) {
                            (const char *)out_w, m * 8);
 done:
     free(seg);
+    free(slot);
     free(bucket_at);
     free(succs);
     free(out_r);

@@ -174,3 +174,21 @@ def test_pair_rows_refuses_bad_input() -> None:
         k.pair_rows(r, j, w.astype(np.float32), add, np.array([0], np.int64), 2)
     with pytest.raises(TypeError):
         k.pair_rows(r, j, w, [0, 1], np.array([0], np.int64), 2)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_pair_rows_over_a_wide_span_of_rows(seed: int) -> None:
+    """Wanted rows far apart (the kernel finds a pair's row by binary search instead of its
+    dense table): still the numpy path's arrays."""
+    kernel()
+    rng = np.random.default_rng(200 + seed)
+    n, n_rows = 7, 300_000
+    obs = observed(rng, n, n_rows, 400)
+    add = pairs(rng, n, n_rows, 50)
+    add[0::2][:10] = obs[0][:10]  # (pairs on rows with entries)
+    want = np.unique(np.concatenate([[0, n_rows - 1], obs[0][:6], add[0::2][:8]]))
+    got = online_arrays.rows_with_pairs(obs, add, want, n)
+    with native.disabled():
+        expected = online_arrays.rows_with_pairs(obs, add, want, n)
+    for x, y in zip(got, expected, strict=True):
+        assert same(x, y)
