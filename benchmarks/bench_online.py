@@ -45,7 +45,8 @@ run's timings then include the probe, so quote them from a run without it).
 
 ``--stages``: in the MiniGrid runs with the skip test on and off (the absorbing ones), the
 CPU time per call of the skip test's stages (row estimates, the product rows, the rows
-applied, the exact check, the absorption) and of a re-synthesis's work around
+applied, the exact check — ``_exact_compiled`` when compiled, ``_recomputed`` otherwise —,
+the absorption, ``Skipper.check_rows`` as a whole) and of a re-synthesis's work around
 ``Synthesizer.run`` (``counts``, the settle of deferred skips, ``_set_table``), each function
 wrapped by a process-time counter for that run only.
 """
