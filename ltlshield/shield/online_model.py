@@ -93,6 +93,7 @@ class OnlineModel:
     def _init_model(self) -> None:
         """States, labels and prior pseudo-counts per row (r = s * n_actions + a)."""
         self._states: list[str] = []
+        self._states_kept: tuple[str, ...] = ()  # _states as a tuple, kept (states only append)
         self._s_index: dict[str, int] = {}
         self._raw_names: dict[str, Any] = {}  # the user's objects for names (labels, prior)
         self._label_sets: list[frozenset[str]] = []
@@ -306,13 +307,20 @@ class OnlineModel:
         first = self._initial_name or (self._starts[0] if self._starts else None)
         initial = 0 if first is None else self._s_index[first]
         counts = Counts(
-            tuple(self._states), self._actions, initial, tuple(self._label_sets),
+            self._states_tuple(), self._actions, initial, tuple(self._label_sets),
             self._label_array(),
             r, j.astype(np.int32, copy=False), c, pr, pj.astype(np.int32, copy=False), pv,
         )  # fmt: skip
         self._since = record_rows(counts, self._since, self._rewritten, KEPT_LINEAGE)
         self._rewritten = []
         return counts
+
+    def _states_tuple(self) -> tuple[str, ...]:
+        """``tuple(_states)``, made again only when states were added (7 600 names: ~0.06
+        ms a copy, for every ``counts()``)."""
+        if len(self._states_kept) != len(self._states):
+            self._states_kept = tuple(self._states)
+        return self._states_kept
 
     def _label_array(self) -> np.ndarray:
         """``_state_label`` as a read-only int32 array, kept: states are only appended, so
