@@ -188,8 +188,15 @@ static inline int row_range(const Rows *g, int64_t r, int64_t *lo, int64_t *hi, 
     return (*lo < 0 || *hi < *lo || *hi > g->nnz) ? -1 : 0;
 }
 
-/* sum_j P'(r, j) x[j]; -1 in *bad when a column is out of range */
-static inline double row_sum(const Rows *g, int64_t r, const double *x, int *bad) {
+/* V_0 of state c: 1 when its old row has an entry (known does not change), else 0 */
+static inline double alive(const Rows *g, int64_t c) {
+    return at(g->ptr, c * g->n_a) < at(g->ptr, (c + 1) * g->n_a) ? 1.0 : 0.0;
+}
+
+/* sum_j P'(r, j) x[j], x[j] read where mark[j] and V_0 elsewhere (mark NULL: x everywhere);
+ * -1 in *bad when a column is out of range */
+static inline double row_sum(const Rows *g, int64_t r, const double *x,
+                             const unsigned char *mark, int *bad) {
     int64_t lo, hi;
     int over;
     if (row_range(g, r, &lo, &hi, &over)) {
@@ -205,7 +212,7 @@ static inline double row_sum(const Rows *g, int64_t r, const double *x, int *bad
             *bad = 1;
             return 0.0;
         }
-        s += p[j] * x[c];
+        s += p[j] * (mark && !mark[c] ? alive(g, c) : x[c]);
     }
     return s;
 }
@@ -261,11 +268,9 @@ static int finite_run(const Rows *g, const Ints *cone, Py_ssize_t m, const unsig
         level_start = level_end;
     }
     *closure = tail;
-    /* V_0: the old product's rows decide "alive" (known does not change) */
-    for (Py_ssize_t p = 0; p < n; p++) {
-        int64_t lo = at(g->ptr, p * n_a), hi = at(g->ptr, (p + 1) * n_a);
-        values[p] = hi > lo ? 1.0 : 0.0;
-    }
+    /* V_0 on the closure (the old product's rows decide "alive": known does not change);
+     * the states past it are read as V_0 where they are met (row_sum with mark) */
+    for (Py_ssize_t i = 0; i < tail; i++) values[queue[i]] = alive(g, queue[i]);
     /* the iterated states: closure, alive, not fixed (compacted in the queue's front) */
     Py_ssize_t n_upd = 0;
     for (Py_ssize_t i = 0; i < tail; i++) {
@@ -280,7 +285,7 @@ static int finite_run(const Rows *g, const Ints *cone, Py_ssize_t m, const unsig
                 int64_t p = queue[i];
                 double best = -INFINITY;
                 for (Py_ssize_t a = 0; a < n_a; a++) {
-                    double s = row_sum(g, p * n_a + a, values, &bad);
+                    double s = row_sum(g, p * n_a + a, values, mark, &bad);
                     if (s > best) best = s;
                 }
                 next[i] = best;
@@ -299,7 +304,8 @@ static int finite_run(const Rows *g, const Ints *cone, Py_ssize_t m, const unsig
     }
     for (Py_ssize_t i = 0; i < m; i++) {
         int64_t p = ints_at(cone, i);
-        for (Py_ssize_t a = 0; a < n_a; a++) out[i * n_a + a] = row_sum(g, p * n_a + a, values, &bad);
+        for (Py_ssize_t a = 0; a < n_a; a++)
+            out[i * n_a + a] = row_sum(g, p * n_a + a, values, mark, &bad);
     }
     rc = bad ? -1 : 0;
 fail:
