@@ -897,10 +897,11 @@ static const char changed_rows_doc[] =
     "mdp_prob, known, rows, new_owner, new_succ, new_prob, sorted_keys, sorted_index, next_q,\n"
     "V, n_q, n_actions, initial); outputs = (prow, which, cost, half_d, e_row, e_succ, grows,\n"
     "e_prob, changed, new_ptr, new_col, new_prob), sized for every product row (rows x n_q)\n"
-    "and entry (their union entries x n_q); changed (bool) must be all False and new_ptr is\n"
-    "written whole.  Per changed MDP row the union of the old and new successors (ascending,\n"
-    "old before new on a tie; sums in that order), d its L1 change; per product row (s, q) of\n"
-    "it (q ascending) its union entries with the product successor ((succ, next q), or the\n"
+    "and entry (their union entries x n_q); changed (bool) must be all False; new_ptr (one\n"
+    "entry per product row + 1) is written only at r and r + 1 of every changed row r and at\n"
+    "its end (the overlay's size): a sparse pointer, read only where changed.  Per changed\n"
+    "MDP row the union of the old and new successors (ascending, old before new on a tie;\n"
+    "sums in that order), d its L1 change; per product row (s, q) of it (q ascending) its union entries with the product successor ((succ, next q), or the\n"
     "restart (succ, initial) when the row violates), cost d/2 (1 - min V over the live\n"
     "successors) and d/2 (0 when violating).  Returns (0, product rows, entries), or (1, 0, 0)\n"
     "when a row had no data or has no new entry, (2, 0, 0) when a successor is not in the\n"
@@ -930,6 +931,16 @@ static int64_t find_state(const Buf *keys, const Buf *index, int64_t key) {
                                                                                 : -1;
 }
 
+/* a changed product row and its position in prow (sorted by the row: rows are distinct) */
+typedef struct {
+    int64_t row, at;
+} RowAt;
+
+static int by_row(const void *a, const void *b) {
+    int64_t x = ((const RowAt *)a)->row, y = ((const RowAt *)b)->row;
+    return (x > y) - (x < y);
+}
+
 static PyObject *changed_rows(PyObject *self, PyObject *args) {
     PyObject *ins, *outs;
     if (!PyArg_ParseTuple(args, "O!O!", &PyTuple_Type, &ins, &PyTuple_Type, &outs)) return NULL;
@@ -948,6 +959,7 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
     PyObject *result = NULL;
     Entry *buf = NULL;
     int64_t *counts = NULL;
+    RowAt *order = NULL;
     for (int i = 0; i < 24; i++) {
         PyObject *o = i < 12 ? PyTuple_GET_ITEM(ins, i) : PyTuple_GET_ITEM(outs, i - 12);
         if (get(o, &b[i], kinds[i], i >= 12, names[i])) goto done;
@@ -1001,7 +1013,8 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
     }
     buf = (Entry *)malloc(sizeof(Entry) * (size_t)(longest + n_new + 1));
     counts = (int64_t *)malloc(sizeof(int64_t) * (size_t)(cap_p > 0 ? cap_p : 1));
-    if (!buf || !counts) {
+    order = (RowAt *)malloc(sizeof(RowAt) * (size_t)(cap_p > 0 ? cap_p : 1));
+    if (!buf || !counts || !order) {
         PyErr_NoMemory();
         goto done;
     }
@@ -1118,21 +1131,33 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
             np_++;
         }
     }
-    if (!code && !bad) { /* the overlay: live entries by product row */
-        /* new_ptr holds the counts (one pass over the rows), then their running sums; the
-         * entries go to each changed row's cursor (counts[i], the product row prow[i]) */
-        memset(new_ptr, 0, sizeof(int64_t) * (size_t)(n_rows + 1));
-        for (Py_ssize_t e = 0; e < ne; e++)
-            if (e_prob[e] > 0) new_ptr[prow[e_row[e]] + 1]++;
-        for (Py_ssize_t r = 0; r < n_rows; r++) new_ptr[r + 1] += new_ptr[r];
-        for (Py_ssize_t i = 0; i < np_; i++) counts[i] = new_ptr[prow[i]];
-        for (Py_ssize_t e = 0; e < ne; e++) {
-            if (e_prob[e] > 0) {
-                int64_t to = counts[e_row[e]]++;
-                new_col[to] = e_succ[e];
-                new_pr[to] = e_prob[e];
-            }
+    if (!code && !bad) { /* the overlay: live entries by product row, ascending */
+        /* only the changed rows' pointers are written (no pass over all product rows):
+         * the changed rows sorted (order), their live entries laid out in that order (the
+         * numpy path's stable argsort), new_ptr[r] and new_ptr[r + 1] written for every
+         * changed r (r + 1 may be the next changed row's start: the same value) and
+         * new_ptr[n_rows] = the overlay's size; counts[i]: row i's first union entry */
+        for (Py_ssize_t i = 0, e = 0; i < np_; i++) { /* e_row ascends: row i's entries */
+            order[i].row = prow[i];
+            order[i].at = i;
+            counts[i] = e;
+            while (e < ne && e_row[e] == i) e++;
         }
+        if (np_ > 1) qsort(order, (size_t)np_, sizeof(RowAt), by_row);
+        int64_t to = 0;
+        for (Py_ssize_t j = 0; j < np_; j++) {
+            int64_t i = order[j].at, r = order[j].row;
+            new_ptr[r] = to;
+            for (Py_ssize_t e = counts[i]; e < ne && e_row[e] == i; e++) {
+                if (e_prob[e] > 0) {
+                    new_col[to] = e_succ[e];
+                    new_pr[to] = e_prob[e];
+                    to++;
+                }
+            }
+            new_ptr[r + 1] = to;
+        }
+        new_ptr[n_rows] = to;
     }
     Py_END_ALLOW_THREADS
     if (bad) {
@@ -1146,6 +1171,7 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
 done:
     free(buf);
     free(counts);
+    free(order);
     for (int i = 0; i < 24; i++) release(&b[i]);
     return result;
 }

@@ -174,7 +174,36 @@ def test_changed_rows_match_numpy(seed: int) -> None:
     for name in want.__dataclass_fields__:
         g, w = getattr(got, name), getattr(want, name)
         assert g.dtype == w.dtype and g.shape == w.shape, name
+        if name == "new_ptr":  # sparse: defined at r, r + 1 of the changed rows and the end
+            defined = np.concatenate([want.prow, want.prow + 1, [w.size - 1]])
+            g, w = g[defined], w[defined]
         assert np.array_equal(g.view(np.uint8), w.view(np.uint8)), name  # bit for bit
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(12))
+def test_overlay_pointer_is_read_only_where_changed(seed: int) -> None:
+    """The overlay's row pointer is sparse (changed_rows writes only the changed rows' r and
+    r + 1): every reader gives the same arrays with the other entries poisoned."""
+    import dataclasses
+
+    from ltlshield.shield.skipbound import _bound, _overlay_rows
+
+    state, product, rows, rng = _changed_or_skip(seed)
+    defined = np.zeros(rows.new_ptr.size, dtype=bool)
+    defined[np.concatenate([rows.prow, rows.prow + 1, [rows.new_ptr.size - 1]])] = True
+    poisoned = np.where(defined, rows.new_ptr, np.int64(2**62))
+    bad = dataclasses.replace(rows, new_ptr=poisoned)
+    cone = np.flatnonzero(rng.random(product.n_states) < 0.4).astype(np.int64)
+    fixed = state.almost_sure & (rng.random(product.n_states) < 0.5)
+    for a, b in zip(_overlay_rows(product, rows, cone), _overlay_rows(product, bad, cone)):
+        assert np.array_equal(a, b)
+    assert np.array_equal(_bound(product, rows, 5, cone), _bound(product, bad, 5, cone))
+    assert np.array_equal(_recomputed(product, rows, 5, cone, fixed),
+                          _recomputed(product, bad, 5, cone, fixed))  # fmt: skip
+    with native.disabled():
+        assert np.array_equal(_recomputed(product, rows, 5, cone, fixed),
+                              _recomputed(product, bad, 5, cone, fixed))  # fmt: skip
 
 
 def _same_bits(a: np.ndarray, b: np.ndarray, name: str) -> None:

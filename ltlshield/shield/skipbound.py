@@ -388,9 +388,11 @@ class _Rows:
     e_prob: np.ndarray  # float64[e]: P'(p, a, successor); 0 for violating rows
     half_d: np.ndarray  # float64[r]: d/2, half the L1 distance of the old and new rows
     # the new rows as an overlay on the product's CSR: which product rows changed, and their
-    # live entries (P' > 0) by product row (row pointer over all product rows)
+    # live entries (P' > 0) by product row, ascending. The row pointer is sparse: only
+    # new_ptr[r], new_ptr[r + 1] of a changed row r and new_ptr[-1] (the overlay's size) are
+    # defined (the compiled changed_rows writes no other entry: no pass over all rows)
     changed: np.ndarray  # bool[n * n_actions]
-    new_ptr: np.ndarray  # int64[n * n_actions + 1]
+    new_ptr: np.ndarray  # int64[n * n_actions + 1], defined where changed (and at its end)
     new_col: np.ndarray  # int64[k]
     new_prob: np.ndarray  # float64[k]
 
@@ -552,9 +554,10 @@ def _overlay_rows(
     pos, length = entries_of_rows(product.row_ptr, local_rows)
     local = np.arange(local_rows.size)
     r_of = np.repeat(local, length)
-    keep = ~np.repeat(rows.changed[local_rows], length)
-    pos_new, length_new = entries_of_rows(rows.new_ptr, local_rows)
-    r_all = np.concatenate([r_of[keep], np.repeat(local, length_new)])
+    over = rows.changed[local_rows]
+    keep = ~np.repeat(over, length)
+    pos_new, length_new = entries_of_rows(rows.new_ptr, local_rows[over])  # (sparse pointer)
+    r_all = np.concatenate([r_of[keep], np.repeat(local[over], length_new)])
     col = np.concatenate([product.succ[pos[keep]].astype(np.int64), rows.new_col[pos_new]])
     prob = np.concatenate([product.prob[pos[keep]], rows.new_prob[pos_new]])
     return r_all, col, prob, local_rows
