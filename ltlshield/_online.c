@@ -72,14 +72,27 @@ static const char backward_depth_doc[] =
     "(-1: no limit).  Returns the number of states reached (seeds included).  Depths equal\n"
     "solve/warm.affected_depth's; indices are range-checked (ValueError).";
 
+static int bfs_from(const Buf *ptr, const Buf *rows, Py_ssize_t n_a, int64_t *depth,
+                    Py_ssize_t n, const unsigned char *expand, int64_t steps, int64_t *queue,
+                    Py_ssize_t tail, Py_ssize_t *reached);
+
 static int bfs_back(const Buf *ptr, const Buf *rows, Py_ssize_t n_a, int64_t *depth,
                     Py_ssize_t n, const unsigned char *expand, int64_t steps, int64_t *queue,
                     Py_ssize_t *reached) {
-    Py_ssize_t head = 0, tail = 0, nnz = len_of(rows);
+    Py_ssize_t tail = 0;
     for (Py_ssize_t p = 0; p < n; p++) {
         if (depth[p] == 0) queue[tail++] = p;
         else if (depth[p] != -1) return -1;
     }
+    return bfs_from(ptr, rows, n_a, depth, n, expand, steps, queue, tail, reached);
+}
+
+/* bfs_back from the seeds queue[0:tail] (distinct, depth 0; depth -1 on every other state):
+ * no pass over all states.  queue[0:*reached] lists the reached states afterwards. */
+static int bfs_from(const Buf *ptr, const Buf *rows, Py_ssize_t n_a, int64_t *depth,
+                    Py_ssize_t n, const unsigned char *expand, int64_t steps, int64_t *queue,
+                    Py_ssize_t tail, Py_ssize_t *reached) {
+    Py_ssize_t head = 0, nnz = len_of(rows);
     while (head < tail) {
         int64_t p = queue[head++];
         int64_t d = depth[p];
@@ -1848,6 +1861,8 @@ static int bound_run(const Rows *g, const int64_t *cone, Py_ssize_t m, const int
     return 0;
 }
 
+static int cmp_i64(const void *a, const void *b);
+
 /* Scratch: depth (n int64), queue (n int64), fixed (n bytes), flags (n_p bytes), q_old,
  * width (cap * n_a doubles each), admitted (cap * n_a bytes), fallback (cap bytes). */
 static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fixed,
@@ -1876,10 +1891,12 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
         any_grows = 1;
     }
     memcpy(fixed, region, (size_t)n);
+    /* depth: -1 on every state once; each search below starts from its seeds in the queue
+     * and is undone on the states it reached (no other pass over all states) */
+    memset(depth, 0xff, sizeof(int64_t) * (size_t)n);
     if (any_grows) {
         if (x->kind == 2) return 10;
-        int leavers = 0;
-        for (Py_ssize_t p = 0; p < n; p++) depth[p] = -1;
+        Py_ssize_t seeds = 0;
         for (Py_ssize_t i = 0; i < n_p; i++) { /* skipbound._region_leavers */
             int64_t r = at(&in[X_PROW], i);
             if (r < 0 || r >= n_rows) return -1;
@@ -1893,36 +1910,50 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
                 if (c < 0 || c >= n) return -1;
                 leaves = !region[c];
             }
-            if (!leaves) {
+            if (!leaves && depth[p] != 0) {
                 depth[p] = 0;
-                leavers = 1;
+                queue[seeds++] = p;
             }
         }
-        if (leavers) {
+        if (seeds) {
             if (x->safe < 0) return 11;
             if (x->safe == 0) return 12;
             Py_ssize_t reached;
-            if (bfs_back(&in[X_RPTR], &in[X_RROWS], n_a, depth, n, region, x->horizon - 1, queue,
-                         &reached))
+            if (bfs_from(&in[X_RPTR], &in[X_RROWS], n_a, depth, n, region, x->horizon - 1, queue,
+                         seeds, &reached))
                 return -1;
-            for (Py_ssize_t p = 0; p < n; p++)
-                if (depth[p] >= 0) fixed[p] = 0;
+            for (Py_ssize_t i = 0; i < reached; i++) {
+                fixed[queue[i]] = 0;
+                depth[queue[i]] = -1;
+            }
         }
     }
     int moves = 0;
     for (Py_ssize_t i = 0; i < n_p && !moves; i++) moves = cost[i] > 0;
     if (!moves) return 13;
     /* the cone: seeds are the rows with cost > 0 or a gained successor */
-    for (Py_ssize_t p = 0; p < n; p++) depth[p] = -1;
-    for (Py_ssize_t i = 0; i < n_p; i++)
-        if (cost[i] > 0 || (flags[i] & 1)) depth[at(&in[X_PROW], i) / n_a] = 0;
+    Py_ssize_t seeds = 0;
+    for (Py_ssize_t i = 0; i < n_p; i++) {
+        int64_t p = at(&in[X_PROW], i) / n_a;
+        if ((cost[i] > 0 || (flags[i] & 1)) && depth[p] != 0) {
+            depth[p] = 0;
+            queue[seeds++] = p;
+        }
+    }
     Py_ssize_t reached;
-    if (bfs_back(&in[X_RPTR], &in[X_RROWS], n_a, depth, n, NULL, x->horizon - 1, queue, &reached))
+    if (bfs_from(&in[X_RPTR], &in[X_RROWS], n_a, depth, n, NULL, x->horizon - 1, queue, seeds,
+                 &reached))
         return -1;
     int64_t *cone = (int64_t *)x->out[X_CONE].view.buf;
-    Py_ssize_t m = 0;
-    for (Py_ssize_t p = 0; p < n; p++)
-        if (depth[p] >= 0) cone[m++] = p;
+    Py_ssize_t m = reached;
+    if (m * 16 > n) { /* most of the states: one scan gives them sorted */
+        m = 0;
+        for (Py_ssize_t p = 0; p < n; p++)
+            if (depth[p] >= 0) cone[m++] = p;
+    } else { /* the reached states, sorted (distinct) */
+        memcpy(cone, queue, sizeof(int64_t) * (size_t)m);
+        qsort(cone, (size_t)m, sizeof(int64_t), cmp_i64);
+    }
     x->size = m;
     if (m > x->max_cone || m > x->cap) return 14;
     Rows g = {ptr, succ, &in[X_PROB], &in[X_OVPTR], &in[X_OVCOL], &in[X_OVPROB],
