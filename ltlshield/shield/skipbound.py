@@ -160,6 +160,12 @@ class Check:
     rows: _Rows | None = None  # the changed product rows (with ``values``, when fixed)
 
 
+def _unmoved(n_actions: int, rows: _Rows | None = None) -> Check:
+    """A fixed check that moved no value: no cone states, no Q'_H rows (built when needed)."""
+    none, no_q = np.zeros(0, dtype=np.int64), np.zeros((0, n_actions))
+    return Check(True, 0.0, 0, states=none, q=no_q, rows=rows)
+
+
 def _give_up(reason: str) -> Check:
     return Check(False, float("inf"), 0, reason)
 
@@ -196,10 +202,8 @@ def decisions_fixed(
     ``Check.q``; computed when only the bound ran), for shield/absorb.py."""
     if rule.robust or rule.horizon is None:
         return _give_up("robust or unbounded rule")
-    none = np.zeros(0, dtype=np.int64)
-    no_q = np.zeros((0, product.n_actions))
     if rule.horizon == 0 or not new.rows.size:
-        return Check(True, 0.0, 0, states=none, q=no_q) if values else Check(True, 0.0, 0)
+        return _unmoved(product.n_actions) if values else Check(True, 0.0, 0)
     rows = _changed_product_rows(product, V, new)
     if isinstance(rows, str):
         return _give_up(rows)
@@ -228,7 +232,7 @@ def decisions_fixed(
     if not np.any(rows.cost > 0):  # no value moves
         if not values:
             return Check(True, 0.0, 0)
-        return Check(True, 0.0, 0, states=none, q=no_q, rows=rows)
+        return _unmoved(product.n_actions, rows)
     if probe is not None and probe.size and exact and product.n_states <= PROBE_MAX:
         # the exact Q'_H of the unsafe state first (its forward closure only): a decision
         # that changes there decides the test at a fraction of the cone's cost
@@ -309,8 +313,7 @@ def _exact_compiled(
     if status == _NO_MOVE:
         if not values:
             return Check(True, 0.0, 0)
-        none = np.zeros(0, dtype=np.int64)
-        return Check(True, 0.0, 0, states=none, q=np.zeros((0, n_a)), rows=rows)
+        return _unmoved(n_a, rows)
     if status == _LARGE_CONE:
         return Check(False, float("inf"), size, "the cone is most of the product")
     bound = bound if bound_first else float("nan")
