@@ -196,7 +196,8 @@ def test_overlay_pointer_is_read_only_where_changed(seed: int) -> None:
     bad = dataclasses.replace(rows, new_ptr=poisoned)
     cone = np.flatnonzero(rng.random(product.n_states) < 0.4).astype(np.int64)
     fixed = state.almost_sure & (rng.random(product.n_states) < 0.5)
-    for a, b in zip(_overlay_rows(product, rows, cone), _overlay_rows(product, bad, cone)):
+    got, want = _overlay_rows(product, bad, cone), _overlay_rows(product, rows, cone)
+    for a, b in zip(got, want, strict=True):
         assert np.array_equal(a, b)
     assert np.array_equal(_bound(product, rows, 5, cone), _bound(product, bad, 5, cone))
     assert np.array_equal(_recomputed(product, rows, 5, cone, fixed),
