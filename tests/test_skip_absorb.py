@@ -186,6 +186,44 @@ def test_absorbed_skips_test_only_fresh_rows(monkeypatch: pytest.MonkeyPatch) ->
     assert sizes[True] < sizes[False]
 
 
+@pytest.mark.parametrize("absorb", [True, False])
+def test_resynthesis_after_skips_gets_every_row_since_the_last(
+    absorb: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A re-synthesis after skips is given every row with new data since the last synthesis
+    (the skips' rows are kept pending, grown in place on each skip), and nothing else."""
+    taken: list[set[int]] = []  # the rows each trigger took, since the last one
+    given: list[tuple[int, set[int]]] = []  # (triggers so far, changed_rows) per synthesis
+    take, run = online_module.OnlineShield._take_changed, Synthesizer.run
+
+    def take_spy(self: Any) -> set[int]:
+        rows = take(self)
+        taken.append(set(rows))
+        return rows
+
+    def run_spy(self: Synthesizer, counts: Any, *args: Any, **kwargs: Any) -> Any:
+        rows = kwargs.get("changed_rows")
+        if rows is not None:
+            given.append((len(taken), {int(r) for r in rows}))
+        return run(self, counts, *args, **kwargs)
+
+    monkeypatch.setattr(online_module.OnlineShield, "_take_changed", take_spy)
+    monkeypatch.setattr(Synthesizer, "run", run_spy)
+    monkeypatch.setattr(online_module, "OnlineSkipper", partial(OnlineSkipper, absorb=absorb))
+    shield = audited_walk(5, "max-risk", finite=True, steps=1500)
+    assert shield.lost == 0
+    assert sum(e.kind == "skipped" for e in shield.log) > 0
+    last, checked = 0, 0
+    for upto, rows in given:
+        if upto == 0:
+            continue  # the first synthesis
+        since = set().union(*taken[last:upto])
+        checked += len(taken[last:upto]) > 1  # skips came before this one
+        assert rows == since
+        last = upto
+    assert checked > 0
+
+
 def _arrays(state: SolverState) -> dict[str, np.ndarray]:
     """Every array of a solver state that an absorption rewrites (copies, for later)."""
     product = state.product

@@ -373,7 +373,6 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         assert old is not None
         start = time.perf_counter()
         fresh = self._take_changed()  # new data since the last synthesis or skip test
-        rows = fresh | self._pending  # new to the last synthesis that built a table
         where = (self.t, reason, s, q, action)
         why = ""
         if self.skip_unchanged and reason in SKIPPABLE:
@@ -388,14 +387,15 @@ class OnlineShield(OnlineSaving, OnlineCursor):
                 new_rows = self.row_estimates(sorted(test))
                 check = self._skipper.check_rows(self._synth, new_rows, at)
                 if check.fixed:
-                    self._pending, self._dirty = rows, set()  # still new to the last synthesis
-                    self._unabsorbed = set() if check.absorbed else test
+                    self._pending |= fresh  # still new to the last synthesis (in place: O(fresh))
+                    self._dirty, self._unabsorbed = set(), set() if check.absorbed else test
                     seconds = time.perf_counter() - start
                     skip = Resynthesis(*where, seconds, 0, self.observations, False, check.cone,
                                        "skipped", absorbed=check.absorbed)  # fmt: skip
                     self.log.append(skip)
                     return False
                 why = check.reason
+        rows = fresh | self._pending  # new to the last synthesis that built a table
         counts = self.counts()
         self._skipper.settle(self._synth)  # what absorbed skips deferred (shield/absorb.py)
         self._synth.initial_states = tuple(self._starts)
