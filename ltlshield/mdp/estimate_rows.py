@@ -30,7 +30,12 @@ __all__ = ["estimate_rows"]
 
 
 def estimate_rows(
-    previous: Counts, previous_mdp: MDP, counts: Counts, rows: np.ndarray, kernel: Any = None
+    previous: Counts,
+    previous_mdp: MDP,
+    counts: Counts,
+    rows: np.ndarray,
+    kernel: Any = None,
+    settled: np.ndarray | None = None,
 ) -> tuple[MDP, np.ndarray] | None:
     """``estimate(counts)`` (point estimate) and the sorted MDP rows whose data (known,
     successors, probabilities bit for bit) differ from ``previous_mdp`` = ``estimate(previous)``
@@ -41,7 +46,11 @@ def estimate_rows(
     with only those rows changed (other rows, the states, actions, initial state or labels of
     the old states differ) or its entries are not sorted by row. ``kernel``: the compiled
     stretch compares and copies (``solve.native.growth()``: ``equal_outside``,
-    ``splice_rows``), or None (numpy; the same results)."""
+    ``splice_rows``), or None (numpy; the same results). ``settled``: sorted rows of old
+    states whose estimate from ``counts`` the caller knows ``previous_mdp`` already holds bit
+    for bit (an online shield's skips absorbed them into the solver state's MDP, and their
+    counts did not change since): they are neither estimated nor compared, and do not differ.
+    Only used with recorded rows (lineage); without it the outside check needs them."""
     n_old, n_a = previous.n_states, previous.n_actions
     n_new = counts.n_states
     since = rows_since(counts, previous)  # recorded by the code that made ``counts``
@@ -55,6 +64,12 @@ def estimate_rows(
     extra = [] if since is None else [since[since < n_rows]]
     todo = distinct(np.concatenate([hint, np.arange(n_old * n_a, n_rows, dtype=np.int64), *extra]))
     check = since is None
+    if settled is not None and not check and len(settled) and len(todo):
+        settled = np.asarray(settled, dtype=np.int64)
+        settled = settled[settled < n_old * n_a]  # rows of appended states are estimated
+        at = np.minimum(np.searchsorted(settled, todo), max(len(settled) - 1, 0))
+        if len(settled):
+            todo = todo[settled[at] != todo]
     got = None
     if kernel is not None:
         got = _compiled_rows(kernel, previous, counts, todo, n_new, check)

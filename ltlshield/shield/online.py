@@ -399,8 +399,8 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         counts = self.counts()
         self._skipper.settle(self._synth)  # what absorbed skips deferred (shield/absorb.py)
         self._synth.initial_states = tuple(self._starts)
-        taken = online_base.sorted_rows(rows)
-        new = self._synth.run(counts, changed_rows=taken)
+        taken, settled = online_base.taken_rows(rows, self._pending - fresh - self._unabsorbed)
+        new = self._synth.run(counts, changed_rows=taken, settled_rows=settled)
         seconds = time.perf_counter() - start
         changed, decisions = table_changes(old, new)
         self._set_table(new, taken)

@@ -155,8 +155,10 @@ def model_step(
     model: Any,
     changed_rows: Sequence[int] | np.ndarray | None,
     built: tuple[Any, ...],
+    settled: np.ndarray | None = None,
 ) -> ModelStep | None:
-    """Stage 1 (module docstring), or None when the incremental path does not apply."""
+    """Stage 1 (module docstring), or None when the incremental path does not apply.
+    ``settled``: rows whose estimate ``prev``'s MDP already holds (``estimate_rows``)."""
     if changed_rows is None or not isinstance(model, Counts):
         return None
     if prev is None or prev.counts is None or prev.product is None or prev.built is None:
@@ -169,8 +171,9 @@ def model_step(
     from ltlshield.solve.native import growth
 
     got = estimate_rows(
-        prev.counts, prev.product.mdp, model, np.asarray(changed_rows), kernel=growth()
-    )
+        prev.counts, prev.product.mdp, model, np.asarray(changed_rows), kernel=growth(),
+        settled=settled,
+    )  # fmt: skip
     if got is None:
         return None
     mdp, rows = got

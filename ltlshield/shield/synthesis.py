@@ -311,9 +311,12 @@ class Synthesizer:
         warm: bool = True,
         progress: bool = False,
         stages: _Stages | None = None,
+        settled_rows: np.ndarray | None = None,
     ) -> ShieldTable:
         """A new table from ``model`` (MDP, Counts or counts path); ``warm=False`` solves from
-        scratch. ``changed_rows``: MDP rows with new data, a hint for the warm start."""
+        scratch. ``changed_rows``: MDP rows with new data, a hint for the warm start.
+        ``settled_rows``: sorted rows among them whose estimate the solver state's MDP already
+        holds bit for bit (an online shield's absorbed skips: ``mdp.estimate_rows``)."""
         own = stages is None
         st = _Stages(progress, 5) if stages is None else stages
         rule = self.rule
@@ -327,7 +330,9 @@ class Synthesizer:
                     from ltlshield.mdp.counts import load_counts
 
                     model = load_counts(model)
-                mdp, rule, step = self._estimate(model, rule, changed_rows, built, reuse)
+                mdp, rule, step = self._estimate(
+                    model, rule, changed_rows, built, reuse, settled_rows
+                )
             with st.stage("product"):
                 product, same, update = self._product_of(mdp, built, reuse, step)
             levels: LevelResult | None = None
@@ -411,12 +416,13 @@ class Synthesizer:
         changed_rows: Sequence[int] | np.ndarray | None,
         built: tuple[Any, ...],
         reuse: bool,
+        settled: np.ndarray | None = None,
     ) -> tuple[MDP, Rule, ModelStep | None]:
         """The MDP (and the rule, told about a robust model's support), checked against the
         spec; only the changed rows estimated when the run can be incremental (resynth.py)."""
         step = None
         if reuse and rule.confidence is None:
-            step = model_step(self.state, model, changed_rows, built)
+            step = model_step(self.state, model, changed_rows, built, settled)
         if step is None:
             mdp = named_states(load_mdp(model, rule.confidence, self.support))
             rule = _support_of_model(rule, mdp)
