@@ -384,17 +384,7 @@ class Synthesizer:
         stats = _stats(product, solved, decision, mdp, timings, shielded)
         if levels is not None:
             stats["levels"] = level_stats(levels, self.parts.monitor, int(product.initial))
-        stats["warnings"] = vacuity(
-            rule,
-            initial_fallback=bool(decision.fallback[int(product.initial)]),
-            fallback=stats["shielded_fallback_states"],
-            states=stats["shielded_reachable_states"],
-        )
-        for message in stats["warnings"]:
-            key = message.split(":", 1)[0]
-            if key not in self._warned:  # once per synthesizer (online: not per re-synthesis)
-                self._warned.add(key)
-                warnings.warn(message, ShieldWarning, stacklevel=3)
+        stats["warnings"] = self._warn_vacuity(rule, decision, product, stats)
         stats["timings"]["stats"] = round(time.perf_counter() - start, 6)
         stats["timings"]["total"] = round(stats["timings"]["total"] + stats["timings"]["stats"], 6)
         table.stats.update(stats)
@@ -408,6 +398,24 @@ class Synthesizer:
         )  # fmt: skip
         _STATES[table] = self.state
         return table
+
+    def _warn_vacuity(
+        self, rule: Rule, decision: Decision, product: ProductMDP, stats: dict[str, Any]
+    ) -> list[str]:
+        """The table's vacuity warnings (``stats["warnings"]``), each kind warned once per
+        synthesizer (online: not per re-synthesis)."""
+        messages = vacuity(
+            rule,
+            initial_fallback=bool(decision.fallback[int(product.initial)]),
+            fallback=stats["shielded_fallback_states"],
+            states=stats["shielded_reachable_states"],
+        )
+        for message in messages:
+            key = message.split(":", 1)[0]
+            if key not in self._warned:
+                self._warned.add(key)
+                warnings.warn(message, ShieldWarning, stacklevel=4)
+        return messages
 
     def _estimate(
         self,
