@@ -27,6 +27,11 @@ def _product(seed: int) -> ProductMDP:
     return build_product(translate("G !crash"), pit_grid_mdp(9, 7, seed=seed))
 
 
+def _sized(product: ProductMDP) -> tuple[ProductMDP, int, int]:
+    """The product with its numbers of states and actions (the refusal tests' arguments)."""
+    return product, product.n_states, product.n_actions
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_alive_states_is_any_enabled_action(seed: int) -> None:
     product = _product(seed)
@@ -71,11 +76,10 @@ def test_region_fixpoint_is_the_numpy_rounds(seed: int) -> None:
         assert np.array_equal(got, true_w)
 
 
+@needs_kernels
 def test_forward_and_region_kernels_check_their_input() -> None:
-    if _g is None:
-        pytest.skip("compiled kernels not built")
-    product = _product(0)
-    n, n_a = product.n_states, product.n_actions
+    assert _g is not None
+    product, n, n_a = _sized(_product(0))
     ptr, succ = product.row_ptr, np.ascontiguousarray(product.succ)
     rptr, rrows = reverse_graph(product)
     mark = np.zeros(n, dtype=bool)
@@ -157,9 +161,9 @@ def test_warm_sweeps_are_the_numpy_sweeps(seed: int, horizon: int) -> None:
     assert np.array_equal(got_v.view(np.int64), want_v.view(np.int64))
 
 
+@needs_kernels
 def test_warm_sweeps_checks_its_input() -> None:
-    if _g is None:
-        pytest.skip("compiled kernels not built")
+    assert _g is not None
     product = _product(1)
     n, n_a = product.n_states, product.n_actions
     ptr, succ, prob = product.row_ptr, np.ascontiguousarray(product.succ), product.prob
@@ -248,11 +252,10 @@ def test_owned_rows_and_row_news_are_the_numpy_answers(seed: int) -> None:
         assert a[0] == b[0] and np.array_equal(a[1], b[1])
 
 
+@needs_kernels
 def test_owned_rows_and_row_news_check_their_input() -> None:
-    if _g is None:
-        pytest.skip("compiled kernels not built")
-    product = _product(0)
-    n, n_a = product.n_states, product.n_actions
+    assert _g is not None
+    product, n, n_a = _sized(_product(0))
     keys, index = product.sorted_keys, np.ascontiguousarray(product.sorted_index)
     rows = np.array([0, 1, 5], dtype=np.int64)
     _g.owned_rows(rows, n_a, 1, keys, index, n)
