@@ -11,10 +11,10 @@ from ltlshield.automata.translate import translate
 from ltlshield.mdp.generate import pit_grid_mdp, random_mdp
 from ltlshield.product import ProductMDP, build_product
 from ltlshield.solve import native
-from ltlshield.solve.qualitative import almost_sure_region, any_action
+from ltlshield.solve.qualitative import alive_states, almost_sure_region, any_action
 from ltlshield.solve.region_update import update_region
 from ltlshield.solve.rows import reverse_graph
-from ltlshield.solve.warm import alive_states, forward_closure
+from ltlshield.solve.warm import forward_closure
 
 _g = native.growth()
 needs_kernels = pytest.mark.skipif(_g is None, reason="compiled kernels not built")

@@ -128,6 +128,14 @@ def any_action(rows: np.ndarray, n_a: int) -> np.ndarray:
     return out
 
 
+def alive_states(product: ProductMDP) -> np.ndarray:
+    """bool[n]: states with an enabled action (a non-empty row): ``any_action(
+    product.enabled)`` by one compare of the row pointer at the states' first rows (the
+    pointer is monotone, so a state's rows hold entries iff its pointer span is non-empty)."""
+    n_a, ptr = product.n_actions, product.row_ptr
+    return np.asarray(ptr[n_a::n_a] > ptr[:-1:n_a], dtype=bool)
+
+
 def almost_sure_actions(product: ProductMDP, region: np.ndarray) -> np.ndarray:
     """bool[n, n_actions]: actions that do not violate and keep every successor in ``region``.
 

@@ -24,8 +24,8 @@ from ltlshield.solve import native
 from ltlshield.solve.layout import Iterator, Layout, layers_from, make_layout
 from ltlshield.solve.policy_chain import policy_bounds
 from ltlshield.solve.qualitative import (
+    alive_states,
     almost_sure_region_actions,
-    any_action,
     positive_region,
 )
 from ltlshield.solve.robust import RobustRows
@@ -145,7 +145,7 @@ def safety_values(
     full = q_backup(product, robust)
     if horizon is None:
         return _unbounded(product, full, robust, init, tol, max_iterations, region, reverse)
-    alive = any_action(product.enabled, n_a)  # strided: numpy's short-axis any is slow
+    alive = alive_states(product)
     values: np.ndarray = np.asarray(alive, dtype=np.float64)
     if horizon == 0:
         q0 = product.enabled.reshape(n, n_a).astype(np.float64)

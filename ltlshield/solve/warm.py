@@ -31,7 +31,7 @@ from ltlshield.mdp.csr import distinct, entries_of_rows, grown
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
 from ltlshield.solve.native import growth, online
-from ltlshield.solve.qualitative import any_action
+from ltlshield.solve.qualitative import alive_states, any_action
 from ltlshield.solve.rows import gather, reverse_graph, rows_matvec
 from ltlshield.solve.values import SafetyValues, max_over_actions
 
@@ -160,14 +160,6 @@ def forward_closure(product: ProductMDP, start: np.ndarray, steps: int) -> np.nd
         frontier = states[~mark[states]].astype(np.int64)
         mark[frontier] = True
     return mark
-
-
-def alive_states(product: ProductMDP) -> np.ndarray:
-    """bool[n]: states with an enabled action (a non-empty row): ``any_action(
-    product.enabled)`` by one compare of the row pointer at the states' first rows (the
-    pointer is monotone, so a state's rows hold entries iff its pointer span is non-empty)."""
-    n_a, ptr = product.n_actions, product.row_ptr
-    return np.asarray(ptr[n_a::n_a] > ptr[:-1:n_a], dtype=bool)
 
 
 def carry(
