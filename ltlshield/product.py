@@ -96,12 +96,17 @@ class ProductMDP:
         """Product indices of the pairs (s, q), vectorized; -1 where (s, q) is not reachable."""
         n_q = max(self.automaton.n_states, 1)
         s_arr, q_arr = np.asarray(s, dtype=np.int64), np.asarray(q, dtype=np.int64)
-        key = s_arr * n_q + q_arr
-        pos = np.searchsorted(self.sorted_keys, key)
-        pos_c = np.minimum(pos, max(self.n_states - 1, 0))
         valid = (q_arr >= 0) & (q_arr < n_q) & (s_arr >= 0)
-        hit = valid & (pos < self.n_states) & (self.sorted_keys[pos_c] == key)
-        return np.where(hit, self.sorted_index[pos_c], -1).astype(np.int64)
+        return np.where(valid, self.index_of_keys(s_arr * n_q + q_arr), -1)
+
+    def index_of_keys(self, key: np.ndarray) -> np.ndarray:
+        """Product indices of the keys s * n_q + q of valid pairs (s >= 0, 0 <= q < n_q),
+        -1 where not a state: one search of the sorted keys."""
+        n = self.n_states
+        if not n:
+            return np.full(np.shape(key), -1, dtype=np.int64)
+        pos = np.minimum(np.searchsorted(self.sorted_keys, key), n - 1)
+        return np.where(self.sorted_keys[pos] == key, self.sorted_index[pos], -1).astype(np.int64)
 
     def to_networkx(self) -> nx.MultiDiGraph:
         """A ``networkx.MultiDiGraph`` for inspection only: nodes p with ``s``/``q``, edges per

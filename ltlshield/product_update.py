@@ -307,16 +307,6 @@ def _row_news(
     return bool(member(old_keys, new_keys).all()), ~member(new_keys, old_keys)
 
 
-def _index_of_keys(product: ProductMDP, keys: np.ndarray) -> np.ndarray:
-    """``product.index_of(keys // n_q, keys % n_q)`` for keys s * n_q + q of valid pairs
-    (s >= 0, 0 <= q < n_q): one search of the sorted keys, without splitting them."""
-    sorted_keys, n = product.sorted_keys, product.n_states
-    if not n:
-        return np.full(keys.shape, -1, dtype=np.int64)
-    pos = np.minimum(np.searchsorted(sorted_keys, keys), n - 1)
-    return np.where(sorted_keys[pos] == keys, product.sorted_index[pos], -1).astype(np.int64)
-
-
 def _c(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a)
 
@@ -360,7 +350,7 @@ class _Growth:
 
     def _lookup_old(self, keys: np.ndarray) -> np.ndarray:
         """``lookup`` for keys of previous MDP states."""
-        out = _index_of_keys(self.previous, keys)
+        out = self.previous.index_of_keys(keys)
         miss = out < 0
         if not miss.any():
             return out
