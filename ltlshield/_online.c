@@ -34,6 +34,9 @@
  *                   leavers, the cone, the bound, Q'_H and the decisions (_exact_compiled);
  *   absorb_rows     absorb.apply_rows in one call: MDP and product rows rewritten, the
  *                   reverse graph extended, W and the almost-sure actions updated;
+ *   group_pairs     the recorded pairs grouped per (row, successor), the new ones merged in;
+ *   pair_estimates  Eq. 7's estimates of some rows from the prior, the kept observations and
+ *                   the grouped pairs in one call (OnlineModel.row_estimates);
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before it
  * is used (ValueError, never a crash); the loops run without the GIL.
@@ -2403,6 +2406,367 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ group_pairs */
+
+static const char group_pairs_doc[] =
+    "group_pairs(dr, dj, dc, pairs, start) -> (rows, succ, count) as bytearrays\n\n"
+    "The recorded (row, successor) pairs grouped: dr/dj/dc (int64, int64, float64) are\n"
+    "canonical (sorted by (row, successor), no pair twice, counts > 0); pairs[start:] (a list\n"
+    "of ints, flat: row, successor, row, ...; OnlineModel.record's list, read in place) are\n"
+    "pairs recorded since, one count each.  Returns the canonical arrays of both together (a\n"
+    "pair's count is its dc plus its number of new items: integer sums, exact).  Sorts only\n"
+    "the new pairs (a radix sort of 64-bit keys; O(D + T)): the skip test's pairs, grouped\n"
+    "per row once, not scanned again per test (online_arrays.group_pairs).  Groups out of\n"
+    "order, an item not an int, a negative row or successor or an odd number of new items\n"
+    "is a ValueError.";
+
+typedef struct {
+    int64_t row, succ;
+} Pair;
+
+static int cmp_pair(const void *a, const void *b) {
+    const Pair *x = (const Pair *)a, *y = (const Pair *)b;
+    if (x->row != y->row) return (x->row > y->row) - (x->row < y->row);
+    return (x->succ > y->succ) - (x->succ < y->succ);
+}
+
+/* Sorts keys[0:n] (LSD radix, 8 bits a pass; a pass whose digit is the same for every key
+ * is skipped) with scratch tmp[0:n]; the sorted keys end in keys. */
+static void radix_sort_u64(uint64_t *keys, uint64_t *tmp, Py_ssize_t n) {
+    size_t count[256];
+    uint64_t *src = keys, *dst = tmp;
+    for (int shift = 0; shift < 64; shift += 8) {
+        memset(count, 0, sizeof(count));
+        for (Py_ssize_t i = 0; i < n; i++) count[(src[i] >> shift) & 0xff]++;
+        if (count[(src[0] >> shift) & 0xff] == (size_t)n) continue;
+        size_t sum = 0;
+        for (int d = 0; d < 256; d++) {
+            size_t c = count[d];
+            count[d] = sum;
+            sum += c;
+        }
+        for (Py_ssize_t i = 0; i < n; i++) dst[count[(src[i] >> shift) & 0xff]++] = src[i];
+        uint64_t *x = src;
+        src = dst;
+        dst = x;
+    }
+    if (src != keys) memcpy(keys, src, (size_t)n * sizeof(uint64_t));
+}
+
+/* Three bytearrays of m int64 / int64 / float64 items from C arrays (NULL on error). */
+static PyObject *three_bytearrays(const int64_t *a, const int64_t *b, const double *c,
+                                  Py_ssize_t m) {
+    PyObject *x = PyByteArray_FromStringAndSize((const char *)a, m * 8);
+    PyObject *y = x ? PyByteArray_FromStringAndSize((const char *)b, m * 8) : NULL;
+    PyObject *z = y ? PyByteArray_FromStringAndSize((const char *)c, m * 8) : NULL;
+    PyObject *out = z ? PyTuple_Pack(3, x, y, z) : NULL;
+    Py_XDECREF(x);
+    Py_XDECREF(y);
+    Py_XDECREF(z);
+    return out;
+}
+
+static PyObject *group_pairs(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[3], *list;
+    Py_ssize_t start;
+    if (!PyArg_ParseTuple(args, "OOOO!n", &o[0], &o[1], &o[2], &PyList_Type, &list, &start))
+        return NULL;
+    Buf dr = {0}, dj = {0}, dc = {0};
+    Arg arrays[] = {
+        {o[0], &dr, 'i', 0, "dr"}, {o[1], &dj, 'i', 0, "dj"}, {o[2], &dc, 'd', 0, "dc"},
+    };
+    PyObject *result = NULL;
+    Pair *t = NULL;
+    uint64_t *keys = NULL;
+    int64_t *out_r = NULL, *out_j = NULL;
+    double *out_c = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t nd = len_of(&dr), size = PyList_GET_SIZE(list);
+    if (len_of(&dj) != nd || len_of(&dc) != nd || dr.view.itemsize != 8 ||
+        dj.view.itemsize != 8 || start < 0 || start > size || (size - start) % 2) {
+        PyErr_SetString(PyExc_ValueError,
+                        "group_pairs: expected int64 dr and dj, float64 dc of one length and "
+                        "0 <= start <= len(pairs) with an even number of new items");
+        goto done;
+    }
+    Py_ssize_t nt = (size - start) / 2;
+    t = malloc(((size_t)nt + 1) * sizeof(Pair));
+    keys = malloc(((size_t)nt * 2 + 1) * sizeof(uint64_t));
+    out_r = malloc(((size_t)(nd + nt) + 1) * 8);
+    out_j = malloc(((size_t)(nd + nt) + 1) * 8);
+    out_c = malloc(((size_t)(nd + nt) + 1) * 8);
+    if (!t || !keys || !out_r || !out_j || !out_c) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    int narrow = 1; /* every new pair fits a 64-bit key (row < 2^31, successor < 2^32) */
+    for (Py_ssize_t q = 0; q < nt; q++) {
+        PyObject *a = PyList_GET_ITEM(list, start + 2 * q), *b = PyList_GET_ITEM(list, start + 2 * q + 1);
+        long long x = PyLong_Check(a) ? PyLong_AsLongLong(a) : -1;
+        long long y = PyLong_Check(b) ? PyLong_AsLongLong(b) : -1;
+        if ((x == -1 || y == -1) && PyErr_Occurred()) PyErr_Clear();
+        if (x < 0 || y < 0) {
+            PyErr_SetString(PyExc_ValueError,
+                            "group_pairs: a new pair item is not a non-negative int");
+            goto done;
+        }
+        t[q].row = x;
+        t[q].succ = y;
+        if (x >= ((int64_t)1 << 31) || y >= ((int64_t)1 << 32)) narrow = 0;
+    }
+    const int64_t *rr = (const int64_t *)dr.view.buf, *jj = (const int64_t *)dj.view.buf;
+    const double *cc = (const double *)dc.view.buf;
+    int bad = 0;
+    Py_ssize_t m = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t k = 0; k < nd && !bad; k++)
+        if (rr[k] < 0 || jj[k] < 0 || !(cc[k] > 0) ||
+            (k && (rr[k] < rr[k - 1] || (rr[k] == rr[k - 1] && jj[k] <= jj[k - 1]))))
+            bad = 1;
+    if (!bad && nt > 1) {
+        if (narrow) {
+            for (Py_ssize_t q = 0; q < nt; q++)
+                keys[q] = ((uint64_t)t[q].row << 32) | (uint64_t)t[q].succ;
+            radix_sort_u64(keys, keys + nt, nt);
+            for (Py_ssize_t q = 0; q < nt; q++) {
+                t[q].row = (int64_t)(keys[q] >> 32);
+                t[q].succ = (int64_t)(keys[q] & 0xffffffffu);
+            }
+        } else {
+            qsort(t, (size_t)nt, sizeof(Pair), cmp_pair);
+        }
+    }
+    if (!bad) {
+        Py_ssize_t a = 0, q = 0;
+        while (a < nd || q < nt) {
+            int from_d;
+            if (a >= nd) from_d = 0;
+            else if (q >= nt) from_d = 1;
+            else from_d = rr[a] < t[q].row || (rr[a] == t[q].row && jj[a] <= t[q].succ);
+            int64_t row = from_d ? rr[a] : t[q].row, succ = from_d ? jj[a] : t[q].succ;
+            double count = from_d ? cc[a++] : 0.0;
+            while (q < nt && t[q].row == row && t[q].succ == succ) {
+                count += 1.0;
+                q++;
+            }
+            out_r[m] = row;
+            out_j[m] = succ;
+            out_c[m++] = count;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "group_pairs: groups not canonical (sorted by (row, successor), counts > "
+                        "0, non-negative)");
+        goto done;
+    }
+    result = three_bytearrays(out_r, out_j, out_c, m);
+done:
+    free(t);
+    free(keys);
+    free(out_r);
+    free(out_j);
+    free(out_c);
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
+/* ------------------------------------------------------------------ pair_estimates */
+
+static const char pair_estimates_doc[] =
+    "pair_estimates(pr, pj, pv, r, j, w, dr, dj, dc, want) -> (owner, succ, prob) as\n"
+    "bytearrays\n\n"
+    "Eq. 7's estimates of the MDP rows want (int64, strictly ascending) in one call: the\n"
+    "prior's canonical arrays (pr int64, pj, pv float64), the kept observations' (r int64,\n"
+    "j, w float64) and the grouped pairs not folded in yet (dr, dj int64, dc float64 counts;\n"
+    "group_pairs), each row's segments found by binary search.  Per successor the\n"
+    "observation weight is w + dc (an entry with weight <= 0 is dropped), then prior +\n"
+    "observation (weights <= 0 dropped), each row normalized by its sum in successor order:\n"
+    "pair_rows followed by row_estimates, bit for bit, without scanning every pair.\n"
+    "Returns int64 owners (positions in want), int64 successors and float64 probabilities.\n"
+    "A row's entries out of order, a negative successor or want not strictly ascending is a\n"
+    "ValueError.";
+
+/* The next entry of a row's merged observations (kept entries t.., grouped pairs q..):
+ * its successor (INT64_MAX at the end) and weight. */
+static inline int64_t next_observed(const Buf *j, const double *w, Py_ssize_t *t, Py_ssize_t t_end,
+                                    const int64_t *dj, const double *dc, Py_ssize_t *q,
+                                    Py_ssize_t q_end, double *weight) {
+    int64_t jt = *t < t_end ? at(j, *t) : INT64_MAX, sq = *q < q_end ? dj[*q] : INT64_MAX;
+    if (jt == INT64_MAX && sq == INT64_MAX) return INT64_MAX;
+    if (jt == sq) {
+        *weight = w[(*t)++] + dc[(*q)++];
+        return jt;
+    }
+    if (jt < sq) {
+        *weight = w[(*t)++];
+        return jt;
+    }
+    *weight = dc[(*q)++];
+    return sq;
+}
+
+static PyObject *pair_estimates(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[10];
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
+                          &o[7], &o[8], &o[9]))
+        return NULL;
+    Buf pr = {0}, pj = {0}, pv = {0}, r = {0}, j = {0}, w = {0}, dr = {0}, dj = {0}, dc = {0};
+    Buf want = {0};
+    Arg arrays[] = {
+        {o[0], &pr, 'i', 0, "pr"}, {o[1], &pj, 'i', 0, "pj"}, {o[2], &pv, 'd', 0, "pv"},
+        {o[3], &r, 'i', 0, "r"},   {o[4], &j, 'i', 0, "j"},   {o[5], &w, 'd', 0, "w"},
+        {o[6], &dr, 'i', 0, "dr"}, {o[7], &dj, 'i', 0, "dj"}, {o[8], &dc, 'd', 0, "dc"},
+        {o[9], &want, 'i', 0, "want"},
+    };
+    PyObject *result = NULL;
+    Py_ssize_t *seg = NULL;
+    int64_t *out_o = NULL, *out_s = NULL;
+    double *out_p = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t n_p = len_of(&pr), n_o = len_of(&r), n_d = len_of(&dr), nw = len_of(&want);
+    if (len_of(&pj) != n_p || len_of(&pv) != n_p || len_of(&j) != n_o || len_of(&w) != n_o ||
+        len_of(&dj) != n_d || len_of(&dc) != n_d || pr.view.itemsize != 8 ||
+        r.view.itemsize != 8 || dr.view.itemsize != 8 || dj.view.itemsize != 8 ||
+        want.view.itemsize != 8) {
+        PyErr_SetString(PyExc_ValueError,
+                        "pair_estimates: expected matching lengths per array triple and int64 "
+                        "pr, r, dr, dj and want");
+        goto done;
+    }
+    const int64_t *prr = (const int64_t *)pr.view.buf, *rr = (const int64_t *)r.view.buf;
+    const int64_t *drr = (const int64_t *)dr.view.buf, *djj = (const int64_t *)dj.view.buf;
+    const int64_t *ww = (const int64_t *)want.view.buf;
+    const double *pw = (const double *)pv.view.buf, *ow = (const double *)w.view.buf;
+    const double *dcc = (const double *)dc.view.buf;
+    seg = malloc(((size_t)nw * 6 + 1) * sizeof(Py_ssize_t));
+    if (!seg) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    int bad = 0;
+    Py_ssize_t room = 0, m = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t k = 0; k < nw && !bad; k++) {
+        int64_t v = ww[k];
+        if (v < 0 || v == INT64_MAX || (k && v <= ww[k - 1])) {
+            bad = 1;
+            break;
+        }
+        const int64_t *rows[3] = {prr, rr, drr};
+        Py_ssize_t lens[3] = {n_p, n_o, n_d};
+        for (int s = 0; s < 3; s++) {
+            Py_ssize_t lo = lower_bound(rows[s], lens[s], v), hi = lower_bound(rows[s], lens[s], v + 1);
+            if (hi < lo) hi = lo;
+            for (Py_ssize_t t = lo; t < hi; t++)
+                if (rows[s][t] != v) bad = 1;  /* (not sorted by row) */
+            seg[6 * k + 2 * s] = lo;
+            seg[6 * k + 2 * s + 1] = hi;
+            room += hi - lo;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "pair_estimates: want not strictly ascending and non-negative, or an "
+                        "array not sorted by row");
+        goto done;
+    }
+    out_o = malloc(((size_t)room + 1) * 8);
+    out_s = malloc(((size_t)room + 1) * 8);
+    out_p = malloc(((size_t)room + 1) * 8);
+    if (!out_o || !out_s || !out_p) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t k = 0; k < nw && !bad; k++) {
+        const Py_ssize_t *g = seg + 6 * k;
+        Py_ssize_t a = g[0], a_end = g[1], t = g[2], t_end = g[3], q = g[4], q_end = g[5];
+        Py_ssize_t first = m;
+        int64_t last = INT64_MIN, last_t = INT64_MIN, last_q = INT64_MIN;
+        double wb = 0.0;
+        int64_t jb;
+        /* observations: kept entries + grouped pairs, those with weight <= 0 dropped */
+        do {
+            Py_ssize_t t0 = t, q0 = q;
+            jb = next_observed(&j, ow, &t, t_end, djj, dcc, &q, q_end, &wb);
+            if (t > t0) {
+                int64_t x = at(&j, t0);
+                if (x <= last_t) bad = 1;
+                last_t = x;
+            }
+            if (q > q0) {
+                if (djj[q0] <= last_q) bad = 1;
+                last_q = djj[q0];
+            }
+        } while (!bad && jb != INT64_MAX && !(wb > 0));
+        while (!bad && (a < a_end || jb != INT64_MAX)) {
+            int64_t ja = a < a_end ? at(&pj, a) : INT64_MAX;
+            int64_t jj = ja < jb ? ja : jb;
+            double x;
+            int take_b = 0;
+            if (ja == jb) {
+                x = pw[a++] + wb;
+                take_b = 1;
+            } else if (ja < jb) {
+                x = pw[a++];
+            } else {
+                x = wb;
+                take_b = 1;
+            }
+            if (jj <= last || jj < 0) {
+                bad = 1;
+                break;
+            }
+            last = jj;
+            if (take_b) {
+                do {
+                    Py_ssize_t t0 = t, q0 = q;
+                    jb = next_observed(&j, ow, &t, t_end, djj, dcc, &q, q_end, &wb);
+                    if (t > t0) {
+                        int64_t y = at(&j, t0);
+                        if (y <= last_t) bad = 1;
+                        last_t = y;
+                    }
+                    if (q > q0) {
+                        if (djj[q0] <= last_q) bad = 1;
+                        last_q = djj[q0];
+                    }
+                } while (!bad && jb != INT64_MAX && !(wb > 0));
+            }
+            if (!(x > 0)) continue;
+            if (m >= room) {
+                bad = 1;
+                break;
+            }
+            out_o[m] = k;
+            out_s[m] = jj;
+            out_p[m++] = x;
+        }
+        double total = 0.0;
+        for (Py_ssize_t e = first; e < m; e++) total += out_p[e];
+        for (Py_ssize_t e = first; e < m; e++) out_p[e] = out_p[e] / total;
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "pair_estimates: a row's successors not strictly ascending or negative");
+        goto done;
+    }
+    result = three_bytearrays(out_o, out_s, out_p, m);
+done:
+    free(seg);
+    free(out_o);
+    free(out_s);
+    free(out_p);
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
      backward_depth_doc},
@@ -2419,6 +2783,8 @@ static PyMethodDef methods[] = {
     {"exact_check", exact_check, METH_VARARGS, exact_check_doc},
     {"fold_pairs", fold_pairs, METH_VARARGS, fold_pairs_doc},
     {"pair_rows", pair_rows, METH_VARARGS, pair_rows_doc},
+    {"group_pairs", group_pairs, METH_VARARGS, group_pairs_doc},
+    {"pair_estimates", pair_estimates, METH_VARARGS, pair_estimates_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -114,16 +114,6 @@ def test_fold_refuses_bad_input() -> None:
         k.fold_pairs(r, j, w, keys, 2, *out, np.empty(3, np.int64))
 
 
-def test_pairs_array_converts_only_what_was_appended() -> None:
-    pairs = [1, 2, 3, 4]
-    first = online_arrays.pairs_array(pairs, None)
-    pairs += (5, 6)
-    again = online_arrays.pairs_array(pairs, (pairs, first))
-    assert again.tolist() == [1, 2, 3, 4, 5, 6]
-    assert online_arrays.pairs_array([7, 8], (pairs, again)).tolist() == [7, 8]  # a new list
-    assert online_arrays.pairs_array(pairs, (pairs, again)) is again
-
-
 @pytest.mark.parametrize("seed", range(40))
 def test_compiled_pair_rows_equal_the_numpy_ones(seed: int) -> None:
     """``rows_with_pairs`` (the skip test's observations: some rows with the pairs added,

@@ -3,9 +3,11 @@ gathered or replaced, and the tested rows' estimates (Eq. 7) by the compiled ker
 
 The observations and the prior's pseudo-counts are kept as canonical COO arrays (row,
 successor, weight; sorted by (row, successor), no pair twice). A re-read of some rows
-replaces their entries (``_merge_rows``); the skip test asks the estimates of some rows
-(``OnlineModel.row_estimates``, or ``compiled_estimates`` when the kernels are built); each
-``counts()`` records the rows rewritten since recent values (``record_rows``).
+replaces their entries (``_merge_rows``); the pairs ``record`` kept since the last fold are
+grouped per (row, successor) as the skip tests come (``group_pairs``), and a test's rows'
+estimates read the three (``grouped_estimates``; ``OnlineModel.row_estimates``); each
+``counts()`` folds the pairs in (``fold_pairs``) and records the rows rewritten since recent
+values (``record_rows``).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from __future__ import annotations
 import weakref
 from collections.abc import Callable
 from itertools import chain, repeat, starmap
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
 
@@ -23,14 +25,18 @@ from ltlshield.shield.skipbound import NewRows
 from ltlshield.solve.native import online
 
 __all__ = [
+    "EMPTY_GROUPS",
+    "Groups",
     "GrowingCoo",
     "all_entries",
-    "compiled_estimates",
+    "expanded_pairs",
     "fold_pairs",
+    "group_pairs",
+    "grouped_estimates",
     "numpy_estimates",
-    "pairs_array",
     "prior_arrays",
     "record_rows",
+    "regrouped",
     "row_entries",
     "rows_with_pairs",
 ]
@@ -160,19 +166,6 @@ def _with_pairs(
     return key // n, (key % n).astype(np.int32), weight
 
 
-def pairs_array(pairs: list[int], done: tuple[list[int], np.ndarray] | None) -> np.ndarray:
-    """The flat (row, successor) ``pairs`` as int64, converting only the items appended
-    since ``done`` = (the same list, its array then) (``OnlineModel.record`` only appends;
-    a new list is converted whole): the skip tests between two re-syntheses read the pairs
-    again and again (~5 000 at 300 000 MiniGrid steps: 0.1 ms a conversion)."""
-    if done is None or done[0] is not pairs or done[1].size > len(pairs):
-        return np.array(pairs, dtype=np.int64)
-    arr = done[1]
-    if arr.size < len(pairs):
-        arr = np.concatenate([arr, np.array(pairs[arr.size :], dtype=np.int64)])
-    return arr
-
-
 def rows_with_pairs(
     observed: tuple[np.ndarray, np.ndarray, np.ndarray],
     pairs: np.ndarray,
@@ -182,9 +175,11 @@ def rows_with_pairs(
     """The canonical observation arrays of the rows ``want`` (distinct, ascending, not
     empty) once the flat (row, successor) ``pairs`` (int64, one count each;
     ``OnlineModel.record``) are added to ``observed``: only those rows' entries and pairs
-    are touched. With the compiled kernels (solve/native.py: ``online``) one ``pair_rows``
-    call (the same arrays: the rows' segments by binary search, their pairs bucketed and
-    merged); else the rows' keys with the pairs' summed by ``summed_by_key``."""
+    are touched. (The skip test reads grouped pairs instead, ``grouped_estimates``; this is
+    the reference its tests compare with: every pair scanned per call.) With the compiled
+    kernels (solve/native.py: ``online``) one ``pair_rows`` call (the same arrays: the rows'
+    segments by binary search, their pairs bucketed and merged); else the rows' keys with
+    the pairs' summed by ``summed_by_key``."""
     kernel = online()
     if kernel is not None and pairs.size:  # (one call: no sort of the rows' keys)
         got = kernel.pair_rows(observed[0], observed[1], observed[2], pairs, want, n)
@@ -296,21 +291,102 @@ def all_entries(
     return np.array(obs_r, np.int64), np.array(obs_j, np.int64), np.array(obs_n, np.float64)
 
 
-def compiled_estimates(
-    kernel: Any,
+Groups: TypeAlias = tuple[np.ndarray, np.ndarray, np.ndarray]  # (row, successor, count)
+EMPTY_GROUPS: Groups = (
+    np.zeros(0, np.int64),
+    np.zeros(0, np.int64),
+    np.zeros(0),
+)  # (never written)
+for _x in EMPTY_GROUPS:
+    _x.flags.writeable = False
+
+
+def group_pairs(groups: Groups, pairs: list[int], start: int) -> Groups:
+    """The recorded pairs grouped: ``groups`` (row int64, successor int64, count float64;
+    canonical: sorted by (row, successor), no pair twice) with the flat (row, successor)
+    pairs ``pairs[start:]`` (one count each; what ``OnlineModel.record`` appended to its
+    list since) added. Only the new pairs are sorted, so a skip test reads its rows' pairs
+    by binary search instead of scanning every pair recorded since the last ``counts()``
+    (~3 900 mean, up to 24 000 at 300 000 MiniGrid steps). With the compiled kernels
+    (solve/native.py: ``online``) one ``group_pairs`` call, which reads the list in place
+    (no int64 array of it) and radix-sorts the new pairs; else a stable sort of both
+    together (integer counts: the same arrays)."""
+    if start >= len(pairs):
+        return groups
+    kernel = online()
+    if kernel is not None:
+        got = kernel.group_pairs(groups[0], groups[1], groups[2], pairs, start)
+        return (
+            np.frombuffer(got[0], dtype=np.int64), np.frombuffer(got[1], dtype=np.int64),
+            np.frombuffer(got[2], dtype=np.float64),
+        )  # fmt: skip
+    tail = np.array(pairs[start:], dtype=np.int64)
+    r = np.concatenate([groups[0], tail[0::2]])
+    j = np.concatenate([groups[1], tail[1::2]])
+    c = np.concatenate([groups[2], np.ones(tail.size // 2)])
+    order = np.lexsort((j, r))
+    r, j, c = r[order], j[order], c[order]
+    first = np.ones(r.size, dtype=bool)
+    first[1:] = (r[1:] != r[:-1]) | (j[1:] != j[:-1])
+    at = np.flatnonzero(first)
+    return r[at], j[at], np.add.reduceat(c, at)
+
+
+def regrouped(
+    pairs: list[int], kept: tuple[list[int], int, Groups] | None
+) -> tuple[list[int], int, Groups]:
+    """(``pairs``, its length, its items grouped: ``group_pairs``) from ``kept`` = the same
+    for an earlier length of that list (``OnlineModel.record`` only appends; a fold starts
+    a new list, which is grouped from its start)."""
+    if kept is None or kept[0] is not pairs or kept[1] > len(pairs):
+        kept = (pairs, 0, EMPTY_GROUPS)
+    groups = kept[2]
+    if kept[1] < len(pairs):
+        groups = group_pairs(groups, pairs, kept[1])
+    return pairs, len(pairs), groups
+
+
+def expanded_pairs(groups: Groups) -> np.ndarray:
+    """The grouped pairs as flat (row, successor) int64 pairs, one per count, in (row,
+    successor) order (what ``fold_pairs`` takes)."""
+    counts = groups[2].astype(np.int64)
+    out = np.empty(2 * int(counts.sum()), dtype=np.int64)
+    out[0::2] = np.repeat(groups[0], counts)
+    out[1::2] = np.repeat(groups[1], counts)
+    return out
+
+
+def grouped_estimates(
     want: np.ndarray,
     prior: tuple[np.ndarray, np.ndarray, np.ndarray],
     observed: tuple[np.ndarray, np.ndarray, np.ndarray],
+    groups: Groups,
+    n: int,
 ) -> NewRows:
-    """``OnlineModel.row_estimates`` by the kernel: the rows' entry ranges in both arrays by
-    binary search, the merge, sums and normalization in one call."""
-    (pr, pj, pv), (r, j, w) = prior, observed
-    p_lo, p_hi = np.searchsorted(pr, want, "left"), np.searchsorted(pr, want, "right")
-    o_lo, o_hi = np.searchsorted(r, want, "left"), np.searchsorted(r, want, "right")
-    room = int((p_hi - p_lo).sum() + (o_hi - o_lo).sum())
-    owner, succ, prob = np.empty(room, np.int64), np.empty(room, np.int64), np.empty(room)
-    m = kernel.row_estimates(pj, pv, j, w, p_lo, p_hi, o_lo, o_hi, owner, succ, prob)
-    return NewRows(want, owner[:m], succ[:m], prob[:m])
+    """``OnlineModel.row_estimates``: the estimates (Eq. 7) of the rows ``want`` (distinct,
+    ascending) from the prior's and the observations' canonical arrays and the grouped
+    pairs not folded in yet (``group_pairs``; ``n``: states known, at least 1). With the
+    compiled kernels one ``pair_estimates`` call (every row's segments by binary search,
+    the three merged, summed and normalized); else the rows' observations with their
+    groups' counts added (``summed_by_key``: kept weight + count) and ``numpy_estimates``.
+    Both give the arrays ``rows_with_pairs`` + ``numpy_estimates`` give, bit for bit."""
+    kernel = online()
+    if kernel is not None:
+        got = kernel.pair_estimates(*prior, *observed, *groups, want)
+        return NewRows(
+            want, np.frombuffer(got[0], dtype=np.int64), np.frombuffer(got[1], dtype=np.int64),
+            np.frombuffer(got[2], dtype=np.float64),
+        )  # fmt: skip
+    if groups[0].size and want.size:
+        r, j, w = observed
+        pos = ranges(np.searchsorted(r, want, "left"), np.searchsorted(r, want, "right"))
+        dr, dj, dc = groups
+        gpos = ranges(np.searchsorted(dr, want, "left"), np.searchsorted(dr, want, "right"))
+        if gpos.size:
+            key = np.concatenate([r[pos] * n + j[pos], dr[gpos] * n + dj[gpos]])
+            key, weight = summed_by_key(key, np.concatenate([w[pos], dc[gpos]]))
+            observed = (key // n, (key % n).astype(np.int32), weight)
+    return numpy_estimates(want, prior, observed, n)
 
 
 def record_rows(

@@ -31,12 +31,11 @@ import numpy as np
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.counts import Counts
 from ltlshield.shield import online_arrays, online_base
-from ltlshield.shield.online_arrays import GrowingCoo, _merge_rows, compiled_estimates, record_rows
+from ltlshield.shield.online_arrays import Groups, GrowingCoo, _merge_rows, record_rows
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.runtime import state_name
 from ltlshield.shield.skipbound import NewRows
 from ltlshield.shield.store import CellCounts
-from ltlshield.solve.native import online
 
 __all__ = ["MAX_PRIOR_STATES", "UNKNOWN_RULES", "LabelFn", "OnlineModel", "PriorFn"]
 
@@ -114,7 +113,8 @@ class OnlineModel:
         # (row, successor) pairs ``record`` counted since the arrays matched a plain
         # CellCounts store, flat (None: read rows by name), and its mark then (_mark_now)
         self._obs_new: list[int] | None = None
-        self._obs_new_arr: tuple[list[int], np.ndarray] | None = None  # (pairs_array)
+        # (that list, how many of its items are grouped, the groups: online_arrays.group_pairs)
+        self._obs_groups: tuple[list[int], int, Groups] | None = None
         self._obs_c: tuple[np.ndarray, np.ndarray] | None = None  # (weights, as int64 counts)
         self._obs_mark: tuple[Any, int] | None = None
         self._popped: set[int] = set()  # rows the store reported, not yet taken by a synthesis
@@ -338,22 +338,20 @@ class OnlineModel:
         """The current estimates (Eq. 7) of MDP rows ``rows`` (distinct, ascending) as
         ``NewRows``: ``_row_weights`` of each, normalized, vectorized over the kept arrays.
 
-        Both kept arrays are canonical (sorted by (row, successor), no pair twice), so the
-        gathered prior and observation entries are each sorted by (owner, successor) and a
-        pair occurs at most once in each: one stable merge sort and a neighbour test sum
-        them (prior weight + observation, as ``_row_weights`` adds them), no ``np.unique``.
-        With the compiled kernels (solve/native.py: ``online``) one ``row_estimates`` call
-        merges the rows (the same arrays, bit for bit).
+        Both kept arrays are canonical (sorted by (row, successor), no pair twice), and so
+        are the pairs not folded in yet once grouped (``_recorded_rows``): each row's
+        entries are found by binary search and merged (prior weight + observation, as
+        ``_row_weights`` adds them), so a test costs what its rows hold, not what was
+        recorded since the last ``counts()`` (online_arrays.grouped_estimates; with the
+        compiled kernels one ``pair_estimates`` call, the same arrays bit for bit).
         """
         want = np.asarray(rows, dtype=np.int64)
-        observed = self._recorded_rows(want)
-        r, j, w = self._observed() if observed is None else observed
-        pr, pj, pv = self._prior_coo()
-        kernel = online()
-        if kernel is not None:
-            return compiled_estimates(kernel, want, (pr, pj, pv), (r, j, w))
+        groups = self._recorded_rows(want)
+        observed = self._observed() if groups is None else self._obs
+        assert observed is not None
         n = max(len(self._states), 1)
-        return online_arrays.numpy_estimates(want, (pr, pj, pv), (r, j, w), n)
+        groups = online_arrays.EMPTY_GROUPS if groups is None else groups
+        return online_arrays.grouped_estimates(want, self._prior_coo(), observed, groups, n)
 
     # ------------------------------------------------------------------ kept arrays
 
@@ -422,11 +420,16 @@ class OnlineModel:
         return self._obs
 
     def _pairs(self) -> np.ndarray:
-        """The recorded pairs (``_obs_new``, not None) as int64 (``pairs_array``)."""
+        """The recorded pairs (``_obs_new``, not None) as flat int64 (row, successor) pairs,
+        in (row, successor) order (from ``_groups``)."""
+        return online_arrays.expanded_pairs(self._groups())
+
+    def _groups(self) -> Groups:
+        """The recorded pairs (``_obs_new``, not None) grouped, only the items ``record``
+        appended since the last call sorted in (online_arrays.regrouped)."""
         assert self._obs_new is not None
-        arr = online_arrays.pairs_array(self._obs_new, self._obs_new_arr)
-        self._obs_new_arr = (self._obs_new, arr)
-        return arr
+        self._obs_groups = online_arrays.regrouped(self._obs_new, self._obs_groups)
+        return self._obs_groups[2]
 
     def _mark_now(self) -> tuple[Any, int] | None:
         """(store, total - observations) for a plain ``CellCounts`` store (else None): the
@@ -434,16 +437,17 @@ class OnlineModel:
         store = self.store
         return (store, store.total - self.observations) if type(store) is CellCounts else None
 
-    def _recorded_rows(self, want: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """``_observed()``'s entries of the rows ``want`` (ascending), bit for bit, from the
-        pairs not folded in (the O(entries) fold waits for ``counts()``); None: no mark."""
+    def _recorded_rows(self, want: np.ndarray) -> Groups | None:
+        """The pairs not folded in yet, grouped (``_groups``), which with the kept arrays
+        give ``_observed()``'s entries of the rows ``want`` (ascending) bit for bit (the
+        O(entries) fold waits for ``counts()``); None: no mark (read ``_observed()``)."""
         new, obs = self._obs_new, self._obs
         if new is None or obs is None or not want.size:
             return None
         self._pull_changes()  # (keeps the rows a synthesis takes; the report is mostly empty)
         if self._obs_mark != self._mark_now():
             return None
-        return online_arrays.rows_with_pairs(obs, self._pairs(), want, max(len(self._states), 1))
+        return self._groups()
 
     def _rebase(self, rows: np.ndarray) -> None:
         """The value check's base of ``rows`` (sorted, distinct): the store's ``samples``
