@@ -208,3 +208,35 @@ def test_tables_of_the_same_letters_share_their_successor_lists() -> None:
     assert a.next_by_label is b.next_by_label and a.doomed_by_label is b.doomed_by_label
     other = Synthesizer("G !(p & X p)", Rule.max_risk(0.2, horizon=3)).run(mdp)
     assert other.next_by_label == a.next_by_label and other.next_by_label is not a.next_by_label
+
+
+@pytest.mark.parametrize("recent", [1, 3, 1024])
+def test_scans_search_the_newest_states_first_with_the_same_answers(recent: int) -> None:
+    """A lookup answered by a scan (the newest RECENT_STATES names first, then the rest) finds
+    every covered (state, q) the document path finds, and nothing else."""
+    table = _table(4)
+    reread = ShieldTable.from_dict(table.to_dict())
+    old = entries.RECENT_STATES
+    entries.RECENT_STATES = recent
+    try:
+        for q, row in enumerate(reread.entries):
+            names = list(row)
+            for name in [*names[-3:], *names[:3], "not a state"]:
+                fresh = ShieldTable.from_dict(table.to_dict())._lazy  # no index yet: scans
+                got = fresh._scan(q, name)
+                want = None if name not in row else fresh.index(q)[name]
+                assert got == want
+    finally:
+        entries.RECENT_STATES = old
+    assert entries._index_recent_first(("a", "b", "c"), "a") == 0
+    assert entries._index_recent_first(("a", "b", "c"), "c") == 2
+    assert entries._index_recent_first((), "c") is None
+
+
+@pytest.mark.parametrize("size", [0, 1, 7, 300, 5000])
+def test_first_appearances_are_numpy_unique_with_first_indices(size: int) -> None:
+    values = np.random.default_rng(size).integers(0, 6, size=size).astype(np.int64)
+    present, first = entries._first_appearances(values, 9)
+    want = np.unique(values, return_index=True)
+    np.testing.assert_array_equal(present, want[0])
+    np.testing.assert_array_equal(first, want[1])

@@ -23,7 +23,7 @@ from ltlshield.mdp.counts_lineage import rows_since
 from ltlshield.mdp.counts_value import Counts
 from ltlshield.mdp.csr import canonical_coo, distinct, entries_of_rows, ranges, rows_differ
 from ltlshield.mdp.model import MDP
-from ltlshield.mdp.space import states_extend
+from ltlshield.mdp.space import note_extends, states_extend
 from ltlshield.mdp.splice import few_stretches, shift_blocks, splice_rows
 
 __all__ = ["estimate_rows"]
@@ -111,6 +111,8 @@ def estimate_rows(
     known = np.zeros(n_rows, dtype=bool)
     known[: n_old * n_a] = previous_mdp.known
     known[todo] = live
+    if since is not None:  # recorded: the states extend previous' (= previous_mdp's) states
+        note_extends(counts.states, previous_mdp.states)
     mdp = MDP(
         states=counts.states, actions=counts.actions, initial=counts.initial,
         label_sets=counts.label_sets, label_of=counts.label_of, row_ptr=ptr, succ=new_succ,

@@ -28,7 +28,14 @@ import numpy as np
 
 from ltlshield.errors import ModelError
 
-__all__ = ["StateSpace", "build_space", "index_transitions", "states_extend", "unique_names"]
+__all__ = [
+    "StateSpace",
+    "build_space",
+    "index_transitions",
+    "note_extends",
+    "states_extend",
+    "unique_names",
+]
 
 V = TypeVar("V")
 
@@ -112,6 +119,17 @@ def states_extend(new: Sequence[str], old: Sequence[str]) -> bool:
     _EXTENDS.insert(0, (new, old, same))
     del _EXTENDS[2:]
     return same
+
+
+def note_extends(new: Sequence[str], old: Sequence[str]) -> None:
+    """Record that the tuple ``new`` starts with the states of ``old``, known by construction
+    (an incremental estimate from recorded counts, mdp/estimate_rows.py): the next
+    ``states_extend(new, old)`` answers without comparing. Other sequences are not kept."""
+    if new is old or not (isinstance(new, tuple) and isinstance(old, tuple)):
+        return
+    if not any(a is new and b is old for a, b, _ in _EXTENDS):
+        _EXTENDS.insert(0, (new, old, True))
+        del _EXTENDS[2:]
 
 
 def unique_names(names: Sequence[str], what: str, source: str) -> dict[str, int]:

@@ -39,6 +39,7 @@ __all__ = [
 SCANS_BEFORE_INDEX = 8
 SORT_ROWS_ABOVE = 8  # more automaton states than this: one sort finds every row's positions
 FEW_LABEL_SETS = 64  # up to this many distinct label sets: one scan per set instead of a sort
+FEW_BY_MINIMUM = 4096  # up to this many values: first appearances by one unbuffered minimum
 
 
 def _objects(items: Sequence[Any]) -> np.ndarray:
@@ -142,11 +143,34 @@ def _first_appearances(values: np.ndarray, n_values: int) -> tuple[np.ndarray, n
     """The distinct values of ``values`` (ints in [0, n_values)) and where each first appears:
     ``np.unique(values, return_index=True)``, by a count and one scan per value when there are
     few (label sets are: no sort of a 10^6-state array)."""
+    if values.shape[0] <= FEW_BY_MINIMUM:  # (an online table's appended states)
+        first = np.full(n_values, values.shape[0], dtype=np.int64)
+        np.minimum.at(first, values, np.arange(values.shape[0], dtype=np.int64))
+        present = np.flatnonzero(first < values.shape[0])
+        return present, first[present]
     if n_values > FEW_LABEL_SETS:
         return np.unique(values, return_index=True)
     present = np.flatnonzero(np.bincount(values, minlength=n_values))
     first = np.array([int(np.argmax(values == v)) for v in present.tolist()], dtype=np.int64)
     return present, first
+
+
+RECENT_STATES = 1024  # the state names a scan searches first (the newest: at the end)
+
+
+def _index_recent_first(names: Sequence[str], name: str) -> int | None:
+    """``names.index(name)`` (None if absent), the last ``RECENT_STATES`` names searched
+    first (C-level scans; each name searched once)."""
+    split = max(len(names) - RECENT_STATES, 0)
+    index = names.index
+    try:
+        return index(name, split)
+    except ValueError:
+        pass
+    try:
+        return index(name, 0, split)
+    except ValueError:
+        return None
 
 
 class LazyEntries:
@@ -242,14 +266,16 @@ class LazyEntries:
 
     def _scan(self, q: int, name: str) -> int | None:
         """The product index of (name, q) without the row's index: a C-level scan of the
-        state names and one vectorized compare over q's states."""
-        try:
-            s = self._names.index(name)
-        except ValueError:
+        state names (the last ``RECENT_STATES`` first: an online shield's rebind looks up the
+        state just found, appended at the end) and one vectorized compare over the product's
+        states (no per-q positions: a re-synthesis's table answers a lookup or two)."""
+        s = _index_recent_first(self._names, name)
+        if s is None:
             return None
-        at = self.positions(q)
-        hit = np.flatnonzero(self._s_of[at] == s)
-        return int(at[hit[0]]) if hit.size else None
+        hit = np.flatnonzero(self._s_of == s)
+        if hit.size > 1 or (hit.size and self._q_of.item(int(hit[0])) != q):
+            hit = hit[self._q_of[hit] == q]
+        return int(hit[0]) if hit.size else None
 
     def positions(self, q: int) -> np.ndarray:
         """The product indices of q's states, in product order."""

@@ -772,7 +772,9 @@ def _assemble(
     props = {a: frozenset((a,)) for a in mdp.actions}
     if action_props:
         props.update({a: frozenset(v) for a, v in action_props.items()})
-    support_states = np.flatnonzero(np.bincount(product.s_of, minlength=mdp.n_states))
+    present = np.zeros(mdp.n_states, dtype=bool)  # (marks: half a bincount's time)
+    present[product.s_of] = True
+    support_states = np.flatnonzero(present)
     cache: list[Support] = []
 
     def support() -> Support:
