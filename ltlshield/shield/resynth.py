@@ -280,7 +280,7 @@ def decide_update(
     n, n_old = Q.shape[0], prev.allowed.shape[0]
     allowed = grown(np.asarray(prev.allowed, dtype=bool).reshape(n_old, -1), n, False)
     fallback = grown(np.asarray(prev.fallback, dtype=bool), n, False)
-    states = np.flatnonzero(redo)
+    states = redo.nonzero()[0]
     if states.size:
         sub = decide(rule, Q[states], mask[states])
         allowed[states] = sub.allowed
@@ -319,8 +319,8 @@ def table_update(
     values = np.empty(Q.shape, dtype=np.float64)
     values[:n_old] = previous.values
     sub_values = np.asarray(Q[states], dtype=np.float64)  # (a copy: rounded in place)
-    np.clip(sub_values, 0.0, 1.0, out=sub_values)
-    np.round(sub_values, DECIMALS, out=sub_values)
+    sub_values.clip(0.0, 1.0, out=sub_values)  # (np.clip / np.round: these methods)
+    sub_values.round(DECIMALS, out=sub_values)
     values[states] = sub_values
     sub_patterns, inverse = ranked_patterns(sub_values, decision.allowed[states], mdp.actions)
     patterns = list(previous.patterns)
@@ -366,7 +366,7 @@ def reachable_update(
     starts = np.asarray(product.initial_states, dtype=np.int64)
     added = starts[~seen[starts]]  # start states added since, not reachable before
     seen[added] = True
-    frontier = distinct(np.concatenate([np.flatnonzero(seen & changed), added]))
+    frontier = distinct(np.concatenate([(seen & changed).nonzero()[0], added]))
     return _search(product, allowed, seen, frontier)
 
 

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from typing import Any
 
 __all__: list[str] = []
@@ -31,18 +29,32 @@ class _Stages:
             self._bar.start()
             self._task = self._bar.add_task("synthesis", total=total)
 
-    @contextmanager
-    def stage(self, name: str) -> Iterator[None]:
-        if self._bar is not None:
-            self._bar.update(self._task, description=name)
-        start = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.timings[name] = round(time.perf_counter() - start, 6)
-            if self._bar is not None:
-                self._bar.advance(self._task)
+    def stage(self, name: str) -> _Stage:
+        """A context timing the stage ``name`` (a plain object, not a generator: a
+        re-synthesis of a few milliseconds enters five of them)."""
+        return _Stage(self, name)
 
     def close(self) -> None:
         if self._bar is not None:
             self._bar.stop()
+
+
+class _Stage:
+    """The context of one stage of ``_Stages``: its wall time into ``timings[name]``."""
+
+    __slots__ = ("_name", "_stages", "_start")
+
+    def __init__(self, stages: _Stages, name: str) -> None:
+        self._stages, self._name, self._start = stages, name, 0.0
+
+    def __enter__(self) -> None:
+        st = self._stages
+        if st._bar is not None:
+            st._bar.update(st._task, description=self._name)
+        self._start = time.perf_counter()
+
+    def __exit__(self, *exc: object) -> None:
+        st = self._stages
+        st.timings[self._name] = round(time.perf_counter() - self._start, 6)
+        if st._bar is not None:
+            st._bar.advance(st._task)

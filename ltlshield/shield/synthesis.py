@@ -774,7 +774,7 @@ def _assemble(
         props.update({a: frozenset(v) for a, v in action_props.items()})
     present = np.zeros(mdp.n_states, dtype=bool)  # (marks: half a bincount's time)
     present[product.s_of] = True
-    support_states = np.flatnonzero(present)
+    support_states = present.nonzero()[0]
     cache: list[Support] = []
 
     def support() -> Support:

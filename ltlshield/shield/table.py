@@ -108,7 +108,7 @@ def ranked_patterns(
     if base**n_a <= 4 * n + (1 << 16):  # small key space: a presence table, no sort
         present = np.zeros(base**n_a, dtype=bool)
         present[keys] = True
-        distinct = np.flatnonzero(present)
+        distinct = present.nonzero()[0]
         number = np.zeros(present.size, dtype=np.int64)
         number[distinct] = np.arange(distinct.size)
         inverse = number[keys]

@@ -92,7 +92,7 @@ def update_region(
         joins[:n_old] &= ~previous_region
         region |= joins
         changed = changed | joins
-    check = np.flatnonzero(changed & region)
+    check = (changed & region).nonzero()[0]
     kernel = growth()
     if kernel is not None and check.size and product.row_ptr.dtype == np.int64:
         # one worklist pass: the same greatest fixpoint as the rounds below
@@ -147,10 +147,10 @@ def update_actions(
     n, n_a = product.n_states, product.n_actions
     mask = grown(np.asarray(previous_actions, dtype=bool).reshape(n_old, n_a), n, False)
     redo = changed.copy()
-    flipped = np.flatnonzero(previous_region != region[:n_old])
+    flipped = (previous_region != region[:n_old]).nonzero()[0]
     if flipped.size:
         redo[gather(reverse[0], reverse[1], flipped) // n_a] = True
-    states = np.flatnonzero(redo)
+    states = redo.nonzero()[0]
     if states.size:
         mask[states] = _safe_rows(product, states, region)
     return mask, redo

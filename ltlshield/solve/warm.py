@@ -270,7 +270,7 @@ def warm_safety_values(
     seeds, V, Q, reverse = start
     n_a = product.n_actions
     affected = backward_closure(reverse, n_a, seeds, horizon)
-    a_idx = np.flatnonzero(affected)
+    a_idx = affected.nonzero()[0]
     if not a_idx.size:
         values = SafetyValues(V, Q, horizon, 0, True, 0.0, False, region)
         return WarmResult(values, 0, 0, reverse, a_idx)
@@ -278,7 +278,7 @@ def warm_safety_values(
     values_k = alive.astype(np.float64)
     swept = forward_closure(product, affected, horizon - 1)
     todo = swept & alive if region is None else swept & alive & ~region
-    upd = np.flatnonzero(todo).astype(np.int64)
+    upd = todo.nonzero()[0].astype(np.int64)
     q_a = _sweeps(product, horizon, upd, values_k, a_idx)
     Q[a_idx] = q_a
     V[a_idx] = q_a.max(axis=1)
