@@ -18,15 +18,14 @@ the region update (solve/region_update.py) and the table's rewrite.
 from __future__ import annotations
 
 import dataclasses
-import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
-from functools import partial
 from typing import Any
 
 import numpy as np
 
 from ltlshield.automata.safety import SINK
+from ltlshield.mdp.appended import appended
 from ltlshield.mdp.csr import distinct, entries_of_rows, member, ranges
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.splice import splice_rows
@@ -111,8 +110,11 @@ def update_product(
         previous.row_ptr, [previous.succ, previous.prob], all_rows, lengths, entries,
         n_new * n_a, kernel,
     )  # fmt: skip
-    known = np.concatenate([previous.known, known_new])
-    known[old_rows] = known_old
+    if old_rows.size:
+        known = np.concatenate([previous.known, known_new])
+        known[old_rows] = known_old
+    else:  # only new states' rows (a new layout): grown in place
+        known = appended(previous.known, known_new)
     row_changed = (known_old != previous.known[old_rows]) | (len_old > 0) | (len_before > 0)
     changed = np.zeros(n_new, dtype=bool)
     changed[old_rows[row_changed] // n_a] = True
@@ -181,51 +183,6 @@ def _same_graph(
         product = dataclasses.replace(product, initial_states=starts)
     z = np.zeros(0, dtype=np.int64)
     return ProductUpdate(product, previous.n_states, changed, np.zeros_like(changed), (z, z))
-
-
-class _Buffer:
-    """An array grown at its end in place, and how many of its first items are in use."""
-
-    __slots__ = ("array", "used")
-
-    def __init__(self, array: np.ndarray, used: int) -> None:
-        self.array, self.used = array, used
-
-
-# id(view handed out) -> (weak reference to that view, its buffer)
-_VIEWS: dict[int, tuple[weakref.ref[np.ndarray], _Buffer]] = {}
-
-
-def appended(prefix: np.ndarray, tail: np.ndarray) -> np.ndarray:
-    """``np.concatenate([prefix, tail])`` (``prefix``'s dtype), read-only. When ``prefix`` is
-    a view this function handed out and still the whole used part of its buffer (the
-    previous product's ``s_of``, ``next_q``, keys ...: their items never change), ``tail`` is
-    written past it in place and a longer view of the same buffer returned: no copy of the
-    prefix. Else (another array, a second update from the same prefix, a full buffer) a new
-    buffer with room to double is made. Views are never written where they reach: a buffer
-    is only written past its used part."""
-    n, k = int(prefix.shape[0]), int(tail.shape[0])
-    entry = _VIEWS.get(id(prefix))
-    buf = None
-    if entry is not None and entry[0]() is prefix and prefix.ndim == 1:
-        buf = entry[1]
-        if buf.used != n or buf.array.shape[0] < n + k:
-            buf = None
-    if buf is None:
-        array = np.empty(max(2 * (n + k), 64), dtype=prefix.dtype)
-        array[:n] = prefix
-        buf = _Buffer(array, n)
-    buf.array[n : n + k] = tail
-    buf.used = n + k
-    view = buf.array[: n + k]
-    view.flags.writeable = False
-    _VIEWS[id(view)] = (weakref.ref(view, partial(_forget_view, id(view))), buf)
-    return view
-
-
-def _forget_view(key: int, _: object) -> None:
-    """The entry of a view handed out by ``appended``, dropped with the view."""
-    _VIEWS.pop(key, None)
 
 
 def _sorted_keys(previous: ProductMDP, keys_new: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

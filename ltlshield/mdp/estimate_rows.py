@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ltlshield.mdp.appended import appended
 from ltlshield.mdp.counts_lineage import rows_since
 from ltlshield.mdp.counts_value import Counts
 from ltlshield.mdp.csr import canonical_coo, distinct, entries_of_rows, ranges, rows_differ
@@ -108,9 +109,12 @@ def estimate_rows(
             n_rows,
             kernel,
         )
-    known = np.zeros(n_rows, dtype=bool)
-    known[: n_old * n_a] = previous_mdp.known
-    known[todo] = live
+    if not todo.size or int(todo[0]) >= n_old * n_a:  # appended rows only (in order)
+        known = appended(previous_mdp.known, np.asarray(live, dtype=bool))
+    else:
+        known = np.zeros(n_rows, dtype=bool)
+        known[: n_old * n_a] = previous_mdp.known
+        known[todo] = live
     if since is not None:  # recorded: the states extend previous' (= previous_mdp's) states
         note_extends(counts.states, previous_mdp.states)
     mdp = MDP(

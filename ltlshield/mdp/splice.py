@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from ltlshield.mdp.appended import appended
 from ltlshield.mdp.csr import entries_of_rows
 
 __all__ = ["few_stretches", "shift_blocks", "splice_rows"]
@@ -69,12 +70,16 @@ def splice_rows(
     ``kernel``: the compiled stretch copies (``solve.native.growth()``, handed in by the
     caller: this layer does not import the solver's), or None (numpy; the same arrays).
 
-    Returns the new int64 row pointer and the new columns (same dtypes as ``columns``)."""
+    Returns the new int64 row pointer and the new columns (same dtypes as ``columns``);
+    read-only views of buffers grown in place when only rows past the old ones are named
+    (``_append_rows``)."""
     old_n = int(row_ptr.shape[0]) - 1
     if n_rows < old_n:
         raise ValueError(f"splice_rows: cannot shrink {old_n} rows to {n_rows}")
     rows = np.asarray(rows, dtype=np.int64)
     lengths = np.asarray(lengths, dtype=np.int64)
+    if not rows.size or int(rows[0]) >= old_n:  # appended rows only: nothing moves
+        return _append_rows(row_ptr, columns, rows, lengths, values, n_rows)
     if kernel is not None:
         return _splice_compiled(kernel, row_ptr, columns, rows, lengths, values, n_rows)
     inside = int(np.searchsorted(rows, old_n))  # rows[:inside] are old rows
@@ -103,6 +108,28 @@ def splice_rows(
                 new[at : at + hi - lo] = old[lo:hi]
     _write_rows(ptr, rows, out, values)
     return ptr, out
+
+
+def _append_rows(
+    row_ptr: np.ndarray,
+    columns: Sequence[np.ndarray],
+    rows: np.ndarray,
+    lengths: np.ndarray,
+    values: Sequence[np.ndarray],
+    n_rows: int,
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """``splice_rows`` when every replaced row is past the old ones (a growth that rewrote
+    no old row): the old arrays followed by the new rows, grown in place when they are the
+    whole used part of a buffer ``mdp.appended`` handed out (read-only views; else copied
+    once into a buffer with room)."""
+    old_n = int(row_ptr.shape[0]) - 1
+    size = np.zeros(n_rows - old_n, dtype=np.int64)
+    size[rows - old_n] = lengths
+    tail = np.cumsum(size)
+    tail += int(row_ptr[-1])
+    prefix = row_ptr if row_ptr.dtype == np.int64 else row_ptr.astype(np.int64)
+    out = [appended(c, np.asarray(v)) for c, v in zip(columns, values, strict=True)]
+    return appended(prefix, tail), out
 
 
 def _splice_compiled(
