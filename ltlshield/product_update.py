@@ -79,14 +79,10 @@ def update_product(
         order = np.argsort(old_rows, kind="stable")
         old_rows, old_mdp_rows = old_rows[order], old_mdp_rows[order]
     grow = _Growth(previous, mdp, table, n_q, n_labels, restarts, kernel)
-    next_q = previous.next_q[old_rows].astype(np.int64)
-    found = grow.rows(old_mdp_rows, next_q)
-    if found is None:
+    old = _old_rows(previous, grow, old_rows, old_mdp_rows, kernel)
+    if old is None:
         return None
-    succ_old, prob_old, len_old, known_old = found
-    news = _row_news(previous, old_rows, succ_old, len_old, kernel)
-    if not news[0]:
-        return None
+    succ_old, prob_old, len_old, known_old, fresh_old = old
     start_idx = previous.initial_states
     if starts is not None and len(starts):
         keys = np.asarray(starts, dtype=np.int64) * n_q + aut.initial
@@ -102,25 +98,28 @@ def update_product(
         if same is not None:
             return same
     new_rows = np.arange(n_old * n_a, n_new * n_a, dtype=np.int64)
-    all_rows = np.concatenate([old_rows, new_rows])
     succ_new, prob_new, len_new, known_new = grow.new_rows()
-    lengths = np.concatenate([len_old, len_new])
-    entries = [np.concatenate([succ_old, succ_new]), np.concatenate([prob_old, prob_new])]
-    row_ptr, (succ, prob) = splice_rows(
-        previous.row_ptr, [previous.succ, previous.prob], all_rows, lengths, entries,
-        n_new * n_a, kernel,
-    )  # fmt: skip
-    if old_rows.size:
-        known = np.concatenate([previous.known, known_new])
-        known[old_rows] = known_old
-    else:  # only new states' rows (a new layout): grown in place
-        known = appended(previous.known, known_new)
-    row_changed = (known_old != previous.known[old_rows]) | (len_old > 0) | (len_before > 0)
     changed = np.zeros(n_new, dtype=bool)
-    changed[old_rows[row_changed] // n_a] = True
     changed[n_old:] = True
     opened = np.zeros(n_new, dtype=bool)
-    opened[old_rows[(len_old > 0) & (len_before == 0)] // n_a] = True
+    if old_rows.size:
+        row_ptr, (succ, prob) = splice_rows(
+            previous.row_ptr, [previous.succ, previous.prob],
+            np.concatenate([old_rows, new_rows]), np.concatenate([len_old, len_new]),
+            [np.concatenate([succ_old, succ_new]), np.concatenate([prob_old, prob_new])],
+            n_new * n_a, kernel,
+        )  # fmt: skip
+        known = np.concatenate([previous.known, known_new])
+        known[old_rows] = known_old
+        row_changed = (known_old != previous.known[old_rows]) | (len_old > 0) | (len_before > 0)
+        changed[old_rows[row_changed] // n_a] = True
+        opened[old_rows[(len_old > 0) & (len_before == 0)] // n_a] = True
+    else:  # only new states' rows (a new layout): appended, grown in place when they can
+        row_ptr, (succ, prob) = splice_rows(
+            previous.row_ptr, [previous.succ, previous.prob], new_rows, len_new,
+            [succ_new, prob_new], n_new * n_a, kernel,
+        )  # fmt: skip
+        known = appended(previous.known, known_new)
     keys_new = grow.new_keys()
     sorted_keys, sorted_index = _sorted_keys(previous, keys_new)
     product = ProductMDP(
@@ -132,7 +131,7 @@ def update_product(
         row_ptr=row_ptr, succ=succ, prob=prob, sorted_keys=sorted_keys,
         sorted_index=sorted_index,
     )  # fmt: skip
-    added = _added(old_rows, news[1], succ_old, len_old, succ_new, len_new, new_rows)
+    added = _added(old_rows, fresh_old, succ_old, len_old, succ_new, len_new, new_rows)
     return ProductUpdate(product, n_old, changed, opened, added)
 
 
@@ -199,6 +198,34 @@ def _sorted_keys(previous: ProductMDP, keys_new: np.ndarray) -> tuple[np.ndarray
             np.insert(previous.sorted_index, pos, index_new))  # fmt: skip
 
 
+def _empty(dtype: Any) -> np.ndarray:
+    out = np.zeros(0, dtype=dtype)
+    out.flags.writeable = False
+    return out
+
+
+# the old part of an update that rewrites no previous row: successors, probabilities,
+# lengths, known flags and the entries' "new transition" flags, all empty
+_NO_OLD_ROWS = (_empty(np.int32), _empty(np.float64), _empty(np.int64), _empty(bool),
+                _empty(bool))  # fmt: skip
+
+
+def _old_rows(
+    previous: ProductMDP, grow: _Growth, rows: np.ndarray, mdp_rows: np.ndarray, kernel: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """The rewrites of the previous product's ``rows`` (built from ``mdp_rows``): their
+    successors, probabilities, lengths, known flags and per entry whether it is a new
+    transition (``_row_news``); None if a row lost a successor. No array operation when
+    there are none (a new layout's update: only new states' rows)."""
+    if not rows.size:
+        return _NO_OLD_ROWS
+    found = grow.rows(mdp_rows, previous.next_q[rows].astype(np.int64))
+    if found is None:
+        return None
+    kept, fresh = _row_news(previous, rows, found[0], found[2], kernel)
+    return (*found, fresh) if kept else None
+
+
 def _added(
     old_rows: np.ndarray,
     fresh: np.ndarray,
@@ -210,6 +237,8 @@ def _added(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(successor, row) of the transitions the previous product lacked: the rewritten rows'
     ``fresh`` entries (``_row_news``) and every entry of the new states' rows."""
+    if not old_rows.size:
+        return succ_new.astype(np.int64), np.repeat(new_rows, len_new)
     owner = np.repeat(old_rows, len_old)
     targets = np.concatenate([succ_old[fresh], succ_new]).astype(np.int64)
     rows = np.concatenate([owner[fresh], np.repeat(new_rows, len_new)])
