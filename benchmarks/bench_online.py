@@ -155,6 +155,8 @@ def checked_shield(check: bool, absorb: bool = True, **kwargs: Any) -> Any:
     class Timed(OnlineShield):
         lost = 0
         checked = 0
+        retabled_lost = 0  # re-syntheses that only built the table (Resynthesis.retabled)
+        retabled_checked = 0
         cpu: list[float]  # process time per log entry (the log has wall time)
 
         def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
@@ -170,13 +172,21 @@ def checked_shield(check: bool, absorb: bool = True, **kwargs: Any) -> Any:
             return done
 
         def _audit(self) -> None:
-            if self.log[-1].kind == "skipped":
+            retabled = getattr(self.log[-1], "retabled", False)
+            if self.log[-1].kind == "skipped" or retabled:
                 from ltlshield.shield.synthesis import Synthesizer
 
                 full = Synthesizer(self._parts, self._synth.rule, warn_unlabelled=False)
                 full.initial_states = tuple(self._starts)
                 fresh = full.run(self.counts(), warm=False)
-                self.lost += allowed_sets(fresh) != allowed_sets(self.table)
+                lost = allowed_sets(fresh) != allowed_sets(self.table)
+                if retabled:  # a table built from a failed skip test's values: values too
+                    from ltlshield.shield.skipaudit import same_values
+
+                    self.retabled_lost += lost or not same_values(fresh, self.table)
+                    self.retabled_checked += 1
+                    return
+                self.lost += lost
                 self.checked += 1
 
     shield = Timed(**kwargs)
@@ -220,6 +230,8 @@ def share_report(name: str, bare: tuple[float, float], steps: int, shields: list
     changed = sum(e.decisions > 0 for e in done)
     share = 100 * changed / len(done) if done else float("nan")
     lost, checked = sum(s.lost for s in shields), sum(s.checked for s in shields)
+    r_lost = sum(getattr(s, "retabled_lost", 0) for s in shields)
+    r_checked = sum(getattr(s, "retabled_checked", 0) for s in shields)
     states = max(int(sh.table.stats.get("product_states", 0)) for sh in shields)
     per_cpu, per_wall = 1e6 * cpu / steps, 1e6 * seconds / steps
     print(
@@ -229,12 +241,14 @@ def share_report(name: str, bare: tuple[float, float], steps: int, shields: list
         f"{100 * per_cpu / bare[1]:.1f} % of the bare env step's CPU (wall: {seconds:.3f} s, "
         f"{100 * per_wall / bare[0]:.1f} %; goal <= 5 %); {changed} of {len(done)} "
         f"re-syntheses changed a decision ({share:.0f} %, goal >= 50 %); skips checked "
-        f"against a full synthesis: {checked}, decisions lost: {lost}; product {states:,} "
-        "states at the end"
+        f"against a full synthesis: {checked}, decisions lost: {lost}; tables built from "
+        f"a failed skip test's values checked (allowed sets and values): {r_checked}, "
+        f"differing: {r_lost}; product {states:,} states at the end"
     )
     kinds: dict[tuple[str, str], list[float]] = {}
     for e, c in zip(log, cpu_of, strict=True):
-        kinds.setdefault((e.reason, e.kind), []).append(c)
+        kind = "retabled" if getattr(e, "retabled", False) else e.kind
+        kinds.setdefault((e.reason, kind), []).append(c)
     for (reason, kind), t in sorted(kinds.items()):
         print(f"      {reason:9s} {kind:11s} {len(t):4d} x {1e3 * statistics.fmean(t):6.2f} ms "
               f"CPU (median {1e3 * statistics.median(t):.2f}), {sum(t):.3f} s")  # fmt: skip
@@ -294,6 +308,11 @@ STAGES = (
     ("ltlshield.shield.online_model", "OnlineModel", "counts"),
     ("ltlshield.shield.skipunbounded", "OnlineSkipper", "settle"),
     ("ltlshield.shield.online", "OnlineShield", "_set_table"),
+    # and a failed skip test's values absorbed, only the table built (OnlineShield._retable)
+    ("ltlshield.shield.skipunbounded", "", "finishable"),
+    ("ltlshield.shield.skipunbounded", "", "retable"),
+    ("ltlshield.shield.synthesis", "Synthesizer", "retabled"),
+    ("ltlshield.shield.online_retable", "", "table_changes"),
 )
 
 

@@ -37,6 +37,6 @@ def test_a_log_entry_pickled_under_the_old_module_path_loads() -> None:
 
 def test_each_part_is_small() -> None:
     for name in ("online", "online_model", "online_check", "online_save", "online_cursor",
-                 "online_diff"):  # fmt: skip
+                 "online_diff", "online_retable"):  # fmt: skip
         lines = (ROOT / "shield" / f"{name}.py").read_text(encoding="utf-8").count("\n")
         assert lines < 520, (name, lines)

@@ -57,7 +57,15 @@ from ltlshield.mdp.csr import entries_of_rows, rows_differ
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product_update import ProductUpdate
-from ltlshield.shield.resynth import Increment, graph_step, reachable_update, table_update
+from ltlshield.shield.reach import reachable_under
+from ltlshield.shield.resynth import (
+    Increment,
+    decide_update,
+    graph_step,
+    reachable_update,
+    table_update,
+)
+from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipbound import NewRows, _Rows
 from ltlshield.shield.table import Decision, Table
 from ltlshield.solve.native import growth, online
@@ -73,6 +81,7 @@ __all__ = [
     "absorb",
     "absorb_deferred",
     "apply_rows",
+    "retable",
     "settle",
     "with_rows",
 ]
@@ -470,6 +479,42 @@ def settle(state: SolverState, held: Held) -> SolverState:
 
 
 _NO_EDGES = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+
+
+def retable(state: SolverState, held: Held, rule: Rule) -> tuple[SolverState, np.ndarray] | None:
+    """``settle`` with a new decision: ``state`` (absorbed with ``held``, whose last skip
+    test found decisions changing) with the decision recomputed on the held states (every
+    state whose values the skips replaced since the last synthesis), the table arrays
+    rewritten there and the reachable set updated under the new allowed actions; and those
+    states (int64). None when the held work has no table or reachable set to start from.
+
+    Exact: the rule is row-local (``Rule.mask``, ``table.decide``), so recomputing it where
+    Q changed gives ``decide`` of the whole new Q; the almost-sure actions did not change
+    (the skip test gives up when a support grows under the almost-sure rule, the only rule
+    that reads them). The caller has checked that every recomputed decision of the last
+    skip is certain within rounding (the earlier skips' were: they skipped), so a full
+    solve, whose values differ by rounding only, decides the same."""
+    product = state.product
+    if product is None or held.table is None or state.action_mask is None:
+        return None
+    if state.allowed is None or state.fallback is None or held.shielded is None:
+        return None
+    n = product.n_states
+    base = dataclasses.replace(state, table=held.table, shielded=held.shielded)
+    Q = np.asarray(state.Q, dtype=np.float64).reshape(n, -1)
+    decision, states = decide_update(rule, base, Q, state.action_mask, held.states)
+    arrays = table_update(base, product.mdp, product, Q, decision, states)
+    up = ProductUpdate(product, n, held.grown, np.zeros(n, dtype=bool), _NO_EDGES)
+    assert state.reverse is not None
+    inc = Increment(up, state.reverse, state.almost_sure, state.action_mask, up.opened)
+    shielded = reachable_update(product, base, decision.allowed, inc, states)
+    if shielded is None:
+        shielded = reachable_under(product, decision.allowed)
+    out = dataclasses.replace(
+        base, allowed=decision.allowed, fallback=decision.fallback, table=arrays,
+        shielded=shielded,
+    )  # fmt: skip
+    return out, states
 
 
 def _replaced(

@@ -34,7 +34,8 @@ Between re-syntheses stepping costs what ``Shield`` costs plus a few dictionary 
 The class is put together from modules of one concept each: the model of what is known
 (shield/online_model.py: states, labels, prior, counts), the per-step checks
 (shield/online_check.py: automaton by label, fail-safe, the rule re-check), saving
-(shield/online_save.py; online_file.py reads it back) and the cursor
+(shield/online_save.py; online_file.py reads it back), installing tables
+(shield/online_retable.py, with the tables a failed skip test finishes) and the cursor
 (shield/online_cursor.py); this module holds construction, stepping and re-synthesis.
 ``cursor()`` gives one more cursor sharing the table and the count store (one per vectorized
 sub-environment); every cursor, and ``.shield``, stays valid across re-syntheses.
@@ -64,7 +65,7 @@ from ltlshield.shield.online_model import (
     LabelFn,
     PriorFn,
 )
-from ltlshield.shield.online_save import OnlineSaving
+from ltlshield.shield.online_retable import OnlineRetabling
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.runtime import Shield, ShieldTable, state_name
@@ -72,8 +73,6 @@ from ltlshield.shield.skipunbounded import OnlineSkipper
 from ltlshield.shield.store import CellCounts
 
 if TYPE_CHECKING:
-    import numpy as np
-
     from ltlshield.shield.synthesis import SpecLike, SpecParts, Synthesizer
 
 __all__ = [
@@ -100,7 +99,7 @@ PENDING_SHARE = 8
 SKIP_MIN_PRODUCT_STATES = 1024
 
 
-class OnlineShield(OnlineSaving, OnlineCursor):
+class OnlineShield(OnlineRetabling, OnlineCursor):
     r"""Report Algorithm 1 around a ``Shield``, for any environment (module docstring).
 
     Parameters
@@ -357,16 +356,6 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         self._obs_stale |= rows
         return rows
 
-    def _set_table(self, table: ShieldTable, rows: np.ndarray) -> None:
-        """Install a new table; the value check counts samples of ``rows`` (sorted, distinct)
-        from now on (``OnlineModel._rebase``)."""
-        self.table = table
-        self._dirty.clear()
-        self._pending.clear()
-        self._unabsorbed.clear()
-        self._rebase(rows)
-        self._new_states = False
-
     def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
         """Re-synthesize (or skip: shield/skipbound.py); True if a new table was installed."""
         old = self.table
@@ -385,7 +374,9 @@ class OnlineShield(OnlineSaving, OnlineCursor):
             else:
                 at = (self._s_index[s], q)
                 new_rows = self.row_estimates(sorted(test))
-                check = self._skipper.check_rows(self._synth, new_rows, at)
+                check = self._skipper.check_rows(self._synth, new_rows, at, finish=self._finish)
+                if not check.fixed and check.absorbed and self._retable(where, start, fresh):
+                    return True  # the failed test's values absorbed: only the table built
                 if check.fixed:
                     self._pending |= fresh  # still new to the last synthesis (in place: O(fresh))
                     self._dirty, self._unabsorbed = set(), set() if check.absorbed else test
@@ -399,14 +390,13 @@ class OnlineShield(OnlineSaving, OnlineCursor):
         counts = self.counts()
         self._skipper.settle(self._synth)  # what absorbed skips deferred (shield/absorb.py)
         self._synth.initial_states = tuple(self._starts)
-        taken, settled = online_base.taken_rows(rows, self._pending - fresh - self._unabsorbed)
+        absorbed = (self._pending | self._retabled) - fresh - self._unabsorbed
+        taken, settled = online_base.taken_rows(rows | self._retabled, absorbed)
         new = self._synth.run(counts, changed_rows=taken, settled_rows=settled)
         seconds = time.perf_counter() - start
         changed, decisions = table_changes(old, new)
-        self._set_table(new, taken)
-        for cur in list(self._cursors):
-            if not isinstance(cur.shield, _NotStarted):
-                cur.shield.rebind(new)  # same (s, q), counters kept
+        self._set_table(new, online_base.sorted_rows(rows) if self._retabled else taken)
+        self._rebind(new)  # same (s, q), counters kept
         info = new.stats.get("warm_start", {})
         warm, recomputed = bool(info.get("used", False)), int(info.get("recomputed_states", 0))
         kind = "incremental" if warm or info.get("incremental") else "full"

@@ -52,6 +52,9 @@ class Resynthesis:
     decisions: int = 0  # product states whose allowed *set* changed (or that are newly covered)
     not_skipped: str = ""  # why the skip test did not skip ("" if it skipped or was not asked)
     absorbed: bool = False  # a skip committed into the solver state (shield/absorb.py)
+    # an incremental re-synthesis that only built the table: the skip test's values,
+    # absorbed although decisions change (online.py ``_retable``)
+    retabled: bool = False
 
 
 class NotStartedError(RuntimeShieldError, AttributeError):

@@ -456,15 +456,19 @@ class OnlineModel:
         online_base.rebase(self._base, rows, got, self.store.samples, self._states, self._actions)
 
     def _kept_samples(self, rows: np.ndarray) -> np.ndarray | None:
-        """The store's ``samples`` of ``rows`` (int64) from the kept observation arrays, or
-        None unless they hold every count: a plain ``CellCounts`` store (integer counts)
-        under the mark, no pair or stale row left to fold in (as right after ``counts()``)."""
+        """The store's ``samples`` of ``rows`` (int64) from the kept observation arrays and
+        the pairs ``record`` kept since (one count each), or None unless they hold every
+        count: a plain ``CellCounts`` store (integer counts) under the mark."""
         obs = self._obs
-        if obs is None or self._obs_new or self._obs_stale or not rows.size:
+        if obs is None or not rows.size:
             return None
         if self._obs_new is None or self._obs_mark != self._mark_now():
             return None
-        return online_base.row_totals(obs, rows, len(self._states) * self._n_actions)
+        n_rows = len(self._states) * self._n_actions
+        got = online_base.row_totals(obs, rows, n_rows)
+        if self._obs_new:  # (a table installed without counts(): OnlineShield._retable)
+            got += np.bincount(self._pairs()[0::2], minlength=n_rows)[rows]
+        return got
 
     def _store_entries(self, rows: set[int] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The store's entries (row, successor, weight) of ``rows`` (None: every row), in

@@ -54,7 +54,10 @@ seeds. (Without absorption, after many skips most pending rows are of the first 
 **Absorbing.** With ``values=True`` a fixed check also returns the cone, its Q'_H (the exact
 check's; computed after the bound when the bound decided) and the changed product rows;
 shield/absorb.py commits them into the solver state, so the next test compares only rows
-with data new since then (``OnlineSkipper`` in shield/skipunbounded.py does so).
+with data new since then (``OnlineSkipper`` in shield/skipunbounded.py does so). An exact
+check that found decisions changing returns them too (not fixed): ``OnlineSkipper`` then
+absorbs them anyway and the re-synthesis only builds the new table (shield/absorb.py,
+``retable``).
 
 **W.** The almost-sure region W can change only if a W state's W-keeping row gains a successor
 outside W (checked locally). W's states have value 1 at every horizon, so a change of W moves
@@ -153,11 +156,13 @@ class Check:
     reason: str = ""
     exact: bool = False  # the bound did not decide; Q'_H was recomputed on the cone
     # when fixed and asked for (``values=True``): the product states whose Q can change
-    # (int64, sorted) and their new Q (one row each; finite horizons: Q'_H up to rounding)
+    # (int64, sorted) and their new Q (one row each; finite horizons: Q'_H up to rounding);
+    # also when the exact check ran and found decisions that differ (``exact``, not fixed:
+    # the cone's Q'_H, from which OnlineSkipper can finish the re-synthesis)
     states: np.ndarray | None = None
     q: np.ndarray | None = None
     absorbed: bool = False  # committed into the solver state (shield/absorb.py)
-    rows: _Rows | None = None  # the changed product rows (with ``values``, when fixed)
+    rows: _Rows | None = None  # the changed product rows (with ``states``)
 
 
 def _unmoved(n_actions: int, rows: _Rows | None = None) -> Check:
@@ -198,8 +203,9 @@ def decisions_fixed(
     about as much and, on some models, never decides. ``probe`` (product states, sorted; on
     products of at most ``PROBE_MAX`` states): their exact Q'_H is computed first, and a
     decision that changes there ends the test (not fixed) before the cone is built.
-    ``values``: a fixed check also gives the cone's states and their Q'_H (``Check.states``,
-    ``Check.q``; computed when only the bound ran), for shield/absorb.py."""
+    ``values``: a fixed check, or one whose exact check found a decision changing, also
+    gives the cone's states and their Q'_H (``Check.states``, ``Check.q``; computed when
+    only the bound ran), for shield/absorb.py."""
     if rule.robust or rule.horizon is None:
         return _give_up("robust or unbounded rule")
     if rule.horizon == 0 or not new.rows.size:
@@ -262,9 +268,9 @@ def decisions_fixed(
     q_new = _recomputed(product, rows, rule.horizon, cone, fixed_w)  # the exact check
     width = np.full_like(q_new, eps)
     why = _same_decisions(product, q_old, q_new, width, cone, rule, region)
-    if why or not values:
+    if not values:
         return Check(not why, bound, int(cone.size), why, exact=True)
-    return Check(True, bound, int(cone.size), exact=True, states=cone, q=q_new, rows=rows)
+    return Check(not why, bound, int(cone.size), why, exact=True, states=cone, q=q_new, rows=rows)
 
 
 def _exact_compiled(
@@ -318,10 +324,10 @@ def _exact_compiled(
         return Check(False, float("inf"), size, "the cone is most of the product")
     bound = bound if bound_first else float("nan")
     why, exact = ("", False) if by_bound else (_REASONS[code], True)
-    if why or not values:
+    if not values:
         return Check(not why, bound, size, why, exact=exact)
-    q_new = q[: size * n_a].reshape(size, n_a)
-    return Check(True, bound, size, exact=exact, states=cone[:size], q=q_new, rows=rows)
+    q_new = q[: size * n_a].reshape(size, n_a)  # (also when decisions change: Check.q)
+    return Check(not why, bound, size, why, exact=exact, states=cone[:size], q=q_new, rows=rows)
 
 
 # exact_check's statuses other than 0 (checked)

@@ -69,7 +69,15 @@ import numpy as np
 
 from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.product import ProductMDP
-from ltlshield.shield.absorb import Applied, Held, absorb, absorb_deferred, apply_rows, settle
+from ltlshield.shield.absorb import (
+    Applied,
+    Held,
+    absorb,
+    absorb_deferred,
+    apply_rows,
+    retable,
+    settle,
+)
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipbound import (
     EPS,
@@ -85,19 +93,23 @@ from ltlshield.shield.skipbound import (
     _operator,
     _region_leavers,
     _same_decisions,
+    rounding,
 )
 from ltlshield.solve.warm import affected_depth
 
 if TYPE_CHECKING:
+    from ltlshield.shield.runtime import ShieldTable
     from ltlshield.shield.synthesis import SolverState, Synthesizer
     from ltlshield.solve.incremental import IncrementalResult
 
 __all__ = [
     "CHECK_EVERY",
+    "FINISHABLE",
     "MAX_SWEEPS",
     "RESTING",
     "UNBOUNDED_TOL",
     "OnlineSkipper",
+    "finishable",
     "incremental_fixed",
     "is_tolerance_safe",
     "unbounded_fixed",
@@ -288,15 +300,21 @@ class OnlineSkipper(Skipper):
         new: NewRows,
         at: tuple[int, int] | None = None,
         values: bool = False,
+        finish: bool = False,
     ) -> Check:
-        """``Skipper.check_rows``, and a fixed finite-horizon check absorbed (``absorb``)."""
+        """``Skipper.check_rows``, and a fixed finite-horizon check absorbed (``absorb``).
+        ``finish``: an exact check that failed only because decisions change, each new one
+        certain within rounding (``finishable``), is absorbed too (``Check.absorbed``, not
+        ``fixed``): ``retabled`` then gives the new table without a re-synthesis."""
         check = super().check_rows(synth, new, at, values=values or self.absorb)
         state = synth.state
-        if not (self.absorb and check.fixed and not check.absorbed and check.q is not None):
+        if not (self.absorb and not check.absorbed and check.q is not None):
             return check
         if state is None or check.states is None or check.rows is None:
             return check
         if synth.rule.horizon is None:
+            return check
+        if not check.fixed and not (finish and self.defer and finishable(state, synth.rule, check)):
             return check
         # the test decided: the arrays of the state the last absorption installed (nothing
         # else holds them) are rewritten in place
@@ -325,6 +343,23 @@ class OnlineSkipper(Skipper):
         out, self._held = absorb_deferred(state, applied, states, q, held, **unbounded)
         self._held_for = out
         self._moved(out, synth, state.error)
+
+    def retabled(self, synth: Synthesizer) -> ShieldTable | None:
+        """After a ``check_rows(finish=True)`` that absorbed a failed check: the new table
+        from the absorbed state (``absorb.retable``: the decision recomputed where values
+        moved, table arrays, reachable set; ``Synthesizer.retabled``: the table), installed
+        as ``synth.state``; None (nothing changed) when the held work does not allow it."""
+        state = synth.state
+        if state is None or self._held is None or state is not self._held_for:
+            return None
+        done = retable(state, self._held, synth.rule)
+        if done is None:
+            return None
+        self._held = self._held_for = None
+        table = synth.retabled(done[0], int(done[1].size))
+        assert synth.state is not None
+        self._moved(synth.state, synth, state.error)
+        return table
 
     def settled(self, synth: Synthesizer) -> SolverState | None:
         """``synth.state`` with the table arrays and the reachable set that deferred
@@ -406,6 +441,25 @@ class OnlineSkipper(Skipper):
             positive=solved.positive,
         )  # fmt: skip
         return replace(check, absorbed=True)
+
+
+FINISHABLE = ("a rule decision changes", "a fallback's safest actions change")
+
+
+def finishable(state: SolverState, rule: Rule, check: Check) -> bool:
+    """Whether a finite-horizon skip test that did not skip holds a re-synthesis's values:
+    its exact check ran (``Check.q``: Q'_H of the cone, up to rounding) and failed only
+    because decisions change (``FINISHABLE``), and every decision of the new Q'_H on the
+    cone is certain within ``rounding(H)`` (a full solve's values differ by rounding only,
+    so it decides the same)."""
+    product = state.product
+    if not check.exact or check.reason not in FINISHABLE or product is None:
+        return False
+    if check.q is None or check.states is None or rule.horizon is None:
+        return False
+    width = np.full_like(check.q, rounding(rule.horizon))
+    q = check.q
+    return not _same_decisions(product, q, q, width, check.states, rule, state.almost_sure)
 
 
 def incremental_fixed(

@@ -399,6 +399,48 @@ class Synthesizer:
         _STATES[table] = self.state
         return table
 
+    def retabled(self, state: SolverState, recomputed: int) -> ShieldTable:
+        """The table of ``state`` -- a solver state whose values, decision, table arrays
+        and reachable set are all set, e.g. an online shield's absorbed skip test that
+        found decisions changing (shield/absorb.py: ``retable``; ``recomputed``: the states
+        whose decision it recomputed) -- with ``run``'s stats and warnings; ``state``
+        becomes the solver state. ``run``'s last stages only: the values were solved by
+        the caller, on this synthesizer's model (same MDP states, automaton, start states
+        and rule: the last synthesis's), and the state's counts stay the ones it was
+        synthesized from (the caller hands the next ``run`` every row changed since)."""
+        product, rule = state.product, self.rule
+        assert product is not None and state.table is not None and state.shielded is not None
+        assert state.allowed is not None and state.fallback is not None
+        assert state.action_mask is not None
+        start = time.perf_counter()
+        mdp = product.mdp
+        decision = Decision(state.allowed, state.fallback)
+        info = {"used": True, "recomputed_states": recomputed, "absorbed": True}
+        solved = _Solved(
+            state.V, state.Q, state.almost_sure, state.action_mask, int(rule.horizon or 0),
+            True, info, state.reverse, state.error, None, None, state.positive,
+        )  # fmt: skip
+        data, document = _assemble(
+            self.parts, mdp, product, rule, decision, solved, self.action_props, None,
+            state.table, state.labels,
+        )  # fmt: skip
+        table = ShieldTable(
+            data, None, doc_builder=partial(document_dict, document),
+            text_builder=partial(document_pieces, document),
+        )  # fmt: skip
+        table_seconds = round(time.perf_counter() - start, 6)
+        start = time.perf_counter()
+        timings = {"spec": 0.0, "mdp": 0.0, "product": 0.0, "solve": 0.0, "rule": 0.0,
+                   "table": table_seconds}  # fmt: skip
+        stats = _stats(product, solved, decision, mdp, timings, state.shielded)
+        stats["warnings"] = self._warn_vacuity(rule, decision, product, stats)
+        stats["timings"]["stats"] = round(time.perf_counter() - start, 6)
+        stats["timings"]["total"] = round(stats["timings"]["total"] + stats["timings"]["stats"], 6)
+        table.stats.update(stats)
+        self.state = dataclasses.replace(state, labels=(document.head["labels"], data.labels))
+        _STATES[table] = self.state
+        return table
+
     def _warn_vacuity(
         self, rule: Rule, decision: Decision, product: ProductMDP, stats: dict[str, Any]
     ) -> list[str]:

@@ -1,0 +1,221 @@
+"""A failed skip test finishes the re-synthesis (shield/absorb.py ``retable``,
+``OnlineSkipper.check_rows(finish=True)`` / ``retabled``, ``Synthesizer.retabled``, online.py
+``_retable``): when the exact finite-horizon check finds decisions changing, its values are
+absorbed as a skip's are and only the table is built. Pinned to a fresh full synthesis from
+the same counts: the solver state (values, W, actions, product rows, decision, reachable
+set, table arrays), the table's allowed sets and values, over chains of count updates on
+random models, random walks (audited: ``AuditedOnlineShield`` compares every re-tabled
+re-synthesis), the grid world and (with minigrid) a MiniGrid training run; and the
+same walk with the path off gives the same log and tables."""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Any
+
+import numpy as np
+import pytest
+from test_online_skip import audited_walk
+from test_product_build import action_monitor, bomb_monitor
+from test_skip_absorb import assert_like_fresh, rule_of
+from test_solve_warm import add_counts, base_counts
+
+import ltlshield.shield.online as online_module
+import ltlshield.shield.resynth as resynth
+from ltlshield.mdp.estimate import estimate
+from ltlshield.shield.online import OnlineShield
+from ltlshield.shield.skipaudit import AuditedOnlineShield, allowed_sets, same_values
+from ltlshield.shield.skipbound import rows_of
+from ltlshield.shield.skipunbounded import OnlineSkipper
+from ltlshield.shield.synthesis import Synthesizer
+from ltlshield.solve import native
+
+pytestmark = pytest.mark.filterwarnings("ignore::ltlshield.shield.runtime.ShieldWarning")
+
+
+@pytest.fixture(autouse=True)
+def _skip_test_on_small_products(monkeypatch: pytest.MonkeyPatch) -> None:
+    """These products are small: run the skip test anyway (online.SKIP_MIN_PRODUCT_STATES)."""
+    monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 0)
+
+
+def retable_chain(seed: int) -> tuple[int, int]:
+    """A chain of count updates tested with ``finish``: every re-tabled state and table is
+    compared with a fresh synthesis, and so is every later table (skips, re-syntheses from
+    the re-tabled state)."""
+    rng = np.random.default_rng(seed)
+    n, n_a = int(rng.integers(3, 25)), int(rng.integers(1, 4))
+    aut = bomb_monitor() if seed % 2 else action_monitor()
+    rule = rule_of(rng, seed % 3, True)
+    counts = base_counts(n, n_a, seed, float(rng.choice([0.0, 0.1])))
+    starts = list(counts.states)
+    synth = Synthesizer(aut, rule, initial_states=starts, warn_unlabelled=False)
+    table = synth.run(counts)
+    skipper = OnlineSkipper()
+    pending: set[int] = set()
+    retabled = runs = 0
+    for _ in range(16):
+        counts, rows = add_counts(counts, rng, int(rng.integers(1, 3)))
+        pending |= set(rows)
+        new = rows_of(estimate(counts), np.array(sorted(rows)))
+        check = skipper.check_rows(synth, new, finish=True)
+        fresh = Synthesizer(aut, rule, initial_states=starts, warn_unlabelled=False)
+        fresh_table = fresh.run(counts, warm=False)
+        assert fresh.state is not None
+        if check.fixed:
+            assert allowed_sets(fresh_table) == allowed_sets(table)
+            continue
+        if check.absorbed:
+            got = skipper.retabled(synth)
+            assert got is not None and synth.state is not None
+            table = got
+            retabled += 1
+            assert_like_fresh(synth.state, fresh.state, rule)
+            assert allowed_sets(table) == allowed_sets(fresh_table)
+            assert same_values(table, fresh_table)
+            continue  # the state's counts stay the last run's: the rows stay pending
+        skipper.settle(synth)
+        table = synth.run(counts, changed_rows=sorted(pending))
+        pending = set()
+        runs += 1
+        assert allowed_sets(table) == allowed_sets(fresh_table)
+        assert same_values(table, fresh_table)
+    return retabled, runs
+
+
+@pytest.mark.parametrize("kernels", [True, False])
+@pytest.mark.parametrize("incremental", [False, True])
+def test_retabled_state_and_table_are_a_full_synthesis(
+    incremental: bool, kernels: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if incremental:  # the incremental re-synthesis path on these small products too
+        monkeypatch.setattr(resynth, "MIN_PRODUCT_STATES", 0)
+    with contextlib.nullcontext() if kernels else native.disabled():
+        outcomes = [retable_chain(seed) for seed in range(80)]
+    assert sum(r for r, _ in outcomes) > 10 and sum(n for _, n in outcomes) > 10
+
+
+@pytest.mark.parametrize("mode", ["max-risk", "threshold", "almost-sure"])
+def test_online_retabled_resyntheses_are_full_syntheses(mode: str) -> None:
+    """Random walks: every re-tabled re-synthesis (allowed sets and values) and every other
+    table are a full synthesis's (``AuditedOnlineShield``)."""
+    retabled = 0
+    for seed in range(6):
+        shield = audited_walk(seed, mode, finite=True, steps=1500, audit_resyntheses=True)
+        assert shield.lost == 0 and shield.resyntheses_lost == 0 and shield.retabled_lost == 0
+        assert shield.retabled_checked == sum(e.retabled for e in shield.log)
+        assert all(e.kind == "incremental" and e.warm for e in shield.log if e.retabled)
+        retabled += shield.retabled_checked
+    assert retabled > 0
+
+
+def log_of(shield: OnlineShield) -> list[tuple[Any, ...]]:
+    return [(e.step, e.reason, e.state, e.q, e.action, e.changed, e.decisions,
+             e.kind == "skipped") for e in shield.log]  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_retabling_changes_no_trigger_and_no_table(
+    seed: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The same walk with the path on and off (a re-synthesis instead): the same triggers
+    (the value check re-based alike), skips, changed decisions and final table, values to
+    the table's rounding."""
+    logs, tables = [], []
+    for finish in (True, False):
+        with monkeypatch.context() as mp:
+            if not finish:
+                mp.setattr(OnlineShield, "_finish", property(lambda self: False))
+            shield = audited_walk(seed, "max-risk", finite=True, steps=1500)
+        logs.append(log_of(shield))
+        tables.append(shield.table)
+        assert (shield.retabled_checked > 0) == finish
+    assert logs[0] == logs[1]
+    assert allowed_sets(tables[0]) == allowed_sets(tables[1])
+    assert same_values(tables[0], tables[1])
+
+
+def test_gridworld_training_retables_soundly() -> None:
+    """The project's grid world (Q-learning, max-risk, H = 5): re-tabled re-syntheses happen
+    and each equals a full synthesis."""
+    from pathlib import Path
+
+    from ltlshield.envs.abstraction import nominal_prior
+    from ltlshield.envs.gridmap import cell_name, load_map
+    from ltlshield.experiments.config import TrainConfig
+    from ltlshield.experiments.train import train
+    from ltlshield.logic.parser import load_spec_or_formula
+
+    root = Path(__file__).resolve().parents[1]
+    gmap = load_map(root / "specs" / "gridworld-fig2.map")
+    spec = load_spec_or_formula(str(root / "specs" / "gridworld.ltl"))
+    free = [cell_name(c) for c in map(gmap.cell_of, range(gmap.n_cells)) if c not in gmap.walls]
+    checked = 0
+    for seed in range(3):
+        cfg = TrainConfig(shield="online", steps=20_000, seed=seed)
+        shield = AuditedOnlineShield(
+            spec, nominal_prior(gmap), prior_weight=cfg.prior_weight, initial_states=free,
+            min_new_samples=cfg.min_new_samples, mode="max-risk", delta=cfg.delta,
+            horizon=cfg.horizon,
+        )  # fmt: skip
+        train(gmap, spec, cfg, shield=shield)
+        assert shield.lost == 0 and shield.retabled_lost == 0
+        checked += shield.retabled_checked
+    assert checked > 0
+
+
+class RetableAudit(OnlineShield):
+    """Compares only the re-tabled re-syntheses with a full synthesis (cheaper than
+    ``AuditedOnlineShield``'s audit of every skip)."""
+
+    checked = 0
+    lost = 0
+
+    def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
+        done = super()._resynthesize(reason, s, q, action)
+        if done and self.log[-1].retabled:
+            full = Synthesizer(self._parts, self._synth.rule, warn_unlabelled=False)
+            full.initial_states = tuple(self._starts)
+            fresh = full.run(self.counts(), warm=False)
+            assert self.table is not None
+            self.lost += allowed_sets(fresh) != allowed_sets(self.table)
+            self.lost += not same_values(fresh, self.table)
+            self.checked += 1
+        return done
+
+
+def test_minigrid_retabled_resyntheses_are_full_syntheses(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """MiniGrid LavaCrossingS9N1 (the issue's model, product ~7 400 states: the skip test
+    runs at its real size), 100 000 training steps: every re-tabled re-synthesis equals a
+    full synthesis."""
+    pytest.importorskip("minigrid")
+    from ltlshield.experiments.gym_setup import GymConfig, build_shield
+    from ltlshield.experiments.gym_train import train_gym
+
+    monkeypatch.undo()  # the real SKIP_MIN_PRODUCT_STATES
+    base = GymConfig(adapter="minigrid", map="LavaCrossingS9N1", shield="online",
+                     steps=100_000, eval_episodes=0)  # fmt: skip
+    made: list[RetableAudit] = []
+
+    def fn(adapter: Any) -> RetableAudit:
+        plain = build_shield(adapter, base)
+        sh = RetableAudit(
+            plain._parts, plain.prior, actions=plain.actions, labels=plain.labels,
+            prior_weight=plain.prior_weight, min_new_samples=plain.min_new_samples,
+            rule=plain.rule,
+        )  # fmt: skip
+        made.append(sh)
+        return sh
+
+    train_gym(base, shield_fn=fn)
+    assert made and sum(sh.checked for sh in made) >= 3
+    assert sum(sh.lost for sh in made) == 0
+
+
+def test_walk_without_kernels_retables_soundly() -> None:
+    """The numpy paths (exact check, absorption) give re-tabled tables too, audited."""
+    with native.disabled():
+        shield = audited_walk(5, "max-risk", finite=True, steps=1500)
+    assert shield.lost == 0 and shield.retabled_lost == 0 and shield.retabled_checked > 0
