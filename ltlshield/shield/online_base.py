@@ -40,14 +40,22 @@ def taken_rows(rows: set[int], absorbed: set[int]) -> tuple[np.ndarray, np.ndarr
 
 
 def row_totals(
-    observed: tuple[np.ndarray, np.ndarray, np.ndarray], at: np.ndarray, n_rows: int
+    observed: tuple[np.ndarray, np.ndarray, np.ndarray],
+    at: np.ndarray,
+    n_rows: int,
+    groups: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Per row of ``at`` (any order, each below ``n_rows``, which bounds the rows of
     ``observed``) the sum of its weights in the COO ``observed`` arrays, as int64 (integer
-    counts below 2^53: the sums are exact, the store's ``samples``). One ``bincount`` over
-    the entries (~40 000 on MiniGrid) costs less than a binary search per row of ~2 000."""
+    counts below 2^53: the sums are exact, the store's ``samples``); ``groups``: recorded
+    pairs not folded in yet (row, successor, count: ``online_arrays.group_pairs``), added.
+    One ``bincount`` over the entries (~40 000 on MiniGrid) costs less than a binary search
+    per row of ~2 000."""
     r, w = observed[0], observed[2]
-    return np.bincount(r, weights=w, minlength=n_rows)[at].astype(np.int64)
+    total = np.bincount(r, weights=w, minlength=n_rows)
+    if groups is not None:  # (a table installed before counts() folds them: _retable)
+        total += np.bincount(groups[0], weights=groups[2], minlength=n_rows)
+    return total[at].astype(np.int64)
 
 
 def rebase(

@@ -460,15 +460,10 @@ class OnlineModel:
         the pairs ``record`` kept since (one count each), or None unless they hold every
         count: a plain ``CellCounts`` store (integer counts) under the mark."""
         obs = self._obs
-        if obs is None or not rows.size:
+        if obs is None or self._obs_new is None or self._obs_mark != self._mark_now():
             return None
-        if self._obs_new is None or self._obs_mark != self._mark_now():
-            return None
-        n_rows = len(self._states) * self._n_actions
-        got = online_base.row_totals(obs, rows, n_rows)
-        if self._obs_new:  # (a table installed without counts(): OnlineShield._retable)
-            got += np.bincount(self._pairs()[0::2], minlength=n_rows)[rows]
-        return got
+        groups = self._groups() if self._obs_new else None  # (not folded: online_retable.py)
+        return online_base.row_totals(obs, rows, len(self._states) * self._n_actions, groups)
 
     def _store_entries(self, rows: set[int] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The store's entries (row, successor, weight) of ``rows`` (None: every row), in
