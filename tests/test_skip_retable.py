@@ -39,14 +39,14 @@ def _skip_test_on_small_products(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 0)
 
 
-def retable_chain(seed: int) -> tuple[int, int]:
+def retable_chain(seed: int, finite: bool = True) -> tuple[int, int]:
     """A chain of count updates tested with ``finish``: every re-tabled state and table is
     compared with a fresh synthesis, and so is every later table (skips, re-syntheses from
     the re-tabled state)."""
     rng = np.random.default_rng(seed)
     n, n_a = int(rng.integers(3, 25)), int(rng.integers(1, 4))
     aut = bomb_monitor() if seed % 2 else action_monitor()
-    rule = rule_of(rng, seed % 3, True)
+    rule = rule_of(rng, seed % 3, finite)
     counts = base_counts(n, n_a, seed, float(rng.choice([0.0, 0.1])))
     starts = list(counts.states)
     synth = Synthesizer(aut, rule, initial_states=starts, warn_unlabelled=False)
@@ -85,23 +85,25 @@ def retable_chain(seed: int) -> tuple[int, int]:
 
 @pytest.mark.parametrize("kernels", [True, False])
 @pytest.mark.parametrize("incremental", [False, True])
+@pytest.mark.parametrize("finite", [True, False])
 def test_retabled_state_and_table_are_a_full_synthesis(
-    incremental: bool, kernels: bool, monkeypatch: pytest.MonkeyPatch
+    finite: bool, incremental: bool, kernels: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     if incremental:  # the incremental re-synthesis path on these small products too
         monkeypatch.setattr(resynth, "MIN_PRODUCT_STATES", 0)
     with contextlib.nullcontext() if kernels else native.disabled():
-        outcomes = [retable_chain(seed) for seed in range(80)]
+        outcomes = [retable_chain(seed, finite) for seed in range(80)]
     assert sum(r for r, _ in outcomes) > 10 and sum(n for _, n in outcomes) > 10
 
 
+@pytest.mark.parametrize("finite", [True, False])
 @pytest.mark.parametrize("mode", ["max-risk", "threshold", "almost-sure"])
-def test_online_retabled_resyntheses_are_full_syntheses(mode: str) -> None:
+def test_online_retabled_resyntheses_are_full_syntheses(mode: str, finite: bool) -> None:
     """Random walks: every re-tabled re-synthesis (allowed sets and values) and every other
     table are a full synthesis's (``AuditedOnlineShield``)."""
     retabled = 0
     for seed in range(6):
-        shield = audited_walk(seed, mode, finite=True, steps=1500, audit_resyntheses=True)
+        shield = audited_walk(seed, mode, finite=finite, steps=1500, audit_resyntheses=True)
         assert shield.lost == 0 and shield.resyntheses_lost == 0 and shield.retabled_lost == 0
         assert shield.retabled_checked == sum(e.retabled for e in shield.log)
         assert all(e.kind == "incremental" and e.warm for e in shield.log if e.retabled)

@@ -56,7 +56,10 @@ when every recomputed decision is the state's and certain within the new error +
 ``UNBOUNDED_TOL`` (rows fixed by graph analysis within rounding), the others certain by
 ``is_tolerance_safe``. ``OnlineSkipper`` (absorbing, the default) uses it instead of the
 bound, which never decides on grids (long detours keep β near 1), and absorbs the new values
-(shield/absorb.py); the bound stays for ``OnlineSkipper(absorb=False)``.
+(shield/absorb.py); the bound stays for ``OnlineSkipper(absorb=False)``. When decisions do
+change there, the solve's values are a re-synthesis's: with ``check_rows(finish=True)``
+they are absorbed anyway when every new decision is certain within the new error +
+``UNBOUNDED_TOL`` (``finishable``), and the table is built from them (``retabled``).
 """
 
 from __future__ import annotations
@@ -283,7 +286,13 @@ class OnlineSkipper(Skipper):
     ``RESTING``-th (counted in triggers, so runs stay reproducible): where decisions keep
     changing the test would only add its cost. ``defer`` (the default): absorptions leave
     the table arrays and the reachable set to ``settle`` (shield/absorb.py), which the
-    caller runs before the next re-synthesis."""
+    caller runs before the next re-synthesis.
+
+    ``check_rows(finish=True)`` (with ``absorb`` and ``defer``): an exact check (finite
+    horizons: Q'_H on the cone; unbounded: the incremental solve) that failed only because
+    decisions change, each new one certain within what a full solve may differ by
+    (``finishable``), is absorbed too, and ``retabled`` builds the new table from it
+    (shield/absorb.py ``retable``, ``Synthesizer.retabled``) instead of a re-synthesis."""
 
     def __init__(self, absorb: bool = True, defer: bool = True) -> None:
         super().__init__()
@@ -292,6 +301,7 @@ class OnlineSkipper(Skipper):
         self._held: Held | None = None
         self._held_for: SolverState | None = None  # the state the held work belongs to
         self._unbounded_misses = 0  # consecutive unbounded tests that did not skip
+        self._finishing = False  # check_rows(finish=True) under way
         self._unbounded_calls = 0
 
     def check_rows(
@@ -306,6 +316,7 @@ class OnlineSkipper(Skipper):
         ``finish``: an exact check that failed only because decisions change, each new one
         certain within rounding (``finishable``), is absorbed too (``Check.absorbed``, not
         ``fixed``): ``retabled`` then gives the new table without a re-synthesis."""
+        self._finishing = finish and self.defer  # (read by _unbounded_test)
         check = super().check_rows(synth, new, at, values=values or self.absorb)
         state = synth.state
         if not (self.absorb and not check.absorbed and check.q is not None):
@@ -393,7 +404,8 @@ class OnlineSkipper(Skipper):
         if self._unbounded_misses >= RESTING and self._unbounded_calls % RESTING:
             return _give_up(f"resting: the last {RESTING}+ unbounded tests did not skip")
         check = self._unbounded_test(synth, new)
-        self._unbounded_misses = 0 if check.fixed else self._unbounded_misses + 1
+        done = check.fixed or check.absorbed  # (absorbed: a re-synthesis finished)
+        self._unbounded_misses = 0 if done else self._unbounded_misses + 1
         return check
 
     def _tolerance_safe(self, synth: Synthesizer) -> Callable[[], bool]:
@@ -432,8 +444,14 @@ class OnlineSkipper(Skipper):
         if applied is None:
             return _give_up("a changed row lost a successor")
         check, solved = incremental_fixed(state, applied, synth.rule, safe)
-        if not check.fixed or solved is None or check.states is None or check.q is None:
+        if solved is None or check.states is None or check.q is None:
             return check
+        if not check.fixed:  # decisions change: absorbed when the new ones are certain
+            width = _widths(applied.increment.update.product, check.states,
+                            applied.increment.region, solved.positive,
+                            float(solved.values.error))  # fmt: skip
+            if not (self._finishing and finishable(state, synth.rule, check, width)):
+                return check
         values = solved.values
         self._install(
             synth, state, applied, check.states, check.q,
@@ -446,18 +464,24 @@ class OnlineSkipper(Skipper):
 FINISHABLE = ("a rule decision changes", "a fallback's safest actions change")
 
 
-def finishable(state: SolverState, rule: Rule, check: Check) -> bool:
-    """Whether a finite-horizon skip test that did not skip holds a re-synthesis's values:
-    its exact check ran (``Check.q``: Q'_H of the cone, up to rounding) and failed only
-    because decisions change (``FINISHABLE``), and every decision of the new Q'_H on the
-    cone is certain within ``rounding(H)`` (a full solve's values differ by rounding only,
-    so it decides the same)."""
+def finishable(
+    state: SolverState, rule: Rule, check: Check, width: np.ndarray | None = None
+) -> bool:
+    """Whether a skip test that did not skip holds a re-synthesis's values: its exact
+    check ran (``Check.q``: finite horizons Q'_H of the cone, up to rounding; unbounded
+    rules the incremental solve's certified Q of the states it recomputed) and failed only
+    because decisions change (``FINISHABLE``), and every new decision there is certain
+    within ``width`` (default ``rounding(H)``; unbounded: ``incremental_fixed``'s widths,
+    the new error + ``UNBOUNDED_TOL``): a full solve's values differ by no more, so it
+    decides the same."""
     product = state.product
     if not check.exact or check.reason not in FINISHABLE or product is None:
         return False
-    if check.q is None or check.states is None or rule.horizon is None:
+    if check.q is None or check.states is None or (width is None and rule.horizon is None):
         return False
-    width = np.full_like(check.q, rounding(rule.horizon))
+    if width is None:
+        assert rule.horizon is not None
+        width = np.full_like(check.q, rounding(rule.horizon))
     q = check.q
     return not _same_decisions(product, q, q, width, check.states, rule, state.almost_sure)
 
