@@ -4,6 +4,7 @@ eighth session"): shortcuts that answer without a compare only what a compare wo
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from ltlshield.mdp import space
 from ltlshield.mdp.csr import same_memory
@@ -30,3 +31,36 @@ def test_noted_extensions_answer_without_a_compare_and_others_still_compare() ->
     space.note_extends(["a", "b", "c"], ["a"])  # not tuples: nothing kept
     assert all(isinstance(a, tuple) for a, _, _ in space._EXTENDS)
     assert len(space._EXTENDS) <= 2
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_reverse_extended_into_new_states_only_is_appended(seed: int) -> None:
+    """``extend_reverse`` with every added transition into a state past the old ones (a new
+    layout) appends the new states' predecessor lists: the same arrays as a rebuild, old
+    arrays untouched, and a second extension of the result grows the same buffer."""
+    from ltlshield.solve.region_update import extend_reverse
+
+    rng = np.random.default_rng(seed)
+    n_old, n_rows = int(rng.integers(1, 20)), int(rng.integers(1, 200))
+    lists = [sorted(rng.choice(n_rows, size=int(rng.integers(0, 5)), replace=False).tolist())
+             for _ in range(n_old)]  # fmt: skip
+    ptr = np.cumsum([0, *map(len, lists)]).astype(np.int64)
+    rows = np.array([r for lst in lists for r in lst], dtype=np.int32)
+    reverse = (ptr, rows)
+    for _ in range(3):
+        n = len(lists)
+        grow = int(rng.integers(0, 6))
+        k = int(rng.integers(0, 12)) if grow else 0
+        targets = (
+            rng.integers(n, n + grow, size=k).astype(np.int64) if grow else np.zeros(0, np.int64)
+        )
+        new_rows = rng.choice(10 * n_rows, size=k, replace=False).astype(np.int64)
+        before = (reverse[0].copy(), reverse[1].copy())
+        got = extend_reverse(reverse, n + grow, (targets, new_rows))
+        assert np.array_equal(reverse[0], before[0]) and np.array_equal(reverse[1], before[1])
+        lists += [sorted(new_rows[targets == t].tolist()) for t in range(n, n + grow)]
+        want_ptr = np.cumsum([0, *map(len, lists)])
+        want_rows = [r for lst in lists for r in lst]
+        assert got[0].tolist() == want_ptr.tolist() and got[1].tolist() == want_rows
+        assert got[1].dtype == rows.dtype and got[0].dtype == np.int64
+        reverse = got

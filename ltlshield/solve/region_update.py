@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ltlshield.mdp.appended import appended
 from ltlshield.mdp.csr import distinct, entries_of_rows, grown
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product import ProductMDP
@@ -46,6 +47,9 @@ def extend_reverse(
     n_old = int(ptr.shape[0]) - 1
     if not targets.size and n_states == n_old:
         return reverse
+    if not targets.size or n_old <= int(targets.min()) <= int(targets.max()) < n_states:
+        # (a new layout: transitions into new states only)
+        return _append_reverse(reverse, n_states, targets, new_rows)
     kernel = online()
     if kernel is not None:  # one merge pass (the same arrays)
         # by (successor, row): one stable sort of a combined key (lexsort's order; rows and
@@ -72,6 +76,20 @@ def extend_reverse(
         ptr, [rows], hit, lengths, [preds[order].astype(rows.dtype)], n_states, growth()
     )
     return new_ptr, out
+
+
+def _append_reverse(
+    reverse: Reverse, n_states: int, targets: np.ndarray, new_rows: np.ndarray
+) -> Reverse:
+    """``extend_reverse`` when every added transition leads to a state past the old ones:
+    the old arrays followed by the new states' predecessor rows (by state, rows ascending),
+    grown in place when they are the whole used part of an ``mdp.appended`` buffer."""
+    ptr, rows = reverse
+    n_old = int(ptr.shape[0]) - 1
+    order = np.lexsort((new_rows, targets))
+    tail = np.cumsum(np.bincount(targets - n_old, minlength=n_states - n_old))
+    tail += int(ptr[-1])
+    return appended(ptr, tail), appended(rows, new_rows[order])
 
 
 def update_region(
