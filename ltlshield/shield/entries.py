@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from ltlshield.mdp.appended import appended
+
 __all__ = [
     "EntryRow",
     "LazyEntries",
@@ -136,7 +138,7 @@ def _grown_classes(
             cls = index[ls] = len(classes)
             classes.append(ls)
         code_class[code] = cls
-    return np.concatenate([of_state, code_class[tail]]), classes
+    return appended(of_state, code_class[tail]), classes  # (the kept prefix: in place)
 
 
 def _first_appearances(values: np.ndarray, n_values: int) -> tuple[np.ndarray, np.ndarray]:
@@ -146,7 +148,7 @@ def _first_appearances(values: np.ndarray, n_values: int) -> tuple[np.ndarray, n
     if values.shape[0] <= FEW_BY_MINIMUM:  # (an online table's appended states)
         first = np.full(n_values, values.shape[0], dtype=np.int64)
         np.minimum.at(first, values, np.arange(values.shape[0], dtype=np.int64))
-        present = np.flatnonzero(first < values.shape[0])
+        present = (first < values.shape[0]).nonzero()[0]
         return present, first[present]
     if n_values > FEW_LABEL_SETS:
         return np.unique(values, return_index=True)
