@@ -7,15 +7,6 @@ import numpy as np
 import pytest
 
 from ltlshield.mdp import space
-from ltlshield.mdp.csr import same_memory
-
-
-def test_same_memory_only_for_views_of_the_same_bytes() -> None:
-    buf = np.arange(10, dtype=np.int64)
-    assert same_memory(buf[:5], buf[:5]) and same_memory(buf, buf)
-    assert not same_memory(buf[:5], buf[:5].copy())  # equal values, other bytes
-    assert not same_memory(buf[:5], buf[1:6]) and not same_memory(buf[:5], buf[:4])
-    assert not same_memory(buf[::2], buf[:5]) and not same_memory(buf.view(np.float64), buf)
 
 
 def test_noted_extensions_answer_without_a_compare_and_others_still_compare() -> None:

@@ -129,18 +129,6 @@ def canonical_coo(
     return key // n, (key % n).astype(np.int32), val
 
 
-def same_memory(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether ``a`` and ``b`` are views of the very same bytes (same start, shape, strides
-    and dtype): equal then, without a compare (the append-only product arrays a product
-    update hands out are views of one buffer: ``product_update.appended``)."""
-    return (
-        a.dtype == b.dtype
-        and a.shape == b.shape
-        and a.strides == b.strides
-        and a.__array_interface__["data"][0] == b.__array_interface__["data"][0]
-    )
-
-
 def grown(prefix: np.ndarray, n: int, fill: bool | float = 0, dtype: Any = None) -> np.ndarray:
     """``prefix`` (along its first axis) followed by ``fill`` up to ``n`` items, in a new
     array: ``np.empty`` and two writes, not a zeroed array written again (at the incremental

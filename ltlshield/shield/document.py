@@ -86,6 +86,7 @@ def support_of(mdp: MDP, states: np.ndarray) -> Support:
 def document_dict(parts: DocumentParts) -> dict[str, Any]:
     """The shield.json document as Python objects (identical value rows share one dict)."""
     doc: dict[str, Any] = dict(parts.head)
+    doc["states"] = list(doc["states"])  # (synthesis hands the MDP's tuple: listed here)
     doc["table"] = table_doc(parts.table)
     doc["support"] = parts.support()
     doc.update(parts.tail)

@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from ltlshield.mdp.csr import same_memory
 from ltlshield.mdp.space import states_extend
 from ltlshield.shield.runtime import ShieldTable
 
@@ -47,11 +46,6 @@ def table_changes(old: ShieldTable, new: ShieldTable) -> tuple[int, int]:
         pa, pb = np.asarray(a.pattern_of), np.asarray(b.pattern_of)[:n_old]
         fresh = len(b.s_of) - n_old
         (ranked_a, set_a), (ranked_b, set_b) = per_pattern
-        k = ranked_a.size
-        if np.array_equal(ranked_b[:k], ranked_a) and np.array_equal(set_b[:k], set_a):
-            # b's pattern list extends a's (an incremental table): equal codes, equal lists
-            moved = np.flatnonzero(pb != pa)
-            pa, pb = pa[moved], pb[moved]
         changed = fresh + int(np.count_nonzero(ranked_b[pb] != ranked_a[pa]))
         return changed, fresh + int(np.count_nonzero(set_b[pb] != set_a[pa]))
     codes = [
@@ -79,12 +73,10 @@ def _kept_in_place(a: Any, b: Any) -> bool:
     """Whether ``b``'s first product states are ``a``'s, in the same order (an incremental
     re-synthesis appends the new ones): then state i of both is the same (s, q)."""
     n_old = len(a.s_of)
-    if len(b.s_of) < n_old:
-        return False
-    pairs = [(np.asarray(b.s_of)[:n_old], np.asarray(a.s_of)),
-             (np.asarray(b.q_of)[:n_old], np.asarray(a.q_of))]  # fmt: skip
-    # (an incremental update's s_of/q_of views of one buffer: the same bytes, no compare)
-    return all(same_memory(x, y) or bool(np.array_equal(x, y)) for x, y in pairs)
+    return len(b.s_of) >= n_old and bool(
+        np.array_equal(np.asarray(b.s_of)[:n_old], a.s_of)
+        and np.array_equal(np.asarray(b.q_of)[:n_old], a.q_of)
+    )
 
 
 def _entry_changes(old: ShieldTable, new: ShieldTable) -> tuple[int, int]:

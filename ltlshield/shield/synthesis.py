@@ -829,7 +829,7 @@ def _assemble(
         "spec": parts.text,
         "mode": rule.to_json_obj(),
         "actions": list(mdp.actions),
-        "states": list(mdp.states),
+        "states": mdp.states,  # (a tuple: the document lists it when made)
         "labels": labels,
         "automaton": parts.automaton.to_json_obj(),
         "initial": {"state": init_state, "q": init_q},
