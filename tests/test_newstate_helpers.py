@@ -55,3 +55,20 @@ def test_reverse_extended_into_new_states_only_is_appended(seed: int) -> None:
         assert got[0].tolist() == want_ptr.tolist() and got[1].tolist() == want_rows
         assert got[1].dtype == rows.dtype and got[0].dtype == np.int64
         reverse = got
+
+
+def test_appended_grows_only_the_used_part_of_its_own_buffers() -> None:
+    """``mdp.appended`` writes in place only past the whole used part of a buffer it made,
+    whatever view of it is handed back: a reversed or shifted view of the same length, or
+    another array, is copied."""
+    from ltlshield.mdp.appended import appended
+
+    a = appended(np.arange(4, dtype=np.int64), np.array([4, 5]))
+    b = appended(a[:], np.array([6]))  # a slice of the last view: the same used part
+    assert np.shares_memory(a, b) and b.tolist() == list(range(7))
+    for other in (b[::-1], b.base[1:8], b.copy()):
+        c = appended(other, np.array([9]))
+        assert not np.shares_memory(c, b) and c.tolist() == [*other.tolist(), 9]
+    assert b.tolist() == list(range(7))
+    d = appended(b, np.array([7]))  # b is still the used part: in place
+    assert np.shares_memory(b, d) and d.tolist() == list(range(8))

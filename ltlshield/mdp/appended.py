@@ -22,45 +22,53 @@ __all__ = ["appended"]
 
 
 class _Buffer:
-    """An array grown at its end in place, and how many of its first items are in use."""
+    """How many first items of a buffer are in use, and where its data starts."""
 
-    __slots__ = ("array", "used")
+    __slots__ = ("start", "used")
 
-    def __init__(self, array: np.ndarray, used: int) -> None:
-        self.array, self.used = array, used
+    def __init__(self, start: int, used: int) -> None:
+        self.start, self.used = start, used
 
 
-# id(view handed out) -> (weak reference to that view, its buffer)
-_VIEWS: dict[int, tuple[weakref.ref[np.ndarray], _Buffer]] = {}
+# id(buffer) -> (weak reference to the buffer, its _Buffer): a view handed out (or any slice
+# of one) has the buffer as its ``base``, so no record per view is needed
+_BUFFERS: dict[int, tuple[weakref.ref[np.ndarray], _Buffer]] = {}
 
 
 def appended(prefix: np.ndarray, tail: np.ndarray) -> np.ndarray:
     """``np.concatenate([prefix, tail])`` (``prefix``'s dtype), read-only. When ``prefix`` is
-    a view this function handed out and still the whole used part of its buffer (the
+    the whole used part of a buffer this function made (the view it handed out last: the
     previous product's ``s_of``, ``next_q``, keys ...: their items never change), ``tail`` is
     written past it in place and a longer view of the same buffer returned: no copy of the
-    prefix. Else (another array, a second update from the same prefix, a full buffer) a new
+    prefix. Else (another array, a second append from an older view, a full buffer) a new
     buffer with room to double is made. Views are never written where they reach: a buffer
     is only written past its used part."""
     n, k = int(prefix.shape[0]), int(tail.shape[0])
-    entry = _VIEWS.get(id(prefix))
-    buf = None
-    if entry is not None and entry[0]() is prefix and prefix.ndim == 1:
-        buf = entry[1]
-        if buf.used != n or buf.array.shape[0] < n + k:
-            buf = None
-    if buf is None:
+    base = prefix.base
+    array = None
+    if base is not None and prefix.ndim == 1:
+        entry = _BUFFERS.get(id(base))
+        if entry is not None and entry[0]() is base:
+            buf = entry[1]
+            if (
+                buf.used == n
+                and base.shape[0] >= n + k
+                and prefix.strides[0] == prefix.itemsize
+                and prefix.__array_interface__["data"][0] == buf.start
+            ):
+                array = base
+    if array is None:
         array = np.empty(max(2 * (n + k), 64), dtype=prefix.dtype)
         array[:n] = prefix
-        buf = _Buffer(array, n)
-    buf.array[n : n + k] = tail
+        buf = _Buffer(array.__array_interface__["data"][0], n)
+        _BUFFERS[id(array)] = (weakref.ref(array, partial(_forget_buffer, id(array))), buf)
+    array[n : n + k] = tail
     buf.used = n + k
-    view = buf.array[: n + k]
+    view = array[: n + k]
     view.flags.writeable = False
-    _VIEWS[id(view)] = (weakref.ref(view, partial(_forget_view, id(view))), buf)
     return view
 
 
-def _forget_view(key: int, _: object) -> None:
-    """The entry of a view handed out by ``appended``, dropped with the view."""
-    _VIEWS.pop(key, None)
+def _forget_buffer(key: int, _: object) -> None:
+    """The entry of a buffer ``appended`` made, dropped with the buffer (and its views)."""
+    _BUFFERS.pop(key, None)

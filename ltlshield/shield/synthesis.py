@@ -899,7 +899,7 @@ def _labelled(mdp: MDP, first: int) -> tuple[np.ndarray, np.ndarray]:
     """The label codes of the states from ``first`` on and the positions of the labelled
     ones (the unlabelled majority is skipped in bulk)."""
     nonempty = np.asarray([bool(ls) for ls in mdp.label_sets], dtype=bool)
-    codes = np.asarray(mdp.label_of, dtype=np.int64)[first:]
+    codes = np.asarray(mdp.label_of[first:], dtype=np.int64)  # (the appended states only)
     return codes, (np.flatnonzero(nonempty[codes]) if codes.size else codes)
 
 
