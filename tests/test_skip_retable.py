@@ -39,6 +39,23 @@ def _skip_test_on_small_products(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 0)
 
 
+def same_document(a: Any, b: Any) -> bool:
+    """The shield.json documents agree on every key but the table (values up to rounding:
+    ``same_values``) and so do the stats but timings, the warm start's info, the solver's
+    iterations and the examples (the first few in product state order, which an
+    incremental product keeps from before)."""
+    da, db = a.to_dict(), b.to_dict()
+    keys = set(da) | set(db)
+    assert "support" in keys
+    sa, sb = a.stats, b.stats
+    inexact = {"timings", "warm_start", "solver_iterations", "initial_value"}
+    inexact |= {"unsafe_examples", "fallback_examples"}  # (the first few in state order)
+    assert abs(sa["initial_value"] - sb["initial_value"]) <= 1e-9
+    return all(da.get(k) == db.get(k) for k in keys - {"table", "stats"}) and all(
+        sa.get(k) == sb.get(k) for k in (set(sa) | set(sb)) - inexact
+    )
+
+
 def retable_chain(seed: int, finite: bool = True) -> tuple[int, int]:
     """A chain of count updates tested with ``finish``: every re-tabled state and table is
     compared with a fresh synthesis, and so is every later table (skips, re-syntheses from
@@ -73,6 +90,7 @@ def retable_chain(seed: int, finite: bool = True) -> tuple[int, int]:
             assert_like_fresh(synth.state, fresh.state, rule)
             assert allowed_sets(table) == allowed_sets(fresh_table)
             assert same_values(table, fresh_table)
+            assert same_document(table, fresh_table)
             continue  # the state's counts stay the last run's: the rows stay pending
         skipper.settle(synth)
         table = synth.run(counts, changed_rows=sorted(pending))

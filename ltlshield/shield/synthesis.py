@@ -298,6 +298,7 @@ class Synthesizer:
         self.strict = strict
         self.state: SolverState | None = None
         self._warned: set[str] = set()
+        self._assembled: tuple[ShieldData, DocumentParts] | None = None  # the last table's
 
     @property
     def automaton(self) -> SafetyAutomaton:
@@ -364,6 +365,7 @@ class Synthesizer:
                     self.parts, mdp, product, rule, decision, solved, self.action_props, levels,
                     arrays, known,
                 )  # fmt: skip
+                self._assembled = (data, document)
                 table = ShieldTable(
                     data, None, doc_builder=partial(document_dict, document),
                     text_builder=partial(document_pieces, document),
@@ -420,10 +422,15 @@ class Synthesizer:
             state.V, state.Q, state.almost_sure, state.action_mask, int(rule.horizon or 0),
             True, info, state.reverse, state.error, None, None, state.positive,
         )  # fmt: skip
-        data, document = _assemble(
-            self.parts, mdp, product, rule, decision, solved, self.action_props, None,
-            state.table, state.labels,
-        )  # fmt: skip
+        last = self._assembled
+        if last is not None and _same_document(last[1], product):
+            data, document = _reassembled(last, mdp, state.table)
+        else:
+            data, document = _assemble(
+                self.parts, mdp, product, rule, decision, solved, self.action_props, None,
+                state.table, state.labels,
+            )  # fmt: skip
+        self._assembled = (data, document)
         table = ShieldTable(
             data, None, doc_builder=partial(document_dict, document),
             text_builder=partial(document_pieces, document),
@@ -860,6 +867,39 @@ def _assemble(
 
 
 Labels = tuple[dict[str, list[str]], dict[str, frozenset[str]]]
+
+
+def _same_document(last: DocumentParts, product: ProductMDP) -> bool:
+    """Whether the last table's document fits a table of ``product`` but for its arrays
+    and MDP rows: the same product states and MDP states and labels (the same arrays: an
+    absorbed state's), no priority levels (``Synthesizer.retabled``)."""
+    mdp = product.mdp
+    return (
+        last.table.s_of is product.s_of
+        and last.mdp.states is mdp.states
+        and last.mdp.label_of is mdp.label_of
+        and last.level_values is None
+        and "levels" not in last.tail
+    )
+
+
+def _reassembled(
+    last: tuple[ShieldData, DocumentParts], mdp: MDP, arrays: Table
+) -> tuple[ShieldData, DocumentParts]:
+    """``_assemble``'s data and document for new table ``arrays`` and ``mdp`` (new rows)
+    from the last ones (``_same_document``): the head (spec, mode, states, labels,
+    automaton, initial) and the tail are theirs; the support is read from ``mdp``."""
+    data, document = last
+    cache: list[Support] = []
+    states = document.support_states
+
+    def support() -> Support:
+        if not cache:
+            cache.append(support_of(mdp, states))
+        return cache[0]
+
+    new = dataclasses.replace(document, table=arrays, mdp=mdp, support=support)
+    return dataclasses.replace(data, support=support, arrays=arrays), new
 
 
 def _labels_pair(mdp: MDP, first: int = 0) -> Labels:
