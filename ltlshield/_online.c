@@ -2452,12 +2452,14 @@ done:
 /* ------------------------------------------------------------------ group_pairs */
 
 static const char group_pairs_doc[] =
-    "group_pairs(dr, dj, dc, pairs, start) -> (rows, succ, count) as bytearrays\n\n"
+    "group_pairs(dr, dj, dc, pairs, start, out_r, out_j, out_c) -> int\n\n"
     "The recorded (row, successor) pairs grouped: dr/dj/dc (int64, int64, float64) are\n"
     "canonical (sorted by (row, successor), no pair twice, counts > 0); pairs[start:] (a list\n"
     "of ints, flat: row, successor, row, ...; OnlineModel.record's list, read in place) are\n"
-    "pairs recorded since, one count each.  Returns the canonical arrays of both together (a\n"
-    "pair's count is its dc plus its number of new items: integer sums, exact).  Sorts only\n"
+    "pairs recorded since, one count each.  Writes the canonical arrays of both together to\n"
+    "out_r, out_j (int64) and out_c (float64), room for len(dr) + the new pairs, and returns\n"
+    "their length (a pair's count is its dc plus its number of new items: integer sums,\n"
+    "exact; the outputs must not be the inputs).  Sorts only\n"
     "the new pairs (a radix sort of 64-bit keys; O(D + T)): the skip test's pairs, grouped\n"
     "per row once, not scanned again per test (online_arrays.group_pairs).  Groups out of\n"
     "order, an item not an int, a negative row or successor or an odd number of new items\n"
@@ -2511,35 +2513,46 @@ static PyObject *three_bytearrays(const int64_t *a, const int64_t *b, const doub
 
 static PyObject *group_pairs(PyObject *self, PyObject *args) {
     (void)self;
-    PyObject *o[3], *list;
+    PyObject *o[6], *list;
     Py_ssize_t start;
-    if (!PyArg_ParseTuple(args, "OOOO!n", &o[0], &o[1], &o[2], &PyList_Type, &list, &start))
+    if (!PyArg_ParseTuple(args, "OOOO!nOOO", &o[0], &o[1], &o[2], &PyList_Type, &list, &start,
+                          &o[3], &o[4], &o[5]))
         return NULL;
-    Buf dr = {0}, dj = {0}, dc = {0};
+    Buf dr = {0}, dj = {0}, dc = {0}, orr = {0}, ojj = {0}, occ = {0};
     Arg arrays[] = {
-        {o[0], &dr, 'i', 0, "dr"}, {o[1], &dj, 'i', 0, "dj"}, {o[2], &dc, 'd', 0, "dc"},
+        {o[0], &dr, 'i', 0, "dr"},       {o[1], &dj, 'i', 0, "dj"},
+        {o[2], &dc, 'd', 0, "dc"},       {o[3], &orr, 'i', 1, "out_r"},
+        {o[4], &ojj, 'i', 1, "out_j"},   {o[5], &occ, 'd', 1, "out_c"},
     };
     PyObject *result = NULL;
     Pair *t = NULL;
     uint64_t *keys = NULL;
-    int64_t *out_r = NULL, *out_j = NULL;
-    double *out_c = NULL;
     if (get_all(arrays, N_ARGS(arrays))) goto done;
     Py_ssize_t nd = len_of(&dr), size = PyList_GET_SIZE(list);
+    Py_ssize_t nt = start >= 0 && start <= size ? (size - start) / 2 : 0;
+    const char *bo[] = {dr.view.buf, dj.view.buf, dc.view.buf, orr.view.buf, ojj.view.buf,
+                        occ.view.buf};
+    int aliased = 0;
+    for (int x = 0; x < 3; x++)
+        for (int y = 3; y < 6; y++) {
+            const Buf *bx = arrays[x].buf, *by = arrays[y].buf;
+            if (bo[x] < bo[y] + by->view.len && bo[y] < bo[x] + bx->view.len) aliased = 1;
+        }
     if (len_of(&dj) != nd || len_of(&dc) != nd || dr.view.itemsize != 8 ||
-        dj.view.itemsize != 8 || start < 0 || start > size || (size - start) % 2) {
+        dj.view.itemsize != 8 || start < 0 || start > size || (size - start) % 2 ||
+        orr.view.itemsize != 8 || ojj.view.itemsize != 8 || len_of(&orr) < nd + nt ||
+        len_of(&ojj) < nd + nt || len_of(&occ) < nd + nt || aliased) {
         PyErr_SetString(PyExc_ValueError,
-                        "group_pairs: expected int64 dr and dj, float64 dc of one length and "
-                        "0 <= start <= len(pairs) with an even number of new items");
+                        "group_pairs: expected int64 dr and dj, float64 dc of one length, "
+                        "0 <= start <= len(pairs) with an even number of new items, and int64 / "
+                        "int64 / float64 outputs with room for both, apart from the inputs");
         goto done;
     }
-    Py_ssize_t nt = (size - start) / 2;
+    int64_t *out_r = (int64_t *)orr.view.buf, *out_j = (int64_t *)ojj.view.buf;
+    double *out_c = (double *)occ.view.buf;
     t = malloc(((size_t)nt + 1) * sizeof(Pair));
     keys = malloc(((size_t)nt * 2 + 1) * sizeof(uint64_t));
-    out_r = malloc(((size_t)(nd + nt) + 1) * 8);
-    out_j = malloc(((size_t)(nd + nt) + 1) * 8);
-    out_c = malloc(((size_t)(nd + nt) + 1) * 8);
-    if (!t || !keys || !out_r || !out_j || !out_c) {
+    if (!t || !keys) {
         PyErr_NoMemory();
         goto done;
     }
@@ -2605,13 +2618,10 @@ static PyObject *group_pairs(PyObject *self, PyObject *args) {
                         "0, non-negative)");
         goto done;
     }
-    result = three_bytearrays(out_r, out_j, out_c, m);
+    result = PyLong_FromSsize_t(m);
 done:
     free(t);
     free(keys);
-    free(out_r);
-    free(out_j);
-    free(out_c);
     release_all(arrays, N_ARGS(arrays));
     return result;
 }
@@ -2631,6 +2641,21 @@ static const char pair_estimates_doc[] =
     "Returns int64 owners (positions in want), int64 successors and float64 probabilities.\n"
     "A row's entries out of order, a negative successor or want not strictly ascending is a\n"
     "ValueError.";
+
+/* The first index >= from of a (ascending, n items) whose item is >= v, found by galloping
+ * from `from` (the wanted rows ascend, so each row's segment starts at or after the last
+ * one's end: a few nearby reads instead of a binary search over the whole array).  Any
+ * result lies in [from, n]. */
+static Py_ssize_t gallop(const int64_t *a, Py_ssize_t n, Py_ssize_t from, int64_t v) {
+    if (from >= n || a[from] >= v) return from < n ? from : n;
+    Py_ssize_t lo = from, step = 1; /* a[lo] < v */
+    while (lo + step < n && a[lo + step] < v) {
+        lo += step;
+        step *= 2;
+    }
+    Py_ssize_t hi = lo + step < n ? lo + step : n; /* a[hi] >= v (or hi = n) */
+    return lo + 1 + lower_bound(a + lo + 1, hi - lo - 1, v);
+}
 
 /* The next entry of a row's merged observations (kept entries t.., grouped pairs q..):
  * its successor (INT64_MAX at the end) and weight. */
@@ -2702,7 +2727,8 @@ static PyObject *pair_estimates(PyObject *self, PyObject *args) {
         const int64_t *rows[3] = {prr, rr, drr};
         Py_ssize_t lens[3] = {n_p, n_o, n_d};
         for (int s = 0; s < 3; s++) {
-            Py_ssize_t lo = lower_bound(rows[s], lens[s], v), hi = lower_bound(rows[s], lens[s], v + 1);
+            Py_ssize_t from = k ? seg[6 * (k - 1) + 2 * s + 1] : 0;
+            Py_ssize_t lo = gallop(rows[s], lens[s], from, v), hi = gallop(rows[s], lens[s], lo, v + 1);
             if (hi < lo) hi = lo;
             for (Py_ssize_t t = lo; t < hi; t++)
                 if (rows[s][t] != v) bad = 1;  /* (not sorted by row) */

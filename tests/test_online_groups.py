@@ -113,13 +113,18 @@ def test_compiled_estimates_equal_the_numpy_and_the_reference_ones(seed: int) ->
         assert same(x, y) and same(x, z), name
 
 
+def outputs(room: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return np.empty(room, np.int64), np.empty(room, np.int64), np.empty(room)
+
+
 def test_group_pairs_refuses_bad_input() -> None:
     k = kernel()
     e, ef = np.zeros(0, np.int64), np.zeros(0)
     r, j, c = np.array([0, 1], np.int64), np.array([2, 0], np.int64), np.array([1.0, 2.0])
-    got = k.group_pairs(r, j, c, [1, 0, 0, 2, 7, 7], 2)
-    assert np.frombuffer(got[0], np.int64).tolist() == [0, 1, 7]
-    assert np.frombuffer(got[2]).tolist() == [2.0, 2.0, 1.0]  # (0, 2) twice
+    out = outputs(4)
+    m = k.group_pairs(r, j, c, [1, 0, 0, 2, 7, 7], 2, *out)
+    assert out[0][:m].tolist() == [0, 1, 7]
+    assert out[2][:m].tolist() == [2.0, 2.0, 1.0]  # (0, 2) twice
     bad_values = [
         (r, j, c, [0, 1, 2], 0),  # odd number of new items
         (r, j, c, [0, 1], 3),  # start past the end
@@ -134,12 +139,22 @@ def test_group_pairs_refuses_bad_input() -> None:
     ]
     for args in bad_values:
         with pytest.raises(ValueError):
-            k.group_pairs(*args)
+            k.group_pairs(*args, *outputs(8))
+    with pytest.raises(ValueError):  # no room for both
+        k.group_pairs(r, j, c, [5, 5, 6, 6], 0, *outputs(3))
+    with pytest.raises(ValueError):  # an output over an input
+        k.group_pairs(r, j, c, [5, 5], 0, out[0], r, out[2])
+    with pytest.raises(ValueError):  # int32 outputs
+        k.group_pairs(r, j, c, [], 0, np.empty(4, np.int32), out[1], out[2])
     with pytest.raises(TypeError):
-        k.group_pairs(r, j, c, np.array([0, 1]), 0)  # (a list, not an array)
+        k.group_pairs(r, j, c, np.array([0, 1]), 0, *outputs(4))  # (a list, not an array)
     with pytest.raises(TypeError):
-        k.group_pairs(r, j, c.astype(np.float32), [], 0)
-    assert [np.frombuffer(x).size for x in k.group_pairs(e, e, ef, [], 0)] == [0, 0, 0]
+        k.group_pairs(r, j, c.astype(np.float32), [], 0, *outputs(4))
+    read_only = outputs(4)
+    read_only[2].flags.writeable = False
+    with pytest.raises(TypeError):
+        k.group_pairs(r, j, c, [], 0, *read_only)
+    assert k.group_pairs(e, e, ef, [], 0, *outputs(0)) == 0
 
 
 def test_pair_estimates_refuses_bad_input() -> None:

@@ -315,11 +315,10 @@ def group_pairs(groups: Groups, pairs: list[int], start: int) -> Groups:
         return groups
     kernel = online()
     if kernel is not None:
-        got = kernel.group_pairs(groups[0], groups[1], groups[2], pairs, start)
-        return (
-            np.frombuffer(got[0], dtype=np.int64), np.frombuffer(got[1], dtype=np.int64),
-            np.frombuffer(got[2], dtype=np.float64),
-        )  # fmt: skip
+        room = groups[0].size + (len(pairs) - start) // 2
+        out = (np.empty(room, np.int64), np.empty(room, np.int64), np.empty(room))
+        m = kernel.group_pairs(groups[0], groups[1], groups[2], pairs, start, *out)
+        return out[0][:m], out[1][:m], out[2][:m]
     tail = np.array(pairs[start:], dtype=np.int64)
     r = np.concatenate([groups[0], tail[0::2]])
     j = np.concatenate([groups[1], tail[1::2]])
