@@ -911,7 +911,10 @@ static const char changed_rows_doc[] =
     "changed_rows(inputs, outputs) -> (int, int, int)\n\n"
     "shield/skipbound._changed_product_rows in one pass.  inputs = (mdp_ptr, mdp_succ,\n"
     "mdp_prob, known, rows, new_owner, new_succ, new_prob, sorted_keys, sorted_index, next_q,\n"
-    "V, n_q, n_actions, initial); outputs = (prow, which, cost, half_d, e_row, e_succ, grows,\n"
+    "V, n_q, n_actions, initial[, starts]) (starts: int64[n_s + 1], where each MDP state's\n"
+    "sorted keys begin, np.searchsorted(sorted_keys, arange(n_s + 1) * n_q): a product state is\n"
+    "then found by a short scan instead of a binary search; the keys read are compared, so a\n"
+    "wrong table costs searches, never a wrong state); outputs = (prow, which, cost, half_d, e_row, e_succ, grows,\n"
     "e_prob, changed, new_ptr, new_col, new_prob), sized for every product row (rows x n_q)\n"
     "and entry (their union entries x n_q); changed (bool) must be all False; new_ptr (one\n"
     "entry per product row + 1) is written only at r and r + 1 of every changed row r and at\n"
@@ -947,6 +950,34 @@ static int64_t find_state(const Buf *keys, const Buf *index, int64_t key) {
                                                                                 : -1;
 }
 
+/* Where the sorted keys of MDP state s begin: starts[s] (starts: int64[n_s + 1], the first
+ * key >= s * n_q, as np.searchsorted gives it) when a table is given and s is in it, else a
+ * binary search (also when the table's entry is out of range or past s's first key: a stale
+ * table costs a search or a scan, never a missed or a wrong state; callers compare keys). */
+static Py_ssize_t state_start(const Buf *keys, const Buf *starts, int64_t s, int64_t n_q) {
+    const int64_t *kv = (const int64_t *)keys->view.buf;
+    if (starts->held && s >= 0 && s + 1 < len_of(starts)) {
+        int64_t lo = ((const int64_t *)starts->view.buf)[s];
+        /* (a start past the first key of s would skip states: taken only when the key
+         * before it is below s's; one too early is scanned forward by the callers) */
+        if (lo >= 0 && lo <= len_of(keys) && (lo == 0 || kv[lo - 1] < s * n_q))
+            return (Py_ssize_t)lo;
+    }
+    return first_key(keys, s * n_q);
+}
+
+/* find_state of the key s * n_q + q, from s's start (state_start): the few keys of s are
+ * scanned instead of a binary search over all of them. */
+static int64_t find_state_of(const Buf *keys, const Buf *index, const Buf *starts, int64_t s,
+                             int64_t q, int64_t n_q) {
+    if (!starts->held) return find_state(keys, index, s * n_q + q);
+    const int64_t *kv = (const int64_t *)keys->view.buf, key = s * n_q + q;
+    for (Py_ssize_t pos = state_start(keys, starts, s, n_q); pos < len_of(keys); pos++) {
+        if (kv[pos] >= key) return kv[pos] == key ? at(index, pos) : -1;
+    }
+    return -1;
+}
+
 /* a changed product row and its position in prow (sorted by the row: rows are distinct) */
 typedef struct {
     int64_t row, at;
@@ -960,11 +991,12 @@ static int by_row(const void *a, const void *b) {
 static PyObject *changed_rows(PyObject *self, PyObject *args) {
     PyObject *ins, *outs;
     if (!PyArg_ParseTuple(args, "O!O!", &PyTuple_Type, &ins, &PyTuple_Type, &outs)) return NULL;
-    if (PyTuple_GET_SIZE(ins) != 15 || PyTuple_GET_SIZE(outs) != 12) {
-        PyErr_SetString(PyExc_ValueError, "changed_rows: expected 15 inputs and 12 outputs");
+    if ((PyTuple_GET_SIZE(ins) != 15 && PyTuple_GET_SIZE(ins) != 16) ||
+        PyTuple_GET_SIZE(outs) != 12) {
+        PyErr_SetString(PyExc_ValueError, "changed_rows: expected 15 or 16 inputs and 12 outputs");
         return NULL;
     }
-    Buf b[24];
+    Buf b[24], starts = {0};
     memset(b, 0, sizeof(b));
     static const char kinds[] = "iidbiiidiiid" "iiddiibdbiid";
     static const char *names[] = {"mdp_ptr", "mdp_succ", "mdp_prob", "known", "rows",
@@ -979,6 +1011,13 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
     for (int i = 0; i < 24; i++) {
         PyObject *o = i < 12 ? PyTuple_GET_ITEM(ins, i) : PyTuple_GET_ITEM(outs, i - 12);
         if (get(o, &b[i], kinds[i], i >= 12, names[i])) goto done;
+    }
+    if (PyTuple_GET_SIZE(ins) == 16 && PyTuple_GET_ITEM(ins, 15) != Py_None) {
+        if (get(PyTuple_GET_ITEM(ins, 15), &starts, 'i', 0, "starts")) goto done;
+        if (starts.view.itemsize != 8) {
+            PyErr_SetString(PyExc_ValueError, "changed_rows: starts must be int64");
+            goto done;
+        }
     }
     long long n_q = PyLong_AsLongLong(PyTuple_GET_ITEM(ins, 12));
     long long n_a = PyLong_AsLongLong(PyTuple_GET_ITEM(ins, 13));
@@ -1106,7 +1145,9 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
          * (a walk from the first, not one search per q: n_q may be large) */
         int64_t base = s * n_q;
         const int64_t *kv = (const int64_t *)keys->view.buf;
-        for (Py_ssize_t pos = first_key(keys, base); pos < len_of(keys) && !code && !bad; pos++) {
+        for (Py_ssize_t pos = state_start(keys, &starts, s, n_q); pos < len_of(keys) && !code && !bad;
+             pos++) {
+            if (kv[pos] < base) continue; /* (a stale table) */
             if (kv[pos] >= base + n_q) break;
             int64_t p = at(index, pos);
             if (p < 0) continue;
@@ -1123,7 +1164,8 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
                 int64_t succ = buf[t].succ;
                 int64_t ps = (succ >= 0 && target >= 0 && target < n_q &&
                               succ <= (INT64_MAX - target) / n_q)
-                                 ? find_state(keys, index, succ * n_q + target) : -1;
+                                 ? find_state_of(keys, index, &starts, succ, target, n_q)
+                                 : -1;
                 if (ps < 0) {
                     code = 2;
                     break;
@@ -1188,6 +1230,7 @@ done:
     free(buf);
     free(counts);
     free(order);
+    release(&starts);
     for (int i = 0; i < 24; i++) release(&b[i]);
     return result;
 }

@@ -182,6 +182,35 @@ def test_changed_rows_match_numpy(seed: int) -> None:
 
 @needs_kernels
 @pytest.mark.parametrize("seed", range(12))
+def test_changed_rows_with_a_wrong_state_start_table(seed: int, monkeypatch: Any) -> None:
+    """``changed_rows``' table of where each MDP state's keys begin (skipbound._state_starts)
+    only saves searches: with no table, a stale one (every start 0, every start past the
+    end, random starts) the same product rows and entries come out."""
+    from ltlshield.shield import skipbound
+
+    state, new, _ = _states(seed)
+    product = state.product
+    assert product is not None
+    want = _changed_product_rows(product, state.V, new)
+    n_s, n_keys = product.mdp.n_states + 1, product.sorted_keys.size
+    rng = np.random.default_rng(seed)
+    tables = [
+        None, np.zeros(n_s, np.int64), np.full(n_s, n_keys, np.int64),
+        rng.integers(-2, n_keys + 3, size=n_s).astype(np.int64), np.zeros(2, np.int64),
+    ]  # fmt: skip
+    for table in tables:
+        monkeypatch.setattr(skipbound, "_state_starts", lambda *a, t=table: t)
+        got = _changed_product_rows(product, state.V, new)
+        if isinstance(want, str):
+            assert got == want
+            continue
+        assert not isinstance(got, str)
+        for name in ("prow", "owner", "cost", "e_row", "e_succ", "support_grows", "e_prob"):
+            assert np.array_equal(getattr(got, name), getattr(want, name)), name
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(12))
 def test_overlay_pointer_is_read_only_where_changed(seed: int) -> None:
     """The overlay's row pointer is sparse (changed_rows writes only the changed rows' r and
     r + 1): every reader gives the same arrays with the other entries poisoned."""

@@ -93,6 +93,7 @@ bound instead of H backups).
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -486,6 +487,7 @@ def _compiled_rows(
         mdp.row_ptr, mdp.succ, mdp.prob, mdp.known, rows, new.owner, new.succ, new.prob,
         product.sorted_keys, product.sorted_index, product.next_q,
         np.ascontiguousarray(V, dtype=np.float64), n_q, n_a, int(product.automaton.initial),
+        _state_starts(product, n_q),
     )  # fmt: skip
     code, n_p, n_e = kernel.changed_rows(inputs, out)
     if code == 1:
@@ -499,6 +501,27 @@ def _compiled_rows(
         p_part[0], p_part[1], p_part[2], e_part[0], e_part[1], e_part[2], e_part[3],
         p_part[3], out[8], out[9], out[10][:n_on], out[11][:n_on],
     )  # fmt: skip
+
+
+_starts_kept: list[Any] = [None]  # (weakref to sorted_keys, n_q, n_s, starts) of the last
+
+
+def _state_starts(product: ProductMDP, n_q: int) -> np.ndarray:
+    """Where each MDP state's keys begin in ``product.sorted_keys`` (int64[n_s + 1]; keys
+    s * n_q + q): ``changed_rows`` then finds a product state by a short scan instead of a
+    binary search over every key per union entry (its cold-cache cost). Kept for the last
+    key array (a product's keys are never written; the skips between two re-syntheses share
+    them); the kernel compares the keys it reads, so a stale table could cost a search,
+    never a wrong state."""
+    keys, n_s = product.sorted_keys, product.mdp.n_states
+    kept = _starts_kept[0]
+    if kept is not None and kept[0]() is keys and kept[1] == n_q and kept[2] == n_s:
+        return kept[3]
+    per_state = np.bincount(keys // n_q, minlength=n_s)  # (keys ascend: a count per state)
+    starts = np.zeros(n_s + 1, dtype=np.int64)
+    np.cumsum(per_state[:n_s], out=starts[1:])  # = searchsorted(keys, arange(n_s + 1) * n_q)
+    _starts_kept[0] = (weakref.ref(keys), n_q, n_s, starts)
+    return starts
 
 
 def _region_leavers(product: ProductMDP, region: np.ndarray, rows: _Rows) -> np.ndarray:
