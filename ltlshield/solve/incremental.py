@@ -45,6 +45,7 @@ import numpy as np
 from ltlshield.product import ProductMDP
 from ltlshield.solve.layout import Iterator, Layout, make_layout
 from ltlshield.solve.qualitative import positive_region
+from ltlshield.solve.race import Runner, race
 from ltlshield.solve.rows import rows_matvec
 from ltlshield.solve.values import SafetyValues
 from ltlshield.solve.warm import affected_depth, warm_start
@@ -143,41 +144,65 @@ def _solve_cone(
     previous_error: float,
     tol: float,
     max_iterations: int,
-    attempts: int = 8,
 ) -> tuple[np.ndarray, int] | None:
-    """Gauss-Seidel on U from y (the others held), then certified bounds (module docstring);
-    the midpoint on U (product order) and the sweeps used, or None."""
+    """Gauss-Seidel on U (the others held), then certified bounds (module docstring); the
+    midpoint on U (product order) and the sweeps used, or None. Two runners race
+    (solve/race.py): plain sweeps from the previous values y and monotone ones from 0 on U
+    (below the fixpoint: they cannot stall above it the way a guess of 1 for states that
+    left W can); the first to certify wins."""
     n = product.n_states
     order_rank = np.zeros(n, dtype=np.int64)
     order_rank[U] = rank
     layout = make_layout(product, U, order_rank)
-    t = layout.todo
     x = layout.to_internal(y)
     outside = np.zeros(n, dtype=bool)
     outside[todo] = True
     outside[U] = False
     held = layout.to_internal(outside.astype(np.float64)) > 0  # unaffected iterated states
+    low = x.copy()
+    low[layout.todo] = 0.0
+    runners = [
+        _cone_runner(layout, x, held, previous_error, tol, monotone=False),
+        _cone_runner(layout, low, held, previous_error, tol, monotone=True),
+    ]
+    won, iterations = race(runners, max_iterations)
+    return None if won is None else (won, iterations)
+
+
+def _cone_runner(
+    layout: Layout,
+    x: np.ndarray,
+    held: np.ndarray,
+    previous_error: float,
+    tol: float,
+    *,
+    monotone: bool,
+    attempts: int = 8,
+) -> Runner[np.ndarray]:
+    """Sweeps over U from ``x`` (in place; ``monotone``: never lowered, from below) until
+    one moves U by at most the threshold; then ``x -+ s`` on U (s = max(tol/2, e)) and ``x
+    -+ e`` on the held states, certified by one Jacobi step each, give the midpoint (product
+    order). ``attempts`` failed certificates, the threshold shrinking 16-fold each: gives up."""
+    t = layout.todo
     it = Iterator(layout)
     shift = max(tol / 2.0, previous_error)  # never below the held states' own error
     threshold = tol / 4.0
-    iterations = 0
-    while iterations < max_iterations and attempts > 0:
-        delta = it.gauss_seidel(x)
-        iterations += 1
-        if delta > threshold:
-            continue
-        lo, hi = x.copy(), x.copy()
-        lo[t] = np.maximum(x[t] - shift, 0.0)
-        hi[t] = np.minimum(x[t] + shift, 1.0)
-        lo[held] = np.maximum(x[held] - previous_error, 0.0)
-        hi[held] = np.minimum(x[held] + previous_error, 1.0)
-        if _step_ok(layout, lo, True) and _step_ok(layout, hi, False):
-            mid = x.copy()
-            mid[t] = (lo[t] + hi[t]) / 2.0
-            return layout.to_product(mid), iterations
-        attempts -= 1
-        threshold /= 16.0
-    return None
+    while attempts > 0:
+        delta = it.gauss_seidel(x, monotone=monotone)
+        if delta <= threshold:
+            lo, hi = x.copy(), x.copy()
+            lo[t] = np.maximum(x[t] - shift, 0.0)
+            hi[t] = np.minimum(x[t] + shift, 1.0)
+            lo[held] = np.maximum(x[held] - previous_error, 0.0)
+            hi[held] = np.minimum(x[held] + previous_error, 1.0)
+            if _step_ok(layout, lo, True) and _step_ok(layout, hi, False):
+                mid = x.copy()
+                mid[t] = (lo[t] + hi[t]) / 2.0
+                yield layout.to_product(mid)
+                return
+            attempts -= 1
+            threshold /= 16.0
+        yield None
 
 
 def _step_ok(layout: Layout, x: np.ndarray, below: bool) -> bool:

@@ -28,6 +28,7 @@ from ltlshield.solve.qualitative import (
     almost_sure_region_actions,
     positive_region,
 )
+from ltlshield.solve.race import Runner, race
 from ltlshield.solve.robust import RobustRows
 from ltlshield.solve.rows import SMALL, is_small, matvec, reverse_graph
 from ltlshield.solve.sweep import Sweeper
@@ -317,18 +318,20 @@ def _point_bounds(
     layout: Layout, cold: Bounds, init: np.ndarray | None, tol: float, max_iterations: int
 ) -> Bounds:
     """Point estimates on the solver layout (internal order inside, product order out):
-    the warm guess if it certifies, else optimistic value iteration with Gauss-Seidel
-    sweeps, else interval iteration."""
+    optimistic value iteration from below, raced sweep for sweep against plain Gauss-Seidel
+    from the warm guess ``init`` if given (solve/race.py: a guess above the value can descend
+    very slowly), else interval iteration."""
     lo, hi = layout.to_internal(cold.lower), layout.to_internal(cold.upper)
-    iterations, done = 0, False
-    if init is not None:
-        lo, hi, iterations, done = _from_guess(layout, lo, hi, init, tol, max_iterations)
-    if not done:
-        lo, hi, more, done = _optimistic(layout, lo, hi, tol, max_iterations - iterations)
-        iterations += more
+    lower = lo.copy()  # the optimistic runner's lower bound, in place (always sound)
+    runners: list[Runner[tuple[np.ndarray, np.ndarray]]] = [_optimistic(layout, lower, hi, tol)]
+    if init is not None:  # the warm guess first: it usually certifies within a few sweeps
+        runners.insert(0, _from_guess(layout, lo, hi, init, tol))
+    won, iterations = race(runners, max_iterations)
     stalled = False
-    if not done:  # interval iteration (when the optimistic guesses kept failing)
-        lo, hi, more, stalled = _interval(layout, lo, hi, tol, max_iterations - iterations)
+    if won is not None:
+        lo, hi = won
+    else:  # interval iteration (when every guess failed) from the sound lower bound
+        lo, hi, more, stalled = _interval(layout, lower, hi, tol, max_iterations - iterations)
         iterations += more
     return Bounds(layout.to_product(lo), layout.to_product(hi), iterations, stalled)
 
@@ -360,32 +363,30 @@ def _from_guess(
     upper: np.ndarray,
     init: np.ndarray,
     tol: float,
-    max_iterations: int,
     attempts: int = 4,
-) -> tuple[np.ndarray, np.ndarray, int, bool]:
-    """Warm start for point estimates: plain (Gauss-Seidel) value iteration from ``init``
-    (from any start it converges to the unique fixpoint), then certify ``lo = x - tol/2`` by
-    F(lo) >= lo (so lo is below the value) and ``hi = x + tol/2`` by F(hi) <= hi (so hi is
-    above it). Internal order. Returns (lower, upper, iterations, certified); on failure
-    the cold bounds come back unchanged."""
+) -> Runner[tuple[np.ndarray, np.ndarray]]:
+    """Warm start for point estimates (a solve/race.py runner): plain (Gauss-Seidel) value
+    iteration from ``init`` (from any start it converges to the unique fixpoint), then
+    certify ``lo = x - tol/2`` by F(lo) >= lo (so lo is below the value) and ``hi = x +
+    tol/2`` by F(hi) <= hi (so hi is above it). Internal order. Gives up after ``attempts``
+    failed certificates."""
     t = layout.todo
     x = lower.copy()
     x[t] = np.clip(layout.to_internal(init)[t], 0.0, 1.0)
     it = Iterator(layout)
-    iterations = 0
     threshold = tol / 4.0
-    while iterations < max_iterations and attempts > 0:
+    while attempts > 0:
         delta = it.gauss_seidel(x)
-        iterations += 1
         if delta <= threshold:
             lo, hi = x.copy(), x.copy()
             lo[t] = np.maximum(x[t] - tol / 2.0, lower[t])
             hi[t] = np.minimum(x[t] + tol / 2.0, upper[t])
             if _certified(layout, lo, True) and _certified(layout, hi, False):
-                return lo, hi, iterations, True
+                yield lo, hi
+                return
             attempts -= 1
             threshold /= 16.0
-    return lower, upper, iterations, False
+        yield None
 
 
 def _optimistic(
@@ -393,33 +394,32 @@ def _optimistic(
     lower: np.ndarray,
     upper: np.ndarray,
     tol: float,
-    max_iterations: int,
     attempts: int = 24,
-) -> tuple[np.ndarray, np.ndarray, int, bool]:
-    """Optimistic value iteration (Hartmanns & Kaminski 2020) for point estimates: iterate the
-    lower bound only (Gauss-Seidel sweeps from below stay below the value); once a sweep
-    moved it by at most ``threshold``, guess ``lower + tol`` and keep it as the upper bound
-    if one Jacobi step does not raise it (then it is above the unique fixpoint); after a
-    failed guess the threshold shrinks 4-fold. Internal order. Returns the bounds, the
-    iterations and whether they are certified (False: every attempt failed)."""
+) -> Runner[tuple[np.ndarray, np.ndarray]]:
+    """Optimistic value iteration (Hartmanns & Kaminski 2020) for point estimates (a
+    solve/race.py runner): iterate the lower bound only, in place in ``lower`` (Gauss-Seidel
+    sweeps from below stay below the value); once a sweep moved it by at most ``threshold``,
+    guess ``lower + tol`` and keep it as the upper bound if one Jacobi step does not raise it
+    (then it is above the unique fixpoint); after a failed guess the threshold shrinks
+    4-fold. Internal order. Gives up after ``attempts`` failed guesses (``lower`` is then
+    the sound lower bound reached)."""
     t = layout.todo
-    lower = lower.copy()
     it = Iterator(layout)
-    iterations = 0
     threshold = tol / 2.0
-    while iterations < max_iterations and attempts > 0:
+    while attempts > 0:
         delta = it.gauss_seidel(lower, monotone=True)
-        iterations += 1
         if delta == 0.0:  # a fixpoint from below: the (unique) value, up to rounding
-            return lower, lower.copy(), iterations, True
+            yield lower.copy(), lower.copy()
+            return
         if delta <= threshold:
             cand = upper.copy()
             cand[t] = np.minimum(lower[t] + tol, upper[t])
             if _certified(layout, cand, False):
-                return lower, cand, iterations, True
+                yield lower.copy(), cand
+                return
             attempts -= 1
             threshold /= 4.0
-    return lower, upper, iterations, False
+        yield None
 
 
 def _interval(
