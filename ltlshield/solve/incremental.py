@@ -15,7 +15,9 @@ the other states as constants has a unique fixpoint (no end component of enabled
 outside W, docs/solver.md), so:
 
 1. Gauss-Seidel sweeps over U (ordered by distance from the changed states: values flow from
-   them outwards) from the previous values, the states outside U held at their previous V;
+   them outwards) from the previous values, the states outside U held at their previous V,
+   raced against monotone sweeps from 0 on U (solve/race.py: a previous value above the new
+   one, e.g. 1 on states that just left W, can descend by ~1e-4 per sweep);
 2. once a sweep moves U by at most ``tol / 4``, ``lo = x - s`` (s = max(tol/2, e)) on U with
    ``V_prev - e`` on the unaffected iterated states is certified by one Jacobi step: G(lo) >= lo
    on U puts lo below the fixpoint with those (lower) constants, hence below the value;
@@ -31,7 +33,7 @@ outside W, docs/solver.md), so:
 When the affected iterated states are more than half of all iterated states (and more than
 4096), None is returned at once: the full solver (its own warm start from the previous values,
 policy-iteration guesses, layer-ordered sweeps) is faster on so large a cone.
-If certification fails eight times (the sweep threshold shrinking 16-fold each time: a state
+If certification fails eight times for both runners (the sweep threshold shrinking 16-fold each time: a state
 whose mass all stays among the iterated and held states needs a residual below the 1e-15
 rounding slack) the caller solves in full.
 """
