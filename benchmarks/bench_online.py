@@ -47,8 +47,11 @@ run's timings then include the probe, so quote them from a run without it).
 CPU time per call of the skip test's stages (row estimates, the product rows, the rows
 applied, the exact check — ``_exact_compiled`` when compiled, ``_recomputed`` otherwise —,
 the absorption, ``Skipper.check_rows`` as a whole) and of a re-synthesis's work around
-``Synthesizer.run`` (``counts``, the settle of deferred skips, ``_set_table``), each function
-wrapped by a process-time counter for that run only.
+``Synthesizer.run`` (``counts``, the settle of deferred skips, ``_set_table``), and inside the
+"new state" re-syntheses alone (``new state: ...``) ``Synthesizer.run`` and its stages (the
+incremental estimate, product update, graph analyses, warm solve, decision, table arrays,
+document parts, runtime table, reachable set, stats) and the table diff and cursor rebind
+after it, each function wrapped by a process-time counter for that run only.
 """
 
 from __future__ import annotations
@@ -141,7 +144,7 @@ def allowed_sets(table: Any) -> dict[tuple[int, str], frozenset[str]]:
     return {(q, s): e[1] for q, row in enumerate(table.entries) for s, e in row.items()}
 
 
-IN_TRIGGER = [False]  # inside a timed trigger (skip test or re-synthesis), not an audit
+IN_TRIGGER = [""]  # the reason of the timed trigger running (skip test, re-synthesis), not audits
 
 
 def checked_shield(check: bool, absorb: bool = True, **kwargs: Any) -> Any:
@@ -161,11 +164,11 @@ def checked_shield(check: bool, absorb: bool = True, **kwargs: Any) -> Any:
 
         def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
             t = time.process_time()
-            IN_TRIGGER[0] = True  # (the stage counters count only what a trigger does)
+            IN_TRIGGER[0] = reason  # (the stage counters count only what a trigger does)
             try:
                 done = super()._resynthesize(reason, s, q, action)
             finally:
-                IN_TRIGGER[0] = False
+                IN_TRIGGER[0] = ""
             self.cpu.append(time.process_time() - t)
             if check:  # the audit, after the timing
                 self._audit()
@@ -315,6 +318,24 @@ STAGES = (
     ("ltlshield.shield.online_retable", "", "table_changes"),
 )
 
+# the stages of a "new state" re-synthesis timed by --stages (inside those triggers only,
+# reported as "new state: <name>"): Synthesizer.run and its stages, and what follows it
+NEW_STATE_STAGES = (
+    ("ltlshield.shield.synthesis", "Synthesizer", "run"),
+    ("ltlshield.shield.resynth", "", "estimate_rows"),
+    ("ltlshield.product_update", "", "update_product"),
+    ("ltlshield.shield.synthesis", "", "graph_step"),
+    ("ltlshield.shield.synthesis", "", "_warm_finite"),
+    ("ltlshield.shield.synthesis", "", "incremental_decision"),
+    ("ltlshield.shield.synthesis", "", "table_update"),
+    ("ltlshield.shield.synthesis", "", "_assemble"),
+    ("ltlshield.shield.synthesis", "ShieldTable", "__init__"),
+    ("ltlshield.shield.synthesis", "", "reachable_update"),
+    ("ltlshield.shield.synthesis", "", "_stats"),
+    ("ltlshield.shield.online", "", "table_changes"),
+    ("ltlshield.shield.runtime", "ShieldCursor", "rebind"),
+)
+
 
 @contextlib.contextmanager
 def stage_timers(on: bool) -> Iterator[dict[str, list[float]]]:
@@ -323,20 +344,23 @@ def stage_timers(on: bool) -> Iterator[dict[str, list[float]]]:
 
     times: dict[str, list[float]] = {}
     saved: list[tuple[Any, str, Any]] = []
-    for mod_name, owner, name in STAGES if on else ():
+    stages = [(*x, "") for x in STAGES] + [(*x, "new state") for x in NEW_STATE_STAGES]
+    for mod_name, owner, name, only in stages if on else ():
         mod = importlib.import_module(mod_name)
         target = getattr(mod, owner) if owner else mod
         fn = getattr(target, name, None)
         if fn is None:  # an older tree without that stage
             continue
+        key = f"{only}: {owner + '.' if owner else ''}{name}" if only else name
 
-        def timed(*a: Any, _fn: Any = fn, _name: str = name, **k: Any) -> Any:
+        def timed(*a: Any, _fn: Any = fn, _key: str = key, _only: str = only, **k: Any) -> Any:
             t = time.process_time()
             try:
                 return _fn(*a, **k)
             finally:
-                if IN_TRIGGER[0]:  # (not the audit's full synthesis and counts())
-                    times.setdefault(_name, []).append(time.process_time() - t)
+                # (not the audit's full synthesis and counts(); ``_only``: in those triggers)
+                if IN_TRIGGER[0] and (not _only or IN_TRIGGER[0] == _only):
+                    times.setdefault(_key, []).append(time.process_time() - t)
 
         saved.append((target, name, fn))
         setattr(target, name, timed)
