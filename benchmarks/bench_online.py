@@ -346,7 +346,10 @@ def stage_timers(on: bool) -> Iterator[dict[str, list[float]]]:
     saved: list[tuple[Any, str, Any]] = []
     stages = [(*x, "") for x in STAGES] + [(*x, "new state") for x in NEW_STATE_STAGES]
     for mod_name, owner, name, only in stages if on else ():
-        mod = importlib.import_module(mod_name)
+        try:
+            mod = importlib.import_module(mod_name)
+        except ModuleNotFoundError:  # an older tree without that module
+            continue
         target = getattr(mod, owner) if owner else mod
         fn = getattr(target, name, None)
         if fn is None:  # an older tree without that stage
