@@ -29,6 +29,7 @@ def test_reverse_extended_into_new_states_only_is_appended(seed: int) -> None:
     """``extend_reverse`` with every added transition into a state past the old ones (a new
     layout) appends the new states' predecessor lists: the same arrays as a rebuild, old
     arrays untouched, and a second extension of the result grows the same buffer."""
+    from ltlshield.mdp.appended import appended
     from ltlshield.solve.region_update import extend_reverse
 
     rng = np.random.default_rng(seed)
@@ -37,7 +38,7 @@ def test_reverse_extended_into_new_states_only_is_appended(seed: int) -> None:
              for _ in range(n_old)]  # fmt: skip
     ptr = np.cumsum([0, *map(len, lists)]).astype(np.int64)
     rows = np.array([r for lst in lists for r in lst], dtype=np.int32)
-    reverse = (ptr, rows)
+    reverse = (appended(ptr, ptr[:0]), appended(rows, rows[:0]))  # (growable, as synthesis')
     for _ in range(3):
         n = len(lists)
         grow = int(rng.integers(0, 6))
@@ -54,6 +55,7 @@ def test_reverse_extended_into_new_states_only_is_appended(seed: int) -> None:
         want_rows = [r for lst in lists for r in lst]
         assert got[0].tolist() == want_ptr.tolist() and got[1].tolist() == want_rows
         assert got[1].dtype == rows.dtype and got[0].dtype == np.int64
+        assert grow == 0 or np.shares_memory(got[0], reverse[0])  # grown in place
         reverse = got
 
 
@@ -72,3 +74,32 @@ def test_appended_grows_only_the_used_part_of_its_own_buffers() -> None:
     assert b.tolist() == list(range(7))
     d = appended(b, np.array([7]))  # b is still the used part: in place
     assert np.shares_memory(b, d) and d.tolist() == list(range(8))
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_spliced_rows_then_appended_rows_grow_in_place(compiled: bool) -> None:
+    """The compiled splice writes into buffers with room; a later splice that only appends
+    rows grows those in place (read-only views, the old ones unchanged), the same arrays as
+    the numpy splice; a second append from the older arrays copies."""
+    from ltlshield.mdp.splice import splice_rows
+    from ltlshield.solve import native
+
+    kernel = native.growth() if compiled else None
+    if compiled and kernel is None:
+        pytest.skip("compiled kernels not built")
+    ptr = np.array([0, 2, 3, 5], dtype=np.int64)
+    col = np.array([1, 2, 3, 4, 5], dtype=np.int32)
+    ptr1, (col1,) = splice_rows(ptr, [col], np.array([1]), np.array([2]), [np.array([7, 8])],
+                                4, kernel)  # fmt: skip
+    assert ptr1.tolist() == [0, 2, 4, 6, 6] and col1.tolist() == [1, 2, 7, 8, 4, 5]
+    ptr2, (col2,) = splice_rows(ptr1, [col1], np.array([5]), np.array([1]), [np.array([9])],
+                                6, kernel)  # fmt: skip
+    assert ptr2.tolist() == [0, 2, 4, 6, 6, 6, 7] and col2.tolist() == [1, 2, 7, 8, 4, 5, 9]
+    assert np.shares_memory(ptr1, ptr2) == compiled and np.shares_memory(col1, col2) == compiled
+    assert ptr1.tolist() == [0, 2, 4, 6, 6] and col1.tolist() == [1, 2, 7, 8, 4, 5]
+    ptr3, (col3,) = splice_rows(ptr1, [col1], np.array([4]), np.array([1]), [np.array([3])],
+                                5, kernel)  # fmt: skip
+    assert ptr3.tolist() == [0, 2, 4, 6, 6, 7] and col3.tolist() == [1, 2, 7, 8, 4, 5, 3]
+    assert not np.shares_memory(col3, col2) and col2.tolist() == [1, 2, 7, 8, 4, 5, 9]
+    if compiled:  # (the numpy splice writes plain arrays)
+        assert not (ptr2.flags.writeable or col2.flags.writeable or col3.flags.writeable)

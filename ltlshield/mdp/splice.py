@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ltlshield.mdp.appended import appended
+from ltlshield.mdp.appended import appended, buffer_with_room, growable, used_part
 from ltlshield.mdp.csr import entries_of_rows
 
 __all__ = ["few_stretches", "shift_blocks", "splice_rows"]
@@ -78,7 +78,8 @@ def splice_rows(
         raise ValueError(f"splice_rows: cannot shrink {old_n} rows to {n_rows}")
     rows = np.asarray(rows, dtype=np.int64)
     lengths = np.asarray(lengths, dtype=np.int64)
-    if not rows.size or int(rows[0]) >= old_n:  # appended rows only: nothing moves
+    appends = not rows.size or int(rows[0]) >= old_n  # appended rows only: nothing moves
+    if appends and _grows_in_place(row_ptr, columns, values, n_rows - old_n):
         return _append_rows(row_ptr, columns, rows, lengths, values, n_rows)
     if kernel is not None:
         return _splice_compiled(kernel, row_ptr, columns, rows, lengths, values, n_rows)
@@ -108,6 +109,17 @@ def splice_rows(
                 new[at : at + hi - lo] = old[lo:hi]
     _write_rows(ptr, rows, out, values)
     return ptr, out
+
+
+def _grows_in_place(
+    row_ptr: np.ndarray, columns: Sequence[np.ndarray], values: Sequence[np.ndarray], more: int
+) -> bool:
+    """Whether the row pointer and every column are the used parts of ``mdp.appended``
+    buffers with room for ``more`` rows and the new entries (else the splice, which writes
+    an exact-size copy, is the cheaper way)."""
+    return growable(row_ptr, more) and all(
+        growable(c, len(v)) for c, v in zip(columns, values, strict=True)
+    )
 
 
 def _append_rows(
@@ -142,10 +154,10 @@ def _splice_compiled(
     n_rows: int,
 ) -> tuple[np.ndarray, list[np.ndarray]]:
     """``splice_rows`` by ``kernel.splice`` (the row pointer, the stretches between the
-    replaced rows and the replaced rows' entries in one call; older builds: ``splice_ptr``,
-    one ``copy_outside`` per column and ``_write_rows``)."""
+    replaced rows and the replaced rows' entries in one call, into ``mdp.appended`` buffers
+    with room: read-only views; older builds: ``splice_ptr``, one ``copy_outside`` per column
+    and ``_write_rows``)."""
     row_ptr = np.ascontiguousarray(row_ptr, dtype=np.int64)
-    ptr = np.empty(n_rows + 1, dtype=np.int64)
     one_call = getattr(kernel, "splice", None)
     if one_call is not None and 1 <= len(columns) <= 4:
         total = int(row_ptr[-1]) + int(lengths.sum())
@@ -156,9 +168,13 @@ def _splice_compiled(
         vals = tuple(
             np.ascontiguousarray(v, dtype=c.dtype) for v, c in zip(values, olds, strict=True)
         )
-        made = tuple(np.empty(total, dtype=c.dtype) for c in olds)
-        one_call(row_ptr, rows, lengths, ptr, olds, made, vals)
-        return ptr, list(made)
+        # into buffers with room: a later update that only appends rows grows them in place
+        bufs = [buffer_with_room(n_rows + 1, np.int64)]
+        bufs += [buffer_with_room(total, c.dtype) for c in olds]
+        one_call(row_ptr, rows, lengths, bufs[0][: n_rows + 1], olds,
+                 tuple(b[:total] for b in bufs[1:]), vals)  # fmt: skip
+        return used_part(bufs[0], n_rows + 1), [used_part(b, total) for b in bufs[1:]]
+    ptr = np.empty(n_rows + 1, dtype=np.int64)
     kernel.splice_ptr(row_ptr, rows, lengths, ptr)
     old_rows = rows[: int(np.searchsorted(rows, int(row_ptr.shape[0]) - 1))]
     segments = (row_ptr[old_rows], row_ptr[old_rows + 1], ptr[old_rows], ptr[old_rows + 1])

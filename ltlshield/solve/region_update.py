@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ltlshield.mdp.appended import appended
+from ltlshield.mdp.appended import appended, growable
 from ltlshield.mdp.csr import distinct, entries_of_rows, grown
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product import ProductMDP
@@ -47,8 +47,9 @@ def extend_reverse(
     n_old = int(ptr.shape[0]) - 1
     if not targets.size and n_states == n_old:
         return reverse
-    if not targets.size or n_old <= int(targets.min()) <= int(targets.max()) < n_states:
-        # (a new layout: transitions into new states only)
+    into_new = not targets.size or n_old <= int(targets.min()) <= int(targets.max()) < n_states
+    if into_new and growable(ptr, n_states - n_old) and growable(rows, targets.size):
+        # (a new layout: transitions into new states only, onto arrays grown in place)
         return _append_reverse(reverse, n_states, targets, new_rows)
     kernel = online()
     if kernel is not None:  # one merge pass (the same arrays)
@@ -83,7 +84,7 @@ def _append_reverse(
 ) -> Reverse:
     """``extend_reverse`` when every added transition leads to a state past the old ones:
     the old arrays followed by the new states' predecessor rows (by state, rows ascending),
-    grown in place when they are the whole used part of an ``mdp.appended`` buffer."""
+    grown in place (the caller checked: ``mdp.appended.growable``)."""
     ptr, rows = reverse
     n_old = int(ptr.shape[0]) - 1
     order = np.lexsort((new_rows, targets))
