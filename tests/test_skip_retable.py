@@ -24,6 +24,7 @@ import ltlshield.shield.online as online_module
 import ltlshield.shield.resynth as resynth
 from ltlshield.mdp.estimate import estimate
 from ltlshield.shield.online import OnlineShield
+from ltlshield.shield.online_diff import table_changes
 from ltlshield.shield.skipaudit import AuditedOnlineShield, allowed_sets, same_values
 from ltlshield.shield.skipbound import rows_of
 from ltlshield.shield.skipunbounded import OnlineSkipper
@@ -85,7 +86,8 @@ def retable_chain(seed: int, finite: bool = True) -> tuple[int, int]:
         if check.absorbed:
             got = skipper.retabled(synth)
             assert got is not None and synth.state is not None
-            table = got
+            assert table_changes(table, got[0], got[1]) == table_changes(table, got[0])
+            table = got[0]
             retabled += 1
             assert_like_fresh(synth.state, fresh.state, rule)
             assert allowed_sets(table) == allowed_sets(fresh_table)
@@ -192,8 +194,12 @@ class RetableAudit(OnlineShield):
     lost = 0
 
     def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
+        old = self.table
         done = super()._resynthesize(reason, s, q, action)
         if done and self.log[-1].retabled:
+            assert old is not None and self.table is not None
+            entry = self.log[-1]
+            assert (entry.changed, entry.decisions) == table_changes(old, self.table)
             full = Synthesizer(self._parts, self._synth.rule, warn_unlabelled=False)
             full.initial_states = tuple(self._starts)
             fresh = full.run(self.counts(), warm=False)

@@ -35,6 +35,11 @@ are those of the last synthesis that built a table.
 them once for a run of skips (before the next re-synthesis; docs/solver.md, "Deferred table
 and reachable set").
 
+A skip test whose exact check found decisions changing computed a re-synthesis's values
+all the same: ``OnlineSkipper`` absorbs them too and ``retable`` is ``settle`` with the
+decision recomputed where values moved, so the new table is built without a re-synthesis
+(docs/shield.md, "Failed skip tests finish the re-synthesis, eighth session").
+
 Cost: the changed rows, their cone and the arrays the state keeps. The first absorption after
 a re-synthesis copies them (the state a synthesis left is shared with its table, which must
 never change); with the compiled kernels (solve/native.py: ``online``) the copies get room

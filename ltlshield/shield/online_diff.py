@@ -20,12 +20,18 @@ from ltlshield.shield.runtime import ShieldTable
 __all__ = ["table_changes"]
 
 
-def table_changes(old: ShieldTable, new: ShieldTable) -> tuple[int, int]:
+def table_changes(
+    old: ShieldTable, new: ShieldTable, rewritten: np.ndarray | None = None
+) -> tuple[int, int]:
     """(changed, decisions): the product states of ``new`` whose ranked allowed list /
     allowed set differs from ``old``'s or that ``old`` does not cover. Vectorized over the
     tables' arrays when ``new``'s states extend ``old``'s (an online model only appends
-    states); else entry by entry."""
+    states); else entry by entry. ``rewritten`` (int64): the only product states whose
+    lists may differ when ``new`` has ``old``'s product states in place (a table re-tabled
+    from ``old``'s: shield/online_retable.py); only they are compared then."""
     a, b = getattr(old.data, "arrays", None), getattr(new.data, "arrays", None)
+    if rewritten is not None and _same_states(a, b):
+        return _rewritten_changes(a, b, rewritten)
     n_q = len(new.entries)
     if (
         a is None
@@ -67,6 +73,29 @@ def table_changes(old: ShieldTable, new: ShieldTable) -> tuple[int, int]:
     changed = fresh + int((codes[1][0][covered] != codes[0][0][at]).sum())
     decisions = fresh + int((codes[1][1][covered] != codes[0][1][at]).sum())
     return changed, decisions
+
+
+def _same_states(a: Any, b: Any) -> bool:
+    """Both tables' arrays over the same product states: the very same arrays."""
+    if a is None or b is None:
+        return False
+    return a.s_of is b.s_of and a.q_of is b.q_of and a.state_names is b.state_names
+
+
+def _rewritten_changes(a: Any, b: Any, at: np.ndarray) -> tuple[int, int]:
+    """``table_changes`` of two tables over the same product states (the same arrays)
+    that differ at most at the states ``at``."""
+    ids: dict[tuple[str, ...], int] = {}
+    sets: dict[frozenset[str], int] = {}
+    codes = []
+    for t in (a, b):
+        ranked = np.array([ids.setdefault(tuple(p), len(ids)) for p in t.patterns], np.int64)
+        as_set = np.array([sets.setdefault(frozenset(p), len(sets)) for p in t.patterns],
+                          np.int64)  # fmt: skip
+        of = np.asarray(t.pattern_of, dtype=np.int64)[at]
+        codes.append((ranked[of], as_set[of]))
+    (ranked_a, set_a), (ranked_b, set_b) = codes
+    return int(np.count_nonzero(ranked_a != ranked_b)), int(np.count_nonzero(set_a != set_b))
 
 
 def _kept_in_place(a: Any, b: Any) -> bool:

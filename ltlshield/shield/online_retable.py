@@ -86,12 +86,13 @@ class OnlineRetabling(OnlineSaving):
         (``_retabled``: ``changed_rows``, settled unless changed since)."""
         old = self.table
         assert old is not None
-        new = self._skipper.retabled(self._synth)
-        if new is None:
+        got = self._skipper.retabled(self._synth)
+        if got is None:
             return False
+        new, rewritten = got
         rows = fresh | self._pending
         retabled = self._retabled  # (the state's counts: still the last run's)
-        changed, decisions = table_changes(old, new)
+        changed, decisions = table_changes(old, new, rewritten)
         self._set_table(new, online_base.sorted_rows(rows))
         retabled |= rows  # (in place: O(rows), not O(every row since the last run))
         self._retabled = retabled

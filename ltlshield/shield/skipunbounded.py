@@ -355,11 +355,12 @@ class OnlineSkipper(Skipper):
         self._held_for = out
         self._moved(out, synth, state.error)
 
-    def retabled(self, synth: Synthesizer) -> ShieldTable | None:
+    def retabled(self, synth: Synthesizer) -> tuple[ShieldTable, np.ndarray] | None:
         """After a ``check_rows(finish=True)`` that absorbed a failed check: the new table
         from the absorbed state (``absorb.retable``: the decision recomputed where values
         moved, table arrays, reachable set; ``Synthesizer.retabled``: the table), installed
-        as ``synth.state``; None (nothing changed) when the held work does not allow it."""
+        as ``synth.state``, and the product states whose decision and table rows were
+        recomputed; None (nothing changed) when the held work does not allow it."""
         state = synth.state
         if state is None or self._held is None or state is not self._held_for:
             return None
@@ -370,7 +371,7 @@ class OnlineSkipper(Skipper):
         table = synth.retabled(done[0], int(done[1].size))
         assert synth.state is not None
         self._moved(synth.state, synth, state.error)
-        return table
+        return table, done[1]
 
     def settled(self, synth: Synthesizer) -> SolverState | None:
         """``synth.state`` with the table arrays and the reachable set that deferred
