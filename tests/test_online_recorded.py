@@ -160,3 +160,25 @@ def test_many_pairs_are_folded_by_record(monkeypatch: pytest.MonkeyPatch) -> Non
                 after_step=lambda t: sizes.append(len(shield._obs_new or ())))  # fmt: skip
     assert max(sizes) <= 10
     assert_same(shield.counts(), rebuilt(shield))
+
+
+@pytest.mark.parametrize("on", [True, False])
+def test_many_groups_are_folded_by_the_skip_test(on: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Past ``MAX_GROUPS`` distinct unfolded pairs a skip test folds them into the kept
+    arrays first (the groups it reads stay small): the same online log and final table as
+    without the fold, and the kept arrays still equal a rebuild."""
+    log0, table0, _ = run(4, 1500, on)
+    monkeypatch.setattr(online_model, "MAX_GROUPS", 3)
+    sizes: list[int] = []
+    fast = OnlineModel._recorded_rows
+
+    def counted(self: OnlineModel, want: np.ndarray) -> Any:
+        out = fast(self, want)
+        sizes.append(-1 if out is None else int(out[0].size))
+        return out
+
+    monkeypatch.setattr(OnlineModel, "_recorded_rows", counted)
+    log, table, shield = run(4, 1500, on)
+    assert log == log0 and table == table0
+    assert max(sizes) <= 3 and sizes.count(0) > 0  # (folded: no group left at some tests)
+    assert_same(shield.counts(), rebuilt(shield))

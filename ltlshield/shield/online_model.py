@@ -41,6 +41,7 @@ __all__ = ["MAX_PRIOR_STATES", "UNKNOWN_RULES", "LabelFn", "OnlineModel", "Prior
 
 MAX_PRIOR_STATES = 1_000_000  # states a prior function may name transitively (then an error)
 MAX_RECORDED = 1 << 16  # flat (row, successor) pairs kept by record before a fold
+MAX_GROUPS = 4096  # distinct unfolded pairs a skip test reads before they are folded in
 KEPT_LINEAGE = 3  # recent Counts values a new one is recorded against (counts_lineage.py)
 UNKNOWN_RULES = ("stay", "unsafe")
 
@@ -420,13 +421,11 @@ class OnlineModel:
         return self._obs
 
     def _pairs(self) -> np.ndarray:
-        """The recorded pairs (``_obs_new``, not None) as flat int64 (row, successor) pairs,
-        in (row, successor) order (from ``_groups``)."""
+        """The recorded pairs (``_obs_new``) as flat int64 pairs, sorted (``_groups``)."""
         return online_arrays.expanded_pairs(self._groups())
 
     def _groups(self) -> Groups:
-        """The recorded pairs (``_obs_new``, not None) grouped, only the items ``record``
-        appended since the last call sorted in (online_arrays.regrouped)."""
+        """The recorded pairs grouped, the new ones merged in (online_arrays.regrouped)."""
         assert self._obs_new is not None
         self._obs_groups = online_arrays.regrouped(self._obs_new, self._obs_groups)
         return self._obs_groups[2]
@@ -438,15 +437,17 @@ class OnlineModel:
         return (store, store.total - self.observations) if type(store) is CellCounts else None
 
     def _recorded_rows(self, want: np.ndarray) -> Groups | None:
-        """The pairs not folded in yet, grouped (``_groups``), which with the kept arrays
-        give ``_observed()``'s entries of the rows ``want`` (ascending) bit for bit (the
-        O(entries) fold waits for ``counts()``); None: no mark (read ``_observed()``)."""
-        new, obs = self._obs_new, self._obs
-        if new is None or obs is None or not want.size:
+        """The pairs not folded in yet, grouped (``_groups``): with the kept arrays they give
+        ``_observed()``'s entries of the rows ``want`` bit for bit; None: no mark. Past
+        ``MAX_GROUPS`` groups they are folded in first (as ``record`` does past
+        ``MAX_RECORDED``): each test merges its new pairs into the groups, O(groups)."""
+        if self._obs_new is None or self._obs is None or not want.size:
             return None
         self._pull_changes()  # (keeps the rows a synthesis takes; the report is mostly empty)
         if self._obs_mark != self._mark_now():
             return None
+        if self._groups()[0].size > MAX_GROUPS:
+            self._observed()  # (the fold: the kept arrays rewritten, recorded in _rewritten)
         return self._groups()
 
     def _rebase(self, rows: np.ndarray) -> None:
