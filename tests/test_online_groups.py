@@ -6,6 +6,7 @@ input is a ValueError or TypeError, never a crash."""
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import numpy as np
@@ -189,3 +190,24 @@ def test_pair_estimates_refuses_bad_input() -> None:
     args[2] = pv.astype(np.float32)
     with pytest.raises(TypeError):
         k.pair_estimates(*args)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_folding_the_groups_equals_folding_the_pairs(seed: int) -> None:
+    """``fold_groups`` (the kernel fed the groups' sorted keys) gives ``fold_pairs``' arrays,
+    rows and count array on the same pairs, bit for bit, kernels on and off."""
+    kernel()
+    rng = np.random.default_rng(300 + seed)
+    n = int(rng.integers(1, 20))
+    n_rows = n * int(rng.integers(1, 4))
+    obs = coo(rng, n, n_rows, int(rng.integers(0, 80)))
+    pairs = flat(rng, n, n_rows, int(rng.integers(1, 60)))
+    groups = online_arrays.group_pairs(EMPTY_GROUPS, pairs, 0)
+    want = online_arrays.fold_pairs(obs, np.array(pairs, dtype=np.int64), n)
+    for off in (False, True):
+        with native.disabled() if off else contextlib.nullcontext():
+            got = online_arrays.fold_groups(obs, groups, n)
+        for x, y in zip(got[0], want[0], strict=True):
+            assert same(x, y)
+        assert same(got[1], want[1])
+        assert (got[2] is None) == off and (off or same(got[2], want[2]))

@@ -30,6 +30,7 @@ __all__ = [
     "GrowingCoo",
     "all_entries",
     "expanded_pairs",
+    "fold_groups",
     "fold_pairs",
     "group_pairs",
     "grouped_estimates",
@@ -215,19 +216,38 @@ def fold_pairs(
     add_r, add_j = pairs[0::2], pairs[1::2]
     kernel = online()
     if kernel is not None:
-        r, j, w = observed
         keys = add_r * n + add_j
         keys.sort()
-        room = r.size + keys.size
-        out_r, out_j = np.empty(room, np.int64), np.empty(room, j.dtype)
-        out_w, out_c = np.empty(room), np.empty(room, np.int64)
-        out_rows = np.empty(keys.size, np.int64)
-        m, k, integral = kernel.fold_pairs(r, j, w, keys, n, out_r, out_j, out_w, out_c,
-                                           out_rows)  # fmt: skip
-        return (out_r[:m], out_j[:m], out_w[:m]), out_rows[:k], out_c[:m] if integral else None
+        return _fold_keys(kernel, observed, keys, n)
     rows = np.unique(add_r)
     merged = _with_pairs(observed, _gather(observed[0], rows)[1], add_r, add_j, n)
     return _merge_rows(observed, rows, merged), rows, None
+
+
+def _fold_keys(
+    kernel: Any, observed: tuple[np.ndarray, np.ndarray, np.ndarray], keys: np.ndarray, n: int
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, np.ndarray | None]:
+    """``fold_pairs`` by the kernel, from the pairs' keys (row * n + successor, sorted)."""
+    r, j, w = observed
+    room = r.size + keys.size
+    out_r, out_j = np.empty(room, np.int64), np.empty(room, j.dtype)
+    out_w, out_c = np.empty(room), np.empty(room, np.int64)
+    out_rows = np.empty(keys.size, np.int64)
+    m, k, integral = kernel.fold_pairs(r, j, w, keys, n, out_r, out_j, out_w, out_c, out_rows)
+    return (out_r[:m], out_j[:m], out_w[:m]), out_rows[:k], out_c[:m] if integral else None
+
+
+def fold_groups(
+    observed: tuple[np.ndarray, np.ndarray, np.ndarray], groups: Groups, n: int
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, np.ndarray | None]:
+    """``fold_pairs`` of the grouped pairs (``group_pairs``; not empty), the same arrays: the
+    kernel is fed the groups' keys repeated by their counts (already sorted: no flat pairs
+    made, no sort); without the kernels the pairs expanded (``expanded_pairs``)."""
+    kernel = online()
+    if kernel is None:
+        return fold_pairs(observed, expanded_pairs(groups), n)
+    keys = np.repeat(groups[0] * n + groups[1], groups[2].astype(np.int64))
+    return _fold_keys(kernel, observed, keys, n)
 
 
 def row_entries(

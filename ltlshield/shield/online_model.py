@@ -386,9 +386,9 @@ class OnlineModel:
             self._obs_stale = set()  # (their data: in the arrays or in ``new``)
             if not new:
                 return self._obs
-            pairs, self._obs_new = self._pairs(), []
+            groups, self._obs_new = self._groups(), []
             n = max(len(self._states), 1)
-            (r, j, w), at, c = online_arrays.fold_pairs(self._obs, pairs, n)
+            (r, j, w), at, c = online_arrays.fold_groups(self._obs, groups, n)
             if self._rewritten is not None:
                 self._rewritten.append(at)
             return self._keep_observed(r, j, w, c)
@@ -419,10 +419,6 @@ class OnlineModel:
         self._obs = (r, j, w)
         self._obs_c = None if c is None else (w, c)
         return self._obs
-
-    def _pairs(self) -> np.ndarray:
-        """The recorded pairs (``_obs_new``) as flat int64 pairs, sorted (``_groups``)."""
-        return online_arrays.expanded_pairs(self._groups())
 
     def _groups(self) -> Groups:
         """The recorded pairs grouped, the new ones merged in (online_arrays.regrouped)."""
