@@ -33,9 +33,9 @@ outside W, docs/solver.md), so:
 When the affected iterated states are more than half of all iterated states (and more than
 4096), None is returned at once: the full solver (its own warm start from the previous values,
 policy-iteration guesses, layer-ordered sweeps) is faster on so large a cone.
-If certification fails eight times for both runners (the sweep threshold shrinking 16-fold each time: a state
-whose mass all stays among the iterated and held states needs a residual below the 1e-15
-rounding slack) the caller solves in full.
+If certification fails eight times for both runners (the sweep threshold shrinking 16-fold
+each time: a state whose mass all stays among the iterated and held states needs a residual
+below the 1e-15 rounding slack) the caller solves in full.
 """
 
 from __future__ import annotations
