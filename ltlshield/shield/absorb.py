@@ -62,7 +62,7 @@ from ltlshield.mdp.csr import entries_of_rows, rows_differ
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product_update import ProductUpdate
-from ltlshield.shield.reach import reachable_under
+from ltlshield.shield.reach import reachable_after, reachable_under
 from ltlshield.shield.resynth import (
     Increment,
     decide_update,
@@ -509,12 +509,18 @@ def retable(state: SolverState, held: Held, rule: Rule) -> tuple[SolverState, np
     Q = np.asarray(state.Q, dtype=np.float64).reshape(n, -1)
     decision, states = decide_update(rule, base, Q, state.action_mask, held.states)
     arrays = table_update(base, product.mdp, product, Q, decision, states)
-    up = ProductUpdate(product, n, held.grown, np.zeros(n, dtype=bool), _NO_EDGES)
     assert state.reverse is not None
-    inc = Increment(up, state.reverse, state.almost_sure, state.action_mask, up.opened)
-    shielded = reachable_update(product, base, decision.allowed, inc, states)
-    if shielded is None:
-        shielded = reachable_under(product, decision.allowed)
+    if held.shielded.shape[0] == n and held.grown.shape[0] == n:
+        # absorbed skips only add successors (to the grown states' rows): decremental search
+        shielded = reachable_after(
+            product, state.reverse, state.allowed, held.shielded, decision.allowed, states,
+            held.grown,
+        )  # fmt: skip
+    else:
+        up = ProductUpdate(product, n, held.grown, np.zeros(n, dtype=bool), _NO_EDGES)
+        inc = Increment(up, state.reverse, state.almost_sure, state.action_mask, up.opened)
+        found = reachable_update(product, base, decision.allowed, inc, states)
+        shielded = reachable_under(product, decision.allowed) if found is None else found
     out = dataclasses.replace(
         base, allowed=decision.allowed, fallback=decision.fallback, table=arrays,
         shielded=shielded,

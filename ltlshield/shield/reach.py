@@ -21,7 +21,12 @@ import numpy as np
 
 from ltlshield.mdp.csr import distinct, entries_of_rows
 
-__all__ = ["SCIPY_REACH_ALWAYS", "SCIPY_REACH_MIN_TRANSITIONS", "reachable_under"]
+__all__ = [
+    "SCIPY_REACH_ALWAYS",
+    "SCIPY_REACH_MIN_TRANSITIONS",
+    "reachable_after",
+    "reachable_under",
+]
 
 # scipy's csgraph from this many product transitions when it is imported already (below: the
 # numpy frontier search), and from SCIPY_REACH_ALWAYS on in any case: importing it costs
@@ -118,3 +123,79 @@ def _reachable_frontiers(product: Any, allowed: np.ndarray, starts: np.ndarray) 
         frontier = nxt[stamp[nxt] == order].astype(np.int64)
         seen[frontier] = True
     return seen
+
+
+def reachable_after(
+    product: Any,
+    reverse: tuple[np.ndarray, np.ndarray],
+    old_allowed: np.ndarray,
+    old_seen: np.ndarray,
+    allowed: np.ndarray,
+    states: np.ndarray,
+    grown: np.ndarray,
+) -> np.ndarray:
+    """``reachable_under(product, allowed)`` from ``old_seen`` = ``reachable_under(old,
+    old_allowed)`` when the allowed actions differ only at ``states`` and ``product`` differs
+    from ``old`` only by successors added to rows of the states ``grown`` marks (bool[n];
+    same states; ``reverse``: ``product``'s predecessor rows per state, a superset is fine,
+    every edge is checked).
+
+    Decremental: a state that no old path through a removed (state, action) row reaches keeps
+    an old path, all of whose rows are still allowed, so only the states the removed rows'
+    successors reach under the old actions are at risk; those entered from a kept state by
+    an allowed row, the start states at risk, and the kept states with a newly allowed row
+    or grown rows seed a search over the new actions that skips the kept states.
+    The same set as a search from the start states (tests/test_reach_after.py), visiting
+    only the states at risk and those newly reached."""
+    n_a = product.n_actions
+    flat_old = np.asarray(old_allowed, dtype=bool).reshape(-1)
+    flat = np.ascontiguousarray(allowed, dtype=bool).reshape(-1)
+    states = np.asarray(states, dtype=np.int64)
+    held = states[old_seen[states]]
+    rows = (held[:, None] * n_a + np.arange(n_a, dtype=np.int64)).ravel()
+    lost = rows[flat_old[rows] & ~flat[rows]]
+    opened = rows[~flat_old[rows] & flat[rows]] // n_a  # kept ones: expanded again below
+    idx, _ = entries_of_rows(product.row_ptr, lost)
+    risk = np.zeros(product.n_states, dtype=bool)
+    _expand(product, flat_old, risk, distinct(product.succ[idx].astype(np.int64)))
+    keep = old_seen & ~risk
+    at_risk = np.flatnonzero(risk)
+    ptr, pred = reverse
+    where, _ = entries_of_rows(ptr, at_risk)
+    into = np.repeat(at_risk, ptr[at_risk + 1] - ptr[at_risk])
+    pr = pred[where].astype(np.int64)
+    ok = flat[pr] & keep[pr // n_a]
+    pr, into = pr[ok], into[ok]
+    idx, lens = entries_of_rows(product.row_ptr, pr)
+    owner = np.repeat(np.arange(pr.size, dtype=np.int64), lens)
+    entered = into[owner[product.succ[idx] == into[owner]]]
+    starts = np.asarray(product.initial_states, dtype=np.int64)
+    more = [entered, starts[~keep[starts]], opened[keep[opened]], np.flatnonzero(grown & keep)]
+    frontier = distinct(np.concatenate(more))
+    keep[frontier] = False  # (expanded below, marked there)
+    _expand(product, flat, keep, frontier)
+    return keep
+
+
+def _expand(product: Any, flat: np.ndarray, seen: np.ndarray, frontier: np.ndarray) -> None:
+    """Mark in ``seen`` (in place) every state reached from the distinct, unmarked states
+    ``frontier`` over the rows ``flat`` allows (``_kernels.reach_rows`` when built)."""
+    from ltlshield.solve import native
+
+    if not frontier.size:
+        return
+    kernel = native.kernels()
+    if kernel is not None and product.succ.dtype == np.int32 and product.n_states < _INT32_MAX:
+        row_ptr = np.ascontiguousarray(product.row_ptr, dtype=np.int64)
+        kernel.reach_rows(row_ptr, np.ascontiguousarray(product.succ), flat, product.n_actions,
+                          np.ascontiguousarray(frontier), seen)  # fmt: skip
+        return
+    n_a, row_ptr, succ = product.n_actions, product.row_ptr, product.succ
+    acts = np.arange(n_a, dtype=np.int64)
+    seen[frontier] = True
+    while frontier.size:
+        rows = (frontier[:, None] * n_a + acts).ravel()
+        idx, _ = entries_of_rows(row_ptr, rows[flat[rows]])
+        nxt = distinct(succ[idx].astype(np.int64))
+        frontier = nxt[~seen[nxt]]
+        seen[frontier] = True
