@@ -139,3 +139,48 @@ def test_race_order_head_start_and_give_up() -> None:
     out, sweeps = race([runner("warm", None, gives_up_after=1), runner("cold", 2)], 100, head=5)
     assert out == ("cold", 2) and made == ["warm", "cold", "cold"] and sweeps == 3
     assert race([runner("a", None)], 7) == (None, 7)
+
+
+EXIT = 1e-3  # the slow ring's exit home per lap (both sweeping runners: ~10^4 sweeps)
+
+
+def slow_ring_product(leak: float) -> ProductMDP:
+    """A ring whose value is near 1 but approached slowly from both sides (docs/solver.md,
+    "At 300 000 steps"): ``stay`` walks the ring, r0's step reaching ``home`` w.p. EXIT and
+    the pit w.p. ``leak``; ``go`` is a coin toss between home and the pit. With ``leak`` 0
+    the ring is in W; with a leak its value is EXIT / (EXIT + leak), and sweeps from 1 or
+    from 0 move it by about EXIT per lap."""
+    names = [f"r{i}" for i in range(RING)] + ["home", "pit"]
+    rows = [(s, a, s, 1.0) for s in ("home", "pit") for a in ("stay", "go")]
+    for i in range(RING):
+        nxt = f"r{(i + 1) % RING}"
+        if i == 0:
+            rows += [("r0", "stay", nxt, 1.0 - EXIT - leak), ("r0", "stay", "home", EXIT)]
+            rows += [("r0", "stay", "pit", leak)] if leak else []
+        else:
+            rows.append((f"r{i}", "stay", nxt, 1.0))
+        rows += [(f"r{i}", "go", "home", 0.5), (f"r{i}", "go", "pit", 0.5)]
+    mdp = mdp_from_transitions(names, ["stay", "go"], "r1", {"pit": ["pit"]}, rows)
+    return build_product(translate("G !pit"), mdp)
+
+
+def test_incremental_cone_near_one_from_both_sides_by_policy_iteration() -> None:
+    """Both sweeping runners of the cone solve need ~10^4 sweeps (the warm guess 1 descends
+    and the sweeps from 0 climb by ~EXIT per lap); the policy-iteration runner solves the
+    greedy policy's chain exactly and certifies within a few steps of the race."""
+    leak = 1e-6
+    before, after = slow_ring_product(0.0), slow_ring_product(leak)
+    old = safety_values(before, None)
+    ring = np.flatnonzero(np.isin(before.s_of, np.arange(RING)))
+    assert old.region is not None and old.region[ring].all()
+    region = almost_sure_region(after)
+    assert not region[ring].any()
+    got = incremental_unbounded(
+        after, before, old.V, old.Q, old.error, region=region, previous_region=old.region
+    )
+    assert got is not None and got.iterated == RING
+    assert got.values.iterations <= HEAD + 3 * 8, got.values.iterations
+    reference = exact_values(after, got.values.Q, region)
+    np.testing.assert_allclose(got.values.V, reference, atol=got.values.error + 1e-14, rtol=0)
+    np.testing.assert_allclose(got.values.V[ring], EXIT / (EXIT + leak), atol=1e-10, rtol=0)
+    np.testing.assert_allclose(got.values.V, safety_values(after, None).V, atol=2e-10, rtol=0)

@@ -17,7 +17,9 @@ outside W, docs/solver.md), so:
 1. Gauss-Seidel sweeps over U (ordered by distance from the changed states: values flow from
    them outwards) from the previous values, the states outside U held at their previous V,
    raced against monotone sweeps from 0 on U (solve/race.py: a previous value above the new
-   one, e.g. 1 on states that just left W, can descend by ~1e-4 per sweep);
+   one, e.g. 1 on states that just left W, can descend by ~1e-4 per sweep) and against
+   policy iteration on U (the greedy policy's chain solved exactly: when the values are near
+   1 on a nearly closed set, sweeps from above and from below both move ~1e-4 per sweep);
 2. once a sweep moves U by at most ``tol / 4``, ``lo = x - s`` (s = max(tol/2, e)) on U with
    ``V_prev - e`` on the unaffected iterated states is certified by one Jacobi step: G(lo) >= lo
    on U puts lo below the fixpoint with those (lower) constants, hence below the value;
@@ -44,6 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.product import ProductMDP
 from ltlshield.solve.layout import Iterator, Layout, make_layout
 from ltlshield.solve.qualitative import positive_region
@@ -163,9 +166,11 @@ def _solve_cone(
     held = layout.to_internal(outside.astype(np.float64)) > 0  # unaffected iterated states
     low = x.copy()
     low[layout.todo] = 0.0
+    exact = x.copy()
     runners = [
         _cone_runner(layout, x, held, previous_error, tol, monotone=False),
         _cone_runner(layout, low, held, previous_error, tol, monotone=True),
+        _policy_runner(product, layout, exact, U, held, previous_error, tol),
     ]
     won, iterations = race(runners, max_iterations)
     return None if won is None else (won, iterations)
@@ -185,26 +190,85 @@ def _cone_runner(
     one moves U by at most the threshold; then ``x -+ s`` on U (s = max(tol/2, e)) and ``x
     -+ e`` on the held states, certified by one Jacobi step each, give the midpoint (product
     order). ``attempts`` failed certificates, the threshold shrinking 16-fold each: gives up."""
-    t = layout.todo
     it = Iterator(layout)
     shift = max(tol / 2.0, previous_error)  # never below the held states' own error
     threshold = tol / 4.0
     while attempts > 0:
         delta = it.gauss_seidel(x, monotone=monotone)
         if delta <= threshold:
-            lo, hi = x.copy(), x.copy()
-            lo[t] = np.maximum(x[t] - shift, 0.0)
-            hi[t] = np.minimum(x[t] + shift, 1.0)
-            lo[held] = np.maximum(x[held] - previous_error, 0.0)
-            hi[held] = np.minimum(x[held] + previous_error, 1.0)
-            if _step_ok(layout, lo, True) and _step_ok(layout, hi, False):
-                mid = x.copy()
-                mid[t] = (lo[t] + hi[t]) / 2.0
-                yield layout.to_product(mid)
+            mid = _certify(layout, x, held, shift, previous_error)
+            if mid is not None:
+                yield mid
                 return
             attempts -= 1
             threshold /= 16.0
         yield None
+
+
+def _policy_runner(
+    product: ProductMDP,
+    layout: Layout,
+    x: np.ndarray,
+    U: np.ndarray,
+    held: np.ndarray,
+    previous_error: float,
+    tol: float,
+    attempts: int = 8,
+) -> Runner[np.ndarray]:
+    """Policy iteration on U (a solve/race.py runner, in place in ``x``): the greedy policy
+    of ``x`` on U, its values by one sparse linear solve (the states outside U held), one
+    Gauss-Seidel sweep, then the same certificate as ``_cone_runner``'s. On a nearly closed
+    set (a state's mass stays among U and the held states but for an exit of ~1e-4 per
+    step) both sweeping runners need 10^4 sweeps (docs/solver.md, "At 300 000 steps"); the
+    greedy policy's exact values are the fixpoint once the policy is optimal, a few steps in.
+    No policy on U is singular: a set closed under it would be an end component of enabled
+    actions outside W. ``attempts`` steps without a certificate: gives up."""
+    from scipy.sparse import csr_matrix, identity
+    from scipy.sparse.linalg import spsolve
+
+    n_a, m = product.n_actions, U.size
+    rows_of = rows_matvec(product)((U[:, None] * n_a + np.arange(n_a)).ravel())
+    pos = np.full(product.n_states, -1, dtype=np.int64)
+    pos[U] = np.arange(m)
+    it = Iterator(layout)
+    shift = max(tol / 2.0, previous_error)
+    for _ in range(attempts):
+        choice = rows_of(x).reshape(m, n_a).argmax(axis=1)
+        idx, length = entries_of_rows(product.row_ptr, U * n_a + choice)
+        succ, prob = product.succ[idx].astype(np.int64), product.prob[idx]
+        row = np.repeat(np.arange(m), length)
+        inside = pos[succ] >= 0
+        b = np.bincount(row[~inside], prob[~inside] * x[succ[~inside]], minlength=m)
+        P = csr_matrix((prob[inside], (row[inside], pos[succ[inside]])), shape=(m, m))
+        with np.errstate(all="ignore"):
+            sol = np.asarray(spsolve((identity(m, format="csr") - P).tocsc(), b))
+        if not np.isfinite(sol).all():
+            return  # (cannot happen by the argument above; the sweeping runners go on)
+        x[U] = np.clip(sol, 0.0, 1.0)
+        it.gauss_seidel(x)
+        mid = _certify(layout, x, held, shift, previous_error)
+        if mid is not None:
+            yield mid
+            return
+        yield None
+
+
+def _certify(
+    layout: Layout, x: np.ndarray, held: np.ndarray, shift: float, previous_error: float
+) -> np.ndarray | None:
+    """``x -+ shift`` on U and ``x -+ previous_error`` on the held states, certified by one
+    Jacobi step each (module docstring): the midpoint (product order), or None."""
+    t = layout.todo
+    lo, hi = x.copy(), x.copy()
+    lo[t] = np.maximum(x[t] - shift, 0.0)
+    hi[t] = np.minimum(x[t] + shift, 1.0)
+    lo[held] = np.maximum(x[held] - previous_error, 0.0)
+    hi[held] = np.minimum(x[held] + previous_error, 1.0)
+    if not (_step_ok(layout, lo, True) and _step_ok(layout, hi, False)):
+        return None
+    mid = x.copy()
+    mid[t] = (lo[t] + hi[t]) / 2.0
+    return layout.to_product(mid)
 
 
 def _step_ok(layout: Layout, x: np.ndarray, below: bool) -> bool:
