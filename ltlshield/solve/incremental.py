@@ -216,16 +216,13 @@ def _policy_runner(
     attempts: int = 8,
 ) -> Runner[np.ndarray]:
     """Policy iteration on U (a solve/race.py runner, in place in ``x``): the greedy policy
-    of ``x`` on U, its values by one sparse linear solve (the states outside U held), one
+    of ``x`` on U, its values by one linear solve (the states outside U held), one
     Gauss-Seidel sweep, then the same certificate as ``_cone_runner``'s. On a nearly closed
     set (a state's mass stays among U and the held states but for an exit of ~1e-4 per
     step) both sweeping runners need 10^4 sweeps (docs/solver.md, "At 300 000 steps"); the
     greedy policy's exact values are the fixpoint once the policy is optimal, a few steps in.
     No policy on U is singular: a set closed under it would be an end component of enabled
     actions outside W. ``attempts`` steps without a certificate: gives up."""
-    from scipy.sparse import csr_matrix, identity
-    from scipy.sparse.linalg import spsolve
-
     n_a, m = product.n_actions, U.size
     rows_of = rows_matvec(product)((U[:, None] * n_a + np.arange(n_a)).ravel())
     pos = np.full(product.n_states, -1, dtype=np.int64)
@@ -239,10 +236,8 @@ def _policy_runner(
         row = np.repeat(np.arange(m), length)
         inside = pos[succ] >= 0
         b = np.bincount(row[~inside], prob[~inside] * x[succ[~inside]], minlength=m)
-        P = csr_matrix((prob[inside], (row[inside], pos[succ[inside]])), shape=(m, m))
-        with np.errstate(all="ignore"):
-            sol = np.asarray(spsolve((identity(m, format="csr") - P).tocsc(), b))
-        if not np.isfinite(sol).all():
+        sol = _solve_chain(m, row[inside], pos[succ[inside]], prob[inside], b)
+        if sol is None:
             return  # (cannot happen by the argument above; the sweeping runners go on)
         x[U] = np.clip(sol, 0.0, 1.0)
         it.gauss_seidel(x)
@@ -251,6 +246,32 @@ def _policy_runner(
             yield mid
             return
         yield None
+
+
+DENSE = 512  # chains of at most this many states: numpy's dense solve (no scipy import)
+
+
+def _solve_chain(
+    m: int, row: np.ndarray, col: np.ndarray, prob: np.ndarray, b: np.ndarray
+) -> np.ndarray | None:
+    """x = P x + b for the m x m substochastic P given by its entries: numpy's dense LU for
+    small chains, scipy's sparse LU (``spsolve``) for larger ones; None if singular."""
+    with np.errstate(all="ignore"):
+        if m <= DENSE:
+            a = np.zeros((m, m))
+            np.add.at(a, (row, col), -prob)
+            a[np.arange(m), np.arange(m)] += 1.0
+            try:
+                sol = np.linalg.solve(a, b)
+            except np.linalg.LinAlgError:
+                return None
+        else:
+            from scipy.sparse import csc_matrix, identity
+            from scipy.sparse.linalg import spsolve
+
+            p = csc_matrix((prob, (row, col)), shape=(m, m))
+            sol = np.asarray(spsolve((identity(m, format="csc") - p).tocsc(), b))
+    return sol if np.isfinite(sol).all() else None
 
 
 def _certify(
