@@ -12,14 +12,13 @@ here); optimistic value iteration from below certifies within a few. The race of
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
 from ltlshield.automata.translate import translate
 from ltlshield.mdp.estimate import mdp_from_transitions
 from ltlshield.product import ProductMDP, build_product
-from ltlshield.solve import almost_sure_region, incremental, safety_values, transfer_values
+from ltlshield.solve import almost_sure_region, safety_values, transfer_values
 from ltlshield.solve.incremental import incremental_unbounded
 from ltlshield.solve.race import HEAD, Runner, race
 
@@ -165,15 +164,10 @@ def slow_ring_product(leak: float) -> ProductMDP:
     return build_product(translate("G !pit"), mdp)
 
 
-@pytest.mark.parametrize("dense", [incremental.DENSE, 0])
-def test_incremental_cone_near_one_from_both_sides_by_policy_iteration(
-    dense: int, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_incremental_cone_near_one_from_both_sides_by_policy_iteration() -> None:
     """Both sweeping runners of the cone solve need ~10^4 sweeps (the warm guess 1 descends
     and the sweeps from 0 climb by ~EXIT per lap); the policy-iteration runner solves the
-    greedy policy's chain exactly (numpy's dense solve, or scipy's sparse one: ``dense`` 0)
-    and certifies within a few steps of the race."""
-    monkeypatch.setattr(incremental, "DENSE", dense)
+    greedy policy's chain exactly and certifies within a few steps of the race."""
     leak = 1e-6
     before, after = slow_ring_product(0.0), slow_ring_product(leak)
     old = safety_values(before, None)

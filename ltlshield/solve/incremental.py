@@ -248,29 +248,19 @@ def _policy_runner(
         yield None
 
 
-DENSE = 512  # chains of at most this many states: numpy's dense solve (no scipy import)
-
-
 def _solve_chain(
     m: int, row: np.ndarray, col: np.ndarray, prob: np.ndarray, b: np.ndarray
 ) -> np.ndarray | None:
-    """x = P x + b for the m x m substochastic P given by its entries: numpy's dense LU for
-    small chains, scipy's sparse LU (``spsolve``) for larger ones; None if singular."""
-    with np.errstate(all="ignore"):
-        if m <= DENSE:
-            a = np.zeros((m, m))
-            np.add.at(a, (row, col), -prob)
-            a[np.arange(m), np.arange(m)] += 1.0
-            try:
-                sol = np.linalg.solve(a, b)
-            except np.linalg.LinAlgError:
-                return None
-        else:
-            from scipy.sparse import csc_matrix, identity
-            from scipy.sparse.linalg import spsolve
+    """x = P x + b for the m x m substochastic P given by its entries, by scipy's sparse LU
+    (``spsolve``: single-threaded; numpy's dense solve, multi-threaded OpenBLAS, cost 4x
+    the CPU time in the MiniGrid run on a busy machine); None if singular. scipy.sparse is
+    imported here, the first time a cone needs this runner."""
+    from scipy.sparse import csc_matrix, identity
+    from scipy.sparse.linalg import spsolve
 
-            p = csc_matrix((prob, (row, col)), shape=(m, m))
-            sol = np.asarray(spsolve((identity(m, format="csc") - p).tocsc(), b))
+    with np.errstate(all="ignore"):
+        p = csc_matrix((prob, (row, col)), shape=(m, m))
+        sol = np.asarray(spsolve((identity(m, format="csc") - p).tocsc(), b))
     return sol if np.isfinite(sol).all() else None
 
 
