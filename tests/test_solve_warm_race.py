@@ -167,7 +167,8 @@ def slow_ring_product(leak: float) -> ProductMDP:
 def test_incremental_cone_near_one_from_both_sides_by_policy_iteration() -> None:
     """Both sweeping runners of the cone solve need ~10^4 sweeps (the warm guess 1 descends
     and the sweeps from 0 climb by ~EXIT per lap); the policy-iteration runner solves the
-    greedy policy's chain exactly and certifies within a few steps of the race."""
+    greedy policy's chain exactly and certifies within a few steps once it joins the race
+    (after its 64 turns of waiting)."""
     leak = 1e-6
     before, after = slow_ring_product(0.0), slow_ring_product(leak)
     old = safety_values(before, None)
@@ -179,7 +180,7 @@ def test_incremental_cone_near_one_from_both_sides_by_policy_iteration() -> None
         after, before, old.V, old.Q, old.error, region=region, previous_region=old.region
     )
     assert got is not None and got.iterated == RING
-    assert got.values.iterations <= HEAD + 3 * 8, got.values.iterations
+    assert got.values.iterations <= HEAD + 3 * (64 + 8), got.values.iterations  # (its wait)
     reference = exact_values(after, got.values.Q, region)
     np.testing.assert_allclose(got.values.V, reference, atol=got.values.error + 1e-14, rtol=0)
     np.testing.assert_allclose(got.values.V[ring], EXIT / (EXIT + leak), atol=1e-10, rtol=0)

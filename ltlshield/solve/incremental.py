@@ -214,6 +214,7 @@ def _policy_runner(
     previous_error: float,
     tol: float,
     attempts: int = 8,
+    wait: int = 64,
 ) -> Runner[np.ndarray]:
     """Policy iteration on U (a solve/race.py runner, in place in ``x``): the greedy policy
     of ``x`` on U, its values by one linear solve (the states outside U held), one
@@ -222,7 +223,11 @@ def _policy_runner(
     step) both sweeping runners need 10^4 sweeps (docs/solver.md, "At 300 000 steps"); the
     greedy policy's exact values are the fixpoint once the policy is optimal, a few steps in.
     No policy on U is singular: a set closed under it would be an end component of enabled
-    actions outside W. ``attempts`` steps without a certificate: gives up."""
+    actions outside W. It waits ``wait`` turns first (no work: counted as sweeps by the
+    race), so cones the sweeps certify soon keep their values. ``attempts`` steps without a
+    certificate: gives up."""
+    for _ in range(wait):  # its turns in the race while the sweeping runners may finish
+        yield None
     n_a, m = product.n_actions, U.size
     rows_of = rows_matvec(product)((U[:, None] * n_a + np.arange(n_a)).ravel())
     pos = np.full(product.n_states, -1, dtype=np.int64)
