@@ -366,10 +366,7 @@ class Synthesizer:
                     arrays, known,
                 )  # fmt: skip
                 self._assembled = (data, document)
-                table = ShieldTable(
-                    data, None, doc_builder=partial(document_dict, document),
-                    text_builder=partial(document_pieces, document),
-                )  # fmt: skip
+                table = _table_of(data, document)
         finally:
             if own:
                 st.close()
@@ -431,10 +428,7 @@ class Synthesizer:
                 state.table, state.labels,
             )  # fmt: skip
         self._assembled = (data, document)
-        table = ShieldTable(
-            data, None, doc_builder=partial(document_dict, document),
-            text_builder=partial(document_pieces, document),
-        )  # fmt: skip
+        table = _table_of(data, document)
         table_seconds = round(time.perf_counter() - start, 6)
         start = time.perf_counter()
         timings = {"spec": 0.0, "mdp": 0.0, "product": 0.0, "solve": 0.0, "rule": 0.0,
@@ -781,6 +775,15 @@ def _region_actions(product: ProductMDP) -> tuple[np.ndarray, np.ndarray]:
     if native.kernels() is None or is_small(product):
         return almost_sure_region_actions(product)
     return almost_sure_region_actions(product, reverse_graph(product))
+
+
+def _table_of(data: ShieldData, document: DocumentParts) -> ShieldTable:
+    """The runtime table of an assembled synthesis; shield.json's dict and text are built
+    from ``document`` only when asked for."""
+    return ShieldTable(
+        data, None, doc_builder=partial(document_dict, document),
+        text_builder=partial(document_pieces, document),
+    )  # fmt: skip
 
 
 def _assemble(
