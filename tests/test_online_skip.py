@@ -4,6 +4,7 @@ and of random walks on random MDPs; the log says skipped / incremental / full.""
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,11 +31,15 @@ def _skip_test_on_small_products(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 0)
 
 
-def test_gridworld_training_skips_soundly() -> None:
+@functools.cache
+def audited_gridworld_runs() -> tuple[AuditedOnlineShield, ...]:
+    """Three seeded grid-world training runs (Q-learning, max-risk, H = 5, 20 000 steps each)
+    through audited online shields; run once, read by every test that asks (the shields are
+    not changed after training)."""
     gmap = load_map(ROOT / "specs" / "gridworld-fig2.map")
     spec = load_spec_or_formula(str(ROOT / "specs" / "gridworld.ltl"))
     free = [cell_name(c) for c in map(gmap.cell_of, range(gmap.n_cells)) if c not in gmap.walls]
-    total = kinds = 0
+    shields = []
     for seed in range(3):
         cfg = TrainConfig(shield="online", steps=20_000, seed=seed)
         shield = AuditedOnlineShield(
@@ -43,6 +48,13 @@ def test_gridworld_training_skips_soundly() -> None:
             horizon=cfg.horizon,
         )  # fmt: skip
         train(gmap, spec, cfg, shield=shield)
+        shields.append(shield)
+    return tuple(shields)
+
+
+def test_gridworld_training_skips_soundly() -> None:
+    total = kinds = 0
+    for shield in audited_gridworld_runs():
         assert shield.lost == 0
         total += shield.checked
         kinds |= {e.kind for e in shield.log} >= {"skipped", "incremental"}

@@ -7,6 +7,7 @@ the full and the incremental re-synthesis path."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import partial
 from typing import Any
 
@@ -18,6 +19,7 @@ from test_solve_warm import add_counts, base_counts
 
 import ltlshield.shield.online as online_module
 import ltlshield.shield.resynth as resynth
+from ltlshield.mdp.counts_value import Counts
 from ltlshield.mdp.estimate import estimate
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipaudit import allowed_sets
@@ -92,17 +94,27 @@ def assert_like_fresh(got: SolverState, fresh: SolverState, rule: Rule) -> None:
         assert np.abs(got.table.values[idx] - fresh.table.values).max(initial=0.0) <= 1e-9
 
 
-def run_chain(seed: int, finite: bool, defer: bool = True) -> tuple[int, int]:
-    """A chain of count updates: absorbed skips checked against fresh syntheses, others
-    re-synthesized (warm/incremental from the absorbed state) and checked too."""
+def chain_start(
+    seed: int, finite: bool
+) -> tuple[np.random.Generator, Rule, Counts, Callable[[], Synthesizer], Synthesizer, Any]:
+    """A random model's counts and rule for a chain of count updates: the generator (drawn
+    on), the rule, the counts, a maker of synthesizers for them, one that has run, its table."""
     rng = np.random.default_rng(seed)
     n, n_a = int(rng.integers(3, 25)), int(rng.integers(1, 4))
     aut = bomb_monitor() if seed % 2 else action_monitor()
     rule = rule_of(rng, seed % 3, finite)
     counts = base_counts(n, n_a, seed, float(rng.choice([0.0, 0.1])))
-    starts = list(counts.states)
-    synth = Synthesizer(aut, rule, initial_states=starts, warn_unlabelled=False)
-    table = synth.run(counts)
+    make = partial(
+        Synthesizer, aut, rule, initial_states=list(counts.states), warn_unlabelled=False
+    )
+    synth = make()
+    return rng, rule, counts, make, synth, synth.run(counts)
+
+
+def run_chain(seed: int, finite: bool, defer: bool = True) -> tuple[int, int]:
+    """A chain of count updates: absorbed skips checked against fresh syntheses, others
+    re-synthesized (warm/incremental from the absorbed state) and checked too."""
+    rng, rule, counts, make, synth, table = chain_start(seed, finite)
     skipper = OnlineSkipper(defer=defer)
     pending: set[int] = set()
     absorbed = resyntheses = 0
@@ -111,7 +123,7 @@ def run_chain(seed: int, finite: bool, defer: bool = True) -> tuple[int, int]:
         counts, rows = add_counts(counts, rng, int(rng.integers(1, 3)))
         pending |= set(rows)
         check = skipper.check_rows(synth, rows_of(estimate(counts), np.array(rows)))
-        fresh = Synthesizer(aut, rule, initial_states=starts, warn_unlabelled=False)
+        fresh = make()
         fresh_table = fresh.run(counts, warm=False)
         assert fresh.state is not None and synth.state is not None
         if check.fixed:

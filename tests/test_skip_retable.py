@@ -15,17 +15,16 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_online_skip import audited_walk
-from test_product_build import action_monitor, bomb_monitor
-from test_skip_absorb import assert_like_fresh, rule_of
-from test_solve_warm import add_counts, base_counts
+from test_online_skip import audited_gridworld_runs, audited_walk
+from test_skip_absorb import assert_like_fresh, chain_start
+from test_solve_warm import add_counts
 
 import ltlshield.shield.online as online_module
 import ltlshield.shield.resynth as resynth
 from ltlshield.mdp.estimate import estimate
 from ltlshield.shield.online import OnlineShield
 from ltlshield.shield.online_diff import table_changes
-from ltlshield.shield.skipaudit import AuditedOnlineShield, allowed_sets, same_values
+from ltlshield.shield.skipaudit import allowed_sets, same_values
 from ltlshield.shield.skipbound import rows_of
 from ltlshield.shield.skipunbounded import OnlineSkipper
 from ltlshield.shield.synthesis import Synthesizer
@@ -61,14 +60,7 @@ def retable_chain(seed: int, finite: bool = True) -> tuple[int, int]:
     """A chain of count updates tested with ``finish``: every re-tabled state and table is
     compared with a fresh synthesis, and so is every later table (skips, re-syntheses from
     the re-tabled state)."""
-    rng = np.random.default_rng(seed)
-    n, n_a = int(rng.integers(3, 25)), int(rng.integers(1, 4))
-    aut = bomb_monitor() if seed % 2 else action_monitor()
-    rule = rule_of(rng, seed % 3, finite)
-    counts = base_counts(n, n_a, seed, float(rng.choice([0.0, 0.1])))
-    starts = list(counts.states)
-    synth = Synthesizer(aut, rule, initial_states=starts, warn_unlabelled=False)
-    table = synth.run(counts)
+    rng, rule, counts, make, synth, table = chain_start(seed, finite)
     skipper = OnlineSkipper()
     pending: set[int] = set()
     retabled = runs = 0
@@ -77,7 +69,7 @@ def retable_chain(seed: int, finite: bool = True) -> tuple[int, int]:
         pending |= set(rows)
         new = rows_of(estimate(counts), np.array(sorted(rows)))
         check = skipper.check_rows(synth, new, finish=True)
-        fresh = Synthesizer(aut, rule, initial_states=starts, warn_unlabelled=False)
+        fresh = make()
         fresh_table = fresh.run(counts, warm=False)
         assert fresh.state is not None
         if check.fixed:
@@ -160,27 +152,8 @@ def test_retabling_changes_no_trigger_and_no_table(
 def test_gridworld_training_retables_soundly() -> None:
     """The project's grid world (Q-learning, max-risk, H = 5): re-tabled re-syntheses happen
     and each equals a full synthesis."""
-    from pathlib import Path
-
-    from ltlshield.envs.abstraction import nominal_prior
-    from ltlshield.envs.gridmap import cell_name, load_map
-    from ltlshield.experiments.config import TrainConfig
-    from ltlshield.experiments.train import train
-    from ltlshield.logic.parser import load_spec_or_formula
-
-    root = Path(__file__).resolve().parents[1]
-    gmap = load_map(root / "specs" / "gridworld-fig2.map")
-    spec = load_spec_or_formula(str(root / "specs" / "gridworld.ltl"))
-    free = [cell_name(c) for c in map(gmap.cell_of, range(gmap.n_cells)) if c not in gmap.walls]
     checked = 0
-    for seed in range(3):
-        cfg = TrainConfig(shield="online", steps=20_000, seed=seed)
-        shield = AuditedOnlineShield(
-            spec, nominal_prior(gmap), prior_weight=cfg.prior_weight, initial_states=free,
-            min_new_samples=cfg.min_new_samples, mode="max-risk", delta=cfg.delta,
-            horizon=cfg.horizon,
-        )  # fmt: skip
-        train(gmap, spec, cfg, shield=shield)
+    for shield in audited_gridworld_runs():
         assert shield.lost == 0 and shield.retabled_lost == 0
         checked += shield.retabled_checked
     assert checked > 0
