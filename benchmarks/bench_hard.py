@@ -29,6 +29,7 @@ same bounds by the previous method, Gauss-Seidel sweeps over all actions
 from __future__ import annotations
 
 import argparse
+import functools
 import gc
 import math
 import os
@@ -84,7 +85,7 @@ def ours(product: ProductMDP, repeat: int) -> tuple[dict[str, float], dict[str, 
     values["almost-sure"] = w
     for task, h, tol in (("H=10", 10, 0.0), ("H=100", 100, 0.0), ("unbounded", None, 1e-10),
                          ("unbounded 1e-6", None, 1e-6)):  # fmt: skip
-        times[task], r = best(lambda h=h, tol=tol: safety_values(product, h, tol=tol), repeat)
+        times[task], r = best(functools.partial(safety_values, product, h, tol=tol), repeat)
         CPU["ours", task] = LAST_CPU[0]
         values[task] = r.V
     with native.disabled():  # the same solver on its numpy paths (no compiled kernels)
@@ -95,7 +96,7 @@ def ours(product: ProductMDP, repeat: int) -> tuple[dict[str, float], dict[str, 
     values_mod.POLICY_CHAIN_MIN_TRANSITIONS = 2**62  # the Gauss-Seidel sweeps over all actions
     try:
         for task, tol in (("unb. sweeps", 1e-10), ("unb. sweeps 1e-6", 1e-6)):
-            times[task], r = best(lambda tol=tol: safety_values(product, None, tol=tol), repeat)
+            times[task], r = best(functools.partial(safety_values, product, None, tol=tol), repeat)
             CPU["ours", task] = LAST_CPU[0]
             values[task] = r.V
     finally:
@@ -133,8 +134,8 @@ def storm(
     for task, bound in (("H=10", "<=11"), ("H=100", "<=101"), ("unbounded", "")):
         p = stormpy.parse_properties(f'Pmin=? [F{bound} "bad"]')[0]
         times[task], res = best(
-            lambda p=p: stormpy.model_checking(
-                model, p, only_initial_states=False, environment=env
+            functools.partial(
+                stormpy.model_checking, model, p, only_initial_states=False, environment=env
             ),
             repeat,
         )

@@ -326,7 +326,7 @@ def crossover(args: argparse.Namespace) -> None:
             got = {}
             for mode, (minimum, model_step) in modes.items():
                 resynth.MIN_PRODUCT_STATES = minimum
-                synthesis.model_step = model_step  # type: ignore[assignment]
+                synthesis.model_step = model_step
                 model = Model(pit_grid_mdp(side, side, seed=1), args.samples,
                               np.random.default_rng(7))  # fmt: skip
                 synth = Synthesizer(monitor(), Rule.max_risk(0.1, horizon=10))

@@ -80,7 +80,10 @@ def case(name: str, path: str, form: tuple[str, int, str, bool], **kw: Any) -> C
 
 
 def cases() -> list[Case]:
-    idx = {"choice_names": "index"}
+    idx: dict[str, Any] = {"choice_names": "index"}
+    g8: dict[str, Any]
+    g30: dict[str, Any]
+    g100: dict[str, Any]
     g8, g30, g100 = (
         {"constants": "W=8,H=8"},
         {"constants": "W=30,H=30"},
@@ -140,6 +143,7 @@ def run(case: Case) -> dict[str, Any]:
     shield = synthesize(case.spec, mdp, mode="max-risk", delta=0.05, horizon=case.horizon)
     t_synth = time.perf_counter() - t
     state = solver_state(shield)
+    assert state is not None and state.product is not None
     product = state.product
     t = time.perf_counter()
     sm = to_storm(product)

@@ -91,6 +91,7 @@ def online_runs(gmap: Any, spec: Any, args: argparse.Namespace) -> None:
     from ltlshield.shield.online import OnlineShield
 
     defaults = OnlineShield.__init__.__kwdefaults__
+    assert defaults is not None
     skip_default = defaults["skip_unchanged"]
     for kind in ("none", "offline", "online", "online-cold"):
         per_step: list[float] = []
@@ -98,8 +99,8 @@ def online_runs(gmap: Any, spec: Any, args: argparse.Namespace) -> None:
         skipped: list[dict[str, Any]] = []  # unsafe states the skip test answered
         saved = synthesis._warm_finite, synthesis._same_graph_product
         if kind == "online-cold":
-            synthesis._warm_finite = _no_finite_warm  # type: ignore[assignment]
-            synthesis._same_graph_product = _no_finite_warm  # type: ignore[assignment]
+            synthesis._warm_finite = _no_finite_warm
+            synthesis._same_graph_product = _no_finite_warm
         if args.no_skip:  # the training loop builds its OnlineShield with the defaults
             defaults["skip_unchanged"] = False
         try:
@@ -110,7 +111,7 @@ def online_runs(gmap: Any, spec: Any, args: argparse.Namespace) -> None:
                 for e in r.resynthesis_log:
                     (skipped if e.get("kind") == "skipped" else done).append(e)
         finally:
-            synthesis._warm_finite, synthesis._same_graph_product = saved  # type: ignore[assignment]
+            synthesis._warm_finite, synthesis._same_graph_product = saved
             defaults["skip_unchanged"] = skip_default
         line = f"{kind:11s} {statistics.fmean(per_step):6.1f} µs/step (runs: "
         line += ", ".join(f"{x:.1f}" for x in per_step) + ")"
@@ -182,6 +183,7 @@ def checked_shield(check: bool, absorb: bool = True, **kwargs: Any) -> Any:
                 full = Synthesizer(self._parts, self._synth.rule, warn_unlabelled=False)
                 full.initial_states = tuple(self._starts)
                 fresh = full.run(self.counts(), warm=False)
+                assert self.table is not None
                 lost = allowed_sets(fresh) != allowed_sets(self.table)
                 if retabled:  # a table built from a failed skip test's values: values too
                     from ltlshield.shield.skipaudit import same_values
@@ -416,11 +418,11 @@ def margin_probe(on: bool) -> Iterator[list[tuple[float, float, float]]]:
         return out
 
     if on:
-        sb.decisions_fixed = probed  # type: ignore[assignment]
+        sb.decisions_fixed = probed
     try:
         yield found
     finally:
-        sb.decisions_fixed = plain  # type: ignore[assignment]
+        sb.decisions_fixed = plain
 
 
 def margin_report(found: list[tuple[float, float, float]]) -> None:
@@ -442,6 +444,7 @@ def share_minigrid(args: argparse.Namespace) -> None:
         return
     from ltlshield.experiments.gym_setup import GymConfig, build_shield, make_env
     from ltlshield.experiments.gym_train import train_gym
+    from ltlshield.shield.online import OnlineShield
 
     base = GymConfig(adapter="minigrid", map="LavaCrossingS9N1", shield="online",
                      steps=args.minigrid_steps, eval_episodes=0)  # fmt: skip
@@ -459,6 +462,7 @@ def share_minigrid(args: argparse.Namespace) -> None:
             adapter: Any, skip: bool = skip, absorb: bool = absorb, made: list[Any] = made
         ) -> Any:
             plain = build_shield(adapter, base)
+            assert isinstance(plain, OnlineShield)
             sh = checked_shield(
                 not args.no_check, absorb, spec=plain._parts, prior=plain.prior,
                 actions=plain.actions, labels=plain.labels, prior_weight=plain.prior_weight,
@@ -521,12 +525,14 @@ def big_models(sizes: list[float], rounds: int, n_changed: int) -> None:
             assert info["used"]
             recomputed.append(info["recomputed_states"])
             w, c = synthesis.solver_state(warm), synthesis.solver_state(cold)
+            assert w is not None and c is not None and c.product is not None
             perm = c.product.index_of(w.s_of, w.q_of)
             assert np.array_equal(w.V.view(np.int64), c.V[perm].view(np.int64))
             assert np.array_equal(w.Q.view(np.int64), c.Q[perm].view(np.int64))
             # the value computation alone (same inputs as inside synthesize)
             p, region = c.product, c.almost_sure
             ps = synthesis.solver_state(prev)
+            assert ps is not None and ps.product is not None
             t = time.perf_counter()
             warm_safety_values(
                 p, 5, ps.product, ps.V, ps.Q, region=region,

@@ -50,6 +50,7 @@ def capture(steps: int, unbounded: bool) -> tuple[Any, list[tuple[Any, ...]]]:
 
     def shield_fn(adapter: Any) -> Any:
         plain = build_shield(adapter, base)
+        assert isinstance(plain, OnlineShield)
         return OnlineShield(
             spec=plain._parts, prior=plain.prior, actions=plain.actions, labels=plain.labels,
             prior_weight=plain.prior_weight, min_new_samples=plain.min_new_samples,

@@ -158,8 +158,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         grid = synthesize(SPEC, COUNTS)
-        results["decision"] = decision_cost(grid)
-        print(f"choose+step per decision: {results['decision']['median_us']:.2f} µs median")
+        results["decision"] = decision = decision_cost(grid)
+        print(f"choose+step per decision: {decision['median_us']:.2f} µs median")
         results["large"] = large = large_shield(args.states, folder)
         print(f"{large['product_states']} product states: synth {large['synth_s']:.2f} s, "
               f"shield.json {large['file_mb']:.1f} MB, load {large['load_s']:.2f} s "

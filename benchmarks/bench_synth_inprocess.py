@@ -77,7 +77,7 @@ def time_stage_cpu() -> None:
             yield
         STAGE_CPU[name] = time.process_time() - start
 
-    stage_module._Stages.stage = stage  # type: ignore[method-assign]
+    stage_module._Stages.stage = stage  # type: ignore[method-assign,assignment]
 
 
 def synthesize_once(counts: Counts, horizon: int | None) -> tuple[float, dict[str, float], Any]:

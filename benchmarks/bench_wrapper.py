@@ -34,7 +34,7 @@ PITS = {10, 30}
 ACTIONS = ("left", "right", "stay")
 
 
-class Ring(gym.Env[int, int]):
+class Ring(gym.Env[np.int64, np.int64]):
     """A ring of ``CELLS`` cells; actions left/right/stay, deterministic, nothing terminates."""
 
     def __init__(self) -> None:
@@ -47,8 +47,8 @@ class Ring(gym.Env[int, int]):
         self.pos = 0
         return 0, {}
 
-    def step(self, action: int):
-        self.pos = (self.pos + (-1, 1, 0)[action]) % CELLS
+    def step(self, action: Any):  # an int or np.int64
+        self.pos = (self.pos + (-1, 1, 0)[int(action)]) % CELLS
         return self.pos, 0.0, False, False, {}
 
 
@@ -118,6 +118,11 @@ def run(steps: int, batch: int = 1000) -> dict[str, float]:
     return out
 
 
+def _no_vector(steps: int, n: int = 8) -> dict[str, float]:
+    """A baseline without ``ShieldVectorWrapper``: nothing to measure."""
+    return {}
+
+
 def vector(steps: int, n: int = 8) -> dict[str, float]:
     """Per sub-env step of ``ShieldVectorWrapper`` minus the bare ``SyncVectorEnv``'s."""
     shield = ring_shield()
@@ -163,11 +168,11 @@ def main() -> None:
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
         global ShieldVectorWrapper
-        ShieldWrapper = module.ShieldWrapper
+        ShieldWrapper = module.ShieldWrapper  # type: ignore[misc]
         if hasattr(module, "ShieldVectorWrapper"):  # the vector wrapper came later
-            ShieldVectorWrapper = module.ShieldVectorWrapper
+            ShieldVectorWrapper = module.ShieldVectorWrapper  # type: ignore[misc]
         else:
-            vector = lambda steps: {}  # noqa: E731
+            vector = _no_vector
         base = run(args.steps)
         result["baseline_wrapper_overhead_us"] = base["wrapper_overhead_us"]
         if "vector_overhead_us" in base:

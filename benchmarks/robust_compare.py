@@ -84,7 +84,7 @@ def _header(args: argparse.Namespace, minutes: float) -> str:
     )
 
 
-def _grid_text(name: str, rows: list, args: argparse.Namespace) -> str:  # type: ignore[type-arg]
+def _grid_text(name: str, rows: list, args: argparse.Namespace) -> str:
     lines = [
         f"### Grid-world `{name}` ({args.grid_steps:,} steps per run, δ = 0.06, H = 5)",
         "",
@@ -95,7 +95,7 @@ def _grid_text(name: str, rows: list, args: argparse.Namespace) -> str:  # type:
     return "\n".join(lines)
 
 
-def _lake_text(rows: list, args: argparse.Namespace) -> str:  # type: ignore[type-arg]
+def _lake_text(rows: list, args: argparse.Namespace) -> str:
     lines = [
         f"### FrozenLake 8x8, slippery ({args.lake_steps:,} steps per run, δ = 0.1, H = 5)",
         "",
@@ -106,7 +106,7 @@ def _lake_text(rows: list, args: argparse.Namespace) -> str:  # type: ignore[typ
     return "\n".join(lines)
 
 
-def _ratios(rows: list, violations: str, interventions: str) -> str:  # type: ignore[type-arg]
+def _ratios(rows: list, violations: str, interventions: str) -> str:
     names = [r.config for r in rows if r.config != "plain"]
     if not any(r.config == "plain" for r in rows):
         return ""
