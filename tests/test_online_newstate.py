@@ -149,3 +149,68 @@ def test_new_state_resyntheses_equal_full_syntheses(
     assert shield.new_state >= 4 and shield.compared > shield.new_state
     assert used and all(used) == recorded  # every incremental estimate took the asked path
     assert again and all(x == compiled for x in again)  # the reachable set anew
+
+
+def test_new_states_after_absorbed_skips_grow_the_absorbed_arrays(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Skips absorbed since the last table leave the solver state's MDP, product and reverse
+    graph in absorb's own buffers; once settled (``absorb.release``) a new-state
+    re-synthesis that only appends rows grows them in place (mdp.appended) instead of
+    copying them -- and every table still equals a fresh synthesis (``Compared``), every
+    earlier table's solver state is unchanged."""
+    import ltlshield.shield.absorb as absorb_module
+    import ltlshield.shield.online as online_module
+    import ltlshield.shield.skipunbounded as skipunbounded
+    from ltlshield.shield.synthesis import solver_state
+
+    if native.growth() is None or native.online() is None:
+        pytest.skip("compiled kernels not built")
+    monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 0)
+    monkeypatch.setattr(resynth, "MIN_PRODUCT_STATES", 0)
+    # room for a whole new room's rows (small products: the default room is an eighth)
+    monkeypatch.setattr(absorb_module, "ROOM", 1)
+    released: set[int] = set()
+    release = absorb_module.release
+
+    def spy_release(state: Any) -> None:
+        release(state)
+        if state is not None and state.product is not None:
+            released.update(id(a.base) for a in (state.product.succ, state.product.mdp.succ))
+
+    monkeypatch.setattr(skipunbounded, "release", spy_release)
+    grown: list[bool] = []
+    tables: list[tuple[Any, dict[str, np.ndarray]]] = []
+    run = Synthesizer.run
+
+    def spy_run(self: Any, model: Any, **kw: Any) -> Any:
+        before = self.state
+        table = run(self, model, **kw)
+        after = self.state
+        if before is not None and after is not None and before.product is not None:
+            old, new = before.product, after.product
+            assert new is not None
+            if id(old.succ.base) in released and new.n_states > old.n_states:
+                same = new.succ.base is old.succ.base and new.mdp.succ.base is old.mdp.succ.base
+                grown.append(same)
+        state = solver_state(table)
+        assert state is not None and state.product is not None
+        p = state.product
+        kept = {"succ": p.succ, "prob": p.prob, "ptr": p.row_ptr, "msucc": p.mdp.succ,
+                "mprob": p.mdp.prob}  # fmt: skip
+        tables.append((table, {k: a.copy() for k, a in kept.items()}))
+        return table
+
+    monkeypatch.setattr(Synthesizer, "run", spy_run)
+    shields = [train(Rooms(seed), seed, 60) for seed in (1, 2, 4)]
+    assert sum(e.absorbed for sh in shields for e in sh.log) > 5
+    assert sum(sh.new_state for sh in shields) >= 8
+    assert grown and any(grown)  # appended in place after absorbed skips
+    for table, arrays in tables:
+        state = solver_state(table)
+        assert state is not None and state.product is not None
+        p = state.product
+        now = {"succ": p.succ, "prob": p.prob, "ptr": p.row_ptr, "msucc": p.mdp.succ,
+               "mprob": p.mdp.prob}  # fmt: skip
+        for name, before in arrays.items():
+            assert np.array_equal(now[name], before), name

@@ -9,6 +9,12 @@ MDP's and the product's row pointers, entries and known flags (mdp/splice.py). C
 whole each time wrote ~1 MB of fresh memory per re-synthesis at 7 400 product states. Views
 handed out are read-only and never written where they reach: a buffer is only written past
 its used part, and a second append from the same (older) prefix copies.
+
+Other writers may hand their buffers over (``locked_buffer``, ``unlock``): an absorbed skip
+(shield/absorb.py) rewrites the arrays of the state it installed in place while its work is
+held, so its buffers are known here but locked (not grown) until the held work is consumed;
+then the next new-state re-synthesis appends to the absorbed state's CSR arrays instead of
+copying them.
 """
 
 from __future__ import annotations
@@ -18,16 +24,17 @@ from functools import partial
 
 import numpy as np
 
-__all__ = ["appended", "buffer_with_room", "growable", "used_part"]
+__all__ = ["appended", "buffer_with_room", "growable", "locked_buffer", "unlock", "used_part"]
 
 
 class _Buffer:
-    """How many first items of a buffer are in use, and where its data starts."""
+    """How many first items of a buffer are in use, where its data starts, and whether its
+    writer may still rewrite it in place (``locked``: not grown here until ``unlock``)."""
 
-    __slots__ = ("start", "used")
+    __slots__ = ("locked", "start", "used")
 
-    def __init__(self, start: int, used: int) -> None:
-        self.start, self.used = start, used
+    def __init__(self, start: int, used: int, locked: bool = False) -> None:
+        self.start, self.used, self.locked = start, used, locked
 
 
 # id(buffer) -> (weak reference to the buffer, its _Buffer): a view handed out (or any slice
@@ -45,7 +52,8 @@ def _own_buffer(prefix: np.ndarray, k: int) -> tuple[np.ndarray, _Buffer] | None
         return None
     buf = entry[1]
     if (
-        buf.used == prefix.shape[0]
+        not buf.locked
+        and buf.used == prefix.shape[0]
         and base.shape[0] >= prefix.shape[0] + k
         and prefix.strides[0] == prefix.itemsize
         and prefix.__array_interface__["data"][0] == buf.start
@@ -110,6 +118,35 @@ def used_part(buffer: np.ndarray, n: int) -> np.ndarray:
     view = buffer[:n]
     view.flags.writeable = False
     return view
+
+
+def locked_buffer(capacity: int, dtype: np.dtype | type) -> np.ndarray:
+    """A writable buffer of ``capacity`` items known here but locked: its writer fills and
+    rewrites its first items in place and hands out views of them (the first ``k`` items:
+    ``buffer[:k]``, nothing past them) until it will not write it again, and then calls
+    ``unlock`` with the view in use; from then on ``appended`` grows that view in place."""
+    array = np.empty(capacity, dtype=dtype)
+    buf = _Buffer(array.__array_interface__["data"][0], 0, locked=True)
+    _BUFFERS[id(array)] = (weakref.ref(array, partial(_forget_buffer, id(array))), buf)
+    return array
+
+
+def unlock(view: np.ndarray) -> bool:
+    """Hand the ``locked_buffer`` ``view`` lies in to ``appended``, with ``view`` (its first
+    items, contiguous) its used part: the writer will not write it any more (``view`` is made
+    read-only). False (nothing changed) when ``view`` is not such a view of a locked buffer."""
+    base = view.base
+    if base is None or view.ndim != 1 or view.strides[0] != view.itemsize:
+        return False
+    entry = _BUFFERS.get(id(base))
+    if entry is None or entry[0]() is not base or not entry[1].locked:
+        return False
+    buf = entry[1]
+    if view.__array_interface__["data"][0] != buf.start or view.dtype != base.dtype:
+        return False
+    buf.used, buf.locked = int(view.shape[0]), False
+    view.flags.writeable = False
+    return True
 
 
 def _forget_buffer(key: int, _: object) -> None:

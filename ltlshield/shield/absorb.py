@@ -58,6 +58,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ltlshield.automata.safety import SINK
+from ltlshield.mdp.appended import locked_buffer, unlock
 from ltlshield.mdp.csr import entries_of_rows, rows_differ
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.splice import splice_rows
@@ -86,6 +87,7 @@ __all__ = [
     "absorb",
     "absorb_deferred",
     "apply_rows",
+    "release",
     "retable",
     "settle",
     "with_rows",
@@ -251,12 +253,13 @@ def _apply_compiled(
     else:
         cap_m = _room(mdp.succ.size + new.succ.size)
         cap_p = _room(product.succ.size + rows.new_col.size)
+        # (locked: mdp.appended grows them once the held work is consumed, ``release``)
         big = (
-            np.empty(mdp.row_ptr.size, i64), np.empty(cap_m, mdp.succ.dtype), np.empty(cap_m),
-            np.empty(product.row_ptr.size, i64), np.empty(cap_p, product.succ.dtype),
-            np.empty(cap_p), np.empty(n + 1, i64),
-            np.empty(_room(rev_rows.size + n_e), rev_rows.dtype), np.empty(n, bool),
-            np.empty(n * n_a, bool),
+            _ptr_with_room(mdp.row_ptr.size), locked_buffer(cap_m, mdp.succ.dtype),
+            locked_buffer(cap_m, np.float64), _ptr_with_room(product.row_ptr.size),
+            locked_buffer(cap_p, product.succ.dtype), locked_buffer(cap_p, np.float64),
+            _ptr_with_room(n + 1), locked_buffer(_room(rev_rows.size + n_e), rev_rows.dtype),
+            np.empty(n, bool), np.empty(n * n_a, bool),
         )  # fmt: skip
     out = (*big[:6], small[0], *big[6:], small[1], small[2], small[3])
     inputs = (
@@ -293,6 +296,12 @@ _NO_ROOM = "no room"  # (_apply_compiled: the owned buffers cannot take the rows
 
 def _room(size: int) -> int:
     return size + size // ROOM + 64
+
+
+def _ptr_with_room(size: int) -> np.ndarray:
+    """A row pointer of ``size`` items, the first ones of a locked ``mdp.appended`` buffer
+    with room past them: once released, a re-synthesis appending rows grows it in place."""
+    return locked_buffer(_room(size), np.int64)[:size]
 
 
 def _lies_in(state: SolverState, product: ProductMDP, owned: Buffers) -> bool:
@@ -484,6 +493,23 @@ def settle(state: SolverState, held: Held) -> SolverState:
 
 
 _NO_EDGES = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+
+
+def release(state: SolverState | None) -> None:
+    """Hand the MDP, product and reverse-graph arrays of ``state`` that compiled absorptions
+    wrote (``_apply_compiled``'s locked ``mdp.appended`` buffers) over to ``mdp.appended``,
+    once no absorption will rewrite them in place again: the held work they belong to was
+    consumed (``OnlineSkipper.settle``, ``retabled``; the next absorption copies). A later
+    re-synthesis that only appends rows (a new state's: mdp/splice.py, solve/region_update.py)
+    then grows them in place instead of copying them whole. The arrays become read-only;
+    arrays of other origins are left alone."""
+    product = None if state is None else state.product
+    if state is None or product is None:
+        return
+    mdp = product.mdp
+    arrays = [mdp.row_ptr, mdp.succ, mdp.prob, product.row_ptr, product.succ, product.prob]
+    for a in arrays + list(state.reverse or ()):
+        unlock(a)
 
 
 def retable(state: SolverState, held: Held, rule: Rule) -> tuple[SolverState, np.ndarray] | None:

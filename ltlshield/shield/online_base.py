@@ -52,7 +52,8 @@ def row_totals(
     One ``bincount`` over the entries (~40 000 on MiniGrid) costs less than a binary search
     per row of ~2 000."""
     r, w = observed[0], observed[2]
-    total = np.bincount(r, weights=w, minlength=n_rows)
+    total = np.bincount(r, weights=w, minlength=n_rows).astype(np.float64, copy=False)
+    # (float64 also when r is empty: numpy's bincount then gives int64 whatever the weights)
     if groups is not None:  # (a table installed before counts() folds them: _retable)
         total += np.bincount(groups[0], weights=groups[2], minlength=n_rows)
     return total[at].astype(np.int64)

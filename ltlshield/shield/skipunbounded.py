@@ -78,6 +78,7 @@ from ltlshield.shield.absorb import (
     absorb,
     absorb_deferred,
     apply_rows,
+    release,
     retable,
     settle,
 )
@@ -368,6 +369,7 @@ class OnlineSkipper(Skipper):
         if done is None:
             return None
         self._held = self._held_for = None
+        release(done[0])  # (the held work consumed: its buffers are appended to from now on)
         table = synth.retabled(done[0], int(done[1].size))
         assert synth.state is not None
         self._moved(synth.state, synth, state.error)
@@ -387,6 +389,8 @@ class OnlineSkipper(Skipper):
         """Install ``settled(synth)``: before a re-synthesis (``OnlineShield`` does), whose
         incremental path reuses the table arrays and the reachable set."""
         state = self.settled(synth)
+        if self._held is not None and self._held_for is synth.state:
+            release(state)  # (the held work consumed: its buffers are appended to from now on)
         self._held = self._held_for = None
         if state is not synth.state:
             synth.state = state
