@@ -1,15 +1,18 @@
 """reach.reachable_after (the decremental search after allowed actions change at some
 states and rows of others gain successors) gives exactly reach.reachable_under's set,
-compiled and numpy paths, on random products and allowed sets."""
+compiled and numpy paths, on random products and allowed sets; given the added transitions
+themselves instead of the grown states too, and reach.reachable_added (the same allowed
+actions, transitions added) likewise."""
 
 from __future__ import annotations
 
+import contextlib
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from ltlshield.shield.reach import reachable_after, reachable_under
+from ltlshield.shield.reach import reachable_added, reachable_after, reachable_under
 from ltlshield.solve import native
 
 
@@ -46,14 +49,17 @@ def _reverse(product: SimpleNamespace, rng: np.random.Generator) -> tuple[np.nda
 def _shrunk(
     product: SimpleNamespace, grown: np.ndarray, rng: np.random.Generator
 ) -> SimpleNamespace:
-    """``product`` with some successors of the ``grown`` states' rows taken out."""
+    """``product`` with some successors of the ``grown`` states' rows taken out (``added``:
+    those transitions, successor and row, in random order)."""
     rows = np.repeat(np.arange(product.n_states * product.n_actions), np.diff(product.row_ptr))
     keep = ~(grown[rows // product.n_actions] & (rng.random(rows.size) < 0.5))
+    order = rng.permutation(int((~keep).sum()))
+    added = (product.succ[~keep][order].astype(np.int64), rows[~keep][order])
     row_ptr = np.zeros_like(product.row_ptr)
     np.cumsum(np.bincount(rows[keep], minlength=row_ptr.size - 1), out=row_ptr[1:])
     return SimpleNamespace(**{
         **vars(product), "row_ptr": row_ptr, "succ": product.succ[keep],
-        "n_transitions": int(keep.sum()),
+        "n_transitions": int(keep.sum()), "added": added,
     })  # fmt: skip
 
 
@@ -71,11 +77,15 @@ def test_reachable_after_equals_a_search_from_the_starts(compiled: bool) -> None
         new[states] ^= flip
         grown = rng.random(n) < (0.2 if trial % 3 else 0.0)
         before = _shrunk(product, grown, rng)
-        if compiled:
+        want = reachable_under(product, new)
+        with contextlib.nullcontext() if compiled else native.disabled():
             seen = reachable_under(before, old)
             got = reachable_after(product, reverse, old, seen, new, states, grown)
-        else:
-            with native.disabled():
-                seen = reachable_under(before, old)
-                got = reachable_after(product, reverse, old, seen, new, states, grown)
-        assert np.array_equal(got, reachable_under(product, new)), trial
+            # the added transitions themselves instead of the grown states
+            by_edges = reachable_after(product, reverse, old, seen, new, states, ~grown,
+                                       before.added)  # fmt: skip
+            # the same allowed actions: reachable_added from the old set
+            same = reachable_added(product, old, seen, before.added)
+        assert np.array_equal(got, want), trial
+        assert np.array_equal(by_edges, want), trial
+        assert np.array_equal(same, reachable_under(product, old)), trial

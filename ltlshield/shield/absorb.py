@@ -45,7 +45,9 @@ a re-synthesis copies them (the state a synthesis left is shared with its table,
 never change); with the compiled kernels (solve/native.py: ``online``) the copies get room
 for more entries (``Buffers``), and the absorptions that follow rewrite those arrays in
 place (``apply_rows(owned=)``, ``Held.owned``): nothing else holds them, the state absorbed
-from is replaced. ~0.25 ms at 7 400 product states (MiniGrid), ~0.9 ms with the numpy paths,
+from is replaced. Once the held work is consumed (``settle``, ``retable``), ``release`` hands
+those buffers to ``mdp.appended``, so a new-state re-synthesis appends to them instead of
+copying the CSR arrays. ~0.25 ms at 7 400 product states (MiniGrid), ~0.9 ms with the numpy paths,
 a few ms at 10^5 (docs/solver.md, "Absorbing a skip"; docs/shield.md, "Skip tests, seventh
 session").
 """
@@ -63,7 +65,7 @@ from ltlshield.mdp.csr import entries_of_rows, rows_differ
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product_update import ProductUpdate
-from ltlshield.shield.reach import reachable_after, reachable_under
+from ltlshield.shield.reach import reachable_added, reachable_after, reachable_under
 from ltlshield.shield.resynth import (
     Increment,
     decide_update,
@@ -369,6 +371,10 @@ class Held:
     # absorption from that state writes them in place instead of copying
     owned: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
     buffers: Buffers | None = None  # the arrays the state's model lies in (apply_rows)
+    # the transitions the absorbed rows gained (successor, product row; one pair of arrays
+    # per absorption that added any): the reachable set grows along these alone (settle,
+    # retable: reach.reachable_added / reachable_after), not along the grown states' rows
+    added: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
 
 
 def absorb(
@@ -438,11 +444,13 @@ def absorb_deferred(
                        own_q if own_q is not None and state.Q is own_q else None)  # fmt: skip
     marked, grown = held.states, held.grown  # (the held's own: written in place)
     marked[states] = True
+    added = held.added
     if inc.update.added[0].size:
         np.logical_or(grown, inc.update.changed, out=grown)
+        added = (*added, inc.update.added)
     out = _replaced(state, inc, V, Q, None, None, error, positive)
     mine = (None if given else V, Q)
-    return out, Held(held.table, held.shielded, marked, grown, mine, applied.buffers)
+    return out, Held(held.table, held.shielded, marked, grown, mine, applied.buffers, added)
 
 
 def _new_values(
@@ -482,14 +490,17 @@ def settle(state: SolverState, held: Held) -> SolverState:
         states = np.flatnonzero(held.states)
         arrays = table_update(base, product.mdp, product, Q, decision, states)
     shielded = held.shielded
-    if shielded is not None and state.allowed is not None and held.grown.any():
-        n = product.n_states
-        up = ProductUpdate(product, n, held.grown, np.zeros(n, dtype=bool), _NO_EDGES)
-        assert state.reverse is not None and state.action_mask is not None
-        inc = Increment(up, state.reverse, state.almost_sure, state.action_mask, up.opened)
-        none = np.zeros(0, dtype=np.int64)
-        shielded = reachable_update(product, base, state.allowed, inc, none)
+    if shielded is not None and state.allowed is not None and held.added:
+        # the same allowed actions: what the added transitions reach joins the set
+        shielded = reachable_added(product, state.allowed, shielded, _joined(held.added))
     return dataclasses.replace(base, table=arrays, shielded=shielded)
+
+
+def _joined(added: tuple[tuple[np.ndarray, np.ndarray], ...]) -> tuple[np.ndarray, np.ndarray]:
+    """``Held.added``'s transitions as one (successor, product row) pair of arrays."""
+    if len(added) == 1:
+        return added[0]
+    return np.concatenate([a[0] for a in added]), np.concatenate([a[1] for a in added])
 
 
 _NO_EDGES = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
@@ -540,7 +551,7 @@ def retable(state: SolverState, held: Held, rule: Rule) -> tuple[SolverState, np
         # absorbed skips only add successors (to the grown states' rows): decremental search
         shielded = reachable_after(
             product, state.reverse, state.allowed, held.shielded, decision.allowed, states,
-            held.grown,
+            held.grown, _joined(held.added) if held.added else _NO_EDGES,
         )  # fmt: skip
     else:
         up = ProductUpdate(product, n, held.grown, np.zeros(n, dtype=bool), _NO_EDGES)

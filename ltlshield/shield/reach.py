@@ -24,6 +24,7 @@ from ltlshield.mdp.csr import distinct, entries_of_rows
 __all__ = [
     "SCIPY_REACH_ALWAYS",
     "SCIPY_REACH_MIN_TRANSITIONS",
+    "reachable_added",
     "reachable_after",
     "reachable_under",
 ]
@@ -133,18 +134,22 @@ def reachable_after(
     allowed: np.ndarray,
     states: np.ndarray,
     grown: np.ndarray,
+    added: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """``reachable_under(product, allowed)`` from ``old_seen`` = ``reachable_under(old,
     old_allowed)`` when the allowed actions differ only at ``states`` and ``product`` differs
     from ``old`` only by successors added to rows of the states ``grown`` marks (bool[n];
     same states; ``reverse``: ``product``'s predecessor rows per state, a superset is fine,
-    every edge is checked).
+    every edge is checked). ``added``: those transitions themselves (successor, product row;
+    each one an edge of ``product``), when known: then only their targets are searched
+    on, not the grown states' every row (``grown`` is not read).
 
     Decremental: a state that no old path through a removed (state, action) row reaches keeps
     an old path, all of whose rows are still allowed, so only the states the removed rows'
     successors reach under the old actions are at risk; those entered from a kept state by
-    an allowed row, the start states at risk, and the kept states with a newly allowed row
-    or grown rows seed a search over the new actions that skips the kept states.
+    an allowed row, the start states at risk, the kept states with a newly allowed row, and
+    the grown states (or the targets of the added transitions from kept states by allowed
+    rows) seed a search over the new actions that skips the kept states.
     The same set as a search from the start states (tests/test_reach_after.py), visiting
     only the states at risk and those newly reached."""
     n_a = product.n_actions
@@ -170,7 +175,9 @@ def reachable_after(
     owner = np.repeat(np.arange(pr.size, dtype=np.int64), lens)
     entered = into[owner[product.succ[idx] == into[owner]]]
     starts = np.asarray(product.initial_states, dtype=np.int64)
-    more = [entered, starts[~keep[starts]], opened[keep[opened]], np.flatnonzero(grown & keep)]
+    # (added: a kept state's new transitions by allowed rows into states not kept)
+    news = np.flatnonzero(grown & keep) if added is None else _added_targets(n_a, flat, keep, added)
+    more = [entered, starts[~keep[starts]], opened[keep[opened]], news]
     frontier = distinct(np.concatenate(more))
     keep[frontier] = False  # (expanded below, marked there)
     _expand(product, flat, keep, frontier)
@@ -199,3 +206,31 @@ def _expand(product: Any, flat: np.ndarray, seen: np.ndarray, frontier: np.ndarr
         nxt = distinct(succ[idx].astype(np.int64))
         frontier = nxt[~seen[nxt]]
         seen[frontier] = True
+
+
+def _added_targets(
+    n_a: int, flat: np.ndarray, seen: np.ndarray, added: tuple[np.ndarray, np.ndarray]
+) -> np.ndarray:
+    """The unmarked targets of the transitions ``added`` (successor, product row) whose row
+    ``flat`` allows at a state ``seen`` marks (int64, possibly repeated)."""
+    to = np.asarray(added[0], dtype=np.int64)
+    rows = np.asarray(added[1], dtype=np.int64)
+    ok = flat[rows] & seen[rows // n_a]
+    to = to[ok]
+    return to[~seen[to]]
+
+
+def reachable_added(
+    product: Any, allowed: np.ndarray, seen: np.ndarray, added: tuple[np.ndarray, np.ndarray]
+) -> np.ndarray:
+    """``reachable_under(product, allowed)`` from ``seen`` = ``reachable_under(old,
+    allowed)`` when ``product`` differs from ``old`` only by the transitions ``added``
+    (successor, product row, each an edge of ``product``; same states): ``seen``
+    (copied) grown by what those transitions' targets reach, searched only from the targets
+    of the ones leaving a marked state by an allowed row (absorbed skips only add
+    successors: shield/absorb.py ``settle``)."""
+    flat = np.ascontiguousarray(allowed, dtype=bool).reshape(-1)
+    out = np.array(seen, dtype=bool, copy=True)
+    frontier = distinct(_added_targets(product.n_actions, flat, out, added))
+    _expand(product, flat, out, frontier)
+    return out
