@@ -28,6 +28,8 @@
  * - `forward_marks`, `warm_sweeps`: solve/warm.py's forward closure and restricted sweeps
  *   (each row summed in entry order from 0.0: the floats of rows.rows_matvec);
  *   `region_fixpoint`: solve/region_update.update_region's removal rounds as one worklist.
+ * - `reach_after`: shield/reach.reachable_after (the reachable set after allowed rows
+ *   changed at some states and transitions were added: a re-tabled table's) in one call.
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before
  * it is used (ValueError, never a crash); the loops run without the GIL.
@@ -1490,6 +1492,186 @@ done:
     return result;
 }
 
+static const char reach_after_doc[] =
+    "reach_after(row_ptr, succ, n_actions, old_allowed, allowed, old_seen, states, rev_ptr,\n"
+    "            rev_rows, starts, added_succ, added_row, seen) -> None\n\n"
+    "shield/reach.reachable_after given the added transitions, in one call: writes into\n"
+    "`seen` (bool[n], n = len(old_seen)) the product states reachable from `starts` under\n"
+    "the rows `allowed` marks (bool[n * n_actions]), from `old_seen` = the set reachable\n"
+    "under `old_allowed` before the allowed rows changed at `states` and the transitions\n"
+    "(`added_succ`, `added_row`) were added.  At risk: what the successors of the rows of\n"
+    "`states` that lost their allowance reach under `old_allowed`; the others of `old_seen`\n"
+    "are kept; then searched on under `allowed`, skipping kept states, from the states at\n"
+    "risk entered from a kept state by an allowed row (the predecessor rows `rev_ptr`\n"
+    "(n + 1) / `rev_rows` of each state, each edge checked in its row), the start states not\n"
+    "kept, the kept states of `states` with a newly allowed row and the targets of the added\n"
+    "transitions from marked states by allowed rows.  row_ptr int64 (n * n_actions + 1),\n"
+    "succ, states, rev_ptr, rev_rows, starts, added_* int32/int64.  Every index is checked\n"
+    "(ValueError); no GIL.";
+
+/* reach_after's breadth-first search under `allow` from the states queued in q[head, tail):
+ * marks (in `mark`) and queues every unmarked successor; -1 on an index out of range. */
+static int bfs_rows(const int64_t *p, Py_ssize_t nnz, const Buf *succ, Py_ssize_t n,
+                    int64_t n_a, const uint8_t *allow, uint8_t *mark, int64_t *q,
+                    Py_ssize_t head, Py_ssize_t *tail) {
+    while (head < *tail) {
+        int64_t u = q[head++], lo, hi;
+        for (int64_t a = 0; a < n_a; a++) {
+            int64_t r = u * n_a + a;
+            if (!allow[r]) continue;
+            if (row_span(p, r, nnz, &lo, &hi)) return -1;
+            for (int64_t e = lo; e < hi; e++) {
+                int64_t t = at(succ, e);
+                if (t < 0 || t >= n) return -1;
+                if (!mark[t]) {
+                    mark[t] = 1;
+                    q[(*tail)++] = t;
+                }
+            }
+        }
+    }
+    return 0;
+}
+
+/* Whether row r (in range) has an entry t; -1 on a bad pointer pair. */
+static int row_has(const int64_t *p, Py_ssize_t nnz, const Buf *succ, int64_t r, int64_t t) {
+    int64_t lo, hi;
+    if (row_span(p, r, nnz, &lo, &hi)) return -1;
+    for (int64_t e = lo; e < hi; e++)
+        if (at(succ, e) == t) return 1;
+    return 0;
+}
+
+static int after_search(const int64_t *p, Py_ssize_t nnz, const Buf *succ, Py_ssize_t n,
+                        int64_t n_a, const uint8_t *old_ok, const uint8_t *ok,
+                        const uint8_t *old_seen, const Buf *states, const Buf *rptr,
+                        const Buf *rrows, const Buf *starts, const Buf *asucc, const Buf *arow,
+                        uint8_t *seen, uint8_t *risk, int64_t *q, int64_t *q2) {
+    Py_ssize_t m = len_of(states), n_rows = n * n_a, n_pred = len_of(rrows), tail = 0;
+    for (Py_ssize_t i = 0; i < m; i++) { /* at risk: the lost rows' successors ... */
+        int64_t s = at(states, i), lo, hi;
+        if (s < 0 || s >= n) return -1;
+        if (!old_seen[s]) continue;
+        for (int64_t a = 0; a < n_a; a++) {
+            int64_t r = s * n_a + a;
+            if (!(old_ok[r] && !ok[r])) continue;
+            if (row_span(p, r, nnz, &lo, &hi)) return -1;
+            for (int64_t e = lo; e < hi; e++) {
+                int64_t t = at(succ, e);
+                if (t < 0 || t >= n) return -1;
+                if (!risk[t]) {
+                    risk[t] = 1;
+                    q[tail++] = t;
+                }
+            }
+        }
+    }
+    /* ... and what they reach under the old rows (q[0, tail) lists every state at risk) */
+    if (bfs_rows(p, nnz, succ, n, n_a, old_ok, risk, q, 0, &tail)) return -1;
+    for (Py_ssize_t v = 0; v < n; v++) seen[v] = old_seen[v] && !risk[v]; /* kept */
+    Py_ssize_t t2 = 0;
+    for (Py_ssize_t i = 0; i < tail; i++) { /* at risk, entered from a kept state */
+        int64_t v = q[i], lo = at(rptr, v), hi = at(rptr, v + 1);
+        if (lo < 0 || hi < lo || hi > n_pred) return -1;
+        for (int64_t k = lo; k < hi && !seen[v]; k++) {
+            int64_t pr = at(rrows, k);
+            if (pr < 0 || pr >= n_rows) return -1;
+            if (!ok[pr] || !seen[pr / n_a] || risk[pr / n_a]) continue;
+            int has = row_has(p, nnz, succ, pr, v);
+            if (has < 0) return -1;
+            if (has) {
+                seen[v] = 1;
+                q2[t2++] = v;
+            }
+        }
+    }
+    for (Py_ssize_t i = 0; i < len_of(starts); i++) { /* start states not kept */
+        int64_t s = at(starts, i);
+        if (s < 0 || s >= n) return -1;
+        if (!seen[s]) {
+            seen[s] = 1;
+            q2[t2++] = s;
+        }
+    }
+    for (Py_ssize_t i = 0; i < m; i++) { /* kept states with a newly allowed row */
+        int64_t s = at(states, i);
+        if (!seen[s] || risk[s] || !old_seen[s]) continue;
+        for (int64_t a = 0; a < n_a; a++) {
+            int64_t r = s * n_a + a;
+            if (!old_ok[r] && ok[r]) {
+                risk[s] = 1; /* (queued once: the flag is free for kept states now) */
+                q2[t2++] = s;
+                break;
+            }
+        }
+    }
+    for (Py_ssize_t i = 0; i < len_of(asucc); i++) { /* added transitions of marked states */
+        int64_t t = at(asucc, i), r = at(arow, i);
+        if (t < 0 || t >= n || r < 0 || r >= n_rows) return -1;
+        if (ok[r] && seen[r / n_a] && !seen[t]) {
+            seen[t] = 1;
+            q2[t2++] = t;
+        }
+    }
+    return bfs_rows(p, nnz, succ, n, n_a, ok, seen, q2, 0, &t2);
+}
+
+static PyObject *reach_after(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[13];
+    Py_ssize_t n_a = 0;
+    if (!PyArg_ParseTuple(args, "OOnOOOOOOOOOO", &o[0], &o[1], &n_a, &o[2], &o[3], &o[4],
+                          &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11]))
+        return NULL;
+    Buf ptr = {0}, succ = {0}, old_ok = {0}, ok = {0}, old_seen = {0}, states = {0};
+    Buf rptr = {0}, rrows = {0}, starts = {0}, asucc = {0}, arow = {0}, seen = {0};
+    PyObject *result = NULL;
+    const Arg arrays[] = {
+        {o[0], &ptr, 'i', 0, "row_ptr"},        {o[1], &succ, 'i', 0, "succ"},
+        {o[2], &old_ok, 'b', 0, "old_allowed"}, {o[3], &ok, 'b', 0, "allowed"},
+        {o[4], &old_seen, 'b', 0, "old_seen"},  {o[5], &states, 'i', 0, "states"},
+        {o[6], &rptr, 'i', 0, "rev_ptr"},       {o[7], &rrows, 'i', 0, "rev_rows"},
+        {o[8], &starts, 'i', 0, "starts"},      {o[9], &asucc, 'i', 0, "added_succ"},
+        {o[10], &arow, 'i', 0, "added_row"},    {o[11], &seen, 'b', 1, "seen"},
+    };
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t n = len_of(&old_seen);
+    if (ptr.view.itemsize != 8 || n_a < 1 || n > PY_SSIZE_T_MAX / 8 / (n_a + 2) ||
+        len_of(&ptr) != n * n_a + 1 || len_of(&old_ok) != n * n_a || len_of(&ok) != n * n_a ||
+        len_of(&seen) != n || len_of(&rptr) != n + 1 || len_of(&asucc) != len_of(&arow)) {
+        PyErr_SetString(PyExc_ValueError, "reach_after: inconsistent array sizes");
+        goto done;
+    }
+    Py_ssize_t m = len_of(&states);
+    uint8_t *risk = calloc((size_t)n + 1, 1);
+    int64_t *q = malloc(((size_t)n + 1) * sizeof(int64_t));
+    int64_t *q2 = malloc(((size_t)2 * n + 1) * sizeof(int64_t));
+    (void)m;
+    if (!risk || !q || !q2) {
+        free(risk), free(q), free(q2);
+        PyErr_NoMemory();
+        goto done;
+    }
+    int bad;
+    Py_BEGIN_ALLOW_THREADS
+    bad = after_search((const int64_t *)ptr.view.buf, len_of(&succ), &succ, n, (int64_t)n_a,
+                       (const uint8_t *)old_ok.view.buf, (const uint8_t *)ok.view.buf,
+                       (const uint8_t *)old_seen.view.buf, &states, &rptr, &rrows, &starts,
+                       &asucc, &arow, (uint8_t *)seen.view.buf, risk, q, q2);
+    Py_END_ALLOW_THREADS
+    free(risk), free(q), free(q2);
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "reach_after: a state, row, successor or pointer pair out of range");
+        goto done;
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"grow", grow, METH_VARARGS, grow_doc},
     {"equal_outside", equal_outside, METH_VARARGS, equal_outside_doc},
@@ -1503,6 +1685,7 @@ static PyMethodDef methods[] = {
     {"warm_sweeps", warm_sweeps, METH_VARARGS, warm_sweeps_doc},
     {"owned_rows", owned_rows, METH_VARARGS, owned_rows_doc},
     {"row_news", row_news, METH_VARARGS, row_news_doc},
+    {"reach_after", reach_after, METH_VARARGS, reach_after_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -152,6 +152,10 @@ def reachable_after(
     rows) seed a search over the new actions that skips the kept states.
     The same set as a search from the start states (tests/test_reach_after.py), visiting
     only the states at risk and those newly reached."""
+    if added is not None:
+        got = _after_compiled(product, reverse, old_allowed, old_seen, allowed, states, added)
+        if got is not None:
+            return got
     n_a = product.n_actions
     flat_old = np.asarray(old_allowed, dtype=bool).reshape(-1)
     flat = np.ascontiguousarray(allowed, dtype=bool).reshape(-1)
@@ -206,6 +210,33 @@ def _expand(product: Any, flat: np.ndarray, seen: np.ndarray, frontier: np.ndarr
         nxt = distinct(succ[idx].astype(np.int64))
         frontier = nxt[~seen[nxt]]
         seen[frontier] = True
+
+
+def _after_compiled(
+    product: Any,
+    reverse: tuple[np.ndarray, np.ndarray],
+    old_allowed: np.ndarray,
+    old_seen: np.ndarray,
+    allowed: np.ndarray,
+    states: np.ndarray,
+    added: tuple[np.ndarray, np.ndarray],
+) -> np.ndarray | None:
+    """``reachable_after`` with ``added`` by ``_growth.reach_after`` (one call, the same
+    set), or None (not built, or arrays it does not take)."""
+    from ltlshield.solve import native
+
+    kernel = native.growth()
+    fn = getattr(kernel, "reach_after", None)
+    if fn is None or product.row_ptr.dtype != np.int64:
+        return None
+    c = np.ascontiguousarray
+    seen = np.empty(product.n_states, dtype=bool)
+    fn(
+        c(product.row_ptr), c(product.succ), product.n_actions, c(old_allowed, bool).reshape(-1),
+        c(allowed, bool).reshape(-1), c(old_seen, bool), c(states), c(reverse[0]),
+        c(reverse[1]), c(product.initial_states), c(added[0]), c(added[1]), seen,
+    )  # fmt: skip
+    return seen
 
 
 def _added_targets(

@@ -61,7 +61,8 @@ def growth() -> ModuleType | None:
     """The compiled kernels of the incremental re-synthesis (``ltlshield/_growth.c``: the
     product growth's breadth-first search and its old rows / successor checks, the CSR
     splices, the incremental estimate, the warm cone's forward closure and sweeps, the
-    region update's worklist), or None (not built, or turned off like :func:`kernels`)."""
+    region update's worklist, the reachable set after removals: ``reach_after``), or None
+    (not built, or turned off like :func:`kernels`)."""
     if not _growth_state:
         _growth_state.append(_load_growth())
     return None if _off[0] else _growth_state[0]
