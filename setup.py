@@ -6,7 +6,9 @@ another one with the incremental re-synthesis' breadth-first searches (product g
 reachable set). They are optional, as
 MarkupSafe's speedups are: without a C compiler the build skips it with a warning and the
 solvers use their numpy paths (ltlshield/solve/native.py). ``ltlshield._online`` (same rules)
-holds the online skip test's kernels (backward depth, the exact finite-horizon check).
+holds the online skip test's kernels (backward depth, the exact finite-horizon check);
+``ltlshield._jsonio`` (same rules; loaded by ltlshield/jsonio.py) the byte kernels of large
+counts.json and shield.json files.
 """
 
 from setuptools import Extension, setup
@@ -18,5 +20,6 @@ setup(
         Extension("ltlshield._kernels", ["ltlshield/_kernels.c"], depends=HEADERS, optional=True),
         Extension("ltlshield._online", ["ltlshield/_online.c"], depends=HEADERS, optional=True),
         Extension("ltlshield._growth", ["ltlshield/_growth.c"], depends=HEADERS, optional=True),
+        Extension("ltlshield._jsonio", ["ltlshield/_jsonio.c"], depends=HEADERS, optional=True),
     ]
 )

@@ -1,6 +1,8 @@
-"""The vectorized counts.json table reader (mdp/counts_scan via counts_json.scanned_counts):
-the same ``Counts`` as the exact per-value path on every file it accepts, and None -- then
-the exact message -- on every bad file, byte edits of the table included."""
+"""The counts.json table readers (counts_json.scanned_counts: the compiled scan of
+ltlshield/_jsonio.c when it is built, and the numpy one of mdp/counts_scan): the same
+``Counts`` as the exact per-value path on every file they accept, and None -- then the exact
+message -- on every bad file, byte edits of the table included. Every test runs with each
+reader (the module-scoped ``reader`` fixture)."""
 
 from __future__ import annotations
 
@@ -17,10 +19,24 @@ from test_mdp_counts import BAD, GOOD, _mutate, _same
 import ltlshield.mdp.counts_json as counts_json
 import ltlshield.mdp.counts_scan as counts_scan
 from ltlshield.errors import FormatError
+from ltlshield.jsonio import compiled, disabled
 from ltlshield.mdp.counts import Counts, counts_from_dict, load_counts, save_counts
 from ltlshield.mdp.counts_json import parse_json_text, scanned_counts
 from ltlshield.mdp.counts_value import MAX_COUNT
 from ltlshield.mdp.generate import pit_grid_mdp
+
+
+@pytest.fixture(scope="module", autouse=True, params=["compiled", "numpy"])
+def reader(request: pytest.FixtureRequest) -> Any:
+    """Which table reader ``scanned_counts`` uses: the compiled one or numpy's."""
+    if request.param == "numpy":
+        with disabled():
+            yield "numpy"
+    elif compiled() is None:
+        pytest.skip("ltlshield._jsonio is not built")
+    else:
+        yield "compiled"
+
 
 FORMATS: list[dict[str, Any]] = [
     {},
@@ -163,7 +179,7 @@ def test_table_edits_are_scanned_only_when_valid(table: str, valid: bool) -> Non
         _same(got, want)
 
 
-def test_names_the_scan_reads_byte_for_byte() -> None:
+def test_names_the_scan_reads_byte_for_byte(reader: str) -> None:
     """Non-ASCII names, names with spaces, long names (up to MAX_NAME_BYTES), a state that is
     also an action, a state named like the table: the scan reads them or declines."""
     for states in (
@@ -189,7 +205,12 @@ def test_names_the_scan_reads_byte_for_byte() -> None:
     assert scanned_counts(data) is None
     assert exact(data).count.sum() > 0
     long = {**obj, "states": ["z" * 65, "go"], "initial": "go", "counts": {"go": {"go": {"go": 1}}}}
-    assert scanned_counts(json.dumps(long).encode()) is None  # longer than MAX_NAME_BYTES
+    got = scanned_counts(json.dumps(long).encode())
+    if reader == "numpy":
+        assert got is None  # longer than MAX_NAME_BYTES
+    else:  # the compiled scan reads names of any length
+        assert got is not None
+        _same(got, exact(json.dumps(long).encode()))
 
 
 def test_escapes_and_bom() -> None:

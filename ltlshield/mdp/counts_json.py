@@ -5,8 +5,9 @@ so a user can fix the file without reading code. Duplicate object keys and NaN/I
 literals (which Python's json module would silently accept) are refused too.
 
 Reading has three paths giving the same ``Counts``, tried in turn. For a large file the
-*scan* (``scanned_counts``) reads the big ``counts`` table's bytes with numpy
-(``counts_scan``: no Python object per entry) and parses only the rest with orjson. The
+*scan* (``scanned_counts``) reads the big ``counts`` table's bytes in one compiled pass
+(``ltlshield._jsonio.scan_counts``, when built: ``CompiledTable``) or with numpy
+(``counts_scan``), no Python object per entry, and parses only the rest with orjson. The
 *fast* one (``fast_counts``) parses with orjson when installed (else ``json.loads`` without
 hooks), flattens the nested tables with one Python step per (state, action) and validates
 names and numbers with numpy. Both prove "no duplicate key" in the parsed part by counting
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator
+from dataclasses import dataclass
 from itertools import chain
 from typing import TYPE_CHECKING, Any
 
@@ -27,6 +29,7 @@ import numpy as np
 
 from ltlshield.errors import FormatError
 from ltlshield.jsoncheck import SURROGATE_MESSAGE, describe_value_error, lone_surrogate
+from ltlshield.jsonio import compiled
 from ltlshield.mdp.counts_value import FORMAT, MAX_COUNT, Counts, number_problem
 from ltlshield.mdp.csr import canonical_coo
 from ltlshield.mdp.space import index_transitions
@@ -177,16 +180,17 @@ def fast_counts(data: str | bytes) -> Counts | None:
 
 
 def scanned_counts(data: bytes) -> Counts | None:
-    """counts.json's bytes read with the big ``counts`` table scanned by numpy
-    (``counts_scan``) and only the rest -- the skeleton, the table replaced by ``{}`` --
-    parsed by orjson; None when either part declines (then ``fast_counts``'s orjson path
-    or the exact path reads the file: same result, or the exact message)."""
+    """counts.json's bytes read with the big ``counts`` table scanned (compiled when
+    ``ltlshield._jsonio`` is built, else by numpy: ``counts_scan``) and only the rest -- the
+    skeleton, the table replaced by ``{}`` -- parsed by orjson; None when either part
+    declines (then ``fast_counts``'s orjson path or the exact path reads the file: same
+    result, or the exact message)."""
     if b"\\" in data:
         return None  # an escape: quotes no longer delimit every string
-    from ltlshield.mdp.counts_scan import find_table, locate_table  # (large files only)
+    from ltlshield.mdp.counts_scan import find_table  # (large files only)
 
     start = find_table(data)
-    table = None if start is None else locate_table(data, start)
+    table = None if start is None else _located(data, start)
     if start is None or table is None or data.find(b'"counts"', table.end) >= 0:
         return None  # (a second '"counts"' after the table: which is the top-level key?)
     try:
@@ -201,7 +205,84 @@ def scanned_counts(data: bytes) -> Counts | None:
     return _assemble(obj, skeleton, table)
 
 
-def _assemble(obj: Any, data: str | bytes, table: Table | None) -> Counts | None:
+Coo = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledTable:
+    """counts.json's table at data[start:end], read by the compiled scanner
+    (``ltlshield._jsonio.scan_counts``: the contract of ``counts_scan``, in one pass).
+    ``names`` and ``coo``: the (states, actions) it was read with and its entries, when it
+    was read before the skeleton was parsed (see ``_located``); else read on demand."""
+
+    data: bytes
+    start: int
+    end: int
+    names: tuple[tuple[str, ...], tuple[str, ...]] | None = None
+    coo: tuple[Coo, bool] | None = None
+
+    def read(self, states: tuple[str, ...], actions: tuple[str, ...]) -> tuple[Coo, bool] | None:
+        """((row, successor, count) in file order, whether canonical_coo would keep them as
+        they are), or None (the general reader decides)."""
+        if self.names is not None:
+            return self.coo if self.names == (states, actions) else None
+        got = _scan(self.data, self.start, states, actions)
+        return None if got is None or got[1] != self.end else got[0]
+
+
+def _scan(
+    data: bytes, start: int, states: tuple[str, ...], actions: tuple[str, ...]
+) -> tuple[tuple[Coo, bool], int] | None:
+    """The compiled scan of the table at ``start``: ((coo, ordered), end) or None."""
+    native = compiled()
+    if native is None:
+        return None
+    cap = (len(data) - start) // 6 + 1  # an entry takes 6 bytes at least ("a":0,)
+    row = np.empty(cap, dtype=np.int64)
+    succ = np.empty(cap, dtype=np.int32)
+    count = np.empty(cap, dtype=np.int64)
+    got = native.scan_counts(data, start, states, actions, MAX_COUNT, row, succ, count)
+    if got is None:
+        return None
+    n, end, ordered = got
+    return ((row[:n], succ[:n], count[:n]), bool(ordered)), int(end)
+
+
+def _head_names(data: bytes, start: int) -> tuple[tuple[str, ...], tuple[str, ...]] | None:
+    """(states, actions) when the file before the table holds both (as save_counts writes
+    them: the part up to the table, closed by ``{}}``, parses), else None."""
+    try:
+        import orjson
+
+        head = orjson.loads(data[:start] + b"{}}")
+    except Exception:  # ImportError, orjson.JSONDecodeError: not this way
+        return None
+    if type(head) is not dict:
+        return None
+    states, actions = head.get("states"), head.get("actions")
+    if type(states) is not list or type(actions) is not list:
+        return None
+    return tuple(states), tuple(actions)
+
+
+def _located(data: bytes, start: int) -> Table | CompiledTable | None:
+    """Where the table starting at ``start`` ends: by the compiled scan when it is built
+    (read at once with the names when they come before it, else its end found alone),
+    else by numpy (``counts_scan.locate_table``)."""
+    native = compiled()
+    if native is None:
+        from ltlshield.mdp.counts_scan import locate_table
+
+        return locate_table(data, start)
+    names = _head_names(data, start)
+    if names is not None:
+        got = _scan(data, start, *names)
+        return None if got is None else CompiledTable(data, start, got[1], names, got[0])
+    end = native.table_end(data, start)
+    return None if end < 0 else CompiledTable(data, start, end)
+
+
+def _assemble(obj: Any, data: str | bytes, table: Table | CompiledTable | None) -> Counts | None:
     """``Counts`` from a parsed document whose names, labels and tables the checks below
     accept (``table``: the scanned ``counts``, the document holding ``{}`` there)."""
     if type(obj) is not dict or obj.get("format") != FORMAT:
@@ -221,8 +302,15 @@ def _assemble(obj: Any, data: str | bytes, table: Table | None) -> Counts | None
     else:
         from ltlshield.mdp.counts_scan import read_table
 
-        coo = read_table(table, tuple(obj["states"]), tuple(obj["actions"]))
-        counts = None if coo is None else (canonical_coo(*coo, len(s_index), np.int64), 0)
+        states, actions = tuple(obj["states"]), tuple(obj["actions"])
+        if isinstance(table, CompiledTable):
+            read = table.read(states, actions)
+            coo, ordered = (None, False) if read is None else read
+        else:
+            coo, ordered = read_table(table, states, actions), False
+        if coo is not None and not ordered:
+            coo = canonical_coo(*coo, len(s_index), np.int64)
+        counts = None if coo is None else (coo, 0)
     if counts is None or prior is None:
         return None
     colons = data.count(b":") if isinstance(data, bytes) else data.count(":")

@@ -23,6 +23,10 @@ longer than ``MAX_NAME_BYTES``, a ``}`` inside a name, an empty object (or table
 with a sign, a fraction, an exponent, a leading zero or more than 15 digits, whitespace
 before a ``:`` or a ``,``, two spaces after a ``:`` -- returns None, and the caller reads the
 file the general way (same result, or the exact message).
+
+When the optional extension ``ltlshield._jsonio`` is built, ``counts_json`` reads the table
+with its compiled scan instead (the same contract in one pass over the bytes; names of any
+length); this module is the path without it (``LTLSHIELD_NO_KERNELS=1``, no compiler).
 """
 
 from __future__ import annotations

@@ -1,0 +1,54 @@
+"""The optional compiled JSON byte kernels (``ltlshield._jsonio``, C) or None.
+
+``ltlshield._jsonio`` (docstrings in ltlshield/_jsonio.c): ``table_end`` and ``scan_counts``
+read counts.json's big table from the file's bytes (the accept-only contract of
+``mdp/counts_scan.py``: anything not fully verified gives -1 and the general reader gives the
+exact message); ``gather`` concatenates texts picked by codes (shield/document.py's records).
+Standard library only, so the runtime (``Shield.load``) may use it. ``pip install`` builds
+the extension when a C compiler is present (setup.py, optional); without it every caller
+keeps its pure-Python path, with the same results. ``LTLSHIELD_NO_KERNELS=1`` in the
+environment (read at the first call) or :func:`disabled` turns it off, for comparisons and
+for tests of the other paths.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import ModuleType
+
+__all__ = ["compiled", "disabled"]
+
+_state: list[ModuleType | None] = []  # [] until the first call, then [module or None]
+_off = [False]
+
+
+def compiled() -> ModuleType | None:
+    """``ltlshield._jsonio``, or None when it is not built or turned off."""
+    if _off[0]:
+        return None
+    if not _state:
+        _state.append(_load())
+    return _state[0]
+
+
+def _load() -> ModuleType | None:
+    if os.environ.get("LTLSHIELD_NO_KERNELS", "") not in ("", "0"):
+        return None
+    try:
+        from ltlshield import _jsonio
+    except ImportError:  # not built (no compiler at install time): the Python paths
+        return None
+    return _jsonio
+
+
+@contextmanager
+def disabled() -> Iterator[None]:
+    """Within the block, ``compiled()`` returns None (the pure-Python paths run)."""
+    before = _off[0]
+    _off[0] = True
+    try:
+        yield
+    finally:
+        _off[0] = before
