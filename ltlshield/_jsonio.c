@@ -412,11 +412,168 @@ done:;
     return Py_BuildValue("(nnO)", got, end, ordered ? Py_True : Py_False);
 }
 
+/* ------------------------------------------------------------------ gather */
+
+#define MAX_COLUMNS 64
+
+typedef struct {
+    const uint8_t *blob;
+    Py_ssize_t blob_len;
+    Buf begin, end;
+    Py_ssize_t n;
+} Vocab;
+
+typedef struct {
+    Py_ssize_t vocab;
+    Buf codes; /* held: codes per row; else every row uses code `add` */
+    int64_t mult, add;
+} Column;
+
+/* Column c's text of row i: 0 and its span, or -1 (an index out of range). */
+static inline int text_of(const Vocab *v, const Column *c, Py_ssize_t i, Py_ssize_t *b,
+                          Py_ssize_t *e) {
+    int64_t code = c->add;
+    if (c->codes.held) {
+        int64_t x = at(&c->codes, i), y;
+        if (__builtin_mul_overflow(x, c->mult, &y) || __builtin_add_overflow(y, c->add, &code))
+            return -1;
+    }
+    const Vocab *w = &v[c->vocab];
+    if (code < 0 || code >= w->n) return -1;
+    int64_t lo = at(&w->begin, code), hi = at(&w->end, code);
+    if (lo < 0 || hi < lo || hi > w->blob_len) return -1;
+    *b = lo;
+    *e = hi;
+    return 0;
+}
+
+PyDoc_STRVAR(gather_doc,
+"gather(vocabs, columns, start, stop) -> bytes\n\n"
+"Rows start..stop-1, each the concatenation of its columns' texts.  vocabs: a tuple of\n"
+"(blob: bytes, begin, end: int arrays), text k of a vocabulary being blob[begin[k]:end[k]];\n"
+"columns: a tuple of (vocabulary index, codes: int array or None, mult, add): row i's text\n"
+"is text codes[i] * mult + add of that vocabulary (text add when codes is None).\n"
+"ValueError when an index is out of range (a code, a span, a row past a codes array).");
+
+static void gather_release(Vocab *v, Py_ssize_t nv, Column *c, Py_ssize_t nc) {
+    for (Py_ssize_t k = 0; k < nv; k++) {
+        release(&v[k].begin);
+        release(&v[k].end);
+    }
+    for (Py_ssize_t k = 0; k < nc; k++) release(&c[k].codes);
+}
+
+/* The vocabularies and columns of gather's arguments (with the GIL): 0, or -1 with an
+ * exception set (what was taken is released by gather_release). */
+static int gather_args(PyObject *vocabs, PyObject *columns, Vocab *v, Py_ssize_t *nv, Column *c,
+                       Py_ssize_t *nc, Py_ssize_t stop) {
+    if (!PyTuple_Check(vocabs) || !PyTuple_Check(columns) ||
+        PyTuple_GET_SIZE(vocabs) > MAX_COLUMNS || PyTuple_GET_SIZE(columns) > MAX_COLUMNS) {
+        PyErr_SetString(PyExc_TypeError, "gather: vocabs and columns: tuples of at most 64");
+        return -1;
+    }
+    for (Py_ssize_t k = 0; k < PyTuple_GET_SIZE(vocabs); k++) {
+        PyObject *blob, *begin, *end;
+        if (!PyArg_ParseTuple(PyTuple_GET_ITEM(vocabs, k), "SOO", &blob, &begin, &end))
+            return -1;
+        *nv = k + 1;
+        v[k].blob = (const uint8_t *)PyBytes_AS_STRING(blob);
+        v[k].blob_len = PyBytes_GET_SIZE(blob);
+        if (get(begin, &v[k].begin, 'i', 0, "begin") || get(end, &v[k].end, 'i', 0, "end"))
+            return -1;
+        v[k].n = len_of(&v[k].begin);
+        if (len_of(&v[k].end) != v[k].n) {
+            PyErr_SetString(PyExc_ValueError, "gather: begin and end differ in length");
+            return -1;
+        }
+    }
+    for (Py_ssize_t k = 0; k < PyTuple_GET_SIZE(columns); k++) {
+        PyObject *codes;
+        long long vocab, mult, add;
+        if (!PyArg_ParseTuple(PyTuple_GET_ITEM(columns, k), "LOLL", &vocab, &codes, &mult,
+                              &add))
+            return -1;
+        *nc = k + 1;
+        c[k].mult = mult;
+        c[k].add = add;
+        if (vocab < 0 || vocab >= *nv) {
+            PyErr_SetString(PyExc_ValueError, "gather: a column's vocabulary is out of range");
+            return -1;
+        }
+        c[k].vocab = (Py_ssize_t)vocab;
+        if (codes != Py_None) {
+            if (get(codes, &c[k].codes, 'i', 0, "codes")) return -1;
+            if (len_of(&c[k].codes) < stop) {
+                PyErr_SetString(PyExc_ValueError, "gather: a codes array is shorter than stop");
+                return -1;
+            }
+        }
+    }
+    return 0;
+}
+
+static PyObject *gather(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *vocabs, *columns;
+    Py_ssize_t start, stop;
+    if (!PyArg_ParseTuple(args, "OOnn", &vocabs, &columns, &start, &stop)) return NULL;
+    Vocab v[MAX_COLUMNS];
+    Column c[MAX_COLUMNS];
+    memset(v, 0, sizeof(v));
+    memset(c, 0, sizeof(c));
+    Py_ssize_t nv = 0, nc = 0;
+    PyObject *out = NULL;
+    if (start < 0 || stop < start) {
+        PyErr_SetString(PyExc_ValueError, "gather: expected 0 <= start <= stop");
+        goto done;
+    }
+    if (gather_args(vocabs, columns, v, &nv, c, &nc, stop)) goto done;
+    Py_ssize_t total = 0;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = start; i < stop && !bad; i++)
+        for (Py_ssize_t k = 0; k < nc; k++) {
+            Py_ssize_t b, e;
+            if (text_of(v, &c[k], i, &b, &e) || total > PY_SSIZE_T_MAX - (e - b)) {
+                bad = 1;
+                break;
+            }
+            total += e - b;
+        }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, "gather: a code or a text span is out of range");
+        goto done;
+    }
+    out = PyBytes_FromStringAndSize(NULL, total);
+    if (out == NULL) goto done;
+    uint8_t *w = (uint8_t *)PyBytes_AS_STRING(out);
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = start; i < stop; i++)
+        for (Py_ssize_t k = 0; k < nc; k++) {
+            Py_ssize_t b = 0, e = 0;
+            text_of(v, &c[k], i, &b, &e); /* (checked by the first pass) */
+            const uint8_t *src = v[c[k].vocab].blob + b;
+            Py_ssize_t len = e - b;
+            if (len <= 16) { /* most texts: a name, a number, a separator */
+                for (Py_ssize_t j = 0; j < len; j++) w[j] = src[j];
+            } else {
+                memcpy(w, src, (size_t)len);
+            }
+            w += len;
+        }
+    Py_END_ALLOW_THREADS
+done:
+    gather_release(v, nv, c, nc);
+    return out;
+}
+
 /* ------------------------------------------------------------------ module */
 
 static PyMethodDef methods[] = {
     {"table_end", table_end, METH_VARARGS, table_end_doc},
     {"scan_counts", scan_counts, METH_VARARGS, scan_counts_doc},
+    {"gather", gather, METH_VARARGS, gather_doc},
     {NULL, NULL, 0, NULL},
 };
 

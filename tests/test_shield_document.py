@@ -1,6 +1,8 @@
 """shield.json written straight from the arrays (shield/document.py) is byte for byte what
 orjson writes from the document as Python objects, for every shape of shield: several
-automaton states, fallbacks, action propositions, prioritized levels (/2), no support."""
+automaton states, fallbacks, action propositions, prioritized levels (/2), no support. Every
+test runs with the compiled record gather (ltlshield/_jsonio.c) and with the numpy writer
+(the module-scoped ``writer`` fixture)."""
 
 from __future__ import annotations
 
@@ -12,12 +14,25 @@ import numpy as np
 import pytest
 from test_shield_support import bomb_monitor, grid_monitor, random_mdp
 
+from ltlshield.jsonio import compiled, disabled
 from ltlshield.logic.parser import parse_spec
 from ltlshield.shield.document import document_json
 from ltlshield.shield.runtime import Shield, _orjson_dumps
 from ltlshield.shield.synthesis import synthesize
 
 pytest.importorskip("orjson")
+
+
+@pytest.fixture(scope="module", autouse=True, params=["compiled", "numpy"])
+def writer(request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
+    """Which record writer document.py uses: ``_jsonio.gather`` or the numpy cells."""
+    if request.param == "numpy":
+        with disabled():
+            yield "numpy"
+    elif compiled() is None:
+        pytest.skip("ltlshield._jsonio is not built")
+    else:
+        yield "compiled"
 
 
 def _reference(sh: Shield, *, support: bool = True) -> bytes:
@@ -148,3 +163,41 @@ def test_name_texts_are_orjsons_per_name(names: tuple[str, ...]) -> None:
     from ltlshield.shield.document import _name_texts
 
     assert _name_texts(names, orjson.dumps) == [orjson.dumps(n) for n in names]
+
+
+def test_gather_checks_every_index(writer: str) -> None:
+    native = compiled()
+    if writer == "numpy" or native is None:
+        pytest.skip("the compiled gather")
+    blob = b"abcdef"
+    voc = (blob, np.array([0, 2, 5], np.int64), np.array([2, 5, 6], np.int64))
+    codes = np.array([2, 0, 1], np.int64)
+    assert native.gather((voc,), ((0, codes, 1, 0), (0, None, 0, 1)), 0, 3) == b"fcdeabcdecdecde"
+    assert native.gather((voc,), ((0, codes, 1, 0),), 1, 1) == b""
+    for columns, start, stop in [
+        (((0, codes, 1, 1),), 0, 3),  # code 3
+        (((0, codes, -1, 0),), 0, 3),  # code -2
+        (((0, codes, 1 << 62, 1 << 62),), 0, 3),  # overflow
+        (((1, codes, 1, 0),), 0, 3),  # no vocabulary 1
+        (((0, codes, 1, 0),), 0, 4),  # past the codes
+        (((0, codes, 1, 0),), 2, 1),
+        (((0, codes, 1, 0),), -1, 1),
+    ]:
+        with pytest.raises(ValueError):
+            native.gather((voc,), columns, start, stop)
+    spans = [
+        (np.array([4]), np.array([9])),
+        (np.array([3]), np.array([2])),
+        (np.array([-1]), np.array([1])),
+    ]
+    for begin, end in spans:
+        with pytest.raises(ValueError):
+            native.gather(((blob, begin, end),), ((0, None, 0, 0),), 0, 1)
+    with pytest.raises(ValueError):
+        native.gather(((blob, np.array([0, 1]), np.array([1])),), ((0, None, 0, 0),), 0, 1)
+    with pytest.raises(TypeError):
+        native.gather(((blob, np.array([0.0]), np.array([1])),), ((0, None, 0, 0),), 0, 1)
+    with pytest.raises(TypeError):
+        native.gather([voc], ((0, None, 0, 0),), 0, 1)
+    with pytest.raises(TypeError):
+        native.gather(((bytearray(blob), voc[1], voc[2]),), ((0, None, 0, 0),), 0, 1)

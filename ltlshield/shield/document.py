@@ -137,7 +137,7 @@ def document_pieces(
     try:
         head = orjson.dumps(parts.head)
         tail = orjson.dumps(rest)
-        names = _name_texts(parts.mdp.states, orjson.dumps)
+        names = orjson.dumps(parts.mdp.states)  # (all of them: checks they serialize)
         actions = [orjson.dumps(a) for a in parts.table.actions]
         patterns = [orjson.dumps(p) for p in parts.table.patterns]
     except (TypeError, orjson.JSONEncodeError):
@@ -160,20 +160,155 @@ def _pieces(
     support: bool,
     head: bytes,
     tail: bytes,
-    names: list[bytes],
+    whole: bytes,
     actions: list[bytes],
     patterns: list[bytes],
 ) -> Iterator[bytes]:
     import orjson
 
-    name_cell = _NameCell.of(names)
+    from ltlshield.jsonio import compiled
+
+    native = compiled()
     yield head[:-1]
     yield b',"table":'
-    yield from _table_records(parts, name_cell, actions, patterns, orjson.dumps)
-    if support:
-        yield b',"support":'
-        yield from _support_records(parts.mdp, parts.support_states, name_cell, actions)
+    if native is not None and parts.level_values is None:
+        name_vocab = _names_vocab(parts.mdp.states, whole)
+        yield from _table_gathered(native, parts, name_vocab, actions, patterns)
+        if support:
+            yield b',"support":'
+            yield from _support_gathered(
+                native, parts.mdp, parts.support_states, name_vocab, actions
+            )
+    else:
+        name_cell = _NameCell.of(_name_texts(parts.mdp.states, orjson.dumps))
+        yield from _table_records(parts, name_cell, actions, patterns, orjson.dumps)
+        if support:
+            yield b',"support":'
+            yield from _support_records(parts.mdp, parts.support_states, name_cell, actions)
     yield b"," + tail[1:] if len(tail) > 2 else b"}"
+
+
+# ---------------------------------------------------------------- the compiled writer
+#
+# The same records as below, each row's texts concatenated by ``ltlshield._jsonio.gather``
+# (one call per chunk of rows): a column picks, per row, a text of a vocabulary (a blob and
+# each text's span), so there is no fixed-width cell, no NUL padding and no long-name tail.
+
+Vocab = tuple[bytes, np.ndarray, np.ndarray]  # (blob, begin, end): text k = blob[begin[k]:end[k]]
+Column = tuple[int, np.ndarray | None, int, int]  # (vocab, codes, mult, add): codes[i] * mult + add
+
+
+def _names_vocab(names: tuple[str, ...], whole: bytes) -> Vocab:
+    """Each name's JSON text as ``_name_texts`` gives it, as spans of ``whole`` (orjson's
+    dump of all of them) when it holds no escape: then its quotes are the names' own."""
+    if not names or b"\\" in whole:
+        return _vocab(_name_texts(names, _dumps()))
+    quotes = np.flatnonzero(np.frombuffer(whole, dtype=np.uint8) == 34)
+    return whole, quotes[0::2].astype(np.int64), quotes[1::2].astype(np.int64) + 1
+
+
+def _vocab(items: list[bytes]) -> Vocab:
+    """The texts as one blob and their spans."""
+    end = np.cumsum(np.fromiter(map(len, items), dtype=np.int64, count=len(items)))
+    return b"".join(items), end - np.fromiter(map(len, items), np.int64, len(items)), end
+
+
+def _numbers_vocab(values: np.ndarray) -> Vocab | None:
+    """orjson's text of every number of ``values`` (flattened, C order), cut out of one dump
+    at its commas; None if the dump does not hold exactly one text per number."""
+    import orjson
+
+    flat = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+    raw = orjson.dumps(flat, option=orjson.OPT_SERIALIZE_NUMPY)
+    commas = np.flatnonzero(np.frombuffer(raw, dtype=np.uint8) == 44)
+    if len(commas) + 1 != len(flat) or raw[:1] != b"[" or raw[-1:] != b"]":
+        return None
+    begin = np.empty(len(flat), dtype=np.int64)
+    begin[0] = 1
+    begin[1:] = commas + 1
+    end = np.empty(len(flat), dtype=np.int64)
+    end[:-1] = commas
+    end[-1] = len(raw) - 1
+    return raw, begin, end
+
+
+def _gathered(native: Any, vocabs: list[Vocab], columns: list[Column], n: int) -> Iterator[bytes]:
+    """Rows 0..n-1 of the columns, ~``CHUNK_BYTES`` per piece."""
+    width = sum(
+        max(1, len(vocabs[v][0]) // max(1, len(vocabs[v][1]))) for v, *_ in columns
+    )  # mean text widths: a row's expected length
+    step = max(1, CHUNK_BYTES // width)
+    tv, tc = tuple(vocabs), tuple(columns)
+    for a in range(0, n, step):
+        yield native.gather(tv, tc, a, min(n, a + step))
+
+
+def _table_gathered(
+    native: Any, parts: DocumentParts, names: Vocab, actions: list[bytes], patterns: list[bytes]
+) -> Iterator[bytes]:
+    """``_table_records``' bytes by ``gather`` (shields without level values)."""
+    t = parts.table
+    n, n_a = t.values.shape
+    if n == 0:
+        yield b"{}"
+        return
+    if not np.isfinite(t.values).all():
+        raise ValueError(NOT_FINITE)
+    numbers = _numbers_vocab(t.values)
+    if numbers is None:
+        yield from _table_records(parts, _NameCell.of(_texts(names)), actions, patterns, _dumps())
+        return
+    order, keys, starts = _grouped(t.q_of)
+    sep = np.zeros(n, dtype=np.int64)
+    sep[starts] = np.arange(1, len(starts) + 1)
+    openers = [(b"}," if i else b"") + b'"%d":{' % k for i, k in enumerate(keys.tolist())]
+    opening = [b':{"allowed":' + p + b',"values":{' + actions[0] + b":" for p in patterns]
+    between = [b"," + a + b":" for a in actions[1:]]
+    vocabs = [
+        _vocab([b",", *openers]), names, _vocab(opening), numbers, _vocab(between or [b""]),
+        _vocab([b"}}", b'},"fallback":true}']),
+    ]  # fmt: skip
+    columns: list[Column] = [
+        (0, sep, 1, 0),
+        (1, t.s_of[order].astype(np.int64), 1, 0),
+        (2, t.pattern_of[order].astype(np.int64), 1, 0),
+    ]
+    for i in range(n_a):
+        columns.append((3, order, n_a, i))
+        if i + 1 < n_a:
+            columns.append((4, None, 0, i))
+    columns.append((5, t.fallback[order].astype(np.int64), 1, 0))
+    yield b"{"
+    yield from _gathered(native, vocabs, columns, n)
+    yield b"}}"
+
+
+def _support_gathered(
+    native: Any, mdp: MDP, states: np.ndarray, names: Vocab, actions: list[bytes]
+) -> Iterator[bytes]:
+    """``_support_records``' bytes by ``gather``."""
+    s_list = np.asarray(states, dtype=np.int64)
+    if s_list.size == 0:
+        yield b"{}"
+        return
+    lead, name, trail = _support_codes(mdp, s_list)
+    leads = [b"", b"},", b","] + [b"," + a + b":[" for a in actions] + [a + b":[" for a in actions]
+    vocabs = [_vocab(leads), names, _vocab([b"", b":{", b"]"])]
+    columns: list[Column] = [(0, lead, 1, 0), (1, name, 1, 0), (2, trail.astype(np.int32), 1, 0)]
+    yield b"{"
+    yield from _gathered(native, vocabs, columns, len(lead))
+    yield b"}}"
+
+
+def _texts(v: Vocab) -> list[bytes]:
+    blob, begin, end = v
+    return [blob[b:e] for b, e in zip(begin.tolist(), end.tolist(), strict=True)]
+
+
+def _dumps() -> Callable[..., bytes]:
+    import orjson
+
+    return orjson.dumps
 
 
 def _nonempty_rows(mdp: MDP, s_list: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -374,11 +509,26 @@ def _support_records(
     """``{"state": {"action": ["successor", ...], ...}, ...}`` as ``support_of`` builds it,
     as fixed-width records [lead, name, trail]: one opening each state (``},"s":{``) and one
     per successor (``,"a":["t"`` ... ``,"t"]``)."""
-    n_a = mdp.n_actions
     s_list = np.asarray(states, dtype=np.int64)
     if s_list.size == 0:
         yield b"{}"
         return
+    lead, name, trail = _support_codes(mdp, s_list)
+    records = len(lead)
+    leads = [b"", b"},", b","] + [b"," + a + b":[" for a in actions] + [a + b":[" for a in actions]
+    cells: list[Cell] = [
+        (_fixed(leads), lead),
+        (names.head, name),
+        (_fixed([b"", b":{", b"]"]), trail),
+    ]
+    yield b"{"
+    yield from _records(cells, records, (1, names))
+    yield b"}}"
+
+
+def _support_codes(mdp: MDP, s_list: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The support's records [lead, name, trail] as codes (see ``_support_records``)."""
+    n_a = mdp.n_actions
     kept, klen, state_of_row = _nonempty_rows(mdp, s_list)
     total = int(klen.sum())
     offsets = np.cumsum(klen) - klen
@@ -404,12 +554,4 @@ def _support_records(
     name = np.empty(records, dtype=np.int32)
     name[state_at] = s_list
     name[elem_at] = succ
-    leads = [b"", b"},", b","] + [b"," + a + b":[" for a in actions] + [a + b":[" for a in actions]
-    cells: list[Cell] = [
-        (_fixed(leads), lead),
-        (names.head, name),
-        (_fixed([b"", b":{", b"]"]), trail),
-    ]
-    yield b"{"
-    yield from _records(cells, records, (1, names))
-    yield b"}}"
+    return lead, name, trail
