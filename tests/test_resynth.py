@@ -62,11 +62,11 @@ def test_incremental_run_equals_fresh_synthesis(seed: int, horizon: int | None) 
             if horizon is not None:
                 assert g == (allowed, aset, values, fb), key  # finite: the same floats
                 continue
-            # unbounded: values within the solver's tolerance of each other; a decision may
-            # differ only where they are not the same floats (a tie or bound within 1e-10)
+            # unbounded: values within the solver's tolerance of each other, and the same
+            # decisions (the rule's tolerance for unbounded rules, 1e-9, is above what two
+            # solves may differ by: a true tie is one in both, shield/rule.py)
             assert np.allclose(g[2], values, rtol=0.0, atol=2e-10), key
-            if g[2] == values:
-                assert (g[0], g[1], g[3]) == (allowed, aset, fb), key
+            assert (g[0], g[1], g[3]) == (allowed, aset, fb), key
         same_decisions = all(got[k][:2] + got[k][3:] == v[:2] + v[3:] for k, v in want.items())
         for k in STATS:
             if horizon is None and k == "initial_value":

@@ -15,7 +15,7 @@ from test_solve_warm import add_counts, base_counts
 
 import ltlshield.shield.online as online_module
 from ltlshield.mdp.estimate import estimate
-from ltlshield.shield.rule import Rule
+from ltlshield.shield.rule import UNBOUNDED_TIE, Rule
 from ltlshield.shield.skipbound import _changed_product_rows, rows_of
 from ltlshield.shield.skipunbounded import UNBOUNDED_TOL, is_tolerance_safe, unbounded_fixed
 from ltlshield.shield.synthesis import Synthesizer
@@ -96,8 +96,11 @@ def test_the_tolerance_check_sees_decisions_at_the_boundary() -> None:
     else:
         pytest.fail("no random model with a value strictly between 0 and 1")
     p, a = map(int, loose[0])
-    # a rule whose boundary is this Q, within the solvers' tolerance: not safe to skip
-    rule = Rule.max_risk(1.0 - float(q[p, a]) + UNBOUNDED_TOL / 2, horizon=None)
+    # a rule whose boundary (1 - δ - its tie tolerance) is this Q, within the solvers'
+    # tolerance: not safe to skip
+    delta = 1.0 - float(q[p, a]) - UNBOUNDED_TIE + UNBOUNDED_TOL / 2
+    rule = Rule.max_risk(delta, horizon=None)
+    assert rule.tie == UNBOUNDED_TIE
     assert not is_tolerance_safe(st.product, st.Q, rule, st.almost_sure, st.error)
 
 

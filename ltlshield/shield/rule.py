@@ -3,14 +3,27 @@
 A ``Rule`` is almost-sure, max-risk δ or threshold λ, with the solver's horizon and the
 robust confidence (DESIGN.md, Semantics: shield modes). ``Rule.admits`` is the *one* definition
 of "allowed" that synthesis (over the whole product at once), the shield table and the online
-re-check (one action, one product state) all call, with one tolerance (``TIE``):
+re-check (one action, one product state) all call, with one tolerance (``Rule.tie``):
 
 - almost-sure: the action keeps the product in the almost-sure-safe region W;
 - max-risk δ: its safety value Q ≥ 1 − δ;
 - threshold λ: Q ≥ λ · V, V the best action's value in that state (Jansen et al. 2020).
 
-If no action meets the rule the shield allows the safest ones (``table.decide``); that
-fallback is not the rule's business. Standard library and numpy only: the runtime imports it.
+If no action meets the rule the shield allows the safest ones (``table.decide``, ties within
+the same ``Rule.tie``); that fallback is not the rule's business.
+
+**The tolerance is above the solver's error.** Finite horizons: ``TIE`` = 1e-12 (their values
+are exact up to rounding, ``skipbound.rounding(H)`` < TIE / 2 up to H = 30). Unbounded rules:
+``UNBOUNDED_TIE`` = 1e-9, ten times the unbounded solver's tolerance (every solve states
+|V - value| <= error <= 1e-10). With a tolerance below that error a *true* tie (two actions of
+equal value, or Q exactly on 1 - δ) was decided by the solver's noise: a cold solve returned
+0.75 + 1.8e-11 and 0.75 for two tied actions, the incremental solve 0.75 for both, and the
+two paths allowed different sets. Above it a true tie is a tie in every solve (two solves'
+values differ by at most 2e-10 < 1e-9); what is left path-dependent is a band of width
+~4e-10 around the boundary moved by 1e-9, which the skip tests treat as uncertain (their
+widths: error + the full solve's tolerance per value).
+
+Standard library and numpy only: the runtime imports it.
 
 >>> rule = Rule.max_risk(0.1, horizon=5)
 >>> rule.describe()
@@ -32,7 +45,8 @@ import numpy as np
 
 from ltlshield.errors import UserError
 
-TIE = 1e-12  # values closer than this count as equal (rules and "safest" ties)
+TIE = 1e-12  # values closer than this count as equal (rules and "safest" ties), finite H
+UNBOUNDED_TIE = 1e-9  # the same for unbounded rules: 10x the unbounded solver's tolerance
 KINDS = ("almost-sure", "max-risk", "threshold")
 SUPPORTS = ("observed", "unknown", "possible")  # what robust estimation assumes of successors
 DEFAULT_HORIZON = 10
@@ -154,6 +168,12 @@ class Rule:
         """True when the values are worst cases over confidence intervals."""
         return self.confidence is not None
 
+    @property
+    def tie(self) -> float:
+        """The tolerance of every comparison the rule and the fallback make: ``TIE`` for a
+        horizon, ``UNBOUNDED_TIE`` (above the unbounded solver's error) for None."""
+        return TIE if self.horizon is not None else UNBOUNDED_TIE
+
     def admits(self, q: Any, best: Any, almost_sure: Any) -> np.ndarray:
         """The rule, elementwise: may an action of value ``q`` be allowed, where ``best`` is
         the best action's value in its state and ``almost_sure`` whether it keeps the product
@@ -162,9 +182,9 @@ class Rule:
             return np.array(almost_sure, dtype=bool)
         if self.kind == "max-risk":
             assert self.delta is not None
-            return np.asarray(np.asarray(q) >= 1.0 - self.delta - TIE, dtype=bool)
+            return np.asarray(np.asarray(q) >= 1.0 - self.delta - self.tie, dtype=bool)
         assert self.lam is not None
-        return np.asarray(np.asarray(q) >= self.lam * np.asarray(best) - TIE, dtype=bool)
+        return np.asarray(np.asarray(q) >= self.lam * np.asarray(best) - self.tie, dtype=bool)
 
     def mask(self, q_values: np.ndarray, almost_sure: np.ndarray | None = None) -> np.ndarray:
         """bool[n, n_actions]: which actions meet the rule, from Q (n x n_actions) and the

@@ -25,13 +25,14 @@ gives up). Hence e_k(p) <= β_k(p) with β_0 = 0 (V_0, "some action does not vio
 β_k is 0 outside the states within k steps (backwards) of a changed row, so H sparse backups
 over that cone give the bound bQ(p, a) = c(p, a) + P' β_{H-1} of every |Q'_H - Q_H|.
 
-**The decisions** (``Rule.admits`` and ``table.decide``'s fallback, both with tolerance TIE) are
-certain when, for every action of every state in the cone, the interval [Q - bQ, Q + bQ] lies
-on one side of the boundary: ``Q >= 1 - δ - TIE`` (max-risk); ``Q - λ·V >= -TIE`` with V moving
-by at most max_a bQ (threshold); the almost-sure rule reads only the graph (the test requires
-the changed rows' supports to stay the same); in a fallback state (no action meets the rule)
-every pairwise comparison ``Q_a >= Q_b - TIE`` of the safest-actions set must be certain.
-States outside the cone keep their values (docs/solver.md, finite-horizon warm start), so
+**The decisions** (``Rule.admits`` and ``table.decide``'s fallback, both with tolerance TIE =
+``Rule.tie``: 1e-12 with a horizon, 1e-9 for unbounded rules, shield/rule.py) are certain when,
+for every action of every state in the cone, the interval [Q - bQ, Q + bQ] lies on one side of
+the boundary: ``Q >= 1 - δ - TIE`` (max-risk); ``Q - λ·V >= -TIE`` with V moving by at most
+max_a bQ (threshold); the almost-sure rule reads only the graph (the test requires the changed
+rows' supports to stay the same); in a fallback state (no action meets the rule) every pairwise
+comparison ``Q_a >= Q_b - TIE`` of the safest-actions set must be certain. States outside the
+cone keep their values (docs/solver.md, finite-horizon warm start), so
 their decisions are the same. ``rounding(H)`` widens every interval for the floating-point
 rounding of two solves.
 
@@ -104,7 +105,7 @@ from ltlshield.automata.safety import SINK
 from ltlshield.mdp.csr import distinct, entries_of_rows, row_pointer
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
-from ltlshield.shield.rule import TIE, Rule
+from ltlshield.shield.rule import Rule
 from ltlshield.solve.native import online
 from ltlshield.solve.rows import SMALL, reverse_graph
 from ltlshield.solve.warm import affected_depth, backward_closure
@@ -298,7 +299,7 @@ def _exact_compiled(
     max_cone = int(max(MAX_CONE_SHARE * n, MIN_CONE))  # (cone sizes are whole: same test)
     cone, q = np.empty(n, dtype=np.int64), np.empty(min(n, max_cone) * n_a)
     kind = _KINDS[rule.kind]
-    threshold = 1.0 - rule.delta - TIE if kind == 0 and rule.delta is not None else 0.0
+    threshold = 1.0 - rule.delta - rule.tie if kind == 0 and rule.delta is not None else 0.0
     lam = float(rule.lam) if kind == 1 and rule.lam is not None else 0.0
     inputs = (
         product.row_ptr, product.succ, product.prob, product.next_q, region,
@@ -308,7 +309,7 @@ def _exact_compiled(
     )  # fmt: skip
     safe = -1 if rounding_safe is None or callable(rounding_safe) else int(rounding_safe)
     while True:
-        params = (n_a, rule.horizon, kind, threshold, lam, TIE, rounding(rule.horizon), safe,
+        params = (n_a, rule.horizon, kind, threshold, lam, rule.tie, rounding(rule.horizon), safe,
                   SINK, max_cone, bound_first)  # fmt: skip
         status, size, code, by_bound, bound = kernel.exact_check(inputs, (cone, q), params)
         if status != _ASK_SAFE:
@@ -699,15 +700,15 @@ def _same_decisions(
     cone's states (rows of ``q_old``, ``center``, ``b``); else what may differ. With the
     compiled kernels (solve/native.py: ``online``) one ``same_decisions`` pass (the same
     comparisons in the same order)."""
-    n_a = product.n_actions
+    n_a, tie = product.n_actions, rule.tie
     kernel = online()
     if kernel is not None:
         kind = _KINDS[rule.kind]
         admitted = _keeps_region(product, cone, region).ravel() if kind == 2 else _NO_MASK
-        threshold = 1.0 - rule.delta - TIE if kind == 0 and rule.delta is not None else 0.0
+        threshold = 1.0 - rule.delta - tie if kind == 0 and rule.delta is not None else 0.0
         lam = float(rule.lam) if kind == 1 and rule.lam is not None else 0.0
         flat = [np.ascontiguousarray(x, dtype=np.float64).ravel() for x in (q_old, center, b)]
-        code = kernel.same_decisions(kind, n_a, *flat, admitted, threshold, lam, TIE)
+        code = kernel.same_decisions(kind, n_a, *flat, admitted, threshold, lam, tie)
         return _REASONS[code]
     if rule.kind == "almost-sure":  # the graph decides, and the supports did not change
         admitted = _keeps_region(product, cone, region)
@@ -716,7 +717,7 @@ def _same_decisions(
         assert rule.delta is not None
         admitted = rule.admits(center, 0.0, False)
         admitted_old = rule.admits(q_old, 0.0, False)
-        if (np.abs(center - (1.0 - rule.delta - TIE)) <= b).any():
+        if (np.abs(center - (1.0 - rule.delta - tie)) <= b).any():
             return "a rule decision is within the bound"
     else:
         assert rule.lam is not None
@@ -724,21 +725,21 @@ def _same_decisions(
         admitted = rule.admits(center, best, False)
         admitted_old = rule.admits(q_old, q_old.max(axis=1, keepdims=True), False)
         width = b + rule.lam * b.max(axis=1, keepdims=True)
-        if (np.abs(center - rule.lam * best + TIE) <= width).any():
+        if (np.abs(center - rule.lam * best + tie) <= width).any():
             return "a rule decision is within the bound"
     if not np.array_equal(admitted, admitted_old):
         return "a rule decision changes"
     fallback = ~admitted.any(axis=1)
     if fallback.any():
         qf, bf = center[fallback], b[fallback]
-        diff = qf[:, :, None] - qf[:, None, :] + TIE  # Q_a - Q_b + TIE >= 0: a ties with b
+        diff = qf[:, :, None] - qf[:, None, :] + tie  # Q_a - Q_b + tie >= 0: a ties with b
         width = bf[:, :, None] + bf[:, None, :]
         other = ~np.eye(n_a, dtype=bool)  # an action always ties with itself
         if ((np.abs(diff) <= width) & other).any():
             return "a fallback tie is within the bound"
         qo = q_old[fallback]
-        ties_old = qo >= qo.max(axis=1, keepdims=True) - TIE
-        if not np.array_equal(qf >= qf.max(axis=1, keepdims=True) - TIE, ties_old):
+        ties_old = qo >= qo.max(axis=1, keepdims=True) - tie
+        if not np.array_equal(qf >= qf.max(axis=1, keepdims=True) - tie, ties_old):
             return "a fallback's safest actions change"
     return ""
 

@@ -45,12 +45,13 @@ def bool_array(x: Any) -> np.ndarray:
 
 
 def decide(mode: Rule, q_values: np.ndarray, almost_sure: np.ndarray | None = None) -> Decision:
-    """The rule mask, with empty rows replaced by the safest actions (max Q, ties within TIE)."""
+    """The rule mask, with empty rows replaced by the safest actions (max Q, ties within the
+    rule's tolerance ``mode.tie``)."""
     mask = mode.mask(q_values, almost_sure)
     fallback: np.ndarray = np.logical_not(_any_per_row(mask))
     if fallback.any():
         sub = q_values[fallback]
-        mask[fallback] = sub >= sub.max(axis=1, keepdims=True) - TIE
+        mask[fallback] = sub >= sub.max(axis=1, keepdims=True) - mode.tie
     return Decision(mask, fallback)
 
 

@@ -60,6 +60,7 @@ __all__ = ["IncrementalResult", "affected_depth", "incremental_unbounded"]
 MAX_SHARE = 0.5  # beyond this share of the iterated states the full solver is faster ...
 MIN_CONE = 4096  # ... when the cone has more states than this
 SLACK = 1e-15  # certification allows this much floating-point rounding (as safety_values)
+POLICY_WAIT = 64  # turns the policy runner waits after the head start (no work)
 
 
 @dataclass(frozen=True)
@@ -214,7 +215,7 @@ def _policy_runner(
     previous_error: float,
     tol: float,
     attempts: int = 8,
-    wait: int = 64,
+    wait: int | None = None,
 ) -> Runner[np.ndarray]:
     """Policy iteration on U (a solve/race.py runner, in place in ``x``): the greedy policy
     of ``x`` on U, its values by one linear solve (the states outside U held), one
@@ -226,7 +227,7 @@ def _policy_runner(
     actions outside W. It waits ``wait`` turns first (no work: counted as sweeps by the
     race), so cones the sweeps certify soon keep their values. ``attempts`` steps without a
     certificate: gives up."""
-    for _ in range(wait):  # its turns in the race while the sweeping runners may finish
+    for _ in range(POLICY_WAIT if wait is None else wait):  # the sweeping runners may finish
         yield None
     n_a, m = product.n_actions, U.size
     rows_of = rows_matvec(product)((U[:, None] * n_a + np.arange(n_a)).ravel())
