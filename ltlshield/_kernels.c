@@ -1667,6 +1667,100 @@ done:
     return result;
 }
 
+/* ---- band_solve: the linear solve of one policy's chain (incremental cone) -------------- */
+
+/* (I - P) x = b on band storage a (row i, column j at a[i * w + j - i + kl], w = kl + ku + 1),
+ * Gaussian elimination without pivoting (I - P is a nonsingular M-matrix when no set is
+ * closed under the policy: every pivot stays positive and the fill stays in the band), then
+ * back substitution; x holds b on entry.  Returns 0, or 1 when a pivot is not positive or a
+ * value not finite (the caller solves otherwise). */
+static int band_loop(Py_ssize_t m, Py_ssize_t kl, Py_ssize_t ku, double *a, double *x) {
+    Py_ssize_t w = kl + ku + 1;
+    for (Py_ssize_t k = 0; k < m; k++) {
+        double pivot = a[k * w + kl];
+        if (!(pivot > 0.0) || !isfinite(pivot)) return 1;
+        Py_ssize_t last = k + kl < m - 1 ? k + kl : m - 1, right = k + ku < m - 1 ? k + ku : m - 1;
+        for (Py_ssize_t i = k + 1; i <= last; i++) {
+            double l = a[i * w + k - i + kl] / pivot;
+            if (l == 0.0) continue;
+            double *ri = a + i * w - i + kl;  /* ri[j] is A[i][j] */
+            const double *rk = a + k * w - k + kl;
+            for (Py_ssize_t j = k + 1; j <= right; j++) ri[j] -= l * rk[j];
+            x[i] -= l * x[k];
+        }
+    }
+    for (Py_ssize_t i = m - 1; i >= 0; i--) {
+        const double *ri = a + i * w - i + kl;
+        Py_ssize_t right = i + ku < m - 1 ? i + ku : m - 1;
+        double s = x[i];
+        for (Py_ssize_t j = i + 1; j <= right; j++) s -= ri[j] * x[j];
+        x[i] = s / ri[i];
+        if (!isfinite(x[i])) return 1;
+    }
+    return 0;
+}
+
+static const char band_solve_doc[] =
+    "band_solve(kl, ku, row, col, prob, b, work, x) -> bool\n\n"
+    "x = P x + b for the m x m substochastic P (m = len(b)) given by its entries: A = I - P\n"
+    "(entries row[k], col[k], weight prob[k]; duplicates add up) with every entry within the\n"
+    "band -kl <= col - row <= ku, stored in work (float64, at least m * (kl + ku + 1), any\n"
+    "contents), solved by Gaussian elimination without pivoting (I - P is an M-matrix when no\n"
+    "set is closed under the policy; solve/incremental.py's policy runner) into x (float64,\n"
+    "len m).  Returns False when a pivot is not positive or a value not finite (x then holds\n"
+    "garbage).  row, col int32 or int64, prob float64; indices and the band are checked\n"
+    "(ValueError).";
+
+static PyObject *band_solve(PyObject *self, PyObject *args) {
+    Py_ssize_t kl, ku;
+    PyObject *o[6];
+    if (!PyArg_ParseTuple(args, "nnOOOOOO", &kl, &ku, &o[0], &o[1], &o[2], &o[3], &o[4], &o[5]))
+        return NULL;
+    Buf row = {0}, col = {0}, prob = {0}, b = {0}, work = {0}, x = {0};
+    Arg arrays[] = {
+        {o[0], &row, 'i', 0, "row"},   {o[1], &col, 'i', 0, "col"},
+        {o[2], &prob, 'd', 0, "prob"}, {o[3], &b, 'd', 0, "b"},
+        {o[4], &work, 'd', 1, "work"}, {o[5], &x, 'd', 1, "x"},
+    };
+    PyObject *result = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t m = len_of(&b), k = len_of(&row);
+    if (kl < 0 || ku < 0 || kl >= (m > 0 ? m : 1) || ku >= (m > 0 ? m : 1) ||
+        len_of(&col) != k || len_of(&prob) != k || len_of(&x) != m ||
+        len_of(&work) / (kl + ku + 1) < m) {
+        PyErr_SetString(PyExc_ValueError,
+                        "band_solve: expected 0 <= kl, ku < len(b), row, col and prob of one "
+                        "length, len(x) == len(b), len(work) >= len(b) * (kl + ku + 1)");
+        goto done;
+    }
+    Py_ssize_t w = kl + ku + 1;
+    for (Py_ssize_t e = 0; e < k; e++) {
+        int64_t i = at(&row, e), j = at(&col, e);
+        if (i < 0 || i >= m || j < 0 || j >= m || j - i < -kl || j - i > ku) {
+            PyErr_Format(PyExc_ValueError,
+                         "band_solve: entry %zd (row %lld, column %lld) outside the %zd x %zd "
+                         "matrix or its band", e, (long long)i, (long long)j, m, m);
+            goto done;
+        }
+    }
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    double *a = work.view.buf, *xv = x.view.buf;
+    const double *pv = prob.view.buf, *bv = b.view.buf;
+    memset(a, 0, (size_t)m * (size_t)w * sizeof(double));
+    for (Py_ssize_t i = 0; i < m; i++) a[i * w + kl] = 1.0, xv[i] = bv[i];
+    for (Py_ssize_t e = 0; e < k; e++) {
+        int64_t i = at(&row, e), j = at(&col, e);
+        a[i * w + (j - i) + kl] -= pv[e];
+    }
+    rc = band_loop(m, kl, ku, a, xv);
+    Py_END_ALLOW_THREADS
+    result = PyBool_FromLong(rc == 0);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"max_backup", (PyCFunction)(void (*)(void))max_backup, METH_VARARGS | METH_KEYWORDS,
      max_backup_doc},
@@ -1681,6 +1775,7 @@ static PyMethodDef methods[] = {
     {"normalize_rows", normalize_rows, METH_VARARGS, normalize_rows_doc},
     {"ranked_keys", ranked_keys, METH_VARARGS, ranked_keys_doc},
     {"reach_rows", reach_rows, METH_VARARGS, reach_rows_doc},
+    {"band_solve", band_solve, METH_VARARGS, band_solve_doc},
     {NULL, NULL, 0, NULL},
 };
 

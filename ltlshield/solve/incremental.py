@@ -42,13 +42,15 @@ below the 1e-15 rounding slack) the caller solves in full.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.product import ProductMDP
-from ltlshield.solve.layout import Iterator, Layout, make_layout
+from ltlshield.solve import native
+from ltlshield.solve.layout import MIN_CHUNK, Iterator, Layout, make_layout
 from ltlshield.solve.qualitative import positive_region
 from ltlshield.solve.race import Runner, race
 from ltlshield.solve.rows import rows_matvec
@@ -60,7 +62,10 @@ __all__ = ["IncrementalResult", "affected_depth", "incremental_unbounded"]
 MAX_SHARE = 0.5  # beyond this share of the iterated states the full solver is faster ...
 MIN_CONE = 4096  # ... when the cone has more states than this
 SLACK = 1e-15  # certification allows this much floating-point rounding (as safety_values)
-POLICY_WAIT = 64  # turns the policy runner waits after the head start (no work)
+POLICY_WAIT = 0  # turns the policy runner waits after the head start (no work)
+POLICY_STEPS = 16  # the policy runner's steps (a solve or, once frozen, a sweep) before it gives up
+KEEP = SLACK / 4  # the policy runner keeps an action no other beats by more than this
+BAND_WORK = 1 << 24  # band_solve up to this many multiply-adds (~10 ms), else scipy's LU
 
 
 @dataclass(frozen=True)
@@ -152,33 +157,91 @@ def _solve_cone(
     max_iterations: int,
 ) -> tuple[np.ndarray, int] | None:
     """Gauss-Seidel on U (the others held), then certified bounds (module docstring); the
-    midpoint on U (product order) and the sweeps used, or None. Two runners race
-    (solve/race.py): plain sweeps from the previous values y and monotone ones from 0 on U
+    midpoint on U (product order) and the sweeps used, or None. Three runners race
+    (solve/race.py): plain sweeps from the previous values y, monotone ones from 0 on U
     (below the fixpoint: they cannot stall above it the way a guess of 1 for states that
-    left W can); the first to certify wins."""
+    left W can) and policy iteration (``_policy_runner``); the first to certify wins."""
     n = product.n_states
-    order_rank = np.zeros(n, dtype=np.int64)
-    order_rank[U] = rank
-    layout = make_layout(product, U, order_rank)
-    x = layout.to_internal(y)
-    outside = np.zeros(n, dtype=bool)
-    outside[todo] = True
-    outside[U] = False
-    held = layout.to_internal(outside.astype(np.float64)) > 0  # unaffected iterated states
+    cone = _Cone(product, U, rank)
+    x = np.array(y, dtype=np.float64)
+    held = np.zeros(n, dtype=bool)  # the unaffected iterated states
+    held[todo] = True
+    held[U] = False
     low = x.copy()
-    low[layout.todo] = 0.0
+    low[U] = 0.0
     exact = x.copy()
     runners = [
-        _cone_runner(layout, x, held, previous_error, tol, monotone=False),
-        _cone_runner(layout, low, held, previous_error, tol, monotone=True),
-        _policy_runner(product, layout, exact, U, held, previous_error, tol),
+        _cone_runner(cone, x, held, previous_error, tol, monotone=False),
+        _cone_runner(cone, low, held, previous_error, tol, monotone=True),
+        _policy_runner(product, cone, exact, U, held, previous_error, tol),
     ]
     won, iterations = race(runners, max_iterations)
     return None if won is None else (won, iterations)
 
 
+class _Cone:
+    """The Bellman operator G on the cone's iterated states U, the other states held at the
+    vector's values, for the runners: ``backup(x)`` (G(x) on ``states``, U in some order)
+    and ``sweeper()`` (a sweep in place, returning max |change|). Vectors are product-order
+    float64.
+
+    Compiled (``max_backup`` with ``out``: one Jacobi backup over the product's own rows,
+    no copy) when U fits one chunk of the layout: there the layout's "Gauss-Seidel" sweep
+    is a Jacobi step too (solve/layout.py computes a chunk from the values before it), with
+    the same floats (each row summed in entry order from 0.0), so both paths give the same
+    values. Otherwise the layout's chunked sweeps (``Iterator.gauss_seidel``)."""
+
+    def __init__(self, product: ProductMDP, U: np.ndarray, rank: np.ndarray) -> None:
+        kernel = native.kernels()
+        ptr = product.row_ptr
+        self._kernel = kernel if kernel is not None and U.size <= MIN_CHUNK else None
+        if ptr.dtype != np.int64 or U.size == 0:
+            self._kernel = None
+        self.layout: Layout | None = None
+        if self._kernel is not None:
+            self.states = np.asarray(U, dtype=np.int64)
+            self._rows = (ptr, product.succ, product.prob, product.n_actions)
+            self._out = np.empty(U.size)
+            return
+        order_rank = np.zeros(product.n_states, dtype=np.int64)
+        order_rank[U] = rank
+        self.layout = make_layout(product, U, order_rank)
+        self.states = self.layout.todo
+
+    def backup(self, x: np.ndarray) -> np.ndarray:
+        """G(x) on ``states`` (the compiled path: a buffer the next call overwrites)."""
+        if self._kernel is None:
+            assert self.layout is not None
+            return Iterator(self.layout).jacobi(x, skip=False)[self.states]
+        ptr, succ, prob, n_a = self._rows
+        self._kernel.max_backup(self.states, ptr, succ, prob, n_a, x, self._out)
+        return self._out
+
+    def sweeper(self) -> Callable[[np.ndarray, bool], float]:
+        """A sweep function ``(x, monotone) -> max |change|`` (in place; ``monotone``: never
+        lowers a value). The layout's keeps which chunks changed, so one per runner."""
+        if self._kernel is None:
+            assert self.layout is not None
+            it = Iterator(self.layout)
+            return lambda x, monotone: it.gauss_seidel(x, monotone=monotone)
+        t = self.states
+
+        def sweep(x: np.ndarray, monotone: bool) -> float:
+            vals = self.backup(x)
+            old = x[t]
+            if monotone:
+                np.maximum(vals, old, out=vals)
+            change = np.abs(vals - old)
+            delta = float(change.max()) if change.size else 0.0
+            if delta > 0.0:
+                x[t] = vals
+            return delta
+
+        return sweep
+
+
 def _cone_runner(
-    layout: Layout,
+    cone: _Cone,
     x: np.ndarray,
     held: np.ndarray,
     previous_error: float,
@@ -191,13 +254,13 @@ def _cone_runner(
     one moves U by at most the threshold; then ``x -+ s`` on U (s = max(tol/2, e)) and ``x
     -+ e`` on the held states, certified by one Jacobi step each, give the midpoint (product
     order). ``attempts`` failed certificates, the threshold shrinking 16-fold each: gives up."""
-    it = Iterator(layout)
+    sweep = cone.sweeper()
     shift = max(tol / 2.0, previous_error)  # never below the held states' own error
     threshold = tol / 4.0
     while attempts > 0:
-        delta = it.gauss_seidel(x, monotone=monotone)
+        delta = sweep(x, monotone)
         if delta <= threshold:
-            mid = _certify(layout, x, held, shift, previous_error)
+            mid = _certify(cone, x, held, shift, previous_error)
             if mid is not None:
                 yield mid
                 return
@@ -208,13 +271,13 @@ def _cone_runner(
 
 def _policy_runner(
     product: ProductMDP,
-    layout: Layout,
+    cone: _Cone,
     x: np.ndarray,
     U: np.ndarray,
     held: np.ndarray,
     previous_error: float,
     tol: float,
-    attempts: int = 8,
+    attempts: int | None = None,
     wait: int | None = None,
 ) -> Runner[np.ndarray]:
     """Policy iteration on U (a solve/race.py runner, in place in ``x``): the greedy policy
@@ -224,30 +287,50 @@ def _policy_runner(
     step) both sweeping runners need 10^4 sweeps (docs/solver.md, "At 300 000 steps"); the
     greedy policy's exact values are the fixpoint once the policy is optimal, a few steps in.
     No policy on U is singular: a set closed under it would be an end component of enabled
-    actions outside W. It waits ``wait`` turns first (no work: counted as sweeps by the
-    race), so cones the sweeps certify soon keep their values. ``attempts`` steps without a
-    certificate: gives up."""
+    actions outside W.
+
+    Rounding: a state keeps its action unless another beats it by more than ``KEEP`` (a
+    quarter of the certificate's slack), and once a policy comes back (two policies whose
+    solves each make the other look better by rounding-level gains: the solve of a nearly
+    singular chain is accurate only to ~1e-13) it is frozen: later steps only sweep, which
+    settles the solve's rounding into the floats the certificate computes (one sweep took the
+    worst residual from 1.6e-15 to 1.1e-16 on a captured MiniGrid cone). It waits ``wait``
+    turns first (default ``POLICY_WAIT`` = 0: no work, counted as sweeps by the race; 64
+    before ties were decided with the unbounded tolerance, shield/rule.py). ``attempts``
+    steps (default ``POLICY_STEPS``) without a certificate: gives up."""
     for _ in range(POLICY_WAIT if wait is None else wait):  # the sweeping runners may finish
         yield None
     n_a, m = product.n_actions, U.size
     rows_of = rows_matvec(product)((U[:, None] * n_a + np.arange(n_a)).ravel())
     pos = np.full(product.n_states, -1, dtype=np.int64)
     pos[U] = np.arange(m)
-    it = Iterator(layout)
+    sweep = cone.sweeper()
     shift = max(tol / 2.0, previous_error)
-    for _ in range(attempts):
-        choice = rows_of(x).reshape(m, n_a).argmax(axis=1)
-        idx, length = entries_of_rows(product.row_ptr, U * n_a + choice)
-        succ, prob = product.succ[idx].astype(np.int64), product.prob[idx]
-        row = np.repeat(np.arange(m), length)
-        inside = pos[succ] >= 0
-        b = np.bincount(row[~inside], prob[~inside] * x[succ[~inside]], minlength=m)
-        sol = _solve_chain(m, row[inside], pos[succ[inside]], prob[inside], b)
-        if sol is None:
-            return  # (cannot happen by the argument above; the sweeping runners go on)
-        x[U] = np.clip(sol, 0.0, 1.0)
-        it.gauss_seidel(x)
-        mid = _certify(layout, x, held, shift, previous_error)
+    every = np.arange(m)
+    choice: np.ndarray | None = None
+    solved: set[bytes] = set()  # the policies solved so far
+    frozen = False  # a policy came back (rounding-level gains): only sweeps from here on
+    for _ in range(POLICY_STEPS if attempts is None else attempts):
+        q = rows_of(x).reshape(m, n_a)
+        best = q.argmax(axis=1)
+        if choice is not None:  # the policy stays where no action is better beyond rounding
+            best = np.where(q[every, choice] >= q[every, best] - KEEP, choice, best)
+        if not frozen and (choice is None or not np.array_equal(best, choice)):
+            key = best.tobytes()
+            frozen = key in solved
+            solved.add(key)
+            choice = best  # a new policy: its values (else x is its values but for rounding)
+            idx, length = entries_of_rows(product.row_ptr, U * n_a + choice)
+            succ, prob = product.succ[idx].astype(np.int64), product.prob[idx]
+            row = np.repeat(every, length)
+            inside = pos[succ] >= 0
+            b = np.bincount(row[~inside], prob[~inside] * x[succ[~inside]], minlength=m)
+            sol = _solve_chain(m, row[inside], pos[succ[inside]], prob[inside], b)
+            if sol is None:
+                return  # (cannot happen by the argument above; the sweeping runners go on)
+            x[U] = np.clip(sol, 0.0, 1.0)
+        sweep(x, False)  # (settles the solve's rounding: the certificate's own floats)
+        mid = _certify(cone, x, held, shift, previous_error)
         if mid is not None:
             yield mid
             return
@@ -257,10 +340,23 @@ def _policy_runner(
 def _solve_chain(
     m: int, row: np.ndarray, col: np.ndarray, prob: np.ndarray, b: np.ndarray
 ) -> np.ndarray | None:
-    """x = P x + b for the m x m substochastic P given by its entries, by scipy's sparse LU
-    (``spsolve``: single-threaded; numpy's dense solve, multi-threaded OpenBLAS, cost 4x
-    the CPU time in the MiniGrid run on a busy machine); None if singular. scipy.sparse is
-    imported here, the first time a cone needs this runner."""
+    """x = P x + b for the m x m substochastic P given by its entries; None if singular.
+
+    With the compiled kernels, ``band_solve`` (ltlshield/_kernels.c): Gaussian elimination
+    without pivoting on the band of I - P in the given (product) order, which is narrow on
+    the cones met online (MiniGrid LavaCrossingS9N1 at 300 000 steps: kl + ku 17.5 median,
+    at most 38 + 23 for 287 states); I - P is a nonsingular M-matrix (no set closed under the
+    policy), so the pivots stay positive. Otherwise, or when the band costs more than
+    ``BAND_WORK`` multiply-adds or a pivot fails, scipy's sparse LU (``spsolve``:
+    single-threaded; numpy's dense solve runs multi-threaded OpenBLAS, 4x the CPU time in
+    the MiniGrid run on a busy machine), imported here the first time it is needed (0.3 s)."""
+    kernel = native.kernels()
+    if kernel is not None and m > 0:
+        kl, ku = int((row - col).max(initial=0)), int((col - row).max(initial=0))
+        if m * (kl + 1) * (ku + 1) <= BAND_WORK:
+            x = np.empty(m)
+            if kernel.band_solve(kl, ku, row, col, prob, b, np.empty(m * (kl + ku + 1)), x):
+                return x
     from scipy.sparse import csc_matrix, identity
     from scipy.sparse.linalg import spsolve
 
@@ -271,25 +367,25 @@ def _solve_chain(
 
 
 def _certify(
-    layout: Layout, x: np.ndarray, held: np.ndarray, shift: float, previous_error: float
+    cone: _Cone, x: np.ndarray, held: np.ndarray, shift: float, previous_error: float
 ) -> np.ndarray | None:
     """``x -+ shift`` on U and ``x -+ previous_error`` on the held states, certified by one
     Jacobi step each (module docstring): the midpoint (product order), or None."""
-    t = layout.todo
+    t = cone.states
     lo, hi = x.copy(), x.copy()
     lo[t] = np.maximum(x[t] - shift, 0.0)
     hi[t] = np.minimum(x[t] + shift, 1.0)
     lo[held] = np.maximum(x[held] - previous_error, 0.0)
     hi[held] = np.minimum(x[held] + previous_error, 1.0)
-    if not (_step_ok(layout, lo, True) and _step_ok(layout, hi, False)):
+    if not (_step_ok(cone, lo, True) and _step_ok(cone, hi, False)):
         return None
     mid = x.copy()
     mid[t] = (lo[t] + hi[t]) / 2.0
-    return layout.to_product(mid)
+    return mid
 
 
-def _step_ok(layout: Layout, x: np.ndarray, below: bool) -> bool:
+def _step_ok(cone: _Cone, x: np.ndarray, below: bool) -> bool:
     """One full Jacobi step on U: G(x) >= x (x below the fixpoint) or G(x) <= x (above)."""
-    t = layout.todo
-    gx = Iterator(layout).jacobi(x, skip=False)[t]
+    t = cone.states
+    gx = cone.backup(x)
     return bool((gx >= x[t] - SLACK).all() if below else (gx <= x[t] + SLACK).all())

@@ -185,14 +185,18 @@ def update_positive(
     reverse: Reverse,
 ) -> np.ndarray | None:
     """``positive_region(product, region)`` (the states with a path into W) from the previous
-    product's, when no previous state left W (None otherwise: the caller computes it).
+    product's; None when it cannot tell (the caller computes it).
 
-    Transitions were only added and W only grew, so the positive region only grows: by the
-    states that joined W and the changed or new states with a successor in it, then
-    backwards from those."""
-    if (np.asarray(previous_region, dtype=bool) & ~region[:n_old]).any():
-        return None
+    Transitions were only added, so the positive region only grows: by the states that
+    joined W and the changed or new states with a successor in it, then backwards from
+    those. States that left W (a violation's skip test: a row of W leaks now) keep that
+    argument when each of them still reaches the new W, checked on their own rows
+    (``_leavers_positive``): every old path into W then ends in the new W or in a leaver
+    that reaches it; otherwise None."""
     n, n_a = product.n_states, product.n_actions
+    left = np.flatnonzero(np.asarray(previous_region, dtype=bool) & ~region[:n_old])
+    if left.size and not _leavers_positive(product, left, region):
+        return None
     pos = np.zeros(n, dtype=bool)
     pos[:n_old] = previous_positive
     fresh = region & ~pos
@@ -211,3 +215,24 @@ def update_positive(
         frontier = states[~pos[states]]
         pos[frontier] = True
     return pos
+
+
+def _leavers_positive(product: ProductMDP, leavers: np.ndarray, region: np.ndarray) -> bool:
+    """Whether every state of ``leavers`` has a path into ``region`` (W) through leavers:
+    rounds of "some row has a successor in W or in a leaver found so far" (violating rows
+    have no successors). Leavers whose paths into W leave the set are not found (False:
+    the caller computes the positive region in full)."""
+    n_a = product.n_actions
+    sure = np.asarray(region, dtype=bool).copy()
+    todo = leavers
+    while todo.size:
+        rows = (todo[:, None] * n_a + np.arange(n_a)).ravel()
+        at, length = entries_of_rows(product.row_ptr, rows)
+        hit = np.zeros(rows.size, dtype=bool)
+        hit[np.repeat(np.arange(rows.size), length)[sure[product.succ[at]]]] = True
+        ok = hit.reshape(-1, n_a).any(axis=1)
+        if not ok.any():
+            return False
+        sure[todo[ok]] = True
+        todo = todo[~ok]
+    return True
