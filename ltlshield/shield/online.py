@@ -390,12 +390,11 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         counts = self.counts()
         self._skipper.settle(self._synth)  # what absorbed skips deferred (shield/absorb.py)
         self._synth.initial_states = tuple(self._starts)
-        absorbed = (self._pending | self._retabled) - fresh - self._unabsorbed
-        taken, settled = online_base.taken_rows(rows | self._retabled, absorbed)
+        taken, settled, rebased = self._run_rows(rows, fresh)  # (with the re-tabled rows)
         new = self._synth.run(counts, changed_rows=taken, settled_rows=settled)
         seconds = time.perf_counter() - start
         changed, decisions = table_changes(old, new)
-        self._set_table(new, online_base.sorted_rows(rows) if self._retabled else taken)
+        self._set_table(new, rebased)
         self._rebind(new)  # same (s, q), counters kept
         info = new.stats.get("warm_start", {})
         warm, recomputed = bool(info.get("used", False)), int(info.get("recomputed_states", 0))

@@ -12,8 +12,10 @@ no warm solve. The table equals a full synthesis's from the current counts
 ``retabled`` set.
 
 The solver state's counts stay those of the last ``Synthesizer.run``: the rows a re-tabled
-table absorbed are kept (``_retabled``) and handed to the next run with the pending ones
-(``changed_rows``; settled, not estimated again, unless they changed since).
+table absorbed are kept (``_retabled``, marks over the MDP rows: at 300 000 MiniGrid steps
+they cover ~20 000 of ~23 000 rows between two runs, too many for set unions per trigger)
+and handed to the next run with the pending ones (``_run_rows``: ``changed_rows``; settled,
+not estimated again, unless they changed since).
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from __future__ import annotations
 import time
 import weakref
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from ltlshield.shield import online_base
 from ltlshield.shield.online_cursor import OnlineCursor, Resynthesis, _NotStarted
@@ -30,8 +34,6 @@ from ltlshield.shield.runtime import ShieldTable
 from ltlshield.shield.skipunbounded import OnlineSkipper
 
 if TYPE_CHECKING:
-    import numpy as np
-
     from ltlshield.shield.synthesis import Synthesizer
 
 __all__ = ["OnlineRetabling"]
@@ -46,9 +48,13 @@ class OnlineRetabling(OnlineSaving):
     _skipper: OnlineSkipper
     _cursors: weakref.WeakSet[OnlineCursor]
     _unabsorbed: set[int]
-    # rows absorbed by tables installed without a run (``_retable``; set by ``_set_table``):
-    # new to the solver state's counts, handed to the next run with the pending ones
-    _retabled: set[int]
+    # rows absorbed by tables installed without a run (``_retable``; cleared by
+    # ``_set_table``), as marks over the MDP rows (rows past its end: not marked): new to
+    # the solver state's counts, handed to the next run with the pending ones
+    _retabled: np.ndarray
+    _pending: set[int]
+    _states: list[str]
+    _n_actions: int
 
     def _set_table(self, table: ShieldTable, rows: np.ndarray) -> None:
         """Install a new table; the value check counts samples of ``rows`` (sorted, distinct)
@@ -57,7 +63,7 @@ class OnlineRetabling(OnlineSaving):
         self._dirty.clear()
         self._pending.clear()
         self._unabsorbed.clear()
-        self._retabled = set()
+        self._retabled = _NO_MARKS
         self._rebase(rows)
         self._new_states = False
 
@@ -90,12 +96,14 @@ class OnlineRetabling(OnlineSaving):
         if got is None:
             return False
         new, rewritten = got
-        rows = fresh | self._pending
+        rows = self._pending  # (taken, not copied: _set_table starts the next one)
+        rows |= fresh
+        self._pending = set()
         retabled = self._retabled  # (the state's counts: still the last run's)
         changed, decisions = table_changes(old, new, rewritten)
-        self._set_table(new, online_base.sorted_rows(rows))
-        retabled |= rows  # (in place: O(rows), not O(every row since the last run))
-        self._retabled = retabled
+        at = online_base.sorted_rows(rows)
+        self._set_table(new, at)
+        self._retabled = _marked(retabled, at, len(self._states) * self._n_actions)
         self._rebind(new)
         seconds = time.perf_counter() - start
         recomputed = int(new.stats["warm_start"]["recomputed_states"])
@@ -103,3 +111,38 @@ class OnlineRetabling(OnlineSaving):
                             "incremental", decisions, retabled=True)  # fmt: skip
         self.log.append(entry)
         return True
+
+    def _run_rows(
+        self, rows: set[int], fresh: set[int]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A re-synthesis's ``changed_rows`` and ``settled_rows`` (sorted) and the rows its
+        table re-bases: ``rows`` (fresh and pending) and the re-tabled ones, of which the
+        pending and re-tabled rows not fresh and absorbed (``_unabsorbed``: not) are
+        settled; the value check re-bases ``rows`` (the re-tabled ones were re-based when
+        their tables were installed)."""
+        absorbed = self._pending - fresh - self._unabsorbed
+        if not self._retabled.any():
+            taken, settled = online_base.taken_rows(rows, absorbed)
+            return taken, settled, taken
+        n_rows = len(self._states) * self._n_actions
+        at = online_base.sorted_rows(rows)
+        marks = _marked(self._retabled.copy(), at, n_rows)
+        taken = np.flatnonzero(marks)
+        # settled: re-tabled or absorbed pending rows, not fresh, not unabsorbed
+        marks = _marked(self._retabled.copy(), online_base.sorted_rows(absorbed), n_rows)
+        marks[online_base.sorted_rows(fresh | self._unabsorbed)] = False
+        return taken, np.flatnonzero(marks), at
+
+
+_NO_MARKS = np.zeros(0, dtype=bool)  # (never written: _marked copies it to grow it)
+
+
+def _marked(marks: np.ndarray, rows: np.ndarray, n_rows: int) -> np.ndarray:
+    """``marks`` (bool over rows; written in place when long enough) with ``rows`` (sorted,
+    below ``n_rows``) marked, grown to ``n_rows`` when shorter."""
+    if marks.shape[0] < n_rows:
+        grown = np.zeros(n_rows, dtype=bool)
+        grown[: marks.shape[0]] = marks
+        marks = grown
+    marks[rows] = True
+    return marks
