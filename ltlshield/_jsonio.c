@@ -568,12 +568,511 @@ done:
     return out;
 }
 
+/* ------------------------------------------------------------------ shield.json */
+
+/* A generic cursor over data[0:n] (the shield readers). */
+typedef struct {
+    const uint8_t *d;
+    Py_ssize_t n;
+} Text;
+
+static inline Py_ssize_t ws(const Text *t, Py_ssize_t i) {
+    while (i < t->n && IS_WS(t->d[i])) i++;
+    return i;
+}
+
+/* A string at i without backslash or control character, its bytes valid UTF-8 (RFC 3629:
+ * no overlong form, no surrogate, at most U+10FFFF): the offset after its closing quote
+ * (its bytes [i + 1, end - 1)), or -1. */
+static Py_ssize_t string_at(const Text *t, Py_ssize_t i) {
+    if (i >= t->n || t->d[i] != '"') return -1;
+    Py_ssize_t j = i + 1;
+    while (j < t->n) {
+        uint8_t c = t->d[j];
+        if (c == '"') return j + 1;
+        if (c == '\\' || c < 0x20) return -1;
+        if (c < 0x80) {
+            j++;
+            continue;
+        }
+        int more;
+        uint32_t cp;
+        if (c >= 0xC2 && c <= 0xDF) {
+            more = 1;
+            cp = c & 0x1F;
+        } else if (c >= 0xE0 && c <= 0xEF) {
+            more = 2;
+            cp = c & 0x0F;
+        } else if (c >= 0xF0 && c <= 0xF4) {
+            more = 3;
+            cp = c & 0x07;
+        } else {
+            return -1;
+        }
+        if (j + more >= t->n) return -1;
+        for (int k = 1; k <= more; k++) {
+            uint8_t x = t->d[j + k];
+            if ((x & 0xC0) != 0x80) return -1;
+            cp = (cp << 6) | (x & 0x3F);
+        }
+        if ((more == 2 && (cp < 0x800 || (cp >= 0xD800 && cp <= 0xDFFF))) ||
+            (more == 3 && (cp < 0x10000 || cp > 0x10FFFF)))
+            return -1;
+        j += more + 1;
+    }
+    return -1;
+}
+
+#define MAX_DEPTH 64
+
+PyDoc_STRVAR(names_value_end_doc,
+"names_value_end(data, start) -> int\n\n"
+"The offset just past the JSON value at data[start] when it is made of objects, arrays and\n"
+"strings only (strings without backslash or control character, valid UTF-8; at most 64\n"
+"levels deep; JSON whitespace between tokens), as shield.json's support is; else -1.");
+
+static PyObject *names_value_end(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_buffer data;
+    Py_ssize_t start, end = -1;
+    if (!PyArg_ParseTuple(args, "y*n", &data, &start)) return NULL;
+    Text t = {data.buf, data.len};
+    if (start >= 0 && start < data.len) {
+        Py_BEGIN_ALLOW_THREADS
+        char stack[MAX_DEPTH];
+        int depth = 0;
+        Py_ssize_t i = start;
+        for (;;) { /* at a value */
+            i = ws(&t, i);
+            if (i >= t.n) break;
+            uint8_t c = t.d[i];
+            if (c == '{' || c == '[') {
+                if (depth == MAX_DEPTH) break;
+                stack[depth++] = (char)c;
+                i = ws(&t, i + 1);
+                if (i < t.n && t.d[i] == (c == '{' ? '}' : ']')) {
+                    depth--;
+                    i++;
+                    goto after;
+                }
+                if (c == '{') {
+                    i = string_at(&t, i);
+                    if (i < 0) break;
+                    i = ws(&t, i);
+                    if (i >= t.n || t.d[i] != ':') break;
+                    i++;
+                }
+                continue;
+            }
+            if (c != '"') break;
+            i = string_at(&t, i);
+            if (i < 0) break;
+        after: /* after a value: ',' and the next member, or the container's end */
+            for (;;) {
+                if (depth == 0) {
+                    end = i;
+                    goto out;
+                }
+                i = ws(&t, i);
+                if (i >= t.n) goto out;
+                char open = stack[depth - 1];
+                if (t.d[i] == (open == '{' ? '}' : ']')) {
+                    depth--;
+                    i++;
+                    continue;
+                }
+                if (t.d[i] != ',') goto out;
+                i = ws(&t, i + 1);
+                if (open == '{') {
+                    i = string_at(&t, i);
+                    if (i < 0) goto out;
+                    i = ws(&t, i);
+                    if (i >= t.n || t.d[i] != ':') goto out;
+                    i++;
+                }
+                break;
+            }
+        }
+    out:;
+        Py_END_ALLOW_THREADS
+    }
+    PyBuffer_Release(&data);
+    return PyLong_FromSsize_t(end);
+}
+
+/* A JSON number at i, as a double exactly as a correctly rounded parser reads it, when the
+ * fast path can prove it (at most 19 significant digits forming an integer below 2^53, and
+ * a power of ten of at most 22: one exact operation); the offset after it, or -1. */
+static Py_ssize_t number_at(const Text *t, Py_ssize_t i, double *out) {
+    static const double pow10[] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,
+                                   1e8,  1e9,  1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+                                   1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+    Py_ssize_t j = i;
+    int negative = 0;
+    if (j < t->n && t->d[j] == '-') {
+        negative = 1;
+        j++;
+    }
+    if (j >= t->n || t->d[j] < '0' || t->d[j] > '9') return -1;
+    uint64_t m = 0;
+    int digits = 0; /* significant digits kept in m */
+    int64_t exp10 = 0;
+    if (t->d[j] == '0') {
+        j++;
+    } else {
+        while (j < t->n && t->d[j] >= '0' && t->d[j] <= '9') {
+            if (digits >= 19) return -1;
+            m = m * 10 + (t->d[j] - '0');
+            if (m) digits++;
+            j++;
+        }
+    }
+    if (j < t->n && t->d[j] == '.') {
+        j++;
+        if (j >= t->n || t->d[j] < '0' || t->d[j] > '9') return -1;
+        while (j < t->n && t->d[j] >= '0' && t->d[j] <= '9') {
+            if (digits >= 19) return -1;
+            m = m * 10 + (t->d[j] - '0');
+            if (m) digits++;
+            exp10--;
+            j++;
+        }
+    }
+    if (j < t->n && (t->d[j] == 'e' || t->d[j] == 'E')) {
+        j++;
+        int eneg = 0;
+        if (j < t->n && (t->d[j] == '+' || t->d[j] == '-')) eneg = t->d[j++] == '-';
+        if (j >= t->n || t->d[j] < '0' || t->d[j] > '9') return -1;
+        int64_t e = 0;
+        while (j < t->n && t->d[j] >= '0' && t->d[j] <= '9') {
+            if (e > 100000) return -1;
+            e = e * 10 + (t->d[j] - '0');
+            j++;
+        }
+        exp10 += eneg ? -e : e;
+    }
+    if (m >= ((uint64_t)1 << 53)) return -1;
+    if (m == 0 && exp10 == 0 && j - i == 1 + negative) negative = 0; /* "-0": the int 0 */
+    double v = (double)m;
+    if (m != 0) {
+        if (exp10 < -22 || exp10 > 22) return -1;
+        v = exp10 < 0 ? v / pow10[-exp10] : v * pow10[exp10];
+    }
+    *out = negative ? -v : v;
+    return j;
+}
+
+typedef struct {
+    Text t;
+    Names states, actions;
+    Py_ssize_t n_a;
+    /* outputs (capacity cap entries) */
+    int32_t *q_of, *s_of;
+    int64_t *pattern_of;
+    double *values; /* [cap, n_a] */
+    uint8_t *fallback;
+    Py_ssize_t cap, k;
+    /* patterns: the distinct allowed lists (action indices), first seen first */
+    int32_t *pat_items;
+    Py_ssize_t pat_len, pat_cap;
+    int64_t *pat_start; /* pattern p: pat_items[pat_start[p] : pat_start[p + 1]] */
+    Py_ssize_t n_pat, pat_max;
+    int64_t *pat_slot; /* hash table of patterns: index or -1 */
+    uint64_t pat_mask;
+    int64_t *state_stamp; /* per state: the q object it last keyed */
+    uint8_t *q_seen;
+    int32_t *allowed; /* scratch: one entry's allowed list */
+    int64_t *action_stamp; /* per action: the entry (and list) that last named it */
+    int64_t stamp;
+} ShieldScan;
+
+#define MAX_Q (1 << 21)
+
+static uint64_t hash_ints(const int32_t *x, Py_ssize_t n) {
+    uint64_t h = 0x9E3779B97F4A7C15ull ^ (uint64_t)n;
+    for (Py_ssize_t i = 0; i < n; i++) h = (h ^ (uint32_t)x[i]) * 0xFF51AFD7ED558CCDull;
+    return h ^ (h >> 29);
+}
+
+/* The pattern index of allowed[0:n] (added when new), or -1 when out of memory/room. */
+static int64_t pattern_of(ShieldScan *s, const int32_t *allowed, Py_ssize_t n) {
+    uint64_t k = hash_ints(allowed, n) & s->pat_mask;
+    for (;;) {
+        int64_t p = s->pat_slot[k];
+        if (p < 0) break;
+        Py_ssize_t len = s->pat_start[p + 1] - s->pat_start[p];
+        if (len == n && memcmp(s->pat_items + s->pat_start[p], allowed, sizeof(int32_t) * n) == 0)
+            return p;
+        k = (k + 1) & s->pat_mask;
+    }
+    if (s->n_pat >= s->pat_max || s->pat_len + n > s->pat_cap) return -1;
+    memcpy(s->pat_items + s->pat_len, allowed, sizeof(int32_t) * n);
+    s->pat_len += n;
+    s->pat_slot[k] = s->n_pat;
+    s->pat_start[++s->n_pat] = s->pat_len;
+    return s->n_pat - 1;
+}
+
+/* One entry {"allowed": [...], "values": {...}, "fallback": bool} at i (any key order,
+ * "fallback" optional, no other key, none twice): written as entry s->k; the offset after
+ * its '}', or -1. */
+static Py_ssize_t shield_entry(ShieldScan *s, Py_ssize_t i) {
+    const Text *t = &s->t;
+    Py_ssize_t k = s->k, n_allowed = -1, n_values = -1;
+    int fallback = -1;
+    if (i >= t->n || t->d[i] != '{') return -1;
+    i = ws(t, i + 1);
+    for (;;) {
+        Py_ssize_t ke = string_at(t, i);
+        if (ke < 0) return -1;
+        const uint8_t *key = t->d + i + 1;
+        Py_ssize_t klen = ke - i - 2;
+        i = ws(t, ke);
+        if (i >= t->n || t->d[i] != ':') return -1;
+        i = ws(t, i + 1);
+        if (i >= t->n) return -1;
+        if (klen == 7 && memcmp(key, "allowed", 7) == 0) {
+            if (n_allowed >= 0 || t->d[i] != '[') return -1;
+            int64_t stamp = ++s->stamp;
+            n_allowed = 0;
+            i = ws(t, i + 1);
+            for (;;) {
+                Py_ssize_t e = string_at(t, i);
+                if (e < 0) return -1;
+                int64_t a = names_find(&s->actions, t->d + i + 1, e - i - 2, NULL);
+                if (a < 0 || s->action_stamp[a] == stamp || n_allowed >= s->n_a) return -1;
+                s->action_stamp[a] = stamp;
+                s->allowed[n_allowed++] = (int32_t)a;
+                i = ws(t, e);
+                if (i >= t->n) return -1;
+                if (t->d[i] == ']') break;
+                if (t->d[i] != ',') return -1;
+                i = ws(t, i + 1);
+            }
+            i++;
+        } else if (klen == 6 && memcmp(key, "values", 6) == 0) {
+            if (n_values >= 0 || t->d[i] != '{') return -1;
+            int64_t stamp = ++s->stamp;
+            n_values = 0;
+            i = ws(t, i + 1);
+            for (;;) {
+                Py_ssize_t e = string_at(t, i);
+                if (e < 0) return -1;
+                int64_t a = names_find(&s->actions, t->d + i + 1, e - i - 2, NULL);
+                if (a < 0 || s->action_stamp[a] == stamp) return -1;
+                s->action_stamp[a] = stamp;
+                n_values++;
+                i = ws(t, e);
+                if (i >= t->n || t->d[i] != ':') return -1;
+                i = ws(t, i + 1);
+                double v;
+                i = number_at(t, i, &v);
+                if (i < 0) return -1;
+                s->values[k * s->n_a + a] = v;
+                i = ws(t, i);
+                if (i >= t->n) return -1;
+                if (t->d[i] == '}') break;
+                if (t->d[i] != ',') return -1;
+                i = ws(t, i + 1);
+            }
+            if (n_values != s->n_a) return -1;
+            i++;
+        } else if (klen == 8 && memcmp(key, "fallback", 8) == 0) {
+            if (fallback >= 0) return -1;
+            if (i + 4 <= t->n && memcmp(t->d + i, "true", 4) == 0) {
+                fallback = 1;
+                i += 4;
+            } else if (i + 5 <= t->n && memcmp(t->d + i, "false", 5) == 0) {
+                fallback = 0;
+                i += 5;
+            } else {
+                return -1;
+            }
+        } else {
+            return -1;
+        }
+        i = ws(t, i);
+        if (i >= t->n) return -1;
+        if (t->d[i] == '}') break;
+        if (t->d[i] != ',') return -1;
+        i = ws(t, i + 1);
+    }
+    /* the allowed list was read into s->allowed before "values" may have reused stamps:
+     * only its contents matter here */
+    if (n_allowed <= 0 || n_values < 0) return -1;
+    int64_t p = pattern_of(s, s->allowed, n_allowed);
+    if (p < 0) return -1;
+    s->pattern_of[k] = p;
+    s->fallback[k] = fallback == 1;
+    return i + 1;
+}
+
+/* The table {"q": {"state": entry, ...}, ...} at i: the offset after it, or -1. */
+static Py_ssize_t shield_table(ShieldScan *s, Py_ssize_t i) {
+    const Text *t = &s->t;
+    int64_t serial = 0;
+    if (i >= t->n || t->d[i] != '{') return -1;
+    i = ws(t, i + 1);
+    if (i < t->n && t->d[i] == '}') return i + 1;
+    for (;;) {
+        Py_ssize_t ke = string_at(t, i);
+        if (ke < 0) return -1;
+        Py_ssize_t len = ke - i - 2;
+        const uint8_t *key = t->d + i + 1;
+        if (len < 1 || len > 7 || (key[0] == '0' && len > 1)) return -1;
+        int64_t q = 0;
+        for (Py_ssize_t j = 0; j < len; j++) {
+            if (key[j] < '0' || key[j] > '9') return -1;
+            q = q * 10 + (key[j] - '0');
+        }
+        if (q >= MAX_Q || s->q_seen[q]) return -1;
+        s->q_seen[q] = 1;
+        serial++;
+        i = ws(t, ke);
+        if (i >= t->n || t->d[i] != ':') return -1;
+        i = ws(t, i + 1);
+        if (i >= t->n || t->d[i] != '{') return -1;
+        i = ws(t, i + 1);
+        if (i >= t->n || t->d[i] == '}') return -1; /* an empty q object: the general reader */
+        {
+            for (;;) {
+                Py_ssize_t se = string_at(t, i);
+                if (se < 0) return -1;
+                int64_t st = names_find(&s->states, t->d + i + 1, se - i - 2, NULL);
+                if (st < 0 || s->state_stamp[st] == serial || s->k >= s->cap) return -1;
+                s->state_stamp[st] = serial;
+                i = ws(t, se);
+                if (i >= t->n || t->d[i] != ':') return -1;
+                i = ws(t, i + 1);
+                i = shield_entry(s, i);
+                if (i < 0) return -1;
+                s->q_of[s->k] = (int32_t)q;
+                s->s_of[s->k] = (int32_t)st;
+                s->k++;
+                i = ws(t, i);
+                if (i >= t->n) return -1;
+                if (t->d[i] == '}') break;
+                if (t->d[i] != ',') return -1;
+                i = ws(t, i + 1);
+            }
+            i++;
+        }
+        i = ws(t, i);
+        if (i >= t->n) return -1;
+        if (t->d[i] == '}') return i + 1;
+        if (t->d[i] != ',') return -1;
+        i = ws(t, i + 1);
+    }
+}
+
+PyDoc_STRVAR(scan_shield_table_doc,
+"scan_shield_table(data, start, states, actions, q_of, s_of, pattern_of, values, fallback,\n"
+"                  pattern_items, pattern_start) -> tuple | None\n\n"
+"Reads shield.json's table {\"q\": {state: {\"allowed\": [...], \"values\": {...},\n"
+"\"fallback\": bool}}} whose '{' is at data[start], in file order, into q_of, s_of (int32),\n"
+"pattern_of (int64), values (float64, len(actions) per entry, in action order) and\n"
+"fallback (bool); the distinct allowed lists, first seen first, as action indices into\n"
+"pattern_items (int32) with pattern_start (int64, one more than the patterns).  Returns\n"
+"(entries, patterns, end) with end just past the table's '}', or None when anything is not\n"
+"exactly that: a q key not a plain decimal below 2^21 or twice, an empty q object, a state\n"
+"or action not a\n"
+"name, a key twice, an entry key other than allowed/values/fallback, an empty or repeating\n"
+"allowed list, values not naming every action once, a number the fast path cannot read\n"
+"exactly (see number_at), a string with a backslash, a control character or invalid UTF-8,\n"
+"or outputs too small.  (Ranges and the ranking are the caller's checks.)");
+
+static PyObject *scan_shield_table(PyObject *self, PyObject *args) {
+    (void)self;
+    Py_buffer data;
+    Py_ssize_t start;
+    PyObject *states, *actions, *o[7];
+    if (!PyArg_ParseTuple(args, "y*nOOOOOOOOO", &data, &start, &states, &actions, &o[0], &o[1],
+                          &o[2], &o[3], &o[4], &o[5], &o[6]))
+        return NULL;
+    Buf q_of = {0}, s_of = {0}, pat = {0}, values = {0}, fallback = {0}, items = {0},
+        starts = {0};
+    const Arg bufs[] = {
+        {o[0], &q_of, 'i', 1, "q_of"},        {o[1], &s_of, 'i', 1, "s_of"},
+        {o[2], &pat, 'i', 1, "pattern_of"},   {o[3], &values, 'd', 1, "values"},
+        {o[4], &fallback, 'b', 1, "fallback"}, {o[5], &items, 'i', 1, "pattern_items"},
+        {o[6], &starts, 'i', 1, "pattern_start"},
+    };
+    ShieldScan *s = calloc(1, sizeof(ShieldScan));
+    Py_ssize_t end = -1;
+    if (s == NULL) {
+        PyBuffer_Release(&data);
+        return PyErr_NoMemory();
+    }
+    if (get_all(bufs, N_ARGS(bufs))) goto done;
+    if (q_of.view.itemsize != 4 || s_of.view.itemsize != 4 || pat.view.itemsize != 8 ||
+        items.view.itemsize != 4 || starts.view.itemsize != 8) {
+        PyErr_SetString(PyExc_TypeError,
+                        "q_of, s_of, pattern_items: int32; pattern_of, pattern_start: int64");
+        goto done;
+    }
+    if (start < 0 || start >= data.len) goto done;
+    if (names_build(&s->states, states) || names_build(&s->actions, actions)) goto done;
+    s->t.d = data.buf;
+    s->t.n = data.len;
+    s->n_a = s->actions.n;
+    s->cap = len_of(&q_of);
+    if (len_of(&s_of) < s->cap) s->cap = len_of(&s_of);
+    if (len_of(&pat) < s->cap) s->cap = len_of(&pat);
+    if (len_of(&fallback) < s->cap) s->cap = len_of(&fallback);
+    if (len_of(&values) / s->n_a < s->cap) s->cap = len_of(&values) / s->n_a;
+    s->q_of = q_of.view.buf;
+    s->s_of = s_of.view.buf;
+    s->pattern_of = pat.view.buf;
+    s->values = values.view.buf;
+    s->fallback = fallback.view.buf;
+    s->pat_items = items.view.buf;
+    s->pat_cap = len_of(&items);
+    s->pat_start = starts.view.buf;
+    s->pat_max = len_of(&starts) - 1;
+    if (s->pat_max < 1) goto done;
+    uint64_t size = 16;
+    while (size < 2 * (uint64_t)s->pat_max && size < ((uint64_t)1 << 40)) size <<= 1;
+    Py_ssize_t got = -1;
+    Py_BEGIN_ALLOW_THREADS
+    s->pat_mask = size - 1;
+    s->pat_slot = malloc(sizeof(int64_t) * (size_t)size);
+    s->state_stamp = malloc(sizeof(int64_t) * (size_t)s->states.n);
+    s->action_stamp = calloc((size_t)s->n_a, sizeof(int64_t));
+    s->allowed = malloc(sizeof(int32_t) * (size_t)s->n_a);
+    s->q_seen = calloc(MAX_Q, 1);
+    if (s->pat_slot && s->state_stamp && s->action_stamp && s->allowed && s->q_seen) {
+        memset(s->pat_slot, 0xFF, sizeof(int64_t) * (size_t)size);
+        memset(s->state_stamp, 0, sizeof(int64_t) * (size_t)s->states.n);
+        s->pat_start[0] = 0;
+        got = shield_table(s, start);
+    }
+    Py_END_ALLOW_THREADS
+    end = got;
+done:;
+    Py_ssize_t k = s->k, n_pat = s->n_pat;
+    free(s->pat_slot);
+    free(s->state_stamp);
+    free(s->action_stamp);
+    free(s->allowed);
+    free(s->q_seen);
+    names_free(&s->states);
+    names_free(&s->actions);
+    free(s);
+    release_all(bufs, N_ARGS(bufs));
+    PyBuffer_Release(&data);
+    if (PyErr_Occurred()) return NULL;
+    if (end < 0) Py_RETURN_NONE;
+    return Py_BuildValue("(nnn)", k, n_pat, end);
+}
+
 /* ------------------------------------------------------------------ module */
 
 static PyMethodDef methods[] = {
     {"table_end", table_end, METH_VARARGS, table_end_doc},
     {"scan_counts", scan_counts, METH_VARARGS, scan_counts_doc},
     {"gather", gather, METH_VARARGS, gather_doc},
+    {"names_value_end", names_value_end, METH_VARARGS, names_value_end_doc},
+    {"scan_shield_table", scan_shield_table, METH_VARARGS, scan_shield_table_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -418,14 +418,20 @@ def _check_entry(
 
 
 def check_shield_doc(
-    doc: Mapping[str, Any], source: str, *, reread: Callable[[], Mapping[str, Any]] | None = None
+    doc: Mapping[str, Any],
+    source: str,
+    *,
+    reread: Callable[[], Mapping[str, Any]] | None = None,
+    table: Callable[[int], Any] | None = None,
 ) -> ShieldData:
     """Validate a parsed shield.json (DESIGN.md, Files) and return its parts.
 
     The result holds no container of ``doc`` except, for ``support()``, its ``support`` key;
     with ``reread`` (the same document parsed again, e.g. from the file's bytes) not even
     that, so the caller can free the parsed document (``ShieldTable.load`` does: see
-    docs/shield.md, "Loading without a collector pass")."""
+    docs/shield.md, "Loading without a collector pass"). ``table``: the table read already
+    (shield/table_scan.py), given the automaton's number of states; it raises FormatError
+    when it does not fit (then ``doc["table"]`` is not read)."""
     c = _Checker(source)
     fmt = c.get(doc, "format", "$")
     if fmt not in (FORMAT, FORMAT_LEVELS):
@@ -469,24 +475,27 @@ def check_shield_doc(
     if init_state not in state_set:
         raise c.fail("$.initial.state", f"unknown state {init_state!r} (not in $.states)")
     init_q = c.integer(c.get(init, "q", "$.initial"), "$.initial.q", 0, n_q - 1)
-    table = _check_table(c, doc["table"], actions, action_set, states, n_q)
+    if table is None:
+        table_arrays = _check_table(c, doc["table"], actions, action_set, states, n_q)
+    else:
+        table_arrays = table(n_q)
     raw_support = doc.get("support", {}) if reread is None else None
 
     def support() -> Support:
         value = raw_support if reread is None else reread().get("support", {})
         return _check_support(c, value, state_set, action_set)
 
-    if not _covers(table, states.index(init_state), init_q):
+    if not _covers(table_arrays, states.index(init_state), init_q):
         raise c.fail(
             "$.table", f"no entry for the initial product state ({init_state!r}, {init_q})"
         )
     levels: tuple[Any, ...] = ()
     level_values = None
     if fmt == FORMAT_LEVELS:
-        levels, level_values = _check_levels(c, doc, table, actions)
+        levels, level_values = _check_levels(c, doc, table_arrays, actions)
     return ShieldData(
         spec, mode, actions, states, labels, automaton, action_props, init_state, init_q,
-        support, table, levels, level_values,
+        support, table_arrays, levels, level_values,
     )  # fmt: skip
 
 

@@ -44,6 +44,7 @@ from ltlshield.shield.fileformat import (
     read_shield_text,
 )
 from ltlshield.shield.rule import Rule
+from ltlshield.shield.table_scan import scanned_shield
 
 __all__ = [
     "MONITOR_CACHE_MAX",
@@ -202,7 +203,8 @@ def _load_fast(
     source: str,
 ) -> tuple[ShieldData, Callable[[], dict[str, Any]], dict[str, Any]] | None:
     """(data, the document parsed again from the file's bytes, its stats) of a valid
-    shield.json parsed by orjson; None when
+    shield.json: its table and support scanned by the compiled kernels when they are built
+    (shield/table_scan.py), else parsed by orjson; None when
     orjson is missing, or refuses the file, or the checks do (then the exact path reads it and
     explains). The parsed document is freed on return (see ``ShieldTable.load``)."""
     try:
@@ -212,15 +214,22 @@ def _load_fast(
     try:
         with open(source, "rb") as handle:
             raw = handle.read()
-        doc = orjson.loads(raw)
-    except (OSError, orjson.JSONDecodeError, ValueError, RecursionError):
-        return None
-    if type(doc) is not dict:
+    except OSError:
         return None
 
     def reread() -> dict[str, Any]:
         again: dict[str, Any] = orjson.loads(raw)
         return again
+
+    scanned = scanned_shield(raw, source, check_shield_doc)  # table and support scanned
+    if scanned is not None:
+        return scanned[0], reread, scanned[1]
+    try:
+        doc = orjson.loads(raw)
+    except (orjson.JSONDecodeError, ValueError, RecursionError):
+        return None
+    if type(doc) is not dict:
+        return None
 
     try:
         return check_shield_doc(doc, source, reread=reread), reread, _stats_of(doc)
