@@ -10,11 +10,13 @@ interpreter (as a user runs it):
    (file size / the "mdp" stage: read, validate, estimate; goal >= 50 MB/s), every stage
    (interpreter start, imports by ``-X importtime``, the synthesis stages from the shield's
    ``stats.timings``, the shield.json bytes and the file write timed in the process), and
-   ``Shield.load`` of the shield.json; in one process, side by side: the writers (the
-   document as Python objects + orjson, as before, against the bytes from the arrays),
-   ``Shield.load`` with and without orjson, and ``load_counts`` of counts.json with its
-   table scanned by numpy (``mdp/counts_scan``) against all of it parsed by orjson, and of
-   the same counts as .npz; the same with the unbounded rule
+   ``Shield.load`` of the shield.json (with the compiled scan of ``ltlshield._jsonio`` and
+   without it); in one process, side by side: the writers (the bytes from the arrays by
+   the compiled gather and by numpy cells, and the document as Python objects + orjson, as
+   before), ``Shield.load`` with the compiled table scan, with orjson and with json alone,
+   and ``load_counts`` of counts.json with its table scanned by the compiled pass, by numpy
+   (``mdp/counts_scan``) and all of it parsed by orjson, and of the same counts as .npz
+   (goal in process: >= 250 MB/s); the same with the unbounded rule
    (``--horizon inf``), whose solve is larger;
 2. the scale figure: ``--scale-cells`` cells (default 5 * 10^5, >= 10^7 product
    transitions) from counts.npz to shield.json, with wall time and peak memory (max RSS of
@@ -181,39 +183,60 @@ def synth(
 
 
 # The writers side by side on one synthesized shield (same process): the document built as
-# Python objects and serialized by orjson (the writer before December 2026) against the bytes
-# written straight from the arrays; then Shield.load with orjson and with json alone.
+# Python objects and serialized by orjson (the writer before December 2026), the bytes from
+# the arrays by numpy cells (without ltlshield._jsonio) and by the compiled gather; then
+# Shield.load with the compiled table scan, with orjson alone and with json alone; and
+# load_counts of counts.json by the compiled scan, the numpy scan and orjson alone, and of
+# the same counts as .npz. Each pair alternated, best of 2.
 AB = """
 import json, sys, time
 from ltlshield.shield.runtime import Shield, _orjson_dumps
 from ltlshield.shield.synthesis import synthesize
+from ltlshield.jsonio import compiled, disabled
+import ltlshield.mdp.counts_json as counts_json
+from ltlshield.jsoncheck import gc_paused
+from ltlshield.mdp.counts import load_counts
 def timed(fn):
     w, c = time.perf_counter(), time.process_time()
     out = fn()
     return out, time.perf_counter() - w, time.process_time() - c
+def plain(fn):
+    with disabled():
+        return fn()
+def best(ways, k=2):
+    got = {}
+    for _ in range(k):
+        for name, fn in ways.items():
+            t = timed(fn)[1:]
+            got[name] = min(got.get(name, t), t)
+    return got
+built = compiled() is not None
 sh = synthesize(sys.argv[1], sys.argv[2], mode="max-risk", delta=0.1)
-new, w_new, c_new = timed(sh.to_json_bytes)
+new = sh.to_json_bytes()
+assert plain(sh.to_json_bytes) == new
 old, w_old, c_old = timed(lambda: _orjson_dumps(sh.to_dict()).encode())
 assert new == old
+write = best({"compiled": sh.to_json_bytes, "numpy": lambda: plain(sh.to_json_bytes)})
 with open(sys.argv[3], "wb") as f:
     f.write(new)
-_, w_fast, c_fast = timed(lambda: Shield.load(sys.argv[3]))
-from ltlshield.jsoncheck import gc_paused
-import ltlshield.mdp.counts_json as counts_json
-from ltlshield.mdp.counts import load_counts
-read = {}
-for way in ("orjson", "scan", "orjson", "scan"):  # alternated, best of 2 each
-    counts_json.SCAN_MIN_BYTES = 1 << 62 if way == "orjson" else 1 << 20
-    got = timed(lambda: load_counts(sys.argv[4]))[1:]
-    read[way] = min(read.get(way, got), got)
+load = best({"compiled": lambda: Shield.load(sys.argv[3]),
+             "orjson": lambda: plain(lambda: Shield.load(sys.argv[3]))})
+def no_scan():
+    counts_json.SCAN_MIN_BYTES = 1 << 62
+    try:
+        return load_counts(sys.argv[4])
+    finally:
+        counts_json.SCAN_MIN_BYTES = 1 << 20
+read = best({"compiled": lambda: load_counts(sys.argv[4]),
+             "numpy": lambda: plain(lambda: load_counts(sys.argv[4])), "orjson": no_scan})
 npz = min(timed(lambda: load_counts(sys.argv[2]))[1:] for _ in range(2))
 data = open(sys.argv[4], "rb").read()
 with gc_paused():
     assert counts_json.scanned_counts(data) is not None  # the scan took the file
 sys.modules["orjson"] = None
-_, w_json, c_json = timed(lambda: Shield.load(sys.argv[3]))
-print(w_old, c_old, w_new, c_new, w_fast, c_fast, w_json, c_json, *read["scan"], *read["orjson"],
-      *npz)
+_, w_json, c_json = timed(lambda: plain(lambda: Shield.load(sys.argv[3])))
+print(json.dumps({"built": built, "old": [w_old, c_old], "write": write, "load": load,
+                  "json": [w_json, c_json], "read": read, "npz": npz}))
 """
 
 
@@ -223,32 +246,48 @@ def side_by_side(spec: str, counts: str, out: str, counts_json: str) -> None:
         [sys.executable, "-c", AB, spec, counts, out, counts_json],
         check=True, capture_output=True, text=True, env=env, cwd=ROOT,
     )  # fmt: skip
-    got = list(map(float, res.stdout.split()))
-    w_old, c_old, w_new, c_new, w_fast, c_fast, w_json, c_json = got[:8]
-    w_read, c_read, w_or, c_or, w_npz, c_npz = got[8:]
+    got = json.loads(res.stdout)
+    if not got["built"]:
+        print("  (ltlshield._jsonio is not built: its rows below are the Python paths again)")
+    size = os.path.getsize(out) / 1e6
+    (w_c, c_c), (w_n, c_n), (w_o, c_o) = got["write"]["compiled"], got["write"]["numpy"], got["old"]
     print(
-        "  same process, same shield (wall / CPU): document as dicts + orjson"
-        f" {w_old:.2f} / {c_old:.2f} s, bytes from the arrays {w_new:.2f} / {c_new:.2f} s"
-        f" ({c_old / c_new:.1f}x in CPU, byte-identical); Shield.load with orjson"
-        f" {w_fast:.2f} / {c_fast:.2f} s, with json only {w_json:.2f} / {c_json:.2f} s",
+        f"  same process, same shield ({size:.1f} MB; wall / CPU, best of 2): the bytes from the"
+        f" arrays by the compiled gather {w_c:.2f} / {c_c:.2f} s = {size / w_c:.0f} MB/s wall,"
+        f" {size / c_c:.0f} MB/s of CPU time; by numpy cells {w_n:.2f} / {c_n:.2f} s"
+        f" ({c_n / c_c:.1f}x the compiled CPU time); the document as dicts + orjson"
+        f" {w_o:.2f} / {c_o:.2f} s ({c_o / c_c:.1f}x; all three byte-identical)",
+        flush=True,
+    )
+    (w_l, c_l), (w_f, c_f), (w_j, c_j) = got["load"]["compiled"], got["load"]["orjson"], got["json"]
+    print(
+        f"  Shield.load of it: table scanned (compiled) {w_l:.2f} / {c_l:.2f} s ="
+        f" {size / w_l:.0f} MB/s wall; parsed by orjson {w_f:.2f} / {c_f:.2f} s"
+        f" ({c_f / c_l:.1f}x the compiled CPU time); by json alone {w_j:.2f} / {c_j:.2f} s",
         flush=True,
     )
     mb = os.path.getsize(counts_json) / 1e6
-    verdict = "ok" if mb / w_read >= 50 else "MISSED"
+    (w_r, c_r), (w_s, c_s) = got["read"]["compiled"], got["read"]["numpy"]
+    (w_or, c_or), (w_npz, c_npz) = got["read"]["orjson"], got["npz"]
+    verdict = "ok" if mb / w_r >= 250 else "MISSED"
     print(
-        f"  load_counts of counts.json (read, validate; no estimate), best of 2: the table scanned"
-        f" by numpy {w_read:.2f} / {c_read:.2f} s = {mb / w_read:.0f} MB/s wall,"
-        f" {mb / c_read:.0f} MB/s of CPU time (goal >= 50 in wall time: {verdict});"
-        f" all of it by orjson {w_or:.2f} / {c_or:.2f} s = {mb / w_or:.0f} MB/s"
-        f" wall ({c_or / c_read:.2f}x the scan's CPU time); the same counts as .npz"
-        f" ({os.path.getsize(counts) / 1e6:.1f} MB) {w_npz:.2f} / {c_npz:.2f} s"
-        f" ({c_read / c_npz:.1f}x less CPU than the scanned counts.json)",
+        f"  load_counts of counts.json (read, validate; no estimate), best of 2: the table"
+        f" scanned by the compiled pass {w_r:.2f} / {c_r:.2f} s = {mb / w_r:.0f} MB/s wall,"
+        f" {mb / c_r:.0f} MB/s of CPU time (goal >= 250 in process, wall: {verdict}); by"
+        f" numpy {w_s:.2f} / {c_s:.2f} s = {mb / w_s:.0f} MB/s wall ({c_s / c_r:.1f}x the"
+        f" compiled CPU time); all of it by orjson {w_or:.2f} / {c_or:.2f} s = {mb / w_or:.0f}"
+        f" MB/s wall; the same counts as .npz ({os.path.getsize(counts) / 1e6:.1f} MB)"
+        f" {w_npz:.2f} / {c_npz:.2f} s",
         flush=True,
     )
 
 
-def load_time(shield: str) -> tuple[float, int]:
+def load_time(shield: str, compiled: bool = True) -> tuple[float, int]:
+    """``Shield.load`` in a fresh interpreter (``compiled=False``: LTLSHIELD_NO_KERNELS=1,
+    the orjson path)."""
     env = command_env()
+    if not compiled:
+        env["LTLSHIELD_NO_KERNELS"] = "1"
     res = subprocess.run(
         [sys.executable, "-c", LOAD, shield],
         check=True, capture_output=True, text=True, env=env, cwd=ROOT,
@@ -285,7 +324,11 @@ def report(name: str, r: dict[str, Any]) -> None:
     )
     speed = r["in_mb"] / read
     goal = f"; goal >= 50: {'ok' if speed >= 50 else 'MISSED'}" if "json" in name else ""
-    print(f"  counts read at {speed:.0f} MB/s{goal}")
+    written = r["out_mb"] / (r["json"] + r["file"])
+    print(
+        f"  counts read at {speed:.0f} MB/s{goal}; shield.json written at {written:.0f} MB/s"
+        f" (bytes + file write: {written / speed:.1f}x the read rate)"
+    )
     print("  stages: " + ", ".join(f"{k} {v:.2f} s" for k, v in stages.items()))
     print(
         f"  other (CLI, stats, overlap of lazy imports) {rest:+.2f} s;"
@@ -307,9 +350,14 @@ def main() -> None:
         out = os.path.join(tmp, "shield.json")
         js, npz = write_counts(int(args.cells), tmp)
         synth(npz, spec, out)  # a warm-up: fills the bytecode cache (see command_env)
-        report("counts.json", synth(js, spec, out))
+        first = synth(js, spec, out)
+        report("counts.json", first)
         t_load, n = load_time(out)
-        print(f"  Shield.load of that shield.json: {t_load:.2f} s in a fresh interpreter")
+        t_plain, _ = load_time(out, compiled=False)
+        print(
+            f"  Shield.load of that shield.json in a fresh interpreter: {t_load:.2f} s"
+            f" ({first['out_mb'] / t_load:.0f} MB/s; without the compiled scan {t_plain:.2f} s)"
+        )
         r = synth(js, spec, out, compiled=False)
         print(
             f"  the same command without a bytecode cache (PYTHONDONTWRITEBYTECODE=1): whole"
@@ -326,8 +374,10 @@ def main() -> None:
             r = synth(npz_big, spec, out)
             report("scale (counts.npz)", r)
             t_load, n = load_time(out)
+            t_plain, _ = load_time(out, compiled=False)
             print(f"  Shield.load of that shield.json ({r['out_mb']:.0f} MB, {n} product states):"
-                  f" {t_load:.2f} s in a fresh interpreter", flush=True)  # fmt: skip
+                  f" {t_load:.2f} s in a fresh interpreter ({r['out_mb'] / t_load:.0f} MB/s;"
+                  f" without the compiled scan {t_plain:.2f} s)", flush=True)  # fmt: skip
     shutil.rmtree(PYCACHE, ignore_errors=True)
     print(
         "One run on a shared 2-core machine; every command in a fresh interpreter, bytecode"
