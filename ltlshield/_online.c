@@ -988,94 +988,59 @@ static int by_row(const void *a, const void *b) {
     return (x > y) - (x < y);
 }
 
-static PyObject *changed_rows(PyObject *self, PyObject *args) {
-    PyObject *ins, *outs;
-    if (!PyArg_ParseTuple(args, "O!O!", &PyTuple_Type, &ins, &PyTuple_Type, &outs)) return NULL;
-    if ((PyTuple_GET_SIZE(ins) != 15 && PyTuple_GET_SIZE(ins) != 16) ||
-        PyTuple_GET_SIZE(outs) != 12) {
-        PyErr_SetString(PyExc_ValueError, "changed_rows: expected 15 or 16 inputs and 12 outputs");
-        return NULL;
-    }
-    Buf b[24], starts = {0};
-    memset(b, 0, sizeof(b));
-    static const char kinds[] = "iidbiiidiiid" "iiddiibdbiid";
-    static const char *names[] = {"mdp_ptr", "mdp_succ", "mdp_prob", "known", "rows",
-                                  "new_owner", "new_succ", "new_prob", "sorted_keys",
-                                  "sorted_index", "next_q", "V", "prow", "which", "cost",
-                                  "half_d", "e_row", "e_succ", "grows", "e_prob", "changed",
-                                  "new_ptr", "new_col", "new_prob_out"};
-    PyObject *result = NULL;
-    Entry *buf = NULL;
-    int64_t *counts = NULL;
-    RowAt *order = NULL;
-    for (int i = 0; i < 24; i++) {
-        PyObject *o = i < 12 ? PyTuple_GET_ITEM(ins, i) : PyTuple_GET_ITEM(outs, i - 12);
-        if (get(o, &b[i], kinds[i], i >= 12, names[i])) goto done;
-    }
-    if (PyTuple_GET_SIZE(ins) == 16 && PyTuple_GET_ITEM(ins, 15) != Py_None) {
-        if (get(PyTuple_GET_ITEM(ins, 15), &starts, 'i', 0, "starts")) goto done;
-        if (starts.view.itemsize != 8) {
-            PyErr_SetString(PyExc_ValueError, "changed_rows: starts must be int64");
-            goto done;
-        }
-    }
-    long long n_q = PyLong_AsLongLong(PyTuple_GET_ITEM(ins, 12));
-    long long n_a = PyLong_AsLongLong(PyTuple_GET_ITEM(ins, 13));
-    long long initial = PyLong_AsLongLong(PyTuple_GET_ITEM(ins, 14));
-    if (PyErr_Occurred()) goto done;
-    const Buf *mptr = &b[0], *msucc = &b[1], *rows = &b[4], *nown = &b[5], *nsucc = &b[6];
-    const Buf *keys = &b[8], *index = &b[9], *nextq = &b[10];
-    const double *mprob = (const double *)b[2].view.buf, *nprob = (const double *)b[7].view.buf;
-    const double *V = (const double *)b[11].view.buf;
-    const unsigned char *known = (const unsigned char *)b[3].view.buf;
-    Py_ssize_t k = len_of(rows), n_mrows = len_of(mptr) - 1, n_new = len_of(nown);
-    Py_ssize_t n = len_of(&b[11]), n_rows = len_of(&b[20]);
-    Py_ssize_t cap_p = len_of(&b[12]), cap_e = len_of(&b[16]);
-    int ok = n_q >= 1 && n_a >= 1 && n_rows == n * n_a && len_of(&b[21]) == n_rows + 1 &&
-             len_of(&b[2]) == len_of(msucc) && len_of(&b[3]) == n_mrows &&
-             len_of(nsucc) == n_new && len_of(&b[7]) == n_new && len_of(index) == len_of(keys) &&
-             len_of(nextq) == n_rows && keys->view.itemsize == 8 && len_of(&b[13]) >= cap_p &&
-             len_of(&b[14]) >= cap_p && len_of(&b[15]) >= cap_p && len_of(&b[17]) >= cap_e &&
-             len_of(&b[18]) >= cap_e && len_of(&b[19]) >= cap_e && len_of(&b[22]) >= cap_e &&
-             len_of(&b[23]) >= cap_e;
-    for (int i = 12; i < 24; i++)
-        if (kinds[i] == 'i' && b[i].view.itemsize != 8) ok = 0;
-    if (!ok) {
-        PyErr_SetString(PyExc_ValueError, "changed_rows: array lengths or dtypes do not match");
-        goto done;
-    }
-    int64_t *prow = (int64_t *)b[12].view.buf, *which = (int64_t *)b[13].view.buf;
-    double *cost = (double *)b[14].view.buf, *half_d = (double *)b[15].view.buf;
-    int64_t *e_row = (int64_t *)b[16].view.buf, *e_succ = (int64_t *)b[17].view.buf;
-    unsigned char *grows = (unsigned char *)b[18].view.buf;
-    double *e_prob = (double *)b[19].view.buf;
-    unsigned char *changed = (unsigned char *)b[20].view.buf;
-    int64_t *new_ptr = (int64_t *)b[21].view.buf, *new_col = (int64_t *)b[22].view.buf;
-    double *new_pr = (double *)b[23].view.buf;
-    Py_ssize_t longest = 1;
+/* The inputs and outputs of changed_rows (also the fused skip_absorb's first stage). */
+typedef struct {
+    const Buf *mptr, *msucc, *rows, *nown, *nsucc, *keys, *index, *nextq, *starts;
+    const double *mprob, *nprob, *V;
+    const unsigned char *known;
+    Py_ssize_t k, n_new, n, n_rows, cap_p, cap_e;
+    int64_t n_q, n_a, initial;
+    int64_t *prow, *which, *e_row, *e_succ, *new_ptr, *new_col;
+    double *cost, *half_d, *e_prob, *new_pr;
+    unsigned char *grows, *changed;
+} Changed;
+
+/* The rows' lengths checked and the longest found (for the union scratch): 0, or -1 with a
+ * ValueError set (with the GIL). */
+static int changed_longest(const Buf *rows, const Buf *mptr, const Buf *msucc,
+                           Py_ssize_t *longest) {
+    Py_ssize_t k = len_of(rows), n_mrows = len_of(mptr) - 1;
+    *longest = 1;
     for (Py_ssize_t i = 0; i < k; i++) {
         int64_t r = at(rows, i);
         if (r < 0 || r >= n_mrows) {
             PyErr_SetString(PyExc_ValueError, "changed_rows: a row is out of range");
-            goto done;
+            return -1;
         }
         int64_t l = at(mptr, r + 1) - at(mptr, r);
-        if (l < 0 || at(mptr, r + 1) > len_of(msucc)) {
+        if (l < 0 || at(mptr, r) < 0 || at(mptr, r + 1) > len_of(msucc)) {
             PyErr_SetString(PyExc_ValueError, "changed_rows: mdp_ptr out of range");
-            goto done;
+            return -1;
         }
-        if (l > longest) longest = l;
+        if (l > *longest) *longest = l;
     }
-    buf = (Entry *)malloc(sizeof(Entry) * (size_t)(longest + n_new + 1));
-    counts = (int64_t *)malloc(sizeof(int64_t) * (size_t)(cap_p > 0 ? cap_p : 1));
-    order = (RowAt *)malloc(sizeof(RowAt) * (size_t)(cap_p > 0 ? cap_p : 1));
-    if (!buf || !counts || !order) {
-        PyErr_NoMemory();
-        goto done;
-    }
+    return 0;
+}
+
+/* changed_rows' pass (no GIL needed): code 0, 1 or 2 as the kernel returns, with the rows
+ * and entries written in *np_out, *ne_out; *bad set on an index out of range.  Scratch:
+ * buf (longest + n_new + 1 entries), counts and order (cap_p each). */
+static int changed_core(const Changed *c, Entry *buf, int64_t *counts, RowAt *order,
+                        Py_ssize_t *np_out, Py_ssize_t *ne_out, int *bad_out) {
+    const Buf *mptr = c->mptr, *msucc = c->msucc, *rows = c->rows, *nown = c->nown;
+    const Buf *nsucc = c->nsucc, *keys = c->keys, *index = c->index, *nextq = c->nextq;
+    const double *mprob = c->mprob, *nprob = c->nprob, *V = c->V;
+    const unsigned char *known = c->known;
+    Py_ssize_t k = c->k, n_new = c->n_new, n = c->n, n_rows = c->n_rows;
+    Py_ssize_t cap_p = c->cap_p, cap_e = c->cap_e;
+    int64_t n_q = c->n_q, n_a = c->n_a, initial = c->initial;
+    int64_t *prow = c->prow, *which = c->which, *e_row = c->e_row, *e_succ = c->e_succ;
+    int64_t *new_ptr = c->new_ptr, *new_col = c->new_col;
+    double *cost = c->cost, *half_d = c->half_d, *e_prob = c->e_prob, *new_pr = c->new_pr;
+    unsigned char *grows = c->grows, *changed = c->changed;
+    const Buf starts = *c->starts;
     int code = 0, bad = 0;
     Py_ssize_t np_ = 0, ne = 0;
-    Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t i = 0, t = 0; i < k && !bad; i++) { /* every row known, with new data */
         Py_ssize_t t0 = t;
         while (t < n_new && at(nown, t) == i) t++;
@@ -1217,6 +1182,92 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
         }
         new_ptr[n_rows] = to;
     }
+    *np_out = np_;
+    *ne_out = ne;
+    *bad_out = bad;
+    return code;
+}
+
+static PyObject *changed_rows(PyObject *self, PyObject *args) {
+    PyObject *ins, *outs;
+    if (!PyArg_ParseTuple(args, "O!O!", &PyTuple_Type, &ins, &PyTuple_Type, &outs)) return NULL;
+    if ((PyTuple_GET_SIZE(ins) != 15 && PyTuple_GET_SIZE(ins) != 16) ||
+        PyTuple_GET_SIZE(outs) != 12) {
+        PyErr_SetString(PyExc_ValueError, "changed_rows: expected 15 or 16 inputs and 12 outputs");
+        return NULL;
+    }
+    Buf b[24], starts = {0};
+    memset(b, 0, sizeof(b));
+    static const char kinds[] = "iidbiiidiiid" "iiddiibdbiid";
+    static const char *names[] = {"mdp_ptr", "mdp_succ", "mdp_prob", "known", "rows",
+                                  "new_owner", "new_succ", "new_prob", "sorted_keys",
+                                  "sorted_index", "next_q", "V", "prow", "which", "cost",
+                                  "half_d", "e_row", "e_succ", "grows", "e_prob", "changed",
+                                  "new_ptr", "new_col", "new_prob_out"};
+    PyObject *result = NULL;
+    Entry *buf = NULL;
+    int64_t *counts = NULL;
+    RowAt *order = NULL;
+    for (int i = 0; i < 24; i++) {
+        PyObject *o = i < 12 ? PyTuple_GET_ITEM(ins, i) : PyTuple_GET_ITEM(outs, i - 12);
+        if (get(o, &b[i], kinds[i], i >= 12, names[i])) goto done;
+    }
+    if (PyTuple_GET_SIZE(ins) == 16 && PyTuple_GET_ITEM(ins, 15) != Py_None) {
+        if (get(PyTuple_GET_ITEM(ins, 15), &starts, 'i', 0, "starts")) goto done;
+        if (starts.view.itemsize != 8) {
+            PyErr_SetString(PyExc_ValueError, "changed_rows: starts must be int64");
+            goto done;
+        }
+    }
+    long long n_q = PyLong_AsLongLong(PyTuple_GET_ITEM(ins, 12));
+    long long n_a = PyLong_AsLongLong(PyTuple_GET_ITEM(ins, 13));
+    long long initial = PyLong_AsLongLong(PyTuple_GET_ITEM(ins, 14));
+    if (PyErr_Occurred()) goto done;
+    const Buf *mptr = &b[0], *msucc = &b[1], *rows = &b[4], *nown = &b[5], *nsucc = &b[6];
+    const Buf *keys = &b[8], *index = &b[9], *nextq = &b[10];
+    const double *mprob = (const double *)b[2].view.buf, *nprob = (const double *)b[7].view.buf;
+    const double *V = (const double *)b[11].view.buf;
+    const unsigned char *known = (const unsigned char *)b[3].view.buf;
+    Py_ssize_t k = len_of(rows), n_mrows = len_of(mptr) - 1, n_new = len_of(nown);
+    Py_ssize_t n = len_of(&b[11]), n_rows = len_of(&b[20]);
+    Py_ssize_t cap_p = len_of(&b[12]), cap_e = len_of(&b[16]);
+    int ok = n_q >= 1 && n_a >= 1 && n_rows == n * n_a && len_of(&b[21]) == n_rows + 1 &&
+             len_of(&b[2]) == len_of(msucc) && len_of(&b[3]) == n_mrows &&
+             len_of(nsucc) == n_new && len_of(&b[7]) == n_new && len_of(index) == len_of(keys) &&
+             len_of(nextq) == n_rows && keys->view.itemsize == 8 && len_of(&b[13]) >= cap_p &&
+             len_of(&b[14]) >= cap_p && len_of(&b[15]) >= cap_p && len_of(&b[17]) >= cap_e &&
+             len_of(&b[18]) >= cap_e && len_of(&b[19]) >= cap_e && len_of(&b[22]) >= cap_e &&
+             len_of(&b[23]) >= cap_e;
+    for (int i = 12; i < 24; i++)
+        if (kinds[i] == 'i' && b[i].view.itemsize != 8) ok = 0;
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "changed_rows: array lengths or dtypes do not match");
+        goto done;
+    }
+    int64_t *prow = (int64_t *)b[12].view.buf, *which = (int64_t *)b[13].view.buf;
+    double *cost = (double *)b[14].view.buf, *half_d = (double *)b[15].view.buf;
+    int64_t *e_row = (int64_t *)b[16].view.buf, *e_succ = (int64_t *)b[17].view.buf;
+    unsigned char *grows = (unsigned char *)b[18].view.buf;
+    double *e_prob = (double *)b[19].view.buf;
+    unsigned char *changed = (unsigned char *)b[20].view.buf;
+    int64_t *new_ptr = (int64_t *)b[21].view.buf, *new_col = (int64_t *)b[22].view.buf;
+    double *new_pr = (double *)b[23].view.buf;
+    Py_ssize_t longest;
+    if (changed_longest(rows, mptr, msucc, &longest)) goto done;
+    buf = (Entry *)malloc(sizeof(Entry) * (size_t)(longest + n_new + 1));
+    counts = (int64_t *)malloc(sizeof(int64_t) * (size_t)(cap_p > 0 ? cap_p : 1));
+    order = (RowAt *)malloc(sizeof(RowAt) * (size_t)(cap_p > 0 ? cap_p : 1));
+    if (!buf || !counts || !order) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Changed c = {mptr, msucc, rows, nown, nsucc, keys, index, nextq, &starts, mprob, nprob,
+                 V, known, k, n_new, n, n_rows, cap_p, cap_e, n_q, n_a, initial, prow, which,
+                 e_row, e_succ, new_ptr, new_col, cost, half_d, e_prob, new_pr, grows, changed};
+    int code, bad;
+    Py_ssize_t np_, ne;
+    Py_BEGIN_ALLOW_THREADS
+    code = changed_core(&c, buf, counts, order, &np_, &ne, &bad);
     Py_END_ALLOW_THREADS
     if (bad) {
         PyErr_SetString(PyExc_ValueError,
