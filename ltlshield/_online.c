@@ -2887,6 +2887,355 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ skip_absorb */
+
+static const char skip_absorb_doc[] =
+    "skip_absorb(inputs, work, params) -> (int, int, int, int, int, int, float, int, int, int,\n"
+    "                                      int, int)\n\n"
+    "A finite-horizon skip test absorbed in one call, on its common path (shield/skipfused.py:\n"
+    "the state the skipper's last absorption installed, whose arrays it holds alone):\n"
+    "changed_rows, exact_check and, when no decision changes, absorb_rows in place, then\n"
+    "absorb_deferred's writes (Q and V of the cone, the held marks).  inputs = (mdp_ptr,\n"
+    "mdp_succ, mdp_prob, known, rows, new_owner, new_succ, new_prob, sorted_keys, sorted_index,\n"
+    "next_q, V, Q, starts, row_ptr, succ, prob, region, actions, rev_ptr, rev_rows, mdp_succ_buf,\n"
+    "mdp_prob_buf, succ_buf, prob_buf, rev_rows_buf, marked, grown): changed_rows' and\n"
+    "exact_check's inputs (starts may be None), the entry buffers the state's entry arrays are\n"
+    "the beginnings of (absorb_rows in place: row pointers, W, actions, V, Q written where they\n"
+    "lie) and the held marks (bool[n]: states whose values were replaced, changed states of\n"
+    "skips that gained transitions).  work = (prow, which, cost, half_d, e_row, e_succ, grows,\n"
+    "e_prob, changed, new_ptr, new_col, new_prob, cone, q, changed_states, redo, added_succ,\n"
+    "added_row): the outputs of the stages, kept by the caller (any contents; changed is\n"
+    "cleared here).  params = (n_q, n_actions, initial, horizon, kind, threshold, lam, tie,\n"
+    "eps, safe, sink, max_cone, bound_first) as changed_rows' and exact_check's.  Returns\n"
+    "(status, rows, entries, size, code, by_bound, bound, graph, mdp entries, product entries,\n"
+    "reverse entries, gained): status 0 absorbed (size 0: no value moved; graph 3: no row\n"
+    "gained a successor, W, actions and reverse graph untouched); 1, 2 changed_rows' codes;\n"
+    "10 to 14 exact_check's statuses (11: ask is_rounding_safe, call again); 20 a decision\n"
+    "changes (code); 21 an old successor lost all its mass; 22 no room in place; 30 the work\n"
+    "arrays are too small (rows, entries: the sizes needed).  Nothing but work is written\n"
+    "unless the status is 0.";
+
+enum {
+    F_MPTR, F_MSUCC, F_MPROB, F_KNOWN, F_ROWS, F_OWNER, F_NSUCC, F_NPROB, F_KEYS, F_INDEX,
+    F_NEXTQ, F_V, F_Q, F_STARTS, F_PTR, F_SUCC, F_PROB, F_REGION, F_ACTIONS, F_RPTR, F_RROWS,
+    F_MSUCC_BUF, F_MPROB_BUF, F_SUCC_BUF, F_PROB_BUF, F_RROWS_BUF, F_MARKED, F_GROWN, N_F_IN,
+    W_PROW = 0, W_WHICH, W_COST, W_HALFD, W_EROW, W_ESUCC, W_GROWS, W_EPROB, W_CHANGED,
+    W_OVPTR, W_OVCOL, W_OVPROB, W_CONE, W_Q, W_CSTATES, W_REDO, W_ASUCC, W_AROW, N_W
+};
+
+/* A copy of b (not released: b is) cut to its first n items. */
+static inline Buf cut_to(const Buf *b, Py_ssize_t n) {
+    Buf c = *b;
+    c.held = 0;
+    if (n >= 0 && n < len_of(b)) c.view.len = n * c.view.itemsize;
+    return c;
+}
+
+typedef struct {
+    Buf *f, *w;
+    int64_t n_q, n_a, initial, horizon, sink, max_cone;
+    int kind, safe, bound_first;
+    double threshold, lam, tie, eps;
+    Py_ssize_t n, n_p, n_e, size, m_mdp, m_prod, m_rev, n_added;
+    int code, by_bound, graph;
+    double bound;
+} Fused;
+
+/* The stages after changed_rows (no GIL): exact_run, absorb_run in place, the values.
+ * Scratch as exact_check's and absorb_rows' wrappers allocate it.  The status, or -1 / -2
+ * (an index out of range / no memory). */
+static int fused_after(Fused *x, Py_ssize_t n_on, int64_t *words, unsigned char *bytes,
+                       double *reals, Py_ssize_t cap_q, Py_ssize_t c1, int64_t *scratch,
+                       Edge *edges, unsigned char *queued) {
+    Buf *f = x->f, *w = x->w;
+    Py_ssize_t n = x->n, n_a = x->n_a, n_p = x->n_p, n_e = x->n_e;
+    Buf xin[N_X_IN], xout[N_X_OUT];
+    xin[X_PTR] = cut_to(&f[F_PTR], -1);
+    xin[X_SUCC] = cut_to(&f[F_SUCC], -1);
+    xin[X_PROB] = cut_to(&f[F_PROB], -1);
+    xin[X_NEXTQ] = cut_to(&f[F_NEXTQ], -1);
+    xin[X_REGION] = cut_to(&f[F_REGION], -1);
+    xin[X_Q] = cut_to(&f[F_Q], -1);
+    xin[X_PROW] = cut_to(&w[W_PROW], n_p);
+    xin[X_COST] = cut_to(&w[W_COST], n_p);
+    xin[X_EROW] = cut_to(&w[W_EROW], n_e);
+    xin[X_ESUCC] = cut_to(&w[W_ESUCC], n_e);
+    xin[X_GROWS] = cut_to(&w[W_GROWS], n_e);
+    xin[X_CHANGED] = cut_to(&w[W_CHANGED], -1);
+    xin[X_OVPTR] = cut_to(&w[W_OVPTR], -1);
+    xin[X_OVCOL] = cut_to(&w[W_OVCOL], n_on);
+    xin[X_OVPROB] = cut_to(&w[W_OVPROB], n_on);
+    xin[X_RPTR] = cut_to(&f[F_RPTR], -1);
+    xin[X_RROWS] = cut_to(&f[F_RROWS], -1);
+    xout[X_CONE] = cut_to(&w[W_CONE], -1);
+    xout[X_QOUT] = cut_to(&w[W_Q], -1);
+    Exact ex = {xin, xout, n, n_a, n_p, n_e, cap_q, x->horizon, x->sink, x->max_cone, x->kind,
+                x->safe, x->bound_first, x->threshold, x->lam, x->tie, x->eps, 0, 0, 0, 0.0};
+    int rc = exact_run(&ex, words, words + n, bytes, bytes + n, reals, reals + c1 * n_a,
+                       bytes + n + n_p, bytes + n + n_p + c1 * n_a, reals + 2 * c1 * n_a,
+                       reals + 3 * c1 * n_a);
+    if (rc < 0) return rc;
+    x->size = ex.size;
+    x->code = ex.code;
+    x->by_bound = ex.by_bound;
+    x->bound = ex.bound;
+    if (rc == 13) x->size = 0; /* no row moves a value: absorbed with an empty cone */
+    else if (rc) return rc;
+    else if (ex.code && !ex.by_bound) return 20;
+    /* absorb_rows in place */
+    Buf ain[N_IN_ARRAYS], aout[N_OUT_ARRAYS];
+    ain[A_MPTR] = cut_to(&f[F_MPTR], -1);
+    ain[A_MSUCC] = cut_to(&f[F_MSUCC], -1);
+    ain[A_MPROB] = cut_to(&f[F_MPROB], -1);
+    ain[A_ROWS] = cut_to(&f[F_ROWS], -1);
+    ain[A_OWNER] = cut_to(&f[F_OWNER], -1);
+    ain[A_NSUCC] = cut_to(&f[F_NSUCC], -1);
+    ain[A_NPROB] = cut_to(&f[F_NPROB], -1);
+    ain[A_PTR] = cut_to(&f[F_PTR], -1);
+    ain[A_SUCC] = cut_to(&f[F_SUCC], -1);
+    ain[A_PROB] = cut_to(&f[F_PROB], -1);
+    ain[A_NEXTQ] = cut_to(&f[F_NEXTQ], -1);
+    ain[A_PROW] = xin[X_PROW];
+    ain[A_EROW] = xin[X_EROW];
+    ain[A_ESUCC] = xin[X_ESUCC];
+    ain[A_GROWS] = xin[X_GROWS];
+    ain[A_EPROB] = cut_to(&w[W_EPROB], n_e);
+    ain[A_OVPTR] = xin[X_OVPTR];
+    ain[A_OVCOL] = xin[X_OVCOL];
+    ain[A_OVPROB] = xin[X_OVPROB];
+    ain[A_RPTR] = cut_to(&f[F_RPTR], -1);
+    ain[A_RROWS] = cut_to(&f[F_RROWS], -1);
+    ain[A_REGION] = cut_to(&f[F_REGION], -1);
+    ain[A_ACTIONS] = cut_to(&f[F_ACTIONS], -1);
+    aout[O_MPTR] = cut_to(&f[F_MPTR], -1);
+    aout[O_MSUCC] = cut_to(&f[F_MSUCC_BUF], -1);
+    aout[O_MPROB] = cut_to(&f[F_MPROB_BUF], -1);
+    aout[O_PTR] = cut_to(&f[F_PTR], -1);
+    aout[O_SUCC] = cut_to(&f[F_SUCC_BUF], -1);
+    aout[O_PROB] = cut_to(&f[F_PROB_BUF], -1);
+    aout[O_CHANGED] = cut_to(&w[W_CSTATES], -1);
+    aout[O_RPTR] = cut_to(&f[F_RPTR], -1);
+    aout[O_RROWS] = cut_to(&f[F_RROWS_BUF], -1);
+    aout[O_REGION] = cut_to(&f[F_REGION], -1);
+    aout[O_ACTIONS] = cut_to(&f[F_ACTIONS], -1);
+    aout[O_REDO] = cut_to(&w[W_REDO], -1);
+    aout[O_ASUCC] = cut_to(&w[W_ASUCC], -1);
+    aout[O_AROW] = cut_to(&w[W_AROW], -1);
+    Absorb ab = {ain, aout, n, n_a, len_of(&f[F_ROWS]), n_p, n_e, x->sink, 0, 0, 0, 0, 1};
+    rc = absorb_run(&ab, scratch, edges, queued, queued);
+    if (rc < 0) return -1;
+    if (rc == 1) return 21;
+    if (rc == 4) return 22;
+    x->graph = rc;
+    x->m_mdp = ab.m_mdp;
+    x->m_prod = ab.m_prod;
+    x->m_rev = rc == 3 ? len_of(&f[F_RROWS]) : ab.m_rev;
+    x->n_added = ab.n_added;
+    /* absorb_deferred's writes: Q and V of the cone (V: the best action, 1 in the new W),
+     * the held marks */
+    const int64_t *cone = (const int64_t *)w[W_CONE].view.buf;
+    const double *q = (const double *)w[W_Q].view.buf;
+    double *Q = (double *)f[F_Q].view.buf, *V = (double *)f[F_V].view.buf;
+    const unsigned char *region = (const unsigned char *)f[F_REGION].view.buf;
+    unsigned char *marked = (unsigned char *)f[F_MARKED].view.buf;
+    for (Py_ssize_t i = 0; i < x->size; i++) {
+        int64_t p = cone[i];
+        if (p < 0 || p >= n) return -1;
+        double best = 0.0;
+        for (Py_ssize_t a = 0; a < n_a; a++) {
+            double v = q[i * n_a + a];
+            Q[p * n_a + a] = v;
+            if (v > best || v != v) best = v; /* (numpy's max: nan wins) */
+        }
+        V[p] = region[p] ? 1.0 : best;
+        marked[p] = 1;
+    }
+    if (ab.n_added) {
+        unsigned char *grown = (unsigned char *)f[F_GROWN].view.buf;
+        const unsigned char *cs = (const unsigned char *)w[W_CSTATES].view.buf;
+        for (Py_ssize_t p = 0; p < n; p++) grown[p] |= cs[p];
+    }
+    return 0;
+}
+
+static PyObject *skip_absorb(PyObject *self, PyObject *args) {
+    PyObject *ins, *works;
+    long long n_q, n_a, initial, horizon, sink, max_cone;
+    int kind, safe, bound_first;
+    double threshold, lam, tie, eps;
+    if (!PyArg_ParseTuple(args, "O!O!(LLLLiddddiLLp)", &PyTuple_Type, &ins, &PyTuple_Type,
+                          &works, &n_q, &n_a, &initial, &horizon, &kind, &threshold, &lam, &tie,
+                          &eps, &safe, &sink, &max_cone, &bound_first))
+        return NULL;
+    if (PyTuple_GET_SIZE(ins) != N_F_IN || PyTuple_GET_SIZE(works) != N_W) {
+        PyErr_SetString(PyExc_ValueError, "skip_absorb: expected 28 inputs and 18 work arrays");
+        return NULL;
+    }
+    static const char in_kinds[] = "iidbiiidiiiddiiidbbiiididibb";
+    static const char w_kinds[] = "iiddiibdbiidid" "bbii";
+    static const char *in_names[] = {
+        "mdp_ptr", "mdp_succ", "mdp_prob", "known", "rows", "new_owner", "new_succ", "new_prob",
+        "sorted_keys", "sorted_index", "next_q", "V", "Q", "starts", "row_ptr", "succ", "prob",
+        "region", "actions", "rev_ptr", "rev_rows", "mdp_succ_buf", "mdp_prob_buf", "succ_buf",
+        "prob_buf", "rev_rows_buf", "marked", "grown"};
+    static const char *w_names[] = {
+        "prow", "which", "cost", "half_d", "e_row", "e_succ", "grows", "e_prob", "changed",
+        "new_ptr", "new_col", "new_prob", "cone", "q", "changed_states", "redo", "added_succ",
+        "added_row"};
+    /* written in place: V, Q, the pointers, W, actions, the buffers, the marks */
+    static const int in_written[N_F_IN] = {1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 0,
+                                           1, 0, 0, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1, 1};
+    Buf f[N_F_IN], w[N_W];
+    Arg table[N_F_IN + N_W];
+    memset(f, 0, sizeof(f));
+    memset(w, 0, sizeof(w));
+    int n_args = 0;
+    for (int i = 0; i < N_F_IN; i++) {
+        PyObject *o = PyTuple_GET_ITEM(ins, i);
+        if (i == F_STARTS && o == Py_None) continue; /* (f[F_STARTS].held stays 0: no table) */
+        table[n_args++] = (Arg){o, &f[i], in_kinds[i], in_written[i], in_names[i]};
+    }
+    for (int i = 0; i < N_W; i++)
+        table[n_args++] = (Arg){PyTuple_GET_ITEM(works, i), &w[i], w_kinds[i], 1, w_names[i]};
+    PyObject *result = NULL;
+    Entry *ubuf = NULL;
+    int64_t *counts = NULL, *words = NULL, *scratch = NULL;
+    RowAt *order = NULL;
+    unsigned char *bytes = NULL, *queued = NULL;
+    double *reals = NULL;
+    Edge *edges = NULL;
+    if (get_all(table, (size_t)n_args)) goto done;
+    Py_ssize_t n = len_of(&f[F_REGION]), k = len_of(&f[F_ROWS]), n_new = len_of(&f[F_OWNER]);
+    Py_ssize_t n_rows = n * (n_a > 0 ? (Py_ssize_t)n_a : 1);
+    Py_ssize_t cap_p = len_of(&w[W_PROW]), cap_e = len_of(&w[W_EROW]);
+    Py_ssize_t cap_q = n_a > 0 ? len_of(&w[W_Q]) / (Py_ssize_t)n_a : 0;
+    int ok = n_q >= 1 && n_a >= 1 && horizon >= 1 && kind >= 0 && kind <= 2 &&
+             len_of(&f[F_V]) == n && len_of(&f[F_Q]) == n_rows &&
+             len_of(&f[F_PTR]) == n_rows + 1 && len_of(&f[F_NEXTQ]) == n_rows &&
+             len_of(&f[F_ACTIONS]) == n_rows && len_of(&f[F_PROB]) == len_of(&f[F_SUCC]) &&
+             len_of(&f[F_MPTR]) >= 1 && len_of(&f[F_MPROB]) == len_of(&f[F_MSUCC]) &&
+             len_of(&f[F_KNOWN]) == len_of(&f[F_MPTR]) - 1 &&
+             len_of(&f[F_NSUCC]) == n_new && len_of(&f[F_NPROB]) == n_new &&
+             len_of(&f[F_INDEX]) == len_of(&f[F_KEYS]) && f[F_KEYS].view.itemsize == 8 &&
+             (!f[F_STARTS].held || f[F_STARTS].view.itemsize == 8) &&
+             len_of(&f[F_RPTR]) == n + 1 && len_of(&f[F_MARKED]) == n &&
+             f[F_MPTR].view.itemsize == 8 && f[F_PTR].view.itemsize == 8 &&
+             f[F_RPTR].view.itemsize == 8 &&
+             len_of(&f[F_GROWN]) == n &&
+             /* the buffers: the state's entry arrays are their beginnings */
+             f[F_MSUCC_BUF].view.buf == f[F_MSUCC].view.buf &&
+             len_of(&f[F_MSUCC_BUF]) >= len_of(&f[F_MSUCC]) &&
+             f[F_MSUCC_BUF].view.itemsize == f[F_MSUCC].view.itemsize &&
+             f[F_MPROB_BUF].view.buf == f[F_MPROB].view.buf &&
+             len_of(&f[F_MPROB_BUF]) == len_of(&f[F_MSUCC_BUF]) &&
+             f[F_SUCC_BUF].view.buf == f[F_SUCC].view.buf &&
+             len_of(&f[F_SUCC_BUF]) >= len_of(&f[F_SUCC]) &&
+             f[F_SUCC_BUF].view.itemsize == f[F_SUCC].view.itemsize &&
+             f[F_PROB_BUF].view.buf == f[F_PROB].view.buf &&
+             len_of(&f[F_PROB_BUF]) == len_of(&f[F_SUCC_BUF]) &&
+             f[F_RROWS_BUF].view.buf == f[F_RROWS].view.buf &&
+             len_of(&f[F_RROWS_BUF]) >= len_of(&f[F_RROWS]) &&
+             f[F_RROWS_BUF].view.itemsize == f[F_RROWS].view.itemsize &&
+             /* work */
+             len_of(&w[W_WHICH]) >= cap_p && len_of(&w[W_COST]) >= cap_p &&
+             len_of(&w[W_HALFD]) >= cap_p && len_of(&w[W_ESUCC]) >= cap_e &&
+             len_of(&w[W_GROWS]) >= cap_e && len_of(&w[W_EPROB]) >= cap_e &&
+             len_of(&w[W_OVCOL]) >= cap_e && len_of(&w[W_OVPROB]) >= cap_e &&
+             len_of(&w[W_CHANGED]) == n_rows && len_of(&w[W_OVPTR]) == n_rows + 1 &&
+             len_of(&w[W_CONE]) == n && len_of(&w[W_CSTATES]) == n &&
+             len_of(&w[W_REDO]) == n && len_of(&w[W_ASUCC]) >= cap_e &&
+             len_of(&w[W_AROW]) >= cap_e;
+    for (int i = 0; i < N_W; i++)
+        if (w_kinds[i] == 'i' && w[i].view.itemsize != 8) ok = 0;
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "skip_absorb: array lengths or dtypes do not match");
+        goto done;
+    }
+    Py_ssize_t longest;
+    if (changed_longest(&f[F_ROWS], &f[F_MPTR], &f[F_MSUCC], &longest)) goto done;
+    /* the sizes changed_rows needs (as skipbound._compiled_rows sizes them) */
+    Py_ssize_t need_e = n_new;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        int64_t r = at(&f[F_ROWS], i);
+        need_e += (Py_ssize_t)(at(&f[F_MPTR], r + 1) - at(&f[F_MPTR], r));
+    }
+    if (k > PY_SSIZE_T_MAX / n_q || need_e > PY_SSIZE_T_MAX / n_q) {
+        PyErr_SetString(PyExc_ValueError, "skip_absorb: too many rows");
+        goto done;
+    }
+    Py_ssize_t need_p = k * (Py_ssize_t)n_q;
+    need_e *= (Py_ssize_t)n_q;
+    if (need_p > cap_p || need_e > cap_e) {
+        result = Py_BuildValue("(innnnidnnnnn)", 30, need_p, need_e, (Py_ssize_t)0,
+                               (Py_ssize_t)0, 0, 0.0, (Py_ssize_t)0, (Py_ssize_t)0,
+                               (Py_ssize_t)0, (Py_ssize_t)0, (Py_ssize_t)0);
+        goto done;
+    }
+    Py_ssize_t c1 = cap_q > 0 ? cap_q : 1, n1 = n > 0 ? n : 1;
+    ubuf = (Entry *)malloc(sizeof(Entry) * (size_t)(longest + n_new + 1));
+    counts = (int64_t *)malloc(sizeof(int64_t) * (size_t)(cap_p > 0 ? cap_p : 1));
+    order = (RowAt *)malloc(sizeof(RowAt) * (size_t)(cap_p > 0 ? cap_p : 1));
+    words = (int64_t *)malloc(sizeof(int64_t) * (size_t)(2 * n1));
+    bytes = (unsigned char *)malloc((size_t)(n + cap_p + c1 * n_a + c1 + 1));
+    reals = (double *)malloc(sizeof(double) * (size_t)(4 * c1 * n_a + c1));
+    size_t n_words = (size_t)(k + 1) + (size_t)(k + 8) / 8 + (size_t)cap_p +
+                     (size_t)(cap_p + 8) / 8 + 2 * (size_t)cap_e + 2 * (size_t)n + 1;
+    scratch = (int64_t *)malloc(n_words * sizeof(int64_t));
+    edges = (Edge *)malloc(sizeof(Edge) * (size_t)(cap_e > 0 ? cap_e : 1));
+    queued = (unsigned char *)malloc((size_t)(n_rows > 0 ? n_rows : 1));
+    if (!ubuf || !counts || !order || !words || !bytes || !reals || !scratch || !edges ||
+        !queued) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Changed c = {&f[F_MPTR], &f[F_MSUCC], &f[F_ROWS], &f[F_OWNER], &f[F_NSUCC], &f[F_KEYS],
+                 &f[F_INDEX], &f[F_NEXTQ], &f[F_STARTS], (const double *)f[F_MPROB].view.buf,
+                 (const double *)f[F_NPROB].view.buf, (const double *)f[F_V].view.buf,
+                 (const unsigned char *)f[F_KNOWN].view.buf, k, n_new, n, n_rows, cap_p, cap_e,
+                 (int64_t)n_q, (int64_t)n_a, (int64_t)initial,
+                 (int64_t *)w[W_PROW].view.buf, (int64_t *)w[W_WHICH].view.buf,
+                 (int64_t *)w[W_EROW].view.buf, (int64_t *)w[W_ESUCC].view.buf,
+                 (int64_t *)w[W_OVPTR].view.buf, (int64_t *)w[W_OVCOL].view.buf,
+                 (double *)w[W_COST].view.buf, (double *)w[W_HALFD].view.buf,
+                 (double *)w[W_EPROB].view.buf, (double *)w[W_OVPROB].view.buf,
+                 (unsigned char *)w[W_GROWS].view.buf, (unsigned char *)w[W_CHANGED].view.buf};
+    Fused x = {f, w, n_q, n_a, initial, horizon, sink, max_cone, kind, safe, bound_first,
+               threshold, lam, tie, eps, n, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.0};
+    int code, bad, rc = 0;
+    Py_BEGIN_ALLOW_THREADS
+    memset(c.changed, 0, (size_t)n_rows);
+    code = changed_core(&c, ubuf, counts, order, &x.n_p, &x.n_e, &bad);
+    if (!code && !bad)
+        rc = fused_after(&x, (Py_ssize_t)c.new_ptr[n_rows], words, bytes, reals, cap_q, c1,
+                         scratch, edges, queued);
+    Py_END_ALLOW_THREADS
+    if (bad || rc == -1) {
+        PyErr_SetString(PyExc_ValueError,
+                        "skip_absorb: an index is out of range (or new_owner not ascending, "
+                        "rows not ascending)");
+        goto done;
+    }
+    if (rc == -2) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    result = Py_BuildValue("(innnnidnnnnn)", code ? code : rc, x.n_p, x.n_e, x.size,
+                           (Py_ssize_t)x.code, x.by_bound, x.bound, (Py_ssize_t)x.graph,
+                           x.m_mdp, x.m_prod, x.m_rev, x.n_added);
+done:
+    free(ubuf);
+    free(counts);
+    free(order);
+    free(words);
+    free(bytes);
+    free(reals);
+    free(scratch);
+    free(edges);
+    free(queued);
+    release_all(table, (size_t)n_args);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
      backward_depth_doc},
@@ -2905,6 +3254,7 @@ static PyMethodDef methods[] = {
     {"pair_rows", pair_rows, METH_VARARGS, pair_rows_doc},
     {"group_pairs", group_pairs, METH_VARARGS, group_pairs_doc},
     {"pair_estimates", pair_estimates, METH_VARARGS, pair_estimates_doc},
+    {"skip_absorb", skip_absorb, METH_VARARGS, skip_absorb_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -84,9 +84,12 @@ from ltlshield.shield.absorb import (
 )
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipbound import (
+    BOUND_MISSES,
+    BOUND_RETRY,
     EPS,
     MAX_CONE_SHARE,
     MIN_CONE,
+    PROBE_MAX,
     Check,
     NewRows,
     Skipper,
@@ -97,8 +100,11 @@ from ltlshield.shield.skipbound import (
     _operator,
     _region_leavers,
     _same_decisions,
+    is_rounding_safe,
     rounding,
 )
+from ltlshield.shield.skipfused import Workspace, fusable, fused_skip
+from ltlshield.solve.native import online
 from ltlshield.solve.warm import affected_depth
 
 if TYPE_CHECKING:
@@ -304,6 +310,7 @@ class OnlineSkipper(Skipper):
         self._unbounded_misses = 0  # consecutive unbounded tests that did not skip
         self._finishing = False  # check_rows(finish=True) under way
         self._unbounded_calls = 0
+        self._work = Workspace()  # (fused tests' work arrays, kept)
 
     def check_rows(
         self,
@@ -318,6 +325,9 @@ class OnlineSkipper(Skipper):
         certain within rounding (``finishable``), is absorbed too (``Check.absorbed``, not
         ``fixed``): ``retabled`` then gives the new table without a re-synthesis."""
         self._finishing = finish and self.defer  # (read by _unbounded_test)
+        fused = self._fused(synth, new, at)
+        if fused is not None:
+            return fused
         check = super().check_rows(synth, new, at, values=values or self.absorb)
         state = synth.state
         if not (self.absorb and not check.absorbed and check.q is not None):
@@ -336,6 +346,50 @@ class OnlineSkipper(Skipper):
             return check
         self._install(synth, state, applied, check.states, check.q)
         return replace(check, absorbed=True)
+
+    def _fused(self, synth: Synthesizer, new: NewRows, at: tuple[int, int] | None) -> Check | None:
+        """``check_rows`` by one compiled call (shield/skipfused.py) when the state is the
+        one the last absorption installed and the test is finite-horizon, exact and without
+        a probe; None: not taken, or it must go through the stages (nothing was written)."""
+        state, rule = synth.state, synth.rule
+        kernel = online()
+        if kernel is None or not (self.absorb and self.defer) or rule.robust:
+            return None
+        if rule.horizon is None or rule.horizon < 1 or synth.parts.monitor is not None:
+            return None
+        if not fusable(state, self._held, self._held_for):
+            return None
+        assert state is not None and state.product is not None and self._held is not None
+        product = state.product
+        if state.horizon != rule.horizon or state.robust or not new.rows.size:
+            return None
+        if int(new.rows[-1]) >= product.mdp.n_states * product.n_actions:
+            return None
+        if at is not None and at[0] < product.mdp.n_states and product.n_states <= PROBE_MAX:
+            return None  # (the probe: skipbound's stages)
+        if self._product is not product:
+            self._product, self._reverse, self._safe = product, state.reverse, []
+        calls = self._calls + 1
+        bound_first = self._misses < BOUND_MISSES or calls % BOUND_RETRY == 0
+
+        def ask() -> bool:
+            if not self._safe:
+                self._safe.append(is_rounding_safe(product, state.Q, rule, state.almost_sure))
+            return self._safe[0]
+
+        known = self._safe[0] if self._safe else None
+        done = fused_skip(kernel, state, self._held, rule, new, self._work, known, ask,
+                          bound_first)  # fmt: skip
+        if done is None:
+            return None
+        check, absorbed, held = done
+        self._calls = calls
+        if bound_first and check.cone:
+            self._misses = self._misses + 1 if check.exact else 0
+        if absorbed is not None:
+            self._held, self._held_for = held, absorbed
+            self._moved(absorbed, synth, state.error)
+        return check
 
     def _install(
         self,

@@ -1,0 +1,236 @@
+"""A finite-horizon skip test and its absorption in one compiled call (the common path).
+
+``OnlineSkipper`` (shield/skipunbounded.py) absorbs every skip it can: after the first
+absorption following a re-synthesis, the solver state is one the skipper installed itself,
+whose arrays it holds alone (``absorb.Held.owned``, ``absorb.Buffers``). On that state a test
+that skips runs four stages — the changed product rows (``skipbound._changed_product_rows``),
+the exact check (``skipbound._exact_compiled``), the rows rewritten in place
+(``absorb.apply_rows``) and the new values written into V and Q (``absorb.absorb_deferred``)
+— which exchanged ~30 arrays through Python, each stage allocating its outputs afresh.
+Measured in the training run (MiniGrid LavaCrossingS9N1, H = 5, 300 000 steps; docs/shield.md
+"Skip tests, ninth session"), more than half of a skip's CPU was that glue, not the kernels.
+
+``fused_skip`` runs the four in one ``_online.skip_absorb`` call, into work arrays kept on
+the skipper (``Workspace``: grown when a test needs more, never shrunk), and builds only the
+objects the absorbed state consists of. The arithmetic is the stages' own (the kernel calls
+the same C passes in the same order), so the absorbed state, its ``Held`` and the ``Check``
+are those the four stages give, bit for bit (tests/test_skip_fused.py).
+
+It answers only when the outcome is one of: skipped and absorbed, or a reason to give up
+that the stages give before writing anything. Otherwise — a decision changes (the
+re-synthesis, or ``check_rows(finish=True)``'s re-tabling, needs the stages' ``Check.rows``),
+an old successor lost all its mass, no room left in the held buffers — nothing was written
+and it returns None: the caller runs the stages as before.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ltlshield.automata.safety import SINK
+from ltlshield.shield.absorb import Held, _lies_in
+from ltlshield.shield.rule import TIE, Rule
+from ltlshield.shield.skipbound import (
+    _GIVE_UP,
+    _KINDS,
+    _LARGE_CONE,
+    _REASONS,
+    MAX_CONE_SHARE,
+    MIN_CONE,
+    Check,
+    NewRows,
+    _give_up,
+    _state_starts,
+    rounding,
+)
+
+if TYPE_CHECKING:
+    from ltlshield.shield.synthesis import SolverState
+
+__all__ = ["Workspace", "fused_skip"]
+
+# skip_absorb's statuses (ltlshield/_online.c)
+_ABSORBED, _ASK_SAFE, _DIFFERS, _LOST_MASS, _NO_ROOM, _SMALL = 0, 11, 20, 21, 22, 30
+_CHANGED_ROWS = {
+    1: "a changed row had no data or has none now",
+    2: "a new successor is not in the product (product growth)",
+}
+
+
+class Workspace:
+    """The work arrays of ``skip_absorb`` (the stages' outputs): per product row (``cap_p``),
+    per union entry (``cap_e``), per product state and row, and the cone's Q'_H. Kept across
+    tests (no fresh arrays per test); grown by half again when a test needs more."""
+
+    def __init__(self) -> None:
+        self.cap_p = self.cap_e = self.n = self.n_a = -1
+        self.arrays: tuple[np.ndarray, ...] = ()
+
+    def fit(self, n: int, n_a: int, cap_p: int, cap_e: int, max_cone: int) -> tuple[Any, ...]:
+        """The work tuple for ``n`` product states of ``n_a`` actions and at least
+        ``cap_p`` rows / ``cap_e`` entries (reallocated only when something grew)."""
+        if n == self.n and n_a == self.n_a and cap_p <= self.cap_p and cap_e <= self.cap_e:
+            return self.arrays
+        cap_p = max(cap_p, self.cap_p if n == self.n else 0, 64)
+        cap_e = max(cap_e, self.cap_e if n == self.n else 0, 64)
+        if cap_p > self.cap_p or cap_e > self.cap_e:  # (room for the next few tests)
+            cap_p, cap_e = cap_p + cap_p // 2, cap_e + cap_e // 2
+        i64, f64 = np.int64, np.float64
+        self.arrays = (
+            np.empty(cap_p, i64), np.empty(cap_p, i64), np.empty(cap_p, f64),
+            np.empty(cap_p, f64), np.empty(cap_e, i64), np.empty(cap_e, i64),
+            np.empty(cap_e, bool), np.empty(cap_e, f64), np.zeros(n * n_a, bool),
+            np.empty(n * n_a + 1, i64), np.empty(cap_e, i64), np.empty(cap_e, f64),
+            np.empty(n, i64), np.empty(min(n, max_cone) * n_a, f64), np.empty(n, bool),
+            np.empty(n, bool), np.empty(cap_e, i64), np.empty(cap_e, i64),
+        )  # fmt: skip
+        self.cap_p, self.cap_e, self.n, self.n_a = cap_p, cap_e, n, n_a
+        return self.arrays
+
+
+def fused_skip(
+    kernel: Any,
+    state: SolverState,
+    held: Held,
+    rule: Rule,
+    new: NewRows,
+    work: Workspace,
+    safe: bool | None,
+    ask_safe: Any,
+    bound_first: bool,
+) -> tuple[Check, SolverState | None, Held | None] | None:
+    """The skip test of ``new`` against ``state`` (the state ``held`` came with, its arrays
+    ``held.buffers``, its V and Q ``held.owned``; the caller checked all of it) and, when
+    no decision changes, its absorption in place: (check, absorbed state, its Held); or
+    (check, None, None) when the test gave up; or None when the caller must run the stages
+    (module docstring; nothing was written). ``safe``: ``is_rounding_safe``'s answer when
+    known, else ``ask_safe()`` gives it when needed."""
+    product = state.product
+    buffers = held.buffers
+    assert product is not None and buffers is not None and rule.horizon is not None
+    assert state.reverse is not None and state.action_mask is not None
+    mdp, n, n_a = product.mdp, product.n_states, product.n_actions
+    n_q = max(product.automaton.n_states, 1)
+    max_cone = int(max(MAX_CONE_SHARE * n, MIN_CONE))
+    kind = _KINDS[rule.kind]
+    threshold = 1.0 - rule.delta - TIE if kind == 0 and rule.delta is not None else 0.0
+    lam = float(rule.lam) if kind == 1 and rule.lam is not None else 0.0
+    V, Q = state.V, state.Q
+    rev_ptr, rev_rows = state.reverse
+    inputs = (
+        mdp.row_ptr, mdp.succ, mdp.prob, mdp.known, new.rows, new.owner, new.succ, new.prob,
+        product.sorted_keys, product.sorted_index, product.next_q, V, Q.reshape(-1),
+        _state_starts(product, n_q), product.row_ptr, product.succ, product.prob,
+        state.almost_sure, state.action_mask.reshape(-1), rev_ptr, rev_rows, buffers.mdp[1],
+        buffers.mdp[2], buffers.product[1], buffers.product[2], buffers.reverse[1],
+        held.states, held.grown,
+    )  # fmt: skip
+    flag = -1 if safe is None else int(safe)
+    arrays = work.fit(n, n_a, 0, 0, max_cone)
+    while True:
+        params = (n_q, n_a, int(product.automaton.initial), rule.horizon, kind, threshold, lam,
+                  TIE, rounding(rule.horizon), flag, SINK, max_cone, bound_first)  # fmt: skip
+        out = kernel.skip_absorb(inputs, arrays, params)
+        status = out[0]
+        if status == _SMALL:
+            arrays = work.fit(n, n_a, out[1], out[2], max_cone)
+        elif status == _ASK_SAFE:
+            flag = int(ask_safe())
+        else:
+            break
+    if status in _CHANGED_ROWS:
+        return _give_up(_CHANGED_ROWS[status]), None, None
+    if status in _GIVE_UP:
+        return _give_up(_GIVE_UP[status]), None, None
+    if status == _LARGE_CONE:
+        return Check(False, float("inf"), out[3], "the cone is most of the product"), None, None
+    if status in (_DIFFERS, _LOST_MASS, _NO_ROOM):
+        return None
+    assert status == _ABSORBED
+    _, _, _, size, code, by_bound, bound, graph, m_mdp, m_prod, m_rev, _ = out
+    absorbed = _absorbed_state(state, held, graph, m_mdp, m_prod, m_rev)
+    mine = Held(held.table, held.shielded, held.states, held.grown, (V, Q), buffers)
+    if not size:  # no value moved (skipbound._unmoved)
+        none, no_q = np.zeros(0, dtype=np.int64), np.zeros((0, n_a))
+        return Check(True, 0.0, 0, states=none, q=no_q, absorbed=True), absorbed, mine
+    cone, q = arrays[12][:size].copy(), arrays[13][: size * n_a].reshape(size, n_a).copy()
+    bound = bound if bound_first else float("nan")
+    why, exact = ("", False) if by_bound else (_REASONS[code], True)
+    assert not why
+    check = Check(True, bound, size, why, exact=exact, states=cone, q=q, absorbed=True)
+    return check, absorbed, mine
+
+
+def _absorbed_state(
+    state: SolverState, held: Held, graph: int, m_mdp: int, m_prod: int, m_rev: int
+) -> SolverState:
+    """The state the in-place absorption left: the MDP's and the product's entry arrays
+    (views of the held buffers, cut to their new lengths), and when some row gained a
+    successor (``graph`` 0) the reverse graph, W and the actions from the buffers; V and Q
+    are the state's own arrays (written in place); no table arrays or reachable set
+    (``absorb_deferred``: ``settle`` gives them)."""
+    product, buffers = state.product, held.buffers
+    assert product is not None and buffers is not None
+    mdp = _replaced(product.mdp, row_ptr=buffers.mdp[0], succ=buffers.mdp[1][:m_mdp],
+                    prob=buffers.mdp[2][:m_mdp])  # fmt: skip
+    rewritten = _replaced(
+        product, mdp=mdp, row_ptr=buffers.product[0], succ=buffers.product[1][:m_prod],
+        prob=buffers.product[2][:m_prod],
+    )  # fmt: skip
+    reverse, region, actions = state.reverse, state.almost_sure, state.action_mask
+    if graph != 3:
+        reverse = (buffers.reverse[0], buffers.reverse[1][:m_rev])
+        region, actions = buffers.region, buffers.actions.reshape(product.n_states, -1)
+    return _replaced(
+        state, product=rewritten, almost_sure=region, reverse=reverse, entries=None,
+        action_mask=actions, table=None, shielded=None,
+    )  # fmt: skip
+
+
+_PLAIN: dict[type, frozenset[str] | None] = {}  # dataclass -> its fields, if _replaced may
+
+
+def _replaced(value: Any, **changes: Any) -> Any:
+    """``dataclasses.replace(value, **changes)`` without running ``__init__`` (a frozen
+    dataclass's sets each of its ~20 fields through ``object.__setattr__``: ~25 µs a call in
+    the training run, three per skip) when the class allows it: a plain dataclass (every
+    field an ``__init__`` field, no ``__post_init__``, no ``__slots__``) whose instance holds
+    exactly its fields; the new value's fields are the old ones with ``changes``."""
+    cls = type(value)
+    if cls not in _PLAIN:
+        fields = dataclasses.fields(value)
+        plain = not hasattr(cls, "__post_init__") and not hasattr(cls, "__slots__")
+        _PLAIN[cls] = frozenset(f.name for f in fields) if plain and all(
+            f.init for f in fields
+        ) else None  # fmt: skip
+    names, old = _PLAIN[cls], vars(value)
+    if names is None or old.keys() != names or not changes.keys() <= names:
+        return dataclasses.replace(value, **changes)
+    out = object.__new__(cls)
+    fresh = vars(out)
+    fresh.update(old)
+    fresh.update(changes)
+    return out
+
+
+def fusable(state: SolverState | None, held: Held | None, held_for: Any) -> bool:
+    """Whether ``fused_skip`` may run on ``state``: the skipper's last absorption installed
+    it (``held_for``) and its model, V and Q lie in what ``held`` owns."""
+    if state is None or held is None or state is not held_for or held.buffers is None:
+        return False
+    product = state.product
+    if product is None or state.reverse is None or state.action_mask is None:
+        return False
+    own_v, own_q = held.owned
+    if own_v is None or own_q is None or state.V is not own_v or state.Q is not own_q:
+        return False
+    for x in (own_v, own_q):  # (written in place through flat views)
+        if x.dtype != np.float64 or not x.flags.c_contiguous or not x.flags.writeable:
+            return False
+    n = product.n_states
+    if held.states.shape != (n,) or held.grown.shape != (n,):
+        return False
+    return _lies_in(state, product, held.buffers)

@@ -1,0 +1,241 @@
+"""The fused skip test (shield/skipfused.py, ``_online.skip_absorb``) gives what the stages
+give: on chains of count updates on random models, a skipper whose tests go through the
+fused call and one whose tests go through the stages (``_changed_product_rows``,
+``_exact_compiled``, ``apply_rows``, ``absorb_deferred``) end each test with the same check
+and bit-for-bit the same solver state and held work; online walks with both give the same
+log and tables; bad input to the kernel is a ValueError / TypeError."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+from test_online_skip import audited_walk
+from test_skip_absorb import chain_start
+from test_solve_warm import add_counts
+
+import ltlshield.shield.online as online_module
+import ltlshield.shield.skipbound as skipbound
+import ltlshield.shield.skipunbounded as skipunbounded
+from ltlshield.mdp.estimate import estimate
+from ltlshield.shield import skipfused
+from ltlshield.shield.skipbound import rows_of
+from ltlshield.shield.skipunbounded import OnlineSkipper
+from ltlshield.shield.synthesis import SolverState
+from ltlshield.solve.native import online
+
+pytestmark = [
+    pytest.mark.filterwarnings("ignore::ltlshield.shield.runtime.ShieldWarning"),
+    pytest.mark.skipif(online() is None, reason="compiled kernels not built"),
+]
+
+
+def _arrays(state: SolverState) -> dict[str, Any]:
+    p = state.product
+    assert p is not None
+    out = {
+        "V": state.V, "Q": state.Q, "W": state.almost_sure, "ptr": p.row_ptr, "succ": p.succ,
+        "prob": p.prob, "mdp_ptr": p.mdp.row_ptr, "mdp_succ": p.mdp.succ, "mdp_prob": p.mdp.prob,
+    }  # fmt: skip
+    if state.action_mask is not None:
+        out["actions"] = state.action_mask
+    if state.reverse is not None:
+        out["rev_ptr"], out["rev_rows"] = state.reverse
+    return out
+
+
+def _same_state(a: SolverState, b: SolverState) -> None:
+    got, want = _arrays(a), _arrays(b)
+    assert got.keys() == want.keys()
+    for key in want:
+        x, y = np.asarray(got[key]), np.asarray(want[key])
+        assert x.shape == y.shape and x.dtype == y.dtype, key
+        assert np.array_equal(x.view(np.uint8), y.view(np.uint8)), key  # bit for bit
+    assert (a.table is None) == (b.table is None) and (a.shielded is None) == (b.shielded is None)
+    assert a.error == b.error
+
+
+def _same_check(a: Any, b: Any) -> None:
+    for field in ("fixed", "cone", "reason", "exact", "absorbed"):
+        assert getattr(a, field) == getattr(b, field), field
+    assert a.bound == b.bound or (np.isnan(a.bound) and np.isnan(b.bound))
+    for field in ("states", "q"):
+        x, y = getattr(a, field), getattr(b, field)
+        assert (x is None) == (y is None)
+        if x is not None:
+            assert np.array_equal(x, y), field
+
+
+class Counting(OnlineSkipper):
+    """An ``OnlineSkipper`` counting the tests its fused call answered (``fused``: on)."""
+
+    def __init__(self, fused: bool) -> None:
+        super().__init__()
+        self.use_fused, self.answered = fused, 0
+
+    def _fused(self, synth: Any, new: Any, at: Any) -> Any:
+        if not self.use_fused:
+            return None
+        check = super()._fused(synth, new, at)
+        self.answered += check is not None
+        return check
+
+
+def lockstep(seed: int, steps: int = 8) -> int:
+    """A chain of count updates tested by a fused and a staged skipper side by side (each
+    with its own synthesizer); every test compared; the fused answers."""
+    rng, _rule, counts, make, _, _ = chain_start(seed, True)
+    synths = [make(), make()]
+    for s in synths:
+        s.run(counts)
+    skippers = [Counting(True), Counting(False)]
+    for _ in range(steps):
+        counts, rows = add_counts(counts, rng, int(rng.integers(1, 4)))
+        new = rows_of(estimate(counts), np.array(sorted(rows)))
+        checks = [k.check_rows(s, new) for k, s in zip(skippers, synths, strict=True)]
+        _same_check(*checks)
+        states = [k.settled(s) for k, s in zip(skippers, synths, strict=True)]
+        assert states[0] is not None and states[1] is not None
+        _same_state(synths[0].state, synths[1].state)  # type: ignore[arg-type]
+        held = [k._held for k in skippers]
+        assert (held[0] is None) == (held[1] is None)
+        if held[0] is not None and held[1] is not None:
+            assert np.array_equal(held[0].states, held[1].states)
+            assert np.array_equal(held[0].grown, held[1].grown)
+        if not checks[0].fixed:  # re-synthesize both (as OnlineShield does)
+            for k, s in zip(skippers, synths, strict=True):
+                k.settle(s)
+                s.run(counts, changed_rows=sorted(range(len(counts.states) * len(counts.actions))))
+    return skippers[0].answered
+
+
+def test_fused_tests_equal_the_stages() -> None:
+    answered = sum(lockstep(seed) for seed in range(40))
+    assert answered > 20  # the fused call answered many of them
+
+
+def test_online_walks_equal_with_and_without_the_fused_call(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Online walks (the probe off, so that these small products take the fused call) give
+    the same log and final table with the fused call on and off; no decision lost."""
+    monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 0)
+    monkeypatch.setattr(skipbound, "PROBE_MAX", 0)
+    monkeypatch.setattr(skipunbounded, "PROBE_MAX", 0)
+    answered = 0
+    for seed in range(4):
+        logs = []
+        for fused in (True, False):
+            made: list[Counting] = []
+
+            def skipper(*a: Any, _fused: bool = fused, _made: list = made, **k: Any) -> Any:
+                _made.append(Counting(_fused))
+                return _made[-1]
+
+            monkeypatch.setattr(online_module, "OnlineSkipper", skipper)
+            shield = audited_walk(seed, "max-risk", finite=True, steps=1500)
+            assert shield.lost == 0
+            answered += sum(k.answered for k in made)
+            entries = [(e.step, e.kind, e.changed, e.absorbed, e.recomputed, e.not_skipped)
+                       for e in shield.log]  # fmt: skip
+            assert shield.table is not None
+            logs.append((entries, shield.table.entries))
+        assert logs[0] == logs[1]
+    assert answered > 0
+
+
+def test_replaced_equals_dataclasses_replace() -> None:
+    *_, synth, _ = chain_start(3, True)
+    state = synth.state
+    assert state is not None and state.product is not None
+    for value, changes in (
+        (state, {"V": state.V.copy(), "table": None}),
+        (state.product, {"prob": state.product.prob.copy()}),
+        (state.product.mdp, {"succ": state.product.mdp.succ[:1]}),
+    ):
+        got, want = skipfused._replaced(value, **changes), dataclasses.replace(value, **changes)
+        assert type(got) is type(want) and vars(got).keys() == vars(want).keys()
+        assert all(vars(got)[k] is vars(want)[k] for k in vars(want))
+    with pytest.raises(TypeError):
+        skipfused._replaced(state, no_such_field=1)
+
+
+def _kernel_call(seed: int = 1) -> tuple[Any, Any, Any]:
+    """One skip_absorb call's arguments from a chain (the state held by the skipper)."""
+    rng, _, counts, _, synth, _ = chain_start(seed, True)
+    skipper = OnlineSkipper()
+    calls: list[tuple[Any, Any, Any]] = []
+    kernel: Any = online()
+    real = kernel.skip_absorb
+
+    class Spy:
+        def __getattr__(self, name: str) -> Any:
+            return getattr(kernel, name)
+
+        def skip_absorb(self, ins: Any, work: Any, params: Any) -> Any:
+            calls.append((tuple(np.copy(x) if x is not None else None for x in ins),
+                          tuple(np.copy(x) for x in work), params))  # fmt: skip
+            return real(ins, work, params)
+
+    import ltlshield.shield.skipunbounded as su
+
+    original = su.online
+    su.online = lambda: Spy()  # type: ignore[assignment,return-value]
+    try:
+        for _ in range(12):
+            counts, rows = add_counts(counts, rng, 2)
+            new = rows_of(estimate(counts), np.array(sorted(rows)))
+            if not skipper.check_rows(synth, new).fixed:
+                skipper.settle(synth)
+                synth.run(counts, changed_rows=sorted(range(len(counts.states) * 4)))
+            if calls:
+                break
+    finally:
+        su.online = original
+    assert calls
+    return calls[0]
+
+
+# the state's entry arrays and the buffers they are the beginnings of (skip_absorb's inputs)
+_VIEWS = ((1, 21), (2, 22), (15, 23), (16, 24), (20, 25))
+
+
+def test_skip_absorb_refuses_bad_input() -> None:
+    kernel: Any = online()
+    ins, work, params = _kernel_call()
+
+    def call(i: int | None = None, x: Any = None, w: int | None = None, y: Any = None) -> Any:
+        a: list[Any] = [v.copy() if v is not None else None for v in ins]
+        for view, buf in _VIEWS:  # (the views again, of the copied buffers)
+            a[view] = a[buf][: ins[view].size]
+        b = [v.copy() for v in work]
+        if i is not None:
+            a[i] = x
+        if w is not None:
+            b[w] = y
+        return kernel.skip_absorb(tuple(a), tuple(b), params)
+
+    assert call()[0] in (0, 1, 2, 10, 11, 12, 13, 14, 20, 21, 22, 30)
+    bad = [
+        (11, ins[11][:-1]),  # V too short
+        (0, ins[0].astype(np.int32)),  # the MDP's row pointer not int64
+        (21, ins[21].copy()),  # not the buffer the state's entries lie in
+        (4, np.full_like(ins[4], 10**9)),  # a row out of range
+        (14, np.full_like(ins[14], 10**6)),  # the product's row pointer out of range
+        (19, np.full_like(ins[19], -3)),  # the reverse graph's pointer out of range
+        (12, ins[12].astype(np.int64)),  # Q not float64
+    ]
+    for i, x in bad:
+        with pytest.raises((ValueError, TypeError)):
+            call(i, x)
+    assert call(6, np.full_like(ins[6], -1))[0] == 2  # a successor not in the product
+    with pytest.raises((ValueError, TypeError)):
+        call(w=8, y=np.zeros(3, bool))  # changed: not one per product row
+    with pytest.raises((ValueError, TypeError)):
+        call(w=12, y=np.zeros(ins[11].size, np.int32))  # the cone not int64
+    with pytest.raises(ValueError):
+        kernel.skip_absorb(ins[:-1], work, params)
+    with pytest.raises(TypeError):
+        kernel.skip_absorb(ins, work, params[:-1])
