@@ -32,7 +32,7 @@ import numpy as np
 
 from ltlshield.automata.safety import SINK
 from ltlshield.shield.absorb import Held, _lies_in
-from ltlshield.shield.rule import TIE, Rule
+from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipbound import (
     _GIVE_UP,
     _KINDS,
@@ -116,7 +116,7 @@ def fused_skip(
     n_q = max(product.automaton.n_states, 1)
     max_cone = int(max(MAX_CONE_SHARE * n, MIN_CONE))
     kind = _KINDS[rule.kind]
-    threshold = 1.0 - rule.delta - TIE if kind == 0 and rule.delta is not None else 0.0
+    threshold = 1.0 - rule.delta - rule.tie if kind == 0 and rule.delta is not None else 0.0
     lam = float(rule.lam) if kind == 1 and rule.lam is not None else 0.0
     V, Q = state.V, state.Q
     rev_ptr, rev_rows = state.reverse
@@ -132,7 +132,7 @@ def fused_skip(
     arrays = work.fit(n, n_a, 0, 0, max_cone)
     while True:
         params = (n_q, n_a, int(product.automaton.initial), rule.horizon, kind, threshold, lam,
-                  TIE, rounding(rule.horizon), flag, SINK, max_cone, bound_first)  # fmt: skip
+                  rule.tie, rounding(rule.horizon), flag, SINK, max_cone, bound_first)  # fmt: skip
         out = kernel.skip_absorb(inputs, arrays, params)
         status = out[0]
         if status == _SMALL:
