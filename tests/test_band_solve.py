@@ -110,17 +110,22 @@ def test_compiled_cone_backups_are_the_layouts_floats() -> None:
         U = np.flatnonzero(rng.random(product.n_states) < 0.5)
         rank = rng.integers(0, 5, size=U.size)
         x0 = rng.random(product.n_states)
-        compiled = incremental._Cone(product, U, rank)
+        todo = rng.random(product.n_states) < 0.8
+        compiled = incremental._Cone(product, U, rank, todo)
         with native.disabled():
-            layout = incremental._Cone(product, U, rank)
+            layout = incremental._Cone(product, U, rank, todo)
         assert compiled.layout is None and layout.layout is not None
-        order = np.argsort(layout.states)
-        want = layout.backup(x0)[order]
-        got = compiled.backup(x0)[np.argsort(compiled.states)]
+        order = np.argsort(layout.states)  # the layout's states in product order: U
+        assert np.array_equal(layout.states[order], U)
+        want = layout.backup(layout.vector(x0))[order]
+        got = compiled.backup(compiled.vector(x0))
         assert np.array_equal(got, want)
+        # the held states: the same ones, in the compiled space the successors outside U
+        assert np.array_equal(compiled.held[: U.size], np.zeros(U.size, dtype=bool))
+        assert compiled.held.sum() <= layout.held.sum()
         for monotone in (False, True):
-            a, b = x0.copy(), x0.copy()
+            a, b = compiled.vector(x0), layout.vector(x0)
             sa, sb = compiled.sweeper(), layout.sweeper()
             for _ in range(5):
                 assert sa(a, monotone) == sb(b, monotone)
-            assert np.array_equal(a, b)
+            assert np.array_equal(a[compiled.states], b[U])

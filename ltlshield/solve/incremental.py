@@ -161,60 +161,91 @@ def _solve_cone(
     (solve/race.py): plain sweeps from the previous values y, monotone ones from 0 on U
     (below the fixpoint: they cannot stall above it the way a guess of 1 for states that
     left W can) and policy iteration (``_policy_runner``); the first to certify wins."""
-    n = product.n_states
-    cone = _Cone(product, U, rank)
-    x = np.array(y, dtype=np.float64)
-    held = np.zeros(n, dtype=bool)  # the unaffected iterated states
-    held[todo] = True
-    held[U] = False
+    cone = _Cone(product, U, rank, todo)
+    x = cone.vector(y)
     low = x.copy()
-    low[U] = 0.0
+    low[cone.states] = 0.0
     exact = x.copy()
     runners = [
-        _cone_runner(cone, x, held, previous_error, tol, monotone=False),
-        _cone_runner(cone, low, held, previous_error, tol, monotone=True),
-        _policy_runner(product, cone, exact, U, held, previous_error, tol),
+        _cone_runner(cone, x, previous_error, tol, monotone=False),
+        _cone_runner(cone, low, previous_error, tol, monotone=True),
+        _policy_runner(cone, exact, previous_error, tol),
     ]
     won, iterations = race(runners, max_iterations)
-    return None if won is None else (won, iterations)
+    if won is None:
+        return None
+    out = np.array(y, dtype=np.float64)
+    out[cone.products] = won[cone.states]
+    return out, iterations
 
 
 class _Cone:
     """The Bellman operator G on the cone's iterated states U, the other states held at the
-    vector's values, for the runners: ``backup(x)`` (G(x) on ``states``, U in some order)
-    and ``sweeper()`` (a sweep in place, returning max |change|). Vectors are product-order
-    float64.
+    vector's values, for the runners, on vectors of the cone's own space: ``vector(y)``
+    (from product-order values), ``states`` (U there), ``held`` (bool: the unaffected
+    iterated states there), ``products`` (the product states of ``states``), ``backup(x)``
+    (G(x) on ``states``), ``sweeper()`` (a sweep in place, returning max |change|) and the
+    rows of U (``row_ptr``, ``succ``, ``prob``; row ``states[i] * n_actions + a``).
 
-    Compiled (``max_backup`` with ``out``: one Jacobi backup over the product's own rows,
-    no copy) when U fits one chunk of the layout: there the layout's "Gauss-Seidel" sweep
-    is a Jacobi step too (solve/layout.py computes a chunk from the values before it), with
-    the same floats (each row summed in entry order from 0.0), so both paths give the same
-    values. Otherwise the layout's chunked sweeps (``Iterator.gauss_seidel``)."""
+    Compiled, when U fits one chunk of the layout: a *local* space, U (in product order)
+    then the other successors of its rows, with a CSR copy of U's rows over it (the held
+    states get empty rows), so a runner's vector has |U| + |successors| entries instead of
+    one per product state, and one ``max_backup`` with ``out`` (a Jacobi backup) per sweep
+    -- the layout's "Gauss-Seidel" sweep of one chunk is a Jacobi step too (solve/layout.py
+    computes a chunk from the values before it), with the same floats (each row summed in
+    entry order from 0.0), so both paths give the same values. Otherwise product order and
+    the layout's chunked sweeps (``Iterator.gauss_seidel``)."""
 
-    def __init__(self, product: ProductMDP, U: np.ndarray, rank: np.ndarray) -> None:
+    def __init__(
+        self, product: ProductMDP, U: np.ndarray, rank: np.ndarray, todo: np.ndarray
+    ) -> None:
         kernel = native.kernels()
-        ptr = product.row_ptr
-        self._kernel = kernel if kernel is not None and U.size <= MIN_CHUNK else None
-        if ptr.dtype != np.int64 or U.size == 0:
-            self._kernel = None
+        n_a = self.n_actions = product.n_actions
+        U = np.asarray(U, dtype=np.int64)
+        ok = kernel is not None and 0 < U.size <= MIN_CHUNK and product.row_ptr.dtype == np.int64
+        self._kernel = kernel if ok and bool((U[1:] > U[:-1]).all()) else None
         self.layout: Layout | None = None
-        if self._kernel is not None:
-            self.states = np.asarray(U, dtype=np.int64)
-            self._rows = (ptr, product.succ, product.prob, product.n_actions)
-            self._out = np.empty(U.size)
+        if self._kernel is None:  # product order, the layout's sweeps
+            order_rank = np.zeros(product.n_states, dtype=np.int64)
+            order_rank[U] = rank
+            self.layout = make_layout(product, U, order_rank)
+            self.states = self.products = self.layout.todo
+            self.row_ptr, self.succ, self.prob = product.row_ptr, product.succ, product.prob
+            self.held = np.zeros(product.n_states, dtype=bool)
+            self.held[todo] = True
+            self.held[U] = False
+            self._local = None
             return
-        order_rank = np.zeros(product.n_states, dtype=np.int64)
-        order_rank[U] = rank
-        self.layout = make_layout(product, U, order_rank)
-        self.states = self.layout.todo
+        m = U.size
+        at, length = entries_of_rows(product.row_ptr, (U[:, None] * n_a + np.arange(n_a)).ravel())
+        succ = product.succ[at].astype(np.int64)
+        slot = np.minimum(np.searchsorted(U, succ), m - 1)
+        inside = U[slot] == succ
+        others = np.unique(succ[~inside])
+        local = np.empty(succ.size, dtype=np.int64)
+        local[inside] = slot[inside]
+        local[~inside] = m + np.searchsorted(others, succ[~inside])
+        self._local = np.concatenate([U, others])  # local index -> product state
+        self.states, self.products = np.arange(m, dtype=np.int64), U
+        ptr = np.zeros(self._local.size * n_a + 1, dtype=np.int64)
+        np.cumsum(length, out=ptr[1 : m * n_a + 1])
+        ptr[m * n_a + 1 :] = ptr[m * n_a]
+        self.row_ptr, self.succ, self.prob = ptr, local, product.prob[at]
+        self.held = np.zeros(self._local.size, dtype=bool)
+        self.held[m:] = todo[others]
+        self._out = np.empty(m)
+
+    def vector(self, y: np.ndarray) -> np.ndarray:
+        """The product-order values ``y`` in the cone's space (a float64 copy)."""
+        return np.array(y if self._local is None else y[self._local], dtype=np.float64)
 
     def backup(self, x: np.ndarray) -> np.ndarray:
         """G(x) on ``states`` (the compiled path: a buffer the next call overwrites)."""
         if self._kernel is None:
             assert self.layout is not None
             return Iterator(self.layout).jacobi(x, skip=False)[self.states]
-        ptr, succ, prob, n_a = self._rows
-        self._kernel.max_backup(self.states, ptr, succ, prob, n_a, x, self._out)
+        self._kernel.max_backup(self.states, self.row_ptr, self.succ, self.prob,
+                                self.n_actions, x, self._out)  # fmt: skip
         return self._out
 
     def sweeper(self) -> Callable[[np.ndarray, bool], float]:
@@ -243,7 +274,6 @@ class _Cone:
 def _cone_runner(
     cone: _Cone,
     x: np.ndarray,
-    held: np.ndarray,
     previous_error: float,
     tol: float,
     *,
@@ -260,7 +290,7 @@ def _cone_runner(
     while attempts > 0:
         delta = sweep(x, monotone)
         if delta <= threshold:
-            mid = _certify(cone, x, held, shift, previous_error)
+            mid = _certify(cone, x, shift, previous_error)
             if mid is not None:
                 yield mid
                 return
@@ -270,11 +300,8 @@ def _cone_runner(
 
 
 def _policy_runner(
-    product: ProductMDP,
     cone: _Cone,
     x: np.ndarray,
-    U: np.ndarray,
-    held: np.ndarray,
     previous_error: float,
     tol: float,
     attempts: int | None = None,
@@ -300,10 +327,15 @@ def _policy_runner(
     steps (default ``POLICY_STEPS``) without a certificate: gives up."""
     for _ in range(POLICY_WAIT if wait is None else wait):  # the sweeping runners may finish
         yield None
-    n_a, m = product.n_actions, U.size
-    rows_of = rows_matvec(product)((U[:, None] * n_a + np.arange(n_a)).ravel())
-    pos = np.full(product.n_states, -1, dtype=np.int64)
-    pos[U] = np.arange(m)
+    n_a = cone.n_actions
+    t = cone.states[np.argsort(cone.products, kind="stable")]  # U in product order: the
+    m = t.size  # chain's band is narrow there (``_solve_chain``), the same in either space
+    at, length = entries_of_rows(cone.row_ptr, (t[:, None] * n_a + np.arange(n_a)).ravel())
+    succ, prob = cone.succ[at].astype(np.int64), cone.prob[at]
+    owner = np.repeat(np.arange(m * n_a), length)  # U's rows, state-major
+    slot = np.full(x.size, -1, dtype=np.int64)
+    slot[t] = np.arange(m)
+    where = slot[succ]  # the successor's position in U, -1 when held
     sweep = cone.sweeper()
     shift = max(tol / 2.0, previous_error)
     every = np.arange(m)
@@ -311,7 +343,7 @@ def _policy_runner(
     solved: set[bytes] = set()  # the policies solved so far
     frozen = False  # a policy came back (rounding-level gains): only sweeps from here on
     for _ in range(POLICY_STEPS if attempts is None else attempts):
-        q = rows_of(x).reshape(m, n_a)
+        q = np.bincount(owner, prob * x[succ], minlength=m * n_a).reshape(m, n_a)
         best = q.argmax(axis=1)
         if choice is not None:  # the policy stays where no action is better beyond rounding
             best = np.where(q[every, choice] >= q[every, best] - KEEP, choice, best)
@@ -320,17 +352,16 @@ def _policy_runner(
             frozen = key in solved
             solved.add(key)
             choice = best  # a new policy: its values (else x is its values but for rounding)
-            idx, length = entries_of_rows(product.row_ptr, U * n_a + choice)
-            succ, prob = product.succ[idx].astype(np.int64), product.prob[idx]
-            row = np.repeat(every, length)
-            inside = pos[succ] >= 0
-            b = np.bincount(row[~inside], prob[~inside] * x[succ[~inside]], minlength=m)
-            sol = _solve_chain(m, row[inside], pos[succ[inside]], prob[inside], b)
+            sel = owner == (every * n_a + choice)[owner // n_a]  # the chosen rows' entries
+            row, inside = owner[sel] // n_a, where[sel] >= 0
+            p, col = prob[sel], succ[sel]
+            b = np.bincount(row[~inside], p[~inside] * x[col[~inside]], minlength=m)
+            sol = _solve_chain(m, row[inside], where[sel][inside], p[inside], b)
             if sol is None:
                 return  # (cannot happen by the argument above; the sweeping runners go on)
-            x[U] = np.clip(sol, 0.0, 1.0)
+            x[t] = np.clip(sol, 0.0, 1.0)
         sweep(x, False)  # (settles the solve's rounding: the certificate's own floats)
-        mid = _certify(cone, x, held, shift, previous_error)
+        mid = _certify(cone, x, shift, previous_error)
         if mid is not None:
             yield mid
             return
@@ -366,12 +397,10 @@ def _solve_chain(
     return sol if np.isfinite(sol).all() else None
 
 
-def _certify(
-    cone: _Cone, x: np.ndarray, held: np.ndarray, shift: float, previous_error: float
-) -> np.ndarray | None:
+def _certify(cone: _Cone, x: np.ndarray, shift: float, previous_error: float) -> np.ndarray | None:
     """``x -+ shift`` on U and ``x -+ previous_error`` on the held states, certified by one
-    Jacobi step each (module docstring): the midpoint (product order), or None."""
-    t = cone.states
+    Jacobi step each (module docstring): the midpoint (the cone's space), or None."""
+    t, held = cone.states, cone.held
     lo, hi = x.copy(), x.copy()
     lo[t] = np.maximum(x[t] - shift, 0.0)
     hi[t] = np.minimum(x[t] + shift, 1.0)
