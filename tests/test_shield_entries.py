@@ -240,3 +240,19 @@ def test_first_appearances_are_numpy_unique_with_first_indices(size: int) -> Non
     want = np.unique(values, return_index=True)
     np.testing.assert_array_equal(present, want[0])
     np.testing.assert_array_equal(first, want[1])
+
+
+def test_a_table_over_the_same_arrays_shares_the_row_indexes() -> None:
+    """A runtime table made over the very arrays of the newest one (an online shield's
+    re-tabled table: same product, same document head) shares its per-q indexes (entries
+    ``_SHARED``): lookups need no scan, and answer as a table of its own does."""
+    table = _table(5)
+    names = list(table.entries[0])
+    table.build_index()
+    again = ShieldTable(table.data, table.to_dict())
+    assert again._lazy._index is table._lazy._index  # shared, already built
+    assert all(again.entries[0].get(name) is not None for name in names)
+    assert_same_entries(again, ShieldTable.from_dict(table.to_dict()))  # (its own arrays)
+    other = _table(6)
+    assert other._lazy._index is not table._lazy._index
+    assert all(index is None for index in other._lazy._index)

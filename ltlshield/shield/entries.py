@@ -159,6 +159,28 @@ def _first_appearances(values: np.ndarray, n_values: int) -> tuple[np.ndarray, n
 
 RECENT_STATES = 1024  # the state names a scan searches first (the newest: at the end)
 
+# The per-q indexes of the newest LazyEntries, with the arrays they were built from (state
+# names, s_of, q_of): a table made over the very same arrays (an online shield's re-tabled
+# table: the same product, the document head reused) shares them, so its rebind's lookup is
+# one dict get instead of a scan of the names (~0.05-0.15 ms at 7 400 states) and its
+# indexes are not built again. The same objects give the same indexes; only one set is kept.
+_SHARED: list[tuple[Sequence[str], np.ndarray, np.ndarray, list[dict[str, int] | None]]] = []
+
+
+def _shared_index(
+    names: Sequence[str], s_of: np.ndarray, q_of: np.ndarray, n_q: int
+) -> list[dict[str, int] | None]:
+    """The per-q index list of a new LazyEntries: the newest one's (``_SHARED``) when made
+    over the same names, ``s_of`` and ``q_of`` objects (shared: either one's builds serve
+    both), else a new empty one, kept as the newest."""
+    if _SHARED:
+        last_names, last_s, last_q, kept = _SHARED[0]
+        if names is last_names and s_of is last_s and q_of is last_q and len(kept) == n_q:
+            return kept
+    index: list[dict[str, int] | None] = [None] * n_q
+    _SHARED[:] = [(names, s_of, q_of, index)]
+    return index
+
 
 def _index_recent_first(names: Sequence[str], name: str) -> int | None:
     """``names.index(name)`` (None if absent), the last ``RECENT_STATES`` names searched
@@ -233,7 +255,9 @@ class LazyEntries:
         )
         self.caches: list[dict[str, Any]] = [{} for _ in range(n_q)]
         self.full = [False] * n_q  # caches[q] holds every entry of q, in product order
-        self._index: list[dict[str, int] | None] = [None] * n_q
+        self._index: list[dict[str, int] | None] = _shared_index(
+            self._names, self._s_of, self._q_of, n_q
+        )
         self._scans = [0] * n_q  # lookups answered by a scan, before q's index is built
         self._positions: list[np.ndarray] | None = None
         self.rows = [EntryRow(self, q) for q in range(n_q)]
