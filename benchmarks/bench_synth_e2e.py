@@ -214,9 +214,9 @@ built = compiled() is not None
 sh = synthesize(sys.argv[1], sys.argv[2], mode="max-risk", delta=0.1)
 new = sh.to_json_bytes()
 assert plain(sh.to_json_bytes) == new
-old, w_old, c_old = timed(lambda: _orjson_dumps(sh.to_dict()).encode())
-assert new == old
 write = best({"compiled": sh.to_json_bytes, "numpy": lambda: plain(sh.to_json_bytes)})
+old, w_old, c_old = timed(lambda: _orjson_dumps(sh.to_dict()).encode())  # (caches the dicts:
+assert new == old  # to_json_bytes serializes them from here on)
 with open(sys.argv[3], "wb") as f:
     f.write(new)
 load = best({"compiled": lambda: Shield.load(sys.argv[3]),

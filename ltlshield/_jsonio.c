@@ -11,8 +11,12 @@
  *   duplicate key, an empty object, a count with a sign, a fraction, an exponent, a leading
  *   zero or over 15 digits, a count above the caller's maximum -- returns -1, and the caller
  *   reads the file the general way (which gives the exact message).
- * - `gather`: the concatenation of texts picked by codes from one blob (shield.json's
- *   fixed-vocabulary records, shield/document.py).
+ * - `gather`, `support_json`: shield.json's records (shield/document.py): the table's rows
+ *   as the concatenation of texts picked by codes from vocabularies, the support straight
+ *   from the MDP's CSR arrays; byte for byte what the numpy writer makes.
+ * - `scan_shield_table`, `names_value_end`: Shield.load's accept-only read of shield.json's
+ *   table into the runtime's arrays and check of the support's well-formedness
+ *   (shield/table_scan.py); `name_indices`: a few names' indices without a dict of all.
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every offset and index is
  * checked before it is used (-1 or ValueError, never a crash); the loops run without the GIL.
@@ -412,6 +416,48 @@ done:;
     return Py_BuildValue("(nnO)", got, end, ordered ? Py_True : Py_False);
 }
 
+PyDoc_STRVAR(name_indices_doc,
+"name_indices(names, keys) -> list | None\n\n"
+"The index of each key (a str) in the tuple of str names, -1 when it is none of them (or\n"
+"not a str); None when the names are not distinct non-empty strings with a UTF-8 form.\n"
+"(A few lookups without building a dict of all the names.)");
+
+static PyObject *name_indices(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *names, *keys;
+    if (!PyArg_ParseTuple(args, "OO", &names, &keys)) return NULL;
+    PyObject *seq = PySequence_Fast(keys, "name_indices: keys must be a sequence");
+    if (seq == NULL) return NULL;
+    Names t;
+    if (names_build(&t, names)) {
+        Py_DECREF(seq);
+        Py_RETURN_NONE;
+    }
+    Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
+    PyObject *out = PyList_New(n);
+    for (Py_ssize_t i = 0; out != NULL && i < n; i++) {
+        PyObject *k = PySequence_Fast_GET_ITEM(seq, i);
+        int64_t found = -1;
+        if (PyUnicode_Check(k)) {
+            Py_ssize_t len;
+            const char *u = PyUnicode_AsUTF8AndSize(k, &len);
+            if (u == NULL)
+                PyErr_Clear();
+            else if (len > 0)
+                found = names_find(&t, (const uint8_t *)u, len, NULL);
+        }
+        PyObject *v = PyLong_FromLongLong(found);
+        if (v == NULL) {
+            Py_CLEAR(out);
+            break;
+        }
+        PyList_SET_ITEM(out, i, v);
+    }
+    names_free(&t);
+    Py_DECREF(seq);
+    return out;
+}
+
 /* ------------------------------------------------------------------ gather */
 
 #define MAX_COLUMNS 64
@@ -565,6 +611,121 @@ static PyObject *gather(PyObject *self, PyObject *args) {
     Py_END_ALLOW_THREADS
 done:
     gather_release(v, nv, c, nc);
+    return out;
+}
+
+PyDoc_STRVAR(support_json_doc,
+"support_json(row_ptr, succ, states, n_actions, names, actions, start, stop) -> bytes\n\n"
+"shield.json's support records of states[start:stop] (MDP state indices): per state\n"
+"`NAME:{ACTION:[SUCC,...],...}` over its rows with successors (row s * n_actions + a of\n"
+"the CSR arrays row_ptr, succ), states separated by ',' (a ',' before each but states[0]).\n"
+"names and actions: vocabularies\n"
+"(blob, begin, end) of the states' and actions' JSON texts.  ValueError on any index out\n"
+"of range (a state, a row, a row pointer, a successor, a text span).");
+
+/* The text span of vocabulary entry k: 0, or -1 (out of range). */
+static inline int span_of(const Vocab *v, int64_t k, Py_ssize_t *b, Py_ssize_t *e) {
+    if (k < 0 || k >= v->n) return -1;
+    int64_t lo = at(&v->begin, k), hi = at(&v->end, k);
+    if (lo < 0 || hi < lo || hi > v->blob_len) return -1;
+    *b = lo;
+    *e = hi;
+    return 0;
+}
+
+/* Writes (w != NULL) or measures the support records of states [start, stop): the bytes, or
+ * -1 when an index is out of range. */
+static Py_ssize_t support_pass(const Buf *row_ptr, const Buf *succ, const Buf *states,
+                               int64_t n_a, const Vocab *names, const Vocab *acts,
+                               Py_ssize_t start, Py_ssize_t stop, uint8_t *w) {
+    Py_ssize_t total = 0, n_rows = len_of(row_ptr) - 1, n_succ = len_of(succ);
+#define PUT(src, len)                                           \
+    do {                                                        \
+        if (w) {                                                \
+            memcpy(w + total, (src), (size_t)(len));            \
+        } else if (total > PY_SSIZE_T_MAX / 2 - (len)) {        \
+            return -1;                                          \
+        }                                                       \
+        total += (len);                                         \
+    } while (0)
+    for (Py_ssize_t i = start; i < stop; i++) {
+        int64_t s = at(states, i);
+        Py_ssize_t b, e;
+        if (s < 0 || s >= names->n || s > (INT64_MAX - n_a) / (n_a ? n_a : 1)) return -1;
+        if (span_of(names, s, &b, &e)) return -1;
+        if (i > 0) PUT(",", 1); /* (a chunk after the first starts with its ',') */
+        PUT(names->blob + b, e - b);
+        PUT(":{", 2);
+        int first = 1;
+        for (int64_t a = 0; a < n_a; a++) {
+            int64_t r = s * n_a + a;
+            if (r >= n_rows) return -1;
+            int64_t lo = at(row_ptr, r), hi = at(row_ptr, r + 1);
+            if (lo < 0 || hi < lo || hi > n_succ) return -1;
+            if (hi == lo) continue;
+            if (span_of(acts, a, &b, &e)) return -1;
+            if (!first) PUT(",", 1);
+            first = 0;
+            PUT(acts->blob + b, e - b);
+            PUT(":[", 2);
+            for (int64_t j = lo; j < hi; j++) {
+                if (span_of(names, at(succ, j), &b, &e)) return -1;
+                if (j > lo) PUT(",", 1);
+                PUT(names->blob + b, e - b);
+            }
+            PUT("]", 1);
+        }
+        PUT("}", 1);
+    }
+#undef PUT
+    return total;
+}
+
+static PyObject *support_json(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o_ptr, *o_succ, *o_states, *o_names, *o_acts;
+    long long n_a;
+    Py_ssize_t start, stop;
+    if (!PyArg_ParseTuple(args, "OOOLOOnn", &o_ptr, &o_succ, &o_states, &n_a, &o_names, &o_acts,
+                          &start, &stop))
+        return NULL;
+    Buf row_ptr = {0}, succ = {0}, states = {0};
+    const Arg bufs[] = {{o_ptr, &row_ptr, 'i', 0, "row_ptr"}, {o_succ, &succ, 'i', 0, "succ"},
+                        {o_states, &states, 'i', 0, "states"}};
+    Vocab v[2];
+    memset(v, 0, sizeof(v));
+    PyObject *out = NULL, *pair = NULL, *empty = NULL;
+    Py_ssize_t nv = 0, nc = 0;
+    Column none[1];
+    memset(none, 0, sizeof(none));
+    if (get_all(bufs, N_ARGS(bufs))) goto done;
+    pair = PyTuple_Pack(2, o_names, o_acts);
+    empty = PyTuple_New(0);
+    if (pair == NULL || empty == NULL || gather_args(pair, empty, v, &nv, none, &nc, 0))
+        goto done;
+    if (n_a < 1 || start < 0 || stop < start || stop > len_of(&states) || len_of(&row_ptr) < 1) {
+        PyErr_SetString(PyExc_ValueError, "support_json: bad n_actions, start or stop");
+        goto done;
+    }
+    Py_ssize_t total;
+    Py_BEGIN_ALLOW_THREADS
+    total = support_pass(&row_ptr, &succ, &states, n_a, &v[0], &v[1], start, stop, NULL);
+    Py_END_ALLOW_THREADS
+    if (total < 0) {
+        PyErr_SetString(PyExc_ValueError, "support_json: an index is out of range");
+        goto done;
+    }
+    out = PyBytes_FromStringAndSize(NULL, total);
+    if (out == NULL) goto done;
+    uint8_t *w = (uint8_t *)PyBytes_AS_STRING(out);
+    Py_BEGIN_ALLOW_THREADS
+    support_pass(&row_ptr, &succ, &states, n_a, &v[0], &v[1], start, stop, w);
+    Py_END_ALLOW_THREADS
+done:
+    Py_XDECREF(pair);
+    Py_XDECREF(empty);
+    gather_release(v, nv, none, nc);
+    release_all(bufs, N_ARGS(bufs));
     return out;
 }
 
@@ -1071,7 +1232,9 @@ static PyMethodDef methods[] = {
     {"table_end", table_end, METH_VARARGS, table_end_doc},
     {"scan_counts", scan_counts, METH_VARARGS, scan_counts_doc},
     {"gather", gather, METH_VARARGS, gather_doc},
+    {"name_indices", name_indices, METH_VARARGS, name_indices_doc},
     {"names_value_end", names_value_end, METH_VARARGS, names_value_end_doc},
+    {"support_json", support_json, METH_VARARGS, support_json_doc},
     {"scan_shield_table", scan_shield_table, METH_VARARGS, scan_shield_table_doc},
     {NULL, NULL, 0, NULL},
 };

@@ -3,7 +3,9 @@
 ``ltlshield._jsonio`` (docstrings in ltlshield/_jsonio.c): ``table_end`` and ``scan_counts``
 read counts.json's big table from the file's bytes (the accept-only contract of
 ``mdp/counts_scan.py``: anything not fully verified gives -1 and the general reader gives the
-exact message); ``gather`` concatenates texts picked by codes (shield/document.py's records).
+exact message; ``name_indices``); ``gather`` and ``support_json`` write shield.json's records
+(shield/document.py); ``scan_shield_table`` and ``names_value_end`` read its table and check
+its support for ``Shield.load`` (shield/table_scan.py, accept-only as well).
 Standard library only, so the runtime (``Shield.load``) may use it. ``pip install`` builds
 the extension when a C compiler is present (setup.py, optional); without it every caller
 keeps its pure-Python path, with the same results. ``LTLSHIELD_NO_KERNELS=1`` in the

@@ -244,3 +244,14 @@ def test_cli_error_is_one_line_exit_2_either_way(tmp_path: Path) -> None:
         errors.append(res.stderr)
     assert errors[0] == errors[1]
     assert "pot" in errors[0]
+
+
+def test_name_indices() -> None:
+    assert native is not None
+    assert native.name_indices(("a", "bé", "c" * 20), ["c" * 20, "a", "x", 3, "", "bé"]) == [
+        2, 0, -1, -1, -1, 1,
+    ]  # fmt: skip
+    for names in (["a"], ("a", "a"), ("",), (), ("a", 1), ("\ud800",)):
+        assert native.name_indices(names, ["a"]) is None
+    with pytest.raises(TypeError):
+        native.name_indices(("a",), 5)

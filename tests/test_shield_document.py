@@ -201,3 +201,37 @@ def test_gather_checks_every_index(writer: str) -> None:
         native.gather([voc], ((0, None, 0, 0),), 0, 1)
     with pytest.raises(TypeError):
         native.gather(((bytearray(blob), voc[1], voc[2]),), ((0, None, 0, 0),), 0, 1)
+
+
+def test_support_json_checks_every_index(writer: str) -> None:
+    native = compiled()
+    if writer == "numpy" or native is None:
+        pytest.skip("the compiled support writer")
+    names = (b'"s""t"', np.array([0, 3]), np.array([3, 6]))
+    acts = (b'"a""b"', np.array([0, 3]), np.array([3, 6]))
+    row_ptr = np.array([0, 2, 2, 3, 3], np.int64)  # s: a -> [s, t]; t: a -> [t]
+    succ = np.array([0, 1, 1], np.int32)
+    states = np.array([0, 1], np.int64)
+    got = native.support_json(row_ptr, succ, states, 2, names, acts, 0, 2)
+    assert got == b'"s":{"a":["s","t"]},"t":{"a":["t"]}'
+    assert native.support_json(row_ptr, succ, states, 2, names, acts, 1, 2) == b',"t":{"a":["t"]}'
+    bad = [
+        (row_ptr, succ, np.array([2, 0]), 2),  # no state 2
+        (row_ptr, succ, np.array([-1, 0]), 2),
+        (row_ptr, succ, states, 3),  # rows past row_ptr
+        (np.array([0, 2, 1, 3, 3]), succ, states, 2),  # a row pointer going back
+        (np.array([0, 2, 2, 9, 9]), succ, states, 2),  # past succ
+        (row_ptr, np.array([0, 5, 1], np.int32), states, 2),  # no name 5
+        (row_ptr, succ, states, 0),
+    ]
+    for ptr, sc, st, n_a in bad:
+        with pytest.raises(ValueError):
+            native.support_json(ptr, sc, st, n_a, names, acts, 0, 2)
+    with pytest.raises(ValueError):
+        native.support_json(row_ptr, succ, states, 2, names, acts, 0, 3)  # past states
+    with pytest.raises(ValueError):
+        native.support_json(
+            row_ptr, succ, states, 2, (b"x", np.array([0]), np.array([9])), acts, 0, 2
+        )
+    with pytest.raises(TypeError):
+        native.support_json(row_ptr.astype(float), succ, states, 2, names, acts, 0, 2)

@@ -282,6 +282,28 @@ def _located(data: bytes, start: int) -> Table | CompiledTable | None:
     return None if end < 0 else CompiledTable(data, start, end)
 
 
+def _scanned_index(
+    obj: dict[str, Any], table: Table | CompiledTable | None
+) -> dict[str, int] | None:
+    """{name: index} of the states ``initial`` and ``labels`` name, when the compiled scan
+    read the table with these very states (so they are distinct non-empty strings: its hash
+    of them proved it) and no prior needs all of them; else None (the caller builds the
+    whole index). Without the dict of 10^5 names (~15 ms)."""
+    native = compiled()
+    if native is None or not isinstance(table, CompiledTable) or table.names is None:
+        return None
+    states, labels = obj.get("states"), obj.get("labels", {})
+    if obj.get("prior", {}) != {} or type(states) is not list or type(labels) is not dict:
+        return None
+    if len(states) != len(table.names[0]) or tuple(states) != table.names[0]:
+        return None
+    keys = [obj.get("initial"), *labels]
+    found = native.name_indices(table.names[0], keys)
+    if found is None:
+        return None
+    return {k: i for k, i in zip(keys, found, strict=True) if i >= 0 and type(k) is str}
+
+
 def _assemble(obj: Any, data: str | bytes, table: Table | CompiledTable | None) -> Counts | None:
     """``Counts`` from a parsed document whose names, labels and tables the checks below
     accept (``table``: the scanned ``counts``, the document holding ``{}`` there)."""
@@ -289,7 +311,9 @@ def _assemble(obj: Any, data: str | bytes, table: Table | CompiledTable | None) 
         return None
     if any(k not in TOP_KEYS and k not in FREE_KEYS for k in obj):
         return None
-    a_index, s_index = _names_fast(obj.get("actions")), _names_fast(obj.get("states"))
+    a_index, s_index = _names_fast(obj.get("actions")), _scanned_index(obj, table)
+    if s_index is None:
+        s_index = _names_fast(obj.get("states"))
     initial, labels = obj.get("initial"), obj.get("labels", {})
     if a_index is None or s_index is None or type(initial) is not str or initial not in s_index:
         return None
@@ -309,7 +333,7 @@ def _assemble(obj: Any, data: str | bytes, table: Table | CompiledTable | None) 
         else:
             coo, ordered = read_table(table, states, actions), False
         if coo is not None and not ordered:
-            coo = canonical_coo(*coo, len(s_index), np.int64)
+            coo = canonical_coo(*coo, len(obj["states"]), np.int64)
         counts = None if coo is None else (coo, 0)
     if counts is None or prior is None:
         return None
@@ -317,7 +341,7 @@ def _assemble(obj: Any, data: str | bytes, table: Table | CompiledTable | None) 
     if members + counts[1] + prior[1] != colons:
         return None  # duplicate keys (or a colon inside a name, or objects under meta/comment)
     try:  # labels by the exact walk (names and initial are checked above)
-        sets, label_of = _labels(obj, s_index, "counts.json")
+        sets, label_of = _labels(obj, s_index, "counts.json", len(obj["states"]))
     except FormatError:
         return None
     (row, succ, count), (prow, psucc, pval) = counts[0], prior[0]
@@ -395,14 +419,15 @@ def _table(
 
 
 def _labels(
-    obj: dict[str, Any], s_index: dict[str, int], source: str
+    obj: dict[str, Any], s_index: dict[str, int], source: str, n_states: int | None = None
 ) -> tuple[dict[frozenset[str], int], np.ndarray]:
-    """The label sets (the empty one first) and each state's index into them."""
+    """The label sets (the empty one first) and each state's index into them (``s_index``
+    may hold only the labelled states when ``n_states`` is given)."""
     labels = obj.get("labels", {})
     if not isinstance(labels, dict):
         raise _fail(source, "$.labels", "expected an object {state: [proposition, ...]}")
     sets: dict[frozenset[str], int] = {frozenset(): 0}
-    label_of = np.zeros(len(s_index), dtype=np.int32)
+    label_of = np.zeros(len(s_index) if n_states is None else n_states, dtype=np.int32)
     for s, props in labels.items():
         ps = _path("$.labels", s)
         if s not in s_index:

@@ -286,18 +286,22 @@ def _table_gathered(
 def _support_gathered(
     native: Any, mdp: MDP, states: np.ndarray, names: Vocab, actions: list[bytes]
 ) -> Iterator[bytes]:
-    """``_support_records``' bytes by ``gather``."""
+    """``_support_records``' bytes, a chunk of states per ``support_json`` call (from the
+    MDP's CSR arrays: no array per successor)."""
     s_list = np.asarray(states, dtype=np.int64)
     if s_list.size == 0:
         yield b"{}"
         return
-    lead, name, trail = _support_codes(mdp, s_list)
-    leads = [b"", b"},", b","] + [b"," + a + b":[" for a in actions] + [a + b":[" for a in actions]
-    vocabs = [_vocab(leads), names, _vocab([b"", b":{", b"]"])]
-    columns: list[Column] = [(0, lead, 1, 0), (1, name, 1, 0), (2, trail.astype(np.int32), 1, 0)]
+    acts = _vocab(actions)
+    per_state = mdp.n_actions * 8 + (len(names[0]) // max(1, len(names[1])) + 1) * (
+        1 + int(mdp.row_ptr[-1]) // max(1, mdp.n_states)
+    )  # bytes: a state's expected share
+    step = max(1, CHUNK_BYTES // per_state)
     yield b"{"
-    yield from _gathered(native, vocabs, columns, len(lead))
-    yield b"}}"
+    for a in range(0, s_list.size, step):
+        b = min(s_list.size, a + step)
+        yield native.support_json(mdp.row_ptr, mdp.succ, s_list, mdp.n_actions, names, acts, a, b)
+    yield b"}"
 
 
 def _texts(v: Vocab) -> list[bytes]:
