@@ -442,9 +442,11 @@ class OnlineModel:
         self._pull_changes()  # (keeps the rows a synthesis takes; the report is mostly empty)
         if self._obs_mark != self._mark_now():
             return None
-        if self._groups()[0].size > MAX_GROUPS:
+        groups = self._groups()
+        if groups[0].size > MAX_GROUPS:
             self._observed()  # (the fold: the kept arrays rewritten, recorded in _rewritten)
-        return self._groups()
+            groups = self._groups()
+        return groups
 
     def _rebase(self, rows: np.ndarray) -> None:
         """The value check's base of ``rows`` (sorted, distinct): the store's ``samples``

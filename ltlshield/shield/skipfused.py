@@ -216,11 +216,14 @@ def _replaced(value: Any, **changes: Any) -> Any:
     return out
 
 
-def fusable(state: SolverState | None, held: Held | None, held_for: Any) -> bool:
+def fusable(state: SolverState | None, held: Held | None, held_for: Any, built: Any = None) -> bool:
     """Whether ``fused_skip`` may run on ``state``: the skipper's last absorption installed
-    it (``held_for``) and its model, V and Q lie in what ``held`` owns."""
+    it (``held_for``) and its model, V and Q lie in what ``held`` owns. ``built``: the state
+    the last ``fused_skip`` built with ``held`` (it does by construction: not checked)."""
     if state is None or held is None or state is not held_for or held.buffers is None:
         return False
+    if state is built:
+        return True
     product = state.product
     if product is None or state.reverse is None or state.action_mask is None:
         return False

@@ -311,6 +311,7 @@ class OnlineSkipper(Skipper):
         self._finishing = False  # check_rows(finish=True) under way
         self._unbounded_calls = 0
         self._work = Workspace()  # (fused tests' work arrays, kept)
+        self._built: SolverState | None = None  # the state the last fused test built
 
     def check_rows(
         self,
@@ -357,7 +358,7 @@ class OnlineSkipper(Skipper):
             return None
         if rule.horizon is None or rule.horizon < 1 or synth.parts.monitor is not None:
             return None
-        if not fusable(state, self._held, self._held_for):
+        if not fusable(state, self._held, self._held_for, self._built):
             return None
         assert state is not None and state.product is not None and self._held is not None
         product = state.product
@@ -388,6 +389,7 @@ class OnlineSkipper(Skipper):
             self._misses = self._misses + 1 if check.exact else 0
         if absorbed is not None:
             self._held, self._held_for = held, absorbed
+            self._built = absorbed  # (built from the held buffers: fusable trusts it)
             self._moved(absorbed, synth, state.error)
         return check
 
