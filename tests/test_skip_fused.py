@@ -96,14 +96,20 @@ def lockstep(seed: int, steps: int = 8) -> int:
         new = rows_of(estimate(counts), np.array(sorted(rows)))
         checks = [k.check_rows(s, new) for k, s in zip(skippers, synths, strict=True)]
         _same_check(*checks)
-        states = [k.settled(s) for k, s in zip(skippers, synths, strict=True)]
-        assert states[0] is not None and states[1] is not None
         _same_state(synths[0].state, synths[1].state)  # type: ignore[arg-type]
         held = [k._held for k in skippers]
         assert (held[0] is None) == (held[1] is None)
         if held[0] is not None and held[1] is not None:
             assert np.array_equal(held[0].states, held[1].states)
             assert np.array_equal(held[0].grown, held[1].grown)
+            assert len(held[0].added) == len(held[1].added)
+            for x, y in zip(held[0].added, held[1].added, strict=True):
+                assert np.array_equal(x[0], y[0]) and np.array_equal(x[1], y[1])
+        states = [k.settled(s) for k, s in zip(skippers, synths, strict=True)]
+        assert states[0] is not None and states[1] is not None
+        for name in ("shielded", "allowed"):  # what settle gives from the held work
+            x, y = getattr(states[0], name), getattr(states[1], name)
+            assert (x is None) == (y is None) and (x is None or np.array_equal(x, y)), name
         if not checks[0].fixed:  # re-synthesize both (as OnlineShield does)
             for k, s in zip(skippers, synths, strict=True):
                 k.settle(s)

@@ -26,12 +26,14 @@ and it returns None: the caller runs the stages as before.
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ltlshield.automata.safety import SINK
-from ltlshield.shield.absorb import Held, _lies_in
+from ltlshield.mdp.appended import locked_buffer
+from ltlshield.shield.absorb import Buffers, Held, _lies_in, _ptr_with_room, _room
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipbound import (
     _GIVE_UP,
@@ -150,9 +152,12 @@ def fused_skip(
     if status in (_DIFFERS, _LOST_MASS, _NO_ROOM):
         return None
     assert status == _ABSORBED
-    _, _, _, size, code, by_bound, bound, graph, m_mdp, m_prod, m_rev, _ = out
+    _, _, _, size, code, by_bound, bound, graph, m_mdp, m_prod, m_rev, n_added = out
     absorbed = _absorbed_state(state, held, graph, m_mdp, m_prod, m_rev)
-    mine = Held(held.table, held.shielded, held.states, held.grown, (V, Q), buffers)
+    added = held.added
+    if n_added:  # (the transitions gained, copied out of the work arrays: Held.added)
+        added = (*added, (arrays[16][:n_added].copy(), arrays[17][:n_added].copy()))
+    mine = Held(held.table, held.shielded, held.states, held.grown, (V, Q), buffers, added)
     if not size:  # no value moved (skipbound._unmoved)
         none, no_q = np.zeros(0, dtype=np.int64), np.zeros((0, n_a))
         return Check(True, 0.0, 0, states=none, q=no_q, absorbed=True), absorbed, mine
@@ -213,6 +218,53 @@ def _replaced(value: Any, **changes: Any) -> Any:
     fresh = vars(out)
     fresh.update(old)
     fresh.update(changes)
+    return out
+
+
+def copied(state: SolverState, new: NewRows) -> tuple[SolverState, Held] | None:
+    """For the first absorption from ``state`` (a synthesis's, shared with its table: never
+    written): ``state`` with its model, V and Q copied into buffers with room past their
+    entries (``absorb.ROOM``, as ``apply_rows``' copy leaves), and the ``Held`` that owns
+    them, for ``fused_skip``; None when the state lacks what it needs."""
+    product = state.product
+    if product is None or state.reverse is None or state.action_mask is None:
+        return None
+    V, Q = np.asarray(state.V), np.asarray(state.Q)
+    if V.dtype != np.float64 or Q.dtype != np.float64 or Q.size != V.size * product.n_actions:
+        return None
+    mdp, (rev_ptr, rev_rows) = product.mdp, state.reverse
+    more = new.succ.size * max(product.automaton.n_states, 1)  # (new entries: at most)
+    m_succ, p_succ = _with_room(mdp.succ, new.succ.size), _with_room(product.succ, more)
+    buffers = Buffers(
+        (_ptr_copy(mdp.row_ptr), m_succ, _with_room(mdp.prob, 0, m_succ)),
+        (_ptr_copy(product.row_ptr), p_succ, _with_room(product.prob, 0, p_succ)),
+        (_ptr_copy(rev_ptr), _with_room(rev_rows, more)),
+        state.almost_sure.copy(),
+        state.action_mask.reshape(-1).copy(),
+    )  # fmt: skip
+    n = product.n_states
+    held = Held(state.table, state.shielded, np.zeros(n, bool), np.zeros(n, bool))
+    own = _absorbed_state(state, replace(held, buffers=buffers), 0, mdp.succ.size,
+                          product.succ.size, rev_rows.size)  # fmt: skip
+    v, q = V.copy(), np.array(Q, dtype=np.float64, copy=True).reshape(n, -1)
+    own = _replaced(own, V=v, Q=q)
+    return own, replace(held, owned=(v, q), buffers=buffers)
+
+
+def _with_room(x: np.ndarray, more: int, like: np.ndarray | None = None) -> np.ndarray:
+    """A copy of the entry array ``x`` with room for ``more`` entries and ``absorb.ROOM``'s
+    share past its end (``like``: as long as that one), in a locked ``mdp.appended`` buffer
+    (as ``apply_rows``' copies: ``absorb.release`` hands it over once the held work is
+    consumed, so a re-synthesis appending rows grows it in place)."""
+    out = locked_buffer(_room(x.size + more) if like is None else like.size, x.dtype)
+    out[: x.size] = x
+    return out
+
+
+def _ptr_copy(ptr: np.ndarray) -> np.ndarray:
+    """A copy of a row pointer, the first items of a locked buffer with room past them."""
+    out = _ptr_with_room(ptr.size)
+    out[:] = ptr
     return out
 
 

@@ -103,7 +103,7 @@ from ltlshield.shield.skipbound import (
     is_rounding_safe,
     rounding,
 )
-from ltlshield.shield.skipfused import Workspace, fusable, fused_skip
+from ltlshield.shield.skipfused import Workspace, copied, fusable, fused_skip
 from ltlshield.solve.native import online
 from ltlshield.solve.warm import affected_depth
 
@@ -349,18 +349,18 @@ class OnlineSkipper(Skipper):
         return replace(check, absorbed=True)
 
     def _fused(self, synth: Synthesizer, new: NewRows, at: tuple[int, int] | None) -> Check | None:
-        """``check_rows`` by one compiled call (shield/skipfused.py) when the state is the
-        one the last absorption installed and the test is finite-horizon, exact and without
-        a probe; None: not taken, or it must go through the stages (nothing was written)."""
+        """``check_rows`` by one compiled call (shield/skipfused.py) when the test is
+        finite-horizon, exact and without a probe: in place on the state the last
+        absorption installed, else (a synthesis's state) on copies of its arrays; None: not
+        taken, or it must go through the stages (nothing was written)."""
         state, rule = synth.state, synth.rule
         kernel = online()
         if kernel is None or not (self.absorb and self.defer) or rule.robust:
             return None
         if rule.horizon is None or rule.horizon < 1 or synth.parts.monitor is not None:
             return None
-        if not fusable(state, self._held, self._held_for, self._built):
+        if state is None or state.product is None:
             return None
-        assert state is not None and state.product is not None and self._held is not None
         product = state.product
         if state.horizon != rule.horizon or state.robust or not new.rows.size:
             return None
@@ -368,6 +368,15 @@ class OnlineSkipper(Skipper):
             return None
         if at is not None and at[0] < product.mdp.n_states and product.n_states <= PROBE_MAX:
             return None  # (the probe: skipbound's stages)
+        source, held = state, self._held
+        if not fusable(state, held, self._held_for, self._built):
+            if state is self._held_for:  # (held, but not as fused_skip needs it)
+                return None
+            start = copied(state, new)  # the first absorption from a synthesis's state
+            if start is None:
+                return None
+            source, held = start
+        assert held is not None
         if self._product is not product:
             self._product, self._reverse, self._safe = product, state.reverse, []
         calls = self._calls + 1
@@ -379,7 +388,7 @@ class OnlineSkipper(Skipper):
             return self._safe[0]
 
         known = self._safe[0] if self._safe else None
-        done = fused_skip(kernel, state, self._held, rule, new, self._work, known, ask,
+        done = fused_skip(kernel, source, held, rule, new, self._work, known, ask,
                           bound_first)  # fmt: skip
         if done is None:
             return None
