@@ -478,8 +478,9 @@ def _new_values(
 
 def settle(state: SolverState, held: Held) -> SolverState:
     """``state`` (absorbed with ``held``) with its table arrays and reachable set: the table
-    rewritten on the held states, the reachable set searched on from the grown ones (both
-    read the held table / reachable set from one copy of the state)."""
+    rewritten on the held states, the reachable set searched on along the transitions the
+    absorbed rows gained (``Held.added``: ``reach.reachable_added``; both read the held
+    table / reachable set from one copy of the state)."""
     product = state.product
     assert product is not None
     arrays = None
