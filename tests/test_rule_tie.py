@@ -24,7 +24,7 @@ from ltlshield.mdp.counts_value import counts_from_transitions
 from ltlshield.shield import resynth
 from ltlshield.shield.rule import TIE, UNBOUNDED_TIE, Rule
 from ltlshield.shield.skipbound import EPS
-from ltlshield.shield.skipunbounded import UNBOUNDED_TOL
+from ltlshield.shield.skipunbounded import UNBOUNDED_TOL, is_tolerance_safe
 from ltlshield.shield.synthesis import Synthesizer
 from ltlshield.shield.table import decide
 from ltlshield.solve.values import safety_values
@@ -111,3 +111,24 @@ def test_the_online_shield_agrees_with_full_syntheses_when_the_cone_solves_early
                               audit_resyntheses=True)  # fmt: skip
         assert shield.resyntheses_checked > 0
         assert shield.lost == 0 and shield.resyntheses_lost == 0
+
+
+def test_fallback_comparisons_within_the_solver_error_are_uncertain_to_the_skip_test() -> None:
+    """The skip tests' certainty check (``is_tolerance_safe``, ``_same_decisions``): a
+    fallback comparison Q_a >= Q_b - tie that a re-solve (values within the stated error +
+    ``UNBOUNDED_TOL``) could flip is uncertain, so the test gives up; one farther away is
+    certain. The true tie itself (both 0.75) is certain with the unbounded tolerance."""
+    rule = Rule.almost_sure(horizon=None)
+    synth = Synthesizer("G !hot", rule)
+    synth.run(tied_counts(4))
+    st = synth.state
+    assert st is not None and st.product is not None
+    p = st.product
+    at = int(np.flatnonzero((p.s_of == 0) & (p.q_of == 0))[0])
+    assert not st.almost_sure[at]  # a fallback state: no action keeps W
+    assert is_tolerance_safe(p, st.Q, rule, st.almost_sure, st.error)  # the true tie
+    q = np.asarray(st.Q, dtype=np.float64).reshape(p.n_states, -1)
+    for gap, safe in ((UNBOUNDED_TOL, False), (-UNBOUNDED_TOL, False), (1e-8, True)):
+        moved = q.copy()  # Q_a on the boundary of "ties with b", moved by gap
+        moved[at, 0] = moved[at, 1] - UNBOUNDED_TIE + gap
+        assert is_tolerance_safe(p, moved.ravel(), rule, st.almost_sure, st.error) == safe
