@@ -49,7 +49,9 @@ from is replaced. Once the held work is consumed (``settle``, ``retable``), ``re
 those buffers to ``mdp.appended``, so a new-state re-synthesis appends to them instead of
 copying the CSR arrays. ~0.25 ms at 7 400 product states (MiniGrid), ~0.9 ms with the numpy paths,
 a few ms at 10^5 (docs/solver.md, "Absorbing a skip"; docs/shield.md, "Skip tests, seventh
-session").
+session"). On ``OnlineSkipper``'s common path (finite horizons) ``apply_rows`` and
+``absorb_deferred`` run fused with the skip test in one compiled call, which gives the same
+state and ``Held`` (shield/skipfused.py; docs/shield.md, "Skip tests, ninth session").
 """
 
 from __future__ import annotations
