@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from jsonio_cases import mutated
 from test_mdp_counts import GOOD, _same
 
 import ltlshield.mdp.counts_json as counts_json
@@ -178,20 +179,7 @@ def test_random_mutations_give_the_same_outcome(tmp_path: Path) -> None:
     start = base.index(b'"counts"')
     alphabet = b'{}[]:,"0123456789 \n-.e\\\x00\xff\xc3'
     for _ in range(150):
-        data = bytearray(base)
-        for _ in range(rng.randint(1, 3)):
-            at = rng.randrange(start, len(data))
-            how = rng.randrange(4)
-            if how == 0:
-                data[at] = rng.choice(alphabet)
-            elif how == 1:
-                data.insert(at, rng.choice(alphabet))
-            elif how == 2:
-                del data[at]
-            else:
-                del data[at:]
-                break
-        same_outcome(bytes(data), tmp_path)
+        same_outcome(mutated(base, start, rng, alphabet), tmp_path)
 
 
 def test_kernel_arguments_are_checked() -> None:

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from jsonio_cases import each_path
 from test_mdp_counts import BAD, GOOD, _mutate, _same
 
 import ltlshield.mdp.counts_json as counts_json
 import ltlshield.mdp.counts_scan as counts_scan
 from ltlshield.errors import FormatError
-from ltlshield.jsonio import compiled, disabled
 from ltlshield.mdp.counts import Counts, counts_from_dict, load_counts, save_counts
 from ltlshield.mdp.counts_json import parse_json_text, scanned_counts
 from ltlshield.mdp.counts_value import MAX_COUNT
@@ -29,13 +29,7 @@ from ltlshield.mdp.generate import pit_grid_mdp
 @pytest.fixture(scope="module", autouse=True, params=["compiled", "numpy"])
 def reader(request: pytest.FixtureRequest) -> Any:
     """Which table reader ``scanned_counts`` uses: the compiled one or numpy's."""
-    if request.param == "numpy":
-        with disabled():
-            yield "numpy"
-    elif compiled() is None:
-        pytest.skip("ltlshield._jsonio is not built")
-    else:
-        yield "compiled"
+    yield from each_path(request)
 
 
 FORMATS: list[dict[str, Any]] = [

@@ -12,9 +12,10 @@ import math
 
 import numpy as np
 import pytest
+from jsonio_cases import each_path
 from test_shield_support import bomb_monitor, grid_monitor, random_mdp
 
-from ltlshield.jsonio import compiled, disabled
+from ltlshield.jsonio import compiled
 from ltlshield.logic.parser import parse_spec
 from ltlshield.shield.document import document_json
 from ltlshield.shield.runtime import Shield, _orjson_dumps
@@ -26,13 +27,7 @@ pytest.importorskip("orjson")
 @pytest.fixture(scope="module", autouse=True, params=["compiled", "numpy"])
 def writer(request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
     """Which record writer document.py uses: ``_jsonio.gather`` or the numpy cells."""
-    if request.param == "numpy":
-        with disabled():
-            yield "numpy"
-    elif compiled() is None:
-        pytest.skip("ltlshield._jsonio is not built")
-    else:
-        yield "compiled"
+    yield from each_path(request)
 
 
 def _reference(sh: Shield, *, support: bool = True) -> bytes:

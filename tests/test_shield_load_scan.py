@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from jsonio_cases import mutated
 from test_shield_load_fast import _bad_docs
 from test_shield_support import bomb_monitor, grid_monitor, random_mdp
 
@@ -148,21 +149,8 @@ def test_random_mutations_give_the_same_outcome(saved: list[bytes], tmp_path: Pa
     alphabet = b'{}[]:,"0123456789 \n-.eE+\\\x00\xff\xc3truefalsn'
     for _ in range(120):
         base = rng.choice(saved)
-        data = bytearray(base)
-        start = base.index(b'"table"')
-        for _ in range(rng.randint(1, 3)):
-            at = rng.randrange(start, len(data))
-            how = rng.randrange(4)
-            if how == 0:
-                data[at] = rng.choice(alphabet)
-            elif how == 1:
-                data.insert(at, rng.choice(alphabet))
-            elif how == 2:
-                del data[at]
-            else:
-                del data[at:]
-                break
-        same_outcome(bytes(data), tmp_path / "m.json")
+        data = mutated(base, base.index(b'"table"'), rng, alphabet)
+        same_outcome(data, tmp_path / "m.json")
 
 
 def test_numbers_are_read_exactly(saved: list[bytes], tmp_path: Path) -> None:
