@@ -8,6 +8,7 @@ import numpy as np
 
 from ltlshield.mdp.counts_value import Counts
 from ltlshield.mdp.csr import canonical_coo, entries_of_rows
+from ltlshield.mdp.estimate_rows import estimate_rows
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
@@ -72,6 +73,16 @@ class GrowingCounts:
             pr, pj, pv = np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0)
         return Counts(names, t.actions, 0, t.label_sets, label_of, rr, jj.astype(np.int32),
                       cc, pr, pj, pv)  # fmt: skip
+
+
+def re_estimated(
+    counts: Counts, mdp: MDP, new_counts: Counts, rows: list[int]
+) -> tuple[MDP, np.ndarray]:
+    """``estimate_rows`` of ``new_counts`` from ``counts``' MDP with ``rows`` changed (it
+    must apply): the new MDP and the rows whose estimate changed."""
+    got = estimate_rows(counts, mdp, new_counts, np.array(rows))
+    assert got is not None
+    return got
 
 
 def same_mdp(a: MDP, b: MDP) -> bool:

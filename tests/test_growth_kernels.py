@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from incremental_cases import DisjointRooms, GrowingCounts, same_mdp, same_product
+from incremental_cases import DisjointRooms, GrowingCounts, re_estimated, same_mdp, same_product
 
 from ltlshield.automata.translate import translate
 from ltlshield.mdp.estimate import estimate
@@ -71,9 +71,7 @@ def test_grow_numbers_and_rows_as_numpy(seed: int) -> None:
     for _ in range(8):
         rows = case.step(int(case.rng.integers(1, 6)))
         new_counts = case.counts()
-        got = estimate_rows(counts, mdp, new_counts, np.array(rows))
-        assert got is not None
-        new_mdp, changed = got
+        new_mdp, changed = re_estimated(counts, mdp, new_counts, rows)
         up, ran = _both(product, new_mdp, changed)
         assert up is not None
         assert same_product(up.product, build_product(aut, new_mdp, restarts=True))
@@ -96,9 +94,7 @@ def test_grow_disjoint_rooms_as_numpy(seed: int) -> None:
         name = case.grow()
         rows = case.step(3)
         new_counts = case.counts()
-        got = estimate_rows(counts, mdp, new_counts, np.array(rows))
-        assert got is not None
-        new_mdp, changed = got
+        new_mdp, changed = re_estimated(counts, mdp, new_counts, rows)
         starts = np.array([new_mdp.states.index(name)])
         up, ran = _both(product, new_mdp, changed, starts)
         assert up is not None and ran == 1

@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from incremental_cases import GrowingCounts
+from incremental_cases import GrowingCounts, re_estimated
 
 from ltlshield.automata.translate import translate
 from ltlshield.mdp.estimate import estimate
-from ltlshield.mdp.estimate_rows import estimate_rows
 from ltlshield.product import build_product
 from ltlshield.product_update import update_product
 from ltlshield.solve import almost_sure_region, positive_region
@@ -37,9 +36,7 @@ def test_the_positive_region_is_updated_when_states_leave_w(hidden: int) -> None
         for _ in range(8):
             rows = case.step(int(case.rng.integers(1, 6)))
             new_counts = case.counts()
-            got = estimate_rows(counts, mdp, new_counts, np.array(rows))
-            assert got is not None
-            new_mdp, changed = got
+            new_mdp, changed = re_estimated(counts, mdp, new_counts, rows)
             up = update_product(product, new_mdp, changed)
             assert up is not None
             new = up.product
