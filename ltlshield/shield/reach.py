@@ -51,19 +51,22 @@ def reachable_under(product: Any, allowed: np.ndarray) -> np.ndarray:
     return _reachable_frontiers(product, allowed, starts)
 
 
-def _reachable_compiled(product: Any, allowed: np.ndarray, starts: np.ndarray) -> np.ndarray | None:
+def _reachable_compiled(
+    product: Any, allowed: np.ndarray, starts: np.ndarray, seen: np.ndarray | None = None
+) -> np.ndarray | None:
     """``reachable_under`` by ``_kernels.reach_rows``, or None (kernels not built, or arrays it
-    does not take). The solvers' module is imported here, on first use."""
+    does not take). With ``seen``: marked in place from the distinct, unmarked ``starts``.
+    The solvers' module is imported here, on first use."""
     from ltlshield.solve import native
 
     kernel = native.kernels()
     if kernel is None or product.succ.dtype != np.int32 or product.n_states >= _INT32_MAX:
         return None
-    seen = np.zeros(product.n_states, dtype=bool)
+    seen = np.zeros(product.n_states, dtype=bool) if seen is None else seen
     flat = np.ascontiguousarray(np.asarray(allowed, dtype=bool).reshape(-1))
     row_ptr = np.ascontiguousarray(product.row_ptr, dtype=np.int64)
     kernel.reach_rows(row_ptr, np.ascontiguousarray(product.succ), flat, product.n_actions,
-                      starts, seen)  # fmt: skip
+                      np.ascontiguousarray(starts), seen)  # fmt: skip
     return seen
 
 
@@ -101,12 +104,15 @@ def _reachable_csgraph(product: Any, allowed: np.ndarray, starts: np.ndarray) ->
     return seen[:n]
 
 
-def _reachable_frontiers(product: Any, allowed: np.ndarray, starts: np.ndarray) -> np.ndarray:
+def _reachable_frontiers(
+    product: Any, allowed: np.ndarray, starts: np.ndarray, seen: np.ndarray | None = None
+) -> np.ndarray:
     """Breadth-first by frontiers; each frontier's successors are made distinct with a stamp
-    array (one scatter and one gather) instead of a sort or hash per frontier."""
+    array (one scatter and one gather) instead of a sort or hash per frontier. With
+    ``seen``: marked in place from the distinct, unmarked ``starts``."""
     n_a = product.n_actions
     row_ptr, succ = product.row_ptr, product.succ
-    seen = np.zeros(product.n_states, dtype=bool)
+    seen = np.zeros(product.n_states, dtype=bool) if seen is None else seen
     stamp = np.zeros(product.n_states, dtype=np.int64)
     frontier = starts
     seen[frontier] = True
@@ -190,26 +196,10 @@ def reachable_after(
 
 def _expand(product: Any, flat: np.ndarray, seen: np.ndarray, frontier: np.ndarray) -> None:
     """Mark in ``seen`` (in place) every state reached from the distinct, unmarked states
-    ``frontier`` over the rows ``flat`` allows (``_kernels.reach_rows`` when built)."""
-    from ltlshield.solve import native
-
-    if not frontier.size:
-        return
-    kernel = native.kernels()
-    if kernel is not None and product.succ.dtype == np.int32 and product.n_states < _INT32_MAX:
-        row_ptr = np.ascontiguousarray(product.row_ptr, dtype=np.int64)
-        kernel.reach_rows(row_ptr, np.ascontiguousarray(product.succ), flat, product.n_actions,
-                          np.ascontiguousarray(frontier), seen)  # fmt: skip
-        return
-    n_a, row_ptr, succ = product.n_actions, product.row_ptr, product.succ
-    acts = np.arange(n_a, dtype=np.int64)
-    seen[frontier] = True
-    while frontier.size:
-        rows = (frontier[:, None] * n_a + acts).ravel()
-        idx, _ = entries_of_rows(row_ptr, rows[flat[rows]])
-        nxt = distinct(succ[idx].astype(np.int64))
-        frontier = nxt[~seen[nxt]]
-        seen[frontier] = True
+    ``frontier`` over the rows ``flat`` allows: ``reachable_under``'s own searches (the
+    compiled one when built, else by frontiers) started from a marked set."""
+    if frontier.size and _reachable_compiled(product, flat, frontier, seen) is None:
+        _reachable_frontiers(product, flat, frontier, seen)
 
 
 def _after_compiled(
