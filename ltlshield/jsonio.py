@@ -15,10 +15,10 @@ for tests of the other paths.
 
 from __future__ import annotations
 
-import os
-from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager
 from types import ModuleType
+
+from ltlshield.extensions import load, switched_off
 
 __all__ = ["compiled", "disabled"]
 
@@ -31,26 +31,10 @@ def compiled() -> ModuleType | None:
     if _off[0]:
         return None
     if not _state:
-        _state.append(_load())
+        _state.append(load("_jsonio"))
     return _state[0]
 
 
-def _load() -> ModuleType | None:
-    if os.environ.get("LTLSHIELD_NO_KERNELS", "") not in ("", "0"):
-        return None
-    try:
-        from ltlshield import _jsonio
-    except ImportError:  # not built (no compiler at install time): the Python paths
-        return None
-    return _jsonio
-
-
-@contextmanager
-def disabled() -> Iterator[None]:
+def disabled() -> AbstractContextManager[None]:
     """Within the block, ``compiled()`` returns None (the pure-Python paths run)."""
-    before = _off[0]
-    _off[0] = True
-    try:
-        yield
-    finally:
-        _off[0] = before
+    return switched_off(_off)

@@ -29,7 +29,7 @@ from pathlib import Path
 
 # bottom first; a module may import its own layer or lower ones
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
-    ("base", ("errors", "atomic", "jsoncheck", "jsonio")),
+    ("base", ("errors", "atomic", "jsoncheck", "jsonio", "extensions")),
     ("logic", ("logic",)),
     ("automata", ("automata",)),
     ("mdp", ("mdp",)),

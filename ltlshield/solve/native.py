@@ -24,10 +24,10 @@ tests of the numpy paths.
 
 from __future__ import annotations
 
-import os
-from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager
 from types import ModuleType
+
+from ltlshield.extensions import load, switched_off
 
 __all__ = ["disabled", "growth", "kernels", "online"]
 
@@ -37,26 +37,6 @@ _growth_state: list[ModuleType | None] = []
 _off = [False]
 
 
-def _load() -> ModuleType | None:
-    if os.environ.get("LTLSHIELD_NO_KERNELS", "") not in ("", "0"):
-        return None
-    try:
-        from ltlshield import _kernels
-    except ImportError:  # not built (no compiler at install time): numpy paths
-        return None
-    return _kernels
-
-
-def _load_growth() -> ModuleType | None:
-    if os.environ.get("LTLSHIELD_NO_KERNELS", "") not in ("", "0"):
-        return None
-    try:
-        from ltlshield import _growth
-    except ImportError:  # not built: numpy paths
-        return None
-    return _growth
-
-
 def growth() -> ModuleType | None:
     """The compiled kernels of the incremental re-synthesis (``ltlshield/_growth.c``: the
     product growth's breadth-first search and its old rows / successor checks, the CSR
@@ -64,25 +44,15 @@ def growth() -> ModuleType | None:
     region update's worklist, the reachable set after removals: ``reach_after``), or None
     (not built, or turned off like :func:`kernels`)."""
     if not _growth_state:
-        _growth_state.append(_load_growth())
+        _growth_state.append(load("_growth"))
     return None if _off[0] else _growth_state[0]
 
 
 def kernels() -> ModuleType | None:
     """The compiled kernel module, or None (not built, or turned off)."""
     if not _state:
-        _state.append(_load())
+        _state.append(load("_kernels"))
     return None if _off[0] else _state[0]
-
-
-def _load_online() -> ModuleType | None:
-    if os.environ.get("LTLSHIELD_NO_KERNELS", "") not in ("", "0"):
-        return None
-    try:
-        from ltlshield import _online as module
-    except ImportError:  # not built: numpy paths
-        return None
-    return module
 
 
 def online() -> ModuleType | None:
@@ -93,17 +63,11 @@ def online() -> ModuleType | None:
     ltlshield/_online.c), or None (not built, or turned off by the same switches as
     :func:`kernels`)."""
     if not _online:
-        _online.append(_load_online())
+        _online.append(load("_online"))
     return None if _off[0] else _online[0]
 
 
-@contextmanager
-def disabled() -> Iterator[None]:
+def disabled() -> AbstractContextManager[None]:
     """Within the block :func:`kernels`, :func:`online` and :func:`growth` return None (the
     numpy paths run)."""
-    before = _off[0]
-    _off[0] = True
-    try:
-        yield
-    finally:
-        _off[0] = before
+    return switched_off(_off)
