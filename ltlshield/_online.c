@@ -37,6 +37,9 @@
  *   group_pairs     the recorded pairs grouped per (row, successor), the new ones merged in;
  *   pair_estimates  Eq. 7's estimates of some rows from the prior, the kept observations and
  *                   the grouped pairs in one call (OnlineModel.row_estimates);
+ *   row_sums        some rows' sums of the kept observations and grouped pairs by binary
+ *                   search (online_base.row_totals: the value check's re-base);
+ *   list_put        the value check's base list re-set on some rows (online_base.rebase);
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before it
  * is used (ValueError, never a crash); the loops run without the GIL.
@@ -3236,6 +3239,136 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ row_sums, list_put */
+static const char row_sums_doc[] =
+    "row_sums(r, w, gr, gc, rows, out) -> None\n\n"
+    "Per item of rows (int, each >= 0) the sum of w over the entries of r with that row\n"
+    "plus the sum of gc over the entries of gr with it, truncated to int64, into out (int64,\n"
+    "room for len(rows)).  r and gr are int64 ascending (the kept observations' canonical\n"
+    "rows and the grouped recorded pairs' rows: OnlineModel), w and gc float64 of their\n"
+    "lengths.  Each row's entries are found by galloping from the last row's end, so rows in\n"
+    "ascending order (a re-base's) read their own entries and a few around them, not every\n"
+    "entry; a row not above the last one searches from the start.  The sums are those of\n"
+    "online_base.row_totals' numpy path bit for bit (each summed in entry order from 0, the\n"
+    "groups' added last).  A negative row, a sum that is not finite or out of int64's range,\n"
+    "mismatched lengths or too small an out is a ValueError.";
+
+/* The sum of v over the entries of a (ascending, n items) equal to key (from 0, in order),
+ * searched from *from (galloping: rows asked in ascending order read a few nearby entries
+ * each); *from becomes the end of key's entries. */
+static double segment_sum(const int64_t *a, const double *v, Py_ssize_t n, int64_t key,
+                          Py_ssize_t *from) {
+    Py_ssize_t i = gallop(a, n, *from, key);
+    double s = 0.0;
+    for (; i < n && a[i] == key; i++) s += v[i];
+    *from = i;
+    return s;
+}
+
+static PyObject *row_sums(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[6];
+    if (!PyArg_ParseTuple(args, "OOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5])) return NULL;
+    Buf r = {0}, w = {0}, gr = {0}, gc = {0}, rows = {0}, out = {0};
+    Arg arrays[] = {
+        {o[0], &r, 'i', 0, "r"},       {o[1], &w, 'd', 0, "w"},
+        {o[2], &gr, 'i', 0, "gr"},     {o[3], &gc, 'd', 0, "gc"},
+        {o[4], &rows, 'i', 0, "rows"}, {o[5], &out, 'i', 1, "out"},
+    };
+    PyObject *result = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t n = len_of(&r), g = len_of(&gr), k = len_of(&rows);
+    if (r.view.itemsize != 8 || gr.view.itemsize != 8 || out.view.itemsize != 8 ||
+        len_of(&w) != n || len_of(&gc) != g || len_of(&out) < k) {
+        PyErr_SetString(PyExc_ValueError,
+                        "row_sums: expected int64 r, gr and out, w and gc of r's and gr's "
+                        "lengths, room in out for every row");
+        goto done;
+    }
+    const int64_t *ra = (const int64_t *)r.view.buf, *ga = (const int64_t *)gr.view.buf;
+    const double *wa = (const double *)w.view.buf, *ca = (const double *)gc.view.buf;
+    int64_t *oa = (int64_t *)out.view.buf;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < k; i++) {
+        int64_t row = at(&rows, i);
+        if (row < 0) {
+            bad = 1;
+            break;
+        }
+    }
+    Py_ssize_t pr = 0, pg = 0; /* where the last row's entries ended */
+    for (Py_ssize_t i = 0; i < k && !bad; i++) {
+        int64_t row = at(&rows, i);
+        if (i && row <= at(&rows, i - 1)) pr = pg = 0; /* (not ascending: from the start) */
+        double s = segment_sum(ra, wa, n, row, &pr);
+        double total = s + segment_sum(ga, ca, g, row, &pg);
+        /* (NaN fails both comparisons; 2^63 itself does not fit) */
+        if (!(total > -9223372036854775808.0 && total < 9223372036854775808.0)) {
+            bad = 2;
+            break;
+        }
+        oa[i] = (int64_t)total;
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, bad == 1 ? "row_sums: a row is negative"
+                                                   : "row_sums: a row's sum is not an int64");
+        goto done;
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
+static const char list_put_doc[] =
+    "list_put(base, rows, values) -> None\n\n"
+    "base[rows[i]] = int(values[i]) for every i (base a list; rows int, any order; values\n"
+    "int64 of rows' length): the online value check's base re-set (online_base.rebase) by\n"
+    "one call instead of a Python loop over thousands of rows.  Holds the GIL (it writes\n"
+    "Python objects).  A row outside [0, len(base)) or mismatched lengths is a ValueError\n"
+    "and a base that is not a list a TypeError (nothing written).";
+
+static PyObject *list_put(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *base, *o[2];
+    if (!PyArg_ParseTuple(args, "OOO", &base, &o[0], &o[1])) return NULL;
+    if (!PyList_Check(base)) {
+        PyErr_SetString(PyExc_TypeError, "list_put: base must be a list");
+        return NULL;
+    }
+    Buf rows = {0}, values = {0};
+    Arg arrays[] = {{o[0], &rows, 'i', 0, "rows"}, {o[1], &values, 'i', 0, "values"}};
+    PyObject *result = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t k = len_of(&rows), size = PyList_GET_SIZE(base);
+    if (values.view.itemsize != 8 || len_of(&values) != k) {
+        PyErr_SetString(PyExc_ValueError, "list_put: expected int64 values, one per row");
+        goto done;
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        int64_t row = at(&rows, i);
+        if (row < 0 || row >= size) {
+            PyErr_SetString(PyExc_ValueError, "list_put: a row is outside the list");
+            goto done;
+        }
+    }
+    const int64_t *va = (const int64_t *)values.view.buf;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        PyObject *v = PyLong_FromLongLong(va[i]);
+        if (v == NULL) goto done;
+        /* (PyList_SetItem checks the index again: dropping an old item may run code) */
+        if (PyList_SetItem(base, (Py_ssize_t)at(&rows, i), v) < 0) goto done;
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
      backward_depth_doc},
@@ -3255,6 +3388,8 @@ static PyMethodDef methods[] = {
     {"group_pairs", group_pairs, METH_VARARGS, group_pairs_doc},
     {"pair_estimates", pair_estimates, METH_VARARGS, pair_estimates_doc},
     {"skip_absorb", skip_absorb, METH_VARARGS, skip_absorb_doc},
+    {"row_sums", row_sums, METH_VARARGS, row_sums_doc},
+    {"list_put", list_put, METH_VARARGS, list_put_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -94,3 +94,75 @@ def test_row_totals() -> None:
     assert row_totals((r, j, w), at, 8).tolist() == [5, 0, 3, 4, 0]
     assert row_totals((r[:0], j[:0], w[:0]), at, 8).tolist() == [0] * 5
     assert row_totals((r, j, w), at[:0], 8).tolist() == []
+
+
+def _random_kept(rng: np.random.Generator, n_rows: int) -> tuple[Any, Any]:
+    """Canonical kept arrays (r ascending, integer weights) and grouped pairs."""
+    m = int(rng.integers(0, 400))
+    r = np.sort(rng.integers(0, n_rows, size=m)).astype(np.int64)
+    w = rng.integers(1, 50, size=m).astype(np.float64)
+    g = int(rng.integers(0, 100))
+    gr = np.sort(rng.integers(0, n_rows, size=g)).astype(np.int64)
+    gc = rng.integers(1, 9, size=g).astype(np.float64)
+    return (r, np.zeros(m, np.int64), w), (gr, np.zeros(g, np.int64), gc)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_row_totals_compiled_equal_numpy(seed: int) -> None:
+    """``row_totals`` by the compiled ``row_sums`` (galloping per row) equals the numpy
+    bincounts on random kept arrays and groups, rows sorted, shuffled, repeated or empty."""
+    from ltlshield.solve import native
+
+    if native.online() is None:
+        pytest.skip("compiled kernels not built")
+    rng = np.random.default_rng(seed)
+    n_rows = int(rng.integers(1, 300))
+    observed, groups = _random_kept(rng, n_rows)
+    at = np.unique(rng.integers(0, n_rows, size=int(rng.integers(0, n_rows + 1))))
+    for rows in (at, rng.permutation(at), np.repeat(at, 2), at[::-1].copy(), at[:0]):
+        for g in (groups, None):
+            got = row_totals(observed, rows, n_rows, g)
+            with native.disabled():
+                want = row_totals(observed, rows, n_rows, g)
+            assert got.dtype == want.dtype == np.int64
+            assert got.tolist() == want.tolist()
+
+
+def test_rebase_compiled_equals_the_loop() -> None:
+    """``rebase`` by the compiled ``list_put`` writes the base as the loop does (Python
+    ints); bad rows are a ValueError with nothing written, a non-list base a TypeError."""
+    from ltlshield.shield.online_base import rebase
+    from ltlshield.solve import native
+
+    kernel = native.online()
+    if kernel is None:
+        pytest.skip("compiled kernels not built")
+    rng = np.random.default_rng(5)
+    base: list[float] = [0] * 50
+    rows = rng.permutation(50)[:30].astype(np.int64)
+    kept = rng.integers(0, 1000, size=30).astype(np.int64)
+    loop = list(base)
+    with native.disabled():
+        rebase(loop, rows, kept, None, (), ())  # type: ignore[arg-type]
+    rebase(base, rows, kept, None, (), ())  # type: ignore[arg-type]
+    assert base == loop and all(type(x) is type(y) for x, y in zip(base, loop, strict=True))
+    before = list(base)
+    with pytest.raises(ValueError):
+        kernel.list_put(base, np.array([1, 50], dtype=np.int64), kept[:2])
+    with pytest.raises(ValueError):
+        kernel.list_put(base, np.array([-1], dtype=np.int64), kept[:1])
+    with pytest.raises(ValueError):
+        kernel.list_put(base, rows, kept[:3])
+    with pytest.raises(TypeError):
+        kernel.list_put(tuple(base), rows, kept)
+    assert base == before
+    out = np.empty(1, dtype=np.int64)
+    r = np.array([0, 1], dtype=np.int64)
+    with pytest.raises(ValueError):
+        kernel.row_sums(r, np.array([1.0, np.nan]), r[:0], np.zeros(0), r[1:], out)
+    with pytest.raises(ValueError):
+        kernel.row_sums(r, np.ones(2), r[:0], np.zeros(0), np.array([-1]), out)
+    with pytest.raises(ValueError):
+        kernel.row_sums(r, np.ones(1), r[:0], np.zeros(0), r[:1], out)
+    with pytest.raises(ValueError):
+        kernel.row_sums(r, np.ones(2), r[:0], np.zeros(0), r, out)

@@ -11,6 +11,10 @@ MiniGrid at 300 000 steps): ``rebase`` writes them from the rows' samples that t
 model gives from its kept observation arrays (``row_totals``: a plain ``CellCounts`` store
 whose every change came through ``record``; shield/online_model.py), with no store lookup
 (~40 µs for 2 000 rows), else asks the store by name row by row, as before (1.5-1.8 ms).
+With the compiled kernels (solve/native.py: ``online``) the rows' sums are found by
+galloping through the kept arrays (``_online.row_sums``: the rows' own entries, not a
+``bincount`` over all ~40 000) and the list written by one call (``_online.list_put``):
+~0.05 ms instead of ~0.35 ms for ~2 900 rows, the same base bit for bit.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
+
+from ltlshield.solve.native import online
 
 __all__ = ["rebase", "restore", "row_totals", "saved_obj", "sorted_rows"]
 
@@ -49,14 +55,26 @@ def row_totals(
     ``observed``) the sum of its weights in the COO ``observed`` arrays, as int64 (integer
     counts below 2^53: the sums are exact, the store's ``samples``); ``groups``: recorded
     pairs not folded in yet (row, successor, count: ``online_arrays.group_pairs``), added.
-    One ``bincount`` over the entries (~40 000 on MiniGrid) costs less than a binary search
-    per row of ~2 000."""
+    Compiled: ``_online.row_sums`` (the kept arrays' r ascending, as canonical arrays are),
+    galloping from each row's entries to the next row's; else one ``bincount`` over the
+    entries (~40 000 on MiniGrid), which costs less than a numpy binary search per row of
+    ~2 000. The same sums (each row's in entry order, the groups' added last)."""
     r, w = observed[0], observed[2]
+    kernel = online()
+    if kernel is not None and r.dtype == np.int64 and at.dtype == np.int64:
+        g = _NO_GROUPS if groups is None else groups
+        if g[0].dtype == np.int64:  # (by binary search per row: O(len(at) log len(r)))
+            out = np.empty(at.shape[0], dtype=np.int64)
+            kernel.row_sums(r, w, g[0], np.asarray(g[2], dtype=np.float64), at, out)
+            return out
     total = np.bincount(r, weights=w, minlength=n_rows).astype(np.float64, copy=False)
     # (float64 also when r is empty: numpy's bincount then gives int64 whatever the weights)
     if groups is not None:  # (a table installed before counts() folds them: _retable)
         total += np.bincount(groups[0], weights=groups[2], minlength=n_rows)
     return total[at].astype(np.int64)
+
+
+_NO_GROUPS = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
 
 
 def rebase(
@@ -68,9 +86,12 @@ def rebase(
     actions: Sequence[str],
 ) -> None:
     """Set ``base`` of ``rows`` to ``kept`` (their samples, in ``rows`` order; as Python
-    ints, what a ``CellCounts`` store's ``samples`` gives), or, when None, to the store's
-    ``samples(state, action)`` row by row."""
-    if kept is not None:
+    ints, what a ``CellCounts`` store's ``samples`` gives; one ``_online.list_put`` call
+    when compiled), or, when None, to the store's ``samples(state, action)`` row by row."""
+    kernel = online()
+    if kept is not None and kernel is not None and kept.dtype == np.int64:
+        kernel.list_put(base, rows, kept)
+    elif kept is not None:
         for r, n in zip(rows.tolist(), kept.tolist(), strict=True):
             base[r] = n
     elif rows.size:
