@@ -282,10 +282,28 @@ def decide_update(
     fallback = grown(np.asarray(prev.fallback, dtype=bool), n, False)
     states = redo.nonzero()[0]
     if states.size:
-        sub = decide(rule, Q[states], mask[states])
-        allowed[states] = sub.allowed
+        sub = decide(rule, take_rows(Q, states), take_rows(mask, states))
+        put_rows(allowed, states, sub.allowed)
         fallback[states] = sub.fallback
     return Decision(allowed, fallback), states
+
+
+def take_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``a[rows]`` (a new array): ``take`` along the first axis copies whole rows, ~5x
+    numpy's fancy indexing of a 2-D array by a row index (3 054 of 7 630 rows x 3 actions:
+    5 against 29 µs)."""
+    return a.take(rows, axis=0)
+
+
+def put_rows(dst: np.ndarray, rows: np.ndarray, src: np.ndarray) -> None:
+    """``dst[rows] = src`` for a C-contiguous 2-D ``dst``: each row written as one item (a
+    void view; ~2x numpy's 2-D fancy assignment), the same bytes."""
+    if dst.ndim != 2 or not dst.flags.c_contiguous or not dst.shape[1]:
+        dst[rows] = src
+        return
+    item = np.dtype((np.void, dst.dtype.itemsize * dst.shape[1]))
+    whole = np.ascontiguousarray(src, dtype=dst.dtype).reshape(-1, dst.shape[1])
+    dst.view(item).reshape(-1)[rows] = whole.view(item).reshape(-1)
 
 
 def incremental_decision(
@@ -318,11 +336,12 @@ def table_update(
     n, n_old = Q.shape[0], previous.values.shape[0]
     values = np.empty(Q.shape, dtype=np.float64)
     values[:n_old] = previous.values
-    sub_values = np.asarray(Q[states], dtype=np.float64)  # (a copy: rounded in place)
+    sub_values = np.asarray(take_rows(Q, states), dtype=np.float64)  # (a copy: rounded)
     sub_values.clip(0.0, 1.0, out=sub_values)  # (np.clip / np.round: these methods)
     sub_values.round(DECIMALS, out=sub_values)
-    values[states] = sub_values
-    sub_patterns, inverse = ranked_patterns(sub_values, decision.allowed[states], mdp.actions)
+    put_rows(values, states, sub_values)
+    sub_allowed = take_rows(decision.allowed, states)
+    sub_patterns, inverse = ranked_patterns(sub_values, sub_allowed, mdp.actions)
     patterns = list(previous.patterns)
     index = {tuple(p): i for i, p in enumerate(patterns)}
     code = np.empty(len(sub_patterns), dtype=np.int64)
