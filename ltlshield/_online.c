@@ -40,6 +40,10 @@
  *   row_sums        some rows' sums of the kept observations and grouped pairs by binary
  *                   search (online_base.row_totals: the value check's re-base);
  *   list_put        the value check's base list re-set on some rows (online_base.rebase);
+ *   estimate_pairs  group_pairs and pair_estimates in one call into the caller's arrays
+ *                   (the skip test's row estimates, online_arrays.EstimateWork);
+ *   prior_rows      the prior's pseudo-counts of some rows read from their dicts as
+ *                   canonical COO arrays (online_arrays.prior_arrays; holds the GIL);
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before it
  * is used (ValueError, never a crash); the loops run without the GIL.
@@ -2730,6 +2734,124 @@ static inline int64_t next_observed(const Buf *j, const double *w, Py_ssize_t *t
     return sq;
 }
 
+/* The inputs of an estimate (pair_estimates, estimate_pairs): the prior's, the kept
+ * observations' and the grouped pairs' arrays (rows int64, successors pj / j int32 or int64,
+ * dj int64, weights float64) and their lengths. */
+typedef struct {
+    const int64_t *prr, *rr, *drr, *djj;
+    const double *pw, *ow, *dcc;
+    const Buf *pj, *j;
+    Py_ssize_t n_p, n_o, n_d;
+} EstIn;
+
+/* Pass 1 of an estimate: per wanted row k its segments [seg[6k + 2s], seg[6k + 2s + 1]) in
+ * the prior (s = 0), the observations (1) and the groups (2), found by galloping, and in
+ * *room their total length.  1 if want is not strictly ascending and non-negative or an
+ * array is not sorted by row (seg then partly written), else 0.  No GIL needed. */
+static int est_segments(const EstIn *x, const int64_t *ww, Py_ssize_t nw, Py_ssize_t *seg,
+                        Py_ssize_t *room) {
+    const int64_t *rows[3] = {x->prr, x->rr, x->drr};
+    Py_ssize_t lens[3] = {x->n_p, x->n_o, x->n_d}, total = 0;
+    for (Py_ssize_t k = 0; k < nw; k++) {
+        int64_t v = ww[k];
+        if (v < 0 || v == INT64_MAX || (k && v <= ww[k - 1])) return 1;
+        for (int s = 0; s < 3; s++) {
+            Py_ssize_t from = k ? seg[6 * (k - 1) + 2 * s + 1] : 0;
+            Py_ssize_t lo = gallop(rows[s], lens[s], from, v), hi = gallop(rows[s], lens[s], lo, v + 1);
+            if (hi < lo) hi = lo;
+            for (Py_ssize_t t = lo; t < hi; t++)
+                if (rows[s][t] != v) return 1; /* (not sorted by row) */
+            seg[6 * k + 2 * s] = lo;
+            seg[6 * k + 2 * s + 1] = hi;
+            total += hi - lo;
+        }
+    }
+    *room = total;
+    return 0;
+}
+
+/* Pass 2: the estimates of the nw rows of est_segments' seg into out_o / out_s / out_p (room
+ * items each), their number in *m.  1 if a row's successors are not strictly ascending or
+ * negative, else 0.  No GIL needed. */
+static int est_write(const EstIn *x, Py_ssize_t nw, const Py_ssize_t *seg, Py_ssize_t room,
+                     int64_t *out_o, int64_t *out_s, double *out_p, Py_ssize_t *m_out) {
+    const Buf *pj = x->pj, *j = x->j;
+    const double *pw = x->pw, *ow = x->ow, *dcc = x->dcc;
+    const int64_t *djj = x->djj;
+    Py_ssize_t m = 0;
+    int bad = 0;
+    for (Py_ssize_t k = 0; k < nw && !bad; k++) {
+        const Py_ssize_t *g = seg + 6 * k;
+        Py_ssize_t a = g[0], a_end = g[1], t = g[2], t_end = g[3], q = g[4], q_end = g[5];
+        Py_ssize_t first = m;
+        int64_t last = INT64_MIN, last_t = INT64_MIN, last_q = INT64_MIN;
+        double wb = 0.0;
+        int64_t jb;
+        /* observations: kept entries + grouped pairs, those with weight <= 0 dropped */
+        do {
+            Py_ssize_t t0 = t, q0 = q;
+            jb = next_observed(j, ow, &t, t_end, djj, dcc, &q, q_end, &wb);
+            if (t > t0) {
+                int64_t y = at(j, t0);
+                if (y <= last_t) bad = 1;
+                last_t = y;
+            }
+            if (q > q0) {
+                if (djj[q0] <= last_q) bad = 1;
+                last_q = djj[q0];
+            }
+        } while (!bad && jb != INT64_MAX && !(wb > 0));
+        while (!bad && (a < a_end || jb != INT64_MAX)) {
+            int64_t ja = a < a_end ? at(pj, a) : INT64_MAX;
+            int64_t jj = ja < jb ? ja : jb;
+            double v;
+            int take_b = 0;
+            if (ja == jb) {
+                v = pw[a++] + wb;
+                take_b = 1;
+            } else if (ja < jb) {
+                v = pw[a++];
+            } else {
+                v = wb;
+                take_b = 1;
+            }
+            if (jj <= last || jj < 0) {
+                bad = 1;
+                break;
+            }
+            last = jj;
+            if (take_b) {
+                do {
+                    Py_ssize_t t0 = t, q0 = q;
+                    jb = next_observed(j, ow, &t, t_end, djj, dcc, &q, q_end, &wb);
+                    if (t > t0) {
+                        int64_t y = at(j, t0);
+                        if (y <= last_t) bad = 1;
+                        last_t = y;
+                    }
+                    if (q > q0) {
+                        if (djj[q0] <= last_q) bad = 1;
+                        last_q = djj[q0];
+                    }
+                } while (!bad && jb != INT64_MAX && !(wb > 0));
+            }
+            if (!(v > 0)) continue;
+            if (m >= room) {
+                bad = 1;
+                break;
+            }
+            out_o[m] = k;
+            out_s[m] = jj;
+            out_p[m++] = v;
+        }
+        double total = 0.0;
+        for (Py_ssize_t e = first; e < m; e++) total += out_p[e];
+        for (Py_ssize_t e = first; e < m; e++) out_p[e] = out_p[e] / total;
+    }
+    *m_out = m;
+    return bad;
+}
+
 static PyObject *pair_estimates(PyObject *self, PyObject *args) {
     (void)self;
     PyObject *o[10];
@@ -2759,11 +2881,13 @@ static PyObject *pair_estimates(PyObject *self, PyObject *args) {
                         "pr, r, dr, dj and want");
         goto done;
     }
-    const int64_t *prr = (const int64_t *)pr.view.buf, *rr = (const int64_t *)r.view.buf;
-    const int64_t *drr = (const int64_t *)dr.view.buf, *djj = (const int64_t *)dj.view.buf;
+    EstIn x = {
+        (const int64_t *)pr.view.buf, (const int64_t *)r.view.buf,
+        (const int64_t *)dr.view.buf, (const int64_t *)dj.view.buf,
+        (const double *)pv.view.buf,  (const double *)w.view.buf,
+        (const double *)dc.view.buf,  &pj, &j, n_p, n_o, n_d,
+    };
     const int64_t *ww = (const int64_t *)want.view.buf;
-    const double *pw = (const double *)pv.view.buf, *ow = (const double *)w.view.buf;
-    const double *dcc = (const double *)dc.view.buf;
     seg = malloc(((size_t)nw * 6 + 1) * sizeof(Py_ssize_t));
     if (!seg) {
         PyErr_NoMemory();
@@ -2772,25 +2896,7 @@ static PyObject *pair_estimates(PyObject *self, PyObject *args) {
     int bad = 0;
     Py_ssize_t room = 0, m = 0;
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t k = 0; k < nw && !bad; k++) {
-        int64_t v = ww[k];
-        if (v < 0 || v == INT64_MAX || (k && v <= ww[k - 1])) {
-            bad = 1;
-            break;
-        }
-        const int64_t *rows[3] = {prr, rr, drr};
-        Py_ssize_t lens[3] = {n_p, n_o, n_d};
-        for (int s = 0; s < 3; s++) {
-            Py_ssize_t from = k ? seg[6 * (k - 1) + 2 * s + 1] : 0;
-            Py_ssize_t lo = gallop(rows[s], lens[s], from, v), hi = gallop(rows[s], lens[s], lo, v + 1);
-            if (hi < lo) hi = lo;
-            for (Py_ssize_t t = lo; t < hi; t++)
-                if (rows[s][t] != v) bad = 1;  /* (not sorted by row) */
-            seg[6 * k + 2 * s] = lo;
-            seg[6 * k + 2 * s + 1] = hi;
-            room += hi - lo;
-        }
-    }
+    bad = est_segments(&x, ww, nw, seg, &room);
     Py_END_ALLOW_THREADS
     if (bad) {
         PyErr_SetString(PyExc_ValueError,
@@ -2806,74 +2912,7 @@ static PyObject *pair_estimates(PyObject *self, PyObject *args) {
         goto done;
     }
     Py_BEGIN_ALLOW_THREADS
-    for (Py_ssize_t k = 0; k < nw && !bad; k++) {
-        const Py_ssize_t *g = seg + 6 * k;
-        Py_ssize_t a = g[0], a_end = g[1], t = g[2], t_end = g[3], q = g[4], q_end = g[5];
-        Py_ssize_t first = m;
-        int64_t last = INT64_MIN, last_t = INT64_MIN, last_q = INT64_MIN;
-        double wb = 0.0;
-        int64_t jb;
-        /* observations: kept entries + grouped pairs, those with weight <= 0 dropped */
-        do {
-            Py_ssize_t t0 = t, q0 = q;
-            jb = next_observed(&j, ow, &t, t_end, djj, dcc, &q, q_end, &wb);
-            if (t > t0) {
-                int64_t x = at(&j, t0);
-                if (x <= last_t) bad = 1;
-                last_t = x;
-            }
-            if (q > q0) {
-                if (djj[q0] <= last_q) bad = 1;
-                last_q = djj[q0];
-            }
-        } while (!bad && jb != INT64_MAX && !(wb > 0));
-        while (!bad && (a < a_end || jb != INT64_MAX)) {
-            int64_t ja = a < a_end ? at(&pj, a) : INT64_MAX;
-            int64_t jj = ja < jb ? ja : jb;
-            double x;
-            int take_b = 0;
-            if (ja == jb) {
-                x = pw[a++] + wb;
-                take_b = 1;
-            } else if (ja < jb) {
-                x = pw[a++];
-            } else {
-                x = wb;
-                take_b = 1;
-            }
-            if (jj <= last || jj < 0) {
-                bad = 1;
-                break;
-            }
-            last = jj;
-            if (take_b) {
-                do {
-                    Py_ssize_t t0 = t, q0 = q;
-                    jb = next_observed(&j, ow, &t, t_end, djj, dcc, &q, q_end, &wb);
-                    if (t > t0) {
-                        int64_t y = at(&j, t0);
-                        if (y <= last_t) bad = 1;
-                        last_t = y;
-                    }
-                    if (q > q0) {
-                        if (djj[q0] <= last_q) bad = 1;
-                        last_q = djj[q0];
-                    }
-                } while (!bad && jb != INT64_MAX && !(wb > 0));
-            }
-            if (!(x > 0)) continue;
-            if (m >= room) {
-                bad = 1;
-                break;
-            }
-            out_o[m] = k;
-            out_s[m] = jj;
-            out_p[m++] = x;
-        }
-        double total = 0.0;
-        for (Py_ssize_t e = first; e < m; e++) total += out_p[e];
-        for (Py_ssize_t e = first; e < m; e++) out_p[e] = out_p[e] / total;
-    }
+    bad = est_write(&x, nw, seg, room, out_o, out_s, out_p, &m);
     Py_END_ALLOW_THREADS
     if (bad) {
         PyErr_SetString(PyExc_ValueError,
@@ -3369,6 +3408,356 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ estimate_pairs */
+
+static const char estimate_pairs_doc[] =
+    "estimate_pairs(pr, pj, pv, r, j, w, dr, dj, dc, pairs, start, want, out_r, out_j, out_c,\n"
+    "               est_o, est_s, est_p) -> (groups, entries)\n\n"
+    "group_pairs followed by pair_estimates in one call, into the caller's arrays (the skip\n"
+    "test's row estimates, OnlineModel.row_estimates: shield/online_arrays.EstimateWork).  The\n"
+    "new pairs pairs[start:] (a list of non-negative ints, flat (row, successor)) are merged\n"
+    "into the groups (dr, dj int64, dc float64; canonical), written to out_r / out_j / out_c\n"
+    "(room for both, apart from every input); then Eq. 7's estimates of the rows want (int64,\n"
+    "strictly ascending) from the prior (pr int64, pj, pv float64), the kept observations (r\n"
+    "int64, j, w float64) and the merged groups, written to est_o / est_s (int64) / est_p\n"
+    "(float64).  Returns the merged groups' length and the estimates' entries, or minus the\n"
+    "entries needed when est_* have too little room (the groups are merged all the same).\n"
+    "The arrays group_pairs and pair_estimates give, bit for bit.  Bad input (lengths, kinds,\n"
+    "overlapping outputs, groups or rows out of order, a bad pair item) is a ValueError or\n"
+    "TypeError.";
+
+/* Whether the memory of two buffers overlaps. */
+static inline int buffers_overlap(const Buf *x, const Buf *y) {
+    const char *a = x->view.buf, *b = y->view.buf;
+    return x->view.len > 0 && y->view.len > 0 && a < b + y->view.len && b < a + x->view.len;
+}
+
+/* Sorts keys[0:n] as radix_sort_u64, with the passes over bytes no two keys differ in left
+ * out beforehand (their counting pass too: a pair key has at most four varying bytes). */
+static void radix_sort_varying(uint64_t *keys, uint64_t *tmp, Py_ssize_t n) {
+    if (n < 2) return;
+    uint64_t diff = 0;
+    for (Py_ssize_t i = 1; i < n; i++) diff |= keys[i] ^ keys[0];
+    size_t count[256];
+    uint64_t *src = keys, *dst = tmp;
+    for (int shift = 0; shift < 64; shift += 8) {
+        if (!((diff >> shift) & 0xff)) continue;
+        memset(count, 0, sizeof(count));
+        for (Py_ssize_t i = 0; i < n; i++) count[(src[i] >> shift) & 0xff]++;
+        size_t sum = 0;
+        for (int d = 0; d < 256; d++) {
+            size_t c = count[d];
+            count[d] = sum;
+            sum += c;
+        }
+        for (Py_ssize_t i = 0; i < n; i++) dst[count[(src[i] >> shift) & 0xff]++] = src[i];
+        uint64_t *x = src;
+        src = dst;
+        dst = x;
+    }
+    if (src != keys) memcpy(keys, src, (size_t)n * sizeof(uint64_t));
+}
+
+/* The groups dr / dj / dc (nd items) with the nt sorted pairs t merged in, into out_* (room
+ * for nd + nt): the merged length, or -1 if the groups are not canonical (no GIL needed). */
+static Py_ssize_t merge_groups(const int64_t *rr, const int64_t *jj, const double *cc,
+                               Py_ssize_t nd, const Pair *t, Py_ssize_t nt, int64_t *out_r,
+                               int64_t *out_j, double *out_c) {
+    Py_ssize_t a = 0, q = 0, m = 0;
+    while (a < nd || q < nt) {
+        int from_d;
+        if (a < nd) {
+            if (rr[a] < 0 || jj[a] < 0 || !(cc[a] > 0) ||
+                (a && (rr[a] < rr[a - 1] || (rr[a] == rr[a - 1] && jj[a] <= jj[a - 1]))))
+                return -1;
+        }
+        if (a >= nd) from_d = 0;
+        else if (q >= nt) from_d = 1;
+        else from_d = rr[a] < t[q].row || (rr[a] == t[q].row && jj[a] <= t[q].succ);
+        int64_t row = from_d ? rr[a] : t[q].row, succ = from_d ? jj[a] : t[q].succ;
+        double count = from_d ? cc[a++] : 0.0;
+        while (q < nt && t[q].row == row && t[q].succ == succ) {
+            count += 1.0;
+            q++;
+        }
+        out_r[m] = row;
+        out_j[m] = succ;
+        out_c[m++] = count;
+    }
+    return m;
+}
+
+static PyObject *estimate_pairs(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[17], *list;
+    Py_ssize_t start;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOOO!nOOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &o[5], &o[6], &o[7], &o[8], &PyList_Type, &list, &start, &o[9],
+                          &o[10], &o[11], &o[12], &o[13], &o[14], &o[15]))
+        return NULL;
+    Buf pr = {0}, pj = {0}, pv = {0}, r = {0}, j = {0}, w = {0}, dr = {0}, dj = {0}, dc = {0};
+    Buf want = {0}, gr = {0}, gj = {0}, gc = {0}, eo = {0}, es = {0}, ep = {0};
+    Arg arrays[] = {
+        {o[0], &pr, 'i', 0, "pr"},      {o[1], &pj, 'i', 0, "pj"},
+        {o[2], &pv, 'd', 0, "pv"},      {o[3], &r, 'i', 0, "r"},
+        {o[4], &j, 'i', 0, "j"},        {o[5], &w, 'd', 0, "w"},
+        {o[6], &dr, 'i', 0, "dr"},      {o[7], &dj, 'i', 0, "dj"},
+        {o[8], &dc, 'd', 0, "dc"},      {o[9], &want, 'i', 0, "want"},
+        {o[10], &gr, 'i', 1, "out_r"},  {o[11], &gj, 'i', 1, "out_j"},
+        {o[12], &gc, 'd', 1, "out_c"},  {o[13], &eo, 'i', 1, "est_o"},
+        {o[14], &es, 'i', 1, "est_s"},  {o[15], &ep, 'd', 1, "est_p"},
+    };
+    enum { N_IN = 10, N_ALL = 16 };
+    PyObject *result = NULL;
+    Pair *t = NULL;
+    uint64_t *keys = NULL;
+    Py_ssize_t *seg = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t n_p = len_of(&pr), n_o = len_of(&r), nd = len_of(&dr), nw = len_of(&want);
+    Py_ssize_t size = PyList_GET_SIZE(list);
+    Py_ssize_t nt = start >= 0 && start <= size ? (size - start) / 2 : 0;
+    int bad_input = len_of(&pj) != n_p || len_of(&pv) != n_p || len_of(&j) != n_o ||
+                    len_of(&w) != n_o || len_of(&dj) != nd || len_of(&dc) != nd ||
+                    start < 0 || start > size || (size - start) % 2;
+    for (int x = 0; x < N_ALL; x++)
+        if (arrays[x].kind == 'i' && arrays[x].buf != &pj && arrays[x].buf != &j &&
+            arrays[x].buf->view.itemsize != 8)
+            bad_input = 1;
+    if (!bad_input && (len_of(&gr) < nd + nt || len_of(&gj) < nd + nt || len_of(&gc) < nd + nt ||
+                       len_of(&es) != len_of(&eo) || len_of(&ep) != len_of(&eo)))
+        bad_input = 1;
+    for (int x = N_IN; x < N_ALL && !bad_input; x++)
+        for (int y = 0; y < N_ALL; y++)
+            if (y != x && buffers_overlap(arrays[x].buf, arrays[y].buf)) bad_input = 1;
+    if (bad_input) {
+        PyErr_SetString(PyExc_ValueError,
+                        "estimate_pairs: expected matching lengths per array triple, int64 rows, "
+                        "dj, want and est_o / est_s, 0 <= start <= len(pairs) with an even number "
+                        "of new items, group outputs with room for both and estimate outputs of "
+                        "one length, every output apart from the other arrays");
+        goto done;
+    }
+    t = malloc(((size_t)nt + 1) * sizeof(Pair));
+    keys = malloc(((size_t)nt * 2 + 1) * sizeof(uint64_t));
+    seg = malloc(((size_t)nw * 6 + 1) * sizeof(Py_ssize_t));
+    if (!t || !keys || !seg) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    int narrow = 1; /* every new pair fits a 64-bit key (row < 2^31, successor < 2^32) */
+    for (Py_ssize_t q = 0; q < nt; q++) {
+        PyObject *a = PyList_GET_ITEM(list, start + 2 * q), *b = PyList_GET_ITEM(list, start + 2 * q + 1);
+        long long x = PyLong_Check(a) ? PyLong_AsLongLong(a) : -1;
+        long long y = PyLong_Check(b) ? PyLong_AsLongLong(b) : -1;
+        if ((x == -1 || y == -1) && PyErr_Occurred()) PyErr_Clear();
+        if (x < 0 || y < 0) {
+            PyErr_SetString(PyExc_ValueError,
+                            "estimate_pairs: a new pair item is not a non-negative int");
+            goto done;
+        }
+        t[q].row = x;
+        t[q].succ = y;
+        if (x >= ((int64_t)1 << 31) || y >= ((int64_t)1 << 32)) narrow = 0;
+    }
+    int64_t *out_r = (int64_t *)gr.view.buf, *out_j = (int64_t *)gj.view.buf;
+    double *out_c = (double *)gc.view.buf;
+    Py_ssize_t cap = len_of(&eo), m = -1, room = 0, k = 0;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    if (nt > 1) {
+        if (narrow) {
+            for (Py_ssize_t q = 0; q < nt; q++)
+                keys[q] = ((uint64_t)t[q].row << 32) | (uint64_t)t[q].succ;
+            radix_sort_varying(keys, keys + nt, nt);
+            for (Py_ssize_t q = 0; q < nt; q++) {
+                t[q].row = (int64_t)(keys[q] >> 32);
+                t[q].succ = (int64_t)(keys[q] & 0xffffffffu);
+            }
+        } else {
+            qsort(t, (size_t)nt, sizeof(Pair), cmp_pair);
+        }
+    }
+    m = merge_groups(dr.view.buf, dj.view.buf, dc.view.buf, nd, t, nt, out_r, out_j, out_c);
+    if (m < 0) {
+        bad = 1;
+    } else {
+        EstIn x = {
+            (const int64_t *)pr.view.buf, (const int64_t *)r.view.buf, out_r, out_j,
+            (const double *)pv.view.buf, (const double *)w.view.buf, out_c, &pj, &j,
+            n_p, n_o, m,
+        };
+        if (est_segments(&x, want.view.buf, nw, seg, &room)) bad = 2;
+        else if (room <= cap && est_write(&x, nw, seg, room, eo.view.buf, es.view.buf,
+                                          ep.view.buf, &k))
+            bad = 3;
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        bad == 1 ? "estimate_pairs: groups not canonical (sorted by (row, "
+                                   "successor), counts > 0, non-negative)"
+                        : bad == 2 ? "estimate_pairs: want not strictly ascending and "
+                                     "non-negative, or an array not sorted by row"
+                                   : "estimate_pairs: a row's successors not strictly ascending "
+                                     "or negative");
+        goto done;
+    }
+    result = Py_BuildValue("nn", m, room <= cap ? k : -room);
+done:
+    free(t);
+    free(keys);
+    free(seg);
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
+/* ------------------------------------------------------------------ prior_rows */
+
+static const char prior_rows_doc[] =
+    "prior_rows(rows, lo, hi, n_actions, stay, n) -> (r, j, w) as bytearrays\n\n"
+    "The prior's pseudo-counts of the MDP rows lo..hi-1 (online_arrays.prior_arrays) read\n"
+    "from rows, a dict row -> {successor: weight} (ints to floats, successors below n), as\n"
+    "canonical COO arrays: int64 rows, int32 successors, float64 weights, sorted by (row,\n"
+    "successor), weights of 0 left out; a row without a dict or with an empty one gets the\n"
+    "unknown-row rule's entry (row, row // n_actions, stay) unless stay is None.  The arrays\n"
+    "prior_arrays' numpy path gives, bit for bit, read in one pass over the dicts (the GIL\n"
+    "is held: they are Python objects).  A successor that is not an int in [0, n), a weight\n"
+    "that is not a number or a row's value that is not a dict is a ValueError / TypeError.";
+
+typedef struct {
+    int64_t succ;
+    double w;
+} PriorEntry;
+
+static PyObject *prior_rows(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *rows, *stay_obj;
+    Py_ssize_t lo, hi, n_a, n;
+    if (!PyArg_ParseTuple(args, "O!nnnOn", &PyDict_Type, &rows, &lo, &hi, &n_a, &stay_obj, &n))
+        return NULL;
+    double stay = 0.0;
+    int has_stay = stay_obj != Py_None;
+    if (has_stay) {
+        stay = PyFloat_AsDouble(stay_obj);
+        if (stay == -1.0 && PyErr_Occurred()) return NULL;
+    }
+    if (lo < 0 || hi < lo || n_a < 1 || n < 1 || hi > ((Py_ssize_t)1 << 50) ||
+        (n - 1) > INT32_MAX) {
+        PyErr_SetString(PyExc_ValueError,
+                        "prior_rows: expected 0 <= lo <= hi, n_actions >= 1 and 1 <= n <= 2^31");
+        return NULL;
+    }
+    Py_ssize_t cap = (hi - lo) + 16, m = 0, row_cap = 16;
+    int64_t *out_r = malloc((size_t)cap * 8), *out_j = malloc((size_t)cap * 8);
+    double *out_w = malloc((size_t)cap * 8);
+    PriorEntry *row = malloc((size_t)row_cap * sizeof(PriorEntry));
+    PyObject *result = NULL;
+    if (!out_r || !out_j || !out_w || !row) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t r = lo; r < hi; r++) {
+        PyObject *key = PyLong_FromSsize_t(r);
+        if (!key) goto done;
+        PyObject *d = PyDict_GetItemWithError(rows, key); /* borrowed */
+        Py_DECREF(key);
+        if (!d && PyErr_Occurred()) goto done;
+        Py_ssize_t size = 0;
+        if (d) {
+            if (!PyDict_Check(d)) {
+                PyErr_SetString(PyExc_TypeError, "prior_rows: a row's value is not a dict");
+                goto done;
+            }
+            size = PyDict_GET_SIZE(d);
+        }
+        if (size > row_cap) {
+            row_cap = 2 * size;
+            PriorEntry *more = realloc(row, (size_t)row_cap * sizeof(PriorEntry));
+            if (!more) {
+                PyErr_NoMemory();
+                goto done;
+            }
+            row = more;
+        }
+        Py_ssize_t k = 0, pos = 0;
+        PyObject *sk, *sv;
+        while (size && PyDict_Next(d, &pos, &sk, &sv)) {
+            if (k >= size) break; /* (the dict grew: not possible with the GIL held) */
+            long long j = PyLong_Check(sk) ? PyLong_AsLongLong(sk) : -1;
+            if (j == -1 && PyErr_Occurred()) PyErr_Clear();
+            if (j < 0 || j >= n) {
+                PyErr_SetString(PyExc_ValueError,
+                                "prior_rows: a successor is not an int in [0, n)");
+                goto done;
+            }
+            double w = PyFloat_AsDouble(sv);
+            if (w == -1.0 && PyErr_Occurred()) goto done;
+            /* insertion by successor (a row holds a few distinct keys) */
+            Py_ssize_t at_k = k;
+            while (at_k > 0 && row[at_k - 1].succ > j) {
+                row[at_k] = row[at_k - 1];
+                at_k--;
+            }
+            row[at_k].succ = j;
+            row[at_k].w = w;
+            k++;
+        }
+        Py_ssize_t need = m + (k ? k : 1);
+        if (need > cap) {
+            cap = 2 * need;
+            int64_t *a = realloc(out_r, (size_t)cap * 8);
+            if (a) out_r = a;
+            int64_t *b = a ? realloc(out_j, (size_t)cap * 8) : NULL;
+            if (b) out_j = b;
+            double *c = b ? realloc(out_w, (size_t)cap * 8) : NULL;
+            if (c) out_w = c;
+            if (!c) {
+                PyErr_NoMemory();
+                goto done;
+            }
+        }
+        if (!k) {
+            if (has_stay && stay != 0.0) {
+                out_r[m] = r;
+                out_j[m] = r / n_a;
+                out_w[m++] = stay;
+            }
+            continue;
+        }
+        for (Py_ssize_t e = 0; e < k; e++) {
+            if (row[e].w == 0.0) continue;
+            out_r[m] = r;
+            out_j[m] = row[e].succ;
+            out_w[m++] = row[e].w;
+        }
+    }
+    for (Py_ssize_t e = 0; e < m; e++) {
+        if (out_j[e] > INT32_MAX) { /* (n <= 2^31: not reached) */
+            PyErr_SetString(PyExc_ValueError, "prior_rows: a successor past int32");
+            goto done;
+        }
+    }
+    {
+        PyObject *x = PyByteArray_FromStringAndSize((const char *)out_r, m * 8);
+        PyObject *y = x ? PyByteArray_FromStringAndSize(NULL, m * 4) : NULL;
+        PyObject *z = y ? PyByteArray_FromStringAndSize((const char *)out_w, m * 8) : NULL;
+        if (z) {
+            int32_t *j32 = (int32_t *)PyByteArray_AS_STRING(y);
+            for (Py_ssize_t e = 0; e < m; e++) j32[e] = (int32_t)out_j[e];
+        }
+        result = z ? PyTuple_Pack(3, x, y, z) : NULL;
+        Py_XDECREF(x);
+        Py_XDECREF(y);
+        Py_XDECREF(z);
+    }
+done:
+    free(out_r);
+    free(out_j);
+    free(out_w);
+    free(row);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
      backward_depth_doc},
@@ -3390,6 +3779,8 @@ static PyMethodDef methods[] = {
     {"skip_absorb", skip_absorb, METH_VARARGS, skip_absorb_doc},
     {"row_sums", row_sums, METH_VARARGS, row_sums_doc},
     {"list_put", list_put, METH_VARARGS, list_put_doc},
+    {"estimate_pairs", estimate_pairs, METH_VARARGS, estimate_pairs_doc},
+    {"prior_rows", prior_rows, METH_VARARGS, prior_rows_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -17,6 +17,7 @@ from test_online_kept_arrays import CountedStore, assert_same, online_on, rebuil
 from test_online_skip import random_walk
 
 import ltlshield.shield.online as online_module
+import ltlshield.shield.online_arrays as online_arrays
 import ltlshield.shield.online_model as online_model
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.shield.online import OnlineShield
@@ -74,15 +75,15 @@ def test_log_and_tables_equal_the_by_name_ones(seed: int, on: bool) -> None:
     """The same walk with the pairs and with every row re-read by name: same online log
     (skips, cones, changed decisions) and the same final table, kernels on and off."""
     used: list[int] = []
-    fast = OnlineModel._recorded_rows
+    fast = OnlineModel._under_mark  # (the pairs' condition: _recorded_rows and EstimateWork)
 
     def counted(self: OnlineModel, want: np.ndarray) -> Any:
         out = fast(self, want)
-        used.append(out is not None)
+        used.append(out)
         return out
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(OnlineModel, "_recorded_rows", counted)
+        mp.setattr(OnlineModel, "_under_mark", counted)
         log, table, shield = run(seed, 1500, on)
     with by_name():
         log0, table0, shield0 = run(seed, 1500, on)
@@ -165,8 +166,11 @@ def test_many_pairs_are_folded_by_record(monkeypatch: pytest.MonkeyPatch) -> Non
 @pytest.mark.parametrize("on", [True, False])
 def test_many_groups_are_folded_by_the_skip_test(on: bool, monkeypatch: pytest.MonkeyPatch) -> None:
     """Past ``MAX_GROUPS`` distinct unfolded pairs a skip test folds them into the kept
-    arrays first (the groups it reads stay small): the same online log and final table as
-    without the fold, and the kept arrays still equal a rebuild."""
+    arrays (the groups it reads stay small: folded first by ``_recorded_rows``; with the
+    kernels, ``EstimateWork`` reads the groups with the test's new pairs merged in, and the
+    test folds them right after, so no more than ``MAX_GROUPS`` are carried to the next
+    test): the same online log and final table as without the fold, and the kept arrays
+    still equal a rebuild."""
     log0, table0, _ = run(4, 1500, on)
     monkeypatch.setattr(online_model, "MAX_GROUPS", 3)
     sizes: list[int] = []
@@ -178,7 +182,29 @@ def test_many_groups_are_folded_by_the_skip_test(on: bool, monkeypatch: pytest.M
         return out
 
     monkeypatch.setattr(OnlineModel, "_recorded_rows", counted)
+    read: list[tuple[int, int]] = []  # (groups read, the test's new pairs): EstimateWork
+    carried: list[int] = []  # groups kept after each test
+    estimate, plain = online_arrays.EstimateWork.estimate, OnlineModel.row_estimates
+
+    def merged(self: Any, kernel: Any, kept: Any, pairs: list[int], *rest: Any) -> Any:
+        start = kept[1] if kept is not None and kept[0] is pairs else 0
+        out = estimate(self, kernel, kept, pairs, *rest)
+        read.append((int(out[0][2][0].size), (len(pairs) - start) // 2))
+        return out
+
+    def after(self: OnlineModel, rows: Any) -> Any:
+        out = plain(self, rows)
+        groups = self._obs_groups  # (of an older list after a fold: none carried)
+        carried.append(int(groups[2][0].size) if groups and groups[0] is self._obs_new else 0)
+        return out
+
+    monkeypatch.setattr(online_arrays.EstimateWork, "estimate", merged)
+    monkeypatch.setattr(OnlineModel, "row_estimates", after)
     log, table, shield = run(4, 1500, on)
     assert log == log0 and table == table0
-    assert max(sizes) <= 3 and sizes.count(0) > 0  # (folded: no group left at some tests)
+    if on and online_arrays.online() is not None:  # (the kernels' path)
+        assert read and not sizes and max(carried) <= 3 and carried.count(0) > 0
+        assert all(g <= 3 + new for g, new in read)
+    else:
+        assert max(sizes) <= 3 and sizes.count(0) > 0  # (folded: no group left at some tests)
     assert_same(shield.counts(), rebuilt(shield))

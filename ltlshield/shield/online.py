@@ -65,6 +65,7 @@ from ltlshield.shield.online_model import (
     LabelFn,
     PriorFn,
 )
+from ltlshield.shield.online_names import resolve_actions
 from ltlshield.shield.online_retable import OnlineRetabling
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.rule import Rule
@@ -209,7 +210,7 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         self.automaton: SafetyAutomaton = parts.automaton
         self.spec_text = parts.text
         self._parts = parts
-        self._actions = self._resolve_actions(prior, actions, parts.action_props)
+        self._actions = resolve_actions(prior, actions, parts.action_props)
         self._a_index = {a: i for i, a in enumerate(self._actions)}
         self._n_actions = len(self._actions)
         self.prior = prior

@@ -26,6 +26,7 @@ from ltlshield.solve.native import online
 
 __all__ = [
     "EMPTY_GROUPS",
+    "EstimateWork",
     "Groups",
     "GrowingCoo",
     "all_entries",
@@ -58,8 +59,17 @@ def prior_arrays(
     each row's dict by one ``map``, its keys and values by ``np.fromiter`` over chained
     dicts. A row's successors are distinct dict keys and the rule's rows are rows without
     a dict, so no pair occurs twice: the canonical sort only orders them (the arrays the
-    per-entry loop gave, bit for bit)."""
+    per-entry loop gave, bit for bit). With the compiled kernels (solve/native.py:
+    ``online``) one ``prior_rows`` pass over the dicts instead (the same arrays; ~550 rows
+    per new MiniGrid layout, whose reads and sort were ~0.2 ms of each new-state trigger)."""
     lo, hi = first * n_a, n * n_a
+    kernel = online()
+    if kernel is not None:
+        read = kernel.prior_rows(prior_rows, lo, hi, n_a, stay, max(n, 1))
+        return (
+            np.frombuffer(read[0], dtype=np.int64), np.frombuffer(read[1], dtype=np.int32),
+            np.frombuffer(read[2], dtype=np.float64),
+        )  # fmt: skip
     got: list[dict[int, float]] = list(map(prior_rows.get, range(lo, hi), repeat(_NONE)))
     sizes = np.fromiter(map(len, got), dtype=np.int64, count=hi - lo)
     total = int(sizes.sum())
@@ -406,6 +416,64 @@ def grouped_estimates(
             key, weight = summed_by_key(key, np.concatenate([w[pos], dc[gpos]]))
             observed = (key // n, (key % n).astype(np.int32), weight)
     return numpy_estimates(want, prior, observed, n)
+
+
+class EstimateWork:
+    """Work arrays of the skip test's row estimates with the compiled kernels
+    (``OnlineModel.row_estimates``): ``estimate`` merges the pairs recorded since the last
+    test into the groups and estimates the tested rows in one ``estimate_pairs`` call (what
+    ``regrouped`` + ``grouped_estimates`` give, bit for bit), into arrays kept here instead
+    of ~10 fresh ones and ~15 Python calls per test (~250 rows, ~2 000 groups at 300 000
+    MiniGrid steps).
+
+    The groups go into two buffer triples in turn (the new ones are written while the old
+    ones are read): the groups handed out are read-only views that stay valid until the
+    second ``estimate`` after them (the online model keeps only the newest, in
+    ``_obs_groups``). The estimates are copied out of their work arrays (a ``NewRows`` may
+    outlive the next test)."""
+
+    __slots__ = ("_est", "_groups", "_side")
+
+    def __init__(self) -> None:
+        self._groups: list[Groups | None] = [None, None]
+        self._side = 0
+        self._est: Groups = (np.empty(1024, np.int64), np.empty(1024, np.int64), np.empty(1024))
+
+    def estimate(
+        self,
+        kernel: Any,
+        kept: tuple[list[int], int, Groups] | None,
+        pairs: list[int],
+        want: np.ndarray,
+        prior: tuple[np.ndarray, np.ndarray, np.ndarray],
+        observed: tuple[np.ndarray, np.ndarray, np.ndarray],
+        n: int,
+    ) -> tuple[tuple[list[int], int, Groups], NewRows]:
+        """(``regrouped(pairs, kept)``, ``grouped_estimates(want, prior, observed, its
+        groups, n)``) by one kernel call (``want``: int64, distinct, ascending)."""
+        if kept is None or kept[0] is not pairs or kept[1] > len(pairs):
+            kept = (pairs, 0, EMPTY_GROUPS)
+        groups, start = kept[2], kept[1]
+        need = groups[0].size + (len(pairs) - start) // 2
+        side = 1 - self._side  # (the current groups may lie in the other triple)
+        bufs = self._groups[side]
+        if bufs is None or bufs[0].size < need:
+            room = max(2 * need, 1024)
+            bufs = (np.empty(room, np.int64), np.empty(room, np.int64), np.empty(room))
+            self._groups[side] = bufs
+        est = self._est
+        m, k = kernel.estimate_pairs(*prior, *observed, *groups, pairs, start, want, *bufs, *est)
+        self._side = side
+        merged = (bufs[0][:m], bufs[1][:m], bufs[2][:m])
+        for x in merged:
+            x.flags.writeable = False
+        if k < 0:  # (more entries than room: grown for the next tests, this one estimated apart)
+            room = max(2 * -k, 2 * est[0].size)
+            self._est = (np.empty(room, np.int64), np.empty(room, np.int64), np.empty(room))
+            new = grouped_estimates(want, prior, observed, merged, n)
+        else:
+            new = NewRows(want, est[0][:k].copy(), est[1][:k].copy(), est[2][:k].copy())
+        return (pairs, len(pairs), merged), new
 
 
 def record_rows(

@@ -32,6 +32,7 @@ from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.counts import Counts
 from ltlshield.shield import online_arrays, online_base
 from ltlshield.shield.online_arrays import Groups, GrowingCoo, _merge_rows, record_rows
+from ltlshield.shield.online_names import checked_label
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.runtime import state_name
 from ltlshield.shield.skipbound import NewRows
@@ -66,29 +67,6 @@ class OnlineModel:
     _start_set: set[str]
     _initial_name: str | None
     observations: int
-
-    @staticmethod
-    def _resolve_actions(
-        prior: Any, actions: Sequence[str] | None, declared: tuple[str, ...]
-    ) -> tuple[str, ...]:
-        if isinstance(actions, str):
-            raise UserError(f"actions must be a list of action names, got {actions!r}")
-        if isinstance(prior, Counts):
-            if actions is not None and tuple(actions) != prior.actions:
-                raise ModelError(
-                    f"actions {list(actions)} differ from the prior's {list(prior.actions)}"
-                )
-            return prior.actions
-        names = tuple(actions) if actions is not None else declared
-        if not names:
-            raise UserError(
-                "the online shield needs the action names: pass actions=[name of env action "
-                "0, 1, ...] or declare them in the spec ('action left, right')"
-            )
-        bad = [a for a in names if not isinstance(a, str) or not a]
-        if bad or len(set(names)) != len(names):
-            raise UserError(f"actions must be distinct non-empty strings, got {list(names)}")
-        return names
 
     def _init_model(self) -> None:
         """States, labels and prior pseudo-counts per row (r = s * n_actions + a)."""
@@ -131,6 +109,9 @@ class OnlineModel:
         # counts() records its rows against those (mdp/counts_lineage.py)
         self._rewritten: list[np.ndarray] | None = None
         self._since: list[tuple[weakref.ref[Counts], list[np.ndarray]]] = []
+        # False: the skip test's estimates by _recorded_rows + grouped_estimates (the tests)
+        self._estimating = True
+        self._estimate_work = online_arrays.EstimateWork()
         self._nexts: dict[tuple[int, int], dict[str, int]] = {}
         self._doomed: dict[tuple[int, int], bool] = {}
         prior = self.prior
@@ -153,19 +134,7 @@ class OnlineModel:
         fn = self.labels
         if fn is None:
             return frozenset()
-        props = fn(self._raw_names.get(name, name))
-        if props is None:
-            return frozenset()
-        if isinstance(props, str):
-            raise UserError(
-                f"labels({name!r}) returned the string {props!r}; return a set of propositions "
-                f"({{{props!r}}})"
-            )
-        out = frozenset(props)
-        bad = [p for p in out if not isinstance(p, str) or not p]
-        if bad:
-            raise UserError(f"labels({name!r}): propositions must be non-empty strings, got {bad}")
-        return out
+        return checked_label(fn(self._raw_names.get(name, name)), name)
 
     def _append_state(self, name: str, label: frozenset[str]) -> int:
         i = len(self._states)
@@ -344,9 +313,20 @@ class OnlineModel:
         entries are found by binary search and merged (prior weight + observation, as
         ``_row_weights`` adds them), so a test costs what its rows hold, not what was
         recorded since the last ``counts()`` (online_arrays.grouped_estimates; with the
-        compiled kernels one ``pair_estimates`` call, the same arrays bit for bit).
+        compiled kernels one ``pair_estimates`` call, the same arrays bit for bit; under the
+        mark the grouping too, into kept work arrays: ``online_arrays.EstimateWork``).
         """
         want = np.asarray(rows, dtype=np.int64)
+        kernel = online_arrays.online() if self._estimating else None
+        if kernel is not None and self._under_mark(want):  # (one call: EstimateWork)
+            assert self._obs_new is not None and self._obs is not None
+            n = max(len(self._states), 1)
+            self._obs_groups, new = self._estimate_work.estimate(
+                kernel, self._obs_groups, self._obs_new, want, self._prior_coo(), self._obs, n
+            )
+            if self._obs_groups[2][0].size > MAX_GROUPS:
+                self._observed()  # (the fold, as _recorded_rows would have done before)
+            return new
         groups = self._recorded_rows(want)
         observed = self._observed() if groups is None else self._obs
         assert observed is not None
@@ -432,15 +412,20 @@ class OnlineModel:
         store = self.store
         return (store, store.total - self.observations) if type(store) is CellCounts else None
 
+    def _under_mark(self, want: np.ndarray) -> bool:
+        """Whether the pairs ``record`` kept, grouped, hold every observation not in the kept
+        arrays (``_recorded_rows``' condition, without its grouping)."""
+        if self._obs_new is None or self._obs is None or not want.size:
+            return False
+        self._pull_changes()  # (keeps the rows a synthesis takes; the report is mostly empty)
+        return self._obs_mark == self._mark_now()
+
     def _recorded_rows(self, want: np.ndarray) -> Groups | None:
         """The pairs not folded in yet, grouped (``_groups``): with the kept arrays they give
         ``_observed()``'s entries of the rows ``want`` bit for bit; None: no mark. Past
         ``MAX_GROUPS`` groups they are folded in first (as ``record`` does past
         ``MAX_RECORDED``): each test merges its new pairs into the groups, O(groups)."""
-        if self._obs_new is None or self._obs is None or not want.size:
-            return None
-        self._pull_changes()  # (keeps the rows a synthesis takes; the report is mostly empty)
-        if self._obs_mark != self._mark_now():
+        if not self._under_mark(want):
             return None
         groups = self._groups()
         if groups[0].size > MAX_GROUPS:
