@@ -218,3 +218,40 @@ def test_walk_without_kernels_retables_soundly() -> None:
     with native.disabled():
         shield = audited_walk(5, "max-risk", finite=True, steps=1500)
     assert shield.lost == 0 and shield.retabled_lost == 0 and shield.retabled_checked > 0
+
+
+@pytest.mark.parametrize("finite", [True, False])
+def test_decisions_on_the_failed_cone_equal_the_held_states(
+    finite: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``retable`` deciding only on the failed test's cone (``decide_on``: the skips before
+    proved their states' decisions) gives the state of deciding on every held state: the
+    same decision, table arrays, reachable set and rewritten states, bit for bit."""
+    import ltlshield.shield.skipunbounded as skipunbounded
+    from ltlshield.shield.absorb import retable
+
+    coned, smaller = [0], [0]
+
+    def spy(state: Any, held: Any, rule: Any, decide_on: Any = None) -> Any:
+        got = retable(state, held, rule, decide_on)
+        if decide_on is None or got is None:
+            return got
+        coned[0] += 1
+        assert held.states[decide_on].all()
+        smaller[0] += int(np.count_nonzero(held.states)) > np.unique(decide_on).size
+        want = retable(state, held, rule)
+        assert want is not None
+        assert np.array_equal(got[1], want[1])
+        a, b = got[0], want[0]
+        assert np.array_equal(a.allowed, b.allowed) and np.array_equal(a.fallback, b.fallback)
+        assert np.array_equal(a.shielded, b.shielded)
+        ta, tb = a.table, b.table
+        assert np.array_equal(ta.values, tb.values) and ta.patterns == tb.patterns
+        assert np.array_equal(ta.pattern_of, tb.pattern_of)
+        assert np.array_equal(ta.fallback, tb.fallback)
+        return got
+
+    monkeypatch.setattr(skipunbounded, "retable", spy)
+    outcomes = [retable_chain(seed, finite) for seed in range(40)]
+    assert sum(r for r, _ in outcomes) > 5 and coned[0] == sum(r for r, _ in outcomes)
+    assert smaller[0] > 0  # (skips before the failed test: more held states than its cone)

@@ -68,6 +68,7 @@ from ltlshield.mdp.model import MDP
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product_update import ProductUpdate
 from ltlshield.shield.reach import reachable_added, reachable_after, reachable_under
+from ltlshield.shield.replaced import replaced
 from ltlshield.shield.resynth import (
     Increment,
     decide_update,
@@ -526,12 +527,20 @@ def release(state: SolverState | None) -> None:
         unlock(a)
 
 
-def retable(state: SolverState, held: Held, rule: Rule) -> tuple[SolverState, np.ndarray] | None:
+def retable(
+    state: SolverState, held: Held, rule: Rule, decide_on: np.ndarray | None = None
+) -> tuple[SolverState, np.ndarray] | None:
     """``settle`` with a new decision: ``state`` (absorbed with ``held``, whose last skip
     test found decisions changing) with the decision recomputed on the held states (every
     state whose values the skips replaced since the last synthesis), the table arrays
     rewritten there and the reachable set updated under the new allowed actions; and those
     states (int64). None when the held work has no table or reachable set to start from.
+    ``decide_on`` (int64, held states): the only states whose decision may have changed --
+    the last absorption's, when it was the failed test's and every earlier one a skip, whose
+    test proved its states' allowed sets and fallbacks those of the table before
+    (``same_decisions``: the rule's admission of every action, the safest actions); the
+    decision is recomputed there only, the table arrays still on every held state (their
+    values moved). None: every held state.
 
     Exact: the rule is row-local (``Rule.mask``, ``table.decide``), so recomputing it where
     Q changed gives ``decide`` of the whole new Q; the almost-sure actions did not change
@@ -545,23 +554,28 @@ def retable(state: SolverState, held: Held, rule: Rule) -> tuple[SolverState, np
     if state.allowed is None or state.fallback is None or held.shielded is None:
         return None
     n = product.n_states
-    base = dataclasses.replace(state, table=held.table, shielded=held.shielded)
+    base = replaced(state, table=held.table, shielded=held.shielded)
     Q = np.asarray(state.Q, dtype=np.float64).reshape(n, -1)
-    decision, states = decide_update(rule, base, Q, state.action_mask, held.states)
+    redo = held.states
+    if decide_on is not None and state.allowed.shape[0] == n:  # (no state appended since)
+        redo = np.zeros(n, dtype=bool)
+        redo[decide_on] = True
+    decision, decided = decide_update(rule, base, Q, state.action_mask, redo)
+    states = decided if redo is held.states else np.flatnonzero(held.states)
     arrays = table_update(base, product.mdp, product, Q, decision, states)
     assert state.reverse is not None
     if held.shielded.shape[0] == n and held.grown.shape[0] == n:
         # absorbed skips only add successors (to the grown states' rows): decremental search
         shielded = reachable_after(
-            product, state.reverse, state.allowed, held.shielded, decision.allowed, states,
+            product, state.reverse, state.allowed, held.shielded, decision.allowed, decided,
             held.grown, _joined(held.added) if held.added else _NO_EDGES,
         )  # fmt: skip
     else:
         up = ProductUpdate(product, n, held.grown, np.zeros(n, dtype=bool), _NO_EDGES)
         inc = Increment(up, state.reverse, state.almost_sure, state.action_mask, up.opened)
-        found = reachable_update(product, base, decision.allowed, inc, states)
+        found = reachable_update(product, base, decision.allowed, inc, decided)
         shielded = reachable_under(product, decision.allowed) if found is None else found
-    out = dataclasses.replace(
+    out = replaced(
         base, allowed=decision.allowed, fallback=decision.fallback, table=arrays,
         shielded=shielded,
     )  # fmt: skip

@@ -312,6 +312,9 @@ class OnlineSkipper(Skipper):
         self._unbounded_calls = 0
         self._work = Workspace()  # (fused tests' work arrays, kept)
         self._built: SolverState | None = None  # the state the last fused test built
+        # (the state a failed test's absorption installed, its recomputed states): retabled
+        # decides only there when that absorption is still the last (absorb.retable)
+        self._failed: tuple[SolverState | None, np.ndarray] | None = None
 
     def check_rows(
         self,
@@ -346,6 +349,7 @@ class OnlineSkipper(Skipper):
         if applied is None:
             return check
         self._install(synth, state, applied, check.states, check.q)
+        self._failed = None if check.fixed else (synth.state, check.states)
         return replace(check, absorbed=True)
 
     def _fused(self, synth: Synthesizer, new: NewRows, at: tuple[int, int] | None) -> Check | None:
@@ -430,7 +434,9 @@ class OnlineSkipper(Skipper):
         state = synth.state
         if state is None or self._held is None or state is not self._held_for:
             return None
-        done = retable(state, self._held, synth.rule)
+        failed, self._failed = self._failed, None
+        cone = failed[1] if failed is not None and failed[0] is state else None
+        done = retable(state, self._held, synth.rule, cone)
         if done is None:
             return None
         self._held = self._held_for = None
@@ -528,6 +534,7 @@ class OnlineSkipper(Skipper):
             V=np.asarray(values.V, dtype=np.float64), error=float(values.error),
             positive=solved.positive,
         )  # fmt: skip
+        self._failed = None if check.fixed else (synth.state, check.states)
         return replace(check, absorbed=True)
 
 

@@ -61,6 +61,7 @@ from ltlshield.shield.priorities import (
     solve_levels,
 )
 from ltlshield.shield.reach import reachable_under
+from ltlshield.shield.replaced import replaced
 from ltlshield.shield.resynth import (
     Increment,
     ModelStep,
@@ -438,7 +439,7 @@ class Synthesizer:
         stats["timings"]["stats"] = round(time.perf_counter() - start, 6)
         stats["timings"]["total"] = round(stats["timings"]["total"] + stats["timings"]["stats"], 6)
         table.stats.update(stats)
-        self.state = dataclasses.replace(state, labels=(document.head["labels"], data.labels))
+        self.state = replaced(state, labels=(document.head["labels"], data.labels))
         _STATES[table] = self.state
         return table
 
@@ -901,8 +902,8 @@ def _reassembled(
             cache.append(support_of(mdp, states))
         return cache[0]
 
-    new = dataclasses.replace(document, table=arrays, mdp=mdp, support=support)
-    return dataclasses.replace(data, support=support, arrays=arrays), new
+    new = replaced(document, table=arrays, mdp=mdp, support=support)
+    return replaced(data, support=support, arrays=arrays), new
 
 
 def _labels_pair(mdp: MDP, first: int = 0) -> Labels:
