@@ -345,16 +345,24 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         store, which may change many rows per observation); they are re-read into the kept
         observation arrays at the next ``counts()`` / ``row_estimates``. A per-cell store
         grown only by ``record`` since its report was last taken in full (its total and
-        ``observations`` grew alike) reports rows ``_dirty`` has: emptied, not converted."""
+        ``observations`` grew alike) reports rows ``_dirty`` has: emptied, not converted.
+
+        The set taken is ``_dirty`` itself (a new one starts: every caller skips or installs
+        a table next, which empties it), with the store's rows added; those are marked stale
+        by ``_pull_changes`` already, and recorded rows need no mark while ``record`` keeps
+        their pairs (``_obs_new``: the pairs or the kept arrays hold their data)."""
         mark = self._mark_now()
         if mark is not None and mark == self._store_mark:
             self.store.pop_changed()
         else:
             self._pull_changes()
             self._store_mark = self._mark_now()
-        rows = self._dirty | self._popped
-        self._popped = set()
-        self._obs_stale |= rows
+        rows, self._dirty = self._dirty, set()
+        if self._popped:
+            rows |= self._popped
+            self._popped = set()
+        if self._obs_new is None:
+            self._obs_stale |= rows
         return rows
 
     def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
@@ -366,7 +374,8 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         where = (self.t, reason, s, q, action)
         why = ""
         if self.skip_unchanged and reason in SKIPPABLE:
-            test = fresh | self._unabsorbed  # the solver state has the other rows' estimates
+            # the solver state has the other rows' estimates
+            test = fresh | self._unabsorbed if self._unabsorbed else fresh
             pending_max = max(PENDING_MIN, len(self._states) * self._n_actions // PENDING_SHARE)
             if old.n_product_states < SKIP_MIN_PRODUCT_STATES:
                 why = "small product (a re-synthesis costs about what the skip test does)"
@@ -380,7 +389,7 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
                     return True  # the failed test's values absorbed: only the table built
                 if check.fixed:
                     self._pending |= fresh  # still new to the last synthesis (in place: O(fresh))
-                    self._dirty, self._unabsorbed = set(), set() if check.absorbed else test
+                    self._unabsorbed = set() if check.absorbed else test
                     seconds = time.perf_counter() - start
                     skip = Resynthesis(*where, seconds, 0, self.observations, False, check.cone,
                                        "skipped", absorbed=check.absorbed)  # fmt: skip
