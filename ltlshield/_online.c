@@ -97,18 +97,30 @@ static int bfs_back(const Buf *ptr, const Buf *rows, Py_ssize_t n_a, int64_t *de
     return bfs_from(ptr, rows, n_a, depth, n, expand, steps, queue, tail, reached);
 }
 
+/* bfs_from with state p's predecessors ending at end[p] (NULL: ptr[p + 1]; a layout with
+ * gaps, skip_absorb's). */
+static int bfs_ends(const Buf *ptr, const int64_t *end, const Buf *rows, Py_ssize_t n_a,
+                    int64_t *depth, Py_ssize_t n, const unsigned char *expand, int64_t steps,
+                    int64_t *queue, Py_ssize_t tail, Py_ssize_t *reached);
+
 /* bfs_back from the seeds queue[0:tail] (distinct, depth 0; depth -1 on every other state):
  * no pass over all states.  queue[0:*reached] lists the reached states afterwards. */
 static int bfs_from(const Buf *ptr, const Buf *rows, Py_ssize_t n_a, int64_t *depth,
                     Py_ssize_t n, const unsigned char *expand, int64_t steps, int64_t *queue,
                     Py_ssize_t tail, Py_ssize_t *reached) {
+    return bfs_ends(ptr, NULL, rows, n_a, depth, n, expand, steps, queue, tail, reached);
+}
+
+static int bfs_ends(const Buf *ptr, const int64_t *end, const Buf *rows, Py_ssize_t n_a,
+                    int64_t *depth, Py_ssize_t n, const unsigned char *expand, int64_t steps,
+                    int64_t *queue, Py_ssize_t tail, Py_ssize_t *reached) {
     Py_ssize_t head = 0, nnz = len_of(rows);
     while (head < tail) {
         int64_t p = queue[head++];
         int64_t d = depth[p];
         if (steps >= 0 && d >= steps) continue;
         if (d > 0 && expand && !expand[p]) continue;
-        int64_t lo = at(ptr, p), hi = at(ptr, p + 1);
+        int64_t lo = at(ptr, p), hi = end ? end[p] : at(ptr, p + 1);
         if (lo < 0 || hi < lo || hi > nnz) return -1;
         for (int64_t j = lo; j < hi; j++) {
             int64_t r = at(rows, j);
@@ -196,6 +208,7 @@ typedef struct {
     const Buf *ptr, *succ, *prob, *nptr, *ncol, *nprob;
     const unsigned char *changed;
     Py_ssize_t n, n_a, nnz, nnnz;
+    const int64_t *end; /* row r ends at end[r] (a layout with gaps: skip_absorb), NULL: ptr[r + 1] */
 } Rows;
 
 /* The entries [*lo, *hi) of row r and whether they are the overlay's; -1 when out of range. */
@@ -207,12 +220,17 @@ static inline int row_range(const Rows *g, int64_t r, int64_t *lo, int64_t *hi, 
         return (*lo < 0 || *hi < *lo || *hi > g->nnnz) ? -1 : 0;
     }
     *lo = at(g->ptr, r);
-    *hi = at(g->ptr, r + 1);
+    *hi = g->end ? g->end[r] : at(g->ptr, r + 1);
     return (*lo < 0 || *hi < *lo || *hi > g->nnz) ? -1 : 0;
 }
 
 /* V_0 of state c: 1 when its old row has an entry (known does not change), else 0 */
 static inline double alive(const Rows *g, int64_t c) {
+    if (g->end) { /* (rows in any order: some row not empty) */
+        for (int64_t r = c * g->n_a; r < (c + 1) * g->n_a; r++)
+            if (g->end[r] > at(g->ptr, r)) return 1.0;
+        return 0.0;
+    }
     return at(g->ptr, c * g->n_a) < at(g->ptr, (c + 1) * g->n_a) ? 1.0 : 0.0;
 }
 
@@ -1005,12 +1023,13 @@ typedef struct {
     int64_t *prow, *which, *e_row, *e_succ, *new_ptr, *new_col;
     double *cost, *half_d, *e_prob, *new_pr;
     unsigned char *grows, *changed;
+    const int64_t *mend; /* MDP row r ends at mend[r] (skip_absorb's gaps), NULL: mptr[r + 1] */
 } Changed;
 
 /* The rows' lengths checked and the longest found (for the union scratch): 0, or -1 with a
  * ValueError set (with the GIL). */
-static int changed_longest(const Buf *rows, const Buf *mptr, const Buf *msucc,
-                           Py_ssize_t *longest) {
+static int changed_longest(const Buf *rows, const Buf *mptr, const int64_t *mend,
+                           const Buf *msucc, Py_ssize_t *longest) {
     Py_ssize_t k = len_of(rows), n_mrows = len_of(mptr) - 1;
     *longest = 1;
     for (Py_ssize_t i = 0; i < k; i++) {
@@ -1019,8 +1038,8 @@ static int changed_longest(const Buf *rows, const Buf *mptr, const Buf *msucc,
             PyErr_SetString(PyExc_ValueError, "changed_rows: a row is out of range");
             return -1;
         }
-        int64_t l = at(mptr, r + 1) - at(mptr, r);
-        if (l < 0 || at(mptr, r) < 0 || at(mptr, r + 1) > len_of(msucc)) {
+        int64_t hi = mend ? mend[r] : at(mptr, r + 1), l = hi - at(mptr, r);
+        if (l < 0 || at(mptr, r) < 0 || hi > len_of(msucc)) {
             PyErr_SetString(PyExc_ValueError, "changed_rows: mdp_ptr out of range");
             return -1;
         }
@@ -1069,7 +1088,7 @@ static int changed_core(const Changed *c, Entry *buf, int64_t *counts, RowAt *or
         }
         /* the union, insertion-sorted by successor (stable: old entries first) */
         Py_ssize_t m = 0;
-        int64_t lo = at(mptr, r), hi = at(mptr, r + 1);
+        int64_t lo = at(mptr, r), hi = c->mend ? c->mend[r] : at(mptr, r + 1);
         for (int64_t j = lo; j < hi + (q_end - q_at); j++) {
             Entry e;
             if (j < hi) {
@@ -1260,7 +1279,7 @@ static PyObject *changed_rows(PyObject *self, PyObject *args) {
     int64_t *new_ptr = (int64_t *)b[21].view.buf, *new_col = (int64_t *)b[22].view.buf;
     double *new_pr = (double *)b[23].view.buf;
     Py_ssize_t longest;
-    if (changed_longest(rows, mptr, msucc, &longest)) goto done;
+    if (changed_longest(rows, mptr, NULL, msucc, &longest)) goto done;
     buf = (Entry *)malloc(sizeof(Entry) * (size_t)(longest + n_new + 1));
     counts = (int64_t *)malloc(sizeof(int64_t) * (size_t)(cap_p > 0 ? cap_p : 1));
     order = (RowAt *)malloc(sizeof(RowAt) * (size_t)(cap_p > 0 ? cap_p : 1));
@@ -1446,10 +1465,11 @@ static int edge_order(const void *a, const void *b) {
 }
 
 /* Whether state p keeps the product in region: some row with entries, all successors in it. */
-static inline int keeps_in(const int64_t *ptr, const Buf *succ, Py_ssize_t nnz, Py_ssize_t n,
-                           Py_ssize_t n_a, int64_t p, const unsigned char *region, int *bad) {
+static inline int keeps_in(const int64_t *ptr, const int64_t *end, const Buf *succ,
+                           Py_ssize_t nnz, Py_ssize_t n, Py_ssize_t n_a, int64_t p,
+                           const unsigned char *region, int *bad) {
     for (Py_ssize_t a = 0; a < n_a; a++) {
-        int64_t lo = ptr[p * n_a + a], hi = ptr[p * n_a + a + 1];
+        int64_t lo = ptr[p * n_a + a], hi = end ? end[p * n_a + a] : ptr[p * n_a + a + 1];
         if (lo < 0 || hi < lo || hi > nnz) {
             *bad = 1;
             return 0;
@@ -1471,9 +1491,9 @@ static inline int keeps_in(const int64_t *ptr, const Buf *succ, Py_ssize_t nnz, 
 
 /* The predecessor states of p (reverse graph rptr/rrows over n states of n_a rows each) into
  * fn(state); -1 on an index out of range. */
-#define FOR_PREDS(rptr, rrows, rnnz, n, n_a, p, s, body)                                     \
+#define FOR_PREDS(rptr, rend, rrows, rnnz, n, n_a, p, s, body)                               \
     do {                                                                                     \
-        int64_t lo_ = (rptr)[p], hi_ = (rptr)[(p) + 1];                                      \
+        int64_t lo_ = (rptr)[p], hi_ = (rend) ? (rend)[p] : (rptr)[(p) + 1];                 \
         if (lo_ < 0 || hi_ < lo_ || hi_ > (rnnz)) return -1;                                 \
         for (int64_t j_ = lo_; j_ < hi_; j_++) {                                             \
             int64_t r_ = at(rrows, j_);                                                      \
@@ -1591,8 +1611,9 @@ static int extend_inplace(int64_t *ptr, const Buf *rows, Py_ssize_t n, Py_ssize_
 
 /* update_region (no opened rows) and update_actions on the rewritten product (ptr/succ of
  * nnz entries) and the extended reverse graph (rptr/rrows of rnnz entries). */
-static int graph_core(const int64_t *ptr, const Buf *succ, Py_ssize_t nnz, Py_ssize_t n,
-                      Py_ssize_t n_a, const int64_t *rptr, const Buf *rrows, Py_ssize_t rnnz,
+static int graph_core(const int64_t *ptr, const int64_t *end, const Buf *succ, Py_ssize_t nnz,
+                      Py_ssize_t n, Py_ssize_t n_a, const int64_t *rptr, const int64_t *rend,
+                      const Buf *rrows, Py_ssize_t rnnz,
                       const unsigned char *changed, const unsigned char *old_region,
                       const unsigned char *old_actions, unsigned char *region,
                       unsigned char *actions, unsigned char *redo, int64_t *queue,
@@ -1611,13 +1632,13 @@ static int graph_core(const int64_t *ptr, const Buf *succ, Py_ssize_t nnz, Py_ss
         head = head + 1 == n ? 0 : head + 1;
         size--;
         queued[p] = 0;
-        if (!region[p] || keeps_in(ptr, succ, nnz, n, n_a, p, region, &bad)) {
+        if (!region[p] || keeps_in(ptr, end, succ, nnz, n, n_a, p, region, &bad)) {
             if (bad) return -1;
             continue;
         }
         region[p] = 0;
         removed[n_removed++] = p; /* (W only shrinks: its flips) */
-        FOR_PREDS(rptr, rrows, rnnz, n, n_a, p, s, {
+        FOR_PREDS(rptr, rend, rrows, rnnz, n, n_a, p, s, {
             if (region[s] && !queued[s]) {
                 queued[s] = 1;
                 Py_ssize_t tail = head + size;
@@ -1629,13 +1650,13 @@ static int graph_core(const int64_t *ptr, const Buf *succ, Py_ssize_t nnz, Py_ss
     memcpy(redo, changed, (size_t)n);
     for (Py_ssize_t i = 0; i < n_removed; i++) {
         int64_t p = removed[i];
-        FOR_PREDS(rptr, rrows, rnnz, n, n_a, p, s, { redo[s] = 1; });
+        FOR_PREDS(rptr, rend, rrows, rnnz, n, n_a, p, s, { redo[s] = 1; });
     }
     if (actions != old_actions) memcpy(actions, old_actions, (size_t)(n * n_a));
     for (Py_ssize_t p = 0; p < n; p++) {
         if (!redo[p]) continue;
         for (Py_ssize_t a = 0; a < n_a; a++) {
-            int64_t lo = ptr[p * n_a + a], hi = ptr[p * n_a + a + 1];
+            int64_t lo = ptr[p * n_a + a], hi = end ? end[p * n_a + a] : ptr[p * n_a + a + 1];
             if (lo < 0 || hi < lo || hi > nnz) return -1;
             int in = hi > lo;
             for (int64_t j = lo; j < hi && in; j++) {
@@ -1663,7 +1684,18 @@ typedef struct {
     int64_t sink;
     Py_ssize_t m_mdp, m_prod, m_rev, n_added;
     int inplace;
+    /* inplace with gaps (skip_absorb): row r of the MDP / product / reverse graph ends at
+     * mend[r] / pend[r] / rend[r], ptr[n_rows] counts the entries in use; NULL: plain CSR */
+    int64_t *mend, *pend, *rend;
 } Absorb;
+
+static int relocate_rows(int64_t *ptr, int64_t *end, const Buf *succ, double *pv,
+                         Py_ssize_t n_rows, Py_ssize_t nnz, Py_ssize_t cap, const Ints *prow,
+                         Py_ssize_t k, const Ints *nptr, int per_row, const Buf *ncol,
+                         const double *nv, unsigned char *df, Py_ssize_t *m_out, int check_only);
+static int relocate_reverse(int64_t *ptr, int64_t *end, const Buf *rows, Py_ssize_t n,
+                            Py_ssize_t nnz, Py_ssize_t cap, const int64_t *tg, const int64_t *nr,
+                            Py_ssize_t k, Py_ssize_t *m_out, int check_only);
 
 static int absorb_run(Absorb *x, int64_t *scratch, Edge *edges, unsigned char *queued,
                       unsigned char *marks) {
@@ -1729,10 +1761,29 @@ static int absorb_run(Absorb *x, int64_t *scratch, Edge *edges, unsigned char *q
         nr[i] = edges[i].row;
     }
     const Buf *rp = &in[A_RPTR];
-    if (len_of(rp) != n + 1 || at(rp, 0) != 0 || at(rp, n) != len_of(&in[A_RROWS])) return -1;
+    if (len_of(rp) != n + 1 || (!x->rend && at(rp, 0) != 0) || at(rp, n) != len_of(&in[A_RROWS]))
+        return -1;
     int64_t *mp = (int64_t *)out[O_MPTR].view.buf, *pp = (int64_t *)out[O_PTR].view.buf;
     int64_t *rptr = (int64_t *)out[O_RPTR].view.buf;
-    if (x->inplace) { /* everything checked before anything is written */
+    if (x->inplace && x->mend && x->pend && x->rend) { /* gaps: grown rows moved past the end */
+        for (int check = 1; check >= 0; check--) {
+            int rc = relocate_rows(mp, x->mend, &out[O_MSUCC], (double *)out[O_MPROB].view.buf,
+                                   len_of(&in[A_MPTR]) - 1, len_of(&in[A_MSUCC]),
+                                   len_of(&out[O_MSUCC]), &rows_of, k, &mptr_of, 0,
+                                   &in[A_NSUCC], (const double *)in[A_NPROB].view.buf, df,
+                                   &x->m_mdp, check);
+            if (!rc)
+                rc = relocate_rows(pp, x->pend, &out[O_SUCC], (double *)out[O_PROB].view.buf,
+                                   n_rows, len_of(&in[A_SUCC]), len_of(&out[O_SUCC]), &prow_of,
+                                   n_p, &ov_of, 1, &in[A_OVCOL],
+                                   (const double *)in[A_OVPROB].view.buf, pdf, &x->m_prod,
+                                   check);
+            if (!rc && g)
+                rc = relocate_reverse(rptr, x->rend, &out[O_RROWS], n, len_of(&in[A_RROWS]),
+                                      len_of(&out[O_RROWS]), tg, nr, g, &x->m_rev, check);
+            if (rc) return rc == -3 ? 4 : -1;
+        }
+    } else if (x->inplace) { /* everything checked before anything is written */
         for (int check = 1; check >= 0; check--) {
             int rc = rewrite_inplace(mp, &out[O_MSUCC], (double *)out[O_MPROB].view.buf,
                                      len_of(&in[A_MPTR]) - 1, len_of(&in[A_MSUCC]),
@@ -1773,7 +1824,8 @@ static int absorb_run(Absorb *x, int64_t *scratch, Edge *edges, unsigned char *q
     for (Py_ssize_t i = 0; i < n_p; i++)
         if (pdf[i]) changed[sorted[i] / n_a] = 1;
     if (!g) return 3;
-    return graph_core(pp, &out[O_SUCC], x->m_prod, n, n_a, rptr, &out[O_RROWS], x->m_rev,
+    return graph_core(pp, x->pend, &out[O_SUCC], x->m_prod, n, n_a, rptr, x->rend, &out[O_RROWS],
+                      x->m_rev,
                       changed, (const unsigned char *)in[A_REGION].view.buf,
                       (const unsigned char *)in[A_ACTIONS].view.buf,
                       (unsigned char *)out[O_REGION].view.buf,
@@ -1925,6 +1977,7 @@ typedef struct {
     Py_ssize_t size;
     int code, by_bound;
     double bound;
+    const int64_t *pend, *rend; /* row ends of the product / reverse graph (skip_absorb's gaps) */
 } Exact;
 
 /* skipbound._bound: bQ (m * n_a) by horizon backups of beta over the cone's rows (the
@@ -2006,7 +2059,7 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
             if (r < 0 || r >= n_rows) return -1;
             int64_t p = r / n_a;
             if (!(flags[i] & 2) || !region[p] || at(&in[X_NEXTQ], r) == x->sink) continue;
-            int64_t lo = at(ptr, r), hi = at(ptr, r + 1);
+            int64_t lo = at(ptr, r), hi = x->pend ? x->pend[r] : at(ptr, r + 1);
             if (lo < 0 || hi < lo || hi > nnz) return -1;
             int leaves = 0;
             for (int64_t j = lo; j < hi && !leaves; j++) {
@@ -2023,8 +2076,8 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
             if (x->safe < 0) return 11;
             if (x->safe == 0) return 12;
             Py_ssize_t reached;
-            if (bfs_from(&in[X_RPTR], &in[X_RROWS], n_a, depth, n, region, x->horizon - 1, queue,
-                         seeds, &reached))
+            if (bfs_ends(&in[X_RPTR], x->rend, &in[X_RROWS], n_a, depth, n, region,
+                         x->horizon - 1, queue, seeds, &reached))
                 return -1;
             for (Py_ssize_t i = 0; i < reached; i++) {
                 fixed[queue[i]] = 0;
@@ -2045,8 +2098,8 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
         }
     }
     Py_ssize_t reached;
-    if (bfs_from(&in[X_RPTR], &in[X_RROWS], n_a, depth, n, NULL, x->horizon - 1, queue, seeds,
-                 &reached))
+    if (bfs_ends(&in[X_RPTR], x->rend, &in[X_RROWS], n_a, depth, n, NULL, x->horizon - 1, queue,
+                 seeds, &reached))
         return -1;
     int64_t *cone = (int64_t *)x->out[X_CONE].view.buf;
     Py_ssize_t m = reached;
@@ -2061,7 +2114,8 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
     x->size = m;
     if (m > x->max_cone || m > x->cap) return 14;
     Rows g = {ptr, succ, &in[X_PROB], &in[X_OVPTR], &in[X_OVCOL], &in[X_OVPROB],
-              (const unsigned char *)in[X_CHANGED].view.buf, n, n_a, nnz, len_of(&in[X_OVCOL])};
+              (const unsigned char *)in[X_CHANGED].view.buf, n, n_a, nnz, len_of(&in[X_OVCOL]),
+              x->pend};
     Ints cone_of = {NULL, cone};
     double *q = (double *)x->out[X_QOUT].view.buf;
     const double *Q = (const double *)in[X_Q].view.buf;
@@ -2072,7 +2126,8 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
         }
         if (x->kind != 2) continue;
         for (Py_ssize_t a = 0; a < n_a; a++) { /* skipbound._keeps_region */
-            int64_t r = cone[i] * n_a + a, lo = at(ptr, r), hi = at(ptr, r + 1);
+            int64_t r = cone[i] * n_a + a, lo = at(ptr, r);
+            int64_t hi = x->pend ? x->pend[r] : at(ptr, r + 1);
             if (lo < 0 || hi < lo || hi > nnz) return -1;
             int in_w = hi > lo;
             for (int64_t j = lo; j < hi && in_w; j++) {
@@ -2940,11 +2995,17 @@ static const char skip_absorb_doc[] =
     "absorb_deferred's writes (Q and V of the cone, the held marks).  inputs = (mdp_ptr,\n"
     "mdp_succ, mdp_prob, known, rows, new_owner, new_succ, new_prob, sorted_keys, sorted_index,\n"
     "next_q, V, Q, starts, row_ptr, succ, prob, region, actions, rev_ptr, rev_rows, mdp_succ_buf,\n"
-    "mdp_prob_buf, succ_buf, prob_buf, rev_rows_buf, marked, grown): changed_rows' and\n"
-    "exact_check's inputs (starts may be None), the entry buffers the state's entry arrays are\n"
-    "the beginnings of (absorb_rows in place: row pointers, W, actions, V, Q written where they\n"
-    "lie) and the held marks (bool[n]: states whose values were replaced, changed states of\n"
-    "skips that gained transitions).  work = (prow, which, cost, half_d, e_row, e_succ, grows,\n"
+    "mdp_prob_buf, succ_buf, prob_buf, rev_rows_buf, marked, grown, mdp_end, end, rev_end):\n"
+    "changed_rows' and exact_check's inputs (starts may be None), the entry buffers the\n"
+    "state's entry arrays are the beginnings of (absorb_rows in place: row pointers, W,\n"
+    "actions, V, Q written where they lie), the held marks (bool[n]: states whose values were\n"
+    "replaced, changed states of skips that gained transitions) and the row ends of the MDP,\n"
+    "the product and the reverse graph (int64, one per row): a layout with gaps, row r is\n"
+    "[ptr[r], end[r]) and ptr's last item the entries in use (the entry arrays that long;\n"
+    "plain CSR when end = ptr[1:]).  A rewritten row that keeps its length stays where it\n"
+    "lies, one that grows is written past the entries in use (ptr, end and the last item\n"
+    "updated), so nothing else moves (shield/skipfused.Pending builds plain CSR from it).\n"
+    "work = (prow, which, cost, half_d, e_row, e_succ, grows,\n"
     "e_prob, changed, new_ptr, new_col, new_prob, cone, q, changed_states, redo, added_succ,\n"
     "added_row): the outputs of the stages, kept by the caller (any contents; changed is\n"
     "cleared here).  params = (n_q, n_actions, initial, horizon, kind, threshold, lam, tie,\n"
@@ -2960,7 +3021,8 @@ static const char skip_absorb_doc[] =
 enum {
     F_MPTR, F_MSUCC, F_MPROB, F_KNOWN, F_ROWS, F_OWNER, F_NSUCC, F_NPROB, F_KEYS, F_INDEX,
     F_NEXTQ, F_V, F_Q, F_STARTS, F_PTR, F_SUCC, F_PROB, F_REGION, F_ACTIONS, F_RPTR, F_RROWS,
-    F_MSUCC_BUF, F_MPROB_BUF, F_SUCC_BUF, F_PROB_BUF, F_RROWS_BUF, F_MARKED, F_GROWN, N_F_IN,
+    F_MSUCC_BUF, F_MPROB_BUF, F_SUCC_BUF, F_PROB_BUF, F_RROWS_BUF, F_MARKED, F_GROWN, F_MEND,
+    F_PEND, F_REND, N_F_IN,
     W_PROW = 0, W_WHICH, W_COST, W_HALFD, W_EROW, W_ESUCC, W_GROWS, W_EPROB, W_CHANGED,
     W_OVPTR, W_OVCOL, W_OVPROB, W_CONE, W_Q, W_CSTATES, W_REDO, W_ASUCC, W_AROW, N_W
 };
@@ -3012,7 +3074,8 @@ static int fused_after(Fused *x, Py_ssize_t n_on, int64_t *words, unsigned char 
     xout[X_CONE] = cut_to(&w[W_CONE], -1);
     xout[X_QOUT] = cut_to(&w[W_Q], -1);
     Exact ex = {xin, xout, n, n_a, n_p, n_e, cap_q, x->horizon, x->sink, x->max_cone, x->kind,
-                x->safe, x->bound_first, x->threshold, x->lam, x->tie, x->eps, 0, 0, 0, 0.0};
+                x->safe, x->bound_first, x->threshold, x->lam, x->tie, x->eps, 0, 0, 0, 0.0,
+                (const int64_t *)f[F_PEND].view.buf, (const int64_t *)f[F_REND].view.buf};
     int rc = exact_run(&ex, words, words + n, bytes, bytes + n, reals, reals + c1 * n_a,
                        bytes + n + n_p, bytes + n + n_p + c1 * n_a, reals + 2 * c1 * n_a,
                        reals + 3 * c1 * n_a);
@@ -3063,7 +3126,9 @@ static int fused_after(Fused *x, Py_ssize_t n_on, int64_t *words, unsigned char 
     aout[O_REDO] = cut_to(&w[W_REDO], -1);
     aout[O_ASUCC] = cut_to(&w[W_ASUCC], -1);
     aout[O_AROW] = cut_to(&w[W_AROW], -1);
-    Absorb ab = {ain, aout, n, n_a, len_of(&f[F_ROWS]), n_p, n_e, x->sink, 0, 0, 0, 0, 1};
+    Absorb ab = {ain, aout, n, n_a, len_of(&f[F_ROWS]), n_p, n_e, x->sink, 0, 0, 0, 0, 1,
+                 (int64_t *)f[F_MEND].view.buf, (int64_t *)f[F_PEND].view.buf,
+                 (int64_t *)f[F_REND].view.buf};
     rc = absorb_run(&ab, scratch, edges, queued, queued);
     if (rc < 0) return -1;
     if (rc == 1) return 21;
@@ -3110,23 +3175,23 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
                           &eps, &safe, &sink, &max_cone, &bound_first))
         return NULL;
     if (PyTuple_GET_SIZE(ins) != N_F_IN || PyTuple_GET_SIZE(works) != N_W) {
-        PyErr_SetString(PyExc_ValueError, "skip_absorb: expected 28 inputs and 18 work arrays");
+        PyErr_SetString(PyExc_ValueError, "skip_absorb: expected 31 inputs and 18 work arrays");
         return NULL;
     }
-    static const char in_kinds[] = "iidbiiidiiiddiiidbbiiididibb";
+    static const char in_kinds[] = "iidbiiidiiiddiiidbbiiididibbiii";
     static const char w_kinds[] = "iiddiibdbiidid" "bbii";
     static const char *in_names[] = {
         "mdp_ptr", "mdp_succ", "mdp_prob", "known", "rows", "new_owner", "new_succ", "new_prob",
         "sorted_keys", "sorted_index", "next_q", "V", "Q", "starts", "row_ptr", "succ", "prob",
         "region", "actions", "rev_ptr", "rev_rows", "mdp_succ_buf", "mdp_prob_buf", "succ_buf",
-        "prob_buf", "rev_rows_buf", "marked", "grown"};
+        "prob_buf", "rev_rows_buf", "marked", "grown", "mdp_end", "end", "rev_end"};
     static const char *w_names[] = {
         "prow", "which", "cost", "half_d", "e_row", "e_succ", "grows", "e_prob", "changed",
         "new_ptr", "new_col", "new_prob", "cone", "q", "changed_states", "redo", "added_succ",
         "added_row"};
     /* written in place: V, Q, the pointers, W, actions, the buffers, the marks */
-    static const int in_written[N_F_IN] = {1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 0,
-                                           1, 0, 0, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1, 1};
+    static const int in_written[N_F_IN] = {1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 0, 1, 0,
+                                           0, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1};
     Buf f[N_F_IN], w[N_W];
     Arg table[N_F_IN + N_W];
     memset(f, 0, sizeof(f));
@@ -3164,6 +3229,13 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
              f[F_MPTR].view.itemsize == 8 && f[F_PTR].view.itemsize == 8 &&
              f[F_RPTR].view.itemsize == 8 &&
              len_of(&f[F_GROWN]) == n &&
+             /* the row ends (a layout with gaps: rows anywhere in the entries in use) */
+             len_of(&f[F_MEND]) == len_of(&f[F_MPTR]) - 1 && f[F_MEND].view.itemsize == 8 &&
+             len_of(&f[F_PEND]) == n_rows && f[F_PEND].view.itemsize == 8 &&
+             len_of(&f[F_REND]) == n && f[F_REND].view.itemsize == 8 &&
+             at(&f[F_MPTR], len_of(&f[F_MPTR]) - 1) == len_of(&f[F_MSUCC]) &&
+             at(&f[F_PTR], n_rows) == len_of(&f[F_SUCC]) &&
+             at(&f[F_RPTR], n) == len_of(&f[F_RROWS]) &&
              /* the buffers: the state's entry arrays are their beginnings */
              f[F_MSUCC_BUF].view.buf == f[F_MSUCC].view.buf &&
              len_of(&f[F_MSUCC_BUF]) >= len_of(&f[F_MSUCC]) &&
@@ -3194,12 +3266,13 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
         goto done;
     }
     Py_ssize_t longest;
-    if (changed_longest(&f[F_ROWS], &f[F_MPTR], &f[F_MSUCC], &longest)) goto done;
+    const int64_t *mend = (const int64_t *)f[F_MEND].view.buf;
+    if (changed_longest(&f[F_ROWS], &f[F_MPTR], mend, &f[F_MSUCC], &longest)) goto done;
     /* the sizes changed_rows needs (as skipbound._compiled_rows sizes them) */
     Py_ssize_t need_e = n_new;
     for (Py_ssize_t i = 0; i < k; i++) {
         int64_t r = at(&f[F_ROWS], i);
-        need_e += (Py_ssize_t)(at(&f[F_MPTR], r + 1) - at(&f[F_MPTR], r));
+        need_e += (Py_ssize_t)(mend[r] - at(&f[F_MPTR], r));
     }
     if (k > PY_SSIZE_T_MAX / n_q || need_e > PY_SSIZE_T_MAX / n_q) {
         PyErr_SetString(PyExc_ValueError, "skip_absorb: too many rows");
@@ -3240,7 +3313,8 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
                  (int64_t *)w[W_OVPTR].view.buf, (int64_t *)w[W_OVCOL].view.buf,
                  (double *)w[W_COST].view.buf, (double *)w[W_HALFD].view.buf,
                  (double *)w[W_EPROB].view.buf, (double *)w[W_OVPROB].view.buf,
-                 (unsigned char *)w[W_GROWS].view.buf, (unsigned char *)w[W_CHANGED].view.buf};
+                 (unsigned char *)w[W_GROWS].view.buf, (unsigned char *)w[W_CHANGED].view.buf,
+                 mend};
     Fused x = {f, w, n_q, n_a, initial, horizon, sink, max_cone, kind, safe, bound_first,
                threshold, lam, tie, eps, n, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.0};
     int code, bad, rc = 0;
@@ -3755,6 +3829,176 @@ done:
     free(out_j);
     free(out_w);
     free(row);
+/* ------------------------------------------------------------------ rows with gaps */
+
+/* rewrite_inplace on a layout with gaps (skip_absorb): row r of the CSR is [ptr[r], end[r]),
+ * ptr[n_rows] == nnz the entries in use (room for cap).  The rows prow[0:k] (ascending) are
+ * replaced by nptr/ncol/nv's entries (per_row as rewrite_inplace's): a row as long as before
+ * is rewritten where it lies, a longer one is written past the entries in use (its old
+ * place left unused), so nothing else moves.  -3 (nothing written) when a row would shrink
+ * or the entries not fit, -1 on an index out of range, else 0 with the entries in use in
+ * *m_out.  differs as rewrite_core's (compared before anything is written). */
+static int relocate_rows(int64_t *ptr, int64_t *end, const Buf *succ, double *pv,
+                         Py_ssize_t n_rows, Py_ssize_t nnz, Py_ssize_t cap, const Ints *prow,
+                         Py_ssize_t k, const Ints *nptr, int per_row, const Buf *ncol,
+                         const double *nv, unsigned char *df, Py_ssize_t *m_out, int check_only) {
+    Py_ssize_t n_new = len_of(ncol);
+    if (ptr[n_rows] != nnz || nnz > cap) return -1;
+    int64_t grow = 0, prev = -1;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        int64_t r = ints_at(prow, i);
+        if (r <= prev || r >= n_rows) return -1;
+        int64_t lo = ptr[r], hi = end[r];
+        int64_t a = per_row ? ints_at(nptr, r) : ints_at(nptr, i);
+        int64_t b = per_row ? ints_at(nptr, r + 1) : ints_at(nptr, i + 1);
+        if (lo < 0 || hi < lo || hi > nnz || a < 0 || b < a || b > n_new) return -1;
+        if (b - a < hi - lo) return -3;
+        if (b - a > hi - lo) grow += b - a;
+        if (grow > cap - nnz) return -3;
+        prev = r;
+    }
+    if (check_only) return 0;
+    for (Py_ssize_t i = 0; i < k; i++) { /* differs, before anything is written */
+        int64_t r = ints_at(prow, i), lo = ptr[r], hi = end[r];
+        int64_t a = per_row ? ints_at(nptr, r) : ints_at(nptr, i);
+        int64_t b = per_row ? ints_at(nptr, r + 1) : ints_at(nptr, i + 1);
+        int differ = (b - a) != (hi - lo);
+        for (int64_t j = 0; j < b - a && !differ; j++) {
+            double x = nv[a + j];
+            differ = at(ncol, a + j) != at(succ, lo + j) || memcmp(&x, &pv[lo + j], 8) != 0;
+        }
+        df[i] = (unsigned char)differ;
+    }
+    int64_t used = nnz;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        int64_t r = ints_at(prow, i), lo = ptr[r], hi = end[r];
+        int64_t a = per_row ? ints_at(nptr, r) : ints_at(nptr, i);
+        int64_t b = per_row ? ints_at(nptr, r + 1) : ints_at(nptr, i + 1);
+        if (b - a > hi - lo) { /* moved past the entries in use */
+            lo = used;
+            used += b - a;
+            ptr[r] = lo;
+            end[r] = used;
+        }
+        for (int64_t j = 0; j < b - a; j++) {
+            put(succ, lo + j, at(ncol, a + j));
+            pv[lo + j] = nv[a + j];
+        }
+    }
+    ptr[n_rows] = used;
+    *m_out = used;
+    return 0;
+}
+
+/* extend_inplace on a layout with gaps: target t's rows are [ptr[t], end[t]), ptr[n] == nnz
+ * the entries in use (room for cap).  The k transitions (tg[i] <- nr[i], sorted by (target,
+ * row)) are merged into their targets' rows, each merged list written past the entries in
+ * use (extend_inplace's backward merge: old rows first on a tie).  -3 (nothing written) when
+ * they do not fit, -1 on an index out of range or unsorted transitions. */
+static int relocate_reverse(int64_t *ptr, int64_t *end, const Buf *rows, Py_ssize_t n,
+                            Py_ssize_t nnz, Py_ssize_t cap, const int64_t *tg, const int64_t *nr,
+                            Py_ssize_t k, Py_ssize_t *m_out, int check_only) {
+    if (ptr[n] != nnz || nnz > cap) return -1;
+    int64_t need = 0;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        if (tg[i] < 0 || tg[i] >= n || (i && (tg[i] < tg[i - 1] ||
+                                               (tg[i] == tg[i - 1] && nr[i] < nr[i - 1]))))
+            return -1;
+        if (!i || tg[i] != tg[i - 1]) {
+            int64_t lo = ptr[tg[i]], hi = end[tg[i]];
+            if (lo < 0 || hi < lo || hi > nnz) return -1;
+            need += hi - lo;
+        }
+        need += 1;
+        if (need > cap - nnz) return -3;
+    }
+    if (check_only) return 0;
+    int64_t used = nnz;
+    for (Py_ssize_t j0 = 0; j0 < k;) {
+        int64_t t = tg[j0];
+        Py_ssize_t j1 = j0;
+        while (j1 < k && tg[j1] == t) j1++;
+        int64_t lo = ptr[t], hi = end[t], start = used;
+        Py_ssize_t a = hi, b = j1, w = start + (hi - lo) + (j1 - j0);
+        used = w;
+        while (w > start) { /* backward merge: the larger last, new after old on a tie */
+            if (b > j0 && (a == lo || nr[b - 1] >= at(rows, a - 1))) put(rows, --w, nr[--b]);
+            else put(rows, --w, at(rows, --a));
+        }
+        ptr[t] = start;
+        end[t] = used;
+        j0 = j1;
+    }
+    ptr[n] = used;
+    *m_out = used;
+    return 0;
+}
+
+static const char gap_compact_doc[] =
+    "gap_compact(ptr, end, succ, prob, out_ptr, out_succ, out_prob) -> int\n\n"
+    "A CSR laid out with gaps (skip_absorb's: row r is succ[ptr[r]:end[r]], rows anywhere in\n"
+    "the entries) copied into plain CSR, rows in order: out_ptr (len(end) + 1), out_succ /\n"
+    "out_prob (room for the rows' entries, succ's item size).  prob and out_prob may be None\n"
+    "(the reverse graph has no probabilities).  Returns the entries written.  ValueError when\n"
+    "a row lies outside succ or an output is too small.";
+
+static PyObject *gap_compact(PyObject *self, PyObject *args) {
+    PyObject *o[7];
+    if (!PyArg_ParseTuple(args, "OOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6]))
+        return NULL;
+    static const char kinds[] = "iiidiid";
+    static const int written[] = {0, 0, 0, 0, 1, 1, 1};
+    static const char *names[] = {"ptr", "end", "succ", "prob", "out_ptr", "out_succ", "out_prob"};
+    int with_prob = o[3] != Py_None;
+    if (with_prob != (o[6] != Py_None)) {
+        PyErr_SetString(PyExc_ValueError, "gap_compact: prob and out_prob: both or neither");
+        return NULL;
+    }
+    Buf b[7];
+    Arg table[7];
+    memset(b, 0, sizeof(b));
+    size_t n_args = 0;
+    for (int i = 0; i < 7; i++)
+        if (o[i] != Py_None || (i != 3 && i != 6))
+            table[n_args++] = (Arg){o[i], &b[i], kinds[i], written[i], names[i]};
+    PyObject *result = NULL;
+    if (get_all(table, n_args)) goto done;
+    Py_ssize_t n = len_of(&b[1]), nnz = len_of(&b[2]), cap = len_of(&b[5]);
+    if (len_of(&b[0]) < n || len_of(&b[4]) != n + 1 || b[4].view.itemsize != 8 ||
+        b[5].view.itemsize != b[2].view.itemsize ||
+        (with_prob && (len_of(&b[3]) != nnz || len_of(&b[6]) != cap))) {
+        PyErr_SetString(PyExc_ValueError, "gap_compact: array lengths or dtypes do not match");
+        goto done;
+    }
+    int64_t *op = (int64_t *)b[4].view.buf;
+    const double *pv = with_prob ? (const double *)b[3].view.buf : NULL;
+    double *ov = with_prob ? (double *)b[6].view.buf : NULL;
+    Py_ssize_t isz = b[2].view.itemsize;
+    const char *sb = (const char *)b[2].view.buf;
+    char *ob = (char *)b[5].view.buf;
+    int bad = 0;
+    int64_t m = 0;
+    Py_BEGIN_ALLOW_THREADS
+    op[0] = 0;
+    for (Py_ssize_t r = 0; r < n && !bad; r++) {
+        int64_t lo = at(&b[0], r), hi = at(&b[1], r);
+        if (lo < 0 || hi < lo || hi > nnz || hi - lo > cap - m) {
+            bad = 1;
+            break;
+        }
+        memcpy(ob + m * isz, sb + lo * isz, (size_t)((hi - lo) * isz));
+        if (with_prob) memcpy(ov + m, pv + lo, (size_t)(hi - lo) * sizeof(double));
+        m += hi - lo;
+        op[r + 1] = m;
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, "gap_compact: a row lies outside succ or the output");
+        goto done;
+    }
+    result = PyLong_FromLongLong((long long)m);
+done:
+    release_all(table, n_args);
     return result;
 }
 
@@ -3781,6 +4025,7 @@ static PyMethodDef methods[] = {
     {"list_put", list_put, METH_VARARGS, list_put_doc},
     {"estimate_pairs", estimate_pairs, METH_VARARGS, estimate_pairs_doc},
     {"prior_rows", prior_rows, METH_VARARGS, prior_rows_doc},
+    {"gap_compact", gap_compact, METH_VARARGS, gap_compact_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -83,10 +83,15 @@ class Counting(OnlineSkipper):
         return check
 
 
-def lockstep(seed: int, steps: int = 8) -> int:
+def lockstep(seed: int, steps: int = 8, settle_share: float = 1.0) -> int:
     """A chain of count updates tested by a fused and a staged skipper side by side (each
-    with its own synthesizer); every test compared; the fused answers."""
+    with its own synthesizer); every test compared; the fused answers. ``settle_share``: the
+    share of the tests after which ``settled`` runs too (it builds a fused skip's state into
+    plain buffers: ``skipfused.plain``); reading ``synth.state`` only builds a copy, so with
+    a small share the fused skips run on rows moved past the entries in use, one after the
+    other (``Held.ends``)."""
     rng, _rule, counts, make, _, _ = chain_start(seed, True)
+    when = np.random.default_rng(seed + 1000)
     synths = [make(), make()]
     for s in synths:
         s.run(counts)
@@ -105,6 +110,8 @@ def lockstep(seed: int, steps: int = 8) -> int:
             assert len(held[0].added) == len(held[1].added)
             for x, y in zip(held[0].added, held[1].added, strict=True):
                 assert np.array_equal(x[0], y[0]) and np.array_equal(x[1], y[1])
+        if checks[0].fixed and when.random() >= settle_share:
+            continue
         states = [k.settled(s) for k, s in zip(skippers, synths, strict=True)]
         assert states[0] is not None and states[1] is not None
         for name in ("shielded", "allowed"):  # what settle gives from the held work
@@ -120,6 +127,26 @@ def lockstep(seed: int, steps: int = 8) -> int:
 def test_fused_tests_equal_the_stages() -> None:
     answered = sum(lockstep(seed) for seed in range(40))
     assert answered > 20  # the fused call answered many of them
+
+
+def test_fused_chains_with_moved_rows_equal_the_stages(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fused skips one after the other on buffers with gaps (rows that grew moved past the
+    entries in use, ``Held.ends``; settled only now and then), with room for a few moves
+    only (``absorb.ROOM``: out of room, the stages run on the state built), equal the stages
+    bit for bit; the states read in between are built plain CSR (``skipfused.Pending``)."""
+    moved = []
+    relocate = skipfused._pending
+
+    def pending(state: Any, held: Any, template: Any) -> Any:
+        ends = held.ends
+        moved.append(any(not np.array_equal(e, p[1:]) for e, p in zip(
+            ends, (held.buffers.mdp[0], held.buffers.product[0], held.buffers.reverse[0]),
+            strict=True)))  # fmt: skip
+        return relocate(state, held, template)
+
+    monkeypatch.setattr(skipfused, "_pending", pending)
+    answered = sum(lockstep(seed, steps=14, settle_share=0.2) for seed in range(40))
+    assert answered > 40 and sum(moved) > 20  # (fused chains that moved rows)
 
 
 def test_online_walks_equal_with_and_without_the_fused_call(
@@ -245,3 +272,83 @@ def test_skip_absorb_refuses_bad_input() -> None:
         kernel.skip_absorb(ins[:-1], work, params)
     with pytest.raises(TypeError):
         kernel.skip_absorb(ins, work, params[:-1])
+
+
+def test_skip_absorb_refuses_bad_row_ends() -> None:
+    kernel: Any = online()
+    ins, work, params = _kernel_call()
+
+    def call(i: int, x: Any) -> Any:
+        a: list[Any] = [v.copy() if v is not None else None for v in ins]
+        for view, buf in _VIEWS:
+            a[view] = a[buf][: ins[view].size]
+        a[i] = x
+        return kernel.skip_absorb(tuple(a), tuple(v.copy() for v in work), params)
+
+    assert len(ins) == 31
+    for i, x in (
+        (28, ins[28][:-1]),  # the MDP's row ends: not one per row
+        (29, ins[29].astype(np.int32)),  # the product's: not int64
+        (30, ins[30][:-1]),  # the reverse graph's: not one per state
+        (28, np.full_like(ins[28], 10**9)),  # past the entries in use
+        (29, np.full_like(ins[29], -5)),  # before a row's start
+        (0, np.concatenate([ins[0][:-1], ins[0][-1:] + 1])),  # entries in use != len(succ)
+    ):
+        with pytest.raises((ValueError, TypeError)):
+            call(i, x)
+
+
+def _gapped(rng: np.random.Generator, lengths: np.ndarray, dtype: Any) -> tuple[Any, ...]:
+    """Rows of these lengths laid out in a random order with random gaps (skip_absorb's
+    layout): (start with the entries in use last, end, succ, prob) and the plain CSR."""
+    n = lengths.size
+    ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(lengths, out=ptr[1:])
+    succ = rng.integers(0, 50, int(ptr[-1])).astype(dtype)
+    prob = rng.random(int(ptr[-1]))
+    extra = int(rng.integers(0, 3 * n + 2))
+    gaps = rng.multinomial(extra, np.full(n + 1, 1.0 / (n + 1)))
+    size = int(ptr[-1]) + extra
+    g_succ, g_prob = np.full(size, -7, dtype), np.full(size, np.nan)
+    start, end, at = np.zeros(n + 1, np.int64), np.zeros(n, np.int64), 0
+    for i, r in enumerate(rng.permutation(n)):
+        at += int(gaps[i])
+        lo, hi = int(ptr[r]), int(ptr[r + 1])
+        start[r], end[r] = at, at + hi - lo
+        g_succ[at : at + hi - lo], g_prob[at : at + hi - lo] = succ[lo:hi], prob[lo:hi]
+        at += hi - lo
+    start[n] = size
+    return start, end, g_succ, g_prob, ptr, succ, prob
+
+
+def test_gap_compact_gives_plain_rows() -> None:
+    kernel: Any = online()
+    rng = np.random.default_rng(5)
+    for trial in range(200):
+        n = int(rng.integers(0, 30))
+        dtype = np.int32 if trial % 2 else np.int64
+        lengths = rng.integers(0, 5, n)
+        start, end, succ, prob, ptr, want_succ, want_prob = _gapped(rng, lengths, dtype)
+        out_ptr = np.empty(n + 1, np.int64)
+        out_succ, out_prob = np.empty(succ.size + 1, dtype), np.empty(succ.size + 1)
+        for with_prob in (True, False):
+            m = kernel.gap_compact(start, end, succ, prob if with_prob else None, out_ptr,
+                                   out_succ, out_prob if with_prob else None)  # fmt: skip
+            assert m == int(ptr[-1]) and np.array_equal(out_ptr, ptr)
+            assert np.array_equal(out_succ[:m], want_succ)
+            if with_prob:
+                assert np.array_equal(out_prob[:m], want_prob)
+    start, end = np.array([0, 2, 4], np.int64), np.array([2, 4], np.int64)
+    succ, prob = np.arange(4, dtype=np.int64), np.ones(4)
+    out = (np.empty(3, np.int64), np.empty(4, np.int64), np.empty(4))
+    assert kernel.gap_compact(start, end, succ, prob, *out) == 4
+    for bad in (
+        (start, np.array([2, 5], np.int64), succ, prob, *out),  # past succ
+        (np.array([3, 2, 4], np.int64), end, succ, prob, *out),  # a row ending before it starts
+        (start, end, succ, prob, np.empty(2, np.int64), out[1], out[2]),  # out_ptr too short
+        (start, end, succ, prob, out[0], np.empty(3, np.int64), np.empty(3)),  # no room
+        (start, end, succ, prob, out[0], out[1].astype(np.int32), out[2]),  # item sizes differ
+        (start, end, succ, None, *out),  # prob but not out_prob
+    ):
+        with pytest.raises((ValueError, TypeError)):
+            kernel.gap_compact(*bad)

@@ -378,6 +378,11 @@ class Held:
     # per absorption that added any): the reachable set grows along these alone (settle,
     # retable: reach.reachable_added / reachable_after), not along the grown states' rows
     added: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
+    # when ``buffers`` are laid out with gaps (shield/skipfused.py: the fused skip moves rows
+    # that grow past the entries in use instead of moving every later row): the row ends of
+    # the MDP, the product and the reverse graph (int64, one per row; ``buffers``' row
+    # pointers hold the rows' starts and, last, the entries in use); None: plain CSR
+    ends: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def absorb(

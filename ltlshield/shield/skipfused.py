@@ -48,11 +48,13 @@ from ltlshield.shield.skipbound import (
     _state_starts,
     rounding,
 )
+from ltlshield.shield.synthesis import SolverState
+from ltlshield.solve.native import online
 
 if TYPE_CHECKING:
-    from ltlshield.shield.synthesis import SolverState
+    from ltlshield.product import ProductMDP
 
-__all__ = ["Workspace", "fused_skip"]
+__all__ = ["Pending", "Workspace", "fused_skip", "is_built", "model_of", "plain"]
 
 # skip_absorb's statuses (ltlshield/_online.c)
 _ABSORBED, _ASK_SAFE, _DIFFERS, _LOST_MASS, _NO_ROOM, _SMALL = 0, 11, 20, 21, 22, 30
@@ -110,10 +112,9 @@ def fused_skip(
     (check, None, None) when the test gave up; or None when the caller must run the stages
     (module docstring; nothing was written). ``safe``: ``is_rounding_safe``'s answer when
     known, else ``ask_safe()`` gives it when needed."""
-    product = state.product
+    product = model_of(state)  # (its CSR arrays may be stale: the buffers' are read)
     buffers = held.buffers
     assert product is not None and buffers is not None and rule.horizon is not None
-    assert state.reverse is not None and state.action_mask is not None
     mdp, n, n_a = product.mdp, product.n_states, product.n_actions
     n_q = max(product.automaton.n_states, 1)
     max_cone = int(max(MAX_CONE_SHARE * n, MIN_CONE))
@@ -121,14 +122,16 @@ def fused_skip(
     threshold = 1.0 - rule.delta - rule.tie if kind == 0 and rule.delta is not None else 0.0
     lam = float(rule.lam) if kind == 1 and rule.lam is not None else 0.0
     V, Q = state.V, state.Q
-    rev_ptr, rev_rows = state.reverse
+    ends = held.ends if held.ends is not None else _ends(buffers)
+    (m_ptr, m_succ, m_prob), (p_ptr, p_succ, p_prob) = buffers.mdp, buffers.product
+    r_ptr, r_rows = buffers.reverse
+    m_used, p_used, r_used = int(m_ptr[-1]), int(p_ptr[-1]), int(r_ptr[-1])
     inputs = (
-        mdp.row_ptr, mdp.succ, mdp.prob, mdp.known, new.rows, new.owner, new.succ, new.prob,
-        product.sorted_keys, product.sorted_index, product.next_q, V, Q.reshape(-1),
-        _state_starts(product, n_q), product.row_ptr, product.succ, product.prob,
-        state.almost_sure, state.action_mask.reshape(-1), rev_ptr, rev_rows, buffers.mdp[1],
-        buffers.mdp[2], buffers.product[1], buffers.product[2], buffers.reverse[1],
-        held.states, held.grown,
+        m_ptr, m_succ[:m_used], m_prob[:m_used], mdp.known, new.rows, new.owner, new.succ,
+        new.prob, product.sorted_keys, product.sorted_index, product.next_q, V, Q.reshape(-1),
+        _state_starts(product, n_q), p_ptr, p_succ[:p_used], p_prob[:p_used], buffers.region,
+        buffers.actions, r_ptr, r_rows[:r_used], m_succ, m_prob, p_succ, p_prob, r_rows,
+        held.states, held.grown, *ends,
     )  # fmt: skip
     flag = -1 if safe is None else int(safe)
     arrays = work.fit(n, n_a, 0, 0, max_cone)
@@ -152,12 +155,13 @@ def fused_skip(
     if status in (_DIFFERS, _LOST_MASS, _NO_ROOM):
         return None
     assert status == _ABSORBED
-    _, _, _, size, code, by_bound, bound, graph, m_mdp, m_prod, m_rev, n_added = out
-    absorbed = _absorbed_state(state, held, graph, m_mdp, m_prod, m_rev)
+    n_added = out[11]
+    size, code, by_bound, bound = out[3:7]
     added = held.added
     if n_added:  # (the transitions gained, copied out of the work arrays: Held.added)
         added = (*added, (arrays[16][:n_added].copy(), arrays[17][:n_added].copy()))
-    mine = Held(held.table, held.shielded, held.states, held.grown, (V, Q), buffers, added)
+    mine = Held(held.table, held.shielded, held.states, held.grown, (V, Q), buffers, added, ends)
+    absorbed = _pending(state, mine, product)
     if not size:  # no value moved (skipbound._unmoved)
         none, no_q = np.zeros(0, dtype=np.int64), np.zeros((0, n_a))
         return Check(True, 0.0, 0, states=none, q=no_q, absorbed=True), absorbed, mine
@@ -193,6 +197,120 @@ def _absorbed_state(
         state, product=rewritten, almost_sure=region, reverse=reverse, entries=None,
         action_mask=actions, table=None, shielded=None,
     )  # fmt: skip
+
+
+class Pending(SolverState):
+    """The state a fused skip left: its MDP, product and reverse graph lie in the held
+    buffers laid out with gaps (``Held.ends``: the rows that grew were moved past the entries
+    in use, so nothing else moved), which no CSR reader knows. ``product`` and ``reverse``
+    are built on first read (``_build``: the rows copied in order into fresh buffers with
+    room, one pass), so every reader sees plain CSR arrays; the next fused skip reads the
+    held buffers and never builds them. The other fields are plain ones."""
+
+    @property
+    def product(self) -> ProductMDP | None:
+        fields = vars(self)
+        if "product" not in fields:
+            _build(self)
+        return fields["product"]
+
+    @product.setter
+    def product(self, value: ProductMDP | None) -> None:
+        vars(self)["product"] = value
+
+    @property
+    def reverse(self) -> Any:
+        fields = vars(self)
+        if "reverse" not in fields:
+            _build(self)
+        return fields["reverse"]
+
+    @reverse.setter
+    def reverse(self, value: Any) -> None:
+        vars(self)["reverse"] = value
+
+
+def model_of(state: SolverState) -> ProductMDP | None:
+    """``state.product`` without building a ``Pending`` state's: for one not built yet the
+    product of the state its fused skips started from (its automaton, keys, next_q and sizes
+    are the absorbed state's; its CSR arrays are not)."""
+    fields = vars(state)
+    if isinstance(state, Pending) and "product" not in fields:
+        return fields["_gaps"][1]
+    return state.product
+
+
+def is_built(state: SolverState) -> bool:
+    """Whether ``state.product`` is there to read without building it (``Pending``)."""
+    return not isinstance(state, Pending) or "product" in vars(state)
+
+
+def _pending(state: SolverState, held: Held, template: ProductMDP) -> Pending:
+    """The ``Pending`` state ``held`` holds the model of (``state`` with V, Q written in
+    place; W and the actions the buffers'; no table arrays or reachable set: ``settle``)."""
+    buffers = held.buffers
+    assert buffers is not None
+    out = object.__new__(Pending)
+    fields = vars(out)
+    fields.update(vars(state))
+    for name in ("product", "reverse", "_gaps", "_buffers"):
+        fields.pop(name, None)
+    fields.update(
+        almost_sure=buffers.region, action_mask=buffers.actions.reshape(template.n_states, -1),
+        entries=None, table=None, shielded=None, _gaps=(held, template),
+    )  # fmt: skip
+    return out
+
+
+def _build(state: Pending) -> None:
+    """A ``Pending`` state's product and reverse graph: the held buffers' rows copied in
+    order (``_online.gap_compact``) into fresh locked ``mdp.appended`` buffers with room
+    (kept as ``_buffers``: ``plain`` makes them the held ones)."""
+    fields = vars(state)
+    held, template = fields["_gaps"]
+    buffers, ends = held.buffers, held.ends
+    kernel = online()
+    assert buffers is not None and ends is not None and kernel is not None
+    mdp_b, m = _compact(kernel, buffers.mdp, ends[0])
+    prod_b, m_prod = _compact(kernel, buffers.product, ends[1])
+    rev_b, m_rev = _compact(kernel, (*buffers.reverse, None), ends[2])
+    fresh = Buffers(mdp_b, prod_b, (rev_b[0], rev_b[1]), buffers.region, buffers.actions)
+    mdp = _replaced(template.mdp, row_ptr=mdp_b[0], succ=mdp_b[1][:m], prob=mdp_b[2][:m])
+    product = _replaced(
+        template, mdp=mdp, row_ptr=prod_b[0], succ=prod_b[1][:m_prod],
+        prob=prod_b[2][:m_prod],
+    )  # fmt: skip
+    fields.update(product=product, reverse=(rev_b[0], rev_b[1][:m_rev]), _buffers=fresh)
+
+
+def _compact(kernel: Any, arrays: tuple[Any, ...], end: np.ndarray) -> tuple[Any, int]:
+    """One CSR of the held buffers (starts, entries[, probabilities]) copied to plain CSR
+    in fresh locked buffers with room; (ptr, entries[, probabilities]), the entries used."""
+    start, succ, prob = arrays
+    used = int(start[-1])
+    ptr = _ptr_with_room(end.size + 1)
+    out_succ = locked_buffer(_room(used), succ.dtype)
+    out_prob = None if prob is None else locked_buffer(out_succ.size, np.float64)
+    m = kernel.gap_compact(start, end, succ[:used], None if prob is None else prob[:used],
+                           ptr, out_succ, out_prob)  # fmt: skip
+    return (ptr, out_succ, out_prob), int(m)
+
+
+def _ends(buffers: Buffers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The row ends of plain CSR buffers (``Held.ends`` before any row moved)."""
+    return buffers.mdp[0][1:].copy(), buffers.product[0][1:].copy(), buffers.reverse[0][1:].copy()
+
+
+def plain(state: SolverState, held: Held) -> tuple[SolverState, Held]:
+    """For the stages, ``settle`` and ``retable``, which read plain CSR arrays and rewrite
+    the held buffers in place: ``state`` built (when ``Pending``) and the ``Held`` whose
+    buffers are those it was built into (``ends`` None); unchanged otherwise."""
+    if held.ends is None or not isinstance(state, Pending):
+        return state, held
+    fields = vars(state)
+    if "_buffers" not in fields:
+        _build(state)
+    return state, replace(held, buffers=fields["_buffers"], ends=None)
 
 
 _PLAIN: dict[type, frozenset[str] | None] = {}  # dataclass -> its fields, if _replaced may

@@ -103,7 +103,15 @@ from ltlshield.shield.skipbound import (
     is_rounding_safe,
     rounding,
 )
-from ltlshield.shield.skipfused import Workspace, copied, fusable, fused_skip
+from ltlshield.shield.skipfused import (
+    Workspace,
+    copied,
+    fusable,
+    fused_skip,
+    is_built,
+    model_of,
+    plain,
+)
 from ltlshield.solve.native import online
 from ltlshield.solve.warm import affected_depth
 
@@ -332,6 +340,7 @@ class OnlineSkipper(Skipper):
         fused = self._fused(synth, new, at)
         if fused is not None:
             return fused
+        self._plain(synth)  # (the stages read plain CSR arrays: a fused skip's state built)
         check = super().check_rows(synth, new, at, values=values or self.absorb)
         state = synth.state
         if not (self.absorb and not check.absorbed and check.q is not None):
@@ -363,9 +372,9 @@ class OnlineSkipper(Skipper):
             return None
         if rule.horizon is None or rule.horizon < 1 or synth.parts.monitor is not None:
             return None
-        if state is None or state.product is None:
+        product = None if state is None else model_of(state)  # (not built: skipfused.Pending)
+        if state is None or product is None:
             return None
-        product = state.product
         if state.horizon != rule.horizon or state.robust or not new.rows.size:
             return None
         if int(new.rows[-1]) >= product.mdp.n_states * product.n_actions:
@@ -388,7 +397,9 @@ class OnlineSkipper(Skipper):
 
         def ask() -> bool:
             if not self._safe:
-                self._safe.append(is_rounding_safe(product, state.Q, rule, state.almost_sure))
+                built = state.product  # (its CSR: the almost-sure rule reads the rows)
+                assert built is not None
+                self._safe.append(is_rounding_safe(built, state.Q, rule, state.almost_sure))
             return self._safe[0]
 
         known = self._safe[0] if self._safe else None
@@ -405,6 +416,17 @@ class OnlineSkipper(Skipper):
             self._built = absorbed  # (built from the held buffers: fusable trusts it)
             self._moved(absorbed, synth, state.error)
         return check
+
+    def _plain(self, synth: Synthesizer) -> None:
+        """Before the stages, ``settle`` or ``retable`` (they read plain CSR arrays and
+        rewrite the held buffers in place): a fused skip's state built and its held work
+        moved to the buffers it was built into (shield/skipfused.py: ``plain``)."""
+        state, held = synth.state, self._held
+        if state is None or held is None or held.ends is None or state is not self._held_for:
+            return
+        state, self._held = plain(state, held)
+        assert state.product is not None
+        self._product, self._reverse = state.product, state.reverse  # (the same model: _safe kept)
 
     def _install(
         self,
@@ -431,6 +453,7 @@ class OnlineSkipper(Skipper):
         moved, table arrays, reachable set; ``Synthesizer.retabled``: the table), installed
         as ``synth.state``, and the product states whose decision and table rows were
         recomputed; None (nothing changed) when the held work does not allow it."""
+        self._plain(synth)
         state = synth.state
         if state is None or self._held is None or state is not self._held_for:
             return None
@@ -451,6 +474,7 @@ class OnlineSkipper(Skipper):
         absorptions left to do (shield/absorb.py: ``settle``); the state itself when none.
         The state returned shares the V and Q that later absorptions write in place
         (``absorb.Held.owned``) until ``settle`` installs it."""
+        self._plain(synth)
         state = synth.state
         if state is None or self._held is None or state is not self._held_for:
             return state
@@ -472,8 +496,10 @@ class OnlineSkipper(Skipper):
         within a wider margin, the others' values did not move)."""
         safe = self._safe[:1] if self._safe == [True] and state.error <= error else []
         synth.state = state
-        assert state.product is not None
-        self._product, self._reverse, self._safe = state.product, state.reverse, safe
+        product = model_of(state)  # (a fused skip's state is not built here)
+        assert product is not None
+        reverse = state.reverse if is_built(state) else None  # (Skipper.reverse: after _plain)
+        self._product, self._reverse, self._safe = product, reverse, safe
 
     def _unbounded(self, synth: Synthesizer, new: NewRows) -> Check:
         self._unbounded_calls += 1
