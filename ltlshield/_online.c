@@ -3935,69 +3935,132 @@ static int relocate_reverse(int64_t *ptr, int64_t *end, const Buf *rows, Py_ssiz
 }
 
 static const char gap_compact_doc[] =
-    "gap_compact(ptr, end, succ, prob, out_ptr, out_succ, out_prob) -> int\n\n"
-    "A CSR laid out with gaps (skip_absorb's: row r is succ[ptr[r]:end[r]], rows anywhere in\n"
-    "the entries) copied into plain CSR, rows in order: out_ptr (len(end) + 1), out_succ /\n"
-    "out_prob (room for the rows' entries, succ's item size).  prob and out_prob may be None\n"
-    "(the reverse graph has no probabilities).  Returns the entries written.  ValueError when\n"
-    "a row lies outside succ or an output is too small.";
+    "gap_compact(ptr, end, succ, prob) -> int\n\n"
+    "A CSR laid out with gaps (skip_absorb's: row r is succ[ptr[r]:end[r]], ptr's last item\n"
+    "the entries in use, rows anywhere below it) made plain CSR where it lies, rows in order:\n"
+    "ptr (len(end) + 1 items) and end are rewritten (end = ptr[1:]), the entries moved (prob\n"
+    "may be None: the reverse graph has no probabilities; succ and prob of the same length).\n"
+    "A row lying after its place in the result (one moved past the entries in use) or out of\n"
+    "order is copied aside first, the others are moved right from the last one down, in runs.\n"
+    "Returns the entries in use after it.  ValueError (nothing written) when a row lies\n"
+    "outside the entries in use or the rows would not fit (they overlap).";
+
+/* The run of rows [r0, r1) lying one after the other at [lo, hi), all moved by shift. */
+static void move_run(char *sb, double *pv, Py_ssize_t isz, int64_t lo, int64_t hi,
+                     int64_t shift) {
+    if (!shift || hi <= lo) return;
+    memmove(sb + (lo + shift) * isz, sb + lo * isz, (size_t)((hi - lo) * isz));
+    if (pv) memmove(pv + lo + shift, pv + lo, (size_t)(hi - lo) * sizeof(double));
+}
 
 static PyObject *gap_compact(PyObject *self, PyObject *args) {
-    PyObject *o[7];
-    if (!PyArg_ParseTuple(args, "OOOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6]))
-        return NULL;
-    static const char kinds[] = "iiidiid";
-    static const int written[] = {0, 0, 0, 0, 1, 1, 1};
-    static const char *names[] = {"ptr", "end", "succ", "prob", "out_ptr", "out_succ", "out_prob"};
-    int with_prob = o[3] != Py_None;
-    if (with_prob != (o[6] != Py_None)) {
-        PyErr_SetString(PyExc_ValueError, "gap_compact: prob and out_prob: both or neither");
-        return NULL;
-    }
-    Buf b[7];
-    Arg table[7];
+    PyObject *o[4];
+    if (!PyArg_ParseTuple(args, "OOOO", &o[0], &o[1], &o[2], &o[3])) return NULL;
+    static const char kinds[] = "iiid";
+    static const char *names[] = {"ptr", "end", "succ", "prob"};
+    Buf b[4];
+    Arg table[4];
     memset(b, 0, sizeof(b));
     size_t n_args = 0;
-    for (int i = 0; i < 7; i++)
-        if (o[i] != Py_None || (i != 3 && i != 6))
-            table[n_args++] = (Arg){o[i], &b[i], kinds[i], written[i], names[i]};
+    for (int i = 0; i < 4; i++)
+        if (i != 3 || o[i] != Py_None)
+            table[n_args++] = (Arg){o[i], &b[i], kinds[i], 1, names[i]};
     PyObject *result = NULL;
+    int64_t *w = NULL;
+    unsigned char *aside = NULL;
+    char *keep = NULL;
+    double *keep_p = NULL;
     if (get_all(table, n_args)) goto done;
-    Py_ssize_t n = len_of(&b[1]), nnz = len_of(&b[2]), cap = len_of(&b[5]);
-    if (len_of(&b[0]) < n || len_of(&b[4]) != n + 1 || b[4].view.itemsize != 8 ||
-        b[5].view.itemsize != b[2].view.itemsize ||
-        (with_prob && (len_of(&b[3]) != nnz || len_of(&b[6]) != cap))) {
+    Py_ssize_t n = len_of(&b[1]), cap = len_of(&b[2]), isz = b[2].view.itemsize;
+    int with_prob = n_args == 4;
+    if (len_of(&b[0]) != n + 1 || b[0].view.itemsize != 8 || b[1].view.itemsize != 8 ||
+        (with_prob && len_of(&b[3]) != cap)) {
         PyErr_SetString(PyExc_ValueError, "gap_compact: array lengths or dtypes do not match");
         goto done;
     }
-    int64_t *op = (int64_t *)b[4].view.buf;
-    const double *pv = with_prob ? (const double *)b[3].view.buf : NULL;
-    double *ov = with_prob ? (double *)b[6].view.buf : NULL;
-    Py_ssize_t isz = b[2].view.itemsize;
-    const char *sb = (const char *)b[2].view.buf;
-    char *ob = (char *)b[5].view.buf;
-    int bad = 0;
-    int64_t m = 0;
-    Py_BEGIN_ALLOW_THREADS
-    op[0] = 0;
-    for (Py_ssize_t r = 0; r < n && !bad; r++) {
-        int64_t lo = at(&b[0], r), hi = at(&b[1], r);
-        if (lo < 0 || hi < lo || hi > nnz || hi - lo > cap - m) {
-            bad = 1;
-            break;
-        }
-        memcpy(ob + m * isz, sb + lo * isz, (size_t)((hi - lo) * isz));
-        if (with_prob) memcpy(ov + m, pv + lo, (size_t)(hi - lo) * sizeof(double));
-        m += hi - lo;
-        op[r + 1] = m;
-    }
-    Py_END_ALLOW_THREADS
-    if (bad) {
-        PyErr_SetString(PyExc_ValueError, "gap_compact: a row lies outside succ or the output");
+    int64_t *ptr = (int64_t *)b[0].view.buf, *end = (int64_t *)b[1].view.buf;
+    char *sb = (char *)b[2].view.buf;
+    double *pv = with_prob ? (double *)b[3].view.buf : NULL;
+    int64_t used = ptr[n];
+    w = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n + 1));
+    aside = (unsigned char *)malloc((size_t)(n > 0 ? n : 1));
+    if (!w || !aside) {
+        PyErr_NoMemory();
         goto done;
     }
-    result = PyLong_FromLongLong((long long)m);
+    int bad = used < 0 || used > cap;
+    int64_t n_aside = 0, last_end = 0;
+    w[0] = 0;
+    for (Py_ssize_t r = 0; r < n && !bad; r++) { /* the places in the result */
+        int64_t lo = ptr[r], hi = end[r];
+        bad = lo < 0 || hi < lo || hi > used;
+        w[r + 1] = w[r] + (hi - lo);
+        /* moved right in place: a row at or before its place, after the last such row's end
+         * (those are then in row order, so moving them from the last one down never
+         * overwrites one not moved yet); any other row is copied aside first */
+        aside[r] = lo > w[r] || lo < last_end;
+        if (aside[r]) n_aside += hi - lo;
+        else if (hi > lo) last_end = hi;
+    }
+    if (!bad && w[n] > used) bad = 1; /* (rows overlap: the result would not fit) */
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "gap_compact: a row lies outside the entries in use or rows overlap");
+        goto done;
+    }
+    keep = (char *)malloc((size_t)(n_aside > 0 ? n_aside : 1) * (size_t)isz);
+    keep_p = (double *)malloc(sizeof(double) * (size_t)(n_aside > 0 ? n_aside : 1));
+    if (!keep || !keep_p) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    int64_t k = 0;
+    for (Py_ssize_t r = 0; r < n; r++) { /* rows moved past the entries in use: aside */
+        if (!aside[r]) continue;
+        int64_t len = end[r] - ptr[r];
+        memcpy(keep + k * isz, sb + ptr[r] * isz, (size_t)(len * isz));
+        if (pv) memcpy(keep_p + k, pv + ptr[r], (size_t)len * sizeof(double));
+        k += len;
+    }
+    /* the others right, from the last one down, in runs of rows that lie one after the
+     * other and move by the same shift */
+    int64_t run_lo = 0, run_hi = 0, run_shift = 0;
+    int open = 0;
+    for (Py_ssize_t r = n - 1; r >= 0; r--) {
+        if (aside[r] || end[r] == ptr[r]) continue;
+        int64_t shift = w[r] - ptr[r]; /* (>= 0) */
+        if (open && end[r] == run_lo && shift == run_shift) {
+            run_lo = ptr[r];
+            continue;
+        }
+        if (open) move_run(sb, pv, isz, run_lo, run_hi, run_shift);
+        run_lo = ptr[r];
+        run_hi = end[r];
+        run_shift = shift;
+        open = 1;
+    }
+    if (open) move_run(sb, pv, isz, run_lo, run_hi, run_shift);
+    k = 0;
+    for (Py_ssize_t r = 0; r < n; r++) { /* the rows aside to their places */
+        if (!aside[r]) continue;
+        int64_t len = end[r] - ptr[r];
+        memcpy(sb + w[r] * isz, keep + k * isz, (size_t)(len * isz));
+        if (pv) memcpy(pv + w[r], keep_p + k, (size_t)len * sizeof(double));
+        k += len;
+    }
+    for (Py_ssize_t r = 0; r < n; r++) {
+        ptr[r] = w[r];
+        end[r] = w[r + 1];
+    }
+    ptr[n] = w[n];
+    Py_END_ALLOW_THREADS
+    result = PyLong_FromLongLong((long long)w[n]);
 done:
+    free(w);
+    free(aside);
+    free(keep);
+    free(keep_p);
     release_all(table, n_args);
     return result;
 }

@@ -322,33 +322,37 @@ def _gapped(rng: np.random.Generator, lengths: np.ndarray, dtype: Any) -> tuple[
 
 
 def test_gap_compact_gives_plain_rows() -> None:
+    """``gap_compact`` makes any layout with gaps (rows in a random order, random gaps,
+    room past the entries in use) plain CSR where it lies, equal to the rows in order."""
     kernel: Any = online()
     rng = np.random.default_rng(5)
-    for trial in range(200):
+    for trial in range(300):
         n = int(rng.integers(0, 30))
         dtype = np.int32 if trial % 2 else np.int64
-        lengths = rng.integers(0, 5, n)
-        start, end, succ, prob, ptr, want_succ, want_prob = _gapped(rng, lengths, dtype)
-        out_ptr = np.empty(n + 1, np.int64)
-        out_succ, out_prob = np.empty(succ.size + 1, dtype), np.empty(succ.size + 1)
+        start, end, succ, prob, ptr, want_succ, want_prob = _gapped(
+            rng, rng.integers(0, 5, n), dtype
+        )
+        room = int(rng.integers(0, 4))
+        succ = np.concatenate([succ, np.zeros(room, dtype)])
+        prob = np.concatenate([prob, np.zeros(room)])
         for with_prob in (True, False):
-            m = kernel.gap_compact(start, end, succ, prob if with_prob else None, out_ptr,
-                                   out_succ, out_prob if with_prob else None)  # fmt: skip
-            assert m == int(ptr[-1]) and np.array_equal(out_ptr, ptr)
-            assert np.array_equal(out_succ[:m], want_succ)
+            s, e, x, p = start.copy(), end.copy(), succ.copy(), prob.copy()
+            m = kernel.gap_compact(s, e, x, p if with_prob else None)
+            assert m == int(ptr[-1]) and np.array_equal(s, ptr) and np.array_equal(e, ptr[1:])
+            assert np.array_equal(x[:m], want_succ)
             if with_prob:
-                assert np.array_equal(out_prob[:m], want_prob)
+                assert np.array_equal(p[:m], want_prob)
     start, end = np.array([0, 2, 4], np.int64), np.array([2, 4], np.int64)
-    succ, prob = np.arange(4, dtype=np.int64), np.ones(4)
-    out = (np.empty(3, np.int64), np.empty(4, np.int64), np.empty(4))
-    assert kernel.gap_compact(start, end, succ, prob, *out) == 4
+    succ, prob = np.arange(5, dtype=np.int64), np.ones(5)
+    assert kernel.gap_compact(start.copy(), end.copy(), succ.copy(), prob.copy()) == 4
     for bad in (
-        (start, np.array([2, 5], np.int64), succ, prob, *out),  # past succ
-        (np.array([3, 2, 4], np.int64), end, succ, prob, *out),  # a row ending before it starts
-        (start, end, succ, prob, np.empty(2, np.int64), out[1], out[2]),  # out_ptr too short
-        (start, end, succ, prob, out[0], np.empty(3, np.int64), np.empty(3)),  # no room
-        (start, end, succ, prob, out[0], out[1].astype(np.int32), out[2]),  # item sizes differ
-        (start, end, succ, None, *out),  # prob but not out_prob
+        (start, np.array([2, 5], np.int64), succ, prob),  # past the entries in use
+        (np.array([3, 2, 4], np.int64), end, succ, prob),  # a row ending before it starts
+        (np.array([0, 0, 4], np.int64), np.array([4, 4], np.int64), succ, prob),  # overlap
+        (start[:-1], end, succ, prob),  # ptr not one longer than end
+        (np.array([0, 2, 6], np.int64), end, succ, prob),  # more in use than succ holds
+        (start, end, succ, prob[:-1]),  # prob not as long as succ
+        (start.astype(np.int32), end, succ, prob),  # pointers not int64
     ):
         with pytest.raises((ValueError, TypeError)):
-            kernel.gap_compact(*bad)
+            kernel.gap_compact(*(x.copy() for x in bad))

@@ -31,6 +31,7 @@ from ltlshield.shield.online_cursor import OnlineCursor, Resynthesis, _NotStarte
 from ltlshield.shield.online_diff import table_changes
 from ltlshield.shield.online_save import OnlineSaving
 from ltlshield.shield.runtime import ShieldTable
+from ltlshield.shield.skipfused import model_of
 from ltlshield.shield.skipunbounded import OnlineSkipper
 
 if TYPE_CHECKING:
@@ -79,7 +80,7 @@ class OnlineRetabling(OnlineSaving):
         (``_retable``): the solver state knows every MDP state the model does (else a
         re-synthesis's table would list the others too)."""
         state = self._synth.state
-        product = None if state is None else state.product
+        product = None if state is None else model_of(state)  # (not built: skipfused.Pending)
         return product is not None and product.mdp.n_states == len(self._states)
 
     def _retable(

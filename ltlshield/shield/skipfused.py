@@ -125,17 +125,19 @@ def fused_skip(
     ends = held.ends if held.ends is not None else _ends(buffers)
     (m_ptr, m_succ, m_prob), (p_ptr, p_succ, p_prob) = buffers.mdp, buffers.product
     r_ptr, r_rows = buffers.reverse
-    m_used, p_used, r_used = int(m_ptr[-1]), int(p_ptr[-1]), int(r_ptr[-1])
-    inputs = (
-        m_ptr, m_succ[:m_used], m_prob[:m_used], mdp.known, new.rows, new.owner, new.succ,
-        new.prob, product.sorted_keys, product.sorted_index, product.next_q, V, Q.reshape(-1),
-        _state_starts(product, n_q), p_ptr, p_succ[:p_used], p_prob[:p_used], buffers.region,
-        buffers.actions, r_ptr, r_rows[:r_used], m_succ, m_prob, p_succ, p_prob, r_rows,
-        held.states, held.grown, *ends,
+    fixed = (
+        m_succ, m_prob, p_succ, p_prob, r_rows, held.states, held.grown, *ends,
     )  # fmt: skip
     flag = -1 if safe is None else int(safe)
     arrays = work.fit(n, n_a, 0, 0, max_cone)
-    while True:
+    while True:  # (the entries in use read each time: ask_safe may build a Pending state)
+        m_used, p_used, r_used = int(m_ptr[-1]), int(p_ptr[-1]), int(r_ptr[-1])
+        inputs = (
+            m_ptr, m_succ[:m_used], m_prob[:m_used], mdp.known, new.rows, new.owner, new.succ,
+            new.prob, product.sorted_keys, product.sorted_index, product.next_q, V,
+            Q.reshape(-1), _state_starts(product, n_q), p_ptr, p_succ[:p_used],
+            p_prob[:p_used], buffers.region, buffers.actions, r_ptr, r_rows[:r_used], *fixed,
+        )  # fmt: skip
         params = (n_q, n_a, int(product.automaton.initial), rule.horizon, kind, threshold, lam,
                   rule.tie, rounding(rule.horizon), flag, SINK, max_cone, bound_first)  # fmt: skip
         out = kernel.skip_absorb(inputs, arrays, params)
@@ -263,37 +265,25 @@ def _pending(state: SolverState, held: Held, template: ProductMDP) -> Pending:
 
 
 def _build(state: Pending) -> None:
-    """A ``Pending`` state's product and reverse graph: the held buffers' rows copied in
-    order (``_online.gap_compact``) into fresh locked ``mdp.appended`` buffers with room
-    (kept as ``_buffers``: ``plain`` makes them the held ones)."""
+    """A ``Pending`` state's product and reverse graph: the held buffers made plain CSR where
+    they lie (``_online.gap_compact``: the rows in order, the moved ones back in their
+    places; ``Held.ends`` rewritten to match, so the held work stays valid and the next
+    fused skip moves rows from there), and the state's arrays views of them."""
     fields = vars(state)
     held, template = fields["_gaps"]
     buffers, ends = held.buffers, held.ends
     kernel = online()
     assert buffers is not None and ends is not None and kernel is not None
-    mdp_b, m = _compact(kernel, buffers.mdp, ends[0])
-    prod_b, m_prod = _compact(kernel, buffers.product, ends[1])
-    rev_b, m_rev = _compact(kernel, (*buffers.reverse, None), ends[2])
-    fresh = Buffers(mdp_b, prod_b, (rev_b[0], rev_b[1]), buffers.region, buffers.actions)
-    mdp = _replaced(template.mdp, row_ptr=mdp_b[0], succ=mdp_b[1][:m], prob=mdp_b[2][:m])
+    (m_ptr, m_succ, m_prob), (p_ptr, p_succ, p_prob) = buffers.mdp, buffers.product
+    r_ptr, r_rows = buffers.reverse
+    m = int(kernel.gap_compact(m_ptr, ends[0], m_succ, m_prob))
+    m_prod = int(kernel.gap_compact(p_ptr, ends[1], p_succ, p_prob))
+    m_rev = int(kernel.gap_compact(r_ptr, ends[2], r_rows, None))
+    mdp = _replaced(template.mdp, row_ptr=m_ptr, succ=m_succ[:m], prob=m_prob[:m])
     product = _replaced(
-        template, mdp=mdp, row_ptr=prod_b[0], succ=prod_b[1][:m_prod],
-        prob=prod_b[2][:m_prod],
+        template, mdp=mdp, row_ptr=p_ptr, succ=p_succ[:m_prod], prob=p_prob[:m_prod]
     )  # fmt: skip
-    fields.update(product=product, reverse=(rev_b[0], rev_b[1][:m_rev]), _buffers=fresh)
-
-
-def _compact(kernel: Any, arrays: tuple[Any, ...], end: np.ndarray) -> tuple[Any, int]:
-    """One CSR of the held buffers (starts, entries[, probabilities]) copied to plain CSR
-    in fresh locked buffers with room; (ptr, entries[, probabilities]), the entries used."""
-    start, succ, prob = arrays
-    used = int(start[-1])
-    ptr = _ptr_with_room(end.size + 1)
-    out_succ = locked_buffer(_room(used), succ.dtype)
-    out_prob = None if prob is None else locked_buffer(out_succ.size, np.float64)
-    m = kernel.gap_compact(start, end, succ[:used], None if prob is None else prob[:used],
-                           ptr, out_succ, out_prob)  # fmt: skip
-    return (ptr, out_succ, out_prob), int(m)
+    fields.update(product=product, reverse=(r_ptr, r_rows[:m_rev]))
 
 
 def _ends(buffers: Buffers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -303,14 +293,13 @@ def _ends(buffers: Buffers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def plain(state: SolverState, held: Held) -> tuple[SolverState, Held]:
     """For the stages, ``settle`` and ``retable``, which read plain CSR arrays and rewrite
-    the held buffers in place: ``state`` built (when ``Pending``) and the ``Held`` whose
-    buffers are those it was built into (``ends`` None); unchanged otherwise."""
-    if held.ends is None or not isinstance(state, Pending):
+    the held buffers in place: ``state`` built (when ``Pending``: the held buffers made
+    plain CSR in place) and the ``Held`` of plain buffers (``ends`` None)."""
+    if held.ends is None:
         return state, held
-    fields = vars(state)
-    if "_buffers" not in fields:
+    if isinstance(state, Pending) and "product" not in vars(state):
         _build(state)
-    return state, replace(held, buffers=fields["_buffers"], ends=None)
+    return state, replace(held, ends=None)
 
 
 _PLAIN: dict[type, frozenset[str] | None] = {}  # dataclass -> its fields, if _replaced may
