@@ -3966,7 +3966,6 @@ static PyObject *gap_compact(PyObject *self, PyObject *args) {
         if (i != 3 || o[i] != Py_None)
             table[n_args++] = (Arg){o[i], &b[i], kinds[i], 1, names[i]};
     PyObject *result = NULL;
-    int64_t *w = NULL;
     unsigned char *aside = NULL;
     char *keep = NULL;
     double *keep_p = NULL;
@@ -3982,27 +3981,29 @@ static PyObject *gap_compact(PyObject *self, PyObject *args) {
     char *sb = (char *)b[2].view.buf;
     double *pv = with_prob ? (double *)b[3].view.buf : NULL;
     int64_t used = ptr[n];
-    w = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n + 1));
     aside = (unsigned char *)malloc((size_t)(n > 0 ? n : 1));
-    if (!w || !aside) {
+    if (!aside) {
         PyErr_NoMemory();
         goto done;
     }
+    /* one pass forward: each row's place w in the result (a running sum, not kept), which
+     * rows are copied aside, the first row f whose place or end changes */
     int bad = used < 0 || used > cap;
-    int64_t n_aside = 0, last_end = 0;
-    w[0] = 0;
-    for (Py_ssize_t r = 0; r < n && !bad; r++) { /* the places in the result */
+    int64_t n_aside = 0, last_end = 0, w = 0;
+    Py_ssize_t f = n;
+    for (Py_ssize_t r = 0; r < n && !bad; r++) {
         int64_t lo = ptr[r], hi = end[r];
         bad = lo < 0 || hi < lo || hi > used;
-        w[r + 1] = w[r] + (hi - lo);
         /* moved right in place: a row at or before its place, after the last such row's end
          * (those are then in row order, so moving them from the last one down never
          * overwrites one not moved yet); any other row is copied aside first */
-        aside[r] = lo > w[r] || lo < last_end;
+        aside[r] = lo > w || lo < last_end;
         if (aside[r]) n_aside += hi - lo;
         else if (hi > lo) last_end = hi;
+        if (f == n && (lo != w || hi != w + (hi - lo) || (r + 1 < n && ptr[r + 1] != hi))) f = r;
+        w += hi - lo;
     }
-    if (!bad && w[n] > used) bad = 1; /* (rows overlap: the result would not fit) */
+    if (!bad && w > used) bad = 1; /* (rows overlap: the result would not fit) */
     if (bad) {
         PyErr_SetString(PyExc_ValueError,
                         "gap_compact: a row lies outside the entries in use or rows overlap");
@@ -4014,50 +4015,50 @@ static PyObject *gap_compact(PyObject *self, PyObject *args) {
         PyErr_NoMemory();
         goto done;
     }
+    int64_t total = w;
     Py_BEGIN_ALLOW_THREADS
     int64_t k = 0;
-    for (Py_ssize_t r = 0; r < n; r++) { /* rows moved past the entries in use: aside */
+    for (Py_ssize_t r = f; r < n; r++) { /* the rows aside, before anything moves */
         if (!aside[r]) continue;
         int64_t len = end[r] - ptr[r];
         memcpy(keep + k * isz, sb + ptr[r] * isz, (size_t)(len * isz));
         if (pv) memcpy(keep_p + k, pv + ptr[r], (size_t)len * sizeof(double));
         k += len;
     }
-    /* the others right, from the last one down, in runs of rows that lie one after the
-     * other and move by the same shift */
+    /* the others right, from the last one down to f, in runs of rows that lie one after the
+     * other and move by the same shift; the new pointers written on the way */
     int64_t run_lo = 0, run_hi = 0, run_shift = 0;
     int open = 0;
-    for (Py_ssize_t r = n - 1; r >= 0; r--) {
-        if (aside[r] || end[r] == ptr[r]) continue;
-        int64_t shift = w[r] - ptr[r]; /* (>= 0) */
-        if (open && end[r] == run_lo && shift == run_shift) {
-            run_lo = ptr[r];
-            continue;
+    w = total;
+    for (Py_ssize_t r = n - 1; r >= f; r--) {
+        int64_t lo = ptr[r], len = end[r] - lo, at_w = w - len;
+        if (!aside[r] && len) {
+            int64_t shift = at_w - lo; /* (>= 0) */
+            if (!(open && end[r] == run_lo && shift == run_shift)) {
+                if (open) move_run(sb, pv, isz, run_lo, run_hi, run_shift);
+                run_hi = end[r];
+                run_shift = shift;
+                open = 1;
+            }
+            run_lo = lo;
         }
-        if (open) move_run(sb, pv, isz, run_lo, run_hi, run_shift);
-        run_lo = ptr[r];
-        run_hi = end[r];
-        run_shift = shift;
-        open = 1;
+        ptr[r] = at_w;
+        end[r] = w;
+        w = at_w;
     }
     if (open) move_run(sb, pv, isz, run_lo, run_hi, run_shift);
     k = 0;
-    for (Py_ssize_t r = 0; r < n; r++) { /* the rows aside to their places */
+    for (Py_ssize_t r = f; r < n; r++) { /* the rows aside to their places */
         if (!aside[r]) continue;
         int64_t len = end[r] - ptr[r];
-        memcpy(sb + w[r] * isz, keep + k * isz, (size_t)(len * isz));
-        if (pv) memcpy(pv + w[r], keep_p + k, (size_t)len * sizeof(double));
+        memcpy(sb + ptr[r] * isz, keep + k * isz, (size_t)(len * isz));
+        if (pv) memcpy(pv + ptr[r], keep_p + k, (size_t)len * sizeof(double));
         k += len;
     }
-    for (Py_ssize_t r = 0; r < n; r++) {
-        ptr[r] = w[r];
-        end[r] = w[r + 1];
-    }
-    ptr[n] = w[n];
+    ptr[n] = total;
     Py_END_ALLOW_THREADS
-    result = PyLong_FromLongLong((long long)w[n]);
+    result = PyLong_FromLongLong((long long)total);
 done:
-    free(w);
     free(aside);
     free(keep);
     free(keep_p);

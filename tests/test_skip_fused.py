@@ -86,21 +86,23 @@ class Counting(OnlineSkipper):
 def lockstep(seed: int, steps: int = 8, settle_share: float = 1.0) -> int:
     """A chain of count updates tested by a fused and a staged skipper side by side (each
     with its own synthesizer); every test compared; the fused answers. ``settle_share``: the
-    share of the tests after which ``settled`` runs too (it builds a fused skip's state into
-    plain buffers: ``skipfused.plain``); reading ``synth.state`` only builds a copy, so with
-    a small share the fused skips run on rows moved past the entries in use, one after the
-    other (``Held.ends``)."""
+    share of the skipped tests after which the states are compared and ``settled`` runs
+    (reading a fused skip's state builds it: its held buffers made plain CSR in place,
+    ``skipfused.Pending``); with a small share the fused skips run one after the other on
+    rows moved past the entries in use (``Held.ends``), and the last ones are compared."""
     rng, _rule, counts, make, _, _ = chain_start(seed, True)
     when = np.random.default_rng(seed + 1000)
     synths = [make(), make()]
     for s in synths:
         s.run(counts)
     skippers = [Counting(True), Counting(False)]
-    for _ in range(steps):
+    for step in range(steps):
         counts, rows = add_counts(counts, rng, int(rng.integers(1, 4)))
         new = rows_of(estimate(counts), np.array(sorted(rows)))
         checks = [k.check_rows(s, new) for k, s in zip(skippers, synths, strict=True)]
         _same_check(*checks)
+        if checks[0].fixed and step < steps - 1 and when.random() >= settle_share:
+            continue  # (the fused skipper's state not read: the next skip moves rows again)
         _same_state(synths[0].state, synths[1].state)  # type: ignore[arg-type]
         held = [k._held for k in skippers]
         assert (held[0] is None) == (held[1] is None)
@@ -110,8 +112,6 @@ def lockstep(seed: int, steps: int = 8, settle_share: float = 1.0) -> int:
             assert len(held[0].added) == len(held[1].added)
             for x, y in zip(held[0].added, held[1].added, strict=True):
                 assert np.array_equal(x[0], y[0]) and np.array_equal(x[1], y[1])
-        if checks[0].fixed and when.random() >= settle_share:
-            continue
         states = [k.settled(s) for k, s in zip(skippers, synths, strict=True)]
         assert states[0] is not None and states[1] is not None
         for name in ("shielded", "allowed"):  # what settle gives from the held work
@@ -131,22 +131,26 @@ def test_fused_tests_equal_the_stages() -> None:
 
 def test_fused_chains_with_moved_rows_equal_the_stages(monkeypatch: pytest.MonkeyPatch) -> None:
     """Fused skips one after the other on buffers with gaps (rows that grew moved past the
-    entries in use, ``Held.ends``; settled only now and then), with room for a few moves
-    only (``absorb.ROOM``: out of room, the stages run on the state built), equal the stages
-    bit for bit; the states read in between are built plain CSR (``skipfused.Pending``)."""
-    moved = []
-    relocate = skipfused._pending
+    entries in use, ``Held.ends``; the fused skipper's state read and settled only now and
+    then), with room for a few moves only (``absorb.ROOM``: out of room, the stages run on
+    the state built), equal the stages bit for bit; the states read in between are built
+    plain CSR (``skipfused.Pending``)."""
+    kernel: Any = online()
+    on_gaps = [0]
 
-    def pending(state: Any, held: Any, template: Any) -> Any:
-        ends = held.ends
-        moved.append(any(not np.array_equal(e, p[1:]) for e, p in zip(
-            ends, (held.buffers.mdp[0], held.buffers.product[0], held.buffers.reverse[0]),
-            strict=True)))  # fmt: skip
-        return relocate(state, held, template)
+    class Spy:
+        def __getattr__(self, name: str) -> Any:
+            return getattr(kernel, name)
 
-    monkeypatch.setattr(skipfused, "_pending", pending)
+        def skip_absorb(self, ins: Any, work: Any, params: Any) -> Any:
+            pointers = (ins[0], ins[14], ins[19])
+            on_gaps[0] += any(not np.array_equal(e, p[1:]) for e, p in zip(
+                ins[28:31], pointers, strict=True))  # fmt: skip
+            return kernel.skip_absorb(ins, work, params)
+
+    monkeypatch.setattr(skipunbounded, "online", lambda: Spy())
     answered = sum(lockstep(seed, steps=14, settle_share=0.2) for seed in range(40))
-    assert answered > 40 and sum(moved) > 20  # (fused chains that moved rows)
+    assert answered > 40 and on_gaps[0] > 50  # (fused skips on rows moved by earlier ones)
 
 
 def test_online_walks_equal_with_and_without_the_fused_call(

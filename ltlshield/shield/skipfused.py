@@ -16,6 +16,17 @@ objects the absorbed state consists of. The arithmetic is the stages' own (the k
 the same C passes in the same order), so the absorbed state, its ``Held`` and the ``Check``
 are those the four stages give, bit for bit (tests/test_skip_fused.py).
 
+Rows that grow are not made room for: in a CSR array every later row would move (at
+300 000 MiniGrid steps ~1 MB per skip for the MDP, the product and the reverse graph, 727 of
+784 skips gain successors). The fused call writes a row that grows past the entries in use
+instead and keeps the rows' ends apart (``Held.ends``: a layout with gaps, row r is
+``[ptr[r], end[r])``), so only the rewritten rows are written. No reader but
+``skip_absorb`` knows that layout, so the state a fused skip installs is a ``Pending`` one:
+its ``product`` and ``reverse`` are built on first read (``_online.gap_compact``: the held
+buffers made plain CSR where they lie, one pass that moves what the skips since did not),
+and ``OnlineSkipper`` builds it before the stages, ``settle`` and ``retable``
+(``plain``). Between two re-syntheses (~8 skips at 300 000 steps) the rows move once.
+
 It answers only when the outcome is one of: skipped and absorbed, or a reason to give up
 that the stages give before writing anything. Otherwise — a decision changes (the
 re-synthesis, or ``check_rows(finish=True)``'s re-tabling, needs the stages' ``Check.rows``),
