@@ -51,7 +51,9 @@ copying the CSR arrays. ~0.25 ms at 7 400 product states (MiniGrid), ~0.9 ms wit
 a few ms at 10^5 (docs/solver.md, "Absorbing a skip"; docs/shield.md, "Skip tests, seventh
 session"). On ``OnlineSkipper``'s common path (finite horizons) ``apply_rows`` and
 ``absorb_deferred`` run fused with the skip test in one compiled call, which gives the same
-state and ``Held`` (shield/skipfused.py; docs/shield.md, "Skip tests, ninth session").
+state and ``Held`` (shield/skipfused.py; docs/shield.md, "Skip tests, ninth session"); there
+rows that grow are written past the entries in use (``Held.ends``) and the state is built
+plain CSR when read ("Skip tests, tenth session").
 """
 
 from __future__ import annotations
