@@ -3829,6 +3829,9 @@ done:
     free(out_j);
     free(out_w);
     free(row);
+    return result;
+}
+
 /* ------------------------------------------------------------------ rows with gaps */
 
 /* rewrite_inplace on a layout with gaps (skip_absorb): row r of the CSR is [ptr[r], end[r]),

@@ -266,7 +266,7 @@ def _pending(state: SolverState, held: Held, template: ProductMDP) -> Pending:
     out = object.__new__(Pending)
     fields = vars(out)
     fields.update(vars(state))
-    for name in ("product", "reverse", "_gaps", "_buffers"):
+    for name in ("product", "reverse", "_gaps"):
         fields.pop(name, None)
     fields.update(
         almost_sure=buffers.region, action_mask=buffers.actions.reshape(template.n_states, -1),
@@ -295,6 +295,7 @@ def _build(state: Pending) -> None:
         template, mdp=mdp, row_ptr=p_ptr, succ=p_succ[:m_prod], prob=p_prob[:m_prod]
     )  # fmt: skip
     fields.update(product=product, reverse=(r_ptr, r_rows[:m_rev]))
+    del fields["_gaps"]  # (its fields alone again: replaced() copies them)
 
 
 def _ends(buffers: Buffers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
