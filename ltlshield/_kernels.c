@@ -1761,6 +1761,144 @@ done:
     return result;
 }
 
+/* ---- cone_head: the warm runner's head start of the incremental cone solve --------------- */
+
+/* One certificate of solve/incremental.py's _certify: lo/hi = x -+ shift on order (clipped
+ * to [0, 1]) and x -+ held_error on the held states, x elsewhere; G(lo) >= lo - slack and
+ * G(hi) <= hi + slack on order (Jacobi backups into out).  1 and mid (x, with (lo + hi) / 2
+ * on order) when both hold, 0 when not, -1 on an index out of range. */
+static int head_certify(const Buf *order, const int64_t *ptr, const int64_t *succ,
+                        const double *prob, Py_ssize_t n_actions, const double *x,
+                        const uint8_t *held, Py_ssize_t n, Py_ssize_t nnz, double shift,
+                        double held_error, double slack, double *out, double *lo, double *hi,
+                        double *mid, Py_ssize_t *bad) {
+    Py_ssize_t m = len_of(order);
+    memcpy(lo, x, (size_t)n * sizeof(double));
+    memcpy(hi, x, (size_t)n * sizeof(double));
+    for (Py_ssize_t k = 0; k < m; k++) {
+        int64_t p = at(order, k); /* (checked by the sweep before) */
+        double v = x[p] - shift, w = x[p] + shift;
+        lo[p] = v >= 0.0 ? v : 0.0; /* np.maximum(v, 0.0), np.minimum(w, 1.0) */
+        hi[p] = w <= 1.0 ? w : 1.0;
+    }
+    for (Py_ssize_t p = 0; p < n; p++) {
+        if (!held[p]) continue;
+        double v = x[p] - held_error, w = x[p] + held_error;
+        lo[p] = v >= 0.0 ? v : 0.0;
+        hi[p] = w <= 1.0 ? w : 1.0;
+    }
+    double top;
+    if (sweep64(order, ptr, succ, prob, n_actions, lo, n, nnz, out, &top, bad)) return -1;
+    for (Py_ssize_t k = 0; k < m; k++)
+        if (!(out[k] >= lo[at(order, k)] - slack)) return 0;
+    if (sweep64(order, ptr, succ, prob, n_actions, hi, n, nnz, out, &top, bad)) return -1;
+    for (Py_ssize_t k = 0; k < m; k++)
+        if (!(out[k] <= hi[at(order, k)] + slack)) return 0;
+    memcpy(mid, x, (size_t)n * sizeof(double));
+    for (Py_ssize_t k = 0; k < m; k++) {
+        int64_t p = at(order, k);
+        mid[p] = (lo[p] + hi[p]) / 2.0;
+    }
+    return 1;
+}
+
+static const char cone_head_doc[] =
+    "cone_head(order, row_ptr, succ, prob, n_actions, held, x, shift, held_error, slack,\n"
+    "          threshold, attempts, turns, out, lo, hi, mid) -> (status, used, threshold,\n"
+    "          attempts)\n\n"
+    "Up to `turns` turns of solve/incremental.py's plain cone runner (_cone_runner, not\n"
+    "monotone) in one call: a Jacobi sweep of the states `order` of x in place (max_backup's\n"
+    "sums; x[order] replaced when the largest change is > 0); when that change is <=\n"
+    "threshold, the certificate (_certify: x -+ shift on order, x -+ held_error on the held\n"
+    "states, one Jacobi step each within slack): status 1 and the midpoint in mid; a failed\n"
+    "one spends an attempt and divides the threshold by 16.  status 0: the turns ran out;\n"
+    "2: no attempts left (the runner gives up).  used: the turns made.  The floats are the\n"
+    "Python runner's.  row_ptr, succ, order int64; prob, x, out (>= len(order)), lo, hi, mid\n"
+    "(len(x)) float64; held bool of len(x); indices are range-checked (ValueError).";
+
+static PyObject *cone_head(PyObject *self, PyObject *args) {
+    PyObject *o[11];
+    Py_ssize_t n_actions, attempts, turns;
+    double shift, held_error, slack, threshold;
+    if (!PyArg_ParseTuple(args, "OOOOnOOddddnnOOOO", &o[0], &o[1], &o[2], &o[3], &n_actions,
+                          &o[4], &o[5], &shift, &held_error, &slack, &threshold, &attempts,
+                          &turns, &o[6], &o[7], &o[8], &o[9]))
+        return NULL;
+    Buf order = {0}, ptr = {0}, succ = {0}, prob = {0}, held = {0}, x = {0}, out = {0},
+        lo = {0}, hi = {0}, mid = {0};
+    Arg arrays[] = {
+        {o[0], &order, 'i', 0, "order"}, {o[1], &ptr, 'i', 0, "row_ptr"},
+        {o[2], &succ, 'i', 0, "succ"},   {o[3], &prob, 'd', 0, "prob"},
+        {o[4], &held, 'b', 0, "held"},   {o[5], &x, 'd', 1, "x"},
+        {o[6], &out, 'd', 1, "out"},     {o[7], &lo, 'd', 1, "lo"},
+        {o[8], &hi, 'd', 1, "hi"},       {o[9], &mid, 'd', 1, "mid"},
+    };
+    PyObject *result = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t n = len_of(&x), m = len_of(&order), nnz = len_of(&succ);
+    if (ptr.view.itemsize != 8 || succ.view.itemsize != 8 || order.view.itemsize != 8) {
+        PyErr_SetString(PyExc_TypeError, "cone_head: expected int64 order, row_ptr and succ");
+        goto done;
+    }
+    if (n_actions < 1 || len_of(&ptr) != n * n_actions + 1 || len_of(&prob) != nnz ||
+        len_of(&held) != n || len_of(&out) < m || len_of(&lo) != n || len_of(&hi) != n ||
+        len_of(&mid) != n) {
+        PyErr_SetString(PyExc_ValueError,
+                        "cone_head: expected n_actions >= 1, len(row_ptr) == len(x) * "
+                        "n_actions + 1, len(prob) == len(succ), len(held) == len(lo) == "
+                        "len(hi) == len(mid) == len(x), len(out) >= len(order)");
+        goto done;
+    }
+    int status = 0, rc = 0;
+    Py_ssize_t used = 0, bad = -1;
+    Py_BEGIN_ALLOW_THREADS
+    const int64_t *pp = ptr.view.buf, *sp = succ.view.buf;
+    const double *pr = prob.view.buf;
+    const uint8_t *hv = held.view.buf;
+    double *xv = x.view.buf, *ov = out.view.buf;
+    while (attempts > 0 && used < turns) {
+        double top;
+        if (sweep64(&order, pp, sp, pr, n_actions, xv, n, nnz, ov, &top, &bad)) {
+            rc = -1;
+            break;
+        }
+        double delta = 0.0;
+        for (Py_ssize_t k = 0; k < m; k++) {
+            double c = fabs(ov[k] - xv[at(&order, k)]);
+            if (c > delta || isnan(c)) delta = c;
+        }
+        if (delta > 0.0)
+            for (Py_ssize_t k = 0; k < m; k++) xv[at(&order, k)] = ov[k];
+        used++;
+        if (delta <= threshold) {
+            int ok = head_certify(&order, pp, sp, pr, n_actions, xv, hv, n, nnz, shift,
+                                  held_error, slack, ov, lo.view.buf, hi.view.buf, mid.view.buf,
+                                  &bad);
+            if (ok < 0) {
+                rc = -1;
+                break;
+            }
+            if (ok) {
+                status = 1;
+                break;
+            }
+            attempts--;
+            threshold /= 16.0;
+        }
+    }
+    if (rc == 0 && status == 0 && attempts <= 0) status = 2;
+    Py_END_ALLOW_THREADS
+    if (rc != 0) {
+        PyErr_Format(PyExc_ValueError, "cone_head: index out of range at order[%zd]", bad);
+        goto done;
+    }
+    result = Py_BuildValue("(nndn)", (Py_ssize_t)status, used, threshold, attempts);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
+
 static PyMethodDef methods[] = {
     {"max_backup", (PyCFunction)(void (*)(void))max_backup, METH_VARARGS | METH_KEYWORDS,
      max_backup_doc},
@@ -1776,6 +1914,7 @@ static PyMethodDef methods[] = {
     {"ranked_keys", ranked_keys, METH_VARARGS, ranked_keys_doc},
     {"reach_rows", reach_rows, METH_VARARGS, reach_rows_doc},
     {"band_solve", band_solve, METH_VARARGS, band_solve_doc},
+    {"cone_head", cone_head, METH_VARARGS, cone_head_doc},
     {NULL, NULL, 0, NULL},
 };
 
@@ -1786,3 +1925,4 @@ static struct PyModuleDef module = {
 };
 
 PyMODINIT_FUNC PyInit__kernels(void) { return PyModule_Create(&module); }
+

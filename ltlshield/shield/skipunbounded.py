@@ -118,7 +118,7 @@ from ltlshield.solve.warm import affected_depth
 if TYPE_CHECKING:
     from ltlshield.shield.runtime import ShieldTable
     from ltlshield.shield.synthesis import SolverState, Synthesizer
-    from ltlshield.solve.incremental import IncrementalResult
+    from ltlshield.solve.incremental import ConeValues
 
 __all__ = [
     "CHECK_EVERY",
@@ -550,16 +550,12 @@ class OnlineSkipper(Skipper):
             return check
         if not check.fixed:  # decisions change: absorbed when the new ones are certain
             width = _widths(applied.increment.update.product, check.states,
-                            applied.increment.region, solved.positive,
-                            float(solved.values.error))  # fmt: skip
+                            applied.increment.region, solved.positive, solved.error)  # fmt: skip
             if not (self._finishing and finishable(state, synth.rule, check, width)):
                 return check
-        values = solved.values
-        self._install(
-            synth, state, applied, check.states, check.q,
-            V=np.asarray(values.V, dtype=np.float64), error=float(values.error),
-            positive=solved.positive,
-        )  # fmt: skip
+        # (V: the recomputed states' best Q, 1 on W, as the solve has it: ``absorb``'s own)
+        self._install(synth, state, applied, check.states, check.q, error=solved.error,
+                      positive=solved.positive)  # fmt: skip
         self._failed = None if check.fixed else (synth.state, check.states)
         return replace(check, absorbed=True)
 
@@ -594,14 +590,14 @@ def incremental_fixed(
     applied: Applied,
     rule: Rule,
     tolerance_safe: Callable[[], bool],
-) -> tuple[Check, IncrementalResult | None]:
+) -> tuple[Check, ConeValues | None]:
     """The exact unbounded test: the incremental unbounded solve (solve/incremental.py) of
     the state's model with the new rows (``applied``), from the state's values; fixed when
     every decision of the states it recomputed is the state's, certain within the new
     values' error + ``UNBOUNDED_TOL`` (what a full solve may differ by), and every other
     decision is certain within the stored error + ``UNBOUNDED_TOL`` (``tolerance_safe``:
     their values did not move). ``Check.states``/``q``: the recomputed states and their Q."""
-    from ltlshield.solve.incremental import incremental_unbounded
+    from ltlshield.solve.incremental import cone_of, incremental_cone, incremental_unbounded
     from ltlshield.solve.region_update import update_positive
 
     if rule.robust or rule.horizon is not None:
@@ -622,17 +618,24 @@ def incremental_fixed(
             up.product, up.n_old, state.positive, state.almost_sure, inc.region, up.changed,
             inc.reverse,
         )  # fmt: skip
-    solved = incremental_unbounded(
-        up.product, prev, state.V, state.Q, state.error, region=inc.region,
-        previous_region=state.almost_sure, known=(up.n_old, up.changed), reverse=inc.reverse,
-        positive=positive,
-    )  # fmt: skip
-    if solved is None or solved.affected_states is None:
+    if up.n_old == up.product.n_states:  # (the skip test's case: no product growth)
+        solved = incremental_cone(
+            up.product, state.V, state.error, region=inc.region,
+            previous_region=state.almost_sure, changed=up.changed, reverse=inc.reverse,
+            positive=positive,
+        )  # fmt: skip
+    else:
+        full = incremental_unbounded(
+            up.product, prev, state.V, state.Q, state.error, region=inc.region,
+            previous_region=state.almost_sure, known=(up.n_old, up.changed),
+            reverse=inc.reverse, positive=positive,
+        )  # fmt: skip
+        solved = None if full is None else cone_of(full)
+    if solved is None:
         return _give_up("the incremental solve does not apply (large cone or uncertified)"), None
-    states = np.asarray(solved.affected_states, dtype=np.int64)
-    q_new = np.asarray(solved.values.Q, dtype=np.float64).reshape(-1, n_a)[states]
+    states, q_new = solved.states, solved.Q
     q_old = np.asarray(state.Q, dtype=np.float64).reshape(-1, n_a)[states]
-    width = _widths(up.product, states, inc.region, solved.positive, float(solved.values.error))
+    width = _widths(up.product, states, inc.region, solved.positive, solved.error)
     why = _same_decisions(prev, q_old, q_new, width, states, rule, state.almost_sure)
     check = Check(not why, float("nan"), int(states.size), why, exact=True, states=states, q=q_new)
     return check, solved

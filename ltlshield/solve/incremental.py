@@ -52,12 +52,19 @@ from ltlshield.product import ProductMDP
 from ltlshield.solve import native
 from ltlshield.solve.layout import MIN_CHUNK, Iterator, Layout, make_layout
 from ltlshield.solve.qualitative import positive_region
-from ltlshield.solve.race import Runner, race
+from ltlshield.solve.race import HEAD, Runner, race
 from ltlshield.solve.rows import rows_matvec
 from ltlshield.solve.values import SafetyValues
 from ltlshield.solve.warm import affected_depth, warm_start
 
-__all__ = ["IncrementalResult", "affected_depth", "incremental_unbounded"]
+__all__ = [
+    "ConeValues",
+    "IncrementalResult",
+    "affected_depth",
+    "cone_of",
+    "incremental_cone",
+    "incremental_unbounded",
+]
 
 MAX_SHARE = 0.5  # beyond this share of the iterated states the full solver is faster ...
 MIN_CONE = 4096  # ... when the cone has more states than this
@@ -65,6 +72,7 @@ SLACK = 1e-15  # certification allows this much floating-point rounding (as safe
 POLICY_WAIT = 0  # turns the policy runner waits after the head start (no work)
 POLICY_STEPS = 16  # the policy runner's steps (a solve or, once frozen, a sweep) before it gives up
 KEEP = SLACK / 4  # the policy runner keeps an action no other beats by more than this
+ATTEMPTS = 8  # a sweeping runner's failed certificates before it gives up
 BAND_WORK = 1 << 24  # band_solve up to this many multiply-adds (~10 ms), else scipy's LU
 
 
@@ -113,6 +121,94 @@ def incremental_unbounded(
     if start is None:
         return None
     seeds, V, Q, reverse = start
+    cone = _cone_values(product, V, seeds, region, reverse, positive, previous_error, tol,
+                        max_iterations)  # fmt: skip
+    if cone is None:
+        return None
+    affected = cone.states
+    Q[affected] = cone.Q
+    V[affected] = cone.V
+    V[region] = 1.0
+    V[~cone.positive] = 0.0
+    values = SafetyValues(V, Q, None, cone.iterations, True, cone.error, False, region)
+    return IncrementalResult(
+        values, int(affected.size), cone.iterated, reverse, affected, cone.positive
+    )
+
+
+@dataclass(frozen=True)
+class ConeValues:
+    """What the incremental unbounded solve recomputed (``incremental_cone``): the affected
+    states (int64, ascending), their Q rows and V (1 on W, 0 off the positive region) as
+    ``incremental_unbounded`` writes them, the error, how many states were iterated and the
+    sweeps, the reverse graph and the positive region (kept for the next call). Every other
+    state keeps its previous V and Q."""
+
+    states: np.ndarray
+    Q: np.ndarray
+    V: np.ndarray
+    error: float
+    iterated: int
+    iterations: int
+    reverse: tuple[np.ndarray, np.ndarray]
+    positive: np.ndarray
+
+
+def cone_of(result: IncrementalResult) -> ConeValues | None:
+    """``incremental_unbounded``'s result as ``ConeValues`` (None without its affected
+    states or positive region)."""
+    states, positive = result.affected_states, result.positive
+    if states is None or positive is None:
+        return None
+    values = result.values
+    V = np.asarray(values.V, dtype=np.float64)
+    q = np.asarray(values.Q, dtype=np.float64).reshape(V.shape[0], -1)
+    return ConeValues(
+        np.asarray(states, dtype=np.int64), q[states], V[states],
+        float(values.error), result.iterated, int(values.iterations), result.reverse, positive,
+    )  # fmt: skip
+
+
+def incremental_cone(
+    product: ProductMDP,
+    previous_V: np.ndarray,
+    previous_error: float,
+    *,
+    region: np.ndarray,
+    previous_region: np.ndarray,
+    changed: np.ndarray,
+    reverse: tuple[np.ndarray, np.ndarray],
+    positive: np.ndarray | None = None,
+    tol: float = 1e-10,
+    max_iterations: int = 100_000,
+) -> ConeValues | None:
+    """``incremental_unbounded`` on the same states (``known=(n, changed)``: the product is
+    the previous one with the rows of the ``changed`` states rewritten, nothing appended),
+    returning the recomputed states' values only (``ConeValues``): no copy of V or Q, no
+    pass over all product states but the masks of the seeds and the search (the online skip
+    test's path, shield/skipunbounded.py). Equal to ``incremental_unbounded``'s values on
+    those states; None where it gives None."""
+    V = np.asarray(previous_V, dtype=np.float64)
+    if V.shape[0] != product.n_states or changed.shape[0] != product.n_states:
+        raise ValueError("incremental_cone: expected V and changed of one entry per state")
+    seeds = changed | (np.asarray(previous_region, dtype=bool) != region)
+    return _cone_values(product, V, seeds, region, reverse, positive, previous_error, tol,
+                        max_iterations)  # fmt: skip
+
+
+def _cone_values(
+    product: ProductMDP,
+    V: np.ndarray,
+    seeds: np.ndarray,
+    region: np.ndarray,
+    reverse: tuple[np.ndarray, np.ndarray],
+    positive: np.ndarray | None,
+    previous_error: float,
+    tol: float,
+    max_iterations: int,
+) -> ConeValues | None:
+    """The affected states from the seeds (``seeds``, written), their cone solved from the
+    carried values ``V`` (read only) and their Q rows (module docstring)."""
     n_a = product.n_actions
     if positive is None:
         positive = np.asarray(positive_region(product, region, reverse), dtype=bool)
@@ -134,16 +230,16 @@ def incremental_unbounded(
                              max_iterations)  # fmt: skip
         if solved is None:
             return None
-        y, iterations = solved
+        iterations = solved  # (y holds the cone's values now)
+    q = np.zeros((0, n_a))
+    v = np.zeros(0)
     if affected.size:
         rows = (affected[:, None] * n_a + np.arange(n_a)).ravel()
         q = rows_matvec(product)(rows)(y).reshape(-1, n_a)
-        Q[affected] = q
-        V[affected] = q.max(axis=1)
-    V[region] = 1.0
-    V[~positive] = 0.0
-    values = SafetyValues(V, Q, None, iterations, True, error, False, region)
-    return IncrementalResult(values, int(affected.size), int(U.size), reverse, affected, positive)
+        v = q.max(axis=1)
+        v[region[affected]] = 1.0
+        v[~positive[affected]] = 0.0
+    return ConeValues(affected, q, v, error, int(U.size), iterations, reverse, positive)
 
 
 def _solve_cone(
@@ -155,28 +251,46 @@ def _solve_cone(
     previous_error: float,
     tol: float,
     max_iterations: int,
-) -> tuple[np.ndarray, int] | None:
-    """Gauss-Seidel on U (the others held), then certified bounds (module docstring); the
-    midpoint on U (product order) and the sweeps used, or None. Three runners race
-    (solve/race.py): plain sweeps from the previous values y, monotone ones from 0 on U
-    (below the fixpoint: they cannot stall above it the way a guess of 1 for states that
-    left W can) and policy iteration (``_policy_runner``); the first to certify wins."""
+) -> int | None:
+    """Gauss-Seidel on U (the others held), then certified bounds (module docstring): the
+    midpoint written on U into ``y`` (product order) and the sweeps used, or None. Three
+    runners race (solve/race.py): plain sweeps from the previous values y, monotone ones from
+    0 on U (below the fixpoint: they cannot stall above it the way a guess of 1 for states
+    that left W can) and policy iteration (``_policy_runner``); the first to certify wins.
+    With the compiled kernels the plain runner's head start (``HEAD`` turns alone) is one
+    call (``_Cone.head``: the same sweeps and floats), and the race goes on from there."""
     cone = _Cone(product, U, rank, todo)
     x = cone.vector(y)
     low = x.copy()
     low[cone.states] = 0.0
     exact = x.copy()
+    plain: Runner[np.ndarray] | None = None
+    head, used = HEAD, 0
+    if cone.compiled:  # the plain runner's head start in one call (the same floats and turns)
+        shift = max(tol / 2.0, previous_error)
+        status, used, threshold, attempts, mid = cone.head(
+            x, shift, previous_error, tol / 4.0, ATTEMPTS, min(HEAD, max_iterations)
+        )
+        if status == 1:
+            y[cone.products] = mid[cone.states]
+            return used
+        head = 0  # (done: the race goes on from the turn it stopped at)
+        if status == 0:
+            plain = _cone_runner(cone, x, previous_error, tol, monotone=False,
+                                 attempts=attempts, threshold=threshold)  # fmt: skip
+    else:
+        plain = _cone_runner(cone, x, previous_error, tol, monotone=False)
     runners = [
-        _cone_runner(cone, x, previous_error, tol, monotone=False),
         _cone_runner(cone, low, previous_error, tol, monotone=True),
         _policy_runner(cone, exact, previous_error, tol),
     ]
-    won, iterations = race(runners, max_iterations)
+    if plain is not None:
+        runners.insert(0, plain)
+    won, iterations = race(runners, max_iterations - used, head)
     if won is None:
         return None
-    out = np.array(y, dtype=np.float64)
-    out[cone.products] = won[cone.states]
-    return out, iterations
+    y[cone.products] = won[cone.states]
+    return used + iterations
 
 
 class _Cone:
@@ -235,6 +349,33 @@ class _Cone:
         self.held[m:] = todo[others]
         self._out = np.empty(m)
 
+    @property
+    def compiled(self) -> bool:
+        """Whether the cone works in its local space with the compiled kernels."""
+        return self._kernel is not None
+
+    def head(
+        self,
+        x: np.ndarray,
+        shift: float,
+        previous_error: float,
+        threshold: float,
+        attempts: int,
+        turns: int,
+    ) -> tuple[int, int, float, int, np.ndarray]:
+        """Up to ``turns`` turns of ``_cone_runner`` (plain) from ``x`` (in place) in one
+        compiled call (``_kernels.cone_head``: the same sweeps, floats and certificates):
+        (status, turns made, threshold, attempts left, midpoint); status 1 certified (the
+        midpoint, the cone's space), 0 the turns ran out, 2 the runner gave up."""
+        assert self._kernel is not None
+        n = x.size
+        mid, lo, hi = np.empty(n), np.empty(n), np.empty(n)
+        status, used, threshold, attempts = self._kernel.cone_head(
+            self.states, self.row_ptr, self.succ, self.prob, self.n_actions, self.held, x,
+            shift, previous_error, SLACK, threshold, attempts, turns, self._out, lo, hi, mid,
+        )  # fmt: skip
+        return int(status), int(used), float(threshold), int(attempts), mid
+
     def vector(self, y: np.ndarray) -> np.ndarray:
         """The product-order values ``y`` in the cone's space (a float64 copy)."""
         return np.array(y if self._local is None else y[self._local], dtype=np.float64)
@@ -278,15 +419,17 @@ def _cone_runner(
     tol: float,
     *,
     monotone: bool,
-    attempts: int = 8,
+    attempts: int = ATTEMPTS,
+    threshold: float | None = None,
 ) -> Runner[np.ndarray]:
     """Sweeps over U from ``x`` (in place; ``monotone``: never lowered, from below) until
-    one moves U by at most the threshold; then ``x -+ s`` on U (s = max(tol/2, e)) and ``x
-    -+ e`` on the held states, certified by one Jacobi step each, give the midpoint (product
-    order). ``attempts`` failed certificates, the threshold shrinking 16-fold each: gives up."""
+    one moves U by at most the threshold (default ``tol / 4``); then ``x -+ s`` on U (s =
+    max(tol/2, e)) and ``x -+ e`` on the held states, certified by one Jacobi step each, give
+    the midpoint (product order). ``attempts`` failed certificates, the threshold shrinking
+    16-fold each: gives up. (``attempts``, ``threshold``: where ``_Cone.head`` left off.)"""
     sweep = cone.sweeper()
     shift = max(tol / 2.0, previous_error)  # never below the held states' own error
-    threshold = tol / 4.0
+    threshold = tol / 4.0 if threshold is None else threshold
     while attempts > 0:
         delta = sweep(x, monotone)
         if delta <= threshold:

@@ -1,0 +1,274 @@
+"""The online skip test's path of the incremental unbounded solve (solve/incremental.py):
+``incremental_cone`` (the recomputed states' values only) against ``incremental_unbounded``
+(the same floats, and V/Q unchanged off the states it returns: what lets an absorption
+write only those rows), and the compiled head start of the plain runner
+(``_kernels.cone_head``, ``_Cone.head``) against the Python runner turn for turn, on
+random models; the kernel's input checks."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from test_product_build import action_monitor, bomb_monitor
+from test_solve_warm import add_counts, base_counts
+
+import ltlshield.solve.incremental as incremental
+from ltlshield.mdp.estimate import estimate
+from ltlshield.product import build_product
+from ltlshield.solve import almost_sure_region, native, safety_values
+from ltlshield.solve.qualitative import positive_region
+from ltlshield.solve.rows import reverse_graph
+from ltlshield.solve.warm import carry
+
+kernels = native.kernels()
+needs_kernels = pytest.mark.skipif(kernels is None, reason="compiled kernels not built")
+
+
+def updates(seed: int, steps: int = 6) -> Any:
+    """(new product, region, previous V/Q/error/region, changed states) along count updates
+    that keep the product's states (the skip test's case), each solved in full after."""
+    rng = np.random.default_rng(seed)
+    aut = bomb_monitor() if seed % 2 else action_monitor()
+    counts = base_counts(int(rng.integers(5, 60)), int(rng.integers(1, 4)), seed, 0.1)
+    starts = list(range(len(counts.states)))
+    prev = build_product(aut, estimate(counts), initial_states=starts)
+    r_prev = almost_sure_region(prev)
+    vals = safety_values(prev, None, region=r_prev)
+    for _ in range(steps):
+        counts, _rows = add_counts(counts, rng, int(rng.integers(1, 5)))
+        new = build_product(aut, estimate(counts), initial_states=starts)
+        region = almost_sure_region(new)
+        carried = carry(new, prev, vals.V, vals.Q, region, r_prev)
+        if carried is not None and carried[3] is None:  # the same product states
+            yield new, region, vals, r_prev, carried[0]
+        vals = safety_values(new, None, region=region)
+        prev, r_prev = new, region
+
+
+@pytest.mark.parametrize("seed", range(24))
+def test_incremental_cone_is_incremental_unbounded_on_its_states(seed: int) -> None:
+    seen = 0
+    for new, region, vals, r_prev, changed in updates(seed):
+        reverse = reverse_graph(new)
+        positive = np.asarray(positive_region(new, region, reverse), dtype=bool)
+        full = incremental.incremental_unbounded(
+            new, new, vals.V, vals.Q, vals.error, region=region, previous_region=r_prev,
+            known=(new.n_states, changed.copy()), reverse=reverse, positive=positive,
+        )  # fmt: skip
+        cone = incremental.incremental_cone(
+            new, vals.V, vals.error, region=region, previous_region=r_prev,
+            changed=changed.copy(), reverse=reverse, positive=positive,
+        )  # fmt: skip
+        assert (full is None) == (cone is None)
+        if full is None or cone is None:
+            continue
+        seen += 1
+        states = cone.states
+        assert full.affected_states is not None
+        assert np.array_equal(states, full.affected_states)
+        n_a = new.n_actions
+        q_full = np.asarray(full.values.Q).reshape(-1, n_a)
+        assert np.array_equal(cone.Q, q_full[states])
+        assert np.array_equal(cone.V, np.asarray(full.values.V)[states])
+        assert cone.error == full.values.error and cone.iterated == full.iterated
+        assert cone.iterations == full.values.iterations
+        assert np.array_equal(cone.positive, positive)
+        # off the recomputed states the values are the previous ones, bit for bit
+        off = np.ones(new.n_states, dtype=bool)
+        off[states] = False
+        assert np.array_equal(np.asarray(full.values.V)[off], np.asarray(vals.V)[off])
+        q_prev = np.asarray(vals.Q).reshape(-1, n_a)
+        assert np.array_equal(q_full[off], q_prev[off])
+        # what absorb writes from the cone alone (V: the best Q, 1 on W) is the full V
+        V = np.array(vals.V, dtype=np.float64)
+        V[states] = cone.Q.max(axis=1, initial=0.0)
+        V[states[region[states]]] = 1.0
+        assert np.array_equal(V, np.asarray(full.values.V))
+        assert cone_of_matches(full, cone)
+    assert seen >= 2
+
+
+def cone_of_matches(full: Any, cone: Any) -> bool:
+    conv = incremental.cone_of(full)
+    assert conv is not None
+    return bool(
+        np.array_equal(conv.states, cone.states)
+        and np.array_equal(conv.Q, cone.Q)
+        and np.array_equal(conv.V, cone.V)
+        and conv.error == cone.error
+    )
+
+
+def test_incremental_cone_checks_its_lengths() -> None:
+    new, region, vals, r_prev, changed = next(iter(updates(1)))
+    with pytest.raises(ValueError, match="one entry per state"):
+        incremental.incremental_cone(
+            new, vals.V[:-1], vals.error, region=region, previous_region=r_prev,
+            changed=changed, reverse=reverse_graph(new),
+        )  # fmt: skip
+
+
+def python_cone(cone: Any) -> Any:
+    """``cone`` with the compiled head start switched off (the Python runner alone)."""
+
+    class Plain(type(cone)):  # type: ignore[misc]
+        compiled = False
+
+    cone.__class__ = Plain
+    return cone
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(16))
+def test_compiled_head_is_the_python_runner(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """_solve_cone with and without the compiled head start: the same values, bit for bit,
+    and the same sweep count; the cone's first turns stepped by ``_Cone.head`` with a few
+    turns at a time, then continued by the Python runner, give the Python runner's result
+    at the same turn (certified or given up), also with a tolerance that makes certificates
+    fail (threshold / attempts carried over)."""
+    from ltlshield.solve.warm import affected_depth
+
+    rng = np.random.default_rng(100 + seed)
+    for new, region, vals, _r_prev, changed in updates(seed, 4):
+        reverse = reverse_graph(new)
+        positive = np.asarray(positive_region(new, region, reverse), dtype=bool)
+        todo = positive & ~region
+        seeds = changed | ((np.asarray(vals.V) > 0) != positive)
+        depth = affected_depth(reverse, new.n_actions, seeds, todo)
+        U = np.flatnonzero((depth >= 0) & todo)
+        if not U.size:
+            continue
+        y = np.array(vals.V, dtype=np.float64)
+        y[region], y[~positive] = 1.0, 0.0
+        y[U] = np.clip(y[U] + rng.normal(0, 0.05, U.size), 0.0, 1.0)  # a poor guess too
+        for tol, pe in ((1e-10, float(vals.error)), (1e-16, 0.0)):
+            for head in (incremental.HEAD, 3, 1, 0):  # (short ones: the race goes on after it)
+                a, b = y.copy(), y.copy()
+                monkeypatch.setattr(incremental, "HEAD", head)
+                got = incremental._solve_cone(new, a, U, depth[U], todo, pe, tol, 100_000)
+                cone_b = python_cone(incremental._Cone(new, U, depth[U], todo))
+                assert not cone_b.compiled
+                want = solve_with(cone_b, b, pe, tol, head)
+                assert got == want
+                assert np.array_equal(a, b)
+            for turns in (1, 2, 3, 5, 31):
+                stepped(new, U, depth[U], todo, y, pe, tol, turns)
+            # a loose first threshold: certificates of poor values fail, attempts run out
+            for thr0, att0 in ((0.5, 2), (0.5, 1), (1e-3, 3)):
+                for turns in (1, 2, 7):
+                    stepped(new, U, depth[U], todo, y, pe, tol, turns, thr0, att0)
+
+
+def solve_with(cone: Any, y: np.ndarray, pe: float, tol: float, head: int) -> int | None:
+    """``_solve_cone``'s race on a given cone (the Python head), the values into ``y``."""
+    x = cone.vector(y)
+    low = x.copy()
+    low[cone.states] = 0.0
+    runners = [
+        incremental._cone_runner(cone, x, pe, tol, monotone=False),
+        incremental._cone_runner(cone, low, pe, tol, monotone=True),
+        incremental._policy_runner(cone, x.copy(), pe, tol),
+    ]
+    won, iterations = incremental.race(runners, 100_000, head)
+    if won is None:
+        return None
+    y[cone.products] = won[cone.states]
+    return iterations
+
+
+def stepped(
+    new: Any,
+    U: Any,
+    rank: Any,
+    todo: Any,
+    y: Any,
+    pe: float,
+    tol: float,
+    k: int,
+    thr0: float | None = None,
+    att0: int = incremental.ATTEMPTS,
+) -> None:
+    """The plain runner alone, in Python, against ``_Cone.head`` ``k`` turns at a time
+    (from the threshold ``thr0``, default tol / 4, and ``att0`` attempts)."""
+    ref_cone = incremental._Cone(new, U, rank, todo)
+    x_ref = ref_cone.vector(y)
+    runner = incremental._cone_runner(ref_cone, x_ref, pe, tol, monotone=False, attempts=att0,
+                                      threshold=thr0)  # fmt: skip
+    ref_turns, ref_out = 0, None
+    for out in runner:
+        ref_turns += 1
+        if out is not None:
+            ref_out = out
+            break
+    cone = incremental._Cone(new, U, rank, todo)
+    x = cone.vector(y)
+    shift = max(tol / 2.0, pe)
+    threshold = tol / 4.0 if thr0 is None else thr0
+    attempts, turns, out = att0, 0, None
+    while True:
+        status, used, threshold, attempts, mid = cone.head(x, shift, pe, threshold, attempts, k)
+        turns += used
+        assert used <= k
+        if status == 1:
+            out = mid
+            break
+        if status == 2:
+            break
+        assert status == 0 and used == k
+    assert turns == ref_turns and (out is None) == (ref_out is None)
+    if out is not None and ref_out is not None:
+        assert np.array_equal(out, ref_out)
+    assert np.array_equal(x, x_ref)
+
+
+@needs_kernels
+def test_cone_head_refuses_bad_input() -> None:
+    assert kernels is not None
+    order = np.arange(2, dtype=np.int64)
+    ptr = np.array([0, 1, 2, 2, 2], dtype=np.int64)  # 4 states x 1 action: 0 -> 2, 1 -> 3
+    succ = np.array([2, 3], dtype=np.int64)
+    prob = np.array([0.5, 0.5])
+    held = np.zeros(4, dtype=bool)
+
+    def call(**kw: Any) -> Any:
+        args: dict[str, Any] = dict(
+            order=order, ptr=ptr, succ=succ, prob=prob, n_a=1, held=held, x=np.ones(4),
+            out=np.empty(2), lo=np.empty(4), hi=np.empty(4), mid=np.empty(4),
+        )  # fmt: skip
+        args.update(kw)
+        return kernels.cone_head(
+            args["order"], args["ptr"], args["succ"], args["prob"], args["n_a"], args["held"],
+            args["x"], 1e-10, 0.0, 1e-15, 1e-10, 8, 32, args["out"], args["lo"], args["hi"],
+            args["mid"],
+        )  # fmt: skip
+
+    status, used, _thr, _att = call()
+    assert status == 1 and used >= 1
+    with pytest.raises(ValueError, match="out of range"):
+        call(succ=np.array([2, 4], dtype=np.int64))
+    with pytest.raises(ValueError, match="out of range"):
+        call(succ=np.array([2, -1], dtype=np.int64))
+    with pytest.raises(ValueError, match="out of range"):
+        call(order=np.array([0, 4], dtype=np.int64))
+    with pytest.raises(ValueError, match="out of range"):
+        call(ptr=np.array([0, 1, 3, 2, 2], dtype=np.int64))  # a row past the entries
+    with pytest.raises(ValueError, match="len"):
+        call(ptr=ptr[:-1])
+    with pytest.raises(ValueError, match="len"):
+        call(held=np.zeros(3, dtype=bool))
+    with pytest.raises(ValueError, match="len"):
+        call(out=np.empty(1))
+    with pytest.raises(ValueError, match="len"):
+        call(mid=np.empty(5))
+    with pytest.raises(ValueError, match="len"):
+        call(n_a=0)
+    with pytest.raises(TypeError, match="int64"):
+        call(succ=succ.astype(np.int32))
+    with pytest.raises(TypeError, match="float64"):
+        call(prob=prob.astype(np.float32))
+    with pytest.raises(TypeError, match="writable"):
+        ro = np.ones(4)
+        ro.flags.writeable = False
+        call(x=ro)
