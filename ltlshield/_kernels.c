@@ -1899,6 +1899,197 @@ done:
 }
 
 
+/* ---- policy_greedy / policy_chain: the cone's policy runner on its local rows ------------ */
+
+/* The rows of states 0..m-1 of a cone's local space (row i * n_actions + a): checked once
+ * per call (row pointers in order and within the entries, successors within x). */
+static int local_rows_ok(const int64_t *ptr, Py_ssize_t m, Py_ssize_t n_actions,
+                         const int64_t *succ, Py_ssize_t nnz, Py_ssize_t n) {
+    for (Py_ssize_t r = 0; r < m * n_actions; r++) {
+        int64_t lo = ptr[r], hi = ptr[r + 1];
+        if (lo < 0 || hi < lo || hi > nnz) return 0;
+        for (int64_t j = lo; j < hi; j++)
+            if ((uint64_t)succ[j] >= (uint64_t)n) return 0;
+    }
+    return 1;
+}
+
+static const char policy_greedy_doc[] =
+    "policy_greedy(row_ptr, succ, prob, n_actions, x, choice, have, keep, best) -> bool\n\n"
+    "The policy runner's improvement step (solve/incremental.py, _policy_runner) on a cone's\n"
+    "local space: for each state i < m = len(best), q_a = sum(prob[j] * x[succ[j]]) over row\n"
+    "i * n_actions + a (entry order, from 0.0) and best[i] = the first a of the largest q_a\n"
+    "(numpy's argmax), kept at choice[i] when `have` and q_choice >= q_best - keep.  Returns\n"
+    "whether best differs from choice (True without `have`).  row_ptr, succ, choice, best\n"
+    "int64; prob, x float64; indices are range-checked (ValueError).";
+
+static PyObject *policy_greedy(PyObject *self, PyObject *args) {
+    PyObject *o[7];
+    Py_ssize_t n_actions;
+    int have;
+    double keep;
+    if (!PyArg_ParseTuple(args, "OOOnOOpdO", &o[0], &o[1], &o[2], &n_actions, &o[3], &o[4],
+                          &have, &keep, &o[5]))
+        return NULL;
+    Buf ptr = {0}, succ = {0}, prob = {0}, x = {0}, choice = {0}, best = {0};
+    Arg arrays[] = {
+        {o[0], &ptr, 'i', 0, "row_ptr"}, {o[1], &succ, 'i', 0, "succ"},
+        {o[2], &prob, 'd', 0, "prob"},   {o[3], &x, 'd', 0, "x"},
+        {o[4], &choice, 'i', 0, "choice"}, {o[5], &best, 'i', 1, "best"},
+    };
+    PyObject *result = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    if (ptr.view.itemsize != 8 || succ.view.itemsize != 8 || choice.view.itemsize != 8 ||
+        best.view.itemsize != 8) {
+        PyErr_SetString(PyExc_TypeError,
+                        "policy_greedy: expected int64 row_ptr, succ, choice and best");
+        goto done;
+    }
+    Py_ssize_t m = len_of(&best), n = len_of(&x), nnz = len_of(&succ);
+    if (n_actions < 1 || len_of(&choice) != m || len_of(&prob) != nnz || m > n ||
+        len_of(&ptr) < m * n_actions + 1) {
+        PyErr_SetString(PyExc_ValueError,
+                        "policy_greedy: expected n_actions >= 1, len(choice) == len(best) <= "
+                        "len(x), len(prob) == len(succ), len(row_ptr) > len(best) * n_actions");
+        goto done;
+    }
+    const int64_t *pp = ptr.view.buf, *sp = succ.view.buf, *cv = choice.view.buf;
+    int64_t *bv = best.view.buf;
+    const double *pr = prob.view.buf, *xv = x.view.buf;
+    int ok = 1, changed = !have;
+    Py_BEGIN_ALLOW_THREADS
+    ok = local_rows_ok(pp, m, n_actions, sp, nnz, n);
+    for (Py_ssize_t i = 0; ok && i < m; i++) {
+        int64_t c = have ? cv[i] : 0;
+        if (c < 0 || c >= n_actions) {
+            ok = 0;
+            break;
+        }
+        double bq = 0.0, qc = 0.0;
+        int64_t b = -1;
+        for (Py_ssize_t a = 0; a < n_actions; a++) {
+            double s = 0.0;
+            for (int64_t j = pp[i * n_actions + a]; j < pp[i * n_actions + a + 1]; j++)
+                s += pr[j] * xv[sp[j]];
+            if (b < 0 || (isnan(s) && !isnan(bq)) || s > bq) bq = s, b = a;
+            if (a == c) qc = s;
+        }
+        if (have && qc >= bq - keep) b = c;
+        bv[i] = b;
+        if (have && b != c) changed = 1;
+    }
+    Py_END_ALLOW_THREADS
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "policy_greedy: a row, successor or choice out of range");
+        goto done;
+    }
+    result = PyBool_FromLong(changed);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
+static const char policy_chain_doc[] =
+    "policy_chain(row_ptr, succ, prob, n_actions, x, choice, band_work) -> int\n\n"
+    "The values of the policy `choice` on a cone's states 0..m-1 (m = len(choice)) of its\n"
+    "local space, the others held at x: x = P x + b, P the chosen rows' entries with a\n"
+    "successor < m, b their other entries' prob * x (entry order, from 0.0), solved as\n"
+    "band_solve does it (the band of I - P in this order, no pivoting) and clipped to [0, 1]\n"
+    "into x[0..m-1] (solve/incremental.py, _policy_runner with _solve_chain's band path).\n"
+    "Returns 0 (solved), 1 (the band needs more than band_work multiply-adds) or 2 (a pivot\n"
+    "is not positive or a value not finite); x is written only on 0.  row_ptr, succ, choice\n"
+    "int64; prob, x float64; indices are range-checked (ValueError).";
+
+static PyObject *policy_chain(PyObject *self, PyObject *args) {
+    PyObject *o[5];
+    Py_ssize_t n_actions;
+    double band_work;
+    if (!PyArg_ParseTuple(args, "OOOnOOd", &o[0], &o[1], &o[2], &n_actions, &o[3], &o[4],
+                          &band_work))
+        return NULL;
+    Buf ptr = {0}, succ = {0}, prob = {0}, x = {0}, choice = {0};
+    Arg arrays[] = {
+        {o[0], &ptr, 'i', 0, "row_ptr"}, {o[1], &succ, 'i', 0, "succ"},
+        {o[2], &prob, 'd', 0, "prob"},   {o[3], &x, 'd', 1, "x"},
+        {o[4], &choice, 'i', 0, "choice"},
+    };
+    PyObject *result = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    if (ptr.view.itemsize != 8 || succ.view.itemsize != 8 || choice.view.itemsize != 8) {
+        PyErr_SetString(PyExc_TypeError, "policy_chain: expected int64 row_ptr, succ and choice");
+        goto done;
+    }
+    Py_ssize_t m = len_of(&choice), n = len_of(&x), nnz = len_of(&succ);
+    if (n_actions < 1 || len_of(&prob) != nnz || m > n || len_of(&ptr) < m * n_actions + 1) {
+        PyErr_SetString(PyExc_ValueError,
+                        "policy_chain: expected n_actions >= 1, len(choice) <= len(x), "
+                        "len(prob) == len(succ), len(row_ptr) > len(choice) * n_actions");
+        goto done;
+    }
+    const int64_t *pp = ptr.view.buf, *sp = succ.view.buf, *cv = choice.view.buf;
+    const double *pr = prob.view.buf;
+    double *xv = x.view.buf;
+    int ok = 1, status = 0;
+    Py_ssize_t kl = 0, ku = 0;
+    Py_BEGIN_ALLOW_THREADS
+    ok = local_rows_ok(pp, m, n_actions, sp, nnz, n);
+    for (Py_ssize_t i = 0; ok && i < m; i++) {
+        if (cv[i] < 0 || cv[i] >= n_actions) {
+            ok = 0;
+            break;
+        }
+        int64_t r = i * n_actions + cv[i];
+        for (int64_t j = pp[r]; j < pp[r + 1]; j++) {
+            if (sp[j] >= m) continue;
+            Py_ssize_t d = (Py_ssize_t)(i - sp[j]);
+            if (d > kl) kl = d;
+            if (-d > ku) ku = -d;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "policy_chain: a row, successor or choice out of range");
+        goto done;
+    }
+    if ((double)m * (double)(kl + 1) * (double)(ku + 1) > band_work) {
+        result = PyLong_FromLong(1);
+        goto done;
+    }
+    Py_ssize_t w = kl + ku + 1;
+    double *a = m ? calloc((size_t)m * (size_t)w, sizeof(double)) : NULL;
+    double *sol = m ? malloc((size_t)m * sizeof(double)) : NULL;
+    if (m && (!a || !sol)) {
+        free(a), free(sol);
+        PyErr_NoMemory();
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < m; i++) {
+        int64_t r = i * n_actions + cv[i];
+        double s = 0.0;
+        for (int64_t j = pp[r]; j < pp[r + 1]; j++)
+            if (sp[j] >= m) s += pr[j] * xv[sp[j]];
+        sol[i] = s;
+        a[i * w + kl] = 1.0;
+    }
+    for (Py_ssize_t i = 0; i < m; i++) {
+        int64_t r = i * n_actions + cv[i];
+        for (int64_t j = pp[r]; j < pp[r + 1]; j++)
+            if (sp[j] < m) a[i * w + (sp[j] - i) + kl] -= pr[j];
+    }
+    status = m ? (band_loop(m, kl, ku, a, sol) ? 2 : 0) : 0;
+    if (status == 0)
+        for (Py_ssize_t i = 0; i < m; i++)
+            xv[i] = sol[i] < 0.0 ? 0.0 : (sol[i] > 1.0 ? 1.0 : sol[i]); /* np.clip */
+    Py_END_ALLOW_THREADS
+    free(a), free(sol);
+    result = PyLong_FromLong(status);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
+
 static PyMethodDef methods[] = {
     {"max_backup", (PyCFunction)(void (*)(void))max_backup, METH_VARARGS | METH_KEYWORDS,
      max_backup_doc},
@@ -1915,6 +2106,8 @@ static PyMethodDef methods[] = {
     {"reach_rows", reach_rows, METH_VARARGS, reach_rows_doc},
     {"band_solve", band_solve, METH_VARARGS, band_solve_doc},
     {"cone_head", cone_head, METH_VARARGS, cone_head_doc},
+    {"policy_greedy", policy_greedy, METH_VARARGS, policy_greedy_doc},
+    {"policy_chain", policy_chain, METH_VARARGS, policy_chain_doc},
     {NULL, NULL, 0, NULL},
 };
 

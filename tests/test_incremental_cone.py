@@ -272,3 +272,94 @@ def test_cone_head_refuses_bad_input() -> None:
         ro = np.ones(4)
         ro.flags.writeable = False
         call(x=ro)
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(12))
+def test_compiled_policy_runner_is_the_numpy_one(
+    seed: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``_policy_runner`` on a compiled cone (``policy_greedy``, ``policy_chain``,
+    ``_Cone.settled``) against its numpy steps on the same cone: the same x after every
+    step and the same result at the same step, from poor guesses; with ``BAND_WORK`` = 0
+    both solve every chain by scipy's LU."""
+    pytest.importorskip("scipy")
+    from ltlshield.solve.warm import affected_depth
+
+    rng = np.random.default_rng(200 + seed)
+    for band_work in (incremental.BAND_WORK, 0):
+        monkeypatch.setattr(incremental, "BAND_WORK", band_work)
+        for new, region, vals, _r_prev, changed in updates(seed, 6):
+            reverse = reverse_graph(new)
+            positive = np.asarray(positive_region(new, region, reverse), dtype=bool)
+            todo = positive & ~region
+            depth = affected_depth(reverse, new.n_actions, changed, todo)
+            U = np.flatnonzero((depth >= 0) & todo)
+            if not U.size:
+                continue
+            y = np.array(vals.V, dtype=np.float64)
+            y[region], y[~positive] = 1.0, 0.0
+            y[U] = rng.random(U.size)
+            pe = float(vals.error)
+            a_cone = incremental._Cone(new, U, depth[U], todo)
+            b_cone = python_cone(incremental._Cone(new, U, depth[U], todo))
+            assert a_cone.compiled and not b_cone.compiled
+            xa, xb = a_cone.vector(y), b_cone.vector(y)
+            ra = incremental._policy_runner(a_cone, xa, pe, 1e-10)
+            rb = incremental._policy_runner(b_cone, xb, pe, 1e-10)
+            for out_a in ra:
+                out_b = next(rb)
+                assert np.array_equal(xa, xb)
+                assert (out_a is None) == (out_b is None)
+                if out_a is not None:
+                    assert np.array_equal(out_a, out_b)
+                    break
+            else:
+                with pytest.raises(StopIteration):
+                    next(rb)
+
+
+@needs_kernels
+def test_policy_kernels_refuse_bad_input() -> None:
+    assert kernels is not None
+    ptr = np.array([0, 1, 2, 2, 2], dtype=np.int64)  # local rows: 2 states x 2 actions
+    succ = np.array([1, 2], dtype=np.int64)
+    prob = np.array([0.5, 0.5])
+    x, choice, best = np.ones(3), np.zeros(2, dtype=np.int64), np.empty(2, dtype=np.int64)
+    assert kernels.policy_greedy(ptr, succ, prob, 2, x, choice, False, 0.0, best)
+    assert best.tolist() == [0, 0]
+    assert not kernels.policy_greedy(ptr, succ, prob, 2, x, choice, True, 0.0, best)
+    assert kernels.policy_chain(ptr, succ, prob, 2, x.copy(), choice, 1e9) == 0
+    assert kernels.policy_chain(ptr, succ, prob, 2, x.copy(), choice, 0.0) == 1  # too wide
+    loop = np.array([0, 1, 1, 2, 2], dtype=np.int64)  # 0 <-> 1 with weight 1: singular
+    ones = np.ones(2)
+    y = x.copy()
+    assert kernels.policy_chain(loop, np.array([1, 0], dtype=np.int64), ones, 2, y, choice,
+                                1e9) == 2  # fmt: skip
+    assert np.array_equal(y, x)  # (not written)
+    for fn in (kernels.policy_greedy, kernels.policy_chain):
+        extra: tuple[Any, ...] = (False, 0.0, best) if fn is kernels.policy_greedy else (1e9,)
+        with pytest.raises(ValueError, match="out of range"):
+            fn(ptr, np.array([1, 3], dtype=np.int64), prob, 2, x, choice, *extra)
+        with pytest.raises(ValueError, match="out of range"):
+            fn(ptr, np.array([1, -2], dtype=np.int64), prob, 2, x, choice, *extra)
+        with pytest.raises(ValueError, match="out of range"):
+            fn(np.array([0, 1, 3, 2, 2], dtype=np.int64), succ, prob, 2, x, choice, *extra)
+        with pytest.raises(ValueError, match="len"):
+            fn(ptr[:3], succ, prob, 2, x, choice, *extra)
+        with pytest.raises(ValueError, match="len"):
+            fn(ptr, succ, prob[:1], 2, x, choice, *extra)
+        with pytest.raises(ValueError, match="n_actions"):
+            fn(ptr, succ, prob, 0, x, choice, *extra)
+        with pytest.raises(TypeError, match="int64"):
+            fn(ptr, succ.astype(np.int32), prob, 2, x, choice, *extra)
+    with pytest.raises(ValueError, match="out of range"):  # a choice past the actions
+        kernels.policy_greedy(ptr, succ, prob, 2, x, np.array([0, 2]), True, 0.0, best)
+    with pytest.raises(ValueError, match="out of range"):
+        kernels.policy_chain(ptr, succ, prob, 2, x, np.array([0, -1]), 1e9)
+    with pytest.raises(ValueError, match="len"):
+        kernels.policy_greedy(ptr, succ, prob, 2, x, choice[:1], False, 0.0, best)
+    with pytest.raises(TypeError, match="writable"):
+        ro = np.ones(3)
+        ro.flags.writeable = False
+        kernels.policy_chain(ptr, succ, prob, 2, ro, choice, 1e9)

@@ -349,6 +349,12 @@ class _Cone:
         self.held[m:] = todo[others]
         self._out = np.empty(m)
 
+    def settled(self, x: np.ndarray, shift: float, previous_error: float) -> np.ndarray | None:
+        """One sweep of ``x`` (in place, plain) and the certificate (``_certify``): the
+        midpoint or None, in one compiled call (``cone_head`` for one turn, any change)."""
+        status, _used, _thr, _att, mid = self.head(x, shift, previous_error, np.inf, 1, 1)
+        return mid if status == 1 else None
+
     @property
     def compiled(self) -> bool:
         """Whether the cone works in its local space with the compiled kernels."""
@@ -470,6 +476,11 @@ def _policy_runner(
     steps (default ``POLICY_STEPS``) without a certificate: gives up."""
     for _ in range(POLICY_WAIT if wait is None else wait):  # the sweeping runners may finish
         yield None
+    steps = POLICY_STEPS if attempts is None else attempts
+    if cone.compiled:
+        yield from _policy_compiled(cone, x, max(tol / 2.0, previous_error), previous_error,
+                                    steps)  # fmt: skip
+        return
     n_a = cone.n_actions
     t = cone.states[np.argsort(cone.products, kind="stable")]  # U in product order: the
     m = t.size  # chain's band is narrow there (``_solve_chain``), the same in either space
@@ -485,7 +496,7 @@ def _policy_runner(
     choice: np.ndarray | None = None
     solved: set[bytes] = set()  # the policies solved so far
     frozen = False  # a policy came back (rounding-level gains): only sweeps from here on
-    for _ in range(POLICY_STEPS if attempts is None else attempts):
+    for _ in range(steps):
         q = np.bincount(owner, prob * x[succ], minlength=m * n_a).reshape(m, n_a)
         best = q.argmax(axis=1)
         if choice is not None:  # the policy stays where no action is better beyond rounding
@@ -509,6 +520,54 @@ def _policy_runner(
             yield mid
             return
         yield None
+
+
+def _policy_compiled(
+    cone: _Cone, x: np.ndarray, shift: float, previous_error: float, steps: int
+) -> Runner[np.ndarray]:
+    """``_policy_runner`` on a compiled cone (its local space: U is 0..m-1, in product
+    order) by kernels: ``policy_greedy`` (the greedy step with ``KEEP``), ``policy_chain``
+    (the chosen rows' chain solved on its band, as ``_solve_chain``'s band path; scipy's
+    solve when the band is too wide or a pivot fails, as there) and ``_Cone.settled`` (the
+    sweep and the certificate). The same policies, floats and turns as the numpy runner."""
+    kernel = cone._kernel
+    assert kernel is not None
+    n_a, m = cone.n_actions, cone.states.size
+    ptr, succ, prob = cone.row_ptr, cone.succ, cone.prob
+    choice, best = np.zeros(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    have = False
+    solved: set[bytes] = set()  # the policies solved so far
+    frozen = False  # a policy came back (rounding-level gains): only sweeps from here on
+    for _ in range(steps):
+        changed = kernel.policy_greedy(ptr, succ, prob, n_a, x, choice, have, KEEP, best)
+        if not frozen and changed:
+            key = best.tobytes()
+            frozen = key in solved
+            solved.add(key)
+            choice[:] = best
+            have = True
+            if kernel.policy_chain(ptr, succ, prob, n_a, x, choice, float(BAND_WORK)) != 0:
+                sol = _chain_of(cone, x, choice)  # (scipy's solve, as _solve_chain's)
+                if sol is None:
+                    return
+                x[:m] = np.clip(sol, 0.0, 1.0)
+        mid = cone.settled(x, shift, previous_error)
+        if mid is not None:
+            yield mid
+            return
+        yield None
+
+
+def _chain_of(cone: _Cone, x: np.ndarray, choice: np.ndarray) -> np.ndarray | None:
+    """``_solve_chain`` of the policy ``choice`` on a compiled cone (U = 0..m-1): the
+    chosen rows' entries inside U as the matrix, the others' ``prob * x`` as b."""
+    m, n_a = choice.size, cone.n_actions
+    at, length = entries_of_rows(cone.row_ptr, np.arange(m) * n_a + choice)
+    col, p = cone.succ[at], cone.prob[at]
+    row = np.repeat(np.arange(m), length)
+    inside = col < m
+    b = np.bincount(row[~inside], p[~inside] * x[col[~inside]], minlength=m)
+    return _solve_chain(m, row[inside], col[inside], p[inside], b)
 
 
 def _solve_chain(
