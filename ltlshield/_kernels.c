@@ -2090,6 +2090,128 @@ done:
 }
 
 
+/* ---- cone_local: the incremental cone's local space (solve/incremental.py, _Cone) -------- */
+
+static const char cone_local_doc[] =
+    "cone_local(U, row_ptr, succ, prob, n_actions, todo, local, ptr, lsucc, lprob, held) -> int\n\n"
+    "The local space of the cone U (int64, strictly ascending product states; len(todo) the\n"
+    "product's states): local[0:m] = U, then the other successors of U's rows in ascending\n"
+    "order; lsucc/lprob the entries of U's rows (in their order) with successors as local\n"
+    "indices, ptr their row pointers (local state i's row a is i * n_actions + a; the other\n"
+    "states' rows empty), held[i] = todo[local[i]] for i >= m (0 on U).  Returns L, the local\n"
+    "states (ptr's first L * n_actions + 1 entries are written).  The buffers need room for\n"
+    "e = the entries of U's rows: lsucc, lprob e; local, held m + e; ptr (m + e) * n_actions\n"
+    "+ 1.  row_ptr, U, local, ptr, lsucc int64; succ int32 or int64; prob, lprob float64;\n"
+    "todo, held bool; indices are range-checked (ValueError).";
+
+static PyObject *cone_local(PyObject *self, PyObject *args) {
+    PyObject *o[10];
+    Py_ssize_t n_actions;
+    if (!PyArg_ParseTuple(args, "OOOOnOOOOOO", &o[0], &o[1], &o[2], &o[3], &n_actions, &o[4],
+                          &o[5], &o[6], &o[7], &o[8], &o[9]))
+        return NULL;
+    Buf U = {0}, ptr = {0}, succ = {0}, prob = {0}, todo = {0}, local = {0}, lptr = {0},
+        lsucc = {0}, lprob = {0}, held = {0};
+    Arg arrays[] = {
+        {o[0], &U, 'i', 0, "U"},           {o[1], &ptr, 'i', 0, "row_ptr"},
+        {o[2], &succ, 'i', 0, "succ"},     {o[3], &prob, 'd', 0, "prob"},
+        {o[4], &todo, 'b', 0, "todo"},     {o[5], &local, 'i', 1, "local"},
+        {o[6], &lptr, 'i', 1, "ptr"},      {o[7], &lsucc, 'i', 1, "lsucc"},
+        {o[8], &lprob, 'd', 1, "lprob"},   {o[9], &held, 'b', 1, "held"},
+    };
+    PyObject *result = NULL;
+    int64_t *mark = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    if (U.view.itemsize != 8 || ptr.view.itemsize != 8 || local.view.itemsize != 8 ||
+        lptr.view.itemsize != 8 || lsucc.view.itemsize != 8) {
+        PyErr_SetString(PyExc_TypeError,
+                        "cone_local: expected int64 U, row_ptr, local, ptr and lsucc");
+        goto done;
+    }
+    Py_ssize_t m = len_of(&U), n = len_of(&todo), nnz = len_of(&succ);
+    if (n_actions < 1 || len_of(&ptr) != n * n_actions + 1 || len_of(&prob) != nnz) {
+        PyErr_SetString(PyExc_ValueError,
+                        "cone_local: expected n_actions >= 1, len(row_ptr) == len(todo) * "
+                        "n_actions + 1, len(prob) == len(succ)");
+        goto done;
+    }
+    const int64_t *uv = U.view.buf, *pp = ptr.view.buf;
+    const double *pr = prob.view.buf;
+    const uint8_t *tv = todo.view.buf;
+    int64_t *lv = local.view.buf, *lp = lptr.view.buf, *ls = lsucc.view.buf;
+    double *lq = lprob.view.buf;
+    uint8_t *hv = held.view.buf;
+    int bad = 0;
+    Py_ssize_t e = 0;
+    for (Py_ssize_t i = 0; i < m && !bad; i++) { /* the states, their rows, the entries */
+        if (uv[i] < 0 || uv[i] >= n || (i && uv[i] <= uv[i - 1])) {
+            bad = 1;
+            break;
+        }
+        int64_t lo = pp[uv[i] * n_actions], hi = pp[(uv[i] + 1) * n_actions];
+        for (Py_ssize_t a = 0; a < n_actions; a++) {
+            int64_t r0 = pp[uv[i] * n_actions + a], r1 = pp[uv[i] * n_actions + a + 1];
+            if (r0 < 0 || r1 < r0 || r1 > nnz) bad = 1;
+        }
+        if (!bad) e += (Py_ssize_t)(hi - lo);
+    }
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "cone_local: U not strictly ascending product states, or a row out of "
+                        "range");
+        goto done;
+    }
+    if (len_of(&lsucc) < e || len_of(&lprob) < e || len_of(&local) < m + e ||
+        len_of(&held) < m + e || len_of(&lptr) < (m + e) * n_actions + 1) {
+        PyErr_SetString(PyExc_ValueError, "cone_local: an output buffer is too short");
+        goto done;
+    }
+    mark = malloc((size_t)(n > 0 ? n : 1) * sizeof(int64_t));
+    if (!mark) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    Py_ssize_t L = m;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t p = 0; p < n; p++) mark[p] = -1;
+    for (Py_ssize_t i = 0; i < m; i++) mark[uv[i]] = i, lv[i] = uv[i], hv[i] = 0;
+    for (Py_ssize_t i = 0; i < m && !bad; i++) {
+        for (int64_t j = pp[uv[i] * n_actions]; j < pp[(uv[i] + 1) * n_actions]; j++) {
+            int64_t s = at(&succ, j);
+            if (s < 0 || s >= n) {
+                bad = 1;
+                break;
+            }
+            if (mark[s] == -1) mark[s] = -2;
+        }
+    }
+    if (!bad) {
+        for (Py_ssize_t p = 0; p < n; p++) /* the other successors, ascending */
+            if (mark[p] == -2) mark[p] = L, lv[L] = p, hv[L] = tv[p] != 0, L++;
+        Py_ssize_t k = 0;
+        lp[0] = 0;
+        for (Py_ssize_t i = 0; i < m; i++)
+            for (Py_ssize_t a = 0; a < n_actions; a++) {
+                int64_t r = uv[i] * n_actions + a;
+                for (int64_t j = pp[r]; j < pp[r + 1]; j++, k++)
+                    ls[k] = mark[at(&succ, j)], lq[k] = pr[j];
+                lp[i * n_actions + a + 1] = k;
+            }
+        for (Py_ssize_t r = m * n_actions + 1; r <= L * n_actions; r++) lp[r] = k;
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, "cone_local: a successor out of range");
+        goto done;
+    }
+    result = PyLong_FromSsize_t(L);
+done:
+    free(mark);
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
+
 static PyMethodDef methods[] = {
     {"max_backup", (PyCFunction)(void (*)(void))max_backup, METH_VARARGS | METH_KEYWORDS,
      max_backup_doc},
@@ -2108,6 +2230,7 @@ static PyMethodDef methods[] = {
     {"cone_head", cone_head, METH_VARARGS, cone_head_doc},
     {"policy_greedy", policy_greedy, METH_VARARGS, policy_greedy_doc},
     {"policy_chain", policy_chain, METH_VARARGS, policy_chain_doc},
+    {"cone_local", cone_local, METH_VARARGS, cone_local_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -363,3 +363,108 @@ def test_policy_kernels_refuse_bad_input() -> None:
         ro = np.ones(3)
         ro.flags.writeable = False
         kernels.policy_chain(ptr, succ, prob, 2, ro, choice, 1e9)
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(8))
+def test_compiled_local_space_is_the_numpy_one(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``_Cone``'s local space by ``cone_local`` against its numpy lines: the same arrays
+    (local states, row pointers, entries, held marks) on random cones of random products,
+    with int32 and int64 successors."""
+    from ltlshield.automata.translate import translate
+    from ltlshield.mdp.generate import random_mdp
+
+    rng = np.random.default_rng(300 + seed)
+    mdp = random_mdp(int(rng.integers(5, 80)), int(rng.integers(1, 4)), seed=seed,
+                     props=("bad",), label_density=0.2)  # fmt: skip
+    product = build_product(translate("G !(bad & X bad)"), mdp)
+    for share in (0.05, 0.3, 1.0):
+        U = np.flatnonzero(rng.random(product.n_states) < share)
+        if not U.size:
+            continue
+        rank = rng.integers(0, 5, size=U.size)
+        todo = rng.random(product.n_states) < 0.7
+        got = incremental._Cone(product, U, rank, todo)
+        monkeypatch.setattr(incremental._Cone, "_local_compiled", lambda *a: False)
+        want = incremental._Cone(product, U, rank, todo)
+        monkeypatch.undo()
+        for name in ("_local", "row_ptr", "succ", "prob", "held", "states", "products"):
+            a, b = getattr(got, name), getattr(want, name)
+            assert a.dtype == b.dtype and np.array_equal(a, b), name
+        wide = product.succ.astype(np.int64)
+        assert kernels is not None
+        m, e = U.size, got.succ.size
+        n_a = product.n_actions
+        out = [np.empty(m + e, np.int64), np.empty((m + e) * n_a + 1, np.int64),
+               np.empty(e, np.int64), np.empty(e), np.empty(m + e, bool)]  # fmt: skip
+        size = kernels.cone_local(U, product.row_ptr, wide, product.prob, n_a, todo, *out)
+        assert size == got._local.size and np.array_equal(out[2], got.succ)
+
+
+@needs_kernels
+def test_cone_local_refuses_bad_input() -> None:
+    assert kernels is not None
+    ptr = np.array([0, 1, 2, 2], dtype=np.int64)  # 3 states x 1 action: 0 -> 1, 1 -> 2
+    succ = np.array([1, 2], dtype=np.int64)
+    prob = np.ones(2)
+    todo = np.ones(3, dtype=bool)
+
+    def call(U: Any, ptr: Any = ptr, succ: Any = succ, room: int = 0, **kw: Any) -> Any:
+        k = 8 + room
+        bufs = [np.empty(k, np.int64), np.empty(k + 1, np.int64), np.empty(k, np.int64),
+                np.empty(k), np.empty(k, bool)]  # fmt: skip
+        bufs = [b[: max(0, b.size + room - 8)] if room < 0 else b for b in bufs]
+        return kernels.cone_local(np.asarray(U, np.int64), ptr, succ, kw.get("prob", prob), 1,
+                                  kw.get("todo", todo), *bufs)  # fmt: skip
+
+    assert call([0]) == 2 and call([0, 1]) == 3 and call([]) == 0
+    with pytest.raises(ValueError, match="ascending"):
+        call([1, 0])
+    with pytest.raises(ValueError, match="ascending"):
+        call([0, 0])
+    with pytest.raises(ValueError, match="ascending"):
+        call([3])
+    with pytest.raises(ValueError, match="ascending"):
+        call([-1])
+    with pytest.raises(ValueError, match="range"):
+        call([0], ptr=np.array([0, 3, 2, 2], dtype=np.int64))
+    with pytest.raises(ValueError, match="successor"):
+        call([0], succ=np.array([3, 2], dtype=np.int64))
+    with pytest.raises(ValueError, match="successor"):
+        call([1], succ=np.array([1, -1], dtype=np.int32))
+    with pytest.raises(ValueError, match="too short"):
+        call([0, 1], room=-7)
+    with pytest.raises(ValueError, match="len"):
+        call([0], ptr=ptr[:-1])
+    with pytest.raises(ValueError, match="len"):
+        call([0], prob=np.ones(1))
+    with pytest.raises(TypeError, match="bool"):
+        call([0], todo=np.ones(3))
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(8))
+def test_compiled_positive_region_and_rows(seed: int) -> None:
+    """``_positive`` (one backward search) is ``positive_region``, and ``_rows_q`` (one
+    ``warm_sweeps`` call) is ``rows_matvec``'s floats, with the kernels on and off."""
+    from ltlshield.solve.rows import rows_matvec
+
+    rng = np.random.default_rng(400 + seed)
+    for new, region, vals, _r_prev, _changed in updates(seed, 3):
+        reverse = reverse_graph(new)
+        want = np.asarray(positive_region(new, region, reverse), dtype=bool)
+        assert np.array_equal(incremental._positive(new, region, reverse), want)
+        other = rng.random(new.n_states) < 0.1  # any set, not only W
+        assert np.array_equal(
+            incremental._positive(new, other, reverse),
+            np.asarray(positive_region(new, other, reverse), dtype=bool),
+        )
+        states = np.flatnonzero(rng.random(new.n_states) < 0.4)
+        y = np.asarray(vals.V, dtype=np.float64) * rng.random(new.n_states)
+        n_a = new.n_actions
+        rows = (states[:, None] * n_a + np.arange(n_a)).ravel()
+        ref = rows_matvec(new)(rows)(y).reshape(-1, n_a)
+        assert np.array_equal(incremental._rows_q(new, states, y), ref)
+        with native.disabled():
+            assert np.array_equal(incremental._positive(new, region, reverse), want)
+            assert np.array_equal(incremental._rows_q(new, states, y), ref)

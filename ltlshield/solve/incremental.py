@@ -51,6 +51,7 @@ from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.product import ProductMDP
 from ltlshield.solve import native
 from ltlshield.solve.layout import MIN_CHUNK, Iterator, Layout, make_layout
+from ltlshield.solve.native import growth, online
 from ltlshield.solve.qualitative import positive_region
 from ltlshield.solve.race import HEAD, Runner, race
 from ltlshield.solve.rows import rows_matvec
@@ -211,7 +212,7 @@ def _cone_values(
     carried values ``V`` (read only) and their Q rows (module docstring)."""
     n_a = product.n_actions
     if positive is None:
-        positive = np.asarray(positive_region(product, region, reverse), dtype=bool)
+        positive = _positive(product, region, reverse)
     seeds |= (V > 0) != positive  # the positive region changed (new states are seeds anyway)
     todo = positive & ~region
     depth = affected_depth(reverse, n_a, seeds, todo)
@@ -234,12 +235,42 @@ def _cone_values(
     q = np.zeros((0, n_a))
     v = np.zeros(0)
     if affected.size:
-        rows = (affected[:, None] * n_a + np.arange(n_a)).ravel()
-        q = rows_matvec(product)(rows)(y).reshape(-1, n_a)
+        q = _rows_q(product, affected, y)
         v = q.max(axis=1)
         v[region[affected]] = 1.0
         v[~positive[affected]] = 0.0
     return ConeValues(affected, q, v, error, int(U.size), iterations, reverse, positive)
+
+
+def _positive(
+    product: ProductMDP, region: np.ndarray, reverse: tuple[np.ndarray, np.ndarray]
+) -> np.ndarray:
+    """``positive_region(product, region, reverse)``: with the compiled kernels one
+    backward search from W over the reverse graph (``affected_depth``, every state
+    expanded: the states with a path into W, the same set)."""
+    if online() is None:
+        return np.asarray(positive_region(product, region, reverse), dtype=bool)
+    return affected_depth(reverse, product.n_actions, np.asarray(region, dtype=bool)) >= 0
+
+
+def _rows_q(product: ProductMDP, states: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(len(states), n_actions): the row sums P y of the states' rows, each summed in entry
+    order from 0.0 (``rows_matvec``'s floats; one ``warm_sweeps`` call without sweeps when
+    the compiled kernels are built)."""
+    n_a = product.n_actions
+    kernel = growth()
+    fits = product.row_ptr.dtype == np.int64 and product.prob.dtype == np.float64
+    if kernel is None or not fits or y.dtype != np.float64:
+        rows = (states[:, None] * n_a + np.arange(n_a)).ravel()
+        return rows_matvec(product)(rows)(y).reshape(-1, n_a)
+    q = np.empty(states.size * n_a)
+    kernel.warm_sweeps(product.row_ptr, np.ascontiguousarray(product.succ),
+                       np.ascontiguousarray(product.prob), n_a, _NO_STATES, y, 0, states,
+                       q)  # fmt: skip
+    return q.reshape(-1, n_a)
+
+
+_NO_STATES = np.zeros(0, dtype=np.int64)
 
 
 def _solve_cone(
@@ -331,6 +362,10 @@ class _Cone:
             self._local = None
             return
         m = U.size
+        self.states, self.products = np.arange(m, dtype=np.int64), U
+        self._out = np.empty(m)
+        if self._local_compiled(product, U, todo):
+            return
         at, length = entries_of_rows(product.row_ptr, (U[:, None] * n_a + np.arange(n_a)).ravel())
         succ = product.succ[at].astype(np.int64)
         slot = np.minimum(np.searchsorted(U, succ), m - 1)
@@ -340,14 +375,30 @@ class _Cone:
         local[inside] = slot[inside]
         local[~inside] = m + np.searchsorted(others, succ[~inside])
         self._local = np.concatenate([U, others])  # local index -> product state
-        self.states, self.products = np.arange(m, dtype=np.int64), U
         ptr = np.zeros(self._local.size * n_a + 1, dtype=np.int64)
         np.cumsum(length, out=ptr[1 : m * n_a + 1])
         ptr[m * n_a + 1 :] = ptr[m * n_a]
         self.row_ptr, self.succ, self.prob = ptr, local, product.prob[at]
         self.held = np.zeros(self._local.size, dtype=bool)
         self.held[m:] = todo[others]
-        self._out = np.empty(m)
+
+    def _local_compiled(self, product: ProductMDP, U: np.ndarray, todo: np.ndarray) -> bool:
+        """The local space by one ``cone_local`` call (the same arrays as the numpy lines
+        of ``__init__``); False (nothing set) when the arrays are not of its kinds."""
+        kernel, n_a = self._kernel, self.n_actions
+        if kernel is None or product.prob.dtype != np.float64 or todo.dtype != np.bool_:
+            return False
+        ptr = product.row_ptr
+        e = int((ptr[(U + 1) * n_a] - ptr[U * n_a]).sum())
+        m = U.size
+        local, held = np.empty(m + e, dtype=np.int64), np.empty(m + e, dtype=bool)
+        lptr = np.empty((m + e) * n_a + 1, dtype=np.int64)
+        succ, prob = np.empty(e, dtype=np.int64), np.empty(e)
+        size = kernel.cone_local(U, ptr, product.succ, product.prob, n_a, todo, local, lptr,
+                                 succ, prob, held)  # fmt: skip
+        self._local, self.held = local[:size], held[:size]
+        self.row_ptr, self.succ, self.prob = lptr[: size * n_a + 1], succ, prob
+        return True
 
     def settled(self, x: np.ndarray, shift: float, previous_error: float) -> np.ndarray | None:
         """One sweep of ``x`` (in place, plain) and the certificate (``_certify``): the
