@@ -468,3 +468,21 @@ def test_compiled_positive_region_and_rows(seed: int) -> None:
         with native.disabled():
             assert np.array_equal(incremental._positive(new, region, reverse), want)
             assert np.array_equal(incremental._rows_q(new, states, y), ref)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_widths_with_and_without_kernels(seed: int) -> None:
+    """skipunbounded._widths (``row_leaves`` with the kernels): the same widths as numpy."""
+    from ltlshield.shield.skipbound import EPS
+    from ltlshield.shield.skipunbounded import UNBOUNDED_TOL, _widths
+
+    rng = np.random.default_rng(500 + seed)
+    for new, region, _vals, _r_prev, _changed in updates(seed, 3):
+        positive = np.asarray(positive_region(new, region, reverse_graph(new)), dtype=bool)
+        states = np.flatnonzero(rng.random(new.n_states) < 0.5)
+        got = _widths(new, states, region, positive, 3e-11)
+        with native.disabled():
+            want = _widths(new, states, region, positive, 3e-11)
+        assert np.array_equal(got, want)
+        assert (got[got != EPS] == 3e-11 + UNBOUNDED_TOL + EPS).all()
+        assert (_widths(new, states, region, None, 3e-11) == 3e-11 + UNBOUNDED_TOL + EPS).all()

@@ -250,7 +250,13 @@ def _widths(
     n_a = product.n_actions
     rows = (states[:, None] * n_a + np.arange(n_a)).ravel()
     width = np.full(rows.size, error + UNBOUNDED_TOL + EPS)
-    if positive is not None:
+    kernel = online()
+    if positive is not None and kernel is not None and product.row_ptr.dtype == np.int64:
+        uncertain = np.empty(rows.size, dtype=bool)  # a successor in positive \ W:
+        kernel.row_leaves(product.row_ptr, product.succ, ~positive | region, rows, uncertain,
+                          np.empty(rows.size, dtype=bool))  # fmt: skip
+        width[~uncertain] = EPS
+    elif positive is not None:
         pos, length = entries_of_rows(product.row_ptr, rows)
         loose = positive[product.succ[pos]] & ~region[product.succ[pos]]
         uncertain = np.zeros(rows.size, dtype=bool)

@@ -13,7 +13,11 @@ writes into the caller's arrays and returns False, saying what it needs, when th
 so the caller grows them and resumes; docs/solver.md, "Whole unbounded synthesis, sixth
 session"). ``normalize_rows`` (mdp/estimate.py's point estimate), ``ranked_keys``
 (shield/table.py) and ``reach_rows`` (shield/reach.py) are one-pass versions of those
-modules' numpy code, with the same results.
+modules' numpy code, with the same results. ``band_solve``, ``cone_head``,
+``policy_greedy``, ``policy_chain`` and ``cone_local`` are the incremental unbounded cone
+solve's (solve/incremental.py: the policy's chain on its band, the plain runner's head
+start, the policy runner's steps, the cone's local space; the same floats as its numpy
+steps; docs/solver.md, "Unbounded skip glue, tenth session").
 
 ``pip install`` builds the extension when a C compiler is present (setup.py, optional like
 MarkupSafe's speedups); without it every caller keeps its numpy path, so results never depend
