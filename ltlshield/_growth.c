@@ -30,12 +30,15 @@
  *   `region_fixpoint`: solve/region_update.update_region's removal rounds as one worklist.
  * - `reach_after`: shield/reach.reachable_after (the reachable set after allowed rows
  *   changed at some states and transitions were added: a re-tabled table's) in one call.
+ * - `table_rows`: resynth.table_update's value rows (copied, clipped and rounded) and the
+ *   ranked allowed lists' keys of the rewritten states in one call.
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before
  * it is used (ValueError, never a crash); the loops run without the GIL.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -1672,6 +1675,90 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ table_rows */
+static const char table_rows_doc[] =
+    "table_rows(prev_values, q, states, allowed, n_actions, scale, values, keys) -> None\n\n"
+    "resynth.table_update's arrays in one call: values (float64[n * n_actions], writable)\n"
+    "gets prev_values (float64[n_old * n_actions], n_old <= n) on the first n_old rows, 0\n"
+    "past them, and on every row of states (int, each in [0, n)) q's row (float64[n *\n"
+    "n_actions]) clipped to [0, 1] and rounded as numpy's round(decimals) does it\n"
+    "(rint(x * scale) / scale, scale = 10^decimals); keys (int64[len(states)]) gets each\n"
+    "such row's ranked allowed list as ranked_keys gives it (digit r, base n_actions + 1:\n"
+    "1 + the action of rank r among the row's allowed ones in allowed, bool[n * n_actions],\n"
+    "by rounded value, highest first, ties in action order).  1 <= n_actions <= 8.  A state\n"
+    "out of range or mismatched lengths is a ValueError.";
+
+static PyObject *table_rows(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[6];
+    Py_ssize_t n_a;
+    double scale;
+    if (!PyArg_ParseTuple(args, "OOOOndOO", &o[0], &o[1], &o[2], &o[3], &n_a, &scale, &o[4],
+                          &o[5]))
+        return NULL;
+    Buf prev = {0}, q = {0}, states = {0}, ok = {0}, values = {0}, keys = {0};
+    Arg arrays[] = {
+        {o[0], &prev, 'd', 0, "prev_values"}, {o[1], &q, 'd', 0, "q"},
+        {o[2], &states, 'i', 0, "states"},    {o[3], &ok, 'b', 0, "allowed"},
+        {o[4], &values, 'd', 1, "values"},    {o[5], &keys, 'i', 1, "keys"},
+    };
+    PyObject *result = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t total = len_of(&q), k = len_of(&states);
+    if (n_a < 1 || n_a > 8 || total % n_a || len_of(&prev) % n_a || len_of(&prev) > total ||
+        len_of(&ok) != total || len_of(&values) != total || keys.view.itemsize != 8 ||
+        len_of(&keys) != k) {
+        PyErr_SetString(PyExc_ValueError,
+                        "table_rows: expected 1 <= n_actions <= 8, q, allowed and values of "
+                        "n * n_actions, prev_values of at most that (whole rows), int64 keys "
+                        "of len(states)");
+        goto done;
+    }
+    Py_ssize_t n = total / n_a;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        int64_t s = at(&states, i);
+        if (s < 0 || s >= n) {
+            PyErr_SetString(PyExc_ValueError, "table_rows: a state is out of range");
+            goto done;
+        }
+    }
+    const double *pv = prev.view.buf, *qv = q.view.buf;
+    const unsigned char *okv = ok.view.buf;
+    double *out = values.view.buf;
+    int64_t *kv = keys.view.buf, weight[9];
+    weight[0] = 1;
+    for (int i = 1; i <= 8; i++) weight[i] = weight[i - 1] * (n_a + 1);
+    Py_ssize_t n_prev = len_of(&prev);
+    Py_BEGIN_ALLOW_THREADS
+    memcpy(out, pv, (size_t)n_prev * sizeof(double));
+    for (Py_ssize_t i = n_prev; i < total; i++) out[i] = 0.0;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        Py_ssize_t s = (Py_ssize_t)at(&states, i);
+        const double *src = qv + s * n_a;
+        double *row = out + s * n_a;
+        const unsigned char *allowed = okv + s * n_a;
+        for (Py_ssize_t a = 0; a < n_a; a++) {
+            double v = src[a];
+            v = v < 0.0 ? 0.0 : v > 1.0 ? 1.0 : v; /* (numpy's clip; NaN stays NaN) */
+            row[a] = rint(v * scale) / scale;
+        }
+        int64_t key = 0;
+        for (Py_ssize_t a = 0; a < n_a; a++) {
+            if (!allowed[a]) continue;
+            int rank = 0;
+            for (Py_ssize_t b = 0; b < a; b++) rank += allowed[b] && row[b] >= row[a];
+            for (Py_ssize_t b = a + 1; b < n_a; b++) rank += allowed[b] && row[b] > row[a];
+            key += (int64_t)(a + 1) * weight[rank];
+        }
+        kv[i] = key;
+    }
+    Py_END_ALLOW_THREADS
+    result = Py_NewRef(Py_None);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"grow", grow, METH_VARARGS, grow_doc},
     {"equal_outside", equal_outside, METH_VARARGS, equal_outside_doc},
@@ -1686,6 +1773,7 @@ static PyMethodDef methods[] = {
     {"owned_rows", owned_rows, METH_VARARGS, owned_rows_doc},
     {"row_news", row_news, METH_VARARGS, row_news_doc},
     {"reach_after", reach_after, METH_VARARGS, reach_after_doc},
+    {"table_rows", table_rows, METH_VARARGS, table_rows_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -46,7 +46,16 @@ from ltlshield.mdp.estimate_rows import estimate_rows
 from ltlshield.mdp.model import MDP
 from ltlshield.shield.reach import reachable_under
 from ltlshield.shield.rule import Rule
-from ltlshield.shield.table import DECIMALS, Decision, Table, decide, ranked_patterns
+from ltlshield.shield.table import (
+    DECIMALS,
+    RANK_BY_COMPARISONS,
+    Decision,
+    Table,
+    decide,
+    patterns_of_keys,
+    ranked_patterns,
+)
+from ltlshield.solve.native import growth
 
 if TYPE_CHECKING:
     from ltlshield.product import ProductMDP
@@ -333,15 +342,19 @@ def table_update(
     if previous is None:
         return None
     s_of, q_of = product.s_of, product.q_of
-    n, n_old = Q.shape[0], previous.values.shape[0]
-    values = np.empty(Q.shape, dtype=np.float64)
-    values[:n_old] = previous.values
-    sub_values = np.asarray(take_rows(Q, states), dtype=np.float64)  # (a copy: rounded)
-    sub_values.clip(0.0, 1.0, out=sub_values)  # (np.clip / np.round: these methods)
-    sub_values.round(DECIMALS, out=sub_values)
-    put_rows(values, states, sub_values)
-    sub_allowed = take_rows(decision.allowed, states)
-    sub_patterns, inverse = ranked_patterns(sub_values, sub_allowed, mdp.actions)
+    n = Q.shape[0]
+    got = _table_rows(previous.values, Q, decision.allowed, states, mdp.actions)
+    if got is None:
+        values = np.empty(Q.shape, dtype=np.float64)
+        values[: previous.values.shape[0]] = previous.values
+        sub_values = np.asarray(take_rows(Q, states), dtype=np.float64)  # (a copy: rounded)
+        sub_values.clip(0.0, 1.0, out=sub_values)  # (np.clip / np.round: these methods)
+        sub_values.round(DECIMALS, out=sub_values)
+        put_rows(values, states, sub_values)
+        sub_allowed = take_rows(decision.allowed, states)
+        sub_patterns, inverse = ranked_patterns(sub_values, sub_allowed, mdp.actions)
+    else:
+        values, (sub_patterns, inverse) = got
     patterns = list(previous.patterns)
     index = {tuple(p): i for i, p in enumerate(patterns)}
     code = np.empty(len(sub_patterns), dtype=np.int64)
@@ -355,6 +368,34 @@ def table_update(
         tuple(mdp.actions), tuple(mdp.states), s_of, q_of, values, patterns, pattern_of,
         decision.fallback, mdp.label_of, tuple(mdp.label_sets),
     )  # fmt: skip
+
+
+def _table_rows(
+    previous: np.ndarray,
+    Q: np.ndarray,
+    allowed: np.ndarray,
+    states: np.ndarray,
+    actions: Sequence[str],
+) -> tuple[np.ndarray, tuple[list[list[str]], np.ndarray]] | None:
+    """``table_update``'s values (``previous`` on its rows, 0 past them, the rows of
+    ``states`` from ``Q`` clipped and rounded) and the ranked lists of ``states`` by one
+    ``_growth.table_rows`` call (the values copied, rounded and ranked in one pass instead
+    of ~10 array operations and three copies); None: not built, or a layout it does not
+    take (the numpy path runs: the same arrays, bit for bit)."""
+    kernel = growth()
+    n, n_a = Q.shape
+    if kernel is None or not states.size or not 1 <= n_a <= RANK_BY_COMPARISONS:
+        return None
+    if Q.dtype != np.float64 or previous.dtype != np.float64 or previous.shape[1:] != (n_a,):
+        return None
+    values = np.empty((n, n_a), dtype=np.float64)
+    keys = np.empty(states.shape[0], dtype=np.int64)
+    kernel.table_rows(
+        np.ascontiguousarray(previous).reshape(-1), np.ascontiguousarray(Q).reshape(-1),
+        states, np.ascontiguousarray(allowed, dtype=bool).reshape(-1), n_a, 10.0**DECIMALS,
+        values.reshape(-1), keys,
+    )  # fmt: skip
+    return values, patterns_of_keys(keys, n_a, actions)
 
 
 def reachable_update(

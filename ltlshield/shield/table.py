@@ -21,6 +21,7 @@ __all__ = [
     "Table",
     "decide",
     "make_table",
+    "patterns_of_keys",
     "ranked_keys",
     "ranked_patterns",
     "table_doc",
@@ -104,8 +105,15 @@ def ranked_patterns(
         return [], np.zeros(0, dtype=np.int64)
     if n_a > RANK_BY_COMPARISONS:
         return _ranked_by_sort(q_values, allowed, actions)
-    keys = ranked_keys(q_values, allowed)
-    base = n_a + 1
+    return patterns_of_keys(ranked_keys(q_values, allowed), n_a, actions)
+
+
+def patterns_of_keys(
+    keys: np.ndarray, n_a: int, actions: Sequence[str]
+) -> tuple[list[list[str]], np.ndarray]:
+    """``ranked_patterns`` from the rows' ``ranked_keys`` (int64, at least one): the
+    distinct lists in key order and each row's index among them."""
+    n, base = keys.shape[0], n_a + 1
     if base**n_a <= 4 * n + (1 << 16):  # small key space: a presence table, no sort
         present = np.zeros(base**n_a, dtype=bool)
         present[keys] = True
