@@ -2987,8 +2987,8 @@ done:
 /* ------------------------------------------------------------------ skip_absorb */
 
 static const char skip_absorb_doc[] =
-    "skip_absorb(inputs, work, params) -> (int, int, int, int, int, int, float, int, int, int,\n"
-    "                                      int, int)\n\n"
+    "skip_absorb(inputs, work, params, resume=None) -> (int, int, int, int, int, int, float, int,\n"
+    "                                                   int, int, int, int)\n\n"
     "A finite-horizon skip test absorbed in one call, on its common path (shield/skipfused.py:\n"
     "the state the skipper's last absorption installed, whose arrays it holds alone):\n"
     "changed_rows, exact_check and, when no decision changes, absorb_rows in place, then\n"
@@ -3014,7 +3014,9 @@ static const char skip_absorb_doc[] =
     "reverse entries, gained): status 0 absorbed (size 0: no value moved; graph 3: no row\n"
     "gained a successor, W, actions and reverse graph untouched); 1, 2 changed_rows' codes;\n"
     "10 to 14 exact_check's statuses (11: ask is_rounding_safe, call again); 20 a decision\n"
-    "changes (code); 21 an old successor lost all its mass; 22 no room in place; 30 the work\n"
+    "changes (code: call again with resume = (rows, entries, size, new_ptr[n_rows]) to absorb it\n"
+    "all the same, the work arrays untouched since: the test is not run again); 21 an old\n"
+    "successor lost all its mass; 22 no room in place; 30 the work\n"
     "arrays are too small (rows, entries: the sizes needed).  Nothing but work is written\n"
     "unless the status is 0.";
 
@@ -3043,6 +3045,7 @@ typedef struct {
     Py_ssize_t n, n_p, n_e, size, m_mdp, m_prod, m_rev, n_added;
     int code, by_bound, graph;
     double bound;
+    int resume; /* absorb what a call that returned 20 left in the work arrays */
 } Fused;
 
 /* The stages after changed_rows (no GIL): exact_run, absorb_run in place, the values.
@@ -3073,20 +3076,24 @@ static int fused_after(Fused *x, Py_ssize_t n_on, int64_t *words, unsigned char 
     xin[X_RROWS] = cut_to(&f[F_RROWS], -1);
     xout[X_CONE] = cut_to(&w[W_CONE], -1);
     xout[X_QOUT] = cut_to(&w[W_Q], -1);
-    Exact ex = {xin, xout, n, n_a, n_p, n_e, cap_q, x->horizon, x->sink, x->max_cone, x->kind,
-                x->safe, x->bound_first, x->threshold, x->lam, x->tie, x->eps, 0, 0, 0, 0.0,
-                (const int64_t *)f[F_PEND].view.buf, (const int64_t *)f[F_REND].view.buf};
-    int rc = exact_run(&ex, words, words + n, bytes, bytes + n, reals, reals + c1 * n_a,
+    int rc;
+    if (!x->resume) { /* (resume: the work arrays hold this test's rows, cone and Q'_H) */
+        Exact ex = {xin, xout, n, n_a, n_p, n_e, cap_q, x->horizon, x->sink, x->max_cone,
+                    x->kind, x->safe, x->bound_first, x->threshold, x->lam, x->tie, x->eps,
+                    0, 0, 0, 0.0, (const int64_t *)f[F_PEND].view.buf,
+                    (const int64_t *)f[F_REND].view.buf};
+        rc = exact_run(&ex, words, words + n, bytes, bytes + n, reals, reals + c1 * n_a,
                        bytes + n + n_p, bytes + n + n_p + c1 * n_a, reals + 2 * c1 * n_a,
                        reals + 3 * c1 * n_a);
-    if (rc < 0) return rc;
-    x->size = ex.size;
-    x->code = ex.code;
-    x->by_bound = ex.by_bound;
-    x->bound = ex.bound;
-    if (rc == 13) x->size = 0; /* no row moves a value: absorbed with an empty cone */
-    else if (rc) return rc;
-    else if (ex.code && !ex.by_bound) return 20;
+        if (rc < 0) return rc;
+        x->size = ex.size;
+        x->code = ex.code;
+        x->by_bound = ex.by_bound;
+        x->bound = ex.bound;
+        if (rc == 13) x->size = 0; /* no row moves a value: absorbed with an empty cone */
+        else if (rc) return rc;
+        else if (ex.code && !ex.by_bound) return 20;
+    }
     /* absorb_rows in place */
     Buf ain[N_IN_ARRAYS], aout[N_OUT_ARRAYS];
     ain[A_MPTR] = cut_to(&f[F_MPTR], -1);
@@ -3166,13 +3173,18 @@ static int fused_after(Fused *x, Py_ssize_t n_on, int64_t *words, unsigned char 
 }
 
 static PyObject *skip_absorb(PyObject *self, PyObject *args) {
-    PyObject *ins, *works;
+    PyObject *ins, *works, *resume = Py_None;
     long long n_q, n_a, initial, horizon, sink, max_cone;
     int kind, safe, bound_first;
     double threshold, lam, tie, eps;
-    if (!PyArg_ParseTuple(args, "O!O!(LLLLiddddiLLp)", &PyTuple_Type, &ins, &PyTuple_Type,
+    if (!PyArg_ParseTuple(args, "O!O!(LLLLiddddiLLp)|O", &PyTuple_Type, &ins, &PyTuple_Type,
                           &works, &n_q, &n_a, &initial, &horizon, &kind, &threshold, &lam, &tie,
-                          &eps, &safe, &sink, &max_cone, &bound_first))
+                          &eps, &safe, &sink, &max_cone, &bound_first, &resume))
+        return NULL;
+    Py_ssize_t r_np = 0, r_ne = 0, r_size = 0, r_on = 0;
+    if (resume != Py_None &&
+        !PyArg_ParseTuple(resume, "nnnn;skip_absorb: resume = (rows, entries, size, overlay)",
+                          &r_np, &r_ne, &r_size, &r_on))
         return NULL;
     if (PyTuple_GET_SIZE(ins) != N_F_IN || PyTuple_GET_SIZE(works) != N_W) {
         PyErr_SetString(PyExc_ValueError, "skip_absorb: expected 31 inputs and 18 work arrays");
@@ -3316,14 +3328,27 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
                  (unsigned char *)w[W_GROWS].view.buf, (unsigned char *)w[W_CHANGED].view.buf,
                  mend};
     Fused x = {f, w, n_q, n_a, initial, horizon, sink, max_cone, kind, safe, bound_first,
-               threshold, lam, tie, eps, n, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.0};
-    int code, bad, rc = 0;
+               threshold, lam, tie, eps, n, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.0, 0};
+    int code = 0, bad = 0, rc = 0;
+    if (resume != Py_None) { /* the rows, entries, cone size and overlay of the call before */
+        if (r_np < 0 || r_np > cap_p || r_ne < 0 || r_ne > cap_e || r_size < 0 || r_size > n ||
+            r_size > cap_q || r_on < 0 || r_on > cap_e) {
+            PyErr_SetString(PyExc_ValueError, "skip_absorb: resume sizes out of range");
+            goto done;
+        }
+        x.resume = 1;
+        x.n_p = r_np;
+        x.n_e = r_ne;
+        x.size = r_size;
+    }
     Py_BEGIN_ALLOW_THREADS
-    memset(c.changed, 0, (size_t)n_rows);
-    code = changed_core(&c, ubuf, counts, order, &x.n_p, &x.n_e, &bad);
+    if (!x.resume) {
+        memset(c.changed, 0, (size_t)n_rows);
+        code = changed_core(&c, ubuf, counts, order, &x.n_p, &x.n_e, &bad);
+    }
     if (!code && !bad)
-        rc = fused_after(&x, (Py_ssize_t)c.new_ptr[n_rows], words, bytes, reals, cap_q, c1,
-                         scratch, edges, queued);
+        rc = fused_after(&x, x.resume ? r_on : (Py_ssize_t)c.new_ptr[n_rows], words, bytes,
+                         reals, cap_q, c1, scratch, edges, queued);
     Py_END_ALLOW_THREADS
     if (bad || rc == -1) {
         PyErr_SetString(PyExc_ValueError,

@@ -68,6 +68,9 @@ def _same_check(a: Any, b: Any) -> None:
             assert np.array_equal(x, y), field
 
 
+RETABLED = [0]  # (lockstep: failed tests re-tabled from the absorbed values, counted)
+
+
 class Counting(OnlineSkipper):
     """An ``OnlineSkipper`` counting the tests its fused call answered (``fused``: on)."""
 
@@ -83,13 +86,15 @@ class Counting(OnlineSkipper):
         return check
 
 
-def lockstep(seed: int, steps: int = 8, settle_share: float = 1.0) -> int:
+def lockstep(seed: int, steps: int = 8, settle_share: float = 1.0, finish: bool = False) -> int:
     """A chain of count updates tested by a fused and a staged skipper side by side (each
     with its own synthesizer); every test compared; the fused answers. ``settle_share``: the
     share of the skipped tests after which the states are compared and ``settled`` runs
     (reading a fused skip's state builds it: its held buffers made plain CSR in place,
     ``skipfused.Pending``); with a small share the fused skips run one after the other on
-    rows moved past the entries in use (``Held.ends``), and the last ones are compared."""
+    rows moved past the entries in use (``Held.ends``), and the last ones are compared.
+    ``finish``: tests run with ``check_rows(finish=True)``, and a failed test absorbed all
+    the same is re-tabled by both (``retabled``: the tables and states compared)."""
     rng, _rule, counts, make, _, _ = chain_start(seed, True)
     when = np.random.default_rng(seed + 1000)
     synths = [make(), make()]
@@ -99,8 +104,19 @@ def lockstep(seed: int, steps: int = 8, settle_share: float = 1.0) -> int:
     for step in range(steps):
         counts, rows = add_counts(counts, rng, int(rng.integers(1, 4)))
         new = rows_of(estimate(counts), np.array(sorted(rows)))
-        checks = [k.check_rows(s, new) for k, s in zip(skippers, synths, strict=True)]
+        checks = [
+            k.check_rows(s, new, finish=finish) for k, s in zip(skippers, synths, strict=True)
+        ]
         _same_check(*checks)
+        if not checks[0].fixed and checks[0].absorbed:  # (finish: the failed test's table)
+            done = [k.retabled(s) for k, s in zip(skippers, synths, strict=True)]
+            assert (done[0] is None) == (done[1] is None)
+            if done[0] is not None and done[1] is not None:
+                assert np.array_equal(done[0][1], done[1][1])
+                assert done[0][0].entries == done[1][0].entries
+                _same_state(synths[0].state, synths[1].state)  # type: ignore[arg-type]
+                RETABLED[0] += 1
+                continue
         if checks[0].fixed and step < steps - 1 and when.random() >= settle_share:
             continue  # (the fused skipper's state not read: the next skip moves rows again)
         _same_state(synths[0].state, synths[1].state)  # type: ignore[arg-type]
@@ -151,6 +167,17 @@ def test_fused_chains_with_moved_rows_equal_the_stages(monkeypatch: pytest.Monke
     monkeypatch.setattr(skipunbounded, "online", lambda: Spy())
     answered = sum(lockstep(seed, steps=14, settle_share=0.2) for seed in range(40))
     assert answered > 40 and on_gaps[0] > 50  # (fused skips on rows moved by earlier ones)
+
+
+def test_failed_fused_tests_finish_as_the_stages() -> None:
+    """``check_rows(finish=True)``: a fused test whose decisions change gives the stages'
+    failed check, and absorbs it all the same when finishable (the kernel resumes from its
+    work arrays); ``retabled`` then gives the stages' table and state, bit for bit, with
+    and without moved rows."""
+    RETABLED[0] = 0
+    answered = sum(lockstep(seed, steps=10, finish=True) for seed in range(30))
+    answered += sum(lockstep(seed, steps=10, settle_share=0.2, finish=True) for seed in range(30))
+    assert answered > 40 and RETABLED[0] > 5
 
 
 def test_online_walks_equal_with_and_without_the_fused_call(

@@ -37,6 +37,7 @@ and it returns None: the caller runs the stages as before.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -116,13 +117,17 @@ def fused_skip(
     safe: bool | None,
     ask_safe: Any,
     bound_first: bool,
+    finish: Callable[[Check], bool] | None = None,
 ) -> tuple[Check, SolverState | None, Held | None] | None:
     """The skip test of ``new`` against ``state`` (the state ``held`` came with, its arrays
     ``held.buffers``, its V and Q ``held.owned``; the caller checked all of it) and, when
     no decision changes, its absorption in place: (check, absorbed state, its Held); or
     (check, None, None) when the test gave up; or None when the caller must run the stages
     (module docstring; nothing was written). ``safe``: ``is_rounding_safe``'s answer when
-    known, else ``ask_safe()`` gives it when needed."""
+    known, else ``ask_safe()`` gives it when needed. A test whose exact check finds
+    decisions changing gives its failed check (with its cone and Q'_H, as the stages'),
+    absorbed all the same when ``finish(check)`` (``OnlineSkipper.check_rows(finish=True)``:
+    ``finishable``; the kernel resumes from its work arrays, the test is not run again)."""
     product = model_of(state)  # (its CSR arrays may be stale: the buffers' are read)
     buffers = held.buffers
     assert product is not None and buffers is not None and rule.horizon is not None
@@ -165,7 +170,18 @@ def fused_skip(
         return _give_up(_GIVE_UP[status]), None, None
     if status == _LARGE_CONE:
         return Check(False, float("inf"), out[3], "the cone is most of the product"), None, None
-    if status in (_DIFFERS, _LOST_MASS, _NO_ROOM):
+    failed = None
+    if status == _DIFFERS:  # (decisions change: the stages' failed check, from the work arrays)
+        size, code = out[3], out[4]
+        cone, q = arrays[12][:size].copy(), arrays[13][: size * n_a].reshape(size, n_a).copy()
+        bound = out[6] if bound_first else float("nan")
+        failed = Check(False, bound, size, _REASONS[code], exact=True, states=cone, q=q)
+        if finish is None or not finish(failed):
+            return failed, None, None
+        more = (out[1], out[2], size, int(arrays[9][n * n_a]))
+        out = kernel.skip_absorb(inputs, arrays, params, more)  # (absorbed all the same)
+        status = out[0]
+    if status in (_LOST_MASS, _NO_ROOM):
         return None
     assert status == _ABSORBED
     n_added = out[11]
@@ -175,6 +191,8 @@ def fused_skip(
         added = (*added, (arrays[16][:n_added].copy(), arrays[17][:n_added].copy()))
     mine = Held(held.table, held.shielded, held.states, held.grown, (V, Q), buffers, added, ends)
     absorbed = _pending(state, mine, product)
+    if failed is not None:
+        return replace(failed, absorbed=True), absorbed, mine
     if not size:  # no value moved (skipbound._unmoved)
         none, no_q = np.zeros(0, dtype=np.int64), np.zeros((0, n_a))
         return Check(True, 0.0, 0, states=none, q=no_q, absorbed=True), absorbed, mine

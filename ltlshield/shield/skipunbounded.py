@@ -408,9 +408,13 @@ class OnlineSkipper(Skipper):
                 self._safe.append(is_rounding_safe(built, state.Q, rule, state.almost_sure))
             return self._safe[0]
 
+        def finish(check: Check) -> bool:  # (check_rows(finish=True): absorbed all the same)
+            built = product if rule.kind != "almost-sure" else state.product  # (its rows read)
+            return self._finishing and finishable(state, rule, check, product=built)
+
         known = self._safe[0] if self._safe else None
         done = fused_skip(kernel, source, held, rule, new, self._work, known, ask,
-                          bound_first)  # fmt: skip
+                          bound_first, finish)  # fmt: skip
         if done is None:
             return None
         check, absorbed, held = done
@@ -421,6 +425,8 @@ class OnlineSkipper(Skipper):
             self._held, self._held_for = held, absorbed
             self._built = absorbed  # (built from the held buffers: fusable trusts it)
             self._moved(absorbed, synth, state.error)
+            if not check.fixed and check.states is not None:  # (retabled decides on its cone)
+                self._failed = (absorbed, check.states)
         return check
 
     def _plain(self, synth: Synthesizer) -> None:
@@ -570,7 +576,11 @@ FINISHABLE = ("a rule decision changes", "a fallback's safest actions change")
 
 
 def finishable(
-    state: SolverState, rule: Rule, check: Check, width: np.ndarray | None = None
+    state: SolverState,
+    rule: Rule,
+    check: Check,
+    width: np.ndarray | None = None,
+    product: ProductMDP | None = None,
 ) -> bool:
     """Whether a skip test that did not skip holds a re-synthesis's values: its exact
     check ran (``Check.q``: finite horizons Q'_H of the cone, up to rounding; unbounded
@@ -578,8 +588,9 @@ def finishable(
     because decisions change (``FINISHABLE``), and every new decision there is certain
     within ``width`` (default ``rounding(H)``; unbounded: ``incremental_fixed``'s widths,
     the new error + ``UNBOUNDED_TOL``): a full solve's values differ by no more, so it
-    decides the same."""
-    product = state.product
+    decides the same. ``product``: ``state.product`` when the caller has it (the fused
+    skip's: ``skipfused.model_of``, whose rows only the almost-sure rule reads)."""
+    product = state.product if product is None else product
     if not check.exact or check.reason not in FINISHABLE or product is None:
         return False
     if check.q is None or check.states is None or (width is None and rule.horizon is None):
