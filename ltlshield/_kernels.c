@@ -1804,11 +1804,11 @@ static int head_certify(const Buf *order, const int64_t *ptr, const int64_t *suc
 
 static const char cone_head_doc[] =
     "cone_head(order, row_ptr, succ, prob, n_actions, held, x, shift, held_error, slack,\n"
-    "          threshold, attempts, turns, out, lo, hi, mid) -> (status, used, threshold,\n"
-    "          attempts)\n\n"
-    "Up to `turns` turns of solve/incremental.py's plain cone runner (_cone_runner, not\n"
-    "monotone) in one call: a Jacobi sweep of the states `order` of x in place (max_backup's\n"
-    "sums; x[order] replaced when the largest change is > 0); when that change is <=\n"
+    "          threshold, attempts, turns, out, lo, hi, mid, monotone=False) -> (status,\n"
+    "          used, threshold, attempts)\n\n"
+    "Up to `turns` turns of solve/incremental.py's cone runner (_cone_runner) in one call: a\n"
+    "Jacobi sweep of the states `order` of x in place (max_backup's sums, never below x[p]\n"
+    "when monotone; x[order] replaced when the largest change is > 0); when that change is <=\n"
     "threshold, the certificate (_certify: x -+ shift on order, x -+ held_error on the held\n"
     "states, one Jacobi step each within slack): status 1 and the midpoint in mid; a failed\n"
     "one spends an attempt and divides the threshold by 16.  status 0: the turns ran out;\n"
@@ -1820,9 +1820,10 @@ static PyObject *cone_head(PyObject *self, PyObject *args) {
     PyObject *o[11];
     Py_ssize_t n_actions, attempts, turns;
     double shift, held_error, slack, threshold;
-    if (!PyArg_ParseTuple(args, "OOOOnOOddddnnOOOO", &o[0], &o[1], &o[2], &o[3], &n_actions,
+    int monotone = 0;
+    if (!PyArg_ParseTuple(args, "OOOOnOOddddnnOOOO|p", &o[0], &o[1], &o[2], &o[3], &n_actions,
                           &o[4], &o[5], &shift, &held_error, &slack, &threshold, &attempts,
-                          &turns, &o[6], &o[7], &o[8], &o[9]))
+                          &turns, &o[6], &o[7], &o[8], &o[9], &monotone))
         return NULL;
     Buf order = {0}, ptr = {0}, succ = {0}, prob = {0}, held = {0}, x = {0}, out = {0},
         lo = {0}, hi = {0}, mid = {0};
@@ -1862,6 +1863,11 @@ static PyObject *cone_head(PyObject *self, PyObject *args) {
             rc = -1;
             break;
         }
+        if (monotone) /* np.maximum(vals, old, out=vals): never lowered (NaN kept) */
+            for (Py_ssize_t k = 0; k < m; k++) {
+                double old = xv[at(&order, k)];
+                if (!(ov[k] >= old) && !isnan(ov[k])) ov[k] = old;
+            }
         double delta = 0.0;
         for (Py_ssize_t k = 0; k < m; k++) {
             double c = fabs(ov[k] - xv[at(&order, k)]);

@@ -486,3 +486,45 @@ def test_widths_with_and_without_kernels(seed: int) -> None:
         assert np.array_equal(got, want)
         assert (got[got != EPS] == 3e-11 + UNBOUNDED_TOL + EPS).all()
         assert (_widths(new, states, region, None, 3e-11) == 3e-11 + UNBOUNDED_TOL + EPS).all()
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(8))
+def test_compiled_sweeping_turns_are_the_python_ones(seed: int) -> None:
+    """``_cone_runner`` on a compiled cone (each turn one ``cone_head`` call, plain or
+    monotone) against the Python runner on the same cone: the same x after every turn and
+    the same result at the same turn, also from loose thresholds (failed certificates)."""
+    from ltlshield.solve.warm import affected_depth
+
+    rng = np.random.default_rng(600 + seed)
+    for new, region, vals, _r_prev, changed in updates(seed, 4):
+        reverse = reverse_graph(new)
+        positive = np.asarray(positive_region(new, region, reverse), dtype=bool)
+        todo = positive & ~region
+        depth = affected_depth(reverse, new.n_actions, changed, todo)
+        U = np.flatnonzero((depth >= 0) & todo)
+        if not U.size:
+            continue
+        y = np.array(vals.V, dtype=np.float64)
+        y[region], y[~positive] = 1.0, 0.0
+        y[U] = rng.random(U.size)
+        for monotone in (False, True):
+            for threshold, attempts in ((None, 8), (0.5, 2), (1e-3, 1)):
+                a_cone = incremental._Cone(new, U, depth[U], todo)
+                b_cone = python_cone(incremental._Cone(new, U, depth[U], todo))
+                xa, xb = a_cone.vector(y), b_cone.vector(y)
+                if monotone:
+                    xa[a_cone.states] = xb[b_cone.states] = 0.0
+                kw: dict[str, Any] = dict(monotone=monotone, attempts=attempts, threshold=threshold)
+                ra = incremental._cone_runner(a_cone, xa, 1e-12, 1e-10, **kw)
+                rb = incremental._cone_runner(b_cone, xb, 1e-12, 1e-10, **kw)
+                for out_a in ra:
+                    out_b = next(rb)
+                    assert np.array_equal(xa, xb)
+                    assert (out_a is None) == (out_b is None)
+                    if out_a is not None:
+                        assert np.array_equal(out_a, out_b)
+                        break
+                else:
+                    with pytest.raises(StopIteration):
+                        next(rb)

@@ -364,6 +364,7 @@ class _Cone:
         m = U.size
         self.states, self.products = np.arange(m, dtype=np.int64), U
         self._out = np.empty(m)
+        self._bounds: tuple[np.ndarray, np.ndarray] | None = None
         if self._local_compiled(product, U, todo):
             return
         at, length = entries_of_rows(product.row_ptr, (U[:, None] * n_a + np.arange(n_a)).ravel())
@@ -419,17 +420,22 @@ class _Cone:
         threshold: float,
         attempts: int,
         turns: int,
+        monotone: bool = False,
     ) -> tuple[int, int, float, int, np.ndarray]:
-        """Up to ``turns`` turns of ``_cone_runner`` (plain) from ``x`` (in place) in one
-        compiled call (``_kernels.cone_head``: the same sweeps, floats and certificates):
+        """Up to ``turns`` turns of ``_cone_runner`` (``monotone`` or plain) from ``x`` (in
+        place) in one compiled call (``_kernels.cone_head``: the same sweeps, floats and
+        certificates):
         (status, turns made, threshold, attempts left, midpoint); status 1 certified (the
         midpoint, the cone's space), 0 the turns ran out, 2 the runner gave up."""
         assert self._kernel is not None
         n = x.size
-        mid, lo, hi = np.empty(n), np.empty(n), np.empty(n)
+        if self._bounds is None or self._bounds[0].size != n:
+            self._bounds = (np.empty(n), np.empty(n))  # (lo, hi: scratch of every call)
+        mid = np.empty(n)
         status, used, threshold, attempts = self._kernel.cone_head(
             self.states, self.row_ptr, self.succ, self.prob, self.n_actions, self.held, x,
-            shift, previous_error, SLACK, threshold, attempts, turns, self._out, lo, hi, mid,
+            shift, previous_error, SLACK, threshold, attempts, turns, self._out,
+            *self._bounds, mid, monotone,
         )  # fmt: skip
         return int(status), int(used), float(threshold), int(attempts), mid
 
@@ -484,9 +490,19 @@ def _cone_runner(
     max(tol/2, e)) and ``x -+ e`` on the held states, certified by one Jacobi step each, give
     the midpoint (product order). ``attempts`` failed certificates, the threshold shrinking
     16-fold each: gives up. (``attempts``, ``threshold``: where ``_Cone.head`` left off.)"""
-    sweep = cone.sweeper()
     shift = max(tol / 2.0, previous_error)  # never below the held states' own error
     threshold = tol / 4.0 if threshold is None else threshold
+    if cone.compiled:  # each turn one compiled call (the same sweep and certificate)
+        while attempts > 0:
+            status, _used, threshold, attempts, won = cone.head(
+                x, shift, previous_error, threshold, attempts, 1, monotone
+            )
+            if status == 1:
+                yield won
+                return
+            yield None
+        return
+    sweep = cone.sweeper()
     while attempts > 0:
         delta = sweep(x, monotone)
         if delta <= threshold:
