@@ -38,6 +38,14 @@ policy-iteration guesses, layer-ordered sweeps) is faster on so large a cone.
 If certification fails eight times for both runners (the sweep threshold shrinking 16-fold
 each time: a state whose mass all stays among the iterated and held states needs a residual
 below the 1e-15 rounding slack) the caller solves in full.
+
+``incremental_cone`` is the same solve for the online skip test (shield/skipunbounded.py):
+the product keeps its states, and only the recomputed states' values are returned
+(``ConeValues``), without copies of V and Q. With the compiled kernels the cone works in a
+local space (``cone_local``), the plain runner's head start and every sweeping turn are
+single ``cone_head`` calls, and the policy runner's steps are ``policy_greedy`` /
+``policy_chain``: the same floats and turns as the numpy steps (docs/solver.md,
+"Unbounded skip glue, tenth session").
 """
 
 from __future__ import annotations
