@@ -419,7 +419,8 @@ def reachable_update(
     changed[redo] = True
     n_old = previous.shape[0]
     old = redo[redo < n_old]  # only these states' allowed actions were recomputed
-    lost = (previous_allowed[old] & ~allowed[old]).any(axis=1) & previous[old]
+    was = take_rows(np.asarray(previous_allowed, dtype=bool), old)
+    lost = (was & ~take_rows(allowed, old)).any(axis=1) & previous[old]
     if lost.any():
         return reachable_under(product, allowed)
     seen = grown(np.asarray(previous, dtype=bool), product.n_states, False)
