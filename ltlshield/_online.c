@@ -2588,15 +2588,19 @@ static int cmp_pair(const void *a, const void *b) {
     return (x->succ > y->succ) - (x->succ < y->succ);
 }
 
-/* Sorts keys[0:n] (LSD radix, 8 bits a pass; a pass whose digit is the same for every key
- * is skipped) with scratch tmp[0:n]; the sorted keys end in keys. */
-static void radix_sort_u64(uint64_t *keys, uint64_t *tmp, Py_ssize_t n) {
+/* Sorts keys[0:n] (LSD radix, 8 bits a pass, scratch tmp[0:n]; the sorted keys end in keys),
+ * the passes over bytes no two keys differ in left out beforehand (their counting pass too: a
+ * pair key has at most four varying bytes). */
+static void radix_sort_varying(uint64_t *keys, uint64_t *tmp, Py_ssize_t n) {
+    if (n < 2) return;
+    uint64_t diff = 0;
+    for (Py_ssize_t i = 1; i < n; i++) diff |= keys[i] ^ keys[0];
     size_t count[256];
     uint64_t *src = keys, *dst = tmp;
     for (int shift = 0; shift < 64; shift += 8) {
+        if (!((diff >> shift) & 0xff)) continue;
         memset(count, 0, sizeof(count));
         for (Py_ssize_t i = 0; i < n; i++) count[(src[i] >> shift) & 0xff]++;
-        if (count[(src[0] >> shift) & 0xff] == (size_t)n) continue;
         size_t sum = 0;
         for (int d = 0; d < 256; d++) {
             size_t c = count[d];
@@ -2609,6 +2613,72 @@ static void radix_sort_u64(uint64_t *keys, uint64_t *tmp, Py_ssize_t n) {
         dst = x;
     }
     if (src != keys) memcpy(keys, src, (size_t)n * sizeof(uint64_t));
+}
+
+/* Reads the nt new pairs list[start:] (flat row, successor) into t with the GIL held: 1 if
+ * every pair fits a 64-bit key (row < 2^31, successor < 2^32), 0 if not, -1 with a
+ * ValueError naming who on an item that is not a non-negative int. */
+static int read_pairs(PyObject *list, Py_ssize_t start, Py_ssize_t nt, Pair *t, const char *who) {
+    int narrow = 1;
+    for (Py_ssize_t q = 0; q < nt; q++) {
+        PyObject *a = PyList_GET_ITEM(list, start + 2 * q), *b = PyList_GET_ITEM(list, start + 2 * q + 1);
+        long long x = PyLong_Check(a) ? PyLong_AsLongLong(a) : -1;
+        long long y = PyLong_Check(b) ? PyLong_AsLongLong(b) : -1;
+        if ((x == -1 || y == -1) && PyErr_Occurred()) PyErr_Clear();
+        if (x < 0 || y < 0) {
+            PyErr_Format(PyExc_ValueError, "%s: a new pair item is not a non-negative int", who);
+            return -1;
+        }
+        t[q].row = x;
+        t[q].succ = y;
+        if (x >= ((int64_t)1 << 31) || y >= ((int64_t)1 << 32)) narrow = 0;
+    }
+    return narrow;
+}
+
+/* Sorts the nt pairs t by (row, successor): a radix sort of 64-bit keys (scratch keys[0:2 nt])
+ * when narrow, else qsort (no GIL needed). */
+static void sort_pairs(Pair *t, uint64_t *keys, Py_ssize_t nt, int narrow) {
+    if (nt < 2) return;
+    if (!narrow) {
+        qsort(t, (size_t)nt, sizeof(Pair), cmp_pair);
+        return;
+    }
+    for (Py_ssize_t q = 0; q < nt; q++) keys[q] = ((uint64_t)t[q].row << 32) | (uint64_t)t[q].succ;
+    radix_sort_varying(keys, keys + nt, nt);
+    for (Py_ssize_t q = 0; q < nt; q++) {
+        t[q].row = (int64_t)(keys[q] >> 32);
+        t[q].succ = (int64_t)(keys[q] & 0xffffffffu);
+    }
+}
+
+/* The groups dr / dj / dc (nd items) with the nt sorted pairs t merged in, into out_* (room
+ * for nd + nt): the merged length, or -1 if the groups are not canonical (no GIL needed). */
+static Py_ssize_t merge_groups(const int64_t *rr, const int64_t *jj, const double *cc,
+                               Py_ssize_t nd, const Pair *t, Py_ssize_t nt, int64_t *out_r,
+                               int64_t *out_j, double *out_c) {
+    Py_ssize_t a = 0, q = 0, m = 0;
+    while (a < nd || q < nt) {
+        int from_d;
+        if (a < nd) {
+            if (rr[a] < 0 || jj[a] < 0 || !(cc[a] > 0) ||
+                (a && (rr[a] < rr[a - 1] || (rr[a] == rr[a - 1] && jj[a] <= jj[a - 1]))))
+                return -1;
+        }
+        if (a >= nd) from_d = 0;
+        else if (q >= nt) from_d = 1;
+        else from_d = rr[a] < t[q].row || (rr[a] == t[q].row && jj[a] <= t[q].succ);
+        int64_t row = from_d ? rr[a] : t[q].row, succ = from_d ? jj[a] : t[q].succ;
+        double count = from_d ? cc[a++] : 0.0;
+        while (q < nt && t[q].row == row && t[q].succ == succ) {
+            count += 1.0;
+            q++;
+        }
+        out_r[m] = row;
+        out_j[m] = succ;
+        out_c[m++] = count;
+    }
+    return m;
 }
 
 /* Three bytearrays of m int64 / int64 / float64 items from C arrays (NULL on error). */
@@ -2669,21 +2739,8 @@ static PyObject *group_pairs(PyObject *self, PyObject *args) {
         PyErr_NoMemory();
         goto done;
     }
-    int narrow = 1; /* every new pair fits a 64-bit key (row < 2^31, successor < 2^32) */
-    for (Py_ssize_t q = 0; q < nt; q++) {
-        PyObject *a = PyList_GET_ITEM(list, start + 2 * q), *b = PyList_GET_ITEM(list, start + 2 * q + 1);
-        long long x = PyLong_Check(a) ? PyLong_AsLongLong(a) : -1;
-        long long y = PyLong_Check(b) ? PyLong_AsLongLong(b) : -1;
-        if ((x == -1 || y == -1) && PyErr_Occurred()) PyErr_Clear();
-        if (x < 0 || y < 0) {
-            PyErr_SetString(PyExc_ValueError,
-                            "group_pairs: a new pair item is not a non-negative int");
-            goto done;
-        }
-        t[q].row = x;
-        t[q].succ = y;
-        if (x >= ((int64_t)1 << 31) || y >= ((int64_t)1 << 32)) narrow = 0;
-    }
+    int narrow = read_pairs(list, start, nt, t, "group_pairs");
+    if (narrow < 0) goto done;
     const int64_t *rr = (const int64_t *)dr.view.buf, *jj = (const int64_t *)dj.view.buf;
     const double *cc = (const double *)dc.view.buf;
     int bad = 0;
@@ -2693,36 +2750,10 @@ static PyObject *group_pairs(PyObject *self, PyObject *args) {
         if (rr[k] < 0 || jj[k] < 0 || !(cc[k] > 0) ||
             (k && (rr[k] < rr[k - 1] || (rr[k] == rr[k - 1] && jj[k] <= jj[k - 1]))))
             bad = 1;
-    if (!bad && nt > 1) {
-        if (narrow) {
-            for (Py_ssize_t q = 0; q < nt; q++)
-                keys[q] = ((uint64_t)t[q].row << 32) | (uint64_t)t[q].succ;
-            radix_sort_u64(keys, keys + nt, nt);
-            for (Py_ssize_t q = 0; q < nt; q++) {
-                t[q].row = (int64_t)(keys[q] >> 32);
-                t[q].succ = (int64_t)(keys[q] & 0xffffffffu);
-            }
-        } else {
-            qsort(t, (size_t)nt, sizeof(Pair), cmp_pair);
-        }
-    }
-    if (!bad) {
-        Py_ssize_t a = 0, q = 0;
-        while (a < nd || q < nt) {
-            int from_d;
-            if (a >= nd) from_d = 0;
-            else if (q >= nt) from_d = 1;
-            else from_d = rr[a] < t[q].row || (rr[a] == t[q].row && jj[a] <= t[q].succ);
-            int64_t row = from_d ? rr[a] : t[q].row, succ = from_d ? jj[a] : t[q].succ;
-            double count = from_d ? cc[a++] : 0.0;
-            while (q < nt && t[q].row == row && t[q].succ == succ) {
-                count += 1.0;
-                q++;
-            }
-            out_r[m] = row;
-            out_j[m] = succ;
-            out_c[m++] = count;
-        }
+    if (!bad) sort_pairs(t, keys, nt, narrow);
+    if (!bad) { /* (checked before anything is written) */
+        m = merge_groups(rr, jj, cc, nd, t, nt, out_r, out_j, out_c);
+        if (m < 0) bad = 1;
     }
     Py_END_ALLOW_THREADS
     if (bad) {
@@ -3531,61 +3562,6 @@ static inline int buffers_overlap(const Buf *x, const Buf *y) {
     return x->view.len > 0 && y->view.len > 0 && a < b + y->view.len && b < a + x->view.len;
 }
 
-/* Sorts keys[0:n] as radix_sort_u64, with the passes over bytes no two keys differ in left
- * out beforehand (their counting pass too: a pair key has at most four varying bytes). */
-static void radix_sort_varying(uint64_t *keys, uint64_t *tmp, Py_ssize_t n) {
-    if (n < 2) return;
-    uint64_t diff = 0;
-    for (Py_ssize_t i = 1; i < n; i++) diff |= keys[i] ^ keys[0];
-    size_t count[256];
-    uint64_t *src = keys, *dst = tmp;
-    for (int shift = 0; shift < 64; shift += 8) {
-        if (!((diff >> shift) & 0xff)) continue;
-        memset(count, 0, sizeof(count));
-        for (Py_ssize_t i = 0; i < n; i++) count[(src[i] >> shift) & 0xff]++;
-        size_t sum = 0;
-        for (int d = 0; d < 256; d++) {
-            size_t c = count[d];
-            count[d] = sum;
-            sum += c;
-        }
-        for (Py_ssize_t i = 0; i < n; i++) dst[count[(src[i] >> shift) & 0xff]++] = src[i];
-        uint64_t *x = src;
-        src = dst;
-        dst = x;
-    }
-    if (src != keys) memcpy(keys, src, (size_t)n * sizeof(uint64_t));
-}
-
-/* The groups dr / dj / dc (nd items) with the nt sorted pairs t merged in, into out_* (room
- * for nd + nt): the merged length, or -1 if the groups are not canonical (no GIL needed). */
-static Py_ssize_t merge_groups(const int64_t *rr, const int64_t *jj, const double *cc,
-                               Py_ssize_t nd, const Pair *t, Py_ssize_t nt, int64_t *out_r,
-                               int64_t *out_j, double *out_c) {
-    Py_ssize_t a = 0, q = 0, m = 0;
-    while (a < nd || q < nt) {
-        int from_d;
-        if (a < nd) {
-            if (rr[a] < 0 || jj[a] < 0 || !(cc[a] > 0) ||
-                (a && (rr[a] < rr[a - 1] || (rr[a] == rr[a - 1] && jj[a] <= jj[a - 1]))))
-                return -1;
-        }
-        if (a >= nd) from_d = 0;
-        else if (q >= nt) from_d = 1;
-        else from_d = rr[a] < t[q].row || (rr[a] == t[q].row && jj[a] <= t[q].succ);
-        int64_t row = from_d ? rr[a] : t[q].row, succ = from_d ? jj[a] : t[q].succ;
-        double count = from_d ? cc[a++] : 0.0;
-        while (q < nt && t[q].row == row && t[q].succ == succ) {
-            count += 1.0;
-            q++;
-        }
-        out_r[m] = row;
-        out_j[m] = succ;
-        out_c[m++] = count;
-    }
-    return m;
-}
-
 static PyObject *estimate_pairs(PyObject *self, PyObject *args) {
     (void)self;
     PyObject *o[17], *list;
@@ -3643,39 +3619,14 @@ static PyObject *estimate_pairs(PyObject *self, PyObject *args) {
         PyErr_NoMemory();
         goto done;
     }
-    int narrow = 1; /* every new pair fits a 64-bit key (row < 2^31, successor < 2^32) */
-    for (Py_ssize_t q = 0; q < nt; q++) {
-        PyObject *a = PyList_GET_ITEM(list, start + 2 * q), *b = PyList_GET_ITEM(list, start + 2 * q + 1);
-        long long x = PyLong_Check(a) ? PyLong_AsLongLong(a) : -1;
-        long long y = PyLong_Check(b) ? PyLong_AsLongLong(b) : -1;
-        if ((x == -1 || y == -1) && PyErr_Occurred()) PyErr_Clear();
-        if (x < 0 || y < 0) {
-            PyErr_SetString(PyExc_ValueError,
-                            "estimate_pairs: a new pair item is not a non-negative int");
-            goto done;
-        }
-        t[q].row = x;
-        t[q].succ = y;
-        if (x >= ((int64_t)1 << 31) || y >= ((int64_t)1 << 32)) narrow = 0;
-    }
+    int narrow = read_pairs(list, start, nt, t, "estimate_pairs");
+    if (narrow < 0) goto done;
     int64_t *out_r = (int64_t *)gr.view.buf, *out_j = (int64_t *)gj.view.buf;
     double *out_c = (double *)gc.view.buf;
     Py_ssize_t cap = len_of(&eo), m = -1, room = 0, k = 0;
     int bad = 0;
     Py_BEGIN_ALLOW_THREADS
-    if (nt > 1) {
-        if (narrow) {
-            for (Py_ssize_t q = 0; q < nt; q++)
-                keys[q] = ((uint64_t)t[q].row << 32) | (uint64_t)t[q].succ;
-            radix_sort_varying(keys, keys + nt, nt);
-            for (Py_ssize_t q = 0; q < nt; q++) {
-                t[q].row = (int64_t)(keys[q] >> 32);
-                t[q].succ = (int64_t)(keys[q] & 0xffffffffu);
-            }
-        } else {
-            qsort(t, (size_t)nt, sizeof(Pair), cmp_pair);
-        }
-    }
+    sort_pairs(t, keys, nt, narrow);
     m = merge_groups(dr.view.buf, dj.view.buf, dc.view.buf, nd, t, nt, out_r, out_j, out_c);
     if (m < 0) {
         bad = 1;
