@@ -13,7 +13,7 @@ counts.json and shield.json files.
 
 from setuptools import Extension, setup
 
-HEADERS = ["ltlshield/_buffers.h"]  # shared by the three (buffer checks)
+HEADERS = ["ltlshield/_buffers.h", "ltlshield/_ranked.h"]  # buffer checks; ranked keys
 
 setup(
     ext_modules=[

@@ -46,6 +46,7 @@
 #define SINK (-1) /* automata.safety.SINK */
 
 #include "_buffers.h"
+#include "_ranked.h"
 
 
 
@@ -1726,8 +1727,7 @@ static PyObject *table_rows(PyObject *self, PyObject *args) {
     const unsigned char *okv = ok.view.buf;
     double *out = values.view.buf;
     int64_t *kv = keys.view.buf, weight[9];
-    weight[0] = 1;
-    for (int i = 1; i <= 8; i++) weight[i] = weight[i - 1] * (n_a + 1);
+    rank_weights(n_a, weight);
     Py_ssize_t n_prev = len_of(&prev);
     Py_BEGIN_ALLOW_THREADS
     memcpy(out, pv, (size_t)n_prev * sizeof(double));
@@ -1742,15 +1742,7 @@ static PyObject *table_rows(PyObject *self, PyObject *args) {
             v = v < 0.0 ? 0.0 : v > 1.0 ? 1.0 : v; /* (numpy's clip; NaN stays NaN) */
             row[a] = rint(v * scale) / scale;
         }
-        int64_t key = 0;
-        for (Py_ssize_t a = 0; a < n_a; a++) {
-            if (!allowed[a]) continue;
-            int rank = 0;
-            for (Py_ssize_t b = 0; b < a; b++) rank += allowed[b] && row[b] >= row[a];
-            for (Py_ssize_t b = a + 1; b < n_a; b++) rank += allowed[b] && row[b] > row[a];
-            key += (int64_t)(a + 1) * weight[rank];
-        }
-        kv[i] = key;
+        kv[i] = ranked_key(row, allowed, n_a, weight);
     }
     Py_END_ALLOW_THREADS
     result = Py_NewRef(Py_None);

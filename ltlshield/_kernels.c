@@ -26,6 +26,7 @@
 #include <math.h>
 
 #include "_buffers.h"
+#include "_ranked.h"
 
 
 /* The sweep: for k in order, best = max_a sum_{j in row(order[k], a)} prob_j x[succ_j];
@@ -1553,21 +1554,12 @@ static PyObject *ranked_keys(PyObject *self, PyObject *args) {
     const double *qv = q.view.buf;
     const unsigned char *okv = ok.view.buf;
     int64_t *out = keys.view.buf, weight[9];
-    weight[0] = 1;
-    for (int i = 1; i <= 8; i++) weight[i] = weight[i - 1] * (n_a + 1);
+    rank_weights(n_a, weight);
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t p = 0; p < n; p++) {
         const double *row = qv + p * n_a;
         const unsigned char *allowed = okv + p * n_a;
-        int64_t key = 0;
-        for (Py_ssize_t a = 0; a < n_a; a++) {
-            if (!allowed[a]) continue;
-            int rank = 0;
-            for (Py_ssize_t b = 0; b < a; b++) rank += allowed[b] && row[b] >= row[a];
-            for (Py_ssize_t b = a + 1; b < n_a; b++) rank += allowed[b] && row[b] > row[a];
-            key += (int64_t)(a + 1) * weight[rank];
-        }
-        out[p] = key;
+        out[p] = ranked_key(row, allowed, n_a, weight);
     }
     Py_END_ALLOW_THREADS
     result = Py_NewRef(Py_None);
