@@ -47,6 +47,28 @@ def updates(seed: int, steps: int = 6) -> Any:
         prev, r_prev = new, region
 
 
+def cones(seed: int, steps: int, *, leavers: bool = False) -> Any:
+    """(new, vals, U, depth, todo, y) for each of ``updates``' steps whose cone is not empty:
+    the cone U of the states ``changed`` (with ``leavers``: also those whose positivity
+    changed) reach backward inside todo = positive \\ region, their depths, and y = the
+    previous V with the region at 1 and the non-positive states at 0 (U's entries for the
+    caller to set)."""
+    from ltlshield.solve.warm import affected_depth
+
+    for new, region, vals, _r_prev, changed in updates(seed, steps):
+        reverse = reverse_graph(new)
+        positive = np.asarray(positive_region(new, region, reverse), dtype=bool)
+        todo = positive & ~region
+        seeds = changed | ((np.asarray(vals.V) > 0) != positive) if leavers else changed
+        depth = affected_depth(reverse, new.n_actions, seeds, todo)
+        U = np.flatnonzero((depth >= 0) & todo)
+        if not U.size:
+            continue
+        y = np.array(vals.V, dtype=np.float64)
+        y[region], y[~positive] = 1.0, 0.0
+        yield new, vals, U, depth, todo, y
+
+
 @pytest.mark.parametrize("seed", range(24))
 def test_incremental_cone_is_incremental_unbounded_on_its_states(seed: int) -> None:
     seen = 0
@@ -128,20 +150,8 @@ def test_compiled_head_is_the_python_runner(seed: int, monkeypatch: pytest.Monke
     turns at a time, then continued by the Python runner, give the Python runner's result
     at the same turn (certified or given up), also with a tolerance that makes certificates
     fail (threshold / attempts carried over)."""
-    from ltlshield.solve.warm import affected_depth
-
     rng = np.random.default_rng(100 + seed)
-    for new, region, vals, _r_prev, changed in updates(seed, 4):
-        reverse = reverse_graph(new)
-        positive = np.asarray(positive_region(new, region, reverse), dtype=bool)
-        todo = positive & ~region
-        seeds = changed | ((np.asarray(vals.V) > 0) != positive)
-        depth = affected_depth(reverse, new.n_actions, seeds, todo)
-        U = np.flatnonzero((depth >= 0) & todo)
-        if not U.size:
-            continue
-        y = np.array(vals.V, dtype=np.float64)
-        y[region], y[~positive] = 1.0, 0.0
+    for new, vals, U, depth, todo, y in cones(seed, 4, leavers=True):
         y[U] = np.clip(y[U] + rng.normal(0, 0.05, U.size), 0.0, 1.0)  # a poor guess too
         for tol, pe in ((1e-10, float(vals.error)), (1e-16, 0.0)):
             for head in (incremental.HEAD, 3, 1, 0):  # (short ones: the race goes on after it)
@@ -284,21 +294,10 @@ def test_compiled_policy_runner_is_the_numpy_one(
     step and the same result at the same step, from poor guesses; with ``BAND_WORK`` = 0
     both solve every chain by scipy's LU."""
     pytest.importorskip("scipy")
-    from ltlshield.solve.warm import affected_depth
-
     rng = np.random.default_rng(200 + seed)
     for band_work in (incremental.BAND_WORK, 0):
         monkeypatch.setattr(incremental, "BAND_WORK", band_work)
-        for new, region, vals, _r_prev, changed in updates(seed, 6):
-            reverse = reverse_graph(new)
-            positive = np.asarray(positive_region(new, region, reverse), dtype=bool)
-            todo = positive & ~region
-            depth = affected_depth(reverse, new.n_actions, changed, todo)
-            U = np.flatnonzero((depth >= 0) & todo)
-            if not U.size:
-                continue
-            y = np.array(vals.V, dtype=np.float64)
-            y[region], y[~positive] = 1.0, 0.0
+        for new, vals, U, depth, todo, y in cones(seed, 6):
             y[U] = rng.random(U.size)
             pe = float(vals.error)
             a_cone = incremental._Cone(new, U, depth[U], todo)
@@ -494,19 +493,8 @@ def test_compiled_sweeping_turns_are_the_python_ones(seed: int) -> None:
     """``_cone_runner`` on a compiled cone (each turn one ``cone_head`` call, plain or
     monotone) against the Python runner on the same cone: the same x after every turn and
     the same result at the same turn, also from loose thresholds (failed certificates)."""
-    from ltlshield.solve.warm import affected_depth
-
     rng = np.random.default_rng(600 + seed)
-    for new, region, vals, _r_prev, changed in updates(seed, 4):
-        reverse = reverse_graph(new)
-        positive = np.asarray(positive_region(new, region, reverse), dtype=bool)
-        todo = positive & ~region
-        depth = affected_depth(reverse, new.n_actions, changed, todo)
-        U = np.flatnonzero((depth >= 0) & todo)
-        if not U.size:
-            continue
-        y = np.array(vals.V, dtype=np.float64)
-        y[region], y[~positive] = 1.0, 0.0
+    for new, _vals, U, depth, todo, y in cones(seed, 4):
         y[U] = rng.random(U.size)
         for monotone in (False, True):
             for threshold, attempts in ((None, 8), (0.5, 2), (1e-3, 1)):
