@@ -69,6 +69,20 @@ def cones(seed: int, steps: int, *, leavers: bool = False) -> Any:
         yield new, vals, U, depth, todo, y
 
 
+def assert_lockstep(ra: Any, rb: Any, xa: np.ndarray, xb: np.ndarray) -> None:
+    """Two runners stepped together: the same vectors after every turn, the same result at
+    the same turn, and both stop together."""
+    for out_a in ra:
+        out_b = next(rb)
+        assert np.array_equal(xa, xb)
+        assert (out_a is None) == (out_b is None)
+        if out_a is not None:
+            assert np.array_equal(out_a, out_b)
+            return
+    with pytest.raises(StopIteration):
+        next(rb)
+
+
 @pytest.mark.parametrize("seed", range(24))
 def test_incremental_cone_is_incremental_unbounded_on_its_states(seed: int) -> None:
     seen = 0
@@ -306,16 +320,7 @@ def test_compiled_policy_runner_is_the_numpy_one(
             xa, xb = a_cone.vector(y), b_cone.vector(y)
             ra = incremental._policy_runner(a_cone, xa, pe, 1e-10)
             rb = incremental._policy_runner(b_cone, xb, pe, 1e-10)
-            for out_a in ra:
-                out_b = next(rb)
-                assert np.array_equal(xa, xb)
-                assert (out_a is None) == (out_b is None)
-                if out_a is not None:
-                    assert np.array_equal(out_a, out_b)
-                    break
-            else:
-                with pytest.raises(StopIteration):
-                    next(rb)
+            assert_lockstep(ra, rb, xa, xb)
 
 
 @needs_kernels
@@ -506,13 +511,4 @@ def test_compiled_sweeping_turns_are_the_python_ones(seed: int) -> None:
                 kw: dict[str, Any] = dict(monotone=monotone, attempts=attempts, threshold=threshold)
                 ra = incremental._cone_runner(a_cone, xa, 1e-12, 1e-10, **kw)
                 rb = incremental._cone_runner(b_cone, xb, 1e-12, 1e-10, **kw)
-                for out_a in ra:
-                    out_b = next(rb)
-                    assert np.array_equal(xa, xb)
-                    assert (out_a is None) == (out_b is None)
-                    if out_a is not None:
-                        assert np.array_equal(out_a, out_b)
-                        break
-                else:
-                    with pytest.raises(StopIteration):
-                        next(rb)
+                assert_lockstep(ra, rb, xa, xb)
