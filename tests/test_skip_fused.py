@@ -20,7 +20,7 @@ import ltlshield.shield.online as online_module
 import ltlshield.shield.skipbound as skipbound
 import ltlshield.shield.skipunbounded as skipunbounded
 from ltlshield.mdp.estimate import estimate
-from ltlshield.shield import skipfused
+from ltlshield.shield.replaced import replaced
 from ltlshield.shield.skipbound import rows_of
 from ltlshield.shield.skipunbounded import OnlineSkipper
 from ltlshield.shield.synthesis import SolverState
@@ -219,11 +219,11 @@ def test_replaced_equals_dataclasses_replace() -> None:
         (state.product, {"prob": state.product.prob.copy()}),
         (state.product.mdp, {"succ": state.product.mdp.succ[:1]}),
     ):
-        got, want = skipfused._replaced(value, **changes), dataclasses.replace(value, **changes)
+        got, want = replaced(value, **changes), dataclasses.replace(value, **changes)
         assert type(got) is type(want) and vars(got).keys() == vars(want).keys()
         assert all(vars(got)[k] is vars(want)[k] for k in vars(want))
     with pytest.raises(TypeError):
-        skipfused._replaced(state, no_such_field=1)
+        replaced(state, no_such_field=1)
 
 
 def _kernel_call(seed: int = 1) -> tuple[Any, Any, Any]:

@@ -3,8 +3,8 @@
 A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__``; for the
 solver state (~20 fields) that is ~25 µs a call in the training run, and a re-tabled
 re-synthesis made five of them (shield/absorb.py ``retable``, ``Synthesizer.retabled``).
-``replaced`` copies the instance's ``__dict__`` instead, when the class allows it (the same
-rule as shield/skipfused.py's ``_replaced``, which the fused skip uses): a plain dataclass
+``replaced`` copies the instance's ``__dict__`` instead (the fused skip, shield/skipfused.py,
+makes three such copies per skip), when the class allows it: a plain dataclass
 -- every field an ``__init__`` field, no ``__post_init__``, no ``__slots__`` -- whose
 instance holds exactly its fields. Anything else goes through ``dataclasses.replace``.
 """

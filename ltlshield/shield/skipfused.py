@@ -36,7 +36,6 @@ and it returns None: the caller runs the stages as before.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
@@ -46,6 +45,7 @@ import numpy as np
 from ltlshield.automata.safety import SINK
 from ltlshield.mdp.appended import locked_buffer
 from ltlshield.shield.absorb import Buffers, Held, _lies_in, _ptr_with_room, _room
+from ltlshield.shield.replaced import replaced
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipbound import (
     _GIVE_UP,
@@ -214,9 +214,9 @@ def _absorbed_state(
     (``absorb_deferred``: ``settle`` gives them)."""
     product, buffers = state.product, held.buffers
     assert product is not None and buffers is not None
-    mdp = _replaced(product.mdp, row_ptr=buffers.mdp[0], succ=buffers.mdp[1][:m_mdp],
+    mdp = replaced(product.mdp, row_ptr=buffers.mdp[0], succ=buffers.mdp[1][:m_mdp],
                     prob=buffers.mdp[2][:m_mdp])  # fmt: skip
-    rewritten = _replaced(
+    rewritten = replaced(
         product, mdp=mdp, row_ptr=buffers.product[0], succ=buffers.product[1][:m_prod],
         prob=buffers.product[2][:m_prod],
     )  # fmt: skip
@@ -224,7 +224,7 @@ def _absorbed_state(
     if graph != 3:
         reverse = (buffers.reverse[0], buffers.reverse[1][:m_rev])
         region, actions = buffers.region, buffers.actions.reshape(product.n_states, -1)
-    return _replaced(
+    return replaced(
         state, product=rewritten, almost_sure=region, reverse=reverse, entries=None,
         action_mask=actions, table=None, shielded=None,
     )  # fmt: skip
@@ -308,8 +308,8 @@ def _build(state: Pending) -> None:
     m = int(kernel.gap_compact(m_ptr, ends[0], m_succ, m_prob))
     m_prod = int(kernel.gap_compact(p_ptr, ends[1], p_succ, p_prob))
     m_rev = int(kernel.gap_compact(r_ptr, ends[2], r_rows, None))
-    mdp = _replaced(template.mdp, row_ptr=m_ptr, succ=m_succ[:m], prob=m_prob[:m])
-    product = _replaced(
+    mdp = replaced(template.mdp, row_ptr=m_ptr, succ=m_succ[:m], prob=m_prob[:m])
+    product = replaced(
         template, mdp=mdp, row_ptr=p_ptr, succ=p_succ[:m_prod], prob=p_prob[:m_prod]
     )  # fmt: skip
     fields.update(product=product, reverse=(r_ptr, r_rows[:m_rev]))
@@ -330,32 +330,6 @@ def plain(state: SolverState, held: Held) -> tuple[SolverState, Held]:
     if isinstance(state, Pending) and "product" not in vars(state):
         _build(state)
     return state, replace(held, ends=None)
-
-
-_PLAIN: dict[type, frozenset[str] | None] = {}  # dataclass -> its fields, if _replaced may
-
-
-def _replaced(value: Any, **changes: Any) -> Any:
-    """``dataclasses.replace(value, **changes)`` without running ``__init__`` (a frozen
-    dataclass's sets each of its ~20 fields through ``object.__setattr__``: ~25 µs a call in
-    the training run, three per skip) when the class allows it: a plain dataclass (every
-    field an ``__init__`` field, no ``__post_init__``, no ``__slots__``) whose instance holds
-    exactly its fields; the new value's fields are the old ones with ``changes``."""
-    cls = type(value)
-    if cls not in _PLAIN:
-        fields = dataclasses.fields(value)
-        plain = not hasattr(cls, "__post_init__") and not hasattr(cls, "__slots__")
-        _PLAIN[cls] = frozenset(f.name for f in fields) if plain and all(
-            f.init for f in fields
-        ) else None  # fmt: skip
-    names, old = _PLAIN[cls], vars(value)
-    if names is None or old.keys() != names or not changes.keys() <= names:
-        return dataclasses.replace(value, **changes)
-    out = object.__new__(cls)
-    fresh = vars(out)
-    fresh.update(old)
-    fresh.update(changes)
-    return out
 
 
 def copied(state: SolverState, new: NewRows) -> tuple[SolverState, Held] | None:
@@ -384,7 +358,7 @@ def copied(state: SolverState, new: NewRows) -> tuple[SolverState, Held] | None:
     own = _absorbed_state(state, replace(held, buffers=buffers), 0, mdp.succ.size,
                           product.succ.size, rev_rows.size)  # fmt: skip
     v, q = V.copy(), np.array(Q, dtype=np.float64, copy=True).reshape(n, -1)
-    own = _replaced(own, V=v, Q=q)
+    own = replaced(own, V=v, Q=q)
     return own, replace(held, owned=(v, q), buffers=buffers)
 
 
