@@ -520,8 +520,12 @@ static int gather_args(PyObject *vocabs, PyObject *columns, Vocab *v, Py_ssize_t
     }
     for (Py_ssize_t k = 0; k < PyTuple_GET_SIZE(vocabs); k++) {
         PyObject *blob, *begin, *end;
-        if (!PyArg_ParseTuple(PyTuple_GET_ITEM(vocabs, k), "SOO", &blob, &begin, &end))
+        PyObject *item = PyTuple_GET_ITEM(vocabs, k);
+        if (!PyTuple_Check(item)) {
+            PyErr_SetString(PyExc_TypeError, "gather: a vocabulary is (blob, begin, end)");
             return -1;
+        }
+        if (!PyArg_ParseTuple(item, "SOO", &blob, &begin, &end)) return -1;
         *nv = k + 1;
         v[k].blob = (const uint8_t *)PyBytes_AS_STRING(blob);
         v[k].blob_len = PyBytes_GET_SIZE(blob);
@@ -536,9 +540,12 @@ static int gather_args(PyObject *vocabs, PyObject *columns, Vocab *v, Py_ssize_t
     for (Py_ssize_t k = 0; k < PyTuple_GET_SIZE(columns); k++) {
         PyObject *codes;
         long long vocab, mult, add;
-        if (!PyArg_ParseTuple(PyTuple_GET_ITEM(columns, k), "LOLL", &vocab, &codes, &mult,
-                              &add))
+        PyObject *item = PyTuple_GET_ITEM(columns, k);
+        if (!PyTuple_Check(item)) {
+            PyErr_SetString(PyExc_TypeError, "gather: a column is (vocab, codes, mult, add)");
             return -1;
+        }
+        if (!PyArg_ParseTuple(item, "LOLL", &vocab, &codes, &mult, &add)) return -1;
         *nc = k + 1;
         c[k].mult = mult;
         c[k].add = add;

@@ -485,6 +485,10 @@ static const char greedy_doc[] =
 static int get_chain(PyObject *chain, Greedy *g, Py_ssize_t n, Py_ssize_t n_out) {
     PyObject *o[4], *o_codes = Py_None;
     long long pad, lead;
+    if (!PyTuple_Check(chain)) {
+        PyErr_SetString(PyExc_TypeError, "chain: a tuple of arrays and integers");
+        return -1;
+    }
     if (!PyArg_ParseTuple(chain, "OOOOLL|O", &o[0], &o[1], &o[2], &o[3], &pad, &lead, &o_codes))
         return -1;
     int coded = o_codes != Py_None;

@@ -3213,6 +3213,10 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
                           &eps, &safe, &sink, &max_cone, &bound_first, &resume))
         return NULL;
     Py_ssize_t r_np = 0, r_ne = 0, r_size = 0, r_on = 0;
+    if (resume != Py_None && !PyTuple_Check(resume)) {
+        PyErr_SetString(PyExc_TypeError, "skip_absorb: resume = (rows, entries, size, overlay)");
+        return NULL;
+    }
     if (resume != Py_None &&
         !PyArg_ParseTuple(resume, "nnnn;skip_absorb: resume = (rows, entries, size, overlay)",
                           &r_np, &r_ne, &r_size, &r_on))
