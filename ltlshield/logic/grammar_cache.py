@@ -4,10 +4,10 @@ Building the tables costs ~0.1 s at every CLI start; loading them costs a few ms
 cache is a pickle, and unpickling a file someone else could write runs their code. Here the
 tables are stored as JSON (``Lark.memo_serialize``, with tuples and non-string keys tagged)
 and handed back to Lark as plain data, so a planted file can at worst fail to load. A cache
-file is used only if it is a regular file owned by the current user, in a folder owned by the
-user, neither writable by group or others, and its first line (the SHA-256 of the rest)
-matches; anything else is ignored and the tables are rebuilt (and rewritten when the folder is
-safe). The file name carries the grammar digest and the Lark and Python versions.
+file is used only when ``logic/user_cache`` accepts it (owned by the current user, in a safe
+folder, its SHA-256 line matching); anything else is ignored and the tables are rebuilt (and
+rewritten when the folder is safe). The file name carries the grammar digest and the Lark and
+Python versions.
 """
 
 from __future__ import annotations
@@ -16,9 +16,7 @@ import contextlib
 import hashlib
 import json
 import os
-import stat
 import sys
-import tempfile
 from collections.abc import Callable
 from typing import Any
 
@@ -27,26 +25,9 @@ from lark import __version__ as lark_version
 from lark.grammar import Rule
 from lark.lexer import TerminalDef
 
+from ltlshield.logic.user_cache import cache_folder, read_checked, write_checked
+
 _RUNTIME_OPTIONS = ("transformer", "lexer_callbacks", "postlex", "tree_class", "_plugins")
-
-
-def _folder() -> str | None:
-    """The per-user cache folder, created 0700; None when it exists but is not safe."""
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    folder = os.path.join(base, "ltlshield")
-    try:
-        os.makedirs(folder, mode=0o700, exist_ok=True)
-        st = os.stat(folder, follow_symlinks=False)
-    except OSError:
-        return None
-    if not stat.S_ISDIR(st.st_mode) or not _private(st):
-        return None
-    return folder
-
-
-def _private(st: os.stat_result) -> bool:
-    """Owned by the current user and not writable by group or others."""
-    return st.st_uid == os.getuid() and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
 
 
 def _encode(value: Any) -> Any:
@@ -77,17 +58,8 @@ def _path(folder: str, grammar: str, start: str) -> str:
 
 def _read(path: str) -> Any | None:
     """The decoded tables, or None (missing, not ours, writable by others, corrupt)."""
-    try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
-    except OSError:
-        return None
-    with os.fdopen(fd, "rb") as handle:
-        st = os.fstat(handle.fileno())
-        if not stat.S_ISREG(st.st_mode) or not _private(st) or st.st_size > 16 * 2**20:
-            return None
-        raw = handle.read()
-    head, _, body = raw.partition(b"\n")
-    if hashlib.sha256(body).hexdigest().encode("ascii") != head:
+    body = read_checked(path)
+    if body is None:
         return None
     try:
         return json.loads(body, object_hook=_decode)
@@ -103,20 +75,7 @@ def _write(path: str, lark: Lark) -> None:
         body = json.dumps(_encode({"data": data, "memo": memo}), separators=(",", ":"))
     except TypeError:
         return
-    payload = body.encode("utf-8")
-    digest = hashlib.sha256(payload).hexdigest().encode("ascii")
-    folder = os.path.dirname(path)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".ltl-", suffix=".tmp", dir=folder)
-    except OSError:
-        return
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(digest + b"\n" + payload)
-        os.replace(tmp, path)
-    except OSError:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+    write_checked(path, body.encode("utf-8"))
 
 
 def cached_lark(
@@ -127,7 +86,7 @@ def cached_lark(
     ``runtime`` holds the options that are not data (transformer, lexer callbacks); they are
     passed to Lark when loading.
     """
-    folder = _folder()
+    folder = cache_folder()
     path = _path(folder, grammar, start) if folder is not None else None
     if path is not None:
         tables = _read(path)

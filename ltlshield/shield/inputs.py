@@ -21,6 +21,7 @@ import dataclasses
 import os
 import warnings
 from dataclasses import dataclass
+from pathlib import Path
 from types import EllipsisType
 from typing import TYPE_CHECKING, Any, TypeAlias
 
@@ -28,13 +29,13 @@ import numpy as np
 
 from ltlshield.automata.safety import SafetyAutomaton
 from ltlshield.errors import ModelError, UserError, name_list
+from ltlshield.logic.ast import Formula
 from ltlshield.mdp.model import MDP
 from ltlshield.shield.priorities import levels_doc, prioritized_monitor
 from ltlshield.shield.rule import DEFAULT_HORIZON, Rule
 from ltlshield.shield.runtime import state_name
 
 if TYPE_CHECKING:
-    from ltlshield.logic.ast import Formula
     from ltlshield.logic.spec import Spec
     from ltlshield.mdp.counts import Counts
 
@@ -155,8 +156,10 @@ def load_spec_parts(spec: SpecLike | SpecParts) -> SpecParts:
         return spec
     if isinstance(spec, SafetyAutomaton):
         return SpecParts(spec, spec.formula, (), ())
-    from ltlshield.automata.translate import translate
-    from ltlshield.logic.ast import Formula
+    if isinstance(spec, str | os.PathLike) and not (isinstance(spec, str) and _is_spec_text(spec)):
+        data = _spec_file_bytes(os.fspath(spec))
+        if data is not None:
+            return _spec_file_parts(os.fspath(spec), data)
     from ltlshield.logic.printer import to_spot
 
     if isinstance(spec, str) and _is_spec_text(spec):
@@ -168,7 +171,17 @@ def load_spec_parts(spec: SpecLike | SpecParts) -> SpecParts:
 
         spec = load_spec_or_formula(os.fspath(spec))
     if isinstance(spec, Formula):
+        from ltlshield.automata.translate import translate
+
         return SpecParts(translate(spec), to_spot(spec), (), ())
+    return _parts_of_spec(spec)
+
+
+def _parts_of_spec(spec: Any) -> SpecParts:
+    """The parts of a parsed spec (a ``Spec`` or an object with its fields)."""
+    from ltlshield.automata.translate import translate
+    from ltlshield.logic.printer import to_spot
+
     formula = getattr(spec, "formula", None)
     if not isinstance(formula, Formula):
         raise UserError(f"expected a spec, formula or automaton, got {type(spec).__name__}")
@@ -181,6 +194,36 @@ def load_spec_parts(spec: SpecLike | SpecParts) -> SpecParts:
             monitor.automaton, to_spot(formula), state_props, action_props, monitor, docs
         )
     return SpecParts(translate(spec), to_spot(formula), state_props, action_props)
+
+
+def _spec_file_bytes(path: str) -> bytes | None:
+    """The bytes of the spec file ``path`` names (as ``load_spec_or_formula`` tells a file
+    from a formula), or None: not a file, or unreadable (the parser's path reports it)."""
+    if "\n" in path or len(path) >= 4096 or not os.path.isfile(path):
+        return None
+    try:
+        with open(path, "rb") as handle:
+            return handle.read()
+    except OSError:
+        return None
+
+
+def _spec_file_parts(path: str, data: bytes) -> SpecParts:
+    """A spec file's parts from its bytes: from the user's spec cache when this very file was
+    translated before (``automata/spec_cache``: no Lark, no dd), else parsed as
+    ``load_spec`` does and cached (ordinary monitors only)."""
+    from ltlshield.automata import spec_cache
+
+    hit = spec_cache.lookup(data)
+    if hit is not None:
+        return SpecParts(*hit)
+    from ltlshield.logic.parser import decode_spec_bytes, parse_spec
+
+    p = Path(path)
+    parts = _parts_of_spec(parse_spec(decode_spec_bytes(data, str(p)), source=str(p)))
+    if parts.monitor is None:
+        spec_cache.store(data, (parts.automaton, parts.text, parts.state_props, parts.action_props))
+    return parts
 
 
 _KEYWORDS = ("state", "action", "define", "safety")
