@@ -3936,6 +3936,86 @@ static void move_run(char *sb, double *pv, Py_ssize_t isz, int64_t lo, int64_t h
     if (pv) memmove(pv + lo + shift, pv + lo, (size_t)(hi - lo) * sizeof(double));
 }
 
+/* A growable list of int64 items (gap_compact's rows aside and runs: a few hundred of
+ * ~10^4 rows, so no array per row). -1 when out of memory. */
+typedef struct {
+    int64_t *v;
+    Py_ssize_t n, cap;
+} I64List;
+
+static int i64_push(I64List *l, int64_t x) {
+    if (l->n == l->cap) {
+        Py_ssize_t cap = l->cap ? 2 * l->cap : 256;
+        int64_t *v = (int64_t *)realloc(l->v, (size_t)cap * sizeof(int64_t));
+        if (!v) return -1;
+        l->v = v;
+        l->cap = cap;
+    }
+    l->v[l->n++] = x;
+    return 0;
+}
+
+/* One pass forward from the first row f not in place (rows before it lie in place, one after
+ * the other): every row's bounds checked (nothing is written before all are), each row's place
+ * w in the result a running sum, the rows copied aside listed (a row after its place, or before
+ * the end of the last row moved in place: the ones moved in place are then in row order, so
+ * moving them from the last one down never overwrites one not moved yet) and the others
+ * grouped in runs (lo, hi, shift) of rows lying one after the other and moving by the same
+ * shift.  Returns the entries in the result, -1 on bad bounds, -2 out of memory. */
+static int64_t gap_plan(const int64_t *ptr, const int64_t *end, Py_ssize_t n, int64_t used,
+                        Py_ssize_t *f_out, I64List *aside, I64List *runs, int64_t *n_aside) {
+    Py_ssize_t f = 0;
+    int64_t w = 0;
+    while (f < n && ptr[f] == w && end[f] >= w && end[f] <= used &&
+           (f + 1 == n || ptr[f + 1] == end[f]))
+        w = end[f++];
+    *f_out = f;
+    int64_t last_end = 0, run_lo = 0, run_hi = 0, run_shift = 0;
+    int oom = 0;
+    for (Py_ssize_t r = f; r < n; r++) {
+        int64_t lo = ptr[r], hi = end[r], len = hi - lo;
+        if (lo < 0 || hi < lo || hi > used) return -1;
+        if (lo > w || lo < last_end) {
+            oom |= i64_push(aside, r);
+            *n_aside += len;
+        } else if (len) {
+            int64_t shift = w - lo; /* (>= 0) */
+            last_end = hi;
+            if (lo == run_hi && shift == run_shift && run_hi > run_lo) {
+                run_hi = hi;
+            } else {
+                if (run_hi > run_lo && run_shift)
+                    oom |= i64_push(runs, run_lo) | i64_push(runs, run_hi) |
+                           i64_push(runs, run_shift);
+                run_lo = lo;
+                run_hi = hi;
+                run_shift = shift;
+            }
+        }
+        w += len;
+    }
+    if (run_hi > run_lo && run_shift)
+        oom |= i64_push(runs, run_lo) | i64_push(runs, run_hi) | i64_push(runs, run_shift);
+    if (oom) return -2;
+    return w > used ? -1 : w; /* (rows overlap: the result would not fit) */
+}
+
+/* The rows aside (rows listed, at the pointers given) into keep or out of it (back). */
+static void gap_aside(const I64List *aside, const int64_t *ptr, const int64_t *end, char *sb,
+                      double *pv, char *keep, double *keep_p, Py_ssize_t isz, int back) {
+    int64_t k = 0;
+    for (Py_ssize_t i = 0; i < aside->n; i++) {
+        int64_t r = aside->v[i], len = end[r] - ptr[r];
+        char *at = sb + ptr[r] * isz, *kept = keep + k * isz;
+        memcpy(back ? at : kept, back ? kept : at, (size_t)(len * isz));
+        if (pv) {
+            double *pat = pv + ptr[r], *pk = keep_p + k;
+            memcpy(back ? pat : pk, back ? pk : pat, (size_t)len * sizeof(double));
+        }
+        k += len;
+    }
+}
+
 static PyObject *gap_compact(PyObject *self, PyObject *args) {
     PyObject *o[4];
     if (!PyArg_ParseTuple(args, "OOOO", &o[0], &o[1], &o[2], &o[3])) return NULL;
@@ -3949,7 +4029,7 @@ static PyObject *gap_compact(PyObject *self, PyObject *args) {
         if (i != 3 || o[i] != Py_None)
             table[n_args++] = (Arg){o[i], &b[i], kinds[i], 1, names[i]};
     PyObject *result = NULL;
-    unsigned char *aside = NULL;
+    I64List aside = {NULL, 0, 0}, runs = {NULL, 0, 0};
     char *keep = NULL;
     double *keep_p = NULL;
     if (get_all(table, n_args)) goto done;
@@ -3963,31 +4043,16 @@ static PyObject *gap_compact(PyObject *self, PyObject *args) {
     int64_t *ptr = (int64_t *)b[0].view.buf, *end = (int64_t *)b[1].view.buf;
     char *sb = (char *)b[2].view.buf;
     double *pv = with_prob ? (double *)b[3].view.buf : NULL;
-    int64_t used = ptr[n];
-    aside = (unsigned char *)malloc((size_t)(n > 0 ? n : 1));
-    if (!aside) {
+    int64_t used = ptr[n], n_aside = 0;
+    Py_ssize_t f = n;
+    int64_t total = used < 0 || used > cap
+                        ? -1
+                        : gap_plan(ptr, end, n, used, &f, &aside, &runs, &n_aside);
+    if (total == -2) {
         PyErr_NoMemory();
         goto done;
     }
-    /* one pass forward: each row's place w in the result (a running sum, not kept), which
-     * rows are copied aside, the first row f whose place or end changes */
-    int bad = used < 0 || used > cap;
-    int64_t n_aside = 0, last_end = 0, w = 0;
-    Py_ssize_t f = n;
-    for (Py_ssize_t r = 0; r < n && !bad; r++) {
-        int64_t lo = ptr[r], hi = end[r];
-        bad = lo < 0 || hi < lo || hi > used;
-        /* moved right in place: a row at or before its place, after the last such row's end
-         * (those are then in row order, so moving them from the last one down never
-         * overwrites one not moved yet); any other row is copied aside first */
-        aside[r] = lo > w || lo < last_end;
-        if (aside[r]) n_aside += hi - lo;
-        else if (hi > lo) last_end = hi;
-        if (f == n && (lo != w || hi != w + (hi - lo) || (r + 1 < n && ptr[r + 1] != hi))) f = r;
-        w += hi - lo;
-    }
-    if (!bad && w > used) bad = 1; /* (rows overlap: the result would not fit) */
-    if (bad) {
+    if (total < 0) {
         PyErr_SetString(PyExc_ValueError,
                         "gap_compact: a row lies outside the entries in use or rows overlap");
         goto done;
@@ -3998,51 +4063,24 @@ static PyObject *gap_compact(PyObject *self, PyObject *args) {
         PyErr_NoMemory();
         goto done;
     }
-    int64_t total = w;
     Py_BEGIN_ALLOW_THREADS
-    int64_t k = 0;
-    for (Py_ssize_t r = f; r < n; r++) { /* the rows aside, before anything moves */
-        if (!aside[r]) continue;
+    gap_aside(&aside, ptr, end, sb, pv, keep, keep_p, isz, 0); /* before anything moves */
+    for (Py_ssize_t i = runs.n - 3; i >= 0; i -= 3) /* from the last run down */
+        move_run(sb, pv, isz, runs.v[i], runs.v[i + 1], runs.v[i + 2]);
+    int64_t w = f ? end[f - 1] : 0;
+    for (Py_ssize_t r = f; r < n; r++) { /* the new pointers: a running sum of the lengths */
         int64_t len = end[r] - ptr[r];
-        memcpy(keep + k * isz, sb + ptr[r] * isz, (size_t)(len * isz));
-        if (pv) memcpy(keep_p + k, pv + ptr[r], (size_t)len * sizeof(double));
-        k += len;
-    }
-    /* the others right, from the last one down to f, in runs of rows that lie one after the
-     * other and move by the same shift; the new pointers written on the way */
-    int64_t run_lo = 0, run_hi = 0, run_shift = 0;
-    int open = 0;
-    w = total;
-    for (Py_ssize_t r = n - 1; r >= f; r--) {
-        int64_t lo = ptr[r], len = end[r] - lo, at_w = w - len;
-        if (!aside[r] && len) {
-            int64_t shift = at_w - lo; /* (>= 0) */
-            if (!(open && end[r] == run_lo && shift == run_shift)) {
-                if (open) move_run(sb, pv, isz, run_lo, run_hi, run_shift);
-                run_hi = end[r];
-                run_shift = shift;
-                open = 1;
-            }
-            run_lo = lo;
-        }
-        ptr[r] = at_w;
+        ptr[r] = w;
+        w += len;
         end[r] = w;
-        w = at_w;
     }
-    if (open) move_run(sb, pv, isz, run_lo, run_hi, run_shift);
-    k = 0;
-    for (Py_ssize_t r = f; r < n; r++) { /* the rows aside to their places */
-        if (!aside[r]) continue;
-        int64_t len = end[r] - ptr[r];
-        memcpy(sb + ptr[r] * isz, keep + k * isz, (size_t)(len * isz));
-        if (pv) memcpy(pv + ptr[r], keep_p + k, (size_t)len * sizeof(double));
-        k += len;
-    }
+    gap_aside(&aside, ptr, end, sb, pv, keep, keep_p, isz, 1); /* to their places */
     ptr[n] = total;
     Py_END_ALLOW_THREADS
     result = PyLong_FromLongLong((long long)total);
 done:
-    free(aside);
+    free(aside.v);
+    free(runs.v);
     free(keep);
     free(keep_p);
     release_all(table, n_args);

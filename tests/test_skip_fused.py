@@ -352,6 +352,50 @@ def _gapped(rng: np.random.Generator, lengths: np.ndarray, dtype: Any) -> tuple[
     return start, end, g_succ, g_prob, ptr, succ, prob
 
 
+def test_gap_compact_of_rows_moved_past_the_end() -> None:
+    """The fused skips' own layout at scale: rows in order, the grown ones moved past the
+    entries in use (some twice: a hole there too), their old places left as holes; more
+    rows aside and runs than the kernel's lists first hold. Compacted, equal to the plain
+    rows, with and without probabilities."""
+    kernel: Any = online()
+    rng = np.random.default_rng(11)
+    for trial in range(8):
+        n = 3000 + trial
+        lengths = rng.integers(0, 4, n)
+        grown = rng.random(n) < (0.02, 0.1, 0.3, 0.9)[trial % 4]
+        new_len = lengths + grown * rng.integers(1, 4, n)
+        ptr = np.zeros(n + 1, np.int64)
+        np.cumsum(new_len, out=ptr[1:])
+        want = rng.integers(0, 99, int(ptr[-1])).astype(np.int32)
+        want_p = rng.random(int(ptr[-1]))
+        start, end = np.zeros(n + 1, np.int64), np.zeros(n, np.int64)
+        at = int(lengths.sum())
+        size = at + 2 * int(new_len.sum()) + 8
+        succ, prob = np.full(size, -7, np.int32), np.full(size, np.nan)
+        start[:n] = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        end[:] = start[:n] + lengths
+        for r in np.flatnonzero(~grown):  # in place, as they lay
+            lo, w = int(start[r]), int(ptr[r])
+            succ[lo : lo + lengths[r]], prob[lo : lo + lengths[r]] = (
+                want[w : ptr[r + 1]],
+                want_p[w : ptr[r + 1]],
+            )
+        for r in rng.permutation(np.flatnonzero(grown)):  # past the entries in use
+            at += int(rng.integers(0, 2)) * int(new_len[r])  # (an earlier move's hole)
+            w, k = int(ptr[r]), int(new_len[r])
+            succ[at : at + k], prob[at : at + k] = want[w : w + k], want_p[w : w + k]
+            start[r], end[r] = at, at + k
+            at += k
+        start[n] = at
+        for with_prob in (True, False):
+            s, e, x, q = start.copy(), end.copy(), succ.copy(), prob.copy()
+            m = kernel.gap_compact(s, e, x, q if with_prob else None)
+            assert m == int(ptr[-1]) and np.array_equal(s, ptr) and np.array_equal(e, ptr[1:])
+            assert np.array_equal(x[:m], want)
+            if with_prob:
+                assert np.array_equal(q[:m], want_p)
+
+
 def test_gap_compact_gives_plain_rows() -> None:
     """``gap_compact`` makes any layout with gaps (rows in a random order, random gaps,
     room past the entries in use) plain CSR where it lies, equal to the rows in order."""
