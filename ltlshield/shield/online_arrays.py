@@ -331,6 +331,12 @@ for _x in EMPTY_GROUPS:
     _x.flags.writeable = False
 
 
+def _empty_triple(room: int) -> Groups:
+    """Uninitialized (row int64, successor int64, count/weight float64) arrays of ``room``
+    items: the kernels' output buffers for groups and estimates."""
+    return np.empty(room, np.int64), np.empty(room, np.int64), np.empty(room)
+
+
 def group_pairs(groups: Groups, pairs: list[int], start: int) -> Groups:
     """The recorded pairs grouped: ``groups`` (row int64, successor int64, count float64;
     canonical: sorted by (row, successor), no pair twice) with the flat (row, successor)
@@ -346,7 +352,7 @@ def group_pairs(groups: Groups, pairs: list[int], start: int) -> Groups:
     kernel = online()
     if kernel is not None:
         room = groups[0].size + (len(pairs) - start) // 2
-        out = (np.empty(room, np.int64), np.empty(room, np.int64), np.empty(room))
+        out = _empty_triple(room)
         m = kernel.group_pairs(groups[0], groups[1], groups[2], pairs, start, *out)
         return out[0][:m], out[1][:m], out[2][:m]
     tail = np.array(pairs[start:], dtype=np.int64)
@@ -437,7 +443,7 @@ class EstimateWork:
     def __init__(self) -> None:
         self._groups: list[Groups | None] = [None, None]
         self._side = 0
-        self._est: Groups = (np.empty(1024, np.int64), np.empty(1024, np.int64), np.empty(1024))
+        self._est: Groups = _empty_triple(1024)
 
     def estimate(
         self,
@@ -458,9 +464,7 @@ class EstimateWork:
         side = 1 - self._side  # (the current groups may lie in the other triple)
         bufs = self._groups[side]
         if bufs is None or bufs[0].size < need:
-            room = max(2 * need, 1024)
-            bufs = (np.empty(room, np.int64), np.empty(room, np.int64), np.empty(room))
-            self._groups[side] = bufs
+            bufs = self._groups[side] = _empty_triple(max(2 * need, 1024))
         est = self._est
         m, k = kernel.estimate_pairs(*prior, *observed, *groups, pairs, start, want, *bufs, *est)
         self._side = side
@@ -468,8 +472,7 @@ class EstimateWork:
         for x in merged:
             x.flags.writeable = False
         if k < 0:  # (more entries than room: grown for the next tests, this one estimated apart)
-            room = max(2 * -k, 2 * est[0].size)
-            self._est = (np.empty(room, np.int64), np.empty(room, np.int64), np.empty(room))
+            self._est = _empty_triple(max(2 * -k, 2 * est[0].size))
             new = grouped_estimates(want, prior, observed, merged, n)
         else:
             new = NewRows(want, est[0][:k].copy(), est[1][:k].copy(), est[2][:k].copy())
