@@ -352,6 +352,20 @@ def _gapped(rng: np.random.Generator, lengths: np.ndarray, dtype: Any) -> tuple[
     return start, end, g_succ, g_prob, ptr, succ, prob
 
 
+def _assert_compacts(
+    kernel: Any, gapped: tuple[np.ndarray, ...], ptr: np.ndarray, succ: Any, prob: Any
+) -> None:
+    """``gap_compact`` of copies of ``gapped`` (start, end, succ, prob), with and without the
+    probabilities, gives the plain rows (``ptr``, ``succ``, ``prob``)."""
+    for with_prob in (True, False):
+        s, e, x, p = (a.copy() for a in gapped)
+        m = kernel.gap_compact(s, e, x, p if with_prob else None)
+        assert m == int(ptr[-1]) and np.array_equal(s, ptr) and np.array_equal(e, ptr[1:])
+        assert np.array_equal(x[:m], succ)
+        if with_prob:
+            assert np.array_equal(p[:m], prob)
+
+
 def test_gap_compact_of_rows_moved_past_the_end() -> None:
     """The fused skips' own layout at scale: rows in order, the grown ones moved past the
     entries in use (some twice: a hole there too), their old places left as holes; more
@@ -387,13 +401,7 @@ def test_gap_compact_of_rows_moved_past_the_end() -> None:
             start[r], end[r] = at, at + k
             at += k
         start[n] = at
-        for with_prob in (True, False):
-            s, e, x, q = start.copy(), end.copy(), succ.copy(), prob.copy()
-            m = kernel.gap_compact(s, e, x, q if with_prob else None)
-            assert m == int(ptr[-1]) and np.array_equal(s, ptr) and np.array_equal(e, ptr[1:])
-            assert np.array_equal(x[:m], want)
-            if with_prob:
-                assert np.array_equal(q[:m], want_p)
+        _assert_compacts(kernel, (start, end, succ, prob), ptr, want, want_p)
 
 
 def test_gap_compact_gives_plain_rows() -> None:
@@ -410,13 +418,7 @@ def test_gap_compact_gives_plain_rows() -> None:
         room = int(rng.integers(0, 4))
         succ = np.concatenate([succ, np.zeros(room, dtype)])
         prob = np.concatenate([prob, np.zeros(room)])
-        for with_prob in (True, False):
-            s, e, x, p = start.copy(), end.copy(), succ.copy(), prob.copy()
-            m = kernel.gap_compact(s, e, x, p if with_prob else None)
-            assert m == int(ptr[-1]) and np.array_equal(s, ptr) and np.array_equal(e, ptr[1:])
-            assert np.array_equal(x[:m], want_succ)
-            if with_prob:
-                assert np.array_equal(p[:m], want_prob)
+        _assert_compacts(kernel, (start, end, succ, prob), ptr, want_succ, want_prob)
     start, end = np.array([0, 2, 4], np.int64), np.array([2, 4], np.int64)
     succ, prob = np.arange(5, dtype=np.int64), np.ones(5)
     assert kernel.gap_compact(start.copy(), end.copy(), succ.copy(), prob.copy()) == 4
