@@ -120,6 +120,30 @@ def test_names_after_the_table_and_unordered_entries(tmp_path: Path) -> None:
     assert not isinstance(same_outcome(data, tmp_path), str)
 
 
+def test_what_follows_the_table_decides_whether_the_head_is_the_document(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Only JSON whitespace and "}" after the table: the head's parse is the document (one
+    orjson parse, not two); anything else (a key, a form feed, junk) parses the skeleton or
+    fails, with the same outcome as without the scan."""
+    base = json.dumps(grid_doc(5), indent=1).encode()
+    import orjson
+
+    loads: list[int] = []
+    monkeypatch.setattr(orjson, "loads", lambda b: loads.append(len(b)) or json.loads(b))
+    assert counts_json.scanned_counts(base) is not None
+    assert len(loads) == 1  # the head only
+    monkeypatch.undo()
+    monkeypatch.setattr(counts_json, "SCAN_MIN_BYTES", 0)
+    tails = [b"\n}\n", b"}", b" \t\r\n} \n", b"\x0c}", b"}\x0c", b"} }", b"}x", b"", b"]"]
+    for tail in tails:
+        data = base[: base.rindex(b"}")] + tail
+        got = same_outcome(data, tmp_path)
+        assert isinstance(got, str) == (tail.strip(b" \t\r\n") != b"}"), tail
+    moved = json.dumps({**grid_doc(5), "prior": {}, "meta": {"a": 1}}, indent=1).encode()
+    assert not isinstance(same_outcome(moved, tmp_path), str)
+
+
 def test_long_and_non_ascii_names(tmp_path: Path) -> None:
     states = ["é" * 40, "日本" * 30, "x" * 300, "a b", "go"]
     doc = {

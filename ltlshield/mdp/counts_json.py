@@ -193,13 +193,16 @@ def scanned_counts(data: bytes) -> Counts | None:
     table = None if start is None else _located(data, start)
     if start is None or table is None or data.find(b'"counts"', table.end) >= 0:
         return None  # (a second '"counts"' after the table: which is the top-level key?)
-    try:
-        import orjson
+    skeleton = data[:start] + b"{}" + data[table.end :]
+    if isinstance(table, CompiledTable) and table.head is not None and _closes(data, table.end):
+        obj = table.head  # the skeleton is the head closed by "}": parsed once, with the names
+    else:
+        try:
+            import orjson
 
-        skeleton = data[:start] + b"{}" + data[table.end :]
-        obj = orjson.loads(skeleton)
-    except Exception:  # ImportError, orjson.JSONDecodeError: the general paths decide
-        return None
+            obj = orjson.loads(skeleton)
+        except Exception:  # ImportError, orjson.JSONDecodeError: the general paths decide
+            return None
     if type(obj) is not dict or obj.get("counts") != {}:
         return None  # (the one '"counts"' of the file is not the top-level key)
     return _assemble(obj, skeleton, table)
@@ -213,13 +216,15 @@ class CompiledTable:
     """counts.json's table at data[start:end], read by the compiled scanner
     (``ltlshield._jsonio.scan_counts``: the contract of ``counts_scan``, in one pass).
     ``names`` and ``coo``: the (states, actions) it was read with and its entries, when it
-    was read before the skeleton was parsed (see ``_located``); else read on demand."""
+    was read before the skeleton was parsed (see ``_located``); else read on demand.
+    ``head``: that part's parse (the document itself when only ``}`` follows the table)."""
 
     data: bytes
     start: int
     end: int
     names: tuple[tuple[str, ...], tuple[str, ...]] | None = None
     coo: tuple[Coo, bool] | None = None
+    head: dict[str, Any] | None = None  # the parsed part before the table, closed by "{}}"
 
     def read(self, states: tuple[str, ...], actions: tuple[str, ...]) -> tuple[Coo, bool] | None:
         """((row, successor, count) in file order, whether canonical_coo would keep them as
@@ -248,9 +253,11 @@ def _scan(
     return ((row[:n], succ[:n], count[:n]), bool(ordered)), int(end)
 
 
-def _head_names(data: bytes, start: int) -> tuple[tuple[str, ...], tuple[str, ...]] | None:
-    """(states, actions) when the file before the table holds both (as save_counts writes
-    them: the part up to the table, closed by ``{}}``, parses), else None."""
+def _head(
+    data: bytes, start: int
+) -> tuple[dict[str, Any], tuple[str, ...], tuple[str, ...]] | None:
+    """(the parsed head, states, actions) when the file before the table holds both (as
+    save_counts writes them: the part up to the table, closed by ``{}}``, parses), else None."""
     try:
         import orjson
 
@@ -262,7 +269,13 @@ def _head_names(data: bytes, start: int) -> tuple[tuple[str, ...], tuple[str, ..
     states, actions = head.get("states"), head.get("actions")
     if type(states) is not list or type(actions) is not list:
         return None
-    return tuple(states), tuple(actions)
+    return head, tuple(states), tuple(actions)
+
+
+def _closes(data: bytes, end: int) -> bool:
+    """Only JSON whitespace and one ``}`` after ``end`` (then the skeleton parses as the
+    head closed by ``{}}`` does)."""
+    return data[end:].strip(b" \t\n\r") == b"}"
 
 
 def _located(data: bytes, start: int) -> Table | CompiledTable | None:
@@ -274,10 +287,13 @@ def _located(data: bytes, start: int) -> Table | CompiledTable | None:
         from ltlshield.mdp.counts_scan import locate_table
 
         return locate_table(data, start)
-    names = _head_names(data, start)
-    if names is not None:
-        got = _scan(data, start, *names)
-        return None if got is None else CompiledTable(data, start, got[1], names, got[0])
+    head = _head(data, start)
+    if head is not None:
+        obj, states, actions = head
+        got = _scan(data, start, states, actions)
+        if got is None:
+            return None
+        return CompiledTable(data, start, got[1], (states, actions), got[0], obj)
     end = native.table_end(data, start)
     return None if end < 0 else CompiledTable(data, start, end)
 
