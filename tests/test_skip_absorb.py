@@ -19,6 +19,7 @@ from test_solve_warm import add_counts, base_counts
 
 import ltlshield.shield.online as online_module
 import ltlshield.shield.resynth as resynth
+import ltlshield.shield.skipunbounded as skipunbounded
 from ltlshield.mdp.counts_value import Counts
 from ltlshield.mdp.estimate import estimate
 from ltlshield.shield.rule import Rule
@@ -307,3 +308,78 @@ def test_in_place_absorption_matches_copies(mode: str, monkeypatch: pytest.Monke
         for name in arrays_a:
             a, b = arrays_a[name], arrays_b[name]
             assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
+
+
+def test_unbounded_copies_into_spare_buffers_match_fresh_ones(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The unbounded test's copy of the model written into the buffers of the absorbed state
+    it replaced (absorb.spare_of) gives the log and, after every walk, the solver state that
+    fresh buffers give, bit for bit; and a spare that shares memory with the state copied
+    from is not used (absorb._fits)."""
+    import ltlshield.shield.absorb as absorb_module
+
+    used: list[bool] = []
+    apply_compiled = absorb_module._apply_compiled
+
+    def spy(*args: Any, spare: Any = None, **kwargs: Any) -> Any:
+        done = apply_compiled(*args, spare=spare, **kwargs)
+        if spare is not None and not isinstance(done, str) and done is not None:
+            assert done.buffers is not None
+            used.append(done.buffers.mdp[1] is spare.mdp[1])
+        return done
+
+    def run(seed: int) -> tuple[list[tuple[str, bool]], dict[str, np.ndarray]]:
+        shield = walk(seed, "max-risk", False)
+        state = shield._synth.state
+        assert state is not None
+        return [(e.kind, e.absorbed) for e in shield.log], _arrays(state)
+
+    monkeypatch.setattr(absorb_module, "_apply_compiled", spy)
+    seeds = range(8)
+    spared = [run(seed) for seed in seeds]
+    assert sum(used) > 3
+    monkeypatch.setattr(skipunbounded, "spare_of", lambda *args: None)
+    used.clear()
+    fresh = [run(seed) for seed in seeds]
+    assert not used
+    for (log_a, arrays_a), (log_b, arrays_b) in zip(spared, fresh, strict=True):
+        assert log_a == log_b
+        assert arrays_a.keys() == arrays_b.keys()
+        for name in arrays_a:
+            a, b = arrays_a[name], arrays_b[name]
+            assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
+
+
+def test_a_spare_sharing_the_states_memory_is_not_written() -> None:
+    """``apply_rows(spare=)`` with the buffers the state itself lies in copies into fresh
+    buffers: the state copied from keeps its arrays."""
+    from ltlshield.shield import absorb as absorb_module
+    from ltlshield.shield.skipbound import _changed_product_rows
+
+    checked = 0
+    for seed in range(40):
+        rng, _, counts, _, synth, _ = chain_start(seed, False)
+        skipper = OnlineSkipper()
+        for _ in range(6):
+            counts, rows = add_counts(counts, rng, int(rng.integers(1, 3)))
+            state, held = synth.state, skipper._held
+            new = rows_of(estimate(counts), np.array(rows))
+            if state is None or held is None or skipper._held_for is not state:
+                skipper.check_rows(synth, new)
+                continue
+            if held.buffers is None or state.product is None:
+                skipper.check_rows(synth, new)
+                continue
+            found = _changed_product_rows(state.product, state.V, new)
+            if isinstance(found, str):
+                break
+            before = _arrays(state)
+            applied = absorb_module.apply_rows(state, new, found, spare=held.buffers)
+            if applied is not None:
+                checked += 1
+                assert applied.buffers is None or applied.buffers.mdp[1] is not held.buffers.mdp[1]
+                for name, array in _arrays(state).items():
+                    assert np.array_equal(array, before[name]), name
+            skipper.check_rows(synth, new)
+    assert checked > 3

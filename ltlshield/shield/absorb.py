@@ -97,6 +97,7 @@ __all__ = [
     "release",
     "retable",
     "settle",
+    "spare_of",
     "with_rows",
 ]
 
@@ -180,7 +181,11 @@ def _replace_rows(
 
 
 def apply_rows(
-    state: SolverState, new: NewRows, rows: _Rows, owned: Buffers | None = None
+    state: SolverState,
+    new: NewRows,
+    rows: _Rows,
+    owned: Buffers | None = None,
+    spare: Buffers | None = None,
 ) -> Applied | None:
     """The state's MDP and product with the rows ``new`` (``rows``: their product rows, as
     the skip test found them: ``skipbound._changed_product_rows``) and the updated graph
@@ -194,7 +199,9 @@ def apply_rows(
     ``owned``: the ``Buffers`` the state's arrays lie in, when the caller holds them alone
     (``OnlineSkipper``: the state its last absorption installed, the table and the test
     already decided); the compiled path then rewrites them in place (the state passed in is
-    consumed) unless a row shrinks or the room runs out."""
+    consumed) unless a row shrinks or the room runs out. ``spare``: buffers nothing reads any
+    more (``spare_of``), which the compiled copy writes instead of fresh ones when they have
+    room (the state passed in is kept)."""
     product = state.product
     if product is None or state.action_mask is None or not new.rows.size:
         return None
@@ -204,7 +211,7 @@ def apply_rows(
             done = _apply_compiled(kernel, state, product, new, rows, owned)
             if not isinstance(done, str):
                 return done  # (else no room: nothing written, copy)
-        copied = _apply_compiled(kernel, state, product, new, rows)
+        copied = _apply_compiled(kernel, state, product, new, rows, spare=spare)
         assert not isinstance(copied, str)
         return copied
     live = product.next_q[rows.prow[rows.e_row]] != SINK
@@ -244,28 +251,34 @@ def _apply_compiled(
     new: NewRows,
     rows: _Rows,
     owned: Buffers | None = None,
+    spare: Buffers | None = None,
 ) -> Applied | str | None:
     """``apply_rows`` by one ``absorb_rows`` call (the same arrays as ``with_rows``, the
     product rewrite and ``resynth.graph_step``): into new buffers with room past the used
-    entries (``ROOM``), or into ``owned`` in place (``_NO_ROOM`` when they cannot take it:
-    nothing written)."""
+    entries (``ROOM``) or into ``spare`` when it has the room, or into ``owned`` in place
+    (``_NO_ROOM`` when they cannot take it: nothing written)."""
     mdp, n, n_a = product.mdp, product.n_states, product.n_actions
     assert state.reverse is not None and state.action_mask is not None
     rev_ptr, rev_rows = state.reverse
     n_e = rows.e_row.size
     i64 = np.int64
     small = (np.empty(n, bool), np.empty(n, bool), np.empty(n_e, i64), np.empty(n_e, i64))
+    sizes = (mdp.succ.size + new.succ.size, product.succ.size + rows.new_col.size,
+             rev_rows.size + n_e)  # fmt: skip
+    if spare is not None and not _fits(spare, product, sizes, state):
+        spare = None
     if owned is not None:
         big = (*owned.mdp, *owned.product, *owned.reverse, owned.region, owned.actions)
+    elif spare is not None:
+        big = (*spare.mdp, *spare.product, *spare.reverse, spare.region, spare.actions)
     else:
-        cap_m = _room(mdp.succ.size + new.succ.size)
-        cap_p = _room(product.succ.size + rows.new_col.size)
+        cap_m, cap_p = _room(sizes[0]), _room(sizes[1])
         # (locked: mdp.appended grows them once the held work is consumed, ``release``)
         big = (
             _ptr_with_room(mdp.row_ptr.size), locked_buffer(cap_m, mdp.succ.dtype),
             locked_buffer(cap_m, np.float64), _ptr_with_room(product.row_ptr.size),
             locked_buffer(cap_p, product.succ.dtype), locked_buffer(cap_p, np.float64),
-            _ptr_with_room(n + 1), locked_buffer(_room(rev_rows.size + n_e), rev_rows.dtype),
+            _ptr_with_room(n + 1), locked_buffer(_room(sizes[2]), rev_rows.dtype),
             np.empty(n, bool), np.empty(n * n_a, bool),
         )  # fmt: skip
     out = (*big[:6], small[0], *big[6:], small[1], small[2], small[3])
@@ -281,12 +294,20 @@ def _apply_compiled(
         return None  # an old successor lost all its mass
     if code == 4:
         return _NO_ROOM
-    mdp = dataclasses.replace(mdp, row_ptr=out[0], succ=out[1][:m_mdp], prob=out[2][:m_mdp])
-    rewritten = dataclasses.replace(
+    mdp = replaced(mdp, row_ptr=out[0], succ=out[1][:m_mdp], prob=out[2][:m_mdp])
+    rewritten = replaced(
         product, mdp=mdp, row_ptr=out[3], succ=out[4][:m_prod], prob=out[5][:m_prod]
     )
     added = (out[12][:n_added], out[13][:n_added])
     up = ProductUpdate(rewritten, n, out[6], np.zeros(n, dtype=bool), added)
+    if code == 3 and spare is not None:  # same graph: the same analyses, copied into spare
+        m_rev = rev_rows.size
+        out[7][:] = rev_ptr
+        out[8][:m_rev] = rev_rows
+        out[9][:] = state.almost_sure
+        out[10][:] = state.action_mask.ravel()
+        out[11][:] = False
+        code = 0
     if code == 3:  # same graph: same analyses (in place: still the owned ones)
         same = Increment(up, state.reverse, state.almost_sure, state.action_mask, np.zeros(n, bool))
         mine = None if owned is None else Buffers(out[0:3], out[3:6], owned.reverse,
@@ -295,6 +316,47 @@ def _apply_compiled(
     reverse = (out[7], out[8][:m_rev])
     inc = Increment(up, reverse, out[9], out[10].reshape(n, n_a), out[11])
     return Applied(mdp, inc, Buffers(out[0:3], out[3:6], out[7:9], out[9], out[10]))
+
+
+def _fits(
+    spare: Buffers, product: ProductMDP, sizes: tuple[int, int, int], state: SolverState
+) -> bool:
+    """Whether ``spare`` can take the copy of ``state``'s model (``product``) with ``sizes``
+    entries (MDP, product, reverse graph): the same row pointers' lengths and dtypes, room
+    for the entries, and none of its arrays the state's own."""
+    mdp, rev, actions = product.mdp, state.reverse, state.action_mask
+    assert rev is not None and actions is not None
+    ptrs = ((spare.mdp[0], mdp.row_ptr), (spare.product[0], product.row_ptr),
+            (spare.reverse[0], rev[0]), (spare.region, state.almost_sure))  # fmt: skip
+    if any(a.size != b.size for a, b in ptrs) or spare.actions.size != actions.size:
+        return False
+    entries = ((spare.mdp[1], mdp.succ), (spare.product[1], product.succ),
+               (spare.reverse[1], rev[1]))  # fmt: skip
+    if any(a.dtype != b.dtype or a.size < k for (a, b), k in zip(entries, sizes, strict=True)):
+        return False
+    if spare.mdp[2].size < sizes[0] or spare.product[2].size < sizes[1]:
+        return False
+    return not any(np.may_share_memory(a, b) for a, b in (*ptrs, *entries))
+
+
+def spare_of(state: SolverState, held: Held | None, applied: Applied) -> Buffers | None:
+    """The buffers ``state``'s model lies in (``held.buffers``, plain CSR), free once the
+    state absorbed from it with ``applied`` is installed: ``applied`` lies in buffers of its
+    own and a state absorbed from is not read again (``absorb_deferred``). The next copy
+    (``apply_rows(spare=)``) writes them instead of fresh buffers: no allocation, no fresh
+    pages. None when they are not free."""
+    old = None if held is None else held.buffers
+    new = applied.buffers
+    product = state.product
+    if old is None or new is None or held is None or held.ends is not None or product is None:
+        return None
+    if not _lies_in(state, product, old):
+        return None
+    mine = (*old.mdp, *old.product, *old.reverse, old.region, old.actions)
+    theirs = (*new.mdp, *new.product, *new.reverse, new.region, new.actions)
+    if any(a is b for a, b in zip(mine, theirs, strict=True)):
+        return None
+    return old
 
 
 ROOM = 8  # copies leave room for len // ROOM + 64 more entries, for in-place rewrites later

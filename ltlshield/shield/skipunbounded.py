@@ -74,6 +74,7 @@ from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.product import ProductMDP
 from ltlshield.shield.absorb import (
     Applied,
+    Buffers,
     Held,
     absorb,
     absorb_deferred,
@@ -81,6 +82,7 @@ from ltlshield.shield.absorb import (
     release,
     retable,
     settle,
+    spare_of,
 )
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipbound import (
@@ -329,6 +331,9 @@ class OnlineSkipper(Skipper):
         # (the state a failed test's absorption installed, its recomputed states): retabled
         # decides only there when that absorption is still the last (absorb.retable)
         self._failed: tuple[SolverState | None, np.ndarray] | None = None
+        # (buffers a replaced absorbed state's model lay in, nothing reads them any more:
+        # the next unbounded test's copy of the model goes there, absorb.spare_of)
+        self._spare: Buffers | None = None
 
     def check_rows(
         self,
@@ -554,9 +559,10 @@ class OnlineSkipper(Skipper):
         rows = _changed_product_rows(product, state.V, new)
         if isinstance(rows, str):
             return _give_up(rows)
-        applied = apply_rows(state, new, rows)
+        applied = apply_rows(state, new, rows, spare=self._spare)
         if applied is None:
             return _give_up("a changed row lost a successor")
+        held = self._held if self._held_for is state else None
         check, solved = incremental_fixed(state, applied, synth.rule, safe)
         if solved is None or check.states is None or check.q is None:
             return check
@@ -566,6 +572,7 @@ class OnlineSkipper(Skipper):
             if not (self._finishing and finishable(state, synth.rule, check, width)):
                 return check
         # (V: the recomputed states' best Q, 1 on W, as the solve has it: ``absorb``'s own)
+        self._spare = spare_of(state, held, applied)  # (state: replaced, not read again)
         self._install(synth, state, applied, check.states, check.q, error=solved.error,
                       positive=solved.positive)  # fmt: skip
         self._failed = None if check.fixed else (synth.state, check.states)
