@@ -662,7 +662,7 @@ def _replaced(
     positive: np.ndarray | None,
 ) -> SolverState:
     product = inc.update.product
-    return dataclasses.replace(
+    return replaced(
         state,
         product=product,
         V=V,

@@ -84,6 +84,7 @@ from ltlshield.shield.absorb import (
     settle,
     spare_of,
 )
+from ltlshield.shield.replaced import replaced
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipbound import (
     BOUND_MISSES,
@@ -576,7 +577,7 @@ class OnlineSkipper(Skipper):
         self._install(synth, state, applied, check.states, check.q, error=solved.error,
                       positive=solved.positive)  # fmt: skip
         self._failed = None if check.fixed else (synth.state, check.states)
-        return replace(check, absorbed=True)
+        return replaced(check, absorbed=True)
 
 
 FINISHABLE = ("a rule decision changes", "a fallback's safest actions change")
