@@ -383,12 +383,14 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
                 why = "too many rows pending since the last synthesis (re-synthesizing clears them)"
             else:
                 at = (self._s_index[s], q)
-                new_rows = self.row_estimates(sorted(test))
+                want = online_base.sorted_rows(test)
+                new_rows = self.row_estimates(want)
                 check = self._skipper.check_rows(self._synth, new_rows, at, finish=self._finish)
-                if not check.fixed and check.absorbed and self._retable(where, start, fresh):
+                fresh_at = want if test is fresh else online_base.sorted_rows(fresh)
+                if not check.fixed and check.absorbed and self._retable(where, start, fresh_at):
                     return True  # the failed test's values absorbed: only the table built
                 if check.fixed:
-                    self._pending |= fresh  # still new to the last synthesis (in place: O(fresh))
+                    self._pending.add(fresh_at)  # still new to the last synthesis (marks)
                     self._unabsorbed = set() if check.absorbed else test
                     seconds = time.perf_counter() - start
                     skip = Resynthesis(*where, seconds, 0, self.observations, False, check.cone,
@@ -396,11 +398,10 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
                     self.log.append(skip)
                     return False
                 why = check.reason
-        rows = fresh | self._pending  # new to the last synthesis that built a table
         counts = self.counts()
         self._skipper.settle(self._synth)  # what absorbed skips deferred (shield/absorb.py)
         self._synth.initial_states = tuple(self._starts)
-        taken, settled, rebased = self._run_rows(rows, fresh)  # (with the re-tabled rows)
+        taken, settled, rebased = self._run_rows(online_base.sorted_rows(fresh))  # (+ pending)
         new = self._synth.run(counts, changed_rows=taken, settled_rows=settled)
         seconds = time.perf_counter() - start
         changed, decisions = table_changes(old, new)

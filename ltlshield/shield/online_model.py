@@ -34,6 +34,7 @@ from ltlshield.shield import online_arrays, online_base
 from ltlshield.shield.online_arrays import Groups, GrowingCoo, _merge_rows, record_rows
 from ltlshield.shield.online_names import checked_label
 from ltlshield.shield.protocols import CountStore
+from ltlshield.shield.rowmarks import RowMarks
 from ltlshield.shield.runtime import state_name
 from ltlshield.shield.skipbound import NewRows
 from ltlshield.shield.store import CellCounts
@@ -102,7 +103,7 @@ class OnlineModel:
         self._base: list[float] = []
         self._base_row: list[float] = [0] * self._n_actions  # (one state's rows)
         self._dirty: set[int] = set()  # rows with new observations since the last synthesis
-        self._pending: set[int] = set()  # rows new to the last synthesis, as of a skipped one
+        self._pending = RowMarks()  # rows new to the last synthesis, as of a skipped one
         self._new_states = False  # states added since the last synthesis
         # the rows the kept arrays rewrote since the last counts() (None: rebuilt whole), and
         # per recent Counts value (up to KEPT_LINEAGE) the rows rewritten since it: each

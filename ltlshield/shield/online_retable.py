@@ -30,6 +30,7 @@ from ltlshield.shield import online_base
 from ltlshield.shield.online_cursor import OnlineCursor, Resynthesis, _NotStarted
 from ltlshield.shield.online_diff import table_changes
 from ltlshield.shield.online_save import OnlineSaving
+from ltlshield.shield.rowmarks import RowMarks
 from ltlshield.shield.runtime import ShieldTable
 from ltlshield.shield.skipfused import model_of
 from ltlshield.shield.skipunbounded import OnlineSkipper
@@ -53,7 +54,7 @@ class OnlineRetabling(OnlineSaving):
     # ``_set_table``), as marks over the MDP rows (rows past its end: not marked): new to
     # the solver state's counts, handed to the next run with the pending ones
     _retabled: np.ndarray
-    _pending: set[int]
+    _pending: RowMarks
     _states: list[str]
     _n_actions: int
 
@@ -84,7 +85,7 @@ class OnlineRetabling(OnlineSaving):
         return product is not None and product.mdp.n_states == len(self._states)
 
     def _retable(
-        self, where: tuple[int, str, str, int, str], start: float, fresh: set[int]
+        self, where: tuple[int, str, str, int, str], start: float, fresh: np.ndarray
     ) -> bool:
         """Install the table of the skip test just absorbed although decisions change
         (``OnlineSkipper.retabled``; False: none, re-synthesize). The value check re-bases
@@ -97,12 +98,9 @@ class OnlineRetabling(OnlineSaving):
         if got is None:
             return False
         new, rewritten = got
-        rows = self._pending  # (taken, not copied: _set_table starts the next one)
-        rows |= fresh
-        self._pending = set()
+        at = self._pending.with_rows(fresh)  # (sorted; _set_table clears the marks)
         retabled = self._retabled  # (the state's counts: still the last run's)
         changed, decisions = table_changes(old, new, rewritten)
-        at = online_base.sorted_rows(rows)
         self._set_table(new, at)
         self._retabled = _marked(retabled, at, len(self._states) * self._n_actions)
         self._rebind(new)
@@ -113,26 +111,24 @@ class OnlineRetabling(OnlineSaving):
         self.log.append(entry)
         return True
 
-    def _run_rows(
-        self, rows: set[int], fresh: set[int]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _run_rows(self, fresh: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """A re-synthesis's ``changed_rows`` and ``settled_rows`` (sorted) and the rows its
-        table re-bases: ``rows`` (fresh and pending) and the re-tabled ones, of which the
-        pending and re-tabled rows not fresh and absorbed (``_unabsorbed``: not) are
-        settled; the value check re-bases ``rows`` (the re-tabled ones were re-based when
-        their tables were installed)."""
-        absorbed = self._pending - fresh - self._unabsorbed
+        table re-bases: the ``fresh`` (sorted) and pending rows and the re-tabled ones, of
+        which the pending and re-tabled rows not fresh and absorbed (``_unabsorbed``: not)
+        are settled; the value check re-bases the fresh and pending rows (the re-tabled ones
+        were re-based when their tables were installed)."""
+        rows = self._pending.with_rows(fresh)
+        unabsorbed = online_base.sorted_rows(self._unabsorbed)
+        absorbed = self._pending.without(fresh, unabsorbed)
         if not self._retabled.any():
-            taken, settled = online_base.taken_rows(rows, absorbed)
-            return taken, settled, taken
+            return rows, absorbed, rows
         n_rows = len(self._states) * self._n_actions
-        at = online_base.sorted_rows(rows)
-        marks = _marked(self._retabled.copy(), at, n_rows)
-        taken = np.flatnonzero(marks)
+        taken = np.flatnonzero(_marked(self._retabled.copy(), rows, n_rows))
         # settled: re-tabled or absorbed pending rows, not fresh, not unabsorbed
-        marks = _marked(self._retabled.copy(), online_base.sorted_rows(absorbed), n_rows)
-        marks[online_base.sorted_rows(fresh | self._unabsorbed)] = False
-        return taken, np.flatnonzero(marks), at
+        marks = _marked(self._retabled.copy(), absorbed, n_rows)
+        marks[fresh] = False
+        marks[unabsorbed] = False
+        return taken, np.flatnonzero(marks), rows
 
 
 _NO_MARKS = np.zeros(0, dtype=bool)  # (never written: _marked copies it to grow it)
