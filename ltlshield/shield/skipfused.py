@@ -84,6 +84,7 @@ class Workspace:
     def __init__(self) -> None:
         self.cap_p = self.cap_e = self.n = self.n_a = -1
         self.arrays: tuple[np.ndarray, ...] = ()
+        self.frame: _Frame | None = None  # (the inputs that stay between two tests: _frame)
 
     def fit(self, n: int, n_a: int, cap_p: int, cap_e: int, max_cone: int) -> tuple[Any, ...]:
         """The work tuple for ``n`` product states of ``n_a`` actions and at least
@@ -105,6 +106,49 @@ class Workspace:
         )  # fmt: skip
         self.cap_p, self.cap_e, self.n, self.n_a = cap_p, cap_e, n, n_a
         return self.arrays
+
+
+class _Frame:
+    """The inputs and parameters of ``skip_absorb`` that stay the same from one fused test
+    to the next (the skeleton of the product, the held buffers, marks and row ends, V, Q,
+    the rule's parameters): built once per state a re-synthesis installed, not per test."""
+
+    __slots__ = ("buffers", "ends", "fixed", "keys", "known", "marks", "max_cone", "n",
+                 "n_a", "owned", "params", "product", "rule", "who")  # fmt: skip
+
+    def __init__(self, product: ProductMDP, held: Held, rule: Rule, state: SolverState) -> None:
+        buffers = held.buffers
+        assert buffers is not None and rule.horizon is not None
+        n, n_a = product.n_states, product.n_actions
+        n_q = max(product.automaton.n_states, 1)
+        kind = _KINDS[rule.kind]
+        threshold = 1.0 - rule.delta - rule.tie if kind == 0 and rule.delta is not None else 0.0
+        lam = float(rule.lam) if kind == 1 and rule.lam is not None else 0.0
+        V, Q = state.V, state.Q
+        ends = held.ends if held.ends is not None else _ends(buffers)
+        self.product, self.rule, self.buffers, self.ends = product, rule, buffers, ends
+        self.who = (held.states, held.grown, V, Q)  # (what serves() compares)
+        self.n, self.n_a, self.owned = n, n_a, (V, Q)
+        self.max_cone = int(max(MAX_CONE_SHARE * n, MIN_CONE))
+        self.known = product.mdp.known
+        starts = _state_starts(product, n_q)
+        self.keys = (product.sorted_keys, product.sorted_index, product.next_q, V,
+                     Q.reshape(-1), starts)  # fmt: skip
+        self.marks = (buffers.region, buffers.actions, buffers.reverse[0])
+        self.fixed = (buffers.mdp[1], buffers.mdp[2], buffers.product[1], buffers.product[2],
+                      buffers.reverse[1], held.states, held.grown, *ends)  # fmt: skip
+        self.params = (n_q, n_a, int(product.automaton.initial), rule.horizon, kind, threshold,
+                       lam, rule.tie, rounding(rule.horizon))  # fmt: skip
+
+    def serves(self, product: ProductMDP, held: Held, rule: Rule, state: SolverState) -> bool:
+        """Whether this frame holds ``product``'s, ``held``'s, ``rule``'s and ``state``'s
+        inputs (the same objects: none of them is rebound between fused tests)."""
+        who = self.who
+        return (
+            product is self.product and rule is self.rule and held.buffers is self.buffers
+            and held.ends is self.ends and held.states is who[0] and held.grown is who[1]
+            and state.V is who[2] and state.Q is who[3]
+        )  # fmt: skip
 
 
 def fused_skip(
@@ -129,37 +173,28 @@ def fused_skip(
     absorbed all the same when ``finish(check)`` (``OnlineSkipper.check_rows(finish=True)``:
     ``finishable``; the kernel resumes from its work arrays, the test is not run again)."""
     product = model_of(state)  # (its CSR arrays may be stale: the buffers' are read)
-    buffers = held.buffers
-    assert product is not None and buffers is not None and rule.horizon is not None
-    mdp, n, n_a = product.mdp, product.n_states, product.n_actions
-    n_q = max(product.automaton.n_states, 1)
-    max_cone = int(max(MAX_CONE_SHARE * n, MIN_CONE))
-    kind = _KINDS[rule.kind]
-    threshold = 1.0 - rule.delta - rule.tie if kind == 0 and rule.delta is not None else 0.0
-    lam = float(rule.lam) if kind == 1 and rule.lam is not None else 0.0
-    V, Q = state.V, state.Q
-    ends = held.ends if held.ends is not None else _ends(buffers)
-    (m_ptr, m_succ, m_prob), (p_ptr, p_succ, p_prob) = buffers.mdp, buffers.product
+    assert product is not None and held.buffers is not None and rule.horizon is not None
+    frame = work.frame
+    if frame is None or not frame.serves(product, held, rule, state):
+        frame = work.frame = _Frame(product, held, rule, state)
+    n, n_a, buffers, ends = frame.n, frame.n_a, frame.buffers, frame.ends
+    m_ptr, m_succ, m_prob = buffers.mdp
+    p_ptr, p_succ, p_prob = buffers.product
     r_ptr, r_rows = buffers.reverse
-    fixed = (
-        m_succ, m_prob, p_succ, p_prob, r_rows, held.states, held.grown, *ends,
-    )  # fmt: skip
     flag = -1 if safe is None else int(safe)
-    arrays = work.fit(n, n_a, 0, 0, max_cone)
+    arrays = work.fit(n, n_a, 0, 0, frame.max_cone)
     while True:  # (the entries in use read each time: ask_safe may build a Pending state)
         m_used, p_used, r_used = int(m_ptr[-1]), int(p_ptr[-1]), int(r_ptr[-1])
         inputs = (
-            m_ptr, m_succ[:m_used], m_prob[:m_used], mdp.known, new.rows, new.owner, new.succ,
-            new.prob, product.sorted_keys, product.sorted_index, product.next_q, V,
-            Q.reshape(-1), _state_starts(product, n_q), p_ptr, p_succ[:p_used],
-            p_prob[:p_used], buffers.region, buffers.actions, r_ptr, r_rows[:r_used], *fixed,
+            m_ptr, m_succ[:m_used], m_prob[:m_used], frame.known, new.rows, new.owner,
+            new.succ, new.prob, *frame.keys, p_ptr, p_succ[:p_used], p_prob[:p_used],
+            *frame.marks, r_rows[:r_used], *frame.fixed,
         )  # fmt: skip
-        params = (n_q, n_a, int(product.automaton.initial), rule.horizon, kind, threshold, lam,
-                  rule.tie, rounding(rule.horizon), flag, SINK, max_cone, bound_first)  # fmt: skip
+        params = (*frame.params, flag, SINK, frame.max_cone, bound_first)
         out = kernel.skip_absorb(inputs, arrays, params)
         status = out[0]
         if status == _SMALL:
-            arrays = work.fit(n, n_a, out[1], out[2], max_cone)
+            arrays = work.fit(n, n_a, out[1], out[2], frame.max_cone)
         elif status == _ASK_SAFE:
             flag = int(ask_safe())
         else:
@@ -189,7 +224,7 @@ def fused_skip(
     added = held.added
     if n_added:  # (the transitions gained, copied out of the work arrays: Held.added)
         added = (*added, (arrays[16][:n_added].copy(), arrays[17][:n_added].copy()))
-    mine = Held(held.table, held.shielded, held.states, held.grown, (V, Q), buffers, added, ends)
+    mine = replaced(held, owned=frame.owned, added=added, ends=ends)
     absorbed = _pending(state, mine, product)
     if failed is not None:
         return replace(failed, absorbed=True), absorbed, mine
