@@ -74,6 +74,8 @@ from ltlshield.shield.skipunbounded import OnlineSkipper
 from ltlshield.shield.store import CellCounts
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from ltlshield.shield.synthesis import SpecLike, SpecParts, Synthesizer
 
 __all__ = [
@@ -254,7 +256,7 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
 
     def _first_table(self) -> None:
         self._synth.initial_states = tuple(self._starts)
-        rows = online_base.sorted_rows(self._take_changed())
+        rows = self._take_changed()
         table = self._synth.run(self.counts(), warm=False)
         self._set_table(table, rows)
         self.shield = self._new_shield(table)
@@ -340,29 +342,28 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
 
     # ------------------------------------------------------------------ internals
 
-    def _take_changed(self) -> set[int]:
+    def _take_changed(self) -> np.ndarray:
         """Rows with new data since the last synthesis (recorded here or reported by the
-        store, which may change many rows per observation); they are re-read into the kept
-        observation arrays at the next ``counts()`` / ``row_estimates``. A per-cell store
-        grown only by ``record`` since its report was last taken in full (its total and
-        ``observations`` grew alike) reports rows ``_dirty`` has: emptied, not converted.
+        store, which may change many rows per observation), sorted; they are re-read into
+        the kept observation arrays at the next ``counts()`` / ``row_estimates``. A per-cell
+        store grown only by ``record`` since its report was last taken in full (its total
+        and ``observations`` grew alike) reports rows ``_dirty`` has: emptied, not converted.
 
-        The set taken is ``_dirty`` itself (a new one starts: every caller skips or installs
-        a table next, which empties it), with the store's rows added; those are marked stale
-        by ``_pull_changes`` already, and recorded rows need no mark while ``record`` keeps
-        their pairs (``_obs_new``: the pairs or the kept arrays hold their data)."""
+        ``_dirty``'s marks are taken (every caller skips or installs a table next), with the
+        store's rows added (stale by ``_pull_changes`` already); recorded rows need no stale
+        mark while ``record`` keeps their pairs (``_obs_new``)."""
         mark = self._mark_now()
         if mark is not None and mark == self._store_mark:
             self.store.pop_changed()
         else:
             self._pull_changes()
             self._store_mark = self._mark_now()
-        rows, self._dirty = self._dirty, set()
+        rows = self._dirty.take()
         if self._popped:
-            rows |= self._popped
+            rows = online_base.joined(rows, self._popped)
             self._popped = set()
         if self._obs_new is None:
-            self._obs_stale |= rows
+            self._obs_stale.update(rows.tolist())
         return rows
 
     def _resynthesize(self, reason: str, s: str, q: int, action: str) -> bool:
@@ -375,23 +376,21 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         why = ""
         if self.skip_unchanged and reason in SKIPPABLE:
             # the solver state has the other rows' estimates
-            test = fresh | self._unabsorbed if self._unabsorbed else fresh
+            test = online_base.joined(fresh, self._unabsorbed) if self._unabsorbed else fresh
             pending_max = max(PENDING_MIN, len(self._states) * self._n_actions // PENDING_SHARE)
             if old.n_product_states < SKIP_MIN_PRODUCT_STATES:
                 why = "small product (a re-synthesis costs about what the skip test does)"
-            elif len(test) > pending_max:
+            elif test.size > pending_max:
                 why = "too many rows pending since the last synthesis (re-synthesizing clears them)"
             else:
                 at = (self._s_index[s], q)
-                want = online_base.sorted_rows(test)
-                new_rows = self.row_estimates(want)
+                new_rows = self.row_estimates(test)
                 check = self._skipper.check_rows(self._synth, new_rows, at, finish=self._finish)
-                fresh_at = want if test is fresh else online_base.sorted_rows(fresh)
-                if not check.fixed and check.absorbed and self._retable(where, start, fresh_at):
+                if not check.fixed and check.absorbed and self._retable(where, start, fresh):
                     return True  # the failed test's values absorbed: only the table built
                 if check.fixed:
-                    self._pending.add(fresh_at)  # still new to the last synthesis (marks)
-                    self._unabsorbed = set() if check.absorbed else test
+                    self._pending.add(fresh)  # still new to the last synthesis (marks)
+                    self._unabsorbed = set() if check.absorbed else set(test.tolist())
                     seconds = time.perf_counter() - start
                     skip = Resynthesis(*where, seconds, 0, self.observations, False, check.cone,
                                        "skipped", absorbed=check.absorbed)  # fmt: skip
@@ -401,7 +400,7 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         counts = self.counts()
         self._skipper.settle(self._synth)  # what absorbed skips deferred (shield/absorb.py)
         self._synth.initial_states = tuple(self._starts)
-        taken, settled, rebased = self._run_rows(online_base.sorted_rows(fresh))  # (+ pending)
+        taken, settled, rebased = self._run_rows(fresh)  # (with the pending and re-tabled)
         new = self._synth.run(counts, changed_rows=taken, settled_rows=settled)
         seconds = time.perf_counter() - start
         changed, decisions = table_changes(old, new)
@@ -508,7 +507,8 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         for key, n in saved.counters.items():
             setattr(self.shield, key, n)
         online_base.restore(self._base, saved.base)
-        self._dirty = set(saved.dirty)
+        self._dirty.clear()
+        self._dirty.add(online_base.sorted_rows(set(saved.dirty)))
         self._new_states = saved.new_states
 
     def __repr__(self) -> str:

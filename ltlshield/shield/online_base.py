@@ -25,7 +25,7 @@ import numpy as np
 
 from ltlshield.solve.native import online
 
-__all__ = ["rebase", "restore", "row_totals", "saved_obj", "sorted_rows"]
+__all__ = ["joined", "rebase", "restore", "row_totals", "saved_obj", "sorted_rows"]
 
 
 def sorted_rows(rows: set[int]) -> np.ndarray:
@@ -34,6 +34,11 @@ def sorted_rows(rows: set[int]) -> np.ndarray:
     at = np.fromiter(rows, dtype=np.int64, count=len(rows))
     at.sort()
     return at
+
+
+def joined(rows: np.ndarray, more: set[int]) -> np.ndarray:
+    """``rows`` (sorted, distinct int64) and ``more``, sorted and distinct."""
+    return np.union1d(rows, sorted_rows(more)).astype(np.int64, copy=False)
 
 
 def taken_rows(rows: set[int], absorbed: set[int]) -> tuple[np.ndarray, np.ndarray]:

@@ -102,7 +102,8 @@ class OnlineModel:
         # (0 if never), by row index (shield/online_base.py): grown with the states
         self._base: list[float] = []
         self._base_row: list[float] = [0] * self._n_actions  # (one state's rows)
-        self._dirty: set[int] = set()  # rows with new observations since the last synthesis
+        self._dirty = RowMarks()  # rows with new observations since the last synthesis
+        self._dirty_marks = self._dirty.marks  # (its bytes, grown in place: record's)
         self._pending = RowMarks()  # rows new to the last synthesis, as of a skipped one
         self._new_states = False  # states added since the last synthesis
         # the rows the kept arrays rewrote since the last counts() (None: rebuilt whole), and
@@ -147,6 +148,7 @@ class OnlineModel:
             self._label_sets.append(label)
         self._state_label.append(lid)
         self._base.extend(self._base_row)
+        self._dirty.fit(len(self._base))  # (record marks its rows)
         self._new_states = True
         return i
 
@@ -218,7 +220,7 @@ class OnlineModel:
             j = self._learn_state(s2, n2)
         self.store.record(n1, a, n2)
         r = i * self._n_actions + ai
-        self._dirty.add(r)
+        self._dirty_marks[r] = 1
         self.observations += 1
         new = self._obs_new
         if new is not None:  # (the kept arrays take it by index: fold_pairs)
@@ -373,7 +375,7 @@ class OnlineModel:
             if self._rewritten is not None:
                 self._rewritten.append(at)
             return self._keep_observed(r, j, w, c)
-        stale = self._obs_stale | self._dirty
+        stale = self._obs_stale.union(self._dirty.rows().tolist())
         stale.update(new[::2] if new else ())
         self._obs_stale, self._obs_mark = set(), self._mark_now()  # (pairs from now on)
         self._obs_new = None if self._obs_mark is None else []

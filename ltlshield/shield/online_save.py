@@ -110,7 +110,7 @@ class OnlineSaving(OnlineRecheck):
             "counters": self.shield.counters(),
             "at": [self.shield.state, self.shield.q],
             "base": online_base.saved_obj(self._base),
-            "dirty": sorted(self._dirty.union(self._pending.rows().tolist())),
+            "dirty": self._pending.with_rows(self._dirty.rows()).tolist(),
             "new_states": self._new_states,
             "log": self.log_dicts(),
         }  # fmt: skip

@@ -1,13 +1,16 @@
-"""A set of MDP row indices kept as marks (bool per row), for the rows an online shield
-holds across many skip tests (``OnlineShield._pending``: the rows new to the last synthesis
-that built a table).
+"""Sets of MDP row indices kept as marks (one byte per row), for the rows an online shield
+gathers between two syntheses: ``OnlineShield._dirty`` (rows recorded since the last
+synthesis or skip test; ``record`` marks one per step) and ``_pending`` (rows new to the
+last synthesis that built a table, as of the skip tests since).
 
-As a Python set it cost O(rows) hashing per skip (``|=`` of ~250 rows into a set of up to
-~3 000 at 300 000 MiniGrid steps) and a sort of the whole set at every re-synthesis and
-re-tabled table (``sorted_rows``: 0.13-0.6 ms in-run). Marks cost one fancy-index write per
-skip (the rows are an array already: the skip test's) and one ``flatnonzero`` over the rows
-marked so far when read (rows below ``_hi`` only). Reading gives the rows sorted, as
-``sorted_rows`` did.
+As Python sets they cost what touching ~250 int objects costs, cold after the environment's
+steps, several times per skip test (the set taken and sorted, ``|=`` into a set of up to
+~3 000, and freed) and a sort of the whole pending set at every re-synthesis and re-tabled
+table (``sorted_rows``: 0.13-0.6 ms in-run at 300 000 MiniGrid steps). Marks are a
+``bytearray`` (``record``'s ``marks[r] = 1`` costs what ``set.add`` does) read by one
+``flatnonzero`` over the rows (a sequential pass over ~23 KB there), sorted as
+``sorted_rows`` gave them. numpy views of the bytes are made per call and never kept, so
+the array can grow in place (``fit``).
 """
 
 from __future__ import annotations
@@ -18,53 +21,59 @@ __all__ = ["RowMarks"]
 
 
 class RowMarks:
-    """Distinct row indices (each >= 0) as marks over a bool array grown on demand."""
+    """Distinct row indices (each >= 0) as marks over a ``bytearray`` grown on demand.
+    ``marks`` is the array itself: ``marks[r] = 1`` marks row r (below ``len(marks)``:
+    ``fit``)."""
 
-    __slots__ = ("_hi", "_marks")
+    __slots__ = ("marks",)
 
     def __init__(self) -> None:
-        self._marks = np.zeros(0, dtype=bool)
-        self._hi = 0  # every marked row is below this
+        self.marks = bytearray()
 
     def __bool__(self) -> bool:
-        return bool(self._hi) and bool(self._marks[: self._hi].any())
+        return self.marks.find(1) >= 0
+
+    def fit(self, n_rows: int) -> None:
+        """Room for rows below ``n_rows`` (grown in place, unmarked)."""
+        more = n_rows - len(self.marks)
+        if more > 0:
+            self.marks.extend(bytes(more))
 
     def add(self, rows: np.ndarray) -> None:
         """Mark ``rows`` (int64, each >= 0; any order, repeats allowed)."""
-        if not rows.size:
-            return
-        top = int(rows.max()) + 1
-        if top > self._marks.shape[0]:
-            grown = np.zeros(max(top, 2 * self._marks.shape[0], 1024), dtype=bool)
-            grown[: self._hi] = self._marks[: self._hi]
-            self._marks = grown
-        self._marks[rows] = True
-        self._hi = max(self._hi, top)
+        if rows.size:
+            self.fit(int(rows.max()) + 1)
+            np.frombuffer(self.marks, dtype=bool)[rows] = True
 
     def rows(self) -> np.ndarray:
         """The marked rows, ascending (int64)."""
-        return np.flatnonzero(self._marks[: self._hi]).astype(np.int64, copy=False)
+        return np.flatnonzero(np.frombuffer(self.marks, dtype=bool)).astype(np.int64, copy=False)
+
+    def take(self) -> np.ndarray:
+        """``rows()``, then none marked."""
+        at = self.rows()
+        if at.size:
+            np.frombuffer(self.marks, dtype=bool)[at] = False
+        return at
 
     def with_rows(self, rows: np.ndarray) -> np.ndarray:
         """The marked rows and ``rows`` (int64, each >= 0), ascending, distinct; the marks
         unchanged."""
         if not rows.size:
             return self.rows()
-        top = max(self._hi, int(rows.max()) + 1)
-        marks = np.zeros(top, dtype=bool)
-        marks[: self._hi] = self._marks[: self._hi]
+        marks = np.zeros(max(len(self.marks), int(rows.max()) + 1), dtype=bool)
+        marks[: len(self.marks)] = np.frombuffer(self.marks, dtype=bool)
         marks[rows] = True
         return np.flatnonzero(marks).astype(np.int64, copy=False)
 
     def without(self, *drop: np.ndarray) -> np.ndarray:
         """The marked rows not in any of ``drop`` (int64 arrays, each >= 0), ascending; the
         marks unchanged."""
-        marks = self._marks[: self._hi].copy()
+        marks = np.frombuffer(self.marks, dtype=bool).copy()
         for rows in drop:
-            marks[rows[rows < self._hi]] = False
+            marks[rows[rows < marks.shape[0]]] = False
         return np.flatnonzero(marks).astype(np.int64, copy=False)
 
     def clear(self) -> None:
         """No row marked (the array kept for the next ones)."""
-        self._marks[: self._hi] = False
-        self._hi = 0
+        np.frombuffer(self.marks, dtype=bool)[:] = False
