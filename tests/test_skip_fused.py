@@ -78,10 +78,10 @@ class Counting(OnlineSkipper):
         super().__init__()
         self.use_fused, self.answered = fused, 0
 
-    def _fused(self, synth: Any, new: Any, at: Any) -> Any:
+    def _fused(self, synth: Any, new: Any) -> Any:
         if not self.use_fused:
             return None
-        check = super()._fused(synth, new, at)
+        check = super()._fused(synth, new)
         self.answered += check is not None
         return check
 
@@ -183,11 +183,11 @@ def test_failed_fused_tests_finish_as_the_stages() -> None:
 def test_online_walks_equal_with_and_without_the_fused_call(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """Online walks (the probe off, so that these small products take the fused call) give
-    the same log and final table with the fused call on and off; no decision lost."""
+    """Online walks give the same log and final table with the fused call on and off; no
+    decision lost. The stages' probe of the unsafe state is off (the fused call runs none,
+    also on these small products: its failed checks give the cone instead)."""
     monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 0)
     monkeypatch.setattr(skipbound, "PROBE_MAX", 0)
-    monkeypatch.setattr(skipunbounded, "PROBE_MAX", 0)
     answered = 0
     for seed in range(4):
         logs = []
@@ -207,6 +207,32 @@ def test_online_walks_equal_with_and_without_the_fused_call(
             assert shield.table is not None
             logs.append((entries, shield.table.entries))
         assert logs[0] == logs[1]
+    assert answered > 0
+
+
+def test_small_products_take_the_fused_call_with_the_stages_skips(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """On products of at most ``PROBE_MAX`` states, where the stages probe the unsafe state
+    first, the fused call answers the tests all the same: the same tests skip as with the
+    stages and their probe, and no skip loses a decision (audited by full syntheses)."""
+    monkeypatch.setattr(online_module, "SKIP_MIN_PRODUCT_STATES", 0)
+    answered = 0
+    for seed in range(4):
+        skipped = []
+        for fused in (True, False):
+            made: list[Counting] = []
+
+            def skipper(*a: Any, _fused: bool = fused, _made: list = made, **k: Any) -> Any:
+                _made.append(Counting(_fused))
+                return _made[-1]
+
+            monkeypatch.setattr(online_module, "OnlineSkipper", skipper)
+            shield = audited_walk(seed, "max-risk", finite=True, steps=1500)
+            assert shield.lost == 0 and shield.checked > 0
+            answered += sum(k.answered for k in made) if fused else 0
+            skipped.append([e.step for e in shield.log if e.kind == "skipped"])
+        assert skipped[0] == skipped[1]
     assert answered > 0
 
 

@@ -92,7 +92,6 @@ from ltlshield.shield.skipbound import (
     EPS,
     MAX_CONE_SHARE,
     MIN_CONE,
-    PROBE_MAX,
     Check,
     NewRows,
     Skipper,
@@ -349,7 +348,7 @@ class OnlineSkipper(Skipper):
         certain within rounding (``finishable``), is absorbed too (``Check.absorbed``, not
         ``fixed``): ``retabled`` then gives the new table without a re-synthesis."""
         self._finishing = finish and self.defer  # (read by _unbounded_test)
-        fused = self._fused(synth, new, at)
+        fused = self._fused(synth, new)
         if fused is not None:
             return fused
         self._plain(synth)  # (the stages read plain CSR arrays: a fused skip's state built)
@@ -373,11 +372,13 @@ class OnlineSkipper(Skipper):
         self._failed = None if check.fixed else (synth.state, check.states)
         return replace(check, absorbed=True)
 
-    def _fused(self, synth: Synthesizer, new: NewRows, at: tuple[int, int] | None) -> Check | None:
+    def _fused(self, synth: Synthesizer, new: NewRows) -> Check | None:
         """``check_rows`` by one compiled call (shield/skipfused.py) when the test is
-        finite-horizon, exact and without a probe: in place on the state the last
-        absorption installed, else (a synthesis's state) on copies of its arrays; None: not
-        taken, or it must go through the stages (nothing was written)."""
+        finite-horizon and exact: in place on the state the last absorption installed, else
+        (a synthesis's state) on copies of its arrays; None: not taken, or it must go through
+        the stages (nothing was written). Small products take it too: skipbound's probe of
+        the unsafe state (the stages' early answer when a decision changes there) costs a
+        fused test's time several times over on a test that skips."""
         state, rule = synth.state, synth.rule
         kernel = online()
         if kernel is None or not (self.absorb and self.defer) or rule.robust:
@@ -391,8 +392,6 @@ class OnlineSkipper(Skipper):
             return None
         if int(new.rows[-1]) >= product.mdp.n_states * product.n_actions:
             return None
-        if at is not None and at[0] < product.mdp.n_states and product.n_states <= PROBE_MAX:
-            return None  # (the probe: skipbound's stages)
         source, held = state, self._held
         if not fusable(state, held, self._held_for, self._built):
             if state is self._held_for:  # (held, but not as fused_skip needs it)
