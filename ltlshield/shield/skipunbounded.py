@@ -479,7 +479,7 @@ class OnlineSkipper(Skipper):
         done = retable(state, self._held, synth.rule, cone)
         if done is None:
             return None
-        self._held = self._held_for = None
+        self._held = self._held_for = self._work.frame = None  # (no buffers kept alive)
         release(done[0])  # (the held work consumed: its buffers are appended to from now on)
         table = synth.retabled(done[0], int(done[1].size))
         assert synth.state is not None
@@ -503,7 +503,7 @@ class OnlineSkipper(Skipper):
         state = self.settled(synth)
         if self._held is not None and self._held_for is synth.state:
             release(state)  # (the held work consumed: its buffers are appended to from now on)
-        self._held = self._held_for = None
+        self._held = self._held_for = self._work.frame = None  # (no buffers kept alive)
         if state is not synth.state:
             synth.state = state
 
