@@ -3957,54 +3957,52 @@ static int i64_push(I64List *l, int64_t x) {
 
 /* One pass forward from the first row f not in place (rows before it lie in place, one after
  * the other): every row's bounds checked (nothing is written before all are), each row's place
- * w in the result a running sum, the rows copied aside listed (a row after its place, or before
- * the end of the last row moved in place: the ones moved in place are then in row order, so
- * moving them from the last one down never overwrites one not moved yet) and the others
- * grouped in runs (lo, hi, shift) of rows lying one after the other and moving by the same
- * shift.  Returns the entries in the result, -1 on bad bounds, -2 out of memory. */
+ * w in the result a running sum, the rows copied aside listed as (row, place) pairs (a row
+ * after its place, or before the end of the last row moved in place: the ones moved in place
+ * are then in row order, so moving them from the last one down never overwrites one not moved
+ * yet; an empty row not at its place) and the others grouped in runs (first row, row past the
+ * last, lo, hi, shift) of rows lying one after the other, which move by the same shift (a run's
+ * rows are found by a tight loop: each starts where the last one ends). Runs already in place
+ * (shift 0) are not listed. Returns the entries in the result, -1 on bad bounds, -2 out of
+ * memory. */
 static int64_t gap_plan(const int64_t *ptr, const int64_t *end, Py_ssize_t n, int64_t used,
-                        Py_ssize_t *f_out, I64List *aside, I64List *runs, int64_t *n_aside) {
+                        I64List *aside, I64List *runs, int64_t *n_aside) {
     Py_ssize_t f = 0;
     int64_t w = 0;
     while (f < n && ptr[f] == w && end[f] >= w && end[f] <= used &&
            (f + 1 == n || ptr[f + 1] == end[f]))
         w = end[f++];
-    *f_out = f;
-    int64_t last_end = 0, run_lo = 0, run_hi = 0, run_shift = 0;
+    int64_t last_end = w;
     int oom = 0;
-    for (Py_ssize_t r = f; r < n; r++) {
-        int64_t lo = ptr[r], hi = end[r], len = hi - lo;
+    for (Py_ssize_t r = f; r < n;) {
+        int64_t lo = ptr[r], hi = end[r];
         if (lo < 0 || hi < lo || hi > used) return -1;
-        if (lo > w || lo < last_end) {
-            oom |= i64_push(aside, r);
-            *n_aside += len;
-        } else if (len) {
-            int64_t shift = w - lo; /* (>= 0) */
-            last_end = hi;
-            if (lo == run_hi && shift == run_shift && run_hi > run_lo) {
-                run_hi = hi;
-            } else {
-                if (run_hi > run_lo && run_shift)
-                    oom |= i64_push(runs, run_lo) | i64_push(runs, run_hi) |
-                           i64_push(runs, run_shift);
-                run_lo = lo;
-                run_hi = hi;
-                run_shift = shift;
-            }
+        if (lo > w || lo < last_end || (hi == lo && lo != w)) {
+            oom |= i64_push(aside, r) | i64_push(aside, w);
+            *n_aside += hi - lo;
+            w += hi - lo;
+            r++;
+            continue;
         }
-        w += len;
+        Py_ssize_t r0 = r++;
+        int64_t run_hi = hi;
+        while (r < n && ptr[r] == run_hi && end[r] >= run_hi && end[r] <= used) run_hi = end[r++];
+        if (w != lo) /* (shift w - lo > 0) */
+            oom |= i64_push(runs, r0) | i64_push(runs, r) | i64_push(runs, lo) |
+                   i64_push(runs, run_hi) | i64_push(runs, w - lo);
+        w += run_hi - lo;
+        last_end = run_hi;
     }
-    if (run_hi > run_lo && run_shift)
-        oom |= i64_push(runs, run_lo) | i64_push(runs, run_hi) | i64_push(runs, run_shift);
     if (oom) return -2;
     return w > used ? -1 : w; /* (rows overlap: the result would not fit) */
 }
 
-/* The rows aside (rows listed, at the pointers given) into keep or out of it (back). */
+/* The rows aside (listed as (row, place) pairs, at the pointers given) into keep or out of it
+ * (back). */
 static void gap_aside(const I64List *aside, const int64_t *ptr, const int64_t *end, char *sb,
                       double *pv, char *keep, double *keep_p, Py_ssize_t isz, int back) {
     int64_t k = 0;
-    for (Py_ssize_t i = 0; i < aside->n; i++) {
+    for (Py_ssize_t i = 0; i < aside->n; i += 2) {
         int64_t r = aside->v[i], len = end[r] - ptr[r];
         char *at = sb + ptr[r] * isz, *kept = keep + k * isz;
         memcpy(back ? at : kept, back ? kept : at, (size_t)(len * isz));
@@ -4013,6 +4011,25 @@ static void gap_aside(const I64List *aside, const int64_t *ptr, const int64_t *e
             memcpy(back ? pat : pk, back ? pk : pat, (size_t)len * sizeof(double));
         }
         k += len;
+    }
+}
+
+/* The runs moved right, from the last one down, their rows' pointers shifted on the way; then
+ * the rows aside given their places (their entries are copied back after). */
+static void gap_move(const I64List *aside, const I64List *runs, int64_t *ptr, int64_t *end,
+                     char *sb, double *pv, Py_ssize_t isz) {
+    for (Py_ssize_t i = runs->n - 5; i >= 0; i -= 5) {
+        int64_t r0 = runs->v[i], r1 = runs->v[i + 1], shift = runs->v[i + 4];
+        move_run(sb, pv, isz, runs->v[i + 2], runs->v[i + 3], shift);
+        for (int64_t r = r0; r < r1; r++) {
+            ptr[r] += shift;
+            end[r] += shift;
+        }
+    }
+    for (Py_ssize_t i = 0; i < aside->n; i += 2) {
+        int64_t r = aside->v[i], len = end[r] - ptr[r];
+        ptr[r] = aside->v[i + 1];
+        end[r] = aside->v[i + 1] + len;
     }
 }
 
@@ -4044,10 +4061,8 @@ static PyObject *gap_compact(PyObject *self, PyObject *args) {
     char *sb = (char *)b[2].view.buf;
     double *pv = with_prob ? (double *)b[3].view.buf : NULL;
     int64_t used = ptr[n], n_aside = 0;
-    Py_ssize_t f = n;
-    int64_t total = used < 0 || used > cap
-                        ? -1
-                        : gap_plan(ptr, end, n, used, &f, &aside, &runs, &n_aside);
+    int64_t total =
+        used < 0 || used > cap ? -1 : gap_plan(ptr, end, n, used, &aside, &runs, &n_aside);
     if (total == -2) {
         PyErr_NoMemory();
         goto done;
@@ -4065,15 +4080,7 @@ static PyObject *gap_compact(PyObject *self, PyObject *args) {
     }
     Py_BEGIN_ALLOW_THREADS
     gap_aside(&aside, ptr, end, sb, pv, keep, keep_p, isz, 0); /* before anything moves */
-    for (Py_ssize_t i = runs.n - 3; i >= 0; i -= 3) /* from the last run down */
-        move_run(sb, pv, isz, runs.v[i], runs.v[i + 1], runs.v[i + 2]);
-    int64_t w = f ? end[f - 1] : 0;
-    for (Py_ssize_t r = f; r < n; r++) { /* the new pointers: a running sum of the lengths */
-        int64_t len = end[r] - ptr[r];
-        ptr[r] = w;
-        w += len;
-        end[r] = w;
-    }
+    gap_move(&aside, &runs, ptr, end, sb, pv, isz);
     gap_aside(&aside, ptr, end, sb, pv, keep, keep_p, isz, 1); /* to their places */
     ptr[n] = total;
     Py_END_ALLOW_THREADS
