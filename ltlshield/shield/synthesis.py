@@ -970,12 +970,14 @@ def _names(product: ProductMDP, mdp: MDP, mask: np.ndarray) -> list[list[Any]]:
 
 def _first_true(mask: np.ndarray, k: int) -> np.ndarray:
     """``np.flatnonzero(mask)[:k]``, searching growing windows from the start (the first k
-    of ~10^4 unsafe states are usually in the first few hundred: no index of them all)."""
+    of ~10^4 unsafe states are usually in the first few hundred: no index of them all), by
+    the array's own ``nonzero`` (``flatnonzero``'s Python wrappers cost ~10 µs a call in a
+    trigger, cold: more than its work on a window)."""
     flat, window = mask.reshape(-1), 64 * max(k, 1)
-    found = np.flatnonzero(flat[:window])
+    found = flat[:window].nonzero()[0]
     while found.size < k and window < flat.size:
         window *= 8
-        found = np.flatnonzero(flat[:window])
+        found = flat[:window].nonzero()[0]
     return found[:k]
 
 
