@@ -449,20 +449,21 @@ def test_cone_local_refuses_bad_input() -> None:
 @needs_kernels
 @pytest.mark.parametrize("seed", range(8))
 def test_compiled_positive_region_and_rows(seed: int) -> None:
-    """``_positive`` (one backward search) is ``positive_region``, and ``_rows_q`` (one
-    ``warm_sweeps`` call) is ``rows_matvec``'s floats, with the kernels on and off."""
+    """``positive_region`` with the reverse graph (one compiled backward search) is its
+    numpy frontier rounds' set, and ``_rows_q`` (one ``warm_sweeps`` call) is
+    ``rows_matvec``'s floats, with the kernels on and off."""
     from ltlshield.solve.rows import rows_matvec
 
     rng = np.random.default_rng(400 + seed)
     for new, region, vals, _r_prev, _changed in updates(seed, 3):
         reverse = reverse_graph(new)
-        want = np.asarray(positive_region(new, region, reverse), dtype=bool)
-        assert np.array_equal(incremental._positive(new, region, reverse), want)
         other = rng.random(new.n_states) < 0.1  # any set, not only W
-        assert np.array_equal(
-            incremental._positive(new, other, reverse),
-            np.asarray(positive_region(new, other, reverse), dtype=bool),
-        )
+        with native.disabled():
+            want = np.asarray(positive_region(new, region, reverse), dtype=bool)
+            want_other = np.asarray(positive_region(new, other, None), dtype=bool)
+        assert np.array_equal(positive_region(new, region, reverse), want)
+        assert np.array_equal(positive_region(new, region), want)  # (no reverse: numpy)
+        assert np.array_equal(positive_region(new, other, reverse), want_other)
         states = np.flatnonzero(rng.random(new.n_states) < 0.4)
         y = np.asarray(vals.V, dtype=np.float64) * rng.random(new.n_states)
         n_a = new.n_actions
@@ -470,7 +471,6 @@ def test_compiled_positive_region_and_rows(seed: int) -> None:
         ref = rows_matvec(new)(rows)(y).reshape(-1, n_a)
         assert np.array_equal(incremental._rows_q(new, states, y), ref)
         with native.disabled():
-            assert np.array_equal(incremental._positive(new, region, reverse), want)
             assert np.array_equal(incremental._rows_q(new, states, y), ref)
 
 

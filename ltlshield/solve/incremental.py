@@ -59,7 +59,7 @@ from ltlshield.mdp.csr import entries_of_rows
 from ltlshield.product import ProductMDP
 from ltlshield.solve import native
 from ltlshield.solve.layout import MIN_CHUNK, Iterator, Layout, make_layout
-from ltlshield.solve.native import growth, online
+from ltlshield.solve.native import growth
 from ltlshield.solve.qualitative import positive_region
 from ltlshield.solve.race import HEAD, Runner, race
 from ltlshield.solve.rows import rows_matvec
@@ -220,7 +220,7 @@ def _cone_values(
     carried values ``V`` (read only) and their Q rows (module docstring)."""
     n_a = product.n_actions
     if positive is None:
-        positive = _positive(product, region, reverse)
+        positive = np.asarray(positive_region(product, region, reverse), dtype=bool)
     seeds |= (V > 0) != positive  # the positive region changed (new states are seeds anyway)
     todo = positive & ~region
     depth = affected_depth(reverse, n_a, seeds, todo)
@@ -248,17 +248,6 @@ def _cone_values(
         v[region[affected]] = 1.0
         v[~positive[affected]] = 0.0
     return ConeValues(affected, q, v, error, int(U.size), iterations, reverse, positive)
-
-
-def _positive(
-    product: ProductMDP, region: np.ndarray, reverse: tuple[np.ndarray, np.ndarray]
-) -> np.ndarray:
-    """``positive_region(product, region, reverse)``: with the compiled kernels one
-    backward search from W over the reverse graph (``affected_depth``, every state
-    expanded: the states with a path into W, the same set)."""
-    if online() is None:
-        return np.asarray(positive_region(product, region, reverse), dtype=bool)
-    return affected_depth(reverse, product.n_actions, np.asarray(region, dtype=bool)) >= 0
 
 
 def _rows_q(product: ProductMDP, states: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -163,8 +163,18 @@ def positive_region(
     >>> product = build_product(translate("G !pit"), mdp)
     >>> positive_region(product, almost_sure_region(product)).tolist()
     [True, True, False]
+
+    With the reverse graph given and the compiled kernels built (solve/native.py:
+    ``online``), one backward search from ``region`` (``backward_depth``, every state
+    expanded): the same set, without the frontier rounds.
     """
     n_a = product.n_actions
+    kernel = native.online()
+    if kernel is not None and reverse is not None:
+        depth = np.full(product.n_states, -1, dtype=np.int64)
+        depth[np.asarray(region, dtype=bool)] = 0
+        kernel.backward_depth(reverse[0], reverse[1], n_a, depth, None, -1)
+        return depth >= 0
     rev = _LazyReverse(product, reverse)
     pos = region.copy()
     frontier = np.flatnonzero(region)
