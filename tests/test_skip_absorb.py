@@ -284,6 +284,27 @@ def test_earlier_tables_unchanged_by_later_absorbed_skips(
             assert np.array_equal(now[name], before), name
 
 
+Walked = tuple[list[tuple[str, bool]], dict[str, np.ndarray]]
+
+
+def walked(seed: int, mode: str, finite: bool) -> Walked:
+    """An audited walk's log (kind, absorbed) and its final solver state's arrays."""
+    shield = walk(seed, mode, finite)
+    state = shield._synth.state
+    assert state is not None
+    return [(e.kind, e.absorbed) for e in shield.log], _arrays(state)
+
+
+def assert_same_walks(runs: list[Walked], others: list[Walked]) -> None:
+    """The same logs and final arrays, bit for bit."""
+    for (log_a, arrays_a), (log_b, arrays_b) in zip(runs, others, strict=True):
+        assert log_a == log_b
+        assert arrays_a.keys() == arrays_b.keys()
+        for name in arrays_a:
+            a, b = arrays_a[name], arrays_b[name]
+            assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
+
+
 @pytest.mark.parametrize("mode", ["max-risk", "threshold"])
 def test_in_place_absorption_matches_copies(mode: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """Absorbing into the last absorption's own arrays (absorb.Buffers: MDP, product, reverse
@@ -291,23 +312,12 @@ def test_in_place_absorption_matches_copies(mode: str, monkeypatch: pytest.Monke
     them each time gives, bit for bit."""
     import ltlshield.shield.absorb as absorb_module
 
-    def run(seed: int) -> tuple[list[tuple[str, bool]], dict[str, np.ndarray]]:
-        shield = walk(seed, mode, True)
-        state = shield._synth.state
-        assert state is not None
-        return [(e.kind, e.absorbed) for e in shield.log], _arrays(state)
-
     seeds = range(3)
-    in_place = [run(seed) for seed in seeds]
+    in_place = [walked(seed, mode, True) for seed in seeds]
     assert sum(a for log, _ in in_place for _, a in log) > 3
     monkeypatch.setattr(absorb_module, "_lies_in", lambda *args: False)
-    copied = [run(seed) for seed in seeds]
-    for (log_a, arrays_a), (log_b, arrays_b) in zip(in_place, copied, strict=True):
-        assert log_a == log_b
-        assert arrays_a.keys() == arrays_b.keys()
-        for name in arrays_a:
-            a, b = arrays_a[name], arrays_b[name]
-            assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
+    copied = [walked(seed, mode, True) for seed in seeds]
+    assert_same_walks(in_place, copied)
 
 
 def test_unbounded_copies_into_spare_buffers_match_fresh_ones(
@@ -329,26 +339,15 @@ def test_unbounded_copies_into_spare_buffers_match_fresh_ones(
             used.append(done.buffers.mdp[1] is spare.mdp[1])
         return done
 
-    def run(seed: int) -> tuple[list[tuple[str, bool]], dict[str, np.ndarray]]:
-        shield = walk(seed, "max-risk", False)
-        state = shield._synth.state
-        assert state is not None
-        return [(e.kind, e.absorbed) for e in shield.log], _arrays(state)
-
     monkeypatch.setattr(absorb_module, "_apply_compiled", spy)
     seeds = range(8)
-    spared = [run(seed) for seed in seeds]
+    spared = [walked(seed, "max-risk", False) for seed in seeds]
     assert sum(used) > 3
     monkeypatch.setattr(skipunbounded, "spare_of", lambda *args: None)
     used.clear()
-    fresh = [run(seed) for seed in seeds]
+    fresh = [walked(seed, "max-risk", False) for seed in seeds]
     assert not used
-    for (log_a, arrays_a), (log_b, arrays_b) in zip(spared, fresh, strict=True):
-        assert log_a == log_b
-        assert arrays_a.keys() == arrays_b.keys()
-        for name in arrays_a:
-            a, b = arrays_a[name], arrays_b[name]
-            assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
+    assert_same_walks(spared, fresh)
 
 
 def test_a_spare_sharing_the_states_memory_is_not_written() -> None:
