@@ -53,7 +53,10 @@ session"). On ``OnlineSkipper``'s common path (finite horizons) ``apply_rows`` a
 ``absorb_deferred`` run fused with the skip test in one compiled call, which gives the same
 state and ``Held`` (shield/skipfused.py; docs/shield.md, "Skip tests, ninth session"); there
 rows that grow are written past the entries in use (``Held.ends``) and the state is built
-plain CSR when read ("Skip tests, tenth session").
+plain CSR when read ("Skip tests, tenth session"). The unbounded test copies (its model is
+needed before it decides), into the buffers of the absorbed state its absorption replaces
+(``spare_of``, ``apply_rows(spare=)``; docs/solver.md, "Unbounded skip test, eleventh
+session").
 """
 
 from __future__ import annotations
