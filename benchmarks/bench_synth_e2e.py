@@ -9,7 +9,9 @@ interpreter (as a user runs it):
    time against its own solve time (goal: whole <= 2x solve), the counts reading speed
    (file size / the "mdp" stage: read, validate, estimate; goal >= 50 MB/s), every stage
    (interpreter start, imports by ``-X importtime``, the synthesis stages from the shield's
-   ``stats.timings``, the shield.json bytes and the file write timed in the process), and
+   ``stats.timings``, the shield.json bytes and the file write timed in the process), the
+   floor no such command can go below (``floor``: interpreter start, the numpy import,
+   reading counts.json's bytes and writing as many bytes as shield.json has, fsync'd), and
    ``Shield.load`` of the shield.json (with the compiled scan of ``ltlshield._jsonio`` and
    without it); in one process, side by side: the writers (the bytes from the arrays by
    the compiled gather and by numpy cells, and the document as Python objects + orjson, as
@@ -282,6 +284,63 @@ def side_by_side(spec: str, counts: str, out: str, counts_json: str) -> None:
     )
 
 
+# The floor of any command that reads counts.json and writes shield.json: in one fresh
+# interpreter, numpy imported, the counts file's bytes read and as many bytes written the
+# command's way (``atomic.write_bytes_atomic``: temp file, fsync, rename).
+FLOOR = """
+import os, sys, time
+t0 = time.perf_counter()
+import numpy
+t1 = time.perf_counter()
+with open(sys.argv[1], "rb") as f:
+    data = f.read()
+t2 = time.perf_counter()
+from ltlshield.atomic import write_bytes_atomic
+out = bytes(int(sys.argv[2]))
+t3 = time.perf_counter()
+write_bytes_atomic(sys.argv[3], [out[i : i + (1 << 20)] for i in range(0, len(out), 1 << 20)])
+t4 = time.perf_counter()
+print(t1 - t0, t2 - t1, t4 - t3, time.perf_counter() - t0 - (t3 - t2))
+"""
+
+
+def floor(counts: str, out_bytes: int, out: str, repeat: int = 3) -> dict[str, float]:
+    """The floor's parts (best of ``repeat`` fresh interpreters each): ``python -c pass``
+    (interpreter start), the numpy import, reading ``counts``, writing ``out_bytes`` bytes;
+    ``whole``: the floor command's wall time."""
+    env, best = command_env(), {}
+    for _ in range(repeat):
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "pass"], check=True, env=env, cwd=ROOT)
+        got = {"start": time.perf_counter() - t}
+        t = time.perf_counter()
+        res = subprocess.run(
+            [sys.executable, "-c", FLOOR, counts, str(out_bytes), out],
+            check=True, capture_output=True, text=True, env=env, cwd=ROOT,
+        )  # fmt: skip
+        whole = time.perf_counter() - t
+        numpy_s, read_s, write_s, inside = map(float, res.stdout.split())
+        got.update(numpy=numpy_s, read=read_s, write=write_s, whole=whole - (inside - numpy_s
+                   - read_s - write_s))  # fmt: skip
+        best = {k: min(v, best.get(k, v)) for k, v in got.items()}
+    return best
+
+
+def report_floor(r: dict[str, Any], f: dict[str, float]) -> None:
+    solve = r["stats"]["timings"]["solve"]
+    print(
+        f"  floor (fresh interpreters, best of 3): interpreter start {f['start']:.2f} s +"
+        f" numpy import {f['numpy']:.2f} s + reading the {r['in_mb']:.1f} MB"
+        f" {f['read']:.2f} s ({r['in_mb'] / f['read']:.0f} MB/s) + writing {r['out_mb']:.1f} MB"
+        f" (fsync, rename) {f['write']:.2f} s ({r['out_mb'] / f['write']:.0f} MB/s) ="
+        f" {f['whole']:.2f} s = {f['whole'] / solve:.1f}x the solve"
+        f" ({'above' if f['whole'] > 2 * solve else 'within'} the goal's 2x before any"
+        f" work); the command is {r['wall'] / f['whole']:.1f}x its floor"
+        f" ({r['wall'] - f['whole']:+.2f} s above it)",
+        flush=True,
+    )
+
+
 def load_time(shield: str, compiled: bool = True) -> tuple[float, int]:
     """``Shield.load`` in a fresh interpreter (``compiled=False``: LTLSHIELD_NO_KERNELS=1,
     the orjson path)."""
@@ -352,6 +411,7 @@ def main() -> None:
         synth(npz, spec, out)  # a warm-up: fills the bytecode cache (see command_env)
         first = synth(js, spec, out)
         report("counts.json", first)
+        report_floor(first, floor(js, os.path.getsize(out), os.path.join(tmp, "floor.json")))
         t_load, n = load_time(out)
         t_plain, _ = load_time(out, compiled=False)
         print(

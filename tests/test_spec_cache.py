@@ -14,6 +14,7 @@ import os
 import re
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -39,9 +40,8 @@ def cache_home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return home
 
 
-def _cache_file(home: Path) -> Path:
-    (found,) = (home / "ltlshield").glob("spec-cache-*.json")
-    return found
+def _cache_files(home: Path) -> list[Path]:
+    return sorted((home / "ltlshield").glob("spec-py*.json"))
 
 
 def _fields(parts: SpecParts) -> tuple[object, ...]:
@@ -95,7 +95,7 @@ def test_bad_or_foreign_cache_files_are_ignored(tmp_path: Path, cache_home: Path
     path = tmp_path / "walls.ltl"
     path.write_text("state wall\nsafety walls: G !wall\n", encoding="utf-8")
     fresh = load_spec_parts(str(path))
-    cache = _cache_file(cache_home)
+    (cache,) = _cache_files(cache_home)
     body = cache.read_bytes().partition(b"\n")[2]
     assert spec_cache.lookup(path.read_bytes()) is not None
     os.chmod(cache, 0o666)  # writable by others
@@ -103,10 +103,9 @@ def test_bad_or_foreign_cache_files_are_ignored(tmp_path: Path, cache_home: Path
     os.chmod(cache, 0o600)
     cache.write_bytes(b"0" * 64 + b"\n" + body)  # digest mismatch
     assert spec_cache.lookup(path.read_bytes()) is None
-    entries = json.loads(body)
-    for entry in entries.values():  # a planted entry with the right digest but a bad guard
-        entry["automaton"]["edges"][0][1] = "wall & ("
-    planted = json.dumps(entries).encode()
+    entry = json.loads(body)  # a planted entry with the right digest but a bad guard
+    entry["automaton"]["edges"][0][1] = "wall & ("
+    planted = json.dumps(entry).encode()
     cache.write_bytes(spec_cache.sha256(planted).hexdigest().encode() + b"\n" + planted)
     assert spec_cache.lookup(path.read_bytes()) is None
     assert load_spec_parts(str(path)) == fresh  # translated again (and stored again)
@@ -129,7 +128,7 @@ def test_edits_stamps_and_failures_miss(
     for _ in range(2):  # the parser's message every time: failures are never stored
         with pytest.raises(SpecError, match="'b'"):
             load_spec_parts(str(path))
-    assert len(json.loads(_cache_file(cache_home).read_bytes().partition(b"\n")[2])) == 1
+    assert len(_cache_files(cache_home)) == 1
 
 
 def test_the_cache_keeps_its_newest_entries(
@@ -141,5 +140,7 @@ def test_the_cache_keeps_its_newest_entries(
         paths.append(tmp_path / f"s{k}.ltl")
         paths[-1].write_text(f"state a{k}\nsafety s: G !a{k}\n", encoding="utf-8")
         load_spec_parts(str(paths[-1]))
+        time.sleep(0.02)  # (file times tick coarsely: the oldest must be older)
+    assert len(_cache_files(cache_home)) == 3
     kept = [spec_cache.lookup(p.read_bytes()) is not None for p in paths]
     assert kept == [False, False, True, True, True]

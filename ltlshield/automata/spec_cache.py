@@ -3,19 +3,21 @@
 Parsing and translating a spec costs ~0.1 s of a fresh command (importing Lark and dd, Lark's
 lexer set-up, the BDD translation) although the monitor of a given file never changes. Here a
 spec file's bytes map to what synthesis takes from them -- the monitor (``to_json_obj`` plus
-its formula), the formula's Spot text and the declared propositions -- in one JSON file of
-the user cache (``logic/user_cache``: owned by the user, a SHA-256 line, never a pickle).
-The key is the SHA-256 of the file's bytes and of the *stamp*: name, size and modification
+its formula), the formula's Spot text and the declared propositions -- in a small JSON file
+of the user cache (``logic/user_cache``: owned by the user, a SHA-256 line, never a pickle)
+named by the SHA-256 of the spec file's bytes and of the *stamp*: name, size and modification
 time of every file of ``ltlshield/logic``, ``ltlshield/automata``, ``ltlshield/shield`` (which
 composes the parts), the grammar and the installed Lark and dd, so editing or upgrading any
 of them misses the cache. Only a
 translation that succeeded is stored, and only when its monitor reads back equal (so every
 error and its message still come from the parser); at most ``MAX_ENTRIES`` files are kept,
-the oldest dropped first.
+the oldest dropped first. (A hit reads only its own file: one file of all entries grew to
+4.5 MB under the test suite, 0.25 s to read.)
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib.util
 import json
@@ -57,22 +59,11 @@ def stamp() -> bytes:
     return h.digest()
 
 
-def _path(folder: str) -> str:
+def _path(folder: str, data: bytes) -> str:
+    """The entry's file: named by the SHA-256 of the stamp and the spec file's bytes."""
     major, minor = sys.version_info[:2]
-    return os.path.join(folder, f"spec-cache-py{major}{minor}.json")
-
-
-def _key(data: bytes) -> str:
-    return sha256(stamp() + data).hexdigest()
-
-
-def _entries(path: str) -> dict[str, Any]:
-    body = read_checked(path)
-    try:
-        found = json.loads(body) if body is not None else {}
-    except ValueError:
-        return {}
-    return found if type(found) is dict else {}
+    key = sha256(stamp() + data).hexdigest()
+    return os.path.join(folder, f"spec-py{major}{minor}-{key}.json")
 
 
 def _decoded(obj: Any) -> Entry:
@@ -87,17 +78,16 @@ def _decoded(obj: Any) -> Entry:
 def lookup(data: bytes) -> Entry | None:
     """The cached parts of the spec file with these bytes, or None."""
     folder = cache_folder()
-    if folder is None:
-        return None
-    obj = _entries(_path(folder)).get(_key(data))
+    body = None if folder is None else read_checked(_path(folder, data))
     try:
-        return None if obj is None else _decoded(obj)
+        return None if body is None else _decoded(json.loads(body))
     except Exception:  # a stale or odd entry: translate again
         return None
 
 
 def store(data: bytes, entry: Entry) -> None:
-    """Keep ``entry`` for these bytes when it reads back equal; failures are ignored."""
+    """Keep ``entry`` for these bytes when it reads back equal (then drop the oldest entries
+    beyond ``MAX_ENTRIES``); failures are ignored."""
     aut, text, state, action = entry
     obj = {
         "automaton": aut.to_json_obj(), "formula": aut.formula, "text": text,
@@ -109,9 +99,9 @@ def store(data: bytes, entry: Entry) -> None:
             return
     except Exception:  # (a guard the runtime's reader would not give back the same)
         return
-    path = _path(folder)
-    entries = _entries(path)
-    entries.pop(_key(data), None)
-    entries[_key(data)] = obj
-    kept = dict(list(entries.items())[-MAX_ENTRIES:])
-    write_checked(path, json.dumps(kept, separators=(",", ":")).encode("utf-8"))
+    write_checked(_path(folder, data), json.dumps(obj, separators=(",", ":")).encode("utf-8"))
+    with contextlib.suppress(OSError):
+        found = [e for e in os.scandir(folder) if e.name.startswith("spec-py") and e.is_file()]
+        found.sort(key=lambda e: e.stat().st_mtime_ns)
+        for old in found[: max(0, len(found) - MAX_ENTRIES)]:
+            os.unlink(old.path)
