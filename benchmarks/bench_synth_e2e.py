@@ -308,7 +308,7 @@ def floor(counts: str, out_bytes: int, out: str, repeat: int = 3) -> dict[str, f
     """The floor's parts (best of ``repeat`` fresh interpreters each): ``python -c pass``
     (interpreter start), the numpy import, reading ``counts``, writing ``out_bytes`` bytes;
     ``whole``: the floor command's wall time."""
-    env, best = command_env(), {}
+    env, best = command_env(), dict[str, float]()
     for _ in range(repeat):
         t = time.perf_counter()
         subprocess.run([sys.executable, "-c", "pass"], check=True, env=env, cwd=ROOT)
