@@ -180,6 +180,24 @@ def test_failed_fused_tests_finish_as_the_stages() -> None:
     assert answered > 40 and RETABLED[0] > 5
 
 
+def _walks_fused_and_not(
+    monkeypatch: pytest.MonkeyPatch, seed: int
+) -> list[tuple[Any, list[Counting]]]:
+    """The audited walk of ``seed`` with the fused call on, then off: each shield and the
+    skippers it made."""
+    walks = []
+    for fused in (True, False):
+        made: list[Counting] = []
+
+        def skipper(*a: Any, _fused: bool = fused, _made: list = made, **k: Any) -> Any:
+            _made.append(Counting(_fused))
+            return _made[-1]
+
+        monkeypatch.setattr(online_module, "OnlineSkipper", skipper)
+        walks.append((audited_walk(seed, "max-risk", finite=True, steps=1500), made))
+    return walks
+
+
 def test_online_walks_equal_with_and_without_the_fused_call(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -191,15 +209,7 @@ def test_online_walks_equal_with_and_without_the_fused_call(
     answered = 0
     for seed in range(4):
         logs = []
-        for fused in (True, False):
-            made: list[Counting] = []
-
-            def skipper(*a: Any, _fused: bool = fused, _made: list = made, **k: Any) -> Any:
-                _made.append(Counting(_fused))
-                return _made[-1]
-
-            monkeypatch.setattr(online_module, "OnlineSkipper", skipper)
-            shield = audited_walk(seed, "max-risk", finite=True, steps=1500)
+        for shield, made in _walks_fused_and_not(monkeypatch, seed):
             assert shield.lost == 0
             answered += sum(k.answered for k in made)
             entries = [(e.step, e.kind, e.changed, e.absorbed, e.recomputed, e.not_skipped)
@@ -220,17 +230,10 @@ def test_small_products_take_the_fused_call_with_the_stages_skips(
     answered = 0
     for seed in range(4):
         skipped = []
-        for fused in (True, False):
-            made: list[Counting] = []
-
-            def skipper(*a: Any, _fused: bool = fused, _made: list = made, **k: Any) -> Any:
-                _made.append(Counting(_fused))
-                return _made[-1]
-
-            monkeypatch.setattr(online_module, "OnlineSkipper", skipper)
-            shield = audited_walk(seed, "max-risk", finite=True, steps=1500)
+        walks = _walks_fused_and_not(monkeypatch, seed)
+        answered += sum(k.answered for k in walks[0][1])  # (the fused walk's skippers)
+        for shield, _ in walks:
             assert shield.lost == 0 and shield.checked > 0
-            answered += sum(k.answered for k in made) if fused else 0
             skipped.append([e.step for e in shield.log if e.kind == "skipped"])
         assert skipped[0] == skipped[1]
     assert answered > 0
