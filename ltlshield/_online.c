@@ -80,7 +80,7 @@ static const char backward_depth_doc[] =
     "solve/rows.reverse_graph).  A reached state gets its distance; only the seeds and the\n"
     "states with expand[p] (bool[n], None: all) are expanded, and only within steps levels\n"
     "(-1: no limit).  Returns the number of states reached (seeds included).  Depths equal\n"
-    "solve/warm.affected_depth's; indices are range-checked (ValueError).";
+    "solve/qualitative.affected_depth's; indices are range-checked (ValueError).";
 
 static int bfs_from(const Buf *ptr, const Buf *rows, Py_ssize_t n_a, int64_t *depth,
                     Py_ssize_t n, const unsigned char *expand, int64_t steps, int64_t *queue,

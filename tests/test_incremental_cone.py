@@ -53,7 +53,7 @@ def cones(seed: int, steps: int, *, leavers: bool = False) -> Any:
     changed) reach backward inside todo = positive \\ region, their depths, and y = the
     previous V with the region at 1 and the non-positive states at 0 (U's entries for the
     caller to set)."""
-    from ltlshield.solve.warm import affected_depth
+    from ltlshield.solve.qualitative import affected_depth
 
     for new, region, vals, _r_prev, changed in updates(seed, steps):
         reverse = reverse_graph(new)

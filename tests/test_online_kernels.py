@@ -15,8 +15,8 @@ from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipbound import _changed_product_rows, _recomputed, rows_of
 from ltlshield.shield.synthesis import Synthesizer
 from ltlshield.solve import native
+from ltlshield.solve.qualitative import affected_depth
 from ltlshield.solve.rows import reverse_graph
-from ltlshield.solve.warm import affected_depth
 
 _k = native.online()
 needs_kernels = pytest.mark.skipif(_k is None, reason="compiled kernels not built")

@@ -107,8 +107,9 @@ from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
 from ltlshield.shield.rule import Rule
 from ltlshield.solve.native import online
+from ltlshield.solve.qualitative import affected_depth
 from ltlshield.solve.rows import SMALL, reverse_graph
-from ltlshield.solve.warm import affected_depth, backward_closure
+from ltlshield.solve.warm import backward_closure
 
 if TYPE_CHECKING:
     from ltlshield.shield.synthesis import Synthesizer

@@ -115,7 +115,7 @@ from ltlshield.shield.skipfused import (
     plain,
 )
 from ltlshield.solve.native import online
-from ltlshield.solve.warm import affected_depth
+from ltlshield.solve.qualitative import affected_depth
 
 if TYPE_CHECKING:
     from ltlshield.shield.runtime import ShieldTable

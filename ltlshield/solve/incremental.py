@@ -60,11 +60,11 @@ from ltlshield.product import ProductMDP
 from ltlshield.solve import native
 from ltlshield.solve.layout import MIN_CHUNK, Iterator, Layout, make_layout
 from ltlshield.solve.native import growth
-from ltlshield.solve.qualitative import positive_region
+from ltlshield.solve.qualitative import affected_depth, positive_region
 from ltlshield.solve.race import HEAD, Runner, race
 from ltlshield.solve.rows import rows_matvec
 from ltlshield.solve.values import SafetyValues
-from ltlshield.solve.warm import affected_depth, warm_start
+from ltlshield.solve.warm import warm_start
 
 __all__ = [
     "ConeValues",

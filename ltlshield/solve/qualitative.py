@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ltlshield.mdp.csr import distinct
 from ltlshield.product import ProductMDP
 from ltlshield.solve import native
 from ltlshield.solve.rows import (
@@ -169,12 +170,8 @@ def positive_region(
     expanded): the same set, without the frontier rounds.
     """
     n_a = product.n_actions
-    kernel = native.online()
-    if kernel is not None and reverse is not None:
-        depth = np.full(product.n_states, -1, dtype=np.int64)
-        depth[np.asarray(region, dtype=bool)] = 0
-        kernel.backward_depth(reverse[0], reverse[1], n_a, depth, None, -1)
-        return depth >= 0
+    if native.online() is not None and reverse is not None:
+        return affected_depth(reverse, n_a, np.asarray(region, dtype=bool)) >= 0
     rev = _LazyReverse(product, reverse)
     pos = region.copy()
     frontier = np.flatnonzero(region)
@@ -190,3 +187,38 @@ def positive_region(
         pos[new] = True
         frontier = distinct_states(new, product.n_states)
     return pos
+
+
+def affected_depth(
+    reverse: tuple[np.ndarray, np.ndarray],
+    n_a: int,
+    seeds: np.ndarray,
+    through: np.ndarray | None = None,
+    steps: int | None = None,
+) -> np.ndarray:
+    """int64[n]: backward distance from the seeds (bool[n]), -1 where none is reached within
+    ``steps`` (None: no limit); the search expands the seeds and the states of ``through``
+    only (None: every state; the others are reached but their predecessors are not: their
+    values are fixed). With the compiled kernels (solve/native.py: ``online``) one call to
+    ``backward_depth`` searches (same depths)."""
+    depth = np.full(seeds.shape[0], -1, dtype=np.int64)
+    expand = None if through is None else seeds | through
+    kernel = native.online()
+    if kernel is not None:
+        depth[seeds] = 0
+        kernel.backward_depth(
+            reverse[0], reverse[1], n_a, depth, expand, -1 if steps is None else steps
+        )
+        return depth
+    frontier = np.flatnonzero(seeds)
+    depth[frontier] = 0
+    d = 0
+    while frontier.size and (steps is None or d < steps):
+        d += 1
+        grow = frontier if expand is None else frontier[expand[frontier]]
+        if not grow.size:
+            break
+        states = distinct(gather(reverse[0], reverse[1], grow) // n_a)
+        frontier = states[depth[states] < 0]
+        depth[frontier] = d
+    return depth

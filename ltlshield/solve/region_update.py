@@ -29,8 +29,8 @@ from ltlshield.mdp.csr import distinct, entries_of_rows, grown
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product import ProductMDP
 from ltlshield.solve.native import growth, online
+from ltlshield.solve.qualitative import affected_depth
 from ltlshield.solve.rows import gather
-from ltlshield.solve.warm import affected_depth
 
 __all__ = ["extend_reverse", "update_actions", "update_positive", "update_region"]
 

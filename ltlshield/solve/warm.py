@@ -30,9 +30,9 @@ import numpy as np
 from ltlshield.mdp.csr import distinct, entries_of_rows, grown
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
-from ltlshield.solve.native import growth, online
-from ltlshield.solve.qualitative import alive_states, any_action
-from ltlshield.solve.rows import gather, reverse_graph, rows_matvec
+from ltlshield.solve.native import growth
+from ltlshield.solve.qualitative import affected_depth, alive_states, any_action
+from ltlshield.solve.rows import reverse_graph, rows_matvec
 from ltlshield.solve.values import SafetyValues, max_over_actions
 
 
@@ -103,41 +103,6 @@ def backward_closure(
 ) -> np.ndarray:
     """bool[n]: states with a path of at most ``steps`` transitions to a seed (bool[n])."""
     return affected_depth(reverse, n_actions, seeds, None, steps) >= 0
-
-
-def affected_depth(
-    reverse: tuple[np.ndarray, np.ndarray],
-    n_a: int,
-    seeds: np.ndarray,
-    through: np.ndarray | None = None,
-    steps: int | None = None,
-) -> np.ndarray:
-    """int64[n]: backward distance from the seeds (bool[n]), -1 where none is reached within
-    ``steps`` (None: no limit); the search expands the seeds and the states of ``through``
-    only (None: every state; the others are reached but their predecessors are not: their
-    values are fixed). With the compiled kernels (solve/native.py: ``online``) one call to
-    ``backward_depth`` searches (same depths)."""
-    depth = np.full(seeds.shape[0], -1, dtype=np.int64)
-    expand = None if through is None else seeds | through
-    kernel = online()
-    if kernel is not None:
-        depth[seeds] = 0
-        kernel.backward_depth(
-            reverse[0], reverse[1], n_a, depth, expand, -1 if steps is None else steps
-        )
-        return depth
-    frontier = np.flatnonzero(seeds)
-    depth[frontier] = 0
-    d = 0
-    while frontier.size and (steps is None or d < steps):
-        d += 1
-        grow = frontier if expand is None else frontier[expand[frontier]]
-        if not grow.size:
-            break
-        states = distinct(gather(reverse[0], reverse[1], grow) // n_a)
-        frontier = states[depth[states] < 0]
-        depth[frontier] = d
-    return depth
 
 
 def forward_closure(product: ProductMDP, start: np.ndarray, steps: int) -> np.ndarray:
