@@ -41,15 +41,6 @@ def joined(rows: np.ndarray, more: set[int]) -> np.ndarray:
     return np.union1d(rows, sorted_rows(more)).astype(np.int64, copy=False)
 
 
-def taken_rows(rows: set[int], absorbed: set[int]) -> tuple[np.ndarray, np.ndarray]:
-    """A re-synthesis's ``rows`` (its ``changed_rows``, the rows it re-bases) and, of them,
-    the ``absorbed`` ones, both sorted: rows absorbed skips wrote into the solver state and
-    not changed since (the pending rows not tested again, ``OnlineShield._resynthesize``),
-    whose estimate from the counts the state's MDP holds bit for bit -- the run does not
-    estimate them again (``Synthesizer.run``'s ``settled_rows``, mdp/estimate_rows.py)."""
-    return sorted_rows(rows), sorted_rows(absorbed)
-
-
 def row_totals(
     observed: tuple[np.ndarray, np.ndarray, np.ndarray],
     at: np.ndarray,
