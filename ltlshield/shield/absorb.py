@@ -559,7 +559,7 @@ def settle(state: SolverState, held: Held) -> SolverState:
     product = state.product
     assert product is not None
     arrays = None
-    base = dataclasses.replace(state, table=held.table, shielded=held.shielded)
+    base = replaced(state, table=held.table, shielded=held.shielded)
     if held.table is not None and state.allowed is not None and state.fallback is not None:
         decision = Decision(state.allowed, state.fallback)
         Q = np.asarray(state.Q, dtype=np.float64).reshape(product.n_states, -1)
@@ -569,7 +569,7 @@ def settle(state: SolverState, held: Held) -> SolverState:
     if shielded is not None and state.allowed is not None and held.added:
         # the same allowed actions: what the added transitions reach joins the set
         shielded = reachable_added(product, state.allowed, shielded, _joined(held.added))
-    return dataclasses.replace(base, table=arrays, shielded=shielded)
+    return replaced(base, table=arrays, shielded=shielded)
 
 
 def _joined(added: tuple[tuple[np.ndarray, np.ndarray], ...]) -> tuple[np.ndarray, np.ndarray]:

@@ -37,7 +37,6 @@ and it returns None: the caller runs the stages as before.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -227,7 +226,7 @@ def fused_skip(
     mine = replaced(held, owned=frame.owned, added=added, ends=ends)
     absorbed = _pending(state, mine, product)
     if failed is not None:
-        return replace(failed, absorbed=True), absorbed, mine
+        return replaced(failed, absorbed=True), absorbed, mine
     if not size:  # no value moved (skipbound._unmoved)
         none, no_q = np.zeros(0, dtype=np.int64), np.zeros((0, n_a))
         return Check(True, 0.0, 0, states=none, q=no_q, absorbed=True), absorbed, mine
@@ -364,7 +363,7 @@ def plain(state: SolverState, held: Held) -> tuple[SolverState, Held]:
         return state, held
     if isinstance(state, Pending) and "product" not in vars(state):
         _build(state)
-    return state, replace(held, ends=None)
+    return state, replaced(held, ends=None)
 
 
 def copied(state: SolverState, new: NewRows) -> tuple[SolverState, Held] | None:
@@ -390,11 +389,11 @@ def copied(state: SolverState, new: NewRows) -> tuple[SolverState, Held] | None:
     )  # fmt: skip
     n = product.n_states
     held = Held(state.table, state.shielded, np.zeros(n, bool), np.zeros(n, bool))
-    own = _absorbed_state(state, replace(held, buffers=buffers), 0, mdp.succ.size,
+    own = _absorbed_state(state, replaced(held, buffers=buffers), 0, mdp.succ.size,
                           product.succ.size, rev_rows.size)  # fmt: skip
     v, q = V.copy(), np.array(Q, dtype=np.float64, copy=True).reshape(n, -1)
     own = replaced(own, V=v, Q=q)
-    return own, replace(held, owned=(v, q), buffers=buffers)
+    return own, replaced(held, owned=(v, q), buffers=buffers)
 
 
 def _with_room(x: np.ndarray, more: int, like: np.ndarray | None = None) -> np.ndarray:
