@@ -258,15 +258,26 @@ static inline double row_sum(const Rows *g, int64_t r, const double *x,
     return s;
 }
 
+/* finite_run's scratch in one block of finite_bytes(n) (skip_absorb's kept scratch): the
+ * marks (n bytes, rounded up to 8), the queue (n int64), the values and the next sweep's
+ * (n doubles each). */
+static inline size_t finite_bytes(Py_ssize_t n) {
+    size_t n1 = (size_t)(n > 0 ? n : 1);
+    return (n1 + 7) / 8 * 8 + 3 * 8 * n1;
+}
+
 static int finite_run(const Rows *g, const Ints *cone, Py_ssize_t m, const unsigned char *fixed,
-                      int64_t horizon, double *out, Py_ssize_t *closure) {
+                      int64_t horizon, double *out, Py_ssize_t *closure, void *work) {
     Py_ssize_t n = g->n, n_a = g->n_a;
-    unsigned char *mark = (unsigned char *)calloc((size_t)(n > 0 ? n : 1), 1);
-    int64_t *queue = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n > 0 ? n : 1));
-    double *values = (double *)malloc(sizeof(double) * (size_t)(n > 0 ? n : 1));
-    double *next = NULL;
+    size_t n1 = (size_t)(n > 0 ? n : 1);
+    unsigned char *mark, *own = NULL; /* (work NULL: one block allocated here) */
+    if (!work) work = own = (unsigned char *)malloc(finite_bytes(n));
+    if (!work) return -2;
+    mark = (unsigned char *)work;
+    memset(mark, 0, n1);
+    int64_t *queue = (int64_t *)(mark + (n1 + 7) / 8 * 8);
+    double *values = (double *)(queue + n1), *next = values + n1;
     int rc = -2, bad = 0;
-    if (!mark || !queue || !values) goto fail;
     Py_ssize_t tail = 0;
     for (Py_ssize_t i = 0; i < m; i++) {
         int64_t p = ints_at(cone, i);
@@ -319,8 +330,6 @@ static int finite_run(const Rows *g, const Ints *cone, Py_ssize_t m, const unsig
         if (values[p] > 0.0 && !fixed[p]) queue[n_upd++] = p;
     }
     if (horizon >= 2 && n_upd) {
-        next = (double *)malloc(sizeof(double) * (size_t)n_upd);
-        if (!next) goto fail;
         for (int64_t k = 0; k < horizon - 1; k++) {
             for (Py_ssize_t i = 0; i < n_upd; i++) {
                 int64_t p = queue[i];
@@ -350,10 +359,7 @@ static int finite_run(const Rows *g, const Ints *cone, Py_ssize_t m, const unsig
     }
     rc = bad ? -1 : 0;
 fail:
-    free(mark);
-    free(queue);
-    free(values);
-    free(next);
+    free(own);
     return rc;
 }
 
@@ -394,7 +400,7 @@ static PyObject *finite_q(PyObject *self, PyObject *args, PyObject *kw) {
     Py_BEGIN_ALLOW_THREADS
     Ints cone_of = {&cone, NULL};
     rc = finite_run(&g, &cone_of, len_of(&cone), (const unsigned char *)fixed.view.buf, horizon,
-                    (double *)out.view.buf, &closure);
+                    (double *)out.view.buf, &closure, NULL);
     Py_END_ALLOW_THREADS
     if (rc == -2) {
         PyErr_NoMemory();
@@ -1687,6 +1693,9 @@ typedef struct {
     /* inplace with gaps (skip_absorb): row r of the MDP / product / reverse graph ends at
      * mend[r] / pend[r] / rend[r], ptr[n_rows] counts the entries in use; NULL: plain CSR */
     int64_t *mend, *pend, *rend;
+    /* the product rows in_[A_PROW] sorted by row (changed_rows' order in skip_absorb), or
+     * NULL: sorted here by marks over all rows */
+    const RowAt *order;
 } Absorb;
 
 static int relocate_rows(int64_t *ptr, int64_t *end, const Buf *succ, double *pv,
@@ -1730,14 +1739,23 @@ static int absorb_run(Absorb *x, int64_t *scratch, Edge *edges, unsigned char *q
     unsigned char *df = (unsigned char *)(scratch + k + 1); /* k, then n_p */
     /* the product rows, ascending: marked (ranges were checked above), then read off */
     int64_t *sorted = scratch + k + 1 + (k + 8) / 8; /* n_p */
-    memset(marks, 0, (size_t)n_rows);
-    for (Py_ssize_t i = 0; i < n_p; i++) {
-        int64_t r = at(&in[A_PROW], i);
-        if (marks[r]) return -1; /* a product row twice */
-        marks[r] = 1;
+    if (x->order) { /* (as the marks give them: ascending and distinct, checked) */
+        for (Py_ssize_t i = 0; i < n_p; i++) {
+            int64_t r = x->order[i].row, j = x->order[i].at;
+            if (j < 0 || j >= n_p || at(&in[A_PROW], j) != r || (i && r <= sorted[i - 1]))
+                return -1;
+            sorted[i] = r;
+        }
+    } else {
+        memset(marks, 0, (size_t)n_rows);
+        for (Py_ssize_t i = 0; i < n_p; i++) {
+            int64_t r = at(&in[A_PROW], i);
+            if (marks[r]) return -1; /* a product row twice */
+            marks[r] = 1;
+        }
+        for (Py_ssize_t r = 0, i = 0; i < n_p; r++)
+            if (marks[r]) sorted[i++] = r;
     }
-    for (Py_ssize_t r = 0, i = 0; i < n_p; r++)
-        if (marks[r]) sorted[i++] = r;
     Ints prow_of = {NULL, sorted}, ov_of = {&in[A_OVPTR], NULL};
     unsigned char *pdf = (unsigned char *)(sorted + n_p);
     /* the transitions gained, in entry order (the numpy path's), then by (target, row) */
@@ -1978,6 +1996,12 @@ typedef struct {
     int code, by_bound;
     double bound;
     const int64_t *pend, *rend; /* row ends of the product / reverse graph (skip_absorb's gaps) */
+    /* skip_absorb's kept scratch: depth_clean, depth is -1 on every state already (not
+     * cleared here); dirty, on return queue[0:dirty] lists every state whose depth is not
+     * -1 any more (-1: not known, clear it all); finite, finite_run's scratch (NULL: its own) */
+    int depth_clean;
+    Py_ssize_t dirty;
+    void *finite;
 } Exact;
 
 /* skipbound._bound: bQ (m * n_a) by horizon backups of beta over the cone's rows (the
@@ -2048,9 +2072,12 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
         any_grows = 1;
     }
     memcpy(fixed, region, (size_t)n);
-    /* depth: -1 on every state once; each search below starts from its seeds in the queue
-     * and is undone on the states it reached (no other pass over all states) */
-    memset(depth, 0xff, sizeof(int64_t) * (size_t)n);
+    /* depth: -1 on every state once (or already: depth_clean); each search below starts
+     * from its seeds in the queue and is undone on the states it reached (no other pass
+     * over all states); x->dirty follows what is not undone yet */
+    x->dirty = -1;
+    if (!x->depth_clean) memset(depth, 0xff, sizeof(int64_t) * (size_t)n);
+    x->dirty = 0;
     if (any_grows) {
         if (x->kind == 2) return 10;
         Py_ssize_t seeds = 0;
@@ -2070,12 +2097,14 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
             if (!leaves && depth[p] != 0) {
                 depth[p] = 0;
                 queue[seeds++] = p;
+                x->dirty = seeds;
             }
         }
         if (seeds) {
             if (x->safe < 0) return 11;
             if (x->safe == 0) return 12;
             Py_ssize_t reached;
+            x->dirty = -1;
             if (bfs_ends(&in[X_RPTR], x->rend, &in[X_RROWS], n_a, depth, n, region,
                          x->horizon - 1, queue, seeds, &reached))
                 return -1;
@@ -2083,6 +2112,7 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
                 fixed[queue[i]] = 0;
                 depth[queue[i]] = -1;
             }
+            x->dirty = 0;
         }
     }
     int moves = 0;
@@ -2095,12 +2125,15 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
         if ((cost[i] > 0 || (flags[i] & 1)) && depth[p] != 0) {
             depth[p] = 0;
             queue[seeds++] = p;
+            x->dirty = seeds;
         }
     }
     Py_ssize_t reached;
+    x->dirty = -1;
     if (bfs_ends(&in[X_RPTR], x->rend, &in[X_RROWS], n_a, depth, n, NULL, x->horizon - 1, queue,
                  seeds, &reached))
         return -1;
+    x->dirty = reached; /* (queue[0:reached] stays: nothing below writes the queue) */
     int64_t *cone = (int64_t *)x->out[X_CONE].view.buf;
     Py_ssize_t m = reached;
     if (m * 16 > n) { /* most of the states: one scan gives them sorted */
@@ -2152,11 +2185,11 @@ static int exact_run(Exact *x, int64_t *depth, int64_t *queue, unsigned char *fi
         if (!decisions_pass(x->kind, m, n_a, q_old, q_old, bq, adm, x->threshold, x->lam, x->tie,
                             fb)) {
             x->by_bound = 1;
-            rc = finite_run(&g, &cone_of, m, fixed, x->horizon, q, &closure);
+            rc = finite_run(&g, &cone_of, m, fixed, x->horizon, q, &closure, x->finite);
             return rc ? (rc == -2 ? -2 : -1) : 0;
         }
     }
-    int rc = finite_run(&g, &cone_of, m, fixed, x->horizon, q, &closure);
+    int rc = finite_run(&g, &cone_of, m, fixed, x->horizon, q, &closure, x->finite);
     if (rc) return rc == -2 ? -2 : -1;
     x->code = decisions_pass(x->kind, m, n_a, q_old, q, width, adm, x->threshold, x->lam,
                              x->tie, fb);
@@ -3077,6 +3110,12 @@ typedef struct {
     int code, by_bound, graph;
     double bound;
     int resume; /* absorb what a call that returned 20 left in the work arrays */
+    /* the kept scratch (skip_absorb_scratch): depth -1 on every state on entry (depth_clean)
+     * and on return (clean_after; 0: clear it all next time), finite_run's block, and
+     * changed_rows' rows sorted (NULL: absorb_run sorts them) */
+    int depth_clean, clean_after;
+    void *finite;
+    const RowAt *order;
 } Fused;
 
 /* The stages after changed_rows (no GIL): exact_run, absorb_run in place, the values.
@@ -3112,10 +3151,16 @@ static int fused_after(Fused *x, Py_ssize_t n_on, int64_t *words, unsigned char 
         Exact ex = {xin, xout, n, n_a, n_p, n_e, cap_q, x->horizon, x->sink, x->max_cone,
                     x->kind, x->safe, x->bound_first, x->threshold, x->lam, x->tie, x->eps,
                     0, 0, 0, 0.0, (const int64_t *)f[F_PEND].view.buf,
-                    (const int64_t *)f[F_REND].view.buf};
+                    (const int64_t *)f[F_REND].view.buf, x->depth_clean, -1, x->finite};
+        x->clean_after = 0;
         rc = exact_run(&ex, words, words + n, bytes, bytes + n, reals, reals + c1 * n_a,
                        bytes + n + n_p, bytes + n + n_p + c1 * n_a, reals + 2 * c1 * n_a,
                        reals + 3 * c1 * n_a);
+        if (rc >= 0 && ex.dirty >= 0) { /* depth back to -1 where the searches left it */
+            const int64_t *queue = words + n;
+            for (Py_ssize_t i = 0; i < ex.dirty; i++) words[queue[i]] = -1;
+            x->clean_after = 1;
+        }
         if (rc < 0) return rc;
         x->size = ex.size;
         x->code = ex.code;
@@ -3166,7 +3211,7 @@ static int fused_after(Fused *x, Py_ssize_t n_on, int64_t *words, unsigned char 
     aout[O_AROW] = cut_to(&w[W_AROW], -1);
     Absorb ab = {ain, aout, n, n_a, len_of(&f[F_ROWS]), n_p, n_e, x->sink, 0, 0, 0, 0, 1,
                  (int64_t *)f[F_MEND].view.buf, (int64_t *)f[F_PEND].view.buf,
-                 (int64_t *)f[F_REND].view.buf};
+                 (int64_t *)f[F_REND].view.buf, x->order};
     rc = absorb_run(&ab, scratch, edges, queued, queued);
     if (rc < 0) return -1;
     if (rc == 1) return 21;
@@ -3201,6 +3246,25 @@ static int fused_after(Fused *x, Py_ssize_t n_on, int64_t *words, unsigned char 
         for (Py_ssize_t p = 0; p < n; p++) grown[p] |= cs[p];
     }
     return 0;
+}
+
+/* skip_absorb's scratch, kept from one call to the next instead of ~1 MB allocated (fresh
+ * pages) and freed per call at 300 000 MiniGrid steps: one block, the depth array its first
+ * n int64 (kept at -1 on every state between calls when n_clean == n, so the cone's search
+ * clears only the states it reached).  Taken and given back with the GIL held; a call that
+ * finds it taken (another thread's) allocates its own.  Blocks over KEEP_MAX are not kept. */
+#define KEEP_MAX ((size_t)64 << 20)
+static struct {
+    unsigned char *p;
+    size_t cap;
+    Py_ssize_t n_clean;
+} kept = {NULL, 0, -1};
+
+/* 8-byte aligned pieces of the scratch block: the next piece's offset after one of size b. */
+static inline size_t piece(size_t *at, size_t b) {
+    size_t here = *at;
+    *at += (b + 7) / 8 * 8;
+    return here;
 }
 
 static PyObject *skip_absorb(PyObject *self, PyObject *args) {
@@ -3255,11 +3319,15 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
     Entry *ubuf = NULL;
     int64_t *counts = NULL, *words = NULL, *scratch = NULL;
     RowAt *order = NULL;
-    unsigned char *bytes = NULL, *queued = NULL;
+    unsigned char *bytes = NULL, *queued = NULL, *block = NULL;
     double *reals = NULL;
     Edge *edges = NULL;
+    size_t cap_block = 0;
+    Py_ssize_t n = 0;
+    int depth_clean = 0, clean_after = 0;
     if (get_all(table, (size_t)n_args)) goto done;
-    Py_ssize_t n = len_of(&f[F_REGION]), k = len_of(&f[F_ROWS]), n_new = len_of(&f[F_OWNER]);
+    n = len_of(&f[F_REGION]);
+    Py_ssize_t k = len_of(&f[F_ROWS]), n_new = len_of(&f[F_OWNER]);
     Py_ssize_t n_rows = n * (n_a > 0 ? (Py_ssize_t)n_a : 1);
     Py_ssize_t cap_p = len_of(&w[W_PROW]), cap_e = len_of(&w[W_EROW]);
     Py_ssize_t cap_q = n_a > 0 ? len_of(&w[W_Q]) / (Py_ssize_t)n_a : 0;
@@ -3334,22 +3402,45 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
         goto done;
     }
     Py_ssize_t c1 = cap_q > 0 ? cap_q : 1, n1 = n > 0 ? n : 1;
-    ubuf = (Entry *)malloc(sizeof(Entry) * (size_t)(longest + n_new + 1));
-    counts = (int64_t *)malloc(sizeof(int64_t) * (size_t)(cap_p > 0 ? cap_p : 1));
-    order = (RowAt *)malloc(sizeof(RowAt) * (size_t)(cap_p > 0 ? cap_p : 1));
-    words = (int64_t *)malloc(sizeof(int64_t) * (size_t)(2 * n1));
-    bytes = (unsigned char *)malloc((size_t)(n + cap_p + c1 * n_a + c1 + 1));
-    reals = (double *)malloc(sizeof(double) * (size_t)(4 * c1 * n_a + c1));
     size_t n_words = (size_t)(k + 1) + (size_t)(k + 8) / 8 + (size_t)cap_p +
                      (size_t)(cap_p + 8) / 8 + 2 * (size_t)cap_e + 2 * (size_t)n + 1;
-    scratch = (int64_t *)malloc(n_words * sizeof(int64_t));
-    edges = (Edge *)malloc(sizeof(Edge) * (size_t)(cap_e > 0 ? cap_e : 1));
-    queued = (unsigned char *)malloc((size_t)(n_rows > 0 ? n_rows : 1));
-    if (!ubuf || !counts || !order || !words || !bytes || !reals || !scratch || !edges ||
-        !queued) {
-        PyErr_NoMemory();
-        goto done;
+    size_t o_words, o_ubuf, o_counts, o_order, o_bytes, o_reals, o_scratch, o_edges, o_queued;
+    size_t o_finite, need = 0;
+    o_words = piece(&need, sizeof(int64_t) * (size_t)(2 * n1)); /* (first: the kept depth) */
+    o_ubuf = piece(&need, sizeof(Entry) * (size_t)(longest + n_new + 1));
+    o_counts = piece(&need, sizeof(int64_t) * (size_t)(cap_p > 0 ? cap_p : 1));
+    o_order = piece(&need, sizeof(RowAt) * (size_t)(cap_p > 0 ? cap_p : 1));
+    o_bytes = piece(&need, (size_t)(n + cap_p + c1 * n_a + c1 + 1));
+    o_reals = piece(&need, sizeof(double) * (size_t)(4 * c1 * n_a + c1));
+    o_scratch = piece(&need, n_words * sizeof(int64_t));
+    o_edges = piece(&need, sizeof(Edge) * (size_t)(cap_e > 0 ? cap_e : 1));
+    o_queued = piece(&need, (size_t)(n_rows > 0 ? n_rows : 1));
+    o_finite = piece(&need, finite_bytes(n));
+    if (kept.p && kept.cap >= need) { /* (the GIL is held: the block is this call's now) */
+        block = kept.p;
+        cap_block = kept.cap;
+        depth_clean = kept.n_clean == n;
+        kept.p = NULL;
+    } else {
+        free(kept.p);
+        kept.p = NULL;
+        cap_block = need + need / 4; /* (room for the next few calls' growth) */
+        block = (unsigned char *)malloc(cap_block);
+        if (!block) {
+            PyErr_NoMemory();
+            goto done;
+        }
     }
+    words = (int64_t *)(block + o_words);
+    ubuf = (Entry *)(block + o_ubuf);
+    counts = (int64_t *)(block + o_counts);
+    order = (RowAt *)(block + o_order);
+    bytes = block + o_bytes;
+    reals = (double *)(block + o_reals);
+    scratch = (int64_t *)(block + o_scratch);
+    edges = (Edge *)(block + o_edges);
+    queued = block + o_queued;
+    clean_after = depth_clean;
     Changed c = {&f[F_MPTR], &f[F_MSUCC], &f[F_ROWS], &f[F_OWNER], &f[F_NSUCC], &f[F_KEYS],
                  &f[F_INDEX], &f[F_NEXTQ], &f[F_STARTS], (const double *)f[F_MPROB].view.buf,
                  (const double *)f[F_NPROB].view.buf, (const double *)f[F_V].view.buf,
@@ -3363,7 +3454,8 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
                  (unsigned char *)w[W_GROWS].view.buf, (unsigned char *)w[W_CHANGED].view.buf,
                  mend};
     Fused x = {f, w, n_q, n_a, initial, horizon, sink, max_cone, kind, safe, bound_first,
-               threshold, lam, tie, eps, n, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.0, 0};
+               threshold, lam, tie, eps, n, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.0, 0,
+               depth_clean, depth_clean, block + o_finite, NULL};
     int code = 0, bad = 0, rc = 0;
     if (resume != Py_None) { /* the rows, entries, cone size and overlay of the call before */
         if (r_np < 0 || r_np > cap_p || r_ne < 0 || r_ne > cap_e || r_size < 0 || r_size > n ||
@@ -3380,11 +3472,13 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
     if (!x.resume) {
         memset(c.changed, 0, (size_t)n_rows);
         code = changed_core(&c, ubuf, counts, order, &x.n_p, &x.n_e, &bad);
+        x.order = order; /* (sorted by row: absorb_run reads them, no pass over all rows) */
     }
     if (!code && !bad)
         rc = fused_after(&x, x.resume ? r_on : (Py_ssize_t)c.new_ptr[n_rows], words, bytes,
                          reals, cap_q, c1, scratch, edges, queued);
     Py_END_ALLOW_THREADS
+    clean_after = x.clean_after;
     if (bad || rc == -1) {
         PyErr_SetString(PyExc_ValueError,
                         "skip_absorb: an index is out of range (or new_owner not ascending, "
@@ -3399,15 +3493,13 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
                            (Py_ssize_t)x.code, x.by_bound, x.bound, (Py_ssize_t)x.graph,
                            x.m_mdp, x.m_prod, x.m_rev, x.n_added);
 done:
-    free(ubuf);
-    free(counts);
-    free(order);
-    free(words);
-    free(bytes);
-    free(reals);
-    free(scratch);
-    free(edges);
-    free(queued);
+    if (block && !kept.p && cap_block <= KEEP_MAX) { /* kept for the next call */
+        kept.p = block;
+        kept.cap = cap_block;
+        kept.n_clean = clean_after ? n : -1;
+    } else {
+        free(block);
+    }
     release_all(table, (size_t)n_args);
     return result;
 }

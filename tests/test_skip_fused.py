@@ -462,3 +462,39 @@ def test_gap_compact_gives_plain_rows() -> None:
     ):
         with pytest.raises((ValueError, TypeError)):
             kernel.gap_compact(*(x.copy() for x in bad))
+
+
+def test_skip_absorb_gives_the_same_after_any_call_before() -> None:
+    """skip_absorb keeps its scratch from one call to the next (the cone search's depths
+    kept at -1 on every state, so only the states it reached are cleared): a call gives the
+    same outputs bit for bit first, after itself, after a call that failed part way (its
+    reverse graph out of range: the depths left dirty) and after calls on other products."""
+    kernel: Any = online()
+    calls = [_kernel_call(seed) for seed in (1, 4, 5)]
+
+    def run(call: tuple[Any, Any, Any], rows: int | None = None) -> tuple[Any, list[Any]]:
+        ins, work, params = call
+        a: list[Any] = [v.copy() if v is not None else None for v in ins]
+        for view, buf in _VIEWS:
+            a[view] = a[buf][: ins[view].size]
+        if rows is not None:
+            a[25][:] = rows  # (the reverse graph's rows, through the buffer its view is of)
+        b = [v.copy() for v in work]
+        out = kernel.skip_absorb(tuple(a), tuple(b), params)
+        return out, [*a, *b]
+
+    assert len({call[0][17].size for call in calls}) > 1  # (products of different sizes)
+    firsts = [run(call) for call in calls]
+    assert firsts[0][0][0] == 0 and firsts[0][0][3]  # (a cone searched: it fails below)
+    for i, call in enumerate(calls):
+        for before in (calls[i], calls[i - 1], None):
+            if before is None:
+                with pytest.raises(ValueError):
+                    run(calls[0], rows=10**9)
+            else:
+                run(before)
+            out, arrays = run(call)
+            assert out == firsts[i][0]
+            for x, y in zip(arrays, firsts[i][1], strict=True):
+                if x is not None:
+                    assert np.array_equal(x, y, equal_nan=True)
