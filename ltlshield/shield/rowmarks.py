@@ -41,19 +41,25 @@ class RowMarks:
 
     def add(self, rows: np.ndarray) -> None:
         """Mark ``rows`` (int64, each >= 0; any order, repeats allowed)."""
-        if rows.size:
+        if not rows.size:
+            return
+        try:  # (no max() first: the rows are below len(marks) but after growth)
+            np.frombuffer(self.marks, dtype=bool)[rows] = True
+        except IndexError:
             self.fit(int(rows.max()) + 1)
             np.frombuffer(self.marks, dtype=bool)[rows] = True
 
     def rows(self) -> np.ndarray:
         """The marked rows, ascending (int64)."""
-        return np.flatnonzero(np.frombuffer(self.marks, dtype=bool)).astype(np.int64, copy=False)
+        at = np.frombuffer(self.marks, dtype=bool).nonzero()[0]  # (flatnonzero's ravel: ~4 us)
+        return at.astype(np.int64, copy=False)
 
     def take(self) -> np.ndarray:
         """``rows()``, then none marked."""
-        at = self.rows()
+        view = np.frombuffer(self.marks, dtype=bool)
+        at = view.nonzero()[0].astype(np.int64, copy=False)
         if at.size:
-            np.frombuffer(self.marks, dtype=bool)[at] = False
+            view[at] = False
         return at
 
     def with_rows(self, rows: np.ndarray) -> np.ndarray:
