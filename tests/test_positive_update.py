@@ -14,7 +14,7 @@ from ltlshield.automata.translate import translate
 from ltlshield.mdp.estimate import estimate
 from ltlshield.product import build_product
 from ltlshield.product_update import update_product
-from ltlshield.solve import almost_sure_region, positive_region
+from ltlshield.solve import almost_sure_region, positive_region, region_update
 from ltlshield.solve.region_update import extend_reverse, update_positive, update_region
 from ltlshield.solve.rows import reverse_graph
 
@@ -22,7 +22,9 @@ SPEC = "G !(bad & X bad) & G (p -> X !p)"
 
 
 @pytest.mark.parametrize("hidden", [0, 8])
-def test_the_positive_region_is_updated_when_states_leave_w(hidden: int) -> None:
+def test_the_positive_region_is_updated_when_states_leave_w(
+    hidden: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     aut = translate(SPEC)
     left = answered = 0
     for seed in range(16):
@@ -48,6 +50,11 @@ def test_the_positive_region_is_updated_when_states_leave_w(hidden: int) -> None
             assert pos is None or np.array_equal(pos, want)
             if (region & ~new_region[: up.n_old]).any():
                 left += 1
+                leavers = np.flatnonzero(region & ~new_region[: up.n_old])
+                found = region_update._leavers_positive(new, leavers, new_region)
+                with monkeypatch.context() as m:  # the numpy rounds: the same answer
+                    m.setattr(region_update, "online", lambda: None)
+                    assert region_update._leavers_positive(new, leavers, new_region) == found
                 answered += pos is not None
             positive = want
             counts, mdp, product, region = new_counts, new_mdp, new, new_region

@@ -229,9 +229,7 @@ def _cone_values(
     if U.size > MAX_SHARE * max(int(np.count_nonzero(todo)), 1) and U.size > MIN_CONE:
         return None  # most values may change: the full solver, warm-started, is faster
     error = max(float(previous_error), tol / 2.0)
-    y = V.copy()
-    y[region] = 1.0
-    y[~positive] = 0.0
+    y = np.where(positive, np.where(region, 1.0, V), 0.0)  # (1 on W, 0 off positive, else V)
     y[U] = np.clip(y[U], 0.0, 1.0)
     iterations = 0
     if U.size:

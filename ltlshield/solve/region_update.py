@@ -223,16 +223,22 @@ def _leavers_positive(product: ProductMDP, leavers: np.ndarray, region: np.ndarr
     have no successors). Leavers whose paths into W leave the set are not found (False:
     the caller computes the positive region in full)."""
     n_a = product.n_actions
-    sure = np.asarray(region, dtype=bool).copy()
+    kernel = online()
+    unsure = ~np.asarray(region, dtype=bool)  # (outside W and not found yet)
     todo = leavers
     while todo.size:
         rows = (todo[:, None] * n_a + np.arange(n_a)).ravel()
-        at, length = entries_of_rows(product.row_ptr, rows)
-        hit = np.zeros(rows.size, dtype=bool)
-        hit[np.repeat(np.arange(rows.size), length)[sure[product.succ[at]]]] = True
+        hit = np.empty(rows.size, dtype=bool)
+        if kernel is not None:  # hit: a successor outside ``unsure`` (the same flags)
+            kernel.row_leaves(product.row_ptr, product.succ, unsure, rows, hit,
+                              np.empty(rows.size, dtype=bool))  # fmt: skip
+        else:
+            at, length = entries_of_rows(product.row_ptr, rows)
+            hit[:] = False
+            hit[np.repeat(np.arange(rows.size), length)[~unsure[product.succ[at]]]] = True
         ok = hit.reshape(-1, n_a).any(axis=1)
         if not ok.any():
             return False
-        sure[todo[ok]] = True
+        unsure[todo[ok]] = False
         todo = todo[~ok]
     return True
