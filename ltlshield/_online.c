@@ -8,6 +8,8 @@
  *   backward_depth  the backward distance from seed states over the reverse graph
  *                   (solve/warm.py: affected_depth, used for the skip test's cone and the
  *                   incremental solves' affected sets);
+ *   cone_start      the unbounded cone solve's masks, search and start vector in one call
+ *                   (solve/incremental._cone_values);
  *   finite_q        the exact check's Q'_H on the cone (shield/skipbound.py: _recomputed):
  *                   the forward closure of the cone within H - 1 steps over the product rows
  *                   with the changed rows replaced by an overlay, H - 1 Jacobi sweeps over
@@ -186,6 +188,106 @@ done:
     release(&rows);
     release(&depth);
     release(&expand);
+    return result;
+}
+
+/* ------------------------------------------------------------------ cone_start */
+
+static const char cone_start_doc[] =
+    "cone_start(V, seeds, region, positive, rev_ptr, rev_rows, n_actions, todo, depth, y,\n"
+    "           affected, cone) -> (int, int, int)\n\n"
+    "solve/incremental._cone_values' masks and search before the cone solve, in one call:\n"
+    "seeds (bool[n], written) |= (V > 0) != positive; todo = positive & ~region (bool[n]);\n"
+    "depth (int64[n]) the backward distance from the seeds expanding the seeds and todo's\n"
+    "states (backward_depth's, -1: not reached); y (float64[n]) = V, 1 on region, 0 off\n"
+    "positive, clipped to [0, 1] on the cone; affected (int64[n]) the reached states and\n"
+    "cone (int64[n]) those of them in todo, ascending.  V float64[n], region / positive\n"
+    "bool[n], the reverse graph as backward_depth takes it.  Returns (states in todo,\n"
+    "affected states, cone states): the first entries of affected / cone.  Lengths, kinds\n"
+    "and every index are checked (ValueError / TypeError).";
+
+static PyObject *cone_start(PyObject *self, PyObject *args) {
+    PyObject *o[12];
+    Py_ssize_t n_a;
+    if (!PyArg_ParseTuple(args, "OOOOOOnOOOOO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &n_a,
+                          &o[6], &o[7], &o[8], &o[9], &o[10]))
+        return NULL;
+    Buf v = {0}, seeds = {0}, region = {0}, positive = {0}, ptr = {0}, rows = {0};
+    Buf todo = {0}, depth = {0}, y = {0}, affected = {0}, cone = {0};
+    const Arg table[] = {
+        {o[0], &v, 'd', 0, "V"},           {o[1], &seeds, 'b', 1, "seeds"},
+        {o[2], &region, 'b', 0, "region"}, {o[3], &positive, 'b', 0, "positive"},
+        {o[4], &ptr, 'i', 0, "rev_ptr"},   {o[5], &rows, 'i', 0, "rev_rows"},
+        {o[6], &todo, 'b', 1, "todo"},     {o[7], &depth, 'i', 1, "depth"},
+        {o[8], &y, 'd', 1, "y"},           {o[9], &affected, 'i', 1, "affected"},
+        {o[10], &cone, 'i', 1, "cone"},
+    };
+    PyObject *result = NULL;
+    int64_t *queue = NULL;
+    unsigned char *expand = NULL;
+    if (get_all(table, N_ARGS(table))) goto done;
+    Py_ssize_t n = len_of(&v);
+    if (depth.view.itemsize != 8 || affected.view.itemsize != 8 || cone.view.itemsize != 8) {
+        PyErr_SetString(PyExc_TypeError, "cone_start: depth, affected and cone must be int64");
+        goto done;
+    }
+    if (n_a < 1 || len_of(&seeds) != n || len_of(&region) != n || len_of(&positive) != n ||
+        len_of(&ptr) != n + 1 || len_of(&todo) != n || len_of(&depth) != n ||
+        len_of(&y) != n || len_of(&affected) != n || len_of(&cone) != n) {
+        PyErr_SetString(PyExc_ValueError,
+                        "cone_start: expected n_actions >= 1, len(rev_ptr) = len(V) + 1 and "
+                        "every other array of len(V)");
+        goto done;
+    }
+    queue = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n > 0 ? n : 1));
+    expand = (unsigned char *)calloc((size_t)(n > 0 ? n : 1), 1);
+    if (!queue || !expand) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const double *pv = (const double *)v.view.buf;
+    unsigned char *sd = (unsigned char *)seeds.view.buf, *td = (unsigned char *)todo.view.buf;
+    const unsigned char *rg = (const unsigned char *)region.view.buf;
+    const unsigned char *ps = (const unsigned char *)positive.view.buf;
+    int64_t *dp = (int64_t *)depth.view.buf, *af = (int64_t *)affected.view.buf;
+    int64_t *cn = (int64_t *)cone.view.buf;
+    double *py = (double *)y.view.buf;
+    Py_ssize_t n_todo = 0, tail = 0, reached = 0, n_af = 0, n_cone = 0;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t p = 0; p < n; p++) {
+        int pos = ps[p] != 0, w = rg[p] != 0;
+        int s = sd[p] != 0 || ((pv[p] > 0) != pos);
+        int t = pos && !w;
+        sd[p] = (unsigned char)s;
+        td[p] = (unsigned char)t;
+        expand[p] = (unsigned char)(s || t);
+        n_todo += t;
+        dp[p] = s ? 0 : -1;
+        if (s) queue[tail++] = p;
+        py[p] = pos ? (w ? 1.0 : pv[p]) : 0.0;
+    }
+    rc = bfs_from(&ptr, &rows, n_a, dp, n, expand, -1, queue, tail, &reached);
+    if (!rc) {
+        for (Py_ssize_t p = 0; p < n; p++) {
+            if (dp[p] < 0) continue;
+            af[n_af++] = p;
+            if (!td[p]) continue;
+            cn[n_cone++] = p;
+            double x = py[p]; /* np.clip's: NaN stays */
+            py[p] = x < 0.0 ? 0.0 : x > 1.0 ? 1.0 : x;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    if (rc != 0) {
+        PyErr_SetString(PyExc_ValueError, "cone_start: an index of the reverse graph is out of range");
+        goto done;
+    }
+    result = Py_BuildValue("(nnn)", n_todo, n_af, n_cone);
+done:
+    free(queue);
+    free(expand);
+    release_all(table, N_ARGS(table));
     return result;
 }
 
@@ -4189,6 +4291,7 @@ done:
 static PyMethodDef methods[] = {
     {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
      backward_depth_doc},
+    {"cone_start", cone_start, METH_VARARGS, cone_start_doc},
     {"finite_q", (PyCFunction)(void (*)(void))finite_q, METH_VARARGS | METH_KEYWORDS,
      finite_q_doc},
     {"changed_rows", changed_rows, METH_VARARGS, changed_rows_doc},

@@ -512,3 +512,72 @@ def test_compiled_sweeping_turns_are_the_python_ones(seed: int) -> None:
                 ra = incremental._cone_runner(a_cone, xa, 1e-12, 1e-10, **kw)
                 rb = incremental._cone_runner(b_cone, xb, 1e-12, 1e-10, **kw)
                 assert_lockstep(ra, rb, xa, xb)
+
+
+@needs_kernels
+@pytest.mark.parametrize("seed", range(8))
+def test_compiled_cone_start_is_the_numpy_one(seed: int) -> None:
+    """``_online.cone_start`` (``_cone_values``' masks, backward search and start vector in
+    one call) gives ``_start``'s arrays bit for bit, the seeds written alike, also with
+    random values, seeds and sets that are not W (and NaN, negative or > 1 values)."""
+    rng = np.random.default_rng(500 + seed)
+    for new, region, vals, r_prev, changed in updates(seed, 4):
+        reverse = reverse_graph(new)
+        positive = np.asarray(positive_region(new, region, reverse), dtype=bool)
+        V = np.array(vals.V, dtype=np.float64)
+        odd = rng.random(new.n_states) < 0.1
+        V[odd] = rng.choice([np.nan, -0.5, 1.5, -0.0, 0.0, 1.0], int(odd.sum()))
+        cases = [(changed | (r_prev != region), region, positive)]
+        cases.append((rng.random(new.n_states) < 0.05, rng.random(new.n_states) < 0.3,
+                      rng.random(new.n_states) < 0.7))  # fmt: skip
+        for seeds, w, pos in cases:
+            a, b = seeds.copy(), seeds.copy()
+            got = incremental._start(V, a, w, pos, reverse, new.n_actions)
+            with native.disabled():
+                want = incremental._start(V, b, w, pos, reverse, new.n_actions)
+            assert np.array_equal(a, b)
+            for x, y in zip(got[:5], want[:5], strict=True):
+                assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=x.dtype.kind == "f")
+                if x.dtype.kind == "f":
+                    assert np.array_equal(np.signbit(x), np.signbit(y))
+            assert got[5] == want[5]
+
+
+@needs_kernels
+def test_cone_start_refuses_bad_input() -> None:
+    online = native.online()
+    assert online is not None
+    rev_ptr = np.array([0, 0, 1, 2], dtype=np.int64)  # 3 states x 1 action: 1 <- 0, 2 <- 1
+    rev_rows = np.array([0, 1], dtype=np.int64)
+    V, mask = np.full(3, 0.5), np.ones(3, dtype=bool)
+
+    def call(*, n: int = 3, n_a: int = 1, **kw: Any) -> Any:
+        outs = [np.empty(n, bool), np.empty(n, np.int64), np.empty(n), np.empty(n, np.int64),
+                np.empty(n, np.int64)]  # fmt: skip
+        for i, name in enumerate(("todo", "depth", "y", "affected", "cone")):
+            outs[i] = kw.get(name, outs[i])
+        return online.cone_start(kw.get("V", V), kw.get("seeds", mask.copy()), ~mask, mask,
+                                 kw.get("rev_ptr", rev_ptr), kw.get("rev_rows", rev_rows), n_a,
+                                 *outs)  # fmt: skip
+
+    assert call() == (3, 3, 3)
+    with pytest.raises(ValueError, match="len"):
+        call(n=2)
+    with pytest.raises(ValueError, match="len"):
+        call(rev_ptr=rev_ptr[:-1])
+    with pytest.raises(ValueError, match="n_actions"):
+        call(n_a=0)
+    with pytest.raises(ValueError, match="range"):
+        call(rev_rows=np.array([0, 7], dtype=np.int64))
+    with pytest.raises(ValueError, match="range"):
+        call(rev_ptr=np.array([0, 3, 1, 2], dtype=np.int64))
+    with pytest.raises(TypeError, match="int64"):
+        call(depth=np.empty(3, np.int32))
+    with pytest.raises(TypeError, match="float64"):
+        call(V=np.ones(3, np.float32))
+    with pytest.raises(TypeError, match="bool"):
+        call(seeds=np.ones(3))
+    with pytest.raises(TypeError, match="writable"):
+        ro = np.empty(3)
+        ro.flags.writeable = False
+        call(y=ro)

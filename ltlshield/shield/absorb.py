@@ -62,6 +62,7 @@ session").
 from __future__ import annotations
 
 import dataclasses
+import operator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -329,17 +330,17 @@ def _fits(
     for the entries, and none of its arrays the state's own."""
     mdp, rev, actions = product.mdp, state.reverse, state.action_mask
     assert rev is not None and actions is not None
-    ptrs = ((spare.mdp[0], mdp.row_ptr), (spare.product[0], product.row_ptr),
-            (spare.reverse[0], rev[0]), (spare.region, state.almost_sure))  # fmt: skip
-    if any(a.size != b.size for a, b in ptrs) or spare.actions.size != actions.size:
+    mine = (spare.mdp[0], spare.product[0], spare.reverse[0], spare.region, spare.actions)
+    theirs = (mdp.row_ptr, product.row_ptr, rev[0], state.almost_sure, actions)
+    if list(map(np.size, mine)) != list(map(np.size, theirs)):
         return False
-    entries = ((spare.mdp[1], mdp.succ), (spare.product[1], product.succ),
-               (spare.reverse[1], rev[1]))  # fmt: skip
-    if any(a.dtype != b.dtype or a.size < k for (a, b), k in zip(entries, sizes, strict=True)):
+    entries = (spare.mdp[1], spare.product[1], spare.reverse[1])
+    of = (mdp.succ, product.succ, rev[1])
+    if any(a.dtype != b.dtype or a.size < k for a, b, k in zip(entries, of, sizes, strict=True)):
         return False
     if spare.mdp[2].size < sizes[0] or spare.product[2].size < sizes[1]:
         return False
-    return not any(np.may_share_memory(a, b) for a, b in (*ptrs, *entries))
+    return not any(map(np.may_share_memory, (*mine[:4], *entries), (*theirs[:4], *of)))
 
 
 def spare_of(state: SolverState, held: Held | None, applied: Applied) -> Buffers | None:
@@ -357,9 +358,7 @@ def spare_of(state: SolverState, held: Held | None, applied: Applied) -> Buffers
         return None
     mine = (*old.mdp, *old.product, *old.reverse, old.region, old.actions)
     theirs = (*new.mdp, *new.product, *new.reverse, new.region, new.actions)
-    if any(a is b for a, b in zip(mine, theirs, strict=True)):
-        return None
-    return old
+    return None if any(map(operator.is_, mine, theirs)) else old
 
 
 ROOM = 8  # copies leave room for len // ROOM + 64 more entries, for in-place rewrites later
@@ -382,14 +381,14 @@ def _lies_in(state: SolverState, product: ProductMDP, owned: Buffers) -> bool:
     mdp, rev = product.mdp, state.reverse
     if rev is None or state.action_mask is None:
         return False
-    pairs: list[tuple[np.ndarray, np.ndarray]] = [
-        (mdp.row_ptr, owned.mdp[0]), (mdp.succ, owned.mdp[1]), (mdp.prob, owned.mdp[2]),
-        (product.row_ptr, owned.product[0]), (product.succ, owned.product[1]),
-        (product.prob, owned.product[2]), (state.almost_sure, owned.region),
-        (rev[0], owned.reverse[0]), (rev[1], owned.reverse[1]),
-        (state.action_mask.reshape(-1), owned.actions),
-    ]  # fmt: skip
-    return all(a is b or a.base is b for a, b in pairs)
+    arrays = (mdp.row_ptr, mdp.succ, mdp.prob, product.row_ptr, product.succ, product.prob,
+              state.almost_sure, rev[0], rev[1], state.action_mask.reshape(-1))  # fmt: skip
+    theirs = (*owned.mdp, *owned.product, owned.region, *owned.reverse, owned.actions)
+    return all(map(_is_or_views, arrays, theirs))
+
+
+def _is_or_views(a: np.ndarray, b: np.ndarray) -> bool:
+    return a is b or a.base is b
 
 
 def _rewrite_compiled(

@@ -221,16 +221,10 @@ def _cone_values(
     n_a = product.n_actions
     if positive is None:
         positive = np.asarray(positive_region(product, region, reverse), dtype=bool)
-    seeds |= (V > 0) != positive  # the positive region changed (new states are seeds anyway)
-    todo = positive & ~region
-    depth = affected_depth(reverse, n_a, seeds, todo)
-    affected = np.flatnonzero(depth >= 0)
-    U = affected[todo[affected]]
-    if U.size > MAX_SHARE * max(int(np.count_nonzero(todo)), 1) and U.size > MIN_CONE:
+    todo, depth, y, affected, U, n_todo = _start(V, seeds, region, positive, reverse, n_a)
+    if U.size > MAX_SHARE * max(n_todo, 1) and U.size > MIN_CONE:
         return None  # most values may change: the full solver, warm-started, is faster
     error = max(float(previous_error), tol / 2.0)
-    y = np.where(positive, np.where(region, 1.0, V), 0.0)  # (1 on W, 0 off positive, else V)
-    y[U] = np.clip(y[U], 0.0, 1.0)
     iterations = 0
     if U.size:
         solved = _solve_cone(product, y, U, depth[U], todo, float(previous_error), tol,
@@ -246,6 +240,43 @@ def _cone_values(
         v[region[affected]] = 1.0
         v[~positive[affected]] = 0.0
     return ConeValues(affected, q, v, error, int(U.size), iterations, reverse, positive)
+
+
+_Start = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]
+
+
+def _start(
+    V: np.ndarray,
+    seeds: np.ndarray,
+    region: np.ndarray,
+    positive: np.ndarray,
+    reverse: tuple[np.ndarray, np.ndarray],
+    n_a: int,
+) -> _Start:
+    """The cone solve's start (``seeds`` written): the states to iterate (todo: positive,
+    not W), the backward depth from the seeds, the start vector y (V, 1 on W, 0 off the
+    positive region, clipped to [0, 1] on the cone), the affected states, the cone U (the
+    affected states to iterate) and how many states todo has. With the compiled kernels one
+    ``_online.cone_start`` call gives the same arrays."""
+    masks = (seeds, region, positive)
+    kernel = native.online()
+    fits = V.dtype == np.float64 and all(m.dtype == np.bool_ for m in masks)
+    if kernel is not None and fits and all(a.flags.c_contiguous for a in (V, *masks, *reverse)):
+        n = V.shape[0]
+        todo, depth, y = np.empty(n, dtype=bool), np.empty(n, dtype=np.int64), np.empty(n)
+        affected, U = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+        n_todo, n_affected, n_u = kernel.cone_start(
+            V, seeds, region, positive, *reverse, n_a, todo, depth, y, affected, U
+        )
+        return todo, depth, y, affected[:n_affected], U[:n_u], int(n_todo)
+    seeds |= (V > 0) != positive  # the positive region changed (new states are seeds anyway)
+    todo = positive & ~region
+    depth = affected_depth(reverse, n_a, seeds, todo)
+    affected = np.flatnonzero(depth >= 0)
+    U = affected[todo[affected]]
+    y = np.where(positive, np.where(region, 1.0, V), 0.0)  # (1 on W, 0 off positive, else V)
+    y[U] = np.clip(y[U], 0.0, 1.0)
+    return todo, depth, y, affected, U, int(np.count_nonzero(todo))
 
 
 def _rows_q(product: ProductMDP, states: np.ndarray, y: np.ndarray) -> np.ndarray:

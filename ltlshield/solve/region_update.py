@@ -194,14 +194,14 @@ def update_positive(
     (``_leavers_positive``): every old path into W then ends in the new W or in a leaver
     that reaches it; otherwise None."""
     n, n_a = product.n_states, product.n_actions
-    left = np.flatnonzero(np.asarray(previous_region, dtype=bool) & ~region[:n_old])
+    left = np.flatnonzero(np.asarray(previous_region, dtype=bool) > region[:n_old])  # (W, not W')
     if left.size and not _leavers_positive(product, left, region):
         return None
     pos = np.zeros(n, dtype=bool)
     pos[:n_old] = previous_positive
-    fresh = region & ~pos
+    fresh = region > pos  # (bools: region & ~pos)
     pos |= region
-    check = np.flatnonzero(changed & ~pos)
+    check = np.flatnonzero(changed > pos)
     if check.size:
         rows = (check[:, None] * n_a + np.arange(n_a)).ravel()
         at, length = entries_of_rows(product.row_ptr, rows)
