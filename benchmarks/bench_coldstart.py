@@ -8,7 +8,8 @@ In one run, each timing the best of ``--repeat`` fresh interpreters (the machine
 3. ``from ltlshield import Shield`` + ``Shield.load`` of that shield + 10^6 decisions
    (``choose`` among 3 candidates, then ``step`` along a recorded shielded walk) in a fresh
    interpreter -- goal: <= 1 µs per decision (the walk is recorded first, so only shield work
-   is timed).
+   is timed; wall time, with the process's CPU time beside it: on a shared machine the wall
+   time carries other processes' load).
 
 Commands run with Python's bytecode cache (a temp ``PYTHONPYCACHEPREFIX``, filled by an
 untimed first run), as an installed package has it; the synth is also timed without it
@@ -53,11 +54,11 @@ for k in range(n):
     shield.step(a, walk[-1][1])
 shield.reset()
 choose, step = shield.choose, shield.step
-t = time.perf_counter()
+t, cpu = time.perf_counter(), time.process_time()
 for c, s2 in walk:
     step(choose(c), s2)
-per = (time.perf_counter() - t) / n
-print(t_load, per)
+per, per_cpu = (time.perf_counter() - t) / n, (time.process_time() - cpu) / n
+print(t_load, per, per_cpu)
 """
 
 
@@ -103,7 +104,7 @@ def main() -> None:
             [py, "-c", DECIDE, out, str(args.decisions)],
             check=True, capture_output=True, text=True, env=env, cwd=ROOT,
         )  # fmt: skip
-        t_load, per = (float(x) for x in res.stdout.split())
+        t_load, per, per_cpu = (float(x) for x in res.stdout.split())
     above = t_synth - t_numpy
     print(f"python -c 'import numpy'            {t_numpy:7.3f} s  (best of {args.repeat})")
     print(f"ltlshield synth (gridworld, cold)    {t_synth:7.3f} s  (best of {args.repeat})")
@@ -118,7 +119,7 @@ def main() -> None:
     print(f"import ltlshield + Shield.load      {t_load:7.3f} s")
     print(
         f"choose + step, {args.decisions} decisions  {per * 1e6:7.3f} µs each  goal <= 1 µs: "
-        f"{'ok' if per <= 1e-6 else 'MISSED'} (ratio {per / 1e-6:.2f})"
+        f"{'ok' if per <= 1e-6 else 'MISSED'} (ratio {per / 1e-6:.2f}; CPU {per_cpu * 1e6:.3f} µs)"
     )
     print(
         "One run on a shared 2-core machine; each timing the best of fresh interpreters,"

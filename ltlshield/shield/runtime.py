@@ -743,8 +743,36 @@ class ShieldCursor:
         """The first allowed candidate in the agent's order, else the safest allowed action.
 
         Counts a decision, and an intervention when the result is not ``candidates[0]``
-        (a call that raises counts nothing).
+        (a call that raises counts nothing). A list or tuple of known action names is
+        answered here; anything else (a string, an unknown action, something that is not a
+        name, another iterable) goes through ``_choose_among``.
         """
+        kind = type(candidates)
+        if kind is list or kind is tuple:
+            entry = self._entry
+            allowed = entry[1]
+            try:
+                for c in candidates:
+                    if c in allowed:
+                        self.decisions += 1
+                        if c is not candidates[0]:  # (equal to it: it was allowed first)
+                            self.interventions += 1
+                        return c
+                    if c not in self._actions:
+                        break  # unknown: _choose_among raises
+                else:
+                    self.decisions += 1
+                    if candidates:
+                        self.interventions += 1
+                    return entry[0][0]
+            except TypeError:  # not a name: _choose_among says so
+                pass
+        return self._choose_among(candidates)
+
+    def _choose_among(self, candidates: Sequence[str]) -> str:
+        """``choose`` for what is not a list or tuple of known names: any other iterable of
+        names, or the error for a string, an unknown action or something that is not a name
+        (raised before anything is counted)."""
         entry = self._entry
         allowed = entry[1]
         kind = type(candidates)
@@ -754,9 +782,6 @@ class ShieldCursor:
                 f"(write choose([{candidates!r}]))"
             )
         try:
-            if (kind is tuple or kind is list) and candidates and candidates[0] in allowed:
-                self.decisions += 1  # the agent's first choice is allowed: the common case
-                return candidates[0]
             for i, c in enumerate(candidates):
                 if c in allowed:
                     self.decisions += 1
@@ -784,6 +809,9 @@ class ShieldCursor:
         e.g. a hole for ``G !hole``: the violation is certain, and the episode may end there).
         The step out of a doomed state is that same violation, not counted again. After a
         violation at once the monitor restarts from the automaton's initial state.
+
+        The common case (no violation at once, the entry reached compiled already) is two
+        lookups and the three stores; ``_reach`` does the rest.
         """
         try:
             q2 = self._entry[3][action]
@@ -791,6 +819,22 @@ class ShieldCursor:
             raise RuntimeShieldError(
                 f"unknown action {action!r}; the shield knows {self._names()}"
             ) from None
+        if q2 != SINK:
+            try:
+                entry = self._table[q2][next_state]  # type: ignore[index]
+            except (KeyError, TypeError):  # not compiled yet, uncovered, not a str or unhashable
+                pass
+            else:
+                self._entry = entry
+                self._q = q2
+                self._state = next_state  # type: ignore[assignment]  # a key: a str
+                return
+        self._reach(q2, next_state)
+
+    def _reach(self, q2: int, next_state: Hashable) -> None:
+        """``step`` past its common case, from the automaton state ``q2`` the action leads to
+        (SINK: a violation at once): the entry looked up by the naming rule, compiled or
+        looked up per ``on_unknown`` (raising before anything changes)."""
         violated = q2 == SINK
         if violated:
             q2 = self.table.data.initial_q
