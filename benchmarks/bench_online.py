@@ -15,7 +15,8 @@ Then (issue 14, unless ``--skip-share``) the amortized re-synthesis cost as a sh
 environment's step, on the Fig. 2 grid world (``--seeds`` x ``--share-steps`` Q-learning steps,
 102 product states) and on MiniGrid LavaCrossingS9N1 (``--minigrid-steps``, if minigrid is
 installed: a new random layout per episode, states found online, ~7.4k product states after
-30k steps): the bare ``env.step`` (random actions, no agent, no shield), the total time of the
+30k steps): the bare ``env.step`` (random actions, no agent, no shield; sampled before and
+after each variant, the shares divide by the samples' median), the total time of the
 re-syntheses and skip tests in the log per training step and as % of the bare step (goal
 <= 5 %), by reason and kind, the share of re-syntheses that ran and changed a decision (goal
 >= 50 %), and at every skip a full synthesis from the same counts checking that no decision
@@ -225,6 +226,35 @@ def bare_step_us(env: Any, steps: int, seed: int = 0) -> tuple[float, float]:
             1e6 * (time.process_time() - cpu) / steps)  # fmt: skip
 
 
+class BareSteps:
+    """The bare ``env.step`` sampled several times over a share run (before the variants and
+    after each one): the machine's speed moves within minutes (one 20 000-step sample gave
+    ~14 or ~30 µs on the eleventh session's machine), so the shares divide by the samples'
+    median and the report states their spread."""
+
+    def __init__(self, env: Any, steps: int) -> None:
+        self.env, self.steps = env, steps
+        self.samples: list[tuple[float, float]] = []  # (wall, CPU) µs per step
+
+    def sample(self) -> None:
+        self.samples.append(bare_step_us(self.env, self.steps))
+
+    def median(self) -> tuple[float, float]:
+        """(wall, CPU) µs per bare step: the median of each over the samples so far."""
+        return (statistics.median(w for w, _ in self.samples),
+                statistics.median(c for _, c in self.samples))  # fmt: skip
+
+    def describe(self) -> str:
+        wall, cpu = self.median()
+        cpus = [c for _, c in self.samples]
+        in_order = ", ".join(f"{c:.2f}" for c in cpus)
+        return (
+            f"bare env.step {wall:.2f} µs wall, {cpu:.2f} µs CPU: the median of "
+            f"{len(self.samples)} samples of {self.steps:,} steps before and after each "
+            f"variant (CPU {min(cpus):.2f}-{max(cpus):.2f}, in order: {in_order})"
+        )
+
+
 def share_report(name: str, bare: tuple[float, float], steps: int, shields: list[Any]) -> None:
     """Amortized re-synthesis cost (skip tests included) per training step, CPU time (the
     machine is shared: wall times carry other processes' load) and wall time (the log's)."""
@@ -272,12 +302,10 @@ def share_gridworld(args: argparse.Namespace) -> None:
 
     gmap = load_map(args.map)
     spec = load_spec_or_formula(str(ROOT / "specs" / "gridworld.ltl"))
-    bare = bare_step_us(GridWorld(gmap), 50_000)
-    print(f"\nre-synthesis share, {args.map.name}: {args.seeds} seeds x {args.share_steps:,} "
-          f"steps (Q-learning, max-risk, H = {'unbounded' if args.unbounded else 5}); "
-          f"bare env.step {bare[0]:.2f} µs wall, "
-          f"{bare[1]:.2f} µs CPU")  # fmt: skip
+    bare = BareSteps(GridWorld(gmap), 50_000)
+    bare.sample()
     free = [cell_name(c) for c in map(gmap.cell_of, range(gmap.n_cells)) if c not in gmap.walls]
+    runs: list[tuple[str, list[Any]]] = []
     for name, skip, absorb in VARIANTS:
         shields = []
         for seed in range(args.seeds):
@@ -290,7 +318,13 @@ def share_gridworld(args: argparse.Namespace) -> None:
             )  # fmt: skip
             train(gmap, spec, cfg, shield=sh)
             shields.append(sh)
-        share_report(name, bare, args.share_steps * args.seeds, shields)
+        runs.append((name, shields))
+        bare.sample()
+    print(f"\nre-synthesis share, {args.map.name}: {args.seeds} seeds x {args.share_steps:,} "
+          f"steps (Q-learning, max-risk, H = {'unbounded' if args.unbounded else 5}); "
+          f"{bare.describe()}")  # fmt: skip
+    for name, shields in runs:
+        share_report(name, bare.median(), args.share_steps * args.seeds, shields)
 
 
 # the skip test's stages timed by --stages: (module, owner attribute or "", function)
@@ -449,12 +483,9 @@ def share_minigrid(args: argparse.Namespace) -> None:
     base = GymConfig(adapter="minigrid", map="LavaCrossingS9N1", shield="online",
                      steps=args.minigrid_steps, eval_episodes=0)  # fmt: skip
     _, env = make_env(base)
-    bare = bare_step_us(env, 20_000)
-    print(f"\nre-synthesis share, MiniGrid LavaCrossingS9N1 (10 % action noise): "
-          f"{args.minigrid_steps:,} steps (Q-learning, max-risk δ = {base.delta}, "
-          f"H = {'unbounded' if args.unbounded else base.horizon}); "
-          f"bare env.step {bare[0]:.2f} µs wall, "
-          f"{bare[1]:.2f} µs CPU")  # fmt: skip
+    bare = BareSteps(env, 20_000)
+    bare.sample()
+    runs: list[tuple[str, list[Any], list[Any], dict[str, list[float]]]] = []
     for name, skip, absorb in VARIANTS:
         made: list[Any] = []
 
@@ -477,7 +508,13 @@ def share_minigrid(args: argparse.Namespace) -> None:
             margin_probe(args.margins and skip and absorb) as margins,
         ):
             train_gym(base, shield_fn=fn)
-        share_report(name, bare, args.minigrid_steps, made)
+        runs.append((name, made, margins, times))
+        bare.sample()
+    print(f"\nre-synthesis share, MiniGrid LavaCrossingS9N1 (10 % action noise): "
+          f"{args.minigrid_steps:,} steps (Q-learning, max-risk δ = {base.delta}, "
+          f"H = {'unbounded' if args.unbounded else base.horizon}); {bare.describe()}")  # fmt: skip
+    for name, made, margins, times in runs:
+        share_report(name, bare.median(), args.minigrid_steps, made)
         margin_report(margins)
         if times:
             print("      stages (CPU per call): " + "; ".join(
