@@ -15,9 +15,9 @@ Then (issue 14, unless ``--skip-share``) the amortized re-synthesis cost as a sh
 environment's step, on the Fig. 2 grid world (``--seeds`` x ``--share-steps`` Q-learning steps,
 102 product states) and on MiniGrid LavaCrossingS9N1 (``--minigrid-steps``, if minigrid is
 installed: a new random layout per episode, states found online, ~7.4k product states after
-30k steps): the bare ``env.step`` (random actions, no agent, no shield; sampled before and
-after each variant, the shares divide by the samples' median), the total time of the
-re-syntheses and skip tests in the log per training step and as % of the bare step (goal
+30k steps): the bare ``env.step`` (random actions, no agent, no shield; sampled twice before
+the variants and once after each, the shares divide by the five samples' median), the total
+time of the re-syntheses and skip tests in the log per training step and as % of the bare step (goal
 <= 5 %), by reason and kind, the share of re-syntheses that ran and changed a decision (goal
 >= 50 %), and at every skip a full synthesis from the same counts checking that no decision
 was lost (``--no-check`` leaves it out; its time is never in the log). Three runs each: the
@@ -239,6 +239,13 @@ class BareSteps:
     def sample(self) -> None:
         self.samples.append(bare_step_us(self.env, self.steps))
 
+    def sample_twice(self) -> None:
+        """Two samples before the variants, so that with one after each of the three the
+        count is odd (5) and the median is a measured sample, not the mean of two modes (the
+        samples on this machine are bimodal: ~15-17 or ~27-29 µs per MiniGrid step)."""
+        self.sample()
+        self.sample()
+
     def median(self) -> tuple[float, float]:
         """(wall, CPU) µs per bare step: the median of each over the samples so far."""
         return (statistics.median(w for w, _ in self.samples),
@@ -250,8 +257,8 @@ class BareSteps:
         in_order = ", ".join(f"{c:.2f}" for c in cpus)
         return (
             f"bare env.step {wall:.2f} µs wall, {cpu:.2f} µs CPU: the median of "
-            f"{len(self.samples)} samples of {self.steps:,} steps before and after each "
-            f"variant (CPU {min(cpus):.2f}-{max(cpus):.2f}, in order: {in_order})"
+            f"{len(self.samples)} samples of {self.steps:,} steps (two before the variants, "
+            f"one after each variant; CPU {min(cpus):.2f}-{max(cpus):.2f}, in order: {in_order})"
         )
 
 
@@ -303,7 +310,7 @@ def share_gridworld(args: argparse.Namespace) -> None:
     gmap = load_map(args.map)
     spec = load_spec_or_formula(str(ROOT / "specs" / "gridworld.ltl"))
     bare = BareSteps(GridWorld(gmap), 50_000)
-    bare.sample()
+    bare.sample_twice()
     free = [cell_name(c) for c in map(gmap.cell_of, range(gmap.n_cells)) if c not in gmap.walls]
     runs: list[tuple[str, list[Any]]] = []
     for name, skip, absorb in VARIANTS:
@@ -484,7 +491,7 @@ def share_minigrid(args: argparse.Namespace) -> None:
                      steps=args.minigrid_steps, eval_episodes=0)  # fmt: skip
     _, env = make_env(base)
     bare = BareSteps(env, 20_000)
-    bare.sample()
+    bare.sample_twice()
     runs: list[tuple[str, list[Any], list[Any], dict[str, list[float]]]] = []
     for name, skip, absorb in VARIANTS:
         made: list[Any] = []
