@@ -172,7 +172,7 @@ def test_online_absorbed_skips_and_later_tables_are_full_syntheses(mode: str, fi
         shield = walk(seed, mode, finite, audit_resyntheses=True)
         absorbed += sum(e.absorbed for e in shield.log)
         assert all(e.kind == "skipped" for e in shield.log if e.absorbed)
-        assert not shield._unabsorbed or shield.log[-1].kind == "skipped"
+        assert not shield._unabsorbed.size or shield.log[-1].kind == "skipped"
     assert absorbed > 0
 
 

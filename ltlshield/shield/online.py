@@ -225,7 +225,7 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         self._skipper = OnlineSkipper()
         self.store: CountStore = CellCounts() if store is None else store
         self._init_model()
-        self._unabsorbed: set[int] = set()  # rows a skip did not absorb: tested again
+        self._unabsorbed = online_base.NO_ROWS  # rows a skip did not absorb (sorted): tested again
         self._store_mark: tuple[Any, int] | None = None  # _mark_now() at _take_changed
         self.initial_states: tuple[str, ...] | None = (
             None if initial_states is None else tuple(state_name(s) for s in initial_states)
@@ -376,7 +376,7 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         why = ""
         if self.skip_unchanged and reason in SKIPPABLE:
             # the solver state has the other rows' estimates
-            test = online_base.joined(fresh, self._unabsorbed) if self._unabsorbed else fresh
+            test = online_base.union(fresh, self._unabsorbed)
             pending_max = max(PENDING_MIN, len(self._states) * self._n_actions // PENDING_SHARE)
             if old.n_product_states < SKIP_MIN_PRODUCT_STATES:
                 why = "small product (a re-synthesis costs about what the skip test does)"
@@ -390,7 +390,7 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
                     return True  # the failed test's values absorbed: only the table built
                 if check.fixed:
                     self._pending.add(fresh)  # still new to the last synthesis (marks)
-                    self._unabsorbed = set() if check.absorbed else set(test.tolist())
+                    self._unabsorbed = online_base.NO_ROWS if check.absorbed else test
                     seconds = time.perf_counter() - start
                     skip = Resynthesis(*where, seconds, 0, self.observations, False, check.cone,
                                        "skipped", absorbed=check.absorbed)  # fmt: skip

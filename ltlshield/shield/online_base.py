@@ -25,7 +25,16 @@ import numpy as np
 
 from ltlshield.solve.native import online
 
-__all__ = ["joined", "rebase", "restore", "row_totals", "saved_obj", "sorted_rows"]
+__all__ = [
+    "NO_ROWS",
+    "joined",
+    "rebase",
+    "restore",
+    "row_totals",
+    "saved_obj",
+    "sorted_rows",
+    "union",
+]
 
 
 def sorted_rows(rows: set[int]) -> np.ndarray:
@@ -36,9 +45,23 @@ def sorted_rows(rows: set[int]) -> np.ndarray:
     return at
 
 
+NO_ROWS = np.zeros(0, dtype=np.int64)  # (no rows; read-only, shared)
+NO_ROWS.flags.writeable = False
+
+
+def union(rows: np.ndarray, more: np.ndarray) -> np.ndarray:
+    """``rows`` and ``more`` (each sorted, distinct int64), sorted and distinct (``rows``
+    itself when ``more`` is empty)."""
+    if not more.size:
+        return rows
+    return np.union1d(rows, more).astype(np.int64, copy=False)
+
+
 def joined(rows: np.ndarray, more: set[int]) -> np.ndarray:
-    """``rows`` (sorted, distinct int64) and ``more``, sorted and distinct."""
-    return np.union1d(rows, sorted_rows(more)).astype(np.int64, copy=False)
+    """``rows`` (sorted, distinct int64) and ``more``, sorted and distinct (one sort: what
+    ``np.union1d`` does, without sorting ``more`` first)."""
+    extra = np.fromiter(more, dtype=np.int64, count=len(more))
+    return np.unique(np.concatenate((rows.astype(np.int64, copy=False), extra)))
 
 
 def row_totals(

@@ -49,7 +49,7 @@ class OnlineRetabling(OnlineSaving):
     _synth: Synthesizer
     _skipper: OnlineSkipper
     _cursors: weakref.WeakSet[OnlineCursor]
-    _unabsorbed: set[int]
+    _unabsorbed: np.ndarray  # (sorted, distinct int64; never written in place)
     # rows absorbed by tables installed without a run (``_retable``; cleared by
     # ``_set_table``), as marks over the MDP rows (rows past its end: not marked): new to
     # the solver state's counts, handed to the next run with the pending ones
@@ -64,7 +64,7 @@ class OnlineRetabling(OnlineSaving):
         self.table = table
         self._dirty.clear()
         self._pending.clear()
-        self._unabsorbed.clear()
+        self._unabsorbed = online_base.NO_ROWS
         self._retabled = _NO_MARKS
         self._rebase(rows)
         self._new_states = False
@@ -118,7 +118,7 @@ class OnlineRetabling(OnlineSaving):
         are settled; the value check re-bases the fresh and pending rows (the re-tabled ones
         were re-based when their tables were installed)."""
         rows = self._pending.with_rows(fresh)
-        unabsorbed = online_base.sorted_rows(self._unabsorbed)
+        unabsorbed = self._unabsorbed
         absorbed = self._pending.without(fresh, unabsorbed)
         if not self._retabled.any():
             return rows, absorbed, rows
