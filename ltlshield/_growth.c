@@ -1751,6 +1751,23 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ data_start */
+static const char data_start_doc[] =
+    "data_start(array) -> int\n\n"
+    "The address of the first item of an object with the buffer protocol (a numpy array: its\n"
+    "__array_interface__['data'][0], read without building that dict): mdp/appended.py\n"
+    "compares views with the buffers it knows by it.  TypeError (or numpy's error) for an\n"
+    "object that gives no strided buffer.";
+
+static PyObject *data_start(PyObject *self, PyObject *arg) {
+    (void)self;
+    Py_buffer view;
+    if (PyObject_GetBuffer(arg, &view, PyBUF_STRIDED_RO) < 0) return NULL;
+    PyObject *out = PyLong_FromVoidPtr(view.buf);
+    PyBuffer_Release(&view);
+    return out;
+}
+
 static PyMethodDef methods[] = {
     {"grow", grow, METH_VARARGS, grow_doc},
     {"equal_outside", equal_outside, METH_VARARGS, equal_outside_doc},
@@ -1766,6 +1783,7 @@ static PyMethodDef methods[] = {
     {"row_news", row_news, METH_VARARGS, row_news_doc},
     {"reach_after", reach_after, METH_VARARGS, reach_after_doc},
     {"table_rows", table_rows, METH_VARARGS, table_rows_doc},
+    {"data_start", data_start, METH_O, data_start_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -293,3 +293,31 @@ def test_differing_kernel_flags_moved_rows_and_checks_its_input() -> None:
         _g.differing(rows, ptr, succ, prob, known, lengths + 1, new_succ, new_prob, new_known)
     with pytest.raises(ValueError, match="sizes"):
         _g.differing(rows, ptr, succ, prob[:2], known, lengths, new_succ, new_prob, new_known)
+
+
+def test_data_start_is_the_array_interface_address() -> None:
+    """``data_start`` gives ``__array_interface__["data"][0]`` for every layout appended.py
+    meets (views at an offset, reversed, strided, empty, read-only, int32/int64/float64/bool),
+    refuses objects without a buffer, and ``appended._start`` gives the same with the kernel
+    or without it."""
+    from ltlshield.mdp import appended as ap
+
+    base = np.arange(64, dtype=np.float64)
+    ro = base.copy()
+    ro.flags.writeable = False
+    arrays = [base, base[5:], base[::-1], base[::3], base[:0], ro, np.zeros((4, 6))[:, 2]]
+    arrays += [np.ones(9, dtype=t)[2:] for t in (np.int32, np.int64, np.bool_)]
+    kept = list(ap._KERNEL)
+    try:
+        for kernel in (kept[0] if kept else _g, None):
+            ap._KERNEL[:] = [kernel]
+            for a in arrays:
+                want = a.__array_interface__["data"][0]
+                assert ap._start(a) == want
+                if kernel is not None:
+                    assert _g.data_start(a) == want
+    finally:
+        ap._KERNEL[:] = kept
+    for bad in (None, 3, "abc", [1.0, 2.0]):
+        with pytest.raises(TypeError):
+            _g.data_start(bad)

@@ -21,8 +21,11 @@ from __future__ import annotations
 
 import weakref
 from functools import partial
+from typing import Any
 
 import numpy as np
+
+from ltlshield.extensions import load
 
 __all__ = ["appended", "buffer_with_room", "growable", "locked_buffer", "unlock", "used_part"]
 
@@ -35,6 +38,24 @@ class _Buffer:
 
     def __init__(self, start: int, used: int, locked: bool = False) -> None:
         self.start, self.used, self.locked = start, used, locked
+
+
+_KERNEL: list[Any] = []  # [the compiled _growth module or None], loaded on first use
+
+
+def _start(array: np.ndarray) -> int:
+    """Where ``array``'s first item lies (``__array_interface__["data"][0]``), by
+    ``_growth.data_start`` when it is built: the interface dict costs 6-15 us a call in a
+    training run's triggers, and every append, lock and unlock here reads one or two."""
+    if not _KERNEL:
+        _KERNEL.append(load("_growth"))
+    kernel = _KERNEL[0]
+    if kernel is not None:
+        try:
+            return int(kernel.data_start(array))
+        except (TypeError, ValueError, BufferError):
+            pass
+    return int(array.__array_interface__["data"][0])
 
 
 # id(buffer) -> (weak reference to the buffer, its _Buffer): a view handed out (or any slice
@@ -56,7 +77,7 @@ def _own_buffer(prefix: np.ndarray, k: int) -> tuple[np.ndarray, _Buffer] | None
         and buf.used == prefix.shape[0]
         and base.shape[0] >= prefix.shape[0] + k
         and prefix.strides[0] == prefix.itemsize
-        and prefix.__array_interface__["data"][0] == buf.start
+        and _start(prefix) == buf.start
     ):
         return base, buf
     return None
@@ -83,7 +104,7 @@ def appended(prefix: np.ndarray, tail: np.ndarray) -> np.ndarray:
     if own is None:
         array = np.empty(max(2 * (n + k), 64), dtype=prefix.dtype)
         array[:n] = prefix
-        buf = _Buffer(array.__array_interface__["data"][0], n)
+        buf = _Buffer(_start(array), n)
         _BUFFERS[id(array)] = (weakref.ref(array, partial(_forget_buffer, id(array))), buf)
     else:
         array, buf = own
@@ -103,7 +124,7 @@ def buffer_with_room(n: int, dtype: np.dtype | type) -> np.ndarray:
     in place (the compiled splice's results: mdp/splice.py). Only its used part is ever
     handed out."""
     array = np.empty(n + n // ROOM + 64, dtype=dtype)
-    buf = _Buffer(array.__array_interface__["data"][0], n)
+    buf = _Buffer(_start(array), n)
     _BUFFERS[id(array)] = (weakref.ref(array, partial(_forget_buffer, id(array))), buf)
     return array
 
@@ -126,7 +147,7 @@ def locked_buffer(capacity: int, dtype: np.dtype | type) -> np.ndarray:
     ``buffer[:k]``, nothing past them) until it will not write it again, and then calls
     ``unlock`` with the view in use; from then on ``appended`` grows that view in place."""
     array = np.empty(capacity, dtype=dtype)
-    buf = _Buffer(array.__array_interface__["data"][0], 0, locked=True)
+    buf = _Buffer(_start(array), 0, locked=True)
     _BUFFERS[id(array)] = (weakref.ref(array, partial(_forget_buffer, id(array))), buf)
     return array
 
@@ -142,7 +163,7 @@ def unlock(view: np.ndarray) -> bool:
     if entry is None or entry[0]() is not base or not entry[1].locked:
         return False
     buf = entry[1]
-    if view.__array_interface__["data"][0] != buf.start or view.dtype != base.dtype:
+    if _start(view) != buf.start or view.dtype != base.dtype:
         return False
     buf.used, buf.locked = int(view.shape[0]), False
     view.flags.writeable = False
