@@ -4,10 +4,13 @@ Both grids of the solver benchmarks at each size: bench_solver's kind grid
 (``grid_mdp(slip=0.1, crash=0.001)``) and bench_hard's pit grid (``pit_grid_mdp``), with the
 3-state monitor of ``G !crash & G !(hazard & X hazard & X X hazard)`` and ``restarts=True``
 (what synthesis builds). Per model: the wall and CPU time of one ``build_product`` call (after
-one warm-up call on the same model, so page-cache and import effects are out), and the peak
-of numpy allocations during the build (tracemalloc) plus the MDP's arrays, per product
-transition. ``--reference`` also times the original chunked construction kept as the test
-oracle (tests/product_reference.py) in the same process, for the before/after ratio.
+one warm-up call on the same model, so page-cache and import effects are out) with the
+compiled ``product_rows`` synthesis passes (``kernel=native.kernels()``; the numpy path when
+the extension is not built) and by the numpy path alone, and the peak of numpy allocations
+during the numpy path's build (tracemalloc; the kernel's own buffers are not traced) plus the
+MDP's arrays, per product transition. ``--reference`` also times the original chunked
+construction kept as the test oracle (tests/product_reference.py) in the same process, for
+the before/after ratio (against the compiled build's CPU).
 
     python benchmarks/bench_product.py                       # 10^5 and 10^6 cells
     python benchmarks/bench_product.py --sizes 1e6 --reference
@@ -22,6 +25,7 @@ import sys
 import time
 import tracemalloc
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +68,16 @@ def peak_bytes(mdp: MDP) -> tuple[float, int, int]:
     return (peak + mdp_bytes) / max(n_tr, 1), product.n_states, n_tr
 
 
+def compiled_build() -> tuple[str, Callable[..., Any]]:
+    """``build_product`` as synthesis calls it (shield/synthesis.py: ``kernel=``), named."""
+    from ltlshield.solve import native
+
+    kernels = native.kernels()
+    if kernels is None:
+        return "numpy (no kernels)", build_product
+    return "compiled", partial(build_product, kernel=kernels)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", nargs="*", type=float, default=[1e5, 1e6])
@@ -76,18 +90,23 @@ def main() -> None:
 
         reference = reference_product
     old_cols = f" {'old wall':>8} {'old cpu':>7} {'new/old':>7}" if reference else ""
+    path, build = compiled_build()
+    print(f"wall s / cpu s: build_product {path} (as synthesis calls it); numpy wall / cpu: the "
+          "numpy path alone; B/trans: the numpy path's peak")  # fmt: skip
     print(
         f"{'model':<10} {'MDP st.':>9} {'prod st.':>9} {'prod tr.':>10} {'wall s':>7}"
-        f" {'cpu s':>6} {'B/trans':>7}{old_cols}"
+        f" {'cpu s':>6} {'numpy wall':>10} {'cpu':>6} {'B/trans':>7}{old_cols}"
     )
     for n in args.sizes:
         for name, mdp in models(int(n)):
-            wall, cpu, product = timed(build_product, mdp)
+            wall, cpu, product = timed(build, mdp)
+            del product
+            np_wall, np_cpu, product = timed(build_product, mdp)
             del product
             per, n_st, n_tr = peak_bytes(mdp)
             line = (
                 f"{name:<10} {mdp.n_states:>9} {n_st:>9} {n_tr:>10} {wall:>7.3f} {cpu:>6.3f}"
-                f" {per:>7.1f}"
+                f" {np_wall:>10.3f} {np_cpu:>6.3f} {per:>7.1f}"
             )
             if reference is not None:
                 old_wall, old_cpu, old = timed(reference, mdp)
