@@ -227,10 +227,10 @@ def bare_step_us(env: Any, steps: int, seed: int = 0) -> tuple[float, float]:
 
 
 class BareSteps:
-    """The bare ``env.step`` sampled several times over a share run (before the variants and
-    after each one): the machine's speed moves within minutes (one 20 000-step sample gave
-    ~14 or ~30 µs on the eleventh session's machine), so the shares divide by the samples'
-    median and the report states their spread."""
+    """The bare ``env.step`` sampled several times over a share run (twice before the variants,
+    ``sample_twice``, and once after each one): the machine's speed moves within minutes (one
+    20 000-step sample gave ~14 or ~30 µs on the eleventh session's machine), so the shares
+    divide by the samples' median and the report states their spread."""
 
     def __init__(self, env: Any, steps: int) -> None:
         self.env, self.steps = env, steps
