@@ -5,7 +5,9 @@
 without one every caller keeps its pure-Python/numpy path. ``LTLSHIELD_NO_KERNELS=1`` in the
 environment (read at a module's first load) keeps them all unloaded; each family's
 ``disabled()`` (solve/native.py, jsonio.py) turns its own off for a block, through
-:func:`switched_off`. Standard library only: the runtime may use it.
+:func:`switched_off`. The kernel family's switch is :data:`KERNELS_OFF`, here so that a
+module below solve/ that loads ``_growth`` itself (mdp/appended.py) obeys
+``native.disabled()`` too. Standard library only: the runtime may use it.
 """
 
 from __future__ import annotations
@@ -16,7 +18,10 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import ModuleType
 
-__all__ = ["load", "switched_off"]
+__all__ = ["KERNELS_OFF", "load", "switched_off"]
+
+# [True] within solve.native.disabled(): ``_kernels``, ``_online`` and ``_growth`` are off
+KERNELS_OFF: list[bool] = [False]
 
 
 def load(name: str) -> ModuleType | None:

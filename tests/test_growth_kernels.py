@@ -321,3 +321,57 @@ def test_data_start_is_the_array_interface_address() -> None:
     for bad in (None, 3, "abc", [1.0, 2.0]):
         with pytest.raises(TypeError):
             _g.data_start(bad)
+
+
+def _append_chain() -> list[tuple[list[int], bool]]:
+    """An appended.py workout (grow in place, copy from an older view, lock, unlock, grow
+    the unlocked view): each result's items and whether it shares its predecessor's buffer."""
+    from ltlshield.mdp import appended as ap
+
+    out: list[tuple[list[int], bool]] = []
+    a = ap.appended(np.arange(5, dtype=np.int64), np.array([5, 6]))
+    b = ap.appended(a, np.array([7]))
+    c = ap.appended(a, np.array([8]))  # a is no longer the used part: copied
+    out += [(a.tolist(), False), (b.tolist(), np.shares_memory(a, b))]
+    out += [(c.tolist(), np.shares_memory(a, c))]
+    locked = ap.locked_buffer(16, np.int32)
+    locked[:3] = [1, 2, 3]
+    view = locked[:3]
+    out.append(([int(ap.growable(view, 1))], ap.unlock(view)))  # locked: not growable
+    d = ap.appended(view, np.array([4], dtype=np.int32))
+    out.append((d.tolist(), np.shares_memory(view, d)))
+    room = ap.buffer_with_room(4, np.float64)
+    room[:4] = 0.5
+    e = ap.appended(ap.used_part(room, 4), np.array([1.5]))
+    out.append(([int(10 * x) for x in e], np.shares_memory(room, e)))
+    return out
+
+
+def test_appended_follows_native_disabled() -> None:
+    """mdp/appended.py's own ``_growth`` (``data_start``) is off within ``native.disabled()``
+    like every kernel (it reads extensions.KERNELS_OFF, not a switch of its own), and the
+    numpy fallback (the array interface) gives the same appends, sharing and locks."""
+    from ltlshield.mdp import appended as ap
+
+    calls: list[int] = []
+
+    class Spy:
+        @staticmethod
+        def data_start(array: np.ndarray) -> int:
+            calls.append(1)
+            return int(_g.data_start(array))
+
+    kept = list(ap._KERNEL)
+    try:
+        ap._KERNEL[:] = [Spy]
+        with_kernel = _append_chain()
+        assert calls
+        calls.clear()
+        with native.disabled():
+            assert native.growth() is None
+            fallback = _append_chain()
+        assert not calls
+        assert fallback == with_kernel
+        assert with_kernel[1][1] and not with_kernel[2][1] and with_kernel[3] == ([0], True)
+    finally:
+        ap._KERNEL[:] = kept

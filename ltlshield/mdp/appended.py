@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ltlshield.extensions import load
+from ltlshield.extensions import KERNELS_OFF, load
 
 __all__ = ["appended", "buffer_with_room", "growable", "locked_buffer", "unlock", "used_part"]
 
@@ -40,17 +40,20 @@ class _Buffer:
         self.start, self.used, self.locked = start, used, locked
 
 
-_KERNEL: list[Any] = []  # [the compiled _growth module or None], loaded on first use
+_KERNEL: list[Any] = []  # [the compiled _growth module or None], loaded on first use;
+# used only while extensions.KERNELS_OFF is False (not within solve.native.disabled())
 
 
 def _start(array: np.ndarray) -> int:
     """Where ``array``'s first item lies (``__array_interface__["data"][0]``), by
     ``_growth.data_start`` when it is built: the interface dict costs 6-15 us a call in a
-    training run's triggers, and every append, lock and unlock here reads one or two."""
+    training run's triggers, and every append, lock and unlock here reads one or two. Off
+    (the interface dict) like every kernel: ``LTLSHIELD_NO_KERNELS=1`` or within
+    ``solve.native.disabled()``."""
     if not _KERNEL:
         _KERNEL.append(load("_growth"))
     kernel = _KERNEL[0]
-    if kernel is not None:
+    if kernel is not None and not KERNELS_OFF[0]:
         try:
             return int(kernel.data_start(array))
         except (TypeError, ValueError, BufferError):

@@ -31,14 +31,14 @@ from __future__ import annotations
 from contextlib import AbstractContextManager
 from types import ModuleType
 
-from ltlshield.extensions import load, switched_off
+from ltlshield.extensions import KERNELS_OFF, load, switched_off
 
 __all__ = ["disabled", "growth", "kernels", "online"]
 
 _state: list[ModuleType | None] = []  # [] until the first call, then [module or None]
 _online: list[ModuleType | None] = []  # the same for ltlshield._online
 _growth_state: list[ModuleType | None] = []
-_off = [False]
+_off = KERNELS_OFF  # shared with mdp/appended.py, which may not import solve.*
 
 
 def growth() -> ModuleType | None:
