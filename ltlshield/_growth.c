@@ -32,6 +32,8 @@
  *   changed at some states and transitions were added: a re-tabled table's) in one call.
  * - `table_rows`: resynth.table_update's value rows (copied, clipped and rounded) and the
  *   ranked allowed lists' keys of the rewritten states in one call.
+ * - `decide_rows`: resynth.decide_update (the previous decision copied, the rule and its
+ *   fallback on the recomputed states) in one call, for the max-risk and threshold rules.
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before
  * it is used (ValueError, never a crash); the loops run without the GIL.
@@ -1751,6 +1753,94 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ decide_rows */
+static const char decide_rows_doc[] =
+    "decide_rows(prev_allowed, prev_fallback, q, states, n_actions, kind, threshold, lam,\n"
+    "            tie, allowed, fallback) -> None\n\n"
+    "resynth.decide_update for the max-risk (kind 0) and threshold (kind 1) rules in one\n"
+    "call: allowed (bool[n * n_actions], writable) and fallback (bool[n], writable) get\n"
+    "prev_allowed (bool[n_old * n_actions]) and prev_fallback (bool[n_old], n_old <= n) on\n"
+    "the first n_old rows, False past them, and on every row of states (int, each in [0, n))\n"
+    "table.decide of q's row (float64[n * n_actions]): kind 0 admits q >= threshold, kind 1\n"
+    "q >= lam * max(0, row's max) - tie; a row admitting none is a fallback row, its\n"
+    "actions q >= row's max - tie (numpy's max: NaN when the row has one).  A state out of\n"
+    "range, another kind or mismatched lengths is a ValueError.";
+
+/* numpy's max of a row, NaN propagated: from 0.0 (`from_zero`: initial=0.0) or its first item. */
+static inline double row_max(const double *row, Py_ssize_t n_a, int from_zero) {
+    double m = from_zero ? 0.0 : row[0];
+    for (Py_ssize_t a = from_zero ? 0 : 1; a < n_a; a++) {
+        double v = row[a];
+        if (v != v) return v;
+        if (v > m) m = v;
+    }
+    return m;
+}
+
+static PyObject *decide_rows(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[7];
+    Py_ssize_t n_a;
+    int kind;
+    double threshold, lam, tie;
+    if (!PyArg_ParseTuple(args, "OOOOnidddOO", &o[0], &o[1], &o[2], &o[3], &n_a, &kind,
+                          &threshold, &lam, &tie, &o[4], &o[5]))
+        return NULL;
+    Buf pa = {0}, pf = {0}, q = {0}, states = {0}, al = {0}, fb = {0};
+    Arg arrays[] = {
+        {o[0], &pa, 'b', 0, "prev_allowed"}, {o[1], &pf, 'b', 0, "prev_fallback"},
+        {o[2], &q, 'd', 0, "q"},             {o[3], &states, 'i', 0, "states"},
+        {o[4], &al, 'b', 1, "allowed"},      {o[5], &fb, 'b', 1, "fallback"},
+    };
+    PyObject *result = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t total = len_of(&q), k = len_of(&states);
+    Py_ssize_t n = n_a > 0 ? total / n_a : 0, n_old = len_of(&pf);
+    if (n_a < 1 || total % n_a || (kind != 0 && kind != 1) || n_old > n ||
+        len_of(&pa) != n_old * n_a || len_of(&al) != total || len_of(&fb) != n) {
+        PyErr_SetString(PyExc_ValueError,
+                        "decide_rows: expected n_actions >= 1, kind 0 or 1, q and allowed of n "
+                        "* n_actions, fallback of n, prev_fallback of n_old <= n and "
+                        "prev_allowed of n_old * n_actions");
+        goto done;
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        int64_t s = at(&states, i);
+        if (s < 0 || s >= n) {
+            PyErr_SetString(PyExc_ValueError, "decide_rows: a state is out of range");
+            goto done;
+        }
+    }
+    const double *qv = q.view.buf;
+    unsigned char *out = al.view.buf, *fall = fb.view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    memcpy(out, pa.view.buf, (size_t)(n_old * n_a));
+    memset(out + n_old * n_a, 0, (size_t)(total - n_old * n_a));
+    memcpy(fall, pf.view.buf, (size_t)n_old);
+    memset(fall + n_old, 0, (size_t)(n - n_old));
+    for (Py_ssize_t i = 0; i < k; i++) {
+        Py_ssize_t s = (Py_ssize_t)at(&states, i);
+        const double *row = qv + s * n_a;
+        unsigned char *ok = out + s * n_a;
+        double bar = kind == 0 ? threshold : lam * row_max(row, n_a, 1) - tie;
+        int any = 0;
+        for (Py_ssize_t a = 0; a < n_a; a++) {
+            ok[a] = row[a] >= bar;
+            any |= ok[a];
+        }
+        fall[s] = !any;
+        if (!any) {
+            double best = row_max(row, n_a, 0) - tie;
+            for (Py_ssize_t a = 0; a < n_a; a++) ok[a] = row[a] >= best;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    result = Py_NewRef(Py_None);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 /* ------------------------------------------------------------------ data_start */
 static const char data_start_doc[] =
     "data_start(array) -> int\n\n"
@@ -1783,6 +1873,7 @@ static PyMethodDef methods[] = {
     {"row_news", row_news, METH_VARARGS, row_news_doc},
     {"reach_after", reach_after, METH_VARARGS, reach_after_doc},
     {"table_rows", table_rows, METH_VARARGS, table_rows_doc},
+    {"decide_rows", decide_rows, METH_VARARGS, decide_rows_doc},
     {"data_start", data_start, METH_O, data_start_doc},
     {NULL, NULL, 0, NULL},
 };

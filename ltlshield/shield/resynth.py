@@ -287,6 +287,9 @@ def decide_update(
     ``redo`` (bool[n]: values or almost-sure actions recomputed, or new); also returned."""
     assert prev.allowed is not None and prev.fallback is not None
     n, n_old = Q.shape[0], prev.allowed.shape[0]
+    compiled = _decided_compiled(rule, prev, Q, redo)
+    if compiled is not None:
+        return compiled
     allowed = grown(np.asarray(prev.allowed, dtype=bool).reshape(n_old, -1), n, False)
     fallback = grown(np.asarray(prev.fallback, dtype=bool), n, False)
     states = redo.nonzero()[0]
@@ -295,6 +298,38 @@ def decide_update(
         put_rows(allowed, states, sub.allowed)
         fallback[states] = sub.fallback
     return Decision(allowed, fallback), states
+
+
+def _decided_compiled(
+    rule: Rule, prev: Previous, Q: np.ndarray, redo: np.ndarray
+) -> tuple[Decision, np.ndarray] | None:
+    """``decide_update`` by one ``_growth.decide_rows`` call (the previous decision copied,
+    the rule and its fallback on the redone states: ~10 array operations in numpy); None
+    when not built or another rule or layout (the numpy path: the same arrays)."""
+    kernel = growth()
+    kind = _DECIDE_KINDS.get(rule.kind)
+    if kernel is None or kind is None or Q.ndim != 2 or Q.dtype != np.float64:
+        return None
+    allowed_before, fallback_before = prev.allowed, prev.fallback
+    assert allowed_before is not None and fallback_before is not None
+    n, n_a = Q.shape
+    if allowed_before.dtype != np.bool_ or fallback_before.dtype != np.bool_ or not n_a:
+        return None
+    if allowed_before.size != fallback_before.shape[0] * n_a or redo.shape != (n,):
+        return None
+    threshold = 1.0 - rule.delta - rule.tie if rule.delta is not None else 0.0  # (Rule.admits)
+    lam = float(rule.lam) if rule.lam is not None else 0.0
+    states = redo.nonzero()[0]
+    allowed, fallback = np.empty((n, n_a), dtype=bool), np.empty(n, dtype=bool)
+    kernel.decide_rows(
+        np.ascontiguousarray(allowed_before).reshape(-1), np.ascontiguousarray(fallback_before),
+        np.ascontiguousarray(Q).reshape(-1), states, n_a, kind, threshold, lam, rule.tie,
+        allowed.reshape(-1), fallback,
+    )  # fmt: skip
+    return Decision(allowed, fallback), states
+
+
+_DECIDE_KINDS = {"max-risk": 0, "threshold": 1}  # (decide_rows' kinds; almost-sure: numpy)
 
 
 def take_rows(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
