@@ -166,3 +166,22 @@ def test_rebase_compiled_equals_the_loop() -> None:
         kernel.row_sums(r, np.ones(1), r[:0], np.zeros(0), r[:1], out)
     with pytest.raises(ValueError):
         kernel.row_sums(r, np.ones(2), r[:0], np.zeros(0), r, out)
+
+
+def test_shared_empty_arrays_are_read_only() -> None:
+    """The online path's shared empty arrays (``online_base.NO_ROWS`` and the modules' own
+    empties) cannot be written, and the checks that move no value hand out ``NO_ROWS``."""
+    from ltlshield.shield import absorb, online_base, online_retable, skipbound
+
+    shared = [online_base.NO_ROWS, *online_base._NO_GROUPS, *absorb._NO_EDGES]
+    shared += [online_retable._NO_MARKS, skipbound._NO_MASK, skipbound._NO_PROB]
+    for x in shared:
+        assert x.size == 0 and not x.flags.writeable
+        with pytest.raises(ValueError):
+            x[...] = 0
+    assert online_base.NO_ROWS.dtype == np.int64
+    check = skipbound._unmoved(3)
+    assert check.states is online_base.NO_ROWS and check.q is not None
+    assert check.q.shape == (0, 3)
+    empty = skipbound._stack([], {})
+    assert empty.rows is online_base.NO_ROWS and empty.prob.dtype == np.float64

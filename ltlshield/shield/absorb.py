@@ -73,6 +73,7 @@ from ltlshield.mdp.csr import entries_of_rows, rows_differ
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product_update import ProductUpdate
+from ltlshield.shield.online_base import NO_ROWS
 from ltlshield.shield.reach import reachable_added, reachable_after, reachable_under
 from ltlshield.shield.replaced import replaced
 from ltlshield.shield.resynth import (
@@ -474,8 +475,7 @@ def absorb(
         arrays = table_update(state, applied.mdp, product, Q, decision, states)
     shielded = state.shielded  # the same graph reaches the same states
     if state.allowed is not None and inc.update.added[0].size:
-        none = np.zeros(0, dtype=np.int64)
-        shielded = reachable_update(product, state, state.allowed, inc, none)
+        shielded = reachable_update(product, state, state.allowed, inc, NO_ROWS)
     return _replaced(state, inc, V, Q, arrays, shielded, error, positive)
 
 
@@ -579,6 +579,8 @@ def _joined(added: tuple[tuple[np.ndarray, np.ndarray], ...]) -> tuple[np.ndarra
 
 
 _NO_EDGES = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+for _x in _NO_EDGES:
+    _x.flags.writeable = False  # shared: never written
 
 
 def release(state: SolverState | None) -> None:

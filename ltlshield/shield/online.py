@@ -499,7 +499,7 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         self.log = [Resynthesis(**entry) for entry in saved.log]
         self._synth.initial_states = tuple(self._starts)
         self.store.pop_changed()
-        self._set_table(saved.table, online_base.sorted_rows(set()))
+        self._set_table(saved.table, online_base.NO_ROWS)
         self.shield = self._new_shield(saved.table)
         self._cursors.add(self)
         if saved.at is not None:

@@ -45,7 +45,7 @@ def sorted_rows(rows: set[int]) -> np.ndarray:
     return at
 
 
-NO_ROWS = np.zeros(0, dtype=np.int64)  # (no rows; read-only, shared)
+NO_ROWS = np.zeros(0, dtype=np.int64)  # (no rows, int64; read-only, shared by the online path)
 NO_ROWS.flags.writeable = False
 
 
@@ -94,6 +94,8 @@ def row_totals(
 
 
 _NO_GROUPS = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+for _x in _NO_GROUPS:
+    _x.flags.writeable = False  # shared: never written
 
 
 def rebase(

@@ -132,6 +132,7 @@ class OnlineRetabling(OnlineSaving):
 
 
 _NO_MARKS = np.zeros(0, dtype=bool)  # (never written: _marked copies it to grow it)
+_NO_MARKS.flags.writeable = False
 
 
 def _marked(marks: np.ndarray, rows: np.ndarray, n_rows: int) -> np.ndarray:

@@ -105,6 +105,7 @@ from ltlshield.automata.safety import SINK
 from ltlshield.mdp.csr import distinct, entries_of_rows, row_pointer
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
+from ltlshield.shield.online_base import NO_ROWS
 from ltlshield.shield.rule import Rule
 from ltlshield.solve.native import online
 from ltlshield.solve.qualitative import affected_depth
@@ -170,8 +171,7 @@ class Check:
 
 def _unmoved(n_actions: int, rows: _Rows | None = None) -> Check:
     """A fixed check that moved no value: no cone states, no Q'_H rows (built when needed)."""
-    none, no_q = np.zeros(0, dtype=np.int64), np.zeros((0, n_actions))
-    return Check(True, 0.0, 0, states=none, q=no_q, rows=rows)
+    return Check(True, 0.0, 0, states=NO_ROWS, q=np.zeros((0, n_actions)), rows=rows)
 
 
 def _give_up(reason: str) -> Check:
@@ -754,6 +754,9 @@ _REASONS = (
 )
 _KINDS = {"max-risk": 0, "threshold": 1, "almost-sure": 2}
 _NO_MASK = np.zeros(0, dtype=bool)
+_NO_PROB = np.zeros(0)  # (NewRows of no rows: _stack)
+for _x in (_NO_MASK, _NO_PROB):
+    _x.flags.writeable = False  # shared: never written
 
 
 def _keeps_region(product: ProductMDP, cone: np.ndarray, region: np.ndarray) -> np.ndarray:
@@ -871,8 +874,7 @@ def _normalized(weights: Mapping[int, float]) -> tuple[np.ndarray, np.ndarray]:
 def _stack(rows: list[int], cache: Mapping[int, tuple[np.ndarray, np.ndarray]]) -> NewRows:
     """NewRows of ``rows`` from the per-row arrays."""
     if not rows:
-        empty = np.zeros(0, dtype=np.int64)
-        return NewRows(empty, empty, empty, np.zeros(0))
+        return NewRows(NO_ROWS, NO_ROWS, NO_ROWS, _NO_PROB)
     parts = [cache[r] for r in rows]
     length = np.fromiter((p[0].size for p in parts), dtype=np.int64, count=len(parts))
     owner = np.repeat(np.arange(len(rows), dtype=np.int64), length)

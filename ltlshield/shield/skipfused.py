@@ -44,6 +44,7 @@ import numpy as np
 from ltlshield.automata.safety import SINK
 from ltlshield.mdp.appended import locked_buffer
 from ltlshield.shield.absorb import Buffers, Held, _lies_in, _ptr_with_room, _room
+from ltlshield.shield.online_base import NO_ROWS
 from ltlshield.shield.replaced import replaced
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipbound import (
@@ -228,8 +229,8 @@ def fused_skip(
     if failed is not None:
         return replaced(failed, absorbed=True), absorbed, mine
     if not size:  # no value moved (skipbound._unmoved)
-        none, no_q = np.zeros(0, dtype=np.int64), np.zeros((0, n_a))
-        return Check(True, 0.0, 0, states=none, q=no_q, absorbed=True), absorbed, mine
+        no_q = np.zeros((0, n_a))
+        return Check(True, 0.0, 0, states=NO_ROWS, q=no_q, absorbed=True), absorbed, mine
     cone, q = arrays[12][:size].copy(), arrays[13][: size * n_a].reshape(size, n_a).copy()
     bound = bound if bound_first else float("nan")
     why, exact = ("", False) if by_bound else (_REASONS[code], True)
