@@ -21,6 +21,7 @@ from ltlshield.logic.parser import load_spec_or_formula
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.shield.online import OnlineShield
 from ltlshield.shield.skipaudit import AuditedOnlineShield
+from ltlshield.shield.store import CellCounts
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -186,13 +187,13 @@ def test_skip_flag_is_saved(tmp_path: Path) -> None:
 def test_changed_rows_skip_the_store_report_only_when_record_made_every_change(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """OnlineShield._take_changed empties a per-cell store's report without converting its
-    names only while every change came through ``record`` (store total and observations grew
-    alike); a change made past ``record`` is read from the report (and still tested)."""
+    """OnlineShield._take_changed leaves a per-cell store's report unread (not even emptied)
+    while every change came through ``record`` (store total and observations grew alike); a
+    change made past ``record`` is read from the report (and still tested)."""
     mdp, shield = small_walk(300)
     pulls: list[int] = []
-    pull = OnlineShield._pull_changes
-    monkeypatch.setattr(OnlineShield, "_pull_changes", lambda self: pulls.append(1) or pull(self))
+    pop = CellCounts.pop_changed
+    monkeypatch.setattr(CellCounts, "pop_changed", lambda self: pulls.append(1) or pop(self))
     s0, s1, act = mdp.states[0], mdp.states[1], mdp.actions[1]
     row = shield._s_index[s0] * len(mdp.actions) + 1
     shield._take_changed()  # (the mark is set by a full take at the latest here)

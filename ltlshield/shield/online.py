@@ -226,7 +226,6 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         self.store: CountStore = CellCounts() if store is None else store
         self._init_model()
         self._unabsorbed = online_base.NO_ROWS  # rows a skip did not absorb (sorted): tested again
-        self._store_mark: tuple[Any, int] | None = None  # _mark_now() at _take_changed
         self.initial_states: tuple[str, ...] | None = (
             None if initial_states is None else tuple(state_name(s) for s in initial_states)
         )
@@ -347,17 +346,13 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         store, which may change many rows per observation), sorted; they are re-read into
         the kept observation arrays at the next ``counts()`` / ``row_estimates``. A per-cell
         store grown only by ``record`` since its report was last taken in full (its total
-        and ``observations`` grew alike) reports rows ``_dirty`` has: emptied, not converted.
+        and ``observations`` grew alike) reports rows ``_dirty`` has: left unread.
 
         ``_dirty``'s marks are taken (every caller skips or installs a table next), with the
         store's rows added (stale by ``_pull_changes`` already); recorded rows need no stale
         mark while ``record`` keeps their pairs (``_obs_new``)."""
-        mark = self._mark_now()
-        if mark is not None and mark == self._store_mark:
-            self.store.pop_changed()
-        else:
-            self._pull_changes()
-            self._store_mark = self._mark_now()
+        self._pull_changes()  # (not read while record made every change: _pull_changes)
+        self._store_mark = self._mark_now()
         rows = self._dirty.take()
         if self._popped:
             rows = online_base.joined(rows, self._popped)

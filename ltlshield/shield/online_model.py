@@ -97,6 +97,7 @@ class OnlineModel:
         self._obs_groups: tuple[list[int], int, Groups] | None = None
         self._obs_c: tuple[np.ndarray, np.ndarray] | None = None  # (weights, as int64 counts)
         self._obs_mark: tuple[Any, int] | None = None
+        self._store_mark: tuple[Any, int] | None = None  # _mark_now() when the report was read
         self._popped: set[int] = set()  # rows the store reported, not yet taken by a synthesis
         # per row r the store's samples(s, a) when it was last value-checked or re-synthesized
         # (0 if never), by row index (shield/online_base.py): grown with the states
@@ -341,7 +342,14 @@ class OnlineModel:
 
     def _pull_changes(self) -> None:
         """Move the rows the store reports changed into the rows to re-read and the rows a
-        synthesis takes (``_popped``), learning states they name."""
+        synthesis takes (``_popped``), learning states they name. Not while every change of a
+        plain ``CellCounts`` since its report was last read came through ``record``
+        (``_store_mark``): the report then names rows ``_dirty`` had, and is left to grow
+        (up to one key per row) instead of being emptied at every test (freeing its ~250
+        fresh ``(s, a)`` tuples, ~25 µs cold); once the mark breaks it is read in full."""
+        mark = self._mark_now()
+        if mark is not None and mark == self._store_mark:
+            return
         changed = self.store.pop_changed()
         if not changed:
             return
