@@ -33,7 +33,9 @@
  * - `table_rows`: resynth.table_update's value rows (copied, clipped and rounded) and the
  *   ranked allowed lists' keys of the rewritten states in one call.
  * - `decide_rows`: resynth.decide_update (the previous decision copied, the rule and its
- *   fallback on the recomputed states) in one call, for the max-risk and threshold rules.
+ *   fallback on the recomputed states) in one call, for the max-risk and threshold rules;
+ *   `key_codes`: table_update's pattern numbers from table_rows' keys (new lists numbered
+ *   in key order) written into the pattern index in one call.
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before
  * it is used (ValueError, never a crash); the loops run without the GIL.
@@ -1841,6 +1843,70 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ key_codes */
+static const char key_codes_doc[] =
+    "key_codes(keys, states, code_of, new_keys, pattern_of) -> int\n\n"
+    "resynth.table_update's pattern numbers from table_rows' keys in one call: code_of\n"
+    "(int64[m], writable) holds each key's pattern number, -1 for a key with none yet; the\n"
+    "keys (int64, each in [0, m)) without one get the next numbers in ascending key order\n"
+    "(from max(code_of) + 1), listed in new_keys (int64[m], writable; their count returned),\n"
+    "and pattern_of (int64, writable) gets at states[i] (int, each in range) the number of\n"
+    "keys[i].  A key or state out of range, a code below -1 or mismatched lengths is a\n"
+    "ValueError (nothing written).";
+
+static PyObject *key_codes(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[5];
+    if (!PyArg_ParseTuple(args, "OOOOO", &o[0], &o[1], &o[2], &o[3], &o[4])) return NULL;
+    Buf keys = {0}, states = {0}, codes = {0}, fresh = {0}, out = {0};
+    Arg arrays[] = {
+        {o[0], &keys, 'i', 0, "keys"},         {o[1], &states, 'i', 0, "states"},
+        {o[2], &codes, 'i', 1, "code_of"},     {o[3], &fresh, 'i', 1, "new_keys"},
+        {o[4], &out, 'i', 1, "pattern_of"},
+    };
+    PyObject *result = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t k = len_of(&keys), m = len_of(&codes), n = len_of(&out);
+    if (len_of(&states) != k || len_of(&fresh) != m || keys.view.itemsize != 8 ||
+        codes.view.itemsize != 8 || fresh.view.itemsize != 8 || out.view.itemsize != 8) {
+        PyErr_SetString(PyExc_ValueError,
+                        "key_codes: expected int64 keys of len(states), int64 code_of and "
+                        "new_keys of one length, int64 pattern_of");
+        goto done;
+    }
+    const int64_t *kv = keys.view.buf;
+    int64_t *cv = codes.view.buf, *nv = fresh.view.buf, *pv = out.view.buf, next = 0;
+    for (Py_ssize_t i = 0; i < m; i++) {
+        if (cv[i] < -1) {
+            PyErr_SetString(PyExc_ValueError, "key_codes: a code below -1");
+            goto done;
+        }
+        if (cv[i] >= next) next = cv[i] + 1;
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        int64_t s = at(&states, i);
+        if (kv[i] < 0 || kv[i] >= m || s < 0 || s >= n) {
+            PyErr_SetString(PyExc_ValueError, "key_codes: a key or state is out of range");
+            goto done;
+        }
+    }
+    Py_ssize_t n_new = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < k; i++)
+        if (cv[kv[i]] == -1) cv[kv[i]] = -2; /* (a key without a number: marked) */
+    for (Py_ssize_t key = 0; key < m; key++)
+        if (cv[key] == -2) {
+            cv[key] = next++;
+            nv[n_new++] = key;
+        }
+    for (Py_ssize_t i = 0; i < k; i++) pv[at(&states, i)] = cv[kv[i]];
+    Py_END_ALLOW_THREADS
+    result = PyLong_FromSsize_t(n_new);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 /* ------------------------------------------------------------------ data_start */
 static const char data_start_doc[] =
     "data_start(array) -> int\n\n"
@@ -1874,6 +1940,7 @@ static PyMethodDef methods[] = {
     {"reach_after", reach_after, METH_VARARGS, reach_after_doc},
     {"table_rows", table_rows, METH_VARARGS, table_rows_doc},
     {"decide_rows", decide_rows, METH_VARARGS, decide_rows_doc},
+    {"key_codes", key_codes, METH_VARARGS, key_codes_doc},
     {"data_start", data_start, METH_O, data_start_doc},
     {NULL, NULL, 0, NULL},
 };

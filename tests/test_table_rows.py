@@ -6,6 +6,7 @@ is a ValueError."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from types import SimpleNamespace
 from typing import Any
 
@@ -84,3 +85,54 @@ def test_table_rows_refuses_bad_input() -> None:
             kernel.table_rows(*bad)
     with pytest.raises(TypeError):
         kernel.table_rows(q, q, s, ok, 3, 1e12, out.astype(np.float32), keys)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_table_update_numbers_new_lists_as_the_dict_does(seed: int) -> None:
+    """``_growth.key_codes`` (the pattern numbers from the keys) against the Python
+    numbering, with previous lists the keys cannot name (an unknown action, a list longer
+    than the actions: the Python path) and previous lists in any order."""
+    if native.growth() is None:
+        pytest.skip("compiled kernels not built")
+    prev, mdp, product, (Q, decision, states) = random_case(seed)
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(prev.table.patterns))
+    patterns = [prev.table.patterns[i] for i in order]
+    remap = np.argsort(order)
+    for odd in ([], [["zz"]], [list(mdp.actions) * 2]):
+        table = replace(prev.table, patterns=patterns + odd,
+                        pattern_of=remap[prev.table.pattern_of])  # fmt: skip
+        got = table_update(SimpleNamespace(table=table), mdp, product, Q, decision, states)  # type: ignore[arg-type]
+        with native.disabled():
+            want = table_update(SimpleNamespace(table=table), mdp, product, Q, decision, states)  # type: ignore[arg-type]
+        assert got is not None and want is not None
+        assert got.patterns == want.patterns
+        assert np.array_equal(got.pattern_of, want.pattern_of)
+
+
+def test_key_codes_refuses_bad_input() -> None:
+    kernel = native.growth()
+    if kernel is None:
+        pytest.skip("compiled kernels not built")
+    i64 = np.int64
+    keys, s = np.array([3, 1], i64), np.array([0, 2], i64)
+    code_of, fresh, out = np.full(4, -1, i64), np.empty(4, i64), np.zeros(3, i64)
+    code_of[1] = 0
+    assert kernel.key_codes(keys, s, code_of, fresh, out) == 1
+    assert out.tolist() == [1, 0, 0] and fresh[0] == 3 and code_of.tolist() == [-1, 0, -1, 1]
+    code_of = np.full(4, -1, i64)
+    for bad in (
+        (np.array([4, 1], i64), s, code_of, fresh, out),  # a key out of range
+        (np.array([-1, 1], i64), s, code_of, fresh, out),
+        (keys, np.array([0, 3], i64), code_of, fresh, out),  # a state out of range
+        (keys, s[:1], code_of, fresh, out),  # states of another length
+        (keys, s, code_of, fresh[:3], out),  # new_keys of another length
+        (keys, s, np.full(4, -3, i64), fresh, out),  # a code below -1
+        (keys.astype(np.int32), s, code_of, fresh, out),  # int32 keys
+        (keys, s, code_of, fresh, out.astype(np.int32)),
+    ):
+        with pytest.raises(ValueError):
+            kernel.key_codes(*bad)
+        assert np.array_equal(code_of, np.full(4, -1, i64))  # (nothing written)
+    with pytest.raises(TypeError):
+        kernel.key_codes(keys, s, code_of, fresh, out.astype(float))

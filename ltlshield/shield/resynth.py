@@ -52,6 +52,7 @@ from ltlshield.shield.table import (
     Decision,
     Table,
     decide,
+    pattern_of_key,
     patterns_of_keys,
     ranked_patterns,
 )
@@ -378,7 +379,8 @@ def table_update(
         return None
     s_of, q_of = product.s_of, product.q_of
     n = Q.shape[0]
-    got = _table_rows(previous.values, Q, decision.allowed, states, mdp.actions)
+    got = _table_rows(previous.values, Q, decision.allowed, states)
+    coded = None if got is None else _numbered_compiled(previous, got[1], states, n, mdp.actions)
     if got is None:
         values = np.empty(Q.shape, dtype=np.float64)
         values[: previous.values.shape[0]] = previous.values
@@ -389,16 +391,21 @@ def table_update(
         sub_allowed = take_rows(decision.allowed, states)
         sub_patterns, inverse = ranked_patterns(sub_values, sub_allowed, mdp.actions)
     else:
-        values, (sub_patterns, inverse) = got
-    patterns = list(previous.patterns)
-    index = {tuple(p): i for i, p in enumerate(patterns)}
-    code = np.empty(len(sub_patterns), dtype=np.int64)
-    for i, p in enumerate(sub_patterns):  # distinct ranked lists: few
-        code[i] = index.setdefault(tuple(p), len(index))
-        if code[i] == len(patterns):
-            patterns.append(p)
-    pattern_of = grown(previous.pattern_of, n, 0, np.int64)
-    pattern_of[states] = code[inverse]
+        values = got[0]
+        if coded is None:
+            sub_patterns, inverse = patterns_of_keys(got[1], Q.shape[1], mdp.actions)
+    if coded is None:
+        patterns = list(previous.patterns)
+        index = {tuple(p): i for i, p in enumerate(patterns)}
+        code = np.empty(len(sub_patterns), dtype=np.int64)
+        for i, p in enumerate(sub_patterns):  # distinct ranked lists: few
+            code[i] = index.setdefault(tuple(p), len(index))
+            if code[i] == len(patterns):
+                patterns.append(p)
+        pattern_of = grown(previous.pattern_of, n, 0, np.int64)
+        pattern_of[states] = code[inverse]
+    else:
+        patterns, pattern_of = coded
     return Table(
         tuple(mdp.actions), tuple(mdp.states), s_of, q_of, values, patterns, pattern_of,
         decision.fallback, mdp.label_of, tuple(mdp.label_sets),
@@ -406,17 +413,13 @@ def table_update(
 
 
 def _table_rows(
-    previous: np.ndarray,
-    Q: np.ndarray,
-    allowed: np.ndarray,
-    states: np.ndarray,
-    actions: Sequence[str],
-) -> tuple[np.ndarray, tuple[list[list[str]], np.ndarray]] | None:
+    previous: np.ndarray, Q: np.ndarray, allowed: np.ndarray, states: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
     """``table_update``'s values (``previous`` on its rows, 0 past them, the rows of
-    ``states`` from ``Q`` clipped and rounded) and the ranked lists of ``states`` by one
-    ``_growth.table_rows`` call (the values copied, rounded and ranked in one pass instead
-    of ~10 array operations and three copies); None: not built, or a layout it does not
-    take (the numpy path runs: the same arrays, bit for bit)."""
+    ``states`` from ``Q`` clipped and rounded) and the ranked lists' keys of ``states``
+    (``ranked_keys``) by one ``_growth.table_rows`` call (the values copied, rounded and
+    ranked in one pass instead of ~10 array operations and three copies); None: not built,
+    or a layout it does not take (the numpy path runs: the same arrays, bit for bit)."""
     kernel = growth()
     n, n_a = Q.shape
     if kernel is None or not states.size or not 1 <= n_a <= RANK_BY_COMPARISONS:
@@ -430,7 +433,41 @@ def _table_rows(
         states, np.ascontiguousarray(allowed, dtype=bool).reshape(-1), n_a, 10.0**DECIMALS,
         values.reshape(-1), keys,
     )  # fmt: skip
-    return values, patterns_of_keys(keys, n_a, actions)
+    return values, keys
+
+
+KEY_SPACE = 1 << 16  # _numbered_compiled: ranked keys below this (n_actions <= 5)
+
+
+def _numbered_compiled(
+    previous: Table, keys: np.ndarray, states: np.ndarray, n: int, actions: Sequence[str]
+) -> tuple[list[list[str]], np.ndarray] | None:
+    """``table_update``'s patterns and pattern index from the rewritten states' ranked keys
+    by ``_growth.key_codes`` (each key's number looked up, new lists numbered in key order
+    after the previous ones, as the dict of lists does: ``patterns_of_keys``' pass, the
+    numbering loop and the index writes in one call); None when not built, the key space
+    is large or a previous list is no ranked key of ``actions`` (the Python path runs)."""
+    kernel = growth()
+    base = len(actions) + 1
+    if kernel is None or base ** len(actions) > KEY_SPACE:
+        return None
+    digit = {a: d for d, a in enumerate(actions, start=1)}
+    code_of = np.full(base ** len(actions), -1, dtype=np.int64)
+    for i, p in enumerate(previous.patterns):
+        key, weight = 0, 1
+        for a in p:
+            d = digit.get(a)
+            if d is None or weight >= code_of.shape[0]:
+                return None
+            key, weight = key + d * weight, weight * base
+        if code_of[key] >= 0:  # (a list twice, or an action twice in one)
+            return None
+        code_of[key] = i
+    pattern_of = grown(previous.pattern_of, n, 0, np.int64)
+    new_keys = np.empty(code_of.shape[0], dtype=np.int64)
+    n_new = kernel.key_codes(keys, states, code_of, new_keys, pattern_of)
+    added = [pattern_of_key(k, base, actions) for k in new_keys[:n_new].tolist()]
+    return [*previous.patterns, *added], pattern_of
 
 
 def reachable_update(

@@ -123,14 +123,17 @@ def patterns_of_keys(
         inverse = number[keys]
     else:
         distinct, inverse = np.unique(keys, return_inverse=True)
-    patterns = []
-    for key in distinct.tolist():  # one per distinct list: few
-        ranked = []
-        while key:
-            key, digit = divmod(key, base)
-            ranked.append(actions[digit - 1])
-        patterns.append(ranked)
+    patterns = [pattern_of_key(key, base, actions) for key in distinct.tolist()]  # (few)
     return patterns, inverse.reshape(-1).astype(np.int64, copy=False)
+
+
+def pattern_of_key(key: int, base: int, actions: Sequence[str]) -> list[str]:
+    """The ranked allowed list of a ``ranked_keys`` key (``base``: n_actions + 1)."""
+    ranked = []
+    while key:
+        key, digit = divmod(key, base)
+        ranked.append(actions[digit - 1])
+    return ranked
 
 
 def ranked_keys(q_values: np.ndarray, allowed: np.ndarray) -> np.ndarray:
