@@ -1681,6 +1681,19 @@ done:
 }
 
 /* ------------------------------------------------------------------ table_rows */
+/* 0 when every item of `b` (int32 or int64) lies in [0, n); else -1 with a ValueError
+ * "`name`: a `what` is out of range" (table_rows, decide_rows, key_codes: before writing). */
+static int all_below(const Buf *b, int64_t n, const char *name, const char *what) {
+    for (Py_ssize_t i = 0; i < len_of(b); i++) {
+        int64_t v = at(b, i);
+        if (v < 0 || v >= n) {
+            PyErr_Format(PyExc_ValueError, "%s: a %s is out of range", name, what);
+            return -1;
+        }
+    }
+    return 0;
+}
+
 static const char table_rows_doc[] =
     "table_rows(prev_values, q, states, allowed, n_actions, scale, values, keys) -> None\n\n"
     "resynth.table_update's arrays in one call: values (float64[n * n_actions], writable)\n"
@@ -1720,13 +1733,7 @@ static PyObject *table_rows(PyObject *self, PyObject *args) {
         goto done;
     }
     Py_ssize_t n = total / n_a;
-    for (Py_ssize_t i = 0; i < k; i++) {
-        int64_t s = at(&states, i);
-        if (s < 0 || s >= n) {
-            PyErr_SetString(PyExc_ValueError, "table_rows: a state is out of range");
-            goto done;
-        }
-    }
+    if (all_below(&states, n, "table_rows", "state")) goto done;
     const double *pv = prev.view.buf, *qv = q.view.buf;
     const unsigned char *okv = ok.view.buf;
     double *out = values.view.buf;
@@ -1806,13 +1813,7 @@ static PyObject *decide_rows(PyObject *self, PyObject *args) {
                         "prev_allowed of n_old * n_actions");
         goto done;
     }
-    for (Py_ssize_t i = 0; i < k; i++) {
-        int64_t s = at(&states, i);
-        if (s < 0 || s >= n) {
-            PyErr_SetString(PyExc_ValueError, "decide_rows: a state is out of range");
-            goto done;
-        }
-    }
+    if (all_below(&states, n, "decide_rows", "state")) goto done;
     const double *qv = q.view.buf;
     unsigned char *out = al.view.buf, *fall = fb.view.buf;
     Py_BEGIN_ALLOW_THREADS
@@ -1883,13 +1884,8 @@ static PyObject *key_codes(PyObject *self, PyObject *args) {
         }
         if (cv[i] >= next) next = cv[i] + 1;
     }
-    for (Py_ssize_t i = 0; i < k; i++) {
-        int64_t s = at(&states, i);
-        if (kv[i] < 0 || kv[i] >= m || s < 0 || s >= n) {
-            PyErr_SetString(PyExc_ValueError, "key_codes: a key or state is out of range");
-            goto done;
-        }
-    }
+    if (all_below(&keys, m, "key_codes", "key") || all_below(&states, n, "key_codes", "state"))
+        goto done;
     Py_ssize_t n_new = 0;
     Py_BEGIN_ALLOW_THREADS
     for (Py_ssize_t i = 0; i < k; i++)
