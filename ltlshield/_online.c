@@ -22,6 +22,8 @@
  *                   (solve/region_update.extend_reverse);
  *   row_leaves      which product rows have a successor outside a region, and which are
  *                   enabled (solve/region_update._safe_rows, skipbound._region_leavers);
+ *   positive_update the positive region after transitions were added, from the previous one
+ *                   (solve/region_update.update_positive: the skip test's unbounded cone);
  *   row_estimates   Eq. 7's estimates of some MDP rows from the kept prior and observation
  *                   arrays (shield/online_model.py: OnlineModel.row_estimates);
  *   merge_coo       canonical COO arrays with some rows' entries replaced (the kept
@@ -812,6 +814,188 @@ done:
     release(&rows);
     release(&lv);
     release(&en);
+    return result;
+}
+
+/* ------------------------------------------------------------------ positive_update */
+
+static const char positive_update_doc[] =
+    "positive_update(row_ptr, succ, previous_positive, previous_region, region, changed,\n"
+    "                rev_ptr, rev_rows, n_actions, out) -> bool\n\n"
+    "solve/region_update.update_positive in one call: the positive region (states with a\n"
+    "path into W) of a product (row_ptr int64[n * n_actions + 1], succ) that only gained\n"
+    "transitions, from the previous product's (previous_positive, previous_region: bool of\n"
+    "its n_old <= n states; region W and changed: bool[n]; the new reverse graph rev_ptr\n"
+    "int64[n + 1], rev_rows).  False (out not written) when a state that left W is not shown\n"
+    "to reach the new W through such states (_leavers_positive's rounds); else True with the\n"
+    "region in out (bool[n]): the previous one, W, the changed states with a successor in\n"
+    "those, and every state reaching the states added, as the numpy lines have it.";
+
+typedef struct {
+    const Buf *ptr, *succ, *rrows;
+    const int64_t *rptr;
+    const unsigned char *ppos, *preg, *reg, *chg;
+    unsigned char *pos;
+    Py_ssize_t n, n_old, n_a, nnz, rnnz;
+} PosUpdate;
+
+/* Whether some row of state s has a successor c with mark[c] == want; -1 on an index out of
+ * range. */
+static int state_reaches(const PosUpdate *x, int64_t s, const unsigned char *mark, int want) {
+    for (Py_ssize_t a = 0; a < x->n_a; a++) {
+        int64_t r = s * x->n_a + a, lo = at(x->ptr, r), hi = at(x->ptr, r + 1);
+        if (lo < 0 || hi < lo || hi > x->nnz) return -1;
+        for (int64_t j = lo; j < hi; j++) {
+            int64_t c = at(x->succ, j);
+            if (c < 0 || c >= x->n) return -1;
+            if ((mark[c] != 0) == want) return 1;
+        }
+    }
+    return 0;
+}
+
+/* The first s in [from, n) with a[s] != 0 and b[s] == 0, or n: eight bytes at a time (a word
+ * with no byte a & ~b nonzero has no such s; the bytes of one that has are checked). */
+static Py_ssize_t next_without(const unsigned char *a, const unsigned char *b, Py_ssize_t from,
+                               Py_ssize_t n) {
+    Py_ssize_t s = from;
+    for (;;) {
+        for (; s + 8 <= n; s += 8) {
+            uint64_t wa, wb;
+            memcpy(&wa, a + s, 8);
+            memcpy(&wb, b + s, 8);
+            if (wa & ~wb) break;
+        }
+        Py_ssize_t end = s + 8 < n ? s + 8 : n;
+        for (; s < end; s++)
+            if (a[s] && !b[s]) return s;
+        if (s >= n) return n;
+    }
+}
+
+/* 1: done (pos written), 0: a leaver not shown positive, -1: an index out of range.
+ * scratch: 2 * n int64, marks: n bytes. */
+static int positive_run(const PosUpdate *x, int64_t *todo, int64_t *queue, unsigned char *unsure) {
+    /* (locals: the byte stores below may alias anything, so fields would be re-read) */
+    const Py_ssize_t n = x->n, n_old = x->n_old, n_a = x->n_a;
+    const unsigned char *restrict preg = x->preg, *restrict reg = x->reg;
+    const unsigned char *restrict chg = x->chg;
+    unsigned char *restrict pos = x->pos;
+    Py_ssize_t n_todo = 0;
+    for (Py_ssize_t s = next_without(preg, reg, 0, n_old); s < n_old;
+         s = next_without(preg, reg, s + 1, n_old))
+        todo[n_todo++] = s; /* the states that left W */
+    if (n_todo) { /* rounds: some row reaches W or a leaver found in an earlier round */
+        for (Py_ssize_t s = 0; s < n; s++) unsure[s] = reg[s] == 0;
+        while (n_todo) {
+            Py_ssize_t kept = 0, found = 0;
+            for (Py_ssize_t i = 0; i < n_todo; i++) {
+                int hit = state_reaches(x, todo[i], unsure, 0);
+                if (hit < 0) return -1;
+                if (hit) queue[found++] = todo[i];
+                else todo[kept++] = todo[i];
+            }
+            if (!found) return 0;
+            for (Py_ssize_t i = 0; i < found; i++) unsure[queue[i]] = 0;
+            n_todo = kept;
+        }
+    }
+    Py_ssize_t size = 0;
+    memcpy(pos, x->ppos, (size_t)n_old);
+    if (n > n_old) memset(pos + n_old, 0, (size_t)(n - n_old));
+    for (Py_ssize_t s = next_without(reg, pos, 0, n); s < n; s = next_without(reg, pos, s + 1, n))
+        queue[size++] = s; /* the states that joined W */
+    for (Py_ssize_t s = 0; s < n; s++) pos[s] |= reg[s];
+    Py_ssize_t joined = size;
+    /* the changed states outside pos with a successor in it */
+    for (Py_ssize_t s = next_without(chg, pos, 0, n); s < n; s = next_without(chg, pos, s + 1, n)) {
+        int hit = state_reaches(x, s, pos, 1);
+        if (hit < 0) return -1;
+        if (hit) queue[size++] = s;
+    }
+    for (Py_ssize_t i = joined; i < size; i++) pos[queue[i]] = 1;
+    const int64_t *rptr = x->rptr;
+    const Py_ssize_t rnnz = x->rnnz;
+    for (Py_ssize_t head = 0; head < size; head++) { /* backwards from the states added */
+        int64_t t = queue[head], lo = rptr[t], hi = rptr[t + 1];
+        if (lo < 0 || hi < lo || hi > rnnz) return -1;
+        for (int64_t j = lo; j < hi; j++) {
+            int64_t r = at(x->rrows, j);
+            if (r < 0 || r >= (int64_t)n * n_a) return -1;
+            int64_t p = r / n_a;
+            if (!pos[p]) {
+                pos[p] = 1;
+                queue[size++] = p; /* (each state at most once: size <= n) */
+            }
+        }
+    }
+    return 1;
+}
+
+static PyObject *positive_update(PyObject *self, PyObject *args) {
+    PyObject *o[9], *o_out;
+    long long n_a = 0;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOLO", &o[0], &o[1], &o[2], &o[3], &o[4], &o[5], &o[6],
+                          &o[7], &n_a, &o_out))
+        return NULL;
+    o[8] = o_out;
+    Buf ptr = {0}, succ = {0}, ppos = {0}, preg = {0}, reg = {0}, chg = {0}, rptr = {0};
+    Buf rrows = {0}, out = {0};
+    const Arg table[] = {
+        {o[0], &ptr, 'i', 0, "row_ptr"},
+        {o[1], &succ, 'i', 0, "succ"},
+        {o[2], &ppos, 'b', 0, "previous_positive"},
+        {o[3], &preg, 'b', 0, "previous_region"},
+        {o[4], &reg, 'b', 0, "region"},
+        {o[5], &chg, 'b', 0, "changed"},
+        {o[6], &rptr, 'i', 0, "rev_ptr"},
+        {o[7], &rrows, 'i', 0, "rev_rows"},
+        {o[8], &out, 'b', 1, "out"},
+    };
+    PyObject *result = NULL;
+    int64_t *scratch = NULL;
+    unsigned char *unsure = NULL;
+    if (get_all(table, N_ARGS(table))) goto done;
+    Py_ssize_t n = len_of(&reg), n_old = len_of(&ppos);
+    if (n_a < 1 || n_old > n || len_of(&preg) != n_old || len_of(&chg) != n ||
+        len_of(&out) != n || len_of(&ptr) != n * (Py_ssize_t)n_a + 1 ||
+        len_of(&rptr) != n + 1 || ptr.view.itemsize != 8 || rptr.view.itemsize != 8) {
+        PyErr_SetString(PyExc_ValueError, "positive_update: array lengths or dtypes do not match");
+        goto done;
+    }
+    const Buf *masks[] = {&ppos, &preg, &reg, &chg};
+    const char *o_lo = (const char *)out.view.buf, *o_hi = o_lo + out.view.len;
+    for (size_t i = 0; i < 4; i++) { /* (out is written while the masks are read) */
+        const char *lo = (const char *)masks[i]->view.buf, *hi = lo + masks[i]->view.len;
+        if (lo < o_hi && o_lo < hi) {
+            PyErr_SetString(PyExc_ValueError, "positive_update: out overlaps an input");
+            goto done;
+        }
+    }
+    scratch = (int64_t *)malloc(sizeof(int64_t) * 2 * (size_t)(n > 0 ? n : 1));
+    unsure = (unsigned char *)malloc((size_t)(n > 0 ? n : 1));
+    if (!scratch || !unsure) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    PosUpdate x = {&ptr, &succ, &rrows, (const int64_t *)rptr.view.buf,
+                   (const unsigned char *)ppos.view.buf, (const unsigned char *)preg.view.buf,
+                   (const unsigned char *)reg.view.buf, (const unsigned char *)chg.view.buf,
+                   (unsigned char *)out.view.buf, n, n_old, (Py_ssize_t)n_a, len_of(&succ),
+                   len_of(&rrows)};
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = positive_run(&x, scratch, scratch + n, unsure);
+    Py_END_ALLOW_THREADS
+    if (rc < 0) {
+        PyErr_SetString(PyExc_ValueError, "positive_update: an index is out of range");
+        goto done;
+    }
+    result = PyBool_FromLong(rc);
+done:
+    free(scratch);
+    free(unsure);
+    release_all(table, N_ARGS(table));
     return result;
 }
 
@@ -4298,6 +4482,7 @@ static PyMethodDef methods[] = {
     {"rewrite_rows", rewrite_rows, METH_VARARGS, rewrite_rows_doc},
     {"extend_reverse", extend_reverse, METH_VARARGS, extend_reverse_doc},
     {"row_leaves", row_leaves, METH_VARARGS, row_leaves_doc},
+    {"positive_update", positive_update, METH_VARARGS, positive_update_doc},
     {"row_estimates", row_estimates, METH_VARARGS, row_estimates_doc},
     {"merge_coo", merge_coo, METH_VARARGS, merge_coo_doc},
     {"same_decisions", same_decisions, METH_VARARGS, same_decisions_doc},

@@ -194,6 +194,16 @@ def update_positive(
     (``_leavers_positive``): every old path into W then ends in the new W or in a leaver
     that reaches it; otherwise None."""
     n, n_a = product.n_states, product.n_actions
+    kernel = online()
+    if kernel is not None and previous_positive.size == n_old:  # one call, the same answer
+        pos = np.empty(n, dtype=bool)
+        try:
+            masks = (previous_positive, previous_region, region, changed)
+            done = kernel.positive_update(product.row_ptr, product.succ, *masks, *reverse, n_a, pos)
+        except (TypeError, ValueError):  # (other dtypes or layouts: the numpy lines)
+            pass
+        else:
+            return pos if done else None
     left = np.flatnonzero(np.asarray(previous_region, dtype=bool) > region[:n_old])  # (W, not W')
     if left.size and not _leavers_positive(product, left, region):
         return None
