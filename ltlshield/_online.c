@@ -817,6 +817,46 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ mask scans */
+
+/* The first s in [from, n) with a[s] != 0 and b[s] == 0, or n: eight bytes at a time (a word
+ * with no byte a & ~b nonzero has no such s; the bytes of one that has are checked). */
+static Py_ssize_t next_without(const unsigned char *a, const unsigned char *b, Py_ssize_t from,
+                               Py_ssize_t n) {
+    Py_ssize_t s = from;
+    for (;;) {
+        for (; s + 8 <= n; s += 8) {
+            uint64_t wa, wb;
+            memcpy(&wa, a + s, 8);
+            memcpy(&wb, b + s, 8);
+            if (wa & ~wb) break;
+        }
+        Py_ssize_t end = s + 8 < n ? s + 8 : n;
+        for (; s < end; s++)
+            if (a[s] && !b[s]) return s;
+        if (s >= n) return n;
+    }
+}
+
+/* The first s in [from, n) with a[s] != 0 and (b NULL or b[s] != 0), or n: eight bytes at a
+ * time (a word of a, or of b, with no byte set holds no such s). */
+static Py_ssize_t next_both(const unsigned char *a, const unsigned char *b, Py_ssize_t from,
+                            Py_ssize_t n) {
+    Py_ssize_t s = from;
+    for (;;) {
+        for (; s + 8 <= n; s += 8) {
+            uint64_t wa, wb = 1;
+            memcpy(&wa, a + s, 8);
+            if (b) memcpy(&wb, b + s, 8);
+            if (wa && wb) break;
+        }
+        Py_ssize_t end = s + 8 < n ? s + 8 : n;
+        for (; s < end; s++)
+            if (a[s] && (!b || b[s])) return s;
+        if (s >= n) return n;
+    }
+}
+
 /* ------------------------------------------------------------------ positive_update */
 
 static const char positive_update_doc[] =
@@ -852,25 +892,6 @@ static int state_reaches(const PosUpdate *x, int64_t s, const unsigned char *mar
         }
     }
     return 0;
-}
-
-/* The first s in [from, n) with a[s] != 0 and b[s] == 0, or n: eight bytes at a time (a word
- * with no byte a & ~b nonzero has no such s; the bytes of one that has are checked). */
-static Py_ssize_t next_without(const unsigned char *a, const unsigned char *b, Py_ssize_t from,
-                               Py_ssize_t n) {
-    Py_ssize_t s = from;
-    for (;;) {
-        for (; s + 8 <= n; s += 8) {
-            uint64_t wa, wb;
-            memcpy(&wa, a + s, 8);
-            memcpy(&wb, b + s, 8);
-            if (wa & ~wb) break;
-        }
-        Py_ssize_t end = s + 8 < n ? s + 8 : n;
-        for (; s < end; s++)
-            if (a[s] && !b[s]) return s;
-        if (s >= n) return n;
-    }
 }
 
 /* 1: done (pos written), 0: a leaver not shown positive, -1: an index out of range.
@@ -953,8 +974,7 @@ static PyObject *positive_update(PyObject *self, PyObject *args) {
         {o[8], &out, 'b', 1, "out"},
     };
     PyObject *result = NULL;
-    int64_t *scratch = NULL;
-    unsigned char *unsure = NULL;
+    int64_t *scratch = NULL; /* todo and queue (n each), then the unsure marks (n bytes) */
     if (get_all(table, N_ARGS(table))) goto done;
     Py_ssize_t n = len_of(&reg), n_old = len_of(&ppos);
     if (n_a < 1 || n_old > n || len_of(&preg) != n_old || len_of(&chg) != n ||
@@ -972,9 +992,8 @@ static PyObject *positive_update(PyObject *self, PyObject *args) {
             goto done;
         }
     }
-    scratch = (int64_t *)malloc(sizeof(int64_t) * 2 * (size_t)(n > 0 ? n : 1));
-    unsure = (unsigned char *)malloc((size_t)(n > 0 ? n : 1));
-    if (!scratch || !unsure) {
+    scratch = (int64_t *)malloc(sizeof(int64_t) * 2 * (size_t)n + (size_t)n + 1);
+    if (!scratch) {
         PyErr_NoMemory();
         goto done;
     }
@@ -985,16 +1004,12 @@ static PyObject *positive_update(PyObject *self, PyObject *args) {
                    len_of(&rrows)};
     int rc;
     Py_BEGIN_ALLOW_THREADS
-    rc = positive_run(&x, scratch, scratch + n, unsure);
+    rc = positive_run(&x, scratch, scratch + n, (unsigned char *)(scratch + 2 * n));
     Py_END_ALLOW_THREADS
-    if (rc < 0) {
-        PyErr_SetString(PyExc_ValueError, "positive_update: an index is out of range");
-        goto done;
-    }
-    result = PyBool_FromLong(rc);
+    result = rc < 0 ? PyErr_Format(PyExc_ValueError, "positive_update: an index is out of range")
+                    : PyBool_FromLong(rc); /* (PyErr_Format returns NULL) */
 done:
     free(scratch);
-    free(unsure);
     release_all(table, N_ARGS(table));
     return result;
 }
@@ -1914,11 +1929,11 @@ static int graph_core(const int64_t *ptr, const int64_t *end, const Buf *succ, P
     Py_ssize_t head = 0, size = 0, n_removed = 0; /* a ring of at most n states */
     if (region != old_region) memcpy(region, old_region, (size_t)n); /* (else in place) */
     memset(queued, 0, (size_t)n);
-    for (Py_ssize_t p = 0; p < n; p++)
-        if (changed[p] && region[p]) {
-            queue[size++] = p;
-            queued[p] = 1;
-        }
+    for (Py_ssize_t p = next_both(changed, region, 0, n); p < n;
+         p = next_both(changed, region, p + 1, n)) {
+        queue[size++] = p;
+        queued[p] = 1;
+    }
     while (size) {
         int64_t p = queue[head];
         head = head + 1 == n ? 0 : head + 1;
@@ -1945,8 +1960,7 @@ static int graph_core(const int64_t *ptr, const int64_t *end, const Buf *succ, P
         FOR_PREDS(rptr, rend, rrows, rnnz, n, n_a, p, s, { redo[s] = 1; });
     }
     if (actions != old_actions) memcpy(actions, old_actions, (size_t)(n * n_a));
-    for (Py_ssize_t p = 0; p < n; p++) {
-        if (!redo[p]) continue;
+    for (Py_ssize_t p = next_both(redo, NULL, 0, n); p < n; p = next_both(redo, NULL, p + 1, n)) {
         for (Py_ssize_t a = 0; a < n_a; a++) {
             int64_t lo = ptr[p * n_a + a], hi = end ? end[p * n_a + a] : ptr[p * n_a + a + 1];
             if (lo < 0 || hi < lo || hi > nnz) return -1;
@@ -2039,8 +2053,9 @@ static int absorb_run(Absorb *x, int64_t *scratch, Edge *edges, unsigned char *q
             if (marks[r]) return -1; /* a product row twice */
             marks[r] = 1;
         }
-        for (Py_ssize_t r = 0, i = 0; i < n_p; r++)
-            if (marks[r]) sorted[i++] = r;
+        for (Py_ssize_t r = next_both(marks, NULL, 0, n_rows), i = 0; i < n_p;
+             r = next_both(marks, NULL, r + 1, n_rows))
+            sorted[i++] = r; /* (n_p rows marked: found before n_rows) */
     }
     Ints prow_of = {NULL, sorted}, ov_of = {&in[A_OVPTR], NULL};
     unsigned char *pdf = (unsigned char *)(sorted + n_p);
