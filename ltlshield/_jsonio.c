@@ -136,6 +136,32 @@ static inline int64_t names_find(const Names *t, const uint8_t *p, Py_ssize_t n,
     }
 }
 
+/* The index in `t` of each item of the sequence `seq` (PySequence_Fast), -1 for a key that
+ * is none of the names or not a str: a new list, or NULL (an exception set). */
+static PyObject *indices_of(const Names *t, PyObject *seq) {
+    Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
+    PyObject *out = PyList_New(n);
+    for (Py_ssize_t i = 0; out != NULL && i < n; i++) {
+        PyObject *k = PySequence_Fast_GET_ITEM(seq, i);
+        int64_t found = -1;
+        if (PyUnicode_Check(k)) {
+            Py_ssize_t len;
+            const char *u = PyUnicode_AsUTF8AndSize(k, &len);
+            if (u == NULL)
+                PyErr_Clear();
+            else if (len > 0)
+                found = names_find(t, (const uint8_t *)u, len, NULL);
+        }
+        PyObject *v = PyLong_FromLongLong(found);
+        if (v == NULL) {
+            Py_CLEAR(out);
+            break;
+        }
+        PyList_SET_ITEM(out, i, v);
+    }
+    return out;
+}
+
 /* ------------------------------------------------------------------ the counts table */
 
 PyDoc_STRVAR(table_end_doc,
@@ -343,7 +369,8 @@ static Py_ssize_t scan_table(Scan *s, Py_ssize_t i) {
 }
 
 PyDoc_STRVAR(scan_counts_doc,
-"scan_counts(data, start, states, actions, max_count, row, succ, count) -> tuple | None\n\n"
+"scan_counts(data, start, states, actions, max_count, row, succ, count, keys=None)\n"
+"    -> tuple | None\n\n"
 "Reads counts.json's table {state: {action: {successor: n}}} whose '{' is at data[start]\n"
 "into row (int64: state * len(actions) + action), succ (int32) and count (int64), in file\n"
 "order.  Returns (entries, end, ordered): end just past the table's '}', ordered True when\n"
@@ -352,23 +379,33 @@ PyDoc_STRVAR(scan_counts_doc,
 "tokens, keys that are names of their level (the tuples of str states and actions, compared\n"
 "as UTF-8 bytes; no backslash, no control character), no key twice in an object, no empty\n"
 "object, and counts of plain digits (no leading zero, at most 15, at most max_count); or\n"
-"when the outputs have too few items.");
+"when the outputs have too few items.  keys (a sequence, optional): the tuple gets a fourth\n"
+"item, name_indices(states, keys) from the states' hash table the scan built (not again).");
 
 static PyObject *scan_counts(PyObject *self, PyObject *args) {
     (void)self;
     Py_buffer data;
     Py_ssize_t start;
     long long max_count;
-    PyObject *states, *actions, *o_row, *o_succ, *o_count;
-    if (!PyArg_ParseTuple(args, "y*nOOLOOO", &data, &start, &states, &actions, &max_count,
-                          &o_row, &o_succ, &o_count))
+    PyObject *states, *actions, *o_row, *o_succ, *o_count, *keys = Py_None, *seq = NULL;
+    PyObject *found = NULL;
+    if (!PyArg_ParseTuple(args, "y*nOOLOOO|O", &data, &start, &states, &actions, &max_count,
+                          &o_row, &o_succ, &o_count, &keys))
         return NULL;
+    if (keys != Py_None) {
+        seq = PySequence_Fast(keys, "scan_counts: keys must be a sequence");
+        if (seq == NULL) {
+            PyBuffer_Release(&data);
+            return NULL;
+        }
+    }
     Buf row = {0}, succ = {0}, count = {0};
     const Arg bufs[] = {{o_row, &row, 'i', 1, "row"}, {o_succ, &succ, 'i', 1, "succ"},
                         {o_count, &count, 'i', 1, "count"}};
     Scan *s = calloc(1, sizeof(Scan));
     Py_ssize_t got = -1;
     if (s == NULL) {
+        Py_XDECREF(seq);
         PyBuffer_Release(&data);
         return PyErr_NoMemory();
     }
@@ -400,6 +437,7 @@ static PyObject *scan_counts(PyObject *self, PyObject *args) {
         got = scan_table(s, start);
     }
     Py_END_ALLOW_THREADS
+    if (got >= 0 && seq != NULL) found = indices_of(&s->states, seq); /* NULL: error set */
 done:;
     int ordered = s->ordered;
     Py_ssize_t end = s->end;
@@ -411,9 +449,14 @@ done:;
     free(s);
     release_all(bufs, N_ARGS(bufs));
     PyBuffer_Release(&data);
-    if (PyErr_Occurred()) return NULL;
+    Py_XDECREF(seq);
+    if (PyErr_Occurred()) {
+        Py_XDECREF(found);
+        return NULL;
+    }
     if (got < 0) Py_RETURN_NONE;
-    return Py_BuildValue("(nnO)", got, end, ordered ? Py_True : Py_False);
+    if (found == NULL) return Py_BuildValue("(nnO)", got, end, ordered ? Py_True : Py_False);
+    return Py_BuildValue("(nnON)", got, end, ordered ? Py_True : Py_False, found);
 }
 
 PyDoc_STRVAR(name_indices_doc,
@@ -433,26 +476,7 @@ static PyObject *name_indices(PyObject *self, PyObject *args) {
         Py_DECREF(seq);
         Py_RETURN_NONE;
     }
-    Py_ssize_t n = PySequence_Fast_GET_SIZE(seq);
-    PyObject *out = PyList_New(n);
-    for (Py_ssize_t i = 0; out != NULL && i < n; i++) {
-        PyObject *k = PySequence_Fast_GET_ITEM(seq, i);
-        int64_t found = -1;
-        if (PyUnicode_Check(k)) {
-            Py_ssize_t len;
-            const char *u = PyUnicode_AsUTF8AndSize(k, &len);
-            if (u == NULL)
-                PyErr_Clear();
-            else if (len > 0)
-                found = names_find(&t, (const uint8_t *)u, len, NULL);
-        }
-        PyObject *v = PyLong_FromLongLong(found);
-        if (v == NULL) {
-            Py_CLEAR(out);
-            break;
-        }
-        PyList_SET_ITEM(out, i, v);
-    }
+    PyObject *out = indices_of(&t, seq);
     names_free(&t);
     Py_DECREF(seq);
     return out;

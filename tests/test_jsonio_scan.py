@@ -267,3 +267,64 @@ def test_name_indices() -> None:
         assert native.name_indices(names, ["a"]) is None
     with pytest.raises(TypeError):
         native.name_indices(("a",), 5)
+
+
+def test_scan_counts_finds_the_keys_from_its_own_hash_table() -> None:
+    """``scan_counts(..., keys)``: the same scan plus ``name_indices(states, keys)`` as a
+    fourth item (from the states' hash table the scan built); None or a rejected table as
+    without keys; keys that are not a sequence are a TypeError."""
+    assert native is not None
+    doc = grid_doc(5)
+    data = json.dumps(doc).encode()
+    start = counts_scan.find_table(data)
+    assert start is not None
+    names = (tuple(doc["states"]), tuple(doc["actions"]))
+    out = (np.empty(4096, np.int64), np.empty(4096, np.int32), np.empty(4096, np.int64))
+    plain = native.scan_counts(data, start, *names, MAX_COUNT, *out)
+    entries = [a.copy() for a in out]
+    for keys in (["0,0", "pit", "3,3"], ["x", 3, None, "", "4,4", "pit"], [], ("pit",)):
+        got = native.scan_counts(data, start, *names, MAX_COUNT, *out, keys)
+        assert got[:3] == plain and got[3] == native.name_indices(names[0], keys)
+        assert all((a == b).all() for a, b in zip(out, entries, strict=True))
+    assert native.scan_counts(data, start, *names, MAX_COUNT, *out, None) == plain
+    assert native.scan_counts(data, start, *names, 0, *out, ["pit"]) is None
+    assert native.scan_counts(data, start, ("a", "a"), names[1], MAX_COUNT, *out, ["a"]) is None
+    with pytest.raises(TypeError):
+        native.scan_counts(data, start, *names, MAX_COUNT, *out, 5)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [{}, {"initial": "4,4"}, {"initial": 3}, {"initial": "nowhere"}, {"labels": {"zz": ["crash"]}},
+     {"labels": []}, {"labels": {"pit": ["crash"], "4,4": ["hazard"], "0,0": []}}],
+)  # fmt: skip
+def test_counts_json_names_looked_up_once(
+    tmp_path: Path, change: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Reading counts.json, the initial state and the labels' states are found by the table
+    scan itself (``CompiledTable.found``; ``name_indices`` is not called again): the same
+    Counts, or the same message, as without the compiled scan."""
+    doc = {**grid_doc(5), **change}
+    data = json.dumps(doc, indent=1).encode()
+    start = counts_scan.find_table(data)
+    assert start is not None
+    table = counts_json._located(data, start)
+    assert isinstance(table, counts_json.CompiledTable)
+    if isinstance(doc["labels"], dict):
+        keys = [doc["initial"], *doc["labels"]]
+        assert native is not None and table.names is not None
+        assert table.found == (keys, native.name_indices(table.names[0], keys))
+        want = counts_json._scanned_index(doc, table)
+
+        class NoLookups:  # the compiled module without name_indices
+            def __getattr__(self, name: str) -> Any:
+                assert name != "name_indices"
+                return getattr(native, name)
+
+        monkeypatch.setattr(counts_json, "compiled", NoLookups)
+        assert counts_json._scanned_index(doc, table) == want
+        monkeypatch.undo()
+        monkeypatch.setattr(counts_json, "SCAN_MIN_BYTES", 0)
+    else:
+        assert table.found is None
+    same_outcome(data, tmp_path)

@@ -217,7 +217,9 @@ class CompiledTable:
     (``ltlshield._jsonio.scan_counts``: the contract of ``counts_scan``, in one pass).
     ``names`` and ``coo``: the (states, actions) it was read with and its entries, when it
     was read before the skeleton was parsed (see ``_located``); else read on demand.
-    ``head``: that part's parse (the document itself when only ``}`` follows the table)."""
+    ``head``: that part's parse (the document itself when only ``}`` follows the table).
+    ``found``: the lookup keys of ``_scanned_index`` (from ``head``) and their indices among
+    the states, found by the scan from the states' hash table it built (not built again)."""
 
     data: bytes
     start: int
@@ -225,6 +227,7 @@ class CompiledTable:
     names: tuple[tuple[str, ...], tuple[str, ...]] | None = None
     coo: tuple[Coo, bool] | None = None
     head: dict[str, Any] | None = None  # the parsed part before the table, closed by "{}}"
+    found: tuple[list[Any], list[int]] | None = None
 
     def read(self, states: tuple[str, ...], actions: tuple[str, ...]) -> tuple[Coo, bool] | None:
         """((row, successor, count) in file order, whether canonical_coo would keep them as
@@ -236,9 +239,14 @@ class CompiledTable:
 
 
 def _scan(
-    data: bytes, start: int, states: tuple[str, ...], actions: tuple[str, ...]
-) -> tuple[tuple[Coo, bool], int] | None:
-    """The compiled scan of the table at ``start``: ((coo, ordered), end) or None."""
+    data: bytes,
+    start: int,
+    states: tuple[str, ...],
+    actions: tuple[str, ...],
+    keys: list[Any] | None = None,
+) -> tuple[tuple[Coo, bool], int, list[int] | None] | None:
+    """The compiled scan of the table at ``start``: ((coo, ordered), end, the indices of
+    ``keys`` among ``states`` when given) or None."""
     native = compiled()
     if native is None:
         return None
@@ -246,11 +254,18 @@ def _scan(
     row = np.empty(cap, dtype=np.int64)
     succ = np.empty(cap, dtype=np.int32)
     count = np.empty(cap, dtype=np.int64)
-    got = native.scan_counts(data, start, states, actions, MAX_COUNT, row, succ, count)
+    if keys is None:
+        got = native.scan_counts(data, start, states, actions, MAX_COUNT, row, succ, count)
+    else:
+        got = native.scan_counts(data, start, states, actions, MAX_COUNT, row, succ, count, keys)
     if got is None:
         return None
-    n, end, ordered = got
-    return ((row[:n], succ[:n], count[:n]), bool(ordered)), int(end)
+    n, end, ordered = got[:3]
+    return (
+        ((row[:n], succ[:n], count[:n]), bool(ordered)),
+        int(end),
+        got[3] if keys is not None else None,
+    )
 
 
 def _head(
@@ -290,12 +305,21 @@ def _located(data: bytes, start: int) -> Table | CompiledTable | None:
     head = _head(data, start)
     if head is not None:
         obj, states, actions = head
-        got = _scan(data, start, states, actions)
+        keys = _lookup_keys(obj)
+        got = _scan(data, start, states, actions, keys)
         if got is None:
             return None
-        return CompiledTable(data, start, got[1], (states, actions), got[0], obj)
+        found = None if keys is None or got[2] is None else (keys, got[2])
+        return CompiledTable(data, start, got[1], (states, actions), got[0], obj, found)
     end = native.table_end(data, start)
     return None if end < 0 else CompiledTable(data, start, end)
+
+
+def _lookup_keys(obj: dict[str, Any]) -> list[Any] | None:
+    """The names ``_scanned_index`` looks up (``initial`` and the labels' keys), or None when
+    ``labels`` is not an object (then it looks up nothing)."""
+    labels = obj.get("labels", {})
+    return [obj.get("initial"), *labels] if type(labels) is dict else None
 
 
 def _scanned_index(
@@ -308,13 +332,15 @@ def _scanned_index(
     native = compiled()
     if native is None or not isinstance(table, CompiledTable) or table.names is None:
         return None
-    states, labels = obj.get("states"), obj.get("labels", {})
-    if obj.get("prior", {}) != {} or type(states) is not list or type(labels) is not dict:
+    states, keys = obj.get("states"), _lookup_keys(obj)
+    if obj.get("prior", {}) != {} or type(states) is not list or keys is None:
         return None
     if len(states) != len(table.names[0]) or tuple(states) != table.names[0]:
         return None
-    keys = [obj.get("initial"), *labels]
-    found = native.name_indices(table.names[0], keys)
+    if table.found is not None and table.found[0] == keys:
+        found: list[int] | None = table.found[1]  # (the scan's: its hash table of the states)
+    else:
+        found = native.name_indices(table.names[0], keys)
     if found is None:
         return None
     return {k: i for k, i in zip(keys, found, strict=True) if i >= 0 and type(k) is str}
