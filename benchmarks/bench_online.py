@@ -22,7 +22,11 @@ time of the re-syntheses and skip tests in the log per training step and as % of
 >= 50 %), and at every skip a full synthesis from the same counts checking that no decision
 was lost (``--no-check`` leaves it out; its time is never in the log). Three runs each: the
 skip test on (skips absorbed into the solver state, shield/absorb.py), on without absorbing
-(the rows of a skip stay to be tested again), and off. ``--unbounded``: the same with
+(the rows of a skip stay to be tested again), and off. Before them, untimed, a warm-up: each
+of the three once for ``--warm-up`` steps (default 3 000; 0: none) in the same process, so
+that the first triggers of a process (lazily imported modules compiled -- no bytecode cache
+on this machine --, first calls: 7-13 ms for the first new-state trigger) fall in no timed
+variant (they used to land in whichever ran first, the skip test on). ``--unbounded``: the same with
 unbounded rules (the skip test of shield/skipunbounded.py: with absorption the incremental
 unbounded solve, without it the fixed-point bound).
 
@@ -302,6 +306,15 @@ def share_report(name: str, bare: tuple[float, float], steps: int, shields: list
         print("      not skipped: " + "; ".join(f"{n} x {w}" for w, n in sorted(why.items())))
 
 
+def warm_up(run: Any, steps: int) -> None:
+    """Each variant once for ``steps`` training steps, untimed and unaudited (``run(name,
+    skip, absorb, steps)``: the share section's own run), before the timed ones: the
+    process's first triggers (lazy imports compiled, first calls) then cost nothing in them."""
+    if steps > 0:
+        for name, skip, absorb in VARIANTS:
+            run(name, skip, absorb, steps)
+
+
 def share_gridworld(args: argparse.Namespace) -> None:
     from ltlshield.envs.abstraction import nominal_prior
     from ltlshield.envs.gridmap import cell_name
@@ -310,22 +323,27 @@ def share_gridworld(args: argparse.Namespace) -> None:
     gmap = load_map(args.map)
     spec = load_spec_or_formula(str(ROOT / "specs" / "gridworld.ltl"))
     bare = BareSteps(GridWorld(gmap), 50_000)
-    bare.sample_twice()
     free = [cell_name(c) for c in map(gmap.cell_of, range(gmap.n_cells)) if c not in gmap.walls]
-    runs: list[tuple[str, list[Any]]] = []
-    for name, skip, absorb in VARIANTS:
+
+    def run(name: str, skip: bool, absorb: bool, steps: int, check: bool = False) -> list[Any]:
         shields = []
         for seed in range(args.seeds):
-            cfg = TrainConfig(shield="online", steps=args.share_steps, seed=seed)
+            cfg = TrainConfig(shield="online", steps=steps, seed=seed)
             sh = checked_shield(
-                not args.no_check, absorb, spec=spec, prior=nominal_prior(gmap),
+                check, absorb, spec=spec, prior=nominal_prior(gmap),
                 prior_weight=cfg.prior_weight, initial_states=free,
                 min_new_samples=cfg.min_new_samples, mode="max-risk", delta=cfg.delta,
                 horizon=None if args.unbounded else cfg.horizon, skip_unchanged=skip,
             )  # fmt: skip
             train(gmap, spec, cfg, shield=sh)
             shields.append(sh)
-        runs.append((name, shields))
+        return shields
+
+    warm_up(run, args.warm_up)
+    bare.sample_twice()
+    runs: list[tuple[str, list[Any]]] = []
+    for name, skip, absorb in VARIANTS:
+        runs.append((name, run(name, skip, absorb, args.share_steps, not args.no_check)))
         bare.sample()
     print(f"\nre-synthesis share, {args.map.name}: {args.seeds} seeds x {args.share_steps:,} "
           f"steps (Q-learning, max-risk, H = {'unbounded' if args.unbounded else 5}); "
@@ -491,18 +509,13 @@ def share_minigrid(args: argparse.Namespace) -> None:
                      steps=args.minigrid_steps, eval_episodes=0)  # fmt: skip
     _, env = make_env(base)
     bare = BareSteps(env, 20_000)
-    bare.sample_twice()
-    runs: list[tuple[str, list[Any], list[Any], dict[str, list[float]]]] = []
-    for name, skip, absorb in VARIANTS:
-        made: list[Any] = []
 
-        def fn(
-            adapter: Any, skip: bool = skip, absorb: bool = absorb, made: list[Any] = made
-        ) -> Any:
+    def shield_fn(skip: bool, absorb: bool, made: list[Any], check: bool) -> Any:
+        def fn(adapter: Any) -> Any:
             plain = build_shield(adapter, base)
             assert isinstance(plain, OnlineShield)
             sh = checked_shield(
-                not args.no_check, absorb, spec=plain._parts, prior=plain.prior,
+                check, absorb, spec=plain._parts, prior=plain.prior,
                 actions=plain.actions, labels=plain.labels, prior_weight=plain.prior_weight,
                 min_new_samples=plain.min_new_samples, skip_unchanged=skip,
                 rule=replace(plain.rule, horizon=None) if args.unbounded else plain.rule,
@@ -510,6 +523,17 @@ def share_minigrid(args: argparse.Namespace) -> None:
             made.append(sh)
             return sh
 
+        return fn
+
+    def untimed(name: str, skip: bool, absorb: bool, steps: int) -> None:
+        train_gym(replace(base, steps=steps), shield_fn=shield_fn(skip, absorb, [], False))
+
+    warm_up(untimed, args.warm_up)
+    bare.sample_twice()
+    runs: list[tuple[str, list[Any], list[Any], dict[str, list[float]]]] = []
+    for name, skip, absorb in VARIANTS:
+        made: list[Any] = []
+        fn = shield_fn(skip, absorb, made, not args.no_check)
         with (
             stage_timers(args.stages and absorb) as times,
             margin_probe(args.margins and skip and absorb) as margins,
@@ -614,6 +638,8 @@ def main() -> None:
     ap.add_argument("--minigrid-steps", type=int, default=30_000)
     ap.add_argument("--unbounded", action="store_true",
                     help="share section with unbounded rules (horizon None)")  # fmt: skip
+    ap.add_argument("--warm-up", type=int, default=3_000,
+                    help="share section: each variant's untimed steps first (0: none)")  # fmt: skip
     ap.add_argument("--no-check", action="store_true",
                     help="do not compare skips with a full synthesis (share section)")  # fmt: skip
     ap.add_argument(
