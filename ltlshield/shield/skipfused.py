@@ -79,11 +79,16 @@ _CHANGED_ROWS = {
 class Workspace:
     """The work arrays of ``skip_absorb`` (the stages' outputs): per product row (``cap_p``),
     per union entry (``cap_e``), per product state and row, and the cone's Q'_H. Kept across
-    tests (no fresh arrays per test); grown by half again when a test needs more."""
+    tests (no fresh arrays per test); grown by half again when a test needs more. The row
+    and entry arrays do not depend on the product's size, so a product that grew keeps them
+    (only the per-state ones are made anew): at 300 000 MiniGrid steps 33 of the 45 calls
+    the kernel refused as too small came right after a re-synthesis grew the product."""
 
     def __init__(self) -> None:
         self.cap_p = self.cap_e = self.n = self.n_a = -1
         self.arrays: tuple[np.ndarray, ...] = ()
+        self._rows: tuple[np.ndarray, ...] = ()  # (per row and per entry: cap_p, cap_e)
+        self._states: tuple[np.ndarray, ...] = ()  # (per product state and row: n, n_a)
         self.frame: _Frame | None = None  # (the inputs that stay between two tests: _frame)
 
     def fit(self, n: int, n_a: int, cap_p: int, cap_e: int, max_cone: int) -> tuple[Any, ...]:
@@ -91,21 +96,31 @@ class Workspace:
         ``cap_p`` rows / ``cap_e`` entries (reallocated only when something grew)."""
         if n == self.n and n_a == self.n_a and cap_p <= self.cap_p and cap_e <= self.cap_e:
             return self.arrays
-        cap_p = max(cap_p, self.cap_p if n == self.n else 0, 64)
-        cap_e = max(cap_e, self.cap_e if n == self.n else 0, 64)
-        if cap_p > self.cap_p or cap_e > self.cap_e:  # (room for the next few tests)
-            cap_p, cap_e = cap_p + cap_p // 2, cap_e + cap_e // 2
         i64, f64 = np.int64, np.float64
-        self.arrays = (
-            np.empty(cap_p, i64), np.empty(cap_p, i64), np.empty(cap_p, f64),
-            np.empty(cap_p, f64), np.empty(cap_e, i64), np.empty(cap_e, i64),
-            np.empty(cap_e, bool), np.empty(cap_e, f64), np.zeros(n * n_a, bool),
-            np.empty(n * n_a + 1, i64), np.empty(cap_e, i64), np.empty(cap_e, f64),
-            np.empty(n, i64), np.empty(min(n, max_cone) * n_a, f64), np.empty(n, bool),
-            np.empty(n, bool), np.empty(cap_e, i64), np.empty(cap_e, i64),
-        )  # fmt: skip
-        self.cap_p, self.cap_e, self.n, self.n_a = cap_p, cap_e, n, n_a
+        if cap_p > self.cap_p or cap_e > self.cap_e:  # (room for the next few tests)
+            cap_p, cap_e = max(cap_p, self.cap_p, _MIN_ROWS), max(cap_e, self.cap_e, _MIN_ENTRIES)
+            cap_p, cap_e = cap_p + cap_p // 2, cap_e + cap_e // 2
+            self._rows = (
+                np.empty(cap_p, i64), np.empty(cap_p, i64), np.empty(cap_p, f64),
+                np.empty(cap_p, f64), np.empty(cap_e, i64), np.empty(cap_e, i64),
+                np.empty(cap_e, bool), np.empty(cap_e, f64), np.empty(cap_e, i64),
+                np.empty(cap_e, f64), np.empty(cap_e, i64), np.empty(cap_e, i64),
+            )  # fmt: skip
+            self.cap_p, self.cap_e = cap_p, cap_e
+        if n != self.n or n_a != self.n_a:
+            self._states = (
+                np.zeros(n * n_a, bool), np.empty(n * n_a + 1, i64), np.empty(n, i64),
+                np.empty(min(n, max_cone) * n_a, f64), np.empty(n, bool), np.empty(n, bool),
+            )  # fmt: skip
+            self.n, self.n_a = n, n_a
+        r, s = self._rows, self._states
+        self.arrays = (*r[:8], s[0], s[1], r[8], r[9], *s[2:], r[10], r[11])
         return self.arrays
+
+
+# The work arrays' first sizes (rows, entries; grown by half again past them): at 300 000
+# MiniGrid steps most tests need a few hundred rows, up to ~2 600 rows / ~8 900 entries.
+_MIN_ROWS, _MIN_ENTRIES = 512, 1024
 
 
 class _Frame:
@@ -182,7 +197,8 @@ def fused_skip(
     p_ptr, p_succ, p_prob = buffers.product
     r_ptr, r_rows = buffers.reverse
     flag = -1 if safe is None else int(safe)
-    arrays = work.fit(n, n_a, 0, 0, frame.max_cone)
+    rows = new.rows.size * frame.params[0]  # (the product rows the kernel needs: at least)
+    arrays = work.fit(n, n_a, rows, rows, frame.max_cone)
     while True:  # (the entries in use read each time: ask_safe may build a Pending state)
         m_used, p_used, r_used = int(m_ptr[-1]), int(p_ptr[-1]), int(r_ptr[-1])
         inputs = (
