@@ -206,13 +206,19 @@ def test_random_mutations_give_the_same_outcome(tmp_path: Path) -> None:
         same_outcome(mutated(base, start, rng, alphabet), tmp_path)
 
 
-def test_kernel_arguments_are_checked() -> None:
-    assert native is not None
-    data = json.dumps(GOOD).encode()
+def _scan_args(doc: dict[str, Any], room: int) -> tuple[bytes, int, Any, Any]:
+    """``doc``'s bytes, its table's start, its (states, actions) and outputs of ``room``."""
+    data = json.dumps(doc).encode()
     start = counts_scan.find_table(data)
     assert start is not None
-    names = (tuple(GOOD["states"]), tuple(GOOD["actions"]))
-    out = (np.empty(64, np.int64), np.empty(64, np.int32), np.empty(64, np.int64))
+    names = (tuple(doc["states"]), tuple(doc["actions"]))
+    return data, start, names, (np.empty(room, np.int64), np.empty(room, np.int32),
+                                np.empty(room, np.int64))  # fmt: skip
+
+
+def test_kernel_arguments_are_checked() -> None:
+    assert native is not None
+    data, start, names, out = _scan_args(GOOD, 64)
     got = native.scan_counts(data, start, *names, MAX_COUNT, *out)
     assert got is not None and got[1] == native.table_end(data, start)
     for bad_start in (-1, len(data), 1 << 40, 0):
@@ -274,12 +280,7 @@ def test_scan_counts_finds_the_keys_from_its_own_hash_table() -> None:
     fourth item (from the states' hash table the scan built); None or a rejected table as
     without keys; keys that are not a sequence are a TypeError."""
     assert native is not None
-    doc = grid_doc(5)
-    data = json.dumps(doc).encode()
-    start = counts_scan.find_table(data)
-    assert start is not None
-    names = (tuple(doc["states"]), tuple(doc["actions"]))
-    out = (np.empty(4096, np.int64), np.empty(4096, np.int32), np.empty(4096, np.int64))
+    data, start, names, out = _scan_args(grid_doc(5), 4096)
     plain = native.scan_counts(data, start, *names, MAX_COUNT, *out)
     entries = [a.copy() for a in out]
     for keys in (["0,0", "pit", "3,3"], ["x", 3, None, "", "4,4", "pit"], [], ("pit",)):
