@@ -169,17 +169,19 @@ def test_rebase_compiled_equals_the_loop() -> None:
 
 
 def test_shared_empty_arrays_are_read_only() -> None:
-    """The online path's shared empty arrays (``online_base.NO_ROWS`` and the modules' own
-    empties) cannot be written, and the checks that move no value hand out ``NO_ROWS``."""
-    from ltlshield.shield import absorb, online_base, online_retable, skipbound
+    """The online path's shared empty arrays (``online_base``'s, which the other modules
+    use) cannot be written, and the checks that move no value hand out ``NO_ROWS``."""
+    from ltlshield.shield import online_arrays, online_base, skipbound
 
-    shared = [online_base.NO_ROWS, *online_base._NO_GROUPS, *absorb._NO_EDGES]
-    shared += [online_retable._NO_MARKS, skipbound._NO_MASK, skipbound._NO_PROB]
+    shared = [online_base.NO_ROWS, online_base.NO_MASK, online_base.NO_PROB]
+    shared += [*online_base.EMPTY_GROUPS, *online_base.NO_EDGES, *online_arrays.EMPTY_GROUPS]
     for x in shared:
         assert x.size == 0 and not x.flags.writeable
         with pytest.raises(ValueError):
             x[...] = 0
     assert online_base.NO_ROWS.dtype == np.int64
+    assert online_base.NO_MASK.dtype == np.bool_ and online_base.NO_PROB.dtype == np.float64
+    assert online_arrays.EMPTY_GROUPS is online_base.EMPTY_GROUPS
     check = skipbound._unmoved(3)
     assert check.states is online_base.NO_ROWS and check.q is not None
     assert check.q.shape == (0, 3)

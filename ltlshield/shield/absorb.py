@@ -73,7 +73,7 @@ from ltlshield.mdp.csr import entries_of_rows, rows_differ
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.splice import splice_rows
 from ltlshield.product_update import ProductUpdate
-from ltlshield.shield.online_base import NO_ROWS
+from ltlshield.shield.online_base import NO_EDGES, NO_ROWS
 from ltlshield.shield.reach import reachable_added, reachable_after, reachable_under
 from ltlshield.shield.replaced import replaced
 from ltlshield.shield.resynth import (
@@ -578,11 +578,6 @@ def _joined(added: tuple[tuple[np.ndarray, np.ndarray], ...]) -> tuple[np.ndarra
     return np.concatenate([a[0] for a in added]), np.concatenate([a[1] for a in added])
 
 
-_NO_EDGES = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
-for _x in _NO_EDGES:
-    _x.flags.writeable = False  # shared: never written
-
-
 def release(state: SolverState | None) -> None:
     """Hand the MDP, product and reverse-graph arrays of ``state`` that compiled absorptions
     wrote (``_apply_compiled``'s locked ``mdp.appended`` buffers) over to ``mdp.appended``,
@@ -641,10 +636,10 @@ def retable(
         # absorbed skips only add successors (to the grown states' rows): decremental search
         shielded = reachable_after(
             product, state.reverse, state.allowed, held.shielded, decision.allowed, decided,
-            held.grown, _joined(held.added) if held.added else _NO_EDGES,
+            held.grown, _joined(held.added) if held.added else NO_EDGES,
         )  # fmt: skip
     else:
-        up = ProductUpdate(product, n, held.grown, np.zeros(n, dtype=bool), _NO_EDGES)
+        up = ProductUpdate(product, n, held.grown, np.zeros(n, dtype=bool), NO_EDGES)
         inc = Increment(up, state.reverse, state.almost_sure, state.action_mask, up.opened)
         found = reachable_update(product, base, decision.allowed, inc, decided)
         shielded = reachable_under(product, decision.allowed) if found is None else found

@@ -21,6 +21,7 @@ import numpy as np
 
 from ltlshield.mdp.counts_lineage import derived
 from ltlshield.mdp.csr import canonical_coo, ranges, summed_by_key
+from ltlshield.shield import online_base
 from ltlshield.shield.skipbound import NewRows
 from ltlshield.solve.native import online
 
@@ -322,13 +323,7 @@ def all_entries(
 
 
 Groups: TypeAlias = tuple[np.ndarray, np.ndarray, np.ndarray]  # (row, successor, count)
-EMPTY_GROUPS: Groups = (
-    np.zeros(0, np.int64),
-    np.zeros(0, np.int64),
-    np.zeros(0),
-)  # (never written)
-for _x in EMPTY_GROUPS:
-    _x.flags.writeable = False
+EMPTY_GROUPS: Groups = online_base.EMPTY_GROUPS  # (read-only, shared)
 
 
 def _empty_triple(room: int) -> Groups:

@@ -26,6 +26,10 @@ import numpy as np
 from ltlshield.solve.native import online
 
 __all__ = [
+    "EMPTY_GROUPS",
+    "NO_EDGES",
+    "NO_MASK",
+    "NO_PROB",
     "NO_ROWS",
     "joined",
     "rebase",
@@ -45,8 +49,19 @@ def sorted_rows(rows: set[int]) -> np.ndarray:
     return at
 
 
-NO_ROWS = np.zeros(0, dtype=np.int64)  # (no rows, int64; read-only, shared by the online path)
-NO_ROWS.flags.writeable = False
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """``array``, made read-only: the empties below are shared, so none may be written."""
+    array.flags.writeable = False
+    return array
+
+
+# The online path's shared empties (read-only): no rows (int64), no marks (bool), no
+# probabilities (float64), no (row, successor, count) groups, no (source, target) edges
+NO_ROWS = _read_only(np.zeros(0, dtype=np.int64))
+NO_MASK = _read_only(np.zeros(0, dtype=bool))
+NO_PROB = _read_only(np.zeros(0, dtype=np.float64))
+EMPTY_GROUPS = (NO_ROWS, NO_ROWS, NO_PROB)
+NO_EDGES = (NO_ROWS, NO_ROWS)
 
 
 def union(rows: np.ndarray, more: np.ndarray) -> np.ndarray:
@@ -81,7 +96,7 @@ def row_totals(
     r, w = observed[0], observed[2]
     kernel = online()
     if kernel is not None and r.dtype == np.int64 and at.dtype == np.int64:
-        g = _NO_GROUPS if groups is None else groups
+        g = EMPTY_GROUPS if groups is None else groups
         if g[0].dtype == np.int64:  # (by binary search per row: O(len(at) log len(r)))
             out = np.empty(at.shape[0], dtype=np.int64)
             kernel.row_sums(r, w, g[0], np.asarray(g[2], dtype=np.float64), at, out)
@@ -91,11 +106,6 @@ def row_totals(
     if groups is not None:  # (a table installed before counts() folds them: _retable)
         total += np.bincount(groups[0], weights=groups[2], minlength=n_rows)
     return total[at].astype(np.int64)
-
-
-_NO_GROUPS = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
-for _x in _NO_GROUPS:
-    _x.flags.writeable = False  # shared: never written
 
 
 def rebase(

@@ -65,7 +65,7 @@ class OnlineRetabling(OnlineSaving):
         self._dirty.clear()
         self._pending.clear()
         self._unabsorbed = online_base.NO_ROWS
-        self._retabled = _NO_MARKS
+        self._retabled = online_base.NO_MASK  # (_marked copies it to grow it)
         self._rebase(rows)
         self._new_states = False
 
@@ -129,10 +129,6 @@ class OnlineRetabling(OnlineSaving):
         marks[fresh] = False
         marks[unabsorbed] = False
         return taken, np.flatnonzero(marks), rows
-
-
-_NO_MARKS = np.zeros(0, dtype=bool)  # (never written: _marked copies it to grow it)
-_NO_MARKS.flags.writeable = False
 
 
 def _marked(marks: np.ndarray, rows: np.ndarray, n_rows: int) -> np.ndarray:

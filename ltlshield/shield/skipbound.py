@@ -105,7 +105,7 @@ from ltlshield.automata.safety import SINK
 from ltlshield.mdp.csr import distinct, entries_of_rows, row_pointer
 from ltlshield.mdp.model import MDP
 from ltlshield.product import ProductMDP
-from ltlshield.shield.online_base import NO_ROWS
+from ltlshield.shield.online_base import NO_MASK, NO_PROB, NO_ROWS
 from ltlshield.shield.rule import Rule
 from ltlshield.solve.native import online
 from ltlshield.solve.qualitative import affected_depth
@@ -705,7 +705,7 @@ def _same_decisions(
     kernel = online()
     if kernel is not None:
         kind = _KINDS[rule.kind]
-        admitted = _keeps_region(product, cone, region).ravel() if kind == 2 else _NO_MASK
+        admitted = _keeps_region(product, cone, region).ravel() if kind == 2 else NO_MASK
         threshold = 1.0 - rule.delta - tie if kind == 0 and rule.delta is not None else 0.0
         lam = float(rule.lam) if kind == 1 and rule.lam is not None else 0.0
         flat = [np.ascontiguousarray(x, dtype=np.float64).ravel() for x in (q_old, center, b)]
@@ -753,10 +753,6 @@ _REASONS = (
     "a fallback's safest actions change",
 )
 _KINDS = {"max-risk": 0, "threshold": 1, "almost-sure": 2}
-_NO_MASK = np.zeros(0, dtype=bool)
-_NO_PROB = np.zeros(0)  # (NewRows of no rows: _stack)
-for _x in (_NO_MASK, _NO_PROB):
-    _x.flags.writeable = False  # shared: never written
 
 
 def _keeps_region(product: ProductMDP, cone: np.ndarray, region: np.ndarray) -> np.ndarray:
@@ -874,7 +870,7 @@ def _normalized(weights: Mapping[int, float]) -> tuple[np.ndarray, np.ndarray]:
 def _stack(rows: list[int], cache: Mapping[int, tuple[np.ndarray, np.ndarray]]) -> NewRows:
     """NewRows of ``rows`` from the per-row arrays."""
     if not rows:
-        return NewRows(NO_ROWS, NO_ROWS, NO_ROWS, _NO_PROB)
+        return NewRows(NO_ROWS, NO_ROWS, NO_ROWS, NO_PROB)
     parts = [cache[r] for r in rows]
     length = np.fromiter((p[0].size for p in parts), dtype=np.int64, count=len(parts))
     owner = np.repeat(np.arange(len(rows), dtype=np.int64), length)
