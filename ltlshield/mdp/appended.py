@@ -66,6 +66,14 @@ def _start(array: np.ndarray) -> int:
 _BUFFERS: dict[int, tuple[weakref.ref[np.ndarray], _Buffer]] = {}
 
 
+def _known(array: np.ndarray, used: int, locked: bool = False) -> _Buffer:
+    """Record the new buffer ``array`` (``used`` items in use) in ``_BUFFERS``, forgotten
+    when it dies: its _Buffer."""
+    buf = _Buffer(_start(array), used, locked)
+    _BUFFERS[id(array)] = (weakref.ref(array, partial(_forget_buffer, id(array))), buf)
+    return buf
+
+
 def _own_buffer(prefix: np.ndarray, k: int) -> tuple[np.ndarray, _Buffer] | None:
     """The buffer ``prefix`` is the whole used part of, if it has room for ``k`` more."""
     base = prefix.base
@@ -107,8 +115,7 @@ def appended(prefix: np.ndarray, tail: np.ndarray) -> np.ndarray:
     if own is None:
         array = np.empty(max(2 * (n + k), 64), dtype=prefix.dtype)
         array[:n] = prefix
-        buf = _Buffer(_start(array), n)
-        _BUFFERS[id(array)] = (weakref.ref(array, partial(_forget_buffer, id(array))), buf)
+        buf = _known(array, n)
     else:
         array, buf = own
     array[n : n + k] = tail
@@ -127,8 +134,7 @@ def buffer_with_room(n: int, dtype: np.dtype | type) -> np.ndarray:
     in place (the compiled splice's results: mdp/splice.py). Only its used part is ever
     handed out."""
     array = np.empty(n + n // ROOM + 64, dtype=dtype)
-    buf = _Buffer(_start(array), n)
-    _BUFFERS[id(array)] = (weakref.ref(array, partial(_forget_buffer, id(array))), buf)
+    _known(array, n)
     return array
 
 
@@ -150,8 +156,7 @@ def locked_buffer(capacity: int, dtype: np.dtype | type) -> np.ndarray:
     ``buffer[:k]``, nothing past them) until it will not write it again, and then calls
     ``unlock`` with the view in use; from then on ``appended`` grows that view in place."""
     array = np.empty(capacity, dtype=dtype)
-    buf = _Buffer(_start(array), 0, locked=True)
-    _BUFFERS[id(array)] = (weakref.ref(array, partial(_forget_buffer, id(array))), buf)
+    _known(array, 0, locked=True)
     return array
 
 
