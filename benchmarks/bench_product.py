@@ -75,26 +75,28 @@ def peak_bytes(mdp: MDP) -> tuple[float, int, int]:
     product = build_product(monitor(), mdp, restarts=True)
     peak = tracemalloc.get_traced_memory()[1] - base
     tracemalloc.stop()
-    mdp_bytes = mdp.row_ptr.nbytes + mdp.succ.nbytes + mdp.prob.nbytes + mdp.known.nbytes
     n_tr = product.n_transitions
-    return (peak + mdp_bytes) / max(n_tr, 1), product.n_states, n_tr
+    return (peak + mdp_bytes(mdp)) / max(n_tr, 1), product.n_states, n_tr
+
+
+def mdp_bytes(mdp: MDP) -> int:
+    """The bytes of the MDP's arrays (counted in every per-transition figure here)."""
+    return mdp.row_ptr.nbytes + mdp.succ.nbytes + mdp.prob.nbytes + mdp.known.nbytes
 
 
 # One build in a fresh process: the MDP of ``models(n)[i]``, a warm-up build on a small one
 # (imports, first calls), then the peak RSS of this path's build over the RSS before it.
 RSS_CHILD = """
 import gc, json, re, sys
-from functools import partial
-from bench_product import models, monitor
+from bench_product import compiled_build, mdp_bytes, models, monitor
 from ltlshield.product import build_product
-from ltlshield.solve import native
 
 def status(key):
     with open("/proc/self/status") as f:
         return int(re.search(key + r":\\s+(\\d+) kB", f.read()).group(1)) * 1024
 
 path, n, i = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
-build = partial(build_product, kernel=native.kernels()) if path == "compiled" else build_product
+build = compiled_build()[1] if path == "compiled" else build_product
 mdp = models(n)[i][1]
 build(monitor(), models(64)[i][1], restarts=True)
 gc.collect()
@@ -103,8 +105,7 @@ with open("/proc/self/clear_refs", "w") as f:
 before = status("VmRSS")
 product = build(monitor(), mdp, restarts=True)
 peak = status("VmHWM")
-mdp_bytes = mdp.row_ptr.nbytes + mdp.succ.nbytes + mdp.prob.nbytes + mdp.known.nbytes
-print(json.dumps({"extra": peak - before, "mdp": mdp_bytes, "n_tr": product.n_transitions}))
+print(json.dumps({"extra": peak - before, "mdp": mdp_bytes(mdp), "n_tr": product.n_transitions}))
 """
 
 
