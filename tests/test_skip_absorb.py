@@ -27,6 +27,7 @@ from ltlshield.shield.skipaudit import allowed_sets
 from ltlshield.shield.skipbound import rounding, rows_of
 from ltlshield.shield.skipunbounded import UNBOUNDED_TOL, OnlineSkipper
 from ltlshield.shield.synthesis import SolverState, Synthesizer
+from ltlshield.solve import native
 
 pytestmark = pytest.mark.filterwarnings("ignore::ltlshield.shield.runtime.ShieldWarning")
 
@@ -329,6 +330,8 @@ def test_unbounded_copies_into_spare_buffers_match_fresh_ones(
     from is not used (absorb._fits)."""
     import ltlshield.shield.absorb as absorb_module
 
+    if native.growth() is None or native.online() is None:
+        pytest.skip("compiled kernels not built")  # (the spare buffers are the kernels')
     used: list[bool] = []
     apply_compiled = absorb_module._apply_compiled
 
@@ -356,6 +359,8 @@ def test_a_spare_sharing_the_states_memory_is_not_written() -> None:
     from ltlshield.shield import absorb as absorb_module
     from ltlshield.shield.skipbound import _changed_product_rows
 
+    if native.growth() is None or native.online() is None:
+        pytest.skip("compiled kernels not built")  # (the spare buffers are the kernels')
     checked = 0
     for seed in range(40):
         rng, _, counts, _, synth, _ = chain_start(seed, False)
