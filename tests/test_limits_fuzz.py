@@ -181,3 +181,14 @@ def test_corrupt_deflate_stream_is_a_format_error(tmp_path: Path) -> None:
     path.write_bytes(mutate(_npz_bytes(), [("flip", 0.125, b"\x00")]))
     with pytest.raises(FormatError):
         _read_counts(path)
+
+
+def test_member_marked_encrypted_is_a_format_error(tmp_path: Path) -> None:
+    """Found by the fuzz test: a flipped byte that sets a member's "encrypted" flag gave
+    zipfile's ``RuntimeError`` (password required) instead of a one-line error."""
+    from ltlshield.errors import FormatError
+
+    path = tmp_path / "c.npz"
+    path.write_bytes(mutate(_npz_bytes(), [("flip", 0.8330946739530851, b"\x00")]))
+    with pytest.raises(FormatError, match="is encrypted"):
+        _read_counts(path)

@@ -108,6 +108,8 @@ def _load_members(path: Path, src: str) -> dict[str, np.ndarray]:
         for info in infos:
             if not info.filename.endswith(".npy") or info.is_dir():
                 raise FormatError(f"{src}: member {info.filename!r} is not a numpy array (.npy)")
+            if info.flag_bits & 0x1:  # (zipfile would raise RuntimeError: password required)
+                raise FormatError(f"{src}: member {info.filename!r} is encrypted (not a .npz)")
             if info.filename[:-4] in ARRAYS:
                 data[info.filename[:-4]] = _read_member(z, info, src)
         return data
