@@ -85,11 +85,7 @@ def update_product(
     succ_old, prob_old, len_old, known_old, fresh_old = old
     start_idx = previous.initial_states
     if starts is not None and len(starts):
-        keys = np.asarray(starts, dtype=np.int64) * n_q + aut.initial
-        once = np.fromiter(dict.fromkeys(keys.tolist()), np.int64)  # (few: first occurrences)
-        found_starts = grow.lookup(once)
-        fresh = found_starts[~member(found_starts, previous.initial_states)]
-        start_idx = np.concatenate([start_idx, fresh.astype(start_idx.dtype)])
+        start_idx = _with_starts(grow, start_idx, starts, n_q, aut.initial)
     grow.expand()
     n_old, n_new = previous.n_states, grow.n
     len_before = previous.row_ptr[old_rows + 1] - previous.row_ptr[old_rows]
@@ -152,6 +148,26 @@ def _letters(aut: Any, mdp: MDP, action_props: Mapping[str, frozenset[str]] | No
     _LETTERS.insert(0, ((aut, *key), table))
     del _LETTERS[2:]
     return table
+
+
+def _with_starts(
+    grow: _Growth, start_idx: np.ndarray, starts: np.ndarray, n_q: int, q0: int
+) -> np.ndarray:
+    """``start_idx`` followed by the product states (s, ``q0``) of the MDP states ``starts``
+    it lacks (indexed by ``grow`` when unseen; in first-occurrence order). One start state
+    (an online shield's new layout: its first state, new to the MDP) by scalar steps, the
+    same index as the vectorized ``lookup`` and ``member`` path (~25 small array calls)."""
+    keys = np.asarray(starts, dtype=np.int64) * n_q + q0
+    once = np.fromiter(dict.fromkeys(keys.tolist()), np.int64)  # (few: first occurrences)
+    if once.size == 1:
+        idx = grow.lookup_one(int(once[0]))
+        # (an index past the previous product's states cannot be among its start states)
+        if idx < grow.previous.n_states and bool((start_idx == idx).any()):
+            return start_idx
+        return np.concatenate([start_idx, np.array([idx], dtype=start_idx.dtype)])
+    found_starts = grow.lookup(once)
+    fresh = found_starts[~member(found_starts, start_idx)]
+    return np.concatenate([start_idx, fresh.astype(start_idx.dtype)])
 
 
 def _same_graph(
@@ -372,6 +388,20 @@ class _Growth:
             idx = self.window[local]
         out[tail] = idx
         return out
+
+    def lookup_one(self, key: int) -> int:
+        """``lookup`` of the one key ``key``: the window read and written by scalar steps for
+        an appended MDP state's key (the same index, the same ``found``)."""
+        if key < self.base:
+            return int(self.lookup(np.array([key], dtype=np.int64))[0])
+        local = key - int(self.base)
+        idx = int(self.window[local])
+        if idx < 0:
+            idx = self.n
+            self.window[local] = idx
+            self.n += 1
+            self.found.append(np.array([key], dtype=np.int64))
+        return idx
 
     def rows(
         self, mdp_rows: np.ndarray, next_q: np.ndarray

@@ -65,7 +65,7 @@ def rows_since(new: Any, old: Any) -> np.ndarray | None:
     """The rows in which ``new`` may differ from ``old`` (sorted, distinct int64): an empty
     array if they are the same value, the recorded rows if ``new`` was recorded as made from
     ``old``, else None."""
-    from ltlshield.mdp.csr import distinct
+    from ltlshield.mdp.csr import union_sorted
 
     if new is old:
         return np.zeros(0, dtype=np.int64)
@@ -74,5 +74,5 @@ def rows_since(new: Any, old: Any) -> np.ndarray | None:
         return None
     for parent, rows in link[1]:
         if parent() is old:
-            return distinct(np.concatenate([np.zeros(0, np.int64), *rows]))
+            return union_sorted(rows)  # (the pieces: sorted, mostly)
     return None

@@ -3,6 +3,7 @@ the product construction and the solvers."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -60,6 +61,18 @@ def distinct(values: np.ndarray) -> np.ndarray:
     if values.size < 2:
         return values
     values = np.sort(values)
+    return values[np.concatenate(([True], values[1:] != values[:-1]))]
+
+
+def union_sorted(pieces: Sequence[np.ndarray]) -> np.ndarray:
+    """``distinct`` of the int64 concatenation of ``pieces``, each sorted (any order gives
+    the same result, only slower): numpy's stable sort (timsort) merges the sorted runs,
+    2-6x cheaper on them than the default sort at a few hundred rows each (the row sets
+    of an incremental estimate: mdp/estimate_rows.py, mdp/counts_lineage.py)."""
+    values = np.concatenate([np.zeros(0, np.int64), *pieces])
+    if values.size < 2:
+        return values
+    values.sort(kind="stable")
     return values[np.concatenate(([True], values[1:] != values[:-1]))]
 
 

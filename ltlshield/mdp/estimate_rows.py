@@ -22,7 +22,13 @@ import numpy as np
 from ltlshield.mdp.appended import appended
 from ltlshield.mdp.counts_lineage import rows_since
 from ltlshield.mdp.counts_value import Counts
-from ltlshield.mdp.csr import canonical_coo, distinct, entries_of_rows, ranges, rows_differ
+from ltlshield.mdp.csr import (
+    canonical_coo,
+    entries_of_rows,
+    ranges,
+    rows_differ,
+    union_sorted,
+)
 from ltlshield.mdp.model import MDP
 from ltlshield.mdp.space import note_extends, states_extend
 from ltlshield.mdp.splice import few_stretches, shift_blocks, splice_rows
@@ -62,8 +68,9 @@ def estimate_rows(
     n_rows = n_new * n_a
     hint = np.asarray(rows, dtype=np.int64).reshape(-1)
     hint = hint[(hint >= 0) & (hint < n_rows)]
-    extra = [] if since is None else [since[since < n_rows]]
-    todo = distinct(np.concatenate([hint, np.arange(n_old * n_a, n_rows, dtype=np.int64), *extra]))
+    extra = [] if since is None else [since[: int(np.searchsorted(since, n_rows))]]
+    # (sorted pieces, mostly: the caller's rows, the appended states' rows, the recorded ones)
+    todo = union_sorted([hint, np.arange(n_old * n_a, n_rows, dtype=np.int64), *extra])
     check = since is None
     if settled is not None and not check and len(settled) and len(todo):
         settled = np.asarray(settled, dtype=np.int64)
