@@ -3361,7 +3361,8 @@ static const char skip_absorb_doc[] =
     "mdp_succ, mdp_prob, known, rows, new_owner, new_succ, new_prob, sorted_keys, sorted_index,\n"
     "next_q, V, Q, starts, row_ptr, succ, prob, region, actions, rev_ptr, rev_rows, mdp_succ_buf,\n"
     "mdp_prob_buf, succ_buf, prob_buf, rev_rows_buf, marked, grown, mdp_end, end, rev_end):\n"
-    "changed_rows' and exact_check's inputs (starts may be None), the entry buffers the\n"
+    "changed_rows' and exact_check's inputs (starts may be None; mdp_succ, mdp_prob, succ,\n"
+    "prob and rev_rows may be None: their buffer's first ptr[-1] items), the entry buffers the\n"
     "state's entry arrays are the beginnings of (absorb_rows in place: row pointers, W,\n"
     "actions, V, Q written where they lie), the held marks (bool[n]: states whose values were\n"
     "replaced, changed states of skips that gained transitions) and the row ends of the MDP,\n"
@@ -3568,6 +3569,41 @@ static inline size_t piece(size_t *at, size_t b) {
     return here;
 }
 
+/* The entry arrays that may be given as None (mdp_succ, mdp_prob, succ, prob, rev_rows):
+ * the buffer each is then the first ptr[-1] items of, or -1 for the other inputs. */
+static int in_view_of(int i) {
+    switch (i) {
+    case F_MSUCC: return F_MSUCC_BUF;
+    case F_MPROB: return F_MPROB_BUF;
+    case F_SUCC: return F_SUCC_BUF;
+    case F_PROB: return F_PROB_BUF;
+    case F_RROWS: return F_RROWS_BUF;
+    default: return -1;
+    }
+}
+
+/* The inputs given as None: their buffer's entries in use (its row pointer's last item,
+ * checked against the buffer's length), not held (their buffer is).  0, or -1 with a
+ * ValueError set. */
+static int views_in_use(PyObject *ins, Buf *f) {
+    static const int ptr_of[][2] = {{F_MSUCC, F_MPTR}, {F_MPROB, F_MPTR}, {F_SUCC, F_PTR},
+                                    {F_PROB, F_PTR}, {F_RROWS, F_RPTR}};
+    for (int j = 0; j < 5; j++) {
+        int i = ptr_of[j][0], b = in_view_of(i);
+        const Buf *ptr = &f[ptr_of[j][1]];
+        if (PyTuple_GET_ITEM(ins, i) != Py_None) continue;
+        Py_ssize_t used = len_of(ptr) >= 1 && ptr->view.itemsize == 8 ? at(ptr, len_of(ptr) - 1)
+                                                                      : -1;
+        if (used < 0 || used > len_of(&f[b])) {
+            PyErr_SetString(PyExc_ValueError,
+                            "skip_absorb: a row pointer's last item is not within its buffer");
+            return -1;
+        }
+        f[i] = cut_to(&f[b], used);
+    }
+    return 0;
+}
+
 static PyObject *skip_absorb(PyObject *self, PyObject *args) {
     PyObject *ins, *works, *resume = Py_None;
     long long n_q, n_a, initial, horizon, sink, max_cone;
@@ -3612,6 +3648,7 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
     for (int i = 0; i < N_F_IN; i++) {
         PyObject *o = PyTuple_GET_ITEM(ins, i);
         if (i == F_STARTS && o == Py_None) continue; /* (f[F_STARTS].held stays 0: no table) */
+        if (o == Py_None && in_view_of(i) >= 0) continue; /* (its buffer's entries in use) */
         table[n_args++] = (Arg){o, &f[i], in_kinds[i], in_written[i], in_names[i]};
     }
     for (int i = 0; i < N_W; i++)
@@ -3627,6 +3664,7 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
     Py_ssize_t n = 0;
     int depth_clean = 0, clean_after = 0;
     if (get_all(table, (size_t)n_args)) goto done;
+    if (views_in_use(ins, f)) goto done;
     n = len_of(&f[F_REGION]);
     Py_ssize_t k = len_of(&f[F_ROWS]), n_new = len_of(&f[F_OWNER]);
     Py_ssize_t n_rows = n * (n_a > 0 ? (Py_ssize_t)n_a : 1);

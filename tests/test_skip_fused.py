@@ -291,18 +291,28 @@ def _kernel_call(seed: int = 1) -> tuple[Any, Any, Any]:
     return calls[0]
 
 
-# the state's entry arrays and the buffers they are the beginnings of (skip_absorb's inputs)
-_VIEWS = ((1, 21), (2, 22), (15, 23), (16, 24), (20, 25))
+# the state's entry arrays, the buffers they are the beginnings of and the row pointers
+# whose last items are their lengths (skip_absorb's inputs; fused_skip passes them as None)
+_VIEWS = ((1, 21, 0), (2, 22, 0), (15, 23, 14), (16, 24, 14), (20, 25, 19))
+
+
+def _with_views(a: list[Any]) -> list[Any]:
+    """``a`` with the entry arrays given as views of its buffers (the explicit form)."""
+    for view, buf, ptr in _VIEWS:
+        a[view] = a[buf][: int(a[ptr][-1])]
+    return a
 
 
 def test_skip_absorb_refuses_bad_input() -> None:
     kernel: Any = online()
     ins, work, params = _kernel_call()
 
-    def call(i: int | None = None, x: Any = None, w: int | None = None, y: Any = None) -> Any:
+    def call(
+        i: int | None = None, x: Any = None, w: int | None = None, y: Any = None, views: bool = True
+    ) -> Any:
         a: list[Any] = [v.copy() if v is not None else None for v in ins]
-        for view, buf in _VIEWS:  # (the views again, of the copied buffers)
-            a[view] = a[buf][: ins[view].size]
+        if views:  # (the views again, of the copied buffers; else None as fused_skip's)
+            a = _with_views(a)
         b = [v.copy() for v in work]
         if i is not None:
             a[i] = x
@@ -310,7 +320,17 @@ def test_skip_absorb_refuses_bad_input() -> None:
             b[w] = y
         return kernel.skip_absorb(tuple(a), tuple(b), params)
 
+    assert all(ins[view] is None for view, _, _ in _VIEWS)  # (fused_skip's form)
     assert call()[0] in (0, 1, 2, 10, 11, 12, 13, 14, 20, 21, 22, 30)
+    assert call() == call(views=False)  # (None: the same entries, cut by the kernel)
+    for _, buf, ptr in _VIEWS:  # None, and the row pointer's last item past its buffer
+        past = ins[ptr].copy()
+        past[-1] = ins[buf].size + 1
+        with pytest.raises(ValueError, match="last item"):
+            call(ptr, past, views=False)
+        past[-1] = -1
+        with pytest.raises(ValueError, match="last item"):
+            call(ptr, past, views=False)
     bad = [
         (11, ins[11][:-1]),  # V too short
         (0, ins[0].astype(np.int32)),  # the MDP's row pointer not int64
@@ -339,9 +359,7 @@ def test_skip_absorb_refuses_bad_row_ends() -> None:
     ins, work, params = _kernel_call()
 
     def call(i: int, x: Any) -> Any:
-        a: list[Any] = [v.copy() if v is not None else None for v in ins]
-        for view, buf in _VIEWS:
-            a[view] = a[buf][: ins[view].size]
+        a = _with_views([v.copy() if v is not None else None for v in ins])
         a[i] = x
         return kernel.skip_absorb(tuple(a), tuple(v.copy() for v in work), params)
 
@@ -474,9 +492,7 @@ def test_skip_absorb_gives_the_same_after_any_call_before() -> None:
 
     def run(call: tuple[Any, Any, Any], rows: int | None = None) -> tuple[Any, list[Any]]:
         ins, work, params = call
-        a: list[Any] = [v.copy() if v is not None else None for v in ins]
-        for view, buf in _VIEWS:
-            a[view] = a[buf][: ins[view].size]
+        a = _with_views([v.copy() if v is not None else None for v in ins])
         if rows is not None:
             a[25][:] = rows  # (the reverse graph's rows, through the buffer its view is of)
         b = [v.copy() for v in work]

@@ -126,10 +126,12 @@ _MIN_ROWS, _MIN_ENTRIES = 512, 1024
 class _Frame:
     """The inputs and parameters of ``skip_absorb`` that stay the same from one fused test
     to the next (the skeleton of the product, the held buffers, marks and row ends, V, Q,
-    the rule's parameters): built once per state a re-synthesis installed, not per test."""
+    the rule's parameters): built once per state a re-synthesis installed, not per test.
+    The entry arrays in use are passed as None (the kernel cuts the held buffers at their
+    row pointers' last items), so only the test's new rows change from one call to the next."""
 
-    __slots__ = ("buffers", "ends", "fixed", "keys", "known", "marks", "max_cone", "n",
-                 "n_a", "owned", "params", "product", "rule", "who")  # fmt: skip
+    __slots__ = ("buffers", "ends", "head", "max_cone", "n", "n_a", "owned", "params",
+                 "product", "rule", "tail", "who")  # fmt: skip
 
     def __init__(self, product: ProductMDP, held: Held, rule: Rule, state: SolverState) -> None:
         buffers = held.buffers
@@ -145,13 +147,14 @@ class _Frame:
         self.who = (held.states, held.grown, V, Q)  # (what serves() compares)
         self.n, self.n_a, self.owned = n, n_a, (V, Q)
         self.max_cone = int(max(MAX_CONE_SHARE * n, MIN_CONE))
-        self.known = product.mdp.known
         starts = _state_starts(product, n_q)
-        self.keys = (product.sorted_keys, product.sorted_index, product.next_q, V,
-                     Q.reshape(-1), starts)  # fmt: skip
-        self.marks = (buffers.region, buffers.actions, buffers.reverse[0])
-        self.fixed = (buffers.mdp[1], buffers.mdp[2], buffers.product[1], buffers.product[2],
-                      buffers.reverse[1], held.states, held.grown, *ends)  # fmt: skip
+        self.head = (buffers.mdp[0], None, None, product.mdp.known)  # (then the new rows)
+        self.tail = (
+            product.sorted_keys, product.sorted_index, product.next_q, V, Q.reshape(-1), starts,
+            buffers.product[0], None, None, buffers.region, buffers.actions, buffers.reverse[0],
+            None, buffers.mdp[1], buffers.mdp[2], buffers.product[1], buffers.product[2],
+            buffers.reverse[1], held.states, held.grown, *ends,
+        )  # fmt: skip
         self.params = (n_q, n_a, int(product.automaton.initial), rule.horizon, kind, threshold,
                        lam, rule.tie, rounding(rule.horizon))  # fmt: skip
 
@@ -192,20 +195,14 @@ def fused_skip(
     frame = work.frame
     if frame is None or not frame.serves(product, held, rule, state):
         frame = work.frame = _Frame(product, held, rule, state)
-    n, n_a, buffers, ends = frame.n, frame.n_a, frame.buffers, frame.ends
-    m_ptr, m_succ, m_prob = buffers.mdp
-    p_ptr, p_succ, p_prob = buffers.product
-    r_ptr, r_rows = buffers.reverse
+    n, n_a, ends = frame.n, frame.n_a, frame.ends
     flag = -1 if safe is None else int(safe)
     rows = new.rows.size * frame.params[0]  # (the product rows the kernel needs: at least)
     arrays = work.fit(n, n_a, rows, rows, frame.max_cone)
-    while True:  # (the entries in use read each time: ask_safe may build a Pending state)
-        m_used, p_used, r_used = int(m_ptr[-1]), int(p_ptr[-1]), int(r_ptr[-1])
-        inputs = (
-            m_ptr, m_succ[:m_used], m_prob[:m_used], frame.known, new.rows, new.owner,
-            new.succ, new.prob, *frame.keys, p_ptr, p_succ[:p_used], p_prob[:p_used],
-            *frame.marks, r_rows[:r_used], *frame.fixed,
-        )  # fmt: skip
+    # (the entries in use are the kernel's to read, each call: ask_safe may build a Pending
+    # state, which moves rows in the held buffers)
+    inputs = (*frame.head, new.rows, new.owner, new.succ, new.prob, *frame.tail)
+    while True:
         params = (*frame.params, flag, SINK, frame.max_cone, bound_first)
         out = kernel.skip_absorb(inputs, arrays, params)
         status = out[0]
@@ -333,8 +330,14 @@ def _pending(state: SolverState, held: Held, template: ProductMDP) -> Pending:
     buffers = held.buffers
     assert buffers is not None
     out = object.__new__(Pending)
-    fields = vars(out)
-    fields.update(vars(state))
+    fields, old = vars(out), vars(state)
+    gaps = old.get("_gaps") if type(state) is Pending and "product" not in old else None
+    if gaps is not None and gaps[0].buffers is buffers and gaps[1] is template:
+        # (the last fused skip's state, not built: W, the actions and the rest the same)
+        fields.update(old)
+        fields["_gaps"] = (held, template)
+        return out
+    fields.update(old)
     for name in ("product", "reverse", "_gaps"):
         fields.pop(name, None)
     fields.update(
