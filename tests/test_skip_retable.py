@@ -11,6 +11,7 @@ same walk with the path off gives the same log and tables."""
 from __future__ import annotations
 
 import contextlib
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -23,7 +24,7 @@ import ltlshield.shield.online as online_module
 import ltlshield.shield.resynth as resynth
 from ltlshield.mdp.estimate import estimate
 from ltlshield.shield.online import OnlineShield
-from ltlshield.shield.online_diff import table_changes
+from ltlshield.shield.online_diff import _coded_changes, _rewritten_changes, table_changes
 from ltlshield.shield.skipaudit import allowed_sets, same_values
 from ltlshield.shield.skipbound import rows_of
 from ltlshield.shield.skipunbounded import OnlineSkipper
@@ -255,3 +256,38 @@ def test_decisions_on_the_failed_cone_equal_the_held_states(
     outcomes = [retable_chain(seed, finite) for seed in range(40)]
     assert sum(r for r, _ in outcomes) > 5 and coned[0] == sum(r for r, _ in outcomes)
     assert smaller[0] > 0  # (skips before the failed test: more held states than its cone)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_rewritten_changes_by_pattern_index_equal_the_numbered_diff(seed: int) -> None:
+    """``_rewritten_changes``' shortcut (the new table's ranked lists extend the old's and
+    are distinct: a changed index is a changed list) counts what numbering both tables'
+    lists and sets counts, brute force too; other pattern lists (renumbered, repeated) take
+    the numbered path."""
+    rng = np.random.default_rng(seed)
+    lists = [["a"], ["b"], ["a", "b"], ["b", "a"], ["c"], ["a", "c"], ["c", "a", "b"], []]
+    for case in range(40):
+        k = int(rng.integers(1, 6))
+        old_p = [lists[i] for i in rng.permutation(len(lists))[:k]]
+        new_p = old_p + [p for p in lists if p not in old_p][: int(rng.integers(0, 3))]
+        if case % 4 == 1:  # renumbered: not a prefix
+            new_p = new_p[::-1]
+        if case % 4 == 2:  # a list twice
+            new_p = [*new_p, new_p[0]]
+        n = 50
+        a = SimpleNamespace(patterns=old_p, pattern_of=rng.integers(0, len(old_p), n))
+        pb = a.pattern_of.copy()
+        if case % 4 == 1:  # the same lists under the reversed numbering
+            pb = len(new_p) - 1 - pb
+        at = np.sort(rng.choice(n, int(rng.integers(0, n)), replace=False)).astype(np.int64)
+        moved = at[rng.random(at.size) < 0.4]
+        pb[moved] = rng.integers(0, len(new_p), moved.size)
+        b = SimpleNamespace(patterns=new_p, pattern_of=pb)
+        got = _rewritten_changes(a, b, at)
+        pa_at, pb_at = a.pattern_of[at], b.pattern_of[at]
+        assert got == _coded_changes(a, b, pa_at, pb_at)
+        want = (
+            sum(old_p[i] != new_p[j] for i, j in zip(pa_at, pb_at, strict=True)),
+            sum(set(old_p[i]) != set(new_p[j]) for i, j in zip(pa_at, pb_at, strict=True)),
+        )
+        assert got == want

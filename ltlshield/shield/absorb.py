@@ -629,7 +629,9 @@ def retable(
         redo = np.zeros(n, dtype=bool)
         redo[decide_on] = True
     decision, decided = decide_update(rule, base, Q, state.action_mask, redo)
-    states = decided if redo is held.states else np.flatnonzero(held.states)
+    states = decided
+    if redo is not held.states:  # (nonzero: flatnonzero's wrappers cost more, cold)
+        states = held.states.nonzero()[0].astype(np.int64, copy=False)
     arrays = table_update(base, product.mdp, product, Q, decision, states)
     assert state.reverse is not None
     if held.shielded.shape[0] == n and held.grown.shape[0] == n:

@@ -84,15 +84,32 @@ def _same_states(a: Any, b: Any) -> bool:
 
 def _rewritten_changes(a: Any, b: Any, at: np.ndarray) -> tuple[int, int]:
     """``table_changes`` of two tables over the same product states (the same arrays)
-    that differ at most at the states ``at``."""
+    that differ at most at the states ``at``. When ``b``'s ranked lists extend ``a``'s
+    (``table_update`` numbers new lists after the previous ones) and are distinct, a state's
+    list changed iff its pattern index did: only those states' sets are compared."""
+    pa = np.asarray(a.pattern_of, dtype=np.int64)[at]
+    pb = np.asarray(b.pattern_of, dtype=np.int64)[at]
+    old, new = a.patterns, b.patterns
+    if len(new) < len(old) or new[: len(old)] != old or len({tuple(p) for p in new}) < len(new):
+        return _coded_changes(a, b, pa, pb)
+    moved = (pa != pb).nonzero()[0]  # (flatnonzero: its wrappers cost more, cold)
+    if not moved.size:
+        return 0, 0
+    sets: dict[frozenset[str], int] = {}
+    as_set = np.array([sets.setdefault(frozenset(p), len(sets)) for p in new], np.int64)
+    return int(moved.size), int(np.count_nonzero(as_set[pa[moved]] != as_set[pb[moved]]))
+
+
+def _coded_changes(a: Any, b: Any, pa: np.ndarray, pb: np.ndarray) -> tuple[int, int]:
+    """``_rewritten_changes`` of the pattern indexes ``pa`` / ``pb`` (of ``a`` / ``b``) by
+    numbering both tables' ranked lists and sets."""
     ids: dict[tuple[str, ...], int] = {}
     sets: dict[frozenset[str], int] = {}
     codes = []
-    for t in (a, b):
+    for t, of in ((a, pa), (b, pb)):
         ranked = np.array([ids.setdefault(tuple(p), len(ids)) for p in t.patterns], np.int64)
         as_set = np.array([sets.setdefault(frozenset(p), len(sets)) for p in t.patterns],
                           np.int64)  # fmt: skip
-        of = np.asarray(t.pattern_of, dtype=np.int64)[at]
         codes.append((ranked[of], as_set[of]))
     (ranked_a, set_a), (ranked_b, set_b) = codes
     return int(np.count_nonzero(ranked_a != ranked_b)), int(np.count_nonzero(set_a != set_b))

@@ -98,7 +98,8 @@ class OnlineRetabling(OnlineSaving):
         if got is None:
             return False
         new, rewritten = got
-        at = self._pending.with_rows(fresh)  # (sorted; _set_table clears the marks)
+        self._pending.add(fresh)
+        at = self._pending.take()  # (sorted, distinct; the marks cleared, as _set_table does)
         retabled = self._retabled  # (the state's counts: still the last run's)
         changed, decisions = table_changes(old, new, rewritten)
         self._set_table(new, at)
