@@ -36,6 +36,8 @@
  *   fallback on the recomputed states) in one call, for the max-risk and threshold rules;
  *   `key_codes`: table_update's pattern numbers from table_rows' keys (new lists numbered
  *   in key order) written into the pattern index in one call.
+ * - `pattern_changes`: online_diff.table_changes of a re-tabled table (the states whose
+ *   pattern number / set changed) in one call.
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before
  * it is used (ValueError, never a crash); the loops run without the GIL.
@@ -1903,6 +1905,54 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ pattern_changes */
+static const char pattern_changes_doc[] =
+    "pattern_changes(old_of, new_of, states, set_code) -> (changed, decisions)\n\n"
+    "online_diff.table_changes of a re-tabled table in one call: over states (int, each\n"
+    "below len(old_of) and len(new_of)) the count of those whose pattern number differs\n"
+    "(old_of, new_of: int, the old and new tables' pattern index, numbered alike) and of\n"
+    "those whose patterns' set codes (set_code: int, one per pattern) differ.  A state or\n"
+    "a pattern number out of range is a ValueError (nothing counted).";
+
+static PyObject *pattern_changes(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[4];
+    if (!PyArg_ParseTuple(args, "OOOO", &o[0], &o[1], &o[2], &o[3])) return NULL;
+    Buf old_of = {0}, new_of = {0}, states = {0}, codes = {0};
+    Arg arrays[] = {
+        {o[0], &old_of, 'i', 0, "old_of"}, {o[1], &new_of, 'i', 0, "new_of"},
+        {o[2], &states, 'i', 0, "states"}, {o[3], &codes, 'i', 0, "set_code"},
+    };
+    PyObject *result = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t k = len_of(&states), m = len_of(&codes);
+    int64_t n = len_of(&old_of) < len_of(&new_of) ? len_of(&old_of) : len_of(&new_of);
+    if (all_below(&states, n, "pattern_changes", "state")) goto done;
+    Py_ssize_t changed = 0, decisions = 0;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < k; i++) {
+        Py_ssize_t s = (Py_ssize_t)at(&states, i);
+        int64_t a = at(&old_of, s), b = at(&new_of, s);
+        if (a == b) continue;
+        if (a < 0 || a >= m || b < 0 || b >= m) {
+            bad = 1;
+            break;
+        }
+        changed++;
+        decisions += at(&codes, (Py_ssize_t)a) != at(&codes, (Py_ssize_t)b);
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, "pattern_changes: a pattern number is out of range");
+        goto done;
+    }
+    result = Py_BuildValue("(nn)", changed, decisions);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 /* ------------------------------------------------------------------ data_start */
 static const char data_start_doc[] =
     "data_start(array) -> int\n\n"
@@ -1937,6 +1987,7 @@ static PyMethodDef methods[] = {
     {"table_rows", table_rows, METH_VARARGS, table_rows_doc},
     {"decide_rows", decide_rows, METH_VARARGS, decide_rows_doc},
     {"key_codes", key_codes, METH_VARARGS, key_codes_doc},
+    {"pattern_changes", pattern_changes, METH_VARARGS, pattern_changes_doc},
     {"data_start", data_start, METH_O, data_start_doc},
     {NULL, NULL, 0, NULL},
 };

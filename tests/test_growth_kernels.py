@@ -375,3 +375,43 @@ def test_appended_follows_native_disabled() -> None:
         assert with_kernel[1][1] and not with_kernel[2][1] and with_kernel[3] == ([0], True)
     finally:
         ap._KERNEL[:] = kept
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_pattern_changes_counts_as_numpy_and_checks_its_input(seed: int) -> None:
+    """``_growth.pattern_changes`` (online_diff's re-tabled diff) counts the states whose
+    pattern number and whose set code differ, as numpy does, for int32 and int64 input;
+    states or pattern numbers out of range and bad kinds are refused, never a crash."""
+    assert _g is not None
+    rng = np.random.default_rng(seed)
+    for _ in range(50):
+        m, n = int(rng.integers(1, 12)), int(rng.integers(1, 60))
+        codes = rng.integers(0, m, m)
+        old_of, new_of = rng.integers(0, m, n), rng.integers(0, m, n + int(rng.integers(0, 5)))
+        new_of[: n // 2] = old_of[: n // 2]
+        at = rng.choice(n, int(rng.integers(0, n + 1)), replace=False)
+        pa, pb = old_of[at], new_of[at]
+        want = (int((pa != pb).sum()), int((codes[pa] != codes[pb]).sum()))
+        assert _g.pattern_changes(old_of, new_of, at, codes) == want
+        small = [x.astype(np.int32) for x in (old_of, new_of, at, codes)]
+        assert _g.pattern_changes(*small) == want
+    one = np.zeros(3, dtype=np.int64)
+    for args in (
+        (one, one, np.array([3]), one),  # a state past old_of
+        (one, one[:2], np.array([2]), one),  # a state past new_of
+        (one, one, np.array([-1]), one),
+        (one, np.array([0, 0, 5]), np.array([2]), one),  # a pattern number past set_code
+        (np.array([0, 0, -1]), one, np.array([2]), one),
+    ):
+        with pytest.raises(ValueError):
+            _g.pattern_changes(*args)
+    for args in (
+        (one.astype(float), one, one, one),
+        (one.reshape(1, 3), one, one, one),
+        (one, one, [0], one),
+        (one, one, one, one.astype(bool)),
+    ):
+        with pytest.raises(TypeError):
+            _g.pattern_changes(*args)
+    with pytest.raises(TypeError):
+        _g.pattern_changes(one, one, one)

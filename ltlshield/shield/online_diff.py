@@ -16,6 +16,7 @@ import numpy as np
 
 from ltlshield.mdp.space import states_extend
 from ltlshield.shield.runtime import ShieldTable
+from ltlshield.solve.native import growth
 
 __all__ = ["table_changes"]
 
@@ -86,17 +87,20 @@ def _rewritten_changes(a: Any, b: Any, at: np.ndarray) -> tuple[int, int]:
     """``table_changes`` of two tables over the same product states (the same arrays)
     that differ at most at the states ``at``. When ``b``'s ranked lists extend ``a``'s
     (``table_update`` numbers new lists after the previous ones) and are distinct, a state's
-    list changed iff its pattern index did: only those states' sets are compared."""
-    pa = np.asarray(a.pattern_of, dtype=np.int64)[at]
-    pb = np.asarray(b.pattern_of, dtype=np.int64)[at]
+    list changed iff its pattern index did: only those states' sets are compared (one
+    ``_growth.pattern_changes`` call when compiled)."""
     old, new = a.patterns, b.patterns
+    of_a, of_b = np.asarray(a.pattern_of), np.asarray(b.pattern_of)
     if len(new) < len(old) or new[: len(old)] != old or len({tuple(p) for p in new}) < len(new):
-        return _coded_changes(a, b, pa, pb)
-    moved = (pa != pb).nonzero()[0]  # (flatnonzero: its wrappers cost more, cold)
-    if not moved.size:
-        return 0, 0
+        return _coded_changes(a, b, of_a[at].astype(np.int64), of_b[at].astype(np.int64))
     sets: dict[frozenset[str], int] = {}
     as_set = np.array([sets.setdefault(frozenset(p), len(sets)) for p in new], np.int64)
+    kernel = growth()
+    if kernel is not None and of_a.dtype == of_b.dtype == at.dtype == np.int64:
+        changed, decisions = kernel.pattern_changes(of_a, of_b, at, as_set)
+        return int(changed), int(decisions)
+    pa, pb = of_a[at], of_b[at]
+    moved = (pa != pb).nonzero()[0]  # (flatnonzero: its wrappers cost more, cold)
     return int(moved.size), int(np.count_nonzero(as_set[pa[moved]] != as_set[pb[moved]]))
 
 
