@@ -48,6 +48,8 @@
  *                   (the skip test's row estimates, online_arrays.EstimateWork);
  *   prior_rows      the prior's pseudo-counts of some rows read from their dicts as
  *                   canonical COO arrays (online_arrays.prior_arrays; holds the GIL);
+ *   take_marks      the marked rows of a row-mark array, its marks cleared (RowMarks.take);
+ *   put_marks       rows marked in a row-mark array (RowMarks.add);
  *
  * Only the Python buffer protocol is used (no numpy C API).  Every index is checked before it
  * is used (ValueError, never a crash); the loops run without the GIL.
@@ -3973,6 +3975,125 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ take_marks, put_marks */
+
+static const char take_marks_doc[] =
+    "take_marks(marks) -> bytearray\n\n"
+    "The marked rows of a row-mark array (shield/rowmarks.RowMarks: marks a writable bytes-like\n"
+    "object, one byte per row, non-zero = marked), ascending, as the int64 items of a new\n"
+    "bytearray, and every mark cleared: RowMarks.take by one pass over the bytes, eight at a\n"
+    "time (the skip test takes the rows recorded since the last one, ~250 of ~23 000, at every\n"
+    "test).  What nonzero() and clearing those bytes give.  A marks object that is not a\n"
+    "writable one-byte buffer is a TypeError.";
+
+/* Bit 8b of the result set where byte b of the word is non-zero (the others clear). */
+static inline uint64_t marked_bytes(uint64_t word) {
+    word |= word >> 4;
+    word |= word >> 2;
+    word |= word >> 1;
+    return word & 0x0101010101010101ULL;
+}
+
+/* take_marks' rows, kept between calls (the GIL is held throughout: one caller at a time). */
+static int64_t *marks_scratch = NULL;
+static Py_ssize_t marks_room = 0;
+
+/* Row i appended to the scratch (grown by doubling); -1 when out of memory. */
+static inline int push_mark(Py_ssize_t *k, Py_ssize_t i) {
+    if (*k >= marks_room) {
+        Py_ssize_t room = marks_room ? 2 * marks_room : 1024;
+        int64_t *grown = realloc(marks_scratch, (size_t)room * sizeof(int64_t));
+        if (!grown) return -1;
+        marks_scratch = grown;
+        marks_room = room;
+    }
+    marks_scratch[(*k)++] = i;
+    return 0;
+}
+
+/* The marked bytes of the word at p + i (eight bytes) appended as rows and cleared. */
+static inline int take_word(unsigned char *p, Py_ssize_t i, Py_ssize_t *k) {
+    uint64_t word;
+    memcpy(&word, p + i, 8);
+    if (!word) return 0;
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    /* (byte b of the word is its bits 8b..8b+7: the lowest set bit first, ascending) */
+    for (uint64_t bits = marked_bytes(word); bits; bits &= bits - 1)
+        if (push_mark(k, i + (__builtin_ctzll(bits) >> 3))) return -1;
+#else
+    for (int b = 0; b < 8; b++)
+        if (p[i + b] && push_mark(k, i + b)) return -1;
+#endif
+    memset(p + i, 0, 8);
+    return 0;
+}
+
+static PyObject *take_marks(PyObject *self, PyObject *arg) {
+    (void)self;
+    Buf m = {0};
+    if (get(arg, &m, 'b', 1, "marks")) return NULL;
+    unsigned char *p = m.view.buf;
+    Py_ssize_t n = m.view.len, k = 0, i = 0;
+    int bad = 0;
+    for (; i + 32 <= n && !bad; i += 32) { /* (32 bytes at a time where none is marked) */
+        uint64_t w[4];
+        memcpy(w, p + i, 32);
+        if (!(w[0] | w[1] | w[2] | w[3])) continue;
+        for (int b = 0; b < 32 && !bad; b += 8) bad = take_word(p, i + b, &k);
+    }
+    for (; i + 8 <= n && !bad; i += 8) bad = take_word(p, i, &k);
+    for (; i < n && !bad; i++)
+        if (p[i]) {
+            bad = push_mark(&k, i);
+            p[i] = 0;
+        }
+    PyObject *out = bad ? NULL : PyByteArray_FromStringAndSize((const char *)marks_scratch, k * 8);
+    if (!out) /* (out of memory: the rows taken so far marked again, nothing lost) */
+        for (Py_ssize_t e = 0; e < k; e++) p[marks_scratch[e]] = 1;
+    release(&m);
+    if (bad) PyErr_NoMemory();
+    return out;
+}
+
+static const char put_marks_doc[] =
+    "put_marks(marks, rows) -> None\n\n"
+    "marks[r] = 1 for every r of rows (int32 or int64, any order, repeats allowed; marks a\n"
+    "writable one-byte buffer): RowMarks.add by one call.  Every row is checked before any is\n"
+    "marked: a negative row is a ValueError, one at or past len(marks) an IndexError (the\n"
+    "caller grows the marks and calls again), a bad buffer a TypeError.";
+
+static PyObject *put_marks(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[2];
+    if (!PyArg_ParseTuple(args, "OO", &o[0], &o[1])) return NULL;
+    Buf m = {0}, rows = {0};
+    Arg arrays[] = {{o[0], &m, 'b', 1, "marks"}, {o[1], &rows, 'i', 0, "rows"}};
+    PyObject *result = NULL;
+    if (get_all(arrays, N_ARGS(arrays))) goto done;
+    Py_ssize_t k = len_of(&rows), n = m.view.len;
+    int64_t low = 0, high = -1;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        int64_t r = at(&rows, i);
+        if (r < low) low = r;
+        if (r > high) high = r;
+    }
+    if (low < 0) {
+        PyErr_SetString(PyExc_ValueError, "put_marks: a negative row");
+        goto done;
+    }
+    if (high >= n) {
+        PyErr_SetString(PyExc_IndexError, "put_marks: a row past the marks");
+        goto done;
+    }
+    unsigned char *p = m.view.buf;
+    for (Py_ssize_t i = 0; i < k; i++) p[at(&rows, i)] = 1;
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    release_all(arrays, N_ARGS(arrays));
+    return result;
+}
+
 /* ------------------------------------------------------------------ estimate_pairs */
 
 static const char estimate_pairs_doc[] =
@@ -4549,6 +4670,8 @@ static PyMethodDef methods[] = {
     {"row_sums", row_sums, METH_VARARGS, row_sums_doc},
     {"list_put", list_put, METH_VARARGS, list_put_doc},
     {"estimate_pairs", estimate_pairs, METH_VARARGS, estimate_pairs_doc},
+    {"take_marks", take_marks, METH_O, take_marks_doc},
+    {"put_marks", put_marks, METH_VARARGS, put_marks_doc},
     {"prior_rows", prior_rows, METH_VARARGS, prior_rows_doc},
     {"gap_compact", gap_compact, METH_VARARGS, gap_compact_doc},
     {NULL, NULL, 0, NULL},

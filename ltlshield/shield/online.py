@@ -351,8 +351,8 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         ``_dirty``'s marks are taken (every caller skips or installs a table next), with the
         store's rows added (stale by ``_pull_changes`` already); recorded rows need no stale
         mark while ``record`` keeps their pairs (``_obs_new``)."""
-        self._pull_changes()  # (not read while record made every change: _pull_changes)
-        self._store_mark = self._mark_now()
+        # (not read while record made every change: _pull_changes)
+        self._store_mark = self._pull_changes()
         rows = self._dirty.take()
         if self._popped:
             rows = online_base.joined(rows, self._popped)

@@ -332,6 +332,14 @@ def _empty_triple(room: int) -> Groups:
     return np.empty(room, np.int64), np.empty(room, np.int64), np.empty(room)
 
 
+def _with_views(bufs: Groups) -> tuple[Groups, Groups]:
+    """``bufs`` and read-only views of them (their slices are read-only too)."""
+    views = tuple(x.view() for x in bufs)
+    for x in views:
+        x.flags.writeable = False
+    return bufs, (views[0], views[1], views[2])
+
+
 def group_pairs(groups: Groups, pairs: list[int], start: int) -> Groups:
     """The recorded pairs grouped: ``groups`` (row int64, successor int64, count float64;
     canonical: sorted by (row, successor), no pair twice) with the flat (row, successor)
@@ -428,15 +436,16 @@ class EstimateWork:
     MiniGrid steps).
 
     The groups go into two buffer triples in turn (the new ones are written while the old
-    ones are read): the groups handed out are read-only views that stay valid until the
-    second ``estimate`` after them (the online model keeps only the newest, in
-    ``_obs_groups``). The estimates are copied out of their work arrays (a ``NewRows`` may
-    outlive the next test)."""
+    ones are read): the groups handed out are slices of read-only views of them, made once
+    per buffer (no flags set per test), that stay valid until the second ``estimate`` after
+    them (the online model keeps only the newest, in ``_obs_groups``). The estimates are
+    copied out of their work arrays (a ``NewRows`` may outlive the next test)."""
 
     __slots__ = ("_est", "_groups", "_side")
 
     def __init__(self) -> None:
-        self._groups: list[Groups | None] = [None, None]
+        # per side: (the kernel's output buffers, read-only views of them)
+        self._groups: list[tuple[Groups, Groups] | None] = [None, None]
         self._side = 0
         self._est: Groups = _empty_triple(1024)
 
@@ -457,15 +466,13 @@ class EstimateWork:
         groups, start = kept[2], kept[1]
         need = groups[0].size + (len(pairs) - start) // 2
         side = 1 - self._side  # (the current groups may lie in the other triple)
-        bufs = self._groups[side]
-        if bufs is None or bufs[0].size < need:
-            bufs = self._groups[side] = _empty_triple(max(2 * need, 1024))
-        est = self._est
+        kept_bufs = self._groups[side]
+        if kept_bufs is None or kept_bufs[0][0].size < need:
+            kept_bufs = self._groups[side] = _with_views(_empty_triple(max(2 * need, 1024)))
+        (bufs, views), est = kept_bufs, self._est
         m, k = kernel.estimate_pairs(*prior, *observed, *groups, pairs, start, want, *bufs, *est)
         self._side = side
-        merged = (bufs[0][:m], bufs[1][:m], bufs[2][:m])
-        for x in merged:
-            x.flags.writeable = False
+        merged = (views[0][:m], views[1][:m], views[2][:m])  # (read-only: the views')
         if k < 0:  # (more entries than room: grown for the next tests, this one estimated apart)
             self._est = _empty_triple(max(2 * -k, 2 * est[0].size))
             new = grouped_estimates(want, prior, observed, merged, n)

@@ -340,19 +340,20 @@ class OnlineModel:
 
     # ------------------------------------------------------------------ kept arrays
 
-    def _pull_changes(self) -> None:
+    def _pull_changes(self) -> tuple[Any, int] | None:
         """Move the rows the store reports changed into the rows to re-read and the rows a
         synthesis takes (``_popped``), learning states they name. Not while every change of a
         plain ``CellCounts`` since its report was last read came through ``record``
         (``_store_mark``): the report then names rows ``_dirty`` had, and is left to grow
         (up to one key per row) instead of being emptied at every test (freeing its ~250
-        fresh ``(s, a)`` tuples, ~25 µs cold); once the mark breaks it is read in full."""
+        fresh ``(s, a)`` tuples, ~25 µs cold); once the mark breaks it is read in full.
+        Returns ``_mark_now()`` (the same after the read: it moves only with the counts)."""
         mark = self._mark_now()
         if mark is not None and mark == self._store_mark:
-            return
+            return mark
         changed = self.store.pop_changed()
         if not changed:
-            return
+            return mark
         n_a, a_index, s_index = self._n_actions, self._a_index, self._s_index
         rows = []
         for s1, a1 in changed:
@@ -364,6 +365,7 @@ class OnlineModel:
                 rows.append(i * n_a + ai)
         self._popped.update(rows)
         self._obs_stale.update(rows)
+        return mark
 
     def _observed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The observations as canonical COO (row int64, successor int32, weight float64),
@@ -371,9 +373,9 @@ class OnlineModel:
         while the mark holds (``_mark_now``) the pairs ``record`` kept are added instead."""
         from ltlshield.mdp.counts import canonical_coo
 
-        self._pull_changes()
+        mark = self._pull_changes()
         new = self._obs_new
-        if new is not None and self._obs is not None and self._obs_mark == self._mark_now():
+        if new is not None and self._obs is not None and self._obs_mark == mark:
             self._obs_stale = set()  # (their data: in the arrays or in ``new``)
             if not new:
                 return self._obs
@@ -385,7 +387,7 @@ class OnlineModel:
             return self._keep_observed(r, j, w, c)
         stale = self._obs_stale.union(self._dirty.rows().tolist())
         stale.update(new[::2] if new else ())
-        self._obs_stale, self._obs_mark = set(), self._mark_now()  # (pairs from now on)
+        self._obs_stale, self._obs_mark = set(), mark  # (pairs from now on)
         self._obs_new = None if self._obs_mark is None else []
         if self._obs is not None and not stale:
             return self._obs
@@ -428,8 +430,8 @@ class OnlineModel:
         arrays (``_recorded_rows``' condition, without its grouping)."""
         if self._obs_new is None or self._obs is None or not want.size:
             return False
-        self._pull_changes()  # (keeps the rows a synthesis takes; the report is mostly empty)
-        return self._obs_mark == self._mark_now()
+        # (keeps the rows a synthesis takes; the report is mostly empty)
+        return self._obs_mark == self._pull_changes()
 
     def _recorded_rows(self, want: np.ndarray) -> Groups | None:
         """The pairs not folded in yet, grouped (``_groups``): with the kept arrays they give

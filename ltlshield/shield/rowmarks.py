@@ -10,12 +10,18 @@ table (``sorted_rows``: 0.13-0.6 ms in-run at 300 000 MiniGrid steps). Marks are
 ``bytearray`` (``record``'s ``marks[r] = 1`` costs what ``set.add`` does) read by one
 ``flatnonzero`` over the rows (a sequential pass over ~23 KB there), sorted as
 ``sorted_rows`` gave them. numpy views of the bytes are made per call and never kept, so
-the array can grow in place (``fit``).
+the array can grow in place (``fit``). With the compiled kernels (solve/native.py:
+``online``) ``take`` and ``add`` are one call each (``_online.take_marks``: the bytes read
+eight at a time, the rows written to a new bytearray; ``put_marks``), the same rows: the
+numpy calls' frombuffer, nonzero, cast and fancy writes cost ~23 and ~10 µs per skip test
+in-run at 300 000 MiniGrid steps (6 and 1.7 µs hot).
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from ltlshield.solve.native import online
 
 __all__ = ["RowMarks"]
 
@@ -43,8 +49,12 @@ class RowMarks:
         """Mark ``rows`` (int64, each >= 0; any order, repeats allowed)."""
         if not rows.size:
             return
+        kernel = online()
         try:  # (no max() first: the rows are below len(marks) but after growth)
-            np.frombuffer(self.marks, dtype=bool)[rows] = True
+            if kernel is not None:
+                kernel.put_marks(self.marks, rows)
+            else:
+                np.frombuffer(self.marks, dtype=bool)[rows] = True
         except IndexError:
             self.fit(int(rows.max()) + 1)
             np.frombuffer(self.marks, dtype=bool)[rows] = True
@@ -56,6 +66,9 @@ class RowMarks:
 
     def take(self) -> np.ndarray:
         """``rows()``, then none marked."""
+        kernel = online()
+        if kernel is not None:
+            return np.frombuffer(kernel.take_marks(self.marks), dtype=np.int64)
         view = np.frombuffer(self.marks, dtype=bool)
         at = view.nonzero()[0].astype(np.int64, copy=False)
         if at.size:
