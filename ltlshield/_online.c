@@ -2957,6 +2957,10 @@ static void radix_sort_varying(uint64_t *keys, uint64_t *tmp, Py_ssize_t n) {
 static int read_pairs(PyObject *list, Py_ssize_t start, Py_ssize_t nt, Pair *t, const char *who) {
     int narrow = 1;
     for (Py_ssize_t q = 0; q < nt; q++) {
+        if (q + 8 < nt) { /* (the items' objects, cold after the steps that made them) */
+            __builtin_prefetch(PyList_GET_ITEM(list, start + 2 * (q + 8)));
+            __builtin_prefetch(PyList_GET_ITEM(list, start + 2 * (q + 8) + 1));
+        }
         PyObject *a = PyList_GET_ITEM(list, start + 2 * q), *b = PyList_GET_ITEM(list, start + 2 * q + 1);
         long long x = PyLong_Check(a) ? PyLong_AsLongLong(a) : -1;
         long long y = PyLong_Check(b) ? PyLong_AsLongLong(b) : -1;
