@@ -60,7 +60,11 @@ def distinct(values: np.ndarray) -> np.ndarray:
     """Sorted distinct values (sort-based: faster than numpy's hashing ``unique`` here)."""
     if values.size < 2:
         return values
-    values = np.sort(values)
+    return _without_repeats(np.sort(values))
+
+
+def _without_repeats(values: np.ndarray) -> np.ndarray:
+    """``values`` (sorted, at least two) with each run of equal values kept once."""
     return values[np.concatenate(([True], values[1:] != values[:-1]))]
 
 
@@ -73,7 +77,7 @@ def union_sorted(pieces: Sequence[np.ndarray]) -> np.ndarray:
     if values.size < 2:
         return values
     values.sort(kind="stable")
-    return values[np.concatenate(([True], values[1:] != values[:-1]))]
+    return _without_repeats(values)
 
 
 def member(values: np.ndarray, among: np.ndarray) -> np.ndarray:

@@ -334,10 +334,8 @@ def _empty_triple(room: int) -> Groups:
 
 def _with_views(bufs: Groups) -> tuple[Groups, Groups]:
     """``bufs`` and read-only views of them (their slices are read-only too)."""
-    views = tuple(x.view() for x in bufs)
-    for x in views:
-        x.flags.writeable = False
-    return bufs, (views[0], views[1], views[2])
+    read_only = online_base.read_only
+    return bufs, (read_only(bufs[0].view()), read_only(bufs[1].view()), read_only(bufs[2].view()))
 
 
 def group_pairs(groups: Groups, pairs: list[int], start: int) -> Groups:

@@ -32,6 +32,7 @@ __all__ = [
     "NO_PROB",
     "NO_ROWS",
     "joined",
+    "read_only",
     "rebase",
     "restore",
     "row_totals",
@@ -49,17 +50,17 @@ def sorted_rows(rows: set[int]) -> np.ndarray:
     return at
 
 
-def _read_only(array: np.ndarray) -> np.ndarray:
-    """``array``, made read-only: the empties below are shared, so none may be written."""
+def read_only(array: np.ndarray) -> np.ndarray:
+    """``array``, made read-only (the shared empties below; buffers handed out as views)."""
     array.flags.writeable = False
     return array
 
 
 # The online path's shared empties (read-only): no rows (int64), no marks (bool), no
 # probabilities (float64), no (row, successor, count) groups, no (source, target) edges
-NO_ROWS = _read_only(np.zeros(0, dtype=np.int64))
-NO_MASK = _read_only(np.zeros(0, dtype=bool))
-NO_PROB = _read_only(np.zeros(0, dtype=np.float64))
+NO_ROWS = read_only(np.zeros(0, dtype=np.int64))
+NO_MASK = read_only(np.zeros(0, dtype=bool))
+NO_PROB = read_only(np.zeros(0, dtype=np.float64))
 EMPTY_GROUPS = (NO_ROWS, NO_ROWS, NO_PROB)
 NO_EDGES = (NO_ROWS, NO_ROWS)
 
