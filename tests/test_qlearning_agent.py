@@ -60,3 +60,26 @@ def test_bad_parameters_are_refused():
         QParams(alpha=0.0)
     with pytest.raises(ValueError):
         QParams(epsilon=1.5)
+
+
+def test_load_q_refuses_what_save_did_not_write(tmp_path):
+    """No traceback for a file that is not a saved Q table: a one-line FormatError naming it."""
+    from ltlshield.errors import FormatError
+
+    bad = {
+        "missing.npz": None,
+        "text.npz": b"not a zip",
+        "truncated.npz": b"PK\x03\x04garbage",
+    }
+    for name, content in bad.items():
+        if content is not None:
+            (tmp_path / name).write_bytes(content)
+    np.savez(tmp_path / "noq.npz", r=np.zeros(3))
+    np.savez(tmp_path / "flat.npz", q=np.zeros(3))
+    np.savez(tmp_path / "words.npz", q=np.array([["a", "b"]]))
+    np.save(tmp_path / "plain.npy", np.zeros((2, 2)))
+    names = [*bad, "noq.npz", "flat.npz", "words.npz", "plain.npy"]
+    for name in names:
+        with pytest.raises(FormatError, match=name.replace(".", r"\.")) as err:
+            load_q(tmp_path / name)
+        assert "\n" not in str(err.value)

@@ -12,10 +12,13 @@ import io
 import itertools
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from ltlshield.atomic import write_bytes_atomic
+from ltlshield.errors import FormatError
+from ltlshield.mdp.counts_npz import read_arrays
 
 _BATCH = 4096
 
@@ -113,6 +116,12 @@ class QLearner:
 
 
 def load_q(path: str | os.PathLike[str]) -> np.ndarray:
-    """The Q table saved by ``QLearner.save`` (no pickle)."""
-    with np.load(path, allow_pickle=False) as data:
-        return np.asarray(data["q"], dtype=np.float64)
+    """The Q table saved by ``QLearner.save`` (no pickle); a FormatError (a ValueError) with
+    the file's name when it is not one."""
+    src = os.fspath(path)
+    q = read_arrays(Path(src), ("q",)).get("q")
+    if q is None:
+        raise FormatError(f"{src}: $: missing array 'q' (not saved by QLearner.save)")
+    if q.ndim != 2 or q.dtype.kind not in "iuf":
+        raise FormatError(f"{src}: $.q: expected a 2-d numeric array, got {q.dtype.str} {q.shape}")
+    return np.asarray(q, dtype=np.float64)

@@ -94,8 +94,9 @@ def _read_member(z: zipfile.ZipFile, info: zipfile.ZipInfo, src: str) -> np.ndar
     return arr.reshape(shape, order="F" if fortran else "C")
 
 
-def _load_members(path: Path, src: str) -> dict[str, np.ndarray]:
-    """The arrays of an .npz archive, with sizes checked from the zip directory first."""
+def _load_members(path: Path, src: str, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The arrays ``names`` of an .npz archive, with sizes checked from the zip directory
+    first."""
     with zipfile.ZipFile(path) as z:
         infos = z.infolist()
         total = sum(info.file_size for info in infos)
@@ -110,19 +111,22 @@ def _load_members(path: Path, src: str) -> dict[str, np.ndarray]:
                 raise FormatError(f"{src}: member {info.filename!r} is not a numpy array (.npy)")
             if info.flag_bits & 0x1:  # (zipfile would raise RuntimeError: password required)
                 raise FormatError(f"{src}: member {info.filename!r} is encrypted (not a .npz)")
-            if info.filename[:-4] in ARRAYS:
+            if info.filename[:-4] in names:
                 data[info.filename[:-4]] = _read_member(z, info, src)
         return data
 
 
-def _open_archive(path: Path, src: str) -> dict[str, np.ndarray]:
-    """The archive's known arrays, or a FormatError saying why the file is not a .npz."""
+def read_arrays(path: Path, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The arrays ``names`` that the .npz archive at ``path`` holds (no pickle, sizes checked
+    before reading), or a FormatError saying why the file is not a .npz; a missing name is
+    the caller's to report."""
+    src = str(path)
     try:
         with open(path, "rb") as handle:
             magic = handle.read(4)
         if magic != b"PK\x03\x04":  # np.load would try a .npy array or a pickle instead
             raise FormatError(f"{src}: not a .npz archive (a zip file of numpy arrays)")
-        return _load_members(path, src)
+        return _load_members(path, src, names)
     except FormatError:
         raise
     except FileNotFoundError:
@@ -141,7 +145,7 @@ def _open_archive(path: Path, src: str) -> dict[str, np.ndarray]:
 def read_npz(path: Path) -> Counts:
     """Load and validate a ``.npz`` counts archive."""
     src = str(path)
-    data = _open_archive(path, src)
+    data = read_arrays(path, ARRAYS)
     for k in ARRAYS:
         if k not in data:
             raise FormatError(f"{src}: $: missing array {k!r}")
