@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ltlshield.errors import RuntimeShieldError
 from ltlshield.mdp.generate import random_mdp
 from ltlshield.shield import entries
 from ltlshield.shield.entries import label_index_from_codes
@@ -256,3 +257,44 @@ def test_a_table_over_the_same_arrays_shares_the_row_indexes() -> None:
     other = _table(6)
     assert other._lazy._index is not table._lazy._index
     assert all(index is None for index in other._lazy._index)
+
+
+@pytest.mark.parametrize("seeds", [(7, 7), (7, 8)])
+def test_entries_carried_from_an_earlier_table_equal_a_lookup(seeds: tuple[int, int]) -> None:
+    """``carried`` (a rebind's lookup by the earlier table's product index) compiles only the
+    entry a lookup finds: the same (state, q), or nothing when the earlier index is not built,
+    names another state there, or (state, q) is not covered; a rebind lands on the same entry."""
+    old = _table(seeds[0])
+    new = ShieldTable.from_dict(_table(seeds[1]).to_dict())  # (its own arrays: no shared index)
+    names = [name for row in old.entries for name in row] + ["not a state"]
+    fresh = new._lazy
+    assert not any(fresh.carried(0, name, old._lazy) for name in names)  # old index not built
+    old.build_index()
+    for q in (-1, 0, 1, len(new.entries)):
+        for name in names:
+            want = ShieldTable.from_dict(new.to_dict())._lazy.get(q, name) if 0 <= q < len(
+                new.entries) else None  # fmt: skip
+            done = fresh.carried(q, name, old._lazy)
+            assert done <= (want is not None)
+            if done:
+                assert want is not None
+                got = fresh.caches[q][name]
+                assert (
+                    got[:2] == want[:2] and list(got[2]) == list(want[2]) and got[3:5] == want[3:5]
+                )
+                np.testing.assert_array_equal(got[5], want[5])
+                assert got[6] == want[6]
+    entries._SHARED.clear()  # (a table over the same arrays, the same product order:
+    same = ShieldTable(old.data, old.to_dict())._lazy  # every covered entry carried)
+    assert same._index is not old._lazy._index
+    assert all(
+        same.carried(q, name, old._lazy) for q, row in enumerate(old.entries) for name in row
+    )
+    assert sum(map(len, same.caches)) == old.n_product_states
+    cursor = old.cursor()
+    state, q = cursor.state, cursor.q
+    cursor.rebind(new)
+    assert (cursor.state, cursor.q) == (state, q) and cursor.table is new
+    with pytest.raises(RuntimeShieldError):
+        cursor.rebind(old, q=len(old.entries))
+    assert cursor.table is new

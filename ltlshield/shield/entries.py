@@ -281,6 +281,24 @@ class LazyEntries:
         self.caches[q][name] = entry
         return entry
 
+    def carried(self, q: int, name: str, other: LazyEntries) -> bool:
+        """Compile the entry of (name, q) into ``caches[q]`` from the product index an earlier
+        table's entries (``other``) have for it, when ``other``'s index of q is built and that
+        product state is (name, q) here too (a product state is one pair, so it is the one
+        ``get`` finds): an online shield's rebind onto a grown table, whose index is not
+        built yet, without scanning the state names. False (nothing done) otherwise."""
+        if not 0 <= q < len(self.caches) or name in self.caches[q]:
+            return False
+        index = other._index[q] if q < len(other._index) else None
+        p = None if index is None else index.get(name)
+        if p is None or p >= self._s_of.shape[0] or self._q_of.item(p) != q:
+            return False
+        s = self._s_of.item(p)
+        if s >= len(self._names) or self._names[s] != name:
+            return False
+        self.caches[q][name] = self._compile(q, p)
+        return True
+
     def index(self, q: int) -> dict[str, int]:
         """``{MDP state name: product index}`` of q (built on its first use)."""
         index = self._index[q]

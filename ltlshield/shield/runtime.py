@@ -466,6 +466,12 @@ class ShieldTable:
             self._label_index = dict(zip(states, self._state_class.tolist(), strict=True))
         return self._label_index
 
+    def carry(self, q: int, state: str, old: ShieldTable) -> None:
+        """Compile the entry of (state, q) from the product index ``old`` (an earlier table)
+        has for it, when that is (state, q) here too (``LazyEntries.carried``): a cursor's
+        rebind onto a re-synthesized table then scans no state names."""
+        self._lazy.carried(q, state, old._lazy)
+
     def build_index(self) -> None:
         """Build every automaton state's index {MDP state name: product state} now, as a
         long-running cursor ends up doing (stepping builds them on demand: after a few
@@ -684,6 +690,8 @@ class ShieldCursor:
         state = self._state if state is None else state
         q = self._q if q is None else q
         old = self.table, self._table, self._actions
+        if isinstance(state, str):
+            table.carry(q, state, self.table)
         self._bind(table)
         try:
             self.reset(state, q)
