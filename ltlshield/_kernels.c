@@ -1153,6 +1153,79 @@ done:
     return result;
 }
 
+/* ---- row_widths: the longest action row of each state (a policy chain's slot widths) --- */
+
+/* out[k] = lead + max_a (ptr[p * n_a + a + 1] - ptr[p * n_a + a]) for p = states[k] (p = k
+ * when states is not held: every state, the pointers read in order); -1 and
+ * *bad = k on a state out of range, row pointers out of order or a width out's type cannot
+ * hold. */
+static int widths_loop(const int64_t *ptr, Py_ssize_t n, Py_ssize_t n_a, const Buf *states,
+                       int64_t lead, const Buf *out, Py_ssize_t *bad) {
+    int64_t limit = out->view.itemsize == 4 ? INT32_MAX - 1 : INT64_MAX - 1;
+    Py_ssize_t m = states->held ? len_of(states) : n;
+    for (Py_ssize_t k = 0; k < m; k++) {
+        uint64_t p = states->held ? (uint64_t)at(states, k) : (uint64_t)k;
+        if (p >= (uint64_t)n) FAIL(k);
+        const int64_t *r = ptr + p * n_a;
+        int64_t most = 0;
+        if (r[0] < 0) FAIL(k);
+        for (Py_ssize_t a = 0; a < n_a; a++) {
+            int64_t width = r[a + 1] - r[a];
+            if (width < 0 || width > limit) FAIL(k);
+            most = width > most ? width : most;
+        }
+        put(out, k, most + lead);
+    }
+    return 0;
+}
+
+static const char row_widths_doc[] =
+    "row_widths(row_ptr, n_actions, states, lead, out) -> None\n\n"
+    "out[k] = lead + the longest of the n_actions rows p * n_actions + a of p = states[k]\n"
+    "(states None: p = k for every state, the pointers read in order, len(out) == n)\n"
+    "(row_ptr[r + 1] - row_ptr[r]): the slot widths of a policy chain (solve/policy_chain.py)\n"
+    "in one pass, without the per-row lengths array.  row_ptr int64 (len n * n_actions + 1),\n"
+    "non-negative and non-decreasing along each state's rows; states (0..n-1) and out int32\n"
+    "or int64 of one length; lead 0 or 1.  Out of range: ValueError.";
+
+static PyObject *row_widths(PyObject *self, PyObject *args) {
+    PyObject *o_ptr, *o_states, *o_out;
+    Py_ssize_t n_a;
+    long long lead;
+    if (!PyArg_ParseTuple(args, "OnOLO", &o_ptr, &n_a, &o_states, &lead, &o_out))
+        return NULL;
+    Buf ptr = {0}, states = {0}, out = {0};
+    Arg arrays[] = {{o_ptr, &ptr, 'i', 0, "row_ptr"}, {o_out, &out, 'i', 1, "out"}};
+    PyObject *result = NULL;
+    if (get_all(arrays, N_ARGS(arrays)) ||
+        (o_states != Py_None && get(o_states, &states, 'i', 0, "states")))
+        goto done;
+    Py_ssize_t rows = len_of(&ptr) - 1;
+    if (ptr.view.itemsize != 8 || n_a < 1 || rows < 0 || rows % n_a != 0 || lead < 0 || lead > 1 ||
+        len_of(&out) != (states.held ? len_of(&states) : rows / n_a)) {
+        PyErr_SetString(PyExc_ValueError,
+                        "row_widths: expected an int64 row_ptr of n * n_actions + 1 entries, "
+                        "n_actions >= 1, lead 0 or 1 and len(out) == len(states) (n: None)");
+        goto done;
+    }
+    Py_ssize_t bad = -1;
+    int rc;
+    Py_BEGIN_ALLOW_THREADS
+    rc = widths_loop(ptr.view.buf, rows / n_a, n_a, &states, (int64_t)lead, &out, &bad);
+    Py_END_ALLOW_THREADS
+    if (rc != 0) {
+        PyErr_Format(PyExc_ValueError,
+                     "row_widths: state or row pointers out of range at states[%zd]", bad);
+        goto done;
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    release_all(arrays, N_ARGS(arrays));
+    release(&states);
+    return result;
+}
+
 /* ---- product_rows: the whole product's breadth-first construction ---------------------- */
 
 /* Sorts keys ascending (insertion sort for short runs, else quicksort on the median of three;
@@ -2223,6 +2296,7 @@ static PyMethodDef methods[] = {
     {"chain_sweeps", chain_sweeps, METH_VARARGS, chain_sweeps_doc},
     {"almost_sure", almost_sure, METH_VARARGS, almost_sure_doc},
     {"backup_all", backup_all, METH_VARARGS, backup_all_doc},
+    {"row_widths", row_widths, METH_VARARGS, row_widths_doc},
     {"chain_residual", chain_residual, METH_VARARGS, chain_residual_doc},
     {"product_rows", product_rows, METH_VARARGS, product_rows_doc},
     {"normalize_rows", normalize_rows, METH_VARARGS, normalize_rows_doc},

@@ -358,3 +358,31 @@ def test_codes_are_checked():
     full = np.arange(1, 257) / 512.0  # a palette full of other floats
     s = slots.copy()
     assert _k.copy_rows(*args, (full, s, np.array([256]))) is False
+
+
+def test_row_widths_are_the_longest_action_rows():
+    """row_widths gives each state's longest action row (+ lead), as the numpy strided max."""
+    product = build_product(translate("G !crash"), pit_grid_mdp(9, 7, seed=3))
+    n, n_a = product.n_states, product.n_actions
+    want = np.diff(product.row_ptr).reshape(n, n_a).max(axis=1)
+    out = np.empty(n, dtype=np.int32)
+    _k.row_widths(product.row_ptr, n_a, None, 1, out)
+    np.testing.assert_array_equal(out, want + 1)
+    states = np.random.default_rng(3).permutation(n)[: n // 2]
+    some = np.empty(states.size, dtype=np.int64)
+    _k.row_widths(product.row_ptr, n_a, states, 0, some)
+    np.testing.assert_array_equal(some, want[states])
+    with pytest.raises(ValueError, match="out of range"):
+        _k.row_widths(product.row_ptr, n_a, np.array([n]), 0, np.empty(1, dtype=np.int64))
+    bad = product.row_ptr.copy()
+    bad[2] = bad[3] + 1  # row 1 runs backwards
+    with pytest.raises(ValueError, match="out of range"):
+        _k.row_widths(bad, n_a, None, 0, np.empty(n, dtype=np.int64))
+    with pytest.raises(ValueError, match="len"):
+        _k.row_widths(product.row_ptr, n_a, None, 0, np.empty(n - 1, dtype=np.int64))
+    with pytest.raises(ValueError, match="n_actions"):
+        _k.row_widths(product.row_ptr[:-1], n_a, None, 0, np.empty(n, dtype=np.int64))
+    with pytest.raises(TypeError, match="int32 or int64"):
+        _k.row_widths(product.row_ptr, n_a, None, 0, np.empty(n))
+    with pytest.raises(ValueError, match="lead"):
+        _k.row_widths(product.row_ptr, n_a, None, 2, np.empty(n, dtype=np.int64))

@@ -54,7 +54,7 @@ HEURISTIC_RATE = 0.9  # the first policy is greedy for 0.9 ** (BFS layer from W)
 FULL_SWEEPS = 6  # chain sweeps after an improvement over all states
 PARTIAL_SWEEPS = 3  # ... after one over the contested states only
 MARGINS_BELOW = 1e-2  # margins are kept once an improvement step moved x by less than this
-FULL_SHARE = 8  # a full improvement when more than 1 / FULL_SHARE of the states are contested
+FULL_SHARE = 3  # a full improvement when more than 1 / FULL_SHARE of the states are contested
 
 
 class PolicyChain:
@@ -79,18 +79,13 @@ class PolicyChain:
         rows: ProductRows | None,
         native: Any = None,
     ) -> None:
-        n_a = product.n_actions
         t = int(order.size)
         self.product, self.order, self.colmap, self.kernel, self.t = (
             product, order, colmap, kernel, t,
         )  # fmt: skip
         self.native, self.lead = native, 0 if native is not None else 1
         self.rows = rows  # the product's rows (the numpy path's gathers of the chosen ones)
-        lengths = np.diff(product.row_ptr)
-        longest = lengths[0::n_a].copy()  # in product order (strided, sequential) ...
-        for a in range(1, n_a):
-            np.maximum(longest, lengths[a::n_a], out=longest)
-        cap = longest[order] + self.lead  # ... then one gather; + the diagonal -1
+        cap = self._widths(order)
         total = int(cap.sum())
         idt = np.int64 if max(total, t + 2) >= 2**31 - 1 else np.int32
         self.ptr = np.zeros(t + 1, dtype=idt)
@@ -107,6 +102,19 @@ class PolicyChain:
             self.data[self.ptr[:-1]] = -1.0
         self.sigma = np.full(t, -1, dtype=np.int64)  # no row chosen yet: the row is x_i = 0
         self.version = 0  # counts the calls of choose that changed rows
+
+    def _widths(self, order: np.ndarray) -> np.ndarray:
+        """Each slot's width: the longest action row of its state (+ the diagonal -1)."""
+        p, n_a = self.product, self.product.n_actions
+        if self.native is not None:  # one compiled pass in product order (no lengths array
+            widths = np.empty(p.n_states, dtype=np.int32)  # of every row), one gather
+            self.native.row_widths(p.row_ptr, n_a, None, self.lead, widths)
+            return widths[order]
+        lengths = np.diff(p.row_ptr)
+        longest = lengths[0::n_a].copy()  # in product order (strided, sequential) ...
+        for a in range(1, n_a):
+            np.maximum(longest, lengths[a::n_a], out=longest)
+        return longest[order] + self.lead  # ... then one gather; + the diagonal -1
 
     def choose(self, states: np.ndarray, actions: np.ndarray, *, fresh: bool = False) -> None:
         """Let internal states ``states`` take ``actions`` (their slots are rewritten;
@@ -274,7 +282,7 @@ class _Iteration:
         n, t = product.n_states, int(order.size)
         self.product, self.region, self.order, self.t = product, region, order, t
         idt = np.int64 if t + 2 >= 2**31 - 1 else np.int32
-        self.colmap = np.full(n, t + 1, dtype=idt)
+        self.colmap: np.ndarray = np.full(n, t + 1, dtype=idt)
         self.colmap[order] = np.arange(t, dtype=idt)
         self.colmap[region] = t
         self.native = native.kernels()
@@ -282,7 +290,9 @@ class _Iteration:
         self.chain = PolicyChain(product, order, self.colmap, kernel, self.rows, self.native)
         self.x = np.zeros(t + 2)
         self.x[t] = 1.0
-        self.key = np.full(t, -np.inf)  # margin + 2 * moved at the last look: -inf = unknown
+        # margin + 2 * moved at the last look (-inf: unknown), by slot on the numpy path and by
+        # position in product order with the kernels (``by_product``: contested rows stream)
+        self.key = np.full(t, -np.inf)
         self.moved = 0.0  # bound on how far x moved since the start (sum of max changes)
         self.buffer = np.zeros(t)
         self.last_delta = np.inf  # max(F(x) - x) at the last improvement step
@@ -293,9 +303,7 @@ class _Iteration:
             self.q_by_state = np.zeros((t, product.n_actions))
             self.q_by_action = np.zeros((product.n_actions, t))
         else:  # the iterated states in product order (the compiled passes stream the rows)
-            mark = np.zeros(n, dtype=bool)
-            mark[order] = True
-            self.by_product = np.flatnonzero(mark)
+            self.by_product = np.flatnonzero(self.colmap < t)  # (colmap: t, t + 1 elsewhere)
             self.slot_of = self.colmap[self.by_product]
             self.best, self.margin = np.empty(t), np.empty(t)
 
@@ -332,16 +340,18 @@ class _Iteration:
         choice, _, _, _ = _best_and_margin(q, np.zeros(self.t, dtype=np.int64), margin=False)
         self.chain.choose(np.arange(self.t), choice, fresh=True)
 
-    def _greedy(self, sel: slice | np.ndarray, margin: bool) -> tuple[float, np.ndarray]:
-        """The compiled improvement of the states ``sel`` (all of them in product order when
-        ``sel`` is a slice): the policy made greedy in place; max(best - x) and best."""
+    def _greedy(self, look: np.ndarray | None, margin: bool) -> tuple[float, np.ndarray]:
+        """The compiled improvement of the states at product-order positions ``look`` (None:
+        all of them): the policy made greedy in place; max(best - x) and best by slot."""
         assert self.native is not None
         states, slots = (
-            (self.by_product, self.slot_of) if isinstance(sel, slice) else (self.order[sel], sel)
+            (self.by_product, self.slot_of)
+            if look is None
+            else (self.by_product[look], self.slot_of[look])
         )
         out = self.margin if margin else None
         top = self.chain.greedy(self.native, states, slots, self.values_now(), self.best, out)
-        return top, self.best[sel]
+        return top, self.best if look is None else self.best[slots]
 
     def sweeps(self, k: int) -> None:
         self.moved += self.chain.sweeps(self.x, k, self.buffer)
@@ -350,23 +360,23 @@ class _Iteration:
         """One improvement step: max(F(x) - x) over the iterated states (exact when all
         states were backed up: the second value True), the policy made greedy, x raised to
         F(x) where that is larger."""
-        contested = np.flatnonzero(self.key <= 2.0 * self.moved + 1e-12)
+        contested = np.flatnonzero(self.key <= 2.0 * self.moved + 1e-12)  # key positions
         full = force_full or contested.size * FULL_SHARE > self.t
         x, t = self.x, self.t
-        sel: slice | np.ndarray  # the states looked at (a slice: no fancy indexing)
+        sel: slice | np.ndarray  # the slots looked at (a slice: no fancy indexing)
         if full:
             sel, delta_rest = slice(0, t), -np.inf
         else:
-            sel = contested
+            sel = contested if self.native is None else self.slot_of[contested]
             r = self.chain.residual(x, self.buffer)
-            r[contested] = -np.inf
+            r[sel] = -np.inf
             delta_rest = float(r.max(initial=-np.inf))
         # margins pay only once the values settle (else every state is contested anyway)
         with_margin = not full or self.last_delta < MARGINS_BELOW
         margin: np.ndarray | None = None
-        if self.native is not None:
-            top, best = self._greedy(sel, with_margin)
-            margin = self.margin[sel] if with_margin else None
+        if self.native is not None:  # (key by product position: margins gathered to it)
+            top, best = self._greedy(None if full else contested, with_margin)
+            margin = self.margin[self.slot_of if full else sel] if with_margin else None
         else:
             q = self.q_all(self.values_now()) if full else self._rows_q(contested)
             choice, best, margin, changed = _best_and_margin(q, self.chain.sigma[sel], with_margin)
@@ -378,7 +388,9 @@ class _Iteration:
             if not full:  # (a slice's view is x itself)
                 x[sel] = mine
             self.moved += top
-        self.key[sel] = -np.inf if margin is None else margin + 2.0 * self.moved
+        self.key[slice(0, t) if full else contested] = (
+            -np.inf if margin is None else margin + 2.0 * self.moved
+        )
         self.last_delta = max(top, delta_rest)
         return self.last_delta, full
 
