@@ -61,3 +61,25 @@ def test_protocols():
     online.reset("s0")  # states are found online; before the first one, nothing to drive
     assert isinstance(online, DrivableShield) and isinstance(online.cursor(), DrivableShield)
     assert isinstance(CellCounts(), CountStore)
+
+
+def test_cursor_refs_hold_each_live_cursor_once_in_order():
+    """``CursorRefs`` (the cursors an online shield rebinds): each cursor once, in the order
+    added, weakly (a dropped cursor is gone from ``live`` and its reference with it)."""
+    import gc
+
+    from ltlshield.shield.online_retable import CursorRefs
+
+    class Cur:
+        pass
+
+    a, b, c = Cur(), Cur(), Cur()
+    refs = CursorRefs()
+    for cur in (a, b, a, c, b):
+        refs.add(cur)  # type: ignore[arg-type]
+    assert refs.live() == [a, b, c]
+    del b, cur
+    gc.collect()
+    assert refs.live() == [a, c] and len(refs._refs) == 2
+    refs.add(a)  # type: ignore[arg-type]
+    assert refs.live() == [a, c]

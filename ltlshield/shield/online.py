@@ -46,7 +46,6 @@ from __future__ import annotations
 import math
 import os
 import time
-import weakref
 from collections.abc import Hashable, Sequence
 from pathlib import Path
 from types import EllipsisType
@@ -66,7 +65,7 @@ from ltlshield.shield.online_model import (
     PriorFn,
 )
 from ltlshield.shield.online_names import resolve_actions
-from ltlshield.shield.online_retable import OnlineRetabling
+from ltlshield.shield.online_retable import CursorRefs, OnlineRetabling
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.runtime import Shield, ShieldTable, state_name
@@ -246,7 +245,7 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
         self.t = 0
         self.log: list[Resynthesis] = []
         self.table: ShieldTable | None = None
-        self._cursors: weakref.WeakSet[OnlineCursor] = weakref.WeakSet()
+        self._cursors = CursorRefs()
         super().__init__(self, _NotStarted())
         if self._starts or isinstance(prior, Counts):
             self._first_table()

@@ -38,7 +38,30 @@ from ltlshield.shield.skipunbounded import OnlineSkipper
 if TYPE_CHECKING:
     from ltlshield.shield.synthesis import Synthesizer
 
-__all__ = ["OnlineRetabling"]
+__all__ = ["CursorRefs", "OnlineRetabling"]
+
+
+class CursorRefs:
+    """An online shield's cursors, held weakly, each once, in the order added: the ones
+    ``_rebind`` moves onto every new table. A list of references, since listing a
+    ``weakref.WeakSet`` (its iterator and guard are Python code) costs ~25 µs per trigger
+    in-run, cold, for one cursor."""
+
+    __slots__ = ("_refs",)
+
+    def __init__(self) -> None:
+        self._refs: list[weakref.ref[OnlineCursor]] = []
+
+    def add(self, cursor: OnlineCursor) -> None:
+        if not any(cur is cursor for cur in self.live()):
+            self._refs.append(weakref.ref(cursor))
+
+    def live(self) -> list[OnlineCursor]:
+        """The cursors still alive (the references to the others dropped)."""
+        live = [cur for ref in self._refs if (cur := ref()) is not None]
+        if len(live) < len(self._refs):
+            self._refs = [weakref.ref(cur) for cur in live]
+        return live
 
 
 class OnlineRetabling(OnlineSaving):
@@ -48,7 +71,7 @@ class OnlineRetabling(OnlineSaving):
     observations: int
     _synth: Synthesizer
     _skipper: OnlineSkipper
-    _cursors: weakref.WeakSet[OnlineCursor]
+    _cursors: CursorRefs
     _unabsorbed: np.ndarray  # (sorted, distinct int64; never written in place)
     # rows absorbed by tables installed without a run (``_retable``; cleared by
     # ``_set_table``), as marks over the MDP rows (rows past its end: not marked): new to
@@ -71,7 +94,7 @@ class OnlineRetabling(OnlineSaving):
 
     def _rebind(self, table: ShieldTable) -> None:
         """Every started cursor onto ``table`` (same (s, q), counters kept)."""
-        for cur in list(self._cursors):
+        for cur in self._cursors.live():
             if not isinstance(cur.shield, _NotStarted):
                 cur.shield.rebind(table)
 
