@@ -10,6 +10,8 @@
  *                   incremental solves' affected sets);
  *   cone_start      the unbounded cone solve's masks, search and start vector in one call
  *                   (solve/incremental._cone_values);
+ *   cone_rows       the affected states' Q rows, V and graph-fixed rows after the cone
+ *                   solve in one call (solve/incremental._cone_values);
  *   finite_q        the exact check's Q'_H on the cone (shield/skipbound.py: _recomputed):
  *                   the forward closure of the cone within H - 1 steps over the product rows
  *                   with the changed rows replaced by an overlay, H - 1 Jacobi sweeps over
@@ -291,6 +293,125 @@ static PyObject *cone_start(PyObject *self, PyObject *args) {
 done:
     free(queue);
     free(expand);
+    release_all(table, N_ARGS(table));
+    return result;
+}
+
+/* ------------------------------------------------------------------ cone_rows */
+
+static const char cone_rows_doc[] =
+    "cone_rows(row_ptr, succ, prob, n_actions, states, y, region, positive, q, v, loose)\n"
+    "    -> None\n\n"
+    "solve/incremental._cone_values' rows after the cone solve, in one call: for the states\n"
+    "states[j] (int32/int64 in [0, n)) and each action a, q[j * n_actions + a] = the row sum\n"
+    "of prob * y[succ] over product row states[j] * n_actions + a (entry order from 0.0: the\n"
+    "floats of rows.rows_matvec); v[j] = the largest of them (NaN if one is NaN), 1 when\n"
+    "region[states[j]], then 0 when not positive[states[j]]; loose[j * n_actions + a] = the\n"
+    "row has a successor in positive and not in region (its value only an iteration fixes).\n"
+    "CSR row_ptr int64 (n * n_actions + 1), succ int32/int64, prob float64; y float64[n],\n"
+    "region / positive bool[n]; q float64 and loose bool of len(states) * n_actions, v\n"
+    "float64[len(states)], writable, none of them sharing memory with an input.  Lengths,\n"
+    "kinds, pointer pairs and indices are checked (ValueError / TypeError; the outputs may\n"
+    "then be partly written).";
+
+static inline int buffers_overlap(const Buf *x, const Buf *y); /* (below) */
+
+static PyObject *cone_rows(PyObject *self, PyObject *args) {
+    (void)self;
+    PyObject *o[10];
+    Py_ssize_t n_a;
+    if (!PyArg_ParseTuple(args, "OOOnOOOOOOO", &o[0], &o[1], &o[2], &n_a, &o[3], &o[4], &o[5],
+                          &o[6], &o[7], &o[8], &o[9]))
+        return NULL;
+    Buf ptr = {0}, succ = {0}, prob = {0}, states = {0}, y = {0}, region = {0};
+    Buf positive = {0}, q = {0}, v = {0}, loose = {0};
+    const Arg table[] = {
+        {o[0], &ptr, 'i', 0, "row_ptr"},     {o[1], &succ, 'i', 0, "succ"},
+        {o[2], &prob, 'd', 0, "prob"},       {o[3], &states, 'i', 0, "states"},
+        {o[4], &y, 'd', 0, "y"},             {o[5], &region, 'b', 0, "region"},
+        {o[6], &positive, 'b', 0, "positive"}, {o[7], &q, 'd', 1, "q"},
+        {o[8], &v, 'd', 1, "v"},             {o[9], &loose, 'b', 1, "loose"},
+    };
+    PyObject *result = NULL;
+    if (get_all(table, N_ARGS(table))) goto done;
+    Py_ssize_t n = len_of(&y), k = len_of(&states), nnz = len_of(&succ);
+    if (ptr.view.itemsize != 8) {
+        PyErr_SetString(PyExc_TypeError, "cone_rows: row_ptr must be int64");
+        goto done;
+    }
+    if (n_a < 1 || n > PY_SSIZE_T_MAX / n_a - 1 || len_of(&ptr) != n * n_a + 1 ||
+        len_of(&prob) != nnz || len_of(&region) != n || len_of(&positive) != n ||
+        k > PY_SSIZE_T_MAX / n_a || len_of(&q) != k * n_a || len_of(&v) != k ||
+        len_of(&loose) != k * n_a) {
+        PyErr_SetString(PyExc_ValueError,
+                        "cone_rows: expected n_actions >= 1, len(row_ptr) = len(y) * n_actions + "
+                        "1, prob as succ, region / positive of len(y), q / loose of len(states) "
+                        "* n_actions, v of len(states)");
+        goto done;
+    }
+    const Buf *outs[3] = {&q, &v, &loose};
+    const Buf *ins[7] = {&ptr, &succ, &prob, &states, &y, &region, &positive};
+    for (int i = 0; i < 3; i++) {
+        for (int j = 0; j < 7; j++)
+            if (buffers_overlap(outs[i], ins[j])) goto shared;
+        for (int j = i + 1; j < 3; j++)
+            if (buffers_overlap(outs[i], outs[j])) goto shared;
+    }
+    const int64_t *p = (const int64_t *)ptr.view.buf;
+    const double *pr = (const double *)prob.view.buf, *py = (const double *)y.view.buf;
+    const unsigned char *rg = (const unsigned char *)region.view.buf;
+    const unsigned char *ps = (const unsigned char *)positive.view.buf;
+    double *pq = (double *)q.view.buf, *pv = (double *)v.view.buf;
+    unsigned char *lo_out = (unsigned char *)loose.view.buf;
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t j = 0; j < k && !bad; j++) {
+        int64_t s = at(&states, j);
+        if (s < 0 || s >= n) {
+            bad = 1;
+            break;
+        }
+        double best = 0.0;
+        int nan = 0;
+        for (Py_ssize_t a = 0; a < n_a && !bad; a++) {
+            int64_t r = s * n_a + a, lo = p[r], hi = p[r + 1];
+            if (lo < 0 || hi < lo || hi > nnz) {
+                bad = 1;
+                break;
+            }
+            double sum = 0.0;
+            unsigned char free_ = 0;
+            for (int64_t e = lo; e < hi; e++) {
+                int64_t t = at(&succ, e);
+                if (t < 0 || t >= n) {
+                    bad = 1;
+                    break;
+                }
+                sum += pr[e] * py[t];
+                free_ |= ps[t] && !rg[t];
+            }
+            pq[j * n_a + a] = sum;
+            lo_out[j * n_a + a] = free_;
+            if (a == 0 || sum > best) best = sum;
+            if (sum != sum) nan = 1;
+        }
+        if (nan) best = NAN; /* (np.max: NaN wins) */
+        if (rg[s]) best = 1.0;
+        if (!ps[s]) best = 0.0;
+        pv[j] = best;
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "cone_rows: a state, a row's entries or a successor out of range");
+        goto done;
+    }
+    result = Py_None;
+    Py_INCREF(result);
+    goto done;
+shared:
+    PyErr_SetString(PyExc_ValueError, "cone_rows: an output shares memory with another array");
+done:
     release_all(table, N_ARGS(table));
     return result;
 }
@@ -4660,6 +4781,7 @@ static PyMethodDef methods[] = {
     {"rewrite_rows", rewrite_rows, METH_VARARGS, rewrite_rows_doc},
     {"extend_reverse", extend_reverse, METH_VARARGS, extend_reverse_doc},
     {"row_leaves", row_leaves, METH_VARARGS, row_leaves_doc},
+    {"cone_rows", cone_rows, METH_VARARGS, cone_rows_doc},
     {"positive_update", positive_update, METH_VARARGS, positive_update_doc},
     {"row_estimates", row_estimates, METH_VARARGS, row_estimates_doc},
     {"merge_coo", merge_coo, METH_VARARGS, merge_coo_doc},

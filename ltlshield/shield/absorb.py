@@ -333,7 +333,7 @@ def _fits(
     assert rev is not None and actions is not None
     mine = (spare.mdp[0], spare.product[0], spare.reverse[0], spare.region, spare.actions)
     theirs = (mdp.row_ptr, product.row_ptr, rev[0], state.almost_sure, actions)
-    if list(map(np.size, mine)) != list(map(np.size, theirs)):
+    if [a.size for a in mine] != [b.size for b in theirs]:
         return False
     entries = (spare.mdp[1], spare.product[1], spare.reverse[1])
     of = (mdp.succ, product.succ, rev[1])

@@ -244,12 +244,16 @@ def _widths(
     region: np.ndarray,
     positive: np.ndarray | None,
     error: float,
+    loose: np.ndarray | None = None,
 ) -> np.ndarray:
     """(|states| x n_actions): how far a full solve's Q of these states' rows may be from
     values of error ``error``: error + ``UNBOUNDED_TOL``, or rounding only for a row whose
     successors all lie in W or outside the positive region (values 1 and 0 in every solve,
-    fixed by graph analysis), as ``is_tolerance_safe`` has it."""
+    fixed by graph analysis), as ``is_tolerance_safe`` has it. ``loose``: those rows' flags
+    when the cone solve gave them (``ConeValues.loose``: a successor in positive \\ W)."""
     n_a = product.n_actions
+    if loose is not None and positive is not None:
+        return np.where(loose, error + UNBOUNDED_TOL + EPS, EPS)
     rows = (states[:, None] * n_a + np.arange(n_a)).ravel()
     width = np.full(rows.size, error + UNBOUNDED_TOL + EPS)
     kernel = online()
@@ -568,7 +572,8 @@ class OnlineSkipper(Skipper):
             return check
         if not check.fixed:  # decisions change: absorbed when the new ones are certain
             width = _widths(applied.increment.update.product, check.states,
-                            applied.increment.region, solved.positive, solved.error)  # fmt: skip
+                            applied.increment.region, solved.positive, solved.error,
+                            solved.loose)  # fmt: skip
             if not (self._finishing and finishable(state, synth.rule, check, width)):
                 return check
         # (V: the recomputed states' best Q, 1 on W, as the solve has it: ``absorb``'s own)
@@ -659,7 +664,7 @@ def incremental_fixed(
         return _give_up("the incremental solve does not apply (large cone or uncertified)"), None
     states, q_new = solved.states, solved.Q
     q_old = np.asarray(state.Q, dtype=np.float64).reshape(-1, n_a)[states]
-    width = _widths(up.product, states, inc.region, solved.positive, solved.error)
+    width = _widths(up.product, states, inc.region, solved.positive, solved.error, solved.loose)
     why = _same_decisions(prev, q_old, q_new, width, states, rule, state.almost_sure)
     check = Check(not why, float("nan"), int(states.size), why, exact=True, states=states, q=q_new)
     return check, solved

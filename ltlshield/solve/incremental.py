@@ -150,8 +150,9 @@ class ConeValues:
     """What the incremental unbounded solve recomputed (``incremental_cone``): the affected
     states (int64, ascending), their Q rows and V (1 on W, 0 off the positive region) as
     ``incremental_unbounded`` writes them, the error, how many states were iterated and the
-    sweeps, the reverse graph and the positive region (kept for the next call). Every other
-    state keeps its previous V and Q."""
+    sweeps, the reverse graph and the positive region (kept for the next call), and which
+    of the recomputed rows reach the positive region outside W (``loose``, compiled path
+    only). Every other state keeps its previous V and Q."""
 
     states: np.ndarray
     Q: np.ndarray
@@ -161,6 +162,9 @@ class ConeValues:
     iterations: int
     reverse: tuple[np.ndarray, np.ndarray]
     positive: np.ndarray
+    # bool (states x actions): the row has a successor in the positive region outside W (its
+    # value only an iteration fixes); None: not computed (the numpy path)
+    loose: np.ndarray | None = None
 
 
 def cone_of(result: IncrementalResult) -> ConeValues | None:
@@ -232,14 +236,40 @@ def _cone_values(
         if solved is None:
             return None
         iterations = solved  # (y holds the cone's values now)
-    q = np.zeros((0, n_a))
-    v = np.zeros(0)
-    if affected.size:
-        q = _rows_q(product, affected, y)
-        v = q.max(axis=1)
-        v[region[affected]] = 1.0
-        v[~positive[affected]] = 0.0
-    return ConeValues(affected, q, v, error, int(U.size), iterations, reverse, positive)
+    q, v, loose = _finish(product, affected, y, region, positive)
+    return ConeValues(affected, q, v, error, int(U.size), iterations, reverse, positive, loose)
+
+
+def _finish(
+    product: ProductMDP,
+    affected: np.ndarray,
+    y: np.ndarray,
+    region: np.ndarray,
+    positive: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The affected states' Q rows on the solved ``y``, their V (the best action, 1 on W, 0
+    off the positive region) and, with the compiled kernels, which of their rows have a
+    successor in the positive region outside W (``ConeValues.loose``): one
+    ``_online.cone_rows`` call, the floats of the numpy lines (``_rows_q``, the max)."""
+    n_a = product.n_actions
+    if not affected.size:
+        return np.zeros((0, n_a)), np.zeros(0), None
+    kernel = native.online()
+    arrays = (product.row_ptr, product.succ, product.prob, affected, y, region, positive)
+    fits = product.row_ptr.dtype == np.int64 and product.prob.dtype == np.float64
+    fits = fits and all(a.flags.c_contiguous for a in arrays)
+    masks = region.dtype == np.bool_ and positive.dtype == np.bool_
+    if kernel is not None and fits and masks and y.dtype == np.float64:
+        q, v = np.empty(affected.size * n_a), np.empty(affected.size)
+        loose = np.empty(affected.size * n_a, dtype=bool)
+        kernel.cone_rows(product.row_ptr, product.succ, product.prob, n_a, affected, y, region,
+                         positive, q, v, loose)  # fmt: skip
+        return q.reshape(-1, n_a), v, loose.reshape(-1, n_a)
+    q = _rows_q(product, affected, y)
+    v = q.max(axis=1)
+    v[region[affected]] = 1.0
+    v[~positive[affected]] = 0.0
+    return q, v, None
 
 
 _Start = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]
@@ -318,9 +348,6 @@ def _solve_cone(
     call (``_Cone.head``: the same sweeps and floats), and the race goes on from there."""
     cone = _Cone(product, U, rank, todo)
     x = cone.vector(y)
-    low = x.copy()
-    low[cone.states] = 0.0
-    exact = x.copy()
     plain: Runner[np.ndarray] | None = None
     head, used = HEAD, 0
     if cone.compiled:  # the plain runner's head start in one call (the same floats and turns)
@@ -337,6 +364,10 @@ def _solve_cone(
                                  attempts=attempts, threshold=threshold)  # fmt: skip
     else:
         plain = _cone_runner(cone, x, previous_error, tol, monotone=False)
+    # (the other runners start from y's values as x did: y is written only when one wins)
+    low = cone.vector(y)
+    low[cone.states] = 0.0
+    exact = cone.vector(y)
     runners = [
         _cone_runner(cone, low, previous_error, tol, monotone=True),
         _policy_runner(cone, exact, previous_error, tol),
