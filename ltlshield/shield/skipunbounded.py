@@ -64,6 +64,7 @@ they are absorbed anyway when every new decision is certain within the new error
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
@@ -631,7 +632,7 @@ def incremental_fixed(
 
     if rule.robust or rule.horizon is not None:
         return _give_up("not a plain unbounded rule"), None
-    if not np.isfinite(state.error) or state.error > 1e-3:
+    if not math.isfinite(state.error) or state.error > 1e-3:
         return _give_up("the stored values are not precise enough"), None
     prev = state.product
     assert prev is not None and state.action_mask is not None

@@ -288,10 +288,10 @@ def _start(
     positive region, clipped to [0, 1] on the cone), the affected states, the cone U (the
     affected states to iterate) and how many states todo has. With the compiled kernels one
     ``_online.cone_start`` call gives the same arrays."""
-    masks = (seeds, region, positive)
     kernel = native.online()
-    fits = V.dtype == np.float64 and all(m.dtype == np.bool_ for m in masks)
-    if kernel is not None and fits and all(a.flags.c_contiguous for a in (V, *masks, *reverse)):
+    fits = V.dtype == np.float64 and seeds.dtype == region.dtype == positive.dtype == np.bool_
+    arrays = (V, seeds, region, positive, *reverse)
+    if kernel is not None and fits and all([a.flags.c_contiguous for a in arrays]):
         n = V.shape[0]
         todo, depth, y = np.empty(n, dtype=bool), np.empty(n, dtype=np.int64), np.empty(n)
         affected, U = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
@@ -346,7 +346,7 @@ def _solve_cone(
     that left W can) and policy iteration (``_policy_runner``); the first to certify wins.
     With the compiled kernels the plain runner's head start (``HEAD`` turns alone) is one
     call (``_Cone.head``: the same sweeps and floats), and the race goes on from there."""
-    cone = _Cone(product, U, rank, todo)
+    cone = _Cone(product, U, rank, todo, ordered=True)  # (U: _start's, ascending)
     x = cone.vector(y)
     plain: Runner[np.ndarray] | None = None
     head, used = HEAD, 0
@@ -399,13 +399,20 @@ class _Cone:
     the layout's chunked sweeps (``Iterator.gauss_seidel``)."""
 
     def __init__(
-        self, product: ProductMDP, U: np.ndarray, rank: np.ndarray, todo: np.ndarray
+        self,
+        product: ProductMDP,
+        U: np.ndarray,
+        rank: np.ndarray,
+        todo: np.ndarray,
+        ordered: bool = False,
     ) -> None:
+        """``ordered``: the caller knows U ascending and distinct (else it is checked)."""
         kernel = native.kernels()
         n_a = self.n_actions = product.n_actions
         U = np.asarray(U, dtype=np.int64)
         ok = kernel is not None and 0 < U.size <= MIN_CHUNK and product.row_ptr.dtype == np.int64
-        self._kernel = kernel if ok and bool((U[1:] > U[:-1]).all()) else None
+        ok = ok and (ordered or bool((U[1:] > U[:-1]).all()))
+        self._kernel = kernel if ok else None
         self.layout: Layout | None = None
         if self._kernel is None:  # product order, the layout's sweeps
             order_rank = np.zeros(product.n_states, dtype=np.int64)
@@ -498,7 +505,9 @@ class _Cone:
 
     def vector(self, y: np.ndarray) -> np.ndarray:
         """The product-order values ``y`` in the cone's space (a float64 copy)."""
-        return np.array(y if self._local is None else y[self._local], dtype=np.float64)
+        if self._local is None or y.dtype != np.float64:
+            return np.array(y if self._local is None else y[self._local], dtype=np.float64)
+        return y[self._local]  # (a gather: already a copy)
 
     def backup(self, x: np.ndarray) -> np.ndarray:
         """G(x) on ``states`` (the compiled path: a buffer the next call overwrites)."""
