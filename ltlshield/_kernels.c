@@ -1180,25 +1180,21 @@ static int widths_loop(const int64_t *ptr, Py_ssize_t n, Py_ssize_t n_a, const B
 }
 
 static const char row_widths_doc[] =
-    "row_widths(row_ptr, n_actions, states, lead, out) -> None\n\n"
-    "out[k] = lead + the longest of the n_actions rows p * n_actions + a of p = states[k]\n"
-    "(states None: p = k for every state, the pointers read in order, len(out) == n)\n"
-    "(row_ptr[r + 1] - row_ptr[r]): the slot widths of a policy chain (solve/policy_chain.py)\n"
-    "in one pass, without the per-row lengths array.  row_ptr int64 (len n * n_actions + 1),\n"
-    "non-negative and non-decreasing along each state's rows; states (0..n-1) and out int32\n"
-    "or int64 of one length; lead 0 or 1.  Out of range: ValueError.";
+    "row_widths(row_ptr, n_actions, states, lead, out) -> None\n\nout[k] = lead + the longest"
+    " row (row_ptr[r + 1] - row_ptr[r]) of state p = states[k] (states None: p = k, every state"
+    " in order), i.e. the slot widths of a policy chain (solve/policy_chain.py) in one pass."
+    "  row_ptr int64 of n * n_actions + 1 entries, non-negative and non-decreasing along each"
+    " state's rows; states (0..n-1) and out int32 or int64; lead 0 or 1.  Else ValueError.";
 
 static PyObject *row_widths(PyObject *self, PyObject *args) {
-    PyObject *o_ptr, *o_states, *o_out;
-    Py_ssize_t n_a;
     long long lead;
-    if (!PyArg_ParseTuple(args, "OnOLO", &o_ptr, &n_a, &o_states, &lead, &o_out))
-        return NULL;
+    Py_ssize_t n_a;
+    PyObject *o[3], *result = NULL; /* row_ptr, states (or None), out */
+    if (!PyArg_ParseTuple(args, "OnOLO", &o[0], &n_a, &o[1], &lead, &o[2])) return NULL;
     Buf ptr = {0}, states = {0}, out = {0};
-    Arg arrays[] = {{o_ptr, &ptr, 'i', 0, "row_ptr"}, {o_out, &out, 'i', 1, "out"}};
-    PyObject *result = NULL;
-    if (get_all(arrays, N_ARGS(arrays)) ||
-        (o_states != Py_None && get(o_states, &states, 'i', 0, "states")))
+    Arg arrays[] = {{o[0], &ptr, 'i', 0, "row_ptr"}, {o[2], &out, 'i', 1, "out"}};
+    int given = o[1] != Py_None; /* (None: every state) */
+    if (get_all(arrays, N_ARGS(arrays)) || (given && get(o[1], &states, 'i', 0, "states")))
         goto done;
     Py_ssize_t rows = len_of(&ptr) - 1;
     if (ptr.view.itemsize != 8 || n_a < 1 || rows < 0 || rows % n_a != 0 || lead < 0 || lead > 1 ||
