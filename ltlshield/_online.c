@@ -3731,7 +3731,9 @@ static int views_in_use(PyObject *ins, Buf *f) {
     return 0;
 }
 
-static PyObject *skip_absorb(PyObject *self, PyObject *args) {
+/* skip_absorb; n_est >= 0 (estimate_absorb): the new rows' entries are the first n_est items
+ * of new_owner, new_succ and new_prob (longer buffers: the estimates' work arrays). */
+static PyObject *skip_absorb_run(PyObject *args, Py_ssize_t n_est) {
     PyObject *ins, *works, *resume = Py_None;
     long long n_q, n_a, initial, horizon, sink, max_cone;
     int kind, safe, bound_first;
@@ -3792,6 +3794,15 @@ static PyObject *skip_absorb(PyObject *self, PyObject *args) {
     int depth_clean = 0, clean_after = 0;
     if (get_all(table, (size_t)n_args)) goto done;
     if (views_in_use(ins, f)) goto done;
+    if (n_est >= 0) {
+        for (int i = F_OWNER; i <= F_NPROB; i++) {
+            if (len_of(&f[i]) < n_est) {
+                PyErr_SetString(PyExc_ValueError, "skip_absorb: fewer estimates than entries");
+                goto done;
+            }
+            f[i].view.len = n_est * f[i].view.itemsize; /* (still held: released whole) */
+        }
+    }
     n = len_of(&f[F_REGION]);
     Py_ssize_t k = len_of(&f[F_ROWS]), n_new = len_of(&f[F_OWNER]);
     Py_ssize_t n_rows = n * (n_a > 0 ? (Py_ssize_t)n_a : 1);
@@ -3968,6 +3979,11 @@ done:
     }
     release_all(table, (size_t)n_args);
     return result;
+}
+
+static PyObject *skip_absorb(PyObject *self, PyObject *args) {
+    (void)self;
+    return skip_absorb_run(args, -1);
 }
 
 /* ------------------------------------------------------------------ row_sums, list_put */
@@ -4771,6 +4787,59 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ estimate_absorb */
+
+static const char estimate_absorb_doc[] =
+    "estimate_absorb(est, ins, works, params) -> (groups, entries, out)\n\n"
+    "estimate_pairs(*est) and skip_absorb on its estimates in one call (the H = 5 skip test's\n"
+    "estimate and check: shield/skipfused.Estimated).  est is estimate_pairs' 18 arguments;\n"
+    "ins is skip_absorb's inputs with None for rows, new_owner, new_succ and new_prob, which\n"
+    "become est's want and est_o / est_s / est_p cut to the estimates' entries; works and\n"
+    "params are skip_absorb's.  Returns estimate_pairs' (groups, entries) and skip_absorb's\n"
+    "result, or None for it when the estimates had no room (entries < 0: nothing tested, the\n"
+    "groups merged all the same).  What the two calls give one after the other, bit for bit;\n"
+    "bad input is either kernel's ValueError / TypeError.";
+
+static PyObject *estimate_absorb(PyObject *self, PyObject *args) {
+    PyObject *est, *ins, *works, *params;
+    if (!PyArg_ParseTuple(args, "O!O!O!O!", &PyTuple_Type, &est, &PyTuple_Type, &ins,
+                          &PyTuple_Type, &works, &PyTuple_Type, &params))
+        return NULL;
+    enum { E_WANT = 11, E_EO = 15, E_ES = 16, E_EP = 17, N_EST = 18 };
+    int ok = PyTuple_GET_SIZE(est) == N_EST && PyTuple_GET_SIZE(ins) == N_F_IN;
+    for (int i = F_ROWS; ok && i <= F_NPROB; i++)
+        if (PyTuple_GET_ITEM(ins, i) != Py_None) ok = 0;
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError,
+                        "estimate_absorb: expected estimate_pairs' 18 arguments and skip_absorb's "
+                        "31 inputs with None for rows, new_owner, new_succ and new_prob");
+        return NULL;
+    }
+    PyObject *got = estimate_pairs(self, est);
+    if (!got) return NULL;
+    Py_ssize_t m = 0, k = 0;
+    int parsed = PyArg_ParseTuple(got, "nn", &m, &k);
+    Py_DECREF(got);
+    if (!parsed) return NULL;
+    if (k < 0) return Py_BuildValue("(nnO)", m, k, Py_None);
+    PyObject *full = PyTuple_New(N_F_IN), *call = NULL, *out = NULL;
+    if (!full) return NULL;
+    for (Py_ssize_t i = 0; i < N_F_IN; i++) { /* (the estimates whole: cut to k by the test) */
+        PyObject *item = i == F_ROWS    ? PyTuple_GET_ITEM(est, E_WANT)
+                         : i == F_OWNER ? PyTuple_GET_ITEM(est, E_EO)
+                         : i == F_NSUCC ? PyTuple_GET_ITEM(est, E_ES)
+                         : i == F_NPROB ? PyTuple_GET_ITEM(est, E_EP)
+                                        : PyTuple_GET_ITEM(ins, i);
+        Py_INCREF(item);
+        PyTuple_SET_ITEM(full, i, item);
+    }
+    call = PyTuple_Pack(3, full, works, params);
+    if (call) out = skip_absorb_run(call, k);
+    Py_DECREF(full);
+    Py_XDECREF(call);
+    return out ? Py_BuildValue("(nnN)", m, k, out) : NULL;
+}
+
 static PyMethodDef methods[] = {
     {"backward_depth", (PyCFunction)(void (*)(void))backward_depth, METH_VARARGS | METH_KEYWORDS,
      backward_depth_doc},
@@ -4800,6 +4869,7 @@ static PyMethodDef methods[] = {
     {"put_marks", put_marks, METH_VARARGS, put_marks_doc},
     {"prior_rows", prior_rows, METH_VARARGS, prior_rows_doc},
     {"gap_compact", gap_compact, METH_VARARGS, gap_compact_doc},
+    {"estimate_absorb", estimate_absorb, METH_VARARGS, estimate_absorb_doc},
     {NULL, NULL, 0, NULL},
 };
 

@@ -87,17 +87,17 @@ def run(seed: int, unknown: str, fused: bool, tiny: bool) -> tuple[OnlineShield,
     if tiny:  # (estimates past the work arrays' room: grown, that test estimated apart)
         shield._estimate_work._est = (np.empty(1, np.int64), np.empty(1, np.int64), np.empty(1))
     made: list[NewRows] = []
-    plain = shield.row_estimates
+    plain = shield.skip_estimates
 
-    def recorded(rows: Any) -> NewRows:
+    def recorded(rows: Any) -> NewRows:  # (an Estimated made here: the fused test reads it)
         want = np.asarray(rows, dtype=np.int64)
         ref = reference(shield, want)
-        got = plain(rows)
+        got = online_arrays.made(plain(rows))
         assert ref is None or same_rows(got, ref)
         made.append(got)
         return got
 
-    shield.row_estimates = recorded  # type: ignore[method-assign]
+    shield.skip_estimates = recorded  # type: ignore[method-assign]
     random_walk(shield, mdp, rng, 900)
     return shield, made
 
@@ -134,7 +134,10 @@ def test_work_groups_stay_valid_until_the_second_estimate() -> None:
         pairs += flat(rng, n, n_rows, int(rng.integers(0, 30)))
         want = np.unique(rng.integers(n_rows, size=int(rng.integers(1, 20))))
         old = kept
-        kept, new = work.estimate(k, kept, pairs, want, prior, observed, n)
+        args = work.inputs(kept, pairs, want, prior, observed)
+        m, e = k.estimate_pairs(*args)
+        kept, apart = work.taken(args, m, e, n)
+        new = online_arrays.copied_estimates(args, e) if apart is None else apart
         if old is not None and before is not None:  # (the previous groups: unchanged)
             assert all(x.tolist() == y.tolist() for x, y in zip(old[2], before, strict=True))
         with native.disabled():

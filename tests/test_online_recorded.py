@@ -184,22 +184,22 @@ def test_many_groups_are_folded_by_the_skip_test(on: bool, monkeypatch: pytest.M
     monkeypatch.setattr(OnlineModel, "_recorded_rows", counted)
     read: list[tuple[int, int]] = []  # (groups read, the test's new pairs): EstimateWork
     carried: list[int] = []  # groups kept after each test
-    estimate, plain = online_arrays.EstimateWork.estimate, OnlineModel.row_estimates
+    taken, plain = online_arrays.EstimateWork.taken, OnlineModel._estimates_taken
 
-    def merged(self: Any, kernel: Any, kept: Any, pairs: list[int], *rest: Any) -> Any:
-        start = kept[1] if kept is not None and kept[0] is pairs else 0
-        out = estimate(self, kernel, kept, pairs, *rest)
+    def merged(self: Any, args: Any, m: int, k: int, n: int) -> Any:
+        out = taken(self, args, m, k, n)
+        pairs, start = args[9], args[10]
         read.append((int(out[0][2][0].size), (len(pairs) - start) // 2))
         return out
 
-    def after(self: OnlineModel, rows: Any) -> Any:
-        out = plain(self, rows)
+    def after(self: OnlineModel, args: Any, m: int, k: int) -> Any:  # (once the kernel ran)
+        out = plain(self, args, m, k)
         groups = self._obs_groups  # (of an older list after a fold: none carried)
         carried.append(int(groups[2][0].size) if groups and groups[0] is self._obs_new else 0)
         return out
 
-    monkeypatch.setattr(online_arrays.EstimateWork, "estimate", merged)
-    monkeypatch.setattr(OnlineModel, "row_estimates", after)
+    monkeypatch.setattr(online_arrays.EstimateWork, "taken", merged)
+    monkeypatch.setattr(OnlineModel, "_estimates_taken", after)
     log, table, shield = run(4, 1500, on)
     assert log == log0 and table == table0
     if on and online_arrays.online() is not None:  # (the kernels' path)

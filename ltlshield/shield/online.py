@@ -378,7 +378,8 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
                 why = "too many rows pending since the last synthesis (re-synthesizing clears them)"
             else:
                 at = (self._s_index[s], q)
-                new_rows = self.row_estimates(test)
+                fused = self._skipper.absorb and self.rule.horizon is not None  # (skipfused)
+                new_rows = self.skip_estimates(test) if fused else self.row_estimates(test)
                 check = self._skipper.check_rows(self._synth, new_rows, at, finish=self._finish)
                 if not check.fixed and check.absorbed and self._retable(where, start, fresh):
                     return True  # the failed test's values absorbed: only the table built

@@ -28,14 +28,17 @@ from ltlshield.solve.native import online
 __all__ = [
     "EMPTY_GROUPS",
     "EstimateWork",
+    "Estimated",
     "Groups",
     "GrowingCoo",
     "all_entries",
+    "copied_estimates",
     "expanded_pairs",
     "fold_groups",
     "fold_pairs",
     "group_pairs",
     "grouped_estimates",
+    "made",
     "numpy_estimates",
     "prior_arrays",
     "record_rows",
@@ -427,17 +430,19 @@ def grouped_estimates(
 
 class EstimateWork:
     """Work arrays of the skip test's row estimates with the compiled kernels
-    (``OnlineModel.row_estimates``): ``estimate`` merges the pairs recorded since the last
-    test into the groups and estimates the tested rows in one ``estimate_pairs`` call (what
+    (``OnlineModel.row_estimates``): ``inputs`` gives one ``estimate_pairs`` call (alone, or
+    inside ``estimate_absorb``: ``Estimated``) that merges the pairs recorded since the last
+    test into the groups and estimates the tested rows (what
     ``regrouped`` + ``grouped_estimates`` give, bit for bit), into arrays kept here instead
     of ~10 fresh ones and ~15 Python calls per test (~250 rows, ~2 000 groups at 300 000
     MiniGrid steps).
 
     The groups go into two buffer triples in turn (the new ones are written while the old
     ones are read): the groups handed out are slices of read-only views of them, made once
-    per buffer (no flags set per test), that stay valid until the second ``estimate`` after
-    them (the online model keeps only the newest, in ``_obs_groups``). The estimates are
-    copied out of their work arrays (a ``NewRows`` may outlive the next test)."""
+    per buffer (no flags set per test), that stay valid until the second test after them
+    (the online model keeps only the newest, in ``_obs_groups``). The estimates are copied
+    out of their work arrays only when a ``NewRows`` is asked for (it may outlive the next
+    test): a fused test that skips reads them where they lie."""
 
     __slots__ = ("_est", "_groups", "_side")
 
@@ -447,18 +452,16 @@ class EstimateWork:
         self._side = 0
         self._est: Groups = _empty_triple(1024)
 
-    def estimate(
+    def inputs(
         self,
-        kernel: Any,
         kept: tuple[list[int], int, Groups] | None,
         pairs: list[int],
         want: np.ndarray,
         prior: tuple[np.ndarray, np.ndarray, np.ndarray],
         observed: tuple[np.ndarray, np.ndarray, np.ndarray],
-        n: int,
-    ) -> tuple[tuple[list[int], int, Groups], NewRows]:
-        """(``regrouped(pairs, kept)``, ``grouped_estimates(want, prior, observed, its
-        groups, n)``) by one kernel call (``want``: int64, distinct, ascending)."""
+    ) -> tuple[Any, ...]:
+        """``estimate_pairs``' 18 arguments (the next group buffers made ready), for
+        ``taken`` once the kernel ran on them (``estimate`` or ``_online.estimate_absorb``)."""
         if kept is None or kept[0] is not pairs or kept[1] > len(pairs):
             kept = (pairs, 0, EMPTY_GROUPS)
         groups, start = kept[2], kept[1]
@@ -467,16 +470,87 @@ class EstimateWork:
         kept_bufs = self._groups[side]
         if kept_bufs is None or kept_bufs[0][0].size < need:
             kept_bufs = self._groups[side] = _with_views(_empty_triple(max(2 * need, 1024)))
-        (bufs, views), est = kept_bufs, self._est
-        m, k = kernel.estimate_pairs(*prior, *observed, *groups, pairs, start, want, *bufs, *est)
-        self._side = side
-        merged = (views[0][:m], views[1][:m], views[2][:m])  # (read-only: the views')
+        return (*prior, *observed, *groups, pairs, start, want, *kept_bufs[0], *self._est)
+
+    def taken(
+        self, args: tuple[Any, ...], m: int, k: int, n: int
+    ) -> tuple[tuple[list[int], int, Groups], NewRows | None]:
+        """After the kernel ran on ``inputs``' ``args`` and gave (``m`` groups, ``k``
+        entries): the merged groups to keep, and the estimates when they had no room (then
+        made apart, the buffers grown for the next tests); None: they are ``args``' last
+        three arrays' first ``k`` items (``copied_estimates``)."""
+        side = self._side = 1 - self._side
+        views = self._groups[side]
+        assert views is not None
+        merged = (views[1][0][:m], views[1][1][:m], views[1][2][:m])  # (read-only: the views')
+        new = None
         if k < 0:  # (more entries than room: grown for the next tests, this one estimated apart)
-            self._est = _empty_triple(max(2 * -k, 2 * est[0].size))
-            new = grouped_estimates(want, prior, observed, merged, n)
-        else:
-            new = NewRows(want, est[0][:k].copy(), est[1][:k].copy(), est[2][:k].copy())
+            self._est = _empty_triple(max(2 * -k, 2 * int(args[15].size)))
+            new = grouped_estimates(args[11], args[:3], args[3:6], merged, n)
+        pairs = args[9]
         return (pairs, len(pairs), merged), new
+
+
+class Estimated:
+    """A skip test's row estimates (``NewRows`` of ``rows``) not made yet: the fused skip test
+    makes them in its own kernel call (shield/skipfused.py, ``_online.estimate_absorb``), so
+    a test that skips hands no ``NewRows`` around (its entries stay in ``EstimateWork``'s
+    arrays); any other reader asks ``made()``, which makes them as ``row_estimates`` does."""
+
+    __slots__ = ("_entries", "_kernel", "_new", "_taken", "args", "rows")
+
+    def __init__(
+        self,
+        kernel: Any,
+        args: tuple[Any, ...],
+        taken: Callable[[tuple[Any, ...], int, int], NewRows | None],
+    ) -> None:
+        self.rows: np.ndarray = args[11]  # (the rows, int64 ascending: want)
+        self.args = args  # (estimate_pairs' arguments: EstimateWork.inputs)
+        self._kernel, self._taken = kernel, taken  # (taken: the model's groups kept)
+        self._entries: int | None = None
+        self._new: NewRows | None = None
+
+    @property
+    def ran_yet(self) -> bool:
+        """Whether the kernel ran on ``args`` (``ran``): a fused test then reads the estimates."""
+        return self._entries is not None
+
+    def ran(self, m: int, k: int) -> None:
+        """The kernel ran on ``args`` and gave ``m`` groups and ``k`` entries (``taken``)."""
+        assert self._entries is None
+        self._entries = k
+        self._new = self._taken(self.args, m, k)
+
+    def viewed(self) -> NewRows:
+        """After ``ran``: the estimates, as views of the work arrays while the test runs."""
+        k = self._entries
+        assert k is not None
+        if self._new is not None:
+            return self._new
+        est = self.args[15:18]
+        return NewRows(self.rows, est[0][:k], est[1][:k], est[2][:k])
+
+    def made(self) -> NewRows:
+        """The estimates (the kernel run first when it has not been), copied out."""
+        if self._entries is None:
+            self.ran(*self._kernel.estimate_pairs(*self.args))
+        if self._new is None:
+            assert self._entries is not None
+            self._new = copied_estimates(self.args, self._entries)
+        return self._new
+
+
+def made(new: NewRows | Estimated) -> NewRows:
+    """``new`` as ``NewRows`` (an ``Estimated``'s made)."""
+    return new if isinstance(new, NewRows) else new.made()
+
+
+def copied_estimates(args: tuple[Any, ...], k: int) -> NewRows:
+    """The ``k`` estimates a kernel wrote into ``EstimateWork.inputs``' ``args``, copied out
+    of the work arrays (a ``NewRows`` may outlive the next test)."""
+    est = args[15:18]
+    return NewRows(args[11], est[0][:k].copy(), est[1][:k].copy(), est[2][:k].copy())
 
 
 def record_rows(

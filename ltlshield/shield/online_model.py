@@ -31,7 +31,13 @@ import numpy as np
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.counts import Counts
 from ltlshield.shield import online_arrays, online_base
-from ltlshield.shield.online_arrays import Groups, GrowingCoo, _merge_rows, record_rows
+from ltlshield.shield.online_arrays import (
+    Estimated,
+    Groups,
+    GrowingCoo,
+    _merge_rows,
+    record_rows,
+)
 from ltlshield.shield.online_names import checked_label
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.rowmarks import RowMarks
@@ -323,14 +329,39 @@ class OnlineModel:
         want = np.asarray(rows, dtype=np.int64)
         kernel = online_arrays.online() if self._estimating else None
         if kernel is not None and self._under_mark(want):  # (one call: EstimateWork)
-            assert self._obs_new is not None and self._obs is not None
-            n = max(len(self._states), 1)
-            self._obs_groups, new = self._estimate_work.estimate(
-                kernel, self._obs_groups, self._obs_new, want, self._prior_coo(), self._obs, n
-            )
-            if self._obs_groups[2][0].size > MAX_GROUPS:
-                self._observed()  # (the fold, as _recorded_rows would have done before)
-            return new
+            args = self._estimate_inputs(want)
+            m, k = kernel.estimate_pairs(*args)
+            new = self._estimates_taken(args, m, k)
+            return online_arrays.copied_estimates(args, k) if new is None else new
+        return self._grouped(want)
+
+    def skip_estimates(self, rows: np.ndarray) -> NewRows | Estimated:
+        """``row_estimates(rows)`` for the fused skip test (shield/skipfused.py): with the
+        kernels under the mark an ``Estimated``, made by the test's own kernel call (or on
+        its first ``made()``); else the ``NewRows``."""
+        want = np.asarray(rows, dtype=np.int64)
+        kernel = online_arrays.online() if self._estimating else None
+        if kernel is not None and self._under_mark(want):
+            return Estimated(kernel, self._estimate_inputs(want), self._estimates_taken)
+        return self._grouped(want)
+
+    def _estimate_inputs(self, want: np.ndarray) -> tuple[Any, ...]:
+        """``estimate_pairs``' arguments for ``want`` under the mark (``EstimateWork``)."""
+        assert self._obs_new is not None and self._obs is not None
+        work = self._estimate_work
+        return work.inputs(self._obs_groups, self._obs_new, want, self._prior_coo(), self._obs)
+
+    def _estimates_taken(self, args: tuple[Any, ...], m: int, k: int) -> NewRows | None:
+        """After the kernel ran on ``_estimate_inputs``' ``args``: the merged groups kept
+        (folded in past ``MAX_GROUPS``); the estimates when made apart (no room), else None."""
+        n = max(len(self._states), 1)
+        self._obs_groups, new = self._estimate_work.taken(args, m, k, n)
+        if self._obs_groups[2][0].size > MAX_GROUPS:
+            self._observed()  # (the fold, as _recorded_rows would have done before)
+        return new
+
+    def _grouped(self, want: np.ndarray) -> NewRows:
+        """``row_estimates`` without ``EstimateWork``: grouped first (``_recorded_rows``)."""
         groups = self._recorded_rows(want)
         observed = self._observed() if groups is None else self._obs
         assert observed is not None

@@ -44,6 +44,7 @@ import numpy as np
 from ltlshield.automata.safety import SINK
 from ltlshield.mdp.appended import locked_buffer
 from ltlshield.shield.absorb import Buffers, Held, _lies_in, _ptr_with_room, _room
+from ltlshield.shield.online_arrays import Estimated
 from ltlshield.shield.online_base import NO_ROWS
 from ltlshield.shield.replaced import replaced
 from ltlshield.shield.rule import Rule
@@ -130,7 +131,7 @@ class _Frame:
     The entry arrays in use are passed as None (the kernel cuts the held buffers at their
     row pointers' last items), so only the test's new rows change from one call to the next."""
 
-    __slots__ = ("buffers", "ends", "head", "max_cone", "n", "n_a", "owned", "params",
+    __slots__ = ("bare", "buffers", "ends", "head", "max_cone", "n", "n_a", "owned", "params",
                  "product", "rule", "tail", "who")  # fmt: skip
 
     def __init__(self, product: ProductMDP, held: Held, rule: Rule, state: SolverState) -> None:
@@ -155,6 +156,7 @@ class _Frame:
             None, buffers.mdp[1], buffers.mdp[2], buffers.product[1], buffers.product[2],
             buffers.reverse[1], held.states, held.grown, *ends,
         )  # fmt: skip
+        self.bare = (*self.head, None, None, None, None, *self.tail)  # (estimate_absorb's)
         self.params = (n_q, n_a, int(product.automaton.initial), rule.horizon, kind, threshold,
                        lam, rule.tie, rounding(rule.horizon))  # fmt: skip
 
@@ -174,7 +176,7 @@ def fused_skip(
     state: SolverState,
     held: Held,
     rule: Rule,
-    new: NewRows,
+    new: NewRows | Estimated,
     work: Workspace,
     safe: bool | None,
     ask_safe: Any,
@@ -201,10 +203,22 @@ def fused_skip(
     arrays = work.fit(n, n_a, rows, rows, frame.max_cone)
     # (the entries in use are the kernel's to read, each call: ask_safe may build a Pending
     # state, which moves rows in the held buffers)
-    inputs = (*frame.head, new.rows, new.owner, new.succ, new.prob, *frame.tail)
+    # (an Estimated's estimates are made by the first call and read where they lie, in the
+    # estimate's work arrays, by any re-call: their NewRows only made then)
+    first = isinstance(new, Estimated) and not new.ran_yet
+    inputs = None if first else _inputs(frame, _viewed(new))
     while True:
         params = (*frame.params, flag, SINK, frame.max_cone, bound_first)
-        out = kernel.skip_absorb(inputs, arrays, params)
+        if first:
+            assert isinstance(new, Estimated)
+            m, k, out = kernel.estimate_absorb(new.args, frame.bare, arrays, params)
+            new.ran(m, k)
+            first = False
+            if out is None:  # (no room for the estimates: made apart, tested alone)
+                continue
+        else:
+            inputs = _inputs(frame, _viewed(new)) if inputs is None else inputs
+            out = kernel.skip_absorb(inputs, arrays, params)
         status = out[0]
         if status == _SMALL:
             arrays = work.fit(n, n_a, out[1], out[2], frame.max_cone)
@@ -227,6 +241,7 @@ def fused_skip(
         if finish is None or not finish(failed):
             return failed, None, None
         more = (out[1], out[2], size, int(arrays[9][n * n_a]))
+        inputs = _inputs(frame, _viewed(new)) if inputs is None else inputs
         out = kernel.skip_absorb(inputs, arrays, params, more)  # (absorbed all the same)
         status = out[0]
     if status in (_LOST_MASS, _NO_ROOM):
@@ -250,6 +265,16 @@ def fused_skip(
     assert not why
     check = Check(True, bound, size, why, exact=exact, states=cone, q=q, absorbed=True)
     return check, absorbed, mine
+
+
+def _viewed(new: NewRows | Estimated) -> NewRows:
+    """``new``'s estimates as views where they lie (an ``Estimated`` the kernel ran on)."""
+    return new if isinstance(new, NewRows) else new.viewed()
+
+
+def _inputs(frame: _Frame, new: NewRows) -> tuple[Any, ...]:
+    """``skip_absorb``'s inputs: ``frame``'s with the test's new rows."""
+    return (*frame.head, new.rows, new.owner, new.succ, new.prob, *frame.tail)
 
 
 def _absorbed_state(

@@ -85,6 +85,7 @@ from ltlshield.shield.absorb import (
     settle,
     spare_of,
 )
+from ltlshield.shield.online_arrays import Estimated, made
 from ltlshield.shield.replaced import replaced
 from ltlshield.shield.rule import Rule
 from ltlshield.shield.skipbound import (
@@ -343,7 +344,7 @@ class OnlineSkipper(Skipper):
     def check_rows(
         self,
         synth: Synthesizer,
-        new: NewRows,
+        new: NewRows | Estimated,
         at: tuple[int, int] | None = None,
         values: bool = False,
         finish: bool = False,
@@ -356,6 +357,7 @@ class OnlineSkipper(Skipper):
         fused = self._fused(synth, new)
         if fused is not None:
             return fused
+        new = made(new)  # (a fused test's estimates not made yet: online_arrays.Estimated)
         self._plain(synth)  # (the stages read plain CSR arrays: a fused skip's state built)
         check = super().check_rows(synth, new, at, values=values or self.absorb)
         state = synth.state
@@ -377,7 +379,7 @@ class OnlineSkipper(Skipper):
         self._failed = None if check.fixed else (synth.state, check.states)
         return replace(check, absorbed=True)
 
-    def _fused(self, synth: Synthesizer, new: NewRows) -> Check | None:
+    def _fused(self, synth: Synthesizer, new: NewRows | Estimated) -> Check | None:
         """``check_rows`` by one compiled call (shield/skipfused.py) when the test is
         finite-horizon and exact: in place on the state the last absorption installed, else
         (a synthesis's state) on copies of its arrays; None: not taken, or it must go through
@@ -401,6 +403,7 @@ class OnlineSkipper(Skipper):
         if not fusable(state, held, self._held_for, self._built):
             if state is self._held_for:  # (held, but not as fused_skip needs it)
                 return None
+            new = made(new)  # (copied sizes its room by the estimates)
             start = copied(state, new)  # the first absorption from a synthesis's state
             if start is None:
                 return None
