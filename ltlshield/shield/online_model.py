@@ -31,13 +31,8 @@ import numpy as np
 from ltlshield.errors import ModelError, UserError
 from ltlshield.mdp.counts import Counts
 from ltlshield.shield import online_arrays, online_base
-from ltlshield.shield.online_arrays import (
-    Estimated,
-    Groups,
-    GrowingCoo,
-    _merge_rows,
-    record_rows,
-)
+from ltlshield.shield.online_arrays import Groups, GrowingCoo, _merge_rows, record_rows
+from ltlshield.shield.online_estimates import SkipEstimates
 from ltlshield.shield.online_names import checked_label
 from ltlshield.shield.protocols import CountStore
 from ltlshield.shield.rowmarks import RowMarks
@@ -57,7 +52,7 @@ PriorFn: TypeAlias = Callable[[Any, str], Mapping[Any, float] | None]
 LabelFn: TypeAlias = Callable[[Any], Iterable[str]]
 
 
-class OnlineModel:
+class OnlineModel(SkipEstimates):
     """States, labels, prior pseudo-counts per row (r = s * n_actions + a) and the count
     store, as the online shield sees them (module docstring). ``OnlineShield.__init__`` sets
     the options below, then calls ``_init_model``."""
@@ -324,8 +319,7 @@ class OnlineModel:
         ``_row_weights`` adds them), so a test costs what its rows hold, not what was
         recorded since the last ``counts()`` (online_arrays.grouped_estimates; with the
         compiled kernels one ``pair_estimates`` call, the same arrays bit for bit; under the
-        mark the grouping too, into kept work arrays: ``online_arrays.EstimateWork``).
-        """
+        mark the grouping too, into kept work arrays: ``online_arrays.EstimateWork``)."""
         want = np.asarray(rows, dtype=np.int64)
         kernel = online_arrays.online() if self._estimating else None
         if kernel is not None and self._under_mark(want):  # (one call: EstimateWork)
@@ -333,41 +327,20 @@ class OnlineModel:
             m, k = kernel.estimate_pairs(*args)
             new = self._estimates_taken(args, m, k)
             return online_arrays.copied_estimates(args, k) if new is None else new
-        return self._grouped(want)
-
-    def skip_estimates(self, rows: np.ndarray) -> NewRows | Estimated:
-        """``row_estimates(rows)`` for the fused skip test (shield/skipfused.py): with the
-        kernels under the mark an ``Estimated``, made by the test's own kernel call (or on
-        its first ``made()``); else the ``NewRows``."""
-        want = np.asarray(rows, dtype=np.int64)
-        kernel = online_arrays.online() if self._estimating else None
-        if kernel is not None and self._under_mark(want):
-            return Estimated(kernel, self._estimate_inputs(want), self._estimates_taken)
-        return self._grouped(want)
-
-    def _estimate_inputs(self, want: np.ndarray) -> tuple[Any, ...]:
-        """``estimate_pairs``' arguments for ``want`` under the mark (``EstimateWork``)."""
-        assert self._obs_new is not None and self._obs is not None
-        work = self._estimate_work
-        return work.inputs(self._obs_groups, self._obs_new, want, self._prior_coo(), self._obs)
-
-    def _estimates_taken(self, args: tuple[Any, ...], m: int, k: int) -> NewRows | None:
-        """After the kernel ran on ``_estimate_inputs``' ``args``: the merged groups kept
-        (folded in past ``MAX_GROUPS``); the estimates when made apart (no room), else None."""
-        n = max(len(self._states), 1)
-        self._obs_groups, new = self._estimate_work.taken(args, m, k, n)
-        if self._obs_groups[2][0].size > MAX_GROUPS:
-            self._observed()  # (the fold, as _recorded_rows would have done before)
-        return new
-
-    def _grouped(self, want: np.ndarray) -> NewRows:
-        """``row_estimates`` without ``EstimateWork``: grouped first (``_recorded_rows``)."""
         groups = self._recorded_rows(want)
         observed = self._observed() if groups is None else self._obs
         assert observed is not None
         n = max(len(self._states), 1)
         groups = online_arrays.EMPTY_GROUPS if groups is None else groups
         return online_arrays.grouped_estimates(want, self._prior_coo(), observed, groups, n)
+
+    def _estimates_taken(self, args: tuple[Any, ...], m: int, k: int) -> NewRows | None:
+        """After the kernel: groups kept (folded past ``MAX_GROUPS``), estimates if no room."""
+        n = max(len(self._states), 1)
+        self._obs_groups, new = self._estimate_work.taken(args, m, k, n)
+        if self._obs_groups[2][0].size > MAX_GROUPS:
+            self._observed()  # (the fold, as _recorded_rows would have done before)
+        return new
 
     # ------------------------------------------------------------------ kept arrays
 
