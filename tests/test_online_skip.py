@@ -207,3 +207,16 @@ def test_changed_rows_skip_the_store_report_only_when_record_made_every_change(
     shield.record(s0, act, s1)
     pulls.clear()
     assert row in shield._take_changed() and not pulls  # consistent again
+
+
+def test_long_horizons_run_no_skip_test(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Above skipbound.MAX_HORIZON every trigger re-synthesizes: the test's H backups would cost
+    more than the solve, which stops at convergence (an online shield with H = 2^40 used to hang
+    in its first skip test on MiniGrid LavaCrossingS9N1). The log gives the reason."""
+    import ltlshield.shield.skipbound as skipbound
+
+    monkeypatch.setattr(skipbound, "MAX_HORIZON", 2)
+    _, shield = small_walk(3000)
+    kinds = {e.kind for e in shield.log}
+    assert "skipped" not in kinds and "incremental" in kinds
+    assert any(e.not_skipped == skipbound.LONG_HORIZON for e in shield.log)

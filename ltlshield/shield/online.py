@@ -54,7 +54,7 @@ from typing import TYPE_CHECKING, Any
 from ltlshield.automata.safety import SINK, SafetyAutomaton
 from ltlshield.errors import RuntimeShieldError, UserError
 from ltlshield.mdp.counts import Counts
-from ltlshield.shield import online_base
+from ltlshield.shield import online_base, skipbound
 from ltlshield.shield.online_cursor import NotStartedError, OnlineCursor, Resynthesis, _NotStarted
 from ltlshield.shield.online_diff import table_changes
 from ltlshield.shield.online_file import FORMAT, SavedOnline, read_online
@@ -374,6 +374,8 @@ class OnlineShield(OnlineRetabling, OnlineCursor):
             pending_max = max(PENDING_MIN, len(self._states) * self._n_actions // PENDING_SHARE)
             if old.n_product_states < SKIP_MIN_PRODUCT_STATES:
                 why = "small product (a re-synthesis costs about what the skip test does)"
+            elif self.rule.horizon is not None and self.rule.horizon > skipbound.MAX_HORIZON:
+                why = skipbound.LONG_HORIZON
             elif test.size > pending_max:
                 why = "too many rows pending since the last synthesis (re-synthesizing clears them)"
             else:

@@ -117,6 +117,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "EPS",
+    "MAX_HORIZON",
     "Check",
     "NewRows",
     "Skipper",
@@ -127,6 +128,10 @@ __all__ = [
     "rows_of",
 ]
 
+# Above this horizon the test is not run: its H backups over the cone would cost more than a
+# re-synthesis, whose solve stops once the values converge (an online shield with H = 10^8 spent
+# 0.13 s per skip test on MiniGrid; H = 2^40 did not finish), and rounding(H) >= 1e-9 there.
+MAX_HORIZON = 1 << 16
 MAX_CONE_SHARE = 0.25  # beyond this share of the product the test costs what a solve does
 MIN_CONE = 4096  # ... when the cone has more states than this (small products: always test)
 # after this many consecutive checks whose bound did not decide (the exact check did), go to
@@ -174,6 +179,9 @@ def _unmoved(n_actions: int, rows: _Rows | None = None) -> Check:
     return Check(True, 0.0, 0, states=NO_ROWS, q=np.zeros((0, n_actions)), rows=rows)
 
 
+LONG_HORIZON = f"horizon above {MAX_HORIZON} (the test would cost more than a re-synthesis)"
+
+
 def _give_up(reason: str) -> Check:
     return Check(False, float("inf"), 0, reason)
 
@@ -211,6 +219,8 @@ def decisions_fixed(
     only the bound ran), for shield/absorb.py."""
     if rule.robust or rule.horizon is None:
         return _give_up("robust or unbounded rule")
+    if rule.horizon > MAX_HORIZON:
+        return _give_up(LONG_HORIZON)
     if rule.horizon == 0 or not new.rows.size:
         return _unmoved(product.n_actions) if values else Check(True, 0.0, 0)
     rows = _changed_product_rows(product, V, new)
