@@ -65,6 +65,10 @@
 
 #include "_buffers.h"
 
+/* The skip test's kernels (exact_check, skip_absorb) refuse longer horizons, as
+   shield/skipbound.py's MAX_HORIZON does: H backups over the cone would outcost a solve. */
+#define SKIP_MAX_HORIZON (1LL << 16)
+
 /* int64 items from a buffer or from a C array (the fused kernels' scratch). */
 typedef struct {
     const Buf *buf;
@@ -2654,7 +2658,7 @@ static PyObject *exact_check(PyObject *self, PyObject *args) {
     Py_ssize_t n = len_of(&in[X_REGION]), n_rows = n * (n_a > 0 ? n_a : 1);
     Py_ssize_t n_p = len_of(&in[X_PROW]), n_e = len_of(&in[X_EROW]);
     Py_ssize_t cap = n_a > 0 ? len_of(&out[X_QOUT]) / n_a : 0;
-    int ok = n_a >= 1 && horizon >= 1 && kind >= 0 && kind <= 2 &&
+    int ok = n_a >= 1 && horizon >= 1 && horizon <= SKIP_MAX_HORIZON && kind >= 0 && kind <= 2 &&
              len_of(&in[X_PTR]) == n_rows + 1 && len_of(&in[X_PROB]) == len_of(&in[X_SUCC]) &&
              len_of(&in[X_NEXTQ]) == n_rows && len_of(&in[X_Q]) == n_rows &&
              len_of(&in[X_COST]) == n_p && len_of(&in[X_ESUCC]) == n_e &&
@@ -2663,7 +2667,8 @@ static PyObject *exact_check(PyObject *self, PyObject *args) {
              len_of(&in[X_OVPROB]) == len_of(&in[X_OVCOL]) && len_of(&in[X_RPTR]) == n + 1 &&
              len_of(&out[X_CONE]) == n && out[X_CONE].view.itemsize == 8;
     if (!ok) {
-        PyErr_SetString(PyExc_ValueError, "exact_check: array lengths or dtypes do not match");
+        PyErr_SetString(PyExc_ValueError,
+                        "exact_check: array lengths or dtypes do not match, or horizon outside 1..65536");
         goto done;
     }
     Py_ssize_t c1 = cap > 0 ? cap : 1;
@@ -3808,8 +3813,8 @@ static PyObject *skip_absorb_run(PyObject *args, Py_ssize_t n_est) {
     Py_ssize_t n_rows = n * (n_a > 0 ? (Py_ssize_t)n_a : 1);
     Py_ssize_t cap_p = len_of(&w[W_PROW]), cap_e = len_of(&w[W_EROW]);
     Py_ssize_t cap_q = n_a > 0 ? len_of(&w[W_Q]) / (Py_ssize_t)n_a : 0;
-    int ok = n_q >= 1 && n_a >= 1 && horizon >= 1 && kind >= 0 && kind <= 2 &&
-             len_of(&f[F_V]) == n && len_of(&f[F_Q]) == n_rows &&
+    int ok = n_q >= 1 && n_a >= 1 && horizon >= 1 && horizon <= SKIP_MAX_HORIZON && kind >= 0 &&
+             kind <= 2 && len_of(&f[F_V]) == n && len_of(&f[F_Q]) == n_rows &&
              len_of(&f[F_PTR]) == n_rows + 1 && len_of(&f[F_NEXTQ]) == n_rows &&
              len_of(&f[F_ACTIONS]) == n_rows && len_of(&f[F_PROB]) == len_of(&f[F_SUCC]) &&
              len_of(&f[F_MPTR]) >= 1 && len_of(&f[F_MPROB]) == len_of(&f[F_MSUCC]) &&
@@ -3854,7 +3859,8 @@ static PyObject *skip_absorb_run(PyObject *args, Py_ssize_t n_est) {
     for (int i = 0; i < N_W; i++)
         if (w_kinds[i] == 'i' && w[i].view.itemsize != 8) ok = 0;
     if (!ok) {
-        PyErr_SetString(PyExc_ValueError, "skip_absorb: array lengths or dtypes do not match");
+        PyErr_SetString(PyExc_ValueError,
+                        "skip_absorb: array lengths or dtypes do not match, or horizon outside 1..65536");
         goto done;
     }
     Py_ssize_t longest;
