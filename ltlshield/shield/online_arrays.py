@@ -428,6 +428,12 @@ def grouped_estimates(
     return numpy_estimates(want, prior, observed, n)
 
 
+# Positions in ``estimate_pairs``' 18 arguments (``EstimateWork.inputs``; _online.c's
+# estimate_absorb reads the same): the prior COO, the observed COO, the recorded pairs, the
+# tested rows and the three work arrays the estimates are written into
+_PRIOR, _OBSERVED, _PAIRS, _WANT, _EST = slice(0, 3), slice(3, 6), 9, 11, slice(15, 18)
+
+
 class EstimateWork:
     """Work arrays of the skip test's row estimates with the compiled kernels
     (``OnlineModel.row_estimates``): ``inputs`` gives one ``estimate_pairs`` call (alone, or
@@ -485,9 +491,9 @@ class EstimateWork:
         merged = (views[1][0][:m], views[1][1][:m], views[1][2][:m])  # (read-only: the views')
         new = None
         if k < 0:  # (more entries than room: grown for the next tests, this one estimated apart)
-            self._est = _empty_triple(max(2 * -k, 2 * int(args[15].size)))
-            new = grouped_estimates(args[11], args[:3], args[3:6], merged, n)
-        pairs = args[9]
+            self._est = _empty_triple(max(2 * -k, 2 * int(args[_EST][0].size)))
+            new = grouped_estimates(args[_WANT], args[_PRIOR], args[_OBSERVED], merged, n)
+        pairs = args[_PAIRS]
         return (pairs, len(pairs), merged), new
 
 
@@ -505,7 +511,7 @@ class Estimated:
         args: tuple[Any, ...],
         taken: Callable[[tuple[Any, ...], int, int], NewRows | None],
     ) -> None:
-        self.rows: np.ndarray = args[11]  # (the rows, int64 ascending: want)
+        self.rows: np.ndarray = args[_WANT]  # (the rows, int64 ascending)
         self.args = args  # (estimate_pairs' arguments: EstimateWork.inputs)
         self._kernel, self._taken = kernel, taken  # (taken: the model's groups kept)
         self._entries: int | None = None
@@ -526,10 +532,7 @@ class Estimated:
         """After ``ran``: the estimates, as views of the work arrays while the test runs."""
         k = self._entries
         assert k is not None
-        if self._new is not None:
-            return self._new
-        est = self.args[15:18]
-        return NewRows(self.rows, est[0][:k], est[1][:k], est[2][:k])
+        return _estimates_in(self.args, k) if self._new is None else self._new
 
     def made(self) -> NewRows:
         """The estimates (the kernel run first when it has not been), copied out."""
@@ -549,8 +552,14 @@ def made(new: NewRows | Estimated) -> NewRows:
 def copied_estimates(args: tuple[Any, ...], k: int) -> NewRows:
     """The ``k`` estimates a kernel wrote into ``EstimateWork.inputs``' ``args``, copied out
     of the work arrays (a ``NewRows`` may outlive the next test)."""
-    est = args[15:18]
-    return NewRows(args[11], est[0][:k].copy(), est[1][:k].copy(), est[2][:k].copy())
+    est = _estimates_in(args, k)
+    return NewRows(est.rows, est.owner.copy(), est.succ.copy(), est.prob.copy())
+
+
+def _estimates_in(args: tuple[Any, ...], k: int) -> NewRows:
+    """The ``k`` estimates a kernel wrote into ``args``' work arrays, as views of them."""
+    owner, succ, prob = args[_EST]
+    return NewRows(args[_WANT], owner[:k], succ[:k], prob[:k])
 
 
 def record_rows(
